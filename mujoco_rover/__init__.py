@@ -1,0 +1,22 @@
+"""mujoco-rover: "the system" of Shilliday, McGookin & Thomson (CoDIT 2022) in MuJoCo.
+
+One module per block of the paper's Fig. 1 and 3:
+
+========================= ==========================================================
+module                    block
+========================= ==========================================================
+:mod:`.guidance`          LOS guidance over waypoints (serpentine and other patterns)
+:mod:`.control`           velocity and heading controllers -> ``u = [V_L, V_R]``
+:mod:`.faults`            additive faults ``u_A = u + f_u``, ``y = x + f_y``
+:mod:`.plant`             the MJCF rover in MuJoCo, ``F(x, u_A)``
+:mod:`.sensors`           measurements ``y`` of the state ``x`` (ideal or noisy)
+:mod:`.scenario`          a run as pure data
+:mod:`.runner`            the loop: ``Scenario -> RunResult``
+:mod:`.output`            ``timeseries.csv``, ``summary.json``, figures
+:mod:`.cli`               the ``mujoco-rover`` command
+========================= ==========================================================
+
+Importing the package is cheap: MuJoCo and matplotlib are imported by the modules that use them.
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,154 @@
+"""The ``mujoco-rover`` command: a thin layer over the library (``main(argv) -> exit code``).
+
+Bad input (flags, scenario files, fault specs) prints one line ``mujoco-rover: error: ...`` on
+stderr and exits with 2, before anything is simulated or written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Sequence
+
+EXIT_USAGE = 2
+EXIT_PHYSICS = 3
+PROG = "mujoco-rover"
+
+
+class UsageError(Exception):
+    """Bad input from the user: one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but errors are one line (no usage dump) and raise instead of exiting."""
+
+    def error(self, message: str):  # noqa: D102
+        raise UsageError(message)
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"--seed must be a non-negative integer, got {text!r}")
+    return v
+
+
+def _duration(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"--duration must be a finite time > 0 in s, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="MuJoCo rover testbed for model-based fault detection "
+                "and isolation (Shilliday, McGookin & Thomson, CoDIT 2022).")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    r = sub.add_parser("run", help="simulate one scenario headless and write its results",
+                       description="Simulate one scenario headless and write timeseries.csv, "
+                       "summary.json and figures into the output folder.")
+    r.add_argument("scenario", nargs="?", default="paper-nominal", metavar="SCENARIO",
+                   help="bundled scenario name (paper-nominal, paper-input-fault, "
+                        "paper-sensor-fault, ...) or a path to a TOML file (default: paper-nominal)")
+    r.add_argument("--fault", action="append", metavar="SPEC", default=None,
+                   help="LOCATION=MAGNITUDE@ONSET, e.g. input.left=-1.0@30 or sensor.x=-1.0@30; "
+                        "repeatable; replaces the scenario's faults")
+    r.add_argument("--seed", type=_seed, help="seed of the run's random draws (default: the scenario's)")
+    r.add_argument("--duration", type=_duration, metavar="S", help="simulated time in s (default: the scenario's)")
+    r.add_argument("--noise", choices=("none", "default"), help="sensor noise preset (default: the scenario's, none)")
+    r.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: a new folder under runs/)")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    sub.add_parser("scenarios", help="list the bundled scenarios")
+    return p
+
+
+def _scenario_from_args(args):
+    from .faults import FaultSpecError, parse_fault_spec
+    from .scenario import ScenarioError, resolve
+
+    try:
+        s = resolve(args.scenario)
+        changes = {}
+        if args.seed is not None:
+            changes["seed"] = args.seed
+        if args.duration is not None:
+            changes["duration_s"] = args.duration
+        if args.noise is not None:
+            changes["noise"] = args.noise
+        if args.fault is not None:
+            changes["faults"] = tuple(parse_fault_spec(f) for f in args.fault)
+        return s.replace(**changes) if changes else s
+    except (ScenarioError, FaultSpecError) as e:
+        raise UsageError(str(e)) from None
+
+
+def _default_out(name: str) -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = Path("runs") / f"{name}-{stamp}"
+    i = 1
+    while out.exists():
+        out = Path("runs") / f"{name}-{stamp}-{i}"
+        i += 1
+    return out
+
+
+def cmd_run(args) -> int:
+    scenario = _scenario_from_args(args)
+    out = args.out if args.out is not None else _default_out(scenario.name)
+    from . import output
+    from .plant import PhysicsError, default_model_path
+    from .runner import run
+
+    t0 = time.perf_counter()
+    try:
+        with output.staged_folder(out) as tmp:
+            result = run(scenario)
+            output.write_timeseries(result, tmp / "timeseries.csv")
+            output.write_summary(output.summarise(result, default_model_path()), tmp / "summary.json")
+            if not args.no_plots:
+                from .plots import write_figures
+                write_figures(result, tmp)
+    except output.OutputError as e:
+        raise UsageError(str(e)) from None
+    except PhysicsError as e:
+        print(f"{PROG}: physics error: {e}", file=sys.stderr)
+        return EXIT_PHYSICS
+    wall = time.perf_counter() - t0
+    reached = int((result.reached_s == result.reached_s).sum())
+    print(f"{scenario.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s wall; "
+          f"waypoints reached {reached}/{len(result.waypoints)}; wrote {out}")
+    return 0
+
+
+def cmd_scenarios(args) -> int:
+    from .scenario import bundled_names
+    for n in bundled_names():
+        print(n)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mujoco-rover`` console script."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return EXIT_USAGE
+        return {"run": cmd_run, "scenarios": cmd_scenarios}[args.command](args)
+    except UsageError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,153 @@
+"""The plant: the MJCF rover in MuJoCo ("the system", F(x, u_A) of the paper's Fig. 3).
+
+The plant loads and resets ``models/rover.xml``, applies the two side voltages to the four
+``<dcmotor>`` actuators, advances ``nstep`` physics steps per control tick in one C call, and reads
+the true state
+
+======= ====== ========================================================== =====
+index   name   meaning                                                    unit
+======= ====== ========================================================== =====
+0       u      surge speed of the chassis frame origin, body frame         m/s
+1       v      sway speed of the chassis frame origin, body frame          m/s
+2       r      yaw rate                                                    rad/s
+3       x      inertial X of the chassis frame origin                      m
+4       y      inertial Y of the chassis frame origin                      m
+5       psi    heading, continuous (not wrapped to +-pi)                   rad
+======= ====== ========================================================== =====
+
+Physics warnings, NaN or Inf in the state stop the run with :class:`PhysicsError`.
+
+This module is part of "the system" and never imports ``analytic_model``.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+LEFT_ACTUATORS = ("motor_fl", "motor_rl")
+RIGHT_ACTUATORS = ("motor_fr", "motor_rr")
+WHEEL_JOINTS = ("wheel_fl", "wheel_rl", "wheel_fr", "wheel_rr")
+CHASSIS_BODY = "chassis"
+
+
+class PhysicsError(RuntimeError):
+    """MuJoCo raised a warning or the state became non-finite."""
+
+
+def default_model_path() -> Path:
+    """Path of the bundled ``rover.xml`` (works for editable and plain installs)."""
+    return Path(str(resources.files("mujoco_rover.models") / "rover.xml"))
+
+
+def load_model(path: str | Path | None = None) -> mujoco.MjModel:
+    """Compile an MJCF file (default: the bundled rover)."""
+    path = Path(path) if path is not None else default_model_path()
+    return mujoco.MjModel.from_xml_path(str(path))
+
+
+class MujocoPlant:
+    """The rover in MuJoCo, stepped one control tick at a time.
+
+    Parameters
+    ----------
+    control_period_s : float
+        Control period; must be an integer multiple of the MJCF's ``<option timestep>``.
+    model : mujoco.MjModel, optional
+        Compiled model (default: the bundled ``rover.xml``).
+    """
+
+    def __init__(self, control_period_s: float, model: mujoco.MjModel | None = None):
+        self.model = model if model is not None else load_model()
+        self.data = mujoco.MjData(self.model)
+        dt = self.model.opt.timestep
+        ratio = control_period_s / dt
+        self.nstep = int(round(ratio))
+        if self.nstep < 1 or abs(ratio - self.nstep) > 1e-9 * ratio:
+            raise ValueError(
+                f"control period {control_period_s:g} s is not an integer multiple of the "
+                f"physics timestep {dt:g} s")
+        self.control_period_s = self.nstep * dt
+        m = self.model
+        act = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+        self._left = np.array([act(n) for n in LEFT_ACTUATORS])
+        self._right = np.array([act(n) for n in RIGHT_ACTUATORS])
+        if (self._left < 0).any() or (self._right < 0).any():
+            raise ValueError("the MJCF lacks the motor_fl/rl/fr/rr actuators")
+        body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, CHASSIS_BODY)
+        jnt = m.body_jntadr[body]
+        if jnt < 0 or m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ValueError("the chassis body must have a free joint")
+        self._qadr = m.jnt_qposadr[jnt]
+        self._vadr = m.jnt_dofadr[jnt]
+        self.ctrl_range = m.actuator_ctrlrange[self._left[0]].copy()
+        self.reset()
+
+    def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+        """Reset to rest at ``pose = (x, y, psi)`` on the ground; returns the true state."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        x, y, psi = pose
+        q = self._qadr
+        d.qpos[q:q + 2] = x, y
+        d.qpos[q + 3:q + 7] = math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)
+        mujoco.mj_forward(m, d)
+        self._psi_prev = psi
+        self._psi_turns = 0.0
+        self._check()
+        return self.state()
+
+    def step(self, u_applied: np.ndarray) -> np.ndarray:
+        """Apply ``u_A = [V_L, V_R]`` (volts) for one control period; returns the true state.
+
+        Voltages outside ``ctrlrange`` are clipped by MuJoCo (``ctrllimited``); the runner
+        records what it asked for and what was applied.
+        """
+        d = self.data
+        d.ctrl[self._left] = u_applied[0]
+        d.ctrl[self._right] = u_applied[1]
+        mujoco.mj_step(self.model, d, nstep=self.nstep)
+        self._check()
+        return self.state()
+
+    @property
+    def time(self) -> float:
+        return self.data.time
+
+    def state(self) -> np.ndarray:
+        """True state ``x = [u, v, r, x, y, psi]`` (see the module table)."""
+        d = self.data
+        q, v = self._qadr, self._vadr
+        w, qx, qy, qz = d.qpos[q + 3:q + 7]
+        # Heading: the rotation of the body x axis about world z (yaw of the ZYX convention).
+        psi_w = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        # Unwrap against the previous reading (the rover turns far less than pi per tick).
+        dpsi = psi_w - (self._psi_prev - self._psi_turns)
+        if dpsi > math.pi:
+            self._psi_turns -= 2 * math.pi
+        elif dpsi < -math.pi:
+            self._psi_turns += 2 * math.pi
+        psi = psi_w + self._psi_turns
+        self._psi_prev = psi
+        # Free joint: qvel[0:3] is the world-frame linear velocity of the body frame origin,
+        # qvel[3:6] the angular velocity in the body frame.
+        vx, vy = d.qvel[v], d.qvel[v + 1]
+        c, s = math.cos(psi_w), math.sin(psi_w)
+        u_b = c * vx + s * vy
+        v_b = -s * vx + c * vy
+        # Yaw rate: body-frame z component of the angular velocity (Fossen's r).
+        r = d.qvel[v + 5]
+        return np.array([u_b, v_b, r, d.qpos[q], d.qpos[q + 1], psi])
+
+    def _check(self) -> None:
+        d = self.data
+        for i, w in enumerate(d.warning):
+            if w.number:
+                name = mujoco.mjtWarning(i).name
+                raise PhysicsError(f"MuJoCo warning {name} at t={d.time:.3f} s (count {w.number})")
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            raise PhysicsError(f"non-finite state at t={d.time:.3f} s")

@@ -1,0 +1,93 @@
+"""Figures of a run: the analogues of the paper's Fig. 2, 4 and 5 (trajectory and voltages).
+
+matplotlib is imported here only, with the non-interactive Agg backend, so runs without plots
+never pay for it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .runner import RunResult
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _fault_note(result: RunResult) -> str:
+    f = result.scenario.faults
+    return "no fault" if not f else ", ".join(str(x) for x in f)
+
+
+def plot_trajectory(result: RunResult, path: Path, reference: RunResult | None = None) -> None:
+    """Waypoints with their circles of acceptance, the true path and the sensed path."""
+    plt = _plt()
+    pts = np.vstack([result.x[:, 3:5], result.waypoints])
+    span = np.ptp(pts, axis=0) + 2.0
+    aspect = float(np.clip(span[1] / span[0], 0.25, 1.5))
+    fig, ax = plt.subplots(figsize=(11, 1.6 + 9.0 * aspect), dpi=110)
+    wp = result.waypoints
+    rad = result.scenario.guidance.acceptance_radius_m
+    for i, (x, y) in enumerate(wp):
+        ax.add_patch(plt.Circle((x, y), rad, fill=False, ls=":", lw=0.8, color="0.4"))
+    ax.plot(wp[:, 0], wp[:, 1], "s", color="0.3", ms=5, label="waypoints")
+    if reference is not None:
+        ax.plot(reference.x[:, 3], reference.x[:, 4], color="0.6", lw=1.2, ls="--",
+                label="true path, fault-free run")
+    ax.plot(result.x[:, 3], result.x[:, 4], color="C0", lw=1.6, label="true path")
+    if not np.array_equal(result.x[:, 3:5], result.y[:, 3:5]):
+        ax.plot(result.y[:, 3], result.y[:, 4], color="C3", lw=1.0, ls="-.", label="sensed path")
+    for f in result.scenario.faults:
+        k = int(np.searchsorted(result.t, f.onset_s))
+        if k < len(result.t):
+            ax.plot(*result.x[k, 3:5], "v", color="C1", ms=9, label=f"fault onset ({f})")
+    ax.set_aspect("equal")
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m)")
+    ax.set_title(f"{result.scenario.name}: trajectory ({_fault_note(result)})")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_voltages(result: RunResult, path: Path, reference: RunResult | None = None) -> None:
+    """Commanded voltages ``u`` and applied voltages ``u_A`` of both sides over time."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 4.5), dpi=110)
+    t = result.t
+    if reference is not None:
+        ax.plot(reference.t, reference.u[:, 0], color="C0", lw=0.8, alpha=0.45,
+                label="V_L commanded, fault-free run")
+    ax.plot(t, result.u[:, 0], color="C0", lw=1.2, label="V_L commanded")
+    ax.plot(t, result.u[:, 1], color="C3", lw=1.2, label="V_R commanded")
+    if not np.array_equal(result.u, result.u_a):
+        ax.plot(t, result.u_a[:, 0], color="C0", lw=1.0, ls="--", label="V_L applied")
+        ax.plot(t, result.u_a[:, 1], color="C3", lw=1.0, ls="--", label="V_R applied")
+    lo, hi = result.ctrl_range
+    for v in (lo, hi):
+        ax.axhline(v, color="0.5", lw=0.8, ls=":")
+    for f in result.scenario.faults:
+        ax.axvline(f.onset_s, color="C1", lw=1.0, ls="--")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("voltage (V)")
+    ax.set_title(f"{result.scenario.name}: motor voltages ({_fault_note(result)})")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_figures(result: RunResult, folder: Path) -> list[str]:
+    """Write every figure of a run into ``folder``; returns the file names."""
+    plot_trajectory(result, folder / "trajectory.png")
+    plot_voltages(result, folder / "voltages.png")
+    return ["trajectory.png", "voltages.png"]

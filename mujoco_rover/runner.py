@@ -1,0 +1,158 @@
+"""The runner: a pure function ``Scenario -> RunResult`` (the loop of the paper's Fig. 1 and 3).
+
+Per control tick ``k`` (time ``t_k = k * dt``)::
+
+    x_k   = plant state                      (truth)
+    y_k   = sensors(x_k) + f_y(t_k)          (sensor boundary)
+    v_d, psi_d = guidance(y_k)
+    u_k   = controller(v_d, psi_d, y_k)      (commanded voltages; 0 V once the last waypoint
+                                              is reached: mission complete, motors off)
+    u_A,k = clip(u_k + f_u(t_k))             (input boundary; MuJoCo's ctrlrange clips)
+    plant advances nstep physics steps with u_A,k held
+
+Row ``k`` of the result holds ``t_k, x_k, y_k, u_k, u_A,k``. Python runs once per tick; the
+physics steps run inside one ``mj_step(..., nstep)`` call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from .control import Controller
+from .faults import INPUT_NAMES, OUTPUT_NAMES, FaultSchedule
+from .guidance import LOSGuidance
+from .scenario import Scenario
+from .sensors import Sensors
+
+
+class Plant(Protocol):
+    """What the runner needs of a plant (MuJoCo, or the analytic model as a stand-in)."""
+
+    control_period_s: float
+    ctrl_range: np.ndarray
+
+    def reset(self, pose: tuple[float, float, float]) -> np.ndarray: ...
+    def step(self, u_applied: np.ndarray) -> np.ndarray: ...
+
+
+def mujoco_plant(scenario: Scenario) -> Plant:
+    """The default plant: the MJCF rover."""
+    from .plant import MujocoPlant
+    return MujocoPlant(scenario.control_period_s)
+
+
+#: Column names of the core signals, a contract other tools read (README "Output files").
+CORE_COLUMNS: tuple[str, ...] = (
+    ("t",)
+    + tuple(f"x.{n}" for n in OUTPUT_NAMES)
+    + tuple(f"y.{n}" for n in OUTPUT_NAMES)
+    + tuple(f"u.{n}" for n in INPUT_NAMES)
+    + tuple(f"u_a.{n}" for n in INPUT_NAMES)
+)
+
+
+@dataclass
+class RunResult:
+    """Signals of one run, time on axis 0, SI units, radians.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    t : ndarray (N,)
+        Tick times, s.
+    x : ndarray (N, 6)
+        True state ``[u, v, r, x, y, psi]``.
+    y : ndarray (N, 6)
+        Measurements (with noise and sensor faults).
+    u : ndarray (N, 2)
+        Commanded voltages ``[V_L, V_R]``, V.
+    u_a : ndarray (N, 2)
+        Applied voltages (``u + f_u``, clipped to ``ctrlrange``), V.
+    speed_d, heading_d : ndarray (N,)
+        Guidance outputs, m/s and rad.
+    active_wp : ndarray (N,) of int
+        Active waypoint index.
+    waypoints : ndarray (n, 2)
+    reached_s : ndarray (n,)
+        Time each waypoint's circle of acceptance was entered (NaN if never), s.
+    ctrl_range : ndarray (2,)
+        Voltage limits of the plant, V.
+    extra : dict of str -> ndarray (N,)
+        Further named columns added by later stages (residuals, ...).
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    u_a: np.ndarray
+    speed_d: np.ndarray
+    heading_d: np.ndarray
+    active_wp: np.ndarray
+    waypoints: np.ndarray
+    reached_s: np.ndarray
+    ctrl_range: np.ndarray
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def columns(self) -> tuple[list[str], np.ndarray]:
+        """Column names and the (N, ncol) table of ``timeseries.csv``."""
+        names = list(CORE_COLUMNS) + ["ref.speed_d", "ref.heading_d", "ref.waypoint"]
+        cols = [self.t[:, None], self.x, self.y, self.u, self.u_a,
+                self.speed_d[:, None], self.heading_d[:, None], self.active_wp[:, None]]
+        for k, v in self.extra.items():
+            names.append(k)
+            cols.append(np.asarray(v, dtype=float)[:, None])
+        return names, np.hstack(cols)
+
+
+def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_plant) -> RunResult:
+    """Simulate ``scenario``; a pure function of the scenario (and its seed).
+
+    Raises
+    ------
+    mujoco_rover.plant.PhysicsError
+        On a MuJoCo warning or a non-finite state.
+    """
+    plant = plant_factory(scenario)
+    dt = plant.control_period_s
+    if abs(dt - scenario.control_period_s) > 1e-12:
+        raise ValueError("plant control period differs from the scenario's")
+    n = scenario.n_ticks
+    rng = np.random.default_rng(scenario.seed)
+    sensors = Sensors(scenario.noise, rng)
+    faults = FaultSchedule(scenario.faults)
+    waypoints = scenario.resolved_waypoints()
+    guidance = LOSGuidance(waypoints, scenario.start[:2], scenario.guidance)
+    lo, hi = plant.ctrl_range
+    controller = Controller(scenario.control, dt, voltage_limit=min(-lo, hi))
+
+    t = np.arange(n) * dt
+    X = np.empty((n, 6))
+    Y = np.empty((n, 6))
+    U = np.empty((n, 2))
+    UA = np.empty((n, 2))
+    SPD = np.empty(n)
+    HDG = np.empty(n)
+    WP = np.empty(n, dtype=np.int64)
+
+    x = plant.reset(scenario.start)
+    for k in range(n):
+        tk = t[k]
+        y = faults.apply_sensor(sensors.measure(x), tk)
+        g = guidance.update(tk, y[3], y[4], y[5])
+        if guidance.finished:
+            u = controller.stop()
+        else:
+            u = controller.update(g.speed_d, g.heading_d, y[0], y[2], y[5])
+        u_a = np.clip(faults.apply_input(u, tk), lo, hi)
+        X[k], Y[k], U[k], UA[k] = x, y, u, u_a
+        SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
+        x = plant.step(u_a)
+
+    return RunResult(scenario=scenario, t=t, x=X, y=Y, u=U, u_a=UA, speed_d=SPD, heading_d=HDG,
+                     active_wp=WP, waypoints=waypoints, reached_s=guidance.reached_s.copy(),
+                     ctrl_range=np.array([lo, hi]))

@@ -1,0 +1,318 @@
+"""Scenarios: pure data describing a run (README "Scenario files").
+
+A scenario holds everything a run depends on: duration, start pose, waypoints, guidance and
+controller settings, control rate, faults, sensor noise and the seed. The runner is a pure
+function of it. Scenarios come from bundled TOML files (``mujoco_rover/scenarios/``), from a
+user's TOML file, or are built in Python; every key has a default, so a file holding only
+``waypoints = [[x, y], ...]`` is a valid scenario.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .control import ControlSettings, PIDGains
+from .faults import FaultSpec, FaultSpecError, check_onsets
+from .guidance import PATTERNS, GuidanceSettings
+from .sensors import NOISE_PRESETS
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run (the message is one line for the user)."""
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """A generated waypoint pattern: ``kind`` in :data:`mujoco_rover.guidance.PATTERNS` and its
+    keyword arguments (see :func:`~mujoco_rover.guidance.serpentine`,
+    :func:`~mujoco_rover.guidance.lawnmower`)."""
+
+    kind: str = "serpentine"
+    params: tuple[tuple[str, float], ...] = ()
+
+    def waypoints(self, start: tuple[float, float]) -> np.ndarray:
+        return PATTERNS[self.kind](start=start, **dict(self.params))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One run, as data.
+
+    Parameters
+    ----------
+    name : str
+        Label, used in the default output folder name.
+    duration_s : float
+        Simulated time, s.
+    control_rate_hz : float
+        Rate of guidance, control, sensing and logging, Hz; its period must be an integer multiple
+        of the MJCF timestep.
+    seed : int
+        Seed of every random draw of the run (sensor noise).
+    noise : str
+        Sensor noise preset: ``"none"`` (ideal, the paper) or ``"default"``.
+    start : tuple of float
+        Initial pose ``(x, y, psi)``, m and rad; the rover starts at rest.
+    waypoints : tuple of (float, float) or None
+        Explicit waypoints, m; ``None`` means "generate from ``pattern``".
+    pattern : Pattern
+        Waypoint generator used when ``waypoints`` is ``None``.
+    guidance : GuidanceSettings
+    control : ControlSettings
+    faults : tuple of FaultSpec
+    """
+
+    name: str = "custom"
+    duration_s: float = 100.0
+    control_rate_hz: float = 100.0
+    seed: int = 0
+    noise: str = "none"
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    waypoints: tuple[tuple[float, float], ...] | None = None
+    pattern: Pattern = field(default_factory=Pattern)
+    guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
+    control: ControlSettings = field(default_factory=ControlSettings)
+    faults: tuple[FaultSpec, ...] = ()
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def n_ticks(self) -> int:
+        """Number of control ticks (rows of the time series)."""
+        return int(round(self.duration_s * self.control_rate_hz))
+
+    def resolved_waypoints(self) -> np.ndarray:
+        """Waypoints as an array of shape (n, 2), m."""
+        if self.waypoints is not None:
+            return np.array(self.waypoints, dtype=float).reshape(-1, 2)
+        return self.pattern.waypoints(self.start[:2])
+
+    def replace(self, **changes) -> "Scenario":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """A JSON-able dict (also the TOML schema, table by table)."""
+        d = {
+            "name": self.name, "duration_s": self.duration_s,
+            "control_rate_hz": self.control_rate_hz, "seed": self.seed, "noise": self.noise,
+            "start": list(self.start),
+            "waypoints": self.resolved_waypoints().tolist(),
+            "guidance": dataclasses.asdict(self.guidance),
+            "control": {
+                "speed": dataclasses.asdict(self.control.speed),
+                "heading": dataclasses.asdict(self.control.heading),
+                "speed_feedforward_v_per_mps": self.control.speed_feedforward_v_per_mps,
+            },
+            "faults": [f.to_dict() for f in self.faults],
+        }
+        if self.waypoints is None:
+            d["pattern"] = {"kind": self.pattern.kind, **dict(self.pattern.params)}
+        return d
+
+
+def _finite(name: str, v: Any, positive: bool = False, nonneg: bool = False) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ScenarioError(f"{name} must be a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise ScenarioError(f"{name} must be > 0, got {v!r}")
+    if nonneg and v < 0:
+        raise ScenarioError(f"{name} must be >= 0, got {v!r}")
+
+
+def validate(s: Scenario) -> None:
+    """Raise :class:`ScenarioError` naming the first problem of ``s``."""
+    _finite("duration_s", s.duration_s, positive=True)
+    _finite("control_rate_hz", s.control_rate_hz, positive=True)
+    if isinstance(s.seed, bool) or not isinstance(s.seed, int) or s.seed < 0:
+        raise ScenarioError(f"seed must be a non-negative integer, got {s.seed!r}")
+    if s.noise not in NOISE_PRESETS:
+        raise ScenarioError(f"noise must be one of {', '.join(NOISE_PRESETS)}, got {s.noise!r}")
+    if len(s.start) != 3:
+        raise ScenarioError(f"start must be [x, y, psi], got {list(s.start)!r}")
+    for i, v in enumerate(s.start):
+        _finite(f"start[{i}]", v)
+    if s.waypoints is not None:
+        if len(s.waypoints) == 0:
+            raise ScenarioError("waypoints must hold at least one [x, y] pair")
+        for i, w in enumerate(s.waypoints):
+            if len(w) != 2:
+                raise ScenarioError(f"waypoints[{i}] must be [x, y], got {list(w)!r}")
+            for v in w:
+                _finite(f"waypoints[{i}]", v)
+    elif s.pattern.kind not in PATTERNS:
+        raise ScenarioError(
+            f"pattern kind must be one of {', '.join(PATTERNS)}, got {s.pattern.kind!r}")
+    else:
+        try:
+            s.pattern.waypoints(s.start[:2])
+        except (TypeError, ValueError) as e:
+            raise ScenarioError(f"pattern {s.pattern.kind}: {e}") from None
+    g = s.guidance
+    for k in ("lookahead_m", "acceptance_radius_m", "slowdown_distance_m", "speed_max_mps"):
+        _finite(f"guidance.{k}", getattr(g, k), positive=True)
+    _finite("guidance.speed_min_mps", g.speed_min_mps, nonneg=True)
+    if g.speed_min_mps > g.speed_max_mps:
+        raise ScenarioError("guidance.speed_min_mps must not exceed guidance.speed_max_mps")
+    for loop in ("speed", "heading"):
+        gains = getattr(s.control, loop)
+        for k in ("kp", "ki", "kd", "integral_limit"):
+            _finite(f"control.{loop}.{k}", getattr(gains, k), nonneg=True)
+    _finite("control.speed_feedforward_v_per_mps", s.control.speed_feedforward_v_per_mps, nonneg=True)
+    try:
+        check_onsets(s.faults, s.duration_s)
+    except FaultSpecError as e:
+        raise ScenarioError(str(e)) from None
+
+
+# ----------------------------------------------------------------------------- TOML
+
+_TOP_KEYS = {"name", "duration_s", "control_rate_hz", "seed", "noise", "start", "waypoints",
+             "pattern", "guidance", "control", "faults"}
+_GUIDANCE_KEYS = {f.name for f in dataclasses.fields(GuidanceSettings)}
+_PID_KEYS = {f.name for f in dataclasses.fields(PIDGains)}
+_CONTROL_KEYS = {"speed", "heading", "speed_feedforward_v_per_mps"}
+_FAULT_KEYS = {"location", "magnitude", "onset_s"}
+
+
+def _line_of(text: str, key: str) -> str:
+    """' (line N)' for the first line assigning or opening ``key``, or '' if not found."""
+    pat = re.compile(rf"^\s*(\[\[?\s*)?([\w.\"]*\.)?\"?{re.escape(key)}\"?\s*(=|\]|\.)")
+    for i, line in enumerate(text.splitlines(), 1):
+        if pat.match(line):
+            return f" (line {i})"
+    return ""
+
+
+def _check_keys(table: dict, allowed: set[str], where: str, text: str) -> None:
+    for k in table:
+        if k not in allowed:
+            raise ScenarioError(
+                f"unknown key {where}{k!r}{_line_of(text, k)}; allowed: {', '.join(sorted(allowed))}")
+
+
+def _table(d: dict, key: str, where: str) -> dict:
+    v = d.get(key, {})
+    if not isinstance(v, dict):
+        raise ScenarioError(f"{where}{key} must be a table")
+    return v
+
+
+def from_toml_text(text: str, source: str = "<string>") -> Scenario:
+    """Build a scenario from TOML text (unknown keys are errors)."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{source}: malformed TOML: {e}") from None
+    try:
+        return _from_dict(doc, text, Path(source).stem)
+    except ScenarioError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+
+
+def _from_dict(doc: dict, text: str, default_name: str) -> Scenario:
+    _check_keys(doc, _TOP_KEYS, "", text)
+    kw: dict[str, Any] = {"name": doc.get("name", default_name)}
+    if not isinstance(kw["name"], str) or not re.fullmatch(r"[\w.-]+", kw["name"]):
+        raise ScenarioError(f"name must be a word of letters, digits, '-', '_' or '.', got {kw['name']!r}")
+    for k in ("duration_s", "control_rate_hz", "seed", "noise"):
+        if k in doc:
+            kw[k] = doc[k]
+    if "start" in doc:
+        if not isinstance(doc["start"], list):
+            raise ScenarioError("start must be [x, y, psi]")
+        kw["start"] = tuple(doc["start"])
+    if "waypoints" in doc:
+        if "pattern" in doc:
+            raise ScenarioError("give either waypoints or [pattern], not both")
+        wps = doc["waypoints"]
+        if not isinstance(wps, list) or not all(isinstance(w, list) for w in wps):
+            raise ScenarioError(f"waypoints must be a list of [x, y] pairs{_line_of(text, 'waypoints')}")
+        kw["waypoints"] = tuple(tuple(w) for w in wps)
+    if "pattern" in doc:
+        p = dict(_table(doc, "pattern", ""))
+        kind = p.pop("kind", "serpentine")
+        for k, v in p.items():
+            _finite(f"pattern.{k}", v)
+        kw["pattern"] = Pattern(kind, tuple(sorted(p.items())))
+    g = _table(doc, "guidance", "")
+    _check_keys(g, _GUIDANCE_KEYS, "guidance.", text)
+    kw["guidance"] = GuidanceSettings(**g)
+    c = _table(doc, "control", "")
+    _check_keys(c, _CONTROL_KEYS, "control.", text)
+    base = ControlSettings()
+    loops = {}
+    for loop in ("speed", "heading"):
+        t = _table(c, loop, "control.")
+        _check_keys(t, _PID_KEYS, f"control.{loop}.", text)
+        loops[loop] = dataclasses.replace(getattr(base, loop), **t)
+    kw["control"] = ControlSettings(
+        speed=loops["speed"], heading=loops["heading"],
+        speed_feedforward_v_per_mps=c.get("speed_feedforward_v_per_mps", base.speed_feedforward_v_per_mps))
+    faults = doc.get("faults", [])
+    if not isinstance(faults, list):
+        raise ScenarioError("faults must be an array of tables: [[faults]]")
+    specs = []
+    for i, f in enumerate(faults):
+        if not isinstance(f, dict):
+            raise ScenarioError("faults must be an array of tables: [[faults]]")
+        _check_keys(f, _FAULT_KEYS, f"faults[{i}].", text)
+        missing = _FAULT_KEYS - set(f)
+        if missing:
+            raise ScenarioError(f"faults[{i}] lacks {', '.join(sorted(missing))}")
+        try:
+            specs.append(FaultSpec(f["location"], f["magnitude"], f["onset_s"]))
+        except FaultSpecError as e:
+            raise ScenarioError(f"faults[{i}]: {e}") from None
+    kw["faults"] = tuple(specs)
+    try:
+        return Scenario(**kw)
+    except TypeError as e:   # a value of the wrong type that validation did not name
+        raise ScenarioError(str(e)) from None
+
+
+def load(path: str | Path) -> Scenario:
+    """Load a scenario from a TOML file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {str(path)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"cannot read scenario file {str(path)!r}: {e}") from None
+    return from_toml_text(text, str(path))
+
+
+def bundled_names() -> list[str]:
+    """Names of the bundled scenarios."""
+    root = resources.files("mujoco_rover.scenarios")
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def bundled(name: str) -> Scenario:
+    """A bundled scenario by name (``paper-nominal``, ``paper-input-fault``, ...)."""
+    if name not in bundled_names():
+        raise ScenarioError(
+            f"unknown scenario {name!r}; bundled: {', '.join(bundled_names())} (or give a .toml path)")
+    text = (resources.files("mujoco_rover.scenarios") / f"{name}.toml").read_text(encoding="utf-8")
+    return from_toml_text(text, f"{name}.toml")
+
+
+def resolve(name_or_path: str) -> Scenario:
+    """A bundled scenario name, or a path to a TOML file."""
+    if name_or_path.endswith(".toml") or "/" in name_or_path or Path(name_or_path).is_file():
+        return load(name_or_path)
+    return bundled(name_or_path)

@@ -1,0 +1,1 @@
+"""Bundled scenarios (TOML), loaded by :func:`mujoco_rover.scenario.bundled`."""
