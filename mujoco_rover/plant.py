@@ -85,6 +85,9 @@ class MujocoPlant:
         self._qadr = m.jnt_qposadr[jnt]
         self._vadr = m.jnt_dofadr[jnt]
         self.ctrl_range = m.actuator_ctrlrange[self._left[0]].copy()
+        # A live NumPy view of d.warning[i].number: checking it costs ~1 us per tick, where
+        # iterating d.warning costs ~130 us.
+        self._warnings = self.data.warning.number
         self.reset()
 
     def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
@@ -144,10 +147,16 @@ class MujocoPlant:
         return np.array([u_b, v_b, r, d.qpos[q], d.qpos[q + 1], psi])
 
     def _check(self) -> None:
+        """Raise :class:`PhysicsError` on any MuJoCo warning or a non-finite state.
+
+        MuJoCo counts warnings (and resets the state on a bad acceleration) without raising;
+        the count is checked once per control tick, so a warning in any of its physics steps
+        is caught.
+        """
         d = self.data
-        for i, w in enumerate(d.warning):
-            if w.number:
-                name = mujoco.mjtWarning(i).name
-                raise PhysicsError(f"MuJoCo warning {name} at t={d.time:.3f} s (count {w.number})")
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if self._warnings.any():
+            i = int(np.flatnonzero(self._warnings)[0])
+            raise PhysicsError(f"MuJoCo warning {mujoco.mjtWarning(i).name} at t={d.time:.3f} s "
+                               f"(count {int(self._warnings[i])})")
+        if not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())):
             raise PhysicsError(f"non-finite state at t={d.time:.3f} s")

@@ -216,7 +216,10 @@ def from_toml_text(text: str, source: str = "<string>") -> Scenario:
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{source}: malformed TOML: {e}") from None
+        msg = str(e)
+        if "end of document" in msg:     # tomllib names no line then: the last one is at fault
+            msg = msg.replace("at end of document", f"at end of document, line {len(text.splitlines())}")
+        raise ScenarioError(f"{source}: malformed TOML: {msg}") from None
     try:
         return _from_dict(doc, text, Path(source).stem)
     except ScenarioError as e:
