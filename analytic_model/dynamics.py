@@ -1,0 +1,332 @@
+"""Fossen 3-DOF dynamics of a 4-wheel skid-steer rover with DC motors (paper's eq. (1)).
+
+.. math::
+
+    \\dot\\nu = -M^{-1}\\,[(C(\\nu) + D(\\nu))\\,\\nu + g(\\eta) - \\tau(\\nu, V)], \\qquad
+    \\dot\\eta = J(\\psi)\\,\\nu
+
+Signals (SI units, radians)
+---------------------------
+
+====  ======  ===========================================  =========
+idx   name    meaning                                      unit
+====  ======  ===========================================  =========
+x[0]  u       surge velocity, body frame                   m/s
+x[1]  v       sway velocity, body frame                    m/s
+x[2]  r       yaw rate                                     rad/s
+x[3]  x       inertial position, X                         m
+x[4]  y       inertial position, Y                         m
+x[5]  psi     heading (continuous, never wrapped)          rad
+u[0]  V_L     left-side motor terminal voltage             V
+u[1]  V_R     right-side motor terminal voltage            V
+====  ======  ===========================================  =========
+
+Model (Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2011; domain notes
+section 2), with the centre of mass at the body origin (x_g = 0):
+
+* ``M = diag(m_u, m, I_r)``: rigid-body mass and yaw inertia, plus the wheels' spin inertia
+  reflected through the no-slip kinematics (surge and yaw only; see :class:`RoverParams`).
+* ``C(nu) = C_RB(nu)`` with the rigid-body mass m. The wheel spin inertia adds no planar Coriolis
+  term: the wheels' spin angular momentum lies along the body y axis, so turning the body makes
+  a roll moment that the ground reacts. ``C`` is skew-symmetric, ``nu^T C nu = 0``.
+* ``D(nu)``: linear damping ``diag(d_u, d_v, d_r)`` plus smooth Coulomb terms
+  ``F tanh(s / eps)`` written as a nonlinear damping ``F tanh(s / eps) / s`` (limit ``F / eps``
+  at ``s = 0``), so that ``D(nu) nu`` is exactly the friction force vector.
+* ``g(eta) = 0`` on flat ground.
+* ``tau(nu, V)``: DC motors neglecting inductance, no longitudinal slip. Per side
+  ``F_s = k_v V_s - k_d u_s`` with ``u_L,R = u -/+ r B_eff / 2``;
+  ``tau = [F_L + F_R, 0, (B_eff / 2) (F_R - F_L)]``. Back-EMF is part of ``tau`` (the motor
+  model), not of ``D``.
+
+Since ``tau`` is affine in ``V`` with a constant gain, ``nu_dot = A0(x) + Bv V`` with constant
+``Bv`` (:func:`nu_dot_input_jacobian`); sway acceleration does not depend on ``V`` (row 1 of
+``Bv`` is zero), so an inversion targets surge and yaw accelerations.
+
+The named pieces (:func:`J`, :func:`M`, :func:`C`, :func:`D`, :func:`g`, :func:`tau`) return NumPy
+arrays for readers and tests; :func:`f` is the fast scalar implementation used by integration and
+inverse simulation, checked against the matrix form in the tests.
+"""
+
+from __future__ import annotations
+
+import math
+from math import cos, sin, tanh
+from typing import Sequence
+
+import numpy as np
+
+from .params import RoverParams
+
+__all__ = [
+    "STATE_NAMES",
+    "INPUT_NAMES",
+    "J",
+    "M",
+    "C",
+    "D",
+    "g",
+    "tau",
+    "f",
+    "f_array",
+    "input_matrix",
+    "nu_dot_input_jacobian",
+    "nu_dot_drift",
+]
+
+STATE_NAMES = ("u", "v", "r", "x", "y", "psi")
+"""Names of the six state components, in order (see the module table)."""
+INPUT_NAMES = ("V_L", "V_R")
+"""Names of the two inputs, in order."""
+
+
+def _tanh_over(s: float, inv_eps: float) -> float:
+    """``tanh(s * inv_eps) / s``, with its limit ``inv_eps`` at ``s = 0``."""
+    if s == 0.0:
+        return inv_eps
+    return math.tanh(s * inv_eps) / s
+
+
+# ---------------------------------------------------------------------- named pieces (arrays)
+def J(psi: float) -> np.ndarray:
+    """Kinematic transformation body -> inertial, ``eta_dot = J(psi) nu``.
+
+    Parameters
+    ----------
+    psi : float
+        Heading [rad].
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        Rotation about z.
+    """
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def M(p: RoverParams) -> np.ndarray:
+    """Mass-inertia matrix ``diag(m_u, m, I_r)``.
+
+    Parameters
+    ----------
+    p : RoverParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        [kg, kg, kg m^2] on the diagonal; ``m_u`` and ``I_r`` include the reflected wheel spin
+        inertia (:attr:`RoverParams.surge_mass_kg`, :attr:`RoverParams.yaw_inertia_eff_kgm2`).
+    """
+    return np.diag([p.surge_mass_kg, p.mass_kg, p.yaw_inertia_eff_kgm2])
+
+
+def C(nu: Sequence[float], p: RoverParams) -> np.ndarray:
+    """Rigid-body Coriolis-centripetal matrix ``C_RB(nu)`` (Fossen) with ``x_g = 0``.
+
+    Parameters
+    ----------
+    nu : sequence of float, shape (3,)
+        ``[u, v, r]`` [m/s, m/s, rad/s].
+    p : RoverParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        ``[[0, 0, -m v], [0, 0, m u], [m v, -m u, 0]]``, skew-symmetric.
+    """
+    u, v, _ = (float(a) for a in nu)
+    m = p.mass_kg
+    return np.array([[0.0, 0.0, -m * v], [0.0, 0.0, m * u], [m * v, -m * u, 0.0]])
+
+
+def D(nu: Sequence[float], p: RoverParams) -> np.ndarray:
+    """Damping matrix: linear terms plus smooth Coulomb friction as nonlinear damping.
+
+    Parameters
+    ----------
+    nu : sequence of float, shape (3,)
+        ``[u, v, r]`` [m/s, m/s, rad/s].
+    p : RoverParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        ``diag(d_u + F_u tanh(u/eps_v)/u, d_v + F_v tanh(v/eps_v)/v, d_r + M_r tanh(r/eps_r)/r)``
+        [N s/m, N s/m, N m s/rad], each ratio replaced by its limit ``F / eps`` at zero speed.
+        ``D(nu) @ nu`` is the vector of damping and friction forces/moment opposing the motion.
+    """
+    u, v, r = (float(a) for a in nu)
+    k = p.coefficients
+    return np.diag(
+        [
+            k.surge_damping + k.surge_friction * _tanh_over(u, k.inv_smoothing_mps),
+            k.sway_damping + k.lateral_friction * _tanh_over(v, k.inv_smoothing_mps),
+            k.yaw_damping + k.yaw_friction * _tanh_over(r, k.inv_smoothing_radps),
+        ]
+    )
+
+
+def g(eta: Sequence[float], p: RoverParams) -> np.ndarray:
+    """Gravity/restoring vector; zero on flat ground.
+
+    Parameters
+    ----------
+    eta : sequence of float, shape (3,)
+        ``[x, y, psi]`` [m, m, rad]; unused on flat ground.
+    p : RoverParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        Zeros [N, N, N m].
+    """
+    return np.zeros(3)
+
+
+def input_matrix(x: Sequence[float], p: RoverParams) -> np.ndarray:
+    """Gain of the generalised force with respect to the voltages, ``d tau / d V``.
+
+    ``tau(nu, V) = input_matrix(x, p) @ V + tau(nu, 0, p)``.
+
+    Parameters
+    ----------
+    x : sequence of float, shape (6,)
+        State; unused because the motor model's gain is constant (kept so that a model with a
+        state-dependent gain fits the same signature).
+    p : RoverParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 2)
+        ``[[k_v, k_v], [0, 0], [-k_v B_eff/2, k_v B_eff/2]]`` [N/V, N/V, N m/V].
+    """
+    kv, hb = p.k_v, 0.5 * p.effective_track_m
+    return np.array([[kv, kv], [0.0, 0.0], [-hb * kv, hb * kv]])
+
+
+def tau(nu: Sequence[float], V: Sequence[float], p: RoverParams) -> np.ndarray:
+    """Generalised motor force vector (DC motors with back-EMF, no inductance, no slip).
+
+    Parameters
+    ----------
+    nu : sequence of float, shape (3,)
+        ``[u, v, r]`` [m/s, m/s, rad/s].
+    V : sequence of float, shape (2,)
+        ``[V_L, V_R]`` [V].
+    p : RoverParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        ``[F_L + F_R, 0, (B_eff/2)(F_R - F_L)]`` [N, N, N m] with
+        ``F_s = k_v V_s - k_d u_s``, ``u_L,R = u -/+ r B_eff/2``.
+    """
+    u, _, r = (float(a) for a in nu)
+    v_l, v_r = (float(a) for a in V)
+    kv, kd, hb = p.k_v, p.k_d, 0.5 * p.effective_track_m
+    f_l = kv * v_l - kd * (u - hb * r)
+    f_r = kv * v_r - kd * (u + hb * r)
+    return np.array([f_l + f_r, 0.0, hb * (f_r - f_l)])
+
+
+# ---------------------------------------------------------------------- fast scalar dynamics
+def f(x: Sequence[float], u: Sequence[float], p: RoverParams) -> tuple[float, ...]:
+    """State derivative ``x_dot = F(x, u)`` of eq. (1), fast scalar implementation.
+
+    Parameters
+    ----------
+    x : sequence of float, shape (6,)
+        ``[u, v, r, x, y, psi]`` [m/s, m/s, rad/s, m, m, rad]. Python floats are fastest
+        (:func:`analytic_model.integrate.rk4_step` converts arrays once per step).
+    u : sequence of float, shape (2,)
+        ``[V_L, V_R]`` [V].
+    p : RoverParams
+
+    Returns
+    -------
+    tuple of 6 float
+        ``[u_dot, v_dot, r_dot, x_dot, y_dot, psi_dot]``
+        [m/s^2, m/s^2, rad/s^2, m/s, m/s, rad/s].
+
+    Notes
+    -----
+    Identical to ``-M^-1 [(C + D) nu + g - tau]`` and ``J(psi) nu`` built from the named pieces
+    (tested to 1e-12), written out with the ``math`` module: a few microseconds per call.
+    """
+    su, sv, sr, _, _, psi = x
+    v_l, v_r = u
+    (m, inv_mu, inv_m, inv_ir, kv, kd, hb, du, dv, dr, fu, fv, mr, ie_v, ie_r) = p.coefficients
+    # Motor force per side, back-EMF from the no-slip wheel speed u_L,R = u -/+ r B_eff/2.
+    f_l = kv * v_l - kd * (su - hb * sr)
+    f_r = kv * v_r - kd * (su + hb * sr)
+    # tau - C(nu) nu - D(nu) nu, component by component.
+    x_force = f_l + f_r + m * sv * sr - du * su - fu * tanh(su * ie_v)
+    y_force = -m * su * sr - dv * sv - fv * tanh(sv * ie_v)
+    n_moment = hb * (f_r - f_l) - dr * sr - mr * tanh(sr * ie_r)
+    c, s = cos(psi), sin(psi)
+    return (
+        x_force * inv_mu,
+        y_force * inv_m,
+        n_moment * inv_ir,
+        c * su - s * sv,
+        s * su + c * sv,
+        sr,
+    )
+
+
+def f_array(x: Sequence[float], u: Sequence[float], p: RoverParams) -> np.ndarray:
+    """:func:`f` returning a NumPy array.
+
+    Parameters
+    ----------
+    x : array_like, shape (6,)
+        State [m/s, m/s, rad/s, m, m, rad].
+    u : array_like, shape (2,)
+        ``[V_L, V_R]`` [V].
+    p : RoverParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+        State derivative.
+    """
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if x.shape != (6,) or u.shape != (2,):
+        raise ValueError(f"f_array: expected x shape (6,) and u shape (2,), got {x.shape}, {u.shape}")
+    return np.array(f(x.tolist(), u.tolist(), p))
+
+
+def nu_dot_input_jacobian(p: RoverParams) -> np.ndarray:
+    """Constant Jacobian ``Bv = d nu_dot / d V = M^-1 input_matrix``.
+
+    Parameters
+    ----------
+    p : RoverParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 2)
+        Rows ``[u_dot, v_dot, r_dot]``, columns ``[V_L, V_R]``
+        [m/s^2/V, m/s^2/V, rad/s^2/V]. Row 1 (sway) is zero.
+    """
+    return np.linalg.solve(M(p), input_matrix(np.zeros(6), p))
+
+
+def nu_dot_drift(x: Sequence[float], p: RoverParams) -> np.ndarray:
+    """Voltage-free part of the body acceleration, ``A0(x) = nu_dot(x, V=0)``.
+
+    ``nu_dot(x, V) = nu_dot_drift(x, p) + nu_dot_input_jacobian(p) @ V`` exactly.
+
+    Parameters
+    ----------
+    x : array_like, shape (6,)
+        State [m/s, m/s, rad/s, m, m, rad].
+    p : RoverParams
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        [m/s^2, m/s^2, rad/s^2].
+    """
+    return f_array(x, (0.0, 0.0), p)[:3]

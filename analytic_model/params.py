@@ -1,0 +1,309 @@
+"""Physical and fitted parameters of the onboard analytic rover model.
+
+One frozen dataclass, :class:`RoverParams`, holds every number the analytic model
+(:mod:`analytic_model.dynamics`) uses, with the unit in each name. Variants are made with
+:func:`dataclasses.replace`; the calibration step overwrites the defaults through
+:meth:`RoverParams.from_dict`, which refuses unknown and missing keys so that a misspelled key
+can never fall back silently to a default.
+
+The defaults describe a Clearpath-Jackal-sized rover (domain notes section 7: 16.5 kg chassis +
+4 x 0.48 kg wheels, wheel radius 0.098 m, track 0.376 m, wheelbase 0.262 m). The motor numbers are
+not in the paper; they are a plausible small brushed DC motor with a 20:1 gearbox. All fitted
+skid-steer terms default to the values that make the model the pure Fossen + DC-motor model of the
+paper's eq. (1) (multiplier 1, damping and friction 0).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from functools import cached_property
+from typing import Any, Mapping, NamedTuple
+
+__all__ = ["RoverParams", "ModelCoefficients"]
+
+
+class ModelCoefficients(NamedTuple):
+    """Derived constants used by the fast dynamics, computed once per parameter set.
+
+    Plain floats, unpacked as a tuple by :func:`analytic_model.dynamics.f` so that the per-call
+    cost is a single attribute lookup. All are in SI units.
+    """
+
+    mass_kg: float
+    """Rigid-body mass m, used in the Coriolis terms [kg]."""
+    inv_surge_mass: float
+    """1 / m_u, with m_u the surge mass including wheel spin inertia [1/kg]."""
+    inv_sway_mass: float
+    """1 / m [1/kg]."""
+    inv_yaw_inertia: float
+    """1 / I_r, with I_r the yaw inertia including wheel spin inertia [1/(kg m^2)]."""
+    k_v: float
+    """Motor force per volt per side [N/V]."""
+    k_d: float
+    """Back-EMF damping per side [N s/m]."""
+    half_track_eff_m: float
+    """B_eff / 2 [m]."""
+    surge_damping: float
+    """Linear surge damping d_u [N s/m]."""
+    sway_damping: float
+    """Linear sway damping d_v [N s/m]."""
+    yaw_damping: float
+    """Linear yaw damping d_r [N m s/rad]."""
+    surge_friction: float
+    """Smooth Coulomb surge (rolling) resistance amplitude [N]."""
+    lateral_friction: float
+    """Smooth Coulomb lateral friction amplitude [N]."""
+    yaw_friction: float
+    """Smooth Coulomb turning-resistance amplitude [N m]."""
+    inv_smoothing_mps: float
+    """1 / friction_smoothing_mps [s/m]."""
+    inv_smoothing_radps: float
+    """1 / friction_smoothing_radps [s/rad]."""
+
+
+# Fields that must be strictly positive, and fields that must be non-negative.
+_POSITIVE = (
+    "mass_kg",
+    "yaw_inertia_kgm2",
+    "wheel_radius_m",
+    "track_m",
+    "wheelbase_m",
+    "motor_resistance_ohm",
+    "motor_kt_nm_per_a",
+    "motor_ke_v_s_per_rad",
+    "gear_ratio",
+    "track_multiplier",
+    "friction_smoothing_mps",
+    "friction_smoothing_radps",
+)
+_NON_NEGATIVE = (
+    "wheel_spin_inertia_kgm2",
+    "surge_damping_ns_per_m",
+    "sway_damping_ns_per_m",
+    "yaw_damping_nms_per_rad",
+    "lateral_friction_n",
+    "yaw_friction_nm",
+    "surge_friction_n",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class RoverParams:
+    """Parameters of the analytic 4-wheel skid-steer rover model (Fossen 3-DOF + DC motors).
+
+    Parameters
+    ----------
+    mass_kg : float
+        Whole-vehicle mass m, wheels included [kg]. Default 18.431 (Jackal: 16.5 + 4 x 0.48 kg).
+    yaw_inertia_kgm2 : float
+        Whole-vehicle moment of inertia about the vertical axis through the centre of mass
+        I_z [kg m^2]. The centre of mass is at the body origin (x_g = 0).
+    wheel_radius_m : float
+        Wheel rolling radius r_w [m].
+    track_m : float
+        Geometric track B, lateral distance between left and right wheel centres [m].
+    wheelbase_m : float
+        Longitudinal distance between front and rear axles L [m]. Not used by the 3-DOF
+        equations; kept for geometry checks and turning-friction estimates (about
+        mu m g L / 2, domain notes section 2).
+    wheels_per_side : int
+        Number of driven wheels per side n (each with its own motor) [-].
+    motor_resistance_ohm : float
+        Armature resistance R of one motor [ohm].
+    motor_kt_nm_per_a : float
+        Torque constant Kt of one motor, at the motor shaft [N m/A].
+    motor_ke_v_s_per_rad : float
+        Back-EMF constant Ke of one motor, at the motor shaft [V s/rad].
+    gear_ratio : float
+        Gearbox reduction N, motor speed / wheel speed [-].
+    wheel_spin_inertia_kgm2 : float
+        Spin inertia I_w of one wheel about its axle, reflected at the wheel and including the
+        motor armature (N^2 I_armature) [kg m^2]. With no longitudinal slip the wheel speed is
+        omega = u_side / r_w, so the wheels' spin kinetic energy adds
+        ``2 n I_w / r_w^2`` to the surge mass (all 2n wheels) and
+        ``2 n I_w (B_eff/2)^2 / r_w^2`` to the yaw inertia; see :attr:`surge_mass_kg` and
+        :attr:`yaw_inertia_eff_kgm2`. It does not change the sway mass or the Coriolis terms.
+    track_multiplier : float
+        Fitted skid-steer effective-track factor [-]. ``B_eff = track_multiplier * track_m`` is
+        used both in the yaw moment of the motor forces and in the wheel-speed kinematics
+        ``u_L,R = u -/+ r B_eff / 2`` (Clearpath ships 1.5 for the Jackal). 1.0 is the pure model.
+    surge_damping_ns_per_m : float
+        Linear surge damping d_u beyond the motor back-EMF [N s/m].
+    sway_damping_ns_per_m : float
+        Linear sway damping d_v [N s/m].
+    yaw_damping_nms_per_rad : float
+        Linear yaw damping d_r beyond the motor back-EMF [N m s/rad].
+    lateral_friction_n : float
+        Amplitude of the smooth Coulomb lateral force opposing sway,
+        ``F_v tanh(v / friction_smoothing_mps)`` [N].
+    yaw_friction_nm : float
+        Amplitude of the smooth Coulomb turning-resistance moment opposing the yaw rate,
+        ``M_r tanh(r / friction_smoothing_radps)`` [N m] (skid-steer turning needs lateral
+        skidding of the wheels; a viscous term has no breakaway).
+    friction_smoothing_mps : float
+        Velocity scale of the tanh smoothing of the surge and lateral Coulomb terms [m/s].
+    friction_smoothing_radps : float
+        Yaw-rate scale of the tanh smoothing of the turning-resistance term [rad/s].
+    surge_friction_n : float
+        Amplitude of the smooth Coulomb rolling resistance ``F_u tanh(u / friction_smoothing_mps)``
+        [N].
+
+    Raises
+    ------
+    ValueError
+        If a value is not a finite real number, a positive quantity is not > 0, a damping,
+        friction or inertia term is negative, or ``wheels_per_side`` is not a positive integer.
+        The message names the field.
+
+    Notes
+    -----
+    Values are converted to Python ``float`` (``int`` for ``wheels_per_side``) on construction,
+    so scalar math in the dynamics never runs on NumPy scalars.
+    """
+
+    mass_kg: float = 18.431
+    yaw_inertia_kgm2: float = 0.62
+    wheel_radius_m: float = 0.098
+    track_m: float = 0.376
+    wheelbase_m: float = 0.262
+    wheels_per_side: int = 2
+    motor_resistance_ohm: float = 0.3
+    motor_kt_nm_per_a: float = 0.0245
+    motor_ke_v_s_per_rad: float = 0.0245
+    gear_ratio: float = 20.0
+    wheel_spin_inertia_kgm2: float = 0.0
+    track_multiplier: float = 1.0
+    surge_damping_ns_per_m: float = 0.0
+    sway_damping_ns_per_m: float = 0.0
+    yaw_damping_nms_per_rad: float = 0.0
+    lateral_friction_n: float = 0.0
+    yaw_friction_nm: float = 0.0
+    friction_smoothing_mps: float = 0.02
+    friction_smoothing_radps: float = 0.02
+    surge_friction_n: float = 0.0
+
+    def __post_init__(self) -> None:
+        for fld in dataclasses.fields(self):
+            value = getattr(self, fld.name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ValueError(f"RoverParams.{fld.name} must be a real number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"RoverParams.{fld.name} must be finite, got {value!r}")
+            if fld.name == "wheels_per_side":
+                if value != int(value) or value < 1:
+                    raise ValueError(
+                        f"RoverParams.wheels_per_side must be a positive integer, got {value!r}"
+                    )
+                object.__setattr__(self, fld.name, int(value))
+            else:
+                object.__setattr__(self, fld.name, float(value))
+        for name in _POSITIVE:
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"RoverParams.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in _NON_NEGATIVE:
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"RoverParams.{name} must be >= 0, got {getattr(self, name)!r}")
+
+    # ------------------------------------------------------------------ derived quantities
+    @property
+    def k_v(self) -> float:
+        """Motor force per volt per side, ``n N Kt / (R r_w)`` [N/V]."""
+        return (
+            self.wheels_per_side
+            * self.gear_ratio
+            * self.motor_kt_nm_per_a
+            / (self.motor_resistance_ohm * self.wheel_radius_m)
+        )
+
+    @property
+    def k_d(self) -> float:
+        """Back-EMF damping per side, ``n N^2 Kt Ke / (R r_w^2)`` [N s/m]."""
+        return (
+            self.wheels_per_side
+            * self.gear_ratio**2
+            * self.motor_kt_nm_per_a
+            * self.motor_ke_v_s_per_rad
+            / (self.motor_resistance_ohm * self.wheel_radius_m**2)
+        )
+
+    @property
+    def effective_track_m(self) -> float:
+        """Effective skid-steer track ``B_eff = track_multiplier * track_m`` [m]."""
+        return self.track_multiplier * self.track_m
+
+    @property
+    def surge_mass_kg(self) -> float:
+        """Surge mass ``m_u = m + 2 n I_w / r_w^2`` (wheel spin inertia reflected) [kg]."""
+        return self.mass_kg + 2 * self.wheels_per_side * self.wheel_spin_inertia_kgm2 / (
+            self.wheel_radius_m**2
+        )
+
+    @property
+    def yaw_inertia_eff_kgm2(self) -> float:
+        """Yaw inertia ``I_r = I_z + 2 n I_w (B_eff/2)^2 / r_w^2`` [kg m^2]."""
+        half_b = 0.5 * self.effective_track_m
+        return self.yaw_inertia_kgm2 + 2 * self.wheels_per_side * self.wheel_spin_inertia_kgm2 * (
+            half_b / self.wheel_radius_m
+        ) ** 2
+
+    @cached_property
+    def coefficients(self) -> ModelCoefficients:
+        """Derived constants for the fast dynamics (computed once, then cached).
+
+        Returns
+        -------
+        ModelCoefficients
+            See :class:`ModelCoefficients` for the meaning and unit of each entry.
+        """
+        return ModelCoefficients(
+            mass_kg=self.mass_kg,
+            inv_surge_mass=1.0 / self.surge_mass_kg,
+            inv_sway_mass=1.0 / self.mass_kg,
+            inv_yaw_inertia=1.0 / self.yaw_inertia_eff_kgm2,
+            k_v=self.k_v,
+            k_d=self.k_d,
+            half_track_eff_m=0.5 * self.effective_track_m,
+            surge_damping=self.surge_damping_ns_per_m,
+            sway_damping=self.sway_damping_ns_per_m,
+            yaw_damping=self.yaw_damping_nms_per_rad,
+            surge_friction=self.surge_friction_n,
+            lateral_friction=self.lateral_friction_n,
+            yaw_friction=self.yaw_friction_nm,
+            inv_smoothing_mps=1.0 / self.friction_smoothing_mps,
+            inv_smoothing_radps=1.0 / self.friction_smoothing_radps,
+        )
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict[str, float | int]:
+        """Return every field as ``{name: value}`` (plain Python numbers, JSON-ready)."""
+        return {fld.name: getattr(self, fld.name) for fld in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "RoverParams":
+        """Build parameters from a mapping holding exactly the fields of this class.
+
+        Parameters
+        ----------
+        data : Mapping[str, Any]
+            One entry per field, keyed by field name (as produced by :meth:`to_dict`).
+
+        Returns
+        -------
+        RoverParams
+
+        Raises
+        ------
+        ValueError
+            If a key is not a field of :class:`RoverParams`, a field is missing, or a value fails
+            validation. The message names the offending key.
+        """
+        names = [fld.name for fld in dataclasses.fields(cls)]
+        unknown = sorted(set(data) - set(names))
+        if unknown:
+            raise ValueError(f"RoverParams.from_dict: unknown key(s): {', '.join(map(str, unknown))}")
+        missing = [name for name in names if name not in data]
+        if missing:
+            raise ValueError(f"RoverParams.from_dict: missing key(s): {', '.join(missing)}")
+        return cls(**{name: data[name] for name in names})
