@@ -167,4 +167,28 @@ def lawnmower(rows: int = 4, row_length_m: float = 16.0, spacing_m: float = 5.0,
     return np.array(pts, dtype=float)
 
 
-PATTERNS = {"serpentine": serpentine, "lawnmower": lawnmower}
+def random_walk(legs: int = 10, leg_length_m: float = 7.0, max_turn_deg: float = 75.0,
+                seed: int = 0, start: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """Random waypoints: legs of ``leg_length_m`` (+-30 %) with heading changes drawn uniformly
+    within +-``max_turn_deg``, from a generator seeded by ``seed`` (the pattern's own seed, so
+    the waypoints do not change with the run's noise seed).
+
+    Returns
+    -------
+    ndarray, shape (legs, 2)
+    """
+    if legs < 1:
+        raise ValueError("a random walk needs at least one leg")
+    rng = np.random.default_rng(int(seed))
+    x, y = start
+    heading = 0.0
+    pts = []
+    for _ in range(legs):
+        heading += math.radians(rng.uniform(-max_turn_deg, max_turn_deg))
+        d = leg_length_m * rng.uniform(0.7, 1.3)
+        x, y = x + d * math.cos(heading), y + d * math.sin(heading)
+        pts.append((x, y))
+    return np.array(pts, dtype=float)
+
+
+PATTERNS = {"serpentine": serpentine, "lawnmower": lawnmower, "random": random_walk}

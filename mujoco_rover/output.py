@@ -71,6 +71,8 @@ def summarise(result: RunResult, model_path: Path | None = None) -> dict:
         "final_state": {n: float(v) for n, v in zip(("u", "v", "r", "x", "y", "psi"), result.x[-1])},
         "path_length_m": float(np.hypot(*np.diff(pos_true, axis=0).T).sum()),
     }
+    if result.genisa is not None:
+        summary["genisa"] = result.genisa
     if model_path is not None:
         summary["model"] = {
             "path": Path(model_path).name,

@@ -43,6 +43,9 @@ def plot_trajectory(result: RunResult, path: Path, reference: RunResult | None =
     ax.plot(result.x[:, 3], result.x[:, 4], color="C0", lw=1.6, label="true path")
     if not np.array_equal(result.x[:, 3:5], result.y[:, 3:5]):
         ax.plot(result.y[:, 3], result.y[:, 4], color="C3", lw=1.0, ls="-.", label="sensed path")
+    if "yhat_ol.x" in result.extra:
+        ax.plot(result.extra["yhat_ol.x"], result.extra["yhat_ol.y"], color="C2", lw=1.0, ls=":",
+                label="model (open-loop parallel model)")
     for f in result.scenario.faults:
         k = int(np.searchsorted(result.t, f.onset_s))
         if k < len(result.t):
@@ -86,8 +89,70 @@ def plot_voltages(result: RunResult, path: Path, reference: RunResult | None = N
     plt.close(fig)
 
 
+def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Trailing mean over ``n`` samples (causal; the first ``n - 1`` use what there is)."""
+    x = np.nan_to_num(np.asarray(x, dtype=float))
+    c = np.cumsum(np.r_[0.0, x])
+    k = np.arange(1, len(x) + 1)
+    lo = np.maximum(k - n, 0)
+    return (c[k] - c[lo]) / (k - lo)
+
+
+def plot_output_residuals(result: RunResult, path: Path) -> None:
+    """Output residuals ``r_y`` (paper Fig. 7): drift-bounded generator, and the open-loop
+    parallel model's position residuals for comparison."""
+    plt = _plt()
+    ex, t = result.extra, result.t
+    chans = [("x", "m"), ("y", "m"), ("psi", "rad"), ("u", "m/s"), ("v", "m/s"), ("r", "rad/s")]
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7), dpi=110, sharex=True)
+    for ax, (c, unit) in zip(axes.T.ravel(), chans):
+        ax.plot(t, ex[f"r_y.{c}"], color="C0", lw=1.0, label="r_y (drift-bounded)")
+        ax.plot(t, ex[f"r_y_ol.{c}"], color="C2", lw=0.9, ls="--", label="r_y_ol (open-loop model)")
+        for f in result.scenario.faults:
+            ax.axvline(f.onset_s, color="C1", lw=1.0, ls="--")
+        ax.set_ylabel(f"r_y.{c} ({unit})")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="best")
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(f"{result.scenario.name}: output residuals ({_fault_note(result)})")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0) -> None:
+    """Input residuals ``r_u = u_hat - u`` from GENISA (paper Fig. 9), per tick and as a
+    trailing mean over ``window_s``."""
+    plt = _plt()
+    ex, t = result.extra, result.t
+    n = max(1, int(round(window_s / result.scenario.control_period_s)))
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), dpi=110, sharex=True)
+    for ax, side, col in zip(axes, ("left", "right"), ("C0", "C3")):
+        r = ex[f"r_u.{side}"]
+        ax.plot(t, r, color=col, lw=0.5, alpha=0.35, label="per tick")
+        ax.plot(t, moving_mean(r, n), color=col, lw=1.4, label=f"{window_s:g} s trailing mean")
+        for f in result.scenario.faults:
+            ax.axvline(f.onset_s, color="C1", lw=1.0, ls="--")
+        ax.set_ylabel(f"r_u.{side} (V)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(f"{result.scenario.name}: input residuals from GENISA ({_fault_note(result)})")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def write_figures(result: RunResult, folder: Path) -> list[str]:
     """Write every figure of a run into ``folder``; returns the file names."""
     plot_trajectory(result, folder / "trajectory.png")
     plot_voltages(result, folder / "voltages.png")
-    return ["trajectory.png", "voltages.png"]
+    names = ["trajectory.png", "voltages.png"]
+    if "r_y.x" in result.extra:
+        plot_output_residuals(result, folder / "output_residuals.png")
+        names.append("output_residuals.png")
+    if "r_u.left" in result.extra:
+        plot_input_residuals(result, folder / "input_residuals.png")
+        names.append("input_residuals.png")
+    return names

@@ -81,7 +81,10 @@ class RunResult:
     ctrl_range : ndarray (2,)
         Voltage limits of the plant, V.
     extra : dict of str -> ndarray (N,)
-        Further named columns added by later stages (residuals, ...).
+        Further named columns: the onboard residuals (``yhat.*``, ``r_y.*``, ``yhat_ol.*``,
+        ``r_y_ol.*``, ``uhat.*``, ``r_u.*``, ``genisa.*``).
+    genisa : dict or None
+        GENISA statistics of the run (iterations, non-converged steps).
     """
 
     scenario: Scenario
@@ -97,6 +100,7 @@ class RunResult:
     reached_s: np.ndarray
     ctrl_range: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
+    genisa: dict | None = None
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (N, ncol) table of ``timeseries.csv``."""
@@ -109,8 +113,29 @@ class RunResult:
         return names, np.hstack(cols)
 
 
-def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_plant) -> RunResult:
+def analytic_plant(scenario: Scenario) -> Plant:
+    """The analytic model as the plant (no model mismatch: residuals vanish)."""
+    from .analytic_plant import AnalyticPlant
+    return AnalyticPlant(scenario.control_period_s)
+
+
+PLANTS: dict[str, Callable[[Scenario], Plant]] = {"mujoco": mujoco_plant, "analytic": analytic_plant}
+
+
+def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_plant,
+        onboard: bool = True, model_params=None) -> RunResult:
     """Simulate ``scenario``; a pure function of the scenario (and its seed).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    plant_factory : callable
+        Builds "the system" (default: the MJCF rover in MuJoCo).
+    onboard : bool
+        Run the onboard FDI beside the rover (:class:`analytic_model.onboard.OnboardFDI`): the
+        model sees only ``y_k`` and ``u_k``. Its residual columns go into ``extra``.
+    model_params : analytic_model.RoverParams, optional
+        The onboard model's parameters (default: the shipped calibration).
 
     Raises
     ------
@@ -139,6 +164,13 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     HDG = np.empty(n)
     WP = np.empty(n, dtype=np.int64)
 
+    fdi = None
+    if onboard:
+        from analytic_model import calibration
+        from analytic_model.onboard import OnboardFDI
+        params = model_params if model_params is not None else calibration.default_params()
+        fdi = OnboardFDI(params, dt, u_limits=(lo, hi))
+
     x = plant.reset(scenario.start)
     for k in range(n):
         tk = t[k]
@@ -149,10 +181,16 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         else:
             u = controller.update(g.speed_d, g.heading_d, y[0], y[2], y[5])
         u_a = np.clip(faults.apply_input(u, tk), lo, hi)
+        if fdi is not None:
+            fdi.step(y, u)
         X[k], Y[k], U[k], UA[k] = x, y, u, u_a
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
         x = plant.step(u_a)
 
-    return RunResult(scenario=scenario, t=t, x=X, y=Y, u=U, u_a=UA, speed_d=SPD, heading_d=HDG,
-                     active_wp=WP, waypoints=waypoints, reached_s=guidance.reached_s.copy(),
-                     ctrl_range=np.array([lo, hi]))
+    result = RunResult(scenario=scenario, t=t, x=X, y=Y, u=U, u_a=UA, speed_d=SPD, heading_d=HDG,
+                       active_wp=WP, waypoints=waypoints, reached_s=guidance.reached_s.copy(),
+                       ctrl_range=np.array([lo, hi]))
+    if fdi is not None:
+        result.extra.update(fdi.columns())
+        result.genisa = fdi.genisa_stats()
+    return result

@@ -1,0 +1,126 @@
+"""What the rover runs onboard, once per control tick: residual generation (paper Fig. 6).
+
+:class:`OnboardFDI` takes the measurements ``y_k`` and the commanded voltages ``u_k`` of each
+tick, and nothing else (it never sees the applied voltages or the true state), and produces
+
+- output residuals ``r_y = y - y_hat`` from the drift-bounded generator (the detector's) and
+  ``r_y_ol`` from the paper's open-loop parallel model (:mod:`analytic_model.residuals`);
+- input residuals ``r_u = u_hat - u`` from GENISA (:mod:`analytic_model.genisa`), driven by
+  the measured accelerations ``(y_nu,k+1 - y_nu,k) / dt`` of surge and yaw, each step started
+  from the measured state ``y_k``.
+
+Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
+tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .dynamics import f as rover_f
+from .genisa import Genisa, GenisaOptions, MeanAcceleration
+from .integrate import rk4_step
+from .params import RoverParams
+from .residuals import OUTPUT_NAMES, DriftBoundedGenerator
+
+INPUT_NAMES: tuple[str, ...] = ("left", "right")
+
+
+class OnboardFDI:
+    """Residual generation beside the rover, tick by tick.
+
+    Parameters
+    ----------
+    params : RoverParams
+    dt : float
+        Control period, s.
+    u_limits : (float, float)
+        Voltage limits, V: GENISA's input bounds (an estimate pinned there is flagged).
+    genisa_options : GenisaOptions, optional
+    f, integrator : callable, optional
+        Model and one-step integrator shared by the forward model and GENISA.
+    """
+
+    def __init__(self, params: RoverParams, dt: float, u_limits: tuple[float, float] = (-12.0, 12.0),
+                 genisa_options: GenisaOptions | None = None, f: Callable = rover_f,
+                 integrator: Callable = rk4_step):
+        self.params, self.dt, self.f, self.integrator = params, dt, f, integrator
+        lo, hi = u_limits
+        opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi)
+        self.genisa = Genisa(f, params, dt, output=MeanAcceleration(indices=(0, 2)),
+                             options=opts, integrator=integrator)
+        self._gen: DriftBoundedGenerator | None = None
+        self._prev_y: list[float] | None = None
+        self._yhat: list[list[float]] = []
+        self._yhat_ol: list[list[float]] = []
+        self._y: list[list[float]] = []
+        self._u: list[list[float]] = []
+        self._uhat: list[list[float]] = []
+        self._iters: list[int] = []
+        self._converged: list[bool] = []
+        self._bound: list[bool] = []
+
+    def step(self, y: Sequence[float], u: Sequence[float]) -> None:
+        """Take tick ``k``: its measurement ``y_k`` (6,) and commanded voltages ``u_k`` (2,)."""
+        y = [float(v) for v in y]
+        u = [float(v) for v in u]
+        if self._gen is None:
+            self._gen = DriftBoundedGenerator(self.params, self.dt, y, self.f, self.integrator)
+            self._yhat.append(list(y))
+            self._yhat_ol.append(list(y))
+        else:
+            self._yhat.append(self._gen.y_hat)
+            self._yhat_ol.append(self._gen.parallel.x_hat)
+            py = self._prev_y
+            target = ((y[0] - py[0]) / self.dt, (y[2] - py[2]) / self.dt)
+            res = self.genisa.step(py, target)
+            self._uhat.append(list(res.u_hat))
+            self._iters.append(res.iterations)
+            self._converged.append(res.converged)
+            self._bound.append(res.hit_bound)
+        self._gen.step(y, u)
+        self._prev_y = y
+        self._y.append(y)
+        self._u.append(u)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The residual columns of ``timeseries.csv``, each of shape (N,)."""
+        n = len(self._y)
+        Y = np.array(self._y).reshape(n, 6)
+        U = np.array(self._u).reshape(n, 2)
+        YH = np.array(self._yhat).reshape(n, 6)
+        YO = np.array(self._yhat_ol).reshape(n, 6)
+        UH = np.full((n, 2), np.nan)
+        UH[:len(self._uhat)] = np.array(self._uhat).reshape(-1, 2)
+        cols: dict[str, np.ndarray] = {}
+        for i, name in enumerate(OUTPUT_NAMES):
+            cols[f"yhat.{name}"] = YH[:, i]
+            cols[f"r_y.{name}"] = Y[:, i] - YH[:, i]
+        for i, name in enumerate(OUTPUT_NAMES):
+            cols[f"yhat_ol.{name}"] = YO[:, i]
+            cols[f"r_y_ol.{name}"] = Y[:, i] - YO[:, i]
+        for i, name in enumerate(INPUT_NAMES):
+            cols[f"uhat.{name}"] = UH[:, i]
+            cols[f"r_u.{name}"] = UH[:, i] - U[:, i]
+        it = np.zeros(n)
+        it[:len(self._iters)] = self._iters
+        conv = np.ones(n)
+        conv[:len(self._converged)] = self._converged
+        cols["genisa.iterations"] = it
+        cols["genisa.converged"] = conv
+        return cols
+
+    def genisa_stats(self) -> dict:
+        """Mean and max iterations, non-converged and bound-hitting steps (summary.json)."""
+        it = np.array(self._iters, dtype=float)
+        return {
+            "steps": int(len(it)),
+            "mean_iterations": float(it.mean()) if len(it) else math.nan,
+            "max_iterations": int(it.max()) if len(it) else 0,
+            "nonconverged_steps": int(len(it) - sum(self._converged)),
+            "bound_steps": int(sum(self._bound)),
+            "options": {"tol": self.genisa.options.tol if hasattr(self.genisa, "options") else None},
+        }

@@ -1,0 +1,49 @@
+"""The analytic model as a stand-in plant (``mujoco-rover run --plant analytic``).
+
+With the model itself as "the system", the parallel model and GENISA see no mismatch at all:
+their residuals must vanish to rounding, which tests the residual machinery apart from the
+MuJoCo gap (the paper's own setting, where F and F^ are identical but for the faults).
+The plant integrates the model with the same RK4 step and control period the onboard model
+uses, with the voltages clipped to the same limits as the MJCF's ``ctrlrange``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from analytic_model import calibration, f, rk4_step
+from analytic_model.params import RoverParams
+
+
+class AnalyticPlant:
+    """Plant protocol of :mod:`mujoco_rover.runner`, backed by :func:`analytic_model.f`.
+
+    Parameters
+    ----------
+    control_period_s : float
+    params : RoverParams, optional
+        Default: the shipped calibration.
+    ctrl_range : tuple of float
+        Voltage limits, V (the MJCF's ``ctrlrange``).
+    """
+
+    def __init__(self, control_period_s: float, params: RoverParams | None = None,
+                 ctrl_range: tuple[float, float] = (-12.0, 12.0)):
+        self.params = params if params is not None else calibration.default_params()
+        self.control_period_s = control_period_s
+        self.ctrl_range = np.array(ctrl_range, dtype=float)
+        self.reset()
+
+    def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+        self._x = [0.0, 0.0, 0.0, float(pose[0]), float(pose[1]), float(pose[2])]
+        return np.array(self._x)
+
+    def step(self, u_applied: np.ndarray) -> np.ndarray:
+        lo, hi = self.ctrl_range
+        u = [min(max(float(v), lo), hi) for v in u_applied]
+        self._x = rk4_step(f, self._x, u, self.control_period_s, self.params)
+        if not all(math.isfinite(v) for v in self._x):
+            raise FloatingPointError("the analytic plant's state became non-finite")
+        return np.array(self._x)
