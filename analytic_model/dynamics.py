@@ -200,7 +200,7 @@ def input_matrix(x: Sequence[float], p: RoverParams) -> np.ndarray:
     numpy.ndarray, shape (3, 2)
         ``[[k_v, k_v], [0, 0], [-k_v B_eff/2, k_v B_eff/2]]`` [N/V, N/V, N m/V].
     """
-    kv, hb = p.k_v, 0.5 * p.effective_track_m
+    kv, hb = p.force_per_volt, 0.5 * p.effective_track_m
     return np.array([[kv, kv], [0.0, 0.0], [-hb * kv, hb * kv]])
 
 
@@ -223,7 +223,7 @@ def tau(nu: Sequence[float], V: Sequence[float], p: RoverParams) -> np.ndarray:
     """
     u, _, r = (float(a) for a in nu)
     v_l, v_r = (float(a) for a in V)
-    kv, kd, hb = p.k_v, p.k_d, 0.5 * p.effective_track_m
+    kv, kd, hb = p.force_per_volt, p.force_per_speed, 0.5 * p.effective_track_m
     f_l = kv * v_l - kd * (u - hb * r)
     f_r = kv * v_r - kd * (u + hb * r)
     return np.array([f_l + f_r, 0.0, hb * (f_r - f_l)])

@@ -299,10 +299,13 @@ class GenisaOptions:
     secant_update : bool
         With ``"fd-once"``, refresh the reused Jacobian after every correction by Broyden's
         rank-one secant update from the step just taken (no extra integrations). Default True.
-    warm_start : {"previous", "extrapolate"}
-        First guess of a step: the previous accepted input (default, as in GENISA), or its
+    warm_start : {"previous", "extrapolate", "derivative"}
+        First guess of a step: the previous accepted input (default, as in GENISA), its
         linear extrapolation ``2 u_{k-1} - u_{k-2}``, which needs fewer corrections when the
-        inputs are smooth (a controller's output) and more when they jump.
+        inputs are smooth (a controller's output) and more when they jump, or ``"derivative"``:
+        the input that meets the targets with the model's derivative at the start of the
+        step (one Newton step on ``f(x_k, u)``, three calls of ``f``, no integration), which
+        needs fewer corrections whatever the inputs do.
     """
 
     tol: float = 1e-8
@@ -327,9 +330,10 @@ class GenisaOptions:
             raise ValueError(f"GenisaOptions.damping must be in (0, 1], got {self.damping!r}")
         if not 0 < self.contraction < 1:
             raise ValueError(f"GenisaOptions.contraction must be in (0, 1), got {self.contraction!r}")
-        if self.warm_start not in ("previous", "extrapolate"):
+        if self.warm_start not in ("previous", "extrapolate", "derivative"):
             raise ValueError(
-                f"GenisaOptions.warm_start must be 'previous' or 'extrapolate', got {self.warm_start!r}"
+                "GenisaOptions.warm_start must be 'previous', 'extrapolate' or 'derivative', "
+                f"got {self.warm_start!r}"
             )
         object.__setattr__(self, "max_iter", int(self.max_iter))
         object.__setattr__(self, "u_min", _bound_vector(self.u_min, "u_min"))
@@ -634,14 +638,47 @@ class Genisa:
                 u[i], clipped = hi, True
         return clipped
 
-    def _first_guess(self) -> list[float]:
-        """Warm start: previous accepted input, or its linear extrapolation (clipped)."""
+    def _first_guess(self, x: list[float], tgt: list[float]) -> list[float]:
+        """Warm start: previous accepted input, its linear extrapolation, or the input that meets
+        the targets with the derivative at the start of the step (clipped)."""
+        if self.options.warm_start == "derivative":
+            u = self._derivative_guess(x, tgt)
+            if u is not None:
+                if self._bounded:
+                    self._clip(u)
+                return u
         if self.options.warm_start == "extrapolate" and self._u_prev2 is not None:
             u = self._k.axpy(self.u_prev, 1.0, self._k.sub(self.u_prev, self._u_prev2))
             if self._bounded:
                 self._clip(u)
             return u
         return list(self.u_prev)
+
+    def _derivative_guess(self, x: list[float], tgt: list[float]) -> list[float] | None:
+        """One Newton step from the previous input on the *instantaneous* map
+        ``u -> f(x_k, u)[indices]``, with its Jacobian by finite differences (n_u + 1 calls of
+        ``f``, no integration). For a model affine in ``u`` (the rover: tau is affine in the
+        voltages) this is the closed-form inverse of the derivative at the start of the step,
+        and it differs from the step-mean target's solution only by the change of the state
+        over one step: the Newton corrections that follow start O(dt) away instead of a whole
+        input step away.
+        """
+        idx = getattr(self.output, "indices", None)
+        if idx is None or len(idx) != self.n_inputs:
+            return None
+        f, p, h = self.f, self.params, self.options.fd_step
+        u0 = list(self.u_prev)
+        d0 = f(x, u0, p)
+        y0 = [d0[i] for i in idx]
+        cols = []
+        for j in range(self.n_inputs):
+            up = list(u0)
+            up[j] += h
+            dj = f(x, up, p)
+            cols.append([(dj[i] - a) / h for i, a in zip(idx, y0)])
+        jac = [list(row) for row in zip(*cols)]
+        du = self._k.solve(jac, self._k.sub(tgt, y0))
+        return None if du is None else self._k.axpy(u0, 1.0, du)
 
     def step(self, x_k: Sequence[float] | None, target_k: Sequence[float]) -> StepResult:
         """Invert one step: find the held input that meets ``target_k`` from ``x_k``.
@@ -681,7 +718,7 @@ class Genisa:
         tol, max_iter, damping, contraction = opts.tol, opts.max_iter, opts.damping, opts.contraction
         mode, k, outputs = self._mode, self._k, self._outputs
 
-        u = self._first_guess()
+        u = self._first_guess(x, tgt)
         x_next, y = outputs(x, u)
         e = k.sub(tgt, y)
         err = k.maxabs(e)

@@ -40,9 +40,9 @@ class ModelCoefficients(NamedTuple):
     inv_yaw_inertia: float
     """1 / I_r, with I_r the yaw inertia including wheel spin inertia [1/(kg m^2)]."""
     k_v: float
-    """Motor force per volt per side [N/V]."""
+    """Traction force per volt per side, ``traction_factor * k_v`` [N/V]."""
     k_d: float
-    """Back-EMF damping per side [N s/m]."""
+    """Traction force per unit speed per side, ``traction_factor * k_d`` [N s/m]."""
     half_track_eff_m: float
     """B_eff / 2 [m]."""
     surge_damping: float
@@ -77,6 +77,7 @@ _POSITIVE = (
     "track_multiplier",
     "friction_smoothing_mps",
     "friction_smoothing_radps",
+    "traction_factor",
 )
 _NON_NEGATIVE = (
     "wheel_spin_inertia_kgm2",
@@ -149,6 +150,13 @@ class RoverParams:
     surge_friction_n : float
         Amplitude of the smooth Coulomb rolling resistance ``F_u tanh(u / friction_smoothing_mps)``
         [N].
+    traction_factor : float
+        Fitted fraction ``gamma`` of the motor force that reaches the chassis, in (0, 1] [-]:
+        the side force is ``gamma (k_v V - k_d u_side)``. It is the series combination of the
+        motor's back-EMF damping with a longitudinal tyre slip damping ``c_s`` (the wheel speed
+        settles quasi-statically between the two), ``gamma = c_s / (c_s + k_d / n)``: steady
+        states keep the motor's no-load speed, transients are ``1 / gamma`` slower. 1.0 is the
+        rigid (no-slip) wheel of the paper's model.
 
     Raises
     ------
@@ -183,6 +191,7 @@ class RoverParams:
     friction_smoothing_mps: float = 0.02
     friction_smoothing_radps: float = 0.02
     surge_friction_n: float = 0.0
+    traction_factor: float = 1.0
 
     def __post_init__(self) -> None:
         for fld in dataclasses.fields(self):
@@ -229,6 +238,16 @@ class RoverParams:
         )
 
     @property
+    def force_per_volt(self) -> float:
+        """Traction force per volt per side reaching the chassis, ``traction_factor * k_v`` [N/V]."""
+        return self.traction_factor * self.k_v
+
+    @property
+    def force_per_speed(self) -> float:
+        """Traction force per unit wheel-ground speed per side, ``traction_factor * k_d`` [N s/m]."""
+        return self.traction_factor * self.k_d
+
+    @property
     def effective_track_m(self) -> float:
         """Effective skid-steer track ``B_eff = track_multiplier * track_m`` [m]."""
         return self.track_multiplier * self.track_m
@@ -262,8 +281,8 @@ class RoverParams:
             inv_surge_mass=1.0 / self.surge_mass_kg,
             inv_sway_mass=1.0 / self.mass_kg,
             inv_yaw_inertia=1.0 / self.yaw_inertia_eff_kgm2,
-            k_v=self.k_v,
-            k_d=self.k_d,
+            k_v=self.force_per_volt,
+            k_d=self.force_per_speed,
             half_track_eff_m=0.5 * self.effective_track_m,
             surge_damping=self.surge_damping_ns_per_m,
             sway_damping=self.sway_damping_ns_per_m,

@@ -68,6 +68,16 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--noise", choices=("none", "default"), help="sensor noise preset (default: the scenario's, none)")
     r.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: a new folder under runs/)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.add_argument("--plant", choices=("mujoco", "analytic"), default="mujoco",
+                   help="the system: the MJCF rover (default) or the analytic model itself "
+                        "(no model mismatch: the residuals vanish)")
+    c = sub.add_parser("calibrate", help="fit the analytic model to MuJoCo runs and write the calibration",
+                       description="Identify the analytic model's parameters from MuJoCo runs "
+                       "(physical numbers from the compiled MJCF, skid-steer terms by least squares "
+                       "on excitation manoeuvres), and write the calibration file, its fit report "
+                       "(FILE-report.json) and a figure (FILE-fit.png).")
+    c.add_argument("--out", type=Path, metavar="FILE",
+                   help="calibration file to write (default: the shipped analytic_model/calibration.json)")
     sub.add_parser("scenarios", help="list the bundled scenarios")
     return p
 
@@ -107,12 +117,12 @@ def cmd_run(args) -> int:
     out = args.out if args.out is not None else _default_out(scenario.name)
     from . import output
     from .plant import PhysicsError, default_model_path
-    from .runner import run
+    from .runner import PLANTS, run
 
     t0 = time.perf_counter()
     try:
         with output.staged_folder(out) as tmp:
-            result = run(scenario)
+            result = run(scenario, plant_factory=PLANTS[args.plant])
             output.write_timeseries(result, tmp / "timeseries.csv")
             output.write_summary(output.summarise(result, default_model_path()), tmp / "summary.json")
             if not args.no_plots:
@@ -127,6 +137,21 @@ def cmd_run(args) -> int:
     reached = int((result.reached_s == result.reached_s).sum())
     print(f"{scenario.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s wall; "
           f"waypoints reached {reached}/{len(result.waypoints)}; wrote {out}")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    out = args.out
+    if out is not None and (out.is_dir() or out.suffix != ".json"):
+        raise UsageError(f"--out {str(out)!r} must be a .json file path")
+    from .calibrate import calibrate
+    t0 = time.perf_counter()
+    doc = calibrate(out)
+    held = {k: v for k, v in doc["report"].items() if v["role"] == "held-out"}
+    worst_u = max(v["open_loop_10s"]["u"] for v in held.values())
+    worst_r = max(v["open_loop_10s"]["r"] for v in held.values())
+    print(f"calibrated in {time.perf_counter() - t0:.0f} s; held-out open-loop NRMSE (worst): "
+          f"u {worst_u:.3f}, r {worst_r:.3f}; wrote {doc['path']}")
     return 0
 
 
@@ -145,7 +170,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
-        return {"run": cmd_run, "scenarios": cmd_scenarios}[args.command](args)
+        commands = {"run": cmd_run, "calibrate": cmd_calibrate, "scenarios": cmd_scenarios}
+        return commands[args.command](args)
     except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return EXIT_USAGE

@@ -1,0 +1,352 @@
+"""Calibration of the analytic model against the MuJoCo rover (``mujoco-rover calibrate``).
+
+The analytic model (:mod:`analytic_model`) is identified from MuJoCo runs:
+
+1. **Taken from the compiled MJCF** (:func:`mjcf_params`): mass, yaw inertia, wheel radius,
+   track, wheelbase, motor resistance and constants, gear ratio, wheel spin inertia (wheel body
+   about its axle plus the joint armature).
+2. **Fitted** (:data:`FITTED`): the skid-steer terms the Fossen + DC-motor model lacks, by
+   least squares (``mujoco.minimize.least_squares``, Levenberg-Marquardt) on the open-loop
+   prediction error of surge speed, sway speed and yaw rate over 10 s windows of excitation
+   manoeuvres that are *not* the paper's serpentine (random voltage steps, sweeps, turns on the
+   spot, closed-loop drives over random waypoints), each window started from the MuJoCo state
+   at its beginning.
+3. **Judged on held-out manoeuvres** the fit never saw: another random-step sequence and
+   spin sequence, a closed-loop drive over other random waypoints, the closed-loop paper
+   serpentine and a lawnmower survey. The figure of merit is the normalised
+   RMS error ``NRMSE = RMS(y - y_model) / std(y)`` (the complement of MATLAB's "fit" measure)
+   of surge speed ``u`` and yaw rate ``r``, open-loop over 10 s windows and one step ahead.
+
+Everything here is deterministic: the manoeuvres are seeded, MuJoCo is deterministic, and the
+solver's iterations are fixed by its inputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from analytic_model import RoverParams, f, rk4_step
+from analytic_model.calibration import CALIBRATION_SCHEMA, default_calibration_path
+
+from .plant import LEFT_ACTUATORS, WHEEL_JOINTS, MujocoPlant, default_model_path, load_model
+
+#: Parameters fitted by least squares, with (initial value, lower bound, upper bound).
+FITTED: dict[str, tuple[float, float, float]] = {
+    "traction_factor": (0.3, 0.02, 1.0),
+    "track_multiplier": (2.0, 0.5, 5.0),
+    "surge_damping_ns_per_m": (1.0, 0.0, 500.0),
+    "sway_damping_ns_per_m": (100.0, 0.0, 5000.0),
+    "yaw_damping_nms_per_rad": (1.0, 0.0, 200.0),
+    "lateral_friction_n": (100.0, 0.0, 500.0),
+    "yaw_friction_nm": (10.0, 0.0, 100.0),
+    "surge_friction_n": (1.0, 0.0, 100.0),
+    "friction_smoothing_mps": (0.02, 1e-3, 0.5),
+    "friction_smoothing_radps": (0.05, 1e-3, 0.5),
+}
+
+CONTROL_DT = 0.01
+WINDOW_S = 10.0
+#: Signals of the fit's residual (indices into x = [u, v, r, x, y, psi]).
+FIT_SIGNALS = (0, 1, 2)
+
+
+# ------------------------------------------------------------------------ MJCF numbers
+
+def mjcf_params(model: mujoco.MjModel) -> dict[str, float]:
+    """The analytic model's physical parameters, read from the compiled MJCF.
+
+    Yaw inertia is that of the whole vehicle (chassis and wheels, at the reset pose) about the
+    vertical axis through the chassis frame origin, by the parallel-axis theorem.
+    """
+    d = mujoco.MjData(model)
+    mujoco.mj_forward(model, d)
+    chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "chassis")
+    bodies = [b for b in range(model.nbody) if b == chassis or model.body_rootid[b] == chassis]
+    origin = d.xpos[chassis]
+    mass = float(sum(model.body_mass[b] for b in bodies))
+    izz = 0.0
+    for b in bodies:
+        R = d.ximat[b].reshape(3, 3)
+        I_world = R @ np.diag(model.body_inertia[b]) @ R.T
+        dx, dy = d.xipos[b, :2] - origin[:2]
+        izz += I_world[2, 2] + model.body_mass[b] * (dx * dx + dy * dy)
+    wheel = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in WHEEL_JOINTS}
+    pos = {n: d.xpos[b] - origin for n, b in wheel.items()}
+    track = float(pos["wheel_fl"][1] - pos["wheel_fr"][1])
+    wheelbase = float(pos["wheel_fl"][0] - pos["wheel_rl"][0])
+    wgeom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "wheel_fl")
+    radius = float(model.geom_size[wgeom, 0])
+    jnt = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "wheel_fl")
+    dof = model.jnt_dofadr[jnt]
+    wb = wheel["wheel_fl"]
+    R = d.ximat[wb].reshape(3, 3)
+    axis = R @ model.jnt_axis[jnt]
+    I_axle = float(axis @ (R @ np.diag(model.body_inertia[wb]) @ R.T) @ axis)
+    a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, LEFT_ACTUATORS[0])
+    resistance, K = (float(v) for v in model.actuator_gainprm[a, :2])
+    return {
+        "mass_kg": mass,
+        "yaw_inertia_kgm2": float(izz),
+        "wheel_radius_m": radius,
+        "track_m": track,
+        "wheelbase_m": wheelbase,
+        "wheels_per_side": 2,
+        "motor_resistance_ohm": resistance,
+        "motor_kt_nm_per_a": K,
+        "motor_ke_v_s_per_rad": K,
+        "gear_ratio": float(model.actuator_gear[a, 0]),
+        "wheel_spin_inertia_kgm2": I_axle + float(model.dof_armature[dof]),
+    }
+
+
+# ------------------------------------------------------------------------ manoeuvres
+
+@dataclass(frozen=True)
+class Manoeuvre:
+    """A recorded MuJoCo run: true states ``x`` (N+1, 6) and applied voltages ``u`` (N, 2)."""
+
+    name: str
+    role: str            # "fit" or "held-out"
+    x: np.ndarray
+    u: np.ndarray
+
+
+def excitation(kind: str, seed: int, duration_s: float, dt: float = CONTROL_DT) -> np.ndarray:
+    """Open-loop voltage sequences ``(N, 2)`` for identification (not the serpentine).
+
+    ``steps``: piecewise-constant random common and differential voltages, held 0.4 to 3 s;
+    ``sweep``: a common-voltage offset with sinusoidal common and differential parts whose
+    frequency sweeps 0.05 to 1 Hz; ``spin``: turns on the spot and tight arcs, alternating sign.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s / dt))
+    t = np.arange(n) * dt
+    if kind == "steps":
+        U = np.empty((n, 2))
+        k = 0
+        while k < n:
+            hold = int(rng.uniform(0.4, 3.0) / dt)
+            vc = rng.uniform(-3.0, 9.0)
+            dv = rng.uniform(-4.0, 4.0) if rng.random() < 0.8 else 0.0
+            U[k:k + hold] = vc - dv, vc + dv
+            k += hold
+    elif kind == "sweep":
+        phase = 2 * np.pi * (0.05 * t + (1.0 - 0.05) * t**2 / (2 * duration_s))
+        vc = 4.0 + 3.0 * np.sin(phase)
+        dv = 3.0 * np.sin(1.3 * phase + rng.uniform(0, 2 * np.pi))
+        U = np.column_stack([vc - dv, vc + dv])
+    elif kind == "spin":
+        U = np.empty((n, 2))
+        k = 0
+        sign = 1.0
+        while k < n:
+            hold = int(rng.uniform(1.0, 3.0) / dt)
+            vc = rng.choice([0.0, 1.0, 2.5])
+            dv = sign * rng.uniform(1.5, 5.0)
+            U[k:k + hold] = vc - dv, vc + dv
+            sign = -sign
+            k += hold
+    else:
+        raise ValueError(f"unknown excitation {kind!r}")
+    return np.clip(U, -11.0, 11.0)
+
+
+def record_open_loop(U: np.ndarray, dt: float = CONTROL_DT) -> np.ndarray:
+    """True MuJoCo states ``(N+1, 6)`` under the voltages ``U``."""
+    plant = MujocoPlant(dt)
+    X = np.empty((len(U) + 1, 6))
+    X[0] = plant.reset()
+    for k, u in enumerate(U):
+        X[k + 1] = plant.step(u)
+    return X
+
+
+def record_closed_loop(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """States and applied voltages of a closed-loop run (up to the last waypoint)."""
+    from .runner import run
+    r = run(scenario, onboard=False)
+    moving = int(np.searchsorted(r.t, np.nanmax(r.reached_s)))
+    return r.x[:moving + 1], r.u_a[:moving]
+
+
+def _random_waypoints(seed: int):
+    from .scenario import Pattern, Scenario
+    return Scenario(name=f"random-{seed}", duration_s=120.0,
+                    pattern=Pattern("random", (("seed", float(seed)),)))
+
+
+def manoeuvres() -> list[Manoeuvre]:
+    """The fit and held-out manoeuvres (deterministic)."""
+    out = []
+    for name, kind, seed, dur, role in [
+        ("steps-1", "steps", 1, 60.0, "fit"),
+        ("sweep-1", "sweep", 2, 40.0, "fit"),
+        ("spin-1", "spin", 3, 30.0, "fit"),
+        ("steps-held-out", "steps", 101, 60.0, "held-out"),
+        ("spin-held-out", "spin", 103, 30.0, "held-out"),
+    ]:
+        U = excitation(kind, seed, dur)
+        out.append(Manoeuvre(name, role, record_open_loop(U), U))
+    from .scenario import bundled
+    # Closed-loop drives over random waypoints teach the fit the smooth, small-differential
+    # voltages a controller produces (the open-loop excitations are all steps and sweeps).
+    closed = [(_random_waypoints(11), "fit"), (_random_waypoints(12), "fit"),
+              (_random_waypoints(13), "held-out"),
+              (bundled("paper-nominal"), "held-out"), (bundled("lawnmower-nominal"), "held-out")]
+    for scen, role in closed:
+        X, U = record_closed_loop(scen)
+        out.append(Manoeuvre(scen.name, role, X, U))
+    return out
+
+
+# ------------------------------------------------------------------------ prediction errors
+
+def _windows(m: Manoeuvre, window_s: float, dt: float = CONTROL_DT):
+    n = int(round(window_s / dt))
+    for k0 in range(0, len(m.u) - n + 1, n):
+        yield k0, k0 + n
+
+
+def open_loop_prediction(p: RoverParams, m: Manoeuvre, window_s: float = WINDOW_S,
+                         dt: float = CONTROL_DT) -> tuple[np.ndarray, np.ndarray]:
+    """Model and MuJoCo states over consecutive windows, each restarted from MuJoCo's state.
+
+    Returns ``(X_model, X_true)``, both ``(n_windows * n, 6)``: the states after each step.
+    """
+    pred, true = [], []
+    for k0, k1 in _windows(m, window_s, dt):
+        x = m.x[k0].tolist()
+        for k in range(k0, k1):
+            x = rk4_step(f, x, m.u[k], dt, p)
+            pred.append(x)
+        true.append(m.x[k0 + 1:k1 + 1])
+    return np.array(pred).reshape(-1, 6), np.concatenate(true)
+
+
+def one_step_prediction(p: RoverParams, m: Manoeuvre, dt: float = CONTROL_DT) -> np.ndarray:
+    """Model state one step ahead of every MuJoCo state, ``(N, 6)``."""
+    return np.array([rk4_step(f, m.x[k], m.u[k], dt, p) for k in range(len(m.u))])
+
+
+def nrmse(pred: np.ndarray, true: np.ndarray) -> float:
+    """``RMS(true - pred) / std(true)``."""
+    return float(np.sqrt(np.mean((true - pred) ** 2)) / np.std(true))
+
+
+def fit_report(p: RoverParams, mans: list[Manoeuvre]) -> dict:
+    """NRMSE of u and r per manoeuvre, open-loop (10 s windows) and one step ahead."""
+    rep = {}
+    for m in mans:
+        Xp, Xt = open_loop_prediction(p, m)
+        X1 = one_step_prediction(p, m)
+        rep[m.name] = {
+            "role": m.role,
+            "duration_s": round(len(m.u) * CONTROL_DT, 6),
+            "open_loop_10s": {"u": nrmse(Xp[:, 0], Xt[:, 0]), "r": nrmse(Xp[:, 2], Xt[:, 2])},
+            "one_step": {"u": nrmse(X1[:, 0], m.x[1:, 0]), "r": nrmse(X1[:, 2], m.x[1:, 2])},
+        }
+    return rep
+
+
+# ------------------------------------------------------------------------ the fit
+
+def _params(base: dict, theta: np.ndarray) -> RoverParams:
+    return RoverParams.from_dict({**base, **dict(zip(FITTED, (float(v) for v in theta)))})
+
+
+def fit(base: dict, mans: list[Manoeuvre], max_iter: int = 40) -> tuple[RoverParams, int]:
+    """Least-squares fit of :data:`FITTED` on the ``fit`` manoeuvres.
+
+    The residual stacks the open-loop window errors of ``u, v, r``, each divided by the signal's
+    standard deviation over the fit data, so the three have equal weight.
+    """
+    from mujoco import minimize
+    train = [m for m in mans if m.role == "fit"]
+    scale = np.concatenate([m.x[:, FIT_SIGNALS] for m in train]).std(axis=0)
+
+    def residual_one(theta: np.ndarray) -> np.ndarray:
+        p = _params(base, theta)
+        res = []
+        for m in train:
+            Xp, Xt = open_loop_prediction(p, m)
+            res.append(((Xp[:, FIT_SIGNALS] - Xt[:, FIT_SIGNALS]) / scale).ravel())
+        r = np.concatenate(res) / math.sqrt(sum(len(x) for x in res))
+        if not np.isfinite(r).all():
+            return np.full_like(r, 1e3)
+        return r
+
+    def residual(theta: np.ndarray) -> np.ndarray:
+        theta = np.atleast_2d(theta.T).T if theta.ndim == 1 else theta
+        return np.column_stack([residual_one(theta[:, j]) for j in range(theta.shape[1])])
+
+    x0 = np.array([v[0] for v in FITTED.values()])
+    lo = np.array([v[1] for v in FITTED.values()])
+    hi = np.array([v[2] for v in FITTED.values()])
+    theta, trace = minimize.least_squares(x0, residual, bounds=(lo, hi), max_iter=max_iter,
+                                          verbose=0, x_scale="jac")
+    return _params(base, theta), len(trace)
+
+
+def calibrate(out: Path | None = None, max_iter: int = 40) -> dict:
+    """Run the whole calibration; write the calibration file, its report (JSON) and a figure.
+
+    Returns the calibration document.
+    """
+    out = Path(out) if out is not None else default_calibration_path()
+    model_path = default_model_path()
+    base = mjcf_params(load_model(model_path))
+    mans = manoeuvres()
+    params, iters = fit(base, mans, max_iter=max_iter)
+    report = fit_report(params, mans)
+    doc = {
+        "schema": CALIBRATION_SCHEMA,
+        "mjcf_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
+        "mujoco_version": mujoco.__version__,
+        "params": params.to_dict(),
+        "from_mjcf": sorted(base),
+        "fitted": sorted(FITTED),
+        "fit": {"method": "mujoco.minimize.least_squares (Levenberg-Marquardt), open-loop 10 s windows",
+                "iterations": iters,
+                "fit_manoeuvres": [m.name for m in mans if m.role == "fit"],
+                "held_out_manoeuvres": [m.name for m in mans if m.role == "held-out"]},
+        "report": report,
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=2) + "\n")
+    report_path = out.with_name(out.stem + "-report.json")
+    report_path.write_text(json.dumps({"schema": CALIBRATION_SCHEMA + "/report", "nrmse": report},
+                                      indent=2) + "\n")
+    plot_fit(params, mans, out.with_name(out.stem + "-fit.png"))
+    return {**doc, "path": str(out)}
+
+
+def plot_fit(p: RoverParams, mans: list[Manoeuvre], path: Path) -> None:
+    """Open-loop model against MuJoCo, u and r, on each held-out manoeuvre."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    held = [m for m in mans if m.role == "held-out"]
+    fig, axes = plt.subplots(len(held), 2, figsize=(12, 2.3 * len(held)), dpi=100, squeeze=False)
+    for row, m in zip(axes, held):
+        Xp, Xt = open_loop_prediction(p, m)
+        t = (np.arange(len(Xt)) + 1) * CONTROL_DT
+        for ax, i, lab in ((row[0], 0, "u (m/s)"), (row[1], 2, "r (rad/s)")):
+            ax.plot(t, Xt[:, i], color="C0", lw=1.0, label="MuJoCo")
+            ax.plot(t, Xp[:, i], color="C3", lw=0.9, ls="--", label="model, open loop")
+            ax.set_ylabel(lab)
+            ax.set_title(f"{m.name}: NRMSE {nrmse(Xp[:, i], Xt[:, i]):.3f}", fontsize=9)
+            ax.grid(alpha=0.3)
+        row[0].legend(fontsize=7, loc="upper right")
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s), 10 s windows restarted from MuJoCo's state")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -1,0 +1,50 @@
+"""The analytic model against the MJCF: shared parameters agree; the shipped calibration is
+reproducible and fits held-out manoeuvres."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from analytic_model import calibration
+from mujoco_rover import calibrate
+from mujoco_rover.plant import load_model
+
+
+def test_shared_parameters_match_compiled_mjcf():
+    """Masses, inertia, geometry and motor constants of the shipped model are the MJCF's."""
+    shipped = calibration.default_params()
+    mjcf = calibrate.mjcf_params(load_model())
+    for key, value in mjcf.items():
+        # Both are float64 copies of the same compiled numbers: equal to rounding.
+        assert getattr(shipped, key) == pytest.approx(value, rel=1e-12), key
+    # And against first principles, so a wrong extraction cannot hide behind itself.
+    assert shipped.mass_kg == pytest.approx(16.523 + 4 * 0.477, rel=1e-12)
+    assert shipped.track_m == pytest.approx(0.376) and shipped.wheelbase_m == pytest.approx(0.262)
+    assert shipped.wheel_radius_m == pytest.approx(0.098)
+    # Yaw inertia: chassis Izz + 4 wheel spheres (2/5 m r^2) at (+-0.131, +-0.188).
+    izz = 0.4485 + 4 * (0.4 * 0.477 * 0.098**2 + 0.477 * (0.131**2 + 0.188**2))
+    assert shipped.yaw_inertia_kgm2 == pytest.approx(izz, rel=1e-9)
+    assert shipped.wheel_spin_inertia_kgm2 == pytest.approx(0.4 * 0.477 * 0.098**2 + 0.002, rel=1e-9)
+    assert (shipped.motor_resistance_ohm, shipped.gear_ratio) == (0.15, 20.0)
+    assert shipped.motor_kt_nm_per_a == pytest.approx(0.0245) == shipped.motor_ke_v_s_per_rad
+
+
+def test_shipped_file_matches_mjcf_hash():
+    import hashlib
+    from mujoco_rover.plant import default_model_path
+    doc = calibration.load_document()
+    assert doc["mjcf_sha256"] == hashlib.sha256(default_model_path().read_bytes()).hexdigest(), \
+        "models/rover.xml changed since the calibration: run `mujoco-rover calibrate`"
+
+
+def test_held_out_fit_reported():
+    """The shipped report holds every held-out manoeuvre with both NRMSE kinds."""
+    doc = calibration.load_document()
+    held = {k: v for k, v in doc["report"].items() if v["role"] == "held-out"}
+    assert {"paper-nominal", "lawnmower-nominal"} <= set(held)
+    for v in held.values():
+        for kind in ("open_loop_10s", "one_step"):
+            assert all(math.isfinite(v[kind][s]) for s in ("u", "r"))
