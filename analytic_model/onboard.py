@@ -6,8 +6,10 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
 - output residuals ``r_y = y - y_hat`` from the drift-bounded generator (the detector's) and
   ``r_y_ol`` from the paper's open-loop parallel model (:mod:`analytic_model.residuals`);
 - input residuals ``r_u = u_hat - u`` from GENISA (:mod:`analytic_model.genisa`), driven by
-  the measured accelerations ``(y_nu,k+1 - y_nu,k) / dt`` of surge and yaw, each step started
-  from the measured state ``y_k``.
+  the measured accelerations ``(y_nu,k+1 - y_nu,k) / dt`` of surge and yaw (measured
+  velocities differenced over one tick: one tick of delay, and velocity noise enters
+  amplified by ``sqrt(2) / dt``), each step started from the measured velocities; the same
+  GENISA steps advance the drift-bounded generator's pose.
 
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
@@ -24,7 +26,7 @@ from .dynamics import f as rover_f
 from .genisa import Genisa, GenisaOptions, MeanAcceleration
 from .integrate import rk4_step
 from .params import RoverParams
-from .residuals import OUTPUT_NAMES, DriftBoundedGenerator
+from .residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel
 
 INPUT_NAMES: tuple[str, ...] = ("left", "right")
 
@@ -49,16 +51,20 @@ class OnboardFDI:
                  integrator: Callable = rk4_step):
         self.params, self.dt, self.f, self.integrator = params, dt, f, integrator
         lo, hi = u_limits
-        opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi)
+        # tol 1e-10 m/s^2 (not the 1e-8 default): the drift-bounded pose is the sum of 10^4
+        # accepted GENISA steps, and with the model as the plant it must stay exact to 1e-9 m
+        # (measured: 2e-11 m with 1e-10, 1.4e-9 m with 1e-8; 2.4 instead of 2.0 corrections).
+        opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi, tol=1e-10)
         self.genisa = Genisa(f, params, dt, output=MeanAcceleration(indices=(0, 2)),
                              options=opts, integrator=integrator)
+        self._parallel: ParallelModel | None = None
         self._gen: DriftBoundedGenerator | None = None
         self._prev_y: list[float] | None = None
         self._yhat: list[list[float]] = []
         self._yhat_ol: list[list[float]] = []
         self._y: list[list[float]] = []
         self._u: list[list[float]] = []
-        self._uhat: list[list[float]] = []
+        self._uhat: list[tuple[float, ...]] = []
         self._iters: list[int] = []
         self._converged: list[bool] = []
         self._bound: list[bool] = []
@@ -67,21 +73,20 @@ class OnboardFDI:
         """Take tick ``k``: its measurement ``y_k`` (6,) and commanded voltages ``u_k`` (2,)."""
         y = [float(v) for v in y]
         u = [float(v) for v in u]
-        if self._gen is None:
-            self._gen = DriftBoundedGenerator(self.params, self.dt, y, self.f, self.integrator)
+        if self._parallel is None:
+            self._parallel = ParallelModel(self.params, self.dt, y, self.f, self.integrator)
+            self._gen = DriftBoundedGenerator(self._parallel, self.genisa, y)
             self._yhat.append(list(y))
             self._yhat_ol.append(list(y))
         else:
-            self._yhat.append(self._gen.y_hat)
-            self._yhat_ol.append(self._gen.parallel.x_hat)
-            py = self._prev_y
-            target = ((y[0] - py[0]) / self.dt, (y[2] - py[2]) / self.dt)
-            res = self.genisa.step(py, target)
-            self._uhat.append(list(res.u_hat))
+            self._yhat_ol.append(self._parallel.x_hat)
+            yhat, res = self._gen.step(self._prev_y, y)
+            self._yhat.append(yhat)
+            self._uhat.append(res.u_hat)
             self._iters.append(res.iterations)
             self._converged.append(res.converged)
             self._bound.append(res.hit_bound)
-        self._gen.step(y, u)
+        self._parallel.step(u)
         self._prev_y = y
         self._y.append(y)
         self._u.append(u)

@@ -17,23 +17,33 @@ tick with the same model ``f`` and integrator that GENISA inverts:
     listen to that channel, so a persistent sensor fault stays in its residual as a step of the
     fault's size for as long as it lasts:
 
-    - velocities ``u, v, r``: the open-loop model's velocities (they listen to no sensor and do
-      not drift);
-    - pose ``x, y, psi``: one model step per tick from the state ``[y_u, y_v, y_r, x_hat,
-      y_hat, psi_hat]``, i.e. the *measured velocities* and the generator's *own* pose. The
-      pose is dead-reckoned through the model from the velocity sensors; a position or heading
-      sensor fault is never fed back, so it is never forgotten.
+    - velocities ``u, v, r``: the open-loop parallel model's velocities (they listen to no
+      sensor, and they do not drift: the velocity dynamics are stable);
+    - pose ``x, y, psi``: the generator's own pose, advanced every tick by the model step that
+      GENISA accepted when it inverted that tick's *measured accelerations* (the step starts
+      from the measured velocities and the generator's own pose; the pose does not enter the
+      accelerations, ``g(eta) = 0``). The model's velocity path over the step then starts at
+      the measured velocities and ends at the next measured ones, so the pose is dead-reckoned
+      from the velocity sensors through the model, at no extra cost (GENISA integrates that
+      step anyway). A position or heading sensor fault is never fed back, so it is never
+      forgotten; with the model as the plant the prediction is exact (GENISA recovers the
+      plant's input, so its step *is* the plant's step).
+
+    An earlier version advanced the pose by a free model step from the measured velocities; the
+    model then pulled the velocities towards its own steady state within every step, and the
+    heading drifted by 0.3 rad over the paper run (measured). Anchoring both ends of the
+    velocity path on the measurements removed that drift.
 
     Trade-off (README "Output residuals"): the pose no longer drifts with the model mismatch,
-    only with the velocity sensors' errors (white noise gives a slow random walk; with the
-    ``default`` noise preset about 2 cm after 100 s). In exchange a velocity-sensor fault also
-    leaks into the pose residuals as a ramp (``sensor.u`` ramps ``x, y``; ``sensor.r`` ramps
-    ``psi`` and then ``x, y``), and an input fault does not show in the pose residuals, only in
-    the velocity residuals and in the input residuals of GENISA. Both are entries of the fault
-    signature table, not blind spots.
+    only with the velocity sensors' errors (white noise gives a slow random walk). In exchange
+    a velocity-sensor fault leaks into the pose residuals as a ramp (``sensor.u`` ramps
+    ``x, y``; ``sensor.r`` ramps ``psi`` and then ``x, y``), and an input fault barely shows in
+    the pose residuals, only in the velocity residuals and in the input residuals of GENISA.
+    Both are entries of the fault signature table, not blind spots.
 
-Row convention: at tick ``k`` the generators hold the prediction ``y_hat_k`` of the measurement
-``y_k``, made at tick ``k-1`` from ``y_{k-1}`` and ``u_{k-1}``; ``y_hat_0 = y_0``.
+Row convention: ``y_hat_k`` is the prediction of the measurement ``y_k`` from what was known
+before it (the parallel model: ``u_0 .. u_{k-1}``; the pose: velocities up to ``y_k``, poses of
+its own); ``y_hat_0 = y_0``.
 """
 
 from __future__ import annotations
@@ -78,26 +88,32 @@ class DriftBoundedGenerator:
 
     Parameters
     ----------
-    params : RoverParams
-    dt : float
-        Control period, s.
+    parallel : ParallelModel
+        The open-loop parallel model (its velocities are this generator's); the caller steps it.
+    genisa : analytic_model.genisa.Genisa
+        The inverse simulation targeting surge and yaw accelerations; this generator runs its
+        steps, so ``r_u`` and the pose come from one integration.
     y0 : sequence of float, shape (6,)
         First measurement.
-    f, integrator : callable, optional
     """
 
-    def __init__(self, params: RoverParams, dt: float, y0: Sequence[float],
-                 f: Callable = rover_f, integrator: Callable = rk4_step):
-        self.params, self.dt, self.f, self.integrator = params, dt, f, integrator
-        #: the open-loop parallel model whose velocities this generator uses; its full state is
-        #: the paper's prediction (``yhat_ol``), computed once for both generators
-        self.parallel = ParallelModel(params, dt, y0, f, integrator)
-        self.y_hat = [float(v) for v in y0]
+    def __init__(self, parallel: ParallelModel, genisa, y0: Sequence[float]):
+        self.parallel = parallel
+        self.genisa = genisa
+        self.dt = parallel.dt
+        self.pose = [float(y0[3]), float(y0[4]), float(y0[5])]
 
-    def step(self, y: Sequence[float], u: Sequence[float]) -> list[float]:
-        """Predict the next measurement from ``y_k`` and ``u_k``; returns ``y_hat_{k+1}``."""
-        nu_hat = self.parallel.step(u)
-        start = (float(y[0]), float(y[1]), float(y[2]), self.y_hat[3], self.y_hat[4], self.y_hat[5])
-        pose = self.integrator(self.f, start, u, self.dt, self.params)
-        self.y_hat = [nu_hat[0], nu_hat[1], nu_hat[2], pose[3], pose[4], pose[5]]
-        return self.y_hat
+    def step(self, y_prev: Sequence[float], y: Sequence[float]):
+        """Take the new measurement ``y_k``; returns ``(y_hat_k, genisa_result_{k-1})``.
+
+        ``y_hat_k`` holds the parallel model's velocities for tick ``k`` (the caller has stepped
+        it with ``u_{k-1}``) and the pose dead-reckoned over step ``k-1``.
+        """
+        dt = self.dt
+        target = ((y[0] - y_prev[0]) / dt, (y[2] - y_prev[2]) / dt)
+        start = (y_prev[0], y_prev[1], y_prev[2], self.pose[0], self.pose[1], self.pose[2])
+        res = self.genisa.step(start, target)
+        end = self.genisa.x_next
+        self.pose = [end[3], end[4], end[5]]
+        nu = self.parallel.x_hat
+        return [nu[0], nu[1], nu[2], self.pose[0], self.pose[1], self.pose[2]], res

@@ -54,8 +54,10 @@ FITTED: dict[str, tuple[float, float, float]] = {
 
 CONTROL_DT = 0.01
 WINDOW_S = 10.0
-#: Signals of the fit's residual (indices into x = [u, v, r, x, y, psi]).
-FIT_SIGNALS = (0, 1, 2)
+#: Signals of the fit's residual (indices into x = [u, v, r, x, y, psi]): surge speed and yaw rate,
+#: the criterion's signals. Sway is left out: it is small (a few cm/s) and dominated by contact
+#: chatter, and fitting it bent the surge and yaw terms.
+FIT_SIGNALS = (0, 2)
 
 
 # ------------------------------------------------------------------------ MJCF numbers
@@ -265,8 +267,8 @@ def _params(base: dict, theta: np.ndarray) -> RoverParams:
 def fit(base: dict, mans: list[Manoeuvre], max_iter: int = 40) -> tuple[RoverParams, int]:
     """Least-squares fit of :data:`FITTED` on the ``fit`` manoeuvres.
 
-    The residual stacks the open-loop window errors of ``u, v, r``, each divided by the signal's
-    standard deviation over the fit data, so the three have equal weight.
+    The residual stacks the open-loop window errors of ``u`` and ``r``, each divided by the signal's
+    standard deviation over the fit data, so the two have equal weight.
     """
     from mujoco import minimize
     train = [m for m in mans if m.role == "fit"]
