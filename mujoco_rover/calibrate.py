@@ -297,6 +297,31 @@ def fit(base: dict, mans: list[Manoeuvre], max_iter: int = 40) -> tuple[RoverPar
     return _params(base, theta), len(trace)
 
 
+def threshold_scenarios():
+    """Fault-free runs the detection thresholds come from: three waypoint patterns (the paper's
+    serpentine, a lawnmower survey, random waypoints), ideal and noisy sensors, several seeds."""
+    from .scenario import Pattern, Scenario, bundled
+    serp, lawn = bundled("paper-nominal"), bundled("lawnmower-nominal")
+
+    def rand(seed: int) -> Scenario:
+        return Scenario(name=f"random-{seed}", duration_s=100.0,
+                        pattern=Pattern("random", (("seed", float(seed)),)))
+    return [serp, serp.replace(noise="default", seed=1), lawn, lawn.replace(noise="default", seed=2),
+            rand(21), rand(22).replace(noise="default", seed=3)]
+
+
+def derive_thresholds(params: RoverParams) -> tuple[dict[str, float], list[dict]]:
+    """Detection thresholds for ``params`` from :func:`threshold_scenarios` (evaluation module)."""
+    from analytic_model import evaluation
+    from .runner import run
+    runs, used = [], []
+    for s in threshold_scenarios():
+        r = run(s, model_params=params)
+        runs.append({n: r.extra[n] for n in evaluation.RESIDUALS})
+        used.append({"name": s.name, "noise": s.noise, "seed": s.seed})
+    return evaluation.derive_thresholds(runs, CONTROL_DT), used
+
+
 def calibrate(out: Path | None = None, max_iter: int = 40) -> dict:
     """Run the whole calibration; write the calibration file, its report (JSON) and a figure.
 
@@ -308,6 +333,8 @@ def calibrate(out: Path | None = None, max_iter: int = 40) -> dict:
     mans = manoeuvres()
     params, iters = fit(base, mans, max_iter=max_iter)
     report = fit_report(params, mans)
+    thresholds, threshold_runs = derive_thresholds(params)
+    from analytic_model import evaluation
     doc = {
         "schema": CALIBRATION_SCHEMA,
         "mjcf_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
@@ -320,6 +347,10 @@ def calibrate(out: Path | None = None, max_iter: int = 40) -> dict:
                 "fit_manoeuvres": [m.name for m in mans if m.role == "fit"],
                 "held_out_manoeuvres": [m.name for m in mans if m.role == "held-out"]},
         "report": report,
+        "thresholds": thresholds,
+        "thresholds_from": {"method": f"{evaluation.MARGIN} x peak of the trailing-mean residual "
+                                      f"after {evaluation.WARMUP_S:g} s over fault-free runs",
+                            "runs": threshold_runs},
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=2) + "\n")

@@ -78,6 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "(FILE-report.json) and a figure (FILE-fit.png).")
     c.add_argument("--out", type=Path, metavar="FILE",
                    help="calibration file to write (default: the shipped analytic_model/calibration.json)")
+    pp = sub.add_parser("paper", help="reproduce the paper: three runs, its figures, report.md",
+                        description="Run paper-nominal, paper-input-fault and paper-sensor-fault, "
+                        "draw the analogues of the paper's Fig. 2, 4, 5, 7 and 9, and write report.md "
+                        "with the paper's claims beside the measured numbers.")
+    pp.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: a new folder under runs/)")
     sub.add_parser("scenarios", help="list the bundled scenarios")
     return p
 
@@ -116,18 +121,14 @@ def cmd_run(args) -> int:
     scenario = _scenario_from_args(args)
     out = args.out if args.out is not None else _default_out(scenario.name)
     from . import output
-    from .plant import PhysicsError, default_model_path
+    from .plant import PhysicsError
     from .runner import PLANTS, run
 
     t0 = time.perf_counter()
     try:
         with output.staged_folder(out) as tmp:
             result = run(scenario, plant_factory=PLANTS[args.plant])
-            output.write_timeseries(result, tmp / "timeseries.csv")
-            output.write_summary(output.summarise(result, default_model_path()), tmp / "summary.json")
-            if not args.no_plots:
-                from .plots import write_figures
-                write_figures(result, tmp)
+            output.write_run(result, tmp, plots=not args.no_plots)
     except output.OutputError as e:
         raise UsageError(str(e)) from None
     except PhysicsError as e:
@@ -137,6 +138,28 @@ def cmd_run(args) -> int:
     reached = int((result.reached_s == result.reached_s).sum())
     print(f"{scenario.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s wall; "
           f"waypoints reached {reached}/{len(result.waypoints)}; wrote {out}")
+    return 0
+
+
+def cmd_paper(args) -> int:
+    out = args.out if args.out is not None else _default_out("paper")
+    from . import output
+    from .paper import reproduce
+    from .plant import PhysicsError
+    t0 = time.perf_counter()
+    try:
+        with output.staged_folder(out) as tmp:
+            diags = reproduce(tmp)
+    except output.OutputError as e:
+        raise UsageError(str(e)) from None
+    except PhysicsError as e:
+        print(f"{PROG}: physics error: {e}", file=sys.stderr)
+        return EXIT_PHYSICS
+    for name, d in diags.items():
+        found = ", ".join(f"{f['location']} {f['magnitude']:+.2f} @ {f['onset_s']:.2f} s" for f in d["diagnosis"])
+        print(f"{name}: alarm {'at %.2f s' % d['alarm']['first_s'] if d['alarm']['raised'] else 'none'}"
+              f"{'; diagnosed ' + found if found else ''}")
+    print(f"paper reproduced in {time.perf_counter() - t0:.1f} s; wrote {out}/report.md")
     return 0
 
 
@@ -170,7 +193,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
-        commands = {"run": cmd_run, "calibrate": cmd_calibrate, "scenarios": cmd_scenarios}
+        commands = {"run": cmd_run, "paper": cmd_paper, "calibrate": cmd_calibrate,
+                    "scenarios": cmd_scenarios}
         return commands[args.command](args)
     except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)

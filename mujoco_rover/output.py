@@ -86,10 +86,57 @@ def summarise(result: RunResult, model_path: Path | None = None) -> dict:
     return summary
 
 
+DIAGNOSIS_SCHEMA = "mujoco-rover.diagnosis/1"
+
+
+def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> dict:
+    """The content of ``diagnosis.json``: the onboard detector's verdict on a run.
+
+    Thresholds default to the shipped calibration's (``mujoco-rover calibrate`` derives them).
+    """
+    from analytic_model import calibration, evaluation
+    if thresholds is None:
+        thresholds = calibration.load_document().get("thresholds")
+        if thresholds is None:
+            raise OutputError("the calibration file holds no thresholds: run `mujoco-rover calibrate`")
+    cols = {n: result.extra[n] for n in evaluation.RESIDUALS}
+    ev = evaluation.evaluate(cols, result.t, thresholds)
+    return {
+        "schema": DIAGNOSIS_SCHEMA,
+        "faults_injected": [{"location": f.location, "magnitude": f.magnitude, "onset_s": f.onset_s}
+                            for f in result.scenario.faults],
+        "alarm": {"raised": ev.alarm, "first_s": ev.first_alarm_s},
+        "diagnosis": [f.to_dict() for f in ev.findings],
+        "signature": ev.signature,
+        "residuals": {n: {"threshold": float(thresholds[n]), "window_s": evaluation.WINDOW_S[n],
+                          "fired_s": ev.fired_s[n]} for n in evaluation.RESIDUALS},
+        "genisa": {k: result.genisa[k] for k in ("mean_iterations", "max_iterations",
+                                                  "nonconverged_steps", "bound_steps")}
+        if result.genisa else None,
+        "evaluation": {"persistence_s": evaluation.PERSISTENCE_S, "warmup_s": evaluation.WARMUP_S,
+                       "threshold_margin": evaluation.MARGIN,
+                       "isolation_window_s": evaluation.ISOLATION_WINDOW_S,
+                       "onset_lookback_s": evaluation.ONSET_LOOKBACK_S,
+                       "magnitude_window_s": evaluation.MAGNITUDE_WINDOW_S},
+    }
+
+
 def write_summary(summary: dict, path: Path) -> None:
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(summary, fh, indent=2, allow_nan=False)
         fh.write("\n")
+
+
+def write_run(result: RunResult, folder: Path, plots: bool = True) -> None:
+    """Everything a run folder holds: timeseries.csv, summary.json, diagnosis.json, figures."""
+    from .plant import default_model_path
+    write_timeseries(result, folder / "timeseries.csv")
+    write_summary(summarise(result, default_model_path()), folder / "summary.json")
+    if result.extra:
+        write_summary(diagnose(result), folder / "diagnosis.json")
+    if plots:
+        from .plots import write_figures
+        write_figures(result, folder)
 
 
 @contextmanager
@@ -103,7 +150,7 @@ def staged_folder(out: Path) -> Iterator[Path]:
     if out.exists():
         if not out.is_dir():
             raise OutputError(f"--out {str(out)!r} exists and is not a folder")
-        if any(out.iterdir()) and not (out / "summary.json").is_file():
+        if any(out.iterdir()) and not ((out / "summary.json").is_file() or (out / "report.md").is_file()):
             raise OutputError(f"--out {str(out)!r} exists and is not an earlier run folder; choose another")
     parent = out.parent if str(out.parent) else Path(".")
     try:

@@ -1,0 +1,167 @@
+"""``mujoco-rover paper``: the paper's three runs, its figures, and its claims beside our numbers.
+
+Runs ``paper-nominal``, ``paper-input-fault`` and ``paper-sensor-fault`` (each into its own run
+folder with ``diagnosis.json``), draws the analogues of the paper's Fig. 2, 4, 5, 7 and 9, and
+writes ``report.md``. Every number in the report is computed here, from the runs just made.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .output import diagnose, write_run
+from .runner import RunResult, run
+from .scenario import bundled
+
+SCENARIOS = ("paper-nominal", "paper-input-fault", "paper-sensor-fault")
+AFTER_S = 35.0            # "after the transient": the paper's fault is at 30 s
+
+
+def _mean(r: RunResult, name: str, lo: float, hi: float | None = None) -> float:
+    x = r.extra[name]
+    sel = (r.t >= lo) & (r.t <= (hi if hi is not None else r.t[-1])) & np.isfinite(x)
+    return float(x[sel].mean())
+
+
+def _figures(runs: dict[str, RunResult], out: Path) -> list[str]:
+    from .plots import _plt, moving_mean, plot_trajectory, plot_voltages
+    nom, inp, sen = (runs[n] for n in SCENARIOS)
+    names = []
+    plot_trajectory(nom, out / "fig2a_trajectory.png")
+    plot_voltages(nom, out / "fig2b_voltages.png")
+    plot_trajectory(inp, out / "fig4a_trajectory_input_fault.png", reference=nom)
+    plot_voltages(inp, out / "fig4b_voltages_input_fault.png", reference=nom)
+    plot_trajectory(sen, out / "fig5a_trajectory_sensor_fault.png", reference=nom)
+    plot_voltages(sen, out / "fig5b_voltages_sensor_fault.png", reference=nom)
+    names += ["fig2a_trajectory.png", "fig2b_voltages.png", "fig4a_trajectory_input_fault.png",
+              "fig4b_voltages_input_fault.png", "fig5a_trajectory_sensor_fault.png",
+              "fig5b_voltages_sensor_fault.png"]
+    plt = _plt()
+    for tag, r in (("a_input_fault", inp), ("b_sensor_fault", sen)):
+        fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), dpi=110, sharex=True)
+        for ax, c in zip(axes, ("x", "y")):
+            ax.plot(r.t, r.extra[f"r_y_ol.{c}"], color="C2", lw=1.0, label="open-loop parallel model (paper)")
+            ax.plot(r.t, r.extra[f"r_y.{c}"], color="C0", lw=1.2, label="drift-bounded generator (detector)")
+            ax.axvline(30.0, color="C1", ls="--", lw=1.0)
+            ax.set_ylabel(f"r_y.{c} (m)")
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=8)
+        axes[-1].set_xlabel("time (s)")
+        fig.suptitle(f"Fig. 7{tag[0]}: output residuals, {r.scenario.faults[0]}")
+        fig.tight_layout()
+        fig.savefig(out / f"fig7{tag}.png")
+        plt.close(fig)
+        names.append(f"fig7{tag}.png")
+        fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), dpi=110, sharex=True)
+        for ax, side, col in zip(axes, ("left", "right"), ("C0", "C3")):
+            x = r.extra[f"r_u.{side}"]
+            ax.plot(r.t, x, color=col, lw=0.4, alpha=0.3, label="per tick")
+            ax.plot(r.t, moving_mean(x, 100), color=col, lw=1.4, label="1 s trailing mean")
+            ax.axvline(30.0, color="C1", ls="--", lw=1.0)
+            ax.set_ylabel(f"r_u.{side} (V)")
+            ax.set_ylim(-2.5, 2.5)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8, loc="upper right")
+        axes[-1].set_xlabel("time (s)")
+        fig.suptitle(f"Fig. 9{tag[0]}: input residuals (GENISA), {r.scenario.faults[0]}")
+        fig.tight_layout()
+        fig.savefig(out / f"fig9{tag}.png")
+        plt.close(fig)
+        names.append(f"fig9{tag}.png")
+    return names
+
+
+def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
+    if v is None:
+        return "none"
+    return f"{v:+.{digits}f} {unit}".strip()
+
+
+def report(runs: dict[str, RunResult], diags: dict[str, dict], figures: list[str]) -> str:
+    """The text of ``report.md`` (all numbers from ``runs`` and ``diags``)."""
+    nom, inp, sen = (runs[n] for n in SCENARIOS)
+    dn, di, ds = (diags[n] for n in SCENARIOS)
+    L = [f"# The paper reproduced across the MuJoCo model-mismatch gap", "",
+         "Shilliday, McGookin & Thomson, *A Comparison of Forward and Inverse Simulation Methods "
+         "for Fault Detection on a Rover*, CoDIT 2022. \"The system\" is the MJCF rover in MuJoCo; "
+         "\"the model\" is the calibrated analytic Fossen model. Every number below was computed "
+         "by `mujoco-rover paper` from the three runs in this folder. Means are over "
+         f"t >= {AFTER_S:g} s unless stated; r_u is u_hat - u, r_y is y - y_hat.", ""]
+    L += ["## Input fault: -1 V on the left-hand motors at 30 s", "",
+          "| paper's claim | measured here |", "| --- | --- |"]
+    L.append(f"| the closed loop compensates: the rover follows the path (Fig. 4a) | all "
+             f"{int(np.isfinite(inp.reached_s).sum())}/{len(inp.waypoints)} waypoints reached |")
+    end = min(np.nanmax(inp.reached_s), np.nanmax(nom.reached_s))
+    dl = float(inp.u[(inp.t >= AFTER_S) & (inp.t < end), 0].mean()
+               - nom.u[(nom.t >= AFTER_S) & (nom.t < end), 0].mean())
+    L.append(f"| the commanded left voltage is higher than the model's (Fig. 4b) | commanded V_L "
+             f"{_fmt(dl, 'V')} vs the fault-free run (mean, 35 s to the last waypoint) |")
+    L.append(f"| the model veers (Fig. 4a) | open-loop model X, Y residual shift "
+             f"{_fmt(_mean(inp, 'r_y_ol.x', AFTER_S, 60) - _mean(nom, 'r_y_ol.x', AFTER_S, 60), 'm', 2)}, "
+             f"{_fmt(_mean(inp, 'r_y_ol.y', AFTER_S, 60) - _mean(nom, 'r_y_ol.y', AFTER_S, 60), 'm', 2)} (35-60 s) |")
+    L.append(f"| X and Y output residuals excited, without saying what the fault is (Fig. 7a) | "
+             f"see above; detector velocity residuals r_y.u, r_y.r shift "
+             f"{_fmt(_mean(inp, 'r_y.u', AFTER_S, 60) - _mean(nom, 'r_y.u', AFTER_S, 60), 'm/s')}, "
+             f"{_fmt(_mean(inp, 'r_y.r', AFTER_S, 60) - _mean(nom, 'r_y.r', AFTER_S, 60), 'rad/s')} |")
+    L.append(f"| left input residual steps to -1 V, right stays at 0 V (Fig. 9a) | mean r_u.left "
+             f"{_fmt(_mean(inp, 'r_u.left', AFTER_S), 'V')}, r_u.right {_fmt(_mean(inp, 'r_u.right', AFTER_S), 'V')} |")
+    L += _diag_rows(di)
+    L += ["", "## Sensor fault: -1 m on the X-position sensor at 30 s", "",
+          "| paper's claim | measured here |", "| --- | --- |"]
+    after = (sen.t >= 45.0) & (sen.t < np.nanmax(sen.reached_s))
+    L.append(f"| the true rover ends up 1 m off in X while the sensed path looks right (Fig. 5) | true "
+             f"minus sensed X {_fmt(float(np.mean(sen.x[after, 3] - sen.y[after, 3])), 'm')} (45 s to the last waypoint) |")
+    L.append(f"| only the X output residual is excited, and it equals the fault (Fig. 7b) | r_y.x shift "
+             f"{_fmt(_mean(sen, 'r_y.x', AFTER_S, 60) - _mean(nom, 'r_y.x', AFTER_S, 60), 'm')}; r_y.y "
+             f"{_fmt(_mean(sen, 'r_y.y', AFTER_S, 60) - _mean(nom, 'r_y.y', AFTER_S, 60), 'm')}; r_y.psi "
+             f"{_fmt(_mean(sen, 'r_y.psi', AFTER_S, 60) - _mean(nom, 'r_y.psi', AFTER_S, 60), 'rad')} (35-60 s) |")
+    L.append(f"| input residuals unaffected, since GENISA is driven by accelerations (Fig. 9b) | change of "
+             f"mean r_u.left {_fmt(_mean(sen, 'r_u.left', AFTER_S) - _mean(nom, 'r_u.left', AFTER_S), 'V')}, "
+             f"r_u.right {_fmt(_mean(sen, 'r_u.right', AFTER_S) - _mean(nom, 'r_u.right', AFTER_S), 'V')} |")
+    L += _diag_rows(ds)
+    L += ["", "## Fault-free run", "", "| paper's claim | measured here |", "| --- | --- |"]
+    L.append(f"| a detection threshold is needed for the turn spikes (Sec. IV-C) | thresholds from "
+             f"fault-free runs (calibration file); alarm raised on this run: "
+             f"**{'yes, at ' + format(dn['alarm']['first_s'], '.2f') + ' s' if dn['alarm']['raised'] else 'no'}** |")
+    L.append(f"| residuals stay near zero (Fig. 9) | mean r_u.left {_fmt(_mean(nom, 'r_u.left', 5.0), 'V')}, "
+             f"r_u.right {_fmt(_mean(nom, 'r_u.right', 5.0), 'V')} (after 5 s) |")
+    L.append("")
+    L.append("Thresholds used: " + ", ".join(f"{k} {v['threshold']:.3g}" for k, v in dn["residuals"].items()) + ".")
+    g = dn.get("genisa") or {}
+    L.append(f"GENISA on the fault-free run: mean {g.get('mean_iterations', float('nan')):.2f} and max "
+             f"{g.get('max_iterations')} Newton corrections per step, {g.get('nonconverged_steps')} "
+             f"non-converged and {g.get('bound_steps')} bound-limited steps.")
+    L += ["", "## Figures", ""] + [f"- [{f}]({f})" for f in figures] + [""]
+    return "\n".join(L)
+
+
+def _diag_rows(d: dict) -> list[str]:
+    inj = d["faults_injected"][0]
+    rows = []
+    if not d["diagnosis"]:
+        rows.append(f"| (ours) the detector isolates the fault | **not detected** "
+                    f"(alarm: {d['alarm']['raised']}) |")
+        return rows
+    f = d["diagnosis"][0]
+    rows.append(f"| (ours) detection and isolation | alarm at {d['alarm']['first_s']:.2f} s "
+                f"(delay {d['alarm']['first_s'] - inj['onset_s']:.2f} s); diagnosed **{f['location']}** "
+                f"from {f['residual']}, onset {f['onset_s']:.2f} s, magnitude {f['magnitude']:+.3f} "
+                f"(injected {inj['location']} {inj['magnitude']:+g} at {inj['onset_s']:g} s); "
+                f"{len(d['diagnosis'])} diagnosis entr{'y' if len(d['diagnosis']) == 1 else 'ies'} |")
+    return rows
+
+
+def reproduce(out: Path) -> dict:
+    """Run the paper into ``out`` (an existing, staged folder); returns the three diagnoses."""
+    runs = {n: run(bundled(n)) for n in SCENARIOS}
+    diags = {}
+    for n, r in runs.items():
+        (out / n).mkdir()
+        write_run(r, out / n, plots=False)
+        diags[n] = json.loads((out / n / "diagnosis.json").read_text())
+    figures = _figures(runs, out)
+    (out / "report.md").write_text(report(runs, diags, figures), encoding="utf-8")
+    return diags

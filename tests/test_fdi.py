@@ -1,0 +1,95 @@
+"""Fault detection and isolation across the MuJoCo gap: the paper's claims, every location with
+both signs on two waypoint patterns, with ideal and noisy sensors, and no false alarms."""
+
+from __future__ import annotations
+
+import pytest
+
+from mujoco_rover import output, runner, scenario
+from mujoco_rover.faults import LOCATIONS, FaultSpec
+from mujoco_rover.scenario import Pattern, Scenario
+
+#: The detector's design point per location: the fault size it is built to isolate (README
+#: "Fault detection and isolation" lists the smallest sizes measured to be detected).
+DESIGN = {"input.left": 1.0, "input.right": 1.0, "sensor.u": 0.2, "sensor.v": 0.2,
+          "sensor.r": 0.1, "sensor.x": 1.0, "sensor.y": 1.0, "sensor.psi": 0.2}
+ONSET = 30.0
+
+
+def _diagnose(s: Scenario) -> dict:
+    return output.diagnose(runner.run(s))
+
+
+def _check_isolated(d: dict, location: str, magnitude: float, onset: float = ONSET) -> None:
+    assert d["alarm"]["raised"], d
+    assert len(d["diagnosis"]) == 1, d["diagnosis"]          # no second, wrong diagnosis
+    f = d["diagnosis"][0]
+    assert f["location"] == location, (f, d["signature"])
+    assert abs(f["onset_s"] - onset) <= 0.5, f                # the issue's 0.5 s
+    assert abs(f["magnitude"] - magnitude) <= 0.1 * abs(magnitude), f   # the issue's 10 %
+    assert f["detected_s"] >= onset and d["alarm"]["first_s"] >= onset
+
+
+@pytest.mark.parametrize("name, location", [("paper-input-fault", "input.left"),
+                                            ("paper-sensor-fault", "sensor.x")])
+def test_paper_faults_diagnosed(paper_runs, name, location):
+    d = output.diagnose(paper_runs(name))
+    _check_isolated(d, location, -1.0)
+
+
+def test_paper_nominal_no_alarm(paper_runs):
+    d = output.diagnose(paper_runs("paper-nominal"))
+    assert not d["alarm"]["raised"] and d["diagnosis"] == [], d
+
+
+def _patterns():
+    return {"serpentine": scenario.bundled("paper-nominal"),
+            "lawnmower": scenario.bundled("lawnmower-nominal")}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pattern", ["serpentine", "lawnmower"])
+@pytest.mark.parametrize("sign", [-1.0, 1.0])
+@pytest.mark.parametrize("location", LOCATIONS)
+def test_every_location_isolated(pattern, sign, location):
+    base = _patterns()[pattern]
+    mag = sign * DESIGN[location]
+    _check_isolated(_diagnose(base.replace(faults=(FaultSpec(location, mag, ONSET),))), location, mag)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sign", [-1.0, 1.0])
+@pytest.mark.parametrize("location", LOCATIONS)
+def test_every_location_isolated_with_noise(sign, location):
+    base = scenario.bundled("paper-nominal").replace(noise="default", seed=11)
+    mag = sign * DESIGN[location]
+    _check_isolated(_diagnose(base.replace(faults=(FaultSpec(location, mag, ONSET),))), location, mag)
+
+
+#: Fault-free runs NOT used to set the thresholds (those are listed in the calibration file):
+#: other seeds, other random waypoints, noise on and off.
+FAULT_FREE = [
+    scenario.bundled("paper-nominal").replace(noise="default", seed=5),
+    scenario.bundled("lawnmower-nominal").replace(noise="default", seed=6),
+    Scenario(name="random-31", duration_s=100.0, pattern=Pattern("random", (("seed", 31.0),))),
+    Scenario(name="random-32", duration_s=100.0, noise="default", seed=7,
+             pattern=Pattern("random", (("seed", 32.0),))),
+    Scenario(name="serpentine-wide", duration_s=100.0,
+             pattern=Pattern("serpentine", (("amplitude_m", 4.0), ("leg_length_m", 8.0), ("legs", 7)))),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("s", FAULT_FREE, ids=lambda s: f"{s.name}-{s.noise}-{s.seed}")
+def test_no_false_alarm(s):
+    d = _diagnose(s)
+    assert not d["alarm"]["raised"], (d["alarm"], d["signature"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("location, magnitude", [("input.left", -0.15), ("sensor.x", -0.05)])
+def test_too_small_fault_not_guessed(location, magnitude):
+    """A fault well under the detector's threshold is reported as not detected."""
+    d = _diagnose(scenario.bundled("paper-nominal").replace(
+        faults=(FaultSpec(location, magnitude, ONSET),)))
+    assert not d["alarm"]["raised"] and d["diagnosis"] == [], d
