@@ -21,6 +21,11 @@ signature, read in this order (single-fault assumption):
 =============================================== ========================================
 signature                                        diagnosis
 =============================================== ========================================
+a velocity residual and a pose residual (the     the velocity sensor: ``sensor.r`` if
+dead-reckoned pose ramps: the velocity sensors   ``r_y.r`` and ``r_y.psi`` fire, else the
+lie; an input fault moves the real rover, which  velocity residual largest relative to
+the sensors see, so its pose residuals stay      its threshold
+quiet)
 one input residual ``r_u.<side>`` (the other     ``input.<side>`` (output residuals may
 quiet)                                           fire too: still an input fault)
 both input residuals and ``r_y.u``               ``sensor.u`` (a speed bias shifts the
@@ -217,6 +222,13 @@ def _isolate(sig: list[str], rel: dict[str, float]) -> str | None:
     inputs = [n for n in INPUT_RESIDUALS if n in sig]
     vel = [n for n in VELOCITY_RESIDUALS if n in sig]
     pose = [n for n in POSE_RESIDUALS if n in sig]
+    if vel and pose:
+        # The drift-bounded pose is dead-reckoned from the velocity sensors: a velocity-sensor
+        # fault makes it ramp, an input fault does not (the sensors see the real motion).
+        if "r_y.r" in vel and "r_y.psi" in pose:
+            return "sensor.r"
+        best = max(vel, key=lambda n: rel[n])
+        return "sensor." + best.split(".")[1]
     if len(inputs) == 1:
         return "input." + inputs[0].split(".")[1]
     if len(inputs) == 2:

@@ -48,3 +48,21 @@ def test_held_out_fit_reported():
     for v in held.values():
         for kind in ("open_loop_10s", "one_step"):
             assert all(math.isfinite(v[kind][s]) for s in ("u", "r"))
+
+
+@pytest.mark.slow
+def test_calibration_regenerates_to_the_shipped_file(tmp_path):
+    """`mujoco-rover calibrate` run afresh reproduces the shipped parameters and thresholds.
+
+    The whole chain is deterministic (seeded manoeuvres, deterministic MuJoCo, a deterministic
+    solver), so on one machine the result is identical; 1e-6 relative leaves room only for
+    floating-point differences between BLAS builds, far below anything that moves a residual
+    (a 1e-6 change of a parameter moves the input residual by micro-volts)."""
+    doc = calibrate.calibrate(tmp_path / "calibration.json")
+    shipped = calibration.load_document()
+    for key, value in shipped["params"].items():
+        assert doc["params"][key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
+    for key, value in shipped["thresholds"].items():
+        assert doc["thresholds"][key] == pytest.approx(value, rel=1e-6), key
+    assert (tmp_path / "calibration-report.json").is_file()
+    assert (tmp_path / "calibration-fit.png").stat().st_size > 10_000
