@@ -34,9 +34,12 @@ both input residuals and ``r_y.r``               ``sensor.r`` (differential mode
 both input residuals and ``r_y.v``               ``sensor.v``
 both input residuals, no velocity residual       the input whose residual is larger
                                                  (relative to its threshold)
-no input residual; velocity residuals first      ``sensor.u``, ``sensor.r``, ``sensor.v``
-no input residual; one pose residual             ``sensor.x``, ``sensor.y``, ``sensor.psi``
+no input residual; velocity residuals only       not isolated: a small input fault or a
+                                                 velocity-sensor fault (candidates listed)
+no input residual; one pose residual, settled    ``sensor.x``, ``sensor.y``, ``sensor.psi``
                                                  (the largest relative to its threshold)
+no input residual; a pose residual still growing not isolated (a small velocity-sensor
+                                                 fault's ramp, or a drifting pose sensor)
 =============================================== ========================================
 
 Onset and size: the onset is the change point of the isolating residual (per-tick values) in
@@ -133,6 +136,8 @@ class Evaluation:
     first_alarm_s: float | None
     signature: list[str] = field(default_factory=list)
     findings: list[Finding] = field(default_factory=list)
+    #: locations the signature cannot tell apart when it isolates nothing (empty otherwise)
+    candidates: list[str] = field(default_factory=list)
 
     @property
     def alarm(self) -> bool:
@@ -203,8 +208,9 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ev.signature = sig
     rel = {n: float(np.abs(s[n][min(k_iso, len(t) - 1)]) / thresholds[n]) if thresholds[n] > 0
            else math.inf for n in sig}
-    location = _isolate(sig, rel)
+    location, candidates = _isolate(sig, rel, s, k_iso, dt, thresholds)
     if location is None:
+        ev.candidates = candidates
         return ev
     res = LOCATION_RESIDUAL[location]
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
@@ -217,8 +223,27 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     return ev
 
 
-def _isolate(sig: list[str], rel: dict[str, float]) -> str | None:
-    """Apply the signature table (module docstring)."""
+def _ramping(x: np.ndarray, threshold: float, k: int, dt: float) -> bool:
+    """True if the smoothed residual ``x`` ramps rather than steps up to tick ``k``.
+
+    From the start of its last excursion beyond half the threshold, a step reaches its full
+    level within the smoothing window, a ramp (the dead-reckoned pose of a lying velocity
+    sensor) keeps growing: ramp if one second into the excursion the residual is still under
+    60 % of its level at ``k``.
+    """
+    k = min(k, len(x) - 1)
+    above = np.abs(x[:k + 1]) > threshold / 2
+    if not above[k]:
+        return False
+    below = np.flatnonzero(~above)
+    start = int(below[-1]) + 1 if len(below) else 0
+    j = min(k, start + int(round(1.0 / dt)))
+    return abs(x[j]) < 0.6 * abs(x[k])
+
+
+def _isolate(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
+             dt: float, thresholds: Mapping[str, float]) -> tuple[str | None, list[str]]:
+    """Apply the signature table (module docstring); ``(location, [])`` or ``(None, candidates)``."""
     inputs = [n for n in INPUT_RESIDUALS if n in sig]
     vel = [n for n in VELOCITY_RESIDUALS if n in sig]
     pose = [n for n in POSE_RESIDUALS if n in sig]
@@ -226,21 +251,26 @@ def _isolate(sig: list[str], rel: dict[str, float]) -> str | None:
         # The drift-bounded pose is dead-reckoned from the velocity sensors: a velocity-sensor
         # fault makes it ramp, an input fault does not (the sensors see the real motion).
         if "r_y.r" in vel and "r_y.psi" in pose:
-            return "sensor.r"
+            return "sensor.r", []
         best = max(vel, key=lambda n: rel[n])
-        return "sensor." + best.split(".")[1]
+        return "sensor." + best.split(".")[1], []
     if len(inputs) == 1:
-        return "input." + inputs[0].split(".")[1]
+        return "input." + inputs[0].split(".")[1], []
     if len(inputs) == 2:
         for n, loc in (("r_y.u", "sensor.u"), ("r_y.r", "sensor.r"), ("r_y.v", "sensor.v")):
             if n in vel:
-                return loc
+                return loc, []
         best = max(inputs, key=lambda n: rel[n])
-        return "input." + best.split(".")[1]
+        return "input." + best.split(".")[1], []
     if vel:
-        best = max(vel, key=lambda n: rel[n])
-        return "sensor." + best.split(".")[1]
+        # A velocity residual alone: an input fault too small for r_u, or a velocity-sensor
+        # fault whose pose ramp has not crossed yet. Not isolated, not guessed.
+        return None, ["input.left", "input.right"] + ["sensor." + n.split(".")[1] for n in vel]
     if pose:
         best = max(pose, key=lambda n: rel[n])
-        return "sensor." + best.split(".")[1]
-    return None
+        if _ramping(s[best], thresholds[best], k, dt):
+            # A growing pose residual alone is the ramp of a small velocity-sensor fault (or
+            # a drifting pose sensor): ambiguous.
+            return None, ["sensor." + best.split(".")[1], "sensor.u", "sensor.v", "sensor.r"]
+        return "sensor." + best.split(".")[1], []
+    return None, []

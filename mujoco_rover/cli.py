@@ -83,6 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "draw the analogues of the paper's Fig. 2, 4, 5, 7 and 9, and write report.md "
                         "with the paper's claims beside the measured numbers.")
     pp.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: a new folder under runs/)")
+    b = sub.add_parser("bench", help="benchmark the pipeline against bare MuJoCo physics",
+                       description="Measure, in one process, bare physics, the full pipeline, the "
+                       "onboard FDI alone, GENISA iterations and peak memory; print a table and "
+                       "optionally write JSON (medians over repeats).")
+    from .bench import add_arguments as add_bench_arguments
+    add_bench_arguments(b)
     sub.add_parser("scenarios", help="list the bundled scenarios")
     return p
 
@@ -193,8 +199,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
+        from .bench import cmd_bench
         commands = {"run": cmd_run, "paper": cmd_paper, "calibrate": cmd_calibrate,
-                    "scenarios": cmd_scenarios}
+                    "bench": cmd_bench, "scenarios": cmd_scenarios}
         return commands[args.command](args)
     except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)

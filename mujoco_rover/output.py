@@ -108,6 +108,7 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
         "alarm": {"raised": ev.alarm, "first_s": ev.first_alarm_s},
         "diagnosis": [f.to_dict() for f in ev.findings],
         "signature": ev.signature,
+        "isolation": {"isolated": bool(ev.findings) or not ev.alarm, "candidates": ev.candidates},
         "residuals": {n: {"threshold": float(thresholds[n]), "window_s": evaluation.WINDOW_S[n],
                           "fired_s": ev.fired_s[n]} for n in evaluation.RESIDUALS},
         "genisa": {k: result.genisa[k] for k in ("mean_iterations", "max_iterations",
