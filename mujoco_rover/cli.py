@@ -144,6 +144,11 @@ def cmd_run(args) -> int:
     reached = int((result.reached_s == result.reached_s).sum())
     print(f"{scenario.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s wall; "
           f"waypoints reached {reached}/{len(result.waypoints)}; wrote {out}")
+    g = result.genisa
+    if g and (g["nonconverged_steps"] or g["bound_steps"]):
+        print(f"{PROG}: warning: GENISA did not converge on {g['nonconverged_steps']} step(s) and "
+              f"hit the voltage bounds on {g['bound_steps']} (flagged per tick in timeseries.csv, "
+              f"counted in summary.json)", file=sys.stderr)
     return 0
 
 
