@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from analytic_model.evaluation import trailing_mean as moving_mean  # the detector's own filter
+
 from .runner import RunResult
 
 
@@ -87,15 +89,6 @@ def plot_voltages(result: RunResult, path: Path, reference: RunResult | None = N
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-
-
-def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
-    """Trailing mean over ``n`` samples (causal; the first ``n - 1`` use what there is)."""
-    x = np.nan_to_num(np.asarray(x, dtype=float))
-    c = np.cumsum(np.r_[0.0, x])
-    k = np.arange(1, len(x) + 1)
-    lo = np.maximum(k - n, 0)
-    return (c[k] - c[lo]) / (k - lo)
 
 
 def plot_output_residuals(result: RunResult, path: Path) -> None:
