@@ -50,6 +50,34 @@ def _duration(text: str) -> float:
     return v
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--size must be WIDTHxHEIGHT, e.g. 1280x720, got {text!r}") from None
+    return w, h
+
+
+def _positive(flag: str):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"{flag} must be a finite number > 0, got {text!r}")
+        return v
+    return parse
+
+
+def _video_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fps", type=_positive("--fps"), default=30.0, help="video frames per second (default 30)")
+    p.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH",
+                   help="video size in pixels, even numbers (default 1280x720)")
+    p.add_argument("--speedup", type=_positive("--speedup"), default=1.0,
+                   help="simulated seconds per video second (default 1: real time)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="MuJoCo rover testbed for model-based fault detection "
                 "and isolation (Shilliday, McGookin & Thomson, CoDIT 2022).")
@@ -68,6 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--noise", choices=("none", "default"), help="sensor noise preset (default: the scenario's, none)")
     r.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: a new folder under runs/)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.add_argument("--video", action="store_true",
+                   help="also render video.mp4 offscreen (EGL; about 1.4x the simulated time at the defaults)")
+    _video_arguments(r)
     r.add_argument("--plant", choices=("mujoco", "analytic"), default="mujoco",
                    help="the system: the MJCF rover (default) or the analytic model itself "
                         "(no model mismatch: the residuals vanish)")
@@ -89,6 +120,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "optionally write JSON (medians over repeats).")
     from .bench import add_arguments as add_bench_arguments
     add_bench_arguments(b)
+    v = sub.add_parser("render", help="render video.mp4 of a finished run from its saved data",
+                       description="Render video.mp4 into RUN_DIR from its timeseries.csv, summary.json "
+                       "and diagnosis.json, without re-simulating (offscreen, MUJOCO_GL=egl by default).")
+    v.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a folder written by `mujoco-rover run`")
+    v.add_argument("--out", type=Path, metavar="FILE", help="video file (default RUN_DIR/video.mp4)")
+    _video_arguments(v)
     sub.add_parser("scenarios", help="list the bundled scenarios")
     return p
 
@@ -123,7 +160,36 @@ def _default_out(name: str) -> Path:
     return out
 
 
+def _video_check(args):
+    """Validate the video flags before anything runs; choose the GL backend before mujoco loads."""
+    from .video import VideoError, _check_args, ensure_gl_backend
+    try:
+        _check_args(args.size, args.fps, args.speedup)
+        ensure_gl_backend()
+    except VideoError as e:
+        raise UsageError(str(e)) from None
+
+
+def _render(run_dir: Path, out: Path | None, args) -> dict:
+    from .video import render_video
+    return render_video(run_dir, out, fps=args.fps, size=args.size, speedup=args.speedup)
+
+
+def cmd_render(args) -> int:
+    _video_check(args)
+    from .video import VideoError
+    try:
+        stats = _render(args.run_dir, args.out, args)
+    except VideoError as e:
+        raise UsageError(str(e)) from None
+    print(f"rendered {stats['frames']} frames in {stats['wall_s']:.1f} s "
+          f"({stats['fps_rendered']:.1f} frames/s); wrote {stats['path']}")
+    return 0
+
+
 def cmd_run(args) -> int:
+    if args.video:
+        _video_check(args)
     scenario = _scenario_from_args(args)
     out = args.out if args.out is not None else _default_out(scenario.name)
     from . import output
@@ -135,6 +201,12 @@ def cmd_run(args) -> int:
         with output.staged_folder(out) as tmp:
             result = run(scenario, plant_factory=PLANTS[args.plant])
             output.write_run(result, tmp, plots=not args.no_plots)
+            if args.video:
+                from .video import VideoError
+                try:
+                    vstats = _render(tmp, None, args)
+                except VideoError as e:
+                    raise UsageError(str(e)) from None
     except output.OutputError as e:
         raise UsageError(str(e)) from None
     except PhysicsError as e:
@@ -144,6 +216,9 @@ def cmd_run(args) -> int:
     reached = int((result.reached_s == result.reached_s).sum())
     print(f"{scenario.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s wall; "
           f"waypoints reached {reached}/{len(result.waypoints)}; wrote {out}")
+    if args.video:
+        print(f"video: {vstats['frames']} frames in {vstats['wall_s']:.1f} s "
+              f"({vstats['fps_rendered']:.1f} frames/s)")
     g = result.genisa
     if g and (g["nonconverged_steps"] or g["bound_steps"]):
         print(f"{PROG}: warning: GENISA did not converge on {g['nonconverged_steps']} step(s) and "
@@ -206,7 +281,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_USAGE
         from .bench import cmd_bench
         commands = {"run": cmd_run, "paper": cmd_paper, "calibrate": cmd_calibrate,
-                    "bench": cmd_bench, "scenarios": cmd_scenarios}
+                    "bench": cmd_bench, "render": cmd_render, "scenarios": cmd_scenarios}
         return commands[args.command](args)
     except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)

@@ -122,7 +122,7 @@ def test_waypoints_only_file_and_overrides(tmp_path):
         rows = list(csv.reader(fh))
     assert tuple(rows[0][:len(CORE_COLUMNS)]) == CORE_COLUMNS
     assert len(rows) == 1 + 1200
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["diagnosis.json", "summary.json", "timeseries.csv"]
 
 
 def test_plots_written_and_rerun_replaces(tmp_path):

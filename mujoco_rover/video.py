@@ -1,0 +1,905 @@
+"""Offscreen video of a finished run (issue 6): ``video.mp4`` from ``timeseries.csv`` and
+``summary.json``, without re-simulating.
+
+Each frame shows, on the left (62 % of the width), the MuJoCo scene seen by a camera that
+follows the rover:
+
+- the rover (the MJCF, yellow) at its true pose ``x.x, x.y, x.psi``; its wheels turn with the
+  side speeds ``x.u -/+ x.r * track / 2`` (cosmetic);
+- the waypoints as posts with translucent discs of their circles of acceptance (light grey
+  ahead, orange the active one, dark grey once reached) and the path driven so far (a white
+  ribbon);
+- the open-loop parallel model ``yhat_ol.x, yhat_ol.y, yhat_ol.psi`` as a translucent cyan
+  "ghost" rover (slightly larger than the rover, so the two never z-fight), with its path in
+  green (the model's colour in ``plots.py``): after an input fault the model "veers" away from
+  the rover;
+- the pose the sensors report, ``y.x, y.y, y.psi``, as a red sphere on a post with a heading
+  arrow (a sensor fault on x shows as a marker 1 m away from the rover);
+- as text: the simulation time, the fault (and whether it is active yet), the model's distance
+  from the rover (the ghost leaves the view beyond 5 m), and once raised the FDI alarm and the
+  isolated fault of ``diagnosis.json``;
+
+and on the right a strip chart of the input residuals ``r_u.left, r_u.right`` (per tick, faint,
+and their 1 s trailing mean), the output residuals ``r_y.x, r_y.y, r_y.psi`` (as the trailing
+means of their ``window_s`` when ``diagnosis.json`` gives one: the values its thresholds apply
+to), the thresholds (dashed, +-) and the alarm instant (red) when ``diagnosis.json`` (or
+``summary.json``) provides them, the fault onsets (orange, dashed) and a time cursor; the
+future is drawn faded.
+
+Frame ``i`` shows the simulation time ``t_i = i * speedup / fps`` and samples the last tick at or
+before it; a run of ``duration = ticks * control_period_s`` gives ``floor(duration * fps /
+speedup)`` frames. The camera's framing (distance, offset towards the ghost) is a low-pass
+filtered function of the 100 Hz data, so it does not depend on the frame rate.
+
+A run without the onboard FDI columns is rendered without the ghost (no ``yhat_ol.*``) and
+without the chart (no ``r_u.*``/``r_y.*``; the 3D view then takes the whole frame), rather
+than refused.
+
+Frames go to ffmpeg (``imageio-ffmpeg``, H.264, ``yuv420p``) as they are produced, into a
+temporary file beside ``out`` that is renamed at the end: a failed render leaves no
+``video.mp4``.
+
+OpenGL: MuJoCo picks its GL backend from ``MUJOCO_GL`` once, when ``mujoco`` is first imported;
+:func:`ensure_gl_backend` chooses EGL on a machine without a display. This module imports
+``mujoco`` (and matplotlib) only inside its functions.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+# The chart draws the very filter the detector's thresholds apply to.
+from analytic_model.evaluation import trailing_mean
+
+#: The one-line fix for a missing OpenGL backend.
+GL_FIX = "set MUJOCO_GL=egl (or osmesa) before starting"
+
+#: Share of the frame width taken by the 3D view when the chart is shown.
+VIEW_SHARE = 0.62
+MIN_SIZE = (160, 90)
+MAX_SIZE = (3840, 2160)
+
+REQUIRED_COLUMNS = ("t", "x.x", "x.y", "x.psi", "y.x", "y.y", "y.psi")
+GHOST_COLUMNS = ("yhat_ol.x", "yhat_ol.y", "yhat_ol.psi")
+CHART_COLUMNS = ("r_u.left", "r_u.right", "r_y.x", "r_y.y", "r_y.psi")
+OPTIONAL_COLUMNS = ("x.u", "x.r", "ref.waypoint")
+
+# Colours (RGBA, 0..1) of the 3D decorations.
+GHOST_RGBA = (0.0, 0.9, 1.0, 0.35)
+SENSED_RGBA = (0.9, 0.05, 0.05, 1.0)
+PATH_RGBA = (0.97, 0.97, 0.97, 1.0)
+GHOST_PATH_RGBA = (0.15, 0.65, 0.15, 0.9)
+WP_RGBA = {"ahead": (0.9, 0.9, 0.9, 1.0), "active": (1.0, 0.5, 0.0, 1.0),
+           "reached": (0.25, 0.25, 0.25, 1.0)}
+DISC_ALPHA = 0.18
+
+# Camera: a 3/4 elevated view at a fixed world azimuth (azimuth 60 deg: looking 60 deg left of
+# +X, so forward along the serpentine from its right-hand side), 30 deg down, its look-at point
+# on the rover, pulled back and shifted towards the ghost while the two drift apart (up to
+# GHOST_FIT_M; beyond it the ghost leaves the view).
+CAM_AZIMUTH_DEG = 60.0
+CAM_ELEVATION_DEG = -30.0
+CAM_DISTANCE_M = 3.5
+CAM_TAU_S = 1.0
+GHOST_FIT_M = 5.0
+
+#: Multisample anti-aliasing of the offscreen buffer (the MJCF's default is 4). Off: in software
+#: GL (llvmpipe) 4x MSAA makes a frame ~1.7x as expensive (52 vs 31 ms at 794x720) for edges
+#: that H.264 softens anyway. Set to 4 before calling render_video for smoother edges.
+OFFSAMPLES = 0
+
+#: Trailing-mean window of the input residuals on the chart when diagnosis.json gives none, s
+#: (as in plots.py). A residual with a ``window_s`` in diagnosis.json is drawn as that trailing
+#: mean, the value its threshold applies to (the output residuals, smooth, are drawn per tick
+#: otherwise).
+RU_WINDOW_S = 1.0
+
+
+class VideoError(RuntimeError):
+    """The video cannot be made (the message is one line for the user)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# OpenGL backend
+
+_CHOSEN_BY_US = False
+
+
+def _headless() -> bool:
+    """True on Linux without an X11 or Wayland display (elsewhere the native context works)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    return not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _user_gl() -> str:
+    """MUJOCO_GL as the user set it ('' if unset or set by :func:`ensure_gl_backend`)."""
+    if _CHOSEN_BY_US:
+        return ""
+    return os.environ.get("MUJOCO_GL", "").strip().lower()
+
+
+def ensure_gl_backend() -> str:
+    """Choose an OpenGL backend for offscreen rendering; returns its name.
+
+    **Call it before anything imports mujoco** (``mujoco_rover.plant`` and
+    ``mujoco_rover.output`` do): MuJoCo reads ``MUJOCO_GL`` once, at import. When the machine
+    has no display (Linux without ``DISPLAY``/``WAYLAND_DISPLAY``) and the user did not set
+    ``MUJOCO_GL``, it sets ``MUJOCO_GL=egl`` (OSMesa is the documented fallback:
+    ``MUJOCO_GL=osmesa``, software only, needs libOSMesa). A value the user set is left alone.
+
+    If mujoco is already imported, it checks instead that an offscreen context can be made: with
+    the backend mujoco was imported with, or, on a headless machine where the user did not set
+    ``MUJOCO_GL``, with EGL or OSMesa directly. When none works it raises :class:`VideoError`
+    naming the fix ("set MUJOCO_GL=egl (or osmesa) before starting").
+    """
+    global _CHOSEN_BY_US
+    if "mujoco" not in sys.modules:
+        user = os.environ.get("MUJOCO_GL", "").strip().lower()
+        if not user and _headless():
+            os.environ["MUJOCO_GL"] = "egl"
+            _CHOSEN_BY_US = True
+            return "egl"
+        return user or "default"
+    import mujoco
+    model = mujoco.MjModel.from_xml_string("<mujoco/>")
+    gl, mjr, name = _open_gl(model, 16, 16)
+    _close_gl(gl, mjr)
+    return name
+
+
+def _gl_candidates() -> list[tuple[str, object]]:
+    """(name, loader) of the GL context classes to try, in order."""
+    import mujoco
+
+    def imported():
+        cls = getattr(mujoco, "GLContext", None)
+        if cls is None:
+            raise ImportError("mujoco has no GLContext (MUJOCO_GL disables rendering?)")
+        return cls
+
+    def egl():
+        from mujoco.egl import GLContext
+        return GLContext
+
+    def osmesa():
+        from mujoco.osmesa import GLContext
+        return GLContext
+
+    if _headless() and not _user_gl():
+        # mujoco's own default (GLFW) needs a display: go straight to the headless backends.
+        return [("egl", egl), ("osmesa", osmesa)]
+    cls = getattr(mujoco, "GLContext", None)
+    mod = getattr(cls, "__module__", "") or ""
+    name = mod.rsplit(".", 1)[-1] if mod.startswith("mujoco.") else (_user_gl() or "default")
+    return [(name, imported)]
+
+
+def _open_gl(model, width: int, height: int):
+    """An offscreen GL context and a MuJoCo render context; raises :class:`VideoError`."""
+    import mujoco
+    errors = []
+    for name, loader in _gl_candidates():
+        gl = None
+        try:
+            cls = loader()
+            gl = cls(width, height)
+            gl.make_current()
+            mjr = mujoco.MjrContext(model, _font_scale(height).value)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, mjr)
+            if mjr.currentBuffer != mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value:
+                raise RuntimeError("no offscreen framebuffer")
+            return gl, mjr, name
+        except Exception as e:  # ImportError, mujoco.FatalError, EGL/OSMesa errors
+            why = str(e).splitlines()[0] if str(e) else type(e).__name__
+            errors.append(f"{name}: {why[:80] + '...' if len(why) > 80 else why}")
+            if gl is not None:
+                try:
+                    gl.free()
+                except Exception:
+                    pass
+    raise VideoError(f"no OpenGL context for offscreen rendering ({'; '.join(errors)}): {GL_FIX}")
+
+
+def _close_gl(gl, mjr) -> None:
+    try:
+        gl.make_current()
+        mjr.free()
+    finally:
+        gl.free()
+
+
+def _font_scale(height: int):
+    import mujoco
+    fs = mujoco.mjtFontScale
+    if height < 500:
+        return fs.mjFONTSCALE_100
+    return fs.mjFONTSCALE_150 if height < 900 else fs.mjFONTSCALE_200
+
+
+# ----------------------------------------------------------------------------------------------
+# The run's data
+
+
+@dataclass
+class _Run:
+    name: str
+    dt: float
+    n: int
+    cols: dict[str, np.ndarray]
+    waypoints: np.ndarray
+    acceptance_m: float
+    faults: list[dict]
+    thresholds: dict[str, float]
+    windows: dict[str, float]
+    alarm_s: float | None
+    findings: list[dict]
+
+    @property
+    def duration_s(self) -> float:
+        return self.n * self.dt
+
+    def has(self, names) -> bool:
+        return all(c in self.cols for c in names)
+
+
+def _load_json(path: Path, what: str) -> dict:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise VideoError(f"cannot read {what} {str(path)!r}: {str(e).splitlines()[0]}") from None
+    if not isinstance(doc, dict):
+        raise VideoError(f"{what} {str(path)!r} is not a JSON object")
+    return doc
+
+
+def _diagnosis(run_dir: Path, summary: dict) -> tuple[dict, dict, float | None, list[dict]]:
+    """Thresholds and smoothing windows per residual, the alarm time and the isolated faults,
+    from ``diagnosis.json`` (``{"residuals": {name: {"threshold", "window_s"}}, "alarm":
+    {"raised", "first_s"}, "diagnosis": [{"location", "magnitude", "onset_s"}]}``), else from
+    ``summary.json`` (``summary["diagnosis"]`` if a dict, or its top level); all optional."""
+    path = run_dir / "diagnosis.json"
+    if path.is_file():
+        doc = _load_json(path, "diagnosis file")
+    elif isinstance(summary.get("diagnosis"), dict):
+        doc = summary["diagnosis"]
+    else:
+        doc = summary
+    thresholds, windows = {}, {}
+    res = doc.get("residuals")
+    if isinstance(res, dict):
+        for k, v in res.items():
+            if not isinstance(v, dict):
+                continue
+            th, win = _num(v.get("threshold"), math.nan), _num(v.get("window_s"), math.nan)
+            if math.isfinite(th) and th > 0:
+                thresholds[str(k)] = th
+            if math.isfinite(win) and win > 0:
+                windows[str(k)] = win
+    alarm_s = None
+    alarm = doc.get("alarm")
+    if isinstance(alarm, dict) and alarm.get("raised", True):
+        first = alarm.get("first_s")
+        if isinstance(first, (int, float)) and math.isfinite(first):
+            alarm_s = float(first)
+    found = doc.get("diagnosis")
+    findings = [f for f in found if isinstance(f, dict)] if isinstance(found, list) else []
+    return thresholds, windows, alarm_s, findings
+
+
+def _load_run(run_dir: Path) -> _Run:
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        raise VideoError(f"run folder {str(run_dir)!r} does not exist")
+    if not run_dir.is_dir():
+        raise VideoError(f"run folder {str(run_dir)!r} is not a folder")
+    ts, sm = run_dir / "timeseries.csv", run_dir / "summary.json"
+    for p in (ts, sm):
+        if not p.is_file():
+            raise VideoError(f"{str(p)!r} is missing (not a mujoco-rover run folder?)")
+    summary = _load_json(sm, "summary")
+    try:
+        n = int(summary["ticks"])
+        dt = float(summary["control_period_s"])
+        scen = summary["scenario"]
+        waypoints = np.array(scen["waypoints"], dtype=float).reshape(-1, 2)
+        faults = list(scen.get("faults", []))
+        name = str(scen.get("name", run_dir.name))
+        acc = float(summary.get("waypoints", {}).get(
+            "acceptance_radius_m", scen.get("guidance", {}).get("acceptance_radius_m", 1.0)))
+    except (KeyError, TypeError, ValueError) as e:
+        raise VideoError(f"summary.json lacks or garbles {e} (ticks, control_period_s, "
+                         f"scenario.waypoints needed)") from None
+    if n < 1 or not (math.isfinite(dt) and dt > 0):
+        raise VideoError(f"summary.json: ticks {n} and control_period_s {dt:g} describe no run")
+
+    with open(ts, encoding="utf-8") as fh:
+        header = fh.readline().strip().split(",")
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise VideoError(f"timeseries.csv lacks column(s) {', '.join(missing)}")
+    want = [c for c in REQUIRED_COLUMNS + GHOST_COLUMNS + CHART_COLUMNS + OPTIONAL_COLUMNS
+            if c in header]
+    try:
+        table = np.loadtxt(ts, delimiter=",", skiprows=1, usecols=[header.index(c) for c in want],
+                           ndmin=2, dtype=float)
+    except ValueError as e:
+        raise VideoError(f"timeseries.csv is malformed: {str(e).splitlines()[0]}") from None
+    if len(table) != n:
+        raise VideoError(f"timeseries.csv has {len(table)} rows but summary.json says {n} ticks")
+    cols = {c: table[:, i].copy() for i, c in enumerate(want)}
+    for c in REQUIRED_COLUMNS:
+        if not np.isfinite(cols[c]).all():
+            raise VideoError(f"timeseries.csv: column {c} has non-finite values")
+    thresholds, windows, alarm_s, findings = _diagnosis(run_dir, summary)
+    return _Run(name=name, dt=dt, n=n, cols=cols, waypoints=waypoints, acceptance_m=acc,
+                faults=faults, thresholds=thresholds, windows=windows, alarm_s=alarm_s,
+                findings=findings)
+
+
+def _num(v, default: float) -> float:
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else default
+
+
+def _fault_label(f) -> str:
+    """``location=magnitude@onset`` of a summary.json fault (the CLI's --fault syntax)."""
+    if not isinstance(f, dict):
+        return str(f)
+    return (f"{f.get('location', '?')}={_num(f.get('magnitude'), math.nan):g}"
+            f"@{_num(f.get('onset_s'), math.nan):g}")
+
+
+def frame_ticks(n_ticks: int, dt: float, fps: float, speedup: float = 1.0) -> np.ndarray:
+    """Tick index shown by each frame: frame ``i`` shows ``t_i = i * speedup / fps``, sampled at
+    the last tick at or before it; ``floor(n_ticks * dt * fps / speedup)`` frames.
+
+    The ``1e-9`` guards absorb binary rounding (``0.3 / 0.01 = 29.999999999999996``)."""
+    duration = n_ticks * dt
+    nf = int(math.floor(duration * fps / speedup + 1e-9))
+    t = np.arange(nf) * (speedup / fps)
+    k = np.floor(t / dt + 1e-9).astype(np.int64)
+    return np.minimum(k, n_ticks - 1)
+
+
+def _check_args(size, fps, speedup) -> tuple[int, int]:
+    try:
+        w, h = size
+        ok = all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in (w, h))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise VideoError(f"size must be two integers (width, height), got {size!r}")
+    w, h = int(w), int(h)
+    if w % 2 or h % 2:
+        raise VideoError(f"size {w}x{h}: width and height must be even (H.264 yuv420p)")
+    if not (MIN_SIZE[0] <= w <= MAX_SIZE[0] and MIN_SIZE[1] <= h <= MAX_SIZE[1]):
+        raise VideoError(f"size {w}x{h} is outside {MIN_SIZE[0]}x{MIN_SIZE[1]} .. "
+                         f"{MAX_SIZE[0]}x{MAX_SIZE[1]}")
+    for name, v in (("fps", fps), ("speedup", speedup)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(v) or v <= 0:
+            raise VideoError(f"{name} must be a positive finite number, got {v!r}")
+    return w, h
+
+
+# ----------------------------------------------------------------------------------------------
+# Small numerics
+
+
+def _lowpass(x: np.ndarray, dt: float, tau: float) -> np.ndarray:
+    """First-order causal low-pass along axis 0, starting at ``x[0]``."""
+    a = 1.0 - math.exp(-dt / tau)
+    y = np.empty_like(x)
+    acc = x[0].copy() if x.ndim > 1 else float(x[0])
+    for i in range(len(x)):
+        acc = acc + a * (x[i] - acc)
+        y[i] = acc
+    return y
+
+
+def _rotz(psi: float) -> np.ndarray:
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _ribbon(p: np.ndarray, width: float, z: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat boxes joining consecutive points ``p`` (m, 2) at height ``z``: pos (m-1, 3),
+    mat (m-1, 9), size (m-1, 3); each overlaps the next by half a width so turns have no gaps."""
+    d = np.diff(p, axis=0)
+    L = np.hypot(d[:, 0], d[:, 1])
+    a = np.arctan2(d[:, 1], d[:, 0])
+    c, s = np.cos(a), np.sin(a)
+    z0, o = np.zeros_like(c), np.ones_like(c)
+    mat = np.stack([c, -s, z0, s, c, z0, z0, z0, o], axis=1)
+    mid = 0.5 * (p[1:] + p[:-1])
+    pos = np.column_stack([mid, np.full(len(mid), z)])
+    size = np.column_stack([0.5 * L + 0.5 * width, np.full(len(L), 0.5 * width),
+                            np.full(len(L), 0.002)])
+    return pos, mat, size
+
+
+def _decimate(xy: np.ndarray, max_points: int = 1500, step_m: float = 0.2) -> np.ndarray:
+    """Tick indices of path points every ``step_m`` of arc length (coarser if the path would
+    need more than ``max_points``); always includes tick 0."""
+    ds = np.hypot(*np.diff(xy, axis=0).T)
+    s = np.r_[0.0, np.cumsum(np.where(np.isfinite(ds), ds, 0.0))]
+    step = max(step_m, s[-1] / max_points)
+    bins = np.floor(s / step).astype(np.int64)
+    idx = np.flatnonzero(np.r_[True, bins[1:] != bins[:-1]])
+    return idx
+
+
+# ----------------------------------------------------------------------------------------------
+# 3D view
+
+
+class _View3D:
+    """The MuJoCo scene of one frame: the rover, decorations, camera, text overlay."""
+
+    def __init__(self, run: _Run, width: int, height: int, ghost: bool):
+        import mujoco
+        from . import plant
+        self.mj = mujoco
+        self.run, self.w, self.h, self.ghost = run, width, height, ghost
+        spec = mujoco.MjSpec.from_file(str(plant.default_model_path()))
+        # Video-only dressing of the loaded MJCF (the file is unchanged): a 1 m grid on the
+        # ground so motion reads on screen, a far clipping plane beyond the view, and an
+        # offscreen buffer of the view's size.
+        spec.add_texture(name="video_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                         builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
+                         rgb1=[0.58, 0.53, 0.45], rgb2=[0.52, 0.48, 0.40],
+                         mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=[0.42, 0.39, 0.33])
+        mat = spec.add_material(name="video_grid", texrepeat=[0.5, 0.5], texuniform=True,
+                                reflectance=0.0)
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "video_grid"
+        spec.geom("ground").material = "video_grid"
+        spec.visual.global_.offwidth = max(width, spec.visual.global_.offwidth)
+        spec.visual.global_.offheight = max(height, spec.visual.global_.offheight)
+        spec.visual.map.zfar = 200.0
+        spec.visual.quality.offsamples = OFFSAMPLES
+        spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+        spec.visual.headlight.diffuse = [0.55, 0.55, 0.55]
+        m = self.model = spec.compile()
+        self.data = mujoco.MjData(m)
+
+        body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, plant.CHASSIS_BODY)
+        jnt = m.body_jntadr[body]
+        self.qadr = int(m.jnt_qposadr[jnt])
+        self.z0 = float(m.qpos0[self.qadr + 2])
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "chassis_body")
+        self.box_size = m.geom_size[g].copy()
+        self.box_pos = m.geom_pos[g].copy()
+        self.wheels = []  # (qpos address, position in the chassis frame)
+        for name in plant.WHEEL_JOINTS:
+            j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+            wb = m.jnt_bodyid[j]
+            self.wheels.append((int(m.jnt_qposadr[j]), m.body_pos[wb].copy()))
+        wv = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "wheel_fl_visual")
+        self.wheel_size = m.geom_size[wv].copy()  # radius, half width
+        track = 2.0 * abs(self.wheels[0][1][1])
+
+        c = run.cols
+        n, dt = run.n, run.dt
+        # Cosmetic wheel spin: rolling angle of each side from the side speeds.
+        u = c.get("x.u", np.zeros(n))
+        r = c.get("x.r", np.zeros(n))
+        rw = float(self.wheel_size[0])
+        self.spin_left = np.r_[0.0, np.cumsum((u - 0.5 * track * r) * dt)[:-1]] / rw
+        self.spin_right = np.r_[0.0, np.cumsum((u + 0.5 * track * r) * dt)[:-1]] / rw
+
+        xy = self.xy = np.column_stack([c["x.x"], c["x.y"]])
+        self.path_idx = _decimate(xy)
+        self.path = (_ribbon(xy[self.path_idx], 0.06, 0.004), 0.06, 0.004)
+        if ghost:
+            gxy = self.gxy = np.column_stack([c["yhat_ol.x"], c["yhat_ol.y"]])
+            self.gpath_idx = _decimate(gxy)
+            self.gpath = (_ribbon(gxy[self.gpath_idx], 0.035, 0.006), 0.035, 0.006)
+            sep = gxy - xy
+            dist = self.ghost_sep = np.hypot(sep[:, 0], sep[:, 1])
+            # Beyond GHOST_FIT_M the ghost is let go (the filter below eases the change).
+            fit = np.where(dist <= GHOST_FIT_M, dist, 0.0)
+            unit = sep / np.maximum(dist, 1e-9)[:, None]
+            offset = 0.5 * fit[:, None] * unit
+            # The view holds the rover and the ghost: half the separation plus a rover's length
+            # must fit in the half-height of the view (fovy 45 deg: 0.41 * distance).
+            cam_d = np.maximum(CAM_DISTANCE_M, 1.25 * fit + 1.5)
+        else:
+            self.gpath_idx = np.zeros(0, dtype=np.int64)
+            offset = np.zeros((n, 2))
+            cam_d = np.full(n, CAM_DISTANCE_M)
+        self.cam_offset = _lowpass(offset, dt, CAM_TAU_S)
+        self.cam_distance = _lowpass(cam_d, dt, CAM_TAU_S)
+
+        nwp = len(run.waypoints)
+        self.maxgeom = (m.ngeom + 2 * nwp + len(self.path_idx) + len(self.gpath_idx) + 32)
+        self.gl, self.mjr, self.backend = _open_gl(m, width, height)
+        self.scene = mujoco.MjvScene(m, maxgeom=self.maxgeom)
+        # Shadows double the cost of a frame in software GL and barely show under the MJCF's
+        # overhead sun; off.
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        self.opt = mujoco.MjvOption()
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.cam.azimuth = CAM_AZIMUTH_DEG
+        self.cam.elevation = CAM_ELEVATION_DEG
+        self.rect = mujoco.MjrRect(0, 0, width, height)
+        self.buf = np.empty((height, width, 3), dtype=np.uint8)
+
+        self.fault_text = ", ".join(_fault_label(f) for f in run.faults)
+        self.onsets = [_num(f.get("onset_s"), math.inf) for f in run.faults]
+        self.legend = ("yellow: rover   red: sensed pose   white: path"
+                       + ("\ncyan: model (open loop)   green: its path" if ghost else ""))
+        self._rgba = {k: np.array(v, dtype=np.float32) for k, v in {
+            "ghost": GHOST_RGBA, "sensed": SENSED_RGBA, "path": PATH_RGBA,
+            "gpath": GHOST_PATH_RGBA, **{f"wp_{s}": v for s, v in WP_RGBA.items()},
+            "disc": (1.0, 1.0, 1.0, DISC_ALPHA)}.items()}
+
+    def close(self) -> None:
+        if self.gl is not None:
+            _close_gl(self.gl, self.mjr)
+            self.gl = self.mjr = None
+
+    # -- geoms --
+    def _add(self, gtype, size, pos, mat, rgba, shadow: bool = False) -> None:
+        sc = self.scene
+        if sc.ngeom >= sc.maxgeom:
+            return
+        g = sc.geoms[sc.ngeom]
+        self.mj.mjv_initGeom(g, gtype, size, pos, mat, rgba)
+        g.objtype = self.mj.mjtObj.mjOBJ_UNKNOWN
+        g.objid = -1
+        g.category = self.mj.mjtCatBit.mjCAT_DECOR
+        g.segid = sc.ngeom
+        g.castshadow = shadow
+        g.transparent = rgba[3] < 1.0
+        sc.ngeom += 1
+
+    def _path_geoms(self, path, idx: np.ndarray, xy: np.ndarray, k: int, rgba) -> None:
+        """The decimated path up to tick ``k``, then a last piece to the point of tick ``k``."""
+        G = self.mj.mjtGeom
+        (pos, mat, size), width, z = path
+        m = int(np.searchsorted(idx, k, side="right"))  # decimated points with tick <= k
+        for j in range(m - 1):
+            self._add(G.mjGEOM_BOX, size[j], pos[j], mat[j], rgba)
+        last = np.vstack([xy[idx[m - 1]], xy[k]])
+        if np.hypot(*(last[1] - last[0])) > 1e-6:
+            pp, mm, ss = _ribbon(last, width, z)
+            self._add(G.mjGEOM_BOX, ss[0], pp[0], mm[0], rgba)
+
+    def _rover_shell(self, x: float, y: float, psi: float, rgba, scale: float) -> None:
+        G = self.mj.mjtGeom
+        R = _rotz(psi)
+        base = np.array([x, y, self.z0])
+        self._add(G.mjGEOM_BOX, self.box_size * scale, base + R @ self.box_pos, R.ravel(), rgba)
+        # Cylinder axis (local z) along the chassis y axis.
+        Rw = (R @ np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])).ravel()
+        wsize = np.array([self.wheel_size[0] * 1.04, self.wheel_size[1] * 1.3, 0.0])
+        for _, off in self.wheels:
+            self._add(G.mjGEOM_CYLINDER, wsize, base + R @ off, Rw, rgba)
+
+    def _sensed(self, x: float, y: float, psi: float) -> None:
+        mj, G = self.mj, self.mj.mjtGeom
+        rgba = self._rgba["sensed"]
+        top = 0.34
+        eye = np.eye(3).ravel()
+        self._add(G.mjGEOM_SPHERE, np.array([0.055, 0, 0]), np.array([x, y, top]), eye, rgba, True)
+        self._add(G.mjGEOM_CYLINDER, np.array([0.012, 0.5 * top, 0]),
+                  np.array([x, y, 0.5 * top]), eye, rgba)
+        self._add(G.mjGEOM_CYLINDER, np.array([0.11, 0.003, 0]), np.array([x, y, 0.004]), eye, rgba)
+        sc = self.scene
+        if sc.ngeom < sc.maxgeom:
+            g = sc.geoms[sc.ngeom]
+            self._add(G.mjGEOM_ARROW, np.zeros(3), np.zeros(3), eye, rgba)
+            mj.mjv_connector(g, G.mjGEOM_ARROW, 0.025, np.array([x, y, top]),
+                             np.array([x + 0.45 * math.cos(psi), y + 0.45 * math.sin(psi), top]))
+
+    def _waypoints(self, active: int) -> None:
+        G = self.mj.mjtGeom
+        eye = np.eye(3).ravel()
+        acc = self.run.acceptance_m
+        for i, (wx, wy) in enumerate(self.run.waypoints):
+            state = "reached" if i < active else "active" if i == active else "ahead"
+            self._add(G.mjGEOM_CYLINDER, np.array([acc, 0.0015, 0]), np.array([wx, wy, 0.0015]),
+                      eye, self._rgba["disc"])
+            self._add(G.mjGEOM_CYLINDER, np.array([0.035, 0.25, 0]), np.array([wx, wy, 0.25]),
+                      eye, self._rgba[f"wp_{state}"], True)
+
+    # -- one frame --
+    def render(self, k: int, t: float) -> np.ndarray:
+        """The 3D view at tick ``k`` (labelled with time ``t``), rows top to bottom."""
+        mj, m, d, c = self.mj, self.model, self.data, self.run.cols
+        x, y, psi = c["x.x"][k], c["x.y"][k], c["x.psi"][k]
+        q = self.qadr
+        d.qpos[q:q + 3] = x, y, self.z0
+        d.qpos[q + 3:q + 7] = math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)
+        for adr, off in self.wheels:
+            d.qpos[adr] = self.spin_left[k] if off[1] > 0 else self.spin_right[k]
+        mj.mj_forward(m, d)
+
+        ox, oy = self.cam_offset[k]
+        self.cam.lookat[:] = x + ox, y + oy, 0.15
+        self.cam.distance = self.cam_distance[k]
+        mj.mjv_updateScene(m, d, self.opt, None, self.cam, mj.mjtCatBit.mjCAT_ALL, self.scene)
+
+        active = int(c["ref.waypoint"][k]) if "ref.waypoint" in c else -1
+        self._waypoints(active)
+        self._path_geoms(self.path, self.path_idx, self.xy, k, self._rgba["path"])
+        if self.ghost:
+            gx, gy, gpsi = c["yhat_ol.x"][k], c["yhat_ol.y"][k], c["yhat_ol.psi"][k]
+            if math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gpsi):
+                self._path_geoms(self.gpath, self.gpath_idx, self.gxy, k, self._rgba["gpath"])
+                self._rover_shell(gx, gy, gpsi, self._rgba["ghost"], 1.08)
+        self._sensed(c["y.x"][k], c["y.y"][k], c["y.psi"][k])
+
+        mj.mjr_render(self.rect, self.scene, self.mjr)
+        left, right = ["time"], [f"{t:7.2f} s"]
+        if self.fault_text:
+            left.append("fault")
+            active = any(t >= o for o in self.onsets)
+            right.append(self.fault_text + (" (active)" if active else ""))
+        if self.ghost and math.isfinite(self.ghost_sep[k]):
+            left.append("model")
+            right.append(f"{self.ghost_sep[k]:.2f} m from the rover")
+        if self.run.alarm_s is not None and t >= self.run.alarm_s:
+            left.append("FDI")
+            right.append(f"ALARM at {self.run.alarm_s:.2f} s")
+            for f in self.run.findings:
+                if t >= _num(f.get("detected_s"), self.run.alarm_s):
+                    mag = _num(f.get("magnitude"), math.nan)
+                    onset = _num(f.get("onset_s"), math.nan)
+                    left.append("isolated")
+                    right.append(f"{f.get('location', '?')} {mag:+.2f} from {onset:.2f} s")
+        mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_TOPLEFT, self.rect,
+                       "\n".join(left), "\n".join(right), self.mjr)
+        mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_BOTTOMLEFT, self.rect,
+                       self.legend, None, self.mjr)
+        mj.mjr_readPixels(self.buf, None, self.rect, self.mjr)
+        return self.buf[::-1]
+
+
+# ----------------------------------------------------------------------------------------------
+# Strip chart
+
+
+class _Chart:
+    """The strip chart, drawn once with matplotlib (Agg) in two versions, full and faded; a
+    frame shows the full one up to the time cursor and the faded one after it."""
+
+    def __init__(self, run: _Run, width: int, height: int):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.w, self.h = width, height
+        dpi = 100.0 * height / 720.0  # the 720p layout, scaled
+        fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
+        canvas = FigureCanvasAgg(fig)
+        c, t = run.cols, run.cols["t"]
+
+        def smooth(name: str, default: float | None):
+            """The residual as the evaluation sees it: its trailing mean over ``window_s`` of
+            diagnosis.json (else ``default``; None: the per-tick values), and a label."""
+            win = run.windows.get(name, default)
+            if win is None:
+                return c[name], name
+            n = max(1, int(round(win / run.dt)))
+            return trailing_mean(c[name], n), f"{name} ({win:g} s mean)"
+        axes = fig.subplots(3, 1, sharex=True)
+        data_artists = []
+
+        # y limits from the data after the first window (GENISA's start-up transient, several
+        # volts at t = 0, would flatten the rest), widened to the thresholds and to zero.
+        settled = t >= RU_WINDOW_S if run.duration_s > 2 * RU_WINDOW_S else np.ones(len(t), bool)
+
+        def lim(ax, series, names):
+            vals = np.concatenate([s[settled & np.isfinite(s)] for s in series])
+            lo, hi = (np.percentile(vals, [0.5, 99.5]) if len(vals) else (0.0, 0.0))
+            ths = [run.thresholds[n] for n in names if n in run.thresholds]
+            if ths:
+                lo, hi = min(lo, -max(ths)), max(hi, max(ths))
+            lo, hi = min(lo, 0.0), max(hi, 0.0)
+            pad = 0.12 * (hi - lo) if hi > lo else 1.0
+            ax.set_ylim(lo - pad, hi + pad)
+
+        def thresholds(ax, names, colours):
+            for n, col in zip(names, colours):
+                th = run.thresholds.get(n)
+                if th is not None:
+                    for s in (-1, 1):
+                        ax.axhline(s * th, color=col, lw=1.0, ls="--", alpha=0.9)
+
+        ax = axes[0]
+        means = []
+        for side, col in (("left", "C0"), ("right", "C3")):
+            mean, label = smooth(f"r_u.{side}", RU_WINDOW_S)
+            means.append(mean)
+            data_artists += ax.plot(t, c[f"r_u.{side}"], color=col, lw=0.5, alpha=0.3)
+            data_artists += ax.plot(t, mean, color=col, lw=1.5, label=label)
+        thresholds(ax, ("r_u.left", "r_u.right"), ("C0", "C3"))
+        lim(ax, means, ("r_u.left", "r_u.right"))
+        ax.set_ylabel("input residual (V)")
+        ax.set_title("GENISA input residuals", fontsize=9, loc="left")
+
+        ax = axes[1]
+        pos = []
+        for n, col in (("x", "C0"), ("y", "C3")):
+            r, label = smooth(f"r_y.{n}", None)
+            pos.append(r)
+            data_artists += ax.plot(t, r, color=col, lw=1.2, label=label)
+        thresholds(ax, ("r_y.x", "r_y.y"), ("C0", "C3"))
+        lim(ax, pos, ("r_y.x", "r_y.y"))
+        ax.set_ylabel("position residual (m)")
+        ax.set_title("output residuals", fontsize=9, loc="left")
+
+        ax = axes[2]
+        r, label = smooth("r_y.psi", None)
+        data_artists += ax.plot(t, r, color="C2", lw=1.2, label=label)
+        thresholds(ax, ("r_y.psi",), ("C2",))
+        lim(ax, [r], ("r_y.psi",))
+        ax.set_ylabel("heading residual (rad)")
+        ax.set_xlabel("simulation time (s)")
+
+        for f in run.faults:
+            onset = _num(f.get("onset_s"), math.nan)
+            if math.isfinite(onset):
+                for a in axes:
+                    a.axvline(onset, color="C1", lw=1.0, ls="--")
+        if run.alarm_s is not None:
+            lw = max(1.6, 3.0 * 72.0 / dpi)  # >= 3 px, so it survives yuv420p's half-res chroma
+            for a in axes:
+                data_artists.append(a.axvline(run.alarm_s, color="red", lw=lw))
+        for a in axes:
+            a.set_xlim(0.0, run.duration_s)
+            a.grid(alpha=0.3)
+            a.tick_params(labelsize=8)
+            a.yaxis.label.set_size(8)
+            a.legend(fontsize=7, loc="upper left", ncol=2, framealpha=0.7)
+        axes[-1].xaxis.label.set_size(8)
+        faults = ", ".join(_fault_label(f) for f in run.faults) or "no fault"
+        note = "dashed: thresholds" if run.thresholds else "no thresholds given"
+        fig.suptitle(f"{run.name} ({faults})\norange: fault onset, red: alarm; {note}",
+                     fontsize=8.5)
+        fig.tight_layout(rect=(0, 0, 1, 0.97), h_pad=0.6)
+
+        self.full = self._draw(canvas)
+        for a in data_artists:
+            a.set_alpha((a.get_alpha() if a.get_alpha() is not None else 1.0) * 0.22)
+        self.faded = self._draw(canvas)
+        # Pixel geometry: x of a time, rows of each axes (display origin is bottom-left).
+        tr = axes[0].transData
+        x0 = tr.transform((0.0, 0.0))[0]
+        x1 = tr.transform((run.duration_s, 0.0))[0]
+        self.px_per_s = (x1 - x0) / run.duration_s
+        self.px0 = x0
+        self.rows = []
+        for a in axes:
+            bb = a.get_window_extent()
+            r0 = int(np.clip(round(height - bb.y1), 0, height))
+            r1 = int(np.clip(round(height - bb.y0), 0, height))
+            self.rows.append((r0, r1))
+
+    def _draw(self, canvas) -> np.ndarray:
+        canvas.draw()
+        img = np.asarray(canvas.buffer_rgba())[..., :3]
+        out = np.full((self.h, self.w, 3), 255, dtype=np.uint8)
+        hh, ww = min(self.h, img.shape[0]), min(self.w, img.shape[1])
+        out[:hh, :ww] = img[:hh, :ww]
+        return out
+
+    def paint(self, out: np.ndarray, t: float) -> None:
+        """Write the chart at time ``t`` into ``out`` (h, w, 3)."""
+        xc = int(round(self.px0 + self.px_per_s * t))
+        xc = min(max(xc, 0), self.w)
+        out[:, :xc] = self.full[:, :xc]
+        out[:, xc:] = self.faded[:, xc:]
+        lw = max(1, self.h // 360)
+        for r0, r1 in self.rows:
+            out[r0:r1, max(xc - lw, 0):xc + lw] = (30, 30, 30)
+
+
+# ----------------------------------------------------------------------------------------------
+# Encoder and the public entry point
+
+
+def _writer(path: Path, width: int, height: int, fps: float):
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        raise VideoError("imageio-ffmpeg is not installed: pip install imageio-ffmpeg") from None
+    gen = imageio_ffmpeg.write_frames(
+        str(path), (width, height), fps=float(fps), codec="libx264", pix_fmt_in="rgb24",
+        pix_fmt_out="yuv420p", quality=None, macro_block_size=2, ffmpeg_log_level="error",
+        ffmpeg_timeout=0,
+        output_params=["-preset", "veryfast", "-crf", "20", "-movflags", "+faststart"])
+    gen.send(None)
+    return gen
+
+
+def render_video(run_dir: Path, out: Path | None = None, fps: float = 30.0,
+                 size: tuple[int, int] = (1280, 720), speedup: float = 1.0) -> dict:
+    """Render a finished run folder into an H.264 (yuv420p) ``video.mp4``.
+
+    Parameters
+    ----------
+    run_dir : Path
+        A run folder (``timeseries.csv`` and ``summary.json``; ``diagnosis.json`` optional).
+    out : Path, optional
+        The video file (default ``run_dir / "video.mp4"``); written whole or not at all.
+    fps : float
+        Frames per second of the video.
+    size : (int, int)
+        Width and height in pixels, both even.
+    speedup : float
+        Simulated seconds per video second.
+
+    Returns
+    -------
+    dict
+        ``path``, ``frames``, ``wall_s`` (whole call), ``fps_rendered`` (frames / wall_s),
+        ``size``, ``fps``, ``speedup``, ``duration_s``, ``ghost`` and ``chart`` (whether they
+        were drawn), ``gl_backend``.
+
+    Raises
+    ------
+    VideoError
+        Missing run folder or files, missing columns, bad size/fps/speedup, no GL backend.
+    """
+    wall0 = time.perf_counter()
+    w, h = _check_args(size, fps, speedup)
+    run = _load_run(Path(run_dir))
+    out = Path(out) if out is not None else Path(run_dir) / "video.mp4"
+    if not out.parent.is_dir():
+        raise VideoError(f"the folder of {str(out)!r} does not exist")
+    if out.is_dir():
+        raise VideoError(f"{str(out)!r} is a folder; give the video's file name")
+    ticks = frame_ticks(run.n, run.dt, float(fps), float(speedup))
+    if len(ticks) == 0:
+        raise VideoError(f"the run ({run.duration_s:g} s) is shorter than one frame at "
+                         f"fps {fps:g} and speedup {speedup:g}")
+    ghost = run.has(GHOST_COLUMNS)
+    chart = run.has(CHART_COLUMNS)
+    w3 = 2 * int(round(0.5 * VIEW_SHARE * w)) if chart else w
+
+    if "mujoco" not in sys.modules:
+        ensure_gl_backend()  # else _View3D finds a context or raises the same VideoError
+    view = _View3D(run, w3, h, ghost)
+    try:
+        ch = _Chart(run, w - w3, h) if chart else None
+        frame = np.empty((h, w, 3), dtype=np.uint8)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".mp4", dir=out.parent)
+        os.close(fd)
+        tmp = Path(tmp_name)
+        try:
+            gen = _writer(tmp, w, h, fps)
+            try:
+                for i, k in enumerate(ticks):
+                    t = i * float(speedup) / float(fps)
+                    frame[:, :w3] = view.render(int(k), t)
+                    if ch is not None:
+                        ch.paint(frame[:, w3:], t)
+                    gen.send(frame)
+            finally:
+                gen.close()
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a video is an ordinary file
+            os.replace(tmp, out)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+    finally:
+        view.close()
+    wall = time.perf_counter() - wall0
+    return {"path": str(out), "frames": int(len(ticks)), "wall_s": wall,
+            "fps_rendered": len(ticks) / wall if wall > 0 else math.inf,
+            "size": [w, h], "fps": float(fps), "speedup": float(speedup),
+            "duration_s": run.duration_s, "ghost": ghost, "chart": chart,
+            "gl_backend": view.backend}
