@@ -88,6 +88,12 @@ class MujocoPlant:
         # A live NumPy view of d.warning[i].number: checking it costs ~1 us per tick, where
         # iterating d.warning costs ~130 us.
         self._warnings = self.data.warning.number
+        # Live views, read once per tick as Python lists (cheaper than indexing NumPy scalars).
+        self._qpos = self.data.qpos
+        self._qvel = self.data.qvel
+        self._ctrl = self.data.ctrl
+        self._left_ids = [int(i) for i in self._left]
+        self._right_ids = [int(i) for i in self._right]
         self.reset()
 
     def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
@@ -101,8 +107,7 @@ class MujocoPlant:
         mujoco.mj_forward(m, d)
         self._psi_prev = psi
         self._psi_turns = 0.0
-        self._check()
-        return self.state()
+        return self._checked_state()
 
     def step(self, u_applied: np.ndarray) -> np.ndarray:
         """Apply ``u_A = [V_L, V_R]`` (volts) for one control period; returns the true state.
@@ -110,12 +115,14 @@ class MujocoPlant:
         Voltages outside ``ctrlrange`` are clipped by MuJoCo (``ctrllimited``); the runner
         records what it asked for and what was applied.
         """
-        d = self.data
-        d.ctrl[self._left] = u_applied[0]
-        d.ctrl[self._right] = u_applied[1]
-        mujoco.mj_step(self.model, d, nstep=self.nstep)
-        self._check()
-        return self.state()
+        ctrl = self._ctrl
+        v_l, v_r = float(u_applied[0]), float(u_applied[1])
+        for i in self._left_ids:
+            ctrl[i] = v_l
+        for i in self._right_ids:
+            ctrl[i] = v_r
+        mujoco.mj_step(self.model, self.data, nstep=self.nstep)
+        return self._checked_state()
 
     @property
     def time(self) -> float:
@@ -123,9 +130,11 @@ class MujocoPlant:
 
     def state(self) -> np.ndarray:
         """True state ``x = [u, v, r, x, y, psi]`` (see the module table)."""
-        d = self.data
+        return self._state(self._qpos.tolist(), self._qvel.tolist())
+
+    def _state(self, qpos: list[float], qvel: list[float]) -> np.ndarray:
         q, v = self._qadr, self._vadr
-        w, qx, qy, qz = d.qpos[q + 3:q + 7]
+        w, qx, qy, qz = qpos[q + 3:q + 7]
         # Heading: the rotation of the body x axis about world z (yaw of the ZYX convention).
         psi_w = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         # Unwrap against the previous reading (the rover turns far less than pi per tick).
@@ -138,25 +147,27 @@ class MujocoPlant:
         self._psi_prev = psi
         # Free joint: qvel[0:3] is the world-frame linear velocity of the body frame origin,
         # qvel[3:6] the angular velocity in the body frame.
-        vx, vy = d.qvel[v], d.qvel[v + 1]
+        vx, vy = qvel[v], qvel[v + 1]
         c, s = math.cos(psi_w), math.sin(psi_w)
         u_b = c * vx + s * vy
         v_b = -s * vx + c * vy
         # Yaw rate: body-frame z component of the angular velocity (Fossen's r).
-        r = d.qvel[v + 5]
-        return np.array([u_b, v_b, r, d.qpos[q], d.qpos[q + 1], psi])
+        r = qvel[v + 5]
+        return np.array([u_b, v_b, r, qpos[q], qpos[q + 1], psi])
 
-    def _check(self) -> None:
-        """Raise :class:`PhysicsError` on any MuJoCo warning or a non-finite state.
+    def _checked_state(self) -> np.ndarray:
+        """The true state, after raising :class:`PhysicsError` on any MuJoCo warning or a
+        non-finite ``qpos``/``qvel``.
 
         MuJoCo counts warnings (and resets the state on a bad acceleration) without raising;
         the count is checked once per control tick, so a warning in any of its physics steps
         is caught.
         """
-        d = self.data
         if self._warnings.any():
             i = int(np.flatnonzero(self._warnings)[0])
-            raise PhysicsError(f"MuJoCo warning {mujoco.mjtWarning(i).name} at t={d.time:.3f} s "
-                               f"(count {int(self._warnings[i])})")
-        if not (math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())):
-            raise PhysicsError(f"non-finite state at t={d.time:.3f} s")
+            raise PhysicsError(f"MuJoCo warning {mujoco.mjtWarning(i).name} at "
+                               f"t={self.data.time:.3f} s (count {int(self._warnings[i])})")
+        qpos, qvel = self._qpos.tolist(), self._qvel.tolist()
+        if not math.isfinite(sum(qpos) + sum(qvel)):
+            raise PhysicsError(f"non-finite state at t={self.data.time:.3f} s")
+        return self._state(qpos, qvel)
