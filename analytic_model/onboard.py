@@ -127,5 +127,5 @@ class OnboardFDI:
             "max_iterations": int(it.max()) if len(it) else 0,
             "nonconverged_steps": int(len(it) - sum(self._converged)),
             "bound_steps": int(sum(self._bound)),
-            "options": {"tol": self.genisa.options.tol if hasattr(self.genisa, "options") else None},
+            "tol": self.genisa.options.tol,
         }

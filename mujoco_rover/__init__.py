@@ -12,9 +12,17 @@ module                    block
 :mod:`.sensors`           measurements ``y`` of the state ``x`` (ideal or noisy)
 :mod:`.scenario`          a run as pure data
 :mod:`.runner`            the loop: ``Scenario -> RunResult``
-:mod:`.output`            ``timeseries.csv``, ``summary.json``, figures
+:mod:`.output`            ``timeseries.csv``, ``summary.json``, ``diagnosis.json``
+:mod:`.plots`             figures of a run (paper Fig. 2, 4, 5, 7, 9)
+:mod:`.analytic_plant`    the analytic model as a stand-in plant (no mismatch)
+:mod:`.calibrate`         fit the analytic model and the thresholds to MuJoCo runs
+:mod:`.paper`             the paper's three runs and ``report.md``
+:mod:`.video`             offscreen ``video.mp4`` of a run (EGL)
+:mod:`.bench`             the speed benchmark against bare MuJoCo
 :mod:`.cli`               the ``mujoco-rover`` command
 ========================= ==========================================================
+
+The onboard side (the model, GENISA, residuals, evaluation) is the package ``analytic_model``.
 
 Importing the package is cheap: MuJoCo and matplotlib are imported by the modules that use them.
 """
