@@ -667,6 +667,12 @@ class Genisa:
         if idx is None or len(idx) != self.n_inputs:
             return None
         f, p, h = self.f, self.params, self.options.fd_step
+        if isinstance(self.output, MeanAcceleration):
+            # Step-mean rates: evaluate the derivative at the midpoint state the targets imply
+            # (targeted components advanced by half a step), an O(dt^2) predictor.
+            x = list(x)
+            for i, a in zip(idx, tgt):
+                x[i] += 0.5 * self.dt * a
         u0 = list(self.u_prev)
         d0 = f(x, u0, p)
         y0 = [d0[i] for i in idx]

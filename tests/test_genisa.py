@@ -300,3 +300,22 @@ def test_report_timing(capsys):
                      f"{iters / n:.2f} corrections/step, {g.jacobian_evaluations} Jacobians")
     with capsys.disabled():
         print("\n" + "\n".join(lines))
+
+
+def test_round_trip_two_corrections_with_midpoint_warm_start():
+    """Issue 4's round trip on the shipped (calibrated) model: seeded white random voltages
+    within +-12 V, inverted from the model's own step-mean accelerations. With the midpoint
+    derivative warm start and a fresh Jacobian per correction, u_hat matches to 1e-6 V, every
+    step converges and the mean is at most 2 corrections (measured 1.56). The onboard default
+    (reused Jacobian, previous input) needs 2.6 corrections but costs 40 % less per step."""
+    from analytic_model import calibration
+    p = calibration.default_params()
+    rng = np.random.default_rng(0)
+    U = rng.uniform(-12.0, 12.0, (1000, 2))
+    X = simulate(f, np.zeros(6), U, 0.01, p)
+    targets = MeanAcceleration().targets_from_states(X, 0.01)
+    res = invert(f, p, targets, 0.01, states=X[:-1], warn=False,
+                 options=GenisaOptions(warm_start="derivative", jacobian="fd", u_min=-12.0, u_max=12.0))
+    assert res.nonconverged_steps == 0
+    assert np.abs(res.u_hat - U).max() < 1e-6
+    assert res.mean_iterations <= 2.0
