@@ -44,12 +44,6 @@ SENSOR_LOCATIONS: tuple[str, ...] = tuple(f"sensor.{n}" for n in OUTPUT_NAMES)
 LOCATIONS: tuple[str, ...] = INPUT_LOCATIONS + SENSOR_LOCATIONS
 SHAPES: tuple[str, ...] = ("step",)
 
-UNITS: dict[str, str] = {
-    "input.left": "V", "input.right": "V",
-    "sensor.u": "m/s", "sensor.v": "m/s", "sensor.r": "rad/s",
-    "sensor.x": "m", "sensor.y": "m", "sensor.psi": "rad",
-}
-
 
 class FaultSpecError(ValueError):
     """A fault specification that cannot be used (the message is one line for the user)."""
