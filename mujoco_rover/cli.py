@@ -40,16 +40,6 @@ def _seed(text: str) -> int:
     return v
 
 
-def _duration(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not math.isfinite(v) or v <= 0:
-        raise argparse.ArgumentTypeError(f"--duration must be a finite time > 0 in s, got {text!r}")
-    return v
-
-
 def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
@@ -58,14 +48,15 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def _positive(flag: str):
+def _positive(flag: str, what: str = "a finite number"):
+    """An argparse type accepting finite numbers > 0 (one-line error naming the flag)."""
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
             v = math.nan
         if not math.isfinite(v) or v <= 0:
-            raise argparse.ArgumentTypeError(f"{flag} must be a finite number > 0, got {text!r}")
+            raise argparse.ArgumentTypeError(f"{flag} must be {what} > 0, got {text!r}")
         return v
     return parse
 
@@ -92,7 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="LOCATION=MAGNITUDE@ONSET, e.g. input.left=-1.0@30 or sensor.x=-1.0@30; "
                         "repeatable; replaces the scenario's faults")
     r.add_argument("--seed", type=_seed, help="seed of the run's random draws (default: the scenario's)")
-    r.add_argument("--duration", type=_duration, metavar="S", help="simulated time in s (default: the scenario's)")
+    r.add_argument("--duration", type=_positive("--duration", "a finite time"), metavar="S", help="simulated time in s (default: the scenario's)")
     r.add_argument("--noise", choices=("none", "default"), help="sensor noise preset (default: the scenario's, none)")
     r.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: a new folder under runs/)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")

@@ -33,19 +33,7 @@ from analytic_model import (
     tau,
 )
 
-# Every skid-steer term nonzero, so that each one is exercised by the identities below.
-SKID = RoverParams(
-    track_multiplier=1.5,
-    surge_damping_ns_per_m=5.0,
-    sway_damping_ns_per_m=20.0,
-    yaw_damping_nms_per_rad=0.5,
-    lateral_friction_n=40.0,
-    yaw_friction_nm=2.0,
-    surge_friction_n=3.0,
-    wheel_spin_inertia_kgm2=0.002,
-    friction_smoothing_mps=0.03,  # distinct smoothing scales, so that swapping them is caught
-    friction_smoothing_radps=0.05,
-)
+from model_params import SKID  # noqa: E402  (shared with the other model tests)
 
 
 def random_states(rng: np.random.Generator, n: int) -> np.ndarray:

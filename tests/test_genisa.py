@@ -23,19 +23,7 @@ from analytic_model import (
 )
 
 DT = 0.01  # 100 Hz control period [s]
-# Every skid-steer term nonzero (the same set as tests/test_analytic_model.py).
-SKID = RoverParams(
-    track_multiplier=1.5,
-    surge_damping_ns_per_m=5.0,
-    sway_damping_ns_per_m=20.0,
-    yaw_damping_nms_per_rad=0.5,
-    lateral_friction_n=40.0,
-    yaw_friction_nm=2.0,
-    surge_friction_n=3.0,
-    wheel_spin_inertia_kgm2=0.002,
-    friction_smoothing_mps=0.03,
-    friction_smoothing_radps=0.05,
-)
+from model_params import SKID  # noqa: E402  (shared with the other model tests)
 BV = nu_dot_input_jacobian(SKID)[[0, 2]]  # exact d(u_dot, r_dot)/dV, constant
 # Smallest singular value of BV [(m/s^2)/V]: an output error e maps to at most e / SV_MIN volts.
 SV_MIN = float(np.linalg.svd(BV, compute_uv=False).min())
