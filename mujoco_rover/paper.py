@@ -27,7 +27,7 @@ def _mean(r: RunResult, name: str, lo: float, hi: float | None = None) -> float:
 
 
 def _figures(runs: dict[str, RunResult], out: Path) -> list[str]:
-    from .plots import _plt, moving_mean, plot_trajectory, plot_voltages
+    from .plots import plot_input_residuals, plot_output_residuals, plot_trajectory, plot_voltages
     nom, inp, sen = (runs[n] for n in SCENARIOS)
     names = []
     plot_trajectory(nom, out / "fig2a_trajectory.png")
@@ -39,38 +39,10 @@ def _figures(runs: dict[str, RunResult], out: Path) -> list[str]:
     names += ["fig2a_trajectory.png", "fig2b_voltages.png", "fig4a_trajectory_input_fault.png",
               "fig4b_voltages_input_fault.png", "fig5a_trajectory_sensor_fault.png",
               "fig5b_voltages_sensor_fault.png"]
-    plt = _plt()
     for tag, r in (("a_input_fault", inp), ("b_sensor_fault", sen)):
-        fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), dpi=110, sharex=True)
-        for ax, c in zip(axes, ("x", "y")):
-            ax.plot(r.t, r.extra[f"r_y_ol.{c}"], color="C2", lw=1.0, label="open-loop parallel model (paper)")
-            ax.plot(r.t, r.extra[f"r_y.{c}"], color="C0", lw=1.2, label="drift-bounded generator (detector)")
-            ax.axvline(30.0, color="C1", ls="--", lw=1.0)
-            ax.set_ylabel(f"r_y.{c} (m)")
-            ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=8)
-        axes[-1].set_xlabel("time (s)")
-        fig.suptitle(f"Fig. 7{tag[0]}: output residuals, {r.scenario.faults[0]}")
-        fig.tight_layout()
-        fig.savefig(out / f"fig7{tag}.png")
-        plt.close(fig)
-        names.append(f"fig7{tag}.png")
-        fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), dpi=110, sharex=True)
-        for ax, side, col in zip(axes, ("left", "right"), ("C0", "C3")):
-            x = r.extra[f"r_u.{side}"]
-            ax.plot(r.t, x, color=col, lw=0.4, alpha=0.3, label="per tick")
-            ax.plot(r.t, moving_mean(x, 100), color=col, lw=1.4, label="1 s trailing mean")
-            ax.axvline(30.0, color="C1", ls="--", lw=1.0)
-            ax.set_ylabel(f"r_u.{side} (V)")
-            ax.set_ylim(-2.5, 2.5)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8, loc="upper right")
-        axes[-1].set_xlabel("time (s)")
-        fig.suptitle(f"Fig. 9{tag[0]}: input residuals (GENISA), {r.scenario.faults[0]}")
-        fig.tight_layout()
-        fig.savefig(out / f"fig9{tag}.png")
-        plt.close(fig)
-        names.append(f"fig9{tag}.png")
+        plot_output_residuals(r, out / f"fig7{tag}.png", channels=("x", "y"))
+        plot_input_residuals(r, out / f"fig9{tag}.png", ylim=(-2.5, 2.5))
+        names += [f"fig7{tag}.png", f"fig9{tag}.png"]
     return names
 
 

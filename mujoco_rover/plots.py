@@ -91,14 +91,21 @@ def plot_voltages(result: RunResult, path: Path, reference: RunResult | None = N
     plt.close(fig)
 
 
-def plot_output_residuals(result: RunResult, path: Path) -> None:
-    """Output residuals ``r_y`` (paper Fig. 7): drift-bounded generator, and the open-loop
-    parallel model's position residuals for comparison."""
+_UNITS = {"x": "m", "y": "m", "psi": "rad", "u": "m/s", "v": "m/s", "r": "rad/s"}
+
+
+def plot_output_residuals(result: RunResult, path: Path,
+                          channels: tuple[str, ...] = ("x", "y", "psi", "u", "v", "r")) -> None:
+    """Output residuals ``r_y`` (paper Fig. 7) of ``channels``: the drift-bounded generator's,
+    and the open-loop parallel model's for comparison."""
     plt = _plt()
     ex, t = result.extra, result.t
-    chans = [("x", "m"), ("y", "m"), ("psi", "rad"), ("u", "m/s"), ("v", "m/s"), ("r", "rad/s")]
-    fig, axes = plt.subplots(3, 2, figsize=(11, 7), dpi=110, sharex=True)
-    for ax, (c, unit) in zip(axes.T.ravel(), chans):
+    ncol = 2 if len(channels) > 3 else 1
+    nrow = -(-len(channels) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(11 if ncol == 2 else 10, 2.4 * nrow + 0.4),
+                             dpi=110, sharex=True, squeeze=False)
+    for ax, c in zip(axes.T.ravel(), channels):
+        unit = _UNITS[c]
         ax.plot(t, ex[f"r_y.{c}"], color="C0", lw=1.0, label="r_y (drift-bounded)")
         ax.plot(t, ex[f"r_y_ol.{c}"], color="C2", lw=0.9, ls="--", label="r_y_ol (open-loop model)")
         for f in result.scenario.faults:
@@ -114,7 +121,8 @@ def plot_output_residuals(result: RunResult, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0) -> None:
+def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0,
+                         ylim: tuple[float, float] | None = None) -> None:
     """Input residuals ``r_u = u_hat - u`` from GENISA (paper Fig. 9), per tick and as a
     trailing mean over ``window_s``."""
     plt = _plt()
@@ -128,6 +136,8 @@ def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0) -
         for f in result.scenario.faults:
             ax.axvline(f.onset_s, color="C1", lw=1.0, ls="--")
         ax.set_ylabel(f"r_u.{side} (V)")
+        if ylim is not None:
+            ax.set_ylim(*ylim)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("time (s)")
