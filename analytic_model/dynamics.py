@@ -50,12 +50,12 @@ inverse simulation, checked against the matrix form in the tests.
 from __future__ import annotations
 
 import math
-from math import cos, sin, tanh
+from math import cos, sin
 from typing import Sequence
 
 import numpy as np
 
-from .params import RoverParams
+from .params import ModelCoefficients, RoverParams
 
 __all__ = [
     "STATE_NAMES",
@@ -66,6 +66,8 @@ __all__ = [
     "D",
     "g",
     "tau",
+    "input_acceleration",
+    "body_acceleration",
     "f",
     "f_array",
     "input_matrix",
@@ -156,12 +158,12 @@ def D(nu: Sequence[float], p: RoverParams) -> np.ndarray:
         ``D(nu) @ nu`` is the vector of damping and friction forces/moment opposing the motion.
     """
     u, v, r = (float(a) for a in nu)
-    k = p.coefficients
+    ie_v, ie_r = 1.0 / p.friction_smoothing_mps, 1.0 / p.friction_smoothing_radps
     return np.diag(
         [
-            k.surge_damping + k.surge_friction * _tanh_over(u, k.inv_smoothing_mps),
-            k.sway_damping + k.lateral_friction * _tanh_over(v, k.inv_smoothing_mps),
-            k.yaw_damping + k.yaw_friction * _tanh_over(r, k.inv_smoothing_radps),
+            p.surge_damping_ns_per_m + p.surge_friction_n * _tanh_over(u, ie_v),
+            p.sway_damping_ns_per_m + p.lateral_friction_n * _tanh_over(v, ie_v),
+            p.yaw_damping_nms_per_rad + p.yaw_friction_nm * _tanh_over(r, ie_r),
         ]
     )
 
@@ -230,6 +232,54 @@ def tau(nu: Sequence[float], V: Sequence[float], p: RoverParams) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- fast scalar dynamics
+def input_acceleration(v_l, v_r, k: ModelCoefficients):
+    """The voltage part ``Bv V`` of the body acceleration: ``(surge, yaw)``; sway gets none.
+
+    Floats or NumPy arrays (one element per time step). Constant over a zero-order-hold step,
+    so integrators compute it once per step.
+
+    Returns
+    -------
+    tuple of 2 (float or numpy.ndarray)
+        ``volt_surge (V_L + V_R)`` [m/s^2] and ``volt_yaw (V_R - V_L)`` [rad/s^2].
+    """
+    return k.volt_surge * (v_l + v_r), k.volt_yaw * (v_r - v_l)
+
+
+def body_acceleration(su, sv, sr, b_u, b_r, k: ModelCoefficients, tanh=math.tanh):
+    """Body acceleration ``nu_dot = A0(nu) + Bv V`` of eq. (1): the one formula of the model.
+
+    ``(b_u, b_r)`` is the voltage part :func:`input_acceleration`; the rest is the velocity
+    part ``A0``: back-EMF and linear damping, Coriolis ``C(nu) nu``, smooth Coulomb friction
+    (:class:`~analytic_model.params.ModelCoefficients` has the coefficients). The pose does not
+    enter (``g(eta) = 0``). Plain arithmetic, so it runs on Python floats (with ``math.tanh``,
+    the default: :func:`f`, the integrators, GENISA) and on NumPy arrays, one element per time
+    step (with an array ``tanh``: :mod:`analytic_model.batch`).
+
+    Parameters
+    ----------
+    su, sv, sr : float or numpy.ndarray
+        Surge, sway speed and yaw rate [m/s, m/s, rad/s].
+    b_u, b_r : float or numpy.ndarray
+        Voltage part of the surge and yaw acceleration [m/s^2, rad/s^2].
+    k : ModelCoefficients
+        ``RoverParams.coefficients``.
+    tanh : callable
+        ``math.tanh`` for floats, an array function for arrays.
+
+    Returns
+    -------
+    tuple of 3 (float or numpy.ndarray)
+        [m/s^2, m/s^2, rad/s^2].
+    """
+    (g_u, g_r, c_u, c_v, c_r, x_u, x_v, f_u, f_v, f_r, ie_v, ie_r) = k
+    return (
+        b_u - c_u * su + x_u * sv * sr - f_u * tanh(su * ie_v),
+        -x_v * su * sr - c_v * sv - f_v * tanh(sv * ie_v),
+        b_r - c_r * sr - f_r * tanh(sr * ie_r),
+    )
+
+
 def f(x: Sequence[float], u: Sequence[float], p: RoverParams) -> tuple[float, ...]:
     """State derivative ``x_dot = F(x, u)`` of eq. (1), fast scalar implementation.
 
@@ -251,27 +301,15 @@ def f(x: Sequence[float], u: Sequence[float], p: RoverParams) -> tuple[float, ..
     Notes
     -----
     Identical to ``-M^-1 [(C + D) nu + g - tau]`` and ``J(psi) nu`` built from the named pieces
-    (tested to 1e-12), written out with the ``math`` module: a few microseconds per call.
+    (tested to 1e-12), written out with the ``math`` module: a few microseconds per call. The
+    body acceleration is :func:`body_acceleration`.
     """
     su, sv, sr, _, _, psi = x
-    v_l, v_r = u
-    (m, inv_mu, inv_m, inv_ir, kv, kd, hb, du, dv, dr, fu, fv, mr, ie_v, ie_r) = p.coefficients
-    # Motor force per side, back-EMF from the no-slip wheel speed u_L,R = u -/+ r B_eff/2.
-    f_l = kv * v_l - kd * (su - hb * sr)
-    f_r = kv * v_r - kd * (su + hb * sr)
-    # tau - C(nu) nu - D(nu) nu, component by component.
-    x_force = f_l + f_r + m * sv * sr - du * su - fu * tanh(su * ie_v)
-    y_force = -m * su * sr - dv * sv - fv * tanh(sv * ie_v)
-    n_moment = hb * (f_r - f_l) - dr * sr - mr * tanh(sr * ie_r)
+    k = p.coefficients
+    b_u, b_r = input_acceleration(u[0], u[1], k)
+    u_dot, v_dot, r_dot = body_acceleration(su, sv, sr, b_u, b_r, k)
     c, s = cos(psi), sin(psi)
-    return (
-        x_force * inv_mu,
-        y_force * inv_m,
-        n_moment * inv_ir,
-        c * su - s * sv,
-        s * su + c * sv,
-        sr,
-    )
+    return (u_dot, v_dot, r_dot, c * su - s * sv, s * su + c * sv, sr)
 
 
 def f_array(x: Sequence[float], u: Sequence[float], p: RoverParams) -> np.ndarray:

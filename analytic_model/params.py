@@ -25,42 +25,42 @@ __all__ = ["RoverParams", "ModelCoefficients"]
 
 
 class ModelCoefficients(NamedTuple):
-    """Derived constants used by the fast dynamics, computed once per parameter set.
+    """Derived constants of the fast dynamics, computed once per parameter set.
 
-    Plain floats, unpacked as a tuple by :func:`analytic_model.dynamics.f` so that the per-call
-    cost is a single attribute lookup. All are in SI units.
+    Eq. (1) written out per component and divided by the mass or inertia, in the affine form
+    ``nu_dot = A0(nu) + Bv V`` (:func:`analytic_model.dynamics.body_acceleration`)::
+
+        u_dot = volt_surge (V_L + V_R) - surge_drag u + surge_coriolis v r - surge_friction tanh(u / eps_v)
+        v_dot = - sway_coriolis u r - sway_drag v - sway_friction tanh(v / eps_v)
+        r_dot = volt_yaw (V_R - V_L) - yaw_drag r - yaw_friction tanh(r / eps_r)
+
+    Plain floats, unpacked as a tuple so that the per-call cost is one attribute lookup. SI units.
     """
 
-    mass_kg: float
-    """Rigid-body mass m, used in the Coriolis terms [kg]."""
-    inv_surge_mass: float
-    """1 / m_u, with m_u the surge mass including wheel spin inertia [1/kg]."""
-    inv_sway_mass: float
-    """1 / m [1/kg]."""
-    inv_yaw_inertia: float
-    """1 / I_r, with I_r the yaw inertia including wheel spin inertia [1/(kg m^2)]."""
-    k_v: float
-    """Traction force per volt per side, ``traction_factor * k_v`` [N/V]."""
-    k_d: float
-    """Traction force per unit speed per side, ``traction_factor * k_d`` [N s/m]."""
-    half_track_eff_m: float
-    """B_eff / 2 [m]."""
-    surge_damping: float
-    """Linear surge damping d_u [N s/m]."""
-    sway_damping: float
-    """Linear sway damping d_v [N s/m]."""
-    yaw_damping: float
-    """Linear yaw damping d_r [N m s/rad]."""
+    volt_surge: float
+    """``k_v / m_u``: surge acceleration per volt on either side [m/s^2/V]."""
+    volt_yaw: float
+    """``k_v (B_eff/2) / I_r``: yaw acceleration per volt of ``V_R - V_L`` [rad/s^2/V]."""
+    surge_drag: float
+    """``(2 k_d + d_u) / m_u``: back-EMF of both sides plus linear surge damping [1/s]."""
+    sway_drag: float
+    """``d_v / m`` [1/s]."""
+    yaw_drag: float
+    """``(2 k_d (B_eff/2)^2 + d_r) / I_r``: back-EMF plus linear yaw damping [1/s]."""
+    surge_coriolis: float
+    """``m / m_u``: gain of ``v r`` in the surge equation [-]."""
+    sway_coriolis: float
+    """``m / m`` (1 for the rigid body, kept for a sway mass other than m): gain of ``u r`` [-]."""
     surge_friction: float
-    """Smooth Coulomb surge (rolling) resistance amplitude [N]."""
-    lateral_friction: float
-    """Smooth Coulomb lateral friction amplitude [N]."""
+    """``F_u / m_u``: smooth Coulomb surge (rolling) resistance [m/s^2]."""
+    sway_friction: float
+    """``F_v / m``: smooth Coulomb lateral friction [m/s^2]."""
     yaw_friction: float
-    """Smooth Coulomb turning-resistance amplitude [N m]."""
+    """``M_r / I_r``: smooth Coulomb turning resistance [rad/s^2]."""
     inv_smoothing_mps: float
-    """1 / friction_smoothing_mps [s/m]."""
+    """``1 / eps_v = 1 / friction_smoothing_mps`` [s/m]."""
     inv_smoothing_radps: float
-    """1 / friction_smoothing_radps [s/rad]."""
+    """``1 / eps_r = 1 / friction_smoothing_radps`` [s/rad]."""
 
 
 # Fields that must be strictly positive, and fields that must be non-negative.
@@ -276,20 +276,19 @@ class RoverParams:
         ModelCoefficients
             See :class:`ModelCoefficients` for the meaning and unit of each entry.
         """
+        m, m_u, i_r = self.mass_kg, self.surge_mass_kg, self.yaw_inertia_eff_kgm2
+        kv, kd, hb = self.force_per_volt, self.force_per_speed, 0.5 * self.effective_track_m
         return ModelCoefficients(
-            mass_kg=self.mass_kg,
-            inv_surge_mass=1.0 / self.surge_mass_kg,
-            inv_sway_mass=1.0 / self.mass_kg,
-            inv_yaw_inertia=1.0 / self.yaw_inertia_eff_kgm2,
-            k_v=self.force_per_volt,
-            k_d=self.force_per_speed,
-            half_track_eff_m=0.5 * self.effective_track_m,
-            surge_damping=self.surge_damping_ns_per_m,
-            sway_damping=self.sway_damping_ns_per_m,
-            yaw_damping=self.yaw_damping_nms_per_rad,
-            surge_friction=self.surge_friction_n,
-            lateral_friction=self.lateral_friction_n,
-            yaw_friction=self.yaw_friction_nm,
+            volt_surge=kv / m_u,
+            volt_yaw=kv * hb / i_r,
+            surge_drag=(2.0 * kd + self.surge_damping_ns_per_m) / m_u,
+            sway_drag=self.sway_damping_ns_per_m / m,
+            yaw_drag=(2.0 * kd * hb * hb + self.yaw_damping_nms_per_rad) / i_r,
+            surge_coriolis=m / m_u,
+            sway_coriolis=m / m,
+            surge_friction=self.surge_friction_n / m_u,
+            sway_friction=self.lateral_friction_n / m,
+            yaw_friction=self.yaw_friction_nm / i_r,
             inv_smoothing_mps=1.0 / self.friction_smoothing_mps,
             inv_smoothing_radps=1.0 / self.friction_smoothing_radps,
         )

@@ -240,7 +240,8 @@ def test_params_derived_constants():
     assert q.yaw_inertia_eff_kgm2 == pytest.approx(
         p.yaw_inertia_kgm2 + 4 * 0.01 * (0.376 / 0.098) ** 2, rel=1e-15
     )
-    assert p.coefficients.k_v == p.k_v  # cached coefficients come from the same properties
+    # cached coefficients come from the same properties
+    assert p.coefficients.volt_surge == p.force_per_volt / p.surge_mass_kg
 
 
 def test_params_dict_round_trip_and_rejection():
