@@ -15,6 +15,14 @@ integrate
     :func:`rk4_step` (zero-order-hold input) and :func:`simulate`.
 genisa
     Generic inverse simulation: :class:`Genisa` (streaming), :func:`invert` (batch), output maps.
+residuals, onboard
+    The parallel model and drift-bounded output residuals; :class:`onboard.OnboardFDI`, the
+    residual generation a rover runs tick by tick.
+batch
+    The same residual generation over a recorded run in one vectorised pass (what the testbed's
+    runner uses): :func:`batch.fdi_columns`.
+evaluation, calibration
+    Residual evaluation and diagnosis; the shipped calibration file and its loader.
 """
 
 from .dynamics import (

@@ -13,6 +13,11 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
 
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
+
+This is the form a rover runs (about 110 us a tick in CPython, measured by ``mujoco-rover
+bench`` as ``fdi_ticks``). The testbed computes the same columns after the physics loop in one
+vectorised pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class bit for
+bit on the parallel model and within GENISA's tolerance on ``u_hat`` and the dead-reckoned pose.
 """
 
 from __future__ import annotations
@@ -100,23 +105,11 @@ class OnboardFDI:
         YO = np.array(self._yhat_ol).reshape(n, 6)
         UH = np.full((n, 2), np.nan)
         UH[:len(self._uhat)] = np.array(self._uhat).reshape(-1, 2)
-        cols: dict[str, np.ndarray] = {}
-        for i, name in enumerate(OUTPUT_NAMES):
-            cols[f"yhat.{name}"] = YH[:, i]
-            cols[f"r_y.{name}"] = Y[:, i] - YH[:, i]
-        for i, name in enumerate(OUTPUT_NAMES):
-            cols[f"yhat_ol.{name}"] = YO[:, i]
-            cols[f"r_y_ol.{name}"] = Y[:, i] - YO[:, i]
-        for i, name in enumerate(INPUT_NAMES):
-            cols[f"uhat.{name}"] = UH[:, i]
-            cols[f"r_u.{name}"] = UH[:, i] - U[:, i]
         it = np.zeros(n)
         it[:len(self._iters)] = self._iters
         conv = np.ones(n)
         conv[:len(self._converged)] = self._converged
-        cols["genisa.iterations"] = it
-        cols["genisa.converged"] = conv
-        return cols
+        return residual_columns(Y, U, YH, YO, UH, it, conv)
 
     def genisa_stats(self) -> dict:
         """Mean and max iterations, non-converged and bound-hitting steps (summary.json)."""
@@ -129,3 +122,26 @@ class OnboardFDI:
             "bound_steps": int(sum(self._bound)),
             "tol": self.genisa.options.tol,
         }
+
+
+def residual_columns(Y: np.ndarray, U: np.ndarray, YH: np.ndarray, YO: np.ndarray, UH: np.ndarray,
+                     iterations: np.ndarray, converged: np.ndarray) -> dict[str, np.ndarray]:
+    """The residual columns of ``timeseries.csv`` from the aligned (N, .) arrays.
+
+    ``Y`` measurements and ``U`` commands; ``YH`` the drift-bounded and ``YO`` the open-loop
+    predictions; ``UH`` GENISA's estimates (NaN on the last tick); per-tick GENISA corrections and
+    1/0 convergence flags.
+    """
+    cols: dict[str, np.ndarray] = {}
+    for i, name in enumerate(OUTPUT_NAMES):
+        cols[f"yhat.{name}"] = YH[:, i]
+        cols[f"r_y.{name}"] = Y[:, i] - YH[:, i]
+    for i, name in enumerate(OUTPUT_NAMES):
+        cols[f"yhat_ol.{name}"] = YO[:, i]
+        cols[f"r_y_ol.{name}"] = Y[:, i] - YO[:, i]
+    for i, name in enumerate(INPUT_NAMES):
+        cols[f"uhat.{name}"] = UH[:, i]
+        cols[f"r_u.{name}"] = UH[:, i] - U[:, i]
+    cols["genisa.iterations"] = iterations
+    cols["genisa.converged"] = converged
+    return cols

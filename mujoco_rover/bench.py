@@ -24,9 +24,15 @@ key                         what is timed
 ``pipeline``                ``runner.run(scenario)``: plant, sensors, faults, guidance, control and the
                             onboard FDI, no output files, no plots.
 ``pipeline_no_fdi``         ``runner.run(scenario, onboard=False)``: the same without the onboard FDI.
-``fdi_alone``               :class:`analytic_model.onboard.OnboardFDI` (parallel model, GENISA,
-                            drift-bounded residuals) fed ``fdi.step(y_k, u_k)`` per tick with the run's
-                            recorded measurements ``y`` and commanded voltages ``u``.
+``fdi_alone``               the onboard FDI as the pipeline runs it, over the run's recorded
+                            measurements ``y`` and commanded voltages ``u``: residual generation
+                            (:func:`analytic_model.batch.fdi_columns`: parallel model, GENISA,
+                            drift-bounded residuals, one vectorised pass) and evaluation
+                            (:func:`analytic_model.evaluation.evaluate`: thresholds, persistence,
+                            isolation, onset, magnitude).
+``fdi_ticks``               residual generation tick by tick, as a rover runs it
+                            (:class:`analytic_model.onboard.OnboardFDI`, ``fdi.step(y_k, u_k)`` per
+                            tick, same ``y`` and ``u``); ``us_per_tick`` is the onboard cost.
 ``shell_pipeline``          wall time of ``mujoco-rover run SCENARIO --no-plots --out TMP`` as a
                             subprocess (interpreter start-up, imports, run, CSV and JSON writing).
 ``shell_bare_replay``       a ``python -c`` subprocess that imports mujoco, compiles the MJCF and does
@@ -66,7 +72,9 @@ Other keys of the result:
   after ``mujoco_rover.cli.main(["run", SCENARIO, "--no-plots", ...])`` in a fresh process),
   ``modules`` (the same for each of a few heavy modules), ``module_count`` (``len(sys.modules)``).
 - ``checks``: ``fdi_replay_matches_pipeline`` (bool: the FDI replay reproduces the pipeline's
-  residual columns bit for bit, so the replay times the same work).
+  residual columns bit for bit, so the replay times the same work); ``fdi_ticks_max_abs_diff``
+  (per residual column, the largest difference between the tick-by-tick form and the pipeline's:
+  the two agree within GENISA's tolerance, not bit for bit).
 - ``ratios``: each ``{"value", "per_repeat", "cpu_value", "numerator", "denominator",
   "target"}``; ``value`` is the ratio of the *medians* (``per_repeat`` pairs the measurements of
   each repeat, ``cpu_value`` uses the CPU-time medians):
@@ -123,7 +131,7 @@ TARGET_FDI_REALTIME = (">=", 1000.0)
 TARGET_PEAK_RSS_MB = ("<", 250.0)
 
 MEASUREMENTS = ("bare_physics_constant", "bare_physics_replay", "pipeline", "pipeline_no_fdi",
-                "fdi_alone", "shell_pipeline", "shell_bare_replay", "shell_bare_constant",
+                "fdi_alone", "fdi_ticks", "shell_pipeline", "shell_bare_replay", "shell_bare_constant",
                 "pipeline_peak_rss")
 
 # --- code run in fresh interpreters ------------------------------------------------------------
@@ -303,7 +311,7 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
     if repeats < 1:
         raise ValueError("repeats must be >= 1")
     import mujoco
-    from analytic_model import calibration
+    from analytic_model import batch, calibration, evaluation
     from analytic_model.onboard import OnboardFDI
     from . import runner
     from .plant import MujocoPlant, default_model_path
@@ -369,7 +377,20 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         runner.run(scen, onboard=False)
         return _since(t0), {}
 
+    thresholds = calibration.load_document()["thresholds"]
+
     def m_fdi_alone():
+        t0 = _clock()
+        cols, _ = batch.fdi_columns(params, scen.control_period_s, rec.y, rec.u, u_limits=(lo, hi))
+        evaluation.evaluate({k: cols[k] for k in evaluation.RESIDUALS}, rec.t, thresholds)
+        wc = _since(t0)
+        if "fdi_replay_matches_pipeline" not in checks:
+            checks["fdi_replay_matches_pipeline"] = bool(
+                cols.keys() == rec.extra.keys()
+                and all(np.array_equal(cols[k], rec.extra[k], equal_nan=True) for k in cols))
+        return wc, {}
+
+    def m_fdi_ticks():
         fdi = OnboardFDI(params, scen.control_period_s, u_limits=(lo, hi))
         Y, U = rec.y, rec.u
         step = fdi.step
@@ -377,11 +398,11 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         for k in range(n):
             step(Y[k], U[k])
         wc = _since(t0)
-        if "fdi_replay_matches_pipeline" not in checks:
+        if "fdi_ticks_max_abs_diff" not in checks:
             cols = fdi.columns()
-            checks["fdi_replay_matches_pipeline"] = bool(
-                cols.keys() == rec.extra.keys()
-                and all(np.array_equal(cols[k], rec.extra[k], equal_nan=True) for k in cols))
+            checks["fdi_ticks_max_abs_diff"] = {
+                k: float(np.nanmax(np.abs(cols[k] - rec.extra[k])))
+                for k in cols if k.startswith(("r_u.", "r_y.", "r_y_ol."))}
         return wc, {}
 
     def m_shell_pipeline():
@@ -409,6 +430,7 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
 
     funcs = {"bare_physics_constant": m_bare_constant, "bare_physics_replay": m_bare_replay,
              "pipeline": m_pipeline, "pipeline_no_fdi": m_pipeline_no_fdi, "fdi_alone": m_fdi_alone,
+             "fdi_ticks": m_fdi_ticks,
              "shell_pipeline": m_shell_pipeline, "shell_bare_replay": m_shell_bare_replay,
              "shell_bare_constant": m_shell_bare_constant, "pipeline_peak_rss": m_peak_rss}
     order = list(MEASUREMENTS)
@@ -443,7 +465,7 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         e["sim_s_per_wall_s"] = duration / e["median"]
         if name.startswith("bare_physics"):
             e["steps_per_s"] = physics_steps / e["median"]
-        if name in ("pipeline", "pipeline_no_fdi", "fdi_alone"):
+        if name in ("pipeline", "pipeline_no_fdi", "fdi_alone", "fdi_ticks"):
             e["us_per_tick"] = 1e6 * e["median"] / n
         meas[name] = e
     peaks, bases = extra["pipeline_peak_rss"]["peak_mb"], extra["pipeline_peak_rss"]["import_mb"]
@@ -517,7 +539,8 @@ _ROWS = (
     ("bare_physics_replay", "bare physics, replayed u_a (mj_step per tick)"),
     ("pipeline", "pipeline: runner.run (with onboard FDI)"),
     ("pipeline_no_fdi", "pipeline without onboard FDI"),
-    ("fdi_alone", "onboard FDI alone (replayed y, u)"),
+    ("fdi_alone", "onboard FDI alone (replayed y, u; + evaluation)"),
+    ("fdi_ticks", "onboard FDI tick by tick (OnboardFDI.step)"),
     ("shell_pipeline", "shell: mujoco-rover run --no-plots"),
     ("shell_bare_replay", "shell: python -c bare physics, replay"),
     ("shell_bare_constant", "shell: python -c bare physics, constant"),

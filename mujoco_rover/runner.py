@@ -12,6 +12,13 @@ Per control tick ``k`` (time ``t_k = k * dt``)::
 
 Row ``k`` of the result holds ``t_k, x_k, y_k, u_k, u_A,k``. Python runs once per tick; the
 physics steps run inside one ``mj_step(..., nstep)`` call.
+
+The onboard FDI (residual generation, paper Fig. 6) sees only ``y_k`` and ``u_k``. Nothing in the
+loop depends on its output, and its output at tick ``k`` depends on ticks ``0 .. k`` only, so the
+runner computes it after the loop over the recorded ``y`` and ``u`` in one vectorised pass
+(:func:`analytic_model.batch.fdi_columns`): the numbers a rover running
+:class:`analytic_model.onboard.OnboardFDI` tick by tick would get (tested to agree within
+GENISA's tolerance), at a fifteenth of the cost.
 """
 
 from __future__ import annotations
@@ -132,8 +139,9 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     plant_factory : callable
         Builds "the system" (default: the MJCF rover in MuJoCo).
     onboard : bool
-        Run the onboard FDI beside the rover (:class:`analytic_model.onboard.OnboardFDI`): the
-        model sees only ``y_k`` and ``u_k``. Its residual columns go into ``extra``.
+        Run the onboard FDI beside the rover (:func:`analytic_model.batch.fdi_columns`, the
+        module docstring says why after the loop): the model sees only ``y_k`` and ``u_k``. Its
+        residual columns go into ``extra``.
     model_params : analytic_model.RoverParams, optional
         The onboard model's parameters (default: the shipped calibration).
 
@@ -152,7 +160,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     faults = FaultSchedule(scenario.faults)
     waypoints = scenario.resolved_waypoints()
     guidance = LOSGuidance(waypoints, scenario.start[:2], scenario.guidance)
-    lo, hi = plant.ctrl_range
+    lo, hi = (float(v) for v in plant.ctrl_range)
     controller = Controller(scenario.control, dt, voltage_limit=min(-lo, hi))
 
     t = np.arange(n) * dt
@@ -164,13 +172,6 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     HDG = np.empty(n)
     WP = np.empty(n, dtype=np.int64)
 
-    fdi = None
-    if onboard:
-        from analytic_model import calibration
-        from analytic_model.onboard import OnboardFDI
-        params = model_params if model_params is not None else calibration.default_params()
-        fdi = OnboardFDI(params, dt, u_limits=(lo, hi))
-
     x = plant.reset(scenario.start)
     for k in range(n):
         tk = t[k]
@@ -180,9 +181,9 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             u = controller.stop()
         else:
             u = controller.update(g.speed_d, g.heading_d, y[0], y[2], y[5])
-        u_a = np.clip(faults.apply_input(u, tk), lo, hi)
-        if fdi is not None:
-            fdi.step(y, u)
+        a_l, a_r = faults.apply_input(u, tk).tolist()
+        # np.clip's result with Python floats (np.clip costs 5 us on two elements).
+        u_a = np.array([min(max(a_l, lo), hi), min(max(a_r, lo), hi)])
         X[k], Y[k], U[k], UA[k] = x, y, u, u_a
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
         x = plant.step(u_a)
@@ -190,7 +191,9 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     result = RunResult(scenario=scenario, t=t, x=X, y=Y, u=U, u_a=UA, speed_d=SPD, heading_d=HDG,
                        active_wp=WP, waypoints=waypoints, reached_s=guidance.reached_s.copy(),
                        ctrl_range=np.array([lo, hi]))
-    if fdi is not None:
-        result.extra.update(fdi.columns())
-        result.genisa = fdi.genisa_stats()
+    if onboard:
+        from analytic_model import batch, calibration
+        params = model_params if model_params is not None else calibration.default_params()
+        cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi))
+        result.extra.update(cols)
     return result

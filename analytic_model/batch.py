@@ -1,0 +1,360 @@
+"""The onboard FDI over a recorded run in one pass, vectorised over time.
+
+:class:`analytic_model.onboard.OnboardFDI` is the form a rover runs: one call per control tick.
+This module computes the same residual columns from the whole log of measurements ``Y`` and
+commanded voltages ``U`` at once (:func:`fdi_columns`), which is what the testbed does after the
+physics loop: nothing in the loop depends on the residuals, and every quantity below is still
+*causal* (row ``k`` uses ``y_0 .. y_k`` and ``u_0 .. u_{k-1}`` only), so the numbers are those the
+rover would have computed tick by tick. It is about 15 times cheaper (README "Performance").
+
+Why it can be vectorised (the model's structure, :mod:`analytic_model.dynamics`):
+
+- **GENISA steps are independent.** Each step starts from the *measured* velocities ``y_k`` and
+  targets the measured step-mean accelerations ``(y_k+1 - y_k) / dt`` (:mod:`analytic_model.onboard`);
+  the body accelerations do not depend on the pose (``g(eta) = 0``). So all ``N - 1`` Newton
+  problems are solved together, element-wise on arrays (:func:`genisa_steps`), each with its own
+  iteration count, convergence flag and bound flag.
+- **Poses are sums.** Given the velocities at the four RK4 stages of every step, the heading is a
+  running sum of per-step increments, and the position one too once the stage headings are known.
+  ``np.add.accumulate`` adds in sequence, so with the same stage velocities these sums are the
+  tick-by-tick ones (to the last bit where NumPy's cos/sin round as libm's: measured here)
+  (:func:`dead_reckon`).
+- **The open-loop parallel model is a true recurrence** (its next velocity depends on its last),
+  so its velocities are a Python loop (:func:`parallel_velocities`), 3 states instead of 6, with
+  the pose done afterwards by :func:`dead_reckon`. It gives the same numbers as
+  :class:`analytic_model.residuals.ParallelModel` to the last bit (tested).
+
+GENISA here is the streaming algorithm of :mod:`analytic_model.genisa` (MeanAcceleration targets,
+RK4, forward-difference Jacobian, tolerance, cap, input bounds) with two choices that suit arrays:
+the first guess is the closed-form inverse of the model's derivative at the midpoint state the
+targets imply (exact input gain ``Bv``, no previous step needed), and the Jacobian is computed by
+forward differences once per step at that guess and then refreshed by Broyden's secant update
+(``jacobian="fd-once"``; ``"fd"`` recomputes it at every iterate). The converged inputs differ
+from the streaming ones only inside the tolerance (tested). At a step flagged not converged
+(an input pinned at a bound: a contact or noise spike in the measured accelerations that no
+voltage within the limits explains) the other input is wherever each solver stopped, so the two
+forms differ there (by up to 0.07 V, measured with sensor noise) and the dead-reckoned pose
+carries that difference on (4e-5 m after 40 s with noise; 2e-8 m on the noise-free paper run).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .dynamics import body_acceleration, input_acceleration
+from .params import RoverParams
+from .onboard import residual_columns
+
+__all__ = ["BatchGenisa", "genisa_steps", "parallel_velocities", "dead_reckon", "fdi_columns",
+           "array_tanh"]
+
+def array_tanh(x: np.ndarray) -> np.ndarray:
+    """``tanh`` of an array, ``sign(x) (1 - e) / (1 + e)`` with ``e = exp(-2 min(|x|, 20))``.
+
+    About 3 times faster than ``np.tanh`` on this NumPy build (its exp is vectorised, its tanh
+    is not). ``e`` lies in [4e-18, 1], so nothing overflows and nothing underflows (an exp that
+    underflows takes a slow path: 4 times slower, measured); ``tanh(20)`` rounds to 1 as
+    ``math.tanh`` does. The absolute error is a few 1e-16 (the relative error grows for
+    ``|x| < 1e-8``, where ``tanh`` itself is below 1e-8): times the friction amplitudes (tens of N
+    at most) that is far below GENISA's tolerance.
+    """
+    e = np.exp(-2.0 * np.minimum(np.abs(x), 20.0))
+    return np.copysign((1.0 - e) / (1.0 + e), x)
+
+
+class _Stages(NamedTuple):
+    """Body velocities at the four RK4 stages of each step, and the step-mean accelerations."""
+
+    nu: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]  # 4 stages x (u, v, r)
+    mean_acc: tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _rk4_body(k, su, sv, sr, v_l, v_r, dt: float) -> _Stages:
+    """One RK4 step of the body velocities (the pose does not enter), arrays of steps.
+
+    The arithmetic is that of :func:`analytic_model.integrate.rk4_step` with
+    :func:`analytic_model.dynamics.f` on the first three states.
+    """
+    h2 = 0.5 * dt
+    b_u, b_r = input_acceleration(v_l, v_r, k)
+    a = body_acceleration(su, sv, sr, b_u, b_r, k, array_tanh)
+    s2 = (su + h2 * a[0], sv + h2 * a[1], sr + h2 * a[2])
+    b = body_acceleration(*s2, b_u, b_r, k, array_tanh)
+    s3 = (su + h2 * b[0], sv + h2 * b[1], sr + h2 * b[2])
+    c = body_acceleration(*s3, b_u, b_r, k, array_tanh)
+    s4 = (su + dt * c[0], sv + dt * c[1], sr + dt * c[2])
+    d = body_acceleration(*s4, b_u, b_r, k, array_tanh)
+    h6 = dt / 6.0
+    # (nu_next - nu) / dt with nu_next = nu + h6 (a + 2 (b + c) + d), as rk4_step forms it.
+    mean = tuple(((x + h6 * (ai + 2.0 * (bi + ci) + di)) - x) / dt
+                 for x, ai, bi, ci, di in zip((su, sv, sr), a, b, c, d))
+    return _Stages(((su, sv, sr), s2, s3, s4), mean)
+
+
+class BatchGenisa(NamedTuple):
+    """GENISA over ``N`` independent steps (:func:`genisa_steps`); arrays of length ``N``."""
+
+    u_hat: np.ndarray          # (N, 2) [V]
+    iterations: np.ndarray     # (N,) int, Newton corrections after the first guess
+    error: np.ndarray          # (N,) final max |target - output| [m/s^2, rad/s^2]
+    converged: np.ndarray      # (N,) bool
+    hit_bound: np.ndarray      # (N,) bool: a correction was clipped to u_min/u_max
+    stages: tuple              # 4 stages x (u, v, r) of the accepted steps
+
+
+def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarray,
+                 u_limits: tuple[float, float] = (-12.0, 12.0), tol: float = 1e-10,
+                 max_iter: int = 20, fd_step: float = 1e-6, jacobian: str = "fd-once") -> BatchGenisa:
+    """Invert the model over ``N`` independent steps at once.
+
+    Parameters
+    ----------
+    p : RoverParams
+    dt : float
+        Step length [s].
+    start : ndarray, shape (N, 3)
+        Body velocities ``[u, v, r]`` each step starts from [m/s, m/s, rad/s].
+    targets : ndarray, shape (N, 2)
+        Step-mean surge and yaw accelerations to meet [m/s^2, rad/s^2].
+    u_limits : (float, float)
+        Input bounds [V]; an estimate clipped there is flagged (``hit_bound``).
+    tol, max_iter, fd_step :
+        As :class:`analytic_model.genisa.GenisaOptions`.
+    jacobian : {"fd-once", "fd"}
+        ``"fd-once"`` (default): forward differences once per step, at the first guess, then
+        Broyden's secant update after every correction (no extra integration). ``"fd"``: forward
+        differences at every iterate (Newton proper: fewer corrections, each three times the
+        cost). Measured on paper-input-fault: 1.47 corrections per step and 15 ms per 100 s with
+        ``"fd-once"``, 1.44 and 36 ms with ``"fd"``; on white random +-12 V inputs 2.18 and 1.98.
+
+    Raises
+    ------
+    ValueError
+        On non-finite starts or targets, or bad shapes.
+    """
+    start = np.asarray(start, dtype=float)
+    targets = np.asarray(targets, dtype=float)
+    if start.ndim != 2 or start.shape[1] != 3 or targets.shape != (start.shape[0], 2):
+        raise ValueError(f"genisa_steps: start must be (N, 3) and targets (N, 2), got "
+                         f"{start.shape}, {targets.shape}")
+    if not (np.isfinite(start).all() and np.isfinite(targets).all()):
+        raise ValueError("genisa_steps: start states and targets must be finite")
+    if jacobian not in ("fd-once", "fd"):
+        raise ValueError(f"genisa_steps: jacobian must be 'fd-once' or 'fd', got {jacobian!r}")
+    lo, hi = (float(v) for v in u_limits)
+    k = p.coefficients
+    su, sv, sr = (np.ascontiguousarray(start[:, i]) for i in range(3))
+    tu, tr = np.ascontiguousarray(targets[:, 0]), np.ascontiguousarray(targets[:, 1])
+    n = len(su)
+
+    # First guess: nu_dot = A0(nu) + Bv V is affine in V with a constant gain (input_acceleration),
+    # so the derivative at the midpoint state the targets imply is inverted in closed form.
+    zero = np.zeros(n)
+    a0 = body_acceleration(su + 0.5 * dt * tu, sv, sr + 0.5 * dt * tr, zero, zero, k, array_tanh)
+    common = (tu - a0[0]) / k.volt_surge
+    differential = (tr - a0[2]) / k.volt_yaw
+    v_l = np.clip(0.5 * (common - differential), lo, hi)
+    v_r = np.clip(0.5 * (common + differential), lo, hi)
+    hit = (v_l != 0.5 * (common - differential)) | (v_r != 0.5 * (common + differential))
+
+    y = _rk4_body(k, su, sv, sr, v_l, v_r, dt).mean_acc
+    y_u, y_r = y[0], y[2]
+    e_u, e_r = tu - y_u, tr - y_r
+    j00, j01, j10, j11 = (np.empty(n) for _ in range(4))
+
+    def fd_jacobian(idx):
+        """Forward-difference Jacobian of the steps ``idx`` at their current inputs."""
+        a, b, c = su[idx], sv[idx], sr[idx]
+        left = _rk4_body(k, a, b, c, v_l[idx] + fd_step, v_r[idx], dt).mean_acc
+        right = _rk4_body(k, a, b, c, v_l[idx], v_r[idx] + fd_step, dt).mean_acc
+        j00[idx], j10[idx] = (left[0] - y_u[idx]) / fd_step, (left[2] - y_r[idx]) / fd_step
+        j01[idx], j11[idx] = (right[0] - y_u[idx]) / fd_step, (right[2] - y_r[idx]) / fd_step
+
+    fd_jacobian(slice(None))
+    det = j00 * j11 - j01 * j10
+
+    iterations = np.zeros(n, dtype=np.int64)
+    error = np.maximum(np.abs(e_u), np.abs(e_r))
+    pinned = np.zeros(n, dtype=bool)
+    active = np.flatnonzero(~(error <= tol))
+    for _ in range(max_iter):
+        if active.size == 0:
+            break
+        ok = np.isfinite(det[active]) & (det[active] != 0.0)
+        pinned[active[~ok]] = True        # singular Jacobian: no correction possible
+        active = active[ok]
+        ea, er, dta = e_u[active], e_r[active], det[active]
+        old_l, old_r = v_l[active], v_r[active]
+        nl = np.clip(old_l + (j11[active] * ea - j01[active] * er) / dta, lo, hi)
+        nr = np.clip(old_r + (j00[active] * er - j10[active] * ea) / dta, lo, hi)
+        clipped = ((nl == lo) | (nl == hi) | (nr == lo) | (nr == hi))
+        hit[active] |= clipped
+        stuck = clipped & (nl == old_l) & (nr == old_r)   # pinned at a bound: unreachable
+        pinned[active[stuck]] = True
+        go = active[~stuck]
+        v_l[go], v_r[go] = nl[~stuck], nr[~stuck]
+        yy = _rk4_body(k, su[go], sv[go], sr[go], v_l[go], v_r[go], dt).mean_acc
+        if jacobian == "fd":
+            y_u[go], y_r[go] = yy[0], yy[2]
+            fd_jacobian(go)
+            det[go] = j00[go] * j11[go] - j01[go] * j10[go]
+        else:
+            # Broyden's rank-one secant update of each step's Jacobian from the correction just
+            # taken (no extra integration): J += (dy - J du) du^T / |du|^2.
+            du_l, du_r = nl[~stuck] - old_l[~stuck], nr[~stuck] - old_r[~stuck]
+            dy_u = (tu[go] - yy[0]) - e_u[go]
+            dy_r = (tr[go] - yy[2]) - e_r[go]
+            q = du_l * du_l + du_r * du_r
+            q = np.where(q > 0.0, q, np.inf)
+            a00, a01, a10, a11 = j00[go], j01[go], j10[go], j11[go]
+            ru = (-dy_u - (a00 * du_l + a01 * du_r)) / q
+            rr = (-dy_r - (a10 * du_l + a11 * du_r)) / q
+            j00[go], j01[go] = a00 + ru * du_l, a01 + ru * du_r
+            j10[go], j11[go] = a10 + rr * du_l, a11 + rr * du_r
+            det[go] = j00[go] * j11[go] - j01[go] * j10[go]
+        e_u[go], e_r[go] = tu[go] - yy[0], tr[go] - yy[2]
+        iterations[go] += 1
+        error[go] = np.maximum(np.abs(e_u[go]), np.abs(e_r[go]))
+        active = go[~(error[go] <= tol)]
+    converged = error <= tol
+    accepted = _rk4_body(k, su, sv, sr, v_l, v_r, dt)
+    return BatchGenisa(np.column_stack([v_l, v_r]), iterations, error, converged, hit,
+                       accepted.nu)
+
+
+def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
+    """The open-loop parallel model's body velocities, a recurrence over ``U`` (N, 2).
+
+    Returns ``(stages, nu_end)``: the velocities at the four RK4 stages of every step,
+    ``4 x (u, v, r)`` arrays of length ``N`` (the first stage of step ``k`` is the state after
+    step ``k - 1``), for :func:`dead_reckon`, and the state after the last step.
+
+    This is the one serial part of :func:`fdi_columns`, so it is written out: RK4 of
+    :func:`analytic_model.integrate.rk4_step` with :func:`analytic_model.dynamics.body_acceleration`
+    inlined at each stage (same operations in the same order; tested bit for bit against
+    :class:`analytic_model.residuals.ParallelModel`, so the copy cannot drift from the model),
+    the voltage part computed for all steps beforehand. 3 states instead of 6: about 5 us a step
+    instead of 11 (measured), which is most of the FDI's cost.
+    """
+    (g_u, g_r, c_u, c_v, c_r, x_u, x_v, f_u, f_v, f_r, ie_v, ie_r) = p.coefficients
+    tanh = math.tanh
+    h2, h6 = 0.5 * dt, dt / 6.0
+    su, sv, sr = (float(v) for v in nu0)
+    U = np.asarray(U, dtype=float)
+    B_u, B_r = input_acceleration(U[:, 0], U[:, 1], p.coefficients)
+    rows: list[tuple[float, ...]] = []
+    keep = rows.append
+    for b_u, b_r in zip(B_u.tolist(), B_r.tolist()):
+        a0 = b_u - c_u * su + x_u * sv * sr - f_u * tanh(su * ie_v)
+        a1 = -x_v * su * sr - c_v * sv - f_v * tanh(sv * ie_v)
+        a2 = b_r - c_r * sr - f_r * tanh(sr * ie_r)
+        u2, v2, r2 = su + h2 * a0, sv + h2 * a1, sr + h2 * a2
+        b0 = b_u - c_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
+        b1 = -x_v * u2 * r2 - c_v * v2 - f_v * tanh(v2 * ie_v)
+        b2 = b_r - c_r * r2 - f_r * tanh(r2 * ie_r)
+        u3, v3, r3 = su + h2 * b0, sv + h2 * b1, sr + h2 * b2
+        c0 = b_u - c_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
+        c1 = -x_v * u3 * r3 - c_v * v3 - f_v * tanh(v3 * ie_v)
+        c2 = b_r - c_r * r3 - f_r * tanh(r3 * ie_r)
+        u4, v4, r4 = su + dt * c0, sv + dt * c1, sr + dt * c2
+        d0 = b_u - c_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
+        d1 = -x_v * u4 * r4 - c_v * v4 - f_v * tanh(v4 * ie_v)
+        d2 = b_r - c_r * r4 - f_r * tanh(r4 * ie_r)
+        keep((su, sv, sr, u2, v2, r2, u3, v3, r3, u4, v4, r4))
+        su = su + h6 * (a0 + 2.0 * (b0 + c0) + d0)
+        sv = sv + h6 * (a1 + 2.0 * (b1 + c1) + d1)
+        sr = sr + h6 * (a2 + 2.0 * (b2 + c2) + d2)
+    S = np.array(rows, dtype=float).reshape(-1, 12)
+    stages = tuple((S[:, 3 * i], S[:, 3 * i + 1], S[:, 3 * i + 2]) for i in range(4))
+    return stages, (su, sv, sr)
+
+
+def dead_reckon(pose0, stages, dt: float) -> np.ndarray:
+    """Poses ``(N + 1, 3)`` ``[x, y, psi]`` from the stage velocities of ``N`` RK4 steps.
+
+    The kinematic rows of :func:`analytic_model.dynamics.f` (``eta_dot = J(psi) nu``) at the
+    stages, summed as :func:`analytic_model.integrate.rk4_step` sums them; ``np.cumsum`` adds in
+    sequence, so with the tick-by-tick stage velocities this is the tick-by-tick pose.
+    """
+    h2, h6 = 0.5 * dt, dt / 6.0
+    (u1, v1, r1), (u2, v2, r2), (u3, v3, r3), (u4, v4, r4) = stages
+    x0, y0, psi0 = (float(v) for v in pose0)
+    # Accumulate with the initial value in front (a cumsum from 0 plus psi0 adds in another order).
+    psi = np.add.accumulate(np.concatenate(([psi0], h6 * (r1 + 2.0 * (r2 + r3) + r4))))
+    p0 = psi[:-1]
+    headings = (p0, p0 + h2 * r1, p0 + h2 * r2, p0 + dt * r3)
+    cs = [(np.cos(h), np.sin(h)) for h in headings]
+    vel = ((u1, v1), (u2, v2), (u3, v3), (u4, v4))
+    xd = [c * u - s * v for (c, s), (u, v) in zip(cs, vel)]
+    yd = [s * u + c * v for (c, s), (u, v) in zip(cs, vel)]
+    X = np.add.accumulate(np.concatenate(([x0], h6 * (xd[0] + 2.0 * (xd[1] + xd[2]) + xd[3]))))
+    Yp = np.add.accumulate(np.concatenate(([y0], h6 * (yd[0] + 2.0 * (yd[1] + yd[2]) + yd[3]))))
+    return np.column_stack([X, Yp, psi])
+
+
+def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
+                u_limits: tuple[float, float] = (-12.0, 12.0), tol: float = 1e-10,
+                max_iter: int = 20, fd_step: float = 1e-6) -> tuple[dict[str, np.ndarray], dict]:
+    """The residual columns and GENISA statistics of a run, as :class:`OnboardFDI` gives them.
+
+    Parameters
+    ----------
+    p : RoverParams
+    dt : float
+        Control period [s].
+    Y : ndarray, shape (N, 6)
+        Measurements ``y_k`` (``u v r x y psi``).
+    U : ndarray, shape (N, 2)
+        Commanded voltages ``u_k`` [V].
+
+    Returns
+    -------
+    (columns, genisa_stats)
+        The same keys and row alignment as :meth:`OnboardFDI.columns` and
+        :meth:`OnboardFDI.genisa_stats`.
+    """
+    Y = np.asarray(Y, dtype=float)
+    U = np.asarray(U, dtype=float)
+    n = Y.shape[0]
+    if Y.shape != (n, 6) or U.shape != (n, 2) or n < 1:
+        raise ValueError(f"fdi_columns: Y must be (N, 6) and U (N, 2), got {Y.shape}, {U.shape}")
+    if not (np.isfinite(Y).all() and np.isfinite(U).all()):
+        raise ValueError("fdi_columns: measurements and commands must be finite")
+
+    # Open-loop parallel model: x_hat_0 = y_0, then u_0 .. u_{N-2}.
+    stages, end = parallel_velocities(p, dt, Y[0, :3], U[:-1])
+    YO = np.empty((n, 6))
+    YO[0] = Y[0]
+    if n > 1:
+        # The velocities after step k start step k + 1; the last ones end the loop.
+        for i in range(3):
+            YO[1:-1, i] = stages[0][i][1:]
+            YO[-1, i] = end[i]
+        YO[:, 3:] = dead_reckon(Y[0, 3:], stages, dt)
+
+    # GENISA over steps 0 .. N-2, each from the measured velocities; pose dead-reckoned from its
+    # accepted steps (DriftBoundedGenerator).
+    YH = np.empty((n, 6))
+    YH[0] = Y[0]
+    UH = np.full((n, 2), np.nan)
+    it = np.zeros(n)
+    conv = np.ones(n)
+    stats = {"steps": 0, "mean_iterations": math.nan, "max_iterations": 0,
+             "nonconverged_steps": 0, "bound_steps": 0, "tol": tol}
+    if n > 1:
+        targets = np.column_stack([(Y[1:, 0] - Y[:-1, 0]) / dt, (Y[1:, 2] - Y[:-1, 2]) / dt])
+        g = genisa_steps(p, dt, Y[:-1, :3], targets, u_limits, tol, max_iter, fd_step)
+        YH[1:, :3] = YO[1:, :3]
+        YH[:, 3:] = dead_reckon(Y[0, 3:], g.stages, dt)
+        UH[:-1] = g.u_hat
+        it[:-1] = g.iterations
+        conv[:-1] = g.converged
+        stats = {"steps": n - 1, "mean_iterations": float(g.iterations.mean()),
+                 "max_iterations": int(g.iterations.max()),
+                 "nonconverged_steps": int((~g.converged).sum()),
+                 "bound_steps": int(g.hit_bound.sum()), "tol": tol}
+
+    return residual_columns(Y, U, YH, YO, UH, it, conv), stats

@@ -1,0 +1,145 @@
+"""The one-pass FDI (analytic_model.batch) against the tick-by-tick onboard form and closed forms."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from analytic_model import batch, calibration, f, rk4_step, simulate
+from analytic_model.onboard import OnboardFDI
+from analytic_model.residuals import OUTPUT_NAMES, ParallelModel
+
+DT = 0.01
+P = calibration.default_params()
+
+
+def _tick_by_tick(Y, U):
+    fdi = OnboardFDI(P, DT)
+    for y, u in zip(Y, U):
+        fdi.step(y, u)
+    return fdi
+
+
+@pytest.fixture(scope="module")
+def mujoco_log():
+    """40 s of paper-input-fault with the default sensor noise: y and commanded u."""
+    from mujoco_rover import runner, scenario
+    s = scenario.bundled("paper-input-fault").replace(duration_s=40.0, noise="default", seed=5)
+    r = runner.run(s, onboard=False)
+    return r.y, r.u
+
+
+def test_array_tanh_matches_math_tanh():
+    x = np.concatenate([np.linspace(-30, 30, 20001), [0.0, -0.0, 1e-300, -1e-12, 700.0, -1e308]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow or underflow warnings
+        t = batch.array_tanh(x)
+    ref = np.array([math.tanh(v) for v in x])
+    # exp-based form: a few ulp of 1 in absolute terms (module docstring).
+    assert np.abs(t - ref).max() <= 4.5e-16
+    assert np.array_equal(np.signbit(t), np.signbit(ref))
+
+
+def test_parallel_model_is_the_tick_by_tick_one_bit_for_bit():
+    rng = np.random.default_rng(3)
+    U = rng.uniform(-12, 12, size=(3000, 2))
+    y0 = [0.3, -0.01, 0.2, 1.0, -2.0, 0.5]
+    pm = ParallelModel(P, DT, y0)
+    X = np.array([y0] + [pm.step(u) for u in U])
+    stages, end = batch.parallel_velocities(P, DT, y0[:3], U)
+    # Velocities: the same float operations in the same order (the inlined copy of the model).
+    assert np.array_equal(stages[0][0], X[:-1, 0]) and np.array_equal(stages[0][2], X[:-1, 2])
+    assert end == tuple(X[-1, :3])
+    pose = batch.dead_reckon(y0[3:], stages, DT)
+    # Poses: NumPy's cos/sin against math's; equal here to the bit (measured), allowed an ulp
+    # of drift per step elsewhere: 3000 steps x 1e-15 m.
+    assert np.abs(pose - X[:, 3:]).max() <= 1e-11
+
+
+@pytest.mark.parametrize("jacobian, max_mean", [
+    ("fd", 2.0),       # the issue's criterion for GENISA: at most 2 corrections per step
+    ("fd-once", 2.3),  # secant updates instead: 2.18 measured on this adversarial input
+])
+def test_genisa_steps_round_trip_on_the_model(jacobian, max_mean):
+    """Simulate the model with seeded white random voltages within the limits (the yaw rate
+    crosses zero inside most steps), invert its own step-mean accelerations."""
+    rng = np.random.default_rng(7)
+    U = rng.uniform(-12, 12, size=(2000, 2))
+    X = simulate(f, [0.0] * 6, U, DT, P)
+    targets = (X[1:, [0, 2]] - X[:-1, [0, 2]]) / DT
+    g = batch.genisa_steps(P, DT, X[:-1, :3], targets, jacobian=jacobian)
+    assert g.converged.all()
+    assert np.abs(g.u_hat - U).max() < 1e-6
+    # A bound is touched only where the true input is within the first guess's error of 12 V.
+    assert (np.abs(U[g.hit_bound]).max(axis=1) > 11.9).all()
+    assert g.iterations.mean() <= max_mean, g.iterations.mean()
+
+
+def test_genisa_steps_flags_an_unreachable_target():
+    start = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.1]])
+    targets = np.array([[50.0, 0.0], [0.0, 0.0]])  # 50 m/s^2 surge needs far more than 12 V
+    g = batch.genisa_steps(P, DT, start, targets)
+    assert not g.converged[0] and g.hit_bound[0]
+    assert g.u_hat[0, 0] == 12.0 and g.u_hat[0, 1] == 12.0
+    assert g.converged[1] and not g.hit_bound[1]
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_genisa_steps_rejects_non_finite_input(bad):
+    with pytest.raises(ValueError, match="finite"):
+        batch.genisa_steps(P, DT, np.array([[0.0, 0.0, bad]]), np.array([[0.0, 0.0]]))
+    with pytest.raises(ValueError, match="shape|must be"):
+        batch.genisa_steps(P, DT, np.zeros((3, 2)), np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        batch.fdi_columns(P, DT, np.full((4, 6), bad), np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="jacobian"):
+        batch.genisa_steps(P, DT, np.zeros((1, 3)), np.zeros((1, 2)), jacobian="exact")
+
+
+def test_one_pass_fdi_matches_the_tick_by_tick_onboard_form(mujoco_log):
+    Y, U = mujoco_log
+    fdi = _tick_by_tick(Y, U)
+    ref, ref_stats = fdi.columns(), fdi.genisa_stats()
+    cols, stats = batch.fdi_columns(P, DT, Y, U)
+    assert cols.keys() == ref.keys()
+    # Open-loop model and the detector's velocity predictions: identical arithmetic.
+    for name in OUTPUT_NAMES:
+        assert np.array_equal(cols[f"yhat_ol.{name}"], ref[f"yhat_ol.{name}"]), name
+    for name in ("u", "v", "r"):
+        assert np.array_equal(cols[f"yhat.{name}"], ref[f"yhat.{name}"]), name
+    # GENISA: both converge to within tol = 1e-10 m/s^2 of the same targets, from different
+    # first guesses and Jacobians; the input gain is about 0.7 m/s^2/V, so the estimates agree
+    # to a few 1e-10 V (bound 1e-8).
+    conv = ref["genisa.converged"].astype(bool) & cols["genisa.converged"].astype(bool)
+    assert conv[:-1].mean() > 0.99
+    for side in ("left", "right"):
+        d = np.abs(cols[f"uhat.{side}"] - ref[f"uhat.{side}"])[conv]
+        assert np.nanmax(d) < 1e-8, (side, np.nanmax(d))
+    assert np.isnan(cols["uhat.left"][-1]) and np.isnan(ref["uhat.left"][-1])
+    # The same steps fail to converge with an input pinned at 12 V (noise and contact spikes in
+    # the measured accelerations), in both. There the other input is wherever each solver
+    # stopped (measured: up to 0.07 V apart), so the dead-reckoned poses agree to the summed
+    # tolerance (1e-7 m, 1e-8 rad over the steps) only up to the first flagged step.
+    flagged = ~ref["genisa.converged"].astype(bool)
+    assert np.array_equal(flagged, ~cols["genisa.converged"].astype(bool))
+    assert stats["nonconverged_steps"] == ref_stats["nonconverged_steps"] == flagged.sum() > 0
+    assert stats["bound_steps"] == ref_stats["bound_steps"]
+    assert stats["steps"] == ref_stats["steps"] == len(Y) - 1
+    first = int(np.flatnonzero(flagged)[0])
+    assert first > 5
+    for name, bound in (("x", 1e-7), ("y", 1e-7), ("psi", 1e-8)):
+        d = np.abs(cols[f"yhat.{name}"] - ref[f"yhat.{name}"])[:first + 1].max()
+        assert d < bound, (name, d)
+
+
+def test_runner_uses_the_one_pass_fdi(mujoco_log):
+    from mujoco_rover import runner, scenario
+    s = scenario.bundled("paper-nominal").replace(duration_s=3.0)
+    r = runner.run(s)
+    cols, stats = batch.fdi_columns(P, DT, r.y, r.u, u_limits=tuple(r.ctrl_range))
+    for k, v in cols.items():
+        assert np.array_equal(r.extra[k], v, equal_nan=True), k
+    assert r.genisa == stats
