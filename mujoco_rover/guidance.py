@@ -77,6 +77,8 @@ class LOSGuidance:
 
     def __init__(self, waypoints, start: tuple[float, float], settings: GuidanceSettings):
         self.waypoints = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+        # Python floats for the per-tick arithmetic (NumPy scalars are several times slower).
+        self._wp = [tuple(w) for w in self.waypoints.tolist()]
         self.settings = settings
         self.active = 0
         self._prev = (float(start[0]), float(start[1]))
@@ -91,17 +93,18 @@ class LOSGuidance:
     def update(self, t: float, x: float, y: float, psi: float) -> GuidanceOutput:
         """Guidance for the measured position ``(x, y)`` (m) and heading ``psi`` (rad)."""
         s = self.settings
-        while not self.finished:
-            wx, wy = self.waypoints[self.active]
+        wps, n = self._wp, len(self._wp)
+        while self.active < n:
+            wx, wy = wps[self.active]
             if math.hypot(wx - x, wy - y) <= s.acceptance_radius_m:
                 self.reached_s[self.active] = t
                 self._prev = (wx, wy)
                 self.active += 1
             else:
                 break
-        if self.finished:
+        if self.active >= n:
             return GuidanceOutput(0.0, self._heading_hold, self.active)
-        wx, wy = self.waypoints[self.active]
+        wx, wy = wps[self.active]
         px, py = self._prev
         dx, dy = wx - px, wy - py
         leg = math.hypot(dx, dy)

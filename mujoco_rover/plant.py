@@ -163,7 +163,7 @@ class MujocoPlant:
         the count is checked once per control tick, so a warning in any of its physics steps
         is caught.
         """
-        if self._warnings.any():
+        if any(self._warnings.tolist()):
             i = int(np.flatnonzero(self._warnings)[0])
             raise PhysicsError(f"MuJoCo warning {mujoco.mjtWarning(i).name} at "
                                f"t={self.data.time:.3f} s (count {int(self._warnings[i])})")
