@@ -1,0 +1,66 @@
+"""GENISA's cost per option on the recorded paper-input-fault run (README "Input residuals").
+
+    python benchmarks/genisa_options.py
+
+Records the run once (MuJoCo, no onboard FDI), then inverts its 9999 measured steps with the
+one-pass batch solver (analytic_model.batch.genisa_steps, what the runner uses) and with the
+streaming solver (analytic_model.genisa.Genisa, the tick form), best of several repeats.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from analytic_model import batch, calibration, f
+from analytic_model.genisa import Genisa, GenisaOptions, MeanAcceleration
+from mujoco_rover import runner, scenario
+
+DT = 0.01
+
+
+def best(fn, repeats: int):
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), out
+
+
+def main() -> None:
+    p = calibration.default_params()
+    run = runner.run(scenario.bundled("paper-input-fault"), onboard=False)
+    Y = run.y
+    T = np.column_stack([(Y[1:, 0] - Y[:-1, 0]) / DT, (Y[1:, 2] - Y[:-1, 2]) / DT])
+    sim_s = len(T) * DT
+    y_list, t_list = Y[:-1].tolist(), T.tolist()
+    print(f"{len(T)} steps ({sim_s:g} s simulated)")
+    for jac in ("fd-once", "fd"):
+        t, g = best(lambda: batch.genisa_steps(p, DT, Y[:-1, :3], T, jacobian=jac), 5)
+        print(f"batch, jacobian={jac}: {t * 1e3 / sim_s:.3f} ms per simulated s, "
+              f"{t / len(T) * 1e6:.2f} us/step, corrections mean {g.iterations.mean():.2f} "
+              f"max {g.iterations.max()}")
+
+    def stream(opts: GenisaOptions) -> np.ndarray:
+        gen = Genisa(f, p, DT, output=MeanAcceleration(indices=(0, 2)), options=opts)
+        its = []
+        for (u, v, r, *_), tgt in zip(y_list, t_list):  # Python floats, as onboard
+            its.append(gen.step([u, v, r, 0.0, 0.0, 0.0], tgt).iterations)
+        return np.array(its)
+
+    for name, opts in [
+        ("onboard default (fd-once + Broyden, previous input)",
+         GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10)),
+        ("same, tol 1e-8", GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-8)),
+        ("fresh FD Jacobian, midpoint derivative warm start",
+         GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10, warm_start="derivative", jacobian="fd")),
+    ]:
+        t, its = best(lambda: stream(opts), 3)
+        print(f"streaming, {name}: {t * 1e3 / sim_s:.2f} ms per simulated s, "
+              f"{t / len(T) * 1e6:.1f} us/step, corrections mean {its.mean():.2f} max {its.max()}")
+
+
+if __name__ == "__main__":
+    main()
