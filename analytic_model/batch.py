@@ -178,22 +178,21 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
 
     iterations = np.zeros(n, dtype=np.int64)
     error = np.maximum(np.abs(e_u), np.abs(e_r))
-    pinned = np.zeros(n, dtype=bool)
+    # Steps still correcting; a step leaves when it converges, when its Jacobian is singular (no
+    # correction possible) or when a correction leaves it pinned where it was at a bound (the
+    # target is out of reach): the last two stay flagged not converged.
     active = np.flatnonzero(~(error <= tol))
     for _ in range(max_iter):
         if active.size == 0:
             break
-        ok = np.isfinite(det[active]) & (det[active] != 0.0)
-        pinned[active[~ok]] = True        # singular Jacobian: no correction possible
-        active = active[ok]
+        active = active[np.isfinite(det[active]) & (det[active] != 0.0)]
         ea, er, dta = e_u[active], e_r[active], det[active]
         old_l, old_r = v_l[active], v_r[active]
         nl = np.clip(old_l + (j11[active] * ea - j01[active] * er) / dta, lo, hi)
         nr = np.clip(old_r + (j00[active] * er - j10[active] * ea) / dta, lo, hi)
         clipped = ((nl == lo) | (nl == hi) | (nr == lo) | (nr == hi))
         hit[active] |= clipped
-        stuck = clipped & (nl == old_l) & (nr == old_r)   # pinned at a bound: unreachable
-        pinned[active[stuck]] = True
+        stuck = clipped & (nl == old_l) & (nr == old_r)
         go = active[~stuck]
         v_l[go], v_r[go] = nl[~stuck], nr[~stuck]
         yy = _rk4_body(k, su[go], sv[go], sr[go], v_l[go], v_r[go], dt).mean_acc
