@@ -73,7 +73,13 @@ __all__ = [
     "input_matrix",
     "nu_dot_input_jacobian",
     "nu_dot_drift",
+    "decay_rates",
+    "RK4_REAL_STABILITY",
 ]
+
+RK4_REAL_STABILITY = 2.785293563405282
+"""Classical RK4 is stable on ``x_dot = -lambda x`` for ``0 <= lambda dt <= 2.7853`` (the real
+axis of its stability region, ``|1 - z + z^2/2 - z^3/6 + z^4/24| <= 1``)."""
 
 STATE_NAMES = ("u", "v", "r", "x", "y", "psi")
 """Names of the six state components, in order (see the module table)."""
@@ -368,3 +374,26 @@ def nu_dot_drift(x: Sequence[float], p: RoverParams) -> np.ndarray:
         [m/s^2, m/s^2, rad/s^2].
     """
     return f_array(x, (0.0, 0.0), p)[:3]
+
+
+def decay_rates(p: RoverParams) -> tuple[float, float, float]:
+    """The fastest rate at which each body velocity relaxes: ``-d nu_dot_i / d nu_i`` at rest.
+
+    Back-EMF and linear damping plus the slope of the smooth Coulomb term at zero speed,
+    ``F / eps`` divided by the mass (or inertia), which is where the friction is stiffest. An
+    explicit integrator with step ``dt`` follows the model only while every ``rate * dt`` stays
+    inside its stability region (RK4: :data:`RK4_REAL_STABILITY`); beyond it the integrated
+    model chatters around zero speed and amplifies rounding, which is a property of the
+    integration, not of the rover.
+
+    Returns
+    -------
+    tuple of 3 float
+        Surge, sway and yaw rates [1/s].
+    """
+    k = p.coefficients
+    return (
+        k.surge_drag + k.surge_friction * k.inv_smoothing_mps,
+        k.sway_drag + k.sway_friction * k.inv_smoothing_mps,
+        k.yaw_drag + k.yaw_friction * k.inv_smoothing_radps,
+    )

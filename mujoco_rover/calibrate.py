@@ -48,8 +48,13 @@ FITTED: dict[str, tuple[float, float, float]] = {
     "lateral_friction_n": (100.0, 0.0, 500.0),
     "yaw_friction_nm": (10.0, 0.0, 100.0),
     "surge_friction_n": (1.0, 0.0, 100.0),
-    "friction_smoothing_mps": (0.02, 1e-3, 0.5),
-    "friction_smoothing_radps": (0.05, 1e-3, 0.5),
+    # Lower bounds keep the smooth Coulomb terms integrable by RK4 at the 10 ms control step
+    # (analytic_model.dynamics.decay_rates): with 1e-3 the lateral friction's slope at rest was
+    # 5.5 / dt, past RK4's 2.79, the integrated sway chattered and amplified rounding, and a
+    # refit with rounding-level changes could stop far from the optimum (measured). With these
+    # bounds the held-out fit is within 0.002 of the old one (measured).
+    "friction_smoothing_mps": (0.02, 0.01, 0.5),
+    "friction_smoothing_radps": (0.05, 0.02, 0.5),
 }
 
 CONTROL_DT = 0.01
@@ -264,7 +269,7 @@ def _params(base: dict, theta: np.ndarray) -> RoverParams:
     return RoverParams.from_dict({**base, **dict(zip(FITTED, (float(v) for v in theta)))})
 
 
-def fit(base: dict, mans: list[Manoeuvre], max_iter: int = 40) -> tuple[RoverParams, int]:
+def fit(base: dict, mans: list[Manoeuvre], max_iter: int = 60) -> tuple[RoverParams, int]:
     """Least-squares fit of :data:`FITTED` on the ``fit`` manoeuvres.
 
     The residual stacks the open-loop window errors of ``u`` and ``r``, each divided by the signal's
@@ -322,7 +327,22 @@ def derive_thresholds(params: RoverParams) -> tuple[dict[str, float], list[dict]
     return evaluation.derive_thresholds(runs, CONTROL_DT), used
 
 
-def calibrate(out: Path | None = None, max_iter: int = 40) -> dict:
+class CalibrationError(RuntimeError):
+    """The fitted model is not fit to ship (e.g. RK4 cannot integrate it at the control rate)."""
+
+
+def check_integrable(p: RoverParams, dt: float) -> None:
+    """Raise :class:`CalibrationError` unless RK4 at step ``dt`` is stable on every velocity."""
+    from analytic_model.dynamics import RK4_REAL_STABILITY, decay_rates
+    for name, rate in zip(("surge", "sway", "yaw"), decay_rates(p)):
+        if rate * dt > RK4_REAL_STABILITY:
+            raise CalibrationError(
+                f"fitted {name} dynamics relax at {rate:.4g} 1/s: {rate * dt:.3g} per {dt:g} s step, "
+                f"beyond RK4's stability limit {RK4_REAL_STABILITY:.3f}; raise the friction "
+                "smoothing's lower bound")
+
+
+def calibrate(out: Path | None = None, max_iter: int = 60) -> dict:
     """Run the whole calibration; write the calibration file, its report (JSON) and a figure.
 
     Returns the calibration document.
@@ -332,6 +352,7 @@ def calibrate(out: Path | None = None, max_iter: int = 40) -> dict:
     base = mjcf_params(load_model(model_path))
     mans = manoeuvres()
     params, iters = fit(base, mans, max_iter=max_iter)
+    check_integrable(params, CONTROL_DT)
     report = fit_report(params, mans)
     thresholds, threshold_runs = derive_thresholds(params)
     from analytic_model import evaluation

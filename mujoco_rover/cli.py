@@ -244,9 +244,13 @@ def cmd_calibrate(args) -> int:
     out = args.out
     if out is not None and (out.is_dir() or out.suffix != ".json"):
         raise UsageError(f"--out {str(out)!r} must be a .json file path")
-    from .calibrate import calibrate
+    from .calibrate import CalibrationError, calibrate
     t0 = time.perf_counter()
-    doc = calibrate(out)
+    try:
+        doc = calibrate(out)
+    except CalibrationError as e:  # checked before anything is written
+        print(f"{PROG}: error: calibration rejected: {e}", file=sys.stderr)
+        return EXIT_PHYSICS
     held = {k: v for k, v in doc["report"].items() if v["role"] == "held-out"}
     worst_u = max(v["open_loop_10s"]["u"] for v in held.values())
     worst_r = max(v["open_loop_10s"]["r"] for v in held.values())

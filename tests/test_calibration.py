@@ -66,3 +66,22 @@ def test_calibration_regenerates_to_the_shipped_file(tmp_path):
         assert doc["thresholds"][key] == pytest.approx(value, rel=1e-6), key
     assert (tmp_path / "calibration-report.json").is_file()
     assert (tmp_path / "calibration-fit.png").stat().st_size > 10_000
+
+
+def test_shipped_model_is_integrable_by_rk4_at_the_control_rate():
+    """Every velocity's fastest relaxation rate times the 10 ms step lies inside RK4's real
+    stability interval (analytic_model.dynamics.decay_rates), so the integrated model follows
+    the model instead of chattering around zero speed."""
+    from analytic_model.dynamics import RK4_REAL_STABILITY, decay_rates
+    p = calibration.default_params()
+    for rate in decay_rates(p):
+        assert 0.0 < rate * calibrate.CONTROL_DT < RK4_REAL_STABILITY
+
+
+def test_an_unintegrable_fit_is_rejected():
+    """A lateral Coulomb slope of 5.5 per step (the shipped fit before the smoothing bounds)."""
+    import dataclasses
+    p = dataclasses.replace(calibration.default_params(), lateral_friction_n=10.2,
+                            friction_smoothing_mps=1e-3)
+    with pytest.raises(calibrate.CalibrationError, match="sway .*RK4"):
+        calibrate.check_integrable(p, calibrate.CONTROL_DT)

@@ -26,7 +26,7 @@ def test_nominal_input_residuals_unbiased(paper_runs):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 4 shortfall: the 1 s filtered nominal |r_u| peaks "
-                   "at 0.43-0.46 V (measured) on the approach to waypoints; the model mismatch in "
+                   "at 0.43-0.45 V (measured) on the approach to waypoints; the model mismatch in "
                    "the yaw transients is larger than the 0.3 V bound allows")
 def test_nominal_input_residuals_peak_below_0_3_V(paper_runs):
     """Fault-free: the 1 s filtered |r_u| stays under 0.3 V after the first 5 s."""
