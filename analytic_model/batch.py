@@ -3,9 +3,11 @@
 :class:`analytic_model.onboard.OnboardFDI` is the form a rover runs: one call per control tick.
 This module computes the same residual columns from the whole log of measurements ``Y`` and
 commanded voltages ``U`` at once (:func:`fdi_columns`), which is what the testbed does after the
-physics loop: nothing in the loop depends on the residuals, and every quantity below is still
-*causal* (row ``k`` uses ``y_0 .. y_k`` and ``u_0 .. u_{k-1}`` only), so the numbers are those the
-rover would have computed tick by tick. It is about 15 times cheaper (README "Performance").
+physics loop: nothing in the loop depends on the residuals, and every quantity below is what the
+rover would have computed tick by tick from the same data (row ``k`` of ``y_hat`` uses
+``y_0 .. y_k`` and ``u_0 .. u_{k-1}``; ``u_hat_k`` needs ``y_k+1`` and is known one tick later,
+as in :mod:`analytic_model.onboard`). It is about 13 times cheaper (README "Performance"), but
+it needs the whole log: a rover running live uses :class:`OnboardFDI`.
 
 Why it can be vectorised (the model's structure, :mod:`analytic_model.dynamics`):
 
@@ -25,16 +27,19 @@ Why it can be vectorised (the model's structure, :mod:`analytic_model.dynamics`)
   :class:`analytic_model.residuals.ParallelModel` to the last bit (tested).
 
 GENISA here is the streaming algorithm of :mod:`analytic_model.genisa` (MeanAcceleration targets,
-RK4, forward-difference Jacobian, tolerance, cap, input bounds) with two choices that suit arrays:
+RK4, forward-difference Jacobian, tolerance, cap, input bounds, the same flags) with choices that
+suit arrays and differ from the streaming default:
 the first guess is the closed-form inverse of the model's derivative at the midpoint state the
 targets imply (exact input gain ``Bv``, no previous step needed), and the Jacobian is computed by
 forward differences once per step at that guess and then refreshed by Broyden's secant update
-(``jacobian="fd-once"``; ``"fd"`` recomputes it at every iterate). The converged inputs differ
-from the streaming ones only inside the tolerance (tested). At a step flagged not converged
-(an input pinned at a bound: a contact or noise spike in the measured accelerations that no
-voltage within the limits explains) the other input is wherever each solver stopped, so the two
-forms differ there (by up to 0.07 V, measured with sensor noise) and the dead-reckoned pose
-carries that difference on (4e-5 m after 40 s with noise; 2e-8 m on the noise-free paper run).
+(``jacobian="fd-once"``; ``"fd"`` recomputes it at every iterate), with no contraction-triggered
+refresh (a step that stops contracting runs to the cap and is flagged). At converged steps the
+inputs agree with the streaming ones within the tolerance (tested). At a step flagged not
+converged (an input pinned at a bound: a contact or noise spike in the measured accelerations
+that no voltage within the limits explains) the other input is wherever each solver stopped, so
+the two forms differ there (by up to 0.07 V, measured with sensor noise) and the dead-reckoned
+pose carries that difference on (3e-4 m after 40 s with noise; 2e-8 m on the paper run, one such
+step).
 """
 
 from __future__ import annotations
@@ -94,6 +99,21 @@ def _rk4_body(k, su, sv, sr, v_l, v_r, dt: float) -> _Stages:
     return _Stages(((su, sv, sr), s2, s3, s4), mean)
 
 
+def _check_options(dt, u_limits, tol, max_iter, fd_step) -> None:
+    """The checks of :class:`analytic_model.genisa.GenisaOptions` and :class:`Genisa`."""
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+    lo, hi = (float(v) for v in u_limits)
+    if not lo <= hi:
+        raise ValueError(f"u_limits must be (low, high) with low <= high, got {u_limits!r}")
+    if not (math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be finite and > 0, got {tol!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+        raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    if not (math.isfinite(fd_step) and fd_step != 0):
+        raise ValueError(f"fd_step must be finite and nonzero, got {fd_step!r}")
+
+
 class BatchGenisa(NamedTuple):
     """GENISA over ``N`` independent steps (:func:`genisa_steps`); arrays of length ``N``."""
 
@@ -101,7 +121,7 @@ class BatchGenisa(NamedTuple):
     iterations: np.ndarray     # (N,) int, Newton corrections after the first guess
     error: np.ndarray          # (N,) final max |target - output| [m/s^2, rad/s^2]
     converged: np.ndarray      # (N,) bool
-    hit_bound: np.ndarray      # (N,) bool: a correction was clipped to u_min/u_max
+    hit_bound: np.ndarray      # (N,) bool: the last correction was clipped to u_min/u_max
     stages: tuple              # 4 stages x (u, v, r) of the accepted steps
 
 
@@ -122,13 +142,15 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
     u_limits : (float, float)
         Input bounds [V]; an estimate clipped there is flagged (``hit_bound``).
     tol, max_iter, fd_step :
-        As :class:`analytic_model.genisa.GenisaOptions`.
+        As :class:`analytic_model.genisa.GenisaOptions` (whose ``fd_step`` default is 1e-4; here
+        1e-6: the map is nearly affine in the voltages, so the smaller step loses nothing).
     jacobian : {"fd-once", "fd"}
         ``"fd-once"`` (default): forward differences once per step, at the first guess, then
         Broyden's secant update after every correction (no extra integration). ``"fd"``: forward
         differences at every iterate (Newton proper: fewer corrections, each three times the
-        cost). Measured on paper-input-fault: 1.47 corrections per step and 15 ms per 100 s with
-        ``"fd-once"``, 1.44 and 36 ms with ``"fd"``; on white random +-12 V inputs 2.18 and 1.98.
+        cost). Measured on paper-input-fault: 1.50 corrections per step and 14 ms per 100 s with
+        ``"fd-once"``, 1.46 and 35 ms with ``"fd"``; on white random +-12 V inputs 2.09 and 1.90
+        (``benchmarks/genisa_options.py``, ``tests/test_batch.py``).
 
     Raises
     ------
@@ -144,6 +166,7 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         raise ValueError("genisa_steps: start states and targets must be finite")
     if jacobian not in ("fd-once", "fd"):
         raise ValueError(f"genisa_steps: jacobian must be 'fd-once' or 'fd', got {jacobian!r}")
+    _check_options(dt, u_limits, tol, max_iter, fd_step)
     lo, hi = (float(v) for v in u_limits)
     k = p.coefficients
     su, sv, sr = (np.ascontiguousarray(start[:, i]) for i in range(3))
@@ -158,7 +181,9 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
     differential = (tr - a0[2]) / k.volt_yaw
     v_l = np.clip(0.5 * (common - differential), lo, hi)
     v_r = np.clip(0.5 * (common + differential), lo, hi)
-    hit = (v_l != 0.5 * (common - differential)) | (v_r != 0.5 * (common + differential))
+    # As Genisa.step: a step "hit a bound" when its last correction was clipped (a clipped first
+    # guess that the corrections then leave is not flagged).
+    hit = np.zeros(n, dtype=bool)
 
     y = _rk4_body(k, su, sv, sr, v_l, v_r, dt).mean_acc
     y_u, y_r = y[0], y[2]
@@ -181,7 +206,7 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
     # Steps still correcting; a step leaves when it converges, when its Jacobian is singular (no
     # correction possible) or when a correction leaves it pinned where it was at a bound (the
     # target is out of reach): the last two stay flagged not converged.
-    active = np.flatnonzero(~(error <= tol))
+    active = np.flatnonzero((error > tol) & np.isfinite(error))
     for _ in range(max_iter):
         if active.size == 0:
             break
@@ -191,7 +216,7 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         nl = np.clip(old_l + (j11[active] * ea - j01[active] * er) / dta, lo, hi)
         nr = np.clip(old_r + (j00[active] * er - j10[active] * ea) / dta, lo, hi)
         clipped = ((nl == lo) | (nl == hi) | (nr == lo) | (nr == hi))
-        hit[active] |= clipped
+        hit[active] = clipped
         stuck = clipped & (nl == old_l) & (nr == old_r)
         go = active[~stuck]
         v_l[go], v_r[go] = nl[~stuck], nr[~stuck]
@@ -217,7 +242,8 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         e_u[go], e_r[go] = tu[go] - yy[0], tr[go] - yy[2]
         iterations[go] += 1
         error[go] = np.maximum(np.abs(e_u[go]), np.abs(e_r[go]))
-        active = go[~(error[go] <= tol)]
+        # Still above tolerance and finite (a non-finite error cannot be corrected: flagged).
+        active = go[(error[go] > tol) & np.isfinite(error[go])]
     converged = error <= tol
     accepted = _rk4_body(k, su, sv, sr, v_l, v_r, dt)
     return BatchGenisa(np.column_stack([v_l, v_r]), iterations, error, converged, hit,
@@ -275,8 +301,8 @@ def dead_reckon(pose0, stages, dt: float) -> np.ndarray:
     """Poses ``(N + 1, 3)`` ``[x, y, psi]`` from the stage velocities of ``N`` RK4 steps.
 
     The kinematic rows of :func:`analytic_model.dynamics.f` (``eta_dot = J(psi) nu``) at the
-    stages, summed as :func:`analytic_model.integrate.rk4_step` sums them; ``np.cumsum`` adds in
-    sequence, so with the tick-by-tick stage velocities this is the tick-by-tick pose.
+    stages, summed as :func:`analytic_model.integrate.rk4_step` sums them; ``np.add.accumulate``
+    adds in sequence, so with the tick-by-tick stage velocities this is the tick-by-tick pose.
     """
     h2, h6 = 0.5 * dt, dt / 6.0
     (u1, v1, r1), (u2, v2, r2), (u3, v3, r3), (u4, v4, r4) = stages
@@ -317,11 +343,12 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     """
     Y = np.asarray(Y, dtype=float)
     U = np.asarray(U, dtype=float)
-    n = Y.shape[0]
+    n = Y.shape[0] if Y.ndim == 2 else 0
     if Y.shape != (n, 6) or U.shape != (n, 2) or n < 1:
         raise ValueError(f"fdi_columns: Y must be (N, 6) and U (N, 2), got {Y.shape}, {U.shape}")
     if not (np.isfinite(Y).all() and np.isfinite(U).all()):
         raise ValueError("fdi_columns: measurements and commands must be finite")
+    _check_options(dt, u_limits, tol, max_iter, fd_step)
 
     # Open-loop parallel model: x_hat_0 = y_0, then u_0 .. u_{N-2}.
     stages, end = parallel_velocities(p, dt, Y[0, :3], U[:-1])

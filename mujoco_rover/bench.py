@@ -56,7 +56,8 @@ and ``target``.
 
 Other keys of the result:
 
-- ``schema``: ``"mujoco-rover.bench/1"``.
+- ``schema``: ``"mujoco-rover.bench/2"`` (``/1`` timed ``fdi_alone`` tick by tick and without
+  evaluation; that is ``fdi_ticks`` now).
 - ``machine``: ``platform``, ``python``, ``implementation``, ``mujoco``, ``numpy``,
   ``cpu_count`` (``os.cpu_count()``), ``loadavg_start`` and ``loadavg_end``
   (``os.getloadavg()``, 1/5/15 min, at the start and at the end of the benchmark; another
@@ -72,9 +73,10 @@ Other keys of the result:
   after ``mujoco_rover.cli.main(["run", SCENARIO, "--no-plots", ...])`` in a fresh process),
   ``modules`` (the same for each of a few heavy modules), ``module_count`` (``len(sys.modules)``).
 - ``checks``: ``fdi_replay_matches_pipeline`` (bool: the FDI replay reproduces the pipeline's
-  residual columns bit for bit, so the replay times the same work); ``fdi_ticks_max_abs_diff``
-  (per residual column, the largest difference between the tick-by-tick form and the pipeline's:
-  the two agree within GENISA's tolerance, not bit for bit).
+  residual columns bit for bit: the pipeline computes them from the recorded ``y`` and ``u``
+  alone, so the replay times the same work); ``fdi_ticks_max_abs_diff`` (per residual column, the
+  largest difference between the tick-by-tick form and the pipeline's: zero for the open-loop
+  model, GENISA's tolerance at converged steps, more after a step pinned at a voltage bound).
 - ``ratios``: each ``{"value", "per_repeat", "cpu_value", "numerator", "denominator",
   "target"}``; ``value`` is the ratio of the *medians* (``per_repeat`` pairs the measurements of
   each repeat, ``cpu_value`` uses the CPU-time medians):
@@ -120,7 +122,7 @@ from typing import Callable
 
 import numpy as np
 
-SCHEMA = "mujoco-rover.bench/1"
+SCHEMA = "mujoco-rover.bench/2"
 DEFAULT_SCENARIO = "paper-input-fault"
 CONSTANT_VOLTAGE_V = 4.0
 HEAVY_MODULES = ("matplotlib", "PIL", "scipy", "imageio", "mujoco_rover.plots", "mujoco_rover.video")

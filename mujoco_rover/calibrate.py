@@ -52,7 +52,7 @@ FITTED: dict[str, tuple[float, float, float]] = {
     # (analytic_model.dynamics.decay_rates): with 1e-3 the lateral friction's slope at rest was
     # 5.5 / dt, past RK4's 2.79, the integrated sway chattered and amplified rounding, and a
     # refit with rounding-level changes could stop far from the optimum (measured). With these
-    # bounds the held-out fit is within 0.002 of the old one (measured).
+    # bounds the held-out fit is within 0.003 of the old one (measured).
     "friction_smoothing_mps": (0.02, 0.01, 0.5),
     "friction_smoothing_radps": (0.05, 0.02, 0.5),
 }

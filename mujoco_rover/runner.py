@@ -17,8 +17,9 @@ The onboard FDI (residual generation, paper Fig. 6) sees only ``y_k`` and ``u_k`
 loop depends on its output, and its output at tick ``k`` depends on ticks ``0 .. k`` only, so the
 runner computes it after the loop over the recorded ``y`` and ``u`` in one vectorised pass
 (:func:`analytic_model.batch.fdi_columns`): the numbers a rover running
-:class:`analytic_model.onboard.OnboardFDI` tick by tick would get (tested to agree within
-GENISA's tolerance), at a fifteenth of the cost.
+:class:`analytic_model.onboard.OnboardFDI` tick by tick would get (the open-loop model to the
+bit; GENISA within its tolerance at converged steps, differing after a step pinned at a voltage
+bound), at a thirteenth of the cost.
 """
 
 from __future__ import annotations
@@ -172,6 +173,11 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     HDG = np.empty(n)
     WP = np.empty(n, dtype=np.int64)
 
+    params = None
+    if onboard:  # loaded before the loop: a broken calibration file stops the run at once
+        from analytic_model import calibration
+        params = model_params if model_params is not None else calibration.default_params()
+
     x = plant.reset(scenario.start)
     for k in range(n):
         tk = t[k]
@@ -192,8 +198,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                        active_wp=WP, waypoints=waypoints, reached_s=guidance.reached_s.copy(),
                        ctrl_range=np.array([lo, hi]))
     if onboard:
-        from analytic_model import batch, calibration
-        params = model_params if model_params is not None else calibration.default_params()
+        from analytic_model import batch
         cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi))
         result.extra.update(cols)
     return result

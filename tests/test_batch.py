@@ -23,13 +23,22 @@ def _tick_by_tick(Y, U):
     return fdi
 
 
+def _log(name: str, **changes):
+    from mujoco_rover import runner, scenario
+    r = runner.run(scenario.bundled(name).replace(duration_s=40.0, **changes), onboard=False)
+    return r.y, r.u
+
+
+@pytest.fixture(scope="module")
+def ideal_log():
+    """40 s of paper-nominal, ideal sensors: no GENISA step is pinned at a bound."""
+    return _log("paper-nominal")
+
+
 @pytest.fixture(scope="module")
 def mujoco_log():
     """40 s of paper-input-fault with the default sensor noise: y and commanded u."""
-    from mujoco_rover import runner, scenario
-    s = scenario.bundled("paper-input-fault").replace(duration_s=40.0, noise="default", seed=5)
-    r = runner.run(s, onboard=False)
-    return r.y, r.u
+    return _log("paper-input-fault", noise="default", seed=5)
 
 
 def test_array_tanh_matches_math_tanh():
@@ -61,7 +70,7 @@ def test_parallel_model_is_the_tick_by_tick_one_bit_for_bit():
 
 @pytest.mark.parametrize("jacobian, max_mean", [
     ("fd", 2.0),       # the issue's criterion for GENISA: at most 2 corrections per step
-    ("fd-once", 2.3),  # secant updates instead: 2.18 measured on this adversarial input
+    ("fd-once", 2.2),  # secant updates instead: 2.09 measured on this adversarial input
 ])
 def test_genisa_steps_round_trip_on_the_model(jacobian, max_mean):
     """Simulate the model with seeded white random voltages within the limits (the yaw rate
@@ -71,10 +80,8 @@ def test_genisa_steps_round_trip_on_the_model(jacobian, max_mean):
     X = simulate(f, [0.0] * 6, U, DT, P)
     targets = (X[1:, [0, 2]] - X[:-1, [0, 2]]) / DT
     g = batch.genisa_steps(P, DT, X[:-1, :3], targets, jacobian=jacobian)
-    assert g.converged.all()
-    assert np.abs(g.u_hat - U).max() < 1e-6
-    # A bound is touched only where the true input is within the first guess's error of 12 V.
-    assert (np.abs(U[g.hit_bound]).max(axis=1) > 11.9).all()
+    assert g.converged.all() and not g.hit_bound.any()   # as the streaming round trip
+    assert np.abs(g.u_hat - U).max() < 1e-6               # the issue's bound; 9e-11 V measured
     assert g.iterations.mean() <= max_mean, g.iterations.mean()
 
 
@@ -135,7 +142,34 @@ def test_one_pass_fdi_matches_the_tick_by_tick_onboard_form(mujoco_log):
         assert d < bound, (name, d)
 
 
-def test_runner_uses_the_one_pass_fdi(mujoco_log):
+def test_whole_run_pose_matches_without_pinned_steps(ideal_log):
+    """With no step pinned at a bound, the dead-reckoned pose of the two forms agrees over the
+    whole run: each converged step within tol = 1e-10 m/s^2, summed over 4000 steps (bound
+    1e-7 m, 1e-8 rad; measured a few 1e-9)."""
+    Y, U = ideal_log
+    ref = _tick_by_tick(Y, U).columns()
+    cols, stats = batch.fdi_columns(P, DT, Y, U)
+    assert stats["nonconverged_steps"] == 0 and stats["bound_steps"] == 0
+    assert ref["genisa.converged"].all()
+    for name, bound in (("x", 1e-7), ("y", 1e-7), ("psi", 1e-8)):
+        d = np.abs(cols[f"yhat.{name}"] - ref[f"yhat.{name}"]).max()
+        assert d < bound, (name, d)
+
+
+def test_bad_options_are_refused():
+    start, tgt = np.zeros((2, 3)), np.zeros((2, 2))
+    for kwargs, match in [({"dt": 0.0}, "dt"), ({"dt": -0.01}, "dt"),
+                          ({"u_limits": (12.0, -12.0)}, "u_limits"), ({"tol": 0.0}, "tol"),
+                          ({"max_iter": 0}, "max_iter"), ({"fd_step": 0.0}, "fd_step")]:
+        args = {"dt": DT, **kwargs}
+        dt = args.pop("dt")
+        with pytest.raises(ValueError, match=match):
+            batch.genisa_steps(P, dt, start, tgt, **args)
+    with pytest.raises(ValueError, match="must be"):
+        batch.fdi_columns(P, DT, np.float64(1.0), np.zeros(2))
+
+
+def test_runner_uses_the_one_pass_fdi():
     from mujoco_rover import runner, scenario
     s = scenario.bundled("paper-nominal").replace(duration_s=3.0)
     r = runner.run(s)

@@ -16,8 +16,9 @@ def analytic_nominal():
 
 def test_self_consistency_output_residuals(analytic_nominal):
     """With the analytic model as the plant the parallel model is the plant: the same RK4 on
-    the same inputs from the same start, so both generators' residuals vanish (1e-9 asked;
-    they are exactly zero)."""
+    the same inputs from the same start, so both generators' residuals vanish (1e-9 asked).
+    The open-loop model and the velocities are exactly zero; the dead-reckoned pose sums 10^4
+    GENISA steps converged to 1e-10 m/s^2 (measured 5e-12 m)."""
     ex = analytic_nominal.extra
     for name in OUTPUT_NAMES:
         assert np.abs(ex[f"r_y.{name}"]).max() <= 1e-9, name
