@@ -50,6 +50,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .dynamics import body_acceleration, input_acceleration
+from .genisa import GenisaOptions
 from .params import RoverParams
 from .onboard import residual_columns
 
@@ -99,19 +100,15 @@ def _rk4_body(k, su, sv, sr, v_l, v_r, dt: float) -> _Stages:
     return _Stages(((su, sv, sr), s2, s3, s4), mean)
 
 
-def _check_options(dt, u_limits, tol, max_iter, fd_step) -> None:
-    """The checks of :class:`analytic_model.genisa.GenisaOptions` and :class:`Genisa`."""
+def _check_options(dt, u_limits, tol, max_iter, fd_step) -> GenisaOptions:
+    """Refuse bad settings with :class:`Genisa`'s checks (``dt``, bounds) and
+    :class:`GenisaOptions`' own (``tol``, ``max_iter``, ``fd_step``)."""
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be finite and > 0, got {dt!r}")
     lo, hi = (float(v) for v in u_limits)
     if not lo <= hi:
         raise ValueError(f"u_limits must be (low, high) with low <= high, got {u_limits!r}")
-    if not (math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be finite and > 0, got {tol!r}")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
-        raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-    if not (math.isfinite(fd_step) and fd_step != 0):
-        raise ValueError(f"fd_step must be finite and nonzero, got {fd_step!r}")
+    return GenisaOptions(tol=tol, max_iter=max_iter, fd_step=fd_step, u_min=lo, u_max=hi)
 
 
 class BatchGenisa(NamedTuple):
@@ -166,7 +163,7 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         raise ValueError("genisa_steps: start states and targets must be finite")
     if jacobian not in ("fd-once", "fd"):
         raise ValueError(f"genisa_steps: jacobian must be 'fd-once' or 'fd', got {jacobian!r}")
-    _check_options(dt, u_limits, tol, max_iter, fd_step)
+    max_iter = _check_options(dt, u_limits, tol, max_iter, fd_step).max_iter  # int from 20.0
     lo, hi = (float(v) for v in u_limits)
     k = p.coefficients
     su, sv, sr = (np.ascontiguousarray(start[:, i]) for i in range(3))
