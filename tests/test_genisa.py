@@ -294,8 +294,9 @@ def test_round_trip_two_corrections_with_midpoint_warm_start():
     """Issue 4's round trip on the shipped (calibrated) model: seeded white random voltages
     within +-12 V, inverted from the model's own step-mean accelerations. With the midpoint
     derivative warm start and a fresh Jacobian per correction, u_hat matches to 1e-6 V, every
-    step converges and the mean is at most 2 corrections (measured 1.56). The onboard default
-    (reused Jacobian, previous input) needs 2.6 corrections but costs 40 % less per step."""
+    step converges and the mean is at most 2 corrections (measured 1.54). The onboard default
+    (reused Jacobian, previous input) needs 3.7 corrections on these white-noise inputs; on the
+    paper's measured data 2.59, at 40 % less cost per step (README)."""
     from analytic_model import calibration
     p = calibration.default_params()
     rng = np.random.default_rng(0)
