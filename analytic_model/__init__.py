@@ -15,6 +15,8 @@ integrate
     :func:`rk4_step` (zero-order-hold input) and :func:`simulate`.
 genisa
     Generic inverse simulation: :class:`Genisa` (streaming), :func:`invert` (batch), output maps.
+stiction
+    The input estimate where the inverse is set-valued (the rover not turning: Coulomb stiction).
 residuals, onboard
     The parallel model and drift-bounded output residuals; :class:`onboard.OnboardFDI`, the
     residual generation a rover runs tick by tick.

@@ -53,6 +53,7 @@ from .dynamics import body_acceleration, input_acceleration
 from .genisa import GenisaOptions
 from .params import RoverParams
 from .onboard import residual_columns
+from .stiction import project as stiction_project
 
 __all__ = ["BatchGenisa", "genisa_steps", "parallel_velocities", "dead_reckon", "fdi_columns",
            "array_tanh"]
@@ -365,19 +366,22 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     UH = np.full((n, 2), np.nan)
     it = np.zeros(n)
     conv = np.ones(n)
+    stuck = np.zeros(n)
     stats = {"steps": 0, "mean_iterations": math.nan, "max_iterations": 0,
-             "nonconverged_steps": 0, "bound_steps": 0, "tol": tol}
+             "nonconverged_steps": 0, "bound_steps": 0, "yaw_stuck_steps": 0, "tol": tol}
     if n > 1:
         targets = np.column_stack([(Y[1:, 0] - Y[:-1, 0]) / dt, (Y[1:, 2] - Y[:-1, 2]) / dt])
         g = genisa_steps(p, dt, Y[:-1, :3], targets, u_limits, tol, max_iter, fd_step)
         YH[1:, :3] = YO[1:, :3]
         YH[:, 3:] = dead_reckon(Y[0, 3:], g.stages, dt)
-        UH[:-1] = g.u_hat
+        UH[:-1], st = stiction_project(p, dt, g.u_hat, U[:-1], Y[:, 2], g.converged, u_limits)
         it[:-1] = g.iterations
         conv[:-1] = g.converged
+        stuck[:-1] = st
         stats = {"steps": n - 1, "mean_iterations": float(g.iterations.mean()),
                  "max_iterations": int(g.iterations.max()),
                  "nonconverged_steps": int((~g.converged).sum()),
-                 "bound_steps": int(g.hit_bound.sum()), "tol": tol}
+                 "bound_steps": int(g.hit_bound.sum()), "yaw_stuck_steps": int(st.sum()),
+                 "tol": tol}
 
-    return residual_columns(Y, U, YH, YO, UH, it, conv), stats
+    return residual_columns(Y, U, YH, YO, UH, it, conv, stuck), stats

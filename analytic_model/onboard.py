@@ -9,7 +9,9 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
   the measured accelerations ``(y_nu,k+1 - y_nu,k) / dt`` of surge and yaw (measured
   velocities differenced over one tick: one tick of delay, and velocity noise enters
   amplified by ``sqrt(2) / dt``), each step started from the measured velocities; the same
-  GENISA steps advance the drift-bounded generator's pose.
+  GENISA steps advance the drift-bounded generator's pose. On a step where the rover does not
+  turn, the yaw channel of the inverse is set-valued (Coulomb stiction) and the reported
+  ``u_hat`` is chosen in that set by :mod:`analytic_model.stiction`.
 
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
@@ -34,6 +36,7 @@ from .genisa import Genisa, GenisaOptions, MeanAcceleration
 from .integrate import rk4_step
 from .params import RoverParams
 from .residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel
+from .stiction import YawStiction
 
 INPUT_NAMES: tuple[str, ...] = ("left", "right")
 
@@ -64,6 +67,7 @@ class OnboardFDI:
         opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi, tol=1e-10)
         self.genisa = Genisa(f, params, dt, output=MeanAcceleration(indices=(0, 2)),
                              options=opts, integrator=integrator)
+        self.stiction = YawStiction(params, dt, (lo, hi))
         self._parallel: ParallelModel | None = None
         self._gen: DriftBoundedGenerator | None = None
         self._prev_y: list[float] | None = None
@@ -75,6 +79,7 @@ class OnboardFDI:
         self._iters: list[int] = []
         self._converged: list[bool] = []
         self._bound: list[bool] = []
+        self._stuck: list[bool] = []
 
     def step(self, y: Sequence[float], u: Sequence[float]) -> None:
         """Take tick ``k``: its measurement ``y_k`` (6,) and commanded voltages ``u_k`` (2,)."""
@@ -89,7 +94,10 @@ class OnboardFDI:
             self._yhat_ol.append(self._parallel.x_hat)
             yhat, res = self._gen.step(self._prev_y, y)
             self._yhat.append(yhat)
-            self._uhat.append(res.u_hat)
+            u_hat, stuck = self.stiction.estimate(res.u_hat, self._u[-1], self._prev_y[2], y[2],
+                                                  res.converged)
+            self._uhat.append(u_hat)
+            self._stuck.append(stuck)
             self._iters.append(res.iterations)
             self._converged.append(res.converged)
             self._bound.append(res.hit_bound)
@@ -111,7 +119,9 @@ class OnboardFDI:
         it[:len(self._iters)] = self._iters
         conv = np.ones(n)
         conv[:len(self._converged)] = self._converged
-        return residual_columns(Y, U, YH, YO, UH, it, conv)
+        stuck = np.zeros(n)
+        stuck[:len(self._stuck)] = self._stuck
+        return residual_columns(Y, U, YH, YO, UH, it, conv, stuck)
 
     def genisa_stats(self) -> dict:
         """Mean and max iterations, non-converged and bound-hitting steps (summary.json)."""
@@ -122,17 +132,20 @@ class OnboardFDI:
             "max_iterations": int(it.max()) if len(it) else 0,
             "nonconverged_steps": int(len(it) - sum(self._converged)),
             "bound_steps": int(sum(self._bound)),
+            "yaw_stuck_steps": int(sum(self._stuck)),
             "tol": self.genisa.options.tol,
         }
 
 
 def residual_columns(Y: np.ndarray, U: np.ndarray, YH: np.ndarray, YO: np.ndarray, UH: np.ndarray,
-                     iterations: np.ndarray, converged: np.ndarray) -> dict[str, np.ndarray]:
+                     iterations: np.ndarray, converged: np.ndarray,
+                     yaw_stuck: np.ndarray) -> dict[str, np.ndarray]:
     """The residual columns of ``timeseries.csv`` from the aligned (N, .) arrays.
 
     ``Y`` measurements and ``U`` commands; ``YH`` the drift-bounded and ``YO`` the open-loop
-    predictions; ``UH`` GENISA's estimates (NaN on the last tick); per-tick GENISA corrections and
-    1/0 convergence flags.
+    predictions; ``UH`` the input estimates (NaN on the last tick); per-tick GENISA corrections,
+    1/0 convergence flags and 1/0 flags of the steps whose yaw channel was stuck
+    (:mod:`analytic_model.stiction`).
     """
     cols: dict[str, np.ndarray] = {}
     for i, name in enumerate(OUTPUT_NAMES):
@@ -146,4 +159,5 @@ def residual_columns(Y: np.ndarray, U: np.ndarray, YH: np.ndarray, YO: np.ndarra
         cols[f"r_u.{name}"] = UH[:, i] - U[:, i]
     cols["genisa.iterations"] = iterations
     cols["genisa.converged"] = converged
+    cols["genisa.yaw_stuck"] = yaw_stuck
     return cols

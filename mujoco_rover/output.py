@@ -112,7 +112,8 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
         "residuals": {n: {"threshold": float(thresholds[n]), "window_s": evaluation.WINDOW_S[n],
                           "fired_s": ev.fired_s[n]} for n in evaluation.RESIDUALS},
         "genisa": {k: result.genisa[k] for k in ("mean_iterations", "max_iterations",
-                                                  "nonconverged_steps", "bound_steps")}
+                                                  "nonconverged_steps", "bound_steps",
+                                                  "yaw_stuck_steps")}
         if result.genisa else None,
         "evaluation": {"persistence_s": evaluation.PERSISTENCE_S, "warmup_s": evaluation.WARMUP_S,
                        "threshold_margin": evaluation.MARGIN,

@@ -105,7 +105,9 @@ def report(runs: dict[str, RunResult], diags: dict[str, dict], figures: list[str
     g = dn.get("genisa") or {}
     L.append(f"GENISA on the fault-free run: mean {g.get('mean_iterations', float('nan')):.2f} and max "
              f"{g.get('max_iterations')} Newton corrections per step, {g.get('nonconverged_steps')} "
-             f"non-converged and {g.get('bound_steps')} bound-limited steps.")
+             f"non-converged and {g.get('bound_steps')} bound-limited steps; on "
+             f"{g.get('yaw_stuck_steps')} steps the rover did not turn and u_hat was chosen in the "
+             f"set of voltages yaw stiction makes consistent.")
     L += ["", "## Figures", ""] + [f"- [{f}]({f})" for f in figures] + [""]
     return "\n".join(L)
 

@@ -26,8 +26,9 @@ def test_nominal_input_residuals_unbiased(paper_runs):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 4 shortfall: the 1 s filtered nominal |r_u| peaks "
-                   "at 0.43-0.45 V (measured) on the approach to waypoints; the model mismatch in "
-                   "the yaw transients is larger than the 0.3 V bound allows")
+                   "at 0.36 V (measured; 0.45 V before the set-valued yaw inverse) at the final "
+                   "stop, where the MuJoCo rover brakes on back-EMF about 5 times faster than the "
+                   "model's surge dynamics")
 def test_nominal_input_residuals_peak_below_0_3_V(paper_runs):
     """Fault-free: the 1 s filtered |r_u| stays under 0.3 V after the first 5 s."""
     r = paper_runs("paper-nominal")
@@ -35,6 +36,20 @@ def test_nominal_input_residuals_peak_below_0_3_V(paper_runs):
         filt = moving_mean(r.extra[f"r_u.{side}"][:-1], WINDOW)
         sel = _after(r, 5.0)[:-1]
         assert np.abs(filt[sel]).max() < 0.3, (side, np.abs(filt[sel]).max())
+
+
+def test_nominal_input_residuals_peak_below_0_3_V_up_to_the_final_stop(paper_runs):
+    """Fault-free, from 5 s to the last waypoint (where the xfail above exceeds the bound): the
+    1 s filtered |r_u| stays under 0.3 V. Without the set-valued yaw inverse it reached 0.45 V
+    here, on the straight stretches after the waypoints (measured); with it 0.17/0.19 V."""
+    r = paper_runs("paper-nominal")
+    t_stop = r.reached_s[-1]
+    assert np.isfinite(t_stop) and t_stop > 80.0
+    sel = (_after(r, 5.0) & (r.t < t_stop))[:-1]
+    for side in ("left", "right"):
+        filt = moving_mean(r.extra[f"r_u.{side}"][:-1], WINDOW)
+        assert np.abs(filt[sel]).max() < 0.3, (side, np.abs(filt[sel]).max())
+    assert r.genisa["yaw_stuck_steps"] > 0.2 * r.genisa["steps"]  # the straight stretches
 
 
 def test_input_fault_isolated_by_input_residuals(paper_runs):

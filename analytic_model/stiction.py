@@ -1,0 +1,169 @@
+"""The input estimate while the rover is not turning: the set-valued inverse of Coulomb stiction.
+
+The model's turning resistance ``M_r tanh(r / eps_r)`` (:mod:`analytic_model.dynamics`) is a
+smooth stand-in for Coulomb's law ``M_r sign(r)``, which is *set-valued* at ``r = 0``: a rover
+that is not turning can carry any yaw moment up to ``M_r``, so over a step on which it does not
+turn, every voltage difference ``D = V_R - V_L`` whose drive the turning resistance can hold
+explains the measurements equally well. GENISA's smooth solution ``D*`` is one point of that
+set: the one the tanh picks, where a measured ``r`` near 0 asks for a friction moment near 0
+and so a drive near 0, whatever the rover was actually given. On the paper's serpentine the
+MuJoCo rover runs straight for a third of the time with a commanded difference of up to 1 V
+that its contacts hold (measured), and there ``D*`` reads that commanded difference as a fault:
+the nominal input residuals' 1 s mean reaches 0.45 V.
+
+What this module does, per GENISA step ``k`` (``u_hat_k`` explains ``y_k -> y_k+1``):
+
+1. **Stuck step.** ``|y_r,k| <= band`` and ``|y_r,k+1| <= band``, with ``band`` the model's own
+   smoothing width ``eps_r`` by default (inside it the smooth law is the regularised stiction).
+2. **The consistent set.** The step-mean yaw equation, with the friction moment free in
+   ``[-M_r, M_r]`` instead of fixed at its smooth value ``M_r t`` (``t = tanh(r_mid / eps_r)``,
+   ``r_mid`` the mean of the two measured rates), holds for
+
+   ``D in [D* + (f_r / g_r)(-1 - t), D* + (f_r / g_r)(1 - t)]``,
+
+   ``g_r`` the yaw acceleration per volt of ``D`` and ``f_r = M_r / I_r``
+   (:class:`~analytic_model.params.ModelCoefficients` ``volt_yaw``, ``yaw_friction``), intersected
+   with the voltage limits. The surge equation fixes the sum ``S* = V_L + V_R`` as before.
+3. **The point reported.** The set says nothing about where in it the truth is, so the estimate
+   keeps what the rover last *saw*: the commanded difference plus the mean yaw residual
+   ``D* - D_cmd`` of the last ``hold_s`` seconds of steps that were not stuck, projected on the
+   set. A fault on one motor that began while the rover was turning (so the residual saw it) is
+   carried through the straight stretch instead of fading to "no fault"; in fault-free running
+   the held residual is the small turning mismatch. A fault that begins *while* the rover is
+   stuck and keeps it stuck moves nothing the sensors see: it shows in the sum (surge) only, as
+   ``-f/2`` on both sides, until the rover turns again. That is a limit of the measurements, not
+   of the estimator.
+
+Only ``u_hat`` changes. GENISA's own iterate (and so its warm start, its flags and the pose the
+drift-bounded generator dead-reckons from its steps) stays the smooth solution, which moves the
+model exactly as the set's other points would (the rover does not turn). Steps GENISA did not
+converge on are left as they are (flagged there). Each stuck step is flagged
+(``genisa.yaw_stuck`` in ``timeseries.csv``, ``yaw_stuck_steps`` in ``summary.json``).
+
+:class:`YawStiction` is the tick form (:class:`analytic_model.onboard.OnboardFDI`);
+:func:`project` the vectorised one (:func:`analytic_model.batch.fdi_columns`). They agree to
+rounding (the held mean is summed in a different order).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from .params import RoverParams
+
+__all__ = ["HOLD_S", "YawStiction", "project"]
+
+HOLD_S = 1.0
+"""Seconds of non-stuck yaw residual averaged into the held value (the detector's r_u window)."""
+
+
+def _hold_len(dt: float, hold_s: float) -> int:
+    if not (math.isfinite(hold_s) and hold_s > 0.0):
+        raise ValueError(f"hold_s must be a positive number of seconds, got {hold_s!r}")
+    return max(1, int(round(hold_s / dt)))
+
+
+def _band(p: RoverParams, band: float | None) -> float:
+    b = p.friction_smoothing_radps if band is None else float(band)
+    if not (math.isfinite(b) and b >= 0.0):
+        raise ValueError(f"band must be a non-negative yaw rate in rad/s, got {band!r}")
+    return b
+
+
+class YawStiction:
+    """Tick-form set-valued yaw estimate (module docstring).
+
+    Parameters
+    ----------
+    p : RoverParams
+    dt : float
+        Control period [s].
+    u_limits : (float, float)
+        Voltage limits [V]; the reported estimate stays within them.
+    band : float, optional
+        Yaw-rate band of a stuck step [rad/s]; default ``p.friction_smoothing_radps``.
+    hold_s : float
+        Window of the held yaw residual [s].
+    """
+
+    def __init__(self, p: RoverParams, dt: float, u_limits: tuple[float, float],
+                 band: float | None = None, hold_s: float = HOLD_S):
+        k = p.coefficients
+        self.width = k.yaw_friction / k.volt_yaw       # V of D the stiction can hold
+        self.ie_r = k.inv_smoothing_radps
+        self.band = _band(p, band)
+        self.lo, self.hi = float(u_limits[0]), float(u_limits[1])
+        self._hist: deque[float] = deque(maxlen=_hold_len(dt, hold_s))
+
+    def estimate(self, u_hat: tuple[float, float], u_cmd: tuple[float, float], r0: float,
+                 r1: float, converged: bool) -> tuple[tuple[float, float], bool]:
+        """The reported ``u_hat`` of one step and whether the step was stuck.
+
+        ``u_hat`` is GENISA's solution, ``u_cmd`` the command held over the step, ``r0``, ``r1``
+        the measured yaw rates at its ends.
+        """
+        d_star = u_hat[1] - u_hat[0]
+        if not converged:
+            return u_hat, False
+        if abs(r0) > self.band or abs(r1) > self.band:
+            self._hist.append(d_star - (u_cmd[1] - u_cmd[0]))
+            return u_hat, False
+        hold = sum(self._hist) / len(self._hist) if self._hist else 0.0
+        s = u_hat[0] + u_hat[1]
+        t = math.tanh(0.5 * (r0 + r1) * self.ie_r)
+        lo = max(d_star + self.width * (-1.0 - t), s - 2.0 * self.hi, 2.0 * self.lo - s)
+        hi = min(d_star + self.width * (1.0 - t), s - 2.0 * self.lo, 2.0 * self.hi - s)
+        if lo > hi:                                      # the sum alone is at a limit
+            return u_hat, True
+        d = min(max(u_cmd[1] - u_cmd[0] + hold, lo), hi)
+        return (0.5 * (s - d), 0.5 * (s + d)), True
+
+
+def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: np.ndarray,
+            converged: np.ndarray, u_limits: tuple[float, float], band: float | None = None,
+            hold_s: float = HOLD_S) -> tuple[np.ndarray, np.ndarray]:
+    """:class:`YawStiction` over all steps at once.
+
+    Parameters
+    ----------
+    u_hat, u_cmd : ndarray, shape (K, 2)
+        GENISA's solutions and the commands of steps ``0 .. K-1`` [V].
+    r : ndarray, shape (K + 1,)
+        Measured yaw rates ``y_r,0 .. y_r,K`` [rad/s].
+    converged : ndarray of bool, shape (K,)
+
+    Returns
+    -------
+    (u_hat, stuck)
+        The reported estimates (a new array) and the stuck flags, shape (K,).
+    """
+    k = p.coefficients
+    width = k.yaw_friction / k.volt_yaw
+    b = _band(p, band)
+    n_hold = _hold_len(dt, hold_s)
+    lo_u, hi_u = float(u_limits[0]), float(u_limits[1])
+    out = np.array(u_hat, dtype=float)
+    conv = np.asarray(converged, dtype=bool)
+    d_star = out[:, 1] - out[:, 0]
+    d_cmd = u_cmd[:, 1] - u_cmd[:, 0]
+    in_band = np.abs(r) <= b
+    stuck = in_band[:-1] & in_band[1:] & conv
+    feed = conv & ~stuck
+    # Held value at each step: mean of the last n_hold fed residuals before it (0 if none).
+    c = np.concatenate(([0.0], np.cumsum((d_star - d_cmd)[feed])))
+    m = np.cumsum(feed) - feed                     # fed steps strictly before each step
+    m0 = np.maximum(m - n_hold, 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        hold = np.where(m > 0, (c[m] - c[m0]) / (m - m0), 0.0)
+    s = out[:, 0] + out[:, 1]
+    t = np.tanh(0.5 * (r[:-1] + r[1:]) * k.inv_smoothing_radps)
+    lo = np.maximum.reduce([d_star + width * (-1.0 - t), s - 2.0 * hi_u, 2.0 * lo_u - s])
+    hi = np.minimum.reduce([d_star + width * (1.0 - t), s - 2.0 * lo_u, 2.0 * hi_u - s])
+    move = stuck & (lo <= hi)
+    d = np.minimum(np.maximum(d_cmd + hold, lo), hi)
+    out[move, 0] = 0.5 * (s[move] - d[move])
+    out[move, 1] = 0.5 * (s[move] + d[move])
+    return out, stuck

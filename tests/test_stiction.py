@@ -1,0 +1,137 @@
+"""The set-valued yaw inverse (analytic_model.stiction): its set, its choice, its two forms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analytic_model import calibration, rk4_step
+from analytic_model.genisa import Genisa, GenisaOptions, MeanAcceleration
+from analytic_model.dynamics import f
+from analytic_model.stiction import YawStiction, project
+
+DT = 0.01
+P = calibration.default_params()
+K = P.coefficients
+LIM = (-12.0, 12.0)
+BAND = P.friction_smoothing_radps
+WIDTH = K.yaw_friction / K.volt_yaw  # V of D the turning resistance holds
+
+
+def _genisa_step(x0, target):
+    g = Genisa(f, P, DT, output=MeanAcceleration(indices=(0, 2)),
+               options=GenisaOptions(u_min=LIM[0], u_max=LIM[1], tol=1e-12))
+    return g.step(x0, target)
+
+
+def test_a_step_outside_the_band_is_left_alone():
+    st = YawStiction(P, DT, LIM)
+    u_hat = (3.1, 4.7)
+    out, stuck = st.estimate(u_hat, (3.0, 4.0), 2 * BAND, 0.5 * BAND, True)
+    assert out == u_hat and not stuck
+    out, stuck = st.estimate(u_hat, (3.0, 4.0), 0.5 * BAND, -2 * BAND, True)
+    assert out == u_hat and not stuck
+
+
+def test_a_nonconverged_step_is_left_alone_and_not_held():
+    st = YawStiction(P, DT, LIM)
+    out, stuck = st.estimate((3.0, 9.0), (3.0, 4.0), 0.5, 0.5, False)  # not fed to the hold
+    assert out == (3.0, 9.0) and not stuck
+    out, stuck = st.estimate((3.0, 3.0), (3.0, 3.4), 0.0, 0.0, True)
+    assert stuck and out == pytest.approx((2.8, 3.2), abs=1e-15)  # held residual 0: D = D_cmd
+
+
+def test_the_reported_difference_is_consistent_with_coulomb_stiction():
+    """At a stuck step the reported D satisfies the step-mean yaw equation of GENISA's solution
+    with the friction moment anywhere in [-M_r, M_r], and the surge equation is untouched."""
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        r0, r1 = rng.uniform(-BAND, BAND, 2)
+        x0 = (rng.uniform(0.2, 1.0), rng.uniform(-0.02, 0.02), r0, 0.0, 0.0, 0.0)
+        target = (rng.uniform(-0.5, 0.5), (r1 - r0) / DT)
+        res = _genisa_step(x0, target)
+        assert res.converged
+        u_cmd = tuple(rng.uniform(-2.0, 8.0, 2))
+        (vl, vr), stuck = YawStiction(P, DT, LIM).estimate(res.u_hat, u_cmd, r0, r1, True)
+        assert stuck
+        d_star = res.u_hat[1] - res.u_hat[0]
+        # friction used by the smooth solution, and the one the reported D needs
+        t = np.tanh(0.5 * (r0 + r1) * K.inv_smoothing_radps)
+        s = t + K.volt_yaw * ((vr - vl) - d_star) / K.yaw_friction
+        assert -1.0 - 1e-12 <= s <= 1.0 + 1e-12
+        assert vl + vr == pytest.approx(res.u_hat[0] + res.u_hat[1], abs=1e-12)
+        # and, inside the set, the point nearest the command (no residual held yet)
+        d_cmd = u_cmd[1] - u_cmd[0]
+        lo, hi = d_star + WIDTH * (-1 - t), d_star + WIDTH * (1 - t)
+        assert vr - vl == pytest.approx(min(max(d_cmd, lo), hi), abs=1e-12)
+
+
+def test_the_yaw_residual_seen_while_turning_is_held_through_a_stuck_stretch():
+    """A -1 V fault on the left motor seen while turning (D* = D_cmd + 1) is still reported on
+    the straight stretch that follows, where the smooth solution reads D* = 0."""
+    st = YawStiction(P, DT, LIM, hold_s=0.5)
+    for _ in range(100):  # turning: residual +1 V on D, 50 of them held
+        st.estimate((2.0, 5.0), (3.0, 5.0), 0.3, 0.3, True)
+    # Straight: commanded D -0.4, so the faulty rover gets D 0.6 (inside the +-WIDTH its
+    # stiction holds, WIDTH ~ 1 V) and a sum 1 V short; GENISA's smooth solution reads D* = 0.
+    assert WIDTH > 0.6
+    out, stuck = st.estimate((3.0, 3.0), (3.7, 3.3), 0.0, 0.0, True)
+    assert stuck
+    assert out == pytest.approx((2.7, 3.3), abs=1e-12)  # r_u = (-1, 0): the fault, isolated
+
+
+def test_the_estimate_stays_within_the_voltage_limits():
+    st = YawStiction(P, DT, LIM)
+    (vl, vr), stuck = st.estimate((11.9, 11.95), (11.0, 12.0), 0.0, 0.0, True)
+    assert stuck and LIM[0] <= vl <= LIM[1] and LIM[0] <= vr <= LIM[1]
+
+
+def test_project_is_the_tick_form():
+    """Random runs with stuck stretches, non-converged steps and limits: the vectorised form gives
+    the tick form's estimates to rounding (the held mean is summed in another order)."""
+    rng = np.random.default_rng(5)
+    n = 4000
+    r = np.where(rng.random(n + 1) < 0.5, rng.normal(0, 0.5 * BAND, n + 1),
+                 rng.normal(0, 0.5, n + 1))
+    u_hat = rng.uniform(-13, 13, (n, 2)).clip(*LIM)
+    u_cmd = rng.uniform(-12, 12, (n, 2))
+    conv = rng.random(n) > 0.05
+    st = YawStiction(P, DT, LIM)
+    ref = np.array([st.estimate(tuple(u_hat[i]), tuple(u_cmd[i]), r[i], r[i + 1], bool(conv[i]))[0]
+                    for i in range(n)])
+    ref_stuck = (np.abs(r[:-1]) <= BAND) & (np.abs(r[1:]) <= BAND) & conv
+    out, stuck = project(P, DT, u_hat, u_cmd, r, conv, LIM)
+    assert np.array_equal(stuck, ref_stuck) and stuck.sum() > 500
+    # held means of up to 100 residuals of up to 25 V: rounding of a few 1e-14 V
+    assert np.abs(out - ref).max() < 1e-12
+    assert (out[~stuck] == u_hat[~stuck]).all()
+
+
+def test_round_trip_on_the_model_stays_exact_through_stuck_steps():
+    """The model as the plant, driven straight (D small, r inside the band): the reported
+    estimate is still the applied voltage (the held residual is GENISA's ~1e-10 V)."""
+    rng = np.random.default_rng(2)
+    x = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
+    g = Genisa(f, P, DT, output=MeanAcceleration(indices=(0, 2)),
+               options=GenisaOptions(u_min=LIM[0], u_max=LIM[1], tol=1e-10))
+    st = YawStiction(P, DT, LIM)
+    n_stuck = 0
+    for k in range(1000):
+        s = 4.0 + 0.5 * np.sin(0.01 * k)
+        d = 0.6 * np.sin(0.003 * k) + 0.05 * rng.standard_normal()
+        u = (0.5 * (s - d), 0.5 * (s + d))
+        x1 = list(rk4_step(f, x, u, DT, P))
+        res = g.step(x, ((x1[0] - x[0]) / DT, (x1[2] - x[2]) / DT))
+        out, stuck = st.estimate(res.u_hat, u, x[2], x1[2], res.converged)
+        n_stuck += stuck
+        assert res.converged
+        assert np.allclose(out, u, atol=1e-6), (k, out, u)
+        x = x1
+    assert n_stuck > 100  # the round trip did go through stuck steps
+
+
+@pytest.mark.parametrize("kw", [{"band": -1.0}, {"band": float("nan")}, {"hold_s": 0.0},
+                                {"hold_s": float("inf")}])
+def test_bad_options_are_refused(kw):
+    with pytest.raises(ValueError):
+        YawStiction(P, DT, LIM, **kw)
