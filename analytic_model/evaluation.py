@@ -26,6 +26,9 @@ dead-reckoned pose ramps: the velocity sensors   ``r_y.r`` and ``r_y.psi`` fire,
 lie; an input fault moves the real rover, which  velocity residual largest relative to
 the sensors see, so its pose residuals stay      its threshold
 quiet)
+input residuals and a pose residual still        not isolated: a velocity-sensor fault
+growing, no velocity residual                    (its pose ramps, and GENISA starts from
+                                                 the biased velocities) or an input fault
 one input residual ``r_u.<side>`` (the other     ``input.<side>`` (output residuals may
 quiet)                                           fire too: still an input fault)
 both input residuals and ``r_y.u``               ``sensor.u`` (a speed bias shifts the
@@ -254,6 +257,17 @@ def _isolate(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray],
             return "sensor.r", []
         best = max(vel, key=lambda n: rel[n])
         return "sensor." + best.split(".")[1], []
+    if inputs and pose:
+        ramps = [n for n in pose if _ramping(s[n], thresholds[n], k, dt)]
+        if ramps:
+            # An input fault leaves the pose residuals quiet (the sensors see the real motion);
+            # a ramping pose is a lying velocity sensor, whose bias also moves the states GENISA
+            # starts from, so the input residuals can fire before the velocity residual does
+            # (a 0.05 rad/s gyro bias: r_y.psi ramps, r_u.right fires). Not isolated.
+            cand = ["input." + n.split(".")[1] for n in inputs]
+            # the heading is dead-reckoned from the gyro alone: a heading ramp is sensor.r
+            cand += ["sensor.r"] if "r_y.psi" in ramps else ["sensor.u", "sensor.v", "sensor.r"]
+            return None, cand
     if len(inputs) == 1:
         return "input." + inputs[0].split(".")[1], []
     if len(inputs) == 2:

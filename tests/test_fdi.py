@@ -93,3 +93,17 @@ def test_too_small_fault_not_guessed(location, magnitude):
     d = _diagnose(scenario.bundled("paper-nominal").replace(
         faults=(FaultSpec(location, magnitude, ONSET),)))
     assert not d["alarm"]["raised"] and d["diagnosis"] == [], d
+
+
+@pytest.mark.slow
+def test_gyro_bias_that_fires_an_input_residual_is_not_blamed_on_the_motor():
+    """sensor.r=-0.05@30, half the design size: the bias moves the yaw rate GENISA starts from,
+    so r_u.right fires before r_y.r does, while the dead-reckoned heading ramps. An input fault
+    leaves the pose residuals quiet, so the detector must not say input.right (it did, before
+    the ramp rule): not isolated, with sensor.r among the candidates."""
+    d = _diagnose(scenario.bundled("paper-nominal").replace(
+        faults=(FaultSpec("sensor.r", -0.05, ONSET),)))
+    assert d["alarm"]["raised"]
+    assert "r_y.psi" in d["signature"] and any(n.startswith("r_u.") for n in d["signature"])
+    assert d["diagnosis"] == [], d["diagnosis"]
+    assert "sensor.r" in d["isolation"]["candidates"]
