@@ -41,6 +41,13 @@ from .stiction import YawStiction
 INPUT_NAMES: tuple[str, ...] = ("left", "right")
 
 
+def _limit(bound, default: float, pick) -> float:
+    """GENISA's input bound as one voltage for both sides (its tighter side), or the default."""
+    if bound is None:
+        return default
+    return float(pick(np.broadcast_to(np.asarray(bound, dtype=float), (2,))))
+
+
 class OnboardFDI:
     """Residual generation beside the rover, tick by tick.
 
@@ -67,7 +74,8 @@ class OnboardFDI:
         opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi, tol=1e-10)
         self.genisa = Genisa(f, params, dt, output=MeanAcceleration(indices=(0, 2)),
                              options=opts, integrator=integrator)
-        self.stiction = YawStiction(params, dt, (lo, hi))
+        self.stiction = YawStiction(params, dt, (_limit(opts.u_min, lo, max),
+                                                  _limit(opts.u_max, hi, min)))
         self._parallel: ParallelModel | None = None
         self._gen: DriftBoundedGenerator | None = None
         self._prev_y: list[float] | None = None
@@ -124,7 +132,7 @@ class OnboardFDI:
         return residual_columns(Y, U, YH, YO, UH, it, conv, stuck)
 
     def genisa_stats(self) -> dict:
-        """Mean and max iterations, non-converged and bound-hitting steps (summary.json)."""
+        """Mean and max iterations, non-converged, bound-hitting and yaw-stuck steps (summary.json)."""
         it = np.array(self._iters, dtype=float)
         return {
             "steps": int(len(it)),

@@ -26,13 +26,15 @@ What this module does, per GENISA step ``k`` (``u_hat_k`` explains ``y_k -> y_k+
    with the voltage limits. The surge equation fixes the sum ``S* = V_L + V_R`` as before.
 3. **The point reported.** The set says nothing about where in it the truth is, so the estimate
    keeps what the rover last *saw*: the commanded difference plus the mean yaw residual
-   ``D* - D_cmd`` of the last ``hold_s`` seconds of steps that were not stuck, projected on the
+   ``D* - D_cmd`` of the last ``hold_s`` seconds of steps that were not stuck (0 until there
+   have been that many: a few start-up steps of landing chatter are no basis), projected on the
    set. A fault on one motor that began while the rover was turning (so the residual saw it) is
    carried through the straight stretch instead of fading to "no fault"; in fault-free running
    the held residual is the small turning mismatch. A fault that begins *while* the rover is
    stuck and keeps it stuck moves nothing the sensors see: it shows in the sum (surge) only, as
-   ``-f/2`` on both sides, until the rover turns again. That is a limit of the measurements, not
-   of the estimator.
+   ``-f/2`` on both sides, until the rover turns again: the measurements cannot say which side
+   it is on, and the detector isolates input faults on the steps that can
+   (:func:`analytic_model.evaluation.evaluate`, the ``yaw_stuck`` flags).
 
 Only ``u_hat`` changes. GENISA's own iterate (and so its warm start, its flags and the pose the
 drift-bounded generator dead-reckons from its steps) stays the smooth solution, which moves the
@@ -108,15 +110,15 @@ class YawStiction:
         d_star = u_hat[1] - u_hat[0]
         if not converged:
             return u_hat, False
-        if abs(r0) > self.band or abs(r1) > self.band:
+        if not (abs(r0) <= self.band and abs(r1) <= self.band):   # NaN: not stuck, as project()
             self._hist.append(d_star - (u_cmd[1] - u_cmd[0]))
             return u_hat, False
-        hold = sum(self._hist) / len(self._hist) if self._hist else 0.0
+        hold = sum(self._hist) / len(self._hist) if len(self._hist) == self._hist.maxlen else 0.0
         s = u_hat[0] + u_hat[1]
         t = math.tanh(0.5 * (r0 + r1) * self.ie_r)
         lo = max(d_star + self.width * (-1.0 - t), s - 2.0 * self.hi, 2.0 * self.lo - s)
         hi = min(d_star + self.width * (1.0 - t), s - 2.0 * self.lo, 2.0 * self.hi - s)
-        if lo > hi:                                      # the sum alone is at a limit
+        if lo > hi:            # only for a u_hat outside the limits (D* is always in the set)
             return u_hat, True
         d = min(max(u_cmd[1] - u_cmd[0] + hold, lo), hi)
         return (0.5 * (s - d), 0.5 * (s + d)), True
@@ -152,12 +154,13 @@ def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: 
     in_band = np.abs(r) <= b
     stuck = in_band[:-1] & in_band[1:] & conv
     feed = conv & ~stuck
-    # Held value at each step: mean of the last n_hold fed residuals before it (0 if none).
+    # Held value at each step: mean of the last n_hold fed residuals before it, 0 until there
+    # are n_hold of them.
     c = np.concatenate(([0.0], np.cumsum((d_star - d_cmd)[feed])))
     m = np.cumsum(feed) - feed                     # fed steps strictly before each step
-    m0 = np.maximum(m - n_hold, 0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        hold = np.where(m > 0, (c[m] - c[m0]) / (m - m0), 0.0)
+    full = m >= n_hold
+    hold = np.zeros(len(m))
+    hold[full] = (c[m[full]] - c[m[full] - n_hold]) / n_hold
     s = out[:, 0] + out[:, 1]
     t = np.tanh(0.5 * (r[:-1] + r[1:]) * k.inv_smoothing_radps)
     lo = np.maximum.reduce([d_star + width * (-1.0 - t), s - 2.0 * hi_u, 2.0 * lo_u - s])

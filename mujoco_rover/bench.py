@@ -68,7 +68,7 @@ Other keys of the result:
   ``shell_command`` (the argv of ``shell_pipeline``, the output folder shown as ``TMP``),
   ``python`` (``sys.executable``, used for the ``python -c`` subprocesses).
 - ``genisa``: ``result.genisa`` of the pipeline run: ``steps``, ``mean_iterations``,
-  ``max_iterations``, ``nonconverged_steps``, ``bound_steps``.
+  ``max_iterations``, ``nonconverged_steps``, ``bound_steps``, ``yaw_stuck_steps``, ``tol``.
 - ``imports``: ``matplotlib_imported`` (bool: whether ``matplotlib`` is in ``sys.modules``
   after ``mujoco_rover.cli.main(["run", SCENARIO, "--no-plots", ...])`` in a fresh process),
   ``modules`` (the same for each of a few heavy modules), ``module_count`` (``len(sys.modules)``).

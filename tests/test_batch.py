@@ -135,6 +135,9 @@ def test_one_pass_fdi_matches_the_tick_by_tick_onboard_form(mujoco_log):
     assert stats["nonconverged_steps"] == ref_stats["nonconverged_steps"] == flagged.sum() > 0
     assert stats["bound_steps"] == ref_stats["bound_steps"]
     assert stats["steps"] == ref_stats["steps"] == len(Y) - 1
+    # The stuck flags depend on the measured yaw rates and the convergence flags only: equal.
+    assert np.array_equal(cols["genisa.yaw_stuck"], ref["genisa.yaw_stuck"])
+    assert stats["yaw_stuck_steps"] == ref_stats["yaw_stuck_steps"] == ref["genisa.yaw_stuck"].sum() > 0
     first = int(np.flatnonzero(flagged)[0])
     assert first > 5
     for name, bound in (("x", 1e-7), ("y", 1e-7), ("psi", 1e-8)):

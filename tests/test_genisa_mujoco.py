@@ -26,9 +26,9 @@ def test_nominal_input_residuals_unbiased(paper_runs):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 4 shortfall: the 1 s filtered nominal |r_u| peaks "
-                   "at 0.36 V (measured; 0.45 V before the set-valued yaw inverse) at the final "
-                   "stop, where the MuJoCo rover brakes on back-EMF about 5 times faster than the "
-                   "model's surge dynamics")
+                   "above 0.3 V (measured; 0.45 V before the set-valued yaw inverse) at the final "
+                   "stop, where the MuJoCo rover brakes on back-EMF at 11 m/s^2 in the first "
+                   "tick and 2-6 m/s^2 after, the model at 0 V at 3.7 m/s^2 falling off")
 def test_nominal_input_residuals_peak_below_0_3_V(paper_runs):
     """Fault-free: the 1 s filtered |r_u| stays under 0.3 V after the first 5 s."""
     r = paper_runs("paper-nominal")
@@ -40,8 +40,8 @@ def test_nominal_input_residuals_peak_below_0_3_V(paper_runs):
 
 def test_nominal_input_residuals_peak_below_0_3_V_up_to_the_final_stop(paper_runs):
     """Fault-free, from 5 s to the last waypoint (where the xfail above exceeds the bound): the
-    1 s filtered |r_u| stays under 0.3 V. Without the set-valued yaw inverse it reached 0.45 V
-    here, on the straight stretches after the waypoints (measured); with it 0.17/0.19 V."""
+    1 s filtered |r_u| stays under 0.3 V. Without the set-valued yaw inverse it reached
+    0.42/0.43 V here, on the straight stretch at the end of each leg (measured)."""
     r = paper_runs("paper-nominal")
     t_stop = r.reached_s[-1]
     assert np.isfinite(t_stop) and t_stop > 80.0

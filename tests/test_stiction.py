@@ -135,3 +135,17 @@ def test_round_trip_on_the_model_stays_exact_through_stuck_steps():
 def test_bad_options_are_refused(kw):
     with pytest.raises(ValueError):
         YawStiction(P, DT, LIM, **kw)
+
+
+def test_no_residual_is_held_from_fewer_steps_than_the_window():
+    """A few turning steps (start-up chatter: D* swinging by volts) are no basis for a hold:
+    until hold_s of them have been seen, a stuck step reports the commanded difference."""
+    st = YawStiction(P, DT, LIM, hold_s=0.5)          # 50 steps
+    for _ in range(49):
+        st.estimate((0.0, 5.0), (1.0, 1.0), 0.3, 0.3, True)   # residual +5 V on D
+    out, stuck = st.estimate((3.0, 3.0), (3.1, 2.9), 0.0, 0.0, True)
+    assert stuck and out == pytest.approx((3.1, 2.9), abs=1e-12)
+    st.estimate((0.0, 0.5), (0.0, 0.0), 0.3, 0.3, True)        # the 50th: +0.5 V
+    out, _ = st.estimate((3.0, 3.0), (3.1, 2.9), 0.0, 0.0, True)
+    d = min(max(-0.2 + (49 * 5.0 + 0.5) / 50, -WIDTH), WIDTH)
+    assert out == pytest.approx((0.5 * (6.0 - d), 0.5 * (6.0 + d)), abs=1e-12)
