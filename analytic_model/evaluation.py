@@ -49,7 +49,12 @@ Onset and size: the onset is the change point of the isolating residual (per-tic
 the window from :data:`ONSET_LOOKBACK_S` before the alarm to the alarm, the split that best
 separates two constant means (least squares, the Gaussian GLR for a step of unknown size and
 time); the magnitude is the mean of that residual from the onset to :data:`MAGNITUDE_WINDOW_S`
-after the alarm. No local pre-fault baseline is subtracted: the residuals are unbiased in
+after the alarm. For an input fault, when the ``genisa.yaw_stuck`` flags are given, the
+isolating residual for onset and size is the sum ``r_u.left + r_u.right`` (it carries a single
+input fault whole on every step, stuck or not), and an input residual belongs to the
+signature only once its mean over the steps whose yaw channel was observable
+(:func:`observed_mean`) has fired too: on a straight stretch each side shows half of a new
+motor fault, and the difference that says which side appears when the rover turns. No local pre-fault baseline is subtracted: the residuals are unbiased in
 fault-free runs (means within 0.03 V and 0.01 m, README), while the seconds before a fault may
 hold a turn artefact (+0.10 V before the paper's input fault), which a local baseline would
 carry into the estimate.
@@ -178,8 +183,25 @@ def change_point(x: np.ndarray) -> int:
     return int(np.argmax(gain[1:-1]) + 2)
 
 
+def observed_mean(x: np.ndarray, stuck: np.ndarray, n: int) -> np.ndarray:
+    """Causal mean of the last ``n`` samples of ``x`` taken where ``stuck`` is false.
+
+    Constant across a stuck stretch (it holds what the last observable samples said); 0 before
+    the first one. NaN counts as 0, as in :func:`trailing_mean`.
+    """
+    x = np.nan_to_num(np.asarray(x, dtype=float))
+    ok = ~np.asarray(stuck, dtype=bool)
+    c = np.concatenate(([0.0], np.cumsum(x[ok])))
+    m = np.cumsum(ok)                       # observable samples up to and including each tick
+    lo = np.maximum(m - n, 0)
+    out = np.zeros(len(x))
+    has = m > 0
+    out[has] = (c[m[has]] - c[lo[has]]) / (m[has] - lo[has])
+    return out
+
+
 def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
-             thresholds: Mapping[str, float]) -> Evaluation:
+             thresholds: Mapping[str, float], yaw_stuck: np.ndarray | None = None) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -189,6 +211,13 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     t : ndarray (N,)
         Tick times, s.
     thresholds : mapping of residual name -> float
+    yaw_stuck : ndarray (N,), optional
+        The ``genisa.yaw_stuck`` flags (:mod:`analytic_model.stiction`). On those steps ``r_u``
+        carries the voltage sum only (each side shows half of a new fault), so an input residual
+        joins the signature only once its mean over the other steps (:func:`observed_mean`) has
+        fired as well, and an input fault is timed and sized from the sum
+        ``r_u.left + r_u.right``, which carries it whole on every step (single-fault
+        assumption). Detection is unchanged.
     """
     dt = float(t[1] - t[0])
     s = smoothed(columns, dt)
@@ -204,20 +233,35 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ev = Evaluation(fired_s=fired, thresholds=dict(thresholds), first_alarm_s=None)
     if not fired_k:
         return ev
+    # The isolation view: an input residual belongs to the signature once it has fired *and*
+    # its mean over the steps whose yaw channel was observable has fired too (on a straight
+    # stretch a new motor fault shows on both sides; the side shows when the rover turns).
+    s_iso, iso_k = dict(s), dict(fired_k)
+    if yaw_stuck is not None and np.any(yaw_stuck):
+        stuck = np.asarray(yaw_stuck) > 0.5
+        for n in INPUT_RESIDUALS:
+            s_iso[n] = observed_mean(columns[n], stuck, max(1, int(round(WINDOW_S[n] / dt))))
+            k = _first_persistent(np.abs(s_iso[n]) > thresholds[n], n_persist, k0)
+            iso_k.pop(n, None)
+            if k is not None and n in fired_k:
+                iso_k[n] = max(k, fired_k[n])
     k_alarm = min(fired_k.values())
     ev.first_alarm_s = float(t[k_alarm])
     k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
-    sig = [n for n in RESIDUALS if n in fired_k and fired_k[n] <= k_iso]
+    sig = [n for n in RESIDUALS if n in iso_k and iso_k[n] <= k_iso]
     ev.signature = sig
-    rel = {n: float(np.abs(s[n][min(k_iso, len(t) - 1)]) / thresholds[n]) if thresholds[n] > 0
+    rel = {n: float(np.abs(s_iso[n][min(k_iso, len(t) - 1)]) / thresholds[n]) if thresholds[n] > 0
            else math.inf for n in sig}
-    location, candidates = _isolate(sig, rel, s, k_iso, dt, thresholds)
+    location, candidates = _isolate(sig, rel, s_iso, k_iso, dt, thresholds)
     if location is None:
         ev.candidates = candidates
         return ev
     res = LOCATION_RESIDUAL[location]
-    x = np.nan_to_num(np.asarray(columns[res], dtype=float))
-    k_det = fired_k.get(res, k_alarm)
+    if location.startswith("input.") and yaw_stuck is not None:
+        x = sum(np.nan_to_num(np.asarray(columns[n], dtype=float)) for n in INPUT_RESIDUALS)
+    else:
+        x = np.nan_to_num(np.asarray(columns[res], dtype=float))
+    k_det = max(iso_k.get(res, k_alarm), k_alarm)
     lo = max(0, k_det - int(round(ONSET_LOOKBACK_S / dt)))
     k_on = lo + change_point(x[lo:k_det + 1])
     hi = min(len(x), k_det + int(round(MAGNITUDE_WINDOW_S / dt)))

@@ -100,7 +100,7 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
         if thresholds is None:
             raise OutputError("the calibration file holds no thresholds: run `mujoco-rover calibrate`")
     cols = {n: result.extra[n] for n in evaluation.RESIDUALS}
-    ev = evaluation.evaluate(cols, result.t, thresholds)
+    ev = evaluation.evaluate(cols, result.t, thresholds, yaw_stuck=result.extra.get("genisa.yaw_stuck"))
     return {
         "schema": DIAGNOSIS_SCHEMA,
         "faults_injected": [{"location": f.location, "magnitude": f.magnitude, "onset_s": f.onset_s}

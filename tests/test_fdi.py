@@ -107,3 +107,21 @@ def test_gyro_bias_that_fires_an_input_residual_is_not_blamed_on_the_motor():
     assert "r_y.psi" in d["signature"] and any(n.startswith("r_u.") for n in d["signature"])
     assert d["diagnosis"] == [], d["diagnosis"]
     assert "sensor.r" in d["isolation"]["candidates"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("location, magnitude, onset", [
+    ("input.left", -1.0, 26.95), ("input.left", -1.0, 68.4),
+    ("input.right", 1.0, 26.95), ("input.right", 1.0, 68.4)])
+def test_input_fault_starting_on_a_straight_stretch_is_isolated(location, magnitude, onset):
+    """A motor fault that begins while the rover is not turning shows in r_u as half its size
+    on each side (the measurements carry only the voltage sum there, analytic_model.stiction).
+    Read naively, both input residuals and r_y.u fire: 'sensor.u' (measured before the
+    observable-steps rule, for the two left faults; the right ones were dated 1.6 s late). The
+    detector isolates on the steps that carry the difference and times and sizes the fault
+    from the sum: the right location, onset within 0.5 s, size within 10 %."""
+    r = runner.run(scenario.bundled("paper-nominal").replace(
+        faults=(FaultSpec(location, magnitude, onset),)))
+    k = int(round(onset / r.scenario.control_period_s))
+    assert r.extra["genisa.yaw_stuck"][k:k + 50].all()  # the fault does start on a straight
+    _check_isolated(output.diagnose(r), location, magnitude, onset)
