@@ -183,20 +183,22 @@ def change_point(x: np.ndarray) -> int:
     return int(np.argmax(gain[1:-1]) + 2)
 
 
-def observed_mean(x: np.ndarray, stuck: np.ndarray, n: int) -> np.ndarray:
-    """Causal mean of the last ``n`` samples of ``x`` taken where ``stuck`` is false.
+def observed_mean(x: np.ndarray, stuck: np.ndarray, n: int, k0: int = 0) -> np.ndarray:
+    """Causal mean of the last ``n`` samples of ``x`` taken where ``stuck`` is false, from tick
+    ``k0`` on.
 
-    Constant across a stuck stretch (it holds what the last observable samples said); 0 before
-    the first one. NaN counts as 0, as in :func:`trailing_mean`.
+    Constant across a stuck stretch (it holds what the last observable samples said); 0 until
+    ``n`` observable samples have been seen from ``k0`` (the start-up chatter before the warm-up
+    must not be held through a long first leg). NaN counts as 0, as in :func:`trailing_mean`.
     """
     x = np.nan_to_num(np.asarray(x, dtype=float))
     ok = ~np.asarray(stuck, dtype=bool)
+    ok[:k0] = False
     c = np.concatenate(([0.0], np.cumsum(x[ok])))
     m = np.cumsum(ok)                       # observable samples up to and including each tick
-    lo = np.maximum(m - n, 0)
     out = np.zeros(len(x))
-    has = m > 0
-    out[has] = (c[m[has]] - c[lo[has]]) / (m[has] - lo[has])
+    full = m >= n
+    out[full] = (c[m[full]] - c[m[full] - n]) / n
     return out
 
 
@@ -237,14 +239,17 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     # its mean over the steps whose yaw channel was observable has fired too (on a straight
     # stretch a new motor fault shows on both sides; the side shows when the rover turns).
     s_iso, iso_k = dict(s), dict(fired_k)
-    if yaw_stuck is not None and np.any(yaw_stuck):
-        stuck = np.asarray(yaw_stuck) > 0.5
+    stuck = None if yaw_stuck is None else np.asarray(yaw_stuck) > 0.5
+    has_stuck = stuck is not None and bool(stuck.any())
+    if has_stuck:
         for n in INPUT_RESIDUALS:
-            s_iso[n] = observed_mean(columns[n], stuck, max(1, int(round(WINDOW_S[n] / dt))))
-            k = _first_persistent(np.abs(s_iso[n]) > thresholds[n], n_persist, k0)
+            s_iso[n] = observed_mean(columns[n], stuck, max(1, int(round(WINDOW_S[n] / dt))), k0)
+            # both over their threshold at once, for the persistence time
+            both = (np.abs(s_iso[n]) > thresholds[n]) & (np.abs(s[n]) > thresholds[n])
+            k = _first_persistent(both, n_persist, k0)
             iso_k.pop(n, None)
-            if k is not None and n in fired_k:
-                iso_k[n] = max(k, fired_k[n])
+            if k is not None:
+                iso_k[n] = k
     k_alarm = min(fired_k.values())
     ev.first_alarm_s = float(t[k_alarm])
     k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
@@ -257,15 +262,24 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         ev.candidates = candidates
         return ev
     res = LOCATION_RESIDUAL[location]
-    if location.startswith("input.") and yaw_stuck is not None:
-        x = sum(np.nan_to_num(np.asarray(columns[n], dtype=float)) for n in INPUT_RESIDUALS)
-    else:
-        x = np.nan_to_num(np.asarray(columns[res], dtype=float))
-    k_det = max(iso_k.get(res, k_alarm), k_alarm)
+    x = np.nan_to_num(np.asarray(columns[res], dtype=float))
+    k_det = iso_k.get(res, k_alarm)
     lo = max(0, k_det - int(round(ONSET_LOOKBACK_S / dt)))
-    k_on = lo + change_point(x[lo:k_det + 1])
-    hi = min(len(x), k_det + int(round(MAGNITUDE_WINDOW_S / dt)))
-    magnitude = x[k_on:hi].mean() if hi > k_on else x[k_on]
+    # the size window runs from the residual's own firing (isolation may come later)
+    hi = min(len(x), min(k_det, fired_k.get(res, k_det)) + int(round(MAGNITUDE_WINDOW_S / dt)))
+    if location.startswith("input.") and has_stuck:
+        # Onset from the sum, which steps by the whole fault at its onset, stuck or not; size
+        # from the faulty side once the difference has been seen (from the first non-stuck step
+        # after the onset: before it the side shows half the fault, after it the stiction
+        # estimate holds what was seen). The sum also carries the other side's mismatch.
+        total = sum(np.nan_to_num(np.asarray(columns[n], dtype=float)) for n in INPUT_RESIDUALS)
+        k_on = lo + change_point(total[lo:k_det + 1])
+        seen = np.flatnonzero(~stuck[k_on:hi])
+        k_m = k_on + int(seen[0]) if len(seen) else k_on
+        magnitude = x[k_m:hi].mean() if hi > k_m else total[k_on:hi].mean()
+    else:
+        k_on = lo + change_point(x[lo:k_det + 1])
+        magnitude = x[k_on:hi].mean() if hi > k_on else x[k_on]
     ev.findings.append(Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res))
     return ev
 

@@ -384,7 +384,8 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
     def m_fdi_alone():
         t0 = _clock()
         cols, _ = batch.fdi_columns(params, scen.control_period_s, rec.y, rec.u, u_limits=(lo, hi))
-        evaluation.evaluate({k: cols[k] for k in evaluation.RESIDUALS}, rec.t, thresholds)
+        evaluation.evaluate({k: cols[k] for k in evaluation.RESIDUALS}, rec.t, thresholds,
+                            yaw_stuck=cols["genisa.yaw_stuck"])
         wc = _since(t0)
         if "fdi_replay_matches_pipeline" not in checks:
             checks["fdi_replay_matches_pipeline"] = bool(

@@ -125,3 +125,17 @@ def test_input_fault_starting_on_a_straight_stretch_is_isolated(location, magnit
     k = int(round(onset / r.scenario.control_period_s))
     assert r.extra["genisa.yaw_stuck"][k:k + 50].all()  # the fault does start on a straight
     _check_isolated(output.diagnose(r), location, magnitude, onset)
+
+
+@pytest.mark.slow
+def test_input_fault_on_a_long_straight_leg_is_not_blamed_on_the_speed_sensor():
+    """lawnmower, input.left=-1@10, on the first 15 s leg: the rover does not turn within the
+    isolation window, so r_u shows half the fault on each side, which alone reads as sensor.u
+    (measured before the joint rule, with the start-up chatter latched into the observable
+    mean). Not isolated is right; a location other than input.left is wrong."""
+    d = _diagnose(scenario.bundled("lawnmower-nominal").replace(
+        faults=(FaultSpec("input.left", -1.0, 10.0),)))
+    assert d["alarm"]["raised"]
+    assert all(f["location"] == "input.left" for f in d["diagnosis"]), d["diagnosis"]
+    if not d["diagnosis"]:
+        assert "input.left" in d["isolation"]["candidates"]

@@ -149,3 +149,11 @@ def test_no_residual_is_held_from_fewer_steps_than_the_window():
     out, _ = st.estimate((3.0, 3.0), (3.1, 2.9), 0.0, 0.0, True)
     d = min(max(-0.2 + (49 * 5.0 + 0.5) / 50, -WIDTH), WIDTH)
     assert out == pytest.approx((0.5 * (6.0 - d), 0.5 * (6.0 + d)), abs=1e-12)
+
+
+def test_observed_mean_skips_stuck_and_warm_up_samples_and_waits_for_a_full_window():
+    from analytic_model.evaluation import observed_mean
+    x = np.array([9.0, 9.0, 1.0, 2.0, 5.0, 3.0, 4.0, 7.0])
+    stuck = np.array([0, 0, 0, 0, 1, 0, 1, 1], dtype=bool)
+    out = observed_mean(x, stuck, n=2, k0=2)  # the 9s are before the warm-up
+    assert out.tolist() == [0.0, 0.0, 0.0, 1.5, 1.5, 2.5, 2.5, 2.5]
