@@ -49,12 +49,14 @@ Onset and size: the onset is the change point of the isolating residual (per-tic
 the window from :data:`ONSET_LOOKBACK_S` before the alarm to the alarm, the split that best
 separates two constant means (least squares, the Gaussian GLR for a step of unknown size and
 time); the magnitude is the mean of that residual from the onset to :data:`MAGNITUDE_WINDOW_S`
-after the alarm. For an input fault, when the ``genisa.yaw_stuck`` flags are given, the
-isolating residual for onset and size is the sum ``r_u.left + r_u.right`` (it carries a single
-input fault whole on every step, stuck or not), and an input residual belongs to the
-signature only once its mean over the steps whose yaw channel was observable
-(:func:`observed_mean`) has fired too: on a straight stretch each side shows half of a new
-motor fault, and the difference that says which side appears when the rover turns. No local pre-fault baseline is subtracted: the residuals are unbiased in
+after that residual fired. When the ``genisa.yaw_stuck`` flags are given (and some step is
+stuck): an input residual joins the signature once its trailing mean and its mean over the
+last non-stuck steps after the warm-up (:func:`observed_mean`) have both been beyond the
+threshold together for the persistence time (on a straight stretch each side shows half of a
+new motor fault; which side shows when the rover turns); an input fault's onset is the change
+point of the sum ``r_u.left + r_u.right`` (it steps by a single input fault whole, stuck or
+not), and its size the faulty side's mean from its first non-stuck step after the onset. No
+local pre-fault baseline is subtracted: the residuals are unbiased in
 fault-free runs (means within 0.03 V and 0.01 m, README), while the seconds before a fault may
 hold a turn artefact (+0.10 V before the paper's input fault), which a local baseline would
 carry into the estimate.
@@ -216,10 +218,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     yaw_stuck : ndarray (N,), optional
         The ``genisa.yaw_stuck`` flags (:mod:`analytic_model.stiction`). On those steps ``r_u``
         carries the voltage sum only (each side shows half of a new fault), so an input residual
-        joins the signature only once its mean over the other steps (:func:`observed_mean`) has
-        fired as well, and an input fault is timed and sized from the sum
-        ``r_u.left + r_u.right``, which carries it whole on every step (single-fault
-        assumption). Detection is unchanged.
+        joins the signature once it and its mean over the other steps (:func:`observed_mean`)
+        have been beyond the threshold together, and an input fault is timed from the sum
+        ``r_u.left + r_u.right`` and sized from its side's observed steps (module docstring).
+        Detection is unchanged.
     """
     dt = float(t[1] - t[0])
     s = smoothed(columns, dt)
@@ -235,9 +237,9 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ev = Evaluation(fired_s=fired, thresholds=dict(thresholds), first_alarm_s=None)
     if not fired_k:
         return ev
-    # The isolation view: an input residual belongs to the signature once it has fired *and*
-    # its mean over the steps whose yaw channel was observable has fired too (on a straight
-    # stretch a new motor fault shows on both sides; the side shows when the rover turns).
+    # The isolation view: an input residual belongs to the signature once it and its mean over
+    # the steps whose yaw channel was observable are beyond the threshold together (on a
+    # straight stretch a new motor fault shows on both sides; the side shows when it turns).
     s_iso, iso_k = dict(s), dict(fired_k)
     stuck = None if yaw_stuck is None else np.asarray(yaw_stuck) > 0.5
     has_stuck = stuck is not None and bool(stuck.any())
