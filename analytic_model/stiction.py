@@ -54,6 +54,7 @@ from collections import deque
 
 import numpy as np
 
+from .evaluation import observed_mean
 from .params import RoverParams
 
 __all__ = ["HOLD_S", "YawStiction", "project"]
@@ -99,6 +100,7 @@ class YawStiction:
         self.band = _band(p, band)
         self.lo, self.hi = float(u_limits[0]), float(u_limits[1])
         self._hist: deque[float] = deque(maxlen=_hold_len(dt, hold_s))
+        self._hold: float | None = None    # the held mean, until the next residual is fed
 
     def estimate(self, u_hat: tuple[float, float], u_cmd: tuple[float, float], r0: float,
                  r1: float, converged: bool) -> tuple[tuple[float, float], bool]:
@@ -112,8 +114,12 @@ class YawStiction:
             return u_hat, False
         if not (abs(r0) <= self.band and abs(r1) <= self.band):   # NaN: not stuck, as project()
             self._hist.append(d_star - (u_cmd[1] - u_cmd[0]))
+            self._hold = None
             return u_hat, False
-        hold = sum(self._hist) / len(self._hist) if len(self._hist) == self._hist.maxlen else 0.0
+        if self._hold is None:         # once per stuck stretch: nothing is fed during one
+            full = len(self._hist) == self._hist.maxlen
+            self._hold = sum(self._hist) / len(self._hist) if full else 0.0
+        hold = self._hold
         s = u_hat[0] + u_hat[1]
         t = math.tanh(0.5 * (r0 + r1) * self.ie_r)
         lo = max(d_star + self.width * (-1.0 - t), s - 2.0 * self.hi, 2.0 * self.lo - s)
@@ -156,11 +162,8 @@ def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: 
     feed = conv & ~stuck
     # Held value at each step: mean of the last n_hold fed residuals before it, 0 until there
     # are n_hold of them.
-    c = np.concatenate(([0.0], np.cumsum((d_star - d_cmd)[feed])))
-    m = np.cumsum(feed) - feed                     # fed steps strictly before each step
-    full = m >= n_hold
-    hold = np.zeros(len(m))
-    hold[full] = (c[m[full]] - c[m[full] - n_hold]) / n_hold
+    hold = np.zeros(len(feed))
+    hold[1:] = observed_mean(d_star - d_cmd, ~feed, n_hold)[:-1]
     s = out[:, 0] + out[:, 1]
     t = np.tanh(0.5 * (r[:-1] + r[1:]) * k.inv_smoothing_radps)
     lo = np.maximum.reduce([d_star + width * (-1.0 - t), s - 2.0 * hi_u, 2.0 * lo_u - s])
