@@ -9,8 +9,9 @@ shows the three regimes the MuJoCo rover actually has, from open-loop voltage st
 
 * straight, small steps: the wheels roll and back-EMF alone sets the time constant (about
   0.03 s, ``gamma`` near 1);
-* straight, large steps: the wheels slip and the chassis decelerates at the friction limit
-  (about mu g after a one-tick contact transient), so the approach is slower than either law;
+* straight, large steps: the wheels slip; after a one-tick contact transient the chassis
+  decelerates at a few m/s^2, up to about mu g (5.9 m/s^2), so the approach is slower than
+  rolling;
 * turning: the wheels skid sideways, a sliding contact gives little longitudinal stiffness, and
   the time constant is 2-5 times the rolling one.
 
