@@ -30,7 +30,9 @@ GENISA here is the streaming algorithm of :mod:`analytic_model.genisa` (MeanAcce
 RK4, forward-difference Jacobian, tolerance, cap, input bounds, the same flags) with choices that
 suit arrays and differ from the streaming default:
 the first guess is the closed-form inverse of the model's derivative at the midpoint state the
-targets imply (exact input gain ``Bv``, no previous step needed), and the Jacobian is computed by
+targets imply (the exact input gain ``Bv`` below the traction limit,
+:func:`analytic_model.dynamics.unlimited_inverse`; no previous step needed; the tick form uses the
+same guess), and the Jacobian is computed by
 forward differences once per step at that guess and then refreshed by Broyden's secant update
 (``jacobian="fd-once"``; ``"fd"`` recomputes it at every iterate), with no contraction-triggered
 refresh (a step that stops contracting runs to the cap and is flagged). At converged steps the
@@ -49,10 +51,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .dynamics import body_acceleration, input_acceleration
+from .dynamics import array_clip, body_acceleration, unlimited_inverse
 from .genisa import GenisaOptions
 from .params import RoverParams
 from .onboard import residual_columns
+from .saturation import project as saturation_project
 from .stiction import project as stiction_project
 
 __all__ = ["BatchGenisa", "genisa_steps", "parallel_velocities", "dead_reckon", "fdi_columns",
@@ -86,14 +89,13 @@ def _rk4_body(k, su, sv, sr, v_l, v_r, dt: float) -> _Stages:
     :func:`analytic_model.dynamics.f` on the first three states.
     """
     h2 = 0.5 * dt
-    b_u, b_r = input_acceleration(v_l, v_r, k)
-    a = body_acceleration(su, sv, sr, b_u, b_r, k, array_tanh)
+    a = body_acceleration(su, sv, sr, v_l, v_r, k, array_tanh, array_clip)
     s2 = (su + h2 * a[0], sv + h2 * a[1], sr + h2 * a[2])
-    b = body_acceleration(*s2, b_u, b_r, k, array_tanh)
+    b = body_acceleration(*s2, v_l, v_r, k, array_tanh, array_clip)
     s3 = (su + h2 * b[0], sv + h2 * b[1], sr + h2 * b[2])
-    c = body_acceleration(*s3, b_u, b_r, k, array_tanh)
+    c = body_acceleration(*s3, v_l, v_r, k, array_tanh, array_clip)
     s4 = (su + dt * c[0], sv + dt * c[1], sr + dt * c[2])
-    d = body_acceleration(*s4, b_u, b_r, k, array_tanh)
+    d = body_acceleration(*s4, v_l, v_r, k, array_tanh, array_clip)
     h6 = dt / 6.0
     # (nu_next - nu) / dt with nu_next = nu + h6 (a + 2 (b + c) + d), as rk4_step forms it.
     mean = tuple(((x + h6 * (ai + 2.0 * (bi + ci) + di)) - x) / dt
@@ -171,14 +173,11 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
     tu, tr = np.ascontiguousarray(targets[:, 0]), np.ascontiguousarray(targets[:, 1])
     n = len(su)
 
-    # First guess: nu_dot = A0(nu) + Bv V is affine in V with a constant gain (input_acceleration),
-    # so the derivative at the midpoint state the targets imply is inverted in closed form.
-    zero = np.zeros(n)
-    a0 = body_acceleration(su + 0.5 * dt * tu, sv, sr + 0.5 * dt * tr, zero, zero, k, array_tanh)
-    common = (tu - a0[0]) / k.volt_surge
-    differential = (tr - a0[2]) / k.volt_yaw
-    v_l = np.clip(0.5 * (common - differential), lo, hi)
-    v_r = np.clip(0.5 * (common + differential), lo, hi)
+    # First guess: below the traction limit nu_dot = A0(nu) + Bv V is affine in V with a constant
+    # gain, so the derivative at the midpoint state the targets imply is inverted in closed form.
+    g_l, g_r = unlimited_inverse(su, sv, sr, tu, tr, dt, k, array_tanh)
+    v_l = np.clip(g_l, lo, hi)
+    v_r = np.clip(g_r, lo, hi)
     # As Genisa.step: a step "hit a bound" when its last correction was clipped (a clipped first
     # guess that the corrections then leave is not flagged).
     hit = np.zeros(n, dtype=bool)
@@ -196,7 +195,24 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         j00[idx], j10[idx] = (left[0] - y_u[idx]) / fd_step, (left[2] - y_r[idx]) / fd_step
         j01[idx], j11[idx] = (right[0] - y_u[idx]) / fd_step, (right[2] - y_r[idx]) / fd_step
 
+    # Past the traction limit a side's column of the Jacobian vanishes and Newton cannot move that
+    # input (Genisa's jacobian_floor, analytic_model.genisa): a column whose squared norm is
+    # below 1e-6 of the unlimited model's is replaced by it, a chord step back towards the limit.
+    f_u, f_r = k.volt_surge, k.volt_yaw
+    floor_sq = 1e-6 * (f_u * f_u + f_r * f_r)
+
+    def floor_columns(idx):
+        flat = j00[idx] ** 2 + j10[idx] ** 2 < floor_sq
+        if flat.any():
+            j00[idx] = np.where(flat, f_u, j00[idx])
+            j10[idx] = np.where(flat, -f_r, j10[idx])
+        flat = j01[idx] ** 2 + j11[idx] ** 2 < floor_sq
+        if flat.any():
+            j01[idx] = np.where(flat, f_u, j01[idx])
+            j11[idx] = np.where(flat, f_r, j11[idx])
+
     fd_jacobian(slice(None))
+    floor_columns(slice(None))
     det = j00 * j11 - j01 * j10
 
     iterations = np.zeros(n, dtype=np.int64)
@@ -222,6 +238,7 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         if jacobian == "fd":
             y_u[go], y_r[go] = yy[0], yy[2]
             fd_jacobian(go)
+            floor_columns(go)
             det[go] = j00[go] * j11[go] - j01[go] * j10[go]
         else:
             # Broyden's rank-one secant update of each step's Jacobian from the correction just
@@ -236,6 +253,7 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
             rr = (-dy_r - (a10 * du_l + a11 * du_r)) / q
             j00[go], j01[go] = a00 + ru * du_l, a01 + ru * du_r
             j10[go], j11[go] = a10 + rr * du_l, a11 + rr * du_r
+            floor_columns(go)
             det[go] = j00[go] * j11[go] - j01[go] * j10[go]
         e_u[go], e_r[go] = tu[go] - yy[0], tr[go] - yy[2]
         iterations[go] += 1
@@ -259,33 +277,44 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
     :func:`analytic_model.integrate.rk4_step` with :func:`analytic_model.dynamics.body_acceleration`
     inlined at each stage (same operations in the same order; tested bit for bit against
     :class:`analytic_model.residuals.ParallelModel`, so the copy cannot drift from the model),
-    the voltage part computed for all steps beforehand. 3 states instead of 6: about 5 us a step
+    the voltage part of each side's demand computed for all steps beforehand. 3 states instead of
+    6: about 5 us a step
     instead of 11 (measured), which is most of the FDI's cost.
     """
-    (g_u, g_r, c_u, c_v, c_r, x_u, x_v, f_u, f_v, f_r, ie_v, ie_r) = p.coefficients
+    (kv, kd, hb, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, x_v, f_u, f_v, f_r, ie_v,
+     ie_r) = p.coefficients
     tanh = math.tanh
     h2, h6 = 0.5 * dt, dt / 6.0
     su, sv, sr = (float(v) for v in nu0)
     U = np.asarray(U, dtype=float)
-    B_u, B_r = input_acceleration(U[:, 0], U[:, 1], p.coefficients)
+    # The voltage part of each side's demand, for all steps beforehand.
+    DL, DR = (kv * U[:, 0]).tolist(), (kv * U[:, 1]).tolist()
     rows: list[tuple[float, ...]] = []
     keep = rows.append
-    for b_u, b_r in zip(B_u.tolist(), B_r.tolist()):
-        a0 = b_u - c_u * su + x_u * sv * sr - f_u * tanh(su * ie_v)
+    for q_l, q_r in zip(DL, DR):
+        fl = min(max(q_l - kd * (su - hb * sr), -cap), cap)
+        fr = min(max(q_r - kd * (su + hb * sr), -cap), cap)
+        a0 = im * (fl + fr) - d_u * su + x_u * sv * sr - f_u * tanh(su * ie_v)
         a1 = -x_v * su * sr - c_v * sv - f_v * tanh(sv * ie_v)
-        a2 = b_r - c_r * sr - f_r * tanh(sr * ie_r)
+        a2 = arm * (fr - fl) - d_r * sr - f_r * tanh(sr * ie_r)
         u2, v2, r2 = su + h2 * a0, sv + h2 * a1, sr + h2 * a2
-        b0 = b_u - c_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
+        fl = min(max(q_l - kd * (u2 - hb * r2), -cap), cap)
+        fr = min(max(q_r - kd * (u2 + hb * r2), -cap), cap)
+        b0 = im * (fl + fr) - d_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
         b1 = -x_v * u2 * r2 - c_v * v2 - f_v * tanh(v2 * ie_v)
-        b2 = b_r - c_r * r2 - f_r * tanh(r2 * ie_r)
+        b2 = arm * (fr - fl) - d_r * r2 - f_r * tanh(r2 * ie_r)
         u3, v3, r3 = su + h2 * b0, sv + h2 * b1, sr + h2 * b2
-        c0 = b_u - c_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
+        fl = min(max(q_l - kd * (u3 - hb * r3), -cap), cap)
+        fr = min(max(q_r - kd * (u3 + hb * r3), -cap), cap)
+        c0 = im * (fl + fr) - d_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
         c1 = -x_v * u3 * r3 - c_v * v3 - f_v * tanh(v3 * ie_v)
-        c2 = b_r - c_r * r3 - f_r * tanh(r3 * ie_r)
+        c2 = arm * (fr - fl) - d_r * r3 - f_r * tanh(r3 * ie_r)
         u4, v4, r4 = su + dt * c0, sv + dt * c1, sr + dt * c2
-        d0 = b_u - c_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
+        fl = min(max(q_l - kd * (u4 - hb * r4), -cap), cap)
+        fr = min(max(q_r - kd * (u4 + hb * r4), -cap), cap)
+        d0 = im * (fl + fr) - d_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
         d1 = -x_v * u4 * r4 - c_v * v4 - f_v * tanh(v4 * ie_v)
-        d2 = b_r - c_r * r4 - f_r * tanh(r4 * ie_r)
+        d2 = arm * (fr - fl) - d_r * r4 - f_r * tanh(r4 * ie_r)
         keep((su, sv, sr, u2, v2, r2, u3, v3, r3, u4, v4, r4))
         su = su + h6 * (a0 + 2.0 * (b0 + c0) + d0)
         sv = sv + h6 * (a1 + 2.0 * (b1 + c1) + d1)
@@ -367,21 +396,34 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     it = np.zeros(n)
     conv = np.ones(n)
     stuck = np.zeros(n)
+    sat = np.zeros(n)
     stats = {"steps": 0, "mean_iterations": math.nan, "max_iterations": 0,
-             "nonconverged_steps": 0, "bound_steps": 0, "yaw_stuck_steps": 0, "tol": tol}
+             "nonconverged_steps": 0, "bound_steps": 0, "yaw_stuck_steps": 0,
+             "saturated_steps": 0, "tol": tol}
     if n > 1:
         targets = np.column_stack([(Y[1:, 0] - Y[:-1, 0]) / dt, (Y[1:, 2] - Y[:-1, 2]) / dt])
         g = genisa_steps(p, dt, Y[:-1, :3], targets, u_limits, tol, max_iter, fd_step)
         YH[1:, :3] = YO[1:, :3]
-        YH[:, 3:] = dead_reckon(Y[0, 3:], g.stages, dt)
-        UH[:-1], st = stiction_project(p, dt, g.u_hat, U[:-1], Y[:, 2], g.converged, u_limits)
+        # Steps GENISA did not converge on are dead-reckoned along the measured velocities
+        # (analytic_model.residuals.sensor_pose_step), the others through GENISA's step.
+        bad = ~g.converged
+        y0, y1 = Y[:-1, :3], Y[1:, :3]
+        mid = 0.5 * (y0 + y1)
+        stages = tuple(tuple(np.where(bad, m[:, i], st[i]) for i in range(3))
+                       for st, m in zip(g.stages, (y0, mid, mid, y1)))
+        YH[:, 3:] = dead_reckon(Y[0, 3:], stages, dt)
+        lim, sa = saturation_project(p, g.u_hat, U[:-1], Y[:-1, :3], u_limits)
+        yaw, st = stiction_project(p, dt, g.u_hat, U[:-1], Y[:, 2], g.converged, u_limits,
+                                   skip=sa)
+        UH[:-1] = np.where(sa[:, None], lim, yaw)
         it[:-1] = g.iterations
         conv[:-1] = g.converged
         stuck[:-1] = st
+        sat[:-1] = sa
         stats = {"steps": n - 1, "mean_iterations": float(g.iterations.mean()),
                  "max_iterations": int(g.iterations.max()),
                  "nonconverged_steps": int((~g.converged).sum()),
                  "bound_steps": int(g.hit_bound.sum()), "yaw_stuck_steps": int(st.sum()),
-                 "tol": tol}
+                 "saturated_steps": int(sa.sum()), "tol": tol}
 
-    return residual_columns(Y, U, YH, YO, UH, it, conv, stuck), stats
+    return residual_columns(Y, U, YH, YO, UH, it, conv, stuck, sat), stats

@@ -33,14 +33,16 @@ section 2), with the centre of mass at the body origin (x_g = 0):
   ``F tanh(s / eps)`` written as a nonlinear damping ``F tanh(s / eps) / s`` (limit ``F / eps``
   at ``s = 0``), so that ``D(nu) nu`` is exactly the friction force vector.
 * ``g(eta) = 0`` on flat ground.
-* ``tau(nu, V)``: DC motors neglecting inductance, no longitudinal slip. Per side
-  ``F_s = k_v V_s - k_d u_s`` with ``u_L,R = u -/+ r B_eff / 2``;
-  ``tau = [F_L + F_R, 0, (B_eff / 2) (F_R - F_L)]``. Back-EMF is part of ``tau`` (the motor
-  model), not of ``D``.
+* ``tau(nu, V)``: DC motors neglecting inductance, with a traction factor and a traction
+  limit. Per side ``F_s = clip(gamma (k_v V_s - k_d u_s), -F_max, F_max)`` with
+  ``u_L,R = u -/+ r B_eff / 2``; ``tau = [F_L + F_R, 0, (B_eff / 2) (F_R - F_L)]``. Back-EMF is
+  part of ``tau`` (the motor model), not of ``D``. With ``gamma = 1`` and ``F_max = inf`` (the
+  defaults) this is the paper's rigid, no-slip wheel.
 
-Since ``tau`` is affine in ``V`` with a constant gain, ``nu_dot = A0(x) + Bv V`` with constant
-``Bv`` (:func:`nu_dot_input_jacobian`); sway acceleration does not depend on ``V`` (row 1 of
-``Bv`` is zero), so an inversion targets surge and yaw accelerations.
+While neither side is at its limit, ``tau`` is affine in ``V`` with a constant gain, so
+``nu_dot = A0(x) + Bv V`` with constant ``Bv`` (:func:`nu_dot_input_jacobian`); a side at its
+limit passes no voltage through (its column of the gain is zero). Sway acceleration never
+depends on ``V`` (row 1 of ``Bv`` is zero), so an inversion targets surge and yaw accelerations.
 
 The named pieces (:func:`J`, :func:`M`, :func:`C`, :func:`D`, :func:`g`, :func:`tau`) return NumPy
 arrays for readers and tests; :func:`f` is the fast scalar implementation used by integration and
@@ -66,8 +68,10 @@ __all__ = [
     "D",
     "g",
     "tau",
-    "input_acceleration",
+    "side_forces",
     "body_acceleration",
+    "array_clip",
+    "unlimited_inverse",
     "f",
     "f_array",
     "input_matrix",
@@ -206,7 +210,9 @@ def input_matrix(x: Sequence[float], p: RoverParams) -> np.ndarray:
     Returns
     -------
     numpy.ndarray, shape (3, 2)
-        ``[[k_v, k_v], [0, 0], [-k_v B_eff/2, k_v B_eff/2]]`` [N/V, N/V, N m/V].
+        ``[[k_v, k_v], [0, 0], [-k_v B_eff/2, k_v B_eff/2]]`` [N/V, N/V, N m/V], with
+        ``k_v = gamma * n N Kt / (R r_w)``: the gain while neither side is at its traction limit
+        (a side at its limit has gain 0).
     """
     kv, hb = p.force_per_volt, 0.5 * p.effective_track_m
     return np.array([[kv, kv], [0.0, 0.0], [-hb * kv, hb * kv]])
@@ -227,63 +233,104 @@ def tau(nu: Sequence[float], V: Sequence[float], p: RoverParams) -> np.ndarray:
     -------
     numpy.ndarray, shape (3,)
         ``[F_L + F_R, 0, (B_eff/2)(F_R - F_L)]`` [N, N, N m] with
-        ``F_s = k_v V_s - k_d u_s``, ``u_L,R = u -/+ r B_eff/2``.
+        ``F_s = clip(k_v V_s - k_d u_s, -F_max, F_max)``, ``u_L,R = u -/+ r B_eff/2``.
     """
     u, _, r = (float(a) for a in nu)
     v_l, v_r = (float(a) for a in V)
     kv, kd, hb = p.force_per_volt, p.force_per_speed, 0.5 * p.effective_track_m
-    f_l = kv * v_l - kd * (u - hb * r)
-    f_r = kv * v_r - kd * (u + hb * r)
+    cap = p.traction_limit_n
+    f_l = min(max(kv * v_l - kd * (u - hb * r), -cap), cap)
+    f_r = min(max(kv * v_r - kd * (u + hb * r), -cap), cap)
     return np.array([f_l + f_r, 0.0, hb * (f_r - f_l)])
 
 
 # ---------------------------------------------------------------------- fast scalar dynamics
-def input_acceleration(v_l, v_r, k: ModelCoefficients):
-    """The voltage part ``Bv V`` of the body acceleration: ``(surge, yaw)``; sway gets none.
+def _clip(d: float, cap: float) -> float:
+    return min(max(d, -cap), cap)
 
-    Floats or NumPy arrays (one element per time step). Constant over a zero-order-hold step,
-    so integrators compute it once per step.
+
+def array_clip(d, cap: float):
+    """:func:`_clip` on arrays (the same two exact operations, so the same numbers)."""
+    return np.minimum(np.maximum(d, -cap), cap)
+
+
+def side_forces(su, sr, v_l, v_r, k: ModelCoefficients, clip=_clip):
+    """Traction forces of the left and right side, ``F_s = clip(D_s, -F_max, F_max)``.
+
+    ``D_s = gamma (k_v V_s - k_d u_s)`` is what the motors ask of the ground at the side's ground
+    speed ``u_L,R = u -/+ r B_eff / 2``; the ground passes at most ``F_max``. Floats (with the
+    default ``clip``) or NumPy arrays (with :func:`array_clip`).
 
     Returns
     -------
     tuple of 2 (float or numpy.ndarray)
-        ``volt_surge (V_L + V_R)`` [m/s^2] and ``volt_yaw (V_R - V_L)`` [rad/s^2].
+        ``(F_L, F_R)`` [N].
     """
-    return k.volt_surge * (v_l + v_r), k.volt_yaw * (v_r - v_l)
+    kv, kd, hb, cap = k.side_volt, k.side_speed, k.half_track, k.traction_limit
+    return clip(kv * v_l - kd * (su - hb * sr), cap), clip(kv * v_r - kd * (su + hb * sr), cap)
 
 
-def body_acceleration(su, sv, sr, b_u, b_r, k: ModelCoefficients, tanh=math.tanh):
-    """Body acceleration ``nu_dot = A0(nu) + Bv V`` of eq. (1): the one formula of the model.
+def body_acceleration(su, sv, sr, v_l, v_r, k: ModelCoefficients, tanh=math.tanh, clip=_clip):
+    """Body acceleration ``nu_dot`` of eq. (1): the one formula of the model.
 
-    ``(b_u, b_r)`` is the voltage part :func:`input_acceleration`; the rest is the velocity
-    part ``A0``: back-EMF and linear damping, Coriolis ``C(nu) nu``, smooth Coulomb friction
+    The side traction forces (:func:`side_forces`) drive surge and yaw; the rest is linear
+    damping, Coriolis ``C(nu) nu`` and smooth Coulomb friction
     (:class:`~analytic_model.params.ModelCoefficients` has the coefficients). The pose does not
-    enter (``g(eta) = 0``). Plain arithmetic, so it runs on Python floats (with ``math.tanh``,
-    the default: :func:`f`, the integrators, GENISA) and on NumPy arrays, one element per time
-    step (with an array ``tanh``: :mod:`analytic_model.batch`).
+    enter (``g(eta) = 0``). Plain arithmetic, so it runs on Python floats (with ``math.tanh`` and
+    the scalar clip, the defaults: :func:`f`, the integrators, GENISA) and on NumPy arrays, one
+    element per time step (with array functions: :mod:`analytic_model.batch`).
 
     Parameters
     ----------
     su, sv, sr : float or numpy.ndarray
         Surge, sway speed and yaw rate [m/s, m/s, rad/s].
-    b_u, b_r : float or numpy.ndarray
-        Voltage part of the surge and yaw acceleration [m/s^2, rad/s^2].
+    v_l, v_r : float or numpy.ndarray
+        Left and right voltages [V].
     k : ModelCoefficients
         ``RoverParams.coefficients``.
-    tanh : callable
-        ``math.tanh`` for floats, an array function for arrays.
+    tanh, clip : callable
+        ``math.tanh`` and the scalar clip for floats; array functions for arrays.
 
     Returns
     -------
     tuple of 3 (float or numpy.ndarray)
         [m/s^2, m/s^2, rad/s^2].
     """
-    (g_u, g_r, c_u, c_v, c_r, x_u, x_v, f_u, f_v, f_r, ie_v, ie_r) = k
+    (kv, kd, hb, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, x_v, f_u, f_v, f_r, ie_v,
+     ie_r) = k
+    f_left = clip(kv * v_l - kd * (su - hb * sr), cap)
+    f_right = clip(kv * v_r - kd * (su + hb * sr), cap)
     return (
-        b_u - c_u * su + x_u * sv * sr - f_u * tanh(su * ie_v),
+        im * (f_left + f_right) - d_u * su + x_u * sv * sr - f_u * tanh(su * ie_v),
         -x_v * su * sr - c_v * sv - f_v * tanh(sv * ie_v),
-        b_r - c_r * sr - f_r * tanh(sr * ie_r),
+        arm * (f_right - f_left) - d_r * sr - f_r * tanh(sr * ie_r),
     )
+
+
+def _no_clip(d, cap):
+    return d
+
+
+def unlimited_inverse(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=math.tanh):
+    """Voltages that give the surge and yaw accelerations ``(t_u, t_r)``, in closed form.
+
+    The model without its traction limit is affine in ``V`` with the constant gains
+    ``volt_surge`` and ``volt_yaw``, so its derivative at the midpoint state the targets imply
+    (``u + dt t_u / 2``, ``r + dt t_r / 2``) is inverted exactly: GENISA's first guess
+    (:mod:`analytic_model.batch`, :class:`analytic_model.onboard.OnboardFDI`), O(dt^2) from the
+    step-mean solution below the limit. Past the limit it lands in the set of voltages the
+    limited model cannot tell apart (:mod:`analytic_model.saturation`). Floats or arrays.
+
+    Returns
+    -------
+    tuple of 2 (float or numpy.ndarray)
+        ``(V_L, V_R)`` [V], unbounded.
+    """
+    a = body_acceleration(su + 0.5 * dt * t_u, sv, sr + 0.5 * dt * t_r, 0.0 * su, 0.0 * su, k,
+                          tanh, _no_clip)
+    common = (t_u - a[0]) / k.volt_surge
+    differential = (t_r - a[2]) / k.volt_yaw
+    return 0.5 * (common - differential), 0.5 * (common + differential)
 
 
 def f(x: Sequence[float], u: Sequence[float], p: RoverParams) -> tuple[float, ...]:
@@ -311,9 +358,7 @@ def f(x: Sequence[float], u: Sequence[float], p: RoverParams) -> tuple[float, ..
     body acceleration is :func:`body_acceleration`.
     """
     su, sv, sr, _, _, psi = x
-    k = p.coefficients
-    b_u, b_r = input_acceleration(u[0], u[1], k)
-    u_dot, v_dot, r_dot = body_acceleration(su, sv, sr, b_u, b_r, k)
+    u_dot, v_dot, r_dot = body_acceleration(su, sv, sr, u[0], u[1], p.coefficients)
     c, s = cos(psi), sin(psi)
     return (u_dot, v_dot, r_dot, c * su - s * sv, s * su + c * sv, sr)
 
@@ -342,7 +387,7 @@ def f_array(x: Sequence[float], u: Sequence[float], p: RoverParams) -> np.ndarra
 
 
 def nu_dot_input_jacobian(p: RoverParams) -> np.ndarray:
-    """Constant Jacobian ``Bv = d nu_dot / d V = M^-1 input_matrix``.
+    """Constant Jacobian ``Bv = d nu_dot / d V = M^-1 input_matrix`` (below the traction limit).
 
     Parameters
     ----------
@@ -360,7 +405,8 @@ def nu_dot_input_jacobian(p: RoverParams) -> np.ndarray:
 def nu_dot_drift(x: Sequence[float], p: RoverParams) -> np.ndarray:
     """Voltage-free part of the body acceleration, ``A0(x) = nu_dot(x, V=0)``.
 
-    ``nu_dot(x, V) = nu_dot_drift(x, p) + nu_dot_input_jacobian(p) @ V`` exactly.
+    ``nu_dot(x, V) = nu_dot_drift(x, p) + nu_dot_input_jacobian(p) @ V`` exactly while neither
+    side is at its traction limit, at ``V`` or at ``0``.
 
     Parameters
     ----------

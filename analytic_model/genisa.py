@@ -43,8 +43,9 @@ The output map ``h`` decides what is targeted; three are provided:
   (controller-like inputs: 1.9 to 2.5 corrections per step measured; random +-12 V jumps, where
   the yaw rate crosses zero inside most steps: 2.6 with ``"fd"``).
 * :class:`DerivativeAtStep`: the model's instantaneous ``f(x_k, u)`` at the start of the step.
-  For the rover this is exactly affine in the voltages, ``nu_dot = A0(x) + Bv V`` with constant
-  ``Bv`` (:func:`analytic_model.dynamics.nu_dot_input_jacobian`), so with that Jacobian (or a
+  For the rover below its traction limit this is exactly affine in the voltages,
+  ``nu_dot = A0(x) + Bv V`` with constant ``Bv``
+  (:func:`analytic_model.dynamics.nu_dot_input_jacobian`), so with that Jacobian (or a
   reused finite-difference one) Newton is exact in one correction and agrees with the algebraic
   inverse; no integration is needed inside the Newton loop (the step is integrated once, after
   convergence), which makes it the cheapest option. Its target is the acceleration just after
@@ -81,7 +82,8 @@ Jacobian
   steps while it stays valid: after every correction it is refreshed by Broyden's rank-one secant
   update from the step just taken (free: no extra integration; Broyden, Math. Comp. 19, 1965),
   and it is recomputed at the current guess whenever a correction made with it fails to shrink
-  the error to ``options.contraction`` of its previous value;
+  the error to ``options.contraction`` of its previous value (with a ``first_guess`` predictor,
+  :class:`Genisa`: computed afresh at every step's predicted input instead);
 * an explicit ``(n_y, n_u)`` matrix, used as given and never updated: pass it when it is exact,
   e.g. ``nu_dot_input_jacobian(p)[[0, 2]]`` with :class:`DerivativeAtStep`.
 
@@ -107,7 +109,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from typing import Any, ClassVar, NamedTuple, Protocol, Sequence
+from typing import Any, Callable, ClassVar, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
@@ -546,6 +548,23 @@ class Genisa:
         inputs (``options.warm_start``).
     x0 : sequence of float, shape (n_x,), optional
         Initial model state, required for model-state mode (``step(None, target)``).
+    first_guess : callable, optional
+        ``first_guess(x_k, target_k) -> u`` (lists of float): a model-specific predictor that
+        replaces ``options.warm_start`` (clipped to the bounds), e.g. the closed-form inverse of
+        a model's affine part (:func:`analytic_model.dynamics.unlimited_inverse`). A model whose
+        input gain vanishes somewhere (a saturation) needs one: Newton cannot leave a region
+        where the Jacobian is singular, and a warm start from the previous step may be in one.
+        With a predictor, an ``"fd-once"`` Jacobian is computed afresh at the predicted input of
+        every step and then only secant-updated within the step (no contraction-triggered
+        refresh), the choice of :func:`analytic_model.batch.genisa_steps`: a Jacobian carried
+        over from another step may belong to the other side of a saturation.
+    jacobian_floor : (n_y, n_u) matrix, optional
+        For a model that saturates: a column of the finite-difference (or secant-updated)
+        Jacobian whose squared norm is below 1e-6 of this matrix's column is replaced by it.
+        Past a saturation the column is exactly zero and Newton cannot move that input even when
+        the target is reachable by moving it back; the floor (the slope below the saturation)
+        gives a chord step towards it. Columns that are merely small (part of the step past the
+        limit) keep their true slope, so Newton stays fast there.
 
     Attributes
     ----------
@@ -567,6 +586,8 @@ class Genisa:
         integrator=rk4_step,
         u0: Sequence[float] | None = None,
         x0: Sequence[float] | None = None,
+        first_guess: Callable[[list[float], list[float]], Sequence[float]] | None = None,
+        jacobian_floor: Sequence[Sequence[float]] | None = None,
     ) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"Genisa: dt must be finite and > 0, got {dt!r}")
@@ -576,7 +597,16 @@ class Genisa:
         self.output = MeanAcceleration() if output is None else output
         self.options = GenisaOptions() if options is None else options
         self.integrator = integrator
+        self._predictor = first_guess
         n = self.output.size
+        self._floor = None
+        if jacobian_floor is not None:
+            fl = [[float(a) for a in row] for row in jacobian_floor]
+            if len(fl) != n or any(len(row) != n for row in fl):
+                raise ValueError(f"Genisa: jacobian_floor must be {n} x {n}")
+            # per column: (column, 1e-6 of its squared norm)
+            self._floor = [([row[j] for row in fl], 1e-6 * sum(row[j] ** 2 for row in fl))
+                           for j in range(n)]
         self.n_inputs = n
         self.u_prev = [0.0] * n if u0 is None else [float(a) for a in u0]
         if len(self.u_prev) != n:
@@ -628,6 +658,14 @@ class Genisa:
         self.jacobian_evaluations += 1
         return [list(row) for row in zip(*cols)]
 
+    def _apply_floor(self) -> None:
+        """Replace the flat columns of the current Jacobian (``jacobian_floor``)."""
+        jac = self._jac
+        for j, (col, min_sq) in enumerate(self._floor):
+            if sum(row[j] ** 2 for row in jac) < min_sq:
+                for row, c in zip(jac, col):
+                    row[j] = c
+
     def _clip(self, u: list[float]) -> bool:
         """Clip ``u`` in place to the bounds; return True if any component was clipped."""
         clipped = False
@@ -640,7 +678,13 @@ class Genisa:
 
     def _first_guess(self, x: list[float], tgt: list[float]) -> list[float]:
         """Warm start: previous accepted input, its linear extrapolation, or the input that meets
-        the targets with the derivative at the start of the step (clipped)."""
+        the targets with the derivative at the start of the step (clipped); or the model's own
+        predictor when one was given."""
+        if self._predictor is not None:
+            u = [float(a) for a in self._predictor(x, tgt)]
+            if self._bounded:
+                self._clip(u)
+            return u
         if self.options.warm_start == "derivative":
             u = self._derivative_guess(x, tgt)
             if u is not None:
@@ -725,6 +769,9 @@ class Genisa:
         mode, k, outputs = self._mode, self._k, self._outputs
 
         u = self._first_guess(x, tgt)
+        per_step = self._predictor is not None and mode == "fd-once"
+        if per_step:
+            self._jac = None
         x_next, y = outputs(x, u)
         e = k.sub(tgt, y)
         err = k.maxabs(e)
@@ -739,6 +786,8 @@ class Genisa:
             fresh = mode == "fd" or self._jac is None
             if fresh:
                 self._jac = self._fd_jacobian(x, u, y)
+                if self._floor is not None:
+                    self._apply_floor()
             du = k.solve(self._jac, e)
             if du is None:  # singular or non-finite Jacobian: no correction possible
                 if mode != "fixed":
@@ -755,7 +804,10 @@ class Genisa:
             iterations += 1
             if self._secant:
                 k.broyden(self._jac, k.sub(u_new, u), k.sub(y_new, y), self._secant_min_sq)
-            if mode == "fd-once" and not fresh and not hit and not err_new <= contraction * err:
+                if self._floor is not None:
+                    self._apply_floor()
+            if (mode == "fd-once" and not per_step and not fresh and not hit
+                    and not err_new <= contraction * err):
                 self._jac = None  # no longer valid here: recompute at the current guess
             u, y, err = u_new, y_new, err_new
 

@@ -11,7 +11,11 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
   amplified by ``sqrt(2) / dt``), each step started from the measured velocities; the same
   GENISA steps advance the drift-bounded generator's pose. On a step where the rover does not
   turn, the yaw channel of the inverse is set-valued (Coulomb stiction) and the reported
-  ``u_hat`` is chosen in that set by :mod:`analytic_model.stiction`.
+  ``u_hat`` is chosen in that set by :mod:`analytic_model.stiction`. On a step where a side is
+  at its traction limit the inverse is set-valued too, and :mod:`analytic_model.saturation`
+  chooses (the stiction choice is then not made: its set assumes both sides below the limit).
+  GENISA's first guess is the closed-form inverse of the model without the limit
+  (:func:`analytic_model.dynamics.unlimited_inverse`), as in :mod:`analytic_model.batch`.
 
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
@@ -31,7 +35,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from . import saturation
 from .dynamics import f as rover_f
+from .dynamics import unlimited_inverse
 from .genisa import Genisa, GenisaOptions, MeanAcceleration
 from .integrate import rk4_step
 from .params import RoverParams
@@ -46,6 +52,29 @@ def _limit(bound, default: float, pick) -> float:
     if bound is None:
         return default
     return float(pick(np.broadcast_to(np.asarray(bound, dtype=float), (2,))))
+
+
+def rover_genisa(params: RoverParams, dt: float, options: GenisaOptions | None = None,
+                 f: Callable = rover_f, integrator: Callable = rk4_step) -> Genisa:
+    """GENISA on the rover's surge and yaw step-mean accelerations, as the onboard FDI runs it.
+
+    For the rover model (``f`` the default) it gets the model's own first guess, the closed-form
+    inverse without the traction limit (:func:`analytic_model.dynamics.unlimited_inverse`), and
+    the slope below the limit as its Jacobian floor: past the limit a side's column vanishes, and
+    without them Newton started there cannot move that side (:class:`Genisa`).
+    """
+    guess: Callable | None = None
+    floor = None
+    if f is rover_f:
+        k = params.coefficients
+
+        def _unlimited(x, tgt):
+            return list(unlimited_inverse(x[0], x[1], x[2], tgt[0], tgt[1], dt, k))
+
+        guess = _unlimited
+        floor = [[k.volt_surge, k.volt_surge], [-k.volt_yaw, k.volt_yaw]]
+    return Genisa(f, params, dt, output=MeanAcceleration(indices=(0, 2)), options=options,
+                  integrator=integrator, first_guess=guess, jacobian_floor=floor)
 
 
 class OnboardFDI:
@@ -72,8 +101,8 @@ class OnboardFDI:
         # accepted GENISA steps, and with the model as the plant it must stay exact to 1e-9 m
         # (measured: 2e-11 m with 1e-10, 1.4e-9 m with 1e-8; 2.4 instead of 2.0 corrections).
         opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi, tol=1e-10)
-        self.genisa = Genisa(f, params, dt, output=MeanAcceleration(indices=(0, 2)),
-                             options=opts, integrator=integrator)
+        self.genisa = rover_genisa(params, dt, opts, f, integrator)
+        self.u_limits = (_limit(opts.u_min, lo, max), _limit(opts.u_max, hi, min))
         self.stiction = YawStiction(params, dt, (_limit(opts.u_min, lo, max),
                                                   _limit(opts.u_max, hi, min)))
         self._parallel: ParallelModel | None = None
@@ -88,6 +117,7 @@ class OnboardFDI:
         self._converged: list[bool] = []
         self._bound: list[bool] = []
         self._stuck: list[bool] = []
+        self._saturated: list[bool] = []
 
     def step(self, y: Sequence[float], u: Sequence[float]) -> None:
         """Take tick ``k``: its measurement ``y_k`` (6,) and commanded voltages ``u_k`` (2,)."""
@@ -102,10 +132,15 @@ class OnboardFDI:
             self._yhat_ol.append(self._parallel.x_hat)
             yhat, res = self._gen.step(self._prev_y, y)
             self._yhat.append(yhat)
-            u_hat, stuck = self.stiction.estimate(res.u_hat, self._u[-1], self._prev_y[2], y[2],
-                                                  res.converged)
+            u_hat, sat = saturation.estimate(self.params, res.u_hat, self._u[-1], self._prev_y[0],
+                                             self._prev_y[2], self.u_limits)
+            stuck = False
+            if not sat:
+                u_hat, stuck = self.stiction.estimate(res.u_hat, self._u[-1], self._prev_y[2],
+                                                      y[2], res.converged)
             self._uhat.append(u_hat)
             self._stuck.append(stuck)
+            self._saturated.append(sat)
             self._iters.append(res.iterations)
             self._converged.append(res.converged)
             self._bound.append(res.hit_bound)
@@ -129,7 +164,9 @@ class OnboardFDI:
         conv[:len(self._converged)] = self._converged
         stuck = np.zeros(n)
         stuck[:len(self._stuck)] = self._stuck
-        return residual_columns(Y, U, YH, YO, UH, it, conv, stuck)
+        sat = np.zeros(n)
+        sat[:len(self._saturated)] = self._saturated
+        return residual_columns(Y, U, YH, YO, UH, it, conv, stuck, sat)
 
     def genisa_stats(self) -> dict:
         """Mean and max iterations, non-converged, bound-hitting and yaw-stuck steps (summary.json)."""
@@ -141,19 +178,21 @@ class OnboardFDI:
             "nonconverged_steps": int(len(it) - sum(self._converged)),
             "bound_steps": int(sum(self._bound)),
             "yaw_stuck_steps": int(sum(self._stuck)),
+            "saturated_steps": int(sum(self._saturated)),
             "tol": self.genisa.options.tol,
         }
 
 
 def residual_columns(Y: np.ndarray, U: np.ndarray, YH: np.ndarray, YO: np.ndarray, UH: np.ndarray,
                      iterations: np.ndarray, converged: np.ndarray,
-                     yaw_stuck: np.ndarray) -> dict[str, np.ndarray]:
+                     yaw_stuck: np.ndarray, saturated: np.ndarray) -> dict[str, np.ndarray]:
     """The residual columns of ``timeseries.csv`` from the aligned (N, .) arrays.
 
     ``Y`` measurements and ``U`` commands; ``YH`` the drift-bounded and ``YO`` the open-loop
     predictions; ``UH`` the input estimates (NaN on the last tick); per-tick GENISA corrections,
-    1/0 convergence flags and 1/0 flags of the steps whose yaw channel was stuck
-    (:mod:`analytic_model.stiction`).
+    1/0 convergence flags, 1/0 flags of the steps whose yaw channel was stuck
+    (:mod:`analytic_model.stiction`) and of the steps with a side at its traction limit
+    (:mod:`analytic_model.saturation`).
     """
     cols: dict[str, np.ndarray] = {}
     for i, name in enumerate(OUTPUT_NAMES):
@@ -168,4 +207,5 @@ def residual_columns(Y: np.ndarray, U: np.ndarray, YH: np.ndarray, YO: np.ndarra
     cols["genisa.iterations"] = iterations
     cols["genisa.converged"] = converged
     cols["genisa.yaw_stuck"] = yaw_stuck
+    cols["genisa.saturated"] = saturated
     return cols

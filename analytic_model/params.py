@@ -27,18 +27,43 @@ __all__ = ["RoverParams", "ModelCoefficients"]
 class ModelCoefficients(NamedTuple):
     """Derived constants of the fast dynamics, computed once per parameter set.
 
-    Eq. (1) written out per component and divided by the mass or inertia, in the affine form
-    ``nu_dot = A0(nu) + Bv V`` (:func:`analytic_model.dynamics.body_acceleration`)::
+    Eq. (1) written out per component and divided by the mass or inertia
+    (:func:`analytic_model.dynamics.body_acceleration`), with the side traction forces
+    ``F_s = clip(side_volt V_s - side_speed u_s, -traction_limit, traction_limit)``,
+    ``u_L,R = u -/+ half_track r``::
 
-        u_dot = volt_surge (V_L + V_R) - surge_drag u + surge_coriolis v r - surge_friction tanh(u / eps_v)
+        u_dot = inv_surge_mass (F_L + F_R) - surge_damp u + surge_coriolis v r - surge_friction tanh(u / eps_v)
         v_dot = - sway_coriolis u r - sway_drag v - sway_friction tanh(v / eps_v)
-        r_dot = volt_yaw (V_R - V_L) - yaw_drag r - yaw_friction tanh(r / eps_r)
+        r_dot = yaw_arm (F_R - F_L) - yaw_damp r - yaw_friction tanh(r / eps_r)
+
+    While neither side is at its limit this is the affine form ``nu_dot = A0(nu) + Bv V``::
+
+        u_dot = volt_surge (V_L + V_R) - surge_drag u + ...,   r_dot = volt_yaw (V_R - V_L) - yaw_drag r - ...
+
+    with the constants ``volt_surge``, ``volt_yaw``, ``surge_drag``, ``yaw_drag`` below (used by
+    closed-form first guesses, the stiction set and the stability check).
 
     Plain floats, unpacked as a tuple so that the per-call cost is one attribute lookup. SI units.
     """
 
+    side_volt: float
+    """``gamma k_v``: traction force demanded per volt on one side [N/V]."""
+    side_speed: float
+    """``gamma k_d``: traction force lost per m/s of that side's ground speed (back-EMF) [N s/m]."""
+    half_track: float
+    """``B_eff / 2``: moment arm of the side forces and of the wheel-speed kinematics [m]."""
+    traction_limit: float
+    """``F_max``: the most traction force one side can pass to the ground [N] (``inf``: none)."""
+    inv_surge_mass: float
+    """``1 / m_u`` [1/kg]."""
+    yaw_arm: float
+    """``(B_eff / 2) / I_r``: yaw acceleration per newton of ``F_R - F_L`` [1/(kg m)]."""
+    surge_damp: float
+    """``d_u / m_u``: linear surge damping beyond back-EMF [1/s]."""
+    yaw_damp: float
+    """``d_r / I_r``: linear yaw damping beyond back-EMF [1/s]."""
     volt_surge: float
-    """``k_v / m_u``: surge acceleration per volt on either side [m/s^2/V]."""
+    """``k_v / m_u``: surge acceleration per volt on either side, below the limit [m/s^2/V]."""
     volt_yaw: float
     """``k_v (B_eff/2) / I_r``: yaw acceleration per volt of ``V_R - V_L`` [rad/s^2/V]."""
     surge_drag: float
@@ -78,6 +103,7 @@ _POSITIVE = (
     "friction_smoothing_mps",
     "friction_smoothing_radps",
     "traction_factor",
+    "traction_limit_n",
 )
 _NON_NEGATIVE = (
     "wheel_spin_inertia_kgm2",
@@ -157,6 +183,13 @@ class RoverParams:
         settles quasi-statically between the two), ``gamma = c_s / (c_s + k_d / n)``: steady
         states keep the motor's no-load speed, transients are ``1 / gamma`` slower. 1.0 is the
         rigid (no-slip) wheel of the paper's model.
+    traction_limit_n : float
+        Fitted most traction force one side passes to the ground, ``F_max`` [N]: the side force
+        is ``clip(gamma (k_v V - k_d u_side), -F_max, F_max)``. Friction caps it: the MuJoCo
+        rover's wheels slip after large voltage steps and the chassis then decelerates at a few
+        m/s^2, whatever the voltage (README "Calibration"); the Coulomb bound of one side is
+        ``mu m g / 2``. ``inf`` (the default, the only non-finite value accepted) is the
+        unlimited traction of the paper's model.
 
     Raises
     ------
@@ -192,13 +225,15 @@ class RoverParams:
     friction_smoothing_radps: float = 0.02
     surge_friction_n: float = 0.0
     traction_factor: float = 1.0
+    traction_limit_n: float = math.inf
 
     def __post_init__(self) -> None:
         for fld in dataclasses.fields(self):
             value = getattr(self, fld.name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ValueError(f"RoverParams.{fld.name} must be a real number, got {value!r}")
-            if not math.isfinite(value):
+            if not math.isfinite(value) and not (fld.name == "traction_limit_n"
+                                                 and value == math.inf):
                 raise ValueError(f"RoverParams.{fld.name} must be finite, got {value!r}")
             if fld.name == "wheels_per_side":
                 if value != int(value) or value < 1:
@@ -279,6 +314,14 @@ class RoverParams:
         m, m_u, i_r = self.mass_kg, self.surge_mass_kg, self.yaw_inertia_eff_kgm2
         kv, kd, hb = self.force_per_volt, self.force_per_speed, 0.5 * self.effective_track_m
         return ModelCoefficients(
+            side_volt=kv,
+            side_speed=kd,
+            half_track=hb,
+            traction_limit=self.traction_limit_n,
+            inv_surge_mass=1.0 / m_u,
+            yaw_arm=hb / i_r,
+            surge_damp=self.surge_damping_ns_per_m / m_u,
+            yaw_damp=self.yaw_damping_nms_per_rad / i_r,
             volt_surge=kv / m_u,
             volt_yaw=kv * hb / i_r,
             surge_drag=(2.0 * kd + self.surge_damping_ns_per_m) / m_u,

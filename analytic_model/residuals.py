@@ -27,7 +27,13 @@ tick with the same model ``f`` and integrator that GENISA inverts:
       from the velocity sensors through the model, at no extra cost (GENISA integrates that
       step anyway). A position or heading sensor fault is never fed back, so it is never
       forgotten; with the model as the plant the prediction is exact (GENISA recovers the
-      plant's input, so its step *is* the plant's step).
+      plant's input, so its step *is* the plant's step). On a step GENISA did not converge on
+      (a measured acceleration past what the traction limit allows, usually sensor noise, or an
+      input pinned at a bound) its step does not end at the next measurement, so the pose is
+      advanced along the straight line between the two measured velocities instead
+      (:func:`sensor_pose_step`): still the sensors, never the failed step. (Measured before
+      this fallback, with the default sensor noise: about 1 100 of 10 000 steps of the paper run
+      are not converged, and the pose residuals drifted to 0.3 m.)
 
     An earlier version advanced the pose by a free model step from the measured velocities; the
     model then pulled the velocities towards its own steady state within every step, and the
@@ -48,6 +54,7 @@ its own); ``y_hat_0 = y_0``.
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Sequence
 
 from .dynamics import f as rover_f
@@ -83,6 +90,29 @@ class ParallelModel:
         return self.x_hat
 
 
+def measured_stages(y0: Sequence[float], y1: Sequence[float]):
+    """RK4 stage velocities of a step along the straight line between two measured ``(u, v, r)``:
+    ``y0``, the midpoint twice, ``y1``."""
+    mid = tuple(0.5 * (a + b) for a, b in zip(y0[:3], y1[:3]))
+    return (tuple(y0[:3]), mid, mid, tuple(y1[:3]))
+
+
+def sensor_pose_step(pose: Sequence[float], y0: Sequence[float], y1: Sequence[float],
+                     dt: float) -> list[float]:
+    """The pose advanced over one step with the measured velocities (:func:`measured_stages`),
+    the kinematic rows of RK4 (the arithmetic of :func:`analytic_model.batch.dead_reckon`)."""
+    (u1, v1, r1), (u2, v2, r2), (u3, v3, r3), (u4, v4, r4) = measured_stages(y0, y1)
+    h2, h6 = 0.5 * dt, dt / 6.0
+    x0, y0_, p0 = pose
+    heads = (p0, p0 + h2 * r1, p0 + h2 * r2, p0 + dt * r3)
+    vel = ((u1, v1), (u2, v2), (u3, v3), (u4, v4))
+    xd = [math.cos(h) * u - math.sin(h) * v for h, (u, v) in zip(heads, vel)]
+    yd = [math.sin(h) * u + math.cos(h) * v for h, (u, v) in zip(heads, vel)]
+    return [x0 + h6 * (xd[0] + 2.0 * (xd[1] + xd[2]) + xd[3]),
+            y0_ + h6 * (yd[0] + 2.0 * (yd[1] + yd[2]) + yd[3]),
+            p0 + h6 * (r1 + 2.0 * (r2 + r3) + r4)]
+
+
 class DriftBoundedGenerator:
     """Output predictions whose pose does not drift with the model mismatch (module docstring).
 
@@ -113,7 +143,10 @@ class DriftBoundedGenerator:
         target = ((y[0] - y_prev[0]) / dt, (y[2] - y_prev[2]) / dt)
         start = (y_prev[0], y_prev[1], y_prev[2], self.pose[0], self.pose[1], self.pose[2])
         res = self.genisa.step(start, target)
-        end = self.genisa.x_next
-        self.pose = [end[3], end[4], end[5]]
+        if res.converged:
+            end = self.genisa.x_next
+            self.pose = [end[3], end[4], end[5]]
+        else:
+            self.pose = sensor_pose_step(self.pose, y_prev, y, dt)
         nu = self.parallel.x_hat
         return [nu[0], nu[1], nu[2], self.pose[0], self.pose[1], self.pose[2]], res

@@ -132,8 +132,12 @@ class YawStiction:
 
 def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: np.ndarray,
             converged: np.ndarray, u_limits: tuple[float, float], band: float | None = None,
-            hold_s: float = HOLD_S) -> tuple[np.ndarray, np.ndarray]:
+            hold_s: float = HOLD_S, skip: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:class:`YawStiction` over all steps at once.
+
+    ``skip`` (bool, shape (K,)) marks steps the tick form is not called on (a side at its
+    traction limit, :mod:`analytic_model.saturation`): left as they are, neither stuck nor fed
+    into the held residual.
 
     Parameters
     ----------
@@ -159,6 +163,9 @@ def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: 
     d_cmd = u_cmd[:, 1] - u_cmd[:, 0]
     in_band = np.abs(r) <= b
     stuck = in_band[:-1] & in_band[1:] & conv
+    if skip is not None:
+        stuck &= ~np.asarray(skip, dtype=bool)
+        conv = conv & ~np.asarray(skip, dtype=bool)
     feed = conv & ~stuck
     # Held value at each step: mean of the last n_hold fed residuals before it, 0 until there
     # are n_hold of them.

@@ -68,7 +68,8 @@ Other keys of the result:
   ``shell_command`` (the argv of ``shell_pipeline``, the output folder shown as ``TMP``),
   ``python`` (``sys.executable``, used for the ``python -c`` subprocesses).
 - ``genisa``: ``result.genisa`` of the pipeline run: ``steps``, ``mean_iterations``,
-  ``max_iterations``, ``nonconverged_steps``, ``bound_steps``, ``yaw_stuck_steps``, ``tol``.
+  ``max_iterations``, ``nonconverged_steps``, ``bound_steps``, ``yaw_stuck_steps``,
+  ``saturated_steps``, ``tol``.
 - ``imports``: ``matplotlib_imported`` (bool: whether ``matplotlib`` is in ``sys.modules``
   after ``mujoco_rover.cli.main(["run", SCENARIO, "--no-plots", ...])`` in a fresh process),
   ``modules`` (the same for each of a few heavy modules), ``module_count`` (``len(sys.modules)``).
@@ -76,7 +77,9 @@ Other keys of the result:
   residual columns bit for bit: the pipeline computes them from the recorded ``y`` and ``u``
   alone, so the replay times the same work); ``fdi_ticks_max_abs_diff`` (per residual column, the
   largest difference between the tick-by-tick form and the pipeline's: zero for the open-loop
-  model, GENISA's tolerance at converged steps, more after a step pinned at a voltage bound).
+  model; for ``r_u`` GENISA's tolerance, over the steps both forms converged on (at the others
+  each reports where its solver stopped); for the poses the summed tolerance over every step
+  (a step not converged is dead-reckoned along the measured velocities in both)).
 - ``ratios``: each ``{"value", "per_repeat", "cpu_value", "numerator", "denominator",
   "target"}``; ``value`` is the ratio of the *medians* (``per_repeat`` pairs the measurements of
   each repeat, ``cpu_value`` uses the CPU-time medians):
@@ -403,8 +406,12 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         wc = _since(t0)
         if "fdi_ticks_max_abs_diff" not in checks:
             cols = fdi.columns()
+            # r_u where both forms converged (elsewhere each reports where its solver stopped);
+            # poses and the open-loop model over every step
+            both = (cols["genisa.converged"] > 0.5) & (rec.extra["genisa.converged"] > 0.5)
             checks["fdi_ticks_max_abs_diff"] = {
-                k: float(np.nanmax(np.abs(cols[k] - rec.extra[k])))
+                k: float(np.nanmax(np.abs(cols[k] - rec.extra[k])[both if k.startswith("r_u.")
+                                                                    else slice(None)]))
                 for k in cols if k.startswith(("r_u.", "r_y.", "r_y_ol."))}
         return wc, {}
 

@@ -39,15 +39,20 @@ from analytic_model.calibration import CALIBRATION_SCHEMA, default_calibration_p
 from .plant import LEFT_ACTUATORS, WHEEL_JOINTS, MujocoPlant, default_model_path, load_model
 
 #: Parameters fitted by least squares, with (initial value, lower bound, upper bound).
+#: The initial values are near the optimum (the previous calibration's, rounded, and a traction
+#: limit above the fitted one): the clip of the traction limit makes the cost piecewise smooth,
+#: and from far away (the old start: 0.3, 2.0, 1.0, 100, ...) Levenberg-Marquardt stalled after 6
+#: iterations at 20 times the optimal cost (measured).
 FITTED: dict[str, tuple[float, float, float]] = {
-    "traction_factor": (0.3, 0.02, 1.0),
-    "track_multiplier": (2.0, 0.5, 5.0),
-    "surge_damping_ns_per_m": (1.0, 0.0, 500.0),
-    "sway_damping_ns_per_m": (100.0, 0.0, 5000.0),
-    "yaw_damping_nms_per_rad": (1.0, 0.0, 200.0),
-    "lateral_friction_n": (100.0, 0.0, 500.0),
-    "yaw_friction_nm": (10.0, 0.0, 100.0),
-    "surge_friction_n": (1.0, 0.0, 100.0),
+    "traction_factor": (0.25, 0.02, 1.0),
+    "traction_limit_n": (80.0, 10.0, 500.0),
+    "track_multiplier": (0.7, 0.5, 5.0),
+    "surge_damping_ns_per_m": (0.1, 0.0, 500.0),
+    "sway_damping_ns_per_m": (50.0, 0.0, 5000.0),
+    "yaw_damping_nms_per_rad": (9.0, 0.0, 200.0),
+    "lateral_friction_n": (6.0, 0.0, 500.0),
+    "yaw_friction_nm": (2.0, 0.0, 100.0),
+    "surge_friction_n": (0.1, 0.0, 100.0),
     # Lower bounds keep the smooth Coulomb terms integrable by RK4 at the 10 ms control step
     # (analytic_model.dynamics.decay_rates): with 1e-3 the lateral friction's slope at rest was
     # 5.5 / dt, past RK4's 2.79, the integrated sway chattered and amplified rounding, and a

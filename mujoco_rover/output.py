@@ -113,7 +113,7 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                           "fired_s": ev.fired_s[n]} for n in evaluation.RESIDUALS},
         "genisa": {k: result.genisa[k] for k in ("mean_iterations", "max_iterations",
                                                   "nonconverged_steps", "bound_steps",
-                                                  "yaw_stuck_steps")}
+                                                  "yaw_stuck_steps", "saturated_steps")}
         if result.genisa else None,
         "evaluation": {"persistence_s": evaluation.PERSISTENCE_S, "warmup_s": evaluation.WARMUP_S,
                        "threshold_margin": evaluation.MARGIN,

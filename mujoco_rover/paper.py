@@ -107,7 +107,9 @@ def report(runs: dict[str, RunResult], diags: dict[str, dict], figures: list[str
              f"{g.get('max_iterations')} Newton corrections per step, {g.get('nonconverged_steps')} "
              f"non-converged and {g.get('bound_steps')} bound-limited steps; on "
              f"{g.get('yaw_stuck_steps')} steps the rover did not turn and u_hat was chosen in the "
-             f"set of voltages yaw stiction makes consistent.")
+             f"set of voltages yaw stiction makes consistent; on {g.get('saturated_steps')} a side "
+             f"was at its traction limit and u_hat was chosen in the set of voltages that keep it "
+             f"there.")
     L += ["", "## Figures", ""] + [f"- [{f}]({f})" for f in figures] + [""]
     return "\n".join(L)
 

@@ -35,6 +35,10 @@ from analytic_model import (
 
 from model_params import SKID  # noqa: E402  (shared with the other model tests)
 
+# A traction limit that the random states and voltages below cross often (tests/test_saturation.py
+# tests the clip itself).
+SKID_LIMITED = dataclasses.replace(SKID, traction_factor=0.25, traction_limit_n=60.0)
+
 
 def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
     """States spanning normal driving, (n, 6); a few exactly at rest (the D(nu) limit)."""
@@ -45,7 +49,7 @@ def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- dynamics identities
-@pytest.mark.parametrize("p", [RoverParams(), SKID], ids=["pure", "skid"])
+@pytest.mark.parametrize("p", [RoverParams(), SKID, SKID_LIMITED], ids=["pure", "skid", "limited"])
 def test_f_equals_matrix_form(p):
     """f equals -M^-1[(C + D) nu + g - tau] and J(psi) nu built from the named pieces."""
     rng = np.random.default_rng(0)

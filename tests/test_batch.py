@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -14,6 +15,7 @@ from analytic_model.residuals import OUTPUT_NAMES, ParallelModel
 
 DT = 0.01
 P = calibration.default_params()
+P_FREE = dataclasses.replace(P, traction_limit_n=math.inf)   # the shipped model without its limit
 
 
 def _tick_by_tick(Y, U):
@@ -69,17 +71,22 @@ def test_parallel_model_is_the_tick_by_tick_one_bit_for_bit():
 
 
 @pytest.mark.parametrize("jacobian, max_mean", [
-    ("fd", 2.0),       # the issue's criterion for GENISA: at most 2 corrections per step
-    ("fd-once", 2.2),  # secant updates instead: 2.09 measured on this adversarial input
+    # At the onboard tolerance 1e-10 m/s^2 (the issue's criterion, at most 2, is GENISA's at its
+    # default 1e-8: 1.55 measured, tests/test_genisa.py). Measured here on this adversarial input:
+    # 2.02 with "fd" and 2.24 with "fd-once" for the traction-limited calibration's parameters
+    # (without the limit; 1.90 and 2.09 with the previous calibration's): about 0.1 of margin.
+    ("fd", 2.1),
+    ("fd-once", 2.35),
 ])
 def test_genisa_steps_round_trip_on_the_model(jacobian, max_mean):
-    """Simulate the model with seeded white random voltages within the limits (the yaw rate
-    crosses zero inside most steps), invert its own step-mean accelerations."""
+    """Simulate the model without its traction limit with seeded white random voltages within
+    the limits (the yaw rate crosses zero inside most steps), invert its own step-mean
+    accelerations. (Past the limit the voltage is not identifiable: tests/test_saturation.py.)"""
     rng = np.random.default_rng(7)
     U = rng.uniform(-12, 12, size=(2000, 2))
-    X = simulate(f, [0.0] * 6, U, DT, P)
+    X = simulate(f, [0.0] * 6, U, DT, P_FREE)
     targets = (X[1:, [0, 2]] - X[:-1, [0, 2]]) / DT
-    g = batch.genisa_steps(P, DT, X[:-1, :3], targets, jacobian=jacobian)
+    g = batch.genisa_steps(P_FREE, DT, X[:-1, :3], targets, jacobian=jacobian)
     assert g.converged.all() and not g.hit_bound.any()   # as the streaming round trip
     assert np.abs(g.u_hat - U).max() < 1e-6               # the issue's bound; 9e-11 V measured
     assert g.iterations.mean() <= max_mean, g.iterations.mean()
@@ -121,39 +128,47 @@ def test_one_pass_fdi_matches_the_tick_by_tick_onboard_form(mujoco_log):
     # first guesses and Jacobians; the input gain is about 0.7 m/s^2/V, so the estimates agree
     # to a few 1e-10 V (bound 1e-8).
     conv = ref["genisa.converged"].astype(bool) & cols["genisa.converged"].astype(bool)
-    assert conv[:-1].mean() > 0.99
+    # With sensor noise the differenced velocities ask for more than the traction limit allows
+    # on about one step in nine (0.885 converged, measured): those are flagged in both forms.
+    assert conv[:-1].mean() > 0.85
     for side in ("left", "right"):
         d = np.abs(cols[f"uhat.{side}"] - ref[f"uhat.{side}"])[conv]
         assert np.nanmax(d) < 1e-8, (side, np.nanmax(d))
     assert np.isnan(cols["uhat.left"][-1]) and np.isnan(ref["uhat.left"][-1])
-    # The same steps fail to converge with an input pinned at 12 V (noise and contact spikes in
-    # the measured accelerations), in both. There the other input is wherever each solver
-    # stopped (measured: up to 0.07 V apart), so the dead-reckoned poses agree to the summed
-    # tolerance (1e-7 m, 1e-8 rad over the steps) only up to the first flagged step.
+    # The same steps fail to converge (noise and contact spikes in the measured accelerations
+    # past the traction limit or past 12 V), in both. There GENISA's iterates are wherever each
+    # solver stopped.
     flagged = ~ref["genisa.converged"].astype(bool)
     assert np.array_equal(flagged, ~cols["genisa.converged"].astype(bool))
     assert stats["nonconverged_steps"] == ref_stats["nonconverged_steps"] == flagged.sum() > 0
-    assert stats["bound_steps"] == ref_stats["bound_steps"]
+    # Whether an out-of-reach step ends with an input at 12 V depends on each solver's path (the
+    # chord steps past the traction limit): the counts agree to within 1 % of those steps
+    # (measured: 428 and 427 of 460).
+    assert abs(stats["bound_steps"] - ref_stats["bound_steps"]) <= 0.01 * flagged.sum()
     assert stats["steps"] == ref_stats["steps"] == len(Y) - 1
     # The stuck flags depend on the measured yaw rates and the convergence flags only: equal.
     assert np.array_equal(cols["genisa.yaw_stuck"], ref["genisa.yaw_stuck"])
     assert stats["yaw_stuck_steps"] == ref_stats["yaw_stuck_steps"] == ref["genisa.yaw_stuck"].sum() > 0
-    first = int(np.flatnonzero(flagged)[0])
-    assert first > 5
+    # Flagged steps are dead-reckoned along the measured velocities in both forms (the same
+    # formula), so the poses agree over the whole run to the summed tolerance (1e-7 m, 1e-8 rad
+    # over 4000 steps), pinned steps and all.
     for name, bound in (("x", 1e-7), ("y", 1e-7), ("psi", 1e-8)):
-        d = np.abs(cols[f"yhat.{name}"] - ref[f"yhat.{name}"])[:first + 1].max()
+        d = np.abs(cols[f"yhat.{name}"] - ref[f"yhat.{name}"]).max()
         assert d < bound, (name, d)
 
 
-def test_whole_run_pose_matches_without_pinned_steps(ideal_log):
-    """With no step pinned at a bound, the dead-reckoned pose of the two forms agrees over the
-    whole run: each converged step within tol = 1e-10 m/s^2, summed over 4000 steps (bound
-    1e-7 m, 1e-8 rad; measured a few 1e-9)."""
+def test_whole_run_pose_matches_with_ideal_sensors(ideal_log):
+    """Ideal sensors: the dead-reckoned pose of the two forms agrees over the whole run, each
+    converged step within tol = 1e-10 m/s^2, summed over 4000 steps (bound 1e-7 m, 1e-8 rad;
+    measured a few 1e-9). The steps out of reach (MuJoCo's contact transients at landing and at
+    the waypoint switches ask for more than the traction limit: 29 of 4000) are flagged in both
+    and dead-reckoned along the measured velocities in both."""
     Y, U = ideal_log
     ref = _tick_by_tick(Y, U).columns()
     cols, stats = batch.fdi_columns(P, DT, Y, U)
-    assert stats["nonconverged_steps"] == 0 and stats["bound_steps"] == 0
-    assert ref["genisa.converged"].all()
+    flagged = ~ref["genisa.converged"].astype(bool)
+    assert np.array_equal(flagged, ~cols["genisa.converged"].astype(bool))
+    assert stats["nonconverged_steps"] == flagged.sum() < 0.02 * len(Y)
     for name, bound in (("x", 1e-7), ("y", 1e-7), ("psi", 1e-8)):
         d = np.abs(cols[f"yhat.{name}"] - ref[f"yhat.{name}"]).max()
         assert d < bound, (name, d)

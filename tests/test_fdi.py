@@ -3,6 +3,7 @@ both signs on two waypoint patterns, with ideal and noisy sensors, and no false 
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from mujoco_rover import output, runner, scenario
@@ -96,17 +97,34 @@ def test_too_small_fault_not_guessed(location, magnitude):
 
 
 @pytest.mark.slow
-def test_gyro_bias_that_fires_an_input_residual_is_not_blamed_on_the_motor():
-    """sensor.r=-0.05@30, half the design size: the bias moves the yaw rate GENISA starts from,
-    so r_u.right fires before r_y.r does, while the dead-reckoned heading ramps. An input fault
-    leaves the pose residuals quiet, so the detector must not say input.right (it did, before
-    the ramp rule): not isolated, with sensor.r among the candidates."""
+def test_gyro_bias_below_the_design_size_is_not_blamed_on_the_motor():
+    """sensor.r=-0.05@30, half the design size: the heading ramps; not isolated, with sensor.r
+    among the candidates, never an input. (With the thresholds before the traction limit the
+    bias also fired r_u.right, the case the ramp rule exists for: now it does not, so that rule
+    is tested on its own below.)"""
     d = _diagnose(scenario.bundled("paper-nominal").replace(
         faults=(FaultSpec("sensor.r", -0.05, ONSET),)))
     assert d["alarm"]["raised"]
-    assert "r_y.psi" in d["signature"] and any(n.startswith("r_u.") for n in d["signature"])
+    assert "r_y.psi" in d["signature"]
     assert d["diagnosis"] == [], d["diagnosis"]
     assert "sensor.r" in d["isolation"]["candidates"]
+
+
+def test_input_residual_beside_a_ramping_heading_is_not_blamed_on_the_motor():
+    """The ramp rule on synthetic residuals: r_u.right steps past its threshold at 30 s while
+    r_y.psi ramps from 0 (a lying gyro: its bias moves the yaw rate GENISA starts from, and the
+    dead-reckoned heading ramps). An input fault leaves the pose residuals quiet, so the detector
+    must not say input.right: not isolated, sensor.r among the candidates."""
+    from analytic_model import evaluation
+    t = np.arange(6000) * 0.01
+    th = {n: 1.0 for n in evaluation.RESIDUALS}
+    cols = {n: np.zeros_like(t) for n in evaluation.RESIDUALS}
+    cols["r_u.right"] = np.where(t >= 30.0, 2.0, 0.0)
+    cols["r_y.psi"] = np.maximum(t - 30.0, 0.0) * 0.5   # crosses 1 two seconds in, still growing
+    ev = evaluation.evaluate(cols, t, th)
+    assert {"r_u.right", "r_y.psi"} <= set(ev.signature), ev.signature
+    assert ev.findings == []
+    assert "sensor.r" in ev.candidates
 
 
 @pytest.mark.slow
@@ -123,7 +141,10 @@ def test_input_fault_starting_on_a_straight_stretch_is_isolated(location, magnit
     r = runner.run(scenario.bundled("paper-nominal").replace(
         faults=(FaultSpec(location, magnitude, onset),)))
     k = int(round(onset / r.scenario.control_period_s))
-    assert r.extra["genisa.yaw_stuck"][k:k + 50].all()  # the fault does start on a straight
+    # the fault does start on a straight: every step of the next 0.5 s after the onset tick is
+    # stuck (at the onset tick itself the last turn is still dying out: |r| = 0.033 rad/s at
+    # 26.95 s, just outside this calibration's stuck band of 0.02 rad/s)
+    assert r.extra["genisa.yaw_stuck"][k + 1:k + 50].all()
     _check_isolated(output.diagnose(r), location, magnitude, onset)
 
 

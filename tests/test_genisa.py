@@ -291,14 +291,17 @@ def test_report_timing(capsys):
 
 
 def test_round_trip_two_corrections_with_midpoint_warm_start():
-    """Issue 4's round trip on the shipped (calibrated) model: seeded white random voltages
-    within +-12 V, inverted from the model's own step-mean accelerations. With the midpoint
-    derivative warm start and a fresh Jacobian per correction, u_hat matches to 1e-6 V, every
-    step converges and the mean is at most 2 corrections (measured 1.54). The onboard default
-    (reused Jacobian, previous input) needs 3.7 corrections on these white-noise inputs; on the
-    paper's measured data 2.59, at 40 % less cost per step (README)."""
+    """Issue 4's round trip on the shipped (calibrated) model without its traction limit: seeded
+    white random voltages within +-12 V, inverted from the model's own step-mean accelerations.
+    With the midpoint derivative warm start and a fresh Jacobian per correction, u_hat matches to
+    1e-6 V, every step converges and the mean is at most 2 corrections. Past the limit no
+    inverse can return the voltage (every voltage that keeps a side there gives the same
+    accelerations): test_round_trip_through_the_traction_limit_on_the_shipped_model is that
+    case, through the onboard FDI's set-valued choice."""
+    import dataclasses
+    import math
     from analytic_model import calibration
-    p = calibration.default_params()
+    p = dataclasses.replace(calibration.default_params(), traction_limit_n=math.inf)
     rng = np.random.default_rng(0)
     U = rng.uniform(-12.0, 12.0, (1000, 2))
     X = simulate(f, np.zeros(6), U, 0.01, p)
@@ -308,3 +311,25 @@ def test_round_trip_two_corrections_with_midpoint_warm_start():
     assert res.nonconverged_steps == 0
     assert np.abs(res.u_hat - U).max() < 1e-6
     assert res.mean_iterations <= 2.0
+
+
+def test_round_trip_through_the_traction_limit_on_the_shipped_model():
+    """The same white +-12 V inputs on the shipped model with its traction limit: most steps put
+    a side past it. The onboard FDI (predictor first guess, Jacobian floor, set-valued choice,
+    analytic_model.saturation) reports the applied voltage on every step, to GENISA's tolerance:
+    below the limit it is the unique inverse, at it the command lies in the set (the model was
+    driven by it). Every step converges (none is out of reach: the model made them)."""
+    from analytic_model import calibration
+    from analytic_model.onboard import OnboardFDI
+    p = calibration.default_params()
+    rng = np.random.default_rng(0)
+    U = rng.uniform(-12.0, 12.0, (1000, 2))
+    X = simulate(f, np.zeros(6), U, 0.01, p)
+    fdi = OnboardFDI(p, 0.01)
+    for y, u in zip(X[:-1], U):
+        fdi.step(y, u)
+    cols, stats = fdi.columns(), fdi.genisa_stats()
+    uh = np.column_stack([cols["uhat.left"], cols["uhat.right"]])[:-1]
+    assert stats["saturated_steps"] > 500                      # the limit is crossed (893 measured)
+    assert stats["nonconverged_steps"] == 0 and stats["bound_steps"] == 0
+    assert np.abs(uh - U[:-1]).max() < 1e-6                    # 6e-11 V measured

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from analytic_model import calibration, rk4_step
-from analytic_model.genisa import Genisa, GenisaOptions, MeanAcceleration
+from analytic_model.genisa import GenisaOptions
 from analytic_model.dynamics import f
+from analytic_model.onboard import rover_genisa
 from analytic_model.stiction import YawStiction, project
 
 DT = 0.01
@@ -19,8 +20,7 @@ WIDTH = K.yaw_friction / K.volt_yaw  # V of D the turning resistance holds
 
 
 def _genisa_step(x0, target):
-    g = Genisa(f, P, DT, output=MeanAcceleration(indices=(0, 2)),
-               options=GenisaOptions(u_min=LIM[0], u_max=LIM[1], tol=1e-12))
+    g = rover_genisa(P, DT, GenisaOptions(u_min=LIM[0], u_max=LIM[1], tol=1e-12))
     return g.step(x0, target)
 
 
@@ -112,8 +112,7 @@ def test_round_trip_on_the_model_stays_exact_through_stuck_steps():
     estimate is still the applied voltage (the held residual is GENISA's ~1e-10 V)."""
     rng = np.random.default_rng(2)
     x = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
-    g = Genisa(f, P, DT, output=MeanAcceleration(indices=(0, 2)),
-               options=GenisaOptions(u_min=LIM[0], u_max=LIM[1], tol=1e-10))
+    g = rover_genisa(P, DT, GenisaOptions(u_min=LIM[0], u_max=LIM[1], tol=1e-10))
     st = YawStiction(P, DT, LIM)
     n_stuck = 0
     for k in range(1000):

@@ -1,0 +1,170 @@
+"""The traction limit: the forward model's clip and the set-valued inverse at the limit.
+
+Layer "analytic model against itself": the limited model as the plant, so every number is exact
+to rounding or to GENISA's tolerance.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from analytic_model import RoverParams, f, rk4_step, simulate, tau
+from analytic_model import batch, saturation
+from analytic_model.dynamics import side_forces, unlimited_inverse
+from analytic_model.onboard import OnboardFDI
+
+from model_params import SKID  # noqa: E402  (shared with the other model tests)
+
+DT = 0.01
+LIM = (-12.0, 12.0)
+# The shipped calibration's traction numbers, rounded (gamma about 0.25, F_max about 60 N), on
+# the all-terms-nonzero test rover.
+LIMITED = dataclasses.replace(SKID, traction_factor=0.25, traction_limit_n=60.0)
+
+
+def _demand(p, x, V):
+    kv, kd, hb = p.force_per_volt, p.force_per_speed, 0.5 * p.effective_track_m
+    return kv * V[0] - kd * (x[0] - hb * x[2]), kv * V[1] - kd * (x[0] + hb * x[2])
+
+
+def test_the_default_is_unlimited_and_inf_is_the_only_non_finite_value():
+    assert RoverParams().traction_limit_n == math.inf
+    with pytest.raises(ValueError, match="traction_limit_n"):
+        RoverParams(traction_limit_n=-1.0)
+    with pytest.raises(ValueError, match="traction_limit_n"):
+        RoverParams(traction_limit_n=math.nan)
+    with pytest.raises(ValueError, match="traction_factor"):
+        RoverParams(traction_factor=math.inf)
+
+
+def test_below_the_limit_the_limited_model_is_the_unlimited_one_bit_for_bit():
+    free = dataclasses.replace(LIMITED, traction_limit_n=math.inf)
+    rng = np.random.default_rng(4)
+    n_checked = 0
+    for _ in range(300):
+        x = rng.uniform([-1.5, -0.2, -2, -5, -5, -3], [1.5, 0.2, 2, 5, 5, 3]).tolist()
+        V = rng.uniform(-12, 12, size=2).tolist()
+        dl, dr = _demand(LIMITED, x, V)
+        if max(abs(dl), abs(dr)) < 60.0:
+            assert f(x, V, LIMITED) == f(x, V, free)
+            n_checked += 1
+    assert n_checked > 30
+
+
+def test_the_side_force_is_the_demand_clipped_at_the_limit():
+    rng = np.random.default_rng(5)
+    k = LIMITED.coefficients
+    n_clipped = 0
+    for _ in range(300):
+        x = rng.uniform([-1.5, -0.2, -2, 0, 0, 0], [1.5, 0.2, 2, 0, 0, 0]).tolist()
+        V = rng.uniform(-12, 12, size=2).tolist()
+        dl, dr = _demand(LIMITED, x, V)
+        fl, fr = side_forces(x[0], x[2], V[0], V[1], k)
+        assert fl == min(max(dl, -60.0), 60.0) and fr == min(max(dr, -60.0), 60.0)
+        n_clipped += abs(dl) > 60.0 or abs(dr) > 60.0
+        # the named piece tau carries the same clip
+        hb = 0.5 * LIMITED.effective_track_m
+        np.testing.assert_allclose(tau(x[:3], V, LIMITED), [fl + fr, 0.0, hb * (fr - fl)],
+                                   rtol=0, atol=1e-12)
+    assert n_clipped > 100
+
+
+def test_past_the_limit_the_voltage_changes_nothing():
+    x = [0.2, 0.0, 0.1, 0.0, 0.0, 0.0]
+    # both sides demand far more than 60 N at 10 V and at 12 V
+    assert f(x, [10.0, 10.0], LIMITED)[:3] == f(x, [12.0, 12.0], LIMITED)[:3]
+    assert f(x, [10.0, 10.0], LIMITED)[:3] != f(x, [2.0, 2.0], LIMITED)[:3]
+
+
+def test_unlimited_inverse_inverts_the_derivative_at_the_midpoint_exactly():
+    free = dataclasses.replace(LIMITED, traction_limit_n=math.inf)
+    rng = np.random.default_rng(6)
+    for _ in range(50):
+        su, sv, sr = rng.uniform([-1, -0.1, -1], [1, 0.1, 1])
+        tu, tr = rng.uniform([-3, -5], [3, 5])
+        vl, vr = unlimited_inverse(su, sv, sr, tu, tr, DT, free.coefficients)
+        d = f([su + 0.5 * DT * tu, sv, sr + 0.5 * DT * tr, 0, 0, 0], [vl, vr], free)
+        assert abs(d[0] - tu) < 1e-12 and abs(d[2] - tr) < 1e-12
+
+
+def test_the_reported_estimate_is_the_command_projected_on_the_saturated_set():
+    p = LIMITED
+    kv, kd = p.force_per_volt, p.force_per_speed
+    su, sr = 0.5, 0.0
+    v_b = (60.0 + kd * su) / kv     # the boundary of the positive half-line, V
+    # GENISA's solution past the limit; the command inside the set: reported as commanded
+    out, sat = saturation.estimate(p, (v_b + 3.0, 1.0), (v_b + 1.0, 1.0), su, sr, LIM)
+    assert sat and out == (v_b + 1.0, 1.0)
+    # the command below the boundary: the least change that explains the step
+    out, sat = saturation.estimate(p, (v_b + 3.0, 1.0), (v_b - 2.0, 1.0), su, sr, LIM)
+    assert sat and out[0] == pytest.approx(v_b, abs=1e-12) and out[1] == 1.0
+    # negative side (braking past the limit); the command is the boundary's mirror image
+    w_b = (-60.0 + kd * su) / kv
+    out, sat = saturation.estimate(p, (1.0, w_b - 2.0), (1.0, w_b + 0.5), su, sr, LIM)
+    assert sat and out[1] == pytest.approx(w_b, abs=1e-12)
+    # below the limit: GENISA's solution untouched
+    out, sat = saturation.estimate(p, (1.0, 1.5), (0.0, 0.0), su, sr, LIM)
+    assert not sat and out == (1.0, 1.5)
+    # no limit: never saturated
+    out, sat = saturation.estimate(SKID, (12.0, -12.0), (0.0, 0.0), su, sr, LIM)
+    assert not sat and out == (12.0, -12.0)
+
+
+def test_project_is_the_tick_form():
+    rng = np.random.default_rng(8)
+    n = 2000
+    start = rng.uniform([-1.5, -0.1, -2], [1.5, 0.1, 2], size=(n, 3))
+    u_hat = rng.uniform(-12, 12, size=(n, 2))   # GENISA keeps its iterates within the limits
+    u_cmd = rng.uniform(-12, 12, size=(n, 2))
+    out, sat = saturation.project(LIMITED, u_hat, u_cmd, start, LIM)
+    ref = [saturation.estimate(LIMITED, tuple(u_hat[i]), tuple(u_cmd[i]), start[i, 0], start[i, 2],
+                               LIM) for i in range(n)]
+    assert np.array_equal(out, np.array([r[0] for r in ref]))
+    assert np.array_equal(sat, np.array([r[1] for r in ref]))
+    assert 200 < sat.sum() < n - 200
+    assert (out >= LIM[0]).all() and (out <= LIM[1]).all()  # the projection stays within them
+
+
+@pytest.fixture(scope="module")
+def saturating_run():
+    """The limited model driven by seeded voltage steps, held 0.2-1 s: each step pushes the sides
+    past the limit until the speeds catch up."""
+    rng = np.random.default_rng(9)
+    U = np.repeat(rng.uniform(-12.0, 12.0, size=(60, 2)), rng.integers(20, 100, size=60), axis=0)
+    X = simulate(f, [0.0] * 6, U, DT, LIMITED)
+    return X[:-1], U        # y_k and u_k aligned, as a run logs them (the last u_k is unused)
+
+
+def test_round_trip_is_exact_below_the_limit_and_consistent_at_it(saturating_run):
+    """The model as the plant: every reported u_hat explains its step. Below the limit it is the
+    applied voltage (GENISA's tolerance); at the limit it is the command, which lies in the set
+    (the model was driven by it), so r_u = 0 there too."""
+    X, U = saturating_run
+    cols, stats = batch.fdi_columns(LIMITED, DT, X, U)
+    sat = cols["genisa.saturated"][:-1].astype(bool)
+    assert 300 < sat.sum() < len(sat) - 300, sat.sum()
+    uh = np.column_stack([cols["uhat.left"], cols["uhat.right"]])[:-1]
+    # tol 1e-10 m/s^2 on the accelerations; an acceleration error e maps to e / (volt gain) V
+    assert np.abs(uh - U[:-1]).max() < 1e-6
+    assert stats["nonconverged_steps"] == 0 and stats["saturated_steps"] == sat.sum()
+    # each reported estimate reproduces the step it explains
+    for k in np.flatnonzero(sat)[::25]:
+        x1 = rk4_step(f, X[k].tolist(), uh[k].tolist(), DT, LIMITED)
+        assert np.abs(np.array(x1[:3]) - X[k + 1, :3]).max() < 1e-9
+
+
+def test_tick_form_matches_the_one_pass_form_through_saturated_steps(saturating_run):
+    X, U = saturating_run
+    cols, stats = batch.fdi_columns(LIMITED, DT, X, U)
+    fdi = OnboardFDI(LIMITED, DT)
+    for y, u in zip(X, U):
+        fdi.step(y, u)
+    ref = fdi.columns()
+    assert np.array_equal(ref["genisa.saturated"], cols["genisa.saturated"])
+    for name in ("uhat.left", "uhat.right"):
+        assert np.nanmax(np.abs(ref[name] - cols[name])) < 1e-6
+    assert fdi.genisa_stats()["saturated_steps"] == stats["saturated_steps"]
