@@ -281,7 +281,7 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
     6: about 5 us a step
     instead of 11 (measured), which is most of the FDI's cost.
     """
-    (kv, kd, hb, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, x_v, f_u, f_v, f_r, ie_v,
+    (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, x_v, f_u, f_v, f_r, ie_v,
      ie_r) = p.coefficients
     tanh = math.tanh
     h2, h6 = 0.5 * dt, dt / 6.0
@@ -292,26 +292,62 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
     rows: list[tuple[float, ...]] = []
     keep = rows.append
     for q_l, q_r in zip(DL, DR):
-        fl = min(max(q_l - kd * (su - hb * sr), -cap), cap)
-        fr = min(max(q_r - kd * (su + hb * sr), -cap), cap)
+        back, turn = kd * su, kdh * sr
+        fl = q_l - back + turn
+        if fl > cap:
+            fl = cap
+        elif fl < -cap:
+            fl = -cap
+        fr = q_r - back - turn
+        if fr > cap:
+            fr = cap
+        elif fr < -cap:
+            fr = -cap
         a0 = im * (fl + fr) - d_u * su + x_u * sv * sr - f_u * tanh(su * ie_v)
         a1 = -x_v * su * sr - c_v * sv - f_v * tanh(sv * ie_v)
         a2 = arm * (fr - fl) - d_r * sr - f_r * tanh(sr * ie_r)
         u2, v2, r2 = su + h2 * a0, sv + h2 * a1, sr + h2 * a2
-        fl = min(max(q_l - kd * (u2 - hb * r2), -cap), cap)
-        fr = min(max(q_r - kd * (u2 + hb * r2), -cap), cap)
+        back, turn = kd * u2, kdh * r2
+        fl = q_l - back + turn
+        if fl > cap:
+            fl = cap
+        elif fl < -cap:
+            fl = -cap
+        fr = q_r - back - turn
+        if fr > cap:
+            fr = cap
+        elif fr < -cap:
+            fr = -cap
         b0 = im * (fl + fr) - d_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
         b1 = -x_v * u2 * r2 - c_v * v2 - f_v * tanh(v2 * ie_v)
         b2 = arm * (fr - fl) - d_r * r2 - f_r * tanh(r2 * ie_r)
         u3, v3, r3 = su + h2 * b0, sv + h2 * b1, sr + h2 * b2
-        fl = min(max(q_l - kd * (u3 - hb * r3), -cap), cap)
-        fr = min(max(q_r - kd * (u3 + hb * r3), -cap), cap)
+        back, turn = kd * u3, kdh * r3
+        fl = q_l - back + turn
+        if fl > cap:
+            fl = cap
+        elif fl < -cap:
+            fl = -cap
+        fr = q_r - back - turn
+        if fr > cap:
+            fr = cap
+        elif fr < -cap:
+            fr = -cap
         c0 = im * (fl + fr) - d_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
         c1 = -x_v * u3 * r3 - c_v * v3 - f_v * tanh(v3 * ie_v)
         c2 = arm * (fr - fl) - d_r * r3 - f_r * tanh(r3 * ie_r)
         u4, v4, r4 = su + dt * c0, sv + dt * c1, sr + dt * c2
-        fl = min(max(q_l - kd * (u4 - hb * r4), -cap), cap)
-        fr = min(max(q_r - kd * (u4 + hb * r4), -cap), cap)
+        back, turn = kd * u4, kdh * r4
+        fl = q_l - back + turn
+        if fl > cap:
+            fl = cap
+        elif fl < -cap:
+            fl = -cap
+        fr = q_r - back - turn
+        if fr > cap:
+            fr = cap
+        elif fr < -cap:
+            fr = -cap
         d0 = im * (fl + fr) - d_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
         d1 = -x_v * u4 * r4 - c_v * v4 - f_v * tanh(v4 * ie_v)
         d2 = arm * (fr - fl) - d_r * r4 - f_r * tanh(r4 * ie_r)

@@ -239,18 +239,20 @@ def tau(nu: Sequence[float], V: Sequence[float], p: RoverParams) -> np.ndarray:
     v_l, v_r = (float(a) for a in V)
     kv, kd, hb = p.force_per_volt, p.force_per_speed, 0.5 * p.effective_track_m
     cap = p.traction_limit_n
-    f_l = min(max(kv * v_l - kd * (u - hb * r), -cap), cap)
-    f_r = min(max(kv * v_r - kd * (u + hb * r), -cap), cap)
+    f_l = _clip(kv * v_l - kd * (u - hb * r), cap)
+    f_r = _clip(kv * v_r - kd * (u + hb * r), cap)
     return np.array([f_l + f_r, 0.0, hb * (f_r - f_l)])
 
 
 # ---------------------------------------------------------------------- fast scalar dynamics
 def _clip(d: float, cap: float) -> float:
-    return min(max(d, -cap), cap)
+    """``d`` clipped to ``[-cap, cap]``; NaN stays NaN (comparisons, not calls: 3x faster than
+    ``min(max(...))`` in CPython)."""
+    return cap if d > cap else (-cap if d < -cap else d)
 
 
 def array_clip(d, cap: float):
-    """:func:`_clip` on arrays (the same two exact operations, so the same numbers)."""
+    """:func:`_clip` on arrays (exact operations, so the same numbers; NaN stays NaN)."""
     return np.minimum(np.maximum(d, -cap), cap)
 
 
@@ -266,8 +268,9 @@ def side_forces(su, sr, v_l, v_r, k: ModelCoefficients, clip=_clip):
     tuple of 2 (float or numpy.ndarray)
         ``(F_L, F_R)`` [N].
     """
-    kv, kd, hb, cap = k.side_volt, k.side_speed, k.half_track, k.traction_limit
-    return clip(kv * v_l - kd * (su - hb * sr), cap), clip(kv * v_r - kd * (su + hb * sr), cap)
+    kv, cap = k.side_volt, k.traction_limit
+    back, turn = k.side_speed * su, k.side_speed_arm * sr
+    return clip(kv * v_l - back + turn, cap), clip(kv * v_r - back - turn, cap)
 
 
 def body_acceleration(su, sv, sr, v_l, v_r, k: ModelCoefficients, tanh=math.tanh, clip=_clip):
@@ -296,10 +299,11 @@ def body_acceleration(su, sv, sr, v_l, v_r, k: ModelCoefficients, tanh=math.tanh
     tuple of 3 (float or numpy.ndarray)
         [m/s^2, m/s^2, rad/s^2].
     """
-    (kv, kd, hb, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, x_v, f_u, f_v, f_r, ie_v,
+    (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, x_v, f_u, f_v, f_r, ie_v,
      ie_r) = k
-    f_left = clip(kv * v_l - kd * (su - hb * sr), cap)
-    f_right = clip(kv * v_r - kd * (su + hb * sr), cap)
+    back, turn = kd * su, kdh * sr     # back-EMF of the common and the differential motion
+    f_left = clip(kv * v_l - back + turn, cap)
+    f_right = clip(kv * v_r - back - turn, cap)
     return (
         im * (f_left + f_right) - d_u * su + x_u * sv * sr - f_u * tanh(su * ie_v),
         -x_v * su * sr - c_v * sv - f_v * tanh(sv * ie_v),

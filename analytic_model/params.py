@@ -30,7 +30,7 @@ class ModelCoefficients(NamedTuple):
     Eq. (1) written out per component and divided by the mass or inertia
     (:func:`analytic_model.dynamics.body_acceleration`), with the side traction forces
     ``F_s = clip(side_volt V_s - side_speed u_s, -traction_limit, traction_limit)``,
-    ``u_L,R = u -/+ half_track r``::
+    ``u_L,R = u -/+ half_track r`` (``side_speed u_L,R = side_speed u -/+ side_speed_arm r``)::
 
         u_dot = inv_surge_mass (F_L + F_R) - surge_damp u + surge_coriolis v r - surge_friction tanh(u / eps_v)
         v_dot = - sway_coriolis u r - sway_drag v - sway_friction tanh(v / eps_v)
@@ -52,6 +52,8 @@ class ModelCoefficients(NamedTuple):
     """``gamma k_d``: traction force lost per m/s of that side's ground speed (back-EMF) [N s/m]."""
     half_track: float
     """``B_eff / 2``: moment arm of the side forces and of the wheel-speed kinematics [m]."""
+    side_speed_arm: float
+    """``gamma k_d B_eff / 2``: traction force lost per rad/s of yaw rate on each side [N s]."""
     traction_limit: float
     """``F_max``: the most traction force one side can pass to the ground [N] (``inf``: none)."""
     inv_surge_mass: float
@@ -317,6 +319,7 @@ class RoverParams:
             side_volt=kv,
             side_speed=kd,
             half_track=hb,
+            side_speed_arm=kd * hb,
             traction_limit=self.traction_limit_n,
             inv_surge_mass=1.0 / m_u,
             yaw_arm=hb / i_r,

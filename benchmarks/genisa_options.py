@@ -4,7 +4,10 @@
 
 Records the run once (MuJoCo, no onboard FDI), then inverts its 9999 measured steps with the
 one-pass batch solver (analytic_model.batch.genisa_steps, what the runner uses) and with the
-streaming solver (analytic_model.genisa.Genisa, the tick form), best of several repeats.
+streaming solver (analytic_model.genisa.Genisa, the tick form), best of several repeats. The
+streaming rows include a plain Genisa without the rover's first guess and Jacobian floor
+(analytic_model.onboard.rover_genisa): past the traction limit its Jacobian column vanishes and
+it stalls (the "not converged" count shows it).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 
 from analytic_model import batch, calibration, f
 from analytic_model.genisa import Genisa, GenisaOptions, MeanAcceleration
+from analytic_model.onboard import rover_genisa
 from mujoco_rover import runner, scenario
 
 DT = 0.01
@@ -43,23 +47,37 @@ def main() -> None:
               f"{t / len(T) * 1e6:.2f} us/step, corrections mean {g.iterations.mean():.2f} "
               f"max {g.iterations.max()}")
 
-    def stream(opts: GenisaOptions) -> np.ndarray:
-        gen = Genisa(f, p, DT, output=MeanAcceleration(indices=(0, 2)), options=opts)
-        its = []
+    def stream(make) -> tuple[np.ndarray, int]:
+        gen = make()
+        its, bad = [], 0
         for (u, v, r, *_), tgt in zip(y_list, t_list):  # Python floats, as onboard
-            its.append(gen.step([u, v, r, 0.0, 0.0, 0.0], tgt).iterations)
-        return np.array(its)
+            res = gen.step([u, v, r, 0.0, 0.0, 0.0], tgt)
+            its.append(res.iterations)
+            bad += not res.converged
+        return np.array(its), bad
 
-    for name, opts in [
-        ("onboard default (fd-once + Broyden, previous input)",
-         GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10)),
-        ("same, tol 1e-8", GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-8)),
-        ("fresh FD Jacobian, midpoint derivative warm start",
-         GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10, warm_start="derivative", jacobian="fd")),
+    def plain(opts):
+        return lambda: Genisa(f, p, DT, output=MeanAcceleration(indices=(0, 2)), options=opts)
+
+    def onboard(opts):
+        return lambda: rover_genisa(p, DT, opts)
+
+    for name, make in [
+        ("onboard (rover_genisa: unlimited-inverse first guess, Jacobian floor; fd-once + "
+         "Broyden per step)", onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10))),
+        ("same, tol 1e-8", onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-8))),
+        ("same, fresh FD Jacobian at every iterate",
+         onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10, jacobian="fd"))),
+        ("plain Genisa, previous input, fd-once reused across steps",
+         plain(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10))),
+        ("plain Genisa, fresh FD Jacobian, midpoint derivative warm start",
+         plain(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10, warm_start="derivative",
+                             jacobian="fd"))),
     ]:
-        t, its = best(lambda: stream(opts), 3)
+        t, (its, bad) = best(lambda: stream(make), 3)
         print(f"streaming, {name}: {t * 1e3 / sim_s:.2f} ms per simulated s, "
-              f"{t / len(T) * 1e6:.1f} us/step, corrections mean {its.mean():.2f} max {its.max()}")
+              f"{t / len(T) * 1e6:.1f} us/step, corrections mean {its.mean():.2f} max {its.max()}, "
+              f"not converged {bad}")
 
 
 if __name__ == "__main__":

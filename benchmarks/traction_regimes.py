@@ -3,9 +3,10 @@
     python benchmarks/traction_regimes.py
 
 The model has one traction factor ``gamma`` (the fraction of the motor force that reaches the
-chassis, :class:`analytic_model.params.RoverParams`), so one surge time constant. This script
-shows the three regimes the MuJoCo rover actually has, from open-loop voltage steps held after
-3 s of steady driving:
+chassis, :class:`analytic_model.params.RoverParams`), so one surge time constant, and a traction
+limit per side, which caps its deceleration after large steps. This script shows the three
+regimes the MuJoCo rover actually has, from open-loop voltage steps held after 3 s of steady
+driving:
 
 * straight, small steps: the wheels roll and back-EMF alone sets the time constant (about
   0.03 s, ``gamma`` near 1);
@@ -44,7 +45,7 @@ def _metrics(u: np.ndarray) -> tuple[float, float, float]:
 
 def main() -> None:
     p = calibration.default_params()
-    print(f"model: gamma = {p.traction_factor:.3f}")
+    print(f"model: gamma = {p.traction_factor:.3f}, traction limit {p.traction_limit_n:.1f} N per side")
     print(f"{'step (V)':>22} | {'MuJoCo: t63, a1, a3':>28} | {'model: t63, a1, a3':>28}")
     for v0, v1, dv in STEPS:
         U = np.array([[v0 - dv, v0 + dv]] * HOLD + [[v1 - dv, v1 + dv]] * AFTER, float)

@@ -64,7 +64,13 @@ def test_the_side_force_is_the_demand_clipped_at_the_limit():
         V = rng.uniform(-12, 12, size=2).tolist()
         dl, dr = _demand(LIMITED, x, V)
         fl, fr = side_forces(x[0], x[2], V[0], V[1], k)
-        assert fl == min(max(dl, -60.0), 60.0) and fr == min(max(dr, -60.0), 60.0)
+        # the clip is exact (the limit itself); below it the demand is the same sum in another
+        # order: rounding of ~200 N terms, a few 1e-14 N
+        for got, want in ((fl, dl), (fr, dr)):
+            if abs(want) > 60.0 + 1e-9:
+                assert got == math.copysign(60.0, want)
+            elif abs(want) < 60.0 - 1e-9:
+                assert got == pytest.approx(want, abs=1e-12)
         n_clipped += abs(dl) > 60.0 or abs(dr) > 60.0
         # the named piece tau carries the same clip
         hb = 0.5 * LIMITED.effective_track_m
