@@ -37,11 +37,11 @@ forward differences once per step at that guess and then refreshed by Broyden's 
 (``jacobian="fd-once"``; ``"fd"`` recomputes it at every iterate), with no contraction-triggered
 refresh (a step that stops contracting runs to the cap and is flagged). At converged steps the
 inputs agree with the streaming ones within the tolerance (tested). At a step flagged not
-converged (an input pinned at a bound: a contact or noise spike in the measured accelerations
-that no voltage within the limits explains) the other input is wherever each solver stopped, so
-the two forms differ there (by up to 0.07 V, measured with sensor noise) and the dead-reckoned
-pose carries that difference on (3e-4 m after 40 s with noise; 2e-8 m on the paper run, one such
-step).
+converged (a contact or noise spike in the measured accelerations that no voltage explains
+within the traction limit and the voltage limits) the inputs are wherever each solver stopped,
+so the two forms differ there; both dead-reckon such a step along the measured velocities
+(:func:`analytic_model.residuals.sensor_pose_step`), so the poses agree over the whole run
+(tested, with sensor noise).
 """
 
 from __future__ import annotations
