@@ -448,7 +448,7 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
         stages = tuple(tuple(np.where(bad, m[:, i], st[i]) for i in range(3))
                        for st, m in zip(g.stages, (y0, mid, mid, y1)))
         YH[:, 3:] = dead_reckon(Y[0, 3:], stages, dt)
-        lim, sa = saturation_project(p, g.u_hat, U[:-1], Y[:-1, :3], u_limits)
+        lim, sa = saturation_project(p, g.u_hat, U[:-1], g.stages, u_limits)
         yaw, st = stiction_project(p, dt, g.u_hat, U[:-1], Y[:, 2], g.converged, u_limits,
                                    skip=sa)
         UH[:-1] = np.where(sa[:, None], lim, yaw)

@@ -322,8 +322,9 @@ def unlimited_inverse(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tan
     ``volt_surge`` and ``volt_yaw``, so its derivative at the midpoint state the targets imply
     (``u + dt t_u / 2``, ``r + dt t_r / 2``) is inverted exactly: GENISA's first guess
     (:mod:`analytic_model.batch`, :class:`analytic_model.onboard.OnboardFDI`), O(dt^2) from the
-    step-mean solution below the limit. Past the limit it lands in the set of voltages the
-    limited model cannot tell apart (:mod:`analytic_model.saturation`). Floats or arrays.
+    step-mean solution below the limit. Past the limit it puts the side at the limit at the
+    midpoint state, from where Newton (with the Jacobian floor) moves it into or out of
+    saturation as the step needs. Floats or arrays.
 
     Returns
     -------

@@ -20,8 +20,8 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
 
-This is the form a rover runs (139 us a tick in CPython, measured by ``mujoco-rover bench`` as
-``fdi_ticks``). The testbed computes the same columns after the physics loop in one vectorised
+This is the form a rover runs (139-156 us a tick in CPython, measured by ``mujoco-rover bench`` as
+``fdi_ticks`` and timed alone). The testbed computes the same columns after the physics loop in one vectorised
 pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class bit for bit on the
 parallel model and within GENISA's tolerance on ``u_hat`` at the steps both converged on and
 on the dead-reckoned pose everywhere (a step not converged is dead-reckoned along the measured
@@ -102,6 +102,7 @@ class OnboardFDI:
         # (measured: 2e-11 m with 1e-10, 1.4e-9 m with 1e-8; 2.4 instead of 2.0 corrections).
         opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi, tol=1e-10)
         self.genisa = rover_genisa(params, dt, opts, f, integrator)
+        self._limited = f is rover_f and params.traction_limit_n != math.inf
         self.u_limits = (_limit(opts.u_min, lo, max), _limit(opts.u_max, hi, min))
         self.stiction = YawStiction(params, dt, (_limit(opts.u_min, lo, max),
                                                   _limit(opts.u_max, hi, min)))
@@ -132,8 +133,11 @@ class OnboardFDI:
             self._yhat_ol.append(self._parallel.x_hat)
             yhat, res = self._gen.step(self._prev_y, y)
             self._yhat.append(yhat)
-            u_hat, sat = saturation.estimate(self.params, res.u_hat, self._u[-1], self._prev_y[0],
-                                             self._prev_y[2], self.u_limits)
+            u_hat, sat = res.u_hat, False
+            if self._limited:
+                stages = saturation.step_stages(self.params, self._prev_y, res.u_hat, self.dt)
+                u_hat, sat = saturation.estimate(self.params, res.u_hat, self._u[-1], stages,
+                                                 self.u_limits)
             stuck = False
             if not sat:
                 u_hat, stuck = self.stiction.estimate(res.u_hat, self._u[-1], self._prev_y[2],

@@ -3,27 +3,30 @@
 The model passes at most ``F_max`` of traction force per side
 (:attr:`~analytic_model.params.RoverParams.traction_limit_n`, :mod:`analytic_model.dynamics`):
 ``F_s = clip(D_s, -F_max, F_max)`` with the motors' demand ``D_s = gamma (k_v V_s - k_d u_s)``.
-Past the limit the voltage no longer reaches the chassis, so on a step where a side is at its
-limit every voltage that keeps it there explains the measurements equally well: the inverse is a
-half-line of voltages, not a point. (Where the measured acceleration asks for more than
-``F_max``, no voltage meets it: GENISA stops with the step flagged not converged, its iterate
-somewhere past the limit.) This is the surge counterpart of the yaw stiction of
+Past the limit the voltage no longer reaches the chassis. On a step where a side stays at its
+limit at all four RK4 stages, the step's velocities do not depend on that side's voltage, so
+every voltage that keeps it there explains the measurements equally well: the inverse is a
+half-line of voltages, not a point. (A side at the limit for only part of the step still passes
+some of its voltage, and GENISA's solution there is unique: it is left alone. Where the measured
+acceleration asks for more than ``F_max``, no voltage meets it: GENISA stops with the step
+flagged not converged.) This is the surge counterpart of the yaw stiction of
 :mod:`analytic_model.stiction`, and it is treated the same way: GENISA's own iterate (its flags,
 its warm start, the drift-bounded generator's pose) is left alone, and only the *reported*
 ``u_hat`` is chosen in the set.
 
-Per step ``k``, side ``s``, at the measured start velocities (``u_s = u -/+ (B_eff/2) r``):
+Per step ``k`` and side ``s``, at the velocities of the four RK4 stages of GENISA's accepted step
+(``u_s,i = u_i -/+ (B_eff/2) r_i``, demand ``D_s,i = gamma (k_v V - k_d u_s,i)``):
 
-1. **Saturated side.** GENISA's solution asks for ``|D_s*| >= F_max`` (within
-   :data:`BAND_N`), with sign ``sigma``.
-2. **The consistent set.** ``{V : sigma D_s(V) >= F_max}``: ``V >= V_b`` for ``sigma = +1``,
-   ``V <= V_b`` for ``sigma = -1``, with the boundary ``V_b = (sigma F_max / gamma + k_d u_s) / k_v``,
-   intersected with the voltage limits.
+1. **Saturated side.** GENISA's solution has ``D_s,i >= F_max`` at every stage, or
+   ``<= -F_max`` at every stage (within :data:`BAND_N`).
+2. **The consistent set.** The voltages that keep every stage there: ``V >= V_b`` with
+   ``V_b = max_i (F_max / gamma + k_d u_s,i) / k_v``, or ``V <= V_b`` with the minimum of
+   ``(-F_max / gamma + k_d u_s,i) / k_v``, intersected with the voltage limits. (Those stage
+   velocities are the same for every voltage in the set.)
 3. **The point reported.** The command projected on the set: the command itself when it keeps
    the side at its limit (``r_u = 0``: nothing the sensors see contradicts it), else the boundary
    (the least change to the command that explains the step). An input fault that moves the
-   command's side out of saturation shows; one that keeps it saturated cannot be seen and is not
-   claimed.
+   command's side out of saturation shows; one that keeps it saturated cannot be seen.
 
 :func:`estimate` is the tick form (:class:`analytic_model.onboard.OnboardFDI`); :func:`project`
 the vectorised one (:func:`analytic_model.batch.fdi_columns`). They give the same numbers (the
@@ -34,12 +37,14 @@ same operations). Each step with a saturated side is flagged (``genisa.saturated
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
+from .dynamics import body_acceleration
 from .params import RoverParams
 
-__all__ = ["BAND_N", "estimate", "project"]
+__all__ = ["BAND_N", "estimate", "project", "step_stages"]
 
 BAND_N = 1e-6
 """A side within this of its limit counts as at it [N]. GENISA meets the accelerations to 1e-10
@@ -49,39 +54,69 @@ sensor's resolution) takes those as saturated, and the two forms of the FDI, who
 differ within the tolerance, flag the same steps."""
 
 
-def _side(kv: float, kd: float, cap: float, lo: float, hi: float, v_star: float, v_cmd: float,
-          u_side: float) -> tuple[float, bool]:
-    d_star = kv * v_star - kd * u_side
-    if not abs(d_star) >= cap - BAND_N:          # NaN: not saturated, as project()
+def _side(kv: float, cap: float, v_star: float, v_cmd: float, lost: tuple[float, ...],
+          lo: float, hi: float) -> tuple[float, bool]:
+    """One side: ``lost`` holds the back-EMF part of its demand at the four RK4 stages, so the
+    demand at stage ``i`` is ``kv V - lost[i]``."""
+    d = [kv * v_star - q for q in lost]
+    if all(x >= cap - BAND_N for x in d):
+        v_b = max((cap + q) / kv for q in lost)      # V >= v_b keeps every stage at +F_max
+        v = v_cmd if v_cmd >= v_b else v_b
+    elif all(x <= -cap + BAND_N for x in d):
+        v_b = min((-cap + q) / kv for q in lost)     # V <= v_b keeps every stage at -F_max
+        v = v_cmd if v_cmd <= v_b else v_b
+    else:                                            # NaN too: not saturated, as project()
         return v_star, False
-    sigma = 1.0 if d_star > 0.0 else -1.0
-    v_b = (sigma * cap + kd * u_side) / kv
-    if sigma * (kv * v_cmd - kd * u_side) >= cap:
-        v = v_cmd
-    else:
-        v = v_b
     return min(max(v, lo), hi), True
 
 
-def estimate(p: RoverParams, u_hat: tuple[float, float], u_cmd: tuple[float, float], su: float,
-             sr: float, u_limits: tuple[float, float]) -> tuple[tuple[float, float], bool]:
+def step_stages(p: RoverParams, start: Sequence[float], u: Sequence[float], dt: float):
+    """Body velocities ``(u, v, r)`` at the four RK4 stages of the model step from ``start``
+    under ``u`` (the arithmetic of :func:`analytic_model.integrate.rk4_step`)."""
+    k = p.coefficients
+    h2 = 0.5 * dt
+    s1 = (float(start[0]), float(start[1]), float(start[2]))
+    a = body_acceleration(*s1, u[0], u[1], k)
+    s2 = (s1[0] + h2 * a[0], s1[1] + h2 * a[1], s1[2] + h2 * a[2])
+    b = body_acceleration(*s2, u[0], u[1], k)
+    s3 = (s1[0] + h2 * b[0], s1[1] + h2 * b[1], s1[2] + h2 * b[2])
+    c = body_acceleration(*s3, u[0], u[1], k)
+    s4 = (s1[0] + dt * c[0], s1[1] + dt * c[1], s1[2] + dt * c[2])
+    return (s1, s2, s3, s4)
+
+
+def _lost(k, stages):
+    """Back-EMF parts of the left and right demands at each stage (as body_acceleration forms
+    them: ``back - turn`` and ``back + turn``)."""
+    left, right = [], []
+    for su, _, sr in stages:
+        back, turn = k.side_speed * su, k.side_speed_arm * sr
+        left.append(back - turn)
+        right.append(back + turn)
+    return left, right
+
+
+def estimate(p: RoverParams, u_hat: tuple[float, float], u_cmd: tuple[float, float],
+             stages, u_limits: tuple[float, float]) -> tuple[tuple[float, float], bool]:
     """The reported ``u_hat`` of one step and whether a side was at its traction limit.
 
-    ``u_hat`` is GENISA's solution, ``u_cmd`` the command held over the step, ``su``, ``sr`` the
-    measured surge speed and yaw rate at its start.
+    ``u_hat`` is GENISA's solution, ``u_cmd`` the command held over the step, ``stages`` the
+    body velocities at the four RK4 stages of GENISA's accepted step (:func:`step_stages`;
+    past the limit they do not depend on the saturated side's voltage).
     """
     k = p.coefficients
     cap = k.traction_limit
     if cap == math.inf:
         return u_hat, False
-    kv, kd, hb = k.side_volt, k.side_speed, k.half_track
+    kv = k.side_volt
     lo, hi = float(u_limits[0]), float(u_limits[1])
-    v_l, sat_l = _side(kv, kd, cap, lo, hi, u_hat[0], u_cmd[0], su - hb * sr)
-    v_r, sat_r = _side(kv, kd, cap, lo, hi, u_hat[1], u_cmd[1], su + hb * sr)
+    lost_l, lost_r = _lost(k, stages)
+    v_l, sat_l = _side(kv, cap, u_hat[0], u_cmd[0], tuple(lost_l), lo, hi)
+    v_r, sat_r = _side(kv, cap, u_hat[1], u_cmd[1], tuple(lost_r), lo, hi)
     return (v_l, v_r), sat_l or sat_r
 
 
-def project(p: RoverParams, u_hat: np.ndarray, u_cmd: np.ndarray, start: np.ndarray,
+def project(p: RoverParams, u_hat: np.ndarray, u_cmd: np.ndarray, stages,
             u_limits: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
     """:func:`estimate` over all steps at once.
 
@@ -89,8 +124,9 @@ def project(p: RoverParams, u_hat: np.ndarray, u_cmd: np.ndarray, start: np.ndar
     ----------
     u_hat, u_cmd : ndarray, shape (K, 2)
         GENISA's solutions and the commands of steps ``0 .. K-1`` [V].
-    start : ndarray, shape (K, 3)
-        Measured body velocities ``[u, v, r]`` at the start of each step.
+    stages : 4 x (u, v, r) arrays of shape (K,)
+        Body velocities at the RK4 stages of GENISA's accepted steps
+        (:attr:`analytic_model.batch.BatchGenisa.stages`).
 
     Returns
     -------
@@ -104,16 +140,19 @@ def project(p: RoverParams, u_hat: np.ndarray, u_cmd: np.ndarray, start: np.ndar
     sat_any = np.zeros(len(out), dtype=bool)
     if cap == math.inf:
         return out, sat_any
-    kv, kd, hb = k.side_volt, k.side_speed, k.half_track
+    kv = k.side_volt
     lo, hi = float(u_limits[0]), float(u_limits[1])
-    su, sr = start[:, 0], start[:, 2]
-    for j, u_side in ((0, su - hb * sr), (1, su + hb * sr)):
-        d_star = kv * out[:, j] - kd * u_side
-        sat = np.abs(d_star) >= cap - BAND_N
-        sigma = np.where(d_star > 0.0, 1.0, -1.0)
-        v_b = (sigma * cap + kd * u_side) / kv
-        keep = sigma * (kv * u_cmd[:, j] - kd * u_side) >= cap
-        v = np.minimum(np.maximum(np.where(keep, u_cmd[:, j], v_b), lo), hi)
+    lost_l, lost_r = _lost(k, stages)
+    for j, lost in ((0, lost_l), (1, lost_r)):
+        d = [kv * out[:, j] - q for q in lost]
+        pos = np.logical_and.reduce([x >= cap - BAND_N for x in d])
+        neg = np.logical_and.reduce([x <= -cap + BAND_N for x in d])
+        vb_pos = np.maximum.reduce([(cap + q) / kv for q in lost])
+        vb_neg = np.minimum.reduce([(-cap + q) / kv for q in lost])
+        c = u_cmd[:, j]
+        v = np.where(pos, np.where(c >= vb_pos, c, vb_pos), np.where(c <= vb_neg, c, vb_neg))
+        v = np.minimum(np.maximum(v, lo), hi)
+        sat = pos | neg
         out[sat, j] = v[sat]
         sat_any |= sat
     return out, sat_any

@@ -330,6 +330,6 @@ def test_round_trip_through_the_traction_limit_on_the_shipped_model():
         fdi.step(y, u)
     cols, stats = fdi.columns(), fdi.genisa_stats()
     uh = np.column_stack([cols["uhat.left"], cols["uhat.right"]])[:-1]
-    assert stats["saturated_steps"] > 500                      # the limit is crossed (893 measured)
+    assert stats["saturated_steps"] > 500                      # the limit is crossed (877 measured)
     assert stats["nonconverged_steps"] == 0 and stats["bound_steps"] == 0
-    assert np.abs(uh - U[:-1]).max() < 1e-6                    # 6e-11 V measured
+    assert np.abs(uh - U[:-1]).max() < 1e-6                    # 1.5e-10 V measured

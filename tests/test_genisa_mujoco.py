@@ -29,7 +29,7 @@ def test_nominal_input_residuals_unbiased(paper_runs):
 
 
 def test_nominal_input_residuals_peak_below_0_3_V(paper_runs):
-    """Fault-free: the 1 s filtered |r_u| stays under 0.3 V after the first 5 s (measured 0.22 V
+    """Fault-free: the 1 s filtered |r_u| stays under 0.3 V after the first 5 s (measured 0.21 V
     left, 0.24 V right at the final stop; 0.26/0.36 V before the traction limit, when the model
     braked at 0 V on back-EMF and friction-limited MuJoCo did not)."""
     r = paper_runs("paper-nominal")

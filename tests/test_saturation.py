@@ -15,7 +15,8 @@ import pytest
 from analytic_model import RoverParams, f, rk4_step, simulate, tau
 from analytic_model import batch, saturation
 from analytic_model.dynamics import side_forces, unlimited_inverse
-from analytic_model.onboard import OnboardFDI
+from analytic_model.genisa import GenisaOptions
+from analytic_model.onboard import OnboardFDI, rover_genisa
 
 from model_params import SKID  # noqa: E402  (shared with the other model tests)
 
@@ -97,26 +98,53 @@ def test_unlimited_inverse_inverts_the_derivative_at_the_midpoint_exactly():
         assert abs(d[0] - tu) < 1e-12 and abs(d[2] - tr) < 1e-12
 
 
-def test_the_reported_estimate_is_the_command_projected_on_the_saturated_set():
-    p = LIMITED
-    kv, kd = p.force_per_volt, p.force_per_speed
-    su, sr = 0.5, 0.0
-    v_b = (60.0 + kd * su) / kv     # the boundary of the positive half-line, V
-    # GENISA's solution past the limit; the command inside the set: reported as commanded
-    out, sat = saturation.estimate(p, (v_b + 3.0, 1.0), (v_b + 1.0, 1.0), su, sr, LIM)
-    assert sat and out == (v_b + 1.0, 1.0)
-    # the command below the boundary: the least change that explains the step
-    out, sat = saturation.estimate(p, (v_b + 3.0, 1.0), (v_b - 2.0, 1.0), su, sr, LIM)
-    assert sat and out[0] == pytest.approx(v_b, abs=1e-12) and out[1] == 1.0
-    # negative side (braking past the limit); the command is the boundary's mirror image
-    w_b = (-60.0 + kd * su) / kv
-    out, sat = saturation.estimate(p, (1.0, w_b - 2.0), (1.0, w_b + 0.5), su, sr, LIM)
-    assert sat and out[1] == pytest.approx(w_b, abs=1e-12)
-    # below the limit: GENISA's solution untouched
-    out, sat = saturation.estimate(p, (1.0, 1.5), (0.0, 0.0), su, sr, LIM)
-    assert not sat and out == (1.0, 1.5)
-    # no limit: never saturated
-    out, sat = saturation.estimate(SKID, (12.0, -12.0), (0.0, 0.0), su, sr, LIM)
+def _one_step(v_applied, v_cmd, su=0.5):
+    """The limited model as the plant for one step from (su, 0, 0) with the right side at 1 V;
+    GENISA (rover_genisa) inverts it, saturation.estimate reports."""
+    x0 = [su, 0.0, 0.0, 0.0, 0.0, 0.0]
+    x1 = rk4_step(f, x0, [v_applied, 1.0], DT, LIMITED)
+    g = rover_genisa(LIMITED, DT, GenisaOptions(u_min=LIM[0], u_max=LIM[1], tol=1e-12))
+    res = g.step(x0, ((x1[0] - x0[0]) / DT, (x1[2] - x0[2]) / DT))
+    stages = saturation.step_stages(LIMITED, x0, res.u_hat, DT)
+    out, sat = saturation.estimate(LIMITED, res.u_hat, (v_cmd, 1.0), stages, LIM)
+    return x0, x1, res, out, sat
+
+
+def _boundary_at_start(su=0.5):
+    kv, kd = LIMITED.force_per_volt, LIMITED.force_per_speed
+    return (60.0 + kd * su) / kv      # the +F_max boundary at the start velocities, V
+
+
+def test_a_side_at_the_limit_for_part_of_the_step_keeps_its_unique_inverse():
+    """Saturated at the start, below the limit by the end (accelerating: back-EMF grows): the
+    voltage still reaches the chassis, GENISA's solution is the applied voltage and is reported,
+    so a 0.4 V gap to the command shows (found by review: a start-only test reported the
+    command, r_u = 0)."""
+    v_app = _boundary_at_start() + 0.1
+    _, _, res, out, sat = _one_step(v_app, v_app + 0.4)
+    assert res.converged and abs(res.u_hat[0] - v_app) < 1e-6
+    assert not sat and out == res.u_hat
+
+
+def test_past_the_limit_the_estimate_is_in_the_set_and_nearest_the_command():
+    """Saturated at all four stages: any voltage past the stages' boundary gives the same step.
+    The command inside it is reported as it is; a command outside it is moved to the boundary,
+    and the boundary reproduces the step."""
+    v_app = _boundary_at_start() + 3.0
+    x0, x1, res, out, sat = _one_step(v_app, v_app - 1.0)
+    assert sat and out[0] == v_app - 1.0 and out[1] == res.u_hat[1]
+    x0, x1, res, out, sat = _one_step(v_app, _boundary_at_start() - 1.0)
+    assert sat and out[0] > _boundary_at_start()      # the boundary over the stages, not the start
+    y = rk4_step(f, x0, list(out), DT, LIMITED)
+    assert max(abs(a - b) for a, b in zip(y[:3], x1[:3])) < 1e-12
+    # just inside that boundary the step changes: it was the least change
+    y = rk4_step(f, x0, [out[0] - 1e-3, out[1]], DT, LIMITED)
+    assert abs(y[0] - x1[0]) > 1e-9
+
+
+def test_no_limit_means_never_saturated():
+    stages = saturation.step_stages(SKID, [0.5, 0.0, 0.0], (12.0, -12.0), DT)
+    out, sat = saturation.estimate(SKID, (12.0, -12.0), (0.0, 0.0), stages, LIM)
     assert not sat and out == (12.0, -12.0)
 
 
@@ -126,9 +154,12 @@ def test_project_is_the_tick_form():
     start = rng.uniform([-1.5, -0.1, -2], [1.5, 0.1, 2], size=(n, 3))
     u_hat = rng.uniform(-12, 12, size=(n, 2))   # GENISA keeps its iterates within the limits
     u_cmd = rng.uniform(-12, 12, size=(n, 2))
-    out, sat = saturation.project(LIMITED, u_hat, u_cmd, start, LIM)
-    ref = [saturation.estimate(LIMITED, tuple(u_hat[i]), tuple(u_cmd[i]), start[i, 0], start[i, 2],
-                               LIM) for i in range(n)]
+    st = [saturation.step_stages(LIMITED, start[i], u_hat[i], DT) for i in range(n)]
+    stages = tuple(tuple(np.array([st[i][j][c] for i in range(n)]) for c in range(3))
+                   for j in range(4))
+    out, sat = saturation.project(LIMITED, u_hat, u_cmd, stages, LIM)
+    ref = [saturation.estimate(LIMITED, tuple(u_hat[i]), tuple(u_cmd[i]), st[i], LIM)
+           for i in range(n)]
     assert np.array_equal(out, np.array([r[0] for r in ref]))
     assert np.array_equal(sat, np.array([r[1] for r in ref]))
     assert 200 < sat.sum() < n - 200
