@@ -20,8 +20,8 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
 
-This is the form a rover runs (139-156 us a tick in CPython, measured by ``mujoco-rover bench`` as
-``fdi_ticks`` and timed alone). The testbed computes the same columns after the physics loop in one vectorised
+This is the form a rover runs (139-161 us a tick in CPython, measured by ``mujoco-rover bench`` as
+``fdi_ticks``). The testbed computes the same columns after the physics loop in one vectorised
 pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class bit for bit on the
 parallel model and within GENISA's tolerance on ``u_hat`` at the steps both converged on and
 on the dead-reckoned pose everywhere (a step not converged is dead-reckoned along the measured
