@@ -12,8 +12,10 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
   GENISA steps advance the drift-bounded generator's pose. On a step where the rover does not
   turn, the yaw channel of the inverse is set-valued (Coulomb stiction) and the reported
   ``u_hat`` is chosen in that set by :mod:`analytic_model.stiction`. On a step where a side is
-  at its traction limit the inverse is set-valued too, and :mod:`analytic_model.saturation`
-  chooses (the stiction choice is then not made: its set assumes both sides below the limit).
+  at its traction limit at all four RK4 stages the inverse is set-valued too, and
+  :mod:`analytic_model.saturation` chooses; the stiction choice is then not made, since its set
+  assumes both sides below the limit. (Known defect: a side at the limit for only part of the
+  step is not excluded from the stiction choice; README "Input residuals".)
   GENISA's first guess is the closed-form inverse of the model without the limit
   (:func:`analytic_model.dynamics.unlimited_inverse`), as in :mod:`analytic_model.batch`.
 
@@ -102,7 +104,9 @@ class OnboardFDI:
         # (measured: 2e-11 m with 1e-10, 1.4e-9 m with 1e-8; 2.4 instead of 2.0 corrections).
         opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi, tol=1e-10)
         self.genisa = rover_genisa(params, dt, opts, f, integrator)
-        self._limited = f is rover_f and params.traction_limit_n != math.inf
+        # the stages of saturation.step_stages are RK4's: the choice is made for that integrator
+        self._limited = (f is rover_f and integrator is rk4_step
+                         and params.traction_limit_n != math.inf)
         self.u_limits = (_limit(opts.u_min, lo, max), _limit(opts.u_max, hi, min))
         self.stiction = YawStiction(params, dt, (_limit(opts.u_min, lo, max),
                                                   _limit(opts.u_max, hi, min)))

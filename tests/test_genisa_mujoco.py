@@ -30,8 +30,8 @@ def test_nominal_input_residuals_unbiased(paper_runs):
 
 def test_nominal_input_residuals_peak_below_0_3_V(paper_runs):
     """Fault-free: the 1 s filtered |r_u| stays under 0.3 V after the first 5 s (measured 0.21 V
-    left, 0.24 V right at the final stop; 0.26/0.36 V before the traction limit, when the model
-    braked at 0 V on back-EMF and friction-limited MuJoCo did not)."""
+    left, 0.24 V right at the final stop; 0.26/0.36 V with the calibration before the traction
+    limit and its set-valued inverse)."""
     r = paper_runs("paper-nominal")
     for side in ("left", "right"):
         filt = moving_mean(r.extra[f"r_u.{side}"][:-1], WINDOW)
