@@ -294,60 +294,36 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
     for q_l, q_r in zip(DL, DR):
         back, turn = kd * su, kdh * sr
         fl = q_l - back + turn
-        if fl > cap:
-            fl = cap
-        elif fl < -cap:
-            fl = -cap
+        fl = cap if fl > cap else (-cap if fl < -cap else fl)
         fr = q_r - back - turn
-        if fr > cap:
-            fr = cap
-        elif fr < -cap:
-            fr = -cap
+        fr = cap if fr > cap else (-cap if fr < -cap else fr)
         a0 = im * (fl + fr) - d_u * su + x_u * sv * sr - f_u * tanh(su * ie_v)
         a1 = -x_v * su * sr - c_v * sv - f_v * tanh(sv * ie_v)
         a2 = arm * (fr - fl) - d_r * sr - f_r * tanh(sr * ie_r)
         u2, v2, r2 = su + h2 * a0, sv + h2 * a1, sr + h2 * a2
         back, turn = kd * u2, kdh * r2
         fl = q_l - back + turn
-        if fl > cap:
-            fl = cap
-        elif fl < -cap:
-            fl = -cap
+        fl = cap if fl > cap else (-cap if fl < -cap else fl)
         fr = q_r - back - turn
-        if fr > cap:
-            fr = cap
-        elif fr < -cap:
-            fr = -cap
+        fr = cap if fr > cap else (-cap if fr < -cap else fr)
         b0 = im * (fl + fr) - d_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
         b1 = -x_v * u2 * r2 - c_v * v2 - f_v * tanh(v2 * ie_v)
         b2 = arm * (fr - fl) - d_r * r2 - f_r * tanh(r2 * ie_r)
         u3, v3, r3 = su + h2 * b0, sv + h2 * b1, sr + h2 * b2
         back, turn = kd * u3, kdh * r3
         fl = q_l - back + turn
-        if fl > cap:
-            fl = cap
-        elif fl < -cap:
-            fl = -cap
+        fl = cap if fl > cap else (-cap if fl < -cap else fl)
         fr = q_r - back - turn
-        if fr > cap:
-            fr = cap
-        elif fr < -cap:
-            fr = -cap
+        fr = cap if fr > cap else (-cap if fr < -cap else fr)
         c0 = im * (fl + fr) - d_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
         c1 = -x_v * u3 * r3 - c_v * v3 - f_v * tanh(v3 * ie_v)
         c2 = arm * (fr - fl) - d_r * r3 - f_r * tanh(r3 * ie_r)
         u4, v4, r4 = su + dt * c0, sv + dt * c1, sr + dt * c2
         back, turn = kd * u4, kdh * r4
         fl = q_l - back + turn
-        if fl > cap:
-            fl = cap
-        elif fl < -cap:
-            fl = -cap
+        fl = cap if fl > cap else (-cap if fl < -cap else fl)
         fr = q_r - back - turn
-        if fr > cap:
-            fr = cap
-        elif fr < -cap:
-            fr = -cap
+        fr = cap if fr > cap else (-cap if fr < -cap else fr)
         d0 = im * (fl + fr) - d_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
         d1 = -x_v * u4 * r4 - c_v * v4 - f_v * tanh(v4 * ie_v)
         d2 = arm * (fr - fl) - d_r * r4 - f_r * tanh(r4 * ie_r)

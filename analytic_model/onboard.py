@@ -22,7 +22,7 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
 
-This is the form a rover runs (139-161 us a tick in CPython, measured by ``mujoco-rover bench`` as
+This is the form a rover runs (132-161 us a tick in CPython, measured by ``mujoco-rover bench`` as
 ``fdi_ticks``). The testbed computes the same columns after the physics loop in one vectorised
 pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class bit for bit on the
 parallel model and within GENISA's tolerance on ``u_hat`` at the steps both converged on and
@@ -139,9 +139,8 @@ class OnboardFDI:
             self._yhat.append(yhat)
             u_hat, sat = res.u_hat, False
             if self._limited:
-                stages = saturation.step_stages(self.params, self._prev_y, res.u_hat, self.dt)
-                u_hat, sat = saturation.estimate(self.params, res.u_hat, self._u[-1], stages,
-                                                 self.u_limits)
+                u_hat, sat = saturation.estimate_step(self.params, res.u_hat, self._u[-1],
+                                                      self._prev_y, self.dt, self.u_limits)
             stuck = False
             if not sat:
                 u_hat, stuck = self.stiction.estimate(res.u_hat, self._u[-1], self._prev_y[2],

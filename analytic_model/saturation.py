@@ -44,7 +44,7 @@ import numpy as np
 from .dynamics import body_acceleration
 from .params import RoverParams
 
-__all__ = ["BAND_N", "estimate", "project", "step_stages"]
+__all__ = ["BAND_N", "estimate", "estimate_step", "project", "step_stages"]
 
 BAND_N = 1e-6
 """A side within this of its limit counts as at it [N]. GENISA meets the accelerations to 1e-10
@@ -114,6 +114,20 @@ def estimate(p: RoverParams, u_hat: tuple[float, float], u_cmd: tuple[float, flo
     v_l, sat_l = _side(kv, cap, u_hat[0], u_cmd[0], tuple(lost_l), lo, hi)
     v_r, sat_r = _side(kv, cap, u_hat[1], u_cmd[1], tuple(lost_r), lo, hi)
     return (v_l, v_r), sat_l or sat_r
+
+
+def estimate_step(p: RoverParams, u_hat: tuple[float, float], u_cmd: tuple[float, float],
+                  start: Sequence[float], dt: float,
+                  u_limits: tuple[float, float]) -> tuple[tuple[float, float], bool]:
+    """:func:`estimate` from the step's start velocities, integrating the stages only when a side
+    is at its limit at the first one (a side below it there is not saturated at every stage)."""
+    k = p.coefficients
+    cap = k.traction_limit
+    lost_l, lost_r = _lost(k, ((start[0], start[1], start[2]),))
+    if (abs(k.side_volt * u_hat[0] - lost_l[0]) < cap - BAND_N
+            and abs(k.side_volt * u_hat[1] - lost_r[0]) < cap - BAND_N):
+        return u_hat, False
+    return estimate(p, u_hat, u_cmd, step_stages(p, start, u_hat, dt), u_limits)
 
 
 def project(p: RoverParams, u_hat: np.ndarray, u_cmd: np.ndarray, stages,
