@@ -56,6 +56,7 @@ from .genisa import GenisaOptions
 from .params import RoverParams
 from .onboard import residual_columns
 from .saturation import project as saturation_project
+from .saturation import touches_steps as saturation_touches
 from .stiction import project as stiction_project
 
 __all__ = ["BatchGenisa", "genisa_steps", "parallel_velocities", "dead_reckon", "fdi_columns",
@@ -426,7 +427,7 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
         YH[:, 3:] = dead_reckon(Y[0, 3:], stages, dt)
         lim, sa = saturation_project(p, g.u_hat, U[:-1], g.stages, u_limits)
         yaw, st = stiction_project(p, dt, g.u_hat, U[:-1], Y[:, 2], g.converged, u_limits,
-                                   skip=sa)
+                                   skip=sa, at_limit=saturation_touches(p, g.u_hat, g.stages))
         UH[:-1] = np.where(sa[:, None], lim, yaw)
         it[:-1] = g.iterations
         conv[:-1] = g.converged

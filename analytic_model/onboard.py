@@ -13,16 +13,16 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
   turn, the yaw channel of the inverse is set-valued (Coulomb stiction) and the reported
   ``u_hat`` is chosen in that set by :mod:`analytic_model.stiction`. On a step where a side is
   at its traction limit at all four RK4 stages the inverse is set-valued too, and
-  :mod:`analytic_model.saturation` chooses; the stiction choice is then not made, since its set
-  assumes both sides below the limit. (Known defect: a side at the limit for only part of the
-  step is not excluded from the stiction choice; README "Input residuals".)
+  :mod:`analytic_model.saturation` chooses. The stiction choice is not made on a step with a
+  side at the limit at any stage (:func:`analytic_model.saturation.touches`), since its set
+  assumes both sides below the limit throughout: such a step reports GENISA's solution.
   GENISA's first guess is the closed-form inverse of the model without the limit
   (:func:`analytic_model.dynamics.unlimited_inverse`), as in :mod:`analytic_model.batch`.
 
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
 
-This is the form a rover runs (132-161 us a tick in CPython, measured by ``mujoco-rover bench`` as
+This is the form a rover runs (137-161 us a tick in CPython, measured by ``mujoco-rover bench`` as
 ``fdi_ticks``). The testbed computes the same columns after the physics loop in one vectorised
 pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class bit for bit on the
 parallel model and within GENISA's tolerance on ``u_hat`` at the steps both converged on and
@@ -143,8 +143,15 @@ class OnboardFDI:
                                                       self._prev_y, self.dt, self.u_limits)
             stuck = False
             if not sat:
+                at_limit = None
+                if self._limited:
+                    p, g_u, start = self.params, res.u_hat, self._prev_y
+
+                    def at_limit():
+                        return saturation.touches(p, g_u, saturation.step_stages(p, start, g_u,
+                                                                                 self.dt))
                 u_hat, stuck = self.stiction.estimate(res.u_hat, self._u[-1], self._prev_y[2],
-                                                      y[2], res.converged)
+                                                      y[2], res.converged, at_limit)
             self._uhat.append(u_hat)
             self._stuck.append(stuck)
             self._saturated.append(sat)

@@ -7,7 +7,8 @@ Past the limit the voltage no longer reaches the chassis. On a step where a side
 limit at all four RK4 stages, the step's velocities do not depend on that side's voltage, so
 every voltage that keeps it there explains the measurements equally well: the inverse is a
 half-line of voltages, not a point. (A side at the limit for only part of the step still passes
-some of its voltage, and GENISA's solution there is unique: it is left alone. Where the measured
+some of its voltage, and GENISA's solution there is unique: it is left alone, and the stiction
+choice is not made on it either, :func:`touches`. Where the measured
 acceleration asks for more than ``F_max``, no voltage meets it: GENISA stops with the step
 flagged not converged.) This is the surge counterpart of the yaw stiction of
 :mod:`analytic_model.stiction`, and it is treated the same way: GENISA's own iterate (its flags,
@@ -44,7 +45,8 @@ import numpy as np
 from .dynamics import body_acceleration
 from .params import RoverParams
 
-__all__ = ["BAND_N", "estimate", "estimate_step", "project", "step_stages"]
+__all__ = ["BAND_N", "estimate", "estimate_step", "project", "step_stages", "touches",
+           "touches_steps"]
 
 BAND_N = 1e-6
 """A side within this of its limit counts as at it [N]. GENISA meets the accelerations to 1e-10
@@ -94,6 +96,39 @@ def _lost(k, stages):
         left.append(back - turn)
         right.append(back + turn)
     return left, right
+
+
+def touches(p: RoverParams, u_hat: tuple[float, float], stages) -> bool:
+    """Whether either side is at its traction limit (within :data:`BAND_N`) at *some* RK4 stage of
+    the step: ``stages`` as for :func:`estimate`. A side there for only part of the step is not
+    saturated (its inverse is a point), but the forces are no longer linear in the voltages over
+    the step, which the stiction set (:mod:`analytic_model.stiction`) assumes: the stiction
+    choice is not made on such a step."""
+    k = p.coefficients
+    cap = k.traction_limit - BAND_N
+    if cap == math.inf:
+        return False
+    kv = k.side_volt
+    lost_l, lost_r = _lost(k, stages)
+    return (any(abs(kv * u_hat[0] - q) >= cap for q in lost_l)
+            or any(abs(kv * u_hat[1] - q) >= cap for q in lost_r))
+
+
+def touches_steps(p: RoverParams, u_hat: np.ndarray, stages) -> np.ndarray:
+    """:func:`touches` over all steps at once (``u_hat`` and ``stages`` as for :func:`project`);
+    bool, shape (K,)."""
+    u_hat = np.asarray(u_hat, dtype=float)
+    k = p.coefficients
+    cap = k.traction_limit - BAND_N
+    out = np.zeros(len(u_hat), dtype=bool)
+    if cap == math.inf:
+        return out
+    kv = k.side_volt
+    lost_l, lost_r = _lost(k, stages)
+    for j, lost in ((0, lost_l), (1, lost_r)):
+        for q in lost:
+            out |= np.abs(kv * u_hat[:, j] - q) >= cap
+    return out
 
 
 def estimate(p: RoverParams, u_hat: tuple[float, float], u_cmd: tuple[float, float],

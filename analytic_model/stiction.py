@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import Callable
 
 import numpy as np
 
@@ -103,11 +104,16 @@ class YawStiction:
         self._hold: float | None = None    # the held mean, until the next residual is fed
 
     def estimate(self, u_hat: tuple[float, float], u_cmd: tuple[float, float], r0: float,
-                 r1: float, converged: bool) -> tuple[tuple[float, float], bool]:
+                 r1: float, converged: bool,
+                 at_limit: Callable[[], bool] | None = None) -> tuple[tuple[float, float], bool]:
         """The reported ``u_hat`` of one step and whether the step was stuck.
 
         ``u_hat`` is GENISA's solution, ``u_cmd`` the command held over the step, ``r0``, ``r1``
-        the measured yaw rates at its ends.
+        the measured yaw rates at its ends. ``at_limit``, called only on a step that would be
+        stuck, says whether a side is at its traction limit at some stage of the step
+        (:func:`analytic_model.saturation.touches`): the set above assumes forces linear in the
+        voltages, so such a step is left as it is, neither stuck nor held (as ``project``'s
+        ``at_limit``).
         """
         d_star = u_hat[1] - u_hat[0]
         if not converged:
@@ -115,6 +121,8 @@ class YawStiction:
         if not (abs(r0) <= self.band and abs(r1) <= self.band):   # NaN: not stuck, as project()
             self._hist.append(d_star - (u_cmd[1] - u_cmd[0]))
             self._hold = None
+            return u_hat, False
+        if at_limit is not None and at_limit():
             return u_hat, False
         if self._hold is None:         # once per stuck stretch: nothing is fed during one
             full = len(self._hist) == self._hist.maxlen
@@ -132,12 +140,15 @@ class YawStiction:
 
 def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: np.ndarray,
             converged: np.ndarray, u_limits: tuple[float, float], band: float | None = None,
-            hold_s: float = HOLD_S, skip: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+            hold_s: float = HOLD_S, skip: np.ndarray | None = None,
+            at_limit: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:class:`YawStiction` over all steps at once.
 
     ``skip`` (bool, shape (K,)) marks steps the tick form is not called on (a side at its
-    traction limit, :mod:`analytic_model.saturation`): left as they are, neither stuck nor fed
-    into the held residual.
+    traction limit throughout, :mod:`analytic_model.saturation`): left as they are, neither stuck
+    nor fed into the held residual. ``at_limit`` (bool, shape (K,)) marks steps with a side at its
+    limit at some stage (:func:`analytic_model.saturation.touches_steps`): those that would be
+    stuck are treated as ``skip``'s, as the tick form's ``at_limit``.
 
     Parameters
     ----------
@@ -163,9 +174,13 @@ def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: 
     d_cmd = u_cmd[:, 1] - u_cmd[:, 0]
     in_band = np.abs(r) <= b
     stuck = in_band[:-1] & in_band[1:] & conv
+    left = np.zeros(len(stuck), dtype=bool)
     if skip is not None:
-        stuck &= ~np.asarray(skip, dtype=bool)
-        conv = conv & ~np.asarray(skip, dtype=bool)
+        left |= np.asarray(skip, dtype=bool)
+    if at_limit is not None:
+        left |= np.asarray(at_limit, dtype=bool) & stuck
+    stuck &= ~left
+    conv = conv & ~left
     feed = conv & ~stuck
     # Held value at each step: mean of the last n_hold fed residuals before it, 0 until there
     # are n_hold of them.

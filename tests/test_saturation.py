@@ -205,3 +205,33 @@ def test_tick_form_matches_the_one_pass_form_through_saturated_steps(saturating_
     for name in ("uhat.left", "uhat.right"):
         assert np.nanmax(np.abs(ref[name] - cols[name])) < 1e-6
     assert fdi.genisa_stats()["saturated_steps"] == stats["saturated_steps"]
+
+
+def test_a_step_partly_at_the_limit_gets_no_stiction_choice():
+    """Not turning, both sides past the limit at the start and below it by the end (accelerating
+    from 0.5 m/s), 0.5 V of commanded difference the model never got. The stiction set
+    (analytic_model.stiction) assumes forces linear in the voltages over the step; before the
+    fix (found by review) the choice was made here anyway and the reported voltages missed the
+    step's surge acceleration by 0.28 m/s^2. Now both forms report GENISA's solution, which
+    reproduces the step, and flag the step neither stuck nor saturated."""
+    v_app = _boundary_at_start() + 0.05
+    x0 = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
+    x1 = rk4_step(f, x0, [v_app, v_app], DT, LIMITED)
+    assert x1[2] == 0.0                                   # symmetric: the rover does not turn
+    stages = saturation.step_stages(LIMITED, x0, (v_app, v_app), DT)
+    assert saturation.touches(LIMITED, (v_app, v_app), stages)
+    assert saturation.estimate(LIMITED, (v_app, v_app), (v_app, v_app), stages, LIM)[1] is False
+    Y = np.array([x0, x1])
+    U = np.array([[v_app - 0.25, v_app + 0.25]] * 2)
+    cols, stats = batch.fdi_columns(LIMITED, DT, Y, U)
+    fdi = OnboardFDI(LIMITED, DT)
+    for y, u in zip(Y, U):
+        fdi.step(y, u)
+    for c in (cols, fdi.columns()):
+        assert c["genisa.yaw_stuck"][0] == 0 and c["genisa.saturated"][0] == 0
+        uh = [c["uhat.left"][0], c["uhat.right"][0]]
+        # GENISA's tolerance, 1e-10 m/s^2, over a volt gain of ~1 m/s^2/V
+        assert max(abs(v - v_app) for v in uh) < 1e-8
+        y = rk4_step(f, x0, uh, DT, LIMITED)
+        assert max(abs(a - b) for a, b in zip(y[:3], x1[:3])) < 1e-10
+    assert stats["yaw_stuck_steps"] == 0 and fdi.genisa_stats()["yaw_stuck_steps"] == 0
