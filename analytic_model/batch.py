@@ -31,8 +31,9 @@ RK4, forward-difference Jacobian, tolerance, cap, input bounds, the same flags) 
 suit arrays and differ from the streaming default:
 the first guess is the closed-form inverse of the model's derivative at the midpoint state the
 targets imply (the exact input gain ``Bv`` below the traction limit,
-:func:`analytic_model.dynamics.unlimited_inverse`; no previous step needed; the tick form uses the
-same guess), and the Jacobian is computed by
+:func:`analytic_model.dynamics.unlimited_inverse`, with a side near the limit started at its
+edge, :func:`analytic_model.dynamics.inverse_guess`; no previous step needed; the tick form uses
+the same guess), and the Jacobian is computed by
 forward differences once per step at that guess and then refreshed by Broyden's secant update
 (``jacobian="fd-once"``; ``"fd"`` recomputes it at every iterate), with no contraction-triggered
 refresh (a step that stops contracting runs to the cap and is flagged). At converged steps the
@@ -51,7 +52,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .dynamics import array_clip, body_acceleration, unlimited_inverse
+from .dynamics import array_clip, body_acceleration, inverse_guess
 from .genisa import GenisaOptions
 from .params import RoverParams
 from .onboard import residual_columns
@@ -175,8 +176,9 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
     n = len(su)
 
     # First guess: below the traction limit nu_dot = A0(nu) + Bv V is affine in V with a constant
-    # gain, so the derivative at the midpoint state the targets imply is inverted in closed form.
-    g_l, g_r = unlimited_inverse(su, sv, sr, tu, tr, dt, k, array_tanh)
+    # gain, so the derivative at the midpoint state the targets imply is inverted in closed form;
+    # a side near the limit starts at its edge (inverse_guess).
+    g_l, g_r = inverse_guess(su, sv, sr, tu, tr, dt, k, array_tanh)
     v_l = np.clip(g_l, lo, hi)
     v_r = np.clip(g_r, lo, hi)
     # As Genisa.step: a step "hit a bound" when its last correction was clipped (a clipped first

@@ -72,6 +72,8 @@ __all__ = [
     "body_acceleration",
     "array_clip",
     "unlimited_inverse",
+    "inverse_guess",
+    "NEAR_LIMIT_N",
     "f",
     "f_array",
     "input_matrix",
@@ -336,6 +338,63 @@ def unlimited_inverse(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tan
     common = (t_u - a[0]) / k.volt_surge
     differential = (t_r - a[2]) / k.volt_yaw
     return 0.5 * (common - differential), 0.5 * (common + differential)
+
+
+NEAR_LIMIT_N = 5.5
+"""A side whose midpoint demand in :func:`unlimited_inverse` comes within this of the traction
+limit starts GENISA at the edge of the limit (:func:`inverse_guess`) [N]. On seeded white +-12 V
+inputs (the harshest the round trip uses: a jump of up to 24 V every step) the midpoint demand
+of a side that stays at the limit over the whole step lies 5.1 N below to 2.2 N above it, and a
+side that never reaches the limit stays 0.97 N or more below it (seed 0, measured): 5.5 N takes
+every such side to the edge, and starts a side that is below the limit at most 5.5 N / side_volt
+(0.33 V on the shipped rover) from its solution, one correction in the smooth region."""
+
+
+def inverse_guess(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=math.tanh):
+    """GENISA's first guess for the rover: :func:`unlimited_inverse`, with a side near its limit
+    started at the edge of the limit.
+
+    A side whose demand at the midpoint state, under the unlimited inverse, is within
+    :data:`NEAR_LIMIT_N` of ``+-traction_limit`` (or past it) is given the voltage that just keeps
+    it at the limit at both ends of the velocity path the targets imply (``u + c dt t_u``,
+    ``r + c dt t_r``, ``c`` = 0 and 1; the back-EMF is linear along it, so its ends bound it):
+    ``max`` (or ``min``) of ``(+-F_max + lost_s) / side_volt``. Started from the unlimited
+    inverse itself, such a side sits on the kink of the clip, part of the step past the limit and
+    part below, and Newton's finite-difference slopes there are neither side's: 3.86 corrections
+    a step on white +-12 V inputs, against 1.79 from the edge (``tests/test_genisa.py``). Floats
+    or arrays (with ``tanh`` the array function).
+
+    Returns
+    -------
+    tuple of 2 (float or numpy.ndarray)
+        ``(V_L, V_R)`` [V], unbounded.
+    """
+    v_l, v_r = unlimited_inverse(su, sv, sr, t_u, t_r, dt, k, tanh)
+    cap = k.traction_limit
+    if cap == math.inf:
+        return v_l, v_r
+    kv, kd, kdh = k.side_volt, k.side_speed, k.side_speed_arm
+    near = cap - NEAR_LIMIT_N
+    u1, r1 = su + dt * t_u, sr + dt * t_r
+    um, rm = su + 0.5 * dt * t_u, sr + 0.5 * dt * t_r
+    # back-EMF part of each side's demand ("lost"), as body_acceleration forms it
+    sides = ((v_l, kd * su - kdh * sr, kd * um - kdh * rm, kd * u1 - kdh * r1),
+             (v_r, kd * su + kdh * sr, kd * um + kdh * rm, kd * u1 + kdh * r1))
+    out = []
+    if isinstance(v_l, np.ndarray):
+        for v, q0, qm, q1 in sides:
+            d = kv * v - qm
+            v = np.where(d >= near, np.maximum(cap + q0, cap + q1) / kv, v)
+            out.append(np.where(d <= -near, np.minimum(q0 - cap, q1 - cap) / kv, v))
+    else:
+        for v, q0, qm, q1 in sides:
+            d = kv * v - qm
+            if d >= near:
+                v = max(cap + q0, cap + q1) / kv
+            elif d <= -near:
+                v = min(q0 - cap, q1 - cap) / kv
+            out.append(v)
+    return out[0], out[1]
 
 
 def f(x: Sequence[float], u: Sequence[float], p: RoverParams) -> tuple[float, ...]:

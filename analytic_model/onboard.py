@@ -16,8 +16,9 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
   :mod:`analytic_model.saturation` chooses. The stiction choice is not made on a step with a
   side at the limit at any stage (:func:`analytic_model.saturation.touches`), since its set
   assumes both sides below the limit throughout: such a step reports GENISA's solution.
-  GENISA's first guess is the closed-form inverse of the model without the limit
-  (:func:`analytic_model.dynamics.unlimited_inverse`), as in :mod:`analytic_model.batch`.
+  GENISA's first guess is the closed-form inverse of the model without the limit, with a side
+  near the limit started at its edge (:func:`analytic_model.dynamics.inverse_guess`), as in
+  :mod:`analytic_model.batch`.
 
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
@@ -39,7 +40,7 @@ import numpy as np
 
 from . import saturation
 from .dynamics import f as rover_f
-from .dynamics import unlimited_inverse
+from .dynamics import inverse_guess
 from .genisa import Genisa, GenisaOptions, MeanAcceleration
 from .integrate import rk4_step
 from .params import RoverParams
@@ -61,19 +62,20 @@ def rover_genisa(params: RoverParams, dt: float, options: GenisaOptions | None =
     """GENISA on the rover's surge and yaw step-mean accelerations, as the onboard FDI runs it.
 
     For the rover model (``f`` the default) it gets the model's own first guess, the closed-form
-    inverse without the traction limit (:func:`analytic_model.dynamics.unlimited_inverse`), and
-    the slope below the limit as its Jacobian floor: past the limit a side's column vanishes, and
-    without them Newton started there cannot move that side (:class:`Genisa`).
+    inverse without the traction limit with a side near the limit started at its edge
+    (:func:`analytic_model.dynamics.inverse_guess`), and the slope below the limit as its
+    Jacobian floor: past the limit a side's column vanishes, and without them Newton started
+    there cannot move that side (:class:`Genisa`).
     """
     guess: Callable | None = None
     floor = None
     if f is rover_f:
         k = params.coefficients
 
-        def _unlimited(x, tgt):
-            return list(unlimited_inverse(x[0], x[1], x[2], tgt[0], tgt[1], dt, k))
+        def _guess(x, tgt):
+            return list(inverse_guess(x[0], x[1], x[2], tgt[0], tgt[1], dt, k))
 
-        guess = _unlimited
+        guess = _guess
         floor = [[k.volt_surge, k.volt_surge], [-k.volt_yaw, k.volt_yaw]]
     return Genisa(f, params, dt, output=MeanAcceleration(indices=(0, 2)), options=options,
                   integrator=integrator, first_guess=guess, jacobian_floor=floor)

@@ -63,7 +63,7 @@ def main() -> None:
         return lambda: rover_genisa(p, DT, opts)
 
     for name, make in [
-        ("onboard (rover_genisa: unlimited-inverse first guess, Jacobian floor; fd-once + "
+        ("onboard (rover_genisa: inverse_guess first guess, Jacobian floor; fd-once + "
          "Broyden per step)", onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10))),
         ("same, tol 1e-8", onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-8))),
         ("same, fresh FD Jacobian at every iterate",

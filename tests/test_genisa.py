@@ -318,7 +318,10 @@ def test_round_trip_through_the_traction_limit_on_the_shipped_model():
     a side past it. The onboard FDI (predictor first guess, Jacobian floor, set-valued choice,
     analytic_model.saturation) reports the applied voltage on every step, to GENISA's tolerance:
     below the limit it is the unique inverse, at it the command lies in the set (the model was
-    driven by it). Every step converges (none is out of reach: the model made them)."""
+    driven by it). Every step converges (none is out of reach: the model made them), in at most
+    2 corrections a step on average, in both forms: the first guess starts a side near the limit
+    at its edge (analytic_model.dynamics.inverse_guess; 3.86 corrections from the unlimited
+    inverse alone, which leaves such a side on the clip's kink)."""
     from analytic_model import calibration
     from analytic_model.onboard import OnboardFDI
     p = calibration.default_params()
@@ -332,4 +335,11 @@ def test_round_trip_through_the_traction_limit_on_the_shipped_model():
     uh = np.column_stack([cols["uhat.left"], cols["uhat.right"]])[:-1]
     assert stats["saturated_steps"] > 500                      # the limit is crossed (877 measured)
     assert stats["nonconverged_steps"] == 0 and stats["bound_steps"] == 0
-    assert np.abs(uh - U[:-1]).max() < 1e-6                    # 1.5e-10 V measured
+    assert np.abs(uh - U[:-1]).max() < 1e-6                    # 2.7e-10 V measured
+    assert stats["mean_iterations"] <= 2.0                     # 1.78 measured
+    from analytic_model import batch
+    cols, stats = batch.fdi_columns(p, 0.01, X[:-1], U)        # the one-pass form
+    uh = np.column_stack([cols["uhat.left"], cols["uhat.right"]])[:-1]
+    assert stats["nonconverged_steps"] == 0 and stats["bound_steps"] == 0
+    assert np.abs(uh - U[:-1]).max() < 1e-6                    # 3.3e-10 V measured
+    assert stats["mean_iterations"] <= 2.0                     # 1.81 measured

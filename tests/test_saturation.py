@@ -235,3 +235,44 @@ def test_a_step_partly_at_the_limit_gets_no_stiction_choice():
         y = rk4_step(f, x0, uh, DT, LIMITED)
         assert max(abs(a - b) for a, b in zip(y[:3], x1[:3])) < 1e-10
     assert stats["yaw_stuck_steps"] == 0 and fdi.genisa_stats()["yaw_stuck_steps"] == 0
+
+
+def test_the_first_guess_starts_a_side_near_the_limit_at_its_edge():
+    """analytic_model.dynamics.inverse_guess: the unlimited closed form, except a side whose
+    midpoint demand comes within NEAR_LIMIT_N of the limit, which gets the voltage that just
+    keeps it at the limit at both ends of the velocity path the targets imply. Scalar and array
+    forms are the same operations (to the last bit of math.tanh against np.tanh)."""
+    from analytic_model.dynamics import NEAR_LIMIT_N, inverse_guess
+    k = LIMITED.coefficients
+    kv, kd, kdh = k.side_volt, k.side_speed, k.side_speed_arm
+    rng = np.random.default_rng(11)
+    n = 3000
+    S = rng.uniform([-1.5, -0.1, -2.0], [1.5, 0.1, 2.0], size=(n, 3))
+    T = rng.uniform([-6.0, -30.0], [6.0, 30.0], size=(n, 2))
+    arr = inverse_guess(S[:, 0], S[:, 1], S[:, 2], T[:, 0], T[:, 1], DT, k, np.tanh)
+    edge = 0
+    for i in range(n):
+        su, sv, sr = S[i]
+        tu, tr = T[i]
+        g = inverse_guess(su, sv, sr, tu, tr, DT, k)
+        assert g[0] == pytest.approx(arr[0][i], abs=1e-12)
+        assert g[1] == pytest.approx(arr[1][i], abs=1e-12)
+        free = unlimited_inverse(su, sv, sr, tu, tr, DT, k)
+        um, rm = su + 0.5 * DT * tu, sr + 0.5 * DT * tr
+        u1, r1 = su + DT * tu, sr + DT * tr
+        for j, sgn in ((0, -1.0), (1, 1.0)):
+            d_mid = kv * free[j] - (kd * um + sgn * kdh * rm)
+            if abs(d_mid) < 60.0 - NEAR_LIMIT_N:
+                assert g[j] == free[j]
+                continue
+            edge += 1
+            ends = [kv * g[j] - (kd * a + sgn * kdh * b) for a, b in ((su, sr), (u1, r1))]
+            # at the limit at both ends, on it at one (rounding of ~100 N terms)
+            if d_mid > 0:
+                assert min(ends) == pytest.approx(60.0, abs=1e-9)
+            else:
+                assert max(ends) == pytest.approx(-60.0, abs=1e-9)
+    assert edge > 300
+    # without a limit it is the unlimited inverse
+    assert inverse_guess(0.5, 0.0, 0.1, 50.0, 0.0, DT, SKID.coefficients) == \
+        unlimited_inverse(0.5, 0.0, 0.1, 50.0, 0.0, DT, SKID.coefficients)
