@@ -271,7 +271,11 @@ def fit_report(p: RoverParams, mans: list[Manoeuvre]) -> dict:
 # ------------------------------------------------------------------------ the fit
 
 def _params(base: dict, theta: np.ndarray) -> RoverParams:
-    return RoverParams.from_dict({**base, **dict(zip(FITTED, (float(v) for v in theta)))})
+    # Clamped to FITTED's bounds: mujoco.minimize can step a rounding error past a bound (a fit of
+    # a suspended rover variant stopped on surge_friction_n = -1.7e-18, which RoverParams
+    # refuses). Inside the bounds this is the identity.
+    vals = (min(max(float(v), b[1]), b[2]) for v, b in zip(theta, FITTED.values()))
+    return RoverParams.from_dict({**base, **dict(zip(FITTED, vals))})
 
 
 def fit(base: dict, mans: list[Manoeuvre], max_iter: int = 60) -> tuple[RoverParams, int]:
