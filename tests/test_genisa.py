@@ -341,5 +341,5 @@ def test_round_trip_through_the_traction_limit_on_the_shipped_model():
     cols, stats = batch.fdi_columns(p, 0.01, X[:-1], U)        # the one-pass form
     uh = np.column_stack([cols["uhat.left"], cols["uhat.right"]])[:-1]
     assert stats["nonconverged_steps"] == 0 and stats["bound_steps"] == 0
-    assert np.abs(uh - U[:-1]).max() < 1e-6                    # 3.3e-10 V measured
-    assert stats["mean_iterations"] <= 2.0                     # 1.81 measured
+    assert np.abs(uh - U[:-1]).max() < 1e-6                    # 1.1e-10 V measured
+    assert stats["mean_iterations"] <= 2.0                     # 1.80 measured
