@@ -361,7 +361,7 @@ def inverse_guess(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=ma
     ``max`` (or ``min``) of ``(+-F_max + lost_s) / side_volt``. Started from the unlimited
     inverse itself, such a side sits on the kink of the clip, part of the step past the limit and
     part below, and Newton's finite-difference slopes there are neither side's: 3.86 corrections
-    a step on white +-12 V inputs, against 1.79 from the edge (``tests/test_genisa.py``). Floats
+    a step on white +-12 V inputs, against 1.78 from the edge (``tests/test_genisa.py``). Floats
     or arrays (with ``tanh`` the array function).
 
     Returns
