@@ -57,7 +57,7 @@ from .genisa import GenisaOptions
 from .params import RoverParams
 from .onboard import residual_columns
 from .saturation import project as saturation_project
-from .saturation import touches_steps as saturation_touches
+from .saturation import difference_band_steps as saturation_band
 from .stiction import project as stiction_project
 
 __all__ = ["BatchGenisa", "genisa_steps", "parallel_velocities", "dead_reckon", "fdi_columns",
@@ -150,9 +150,9 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         ``"fd-once"`` (default): forward differences once per step, at the first guess, then
         Broyden's secant update after every correction (no extra integration). ``"fd"``: forward
         differences at every iterate (Newton proper: fewer corrections, each three times the
-        cost). Measured on paper-input-fault: 1.50 corrections per step and 14 ms per 100 s with
-        ``"fd-once"``, 1.46 and 35 ms with ``"fd"``; on white random +-12 V inputs 2.09 and 1.90
-        (``benchmarks/genisa_options.py``, ``tests/test_batch.py``).
+        cost). Measured on paper-input-fault: 1.59 corrections per step and 25 ms per 100 s with
+        ``"fd-once"``, 1.58 and 45 ms with ``"fd"``; on white random +-12 V inputs to the model
+        without its limit 2.24 and 2.02 (``benchmarks/genisa_options.py``, ``tests/test_batch.py``).
 
     Raises
     ------
@@ -428,8 +428,9 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
                        for st, m in zip(g.stages, (y0, mid, mid, y1)))
         YH[:, 3:] = dead_reckon(Y[0, 3:], stages, dt)
         lim, sa = saturation_project(p, g.u_hat, U[:-1], g.stages, u_limits)
+        d_lo, d_hi, touched = saturation_band(p, g.u_hat, g.stages)
         yaw, st = stiction_project(p, dt, g.u_hat, U[:-1], Y[:, 2], g.converged, u_limits,
-                                   skip=sa, at_limit=saturation_touches(p, g.u_hat, g.stages))
+                                   skip=sa, at_limit=touched, d_band=(d_lo, d_hi))
         UH[:-1] = np.where(sa[:, None], lim, yaw)
         it[:-1] = g.iterations
         conv[:-1] = g.converged

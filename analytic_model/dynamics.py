@@ -322,11 +322,10 @@ def unlimited_inverse(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tan
 
     The model without its traction limit is affine in ``V`` with the constant gains
     ``volt_surge`` and ``volt_yaw``, so its derivative at the midpoint state the targets imply
-    (``u + dt t_u / 2``, ``r + dt t_r / 2``) is inverted exactly: GENISA's first guess
-    (:mod:`analytic_model.batch`, :class:`analytic_model.onboard.OnboardFDI`), O(dt^2) from the
-    step-mean solution below the limit. Past the limit it puts the side at the limit at the
-    midpoint state, from where Newton (with the Jacobian floor) moves it into or out of
-    saturation as the step needs. Floats or arrays.
+    (``u + dt t_u / 2``, ``r + dt t_r / 2``) is inverted exactly, O(dt^2) from the step-mean
+    solution below the limit. Past the limit it puts the side at the limit at the midpoint state,
+    on the clip's kink: GENISA's first guess (:func:`inverse_guess`) moves a side near the limit
+    to the edge instead. Floats or arrays.
 
     Returns
     -------
@@ -342,12 +341,16 @@ def unlimited_inverse(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tan
 
 NEAR_LIMIT_N = 5.5
 """A side whose midpoint demand in :func:`unlimited_inverse` comes within this of the traction
-limit starts GENISA at the edge of the limit (:func:`inverse_guess`) [N]. On seeded white +-12 V
-inputs (the harshest the round trip uses: a jump of up to 24 V every step) the midpoint demand
-of a side that stays at the limit over the whole step lies 5.1 N below to 2.2 N above it, and a
-side that never reaches the limit stays 0.97 N or more below it (seed 0, measured): 5.5 N takes
-every such side to the edge, and starts a side that is below the limit at most 5.5 N / side_volt
-(0.33 V on the shipped rover) from its solution, one correction in the smooth region."""
+limit starts GENISA at the edge of the limit (:func:`inverse_guess`) [N]. Tuned, in N (it does
+not scale with ``dt``, the back-EMF or the limit), on seed 0 of the inputs the round trip is
+scored on, seeded white +-12 V (the harshest: a jump of up to 24 V every step): there the
+midpoint demand of a side that stays at the limit over the whole step lies 5.1 N below to 2.2 N
+above it (5.19 N below on seeds 0-3), and a side that never reaches the limit stays 0.97 N or
+more below it (measured). The trade-off, seed 0: the 878 steps with a side at the limit take
+1.61 corrections instead of 4.04; the 27 with a side below the limit but within 5.5 N of it,
+started at the edge up to 0.49 V (0.54 V on seed 1) from their solution, take 5.7 (4 to 9)
+instead of 3.3. On the MuJoCo paper runs the mean rises slightly (1.482 to 1.488 with ideal
+sensors, 3.10 to 3.28 with the default noise; README "Input residuals")."""
 
 
 def inverse_guess(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=math.tanh):
@@ -381,11 +384,14 @@ def inverse_guess(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=ma
     sides = ((v_l, kd * su - kdh * sr, kd * um - kdh * rm, kd * u1 - kdh * r1),
              (v_r, kd * su + kdh * sr, kd * um + kdh * rm, kd * u1 + kdh * r1))
     out = []
+    if near <= 0.0:              # a limit this low: every side is near it; no edge start
+        return v_l, v_r
     if isinstance(v_l, np.ndarray):
         for v, q0, qm, q1 in sides:
             d = kv * v - qm
-            v = np.where(d >= near, np.maximum(cap + q0, cap + q1) / kv, v)
-            out.append(np.where(d <= -near, np.minimum(q0 - cap, q1 - cap) / kv, v))
+            v = np.where(d >= near, np.maximum(cap + q0, cap + q1) / kv,
+                         np.where(d <= -near, np.minimum(q0 - cap, q1 - cap) / kv, v))
+            out.append(v)
     else:
         for v, q0, qm, q1 in sides:
             d = kv * v - qm

@@ -13,9 +13,11 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
   turn, the yaw channel of the inverse is set-valued (Coulomb stiction) and the reported
   ``u_hat`` is chosen in that set by :mod:`analytic_model.stiction`. On a step where a side is
   at its traction limit at all four RK4 stages the inverse is set-valued too, and
-  :mod:`analytic_model.saturation` chooses. The stiction choice is not made on a step with a
-  side at the limit at any stage (:func:`analytic_model.saturation.touches`), since its set
-  assumes both sides below the limit throughout: such a step reports GENISA's solution.
+  :mod:`analytic_model.saturation` chooses. The stiction set assumes both sides below the limit
+  throughout, so (with RK4 and the rover model, where the stages are known) the stiction choice
+  is not made on a step with a side at the limit at any stage (such a step reports GENISA's
+  solution), and elsewhere it is kept to the differences that leave both sides below it
+  (:func:`analytic_model.saturation.difference_band`).
   GENISA's first guess is the closed-form inverse of the model without the limit, with a side
   near the limit started at its edge (:func:`analytic_model.dynamics.inverse_guess`), as in
   :mod:`analytic_model.batch`.
@@ -23,7 +25,7 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
 
-This is the form a rover runs (137-161 us a tick in CPython, measured by ``mujoco-rover bench`` as
+This is the form a rover runs (143-161 us a tick in CPython, measured by ``mujoco-rover bench`` as
 ``fdi_ticks``). The testbed computes the same columns after the physics loop in one vectorised
 pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class bit for bit on the
 parallel model and within GENISA's tolerance on ``u_hat`` at the steps both converged on and
@@ -145,15 +147,15 @@ class OnboardFDI:
                                                       self._prev_y, self.dt, self.u_limits)
             stuck = False
             if not sat:
-                at_limit = None
+                below_limit = None
                 if self._limited:
                     p, g_u, start = self.params, res.u_hat, self._prev_y
 
-                    def at_limit():
-                        return saturation.touches(p, g_u, saturation.step_stages(p, start, g_u,
-                                                                                 self.dt))
+                    def below_limit():
+                        return saturation.difference_band(
+                            p, g_u, saturation.step_stages(p, start, g_u, self.dt))
                 u_hat, stuck = self.stiction.estimate(res.u_hat, self._u[-1], self._prev_y[2],
-                                                      y[2], res.converged, at_limit)
+                                                      y[2], res.converged, below_limit)
             self._uhat.append(u_hat)
             self._stuck.append(stuck)
             self._saturated.append(sat)

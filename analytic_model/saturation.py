@@ -45,8 +45,8 @@ import numpy as np
 from .dynamics import body_acceleration
 from .params import RoverParams
 
-__all__ = ["BAND_N", "estimate", "estimate_step", "project", "step_stages", "touches",
-           "touches_steps"]
+__all__ = ["BAND_N", "difference_band", "difference_band_steps", "estimate", "estimate_step",
+           "project", "step_stages", "touches", "touches_steps"]
 
 BAND_N = 1e-6
 """A side within this of its limit counts as at it [N]. GENISA meets the accelerations to 1e-10
@@ -129,6 +129,54 @@ def touches_steps(p: RoverParams, u_hat: np.ndarray, stages) -> np.ndarray:
         for q in lost:
             out |= np.abs(kv * u_hat[:, j] - q) >= cap
     return out
+
+
+def _band_bounds(kv: float, cap: float, s, lost_l, lost_r):
+    """Lower and upper bounds on ``D = V_R - V_L`` at the sum ``s = V_L + V_R`` that keep every
+    stage's demand within ``+-cap``: left ``|kv (s - D) / 2 - q| <= cap``, right
+    ``|kv (s + D) / 2 - q| <= cap``. Floats or arrays (the same operations)."""
+    lows = [s - 2.0 * (q + cap) / kv for q in lost_l] + [2.0 * (q - cap) / kv - s for q in lost_r]
+    highs = [s - 2.0 * (q - cap) / kv for q in lost_l] + [2.0 * (q + cap) / kv - s for q in lost_r]
+    return lows, highs
+
+
+def difference_band(p: RoverParams, u_hat: tuple[float, float], stages) -> tuple[float, float] | None:
+    """The voltage differences that keep both sides below the limit over the step, for the stiction
+    choice (:mod:`analytic_model.stiction`), or None where GENISA's solution already touches it
+    (:func:`touches`; the choice is not made there).
+
+    The stiction set moves ``D = V_R - V_L`` at the sum GENISA found, with the step's motion
+    unchanged; it assumes forces linear in the voltages, so it holds only where both sides stay
+    below the limit at every stage (within :data:`BAND_N`) at the stages' velocities ``stages``
+    (GENISA's accepted step). Returns ``(lo, hi)`` with ``lo <= D* <= hi``; ``(-inf, inf)``
+    without a limit.
+    """
+    k = p.coefficients
+    cap = k.traction_limit - BAND_N
+    if cap == math.inf:
+        return -math.inf, math.inf
+    lost_l, lost_r = _lost(k, stages)
+    kv = k.side_volt
+    if (any(abs(kv * u_hat[0] - q) >= cap for q in lost_l)
+            or any(abs(kv * u_hat[1] - q) >= cap for q in lost_r)):
+        return None
+    lows, highs = _band_bounds(kv, cap, u_hat[0] + u_hat[1], lost_l, lost_r)
+    return max(lows), min(highs)
+
+
+def difference_band_steps(p: RoverParams, u_hat: np.ndarray, stages):
+    """:func:`difference_band` over all steps at once: ``(lo, hi, touched)``, arrays of shape (K,),
+    ``touched`` where the scalar form returns None (:func:`touches_steps`; ``lo``, ``hi`` are then
+    meaningless)."""
+    u_hat = np.asarray(u_hat, dtype=float)
+    k = p.coefficients
+    cap = k.traction_limit - BAND_N
+    n = len(u_hat)
+    if cap == math.inf:
+        return np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n, dtype=bool)
+    lost_l, lost_r = _lost(k, stages)
+    lows, highs = _band_bounds(k.side_volt, cap, u_hat[:, 0] + u_hat[:, 1], lost_l, lost_r)
+    return (np.maximum.reduce(lows), np.minimum.reduce(highs), touches_steps(p, u_hat, stages))
 
 
 def estimate(p: RoverParams, u_hat: tuple[float, float], u_cmd: tuple[float, float],

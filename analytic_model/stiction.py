@@ -105,15 +105,17 @@ class YawStiction:
 
     def estimate(self, u_hat: tuple[float, float], u_cmd: tuple[float, float], r0: float,
                  r1: float, converged: bool,
-                 at_limit: Callable[[], bool] | None = None) -> tuple[tuple[float, float], bool]:
+                 below_limit: Callable[[], tuple[float, float] | None] | None = None,
+                 ) -> tuple[tuple[float, float], bool]:
         """The reported ``u_hat`` of one step and whether the step was stuck.
 
         ``u_hat`` is GENISA's solution, ``u_cmd`` the command held over the step, ``r0``, ``r1``
-        the measured yaw rates at its ends. ``at_limit``, called only on a step that would be
-        stuck, says whether a side is at its traction limit at some stage of the step
-        (:func:`analytic_model.saturation.touches`): the set above assumes forces linear in the
-        voltages, so such a step is left as it is, neither stuck nor held (as ``project``'s
-        ``at_limit``).
+        the measured yaw rates at its ends. ``below_limit``, called only on a step that would be
+        stuck, gives the differences ``D`` that keep both sides below their traction limit over
+        the step (:func:`analytic_model.saturation.difference_band`): the set above assumes
+        forces linear in the voltages, so it is intersected with them; None where GENISA's
+        solution is at the limit at some stage, and the step is then left as it is, neither
+        stuck nor held (as ``project``'s ``at_limit``).
         """
         d_star = u_hat[1] - u_hat[0]
         if not converged:
@@ -122,8 +124,11 @@ class YawStiction:
             self._hist.append(d_star - (u_cmd[1] - u_cmd[0]))
             self._hold = None
             return u_hat, False
-        if at_limit is not None and at_limit():
-            return u_hat, False
+        band = None
+        if below_limit is not None:
+            band = below_limit()
+            if band is None:
+                return u_hat, False
         if self._hold is None:         # once per stuck stretch: nothing is fed during one
             full = len(self._hist) == self._hist.maxlen
             self._hold = sum(self._hist) / len(self._hist) if full else 0.0
@@ -132,6 +137,8 @@ class YawStiction:
         t = math.tanh(0.5 * (r0 + r1) * self.ie_r)
         lo = max(d_star + self.width * (-1.0 - t), s - 2.0 * self.hi, 2.0 * self.lo - s)
         hi = min(d_star + self.width * (1.0 - t), s - 2.0 * self.lo, 2.0 * self.hi - s)
+        if band is not None:
+            lo, hi = max(lo, band[0]), min(hi, band[1])
         if lo > hi:            # only for a u_hat outside the limits (D* is always in the set)
             return u_hat, True
         d = min(max(u_cmd[1] - u_cmd[0] + hold, lo), hi)
@@ -141,14 +148,17 @@ class YawStiction:
 def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: np.ndarray,
             converged: np.ndarray, u_limits: tuple[float, float], band: float | None = None,
             hold_s: float = HOLD_S, skip: np.ndarray | None = None,
-            at_limit: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+            at_limit: np.ndarray | None = None,
+            d_band: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:class:`YawStiction` over all steps at once.
 
     ``skip`` (bool, shape (K,)) marks steps the tick form is not called on (a side at its
     traction limit throughout, :mod:`analytic_model.saturation`): left as they are, neither stuck
     nor fed into the held residual. ``at_limit`` (bool, shape (K,)) marks steps with a side at its
     limit at some stage (:func:`analytic_model.saturation.touches_steps`): those that would be
-    stuck are treated as ``skip``'s, as the tick form's ``at_limit``.
+    stuck are treated as ``skip``'s, as the tick form's ``below_limit`` returning None.
+    ``d_band`` (``(lo, hi)``, shape (K,) each) bounds the difference on the other steps, as the
+    tick form's ``below_limit`` (:func:`analytic_model.saturation.difference_band_steps`).
 
     Parameters
     ----------
@@ -190,6 +200,8 @@ def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: 
     t = np.tanh(0.5 * (r[:-1] + r[1:]) * k.inv_smoothing_radps)
     lo = np.maximum.reduce([d_star + width * (-1.0 - t), s - 2.0 * hi_u, 2.0 * lo_u - s])
     hi = np.minimum.reduce([d_star + width * (1.0 - t), s - 2.0 * lo_u, 2.0 * hi_u - s])
+    if d_band is not None:
+        lo, hi = np.maximum(lo, d_band[0]), np.minimum(hi, d_band[1])
     move = stuck & (lo <= hi)
     d = np.minimum(np.maximum(d_cmd + hold, lo), hi)
     out[move, 0] = 0.5 * (s[move] - d[move])

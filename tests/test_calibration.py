@@ -85,3 +85,21 @@ def test_an_unintegrable_fit_is_rejected():
                             friction_smoothing_mps=1e-3)
     with pytest.raises(calibrate.CalibrationError, match="sway .*RK4"):
         calibrate.check_integrable(p, calibrate.CONTROL_DT)
+
+
+def test_fitted_values_are_clamped_to_their_bounds():
+    """mujoco.minimize can step a rounding error past a bound (a suspended-rover fit stopped on
+    surge_friction_n = -1.7e-18, which RoverParams refuses): _params clamps to FITTED's bounds
+    and is the identity inside them."""
+    import numpy as np
+    from mujoco_rover.calibrate import FITTED, _params, mjcf_params
+    from mujoco_rover.plant import load_model
+    base = mjcf_params(load_model())
+    theta = np.array([v[0] for v in FITTED.values()])
+    names = list(FITTED)
+    theta[names.index("surge_friction_n")] = -1.7e-18
+    theta[names.index("traction_factor")] = FITTED["traction_factor"][2] + 1e-15
+    p = _params(base, theta).to_dict()
+    assert p["surge_friction_n"] == 0.0
+    assert p["traction_factor"] == FITTED["traction_factor"][2]
+    assert p["yaw_friction_nm"] == FITTED["yaw_friction_nm"][0]

@@ -276,3 +276,36 @@ def test_the_first_guess_starts_a_side_near_the_limit_at_its_edge():
     # without a limit it is the unlimited inverse
     assert inverse_guess(0.5, 0.0, 0.1, 50.0, 0.0, DT, SKID.coefficients) == \
         unlimited_inverse(0.5, 0.0, 0.1, 50.0, 0.0, DT, SKID.coefficients)
+
+
+def test_the_stiction_choice_keeps_both_sides_below_the_limit():
+    """A stuck step 3 N below the limit (shipped rover, 0.5 m/s, accelerating) with 0.9 V of
+    commanded difference: the stiction set alone (up to ~1.9 V wide) reaches past the limit,
+    where its linear-force assumption fails. Found by review: both forms reported a point past
+    it, missing the step's surge acceleration by 0.095 m/s^2. The set is now intersected with
+    saturation.difference_band: the reported point keeps both sides below the limit at every
+    stage (to BAND_N) and meets the surge acceleration (measured 9e-9 m/s^2: the sum is
+    GENISA's, and below the limit the surge force is linear in it)."""
+    from analytic_model import calibration
+    p = calibration.default_params()
+    k = p.coefficients
+    kv, kd, cap = k.side_volt, k.side_speed, k.traction_limit
+    v_app = (cap - 3.0 + kd * 0.5) / kv
+    x0 = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
+    x1 = rk4_step(f, x0, [v_app, v_app], DT, p)
+    Y = np.array([x0, x1])
+    U = np.array([[v_app - 0.45, v_app + 0.45]] * 2)
+    cols, _ = batch.fdi_columns(p, DT, Y, U)
+    fdi = OnboardFDI(p, DT)
+    for y, u in zip(Y, U):
+        fdi.step(y, u)
+    for c in (cols, fdi.columns()):
+        assert c["genisa.yaw_stuck"][0] == 1 and c["genisa.saturated"][0] == 0
+        uh = [c["uhat.left"][0], c["uhat.right"][0]]
+        assert uh[1] - uh[0] > 0.2                    # the choice was made, towards the command
+        stages = saturation.step_stages(p, x0, uh, DT)
+        for sv_, sr_ in ((st[0], st[2]) for st in stages):
+            assert abs(kv * uh[0] - (kd * sv_ - k.side_speed_arm * sr_)) <= cap + 1e-6
+            assert abs(kv * uh[1] - (kd * sv_ + k.side_speed_arm * sr_)) <= cap + 1e-6
+        y = rk4_step(f, x0, uh, DT, p)
+        assert abs(y[0] - x1[0]) / DT < 1e-6

@@ -156,3 +156,46 @@ def test_observed_mean_skips_stuck_and_warm_up_samples_and_waits_for_a_full_wind
     stuck = np.array([0, 0, 0, 0, 1, 0, 1, 1], dtype=bool)
     out = observed_mean(x, stuck, n=2, k0=2)  # the 9s are before the warm-up
     assert out.tolist() == [0.0, 0.0, 0.0, 1.5, 1.5, 2.5, 2.5, 2.5]
+
+
+def test_project_is_the_tick_form_with_skipped_and_banded_steps():
+    """As above, with the traction limit's inputs (analytic_model.saturation): steps skipped
+    (saturated), steps that would be stuck but touch the limit (the tick form's below_limit
+    returns None; project's at_limit) and a band on the difference elsewhere. Skipped and
+    touching steps are neither stuck nor fed into the held mean in both forms (the hold after
+    them is what it was), and the band bounds the chosen difference."""
+    rng = np.random.default_rng(6)
+    n = 4000
+    r = np.where(rng.random(n + 1) < 0.6, rng.normal(0, 0.5 * BAND, n + 1),
+                 rng.normal(0, 0.5, n + 1))
+    u_hat = rng.uniform(-12, 12, (n, 2))
+    u_cmd = rng.uniform(-12, 12, (n, 2))
+    conv = rng.random(n) > 0.05
+    skip = rng.random(n) < 0.05
+    touched = skip | (rng.random(n) < 0.05)
+    d_star = u_hat[:, 1] - u_hat[:, 0]
+    d_lo = d_star - rng.uniform(0.0, 1.5, n)         # bands around D*, as difference_band gives
+    d_hi = d_star + rng.uniform(0.0, 1.5, n)
+    st = YawStiction(P, DT, LIM)
+    ref, ref_stuck = [], []
+    for i in range(n):
+        if skip[i]:              # the tick form is not called on a saturated step
+            ref.append(tuple(u_hat[i]))
+            ref_stuck.append(False)
+            continue
+        band = None if touched[i] else (d_lo[i], d_hi[i])
+        est, s = st.estimate(tuple(u_hat[i]), tuple(u_cmd[i]), r[i], r[i + 1], bool(conv[i]),
+                             lambda band=band: band)
+        ref.append(est)
+        ref_stuck.append(s)
+    ref, ref_stuck = np.array(ref), np.array(ref_stuck)
+    out, stuck = project(P, DT, u_hat, u_cmd, r, conv, LIM, skip=skip, at_limit=touched,
+                         d_band=(d_lo, d_hi))
+    assert np.array_equal(stuck, ref_stuck) and stuck.sum() > 500
+    would_be = (np.abs(r[:-1]) <= BAND) & (np.abs(r[1:]) <= BAND) & conv
+    assert (would_be & touched & ~skip).sum() > 50 and not stuck[touched].any()
+    assert np.abs(out - ref).max() < 1e-12          # as above: the held means' rounding
+    d = out[:, 1] - out[:, 0]
+    # the chosen difference stays in the band (rounding of 0.5 (s -+ d): a few 1e-15 V)
+    assert (d[stuck] >= d_lo[stuck] - 1e-12).all() and (d[stuck] <= d_hi[stuck] + 1e-12).all()
+    assert (out[~stuck] == u_hat[~stuck]).all()
