@@ -207,6 +207,17 @@ def test_tick_form_matches_the_one_pass_form_through_saturated_steps(saturating_
     assert fdi.genisa_stats()["saturated_steps"] == stats["saturated_steps"]
 
 
+def _both_forms(p, x0, x1, u_cmd):
+    """One step ``x0 -> x1`` under the command ``u_cmd`` through the one-pass and the tick form:
+    ``[(columns, stats), (columns, stats)]``."""
+    Y = np.array([x0, x1])
+    U = np.array([u_cmd] * 2)
+    fdi = OnboardFDI(p, DT)
+    for y, u in zip(Y, U):
+        fdi.step(y, u)
+    return [batch.fdi_columns(p, DT, Y, U), (fdi.columns(), fdi.genisa_stats())]
+
+
 def test_a_step_partly_at_the_limit_gets_no_stiction_choice():
     """Not turning, both sides past the limit at the start and below it by the end (accelerating
     from 0.5 m/s), 0.5 V of commanded difference the model never got. The stiction set
@@ -221,20 +232,15 @@ def test_a_step_partly_at_the_limit_gets_no_stiction_choice():
     stages = saturation.step_stages(LIMITED, x0, (v_app, v_app), DT)
     assert saturation.touches(LIMITED, (v_app, v_app), stages)
     assert saturation.estimate(LIMITED, (v_app, v_app), (v_app, v_app), stages, LIM)[1] is False
-    Y = np.array([x0, x1])
-    U = np.array([[v_app - 0.25, v_app + 0.25]] * 2)
-    cols, stats = batch.fdi_columns(LIMITED, DT, Y, U)
-    fdi = OnboardFDI(LIMITED, DT)
-    for y, u in zip(Y, U):
-        fdi.step(y, u)
-    for c in (cols, fdi.columns()):
+    (cols, stats), (tick, tick_stats) = _both_forms(LIMITED, x0, x1, (v_app - 0.25, v_app + 0.25))
+    for c in (cols, tick):
         assert c["genisa.yaw_stuck"][0] == 0 and c["genisa.saturated"][0] == 0
         uh = [c["uhat.left"][0], c["uhat.right"][0]]
         # GENISA's tolerance, 1e-10 m/s^2, over a volt gain of ~1 m/s^2/V
         assert max(abs(v - v_app) for v in uh) < 1e-8
         y = rk4_step(f, x0, uh, DT, LIMITED)
         assert max(abs(a - b) for a, b in zip(y[:3], x1[:3])) < 1e-10
-    assert stats["yaw_stuck_steps"] == 0 and fdi.genisa_stats()["yaw_stuck_steps"] == 0
+    assert stats["yaw_stuck_steps"] == 0 and tick_stats["yaw_stuck_steps"] == 0
 
 
 def test_the_first_guess_starts_a_side_near_the_limit_at_its_edge():
@@ -293,13 +299,7 @@ def test_the_stiction_choice_keeps_both_sides_below_the_limit():
     v_app = (cap - 3.0 + kd * 0.5) / kv
     x0 = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
     x1 = rk4_step(f, x0, [v_app, v_app], DT, p)
-    Y = np.array([x0, x1])
-    U = np.array([[v_app - 0.45, v_app + 0.45]] * 2)
-    cols, _ = batch.fdi_columns(p, DT, Y, U)
-    fdi = OnboardFDI(p, DT)
-    for y, u in zip(Y, U):
-        fdi.step(y, u)
-    for c in (cols, fdi.columns()):
+    for c, _ in _both_forms(p, x0, x1, (v_app - 0.45, v_app + 0.45)):
         assert c["genisa.yaw_stuck"][0] == 1 and c["genisa.saturated"][0] == 0
         uh = [c["uhat.left"][0], c["uhat.right"][0]]
         assert uh[1] - uh[0] > 0.2                    # the choice was made, towards the command
