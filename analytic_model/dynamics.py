@@ -376,16 +376,16 @@ def inverse_guess(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=ma
     cap = k.traction_limit
     if cap == math.inf:
         return v_l, v_r
-    kv, kd, kdh = k.side_volt, k.side_speed, k.side_speed_arm
     near = cap - NEAR_LIMIT_N
+    if near <= 0.0:              # a limit this low: every side is near it; no edge start
+        return v_l, v_r
+    kv, kd, kdh = k.side_volt, k.side_speed, k.side_speed_arm
     u1, r1 = su + dt * t_u, sr + dt * t_r
     um, rm = su + 0.5 * dt * t_u, sr + 0.5 * dt * t_r
     # back-EMF part of each side's demand ("lost"), as body_acceleration forms it
     sides = ((v_l, kd * su - kdh * sr, kd * um - kdh * rm, kd * u1 - kdh * r1),
              (v_r, kd * su + kdh * sr, kd * um + kdh * rm, kd * u1 + kdh * r1))
     out = []
-    if near <= 0.0:              # a limit this low: every side is near it; no edge start
-        return v_l, v_r
     if isinstance(v_l, np.ndarray):
         for v, q0, qm, q1 in sides:
             d = kv * v - qm

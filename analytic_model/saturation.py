@@ -108,10 +108,20 @@ def touches(p: RoverParams, u_hat: tuple[float, float], stages) -> bool:
     cap = k.traction_limit - BAND_N
     if cap == math.inf:
         return False
-    kv = k.side_volt
-    lost_l, lost_r = _lost(k, stages)
+    return _touches(k.side_volt, cap, u_hat, *_lost(k, stages))
+
+
+def _touches(kv: float, cap: float, u_hat, lost_l, lost_r) -> bool:
     return (any(abs(kv * u_hat[0] - q) >= cap for q in lost_l)
             or any(abs(kv * u_hat[1] - q) >= cap for q in lost_r))
+
+
+def _touches_steps(kv: float, cap: float, u_hat: np.ndarray, lost_l, lost_r) -> np.ndarray:
+    out = np.zeros(len(u_hat), dtype=bool)
+    for j, lost in ((0, lost_l), (1, lost_r)):
+        for q in lost:
+            out |= np.abs(kv * u_hat[:, j] - q) >= cap
+    return out
 
 
 def touches_steps(p: RoverParams, u_hat: np.ndarray, stages) -> np.ndarray:
@@ -120,15 +130,9 @@ def touches_steps(p: RoverParams, u_hat: np.ndarray, stages) -> np.ndarray:
     u_hat = np.asarray(u_hat, dtype=float)
     k = p.coefficients
     cap = k.traction_limit - BAND_N
-    out = np.zeros(len(u_hat), dtype=bool)
     if cap == math.inf:
-        return out
-    kv = k.side_volt
-    lost_l, lost_r = _lost(k, stages)
-    for j, lost in ((0, lost_l), (1, lost_r)):
-        for q in lost:
-            out |= np.abs(kv * u_hat[:, j] - q) >= cap
-    return out
+        return np.zeros(len(u_hat), dtype=bool)
+    return _touches_steps(k.side_volt, cap, u_hat, *_lost(k, stages))
 
 
 def _band_bounds(kv: float, cap: float, s, lost_l, lost_r):
@@ -157,8 +161,7 @@ def difference_band(p: RoverParams, u_hat: tuple[float, float], stages) -> tuple
         return -math.inf, math.inf
     lost_l, lost_r = _lost(k, stages)
     kv = k.side_volt
-    if (any(abs(kv * u_hat[0] - q) >= cap for q in lost_l)
-            or any(abs(kv * u_hat[1] - q) >= cap for q in lost_r)):
+    if _touches(kv, cap, u_hat, lost_l, lost_r):
         return None
     lows, highs = _band_bounds(kv, cap, u_hat[0] + u_hat[1], lost_l, lost_r)
     return max(lows), min(highs)
@@ -175,8 +178,10 @@ def difference_band_steps(p: RoverParams, u_hat: np.ndarray, stages):
     if cap == math.inf:
         return np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n, dtype=bool)
     lost_l, lost_r = _lost(k, stages)
-    lows, highs = _band_bounds(k.side_volt, cap, u_hat[:, 0] + u_hat[:, 1], lost_l, lost_r)
-    return (np.maximum.reduce(lows), np.minimum.reduce(highs), touches_steps(p, u_hat, stages))
+    kv = k.side_volt
+    lows, highs = _band_bounds(kv, cap, u_hat[:, 0] + u_hat[:, 1], lost_l, lost_r)
+    return (np.maximum.reduce(lows), np.minimum.reduce(highs),
+            _touches_steps(kv, cap, u_hat, lost_l, lost_r))
 
 
 def estimate(p: RoverParams, u_hat: tuple[float, float], u_cmd: tuple[float, float],
