@@ -185,7 +185,11 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
     # guess that the corrections then leave is not flagged).
     hit = np.zeros(n, dtype=bool)
 
-    y = _rk4_body(k, su, sv, sr, v_l, v_r, dt).mean_acc
+    first = _rk4_body(k, su, sv, sr, v_l, v_r, dt)
+    # The stages of each step's latest integration: the accepted step's once it stops correcting,
+    # so no closing integration of every step is needed (2 ms of the 27 per 100 s, measured).
+    nu = [[np.array(x) for x in stage] for stage in first.nu]
+    y = first.mean_acc
     y_u, y_r = y[0], y[2]
     e_u, e_r = tu - y_u, tr - y_r
     j00, j01, j10, j11 = (np.empty(n) for _ in range(4))
@@ -237,7 +241,11 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         stuck = clipped & (nl == old_l) & (nr == old_r)
         go = active[~stuck]
         v_l[go], v_r[go] = nl[~stuck], nr[~stuck]
-        yy = _rk4_body(k, su[go], sv[go], sr[go], v_l[go], v_r[go], dt).mean_acc
+        step = _rk4_body(k, su[go], sv[go], sr[go], v_l[go], v_r[go], dt)
+        for kept, latest in zip(nu, step.nu):
+            for arr, x in zip(kept, latest):
+                arr[go] = x
+        yy = step.mean_acc
         if jacobian == "fd":
             y_u[go], y_r[go] = yy[0], yy[2]
             fd_jacobian(go)
@@ -264,9 +272,8 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         # Still above tolerance and finite (a non-finite error cannot be corrected: flagged).
         active = go[(error[go] > tol) & np.isfinite(error[go])]
     converged = error <= tol
-    accepted = _rk4_body(k, su, sv, sr, v_l, v_r, dt)
     return BatchGenisa(np.column_stack([v_l, v_r]), iterations, error, converged, hit,
-                       accepted.nu)
+                       tuple(tuple(stage) for stage in nu))
 
 
 def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
@@ -292,8 +299,8 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
     U = np.asarray(U, dtype=float)
     # The voltage part of each side's demand, for all steps beforehand.
     DL, DR = (kv * U[:, 0]).tolist(), (kv * U[:, 1]).tolist()
-    rows: list[tuple[float, ...]] = []
-    keep = rows.append
+    rows: list[float] = []
+    keep = rows.extend     # one flat list: converts to an array in half the time of tuples
     for q_l, q_r in zip(DL, DR):
         back, turn = kd * su, kdh * sr
         fl = q_l - back + turn

@@ -92,6 +92,25 @@ def test_genisa_steps_round_trip_on_the_model(jacobian, max_mean):
     assert g.iterations.mean() <= max_mean, g.iterations.mean()
 
 
+@pytest.mark.parametrize("jacobian", ["fd-once", "fd"])
+def test_genisa_steps_stages_are_those_of_the_accepted_inputs(jacobian):
+    """The returned stages (kept from each step's latest integration, not integrated again at
+    the end) are bit for bit one RK4 step from the start at the returned inputs: on converged
+    steps, on steps at the traction limit, and on steps left at a bound or not converged."""
+    rng = np.random.default_rng(11)
+    U = rng.uniform(-12, 12, size=(600, 2))
+    X = simulate(f, [0.0] * 6, U, DT, P)                       # limited: many steps saturate
+    targets = (X[1:, [0, 2]] - X[:-1, [0, 2]]) / DT
+    targets[::50] = [40.0, -30.0]                              # out of reach: bound, not converged
+    g = batch.genisa_steps(P, DT, X[:-1, :3], targets, jacobian=jacobian)
+    assert (~g.converged).sum() >= 12 and g.hit_bound.any() and g.converged.sum() > 500
+    start = [np.ascontiguousarray(X[:-1, i]) for i in range(3)]
+    again = batch._rk4_body(P.coefficients, *start, g.u_hat[:, 0].copy(), g.u_hat[:, 1].copy(), DT)
+    for kept, fresh in zip(g.stages, again.nu):
+        for a, b in zip(kept, fresh):
+            assert np.array_equal(a, b)
+
+
 def test_genisa_steps_flags_an_unreachable_target():
     start = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.1]])
     targets = np.array([[50.0, 0.0], [0.0, 0.0]])  # 50 m/s^2 surge needs far more than 12 V
