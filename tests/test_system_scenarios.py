@@ -96,3 +96,18 @@ def test_noise_seeded_and_sized():
     sigma = NOISE_PRESETS["default"]
     # 1000 samples: the sample std is within 10 % of sigma with probability > 0.998.
     np.testing.assert_allclose(err.std(axis=0), sigma, rtol=0.1)
+
+
+@pytest.mark.parametrize("psi", [-10.0, -3.0, 4.0, 10.0, 20.0])
+def test_plant_reports_a_start_heading_beyond_pi_as_given(psi):
+    """The heading is continuous (never wrapped) from the start pose on: a start at 10 rad was
+    read back as 3.717 rad (one 2 pi short) before the reset put the whole turns into the
+    unwrapping offset."""
+    from mujoco_rover.plant import MujocoPlant
+    plant = MujocoPlant(0.01)
+    x0 = plant.reset((1.0, -2.0, psi))
+    # atan2 of the quaternion and the offset round to ~1e-15 rad per turn.
+    assert x0[5] == pytest.approx(psi, abs=1e-12)
+    for _ in range(20):
+        x = plant.step(np.array([2.0, 3.0]))          # turning left, slowly
+    assert psi < x[5] < psi + 0.2
