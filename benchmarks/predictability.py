@@ -5,11 +5,14 @@
 The calibration scores the analytic model open-loop over 10 s windows, each started from MuJoCo's
 state ``[u, v, r, x, y, psi]`` at the window's start. MuJoCo's own state is larger: the wheel
 spin speeds, the chassis height, roll and pitch, which diagonal wheel pair it rests on, the
-contact solver's warm start. This script restarts MuJoCo itself from the six states alone
-(chassis at rest height and level, wheels rolling at the side speeds ``u -/+ r b``, no warm start)
-and replays each window's recorded voltages: the NRMSE it scores is what a model with MuJoCo's
-exact physics but only the six states reaches, a floor for the criterion's 10 %. It prints that
-floor beside the shipped model's score on the same windows.
+contact solver's warm start. This script restarts MuJoCo itself from the six states alone and
+replays each window's recorded voltages. The rest is guessed: the chassis level at its reset
+height (0.25 mm above where it settles), the wheels rolling at the side speeds ``u -/+ r b`` (a
+skidding wheel spins faster: 10.7 against 8.4 rad/s in one turn), no warm start. The NRMSE it
+scores is what a model with MuJoCo's exact physics reaches from the six states and that guess:
+not a lower bound (a better guess of the hidden state could do better), but evidence that the
+criterion's 10 % is within reach of a good enough model. It is printed beside the shipped
+model's score on the same windows.
 
 It also checks the rover's 180-degree symmetry, which any analytic model of it must share
 (``tests/test_symmetry.py`` asserts both): turning the rover about its vertical axis swaps the
@@ -39,9 +42,9 @@ def restart_from_six_states(plant: MujocoPlant, x6: np.ndarray) -> None:
     plant.reset(tuple(float(a) for a in x6[3:6]))
     u, v, r, psi = x6[0], x6[1], x6[2], x6[5]
     c, s = math.cos(psi), math.sin(psi)
-    q = plant._vadr
-    d.qvel[q:q + 2] = c * u - s * v, s * u + c * v
-    d.qvel[q + 5] = r
+    q = int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "root")])   # free joint
+    d.qvel[q:q + 2] = c * u - s * v, s * u + c * v     # world-frame linear velocity
+    d.qvel[q + 5] = r                                  # body-frame angular velocity, z
     for name in WHEEL_JOINTS:
         j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
         b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
@@ -51,7 +54,7 @@ def restart_from_six_states(plant: MujocoPlant, x6: np.ndarray) -> None:
     mujoco.mj_forward(m, d)
 
 
-def floor(man: calibrate.Manoeuvre) -> tuple[np.ndarray, np.ndarray]:
+def restarted(man: calibrate.Manoeuvre) -> tuple[np.ndarray, np.ndarray]:
     """MuJoCo restarted from the six states at each window start: (prediction, truth)."""
     plant = MujocoPlant(calibrate.CONTROL_DT)
     pred, true = [], []
@@ -77,7 +80,7 @@ def main() -> None:
     print(f"\n{'manoeuvre':20s} {'role':9s} {'MuJoCo from 6 states':>22s} {'shipped model':>16s}")
     print(f"{'':20s} {'':9s} {'u':>10s} {'r':>11s} {'u':>8s} {'r':>7s}")
     for man in calibrate.manoeuvres():
-        Xf, Xt = floor(man)
+        Xf, Xt = restarted(man)
         Xp, Xt2 = calibrate.open_loop_prediction(p, man)
         assert np.array_equal(Xt, Xt2)
         n = calibrate.nrmse

@@ -49,15 +49,17 @@ def test_model_is_half_turn_symmetric(p):
 
 
 def test_plant_is_half_turn_symmetric():
-    U = calibrate.excitation("steps", 101, 5.0)       # straight runs, turns, reversing, 11 V
+    U = calibrate.excitation("steps", 101, 5.0)       # a gentle turn, a hard one at 11 V, straight
     X = calibrate.record_open_loop(U)
     Xm = calibrate.record_open_loop(np.column_stack([-U[:, 1], -U[:, 0]]))
     assert np.ptp(X[:, 2]) > 0.5 and np.ptp(X[:, 0]) > 0.5   # it does drive and turn
     # Both runs start at heading 0: the half-turned rover is the same body (the MJCF is
     # symmetric), so its body velocities mirror and its position is the original's rotated by pi.
     mirrored = np.column_stack([-Xm[:, 0], -Xm[:, 1], Xm[:, 2], -Xm[:, 3], -Xm[:, 4], Xm[:, 5]])
-    # The mirrored run is a different floating-point computation (other wheels' contacts in
-    # each slot of the solver), so the two agree to rounding, not bit for bit: measured 7e-12
-    # over 20 s of this excitation (benchmarks/predictability.py). A physical asymmetry shows far above that: the
-    # centre of mass moved 1 cm forward gives 0.06 within the first second (measured).
+    # The mirrored run is a different floating-point computation (negated operands, the wheels
+    # in each other's places), so the two agree to rounding, not bit for bit: 8e-14 here over
+    # all six states (7e-12 over 20 s, benchmarks/predictability.py). A physical asymmetry
+    # shows far above that (measured): the centre of mass 1 mm forward gives 0.16, one wheel's
+    # friction 2 % higher 0.17. (2 % lower would change nothing: MuJoCo takes the larger of
+    # the two geoms' friction, the ground's 0.6.)
     np.testing.assert_allclose(X, mirrored, rtol=0, atol=1e-9)
