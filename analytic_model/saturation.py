@@ -8,7 +8,7 @@ limit at all four RK4 stages, the step's velocities do not depend on that side's
 every voltage that keeps it there explains the measurements equally well: the inverse is a
 half-line of voltages, not a point. (A side at the limit for only part of the step still passes
 some of its voltage, and GENISA's solution there is unique: it is left alone, and the stiction
-choice is not made on it either, :func:`touches`. Where the measured
+choice is not made on it either, :func:`difference_band`. Where the measured
 acceleration asks for more than ``F_max``, no voltage meets it: GENISA stops with the step
 flagged not converged.) This is the surge counterpart of the yaw stiction of
 :mod:`analytic_model.stiction`, and it is treated the same way: GENISA's own iterate (its flags,
@@ -46,7 +46,7 @@ from .dynamics import body_acceleration
 from .params import RoverParams
 
 __all__ = ["BAND_N", "difference_band", "difference_band_steps", "estimate", "estimate_step",
-           "project", "step_stages", "touches", "touches_steps"]
+           "project", "step_stages"]
 
 BAND_N = 1e-6
 """A side within this of its limit counts as at it [N]. GENISA meets the accelerations to 1e-10
@@ -98,41 +98,22 @@ def _lost(k, stages):
     return left, right
 
 
-def touches(p: RoverParams, u_hat: tuple[float, float], stages) -> bool:
-    """Whether either side is at its traction limit (within :data:`BAND_N`) at *some* RK4 stage of
-    the step: ``stages`` as for :func:`estimate`. A side there for only part of the step is not
-    saturated (its inverse is a point), but the forces are no longer linear in the voltages over
-    the step, which the stiction set (:mod:`analytic_model.stiction`) assumes: the stiction
-    choice is not made on such a step."""
-    k = p.coefficients
-    cap = k.traction_limit - BAND_N
-    if cap == math.inf:
-        return False
-    return _touches(k.side_volt, cap, u_hat, *_lost(k, stages))
-
-
 def _touches(kv: float, cap: float, u_hat, lost_l, lost_r) -> bool:
+    """Whether either side is at its limit (``cap``, within :data:`BAND_N`) at *some* stage. A
+    side there for only part of the step is not saturated (its inverse is a point), but the
+    forces are no longer linear in the voltages over the step, which the stiction set
+    (:mod:`analytic_model.stiction`) assumes: :func:`difference_band` returns None there."""
     return (any(abs(kv * u_hat[0] - q) >= cap for q in lost_l)
             or any(abs(kv * u_hat[1] - q) >= cap for q in lost_r))
 
 
 def _touches_steps(kv: float, cap: float, u_hat: np.ndarray, lost_l, lost_r) -> np.ndarray:
+    """:func:`_touches` over all steps at once; bool, shape (K,)."""
     out = np.zeros(len(u_hat), dtype=bool)
     for j, lost in ((0, lost_l), (1, lost_r)):
         for q in lost:
             out |= np.abs(kv * u_hat[:, j] - q) >= cap
     return out
-
-
-def touches_steps(p: RoverParams, u_hat: np.ndarray, stages) -> np.ndarray:
-    """:func:`touches` over all steps at once (``u_hat`` and ``stages`` as for :func:`project`);
-    bool, shape (K,)."""
-    u_hat = np.asarray(u_hat, dtype=float)
-    k = p.coefficients
-    cap = k.traction_limit - BAND_N
-    if cap == math.inf:
-        return np.zeros(len(u_hat), dtype=bool)
-    return _touches_steps(k.side_volt, cap, u_hat, *_lost(k, stages))
 
 
 def _band_bounds(kv: float, cap: float, s, lost_l, lost_r):
@@ -147,7 +128,7 @@ def _band_bounds(kv: float, cap: float, s, lost_l, lost_r):
 def difference_band(p: RoverParams, u_hat: tuple[float, float], stages) -> tuple[float, float] | None:
     """The voltage differences that keep both sides below the limit over the step, for the stiction
     choice (:mod:`analytic_model.stiction`), or None where GENISA's solution already touches it
-    (:func:`touches`; the choice is not made there).
+    (at some stage; the choice is not made there).
 
     The stiction set moves ``D = V_R - V_L`` at the sum GENISA found, with the step's motion
     unchanged; it assumes forces linear in the voltages, so it holds only where both sides stay
@@ -169,8 +150,7 @@ def difference_band(p: RoverParams, u_hat: tuple[float, float], stages) -> tuple
 
 def difference_band_steps(p: RoverParams, u_hat: np.ndarray, stages):
     """:func:`difference_band` over all steps at once: ``(lo, hi, touched)``, arrays of shape (K,),
-    ``touched`` where the scalar form returns None (:func:`touches_steps`; ``lo``, ``hi`` are then
-    meaningless)."""
+    ``touched`` where the scalar form returns None (``lo``, ``hi`` are then meaningless)."""
     u_hat = np.asarray(u_hat, dtype=float)
     k = p.coefficients
     cap = k.traction_limit - BAND_N

@@ -155,7 +155,7 @@ def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: 
     ``skip`` (bool, shape (K,)) marks steps the tick form is not called on (a side at its
     traction limit throughout, :mod:`analytic_model.saturation`): left as they are, neither stuck
     nor fed into the held residual. ``at_limit`` (bool, shape (K,)) marks steps with a side at its
-    limit at some stage (:func:`analytic_model.saturation.touches_steps`): those that would be
+    limit at some stage (``touched`` of :func:`analytic_model.saturation.difference_band_steps`): those that would be
     stuck are treated as ``skip``'s, as the tick form's ``below_limit`` returning None.
     ``d_band`` (``(lo, hi)``, shape (K,) each) bounds the difference on the other steps, as the
     tick form's ``below_limit`` (:func:`analytic_model.saturation.difference_band_steps`).

@@ -106,8 +106,8 @@ class MujocoPlant:
         d.qpos[q + 3:q + 7] = math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)
         mujoco.mj_forward(m, d)
         # The quaternion holds psi modulo 2 pi; the whole turns go into the unwrapping offset, so
-        # a start heading beyond +-pi is reported as given (with 0 turns, psi = 10 read back as
-        # 3.717 after the first step).
+        # a start heading beyond +-pi is reported as given (with 0 turns, the per-tick unwrap
+        # corrects one 2 pi only: psi = 10 read back as 3.717).
         self._psi_prev = psi
         self._psi_turns = psi - math.atan2(math.sin(psi), math.cos(psi))
         return self._checked_state()

@@ -1,5 +1,7 @@
 """Model parameters shared by the analytic-model and GENISA tests."""
 
+import dataclasses
+
 from analytic_model import RoverParams
 
 # Every skid-steer term nonzero, so that each one is exercised by the identities in the tests.
@@ -15,3 +17,6 @@ SKID = RoverParams(
     friction_smoothing_mps=0.03,  # distinct smoothing scales, so that swapping them is caught
     friction_smoothing_radps=0.05,
 )
+
+# SKID with a traction limit that random states and voltages cross often.
+SKID_LIMITED = dataclasses.replace(SKID, traction_factor=0.25, traction_limit_n=60.0)

@@ -33,11 +33,8 @@ from analytic_model import (
     tau,
 )
 
-from model_params import SKID  # noqa: E402  (shared with the other model tests)
+from model_params import SKID, SKID_LIMITED  # noqa: E402  (shared with the other model tests)
 
-# A traction limit that the random states and voltages below cross often (tests/test_saturation.py
-# tests the clip itself).
-SKID_LIMITED = dataclasses.replace(SKID, traction_factor=0.25, traction_limit_n=60.0)
 
 
 def random_states(rng: np.random.Generator, n: int) -> np.ndarray:

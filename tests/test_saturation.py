@@ -18,13 +18,13 @@ from analytic_model.dynamics import side_forces, unlimited_inverse
 from analytic_model.genisa import GenisaOptions
 from analytic_model.onboard import OnboardFDI, rover_genisa
 
-from model_params import SKID  # noqa: E402  (shared with the other model tests)
+from model_params import SKID, SKID_LIMITED  # noqa: E402  (shared with the other model tests)
 
 DT = 0.01
 LIM = (-12.0, 12.0)
 # The shipped calibration's traction numbers, rounded (gamma about 0.25, F_max about 60 N), on
 # the all-terms-nonzero test rover.
-LIMITED = dataclasses.replace(SKID, traction_factor=0.25, traction_limit_n=60.0)
+LIMITED = SKID_LIMITED
 
 
 def _demand(p, x, V):
@@ -230,7 +230,7 @@ def test_a_step_partly_at_the_limit_gets_no_stiction_choice():
     x1 = rk4_step(f, x0, [v_app, v_app], DT, LIMITED)
     assert x1[2] == 0.0                                   # symmetric: the rover does not turn
     stages = saturation.step_stages(LIMITED, x0, (v_app, v_app), DT)
-    assert saturation.touches(LIMITED, (v_app, v_app), stages)
+    assert saturation.difference_band(LIMITED, (v_app, v_app), stages) is None   # touches the limit
     assert saturation.estimate(LIMITED, (v_app, v_app), (v_app, v_app), stages, LIM)[1] is False
     (cols, stats), (tick, tick_stats) = _both_forms(LIMITED, x0, x1, (v_app - 0.25, v_app + 0.25))
     for c in (cols, tick):

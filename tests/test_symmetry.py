@@ -11,7 +11,6 @@ The model test below catches such a term; the plant test keeps the premise true.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -20,9 +19,8 @@ import pytest
 from analytic_model import RoverParams, calibration, f_array
 from mujoco_rover import calibrate
 
-from model_params import SKID  # noqa: E402  (shared with the other model tests)
+from model_params import SKID, SKID_LIMITED  # noqa: E402  (shared with the other model tests)
 
-SKID_LIMITED = dataclasses.replace(SKID, traction_factor=0.25, traction_limit_n=60.0)
 
 
 def half_turn(x: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
