@@ -301,14 +301,14 @@ def body_acceleration(su, sv, sr, v_l, v_r, k: ModelCoefficients, tanh=math.tanh
     tuple of 3 (float or numpy.ndarray)
         [m/s^2, m/s^2, rad/s^2].
     """
-    (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, x_v, f_u, f_v, f_r, ie_v,
+    (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, f_u, f_v, f_r, ie_v,
      ie_r) = k
     back, turn = kd * su, kdh * sr     # back-EMF of the common and the differential motion
     f_left = clip(kv * v_l - back + turn, cap)
     f_right = clip(kv * v_r - back - turn, cap)
     return (
         im * (f_left + f_right) - d_u * su + x_u * sv * sr - f_u * tanh(su * ie_v),
-        -x_v * su * sr - c_v * sv - f_v * tanh(sv * ie_v),
+        -su * sr - c_v * sv - f_v * tanh(sv * ie_v),
         arm * (f_right - f_left) - d_r * sr - f_r * tanh(sr * ie_r),
     )
 

@@ -33,7 +33,7 @@ class ModelCoefficients(NamedTuple):
     ``u_L,R = u -/+ half_track r`` (``side_speed u_L,R = side_speed u -/+ side_speed_arm r``)::
 
         u_dot = inv_surge_mass (F_L + F_R) - surge_damp u + surge_coriolis v r - surge_friction tanh(u / eps_v)
-        v_dot = - sway_coriolis u r - sway_drag v - sway_friction tanh(v / eps_v)
+        v_dot = - u r - sway_drag v - sway_friction tanh(v / eps_v)
         r_dot = yaw_arm (F_R - F_L) - yaw_damp r - yaw_friction tanh(r / eps_r)
 
     While neither side is at its limit this is the affine form ``nu_dot = A0(nu) + Bv V``::
@@ -76,8 +76,6 @@ class ModelCoefficients(NamedTuple):
     """``(2 k_d (B_eff/2)^2 + d_r) / I_r``: back-EMF plus linear yaw damping [1/s]."""
     surge_coriolis: float
     """``m / m_u``: gain of ``v r`` in the surge equation [-]."""
-    sway_coriolis: float
-    """``m / m`` (1 for the rigid body, kept for a sway mass other than m): gain of ``u r`` [-]."""
     surge_friction: float
     """``F_u / m_u``: smooth Coulomb surge (rolling) resistance [m/s^2]."""
     sway_friction: float
@@ -331,7 +329,6 @@ class RoverParams:
             sway_drag=self.sway_damping_ns_per_m / m,
             yaw_drag=(2.0 * kd * hb * hb + self.yaw_damping_nms_per_rad) / i_r,
             surge_coriolis=m / m_u,
-            sway_coriolis=m / m,
             surge_friction=self.surge_friction_n / m_u,
             sway_friction=self.lateral_friction_n / m,
             yaw_friction=self.yaw_friction_nm / i_r,
