@@ -8,7 +8,8 @@ A study for issue 3's yaw criterion (README "Calibration"); nothing here is ship
    wheel's contact normal force and the longitudinal contact forces' sum (the traction), and
    regresses the front axle's load minus the rear's on the traction. A rigid chassis whose
    centre of mass is ``h`` above the ground puts ``-2 h / L`` of the traction onto the rear
-   axle (``L`` the wheelbase; ``h`` and ``L`` from the compiled MJCF).
+   axle (``L`` the wheelbase; ``h`` and ``L`` from the compiled MJCF; the wheels' spin inertia
+   ignored).
 2. **The model.** Two variants of the shipped structure, fitted with the calibration's least
    squares, its fit manoeuvres and bounds, from start values near the optimum this script found
    (held-out open-loop NRMSE printed beside the shipped model's):
@@ -17,17 +18,18 @@ A study for issue 3's yaw criterion (README "Calibration"); nothing here is ship
      axle skids sideways at its own speed, ``v +/- r L/2``, and carries its share of the load,
      ``0.5 -/+ clip(kappa (F_L + F_R), -0.5, 0.5)``, where ``F_L + F_R`` is the model's own
      traction (fitted: ``F_a``, ``eps_l``, ``kappa``). Without the load transfer
-     (``kappa = 0``) the per-axle friction alone is no better than the shipped model (README);
-     the clip matters too: with ``kappa`` bounded so that the shares never reach it, held-out
-     yaw is 0.131 on the random steps.
+     (``kappa = 0``) the per-axle friction alone barely helps (README); the clip matters too:
+     with ``kappa`` bounded so that the shares never reach it, held-out yaw is 0.131 on the
+     random steps (scratch fits).
    - *axle + ellipse*: also the friction ellipse. Traction uses up the contacts' friction, so
      the lateral friction and the turning resistance (``d_r r + M_r tanh(r / eps_r)``) are
      scaled by ``1 - c X^2``, ``X = (F_L + F_R) / (2 F_max)`` the share of the traction limit in
      use (fitted: ``c`` in [0, 1] as well). Found by a helper session; a square-root ellipse
-     fits the same, and scaling only the lateral friction does nothing (``c`` goes to 0).
+     fits the same, and scaling only the lateral friction does nothing (``c`` goes to 0 in its
+     scratch fit).
 
-Deterministic; about 7 minutes (recording the manoeuvres as ``mujoco-rover calibrate`` does,
-then two fits of 20-40 Levenberg-Marquardt iterations on arrays of windows).
+Deterministic; 7.5 minutes (recording the manoeuvres as ``mujoco-rover calibrate`` does, then
+two fits of about 30 Levenberg-Marquardt iterations on arrays of windows).
 """
 
 from __future__ import annotations
@@ -50,8 +52,10 @@ WINDOW = int(round(calibrate.WINDOW_S / DT))
 # the shipped values reached the same optimum).
 EXTRA = {"axle_friction_n": (35.0, 0.0, 1000.0), "axle_smoothing_mps": (0.08, 0.01, 1.0),
          "load_transfer_per_n": (0.008, 0.0, 0.02), "ellipse": (0.0, 0.0, 1.0)}
-# The calibration's table without the lumped lateral friction (the axles' replaces it), with
-# start values moved to each variant's optimum, and the variants' own parameters.
+# The calibration's table (its bounds, and its start values for the motor terms) without the
+# lumped lateral friction, which the axles' replaces; the turning-resistance and track start values
+# moved near each variant's optimum; and the variants' own parameters. The axle variant has no
+# ellipse (``c`` held at 0).
 AXLE = {**{n: b for n, b in calibrate.FITTED.items() if n != "lateral_friction_n"},
         "yaw_damping_nms_per_rad": (7.5, 0.0, 200.0), "yaw_friction_nm": (1.5, 0.0, 100.0),
         "sway_damping_ns_per_m": (0.0, 0.0, 5000.0),
@@ -130,7 +134,8 @@ def _variant_acceleration(k, ex, su, sv, sr, v_l, v_r):
 
 def _params(base: dict, theta, table: dict) -> tuple[RoverParams, tuple]:
     vals = {n: min(max(float(v), b[1]), b[2]) for (n, b), v in zip(table.items(), theta)}
-    extra = [vals.pop(n, 0.0) for n in EXTRA]
+    vals.setdefault("ellipse", 0.0)          # the only extra a table may leave out: no ellipse
+    extra = [vals.pop(n) for n in EXTRA]
     p = RoverParams.from_dict({**base, **vals})
     f_a, eps_a, kap, c_e = extra
     return p, (f_a, 1.0 / eps_a, kap, c_e, 0.5 * p.wheelbase_m, p.mass_kg, p.yaw_inertia_eff_kgm2)
