@@ -71,8 +71,8 @@ def contact_loads() -> float:
     plant = MujocoPlant(DT)
     m, d = plant.model, plant.data
     wheels = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in WHEEL_JOINTS]
-    front = [float(m.body_pos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n), 0]) > 0
-             for n in WHEEL_JOINTS]
+    front = np.array([float(m.body_pos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n), 0]) > 0
+                      for n in WHEEL_JOINTS])
     chassis = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis")
     L = 2 * abs(float(m.body_pos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, WHEEL_JOINTS[0]), 0]))
     plant.reset()
@@ -98,7 +98,7 @@ def contact_loads() -> float:
             fb = Rb.T @ fw
             load[wheels.index(g)] += fb[2]
             fx += fb[0]
-        rows.append((fx, load[np.array(front)].sum() - load[~np.array(front)].sum(),
+        rows.append((fx, load[front].sum() - load[~front].sum(),
                      int((load <= 0.0).sum())))
     R = np.array(rows)
     slope, icpt = np.polyfit(R[:, 0], R[:, 1], 1)
