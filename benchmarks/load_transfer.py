@@ -27,20 +27,30 @@ A study for issue 3's yaw criterion (README "Calibration"); nothing here is ship
      use (fitted: ``c`` in [0, 1] as well). Found by a helper session; a square-root ellipse
      fits the same, and scaling only the lateral friction does nothing (``c`` goes to 0 in its
      scratch fit).
+   - *ellipse, wide*: axle + ellipse with the axles' friction smoothed over at least 0.48 m/s of
+     skid speed (section 3 says why that width).
+3. **GENISA.** Issue 4's round trip on each fitted variant and on the shipped model (what
+   ``tests/test_genisa.py`` runs on the shipped model): mean Newton corrections a step, against
+   issue 4's "at most 2"; the fitted axle + ellipse model with its axles' friction smoothed 3, 6
+   and 12 times wider, not refitted; and the same inputs held for 2, 5 and 10 steps instead of
+   white.
 
-Deterministic; 7.5 minutes (recording the manoeuvres as ``mujoco-rover calibrate`` does, then
-two fits of about 30 Levenberg-Marquardt iterations on arrays of windows).
+Deterministic; about 10 minutes (recording the manoeuvres as ``mujoco-rover calibrate`` does,
+three fits of 20 to 50 Levenberg-Marquardt iterations on arrays of windows, then the round
+trips).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
 import numpy as np
 from mujoco import minimize
 
-from analytic_model import RoverParams, calibration
+from analytic_model import (GenisaOptions, MeanAcceleration, RoverParams, calibration, f, invert,
+                            simulate)
 from mujoco_rover import calibrate
 from mujoco_rover.plant import WHEEL_JOINTS, MujocoPlant, load_model
 
@@ -63,6 +73,13 @@ AXLE = {**{n: b for n, b in calibrate.FITTED.items() if n != "lateral_friction_n
 ELLIPSE = {**AXLE, "yaw_damping_nms_per_rad": (7.9, 0.0, 200.0),
            "yaw_friction_nm": (1.7, 0.0, 100.0), "track_multiplier": (0.74, 0.5, 5.0),
            "load_transfer_per_n": (0.0063, 0.0, 0.02), "ellipse": (0.74, 0.0, 1.0)}
+# axle + ellipse with the axles' friction smoothed over at least 0.48 m/s of skid speed: the width
+# at which the fitted axle + ellipse model, not refitted, first needs fewer than 2 GENISA
+# corrections a step (section 3). Start values near this table's own optimum.
+ELLIPSE_WIDE = {**ELLIPSE, "yaw_damping_nms_per_rad": (8.7, 0.0, 200.0),
+                "yaw_friction_nm": (2.7, 0.0, 100.0), "track_multiplier": (0.78, 0.5, 5.0),
+                "axle_friction_n": (74.0, 0.0, 1000.0), "axle_smoothing_mps": (0.48, 0.48, 1.0),
+                "load_transfer_per_n": (0.02, 0.0, 0.02), "ellipse": (0.81, 0.0, 1.0)}
 
 
 # ------------------------------------------------------------------------ 1. the contacts
@@ -200,7 +217,8 @@ def main() -> None:
     base = {**calibrate.mjcf_params(load_model()), "lateral_friction_n": 0.0}
     shipped = calibration.default_params()
     fits = {}
-    for name, table in (("axle", AXLE), ("axle + ellipse", ELLIPSE)):
+    for name, table in (("axle", AXLE), ("axle + ellipse", ELLIPSE),
+                        ("ellipse, wide", ELLIPSE_WIDE)):
         p, ex, iters = fit_variant(base, mans, table)
         fits[name] = (p, ex)
         print(f"\n{name}: fitted in {iters} iterations: axle friction {ex[0]:.1f} N, smoothing "
@@ -224,6 +242,73 @@ def main() -> None:
             line += (f" {n(Xv[:, 0], Xt[:, 0]):16.3f} {n(Xv[:, 2], Xt[:, 2]):6.3f} "
                      f"{n(Xv[:, 1], Xt[:, 1]):6.3f}")
         print(line)
+    genisa_round_trips(shipped, fits)
+
+
+# ------------------------------------------------------------------------ 3. GENISA on the variants
+def _variant_f(x, u, model):
+    """A variant as GENISA's generic ``f(x, u, p)``: its body acceleration and the planar
+    kinematics ``eta_dot = J(eta) nu``, on floats."""
+    k, ex = model
+    a = _variant_acceleration(k, ex, x[0], x[1], x[2], u[0], u[1])
+    c, s = math.cos(x[5]), math.sin(x[5])
+    return [float(a[0]), float(a[1]), float(a[2]), c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]]
+
+
+def round_trip(f, p, seed: int, hold: int = 1) -> tuple[float, int, float, np.ndarray]:
+    """Issue 4's round trip, as ``tests/test_genisa.py`` runs it on the shipped model: the model
+    without its traction limit, seeded uniform voltages within +-12 V (white: a new pair every
+    step; ``hold`` > 1 keeps each pair that many steps), inverted from the model's own step-mean
+    accelerations with the midpoint derivative warm start and a fresh finite-difference Jacobian
+    per correction. Returns (mean corrections, steps not converged, max |u_hat - u| [V],
+    histogram of corrections, the warm start's median voltage error [V], the median error after
+    exactly one correction [m/s^2 or rad/s^2], against the tolerance 1e-8)."""
+    rng = np.random.default_rng(seed)
+    U = np.repeat(rng.uniform(-12.0, 12.0, (1000 // hold + 1, 2)), hold, axis=0)[:1000]
+    X = simulate(f, np.zeros(6), U, DT, p)
+    targets = MeanAcceleration().targets_from_states(X, DT)
+    options = GenisaOptions(warm_start="derivative", jacobian="fd", u_min=-12.0, u_max=12.0)
+    res = invert(f, p, targets, DT, states=X[:-1], warn=False, options=options)
+    # the warm start alone (a tolerance every guess meets), and exactly one correction from it
+    guess = invert(f, p, targets, DT, states=X[:-1], warn=False,
+                   options=dataclasses.replace(options, tol=1e300))
+    one = invert(f, p, targets, DT, states=X[:-1], warn=False,
+                 options=dataclasses.replace(options, max_iter=1, tol=1e-300))
+    return (res.mean_iterations, res.nonconverged_steps, float(np.abs(res.u_hat - U).max()),
+            np.bincount(res.iterations), float(np.median(np.abs(guess.u_hat - U).max(axis=1))),
+            float(np.median(one.error)))
+
+
+def genisa_round_trips(shipped: RoverParams, fits: dict) -> None:
+    """Issue 4 asks for at most 2 corrections a step on this round trip. Without the traction
+    limit the ellipse is off too (``X = (F_L + F_R) / (2 F_max)`` is 0), so what the variants
+    add here is the axles' friction and the load shares."""
+    unlimited = {"shipped": (f, dataclasses.replace(shipped, traction_limit_n=math.inf))}
+    for name, (p, ex) in fits.items():
+        p = dataclasses.replace(p, traction_limit_n=math.inf)
+        unlimited[name] = (_variant_f, (p.coefficients, ex))
+    p, ex = fits["axle + ellipse"]
+    p = dataclasses.replace(p, traction_limit_n=math.inf)
+    for mult in (3, 6, 12):
+        wide = (ex[0], ex[1] / mult) + ex[2:]
+        unlimited[f"axle + ellipse, smoothing x {mult} (not refitted)"] = (
+            _variant_f, (p.coefficients, wide))
+    print("\nGENISA, issue 4's round trip (no traction limit, white +-12 V, 1000 steps): mean "
+          "corrections a step, seeds 0 / 1 / 2; steps not converged; max |u_hat - u|; "
+          "histogram of corrections (seed 0); seed 0's medians of the warm start's voltage "
+          "error and of the error after one correction (the tolerance is 1e-8)")
+    for name, (fun, p) in unlimited.items():
+        runs = [round_trip(fun, p, seed) for seed in (0, 1, 2)]
+        print(f"  {name:48s} " + " / ".join(f"{r[0]:.3f}" for r in runs)
+              + f"; {sum(r[1] for r in runs)}; {max(r[2] for r in runs):.1e}; {runs[0][3].tolist()}"
+              f"; {runs[0][4] * 1e3:.1f} mV, {runs[0][5]:.1e}")
+    print("\nthe same with each voltage pair held for several steps (seeds 0 / 1 / 2)")
+    for name in ("shipped", "axle + ellipse"):
+        fun, p = unlimited[name]
+        for hold in (2, 5, 10):
+            runs = [round_trip(fun, p, seed, hold) for seed in (0, 1, 2)]
+            print(f"  {name:16s} held {hold:2d} steps: " + " / ".join(f"{r[0]:.3f}" for r in runs)
+                  + f"; not converged {sum(r[1] for r in runs)}")
 
 
 if __name__ == "__main__":
