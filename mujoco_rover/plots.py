@@ -57,9 +57,12 @@ def plot_trajectory(result: RunResult, path: Path, reference: RunResult | None =
     ax.set_ylabel("Y (m)")
     ax.set_title(f"{result.scenario.name}: trajectory ({_fault_note(result)})")
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=3, fontsize=8, frameon=False)
-    fig.tight_layout()
-    fig.savefig(path)
+    # Below the axes, clear of the tick labels and the X label (4 legend font sizes down, in
+    # points, whatever the axes' height); the tight crop keeps it in the image and drops the
+    # empty bands that the equal aspect leaves above and below.
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=4.0, ncol=3,
+              fontsize=8, frameon=False)
+    fig.savefig(path, bbox_inches="tight", pad_inches=0.15)
     plt.close(fig)
 
 
@@ -106,13 +109,19 @@ def plot_output_residuals(result: RunResult, path: Path,
                              dpi=110, sharex=True, squeeze=False)
     for ax, c in zip(axes.T.ravel(), channels):
         unit = _UNITS[c]
-        ax.plot(t, ex[f"r_y.{c}"], color="C0", lw=1.0, label="r_y (drift-bounded)")
-        ax.plot(t, ex[f"r_y_ol.{c}"], color="C2", lw=0.9, ls="--", label="r_y_ol (open-loop model)")
+        r, r_ol = ex[f"r_y.{c}"], ex[f"r_y_ol.{c}"]
+        if np.array_equal(r, r_ol, equal_nan=True):
+            # the generator's velocities are the open-loop model's: one line, said so
+            ax.plot(t, r, color="C0", lw=1.0, label="r_y = r_y_ol (the open-loop model's)")
+            ax.legend(fontsize=7, loc="best")
+        else:
+            ax.plot(t, r, color="C0", lw=1.0, label="r_y (drift-bounded)")
+            ax.plot(t, r_ol, color="C2", lw=0.9, ls="--", label="r_y_ol (open-loop model)")
+            ax.legend(fontsize=7, loc="best")
         for f in result.scenario.faults:
             ax.axvline(f.onset_s, color="C1", lw=1.0, ls="--")
         ax.set_ylabel(f"r_y.{c} ({unit})")
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="best")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(f"{result.scenario.name}: output residuals ({_fault_note(result)})")
@@ -138,6 +147,11 @@ def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0,
         ax.set_ylabel(f"r_u.{side} (V)")
         if ylim is not None:
             ax.set_ylim(*ylim)
+            lo, hi = np.nanmin(r), np.nanmax(r)
+            if lo < ylim[0] or hi > ylim[1]:   # say what the fixed scale leaves out
+                ax.text(0.01, 0.04,
+                        f"per-tick range {lo:+.2f} to {hi:+.2f} V, clipped by this scale",
+                        transform=ax.transAxes, fontsize=7, color="0.3")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("time (s)")
