@@ -27,6 +27,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -382,13 +383,25 @@ def calibrate(out: Path | None = None, max_iter: int = 60) -> dict:
                                       f"after {evaluation.WARMUP_S:g} s over fault-free runs",
                             "runs": threshold_runs},
     }
+    # Each file is written beside its name and renamed over it: whole or not at all.
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
     report_path = out.with_name(out.stem + "-report.json")
-    report_path.write_text(json.dumps({"schema": CALIBRATION_SCHEMA + "/report", "nrmse": report},
-                                      indent=2) + "\n")
-    plot_fit(params, mans, out.with_name(out.stem + "-fit.png"))
+    _replace_with(out, lambda tmp: tmp.write_text(json.dumps(doc, indent=2) + "\n"))
+    _replace_with(report_path, lambda tmp: tmp.write_text(json.dumps(
+        {"schema": CALIBRATION_SCHEMA + "/report", "nrmse": report}, indent=2) + "\n"))
+    _replace_with(out.with_name(out.stem + "-fit.png"), lambda tmp: plot_fit(params, mans, tmp))
     return {**doc, "path": str(out)}
+
+
+def _replace_with(path: Path, write) -> None:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``."""
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def plot_fit(p: RoverParams, mans: list[Manoeuvre], path: Path) -> None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from datetime import datetime
@@ -61,11 +62,17 @@ def _positive(flag: str, what: str = "a finite number"):
     return parse
 
 
+#: The video flags' defaults, filled in after parsing (None there means "not given": ``run``
+#: refuses them without ``--video``).
+_VIDEO_DEFAULTS = {"fps": 30.0, "size": (1280, 720), "speedup": 1.0}
+
+
 def _video_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--fps", type=_positive("--fps"), default=30.0, help="video frames per second (default 30)")
-    p.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH",
+    p.add_argument("--fps", type=_positive("--fps"), default=None,
+                   help="video frames per second (default 30)")
+    p.add_argument("--size", type=_size, default=None, metavar="WxH",
                    help="video size in pixels, even numbers (default 1280x720)")
-    p.add_argument("--speedup", type=_positive("--speedup"), default=1.0,
+    p.add_argument("--speedup", type=_positive("--speedup"), default=None,
                    help="simulated seconds per video second (default 1: real time)")
 
 
@@ -167,6 +174,7 @@ def _render(run_dir: Path, out: Path | None, args) -> dict:
 
 
 def cmd_render(args) -> int:
+    _video_defaults(args)
     _video_check(args)
     from .video import VideoError
     try:
@@ -178,20 +186,34 @@ def cmd_render(args) -> int:
     return 0
 
 
+def _video_defaults(args) -> None:
+    for k, v in _VIDEO_DEFAULTS.items():
+        if getattr(args, k) is None:
+            setattr(args, k, v)
+
+
 def cmd_run(args) -> int:
+    if not args.video:
+        given = [f"--{k}" for k, v in _VIDEO_DEFAULTS.items() if getattr(args, k) is not None]
+        if given:
+            raise UsageError(f"{', '.join(given)} without --video: add --video, or drop them")
+    _video_defaults(args)
     if args.video:
         _video_check(args)
     scenario = _scenario_from_args(args)
     out = args.out if args.out is not None else _default_out(scenario.name)
     from . import output
-    from .plant import PhysicsError
+    from .plant import PhysicsError, PlantConfigError
     from .runner import PLANTS, run
 
     t0 = time.perf_counter()
     try:
         with output.staged_folder(out) as tmp:
-            result = run(scenario, plant_factory=PLANTS[args.plant])
-            output.write_run(result, tmp, plots=not args.no_plots)
+            try:
+                result = run(scenario, plant_factory=PLANTS[args.plant])
+            except PlantConfigError as e:  # raised before the first tick is simulated
+                raise UsageError(f"control_rate_hz {scenario.control_rate_hz:g}: {e}") from None
+            diagnosis = output.write_run(result, tmp, plots=not args.no_plots)
             if args.video:
                 from .video import VideoError
                 try:
@@ -207,6 +229,8 @@ def cmd_run(args) -> int:
     reached = int((result.reached_s == result.reached_s).sum())
     print(f"{scenario.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s wall; "
           f"waypoints reached {reached}/{len(result.waypoints)}; wrote {out}")
+    if diagnosis is not None:
+        print(f"{scenario.name}: {_verdict(diagnosis)}")
     if args.video:
         print(f"video: {vstats['frames']} frames in {vstats['wall_s']:.1f} s "
               f"({vstats['fps_rendered']:.1f} frames/s)")
@@ -216,6 +240,19 @@ def cmd_run(args) -> int:
               f"hit the voltage bounds on {g['bound_steps']} (flagged per tick in timeseries.csv, "
               f"counted in summary.json)", file=sys.stderr)
     return 0
+
+
+def _verdict(d: dict) -> str:
+    """A diagnosis.json in one line: the alarm, and what was isolated (or the candidates)."""
+    found = ", ".join(f"{f['location']} {f['magnitude']:+.2f} @ {f['onset_s']:.2f} s"
+                      for f in d["diagnosis"])
+    line = f"alarm {'at %.2f s' % d['alarm']['first_s'] if d['alarm']['raised'] else 'none'}"
+    if found:
+        return f"{line}; diagnosed {found}"
+    if d["alarm"]["raised"]:
+        cands = d["isolation"].get("candidates") or []
+        return f"{line}; not isolated" + (f" (candidates: {', '.join(cands)})" if cands else "")
+    return line
 
 
 def cmd_paper(args) -> int:
@@ -233,17 +270,23 @@ def cmd_paper(args) -> int:
         print(f"{PROG}: physics error: {e}", file=sys.stderr)
         return EXIT_PHYSICS
     for name, d in diags.items():
-        found = ", ".join(f"{f['location']} {f['magnitude']:+.2f} @ {f['onset_s']:.2f} s" for f in d["diagnosis"])
-        print(f"{name}: alarm {'at %.2f s' % d['alarm']['first_s'] if d['alarm']['raised'] else 'none'}"
-              f"{'; diagnosed ' + found if found else ''}")
+        print(f"{name}: {_verdict(d)}")
     print(f"paper reproduced in {time.perf_counter() - t0:.1f} s; wrote {out}/report.md")
     return 0
 
 
 def cmd_calibrate(args) -> int:
     out = args.out
-    if out is not None and (out.is_dir() or out.suffix != ".json"):
-        raise UsageError(f"--out {str(out)!r} must be a .json file path")
+    if out is not None:  # checked now, not after minutes of fitting
+        if out.is_dir() or out.suffix != ".json":
+            raise UsageError(f"--out {str(out)!r} must be a .json file path")
+        parent = out.parent if str(out.parent) else Path(".")
+        try:
+            parent.mkdir(parents=True, exist_ok=True)   # as run --out does
+        except OSError as e:
+            raise UsageError(f"--out {str(out)!r}: cannot make its folder: {e.strerror}") from None
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise UsageError(f"--out {str(out)!r}: cannot write in the folder {str(parent)!r}")
     from .calibrate import CalibrationError, calibrate
     t0 = time.perf_counter()
     try:
@@ -251,6 +294,8 @@ def cmd_calibrate(args) -> int:
     except CalibrationError as e:  # checked before anything is written
         print(f"{PROG}: error: calibration rejected: {e}", file=sys.stderr)
         return EXIT_PHYSICS
+    except OSError as e:  # writing failed after the fit (each file is the new one or the old one)
+        raise UsageError(f"cannot write the calibration: {e.strerror}: {e.filename}") from None
     held = {k: v for k, v in doc["report"].items() if v["role"] == "held-out"}
     worst_u = max(v["open_loop_10s"]["u"] for v in held.values())
     worst_r = max(v["open_loop_10s"]["r"] for v in held.values())
@@ -266,14 +311,33 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
+def _check_gl_env() -> None:
+    """Import mujoco now if the user set ``MUJOCO_GL``: mujoco loads that OpenGL backend at
+    import and fails there (a RuntimeError for an unknown value, an AttributeError or an
+    ImportError for a backend whose library is missing), wherever the import happens to be.
+    Say so in one line instead."""
+    value = os.environ.get("MUJOCO_GL", "").strip()
+    if not value or "mujoco" in sys.modules:
+        return
+    try:
+        import mujoco  # noqa: F401
+    except Exception as e:  # anything the backend's loader raises
+        why = (str(e).splitlines() or [""])[0] or type(e).__name__
+        raise UsageError(f"MUJOCO_GL={value}: mujoco cannot load this OpenGL backend ({why}); "
+                         "use MUJOCO_GL=egl, or osmesa where libOSMesa is installed, or unset "
+                         "it") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mujoco-rover`` console script."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        if args.command is None:
-            parser.print_help()
+        if args.command is None:        # a usage error: the help goes where errors go
+            parser.print_help(sys.stderr)
             return EXIT_USAGE
+        if args.command != "scenarios":
+            _check_gl_env()
         from .bench import cmd_bench
         commands = {"run": cmd_run, "paper": cmd_paper, "calibrate": cmd_calibrate,
                     "bench": cmd_bench, "render": cmd_render, "scenarios": cmd_scenarios}
@@ -284,3 +348,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader left (``mujoco-rover scenarios | head -1``): not an error
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's exit-time flush would raise again
+        return 0

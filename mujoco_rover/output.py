@@ -129,42 +129,174 @@ def write_summary(summary: dict, path: Path) -> None:
         fh.write("\n")
 
 
-def write_run(result: RunResult, folder: Path, plots: bool = True) -> None:
-    """Everything a run folder holds: timeseries.csv, summary.json, diagnosis.json, figures."""
+def write_run(result: RunResult, folder: Path, plots: bool = True) -> dict | None:
+    """Everything a run folder holds: timeseries.csv, summary.json, diagnosis.json, figures.
+    Returns the diagnosis (None for a run without the onboard FDI)."""
     from .plant import default_model_path
     write_timeseries(result, folder / "timeseries.csv")
     write_summary(summarise(result, default_model_path()), folder / "summary.json")
+    diagnosis = None
     if result.extra:
-        write_summary(diagnose(result), folder / "diagnosis.json")
+        diagnosis = diagnose(result)
+        write_summary(diagnosis, folder / "diagnosis.json")
     if plots:
         from .plots import write_figures
         write_figures(result, folder)
+    return diagnosis
+
+
+#: What a run folder may hold: ``write_run``'s files and figures (``plots.write_figures``) and
+#: ``--video``'s video.
+RUN_FILES = frozenset({"summary.json", "timeseries.csv", "diagnosis.json", "video.mp4",
+                       "trajectory.png", "voltages.png", "output_residuals.png",
+                       "input_residuals.png"})
+#: The first line of a paper folder's ``report.md`` (``mujoco_rover.paper``).
+PAPER_REPORT_TITLE = "# The paper reproduced across the MuJoCo model-mismatch gap"
+
+
+def _foreign_entry(folder: Path, nested: bool = False) -> str | None:
+    """Why ``folder`` is not an output folder this program wrote, or None if it is one.
+
+    A run folder holds a ``summary.json`` of this program's schema and only the files a run
+    writes (:data:`RUN_FILES`); a paper folder holds its ``report.md``, its figures and its
+    three run folders (``mujoco_rover.paper``). Anything else (a user's file, another
+    subfolder, a link) makes it someone else's.
+    """
+    from .paper import PAPER_FIGURES, SCENARIOS
+    summary, report = folder / "summary.json", folder / "report.md"
+    if summary.is_symlink() or report.is_symlink():
+        return f"its {'summary.json' if summary.is_symlink() else 'report.md'} is a link"
+    if summary.is_file():
+        try:
+            ok = json.loads(summary.read_text(encoding="utf-8")).get("schema") == SUMMARY_SCHEMA
+        except (OSError, ValueError, AttributeError):
+            ok = False
+        if not ok:
+            return "its summary.json is not a mujoco-rover summary"
+        allowed, subfolders = RUN_FILES, ()
+    elif not nested and report.is_file():
+        try:
+            with open(report, encoding="utf-8") as fh:
+                paper = fh.readline().rstrip("\n") == PAPER_REPORT_TITLE
+        except (OSError, ValueError):
+            paper = False
+        if not paper:
+            return "its report.md is not a mujoco-rover paper report"
+        allowed, subfolders = {"report.md", *PAPER_FIGURES}, SCENARIOS
+    else:
+        return "it holds no mujoco-rover summary.json or paper report.md"
+    for entry in sorted(folder.iterdir()):
+        name = entry.name
+        if entry.is_symlink():
+            return f"it holds the link {name!r}"
+        if entry.is_file() and name in allowed:
+            continue
+        if entry.is_dir() and name in subfolders:
+            why = _foreign_entry(entry, nested=True)
+            if why is None:
+                continue
+            return f"its run folder {name!r} is not one any more: {why}"
+        return f"it holds {name!r}, not one of the files mujoco-rover writes there"
+    return None
+
+
+def _check_replaceable(out: Path, given: str) -> None:
+    """Raise :class:`OutputError` unless ``out`` (absolute) may be replaced by a new run."""
+    if out.is_symlink():
+        raise OutputError(f"--out {given!r} is a link; give the folder itself")
+    if not out.is_dir():
+        raise OutputError(f"--out {given!r} exists and is not a folder")
+    try:
+        cwd = Path.cwd().resolve()
+    except OSError:                        # the current folder was deleted: nothing to protect
+        cwd = None
+    real = out.resolve()
+    if cwd is not None and (real == cwd or real in cwd.parents):
+        raise OutputError(f"--out {given!r} is the current folder or holds it; choose a new folder")
+    if any(out.iterdir()):
+        why = _foreign_entry(out)
+        if why is not None:
+            raise OutputError(f"--out {given!r} exists and is not an earlier output folder "
+                              f"({why}); choose another")
 
 
 @contextmanager
 def staged_folder(out: Path) -> Iterator[Path]:
-    """Yield a temporary folder beside ``out``; on success it replaces ``out`` atomically.
+    """Yield a temporary folder beside ``out``; on success it replaces ``out``.
 
-    An existing ``out`` is replaced only if it is empty or an earlier run folder (it holds a
-    ``summary.json``); anything else is refused, so a typo cannot delete a user's folder.
+    An existing ``out`` is replaced only if it is empty or an output folder this program wrote
+    and nothing else (:func:`_foreign_entry`): checked before the run and again, after moving it
+    aside, at the end (a file added meanwhile is not deleted: the run's results are then left in
+    the temporary folder, named in the error). Anything else is refused, so a typo cannot delete
+    a user's files; so are the current folder and its ancestors. Filesystem errors are
+    :class:`OutputError` too, and leave an existing ``out`` as it was.
     """
-    out = Path(out)
-    if out.exists():
-        if not out.is_dir():
-            raise OutputError(f"--out {str(out)!r} exists and is not a folder")
-        if any(out.iterdir()) and not ((out / "summary.json").is_file() or (out / "report.md").is_file()):
-            raise OutputError(f"--out {str(out)!r} exists and is not an earlier run folder; choose another")
-    parent = out.parent if str(out.parent) else Path(".")
+    given = str(out)
+    out = Path(out).absolute()            # '..' kept as given: the OS resolves it, links and all
+    if out.name in ("", ".", ".."):
+        raise OutputError(f"--out {given!r} must name a folder")
     try:
+        if out.exists() or out.is_symlink():
+            _check_replaceable(out, given)
+        parent = out.parent
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)      # mkdtemp's 0700 would hide the results from others
     except OSError as e:
-        raise OutputError(f"cannot create the output folder {str(out)!r}: {e.strerror}") from None
+        raise OutputError(f"cannot use the output folder {given!r}: {e.strerror}") from None
     try:
         yield tmp
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    _commit(tmp, out, given)
+
+
+def _commit(tmp: Path, out: Path, given: str) -> None:
+    """Move ``out`` aside, check it again, put ``tmp`` in its place, delete the old one."""
+    aside = None
+    try:
+        if out.exists() or out.is_symlink():
+            aside = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+            aside.rmdir()                  # a fresh name beside ``out``
+            os.rename(out, aside)          # fails, moving nothing, on a mount point for one
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise OutputError(f"cannot replace the output folder {given!r}: {e.strerror}; it was "
+                          "left as it is") from None
+    if aside is not None:
+        why = _changed(aside)
+        if why is not None:
+            _restore(aside, out)
+            raise OutputError(f"--out {given!r} changed during the run ({why}); it was left as "
+                              f"it is, and the results are in {str(tmp)!r}")
+    try:
+        os.replace(tmp, out)
+    except OSError as e:
+        if aside is not None:
+            _restore(aside, out)
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise OutputError(f"cannot replace the output folder {given!r}: {e.strerror}; it was "
+                          "left as it is") from None
+    if aside is not None:
+        shutil.rmtree(aside, ignore_errors=True)
+
+
+def _changed(folder: Path) -> str | None:
+    """None if ``folder`` may still be replaced, else why not."""
+    try:
+        if folder.is_symlink() or not folder.is_dir():
+            return "it is no longer a folder"
+        return _foreign_entry(folder) if any(folder.iterdir()) else None
+    except OSError as e:
+        return e.strerror
+
+
+def _restore(aside: Path, out: Path) -> None:
+    try:
+        os.rename(aside, out)
+    except OSError as e:
+        raise OutputError(f"could not move {str(aside)!r} back to {str(out)!r}: {e.strerror}; "
+                          "move it yourself") from None

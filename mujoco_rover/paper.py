@@ -12,7 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .output import diagnose, write_run
+from analytic_model import calibration
+
+from .output import PAPER_REPORT_TITLE, diagnose, write_run
 from .runner import RunResult, run
 from .scenario import bundled
 
@@ -24,6 +26,13 @@ def _mean(r: RunResult, name: str, lo: float, hi: float | None = None) -> float:
     x = r.extra[name]
     sel = (r.t >= lo) & (r.t <= (hi if hi is not None else r.t[-1])) & np.isfinite(x)
     return float(x[sel].mean())
+
+
+#: The figures a paper folder holds (``_figures`` draws exactly these).
+PAPER_FIGURES = ("fig2a_trajectory.png", "fig2b_voltages.png", "fig4a_trajectory_input_fault.png",
+                 "fig4b_voltages_input_fault.png", "fig5a_trajectory_sensor_fault.png",
+                 "fig5b_voltages_sensor_fault.png", "fig7a_input_fault.png",
+                 "fig9a_input_fault.png", "fig7b_sensor_fault.png", "fig9b_sensor_fault.png")
 
 
 def _figures(runs: dict[str, RunResult], out: Path) -> list[str]:
@@ -56,7 +65,7 @@ def report(runs: dict[str, RunResult], diags: dict[str, dict], figures: list[str
     """The text of ``report.md`` (all numbers from ``runs`` and ``diags``)."""
     nom, inp, sen = (runs[n] for n in SCENARIOS)
     dn, di, ds = (diags[n] for n in SCENARIOS)
-    L = [f"# The paper reproduced across the MuJoCo model-mismatch gap", "",
+    L = [PAPER_REPORT_TITLE, "",
          "Shilliday, McGookin & Thomson, *A Comparison of Forward and Inverse Simulation Methods "
          "for Fault Detection on a Rover*, CoDIT 2022. \"The system\" is the MJCF rover in MuJoCo; "
          "\"the model\" is the calibrated analytic Fossen model. Every number below was computed "
@@ -95,8 +104,14 @@ def report(runs: dict[str, RunResult], diags: dict[str, dict], figures: list[str
              f"r_u.right {_fmt(_mean(sen, 'r_u.right', AFTER_S) - _mean(nom, 'r_u.right', AFTER_S), 'V')} |")
     L += _diag_rows(ds)
     L += ["", "## Fault-free run", "", "| paper's claim | measured here |", "| --- | --- |"]
-    L.append(f"| a detection threshold is needed for the turn spikes (Sec. IV-C) | thresholds from "
-             f"fault-free runs (calibration file); alarm raised on this run: "
+    src = calibration.load_document().get("thresholds_from", {})
+    own = {"name": nom.scenario.name, "noise": nom.scenario.noise, "seed": nom.scenario.seed}
+    among = own in src.get("runs", [])
+    L.append(f"| a detection threshold is needed for the turn spikes (Sec. IV-C) | thresholds "
+             f"{src.get('method', 'from fault-free runs')} (calibration file)"
+             + (", this run among them: no alarm here holds by construction, it is not an "
+                "independent check" if among else "")
+             + f"; alarm raised on this run: "
              f"**{'yes, at ' + format(dn['alarm']['first_s'], '.2f') + ' s' if dn['alarm']['raised'] else 'no'}** |")
     L.append(f"| residuals stay near zero (Fig. 9) | mean r_u.left {_fmt(_mean(nom, 'r_u.left', 5.0), 'V')}, "
              f"r_u.right {_fmt(_mean(nom, 'r_u.right', 5.0), 'V')} (after 5 s) |")

@@ -35,6 +35,11 @@ WHEEL_JOINTS = ("wheel_fl", "wheel_rl", "wheel_fr", "wheel_rr")
 CHASSIS_BODY = "chassis"
 
 
+class PlantConfigError(ValueError):
+    """The plant cannot run at the requested control period (not a whole number of physics
+    steps). A usage error, reported before anything is simulated."""
+
+
 class PhysicsError(RuntimeError):
     """MuJoCo raised a warning or the state became non-finite."""
 
@@ -68,7 +73,7 @@ class MujocoPlant:
         ratio = control_period_s / dt
         self.nstep = int(round(ratio))
         if self.nstep < 1 or abs(ratio - self.nstep) > 1e-9 * ratio:
-            raise ValueError(
+            raise PlantConfigError(
                 f"control period {control_period_s:g} s is not an integer multiple of the "
                 f"physics timestep {dt:g} s")
         self.control_period_s = self.nstep * dt

@@ -153,8 +153,10 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     """
     plant = plant_factory(scenario)
     dt = plant.control_period_s
-    if abs(dt - scenario.control_period_s) > 1e-12:
-        raise ValueError("plant control period differs from the scenario's")
+    if abs(dt - scenario.control_period_s) > 1e-9 * scenario.control_period_s:
+        from .plant import PlantConfigError
+        raise PlantConfigError(f"the plant's control period {dt:g} s differs from the "
+                               f"scenario's {scenario.control_period_s:g} s")
     n = scenario.n_ticks
     rng = np.random.default_rng(scenario.seed)
     sensors = Sensors(scenario.noise, rng)

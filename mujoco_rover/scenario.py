@@ -10,6 +10,7 @@ user's TOML file, or are built in Python; every key has a default, so a file hol
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import re
 import tomllib
@@ -124,6 +125,10 @@ class Scenario:
         return d
 
 
+MIN_TICKS = 2
+"""Fewest control ticks a run may have: the onboard FDI's accelerations need two measurements."""
+
+
 def _finite(name: str, v: Any, positive: bool = False, nonneg: bool = False) -> None:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ScenarioError(f"{name} must be a finite number, got {v!r}")
@@ -137,6 +142,10 @@ def validate(s: Scenario) -> None:
     """Raise :class:`ScenarioError` naming the first problem of ``s``."""
     _finite("duration_s", s.duration_s, positive=True)
     _finite("control_rate_hz", s.control_rate_hz, positive=True)
+    if s.n_ticks < MIN_TICKS:
+        raise ScenarioError(
+            f"duration_s {s.duration_s:g} s at control_rate_hz {s.control_rate_hz:g} is "
+            f"{s.n_ticks} control tick(s); a run needs at least {MIN_TICKS}")
     if isinstance(s.seed, bool) or not isinstance(s.seed, int) or s.seed < 0:
         raise ScenarioError(f"seed must be a non-negative integer, got {s.seed!r}")
     if s.noise not in NOISE_PRESETS:
@@ -223,7 +232,37 @@ def from_toml_text(text: str, source: str = "<string>") -> Scenario:
     try:
         return _from_dict(doc, text, Path(source).stem)
     except ScenarioError as e:
-        raise ScenarioError(f"{source}: {e}") from None
+        msg = str(e)
+        if "(line " not in msg:
+            msg = _with_line(msg, text)
+        raise ScenarioError(f"{source}: {msg}") from None
+
+
+def _with_line(msg: str, text: str) -> str:
+    """``msg``, whose first word names the value at fault (``duration_s``, ``guidance.lookahead_m``,
+    ``faults[1]``, ``pattern.legs``), with the TOML line that sets it, where one can be found."""
+    m = re.match(r"([A-Za-z_]\w*(?:\[\d+\])?(?:\.[A-Za-z_]\w*)*)(?=[\s:,]|$)", msg)
+    if not m:
+        return msg
+    parts = m.group(1).split(".")
+    index = re.fullmatch(r"(\w+)\[(\d+)\]", parts[0])
+    if index:                                   # faults[i]: the i-th [[faults]] header
+        name, i = index.group(1), int(index.group(2))
+        heads = [n for n, line in enumerate(text.splitlines(), 1)
+                 if re.match(rf"^\s*\[\[\s*{name}\s*\]\]", line)]
+        return f"{msg} (line {heads[i]})" if i < len(heads) else msg
+    key, table = parts[-1], parts[:-1]
+    current: list[str] = []
+    for n, line in enumerate(text.splitlines(), 1):
+        head = re.match(r"^\s*\[\s*([\w.]+)\s*\]", line)
+        if head:
+            current = head.group(1).split(".")
+            if current == parts:                # the key names a table: its header
+                return f"{msg} (line {n})"
+            continue
+        if current == table and re.match(rf"^\s*\"?{re.escape(key)}\"?\s*=", line):
+            return f"{msg} (line {n})"
+    return msg
 
 
 def _from_dict(doc: dict, text: str, default_name: str) -> Scenario:
@@ -248,6 +287,12 @@ def _from_dict(doc: dict, text: str, default_name: str) -> Scenario:
     if "pattern" in doc:
         p = dict(_table(doc, "pattern", ""))
         kind = p.pop("kind", "serpentine")
+        if isinstance(kind, str) and kind in PATTERNS:
+            params = inspect.signature(PATTERNS[kind]).parameters
+            _check_keys(p, {n for n in params if n != "start"}, "pattern.", text)
+            for k, v in p.items():
+                if isinstance(params[k].default, int) and (isinstance(v, bool) or not isinstance(v, int)):
+                    raise ScenarioError(f"pattern.{k} must be an integer, got {v!r}")
         for k, v in p.items():
             _finite(f"pattern.{k}", v)
         kw["pattern"] = Pattern(kind, tuple(sorted(p.items())))

@@ -46,12 +46,14 @@ OpenGL: MuJoCo picks its GL backend from ``MUJOCO_GL`` once, when ``mujoco`` is 
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import os
 import sys
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,7 +63,7 @@ import numpy as np
 from analytic_model.evaluation import trailing_mean
 
 #: The one-line fix for a missing OpenGL backend.
-GL_FIX = "set MUJOCO_GL=egl (or osmesa) before starting"
+GL_FIX = "set MUJOCO_GL=egl (Mesa's libEGL) or osmesa (libOSMesa) before starting"
 
 #: Share of the frame width taken by the 3D view when the chart is shown.
 VIEW_SHARE = 0.62
@@ -140,7 +142,7 @@ def ensure_gl_backend() -> str:
     If mujoco is already imported, it checks instead that an offscreen context can be made: with
     the backend mujoco was imported with, or, on a headless machine where the user did not set
     ``MUJOCO_GL``, with EGL or OSMesa directly. When none works it raises :class:`VideoError`
-    naming the fix ("set MUJOCO_GL=egl (or osmesa) before starting").
+    naming the fix (:data:`GL_FIX`).
     """
     global _CHOSEN_BY_US
     if "mujoco" not in sys.modules:
@@ -188,6 +190,19 @@ def _open_gl(model, width: int, height: int):
     """An offscreen GL context and a MuJoCo render context; raises :class:`VideoError`."""
     import mujoco
     errors = []
+    # A backend that fails may warn (GLFW without a display) and leave a half-made context
+    # whose __del__ raises (mujoco's OSMesa): the one error line below says it all.
+    hook, sys.unraisablehook = sys.unraisablehook, lambda unraisable: None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return _try_gl(mujoco, model, width, height, errors)
+    finally:
+        gc.collect()
+        sys.unraisablehook = hook
+
+
+def _try_gl(mujoco, model, width: int, height: int, errors: list):
     for name, loader in _gl_candidates():
         gl = None
         try:
@@ -201,7 +216,7 @@ def _open_gl(model, width: int, height: int):
             return gl, mjr, name
         except Exception as e:  # ImportError, mujoco.FatalError, EGL/OSMesa errors
             why = str(e).splitlines()[0] if str(e) else type(e).__name__
-            errors.append(f"{name}: {why[:80] + '...' if len(why) > 80 else why}")
+            errors.append(f"{name}: {why[:160] + '...' if len(why) > 160 else why}")
             if gl is not None:
                 try:
                     gl.free()

@@ -89,7 +89,7 @@ def _bad_file(capsys, tmp_path, f: Path, expect: str = ""):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1, err
     assert err[0].startswith("mujoco-rover: error: ") and expect in err[0], err[0]
-    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == [f.name], "something was left behind"
     return err[0]
 
 
@@ -141,8 +141,170 @@ def test_refuses_foreign_folder(capsys, tmp_path):
     out.mkdir()
     (out / "thesis.tex").write_text("do not delete")
     assert main(["run", "--duration", "1", "--out", str(out), "--no-plots"]) == 2
-    assert "not an earlier run folder" in capsys.readouterr().err
+    assert "not an earlier output folder" in capsys.readouterr().err
     assert (out / "thesis.tex").read_text() == "do not delete"
+
+
+def _one_error(capsys, code: int, expect: str) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith("mujoco-rover: error: ") and expect in err[0], err[0]
+    return err[0]
+
+
+def test_only_folders_it_wrote_and_nothing_else_are_replaced(capsys, tmp_path, monkeypatch):
+    """A folder that merely holds a file of a run's name is not a run folder, and a run folder
+    that a user added to is no longer one: both are refused, untouched. (A user's project
+    folder with a report.md was deleted, subfolders and all, before this check.)"""
+    proj = tmp_path / "proj"
+    (proj / "src").mkdir(parents=True)
+    (proj / "report.md").write_text("my notes")
+    (proj / "src" / "thesis.tex").write_text("precious")
+    argv = ["run", "--duration", "1", "--no-plots", "--out"]
+    _one_error(capsys, main(argv + [str(proj)]), "its report.md is not a mujoco-rover paper report")
+    (proj / "summary.json").write_text('{"schema": "somebody-else/1"}')
+    _one_error(capsys, main(argv + [str(proj)]), "its summary.json is not a mujoco-rover summary")
+    assert (proj / "src" / "thesis.tex").read_text() == "precious"
+    run = tmp_path / "run"
+    assert main(argv + [str(run)]) == 0
+    capsys.readouterr()                 # its output (and GENISA's start-up warning)
+    (run / "mine.txt").write_text("added by the user")
+    _one_error(capsys, main(argv + [str(run)]), "it holds 'mine.txt', not one of the files")
+    assert (run / "mine.txt").exists()
+    (run / "mine.txt").unlink()
+    (run / "my_figure.png").write_bytes(b"")      # a figure, but not one a run draws
+    _one_error(capsys, main(argv + [str(run)]), "it holds 'my_figure.png', not one of the files")
+    (run / "my_figure.png").unlink()
+    (run / "timeseries.csv").rename(tmp_path / "elsewhere.csv")
+    (run / "timeseries.csv").symlink_to(tmp_path / "elsewhere.csv")
+    _one_error(capsys, main(argv + [str(run)]), "it holds the link 'timeseries.csv'")
+    assert (tmp_path / "elsewhere.csv").is_file()
+    (run / "timeseries.csv").unlink()
+    (tmp_path / "elsewhere.csv").rename(run / "timeseries.csv")
+    # a paper folder (its report, figures, run folders) is replaced whole
+    paper = tmp_path / "paper"
+    paper.mkdir()
+    (paper / "report.md").write_text(
+        "# The paper reproduced across the MuJoCo model-mismatch gap\n\nold\n")
+    (paper / "fig2a_trajectory.png").write_bytes(b"")
+    run.rename(paper / "paper-nominal")
+    (paper / "paper-nominal" / "notes.txt").write_text("mine")
+    _one_error(capsys, main(argv + [str(paper)]), "its run folder 'paper-nominal' is not one any "
+               "more: it holds 'notes.txt'")
+    (paper / "paper-nominal" / "notes.txt").unlink()
+    assert main(argv + [str(paper)]) == 0
+    capsys.readouterr()
+    assert not (paper / "report.md").exists() and (paper / "summary.json").is_file()
+    # the current folder, and a folder holding it, are never replaced
+    monkeypatch.chdir(paper)
+    _one_error(capsys, main(argv + ["."]), "is the current folder or holds it")
+    _one_error(capsys, main(argv + [str(tmp_path)]), "is the current folder or holds it")
+    assert (paper / "summary.json").is_file()
+
+
+def test_a_folder_changed_during_the_run_is_left_alone(tmp_path):
+    """The check before the run is repeated at the end, on the old folder moved aside: a file
+    added meanwhile survives, and so do the run's results."""
+    from mujoco_rover import output
+    out = tmp_path / "run"
+    with output.staged_folder(out) as tmp:
+        (tmp / "summary.json").write_text('{"schema": "%s"}' % output.SUMMARY_SCHEMA)
+    with pytest.raises(output.OutputError, match="changed during the run .*'thesis.tex'"):
+        with output.staged_folder(out) as tmp:
+            (tmp / "summary.json").write_text('{"schema": "%s"}' % output.SUMMARY_SCHEMA)
+            (out / "thesis.tex").write_text("written while the run ran")
+    assert (out / "thesis.tex").read_text() == "written while the run ran"
+    assert (tmp / "summary.json").is_file()        # the results, where the error said
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([out.name, tmp.name])
+
+
+@pytest.mark.slow
+def test_paper_writes_its_folder_and_replaces_it(capsys, tmp_path):
+    """The main job (README's first command) on its defaults, twice into one folder: the files
+    are exactly the ones a paper folder may hold, and the second run replaces the first."""
+    from mujoco_rover import output, paper
+    out = tmp_path / "paper"
+    assert main(["paper", "--out", str(out)]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert names == {"report.md", *paper.PAPER_FIGURES, *paper.SCENARIOS}
+    for n in paper.SCENARIOS:
+        assert {p.name for p in (out / n).iterdir()} <= output.RUN_FILES
+    report = (out / "report.md").read_text()
+    assert main(["paper", "--out", str(out)]) == 0
+    assert (out / "report.md").read_text() == report      # a pure function of the scenarios
+    printed = capsys.readouterr().out
+    assert "paper-sensor-fault: alarm at 30.54 s; diagnosed sensor.x -1.00 @ 30.00 s" in printed
+
+
+@pytest.mark.parametrize("text, expect", [
+    ("control_rate_hz = 33\n", "control_rate_hz 33: control period 0.030303 s is not an integer multiple"),
+    ("control_rate_hz = 2000\n", "control_rate_hz 2000: control period 0.0005 s"),
+    ("control_rate_hz = 1e-9\n", "is 0 control tick(s); a run needs at least 2"),
+    ("duration_s = 0.01\n", "duration_s 0.01 s at control_rate_hz 100 is 1 control tick(s)"),
+    ("[pattern]\nlegs = 2.5\n", "pattern.legs must be an integer, got 2.5 (line 2)"),
+    ("[pattern]\nkind = 'lawnmower'\nrows = 1e6\n", "pattern.rows must be an integer"),
+    ("[pattern]\nwidth = 3\n", "unknown key pattern.'width' (line 2); allowed: amplitude_m"),
+    ("seed = 1\nduration_s = -3\n", "duration_s must be > 0, got -3 (line 2)"),
+    ("[control.speed]\nkp = 1\n[control.heading]\nkp = -1\n", "control.heading.kp must be >= 0, got -1 (line 4)"),
+])
+def test_bad_scenario_values_name_the_key_and_line(capsys, tmp_path, text, expect):
+    """Values that are wrong for the run itself, not only for their type: each is one line,
+    nothing simulated, nothing left behind."""
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    _bad_file(capsys, tmp_path, f, expect=expect)
+
+
+def test_too_short_a_run_is_a_usage_error(capsys, tmp_path):
+    _bad(capsys, tmp_path, "paper-nominal", "--duration", "0.001", expect="a run needs at least 2")
+
+
+def test_video_flags_need_video(capsys, tmp_path):
+    _bad(capsys, tmp_path, "paper-nominal", "--fps", "10", expect="--fps without --video")
+
+
+def test_run_prints_the_verdict(capsys, tmp_path):
+    assert main(["run", "paper-sensor-fault", "--duration", "35", "--no-plots",
+                 "--out", str(tmp_path / "r")]) == 0
+    assert "paper-sensor-fault: alarm at 30.54 s; diagnosed sensor.x -1.00 @ 30.00 s" in \
+        capsys.readouterr().out
+
+
+def _cli(tmp_path, *argv, env=None, shell=None):
+    import os
+    e = {**os.environ, **(env or {})}
+    if shell is not None:
+        return subprocess.run(shell, shell=True, capture_output=True, text=True, cwd=tmp_path, env=e)
+    return subprocess.run([sys.executable, "-m", "mujoco_rover", *argv], capture_output=True,
+                          text=True, cwd=tmp_path, env=e)
+
+
+def test_a_mujoco_gl_that_mujoco_cannot_load_is_one_line(tmp_path):
+    """mujoco loads the backend MUJOCO_GL names at import, wherever that happens; an unknown
+    value raised a traceback from deep inside the run before."""
+    p = _cli(tmp_path, "run", "--duration", "1", "--no-plots", "--out", "r", env={"MUJOCO_GL": "bogus"})
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip().splitlines() == [
+        "mujoco-rover: error: MUJOCO_GL=bogus: mujoco cannot load this OpenGL backend (invalid "
+        "value for environment variable MUJOCO_GL: bogus); use MUJOCO_GL=egl, or osmesa where "
+        "libOSMesa is installed, or unset it"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_closed_pipe_is_not_an_error(tmp_path):
+    p = _cli(tmp_path, shell=f"{sys.executable} -m mujoco_rover scenarios | head -n 1")
+    assert p.returncode == 0 and p.stderr == "", p.stderr
+    assert p.stdout.strip() == "lawnmower-nominal"
+
+
+def test_calibrate_checks_its_output_path_before_fitting(capsys, tmp_path):
+    """The fit takes minutes: a path it could not write is refused at once, not after."""
+    (tmp_path / "afile").write_text("")
+    _one_error(capsys, main(["calibrate", "--out", str(tmp_path / "afile" / "cal.json")]),
+               "cannot make its folder")
+    _one_error(capsys, main(["calibrate", "--out", str(tmp_path / "cal.txt")]),
+               "must be a .json file path")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
 def test_module_entry_point(tmp_path):
@@ -153,3 +315,16 @@ def test_module_entry_point(tmp_path):
     assert p.stderr.strip().splitlines() == [
         p.stderr.strip().splitlines()[0]] and "input.lft" in p.stderr
     assert not (tmp_path / "runs").exists()
+
+
+def test_run_video_and_render_take_the_video_flags(capsys, tmp_path):
+    """``run --video`` and ``render`` with the video flags given (and defaulted for the rest)."""
+    out = tmp_path / "r"
+    assert main(["run", "--duration", "1", "--no-plots", "--video", "--size", "160x90",
+                 "--fps", "2", "--out", str(out)]) == 0
+    assert "video: 2 frames" in capsys.readouterr().out
+    first = (out / "video.mp4").stat().st_size
+    assert first > 0
+    assert main(["render", str(out), "--size", "160x90", "--speedup", "0.5"]) == 0
+    assert "rendered 60 frames" in capsys.readouterr().out   # 1 s at 30 frames/s, half speed
+    assert (out / "video.mp4").stat().st_size != first
