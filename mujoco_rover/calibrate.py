@@ -28,6 +28,7 @@ import hashlib
 import json
 import math
 import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -383,25 +384,41 @@ def calibrate(out: Path | None = None, max_iter: int = 60) -> dict:
                                       f"after {evaluation.WARMUP_S:g} s over fault-free runs",
                             "runs": threshold_runs},
     }
-    # Each file is written beside its name and renamed over it: whole or not at all.
-    out.parent.mkdir(parents=True, exist_ok=True)
+    # Each file is written beside its name and renamed over it: whole, the new one or the old.
     report_path = out.with_name(out.stem + "-report.json")
-    _replace_with(out, lambda tmp: tmp.write_text(json.dumps(doc, indent=2) + "\n"))
-    _replace_with(report_path, lambda tmp: tmp.write_text(json.dumps(
-        {"schema": CALIBRATION_SCHEMA + "/report", "nrmse": report}, indent=2) + "\n"))
-    _replace_with(out.with_name(out.stem + "-fit.png"), lambda tmp: plot_fit(params, mans, tmp))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        _replace_with(out, lambda tmp: tmp.write_text(json.dumps(doc, indent=2) + "\n"))
+        _replace_with(report_path, lambda tmp: tmp.write_text(json.dumps(
+            {"schema": CALIBRATION_SCHEMA + "/report", "nrmse": report}, indent=2) + "\n"))
+        _replace_with(out.with_name(out.stem + "-fit.png"), lambda tmp: plot_fit(params, mans, tmp))
+    except OSError as e:
+        raise CalibrationWriteError(f"cannot write {e.filename or out}: {e.strerror}") from None
     return {**doc, "path": str(out)}
 
 
+class CalibrationWriteError(Exception):
+    """The fit ran, but its files could not be written."""
+
+
 def _replace_with(path: Path, write) -> None:
-    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``."""
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    """Call ``write(tmp)`` on a fresh temporary file beside ``path``, then rename it to ``path``."""
+    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(name)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())   # mkstemp's 0600 would hide the file from others
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def plot_fit(p: RoverParams, mans: list[Manoeuvre], path: Path) -> None:

@@ -276,8 +276,14 @@ def cmd_paper(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
+    from .calibrate import CalibrationError, CalibrationWriteError, default_calibration_path
     out = args.out
-    if out is not None:  # checked now, not after minutes of fitting
+    if out is None:
+        shipped = default_calibration_path()
+        if not os.access(shipped.parent, os.W_OK | os.X_OK):   # checked now, not after the fit
+            raise UsageError(f"cannot write the shipped calibration in {str(shipped.parent)!r}; "
+                             "give --out FILE")
+    else:  # checked now, not after minutes of fitting
         if out.is_dir() or out.suffix != ".json":
             raise UsageError(f"--out {str(out)!r} must be a .json file path")
         parent = out.parent if str(out.parent) else Path(".")
@@ -287,15 +293,16 @@ def cmd_calibrate(args) -> int:
             raise UsageError(f"--out {str(out)!r}: cannot make its folder: {e.strerror}") from None
         if not os.access(parent, os.W_OK | os.X_OK):
             raise UsageError(f"--out {str(out)!r}: cannot write in the folder {str(parent)!r}")
-    from .calibrate import CalibrationError, calibrate
+    from .calibrate import calibrate
     t0 = time.perf_counter()
     try:
         doc = calibrate(out)
     except CalibrationError as e:  # checked before anything is written
         print(f"{PROG}: error: calibration rejected: {e}", file=sys.stderr)
         return EXIT_PHYSICS
-    except OSError as e:  # writing failed after the fit (each file is the new one or the old one)
-        raise UsageError(f"cannot write the calibration: {e.strerror}: {e.filename}") from None
+    except CalibrationWriteError as e:  # after the fit; each file is the new one or the old one
+        print(f"{PROG}: error: the calibration was fitted but not saved: {e}", file=sys.stderr)
+        return EXIT_USAGE
     held = {k: v for k, v in doc["report"].items() if v["role"] == "held-out"}
     worst_u = max(v["open_loop_10s"]["u"] for v in held.values())
     worst_r = max(v["open_loop_10s"]["r"] for v in held.values())

@@ -11,6 +11,7 @@ import json
 import math
 import os
 import shutil
+import sys
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -43,6 +44,12 @@ def _json_float(v: float) -> float | None:
     return None if not math.isfinite(v) else float(v)
 
 
+def _json_time(v: float | None) -> float | None:
+    """A tick time for JSON: ``k * dt`` carries rounding (30.970000000000002); ticks are whole
+    milliseconds or coarser, so nine decimals keep every digit that means something."""
+    return None if v is None or not math.isfinite(v) else round(float(v), 9)
+
+
 def summarise(result: RunResult, model_path: Path | None = None) -> dict:
     """The content of ``summary.json`` (deterministic: no wall times, no dates)."""
     s = result.scenario
@@ -59,7 +66,7 @@ def summarise(result: RunResult, model_path: Path | None = None) -> dict:
             "count": int(len(result.waypoints)),
             "reached": int(reached.sum()),
             "all_reached": bool(reached.all()),
-            "reached_s": [_json_float(v) for v in result.reached_s],
+            "reached_s": [_json_time(v) for v in result.reached_s],
             "acceptance_radius_m": s.guidance.acceptance_radius_m,
         },
         "voltages": {
@@ -105,12 +112,12 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
         "schema": DIAGNOSIS_SCHEMA,
         "faults_injected": [{"location": f.location, "magnitude": f.magnitude, "onset_s": f.onset_s}
                             for f in result.scenario.faults],
-        "alarm": {"raised": ev.alarm, "first_s": ev.first_alarm_s},
+        "alarm": {"raised": ev.alarm, "first_s": _json_time(ev.first_alarm_s)},
         "diagnosis": [f.to_dict() for f in ev.findings],
         "signature": ev.signature,
         "isolation": {"isolated": bool(ev.findings) or not ev.alarm, "candidates": ev.candidates},
         "residuals": {n: {"threshold": float(thresholds[n]), "window_s": evaluation.WINDOW_S[n],
-                          "fired_s": ev.fired_s[n]} for n in evaluation.RESIDUALS},
+                          "fired_s": _json_time(ev.fired_s[n])} for n in evaluation.RESIDUALS},
         "genisa": {k: result.genisa[k] for k in ("mean_iterations", "max_iterations",
                                                   "nonconverged_steps", "bound_steps",
                                                   "yaw_stuck_steps", "saturated_steps")}
@@ -169,7 +176,7 @@ def _foreign_entry(folder: Path, nested: bool = False) -> str | None:
     if summary.is_file():
         try:
             ok = json.loads(summary.read_text(encoding="utf-8")).get("schema") == SUMMARY_SCHEMA
-        except (OSError, ValueError, AttributeError):
+        except (OSError, ValueError, AttributeError, RecursionError):   # not ours, whatever it is
             ok = False
         if not ok:
             return "its summary.json is not a mujoco-rover summary"
@@ -259,29 +266,35 @@ def _commit(tmp: Path, out: Path, given: str) -> None:
     aside = None
     try:
         if out.exists() or out.is_symlink():
-            aside = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-            aside.rmdir()                  # a fresh name beside ``out``
+            # a short fresh name beside ``out``, whatever the length of its name
+            aside = Path(tempfile.mkdtemp(prefix=".", dir=out.parent))
+            aside.rmdir()
             os.rename(out, aside)          # fails, moving nothing, on a mount point for one
     except OSError as e:
         shutil.rmtree(tmp, ignore_errors=True)
         raise OutputError(f"cannot replace the output folder {given!r}: {e.strerror}; it was "
                           "left as it is") from None
-    if aside is not None:
-        why = _changed(aside)
-        if why is not None:
-            _restore(aside, out)
-            raise OutputError(f"--out {given!r} changed during the run ({why}); it was left as "
-                              f"it is, and the results are in {str(tmp)!r}")
     try:
-        os.replace(tmp, out)
-    except OSError as e:
+        why = None if aside is None else _changed(aside)
+        if why is None:
+            os.replace(tmp, out)
+    except BaseException as e:             # an OSError, or an interrupt: put the old one back
         if aside is not None:
-            _restore(aside, out)
+            _restore(aside, out, tmp)
         shutil.rmtree(tmp, ignore_errors=True)
-        raise OutputError(f"cannot replace the output folder {given!r}: {e.strerror}; it was "
-                          "left as it is") from None
+        if isinstance(e, OSError):
+            raise OutputError(f"cannot replace the output folder {given!r}: {e.strerror}; it "
+                              "was left as it is") from None
+        raise
+    if why is not None:
+        _restore(aside, out, tmp)
+        raise OutputError(f"--out {given!r} changed during the run ({why}); it was left as it "
+                          f"is, and the results are in {str(tmp)!r}")
     if aside is not None:
         shutil.rmtree(aside, ignore_errors=True)
+        if os.path.lexists(aside):
+            print(f"mujoco-rover: warning: the replaced folder could not be deleted whole; what "
+                  f"is left of it is in {str(aside)!r}", file=sys.stderr)
 
 
 def _changed(folder: Path) -> str | None:
@@ -294,9 +307,11 @@ def _changed(folder: Path) -> str | None:
         return e.strerror
 
 
-def _restore(aside: Path, out: Path) -> None:
+def _restore(aside: Path, out: Path, tmp: Path) -> None:
+    """Put the old folder back; if that fails, say where both folders are."""
     try:
         os.rename(aside, out)
     except OSError as e:
-        raise OutputError(f"could not move {str(aside)!r} back to {str(out)!r}: {e.strerror}; "
-                          "move it yourself") from None
+        raise OutputError(f"could not move the old folder back from {str(aside)!r} to "
+                          f"{str(out)!r} ({e.strerror}): move it yourself; the results are in "
+                          f"{str(tmp)!r}") from None

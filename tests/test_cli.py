@@ -218,6 +218,31 @@ def test_a_folder_changed_during_the_run_is_left_alone(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([out.name, tmp.name])
 
 
+def test_a_failed_replacement_or_an_interrupt_leaves_the_old_folder(tmp_path, monkeypatch):
+    """Past the run, a filesystem error (a mount point, say) or Ctrl-C while the old folder is
+    moved aside puts it back and removes the results: one OutputError, or the interrupt."""
+    import os
+    from mujoco_rover import output
+    out = tmp_path / "run"
+
+    def stage(extra: str) -> None:
+        with output.staged_folder(out) as tmp:
+            (tmp / "summary.json").write_text('{"schema": "%s"}' % output.SUMMARY_SCHEMA)
+            (tmp / "timeseries.csv").write_text(extra)
+
+    stage("old")
+    with monkeypatch.context() as m:
+        m.setattr(os, "replace", lambda a, b: (_ for _ in ()).throw(OSError(16, "Device busy")))
+        with pytest.raises(output.OutputError, match="Device busy; it was left as it is"):
+            stage("new")
+    with monkeypatch.context() as m:
+        m.setattr(output, "_changed", lambda folder: (_ for _ in ()).throw(KeyboardInterrupt))
+        with pytest.raises(KeyboardInterrupt):
+            stage("new")
+    assert (out / "timeseries.csv").read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
 @pytest.mark.slow
 def test_paper_writes_its_folder_and_replaces_it(capsys, tmp_path):
     """The main job (README's first command) on its defaults, twice into one folder: the files
