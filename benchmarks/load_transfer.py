@@ -255,28 +255,32 @@ def _variant_f(x, u, model):
     return [float(a[0]), float(a[1]), float(a[2]), c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]]
 
 
-def round_trip(f, p, seed: int, hold: int = 1) -> tuple[float, int, float, np.ndarray]:
+def round_trip(f, p, seed: int, hold: int = 1, probe: bool = False) -> tuple:
     """Issue 4's round trip, as ``tests/test_genisa.py`` runs it on the shipped model: the model
     without its traction limit, seeded uniform voltages within +-12 V (white: a new pair every
     step; ``hold`` > 1 keeps each pair that many steps), inverted from the model's own step-mean
     accelerations with the midpoint derivative warm start and a fresh finite-difference Jacobian
     per correction. Returns (mean corrections, steps not converged, max |u_hat - u| [V],
-    histogram of corrections, the warm start's median voltage error [V], the median error after
-    exactly one correction [m/s^2 or rad/s^2], against the tolerance 1e-8)."""
+    histogram of corrections) and, with ``probe``, two more inversions' medians: the warm start's
+    voltage error [V] and the error after exactly one correction [m/s^2 or rad/s^2], against the
+    tolerance 1e-8."""
     rng = np.random.default_rng(seed)
     U = np.repeat(rng.uniform(-12.0, 12.0, (1000 // hold + 1, 2)), hold, axis=0)[:1000]
     X = simulate(f, np.zeros(6), U, DT, p)
     targets = MeanAcceleration().targets_from_states(X, DT)
     options = GenisaOptions(warm_start="derivative", jacobian="fd", u_min=-12.0, u_max=12.0)
     res = invert(f, p, targets, DT, states=X[:-1], warn=False, options=options)
+    out = (res.mean_iterations, res.nonconverged_steps, float(np.abs(res.u_hat - U).max()),
+           np.bincount(res.iterations))
+    if not probe:
+        return out
     # the warm start alone (a tolerance every guess meets), and exactly one correction from it
     guess = invert(f, p, targets, DT, states=X[:-1], warn=False,
                    options=dataclasses.replace(options, tol=1e300))
     one = invert(f, p, targets, DT, states=X[:-1], warn=False,
                  options=dataclasses.replace(options, max_iter=1, tol=1e-300))
-    return (res.mean_iterations, res.nonconverged_steps, float(np.abs(res.u_hat - U).max()),
-            np.bincount(res.iterations), float(np.median(np.abs(guess.u_hat - U).max(axis=1))),
-            float(np.median(one.error)))
+    return out + (float(np.median(np.abs(guess.u_hat - U).max(axis=1))),
+                  float(np.median(one.error)))
 
 
 def genisa_round_trips(shipped: RoverParams, fits: dict) -> None:
@@ -298,7 +302,7 @@ def genisa_round_trips(shipped: RoverParams, fits: dict) -> None:
           "histogram of corrections (seed 0); seed 0's medians of the warm start's voltage "
           "error and of the error after one correction (the tolerance is 1e-8)")
     for name, (fun, p) in unlimited.items():
-        runs = [round_trip(fun, p, seed) for seed in (0, 1, 2)]
+        runs = [round_trip(fun, p, seed, probe=seed == 0) for seed in (0, 1, 2)]
         print(f"  {name:48s} " + " / ".join(f"{r[0]:.3f}" for r in runs)
               + f"; {sum(r[1] for r in runs)}; {max(r[2] for r in runs):.1e}; {runs[0][3].tolist()}"
               f"; {runs[0][4] * 1e3:.1f} mV, {runs[0][5]:.1e}")

@@ -38,6 +38,7 @@ import numpy as np
 from analytic_model import RoverParams, f, rk4_step
 from analytic_model.calibration import CALIBRATION_SCHEMA, default_calibration_path
 
+from .output import current_umask
 from .plant import LEFT_ACTUATORS, WHEEL_JOINTS, MujocoPlant, default_model_path, load_model
 
 #: Parameters fitted by least squares, with (initial value, lower bound, upper bound).
@@ -408,17 +409,11 @@ def _replace_with(path: Path, write) -> None:
     tmp = Path(name)
     try:
         write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())   # mkstemp's 0600 would hide the file from others
+        os.chmod(tmp, 0o666 & ~current_umask())   # mkstemp's 0600 would hide the file
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def plot_fit(p: RoverParams, mans: list[Manoeuvre], path: Path) -> None:

@@ -227,6 +227,13 @@ def _check_replaceable(out: Path, given: str) -> None:
                               f"({why}); choose another")
 
 
+def current_umask() -> int:
+    """The process's umask (reading it means setting it: set back at once)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextmanager
 def staged_folder(out: Path) -> Iterator[Path]:
     """Yield a temporary folder beside ``out``; on success it replaces ``out``.
@@ -248,9 +255,7 @@ def staged_folder(out: Path) -> Iterator[Path]:
         parent = out.parent
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)      # mkdtemp's 0700 would hide the results from others
+        os.chmod(tmp, 0o777 & ~current_umask())   # mkdtemp's 0700 would hide the results
     except OSError as e:
         raise OutputError(f"cannot use the output folder {given!r}: {e.strerror}") from None
     try:

@@ -38,21 +38,16 @@ PAPER_FIGURES = ("fig2a_trajectory.png", "fig2b_voltages.png", "fig4a_trajectory
 def _figures(runs: dict[str, RunResult], out: Path) -> list[str]:
     from .plots import plot_input_residuals, plot_output_residuals, plot_trajectory, plot_voltages
     nom, inp, sen = (runs[n] for n in SCENARIOS)
-    names = []
     plot_trajectory(nom, out / "fig2a_trajectory.png")
     plot_voltages(nom, out / "fig2b_voltages.png")
     plot_trajectory(inp, out / "fig4a_trajectory_input_fault.png", reference=nom)
     plot_voltages(inp, out / "fig4b_voltages_input_fault.png", reference=nom)
     plot_trajectory(sen, out / "fig5a_trajectory_sensor_fault.png", reference=nom)
     plot_voltages(sen, out / "fig5b_voltages_sensor_fault.png", reference=nom)
-    names += ["fig2a_trajectory.png", "fig2b_voltages.png", "fig4a_trajectory_input_fault.png",
-              "fig4b_voltages_input_fault.png", "fig5a_trajectory_sensor_fault.png",
-              "fig5b_voltages_sensor_fault.png"]
     for tag, r in (("a_input_fault", inp), ("b_sensor_fault", sen)):
         plot_output_residuals(r, out / f"fig7{tag}.png", channels=("x", "y"))
         plot_input_residuals(r, out / f"fig9{tag}.png", ylim=(-2.5, 2.5))
-        names += [f"fig7{tag}.png", f"fig9{tag}.png"]
-    return names
+    return list(PAPER_FIGURES)     # tests/test_cli.py checks the folder holds exactly these
 
 
 def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:

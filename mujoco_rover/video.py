@@ -189,20 +189,20 @@ def _gl_candidates() -> list[tuple[str, object]]:
 def _open_gl(model, width: int, height: int):
     """An offscreen GL context and a MuJoCo render context; raises :class:`VideoError`."""
     import mujoco
-    errors = []
     # A backend that fails may warn (GLFW without a display) and leave a half-made context
     # whose __del__ raises (mujoco's OSMesa): the one error line below says it all.
     hook, sys.unraisablehook = sys.unraisablehook, lambda unraisable: None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return _try_gl(mujoco, model, width, height, errors)
+            return _try_gl(mujoco, model, width, height)
     finally:
         gc.collect()
         sys.unraisablehook = hook
 
 
-def _try_gl(mujoco, model, width: int, height: int, errors: list):
+def _try_gl(mujoco, model, width: int, height: int):
+    errors = []
     for name, loader in _gl_candidates():
         gl = None
         try:
