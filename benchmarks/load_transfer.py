@@ -35,7 +35,7 @@ A study for issue 3's yaw criterion (README "Calibration"); nothing here is ship
    and 12 times wider, not refitted; and the same inputs held for 2, 5 and 10 steps instead of
    white.
 
-Deterministic; about 10 minutes (recording the manoeuvres as ``mujoco-rover calibrate`` does,
+Deterministic; about 11 minutes (recording the manoeuvres as ``mujoco-rover calibrate`` does,
 three fits of 20 to 50 Levenberg-Marquardt iterations on arrays of windows, then the round
 trips).
 """
