@@ -11,6 +11,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from datetime import datetime
 from pathlib import Path
 from typing import Sequence
@@ -335,8 +336,21 @@ def _check_gl_env() -> None:
                          "it") from None
 
 
+def _one_line_warnings() -> None:
+    """Python warnings as ``mujoco-rover: warning: ...`` lines (no file and source line)."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"{PROG}: warning: {message}", file=file or sys.stderr)
+    warnings.showwarning = show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mujoco-rover`` console script."""
+    with warnings.catch_warnings():    # the one-line form is the command's, not the library's
+        _one_line_warnings()
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -85,11 +85,12 @@ def summarise(result: RunResult, model_path: Path | None = None) -> dict:
             "path": Path(model_path).name,
             "sha256": hashlib.sha256(Path(model_path).read_bytes()).hexdigest(),
         }
-    try:
-        import mujoco
-        summary["mujoco_version"] = mujoco.__version__
-    except ImportError:  # pragma: no cover - the system always has mujoco
-        pass
+    import mujoco
+    from analytic_model import calibration
+    summary["mujoco_version"] = mujoco.__version__
+    # The release the onboard model and thresholds were fitted on: a run on another release
+    # says so once on stderr (README, "MuJoCo version").
+    summary["calibration_mujoco_version"] = calibration.load_document().get("mujoco_version")
     return summary
 
 

@@ -24,6 +24,7 @@ bound), at a thirteenth of the cost.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -46,9 +47,43 @@ class Plant(Protocol):
     def step(self, u_applied: np.ndarray) -> np.ndarray: ...
 
 
+class CalibrationVersionWarning(UserWarning):
+    """The running MuJoCo is not the release the shipped calibration was fitted on."""
+
+
+def calibration_version_mismatch() -> str | None:
+    """One line saying that the running MuJoCo differs from the calibration's, or None.
+
+    Physics differ in the last digits between MuJoCo releases, so the shipped model fit and
+    thresholds hold exactly only on the release that fitted them (README, "MuJoCo version")."""
+    import mujoco
+    from analytic_model import calibration
+    fitted = calibration.load_document().get("mujoco_version")
+    if fitted == mujoco.__version__:
+        return None
+    return (f"MuJoCo {mujoco.__version__} is running, but the shipped calibration was fitted on "
+            f"MuJoCo {fitted}: results differ in the last digits and the thresholds are not "
+            "this release's (run `mujoco-rover calibrate`, then the tests)")
+
+
+_version_checked = False
+
+
+def warn_calibration_version() -> None:
+    """Issue :class:`CalibrationVersionWarning` once per process when the versions differ."""
+    global _version_checked
+    if _version_checked:
+        return
+    _version_checked = True
+    msg = calibration_version_mismatch()
+    if msg is not None:
+        warnings.warn(msg, CalibrationVersionWarning, stacklevel=3)
+
+
 def mujoco_plant(scenario: Scenario) -> Plant:
     """The default plant: the MJCF rover."""
     from .plant import MujocoPlant
+    warn_calibration_version()
     return MujocoPlant(scenario.control_period_s)
 
 

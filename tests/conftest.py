@@ -18,3 +18,4 @@ def paper_runs():
         return cache[name]
 
     return get
+

@@ -12,6 +12,8 @@ from analytic_model import calibration
 from mujoco_rover import calibrate
 from mujoco_rover.plant import load_model
 
+from versions import calibrated_mujoco
+
 
 def test_shared_parameters_match_compiled_mjcf():
     """Masses, inertia, geometry and motor constants of the shipped model are the MJCF's."""
@@ -51,13 +53,16 @@ def test_held_out_fit_reported():
 
 
 @pytest.mark.slow
+@calibrated_mujoco
 def test_calibration_regenerates_to_the_shipped_file(tmp_path):
     """`mujoco-rover calibrate` run afresh reproduces the shipped parameters and thresholds.
 
     The whole chain is deterministic (seeded manoeuvres, deterministic MuJoCo, a deterministic
-    solver), so on one machine the result is identical; 1e-6 relative leaves room only for
-    floating-point differences between BLAS builds, far below anything that moves a residual
-    (a 1e-6 change of a parameter moves the input residual by micro-volts)."""
+    solver), so on one machine and one MuJoCo release the result is identical; 1e-6 relative
+    leaves room only for floating-point differences between BLAS builds, far below anything that
+    moves a residual (a 1e-6 change of a parameter moves the input residual by micro-volts).
+    Another MuJoCo release moves the fit by more: 4.0.1 -> 4.2.0 moved the sway damping by
+    4e-6 relative (measured), so this test runs only on the calibration's release."""
     doc = calibrate.calibrate(tmp_path / "calibration.json")
     shipped = calibration.load_document()
     for key, value in shipped["params"].items():

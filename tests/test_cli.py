@@ -353,3 +353,31 @@ def test_run_video_and_render_take_the_video_flags(capsys, tmp_path):
     assert main(["render", str(out), "--size", "160x90", "--speedup", "0.5"]) == 0
     assert "rendered 60 frames" in capsys.readouterr().out   # 1 s at 30 frames/s, half speed
     assert (out / "video.mp4").stat().st_size != first
+
+
+def test_mujoco_version_named_and_a_mismatch_warns_once(capsys, tmp_path, monkeypatch):
+    """summary.json names the running MuJoCo and the calibration's; on another release than the
+    calibration's, the command says so in one line, once, and the run goes on."""
+    import mujoco
+
+    from analytic_model import calibration
+    from mujoco_rover import runner
+    out = tmp_path / "run"
+    argv = ["run", "--duration", "2", "--out", str(out), "--no-plots"]
+    monkeypatch.setattr(runner, "_version_checked", False)
+    assert main(argv) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["mujoco_version"] == mujoco.__version__
+    assert summary["calibration_mujoco_version"] == calibration.load_document()["mujoco_version"]
+    matching = summary["mujoco_version"] == summary["calibration_mujoco_version"]
+    assert ("calibration was fitted on MuJoCo" in capsys.readouterr().err) != matching
+
+    doc = dict(calibration.load_document(), mujoco_version="0.0.0")
+    monkeypatch.setattr(calibration, "load_document", lambda path=None: doc)
+    monkeypatch.setattr(runner, "_version_checked", False)
+    assert main(argv) == 0 and main(argv) == 0      # two runs in one process: one warning
+    err = capsys.readouterr().err.strip().splitlines()
+    warned = [line for line in err if "fitted on MuJoCo" in line]
+    assert len(warned) == 1, err
+    assert warned[0].startswith("mujoco-rover: warning: MuJoCo ") and "fitted on MuJoCo 0.0.0" in warned[0]
+    assert json.loads((out / "summary.json").read_text())["calibration_mujoco_version"] == "0.0.0"
