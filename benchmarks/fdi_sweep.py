@@ -17,7 +17,7 @@ from mujoco_rover.faults import LOCATIONS, FaultSpec
 
 SIZES = {"input.left": (0.5, 0.7, 0.85, 1.0), "input.right": (0.5, 0.7, 0.85, 1.0),
          "sensor.u": (0.05, 0.1, 0.2), "sensor.v": (0.05, 0.1, 0.15, 0.2),
-         "sensor.r": (0.02, 0.05, 0.1), "sensor.x": (0.1, 0.2, 0.5),
+         "sensor.r": (0.02, 0.05, 0.1, 0.15, 0.2), "sensor.x": (0.1, 0.2, 0.5),
          "sensor.y": (0.2, 0.5, 1.0), "sensor.psi": (0.01, 0.02, 0.05)}
 ONSET = 30.0
 

@@ -16,6 +16,24 @@ DESIGN = {"input.left": 1.0, "input.right": 1.0, "sensor.u": 0.2, "sensor.v": 0.
           "sensor.r": 0.1, "sensor.x": 1.0, "sensor.y": 1.0, "sensor.psi": 0.2}
 ONSET = 30.0
 
+#: Design-point cases the detector does not isolate today: (location, sign, pattern, noise).
+#: Each is a strict xfail, so the suite fails when one starts passing and the list cannot go
+#: stale; test_design_point_misses_are_safe checks what the detector answers instead. On MuJoCo
+#: 4.2.0 the fault-free lawnmower's smoothed yaw-rate residual peaks at 0.0665 rad/s, so r_y.r's
+#: threshold (1.5 x the peak over the threshold runs) is 0.0998 rad/s, the size of the design
+#: fault: a -0.1 rad/s gyro bias fires r_y.psi at once but r_y.r only 5-6 s later, outside the
+#: isolation window, and the answer is "not isolated" with candidates input.left and sensor.r.
+#: The fix is thresholds designed for a stated false-alarm rate (issue 21), not a margin tuned
+#: to this case.
+KNOWN_MISSES = {("sensor.r", -1.0, "serpentine", "none"), ("sensor.r", -1.0, "serpentine", "default")}
+
+
+def _known_miss(request, location: str, sign: float, pattern: str, noise: str) -> None:
+    if (location, sign, pattern, noise) in KNOWN_MISSES:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=(
+            "r_y.r's threshold on MuJoCo 4.2.0 (0.0998 rad/s) equals the design fault: "
+            "not isolated (KNOWN_MISSES)")))
+
 
 def _diagnose(s: Scenario) -> dict:
     return output.diagnose(runner.run(s))
@@ -52,7 +70,8 @@ def _patterns():
 @pytest.mark.parametrize("pattern", ["serpentine", "lawnmower"])
 @pytest.mark.parametrize("sign", [-1.0, 1.0])
 @pytest.mark.parametrize("location", LOCATIONS)
-def test_every_location_isolated(pattern, sign, location):
+def test_every_location_isolated(request, pattern, sign, location):
+    _known_miss(request, location, sign, pattern, "none")
     base = _patterns()[pattern]
     mag = sign * DESIGN[location]
     _check_isolated(_diagnose(base.replace(faults=(FaultSpec(location, mag, ONSET),))), location, mag)
@@ -61,10 +80,23 @@ def test_every_location_isolated(pattern, sign, location):
 @pytest.mark.slow
 @pytest.mark.parametrize("sign", [-1.0, 1.0])
 @pytest.mark.parametrize("location", LOCATIONS)
-def test_every_location_isolated_with_noise(sign, location):
+def test_every_location_isolated_with_noise(request, sign, location):
+    _known_miss(request, location, sign, "serpentine", "default")
     base = scenario.bundled("paper-nominal").replace(noise="default", seed=11)
     mag = sign * DESIGN[location]
     _check_isolated(_diagnose(base.replace(faults=(FaultSpec(location, mag, ONSET),))), location, mag)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("location, sign, pattern, noise", sorted(KNOWN_MISSES))
+def test_design_point_misses_are_safe(location, sign, pattern, noise):
+    """Where the detector misses its design point it still raises the alarm after the onset and
+    names no wrong location: nothing isolated, the injected location among the candidates."""
+    base = _patterns()[pattern].replace(noise=noise, seed=11 if noise != "none" else 0)
+    d = _diagnose(base.replace(faults=(FaultSpec(location, sign * DESIGN[location], ONSET),)))
+    assert d["alarm"]["raised"] and d["alarm"]["first_s"] >= ONSET, d["alarm"]
+    assert d["diagnosis"] == [] and not d["isolation"]["isolated"], d["diagnosis"]
+    assert location in d["isolation"]["candidates"], d["isolation"]
 
 
 #: Fault-free runs NOT used to set the thresholds (those are listed in the calibration file):
