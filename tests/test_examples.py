@@ -1,0 +1,36 @@
+"""The scripts in examples/ run as a user runs them, and do what they say."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def _run(*argv, cwd):
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    p = subprocess.run([sys.executable, *map(str, argv)], cwd=cwd, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    return p.stdout
+
+
+def test_examples_run_from_python_then_plot(tmp_path):
+    run_dir = tmp_path / "run"
+    out = _run(EXAMPLES / "run_from_python.py", run_dir, cwd=tmp_path)
+    diagnosis = json.loads((run_dir / "diagnosis.json").read_text())
+    # The script's own fault (+0.5 m on the Y sensor at 25 s) is what it reports back.
+    assert diagnosis["faults_injected"] == [{"location": "sensor.y", "magnitude": 0.5, "onset_s": 25.0}]
+    assert [f["location"] for f in diagnosis["diagnosis"]] == ["sensor.y"]
+    assert "diagnosed sensor.y" in out
+
+    out = _run(EXAMPLES / "plot_residuals.py", run_dir, cwd=tmp_path)
+    png = tmp_path / "run-r_u.png"                       # its documented default name
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert f"wrote {png.name}" in out
+    assert sorted(p.name for p in run_dir.iterdir()) == ["diagnosis.json", "summary.json",
+                                                         "timeseries.csv"]
