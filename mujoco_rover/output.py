@@ -149,7 +149,7 @@ def write_run(result: RunResult, folder: Path, plots: bool = True) -> dict | Non
         write_summary(diagnosis, folder / "diagnosis.json")
     if plots:
         from .plots import write_figures
-        write_figures(result, folder)
+        write_figures(result, folder, diagnosis)
     return diagnosis
 
 
@@ -157,7 +157,7 @@ def write_run(result: RunResult, folder: Path, plots: bool = True) -> dict | Non
 #: ``--video``'s video.
 RUN_FILES = frozenset({"summary.json", "timeseries.csv", "diagnosis.json", "video.mp4",
                        "trajectory.png", "voltages.png", "output_residuals.png",
-                       "input_residuals.png"})
+                       "input_residuals.png", "detector.png"})
 #: The first line of a paper folder's ``report.md`` (``mujoco_rover.paper``).
 PAPER_REPORT_TITLE = "# The paper reproduced across the MuJoCo model-mismatch gap"
 

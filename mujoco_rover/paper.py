@@ -1,8 +1,9 @@
 """``mujoco-rover paper``: the paper's three runs, its figures, and its claims beside our numbers.
 
 Runs ``paper-nominal``, ``paper-input-fault`` and ``paper-sensor-fault`` (each into its own run
-folder with ``diagnosis.json``), draws the analogues of the paper's Fig. 2, 4, 5, 7 and 9, and
-writes ``report.md``. Every number in the report is computed here, from the runs just made.
+folder with ``diagnosis.json``), draws the analogues of the paper's Fig. 2, 4, 5, 7 and 9 and the
+detector's view of each run (thresholds, onset, alarm, the residuals that fired), and writes
+``report.md``. Every number in the report is computed here, from the runs just made.
 """
 
 from __future__ import annotations
@@ -28,15 +29,21 @@ def _mean(r: RunResult, name: str, lo: float, hi: float | None = None) -> float:
     return float(x[sel].mean())
 
 
+#: The detector's view of each run (``plots.plot_detector``), beside the paper's figures.
+DETECTOR_FIGURES = {"paper-nominal": "fig_detector_nominal.png",
+                    "paper-input-fault": "fig_detector_input_fault.png",
+                    "paper-sensor-fault": "fig_detector_sensor_fault.png"}
 #: The figures a paper folder holds (``_figures`` draws exactly these).
 PAPER_FIGURES = ("fig2a_trajectory.png", "fig2b_voltages.png", "fig4a_trajectory_input_fault.png",
                  "fig4b_voltages_input_fault.png", "fig5a_trajectory_sensor_fault.png",
                  "fig5b_voltages_sensor_fault.png", "fig7a_input_fault.png",
-                 "fig9a_input_fault.png", "fig7b_sensor_fault.png", "fig9b_sensor_fault.png")
+                 "fig9a_input_fault.png", "fig7b_sensor_fault.png", "fig9b_sensor_fault.png",
+                 *DETECTOR_FIGURES.values())
 
 
-def _figures(runs: dict[str, RunResult], out: Path) -> list[str]:
-    from .plots import plot_input_residuals, plot_output_residuals, plot_trajectory, plot_voltages
+def _figures(runs: dict[str, RunResult], diags: dict[str, dict], out: Path) -> list[str]:
+    from .plots import (plot_detector, plot_input_residuals, plot_output_residuals,
+                        plot_trajectory, plot_voltages)
     nom, inp, sen = (runs[n] for n in SCENARIOS)
     plot_trajectory(nom, out / "fig2a_trajectory.png")
     plot_voltages(nom, out / "fig2b_voltages.png")
@@ -47,6 +54,8 @@ def _figures(runs: dict[str, RunResult], out: Path) -> list[str]:
     for tag, r in (("a_input_fault", inp), ("b_sensor_fault", sen)):
         plot_output_residuals(r, out / f"fig7{tag}.png", channels=("x", "y"))
         plot_input_residuals(r, out / f"fig9{tag}.png", ylim=(-2.5, 2.5))
+    for n, name in DETECTOR_FIGURES.items():
+        plot_detector(runs[n], diags[n], out / name)
     return list(PAPER_FIGURES)     # tests/test_cli.py checks the folder holds exactly these
 
 
@@ -148,6 +157,6 @@ def reproduce(out: Path) -> dict:
         (out / n).mkdir()
         write_run(r, out / n, plots=False)
         diags[n] = json.loads((out / n / "diagnosis.json").read_text())
-    figures = _figures(runs, out)
+    figures = _figures(runs, diags, out)
     (out / "report.md").write_text(report(runs, diags, figures), encoding="utf-8")
     return diags

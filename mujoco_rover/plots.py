@@ -1,4 +1,6 @@
-"""Figures of a run: the analogues of the paper's Fig. 2, 4 and 5 (trajectory and voltages).
+"""Figures of a run: the analogues of the paper's Fig. 2, 4, 5, 7 and 9 (trajectory, voltages,
+residuals) and the detector's view (:func:`plot_detector`; docs/figures.md says what each mark
+means).
 
 matplotlib is imported here only, with the non-interactive Agg backend, so runs without plots
 never pay for it.
@@ -6,6 +8,7 @@ never pay for it.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -161,8 +164,181 @@ def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0,
     plt.close(fig)
 
 
-def write_figures(result: RunResult, folder: Path) -> list[str]:
-    """Write every figure of a run into ``folder``; returns the file names."""
+@dataclass(frozen=True)
+class DetectorAxis:
+    """What :func:`plot_detector` drew on one residual's axes (read back from its artists).
+
+    Attributes
+    ----------
+    residual : str
+        The residual, e.g. ``"r_y.u"``.
+    smoothed : ndarray
+        The y data of the drawn smoothed trace (the detector's trailing mean), residual units.
+    threshold_lines : tuple of float
+        y of the horizontal threshold lines (``-threshold, +threshold``), residual units.
+    onset_lines : tuple of float
+        x of the injected-onset lines, s.
+    alarm_line : float or None
+        x of the alarm line, s (None: no alarm drawn).
+    fired_s : float or None
+        x of the fired marker on the smoothed trace, s (None: not marked as fired).
+    fired_value : float or None
+        y of that marker, residual units.
+    """
+
+    residual: str
+    smoothed: np.ndarray
+    threshold_lines: tuple[float, ...]
+    onset_lines: tuple[float, ...]
+    alarm_line: float | None
+    fired_s: float | None
+    fired_value: float | None
+
+
+def _gid_x(ax, gid: str) -> list[float]:
+    return [float(np.asarray(a.get_xdata())[0]) for a in ax.lines if a.get_gid() == gid]
+
+
+def _describe(ax, name: str) -> DetectorAxis:
+    lines = {gid: [a for a in ax.lines if a.get_gid() == gid]
+             for gid in ("smoothed", "threshold", "onset", "alarm", "fired")}
+    alarm, fired = _gid_x(ax, "alarm"), _gid_x(ax, "fired")
+    return DetectorAxis(
+        residual=name,
+        smoothed=np.asarray(lines["smoothed"][0].get_ydata(), dtype=float),
+        threshold_lines=tuple(sorted(float(np.asarray(a.get_ydata())[0])
+                                     for a in lines["threshold"])),
+        onset_lines=tuple(_gid_x(ax, "onset")),
+        alarm_line=alarm[0] if alarm else None,
+        fired_s=fired[0] if fired else None,
+        fired_value=(float(np.asarray(lines["fired"][0].get_ydata())[0]) if fired else None))
+
+
+#: Residual units (the detector's names).
+_RES_UNITS = {"r_u.left": "V", "r_u.right": "V", **{f"r_y.{c}": u for c, u in _UNITS.items()}}
+
+
+def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict[str, DetectorAxis]:
+    """The detector's view of a run: every monitored residual as the detector sees it.
+
+    One axes per residual of :data:`analytic_model.evaluation.RESIDUALS`: its per-tick value
+    (faint), its trailing mean over ``WINDOW_S`` (:func:`analytic_model.evaluation.smoothed`,
+    the value the thresholds apply to), the +-threshold band, the warm-up the detector ignores
+    (grey), the injected fault onset(s) (orange, dashed) and the alarm instant (red). A
+    residual that fired (``diagnosis["residuals"][name]["fired_s"]``) carries a marker on its
+    smoothed trace at that time and a red title; the one that raised the alarm (fired at
+    ``diagnosis["alarm"]["first_s"]``) says so.
+
+    Parameters
+    ----------
+    result : RunResult
+        A run with the onboard FDI columns (``result.extra``).
+    diagnosis : dict
+        Its ``diagnosis.json`` content (:func:`mujoco_rover.output.diagnose`): thresholds,
+        firing times, alarm.
+    path : Path or None
+        The PNG to write (None: draw only, for tests).
+
+    Returns
+    -------
+    dict of str -> DetectorAxis
+        Per residual, what was drawn, read back from the axes' artists.
+    """
+    from analytic_model import evaluation
+    plt = _plt()
+    t = result.t
+    dt = float(t[1] - t[0])
+    cols = {n: result.extra[n] for n in evaluation.RESIDUALS}
+    smooth = evaluation.smoothed(cols, dt)
+    res = diagnosis["residuals"]
+    alarm = diagnosis["alarm"]["first_s"] if diagnosis["alarm"]["raised"] else None
+    onsets = [f["onset_s"] for f in diagnosis["faults_injected"]]
+    warm = diagnosis.get("evaluation", {}).get("warmup_s", evaluation.WARMUP_S)
+    # Rows as the detector groups them: input residuals (and the key), velocity, pose.
+    rows = (evaluation.INPUT_RESIDUALS, evaluation.VELOCITY_RESIDUALS, evaluation.POSE_RESIDUALS)
+    ncol = max(len(r) for r in rows)
+    fig, grid = plt.subplots(len(rows), ncol, figsize=(14, 8.2), dpi=110, sharex=True,
+                             squeeze=False)
+    placed = [(grid[i, j], n) for i, r in enumerate(rows) for j, n in enumerate(r)]
+    spare = [grid[i, j] for i, r in enumerate(rows) for j in range(len(r), ncol)]
+    settled = t >= warm
+    out: dict[str, DetectorAxis] = {}
+    for ax, n in placed:
+        th = float(res[n]["threshold"])
+        s, raw = smooth[n], np.asarray(cols[n], dtype=float)
+        fired = res[n]["fired_s"]
+        # Scale to the decision: the band and the smoothed trace after the warm-up (the per-tick
+        # values, GENISA's start-up volts and the turn spikes, would flatten it; they are clipped).
+        peak = float(np.nanmax(np.abs(s[settled]))) if settled.any() else 0.0
+        lim = 1.15 * max(1.5 * th, peak)
+        ax.axvspan(0.0, warm, color="0.85", alpha=0.5, lw=0, zorder=0)
+        ax.axhspan(-th, th, color="C2", alpha=0.10, lw=0, zorder=0)
+        for v in (-th, th):
+            ax.axhline(v, color="C2", lw=1.0, ls="--", gid="threshold")
+        ax.plot(t, raw, color="0.55", lw=0.4, alpha=0.5, label="per tick")
+        ax.plot(t, s, color="C0", lw=1.4, gid="smoothed",
+                label=f"{evaluation.WINDOW_S[n]:g} s trailing mean (detector)")
+        for o in onsets:
+            ax.axvline(o, color="C1", lw=1.1, ls="--", gid="onset")
+        if alarm is not None:
+            ax.axvline(alarm, color="red", lw=1.3, gid="alarm")
+        unit = _RES_UNITS[n]
+        if fired is not None:
+            k = min(int(round(fired / dt)), len(t) - 1)
+            ax.plot([fired], [np.clip(s[k], -lim, lim)], "o", ms=7, mfc="red", mec="k",
+                    mew=0.8, zorder=5, gid="fired", label="fired")
+            why = " - raised the alarm" if alarm is not None and abs(fired - alarm) < 1e-9 else ""
+            ax.set_title(f"{n}: FIRED at {fired:.2f} s{why}", fontsize=9, loc="left",
+                         color="red", fontweight="bold")
+        else:
+            ax.set_title(f"{n}: not fired (threshold {th:.3g} {unit})", fontsize=9, loc="left",
+                         color="0.3")
+        ax.set_ylim(-lim, lim)
+        ax.set_ylabel(f"{n} ({unit})", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+        out[n] = _describe(ax, n)
+    verdict = (f"alarm at {alarm:.2f} s" if alarm is not None else "no alarm")
+    if diagnosis.get("diagnosis"):
+        f = diagnosis["diagnosis"][0]
+        verdict += f"; diagnosed {f['location']} {f['magnitude']:+.2f} from {f['residual']}"
+    elif alarm is not None:
+        verdict += "; not isolated"
+    for ax in grid[-1]:
+        ax.set_xlabel("time (s)")
+    grid[0, 0].set_xlim(float(t[0]), float(t[-1]))
+    if spare:
+        # The key, in the first spare slot: one proxy artist per mark.
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Patch
+        key = spare[0]
+        key.axis("off")
+        handles = [
+            Line2D([], [], color="0.55", lw=0.6, label="per-tick residual"),
+            Line2D([], [], color="C0", lw=1.4, label="trailing mean (the detector's input)"),
+            Patch(color="C2", alpha=0.25, label="+-threshold band"),
+            Patch(color="0.8", label=f"warm-up, ignored (< {warm:g} s)"),
+            Line2D([], [], color="C1", lw=1.1, ls="--", label="injected fault onset"),
+            Line2D([], [], color="red", lw=1.3, label="alarm (first residual fired)"),
+            Line2D([], [], color="red", marker="o", mec="k", ls="", ms=7,
+                       label="residual fired (beyond threshold\nfor the persistence time)")]
+        key.legend(handles=handles, loc="center", fontsize=8.5, frameon=False)
+        for ax in spare[1:]:
+            ax.set_visible(False)
+    fig.suptitle(f"{result.scenario.name}: the detector's view ({_fault_note(result)}; {verdict})",
+                 fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path)
+    plt.close(fig)
+    return out
+
+
+def write_figures(result: RunResult, folder: Path, diagnosis: dict | None = None) -> list[str]:
+    """Write every figure of a run into ``folder``; returns the file names.
+
+    ``diagnosis`` (the run's ``diagnosis.json`` content) adds ``detector.png``
+    (:func:`plot_detector`)."""
     plot_trajectory(result, folder / "trajectory.png")
     plot_voltages(result, folder / "voltages.png")
     names = ["trajectory.png", "voltages.png"]
@@ -172,4 +348,7 @@ def write_figures(result: RunResult, folder: Path) -> list[str]:
     if "r_u.left" in result.extra:
         plot_input_residuals(result, folder / "input_residuals.png")
         names.append("input_residuals.png")
+    if diagnosis is not None:
+        plot_detector(result, diagnosis, folder / "detector.png")
+        names.append("detector.png")
     return names

@@ -1,0 +1,92 @@
+"""The residual figures show the detector's decision (issue 19, item 2): ``plots.plot_detector``
+draws, for every monitored residual, the detector's smoothed trace, the +-threshold, the
+injected onset, the alarm instant, and marks the residuals that fired. Checked from the artists
+the figure-building code drew (``DetectorAxis``), not by comparing images.
+
+The runs are short (12 s, the paper's input fault moved to 4 s), about 2 s each.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analytic_model import evaluation
+from mujoco_rover import output, paper, plots, runner, scenario
+from mujoco_rover.faults import FaultSpec
+
+ONSET_S = 4.0
+
+
+def _run(faults) -> runner.RunResult:
+    sc = scenario.bundled("paper-input-fault").replace(duration_s=12.0, faults=tuple(faults))
+    return runner.run(sc)
+
+
+@pytest.fixture(scope="module")
+def input_fault():
+    r = _run([FaultSpec("input.left", -1.0, ONSET_S)])
+    return r, output.diagnose(r)
+
+
+@pytest.fixture(scope="module")
+def fault_free():
+    r = _run([])
+    return r, output.diagnose(r)
+
+
+def test_every_residual_is_drawn_with_its_threshold_onset_alarm_and_firing(input_fault, tmp_path):
+    r, diag = input_fault
+    path = tmp_path / "detector.png"
+    drawn = plots.plot_detector(r, diag, path)
+    assert path.stat().st_size > 10_000          # a real PNG (measured ~150 kB)
+    # Every monitored residual has its axes, so the one that raised the alarm is always there.
+    assert set(drawn) == set(evaluation.RESIDUALS)
+    alarm = diag["alarm"]["first_s"]
+    assert diag["alarm"]["raised"] and ONSET_S < alarm < ONSET_S + 3.0, alarm
+    # This run's alarm comes from a velocity residual, which the paper's Fig. 7 (x, y) lacks.
+    raised = [n for n, v in diag["residuals"].items() if v["fired_s"] == alarm]
+    assert raised and all(n not in ("r_y.x", "r_y.y") for n in raised), raised
+    smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS}, r.scenario.control_period_s)
+    dt = r.scenario.control_period_s
+    for n, ax in drawn.items():
+        th = diag["residuals"][n]["threshold"]
+        # the trace is the detector's own smoothed one, the band its threshold
+        np.testing.assert_array_equal(ax.smoothed, smooth[n])
+        assert ax.threshold_lines == (-th, th)
+        assert ax.onset_lines == (ONSET_S,)
+        assert ax.alarm_line == alarm
+        fired = diag["residuals"][n]["fired_s"]
+        assert ax.fired_s == fired, n
+        if fired is not None:
+            # the marker sits on the smoothed trace, beyond the threshold (it fired there)
+            k = int(round(fired / dt))
+            assert ax.fired_value == smooth[n][k] and abs(ax.fired_value) > th, (n, ax)
+    for n in raised:
+        assert drawn[n].fired_s == alarm
+    # The run fires several residuals (input, velocity): each is marked, the others are not.
+    assert sum(ax.fired_s is not None for ax in drawn.values()) >= 2
+
+
+def test_fault_free_run_draws_no_alarm_and_no_firing(fault_free):
+    r, diag = fault_free
+    assert not diag["alarm"]["raised"]
+    drawn = plots.plot_detector(r, diag, None)
+    assert set(drawn) == set(evaluation.RESIDUALS)
+    for n, ax in drawn.items():
+        assert ax.alarm_line is None and ax.fired_s is None and ax.onset_lines == ()
+        th = diag["residuals"][n]["threshold"]
+        assert ax.threshold_lines == (-th, th)
+
+
+def test_run_and_paper_folders_list_the_detector_figure(input_fault, tmp_path):
+    r, diag = input_fault
+    names = plots.write_figures(r, tmp_path, diag)
+    assert "detector.png" in names
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)
+    # output's replace-safety list allows every figure a run writes ...
+    assert set(names) <= output.RUN_FILES
+    # ... and a paper folder's list holds one detector figure per run, next to the paper's
+    assert set(paper.DETECTOR_FIGURES) == set(paper.SCENARIOS)
+    assert set(paper.DETECTOR_FIGURES.values()) <= set(paper.PAPER_FIGURES)
+    assert len(set(paper.PAPER_FIGURES)) == len(paper.PAPER_FIGURES)
