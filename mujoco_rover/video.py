@@ -19,12 +19,14 @@ follows the rover:
   from the rover (the ghost leaves the view beyond 5 m), and once raised the FDI alarm and the
   isolated fault of ``diagnosis.json``;
 
-and on the right a strip chart of the input residuals ``r_u.left, r_u.right`` (per tick, faint,
-and their 1 s trailing mean), the output residuals ``r_y.x, r_y.y, r_y.psi`` (as the trailing
-means of their ``window_s`` when ``diagnosis.json`` gives one: the values its thresholds apply
-to), the thresholds (dashed, +-) and the alarm instant (red) when ``diagnosis.json`` (or
-``summary.json``) provides them, the fault onsets (orange, dashed) and a time cursor; the
-future is drawn faded.
+and on the right a strip chart of what the detector sees (:class:`_Chart`): the input residuals
+``r_u.left, r_u.right`` (V; per tick, faint, and their trailing mean) with their thresholds
+(dashed, +-), and the velocity (``r_y.u, r_y.v, r_y.r``) and pose (``r_y.x, r_y.y, r_y.psi``)
+residuals as trailing means over the detector's windows divided by their thresholds (dashed
++-1: the threshold), the detector's warm-up (grey), the fault onsets (orange, dashed), the
+alarm instant (red, "ALARM"), a dot and the residual's name where each residual fired
+(``diagnosis.json``), and a time cursor. Only what has happened is drawn: the traces up to the
+cursor, the marks from their time on. Text and lines scale with the frame height.
 
 Frame ``i`` shows the simulation time ``t_i = i * speedup / fps`` and samples the last tick at or
 before it; a run of ``duration = ticks * control_period_s`` gives ``floor(duration * fps /
@@ -54,13 +56,13 @@ import sys
 import tempfile
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 # The chart draws the very filter the detector's thresholds apply to.
-from analytic_model.evaluation import trailing_mean
+from analytic_model.evaluation import WINDOW_S, trailing_mean
 
 #: The one-line fix for a missing OpenGL backend.
 GL_FIX = "set MUJOCO_GL=egl (Mesa's libEGL) or osmesa (libOSMesa) before starting"
@@ -73,6 +75,8 @@ MAX_SIZE = (3840, 2160)
 REQUIRED_COLUMNS = ("t", "x.x", "x.y", "x.psi", "y.x", "y.y", "y.psi")
 GHOST_COLUMNS = ("yhat_ol.x", "yhat_ol.y", "yhat_ol.psi")
 CHART_COLUMNS = ("r_u.left", "r_u.right", "r_y.x", "r_y.y", "r_y.psi")
+#: Drawn on the chart when present (older run folders may lack them).
+CHART_OPTIONAL_COLUMNS = ("r_y.u", "r_y.v", "r_y.r")
 OPTIONAL_COLUMNS = ("x.u", "x.r", "ref.waypoint")
 
 # Colours (RGBA, 0..1) of the 3D decorations.
@@ -104,6 +108,9 @@ OFFSAMPLES = 0
 #: mean, the value its threshold applies to (the output residuals, smooth, are drawn per tick
 #: otherwise).
 RU_WINDOW_S = 1.0
+#: Chart text height as a share of the frame height, and its floor in pixels (10 px at 360p).
+CHART_FONT_FRAC = 0.028
+CHART_FONT_MIN_PX = 9.0
 
 
 class VideoError(RuntimeError):
@@ -258,6 +265,10 @@ class _Run:
     windows: dict[str, float]
     alarm_s: float | None
     findings: list[dict]
+    #: first firing time per residual that fired (diagnosis.json ``residuals.<name>.fired_s``), s
+    fired: dict[str, float] = field(default_factory=dict)
+    #: start-up time the detector ignores (diagnosis.json ``evaluation.warmup_s``), s
+    warmup_s: float | None = None
 
     @property
     def duration_s(self) -> float:
@@ -277,11 +288,13 @@ def _load_json(path: Path, what: str) -> dict:
     return doc
 
 
-def _diagnosis(run_dir: Path, summary: dict) -> tuple[dict, dict, float | None, list[dict]]:
-    """Thresholds and smoothing windows per residual, the alarm time and the isolated faults,
-    from ``diagnosis.json`` (``{"residuals": {name: {"threshold", "window_s"}}, "alarm":
-    {"raised", "first_s"}, "diagnosis": [{"location", "magnitude", "onset_s"}]}``), else from
-    ``summary.json`` (``summary["diagnosis"]`` if a dict, or its top level); all optional."""
+def _diagnosis(run_dir: Path, summary: dict) -> dict:
+    """Thresholds, smoothing windows and firing times per residual, the alarm time, the
+    isolated faults and the warm-up, from ``diagnosis.json`` (``{"residuals": {name:
+    {"threshold", "window_s", "fired_s"}}, "alarm": {"raised", "first_s"}, "diagnosis":
+    [{"location", "magnitude", "onset_s"}], "evaluation": {"warmup_s"}}``), else from
+    ``summary.json`` (``summary["diagnosis"]`` if a dict, or its top level); all optional.
+    Returns the keyword arguments of :class:`_Run` they fill."""
     path = run_dir / "diagnosis.json"
     if path.is_file():
         doc = _load_json(path, "diagnosis file")
@@ -289,7 +302,7 @@ def _diagnosis(run_dir: Path, summary: dict) -> tuple[dict, dict, float | None, 
         doc = summary["diagnosis"]
     else:
         doc = summary
-    thresholds, windows = {}, {}
+    thresholds, windows, fired = {}, {}, {}
     res = doc.get("residuals")
     if isinstance(res, dict):
         for k, v in res.items():
@@ -300,6 +313,9 @@ def _diagnosis(run_dir: Path, summary: dict) -> tuple[dict, dict, float | None, 
                 thresholds[str(k)] = th
             if math.isfinite(win) and win > 0:
                 windows[str(k)] = win
+            f = _num(v.get("fired_s"), math.nan)
+            if math.isfinite(f):
+                fired[str(k)] = f
     alarm_s = None
     alarm = doc.get("alarm")
     if isinstance(alarm, dict) and alarm.get("raised", True):
@@ -308,7 +324,11 @@ def _diagnosis(run_dir: Path, summary: dict) -> tuple[dict, dict, float | None, 
             alarm_s = float(first)
     found = doc.get("diagnosis")
     findings = [f for f in found if isinstance(f, dict)] if isinstance(found, list) else []
-    return thresholds, windows, alarm_s, findings
+    ev = doc.get("evaluation")
+    warm = _num(ev.get("warmup_s"), math.nan) if isinstance(ev, dict) else math.nan
+    return {"thresholds": thresholds, "windows": windows, "alarm_s": alarm_s,
+            "findings": findings, "fired": fired,
+            "warmup_s": warm if math.isfinite(warm) and warm > 0 else None}
 
 
 def _load_run(run_dir: Path) -> _Run:
@@ -342,8 +362,8 @@ def _load_run(run_dir: Path) -> _Run:
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise VideoError(f"timeseries.csv lacks column(s) {', '.join(missing)}")
-    want = [c for c in REQUIRED_COLUMNS + GHOST_COLUMNS + CHART_COLUMNS + OPTIONAL_COLUMNS
-            if c in header]
+    want = [c for c in REQUIRED_COLUMNS + GHOST_COLUMNS + CHART_COLUMNS + CHART_OPTIONAL_COLUMNS
+            + OPTIONAL_COLUMNS if c in header]
     try:
         table = np.loadtxt(ts, delimiter=",", skiprows=1, usecols=[header.index(c) for c in want],
                            ndmin=2, dtype=float)
@@ -355,10 +375,8 @@ def _load_run(run_dir: Path) -> _Run:
     for c in REQUIRED_COLUMNS:
         if not np.isfinite(cols[c]).all():
             raise VideoError(f"timeseries.csv: column {c} has non-finite values")
-    thresholds, windows, alarm_s, findings = _diagnosis(run_dir, summary)
     return _Run(name=name, dt=dt, n=n, cols=cols, waypoints=waypoints, acceptance_m=acc,
-                faults=faults, thresholds=thresholds, windows=windows, alarm_s=alarm_s,
-                findings=findings)
+                faults=faults, **_diagnosis(run_dir, summary))
 
 
 def _num(v, default: float) -> float:
@@ -686,138 +704,218 @@ class _View3D:
 
 
 class _Chart:
-    """The strip chart, drawn once with matplotlib (Agg) in two versions, full and faded; a
-    frame shows the full one up to the time cursor and the faded one after it."""
+    """The strip chart of the residuals as the detector sees them, revealed up to the cursor.
+
+    Three panels: the input residuals ``r_u.left, r_u.right`` (V: per tick, faint, and their
+    trailing mean), then the velocity residuals ``r_y.u, r_y.v, r_y.r`` and the pose residuals
+    ``r_y.x, r_y.y, r_y.psi``, each as its trailing mean (``window_s`` of diagnosis.json, else
+    the detector's :data:`~analytic_model.evaluation.WINDOW_S`) divided by its threshold, so the
+    decision is the band +-1 for all of them (in their own units when a threshold is missing).
+    Every residual the detector watches is drawn, so the ones that fire are.
+
+    Drawn once with matplotlib (Agg) as three layers: the static frame (axes, thresholds,
+    legends, warm-up), the same with the traces, and one overlay per event (a fault onset, the
+    alarm, a residual firing: ``(time, pixels)``). A frame at time ``t`` shows the traces only
+    left of the cursor (whose width covers a trace's half line width, so no pixel of later data
+    shows) and the overlays of the events at or before ``t``: nothing of the future.
+
+    Sizes scale with the frame: text is :data:`CHART_FONT_FRAC` of the frame height (at least
+    :data:`CHART_FONT_MIN_PX`), lines a fixed share of it.
+    """
 
     def __init__(self, run: _Run, width: int, height: int):
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
+        from matplotlib.lines import Line2D
 
         self.w, self.h = width, height
-        dpi = 100.0 * height / 720.0  # the 720p layout, scaled
-        fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
+        # 72 dpi: one point is one pixel, so the sizes below are in pixels.
+        font = max(CHART_FONT_MIN_PX, CHART_FONT_FRAC * height)
+        lw = max(1.0, height / 360.0)          # a trace: 1 px at 360p, 2 px at 720p
+        fig = Figure(figsize=(width / 72.0, height / 72.0), dpi=72.0, facecolor="white")
+        self.fig = fig
         canvas = FigureCanvasAgg(fig)
         c, t = run.cols, run.cols["t"]
+        dt = run.dt
 
-        def smooth(name: str, default: float | None):
-            """The residual as the evaluation sees it: its trailing mean over ``window_s`` of
-            diagnosis.json (else ``default``; None: the per-tick values), and a label."""
-            win = run.windows.get(name, default)
-            if win is None:
-                return c[name], name
-            n = max(1, int(round(win / run.dt)))
-            return trailing_mean(c[name], n), f"{name} ({win:g} s mean)"
-        axes = fig.subplots(3, 1, sharex=True)
-        data_artists = []
+        def smooth(name: str) -> np.ndarray:
+            win = run.windows.get(name, WINDOW_S.get(name, RU_WINDOW_S))
+            return trailing_mean(c[name], max(1, int(round(win / dt))))
 
-        # y limits from the data after the first window (GENISA's start-up transient, several
-        # volts at t = 0, would flatten the rest), widened to the thresholds and to zero.
-        settled = t >= RU_WINDOW_S if run.duration_s > 2 * RU_WINDOW_S else np.ones(len(t), bool)
+        warm = run.warmup_s
+        settled = t >= (warm if warm is not None else RU_WINDOW_S)
+        if not settled.any():
+            settled = np.ones(len(t), bool)
 
-        def lim(ax, series, names):
+        def lim(ax, series, ths):
             vals = np.concatenate([s[settled & np.isfinite(s)] for s in series])
             lo, hi = (np.percentile(vals, [0.5, 99.5]) if len(vals) else (0.0, 0.0))
-            ths = [run.thresholds[n] for n in names if n in run.thresholds]
             if ths:
-                lo, hi = min(lo, -max(ths)), max(hi, max(ths))
+                lo, hi = min(lo, -1.25 * max(ths)), max(hi, 1.25 * max(ths))
             lo, hi = min(lo, 0.0), max(hi, 0.0)
-            pad = 0.12 * (hi - lo) if hi > lo else 1.0
+            pad = 0.1 * (hi - lo) if hi > lo else 1.0
             ax.set_ylim(lo - pad, hi + pad)
 
-        def thresholds(ax, names, colours):
-            for n, col in zip(names, colours):
+        groups = [("input (V)", (("r_u.left", "left", "C0"),
+                                            ("r_u.right", "right", "C3")), False)]
+        for title, names in (("velocity", (("r_y.u", "u", "C0"), ("r_y.v", "v", "C3"),
+                                            ("r_y.r", "r", "C2"))),
+                             ("pose", (("r_y.x", "x", "C0"), ("r_y.y", "y", "C3"),
+                                       ("r_y.psi", "psi", "C2")))):
+            names = tuple(x for x in names if x[0] in c)
+            rel = all(n in run.thresholds for n, _, _ in names)
+            groups.append((title + (" / threshold" if rel else ""), names, rel))
+        axes = fig.subplots(len(groups), 1, sharex=True)
+        data, events = [], []        # artists of the traces; (time, [artists]) of the events
+        self.drawn: dict[str, int] = {}     # residual -> panel index
+        self.values: dict[str, np.ndarray] = {}   # residual -> the y drawn
+
+        for i, (ax, (title, names, rel)) in enumerate(zip(axes, groups)):
+            series, ths = [], []
+            for n, label, col in names:
                 th = run.thresholds.get(n)
-                if th is not None:
+                y = smooth(n)
+                if rel:
+                    y = y / th
+                elif n.startswith("r_u."):
+                    data.extend(ax.plot(t, c[n], color=col, lw=0.5 * lw, alpha=0.3))
+                data.extend(ax.plot(t, y, color=col, lw=1.5 * lw, label=label))
+                series.append(y)
+                self.drawn[n], self.values[n] = i, y
+                if th is not None and not rel:
+                    ths.append(th)
                     for s in (-1, 1):
-                        ax.axhline(s * th, color=col, lw=1.0, ls="--", alpha=0.9)
+                        ax.axhline(s * th, color=col, lw=lw, ls="--", alpha=0.9)
+                f = run.fired.get(n)
+                if f is not None:
+                    k = min(int(round(f / dt)), len(t) - 1)
+                    mark = ax.plot([f], [y[k]], "o", ms=4.0 * lw + 3, mfc=col, mec="black",
+                                   mew=lw, zorder=6)
+                    note = ax.annotate(n, (f, y[k]), xytext=(0.4 * font, 0.2 * font),
+                                       textcoords="offset points", fontsize=0.85 * font,
+                                       fontweight="bold", color=col, zorder=7,
+                                       bbox=dict(boxstyle="square,pad=0.1", fc="white",
+                                                 ec="none", alpha=1.0))
+                    events.append((f, mark + [note]))
+            if rel:
+                ths = [1.0]
+                for s in (-1, 1):
+                    ax.axhline(s, color="0.25", lw=lw, ls="--")
+            if names:
+                lim(ax, series, ths)
+            if warm is not None:
+                ax.axvspan(0.0, warm, color="0.88", lw=0, zorder=0)
+            ax.set_title(title, fontsize=font, loc="left", pad=0.3 * font)
+            ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=0.85 * font,
+                      frameon=False, borderaxespad=0.0, handlelength=1.0, handletextpad=0.3,
+                      columnspacing=0.6, borderpad=0.1)
+            ax.tick_params(labelsize=0.8 * font, width=0.6 * lw, length=2 * lw, pad=1)
+            ax.grid(alpha=0.3, lw=0.6 * lw)
+        for a in axes:
+            a.set_xlim(0.0, run.duration_s)
+        axes[-1].set_xlabel("simulation time (s)", fontsize=0.85 * font, labelpad=1)
+        faults = ", ".join(_fault_label(f) for f in run.faults) or "no fault"
+        key = "orange: onset, red: alarm" + (", grey: warm-up" if warm is not None else "")
+        fig.suptitle(f"{run.name} ({faults})\n{key}", fontsize=0.85 * font, linespacing=1.1)
+        fig.tight_layout(rect=(0, 0, 1, 1), pad=0.3, h_pad=0.2)
+        # the suptitle's two lines: leave them their room above the first title
+        top = 1.0 - (2 * 1.2 * 0.85 * font + 1.5 * font) / height
+        fig.subplots_adjust(top=top)
 
-        ax = axes[0]
-        means = []
-        for side, col in (("left", "C0"), ("right", "C3")):
-            mean, label = smooth(f"r_u.{side}", RU_WINDOW_S)
-            means.append(mean)
-            data_artists += ax.plot(t, c[f"r_u.{side}"], color=col, lw=0.5, alpha=0.3)
-            data_artists += ax.plot(t, mean, color=col, lw=1.5, label=label)
-        thresholds(ax, ("r_u.left", "r_u.right"), ("C0", "C3"))
-        lim(ax, means, ("r_u.left", "r_u.right"))
-        ax.set_ylabel("input residual (V)")
-        ax.set_title("GENISA input residuals", fontsize=9, loc="left")
+        # Vertical marks across all panels (figure coordinates), from the top of the first
+        # axes to the bottom of the last.
+        y_top = axes[0].get_position().y1
+        y_bot = axes[-1].get_position().y0
+        x_of = axes[0].transData
+        fig_x = fig.transFigure.inverted()
 
-        ax = axes[1]
-        pos = []
-        for n, col in (("x", "C0"), ("y", "C3")):
-            r, label = smooth(f"r_y.{n}", None)
-            pos.append(r)
-            data_artists += ax.plot(t, r, color=col, lw=1.2, label=label)
-        thresholds(ax, ("r_y.x", "r_y.y"), ("C0", "C3"))
-        lim(ax, pos, ("r_y.x", "r_y.y"))
-        ax.set_ylabel("position residual (m)")
-        ax.set_title("output residuals", fontsize=9, loc="left")
-
-        ax = axes[2]
-        r, label = smooth("r_y.psi", None)
-        data_artists += ax.plot(t, r, color="C2", lw=1.2, label=label)
-        thresholds(ax, ("r_y.psi",), ("C2",))
-        lim(ax, [r], ("r_y.psi",))
-        ax.set_ylabel("heading residual (rad)")
-        ax.set_xlabel("simulation time (s)")
-
+        def vline(x_s, **kw):
+            xf = fig_x.transform(x_of.transform((x_s, 0.0)))[0]
+            return fig.add_artist(Line2D([xf, xf], [y_bot, y_top], transform=fig.transFigure,
+                                         **kw))
         for f in run.faults:
             onset = _num(f.get("onset_s"), math.nan)
             if math.isfinite(onset):
-                for a in axes:
-                    a.axvline(onset, color="C1", lw=1.0, ls="--")
+                events.append((onset, [vline(onset, color="C1", lw=lw, ls="--", zorder=5)]))
         if run.alarm_s is not None:
-            lw = max(1.6, 3.0 * 72.0 / dpi)  # >= 3 px, so it survives yuv420p's half-res chroma
-            for a in axes:
-                data_artists.append(a.axvline(run.alarm_s, color="red", lw=lw))
-        for a in axes:
-            a.set_xlim(0.0, run.duration_s)
-            a.grid(alpha=0.3)
-            a.tick_params(labelsize=8)
-            a.yaxis.label.set_size(8)
-            a.legend(fontsize=7, loc="upper left", ncol=2, framealpha=0.7)
-        axes[-1].xaxis.label.set_size(8)
-        faults = ", ".join(_fault_label(f) for f in run.faults) or "no fault"
-        note = "dashed: thresholds" if run.thresholds else "no thresholds given"
-        fig.suptitle(f"{run.name} ({faults})\norange: fault onset, red: alarm; {note}",
-                     fontsize=8.5)
-        fig.tight_layout(rect=(0, 0, 1, 0.97), h_pad=0.6)
+            alw = max(3.0, 1.5 * lw + 1.5)  # >= 3 px, so it survives yuv420p's half-res chroma
+            line = vline(run.alarm_s, color="red", lw=alw, zorder=5)
+            label = axes[0].annotate("ALARM", (run.alarm_s, 1.0), xycoords=("data", "axes fraction"),
+                                     xytext=(0.3 * font, -0.3 * font), textcoords="offset points",
+                                     ha="left", va="top", fontsize=0.85 * font, color="red",
+                                     fontweight="bold", zorder=7,
+                                     bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none"))
+            events.append((run.alarm_s, [line, label]))
 
-        self.full = self._draw(canvas)
-        for a in data_artists:
-            a.set_alpha((a.get_alpha() if a.get_alpha() is not None else 1.0) * 0.22)
-        self.faded = self._draw(canvas)
-        # Pixel geometry: x of a time, rows of each axes (display origin is bottom-left).
+        # The layers: the static frame drawn once, then each layer's artists drawn alone on a
+        # copy of it (matplotlib's blitting: restore the frame, draw the artists, read back).
+        every = data + [a for _, arts in events for a in arts]
+        for a in every:
+            a.set_visible(False)
+        canvas.draw()
+        frame = canvas.copy_from_bbox(fig.bbox)
+        self.base = self._read(canvas)
+
+        def layer(arts) -> np.ndarray:
+            canvas.restore_region(frame)
+            for a in arts:
+                a.set_visible(True)
+                fig.draw_artist(a)
+                a.set_visible(False)
+            return self._read(canvas)
+        self.full = layer(data)
+        self.events = []               # (time, rows, cols, pixels), in time order
+        renderer = canvas.get_renderer()
+        for when, arts in sorted(events, key=lambda e: e[0]):
+            img = layer(arts)
+            mask = (img != self.base).any(axis=2)
+            for a in arts:      # a label's white box too (it hides the traces under the text)
+                patch = getattr(a, "get_bbox_patch", lambda: None)()
+                if patch is not None:
+                    x0, y0, x1, y1 = patch.get_window_extent(renderer).extents
+                    mask[max(0, int(height - y1)):max(0, int(math.ceil(height - y0))),
+                         max(0, int(x0)):max(0, int(math.ceil(x1)))] = True
+            rr, cc = np.nonzero(mask)
+            self.events.append((float(when), rr, cc, img[rr, cc]))
+        self.axes = axes
+        # Pixel geometry: x of a time, rows of the panels (display origin is bottom-left).
         tr = axes[0].transData
         x0 = tr.transform((0.0, 0.0))[0]
         x1 = tr.transform((run.duration_s, 0.0))[0]
         self.px_per_s = (x1 - x0) / run.duration_s
         self.px0 = x0
-        self.rows = []
-        for a in axes:
-            bb = a.get_window_extent()
-            r0 = int(np.clip(round(height - bb.y1), 0, height))
-            r1 = int(np.clip(round(height - bb.y0), 0, height))
-            self.rows.append((r0, r1))
+        self.rows = (int(np.clip(round(height - y_top * height), 0, height)),
+                     int(np.clip(round(height - y_bot * height), 0, height)))
+        # The cursor covers the half width of the widest trace and its antialiasing pixel, so
+        # every data pixel left of it belongs to a time before the cursor's.
+        self.cursor_px = int(math.ceil(0.75 * lw)) + 1
 
-    def _draw(self, canvas) -> np.ndarray:
-        canvas.draw()
+    def _read(self, canvas) -> np.ndarray:
         img = np.asarray(canvas.buffer_rgba())[..., :3]
         out = np.full((self.h, self.w, 3), 255, dtype=np.uint8)
         hh, ww = min(self.h, img.shape[0]), min(self.w, img.shape[1])
         out[:hh, :ww] = img[:hh, :ww]
         return out
 
+    def cursor_x(self, t: float) -> int:
+        """Pixel column of time ``t`` (the cursor's centre)."""
+        return min(max(int(round(self.px0 + self.px_per_s * t)), 0), self.w)
+
+    def shown_events(self, t: float) -> list[float]:
+        """Times of the events (onsets, alarm, firings) drawn at time ``t``."""
+        return [e[0] for e in self.events if e[0] <= t]
+
     def paint(self, out: np.ndarray, t: float) -> None:
         """Write the chart at time ``t`` into ``out`` (h, w, 3)."""
-        xc = int(round(self.px0 + self.px_per_s * t))
-        xc = min(max(xc, 0), self.w)
-        out[:, :xc] = self.full[:, :xc]
-        out[:, xc:] = self.faded[:, xc:]
-        lw = max(1, self.h // 360)
-        for r0, r1 in self.rows:
-            out[r0:r1, max(xc - lw, 0):xc + lw] = (30, 30, 30)
+        xc = self.cursor_x(t)
+        cw = self.cursor_px
+        out[:] = self.base
+        out[:, :max(xc - cw, 0)] = self.full[:, :max(xc - cw, 0)]
+        for when, rr, cc, px in self.events:
+            if when <= t:
+                out[rr, cc] = px
+        r0, r1 = self.rows
+        out[r0:r1, max(xc - cw, 0):xc + cw] = (30, 30, 30)
 
 
 # ----------------------------------------------------------------------------------------------

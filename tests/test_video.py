@@ -384,3 +384,83 @@ def test_chart_uses_the_detectors_filter():
     """The chart's smoothed residuals are the detector's trailing mean (one filter, one home)."""
     from analytic_model import evaluation
     assert video.trailing_mean is evaluation.trailing_mean
+
+
+@pytest.fixture(scope="module")
+def diagnosed_run(tmp_path_factory):
+    """The issue's case, shortened: -1 V on the left motors at 4 s of 12 s, with the real
+    diagnosis.json (the alarm at 5.49 s comes from r_y.u, which the chart once lacked)."""
+    sc = scenario.bundled("paper-input-fault").replace(
+        duration_s=12.0, faults=(FaultSpec("input.left", -1.0, 4.0),))
+    d = tmp_path_factory.mktemp("diagnosed")
+    output.write_run(runner.run(sc), d, plots=False)
+    return video._load_run(d)
+
+
+#: The chart's size in a 640x360 frame (the issue's size).
+CHART_640 = (640 - 2 * int(round(0.5 * video.VIEW_SHARE * 640)), 360)
+
+
+def _pure_red(img: np.ndarray) -> int:
+    """Pixels of exactly the alarm's colour (255, 0, 0): only the alarm line and its label are
+    drawn in it (the traces are matplotlib's C0-C3, the onset orange, the cursor grey)."""
+    return int(((img[..., 0] == 255) & (img[..., 1] == 0) & (img[..., 2] == 0)).sum())
+
+
+def test_chart_draws_every_fired_residual(diagnosed_run):
+    run = diagnosed_run
+    assert run.alarm_s is not None and "r_y.u" in run.fired
+    chart = video._Chart(run, *CHART_640)
+    # Every residual that fired is on the chart (and so is every one the detector watches).
+    from analytic_model import evaluation
+    assert set(run.fired) <= set(chart.drawn)
+    assert set(chart.drawn) == set(evaluation.RESIDUALS)
+    # ... each with an event (its marker and name) at its firing time, and the alarm's.
+    times = [e[0] for e in chart.events]
+    for n, f in run.fired.items():
+        assert f in times, (n, f, times)
+    assert run.alarm_s in times
+
+
+def test_chart_shows_nothing_after_the_cursor(diagnosed_run):
+    run = diagnosed_run
+    chart = video._Chart(run, *CHART_640)
+    out = np.zeros((CHART_640[1], CHART_640[0], 3), np.uint8)
+    cw = chart.cursor_px
+    for t in (1.0, run.alarm_s - 0.3, run.alarm_s - 0.01):     # all before the alarm
+        chart.paint(out, t)
+        xc = chart.cursor_x(t)
+        # No alarm mark: not one pixel of its colour, and no later event (firing, alarm) drawn.
+        assert _pure_red(out) == 0, t
+        assert all(e <= t for e in chart.shown_events(t)) and run.alarm_s not in chart.shown_events(t)
+        # Right of the cursor: the bare frame (axes, thresholds, legends), no trace ...
+        np.testing.assert_array_equal(out[:, xc + cw:], chart.base[:, xc + cw:])
+        # ... where the traces are drawn (so the check is not empty) ...
+        assert (chart.full[:, xc + cw:] != chart.base[:, xc + cw:]).any()
+        # ... and left of it the traces up to the cursor, and the events already happened.
+        left = out[:, :xc - cw]
+        shown = chart.full[:, :xc - cw].copy()
+        for when, rr, cc, px in chart.events:
+            if when <= t:
+                keep = cc < xc - cw
+                shown[rr[keep], cc[keep]] = px[keep]
+        np.testing.assert_array_equal(left, shown)
+    # From the alarm on, its event is drawn (at the alarm instant the cursor covers it); a
+    # second later the line (through the panels: more than half the chart's height, at least
+    # one pure column) and the ALARM label show.
+    assert run.alarm_s in chart.shown_events(run.alarm_s)
+    chart.paint(out, run.alarm_s + 1.0)
+    assert _pure_red(out) > 0.5 * CHART_640[1]
+
+
+def test_chart_text_scales_with_the_frame(diagnosed_run):
+    """Text at least 8 px high at 360 rows (the issue measured ~5 px), twice that at 720."""
+    sizes = {}
+    for h in (360, 720):
+        chart = video._Chart(diagnosed_run, 2 * int(round(0.19 * h * 16 / 9)), h)
+        texts = [a for a in chart.fig.findobj(lambda a: hasattr(a, "get_fontsize"))
+                 if a.get_visible() and a.get_text()]
+        sizes[h] = min(a.get_fontsize() for a in texts)   # points at 72 dpi: pixels
+        assert chart.fig.dpi == 72.0
+    assert sizes[360] >= 8.0, sizes
+    assert sizes[720] >= 1.9 * sizes[360], sizes
