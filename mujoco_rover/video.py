@@ -758,13 +758,15 @@ class _Chart:
 
         groups = [("input (V)", (("r_u.left", "left", "C0"),
                                             ("r_u.right", "right", "C3")), False)]
-        for title, names in (("velocity", (("r_y.u", "u", "C0"), ("r_y.v", "v", "C3"),
+        for title, units, names in (
+                ("velocity", "m/s, rad/s", (("r_y.u", "u", "C0"), ("r_y.v", "v", "C3"),
                                             ("r_y.r", "r", "C2"))),
-                             ("pose", (("r_y.x", "x", "C0"), ("r_y.y", "y", "C3"),
-                                       ("r_y.psi", "psi", "C2")))):
-            names = tuple(x for x in names if x[0] in c)
+                ("pose", "m, rad", (("r_y.x", "x", "C0"), ("r_y.y", "y", "C3"),
+                                    ("r_y.psi", "psi", "C2")))):
+            names = tuple(x for x in names if x[0] in c)   # an older run may lack r_y.u, v, r
             rel = all(n in run.thresholds for n, _, _ in names)
-            groups.append((title + (" / threshold" if rel else ""), names, rel))
+            if names:
+                groups.append((title + (" / threshold" if rel else f" ({units})"), names, rel))
         axes = fig.subplots(len(groups), 1, sharex=True)
         data, events = [], []        # artists of the traces; (time, [artists]) of the events
         self.drawn: dict[str, int] = {}     # residual -> panel index
