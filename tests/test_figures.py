@@ -90,3 +90,17 @@ def test_run_and_paper_folders_list_the_detector_figure(input_fault, tmp_path):
     assert set(paper.DETECTOR_FIGURES) == set(paper.SCENARIOS)
     assert set(paper.DETECTOR_FIGURES.values()) <= set(paper.PAPER_FIGURES)
     assert len(set(paper.PAPER_FIGURES)) == len(paper.PAPER_FIGURES)
+
+
+@pytest.mark.slow
+def test_paper_input_fault_alarm_residual_is_in_its_detector_figure(paper_runs):
+    """The paper's input fault raises the alarm from a residual its Fig. 7 (x, y) lacks; the
+    detector's figure beside it draws and marks it."""
+    r = paper_runs("paper-input-fault")
+    diag = output.diagnose(r)
+    alarm = diag["alarm"]["first_s"]
+    raised = [n for n, v in diag["residuals"].items() if v["fired_s"] == alarm]
+    assert raised and not set(raised) & {"r_y.x", "r_y.y"}, raised
+    drawn = plots.plot_detector(r, diag, None)
+    for n in raised:
+        assert drawn[n].fired_s == alarm and drawn[n].alarm_line == alarm

@@ -203,8 +203,8 @@ def test_alarm_line_and_time_cursor_on_the_chart(fault_video):
     def alarm_columns(f: np.ndarray) -> np.ndarray:
         # Red (the alarm's 255, 0, 0, 3 px wide; after yuv420p and H.264 ~ (230, 30, 30))
         # in more than half of a column's rows: only a vertical line through all three panels
-        # does that (the red r_u.right curve crosses a column in a few rows). The faded line
-        # before the alarm is pink (255, 199, 199): green > 100.
+        # does that (the red r_u.right curve crosses a column in a few rows). Before the alarm
+        # the line is not drawn at all (test_chart_shows_nothing_after_the_cursor).
         c = f[:, W3:].astype(int)
         red = (c[..., 0] > 180) & (c[..., 1] < 100) & (c[..., 2] < 100)
         return np.flatnonzero(red.mean(axis=0) > 0.5)
