@@ -108,7 +108,8 @@ OFFSAMPLES = 0
 #: mean, the value its threshold applies to (the output residuals, smooth, are drawn per tick
 #: otherwise).
 RU_WINDOW_S = 1.0
-#: Chart text height as a share of the frame height, and its floor in pixels (10 px at 360p).
+#: Chart title text height as a share of the frame height, and its floor in pixels (10 px at
+#: 360p; legends and tick labels are 0.85 and 0.8 of it).
 CHART_FONT_FRAC = 0.028
 CHART_FONT_MIN_PX = 9.0
 
@@ -719,8 +720,9 @@ class _Chart:
     left of the cursor (whose width covers a trace's half line width, so no pixel of later data
     shows) and the overlays of the events at or before ``t``: nothing of the future.
 
-    Sizes scale with the frame: text is :data:`CHART_FONT_FRAC` of the frame height (at least
-    :data:`CHART_FONT_MIN_PX`), lines a fixed share of it.
+    Sizes scale with the frame: panel titles are :data:`CHART_FONT_FRAC` of the frame height
+    (at least :data:`CHART_FONT_MIN_PX`), legends and tick labels 0.85 and 0.8 of that, lines a
+    fixed share of the height.
     """
 
     def __init__(self, run: _Run, width: int, height: int):
