@@ -40,6 +40,7 @@ from analytic_model.calibration import CALIBRATION_SCHEMA, default_calibration_p
 
 from .output import current_umask
 from .plant import LEFT_ACTUATORS, WHEEL_JOINTS, MujocoPlant, default_model_path, load_model
+from .progress import none as progress_none
 
 #: Parameters fitted by least squares, with (initial value, lower bound, upper bound).
 #: The initial values are near the optimum (the previous calibration's, rounded, and a traction
@@ -354,19 +355,37 @@ def check_integrable(p: RoverParams, dt: float) -> None:
                 "smoothing's lower bound")
 
 
-def calibrate(out: Path | None = None, max_iter: int = 60) -> dict:
+def calibrate(out: Path | None = None, max_iter: int = 60, progress=None) -> dict:
     """Run the whole calibration; write the calibration file, its report (JSON) and a figure.
+
+    ``progress`` is a bar factory with the signature of :func:`mujoco_rover.progress.bar`
+    (default: none), advanced once per stage: the manoeuvres recorded in MuJoCo, the fit, its
+    report, the threshold runs, the files written.
 
     Returns the calibration document.
     """
     out = Path(out) if out is not None else default_calibration_path()
+    with (progress or progress_none)(total=5, desc="calibrate", unit="stage") as bar:
+        return _calibrate(out, max_iter, bar)
+
+
+def _calibrate(out: Path, max_iter: int, bar) -> dict:
     model_path = default_model_path()
     base = mjcf_params(load_model(model_path))
+    bar.set_postfix(stage="manoeuvres")
     mans = manoeuvres()
+    bar.update(1)
+    bar.set_postfix(stage="fit")
     params, iters = fit(base, mans, max_iter=max_iter)
     check_integrable(params, CONTROL_DT)
+    bar.update(1)
+    bar.set_postfix(stage="fit report")
     report = fit_report(params, mans)
+    bar.update(1)
+    bar.set_postfix(stage="thresholds")
     thresholds, threshold_runs = derive_thresholds(params)
+    bar.update(1)
+    bar.set_postfix(stage="write")
     from analytic_model import evaluation
     doc = {
         "schema": CALIBRATION_SCHEMA,
@@ -395,6 +414,7 @@ def calibrate(out: Path | None = None, max_iter: int = 60) -> dict:
         _replace_with(out.with_name(out.stem + "-fit.png"), lambda tmp: plot_fit(params, mans, tmp))
     except OSError as e:
         raise CalibrationWriteError(f"cannot write {e.filename or out}: {e.strerror}") from None
+    bar.update(1)
     return {**doc, "path": str(out)}
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from analytic_model import calibration
 
 from .output import PAPER_REPORT_TITLE, diagnose, write_run
+from .progress import none as progress_none
 from .runner import RunResult, run
 from .scenario import bundled
 
@@ -140,14 +141,24 @@ def _diag_rows(d: dict) -> list[str]:
     return rows
 
 
-def reproduce(out: Path) -> dict:
-    """Run the paper into ``out`` (an existing, staged folder); returns the three diagnoses."""
-    runs = {n: run(bundled(n)) for n in SCENARIOS}
-    diags = {}
-    for n, r in runs.items():
-        (out / n).mkdir()
-        write_run(r, out / n, plots=False)
-        diags[n] = json.loads((out / n / "diagnosis.json").read_text())
-    figures = _figures(runs, out)
+def reproduce(out: Path, progress=None) -> dict:
+    """Run the paper into ``out`` (an existing, staged folder); returns the three diagnoses.
+
+    ``progress`` is a bar factory with the signature of :func:`mujoco_rover.progress.bar`
+    (default: none); it advances once per run and once for the figures."""
+    with (progress or progress_none)(total=len(SCENARIOS) + 1, desc="paper", unit="step") as bar:
+        runs = {}
+        for n in SCENARIOS:
+            bar.set_postfix(run=n)
+            runs[n] = run(bundled(n))
+            bar.update(1)
+        diags = {}
+        for n, r in runs.items():
+            (out / n).mkdir()
+            write_run(r, out / n, plots=False)
+            diags[n] = json.loads((out / n / "diagnosis.json").read_text())
+        bar.set_postfix(run="figures")
+        figures = _figures(runs, out)
+        bar.update(1)
     (out / "report.md").write_text(report(runs, diags, figures), encoding="utf-8")
     return diags

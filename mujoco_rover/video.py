@@ -62,6 +62,8 @@ import numpy as np
 # The chart draws the very filter the detector's thresholds apply to.
 from analytic_model.evaluation import trailing_mean
 
+from .progress import none as progress_none
+
 #: The one-line fix for a missing OpenGL backend.
 GL_FIX = "set MUJOCO_GL=egl (Mesa's libEGL) or osmesa (libOSMesa) before starting"
 
@@ -839,7 +841,8 @@ def _writer(path: Path, width: int, height: int, fps: float):
 
 
 def render_video(run_dir: Path, out: Path | None = None, fps: float = 30.0,
-                 size: tuple[int, int] = (1280, 720), speedup: float = 1.0) -> dict:
+                 size: tuple[int, int] = (1280, 720), speedup: float = 1.0,
+                 progress=None) -> dict:
     """Render a finished run folder into an H.264 (yuv420p) ``video.mp4``.
 
     Parameters
@@ -854,6 +857,9 @@ def render_video(run_dir: Path, out: Path | None = None, fps: float = 30.0,
         Width and height in pixels, both even.
     speedup : float
         Simulated seconds per video second.
+    progress : callable, optional
+        A bar factory with the signature of :func:`mujoco_rover.progress.bar`, advanced once per
+        frame (default: none).
 
     Returns
     -------
@@ -894,6 +900,7 @@ def render_video(run_dir: Path, out: Path | None = None, fps: float = 30.0,
         tmp = Path(tmp_name)
         try:
             gen = _writer(tmp, w, h, fps)
+            bar = (progress or progress_none)(total=len(ticks), desc="video", unit="frame")
             try:
                 for i, k in enumerate(ticks):
                     t = i * float(speedup) / float(fps)
@@ -901,7 +908,9 @@ def render_video(run_dir: Path, out: Path | None = None, fps: float = 30.0,
                     if ch is not None:
                         ch.paint(frame[:, w3:], t)
                     gen.send(frame)
+                    bar.update(1)
             finally:
+                bar.close()
                 gen.close()
             umask = os.umask(0)
             os.umask(umask)
