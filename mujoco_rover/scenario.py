@@ -52,6 +52,8 @@ class Scenario:
     ----------
     name : str
         Label, used in the default output folder name.
+    description : str
+        One line saying what the scenario is for (``mujoco-rover scenarios`` lists it); optional.
     duration_s : float
         Simulated time, s.
     control_rate_hz : float
@@ -73,6 +75,7 @@ class Scenario:
     """
 
     name: str = "custom"
+    description: str = ""
     duration_s: float = 100.0
     control_rate_hz: float = 100.0
     seed: int = 0
@@ -108,7 +111,7 @@ class Scenario:
     def to_dict(self) -> dict:
         """A JSON-able dict (also the TOML schema, table by table)."""
         d = {
-            "name": self.name, "duration_s": self.duration_s,
+            "name": self.name, "description": self.description, "duration_s": self.duration_s,
             "control_rate_hz": self.control_rate_hz, "seed": self.seed, "noise": self.noise,
             "start": list(self.start),
             "waypoints": self.resolved_waypoints().tolist(),
@@ -123,6 +126,37 @@ class Scenario:
         if self.waypoints is None:
             d["pattern"] = {"kind": self.pattern.kind, **dict(self.pattern.params)}
         return d
+
+
+#: How much faster than the guidance's cruise speed (``guidance.speed_max_mps``)
+#: :func:`shortest_route_time_s` lets the rover drive: the speed loop overshoots the cruise speed
+#: on long straight legs (measured peak surge 1.193 m/s at 1 m/s on lawnmower-nominal, 1.076 m/s
+#: on the paper's serpentine), and the average over a route is below its peak.
+ROUTE_SPEED_MARGIN = 1.25
+
+
+def route_length_m(s: Scenario) -> float:
+    """Length of the route from the start position through every waypoint in order, m."""
+    p = np.vstack([np.asarray(s.start[:2], dtype=float), s.resolved_waypoints()])
+    return float(np.hypot(*np.diff(p, axis=0).T).sum())
+
+
+def shortest_route_time_s(s: Scenario) -> float:
+    """A lower bound on the time the rover takes to reach the last waypoint, s.
+
+    The rover need only enter each waypoint's circle of acceptance, so each leg may be shorter
+    than the distance between its waypoints by up to two radii (one for the first leg, which
+    starts at the start position); the bound drives those shortened legs at
+    :data:`ROUTE_SPEED_MARGIN` times the cruise speed, without slowing down at the waypoints.
+    paper-nominal needs 51.5 s by this bound and 90.9 s in fact; lawnmower-nominal 52.8 s and
+    85.2 s (``runner.run`` on the bundled scenarios, the last ``reached_s``).
+    """
+    p = np.vstack([np.asarray(s.start[:2], dtype=float), s.resolved_waypoints()])
+    legs = np.hypot(*np.diff(p, axis=0).T)
+    radius = s.guidance.acceptance_radius_m
+    cut = np.full(len(legs), 2.0 * radius)
+    cut[0] = radius
+    return float(np.maximum(legs - cut, 0.0).sum() / (ROUTE_SPEED_MARGIN * s.guidance.speed_max_mps))
 
 
 MIN_TICKS = 2
@@ -140,6 +174,8 @@ def _finite(name: str, v: Any, positive: bool = False, nonneg: bool = False) -> 
 
 def validate(s: Scenario) -> None:
     """Raise :class:`ScenarioError` naming the first problem of ``s``."""
+    if not isinstance(s.description, str) or "\n" in s.description or "\r" in s.description:
+        raise ScenarioError(f"description must be one line of text, got {s.description!r}")
     _finite("duration_s", s.duration_s, positive=True)
     _finite("control_rate_hz", s.control_rate_hz, positive=True)
     if s.n_ticks < MIN_TICKS:
@@ -189,7 +225,7 @@ def validate(s: Scenario) -> None:
 
 # ----------------------------------------------------------------------------- TOML
 
-_TOP_KEYS = {"name", "duration_s", "control_rate_hz", "seed", "noise", "start", "waypoints",
+_TOP_KEYS = {"name", "description", "duration_s", "control_rate_hz", "seed", "noise", "start", "waypoints",
              "pattern", "guidance", "control", "faults"}
 _GUIDANCE_KEYS = {f.name for f in dataclasses.fields(GuidanceSettings)}
 _PID_KEYS = {f.name for f in dataclasses.fields(PIDGains)}
@@ -270,7 +306,7 @@ def _from_dict(doc: dict, text: str, default_name: str) -> Scenario:
     kw: dict[str, Any] = {"name": doc.get("name", default_name)}
     if not isinstance(kw["name"], str) or not re.fullmatch(r"[\w.-]+", kw["name"]):
         raise ScenarioError(f"name must be a word of letters, digits, '-', '_' or '.', got {kw['name']!r}")
-    for k in ("duration_s", "control_rate_hz", "seed", "noise"):
+    for k in ("description", "duration_s", "control_rate_hz", "seed", "noise"):
         if k in doc:
             kw[k] = doc[k]
     if "start" in doc:
