@@ -93,7 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_seed, help="seed of the run's random draws (default: the scenario's)")
     r.add_argument("--duration", type=_positive("--duration", "a finite time"), metavar="S", help="simulated time in s (default: the scenario's)")
     r.add_argument("--noise", choices=("none", "default"), help="sensor noise preset (default: the scenario's, none)")
-    r.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: a new folder under runs/)")
+    r.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default: runs/NAME-STAMP, NAME the scenario's name followed "
+                        "by +fault, +duration, +seed and +noise for each of those flags given, e.g. "
+                        "runs/paper-nominal+fault+duration-20250101-120000)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     r.add_argument("--video", action="store_true",
                    help="also render video.mp4 offscreen (EGL; about 1.4x the simulated time at the defaults)")
@@ -125,28 +128,54 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a folder written by `mujoco-rover run`")
     v.add_argument("--out", type=Path, metavar="FILE", help="video file (default RUN_DIR/video.mp4)")
     _video_arguments(v)
-    sub.add_parser("scenarios", help="list the bundled scenarios")
+    sub.add_parser("scenarios", help="list the bundled scenarios",
+                   description="List the bundled scenarios, one a line: the name, then "
+                   "'; '-separated its route, duration, faults (as --fault specs) and description.")
     return p
 
 
+#: The ``run`` flags that replace part of the scenario: (argparse name, summary.json key, flag).
+_OVERRIDES = (("fault", "faults", "--fault"), ("duration", "duration_s", "--duration"),
+              ("seed", "seed", "--seed"), ("noise", "noise", "--noise"))
+
+
 def _scenario_from_args(args):
+    """The scenario to run, and the overrides the flags made (summary.json key -> value)."""
     from .faults import FaultSpecError, parse_fault_spec
     from .scenario import ScenarioError, resolve
 
     try:
         s = resolve(args.scenario)
         changes = {}
-        if args.seed is not None:
-            changes["seed"] = args.seed
-        if args.duration is not None:
-            changes["duration_s"] = args.duration
-        if args.noise is not None:
-            changes["noise"] = args.noise
-        if args.fault is not None:
-            changes["faults"] = tuple(parse_fault_spec(f) for f in args.fault)
-        return s.replace(**changes) if changes else s
+        for name, key, _ in _OVERRIDES:
+            value = getattr(args, name)
+            if value is not None:
+                changes[key] = (tuple(parse_fault_spec(f) for f in value) if key == "faults"
+                                else value)
+        return (s.replace(**changes) if changes else s), changes
     except (ScenarioError, FaultSpecError) as e:
         raise UsageError(str(e)) from None
+
+
+def _overrides_json(changes: dict) -> dict:
+    """The overrides as ``summary.json`` records them (faults as in its ``scenario.faults``)."""
+    return {k: [f.to_dict() for f in v] if k == "faults" else v for k, v in changes.items()}
+
+
+def _overrides_text(changes: dict) -> str:
+    """The overrides as the flags that make them, e.g. ``--fault input.left=-1@4 --duration 12``."""
+    words = []
+    for _, key, flag in _OVERRIDES:
+        if key in changes:
+            values = changes[key] if key == "faults" else (changes[key],)
+            words += [f"{flag} {v:g}" if key == "duration_s" else f"{flag} {v}" for v in values]
+    return " ".join(words)
+
+
+def _run_label(name: str, changes: dict) -> str:
+    """The default run folder's name before its stamp: the scenario's, then ``+flag`` per
+    override (``paper-nominal+fault+duration``)."""
+    return name + "".join(f"+{flag[2:]}" for _, key, flag in _OVERRIDES if key in changes)
 
 
 def _default_out(name: str) -> Path:
@@ -157,6 +186,38 @@ def _default_out(name: str) -> Path:
         out = Path("runs") / f"{name}-{stamp}-{i}"
         i += 1
     return out
+
+
+def _check_route(scenario, duration_given: bool) -> None:
+    """One line before the run if the route surely cannot be finished in the run's duration:
+    a warning when the scenario's own duration is too short, a note when ``--duration`` cut
+    the run short on purpose."""
+    from .scenario import route_length_m, shortest_route_time_s
+    if shortest_route_time_s(scenario) <= scenario.duration_s:
+        return
+    length = route_length_m(scenario)
+    speed = scenario.guidance.speed_max_mps
+    route = (f"the route is {length:.3g} m long from the start along the waypoints, about "
+             f"{length / speed:.3g} s at the cruise speed of {speed:g} m/s")
+    if duration_given:
+        print(f"{PROG}: note: --duration {scenario.duration_s:g} ends the run before the last "
+              f"waypoint: {route}", file=sys.stderr)
+    else:
+        print(f"{PROG}: warning: {route} (guidance.speed_max_mps), but the run lasts "
+              f"{scenario.duration_s:g} s: it will end before the last waypoint; raise duration_s "
+              "or bring the waypoints closer", file=sys.stderr)
+
+
+def _genisa_note(g: dict | None) -> None:
+    """Steps where GENISA could not follow the measured motion, said as what they are."""
+    if not g or not g["nonconverged_steps"]:
+        return
+    n, steps = g["nonconverged_steps"], g["steps"]
+    print(f"{PROG}: note: GENISA held its estimate at a limit on {n} of {steps} steps "
+          f"({100.0 * n / steps:.2f} %): there the measured motion would take more voltage than "
+          "the motors have, or more than traction allows (usually at the start and in sharp "
+          "turns); flagged in timeseries.csv (genisa.converged = 0), counted in summary.json",
+          file=sys.stderr)
 
 
 def _video_check(args):
@@ -170,8 +231,10 @@ def _video_check(args):
 
 
 def _render(run_dir: Path, out: Path | None, args) -> dict:
+    from . import progress
     from .video import render_video
-    return render_video(run_dir, out, fps=args.fps, size=args.size, speedup=args.speedup)
+    return render_video(run_dir, out, fps=args.fps, size=args.size, speedup=args.speedup,
+                        progress=progress.bar)
 
 
 def cmd_render(args) -> int:
@@ -201,20 +264,22 @@ def cmd_run(args) -> int:
     _video_defaults(args)
     if args.video:
         _video_check(args)
-    scenario = _scenario_from_args(args)
-    out = args.out if args.out is not None else _default_out(scenario.name)
+    scenario, changes = _scenario_from_args(args)
+    out = args.out if args.out is not None else _default_out(_run_label(scenario.name, changes))
     from . import output
     from .plant import PhysicsError, PlantConfigError
     from .runner import PLANTS, run
 
     t0 = time.perf_counter()
     try:
-        with output.staged_folder(out) as tmp:
+        with output.staged_folder(out) as tmp:   # checks the folder: bad input stays one line
+            _check_route(scenario, duration_given="duration_s" in changes)
             try:
                 result = run(scenario, plant_factory=PLANTS[args.plant])
             except PlantConfigError as e:  # raised before the first tick is simulated
                 raise UsageError(f"control_rate_hz {scenario.control_rate_hz:g}: {e}") from None
-            diagnosis = output.write_run(result, tmp, plots=not args.no_plots)
+            diagnosis = output.write_run(result, tmp, plots=not args.no_plots,
+                                         overrides=_overrides_json(changes))
             if args.video:
                 from .video import VideoError
                 try:
@@ -228,18 +293,15 @@ def cmd_run(args) -> int:
         return EXIT_PHYSICS
     wall = time.perf_counter() - t0
     reached = int((result.reached_s == result.reached_s).sum())
-    print(f"{scenario.name}: {scenario.duration_s:g} s simulated in {wall:.2f} s wall; "
+    label = f"{scenario.name} ({_overrides_text(changes)})" if changes else scenario.name
+    print(f"{label}: {scenario.duration_s:g} s simulated in {wall:.2f} s wall; "
           f"waypoints reached {reached}/{len(result.waypoints)}; wrote {out}")
     if diagnosis is not None:
         print(f"{scenario.name}: {_verdict(diagnosis)}")
     if args.video:
         print(f"video: {vstats['frames']} frames in {vstats['wall_s']:.1f} s "
               f"({vstats['fps_rendered']:.1f} frames/s)")
-    g = result.genisa
-    if g and (g["nonconverged_steps"] or g["bound_steps"]):
-        print(f"{PROG}: warning: GENISA did not converge on {g['nonconverged_steps']} step(s) and "
-              f"hit the voltage bounds on {g['bound_steps']} (flagged per tick in timeseries.csv, "
-              f"counted in summary.json)", file=sys.stderr)
+    _genisa_note(result.genisa)
     return 0
 
 
@@ -258,13 +320,13 @@ def _verdict(d: dict) -> str:
 
 def cmd_paper(args) -> int:
     out = args.out if args.out is not None else _default_out("paper")
-    from . import output
+    from . import output, progress
     from .paper import reproduce
     from .plant import PhysicsError
     t0 = time.perf_counter()
     try:
         with output.staged_folder(out) as tmp:
-            diags = reproduce(tmp)
+            diags = reproduce(tmp, progress=progress.bar)
     except output.OutputError as e:
         raise UsageError(str(e)) from None
     except PhysicsError as e:
@@ -294,10 +356,11 @@ def cmd_calibrate(args) -> int:
             raise UsageError(f"--out {str(out)!r}: cannot make its folder: {e.strerror}") from None
         if not os.access(parent, os.W_OK | os.X_OK):
             raise UsageError(f"--out {str(out)!r}: cannot write in the folder {str(parent)!r}")
+    from . import progress
     from .calibrate import calibrate
     t0 = time.perf_counter()
     try:
-        doc = calibrate(out)
+        doc = calibrate(out, progress=progress.bar)
     except CalibrationError as e:  # checked before anything is written
         print(f"{PROG}: error: calibration rejected: {e}", file=sys.stderr)
         return EXIT_PHYSICS
@@ -312,10 +375,23 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def scenario_line(name: str, s, width: int = 0) -> str:
+    """One line of ``mujoco-rover scenarios``: ``name`` (padded to ``width``), then, separated
+    by ``"; "``, the route, the duration, the faults as ``--fault`` specs, the description."""
+    n = len(s.resolved_waypoints())
+    route = f"{n} waypoint" + ("s" if n != 1 else "")
+    if s.waypoints is None:
+        route = f"{s.pattern.kind}, {route}"
+    faults = ", ".join(str(f) for f in s.faults) or "no faults"
+    return f"{name:<{width}}  {route}; {s.duration_s:g} s; {faults}; {s.description or '-'}"
+
+
 def cmd_scenarios(args) -> int:
-    from .scenario import bundled_names
-    for n in bundled_names():
-        print(n)
+    from .scenario import bundled, bundled_names
+    names = bundled_names()
+    width = max((len(n) for n in names), default=0)
+    for n in names:
+        print(scenario_line(n, bundled(n), width))
     return 0
 
 

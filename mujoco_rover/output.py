@@ -50,8 +50,13 @@ def _json_time(v: float | None) -> float | None:
     return None if v is None or not math.isfinite(v) else round(float(v), 9)
 
 
-def summarise(result: RunResult, model_path: Path | None = None) -> dict:
-    """The content of ``summary.json`` (deterministic: no wall times, no dates)."""
+def summarise(result: RunResult, model_path: Path | None = None,
+              overrides: dict | None = None) -> dict:
+    """The content of ``summary.json`` (deterministic: no wall times, no dates).
+
+    ``overrides`` records what the command line replaced in the scenario it was given
+    (``faults``, ``duration_s``, ``seed``, ``noise``: exactly the flags given, in the form of
+    ``scenario``'s keys); ``scenario`` holds the scenario as run."""
     s = result.scenario
     lo, hi = result.ctrl_range
     at_limit = (np.abs(result.u_a - lo) < 1e-9) | (np.abs(result.u_a - hi) < 1e-9)
@@ -60,6 +65,7 @@ def summarise(result: RunResult, model_path: Path | None = None) -> dict:
     summary = {
         "schema": SUMMARY_SCHEMA,
         "scenario": s.to_dict(),
+        "overrides": dict(overrides or {}),
         "ticks": int(len(result.t)),
         "control_period_s": float(result.t[1] - result.t[0]) if len(result.t) > 1 else s.control_period_s,
         "waypoints": {
@@ -137,12 +143,14 @@ def write_summary(summary: dict, path: Path) -> None:
         fh.write("\n")
 
 
-def write_run(result: RunResult, folder: Path, plots: bool = True) -> dict | None:
+def write_run(result: RunResult, folder: Path, plots: bool = True,
+              overrides: dict | None = None) -> dict | None:
     """Everything a run folder holds: timeseries.csv, summary.json, diagnosis.json, figures.
-    Returns the diagnosis (None for a run without the onboard FDI)."""
+    ``overrides`` as :func:`summarise`. Returns the diagnosis (None for a run without the
+    onboard FDI)."""
     from .plant import default_model_path
     write_timeseries(result, folder / "timeseries.csv")
-    write_summary(summarise(result, default_model_path()), folder / "summary.json")
+    write_summary(summarise(result, default_model_path(), overrides), folder / "summary.json")
     diagnosis = None
     if result.extra:
         diagnosis = diagnose(result)

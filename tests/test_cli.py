@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -257,8 +258,11 @@ def test_paper_writes_its_folder_and_replaces_it(capsys, tmp_path):
     report = (out / "report.md").read_text()
     assert main(["paper", "--out", str(out)]) == 0
     assert (out / "report.md").read_text() == report      # a pure function of the scenarios
-    printed = capsys.readouterr().out
-    assert "paper-sensor-fault: alarm at 30.54 s; diagnosed sensor.x -1.00 @ 30.00 s" in printed
+    cap = capsys.readouterr()
+    assert "paper-sensor-fault: alarm at 30.54 s; diagnosed sensor.x -1.00 @ 30.00 s" in cap.out
+    printed = _not_the_version_warning((cap.out + cap.err).splitlines())
+    assert not [line for line in printed if "warning" in line.lower()], printed
+    assert cap.err == "" or _not_the_version_warning(cap.err.splitlines()) == [], cap.err
 
 
 @pytest.mark.parametrize("text, expect", [
@@ -319,7 +323,7 @@ def test_a_mujoco_gl_that_mujoco_cannot_load_is_one_line(tmp_path):
 def test_a_closed_pipe_is_not_an_error(tmp_path):
     p = _cli(tmp_path, shell=f"{sys.executable} -m mujoco_rover scenarios | head -n 1")
     assert p.returncode == 0 and p.stderr == "", p.stderr
-    assert p.stdout.strip() == "lawnmower-nominal"
+    assert p.stdout.split()[0] == "lawnmower-nominal"
 
 
 def test_calibrate_checks_its_output_path_before_fitting(capsys, tmp_path):
@@ -381,3 +385,175 @@ def test_mujoco_version_named_and_a_mismatch_warns_once(capsys, tmp_path, monkey
     assert len(warned) == 1, err
     assert warned[0].startswith("mujoco-rover: warning: MuJoCo ") and "fitted on MuJoCo 0.0.0" in warned[0]
     assert json.loads((out / "summary.json").read_text())["calibration_mujoco_version"] == "0.0.0"
+
+
+# ------------------------------------------------------------------- what the command line says
+
+def _fault_free_bundled() -> list[str]:
+    from mujoco_rover.scenario import bundled, bundled_names
+    return [n for n in bundled_names() if not bundled(n).faults]
+
+
+def _not_the_version_warning(lines: list[str]) -> list[str]:
+    """``lines`` without the one real warning a fault-free run may print: the running MuJoCo
+    is not the calibration's (README, "MuJoCo version")."""
+    from mujoco_rover.runner import calibration_version_mismatch
+    mismatch = calibration_version_mismatch()
+    return [line for line in lines if mismatch is None or mismatch not in line]
+
+
+@pytest.mark.parametrize("scenario", [None, *_fault_free_bundled()])
+def test_a_fault_free_bundled_run_prints_no_warning(capsys, tmp_path, scenario):
+    """`run` (on its default, and on each bundled fault-free scenario) says what GENISA's
+    limited steps are as a note, and prints no "warning". 20 s covers the start and the first
+    turns, where those steps are (a note is printed, so the path is exercised); that --duration
+    cuts the route short is a note too."""
+    argv = ["run"] + ([scenario] if scenario else []) + ["--duration", "20", "--out",
+                                                          str(tmp_path / "r")]
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    printed = _not_the_version_warning((cap.out + cap.err).splitlines())
+    assert not [line for line in printed if "warning" in line.lower()], printed
+    notes = [line for line in cap.err.splitlines() if line.startswith("mujoco-rover: note: GENISA")]
+    assert len(notes) == 1, cap.err
+    g = json.loads((tmp_path / "r" / "summary.json").read_text())["genisa"]
+    assert f"on {g['nonconverged_steps']} of {g['steps']} steps " \
+           f"({100 * g['nonconverged_steps'] / g['steps']:.2f} %)" in notes[0]
+    assert "more voltage than the motors have, or more than traction allows" in notes[0]
+
+
+def test_no_bundled_scenario_is_too_short_for_its_route():
+    """The route check is conservative: every bundled scenario's duration leaves room (the
+    bound is about half the time the rover takes, scenario.shortest_route_time_s)."""
+    from mujoco_rover.scenario import bundled, bundled_names, shortest_route_time_s
+    for n in bundled_names():
+        s = bundled(n)
+        assert shortest_route_time_s(s) < s.duration_s, n
+
+
+def test_a_route_too_long_for_the_run_is_one_warning_before_it(capsys, tmp_path):
+    f = tmp_path / "far.toml"
+    f.write_text("duration_s = 2\nwaypoints = [[1e6, 0], [1e6, 1e6]]\n")
+    assert main(["run", str(f), "--no-plots", "--out", str(tmp_path / "far")]) == 0
+    err = capsys.readouterr().err.splitlines()
+    warned = [line for line in err if "warning" in line]
+    assert warned == ["mujoco-rover: warning: the route is 2e+06 m long from the start along the "
+                      "waypoints, about 2e+06 s at the cruise speed of 1 m/s "
+                      "(guidance.speed_max_mps), but the run lasts 2 s: it will end before the "
+                      "last waypoint; raise duration_s or bring the waypoints closer"], err
+    # --duration cutting the route short is the user's choice: said, but not as a warning
+    assert main(["run", str(f), "--duration", "3", "--no-plots", "--out", str(tmp_path / "far")]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert not [line for line in err if "warning" in line], err
+    assert "mujoco-rover: note: --duration 3 ends the run before the last waypoint: the route " \
+           "is 2e+06 m long" in "\n".join(err)
+
+
+def test_a_route_that_fits_its_duration_is_not_warned_about(capsys, tmp_path):
+    """4 m then 4 m at 1 m/s in 12 s (the rover reaches both: test_waypoints_only_file_...);
+    the bound is (3 + 2) m / 1.25 m/s = 4 s."""
+    f = tmp_path / "near.toml"
+    f.write_text("duration_s = 12\nwaypoints = [[4, 0], [4, 4]]\n")
+    assert main(["run", str(f), "--no-plots", "--out", str(tmp_path / "near")]) == 0
+    err = capsys.readouterr().err
+    assert "route" not in err and "warning" not in err, err
+
+
+def test_the_overrides_are_recorded_printed_and_name_the_folder(capsys, tmp_path, monkeypatch):
+    """--fault and --duration replaced the scenario's faults and duration: summary.json lists
+    exactly those flags, the run line prints them, the default folder says so."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "paper-input-fault", "--duration", "6", "--fault", "input.left=-1@4",
+                 "--fault", "sensor.y=0.5@5", "--no-plots"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    (folder,) = (tmp_path / "runs").iterdir()
+    assert folder.name.startswith("paper-input-fault+fault+duration-")
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["overrides"] == {
+        "faults": [{"location": "input.left", "magnitude": -1.0, "onset_s": 4.0, "shape": "step"},
+                   {"location": "sensor.y", "magnitude": 0.5, "onset_s": 5.0, "shape": "step"}],
+        "duration_s": 6.0}
+    assert summary["scenario"]["faults"] == summary["overrides"]["faults"]
+    assert out[0].startswith("paper-input-fault (--fault input.left=-1@4 --fault sensor.y=0.5@5 "
+                             "--duration 6): 6 s simulated in "), out
+    assert out[0].endswith(f"wrote {Path('runs') / folder.name}")
+
+    assert main(["run", "paper-nominal", "--seed", "3", "--noise", "default",
+                 "--duration", "2", "--no-plots", "--out", "s"]) == 0
+    assert json.loads((tmp_path / "s" / "summary.json").read_text())["overrides"] == {
+        "duration_s": 2.0, "seed": 3, "noise": "default"}
+    assert "paper-nominal (--duration 2 --seed 3 --noise default): " in capsys.readouterr().out
+
+
+def test_a_run_as_given_records_no_overrides(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    f = tmp_path / "mine.toml"
+    f.write_text("duration_s = 2\nwaypoints = [[4, 0]]\n")
+    assert main(["run", str(f), "--no-plots"]) == 0
+    (folder,) = (tmp_path / "runs").iterdir()
+    assert re.fullmatch(r"mine-\d{8}-\d{6}", folder.name), folder.name
+    assert json.loads((folder / "summary.json").read_text())["overrides"] == {}
+    assert capsys.readouterr().out.startswith("mine: 2 s simulated in ")
+
+
+def test_scenarios_lists_route_duration_faults_and_description(capsys):
+    """One line per bundled scenario, its name first (what `run NAME` takes), then '; '-separated
+    its route, duration, faults as --fault specs and description."""
+    from mujoco_rover.scenario import bundled, bundled_names
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == bundled_names()
+    for line, name in zip(lines, bundled_names()):
+        s = bundled(name)
+        route, duration, faults, description = line[len(name):].strip().split("; ", 3)
+        assert route == f"{s.pattern.kind}, {len(s.resolved_waypoints())} waypoints"
+        assert duration == f"{s.duration_s:g} s"
+        assert faults == (", ".join(str(f) for f in s.faults) or "no faults")
+        assert description == s.description and len(description) > 20
+    assert "paper-input-fault   serpentine, 9 waypoints; 100 s; input.left=-1@30; The paper's " \
+           "input fault" in lines[bundled_names().index("paper-input-fault")]
+
+
+def test_a_scenario_description_is_optional_one_line_text(capsys, tmp_path):
+    from mujoco_rover.cli import scenario_line
+    from mujoco_rover.scenario import from_toml_text
+    s = from_toml_text('description = "two legs"\nwaypoints = [[4, 0], [4, 4]]\n', "mine.toml")
+    assert s.description == "two legs" and s.to_dict()["description"] == "two legs"
+    assert scenario_line("mine", s) == "mine  2 waypoints; 100 s; no faults; two legs"
+    assert from_toml_text("waypoints = [[4, 0]]\n", "mine.toml").description == ""
+    f = tmp_path / "bad.toml"
+    f.write_text("seed = 1\ndescription = 3\n")
+    _bad_file(capsys, tmp_path, f, expect="description must be one line of text, got 3 (line 2)")
+    f.write_text('description = """two\nlines"""\n')
+    _bad_file(capsys, tmp_path, f, expect="description must be one line of text")
+
+
+class _Terminal:
+    """A stderr that says it is a terminal and keeps what is written."""
+
+    def __init__(self):
+        import io
+        self.buf = io.StringIO()
+
+    def isatty(self) -> bool:
+        return True
+
+    def write(self, s: str) -> int:
+        return self.buf.write(s)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_render_shows_a_bar_on_a_terminal_only(capsys, tmp_path, monkeypatch):
+    out = tmp_path / "r"
+    assert main(["run", "--duration", "1", "--no-plots", "--out", str(out)]) == 0
+    capsys.readouterr()
+    argv = ["render", str(out), "--size", "160x90", "--fps", "4"]
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    assert cap.err == "" and cap.out.startswith("rendered 4 frames in ")
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    assert main(argv) == 0
+    assert "video" in term.buf.getvalue() and "/4" in term.buf.getvalue(), term.buf.getvalue()
