@@ -145,19 +145,19 @@ def reproduce(out: Path, progress=None) -> dict:
     """Run the paper into ``out`` (an existing, staged folder); returns the three diagnoses.
 
     ``progress`` is a bar factory with the signature of :func:`mujoco_rover.progress.bar`
-    (default: none); it advances once per run and once for the figures."""
+    (default: none); it advances once per run and once for the files and figures."""
     with (progress or progress_none)(total=len(SCENARIOS) + 1, desc="paper", unit="step") as bar:
         runs = {}
         for n in SCENARIOS:
-            bar.set_postfix(run=n)
+            bar.set_postfix(stage=n)
             runs[n] = run(bundled(n))
             bar.update(1)
+        bar.set_postfix(stage="files and figures")
         diags = {}
         for n, r in runs.items():
             (out / n).mkdir()
             write_run(r, out / n, plots=False)
             diags[n] = json.loads((out / n / "diagnosis.json").read_text())
-        bar.set_postfix(run="figures")
         figures = _figures(runs, out)
         bar.update(1)
     (out / "report.md").write_text(report(runs, diags, figures), encoding="utf-8")
