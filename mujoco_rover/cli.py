@@ -83,7 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     r = sub.add_parser("run", help="simulate one scenario headless and write its results",
                        description="Simulate one scenario headless and write timeseries.csv, "
-                       "summary.json and figures into the output folder.")
+                       "summary.json and figures into the output folder. The flags that replace "
+                       "part of the scenario (--fault, --duration, --seed, --noise) are recorded "
+                       "in summary.json under \"overrides\" and printed in the run line.")
     r.add_argument("scenario", nargs="?", default="paper-nominal", metavar="SCENARIO",
                    help="bundled scenario name (paper-nominal, paper-input-fault, "
                         "paper-sensor-fault, ...) or a path to a TOML file (default: paper-nominal)")

@@ -156,7 +156,8 @@ def shortest_route_time_s(s: Scenario) -> float:
     radius = s.guidance.acceptance_radius_m
     cut = np.full(len(legs), 2.0 * radius)
     cut[0] = radius
-    return float(np.maximum(legs - cut, 0.0).sum() / (ROUTE_SPEED_MARGIN * s.guidance.speed_max_mps))
+    speed = ROUTE_SPEED_MARGIN * s.guidance.speed_max_mps
+    return float(np.maximum(legs - cut, 0.0).sum() / speed)
 
 
 MIN_TICKS = 2
@@ -225,8 +226,8 @@ def validate(s: Scenario) -> None:
 
 # ----------------------------------------------------------------------------- TOML
 
-_TOP_KEYS = {"name", "description", "duration_s", "control_rate_hz", "seed", "noise", "start", "waypoints",
-             "pattern", "guidance", "control", "faults"}
+_TOP_KEYS = {"name", "description", "duration_s", "control_rate_hz", "seed", "noise", "start",
+             "waypoints", "pattern", "guidance", "control", "faults"}
 _GUIDANCE_KEYS = {f.name for f in dataclasses.fields(GuidanceSettings)}
 _PID_KEYS = {f.name for f in dataclasses.fields(PIDGains)}
 _CONTROL_KEYS = {"speed", "heading", "speed_feedforward_v_per_mps"}

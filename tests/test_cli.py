@@ -442,7 +442,8 @@ def test_a_route_too_long_for_the_run_is_one_warning_before_it(capsys, tmp_path)
                       "(guidance.speed_max_mps), but the run lasts 2 s: it will end before the "
                       "last waypoint; raise duration_s or bring the waypoints closer"], err
     # --duration cutting the route short is the user's choice: said, but not as a warning
-    assert main(["run", str(f), "--duration", "3", "--no-plots", "--out", str(tmp_path / "far")]) == 0
+    assert main(["run", str(f), "--duration", "3", "--no-plots", "--out",
+                 str(tmp_path / "far")]) == 0
     err = capsys.readouterr().err.splitlines()
     assert not [line for line in err if "warning" in line], err
     assert "mujoco-rover: note: --duration 3 ends the run before the last waypoint: the route " \
