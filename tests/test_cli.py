@@ -245,9 +245,10 @@ def test_a_failed_replacement_or_an_interrupt_leaves_the_old_folder(tmp_path, mo
 
 
 @pytest.mark.slow
-def test_paper_writes_its_folder_and_replaces_it(capsys, tmp_path):
+def test_paper_writes_its_folder_and_replaces_it(capsys, tmp_path, monkeypatch):
     """The main job (README's first command) on its defaults, twice into one folder: the files
-    are exactly the ones a paper folder may hold, and the second run replaces the first."""
+    are exactly the ones a paper folder may hold, and the second run replaces the first. It
+    prints no warning; its progress bar is drawn on a terminal only."""
     from mujoco_rover import output, paper
     out = tmp_path / "paper"
     assert main(["paper", "--out", str(out)]) == 0
@@ -255,14 +256,16 @@ def test_paper_writes_its_folder_and_replaces_it(capsys, tmp_path):
     assert names == {"report.md", *paper.PAPER_FIGURES, *paper.SCENARIOS}
     for n in paper.SCENARIOS:
         assert {p.name for p in (out / n).iterdir()} <= output.RUN_FILES
-    report = (out / "report.md").read_text()
-    assert main(["paper", "--out", str(out)]) == 0
-    assert (out / "report.md").read_text() == report      # a pure function of the scenarios
     cap = capsys.readouterr()
     assert "paper-sensor-fault: alarm at 30.54 s; diagnosed sensor.x -1.00 @ 30.00 s" in cap.out
-    printed = _not_the_version_warning((cap.out + cap.err).splitlines())
-    assert not [line for line in printed if "warning" in line.lower()], printed
-    assert cap.err == "" or _not_the_version_warning(cap.err.splitlines()) == [], cap.err
+    assert not [line for line in cap.out.splitlines() if "warning" in line.lower()], cap.out
+    assert _not_the_version_warning(cap.err.splitlines()) == [], cap.err   # and no bar
+    report = (out / "report.md").read_text()
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    assert main(["paper", "--out", str(out)]) == 0
+    assert (out / "report.md").read_text() == report      # a pure function of the scenarios
+    assert "paper" in term.buf.getvalue() and "4/4" in term.buf.getvalue(), term.buf.getvalue()
 
 
 @pytest.mark.parametrize("text, expect", [

@@ -53,3 +53,45 @@ def test_a_stream_without_isatty_or_closed_is_not_a_terminal():
     assert not progress.shown(closed)
     assert not progress.shown(object())
     assert progress.shown(_Terminal())
+
+
+def test_calibrate_closes_its_bar_when_a_stage_fails(monkeypatch, tmp_path):
+    """calibrate names each stage on its bar and closes it whatever happens (a bar left open
+    would garble the error line after it). The first stage is made to fail at once: the fit
+    itself takes minutes."""
+    import pytest
+
+    from mujoco_rover import calibrate
+    events = []
+
+    class Recorder:
+        def __init__(self, **kw):
+            events.append(("new", kw))
+
+        def update(self, n=1):
+            events.append(("update", n))
+
+        def set_postfix(self, **kw):
+            events.append(("postfix", kw))
+
+        def close(self):
+            events.append(("close",))
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.close()
+
+    class Stop(Exception):
+        pass
+
+    def stop():
+        raise Stop
+
+    monkeypatch.setattr(calibrate, "manoeuvres", stop)
+    with pytest.raises(Stop):
+        calibrate.calibrate(tmp_path / "cal.json", progress=Recorder)
+    assert events == [("new", {"total": 5, "desc": "calibrate", "unit": "stage"}),
+                      ("postfix", {"stage": "manoeuvres"}), ("close",)]
+    assert list(tmp_path.iterdir()) == []
