@@ -52,9 +52,12 @@ def _figures(runs: dict[str, RunResult], diags: dict[str, dict], out: Path) -> l
     plot_voltages(inp, out / "fig4b_voltages_input_fault.png", reference=nom)
     plot_trajectory(sen, out / "fig5a_trajectory_sensor_fault.png", reference=nom)
     plot_voltages(sen, out / "fig5b_voltages_sensor_fault.png", reference=nom)
-    for tag, r in (("a_input_fault", inp), ("b_sensor_fault", sen)):
-        plot_output_residuals(r, out / f"fig7{tag}.png", channels=("x", "y"))
-        plot_input_residuals(r, out / f"fig9{tag}.png", ylim=(-2.5, 2.5))
+    # The paper's Fig. 7 and 9 panels, each with the detector's view beside it (and the residual
+    # that raised the alarm, which Fig. 7's x and y may not include, below them).
+    for tag, n in (("a_input_fault", SCENARIOS[1]), ("b_sensor_fault", SCENARIOS[2])):
+        plot_output_residuals(runs[n], out / f"fig7{tag}.png", channels=("x", "y"),
+                              diagnosis=diags[n])
+        plot_input_residuals(runs[n], out / f"fig9{tag}.png", ylim=(-2.5, 2.5), diagnosis=diags[n])
     for n, name in DETECTOR_FIGURES.items():
         plot_detector(runs[n], diags[n], out / name)
     return list(PAPER_FIGURES)     # tests/test_cli.py checks the folder holds exactly these

@@ -100,17 +100,66 @@ def plot_voltages(result: RunResult, path: Path, reference: RunResult | None = N
 _UNITS = {"x": "m", "y": "m", "psi": "rad", "u": "m/s", "v": "m/s", "r": "rad/s"}
 
 
+def _paper_and_detector(plt, nrow: int, paper_width: float):
+    """A figure of ``nrow`` rows: the paper's panels on the left, the detector's on the right."""
+    fig, axes = plt.subplots(nrow, 2, figsize=(paper_width + 6.5, 2.3 * nrow + 0.6), dpi=110,
+                             sharex=True, squeeze=False,
+                             gridspec_kw={"width_ratios": [paper_width, 6.5]})
+    return fig, axes
+
+
+def _extra_rows(view: "_DetectorView | None", shown: tuple[str, ...]) -> list[str]:
+    """Residuals the detector panels add below the figure's own: the one that raised the alarm
+    (always plotted), then the others of the figure's family (``r_y.`` or ``r_u.``) that fired,
+    where the figure's own panels lack them."""
+    if view is None:
+        return []
+    family = shown[0].split(".")[0] + "."
+    alarm = view.alarm_residuals()
+    fired = [n for n, v in view.residuals.items()
+             if v["fired_s"] is not None and n.startswith(family) and n not in alarm]
+    return [n for n in alarm + fired if n not in shown]
+
+
+def _finish_extra(axes, view, extra: list[str], first_row: int, out: dict) -> None:
+    if extra:   # the last paper panel keeps its time axis labels above the added rows
+        axes[first_row - 1, 0].tick_params(labelbottom=True)
+        axes[first_row - 1, 0].set_xlabel("time (s)")
+    for i, n in enumerate(extra):
+        left, right = axes[first_row + i]
+        out[n] = _detector_panel(right, view, n)
+        left.axis("off")
+        why = "raised the alarm" if n in view.alarm_residuals() else "fired"
+        left.text(0.98, 0.5, f"{n} {why}: the detector's view, right", ha="right",
+                  va="center", transform=left.transAxes, fontsize=9, color="red")
+
+
 def plot_output_residuals(result: RunResult, path: Path,
-                          channels: tuple[str, ...] = ("x", "y", "psi", "u", "v", "r")) -> None:
+                          channels: tuple[str, ...] = ("x", "y", "psi", "u", "v", "r"),
+                          diagnosis: dict | None = None) -> dict[str, DetectorAxis]:
     """Output residuals ``r_y`` (paper Fig. 7) of ``channels``: the drift-bounded generator's,
-    and the open-loop parallel model's for comparison."""
+    and the open-loop parallel model's for comparison.
+
+    With ``diagnosis`` (the run's ``diagnosis.json`` content) each row also shows, on the right,
+    the detector's view of that residual (:func:`plot_detector`'s panel: smoothed trace,
+    +-threshold band, onset, alarm, fired marker), and rows are added for the residual that
+    raised the alarm and any other that fired when ``channels`` lack them. Returns what the
+    detector panels drew (empty without ``diagnosis``)."""
     plt = _plt()
     ex, t = result.extra, result.t
-    ncol = 2 if len(channels) > 3 else 1
-    nrow = -(-len(channels) // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(11 if ncol == 2 else 10, 2.4 * nrow + 0.4),
-                             dpi=110, sharex=True, squeeze=False)
-    for ax, c in zip(axes.T.ravel(), channels):
+    view = _DetectorView.of(result, diagnosis) if diagnosis is not None else None
+    extra = _extra_rows(view, tuple(f"r_y.{c}" for c in channels))
+    out: dict[str, DetectorAxis] = {}
+    if view is None:
+        ncol = 2 if len(channels) > 3 else 1
+        nrow = -(-len(channels) // ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(11 if ncol == 2 else 10, 2.4 * nrow + 0.4),
+                                 dpi=110, sharex=True, squeeze=False)
+        paper_axes = list(axes.T.ravel())
+    else:
+        fig, axes = _paper_and_detector(plt, len(channels) + len(extra), 7.5)
+        paper_axes = [axes[i, 0] for i in range(len(channels))]
+    for ax, c in zip(paper_axes, channels):
         unit = _UNITS[c]
         r, r_ol = ex[f"r_y.{c}"], ex[f"r_y_ol.{c}"]
         if np.array_equal(r, r_ol, equal_nan=True):
@@ -125,23 +174,41 @@ def plot_output_residuals(result: RunResult, path: Path,
             ax.axvline(f.onset_s, color="C1", lw=1.0, ls="--")
         ax.set_ylabel(f"r_y.{c} ({unit})")
         ax.grid(alpha=0.3)
+    if view is not None:
+        for i, c in enumerate(channels):
+            out[f"r_y.{c}"] = _detector_panel(axes[i, 1], view, f"r_y.{c}")
+        _finish_extra(axes, view, extra, len(channels), out)
+        axes[0, 0].set_title("the paper's residuals", fontsize=9, loc="left")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(f"{result.scenario.name}: output residuals ({_fault_note(result)})")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+    return out
 
 
 def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0,
-                         ylim: tuple[float, float] | None = None) -> None:
+                         ylim: tuple[float, float] | None = None,
+                         diagnosis: dict | None = None) -> dict[str, DetectorAxis]:
     """Input residuals ``r_u = u_hat - u`` from GENISA (paper Fig. 9), per tick and as a
-    trailing mean over ``window_s``."""
+    trailing mean over ``window_s``.
+
+    With ``diagnosis``, the detector's view beside each side and below them the residual that
+    raised the alarm and any other that fired, as in :func:`plot_output_residuals`."""
     plt = _plt()
     ex, t = result.extra, result.t
     n = max(1, int(round(window_s / result.scenario.control_period_s)))
-    fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), dpi=110, sharex=True)
-    for ax, side, col in zip(axes, ("left", "right"), ("C0", "C3")):
+    view = _DetectorView.of(result, diagnosis) if diagnosis is not None else None
+    sides = ("left", "right")
+    extra = _extra_rows(view, tuple(f"r_u.{s}" for s in sides))
+    out: dict[str, DetectorAxis] = {}
+    if view is None:
+        fig, grid = plt.subplots(2, 1, figsize=(10, 5.5), dpi=110, sharex=True, squeeze=False)
+    else:
+        fig, grid = _paper_and_detector(plt, 2 + len(extra), 7.5)
+    for i, (side, col) in enumerate(zip(sides, ("C0", "C3"))):
+        ax = grid[i, 0]
         r = ex[f"r_u.{side}"]
         ax.plot(t, r, color=col, lw=0.5, alpha=0.35, label="per tick")
         ax.plot(t, moving_mean(r, n), color=col, lw=1.4, label=f"{window_s:g} s trailing mean")
@@ -157,11 +224,18 @@ def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0,
                         transform=ax.transAxes, fontsize=7, color="0.3")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
-    axes[-1].set_xlabel("time (s)")
+        if view is not None:
+            out[f"r_u.{side}"] = _detector_panel(grid[i, 1], view, f"r_u.{side}")
+    if view is not None:
+        _finish_extra(grid, view, extra, 2, out)
+        grid[0, 0].set_title("the paper's residuals", fontsize=9, loc="left")
+    for ax in grid[-1]:
+        ax.set_xlabel("time (s)")
     fig.suptitle(f"{result.scenario.name}: input residuals from GENISA ({_fault_note(result)})")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+    return out
 
 
 @dataclass(frozen=True)
@@ -218,6 +292,99 @@ def _describe(ax, name: str) -> DetectorAxis:
 _RES_UNITS = {"r_u.left": "V", "r_u.right": "V", **{f"r_y.{c}": u for c, u in _UNITS.items()}}
 
 
+@dataclass(frozen=True)
+class _DetectorView:
+    """What every detector panel of one run needs: the residuals, their smoothed traces (the
+    detector's own), thresholds, firing times, onsets, alarm, warm-up."""
+
+    t: np.ndarray
+    dt: float
+    raw: dict
+    smooth: dict
+    residuals: dict
+    onsets: tuple
+    alarm: float | None
+    warm: float
+
+    @classmethod
+    def of(cls, result: RunResult, diagnosis: dict) -> "_DetectorView":
+        from analytic_model import evaluation
+        t = result.t
+        dt = float(t[1] - t[0])
+        raw = {n: np.asarray(result.extra[n], dtype=float) for n in evaluation.RESIDUALS}
+        return cls(t=t, dt=dt, raw=raw, smooth=evaluation.smoothed(raw, dt),
+                   residuals=diagnosis["residuals"],
+                   onsets=tuple(f["onset_s"] for f in diagnosis["faults_injected"]),
+                   alarm=diagnosis["alarm"]["first_s"] if diagnosis["alarm"]["raised"] else None,
+                   warm=diagnosis.get("evaluation", {}).get("warmup_s", evaluation.WARMUP_S))
+
+    def alarm_residuals(self) -> list[str]:
+        """The residual(s) whose firing raised the alarm."""
+        if self.alarm is None:
+            return []
+        return [n for n, v in self.residuals.items()
+                if v["fired_s"] is not None and abs(v["fired_s"] - self.alarm) < 1e-9]
+
+
+def _detector_panel(ax, view: _DetectorView, n: str) -> DetectorAxis:
+    """Draw residual ``n`` as the detector sees it on ``ax``: per-tick value (faint), smoothed
+    trace, +-threshold band, warm-up, onsets, alarm, and a marker where it fired."""
+    from analytic_model import evaluation
+    t, dt, alarm, warm = view.t, view.dt, view.alarm, view.warm
+    settled = t >= warm
+    th = float(view.residuals[n]["threshold"])
+    s, raw = view.smooth[n], view.raw[n]
+    fired = view.residuals[n]["fired_s"]
+    # Scale to the decision: the band and the smoothed trace after the warm-up (the per-tick
+    # values, GENISA's start-up volts and the turn spikes, would flatten it; they are clipped).
+    peak = float(np.nanmax(np.abs(s[settled]))) if settled.any() else 0.0
+    lim = 1.15 * max(1.5 * th, peak)
+    ax.axvspan(0.0, warm, color="0.85", alpha=0.5, lw=0, zorder=0)
+    ax.axhspan(-th, th, color="C2", alpha=0.10, lw=0, zorder=0)
+    for v in (-th, th):
+        ax.axhline(v, color="C2", lw=1.0, ls="--", gid="threshold")
+    ax.plot(t, raw, color="0.55", lw=0.4, alpha=0.5, label="per tick")
+    ax.plot(t, s, color="C0", lw=1.4, gid="smoothed",
+            label=f"{evaluation.WINDOW_S[n]:g} s trailing mean (detector)")
+    for o in view.onsets:
+        ax.axvline(o, color="C1", lw=1.1, ls="--", gid="onset")
+    if alarm is not None:
+        ax.axvline(alarm, color="red", lw=1.3, gid="alarm")
+    unit = _RES_UNITS[n]
+    if fired is not None:
+        k = min(int(round(fired / dt)), len(t) - 1)
+        ax.plot([fired], [np.clip(s[k], -lim, lim)], "o", ms=7, mfc="red", mec="k",
+                mew=0.8, zorder=5, gid="fired", label="fired")
+        why = " - raised the alarm" if n in view.alarm_residuals() else ""
+        ax.set_title(f"{n}: FIRED at {fired:.2f} s{why}", fontsize=9, loc="left",
+                     color="red", fontweight="bold")
+    else:
+        ax.set_title(f"{n}: not fired (threshold {th:.3g} {unit})", fontsize=9, loc="left",
+                     color="0.3")
+    ax.set_ylim(-lim, lim)
+    ax.set_ylabel(f"{n} ({unit})", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(alpha=0.3)
+    return _describe(ax, n)
+
+
+def _detector_key(ax, warm: float, fontsize: float = 8.5) -> None:
+    """The detector panels' key on an empty axes: one proxy artist per mark."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    ax.axis("off")
+    handles = [
+        Line2D([], [], color="0.55", lw=0.6, label="per-tick residual"),
+        Line2D([], [], color="C0", lw=1.4, label="trailing mean (the detector's input)"),
+        Patch(color="C2", alpha=0.25, label="+-threshold band"),
+        Patch(color="0.8", label=f"warm-up, ignored (< {warm:g} s)"),
+        Line2D([], [], color="C1", lw=1.1, ls="--", label="injected fault onset"),
+        Line2D([], [], color="red", lw=1.3, label="alarm (first residual fired)"),
+        Line2D([], [], color="red", marker="o", mec="k", ls="", ms=7,
+               label="residual fired (beyond threshold\nfor the persistence time)")]
+    ax.legend(handles=handles, loc="center", fontsize=fontsize, frameon=False)
+
+
 def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict[str, DetectorAxis]:
     """The detector's view of a run: every monitored residual as the detector sees it.
 
@@ -246,14 +413,8 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
     """
     from analytic_model import evaluation
     plt = _plt()
-    t = result.t
-    dt = float(t[1] - t[0])
-    cols = {n: result.extra[n] for n in evaluation.RESIDUALS}
-    smooth = evaluation.smoothed(cols, dt)
-    res = diagnosis["residuals"]
-    alarm = diagnosis["alarm"]["first_s"] if diagnosis["alarm"]["raised"] else None
-    onsets = [f["onset_s"] for f in diagnosis["faults_injected"]]
-    warm = diagnosis.get("evaluation", {}).get("warmup_s", evaluation.WARMUP_S)
+    view = _DetectorView.of(result, diagnosis)
+    t, alarm, warm = view.t, view.alarm, view.warm
     # Rows as the detector groups them: input residuals (and the key), velocity, pose.
     rows = (evaluation.INPUT_RESIDUALS, evaluation.VELOCITY_RESIDUALS, evaluation.POSE_RESIDUALS)
     ncol = max(len(r) for r in rows)
@@ -261,43 +422,9 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
                              squeeze=False)
     placed = [(grid[i, j], n) for i, r in enumerate(rows) for j, n in enumerate(r)]
     spare = [grid[i, j] for i, r in enumerate(rows) for j in range(len(r), ncol)]
-    settled = t >= warm
     out: dict[str, DetectorAxis] = {}
     for ax, n in placed:
-        th = float(res[n]["threshold"])
-        s, raw = smooth[n], np.asarray(cols[n], dtype=float)
-        fired = res[n]["fired_s"]
-        # Scale to the decision: the band and the smoothed trace after the warm-up (the per-tick
-        # values, GENISA's start-up volts and the turn spikes, would flatten it; they are clipped).
-        peak = float(np.nanmax(np.abs(s[settled]))) if settled.any() else 0.0
-        lim = 1.15 * max(1.5 * th, peak)
-        ax.axvspan(0.0, warm, color="0.85", alpha=0.5, lw=0, zorder=0)
-        ax.axhspan(-th, th, color="C2", alpha=0.10, lw=0, zorder=0)
-        for v in (-th, th):
-            ax.axhline(v, color="C2", lw=1.0, ls="--", gid="threshold")
-        ax.plot(t, raw, color="0.55", lw=0.4, alpha=0.5, label="per tick")
-        ax.plot(t, s, color="C0", lw=1.4, gid="smoothed",
-                label=f"{evaluation.WINDOW_S[n]:g} s trailing mean (detector)")
-        for o in onsets:
-            ax.axvline(o, color="C1", lw=1.1, ls="--", gid="onset")
-        if alarm is not None:
-            ax.axvline(alarm, color="red", lw=1.3, gid="alarm")
-        unit = _RES_UNITS[n]
-        if fired is not None:
-            k = min(int(round(fired / dt)), len(t) - 1)
-            ax.plot([fired], [np.clip(s[k], -lim, lim)], "o", ms=7, mfc="red", mec="k",
-                    mew=0.8, zorder=5, gid="fired", label="fired")
-            why = " - raised the alarm" if alarm is not None and abs(fired - alarm) < 1e-9 else ""
-            ax.set_title(f"{n}: FIRED at {fired:.2f} s{why}", fontsize=9, loc="left",
-                         color="red", fontweight="bold")
-        else:
-            ax.set_title(f"{n}: not fired (threshold {th:.3g} {unit})", fontsize=9, loc="left",
-                         color="0.3")
-        ax.set_ylim(-lim, lim)
-        ax.set_ylabel(f"{n} ({unit})", fontsize=8)
-        ax.tick_params(labelsize=7)
-        ax.grid(alpha=0.3)
-        out[n] = _describe(ax, n)
+        out[n] = _detector_panel(ax, view, n)
     verdict = (f"alarm at {alarm:.2f} s" if alarm is not None else "no alarm")
     if diagnosis.get("diagnosis"):
         f = diagnosis["diagnosis"][0]
@@ -308,21 +435,7 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
         ax.set_xlabel("time (s)")
     grid[0, 0].set_xlim(float(t[0]), float(t[-1]))
     if spare:
-        # The key, in the first spare slot: one proxy artist per mark.
-        from matplotlib.lines import Line2D
-        from matplotlib.patches import Patch
-        key = spare[0]
-        key.axis("off")
-        handles = [
-            Line2D([], [], color="0.55", lw=0.6, label="per-tick residual"),
-            Line2D([], [], color="C0", lw=1.4, label="trailing mean (the detector's input)"),
-            Patch(color="C2", alpha=0.25, label="+-threshold band"),
-            Patch(color="0.8", label=f"warm-up, ignored (< {warm:g} s)"),
-            Line2D([], [], color="C1", lw=1.1, ls="--", label="injected fault onset"),
-            Line2D([], [], color="red", lw=1.3, label="alarm (first residual fired)"),
-            Line2D([], [], color="red", marker="o", mec="k", ls="", ms=7,
-                       label="residual fired (beyond threshold\nfor the persistence time)")]
-        key.legend(handles=handles, loc="center", fontsize=8.5, frameon=False)
+        _detector_key(spare[0], warm)
         for ax in spare[1:]:
             ax.set_visible(False)
     fig.suptitle(f"{result.scenario.name}: the detector's view ({_fault_note(result)}; {verdict})",
@@ -343,10 +456,10 @@ def write_figures(result: RunResult, folder: Path, diagnosis: dict | None = None
     plot_voltages(result, folder / "voltages.png")
     names = ["trajectory.png", "voltages.png"]
     if "r_y.x" in result.extra:
-        plot_output_residuals(result, folder / "output_residuals.png")
+        plot_output_residuals(result, folder / "output_residuals.png", diagnosis=diagnosis)
         names.append("output_residuals.png")
     if "r_u.left" in result.extra:
-        plot_input_residuals(result, folder / "input_residuals.png")
+        plot_input_residuals(result, folder / "input_residuals.png", diagnosis=diagnosis)
         names.append("input_residuals.png")
     if diagnosis is not None:
         plot_detector(result, diagnosis, folder / "detector.png")

@@ -104,3 +104,40 @@ def test_paper_input_fault_alarm_residual_is_in_its_detector_figure(paper_runs):
     drawn = plots.plot_detector(r, diag, None)
     for n in raised:
         assert drawn[n].fired_s == alarm and drawn[n].alarm_line == alarm
+
+
+@pytest.mark.parametrize("which", ["output", "input"])
+def test_paper_residual_figures_carry_the_detector_view(input_fault, tmp_path, which):
+    """The run's (and the paper's Fig. 7/9) residual figures keep their own panels and show,
+    beside each, the detector's view: the smoothed trace, +-threshold, onset, alarm, fired
+    marker; the residual that raised the alarm is always there, even where the figure's own
+    channels (Fig. 7: x and y) lack it, and so are the others of the figure's family that fired."""
+    r, diag = input_fault
+    path = tmp_path / f"{which}.png"
+    if which == "output":
+        drawn = plots.plot_output_residuals(r, path, channels=("x", "y"), diagnosis=diag)
+        own, family = {"r_y.x", "r_y.y"}, "r_y."
+    else:
+        drawn = plots.plot_input_residuals(r, path, ylim=(-2.5, 2.5), diagnosis=diag)
+        own, family = {"r_u.left", "r_u.right"}, "r_u."
+    assert path.stat().st_size > 10_000
+    alarm = diag["alarm"]["first_s"]
+    raised = {n for n, v in diag["residuals"].items() if v["fired_s"] == alarm}
+    fired_here = {n for n, v in diag["residuals"].items()
+                  if v["fired_s"] is not None and n.startswith(family)}
+    assert set(drawn) == own | raised | fired_here, set(drawn)
+    assert raised - own, "this run's alarm residual is not among the figure's own panels"
+    smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS},
+                                 r.scenario.control_period_s)
+    for n, ax in drawn.items():
+        th = diag["residuals"][n]["threshold"]
+        np.testing.assert_array_equal(ax.smoothed, smooth[n])
+        assert ax.threshold_lines == (-th, th) and ax.onset_lines == (ONSET_S,)
+        assert ax.alarm_line == alarm and ax.fired_s == diag["residuals"][n]["fired_s"], n
+
+
+def test_residual_figures_without_a_diagnosis_draw_the_paper_panels_only(input_fault, tmp_path):
+    r, _ = input_fault
+    assert plots.plot_output_residuals(r, tmp_path / "o.png") == {}
+    assert plots.plot_input_residuals(r, tmp_path / "i.png") == {}
+    assert (tmp_path / "o.png").stat().st_size > 10_000
