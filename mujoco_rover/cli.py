@@ -133,18 +133,12 @@ def _scenario_from_args(args):
     from .faults import FaultSpecError, parse_fault_spec
     from .scenario import ScenarioError, resolve
 
+    from .pipeline import RunFlags, apply_flags
+
     try:
-        s = resolve(args.scenario)
-        changes = {}
-        if args.seed is not None:
-            changes["seed"] = args.seed
-        if args.duration is not None:
-            changes["duration_s"] = args.duration
-        if args.noise is not None:
-            changes["noise"] = args.noise
-        if args.fault is not None:
-            changes["faults"] = tuple(parse_fault_spec(f) for f in args.fault)
-        return s.replace(**changes) if changes else s
+        faults = None if args.fault is None else tuple(parse_fault_spec(f) for f in args.fault)
+        flags = RunFlags(seed=args.seed, duration_s=args.duration, noise=args.noise, faults=faults)
+        return apply_flags(resolve(args.scenario), flags)
     except (ScenarioError, FaultSpecError) as e:
         raise UsageError(str(e)) from None
 
@@ -205,16 +199,16 @@ def cmd_run(args) -> int:
     out = args.out if args.out is not None else _default_out(scenario.name)
     from . import output
     from .plant import PhysicsError, PlantConfigError
-    from .runner import PLANTS, run
+    from .pipeline import run_scenario
 
     t0 = time.perf_counter()
     try:
         with output.staged_folder(out) as tmp:
             try:
-                result = run(scenario, plant_factory=PLANTS[args.plant])
+                result, diagnosis = run_scenario(scenario, plant=args.plant, folder=tmp,
+                                                 plots=not args.no_plots)
             except PlantConfigError as e:  # raised before the first tick is simulated
                 raise UsageError(f"control_rate_hz {scenario.control_rate_hz:g}: {e}") from None
-            diagnosis = output.write_run(result, tmp, plots=not args.no_plots)
             if args.video:
                 from .video import VideoError
                 try:

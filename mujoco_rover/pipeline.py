@@ -1,0 +1,99 @@
+"""One run, as ``mujoco-rover run`` does it: scenario + flags -> RunResult (and its folder).
+
+``mujoco-rover run`` and a campaign worker both call :func:`apply_flags` then
+:func:`run_scenario`, so a campaign row and a single run with the same inputs cannot drift
+apart: the same scenario, the same plant, the same ``diagnosis.json``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from .faults import FaultSpec, FaultSpecError
+from .runner import PLANTS, RunResult, run
+from .scenario import Scenario, ScenarioError
+
+
+@dataclass(frozen=True)
+class RunFlags:
+    """The flags of ``mujoco-rover run`` that change a scenario (``None``: the scenario's).
+
+    Parameters
+    ----------
+    seed : int or None
+        ``--seed``: seed of the run's random draws (sensor noise).
+    duration_s : float or None
+        ``--duration``: simulated time, s.
+    noise : str or None
+        ``--noise``: sensor noise preset.
+    faults : tuple of FaultSpec or None
+        ``--fault`` (repeated): replaces the scenario's faults; ``()`` makes a fault-free run.
+    """
+
+    seed: int | None = None
+    duration_s: float | None = None
+    noise: str | None = None
+    faults: tuple[FaultSpec, ...] | None = None
+
+
+def apply_flags(scenario: Scenario, flags: RunFlags) -> Scenario:
+    """``scenario`` with the given flags applied (validated like any scenario).
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the problem (e.g. a fault onset outside the run).
+    """
+    changes = {}
+    if flags.seed is not None:
+        changes["seed"] = flags.seed
+    if flags.duration_s is not None:
+        changes["duration_s"] = flags.duration_s
+    if flags.noise is not None:
+        changes["noise"] = flags.noise
+    if flags.faults is not None:
+        changes["faults"] = tuple(flags.faults)
+    if not changes:
+        return scenario
+    try:
+        return scenario.replace(**changes)
+    except FaultSpecError as e:
+        raise ScenarioError(str(e)) from None
+
+
+def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | None = None,
+                 plots: bool = True) -> tuple[RunResult, dict | None]:
+    """Simulate ``scenario`` and, with ``folder``, write the run's files into it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The run, flags already applied (:func:`apply_flags`).
+    plant : str
+        A key of :data:`mujoco_rover.runner.PLANTS` (``"mujoco"`` or ``"analytic"``).
+    folder : Path, optional
+        An existing (staged) folder to write ``timeseries.csv``, ``summary.json``,
+        ``diagnosis.json`` and, with ``plots``, the figures into.
+    plots : bool
+        Draw the figures (only with ``folder``).
+
+    Returns
+    -------
+    result : RunResult
+    diagnosis : dict or None
+        The ``diagnosis.json`` content when ``folder`` was given, else None.
+
+    Raises
+    ------
+    mujoco_rover.plant.PlantConfigError
+        Before the first tick, when the control period does not fit the physics timestep.
+    mujoco_rover.plant.PhysicsError
+        On a MuJoCo warning or a non-finite state.
+    """
+    result = run(scenario, plant_factory=PLANTS[plant])
+    diagnosis = None
+    if folder is not None:
+        from . import output
+        diagnosis = output.write_run(result, Path(folder), plots=plots)
+    return result, diagnosis
