@@ -1,0 +1,278 @@
+"""Running a campaign on Dask ``distributed``: local processes or an existing cluster.
+
+Without a scheduler address, :func:`execute` starts a ``LocalCluster`` of ``workers`` processes
+with one thread each, bound to 127.0.0.1, no dashboard, and BLAS/OpenMP threads pinned to 1 in
+the workers (:data:`WORKER_ENV`, set before they start). With ``scheduler="tcp://HOST:PORT"``
+the same code submits to a cluster started with ``dask scheduler`` and ``dask worker``.
+
+The driver keeps at most a bounded window of runs in flight (:func:`window_size`), streams them
+back with ``as_completed`` and writes each to the ledger as it arrives; it holds no time series
+(a worker returns only the run's score), so its memory does not grow with the number of runs.
+A worker runs exactly what ``mujoco-rover run`` runs (:func:`mujoco_rover.pipeline.run_scenario`)
+and scores it (:func:`score_result`); a run that raises anything is returned as ``failed`` with
+its one-line error.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from ..scenario import Scenario
+from .ledger import Ledger
+from .spec import Campaign, Run, scenario_for
+
+#: Environment of LocalCluster workers, set before each worker process starts: one thread per
+#: process for every BLAS/OpenMP pool, so N workers use N cores and no more.
+WORKER_ENV: dict[str, str] = {
+    "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+    "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1", "BLIS_NUM_THREADS": "1",
+}
+
+#: Runs in flight per worker thread: enough that a worker never waits for the driver between
+#: two runs, few enough that the driver's bookkeeping stays flat in the number of runs.
+IN_FLIGHT_PER_THREAD = 4
+
+#: Where ``--keep-runs`` puts the run folders inside the campaign folder.
+RUNS_FOLDER = "runs"
+
+
+# ----------------------------------------------------------------------------- the worker
+
+@dataclass(frozen=True)
+class Task:
+    """What a worker needs for one run (small: pickled per run)."""
+
+    run: Run
+    scenario: Scenario
+    detectors: tuple[tuple[str, str], ...] = ()   # (method name, "module:attr") added to METHODS
+    keep_dir: str | None = None
+
+
+def one_line(e: BaseException) -> str:
+    """``Type: first line of the message`` (the ledger's error column)."""
+    msg = (str(e).strip().splitlines() or [""])[0]
+    return f"{type(e).__name__}: {msg}" if msg else type(e).__name__
+
+
+def load_detectors(refs: tuple[tuple[str, str], ...]) -> dict | None:
+    """The built-in methods plus the user's (None: the score function's defaults)."""
+    if not refs:
+        return None
+    from analytic_model.detect.detectors import METHODS, load_detector
+    return {**METHODS, **{name: load_detector(ref) for name, ref in refs}}
+
+
+def _fallback_score(result, detectors=None, thresholds=None) -> dict:
+    """Until ``campaign.score`` exists: the combined method only, ``diagnosis.json``'s content."""
+    from .. import output
+    d = output.diagnose(result, thresholds)
+    keep = ("alarm", "diagnosis", "signature", "isolation", "residuals")
+    return {"diagnoses": {"combined": {k: d[k] for k in keep}}, "roc": {}, "peaks": {}}
+
+
+def score_result(result, detectors=None) -> dict:
+    """The run's score (``campaign.score.score``, the contract's JSON-able dict)."""
+    try:
+        from .score import score
+    except ImportError:
+        score = _fallback_score
+    return score(result, detectors)
+
+
+def run_task(task: Task) -> dict:
+    """Run and score one run on a worker; never raises for the run's own errors.
+
+    Returns
+    -------
+    dict
+        ``{"run", "status": "done" | "failed", "error", "wall_s", "score"}``.
+    """
+    from ..output import staged_folder
+    from ..pipeline import run_scenario
+    t0 = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            # numpy's overflow/invalid warnings of a diverging run: the run's error says it
+            warnings.simplefilter("ignore", RuntimeWarning)
+            detectors = load_detectors(task.detectors)
+            if task.keep_dir is None:
+                result, _ = run_scenario(task.scenario)
+            else:
+                with staged_folder(Path(task.keep_dir) / f"run-{task.run.run:05d}") as tmp:
+                    result, _ = run_scenario(task.scenario, folder=tmp)
+            sc = score_result(result, detectors)
+        return {"run": task.run.run, "status": "done", "error": None,
+                "wall_s": time.perf_counter() - t0, "score": sc}
+    except Exception as e:   # any failure of the run is the run's result, not the campaign's
+        return {"run": task.run.run, "status": "failed", "error": one_line(e),
+                "wall_s": time.perf_counter() - t0, "score": None}
+
+
+# ----------------------------------------------------------------------------- the driver
+
+@dataclass
+class Outcome:
+    """What one invocation of :func:`execute` did."""
+
+    total: int
+    skipped: int = 0                 # finished before this invocation (resume)
+    done: int = 0
+    failed: int = 0
+    alarms: int = 0
+    lost: list[str] = field(default_factory=list)   # runs whose worker died: rerun to do them
+    interrupted: bool = False
+    wall_s: float = 0.0
+    workers: int = 0
+
+
+def window_size(threads: int) -> int:
+    """Runs kept in flight for ``threads`` worker threads."""
+    return max(1, threads) * IN_FLIGHT_PER_THREAD
+
+
+def alarm_raised(score: dict | None, method: str = "combined") -> bool:
+    try:
+        return bool(score["diagnoses"][method]["alarm"]["raised"])
+    except (KeyError, TypeError):
+        return False
+
+
+def _client(workers: int, scheduler: str | None):
+    """A Dask client and, for a local run, its cluster (closed by the caller)."""
+    from distributed import Client, LocalCluster
+    if scheduler is not None:
+        return Client(scheduler, timeout=30), None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           host="127.0.0.1", dashboard_address=None,
+                           worker_dashboard_address=None, env=dict(WORKER_ENV),
+                           silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def _threads(client) -> int:
+    info = client.scheduler_info()
+    return sum(w.get("nthreads", 1) for w in info.get("workers", {}).values())
+
+
+def _bar(total: int, initial: int, enabled: bool | None):
+    from tqdm import tqdm
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, disable=not enabled,
+                dynamic_ncols=True, smoothing=0.1)
+
+
+def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str | None = None,
+            keep_dir: Path | None = None, detectors: tuple[tuple[str, str], ...] = (),
+            progress: bool | None = None,
+            on_result: Callable[[Run, dict], None] | None = None) -> Outcome:
+    """Run every run of ``campaign`` that ``ledger`` does not hold yet, recording each.
+
+    Parameters
+    ----------
+    workers : int
+        Local worker processes (ignored with ``scheduler``).
+    scheduler : str, optional
+        ``tcp://HOST:PORT`` of an existing Dask scheduler.
+    keep_dir : Path, optional
+        Write each run's folder (as ``mujoco-rover run`` does) under this folder; on a cluster
+        it must be a path every worker can write.
+    detectors : tuple of (name, "module:attr")
+        User detectors scored beside the built-in methods (importable on the workers).
+    progress : bool, optional
+        Show the tqdm bar on stderr (default: when stderr is a terminal).
+
+    Returns
+    -------
+    Outcome
+        Ctrl-C ends the loop with ``interrupted=True`` after closing the client and cluster;
+        what finished is in the ledger and a rerun resumes.
+    """
+    t0 = time.perf_counter()
+    finished = ledger.finished()
+    todo = [r for r in campaign.runs if r.run not in finished]
+    out = Outcome(total=len(campaign.runs), skipped=len(campaign.runs) - len(todo))
+    c = ledger.counts()
+    counts = {"done": c["done"], "failed": c["failed"],
+              "alarms": sum(alarm_raised(r["score"]) for r in ledger.rows())}
+    if not todo:
+        out.wall_s = time.perf_counter() - t0
+        return out
+    keep = None if keep_dir is None else str(Path(keep_dir).absolute())
+    client = cluster = None
+    bar = _bar(out.total, out.skipped, progress)
+    bar.set_postfix(counts, refresh=False)
+    try:
+        client, cluster = _client(workers, scheduler)
+        if scheduler is not None:
+            client.wait_for_workers(1, timeout=60)
+        out.workers = len(client.scheduler_info().get("workers", {}))
+        from distributed import as_completed
+        pending = iter(todo)
+        inflight: dict[str, Run] = {}
+        stream = as_completed()
+        tag = campaign.hash[:12]
+
+        def submit_next() -> None:
+            r = next(pending, None)
+            if r is None:
+                return
+            task = Task(r, scenario_for(campaign, r), detectors, keep)
+            fut = client.submit(run_task, task, key=f"mujoco-rover-run-{tag}-{r.run}",
+                                pure=False)
+            inflight[fut.key] = r
+            stream.add(fut)
+
+        for _ in range(window_size(_threads(client))):
+            submit_next()
+        for fut in stream:
+            r = inflight.pop(fut.key)
+            try:
+                res = fut.result()
+            except Exception as e:    # the worker died on it too often (KilledWorker), ...
+                out.lost.append(f"run {r.run}: {one_line(e)}")
+                fut.release()
+                submit_next()
+                continue
+            fut.release()
+            ledger.record(r, status=res["status"], error=res["error"], wall_s=res["wall_s"],
+                          score=res["score"])
+            if res["status"] == "done":
+                out.done += 1
+                counts["done"] += 1
+                if alarm_raised(res["score"]):
+                    out.alarms += 1
+                    counts["alarms"] += 1
+            else:
+                out.failed += 1
+                counts["failed"] += 1
+            if on_result is not None:
+                on_result(r, res)
+            bar.set_postfix(counts, refresh=False)
+            bar.update(1)
+            del res
+            submit_next()
+    except KeyboardInterrupt:
+        out.interrupted = True
+    finally:
+        bar.close()
+        _close(client, cluster)
+        out.wall_s = time.perf_counter() - t0
+    return out
+
+
+def _close(client, cluster) -> None:
+    """Close the client and a local cluster, quietly (also after Ctrl-C)."""
+    for thing in (client, cluster):
+        if thing is None:
+            continue
+        try:
+            thing.close()
+        except BaseException:        # a second Ctrl-C, or a scheduler already gone
+            pass
