@@ -126,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--out", type=Path, metavar="FILE", help="video file (default RUN_DIR/video.mp4)")
     _video_arguments(v)
     sub.add_parser("scenarios", help="list the bundled scenarios")
+    from .campaign.command import add_arguments as add_campaign_arguments
+    add_campaign_arguments(sub)
     return p
 
 
@@ -354,8 +356,10 @@ def _main(argv: Sequence[str] | None) -> int:
         if args.command != "scenarios":
             _check_gl_env()
         from .bench import cmd_bench
+        from .campaign.command import cmd_campaign, cmd_campaign_report
         commands = {"run": cmd_run, "paper": cmd_paper, "calibrate": cmd_calibrate,
-                    "bench": cmd_bench, "render": cmd_render, "scenarios": cmd_scenarios}
+                    "bench": cmd_bench, "render": cmd_render, "scenarios": cmd_scenarios,
+                    "campaign": cmd_campaign, "campaign-report": cmd_campaign_report}
         return commands[args.command](args)
     except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)

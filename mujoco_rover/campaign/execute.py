@@ -128,6 +128,7 @@ class Outcome:
     lost: list[str] = field(default_factory=list)   # runs whose worker died: rerun to do them
     interrupted: bool = False
     wall_s: float = 0.0
+    simulated_s: float = 0.0         # of the runs recorded by this invocation, s
     workers: int = 0
 
 
@@ -243,6 +244,7 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
             fut.release()
             ledger.record(r, status=res["status"], error=res["error"], wall_s=res["wall_s"],
                           score=res["score"])
+            out.simulated_s += r.duration_s
             if res["status"] == "done":
                 out.done += 1
                 counts["done"] += 1

@@ -10,7 +10,8 @@ Schema (``LEDGER_SCHEMA``)::
 
     meta(key TEXT PRIMARY KEY, value TEXT)    schema, name, spec_hash, spec (canonical JSON),
                                               spec_text (the TOML as read), source,
-                                              mujoco_version, detectors (JSON list), created
+                                              mujoco_version, detectors (JSON list), created,
+                                              wall_s (driver wall time, summed over invocations)
     runs(run INTEGER PRIMARY KEY,             index in spec order
          scenario, noise, seed, location, magnitude, onset_s, duration_s,   the parameters
          status TEXT ('done' | 'failed'), error TEXT, wall_s REAL,
@@ -191,6 +192,20 @@ class Ledger:
             con.execute("ROLLBACK")
             raise
         return cur.rowcount == 1
+
+    def add_wall(self, seconds: float) -> None:
+        """Add one invocation's driver wall time to the campaign's (meta ``wall_s``)."""
+        con = self._con
+        con.execute("BEGIN IMMEDIATE")
+        try:
+            row = con.execute("SELECT value FROM meta WHERE key='wall_s'").fetchone()
+            total = (float(row[0]) if row else 0.0) + float(seconds)
+            con.execute("INSERT OR REPLACE INTO meta (key, value) VALUES ('wall_s', ?)",
+                        (repr(total),))
+            con.execute("COMMIT")
+        except BaseException:
+            con.execute("ROLLBACK")
+            raise
 
     # -- reading ------------------------------------------------------------------------
     def finished(self) -> set[int]:

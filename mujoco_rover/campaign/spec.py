@@ -134,6 +134,8 @@ class Campaign:
         Each scenario label of the spec and the scenario it resolves to (before the flags).
     runs : tuple of Run
         In spec order.
+    grid : tuple of int
+        (scenarios, noise presets, seeds, runs per (scenario, noise, seed)).
     """
 
     name: str
@@ -141,6 +143,7 @@ class Campaign:
     text: str
     scenarios: tuple[tuple[str, Scenario], ...]
     runs: tuple[Run, ...]
+    grid: tuple[int, int, int, int] = (0, 0, 0, 0)
 
     def scenario(self, label: str) -> Scenario:
         return dict(self.scenarios)[label]
@@ -442,7 +445,9 @@ def _expand(doc: dict, text: str, source: str, base: Path, default_name: str) ->
         except ScenarioError as e:
             raise SpecError(f"run {r.run} ({' '.join(r.argv())}): {e}") from None
     return Campaign(name=name, source=source, text=text, scenarios=tuple(scenarios),
-                    runs=tuple(runs))
+                    runs=tuple(runs),
+                    grid=(len(scenarios), len(noises), len(seeds),
+                          len(runs) // (len(scenarios) * len(noises) * len(seeds))))
 
 
 def scenario_for(campaign: Campaign, run: Run) -> Scenario:

@@ -1,0 +1,283 @@
+"""The ``campaign`` and ``campaign-report`` subcommands (``mujoco-rover campaign --help``).
+
+Bad input (the spec, the flags, a folder holding another campaign) is one line and exit 2
+before anything is written; the campaign folder then holds ``campaign.sqlite`` (the ledger,
+written as runs finish) and, at the end, ``metrics.json``, ``runs.csv`` and ``report.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import re
+import sys
+import time
+from pathlib import Path
+
+#: ``--scheduler`` addresses: ``tcp://HOST:PORT`` (or tls://), as ``dask scheduler`` prints.
+_ADDRESS = re.compile(r"^(tcp|tls)://[^\s/:]+(:\d+)$|^(tcp|tls)://\[[0-9a-fA-F:]+\](:\d+)$")
+#: How many rows ``--dry-run`` prints.
+DRY_RUN_ROWS = 10
+#: Files a campaign folder may hold besides the run folders (a resume or a report adds nothing else).
+CAMPAIGN_FILES = ("campaign.sqlite", "campaign.sqlite-wal", "campaign.sqlite-shm")
+
+
+def _workers(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"--workers must be an integer >= 1, got {text!r}")
+    return v
+
+
+def add_arguments(sub) -> None:
+    """Add ``campaign`` and ``campaign-report`` to the subcommand parsers ``sub``."""
+    c = sub.add_parser(
+        "campaign", help="run a fault campaign (a grid of runs) and score every detector",
+        description="Expand SPEC (a campaign TOML, or a bundled campaign: smoke, paper, full) "
+        "into runs, run each exactly as `mujoco-rover run` would on Dask workers (local "
+        "processes, or an existing cluster with --scheduler), record each in DIR/campaign.sqlite "
+        "as it finishes, then write metrics.json, runs.csv and report.md. Running the same "
+        "command with the same --out again resumes: finished runs are skipped.")
+    c.add_argument("spec", metavar="SPEC", help="campaign TOML file, or a bundled campaign name")
+    c.add_argument("--out", type=Path, metavar="DIR",
+                   help="campaign folder: new, or an earlier one of the same spec to resume "
+                        "(default: a new folder runs/campaign-NAME-STAMP)")
+    c.add_argument("--workers", type=_workers, metavar="N",
+                   help=f"local worker processes, one thread each (default: the machine's "
+                        f"cores, {os.cpu_count()})")
+    c.add_argument("--scheduler", metavar="ADDRESS",
+                   help="submit to an existing Dask cluster at tcp://HOST:PORT "
+                        "(started with `dask scheduler` and `dask worker`)")
+    c.add_argument("--dry-run", action="store_true",
+                   help="print the run count and the first runs, write nothing")
+    c.add_argument("--keep-runs", action="store_true",
+                   help="also keep each run's folder (as `mujoco-rover run` writes it) in DIR/runs/")
+    c.add_argument("--detector", action="append", metavar="MODULE:ATTR", default=None,
+                   help="score a detector of yours beside forward, inverse and combined "
+                        "(importable on the workers; repeatable)")
+    r = sub.add_parser(
+        "campaign-report", help="rebuild a campaign's metrics.json, runs.csv and report.md",
+        description="Rebuild metrics.json, runs.csv and report.md in DIR from its ledger "
+        "(campaign.sqlite) alone, without simulating.")
+    r.add_argument("folder", type=Path, metavar="DIR", help="a campaign folder")
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _usage():
+    from ..cli import UsageError
+    return UsageError
+
+
+def _detectors(refs: list[str] | None) -> tuple[tuple[str, str], ...]:
+    """``--detector`` targets as (method name, target), each imported once here to check it."""
+    UsageError = _usage()
+    if not refs:
+        return ()
+    try:
+        from analytic_model.detect.detectors import METHODS, load_detector
+    except ImportError:
+        raise UsageError("--detector needs analytic_model.detect, which this installation "
+                         "lacks") from None
+    out: list[tuple[str, str]] = []
+    for ref in refs:
+        try:
+            load_detector(ref)
+        except Exception as e:    # the one line of DetectorError, or whatever the import raised
+            raise UsageError(f"--detector {ref}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+        name = ref.rsplit(":", 1)[-1].rsplit(".", 1)[-1]
+        if name in METHODS or name in dict(out):
+            raise UsageError(f"--detector {ref}: its method name {name!r} is taken "
+                             f"({', '.join([*METHODS, *dict(out)])}); rename the callable")
+        out.append((name, ref))
+    return tuple(out)
+
+
+def _mujoco_version() -> str:
+    import mujoco
+    return mujoco.__version__
+
+
+def _check_folder(out: Path) -> bool:
+    """True if ``out`` holds a ledger (a resume), False if it is new or empty; else refuse."""
+    UsageError = _usage()
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise UsageError(f"--out {str(out)!r} exists and is not a folder")
+    if not out.exists():
+        return False
+    if (out / "campaign.sqlite").is_file():
+        return True
+    if any(out.iterdir()):
+        raise UsageError(f"--out {str(out)!r} exists and is not a campaign folder (no "
+                         "campaign.sqlite); choose a new folder")
+    return False
+
+
+def _shape(campaign) -> str:
+    s, n, z, k = campaign.grid
+    return f"{s} scenario(s) x {n} noise x {z} seed(s) x {k}"
+
+
+def _print_runs(campaign, limit: int) -> None:
+    head = ("run", "scenario", "noise", "seed", "location", "magnitude", "onset_s", "duration_s")
+    rows = [head]
+    for r in campaign.runs[:limit]:
+        rows.append((str(r.run), r.scenario, r.noise, str(r.seed), r.location or "-",
+                     "-" if r.magnitude is None else f"{r.magnitude:g}",
+                     "-" if r.onset_s is None else f"{r.onset_s:g}", f"{r.duration_s:g}"))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
+    for row in rows:
+        print("  ".join(v.ljust(w) for v, w in zip(row, widths)).rstrip())
+    if len(campaign.runs) > limit:
+        print(f"... ({len(campaign.runs) - limit} more)")
+
+
+def write_outputs(ledger, folder: Path) -> dict | None:
+    """metrics.json, runs.csv and report.md from the ledger alone; the metrics (or None)."""
+    rows = list(ledger.rows())
+    wall = float(ledger.meta().get("wall_s", "nan"))
+    try:
+        from .metrics import write_outputs as det_write_outputs
+    except ImportError:
+        _write_runs_csv(rows, folder / "runs.csv")
+        return None
+    return det_write_outputs(rows, folder, spec=ledger.spec(),
+                             wall_s=None if wall != wall else wall)
+
+
+def _outputs(metrics: dict | None, folder: Path) -> str:
+    return (f"{folder}/runs.csv" if metrics is None
+            else f"{folder}/metrics.json, runs.csv and report.md")
+
+
+def _write_runs_csv(rows: list[dict], path: Path) -> None:
+    """The issue's runs.csv (used only until campaign.metrics provides it)."""
+    methods: list[str] = []
+    for r in rows:
+        for m in (r["score"] or {}).get("diagnoses", {}):
+            if m not in methods:
+                methods.append(m)
+    head = ["run", "scenario", "noise", "seed", "location", "magnitude", "onset_s", "status",
+            "wall_s"] + [f"{m}.{k}" for m in methods for k in ("alarm_s", "diagnosed")]
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", encoding="utf-8", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(head)
+        for r in rows:
+            line = [r["run"], r["scenario"], r["noise"], r["seed"], r["location"] or "",
+                    "" if r["magnitude"] is None else f"{r['magnitude']:g}",
+                    "" if r["onset_s"] is None else f"{r['onset_s']:g}", r["status"],
+                    f"{r['wall_s']:.3f}"]
+            for m in methods:
+                d = ((r["score"] or {}).get("diagnoses") or {}).get(m)
+                if d is None:
+                    line += ["", ""]
+                    continue
+                first = d["alarm"]["first_s"] if d["alarm"]["raised"] else None
+                line += ["" if first is None else f"{first:g}",
+                         ";".join(f["location"] for f in d["diagnosis"])]
+            w.writerow(line)
+    os.replace(tmp, path)
+
+
+# ----------------------------------------------------------------------------- commands
+
+def cmd_campaign(args) -> int:
+    from ..cli import PROG, _default_out
+    from .execute import execute
+    from .ledger import Ledger, LedgerError
+    from .spec import SpecError, resolve
+    UsageError = _usage()
+
+    if args.scheduler is not None:
+        if args.workers is not None:
+            raise UsageError("--workers with --scheduler: the cluster's workers do the runs; "
+                             "drop --workers")
+        if not _ADDRESS.match(args.scheduler):
+            raise UsageError(f"--scheduler must be tcp://HOST:PORT, got {args.scheduler!r}")
+    try:
+        campaign = resolve(args.spec)
+    except SpecError as e:
+        raise UsageError(str(e)) from None
+    detectors = _detectors(args.detector)
+    n = len(campaign.runs)
+    if args.dry_run:
+        print(f"{campaign.name}: {n} runs ({_shape(campaign)}), {campaign.simulated_s:g} s "
+              f"simulated; spec hash {campaign.hash[:12]}")
+        _print_runs(campaign, DRY_RUN_ROWS)
+        return 0
+
+    out = args.out if args.out is not None else _default_out(f"campaign-{campaign.name}")
+    names = ["combined", "forward", "inverse", *(name for name, _ in detectors)]
+    version = _mujoco_version()
+    _check_folder(out)
+    try:   # a resume's ledger is checked before anything else is touched
+        out.mkdir(parents=True, exist_ok=True)
+        ledger = Ledger.open_for(out, campaign, mujoco_version=version, detectors=names)
+    except (LedgerError, OSError) as e:
+        raise UsageError(getattr(e, "strerror", None) and f"--out {str(out)!r}: {e.strerror}"
+                         or str(e)) from None
+    try:
+        before = len(ledger.finished())
+        workers = args.workers or os.cpu_count() or 1
+        where = args.scheduler if args.scheduler else f"{workers} local worker(s)"
+        print(f"{campaign.name}: {n} runs, {before} already in the ledger; on {where}; "
+              f"folder {out}", flush=True)
+        outcome = execute(campaign, ledger, workers=workers, scheduler=args.scheduler,
+                          keep_dir=out / "runs" if args.keep_runs else None,
+                          detectors=detectors)
+        ledger.add_wall(outcome.wall_s)
+        c = ledger.counts()
+        if outcome.interrupted:
+            print(f"{PROG}: interrupted: {c['done'] + c['failed']} of {n} runs are in "
+                  f"{out / 'campaign.sqlite'}; run the same command again to resume",
+                  file=sys.stderr)
+            return 130
+        ran = outcome.done + outcome.failed
+        rate = outcome.simulated_s / outcome.wall_s if outcome.wall_s > 0 else 0.0
+        print(f"{campaign.name}: {ran} run(s) in {outcome.wall_s:.1f} s wall, "
+              f"{outcome.simulated_s:g} s simulated ({rate:.0f} simulated s per wall s): "
+              f"{outcome.done} done, {outcome.failed} failed, {outcome.alarms} alarmed; "
+              f"ledger: {c['done']} done, {c['failed']} failed of {n}")
+        t0 = time.perf_counter()
+        print(f"{campaign.name}: wrote {_outputs(write_outputs(ledger, out), out)} in "
+              f"{time.perf_counter() - t0:.1f} s")
+        if c["failed"]:
+            print(f"{PROG}: warning: {c['failed']} run(s) failed (status and error in "
+                  f"{out}/runs.csv and the ledger)", file=sys.stderr)
+        if outcome.lost:
+            print(f"{PROG}: error: {len(outcome.lost)} run(s) lost with their workers "
+                  f"({outcome.lost[0]}); run the same command again to do them",
+                  file=sys.stderr)
+            return 1
+        return 0
+    finally:
+        ledger.close()
+
+
+def cmd_campaign_report(args) -> int:
+    from .ledger import Ledger, LedgerError
+    UsageError = _usage()
+    folder = args.folder
+    if not folder.is_dir():
+        raise UsageError(f"{str(folder)!r} is not a folder")
+    try:
+        ledger = Ledger.open_existing(folder)
+    except LedgerError as e:
+        raise UsageError(str(e)) from None
+    with ledger:
+        c = ledger.counts()
+        total = ledger.total_runs()
+        t0 = time.perf_counter()
+        wrote = _outputs(write_outputs(ledger, folder), folder)
+        name = ledger.meta().get("name")
+    missing = total - c["done"] - c["failed"]
+    print(f"{name}: {c['done']} done, {c['failed']} failed of {total} runs"
+          + (f" ({missing} not run yet)" if missing else "")
+          + f"; wrote {wrote} in "
+          f"{time.perf_counter() - t0:.1f} s")
+    return 0
