@@ -135,12 +135,18 @@ def _scenario_from_args(args):
     from .faults import FaultSpecError, parse_fault_spec
     from .scenario import ScenarioError, resolve
 
-    from .pipeline import RunFlags, apply_flags
-
     try:
-        faults = None if args.fault is None else tuple(parse_fault_spec(f) for f in args.fault)
-        flags = RunFlags(seed=args.seed, duration_s=args.duration, noise=args.noise, faults=faults)
-        return apply_flags(resolve(args.scenario), flags)
+        s = resolve(args.scenario)
+        changes = {}
+        if args.seed is not None:
+            changes["seed"] = args.seed
+        if args.duration is not None:
+            changes["duration_s"] = args.duration
+        if args.noise is not None:
+            changes["noise"] = args.noise
+        if args.fault is not None:
+            changes["faults"] = tuple(parse_fault_spec(f) for f in args.fault)
+        return s.replace(**changes) if changes else s
     except (ScenarioError, FaultSpecError) as e:
         raise UsageError(str(e)) from None
 

@@ -1,8 +1,10 @@
 """One run, as ``mujoco-rover run`` does it: scenario + flags -> RunResult (and its folder).
 
-``mujoco-rover run`` and a campaign worker both call :func:`apply_flags` then
+``mujoco-rover run`` and a campaign worker both simulate and write through
 :func:`run_scenario`, so a campaign row and a single run with the same inputs cannot drift
-apart: the same scenario, the same plant, the same ``diagnosis.json``.
+apart: the same plant, the same files, the same ``diagnosis.json``. :func:`apply_flags` is
+what ``run``'s ``--seed``, ``--duration``, ``--noise`` and ``--fault`` do to a scenario
+(``Scenario.replace`` of the same fields); a campaign run applies its flags with it.
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ def apply_flags(scenario: Scenario, flags: RunFlags) -> Scenario:
 
 
 def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | None = None,
-                 plots: bool = True) -> tuple[RunResult, dict | None]:
+                 plots: bool = True, **write_options) -> tuple[RunResult, dict | None]:
     """Simulate ``scenario`` and, with ``folder``, write the run's files into it.
 
     Parameters
@@ -77,6 +79,8 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
         ``diagnosis.json`` and, with ``plots``, the figures into.
     plots : bool
         Draw the figures (only with ``folder``).
+    **write_options
+        Further keyword arguments of :func:`mujoco_rover.output.write_run`.
 
     Returns
     -------
@@ -95,5 +99,5 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
     diagnosis = None
     if folder is not None:
         from . import output
-        diagnosis = output.write_run(result, Path(folder), plots=plots)
+        diagnosis = output.write_run(result, Path(folder), plots=plots, **write_options)
     return result, diagnosis
