@@ -119,6 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "optionally write JSON (medians over repeats).")
     from .bench import add_arguments as add_bench_arguments
     add_bench_arguments(b)
+    from .campaign.command import add_arguments as add_campaign_arguments
+    add_campaign_arguments(sub)
     v = sub.add_parser("render", help="render video.mp4 of a finished run from its saved data",
                        description="Render video.mp4 into RUN_DIR from its timeseries.csv, summary.json "
                        "and diagnosis.json, without re-simulating (offscreen, MUJOCO_GL=egl by default).")
@@ -126,8 +128,6 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--out", type=Path, metavar="FILE", help="video file (default RUN_DIR/video.mp4)")
     _video_arguments(v)
     sub.add_parser("scenarios", help="list the bundled scenarios")
-    from .campaign.command import add_arguments as add_campaign_arguments
-    add_campaign_arguments(sub)
     return p
 
 
