@@ -162,9 +162,17 @@ def _threads(client) -> int:
 
 
 def _bar(total: int, initial: int, enabled: bool | None):
+    """The campaign's bar on stderr, drawn only on a terminal (``mujoco_rover.progress``'s
+    policy where that module exists); it starts at the runs already in the ledger, so its ETA
+    counts only the runs still to do."""
     from tqdm import tqdm
     if enabled is None:
-        enabled = sys.stderr.isatty()
+        try:
+            from ..progress import shown
+        except ImportError:         # before branch cli's progress module is merged
+            def shown(stream):
+                return stream.isatty()
+        enabled = shown(sys.stderr)
     return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, disable=not enabled,
                 dynamic_ncols=True, smoothing=0.1)
 
