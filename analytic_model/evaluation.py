@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -205,7 +205,10 @@ def observed_mean(x: np.ndarray, stuck: np.ndarray, n: int, k0: int = 0) -> np.n
 
 
 def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
-             thresholds: Mapping[str, float], yaw_stuck: np.ndarray | None = None) -> Evaluation:
+             thresholds: Mapping[str, float], yaw_stuck: np.ndarray | None = None, *,
+             monitored: Sequence[str] = RESIDUALS, isolate: Callable | None = None,
+             location_residual: Mapping[str, str] = LOCATION_RESIDUAL,
+             size_gain: Mapping[str, float] | None = None) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -222,6 +225,20 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         have been beyond the threshold together, and an input fault is timed from the sum
         ``r_u.left + r_u.right`` and sized from its side's observed steps (module docstring).
         Detection is unchanged.
+    monitored : sequence of str, optional
+        The residuals this evaluation reads (default: all of :data:`RESIDUALS`, today's
+        detector). The others are ignored: they neither fire nor enter the signature, and
+        ``fired_s`` holds the monitored ones only (:mod:`analytic_model.detect` builds the
+        output-only and input-only detectors this way).
+    isolate : callable, optional
+        ``isolate(sig, rel, s, k, dt, thresholds, columns) -> (location | None, candidates)``,
+        the signature table (default: :func:`_isolate`, the table in the module docstring).
+    location_residual : mapping, optional
+        The residual each isolated location is timed and sized from (default
+        :data:`LOCATION_RESIDUAL`; it must be a monitored residual).
+    size_gain : mapping of location -> float, optional
+        Residual units per unit of fault, for a location sized from a residual of another
+        domain (an input fault from a velocity residual); 1 where absent.
     """
     dt = float(t[1] - t[0])
     s = smoothed(columns, dt)
@@ -229,7 +246,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     n_persist = max(1, int(round(PERSISTENCE_S / dt)))
     fired: dict[str, float | None] = {}
     fired_k: dict[str, int] = {}
-    for n in RESIDUALS:
+    monitored = tuple(n for n in RESIDUALS if n in monitored)
+    for n in monitored:
         k = _first_persistent(np.abs(s[n]) > thresholds[n], n_persist, k0)
         fired[n] = None if k is None else float(t[k])
         if k is not None:
@@ -244,7 +262,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     stuck = None if yaw_stuck is None else np.asarray(yaw_stuck) > 0.5
     has_stuck = stuck is not None and bool(stuck.any())
     if has_stuck:
-        for n in INPUT_RESIDUALS:
+        for n in (n for n in INPUT_RESIDUALS if n in monitored):
             s_iso[n] = observed_mean(columns[n], stuck, max(1, int(round(WINDOW_S[n] / dt))), k0)
             # both over their threshold at once, for the persistence time
             both = (np.abs(s_iso[n]) > thresholds[n]) & (np.abs(s[n]) > thresholds[n])
@@ -255,21 +273,24 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     k_alarm = min(fired_k.values())
     ev.first_alarm_s = float(t[k_alarm])
     k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
-    sig = [n for n in RESIDUALS if n in iso_k and iso_k[n] <= k_iso]
+    sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
     ev.signature = sig
     rel = {n: float(np.abs(s_iso[n][min(k_iso, len(t) - 1)]) / thresholds[n]) if thresholds[n] > 0
            else math.inf for n in sig}
-    location, candidates = _isolate(sig, rel, s_iso, k_iso, dt, thresholds)
+    if isolate is None:
+        location, candidates = _isolate(sig, rel, s_iso, k_iso, dt, thresholds)
+    else:
+        location, candidates = isolate(sig, rel, s_iso, k_iso, dt, thresholds, columns)
     if location is None:
         ev.candidates = candidates
         return ev
-    res = LOCATION_RESIDUAL[location]
+    res = location_residual[location]
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
     k_det = iso_k.get(res, k_alarm)
     lo = max(0, k_det - int(round(ONSET_LOOKBACK_S / dt)))
     # the size window runs from the residual's own firing (isolation may come later)
     hi = min(len(x), min(k_det, fired_k.get(res, k_det)) + int(round(MAGNITUDE_WINDOW_S / dt)))
-    if location.startswith("input.") and has_stuck:
+    if location.startswith("input.") and has_stuck and res in INPUT_RESIDUALS:
         # Onset from the sum, which steps by the whole fault at its onset, stuck or not; size
         # from the faulty side once the difference has been seen (from the first non-stuck step
         # after the onset: before it the side shows half the fault, after it the stiction
@@ -282,6 +303,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     else:
         k_on = lo + change_point(x[lo:k_det + 1])
         magnitude = x[k_on:hi].mean() if hi > k_on else x[k_on]
+    if size_gain is not None and location in size_gain:
+        magnitude = magnitude / size_gain[location]
     ev.findings.append(Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res))
     return ev
 

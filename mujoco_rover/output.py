@@ -100,25 +100,18 @@ DIAGNOSIS_SCHEMA = "mujoco-rover.diagnosis/1"
 def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> dict:
     """The content of ``diagnosis.json``: the onboard detector's verdict on a run.
 
-    Thresholds default to the shipped calibration's (``mujoco-rover calibrate`` derives them).
+    The verdict is the ``combined`` detector's (:data:`analytic_model.detect.METHODS`), framed
+    by the injected faults, GENISA's statistics and the evaluation settings. Thresholds default
+    to the shipped calibration's (``mujoco-rover calibrate`` derives them).
     """
-    from analytic_model import calibration, evaluation
-    if thresholds is None:
-        thresholds = calibration.load_document().get("thresholds")
-        if thresholds is None:
-            raise OutputError("the calibration file holds no thresholds: run `mujoco-rover calibrate`")
-    cols = {n: result.extra[n] for n in evaluation.RESIDUALS}
-    ev = evaluation.evaluate(cols, result.t, thresholds, yaw_stuck=result.extra.get("genisa.yaw_stuck"))
+    from analytic_model import evaluation
+    from analytic_model.detect import combined
+    thresholds = run_thresholds(thresholds)
     return {
         "schema": DIAGNOSIS_SCHEMA,
         "faults_injected": [{"location": f.location, "magnitude": f.magnitude, "onset_s": f.onset_s}
                             for f in result.scenario.faults],
-        "alarm": {"raised": ev.alarm, "first_s": _json_time(ev.first_alarm_s)},
-        "diagnosis": [f.to_dict() for f in ev.findings],
-        "signature": ev.signature,
-        "isolation": {"isolated": bool(ev.findings) or not ev.alarm, "candidates": ev.candidates},
-        "residuals": {n: {"threshold": float(thresholds[n]), "window_s": evaluation.WINDOW_S[n],
-                          "fired_s": _json_time(ev.fired_s[n])} for n in evaluation.RESIDUALS},
+        **combined(detector_columns(result), result.t, thresholds, extra=detector_extra(result)),
         "genisa": {k: result.genisa[k] for k in ("mean_iterations", "max_iterations",
                                                   "nonconverged_steps", "bound_steps",
                                                   "yaw_stuck_steps", "saturated_steps")}
@@ -129,6 +122,32 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                        "onset_lookback_s": evaluation.ONSET_LOOKBACK_S,
                        "magnitude_window_s": evaluation.MAGNITUDE_WINDOW_S},
     }
+
+
+def run_thresholds(thresholds: dict[str, float] | None = None) -> dict[str, float]:
+    """``thresholds``, or the shipped calibration's when None (:class:`OutputError` if it holds
+    none)."""
+    from analytic_model import calibration
+    if thresholds is None:
+        thresholds = calibration.load_document().get("thresholds")
+        if thresholds is None:
+            raise OutputError("the calibration file holds no thresholds: run `mujoco-rover calibrate`")
+    return thresholds
+
+
+def detector_columns(result: RunResult) -> dict[str, np.ndarray]:
+    """The residual columns a detector reads (:mod:`analytic_model.detect`)."""
+    from analytic_model import evaluation
+    return {n: result.extra[n] for n in evaluation.RESIDUALS}
+
+
+#: The GENISA flags a detector may read beside the residuals (``extra``).
+DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged")
+
+
+def detector_extra(result: RunResult) -> dict[str, np.ndarray]:
+    """The GENISA flags a detector may read (:data:`DETECTOR_EXTRA`), those the run has."""
+    return {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
 
 
 def write_summary(summary: dict, path: Path) -> None:

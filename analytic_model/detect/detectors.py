@@ -1,0 +1,313 @@
+"""The detector interface and the three built-in detectors: ``forward``, ``inverse``, ``combined``.
+
+The interface
+-------------
+A detector is any callable::
+
+    detect(columns, t, thresholds, *, extra=None) -> dict
+
+``columns`` maps the residual names ``r_u.left, r_u.right, r_y.u, r_y.v, r_y.r, r_y.x, r_y.y,
+r_y.psi`` to per-tick arrays (``r_u.*`` may end with NaN: the last tick has no estimate yet),
+``t`` holds the tick times (s), ``thresholds`` maps residual names to thresholds (the shipped
+calibration's unless the caller says otherwise), ``extra`` may hold the GENISA flags
+``genisa.yaw_stuck`` and ``genisa.converged`` (per tick, 1/0). It returns the detector part of
+``diagnosis.json`` (:data:`DETECTOR_KEYS`): ``alarm`` ({raised, first_s}), ``diagnosis`` (a list
+of {location, magnitude, onset_s, detected_s, residual}), ``signature``, ``isolation``
+({isolated, candidates}) and ``residuals`` (per residual it reads: {threshold, window_s,
+fired_s}). A detector reads nothing else, so a campaign can score it from stored residuals
+without re-simulating the plant.
+
+The built-ins share the evaluation of :mod:`analytic_model.evaluation` (trailing means, 0.5 s
+persistence, 5 s warm-up, the 3 s isolation window, change-point onset and mean size) and differ
+in the residuals they read and in the signature table:
+
+``combined`` (all eight residuals)
+    Today's detector, :func:`analytic_model.evaluation.evaluate` unchanged; ``mujoco-rover run``
+    writes its verdict into ``diagnosis.json``.
+
+``forward`` (the output residuals ``r_y`` only: the paper's parallel-model method)
+    Sensor faults isolate as in ``combined``: a velocity residual with a pose residual is the
+    velocity sensor (its dead-reckoned pose ramps), a settled pose residual alone is that pose
+    sensor. An input fault is seen through the velocities only (the drift-bounded pose listens
+    to the velocity sensors, which see the real motion, so the pose residuals stay quiet), and
+    the velocity residuals carry its side: the model and the rover get the same commanded
+    voltages, so ``r_y`` is the response of the velocities to the fault alone, and a fault
+    ``f`` on one side moves the surge by ``+f`` (``u_dot = volt_surge (V_L + V_R) - ...``) and
+    the yaw rate by ``-f`` on the left, ``+f`` on the right (``r_dot = volt_yaw (V_R - V_L) -
+    ...``). So ``r_y.u`` and ``r_y.r`` together, no pose residual: ``input.left`` if their
+    signs differ, ``input.right`` if they agree, sized from ``r_y.u`` through the calibrated
+    model's steady surge gain ``volt_surge / surge_drag`` (m/s per V; it ignores Coulomb
+    friction and the traction limit, so the size is approximate). A velocity sensor fault moves
+    its own velocity residual only (measured: ``sensor.u`` fires ``r_y.u`` and ``r_y.x``,
+    ``sensor.r`` fires ``r_y.r`` and ``r_y.psi``; ``input.*=+-1`` fires ``r_y.u`` and ``r_y.r``,
+    never a pose residual, on the serpentine at 30 and 47 s). One velocity residual alone is not
+    isolated: candidates the inputs and that sensor.
+
+``inverse`` (the input residuals ``r_u`` only: GENISA)
+    One input residual is that input (``input.<side>``). Both together are a velocity sensor:
+    GENISA starts each step from the measured velocities, so a speed bias ``b`` shifts the
+    back-EMF and drag it assumes on both sides alike (common mode: ``sensor.u``, sized from
+    ``r_u.left`` through ``surge_drag / (2 volt_surge)`` V per m/s) and a yaw-rate bias shifts
+    them in opposite senses (differential mode: ``sensor.r``, sized from ``r_u.right`` through
+    ``yaw_drag / (2 volt_yaw)`` V per rad/s); measured: ``sensor.u=+-0.2`` gives both at 1.4-1.7
+    times their thresholds with one sign, ``sensor.r=+-0.2`` both with opposite signs, an input
+    fault its own side only (the other under 0.11 of its threshold). GENISA is driven by
+    accelerations, not positions: the pose sensors (``sensor.x, y, psi``) and the sway sensor
+    (``sensor.v``, which moves no input residual) are invisible to it.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import math
+from dataclasses import dataclass
+from typing import Callable, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from .. import evaluation
+from ..evaluation import (INPUT_RESIDUALS, LOCATION_RESIDUAL, PERSISTENCE_S, POSE_RESIDUALS,
+                          RESIDUALS, VELOCITY_RESIDUALS, WARMUP_S, WINDOW_S)
+
+#: The keys of a detector's result, in the order ``diagnosis.json`` holds them.
+DETECTOR_KEYS: tuple[str, ...] = ("alarm", "diagnosis", "signature", "isolation", "residuals")
+
+OUTPUT_RESIDUALS: tuple[str, ...] = VELOCITY_RESIDUALS + POSE_RESIDUALS
+
+
+class Detector(Protocol):
+    """What the campaign needs of a detector (module docstring)."""
+
+    def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
+                 thresholds: Mapping[str, float], *,
+                 extra: Mapping[str, np.ndarray] | None = None) -> dict: ...
+
+
+class DetectorError(ValueError):
+    """A detector cannot be loaded (one line for the user)."""
+
+
+def json_time(v: float | None) -> float | None:
+    """A tick time for JSON: ``k * dt`` carries rounding (30.970000000000002); ticks are whole
+    milliseconds or coarser, so nine decimals keep every digit that means something."""
+    return None if v is None or not math.isfinite(v) else round(float(v), 9)
+
+
+@functools.lru_cache(maxsize=1)
+def _coefficients():
+    from ..calibration import default_params
+    return default_params().coefficients
+
+
+def _forward_gains() -> dict[str, float]:
+    """m/s of ``r_y.u`` per V of input fault (the model's steady surge gain, one side)."""
+    k = _coefficients()
+    g = k.volt_surge / k.surge_drag
+    return {"input.left": g, "input.right": g}
+
+
+def _inverse_gains() -> dict[str, float]:
+    """V of ``r_u`` per unit of velocity-sensor bias (module docstring)."""
+    k = _coefficients()
+    return {"sensor.u": k.surge_drag / (2.0 * k.volt_surge),
+            "sensor.r": k.yaw_drag / (2.0 * k.volt_yaw)}
+
+
+def _isolate_forward(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
+                     dt: float, thresholds: Mapping[str, float],
+                     columns: Mapping[str, np.ndarray]) -> tuple[str | None, list[str]]:
+    """The forward detector's signature table (module docstring): output residuals only."""
+    vel = [n for n in VELOCITY_RESIDUALS if n in sig]
+    pose = [n for n in POSE_RESIDUALS if n in sig]
+    if not pose and "r_y.u" in vel and "r_y.r" in vel:
+        j = min(k, len(s["r_y.u"]) - 1)
+        # surge and yaw move together for a right-side fault, oppositely for a left-side one
+        return ("input.left" if s["r_y.u"][j] * s["r_y.r"][j] < 0 else "input.right"), []
+    # everything else reads as in the combined table (no input residual is ever in ``sig``)
+    return evaluation._isolate(sig, rel, s, k, dt, thresholds)
+
+
+def _isolate_inverse(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
+                     dt: float, thresholds: Mapping[str, float],
+                     columns: Mapping[str, np.ndarray]) -> tuple[str | None, list[str]]:
+    """The inverse detector's signature table (module docstring): input residuals only."""
+    inputs = [n for n in INPUT_RESIDUALS if n in sig]
+    if len(inputs) == 2:
+        j = min(k, len(s["r_u.left"]) - 1)
+        same = s["r_u.left"][j] * s["r_u.right"][j] > 0
+        return ("sensor.u" if same else "sensor.r"), []
+    if len(inputs) == 1:
+        return "input." + inputs[0].split(".")[1], []
+    return None, []
+
+
+def _persistent_envelope(x: np.ndarray, n_persist: int, k0: int) -> np.ndarray:
+    """``M_k``: the largest level that ``x`` has stayed above for ``n_persist`` samples in a
+    row within ticks ``k0 .. k`` (-inf before any full window).
+
+    ``x > c`` fires (as :func:`analytic_model.evaluation._first_persistent` sees it) at the
+    first ``k`` with ``M_k > c``; ``M`` never decreases, so one array answers every threshold.
+    """
+    n = len(x)
+    m = np.full(n, -np.inf)
+    if n - k0 >= n_persist:
+        win = np.lib.stride_tricks.sliding_window_view(x[k0:], n_persist)
+        m[k0 + n_persist - 1:] = win.min(axis=1)
+    return np.maximum.accumulate(m)
+
+
+def alarm_envelopes(columns: Mapping[str, np.ndarray], t: np.ndarray,
+                    names: Sequence[str] = RESIDUALS) -> dict[str, np.ndarray]:
+    """Per residual, the persistent envelope of its smoothed magnitude (the built-ins' alarm
+    logic: :data:`WINDOW_S` trailing means, :data:`PERSISTENCE_S`, :data:`WARMUP_S`)."""
+    dt = float(t[1] - t[0])
+    k0 = int(round(WARMUP_S / dt))
+    n_persist = max(1, int(round(PERSISTENCE_S / dt)))
+    out = {}
+    for n in names:
+        s = evaluation.trailing_mean(columns[n], max(1, int(round(WINDOW_S[n] / dt))))
+        out[n] = _persistent_envelope(np.abs(s), n_persist, k0)
+    return out
+
+
+@dataclass(frozen=True)
+class ResidualDetector:
+    """A built-in detector: :func:`analytic_model.evaluation.evaluate` over ``monitored``.
+
+    Attributes
+    ----------
+    name : str
+    monitored : tuple of str
+        The residuals it reads; the others are ignored.
+    isolate : callable or None
+        The signature table (None: :func:`analytic_model.evaluation._isolate`).
+    location_residual : mapping of location -> residual
+        What each isolated location is timed and sized from.
+    size_gain : callable or None
+        Returns the residual units per unit of fault for locations sized across domains.
+    """
+
+    name: str
+    monitored: tuple[str, ...]
+    isolate: Callable | None = None
+    location_residual: Mapping[str, str] = None  # type: ignore[assignment]
+    size_gain: Callable[[], Mapping[str, float]] | None = None
+
+    def evaluate(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
+                 thresholds: Mapping[str, float], *,
+                 extra: Mapping[str, np.ndarray] | None = None) -> evaluation.Evaluation:
+        """The :class:`~analytic_model.evaluation.Evaluation` behind :meth:`__call__`."""
+        extra = extra or {}
+        kw = {}
+        if self.monitored != RESIDUALS:
+            kw["monitored"] = self.monitored
+        if self.isolate is not None:
+            kw["isolate"] = self.isolate
+        if self.location_residual is not None:
+            kw["location_residual"] = self.location_residual
+        if self.size_gain is not None:
+            kw["size_gain"] = self.size_gain()
+        return evaluation.evaluate(columns, t, thresholds, yaw_stuck=extra.get("genisa.yaw_stuck"),
+                                   **kw)
+
+    def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
+                 thresholds: Mapping[str, float], *,
+                 extra: Mapping[str, np.ndarray] | None = None) -> dict:
+        ev = self.evaluate(columns, t, thresholds, extra=extra)
+        return {
+            "alarm": {"raised": ev.alarm, "first_s": json_time(ev.first_alarm_s)},
+            "diagnosis": [f.to_dict() for f in ev.findings],
+            "signature": ev.signature,
+            "isolation": {"isolated": bool(ev.findings) or not ev.alarm,
+                          "candidates": ev.candidates},
+            "residuals": {n: {"threshold": float(thresholds[n]), "window_s": WINDOW_S[n],
+                              "fired_s": json_time(ev.fired_s[n])} for n in self.monitored},
+        }
+
+    def first_alarm_s(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
+                      thresholds: Mapping[str, float], scales: Sequence[float], *,
+                      extra: Mapping[str, np.ndarray] | None = None,
+                      envelopes: Mapping[str, np.ndarray] | None = None) -> list[float | None]:
+        """First alarm time (s, or None) with every threshold times each of ``scales``.
+
+        The same alarm as :meth:`__call__` would raise with the scaled thresholds (the first
+        persistent crossing of any monitored residual; isolation never moves the alarm), from
+        one pass over the residuals: ``envelopes`` (:func:`alarm_envelopes`) may be shared
+        between detectors.
+        """
+        env = envelopes if envelopes is not None else alarm_envelopes(columns, t, self.monitored)
+        out: list[float | None] = []
+        for c in scales:
+            ks = [int(np.searchsorted(env[n], c * float(thresholds[n]), side="right"))
+                  for n in self.monitored]
+            k = min(ks)
+            out.append(None if k >= len(t) else json_time(float(t[k])))
+        return out
+
+
+#: Today's detector: every residual, the signature table of :mod:`analytic_model.evaluation`.
+combined = ResidualDetector("combined", RESIDUALS)
+#: Output residuals only (the paper's forward, parallel-model method).
+forward = ResidualDetector("forward", OUTPUT_RESIDUALS, isolate=_isolate_forward,
+                           location_residual={**LOCATION_RESIDUAL, "input.left": "r_y.u",
+                                              "input.right": "r_y.u"},
+                           size_gain=_forward_gains)
+#: Input residuals only (the paper's inverse-simulation method, GENISA).
+inverse = ResidualDetector("inverse", INPUT_RESIDUALS, isolate=_isolate_inverse,
+                           location_residual={**LOCATION_RESIDUAL, "sensor.u": "r_u.left",
+                                              "sensor.r": "r_u.right"},
+                           size_gain=_inverse_gains)
+
+#: The built-in methods, by the names the campaign reports them under.
+METHODS: dict[str, Detector] = {"forward": forward, "inverse": inverse, "combined": combined}
+
+
+def first_alarm_curve(detector: Detector, columns: Mapping[str, np.ndarray], t: np.ndarray,
+                      thresholds: Mapping[str, float], scales: Sequence[float], *,
+                      extra: Mapping[str, np.ndarray] | None = None,
+                      envelopes: Mapping[str, np.ndarray] | None = None) -> list[float | None]:
+    """First alarm time per threshold scale, with the detector's own alarm logic.
+
+    A detector with a ``first_alarm_s`` method (the built-ins) answers in one pass; any other
+    is called once per scale with every threshold scaled (a user's detector needs nothing more
+    than the interface).
+    """
+    fast = getattr(detector, "first_alarm_s", None)
+    if fast is not None:
+        if isinstance(detector, ResidualDetector):
+            return fast(columns, t, thresholds, scales, extra=extra, envelopes=envelopes)
+        return list(fast(columns, t, thresholds, scales, extra=extra))
+    out = []
+    for c in scales:
+        d = detector(columns, t, {n: c * float(v) for n, v in thresholds.items()}, extra=extra)
+        a = d.get("alarm") or {}
+        out.append(json_time(a.get("first_s")) if a.get("raised") else None)
+    return out
+
+
+def load_detector(target: str) -> Detector:
+    """Import a detector from ``"module:attr"`` (``attr`` may be dotted: ``pkg.mod:Class.det``).
+
+    Raises
+    ------
+    DetectorError
+        One line: the form is wrong, the module cannot be imported, the attribute is missing,
+        or it is not callable.
+    """
+    module_name, sep, attr = str(target).partition(":")
+    if not sep or not module_name or not attr:
+        raise DetectorError(f"--detector {target!r}: expected MODULE:ATTR, e.g. mypkg.detect:my_detector")
+    try:
+        obj = importlib.import_module(module_name)
+    except Exception as e:                  # whatever the user's module raises on import
+        first = str(e).splitlines()[0] if str(e) else ""
+        raise DetectorError(f"--detector {target!r}: cannot import {module_name!r} "
+                            f"({type(e).__name__}{': ' + first if first else ''})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise DetectorError(f"--detector {target!r}: {module_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise DetectorError(f"--detector {target!r}: {attr!r} is not callable")
+    return obj
