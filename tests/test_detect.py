@@ -1,0 +1,199 @@
+"""The detector interface (issue 20, item 5): ``combined`` is today's diagnosis.json, ``forward``
+reads the output residuals only, ``inverse`` the input residuals only, a user's detector loads
+from ``module:attr``, and the ROC alarms equal the detectors' own alarms at scaled thresholds."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+
+import numpy as np
+import pytest
+
+from analytic_model import calibration
+from analytic_model.detect import (DETECTOR_KEYS, METHODS, DetectorError, first_alarm_curve,
+                                   load_detector)
+from analytic_model.evaluation import INPUT_RESIDUALS, LOCATION_RESIDUAL, POSE_RESIDUALS, VELOCITY_RESIDUALS
+from mujoco_rover import output, runner, scenario
+from mujoco_rover.campaign.score import ROC_SCALES, score
+from mujoco_rover.cli import main
+from mujoco_rover.faults import FaultSpec
+
+THRESHOLDS = calibration.load_document()["thresholds"]
+
+
+def _scenario(location: str | None, magnitude: float = 0.0, onset: float = 30.0,
+              duration: float = 45.0, noise: str = "none", seed: int = 0):
+    faults = (FaultSpec(location, magnitude, onset),) if location else ()
+    return scenario.bundled("paper-nominal").replace(duration_s=duration, noise=noise, seed=seed,
+                                                     faults=faults)
+
+
+_RUNS: dict = {}
+
+
+def _run(*args, **kw) -> runner.RunResult:
+    key = (args, tuple(sorted(kw.items())))
+    if key not in _RUNS:
+        _RUNS[key] = runner.run(_scenario(*args, **kw))
+    return _RUNS[key]
+
+
+def _inputs(r: runner.RunResult):
+    return output.detector_columns(r), output.detector_extra(r)
+
+
+def test_combined_is_the_run_commands_diagnosis(tmp_path):
+    """``mujoco-rover run``'s diagnosis.json holds, key for key, what score() keeps as
+    ``combined`` for the same scenario (a fault with noise: isolation, onset and size)."""
+    out = tmp_path / "run"
+    assert main(["run", "paper-input-fault", "--duration", "45", "--noise", "default",
+                 "--seed", "3", "--no-plots", "--out", str(out)]) == 0
+    on_disk = json.loads((out / "diagnosis.json").read_text(encoding="utf-8"))
+    r = runner.run(scenario.bundled("paper-input-fault").replace(duration_s=45.0,
+                                                                  noise="default", seed=3))
+    sc = score(r)
+    assert sc["diagnoses"]["combined"] == {k: on_disk[k] for k in DETECTOR_KEYS}
+    assert on_disk["diagnosis"] and on_disk["diagnosis"][0]["location"] == "input.left"
+    # diagnosis.json is the combined detector framed: nothing else moved
+    assert list(on_disk) == ["schema", "faults_injected", *DETECTOR_KEYS, "genisa", "evaluation"]
+    json.dumps(sc, allow_nan=False)       # the ledger stores it as JSON
+
+
+def _perturbed(columns: dict, names, rng) -> dict:
+    """Columns with ``names`` replaced by large steps and noise: anything reading them changes."""
+    out = dict(columns)
+    n = len(next(iter(columns.values())))
+    for name in names:
+        scale = 20 * THRESHOLDS[name]
+        out[name] = scale * (np.arange(n) > n // 2) + scale * rng.standard_normal(n)
+    return out
+
+
+@pytest.mark.parametrize("method, ignored", [
+    ("forward", INPUT_RESIDUALS),
+    ("inverse", VELOCITY_RESIDUALS + POSE_RESIDUALS)])
+@pytest.mark.parametrize("location, magnitude", [("input.left", -1.0), ("sensor.u", 0.2)])
+def test_a_method_ignores_the_residuals_it_does_not_read(method, ignored, location, magnitude):
+    r = _run(location, magnitude)
+    cols, extra = _inputs(r)
+    det = METHODS[method]
+    before = det(cols, r.t, THRESHOLDS, extra=extra)
+    rng = np.random.default_rng(0)
+    bad = _perturbed(cols, ignored, rng)
+    # the GENISA flags qualify the input residuals only: forward must not read them either
+    bad_extra = {k: rng.integers(0, 2, len(v)).astype(float) for k, v in extra.items()} \
+        if method == "forward" else extra
+    assert det(bad, r.t, THRESHOLDS, extra=bad_extra) == before
+    assert det.first_alarm_s(bad, r.t, THRESHOLDS, ROC_SCALES, extra=bad_extra) == \
+        det.first_alarm_s(cols, r.t, THRESHOLDS, ROC_SCALES, extra=extra)
+    # the perturbation is not idle: the combined detector, which reads everything, changes
+    assert METHODS["combined"](bad, r.t, THRESHOLDS, extra=bad_extra) != \
+        METHODS["combined"](cols, r.t, THRESHOLDS, extra=extra)
+    assert set(before["residuals"]) == set(det.monitored)
+
+
+@pytest.mark.parametrize("location, magnitude, forward_finds, inverse_finds", [
+    # forward: the side of an input fault from the signs of r_y.u and r_y.r
+    ("input.left", -1.0, "input.left", "input.left"),
+    ("input.right", 1.0, "input.right", "input.right"),
+    # inverse: a speed-sensor bias moves both input residuals alike (common mode)
+    ("sensor.u", 0.2, "sensor.u", "sensor.u"),
+    # GENISA is driven by accelerations: a position sensor fault is invisible to it
+    ("sensor.x", -1.0, "sensor.x", None),
+])
+def test_what_each_method_isolates(location, magnitude, forward_finds, inverse_finds):
+    r = _run(location, magnitude)
+    cols, extra = _inputs(r)
+    for method, expect in (("forward", forward_finds), ("inverse", inverse_finds)):
+        d = METHODS[method](cols, r.t, THRESHOLDS, extra=extra)
+        if expect is None:
+            assert not d["alarm"]["raised"] and d["diagnosis"] == [], (method, d)
+            continue
+        assert [f["location"] for f in d["diagnosis"]] == [expect], (method, d)
+        f = d["diagnosis"][0]
+        assert abs(f["onset_s"] - 30.0) <= 0.5, (method, f)     # the issue 3's 0.5 s
+        if f["residual"] == LOCATION_RESIDUAL[expect]:
+            # sized from the fault's own residual: the 10 % of tests/test_fdi.py
+            assert abs(f["magnitude"] - magnitude) <= 0.1 * abs(magnitude), (method, f)
+        else:
+            # sized across domains through the calibrated model's linear steady-state gain
+            # (module docstring of detectors.py); measured: -1.022 V, 0.958 V, 0.192 m/s
+            assert abs(f["magnitude"] - magnitude) <= 0.2 * abs(magnitude), (method, f)
+
+
+def test_roc_alarms_are_the_detectors_own_at_scaled_thresholds():
+    """The one-pass ROC alarm equals calling each detector with every threshold scaled (a noisy
+    fault-free run, whose alarms come and go with the scale, and a faulty one)."""
+    lowest = {}
+    for r in (_run(None, noise="default", seed=5, duration=60.0), _run("input.left", -0.6)):
+        cols, extra = _inputs(r)
+        for name, det in METHODS.items():
+            fast = first_alarm_curve(det, cols, r.t, THRESHOLDS, ROC_SCALES, extra=extra)
+            slow = first_alarm_curve(lambda c, t, th, *, extra=None: det(c, t, th, extra=extra),
+                                     cols, r.t, THRESHOLDS, ROC_SCALES, extra=extra)
+            assert fast == slow, name
+            alarms = [a for a in fast if a is not None]
+            assert alarms == sorted(alarms)    # a lower threshold never alarms later
+            if not r.scenario.faults:
+                lowest[name] = fast[0]
+    # not a comparison of Nones: the noisy fault-free run alarms at half the thresholds
+    assert lowest["combined"] is not None
+
+
+def test_user_detector_loads_and_scores(tmp_path, monkeypatch):
+    (tmp_path / "my_detector.py").write_text(textwrap.dedent('''
+        import numpy as np
+        def detect(columns, t, thresholds, *, extra=None):
+            """Alarm when |r_y.x| first exceeds its threshold (no smoothing, no isolation)."""
+            over = np.flatnonzero(np.abs(columns["r_y.x"]) > thresholds["r_y.x"])
+            first = float(t[over[0]]) if len(over) else None
+            return {"alarm": {"raised": first is not None, "first_s": first},
+                    "diagnosis": [], "signature": ["r_y.x"] if first is not None else [],
+                    "isolation": {"isolated": first is None, "candidates": []},
+                    "residuals": {}}
+        '''), encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mine = load_detector("my_detector:detect")
+    r = _run("sensor.x", -1.0)
+    sc = score(r, {**METHODS, "mine": mine})
+    assert set(sc["diagnoses"]) == {"forward", "inverse", "combined", "mine"}
+    first = sc["diagnoses"]["mine"]["alarm"]["first_s"]
+    assert 30.0 <= first < 30.1                  # a 1 m step against a 0.10 m threshold
+    # its ROC comes from calling it per scale: a higher threshold never alarms earlier
+    roc = sc["roc"]["mine"]["first_alarm_s"]
+    assert roc[ROC_SCALES.index(1.0)] == first and roc == sorted(roc)
+    assert load_detector("analytic_model.detect:forward") is METHODS["forward"]
+    assert load_detector("analytic_model.detect.detectors:METHODS.get") is not None
+
+
+@pytest.mark.parametrize("target, expect", [
+    ("nocolon", "expected MODULE:ATTR"),
+    (":attr", "expected MODULE:ATTR"),
+    ("mod:", "expected MODULE:ATTR"),
+    ("no_such_module_xyz:det", "cannot import 'no_such_module_xyz' (ModuleNotFoundError"),
+    ("analytic_model.detect:nothing_here", "has no attribute 'nothing_here'"),
+    ("analytic_model.detect:DETECTOR_KEYS", "is not callable"),
+    ("broken_user_module:det", "cannot import 'broken_user_module' (ZeroDivisionError"),
+])
+def test_load_detector_errors_are_one_line(target, expect, tmp_path, monkeypatch):
+    (tmp_path / "broken_user_module.py").write_text("x = 1 / 0\n", encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(DetectorError) as e:
+        load_detector(target)
+    msg = str(e.value)
+    assert expect in msg and "\n" not in msg, msg
+
+
+def test_score_peaks_bound_the_roc():
+    """A residual's persistent peak before the onset is the level at which it would alarm
+    early: no built-in alarms before the onset at a scale whose thresholds all exceed it."""
+    r = _run("input.left", -1.0)
+    sc = score(r)
+    onset = 30.0
+    for name, det in METHODS.items():
+        for c, first in zip(ROC_SCALES, sc["roc"][name]["first_alarm_s"]):
+            early = any(sc["peaks"][n]["before_onset"] is not None
+                        and sc["peaks"][n]["before_onset"] > c * THRESHOLDS[n]
+                        for n in det.monitored)
+            assert (first is not None and first < onset) == early, (name, c, first)
