@@ -1,0 +1,366 @@
+"""A campaign's metrics (``metrics.json``) and ``runs.csv``, from the ledger's rows alone.
+
+Nothing here simulates: every number comes from the rows the ledger holds (contract item 3:
+the run's parameters, its status, and the dict :func:`mujoco_rover.campaign.score.score`
+returned), so ``mujoco-rover campaign-report DIR`` rebuilds them exactly.
+
+Run-level definitions, in the NASA DXC style (``docs/detectors.md`` gives them in full). A run
+counts if it finished (``status`` ``done``); failed runs are counted in ``runs`` only. For one
+method and one run, the *alarm* is the detector's first alarm (``alarm.first_s``); the
+*diagnosis* is the list of locations in its ``diagnosis``.
+
+- ``faulty_runs``, ``nominal_runs``: finished runs with and without an injected fault.
+- ``detection_rate``: faulty runs whose alarm comes at or after the onset; ``early_alarm_rate``:
+  faulty runs alarmed before the onset; ``missed_rate``: faulty runs with no alarm. The three
+  partition the faulty runs (a detector raises one first alarm).
+- ``false_alarm_rate``: fault-free runs with an alarm; ``false_alarms_per_hour``: alarms in
+  fault-free runs per fault-free simulated hour, counting a run's alarms as the number of
+  distinct alarms its diagnosis reports: the length of an ``alarms`` list if the detector gives
+  one (times, s), else 1 if ``alarm.raised`` (the built-ins raise one alarm at most).
+- ``isolation_accuracy``: faulty runs diagnosed exactly as injected (one finding, that
+  location); ``wrong_isolation_rate``: faulty runs with any diagnosed location that was not
+  injected; ``not_isolated_rate``: faulty runs with an alarm and no finding.
+- ``detection_delay_s``: alarm minus onset over the detected runs; ``isolation_delay_s``: the
+  finding's ``detected_s`` minus the onset over the correctly isolated runs whose finding came
+  at or after the onset; both ``{mean, median, p95}``.
+- ``onset_error_s``: ``|onset_s - onset|`` and ``size_error_rel``: ``|magnitude - m| / |m|``,
+  over the correctly isolated runs, both ``{median, p95}``.
+- Statistics are null where there are no samples (rates too: a rate over no runs is null);
+  percentiles interpolate linearly between order statistics (``numpy.percentile``'s default).
+- ``confusion``: injected location (``"none"`` for fault-free runs) -> outcome -> count; the
+  outcome is the diagnosed location (several joined by ``;``), ``"not isolated"`` for an alarm
+  without a finding, ``"none"`` for no alarm.
+- ``min_detectable``: per location and sign (``"negative"``, ``"positive"``, those the campaign
+  holds), the smallest magnitude (by size) at which every run, or at least 95 % where there are
+  20 runs or more, was detected and isolated correctly; null if none was.
+- ``per_location`` holds the same statistics over one location's faulty runs, and inside it
+  ``per_magnitude`` over one magnitude's (magnitudes of different locations are in different
+  units, V, m, m/s, rad, so they are grouped inside their location).
+- ``roc``: per method and threshold scale (:data:`mujoco_rover.campaign.score.ROC_SCALES`), the
+  detection rate (first alarm at that scale at or after the onset, over faulty runs), the false
+  alarm rate (any alarm at that scale in a fault-free run) and the early alarm rate.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+
+SCHEMA = "mujoco-rover.campaign/1"
+#: runs.csv's leading columns (issue 20, item 4); then ``<method>.alarm_s``, ``<method>.diagnosed``.
+RUNS_CSV_COLUMNS: tuple[str, ...] = ("run", "scenario", "noise", "seed", "location", "magnitude",
+                                     "onset_s", "status", "wall_s")
+#: The built-in methods come first, in this order; a user's follow in the order first seen.
+METHOD_ORDER: tuple[str, ...] = ("forward", "inverse", "combined")
+#: ``min_detectable``: every run below this many runs at a magnitude, else this share.
+MIN_DETECTABLE_RUNS, MIN_DETECTABLE_SHARE = 20, 0.95
+
+
+def methods_of(rows: Iterable[Mapping]) -> list[str]:
+    """The methods scored in ``rows``: the built-ins first, then the others as first seen."""
+    seen: list[str] = []
+    for r in rows:
+        if r.get("score"):
+            for m in r["score"].get("diagnoses", {}):
+                if m not in seen:
+                    seen.append(m)
+    return [m for m in METHOD_ORDER if m in seen] + [m for m in seen if m not in METHOD_ORDER]
+
+
+def _scored(rows: Iterable[Mapping]) -> list[Mapping]:
+    return [r for r in rows if r.get("status") == "done" and r.get("score")]
+
+
+def _alarm_s(d: Mapping) -> float | None:
+    a = d.get("alarm") or {}
+    return a.get("first_s") if a.get("raised") and a.get("first_s") is not None else None
+
+
+def _n_alarms(d: Mapping) -> int:
+    if isinstance(d.get("alarms"), list):
+        return len(d["alarms"])
+    return 1 if (d.get("alarm") or {}).get("raised") else 0
+
+
+def _locations(d: Mapping) -> list[str]:
+    return [f["location"] for f in d.get("diagnosis") or []]
+
+
+def outcome(d: Mapping) -> str:
+    """The confusion matrix's column for one run's diagnosis (module docstring)."""
+    locs = _locations(d)
+    if locs:
+        return ";".join(locs)
+    return "not isolated" if (d.get("alarm") or {}).get("raised") else "none"
+
+
+def _correct(row: Mapping, d: Mapping) -> bool:
+    return _locations(d) == [row["location"]]
+
+
+def _detected(row: Mapping, d: Mapping) -> bool:
+    a = _alarm_s(d)
+    return a is not None and a >= row["onset_s"]
+
+
+def _rate(k: int, n: int) -> float | None:
+    return k / n if n else None
+
+
+def _stats(x: list[float], keys=("mean", "median", "p95")) -> dict:
+    if not x:
+        return {k: None for k in keys}
+    a = np.asarray(x, dtype=float)
+    f = {"mean": lambda: float(a.mean()), "median": lambda: float(np.median(a)),
+         "p95": lambda: float(np.percentile(a, 95))}
+    return {k: f[k]() for k in keys}
+
+
+def group_metrics(rows: list[Mapping], method: str) -> dict:
+    """The statistics of one method over finished, scored ``rows`` (module docstring)."""
+    rows = [r for r in rows if method in r["score"]["diagnoses"]]
+    faulty = [r for r in rows if r.get("location") is not None]
+    nominal = [r for r in rows if r.get("location") is None]
+    nf, nn = len(faulty), len(nominal)
+    det = lambda r: r["score"]["diagnoses"][method]          # noqa: E731
+    detected = [r for r in faulty if _detected(r, det(r))]
+    early = [r for r in faulty if _alarm_s(det(r)) is not None and not _detected(r, det(r))]
+    missed = [r for r in faulty if _alarm_s(det(r)) is None]
+    correct = [r for r in faulty if _correct(r, det(r))]
+    wrong = [r for r in faulty if any(loc != r["location"] for loc in _locations(det(r)))]
+    not_isolated = [r for r in faulty if outcome(det(r)) == "not isolated"]
+    nominal_hours = sum(float(r["duration_s"]) for r in nominal) / 3600.0
+    iso_delays = []
+    for r in correct:
+        dt = det(r)["diagnosis"][0]["detected_s"] - r["onset_s"]
+        if dt >= 0:
+            iso_delays.append(dt)
+    sizes = [abs(det(r)["diagnosis"][0]["magnitude"] - r["magnitude"]) / abs(r["magnitude"])
+             for r in correct if r["magnitude"]]
+    return {
+        "faulty_runs": nf,
+        "nominal_runs": nn,
+        "detection_rate": _rate(len(detected), nf),
+        "missed_rate": _rate(len(missed), nf),
+        "early_alarm_rate": _rate(len(early), nf),
+        "false_alarm_rate": _rate(sum(1 for r in nominal if _alarm_s(det(r)) is not None), nn),
+        "false_alarms_per_hour": (sum(_n_alarms(det(r)) for r in nominal) / nominal_hours
+                                  if nominal_hours > 0 else None),
+        "isolation_accuracy": _rate(len(correct), nf),
+        "wrong_isolation_rate": _rate(len(wrong), nf),
+        "not_isolated_rate": _rate(len(not_isolated), nf),
+        "detection_delay_s": _stats([_alarm_s(det(r)) - r["onset_s"] for r in detected]),
+        "isolation_delay_s": _stats(iso_delays),
+        "onset_error_s": _stats([abs(det(r)["diagnosis"][0]["onset_s"] - r["onset_s"])
+                                 for r in correct], ("median", "p95")),
+        "size_error_rel": _stats(sizes, ("median", "p95")),
+    }
+
+
+def _mag_key(m: float) -> str:
+    return repr(float(m))
+
+
+def _by_location(rows: list[Mapping]) -> dict[str, list[Mapping]]:
+    out: dict[str, list[Mapping]] = {}
+    for r in rows:
+        if r.get("location") is not None:
+            out.setdefault(r["location"], []).append(r)
+    return dict(sorted(out.items()))
+
+
+def _by_magnitude(rows: list[Mapping]) -> dict[float, list[Mapping]]:
+    out: dict[float, list[Mapping]] = {}
+    for r in rows:
+        out.setdefault(float(r["magnitude"]), []).append(r)
+    return dict(sorted(out.items()))
+
+
+def confusion(rows: list[Mapping], method: str) -> dict[str, dict[str, int]]:
+    """Injected location (or ``"none"``) -> outcome -> count, over finished, scored rows."""
+    out: dict[str, dict[str, int]] = {}
+    for r in rows:
+        d = r["score"]["diagnoses"].get(method)
+        if d is None:
+            continue
+        row = out.setdefault(r["location"] if r.get("location") is not None else "none", {})
+        o = outcome(d)
+        row[o] = row.get(o, 0) + 1
+    return {k: dict(sorted(v.items())) for k, v in sorted(out.items())}
+
+
+def min_detectable(rows: list[Mapping], method: str) -> dict[str, dict[str, float | None]]:
+    """Per location and sign, the smallest magnitude detected and isolated correctly in every
+    run (at least 95 % of them with 20 runs or more), or None."""
+    out: dict[str, dict[str, float | None]] = {}
+    for loc, runs in _by_location(rows).items():
+        runs = [r for r in runs if method in r["score"]["diagnoses"] and r["magnitude"]]
+        signs: dict[str, float | None] = {}
+        for sign, keep in (("negative", lambda m: m < 0), ("positive", lambda m: m > 0)):
+            mags = {m: g for m, g in _by_magnitude(runs).items() if keep(m)}
+            if not mags:
+                continue
+            signs[sign] = None
+            for m in sorted(mags, key=abs):
+                g = mags[m]
+                ok = sum(1 for r in g if _detected(r, r["score"]["diagnoses"][method])
+                         and _correct(r, r["score"]["diagnoses"][method]))
+                need = len(g) if len(g) < MIN_DETECTABLE_RUNS else MIN_DETECTABLE_SHARE * len(g)
+                if ok >= need:
+                    signs[sign] = m
+                    break
+        out[loc] = signs
+    return out
+
+
+def roc(rows: list[Mapping], method: str) -> dict:
+    """Detection, false-alarm and early-alarm rates per threshold scale (module docstring)."""
+    rows = [r for r in rows if method in r["score"].get("roc", {})]
+    if not rows:
+        return {"scales": [], "detection_rate": [], "false_alarm_rate": [], "early_alarm_rate": []}
+    scales = rows[0]["score"]["roc"][method]["scales"]
+    faulty = [r for r in rows if r.get("location") is not None]
+    nominal = [r for r in rows if r.get("location") is None]
+    det, fa, early = [], [], []
+    for i in range(len(scales)):
+        first = lambda r: r["score"]["roc"][method]["first_alarm_s"][i]      # noqa: E731
+        det.append(_rate(sum(1 for r in faulty if first(r) is not None
+                             and first(r) >= r["onset_s"]), len(faulty)))
+        early.append(_rate(sum(1 for r in faulty if first(r) is not None
+                               and first(r) < r["onset_s"]), len(faulty)))
+        fa.append(_rate(sum(1 for r in nominal if first(r) is not None), len(nominal)))
+    return {"scales": list(scales), "detection_rate": det, "false_alarm_rate": fa,
+            "early_alarm_rate": early}
+
+
+def compute_metrics(rows: Iterable[dict], *, wall_s: float | None = None) -> dict:
+    """The content of ``metrics.json`` (module docstring), from the ledger's rows.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Ledger rows (contract item 3), in any order.
+    wall_s : float, optional
+        The campaign's wall time, s (recorded as given; null if not known).
+    """
+    rows = list(rows)
+    scored = _scored(rows)
+    methods = methods_of(scored)
+    per_method = {}
+    for m in methods:
+        per_location = {}
+        for loc, g in _by_location(scored).items():
+            entry = group_metrics(g, m)
+            entry["per_magnitude"] = {_mag_key(mag): group_metrics(gm, m)
+                                      for mag, gm in _by_magnitude(g).items()}
+            per_location[loc] = entry
+        per_method[m] = {"all": group_metrics(scored, m), "per_location": per_location,
+                         "confusion": confusion(scored, m),
+                         "min_detectable": min_detectable(scored, m)}
+    return {
+        "schema": SCHEMA,
+        "runs": {"total": len(rows), "done": sum(1 for r in rows if r.get("status") == "done"),
+                 "failed": sum(1 for r in rows if r.get("status") == "failed")},
+        "wall_s": None if wall_s is None else float(wall_s),
+        "simulated_s": float(sum(float(r["duration_s"]) for r in rows
+                                 if r.get("status") == "done")),
+        "methods": methods,
+        "metrics": per_method,
+        "roc": {m: roc(scored, m) for m in methods},
+    }
+
+
+def _csv_value(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ""
+    return str(v)
+
+
+def runs_csv_columns(methods: Iterable[str]) -> list[str]:
+    """The runs.csv header: :data:`RUNS_CSV_COLUMNS`, then per method its two columns."""
+    cols = list(RUNS_CSV_COLUMNS)
+    for m in methods:
+        cols += [f"{m}.alarm_s", f"{m}.diagnosed"]
+    return cols
+
+
+def write_runs_csv(rows: Iterable[dict], path: Path, methods: Iterable[str] | None = None) -> None:
+    """``runs.csv``: one row per run in spec order (``run``), the columns of the issue.
+
+    ``location``, ``magnitude`` and ``onset_s`` are empty for a fault-free run; a method's
+    ``alarm_s`` is empty without an alarm, its ``diagnosed`` (the diagnosed locations joined by
+    ``;``) empty without a finding; both empty for a failed run.
+    """
+    rows = sorted(rows, key=lambda r: r["run"])
+    methods = methods_of(rows) if methods is None else list(methods)
+    with _atomic(Path(path), newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(runs_csv_columns(methods))
+        for r in rows:
+            line = [_csv_value(r.get(c)) for c in RUNS_CSV_COLUMNS]
+            line[RUNS_CSV_COLUMNS.index("wall_s")] = ("" if r.get("wall_s") is None
+                                                     else f"{float(r['wall_s']):.3f}")
+            diagnoses = (r.get("score") or {}).get("diagnoses", {})
+            for m in methods:
+                d = diagnoses.get(m)
+                if d is None:
+                    line += ["", ""]
+                else:
+                    line += [_csv_value(_alarm_s(d)), ";".join(_locations(d))]
+            w.writerow(line)
+
+
+class _atomic:
+    """Write ``path`` through a temporary sibling renamed into place (never half-written)."""
+
+    def __init__(self, path: Path, newline: str | None = None):
+        self.path, self.newline = Path(path), newline
+
+    def __enter__(self):
+        fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent)
+        self.fh = os.fdopen(fd, "w", encoding="utf-8", newline=self.newline)
+        return self.fh
+
+    def __exit__(self, exc_type, exc, tb):
+        self.fh.close()
+        if exc_type is None:
+            os.chmod(self.tmp, 0o666 & ~_umask())
+            os.replace(self.tmp, self.path)
+        else:
+            os.unlink(self.tmp)
+        return False
+
+
+def _umask() -> int:
+    from ..output import current_umask
+    return current_umask()
+
+
+def write_metrics(metrics: dict, path: Path) -> None:
+    """``metrics.json`` (indented, no NaN)."""
+    with _atomic(Path(path)) as fh:
+        json.dump(metrics, fh, indent=2, allow_nan=False)
+        fh.write("\n")
+
+
+def write_outputs(rows: list[dict], out_dir: Path, *, spec: dict,
+                  wall_s: float | None) -> dict:
+    """Write ``metrics.json``, ``runs.csv``, ``report.md`` and the figures into ``out_dir``;
+    return the metrics. Each file is written whole or not at all."""
+    from .report import write_report
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    metrics = compute_metrics(rows, wall_s=wall_s)
+    write_metrics(metrics, out_dir / "metrics.json")
+    write_runs_csv(rows, out_dir / "runs.csv", metrics["methods"])
+    write_report(metrics, rows, out_dir, spec=spec)
+    return metrics
