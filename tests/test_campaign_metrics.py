@@ -359,3 +359,72 @@ def test_runs_csv(tmp_path, real_rows):
                 assert float(rec[f"{m}.alarm_s"]) == d["alarm"]["first_s"]
             want = ";".join(f["location"] for f in d["diagnosis"]) if d else ""
             assert rec[f"{m}.diagnosed"] == want
+
+
+# ----------------------------------------------------------------------------- the report
+
+
+def _md_table(text: str, heading: str) -> list[dict]:
+    """The first markdown table after ``heading``, as a list of {header: cell}."""
+    lines = text.splitlines()
+    i = lines.index(heading)
+    while not lines[i].startswith("|"):
+        i += 1
+    header = [c.strip() for c in lines[i].strip("|").split("|")]
+    out = []
+    for line in lines[i + 2:]:
+        if not line.startswith("|"):
+            break
+        out.append(dict(zip(header, (c.strip() for c in line.strip("|").split("|")))))
+    return out
+
+
+def test_write_outputs_report_tables_and_figures(tmp_path, real_rows):
+    from mujoco_rover.campaign.metrics import write_outputs
+    from mujoco_rover.campaign.report import TABLE_COLUMNS, figure_names, fmt
+    # a user method with a name that is no file name, on the hand-built rows
+    rows = real_rows + [dict(r, run=r["run"] + 100) for r in _hand_rows()]
+    for r in rows:
+        if r["score"] and "combined" in r["score"]["diagnoses"]:
+            r["score"] = {**r["score"],
+                          "diagnoses": {**r["score"]["diagnoses"],
+                                        "my/det": r["score"]["diagnoses"]["combined"]},
+                          "roc": {**r["score"]["roc"], "my/det": r["score"]["roc"]["combined"]}}
+    metrics = write_outputs(rows, tmp_path, spec={"name": "unit"}, wall_s=9.0)
+    import json
+    assert json.loads((tmp_path / "metrics.json").read_text()) == metrics
+    assert (tmp_path / "runs.csv").read_text().startswith("run,scenario,noise,seed,")
+    text = (tmp_path / "report.md").read_text(encoding="utf-8")
+    assert text.startswith("# Fault campaign: unit\n")
+    methods = metrics["methods"]
+    assert methods == ["forward", "inverse", "combined", "my/det"]
+    table = _md_table(text, "## Metrics per method")
+    assert [t["method"] for t in table] == methods
+    for t, m in zip(table, methods):
+        g = metrics["metrics"][m]["all"]
+        for head, key, kind in TABLE_COLUMNS:
+            v = g
+            for part in key.split("."):
+                v = v[part]
+            assert t[head] == fmt(v, kind), (m, head)
+    for m in methods:
+        per = _md_table(text, f"### {m}")
+        assert [t["location"] for t in per] == list(metrics["metrics"][m]["per_location"])
+        for t in per:
+            g = metrics["metrics"][m]["per_location"][t["location"]]
+            assert t["isolated right"] == fmt(g["isolation_accuracy"], "pct")
+            assert t["faulty runs"] == str(g["faulty_runs"])
+    md = _md_table(text, "## Minimum detectable fault")
+    want = {(loc, s): v for loc, signs in metrics["metrics"]["combined"]["min_detectable"].items()
+            for s, v in signs.items()}
+    assert {(t["location"], t["sign"]): t["combined"] for t in md} == \
+        {k: "-" if v is None else f"{v:g}" for k, v in want.items()}
+    # every figure, the user's too (its name made safe for a file), as a PNG
+    names = figure_names(methods)
+    assert "confusion-my_det.png" in names
+    for name in names:
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, name
+        assert f"]({name})" in text, name
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        ["metrics.json", "runs.csv", "report.md", *names])      # nothing else, no temporaries
