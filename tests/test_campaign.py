@@ -1,6 +1,6 @@
 """Campaigns (issue 20): the spec, the ledger, resume after SIGKILL, workers and a Dask cluster.
 
-Every campaign here is short (the bundled ``smoke``: 10 runs of 20 s, or smaller) so the file
+Every campaign here is short (the bundled ``smoke``: 10 runs of 15 s, or smaller) so the file
 runs in about two minutes on two cores; the per-run results compared across executions are the
 ledger's scores (every method's diagnosis, ROC alarms and residual peaks), which are a pure
 function of the run's scenario and seed: they must agree exactly, not within a tolerance.
@@ -248,8 +248,7 @@ def test_two_workers_give_the_same_results(smoke_reference, tmp_path):
     out = tmp_path / "two"
     assert main(["campaign", "smoke", "--out", str(out), "--workers", "2"]) == 0
     assert results(out) == results(smoke_reference)
-    if (smoke_reference / "metrics.json").exists() or (out / "metrics.json").exists():
-        assert metrics(out) == metrics(smoke_reference)
+    assert metrics(out) == metrics(smoke_reference)
 
 
 def _free_port() -> int:
@@ -274,8 +273,7 @@ def test_a_dask_cluster_gives_the_same_results(smoke_reference, tmp_path):
         out = tmp_path / "cluster"
         assert main(["campaign", "smoke", "--out", str(out), "--scheduler", address]) == 0
         assert results(out) == results(smoke_reference)
-        if (smoke_reference / "metrics.json").exists():
-            assert metrics(out) == metrics(smoke_reference)
+        assert metrics(out) == metrics(smoke_reference)
     finally:
         for p in reversed(procs):
             p.terminate()
@@ -314,6 +312,7 @@ def test_resume_after_sigkill_of_the_driver(smoke_reference, tmp_path):
     with sqlite3.connect(out / "campaign.sqlite") as con:
         assert [i for (i,) in con.execute("SELECT run FROM runs ORDER BY run")] == list(range(10))
     assert results(out) == results(smoke_reference)
+    assert metrics(out) == metrics(smoke_reference)
 
 
 SMALL = '''name = "small"
@@ -397,7 +396,10 @@ def test_the_issue_example_runs_and_a_run_equals_mujoco_rover_run(tmp_path, caps
         combined = [row for row in led.rows() if row["run"] == 32][0]["score"]["diagnoses"]["combined"]
     assert combined == {k: diag[k] for k in combined}
     # campaign-report rebuilds the same outputs from the ledger alone.
-    before = (out / "runs.csv").read_text()
-    (out / "runs.csv").unlink()
+    names = ("metrics.json", "runs.csv", "report.md")
+    before = {n: (out / n).read_text() for n in names}
+    for n in names:
+        (out / n).unlink()
     assert main(["campaign-report", str(out)]) == 0
-    assert (out / "runs.csv").read_text() == before
+    assert {n: (out / n).read_text() for n in names} == before
+    assert json.loads(before["metrics.json"])["runs"] == {"total": 40, "done": 40, "failed": 0}

@@ -8,7 +8,6 @@ written as runs finish) and, at the end, ``metrics.json``, ``runs.csv`` and ``re
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import re
 import sys
@@ -136,52 +135,12 @@ def _print_runs(campaign, limit: int) -> None:
         print(f"... ({len(campaign.runs) - limit} more)")
 
 
-def write_outputs(ledger, folder: Path) -> dict | None:
-    """metrics.json, runs.csv and report.md from the ledger alone; the metrics (or None)."""
-    rows = list(ledger.rows())
-    wall = float(ledger.meta().get("wall_s", "nan"))
-    try:
-        from .metrics import write_outputs as det_write_outputs
-    except ImportError:
-        _write_runs_csv(rows, folder / "runs.csv")
-        return None
-    return det_write_outputs(rows, folder, spec=ledger.spec(),
-                             wall_s=None if wall != wall else wall)
-
-
-def _outputs(metrics: dict | None, folder: Path) -> str:
-    return (f"{folder}/runs.csv" if metrics is None
-            else f"{folder}/metrics.json, runs.csv and report.md")
-
-
-def _write_runs_csv(rows: list[dict], path: Path) -> None:
-    """The issue's runs.csv (used only until campaign.metrics provides it)."""
-    methods: list[str] = []
-    for r in rows:
-        for m in (r["score"] or {}).get("diagnoses", {}):
-            if m not in methods:
-                methods.append(m)
-    head = ["run", "scenario", "noise", "seed", "location", "magnitude", "onset_s", "status",
-            "wall_s"] + [f"{m}.{k}" for m in methods for k in ("alarm_s", "diagnosed")]
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8", newline="") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(head)
-        for r in rows:
-            line = [r["run"], r["scenario"], r["noise"], r["seed"], r["location"] or "",
-                    "" if r["magnitude"] is None else f"{r['magnitude']:g}",
-                    "" if r["onset_s"] is None else f"{r['onset_s']:g}", r["status"],
-                    f"{r['wall_s']:.3f}"]
-            for m in methods:
-                d = ((r["score"] or {}).get("diagnoses") or {}).get(m)
-                if d is None:
-                    line += ["", ""]
-                    continue
-                first = d["alarm"]["first_s"] if d["alarm"]["raised"] else None
-                line += ["" if first is None else f"{first:g}",
-                         ";".join(f["location"] for f in d["diagnosis"])]
-            w.writerow(line)
-    os.replace(tmp, path)
+def write_outputs(ledger, folder: Path) -> dict:
+    """metrics.json, runs.csv, report.md and its figures from the ledger alone; the metrics."""
+    from .metrics import write_outputs as write
+    wall = ledger.meta().get("wall_s")
+    return write(list(ledger.rows()), folder, spec=ledger.spec(),
+                 wall_s=None if wall is None else float(wall))
 
 
 # ----------------------------------------------------------------------------- commands
@@ -244,7 +203,8 @@ def cmd_campaign(args) -> int:
               f"{outcome.done} done, {outcome.failed} failed, {outcome.alarms} alarmed; "
               f"ledger: {c['done']} done, {c['failed']} failed of {n}")
         t0 = time.perf_counter()
-        print(f"{campaign.name}: wrote {_outputs(write_outputs(ledger, out), out)} in "
+        write_outputs(ledger, out)
+        print(f"{campaign.name}: wrote {out}/metrics.json, runs.csv and report.md in "
               f"{time.perf_counter() - t0:.1f} s")
         if c["failed"]:
             print(f"{PROG}: warning: {c['failed']} run(s) failed (status and error in "
@@ -273,11 +233,11 @@ def cmd_campaign_report(args) -> int:
         c = ledger.counts()
         total = ledger.total_runs()
         t0 = time.perf_counter()
-        wrote = _outputs(write_outputs(ledger, folder), folder)
+        write_outputs(ledger, folder)
         name = ledger.meta().get("name")
     missing = total - c["done"] - c["failed"]
     print(f"{name}: {c['done']} done, {c['failed']} failed of {total} runs"
           + (f" ({missing} not run yet)" if missing else "")
-          + f"; wrote {wrote} in "
+          + f"; wrote {folder}/metrics.json, runs.csv and report.md in "
           f"{time.perf_counter() - t0:.1f} s")
     return 0

@@ -129,6 +129,7 @@ class Outcome:
     interrupted: bool = False
     wall_s: float = 0.0
     simulated_s: float = 0.0         # of the runs recorded by this invocation, s
+    startup_s: float = 0.0           # until the client had its workers, s
     workers: int = 0
 
 
@@ -222,6 +223,7 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
         if scheduler is not None:
             client.wait_for_workers(1, timeout=60)
         out.workers = len(client.scheduler_info().get("workers", {}))
+        out.startup_s = time.perf_counter() - t0
         from distributed import as_completed
         pending = iter(todo)
         inflight: dict[str, Run] = {}

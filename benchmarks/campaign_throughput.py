@@ -1,0 +1,146 @@
+"""Campaign throughput against the single-run pipeline, and the driver's memory (issue 20).
+
+    python benchmarks/campaign_throughput.py [--runs-memory 50 500] [--json FILE]
+
+Throughput, in simulated seconds per wall second, of the same runs (THROUGHPUT_SPEC: 20 runs
+of 20 s, the smoke campaign's grid over two seeds):
+
+- ``single``: the single-run pipeline, in this process, one run after another: exactly what a
+  worker does per run (``pipeline.run_scenario`` then ``campaign.score.score``);
+- ``campaign, N workers``: ``mujoco_rover.campaign.execute`` on a LocalCluster of N processes,
+  end to end (cluster start included) and without the cluster start (from the moment the
+  client has its workers: the steady rate that a long campaign sees);
+
+and the ratio to ``N x single``: the issue's goal is >= 90 %.
+
+Memory: the driver's peak RSS (``ru_maxrss`` of the driver process alone, not of its workers)
+for a campaign of 50 and of 500 short runs (2 s each: the driver's work per run does not
+depend on the run's length), each in a fresh child process so that one peak does not hide the
+other.
+
+The machine's load average is printed beside the numbers: on a shared machine the other
+processes take cores from the workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+THROUGHPUT_SPEC = '''name = "throughput"
+scenarios = ["paper-nominal"]
+duration_s = 20.0
+noise = ["none", "default"]
+seeds = [1, 2]
+nominal_runs = 1
+[[faults]]
+location = "input.left"
+magnitudes = [-1.0, 1.0]
+onsets_s = [10.0]
+[[faults]]
+location = "sensor.x"
+magnitudes = [-1.0, 1.0]
+onsets_s = [10.0]
+'''
+
+
+def memory_spec(n: int) -> str:
+    return (f'name = "memory-{n}"\nscenarios = ["paper-nominal"]\nduration_s = 2.0\n'
+            f'noise = ["default"]\nseeds = {list(range(n))}\nnominal_runs = 1\n')
+
+
+def single(campaign) -> dict:
+    """The runs one after another in this process, as a worker does each."""
+    from mujoco_rover.campaign.score import score
+    from mujoco_rover.campaign.spec import scenario_for
+    from mujoco_rover.pipeline import run_scenario
+    t0 = time.perf_counter()
+    for r in campaign.runs:
+        result, _ = run_scenario(scenario_for(campaign, r))
+        score(result)
+        del result
+    wall = time.perf_counter() - t0
+    return {"wall_s": wall, "sim_per_wall": campaign.simulated_s / wall}
+
+
+def campaign_run(campaign, workers: int) -> dict:
+    from mujoco_rover.campaign.execute import execute
+    from mujoco_rover.campaign.ledger import Ledger
+    with tempfile.TemporaryDirectory() as d:
+        with Ledger.open_for(Path(d), campaign, mujoco_version="bench", detectors=[]) as led:
+            o = execute(campaign, led, workers=workers, progress=False)
+    assert o.done == len(campaign.runs), o
+    steady = o.wall_s - o.startup_s
+    return {"workers": workers, "wall_s": o.wall_s, "startup_s": o.startup_s,
+            "sim_per_wall": campaign.simulated_s / o.wall_s,
+            "sim_per_wall_steady": campaign.simulated_s / steady}
+
+
+def memory_child(n: int) -> None:
+    """Run an n-run campaign on 2 workers; print the driver's peak RSS (MiB)."""
+    from mujoco_rover.campaign.execute import execute
+    from mujoco_rover.campaign.ledger import Ledger
+    from mujoco_rover.campaign.spec import from_toml_text
+    c = from_toml_text(memory_spec(n))
+    with tempfile.TemporaryDirectory() as d:
+        with Ledger.open_for(Path(d), c, mujoco_version="bench", detectors=[]) as led:
+            t0 = time.perf_counter()
+            o = execute(c, led, workers=2, progress=False)
+    assert o.done == n, o
+    print(json.dumps({"runs": n, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      "wall_s": time.perf_counter() - t0}))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--runs-memory", type=int, nargs="*", default=[50, 500])
+    p.add_argument("--workers", type=int, nargs="*", default=[1, 2])
+    p.add_argument("--json", type=Path)
+    p.add_argument("--memory-child", type=int, help=argparse.SUPPRESS)
+    a = p.parse_args()
+    if a.memory_child:
+        memory_child(a.memory_child)
+        return
+    from mujoco_rover.campaign.spec import from_toml_text
+    c = from_toml_text(THROUGHPUT_SPEC)
+    out = {"cpu_count": os.cpu_count(), "runs": len(c.runs), "simulated_s": c.simulated_s,
+           "load_before": os.getloadavg()}
+    s = single(c)
+    out["single"] = s
+    print(f"{len(c.runs)} runs, {c.simulated_s:g} s simulated; load average "
+          f"{out['load_before'][0]:.1f} on {os.cpu_count()} cores")
+    print(f"single-run pipeline, one process:  {s['sim_per_wall']:6.1f} sim s / wall s "
+          f"({s['wall_s']:.1f} s)")
+    out["campaign"] = []
+    for w in a.workers:
+        r = campaign_run(c, w)
+        r["ratio"] = r["sim_per_wall"] / (w * s["sim_per_wall"])
+        r["ratio_steady"] = r["sim_per_wall_steady"] / (w * s["sim_per_wall"])
+        out["campaign"].append(r)
+        print(f"campaign, {w} worker(s):           {r['sim_per_wall']:6.1f} sim s / wall s "
+              f"({r['wall_s']:.1f} s, {100 * r['ratio']:.0f} % of {w} x single); without the "
+              f"{r['startup_s']:.1f} s cluster start {r['sim_per_wall_steady']:.1f} "
+              f"({100 * r['ratio_steady']:.0f} %)")
+    out["memory"] = []
+    for n in a.runs_memory:
+        child = subprocess.run([sys.executable, __file__, "--memory-child", str(n)],
+                               capture_output=True, text=True, check=True)
+        m = json.loads(child.stdout.strip().splitlines()[-1])
+        out["memory"].append(m)
+        print(f"driver peak RSS, {n:4d} runs of 2 s:   {m['peak_rss_mib']:6.1f} MiB "
+              f"({m['wall_s']:.1f} s)")
+    out["load_after"] = os.getloadavg()
+    print(f"load average after: {out['load_after'][0]:.1f}")
+    if a.json:
+        a.json.write_text(json.dumps(out, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
