@@ -2,8 +2,8 @@
 
     python benchmarks/campaign_throughput.py [--runs-memory 50 500] [--json FILE]
 
-Throughput, in simulated seconds per wall second, of the same runs (THROUGHPUT_SPEC: 20 runs
-of 20 s, the smoke campaign's grid over two seeds):
+Throughput, in simulated seconds per wall second, of the same runs (THROUGHPUT_SPEC: 40 runs
+of 20 s, the smoke campaign's grid over four seeds):
 
 - ``single``: the single-run pipeline, in this process, one run after another: exactly what a
   worker does per run (``pipeline.run_scenario`` then ``campaign.score.score``);
@@ -11,7 +11,12 @@ of 20 s, the smoke campaign's grid over two seeds):
   end to end (cluster start included) and without the cluster start (from the moment the
   client has its workers: the steady rate that a long campaign sees);
 
-and the ratio to ``N x single``: the issue's goal is >= 90 %.
+and the ratio to ``N x single``: the issue's goal is >= 90 %. Beside the wall-clock rates, the
+CPU cost: simulated seconds per CPU second of the single process and of the workers (their
+``RUSAGE_CHILDREN`` once the cluster is closed), which the machine's other load does not change:
+the workers' number includes their start (interpreter, Dask, the first import of the library:
+about 1 CPU s each, measured), and the median wall time of one run on a worker (the ledger's
+``wall_s``) against one run in the single process.
 
 Memory: the driver's peak RSS (``ru_maxrss`` of the driver process alone, not of its workers)
 for a campaign of 50 and of 500 short runs (2 s each: the driver's work per run does not
@@ -28,6 +33,7 @@ import argparse
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -38,7 +44,7 @@ THROUGHPUT_SPEC = '''name = "throughput"
 scenarios = ["paper-nominal"]
 duration_s = 20.0
 noise = ["none", "default"]
-seeds = [1, 2]
+seeds = [1, 2, 3, 4]
 nominal_runs = 1
 [[faults]]
 location = "input.left"
@@ -61,26 +67,43 @@ def single(campaign) -> dict:
     from mujoco_rover.campaign.score import score
     from mujoco_rover.campaign.spec import scenario_for
     from mujoco_rover.pipeline import run_scenario
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
+    per_run = []
     for r in campaign.runs:
+        t1 = time.perf_counter()
         result, _ = run_scenario(scenario_for(campaign, r))
         score(result)
+        per_run.append(time.perf_counter() - t1)
         del result
-    wall = time.perf_counter() - t0
-    return {"wall_s": wall, "sim_per_wall": campaign.simulated_s / wall}
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"wall_s": wall, "cpu_s": cpu, "sim_per_wall": campaign.simulated_s / wall,
+            "sim_per_cpu": campaign.simulated_s / cpu,
+            "run_wall_median_s": statistics.median(per_run)}
+
+
+def _children_cpu() -> float:
+    """CPU time of the reaped child processes (the LocalCluster's workers, once closed), s."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def campaign_run(campaign, workers: int) -> dict:
     from mujoco_rover.campaign.execute import execute
     from mujoco_rover.campaign.ledger import Ledger
+    c0, d0 = _children_cpu(), time.process_time()
     with tempfile.TemporaryDirectory() as d:
         with Ledger.open_for(Path(d), campaign, mujoco_version="bench", detectors=[]) as led:
             o = execute(campaign, led, workers=workers, progress=False)
+            per_run = [r["wall_s"] for r in led.rows()]
     assert o.done == len(campaign.runs), o
+    cpu_workers, cpu_driver = _children_cpu() - c0, time.process_time() - d0
     steady = o.wall_s - o.startup_s
     return {"workers": workers, "wall_s": o.wall_s, "startup_s": o.startup_s,
             "sim_per_wall": campaign.simulated_s / o.wall_s,
-            "sim_per_wall_steady": campaign.simulated_s / steady}
+            "sim_per_wall_steady": campaign.simulated_s / steady,
+            "cpu_workers_s": cpu_workers, "cpu_driver_s": cpu_driver,
+            "sim_per_worker_cpu": campaign.simulated_s / cpu_workers,
+            "run_wall_median_s": statistics.median(per_run)}
 
 
 def memory_child(n: int) -> None:
@@ -117,7 +140,8 @@ def main() -> None:
     print(f"{len(c.runs)} runs, {c.simulated_s:g} s simulated; load average "
           f"{out['load_before'][0]:.1f} on {os.cpu_count()} cores")
     print(f"single-run pipeline, one process:  {s['sim_per_wall']:6.1f} sim s / wall s "
-          f"({s['wall_s']:.1f} s)")
+          f"({s['wall_s']:.1f} s; {s['sim_per_cpu']:.1f} sim s per CPU s; median run "
+          f"{s['run_wall_median_s']:.3f} s)")
     out["campaign"] = []
     for w in a.workers:
         r = campaign_run(c, w)
@@ -127,7 +151,9 @@ def main() -> None:
         print(f"campaign, {w} worker(s):           {r['sim_per_wall']:6.1f} sim s / wall s "
               f"({r['wall_s']:.1f} s, {100 * r['ratio']:.0f} % of {w} x single); without the "
               f"{r['startup_s']:.1f} s cluster start {r['sim_per_wall_steady']:.1f} "
-              f"({100 * r['ratio_steady']:.0f} %)")
+              f"({100 * r['ratio_steady']:.0f} %); workers {r['sim_per_worker_cpu']:.1f} sim s "
+              f"per CPU s, driver {r['cpu_driver_s']:.1f} CPU s; median run on a worker "
+              f"{r['run_wall_median_s']:.3f} s")
     out["memory"] = []
     for n in a.runs_memory:
         child = subprocess.run([sys.executable, __file__, "--memory-child", str(n)],

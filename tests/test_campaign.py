@@ -285,7 +285,7 @@ def test_a_dask_cluster_gives_the_same_results(smoke_reference, tmp_path):
                 p.wait()
 
 
-def test_resume_after_sigkill_of_the_driver(smoke_reference, tmp_path):
+def test_resume_after_sigkill_of_the_driver_and_after_ctrl_c(smoke_reference, tmp_path):
     out = tmp_path / "killed"
     argv = [str(BIN / "mujoco-rover"), "campaign", "smoke", "--out", str(out), "--workers", "1"]
     # Its own session, so that its orphaned workers can be ended too once the driver is dead.
@@ -306,9 +306,33 @@ def test_resume_after_sigkill_of_the_driver(smoke_reference, tmp_path):
     done_before = ledger_count(out)
     assert 3 <= done_before < 10
     assert not (out / "runs.csv").exists()           # written only when the campaign ends
+    # Then Ctrl-C, as a terminal sends it: SIGINT to the driver and its workers together.
+    driver = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while ledger_count(out) < done_before + 1 and driver.poll() is None \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
+        os.killpg(driver.pid, signal.SIGINT)
+        _, err = driver.communicate(timeout=60)
+    finally:
+        try:
+            os.killpg(driver.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    interrupted = ledger_count(out)
+    if driver.returncode == 0:     # it finished the last run before the signal came
+        assert interrupted == 10
+    else:
+        assert driver.returncode == 130, err
+        assert err.strip().splitlines()[-1] == (
+            f"mujoco-rover: interrupted: {interrupted} of 10 runs are in "
+            f"{out / 'campaign.sqlite'}; run the same command again to resume"), err
+        assert "Traceback" not in err, err
     r = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert f"smoke: 10 runs, {done_before} already in the ledger" in r.stdout
+    assert f"smoke: 10 runs, {interrupted} already in the ledger" in r.stdout
     with sqlite3.connect(out / "campaign.sqlite") as con:
         assert [i for (i,) in con.execute("SELECT run FROM runs ORDER BY run")] == list(range(10))
     assert results(out) == results(smoke_reference)
@@ -403,3 +427,43 @@ def test_the_issue_example_runs_and_a_run_equals_mujoco_rover_run(tmp_path, caps
     assert main(["campaign-report", str(out)]) == 0
     assert {n: (out / n).read_text() for n in names} == before
     assert json.loads(before["metrics.json"])["runs"] == {"total": 40, "done": 40, "failed": 0}
+
+
+DETECTOR = """from analytic_model.detect import METHODS
+
+
+def echo(columns, t, thresholds, *, extra=None):
+    return METHODS["combined"](columns, t, thresholds, extra=extra)
+"""
+
+
+def test_a_user_detector_is_scored_beside_the_three(tmp_path, capsys, monkeypatch):
+    (tmp_path / "my_detector.py").write_text(DETECTOR)
+    monkeypatch.syspath_prepend(str(tmp_path))     # spawned workers inherit sys.path
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL.replace("sensor.u", "input.right").replace("1e308", "-1.0"))
+    out = tmp_path / "out"
+    assert main(["campaign", str(path), "--out", str(out), "--workers", "1",
+                 "--detector", "my_detector:echo"]) == 0
+    with ledger_mod.Ledger.open_existing(out) as led:
+        rows = list(led.rows())
+    assert len(rows) == 2
+    for r in rows:
+        d = r["score"]["diagnoses"]
+        assert sorted(d) == ["combined", "echo", "forward", "inverse"]
+        assert d["echo"] == d["combined"]
+    assert "echo.alarm_s,echo.diagnosed" in (out / "runs.csv").read_text().splitlines()[0]
+    # Its scores are part of the campaign: resuming without it is refused.
+    capsys.readouterr()
+    assert main(["campaign", str(path), "--out", str(out), "--workers", "1"]) == 2
+    assert "was scored with the detectors" in capsys.readouterr().err
+
+
+def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    from mujoco_rover.campaign import execute
+    monkeypatch.setattr(execute, "CONNECT_TIMEOUT_S", 1.0)
+    assert main(["campaign", "smoke", "--out", str(tmp_path / "o"),
+                 "--scheduler", f"tcp://127.0.0.1:{_free_port()}"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no Dask scheduler answers there" in err, err
+    assert list(tmp_path.iterdir()) == []

@@ -77,11 +77,7 @@ def _detectors(refs: list[str] | None) -> tuple[tuple[str, str], ...]:
     UsageError = _usage()
     if not refs:
         return ()
-    try:
-        from analytic_model.detect.detectors import METHODS, load_detector
-    except ImportError:
-        raise UsageError("--detector needs analytic_model.detect, which this installation "
-                         "lacks") from None
+    from analytic_model.detect.detectors import METHODS, load_detector
     out: list[tuple[str, str]] = []
     for ref in refs:
         try:
@@ -171,13 +167,23 @@ def cmd_campaign(args) -> int:
         return 0
 
     out = args.out if args.out is not None else _default_out(f"campaign-{campaign.name}")
-    names = ["combined", "forward", "inverse", *(name for name, _ in detectors)]
-    version = _mujoco_version()
     _check_folder(out)
+    client = None
+    if args.scheduler is not None:      # reached before the folder is made
+        from .execute import SchedulerError, connect
+        try:
+            client = connect(args.scheduler)
+        except SchedulerError as e:
+            raise UsageError(str(e)) from None
+    from analytic_model.detect import METHODS
+    names = [*METHODS, *(name for name, _ in detectors)]
+    version = _mujoco_version()
     try:   # a resume's ledger is checked before anything else is touched
         out.mkdir(parents=True, exist_ok=True)
         ledger = Ledger.open_for(out, campaign, mujoco_version=version, detectors=names)
     except (LedgerError, OSError) as e:
+        if client is not None:
+            client.close()
         raise UsageError(getattr(e, "strerror", None) and f"--out {str(out)!r}: {e.strerror}"
                          or str(e)) from None
     try:
@@ -187,6 +193,7 @@ def cmd_campaign(args) -> int:
         print(f"{campaign.name}: {n} runs, {before} already in the ledger; on {where}; "
               f"folder {out}", flush=True)
         outcome = execute(campaign, ledger, workers=workers, scheduler=args.scheduler,
+                          client=client,
                           keep_dir=out / "runs" if args.keep_runs else None,
                           detectors=detectors)
         ledger.add_wall(outcome.wall_s)

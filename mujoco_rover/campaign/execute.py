@@ -34,6 +34,10 @@ WORKER_ENV: dict[str, str] = {
     "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1", "BLIS_NUM_THREADS": "1",
 }
 
+#: Dask configuration of LocalCluster workers: no statistical profiler (it samples the
+#: running thread's stack every 10 ms, for a dashboard nobody looks at here).
+WORKER_CONFIG: dict = {"distributed.worker.profile.enabled": False}
+
 #: Runs in flight per worker thread: enough that a worker never waits for the driver between
 #: two runs, few enough that the driver's bookkeeping stays flat in the number of runs.
 IN_FLIGHT_PER_THREAD = 4
@@ -68,20 +72,9 @@ def load_detectors(refs: tuple[tuple[str, str], ...]) -> dict | None:
     return {**METHODS, **{name: load_detector(ref) for name, ref in refs}}
 
 
-def _fallback_score(result, detectors=None, thresholds=None) -> dict:
-    """Until ``campaign.score`` exists: the combined method only, ``diagnosis.json``'s content."""
-    from .. import output
-    d = output.diagnose(result, thresholds)
-    keep = ("alarm", "diagnosis", "signature", "isolation", "residuals")
-    return {"diagnoses": {"combined": {k: d[k] for k in keep}}, "roc": {}, "peaks": {}}
-
-
 def score_result(result, detectors=None) -> dict:
     """The run's score (``campaign.score.score``, the contract's JSON-able dict)."""
-    try:
-        from .score import score
-    except ImportError:
-        score = _fallback_score
+    from .score import score
     return score(result, detectors)
 
 
@@ -145,15 +138,50 @@ def alarm_raised(score: dict | None, method: str = "combined") -> bool:
         return False
 
 
+#: How long to wait for an existing scheduler to answer, and for it to have a worker, s.
+CONNECT_TIMEOUT_S = 10.0
+WORKERS_TIMEOUT_S = 60.0
+
+
+class SchedulerError(RuntimeError):
+    """The Dask scheduler given cannot be used (one line for the user)."""
+
+
+def connect(scheduler: str):
+    """A client of the Dask cluster at ``scheduler`` that has at least one worker.
+
+    Raises
+    ------
+    SchedulerError
+        If the scheduler does not answer within :data:`CONNECT_TIMEOUT_S` or has no worker
+        within :data:`WORKERS_TIMEOUT_S`.
+    """
+    from distributed import Client
+    try:
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError) as e:
+        raise SchedulerError(f"--scheduler {scheduler}: no Dask scheduler answers there "
+                             f"({one_line(e)})") from None
+    try:
+        client.wait_for_workers(1, timeout=WORKERS_TIMEOUT_S)
+    except (OSError, TimeoutError):
+        client.close()
+        raise SchedulerError(f"--scheduler {scheduler}: the scheduler has no worker after "
+                             f"{WORKERS_TIMEOUT_S:g} s; start one with `dask worker {scheduler}`") from None
+    return client
+
+
 def _client(workers: int, scheduler: str | None):
     """A Dask client and, for a local run, its cluster (closed by the caller)."""
     from distributed import Client, LocalCluster
     if scheduler is not None:
-        return Client(scheduler, timeout=30), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
-                           worker_dashboard_address=None, env=dict(WORKER_ENV),
-                           silence_logs=logging.ERROR)
+        return connect(scheduler), None
+    import dask
+    with dask.config.set(WORKER_CONFIG):     # the nannies hand it to their worker processes
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None,
+                               worker_dashboard_address=None, env=dict(WORKER_ENV),
+                               silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
@@ -179,8 +207,8 @@ def _bar(total: int, initial: int, enabled: bool | None):
 
 
 def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str | None = None,
-            keep_dir: Path | None = None, detectors: tuple[tuple[str, str], ...] = (),
-            progress: bool | None = None,
+            client=None, keep_dir: Path | None = None,
+            detectors: tuple[tuple[str, str], ...] = (), progress: bool | None = None,
             on_result: Callable[[Run, dict], None] | None = None) -> Outcome:
     """Run every run of ``campaign`` that ``ledger`` does not hold yet, recording each.
 
@@ -190,6 +218,8 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
         Local worker processes (ignored with ``scheduler``).
     scheduler : str, optional
         ``tcp://HOST:PORT`` of an existing Dask scheduler.
+    client : distributed.Client, optional
+        A client already connected (:func:`connect`); closed at the end like one made here.
     keep_dir : Path, optional
         Write each run's folder (as ``mujoco-rover run`` does) under this folder; on a cluster
         it must be a path every worker can write.
@@ -215,13 +245,12 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
         out.wall_s = time.perf_counter() - t0
         return out
     keep = None if keep_dir is None else str(Path(keep_dir).absolute())
-    client = cluster = None
+    cluster = None
     bar = _bar(out.total, out.skipped, progress)
     bar.set_postfix(counts, refresh=False)
     try:
-        client, cluster = _client(workers, scheduler)
-        if scheduler is not None:
-            client.wait_for_workers(1, timeout=60)
+        if client is None:
+            client, cluster = _client(workers, scheduler)
         out.workers = len(client.scheduler_info().get("workers", {}))
         out.startup_s = time.perf_counter() - t0
         from distributed import as_completed
