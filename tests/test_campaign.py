@@ -263,12 +263,15 @@ def test_a_dask_cluster_gives_the_same_results(smoke_reference, tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     procs = []
     try:
+        # Everything on 127.0.0.1, the HTTP servers (health, metrics) too: nothing public.
         procs.append(subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
-                                       "--port", str(port), "--no-dashboard"], env=env,
+                                       "--port", str(port), "--no-dashboard",
+                                       "--dashboard-address", "127.0.0.1:0"], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nworkers", "1",
                                        "--nthreads", "1", "--host", "127.0.0.1",
-                                       "--no-dashboard"], env=env,
+                                       "--no-dashboard", "--dashboard-address", "127.0.0.1:0"],
+                                      env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         out = tmp_path / "cluster"
         assert main(["campaign", "smoke", "--out", str(out), "--scheduler", address]) == 0

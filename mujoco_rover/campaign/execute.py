@@ -16,9 +16,11 @@ its one-line error.
 from __future__ import annotations
 
 import logging
+import signal
 import sys
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -171,16 +173,37 @@ def connect(scheduler: str):
     return client
 
 
+@contextmanager
+def _sigint_ignored():
+    """Ignore SIGINT while child processes are started (they inherit it; Python keeps an
+    inherited SIG_IGN), then restore the driver's handler. A no-op off the main thread."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:                # not the main thread: signals are not ours to set
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _client(workers: int, scheduler: str | None):
     """A Dask client and, for a local run, its cluster (closed by the caller)."""
     from distributed import Client, LocalCluster
     if scheduler is not None:
         return connect(scheduler), None
     import dask
-    with dask.config.set(WORKER_CONFIG):     # the nannies hand it to their worker processes
+    with dask.config.set(WORKER_CONFIG), _sigint_ignored():
+        # The nannies hand the config to their worker processes, which start with SIGINT
+        # ignored: Ctrl-C at a terminal reaches the whole process group, and the driver
+        # alone should handle it (closing the cluster), not each worker with a traceback.
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None,
                                worker_dashboard_address=None, env=dict(WORKER_ENV),
+                               # its HTTP routes (health, metrics) on a free local port, not
+                               # on 8787, which a dashboard of the user's may hold
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
