@@ -15,7 +15,7 @@ from analytic_model.detect import (DETECTOR_KEYS, METHODS, DetectorError, first_
                                    load_detector)
 from analytic_model.evaluation import INPUT_RESIDUALS, LOCATION_RESIDUAL, POSE_RESIDUALS, VELOCITY_RESIDUALS
 from mujoco_rover import output, runner, scenario
-from mujoco_rover.campaign.score import ROC_SCALES, score
+from mujoco_rover.campaign.score import ROC_SCALES, score, score_run_folder
 from mujoco_rover.cli import main
 from mujoco_rover.faults import FaultSpec
 
@@ -58,6 +58,15 @@ def test_combined_is_the_run_commands_diagnosis(tmp_path):
     # diagnosis.json is the combined detector framed: nothing else moved
     assert list(on_disk) == ["schema", "faults_injected", *DETECTOR_KEYS, "genisa", "evaluation"]
     json.dumps(sc, allow_nan=False)       # the ledger stores it as JSON
+    # and from the run folder alone (how a user's detector scores a kept campaign): the CSV's
+    # 10 significant digits do not move this run's verdicts
+    stored = score_run_folder(out)
+    assert stored["diagnoses"] == sc["diagnoses"] and stored["roc"] == sc["roc"]
+
+
+def test_score_run_folder_errors(tmp_path):
+    with pytest.raises(ValueError, match="no timeseries.csv"):
+        score_run_folder(tmp_path)
 
 
 def _perturbed(columns: dict, names, rng) -> dict:

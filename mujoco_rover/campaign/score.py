@@ -26,13 +26,16 @@ the ROC and the report are computed from it alone, without re-simulating):
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
 from analytic_model.detect import METHODS, Detector
 from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
+from analytic_model.evaluation import RESIDUALS
 
 from .. import output
 from ..runner import RunResult
@@ -82,21 +85,34 @@ def score(result: RunResult, detectors: Mapping[str, Detector] | None = None,
     ------
     Whatever a detector raises (the campaign records the run as failed with that line).
     """
+    return score_columns(output.detector_columns(result), result.t,
+                         extra=output.detector_extra(result),
+                         onsets=[f.onset_s for f in result.scenario.faults],
+                         detectors=detectors, thresholds=thresholds)
+
+
+def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
+                  extra: Mapping[str, np.ndarray] | None = None, onsets=(),
+                  detectors: Mapping[str, Detector] | None = None,
+                  thresholds: Mapping[str, float] | None = None) -> dict:
+    """:func:`score` from the residual columns themselves (a stored run's, for one).
+
+    ``onsets`` are the injected faults' onsets, s (empty for a fault-free run): they split the
+    residual peaks. Everything else as :func:`score`.
+    """
     detectors = METHODS if detectors is None else detectors
     thresholds = {n: float(v) for n, v in output.run_thresholds(thresholds).items()}
-    cols = output.detector_columns(result)
-    extra = output.detector_extra(result)
-    t = result.t
+    extra = dict(extra or {})
     # smoothed once per run: every built-in reads the same persistent envelopes
-    env = alarm_envelopes(cols, t)
+    env = alarm_envelopes(columns, t)
     diagnoses, roc = {}, {}
     for name, det in detectors.items():
-        diagnoses[name] = _jsonable(det(cols, t, thresholds, extra=extra))
+        diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
         roc[name] = {"scales": list(ROC_SCALES),
-                     "first_alarm_s": _jsonable(first_alarm_curve(det, cols, t, thresholds,
+                     "first_alarm_s": _jsonable(first_alarm_curve(det, columns, t, thresholds,
                                                                   ROC_SCALES, extra=extra,
                                                                   envelopes=env))}
-    onsets = [f.onset_s for f in result.scenario.faults]
+    onsets = list(onsets)
     k_on = int(np.searchsorted(t, min(onsets), side="left")) if onsets else None
     peaks = {}
     for n, e in env.items():
@@ -104,3 +120,45 @@ def score(result: RunResult, detectors: Mapping[str, Detector] | None = None,
                     "before_onset": _level(e, len(t) - 1 if k_on is None else k_on - 1),
                     "whole_run": _level(e, len(t) - 1)}
     return {"diagnoses": diagnoses, "roc": roc, "peaks": peaks, "thresholds": thresholds}
+
+
+def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
+                                           dict[str, np.ndarray], list[float]]:
+    """The residual columns, tick times, GENISA flags and fault onsets of a run folder that
+    ``mujoco-rover run`` (or ``campaign --keep-runs``) wrote: ``timeseries.csv`` and
+    ``diagnosis.json``'s ``faults_injected``.
+
+    The CSV holds 10 significant digits (:func:`mujoco_rover.output.write_timeseries`), so a
+    detector sees the residuals to about 1e-10 relative: the built-ins' verdicts are the
+    in-memory run's unless a smoothed residual lies that close to a threshold.
+
+    Raises
+    ------
+    ValueError
+        One line: a file is missing or lacks a residual column.
+    """
+    folder = Path(folder)
+    ts, dj = folder / "timeseries.csv", folder / "diagnosis.json"
+    for f in (ts, dj):
+        if not f.is_file():
+            raise ValueError(f"{str(folder)!r} is not a run folder with residuals: no {f.name}")
+    with open(ts, encoding="utf-8") as fh:
+        header = fh.readline().rstrip("\n").split(",")
+        table = np.loadtxt(fh, delimiter=",", ndmin=2)
+    col = {n: table[:, i] for i, n in enumerate(header)}
+    missing = [n for n in RESIDUALS if n not in col]
+    if missing or "t" not in col:
+        raise ValueError(f"{str(ts)!r} lacks the column(s) {', '.join(missing or ['t'])}")
+    onsets = [float(f["onset_s"]) for f in
+              json.loads(dj.read_text(encoding="utf-8")).get("faults_injected", [])]
+    extra = {n: col[n] for n in output.DETECTOR_EXTRA if n in col}
+    return {n: col[n] for n in RESIDUALS}, col["t"], extra, onsets
+
+
+def score_run_folder(folder: Path, detectors: Mapping[str, Detector] | None = None,
+                     thresholds: Mapping[str, float] | None = None) -> dict:
+    """:func:`score` of a stored run folder, without re-simulating (:func:`read_run_folder`):
+    how a user's detector is scored on a campaign kept with ``--keep-runs``."""
+    columns, t, extra, onsets = read_run_folder(folder)
+    return score_columns(columns, t, extra=extra, onsets=onsets, detectors=detectors,
+                         thresholds=thresholds)
