@@ -292,22 +292,23 @@ def load_detector(target: str) -> Detector:
     Raises
     ------
     DetectorError
-        One line: the form is wrong, the module cannot be imported, the attribute is missing,
-        or it is not callable.
+        One line, without the flag's name (the command prefixes ``--detector TARGET: ``): the
+        form is wrong, the module cannot be imported, the attribute is missing, or it is not
+        callable.
     """
     module_name, sep, attr = str(target).partition(":")
     if not sep or not module_name or not attr:
-        raise DetectorError(f"--detector {target!r}: expected MODULE:ATTR, e.g. mypkg.detect:my_detector")
+        raise DetectorError("expected MODULE:ATTR, e.g. mypkg.detect:my_detector")
     try:
         obj = importlib.import_module(module_name)
     except Exception as e:                  # whatever the user's module raises on import
         first = str(e).splitlines()[0] if str(e) else ""
-        raise DetectorError(f"--detector {target!r}: cannot import {module_name!r} "
+        raise DetectorError(f"cannot import {module_name!r} "
                             f"({type(e).__name__}{': ' + first if first else ''})") from None
     for part in attr.split("."):
         if not hasattr(obj, part):
-            raise DetectorError(f"--detector {target!r}: {module_name!r} has no attribute {attr!r}")
+            raise DetectorError(f"{module_name!r} has no attribute {attr!r}")
         obj = getattr(obj, part)
     if not callable(obj):
-        raise DetectorError(f"--detector {target!r}: {attr!r} is not callable")
+        raise DetectorError(f"{attr!r} of {module_name!r} is not callable")
     return obj
