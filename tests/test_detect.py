@@ -206,3 +206,23 @@ def test_score_peaks_bound_the_roc():
                         and sc["peaks"][n]["before_onset"] > c * THRESHOLDS[n]
                         for n in det.monitored)
             assert (first is not None and first < onset) == early, (name, c, first)
+
+
+def test_the_documented_user_detector(tmp_path, monkeypatch):
+    """docs/detectors.md's example detector, copied from the page, loads and scores a run."""
+    import re
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "detectors.md").read_text(
+        encoding="utf-8")
+    code = re.search(r"<!-- example: my_detector.py -->\n```python\n(.*?)```", doc, re.S).group(1)
+    (tmp_path / "my_detector.py").write_text(code, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mine = load_detector("my_detector:detect")
+    r = _run("sensor.x", -1.0)
+    sc = score(r, {**METHODS, "detect": mine})
+    json.dumps(sc, allow_nan=False)
+    d = sc["diagnoses"]["detect"]
+    assert [f["location"] for f in d["diagnosis"]] == ["sensor.x"], d
+    # the 2 s mean of a -1 m step passes the 0.10 m threshold a tenth of a window (0.2 s) after it
+    assert 30.0 <= d["alarm"]["first_s"] <= 30.0 + 2.0
+    assert sc["roc"]["detect"]["first_alarm_s"][ROC_SCALES.index(1.0)] == d["alarm"]["first_s"]
