@@ -364,19 +364,25 @@ def test_runs_csv(tmp_path, real_rows):
 # ----------------------------------------------------------------------------- the report
 
 
-def _md_table(text: str, heading: str) -> list[dict]:
-    """The first markdown table after ``heading``, as a list of {header: cell}."""
+def _md_table(text: str, heading: str, nth: int = 0) -> list[dict]:
+    """The ``nth`` markdown table after ``heading``, as a list of {header: cell}."""
     lines = text.splitlines()
     i = lines.index(heading)
-    while not lines[i].startswith("|"):
-        i += 1
-    header = [c.strip() for c in lines[i].strip("|").split("|")]
-    out = []
-    for line in lines[i + 2:]:
-        if not line.startswith("|"):
-            break
-        out.append(dict(zip(header, (c.strip() for c in line.strip("|").split("|")))))
-    return out
+    for _ in range(nth + 1):
+        while not lines[i].startswith("|"):
+            i += 1
+        start = i
+        while i < len(lines) and lines[i].startswith("|"):
+            i += 1
+    header = [c.strip() for c in lines[start].strip("|").split("|")]
+    return [dict(zip(header, (c.strip() for c in line.strip("|").split("|"))))
+            for line in lines[start + 2:i]]
+
+
+def _cell(group, key):
+    for part in key.split("."):
+        group = group[part]
+    return group
 
 
 def test_write_outputs_report_tables_and_figures(tmp_path, real_rows):
@@ -398,22 +404,26 @@ def test_write_outputs_report_tables_and_figures(tmp_path, real_rows):
     assert text.startswith("# Fault campaign: unit\n")
     methods = metrics["methods"]
     assert methods == ["forward", "inverse", "combined", "my/det"]
-    table = _md_table(text, "## Metrics per method")
-    assert [t["method"] for t in table] == methods
-    for t, m in zip(table, methods):
-        g = metrics["metrics"][m]["all"]
-        for head, key, kind in TABLE_COLUMNS:
-            v = g
-            for part in key.split("."):
-                v = v[part]
-            assert t[head] == fmt(v, kind), (m, head)
-    for m in methods:
-        per = _md_table(text, f"### {m}")
-        assert [t["location"] for t in per] == list(metrics["metrics"][m]["per_location"])
-        for t in per:
-            g = metrics["metrics"][m]["per_location"][t["location"]]
-            assert t["isolated right"] == fmt(g["isolation_accuracy"], "pct")
-            assert t["faulty runs"] == str(g["faulty_runs"])
+    for nth, columns in enumerate(TABLE_COLUMNS.values()):      # detection, then isolation
+        table = _md_table(text, "## Metrics per method", nth)
+        assert [t["method"] for t in table] == methods
+        for t, m in zip(table, methods):
+            for head, key, kind in columns:
+                assert t[head] == fmt(_cell(metrics["metrics"][m]["all"], key), kind), (m, head)
+        for m in methods:
+            per = _md_table(text, f"### {m}", nth)
+            assert [t["location"] for t in per] == list(metrics["metrics"][m]["per_location"])
+            for t in per:
+                g = metrics["metrics"][m]["per_location"][t["location"]]
+                for head, key, kind in columns:
+                    assert t[head] == fmt(_cell(g, key), kind), (m, t["location"], head)
+    roc = _md_table(text, "## ROC")
+    assert [t["scale"] for t in roc] == ["0.5", "1", "1.5", "2", "2.5", "3"]
+    for t in roc:
+        i = ROC_SCALES.index(float(t["scale"]))
+        for m in methods:
+            assert t[f"{m}: detected"] == fmt(metrics["roc"][m]["detection_rate"][i], "pct")
+            assert t[f"{m}: false alarm"] == fmt(metrics["roc"][m]["false_alarm_rate"][i], "pct")
     md = _md_table(text, "## Minimum detectable fault")
     want = {(loc, s): v for loc, signs in metrics["metrics"]["combined"]["min_detectable"].items()
             for s, v in signs.items()}

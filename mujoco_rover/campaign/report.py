@@ -25,8 +25,9 @@ from .metrics import _atomic, _correct, _detected
 REPORT_TITLE = "# Fault campaign"
 FIXED_FIGURES: tuple[str, ...] = ("detection_delay.png", "detection_probability.png", "roc.png")
 
-#: The columns of the metrics tables: (header, key in a group's metrics, formatter kind).
-TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
+#: The columns of the metrics tables: (header, key in a group's metrics, formatter kind); one
+#: table of detection and one of isolation, so that each fits a page.
+DETECTION_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("faulty runs", "faulty_runs", "int"),
     ("fault-free runs", "nominal_runs", "int"),
     ("detected", "detection_rate", "pct"),
@@ -34,15 +35,21 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("early alarm", "early_alarm_rate", "pct"),
     ("false alarm", "false_alarm_rate", "pct"),
     ("false alarms / h", "false_alarms_per_hour", "num"),
+    ("delay median (s)", "detection_delay_s.median", "s"),
+    ("delay p95 (s)", "detection_delay_s.p95", "s"),
+)
+ISOLATION_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("faulty runs", "faulty_runs", "int"),
     ("isolated right", "isolation_accuracy", "pct"),
     ("isolated wrong", "wrong_isolation_rate", "pct"),
     ("not isolated", "not_isolated_rate", "pct"),
-    ("detection delay median (s)", "detection_delay_s.median", "s"),
-    ("detection delay p95 (s)", "detection_delay_s.p95", "s"),
-    ("isolation delay median (s)", "isolation_delay_s.median", "s"),
+    ("delay median (s)", "isolation_delay_s.median", "s"),
+    ("delay p95 (s)", "isolation_delay_s.p95", "s"),
     ("onset error median (s)", "onset_error_s.median", "s"),
     ("size error median", "size_error_rel.median", "pct"),
+    ("size error p95", "size_error_rel.p95", "pct"),
 )
+TABLE_COLUMNS = {"detection": DETECTION_COLUMNS, "isolation": ISOLATION_COLUMNS}
 NONE = "-"
 
 
@@ -75,13 +82,21 @@ def fmt(v, kind: str) -> str:
     return str(v)
 
 
-def _table(header0: str, rows: list[tuple[str, Mapping]]) -> list[str]:
-    lines = ["| " + " | ".join([header0] + [h for h, _, _ in TABLE_COLUMNS]) + " |",
-             "|" + "---|" * (len(TABLE_COLUMNS) + 1)]
+def _table(header0: str, rows: list[tuple[str, Mapping]],
+           columns: tuple[tuple[str, str, str], ...]) -> list[str]:
+    lines = ["| " + " | ".join([header0] + [h for h, _, _ in columns]) + " |",
+             "|" + "---|" * (len(columns) + 1)]
     for name, g in rows:
         lines.append("| " + " | ".join([name] + [fmt(_get(g, k), kind)
-                                                 for _, k, kind in TABLE_COLUMNS]) + " |")
+                                                 for _, k, kind in columns]) + " |")
     return lines
+
+
+def _tables(header0: str, rows: list[tuple[str, Mapping]]) -> list[str]:
+    out = []
+    for title, columns in TABLE_COLUMNS.items():
+        out += [f"{title.capitalize()}:", ""] + _table(header0, rows, columns) + [""]
+    return out
 
 
 def _mag(v) -> str:
@@ -109,12 +124,12 @@ def report_text(metrics: Mapping, spec: Mapping) -> str:
         out += ["No finished run: nothing to report.", ""]
         return "\n".join(out)
     out += ["## Metrics per method", ""]
-    out += _table("method", [(m, metrics["metrics"][m]["all"]) for m in methods]) + [""]
+    out += _tables("method", [(m, metrics["metrics"][m]["all"]) for m in methods])
     out += ["## Metrics per location", ""]
     for m in methods:
         per = metrics["metrics"][m]["per_location"]
         out += [f"### {m}", ""]
-        out += _table("location", [(loc, g) for loc, g in per.items()]) + [""]
+        out += _tables("location", [(loc, g) for loc, g in per.items()])
     out += ["## Minimum detectable fault", "",
             "The smallest size at which every run (at least 95 % where there are 20 or more) "
             "was detected and isolated correctly; `-` where no size in the campaign was.", ""]
@@ -140,14 +155,20 @@ def report_text(metrics: Mapping, spec: Mapping) -> str:
     out += ["## ROC", "",
             "Every threshold scaled by 0.5 ... 3 (step 0.1); detection: the first alarm at or "
             "after the onset; false alarm: any alarm in a fault-free run.", "",
-            "| method | scale | detected | false alarm | early alarm |", "|---|---|---|---|---|"]
-    for m in methods:
-        r = metrics["roc"][m]
-        for i, c in enumerate(r["scales"]):
-            if round(c * 10) % 5 == 0:          # 0.5, 1.0, ..., 3.0
-                out.append(f"| {m} | {c:g} | {fmt(r['detection_rate'][i], 'pct')} | "
-                           f"{fmt(r['false_alarm_rate'][i], 'pct')} | "
-                           f"{fmt(r['early_alarm_rate'][i], 'pct')} |")
+            "| scale | " + " | ".join(f"{m}: detected | {m}: false alarm | {m}: early alarm"
+                                      for m in methods) + " |",
+            "|" + "---|" * (3 * len(methods) + 1)]
+    scales = metrics["roc"][methods[0]]["scales"]
+    for i, c in enumerate(scales):
+        if round(c * 10) % 5:                   # 0.5, 1.0, ..., 3.0 only
+            continue
+        cells = []
+        for m in methods:
+            r = metrics["roc"][m]
+            j = r["scales"].index(c) if c in r["scales"] else None
+            cells += [NONE if j is None else fmt(r[k][j], "pct")
+                      for k in ("detection_rate", "false_alarm_rate", "early_alarm_rate")]
+        out.append(f"| {c:g} | " + " | ".join(cells) + " |")
     out += ["", "![ROC curves](roc.png)", "", "## Figures", "",
             "![detection delay per location](detection_delay.png)", "",
             "![detection probability against fault size](detection_probability.png)", ""]
