@@ -1,17 +1,27 @@
 """The three detectors side by side on every fault location (docs/detectors.md, "The three methods").
 
-    python benchmarks/method_comparison.py
+    python benchmarks/method_comparison.py                 # faults, about a minute
+    python benchmarks/method_comparison.py --false-alarms  # fault-free with noise, about 3 min
 
 The serpentine (paper-nominal) and the lawnmower (lawnmower-nominal), ideal sensors, 60 s, one
 fault at 30 s per run: every location at minus and plus its design size (``tests/test_fdi.py``'s
 ``DESIGN``). Each run is scored once (``campaign.score.score``) and each method's verdict
 printed: the isolated location with its size and onset, "not isolated" with the candidates, or
 "none" (no alarm). 32 runs, about a minute on one core.
+
+``--false-alarms``: 40 fault-free runs at their scenarios' full length, ``default`` sensor noise,
+seeds 101-120 (not the calibration's) on both patterns; per method the false-alarm rate and
+false alarms per hour (``campaign.metrics``) and the false-alarm rate at threshold scales 0.5,
+1, ..., 3 (the ROC), and the signatures of the combined detector's alarms.
 """
 
 from __future__ import annotations
 
+import collections
+import sys
+
 from mujoco_rover import runner, scenario
+from mujoco_rover.campaign.metrics import compute_metrics
 from mujoco_rover.campaign.score import score
 from mujoco_rover.faults import LOCATIONS, FaultSpec
 
@@ -29,7 +39,33 @@ def verdict(d: dict) -> str:
     return "none"
 
 
+def false_alarms() -> None:
+    rows = []
+    for seed in range(101, 121):
+        for pattern in ("paper-nominal", "lawnmower-nominal"):
+            s = scenario.bundled(pattern).replace(noise="default", seed=seed)
+            rows.append({"run": len(rows), "scenario": pattern, "noise": "default", "seed": seed,
+                         "location": None, "magnitude": None, "onset_s": None,
+                         "duration_s": s.duration_s, "status": "done", "error": None,
+                         "wall_s": 0.0, "score": score(runner.run(s))})
+    m = compute_metrics(rows)
+    hours = m["simulated_s"] / 3600
+    print(f"{len(rows)} fault-free runs, {hours:.2f} simulated hours, default noise")
+    for meth in m["methods"]:
+        a, r = m["metrics"][meth]["all"], m["roc"][meth]
+        at = ", ".join(f"x{c:g}: {100 * fa:.0f} %" for c, fa in
+                       zip(r["scales"], r["false_alarm_rate"]) if round(c * 10) % 5 == 0)
+        print(f"{meth:9s} false alarms {100 * a['false_alarm_rate']:5.1f} % of runs, "
+              f"{a['false_alarms_per_hour']:5.1f} per hour; by threshold scale: {at}")
+    sig = collections.Counter(tuple(r["score"]["diagnoses"]["combined"]["signature"])
+                              for r in rows if r["score"]["diagnoses"]["combined"]["alarm"]["raised"])
+    print("combined's false-alarm signatures:", dict(sig.most_common()))
+
+
 def main() -> None:
+    if "--false-alarms" in sys.argv[1:]:
+        false_alarms()
+        return
     for pattern in ("paper-nominal", "lawnmower-nominal"):
         base = scenario.bundled(pattern).replace(duration_s=DURATION)
         for loc in LOCATIONS:
