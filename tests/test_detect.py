@@ -5,6 +5,7 @@ from ``module:attr``, and the ROC alarms equal the detectors' own alarms at scal
 from __future__ import annotations
 
 import json
+import sys
 import textwrap
 
 import numpy as np
@@ -151,7 +152,7 @@ def test_roc_alarms_are_the_detectors_own_at_scaled_thresholds():
 
 
 def test_user_detector_loads_and_scores(tmp_path, monkeypatch):
-    (tmp_path / "my_detector.py").write_text(textwrap.dedent('''
+    (tmp_path / "tiny_threshold_detector.py").write_text(textwrap.dedent('''
         import numpy as np
         def detect(columns, t, thresholds, *, extra=None):
             """Alarm when |r_y.x| first exceeds its threshold (no smoothing, no isolation)."""
@@ -163,7 +164,7 @@ def test_user_detector_loads_and_scores(tmp_path, monkeypatch):
                     "residuals": {}}
         '''), encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
-    mine = load_detector("my_detector:detect")
+    mine = load_detector("tiny_threshold_detector:detect")
     r = _run("sensor.x", -1.0)
     sc = score(r, {**METHODS, "mine": mine})
     assert set(sc["diagnoses"]) == {"forward", "inverse", "combined", "mine"}
@@ -217,6 +218,7 @@ def test_the_documented_user_detector(tmp_path, monkeypatch):
     code = re.search(r"<!-- example: my_detector.py -->\n```python\n(.*?)```", doc, re.S).group(1)
     (tmp_path / "my_detector.py").write_text(code, encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "my_detector", raising=False)   # this page's, not a cached one
     mine = load_detector("my_detector:detect")
     r = _run("sensor.x", -1.0)
     sc = score(r, {**METHODS, "detect": mine})
