@@ -5,6 +5,7 @@ from ``module:attr``, and the ROC alarms equal the detectors' own alarms at scal
 from __future__ import annotations
 
 import json
+import sys
 import textwrap
 
 import numpy as np
@@ -15,7 +16,7 @@ from analytic_model.detect import (DETECTOR_KEYS, METHODS, DetectorError, first_
                                    load_detector)
 from analytic_model.evaluation import INPUT_RESIDUALS, LOCATION_RESIDUAL, POSE_RESIDUALS, VELOCITY_RESIDUALS
 from mujoco_rover import output, runner, scenario
-from mujoco_rover.campaign.score import ROC_SCALES, score
+from mujoco_rover.campaign.score import ROC_SCALES, score, score_run_folder
 from mujoco_rover.cli import main
 from mujoco_rover.faults import FaultSpec
 
@@ -58,6 +59,15 @@ def test_combined_is_the_run_commands_diagnosis(tmp_path):
     # diagnosis.json is the combined detector framed: nothing else moved
     assert list(on_disk) == ["schema", "faults_injected", *DETECTOR_KEYS, "genisa", "evaluation"]
     json.dumps(sc, allow_nan=False)       # the ledger stores it as JSON
+    # and from the run folder alone (how a user's detector scores a kept campaign): the CSV's
+    # 10 significant digits do not move this run's verdicts
+    stored = score_run_folder(out)
+    assert stored["diagnoses"] == sc["diagnoses"] and stored["roc"] == sc["roc"]
+
+
+def test_score_run_folder_errors(tmp_path):
+    with pytest.raises(ValueError, match="no timeseries.csv"):
+        score_run_folder(tmp_path)
 
 
 def _perturbed(columns: dict, names, rng) -> dict:
@@ -142,7 +152,7 @@ def test_roc_alarms_are_the_detectors_own_at_scaled_thresholds():
 
 
 def test_user_detector_loads_and_scores(tmp_path, monkeypatch):
-    (tmp_path / "my_detector.py").write_text(textwrap.dedent('''
+    (tmp_path / "tiny_threshold_detector.py").write_text(textwrap.dedent('''
         import numpy as np
         def detect(columns, t, thresholds, *, extra=None):
             """Alarm when |r_y.x| first exceeds its threshold (no smoothing, no isolation)."""
@@ -154,7 +164,7 @@ def test_user_detector_loads_and_scores(tmp_path, monkeypatch):
                     "residuals": {}}
         '''), encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
-    mine = load_detector("my_detector:detect")
+    mine = load_detector("tiny_threshold_detector:detect")
     r = _run("sensor.x", -1.0)
     sc = score(r, {**METHODS, "mine": mine})
     assert set(sc["diagnoses"]) == {"forward", "inverse", "combined", "mine"}
@@ -197,3 +207,24 @@ def test_score_peaks_bound_the_roc():
                         and sc["peaks"][n]["before_onset"] > c * THRESHOLDS[n]
                         for n in det.monitored)
             assert (first is not None and first < onset) == early, (name, c, first)
+
+
+def test_the_documented_user_detector(tmp_path, monkeypatch):
+    """docs/detectors.md's example detector, copied from the page, loads and scores a run."""
+    import re
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "detectors.md").read_text(
+        encoding="utf-8")
+    code = re.search(r"<!-- example: my_detector.py -->\n```python\n(.*?)```", doc, re.S).group(1)
+    (tmp_path / "my_detector.py").write_text(code, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "my_detector", raising=False)   # this page's, not a cached one
+    mine = load_detector("my_detector:detect")
+    r = _run("sensor.x", -1.0)
+    sc = score(r, {**METHODS, "detect": mine})
+    json.dumps(sc, allow_nan=False)
+    d = sc["diagnoses"]["detect"]
+    assert [f["location"] for f in d["diagnosis"]] == ["sensor.x"], d
+    # the 2 s mean of a -1 m step passes the 0.10 m threshold a tenth of a window (0.2 s) after it
+    assert 30.0 <= d["alarm"]["first_s"] <= 30.0 + 2.0
+    assert sc["roc"]["detect"]["first_alarm_s"][ROC_SCALES.index(1.0)] == d["alarm"]["first_s"]
