@@ -470,3 +470,27 @@ def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsy
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no Dask scheduler answers there" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_worker_killed_part_way_loses_and_duplicates_nothing(smoke_reference, tmp_path):
+    import psutil
+
+    from mujoco_rover.campaign.execute import execute
+    c = spec_mod.resolve("smoke")
+    killed = []
+
+    def kill_a_worker(run, res):
+        if killed:
+            return
+        workers = [p for p in psutil.Process().children()
+                   if "spawn_main" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())]
+        assert len(workers) == 2
+        os.kill(workers[0].pid, signal.SIGKILL)     # with a run in flight on it
+        killed.append(workers[0].pid)
+
+    out = tmp_path / "worker-killed"
+    out.mkdir()
+    with ledger_mod.Ledger.open_for(out, c, mujoco_version="x", detectors=["combined"]) as led:
+        o = execute(c, led, workers=2, progress=False, on_result=kill_a_worker)
+    assert killed and o.done == 10 and not o.lost, o
+    assert results(out) == results(smoke_reference)
