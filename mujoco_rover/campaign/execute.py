@@ -226,7 +226,7 @@ def _bar(total: int, initial: int, enabled: bool | None):
                 return stream.isatty()
         enabled = shown(sys.stderr)
     return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, disable=not enabled,
-                dynamic_ncols=True, smoothing=0.1)
+                dynamic_ncols=True, smoothing=0.1, leave=False)   # the command prints the closing line
 
 
 def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str | None = None,

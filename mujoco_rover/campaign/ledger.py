@@ -93,12 +93,18 @@ class Ledger:
         """
         path = Path(folder) / LEDGER_NAME
         fresh = not path.exists()
-        led = cls(path)
+        try:
+            led = cls(path)
+        except sqlite3.DatabaseError as e:
+            raise LedgerError(f"{str(path)!r} is not a campaign ledger ({e})") from None
         try:
             if fresh or not led._has_meta():
                 led._init(campaign, mujoco_version, detectors)
             else:
                 led.check(campaign, mujoco_version=mujoco_version, detectors=detectors)
+        except sqlite3.DatabaseError as e:
+            led.close()
+            raise LedgerError(f"{str(path)!r} is not a campaign ledger ({e})") from None
         except BaseException:
             led.close()
             raise
