@@ -124,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "optionally write JSON (medians over repeats).")
     from .bench import add_arguments as add_bench_arguments
     add_bench_arguments(b)
+    from .campaign.command import add_arguments as add_campaign_arguments
+    add_campaign_arguments(sub)
     v = sub.add_parser("render", help="render video.mp4 of a finished run from its saved data",
                        description="Render video.mp4 into RUN_DIR from its timeseries.csv, summary.json "
                        "and diagnosis.json, without re-simulating (offscreen, MUJOCO_GL=egl by default).")
@@ -270,18 +272,18 @@ def cmd_run(args) -> int:
     out = args.out if args.out is not None else _default_out(_run_label(scenario.name, changes))
     from . import output
     from .plant import PhysicsError, PlantConfigError
-    from .runner import PLANTS, run
+    from .pipeline import run_scenario
 
     t0 = time.perf_counter()
     try:
         with output.staged_folder(out) as tmp:   # checks the folder: bad input stays one line
             _check_route(scenario, duration_given="duration_s" in changes)
             try:
-                result = run(scenario, plant_factory=PLANTS[args.plant])
+                result, diagnosis = run_scenario(scenario, plant=args.plant, folder=tmp,
+                                                 plots=not args.no_plots,
+                                                 overrides=_overrides_json(changes))
             except PlantConfigError as e:  # raised before the first tick is simulated
                 raise UsageError(f"control_rate_hz {scenario.control_rate_hz:g}: {e}") from None
-            diagnosis = output.write_run(result, tmp, plots=not args.no_plots,
-                                         overrides=_overrides_json(changes))
             if args.video:
                 from .video import VideoError
                 try:
@@ -438,8 +440,10 @@ def _main(argv: Sequence[str] | None) -> int:
         if args.command != "scenarios":
             _check_gl_env()
         from .bench import cmd_bench
+        from .campaign.command import cmd_campaign, cmd_campaign_report
         commands = {"run": cmd_run, "paper": cmd_paper, "calibrate": cmd_calibrate,
-                    "bench": cmd_bench, "render": cmd_render, "scenarios": cmd_scenarios}
+                    "bench": cmd_bench, "render": cmd_render, "scenarios": cmd_scenarios,
+                    "campaign": cmd_campaign, "campaign-report": cmd_campaign_report}
         return commands[args.command](args)
     except UsageError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)

@@ -1,0 +1,164 @@
+"""What a campaign keeps of one run: every detector's verdict, the ROC alarms and residual peaks.
+
+:func:`score` is what a worker returns for a finished run (the ledger stores it; the metrics,
+the ROC and the report are computed from it alone, without re-simulating):
+
+``diagnoses``
+    ``{method: detector dict}`` (:mod:`analytic_model.detect`): the ``alarm``, ``diagnosis``,
+    ``signature``, ``isolation`` and ``residuals`` of each method. ``diagnoses["combined"]`` is
+    the detector part of the run's ``diagnosis.json`` (:func:`mujoco_rover.output.diagnose`
+    builds it through the same detector).
+``roc``
+    ``{method: {"scales": [...], "first_alarm_s": [s | None, ...]}}``: the first alarm of the
+    method with every threshold multiplied by each scale of :data:`ROC_SCALES` (0.5 to 3.0 in
+    steps of 0.1), with the method's own alarm logic (smoothing, persistence, warm-up). A run
+    is detected at a scale if that alarm comes at or after the onset; a fault-free run with an
+    alarm is a false alarm.
+``peaks``
+    ``{residual: {"threshold", "before_onset", "whole_run"}}``: the largest level that the
+    smoothed ``|residual|`` stayed above for the persistence time after the warm-up, before the
+    first injected onset and over the whole run (the built-ins fire on that residual at a
+    threshold scale ``c`` exactly when this level exceeds ``c * threshold``); ``before_onset``
+    is the whole run's for a fault-free run, None if no full persistence window fits.
+``thresholds``
+    The thresholds the detectors were given (the shipped calibration's by default).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from analytic_model.detect import METHODS, Detector
+from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
+from analytic_model.evaluation import RESIDUALS
+
+from .. import output
+from ..runner import RunResult
+
+#: Threshold scales of the ROC curves: 0.5, 0.6, ..., 3.0 (26 points).
+ROC_SCALES: tuple[float, ...] = tuple(round(0.5 + 0.1 * i, 10) for i in range(26))
+
+
+def _jsonable(v):
+    """``v`` with NumPy scalars and arrays turned into Python values, non-finite floats into
+    None (a user's detector may return them; the ledger stores JSON)."""
+    if isinstance(v, Mapping):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    return v
+
+
+def _level(envelope: np.ndarray, k: int) -> float | None:
+    """The envelope's value at tick ``k`` (None before its first full window)."""
+    if k < 0:
+        return None
+    v = float(envelope[min(k, len(envelope) - 1)])
+    return v if math.isfinite(v) else None
+
+
+def score(result: RunResult, detectors: Mapping[str, Detector] | None = None,
+          thresholds: Mapping[str, float] | None = None) -> dict:
+    """Score one run with each detector (module docstring); JSON-serialisable.
+
+    Parameters
+    ----------
+    result : RunResult
+        A run with the onboard FDI (its ``extra`` holds the residual columns).
+    detectors : mapping of method name -> detector, optional
+        Default: :data:`analytic_model.detect.METHODS` (``forward``, ``inverse``, ``combined``).
+    thresholds : mapping of residual -> float, optional
+        Default: the shipped calibration's.
+
+    Raises
+    ------
+    Whatever a detector raises (the campaign records the run as failed with that line).
+    """
+    return score_columns(output.detector_columns(result), result.t,
+                         extra=output.detector_extra(result),
+                         onsets=[f.onset_s for f in result.scenario.faults],
+                         detectors=detectors, thresholds=thresholds)
+
+
+def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
+                  extra: Mapping[str, np.ndarray] | None = None, onsets=(),
+                  detectors: Mapping[str, Detector] | None = None,
+                  thresholds: Mapping[str, float] | None = None) -> dict:
+    """:func:`score` from the residual columns themselves (a stored run's, for one).
+
+    ``onsets`` are the injected faults' onsets, s (empty for a fault-free run): they split the
+    residual peaks. Everything else as :func:`score`.
+    """
+    detectors = METHODS if detectors is None else detectors
+    thresholds = {n: float(v) for n, v in output.run_thresholds(thresholds).items()}
+    extra = dict(extra or {})
+    # smoothed once per run: every built-in reads the same persistent envelopes
+    env = alarm_envelopes(columns, t)
+    diagnoses, roc = {}, {}
+    for name, det in detectors.items():
+        diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
+        roc[name] = {"scales": list(ROC_SCALES),
+                     "first_alarm_s": _jsonable(first_alarm_curve(det, columns, t, thresholds,
+                                                                  ROC_SCALES, extra=extra,
+                                                                  envelopes=env))}
+    onsets = list(onsets)
+    k_on = int(np.searchsorted(t, min(onsets), side="left")) if onsets else None
+    peaks = {}
+    for n, e in env.items():
+        peaks[n] = {"threshold": thresholds[n],
+                    "before_onset": _level(e, len(t) - 1 if k_on is None else k_on - 1),
+                    "whole_run": _level(e, len(t) - 1)}
+    return {"diagnoses": diagnoses, "roc": roc, "peaks": peaks, "thresholds": thresholds}
+
+
+def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
+                                           dict[str, np.ndarray], list[float]]:
+    """The residual columns, tick times, GENISA flags and fault onsets of a run folder that
+    ``mujoco-rover run`` (or ``campaign --keep-runs``) wrote: ``timeseries.csv`` and
+    ``diagnosis.json``'s ``faults_injected``.
+
+    The CSV holds 10 significant digits (:func:`mujoco_rover.output.write_timeseries`), so a
+    detector sees the residuals to about 1e-10 relative: the built-ins' verdicts are the
+    in-memory run's unless a smoothed residual lies that close to a threshold.
+
+    Raises
+    ------
+    ValueError
+        One line: a file is missing or lacks a residual column.
+    """
+    folder = Path(folder)
+    ts, dj = folder / "timeseries.csv", folder / "diagnosis.json"
+    for f in (ts, dj):
+        if not f.is_file():
+            raise ValueError(f"{str(folder)!r} is not a run folder with residuals: no {f.name}")
+    with open(ts, encoding="utf-8") as fh:
+        header = fh.readline().rstrip("\n").split(",")
+        table = np.loadtxt(fh, delimiter=",", ndmin=2)
+    col = {n: table[:, i] for i, n in enumerate(header)}
+    missing = [n for n in RESIDUALS if n not in col]
+    if missing or "t" not in col:
+        raise ValueError(f"{str(ts)!r} lacks the column(s) {', '.join(missing or ['t'])}")
+    onsets = [float(f["onset_s"]) for f in
+              json.loads(dj.read_text(encoding="utf-8")).get("faults_injected", [])]
+    extra = {n: col[n] for n in output.DETECTOR_EXTRA if n in col}
+    return {n: col[n] for n in RESIDUALS}, col["t"], extra, onsets
+
+
+def score_run_folder(folder: Path, detectors: Mapping[str, Detector] | None = None,
+                     thresholds: Mapping[str, float] | None = None) -> dict:
+    """:func:`score` of a stored run folder, without re-simulating (:func:`read_run_folder`):
+    how a user's detector is scored on a campaign kept with ``--keep-runs``."""
+    columns, t, extra, onsets = read_run_folder(folder)
+    return score_columns(columns, t, extra=extra, onsets=onsets, detectors=detectors,
+                         thresholds=thresholds)
