@@ -195,18 +195,27 @@ def test_load_detector_errors_are_one_line(target, expect, tmp_path, monkeypatch
     assert expect in msg and "\n" not in msg, msg
 
 
-def test_score_peaks_bound_the_roc():
-    """A residual's persistent peak before the onset is the level at which it would alarm
-    early: no built-in alarms before the onset at a scale whose thresholds all exceed it."""
-    r = _run("input.left", -1.0)
-    sc = score(r)
-    onset = 30.0
-    for name, det in METHODS.items():
-        for c, first in zip(ROC_SCALES, sc["roc"][name]["first_alarm_s"]):
-            early = any(sc["peaks"][n]["before_onset"] is not None
-                        and sc["peaks"][n]["before_onset"] > c * THRESHOLDS[n]
-                        for n in det.monitored)
-            assert (first is not None and first < onset) == early, (name, c, first)
+def test_score_peaks_give_the_roc():
+    """For the built-ins the residual peaks alone classify a run at any threshold scale ``c``:
+    an alarm before the onset iff some residual's persistent level before it exceeds
+    ``c x threshold``, a detection iff none does and some whole-run level does. Checked on a
+    noisy run whose low scales alarm early and a clean one."""
+    seen = set()
+    for r, onset in ((_run("sensor.y", 0.5, onset=40.0, duration=60.0, noise="default", seed=5),
+                      40.0), (_run("input.left", -1.0), 30.0)):
+        sc = score(r)
+        pk = sc["peaks"]
+        for name, det in METHODS.items():
+            for c, first in zip(ROC_SCALES, sc["roc"][name]["first_alarm_s"]):
+                early = any(pk[n]["before_onset"] is not None
+                            and pk[n]["before_onset"] > c * THRESHOLDS[n] for n in det.monitored)
+                late = any(pk[n]["whole_run"] is not None
+                           and pk[n]["whole_run"] > c * THRESHOLDS[n] for n in det.monitored)
+                assert (first is not None and first < onset) == early, (name, c, first)
+                assert (first is not None and first >= onset) == (late and not early), \
+                    (name, c, first)
+                seen.add("early" if early else "detected" if late else "quiet")
+    assert seen == {"early", "detected", "quiet"}       # every case occurred
 
 
 def test_the_documented_user_detector(tmp_path, monkeypatch):

@@ -19,7 +19,10 @@ the ROC and the report are computed from it alone, without re-simulating):
     smoothed ``|residual|`` stayed above for the persistence time after the warm-up, before the
     first injected onset and over the whole run (the built-ins fire on that residual at a
     threshold scale ``c`` exactly when this level exceeds ``c * threshold``); ``before_onset``
-    is the whole run's for a fault-free run, None if no full persistence window fits.
+    is the whole run's for a fault-free run, None if no full persistence window fits. For a
+    built-in these classify the run at any scale ``c``, not only the stored ones: an early
+    alarm iff some read residual's ``before_onset`` exceeds ``c * threshold``, else a
+    detection (or, fault-free, a false alarm) iff some ``whole_run`` does.
 ``thresholds``
     The thresholds the detectors were given (the shipped calibration's by default).
 """
