@@ -144,26 +144,18 @@ _OVERRIDES = (("fault", "faults", "--fault"), ("duration", "duration_s", "--dura
 
 
 def _scenario_from_args(args):
-    """The scenario to run, and the overrides the flags made (summary.json key -> value)."""
+    """The scenario to run, and the overrides the flags made (``RunFlags.changes``)."""
     from .faults import FaultSpecError, parse_fault_spec
+    from .pipeline import RunFlags, apply_flags
     from .scenario import ScenarioError, resolve
 
     try:
         s = resolve(args.scenario)
-        changes = {}
-        for name, key, _ in _OVERRIDES:
-            value = getattr(args, name)
-            if value is not None:
-                changes[key] = (tuple(parse_fault_spec(f) for f in value) if key == "faults"
-                                else value)
-        return (s.replace(**changes) if changes else s), changes
+        faults = None if args.fault is None else tuple(parse_fault_spec(f) for f in args.fault)
+        flags = RunFlags(seed=args.seed, duration_s=args.duration, noise=args.noise, faults=faults)
+        return apply_flags(s, flags), flags
     except (ScenarioError, FaultSpecError) as e:
         raise UsageError(str(e)) from None
-
-
-def _overrides_json(changes: dict) -> dict:
-    """The overrides as ``summary.json`` records them (faults as in its ``scenario.faults``)."""
-    return {k: [f.to_dict() for f in v] if k == "faults" else v for k, v in changes.items()}
 
 
 def _overrides_text(changes: dict) -> str:
@@ -268,7 +260,8 @@ def cmd_run(args) -> int:
     _video_defaults(args)
     if args.video:
         _video_check(args)
-    scenario, changes = _scenario_from_args(args)
+    scenario, flags = _scenario_from_args(args)
+    changes = flags.changes()
     out = args.out if args.out is not None else _default_out(_run_label(scenario.name, changes))
     from . import output
     from .plant import PhysicsError, PlantConfigError
@@ -281,7 +274,7 @@ def cmd_run(args) -> int:
             try:
                 result, diagnosis = run_scenario(scenario, plant=args.plant, folder=tmp,
                                                  plots=not args.no_plots,
-                                                 overrides=_overrides_json(changes))
+                                                 overrides=flags.overrides())
             except PlantConfigError as e:  # raised before the first tick is simulated
                 raise UsageError(f"control_rate_hz {scenario.control_rate_hz:g}: {e}") from None
             if args.video:

@@ -38,6 +38,18 @@ class RunFlags:
     noise: str | None = None
     faults: tuple[FaultSpec, ...] | None = None
 
+    def changes(self) -> dict:
+        """The flags given, as ``Scenario`` fields (``--fault``, ``--duration``, ``--seed``,
+        ``--noise`` order: the order of ``summary.json``'s ``overrides`` and of the run line)."""
+        given = {"faults": None if self.faults is None else tuple(self.faults),
+                 "duration_s": self.duration_s, "seed": self.seed, "noise": self.noise}
+        return {k: v for k, v in given.items() if v is not None}
+
+    def overrides(self) -> dict:
+        """``summary.json``'s ``overrides``: the flags given (faults as in ``scenario.faults``)."""
+        return {k: [f.to_dict() for f in v] if k == "faults" else v
+                for k, v in self.changes().items()}
+
 
 def apply_flags(scenario: Scenario, flags: RunFlags) -> Scenario:
     """``scenario`` with the given flags applied (validated like any scenario).
@@ -47,15 +59,7 @@ def apply_flags(scenario: Scenario, flags: RunFlags) -> Scenario:
     ScenarioError
         One line naming the problem (e.g. a fault onset outside the run).
     """
-    changes = {}
-    if flags.seed is not None:
-        changes["seed"] = flags.seed
-    if flags.duration_s is not None:
-        changes["duration_s"] = flags.duration_s
-    if flags.noise is not None:
-        changes["noise"] = flags.noise
-    if flags.faults is not None:
-        changes["faults"] = tuple(flags.faults)
+    changes = flags.changes()
     if not changes:
         return scenario
     try:

@@ -376,6 +376,14 @@ def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path, capsys):
     assert main(["run", "paper-nominal", "--noise", "none", "--seed", "1", "--duration", "6",
                  "--out", str(single), "--no-plots"]) == 0
     assert (kept / "diagnosis.json").read_text() == (single / "diagnosis.json").read_text()
+    # and the same summary.json but for the overrides, which say what the campaign replaced:
+    # a fault-free campaign run drops the scenario's faults (there is no `run` flag for that)
+    kept_summary = json.loads((kept / "summary.json").read_text())
+    single_summary = json.loads((single / "summary.json").read_text())
+    assert kept_summary.pop("overrides") == {"faults": [], "duration_s": 6.0, "seed": 1,
+                                             "noise": "none"}
+    assert single_summary.pop("overrides") == {"duration_s": 6.0, "seed": 1, "noise": "none"}
+    assert kept_summary == single_summary
     combined = rows[0]["score"]["diagnoses"]["combined"]
     diag = json.loads((single / "diagnosis.json").read_text())
     assert combined == {k: diag[k] for k in combined}

@@ -100,7 +100,9 @@ def run_task(task: Task) -> dict:
                 result, _ = run_scenario(task.scenario)
             else:
                 with staged_folder(Path(task.keep_dir) / f"run-{task.run.run:05d}") as tmp:
-                    result, _ = run_scenario(task.scenario, folder=tmp)
+                    # the run folder `mujoco-rover run` writes for these flags, overrides included
+                    result, _ = run_scenario(task.scenario, folder=tmp,
+                                             overrides=task.run.flags().overrides())
             sc = score_result(result, detectors)
         return {"run": task.run.run, "status": "done", "error": None,
                 "wall_s": time.perf_counter() - t0, "score": sc}
