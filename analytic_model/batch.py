@@ -59,6 +59,8 @@ from .onboard import residual_columns
 from .saturation import project as saturation_project
 from .saturation import difference_band_steps as saturation_band
 from .stiction import project as stiction_project
+from .targets import TargetFilter
+from .targets import estimate as estimate_targets
 
 __all__ = ["BatchGenisa", "genisa_steps", "parallel_velocities", "dead_reckon", "fdi_columns",
            "array_tanh"]
@@ -372,7 +374,8 @@ def dead_reckon(pose0, stages, dt: float) -> np.ndarray:
 
 def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
                 u_limits: tuple[float, float] = (-12.0, 12.0), tol: float = 1e-10,
-                max_iter: int = 20, fd_step: float = 1e-6) -> tuple[dict[str, np.ndarray], dict]:
+                max_iter: int = 20, fd_step: float = 1e-6, accel: np.ndarray | None = None,
+                target_filter: TargetFilter | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """The residual columns and GENISA statistics of a run, as :class:`OnboardFDI` gives them.
 
     Parameters
@@ -384,6 +387,12 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
         Measurements ``y_k`` (``u v r x y psi``).
     U : ndarray, shape (N, 2)
         Commanded voltages ``u_k`` [V].
+    accel : ndarray, shape (N, 2), optional
+        Accelerometer ``[f_x, f_y]`` (row ``k``: the mean specific force over step ``k - 1``)
+        [m/s^2]; used with ``target_filter``.
+    target_filter : TargetFilter, optional
+        Where GENISA's start velocities and targets come from (:mod:`analytic_model.targets`):
+        None, the measured velocities and their differences (the paper's form).
 
     Returns
     -------
@@ -424,18 +433,21 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
              "nonconverged_steps": 0, "bound_steps": 0, "yaw_stuck_steps": 0,
              "saturated_steps": 0, "tol": tol}
     if n > 1:
-        targets = np.column_stack([(Y[1:, 0] - Y[:-1, 0]) / dt, (Y[1:, 2] - Y[:-1, 2]) / dt])
-        g = genisa_steps(p, dt, Y[:-1, :3], targets, u_limits, tol, max_iter, fd_step)
+        NU, targets = estimate_targets(Y, accel, dt, target_filter)
+        g = genisa_steps(p, dt, NU[:-1], targets, u_limits, tol, max_iter, fd_step)
         YH[1:, :3] = YO[1:, :3]
-        # Steps GENISA did not converge on are dead-reckoned along the measured velocities
-        # (analytic_model.residuals.sensor_pose_step), the others through GENISA's step.
+        # Steps GENISA did not converge on are dead-reckoned along the estimated (without a
+        # filter: measured) velocities (analytic_model.residuals.sensor_pose_step), the others
+        # through GENISA's step.
         bad = ~g.converged
-        y0, y1 = Y[:-1, :3], Y[1:, :3]
+        y0, y1 = NU[:-1], NU[1:]
         mid = 0.5 * (y0 + y1)
         stages = tuple(tuple(np.where(bad, m[:, i], st[i]) for i in range(3))
                        for st, m in zip(g.stages, (y0, mid, mid, y1)))
         YH[:, 3:] = dead_reckon(Y[0, 3:], stages, dt)
         lim, sa = saturation_project(p, g.u_hat, U[:-1], g.stages, u_limits)
+        # The stiction set is decided on the measured yaw rates (the start's yaw rate is the
+        # measured one with and without a filter).
         d_lo, d_hi, touched = saturation_band(p, g.u_hat, g.stages)
         yaw, st = stiction_project(p, dt, g.u_hat, U[:-1], Y[:, 2], g.converged, u_limits,
                                    skip=sa, at_limit=touched, d_band=(d_lo, d_hi))

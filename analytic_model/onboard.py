@@ -48,6 +48,7 @@ from .integrate import rk4_step
 from .params import RoverParams
 from .residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel
 from .stiction import YawStiction
+from .targets import TargetEstimator, TargetFilter
 
 INPUT_NAMES: tuple[str, ...] = ("left", "right")
 
@@ -96,12 +97,17 @@ class OnboardFDI:
     genisa_options : GenisaOptions, optional
     f, integrator : callable, optional
         Model and one-step integrator shared by the forward model and GENISA.
+    target_filter : TargetFilter, optional
+        Where GENISA's start velocities and targets come from (:mod:`analytic_model.targets`):
+        None, the measured velocities and their differences (the paper's form); a filter needs
+        the accelerometer in :meth:`step`.
     """
 
     def __init__(self, params: RoverParams, dt: float, u_limits: tuple[float, float] = (-12.0, 12.0),
                  genisa_options: GenisaOptions | None = None, f: Callable = rover_f,
-                 integrator: Callable = rk4_step):
+                 integrator: Callable = rk4_step, target_filter: TargetFilter | None = None):
         self.params, self.dt, self.f, self.integrator = params, dt, f, integrator
+        self.targets = TargetEstimator(dt, target_filter)
         lo, hi = u_limits
         # tol 1e-10 m/s^2 (not the 1e-8 default): the drift-bounded pose is the sum of 10^4
         # accepted GENISA steps, and with the model as the plant it must stay exact to 1e-9 m
@@ -128,10 +134,14 @@ class OnboardFDI:
         self._stuck: list[bool] = []
         self._saturated: list[bool] = []
 
-    def step(self, y: Sequence[float], u: Sequence[float]) -> None:
-        """Take tick ``k``: its measurement ``y_k`` (6,) and commanded voltages ``u_k`` (2,)."""
+    def step(self, y: Sequence[float], u: Sequence[float],
+             accel: Sequence[float] | None = None) -> None:
+        """Take tick ``k``: its measurement ``y_k`` (6,), commanded voltages ``u_k`` (2,) and,
+        with a target filter, the accelerometer's ``[f_x, f_y]`` (its mean over step ``k - 1``)."""
         y = [float(v) for v in y]
         u = [float(v) for v in u]
+        est = self.targets
+        est.step(y, accel)
         if self._parallel is None:
             self._parallel = ParallelModel(self.params, self.dt, y, self.f, self.integrator)
             self._gen = DriftBoundedGenerator(self._parallel, self.genisa, y)
@@ -139,17 +149,18 @@ class OnboardFDI:
             self._yhat_ol.append(list(y))
         else:
             self._yhat_ol.append(self._parallel.x_hat)
-            yhat, res = self._gen.step(self._prev_y, y)
+            start = est.start
+            yhat, res = self._gen.step_from(start, est.target, est.nu)
             self._yhat.append(yhat)
             u_hat, sat = res.u_hat, False
             if self._limited:
                 u_hat, sat = saturation.estimate_step(self.params, res.u_hat, self._u[-1],
-                                                      self._prev_y, self.dt, self.u_limits)
+                                                      start, self.dt, self.u_limits)
             stuck = False
             if not sat:
                 below_limit = None
                 if self._limited:
-                    p, g_u, start = self.params, res.u_hat, self._prev_y
+                    p, g_u = self.params, res.u_hat
 
                     def below_limit():
                         return saturation.difference_band(

@@ -137,16 +137,24 @@ class DriftBoundedGenerator:
         """Take the new measurement ``y_k``; returns ``(y_hat_k, genisa_result_{k-1})``.
 
         ``y_hat_k`` holds the parallel model's velocities for tick ``k`` (the caller has stepped
-        it with ``u_{k-1}``) and the pose dead-reckoned over step ``k-1``.
+        it with ``u_{k-1}``) and the pose dead-reckoned over step ``k-1``, whose GENISA step
+        starts at the measured velocities ``y_prev`` and targets their differences.
         """
         dt = self.dt
         target = ((y[0] - y_prev[0]) / dt, (y[2] - y_prev[2]) / dt)
-        start = (y_prev[0], y_prev[1], y_prev[2], self.pose[0], self.pose[1], self.pose[2])
-        res = self.genisa.step(start, target)
+        return self.step_from(y_prev, target, y)
+
+    def step_from(self, start: Sequence[float], target: Sequence[float], end: Sequence[float]):
+        """As :meth:`step`, with GENISA's start velocities ``[u, v, r]`` and targets given
+        (:mod:`analytic_model.targets`); ``end`` is the velocity estimate at the end of the
+        step, along which (from ``start``) a step GENISA did not converge on is dead-reckoned."""
+        dt = self.dt
+        x0 = (start[0], start[1], start[2], self.pose[0], self.pose[1], self.pose[2])
+        res = self.genisa.step(x0, target)
         if res.converged:
-            end = self.genisa.x_next
-            self.pose = [end[3], end[4], end[5]]
+            x1 = self.genisa.x_next
+            self.pose = [x1[3], x1[4], x1[5]]
         else:
-            self.pose = sensor_pose_step(self.pose, y_prev, y, dt)
+            self.pose = sensor_pose_step(self.pose, start, end, dt)
         nu = self.parallel.x_hat
         return [nu[0], nu[1], nu[2], self.pose[0], self.pose[1], self.pose[2]], res

@@ -38,12 +38,27 @@ class AnalyticPlant:
 
     def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
         self._x = [0.0, 0.0, 0.0, float(pose[0]), float(pose[1]), float(pose[2])]
+        self._sf = (0.0, 0.0)
         return np.array(self._x)
 
     def step(self, u_applied: np.ndarray) -> np.ndarray:
         lo, hi = self.ctrl_range
         u = [min(max(float(v), lo), hi) for v in u_applied]
-        self._x = rk4_step(f, self._x, u, self.control_period_s, self.params)
+        x0 = self._x
+        self._x = x1 = rk4_step(f, x0, u, self.control_period_s, self.params)
+        # Mean specific force over the step (planar, no gravity term): the world-frame velocity
+        # change over the step in the body axes of the mid-step heading.
+        dt = self.control_period_s
+        vx = [math.cos(x[5]) * x[0] - math.sin(x[5]) * x[1] for x in (x0, x1)]
+        vy = [math.sin(x[5]) * x[0] + math.cos(x[5]) * x[1] for x in (x0, x1)]
+        ax, ay = (vx[1] - vx[0]) / dt, (vy[1] - vy[0]) / dt
+        c, s = math.cos(0.5 * (x0[5] + x1[5])), math.sin(0.5 * (x0[5] + x1[5]))
+        self._sf = (c * ax + s * ay, -s * ax + c * ay)
         if not all(math.isfinite(v) for v in self._x):
             raise FloatingPointError("the analytic plant's state became non-finite")
         return np.array(self._x)
+
+    def aux_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """The mean specific force over the last step (m/s^2, body axes) and the wheel angles:
+        NaN, the model has no wheels (:meth:`mujoco_rover.plant.MujocoPlant.aux_truth`)."""
+        return np.array(self._sf), np.full(4, np.nan)

@@ -15,6 +15,11 @@ index   name   meaning                                                    unit
 5       psi    heading, continuous (not wrapped to +-pi)                   rad
 ======= ====== ========================================================== =====
 
+Besides the state, the plant gives what the IMU and the wheel encoders sense
+(:meth:`MujocoPlant.aux_truth`): the mean specific force at the chassis frame origin over the last
+control period in body axes, and the four wheel angles (hinge ``qpos``, positive rolling
+forwards: every wheel axis is the chassis +y).
+
 Physics warnings, NaN or Inf in the state stop the run with :class:`PhysicsError`.
 
 This module is part of "the system" and never imports ``analytic_model``.
@@ -32,6 +37,8 @@ import numpy as np
 LEFT_ACTUATORS = ("motor_fl", "motor_rl")
 RIGHT_ACTUATORS = ("motor_fr", "motor_rr")
 WHEEL_JOINTS = ("wheel_fl", "wheel_rl", "wheel_fr", "wheel_rr")
+#: The encoders' order (the ``y.w_*`` columns): fl, fr, rl, rr.
+ENCODER_JOINTS = ("wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr")
 CHASSIS_BODY = "chassis"
 
 
@@ -99,6 +106,11 @@ class MujocoPlant:
         self._ctrl = self.data.ctrl
         self._left_ids = [int(i) for i in self._left]
         self._right_ids = [int(i) for i in self._right]
+        jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ENCODER_JOINTS]
+        if min(jid) < 0:
+            raise ValueError("the MJCF lacks the wheel_fl/fr/rl/rr joints")
+        self._wheel_qadr = [int(m.jnt_qposadr[j]) for j in jid]
+        self._gravity = m.opt.gravity.copy()
         self.reset()
 
     def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
@@ -110,6 +122,8 @@ class MujocoPlant:
         d.qpos[q:q + 2] = x, y
         d.qpos[q + 3:q + 7] = math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)
         mujoco.mj_forward(m, d)
+        # At rest the specific force is minus gravity (in body axes: 0, 0 on level ground).
+        self._sf = self._body_axes(self._qpos.tolist()[q + 3:q + 7], -self._gravity)[:2]
         # The quaternion holds psi modulo 2 pi; the whole turns go into the unwrapping offset, so
         # a start heading beyond +-pi is reported as given (with 0 turns, the per-tick unwrap
         # corrects one 2 pi only: psi = 10 read back as 3.717).
@@ -129,8 +143,38 @@ class MujocoPlant:
             ctrl[i] = v_l
         for i in self._right_ids:
             ctrl[i] = v_r
+        q, v = self._qadr, self._vadr
+        vel0 = self._qvel[v:v + 3].copy()
+        quat0 = self._qpos.tolist()[q + 3:q + 7]
         mujoco.mj_step(self.model, self.data, nstep=self.nstep)
-        return self._checked_state()
+        state = self._checked_state()
+        # Mean specific force over the period: the mean world-frame acceleration is exactly the
+        # velocity change over the period; minus gravity; in the body axes of the mid-period
+        # attitude (the normalised mean of the two quaternions; its error is of order
+        # (omega dt)^2 of the force, 1e-4 relative at 1 rad/s).
+        quat1 = self._qpos.tolist()[q + 3:q + 7]
+        acc = (self._qvel[v:v + 3] - vel0) / self.control_period_s
+        self._sf = self._body_axes([a + b for a, b in zip(quat0, quat1)], acc - self._gravity)[:2]
+        return state
+
+    @staticmethod
+    def _body_axes(quat, vec):
+        """``vec`` (world) in the body axes of the (not necessarily unit) quaternion ``quat``."""
+        w, x, y, z = quat
+        n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w * n, x * n, y * n, z * n
+        # R^T vec, R the body-to-world rotation of the quaternion.
+        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        return R.T @ vec
+
+    def aux_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the IMU and the encoders sense now: the mean specific force ``[f_x, f_y]``
+        (m/s^2, body axes, at the chassis frame origin) over the last control period (minus
+        gravity at rest after :meth:`reset`), and the wheel angles ``fl fr rl rr`` (rad)."""
+        qpos = self._qpos
+        return np.array(self._sf), np.array([qpos[i] for i in self._wheel_qadr])
 
     @property
     def time(self) -> float:

@@ -4,16 +4,19 @@ Per control tick ``k`` (time ``t_k = k * dt``)::
 
     x_k   = plant state                      (truth)
     y_k   = sensors(x_k) + f_y(t_k)          (sensor boundary)
+    a_k   = IMU specific force and wheel speeds over [t_k-1, t_k]  (y_aux: y.ax ... y.w_rr)
     v_d, psi_d = guidance(y_k)
     u_k   = controller(v_d, psi_d, y_k)      (commanded voltages; 0 V once the last waypoint
                                               is reached: mission complete, motors off)
     u_A,k = clip(u_k + f_u(t_k))             (input boundary; MuJoCo's ctrlrange clips)
     plant advances nstep physics steps with u_A,k held
 
-Row ``k`` of the result holds ``t_k, x_k, y_k, u_k, u_A,k``. Python runs once per tick; the
+Row ``k`` of the result holds ``t_k, x_k, y_k, u_k, u_A,k`` and the IMU and encoder samples. Python runs once per tick; the
 physics steps run inside one ``mj_step(..., nstep)`` call.
 
-The onboard FDI (residual generation, paper Fig. 6) sees only ``y_k`` and ``u_k``. Nothing in the
+The onboard FDI (residual generation, paper Fig. 6) sees only the measurements and ``u_k``
+(with noisy sensors its GENISA targets come from the accelerometer through a Kalman filter tuned
+to the preset's datasheet figures, :func:`target_filter`). Nothing in the
 loop depends on its output, and its output at tick ``k`` depends on ticks ``0 .. k`` only, so the
 runner computes it after the loop over the recorded ``y`` and ``u`` in one vectorised pass
 (:func:`analytic_model.batch.fdi_columns`): the numbers a rover running
@@ -34,7 +37,7 @@ from .control import Controller
 from .faults import INPUT_NAMES, OUTPUT_NAMES, FaultSchedule
 from .guidance import LOSGuidance
 from .scenario import Scenario
-from .sensors import Sensors
+from .sensors import AUX_CHANNELS, PRESETS, Sensors, aux_rng
 
 
 class Plant(Protocol):
@@ -95,6 +98,27 @@ CORE_COLUMNS: tuple[str, ...] = (
     + tuple(f"u.{n}" for n in INPUT_NAMES)
     + tuple(f"u_a.{n}" for n in INPUT_NAMES)
 )
+#: The IMU accelerometer (m/s^2) and wheel encoder (rad/s) columns, after the ``ref.*`` ones.
+AUX_COLUMNS: tuple[str, ...] = tuple(f"y.{n}" for n in AUX_CHANNELS)
+
+
+def target_filter(noise: str, dt: float):
+    """The onboard GENISA target filter for a sensor preset
+    (:class:`analytic_model.targets.TargetFilter`), or None for ideal sensors (the paper's
+    differenced velocities).
+
+    The rover's onboard software is tuned to the datasheets of the sensors it carries: the
+    filter takes the preset's white figures for the accelerometer and the velocity sensor, the
+    velocity's sample period, and as the bias prior the BMI088's zero-g offset (20 mg) whether
+    or not the preset draws one.
+    """
+    from analytic_model.targets import TargetFilter
+    p = PRESETS[noise]
+    if not (p.u.sigma or p.ax.sigma):
+        return None
+    return TargetFilter(accel_sigma=p.ax.sigma, velocity_sigma=p.u.sigma,
+                        velocity_period=p.u.period_ticks(dt),
+                        bias_sigma0=0.020 * 9.81)
 
 
 @dataclass
@@ -110,6 +134,10 @@ class RunResult:
         True state ``[u, v, r, x, y, psi]``.
     y : ndarray (N, 6)
         Measurements (with noise and sensor faults).
+    y_aux : ndarray (N, 6)
+        IMU and encoder samples ``[ax, ay, w_fl, w_fr, w_rl, w_rr]`` (m/s^2, rad/s; the means over
+        the period ending at each tick, :mod:`mujoco_rover.sensors`); NaN where the plant has no
+        such sensor.
     u : ndarray (N, 2)
         Commanded voltages ``[V_L, V_R]``, V.
     u_a : ndarray (N, 2)
@@ -144,12 +172,16 @@ class RunResult:
     ctrl_range: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     genisa: dict | None = None
+    y_aux: np.ndarray | None = None
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (N, ncol) table of ``timeseries.csv``."""
         names = list(CORE_COLUMNS) + ["ref.speed_d", "ref.heading_d", "ref.waypoint"]
         cols = [self.t[:, None], self.x, self.y, self.u, self.u_a,
                 self.speed_d[:, None], self.heading_d[:, None], self.active_wp[:, None]]
+        if self.y_aux is not None:
+            names += list(AUX_COLUMNS)
+            cols.append(self.y_aux)
         for k, v in self.extra.items():
             names.append(k)
             cols.append(np.asarray(v, dtype=float)[:, None])
@@ -194,7 +226,9 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                f"scenario's {scenario.control_period_s:g} s")
     n = scenario.n_ticks
     rng = np.random.default_rng(scenario.seed)
-    sensors = Sensors(scenario.noise, rng)
+    sensors = Sensors(scenario.noise, rng, dt, aux_rng(scenario.seed))
+    aux_truth = getattr(plant, "aux_truth", None)
+    no_aux = (np.zeros(2), np.full(4, np.nan))
     faults = FaultSchedule(scenario.faults)
     waypoints = scenario.resolved_waypoints()
     guidance = LOSGuidance(waypoints, scenario.start[:2], scenario.guidance)
@@ -204,6 +238,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     t = np.arange(n) * dt
     X = np.empty((n, 6))
     Y = np.empty((n, 6))
+    YA = np.empty((n, 6))
     U = np.empty((n, 2))
     UA = np.empty((n, 2))
     SPD = np.empty(n)
@@ -219,6 +254,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     for k in range(n):
         tk = t[k]
         y = faults.apply_sensor(sensors.measure(x), tk)
+        YA[k] = sensors.measure_aux(*(aux_truth() if aux_truth is not None else no_aux))
         g = guidance.update(tk, y[3], y[4], y[5])
         if guidance.finished:
             u = controller.stop()
@@ -233,9 +269,11 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
 
     result = RunResult(scenario=scenario, t=t, x=X, y=Y, u=U, u_a=UA, speed_d=SPD, heading_d=HDG,
                        active_wp=WP, waypoints=waypoints, reached_s=guidance.reached_s.copy(),
-                       ctrl_range=np.array([lo, hi]))
+                       ctrl_range=np.array([lo, hi]), y_aux=YA)
     if onboard:
         from analytic_model import batch
-        cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi))
+        cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi),
+                                                accel=YA[:, :2],
+                                                target_filter=target_filter(scenario.noise, dt))
         result.extra.update(cols)
     return result
