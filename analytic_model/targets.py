@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -125,17 +126,43 @@ def _noise(tf: TargetFilter, dt: float) -> tuple[float, float, float]:
     return (dt * tf.accel_sigma) ** 2, dt * tf.bias_rw ** 2, tf.velocity_sigma ** 2
 
 
+#: The gains are frozen once a whole velocity period changes them by less than this (relative):
+#: from then on the filter is the periodic steady-state one (tick 7814 for ``default``, 13620 for
+#: ``field``, measured); the difference is far below the data's rounding effects.
+FREEZE_RTOL = 1e-9
+
+
+@lru_cache(maxsize=32)
+def _gain_schedule(tf: TargetFilter, dt: float) -> tuple[tuple, tuple]:
+    """``(prefix, period)``: the gains of ticks ``0 .. len(prefix)-1``, then ``period`` repeated."""
+    qa, qb, r = _noise(tf, dt)
+    p = (r, 0.0, tf.bias_sigma0 ** 2)
+    m = tf.velocity_period
+    out: list = [None]
+    k = 0
+    for k in range(1, 10_000_000):
+        p, g = _covariance_step(p, dt, qa, qb, r, k % m == 0)
+        out.append(g)
+        if g is not None and k >= 2 * m:
+            h = out[k - m]
+            if (abs(g[0] - h[0]) <= FREEZE_RTOL * abs(g[0])
+                    and abs(g[1] - h[1]) <= FREEZE_RTOL * abs(g[1])):
+                break
+    # the last full period (ticks k-m+1 .. k) repeats from tick k+1 on
+    return tuple(out), tuple(out[k - m + 1:k + 1])
+
+
 def kalman_gains(tf: TargetFilter, dt: float, n: int) -> list:
     """The gains ``(k_speed, k_bias)`` of ticks ``0 .. n-1`` (None where no fresh sample, and at
     tick 0, where the first sample sets the speed and the bias prior is ``bias_sigma0``): they do
-    not depend on the data. The same arithmetic as :class:`TargetEstimator`."""
-    qa, qb, r = _noise(tf, dt)
-    p = (r, 0.0, tf.bias_sigma0 ** 2)
-    out = [None]
-    for k in range(1, n):
-        p, g = _covariance_step(p, dt, qa, qb, r, k % tf.velocity_period == 0)
-        out.append(g)
-    return out
+    not depend on the data, and are frozen at their periodic steady state once it is reached
+    (:data:`FREEZE_RTOL`). Cached per filter; the same gains as :class:`TargetEstimator`'s."""
+    prefix, period = _gain_schedule(tf, float(dt))
+    if n <= len(prefix):
+        return list(prefix[:n])
+    rest = n - len(prefix)
+    m = len(period)
+    return list(prefix) + list(period) * (rest // m) + list(period[:rest % m])
 
 
 def steady_state_variance(tf: TargetFilter, dt: float, ticks: int = 200_000) -> float:
@@ -169,10 +196,14 @@ class TargetEstimator:
         self.start: list[float] | None = None
         self.target: tuple[float, float] | None = None
         self._k = 0
-        self._bx = self._by = 0.0
+        self._bx = 0.0
         if tf is not None:
-            self._q = _noise(tf, dt)
-            self._p = (self._q[2], 0.0, tf.bias_sigma0 ** 2)
+            self._prefix, self._period = _gain_schedule(tf, float(dt))
+
+    def _gain(self, k: int):
+        if k < len(self._prefix):
+            return self._prefix[k]
+        return self._period[(k - len(self._prefix)) % len(self._period)]
 
     def step(self, y: Sequence[float], acc: Sequence[float] | None = None) -> None:
         """Take tick ``k``: ``y_k`` (6,) and the accelerometer's ``[f_x, f_y]`` (its mean over
@@ -180,36 +211,29 @@ class TargetEstimator:
         dt = self.dt
         k = self._k
         self._k += 1
+        v, r = float(y[1]), float(y[2])
         if self.tf is None:
-            nu = [float(y[0]), float(y[1]), float(y[2])]
+            nu = [float(y[0]), v, r]
             if k:
                 prev = self.nu
                 self.start = prev
                 self.target = ((nu[0] - prev[0]) / dt, (nu[2] - prev[2]) / dt)
             self.nu = nu
             return
-        r = float(y[2])
         if k == 0:
-            self.nu = [float(y[0]), float(y[1]), r]
+            self.nu = [float(y[0]), v, r]
             return
         u0, v0, r0 = self.nu
-        fx, fy = float(acc[0]), float(acc[1])
-        rm = 0.5 * (r0 + r)
-        a_u = fx - self._bx + v0 * rm
-        a_v = fy - self._by - u0 * rm
-        u1, v1 = u0 + dt * a_u, v0 + dt * a_v
-        qa, qb, rv = self._q
-        self._p, g = _covariance_step(self._p, dt, qa, qb, rv, k % self.tf.velocity_period == 0)
+        a_u = float(acc[0]) - self._bx + v0 * (0.5 * (r0 + r))
+        u1 = u0 + dt * a_u
+        g = self._gain(k)
         if g is not None:
-            k0, k1 = g
-            e_u, e_v = float(y[0]) - u1, float(y[1]) - v1
-            u1 += k0 * e_u
-            v1 += k0 * e_v
-            self._bx += k1 * e_u
-            self._by += k1 * e_v
+            e = float(y[0]) - u1
+            u1 += g[0] * e
+            self._bx += g[1] * e
         self.start = [u0, v0, r0]
         self.target = (a_u, (r - r0) / dt)
-        self.nu = [u1, v1, r]
+        self.nu = [u1, v, r]
 
 
 def estimate(Y: np.ndarray, A: np.ndarray | None, dt: float,
@@ -236,13 +260,27 @@ def estimate(Y: np.ndarray, A: np.ndarray | None, dt: float,
                          f"{None if A is None else np.shape(A)}")
     if not np.isfinite(A).all():
         raise ValueError("the accelerometer samples must be finite")
-    est = TargetEstimator(dt, tf)
-    NU = np.empty((n, 3))
-    TG = np.empty((max(n - 1, 0), 2))
-    step = est.step
-    for k, (y, a) in enumerate(zip(Y[:, :3].tolist(), A.tolist())):
-        step(y, a)
-        NU[k] = est.nu
-        if k:
-            TG[k - 1] = est.target
+    # TargetEstimator.step's arithmetic, written out over lists (the same operations in the same
+    # order: the two forms agree to the bit, tested); the gains are data-independent.
+    gains = kalman_gains(tf, dt, n)
+    YU, YV, YR = (Y[:, i].tolist() for i in range(3))
+    FX = A[:, 0].tolist()
+    u0 = YU[0]
+    bx = 0.0
+    su, au = [u0], []
+    keep_u, keep_a = su.append, au.append
+    for k in range(1, n):
+        r0 = YR[k - 1]
+        a_u = FX[k] - bx + YV[k - 1] * (0.5 * (r0 + YR[k]))
+        u1 = u0 + dt * a_u
+        g = gains[k]
+        if g is not None:
+            e = YU[k] - u1
+            u1 += g[0] * e
+            bx += g[1] * e
+        keep_u(u1)
+        keep_a(a_u)
+        u0 = u1
+    NU = np.column_stack([su, Y[:, 1], Y[:, 2]])
+    TG = np.column_stack([np.array(au, dtype=float).reshape(-1), (Y[1:, 2] - Y[:-1, 2]) / dt])
     return NU, TG

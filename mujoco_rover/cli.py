@@ -16,6 +16,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Sequence
 
+from .sensors import PRESETS
+
 EXIT_USAGE = 2
 EXIT_PHYSICS = 3
 PROG = "mujoco-rover"
@@ -92,7 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "repeatable; replaces the scenario's faults")
     r.add_argument("--seed", type=_seed, help="seed of the run's random draws (default: the scenario's)")
     r.add_argument("--duration", type=_positive("--duration", "a finite time"), metavar="S", help="simulated time in s (default: the scenario's)")
-    r.add_argument("--noise", choices=("none", "default"), help="sensor noise preset (default: the scenario's, none)")
+    r.add_argument("--noise", choices=tuple(PRESETS),
+                   help="sensor preset: none (ideal, the paper), default (white noise) or field "
+                        "(10 Hz held GNSS, drifting biases, quantised encoders); default: the scenario's, none")
     r.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: a new folder under runs/)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     r.add_argument("--video", action="store_true",

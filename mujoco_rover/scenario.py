@@ -24,7 +24,7 @@ import numpy as np
 from .control import ControlSettings, PIDGains
 from .faults import FaultSpec, FaultSpecError, check_onsets
 from .guidance import PATTERNS, GuidanceSettings
-from .sensors import NOISE_PRESETS
+from .sensors import PRESETS as NOISE_PRESETS
 
 
 class ScenarioError(ValueError):
@@ -60,7 +60,9 @@ class Scenario:
     seed : int
         Seed of every random draw of the run (sensor noise).
     noise : str
-        Sensor noise preset: ``"none"`` (ideal, the paper) or ``"default"``.
+        Sensor preset (:data:`mujoco_rover.sensors.PRESETS`): ``"none"`` (ideal, the paper),
+        ``"default"`` (white noise) or ``"field"`` (10 Hz held GNSS, Gauss-Markov position
+        error, gyro bias walk, accelerometer offset, quantised encoders).
     start : tuple of float
         Initial pose ``(x, y, psi)``, m and rad; the rover starts at rest.
     waypoints : tuple of (float, float) or None

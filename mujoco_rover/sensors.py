@@ -235,8 +235,8 @@ class Sensors:
 
     Parameters
     ----------
-    noise : str
-        A key of :data:`PRESETS`.
+    noise : str or SensorPreset
+        A key of :data:`PRESETS`, or a preset.
     rng : numpy.random.Generator
         Source of the chassis channels' white noise (the scenario's ``default_rng(seed)``).
     dt : float
@@ -245,14 +245,18 @@ class Sensors:
         Source of everything else (:func:`aux_rng`); default ``aux_rng(0)``.
     """
 
-    def __init__(self, noise: str, rng: np.random.Generator, dt: float = 0.01,
+    def __init__(self, noise: str | SensorPreset, rng: np.random.Generator, dt: float = 0.01,
                  aux: np.random.Generator | None = None):
-        if noise not in PRESETS:
+        if isinstance(noise, SensorPreset):
+            p = noise
+        elif noise in PRESETS:
+            p = PRESETS[noise]
+        else:
             raise ValueError(f"unknown noise preset {noise!r}; expected one of {', '.join(PRESETS)}")
-        self.noise = noise
-        self.preset = p = PRESETS[noise]
+        self.noise = p.name
+        self.preset = p
         self.dt = dt
-        self.sigma = NOISE_PRESETS[noise]
+        self.sigma = np.array([c.sigma for c in p.chassis()])
         self._noisy = bool(self.sigma.any())
         self._white = p.is_white()
         self._rng = rng

@@ -1,0 +1,116 @@
+"""GENISA's convergence, the fault-free spread of ``r_u`` and the one-pass FDI's speed under each
+sensor preset, on routes and seeds the calibration never used (docs/genisa.md, issue 21).
+
+    python benchmarks/genisa_noise.py
+
+For each preset (``none``, ``default``, ``field``) it runs, fault-free for 100 s: the serpentine
+(``paper-nominal``) and the lawnmower (``lawnmower-nominal``) with seeds 101 and 102, and random
+waypoint drives with waypoint seeds 41 and 42 (seeds 103, 104); the calibration's runs are seeds
+0-3 and random waypoints 21-22. It prints, per preset: GENISA's non-converged steps with the
+targets as they are now (:mod:`analytic_model.targets`), with the paper's differenced
+velocities on the same logs, and (a diagnosis the rover cannot make) with the true accelerations; the fault-free spread of ``r_u`` (standard deviation per tick, and of
+the detector's 1 s trailing mean, after 5 s, up to the last tick of the run), for both targets; the step of ``r_u.left``
+for ``input.left=-1@30`` on the serpentine (mean from 31 to 40 s against fault-free, and the delay
+until its 1 s trailing mean first passes -0.5 V); the one-pass FDI's wall time per 100 s (best of
+3). About 4 minutes on a free core.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from analytic_model import batch, calibration
+from analytic_model.evaluation import trailing_mean
+from mujoco_rover import runner, scenario
+from mujoco_rover.scenario import Pattern, Scenario
+from mujoco_rover.sensors import PRESETS
+
+DT = 0.01
+WINDOW = 100  # the detector's 1 s trailing mean
+
+
+def routes(noise: str) -> list[Scenario]:
+    out = []
+    for name in ("paper-nominal", "lawnmower-nominal"):
+        for seed in (101, 102):
+            out.append(scenario.bundled(name).replace(noise=noise, seed=seed))
+    for wp, seed in ((41, 103), (42, 104)):
+        out.append(Scenario(name=f"random-{wp}", duration_s=100.0, noise=noise, seed=seed,
+                            pattern=Pattern("random", (("seed", float(wp)),))))
+    return out
+
+
+def fdi(p, r, noise, filtered=True):
+    tf = runner.target_filter(noise, DT) if filtered else None
+    return batch.fdi_columns(p, DT, r.y, r.u, u_limits=tuple(r.ctrl_range),
+                             accel=r.y_aux[:, :2], target_filter=tf)
+
+
+def main() -> None:
+    p = calibration.default_params()
+    for noise in PRESETS:
+        steps = bad = bad_paper = bad_true = 0
+        sd, sd_mean = {"left": [], "right": []}, {"left": [], "right": []}
+        sd0, sd0_mean = {"left": [], "right": []}, {"left": [], "right": []}
+        print(f"== {noise}")
+        for s in routes(noise):
+            r = runner.run(s)
+            g = r.genisa
+            c0, g0 = fdi(p, r, noise, filtered=False)
+            # For diagnosis only (the rover never sees it): the true step-mean accelerations from
+            # the true velocities, so what is left is the plant, not the targets.
+            X = r.x
+            true = batch.genisa_steps(p, DT, X[:-1, :3], np.diff(X[:, [0, 2]], axis=0) / DT,
+                                      tuple(r.ctrl_range))
+            n_true = int((~true.converged).sum())
+            steps += g["steps"]
+            bad += g["nonconverged_steps"]
+            bad_paper += g0["nonconverged_steps"]
+            bad_true += n_true
+            keep = r.t[:-1] >= 5.0
+            for side in ("left", "right"):
+                for cols, a, b in ((r.extra, sd, sd_mean), (c0, sd0, sd0_mean)):
+                    ru = cols[f"r_u.{side}"][:-1]
+                    a[side].append(ru[keep].std())
+                    b[side].append(trailing_mean(ru, WINDOW)[keep].std())
+            print(f"  {s.name} seed {s.seed}: {g['nonconverged_steps']} of {g['steps']} not "
+                  f"converged ({g0['nonconverged_steps']} with differenced velocities, {n_true} "
+                  f"with the true accelerations)")
+        print(f"  GENISA converged on {100 * (1 - bad / steps):.2f} % of {steps} steps "
+              f"({bad} not); with the paper's differenced velocities {100 * (1 - bad_paper / steps):.2f} % "
+              f"({bad_paper} not); with the true accelerations {100 * (1 - bad_true / steps):.2f} % "
+              f"({bad_true} not)")
+        for side in ("left", "right"):
+            print(f"  fault-free r_u.{side}: std per tick {np.mean(sd[side]):.3f} V, "
+                  f"std of the 1 s mean {np.mean(sd_mean[side]):.3f} V (mean over the runs); "
+                  f"with differenced velocities {np.mean(sd0[side]):.3f} V and "
+                  f"{np.mean(sd0_mean[side]):.3f} V")
+
+        base = scenario.bundled("paper-nominal").replace(noise=noise, seed=101)
+        nom = runner.run(base)
+        flt = runner.run(base.replace(faults=scenario.bundled("paper-input-fault").faults))
+        for label, filtered in (("targets now", True), ("differenced velocities", False)):
+            cn, _ = fdi(p, nom, noise, filtered)
+            cf, _ = fdi(p, flt, noise, filtered)
+            t = nom.t[:-1]
+            w = (t >= 31.0) & (t < 40.0)
+            step = cf["r_u.left"][:-1][w].mean() - cn["r_u.left"][:-1][w].mean()
+            tm = trailing_mean(cf["r_u.left"][:-1], WINDOW)
+            after = np.flatnonzero((t >= 30.0) & (tm < -0.5))
+            delay = t[after[0]] - 30.0 if after.size else float("nan")
+            print(f"  input.left=-1@30 ({label}): step of r_u.left {step:+.3f} V; its 1 s mean "
+                  f"passes -0.5 V {delay:.2f} s after the onset")
+
+        walls = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            fdi(p, nom, noise)
+            walls.append(time.perf_counter() - t0)
+        print(f"  one-pass FDI: {1000 * min(walls):.0f} ms per 100 s ({100 / min(walls):.0f}x real time, "
+              f"best of 3)")
+
+
+if __name__ == "__main__":
+    main()
