@@ -11,9 +11,11 @@ it needs the whole log: a rover running live uses :class:`OnboardFDI`.
 
 Why it can be vectorised (the model's structure, :mod:`analytic_model.dynamics`):
 
-- **GENISA steps are independent.** Each step starts from the *measured* velocities ``y_k`` and
-  targets the measured step-mean accelerations ``(y_k+1 - y_k) / dt`` (:mod:`analytic_model.onboard`);
-  the body accelerations do not depend on the pose (``g(eta) = 0``). So all ``N - 1`` Newton
+- **GENISA steps are independent.** Each step starts from given velocities and targets given
+  step-mean accelerations (:mod:`analytic_model.targets`: the measured velocities and their
+  differences with ideal sensors; the accelerometer-aided filter's surge speed and the
+  accelerometer's mean specific force with noisy ones, computed first, in one pass over the
+  log); the body accelerations do not depend on the pose (``g(eta) = 0``). So all ``N - 1`` Newton
   problems are solved together, element-wise on arrays (:func:`genisa_steps`), each with its own
   iteration count, convergence flag and bound flag.
 - **Poses are sums.** Given the velocities at the four RK4 stages of every step, the heading is a
@@ -38,9 +40,9 @@ forward differences once per step at that guess and then refreshed by Broyden's 
 (``jacobian="fd-once"``; ``"fd"`` recomputes it at every iterate), with no contraction-triggered
 refresh (a step that stops contracting runs to the cap and is flagged). At converged steps the
 inputs agree with the streaming ones within the tolerance (tested). At a step flagged not
-converged (a contact or noise spike in the measured accelerations that no voltage explains
+converged (a contact or noise spike in the target accelerations that no voltage explains
 within the traction limit and the voltage limits) the inputs are wherever each solver stopped,
-so the two forms differ there; both dead-reckon such a step along the measured velocities
+so the two forms differ there; both dead-reckon such a step along the start velocities
 (:func:`analytic_model.residuals.sensor_pose_step`), so the poses agree over the whole run
 (tested, with sensor noise).
 """

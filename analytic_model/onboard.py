@@ -6,10 +6,13 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
 - output residuals ``r_y = y - y_hat`` from the drift-bounded generator (the detector's) and
   ``r_y_ol`` from the paper's open-loop parallel model (:mod:`analytic_model.residuals`);
 - input residuals ``r_u = u_hat - u`` from GENISA (:mod:`analytic_model.genisa`), driven by
-  the measured accelerations ``(y_nu,k+1 - y_nu,k) / dt`` of surge and yaw (measured
-  velocities differenced over one tick: one tick of delay, and velocity noise enters
-  amplified by ``sqrt(2) / dt``), each step started from the measured velocities; the same
-  GENISA steps advance the drift-bounded generator's pose. On a step where the rover does not
+  step-mean surge and yaw accelerations from :mod:`analytic_model.targets`: with ideal sensors
+  the measured velocities differenced over one tick (the paper's form; velocity noise would
+  enter amplified by ``sqrt(2) / dt``), each step started from the measured velocities; with
+  noisy sensors (``target_filter``) the accelerometer's mean specific force, bias-corrected by a
+  Kalman filter that fuses it with the velocity sensor, each step started from the filter's
+  surge speed. Either way one tick of delay and no filter lag. The same GENISA steps advance
+  the drift-bounded generator's pose. On a step where the rover does not
   turn, the yaw channel of the inverse is set-valued (Coulomb stiction) and the reported
   ``u_hat`` is chosen in that set by :mod:`analytic_model.stiction`. On a step where a side is
   at its traction limit at all four RK4 stages the inverse is set-valued too, and

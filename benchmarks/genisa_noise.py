@@ -10,8 +10,9 @@ waypoint drives with waypoint seeds 41 and 42 (seeds 103, 104); the calibration'
 targets as they are now (:mod:`analytic_model.targets`), with the paper's differenced
 velocities on the same logs, and (a diagnosis the rover cannot make) with the true accelerations; the fault-free spread of ``r_u`` (standard deviation per tick, and of
 the detector's 1 s trailing mean, after 5 s, up to the last tick of the run), for both targets; the step of ``r_u.left``
-for ``input.left=-1@30`` on the serpentine (mean from 31 to 40 s against fault-free, and the delay
-until its 1 s trailing mean first passes -0.5 V); the one-pass FDI's wall time per 100 s (best of
+for ``input.left=-1@30`` on the serpentine (mean from 31 to 40 s against fault-free; the first
+ticks after the onset against the fault-free run, which draws the same noise; and when its 1 s
+trailing mean first passes -0.5 V); the one-pass FDI's wall time per 100 s (best of
 3). About 4 minutes on a free core.
 """
 
@@ -97,10 +98,17 @@ def main() -> None:
             t = nom.t[:-1]
             w = (t >= 31.0) & (t < 40.0)
             step = cf["r_u.left"][:-1][w].mean() - cn["r_u.left"][:-1][w].mean()
+            # The two runs draw the same noise, so before their paths part the difference of
+            # their r_u is the fault's own response: its first ticks after the onset.
+            k0 = int(np.searchsorted(t, 30.0 - 1e-9))
+            first = (cf["r_u.left"] - cn["r_u.left"])[k0:k0 + 5]
+            past = np.flatnonzero(first < -0.5)
             tm = trailing_mean(cf["r_u.left"][:-1], WINDOW)
             after = np.flatnonzero((t >= 30.0) & (tm < -0.5))
             delay = t[after[0]] - 30.0 if after.size else float("nan")
-            print(f"  input.left=-1@30 ({label}): step of r_u.left {step:+.3f} V; its 1 s mean "
+            print(f"  input.left=-1@30 ({label}): step of r_u.left {step:+.3f} V; against the "
+                  f"fault-free run, ticks 0-4 after the onset {np.array2string(first, precision=2)} V "
+                  f"(first past -0.5 V: tick {past[0] if past.size else 'none'}); the 1 s mean "
                   f"passes -0.5 V {delay:.2f} s after the onset")
 
         walls = []

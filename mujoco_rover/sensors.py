@@ -38,9 +38,9 @@ The accelerometer sits at the chassis frame origin (the point whose velocity ``u
 physical accelerometer averages through its anti-alias filter; its sample at tick ``k`` is taken
 as the mean specific force over ``[t_k-1, t_k]`` (the plant computes it exactly from the change
 of the world-frame velocity over the period, :meth:`mujoco_rover.plant.MujocoPlant.step`). Specific
-force is acceleration minus gravity in body axes, so on a slope of pitch ``theta`` and roll
-``phi`` it carries ``-g sin(theta)`` in ``x`` and ``g cos(theta) sin(phi)`` in ``y`` besides
-``u_dot - v r`` and ``v_dot + u r``: the plant's truth includes them (the chassis rocks a little
+force is acceleration minus gravity in body axes (``f = a + g e_up``), so on a slope it
+carries ``+g sin(theta)`` in ``x`` for a nose-up pitch ``theta`` and ``-g cos(theta) sin(phi)`` in
+``y`` for a roll ``phi`` raising the right side, besides ``u_dot - v r`` and ``v_dot + u r``: the plant's truth includes them (the chassis rocks a little
 on the flat ground when it turns); a rover on a slope removes them with its attitude estimate.
 
 Sensor faults (:mod:`mujoco_rover.faults`) are added after the noise to the six chassis channels,

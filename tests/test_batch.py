@@ -214,3 +214,33 @@ def test_runner_uses_the_one_pass_fdi():
     for k, v in cols.items():
         assert np.array_equal(r.extra[k], v, equal_nan=True), k
     assert r.genisa == stats
+
+
+def test_one_pass_fdi_matches_the_tick_form_with_the_target_filter():
+    """The field sensors (10 Hz held GNSS velocity) and the accelerometer-aided target filter
+    (analytic_model.targets): the two forms get the same starts and targets to the bit, so the
+    same steps converge, the inputs agree within GENISA's tolerance there (bound 1e-8 V as
+    above) and the poses to the summed tolerance over the run (1e-7 m, 1e-8 rad)."""
+    from mujoco_rover import runner, scenario
+    s = scenario.bundled("paper-input-fault").replace(duration_s=35.0, noise="field", seed=8)
+    r = runner.run(s, onboard=False)
+    tf = runner.target_filter("field", DT)
+    A = r.y_aux[:, :2]
+    fdi = OnboardFDI(P, DT, target_filter=tf)
+    for y, u, a in zip(r.y, r.u, A):
+        fdi.step(y, u, a)
+    ref, ref_stats = fdi.columns(), fdi.genisa_stats()
+    cols, stats = batch.fdi_columns(P, DT, r.y, r.u, accel=A, target_filter=tf)
+    assert np.array_equal(cols["genisa.converged"], ref["genisa.converged"])
+    assert stats["nonconverged_steps"] == ref_stats["nonconverged_steps"] < 0.02 * len(r.y)
+    assert np.array_equal(cols["genisa.yaw_stuck"], ref["genisa.yaw_stuck"])
+    conv = ref["genisa.converged"].astype(bool)
+    for side in ("left", "right"):
+        d = np.abs(cols[f"uhat.{side}"] - ref[f"uhat.{side}"])[conv]
+        assert np.nanmax(d) < 1e-8, (side, np.nanmax(d))
+    for name, bound in (("x", 1e-7), ("y", 1e-7), ("psi", 1e-8)):
+        d = np.abs(cols[f"yhat.{name}"] - ref[f"yhat.{name}"]).max()
+        assert d < bound, (name, d)
+    # the runner's columns are the one-pass ones with this filter
+    with_fdi = runner.run(s)
+    assert np.array_equal(with_fdi.extra["r_u.left"], cols["r_u.left"], equal_nan=True)
