@@ -329,6 +329,7 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
     # Warm-up run: imports, caches, and the recorded signals the replays use.
     say("warm-up pipeline run (records y, u, u_a)")
     rec = runner.run(scen)
+    tf = runner.target_filter(scen.noise, scen.control_period_s)   # None for ideal sensors
     probe = MujocoPlant(scen.control_period_s)
     probe.reset(scen.start)
     nstep, n = probe.nstep, scen.n_ticks
@@ -386,7 +387,8 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
 
     def m_fdi_alone():
         t0 = _clock()
-        cols, _ = batch.fdi_columns(params, scen.control_period_s, rec.y, rec.u, u_limits=(lo, hi))
+        cols, _ = batch.fdi_columns(params, scen.control_period_s, rec.y, rec.u, u_limits=(lo, hi),
+                                    accel=rec.y_aux[:, :2], target_filter=tf)
         evaluation.evaluate({k: cols[k] for k in evaluation.RESIDUALS}, rec.t, thresholds,
                             yaw_stuck=cols["genisa.yaw_stuck"])
         wc = _since(t0)
@@ -397,12 +399,12 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         return wc, {}
 
     def m_fdi_ticks():
-        fdi = OnboardFDI(params, scen.control_period_s, u_limits=(lo, hi))
-        Y, U = rec.y, rec.u
+        fdi = OnboardFDI(params, scen.control_period_s, u_limits=(lo, hi), target_filter=tf)
+        Y, U, A = rec.y, rec.u, rec.y_aux[:, :2]
         step = fdi.step
         t0 = _clock()
         for k in range(n):
-            step(Y[k], U[k])
+            step(Y[k], U[k], A[k])
         wc = _since(t0)
         if "fdi_ticks_max_abs_diff" not in checks:
             cols = fdi.columns()

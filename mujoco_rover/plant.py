@@ -110,7 +110,6 @@ class MujocoPlant:
         if min(jid) < 0:
             raise ValueError("the MJCF lacks the wheel_fl/fr/rl/rr joints")
         self._wheel_qadr = [int(m.jnt_qposadr[j]) for j in jid]
-        self._gravity = m.opt.gravity.copy()
         self.reset()
 
     def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
@@ -123,7 +122,8 @@ class MujocoPlant:
         d.qpos[q + 3:q + 7] = math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)
         mujoco.mj_forward(m, d)
         # At rest the specific force is minus gravity (in body axes: 0, 0 on level ground).
-        self._sf = self._body_axes(self._qpos.tolist()[q + 3:q + 7], -self._gravity)[:2]
+        self._gravity = [float(gi) for gi in m.opt.gravity]
+        self._sf = self._body_axes(self._qpos[q + 3:q + 7].tolist(), [-gi for gi in self._gravity])
         # The quaternion holds psi modulo 2 pi; the whole turns go into the unwrapping offset, so
         # a start heading beyond +-pi is reported as given (with 0 turns, the per-tick unwrap
         # corrects one 2 pi only: psi = 10 read back as 3.717).
@@ -144,30 +144,32 @@ class MujocoPlant:
         for i in self._right_ids:
             ctrl[i] = v_r
         q, v = self._qadr, self._vadr
-        vel0 = self._qvel[v:v + 3].copy()
-        quat0 = self._qpos.tolist()[q + 3:q + 7]
+        qvel, qpos = self._qvel, self._qpos
+        vel0 = qvel[v:v + 3].tolist()
+        quat0 = qpos[q + 3:q + 7].tolist()
         mujoco.mj_step(self.model, self.data, nstep=self.nstep)
         state = self._checked_state()
         # Mean specific force over the period: the mean world-frame acceleration is exactly the
         # velocity change over the period; minus gravity; in the body axes of the mid-period
         # attitude (the normalised mean of the two quaternions; its error is of order
         # (omega dt)^2 of the force, 1e-4 relative at 1 rad/s).
-        quat1 = self._qpos.tolist()[q + 3:q + 7]
-        acc = (self._qvel[v:v + 3] - vel0) / self.control_period_s
-        self._sf = self._body_axes([a + b for a, b in zip(quat0, quat1)], acc - self._gravity)[:2]
+        quat1 = qpos[q + 3:q + 7].tolist()
+        h = 1.0 / self.control_period_s
+        g = self._gravity
+        acc = [(a - b) * h - gi for a, b, gi in zip(qvel[v:v + 3].tolist(), vel0, g)]
+        self._sf = self._body_axes([a + b for a, b in zip(quat0, quat1)], acc)
         return state
 
     @staticmethod
-    def _body_axes(quat, vec):
-        """``vec`` (world) in the body axes of the (not necessarily unit) quaternion ``quat``."""
+    def _body_axes(quat, vec) -> tuple[float, float]:
+        """The body x and y components of the world vector ``vec`` for the (not necessarily
+        unit) quaternion ``quat`` (``R^T vec``, ``R`` its body-to-world rotation)."""
         w, x, y, z = quat
         n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
         w, x, y, z = w * n, x * n, y * n, z * n
-        # R^T vec, R the body-to-world rotation of the quaternion.
-        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-        return R.T @ vec
+        a, b, c = vec
+        return ((1 - 2 * (y * y + z * z)) * a + 2 * (x * y + w * z) * b + 2 * (x * z - w * y) * c,
+                2 * (x * y - w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z + w * x) * c)
 
     def aux_truth(self) -> tuple[np.ndarray, np.ndarray]:
         """What the IMU and the encoders sense now: the mean specific force ``[f_x, f_y]``
