@@ -17,6 +17,10 @@ genisa
     Generic inverse simulation: :class:`Genisa` (streaming), :func:`invert` (batch), output maps.
 stiction
     The input estimate where the inverse is set-valued (the rover not turning: Coulomb stiction).
+targets
+    GENISA's start velocities and step-mean acceleration targets from the measurements: the
+    differenced velocities (ideal sensors), or a Kalman filter fusing the accelerometer with the
+    velocity sensor (:class:`targets.TargetFilter`).
 residuals, onboard
     The parallel model and drift-bounded output residuals; :class:`onboard.OnboardFDI`, the
     residual generation a rover runs tick by tick.

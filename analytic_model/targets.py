@@ -12,21 +12,25 @@ where those two things come from. It sees the measured channels only (``y.*``), 
     one step in nine.
 
 :class:`TargetFilter` (noisy sensors)
-    **Surge and sway** (one filter per axis, state ``[s, b]``: the speed and the accelerometer's
-    bias). The accelerometer's sample at ``t_k+1`` is the mean specific force over step ``k``
-    (:mod:`mujoco_rover.sensors`), ``f_x = u_dot - v r`` and ``f_y = v_dot + u r`` in body axes on
-    level ground, so the step-mean accelerations are, without differencing anything::
+    **Surge**: a Kalman filter with state ``[u, b]``, the surge speed and the accelerometer's
+    bias. The accelerometer's sample at ``t_k+1`` is the mean specific force over step ``k``
+    (:mod:`mujoco_rover.sensors`), ``f_x = u_dot - v r`` in body axes on level ground, so the
+    step-mean surge acceleration is, without differencing anything::
 
-        a_u,k = f_x,k+1 - b_x,k + v_k r_mid,k        a_v,k = f_y,k+1 - b_y,k - u_k r_mid,k
+        a_u,k = f_x,k+1 - b_k + v_k r_mid,k
 
-    (``r_mid`` the mean of the two gyro readings, the coupling at mid-step; ``u_k, v_k`` and the
-    biases the filter's estimates at ``t_k``). The filter predicts ``s_k+1 = s_k + dt a_k``,
-    ``b_k+1 = b_k`` (a random walk of ``bias_rw`` per sqrt(s)), and corrects with the measured
-    speed at each fresh velocity sample (every tick, or every ``velocity_period`` ticks for a
-    10 Hz GNSS held between fixes: a held value is not a new measurement). GENISA's step ``k``
-    starts at the filter's ``s_k`` (posterior) and targets ``a_u,k``. The gains follow the
-    covariance recursion from the prior ``P_0`` and do not depend on the data
-    (:func:`kalman_gains`).
+    (``v_k`` the measured sway speed, ``r_mid`` the mean of the two gyro readings: the coupling
+    at mid-step; ``b_k`` the bias estimate at ``t_k``). The filter predicts
+    ``u_k+1 = u_k + dt a_u,k``, ``b_k+1 = b_k`` (a random walk of ``bias_rw`` per sqrt(s)), and
+    corrects with the measured surge speed at each fresh velocity sample (every tick, or every
+    ``velocity_period`` ticks for a 10 Hz GNSS held between fixes: a held value is not a new
+    measurement). GENISA's step ``k`` starts at the filter's ``u_k`` (posterior) and targets
+    ``a_u,k``. The gains follow the covariance recursion from the prior ``P_0`` and do not depend
+    on the data (:func:`kalman_gains`).
+    **Sway** is not a target; its start stays the measured ``v``. (Filtering it with ``f_y``
+    too was tried: the roll of the rocking chassis enters ``f_y`` as ``g sin(phi)`` and the
+    filter's ``v`` took it as a bias, which made the dead-reckoned pose drift more: peak
+    ``r_y.y`` 0.214 m against 0.199 m on paper-nominal with ``default``, seed 1.)
     **Yaw**: no sensor measures the yaw acceleration, and the gyro is good: its differenced noise
     (``sqrt(2) 0.002 / 0.01 = 0.28 rad/s^2``) does not take steps past the traction limit
     (measured: true surge targets with the noisy gyro differenced converge on as many steps as
@@ -67,7 +71,7 @@ __all__ = ["TargetFilter", "TargetEstimator", "estimate", "kalman_gains", "stead
 
 @dataclass(frozen=True)
 class TargetFilter:
-    """Tuning of the surge/sway Kalman filter, from the sensors' datasheets (all 1 sigma).
+    """Tuning of the surge Kalman filter, from the sensors' datasheets (all 1 sigma).
 
     Parameters
     ----------

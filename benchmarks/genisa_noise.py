@@ -7,7 +7,8 @@ For each preset (``none``, ``default``, ``field``) it runs, fault-free for 100 s
 (``paper-nominal``) and the lawnmower (``lawnmower-nominal``) with seeds 101 and 102, and random
 waypoint drives with waypoint seeds 41 and 42 (seeds 103, 104); the calibration's runs are seeds
 0-3 and random waypoints 21-22. It prints, per preset: GENISA's non-converged steps with the
-targets as they are now (:mod:`analytic_model.targets`), with the paper's differenced
+accelerometer-aided target filter (:mod:`analytic_model.targets`, ``runner.filter_for``; the
+runner uses it for the presets in ``runner.FILTERED_PRESETS``), with the paper's differenced
 velocities on the same logs, and (a diagnosis the rover cannot make) with the true accelerations; the fault-free spread of ``r_u`` (standard deviation per tick, and of
 the detector's 1 s trailing mean, after 5 s, up to the last tick of the run), for both targets; the step of ``r_u.left``
 for ``input.left=-1@30`` on the serpentine (mean from 31 to 40 s against fault-free; the first
@@ -44,7 +45,10 @@ def routes(noise: str) -> list[Scenario]:
 
 
 def fdi(p, r, noise, filtered=True):
-    tf = runner.target_filter(noise, DT) if filtered else None
+    """The one-pass FDI on a run's log: with the preset's target filter (runner.filter_for,
+    whether or not the runner uses it for this preset) or with the paper's differenced
+    velocities."""
+    tf = runner.filter_for(noise, DT) if filtered else None
     return batch.fdi_columns(p, DT, r.y, r.u, u_limits=tuple(r.ctrl_range),
                              accel=r.y_aux[:, :2], target_filter=tf)
 
@@ -55,10 +59,11 @@ def main() -> None:
         steps = bad = bad_paper = bad_true = 0
         sd, sd_mean = {"left": [], "right": []}, {"left": [], "right": []}
         sd0, sd0_mean = {"left": [], "right": []}, {"left": [], "right": []}
-        print(f"== {noise}")
+        used = "the filter" if runner.target_filter(noise, DT) else "differenced velocities"
+        print(f"== {noise} (the runner uses {used})")
         for s in routes(noise):
-            r = runner.run(s)
-            g = r.genisa
+            r = runner.run(s, onboard=False)
+            c1, g = fdi(p, r, noise, filtered=True)
             c0, g0 = fdi(p, r, noise, filtered=False)
             # For diagnosis only (the rover never sees it): the true step-mean accelerations from
             # the true velocities, so what is left is the plant, not the targets.
@@ -72,14 +77,14 @@ def main() -> None:
             bad_true += n_true
             keep = r.t[:-1] >= 5.0
             for side in ("left", "right"):
-                for cols, a, b in ((r.extra, sd, sd_mean), (c0, sd0, sd0_mean)):
+                for cols, a, b in ((c1, sd, sd_mean), (c0, sd0, sd0_mean)):
                     ru = cols[f"r_u.{side}"][:-1]
                     a[side].append(ru[keep].std())
                     b[side].append(trailing_mean(ru, WINDOW)[keep].std())
             print(f"  {s.name} seed {s.seed}: {g['nonconverged_steps']} of {g['steps']} not "
                   f"converged ({g0['nonconverged_steps']} with differenced velocities, {n_true} "
                   f"with the true accelerations)")
-        print(f"  GENISA converged on {100 * (1 - bad / steps):.2f} % of {steps} steps "
+        print(f"  GENISA with the filter converged on {100 * (1 - bad / steps):.2f} % of {steps} steps "
               f"({bad} not); with the paper's differenced velocities {100 * (1 - bad_paper / steps):.2f} % "
               f"({bad_paper} not); with the true accelerations {100 * (1 - bad_true / steps):.2f} % "
               f"({bad_true} not)")
@@ -92,7 +97,7 @@ def main() -> None:
         base = scenario.bundled("paper-nominal").replace(noise=noise, seed=101)
         nom = runner.run(base)
         flt = runner.run(base.replace(faults=scenario.bundled("paper-input-fault").faults))
-        for label, filtered in (("targets now", True), ("differenced velocities", False)):
+        for label, filtered in (("target filter", True), ("differenced velocities", False)):
             cn, _ = fdi(p, nom, noise, filtered)
             cf, _ = fdi(p, flt, noise, filtered)
             t = nom.t[:-1]
@@ -111,13 +116,14 @@ def main() -> None:
                   f"(first past -0.5 V: tick {past[0] if past.size else 'none'}); the 1 s mean "
                   f"passes -0.5 V {delay:.2f} s after the onset")
 
-        walls = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            fdi(p, nom, noise)
-            walls.append(time.perf_counter() - t0)
-        print(f"  one-pass FDI: {1000 * min(walls):.0f} ms per 100 s ({100 / min(walls):.0f}x real time, "
-              f"best of 3)")
+        for label, filtered in (("target filter", True), ("differenced velocities", False)):
+            walls = []
+            for _ in range(3):
+                t0 = time.perf_counter()
+                fdi(p, nom, noise, filtered)
+                walls.append(time.perf_counter() - t0)
+            print(f"  one-pass FDI ({label}): {1000 * min(walls):.0f} ms per 100 s "
+                  f"({100 / min(walls):.0f}x real time, best of 3)")
 
 
 if __name__ == "__main__":

@@ -15,8 +15,8 @@ Row ``k`` of the result holds ``t_k, x_k, y_k, u_k, u_A,k`` and the IMU and enco
 physics steps run inside one ``mj_step(..., nstep)`` call.
 
 The onboard FDI (residual generation, paper Fig. 6) sees only the measurements and ``u_k``
-(with noisy sensors its GENISA targets come from the accelerometer through a Kalman filter tuned
-to the preset's datasheet figures, :func:`target_filter`). Nothing in the
+(with the ``field`` sensors its GENISA targets come from the accelerometer through a Kalman
+filter tuned to the preset's datasheet figures, :func:`target_filter`). Nothing in the
 loop depends on its output, and its output at tick ``k`` depends on ticks ``0 .. k`` only, so the
 runner computes it after the loop over the recorded ``y`` and ``u`` in one vectorised pass
 (:func:`analytic_model.batch.fdi_columns`): the numbers a rover running
@@ -102,10 +102,18 @@ CORE_COLUMNS: tuple[str, ...] = (
 AUX_COLUMNS: tuple[str, ...] = tuple(f"y.{n}" for n in AUX_CHANNELS)
 
 
-def target_filter(noise: str, dt: float):
-    """The onboard GENISA target filter for a sensor preset
-    (:class:`analytic_model.targets.TargetFilter`), or None for ideal sensors (the paper's
-    differenced velocities).
+#: Sensor presets whose onboard FDI uses the accelerometer-aided target filter
+#: (:func:`target_filter`). ``default`` is not among them: its runs feed the shipped thresholds
+#: (``mujoco-rover calibrate``, fitted with the paper's differenced velocities), and with the
+#: filter the calibration would derive other ones (r_u.left 0.623 -> 0.444 V, r_u.right
+#: 0.721 -> 0.476 V, r_y.y +3 %, r_y.psi +5 %; docs/genisa.md). Adding it is one word here, and a
+#: recalibration.
+FILTERED_PRESETS: frozenset[str] = frozenset({"field"})
+
+
+def filter_for(noise: str, dt: float):
+    """The accelerometer-aided target filter tuned to a sensor preset
+    (:class:`analytic_model.targets.TargetFilter`), or None for ideal sensors.
 
     The rover's onboard software is tuned to the datasheets of the sensors it carries: the
     filter takes the preset's white figures for the accelerometer and the velocity sensor, the
@@ -114,11 +122,17 @@ def target_filter(noise: str, dt: float):
     """
     from analytic_model.targets import TargetFilter
     p = PRESETS[noise]
-    if not (p.u.sigma or p.ax.sigma):
+    if not (p.u.sigma and p.ax.sigma):
         return None
     return TargetFilter(accel_sigma=p.ax.sigma, velocity_sigma=p.u.sigma,
-                        velocity_period=p.u.period_ticks(dt),
-                        bias_sigma0=0.020 * 9.81)
+                        velocity_period=p.u.period_ticks(dt), bias_sigma0=0.020 * 9.81)
+
+
+def target_filter(noise: str, dt: float):
+    """The target filter the runner's onboard FDI uses with this preset: :func:`filter_for`
+    for the presets in :data:`FILTERED_PRESETS`, else None (the paper's differenced
+    velocities)."""
+    return filter_for(noise, dt) if noise in FILTERED_PRESETS else None
 
 
 @dataclass

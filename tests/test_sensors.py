@@ -263,28 +263,41 @@ def test_target_filter_refuses_bad_settings():
 
 def _convergence(noise: str, seed: int):
     """GENISA's non-converged steps on 60 s of the lawnmower (a route and seed outside the
-    calibration): with the targets as they are, and with the true step-mean accelerations."""
+    calibration): with the preset's target filter (runner.filter_for; the runner uses it for
+    runner.FILTERED_PRESETS), with the paper's differenced velocities, and with the true
+    step-mean accelerations."""
     from analytic_model import batch, calibration
+    p = calibration.default_params()
     s = scenario.bundled("lawnmower-nominal").replace(duration_s=60.0, noise=noise, seed=seed)
-    r = runner.run(s)
+    r = runner.run(s, onboard=False)
+    lim = tuple(r.ctrl_range)
+    counts = []
+    for tf in (runner.filter_for(noise, DT), None):
+        _, g = batch.fdi_columns(p, DT, r.y, r.u, lim, accel=r.y_aux[:, :2], target_filter=tf)
+        counts.append(g["nonconverged_steps"])
     X = r.x
-    true = batch.genisa_steps(calibration.default_params(), DT, X[:-1, :3],
-                              np.diff(X[:, [0, 2]], axis=0) / DT, tuple(r.ctrl_range))
-    return r.genisa, int((~true.converged).sum())
+    true = batch.genisa_steps(p, DT, X[:-1, :3], np.diff(X[:, [0, 2]], axis=0) / DT, lim)
+    return counts[0], counts[1], int((~true.converged).sum()), g["steps"]
 
 
-def test_genisa_converges_with_default_noise():
-    """Measured: 27 of 5999 steps not converged (99.55 % converged; the landing and the waypoint
-    switches, as with ideal sensors: 28, and 26 with the true accelerations); with the paper's
-    differenced velocities about 9 % are not (benchmarks/genisa_noise.py)."""
-    g, n_true = _convergence("default", 201)
-    assert g["nonconverged_steps"] <= 0.01 * g["steps"], g
+def test_genisa_converges_with_default_noise_and_the_target_filter():
+    """Measured: 27 of 5999 steps not converged with the filter (99.55 % converged; the landing
+    and the waypoint switches, as with ideal sensors: 28, and 26 with the true accelerations);
+    with the paper's differenced velocities, what the runner still uses for `default` (the
+    shipped thresholds were fitted on it), about 9 % are not (benchmarks/genisa_noise.py)."""
+    n_filter, n_paper, n_true, steps = _convergence("default", 201)
+    assert n_filter <= 0.01 * steps, (n_filter, steps)
+    assert n_paper > 0.05 * steps          # what the filter is for
 
 
 def test_genisa_targets_add_no_failures_with_field_sensors():
     """With field sensors the rover's own commands step at every 10 Hz GNSS fix, and about 1 %
     of the steps ask for more than the model's traction limit even with the true accelerations
     (measured here: 55 of 5999, 99.08 % converged): the plant, not the targets. The filter's
-    targets add at most 0.1 % of the steps to that (measured: none, 55 of 5999)."""
-    g, n_true = _convergence("field", 202)
-    assert g["nonconverged_steps"] <= n_true + 0.001 * g["steps"], (g, n_true)
+    targets add at most 0.1 % of the steps to that (measured: none, 55 of 5999); the runner
+    uses the filter with field sensors."""
+    n_filter, n_paper, n_true, steps = _convergence("field", 202)
+    assert n_filter <= n_true + 0.001 * steps, (n_filter, n_true)
+    assert n_filter <= 0.01 * steps, (n_filter, steps)
+    assert runner.target_filter("field", DT) == runner.filter_for("field", DT) is not None
+    assert runner.target_filter("default", DT) is None and runner.target_filter("none", DT) is None
