@@ -9,12 +9,13 @@ waypoint drives with waypoint seeds 41 and 42 (seeds 103, 104); the calibration'
 0-3 and random waypoints 21-22. It prints, per preset: GENISA's non-converged steps with the
 accelerometer-aided target filter (:mod:`analytic_model.targets`, ``runner.filter_for``; the
 runner uses it for the presets in ``runner.FILTERED_PRESETS``), with the paper's differenced
-velocities on the same logs, and (a diagnosis the rover cannot make) with the true accelerations; the fault-free spread of ``r_u`` (standard deviation per tick, and of
-the detector's 1 s trailing mean, after 5 s, up to the last tick of the run), for both targets; the step of ``r_u.left``
-for ``input.left=-1@30`` on the serpentine (mean from 31 to 40 s against fault-free; the first
-ticks after the onset against the fault-free run, which draws the same noise; and when its 1 s
-trailing mean first passes -0.5 V); the one-pass FDI's wall time per 100 s (best of
-3). About 4 minutes on a free core.
+velocities on the same logs, and (a diagnosis the rover cannot make) with the true
+accelerations; the fault-free spread of ``r_u`` for both targets (standard deviation per tick,
+and of the detector's 1 s trailing mean, after 5 s); the step of ``r_u.left`` for
+``input.left=-1@30`` on the serpentine (mean from 31 to 40 s against fault-free; the first ticks
+after the onset against the fault-free run, which draws the same noise; when its 1 s trailing
+mean first passes -0.5 V); the one-pass FDI's wall time per 100 s with either target
+(interleaved, best of 5). About 5 minutes with other work on both cores.
 """
 
 from __future__ import annotations
@@ -116,15 +117,17 @@ def main() -> None:
                   f"(first past -0.5 V: tick {past[0] if past.size else 'none'}); the 1 s mean "
                   f"passes -0.5 V {delay:.2f} s after the onset")
 
-        for label, filtered in (("target filter", True), ("differenced velocities", False)):
-            walls = []
-            for _ in range(3):
+        # Interleaved, best of 5 each: the machine's other load hits both alike.
+        walls = {True: [], False: []}
+        for _ in range(5):
+            for filtered in (True, False):
                 t0 = time.perf_counter()
                 fdi(p, nom, noise, filtered)
-                walls.append(time.perf_counter() - t0)
-            print(f"  one-pass FDI ({label}): {1000 * min(walls):.0f} ms per 100 s "
-                  f"({100 / min(walls):.0f}x real time, best of 3)")
-
+                walls[filtered].append(time.perf_counter() - t0)
+        for label, filtered in (("target filter", True), ("differenced velocities", False)):
+            w = min(walls[filtered])
+            print(f"  one-pass FDI ({label}): {1000 * w:.0f} ms per 100 s "
+                  f"({100 / w:.0f}x real time, best of 5)")
 
 if __name__ == "__main__":
     main()
