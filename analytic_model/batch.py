@@ -54,6 +54,7 @@ import numpy as np
 
 from .dynamics import array_clip, body_acceleration, inverse_guess
 from .genisa import GenisaOptions
+from .missing import hold_last_valid, input_steps_missing
 from .params import RoverParams
 from .onboard import residual_columns
 from .saturation import project as saturation_project
@@ -381,7 +382,9 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     dt : float
         Control period [s].
     Y : ndarray, shape (N, 6)
-        Measurements ``y_k`` (``u v r x y psi``).
+        Measurements ``y_k`` (``u v r x y psi``); NaN where a sensor reported nothing (the
+        first row must be complete): the model holds the last valid value and the residuals of
+        the missing channel are NaN (:mod:`analytic_model.missing`), as in the tick form.
     U : ndarray, shape (N, 2)
         Commanded voltages ``u_k`` [V].
 
@@ -396,8 +399,12 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     n = Y.shape[0] if Y.ndim == 2 else 0
     if Y.shape != (n, 6) or U.shape != (n, 2) or n < 1:
         raise ValueError(f"fdi_columns: Y must be (N, 6) and U (N, 2), got {Y.shape}, {U.shape}")
-    if not (np.isfinite(Y).all() and np.isfinite(U).all()):
-        raise ValueError("fdi_columns: measurements and commands must be finite")
+    if not np.isfinite(U).all():
+        raise ValueError("fdi_columns: commands must be finite")
+    try:
+        Y_raw, (Y, valid) = Y, hold_last_valid(Y)
+    except ValueError as e:
+        raise ValueError(f"fdi_columns: {e}") from None
     _check_options(dt, u_limits, tol, max_iter, fd_step)
 
     # Open-loop parallel model: x_hat_0 = y_0, then u_0 .. u_{N-2}.
@@ -450,4 +457,6 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
                  "bound_steps": int(g.hit_bound.sum()), "yaw_stuck_steps": int(st.sum()),
                  "saturated_steps": int(sa.sum()), "tol": tol}
 
-    return residual_columns(Y, U, YH, YO, UH, it, conv, stuck, sat), stats
+    if not valid.all():
+        UH[input_steps_missing(valid)] = np.nan
+    return residual_columns(Y_raw, U, YH, YO, UH, it, conv, stuck, sat), stats

@@ -22,6 +22,9 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
   near the limit started at its edge (:func:`analytic_model.dynamics.inverse_guess`), as in
   :mod:`analytic_model.batch`.
 
+Missing measurements: a channel of ``y_k`` that is NaN (a sensor dropout) is replaced by its last
+valid value for the models' use, and its residuals are NaN (:mod:`analytic_model.missing`).
+
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
 
@@ -45,6 +48,7 @@ from .dynamics import f as rover_f
 from .dynamics import inverse_guess
 from .genisa import Genisa, GenisaOptions, MeanAcceleration
 from .integrate import rk4_step
+from .missing import input_steps_missing
 from .params import RoverParams
 from .residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel
 from .stiction import YawStiction
@@ -120,6 +124,8 @@ class OnboardFDI:
         self._yhat: list[list[float]] = []
         self._yhat_ol: list[list[float]] = []
         self._y: list[list[float]] = []
+        self._y_raw: list[list[float]] = []
+        self._missing = False
         self._u: list[list[float]] = []
         self._uhat: list[tuple[float, ...]] = []
         self._iters: list[int] = []
@@ -129,9 +135,21 @@ class OnboardFDI:
         self._saturated: list[bool] = []
 
     def step(self, y: Sequence[float], u: Sequence[float]) -> None:
-        """Take tick ``k``: its measurement ``y_k`` (6,) and commanded voltages ``u_k`` (2,)."""
-        y = [float(v) for v in y]
+        """Take tick ``k``: its measurement ``y_k`` (6,), NaN in a channel that reported
+        nothing, and commanded voltages ``u_k`` (2,)."""
+        y_raw = [float(v) for v in y]
         u = [float(v) for v in u]
+        if any(math.isinf(v) for v in y_raw):
+            raise ValueError("measurements must be finite or NaN (missing), not infinite")
+        if self._prev_y is None:
+            if any(v != v for v in y_raw):
+                raise ValueError("the first measurement must be finite in every channel: the "
+                                 "onboard models start from it")
+            y = y_raw
+        else:   # hold the last valid value of a missing channel (analytic_model.missing)
+            y = [p if v != v else v for v, p in zip(y_raw, self._prev_y)]
+            self._missing = self._missing or y != y_raw
+        self._y_raw.append(y_raw)
         if self._parallel is None:
             self._parallel = ParallelModel(self.params, self.dt, y, self.f, self.integrator)
             self._gen = DriftBoundedGenerator(self._parallel, self.genisa, y)
@@ -170,7 +188,7 @@ class OnboardFDI:
     def columns(self) -> dict[str, np.ndarray]:
         """The residual columns of ``timeseries.csv``, each of shape (N,)."""
         n = len(self._y)
-        Y = np.array(self._y).reshape(n, 6)
+        Y = np.array(self._y_raw).reshape(n, 6)
         U = np.array(self._u).reshape(n, 2)
         YH = np.array(self._yhat).reshape(n, 6)
         YO = np.array(self._yhat_ol).reshape(n, 6)
@@ -184,6 +202,8 @@ class OnboardFDI:
         stuck[:len(self._stuck)] = self._stuck
         sat = np.zeros(n)
         sat[:len(self._saturated)] = self._saturated
+        if self._missing:
+            UH[input_steps_missing(~np.isnan(Y))] = np.nan
         return residual_columns(Y, U, YH, YO, UH, it, conv, stuck, sat)
 
     def genisa_stats(self) -> dict:

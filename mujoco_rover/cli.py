@@ -90,8 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="bundled scenario name (paper-nominal, paper-input-fault, "
                         "paper-sensor-fault, ...) or a path to a TOML file (default: paper-nominal)")
     r.add_argument("--fault", action="append", metavar="SPEC", default=None,
-                   help="LOCATION=MAGNITUDE@ONSET, e.g. input.left=-1.0@30 or sensor.x=-1.0@30; "
-                        "repeatable; replaces the scenario's faults")
+                   help="LOCATION[:KIND][=VALUE]@ONSET[,OPTION=VALUE...], e.g. "
+                        "input.left=-1.0@30, sensor.psi=0.2@30,ramp=20, sensor.x:stuck@40, "
+                        "motor.rl:open@30 (docs/faults.md); repeatable; replaces the scenario's "
+                        "faults")
     r.add_argument("--seed", type=_seed, help="seed of the run's random draws (default: the scenario's)")
     r.add_argument("--duration", type=_positive("--duration", "a finite time"), metavar="S", help="simulated time in s (default: the scenario's)")
     r.add_argument("--noise", choices=("none", "default"), help="sensor noise preset (default: the scenario's, none)")
@@ -267,6 +269,10 @@ def cmd_run(args) -> int:
     if args.video:
         _video_check(args)
     scenario, changes = _scenario_from_args(args)
+    model = [str(f) for f in scenario.faults if f.group in ("motor", "wheel")]
+    if model and args.plant != "mujoco":
+        raise UsageError(f"{', '.join(model)} change the MJCF model: motor and wheel faults "
+                         f"need --plant mujoco, not {args.plant}")
     out = args.out if args.out is not None else _default_out(_run_label(scenario.name, changes))
     from . import output
     from .plant import PhysicsError, PlantConfigError

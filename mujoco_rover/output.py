@@ -108,7 +108,7 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
 
     Thresholds default to the shipped calibration's (``mujoco-rover calibrate`` derives them).
     """
-    from analytic_model import calibration, evaluation
+    from analytic_model import calibration, evaluation, missing
     if thresholds is None:
         thresholds = calibration.load_document().get("thresholds")
         if thresholds is None:
@@ -117,8 +117,9 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
     ev = evaluation.evaluate(cols, result.t, thresholds, yaw_stuck=result.extra.get("genisa.yaw_stuck"))
     return {
         "schema": DIAGNOSIS_SCHEMA,
-        "faults_injected": [{"location": f.location, "magnitude": f.magnitude, "onset_s": f.onset_s}
-                            for f in result.scenario.faults],
+        "faults_injected": [f.to_dict() for f in result.scenario.faults],
+        # channels that reported NaN, as the onboard side sees them in y (analytic_model.missing)
+        "sensors_stopped": missing.stopped_sensors(result.y, result.t),
         "alarm": {"raised": ev.alarm, "first_s": _json_time(ev.first_alarm_s)},
         "diagnosis": [f.to_dict() for f in ev.findings],
         "signature": ev.signature,

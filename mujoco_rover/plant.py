@@ -17,6 +17,21 @@ index   name   meaning                                                    unit
 
 Physics warnings, NaN or Inf in the state stop the run with :class:`PhysicsError`.
 
+Motor and wheel faults (:mod:`mujoco_rover.faults`) change the compiled model while the run goes
+on, the MuJoCo way: writes to ``mjModel`` arrays, no recompilation (:meth:`MujocoPlant.set_model_faults`).
+A stateless ``<dcmotor>`` compiles to ``gaintype = biastype = dcmotor`` with
+``actuator_gainprm[i, :2] = [R, K]`` (winding resistance, ohm; motor constant
+``K = sqrt(Kt Ke)``, N m/A = V s/rad; ``biasprm`` all zero) and produces, in actuator space
+(the joint torque is ``gear`` times it), ``force = K/R * V - K^2/R * gear * qdot`` (measured on
+``models/rover.xml``: 1.96 N m at 12 V stalled, -0.800 N m at 0 V and 10 rad/s, as the law
+says). So a torque-constant factor ``g`` writes ``K -> g K`` (stall torque times ``g``, back-EMF
+damping times ``g^2``; 0 is an open circuit: no current, no torque, no back-EMF braking), a
+resistance factor ``s`` writes ``R -> s R`` (both terms divided by ``s``). No derived constant
+depends on them. A radius factor writes the wheel's collision sphere ``geom_size[g, 0]`` and
+then ``mj_setConst`` (on a scratch ``mjData``, not the run's), which recomputes the derived
+bounding radius ``geom_rbound`` and box ``geom_aabb`` from it; the wheel's mass and inertia stay
+as compiled (a deflated tyre keeps its mass).
+
 This module is part of "the system" and never imports ``analytic_model``.
 """
 
@@ -29,6 +44,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+WHEELS = ("fl", "fr", "rl", "rr")          # mujoco_rover.faults.WHEEL_NAMES, same order
 LEFT_ACTUATORS = ("motor_fl", "motor_rl")
 RIGHT_ACTUATORS = ("motor_fr", "motor_rr")
 WHEEL_JOINTS = ("wheel_fl", "wheel_rl", "wheel_fr", "wheel_rr")
@@ -99,11 +115,44 @@ class MujocoPlant:
         self._ctrl = self.data.ctrl
         self._left_ids = [int(i) for i in self._left]
         self._right_ids = [int(i) for i in self._right]
+        # Per wheel (WHEELS order): its actuator and collision geom, and their healthy values.
+        self._motor_ids = [act(f"motor_{w}") for w in WHEELS]
+        self._wheel_geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"wheel_{w}")
+                             for w in WHEELS]
+        if min(self._motor_ids) < 0 or min(self._wheel_geoms) < 0:
+            raise ValueError("the MJCF lacks the motor_<w> actuators or wheel_<w> geoms")
+        self._gainprm0 = m.actuator_gainprm[self._motor_ids, :2].copy()   # [R, K] per motor
+        self._radius0 = m.geom_size[self._wheel_geoms, 0].copy()
+        self._model_faults = None
+        self._scratch: mujoco.MjData | None = None
         self.reset()
+
+    def set_model_faults(self, state) -> None:
+        """Write motor and wheel faults into ``mjModel`` (module docstring): ``state`` a
+        :class:`mujoco_rover.faults.ModelFaultState` of factors on the healthy values (all 1:
+        the model as compiled). Writes only what changed since the last call."""
+        if state == self._model_faults:
+            return
+        m = self.model
+        for i, a in enumerate(self._motor_ids):
+            r0, k0 = self._gainprm0[i]
+            m.actuator_gainprm[a, 0] = r0 * state.resistance[i]
+            m.actuator_gainprm[a, 1] = k0 * state.torque_constant[i]
+        old = self._model_faults.radius if self._model_faults is not None else (1.0,) * 4
+        if tuple(state.radius) != tuple(old):
+            for i, g in enumerate(self._wheel_geoms):
+                m.geom_size[g, 0] = self._radius0[i] * state.radius[i]
+            if self._scratch is None:
+                self._scratch = mujoco.MjData(m)
+            mujoco.mj_setConst(m, self._scratch)    # geom_rbound, geom_aabb from geom_size
+        self._model_faults = state
 
     def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
         """Reset to rest at ``pose = (x, y, psi)`` on the ground; returns the true state."""
         m, d = self.model, self.data
+        if self._model_faults is not None:      # the model as compiled again
+            from .faults import HEALTHY
+            self.set_model_faults(HEALTHY)
         mujoco.mj_resetData(m, d)
         x, y, psi = pose
         q = self._qadr
@@ -131,6 +180,12 @@ class MujocoPlant:
             ctrl[i] = v_r
         mujoco.mj_step(self.model, self.data, nstep=self.nstep)
         return self._checked_state()
+
+    def motor_force(self) -> list[float]:
+        """MuJoCo's actuator force of each dcmotor, N m (actuator space), wheels in the order
+        ``fl, fr, rl, rr``, from the last physics step."""
+        f = self.data.actuator_force
+        return [float(f[i]) for i in self._motor_ids]
 
     @property
     def time(self) -> float:

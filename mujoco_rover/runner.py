@@ -13,6 +13,14 @@ Per control tick ``k`` (time ``t_k = k * dt``)::
 Row ``k`` of the result holds ``t_k, x_k, y_k, u_k, u_A,k``. Python runs once per tick; the
 physics steps run inside one ``mj_step(..., nstep)`` call.
 
+Faults (:mod:`mujoco_rover.faults`): the sensor boundary applies the sensor faults to the healthy
+measurement, the input boundary the input faults to the command (before the clip), and motor and
+wheel faults are written into the plant's ``mjModel`` before the tick's physics steps
+(:meth:`mujoco_rover.plant.MujocoPlant.set_model_faults`). A channel that reports NaN (a
+``dropout``) is logged as NaN in ``y``; the rover's guidance and controller use the last valid
+measurement of that channel instead (as a navigation filter holds its last fix; 0 before the
+first one).
+
 The onboard FDI (residual generation, paper Fig. 6) sees only ``y_k`` and ``u_k``. Nothing in the
 loop depends on its output, and its output at tick ``k`` depends on ticks ``0 .. k`` only, so the
 runner computes it after the loop over the recorded ``y`` and ``u`` in one vectorised pass
@@ -119,6 +127,10 @@ class RunResult:
     active_wp : ndarray (N,) of int
         Active waypoint index.
     waypoints : ndarray (n, 2)
+    motor_force : ndarray (N, 4) or None
+        MuJoCo's actuator force of each dcmotor (``d.actuator_force``, actuator space, N m; the
+        joint torque is ``gear`` times it) at the last physics step of tick ``k``, wheels in the
+        order ``fl, fr, rl, rr``; None for a plant without motors. Not in ``timeseries.csv``.
     reached_s : ndarray (n,)
         Time each waypoint's circle of acceptance was entered (NaN if never), s.
     ctrl_range : ndarray (2,)
@@ -144,6 +156,7 @@ class RunResult:
     ctrl_range: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     genisa: dict | None = None
+    motor_force: np.ndarray | None = None
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (N, ncol) table of ``timeseries.csv``."""
@@ -195,7 +208,16 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     n = scenario.n_ticks
     rng = np.random.default_rng(scenario.seed)
     sensors = Sensors(scenario.noise, rng)
-    faults = FaultSchedule(scenario.faults)
+    faults = FaultSchedule(scenario.faults, rng)
+    model_faults = faults.has_model_faults
+    if model_faults and not hasattr(plant, "set_model_faults"):
+        from .plant import PlantConfigError
+        raise PlantConfigError("motor and wheel faults change the MJCF model: they need the "
+                               "MuJoCo plant")
+    # A dropout makes a channel NaN: the rover's navigation holds its last valid value.
+    hold = any(f.kind == "dropout" for f in scenario.faults)
+    y_last = np.zeros(6)
+    read_force = getattr(plant, "motor_force", None)
     waypoints = scenario.resolved_waypoints()
     guidance = LOSGuidance(waypoints, scenario.start[:2], scenario.guidance)
     lo, hi = (float(v) for v in plant.ctrl_range)
@@ -209,6 +231,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     SPD = np.empty(n)
     HDG = np.empty(n)
     WP = np.empty(n, dtype=np.int64)
+    F = np.empty((n, 4)) if read_force is not None else None
 
     params = None
     if onboard:  # loaded before the loop: a broken calibration file stops the run at once
@@ -219,21 +242,29 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     for k in range(n):
         tk = t[k]
         y = faults.apply_sensor(sensors.measure(x), tk)
-        g = guidance.update(tk, y[3], y[4], y[5])
+        y_nav = y
+        if hold:
+            y_nav = np.where(np.isnan(y), y_last, y)
+            y_last = y_nav
+        g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
             u = controller.stop()
         else:
-            u = controller.update(g.speed_d, g.heading_d, y[0], y[2], y[5])
+            u = controller.update(g.speed_d, g.heading_d, y_nav[0], y_nav[2], y_nav[5])
         a_l, a_r = faults.apply_input(u, tk).tolist()
         # np.clip's result with Python floats (np.clip costs 5 us on two elements).
         u_a = np.array([min(max(a_l, lo), hi), min(max(a_r, lo), hi)])
         X[k], Y[k], U[k], UA[k] = x, y, u, u_a
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
+        if model_faults:
+            plant.set_model_faults(faults.model_state(tk))
         x = plant.step(u_a)
+        if F is not None:
+            F[k] = read_force()
 
     result = RunResult(scenario=scenario, t=t, x=X, y=Y, u=U, u_a=UA, speed_d=SPD, heading_d=HDG,
                        active_wp=WP, waypoints=waypoints, reached_s=guidance.reached_s.copy(),
-                       ctrl_range=np.array([lo, hi]))
+                       ctrl_range=np.array([lo, hi]), motor_force=F)
     if onboard:
         from analytic_model import batch
         cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi))

@@ -231,7 +231,8 @@ _TOP_KEYS = {"name", "description", "duration_s", "control_rate_hz", "seed", "no
 _GUIDANCE_KEYS = {f.name for f in dataclasses.fields(GuidanceSettings)}
 _PID_KEYS = {f.name for f in dataclasses.fields(PIDGains)}
 _CONTROL_KEYS = {"speed", "heading", "speed_feedforward_v_per_mps"}
-_FAULT_KEYS = {"location", "magnitude", "onset_s"}
+_FAULT_KEYS = {"location", "kind", "magnitude", "onset_s", "ramp_s", "until_s", "period_s", "duty"}
+_FAULT_REQUIRED = {"location", "onset_s"}     # magnitude too, for the kinds that take one
 
 
 def _line_of(text: str, key: str) -> str:
@@ -355,11 +356,16 @@ def _from_dict(doc: dict, text: str, default_name: str) -> Scenario:
         if not isinstance(f, dict):
             raise ScenarioError("faults must be an array of tables: [[faults]]")
         _check_keys(f, _FAULT_KEYS, f"faults[{i}].", text)
-        missing = _FAULT_KEYS - set(f)
+        missing = _FAULT_REQUIRED - set(f)
         if missing:
             raise ScenarioError(f"faults[{i}] lacks {', '.join(sorted(missing))}")
+        kind = f.get("kind")
+        if kind is not None and not isinstance(kind, str):
+            raise ScenarioError(f"faults[{i}]: kind must be a string, got {kind!r}")
         try:
-            specs.append(FaultSpec(f["location"], f["magnitude"], f["onset_s"]))
+            specs.append(FaultSpec(f["location"], f.get("magnitude"), f["onset_s"], kind=kind,
+                                   **{k: f[k] for k in ("ramp_s", "until_s", "period_s", "duty")
+                                      if k in f}))
         except FaultSpecError as e:
             raise ScenarioError(f"faults[{i}]: {e}") from None
     kw["faults"] = tuple(specs)
