@@ -272,6 +272,18 @@ class FaultSpec:
         return s
 
 
+def fault_from_dict(d: dict) -> FaultSpec:
+    """The :class:`FaultSpec` of a ``summary.json`` fault record (:meth:`FaultSpec.to_dict`;
+    an older record's ``shape`` key, always ``"step"``, is ignored)."""
+    keys = ("location", "magnitude", "onset_s", "kind", "ramp_s", "until_s", "period_s", "duty")
+    return FaultSpec(**{k: d[k] for k in keys if k in d and d[k] is not None})
+
+
+#: At most this many shaded spans per fault in a figure; an intermittent fault with more bursts
+#: is shaded as its whole span, hatched (plots.py, video.py).
+MAX_SPANS = 200
+
+
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _SPEC_RE = re.compile(r"^\s*([A-Za-z_.]+)\s*(?::\s*([A-Za-z_]*)\s*)?(?:=\s*([^@]*?)\s*)?@\s*([^,]*?)\s*"
                       r"((?:,[^,]*)*)$")

@@ -119,8 +119,10 @@ class MujocoPlant:
         self._motor_ids = [act(f"motor_{w}") for w in WHEELS]
         self._wheel_geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"wheel_{w}")
                              for w in WHEELS]
-        if min(self._motor_ids) < 0 or min(self._wheel_geoms) < 0:
-            raise ValueError("the MJCF lacks the motor_<w> actuators or wheel_<w> geoms")
+        joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}") for w in WHEELS]
+        if min(self._motor_ids) < 0 or min(self._wheel_geoms) < 0 or min(joints) < 0:
+            raise ValueError("the MJCF lacks the motor_<w> actuators or wheel_<w> geoms/joints")
+        self._wheel_dofs = [int(m.jnt_dofadr[j]) for j in joints]
         self._gainprm0 = m.actuator_gainprm[self._motor_ids, :2].copy()   # [R, K] per motor
         self._radius0 = m.geom_size[self._wheel_geoms, 0].copy()
         self._model_faults = None
@@ -181,11 +183,12 @@ class MujocoPlant:
         mujoco.mj_step(self.model, self.data, nstep=self.nstep)
         return self._checked_state()
 
-    def motor_force(self) -> list[float]:
-        """MuJoCo's actuator force of each dcmotor, N m (actuator space), wheels in the order
-        ``fl, fr, rl, rr``, from the last physics step."""
-        f = self.data.actuator_force
-        return [float(f[i]) for i in self._motor_ids]
+    def motor_readings(self) -> list[float]:
+        """MuJoCo's actuator force of each dcmotor (N m, actuator space: from the last physics
+        step's forward pass), then each wheel joint's speed (rad/s, after it), wheels in the
+        order ``fl, fr, rl, rr``: 8 numbers."""
+        f, v = self.data.actuator_force, self._qvel
+        return [float(f[i]) for i in self._motor_ids] + [float(v[i]) for i in self._wheel_dofs]
 
     @property
     def time(self) -> float:

@@ -25,9 +25,42 @@ def _plt():
     return plt
 
 
+#: At most this many active stretches of one fault are drawn on the trajectory.
+MAX_PATH_SPANS = 200
+
+
 def _fault_note(result: RunResult) -> str:
     f = result.scenario.faults
-    return "no fault" if not f else ", ".join(str(x) for x in f)
+    return "no fault" if not f else ", ".join(fault_label(x) for x in f)
+
+
+#: Colours of the faults' active spans, one per fault in order (the onset marks stay orange).
+_SPAN_COLOURS = ("C1", "C4", "C6", "C8", "C9")
+
+
+def fault_label(f) -> str:
+    """A fault's kind and spec, as the figures label its active spans."""
+    return f"{f.kind}: {f}"
+
+
+def shade_faults(ax, faults, t_end: float, legend: bool = True) -> list[tuple[float, float]]:
+    """Shade each fault's active intervals on a time axis (``axvspan``, gid ``"fault_span"``),
+    labelled once with :func:`fault_label`; returns the spans drawn, s. An intermittent fault
+    with more than :data:`mujoco_rover.faults.MAX_SPANS` bursts in the run is shaded as its
+    whole span, hatched."""
+    from .faults import MAX_SPANS
+    drawn = []
+    for i, f in enumerate(faults):
+        colour = _SPAN_COLOURS[i % len(_SPAN_COLOURS)]
+        spans = f.intervals(t_end)
+        hatch = None
+        if len(spans) > MAX_SPANS:
+            spans, hatch = [(spans[0][0], spans[-1][1])], "//"
+        for j, (a, b) in enumerate(spans):
+            ax.axvspan(a, b, color=colour, alpha=0.13, lw=0, zorder=0, hatch=hatch,
+                       gid="fault_span", label=fault_label(f) if legend and j == 0 else None)
+            drawn.append((a, b))
+    return drawn
 
 
 def plot_trajectory(result: RunResult, path: Path, reference: RunResult | None = None) -> None:
@@ -51,14 +84,22 @@ def plot_trajectory(result: RunResult, path: Path, reference: RunResult | None =
     if "yhat_ol.x" in result.extra:
         ax.plot(result.extra["yhat_ol.x"], result.extra["yhat_ol.y"], color="C2", lw=1.0, ls=":",
                 label="model (open-loop parallel model)")
-    for f in result.scenario.faults:
+    t_end = float(result.t[-1]) + result.scenario.control_period_s
+    for i, f in enumerate(result.scenario.faults):
         k = int(np.searchsorted(result.t, f.onset_s))
         if k < len(result.t):
             ax.plot(*result.x[k, 3:5], "v", color="C1", ms=9, label=f"fault onset ({f})")
+        # the true path while the fault is active, in the span colour of the time axes
+        colour = _SPAN_COLOURS[i % len(_SPAN_COLOURS)]
+        for j, (a, b) in enumerate(f.intervals(t_end)[:MAX_PATH_SPANS]):
+            k0, k1 = np.searchsorted(result.t, (a, b))
+            ax.plot(result.x[k0:k1 + 1, 3], result.x[k0:k1 + 1, 4], color=colour, lw=4.0,
+                    alpha=0.35, solid_capstyle="butt",
+                    label=f"active ({fault_label(f)})" if j == 0 else None)
     ax.set_aspect("equal")
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
-    ax.set_title(f"{result.scenario.name}: trajectory ({_fault_note(result)})")
+    ax.set_title(f"{result.scenario.name}: trajectory ({_fault_note(result)})", wrap=True)
     ax.grid(alpha=0.3)
     # Below the axes, clear of the tick labels and the X label (4 legend font sizes down, in
     # points, whatever the axes' height); the tight crop keeps it in the image and drops the
@@ -87,9 +128,10 @@ def plot_voltages(result: RunResult, path: Path, reference: RunResult | None = N
         ax.axhline(v, color="0.5", lw=0.8, ls=":")
     for f in result.scenario.faults:
         ax.axvline(f.onset_s, color="C1", lw=1.0, ls="--")
+    shade_faults(ax, result.scenario.faults, float(t[-1]) + result.scenario.control_period_s)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("voltage (V)")
-    ax.set_title(f"{result.scenario.name}: motor voltages ({_fault_note(result)})")
+    ax.set_title(f"{result.scenario.name}: motor voltages ({_fault_note(result)})", wrap=True)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8, ncol=2)
     fig.tight_layout()
@@ -172,6 +214,8 @@ def plot_output_residuals(result: RunResult, path: Path,
             ax.legend(fontsize=7, loc="best")
         for f in result.scenario.faults:
             ax.axvline(f.onset_s, color="C1", lw=1.0, ls="--")
+        shade_faults(ax, result.scenario.faults, float(t[-1]) + result.scenario.control_period_s,
+                     legend=False)
         ax.set_ylabel(f"r_y.{c} ({unit})")
         ax.grid(alpha=0.3)
     if view is not None:
@@ -214,6 +258,8 @@ def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0,
         ax.plot(t, moving_mean(r, n), color=col, lw=1.4, label=f"{window_s:g} s trailing mean")
         for f in result.scenario.faults:
             ax.axvline(f.onset_s, color="C1", lw=1.0, ls="--")
+        shade_faults(ax, result.scenario.faults, float(t[-1]) + result.scenario.control_period_s,
+                     legend=False)
         ax.set_ylabel(f"r_u.{side} (V)")
         if ylim is not None:
             ax.set_ylim(*ylim)
@@ -305,6 +351,7 @@ class _DetectorView:
     onsets: tuple
     alarm: float | None
     warm: float
+    faults: tuple = ()
 
     @classmethod
     def of(cls, result: RunResult, diagnosis: dict) -> "_DetectorView":
@@ -316,7 +363,8 @@ class _DetectorView:
                    residuals=diagnosis["residuals"],
                    onsets=tuple(f["onset_s"] for f in diagnosis["faults_injected"]),
                    alarm=diagnosis["alarm"]["first_s"] if diagnosis["alarm"]["raised"] else None,
-                   warm=diagnosis.get("evaluation", {}).get("warmup_s", evaluation.WARMUP_S))
+                   warm=diagnosis.get("evaluation", {}).get("warmup_s", evaluation.WARMUP_S),
+                   faults=tuple(result.scenario.faults))
 
     def alarm_residuals(self) -> list[str]:
         """The residual(s) whose firing raised the alarm."""
@@ -348,6 +396,7 @@ def _detector_panel(ax, view: _DetectorView, n: str) -> DetectorAxis:
             label=f"{evaluation.WINDOW_S[n]:g} s trailing mean (detector)")
     for o in view.onsets:
         ax.axvline(o, color="C1", lw=1.1, ls="--", gid="onset")
+    shade_faults(ax, view.faults, float(t[-1]) + dt, legend=False)
     if alarm is not None:
         ax.axvline(alarm, color="red", lw=1.3, gid="alarm")
     unit = _RES_UNITS[n]
@@ -368,7 +417,7 @@ def _detector_panel(ax, view: _DetectorView, n: str) -> DetectorAxis:
     return _describe(ax, n)
 
 
-def _detector_key(ax, warm: float, fontsize: float = 8.5) -> None:
+def _detector_key(ax, warm: float, fontsize: float = 8.5, faults=()) -> None:
     """The detector panels' key on an empty axes: one proxy artist per mark."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
@@ -379,6 +428,8 @@ def _detector_key(ax, warm: float, fontsize: float = 8.5) -> None:
         Patch(color="C2", alpha=0.25, label="+-threshold band"),
         Patch(color="0.8", label=f"warm-up, ignored (< {warm:g} s)"),
         Line2D([], [], color="C1", lw=1.1, ls="--", label="injected fault onset"),
+        *[Patch(color=_SPAN_COLOURS[i % len(_SPAN_COLOURS)], alpha=0.3,
+                label=f"active: {fault_label(f)}") for i, f in enumerate(faults)],
         Line2D([], [], color="red", lw=1.3, label="alarm (first residual fired)"),
         Line2D([], [], color="red", marker="o", mec="k", ls="", ms=7,
                label="residual fired (beyond threshold\nfor the persistence time)")]
@@ -435,7 +486,7 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
         ax.set_xlabel("time (s)")
     grid[0, 0].set_xlim(float(t[0]), float(t[-1]))
     if spare:
-        _detector_key(spare[0], warm)
+        _detector_key(spare[0], warm, faults=view.faults)
         for ax in spare[1:]:
             ax.set_visible(False)
     fig.suptitle(f"{result.scenario.name}: the detector's view ({_fault_note(result)}; {verdict})",

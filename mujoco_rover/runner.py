@@ -131,6 +131,9 @@ class RunResult:
         MuJoCo's actuator force of each dcmotor (``d.actuator_force``, actuator space, N m; the
         joint torque is ``gear`` times it) at the last physics step of tick ``k``, wheels in the
         order ``fl, fr, rl, rr``; None for a plant without motors. Not in ``timeseries.csv``.
+    wheel_speed : ndarray (N, 4) or None
+        The wheel joints' true speeds at the end of tick ``k``, rad/s, same order; None as
+        ``motor_force``. Not in ``timeseries.csv``.
     reached_s : ndarray (n,)
         Time each waypoint's circle of acceptance was entered (NaN if never), s.
     ctrl_range : ndarray (2,)
@@ -157,6 +160,7 @@ class RunResult:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     genisa: dict | None = None
     motor_force: np.ndarray | None = None
+    wheel_speed: np.ndarray | None = None
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (N, ncol) table of ``timeseries.csv``."""
@@ -217,7 +221,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     # A dropout makes a channel NaN: the rover's navigation holds its last valid value.
     hold = any(f.kind == "dropout" for f in scenario.faults)
     y_last = np.zeros(6)
-    read_force = getattr(plant, "motor_force", None)
+    read_motors = getattr(plant, "motor_readings", None)
     waypoints = scenario.resolved_waypoints()
     guidance = LOSGuidance(waypoints, scenario.start[:2], scenario.guidance)
     lo, hi = (float(v) for v in plant.ctrl_range)
@@ -231,7 +235,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     SPD = np.empty(n)
     HDG = np.empty(n)
     WP = np.empty(n, dtype=np.int64)
-    F = np.empty((n, 4)) if read_force is not None else None
+    M = np.empty((n, 8)) if read_motors is not None else None
 
     params = None
     if onboard:  # loaded before the loop: a broken calibration file stops the run at once
@@ -259,12 +263,14 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         if model_faults:
             plant.set_model_faults(faults.model_state(tk))
         x = plant.step(u_a)
-        if F is not None:
-            F[k] = read_force()
+        if M is not None:
+            M[k] = read_motors()
 
     result = RunResult(scenario=scenario, t=t, x=X, y=Y, u=U, u_a=UA, speed_d=SPD, heading_d=HDG,
                        active_wp=WP, waypoints=waypoints, reached_s=guidance.reached_s.copy(),
-                       ctrl_range=np.array([lo, hi]), motor_force=F)
+                       ctrl_range=np.array([lo, hi]),
+                       motor_force=None if M is None else M[:, :4],
+                       wheel_speed=None if M is None else M[:, 4:])
     if onboard:
         from analytic_model import batch
         cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi))

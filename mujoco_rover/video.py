@@ -386,12 +386,37 @@ def _num(v, default: float) -> float:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else default
 
 
+def _fault_spec(f):
+    """The :class:`~mujoco_rover.faults.FaultSpec` of a summary.json fault, or None if the
+    record is not one."""
+    from .faults import FaultSpecError, fault_from_dict
+    if not isinstance(f, dict):
+        return None
+    try:
+        return fault_from_dict(f)
+    except (FaultSpecError, TypeError):
+        return None
+
+
 def _fault_label(f) -> str:
-    """``location=magnitude@onset`` of a summary.json fault (the CLI's --fault syntax)."""
+    """A summary.json fault as its ``--fault`` spec (``location=magnitude@onset`` for an
+    offset step, ``sensor.x:stuck@40`` ...)."""
+    spec = _fault_spec(f)
+    if spec is not None:
+        return str(spec)
     if not isinstance(f, dict):
         return str(f)
     return (f"{f.get('location', '?')}={_num(f.get('magnitude'), math.nan):g}"
             f"@{_num(f.get('onset_s'), math.nan):g}")
+
+
+def _fault_active(f, t: float) -> bool:
+    """Whether a summary.json fault acts at ``t`` (its onset passed, for a record that is not
+    a fault spec)."""
+    spec = _fault_spec(f)
+    if spec is not None:
+        return spec.active(t)
+    return t >= _num(f.get("onset_s") if isinstance(f, dict) else None, math.inf)
 
 
 def frame_ticks(n_ticks: int, dt: float, fps: float, speedup: float = 1.0) -> np.ndarray:
@@ -678,10 +703,9 @@ class _View3D:
 
         mj.mjr_render(self.rect, self.scene, self.mjr)
         left, right = ["time"], [f"{t:7.2f} s"]
-        if self.fault_text:
-            left.append("fault")
-            active = any(t >= o for o in self.onsets)
-            right.append(self.fault_text + (" (active)" if active else ""))
+        for i, f in enumerate(self.run.faults):      # one line per fault, with its state
+            left.append("fault" if i == 0 else "")
+            right.append(_fault_label(f) + (" (active)" if _fault_active(f, t) else ""))
         if self.ghost and math.isfinite(self.ghost_sep[k]):
             left.append("model")
             right.append(f"{self.ghost_sep[k]:.2f} m from the rover")
@@ -811,6 +835,9 @@ class _Chart:
                 lim(ax, series, ths)
             if warm is not None:
                 ax.axvspan(0.0, warm, color="0.88", lw=0, zorder=0)
+            # Each fault's active intervals, shaded with the traces (drawn up to the cursor
+            # only: a span shows as it happens), under them.
+            data[:0] = self._fault_spans(ax, run)
             ax.set_title(title, fontsize=font, loc="left", pad=0.3 * font)
             ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=0.85 * font,
                       frameon=False, borderaxespad=0.0, handlelength=1.0, handletextpad=0.3,
@@ -820,8 +847,14 @@ class _Chart:
         for a in axes:
             a.set_xlim(0.0, run.duration_s)
         axes[-1].set_xlabel("simulation time (s)", fontsize=0.85 * font, labelpad=1)
-        faults = ", ".join(_fault_label(f) for f in run.faults) or "no fault"
-        key = "orange: onset, red: alarm" + (", grey: warm-up" if warm is not None else "")
+        specs = [_fault_spec(f) for f in run.faults]
+        if len(run.faults) > 1 and all(specs):    # several: kind and location (spans labelled)
+            faults = ", ".join(f"{f.kind}: {f.location}" for f in specs)
+        else:
+            faults = ", ".join((f"{spec.kind}: " if spec else "") + _fault_label(f)
+                               for spec, f in zip(specs, run.faults)) or "no fault"
+        key = ("orange: onset, red: alarm" + (", grey: warm-up" if warm is not None else "")
+               + (", shaded: fault active" if run.faults else ""))
         fig.suptitle(f"{run.name} ({faults})\n{key}", fontsize=0.85 * font, linespacing=1.1)
         fig.tight_layout(rect=(0, 0, 1, 1), pad=0.3, h_pad=0.2)
         # the suptitle's two lines: leave them their room above the first title
@@ -839,10 +872,20 @@ class _Chart:
             xf = fig_x.transform(x_of.transform((x_s, 0.0)))[0]
             return fig.add_artist(Line2D([xf, xf], [y_bot, y_top], transform=fig.transFigure,
                                          **kw))
-        for f in run.faults:
+        from .plots import _SPAN_COLOURS
+        for i, f in enumerate(run.faults):
             onset = _num(f.get("onset_s"), math.nan)
             if math.isfinite(onset):
-                events.append((onset, [vline(onset, color="C1", lw=lw, ls="--", zorder=5)]))
+                arts = [vline(onset, color="C1", lw=lw, ls="--", zorder=5)]
+                spec = _fault_spec(f)
+                if spec is not None:   # the span's label: kind and location, in its colour
+                    arts.append(axes[0].annotate(
+                        f"{spec.kind}: {spec.location}", (onset, 0.0),
+                        xycoords=("data", "axes fraction"), xytext=(0.3 * font, (0.3 + 1.1 * i) * font),
+                        textcoords="offset points", ha="left", va="bottom", fontsize=0.8 * font,
+                        color=_SPAN_COLOURS[i % len(_SPAN_COLOURS)], fontweight="bold", zorder=7,
+                        bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.8)))
+                events.append((onset, arts))
         if run.alarm_s is not None:
             alw = max(3.0, 1.5 * lw + 1.5)  # >= 3 px, so it survives yuv420p's half-res chroma
             line = vline(run.alarm_s, color="red", lw=alw, zorder=5)
@@ -895,6 +938,26 @@ class _Chart:
         # The cursor covers the half width of the widest trace and its antialiasing pixel, so
         # every data pixel left of it belongs to a time before the cursor's.
         self.cursor_px = int(math.ceil(0.75 * lw)) + 1
+
+    @staticmethod
+    def _fault_spans(ax, run: _Run) -> list:
+        """Shade every fault's active intervals on ``ax`` (the figures' colours, kind and spec
+        in the legend of the first panel); returns the patches."""
+        from .faults import MAX_SPANS
+        from .plots import _SPAN_COLOURS, fault_label
+        patches = []
+        for i, rec in enumerate(run.faults):
+            spec = _fault_spec(rec)
+            if spec is None:
+                continue
+            spans = spec.intervals(run.duration_s)
+            hatch = None
+            if len(spans) > MAX_SPANS:
+                spans, hatch = [(spans[0][0], spans[-1][1])], "//"
+            for a, b in spans:
+                patches.append(ax.axvspan(a, b, color=_SPAN_COLOURS[i % len(_SPAN_COLOURS)],
+                                          alpha=0.15, lw=0, zorder=0, hatch=hatch))
+        return patches
 
     def _read(self, canvas) -> np.ndarray:
         img = np.asarray(canvas.buffer_rgba())[..., :3]

@@ -117,7 +117,10 @@ def test_waypoints_only_file_and_overrides(tmp_path):
     sc = summary["scenario"]
     assert sc["name"] == "mine" and sc["duration_s"] == 12 and sc["seed"] == 5 and sc["noise"] == "default"
     assert sc["waypoints"] == [[4.0, 0.0], [4.0, 4.0]]
-    assert sc["faults"] == [{"location": "sensor.y", "magnitude": 0.5, "onset_s": 6.0, "shape": "step"}]
+    # resolved, every option explicit (issue 22); null where it does not apply
+    assert sc["faults"] == [{"location": "sensor.y", "kind": "offset", "magnitude": 0.5,
+                             "onset_s": 6.0, "ramp_s": None, "until_s": None, "period_s": None,
+                             "duty": None}]
     assert summary["waypoints"]["all_reached"] is True
     with open(out / "timeseries.csv") as fh:
         rows = list(csv.reader(fh))
@@ -474,8 +477,10 @@ def test_the_overrides_are_recorded_printed_and_name_the_folder(capsys, tmp_path
     assert folder.name.startswith("paper-input-fault+fault+duration-")
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["overrides"] == {
-        "faults": [{"location": "input.left", "magnitude": -1.0, "onset_s": 4.0, "shape": "step"},
-                   {"location": "sensor.y", "magnitude": 0.5, "onset_s": 5.0, "shape": "step"}],
+        "faults": [{"location": "input.left", "kind": "offset", "magnitude": -1.0, "onset_s": 4.0,
+                    "ramp_s": None, "until_s": None, "period_s": None, "duty": None},
+                   {"location": "sensor.y", "kind": "offset", "magnitude": 0.5, "onset_s": 5.0,
+                    "ramp_s": None, "until_s": None, "period_s": None, "duty": None}],
         "duration_s": 6.0}
     assert summary["scenario"]["faults"] == summary["overrides"]["faults"]
     assert out[0].startswith("paper-input-fault (--fault input.left=-1@4 --fault sensor.y=0.5@5 "
