@@ -52,7 +52,13 @@ INPUT_LOCATIONS: tuple[str, ...] = tuple(f"input.{n}" for n in INPUT_NAMES)
 SENSOR_LOCATIONS: tuple[str, ...] = tuple(f"sensor.{n}" for n in OUTPUT_NAMES)
 MOTOR_LOCATIONS: tuple[str, ...] = tuple(f"motor.{n}" for n in WHEEL_NAMES)
 WHEEL_LOCATIONS: tuple[str, ...] = tuple(f"wheel.{n}" for n in WHEEL_NAMES)
-LOCATIONS: tuple[str, ...] = INPUT_LOCATIONS + SENSOR_LOCATIONS + MOTOR_LOCATIONS + WHEEL_LOCATIONS
+#: The boundary locations (inputs and sensors: every kind's default, ``offset``, applies; the
+#: locations the detector isolates today).
+LOCATIONS: tuple[str, ...] = INPUT_LOCATIONS + SENSOR_LOCATIONS
+#: The locations inside "the system": its MJCF model's motors and wheels.
+MODEL_LOCATIONS: tuple[str, ...] = MOTOR_LOCATIONS + WHEEL_LOCATIONS
+#: Every fault location.
+ALL_LOCATIONS: tuple[str, ...] = LOCATIONS + MODEL_LOCATIONS
 
 #: The kinds each group of locations takes; the first of ``input`` and ``sensor`` is the default
 #: (``LOCATION=VALUE@ONSET``, today's form); motor and wheel faults name their kind.
@@ -91,7 +97,7 @@ class FaultSpec:
     Parameters
     ----------
     location : str
-        One of :data:`LOCATIONS`, e.g. ``"input.left"``, ``"sensor.x"``, ``"motor.rl"``.
+        One of :data:`ALL_LOCATIONS`, e.g. ``"input.left"``, ``"sensor.x"``, ``"motor.rl"``.
     magnitude : float or None
         The kind's VALUE, in the location's unit (``offset``: V, m, rad, m/s or rad/s; ``noise``:
         the standard deviation of the extra white noise, same units) or as a factor (``gain``,
@@ -121,9 +127,9 @@ class FaultSpec:
 
     def __post_init__(self) -> None:
         loc = self.location
-        if loc not in LOCATIONS:
+        if loc not in ALL_LOCATIONS:
             raise FaultSpecError(
-                f"unknown fault location {loc!r}; expected one of {', '.join(LOCATIONS)}")
+                f"unknown fault location {loc!r}; expected one of {', '.join(ALL_LOCATIONS)}")
         group = loc.split(".", 1)[0]
         kind = self.kind if self.kind is not None else DEFAULT_KIND[group]
         if kind is None:
@@ -314,9 +320,9 @@ def parse_fault_spec(text: str) -> FaultSpec:
     if not m:
         raise FaultSpecError(f"malformed fault {text!r}; expected {_FORM}")
     location, kind, mag_s, onset_s, rest = m.groups()
-    if location not in LOCATIONS:
-        raise FaultSpecError(
-            f"unknown fault location {location!r} in {text!r}; expected one of {', '.join(LOCATIONS)}")
+    if location not in ALL_LOCATIONS:
+        raise FaultSpecError(f"unknown fault location {location!r} in {text!r}; expected one "
+                             f"of {', '.join(ALL_LOCATIONS)}")
     if kind is not None and kind == "":
         raise FaultSpecError(f"malformed fault {text!r}: no kind after ':'; expected {_FORM}")
     if mag_s is None and kind is None:

@@ -566,3 +566,90 @@ def test_render_shows_a_bar_on_a_terminal_only(capsys, tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "stderr", term)
     assert main(argv) == 0
     assert "video" in term.buf.getvalue() and "/4" in term.buf.getvalue(), term.buf.getvalue()
+
+
+# ------------------------------------------------------------------ issue 22: fault kinds
+
+#: The issue's table, onsets and times scaled into short runs (tests/test_faults.py checks each
+#: one's effect); two runs, the faults of each on distinct locations.
+_KIND_RUNS = (
+    ("sensor.psi=0.2@4,ramp=4", "input.right=-1@4,period=4,duty=0.5", "sensor.y=1@5,until=8",
+     "sensor.x:stuck@6", "sensor.r:gain=0.8@4", "sensor.u:noise=0.1@4"),
+    ("sensor.y:dropout@5", "input.left:gain=0.7@4", "motor.rl:open@4", "motor.fr:gain=0.5@5",
+     "motor.fl:resistance=2@6", "wheel.fl:radius=0.9@4"),
+)
+
+
+@pytest.mark.parametrize("specs", _KIND_RUNS)
+def test_every_fault_kind_runs_and_is_recorded_resolved(tmp_path, capsys, specs):
+    from mujoco_rover.faults import parse_fault_spec
+    out = tmp_path / "run"
+    argv = ["run", "paper-nominal", "--duration", "12", "--out", str(out)]
+    for s in specs:
+        argv += ["--fault", s]
+    assert main(argv) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    assert "--fault " + " --fault ".join(specs) in line, line
+    summary = json.loads((out / "summary.json").read_text())
+    keys = ["location", "kind", "magnitude", "onset_s", "ramp_s", "until_s", "period_s", "duty"]
+    got = summary["scenario"]["faults"]
+    assert got == summary["overrides"]["faults"]
+    assert [list(f) for f in got] == [keys] * len(specs)
+    assert got == [parse_fault_spec(s).to_dict() for s in specs]
+    diagnosis = json.loads((out / "diagnosis.json").read_text())
+    assert diagnosis["faults_injected"] == got
+    stopped = [{"channel": "y", "since_s": 5.0, "resumed_s": None, "missing_ticks": 700}]
+    assert diagnosis["sensors_stopped"] == (stopped if "sensor.y:dropout@5" in specs else [])
+    assert {"trajectory.png", "voltages.png", "detector.png"} <= {p.name for p in out.iterdir()}
+
+
+def test_a_ramp_given_in_toml_is_recorded_resolved(tmp_path):
+    f = tmp_path / "mine.toml"
+    f.write_text('duration_s = 8\nwaypoints = [[4, 0]]\n[[faults]]\nlocation = "motor.rr"\n'
+                 'kind = "gain"\nmagnitude = 0.5\nonset_s = 2\nramp_s = 3\nuntil_s = 7\n')
+    assert main(["run", str(f), "--no-plots", "--out", str(tmp_path / "run")]) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["scenario"]["faults"] == [
+        {"location": "motor.rr", "kind": "gain", "magnitude": 0.5, "onset_s": 2.0, "ramp_s": 3.0,
+         "until_s": 7.0, "period_s": None, "duty": None}]
+    assert summary["overrides"] == {}
+
+
+@pytest.mark.parametrize("specs, expect", [
+    (["sensor.x:stuck=1@40"], "takes no value"),
+    (["sensor.r:gain=0@30"], "must not be 0"),
+    (["sensor.r:gain=nan@30"], "magnitude 'nan'"),
+    (["motor.fr:gain=0@30"], "must be > 0"),
+    (["input.right=-1@30,period=4,duty=0"], "duty must lie in (0, 1]"),
+    (["input.right=-1@30,period=4,duty=1.2"], "duty must lie in (0, 1]"),
+    (["sensor.y=1@40,until=35"], "must be after the onset"),
+    (["sensor.x:stuck@40,ramp=3"], "ramp does not fit the kind stuck"),
+    (["sensor.x:frozen@40"], "unknown fault kind 'frozen'"),
+    (["motor.fm:open@30"], "unknown fault location 'motor.fm'"),
+    (["wheel.fl=0.9@30"], "needs a kind"),
+    (["sensor.x=1@30,delay=2"], "unknown fault option"),
+    (["sensor.y:dropout@0"], "must start after 0 s"),
+    (["sensor.x=1@30", "sensor.x:gain=2@50"], "at the same time"),
+    (["motor.rl:open@30,until=60", "motor.rl:gain=0.5@40"], "at the same time"),
+])
+def test_bad_fault_kinds(capsys, tmp_path, specs, expect):
+    argv = [a for s in specs for a in ("--fault", s)]
+    _bad(capsys, tmp_path, "paper-nominal", *argv, expect=expect)
+
+
+def test_model_faults_need_the_mujoco_plant(capsys, tmp_path):
+    _bad(capsys, tmp_path, "paper-nominal", "--fault", "motor.rl:open@30", "--plant", "analytic",
+         expect="need --plant mujoco")
+
+
+def test_bad_fault_kinds_in_toml(capsys, tmp_path):
+    for body, expect in [
+        ('location = "sensor.x"\nkind = "stuck"\nmagnitude = 1.0\nonset_s = 3\n', "takes no value"),
+        ('location = "motor.fl"\nkind = "resistance"\nonset_s = 3\n', "needs a value"),
+        ('location = "input.left"\nmagnitude = -1.0\nonset_s = 3\nperiod_s = 2\n', "needs both"),
+        ('location = "input.left"\nmagnitude = -1.0\nonset_s = 3\nrampp_s = 2\n', "unknown key"),
+    ]:
+        f = tmp_path / "bad.toml"
+        f.write_text(f"waypoints = [[5, 0]]\n[[faults]]\n{body}")
+        _bad_file(capsys, tmp_path, f, expect=expect)
+        f.unlink()
