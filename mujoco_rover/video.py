@@ -878,11 +878,14 @@ class _Chart:
             if math.isfinite(onset):
                 arts = [vline(onset, color="C1", lw=lw, ls="--", zorder=5)]
                 spec = _fault_spec(f)
-                if spec is not None:   # the span's label: kind and location, in its colour
+                if spec is not None:
+                    # The span's label, kind and location in its colour, left of the onset
+                    # (drawn at the onset whole: right of it, it would show the future).
                     arts.append(axes[0].annotate(
                         f"{spec.kind}: {spec.location}", (onset, 0.0),
-                        xycoords=("data", "axes fraction"), xytext=(0.3 * font, (0.3 + 1.1 * i) * font),
-                        textcoords="offset points", ha="left", va="bottom", fontsize=0.8 * font,
+                        xycoords=("data", "axes fraction"),
+                        xytext=(-0.3 * font, (0.3 + 1.1 * i) * font),
+                        textcoords="offset points", ha="right", va="bottom", fontsize=0.8 * font,
                         color=_SPAN_COLOURS[i % len(_SPAN_COLOURS)], fontweight="bold", zorder=7,
                         bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.8)))
                 events.append((onset, arts))

@@ -545,3 +545,47 @@ def test_a_first_measurement_must_be_complete():
     fdi = OnboardFDI(calibration.default_params(), 0.01)
     with pytest.raises(ValueError, match="first measurement"):
         fdi.step(Y[0], [0.0, 0.0])
+
+
+# ------------------------------------------------------------------------- shown in figures
+
+def test_figures_shade_each_faults_active_intervals():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mujoco_rover.plots import shade_faults
+    faults = [parse_fault_spec("input.right=-1@6,period=4,duty=0.5"),
+              parse_fault_spec("sensor.y=1@5,until=8")]
+    fig, ax = plt.subplots()
+    drawn = shade_faults(ax, faults, 14.0)
+    assert drawn == [(6.0, 8.0), (10.0, 12.0), (5.0, 8.0)]
+    spans = [p for p in ax.patches if p.get_gid() == "fault_span"]
+    assert len(spans) == 3
+    labels = [p.get_label() for p in spans if p.get_label() and not p.get_label().startswith("_")]
+    assert labels == ["offset: input.right=-1@6,period=4,duty=0.5", "offset: sensor.y=1@5,until=8"]
+    plt.close(fig)
+    # an intermittent fault of more bursts than MAX_SPANS: its whole span, hatched
+    fig, ax = plt.subplots()
+    (span,) = shade_faults(ax, [parse_fault_spec("sensor.x:dropout@1,period=0.1,duty=0.5")], 40.0)
+    assert span == pytest.approx((1.0, 39.95))       # the last burst ends at 39.95 s
+    assert [p.get_hatch() for p in ax.patches] == ["//"]
+    plt.close(fig)
+
+
+def test_video_chart_shades_the_spans():
+    from matplotlib.figure import Figure
+    from mujoco_rover import video
+    faults = [parse_fault_spec(s).to_dict() for s in ("motor.rl:open@6,until=9",
+                                                       "sensor.x:stuck@5,period=2,duty=0.25")]
+    run = video._Run(name="x", dt=0.01, n=1400, cols={}, waypoints=np.zeros((1, 2)),
+                     acceptance_m=1.0, faults=faults, thresholds={}, windows={}, alarm_s=None,
+                     findings=[])
+    ax = Figure().subplots()
+    patches = video._Chart._fault_spans(ax, run)
+    extents = [(round(p.get_x(), 9), round(p.get_x() + p.get_width(), 9)) for p in patches]
+    assert extents == [(6.0, 9.0), (5.0, 5.5), (7.0, 7.5), (9.0, 9.5), (11.0, 11.5), (13.0, 13.5)]
+    assert video._fault_label(faults[0]) == "motor.rl:open@6,until=9"
+    assert video._fault_active(faults[1], 5.4) and not video._fault_active(faults[1], 5.6)
+    # an older summary.json record (three keys and a shape) still reads as its offset step
+    old = {"location": "input.left", "magnitude": -1.0, "onset_s": 30.0, "shape": "step"}
+    assert video._fault_label(old) == "input.left=-1@30" and video._fault_active(old, 30.0)
