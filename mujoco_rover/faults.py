@@ -323,7 +323,7 @@ def parse_fault_spec(text: str) -> FaultSpec:
     if location not in ALL_LOCATIONS:
         raise FaultSpecError(f"unknown fault location {location!r} in {text!r}; expected one "
                              f"of {', '.join(ALL_LOCATIONS)}")
-    if kind is not None and kind == "":
+    if kind == "":
         raise FaultSpecError(f"malformed fault {text!r}: no kind after ':'; expected {_FORM}")
     if mag_s is None and kind is None:
         raise FaultSpecError(f"malformed fault {text!r}; expected {_FORM}")

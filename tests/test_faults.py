@@ -5,6 +5,7 @@ chain, determinism."""
 from __future__ import annotations
 
 import math
+import re
 
 import mujoco
 import numpy as np
@@ -205,14 +206,9 @@ duty = 0.5
                         ('kind = 3\nmagnitude = 1.0', "kind must be a string"),
                         ('magnitude = 1.0\nduty = 2.0\nperiod_s = 1.0', "duty must lie"),
                         ('magnitude = 1.0\nlag_s = 1.0', "unknown key faults[0].'lag_s'")]:
-        with pytest.raises(scenario.ScenarioError, match=re_escape(expect)):
+        with pytest.raises(scenario.ScenarioError, match=re.escape(expect)):
             scenario.from_toml_text(f'waypoints = [[5, 0]]\n[[faults]]\nlocation = "sensor.x"\n'
                                     f'onset_s = 3\n{bad}\n', "bad.toml")
-
-
-def re_escape(s: str) -> str:
-    import re
-    return re.escape(s)
 
 
 # ---------------------------------------------------------------------- effects in the runs
