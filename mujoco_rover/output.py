@@ -110,13 +110,14 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
     by the injected faults, GENISA's statistics and the evaluation settings. Thresholds default
     to the shipped calibration's (``mujoco-rover calibrate`` derives them).
     """
-    from analytic_model import evaluation
+    from analytic_model import evaluation, missing
     from analytic_model.detect import combined
     thresholds = run_thresholds(thresholds)
     return {
         "schema": DIAGNOSIS_SCHEMA,
-        "faults_injected": [{"location": f.location, "magnitude": f.magnitude, "onset_s": f.onset_s}
-                            for f in result.scenario.faults],
+        "faults_injected": [f.to_dict() for f in result.scenario.faults],
+        # channels that reported NaN, as the onboard side sees them in y (analytic_model.missing)
+        "sensors_stopped": missing.stopped_sensors(result.y, result.t),
         **combined(detector_columns(result), result.t, thresholds, extra=detector_extra(result)),
         "genisa": {k: result.genisa[k] for k in ("mean_iterations", "max_iterations",
                                                   "nonconverged_steps", "bound_steps",
