@@ -257,11 +257,22 @@ class FaultSpec:
             out.append((a, min(a + self.duty * self.period_s, stop)))
             k += 1
 
+    @property
+    def shape(self) -> str:
+        """The fault's time shape, derived from its options: ``"step"`` (from the onset on),
+        ``"ramp"`` (incipient), ``"transient"`` (until ``until_s``) or ``"intermittent"``."""
+        if self.period_s is not None:
+            return "intermittent"
+        if self.ramp_s is not None:
+            return "ramp"
+        return "transient" if self.until_s is not None else "step"
+
     def to_dict(self) -> dict:
-        """Every field, resolved (None where it does not apply): summary.json, diagnosis.json."""
+        """Every field, resolved (None where it does not apply): summary.json, diagnosis.json.
+        ``shape`` (derived, :attr:`shape`) keeps the key the records have always had."""
         return {"location": self.location, "kind": self.kind, "magnitude": self.magnitude,
-                "onset_s": self.onset_s, "ramp_s": self.ramp_s, "until_s": self.until_s,
-                "period_s": self.period_s, "duty": self.duty}
+                "onset_s": self.onset_s, "shape": self.shape, "ramp_s": self.ramp_s,
+                "until_s": self.until_s, "period_s": self.period_s, "duty": self.duty}
 
     def __str__(self) -> str:
         """The ``--fault`` spec (today's ``LOCATION=VALUE@ONSET`` for a plain offset step)."""
@@ -280,7 +291,7 @@ class FaultSpec:
 
 def fault_from_dict(d: dict) -> FaultSpec:
     """The :class:`FaultSpec` of a ``summary.json`` fault record (:meth:`FaultSpec.to_dict`;
-    an older record's ``shape`` key, always ``"step"``, is ignored)."""
+    its ``shape`` key is derived from the options, so it is not read)."""
     keys = ("location", "magnitude", "onset_s", "kind", "ramp_s", "until_s", "period_s", "duty")
     return FaultSpec(**{k: d[k] for k in keys if k in d and d[k] is not None})
 

@@ -119,7 +119,7 @@ def test_waypoints_only_file_and_overrides(tmp_path):
     assert sc["waypoints"] == [[4.0, 0.0], [4.0, 4.0]]
     # resolved, every option explicit (issue 22); null where it does not apply
     assert sc["faults"] == [{"location": "sensor.y", "kind": "offset", "magnitude": 0.5,
-                             "onset_s": 6.0, "ramp_s": None, "until_s": None, "period_s": None,
+                             "onset_s": 6.0, "shape": "step", "ramp_s": None, "until_s": None, "period_s": None,
                              "duty": None}]
     assert summary["waypoints"]["all_reached"] is True
     with open(out / "timeseries.csv") as fh:
@@ -478,9 +478,9 @@ def test_the_overrides_are_recorded_printed_and_name_the_folder(capsys, tmp_path
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["overrides"] == {
         "faults": [{"location": "input.left", "kind": "offset", "magnitude": -1.0, "onset_s": 4.0,
-                    "ramp_s": None, "until_s": None, "period_s": None, "duty": None},
+                    "shape": "step", "ramp_s": None, "until_s": None, "period_s": None, "duty": None},
                    {"location": "sensor.y", "kind": "offset", "magnitude": 0.5, "onset_s": 5.0,
-                    "ramp_s": None, "until_s": None, "period_s": None, "duty": None}],
+                    "shape": "step", "ramp_s": None, "until_s": None, "period_s": None, "duty": None}],
         "duration_s": 6.0}
     assert summary["scenario"]["faults"] == summary["overrides"]["faults"]
     assert out[0].startswith("paper-input-fault (--fault input.left=-1@4 --fault sensor.y=0.5@5 "
@@ -591,7 +591,7 @@ def test_every_fault_kind_runs_and_is_recorded_resolved(tmp_path, capsys, specs)
     line = capsys.readouterr().out.splitlines()[0]
     assert "--fault " + " --fault ".join(specs) in line, line
     summary = json.loads((out / "summary.json").read_text())
-    keys = ["location", "kind", "magnitude", "onset_s", "ramp_s", "until_s", "period_s", "duty"]
+    keys = ["location", "kind", "magnitude", "onset_s", "shape", "ramp_s", "until_s", "period_s", "duty"]
     got = summary["scenario"]["faults"]
     assert got == summary["overrides"]["faults"]
     assert [list(f) for f in got] == [keys] * len(specs)
@@ -610,7 +610,8 @@ def test_a_ramp_given_in_toml_is_recorded_resolved(tmp_path):
     assert main(["run", str(f), "--no-plots", "--out", str(tmp_path / "run")]) == 0
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["scenario"]["faults"] == [
-        {"location": "motor.rr", "kind": "gain", "magnitude": 0.5, "onset_s": 2.0, "ramp_s": 3.0,
+        {"location": "motor.rr", "kind": "gain", "magnitude": 0.5, "onset_s": 2.0,
+         "shape": "ramp", "ramp_s": 3.0,
          "until_s": 7.0, "period_s": None, "duty": None}]
     assert summary["overrides"] == {}
 

@@ -56,8 +56,10 @@ def test_combined_is_the_run_commands_diagnosis(tmp_path):
     sc = score(r)
     assert sc["diagnoses"]["combined"] == {k: on_disk[k] for k in DETECTOR_KEYS}
     assert on_disk["diagnosis"] and on_disk["diagnosis"][0]["location"] == "input.left"
-    # diagnosis.json is the combined detector framed: nothing else moved
-    assert list(on_disk) == ["schema", "faults_injected", *DETECTOR_KEYS, "genisa", "evaluation"]
+    # diagnosis.json is the combined detector framed (with the channels that stopped reporting,
+    # which the detector does not decide): nothing else moved
+    assert list(on_disk) == ["schema", "faults_injected", "sensors_stopped", *DETECTOR_KEYS,
+                             "genisa", "evaluation"]
     json.dumps(sc, allow_nan=False)       # the ledger stores it as JSON
     # and from the run folder alone (how a user's detector scores a kept campaign): the CSV's
     # 10 significant digits do not move this run's verdicts

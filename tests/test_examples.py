@@ -25,7 +25,8 @@ def test_examples_run_from_python_then_plot(tmp_path):
     diagnosis = json.loads((run_dir / "diagnosis.json").read_text())
     # The script's own fault (+0.5 m on the Y sensor at 25 s) is what it reports back.
     assert diagnosis["faults_injected"] == [{"location": "sensor.y", "kind": "offset",
-                                             "magnitude": 0.5, "onset_s": 25.0, "ramp_s": None,
+                                             "magnitude": 0.5, "onset_s": 25.0, "shape": "step",
+                                             "ramp_s": None,
                                              "until_s": None, "period_s": None, "duty": None}]
     assert [f["location"] for f in diagnosis["diagnosis"]] == ["sensor.y"]
     assert "diagnosed sensor.y" in out

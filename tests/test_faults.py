@@ -15,7 +15,7 @@ from analytic_model import calibration
 from analytic_model.batch import fdi_columns
 from analytic_model.onboard import OnboardFDI
 from mujoco_rover import output, runner, scenario
-from mujoco_rover.faults import (FaultSchedule, FaultSpec, FaultSpecError, ModelFaultState,
+from mujoco_rover.faults import (FaultSchedule, fault_from_dict, FaultSpec, FaultSpecError, ModelFaultState,
                                  WHEEL_NAMES, check_onsets, parse_fault_spec)
 from mujoco_rover.plant import MujocoPlant
 
@@ -72,24 +72,28 @@ def test_every_spec_of_the_table_parses_and_prints_back(text):
     assert str(f) == text                      # the canonical form is the table's
     assert parse_fault_spec(str(f)) == f
     d = f.to_dict()
-    assert list(d) == ["location", "kind", "magnitude", "onset_s", "ramp_s", "until_s",
+    assert list(d) == ["location", "kind", "magnitude", "onset_s", "shape", "ramp_s", "until_s",
                        "period_s", "duty"]
+    assert d.pop("shape") == f.shape           # derived from the options, kept for old readers
     assert FaultSpec(**d) == f                 # the record is the whole spec
+    assert fault_from_dict(f.to_dict()) == f
 
 
 def test_the_table_resolved():
     got = {t: parse_fault_spec(t).to_dict() for t in TABLE}
     assert got["sensor.psi=0.2@30,ramp=20"] == {
         "location": "sensor.psi", "kind": "offset", "magnitude": 0.2, "onset_s": 30.0,
-        "ramp_s": 20.0, "until_s": None, "period_s": None, "duty": None}
+        "shape": "ramp", "ramp_s": 20.0, "until_s": None, "period_s": None, "duty": None}
     assert got["input.right=-1@30,period=4,duty=0.5"]["period_s"] == 4.0
     assert got["input.right=-1@30,period=4,duty=0.5"]["duty"] == 0.5
+    assert got["input.right=-1@30,period=4,duty=0.5"]["shape"] == "intermittent"
+    assert got["sensor.y=1@40,until=55"]["shape"] == "transient"
     assert got["sensor.y=1@40,until=55"]["until_s"] == 55.0
     assert got["sensor.x:stuck@40"]["kind"] == "stuck" and got["sensor.x:stuck@40"]["magnitude"] is None
     assert got["motor.rl:open@30"]["kind"] == "open"
     assert got["wheel.fl:radius=0.9@30"] == {
         "location": "wheel.fl", "kind": "radius", "magnitude": 0.9, "onset_s": 30.0,
-        "ramp_s": None, "until_s": None, "period_s": None, "duty": None}
+        "shape": "step", "ramp_s": None, "until_s": None, "period_s": None, "duty": None}
 
 
 def test_todays_form_keeps_its_meaning():
@@ -200,7 +204,8 @@ duty = 0.5
     assert [str(f) for f in s.faults] == ["sensor.psi=0.2@3,ramp=5", "motor.rl:open@4,until=9",
                                           "input.right=-1@2,period=4,duty=0.5"]
     assert s.to_dict()["faults"][1] == {"location": "motor.rl", "kind": "open", "magnitude": None,
-                                        "onset_s": 4.0, "ramp_s": None, "until_s": 9.0,
+                                        "onset_s": 4.0, "shape": "transient", "ramp_s": None,
+                                        "until_s": 9.0,
                                         "period_s": None, "duty": None}
     for bad, expect in [('kind = "stuck"\nmagnitude = 1.0', "takes no value"),
                         ('kind = 3\nmagnitude = 1.0', "kind must be a string"),
