@@ -244,6 +244,17 @@ def test_smoke_campaign_records_every_run_and_the_outputs(smoke_reference):
                 assert [f["location"] for f in d["diagnosis"]] == [r["location"]], r["run"]
 
 
+def test_smoke_metrics_agree_with_a_recomputation_from_the_per_run_diagnoses(smoke_reference):
+    """metrics.json of the smoke campaign, recomputed independently from the ledger's per-run
+    diagnoses (tests/test_campaign_metrics.py's plain loops, written apart from metrics.py)."""
+    from test_campaign_metrics import _check
+    with ledger_mod.Ledger.open_existing(smoke_reference) as led:
+        rows = list(led.rows())
+    got = json.loads((smoke_reference / "metrics.json").read_text())
+    _check(got, rows)
+    assert got["runs"]["done"] == 10 and got["metrics"]["combined"]["all"]["faulty_runs"] > 0
+
+
 def test_two_workers_give_the_same_results(smoke_reference, tmp_path):
     out = tmp_path / "two"
     assert main(["campaign", "smoke", "--out", str(out), "--workers", "2"]) == 0
