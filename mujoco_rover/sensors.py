@@ -275,6 +275,8 @@ class Sensors:
         self._acc_bias = np.array([c.bias_sigma * self._aux.standard_normal()
                                    if c.bias == "constant" else 0.0 for c in (p.ax, p.ay)])
         self._acc_sigma = np.array([p.ax.sigma, p.ay.sigma])
+        # decided once: two array reductions per tick were about 7 % of the loop's Python (profiled)
+        self._acc_noisy = bool(self._acc_sigma.any() or self._acc_bias.any())
         cpr = p.wheel.counts_per_rev
         self._cpr = cpr
         # The encoders' count phase at start-up (where the first count edge lies): uniform.
@@ -316,7 +318,7 @@ class Sensors:
         """
         out = np.empty(6)
         a = np.asarray(specific_force, dtype=float)
-        if self._acc_sigma.any() or self._acc_bias.any():
+        if self._acc_noisy:
             a = a + self._acc_bias + self._acc_sigma * self._aux.standard_normal(2)
         out[:2] = a
         th = np.asarray(wheel_angles, dtype=float)
