@@ -46,3 +46,31 @@ def load_params(path: str | Path | None = None) -> RoverParams:
 def default_params() -> RoverParams:
     """The shipped calibration's parameters (read once)."""
     return load_params()
+
+
+def detector_design(noise: str, doc: dict | None = None):
+    """``(thresholds, normalisation)`` of the shipped detector design for a noise preset.
+
+    ``mujoco-rover calibrate`` designs them per preset (:mod:`analytic_model.design`): the CUSUM
+    thresholds per residual (spread-ticks) and the fault-free centre and spread per residual and
+    manoeuvre context.
+
+    Raises
+    ------
+    ValueError
+        The calibration holds no design for ``noise`` (one line).
+    """
+    from .evaluation import Normalisation
+    doc = doc if doc is not None else _document()
+    presets = (doc.get("detector") or {}).get("presets") or {}
+    if noise not in presets:
+        raise ValueError(f"the calibration holds no detector design for noise preset {noise!r} "
+                         f"(it has {', '.join(sorted(presets)) or 'none'}): run `mujoco-rover calibrate`")
+    p = presets[noise]
+    return ({n: float(v) for n, v in p["thresholds"].items()},
+            Normalisation.from_dict(p["normalisation"]))
+
+
+@lru_cache(maxsize=1)
+def _document() -> dict:
+    return load_document()

@@ -78,13 +78,35 @@ RESIDUALS: tuple[str, ...] = INPUT_RESIDUALS + VELOCITY_RESIDUALS + POSE_RESIDUA
 #: Trailing-mean window per residual, s.
 WINDOW_S: dict[str, float] = {**{n: 1.0 for n in INPUT_RESIDUALS + VELOCITY_RESIDUALS},
                               **{n: 0.5 for n in POSE_RESIDUALS}}
-PERSISTENCE_S = 0.5          #: a residual must stay over its threshold this long to fire, s
-WARMUP_S = 5.0               #: start-up transient ignored by thresholds and detection, s
-MARGIN = 1.5                 #: threshold = MARGIN x peak over the fault-free runs
+PERSISTENCE_S = 0.5          #: isolation: an input residual's two views agree this long, s
+WARMUP_S = 5.0               #: start-up transient ignored by the design and the detection, s
 ISOLATION_WINDOW_S = 3.0     #: residuals firing this soon after the first alarm form the signature
 ONSET_LOOKBACK_S = 6.0       #: change-point search reaches this far back from the alarm, s
 MAGNITUDE_WINDOW_S = 8.0     #: magnitude averaged up to this long after the alarm, s (turn artefacts
                              #: average out over about one serpentine leg)
+#: Horizon of the bounded pose residuals, s: the pose dead-reckoned from the velocity sensors over
+#: the last H seconds only, from the measured pose H seconds ago (:func:`bounded_pose`).
+POSE_HORIZON_S = 5.0
+#: The least CUSUM drift kappa, in fault-free spreads: the statistic grows only while the
+#: normalised residual stays beyond kappa (:func:`cusum`).
+CUSUM_DRIFT = 2.0
+#: The shift each residual's CUSUM is tuned to, in the residual's unit: the small faults of
+#: issue 21 (0.35 V; 0.05 m/s; 0.03 rad/s; 0.3 m; 0.05 rad). Page's CUSUM is optimal for a
+#: shift nu with drift nu / 2, so the drift per context is ``max(CUSUM_DRIFT, nu / (2 spread))``
+#: spreads: a pose residual, whose spread is centimetres, ignores slow centimetre wander and
+#: still takes a 0.3 m offset in a few ticks.
+TARGET_SHIFT: dict[str, float] = {"r_u.left": 0.35, "r_u.right": 0.35, "r_y.u": 0.05,
+                                  "r_y.v": 0.05, "r_y.r": 0.03, "r_y.x": 0.3, "r_y.y": 0.3,
+                                  "r_y.psi": 0.05}
+#: Normalised level the isolation tests read (the "beyond its threshold" of the signature table
+#: and of :func:`_ramping`), in fault-free spreads.
+ISOLATION_Z = 2.0 * CUSUM_DRIFT
+#: Manoeuvre contexts of the normalisation (:func:`context_index`), in index order.
+CONTEXTS: tuple[str, ...] = ("still", "straight", "turning")
+STILL_V = 0.05               #: both commanded voltages within this of 0 V: standing still, V
+TURN_RATE = 0.15             #: |measured yaw rate| (1 s trailing mean) above this: turning, rad/s
+#: What the normalisation reads of ``extra`` (commanded voltages, measured yaw rate).
+CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.r")
 
 #: Residual that carries each location's fault, and the sign that maps residual to fault
 #: (r_u = u_hat - u = +f_u; r_y = y - y_hat = +f_y).
@@ -104,21 +126,169 @@ def trailing_mean(x: np.ndarray, n: int) -> np.ndarray:
     return (c[k] - c[lo]) / (k - lo)
 
 
+def bounded_pose(x: np.ndarray, dt: float, horizon_s: float = POSE_HORIZON_S) -> np.ndarray:
+    """The pose residual over a bounded horizon: ``r(t) - r(t - H)`` (``r(t)`` before ``H``).
+
+    ``r_y.x = y_x - x_hat`` with ``x_hat`` dead-reckoned from the velocity sensors since the start
+    (:class:`analytic_model.residuals.DriftBoundedGenerator`), so ``r(t) - r(t - H)`` is the
+    measured position against the measured position ``H`` ago plus the dead-reckoned displacement
+    over ``(t - H, t]``: its fault-free spread is that of ``H`` seconds of integrated velocity
+    noise, bounded, not a random walk over the whole run. A position offset ``f`` at ``t0`` shows
+    whole over ``[t0, t0 + H)`` and then leaves; a velocity bias ``b`` ramps it to ``b H`` and
+    holds there. (The displacement is the whole-run dead reckoning's, so its heading is the
+    dead-reckoned one: a gyro bias rotates it slowly, as before.)
+    """
+    x = np.nan_to_num(np.asarray(x, dtype=float))
+    n = max(1, int(round(horizon_s / dt)))
+    out = x.copy()
+    out[n:] -= x[:-n]
+    return out
+
+
+def detection_signals(columns: Mapping[str, np.ndarray], dt: float,
+                      names: Sequence[str] = RESIDUALS) -> dict[str, np.ndarray]:
+    """What the detector tests, per residual: the trailing mean (:data:`WINDOW_S`) of the
+    residual, the pose residuals over the bounded horizon (:func:`bounded_pose`)."""
+    out = {}
+    for n in names:
+        x = bounded_pose(columns[n], dt) if n in POSE_RESIDUALS else columns[n]
+        out[n] = trailing_mean(x, max(1, int(round(WINDOW_S[n] / dt))))
+    return out
+
+
 def smoothed(columns: Mapping[str, np.ndarray], dt: float) -> dict[str, np.ndarray]:
-    """Trailing means of every monitored residual (see :data:`WINDOW_S`)."""
+    """Trailing means of every monitored residual (see :data:`WINDOW_S`), as recorded."""
     return {n: trailing_mean(columns[n], max(1, int(round(WINDOW_S[n] / dt)))) for n in RESIDUALS}
 
 
-def derive_thresholds(runs: Sequence[Mapping[str, np.ndarray]], dt: float,
-                      margin: float = MARGIN) -> dict[str, float]:
-    """Thresholds from fault-free runs: ``margin`` x the peak smoothed |residual| after warm-up."""
-    peaks = {n: 0.0 for n in RESIDUALS}
-    for cols in runs:
-        s = smoothed(cols, dt)
-        k0 = int(round(WARMUP_S / dt))
-        for n in RESIDUALS:
-            peaks[n] = max(peaks[n], float(np.abs(s[n][k0:]).max()))
-    return {n: margin * peaks[n] for n in RESIDUALS}
+def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: float) -> np.ndarray:
+    """Per tick, the index into :data:`CONTEXTS` of the manoeuvre (what the onboard side sees).
+
+    ``still``: both commanded voltages within :data:`STILL_V` of zero (after the last waypoint);
+    ``turning``: the 1 s trailing mean of the measured yaw rate beyond :data:`TURN_RATE`;
+    ``straight`` otherwise, and everywhere when ``extra`` lacks :data:`CONTEXT_COLUMNS`.
+    """
+    idx = np.ones(n_ticks, dtype=np.int64)
+    if extra is None or any(c not in extra for c in CONTEXT_COLUMNS):
+        return idx
+    r = trailing_mean(extra["y.r"], max(1, int(round(1.0 / dt))))
+    idx[np.abs(r) > TURN_RATE] = 2
+    still = ((np.abs(np.nan_to_num(extra["u.left"])) <= STILL_V)
+             & (np.abs(np.nan_to_num(extra["u.right"])) <= STILL_V))
+    idx[still] = 0
+    return idx
+
+
+@dataclass(frozen=True)
+class Normalisation:
+    """Fault-free centre and spread of each detection signal per context, for one noise preset.
+
+    Attributes
+    ----------
+    mean, spread : mapping of residual -> tuple of float
+        Per context of :data:`CONTEXTS`, in the residual's unit (spread > 0).
+    """
+
+    mean: Mapping[str, tuple[float, ...]]
+    spread: Mapping[str, tuple[float, ...]]
+
+    def normalise(self, n: str, x: np.ndarray, ctx: np.ndarray) -> np.ndarray:
+        """``(x - mean[ctx]) / spread[ctx]``, per tick."""
+        m = np.asarray(self.mean[n], dtype=float)
+        s = np.asarray(self.spread[n], dtype=float)
+        return (x - m[ctx]) / s[ctx]
+
+    def drift(self, n: str, ctx: np.ndarray) -> np.ndarray:
+        """The CUSUM drift per tick, in spreads: ``max(CUSUM_DRIFT, TARGET_SHIFT / (2 spread))``."""
+        s = np.asarray(self.spread[n], dtype=float)
+        return np.maximum(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s))[ctx]
+
+    def to_dict(self) -> dict:
+        return {"contexts": list(CONTEXTS),
+                "mean": {n: [float(v) for v in self.mean[n]] for n in RESIDUALS if n in self.mean},
+                "spread": {n: [float(v) for v in self.spread[n]] for n in RESIDUALS
+                           if n in self.spread}}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "Normalisation":
+        if list(d.get("contexts", CONTEXTS)) != list(CONTEXTS):
+            raise ValueError(f"normalisation contexts {d.get('contexts')!r}, expected {list(CONTEXTS)}")
+        return cls({n: tuple(float(v) for v in d["mean"][n]) for n in d["mean"]},
+                   {n: tuple(float(v) for v in d["spread"][n]) for n in d["spread"]})
+
+
+#: No normalisation: centre 0, spread 1 everywhere (the statistic is in the residual's units).
+IDENTITY = Normalisation({n: (0.0,) * len(CONTEXTS) for n in RESIDUALS},
+                         {n: (1.0,) * len(CONTEXTS) for n in RESIDUALS})
+
+
+def normalised_signals(columns: Mapping[str, np.ndarray], t: np.ndarray,
+                       normalisation: Normalisation | None,
+                       extra: Mapping[str, np.ndarray] | None = None,
+                       names: Sequence[str] = RESIDUALS, with_drift: bool = False):
+    """``z_n``: each detection signal (:func:`detection_signals`) centred and divided by its
+    fault-free spread in the tick's context (:func:`context_index`). With ``with_drift``,
+    ``(z, drift)``: also each residual's CUSUM drift per tick (:meth:`Normalisation.drift`)."""
+    dt = float(t[1] - t[0])
+    norm = normalisation or IDENTITY
+    sig = detection_signals(columns, dt, names)
+    ctx = context_index(extra, len(t), dt)
+    z = {n: norm.normalise(n, sig[n], ctx) for n in names}
+    if not with_drift:
+        return z
+    return z, {n: norm.drift(n, ctx) for n in names}
+
+
+def cusum(z: np.ndarray, k0: int, drift=CUSUM_DRIFT) -> tuple[np.ndarray, np.ndarray,
+                                                             np.ndarray]:
+    """Two-sided CUSUM (Page) of the normalised residual ``z`` from tick ``k0`` on.
+
+    ``drift`` is a number or one per tick (spreads).
+    ``g+_k = max(0, g+_{k-1} + z_k - drift)`` and ``g-_k = max(0, g-_{k-1} - z_k - drift)``,
+    both 0 up to ``k0``; computed in closed form (Lindley): ``g_k = S_k - min_{j <= k} S_j`` with
+    ``S`` the running sum of the increments and ``S_{k0 - 1} = 0``.
+
+    Returns
+    -------
+    g : ndarray (N,)
+        ``max(g+, g-)``, in spread-ticks.
+    reset_plus, reset_minus : ndarray (N,) of int
+        Per tick, the last tick at which each side was 0 (its last reset): a CUSUM stopping at
+        ``k`` estimates the change at the reset of the side that fired.
+    """
+    z = np.asarray(z, dtype=float)
+    n = len(z)
+    g = np.zeros(n)
+    rp = np.zeros(n, dtype=np.int64)
+    rm = np.zeros(n, dtype=np.int64)
+    if n <= k0:
+        return g, rp, rm
+    d = np.broadcast_to(np.asarray(drift, dtype=float), z.shape)[k0:]
+    sides = []
+    for inc in (z[k0:] - d, -z[k0:] - d):
+        S = np.concatenate(([0.0], np.cumsum(inc)))
+        low = np.minimum.accumulate(S)
+        # where the running minimum was attained last (the last reset)
+        at = np.where(S == low, np.arange(len(S)), 0)
+        last = np.maximum.accumulate(at)
+        sides.append((S[1:] - low[1:], last[1:] + k0 - 1))
+    (gp, lp), (gm, lm) = sides
+    g[k0:] = np.maximum(gp, gm)
+    rp[k0:], rm[k0:] = lp, lm
+    rp[:k0], rm[:k0] = np.arange(k0), np.arange(k0)
+    return g, rp, rm
+
+
+def cusum_envelopes(columns: Mapping[str, np.ndarray], t: np.ndarray,
+                    normalisation: Normalisation | None,
+                    extra: Mapping[str, np.ndarray] | None = None,
+                    names: Sequence[str] = RESIDUALS) -> dict[str, np.ndarray]:
+    """Per residual, the running maximum of its CUSUM statistic: it fires at threshold ``h`` at
+    the first tick where the envelope exceeds ``h`` (one array answers every threshold)."""
+    dt = float(t[1] - t[0])
+    k0 = int(round(WARMUP_S / dt))
+    z, d = normalised_signals(columns, t, normalisation, extra, names, with_drift=True)
+    return {n: np.maximum.accumulate(cusum(z[n], k0, d[n])[0]) for n in names}
 
 
 @dataclass(frozen=True)
@@ -208,7 +378,9 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
              thresholds: Mapping[str, float], yaw_stuck: np.ndarray | None = None, *,
              monitored: Sequence[str] = RESIDUALS, isolate: Callable | None = None,
              location_residual: Mapping[str, str] = LOCATION_RESIDUAL,
-             size_gain: Mapping[str, float] | None = None) -> Evaluation:
+             size_gain: Mapping[str, float] | None = None,
+             normalisation: Normalisation | None = None,
+             extra: Mapping[str, np.ndarray] | None = None) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -218,69 +390,82 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     t : ndarray (N,)
         Tick times, s.
     thresholds : mapping of residual name -> float
+        CUSUM thresholds ``h`` per residual, in spread-ticks (:func:`cusum`): a residual fires
+        at the first tick its CUSUM statistic exceeds ``h``.
     yaw_stuck : ndarray (N,), optional
         The ``genisa.yaw_stuck`` flags (:mod:`analytic_model.stiction`). On those steps ``r_u``
         carries the voltage sum only (each side shows half of a new fault), so an input residual
         joins the signature once it and its mean over the other steps (:func:`observed_mean`)
-        have been beyond the threshold together, and an input fault is timed from the sum
+        have been beyond :data:`ISOLATION_Z` together, and an input fault is timed from the sum
         ``r_u.left + r_u.right`` and sized from its side's observed steps (module docstring).
         Detection is unchanged.
     monitored : sequence of str, optional
-        The residuals this evaluation reads (default: all of :data:`RESIDUALS`, today's
-        detector). The others are ignored: they neither fire nor enter the signature, and
-        ``fired_s`` holds the monitored ones only (:mod:`analytic_model.detect` builds the
-        output-only and input-only detectors this way).
+        The residuals this evaluation reads (default: all of :data:`RESIDUALS`). The others are
+        ignored: they neither fire nor enter the signature, and ``fired_s`` holds the monitored
+        ones only (:mod:`analytic_model.detect` builds the output-only and input-only detectors
+        this way).
     isolate : callable, optional
         ``isolate(sig, rel, s, k, dt, thresholds, columns) -> (location | None, candidates)``,
-        the signature table (default: :func:`_isolate`, the table in the module docstring).
+        the signature table (default: :func:`_isolate`, the table in the module docstring);
+        ``s`` holds the normalised signals and ``thresholds`` :data:`ISOLATION_Z` per residual.
     location_residual : mapping, optional
         The residual each isolated location is timed and sized from (default
         :data:`LOCATION_RESIDUAL`; it must be a monitored residual).
     size_gain : mapping of location -> float, optional
         Residual units per unit of fault, for a location sized from a residual of another
         domain (an input fault from a velocity residual); 1 where absent.
+    normalisation : Normalisation, optional
+        The preset's fault-free centres and spreads (default: :data:`IDENTITY`).
+    extra : mapping, optional
+        The context columns (:data:`CONTEXT_COLUMNS`) the normalisation reads.
     """
     dt = float(t[1] - t[0])
-    s = smoothed(columns, dt)
     k0 = int(round(WARMUP_S / dt))
     n_persist = max(1, int(round(PERSISTENCE_S / dt)))
+    monitored = tuple(n for n in RESIDUALS if n in monitored)
+    z, drift = normalised_signals(columns, t, normalisation, extra, monitored, with_drift=True)
     fired: dict[str, float | None] = {}
     fired_k: dict[str, int] = {}
-    monitored = tuple(n for n in RESIDUALS if n in monitored)
+    reset_k: dict[str, int] = {}
     for n in monitored:
-        k = _first_persistent(np.abs(s[n]) > thresholds[n], n_persist, k0)
+        g, rp, rm = cusum(z[n], k0, drift[n])
+        over = np.flatnonzero(g > thresholds[n])
+        k = int(over[0]) if len(over) else None
         fired[n] = None if k is None else float(t[k])
         if k is not None:
             fired_k[n] = k
+            reset_k[n] = int(rp[k] if z[n][k] > 0 else rm[k])
     ev = Evaluation(fired_s=fired, thresholds=dict(thresholds), first_alarm_s=None)
     if not fired_k:
         return ev
+    zt = {n: ISOLATION_Z for n in monitored}
     # The isolation view: an input residual belongs to the signature once it and its mean over
-    # the steps whose yaw channel was observable are beyond the threshold together (on a
-    # straight stretch a new motor fault shows on both sides; the side shows when it turns).
-    s_iso, iso_k = dict(s), dict(fired_k)
+    # the steps whose yaw channel was observable are beyond the level together (on a straight
+    # stretch a new motor fault shows on both sides; the side shows when it turns).
+    s_iso, iso_k = dict(z), dict(fired_k)
     stuck = None if yaw_stuck is None else np.asarray(yaw_stuck) > 0.5
     has_stuck = stuck is not None and bool(stuck.any())
     if has_stuck:
+        norm = normalisation or IDENTITY
+        ctx = context_index(extra, len(t), dt)
         for n in (n for n in INPUT_RESIDUALS if n in monitored):
-            s_iso[n] = observed_mean(columns[n], stuck, max(1, int(round(WINDOW_S[n] / dt))), k0)
-            # both over their threshold at once, for the persistence time
-            both = (np.abs(s_iso[n]) > thresholds[n]) & (np.abs(s[n]) > thresholds[n])
+            obs = observed_mean(columns[n], stuck, max(1, int(round(WINDOW_S[n] / dt))), k0)
+            s_iso[n] = norm.normalise(n, obs, ctx)
+            both = (np.abs(s_iso[n]) > ISOLATION_Z) & (np.abs(z[n]) > ISOLATION_Z)
             k = _first_persistent(both, n_persist, k0)
             iso_k.pop(n, None)
             if k is not None:
-                iso_k[n] = k
+                iso_k[n] = max(k, fired_k[n])
     k_alarm = min(fired_k.values())
     ev.first_alarm_s = float(t[k_alarm])
     k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
     sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
     ev.signature = sig
-    rel = {n: float(np.abs(s_iso[n][min(k_iso, len(t) - 1)]) / thresholds[n]) if thresholds[n] > 0
-           else math.inf for n in sig}
+    rel = {n: float(np.abs(s_iso[n][min(k_iso, len(t) - 1)]) / ISOLATION_Z) for n in sig}
     if isolate is None:
-        location, candidates = _isolate(sig, rel, s_iso, k_iso, dt, thresholds)
+        location, candidates = _isolate(sig, rel, s_iso, k_iso, dt, zt)
     else:
-        location, candidates = isolate(sig, rel, s_iso, k_iso, dt, thresholds, columns)
+        location, candidates = isolate(sig, rel, s_iso, k_iso, dt, zt, columns)
     if location is None:
         ev.candidates = candidates
         return ev
@@ -288,6 +473,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
     k_det = iso_k.get(res, k_alarm)
     lo = max(0, k_det - int(round(ONSET_LOOKBACK_S / dt)))
+    if res in reset_k:
+        # the CUSUM's last reset before it fired bounds the change from below (1 s of slack:
+        # the trailing mean spreads a step over its window)
+        lo = max(lo, reset_k[res] - int(round(1.0 / dt)))
     # the size window runs from the residual's own firing (isolation may come later)
     hi = min(len(x), min(k_det, fired_k.get(res, k_det)) + int(round(MAGNITUDE_WINDOW_S / dt)))
     if location.startswith("input.") and has_stuck and res in INPUT_RESIDUALS:

@@ -382,13 +382,15 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         runner.run(scen, onboard=False)
         return _since(t0), {}
 
-    thresholds = calibration.load_document()["thresholds"]
+    thresholds, normalisation = calibration.detector_design(scen.noise)
+    context = {"u.left": rec.u[:, 0], "u.right": rec.u[:, 1], "y.r": rec.y[:, 2]}
 
     def m_fdi_alone():
         t0 = _clock()
         cols, _ = batch.fdi_columns(params, scen.control_period_s, rec.y, rec.u, u_limits=(lo, hi))
         evaluation.evaluate({k: cols[k] for k in evaluation.RESIDUALS}, rec.t, thresholds,
-                            yaw_stuck=cols["genisa.yaw_stuck"])
+                            yaw_stuck=cols["genisa.yaw_stuck"], normalisation=normalisation,
+                            extra=context)
         wc = _since(t0)
         if "fdi_replay_matches_pipeline" not in checks:
             checks["fdi_replay_matches_pipeline"] = bool(

@@ -253,8 +253,14 @@ def one_step_prediction(p: RoverParams, m: Manoeuvre, dt: float = CONTROL_DT) ->
 
 
 def nrmse(pred: np.ndarray, true: np.ndarray) -> float:
-    """``RMS(true - pred) / std(true)``."""
+    """``RMS(true - pred) / std(true)`` (the strict reading: normalised by the signal's spread)."""
     return float(np.sqrt(np.mean((true - pred) ** 2)) / np.std(true))
+
+
+def nrmse_range(pred: np.ndarray, true: np.ndarray) -> float:
+    """``RMS(true - pred) / (max(true) - min(true))``: normalised by the signal's range (smaller
+    than :func:`nrmse` by the range-to-std ratio; reported beside it, labelled)."""
+    return float(np.sqrt(np.mean((true - pred) ** 2)) / np.ptp(true))
 
 
 def fit_report(p: RoverParams, mans: list[Manoeuvre]) -> dict:
@@ -268,6 +274,8 @@ def fit_report(p: RoverParams, mans: list[Manoeuvre]) -> dict:
             "duration_s": round(len(m.u) * CONTROL_DT, 6),
             "open_loop_10s": {"u": nrmse(Xp[:, 0], Xt[:, 0]), "r": nrmse(Xp[:, 2], Xt[:, 2])},
             "one_step": {"u": nrmse(X1[:, 0], m.x[1:, 0]), "r": nrmse(X1[:, 2], m.x[1:, 2])},
+            "open_loop_10s_by_range": {"u": nrmse_range(Xp[:, 0], Xt[:, 0]),
+                                       "r": nrmse_range(Xp[:, 2], Xt[:, 2])},
         }
     return rep
 
@@ -315,29 +323,103 @@ def fit(base: dict, mans: list[Manoeuvre], max_iter: int = 60) -> tuple[RoverPar
     return _params(base, theta), len(trace)
 
 
-def threshold_scenarios():
-    """Fault-free runs the detection thresholds come from: three waypoint patterns (the paper's
-    serpentine, a lawnmower survey, random waypoints), ideal and noisy sensors, several seeds."""
-    from .scenario import Pattern, Scenario, bundled
-    serp, lawn = bundled("paper-nominal"), bundled("lawnmower-nominal")
-
-    def rand(seed: int) -> Scenario:
-        return Scenario(name=f"random-{seed}", duration_s=100.0,
-                        pattern=Pattern("random", (("seed", float(seed)),)))
-    return [serp, serp.replace(noise="default", seed=1), lawn, lawn.replace(noise="default", seed=2),
-            rand(21), rand(22).replace(noise="default", seed=3)]
+#: The detector's nominal campaigns per noise preset (bundled specs, ``mujoco_rover/campaigns``):
+#: the design is fitted on the first and its false-alarm rate checked on the second, whose
+#: routes and seeds the first never used. A new preset is one more entry.
+DETECTOR_CAMPAIGNS: dict[str, tuple[str, str]] = {
+    "none": ("calibration-none", "calibration-check-none"),
+    "default": ("calibration-default", "calibration-check-default"),
+}
 
 
-def derive_thresholds(params: RoverParams) -> tuple[dict[str, float], list[dict]]:
-    """Detection thresholds for ``params`` from :func:`threshold_scenarios` (evaluation module)."""
-    from analytic_model import evaluation
-    from .runner import run
-    runs, used = [], []
-    for s in threshold_scenarios():
-        r = run(s, model_params=params)
-        runs.append({n: r.extra[n] for n in evaluation.RESIDUALS})
-        used.append({"name": s.name, "noise": s.noise, "seed": s.seed})
-    return evaluation.derive_thresholds(runs, CONTROL_DT), used
+def nominal_runs(spec: str, folder: Path, params: RoverParams, workers: int) -> list:
+    """Run the bundled nominal campaign ``spec`` (the campaign engine, unscored, with the onboard
+    model ``params``) into ``folder`` and read back every run's residuals and context columns.
+
+    Returns a list of :class:`analytic_model.design.NominalRun`, in spec order.
+    """
+    from analytic_model.design import NominalRun
+    from analytic_model.evaluation import RESIDUALS
+
+    from .campaign.execute import execute
+    from .campaign.ledger import Ledger
+    from .campaign.spec import resolve
+    from .output import DETECTOR_EXTRA
+    campaign = resolve(spec)
+    if any(r.location is not None for r in campaign.runs):
+        raise ValueError(f"the detector's campaign {spec!r} must be fault-free")
+    folder.mkdir(parents=True, exist_ok=True)
+    with Ledger.open_for(folder, campaign, mujoco_version=mujoco.__version__,
+                         detectors=[]) as ledger:
+        out = execute(campaign, ledger, workers=workers, keep_dir=folder / "runs",
+                      model_params=params.to_dict(), score=False, progress=False)
+        if out.interrupted:
+            raise KeyboardInterrupt
+        failed = [r for r in ledger.rows() if r["status"] != "done"]
+    if failed or out.lost:
+        what = failed[0]["error"] if failed else out.lost[0]
+        raise CalibrationError(f"the nominal campaign {spec!r} lost or failed runs ({what})")
+    runs = []
+    for r in campaign.runs:
+        ts = folder / "runs" / f"run-{r.run:05d}" / "timeseries.csv"
+        with open(ts, encoding="utf-8") as fh:
+            header = fh.readline().rstrip("\n").split(",")
+            table = np.loadtxt(fh, delimiter=",", ndmin=2)
+        col = {n: table[:, i] for i, n in enumerate(header)}
+        runs.append(NominalRun({n: col[n] for n in RESIDUALS}, col["t"],
+                               {n: col[n] for n in DETECTOR_EXTRA if n in col}))
+    return runs
+
+
+def design_detector(params: RoverParams, workers: int, workdir: Path,
+                    budget_per_hour: float | None = None, progress=None) -> dict:
+    """The detector design per noise preset (:mod:`analytic_model.design`) from the nominal
+    campaigns of :data:`DETECTOR_CAMPAIGNS`, and its false-alarm rate on the check campaigns.
+
+    Returns the calibration document's ``detector`` section.
+    """
+    from analytic_model import design, evaluation
+    budget = design.BUDGET_PER_HOUR if budget_per_hour is None else float(budget_per_hour)
+    presets = {}
+    for preset, (fit_spec, check_spec) in DETECTOR_CAMPAIGNS.items():
+        if progress is not None:
+            progress(f"{preset}: {fit_spec}")
+        fit_runs = nominal_runs(fit_spec, workdir / fit_spec, params, workers)
+        norm = design.learn_normalisation(fit_runs)
+        tails = design.design_thresholds(fit_runs, norm, budget)
+        thresholds = {n: f.threshold for n, f in tails.items()}
+        if progress is not None:
+            progress(f"{preset}: {check_spec}")
+        check_runs = nominal_runs(check_spec, workdir / check_spec, params, workers)
+        presets[preset] = {
+            "thresholds": thresholds,
+            "normalisation": norm.to_dict(),
+            "tails": {n: f.to_dict() for n, f in tails.items()},
+            "fit": {"campaign": fit_spec, "runs": len(fit_runs),
+                    "simulated_hours": sum(r.hours for r in fit_runs),
+                    **{k: v for k, v in design.false_alarms(fit_runs, norm, thresholds).items()
+                       if k != "runs" and k != "simulated_hours"}},
+            "check": {"campaign": check_spec,
+                      **design.false_alarms(check_runs, norm, thresholds)},
+        }
+    return {
+        "method": ("two-sided CUSUM (Page) of each residual's trailing mean (pose residuals over "
+                   f"a {evaluation.POSE_HORIZON_S:g} s horizon), centred and divided by its "
+                   "fault-free spread per manoeuvre context; thresholds from an exponential tail "
+                   f"fitted above the {design.TAIL_QUANTILE:g} quantile of {design.BLOCK_S:g} s "
+                   "block maxima of the statistic over the fit campaign"),
+        "budget_per_hour": budget,
+        "budget_split": f"equal over the {len(evaluation.RESIDUALS)} residuals "
+                        "(union bound: the detector alarms when any residual fires)",
+        "cusum_drift": evaluation.CUSUM_DRIFT,
+        "pose_horizon_s": evaluation.POSE_HORIZON_S,
+        "warmup_s": evaluation.WARMUP_S,
+        "contexts": {"names": list(evaluation.CONTEXTS), "still_v": evaluation.STILL_V,
+                     "turn_rate_radps": evaluation.TURN_RATE},
+        "block_s": design.BLOCK_S,
+        "tail_quantile": design.TAIL_QUANTILE,
+        "presets": presets,
+    }
 
 
 class CalibrationError(RuntimeError):
@@ -355,21 +437,27 @@ def check_integrable(p: RoverParams, dt: float) -> None:
                 "smoothing's lower bound")
 
 
-def calibrate(out: Path | None = None, max_iter: int = 60, progress=None) -> dict:
+def calibrate(out: Path | None = None, max_iter: int = 60, progress=None,
+              workers: int = 2, workdir: Path | None = None) -> dict:
     """Run the whole calibration; write the calibration file, its report (JSON) and a figure.
 
     ``progress`` is a bar factory with the signature of :func:`mujoco_rover.progress.bar`
     (default: none), advanced once per stage: the manoeuvres recorded in MuJoCo, the fit, its
-    report, the threshold runs, the files written.
+    report, the detector design (the nominal campaigns of :data:`DETECTOR_CAMPAIGNS` on
+    ``workers`` local processes, kept in ``workdir``, default a temporary folder removed at the
+    end), the files written.
 
     Returns the calibration document.
     """
     out = Path(out) if out is not None else default_calibration_path()
     with (progress or progress_none)(total=5, desc="calibrate", unit="stage") as bar:
-        return _calibrate(out, max_iter, bar)
+        if workdir is not None:
+            return _calibrate(out, max_iter, bar, workers, Path(workdir))
+        with tempfile.TemporaryDirectory(prefix="mujoco-rover-calibrate-") as tmp:
+            return _calibrate(out, max_iter, bar, workers, Path(tmp))
 
 
-def _calibrate(out: Path, max_iter: int, bar) -> dict:
+def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path) -> dict:
     model_path = default_model_path()
     base = mjcf_params(load_model(model_path))
     bar.set_postfix(stage="manoeuvres")
@@ -382,11 +470,11 @@ def _calibrate(out: Path, max_iter: int, bar) -> dict:
     bar.set_postfix(stage="fit report")
     report = fit_report(params, mans)
     bar.update(1)
-    bar.set_postfix(stage="thresholds")
-    thresholds, threshold_runs = derive_thresholds(params)
+    bar.set_postfix(stage="detector")
+    detector = design_detector(params, workers, workdir,
+                               progress=lambda what: bar.set_postfix(stage=f"detector {what}"))
     bar.update(1)
     bar.set_postfix(stage="write")
-    from analytic_model import evaluation
     doc = {
         "schema": CALIBRATION_SCHEMA,
         "mjcf_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
@@ -399,10 +487,7 @@ def _calibrate(out: Path, max_iter: int, bar) -> dict:
                 "fit_manoeuvres": [m.name for m in mans if m.role == "fit"],
                 "held_out_manoeuvres": [m.name for m in mans if m.role == "held-out"]},
         "report": report,
-        "thresholds": thresholds,
-        "thresholds_from": {"method": f"{evaluation.MARGIN} x peak of the trailing-mean residual "
-                                      f"after {evaluation.WARMUP_S:g} s over fault-free runs",
-                            "runs": threshold_runs},
+        "detector": detector,
     }
     # Each file is written beside its name and renamed over it: whole, the new one or the old.
     report_path = out.with_name(out.stem + "-report.json")
@@ -410,12 +495,29 @@ def _calibrate(out: Path, max_iter: int, bar) -> dict:
         out.parent.mkdir(parents=True, exist_ok=True)
         _replace_with(out, lambda tmp: tmp.write_text(json.dumps(doc, indent=2) + "\n"))
         _replace_with(report_path, lambda tmp: tmp.write_text(json.dumps(
-            {"schema": CALIBRATION_SCHEMA + "/report", "nrmse": report}, indent=2) + "\n"))
+            report_document(report, detector), indent=2) + "\n"))
         _replace_with(out.with_name(out.stem + "-fit.png"), lambda tmp: plot_fit(params, mans, tmp))
     except OSError as e:
         raise CalibrationWriteError(f"cannot write {e.filename or out}: {e.strerror}") from None
     bar.update(1)
     return {**doc, "path": str(out)}
+
+
+def report_document(report: dict, detector: dict) -> dict:
+    """The calibration report: the model's held-out fit and the detector's false alarms."""
+    return {
+        "schema": CALIBRATION_SCHEMA + "/report",
+        "nrmse": report,
+        "nrmse_note": ("NRMSE = RMS(y - y_model) / std(y), open-loop over 10 s windows and one step "
+                       "ahead; open_loop_10s_by_range divides by the range (max - min) instead, "
+                       "labelled. No bar: the model is judged by what it buys the detector "
+                       "(docs/model.md)."),
+        "detector": {
+            "budget_per_hour": detector["budget_per_hour"],
+            "presets": {p: {"fit": d["fit"], "check": d["check"]}
+                        for p, d in detector["presets"].items()},
+        },
+    }
 
 
 class CalibrationWriteError(Exception):

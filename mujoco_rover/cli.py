@@ -109,10 +109,14 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("calibrate", help="fit the analytic model to MuJoCo runs and write the calibration",
                        description="Identify the analytic model's parameters from MuJoCo runs "
                        "(physical numbers from the compiled MJCF, skid-steer terms by least squares "
-                       "on excitation manoeuvres), and write the calibration file, its fit report "
-                       "(FILE-report.json) and a figure (FILE-fit.png).")
+                       "on excitation manoeuvres), design the detector (normalisation and CUSUM "
+                       "thresholds per noise preset, for the false-alarm budget) from nominal "
+                       "campaigns of its own and check it on others, and write the calibration "
+                       "file, its report (FILE-report.json) and a figure (FILE-fit.png).")
     c.add_argument("--out", type=Path, metavar="FILE",
                    help="calibration file to write (default: the shipped analytic_model/calibration.json)")
+    c.add_argument("--workers", type=int, default=2, metavar="N",
+                   help="local worker processes for the detector's nominal campaigns (default 2)")
     pp = sub.add_parser("paper", help="reproduce the paper: three runs, its figures, report.md",
                         description="Run paper-nominal, paper-input-fault and paper-sensor-fault, "
                         "draw the analogues of the paper's Fig. 2, 4, 5, 7 and 9, and write report.md "
@@ -360,11 +364,13 @@ def cmd_calibrate(args) -> int:
             raise UsageError(f"--out {str(out)!r}: cannot make its folder: {e.strerror}") from None
         if not os.access(parent, os.W_OK | os.X_OK):
             raise UsageError(f"--out {str(out)!r}: cannot write in the folder {str(parent)!r}")
+    if args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     from . import progress
     from .calibrate import calibrate
     t0 = time.perf_counter()
     try:
-        doc = calibrate(out, progress=progress.bar)
+        doc = calibrate(out, progress=progress.bar, workers=args.workers)
     except CalibrationError as e:  # checked before anything is written
         print(f"{PROG}: error: calibration rejected: {e}", file=sys.stderr)
         return EXIT_PHYSICS
@@ -374,8 +380,12 @@ def cmd_calibrate(args) -> int:
     held = {k: v for k, v in doc["report"].items() if v["role"] == "held-out"}
     worst_u = max(v["open_loop_10s"]["u"] for v in held.values())
     worst_r = max(v["open_loop_10s"]["r"] for v in held.values())
+    checks = "; ".join(
+        f"{p}: {d['check']['alarmed_runs']} false alarm(s) in {d['check']['simulated_hours']:.2f} h"
+        for p, d in doc["detector"]["presets"].items())
     print(f"calibrated in {time.perf_counter() - t0:.0f} s; held-out open-loop NRMSE (worst): "
-          f"u {worst_u:.3f}, r {worst_r:.3f}; wrote {doc['path']}")
+          f"u {worst_u:.3f}, r {worst_r:.3f}; detector check campaigns: {checks}; "
+          f"wrote {doc['path']}")
     return 0
 
 

@@ -112,7 +112,7 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
     """
     from analytic_model import evaluation
     from analytic_model.detect import combined
-    thresholds = run_thresholds(thresholds)
+    thresholds = run_thresholds(thresholds, result.scenario.noise)
     return {
         "schema": DIAGNOSIS_SCHEMA,
         "faults_injected": [{"location": f.location, "magnitude": f.magnitude, "onset_s": f.onset_s}
@@ -123,21 +123,25 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                                                   "yaw_stuck_steps", "saturated_steps")}
         if result.genisa else None,
         "evaluation": {"persistence_s": evaluation.PERSISTENCE_S, "warmup_s": evaluation.WARMUP_S,
-                       "threshold_margin": evaluation.MARGIN,
+                       "cusum_drift": evaluation.CUSUM_DRIFT,
+                       "pose_horizon_s": evaluation.POSE_HORIZON_S,
+                       "noise": result.scenario.noise,
                        "isolation_window_s": evaluation.ISOLATION_WINDOW_S,
                        "onset_lookback_s": evaluation.ONSET_LOOKBACK_S,
                        "magnitude_window_s": evaluation.MAGNITUDE_WINDOW_S},
     }
 
 
-def run_thresholds(thresholds: dict[str, float] | None = None) -> dict[str, float]:
-    """``thresholds``, or the shipped calibration's when None (:class:`OutputError` if it holds
-    none)."""
+def run_thresholds(thresholds: dict[str, float] | None = None,
+                   noise: str = "none") -> dict[str, float]:
+    """``thresholds``, or the shipped calibration's CUSUM thresholds for the noise preset when
+    None (:class:`OutputError` if it holds none for it)."""
     from analytic_model import calibration
     if thresholds is None:
-        thresholds = calibration.load_document().get("thresholds")
-        if thresholds is None:
-            raise OutputError("the calibration file holds no thresholds: run `mujoco-rover calibrate`")
+        try:
+            thresholds, _ = calibration.detector_design(noise)
+        except ValueError as e:
+            raise OutputError(str(e)) from None
     return thresholds
 
 
@@ -147,13 +151,21 @@ def detector_columns(result: RunResult) -> dict[str, np.ndarray]:
     return {n: result.extra[n] for n in evaluation.RESIDUALS}
 
 
-#: The GENISA flags a detector may read beside the residuals (``extra``).
-DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged")
+#: The columns a detector may read beside the residuals (``extra``): the GENISA flags, and the
+#: commanded voltages and measured yaw rate the normalisation's context is read from
+#: (:func:`analytic_model.evaluation.context_index`). ``extra["noise"]`` names the sensor preset
+#: (the detector design is per preset).
+DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged", "u.left", "u.right",
+                                   "y.r")
 
 
-def detector_extra(result: RunResult) -> dict[str, np.ndarray]:
-    """The GENISA flags a detector may read (:data:`DETECTOR_EXTRA`), those the run has."""
-    return {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
+def detector_extra(result: RunResult) -> dict:
+    """What a detector may read beside the residuals (:data:`DETECTOR_EXTRA`), those the run has,
+    and the noise preset."""
+    out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
+    out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.r": result.y[:, 2],
+                "noise": result.scenario.noise})
+    return out
 
 
 def write_summary(summary: dict, path: Path) -> None:

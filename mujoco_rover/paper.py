@@ -112,13 +112,13 @@ def report(runs: dict[str, RunResult], diags: dict[str, dict], figures: list[str
              f"r_u.right {_fmt(_mean(sen, 'r_u.right', AFTER_S) - _mean(nom, 'r_u.right', AFTER_S), 'V')} |")
     L += _diag_rows(ds)
     L += ["", "## Fault-free run", "", "| paper's claim | measured here |", "| --- | --- |"]
-    src = calibration.load_document().get("thresholds_from", {})
-    own = {"name": nom.scenario.name, "noise": nom.scenario.noise, "seed": nom.scenario.seed}
-    among = own in src.get("runs", [])
-    L.append(f"| a detection threshold is needed for the turn spikes (Sec. IV-C) | thresholds "
-             f"{src.get('method', 'from fault-free runs')} (calibration file)"
-             + (", this run among them: no alarm here holds by construction, it is not an "
-                "independent check" if among else "")
+    det = calibration.load_document().get("detector", {})
+    fit_spec = (det.get("presets", {}).get(nom.scenario.noise, {}).get("fit") or {}).get("campaign")
+    among = fit_spec is not None and nom.scenario.name in _campaign_scenarios(fit_spec)
+    L.append(f"| a detection threshold is needed for the turn spikes (Sec. IV-C) | CUSUM thresholds "
+             f"designed for {det.get('budget_per_hour', 'a budget of')} false alarms per simulated "
+             f"hour on the nominal campaign {fit_spec} (calibration file)"
+             + (", this route among its runs (other seeds)" if among else "")
              + f"; alarm raised on this run: "
              f"**{'yes, at ' + format(dn['alarm']['first_s'], '.2f') + ' s' if dn['alarm']['raised'] else 'no'}** |")
     L.append(f"| residuals stay near zero (Fig. 9) | mean r_u.left {_fmt(_mean(nom, 'r_u.left', 5.0), 'V')}, "
@@ -135,6 +135,15 @@ def report(runs: dict[str, RunResult], diags: dict[str, dict], figures: list[str
              f"there.")
     L += ["", "## Figures", ""] + [f"- [{f}]({f})" for f in figures] + [""]
     return "\n".join(L)
+
+
+def _campaign_scenarios(spec: str) -> set[str]:
+    """Scenario names of a bundled campaign (empty if it cannot be read)."""
+    try:
+        from .campaign.spec import resolve
+        return {r.scenario for r in resolve(spec).runs}
+    except Exception:        # the report line only loses its remark
+        return set()
 
 
 def _diag_rows(d: dict) -> list[str]:

@@ -65,7 +65,8 @@ def apply_flags(scenario: Scenario, flags: RunFlags) -> Scenario:
 
 
 def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | None = None,
-                 plots: bool = True, **write_options) -> tuple[RunResult, dict | None]:
+                 plots: bool = True, model_params=None,
+                 **write_options) -> tuple[RunResult, dict | None]:
     """Simulate ``scenario`` and, with ``folder``, write the run's files into it.
 
     Parameters
@@ -79,6 +80,8 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
         ``diagnosis.json`` and, with ``plots``, the figures into.
     plots : bool
         Draw the figures (only with ``folder``).
+    model_params : RoverParams, optional
+        The onboard model's parameters (default: the shipped calibration's).
     **write_options
         Further keyword arguments of :func:`mujoco_rover.output.write_run`.
 
@@ -95,7 +98,7 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
     mujoco_rover.plant.PhysicsError
         On a MuJoCo warning or a non-finite state.
     """
-    result = run(scenario, plant_factory=PLANTS[plant])
+    result = run(scenario, plant_factory=PLANTS[plant], model_params=model_params)
     diagnosis = None
     if folder is not None:
         from . import output

@@ -67,8 +67,8 @@ from typing import Callable, Mapping, Protocol, Sequence
 import numpy as np
 
 from .. import evaluation
-from ..evaluation import (INPUT_RESIDUALS, LOCATION_RESIDUAL, PERSISTENCE_S, POSE_RESIDUALS,
-                          RESIDUALS, VELOCITY_RESIDUALS, WARMUP_S, WINDOW_S)
+from ..evaluation import (INPUT_RESIDUALS, LOCATION_RESIDUAL, POSE_RESIDUALS, RESIDUALS,
+                          VELOCITY_RESIDUALS, WINDOW_S)
 
 #: The keys of a detector's result, in the order ``diagnosis.json`` holds them.
 DETECTOR_KEYS: tuple[str, ...] = ("alarm", "diagnosis", "signature", "isolation", "residuals")
@@ -142,33 +142,21 @@ def _isolate_inverse(sig: list[str], rel: dict[str, float], s: Mapping[str, np.n
     return None, []
 
 
-def _persistent_envelope(x: np.ndarray, n_persist: int, k0: int) -> np.ndarray:
-    """``M_k``: the largest level that ``x`` has stayed above for ``n_persist`` samples in a
-    row within ticks ``k0 .. k`` (-inf before any full window).
-
-    ``x > c`` fires (as :func:`analytic_model.evaluation._first_persistent` sees it) at the
-    first ``k`` with ``M_k > c``; ``M`` never decreases, so one array answers every threshold.
-    """
-    n = len(x)
-    m = np.full(n, -np.inf)
-    if n - k0 >= n_persist:
-        win = np.lib.stride_tricks.sliding_window_view(x[k0:], n_persist)
-        m[k0 + n_persist - 1:] = win.min(axis=1)
-    return np.maximum.accumulate(m)
+def _normalisation(extra: Mapping | None):
+    """The shipped normalisation for ``extra["noise"]`` (default ``"none"``)."""
+    from ..calibration import detector_design
+    return detector_design(str((extra or {}).get("noise", "none")))[1]
 
 
 def alarm_envelopes(columns: Mapping[str, np.ndarray], t: np.ndarray,
-                    names: Sequence[str] = RESIDUALS) -> dict[str, np.ndarray]:
-    """Per residual, the persistent envelope of its smoothed magnitude (the built-ins' alarm
-    logic: :data:`WINDOW_S` trailing means, :data:`PERSISTENCE_S`, :data:`WARMUP_S`)."""
-    dt = float(t[1] - t[0])
-    k0 = int(round(WARMUP_S / dt))
-    n_persist = max(1, int(round(PERSISTENCE_S / dt)))
-    out = {}
-    for n in names:
-        s = evaluation.trailing_mean(columns[n], max(1, int(round(WINDOW_S[n] / dt))))
-        out[n] = _persistent_envelope(np.abs(s), n_persist, k0)
-    return out
+                    names: Sequence[str] = RESIDUALS, *, extra: Mapping | None = None,
+                    normalisation: evaluation.Normalisation | None = None
+                    ) -> dict[str, np.ndarray]:
+    """Per residual, the running maximum of its CUSUM statistic (the built-ins' alarm logic:
+    :func:`analytic_model.evaluation.cusum_envelopes`); the normalisation defaults to the shipped
+    one of ``extra["noise"]``."""
+    norm = normalisation if normalisation is not None else _normalisation(extra)
+    return evaluation.cusum_envelopes(columns, t, norm, extra, names)
 
 
 @dataclass(frozen=True)
@@ -209,7 +197,7 @@ class ResidualDetector:
         if self.size_gain is not None:
             kw["size_gain"] = self.size_gain()
         return evaluation.evaluate(columns, t, thresholds, yaw_stuck=extra.get("genisa.yaw_stuck"),
-                                   **kw)
+                                   normalisation=_normalisation(extra), extra=extra, **kw)
 
     def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  thresholds: Mapping[str, float], *,
@@ -236,7 +224,8 @@ class ResidualDetector:
         one pass over the residuals: ``envelopes`` (:func:`alarm_envelopes`) may be shared
         between detectors.
         """
-        env = envelopes if envelopes is not None else alarm_envelopes(columns, t, self.monitored)
+        env = envelopes if envelopes is not None else alarm_envelopes(columns, t, self.monitored,
+                                                                      extra=extra)
         out: list[float | None] = []
         for c in scales:
             ks = [int(np.searchsorted(env[n], c * float(thresholds[n]), side="right"))

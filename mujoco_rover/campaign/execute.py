@@ -58,6 +58,9 @@ class Task:
     scenario: Scenario
     detectors: tuple[tuple[str, str], ...] = ()   # (method name, "module:attr") added to METHODS
     keep_dir: str | None = None
+    keep_plots: bool = True       # draw the kept folder's figures (calibration keeps data only)
+    model_params: tuple | None = None   # the onboard model's parameters (None: the shipped ones)
+    score: bool = True            # False: keep timeseries.csv only, unscored (calibration's data)
 
 
 def one_line(e: BaseException) -> str:
@@ -96,11 +99,24 @@ def run_task(task: Task) -> dict:
             # numpy's overflow/invalid warnings of a diverging run: the run's error says it
             warnings.simplefilter("ignore", RuntimeWarning)
             detectors = load_detectors(task.detectors)
+            params = None
+            if task.model_params is not None:
+                from analytic_model import RoverParams
+                params = RoverParams.from_dict(dict(task.model_params))
+            if not task.score:
+                # calibration data: the residuals only, before any detector design exists
+                from ..output import write_timeseries
+                result, _ = run_scenario(task.scenario, model_params=params)
+                with staged_folder(Path(task.keep_dir) / f"run-{task.run.run:05d}") as tmp:
+                    write_timeseries(result, tmp / "timeseries.csv")
+                return {"run": task.run.run, "status": "done", "error": None,
+                        "wall_s": time.perf_counter() - t0, "score": None}
             if task.keep_dir is None:
-                result, _ = run_scenario(task.scenario)
+                result, _ = run_scenario(task.scenario, model_params=params)
             else:
                 with staged_folder(Path(task.keep_dir) / f"run-{task.run.run:05d}") as tmp:
-                    result, _ = run_scenario(task.scenario, folder=tmp)
+                    result, _ = run_scenario(task.scenario, folder=tmp, plots=task.keep_plots,
+                                             model_params=params)
             sc = score_result(result, detectors)
         return {"run": task.run.run, "status": "done", "error": None,
                 "wall_s": time.perf_counter() - t0, "score": sc}
@@ -230,7 +246,8 @@ def _bar(total: int, initial: int, enabled: bool | None):
 
 
 def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str | None = None,
-            client=None, keep_dir: Path | None = None,
+            client=None, keep_dir: Path | None = None, keep_plots: bool = True,
+            model_params: dict | None = None, score: bool = True,
             detectors: tuple[tuple[str, str], ...] = (), progress: bool | None = None,
             on_result: Callable[[Run, dict], None] | None = None) -> Outcome:
     """Run every run of ``campaign`` that ``ledger`` does not hold yet, recording each.
@@ -246,6 +263,17 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
     keep_dir : Path, optional
         Write each run's folder (as ``mujoco-rover run`` does) under this folder; on a cluster
         it must be a path every worker can write.
+    keep_plots : bool
+        Draw each kept folder's figures (False: ``timeseries.csv`` and the JSON files only, what
+        :func:`mujoco_rover.campaign.score.read_run_folder` reads).
+    model_params : dict, optional
+        The onboard model's parameters (``RoverParams.to_dict()``; default: the shipped
+        calibration's): ``mujoco-rover calibrate`` runs its nominal campaigns with the model it
+        has just fitted.
+    score : bool
+        False: no detector runs; each run's ``timeseries.csv`` alone is kept in ``keep_dir``
+        (the data ``mujoco-rover calibrate`` designs the detector from) and its row holds no
+        score.
     detectors : tuple of (name, "module:attr")
         User detectors scored beside the built-in methods (importable on the workers).
     progress : bool, optional
@@ -268,6 +296,7 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
         out.wall_s = time.perf_counter() - t0
         return out
     keep = None if keep_dir is None else str(Path(keep_dir).absolute())
+    mp = None if model_params is None else tuple(sorted(model_params.items()))
     cluster = None
     bar = _bar(out.total, out.skipped, progress)
     bar.set_postfix(counts, refresh=False)
@@ -286,7 +315,7 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
             r = next(pending, None)
             if r is None:
                 return
-            task = Task(r, scenario_for(campaign, r), detectors, keep)
+            task = Task(r, scenario_for(campaign, r), detectors, keep, keep_plots, mp, score)
             fut = client.submit(run_task, task, key=f"mujoco-rover-run-{tag}-{r.run}",
                                 pure=False)
             inflight[fut.key] = r

@@ -101,10 +101,11 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
     residual peaks. Everything else as :func:`score`.
     """
     detectors = METHODS if detectors is None else detectors
-    thresholds = {n: float(v) for n, v in output.run_thresholds(thresholds).items()}
     extra = dict(extra or {})
-    # smoothed once per run: every built-in reads the same persistent envelopes
-    env = alarm_envelopes(columns, t)
+    thresholds = {n: float(v) for n, v in
+                  output.run_thresholds(thresholds, extra.get("noise", "none")).items()}
+    # once per run: every built-in reads the same CUSUM envelopes
+    env = alarm_envelopes(columns, t, extra=extra)
     diagnoses, roc = {}, {}
     for name, det in detectors.items():
         diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
@@ -149,9 +150,10 @@ def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
     missing = [n for n in RESIDUALS if n not in col]
     if missing or "t" not in col:
         raise ValueError(f"{str(ts)!r} lacks the column(s) {', '.join(missing or ['t'])}")
-    onsets = [float(f["onset_s"]) for f in
-              json.loads(dj.read_text(encoding="utf-8")).get("faults_injected", [])]
+    diag = json.loads(dj.read_text(encoding="utf-8"))
+    onsets = [float(f["onset_s"]) for f in diag.get("faults_injected", [])]
     extra = {n: col[n] for n in output.DETECTOR_EXTRA if n in col}
+    extra["noise"] = (diag.get("evaluation") or {}).get("noise", "none")
     return {n: col[n] for n in RESIDUALS}, col["t"], extra, onsets
 
 
