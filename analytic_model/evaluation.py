@@ -491,6 +491,13 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         magnitude = x[k_m:hi].mean() if hi > k_m else total[k_on:hi].mean()
     else:
         k_on = lo + change_point(x[lo:k_det + 1])
+        first = min(fired_k, key=fired_k.get)
+        if first in reset_k and reset_k[first] < k_on:
+            # The first alarm's CUSUM left 0 for good at its last reset: before a fault the
+            # statistic sits at 0, so the reset is rarely before the onset, while the change
+            # point of a velocity residual can be pulled late by a turn artefact (a gyro bias
+            # on the serpentine: r_y.psi's ramp resets at 30.49 s, r_y.r's change point 31.94 s).
+            k_on = reset_k[first]
         magnitude = x[k_on:hi].mean() if hi > k_on else x[k_on]
     if size_gain is not None and location in size_gain:
         magnitude = magnitude / size_gain[location]

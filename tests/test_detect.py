@@ -20,7 +20,12 @@ from mujoco_rover.campaign.score import ROC_SCALES, score, score_run_folder
 from mujoco_rover.cli import main
 from mujoco_rover.faults import FaultSpec
 
-THRESHOLDS = calibration.load_document()["thresholds"]
+def _thresholds(noise: str = "none") -> dict:
+    """The shipped CUSUM thresholds of a noise preset (the design is per preset)."""
+    return calibration.detector_design(noise)[0]
+
+
+THRESHOLDS = _thresholds("none")
 
 
 def _scenario(location: str | None, magnitude: float = 0.0, onset: float = 30.0,
@@ -92,8 +97,10 @@ def test_a_method_ignores_the_residuals_it_does_not_read(method, ignored, locati
     rng = np.random.default_rng(0)
     bad = _perturbed(cols, ignored, rng)
     # the GENISA flags qualify the input residuals only: forward must not read them either
-    bad_extra = {k: rng.integers(0, 2, len(v)).astype(float) for k, v in extra.items()} \
-        if method == "forward" else extra
+    # (the context columns, commanded voltages and measured yaw rate, and the noise preset are
+    # every method's: the normalisation reads them)
+    bad_extra = {k: rng.integers(0, 2, len(v)).astype(float) if k.startswith("genisa.") else v
+                 for k, v in extra.items()} if method == "forward" else extra
     assert det(bad, r.t, THRESHOLDS, extra=bad_extra) == before
     assert det.first_alarm_s(bad, r.t, THRESHOLDS, ROC_SCALES, extra=bad_extra) == \
         det.first_alarm_s(cols, r.t, THRESHOLDS, ROC_SCALES, extra=extra)
@@ -139,24 +146,34 @@ def test_roc_alarms_are_the_detectors_own_at_scaled_thresholds():
     for r in (_run(None, noise="default", seed=5, duration=60.0), _run("input.left", -0.6)):
         cols, extra = _inputs(r)
         for name, det in METHODS.items():
-            fast = first_alarm_curve(det, cols, r.t, THRESHOLDS, ROC_SCALES, extra=extra)
+            th = _thresholds(r.scenario.noise)
+            fast = first_alarm_curve(det, cols, r.t, th, ROC_SCALES, extra=extra)
             slow = first_alarm_curve(lambda c, t, th, *, extra=None: det(c, t, th, extra=extra),
-                                     cols, r.t, THRESHOLDS, ROC_SCALES, extra=extra)
+                                     cols, r.t, th, ROC_SCALES, extra=extra)
             assert fast == slow, name
             alarms = [a for a in fast if a is not None]
             assert alarms == sorted(alarms)    # a lower threshold never alarms later
-            if not r.scenario.faults:
-                lowest[name] = fast[0]
-    # not a comparison of Nones: the noisy fault-free run alarms at half the thresholds
-    assert lowest["combined"] is not None
+            if r.scenario.faults:
+                lowest[name] = fast
+    # not a comparison of constants: a CUSUM takes longer to reach a higher threshold, so the
+    # faulty run's alarm moves with the scale (the noisy fault-free run stays quiet down to half
+    # the designed thresholds: measured, the design has margin)
+    assert len(set(lowest["combined"])) > 1, lowest["combined"]
+
+
+def thresholds_r_y_x_is_50() -> bool:
+    """The tiny detector's 0.10 m needs the shipped r_y.x threshold at its floor (50)."""
+    from analytic_model.design import MIN_THRESHOLD
+    return THRESHOLDS["r_y.x"] == MIN_THRESHOLD
 
 
 def test_user_detector_loads_and_scores(tmp_path, monkeypatch):
     (tmp_path / "tiny_threshold_detector.py").write_text(textwrap.dedent('''
         import numpy as np
         def detect(columns, t, thresholds, *, extra=None):
-            """Alarm when |r_y.x| first exceeds its threshold (no smoothing, no isolation)."""
-            over = np.flatnonzero(np.abs(columns["r_y.x"]) > thresholds["r_y.x"])
+            """Alarm when |r_y.x| first exceeds 2 mm per unit of its CUSUM threshold (the
+            shipped 50 spread-ticks: 0.10 m; no smoothing, no isolation)."""
+            over = np.flatnonzero(np.abs(columns["r_y.x"]) > 0.002 * thresholds["r_y.x"])
             first = float(t[over[0]]) if len(over) else None
             return {"alarm": {"raised": first is not None, "first_s": first},
                     "diagnosis": [], "signature": ["r_y.x"] if first is not None else [],
@@ -169,7 +186,7 @@ def test_user_detector_loads_and_scores(tmp_path, monkeypatch):
     sc = score(r, {**METHODS, "mine": mine})
     assert set(sc["diagnoses"]) == {"forward", "inverse", "combined", "mine"}
     first = sc["diagnoses"]["mine"]["alarm"]["first_s"]
-    assert 30.0 <= first < 30.1                  # a 1 m step against a 0.10 m threshold
+    assert thresholds_r_y_x_is_50() and 30.0 <= first < 30.1   # a 1 m step against 0.10 m
     # its ROC comes from calling it per scale: a higher threshold never alarms earlier
     roc = sc["roc"]["mine"]["first_alarm_s"]
     assert roc[ROC_SCALES.index(1.0)] == first and roc == sorted(roc)

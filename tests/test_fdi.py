@@ -18,21 +18,17 @@ ONSET = 30.0
 
 #: Design-point cases the detector does not isolate today: (location, sign, pattern, noise).
 #: Each is a strict xfail, so the suite fails when one starts passing and the list cannot go
-#: stale; test_design_point_misses_are_safe checks what the detector answers instead. On MuJoCo
-#: 4.2.0 the fault-free lawnmower's smoothed yaw-rate residual peaks at 0.0665 rad/s, so r_y.r's
-#: threshold (1.5 x the peak over the threshold runs) is 0.0998 rad/s, the size of the design
-#: fault: a -0.1 rad/s gyro bias fires r_y.psi at once but r_y.r only 5-6 s later, outside the
-#: isolation window, and the answer is "not isolated" with candidates input.left and sensor.r.
-#: The fix is thresholds designed for a stated false-alarm rate (issue 21), not a margin tuned
-#: to this case.
-KNOWN_MISSES = {("sensor.r", -1.0, "serpentine", "none"), ("sensor.r", -1.0, "serpentine", "default")}
+#: stale; test_design_point_misses_are_safe checks what the detector answers instead. Empty since
+#: the CUSUM design (issue 21): the -0.1 rad/s gyro bias on the serpentine, missed with the
+#: 1.5 x peak thresholds (r_y.r's threshold equalled the fault), is isolated, timed from the
+#: heading residual's CUSUM reset.
+KNOWN_MISSES: set[tuple[str, float, str, str]] = set()
 
 
 def _known_miss(request, location: str, sign: float, pattern: str, noise: str) -> None:
     if (location, sign, pattern, noise) in KNOWN_MISSES:
         request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "r_y.r's threshold on MuJoCo 4.2.0 (0.0998 rad/s) equals the design fault: "
-            "not isolated (KNOWN_MISSES)")))
+            "a known miss at the design point (KNOWN_MISSES)")))
 
 
 def _diagnose(s: Scenario) -> dict:
@@ -99,14 +95,15 @@ def test_design_point_misses_are_safe(location, sign, pattern, noise):
     assert location in d["isolation"]["candidates"], d["isolation"]
 
 
-#: Fault-free runs NOT used to set the thresholds (those are listed in the calibration file):
+#: Fault-free runs outside the detector's nominal campaigns (mujoco_rover/campaigns/
+#: calibration-*.toml: the bundled patterns with seeds 1-5 and 11-13, random walks 31-46):
 #: other seeds, other random waypoints, noise on and off.
 FAULT_FREE = [
-    scenario.bundled("paper-nominal").replace(noise="default", seed=5),
-    scenario.bundled("lawnmower-nominal").replace(noise="default", seed=6),
-    Scenario(name="random-31", duration_s=100.0, pattern=Pattern("random", (("seed", 31.0),))),
-    Scenario(name="random-32", duration_s=100.0, noise="default", seed=7,
-             pattern=Pattern("random", (("seed", 32.0),))),
+    scenario.bundled("paper-nominal").replace(noise="default", seed=21),
+    scenario.bundled("lawnmower-nominal").replace(noise="default", seed=22),
+    Scenario(name="random-61", duration_s=100.0, pattern=Pattern("random", (("seed", 61.0),))),
+    Scenario(name="random-62", duration_s=100.0, noise="default", seed=7,
+             pattern=Pattern("random", (("seed", 62.0),))),
     Scenario(name="serpentine-wide", duration_s=100.0,
              pattern=Pattern("serpentine", (("amplitude_m", 4.0), ("leg_length_m", 8.0), ("legs", 7)))),
 ]
@@ -130,16 +127,18 @@ def test_too_small_fault_not_guessed(location, magnitude):
 
 @pytest.mark.slow
 def test_gyro_bias_below_the_design_size_is_not_blamed_on_the_motor():
-    """sensor.r=-0.05@30, half the design size: the heading ramps; not isolated, with sensor.r
-    among the candidates, never an input. (With the thresholds before the traction limit the
-    bias also fired r_u.right, the case the ramp rule exists for: now it does not, so that rule
-    is tested on its own below.)"""
+    """sensor.r=-0.05@30, half the design size: the heading ramps; sensor.r, or not isolated
+    with sensor.r among the candidates, never an input. (With the 1.5 x peak thresholds it was
+    not isolated; with the CUSUM design it may be isolated: both are right, a motor is wrong.
+    With the thresholds before the traction limit the bias also fired r_u.right, the case the
+    ramp rule exists for: now it does not, so that rule is tested on its own below.)"""
     d = _diagnose(scenario.bundled("paper-nominal").replace(
         faults=(FaultSpec("sensor.r", -0.05, ONSET),)))
-    assert d["alarm"]["raised"]
+    assert d["alarm"]["raised"] and d["alarm"]["first_s"] >= ONSET
     assert "r_y.psi" in d["signature"]
-    assert d["diagnosis"] == [], d["diagnosis"]
-    assert "sensor.r" in d["isolation"]["candidates"]
+    assert [f["location"] for f in d["diagnosis"]] in ([], ["sensor.r"]), d["diagnosis"]
+    if not d["diagnosis"]:
+        assert "sensor.r" in d["isolation"]["candidates"]
 
 
 def test_input_residual_beside_a_ramping_heading_is_not_blamed_on_the_motor():
@@ -149,10 +148,12 @@ def test_input_residual_beside_a_ramping_heading_is_not_blamed_on_the_motor():
     must not say input.right: not isolated, sensor.r among the candidates."""
     from analytic_model import evaluation
     t = np.arange(6000) * 0.01
-    th = {n: 1.0 for n in evaluation.RESIDUALS}
+    # no normalisation (spread 1, centre 0: CUSUM drift 2), the shipped pose floor threshold
+    th = {n: 50.0 for n in evaluation.RESIDUALS}
     cols = {n: np.zeros_like(t) for n in evaluation.RESIDUALS}
-    cols["r_u.right"] = np.where(t >= 30.0, 2.0, 0.0)
-    cols["r_y.psi"] = np.maximum(t - 30.0, 0.0) * 0.5   # crosses 1 two seconds in, still growing
+    cols["r_u.right"] = np.where(t >= 30.0, 10.0, 0.0)
+    # passes the drift 0.4 s in, fires about a second in, still growing at the isolation time
+    cols["r_y.psi"] = np.maximum(t - 30.0, 0.0) * 5.0
     ev = evaluation.evaluate(cols, t, th)
     assert {"r_u.right", "r_y.psi"} <= set(ev.signature), ev.signature
     assert ev.findings == []

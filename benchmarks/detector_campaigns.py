@@ -1,0 +1,124 @@
+"""The detector's figures of issue 21, from finished campaign folders (docs/detection.md).
+
+Run the bundled campaigns first (each on 2 workers; the wall times are on the shared 2-core
+machine these figures were measured on):
+
+    mujoco-rover campaign nominal-held-out-default --workers 2 --out runs/held-out-default  # 360 x 100 s
+    mujoco-rover campaign nominal-held-out-none --workers 2 --out runs/held-out-none        # 30 x 100 s
+    mujoco-rover campaign design-faults --workers 2 --out runs/design-faults                # 192 x 60 s
+    mujoco-rover campaign small-faults --workers 2 --out runs/small-faults                  # 96 x 60 s
+
+then
+
+    python benchmarks/detector_campaigns.py runs/held-out-default runs/held-out-none \
+        runs/design-faults runs/small-faults [--method combined]
+
+For each folder (read from its ledger only: nothing is simulated) it prints, per noise preset:
+fault-free runs, simulated hours, runs that alarmed and the residual that fired first; faulty
+runs isolated *correctly* in the issue's strict sense (the one finding is the injected location,
+its onset within :data:`ONSET_TOL_S` of the injected one, its size within :data:`SIZE_TOL_REL`
+of the injected one), isolated at the right location but outside those tolerances, wrongly
+located (any other location diagnosed), not isolated (alarm, no finding), missed, and alarmed
+before the onset; then the faulty runs that were not correct, one line each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter, defaultdict
+from pathlib import Path
+
+ONSET_TOL_S = 1.0       #: issue 21: onset within 1 s
+SIZE_TOL_REL = 0.20     #: issue 21: size within 20 %
+
+
+def classify(row: dict, d: dict) -> str:
+    """One faulty run's outcome for one method (module docstring)."""
+    alarm = d.get("alarm") or {}
+    first = alarm.get("first_s")
+    if not alarm.get("raised"):
+        return "missed"
+    if first is not None and first < row["onset_s"]:
+        return "early"
+    found = d.get("diagnosis") or []
+    locs = [f["location"] for f in found]
+    if not locs:
+        return "not isolated"
+    if locs != [row["location"]]:
+        return "wrong"
+    f = found[0]
+    ok_onset = abs(f["onset_s"] - row["onset_s"]) <= ONSET_TOL_S
+    ok_size = abs(f["magnitude"] - row["magnitude"]) <= SIZE_TOL_REL * abs(row["magnitude"])
+    return "correct" if ok_onset and ok_size else "located, off tolerance"
+
+
+def summarise(folder: Path, method: str) -> list[str]:
+    from mujoco_rover.campaign.ledger import Ledger
+    out = [f"## {folder}"]
+    with Ledger.open_existing(folder) as led:
+        rows = [r for r in led.rows() if r["status"] == "done" and r["score"]]
+        failed = led.counts()["failed"]
+    if failed:
+        out.append(f"failed runs: {failed}")
+    by_noise = defaultdict(list)
+    for r in rows:
+        by_noise[r["noise"]].append(r)
+    for noise, rs in sorted(by_noise.items()):
+        nominal = [r for r in rs if r["location"] is None]
+        faulty = [r for r in rs if r["location"] is not None]
+        if nominal:
+            hours = sum(r["duration_s"] for r in nominal) / 3600.0
+            alarmed = [r for r in nominal if r["score"]["diagnoses"][method]["alarm"]["raised"]]
+            first = Counter()
+            for r in alarmed:
+                fired = {n: v["fired_s"] for n, v in
+                         r["score"]["diagnoses"][method]["residuals"].items()
+                         if v["fired_s"] is not None}
+                first[min(fired, key=fired.get)] += 1
+            out.append(f"{noise}: {len(nominal)} fault-free runs, {hours:.2f} simulated h, "
+                       f"{len(alarmed)} alarmed ({len(alarmed) / hours:.3g} per h)"
+                       + (f", first residual {dict(first)}" if first else ""))
+            for r in alarmed:
+                a = r["score"]["diagnoses"][method]["alarm"]["first_s"]
+                out.append(f"    false alarm: run {r['run']} {r['scenario']} seed {r['seed']} "
+                           f"at {a:.2f} s")
+        if faulty:
+            c = Counter(classify(r, r["score"]["diagnoses"][method]) for r in faulty)
+            n = len(faulty)
+            out.append(f"{noise}: {n} faulty runs: " + ", ".join(
+                f"{k} {c[k]} ({100 * c[k] / n:.1f} %)" for k in
+                ("correct", "located, off tolerance", "wrong", "not isolated", "missed", "early")
+                if c[k]))
+            per = defaultdict(Counter)
+            for r in faulty:
+                per[r["location"]][classify(r, r["score"]["diagnoses"][method])] += 1
+            out.append("    correct per location: " + ", ".join(
+                f"{loc} {cc['correct']}/{sum(cc.values())}" for loc, cc in sorted(per.items())))
+            for r in faulty:
+                d = r["score"]["diagnoses"][method]
+                k = classify(r, d)
+                if k != "correct":
+                    f = (d.get("diagnosis") or [{}])[0]
+                    out.append(f"    {k}: run {r['run']} {r['scenario']} {r['location']}="
+                               f"{r['magnitude']:g}@{r['onset_s']:g} -> "
+                               f"{f.get('location', '-')} {f.get('magnitude', float('nan')):.3g} "
+                               f"@ {f.get('onset_s', float('nan')):.2f} s; alarm "
+                               f"{d['alarm']['first_s']}; signature {d.get('signature')}; "
+                               f"candidates {d['isolation']['candidates']}")
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folders", nargs="+", type=Path)
+    ap.add_argument("--method", default="combined")
+    a = ap.parse_args(argv)
+    for f in a.folders:
+        print("\n".join(summarise(f, a.method)))
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""The detector's pieces (issue 21): the bounded pose residual, the CUSUM, the context, the
+normalisation and the tail fit that sets the thresholds for a budget."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from analytic_model import design, evaluation
+from analytic_model.evaluation import CONTEXTS, RESIDUALS
+
+DT = 0.01
+
+
+def test_bounded_pose_shows_an_offset_for_the_horizon_and_a_bias_as_b_times_h():
+    t = np.arange(3000) * DT
+    h = evaluation.POSE_HORIZON_S
+    step = evaluation.bounded_pose(np.where(t >= 10.0, 1.0, 0.0), DT)
+    assert np.all(step[(t >= 10.0) & (t < 10.0 + h - DT / 2)] == 1.0)    # whole, for H
+    assert np.all(step[t >= 10.0 + h] == 0.0)                            # then it leaves
+    b = 0.2
+    ramp = evaluation.bounded_pose(b * np.maximum(t - 10.0, 0.0), DT)
+    late = t >= 10.0 + h
+    assert ramp[late] == pytest.approx(b * h, rel=1e-9)                  # b H, held
+
+
+def _page(z, k0, drift):
+    """Page's recursion, one tick at a time (what cusum computes in closed form)."""
+    gp = gm = 0.0
+    out = np.zeros(len(z))
+    for k in range(k0, len(z)):
+        gp = max(0.0, gp + z[k] - drift[k])
+        gm = max(0.0, gm - z[k] - drift[k])
+        out[k] = max(gp, gm)
+    return out
+
+
+def test_cusum_closed_form_is_pages_recursion():
+    rng = np.random.default_rng(3)
+    z = rng.standard_normal(4000) * 2.0 + np.where(np.arange(4000) > 2500, 3.0, 0.0)
+    drift = rng.uniform(1.0, 3.0, 4000)
+    g, rp, rm = evaluation.cusum(z, 500, drift)
+    # the closed form sums in another order than the recursion: rounding of a few ulps per tick
+    assert g == pytest.approx(_page(z, 500, drift), abs=1e-9)
+    k = int(np.flatnonzero(g > 200)[0])
+    # the side that fired last sat at 0 at its reset, and stayed above 0 from there to k
+    assert g[rp[k]] == pytest.approx(0.0, abs=1e-9) or rp[k] == 499
+    assert 2500 <= rp[k] <= k
+
+
+def test_context_reads_the_commanded_voltages_and_the_measured_yaw_rate():
+    n = 1000
+    extra = {"u.left": np.full(n, 3.0), "u.right": np.full(n, 3.0), "y.r": np.zeros(n)}
+    extra["y.r"][300:600] = 0.5
+    extra["u.left"][800:] = extra["u.right"][800:] = 0.0
+    ctx = evaluation.context_index(extra, n, DT)
+    assert CONTEXTS[ctx[100]] == "straight" and CONTEXTS[ctx[500]] == "turning"
+    assert CONTEXTS[ctx[900]] == "still"
+    # without the context columns, every tick is straight
+    assert set(evaluation.context_index({}, n, DT)) == {1}
+
+
+def _run(rng, sd_straight, sd_turn, n=6000):
+    t = np.arange(n) * DT
+    turning = (t % 20.0) > 12.0
+    extra = {"u.left": np.full(n, 3.0), "u.right": np.full(n, 3.0),
+             "y.r": np.where(turning, 0.6, 0.0)}
+    cols = {}
+    for name in RESIDUALS:
+        # independent levels held 4 s: the 1 s trailing mean keeps their spread but for the
+        # second after each change (variance x 2/3 there: sd x 0.96 overall)
+        sec = rng.standard_normal(n // 400 + 1).repeat(400)[:n]
+        cols[name] = 0.1 + sec * np.where(turning, sd_turn, sd_straight)
+    return design.NominalRun(cols, t, extra)
+
+
+def test_normalisation_learns_centre_and_spread_per_context():
+    rng = np.random.default_rng(0)
+    runs = [_run(rng, 0.01, 0.05) for _ in range(6)]
+    norm = design.learn_normalisation(runs)
+    straight, turning = CONTEXTS.index("straight"), CONTEXTS.index("turning")
+    for name in ("r_u.left", "r_y.u"):
+        # 6 runs x ~55 s straight / ~38 s turning of 4 s levels: ~80 / ~60 independent levels,
+        # a sample spread within 10 % (1 standard error), x 0.96 by the smoothing, and the
+        # first second of each turn carrying straight-stretch levels (the 1 s trailing means of
+        # residual and yaw rate): 20 % holds
+        assert norm.spread[name][straight] == pytest.approx(0.01, rel=0.2)
+        assert norm.spread[name][turning] == pytest.approx(0.05, rel=0.2)
+        assert norm.mean[name][straight] == pytest.approx(0.1, abs=0.01)
+    # no still ticks: the context takes the pooled figures
+    still = CONTEXTS.index("still")
+    assert 0.01 < norm.spread["r_y.u"][still] < 0.05
+
+
+def test_tail_fit_recovers_an_exponential_quantile():
+    """Block maxima drawn from an exponential law of scale 10 above 0: the fitted threshold for a
+    rate of r per hour is the law's quantile 10 log(1 / p), p = r * block / 3600."""
+    rng = np.random.default_rng(1)
+    m = rng.exponential(10.0, 20000)
+    rate = 0.001      # p = 2.8e-6, beyond the largest of the 20 000 draws (the fit extrapolates)
+    f = design.fit_tail(m, rate)
+    p = rate * design.BLOCK_S / 3600.0
+    # the 20 % tail holds 4 000 draws: the mean excess (the scale) is known to 1.6 % (1 standard
+    # error), so the extrapolated threshold to about 3 %
+    assert f.threshold == pytest.approx(10.0 * math.log(1.0 / p), rel=0.05)
+    assert f.exceedance(f.threshold) == pytest.approx(p, rel=1e-9)
+
+
+def test_tail_fit_never_undercuts_the_data_nor_the_floor():
+    m = np.r_[np.zeros(500), 1000.0]       # one outlier: the fit is below it
+    f = design.fit_tail(m, 1.0)
+    assert f.threshold == 1000.0
+    assert design.fit_tail(np.zeros(100), 1.0).threshold == design.MIN_THRESHOLD
+
+
+def test_design_meets_its_budget_on_its_own_runs_and_detects_a_shift():
+    rng = np.random.default_rng(2)
+    runs = [_run(rng, 0.01, 0.05) for _ in range(10)]
+    norm = design.learn_normalisation(runs)
+    tails = design.design_thresholds(runs, norm, budget_per_hour=0.1)
+    th = {n: f.threshold for n, f in tails.items()}
+    assert design.false_alarms(runs, norm, th)["alarmed_runs"] == 0
+    faulty = _run(rng, 0.01, 0.05)
+    cols = dict(faulty.columns)
+    cols["r_y.u"] = cols["r_y.u"] + np.where(faulty.t >= 30.0, 0.2, 0.0)
+    ev = evaluation.evaluate(cols, faulty.t, th, normalisation=norm, extra=faulty.extra)
+    assert ev.fired_s["r_y.u"] is not None and 30.0 <= ev.fired_s["r_y.u"] < 32.0
