@@ -332,7 +332,9 @@ def _detector_panel(ax, view: _DetectorView, n: str) -> DetectorAxis:
     from analytic_model import evaluation
     t, dt, alarm, warm = view.t, view.dt, view.alarm, view.warm
     settled = t >= warm
-    th = float(view.residuals[n]["threshold"])
+    # the band in the residual's unit: the level that fires within 1 s (the CUSUM threshold
+    # itself is in spread-ticks)
+    th = float(view.residuals[n].get("level", view.residuals[n]["threshold"]))
     s, raw = view.smooth[n], view.raw[n]
     fired = view.residuals[n]["fired_s"]
     # Scale to the decision: the band and the smoothed trace after the warm-up (the per-tick

@@ -311,7 +311,10 @@ def _diagnosis(run_dir: Path, summary: dict) -> dict:
         for k, v in res.items():
             if not isinstance(v, dict):
                 continue
-            th, win = _num(v.get("threshold"), math.nan), _num(v.get("window_s"), math.nan)
+            # the residual-unit level that fires within 1 s (the CUSUM threshold is in
+            # spread-ticks); older folders hold the threshold in residual units
+            th = _num(v.get("level", v.get("threshold")), math.nan)
+            win = _num(v.get("window_s"), math.nan)
             if math.isfinite(th) and th > 0:
                 thresholds[str(k)] = th
             if math.isfinite(win) and win > 0:

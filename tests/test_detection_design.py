@@ -78,12 +78,12 @@ def _run(rng, sd_straight, sd_turn, n=6000):
 
 def test_normalisation_learns_centre_and_spread_per_context():
     rng = np.random.default_rng(0)
-    runs = [_run(rng, 0.01, 0.05) for _ in range(6)]
+    runs = [_run(rng, 0.01, 0.05) for _ in range(20)]
     norm = design.learn_normalisation(runs)
     straight, turning = CONTEXTS.index("straight"), CONTEXTS.index("turning")
     for name in ("r_u.left", "r_y.u"):
-        # 6 runs x ~55 s straight / ~38 s turning of 4 s levels: ~80 / ~60 independent levels,
-        # a sample spread within 10 % (1 standard error), x 0.96 by the smoothing, and the
+        # 20 runs x ~55 s straight / ~38 s turning of 4 s levels: ~270 / ~190 independent levels,
+        # a sample spread within 5 % (1 standard error), x 0.96 by the smoothing, and the
         # first second of each turn carrying straight-stretch levels (the 1 s trailing means of
         # residual and yaw rate): 20 % holds
         assert norm.spread[name][straight] == pytest.approx(0.01, rel=0.2)

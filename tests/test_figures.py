@@ -50,7 +50,7 @@ def test_every_residual_is_drawn_with_its_threshold_onset_alarm_and_firing(input
     smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS}, r.scenario.control_period_s)
     dt = r.scenario.control_period_s
     for n, ax in drawn.items():
-        th = diag["residuals"][n]["threshold"]
+        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
         # the trace is the detector's own smoothed one, the band its threshold
         np.testing.assert_array_equal(ax.smoothed, smooth[n])
         assert ax.threshold_lines == (-th, th)
@@ -75,7 +75,7 @@ def test_fault_free_run_draws_no_alarm_and_no_firing(fault_free):
     assert set(drawn) == set(evaluation.RESIDUALS)
     for n, ax in drawn.items():
         assert ax.alarm_line is None and ax.fired_s is None and ax.onset_lines == ()
-        th = diag["residuals"][n]["threshold"]
+        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
         assert ax.threshold_lines == (-th, th)
 
 
@@ -126,11 +126,15 @@ def test_paper_residual_figures_carry_the_detector_view(input_fault, tmp_path, w
     fired_here = {n for n, v in diag["residuals"].items()
                   if v["fired_s"] is not None and n.startswith(family)}
     assert set(drawn) == own | raised | fired_here, set(drawn)
-    assert raised - own, "this run's alarm residual is not among the figure's own panels"
+    # with the CUSUM design the input fault alarms first on r_u.left, an input panel: only the
+    # output figure (x, y) has to add the alarm residual to its own panels
+    if which == "output":
+        assert raised - own, "this run's alarm residual is not among the figure's own panels"
+    assert raised <= set(drawn)
     smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS},
                                  r.scenario.control_period_s)
     for n, ax in drawn.items():
-        th = diag["residuals"][n]["threshold"]
+        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
         np.testing.assert_array_equal(ax.smoothed, smooth[n])
         assert ax.threshold_lines == (-th, th) and ax.onset_lines == (ONSET_S,)
         assert ax.alarm_line == alarm and ax.fired_s == diag["residuals"][n]["fired_s"], n

@@ -159,6 +159,23 @@ def alarm_envelopes(columns: Mapping[str, np.ndarray], t: np.ndarray,
     return evaluation.cusum_envelopes(columns, t, norm, extra, names)
 
 
+#: The firing time a residual's ``level`` is quoted for, s (:func:`level`).
+LEVEL_TIME_S = 1.0
+
+
+def level(name: str, threshold: float, extra: Mapping | None = None, dt: float = 0.01) -> float:
+    """The smoothed-residual level, in the residual's unit, that fires ``name`` within
+    :data:`LEVEL_TIME_S` on a straight stretch: a constant shift ``|mean| + spread (drift +
+    threshold / ticks)`` of the preset's normalisation. For figures (a +-band on the residual's
+    own axis) and for people; the detector decides on the CUSUM, not on this level."""
+    norm = _normalisation(extra)
+    i = evaluation.CONTEXTS.index("straight")
+    spread = norm.spread[name][i]
+    drift = float(norm.drift(name, np.array([i]))[0])
+    ticks = LEVEL_TIME_S / dt
+    return round(abs(norm.mean[name][i]) + spread * (drift + float(threshold) / ticks), 12)
+
+
 @dataclass(frozen=True)
 class ResidualDetector:
     """A built-in detector: :func:`analytic_model.evaluation.evaluate` over ``monitored``.
@@ -210,6 +227,7 @@ class ResidualDetector:
             "isolation": {"isolated": bool(ev.findings) or not ev.alarm,
                           "candidates": ev.candidates},
             "residuals": {n: {"threshold": float(thresholds[n]), "window_s": WINDOW_S[n],
+                              "level": level(n, thresholds[n], extra),
                               "fired_s": json_time(ev.fired_s[n])} for n in self.monitored},
         }
 
