@@ -38,13 +38,20 @@ from . import evaluation
 from .evaluation import CONTEXTS, RESIDUALS, WARMUP_S, Normalisation
 
 BLOCK_S = 10.0          #: block length of the maxima the tail is fitted to, s
-TAIL_QUANTILE = 0.8     #: the exponential tail is fitted above this quantile of the block maxima
+#: The exponential tail is fitted above this quantile of the block maxima: the top tenth, where
+#: the rare regimes (turn onsets, stops) that set the extremes live (with the top fifth, 0.8, the
+#: fitted tail was the bulk's and the threshold of r_u.right fell to the largest maximum seen).
+TAIL_QUANTILE = 0.9
 MIN_CONTEXT_S = 20.0    #: a context with less data than this (s, over all runs) takes the pooled figures
 #: The least threshold, spread-ticks: an alarm needs at least the evidence of half a second at one
 #: spread beyond the drift (a residual whose statistic never left 0 on the fit campaign gets it).
 MIN_THRESHOLD = 50.0
-#: Default budget: false alarms per simulated hour, for the whole detector and per preset.
-BUDGET_PER_HOUR = 0.1
+#: Default budget: false alarms per simulated hour, for the whole detector and per preset. One
+#: per 100 simulated hours, a tenth of issue 21's ceiling (one per 10 h): a 10 h held-out
+#: campaign then expects 0.1 false alarms (none with probability 0.90) instead of 1 (none with
+#: probability 0.37); the thresholds grow by 2.3 mean excesses, a few ticks of delay at the
+#: design faults.
+BUDGET_PER_HOUR = 0.01
 
 
 @dataclass(frozen=True)

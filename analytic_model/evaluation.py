@@ -113,11 +113,12 @@ TARGET_SHIFT: dict[str, float] = {"r_u.left": 0.35, "r_u.right": 0.35, "r_y.u": 
 #: and of :func:`_ramping`), in fault-free spreads.
 ISOLATION_Z = 2.0 * CUSUM_DRIFT
 #: Manoeuvre contexts of the normalisation (:func:`context_index`), in index order.
-CONTEXTS: tuple[str, ...] = ("still", "straight", "turning")
-STILL_V = 0.05               #: both commanded voltages within this of 0 V: standing still, V
+CONTEXTS: tuple[str, ...] = ("still", "stopping", "straight", "turning")
+STILL_V = 0.05               #: both commanded voltages within this of 0 V: stopped or stopping, V
+STOP_SPEED = 0.05            #: |measured speed| (1 s trailing mean) above this with 0 V: stopping, m/s
 TURN_RATE = 0.15             #: |measured yaw rate| (1 s trailing mean) above this: turning, rad/s
-#: What the normalisation reads of ``extra`` (commanded voltages, measured yaw rate).
-CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.r")
+#: What the normalisation reads of ``extra`` (commanded voltages, measured speed and yaw rate).
+CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
 
 #: Residual that carries each location's fault, and the sign that maps residual to fault
 #: (r_u = u_hat - u = +f_u; r_y = y - y_hat = +f_y).
@@ -175,18 +176,25 @@ def smoothed(columns: Mapping[str, np.ndarray], dt: float) -> dict[str, np.ndarr
 def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: float) -> np.ndarray:
     """Per tick, the index into :data:`CONTEXTS` of the manoeuvre (what the onboard side sees).
 
-    ``still``: both commanded voltages within :data:`STILL_V` of zero (after the last waypoint);
-    ``turning``: the 1 s trailing mean of the measured yaw rate beyond :data:`TURN_RATE`;
-    ``straight`` otherwise, and everywhere when ``extra`` lacks :data:`CONTEXT_COLUMNS`.
+    ``still``: both commanded voltages within :data:`STILL_V` of zero and the 1 s trailing mean
+    of the measured speed within :data:`STOP_SPEED` (after the last waypoint); ``stopping``: the
+    voltages cut but the rover still rolling (the second after the last waypoint, whose
+    deceleration transient moves the input residuals more than anything else fault-free:
+    measured, it raised the one false alarm of a first held-out campaign); ``turning``: the 1 s
+    trailing mean of the measured yaw rate beyond :data:`TURN_RATE`; ``straight`` otherwise,
+    and everywhere when ``extra`` lacks :data:`CONTEXT_COLUMNS`.
     """
-    idx = np.ones(n_ticks, dtype=np.int64)
+    idx = np.full(n_ticks, CONTEXTS.index("straight"), dtype=np.int64)
     if extra is None or any(c not in extra for c in CONTEXT_COLUMNS):
         return idx
-    r = trailing_mean(extra["y.r"], max(1, int(round(1.0 / dt))))
-    idx[np.abs(r) > TURN_RATE] = 2
-    still = ((np.abs(np.nan_to_num(extra["u.left"])) <= STILL_V)
-             & (np.abs(np.nan_to_num(extra["u.right"])) <= STILL_V))
-    idx[still] = 0
+    w = max(1, int(round(1.0 / dt)))
+    r = trailing_mean(extra["y.r"], w)
+    idx[np.abs(r) > TURN_RATE] = CONTEXTS.index("turning")
+    off = ((np.abs(np.nan_to_num(extra["u.left"])) <= STILL_V)
+           & (np.abs(np.nan_to_num(extra["u.right"])) <= STILL_V))
+    rolling = np.abs(trailing_mean(extra["y.u"], w)) > STOP_SPEED
+    idx[off & rolling] = CONTEXTS.index("stopping")
+    idx[off & ~rolling] = CONTEXTS.index("still")
     return idx
 
 

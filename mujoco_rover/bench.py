@@ -383,7 +383,8 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         return _since(t0), {}
 
     thresholds, normalisation = calibration.detector_design(scen.noise)
-    context = {"u.left": rec.u[:, 0], "u.right": rec.u[:, 1], "y.r": rec.y[:, 2]}
+    context = {"u.left": rec.u[:, 0], "u.right": rec.u[:, 1], "y.u": rec.y[:, 0],
+               "y.r": rec.y[:, 2]}
 
     def m_fdi_alone():
         t0 = _clock()

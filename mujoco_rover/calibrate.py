@@ -415,6 +415,7 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
         "pose_horizon_s": evaluation.POSE_HORIZON_S,
         "warmup_s": evaluation.WARMUP_S,
         "contexts": {"names": list(evaluation.CONTEXTS), "still_v": evaluation.STILL_V,
+                     "stop_speed_mps": evaluation.STOP_SPEED,
                      "turn_rate_radps": evaluation.TURN_RATE},
         "block_s": design.BLOCK_S,
         "tail_quantile": design.TAIL_QUANTILE,
@@ -438,26 +439,29 @@ def check_integrable(p: RoverParams, dt: float) -> None:
 
 
 def calibrate(out: Path | None = None, max_iter: int = 60, progress=None,
-              workers: int = 2, workdir: Path | None = None) -> dict:
+              workers: int = 2, workdir: Path | None = None,
+              budget: float | None = None) -> dict:
     """Run the whole calibration; write the calibration file, its report (JSON) and a figure.
 
     ``progress`` is a bar factory with the signature of :func:`mujoco_rover.progress.bar`
     (default: none), advanced once per stage: the manoeuvres recorded in MuJoCo, the fit, its
-    report, the detector design (the nominal campaigns of :data:`DETECTOR_CAMPAIGNS` on
-    ``workers`` local processes, kept in ``workdir``, default a temporary folder removed at the
-    end), the files written.
+    report, the detector design for ``budget`` false alarms per simulated hour (default
+    :data:`analytic_model.design.BUDGET_PER_HOUR`; the nominal campaigns of
+    :data:`DETECTOR_CAMPAIGNS` on ``workers`` local processes, kept in ``workdir``, default a
+    temporary folder removed at the end), the files written.
 
     Returns the calibration document.
     """
     out = Path(out) if out is not None else default_calibration_path()
     with (progress or progress_none)(total=5, desc="calibrate", unit="stage") as bar:
         if workdir is not None:
-            return _calibrate(out, max_iter, bar, workers, Path(workdir))
+            return _calibrate(out, max_iter, bar, workers, Path(workdir), budget)
         with tempfile.TemporaryDirectory(prefix="mujoco-rover-calibrate-") as tmp:
-            return _calibrate(out, max_iter, bar, workers, Path(tmp))
+            return _calibrate(out, max_iter, bar, workers, Path(tmp), budget)
 
 
-def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path) -> dict:
+def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
+               budget: float | None) -> dict:
     model_path = default_model_path()
     base = mjcf_params(load_model(model_path))
     bar.set_postfix(stage="manoeuvres")
@@ -471,7 +475,7 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path) -> di
     report = fit_report(params, mans)
     bar.update(1)
     bar.set_postfix(stage="detector")
-    detector = design_detector(params, workers, workdir,
+    detector = design_detector(params, workers, workdir, budget,
                                progress=lambda what: bar.set_postfix(stage=f"detector {what}"))
     bar.update(1)
     bar.set_postfix(stage="write")

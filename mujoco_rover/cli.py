@@ -117,6 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="calibration file to write (default: the shipped analytic_model/calibration.json)")
     c.add_argument("--workers", type=int, default=2, metavar="N",
                    help="local worker processes for the detector's nominal campaigns (default 2)")
+    c.add_argument("--budget", type=float, default=None, metavar="PER_HOUR",
+                   help="false alarms per simulated hour the detector is designed for, whole "
+                        "detector, per noise preset (default 0.01: one per 100 h)")
     pp = sub.add_parser("paper", help="reproduce the paper: three runs, its figures, report.md",
                         description="Run paper-nominal, paper-input-fault and paper-sensor-fault, "
                         "draw the analogues of the paper's Fig. 2, 4, 5, 7 and 9, and write report.md "
@@ -366,11 +369,13 @@ def cmd_calibrate(args) -> int:
             raise UsageError(f"--out {str(out)!r}: cannot write in the folder {str(parent)!r}")
     if args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.budget is not None and not (math.isfinite(args.budget) and args.budget > 0):
+        raise UsageError(f"--budget must be a number > 0 (false alarms per hour), got {args.budget}")
     from . import progress
     from .calibrate import calibrate
     t0 = time.perf_counter()
     try:
-        doc = calibrate(out, progress=progress.bar, workers=args.workers)
+        doc = calibrate(out, progress=progress.bar, workers=args.workers, budget=args.budget)
     except CalibrationError as e:  # checked before anything is written
         print(f"{PROG}: error: calibration rejected: {e}", file=sys.stderr)
         return EXIT_PHYSICS

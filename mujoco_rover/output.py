@@ -156,15 +156,15 @@ def detector_columns(result: RunResult) -> dict[str, np.ndarray]:
 #: (:func:`analytic_model.evaluation.context_index`). ``extra["noise"]`` names the sensor preset
 #: (the detector design is per preset).
 DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged", "u.left", "u.right",
-                                   "y.r")
+                                   "y.u", "y.r")
 
 
 def detector_extra(result: RunResult) -> dict:
     """What a detector may read beside the residuals (:data:`DETECTOR_EXTRA`), those the run has,
     and the noise preset."""
     out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
-    out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.r": result.y[:, 2],
-                "noise": result.scenario.noise})
+    out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.u": result.y[:, 0],
+                "y.r": result.y[:, 2], "noise": result.scenario.noise})
     return out
 
 

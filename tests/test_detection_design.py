@@ -50,22 +50,25 @@ def test_cusum_closed_form_is_pages_recursion():
     assert 2500 <= rp[k] <= k
 
 
-def test_context_reads_the_commanded_voltages_and_the_measured_yaw_rate():
-    n = 1000
-    extra = {"u.left": np.full(n, 3.0), "u.right": np.full(n, 3.0), "y.r": np.zeros(n)}
+def test_context_reads_the_commanded_voltages_and_the_measured_speed_and_yaw_rate():
+    n = 1200
+    extra = {"u.left": np.full(n, 3.0), "u.right": np.full(n, 3.0), "y.r": np.zeros(n),
+             "y.u": np.full(n, 1.0)}
     extra["y.r"][300:600] = 0.5
     extra["u.left"][800:] = extra["u.right"][800:] = 0.0
-    ctx = evaluation.context_index(extra, n, DT)
-    assert CONTEXTS[ctx[100]] == "straight" and CONTEXTS[ctx[500]] == "turning"
-    assert CONTEXTS[ctx[900]] == "still"
+    extra["y.u"][850:] = 0.0                        # voltages cut at 8 s, at rest from 8.5 s
+    ctx = [CONTEXTS[i] for i in evaluation.context_index(extra, n, DT)]
+    assert ctx[100] == "straight" and ctx[500] == "turning"
+    assert ctx[820] == "stopping"                   # 0 V, the 1 s mean speed still above 0.05
+    assert ctx[1100] == "still"
     # without the context columns, every tick is straight
-    assert set(evaluation.context_index({}, n, DT)) == {1}
+    assert set(evaluation.context_index({}, n, DT)) == {CONTEXTS.index("straight")}
 
 
 def _run(rng, sd_straight, sd_turn, n=6000):
     t = np.arange(n) * DT
     turning = (t % 20.0) > 12.0
-    extra = {"u.left": np.full(n, 3.0), "u.right": np.full(n, 3.0),
+    extra = {"u.left": np.full(n, 3.0), "u.right": np.full(n, 3.0), "y.u": np.full(n, 1.0),
              "y.r": np.where(turning, 0.6, 0.0)}
     cols = {}
     for name in RESIDUALS:
@@ -89,7 +92,7 @@ def test_normalisation_learns_centre_and_spread_per_context():
         assert norm.spread[name][straight] == pytest.approx(0.01, rel=0.2)
         assert norm.spread[name][turning] == pytest.approx(0.05, rel=0.2)
         assert norm.mean[name][straight] == pytest.approx(0.1, abs=0.01)
-    # no still ticks: the context takes the pooled figures
+    # no still or stopping ticks: those contexts take the pooled figures
     still = CONTEXTS.index("still")
     assert 0.01 < norm.spread["r_y.u"][still] < 0.05
 
