@@ -114,7 +114,7 @@ def block_maxima(runs: Sequence[NominalRun], normalisation: Normalisation,
         z, d = evaluation.normalised_signals(r.columns, r.t, normalisation, r.extra,
                                              with_drift=True)
         for n in RESIDUALS:
-            g = evaluation.cusum(z[n], k0, d[n])[0][k0:]
+            g = np.maximum(*evaluation.cusum(z[n], k0, d[n]))[k0:]
             for b in range(0, len(g), nb):
                 blk = g[b:b + nb]
                 if len(blk) >= nb // 2:

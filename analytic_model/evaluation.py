@@ -258,8 +258,7 @@ def normalised_signals(columns: Mapping[str, np.ndarray], t: np.ndarray,
     return z, {n: norm.drift(n, ctx) for n in names}
 
 
-def cusum(z: np.ndarray, k0: int, drift=CUSUM_DRIFT) -> tuple[np.ndarray, np.ndarray,
-                                                             np.ndarray]:
+def cusum(z: np.ndarray, k0: int, drift=CUSUM_DRIFT) -> tuple[np.ndarray, np.ndarray]:
     """Two-sided CUSUM (Page) of the normalised residual ``z`` from tick ``k0`` on.
 
     ``drift`` is a number or one per tick (spreads).
@@ -269,33 +268,27 @@ def cusum(z: np.ndarray, k0: int, drift=CUSUM_DRIFT) -> tuple[np.ndarray, np.nda
 
     Returns
     -------
-    g : ndarray (N,)
-        ``max(g+, g-)``, in spread-ticks.
-    reset_plus, reset_minus : ndarray (N,) of int
-        Per tick, the last tick at which each side was 0 (its last reset): a CUSUM stopping at
-        ``k`` estimates the change at the reset of the side that fired.
+    g_plus, g_minus : ndarray (N,)
+        The two sides, in spread-ticks; the statistic is their maximum. :func:`last_reset`
+        finds where a side last left 0.
     """
     z = np.asarray(z, dtype=float)
     n = len(z)
-    g = np.zeros(n)
-    rp = np.zeros(n, dtype=np.int64)
-    rm = np.zeros(n, dtype=np.int64)
+    out = [np.zeros(n), np.zeros(n)]
     if n <= k0:
-        return g, rp, rm
+        return out[0], out[1]
     d = np.broadcast_to(np.asarray(drift, dtype=float), z.shape)[k0:]
-    sides = []
-    for inc in (z[k0:] - d, -z[k0:] - d):
-        S = np.concatenate(([0.0], np.cumsum(inc)))
-        low = np.minimum.accumulate(S)
-        # where the running minimum was attained last (the last reset)
-        at = np.where(S == low, np.arange(len(S)), 0)
-        last = np.maximum.accumulate(at)
-        sides.append((S[1:] - low[1:], last[1:] + k0 - 1))
-    (gp, lp), (gm, lm) = sides
-    g[k0:] = np.maximum(gp, gm)
-    rp[k0:], rm[k0:] = lp, lm
-    rp[:k0], rm[:k0] = np.arange(k0), np.arange(k0)
-    return g, rp, rm
+    for g, inc in zip(out, (z[k0:] - d, -z[k0:] - d)):
+        S = np.cumsum(inc)
+        g[k0:] = S - np.minimum(np.minimum.accumulate(S), 0.0)
+    return out[0], out[1]
+
+
+def last_reset(side: np.ndarray, k: int, k0: int = 0) -> int:
+    """The last tick at or before ``k`` at which a CUSUM side was 0 (``k0 - 1`` if none since
+    ``k0``): a CUSUM stopping at ``k`` estimates the change there."""
+    zero = np.flatnonzero(side[k0:k + 1] <= 0.0)
+    return int(k0 + zero[-1]) if len(zero) else k0 - 1
 
 
 def cusum_envelopes(columns: Mapping[str, np.ndarray], t: np.ndarray,
@@ -307,7 +300,7 @@ def cusum_envelopes(columns: Mapping[str, np.ndarray], t: np.ndarray,
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
     z, d = normalised_signals(columns, t, normalisation, extra, names, with_drift=True)
-    return {n: np.maximum.accumulate(cusum(z[n], k0, d[n])[0]) for n in names}
+    return {n: np.maximum.accumulate(np.maximum(*cusum(z[n], k0, d[n]))) for n in names}
 
 
 @dataclass(frozen=True)
@@ -447,13 +440,13 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     fired_k: dict[str, int] = {}
     reset_k: dict[str, int] = {}
     for n in monitored:
-        g, rp, rm = cusum(z[n], k0, drift[n])
-        over = np.flatnonzero(g > thresholds[n])
+        gp, gm = cusum(z[n], k0, drift[n])
+        over = np.flatnonzero(np.maximum(gp, gm) > thresholds[n])
         k = int(over[0]) if len(over) else None
         fired[n] = None if k is None else float(t[k])
         if k is not None:
             fired_k[n] = k
-            reset_k[n] = int(rp[k] if z[n][k] > 0 else rm[k])
+            reset_k[n] = last_reset(gp if gp[k] >= gm[k] else gm, k, k0)
     ev = Evaluation(fired_s=fired, thresholds=dict(thresholds), first_alarm_s=None)
     if not fired_k:
         return ev

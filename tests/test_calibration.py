@@ -3,6 +3,7 @@ reproducible and fits held-out manoeuvres."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -48,14 +49,41 @@ def test_held_out_fit_reported():
     held = {k: v for k, v in doc["report"].items() if v["role"] == "held-out"}
     assert {"paper-nominal", "lawnmower-nominal"} <= set(held)
     for v in held.values():
-        for kind in ("open_loop_10s", "one_step"):
+        for kind in ("open_loop_10s", "one_step", "open_loop_10s_by_range"):
             assert all(math.isfinite(v[kind][s]) for s in ("u", "r"))
+        # the range is wider than the spread, so the range-normalised figure is the smaller
+        assert all(v["open_loop_10s_by_range"][s] < v["open_loop_10s"][s] for s in ("u", "r"))
+
+
+def test_shipped_detector_design_and_its_check():
+    """Every preset of the calibrate's campaigns has a design: a positive threshold and a
+    positive spread per residual and context; the report carries the check campaigns' false
+    alarms with their counts and simulated hours, on campaigns the fit did not use."""
+    from analytic_model.evaluation import CONTEXTS, RESIDUALS
+    doc = calibration.load_document()
+    det = doc["detector"]
+    assert set(det["presets"]) == set(calibrate.DETECTOR_CAMPAIGNS)
+    report = json.loads(calibration.default_calibration_path().with_name(
+        "calibration-report.json").read_text(encoding="utf-8"))
+    for preset, d in det["presets"].items():
+        th, norm = calibration.detector_design(preset)
+        assert set(th) == set(RESIDUALS) and all(v > 0 for v in th.values())
+        assert all(len(norm.spread[n]) == len(CONTEXTS) and min(norm.spread[n]) > 0
+                   for n in RESIDUALS)
+        fit_spec, check_spec = calibrate.DETECTOR_CAMPAIGNS[preset]
+        assert d["fit"]["campaign"] == fit_spec and d["check"]["campaign"] == check_spec
+        chk = report["detector"]["presets"][preset]["check"]
+        assert chk["runs"] > 0 and chk["simulated_hours"] > 0
+        assert chk["false_alarms_per_hour"] == chk["alarmed_runs"] / chk["simulated_hours"]
+    with pytest.raises(ValueError, match="no detector design for noise preset 'nope'"):
+        calibration.detector_design("nope")
 
 
 @pytest.mark.slow
 @calibrated_mujoco
 def test_calibration_regenerates_to_the_shipped_file(tmp_path):
-    """`mujoco-rover calibrate` run afresh reproduces the shipped parameters and thresholds.
+    """`mujoco-rover calibrate` run afresh reproduces the shipped parameters, the detector's
+    thresholds per preset and its check campaigns' false alarms.
 
     The whole chain is deterministic (seeded manoeuvres, deterministic MuJoCo, a deterministic
     solver), so on one machine and one MuJoCo release the result is identical; 1e-6 relative
@@ -67,8 +95,11 @@ def test_calibration_regenerates_to_the_shipped_file(tmp_path):
     shipped = calibration.load_document()
     for key, value in shipped["params"].items():
         assert doc["params"][key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
-    for key, value in shipped["thresholds"].items():
-        assert doc["thresholds"][key] == pytest.approx(value, rel=1e-6), key
+    for preset, design in shipped["detector"]["presets"].items():
+        for key, value in design["thresholds"].items():
+            assert doc["detector"]["presets"][preset]["thresholds"][key] == \
+                pytest.approx(value, rel=1e-6), (preset, key)
+        assert doc["detector"]["presets"][preset]["check"] == design["check"], preset
     assert (tmp_path / "calibration-report.json").is_file()
     assert (tmp_path / "calibration-fit.png").stat().st_size > 10_000
 
@@ -108,3 +139,22 @@ def test_fitted_values_are_clamped_to_their_bounds():
     assert p["surge_friction_n"] == 0.0
     assert p["traction_factor"] == FITTED["traction_factor"][2]
     assert p["yaw_friction_nm"] == FITTED["yaw_friction_nm"][0]
+
+
+def test_detector_campaigns_do_not_share_runs_with_the_held_out_ones():
+    """The design is fitted on calibration-<preset>, checked on calibration-check-<preset>, and
+    judged on nominal-held-out-<preset> and the fault campaigns: no (route, seed) pair of the fit
+    campaign is in any other, and the random-walk routes of the three are disjoint."""
+    from mujoco_rover.campaign.spec import resolve
+    pairs = lambda c: {(r.scenario, r.noise, r.seed) for r in c.runs}
+    routes = lambda c: {r.scenario for r in c.runs if "random" in r.scenario}
+    for preset, (fit_spec, check_spec) in calibrate.DETECTOR_CAMPAIGNS.items():
+        fit = resolve(fit_spec)
+        others = [resolve(check_spec), resolve(f"nominal-held-out-{preset}"),
+                  resolve("design-faults")]
+        if preset == "none":
+            others.append(resolve("small-faults"))
+        for o in others:
+            assert not pairs(fit) & pairs(o), (fit_spec, o.name)
+            assert not routes(fit) & routes(o), (fit_spec, o.name)
+        assert not routes(others[0]) & routes(others[1])

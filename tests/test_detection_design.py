@@ -41,13 +41,16 @@ def test_cusum_closed_form_is_pages_recursion():
     rng = np.random.default_rng(3)
     z = rng.standard_normal(4000) * 2.0 + np.where(np.arange(4000) > 2500, 3.0, 0.0)
     drift = rng.uniform(1.0, 3.0, 4000)
-    g, rp, rm = evaluation.cusum(z, 500, drift)
+    gp, gm = evaluation.cusum(z, 500, drift)
+    g = np.maximum(gp, gm)
     # the closed form sums in another order than the recursion: rounding of a few ulps per tick
     assert g == pytest.approx(_page(z, 500, drift), abs=1e-9)
     k = int(np.flatnonzero(g > 200)[0])
-    # the side that fired last sat at 0 at its reset, and stayed above 0 from there to k
-    assert g[rp[k]] == pytest.approx(0.0, abs=1e-9) or rp[k] == 499
-    assert 2500 <= rp[k] <= k
+    # the upward side fired: it sat at 0 at its last reset and stayed above 0 from there to k,
+    # which lies after the shift at 2500
+    j = evaluation.last_reset(gp, k, 500)
+    assert gp[k] > 200 and gp[j] == 0.0 and np.all(gp[j + 1:k + 1] > 0)
+    assert 2500 <= j < k
 
 
 def test_context_reads_the_commanded_voltages_and_the_measured_speed_and_yaw_rate():
