@@ -103,12 +103,11 @@ AUX_COLUMNS: tuple[str, ...] = tuple(f"y.{n}" for n in AUX_CHANNELS)
 
 
 #: Sensor presets whose onboard FDI uses the accelerometer-aided target filter
-#: (:func:`target_filter`). ``default`` is not among them: its runs feed the shipped thresholds
-#: (``mujoco-rover calibrate``, fitted with the paper's differenced velocities), and with the
-#: filter the calibration would derive other ones (r_u.left 0.623 -> 0.444 V, r_u.right
-#: 0.721 -> 0.476 V, r_y.y +3 %, r_y.psi +5 %; docs/genisa.md). Adding it is one word here, and a
-#: recalibration.
-FILTERED_PRESETS: frozenset[str] = frozenset({"field"})
+#: (:func:`target_filter`): every noisy one. With ``default`` the differenced velocities left
+#: about 9 % of GENISA's steps unconverged (benchmarks/genisa_noise.py: 90.75 % converged
+#: against 99.58 % with the filter); the thresholds ``mujoco-rover calibrate`` derives from
+#: ``default`` runs change with it, so the shipped calibration must be regenerated with it.
+FILTERED_PRESETS: frozenset[str] = frozenset({"default", "field"})
 
 
 def filter_for(noise: str, dt: float):

@@ -300,4 +300,5 @@ def test_genisa_targets_add_no_failures_with_field_sensors():
     assert n_filter <= n_true + 0.001 * steps, (n_filter, n_true)
     assert n_filter <= 0.01 * steps, (n_filter, steps)
     assert runner.target_filter("field", DT) == runner.filter_for("field", DT) is not None
-    assert runner.target_filter("default", DT) is None and runner.target_filter("none", DT) is None
+    assert runner.target_filter("default", DT) == runner.filter_for("default", DT) is not None
+    assert runner.target_filter("none", DT) is None
