@@ -329,6 +329,7 @@ def fit(base: dict, mans: list[Manoeuvre], max_iter: int = 60) -> tuple[RoverPar
 DETECTOR_CAMPAIGNS: dict[str, tuple[str, str]] = {
     "none": ("calibration-none", "calibration-check-none"),
     "default": ("calibration-default", "calibration-check-default"),
+    "field": ("calibration-field", "calibration-check-field"),
 }
 
 
