@@ -4,14 +4,20 @@ Run the bundled campaigns first (each on 2 workers; the wall times are on the sh
 machine these figures were measured on):
 
     mujoco-rover campaign nominal-held-out-default --workers 2 --out runs/held-out-default  # 360 x 100 s
+    mujoco-rover campaign nominal-held-out-field --workers 2 --out runs/held-out-field      # 360 x 100 s
     mujoco-rover campaign nominal-held-out-none --workers 2 --out runs/held-out-none        # 30 x 100 s
-    mujoco-rover campaign design-faults --workers 2 --out runs/design-faults                # 192 x 60 s
+    mujoco-rover campaign design-faults --workers 2 --out runs/design-faults                # 288 x 60 s
     mujoco-rover campaign small-faults --workers 2 --out runs/small-faults                  # 96 x 60 s
+    mujoco-rover campaign min-detectable --workers 2 --out runs/min-detectable              # 288 x 60 s
 
 then
 
-    python benchmarks/detector_campaigns.py runs/held-out-default runs/held-out-none \
-        runs/design-faults runs/small-faults [--method combined]
+    python benchmarks/detector_campaigns.py runs/held-out-default runs/held-out-field \
+        runs/held-out-none runs/design-faults runs/small-faults runs/min-detectable
+
+(``--method forward`` or ``inverse`` for the other built-ins). For a campaign with several sizes
+per location it also prints the smallest size per location, sign and preset at which every run
+was correct (the minimum detectable and isolable fault of that campaign).
 
 For each folder (read from its ledger only: nothing is simulated) it prints, per noise preset:
 fault-free runs, simulated hours, runs that alarmed and the residual that fired first; faulty
@@ -95,7 +101,24 @@ def summarise(folder: Path, method: str) -> list[str]:
                 per[r["location"]][classify(r, r["score"]["diagnoses"][method])] += 1
             out.append("    correct per location: " + ", ".join(
                 f"{loc} {cc['correct']}/{sum(cc.values())}" for loc, cc in sorted(per.items())))
+            sizes = defaultdict(lambda: defaultdict(list))
             for r in faulty:
+                ok = classify(r, r["score"]["diagnoses"][method]) == "correct"
+                sizes[(r["location"], r["magnitude"] > 0)][abs(r["magnitude"])].append(ok)
+            if any(len(v) > 1 for v in sizes.values()):
+                mdf = []
+                for (loc, pos), by in sorted(sizes.items()):
+                    # the smallest size from which every larger size was correct in every run
+                    good = None
+                    for m in sorted(by, reverse=True):
+                        if all(by[m]):
+                            good = m
+                        else:
+                            break
+                    mdf.append(f"{loc}{'+' if pos else '-'} {good if good is not None else '-'}")
+                out.append("    smallest correct size (all runs, every larger size too): "
+                           + ", ".join(mdf))
+            for r in faulty if len(faulty) <= 400 else ():
                 d = r["score"]["diagnoses"][method]
                 k = classify(r, d)
                 if k != "correct":
