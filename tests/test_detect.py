@@ -222,12 +222,13 @@ def test_score_peaks_give_the_roc():
                       40.0), (_run("input.left", -1.0), 30.0)):
         sc = score(r)
         pk = sc["peaks"]
+        th = _thresholds(r.scenario.noise)
         for name, det in METHODS.items():
             for c, first in zip(ROC_SCALES, sc["roc"][name]["first_alarm_s"]):
                 early = any(pk[n]["before_onset"] is not None
-                            and pk[n]["before_onset"] > c * THRESHOLDS[n] for n in det.monitored)
+                            and pk[n]["before_onset"] > c * th[n] for n in det.monitored)
                 late = any(pk[n]["whole_run"] is not None
-                           and pk[n]["whole_run"] > c * THRESHOLDS[n] for n in det.monitored)
+                           and pk[n]["whole_run"] > c * th[n] for n in det.monitored)
                 assert (first is not None and first < onset) == early, (name, c, first)
                 assert (first is not None and first >= onset) == (late and not early), \
                     (name, c, first)
