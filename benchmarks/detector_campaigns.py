@@ -85,11 +85,27 @@ def summarise(folder: Path, method: str) -> list[str]:
             out.append(f"{noise}: {len(nominal)} fault-free runs, {hours:.2f} simulated h, "
                        f"{len(alarmed)} alarmed ({len(alarmed) / hours:.3g} per h)"
                        + (f", first residual {dict(first)}" if first else ""))
+            # the ROC's fault-free side: runs alarmed with every threshold scaled
+            roc = Counter()
+            for r in nominal:
+                rr = r["score"]["roc"][method]
+                for c, a in zip(rr["scales"], rr["first_alarm_s"]):
+                    roc[c] += a is not None
+            out.append("    alarmed runs at threshold scale " + ", ".join(
+                f"x{c:g}: {roc[c]}" for c in (0.5, 0.8, 1.0, 1.2, 1.5, 2.0) if c in roc))
             for r in alarmed:
                 a = r["score"]["diagnoses"][method]["alarm"]["first_s"]
                 out.append(f"    false alarm: run {r['run']} {r['scenario']} seed {r['seed']} "
                            f"at {a:.2f} s")
         if faulty:
+            roc = Counter()
+            for r in faulty:
+                rr = r["score"]["roc"][method]
+                for sc_, a in zip(rr["scales"], rr["first_alarm_s"]):
+                    roc[sc_] += a is not None and a >= r["onset_s"]
+            out.append(f"{noise}: faulty runs detected (alarm at or after the onset) at threshold "
+                       "scale " + ", ".join(f"x{x:g}: {roc[x]}/{len(faulty)}"
+                                            for x in (1.0, 1.5, 2.0, 3.0) if x in roc))
             c = Counter(classify(r, r["score"]["diagnoses"][method]) for r in faulty)
             n = len(faulty)
             out.append(f"{noise}: {n} faulty runs: " + ", ".join(

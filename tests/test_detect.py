@@ -216,11 +216,18 @@ def test_score_peaks_give_the_roc():
     """For the built-ins the residual peaks alone classify a run at any threshold scale ``c``:
     an alarm before the onset iff some residual's persistent level before it exceeds
     ``c x threshold``, a detection iff none does and some whole-run level does. Checked on a
-    noisy run whose low scales alarm early and a clean one."""
+    noisy run, a clean one, and the clean one scored as if its fault began 10 s after it did
+    (the CUSUM design leaves no noisy run alarming early even at half its thresholds, so the
+    early case is made by the declared onset: its alarms all come before it)."""
+    from mujoco_rover.campaign.score import score_columns
     seen = set()
-    for r, onset in ((_run("sensor.y", 0.5, onset=40.0, duration=60.0, noise="default", seed=5),
-                      40.0), (_run("input.left", -1.0), 30.0)):
-        sc = score(r)
+    clean = _run("input.left", -1.0)
+    late_onset = score_columns(output.detector_columns(clean), clean.t,
+                               extra=output.detector_extra(clean), onsets=[40.0])
+    for r, onset, sc in ((_run("sensor.y", 0.5, onset=40.0, duration=60.0, noise="default",
+                                seed=5), 40.0, None), (clean, 30.0, None),
+                         (clean, 40.0, late_onset)):
+        sc = score(r) if sc is None else sc
         pk = sc["peaks"]
         th = _thresholds(r.scenario.noise)
         for name, det in METHODS.items():
