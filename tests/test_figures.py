@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analytic_model import evaluation
+from analytic_model import calibration, evaluation
 from mujoco_rover import output, paper, plots, runner, scenario
 from mujoco_rover.faults import FaultSpec
 
@@ -59,9 +59,16 @@ def test_every_residual_is_drawn_with_its_threshold_onset_alarm_and_firing(input
         fired = diag["residuals"][n]["fired_s"]
         assert ax.fired_s == fired, n
         if fired is not None:
-            # the marker sits on the smoothed trace, beyond the threshold (it fired there)
+            # the marker sits on the smoothed trace; a CUSUM grows only while the normalised
+            # residual is beyond its drift, so where it fired the trace is beyond the drift
+            # (the pose residuals are drawn as recorded, the detector reads them bounded)
             k = int(round(fired / dt))
-            assert ax.fired_value == smooth[n][k] and abs(ax.fired_value) > th, (n, ax)
+            assert ax.fired_value == smooth[n][k], (n, ax)
+            if n not in evaluation.POSE_RESIDUALS:
+                th_, norm = calibration.detector_design(r.scenario.noise)
+                ctx = evaluation.context_index(output.detector_extra(r), len(r.t), dt)
+                z = norm.normalise(n, smooth[n], ctx)
+                assert abs(z[k]) > norm.drift(n, ctx)[k], (n, z[k])
     for n in raised:
         assert drawn[n].fired_s == alarm
     # The run fires several residuals (input, velocity): each is marked, the others are not.
