@@ -171,7 +171,11 @@ def test_bad_specs_are_one_line_exit_2_and_write_nothing(tmp_path, capsys, monke
 
 
 def test_bad_flags_and_unknown_campaigns_are_one_line(tmp_path, capsys):
-    for argv, expect in [(["campaign", "nosuch"], "unknown campaign 'nosuch'; bundled: full, paper, smoke"),
+    for argv, expect in [(["campaign", "nosuch"], "unknown campaign 'nosuch'; bundled: calibration-check-default, "
+                  "calibration-check-field, calibration-check-none, calibration-default, "
+                  "calibration-field, calibration-none, design-faults, full, min-detectable, "
+                  "nominal-held-out-default, nominal-held-out-field, nominal-held-out-none, paper, "
+                  "small-faults, smoke"),
                          (["campaign", "smoke", "--workers", "0"], "--workers must be an integer >= 1"),
                          (["campaign", "smoke", "--scheduler", "localhost"], "--scheduler must be tcp://HOST:PORT"),
                          (["campaign", "smoke", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"],
