@@ -466,7 +466,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             both = (np.abs(s_iso[n]) > ISOLATION_Z) & (np.abs(z[n]) > ISOLATION_Z)
             k = _first_persistent(both, n_persist, k0)
             iso_k.pop(n, None)
-            if k is not None:
+            if k is not None and n in fired_k:      # it joins the signature once it has fired
                 iso_k[n] = max(k, fired_k[n])
     k_alarm = min(fired_k.values())
     ev.first_alarm_s = float(t[k_alarm])
