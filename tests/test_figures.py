@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analytic_model import evaluation
+from analytic_model import calibration, evaluation
 from mujoco_rover import output, paper, plots, runner, scenario
 from mujoco_rover.faults import FaultSpec
 
@@ -50,7 +50,7 @@ def test_every_residual_is_drawn_with_its_threshold_onset_alarm_and_firing(input
     smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS}, r.scenario.control_period_s)
     dt = r.scenario.control_period_s
     for n, ax in drawn.items():
-        th = diag["residuals"][n]["threshold"]
+        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
         # the trace is the detector's own smoothed one, the band its threshold
         np.testing.assert_array_equal(ax.smoothed, smooth[n])
         assert ax.threshold_lines == (-th, th)
@@ -59,9 +59,16 @@ def test_every_residual_is_drawn_with_its_threshold_onset_alarm_and_firing(input
         fired = diag["residuals"][n]["fired_s"]
         assert ax.fired_s == fired, n
         if fired is not None:
-            # the marker sits on the smoothed trace, beyond the threshold (it fired there)
+            # the marker sits on the smoothed trace; a CUSUM grows only while the normalised
+            # residual is beyond its drift, so where it fired the trace is beyond the drift
+            # (the pose residuals are drawn as recorded, the detector reads them bounded)
             k = int(round(fired / dt))
-            assert ax.fired_value == smooth[n][k] and abs(ax.fired_value) > th, (n, ax)
+            assert ax.fired_value == smooth[n][k], (n, ax)
+            if n not in evaluation.POSE_RESIDUALS:
+                th_, norm = calibration.detector_design(r.scenario.noise)
+                ctx = evaluation.context_index(output.detector_extra(r), len(r.t), dt)
+                z = norm.normalise(n, smooth[n], ctx)
+                assert abs(z[k]) > norm.drift(n, ctx)[k], (n, z[k])
     for n in raised:
         assert drawn[n].fired_s == alarm
     # The run fires several residuals (input, velocity): each is marked, the others are not.
@@ -75,7 +82,7 @@ def test_fault_free_run_draws_no_alarm_and_no_firing(fault_free):
     assert set(drawn) == set(evaluation.RESIDUALS)
     for n, ax in drawn.items():
         assert ax.alarm_line is None and ax.fired_s is None and ax.onset_lines == ()
-        th = diag["residuals"][n]["threshold"]
+        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
         assert ax.threshold_lines == (-th, th)
 
 
@@ -126,11 +133,15 @@ def test_paper_residual_figures_carry_the_detector_view(input_fault, tmp_path, w
     fired_here = {n for n, v in diag["residuals"].items()
                   if v["fired_s"] is not None and n.startswith(family)}
     assert set(drawn) == own | raised | fired_here, set(drawn)
-    assert raised - own, "this run's alarm residual is not among the figure's own panels"
+    # with the CUSUM design the input fault alarms first on r_u.left, an input panel: only the
+    # output figure (x, y) has to add the alarm residual to its own panels
+    if which == "output":
+        assert raised - own, "this run's alarm residual is not among the figure's own panels"
+    assert raised <= set(drawn)
     smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS},
                                  r.scenario.control_period_s)
     for n, ax in drawn.items():
-        th = diag["residuals"][n]["threshold"]
+        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
         np.testing.assert_array_equal(ax.smoothed, smooth[n])
         assert ax.threshold_lines == (-th, th) and ax.onset_lines == (ONSET_S,)
         assert ax.alarm_line == alarm and ax.fired_s == diag["residuals"][n]["fired_s"], n
