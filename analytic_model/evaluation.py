@@ -110,7 +110,7 @@ TARGET_SHIFT: dict[str, float] = {"r_u.left": 0.35, "r_u.right": 0.35, "r_y.u": 
                                   "r_y.v": 0.05, "r_y.r": 0.03, "r_y.x": 0.3, "r_y.y": 0.3,
                                   "r_y.psi": 0.05}
 #: Normalised level the isolation tests read (the "beyond its threshold" of the signature table
-#: and of :func:`_ramping`), in fault-free spreads.
+#: and of :func:`analytic_model.signatures.shape`), in fault-free spreads.
 ISOLATION_Z = 2.0 * CUSUM_DRIFT
 #: Manoeuvre contexts of the normalisation (:func:`context_index`), in index order.
 CONTEXTS: tuple[str, ...] = ("still", "stopping", "straight", "turning")
@@ -312,9 +312,12 @@ class Finding:
     magnitude: float
     detected_s: float
     residual: str
+    #: what went wrong, where the signature tells it (:mod:`analytic_model.signatures`), else
+    #: ``"unknown"``
+    kind: str = "unknown"
 
     def to_dict(self) -> dict:
-        return {"location": self.location, "onset_s": round(self.onset_s, 4),
+        return {"location": self.location, "kind": self.kind, "onset_s": round(self.onset_s, 4),
                 "magnitude": round(self.magnitude, 6), "detected_s": round(self.detected_s, 4),
                 "residual": self.residual}
 
@@ -417,9 +420,11 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         ones only (:mod:`analytic_model.detect` builds the output-only and input-only detectors
         this way).
     isolate : callable, optional
-        ``isolate(sig, rel, s, k, dt, thresholds, columns) -> (location | None, candidates)``,
-        the signature table (default: :func:`_isolate`, the table in the module docstring);
-        ``s`` holds the normalised signals and ``thresholds`` :data:`ISOLATION_Z` per residual.
+        ``isolate(sig, rel, s, k, dt, thresholds, columns) -> (location | None, candidates)``
+        (or ``(location, candidates, kind)``): the isolation (default: the fault signature
+        table :data:`analytic_model.signatures.TABLE` restricted to ``monitored``, its matcher
+        :func:`analytic_model.signatures.match`); ``s`` holds the normalised signals and
+        ``thresholds`` :data:`ISOLATION_Z` per residual.
     location_residual : mapping, optional
         The residual each isolated location is timed and sized from (default
         :data:`LOCATION_RESIDUAL`; it must be a monitored residual).
@@ -474,10 +479,17 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
     ev.signature = sig
     rel = {n: float(np.abs(s_iso[n][min(k_iso, len(t) - 1)]) / ISOLATION_Z) for n in sig}
+    kind = "unknown"
     if isolate is None:
-        location, candidates = _isolate(sig, rel, s_iso, k_iso, dt, zt)
+        from . import signatures
+        m = signatures.match(signatures.TABLE.restrict(monitored),
+                             signatures.observe(sig, rel, s_iso, k_iso, dt, zt))
+        location, candidates, kind = m.location, list(m.candidates), m.kind
     else:
-        location, candidates = isolate(sig, rel, s_iso, k_iso, dt, zt, columns)
+        out = isolate(sig, rel, s_iso, k_iso, dt, zt, columns)
+        location, candidates = out[0], out[1]
+        if len(out) > 2:
+            kind = out[2]
     if location is None:
         ev.candidates = candidates
         return ev
@@ -513,69 +525,6 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         magnitude = x[k_on:hi].mean() if hi > k_on else x[k_on]
     if size_gain is not None and location in size_gain:
         magnitude = magnitude / size_gain[location]
-    ev.findings.append(Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res))
+    ev.findings.append(Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res,
+                               kind))
     return ev
-
-
-def _ramping(x: np.ndarray, threshold: float, k: int, dt: float) -> bool:
-    """True if the smoothed residual ``x`` ramps rather than steps up to tick ``k``.
-
-    From the start of its last excursion beyond half the threshold, a step reaches its full
-    level within the smoothing window, a ramp (the dead-reckoned pose of a lying velocity
-    sensor) keeps growing: ramp if one second into the excursion the residual is still under
-    60 % of its level at ``k``.
-    """
-    k = min(k, len(x) - 1)
-    above = np.abs(x[:k + 1]) > threshold / 2
-    if not above[k]:
-        return False
-    below = np.flatnonzero(~above)
-    start = int(below[-1]) + 1 if len(below) else 0
-    j = min(k, start + int(round(1.0 / dt)))
-    return abs(x[j]) < 0.6 * abs(x[k])
-
-
-def _isolate(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
-             dt: float, thresholds: Mapping[str, float]) -> tuple[str | None, list[str]]:
-    """Apply the signature table (module docstring); ``(location, [])`` or ``(None, candidates)``."""
-    inputs = [n for n in INPUT_RESIDUALS if n in sig]
-    vel = [n for n in VELOCITY_RESIDUALS if n in sig]
-    pose = [n for n in POSE_RESIDUALS if n in sig]
-    if vel and pose:
-        # The drift-bounded pose is dead-reckoned from the velocity sensors: a velocity-sensor
-        # fault makes it ramp, an input fault does not (the sensors see the real motion).
-        if "r_y.r" in vel and "r_y.psi" in pose:
-            return "sensor.r", []
-        best = max(vel, key=lambda n: rel[n])
-        return "sensor." + best.split(".")[1], []
-    if inputs and pose:
-        ramps = [n for n in pose if _ramping(s[n], thresholds[n], k, dt)]
-        if ramps:
-            # An input fault leaves the pose residuals quiet (the sensors see the real motion);
-            # a ramping pose is a lying velocity sensor, whose bias also moves the states GENISA
-            # starts from, so the input residuals can fire before the velocity residual does
-            # (a 0.05 rad/s gyro bias: r_y.psi ramps, r_u.right fires). Not isolated.
-            cand = ["input." + n.split(".")[1] for n in inputs]
-            # the heading is dead-reckoned from the gyro alone: a heading ramp is sensor.r
-            cand += ["sensor.r"] if "r_y.psi" in ramps else ["sensor.u", "sensor.v", "sensor.r"]
-            return None, cand
-    if len(inputs) == 1:
-        return "input." + inputs[0].split(".")[1], []
-    if len(inputs) == 2:
-        for n, loc in (("r_y.u", "sensor.u"), ("r_y.r", "sensor.r"), ("r_y.v", "sensor.v")):
-            if n in vel:
-                return loc, []
-        best = max(inputs, key=lambda n: rel[n])
-        return "input." + best.split(".")[1], []
-    if vel:
-        # A velocity residual alone: an input fault too small for r_u, or a velocity-sensor
-        # fault whose pose ramp has not crossed yet. Not isolated, not guessed.
-        return None, ["input.left", "input.right"] + ["sensor." + n.split(".")[1] for n in vel]
-    if pose:
-        best = max(pose, key=lambda n: rel[n])
-        if _ramping(s[best], thresholds[best], k, dt):
-            # A growing pose residual alone is the ramp of a small velocity-sensor fault (or
-            # a drifting pose sensor): ambiguous.
-            return None, ["sensor." + best.split(".")[1], "sensor.u", "sensor.v", "sensor.r"]
-        return "sensor." + best.split(".")[1], []
-    return None, []

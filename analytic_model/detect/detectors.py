@@ -66,7 +66,7 @@ from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from .. import evaluation
+from .. import evaluation, signatures
 from ..evaluation import (INPUT_RESIDUALS, LOCATION_RESIDUAL, POSE_RESIDUALS, RESIDUALS,
                           VELOCITY_RESIDUALS, WINDOW_S)
 
@@ -114,32 +114,22 @@ def _inverse_gains() -> dict[str, float]:
             "sensor.r": k.yaw_drag / (2.0 * k.volt_yaw)}
 
 
-def _isolate_forward(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
-                     dt: float, thresholds: Mapping[str, float],
-                     columns: Mapping[str, np.ndarray]) -> tuple[str | None, list[str]]:
-    """The forward detector's signature table (module docstring): output residuals only."""
-    vel = [n for n in VELOCITY_RESIDUALS if n in sig]
-    pose = [n for n in POSE_RESIDUALS if n in sig]
-    if not pose and "r_y.u" in vel and "r_y.r" in vel:
-        j = min(k, len(s["r_y.u"]) - 1)
-        # surge and yaw move together for a right-side fault, oppositely for a left-side one
-        return ("input.left" if s["r_y.u"][j] * s["r_y.r"][j] < 0 else "input.right"), []
-    # everything else reads as in the combined table (no input residual is ever in ``sig``)
-    return evaluation._isolate(sig, rel, s, k, dt, thresholds)
+def _isolate_with(monitored: Sequence[str]) -> Callable:
+    """The ``isolate=`` hook of a detector reading ``monitored``: the fault signature table
+    restricted to those residuals (:meth:`analytic_model.signatures.Table.restrict`)."""
+    table = signatures.TABLE.restrict(monitored)
+
+    def isolate(sig, rel, s, k, dt, thresholds, columns=None):
+        m = signatures.match(table, signatures.observe(sig, rel, s, k, dt, thresholds))
+        return m.location, list(m.candidates), m.kind
+
+    return isolate
 
 
-def _isolate_inverse(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
-                     dt: float, thresholds: Mapping[str, float],
-                     columns: Mapping[str, np.ndarray]) -> tuple[str | None, list[str]]:
-    """The inverse detector's signature table (module docstring): input residuals only."""
-    inputs = [n for n in INPUT_RESIDUALS if n in sig]
-    if len(inputs) == 2:
-        j = min(k, len(s["r_u.left"]) - 1)
-        same = s["r_u.left"][j] * s["r_u.right"][j] > 0
-        return ("sensor.u" if same else "sensor.r"), []
-    if len(inputs) == 1:
-        return "input." + inputs[0].split(".")[1], []
-    return None, []
+#: The forward detector's isolation (module docstring): the table without ``r_u``.
+_isolate_forward = _isolate_with(VELOCITY_RESIDUALS + POSE_RESIDUALS)
+#: The inverse detector's isolation (module docstring): the table with ``r_u`` only.
+_isolate_inverse = _isolate_with(INPUT_RESIDUALS)
 
 
 def _normalisation(extra: Mapping | None):
@@ -186,7 +176,8 @@ class ResidualDetector:
     monitored : tuple of str
         The residuals it reads; the others are ignored.
     isolate : callable or None
-        The signature table (None: :func:`analytic_model.evaluation._isolate`).
+        The isolation (None: the fault signature table restricted to ``monitored``,
+        :mod:`analytic_model.signatures`).
     location_residual : mapping of location -> residual
         What each isolated location is timed and sized from.
     size_gain : callable or None

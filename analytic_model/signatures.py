@@ -1,0 +1,428 @@
+"""The fault signature table and its matcher: isolation as data (issue 22).
+
+A *row* says how one fault (a location and a kind) shows in each residual within the isolation
+window; the *matcher* takes what fired and how, and returns the locations consistent with it
+(consistency-based diagnosis: the fault signature matrix of the Fault Diagnosis Toolbox, Frisk
+et al., IFAC 2017, with the fault's expected shapes and signs added). A new fault is a row, not a
+branch. ``docs/detection.md`` renders :data:`TABLE` (:func:`render_markdown`).
+
+Entries
+-------
+Per residual, a row holds one of
+
+``0``
+    the residual does not respond to the fault: if it fired, the row is inconsistent;
+``any``
+    it may respond (a secondary effect, e.g. the controller's reaction): firing or not, any shape;
+``step`` / ``ramp``
+    it responds with that shape (read by :func:`shape`: a step reaches its level within the
+    smoothing window, a ramp keeps growing); if it fired with the other shape, the row is
+    inconsistent;
+``fire``
+    it responds, shape not predicted.
+
+``step``, ``ramp`` and ``fire`` are the row's *primary* responses. ``needs`` lists groups of
+residuals of which at least one per group must have fired (e.g. "the velocity residual, and a
+pose residual"); ``signs`` relates the signs of two residuals (``+1`` the same, ``-1``
+opposite), read at the end of the isolation window.
+
+The matcher (:func:`match`), in order
+-------------------------------------
+1. **Consistent rows**: every group of ``needs`` has fired, every fired residual has a non-``0``
+   entry with an agreeing shape, the ``signs`` hold (a sign relation between residuals that
+   did not both fire is not checked).
+2. **Specificity**: of the consistent rows, keep those with the most fired residuals among their
+   primary responses (a row that predicts what fired beats one that merely tolerates it: both
+   input residuals and ``r_y.u`` are ``sensor.u``, which predicts all three, rather than an input,
+   which predicts one).
+3. **Priority**: keep the rows of the lowest ``priority`` (0 unless a row says otherwise: the
+   GENISA views of the velocity sensors, where both input residuals and several velocity
+   residuals fire, rank ``sensor.u``, then ``sensor.r``, then ``sensor.v``, as the decision tree
+   before this table did).
+4. **Largest relative to its threshold**: if the rows left differ in their location, keep the
+   location whose ``carrier`` residual is largest relative to its threshold at the end of the
+   window (two velocity sensors, two pose sensors, two inputs that all fit).
+5. One location left: **isolated**. Otherwise (no consistent row): **not isolated**, with the
+   candidates: the locations of the rows that explain every fired residual (each has a
+   non-``0`` entry with an agreeing shape, the row's own carrier excepted: a drifting sensor
+   ramps its own residual), whatever their ``needs``: never a guess.
+
+A row may stand in for residuals a detector does not read (``unless_monitored``: the forward
+detector, which cannot see ``r_u``, reads an input fault's side from the signs of ``r_y.u`` and
+``r_y.r``); a detector reads :meth:`Table.restrict` of the table to its residuals, which keeps
+each row's entries for those residuals and drops the rows that need a residual it cannot see (a
+group of ``needs`` with none of its residuals) and the rows that stand in for residuals it does
+read.
+
+Kinds: the rows of one location may differ in kind; the kind reported (:func:`match`) is the
+kind of the consistent rows at the isolated location when they agree, ``"unknown"`` otherwise.
+
+This module never imports mujoco.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .evaluation import (INPUT_RESIDUALS, LOCATION_RESIDUAL, POSE_RESIDUALS, RESIDUALS,
+                         VELOCITY_RESIDUALS)
+
+#: The entries a row may hold per residual (module docstring).
+ENTRIES: tuple[str, ...] = ("0", "any", "fire", "step", "ramp")
+PRIMARY: frozenset[str] = frozenset({"fire", "step", "ramp"})
+#: Of the fraction of its level at the isolation time a smoothed residual must reach one second
+#: into its excursion to be a step (:func:`shape`): the decision tree's 60 %.
+STEP_FRACTION = 0.6
+
+
+@dataclass(frozen=True)
+class Row:
+    """One fault's expected signature.
+
+    Attributes
+    ----------
+    location, kind : str
+        The fault (``mujoco_rover.faults`` names).
+    response : mapping of residual -> entry
+        One of :data:`ENTRIES` per residual; a residual not given is ``0``.
+    needs : tuple of tuple of str
+        Groups of residuals; at least one of each must fire.
+    signs : tuple of (str, str, int)
+        ``(a, b, +1)``: ``a`` and ``b`` fire with the same sign; ``-1``: opposite signs.
+    priority : int
+        Rule 3 of the matcher (lower first).
+    carrier : str or None
+        The residual rule 4 compares (default :data:`analytic_model.evaluation.LOCATION_RESIDUAL`
+        of the location).
+    unless_monitored : tuple of str
+        The row stands in for these residuals: a detector that reads any of them drops it.
+    note : str
+        Why, for the documentation.
+    """
+
+    location: str
+    kind: str
+    response: Mapping[str, str]
+    needs: tuple[tuple[str, ...], ...] = ()
+    signs: tuple[tuple[str, str, int], ...] = ()
+    priority: int = 0
+    carrier: str | None = None
+    unless_monitored: tuple[str, ...] = ()
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        bad = {n: e for n, e in self.response.items() if n not in RESIDUALS or e not in ENTRIES}
+        if bad:
+            raise ValueError(f"row {self.location}/{self.kind}: bad entries {bad}")
+
+    def entry(self, n: str) -> str:
+        return self.response.get(n, "0")
+
+    @property
+    def carrier_residual(self) -> str:
+        return self.carrier or LOCATION_RESIDUAL[self.location]
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the residuals did within the isolation window.
+
+    Attributes
+    ----------
+    fired : tuple of str
+        The signature: the residuals that fired within the window.
+    shape : mapping of residual -> "step" or "ramp"
+        Per fired residual (:func:`shape`).
+    sign : mapping of residual -> int
+        Per fired residual, the sign of its normalised signal at the end of the window (+1/-1).
+    rel : mapping of residual -> float
+        Per fired residual, its normalised signal's size at the end of the window relative to the
+        isolation level.
+    """
+
+    fired: tuple[str, ...]
+    shape: Mapping[str, str]
+    sign: Mapping[str, int]
+    rel: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class Match:
+    """The matcher's answer.
+
+    Attributes
+    ----------
+    location : str or None
+        The isolated location (None: not isolated).
+    kind : str
+        The kind at the isolated location (``"unknown"`` where its consistent rows disagree or
+        nothing is isolated).
+    candidates : tuple of str
+        When not isolated: the locations that explain every fired residual (rule 5).
+    rows : tuple of Row
+        The consistent rows (rule 1), for people.
+    rule : str
+        The rule that decided (``"consistent"``, ``"specificity"``, ``"priority"``,
+        ``"largest"``, ``"none consistent"``, ``"several"``).
+    """
+
+    location: str | None
+    kind: str
+    candidates: tuple[str, ...]
+    rows: tuple[Row, ...]
+    rule: str
+
+
+@dataclass(frozen=True)
+class Table:
+    """The rows a detector matches against, and the residuals it reads."""
+
+    rows: tuple[Row, ...]
+    monitored: tuple[str, ...] = RESIDUALS
+
+    def restrict(self, monitored: Sequence[str]) -> "Table":
+        """The table as a detector that reads only ``monitored`` sees it (module docstring)."""
+        mon = set(monitored)
+        out = []
+        for r in self.rows:
+            if mon & set(r.unless_monitored):
+                continue
+            needs = tuple(tuple(n for n in g if n in mon) for g in r.needs)
+            if not all(needs):
+                continue
+            out.append(Row(r.location, r.kind, {n: e for n, e in r.response.items() if n in mon},
+                           needs,
+                           tuple(s for s in r.signs if s[0] in mon and s[1] in mon),
+                           r.priority, r.carrier, r.unless_monitored, r.note))
+        return Table(tuple(out), tuple(n for n in RESIDUALS if n in mon))
+
+    def locations(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(r.location for r in self.rows))
+
+
+def shape(x: np.ndarray, level: float, k: int, dt: float) -> str:
+    """``"ramp"`` if the smoothed, normalised residual ``x`` ramps rather than steps up to tick
+    ``k``, else ``"step"``.
+
+    From the start of its last excursion beyond ``level / 2``, a step reaches its full level
+    within the smoothing window (1 s at most), a ramp (the dead-reckoned pose of a lying velocity
+    sensor) keeps growing: ramp if one second into the excursion the residual is still under
+    :data:`STEP_FRACTION` of its level at ``k``. (A residual not beyond ``level / 2`` at ``k``
+    is a step: it came and went.)
+    """
+    k = min(k, len(x) - 1)
+    above = np.abs(x[:k + 1]) > level / 2
+    if not above[k]:
+        return "step"
+    below = np.flatnonzero(~above)
+    start = int(below[-1]) + 1 if len(below) else 0
+    j = min(k, start + int(round(1.0 / dt)))
+    return "ramp" if abs(x[j]) < STEP_FRACTION * abs(x[k]) else "step"
+
+
+def observe(sig: Sequence[str], rel: Mapping[str, float], s: Mapping[str, np.ndarray], k: int,
+            dt: float, level: Mapping[str, float]) -> Observation:
+    """The :class:`Observation` of the signature ``sig`` from the normalised signals ``s`` at
+    the end of the isolation window ``k`` (``level``: the isolation level per residual)."""
+    j = {n: min(k, len(s[n]) - 1) for n in sig}
+    return Observation(tuple(sig), {n: shape(s[n], level[n], k, dt) for n in sig},
+                       {n: 1 if s[n][j[n]] >= 0 else -1 for n in sig},
+                       {n: float(rel[n]) for n in sig})
+
+
+def _explains(row: Row, obs: Observation, own_shape_free: bool = False) -> bool:
+    """Every fired residual has a non-0 entry whose shape agrees (rule 1's second part)."""
+    for n in obs.fired:
+        e = row.entry(n)
+        if e == "0":
+            return False
+        if e in ("step", "ramp") and obs.shape.get(n) != e:
+            if not (own_shape_free and n == row.carrier_residual):
+                return False
+    return True
+
+
+def consistent(row: Row, obs: Observation) -> bool:
+    """Rule 1 of the matcher: needs, entries and shapes, signs."""
+    fired = set(obs.fired)
+    if any(not (fired & set(g)) for g in row.needs):
+        return False
+    if not _explains(row, obs):
+        return False
+    for a, b, rel in row.signs:
+        if a in fired and b in fired and obs.sign[a] * obs.sign[b] != rel:
+            return False
+    return True
+
+
+def _kind(rows: Sequence[Row], location: str) -> str:
+    kinds = {r.kind for r in rows if r.location == location}
+    return kinds.pop() if len(kinds) == 1 else "unknown"
+
+
+def match(table: Table, obs: Observation) -> Match:
+    """Apply the matcher's rules (module docstring) to an observation."""
+    fired = set(obs.fired)
+    rows = tuple(r for r in table.rows if consistent(r, obs))
+    if not rows:
+        cand = tuple(dict.fromkeys(r.location for r in table.rows
+                                   if _explains(r, obs, own_shape_free=True)))
+        return Match(None, "unknown", cand if obs.fired else (), (), "none consistent")
+    left = list(rows)
+    rule = "consistent"
+
+    def decided(r: str) -> Match | None:
+        locs = {x.location for x in left}
+        if len(locs) == 1:
+            loc = locs.pop()
+            return Match(loc, _kind(left, loc), (), rows, r)
+        return None
+
+    if (m := decided(rule)) is not None:
+        return m
+    cover = {id(r): sum(1 for n in fired if r.entry(n) in PRIMARY) for r in left}
+    best = max(cover.values())
+    left = [r for r in left if cover[id(r)] == best]
+    if (m := decided("specificity")) is not None:
+        return m
+    top = min(r.priority for r in left)
+    left = [r for r in left if r.priority == top]
+    if (m := decided("priority")) is not None:
+        return m
+    size = {r.location: obs.rel.get(r.carrier_residual, -1.0) for r in left}
+    biggest = max(size.values())
+    winners = [loc for loc, v in size.items() if v == biggest]
+    if len(winners) == 1 and biggest >= 0.0:
+        left = [r for r in left if r.location == winners[0]]
+        return decided("largest")      # type: ignore[return-value]
+    return Match(None, "unknown", tuple(dict.fromkeys(r.location for r in left)), rows, "several")
+
+
+# --- the table ------------------------------------------------------------------------------
+
+_L, _R = INPUT_RESIDUALS
+_U, _V, _W = VELOCITY_RESIDUALS        # r_y.u, r_y.v, r_y.r
+_X, _Y, _PSI = POSE_RESIDUALS
+
+
+def _resp(**entries: str) -> dict[str, str]:
+    names = {"L": _L, "R": _R, "u": _U, "v": _V, "r": _W, "x": _X, "y": _Y, "psi": _PSI}
+    return {names[k]: e for k, e in entries.items()}
+
+
+def _input_rows(side: str, kind: str, note: str) -> list[Row]:
+    own, other = (_L, _R) if side == "left" else (_R, _L)
+    loc = f"input.{side}"
+    return [
+        Row(loc, kind, {own: "fire", other: "any", _U: "any", _V: "any", _W: "any",
+                        _X: "step", _Y: "step", _PSI: "step"}, needs=((own,),),
+            note=note + " GENISA inverts the rover's response to the applied voltage: "
+                 "`r_u.<side>` carries the fault, the other side may show part of it (half of "
+                 "it on a straight, where `r_u` carries the sum only); the velocity residuals "
+                 "may fire (the rover moves differently from the model); the sensors see the "
+                 "real motion, so the dead-reckoned pose never ramps."),
+        # The forward detector cannot see r_u: the model and the rover get the same commands,
+        # so r_y is the velocities' response to the fault alone: a fault f on the left moves
+        # the surge by +f and the yaw rate by -f, on the right both by +f.
+        Row(loc, kind, _resp(u="fire", r="fire", v="any"), needs=((_U,), (_W,)),
+            signs=((_U, _W, -1 if side == "left" else 1),), carrier=_U,
+            unless_monitored=INPUT_RESIDUALS,
+            note="Without `r_u` (the forward detector): the surge and the yaw-rate residuals, "
+                 "with opposite signs for the left side, the same sign for the right; the pose "
+                 "stays quiet."),
+    ]
+
+
+def _velocity_rows(c: str) -> list[Row]:
+    res = {"u": _U, "v": _V, "r": _W}[c]
+    loc = f"sensor.{c}"
+    # The dead-reckoning view: the pose residuals dead-reckon the lying velocity and ramp. A
+    # speed or sway bias ramps the position; the heading is dead-reckoned from the gyro alone,
+    # so only a gyro bias ramps it (a speed bias may move it as a step artefact of the
+    # controller's reaction); the gyro bias also rotates the displacement, so x and y follow.
+    pose = (dict(x="ramp", y="ramp", psi="step") if c != "r"
+            else dict(x="ramp", y="ramp", psi="ramp"))
+    pose_e = {_X: pose["x"], _Y: pose["y"], _PSI: pose["psi"]}
+    vel = {n: "any" for n in VELOCITY_RESIDUALS}
+    vel[res] = "fire"
+    dr_pose = (_X, _Y, _PSI)
+    dr = Row(loc, "offset", {_L: "any", _R: "any", **vel, **pose_e},
+             needs=((res,), dr_pose), carrier=res,
+             note="The pose residuals are dead-reckoned from the velocity sensors: a bias ramps "
+                  "them (the position for `u`, `v`; the heading, then the position, for `r`); "
+                  "GENISA starts from the biased velocities, so `r_u` may fire.")
+    # The GENISA view: both input residuals with the velocity residual (the bias shifts the
+    # back-EMF and drag GENISA assumes: common mode for u, differential for r), before the pose
+    # ramps far enough to fire.
+    prio = {"u": 1, "r": 2, "v": 3}[c]
+    signs = {"u": ((_L, _R, 1),), "r": ((_L, _R, -1),), "v": ()}[c]
+    g_pose = {_X: "any", _Y: "any", _PSI: "any" if c == "r" else "step"}
+    genisa = Row(loc, "offset", {_L: "fire", _R: "fire", **vel, **g_pose},
+                 needs=((res,), (_L,), (_R,)), signs=signs, priority=prio, carrier=res,
+                 note="GENISA starts each step from the measured velocities: a speed bias "
+                      "shifts the back-EMF and drag it assumes on both sides alike (same sign), "
+                      "a yaw-rate bias in opposite senses; rank u, r, v where several fit.")
+    # Without the velocity residual (the inverse detector): the two input residuals and their
+    # signs alone.
+    inverse = []
+    if c in ("u", "r"):
+        inverse.append(Row(loc, "offset", {_L: "fire", _R: "fire"}, needs=((_L,), (_R,)),
+                           signs=signs, carrier=_L if c == "u" else _R,
+                           unless_monitored=VELOCITY_RESIDUALS + POSE_RESIDUALS,
+                           note="Without the output residuals (the inverse detector): both "
+                                "input residuals, the same sign for `u`, opposite for `r`."))
+    return [dr, genisa, *inverse]
+
+
+def _pose_rows(c: str) -> list[Row]:
+    res = {"x": _X, "y": _Y, "psi": _PSI}[c]
+    resp = {n: "step" for n in POSE_RESIDUALS}
+    resp[res] = "step"
+    return [Row(f"sensor.{c}", "offset", resp, needs=((res,),),
+                note="An offset shows whole in its own bounded pose residual (a step, for H = "
+                     "5 s) and in nothing GENISA or the parallel model compute from the "
+                     "velocities; another pose residual may move as a step artefact.")]
+
+
+def build_table() -> Table:
+    """The signature table of the built-in detectors (:data:`TABLE`)."""
+    rows: list[Row] = []
+    for side in ("left", "right"):
+        rows += _input_rows(side, "offset", "An offset on the side's applied voltage.")
+    for c in ("u", "v", "r"):
+        rows += _velocity_rows(c)
+    for c in ("x", "y", "psi"):
+        rows += _pose_rows(c)
+    return Table(tuple(rows))
+
+
+#: The built-in detectors' fault signature table.
+TABLE: Table = build_table()
+
+
+def isolate(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
+            dt: float, thresholds: Mapping[str, float], columns=None, *,
+            table: Table = TABLE) -> tuple[str | None, list[str]]:
+    """:func:`match` in the form of :func:`analytic_model.evaluation.evaluate`'s ``isolate=``
+    hook: ``(location, [])`` or ``(None, candidates)``."""
+    m = match(table, observe(sig, rel, s, k, dt, thresholds))
+    return m.location, list(m.candidates)
+
+
+def render_markdown(table: Table = TABLE) -> str:
+    """The table as Markdown, one line per row (``docs/detection.md``)."""
+    cols = list(table.monitored)
+    head = ("| location | kind | " + " | ".join(f"`{n}`" for n in cols)
+            + " | needs | signs | prio |")
+    lines = [head, "| " + " | ".join(["---"] * (len(cols) + 5)) + " |"]
+    for r in table.rows:
+        needs = " and ".join("(" + " or ".join(f"`{n}`" for n in g) + ")" for g in r.needs)
+        signs = ", ".join(f"`{a}` {'=' if s > 0 else '-'} `{b}`" for a, b, s in r.signs)
+        extra = f" (without {', '.join(r.unless_monitored)})" if r.unless_monitored else ""
+        lines.append(f"| `{r.location}`{extra} | {r.kind} | "
+                     + " | ".join(r.entry(n) for n in cols)
+                     + f" | {needs or '-'} | {signs or '-'} | {r.priority} |")
+    return "\n".join(lines)
