@@ -331,8 +331,11 @@ class Evaluation:
     first_alarm_s: float | None
     signature: list[str] = field(default_factory=list)
     findings: list[Finding] = field(default_factory=list)
-    #: locations the signature cannot tell apart when it isolates nothing (empty otherwise)
+    #: locations the signature cannot tell apart when it isolates nothing; with an isolated
+    #: ``input.<side>``, the side's motors and wheels the encoders cannot clear (empty otherwise)
     candidates: list[str] = field(default_factory=list)
+    #: the wheel encoders' evidence where it overruled the residuals (:mod:`analytic_model.wheels`)
+    drivetrain: object = None
 
     @property
     def alarm(self) -> bool:
@@ -395,7 +398,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
              location_residual: Mapping[str, str] = LOCATION_RESIDUAL,
              size_gain: Mapping[str, float] | None = None,
              normalisation: Normalisation | None = None,
-             extra: Mapping[str, np.ndarray] | None = None) -> Evaluation:
+             extra: Mapping[str, np.ndarray] | None = None,
+             wheel_evidence: bool = False) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -434,7 +438,13 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     normalisation : Normalisation, optional
         The preset's fault-free centres and spreads (default: :data:`IDENTITY`).
     extra : mapping, optional
-        The context columns (:data:`CONTEXT_COLUMNS`) the normalisation reads.
+        The context columns (:data:`CONTEXT_COLUMNS`) the normalisation reads, and the wheel
+        encoders ``y.w_*`` (rad/s) ``wheel_evidence`` reads.
+    wheel_evidence : bool, optional
+        Refine the isolation with the wheel encoders (:func:`_drivetrain`,
+        :mod:`analytic_model.wheels`): a motor or wheel fault is not isolated with the
+        drivetrain candidates instead of a boundary location, and an isolated input side lists
+        its motors and wheels. Off by default; the ``combined`` detector turns it on.
     """
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
@@ -490,8 +500,12 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         location, candidates = out[0], out[1]
         if len(out) > 2:
             kind = out[2]
+    first = min(fired_k, key=fired_k.get)
     if location is None:
         ev.candidates = candidates
+        if wheel_evidence:
+            k_on = max(reset_k.get(first, k_alarm), k0)
+            _drivetrain(ev, None, extra, t, float(t[k_on]))
         return ev
     res = location_residual[location]
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
@@ -515,7 +529,6 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         magnitude = x[k_m:hi].mean() if hi > k_m else total[k_on:hi].mean()
     else:
         k_on = lo + change_point(x[lo:k_det + 1])
-        first = min(fired_k, key=fired_k.get)
         if first in reset_k and reset_k[first] < k_on:
             # The first alarm's CUSUM left 0 for good at its last reset: before a fault the
             # statistic sits at 0, so the reset is rarely before the onset, while the change
@@ -525,6 +538,38 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         magnitude = x[k_on:hi].mean() if hi > k_on else x[k_on]
     if size_gain is not None and location in size_gain:
         magnitude = magnitude / size_gain[location]
-    ev.findings.append(Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res,
-                               kind))
+    finding = Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res, kind)
+    if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s):
+        ev.findings.append(finding)
     return ev
+
+
+def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, t: np.ndarray,
+                onset_s: float) -> bool:
+    """Refine with the wheel encoders (:mod:`analytic_model.wheels`); True if they overrule
+    ``finding``.
+
+    Where a side's front-rear wheel-speed difference changed across the onset, the fault is in
+    a motor or a wheel: a boundary fault leaves it (an input fault drives both motors of a side
+    with the same voltage; a chassis sensor does not touch the wheels). The finding is then
+    withdrawn, not isolated, with the drivetrain candidates (:func:`analytic_model.wheels.
+    drivetrain`) and the finding's location if it was a sensor (a lying gyro picks the wrong
+    stretches as straight: it moved the difference by half the threshold, measured). Where
+    nothing changed and the finding is ``input.<side>``, the side's motors and wheels become
+    its candidates: an open motor or a larger winding resistance leaves no trace on the
+    encoders' straights (measured), so the encoders cannot clear them.
+    """
+    from . import wheels
+    evidence = wheels.relative_speed_change(extra, t, onset_s)
+    if evidence is None:
+        return False
+    if not evidence.changed:
+        if finding is not None and finding.location.startswith("input."):
+            ev.candidates = wheels.side_candidates(finding.location.split(".")[1])
+        return False
+    _, cand, _ = wheels.drivetrain(evidence)
+    keep = [c for c in ([finding.location] if finding is not None else ev.candidates)
+            if c.startswith("sensor.")]
+    ev.candidates = list(dict.fromkeys(cand + keep))
+    ev.drivetrain = evidence
+    return True

@@ -106,6 +106,24 @@ def summary(d: dict) -> tuple:
     return (d["alarm"]["first_s"], f, tuple(sorted(d["isolation"]["candidates"])))
 
 
+def verdict(d: dict, truth: str | None) -> str:
+    """``correct``, ``wrong``, ``not isolated (truth among the candidates)``, ``not isolated
+    (truth not among them)``, ``not detected``, ``false alarm`` (location only)."""
+    locs = [f["location"] for f in d["diagnosis"]]
+    if truth is None:
+        return "false alarm" if d["alarm"]["raised"] else "no alarm"
+    if not d["alarm"]["raised"]:
+        return "not detected"
+    if locs:
+        if locs == [truth]:
+            return "correct"
+        if truth in d["isolation"]["candidates"]:
+            return "side isolated, truth a candidate"
+        return "wrong"
+    cand = d["isolation"]["candidates"]
+    return "not isolated, truth a candidate" if truth in cand else "not isolated, truth not a candidate"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ref", default=BASE_COMMIT)
@@ -120,6 +138,7 @@ def main(argv=None) -> int:
         cases = sets[name]()
         n_diff = {m: 0 for m in METHODS}
         n_cand = {m: 0 for m in METHODS}
+        verdicts = {("old", m): {} for m in METHODS} | {("new", m): {} for m in METHODS}
         for c in cases:
             run = load(c, a.cache)
             th = output.run_thresholds(None, c.noise)
@@ -127,6 +146,10 @@ def main(argv=None) -> int:
             for m in METHODS:
                 new = METHODS[m](cols, run["t"], th, extra=run["extra"])
                 was = old[m](cols, run["t"], th, extra=run["extra"])
+                truth = c.faults[0].split(":")[0].split("=")[0] if c.faults else None
+                for side, d in (("old", was), ("new", new)):
+                    v = verdict(d, truth)
+                    verdicts[side, m][v] = verdicts[side, m].get(v, 0) + 1
                 sn, so = summary(new), summary(was)
                 if sn == so:
                     continue
@@ -138,6 +161,10 @@ def main(argv=None) -> int:
               + ", ".join(f"{m} {n}" for m, n in n_diff.items())
               + "; runs whose candidates only differ: "
               + ", ".join(f"{m} {n}" for m, n in n_cand.items()))
+        for m in METHODS:
+            for side in ("old", "new"):
+                print(f"{name} {m:8s} {side}: " + ", ".join(
+                    f"{k} {v}" for k, v in sorted(verdicts[side, m].items())))
     return 0
 
 

@@ -69,7 +69,9 @@ def load(case: Case, cache: Path = Path("runs/cache-isolation")) -> dict:
         extra.setdefault(f"y.w_{w}", r.y_aux[:, 2 + i])
     meta = {"mujoco": mujoco.__version__, "label": case.label,
             "faults": [f.to_dict() for f in r.scenario.faults]}
-    np.savez_compressed(path, t=r.t, x=r.x, meta=json.dumps(meta),
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, t=r.t, x=r.x, meta=json.dumps(meta),
                         **{"c:" + n: v for n, v in cols.items()},
                         **{"e:" + n: np.asarray(v, dtype=float) for n, v in extra.items()})
+    tmp.replace(path)           # whole files only: a reader never sees a half-written one
     return load(case, cache)

@@ -20,6 +20,7 @@ from typing import Iterator
 import numpy as np
 
 from .runner import RunResult
+from .sensors import AUX_CHANNELS
 
 SUMMARY_SCHEMA = "mujoco-rover.summary/1"
 
@@ -154,10 +155,11 @@ def detector_columns(result: RunResult) -> dict[str, np.ndarray]:
 
 #: The columns a detector may read beside the residuals (``extra``): the GENISA flags, and the
 #: commanded voltages and measured yaw rate the normalisation's context is read from
-#: (:func:`analytic_model.evaluation.context_index`). ``extra["noise"]`` names the sensor preset
-#: (the detector design is per preset).
+#: (:func:`analytic_model.evaluation.context_index`), and the wheel encoders ``y.w_*`` (rad/s) that
+#: refine an input side to a motor or a wheel (:mod:`analytic_model.wheels`). ``extra["noise"]``
+#: names the sensor preset (the detector design is per preset).
 DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged", "u.left", "u.right",
-                                   "y.u", "y.r")
+                                   "y.u", "y.r", "y.w_fl", "y.w_fr", "y.w_rl", "y.w_rr")
 
 
 def detector_extra(result: RunResult) -> dict:
@@ -166,6 +168,9 @@ def detector_extra(result: RunResult) -> dict:
     out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
     out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.u": result.y[:, 0],
                 "y.r": result.y[:, 2], "noise": result.scenario.noise})
+    if result.y_aux is not None:
+        out.update({f"y.{n}": result.y_aux[:, i] for i, n in enumerate(AUX_CHANNELS)
+                    if n.startswith("w_")})
     return out
 
 

@@ -182,6 +182,8 @@ class ResidualDetector:
         What each isolated location is timed and sized from.
     size_gain : callable or None
         Returns the residual units per unit of fault for locations sized across domains.
+    wheel_evidence : bool
+        Refine the isolation with the wheel encoders (``extra["y.w_*"]``).
     """
 
     name: str
@@ -189,6 +191,8 @@ class ResidualDetector:
     isolate: Callable | None = None
     location_residual: Mapping[str, str] = None  # type: ignore[assignment]
     size_gain: Callable[[], Mapping[str, float]] | None = None
+    #: refine with the wheel encoders (:mod:`analytic_model.wheels`; ``combined`` only)
+    wheel_evidence: bool = False
 
     def evaluate(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  thresholds: Mapping[str, float], *,
@@ -205,7 +209,8 @@ class ResidualDetector:
         if self.size_gain is not None:
             kw["size_gain"] = self.size_gain()
         return evaluation.evaluate(columns, t, thresholds, yaw_stuck=extra.get("genisa.yaw_stuck"),
-                                   normalisation=_normalisation(extra), extra=extra, **kw)
+                                   normalisation=_normalisation(extra), extra=extra,
+                                   wheel_evidence=self.wheel_evidence, **kw)
 
     def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  thresholds: Mapping[str, float], *,
@@ -245,7 +250,7 @@ class ResidualDetector:
 
 
 #: Today's detector: every residual, the signature table of :mod:`analytic_model.evaluation`.
-combined = ResidualDetector("combined", RESIDUALS)
+combined = ResidualDetector("combined", RESIDUALS, wheel_evidence=True)
 #: Output residuals only (the paper's forward, parallel-model method).
 forward = ResidualDetector("forward", OUTPUT_RESIDUALS, isolate=_isolate_forward,
                            location_residual={**LOCATION_RESIDUAL, "input.left": "r_y.u",

@@ -1,0 +1,56 @@
+"""What the wheel encoders show of each fault: every wheel's relative-speed change across the onset.
+
+    python benchmarks/encoder_signatures.py [--set today|kinds|all] [--cache DIR]
+
+For the cases of ``benchmarks/isolation_compare.py`` (cached runs), prints per run and side the
+change of the front-rear wheel-speed difference (relative to the mean wheel speed) on straight
+stretches across the injected onset (:func:`analytic_model.wheels.relative_speed_change`: median
+after minus median before, and in spreads before), the sides that pass the thresholds and what
+:func:`analytic_model.wheels.drivetrain` makes of them, and per group of faults (fault-free,
+input, sensor, motor, wheel) the largest change: the numbers behind
+:data:`analytic_model.wheels.CHANGE_MIN` and :data:`~analytic_model.wheels.CHANGE_Z`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from isolation_compare import kind_cases, today_cases  # noqa: E402
+from run_cache import load  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--set", choices=("today", "kinds", "all"), default="all")
+    ap.add_argument("--cache", type=Path, default=Path("runs/cache-isolation"))
+    a = ap.parse_args(argv)
+    from analytic_model import wheels
+    cases = ((today_cases() if a.set != "kinds" else [])
+             + (kind_cases() if a.set != "today" else []))
+    worst: dict[str, tuple[float, float, str]] = {}
+    for c in cases:
+        run = load(c, a.cache)
+        onset = run["faults"][0]["onset_s"] if run["faults"] else 30.0
+        ev = wheels.relative_speed_change(run["extra"], run["t"], onset)
+        group = c.faults[0].split(".")[0] if c.faults else "fault-free"
+        if ev is None or not ev.readable:
+            print(f"{c.label:50s} no straight stretch on one side of the onset")
+            continue
+        z = {sd: ev.change[sd] / max(ev.spread[sd], 1e-12) for sd in ev.change}
+        verdict = wheels.drivetrain(ev) if ev.changed else "-"
+        print(f"{c.label:50s} " + " ".join(f"{sd} {ev.change[sd]:+.4f} ({z[sd]:+.1f})"
+                                           for sd in ev.change)
+              + f"  changed {list(ev.changed)} {verdict}")
+        big = max(ev.change, key=lambda sd: abs(ev.change[sd]))
+        if group not in worst or abs(ev.change[big]) > worst[group][0]:
+            worst[group] = (abs(ev.change[big]), abs(z[big]), c.label)
+    for g, (v, zz, label) in worst.items():
+        print(f"largest |change| for {g}: {v:.4f} ({zz:.1f} spreads), {label}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
