@@ -120,6 +120,9 @@ TURN_RATE = 0.15             #: |measured yaw rate| (1 s trailing mean) above th
 #: What the normalisation reads of ``extra`` (commanded voltages, measured speed and yaw rate).
 CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
 
+#: The input locations (``mujoco_rover.faults`` names).
+INPUT_LOCATIONS: tuple[str, ...] = ("input.left", "input.right")
+
 #: Residual that carries each location's fault, and the sign that maps residual to fault
 #: (r_u = u_hat - u = +f_u; r_y = y - y_hat = +f_y).
 LOCATION_RESIDUAL: dict[str, str] = {
@@ -399,7 +402,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
              size_gain: Mapping[str, float] | None = None,
              normalisation: Normalisation | None = None,
              extra: Mapping[str, np.ndarray] | None = None,
-             wheel_evidence: bool = False) -> Evaluation:
+             wheel_evidence: bool = False, noisy_sensors: bool = False) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -445,6 +448,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         :mod:`analytic_model.wheels`): a motor or wheel fault is not isolated with the
         drivetrain candidates instead of a boundary location, and an isolated input side lists
         its motors and wheels. Off by default; the ``combined`` detector turns it on.
+    noisy_sensors : bool, optional
+        The sensors are noisy (a preset other than ``none``): read the kinds ``noise`` and
+        ``stuck`` from the channel residuals' per-tick noise (:func:`_noise_kind`). The
+        ``combined`` detector sets it from ``extra["noise"]``.
     """
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
@@ -539,9 +546,53 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     if size_gain is not None and location in size_gain:
         magnitude = magnitude / size_gain[location]
     finding = Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res, kind)
+    if noisy_sensors:
+        noise = _noise_kind(finding, columns, t, k_alarm, k0)
+        if noise is not None:
+            if noise.kind == "noise":
+                ev.findings.append(noise)
+                return ev
+            finding = noise
     if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s):
         ev.findings.append(finding)
     return ev
+
+
+def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarray,
+                k_alarm: int, k0: int) -> Finding | None:
+    """The kinds the per-tick noise of the channel residuals tells (noisy presets only,
+    :func:`analytic_model.signatures.noise_ratios`), or None.
+
+    One channel residual whose noise rose past :data:`~analytic_model.signatures.NOISE_RATIO`
+    is that sensor, kind ``noise``, whatever the rest of the signature said (nothing else adds
+    white noise to one measurement; the smoothed residuals of the others can fire with it:
+    GENISA differentiates a noisy velocity): onset at the change point of the tick-to-tick
+    change's magnitude, size the added standard deviation ``sqrt((s_after^2 - s_before^2) / 2)``
+    (a difference of white noise has twice its variance). A sensor finding whose own channel's
+    noise vanished (under :data:`~analytic_model.signatures.STUCK_RATIO`) is kind ``stuck``.
+    """
+    from . import signatures
+    dt = float(t[1] - t[0])
+    ratios = signatures.noise_ratios(columns, k_alarm, k0, dt)
+    noisy = [n for n, v in ratios.items() if np.isfinite(v) and v > signatures.NOISE_RATIO]
+    if len(noisy) == 1:
+        n = noisy[0]
+        d = np.abs(np.diff(np.nan_to_num(np.asarray(columns[n], dtype=float))))
+        lo = max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt)))
+        k_on = lo + change_point(d[lo:k_alarm + 1])
+        hi = k_alarm - int(round(signatures.NOISE_PRE_GAP_S / dt))
+        post = np.diff(np.asarray(columns[n], dtype=float))[k_on:k_alarm
+                                                             + int(round(signatures.NOISE_POST_S / dt))]
+        before = signatures._mad(np.diff(np.asarray(columns[n], dtype=float))[k0:hi])
+        size = math.sqrt(max(signatures._mad(post) ** 2 - before ** 2, 0.0) / 2.0)
+        return Finding("sensor." + n.split(".")[1], float(t[k_on]), size, float(t[k_alarm]), n,
+                       "noise")
+    if finding.location.startswith("sensor."):
+        own = ratios.get(finding.residual, float("nan"))
+        if np.isfinite(own) and own < signatures.STUCK_RATIO:
+            return Finding(finding.location, finding.onset_s, finding.magnitude,
+                           finding.detected_s, finding.residual, "stuck")
+    return None
 
 
 def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, t: np.ndarray,
@@ -557,9 +608,20 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     stretches as straight: it moved the difference by half the threshold, measured). Where
     nothing changed and the finding is ``input.<side>``, the side's motors and wheels become
     its candidates: an open motor or a larger winding resistance leaves no trace on the
-    encoders' straights (measured), so the encoders cannot clear them.
+    encoders' straights (measured), so the encoders cannot clear them. A ``sensor.u`` finding
+    is withdrawn (candidates: it, the inputs, every motor and wheel) where the measured speed
+    did not move against the encoders' ground speed (:func:`analytic_model.wheels.speed_change`).
     """
     from . import wheels
+    if finding is not None and finding.location == "sensor.u":
+        # The encoders measure the ground speed too: a speed-sensor fault moves the measured
+        # speed against them, a motor fault that reads as one (both input residuals and r_y.u:
+        # an open motor, measured) does not.
+        moved = wheels.speed_change(extra, t, onset_s)
+        if moved is not None and abs(moved) < wheels.SPEED_MIN:
+            ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
+                             + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
+            return True
     evidence = wheels.relative_speed_change(extra, t, onset_s)
     if evidence is None:
         return False

@@ -54,8 +54,14 @@ each row's entries for those residuals and drops the rows that need a residual i
 group of ``needs`` with none of its residuals) and the rows that stand in for residuals it does
 read.
 
-Kinds: the rows of one location may differ in kind; the kind reported (:func:`match`) is the
-kind of the consistent rows at the isolated location when they agree, ``"unknown"`` otherwise.
+Kinds: a row lists the kinds whose signature it is; the kind reported (:func:`match`) is the one
+kind the consistent rows at the isolated location allow, ``"unknown"`` where they allow several.
+Within the isolation window ``offset``, ``gain`` and ``stuck`` leave the same signature on the
+smoothed residuals (a gain ``g`` is the offset ``(g - 1) x``, a stuck channel the offset
+``x(t_s) - x(t)``, both of a slowly varying size), so every row allows several and the table
+alone never names a kind; the per-tick noise of the channel residuals tells ``noise`` and
+``stuck`` with noisy sensors (:func:`noise_ratios`, used by
+:func:`analytic_model.evaluation.evaluate`).
 
 This module never imports mujoco.
 """
@@ -84,8 +90,12 @@ class Row:
 
     Attributes
     ----------
-    location, kind : str
-        The fault (``mujoco_rover.faults`` names).
+    location : str
+        The fault's location (``mujoco_rover.faults`` names).
+    kinds : tuple of str
+        The kinds this signature is (several where they cannot be told apart within the window:
+        a ``gain`` ``g`` is the offset ``(g - 1) x`` of a slowly varying size, a ``stuck``
+        channel the offset ``x(t_s) - x(t)``).
     response : mapping of residual -> entry
         One of :data:`ENTRIES` per residual; a residual not given is ``0``.
     needs : tuple of tuple of str
@@ -104,7 +114,7 @@ class Row:
     """
 
     location: str
-    kind: str
+    kinds: tuple[str, ...]
     response: Mapping[str, str]
     needs: tuple[tuple[str, ...], ...] = ()
     signs: tuple[tuple[str, str, int], ...] = ()
@@ -116,7 +126,7 @@ class Row:
     def __post_init__(self) -> None:
         bad = {n: e for n, e in self.response.items() if n not in RESIDUALS or e not in ENTRIES}
         if bad:
-            raise ValueError(f"row {self.location}/{self.kind}: bad entries {bad}")
+            raise ValueError(f"row {self.location}/{self.kinds}: bad entries {bad}")
 
     def entry(self, n: str) -> str:
         return self.response.get(n, "0")
@@ -193,7 +203,7 @@ class Table:
             needs = tuple(tuple(n for n in g if n in mon) for g in r.needs)
             if not all(needs):
                 continue
-            out.append(Row(r.location, r.kind, {n: e for n, e in r.response.items() if n in mon},
+            out.append(Row(r.location, r.kinds, {n: e for n, e in r.response.items() if n in mon},
                            needs,
                            tuple(s for s in r.signs if s[0] in mon and s[1] in mon),
                            r.priority, r.carrier, r.unless_monitored, r.note))
@@ -259,7 +269,8 @@ def consistent(row: Row, obs: Observation) -> bool:
 
 
 def _kind(rows: Sequence[Row], location: str) -> str:
-    kinds = {r.kind for r in rows if r.location == location}
+    """The one kind every consistent row at ``location`` allows, else ``"unknown"``."""
+    kinds = {k for r in rows if r.location == location for k in r.kinds}
     return kinds.pop() if len(kinds) == 1 else "unknown"
 
 
@@ -313,11 +324,17 @@ def _resp(**entries: str) -> dict[str, str]:
     return {names[k]: e for k, e in entries.items()}
 
 
-def _input_rows(side: str, kind: str, note: str) -> list[Row]:
+#: The kinds that share a signature (:class:`Row`), per group of locations.
+INPUT_KINDS: tuple[str, ...] = ("offset", "gain", "stuck")
+VELOCITY_KINDS: tuple[str, ...] = ("offset", "gain", "stuck")
+POSE_KINDS: tuple[str, ...] = ("offset", "gain")
+
+
+def _input_rows(side: str, note: str) -> list[Row]:
     own, other = (_L, _R) if side == "left" else (_R, _L)
     loc = f"input.{side}"
     return [
-        Row(loc, kind, {own: "fire", other: "any", _U: "any", _V: "any", _W: "any",
+        Row(loc, INPUT_KINDS, {own: "fire", other: "any", _U: "any", _V: "any", _W: "any",
                         _X: "step", _Y: "step", _PSI: "step"}, needs=((own,),),
             note=note + " GENISA inverts the rover's response to the applied voltage: "
                  "`r_u.<side>` carries the fault, the other side may show part of it (half of "
@@ -327,7 +344,7 @@ def _input_rows(side: str, kind: str, note: str) -> list[Row]:
         # The forward detector cannot see r_u: the model and the rover get the same commands,
         # so r_y is the velocities' response to the fault alone: a fault f on the left moves
         # the surge by +f and the yaw rate by -f, on the right both by +f.
-        Row(loc, kind, _resp(u="fire", r="fire", v="any"), needs=((_U,), (_W,)),
+        Row(loc, INPUT_KINDS, _resp(u="fire", r="fire", v="any"), needs=((_U,), (_W,)),
             signs=((_U, _W, -1 if side == "left" else 1),), carrier=_U,
             unless_monitored=INPUT_RESIDUALS,
             note="Without `r_u` (the forward detector): the surge and the yaw-rate residuals, "
@@ -349,7 +366,7 @@ def _velocity_rows(c: str) -> list[Row]:
     vel = {n: "any" for n in VELOCITY_RESIDUALS}
     vel[res] = "fire"
     dr_pose = (_X, _Y, _PSI)
-    dr = Row(loc, "offset", {_L: "any", _R: "any", **vel, **pose_e},
+    dr = Row(loc, VELOCITY_KINDS, {_L: "any", _R: "any", **vel, **pose_e},
              needs=((res,), dr_pose), carrier=res,
              note="The pose residuals are dead-reckoned from the velocity sensors: a bias ramps "
                   "them (the position for `u`, `v`; the heading, then the position, for `r`); "
@@ -360,7 +377,7 @@ def _velocity_rows(c: str) -> list[Row]:
     prio = {"u": 1, "r": 2, "v": 3}[c]
     signs = {"u": ((_L, _R, 1),), "r": ((_L, _R, -1),), "v": ()}[c]
     g_pose = {_X: "any", _Y: "any", _PSI: "any" if c == "r" else "step"}
-    genisa = Row(loc, "offset", {_L: "fire", _R: "fire", **vel, **g_pose},
+    genisa = Row(loc, VELOCITY_KINDS, {_L: "fire", _R: "fire", **vel, **g_pose},
                  needs=((res,), (_L,), (_R,)), signs=signs, priority=prio, carrier=res,
                  note="GENISA starts each step from the measured velocities: a speed bias "
                       "shifts the back-EMF and drag it assumes on both sides alike (same sign), "
@@ -369,7 +386,7 @@ def _velocity_rows(c: str) -> list[Row]:
     # signs alone.
     inverse = []
     if c in ("u", "r"):
-        inverse.append(Row(loc, "offset", {_L: "fire", _R: "fire"}, needs=((_L,), (_R,)),
+        inverse.append(Row(loc, VELOCITY_KINDS, {_L: "fire", _R: "fire"}, needs=((_L,), (_R,)),
                            signs=signs, carrier=_L if c == "u" else _R,
                            unless_monitored=VELOCITY_RESIDUALS + POSE_RESIDUALS,
                            note="Without the output residuals (the inverse detector): both "
@@ -381,7 +398,7 @@ def _pose_rows(c: str) -> list[Row]:
     res = {"x": _X, "y": _Y, "psi": _PSI}[c]
     resp = {n: "step" for n in POSE_RESIDUALS}
     resp[res] = "step"
-    return [Row(f"sensor.{c}", "offset", resp, needs=((res,),),
+    return [Row(f"sensor.{c}", POSE_KINDS, resp, needs=((res,),),
                 note="An offset shows whole in its own bounded pose residual (a step, for H = "
                      "5 s) and in nothing GENISA or the parallel model compute from the "
                      "velocities; another pose residual may move as a step artefact.")]
@@ -391,7 +408,7 @@ def build_table() -> Table:
     """The signature table of the built-in detectors (:data:`TABLE`)."""
     rows: list[Row] = []
     for side in ("left", "right"):
-        rows += _input_rows(side, "offset", "An offset on the side's applied voltage.")
+        rows += _input_rows(side, "A fault on the side's applied voltage.")
     for c in ("u", "v", "r"):
         rows += _velocity_rows(c)
     for c in ("x", "y", "psi"):
@@ -415,14 +432,66 @@ def isolate(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], 
 def render_markdown(table: Table = TABLE) -> str:
     """The table as Markdown, one line per row (``docs/detection.md``)."""
     cols = list(table.monitored)
-    head = ("| location | kind | " + " | ".join(f"`{n}`" for n in cols)
+    head = ("| location | kinds | " + " | ".join(f"`{n}`" for n in cols)
             + " | needs | signs | prio |")
     lines = [head, "| " + " | ".join(["---"] * (len(cols) + 5)) + " |"]
     for r in table.rows:
         needs = " and ".join("(" + " or ".join(f"`{n}`" for n in g) + ")" for g in r.needs)
         signs = ", ".join(f"`{a}` {'=' if s > 0 else '-'} `{b}`" for a, b, s in r.signs)
         extra = f" (without {', '.join(r.unless_monitored)})" if r.unless_monitored else ""
-        lines.append(f"| `{r.location}`{extra} | {r.kind} | "
+        lines.append(f"| `{r.location}`{extra} | {', '.join(r.kinds)} | "
                      + " | ".join(r.entry(n) for n in cols)
                      + f" | {needs or '-'} | {signs or '-'} | {r.priority} |")
     return "\n".join(lines)
+
+
+# --- kinds from the residuals' per-tick noise ------------------------------------------------
+
+#: The output residuals whose per-tick noise is their sensor's: ``r_y.c = y_c - y_hat_c``, and
+#: ``y_hat`` is smooth (the parallel model), so the tick-to-tick change of ``r_y.c`` is the
+#: sensor's noise.
+CHANNEL_RESIDUALS: tuple[str, ...] = VELOCITY_RESIDUALS + POSE_RESIDUALS
+#: Per-tick noise after the alarm against before it: above this, the channel got noisier (kind
+#: ``noise``); measured (benchmarks/isolation_compare.py --set kinds, ``default`` noise):
+#: ``sensor.r:noise=0.1`` 10 and 31 on its own residual, every other fault of the set 6.7 at most
+#: (``r_y.r`` under an open motor: the wheel's chatter reaches the gyro).
+NOISE_RATIO = 8.0
+#: Below this, the channel stopped moving (kind ``stuck``: a stuck sensor repeats one value, so
+#: its noise vanishes); measured: the stuck sensors 0.0 to 0.3 on their own residual, every
+#: other fault 0.5 or more.
+STUCK_RATIO = 0.4
+#: The stretches compared: from the warm-up to this long before the alarm (the onset may lie up
+#: to the change-point look-back before it, 6 s; 10 s keeps the fault out), s ...
+NOISE_PRE_GAP_S = 10.0
+#: ... and this long from the alarm on, s (the isolation window).
+NOISE_POST_S = 3.0
+
+
+def _mad(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(1.4826 * np.median(np.abs(x - np.median(x)))) if len(x) else float("nan")
+
+
+def noise_ratios(columns: Mapping[str, np.ndarray], k_alarm: int, k0: int,
+                 dt: float) -> dict[str, float]:
+    """Per channel residual, the robust spread of its tick-to-tick change over the
+    :data:`NOISE_POST_S` from the alarm against that from the warm-up to
+    :data:`NOISE_PRE_GAP_S` before the alarm (NaN where either stretch is shorter than 2 s).
+
+    Only meaningful with noisy sensors: with ideal ones the spread before the fault is the
+    model's numerical residue and any ratio is large.
+    """
+    hi = k_alarm - int(round(NOISE_PRE_GAP_S / dt))
+    post = slice(k_alarm, k_alarm + int(round(NOISE_POST_S / dt)))
+    need = int(round(2.0 / dt))
+    out = {}
+    for n in CHANNEL_RESIDUALS:
+        if n not in columns:
+            continue
+        d = np.diff(np.asarray(columns[n], dtype=float))
+        if hi - k0 < need or len(d[post]) < need:
+            out[n] = float("nan")
+            continue
+        before = _mad(d[k0:hi])
+        out[n] = _mad(d[post]) / before if before > 0 else float("nan")
+    return out

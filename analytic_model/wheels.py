@@ -178,3 +178,36 @@ def drivetrain(ev: WheelEvidence) -> tuple[str | None, list[str], str]:
     for sd in sides:
         out += side_candidates(sd)
     return None, out, "unknown"
+
+
+#: Nominal rolling radius of the wheels, m (``models/rover.xml``; the onboard model's
+#: :attr:`analytic_model.params.RoverParams.wheel_radius_m`).
+WHEEL_RADIUS_M = 0.098
+#: A speed sensor agrees with the encoders unless the median of ``y.u / (r mean(w)) - 1`` on
+#: the straights moved by more than this across the onset. Measured
+#: (benchmarks/encoder_signatures.py): every ``sensor.u`` fault of the cached runs (offset
+#: +-0.05 and +-0.2 m/s, gain 0.8, stuck) moves it by 0.05 or more; every other fault by 0.028 at
+#: most (``motor.rr:gain=0.5``: the slip of the wheels changes; radius faults 0.006). 0.035 sits
+#: between, 1.25 times the second and 1.4 times under the first.
+SPEED_MIN = 0.035
+
+
+def speed_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray,
+                 onset_s: float) -> float | None:
+    """Across the onset, the change of the measured speed against the encoders' ground speed:
+    median of ``y.u / (WHEEL_RADIUS_M mean(w)) - 1`` on the straight stretches in the
+    :data:`WINDOW_S` after minus before (None without encoders or straights)."""
+    if extra is None or any(c not in extra for c in COLUMNS + ("y.u", "y.r")):
+        return None
+    dt = float(t[1] - t[0])
+    n = max(1, int(round(1.0 / dt)))
+    v = sum(trailing_mean(extra[c], n) for c in COLUMNS) / 4.0 * WHEEL_RADIUS_M
+    yu = trailing_mean(extra["y.u"], n)
+    yr = trailing_mean(extra["y.r"], n)
+    straight = (np.abs(yr) < STRAIGHT_RATE) & (v > STRAIGHT_SPEED)
+    pre = straight & (t >= max(onset_s - WINDOW_S, 5.0)) & (t < onset_s)
+    post = straight & (t >= onset_s + SETTLE_S) & (t <= onset_s + WINDOW_S)
+    if pre.sum() < MIN_TICKS_S / dt or post.sum() < MIN_TICKS_S / dt:
+        return None
+    q = yu / np.where(straight, v, 1.0) - 1.0
+    return float(np.median(q[post]) - np.median(q[pre]))

@@ -191,7 +191,8 @@ class ResidualDetector:
     isolate: Callable | None = None
     location_residual: Mapping[str, str] = None  # type: ignore[assignment]
     size_gain: Callable[[], Mapping[str, float]] | None = None
-    #: refine with the wheel encoders (:mod:`analytic_model.wheels`; ``combined`` only)
+    #: refine with the wheel encoders (:mod:`analytic_model.wheels`) and, with noisy sensors,
+    #: the kinds the residuals' per-tick noise tells (``combined`` only)
     wheel_evidence: bool = False
 
     def evaluate(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
@@ -210,7 +211,10 @@ class ResidualDetector:
             kw["size_gain"] = self.size_gain()
         return evaluation.evaluate(columns, t, thresholds, yaw_stuck=extra.get("genisa.yaw_stuck"),
                                    normalisation=_normalisation(extra), extra=extra,
-                                   wheel_evidence=self.wheel_evidence, **kw)
+                                   wheel_evidence=self.wheel_evidence,
+                                   noisy_sensors=(self.wheel_evidence
+                                                  and str(extra.get("noise", "none")) != "none"),
+                                   **kw)
 
     def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  thresholds: Mapping[str, float], *,
