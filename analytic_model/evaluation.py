@@ -402,7 +402,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
              size_gain: Mapping[str, float] | None = None,
              normalisation: Normalisation | None = None,
              extra: Mapping[str, np.ndarray] | None = None,
-             wheel_evidence: bool = False, noisy_sensors: bool = False) -> Evaluation:
+             wheel_evidence: bool = False, sensor_noise: str | None = None) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -448,10 +448,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         :mod:`analytic_model.wheels`): a motor or wheel fault is not isolated with the
         drivetrain candidates instead of a boundary location, and an isolated input side lists
         its motors and wheels. Off by default; the ``combined`` detector turns it on.
-    noisy_sensors : bool, optional
-        The sensors are noisy (a preset other than ``none``): read the kinds ``noise`` and
-        ``stuck`` from the channel residuals' per-tick noise (:func:`_noise_kind`). The
-        ``combined`` detector sets it from ``extra["noise"]``.
+    sensor_noise : str, optional
+        The sensor preset (``none``, ``default``, ...): read the kinds ``noise`` and ``stuck``
+        from the channel residuals' per-tick noise (:func:`_noise_kind`); None (default): not.
+        The ``combined`` detector passes ``extra["noise"]``.
     """
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
@@ -546,8 +546,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     if size_gain is not None and location in size_gain:
         magnitude = magnitude / size_gain[location]
     finding = Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res, kind)
-    if noisy_sensors:
-        noise = _noise_kind(finding, columns, t, k_alarm, k0)
+    if sensor_noise is not None:
+        noise = _noise_kind(finding, columns, t, k_alarm, k0, ideal=sensor_noise == "none")
         if noise is not None:
             if noise.kind == "noise":
                 ev.findings.append(noise)
@@ -559,12 +559,13 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
 
 
 def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarray,
-                k_alarm: int, k0: int) -> Finding | None:
-    """The kinds the per-tick noise of the channel residuals tells (noisy presets only,
-    :func:`analytic_model.signatures.noise_ratios`), or None.
+                k_alarm: int, k0: int, ideal: bool) -> Finding | None:
+    """The kinds the per-tick noise of the channel residuals tells
+    (:func:`analytic_model.signatures.noisy_channels`), or None.
 
-    One channel residual whose noise rose past :data:`~analytic_model.signatures.NOISE_RATIO`
-    is that sensor, kind ``noise``, whatever the rest of the signature said (nothing else adds
+    One channel residual whose noise rose (past :data:`~analytic_model.signatures.NOISE_RATIO`
+    of its own before the alarm; with ideal sensors past
+    :data:`~analytic_model.signatures.IDEAL_NOISE_LEVEL`) is that sensor, kind ``noise``, whatever the rest of the signature said (nothing else adds
     white noise to one measurement; the smoothed residuals of the others can fire with it:
     GENISA differentiates a noisy velocity): onset at the change point of the tick-to-tick
     change's magnitude, size the added standard deviation ``sqrt((s_after^2 - s_before^2) / 2)``
@@ -573,8 +574,7 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
     """
     from . import signatures
     dt = float(t[1] - t[0])
-    ratios = signatures.noise_ratios(columns, k_alarm, k0, dt)
-    noisy = [n for n, v in ratios.items() if np.isfinite(v) and v > signatures.NOISE_RATIO]
+    noisy = signatures.noisy_channels(columns, k_alarm, k0, dt, ideal)
     if len(noisy) == 1:
         n = noisy[0]
         d = np.abs(np.diff(np.nan_to_num(np.asarray(columns[n], dtype=float))))
@@ -583,12 +583,13 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
         hi = k_alarm - int(round(signatures.NOISE_PRE_GAP_S / dt))
         post = np.diff(np.asarray(columns[n], dtype=float))[k_on:k_alarm
                                                              + int(round(signatures.NOISE_POST_S / dt))]
-        before = signatures._mad(np.diff(np.asarray(columns[n], dtype=float))[k0:hi])
+        before = (0.0 if ideal or hi - k0 < 2 else
+                  signatures._mad(np.diff(np.asarray(columns[n], dtype=float))[k0:hi]))
         size = math.sqrt(max(signatures._mad(post) ** 2 - before ** 2, 0.0) / 2.0)
         return Finding("sensor." + n.split(".")[1], float(t[k_on]), size, float(t[k_alarm]), n,
                        "noise")
-    if finding.location.startswith("sensor."):
-        own = ratios.get(finding.residual, float("nan"))
+    if not ideal and finding.location.startswith("sensor."):
+        own = signatures.noise_ratios(columns, k_alarm, k0, dt).get(finding.residual, float("nan"))
         if np.isfinite(own) and own < signatures.STUCK_RATIO:
             return Finding(finding.location, finding.onset_s, finding.magnitude,
                            finding.detected_s, finding.residual, "stuck")

@@ -467,9 +467,32 @@ NOISE_PRE_GAP_S = 10.0
 NOISE_POST_S = 3.0
 
 
+#: With ideal sensors (preset ``none``) the spread before the fault is the models' numerical
+#: residue, so the ratio says nothing; a channel is noisy when the robust spread of its
+#: tick-to-tick change after the alarm passes this, in its unit: three times the largest
+#: measured on every other alarmed ideal run of benchmarks/isolation_compare.py (u 0.0115 m/s,
+#: v 0.010, r 0.033 rad/s, x 0.0049 m, y 0.0012 m, psi 0.0025 rad); ``noise=0.1`` gives 0.15
+#: (``0.1 sqrt(2)``: the difference of white noise).
+IDEAL_NOISE_LEVEL: dict[str, float] = {"r_y.u": 0.035, "r_y.v": 0.03, "r_y.r": 0.1,
+                                       "r_y.x": 0.015, "r_y.y": 0.0035, "r_y.psi": 0.0075}
+
+
 def _mad(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
     return float(1.4826 * np.median(np.abs(x - np.median(x)))) if len(x) else float("nan")
+
+
+def noisy_channels(columns: Mapping[str, np.ndarray], k_alarm: int, k0: int, dt: float,
+                   ideal: bool) -> list[str]:
+    """The channel residuals whose per-tick noise rose at the alarm: past
+    :data:`NOISE_RATIO` of their own before it (noisy sensors), or past
+    :data:`IDEAL_NOISE_LEVEL` (``ideal``)."""
+    if not ideal:
+        return [n for n, v in noise_ratios(columns, k_alarm, k0, dt).items()
+                if np.isfinite(v) and v > NOISE_RATIO]
+    post = slice(k_alarm, k_alarm + int(round(NOISE_POST_S / dt)))
+    return [n for n in CHANNEL_RESIDUALS if n in columns
+            and _mad(np.diff(np.asarray(columns[n], dtype=float))[post]) > IDEAL_NOISE_LEVEL[n]]
 
 
 def noise_ratios(columns: Mapping[str, np.ndarray], k_alarm: int, k0: int,

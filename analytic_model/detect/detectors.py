@@ -212,8 +212,8 @@ class ResidualDetector:
         return evaluation.evaluate(columns, t, thresholds, yaw_stuck=extra.get("genisa.yaw_stuck"),
                                    normalisation=_normalisation(extra), extra=extra,
                                    wheel_evidence=self.wheel_evidence,
-                                   noisy_sensors=(self.wheel_evidence
-                                                  and str(extra.get("noise", "none")) != "none"),
+                                   sensor_noise=(str(extra.get("noise", "none"))
+                                                 if self.wheel_evidence else None),
                                    **kw)
 
     def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
