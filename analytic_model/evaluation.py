@@ -509,6 +509,14 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             kind = out[2]
     first = min(fired_k, key=fired_k.get)
     if location is None:
+        if not sig and wheel_evidence:
+            # An alarm whose residuals did not join the signature (input residuals on a long
+            # straight): the locations that explain every residual that fired at all.
+            from . import signatures
+            table = signatures.TABLE.restrict(monitored)
+            fired_all = sorted(fired_k, key=RESIDUALS.index)
+            candidates = list(signatures.explaining(table, signatures.observe(
+                fired_all, {n: 0.0 for n in fired_all}, s_iso, k_iso, dt, zt)))
         ev.candidates = candidates
         if wheel_evidence:
             k_on = max(reset_k.get(first, k_alarm), k0)
@@ -629,6 +637,11 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     if not evidence.changed:
         if finding is not None and finding.location.startswith("input."):
             ev.candidates = wheels.side_candidates(finding.location.split(".")[1])
+        elif finding is None:
+            # the encoders cannot clear the motors and wheels of a candidate input side
+            ev.candidates = list(dict.fromkeys(
+                ev.candidates + [c for loc in ev.candidates if loc.startswith("input.")
+                                 for c in wheels.side_candidates(loc.split(".")[1])]))
         return False
     _, cand, _ = wheels.drivetrain(evidence)
     keep = [c for c in ([finding.location] if finding is not None else ev.candidates)

@@ -274,14 +274,20 @@ def _kind(rows: Sequence[Row], location: str) -> str:
     return kinds.pop() if len(kinds) == 1 else "unknown"
 
 
+def explaining(table: Table, obs: Observation) -> tuple[str, ...]:
+    """Rule 5's candidates: the locations of the rows that explain every fired residual (the
+    row's own carrier may have either shape), whatever their ``needs``."""
+    return tuple(dict.fromkeys(r.location for r in table.rows
+                               if _explains(r, obs, own_shape_free=True)))
+
+
 def match(table: Table, obs: Observation) -> Match:
     """Apply the matcher's rules (module docstring) to an observation."""
     fired = set(obs.fired)
     rows = tuple(r for r in table.rows if consistent(r, obs))
     if not rows:
-        cand = tuple(dict.fromkeys(r.location for r in table.rows
-                                   if _explains(r, obs, own_shape_free=True)))
-        return Match(None, "unknown", cand if obs.fired else (), (), "none consistent")
+        return Match(None, "unknown", explaining(table, obs) if obs.fired else (), (),
+                     "none consistent")
     left = list(rows)
     rule = "consistent"
 
