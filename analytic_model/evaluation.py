@@ -23,37 +23,17 @@ residual for ``H`` seconds and then leaves it (the sizing reads the recorded res
 keeps it); a velocity-sensor bias ``b`` ramps the pose residual it dead-reckons for ``H``
 seconds, to ``b H``, and holds it there ("still growing" below means within those ``H`` s).
 
-Isolation (the fault signature table, README "Fault detection and isolation")
--------------------------------------------------------------------------------
+Isolation (the fault signature table, :mod:`analytic_model.signatures`)
+-----------------------------------------------------------------------
 The residuals that fire within :data:`ISOLATION_WINDOW_S` of the first alarm form the
-signature, read in this order (single-fault assumption):
-
-=============================================== ========================================
-signature                                        diagnosis
-=============================================== ========================================
-a velocity residual and a pose residual (the     the velocity sensor: ``sensor.r`` if
-dead-reckoned pose ramps: the velocity sensors   ``r_y.r`` and ``r_y.psi`` fire, else the
-lie; an input fault moves the real rover, which  velocity residual largest relative to
-the sensors see, so its pose residuals stay      its threshold
-quiet)
-input residuals and a pose residual still        not isolated: a velocity-sensor fault
-growing, no velocity residual                    (its pose ramps, and GENISA starts from
-                                                 the biased velocities) or an input fault
-one input residual ``r_u.<side>`` (the other     ``input.<side>`` (output residuals may
-quiet)                                           fire too: still an input fault)
-both input residuals and ``r_y.u``               ``sensor.u`` (a speed bias shifts the
-                                                 back-EMF GENISA assumes: common mode)
-both input residuals and ``r_y.r``               ``sensor.r`` (differential mode)
-both input residuals and ``r_y.v``               ``sensor.v``
-both input residuals, no velocity residual       the input whose residual is larger
-                                                 (relative to its threshold)
-no input residual; velocity residuals only       not isolated: a small input fault or a
-                                                 velocity-sensor fault (candidates listed)
-no input residual; one pose residual, settled    ``sensor.x``, ``sensor.y``, ``sensor.psi``
-                                                 (the largest relative to its threshold)
-no input residual; a pose residual still growing not isolated (a small velocity-sensor
-                                                 fault's ramp, or a drifting pose sensor)
-=============================================== ========================================
+signature; how each fired (step or ramp, sign, size relative to its threshold) is matched
+against the fault signature table :data:`analytic_model.signatures.TABLE` (one row per fault:
+the expected response of each residual), restricted to the monitored residuals, by one matcher
+(:func:`analytic_model.signatures.match`: consistency, then specificity, priority and the
+largest relative size as documented rules; several locations left: not isolated, with them as
+candidates). ``docs/detection.md`` renders the table. The ``combined`` detector then reads the
+wheel encoders (:mod:`analytic_model.wheels`, :func:`_drivetrain`) and, for the kinds ``noise``
+and ``stuck``, the channel residuals' per-tick noise (:func:`_noise_kind`).
 
 Onset and size: the onset is the change point of the isolating residual (per-tick values) in
 the window from :data:`ONSET_LOOKBACK_S` before the alarm (and at most 1 s before its CUSUM's
@@ -576,7 +556,7 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
     :data:`~analytic_model.signatures.IDEAL_NOISE_LEVEL`) is that sensor, kind ``noise``, whatever the rest of the signature said (nothing else adds
     white noise to one measurement; the smoothed residuals of the others can fire with it:
     GENISA differentiates a noisy velocity): onset at the change point of the tick-to-tick
-    change's magnitude, size the added standard deviation ``sqrt((s_after^2 - s_before^2) / 2)``
+    change's magnitude from the warm-up to the alarm, size the added standard deviation ``sqrt((s_after^2 - s_before^2) / 2)``
     (a difference of white noise has twice its variance). A sensor finding whose own channel's
     noise vanished (under :data:`~analytic_model.signatures.STUCK_RATIO`) is kind ``stuck``.
     """
@@ -586,8 +566,9 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
     if len(noisy) == 1:
         n = noisy[0]
         d = np.abs(np.diff(np.nan_to_num(np.asarray(columns[n], dtype=float))))
-        lo = max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt)))
-        k_on = lo + change_point(d[lo:k_alarm + 1])
+        # from the warm-up: a noise fault's smoothed residuals may fire long after it began
+        # (their mean stays 0), so the change-point look-back of a step would miss it
+        k_on = k0 + change_point(d[k0:k_alarm + 1])
         hi = k_alarm - int(round(signatures.NOISE_PRE_GAP_S / dt))
         post = np.diff(np.asarray(columns[n], dtype=float))[k_on:k_alarm
                                                              + int(round(signatures.NOISE_POST_S / dt))]

@@ -422,13 +422,16 @@ def build_table() -> Table:
     return Table(tuple(rows))
 
 
-#: The built-in detectors' fault signature table.
+#: The built-in detectors' fault signature table (every row; a detector reads
+#: :meth:`Table.restrict` of it to its residuals).
 TABLE: Table = build_table()
+#: The table as the ``combined`` detector (all eight residuals) reads it.
+COMBINED: Table = TABLE.restrict(RESIDUALS)
 
 
 def isolate(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
             dt: float, thresholds: Mapping[str, float], columns=None, *,
-            table: Table = TABLE) -> tuple[str | None, list[str]]:
+            table: Table = COMBINED) -> tuple[str | None, list[str]]:
     """:func:`match` in the form of :func:`analytic_model.evaluation.evaluate`'s ``isolate=``
     hook: ``(location, [])`` or ``(None, candidates)``."""
     m = match(table, observe(sig, rel, s, k, dt, thresholds))
