@@ -292,7 +292,7 @@ class Finding:
 
     location: str
     onset_s: float
-    magnitude: float
+    magnitude: float | None       #: None where the kind has no size (``dropout``)
     detected_s: float
     residual: str
     #: what went wrong, where the signature tells it (:mod:`analytic_model.signatures`), else
@@ -301,7 +301,8 @@ class Finding:
 
     def to_dict(self) -> dict:
         return {"location": self.location, "kind": self.kind, "onset_s": round(self.onset_s, 4),
-                "magnitude": round(self.magnitude, 6), "detected_s": round(self.detected_s, 4),
+                "magnitude": None if self.magnitude is None else round(self.magnitude, 6),
+                "detected_s": round(self.detected_s, 4),
                 "residual": self.residual}
 
 
@@ -472,6 +473,14 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 iso_k[n] = max(k, fired_k[n])
     k_alarm = min(fired_k.values())
     ev.first_alarm_s = float(t[k_alarm])
+    if wheel_evidence:
+        stopped = _stopped_before(columns, monitored, k0, k_alarm, n_persist)
+        if stopped is not None:
+            n, k_stop = stopped
+            ev.signature = [x for x in monitored if x in fired_k]
+            ev.findings.append(Finding("sensor." + n.split(".")[1], float(t[k_stop]), None,
+                                       float(t[k_alarm]), n, "dropout"))
+            return ev
     k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
     sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
     ev.signature = sig
@@ -544,6 +553,29 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s):
         ev.findings.append(finding)
     return ev
+
+
+def _stopped_before(columns: Mapping[str, np.ndarray], monitored: Sequence[str], k0: int,
+                    k_alarm: int, n_persist: int) -> tuple[str, int] | None:
+    """The channel residual ``r_y.c`` that went missing for good (NaN from some tick after
+    the warm-up to the alarm, at least the persistence time before it) and where, or None.
+
+    The onboard FDI reports NaN for the residuals of a channel that stopped
+    (:mod:`analytic_model.missing`) and holds its last value for the models; the rover drives
+    on blind in that channel, so the other residuals may fire later (a heading dropout: measured,
+    ``r_y.u`` and ``r_y.r`` 10 s on, read as ``sensor.u`` or ``sensor.r``). A stopped channel
+    explains them (single fault): the finding is that sensor, kind ``dropout``, no size.
+    """
+    best = None
+    for n in (x for x in POSE_RESIDUALS + VELOCITY_RESIDUALS if x in monitored):
+        miss = np.isnan(np.asarray(columns[n], dtype=float)[:k_alarm + 1])
+        if not miss[-1]:
+            continue
+        ok = np.flatnonzero(~miss)
+        k_stop = int(ok[-1]) + 1 if len(ok) else 0
+        if k_stop >= k0 and k_alarm - k_stop >= n_persist and (best is None or k_stop < best[1]):
+            best = (n, k_stop)
+    return best
 
 
 def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarray,

@@ -321,8 +321,10 @@ def cmd_run(args) -> int:
 
 def _verdict(d: dict) -> str:
     """A diagnosis.json in one line: the alarm, and what was isolated (or the candidates)."""
-    found = ", ".join(f"{f['location']} {f['magnitude']:+.2f} @ {f['onset_s']:.2f} s"
-                      for f in d["diagnosis"])
+    found = ", ".join(f"{f['location']} "
+                      + (f"{f['magnitude']:+.2f}" if f.get("magnitude") is not None
+                         else f.get("kind", "unknown"))
+                      + f" @ {f['onset_s']:.2f} s" for f in d["diagnosis"])
     line = f"alarm {'at %.2f s' % d['alarm']['first_s'] if d['alarm']['raised'] else 'none'}"
     if found:
         return f"{line}; diagnosed {found}"

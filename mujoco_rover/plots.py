@@ -481,7 +481,9 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
     verdict = (f"alarm at {alarm:.2f} s" if alarm is not None else "no alarm")
     if diagnosis.get("diagnosis"):
         f = diagnosis["diagnosis"][0]
-        verdict += f"; diagnosed {f['location']} {f['magnitude']:+.2f} from {f['residual']}"
+        size = (f"{f['magnitude']:+.2f}" if f.get("magnitude") is not None
+                else f.get("kind", "unknown"))
+        verdict += f"; diagnosed {f['location']} {size} from {f['residual']}"
     elif alarm is not None:
         verdict += "; not isolated"
     for ax in grid[-1]:

@@ -10,8 +10,12 @@ What each run must show (``_check``):
   the side with the wheels as candidates"); an alarm without a finding lists the injected
   location among the candidates;
 - a kind other than ``"unknown"`` is the injected kind;
-- at the injected location: the onset within 1 s (issue 21's "correct"), and the size within
-  20 % where it is defined (an ``offset``: the VALUE; ``noise``: the added standard deviation).
+- at the injected location: the onset within 1 s (issue 21's "correct") where the fault's
+  effect starts at it whatever the signal (``offset``, ``noise``, ``dropout``; a ``gain``
+  ``g`` shows as ``(g - 1) x`` only once ``x`` is not 0, a ``stuck`` channel only as the signal
+  leaves its held value, so their residual's change point dates that, not the onset), and the
+  size within 20 % where it is defined (an ``offset``: the VALUE; ``noise``: the added standard
+  deviation).
 
 Where a case fails it is a strict expected failure in :data:`KNOWN` with the measured reason,
 so the list cannot go stale. The table and the matcher are tested on synthetic observations
@@ -71,7 +75,7 @@ def _check(d: dict, spec: str) -> None:
     for x in d["diagnosis"]:
         assert x["location"] == truth or (x["location"] == side and truth in cand), (x, cand)
         assert x["kind"] in ("unknown", kind), x
-        if x["location"] != truth:
+        if x["location"] != truth or kind not in ("offset", "noise", "dropout"):
             continue
         assert abs(x["onset_s"] - ONSET) <= ONSET_TOL_S, x
         if kind in ("offset", "noise"):
