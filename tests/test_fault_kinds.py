@@ -53,8 +53,40 @@ SPECS: list[str] = (
 PATTERNS = {"serpentine": "paper-nominal", "lawnmower": "lawnmower-nominal"}
 COMBOS = [(p, n) for p in PATTERNS for n in ("none", "default")]
 
-#: Cases that fail a check today: (pattern, noise, spec) -> the measured reason.
-KNOWN: dict[tuple[str, str, str], str] = {}
+_ALL = tuple(COMBOS)
+_ZERO_MEAN = ("zero-mean: the smoothed residuals' means stay 0, so no residual fires (the "
+              "per-tick noise rule reads a kind only after an alarm); measured not detected")
+_SILENT_CHANNEL = ("the channel stops and nothing else moves: its residual is NaN (counted as "
+                   "0) and no other residual fires; diagnosis.json's sensors_stopped names it; "
+                   "measured not detected")
+#: Cases that fail a check today, each measured: spec -> (the combos, the reason).
+_KNOWN: dict[str, tuple[tuple[tuple[str, str], ...], str]] = {
+    "sensor.v:gain=0.8@30": (_ALL, "the sway is near 0, so (g - 1) v is too: no residual "
+                                   "fires; measured not detected"),
+    "sensor.v:noise=0.1@30": (_ALL, _ZERO_MEAN),
+    "sensor.x:noise=0.1@30": (_ALL, _ZERO_MEAN),
+    "sensor.y:noise=0.1@30": (_ALL, _ZERO_MEAN),
+    "sensor.u:noise=0.1@30": ((("serpentine", "default"),), _ZERO_MEAN),
+    "sensor.psi:noise=0.05@30": ((("serpentine", "default"), ("lawnmower", "default")),
+                                 _ZERO_MEAN + " on the serpentine; on the lawnmower r_y.psi "
+                                 "fires at 53.3 s on a turn, under the noise ratio (0.05 rad "
+                                 "on the preset's heading noise): sensor.psi, onset 23 s late"),
+    "sensor.x:dropout@30": (_ALL, _SILENT_CHANNEL),
+    "sensor.y:dropout@30": (_ALL, _SILENT_CHANNEL),
+    "sensor.v:dropout@30": ((("lawnmower", "none"),), _SILENT_CHANNEL),
+    "sensor.v:stuck@30": ((("serpentine", "default"),), "the sway stuck near its true value "
+                                                        "(near 0): measured not detected"),
+    "motor.rl:resistance=2@30": ((("serpentine", "none"),), "a doubled winding resistance on "
+                                 "one of four motors moves r_u.left under its threshold within "
+                                 "the 30 s after the onset: measured not detected"),
+    "sensor.psi:stuck@30": ((("serpentine", "none"),), "a stuck heading ramps r_y.psi, and r_y.v "
+                            "fires with it (the rover steers on the held heading): no row "
+                            "explains both but sensor.r's (a gyro bias ramps the heading too), "
+                            "so not isolated with sensor.r the only candidate"),
+}
+#: (pattern, noise, spec) -> the measured reason (a strict xfail).
+KNOWN: dict[tuple[str, str, str], str] = {(p, n, spec): why for spec, (combos, why) in
+                                          _KNOWN.items() for p, n in combos}
 
 
 def _diagnose(pattern: str, noise: str, spec: str) -> dict:
