@@ -101,7 +101,8 @@ def legacy_detectors(ref: str):
 
 def summary(d: dict) -> tuple:
     """What is compared: per finding location, onset (0.01 s), size (3 digits); candidates."""
-    f = tuple((x["location"], round(x["onset_s"], 2), float(f"{x['magnitude']:.3g}"))
+    f = tuple((x["location"], round(x["onset_s"], 2),
+               None if x["magnitude"] is None else float(f"{x['magnitude']:.3g}"))
               for x in d["diagnosis"])
     return (d["alarm"]["first_s"], f, tuple(sorted(d["isolation"]["candidates"])))
 
