@@ -42,8 +42,6 @@ from .evaluation import trailing_mean
 
 WHEELS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 COLUMNS: tuple[str, ...] = tuple(f"y.w_{w}" for w in WHEELS)
-PARTNER = {"fl": "rl", "rl": "fl", "fr": "rr", "rr": "fr"}
-DIAGONAL = {"fl": "rr", "rr": "fl", "fr": "rl", "rl": "fr"}
 SIDE = {"fl": "left", "rl": "left", "fr": "right", "rr": "right"}
 
 #: Straight stretch: |measured yaw rate| (1 s mean) under this, rad/s (a third of the
