@@ -23,37 +23,17 @@ residual for ``H`` seconds and then leaves it (the sizing reads the recorded res
 keeps it); a velocity-sensor bias ``b`` ramps the pose residual it dead-reckons for ``H``
 seconds, to ``b H``, and holds it there ("still growing" below means within those ``H`` s).
 
-Isolation (the fault signature table, README "Fault detection and isolation")
--------------------------------------------------------------------------------
+Isolation (the fault signature table, :mod:`analytic_model.signatures`)
+-----------------------------------------------------------------------
 The residuals that fire within :data:`ISOLATION_WINDOW_S` of the first alarm form the
-signature, read in this order (single-fault assumption):
-
-=============================================== ========================================
-signature                                        diagnosis
-=============================================== ========================================
-a velocity residual and a pose residual (the     the velocity sensor: ``sensor.r`` if
-dead-reckoned pose ramps: the velocity sensors   ``r_y.r`` and ``r_y.psi`` fire, else the
-lie; an input fault moves the real rover, which  velocity residual largest relative to
-the sensors see, so its pose residuals stay      its threshold
-quiet)
-input residuals and a pose residual still        not isolated: a velocity-sensor fault
-growing, no velocity residual                    (its pose ramps, and GENISA starts from
-                                                 the biased velocities) or an input fault
-one input residual ``r_u.<side>`` (the other     ``input.<side>`` (output residuals may
-quiet)                                           fire too: still an input fault)
-both input residuals and ``r_y.u``               ``sensor.u`` (a speed bias shifts the
-                                                 back-EMF GENISA assumes: common mode)
-both input residuals and ``r_y.r``               ``sensor.r`` (differential mode)
-both input residuals and ``r_y.v``               ``sensor.v``
-both input residuals, no velocity residual       the input whose residual is larger
-                                                 (relative to its threshold)
-no input residual; velocity residuals only       not isolated: a small input fault or a
-                                                 velocity-sensor fault (candidates listed)
-no input residual; one pose residual, settled    ``sensor.x``, ``sensor.y``, ``sensor.psi``
-                                                 (the largest relative to its threshold)
-no input residual; a pose residual still growing not isolated (a small velocity-sensor
-                                                 fault's ramp, or a drifting pose sensor)
-=============================================== ========================================
+signature; how each fired (step or ramp, sign, size relative to its threshold) is matched
+against the fault signature table :data:`analytic_model.signatures.TABLE` (one row per fault:
+the expected response of each residual), restricted to the monitored residuals, by one matcher
+(:func:`analytic_model.signatures.match`: consistency, then specificity, priority and the
+largest relative size as documented rules; several locations left: not isolated, with them as
+candidates). ``docs/detection.md`` renders the table. The ``combined`` detector then reads the
+wheel encoders (:mod:`analytic_model.wheels`, :func:`_drivetrain`) and, for the kinds ``noise``
+and ``stuck``, the channel residuals' per-tick noise (:func:`_noise_kind`).
 
 Onset and size: the onset is the change point of the isolating residual (per-tick values) in
 the window from :data:`ONSET_LOOKBACK_S` before the alarm (and at most 1 s before its CUSUM's
@@ -110,7 +90,7 @@ TARGET_SHIFT: dict[str, float] = {"r_u.left": 0.35, "r_u.right": 0.35, "r_y.u": 
                                   "r_y.v": 0.05, "r_y.r": 0.03, "r_y.x": 0.3, "r_y.y": 0.3,
                                   "r_y.psi": 0.05}
 #: Normalised level the isolation tests read (the "beyond its threshold" of the signature table
-#: and of :func:`_ramping`), in fault-free spreads.
+#: and of :func:`analytic_model.signatures.shape`), in fault-free spreads.
 ISOLATION_Z = 2.0 * CUSUM_DRIFT
 #: Manoeuvre contexts of the normalisation (:func:`context_index`), in index order.
 CONTEXTS: tuple[str, ...] = ("still", "stopping", "straight", "turning")
@@ -119,6 +99,9 @@ STOP_SPEED = 0.05            #: |measured speed| (1 s trailing mean) above this 
 TURN_RATE = 0.15             #: |measured yaw rate| (1 s trailing mean) above this: turning, rad/s
 #: What the normalisation reads of ``extra`` (commanded voltages, measured speed and yaw rate).
 CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
+
+#: The input locations (``mujoco_rover.faults`` names).
+INPUT_LOCATIONS: tuple[str, ...] = ("input.left", "input.right")
 
 #: Residual that carries each location's fault, and the sign that maps residual to fault
 #: (r_u = u_hat - u = +f_u; r_y = y - y_hat = +f_y).
@@ -309,13 +292,17 @@ class Finding:
 
     location: str
     onset_s: float
-    magnitude: float
+    magnitude: float | None       #: None where the kind has no size (``dropout``)
     detected_s: float
     residual: str
+    #: what went wrong, where the signature tells it (:mod:`analytic_model.signatures`), else
+    #: ``"unknown"``
+    kind: str = "unknown"
 
     def to_dict(self) -> dict:
-        return {"location": self.location, "onset_s": round(self.onset_s, 4),
-                "magnitude": round(self.magnitude, 6), "detected_s": round(self.detected_s, 4),
+        return {"location": self.location, "kind": self.kind, "onset_s": round(self.onset_s, 4),
+                "magnitude": None if self.magnitude is None else round(self.magnitude, 6),
+                "detected_s": round(self.detected_s, 4),
                 "residual": self.residual}
 
 
@@ -328,8 +315,11 @@ class Evaluation:
     first_alarm_s: float | None
     signature: list[str] = field(default_factory=list)
     findings: list[Finding] = field(default_factory=list)
-    #: locations the signature cannot tell apart when it isolates nothing (empty otherwise)
+    #: locations the signature cannot tell apart when it isolates nothing; with an isolated
+    #: ``input.<side>``, the side's motors and wheels the encoders cannot clear (empty otherwise)
     candidates: list[str] = field(default_factory=list)
+    #: the wheel encoders' evidence where it overruled the residuals (:mod:`analytic_model.wheels`)
+    drivetrain: object = None
 
     @property
     def alarm(self) -> bool:
@@ -392,7 +382,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
              location_residual: Mapping[str, str] = LOCATION_RESIDUAL,
              size_gain: Mapping[str, float] | None = None,
              normalisation: Normalisation | None = None,
-             extra: Mapping[str, np.ndarray] | None = None) -> Evaluation:
+             extra: Mapping[str, np.ndarray] | None = None,
+             wheel_evidence: bool = False, sensor_noise: str | None = None) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -417,9 +408,11 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         ones only (:mod:`analytic_model.detect` builds the output-only and input-only detectors
         this way).
     isolate : callable, optional
-        ``isolate(sig, rel, s, k, dt, thresholds, columns) -> (location | None, candidates)``,
-        the signature table (default: :func:`_isolate`, the table in the module docstring);
-        ``s`` holds the normalised signals and ``thresholds`` :data:`ISOLATION_Z` per residual.
+        ``isolate(sig, rel, s, k, dt, thresholds, columns) -> (location | None, candidates)``
+        (or ``(location, candidates, kind)``): the isolation (default: the fault signature
+        table :data:`analytic_model.signatures.TABLE` restricted to ``monitored``, its matcher
+        :func:`analytic_model.signatures.match`); ``s`` holds the normalised signals and
+        ``thresholds`` :data:`ISOLATION_Z` per residual.
     location_residual : mapping, optional
         The residual each isolated location is timed and sized from (default
         :data:`LOCATION_RESIDUAL`; it must be a monitored residual).
@@ -429,7 +422,17 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     normalisation : Normalisation, optional
         The preset's fault-free centres and spreads (default: :data:`IDENTITY`).
     extra : mapping, optional
-        The context columns (:data:`CONTEXT_COLUMNS`) the normalisation reads.
+        The context columns (:data:`CONTEXT_COLUMNS`) the normalisation reads, and the wheel
+        encoders ``y.w_*`` (rad/s) ``wheel_evidence`` reads.
+    wheel_evidence : bool, optional
+        Refine the isolation with the wheel encoders (:func:`_drivetrain`,
+        :mod:`analytic_model.wheels`): a motor or wheel fault is not isolated with the
+        drivetrain candidates instead of a boundary location, and an isolated input side lists
+        its motors and wheels. Off by default; the ``combined`` detector turns it on.
+    sensor_noise : str, optional
+        The sensor preset (``none``, ``default``, ...): read the kinds ``noise`` and ``stuck``
+        from the channel residuals' per-tick noise (:func:`_noise_kind`); None (default): not.
+        The ``combined`` detector passes ``extra["noise"]``.
     """
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
@@ -470,16 +473,43 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 iso_k[n] = max(k, fired_k[n])
     k_alarm = min(fired_k.values())
     ev.first_alarm_s = float(t[k_alarm])
+    if wheel_evidence:
+        stopped = _stopped_before(columns, monitored, k0, k_alarm, n_persist)
+        if stopped is not None:
+            n, k_stop = stopped
+            ev.signature = [x for x in monitored if x in fired_k]
+            ev.findings.append(Finding("sensor." + n.split(".")[1], float(t[k_stop]), None,
+                                       float(t[k_alarm]), n, "dropout"))
+            return ev
     k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
     sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
     ev.signature = sig
     rel = {n: float(np.abs(s_iso[n][min(k_iso, len(t) - 1)]) / ISOLATION_Z) for n in sig}
+    kind = "unknown"
     if isolate is None:
-        location, candidates = _isolate(sig, rel, s_iso, k_iso, dt, zt)
+        from . import signatures
+        m = signatures.match(signatures.TABLE.restrict(monitored),
+                             signatures.observe(sig, rel, s_iso, k_iso, dt, zt))
+        location, candidates, kind = m.location, list(m.candidates), m.kind
     else:
-        location, candidates = isolate(sig, rel, s_iso, k_iso, dt, zt, columns)
+        out = isolate(sig, rel, s_iso, k_iso, dt, zt, columns)
+        location, candidates = out[0], out[1]
+        if len(out) > 2:
+            kind = out[2]
+    first = min(fired_k, key=fired_k.get)
     if location is None:
+        if not sig and wheel_evidence:
+            # An alarm whose residuals did not join the signature (input residuals on a long
+            # straight): the locations that explain every residual that fired at all.
+            from . import signatures
+            table = signatures.TABLE.restrict(monitored)
+            fired_all = sorted(fired_k, key=RESIDUALS.index)
+            candidates = list(signatures.explaining(table, signatures.observe(
+                fired_all, {n: 0.0 for n in fired_all}, s_iso, k_iso, dt, zt)))
         ev.candidates = candidates
+        if wheel_evidence:
+            k_on = max(reset_k.get(first, k_alarm), k0)
+            _drivetrain(ev, None, extra, t, float(t[k_on]))
         return ev
     res = location_residual[location]
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
@@ -503,7 +533,6 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         magnitude = x[k_m:hi].mean() if hi > k_m else total[k_on:hi].mean()
     else:
         k_on = lo + change_point(x[lo:k_det + 1])
-        first = min(fired_k, key=fired_k.get)
         if first in reset_k and reset_k[first] < k_on:
             # The first alarm's CUSUM left 0 for good at its last reset: before a fault the
             # statistic sits at 0, so the reset is rarely before the onset, while the change
@@ -513,69 +542,123 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         magnitude = x[k_on:hi].mean() if hi > k_on else x[k_on]
     if size_gain is not None and location in size_gain:
         magnitude = magnitude / size_gain[location]
-    ev.findings.append(Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res))
+    finding = Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res, kind)
+    if sensor_noise is not None:
+        noise = _noise_kind(finding, columns, t, k_alarm, k0, ideal=sensor_noise == "none")
+        if noise is not None:
+            if noise.kind == "noise":
+                ev.findings.append(noise)
+                return ev
+            finding = noise
+    if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s):
+        ev.findings.append(finding)
     return ev
 
 
-def _ramping(x: np.ndarray, threshold: float, k: int, dt: float) -> bool:
-    """True if the smoothed residual ``x`` ramps rather than steps up to tick ``k``.
+def _stopped_before(columns: Mapping[str, np.ndarray], monitored: Sequence[str], k0: int,
+                    k_alarm: int, n_persist: int) -> tuple[str, int] | None:
+    """The channel residual ``r_y.c`` that went missing for good (NaN from some tick after
+    the warm-up to the alarm, at least the persistence time before it) and where, or None.
 
-    From the start of its last excursion beyond half the threshold, a step reaches its full
-    level within the smoothing window, a ramp (the dead-reckoned pose of a lying velocity
-    sensor) keeps growing: ramp if one second into the excursion the residual is still under
-    60 % of its level at ``k``.
+    The onboard FDI reports NaN for the residuals of a channel that stopped
+    (:mod:`analytic_model.missing`) and holds its last value for the models; the rover drives
+    on blind in that channel, so the other residuals may fire later (a heading dropout: measured,
+    ``r_y.u`` and ``r_y.r`` 10 s on, read as ``sensor.u`` or ``sensor.r``). A stopped channel
+    explains them (single fault): the finding is that sensor, kind ``dropout``, no size.
     """
-    k = min(k, len(x) - 1)
-    above = np.abs(x[:k + 1]) > threshold / 2
-    if not above[k]:
+    best = None
+    for n in (x for x in POSE_RESIDUALS + VELOCITY_RESIDUALS if x in monitored):
+        miss = np.isnan(np.asarray(columns[n], dtype=float)[:k_alarm + 1])
+        if not miss[-1]:
+            continue
+        ok = np.flatnonzero(~miss)
+        k_stop = int(ok[-1]) + 1 if len(ok) else 0
+        if k_stop >= k0 and k_alarm - k_stop >= n_persist and (best is None or k_stop < best[1]):
+            best = (n, k_stop)
+    return best
+
+
+def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarray,
+                k_alarm: int, k0: int, ideal: bool) -> Finding | None:
+    """The kinds the per-tick noise of the channel residuals tells
+    (:func:`analytic_model.signatures.noisy_channels`), or None.
+
+    One channel residual whose noise rose (past :data:`~analytic_model.signatures.NOISE_RATIO`
+    of its own before the alarm; with ideal sensors past
+    :data:`~analytic_model.signatures.IDEAL_NOISE_LEVEL`) is that sensor, kind ``noise``, whatever the rest of the signature said (nothing else adds
+    white noise to one measurement; the smoothed residuals of the others can fire with it:
+    GENISA differentiates a noisy velocity): onset at the change point of the tick-to-tick
+    change's magnitude from the warm-up to the alarm, size the added standard deviation ``sqrt((s_after^2 - s_before^2) / 2)``
+    (a difference of white noise has twice its variance). A sensor finding whose own channel's
+    noise vanished (under :data:`~analytic_model.signatures.STUCK_RATIO`) is kind ``stuck``.
+    """
+    from . import signatures
+    dt = float(t[1] - t[0])
+    noisy = signatures.noisy_channels(columns, k_alarm, k0, dt, ideal)
+    if len(noisy) == 1:
+        n = noisy[0]
+        d = np.abs(np.diff(np.nan_to_num(np.asarray(columns[n], dtype=float))))
+        # from the warm-up: a noise fault's smoothed residuals may fire long after it began
+        # (their mean stays 0), so the change-point look-back of a step would miss it
+        k_on = k0 + change_point(d[k0:k_alarm + 1])
+        hi = k_alarm - int(round(signatures.NOISE_PRE_GAP_S / dt))
+        post = np.diff(np.asarray(columns[n], dtype=float))[k_on:k_alarm
+                                                             + int(round(signatures.NOISE_POST_S / dt))]
+        before = (0.0 if ideal or hi - k0 < 2 else
+                  signatures._mad(np.diff(np.asarray(columns[n], dtype=float))[k0:hi]))
+        size = math.sqrt(max(signatures._mad(post) ** 2 - before ** 2, 0.0) / 2.0)
+        return Finding("sensor." + n.split(".")[1], float(t[k_on]), size, float(t[k_alarm]), n,
+                       "noise")
+    if not ideal and finding.location.startswith("sensor."):
+        own = signatures.noise_ratios(columns, k_alarm, k0, dt).get(finding.residual, float("nan"))
+        if np.isfinite(own) and own < signatures.STUCK_RATIO:
+            return Finding(finding.location, finding.onset_s, finding.magnitude,
+                           finding.detected_s, finding.residual, "stuck")
+    return None
+
+
+def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, t: np.ndarray,
+                onset_s: float) -> bool:
+    """Refine with the wheel encoders (:mod:`analytic_model.wheels`); True if they overrule
+    ``finding``.
+
+    Where a side's front-rear wheel-speed difference changed across the onset, the fault is in
+    a motor or a wheel: a boundary fault leaves it (an input fault drives both motors of a side
+    with the same voltage; a chassis sensor does not touch the wheels). The finding is then
+    withdrawn, not isolated, with the drivetrain candidates (:func:`analytic_model.wheels.
+    drivetrain`) and the finding's location if it was a sensor (a lying gyro picks the wrong
+    stretches as straight: it moved the difference by half the threshold, measured). Where
+    nothing changed and the finding is ``input.<side>``, the side's motors and wheels become
+    its candidates: an open motor or a larger winding resistance leaves no trace on the
+    encoders' straights (measured), so the encoders cannot clear them. A ``sensor.u`` finding
+    is withdrawn (candidates: it, the inputs, every motor and wheel) where the measured speed
+    did not move against the encoders' ground speed (:func:`analytic_model.wheels.speed_change`).
+    """
+    from . import wheels
+    if finding is not None and finding.location == "sensor.u":
+        # The encoders measure the ground speed too: a speed-sensor fault moves the measured
+        # speed against them, a motor fault that reads as one (both input residuals and r_y.u:
+        # an open motor, measured) does not.
+        moved = wheels.speed_change(extra, t, onset_s)
+        if moved is not None and abs(moved) < wheels.SPEED_MIN:
+            ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
+                             + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
+            return True
+    evidence = wheels.relative_speed_change(extra, t, onset_s)
+    if evidence is None:
         return False
-    below = np.flatnonzero(~above)
-    start = int(below[-1]) + 1 if len(below) else 0
-    j = min(k, start + int(round(1.0 / dt)))
-    return abs(x[j]) < 0.6 * abs(x[k])
-
-
-def _isolate(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
-             dt: float, thresholds: Mapping[str, float]) -> tuple[str | None, list[str]]:
-    """Apply the signature table (module docstring); ``(location, [])`` or ``(None, candidates)``."""
-    inputs = [n for n in INPUT_RESIDUALS if n in sig]
-    vel = [n for n in VELOCITY_RESIDUALS if n in sig]
-    pose = [n for n in POSE_RESIDUALS if n in sig]
-    if vel and pose:
-        # The drift-bounded pose is dead-reckoned from the velocity sensors: a velocity-sensor
-        # fault makes it ramp, an input fault does not (the sensors see the real motion).
-        if "r_y.r" in vel and "r_y.psi" in pose:
-            return "sensor.r", []
-        best = max(vel, key=lambda n: rel[n])
-        return "sensor." + best.split(".")[1], []
-    if inputs and pose:
-        ramps = [n for n in pose if _ramping(s[n], thresholds[n], k, dt)]
-        if ramps:
-            # An input fault leaves the pose residuals quiet (the sensors see the real motion);
-            # a ramping pose is a lying velocity sensor, whose bias also moves the states GENISA
-            # starts from, so the input residuals can fire before the velocity residual does
-            # (a 0.05 rad/s gyro bias: r_y.psi ramps, r_u.right fires). Not isolated.
-            cand = ["input." + n.split(".")[1] for n in inputs]
-            # the heading is dead-reckoned from the gyro alone: a heading ramp is sensor.r
-            cand += ["sensor.r"] if "r_y.psi" in ramps else ["sensor.u", "sensor.v", "sensor.r"]
-            return None, cand
-    if len(inputs) == 1:
-        return "input." + inputs[0].split(".")[1], []
-    if len(inputs) == 2:
-        for n, loc in (("r_y.u", "sensor.u"), ("r_y.r", "sensor.r"), ("r_y.v", "sensor.v")):
-            if n in vel:
-                return loc, []
-        best = max(inputs, key=lambda n: rel[n])
-        return "input." + best.split(".")[1], []
-    if vel:
-        # A velocity residual alone: an input fault too small for r_u, or a velocity-sensor
-        # fault whose pose ramp has not crossed yet. Not isolated, not guessed.
-        return None, ["input.left", "input.right"] + ["sensor." + n.split(".")[1] for n in vel]
-    if pose:
-        best = max(pose, key=lambda n: rel[n])
-        if _ramping(s[best], thresholds[best], k, dt):
-            # A growing pose residual alone is the ramp of a small velocity-sensor fault (or
-            # a drifting pose sensor): ambiguous.
-            return None, ["sensor." + best.split(".")[1], "sensor.u", "sensor.v", "sensor.r"]
-        return "sensor." + best.split(".")[1], []
-    return None, []
+    if not evidence.changed:
+        if finding is not None and finding.location.startswith("input."):
+            ev.candidates = wheels.side_candidates(finding.location.split(".")[1])
+        elif finding is None:
+            # the encoders cannot clear the motors and wheels of a candidate input side
+            ev.candidates = list(dict.fromkeys(
+                ev.candidates + [c for loc in ev.candidates if loc.startswith("input.")
+                                 for c in wheels.side_candidates(loc.split(".")[1])]))
+        return False
+    _, cand, _ = wheels.drivetrain(evidence)
+    keep = [c for c in ([finding.location] if finding is not None else ev.candidates)
+            if c.startswith("sensor.")]
+    ev.candidates = list(dict.fromkeys(cand + keep))
+    ev.drivetrain = evidence
+    return True

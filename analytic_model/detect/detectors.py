@@ -66,7 +66,7 @@ from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from .. import evaluation
+from .. import evaluation, signatures
 from ..evaluation import (INPUT_RESIDUALS, LOCATION_RESIDUAL, POSE_RESIDUALS, RESIDUALS,
                           VELOCITY_RESIDUALS, WINDOW_S)
 
@@ -114,32 +114,22 @@ def _inverse_gains() -> dict[str, float]:
             "sensor.r": k.yaw_drag / (2.0 * k.volt_yaw)}
 
 
-def _isolate_forward(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
-                     dt: float, thresholds: Mapping[str, float],
-                     columns: Mapping[str, np.ndarray]) -> tuple[str | None, list[str]]:
-    """The forward detector's signature table (module docstring): output residuals only."""
-    vel = [n for n in VELOCITY_RESIDUALS if n in sig]
-    pose = [n for n in POSE_RESIDUALS if n in sig]
-    if not pose and "r_y.u" in vel and "r_y.r" in vel:
-        j = min(k, len(s["r_y.u"]) - 1)
-        # surge and yaw move together for a right-side fault, oppositely for a left-side one
-        return ("input.left" if s["r_y.u"][j] * s["r_y.r"][j] < 0 else "input.right"), []
-    # everything else reads as in the combined table (no input residual is ever in ``sig``)
-    return evaluation._isolate(sig, rel, s, k, dt, thresholds)
+def _isolate_with(monitored: Sequence[str]) -> Callable:
+    """The ``isolate=`` hook of a detector reading ``monitored``: the fault signature table
+    restricted to those residuals (:meth:`analytic_model.signatures.Table.restrict`)."""
+    table = signatures.TABLE.restrict(monitored)
+
+    def isolate(sig, rel, s, k, dt, thresholds, columns=None):
+        m = signatures.match(table, signatures.observe(sig, rel, s, k, dt, thresholds))
+        return m.location, list(m.candidates), m.kind
+
+    return isolate
 
 
-def _isolate_inverse(sig: list[str], rel: dict[str, float], s: Mapping[str, np.ndarray], k: int,
-                     dt: float, thresholds: Mapping[str, float],
-                     columns: Mapping[str, np.ndarray]) -> tuple[str | None, list[str]]:
-    """The inverse detector's signature table (module docstring): input residuals only."""
-    inputs = [n for n in INPUT_RESIDUALS if n in sig]
-    if len(inputs) == 2:
-        j = min(k, len(s["r_u.left"]) - 1)
-        same = s["r_u.left"][j] * s["r_u.right"][j] > 0
-        return ("sensor.u" if same else "sensor.r"), []
-    if len(inputs) == 1:
-        return "input." + inputs[0].split(".")[1], []
-    return None, []
+#: The forward detector's isolation (module docstring): the table without ``r_u``.
+_isolate_forward = _isolate_with(VELOCITY_RESIDUALS + POSE_RESIDUALS)
+#: The inverse detector's isolation (module docstring): the table with ``r_u`` only.
+_isolate_inverse = _isolate_with(INPUT_RESIDUALS)
 
 
 def _normalisation(extra: Mapping | None):
@@ -186,11 +176,14 @@ class ResidualDetector:
     monitored : tuple of str
         The residuals it reads; the others are ignored.
     isolate : callable or None
-        The signature table (None: :func:`analytic_model.evaluation._isolate`).
+        The isolation (None: the fault signature table restricted to ``monitored``,
+        :mod:`analytic_model.signatures`).
     location_residual : mapping of location -> residual
         What each isolated location is timed and sized from.
     size_gain : callable or None
         Returns the residual units per unit of fault for locations sized across domains.
+    wheel_evidence : bool
+        Refine the isolation with the wheel encoders (``extra["y.w_*"]``).
     """
 
     name: str
@@ -198,6 +191,9 @@ class ResidualDetector:
     isolate: Callable | None = None
     location_residual: Mapping[str, str] = None  # type: ignore[assignment]
     size_gain: Callable[[], Mapping[str, float]] | None = None
+    #: refine with the wheel encoders (:mod:`analytic_model.wheels`) and, with noisy sensors,
+    #: the kinds the residuals' per-tick noise tells (``combined`` only)
+    wheel_evidence: bool = False
 
     def evaluate(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  thresholds: Mapping[str, float], *,
@@ -214,7 +210,11 @@ class ResidualDetector:
         if self.size_gain is not None:
             kw["size_gain"] = self.size_gain()
         return evaluation.evaluate(columns, t, thresholds, yaw_stuck=extra.get("genisa.yaw_stuck"),
-                                   normalisation=_normalisation(extra), extra=extra, **kw)
+                                   normalisation=_normalisation(extra), extra=extra,
+                                   wheel_evidence=self.wheel_evidence,
+                                   sensor_noise=(str(extra.get("noise", "none"))
+                                                 if self.wheel_evidence else None),
+                                   **kw)
 
     def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  thresholds: Mapping[str, float], *,
@@ -254,7 +254,7 @@ class ResidualDetector:
 
 
 #: Today's detector: every residual, the signature table of :mod:`analytic_model.evaluation`.
-combined = ResidualDetector("combined", RESIDUALS)
+combined = ResidualDetector("combined", RESIDUALS, wheel_evidence=True)
 #: Output residuals only (the paper's forward, parallel-model method).
 forward = ResidualDetector("forward", OUTPUT_RESIDUALS, isolate=_isolate_forward,
                            location_residual={**LOCATION_RESIDUAL, "input.left": "r_y.u",
