@@ -445,11 +445,16 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
         NU, targets = estimate_targets(Y, accel, dt, target_filter)
         g = genisa_steps(p, dt, NU[:-1], targets, u_limits, tol, max_iter, fd_step)
         YH[1:, :3] = YO[1:, :3]
-        # Steps GENISA did not converge on are dead-reckoned along the estimated (without a
-        # filter: measured) velocities (analytic_model.residuals.sensor_pose_step), the others
-        # through GENISA's step.
-        bad = ~g.converged
-        y0, y1 = NU[:-1], NU[1:]
+        # Without a filter, steps GENISA did not converge on are dead-reckoned along the
+        # measured velocities (analytic_model.residuals.sensor_pose_step), the others through
+        # GENISA's step; with a filter, every step along the measured velocities
+        # (DriftBoundedGenerator.step_from).
+        if target_filter is None:
+            bad = ~g.converged
+            y0, y1 = NU[:-1], NU[1:]
+        else:
+            bad = np.ones(n - 1, dtype=bool)
+            y0, y1 = Y[:-1, :3], Y[1:, :3]
         mid = 0.5 * (y0 + y1)
         stages = tuple(tuple(np.where(bad, m[:, i], st[i]) for i in range(3))
                        for st, m in zip(g.stages, (y0, mid, mid, y1)))

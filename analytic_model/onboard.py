@@ -171,7 +171,8 @@ class OnboardFDI:
         else:
             self._yhat_ol.append(self._parallel.x_hat)
             start = est.start
-            yhat, res = self._gen.step_from(start, est.target, est.nu)
+            measured = None if est.tf is None else (self._prev_y, y)
+            yhat, res = self._gen.step_from(start, est.target, est.nu, measured)
             self._yhat.append(yhat)
             u_hat, sat = res.u_hat, False
             if self._limited:

@@ -31,7 +31,10 @@ tick with the same model ``f`` and integrator that GENISA inverts:
       (a measured acceleration past what the traction limit allows, usually sensor noise, or an
       input pinned at a bound) its step does not end at the next measurement, so the pose is
       advanced along the straight line between the two measured velocities instead
-      (:func:`sensor_pose_step`): still the sensors, never the failed step. (Measured before
+      (:func:`sensor_pose_step`): still the sensors, never the failed step. With a target
+      filter (noisy sensors, :mod:`analytic_model.targets`) GENISA starts from the filter's
+      speed, so the pose is advanced along the measured velocities on every step
+      (:meth:`DriftBoundedGenerator.step_from`). (Measured before
       this fallback, with the default sensor noise: about 1 100 of 10 000 steps of the paper run
       are not converged, and the pose residuals drifted to 0.3 m.)
 
@@ -144,14 +147,24 @@ class DriftBoundedGenerator:
         target = ((y[0] - y_prev[0]) / dt, (y[2] - y_prev[2]) / dt)
         return self.step_from(y_prev, target, y)
 
-    def step_from(self, start: Sequence[float], target: Sequence[float], end: Sequence[float]):
+    def step_from(self, start: Sequence[float], target: Sequence[float], end: Sequence[float],
+                  measured: tuple[Sequence[float], Sequence[float]] | None = None):
         """As :meth:`step`, with GENISA's start velocities ``[u, v, r]`` and targets given
         (:mod:`analytic_model.targets`); ``end`` is the velocity estimate at the end of the
-        step, along which (from ``start``) a step GENISA did not converge on is dead-reckoned."""
+        step, along which (from ``start``) a step GENISA did not converge on is dead-reckoned.
+
+        ``measured``: the measured velocities at the two ends of the step, given when the start
+        and targets come from a filter. The pose is then dead-reckoned along them
+        (:func:`sensor_pose_step`) on every step, not through GENISA's step: the filter's speed
+        is the better estimate tick by tick, but the pose integrates its error over seconds;
+        the measured velocities' error is white (or held at the GNSS rate) and averages out over
+        the bounded horizon (measured: ``benchmarks/pose_residual_noise.py``, docs/residuals.md)."""
         dt = self.dt
         x0 = (start[0], start[1], start[2], self.pose[0], self.pose[1], self.pose[2])
         res = self.genisa.step(x0, target)
-        if res.converged:
+        if measured is not None:
+            self.pose = sensor_pose_step(self.pose, measured[0], measured[1], dt)
+        elif res.converged:
             x1 = self.genisa.x_next
             self.pose = [x1[3], x1[4], x1[5]]
         else:

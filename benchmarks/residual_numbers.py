@@ -3,8 +3,8 @@
     python benchmarks/residual_numbers.py
 
 Runs paper-nominal, paper-input-fault and paper-sensor-fault (MuJoCo plant, ideal sensors),
-paper-nominal with the ``default`` noise (seed 1; also with the accelerometer-aided target
-filter, ``runner.filter_for``) and paper-nominal with the analytic model as the plant, and prints: the fault-free peaks of the detector's pose residuals and of the paper's
+paper-nominal with the ``default`` noise (seed 1; as run, with the accelerometer-aided target
+filter, and its log again with the paper's differenced velocities) and paper-nominal with the analytic model as the plant, and prints: the fault-free peaks of the detector's pose residuals and of the paper's
 open-loop ones; the fault signatures (shifts of the means against the fault-free run); the input
 residuals' means and the peaks of their 1 s trailing mean; GENISA's counts. About 15 s.
 """
@@ -38,13 +38,14 @@ def main() -> None:
               f"peak |r_y_ol.{n}| {np.abs(ex[f'r_y_ol.{n}']).max():.2f} m")
     from analytic_model import batch, calibration
     dt = noisy.scenario.control_period_s
-    filt, filt_g = batch.fdi_columns(calibration.default_params(), dt, noisy.y, noisy.u,
-                                     u_limits=tuple(noisy.ctrl_range), accel=noisy.y_aux[:, :2],
-                                     target_filter=runner.filter_for("default", dt))
+    # The run uses the accelerometer-aided target filter (runner.target_filter); beside it, the
+    # same log with the paper's differenced velocities.
+    diff, diff_g = batch.fdi_columns(calibration.default_params(), dt, noisy.y, noisy.u,
+                                     u_limits=tuple(noisy.ctrl_range), target_filter=None)
     for n in ("x", "y"):
         print(f"paper-nominal, default noise seed 1: peak |r_y.{n}| "
-              f"{np.abs(noisy.extra[f'r_y.{n}']).max():.3f} m; with the target filter "
-              f"{np.abs(filt[f'r_y.{n}']).max():.3f} m")
+              f"{np.abs(noisy.extra[f'r_y.{n}']).max():.3f} m (target filter, as run); with "
+              f"differenced velocities {np.abs(diff[f'r_y.{n}']).max():.3f} m")
     print(f"sensor.x=-1@30: shift of mean r_y.x (35-60 s) {shift(sen, nom, 'r_y.x', 35, 60):+.3f} m, "
           f"r_y.y {shift(sen, nom, 'r_y.y', 35, 60):+.3f} m")
     std_u = ex["r_y.u"][(nom.t >= 35) & (nom.t <= 60)].std()
@@ -81,8 +82,8 @@ def main() -> None:
         print(f"sensor.x=-1@30: change of mean r_u.{side} from 35 s {d:+.3f} V")
 
     print("== GENISA")
-    for label, g in (("paper-nominal", nom.genisa), ("paper-nominal, default noise", noisy.genisa),
-                     ("paper-nominal, default noise, target filter", filt_g),
+    for label, g in (("paper-nominal", nom.genisa), ("paper-nominal, default noise (target filter)", noisy.genisa),
+                     ("paper-nominal, default noise, differenced velocities", diff_g),
                      ("analytic plant", ana.genisa)):
         print(f"{label}: {g['steps']} steps, mean {g['mean_iterations']:.2f} / max "
               f"{g['max_iterations']} corrections, {g['nonconverged_steps']} not converged "
