@@ -21,7 +21,17 @@ closed-form average run length of an i.i.d. CUSUM does not hold; the design is e
    the monitored residuals (a union bound: the detector alarms when any residual fires), and
    ``h`` solves ``P(M > h) / BLOCK_S = budget / n_residuals``; ``h`` is never below the largest
    block maximum seen (the fit extrapolates, it does not undercut the data) nor below
-   :data:`MIN_THRESHOLD`.
+   :data:`MIN_THRESHOLD`;
+4. the scale ``beta`` is taken at its upper :data:`DESIGN_CONFIDENCE` confidence bound, not at
+   its estimate: the threshold extrapolates the tail by a factor of hundreds (the budget is one
+   false alarm per hundreds of simulated hours, the fit campaign about two hours), and the
+   estimate's error is multiplied by ``log(p_u / p)``. With ``n`` exceedances of an exponential
+   law, ``2 n beta_hat / beta`` is chi-squared with ``2 n`` degrees of freedom, so
+   ``beta_U = 2 n beta_hat / chi2_{1 - c}(2 n)`` (:func:`chi2_quantile`) exceeds the true
+   scale with probability ``c``, and the designed rate then stays within the budget with
+   probability ``c`` (under the tail model; tested by simulation). Measured on the shipped
+   campaigns (``calibration-report.json``, ``tails``): about 60 exceedances per residual, so
+   ``beta_U`` is about 1.25 ``beta_hat``.
 
 Validation is on a second nominal campaign (:func:`false_alarms`): runs, alarms, simulated hours.
 """
@@ -52,6 +62,21 @@ MIN_THRESHOLD = 50.0
 #: probability 0.37); the thresholds grow by 2.3 mean excesses, a few ticks of delay at the
 #: design faults.
 BUDGET_PER_HOUR = 0.01
+#: Confidence with which the designed thresholds keep the budget under the tail model (step 4
+#: of the module docstring): the tail's scale at its upper one-sided bound of this level.
+DESIGN_CONFIDENCE = 0.95
+
+
+def chi2_quantile(p: float, k: int) -> float:
+    """The ``p`` quantile of the chi-squared law with ``k`` degrees of freedom (Wilson-Hilferty:
+    ``k (1 - 2/(9k) + z_p sqrt(2/(9k)))^3``, ``z_p`` the normal quantile; relative error under
+    1 % from ``k = 10`` for ``0.01 <= p <= 0.99``, the design's ``k`` is about 120)."""
+    if not 0.0 < p < 1.0 or k < 1:
+        raise ValueError(f"chi2_quantile: need 0 < p < 1 and k >= 1, got p={p}, k={k}")
+    from statistics import NormalDist
+    z = NormalDist().inv_cdf(p)
+    a = 2.0 / (9.0 * k)
+    return k * max(1.0 - a + z * math.sqrt(a), 0.0) ** 3
 
 
 @dataclass(frozen=True)
@@ -128,10 +153,12 @@ class TailFit:
 
     u: float             #: the tail's start (the TAIL_QUANTILE quantile), spread-ticks
     p_u: float           #: share of block maxima above u
-    beta: float          #: mean excess over u (the exponential's scale), spread-ticks
+    beta: float          #: the exponential's scale the threshold uses (at its confidence bound)
     max_seen: float      #: the largest block maximum
     blocks: int
     threshold: float     #: h for the residual's share of the budget
+    beta_hat: float = math.nan   #: mean excess over u (the scale's estimate), spread-ticks
+    confidence: float | None = None   #: the level of the bound ``beta`` is taken at (None: beta_hat)
 
     def exceedance(self, h: float) -> float:
         """Fitted probability that a block's maximum exceeds ``h``."""
@@ -140,22 +167,35 @@ class TailFit:
         return self.p_u * math.exp(-(h - self.u) / self.beta)
 
     def to_dict(self) -> dict:
-        return {"u": self.u, "p_u": self.p_u, "beta": self.beta, "max_seen": self.max_seen,
-                "blocks": self.blocks, "threshold": self.threshold}
+        return {"u": self.u, "p_u": self.p_u, "beta": self.beta, "beta_hat": self.beta_hat,
+                "confidence": self.confidence, "exceedances": self.exceedances,
+                "max_seen": self.max_seen, "blocks": self.blocks, "threshold": self.threshold}
+
+    @property
+    def exceedances(self) -> int:
+        """Block maxima above ``u`` (the tail's sample size)."""
+        return int(round(self.p_u * self.blocks))
 
 
-def fit_tail(maxima: np.ndarray, rate_per_hour: float, block_s: float = BLOCK_S) -> TailFit:
+def fit_tail(maxima: np.ndarray, rate_per_hour: float, block_s: float = BLOCK_S,
+             confidence: float | None = DESIGN_CONFIDENCE) -> TailFit:
     """Exponential tail above the :data:`TAIL_QUANTILE` quantile and the threshold at which the
-    fitted rate of blocks exceeding it is ``rate_per_hour`` (module docstring)."""
+    fitted rate of blocks exceeding it is ``rate_per_hour`` (module docstring), with the tail's
+    scale at its upper ``confidence`` bound (None: at its estimate)."""
     m = np.sort(np.asarray(maxima, dtype=float))
     u = float(np.quantile(m, TAIL_QUANTILE))
     exc = m[m > u] - u
     p_u = len(exc) / len(m)
     # mean excess; a tail of identical maxima (e.g. all zero) has no spread: one spread-tick
-    beta = float(exc.mean()) if len(exc) and exc.mean() > 0 else 1.0
+    beta_hat = float(exc.mean()) if len(exc) and exc.mean() > 0 else 1.0
+    beta = beta_hat
+    if confidence is not None and len(exc):
+        k = 2 * len(exc)
+        beta = k * beta_hat / chi2_quantile(1.0 - confidence, k)
     p_target = rate_per_hour * block_s / 3600.0
     h = u + beta * math.log(p_u / p_target) if p_u > p_target else u
-    return TailFit(u, p_u, beta, float(m[-1]), len(m), max(h, float(m[-1]), MIN_THRESHOLD))
+    return TailFit(u, p_u, beta, float(m[-1]), len(m), max(h, float(m[-1]), MIN_THRESHOLD),
+                   beta_hat, confidence)
 
 
 def design_thresholds(runs: Sequence[NominalRun], normalisation: Normalisation,

@@ -106,12 +106,39 @@ def test_tail_fit_recovers_an_exponential_quantile():
     rng = np.random.default_rng(1)
     m = rng.exponential(10.0, 20000)
     rate = 0.001      # p = 2.8e-6, beyond the largest of the 20 000 draws (the fit extrapolates)
-    f = design.fit_tail(m, rate)
+    f = design.fit_tail(m, rate, confidence=None)
     p = rate * design.BLOCK_S / 3600.0
-    # the 20 % tail holds 4 000 draws: the mean excess (the scale) is known to 1.6 % (1 standard
-    # error), so the extrapolated threshold to about 3 %
+    # the 10 % tail holds 2 000 draws: the mean excess (the scale) is known to 2.2 % (1 standard
+    # error), so the extrapolated threshold to about 2 % (its part above u is 80 % of it)
     assert f.threshold == pytest.approx(10.0 * math.log(1.0 / p), rel=0.05)
     assert f.exceedance(f.threshold) == pytest.approx(p, rel=1e-9)
+    assert f.beta == f.beta_hat
+
+
+def test_chi2_quantile_against_known_values():
+    """Wilson-Hilferty against tabulated chi-squared quantiles (to 4 figures: 0.05 and 0.95 at
+    k = 10: 3.940, 18.307; at k = 120: 95.70, 146.57); the approximation is good to 1 % there."""
+    for p, k, q in ((0.05, 10, 3.940), (0.95, 10, 18.307), (0.05, 120, 95.70), (0.95, 120, 146.57)):
+        assert design.chi2_quantile(p, k) == pytest.approx(q, rel=0.01), (p, k)
+    with pytest.raises(ValueError):
+        design.chi2_quantile(1.0, 10)
+
+
+def test_tail_fit_keeps_the_budget_with_its_stated_confidence():
+    """The design's promise, by simulation: with 600 block maxima (the size of one preset's fit
+    campaign) from an exponential law of scale 10, the threshold for a rate of 1e-3 per hour is
+    at or above the law's true quantile in about 95 % of draws; at the estimate, in about half.
+    400 trials: the share's standard error is 1.1 % at 0.95 and 2.5 % at 0.5, so the bands below
+    are more than 3 standard errors wide."""
+    rng = np.random.default_rng(7)
+    rate = 1e-3
+    true_h = 10.0 * math.log(3600.0 / (rate * design.BLOCK_S))
+    bound = [design.fit_tail(rng.exponential(10.0, 600), rate).threshold >= true_h
+             for _ in range(400)]
+    point = [design.fit_tail(rng.exponential(10.0, 600), rate, confidence=None).threshold
+             >= true_h for _ in range(400)]
+    assert 0.91 <= np.mean(bound) <= 0.99
+    assert 0.35 <= np.mean(point) <= 0.65
 
 
 def test_tail_fit_never_undercuts_the_data_nor_the_floor():
