@@ -98,7 +98,7 @@ def learn_normalisation(runs: Sequence[NominalRun]) -> Normalisation:
     for r in runs:
         dt = float(r.t[1] - r.t[0])
         k0 = int(round(WARMUP_S / dt))
-        sig = evaluation.detection_signals(r.columns, dt)
+        sig = evaluation.detection_signals(r.columns, dt, extra=r.extra)
         ctx = evaluation.context_index(r.extra, len(r.t), dt)[k0:]
         for n in RESIDUALS:
             x = sig[n][k0:]

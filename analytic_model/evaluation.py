@@ -140,13 +140,95 @@ def bounded_pose(x: np.ndarray, dt: float, horizon_s: float = POSE_HORIZON_S) ->
     return out
 
 
+#: What the heading-anchored position signals read of ``extra`` (:func:`anchored_position`).
+POSITION_COLUMNS: tuple[str, ...] = ("y.x", "y.y", "y.psi")
+#: The heading anchor of :func:`anchored_position` is the heading residual's mean over this long
+#: before the window, s, on the ticks with a fresh heading: ten 10 Hz GNSS headings (the
+#: ``field`` preset's 0.005 rad each: 0.0016 rad, 8 mm over a 5 m window, against 25 mm from one
+#: sample).
+ANCHOR_S = 1.0
+
+
+def fresh_mean(x: np.ndarray, fresh: np.ndarray, n: int) -> np.ndarray:
+    """Causal mean of ``x`` over the ticks of the last ``n`` where ``fresh`` is true; where none
+    is, the last such mean (0 before the first)."""
+    x = np.nan_to_num(np.asarray(x, dtype=float))
+    f = np.asarray(fresh, dtype=bool)
+    c = np.concatenate(([0.0], np.cumsum(np.where(f, x, 0.0))))
+    m = np.concatenate(([0], np.cumsum(f)))
+    k = np.arange(1, len(x) + 1)
+    lo = np.maximum(k - n, 0)
+    cnt = m[k] - m[lo]
+    out = np.where(cnt > 0, (c[k] - c[lo]) / np.maximum(cnt, 1), np.nan)
+    # hold the last defined mean across stretches without a fresh sample
+    idx = np.where(np.isfinite(out), np.arange(len(out)), -1)
+    idx = np.maximum.accumulate(idx)
+    return np.where(idx >= 0, out[np.maximum(idx, 0)], 0.0)
+
+
+def anchored_position(columns: Mapping[str, np.ndarray], extra: Mapping[str, np.ndarray],
+                      dt: float, horizon_s: float = POSE_HORIZON_S) -> tuple[np.ndarray, np.ndarray]:
+    """The position residuals over the bounded horizon, with the dead-reckoned displacement
+    turned to the measured heading at the window's start.
+
+    :func:`bounded_pose` compares the measured displacement over ``(t - H, t]`` with the
+    dead-reckoned one, ``D = dx_hat``, whose heading is the whole run's dead reckoning: its error
+    ``e_psi`` (the first heading measurement's noise, then the gyro's integrated noise and bias)
+    has no bound, and it turns ``D`` by ``e_psi``: ``|D| e_psi`` of position error, 5 m x 0.01
+    rad = 5 cm at 1 m/s after 90 s of the ``field`` gyro (measured), and growing with the run.
+    Here ``D`` is turned by ``delta``, the heading residual ``r_y.psi = psi_meas - psi_hat``
+    averaged over :data:`ANCHOR_S` before ``t - H`` on the ticks whose heading is a fresh sample
+    (``y.psi`` changed: a heading held between 10 Hz fixes lags by up to 0.1 s, 0.07 rad in a
+    0.7 rad/s turn, which over a 5 m window is 0.35 m; measured, averaging held values raised
+    the fault-free peak on the lawnmower from 0.13 m to 0.19 m): the displacement is then dead-reckoned from
+    the measured heading ``H`` ago with the gyro since, and its heading error is bounded like
+    the rest (``D = dy - dr`` from the recorded columns, ``x_hat = y - r``)::
+
+        r_H(t) = dy(t) - R(delta) (dy(t) - dr(t)),   d.(t) = .(t) - .(t - H)
+
+    ``delta = 0`` gives :func:`bounded_pose`. A heading-sensor offset ``f`` at ``t0`` enters
+    ``delta`` from ``t0 + H``: it then shows in the position signals as ``|D| f`` (the
+    displacement turned by the offset), after the heading residual has fired and the signature
+    has formed (:data:`ISOLATION_WINDOW_S` < ``H``).
+
+    Returns
+    -------
+    r_x, r_y : ndarray (N,)
+        Before ``H`` (and ``ANCHOR_S``), as :func:`bounded_pose` (relative to the start).
+    """
+    rx = np.nan_to_num(np.asarray(columns["r_y.x"], dtype=float))
+    ry = np.nan_to_num(np.asarray(columns["r_y.y"], dtype=float))
+    yx = np.nan_to_num(np.asarray(extra["y.x"], dtype=float))
+    yy = np.nan_to_num(np.asarray(extra["y.y"], dtype=float))
+    n = max(1, int(round(horizon_s / dt)))
+    dyx, dyy = bounded_pose(yx, dt, horizon_s), bounded_pose(yy, dt, horizon_s)
+    dx, dy = dyx - bounded_pose(rx, dt, horizon_s), dyy - bounded_pose(ry, dt, horizon_s)
+    ypsi = np.asarray(extra["y.psi"], dtype=float)
+    fresh = np.concatenate(([True], ypsi[1:] != ypsi[:-1]))
+    psi = fresh_mean(columns["r_y.psi"], fresh, max(1, int(round(ANCHOR_S / dt))))
+    delta = np.zeros(len(rx))
+    delta[n:] = psi[:-n]
+    c, s = np.cos(delta), np.sin(delta)
+    return dyx - (c * dx - s * dy), dyy - (s * dx + c * dy)
+
+
 def detection_signals(columns: Mapping[str, np.ndarray], dt: float,
-                      names: Sequence[str] = RESIDUALS) -> dict[str, np.ndarray]:
+                      names: Sequence[str] = RESIDUALS,
+                      extra: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """What the detector tests, per residual: the trailing mean (:data:`WINDOW_S`) of the
-    residual, the pose residuals over the bounded horizon (:func:`bounded_pose`)."""
+    residual, the pose residuals over the bounded horizon (:func:`bounded_pose`), the position
+    ones turned to the measured heading (:func:`anchored_position`) where ``extra`` holds the
+    measured position (:data:`POSITION_COLUMNS`)."""
     out = {}
+    anchored = None
+    if extra is not None and all(c in extra for c in POSITION_COLUMNS) and \
+            any(n in names for n in ("r_y.x", "r_y.y")):
+        anchored = dict(zip(("r_y.x", "r_y.y"), anchored_position(columns, extra, dt)))
     for n in names:
-        x = bounded_pose(columns[n], dt) if n in POSE_RESIDUALS else columns[n]
+        if anchored is not None and n in anchored:
+            x = anchored[n]
+        else:
+            x = bounded_pose(columns[n], dt) if n in POSE_RESIDUALS else columns[n]
         out[n] = trailing_mean(x, max(1, int(round(WINDOW_S[n] / dt))))
     return out
 
@@ -233,7 +315,7 @@ def normalised_signals(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ``(z, drift)``: also each residual's CUSUM drift per tick (:meth:`Normalisation.drift`)."""
     dt = float(t[1] - t[0])
     norm = normalisation or IDENTITY
-    sig = detection_signals(columns, dt, names)
+    sig = detection_signals(columns, dt, names, extra)
     ctx = context_index(extra, len(t), dt)
     z = {n: norm.normalise(n, sig[n], ctx) for n in names}
     if not with_drift:

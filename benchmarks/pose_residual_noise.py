@@ -5,12 +5,13 @@
 With the ``default`` and ``field`` sensors, GENISA starts each step from the target filter's
 surge speed (:mod:`analytic_model.targets`). The pose can be dead-reckoned along that estimate
 (what GENISA's step integrates) or along the measured velocities (what the onboard FDI does,
-:meth:`analytic_model.residuals.DriftBoundedGenerator.step_from`). For fault-free runs of 100 s on
+:meth:`analytic_model.residuals.DriftBoundedGenerator.step_from`), and the detector then turns
+the displacement to the measured heading (:func:`analytic_model.evaluation.anchored_position`). For fault-free runs of 100 s on
 held-out routes (the serpentine, the lawnmower, random-101..104) and seeds, this prints per preset
 and per velocity source the spread (standard deviation after the 5 s warm-up) and the peak of the
 detector's position signal (the 5 s bounded residual, 0.5 s trailing mean,
 :func:`analytic_model.evaluation.detection_signals`), and the worst 5 s mean surge-speed error of
-the filter and of the measurement against the truth. Nothing is fitted here. About 2 minutes.
+the filter and of the measurement against the truth. Nothing is fitted here. About 3 minutes.
 """
 
 from __future__ import annotations
@@ -32,16 +33,19 @@ ROUTES = ("paper-nominal", "lawnmower-nominal", "routes/random-101.toml",
           "routes/random-102.toml", "routes/random-103.toml", "routes/random-104.toml")
 
 
-def pose_signal(r, nu: np.ndarray) -> dict[str, np.ndarray]:
+def pose_signal(r, nu: np.ndarray, anchored: bool) -> dict[str, np.ndarray]:
     """The detector's x and y signals with the pose dead-reckoned along the velocities ``nu``
-    (straight lines between ticks, :func:`analytic_model.residuals.sensor_pose_step`)."""
+    (straight lines between ticks, :func:`analytic_model.residuals.sensor_pose_step`), with or
+    without the heading anchor (:func:`analytic_model.evaluation.anchored_position`)."""
     dt = r.scenario.control_period_s
     y0, y1 = nu[:-1], nu[1:]
     mid = 0.5 * (y0 + y1)
     stages = tuple(tuple(s[:, i] for i in range(3)) for s in (y0, mid, mid, y1))
     pose = batch.dead_reckon(r.y[0, 3:], stages, dt)
-    cols = {"r_y.x": r.y[:, 3] - pose[:, 0], "r_y.y": r.y[:, 4] - pose[:, 1]}
-    return detection_signals(cols, dt, ("r_y.x", "r_y.y"))
+    cols = {"r_y.x": r.y[:, 3] - pose[:, 0], "r_y.y": r.y[:, 4] - pose[:, 1],
+            "r_y.psi": r.y[:, 5] - pose[:, 2]}
+    extra = {"y.x": r.y[:, 3], "y.y": r.y[:, 4], "y.psi": r.y[:, 5]} if anchored else None
+    return detection_signals(cols, dt, ("r_y.x", "r_y.y"), extra)
 
 
 def main(argv=None) -> None:
@@ -49,7 +53,7 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102, 103])
     a = ap.parse_args(argv)
     for preset in ("default", "field"):
-        sig = {"filter": [], "measured": []}
+        sig = {"filter": [], "measured": [], "measured, heading-anchored": []}
         worst = {"filter": 0.0, "measured": 0.0}
         for route in ROUTES:
             for seed in a.seeds:
@@ -60,16 +64,20 @@ def main(argv=None) -> None:
                 k0 = int(round(WARMUP_S / dt))
                 nu, _ = estimate(r.y, r.y_aux[:, :2], dt, runner.target_filter(preset, dt))
                 w = int(round(5.0 / dt))
-                for name, v in (("filter", nu), ("measured", r.y[:, :3])):
-                    s = pose_signal(r, v)
+                for name, v, anch in (("filter", nu, False), ("measured", r.y[:, :3], False),
+                                       ("measured, heading-anchored", r.y[:, :3], True)):
+                    s = pose_signal(r, v, anch)
                     sig[name].append(np.concatenate([s["r_y.x"][k0:], s["r_y.y"][k0:]]))
-                    err = trailing_mean(v[:, 0] - r.x[:, 0], w)[k0:]
-                    worst[name] = max(worst[name], float(np.abs(err).max()))
-        for name in ("filter", "measured"):
+                    if name in worst:
+                        err = trailing_mean(v[:, 0] - r.x[:, 0], w)[k0:]
+                        worst[name] = max(worst[name], float(np.abs(err).max()))
+        for name in sig:
             allv = np.concatenate(sig[name])
-            print(f"{preset:8s} pose along the {name:8s} velocities: position signal spread "
-                  f"{allv.std():.4f} m, peak {np.abs(allv).max():.3f} m; worst 5 s mean surge "
-                  f"error {worst[name]:.4f} m/s ({len(sig[name])} runs)")
+            tail = (f"; worst 5 s mean surge error {worst[name]:.4f} m/s" if name in worst
+                    else " (the detector's signal)")
+            print(f"{preset:8s} pose along the {name} velocities: position signal spread "
+                  f"{allv.std():.4f} m, peak {np.abs(allv).max():.3f} m{tail} "
+                  f"({len(sig[name])} runs)")
 
 
 if __name__ == "__main__":

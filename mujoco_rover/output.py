@@ -159,7 +159,8 @@ def detector_columns(result: RunResult) -> dict[str, np.ndarray]:
 #: refine an input side to a motor or a wheel (:mod:`analytic_model.wheels`). ``extra["noise"]``
 #: names the sensor preset (the detector design is per preset).
 DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged", "u.left", "u.right",
-                                   "y.u", "y.r", "y.w_fl", "y.w_fr", "y.w_rl", "y.w_rr")
+                                   "y.u", "y.r", "y.x", "y.y", "y.psi", "y.w_fl", "y.w_fr", "y.w_rl",
+                                   "y.w_rr")
 
 
 def detector_extra(result: RunResult) -> dict:
@@ -167,7 +168,8 @@ def detector_extra(result: RunResult) -> dict:
     and the noise preset."""
     out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
     out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.u": result.y[:, 0],
-                "y.r": result.y[:, 2], "noise": result.scenario.noise})
+                "y.r": result.y[:, 2], "y.x": result.y[:, 3], "y.y": result.y[:, 4],
+                "y.psi": result.y[:, 5], "noise": result.scenario.noise})
     if result.y_aux is not None:
         out.update({f"y.{n}": result.y_aux[:, i] for i, n in enumerate(AUX_CHANNELS)
                     if n.startswith("w_")})

@@ -160,3 +160,53 @@ def test_design_meets_its_budget_on_its_own_runs_and_detects_a_shift():
     cols["r_y.u"] = cols["r_y.u"] + np.where(faulty.t >= 30.0, 0.2, 0.0)
     ev = evaluation.evaluate(cols, faulty.t, th, normalisation=norm, extra=faulty.extra)
     assert ev.fired_s["r_y.u"] is not None and 30.0 <= ev.fired_s["r_y.u"] < 32.0
+
+
+def _straight_drive(dt=0.01, T=60.0, speed=1.0, heading=0.3):
+    t = np.arange(0.0, T, dt)
+    x, y = speed * t * math.cos(heading), speed * t * math.sin(heading)
+    return t, x, y
+
+
+def test_anchored_position_removes_a_dead_reckoned_heading_error():
+    """A dead reckoning whose heading is off by e (0.02 rad, the first heading sample's error)
+    turns a 5 m displacement by e: the bounded residual shows |D| e = 0.1 m (to first order in
+    e), the heading-anchored one nothing (to rounding: the turn is undone exactly)."""
+    dt, e = 0.01, 0.02
+    t, x, y = _straight_drive(dt)
+    h = 0.3 + e
+    xh, yh = t * math.cos(h), t * math.sin(h)        # dead-reckoned with the heading error
+    cols = {"r_y.x": x - xh, "r_y.y": y - yh, "r_y.psi": np.full(len(t), -e)}
+    extra = {"y.x": x, "y.y": y, "y.psi": np.full(len(t), 0.3)}
+    k = int(30.0 / dt)
+    plain = math.hypot(evaluation.bounded_pose(cols["r_y.x"], dt)[k],
+                       evaluation.bounded_pose(cols["r_y.y"], dt)[k])
+    assert plain == pytest.approx(5.0 * e, rel=1e-3)
+    ax, ay = evaluation.anchored_position(cols, extra, dt)
+    assert max(abs(ax[k]), abs(ay[k])) < 1e-9
+
+
+def test_anchored_position_shows_a_heading_offset_after_the_horizon_only():
+    """A heading-sensor offset f = 0.2 rad at 30 s: the position signals stay at 0 for the
+    horizon (the signature forms on r_y.psi alone), then show the displacement turned by f,
+    2 |D| sin(f / 2) = 0.998 m for 5 m."""
+    dt, f, H = 0.01, 0.2, evaluation.POSE_HORIZON_S
+    t, x, y = _straight_drive(dt)
+    psi_meas = np.where(t >= 30.0, 0.3 + f, 0.3)
+    cols = {"r_y.x": np.zeros(len(t)), "r_y.y": np.zeros(len(t)),
+            "r_y.psi": psi_meas - 0.3}
+    extra = {"y.x": x, "y.y": y, "y.psi": psi_meas}
+    ax, ay = evaluation.anchored_position(cols, extra, dt)
+    before = (t >= 30.0) & (t < 30.0 + H)
+    assert np.abs(ax[before]).max() < 1e-9 and np.abs(ay[before]).max() < 1e-9
+    k = int((30.0 + H + evaluation.ANCHOR_S + 1.0) / dt)
+    assert math.hypot(ax[k], ay[k]) == pytest.approx(2 * 5.0 * math.sin(f / 2), rel=1e-6)
+
+
+def test_fresh_mean_reads_fresh_samples_only_and_holds_between():
+    x = np.array([1.0, 9.0, 9.0, 3.0, 9.0, 9.0, 9.0, 9.0])
+    fresh = np.array([True, False, False, True, False, False, False, False])
+    m = evaluation.fresh_mean(x, fresh, 4)
+    # ticks 0-3 see the fresh 1 (and 3 from tick 3); the window of 4 loses tick 0 at tick 4,
+    # keeps 3 to tick 6, then holds it
+    assert list(m) == [1.0, 1.0, 1.0, 2.0, 3.0, 3.0, 3.0, 3.0]
