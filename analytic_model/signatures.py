@@ -82,6 +82,9 @@ PRIMARY: frozenset[str] = frozenset({"fire", "step", "ramp"})
 #: Of the fraction of its level at the isolation time a smoothed residual must reach one second
 #: into its excursion to be a step (:func:`shape`): the decision tree's 60 %.
 STEP_FRACTION = 0.6
+#: An excursion starts where the residual passes this fraction of its value at the end of the
+#: isolation window (and half the isolation level): :func:`shape`.
+EXCURSION_FRACTION = 0.1
 
 
 @dataclass(frozen=True)
@@ -217,14 +220,19 @@ def shape(x: np.ndarray, level: float, k: int, dt: float) -> str:
     """``"ramp"`` if the smoothed, normalised residual ``x`` ramps rather than steps up to tick
     ``k``, else ``"step"``.
 
-    From the start of its last excursion beyond ``level / 2``, a step reaches its full level
-    within the smoothing window (1 s at most), a ramp (the dead-reckoned pose of a lying velocity
-    sensor) keeps growing: ramp if one second into the excursion the residual is still under
+    From the start of its last excursion beyond ``level / 2`` and beyond
+    :data:`EXCURSION_FRACTION` of its value at ``k``, a step reaches its full level within the
+    smoothing window (1 s at most), a ramp (the dead-reckoned pose of a lying velocity sensor)
+    keeps growing: ramp if one second into the excursion the residual is still under
     :data:`STEP_FRACTION` of its level at ``k``. (A residual not beyond ``level / 2`` at ``k``
-    is a step: it came and went.)
+    is a step: it came and went.) The second bound keeps the fault-free wander out of the
+    excursion: with ideal sensors the heading-anchored position signal's spread is 2 mm, so a
+    1 m step is 500 spreads, and the wander before it, beyond 2 spreads now and then, would
+    date the excursion's start seconds early and make the step look like a ramp (measured:
+    ``sensor.y=-1@30`` on the serpentine).
     """
     k = min(k, len(x) - 1)
-    above = np.abs(x[:k + 1]) > level / 2
+    above = np.abs(x[:k + 1]) > max(level / 2, EXCURSION_FRACTION * abs(x[k]))
     if not above[k]:
         return "step"
     below = np.flatnonzero(~above)

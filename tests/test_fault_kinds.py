@@ -74,15 +74,10 @@ _KNOWN: dict[str, tuple[tuple[tuple[str, str], ...], str]] = {
     "sensor.x:dropout@30": (_ALL, _SILENT_CHANNEL),
     "sensor.y:dropout@30": (_ALL, _SILENT_CHANNEL),
     "sensor.v:dropout@30": ((("lawnmower", "none"),), _SILENT_CHANNEL),
-    "sensor.v:stuck@30": ((("serpentine", "default"),), "the sway stuck near its true value "
-                                                        "(near 0): measured not detected"),
-    "motor.rl:resistance=2@30": ((("serpentine", "none"),), "a doubled winding resistance on "
-                                 "one of four motors moves r_u.left under its threshold within "
-                                 "the 30 s after the onset: measured not detected"),
-    "sensor.psi:stuck@30": ((("serpentine", "none"),), "a stuck heading ramps r_y.psi, and r_y.v "
-                            "fires with it (the rover steers on the held heading): no row "
-                            "explains both but sensor.r's (a gyro bias ramps the heading too), "
-                            "so not isolated with sensor.r the only candidate"),
+    "sensor.v:stuck@30": ((("serpentine", "default"), ("lawnmower", "none"),
+                           ("lawnmower", "default")),
+                          "the sway stuck near its true value (near 0): measured not detected "
+                          "(on the lawnmower since the thresholds' confidence bound)"),
 }
 #: (pattern, noise, spec) -> the measured reason (a strict xfail).
 KNOWN: dict[tuple[str, str, str], str] = {(p, n, spec): why for spec, (combos, why) in
