@@ -140,6 +140,10 @@ def bounded_pose(x: np.ndarray, dt: float, horizon_s: float = POSE_HORIZON_S) ->
     return out
 
 
+#: The key of ``extra`` that lists the channel residuals whose measurement is held between
+#: samples slower than the control rate (``r_y.u`` ... with the ``field`` GNSS at 10 Hz): the
+#: onboard side knows its sensors' rates, as its target filter does (:func:`_noise_kind`).
+HELD_KEY = "held_residuals"
 #: What the heading-anchored position signals read of ``extra`` (:func:`anchored_position`).
 POSITION_COLUMNS: tuple[str, ...] = ("y.x", "y.y", "y.psi")
 #: The heading anchor of :func:`anchored_position` is the heading residual's mean over this long
@@ -626,7 +630,9 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         magnitude = magnitude / size_gain[location]
     finding = Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res, kind)
     if sensor_noise is not None:
-        noise = _noise_kind(finding, columns, t, k_alarm, k0, ideal=sensor_noise == "none")
+        held = tuple((extra or {}).get(HELD_KEY, ()))
+        noise = _noise_kind(finding, columns, t, k_alarm, k0, ideal=sensor_noise == "none",
+                            held=held)
         if noise is not None:
             if noise.kind == "noise":
                 ev.findings.append(noise)
@@ -661,7 +667,7 @@ def _stopped_before(columns: Mapping[str, np.ndarray], monitored: Sequence[str],
 
 
 def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarray,
-                k_alarm: int, k0: int, ideal: bool) -> Finding | None:
+                k_alarm: int, k0: int, ideal: bool, held: Sequence[str] = ()) -> Finding | None:
     """The kinds the per-tick noise of the channel residuals tells
     (:func:`analytic_model.signatures.noisy_channels`), or None.
 
@@ -673,10 +679,13 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
     change's magnitude from the warm-up to the alarm, size the added standard deviation ``sqrt((s_after^2 - s_before^2) / 2)``
     (a difference of white noise has twice its variance). A sensor finding whose own channel's
     noise vanished (under :data:`~analytic_model.signatures.STUCK_RATIO`) is kind ``stuck``.
+    ``held``: the channel residuals whose measurement is held between samples taken less often
+    than every tick (:data:`HELD_KEY`); their tick-to-tick change is the model's between two
+    samples, not the sensor's noise, so neither kind is read on them.
     """
     from . import signatures
     dt = float(t[1] - t[0])
-    noisy = signatures.noisy_channels(columns, k_alarm, k0, dt, ideal)
+    noisy = signatures.noisy_channels(columns, k_alarm, k0, dt, ideal, held)
     if len(noisy) == 1:
         n = noisy[0]
         d = np.abs(np.diff(np.nan_to_num(np.asarray(columns[n], dtype=float))))
@@ -692,7 +701,8 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
         return Finding("sensor." + n.split(".")[1], float(t[k_on]), size, float(t[k_alarm]), n,
                        "noise")
     if not ideal and finding.location.startswith("sensor."):
-        own = signatures.noise_ratios(columns, k_alarm, k0, dt).get(finding.residual, float("nan"))
+        own = signatures.noise_ratios(columns, k_alarm, k0, dt, held).get(finding.residual,
+                                                                          float("nan"))
         if np.isfinite(own) and own < signatures.STUCK_RATIO:
             return Finding(finding.location, finding.onset_s, finding.magnitude,
                            finding.detected_s, finding.residual, "stuck")

@@ -500,12 +500,13 @@ def _mad(x: np.ndarray) -> float:
 
 
 def noisy_channels(columns: Mapping[str, np.ndarray], k_alarm: int, k0: int, dt: float,
-                   ideal: bool) -> list[str]:
+                   ideal: bool, held: Sequence[str] = ()) -> list[str]:
     """The channel residuals whose per-tick noise rose at the alarm: past
     :data:`NOISE_RATIO` of their own before it (noisy sensors), or past
-    :data:`IDEAL_NOISE_LEVEL` (``ideal``)."""
+    :data:`IDEAL_NOISE_LEVEL` (``ideal``); never one in ``held`` (a measurement held between
+    slower samples: :func:`noise_ratios`)."""
     if not ideal:
-        return [n for n, v in noise_ratios(columns, k_alarm, k0, dt).items()
+        return [n for n, v in noise_ratios(columns, k_alarm, k0, dt, held).items()
                 if np.isfinite(v) and v > NOISE_RATIO]
     post = slice(k_alarm, k_alarm + int(round(NOISE_POST_S / dt)))
     return [n for n in CHANNEL_RESIDUALS if n in columns
@@ -513,13 +514,18 @@ def noisy_channels(columns: Mapping[str, np.ndarray], k_alarm: int, k0: int, dt:
 
 
 def noise_ratios(columns: Mapping[str, np.ndarray], k_alarm: int, k0: int,
-                 dt: float) -> dict[str, float]:
+                 dt: float, held: Sequence[str] = ()) -> dict[str, float]:
     """Per channel residual, the robust spread of its tick-to-tick change over the
     :data:`NOISE_POST_S` from the alarm against that from the warm-up to
     :data:`NOISE_PRE_GAP_S` before the alarm (NaN where either stretch is shorter than 2 s).
 
     Only meaningful with noisy sensors: with ideal ones the spread before the fault is the
-    model's numerical residue and any ratio is large.
+    model's numerical residue and any ratio is large. NaN for the residuals in ``held``: a
+    measurement held between samples slower than the control rate changes once per sample, so
+    the robust spread of its tick-to-tick change is the model's, and any change of the motion
+    moves the ratio (measured with the ``field`` sensors: ``r_y.v``'s ratio passed
+    :data:`NOISE_RATIO` on input, pose-sensor and gyro faults, which were then read as a noisy
+    sway sensor).
     """
     hi = k_alarm - int(round(NOISE_PRE_GAP_S / dt))
     post = slice(k_alarm, k_alarm + int(round(NOISE_POST_S / dt)))
@@ -529,7 +535,7 @@ def noise_ratios(columns: Mapping[str, np.ndarray], k_alarm: int, k0: int,
         if n not in columns:
             continue
         d = np.diff(np.asarray(columns[n], dtype=float))
-        if hi - k0 < need or len(d[post]) < need:
+        if n in held or hi - k0 < need or len(d[post]) < need:
             out[n] = float("nan")
             continue
         before = _mad(d[k0:hi])

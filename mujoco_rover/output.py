@@ -19,8 +19,10 @@ from typing import Iterator
 
 import numpy as np
 
+from analytic_model.evaluation import HELD_KEY
+
 from .runner import RunResult
-from .sensors import AUX_CHANNELS
+from .sensors import AUX_CHANNELS, PRESETS
 
 SUMMARY_SCHEMA = "mujoco-rover.summary/1"
 
@@ -163,13 +165,25 @@ DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged", "u.le
                                    "y.w_rr")
 
 
+def held_residuals(noise: str, dt: float) -> tuple[str, ...]:
+    """The channel residuals whose sensor, under the preset ``noise``, is sampled less often
+    than every control tick (held between samples): what the detector's kinds must not read
+    tick by tick (``analytic_model.evaluation.HELD_KEY``)."""
+    preset = PRESETS.get(noise)
+    if preset is None:
+        return ()
+    return tuple(f"r_y.{c}" for c in ("u", "v", "r", "x", "y", "psi")
+                 if getattr(preset, c).period_ticks(dt) > 1)
+
+
 def detector_extra(result: RunResult) -> dict:
     """What a detector may read beside the residuals (:data:`DETECTOR_EXTRA`), those the run has,
     and the noise preset."""
     out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
     out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.u": result.y[:, 0],
                 "y.r": result.y[:, 2], "y.x": result.y[:, 3], "y.y": result.y[:, 4],
-                "y.psi": result.y[:, 5], "noise": result.scenario.noise})
+                "y.psi": result.y[:, 5], "noise": result.scenario.noise,
+                HELD_KEY: held_residuals(result.scenario.noise, result.scenario.control_period_s)})
     if result.y_aux is not None:
         out.update({f"y.{n}": result.y_aux[:, i] for i, n in enumerate(AUX_CHANNELS)
                     if n.startswith("w_")})

@@ -38,7 +38,7 @@ import numpy as np
 
 from analytic_model.detect import METHODS, Detector
 from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
-from analytic_model.evaluation import RESIDUALS
+from analytic_model.evaluation import HELD_KEY, RESIDUALS
 
 from .. import output
 from ..runner import RunResult
@@ -157,6 +157,7 @@ def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
     onsets = [float(f["onset_s"]) for f in diag.get("faults_injected", [])]
     extra = {n: col[n] for n in output.DETECTOR_EXTRA if n in col}
     extra["noise"] = (diag.get("evaluation") or {}).get("noise", "none")
+    extra[HELD_KEY] = output.held_residuals(extra["noise"], float(col["t"][1] - col["t"][0]))
     return {n: col[n] for n in RESIDUALS}, col["t"], extra, onsets
 
 
