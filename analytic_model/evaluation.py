@@ -71,6 +71,7 @@ WINDOW_S: dict[str, float] = {**{n: 1.0 for n in INPUT_RESIDUALS + VELOCITY_RESI
                               **{n: 0.5 for n in POSE_RESIDUALS}}
 PERSISTENCE_S = 0.5          #: isolation: an input residual's two views agree this long, s
 WARMUP_S = 5.0               #: start-up transient ignored by the design and the detection, s
+ISOLATION_WAIT_S = 1.5     #: isolation: how much longer an unisolated signature may wait, s
 ISOLATION_WINDOW_S = 3.0     #: residuals firing this soon after the first alarm form the signature
 ONSET_LOOKBACK_S = 6.0       #: change-point search reaches this far back from the alarm, s
 MAGNITUDE_WINDOW_S = 8.0     #: magnitude averaged up to this long after the alarm, s (turn artefacts
@@ -574,8 +575,21 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     kind = "unknown"
     if isolate is None:
         from . import signatures
-        m = signatures.match(signatures.TABLE.restrict(monitored),
-                             signatures.observe(sig, rel, s_iso, k_iso, dt, zt))
+        table = signatures.TABLE.restrict(monitored)
+        m = signatures.match(table, signatures.observe(sig, rel, s_iso, k_iso, dt, zt))
+        # Not isolated at the window's end: wait, up to ISOLATION_WAIT_S more, for the residuals
+        # still on their way (a gyro bias in a turn: r_y.r's CUSUM takes 3.0-3.7 s, measured),
+        # and isolate at the first later window whose signature one row explains.
+        step = int(round(0.5 / dt))
+        for k_try in range(k_iso + step, k_iso + int(round(ISOLATION_WAIT_S / dt)) + 1, step):
+            if m.location is not None or k_try >= len(t):
+                break
+            sig_t = [n for n in monitored if n in iso_k and iso_k[n] <= k_try]
+            rel_t = {n: float(np.abs(s_iso[n][k_try]) / ISOLATION_Z) for n in sig_t}
+            m_t = signatures.match(table, signatures.observe(sig_t, rel_t, s_iso, k_try, dt, zt))
+            if m_t.location is not None:
+                m, k_iso, sig, rel = m_t, k_try, sig_t, rel_t
+                ev.signature = sig
         location, candidates, kind = m.location, list(m.candidates), m.kind
     else:
         out = isolate(sig, rel, s_iso, k_iso, dt, zt, columns)

@@ -374,8 +374,11 @@ def _velocity_rows(c: str) -> list[Row]:
     # speed or sway bias ramps the position; the heading is dead-reckoned from the gyro alone,
     # so only a gyro bias ramps it (a speed bias may move it as a step artefact of the
     # controller's reaction); the gyro bias also rotates the displacement, so x and y follow.
+    # The position signals are turned to the measured heading H ago
+    # (analytic_model.evaluation.anchored_position), so a gyro bias shows in them only as the
+    # heading error gathered within the window: its shape there follows the route, "any".
     pose = (dict(x="ramp", y="ramp", psi="step") if c != "r"
-            else dict(x="ramp", y="ramp", psi="ramp"))
+            else dict(x="any", y="any", psi="ramp"))
     pose_e = {_X: pose["x"], _Y: pose["y"], _PSI: pose["psi"]}
     vel = {n: "any" for n in VELOCITY_RESIDUALS}
     vel[res] = "fire"

@@ -211,3 +211,17 @@ def test_input_fault_on_a_long_straight_leg_is_not_blamed_on_the_speed_sensor():
     assert all(f["location"] == "input.left" for f in d["diagnosis"]), d["diagnosis"]
     if not d["diagnosis"]:
         assert "input.left" in d["isolation"]["candidates"]
+
+
+@pytest.mark.slow
+def test_a_signature_completed_after_the_window_is_isolated():
+    """sensor.r=0.1@40 on the serpentine with default noise (seed 201): the heading residual
+    raises the alarm at 40.63 s, in a turn, and the yaw-rate residual fires 3.04 s later, just
+    past the 3 s window (measured); with nothing consistent at 3 s the isolation waits up to
+    1.5 s more, and isolates sensor.r then."""
+    s = scenario.bundled("paper-nominal").replace(
+        noise="default", seed=201, duration_s=60.0, faults=(FaultSpec("sensor.r", 0.1, 40.0),))
+    d = _diagnose(s)
+    assert [f["location"] for f in d["diagnosis"]] == ["sensor.r"], (d["signature"], d["isolation"])
+    assert abs(d["diagnosis"][0]["onset_s"] - 40.0) <= 1.0
+    assert d["diagnosis"][0]["magnitude"] == pytest.approx(0.1, rel=0.2)
