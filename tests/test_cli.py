@@ -260,7 +260,7 @@ def test_paper_writes_its_folder_and_replaces_it(capsys, tmp_path, monkeypatch):
     for n in paper.SCENARIOS:
         assert {p.name for p in (out / n).iterdir()} <= output.RUN_FILES
     cap = capsys.readouterr()
-    assert "paper-sensor-fault: alarm at 30.12 s; diagnosed sensor.x -1.00 @ 30.00 s" in cap.out
+    assert "paper-sensor-fault: alarm at 30.10 s; diagnosed sensor.x -1.00 @ 30.00 s" in cap.out
     assert not [line for line in cap.out.splitlines() if "warning" in line.lower()], cap.out
     assert _not_the_version_warning(cap.err.splitlines()) == [], cap.err   # and no bar
     report = (out / "report.md").read_text()
@@ -301,7 +301,7 @@ def test_video_flags_need_video(capsys, tmp_path):
 def test_run_prints_the_verdict(capsys, tmp_path):
     assert main(["run", "paper-sensor-fault", "--duration", "35", "--no-plots",
                  "--out", str(tmp_path / "r")]) == 0
-    assert "paper-sensor-fault: alarm at 30.12 s; diagnosed sensor.x -1.00 @ 30.00 s" in \
+    assert "paper-sensor-fault: alarm at 30.10 s; diagnosed sensor.x -1.00 @ 30.00 s" in \
         capsys.readouterr().out
 
 
