@@ -355,11 +355,32 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
             submit_next()
     except KeyboardInterrupt:
         out.interrupted = True
+        _quiet(client, local=cluster is not None)
     finally:
         bar.close()
         _close(client, cluster)
         out.wall_s = time.perf_counter() - t0
     return out
+
+
+def _quiet_logs() -> None:
+    """Only critical messages from distributed from now on (run where it is called)."""
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+
+
+def _quiet(client, local: bool) -> None:
+    """After Ctrl-C: silence distributed in the driver (its nannies) and, for a local cluster,
+    in its workers before it closes. Closing the scheduler under a worker whose heartbeat is in
+    flight makes the worker log a CommClosedError with its traceback on the terminal (seen on
+    the interrupted-campaign test), after the one line the interruption owes the user. A
+    ``--scheduler`` cluster's workers are the user's and keep their logging."""
+    _quiet_logs()
+    if not local:
+        return
+    try:
+        client.run(_quiet_logs)
+    except BaseException:            # a second Ctrl-C, or workers already gone
+        pass
 
 
 def _close(client, cluster) -> None:
