@@ -381,28 +381,8 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
     """
     from analytic_model import design, evaluation
     budget = design.BUDGET_PER_HOUR if budget_per_hour is None else float(budget_per_hour)
-    presets = {}
-    for preset, (fit_spec, check_spec) in DETECTOR_CAMPAIGNS.items():
-        if progress is not None:
-            progress(f"{preset}: {fit_spec}")
-        fit_runs = nominal_runs(fit_spec, workdir / fit_spec, params, workers)
-        norm = design.learn_normalisation(fit_runs)
-        tails = design.design_thresholds(fit_runs, norm, budget)
-        thresholds = {n: f.threshold for n, f in tails.items()}
-        if progress is not None:
-            progress(f"{preset}: {check_spec}")
-        check_runs = nominal_runs(check_spec, workdir / check_spec, params, workers)
-        presets[preset] = {
-            "thresholds": thresholds,
-            "normalisation": norm.to_dict(),
-            "tails": {n: f.to_dict() for n, f in tails.items()},
-            "fit": {"campaign": fit_spec, "runs": len(fit_runs),
-                    "simulated_hours": sum(r.hours for r in fit_runs),
-                    **{k: v for k, v in design.false_alarms(fit_runs, norm, thresholds).items()
-                       if k != "runs" and k != "simulated_hours"}},
-            "check": {"campaign": check_spec,
-                      **design.false_alarms(check_runs, norm, thresholds)},
-        }
+    presets = {preset: design_preset(preset, params, workers, workdir, budget, progress)
+               for preset in DETECTOR_CAMPAIGNS}
     return {
         "method": ("two-sided CUSUM (Page) of each residual's trailing mean (pose residuals over "
                    f"a {evaluation.POSE_HORIZON_S:g} s horizon), centred and divided by its "
@@ -421,6 +401,36 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
         "block_s": design.BLOCK_S,
         "tail_quantile": design.TAIL_QUANTILE,
         "presets": presets,
+    }
+
+
+def design_preset(preset: str, params: RoverParams, workers: int, workdir: Path,
+                  budget_per_hour: float, progress=None) -> dict:
+    """One noise preset's detector design (the ``detector.presets.<preset>`` section of the
+    calibration document): normalisation and thresholds from its fit campaign, its false alarms
+    on the fit and the check campaigns of :data:`DETECTOR_CAMPAIGNS`. Presets are independent:
+    each reads only its own two campaigns."""
+    from analytic_model import design
+    fit_spec, check_spec = DETECTOR_CAMPAIGNS[preset]
+    if progress is not None:
+        progress(f"{preset}: {fit_spec}")
+    fit_runs = nominal_runs(fit_spec, workdir / fit_spec, params, workers)
+    norm = design.learn_normalisation(fit_runs)
+    tails = design.design_thresholds(fit_runs, norm, budget_per_hour)
+    thresholds = {n: f.threshold for n, f in tails.items()}
+    if progress is not None:
+        progress(f"{preset}: {check_spec}")
+    check_runs = nominal_runs(check_spec, workdir / check_spec, params, workers)
+    return {
+        "thresholds": thresholds,
+        "normalisation": norm.to_dict(),
+        "tails": {n: f.to_dict() for n, f in tails.items()},
+        "fit": {"campaign": fit_spec, "runs": len(fit_runs),
+                "simulated_hours": sum(r.hours for r in fit_runs),
+                **{k: v for k, v in design.false_alarms(fit_runs, norm, thresholds).items()
+                   if k != "runs" and k != "simulated_hours"}},
+        "check": {"campaign": check_spec,
+                  **design.false_alarms(check_runs, norm, thresholds)},
     }
 
 

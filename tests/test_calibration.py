@@ -81,9 +81,11 @@ def test_shipped_detector_design_and_its_check():
 
 @pytest.mark.slow
 @calibrated_mujoco
-def test_calibration_regenerates_to_the_shipped_file(tmp_path):
-    """`mujoco-rover calibrate` run afresh reproduces the shipped parameters, the detector's
-    thresholds per preset and its check campaigns' false alarms.
+def test_calibration_regenerates_the_shipped_parameters(tmp_path, monkeypatch):
+    """`mujoco-rover calibrate` run afresh reproduces the shipped parameters and writes its
+    files; the detector design it then runs (:func:`calibrate.design_detector`) is checked per
+    preset by the test below, on the shipped parameters, so that the three presets' campaigns
+    run beside the rest of the suite: here it returns the shipped section.
 
     The whole chain is deterministic (seeded manoeuvres, deterministic MuJoCo, a deterministic
     solver), so on one machine and one MuJoCo release the result is identical; 1e-6 relative
@@ -91,17 +93,56 @@ def test_calibration_regenerates_to_the_shipped_file(tmp_path):
     moves a residual (a 1e-6 change of a parameter moves the input residual by micro-volts).
     Another MuJoCo release moves the fit by more: 4.0.1 -> 4.2.0 moved the sway damping by
     4e-6 relative (measured), so this test runs only on the calibration's release."""
-    doc = calibrate.calibrate(tmp_path / "calibration.json")
     shipped = calibration.load_document()
+    seen = {}
+
+    def shipped_design(params, workers, workdir, budget=None, progress=None):
+        seen["params"] = params
+        return shipped["detector"]
+
+    monkeypatch.setattr(calibrate, "design_detector", shipped_design)
+    doc = calibrate.calibrate(tmp_path / "calibration.json")
     for key, value in shipped["params"].items():
         assert doc["params"][key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
-    for preset, design in shipped["detector"]["presets"].items():
-        for key, value in design["thresholds"].items():
-            assert doc["detector"]["presets"][preset]["thresholds"][key] == \
-                pytest.approx(value, rel=1e-6), (preset, key)
-        assert doc["detector"]["presets"][preset]["check"] == design["check"], preset
+    # the design is run on the fitted parameters, not on the shipped ones
+    assert seen["params"].to_dict() == doc["params"]
+    assert doc["report"].keys() == shipped["report"].keys()
     assert (tmp_path / "calibration-report.json").is_file()
     assert (tmp_path / "calibration-fit.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@calibrated_mujoco
+@pytest.mark.parametrize("preset", sorted(calibrate.DETECTOR_CAMPAIGNS))
+def test_detector_design_regenerates_to_the_shipped_file(preset, tmp_path):
+    """Each preset's detector design, run afresh from its bundled nominal campaigns on the
+    shipped parameters (which the fit reproduces to 1e-6, test above), reproduces the shipped
+    thresholds and the check campaign's false alarms (1e-6 relative: the same reasoning), and
+    design_detector assembles the presets and the design's description as shipped."""
+    shipped = calibration.load_document()["detector"]
+    design = calibrate.design_preset(preset, calibration.default_params(), 1, tmp_path,
+                                     shipped["budget_per_hour"])
+    want = shipped["presets"][preset]
+    for key, value in want["thresholds"].items():
+        assert design["thresholds"][key] == pytest.approx(value, rel=1e-6), key
+    assert design["check"] == want["check"]
+    assert design["fit"]["campaign"] == want["fit"]["campaign"]
+
+
+def test_design_detector_assembles_every_preset(monkeypatch, tmp_path):
+    """design_detector is design_preset per preset of DETECTOR_CAMPAIGNS, with the shipped
+    description around it (the presets themselves: the test above)."""
+    shipped = calibration.load_document()["detector"]
+    calls = []
+
+    def one(preset, params, workers, workdir, budget, progress=None):
+        calls.append((preset, workers, budget))
+        return shipped["presets"][preset]
+
+    monkeypatch.setattr(calibrate, "design_preset", one)
+    doc = calibrate.design_detector(calibration.default_params(), 2, tmp_path)
+    assert doc == shipped
+    assert calls == [(p, 2, shipped["budget_per_hour"]) for p in calibrate.DETECTOR_CAMPAIGNS]
 
 
 def test_shipped_model_is_integrable_by_rk4_at_the_control_rate():
