@@ -466,6 +466,8 @@ def echo(columns, t, thresholds, *, extra=None):
 def test_a_user_detector_is_scored_beside_the_three(tmp_path, capsys, monkeypatch):
     (tmp_path / "my_detector.py").write_text(DETECTOR)
     monkeypatch.syspath_prepend(str(tmp_path))     # spawned workers inherit sys.path
+    # this file's module, not one another test imported under the same name in this process
+    monkeypatch.delitem(sys.modules, "my_detector", raising=False)
     path = tmp_path / "small.toml"
     path.write_text(SMALL.replace("sensor.u", "input.right").replace("1e308", "-1.0"))
     out = tmp_path / "out"
