@@ -308,12 +308,14 @@ def plot_detection_probability(metrics: Mapping, rows: list[Mapping], path: Path
 def plot_roc(metrics: Mapping, path: Path) -> None:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4.5), dpi=100, layout="constrained")
+    drawn = 0
     for i, m in enumerate(metrics["methods"]):
         r = metrics["roc"][m]
         pts = [(f, d, c) for f, d, c in zip(r["false_alarm_rate"], r["detection_rate"], r["scales"])
                if f is not None and d is not None]
         if not pts:
             continue
+        drawn += 1
         f, d, c = zip(*pts)
         ax.plot(f, d, marker=".", color=f"C{i}", label=m)
         for fx, dx, cx in pts:
@@ -325,7 +327,12 @@ def plot_roc(metrics: Mapping, path: Path) -> None:
     ax.set_ylabel("detection rate (faulty runs, alarm at or after the onset)")
     ax.set_title("ROC: thresholds x 0.5 ... 3 (circle: x 1)", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if drawn:
+        ax.legend(fontsize=8)
+    else:
+        # a campaign without fault-free runs (or without faulty ones) has no ROC point
+        ax.text(0.5, 0.5, "no curve: the campaign needs fault-free and faulty runs",
+                ha="center", va="center", fontsize=9, transform=ax.transAxes)
     _save(fig, path)
 
 
