@@ -40,7 +40,9 @@ the window from :data:`ONSET_LOOKBACK_S` before the alarm (and at most 1 s befor
 last reset) to the alarm, the split that best separates two constant means (least squares, the
 Gaussian GLR for a step of unknown size and time), or the last reset of the first alarm's CUSUM
 where that is earlier; the magnitude is the mean of that residual from the onset to :data:`MAGNITUDE_WINDOW_S`
-after that residual fired. When the ``genisa.yaw_stuck`` flags are given (and some step is
+after that residual fired. A gyro bias with the heading residual in its signature is timed and
+sized from the heading residual's ramp instead (:func:`hinge`: it ramps at ``-b`` from the onset
+for ``H`` s, while ``r_y.r`` carries ``b`` plus the turns' model mismatch). When the ``genisa.yaw_stuck`` flags are given (and some step is
 stuck): an input residual joins the signature once its trailing mean and its mean over the
 last non-stuck steps after the warm-up (:func:`observed_mean`) have both been beyond the
 threshold together for the persistence time (on a straight stretch each side shows half of a
@@ -444,6 +446,26 @@ def change_point(x: np.ndarray) -> int:
     return int(np.argmax(gain[1:-1]) + 2)
 
 
+def hinge(x: np.ndarray) -> tuple[int, float]:
+    """The ramp start ``k`` and slope ``a`` (per sample) of ``x ~ a max(0, i - k)`` with the
+    least squared error: the Gaussian GLR for a ramp of unknown slope and start (a gyro bias
+    ``b`` makes the heading residual ``r_y.psi`` ramp at ``-b`` from its onset for ``H`` s)."""
+    n = len(x)
+    if n < 4:
+        return 0, 0.0
+    i = np.arange(n, dtype=float)
+    # For a start k: sum_{i>=k} x_i (i - k) and sum_{i>=k} (i - k)^2, from reverse cumsums.
+    sx = np.cumsum(x[::-1])[::-1]
+    six = np.cumsum((i * x)[::-1])[::-1]
+    m = n - i                                    # samples from k on
+    sxt = six - i * sx
+    stt = (m - 1) * m * (2 * m - 1) / 6.0        # sum of 0^2 .. (m-1)^2
+    ok = stt > 0
+    gain = np.where(ok, sxt**2 / np.where(ok, stt, 1.0), -np.inf)
+    k = int(np.argmax(gain[: n - 2]))
+    return k, float(sxt[k] / stt[k])
+
+
 def observed_mean(x: np.ndarray, stuck: np.ndarray, n: int, k0: int = 0) -> np.ndarray:
     """Causal mean of the last ``n`` samples of ``x`` taken where ``stuck`` is false, from tick
     ``k0`` on.
@@ -576,7 +598,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     if isolate is None:
         from . import signatures
         table = signatures.TABLE.restrict(monitored)
-        m = signatures.match(table, signatures.observe(sig, rel, s_iso, k_iso, dt, zt))
+        m = signatures.match(table, signatures.observe(sig, rel, s_iso, k_iso, dt, zt, iso_k))
         # Not isolated at the window's end: wait, up to ISOLATION_WAIT_S more, for the residuals
         # still on their way (a gyro bias in a turn: r_y.r's CUSUM takes 3.0-3.7 s, measured),
         # and isolate at the first later window whose signature one row explains.
@@ -586,7 +608,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 break
             sig_t = [n for n in monitored if n in iso_k and iso_k[n] <= k_try]
             rel_t = {n: float(np.abs(s_iso[n][k_try]) / ISOLATION_Z) for n in sig_t}
-            m_t = signatures.match(table, signatures.observe(sig_t, rel_t, s_iso, k_try, dt, zt))
+            m_t = signatures.match(table, signatures.observe(sig_t, rel_t, s_iso, k_try, dt, zt,
+                                                                    iso_k))
             if m_t.location is not None:
                 m, k_iso, sig, rel = m_t, k_try, sig_t, rel_t
                 ev.signature = sig
@@ -640,13 +663,27 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             # on the serpentine: r_y.psi's ramp resets at 30.49 s, r_y.r's change point 31.94 s).
             k_on = reset_k[first]
         magnitude = x[k_on:hi].mean() if hi > k_on else x[k_on]
+        if location == "sensor.r" and "r_y.psi" in sig:
+            # A gyro bias b ramps the dead-reckoned heading's residual at -b for H seconds
+            # from its onset, whatever the route; r_y.r carries b plus the turns' model
+            # mismatch (0.044 rad/s mean for b = 0.03 on the serpentine, measured). Onset and
+            # size from the ramp, where the heading residual is in the signature: the hinge
+            # fit from the look-back to the signature's window end, then again over at most H
+            # from the ramp's start.
+            psi = np.nan_to_num(np.asarray(columns["r_y.psi"], dtype=float))
+            lo_p = max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt)))
+            hi_p = min(len(psi), k_alarm + int(round(ISOLATION_WINDOW_S / dt)) + 1)
+            k_h, _ = hinge(psi[lo_p:hi_p])
+            hi_p = min(hi_p, lo_p + k_h + int(round(POSE_HORIZON_S / dt)))
+            k_h, slope = hinge(psi[lo_p:hi_p])
+            k_on, magnitude = lo_p + k_h, -slope / dt
     if size_gain is not None and location in size_gain:
         magnitude = magnitude / size_gain[location]
     finding = Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res, kind)
     if sensor_noise is not None:
         held = tuple((extra or {}).get(HELD_KEY, ()))
         noise = _noise_kind(finding, columns, t, k_alarm, k0, ideal=sensor_noise == "none",
-                            held=held)
+                            held=held, extra=extra)
         if noise is not None:
             if noise.kind == "noise":
                 ev.findings.append(noise)
@@ -680,8 +717,15 @@ def _stopped_before(columns: Mapping[str, np.ndarray], monitored: Sequence[str],
     return best
 
 
+#: Kind ``stuck`` where the detector reads the measurement itself (``extra["y.<c>"]``): at
+#: least this fraction of its tick-to-tick changes after the alarm are exactly 0 (a stuck sensor
+#: repeats its latched value; noise alone never repeats a float).
+STUCK_REPEAT = 0.9
+
+
 def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarray,
-                k_alarm: int, k0: int, ideal: bool, held: Sequence[str] = ()) -> Finding | None:
+                k_alarm: int, k0: int, ideal: bool, held: Sequence[str] = (),
+                extra: Mapping[str, np.ndarray] | None = None) -> Finding | None:
     """The kinds the per-tick noise of the channel residuals tells
     (:func:`analytic_model.signatures.noisy_channels`), or None.
 
@@ -695,7 +739,8 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
     noise vanished (under :data:`~analytic_model.signatures.STUCK_RATIO`) is kind ``stuck``.
     ``held``: the channel residuals whose measurement is held between samples taken less often
     than every tick (:data:`HELD_KEY`); their tick-to-tick change is the model's between two
-    samples, not the sensor's noise, so neither kind is read on them.
+    samples, not the sensor's noise, so neither kind is read on them. Where ``extra`` holds the
+    measurement ``y.<c>``, ``stuck`` also needs it to repeat (:data:`STUCK_REPEAT`).
     """
     from . import signatures
     dt = float(t[1] - t[0])
@@ -717,6 +762,16 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
     if not ideal and finding.location.startswith("sensor."):
         own = signatures.noise_ratios(columns, k_alarm, k0, dt, held).get(finding.residual,
                                                                           float("nan"))
+        y = (extra or {}).get("y." + finding.location.split(".")[1])
+        if y is not None:
+            # A stuck sensor repeats one value: where the detector reads the measurement, it
+            # must stand still, not merely the residual's noise drop (a 0.1 rad/s gyro bias on
+            # random-103 with default noise: r_y.r's tick-to-tick spread fell to 0.2 of the
+            # turns' before it, and the bias was read as stuck).
+            post = np.diff(np.asarray(y, dtype=float))[
+                k_alarm:k_alarm + int(round(signatures.NOISE_POST_S / dt))]
+            if len(post) and np.mean(post == 0.0) < STUCK_REPEAT:
+                own = float("nan")
         if np.isfinite(own) and own < signatures.STUCK_RATIO:
             return Finding(finding.location, finding.onset_s, finding.magnitude,
                            finding.detected_s, finding.residual, "stuck")
@@ -750,7 +805,13 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
             ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
                              + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
             return True
-    evidence = wheels.relative_speed_change(extra, t, onset_s)
+    # A gyro-bias finding is checked on the straights of the gyro it claims, corrected by its
+    # size (uncorrected, the biased gyro picks turns as straights: measured, a 0.1 rad/s bias
+    # on random-102 and random-103 with default noise moved the front-rear difference past the
+    # threshold and was withdrawn).
+    bias = (finding.magnitude if finding is not None and finding.location == "sensor.r"
+            and finding.magnitude is not None and np.isfinite(finding.magnitude) else 0.0)
+    evidence = wheels.relative_speed_change(extra, t, onset_s, yaw_bias=bias)
     if evidence is None:
         return False
     if not evidence.changed:

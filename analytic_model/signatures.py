@@ -14,23 +14,31 @@ Per residual, a row holds one of
     the residual does not respond to the fault: if it fired, the row is inconsistent;
 ``any``
     it may respond (a secondary effect, e.g. the controller's reaction): firing or not, any shape;
+``late``
+    it may respond through the closed loop only, after the fault has shown: firing or not, any
+    shape, but not before the row's carrier residual (a position-sensor fault makes the guidance
+    steer toward the false position, and the manoeuvre may fire ``r_u`` seconds later);
 ``step`` / ``ramp``
     it responds with that shape (read by :func:`shape`: a step reaches its level within the
-    smoothing window, a ramp keeps growing); if it fired with the other shape, the row is
-    inconsistent;
+    smoothing window, a ramp keeps growing; ``r_y.x`` and ``r_y.y`` are one planar signal and
+    share the shape of the larger where both fired); if it fired with the other shape, the row
+    is inconsistent;
 ``fire``
     it responds, shape not predicted.
 
 ``step``, ``ramp`` and ``fire`` are the row's *primary* responses. ``needs`` lists groups of
 residuals of which at least one per group must have fired (e.g. "the velocity residual, and a
 pose residual"); ``signs`` relates the signs of two residuals (``+1`` the same, ``-1``
-opposite), read at the end of the isolation window.
+opposite), read at the end of the isolation window; ``dominant`` bounds one residual by another
+whether it fired or not (a fault on one side: the other side's input residual, read in the
+faulty side's sign, stays under half of it).
 
 The matcher (:func:`match`), in order
 -------------------------------------
 1. **Consistent rows**: every group of ``needs`` has fired, every fired residual has a non-``0``
-   entry with an agreeing shape, the ``signs`` hold (a sign relation between residuals that
-   did not both fire is not checked).
+   entry with an agreeing shape (a ``late`` one not before the row's carrier), the ``signs``
+   hold (a sign relation between residuals that did not both fire is not checked), and so does
+   ``dominant``.
 2. **Specificity**: of the consistent rows, keep those with the most fired residuals among their
    primary responses (a row that predicts what fired beats one that merely tolerates it: both
    input residuals and ``r_y.u`` are ``sensor.u``, which predicts all three, rather than an input,
@@ -68,7 +76,7 @@ This module never imports mujoco.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -77,7 +85,7 @@ from .evaluation import (INPUT_RESIDUALS, LOCATION_RESIDUAL, POSE_RESIDUALS, RES
                          VELOCITY_RESIDUALS)
 
 #: The entries a row may hold per residual (module docstring).
-ENTRIES: tuple[str, ...] = ("0", "any", "fire", "step", "ramp")
+ENTRIES: tuple[str, ...] = ("0", "any", "late", "fire", "step", "ramp")
 PRIMARY: frozenset[str] = frozenset({"fire", "step", "ramp"})
 #: Of the fraction of its level at the isolation time a smoothed residual must reach one second
 #: into its excursion to be a step (:func:`shape`): the decision tree's 60 %.
@@ -112,6 +120,10 @@ class Row:
         of the location).
     unless_monitored : tuple of str
         The row stands in for these residuals: a detector that reads any of them drops it.
+    dominant : tuple of (str, str, float)
+        ``(a, b, rho)``: ``b``'s isolation-view value, read in ``a``'s sign, stays under ``rho``
+        times ``a``'s size, whether ``b`` fired or not (a fault on one side: the other side's
+        input residual as large and of the same sign is a common cause).
     note : str
         Why, for the documentation.
     """
@@ -124,6 +136,7 @@ class Row:
     priority: int = 0
     carrier: str | None = None
     unless_monitored: tuple[str, ...] = ()
+    dominant: tuple[tuple[str, str, float], ...] = ()
     note: str = ""
 
     def __post_init__(self) -> None:
@@ -154,12 +167,20 @@ class Observation:
     rel : mapping of residual -> float
         Per fired residual, its normalised signal's size at the end of the window relative to the
         isolation level.
+    joined : mapping of residual -> int
+        Per fired residual, the tick it joined the signature (``late`` entries compare them;
+        absent: ``late`` reads as ``any``).
+    value : mapping of residual -> float
+        Per monitored residual, fired or not, its signed normalised isolation-view signal at
+        the end of the window (a row's ``dominant`` reads it; absent: not checked).
     """
 
     fired: tuple[str, ...]
     shape: Mapping[str, str]
     sign: Mapping[str, int]
     rel: Mapping[str, float]
+    joined: Mapping[str, int] = field(default_factory=dict)
+    value: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -209,7 +230,9 @@ class Table:
             out.append(Row(r.location, r.kinds, {n: e for n, e in r.response.items() if n in mon},
                            needs,
                            tuple(s for s in r.signs if s[0] in mon and s[1] in mon),
-                           r.priority, r.carrier, r.unless_monitored, r.note))
+                           r.priority, r.carrier, r.unless_monitored,
+                           tuple(d for d in r.dominant if d[0] in mon and d[1] in mon),
+                           r.note))
         return Table(tuple(out), tuple(n for n in RESIDUALS if n in mon))
 
     def locations(self) -> tuple[str, ...]:
@@ -242,13 +265,26 @@ def shape(x: np.ndarray, level: float, k: int, dt: float) -> str:
 
 
 def observe(sig: Sequence[str], rel: Mapping[str, float], s: Mapping[str, np.ndarray], k: int,
-            dt: float, level: Mapping[str, float]) -> Observation:
+            dt: float, level: Mapping[str, float],
+            joined: Mapping[str, int] | None = None) -> Observation:
     """The :class:`Observation` of the signature ``sig`` from the normalised signals ``s`` at
-    the end of the isolation window ``k`` (``level``: the isolation level per residual)."""
+    the end of the isolation window ``k`` (``level``: the isolation level per residual;
+    ``joined``: the tick each residual joined the signature)."""
     j = {n: min(k, len(s[n]) - 1) for n in sig}
-    return Observation(tuple(sig), {n: shape(s[n], level[n], k, dt) for n in sig},
+    shapes = {n: shape(s[n], level[n], k, dt) for n in sig}
+    if _X in shapes and _Y in shapes:
+        # One planar position signal: its components share the shape of the larger. A velocity
+        # bias's dead-reckoned error grows along a direction that turns with the heading, so
+        # its smaller component can rise and fall like a step (measured: sensor.v=+-0.2 on
+        # random-104, r_y.y a ramp at 69 levels, r_y.x a "step" at 28).
+        big = _X if abs(rel[_X]) >= abs(rel[_Y]) else _Y
+        shapes[_X] = shapes[_Y] = shapes[big]
+    return Observation(tuple(sig), shapes,
                        {n: 1 if s[n][j[n]] >= 0 else -1 for n in sig},
-                       {n: float(rel[n]) for n in sig})
+                       {n: float(rel[n]) for n in sig},
+                       {n: int(joined[n]) for n in sig if joined and n in joined},
+                       {n: float(np.nan_to_num(x[min(k, len(x) - 1)])) for n, x in s.items()
+                        if n in level})
 
 
 def _explains(row: Row, obs: Observation, own_shape_free: bool = False) -> bool:
@@ -257,6 +293,10 @@ def _explains(row: Row, obs: Observation, own_shape_free: bool = False) -> bool:
         e = row.entry(n)
         if e == "0":
             return False
+        if e == "late":
+            own = row.carrier_residual
+            if n in obs.joined and (own not in obs.joined or obs.joined[n] < obs.joined[own]):
+                return False
         if e in ("step", "ramp") and obs.shape.get(n) != e:
             if not (own_shape_free and n == row.carrier_residual):
                 return False
@@ -264,7 +304,7 @@ def _explains(row: Row, obs: Observation, own_shape_free: bool = False) -> bool:
 
 
 def consistent(row: Row, obs: Observation) -> bool:
-    """Rule 1 of the matcher: needs, entries and shapes, signs."""
+    """Rule 1 of the matcher: needs, entries and shapes, signs, dominance."""
     fired = set(obs.fired)
     if any(not (fired & set(g)) for g in row.needs):
         return False
@@ -273,6 +313,11 @@ def consistent(row: Row, obs: Observation) -> bool:
     for a, b, rel in row.signs:
         if a in fired and b in fired and obs.sign[a] * obs.sign[b] != rel:
             return False
+    for a, b, rho in row.dominant:
+        if a in obs.value and b in obs.value:
+            va, vb = obs.value[a], obs.value[b]
+            if vb * np.sign(va) >= rho * abs(va):
+                return False
     return True
 
 
@@ -338,6 +383,10 @@ def _resp(**entries: str) -> dict[str, str]:
     return {names[k]: e for k, e in entries.items()}
 
 
+#: An input row's ``dominant`` ratio: the other side's input residual, read in the faulty
+#: side's sign, stays under this fraction of it (:func:`_input_rows`).
+INPUT_DOMINANCE = 0.5
+
 #: The kinds that share a signature (:class:`Row`), per group of locations.
 INPUT_KINDS: tuple[str, ...] = ("offset", "gain", "stuck")
 VELOCITY_KINDS: tuple[str, ...] = ("offset", "gain", "stuck")
@@ -348,13 +397,21 @@ def _input_rows(side: str, note: str) -> list[Row]:
     own, other = (_L, _R) if side == "left" else (_R, _L)
     loc = f"input.{side}"
     return [
-        Row(loc, INPUT_KINDS, {own: "fire", other: "any", _U: "any", _V: "any", _W: "any",
-                        _X: "step", _Y: "step", _PSI: "step"}, needs=((own,),),
+        # The pose residuals compare two sensors of the real motion (GNSS against the
+        # dead-reckoned velocity sensors), which an input fault moves alike: they stay quiet.
+        # Measured: no pose residual in the signature of any input fault of the design-faults
+        # and small-faults campaigns (156 runs, three presets).
+        # A fault on one side leaves the other side's r_u small: read in the own side's sign,
+        # at most 0.21 of it at the isolation time on the 24 small input faults of the
+        # small-faults campaign (ideal sensors); a speed-sensor bias moves both sides alike
+        # (0.56 to 1.0 where only one side had fired). Half is the line between.
+        Row(loc, INPUT_KINDS, {own: "fire", other: "any", _U: "any", _V: "any", _W: "any"},
+            needs=((own,),), dominant=((own, other, INPUT_DOMINANCE),),
             note=note + " GENISA inverts the rover's response to the applied voltage: "
                  "`r_u.<side>` carries the fault, the other side may show part of it (half of "
                  "it on a straight, where `r_u` carries the sum only); the velocity residuals "
-                 "may fire (the rover moves differently from the model); the sensors see the "
-                 "real motion, so the dead-reckoned pose never ramps."),
+                 "may fire (the rover moves differently from the model); the pose residuals "
+                 "compare two sensors of the real motion and stay quiet."),
         # The forward detector cannot see r_u: the model and the rover get the same commands,
         # so r_y is the velocities' response to the fault alone: a fault f on the left moves
         # the surge by +f and the yaw rate by -f, on the right both by +f.
@@ -408,17 +465,34 @@ def _velocity_rows(c: str) -> list[Row]:
                            unless_monitored=VELOCITY_RESIDUALS + POSE_RESIDUALS,
                            note="Without the output residuals (the inverse detector): both "
                                 "input residuals, the same sign for `u`, opposite for `r`."))
-    return [dr, genisa, *inverse]
+    heading = []
+    if c == "r":
+        # A gyro bias below r_y.r's threshold still ramps the dead-reckoned heading (the gyro
+        # is its only source) and, turned by it, the dead-reckoned displacement: the heading
+        # ramp with a position signal, r_y.r quiet or not (measured: 0.03 rad/s on four routes
+        # fired r_y.psi and a position signal within the window, r_y.r on two of eight runs).
+        heading.append(Row(loc, VELOCITY_KINDS, {_L: "any", _R: "any", **vel, _X: "any",
+                                                 _Y: "any", _PSI: "ramp"},
+                           needs=((_PSI,), (_X, _Y)), carrier=res,
+                           note="A gyro bias too small for `r_y.r`: the dead-reckoned heading "
+                                "ramps (the gyro is its only source) and turns the "
+                                "dead-reckoned displacement, so a position signal fires."))
+    return [dr, genisa, *inverse, *heading]
 
 
 def _pose_rows(c: str) -> list[Row]:
     res = {"x": _X, "y": _Y, "psi": _PSI}[c]
     resp = {n: "step" for n in POSE_RESIDUALS}
     resp[res] = "step"
+    # The guidance steers toward the false position (or heading): the manoeuvre may fire an
+    # input residual through the model mismatch, after the pose residual (measured:
+    # sensor.y=-1@40 on random-101 fires r_u.left 2.6 s after r_y.y).
+    resp.update({_L: "late", _R: "late"})
     return [Row(f"sensor.{c}", POSE_KINDS, resp, needs=((res,),),
                 note="An offset shows whole in its own bounded pose residual (a step, for H = "
-                     "5 s) and in nothing GENISA or the parallel model compute from the "
-                     "velocities; another pose residual may move as a step artefact.")]
+                     "5 s) and in nothing the parallel model computes from the velocities; "
+                     "another pose residual may move as a step artefact; the input residuals "
+                     "may fire after it, from the guidance's reaction to the false pose.")]
 
 
 def build_table() -> Table:
@@ -457,7 +531,8 @@ def render_markdown(table: Table = TABLE) -> str:
     lines = [head, "| " + " | ".join(["---"] * (len(cols) + 5)) + " |"]
     for r in table.rows:
         needs = " and ".join("(" + " or ".join(f"`{n}`" for n in g) + ")" for g in r.needs)
-        signs = ", ".join(f"`{a}` {'=' if s > 0 else '-'} `{b}`" for a, b, s in r.signs)
+        signs = ", ".join([f"`{a}` {'=' if s > 0 else '-'} `{b}`" for a, b, s in r.signs]
+                          + [f"`{b}` < {rho:g} `{a}`" for a, b, rho in r.dominant])
         extra = f" (without {', '.join(r.unless_monitored)})" if r.unless_monitored else ""
         lines.append(f"| `{r.location}`{extra} | {', '.join(r.kinds)} | "
                      + " | ".join(r.entry(n) for n in cols)

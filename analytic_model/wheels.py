@@ -103,10 +103,15 @@ class WheelEvidence:
 
 
 def relative_speed_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray, onset_s: float,
-                          end_s: float | None = None) -> WheelEvidence | None:
+                          end_s: float | None = None,
+                          yaw_bias: float = 0.0) -> WheelEvidence | None:
     """The :class:`WheelEvidence` around ``onset_s`` (None without the encoder columns).
 
     ``end_s`` bounds the window after the onset (default and at most ``onset_s + WINDOW_S``).
+    ``yaw_bias``: a gyro bias (rad/s) from ``onset_s`` on, taken off the measured yaw rate that
+    picks the straight stretches (the hypothesis being checked is a lying gyro: uncorrected, it
+    picks the rover's turns as straights, where skid steering slips the wheels against each
+    other).
     """
     if extra is None or any(c not in extra for c in COLUMNS + ("y.u", "y.r")):
         return None
@@ -115,7 +120,7 @@ def relative_speed_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray,
     w = {x: trailing_mean(extra[f"y.w_{x}"], n) for x in WHEELS}
     mean = sum(w.values()) / 4.0
     yu = trailing_mean(extra["y.u"], n)
-    yr = trailing_mean(extra["y.r"], n)
+    yr = trailing_mean(np.asarray(extra["y.r"], dtype=float) - yaw_bias * (t >= onset_s), n)
     straight = (np.abs(yr) < STRAIGHT_RATE) & (yu > STRAIGHT_SPEED) & (np.abs(mean) > 1e-6)
     m = np.where(straight, mean, 1.0)
     end = onset_s + WINDOW_S if end_s is None else min(end_s, onset_s + WINDOW_S)

@@ -123,11 +123,12 @@ def test_every_kind_diagnosed_without_a_wrong_location(request, pattern, noise, 
 
 # --- the table and the matcher on synthetic observations (fast) ------------------------------
 
-def _obs(fired, shape=None, sign=None, rel=None):
+def _obs(fired, shape=None, sign=None, rel=None, joined=None, value=None):
     fired = tuple(fired)
     return signatures.Observation(fired, {n: (shape or {}).get(n, "step") for n in fired},
                                   {n: (sign or {}).get(n, 1) for n in fired},
-                                  {n: (rel or {}).get(n, 1.0) for n in fired})
+                                  {n: (rel or {}).get(n, 1.0) for n in fired}, joined or {},
+                                  value or {})
 
 
 def test_one_consistent_location_is_isolated():
@@ -156,6 +157,49 @@ def test_a_lone_pose_ramp_is_not_isolated():
     assert m.location is None
     assert {"sensor.x", "sensor.u", "sensor.v", "sensor.r"} <= set(m.candidates)
     assert not any(c.startswith("input.") for c in m.candidates)
+
+
+def test_an_input_residual_after_a_pose_step_is_the_guidance_reacting():
+    """A position offset makes the guidance steer: r_u may fire seconds after the pose residual
+    (measured: sensor.y=-1@40 on random-101, r_u.left 2.6 s after r_y.y). An input fault leaves
+    the pose residuals quiet, so a pose step is never an input; an input residual that fired
+    before the pose one is not the guidance's reaction: not isolated."""
+    after = _obs(["r_u.left", "r_y.y"], joined={"r_y.y": 4009, "r_u.left": 4266})
+    assert signatures.match(signatures.COMBINED, after).location == "sensor.y"
+    before = _obs(["r_u.left", "r_y.y"], joined={"r_y.y": 4266, "r_u.left": 4009})
+    m = signatures.match(signatures.COMBINED, before)
+    assert m.location is None
+    assert signatures.match(signatures.COMBINED, _obs(["r_u.left", "r_y.x"],
+                                                       joined={"r_y.x": 10, "r_u.left": 10})
+                            ).location == "sensor.x"
+
+
+def test_a_heading_ramp_with_a_position_signal_is_a_gyro_bias():
+    """A gyro bias too small for r_y.r ramps the dead-reckoned heading, and the position signals
+    follow; a heading ramp alone may be the heading sensor drifting: not isolated."""
+    m = signatures.match(signatures.COMBINED, _obs(["r_y.x", "r_y.psi"],
+                                                   shape={"r_y.psi": "ramp"}))
+    assert m.location == "sensor.r"
+    m = signatures.match(signatures.COMBINED, _obs(["r_y.psi"], shape={"r_y.psi": "ramp"}))
+    assert m.location is None and set(m.candidates) == {"sensor.r", "sensor.psi"}
+    # a heading step with a position signal is not a gyro bias
+    m = signatures.match(signatures.COMBINED, _obs(["r_y.x", "r_y.psi"]))
+    assert "sensor.r" not in {r.location for r in m.rows}
+
+
+def test_an_input_fault_leaves_the_other_side_small():
+    """One input residual with r_y.u is an input fault only while the other side's input
+    residual, read in its sign, stays under half of it; as large and of the same sign it is a
+    speed-sensor bias on its way (measured: sensor.u=-0.05@40 on the serpentine, r_u.left at
+    0.72 of r_u.right when r_u.right fired): not isolated, both among the candidates."""
+    one = _obs(["r_u.right", "r_y.u"], value={"r_u.left": 0.8, "r_u.right": 7.0})
+    assert signatures.match(signatures.COMBINED, one).location == "input.right"
+    # opposite sign and as large: not a common cause
+    opp = _obs(["r_u.right", "r_y.u"], value={"r_u.left": -5.0, "r_u.right": 7.0})
+    assert signatures.match(signatures.COMBINED, opp).location == "input.right"
+    common = _obs(["r_u.right", "r_y.u"], value={"r_u.left": -3.5, "r_u.right": -4.9})
+    m = signatures.match(signatures.COMBINED, common)
+    assert m.location is None and {"input.right", "sensor.u"} <= set(m.candidates)
 
 
 def test_forward_and_inverse_are_the_table_restricted():
