@@ -651,6 +651,16 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         # estimate holds what was seen). The sum also carries the other side's mismatch.
         total = sum(np.nan_to_num(np.asarray(columns[n], dtype=float)) for n in INPUT_RESIDUALS)
         k_on = lo + change_point(total[lo:k_det + 1])
+        # On a straight the side shows half the fault, so its CUSUM can leave 0 for good seconds
+        # after the onset (measured: input.left=-0.35@40 on random-103, last reset at 44.2 s):
+        # the change point over the whole look-back is taken where the sum between it and the
+        # bounded one already carries the fault (same sign, at least half of the sum after).
+        lo_sum = max(k0, k_det - int(round(ONSET_LOOKBACK_S / dt)))
+        k_b = lo_sum + change_point(total[lo_sum:k_det + 1])
+        if k_b < k_on:
+            after = float(total[k_on:k_det + 1].mean())
+            if float(total[k_b:k_on].mean()) * np.sign(after) >= 0.5 * abs(after):
+                k_on = k_b
         seen = np.flatnonzero(~stuck[k_on:hi])
         k_m = k_on + int(seen[0]) if len(seen) else k_on
         magnitude = x[k_m:hi].mean() if hi > k_m else total[k_on:hi].mean()
