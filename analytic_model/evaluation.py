@@ -40,7 +40,9 @@ the window from :data:`ONSET_LOOKBACK_S` before the alarm (and at most 1 s befor
 last reset) to the alarm, the split that best separates two constant means (least squares, the
 Gaussian GLR for a step of unknown size and time), or the last reset of the first alarm's CUSUM
 where that is earlier; the magnitude is the mean of that residual from the onset to :data:`MAGNITUDE_WINDOW_S`
-after that residual fired. A gyro bias with the heading residual in its signature is timed and
+after that residual fired; a pose offset's size is the mean of the bounded residual over ``H``
+from the onset, where it shows whole (the recorded residual's whole-run dead reckoning drifts
+with noisy sensors). A gyro bias with the heading residual in its signature is timed and
 sized from the heading residual's ramp instead (:func:`hinge`: it ramps at ``-b`` from the onset
 for ``H`` s, while ``r_y.r`` carries ``b`` plus the turns' model mismatch). When the ``genisa.yaw_stuck`` flags are given (and some step is
 stuck): an input residual joins the signature once its trailing mean and its mean over the
@@ -108,6 +110,8 @@ INPUT_LOCATIONS: tuple[str, ...] = ("input.left", "input.right")
 
 #: Residual that carries each location's fault, and the sign that maps residual to fault
 #: (r_u = u_hat - u = +f_u; r_y = y - y_hat = +f_y).
+#: The pose-sensor locations (sized from the bounded residual: :func:`evaluate`).
+POSE_LOCATIONS: tuple[str, ...] = ("sensor.x", "sensor.y", "sensor.psi")
 LOCATION_RESIDUAL: dict[str, str] = {
     "input.left": "r_u.left", "input.right": "r_u.right",
     "sensor.u": "r_y.u", "sensor.v": "r_y.v", "sensor.r": "r_y.r",
@@ -673,6 +677,20 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             # on the serpentine: r_y.psi's ramp resets at 30.49 s, r_y.r's change point 31.94 s).
             k_on = reset_k[first]
         magnitude = x[k_on:hi].mean() if hi > k_on else x[k_on]
+        if location in POSE_LOCATIONS:
+            # A pose offset shows whole in the bounded residual over [t0, t0 + H): sized there,
+            # not from the recorded residual, whose whole-run dead reckoning drifts with noisy
+            # sensors (measured: sensor.y=+-1@35 on random-107 with default noise read as
+            # 1.27 and -0.73 m from the recorded residual, 0.27 m of drift by the onset).
+            if location == "sensor.psi":
+                b = bounded_pose(columns["r_y.psi"], dt)
+            else:
+                b = anchored_position(columns, extra, dt)[0 if location == "sensor.x" else 1] \
+                    if extra is not None and all(c in extra for c in POSITION_COLUMNS) \
+                    else bounded_pose(columns[res], dt)
+            k_h = min(len(b), k_on + int(round(POSE_HORIZON_S / dt)))
+            if k_h > k_on:
+                magnitude = float(b[k_on:k_h].mean())
         if location == "sensor.r" and "r_y.psi" in sig:
             # A gyro bias b ramps the dead-reckoned heading's residual at -b for H seconds
             # from its onset, whatever the route; r_y.r carries b plus the turns' model

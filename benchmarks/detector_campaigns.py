@@ -25,7 +25,9 @@ runs isolated *correctly* in the issue's strict sense (the one finding is the in
 its onset within :data:`ONSET_TOL_S` of the injected one, its size within :data:`SIZE_TOL_REL`
 of the injected one), isolated at the right location but outside those tolerances, wrongly
 located (any other location diagnosed), not isolated (alarm, no finding), missed, and alarmed
-before the onset; then the faulty runs that were not correct, one line each.
+before the onset (and, for a campaign with several sizes per location, the same per size class:
+each location's largest size, its second largest, ...); then the faulty runs that were not
+correct, one line each.
 """
 
 from __future__ import annotations
@@ -117,6 +119,23 @@ def summarise(folder: Path, method: str) -> list[str]:
                 per[r["location"]][classify(r, r["score"]["diagnoses"][method])] += 1
             out.append("    correct per location: " + ", ".join(
                 f"{loc} {cc['correct']}/{sum(cc.values())}" for loc, cc in sorted(per.items())))
+            # per size class where a location has several sizes: its k-th largest |magnitude|
+            mags = defaultdict(set)
+            for r in faulty:
+                mags[r["location"]].add(abs(r["magnitude"]))
+            if any(len(v) > 1 for v in mags.values()):
+                cls = defaultdict(Counter)
+                for r in faulty:
+                    rank = sorted(mags[r["location"]], reverse=True).index(abs(r["magnitude"]))
+                    cls[rank][classify(r, r["score"]["diagnoses"][method])] += 1
+                for rank, cc in sorted(cls.items()):
+                    m = sum(cc.values())
+                    out.append(f"    size class {rank + 1} (each location's "
+                               f"{'largest' if rank == 0 else f'{rank + 1}. largest'} size): "
+                               + ", ".join(f"{k} {cc[k]}/{m}" for k in
+                                           ("correct", "located, off tolerance", "wrong",
+                                            "not isolated", "missed", "early") if cc[k])
+                               + f" ({100 * cc['correct'] / m:.1f} % correct)")
             sizes = defaultdict(lambda: defaultdict(list))
             for r in faulty:
                 ok = classify(r, r["score"]["diagnoses"][method]) == "correct"
