@@ -79,6 +79,7 @@ def test_shipped_detector_design_and_its_check():
         calibration.detector_design("nope")
 
 
+@pytest.mark.calibration        # python -m pytest -m calibration: see _FULL below
 @pytest.mark.slow
 @calibrated_mujoco
 def test_calibration_regenerates_the_shipped_parameters(tmp_path, monkeypatch):
@@ -111,18 +112,20 @@ def test_calibration_regenerates_the_shipped_parameters(tmp_path, monkeypatch):
     assert (tmp_path / "calibration-fit.png").stat().st_size > 10_000
 
 
-#: The noisy presets' designs simulate 168 nominal runs of 100 s (about 9 CPU-minutes, as much
-#: as the rest of the suite's simulations); they run with ``python -m pytest -m calibration``,
-#: which a change to the sensors, the residuals or the design must pass before it ships (and
-#: ``mujoco-rover calibrate`` rewrites the file). The ideal-sensor design, which shares every
-#: step but the sensors' noise, and the model fit run with every ``python -m pytest``.
+#: The regeneration of the shipped calibration: the model fit above (about 4 CPU-minutes under
+#: the suite's load) and the three presets' detector designs (216 nominal runs of 100 s, about
+#: 12 CPU-minutes), together most of the suite's CPU time. They run with
+#: ``python -m pytest -m calibration`` (about 12 minutes on 2 cores), which a change to the
+#: plant, the sensors, the residuals or the design must pass before it ships (and
+#: ``mujoco-rover calibrate`` rewrites the file); ``python -m pytest`` leaves them out to keep
+#: the suite within CI's 20 minutes.
 _FULL = pytest.mark.calibration
 
 
 @pytest.mark.slow
 @calibrated_mujoco
-@pytest.mark.parametrize("preset", [pytest.param(p, marks=() if p == "none" else _FULL)
-                                    for p in sorted(calibrate.DETECTOR_CAMPAIGNS)])
+@_FULL
+@pytest.mark.parametrize("preset", sorted(calibrate.DETECTOR_CAMPAIGNS))
 def test_detector_design_regenerates_to_the_shipped_file(preset, tmp_path):
     """Each preset's detector design, run afresh from its bundled nominal campaigns on the
     shipped parameters (which the fit reproduces to 1e-6, test above), reproduces the shipped
