@@ -115,7 +115,7 @@ def test_calibration_regenerates_the_shipped_parameters(tmp_path, monkeypatch):
 #: The regeneration of the shipped calibration: the model fit above (about 4 CPU-minutes under
 #: the suite's load) and the three presets' detector designs (216 nominal runs of 100 s, about
 #: 12 CPU-minutes), together most of the suite's CPU time. They run with
-#: ``python -m pytest -m calibration`` (about 12 minutes on 2 cores), which a change to the
+#: ``python -m pytest -m calibration`` (over 12 minutes on 2 cores), which a change to the
 #: plant, the sensors, the residuals or the design must pass before it ships (and
 #: ``mujoco-rover calibrate`` rewrites the file); ``python -m pytest`` leaves them out to keep
 #: the suite within CI's 20 minutes.
