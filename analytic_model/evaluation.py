@@ -108,10 +108,10 @@ CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
 #: The input locations (``mujoco_rover.faults`` names).
 INPUT_LOCATIONS: tuple[str, ...] = ("input.left", "input.right")
 
-#: Residual that carries each location's fault, and the sign that maps residual to fault
-#: (r_u = u_hat - u = +f_u; r_y = y - y_hat = +f_y).
 #: The pose-sensor locations (sized from the bounded residual: :func:`evaluate`).
 POSE_LOCATIONS: tuple[str, ...] = ("sensor.x", "sensor.y", "sensor.psi")
+#: Residual that carries each location's fault, and the sign that maps residual to fault
+#: (r_u = u_hat - u = +f_u; r_y = y - y_hat = +f_y).
 LOCATION_RESIDUAL: dict[str, str] = {
     "input.left": "r_u.left", "input.right": "r_u.right",
     "sensor.u": "r_y.u", "sensor.v": "r_y.v", "sensor.r": "r_y.r",

@@ -18,4 +18,3 @@ def paper_runs():
         return cache[name]
 
     return get
-

@@ -255,9 +255,6 @@ def test_the_documented_user_detector(tmp_path, monkeypatch):
     (tmp_path / "my_detector.py").write_text(code, encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delitem(sys.modules, "my_detector", raising=False)   # this page's, not a cached one
-    # and not left behind for a later test in this process (pytest-xdist runs several per process)
-    monkeypatch.setitem(sys.modules, "my_detector", None)
-    monkeypatch.delitem(sys.modules, "my_detector")
     mine = load_detector("my_detector:detect")
     r = _run("sensor.x", -1.0)
     sc = score(r, {**METHODS, "detect": mine})
