@@ -413,6 +413,13 @@ class Evaluation:
     candidates: list[str] = field(default_factory=list)
     #: the wheel encoders' evidence where it overruled the residuals (:mod:`analytic_model.wheels`)
     drivetrain: object = None
+    #: when the isolation decided (the end of the signature's window), s; None without an alarm
+    isolated_s: float | None = None
+    #: the residuals this evaluation read (a later fault's: those the earlier findings' rows
+    #: hold at 0; :mod:`analytic_model.detect`)
+    watched: tuple[str, ...] = ()
+    #: the evaluations of later alarms, in order (:mod:`analytic_model.detect` fills it)
+    later: list["Evaluation"] = field(default_factory=list)
 
     @property
     def alarm(self) -> bool:
@@ -496,7 +503,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
              size_gain: Mapping[str, float] | None = None,
              normalisation: Normalisation | None = None,
              extra: Mapping[str, np.ndarray] | None = None,
-             wheel_evidence: bool = False, sensor_noise: str | None = None) -> Evaluation:
+             wheel_evidence: bool = False, sensor_noise: str | None = None,
+             start_s: float | None = None) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -546,9 +554,14 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         The sensor preset (``none``, ``default``, ...): read the kinds ``noise`` and ``stuck``
         from the channel residuals' per-tick noise (:func:`_noise_kind`); None (default): not.
         The ``combined`` detector passes ``extra["noise"]``.
+    start_s : float, optional
+        Read the residuals from this time on only (their CUSUMs start there; default: the end
+        of the warm-up): a later fault's evaluation starts where the earlier one isolated.
     """
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
+    if start_s is not None:
+        k0 = max(k0, int(np.searchsorted(t, start_s - 1e-9 * dt)))
     n_persist = max(1, int(round(PERSISTENCE_S / dt)))
     monitored = tuple(n for n in RESIDUALS if n in monitored)
     z, drift = normalised_signals(columns, t, normalisation, extra, monitored, with_drift=True)
@@ -563,7 +576,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         if k is not None:
             fired_k[n] = k
             reset_k[n] = last_reset(gp if gp[k] >= gm[k] else gm, k, k0)
-    ev = Evaluation(fired_s=fired, thresholds=dict(thresholds), first_alarm_s=None)
+    ev = Evaluation(fired_s=fired, thresholds=dict(thresholds), first_alarm_s=None,
+                    watched=monitored)
     if not fired_k:
         return ev
     zt = {n: ISOLATION_Z for n in monitored}
@@ -593,6 +607,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             ev.signature = [x for x in monitored if x in fired_k]
             ev.findings.append(Finding("sensor." + n.split(".")[1], float(t[k_stop]), None,
                                        float(t[k_alarm]), n, "dropout"))
+            ev.isolated_s = float(t[k_alarm])
             return ev
     k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
     sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
@@ -623,6 +638,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         location, candidates = out[0], out[1]
         if len(out) > 2:
             kind = out[2]
+    ev.isolated_s = float(t[min(k_iso, len(t) - 1)])
     first = min(fired_k, key=fired_k.get)
     if location is None:
         if not sig and wheel_evidence:
@@ -639,6 +655,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             _drivetrain(ev, None, extra, t, float(t[k_on]))
         return ev
     res = location_residual[location]
+    if res not in monitored:
+        # a later fault's evaluation that does not read the location's own residual (a gyro
+        # bias after an input fault: the heading ramp with a position signal): the first fired
+        res = first
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
     k_det = iso_k.get(res, k_alarm)
     lo = max(0, k_det - int(round(ONSET_LOOKBACK_S / dt)))

@@ -238,6 +238,14 @@ class Table:
     def locations(self) -> tuple[str, ...]:
         return tuple(dict.fromkeys(r.location for r in self.rows))
 
+    def insensitive(self, location: str) -> tuple[str, ...]:
+        """The residuals every row of ``location`` holds at ``0``: what a fault there leaves
+        quiet, so what can still show a later fault (empty for a location the table lacks)."""
+        rows = [r for r in self.rows if r.location == location]
+        if not rows:
+            return ()
+        return tuple(n for n in self.monitored if all(r.entry(n) == "0" for r in rows))
+
 
 def shape(x: np.ndarray, level: float, k: int, dt: float) -> str:
     """``"ramp"`` if the smoothed, normalised residual ``x`` ramps rather than steps up to tick
@@ -439,7 +447,12 @@ def _velocity_rows(c: str) -> list[Row]:
     pose_e = {_X: pose["x"], _Y: pose["y"], _PSI: pose["psi"]}
     vel = {n: "any" for n in VELOCITY_RESIDUALS}
     vel[res] = "fire"
-    dr_pose = (_X, _Y, _PSI)
+    # The heading is dead-reckoned from the gyro alone, so a gyro bias ramps r_y.psi at -b from
+    # its onset whatever the route: its dead-reckoning row needs the heading residual (measured:
+    # every sensor.r finding of design-faults, fresh-faults and small-faults, 95 runs, three
+    # presets, had r_y.psi in its signature). Without it, an input fault with a position offset
+    # in the same window (r_u, r_y.u, r_y.r and r_y.y) read as a gyro bias.
+    dr_pose = (_PSI,) if c == "r" else (_X, _Y, _PSI)
     dr = Row(loc, VELOCITY_KINDS, {_L: "any", _R: "any", **vel, **pose_e},
              needs=((res,), dr_pose), carrier=res,
              note="The pose residuals are dead-reckoned from the velocity sensors: a bias ramps "

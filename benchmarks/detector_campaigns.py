@@ -114,6 +114,15 @@ def summarise(folder: Path, method: str) -> list[str]:
                 f"{k} {c[k]} ({100 * c[k] / n:.1f} %)" for k in
                 ("correct", "located, off tolerance", "wrong", "not isolated", "missed", "early")
                 if c[k]))
+            # a single-fault campaign: a later alarm (after the first finding, on the residuals
+            # it leaves quiet) is the detector crying wolf about a second fault
+            later = [r for r in faulty if (r["score"]["diagnoses"][method].get("isolation") or {})
+                     .get("later")]
+            out.append(f"    runs with a later alarm: {len(later)}" + "".join(
+                f"; run {r['run']} {r['location']}={r['magnitude']:g}: "
+                + ", ".join(f"{x['alarm_s']} s {x['signature']}" for x in
+                            r["score"]["diagnoses"][method]["isolation"]["later"])
+                for r in later))
             per = defaultdict(Counter)
             for r in faulty:
                 per[r["location"]][classify(r, r["score"]["diagnoses"][method])] += 1

@@ -480,10 +480,12 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
         out[n] = _detector_panel(ax, view, n)
     verdict = (f"alarm at {alarm:.2f} s" if alarm is not None else "no alarm")
     if diagnosis.get("diagnosis"):
-        f = diagnosis["diagnosis"][0]
-        size = (f"{f['magnitude']:+.2f}" if f.get("magnitude") is not None
-                else f.get("kind", "unknown"))
-        verdict += f"; diagnosed {f['location']} {size} from {f['residual']}"
+        # every finding, in order of onset (a later fault: docs/detection.md, "Several faults")
+        verdict += "; diagnosed " + ", then ".join(
+            f"{f['location']} "
+            + (f"{f['magnitude']:+.2f}" if f.get("magnitude") is not None
+               else f.get("kind", "unknown"))
+            + f" from {f['residual']}" for f in diagnosis["diagnosis"])
     elif alarm is not None:
         verdict += "; not isolated"
     for ax in grid[-1]:

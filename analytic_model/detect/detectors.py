@@ -13,8 +13,8 @@ calibration's unless the caller says otherwise), ``extra`` may hold the GENISA f
 ``genisa.yaw_stuck`` and ``genisa.converged`` (per tick, 1/0). It returns the detector part of
 ``diagnosis.json`` (:data:`DETECTOR_KEYS`): ``alarm`` ({raised, first_s}), ``diagnosis`` (a list
 of {location, magnitude, onset_s, detected_s, residual}), ``signature``, ``isolation``
-({isolated, candidates}) and ``residuals`` (per residual it reads: {threshold, window_s,
-fired_s}). A detector reads nothing else, so a campaign can score it from stored residuals
+({isolated, candidates}; the built-ins add ``single_fault_within_s`` and ``later``: "Several
+faults" below) and ``residuals`` (per residual it reads: {threshold, window_s, fired_s}). A detector reads nothing else, so a campaign can score it from stored residuals
 without re-simulating the plant.
 
 The built-ins share the evaluation of :mod:`analytic_model.evaluation` (trailing means, 0.5 s
@@ -54,6 +54,21 @@ in the residuals they read and in the signature table:
     fault its own side only (the other under 0.11 of its threshold). GENISA is driven by
     accelerations, not positions: the pose sensors (``sensor.x, y, psi``) and the sway sensor
     (``sensor.v``, which moves no input residual) are invisible to it.
+
+Several faults
+--------------
+The built-ins assume one fault within the isolation window (3 s): the residuals that fire
+within it of the first alarm form one signature. After an isolated finding they keep
+watching the residuals that every row of its location holds at ``0``
+(:meth:`analytic_model.signatures.Table.insensitive`: the pose residuals after an input fault,
+the velocity residuals after a pose-sensor fault; nothing after a velocity-sensor bias, nor
+after a finding of kind ``stuck`` or ``dropout``, after which the rover steers blind in that
+channel and its departure from normal driving reaches every residual), from the end of its
+isolation on, with the detector restricted to them (an input fault there is read as the
+forward detector reads it, from ``r_y.u`` and ``r_y.r``). A later alarm is isolated against the table restricted to the watched
+residuals; its finding joins ``diagnosis`` (in order of onset) and narrows the watch again.
+``isolation.later`` lists every later alarm (``alarm_s``, ``watched``, ``signature``,
+``isolated``, ``candidates``), ``isolation.single_fault_within_s`` the window.
 """
 
 from __future__ import annotations
@@ -130,6 +145,20 @@ def _isolate_with(monitored: Sequence[str]) -> Callable:
 _isolate_forward = _isolate_with(VELOCITY_RESIDUALS + POSE_RESIDUALS)
 #: The inverse detector's isolation (module docstring): the table with ``r_u`` only.
 _isolate_inverse = _isolate_with(INPUT_RESIDUALS)
+
+
+#: A finding of these kinds ends the watch for later faults (:meth:`ResidualDetector.evaluate`).
+BLIND_KINDS: tuple[str, ...] = ("dropout", "stuck")
+
+
+def _restricted(watched: Sequence[str]) -> dict:
+    """How a detector reading only ``watched`` times and sizes an input fault: from ``r_y.u``
+    through the forward gains without the input residuals, from ``r_u`` with them."""
+    if any(n in INPUT_RESIDUALS for n in watched):
+        return {}
+    return {"location_residual": {**LOCATION_RESIDUAL, "input.left": "r_y.u",
+                                  "input.right": "r_y.u"},
+            "size_gain": _forward_gains()}
 
 
 def _normalisation(extra: Mapping | None):
@@ -209,12 +238,34 @@ class ResidualDetector:
             kw["location_residual"] = self.location_residual
         if self.size_gain is not None:
             kw["size_gain"] = self.size_gain()
-        return evaluation.evaluate(columns, t, thresholds, yaw_stuck=extra.get("genisa.yaw_stuck"),
-                                   normalisation=_normalisation(extra), extra=extra,
-                                   wheel_evidence=self.wheel_evidence,
-                                   sensor_noise=(str(extra.get("noise", "none"))
-                                                 if self.wheel_evidence else None),
-                                   **kw)
+        common = dict(yaw_stuck=extra.get("genisa.yaw_stuck"), normalisation=_normalisation(extra),
+                      extra=extra, wheel_evidence=self.wheel_evidence,
+                      sensor_noise=(str(extra.get("noise", "none"))
+                                    if self.wheel_evidence else None))
+        ev = evaluation.evaluate(columns, t, thresholds, **common, **kw)
+        # Later faults (module docstring, "Several faults"): after an isolated finding, the
+        # residuals its location's rows hold at 0 are watched from the end of its isolation on,
+        # by the detector restricted to them; each later finding narrows the watch again. Not
+        # after a sensor that stopped or repeats: the rover then steers blind in that channel,
+        # and its departure from normal driving reaches every residual (measured: a stuck
+        # heading on the lawnmower, default sensors, voltages at their limit on 32 % of the
+        # steps, r_y.u and r_y.r fired 11 s later and read as input.left).
+        cur = ev
+        while cur.findings and cur.findings[-1].kind not in BLIND_KINDS:
+            f = cur.findings[-1]
+            table = signatures.TABLE.restrict(cur.watched)
+            watched = tuple(n for n in table.insensitive(f.location) if n not in cur.signature)
+            if not watched or cur.isolated_s is None or cur.isolated_s >= float(t[-1]):
+                break
+            nxt = evaluation.evaluate(columns, t, thresholds, monitored=watched,
+                                      start_s=cur.isolated_s, **common, **_restricted(watched))
+            if not nxt.alarm:
+                break
+            ev.later.append(nxt)
+            ev.findings.extend(nxt.findings)
+            cur = nxt
+        ev.findings.sort(key=lambda x: x.onset_s)
+        return ev
 
     def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  thresholds: Mapping[str, float], *,
@@ -225,7 +276,12 @@ class ResidualDetector:
             "diagnosis": [f.to_dict() for f in ev.findings],
             "signature": ev.signature,
             "isolation": {"isolated": bool(ev.findings) or not ev.alarm,
-                          "candidates": ev.candidates},
+                          "candidates": ev.candidates,
+                          "single_fault_within_s": evaluation.ISOLATION_WINDOW_S,
+                          "later": [{"alarm_s": json_time(x.first_alarm_s),
+                                     "watched": list(x.watched), "signature": x.signature,
+                                     "isolated": bool(x.findings), "candidates": x.candidates}
+                                    for x in ev.later]},
             "residuals": {n: {"threshold": float(thresholds[n]), "window_s": WINDOW_S[n],
                               "level": level(n, thresholds[n], extra),
                               "fired_s": json_time(ev.fired_s[n])} for n in self.monitored},

@@ -1,0 +1,99 @@
+"""Issue 22's several faults: after a first isolation the detector watches the residuals the
+first fault leaves quiet and reports a later fault there, in order of onset; faults within the
+isolation window of each other fall under the single-fault rule, and ``diagnosis.json`` says so.
+
+The watched residuals are those every row of the first location holds at ``0`` in the fault
+signature table (:meth:`analytic_model.signatures.Table.insensitive`); the runs check the pairs
+whose signatures do not overlap on both patterns and both presets (``slow``: 16 runs of 75 s).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from analytic_model import evaluation, signatures
+from mujoco_rover import output, runner, scenario
+from mujoco_rover.faults import parse_fault_spec
+
+#: issue 21's "correct" (as tests/test_fault_kinds.py): onset within 1 s, size within 20 %
+ONSET_TOL_S, SIZE_TOL = 1.0, 0.2
+PATTERNS = {"serpentine": "paper-nominal", "lawnmower": "lawnmower-nominal"}
+
+
+def _diagnose(pattern: str, noise: str, specs: tuple[str, ...], duration_s: float = 75.0) -> dict:
+    s = scenario.bundled(PATTERNS[pattern]).replace(
+        duration_s=duration_s, noise=noise, seed=11 if noise != "none" else 0,
+        faults=tuple(parse_fault_spec(x) for x in specs))
+    return output.diagnose(runner.run(s))
+
+
+def test_an_input_fault_leaves_the_pose_residuals_to_watch():
+    t = signatures.COMBINED
+    assert t.insensitive("input.left") == ("r_y.x", "r_y.y", "r_y.psi")
+    assert t.insensitive("sensor.x") == ("r_y.u", "r_y.v", "r_y.r")
+    assert t.insensitive("sensor.psi") == ("r_y.u", "r_y.v", "r_y.r")
+    # a velocity-sensor bias reaches every residual (GENISA and the dead reckoning read it)
+    assert t.insensitive("sensor.u") == () and t.insensitive("sensor.r") == ()
+    assert t.insensitive("motor.fl") == ()          # not a row: nothing to watch
+
+
+def test_two_faults_in_one_window_are_not_read_as_a_gyro_bias():
+    """An input fault and a position offset 1 s apart fire r_u.left, r_y.u, r_y.r and r_y.y in
+    one window (measured: input.left=-1@30 with sensor.y=-1@31 on the serpentine). No single
+    fault explains that: a gyro bias would ramp the heading residual (the gyro is the dead-
+    reckoned heading's only source), an input fault leaves r_y.y quiet, a position offset
+    r_y.u and r_y.r. Not isolated (the candidates are the single locations whose rows, needs
+    aside, explain what fired: the single-fault rule, so the two injected are not among them)."""
+    fired = ("r_u.left", "r_y.u", "r_y.r", "r_y.y")
+    obs = signatures.Observation(fired, {n: "step" for n in fired}, {n: 1 for n in fired},
+                                 {n: 2.0 for n in fired}, {}, {"r_u.left": 5.0,
+                                                               "r_u.right": 0.5})
+    m = signatures.match(signatures.COMBINED, obs)
+    assert m.location is None, m
+    # a gyro bias's own signature still is one
+    fired = ("r_y.r", "r_y.psi")
+    gyro = signatures.Observation(fired, {"r_y.r": "step", "r_y.psi": "ramp"},
+                                  {n: 1 for n in fired}, {n: 2.0 for n in fired}, {}, {})
+    assert signatures.match(signatures.COMBINED, gyro).location == "sensor.r"
+
+
+PAIRS = [
+    ("input.left=-1@30", "sensor.x=1@50"),
+    ("input.right=1@30", "sensor.r=0.1@50"),
+    ("sensor.y=1@30", "input.right=1@50"),
+    ("sensor.psi=0.2@30", "input.left=-1@50"),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pair", PAIRS, ids=lambda p: "+".join(p))
+@pytest.mark.parametrize("pattern", PATTERNS)
+@pytest.mark.parametrize("noise", ("none", "default"))
+def test_a_later_fault_is_reported_after_the_first(pattern, noise, pair):
+    d = _diagnose(pattern, noise, pair)
+    want = [parse_fault_spec(x) for x in pair]
+    assert d["alarm"]["first_s"] >= want[0].onset_s
+    assert [x["location"] for x in d["diagnosis"]] == [f.location for f in want], \
+        (d["diagnosis"], d["isolation"])
+    for x, f in zip(d["diagnosis"], want):
+        assert abs(x["onset_s"] - f.onset_s) <= ONSET_TOL_S, x
+        assert abs(x["magnitude"] - f.magnitude) <= SIZE_TOL * abs(f.magnitude), x
+    later = d["isolation"]["later"]
+    assert len(later) == 1 and later[0]["isolated"], later
+    assert later[0]["alarm_s"] >= want[1].onset_s
+    # the later signature lies in the watched residuals, none of the first signature's
+    assert set(later[0]["signature"]) <= set(later[0]["watched"])
+    assert not set(later[0]["watched"]) & set(d["signature"])
+    assert d["isolation"]["single_fault_within_s"] == evaluation.ISOLATION_WINDOW_S
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", ["input.right=-1@30,period=4,duty=0.5",
+                                  "sensor.y=1@30,until=45"])
+def test_an_intermittent_or_transient_fault_is_one_diagnosis(spec):
+    """The bursts and the end of a fault move the residuals the first finding already explains:
+    one diagnosis, no later alarm."""
+    d = _diagnose("serpentine", "none", (spec,), duration_s=60.0)
+    f = parse_fault_spec(spec)
+    assert [x["location"] for x in d["diagnosis"]] == [f.location], d["diagnosis"]
+    assert d["isolation"]["later"] == []
