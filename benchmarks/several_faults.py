@@ -99,9 +99,9 @@ def main(argv=None) -> int:
             t["wrong"] += any(loc not in injected for loc in locs)
             t["early"] += alarm is not None and alarm < faults[0][2]
             spec = " + ".join(f"{loc}={m:g}@{o:g}" for loc, m, o in faults)
+            shown = [(x, round(o, 2), None if m is None else round(m, 3)) for x, o, m in found]
             print(f"{route.split('/')[-1][:-5]:11s} {noise:8s} {spec:42s} alarm {alarm} "
-                  f"found {[(l, round(o, 2), None if m is None else round(m, 3)) for l, o, m in found]}",
-                  flush=True)
+                  f"found {shown}", flush=True)
     print(f"\nsecond fault {a.gap:g} s after the first (isolation window 3 s)")
     print(f"{'preset':8s} {'runs':>5s} {'both':>5s} {'in order':>9s} {'first only':>11s} "
           f"{'wrong':>6s} {'early':>6s}")

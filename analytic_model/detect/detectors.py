@@ -14,8 +14,9 @@ calibration's unless the caller says otherwise), ``extra`` may hold the GENISA f
 ``diagnosis.json`` (:data:`DETECTOR_KEYS`): ``alarm`` ({raised, first_s}), ``diagnosis`` (a list
 of {location, magnitude, onset_s, detected_s, residual}), ``signature``, ``isolation``
 ({isolated, candidates}; the built-ins add ``single_fault_within_s`` and ``later``: "Several
-faults" below) and ``residuals`` (per residual it reads: {threshold, window_s, fired_s}). A detector reads nothing else, so a campaign can score it from stored residuals
-without re-simulating the plant.
+faults" below) and ``residuals`` (per residual it reads: {threshold, window_s, fired_s}). A
+detector reads nothing else, so a campaign can score it from stored residuals without
+re-simulating the plant.
 
 The built-ins share the evaluation of :mod:`analytic_model.evaluation` (trailing means, 0.5 s
 persistence, 5 s warm-up, the 3 s isolation window, change-point onset and mean size) and differ
@@ -65,8 +66,9 @@ the velocity residuals after a pose-sensor fault; nothing after a velocity-senso
 after a finding of kind ``stuck`` or ``dropout``, after which the rover steers blind in that
 channel and its departure from normal driving reaches every residual), from the end of its
 isolation on, with the detector restricted to them (an input fault there is read as the
-forward detector reads it, from ``r_y.u`` and ``r_y.r``). A later alarm is isolated against the table restricted to the watched
-residuals; its finding joins ``diagnosis`` (in order of onset) and narrows the watch again.
+forward detector reads it, from ``r_y.u`` and ``r_y.r``). A later alarm is isolated against
+the table restricted to the watched residuals; its finding joins ``diagnosis`` (in order of
+onset) and narrows the watch again.
 ``isolation.later`` lists every later alarm (``alarm_s``, ``watched``, ``signature``,
 ``isolated``, ``candidates``), ``isolation.single_fault_within_s`` the window.
 """
