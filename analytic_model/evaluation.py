@@ -536,7 +536,9 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         ``thresholds`` :data:`ISOLATION_Z` per residual.
     location_residual : mapping, optional
         The residual each isolated location is timed and sized from (default
-        :data:`LOCATION_RESIDUAL`; it must be a monitored residual).
+        :data:`LOCATION_RESIDUAL`); where it is not monitored (a later fault's evaluation), a
+        gyro bias is timed from ``r_y.psi`` and any other location from the first residual
+        fired.
     size_gain : mapping of location -> float, optional
         Residual units per unit of fault, for a location sized from a residual of another
         domain (an input fault from a velocity residual); 1 where absent.
@@ -656,9 +658,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         return ev
     res = location_residual[location]
     if res not in monitored:
-        # a later fault's evaluation that does not read the location's own residual (a gyro
-        # bias after an input fault: the heading ramp with a position signal): the first fired
-        res = first
+        # a later fault's evaluation that does not read the location's own residual: a gyro
+        # bias after an input fault is the heading ramp (its size and onset come from it,
+        # below), otherwise the first residual fired
+        res = "r_y.psi" if location == "sensor.r" and "r_y.psi" in monitored else first
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
     k_det = iso_k.get(res, k_alarm)
     lo = max(0, k_det - int(round(ONSET_LOOKBACK_S / dt)))
@@ -730,8 +733,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     finding = Finding(location, float(t[k_on]), float(magnitude), float(t[k_det]), res, kind)
     if sensor_noise is not None:
         held = tuple((extra or {}).get(HELD_KEY, ()))
-        noise = _noise_kind(finding, columns, t, k_alarm, k0, ideal=sensor_noise == "none",
-                            held=held, extra=extra)
+        # the monitored channels only: a later fault's evaluation must not find the earlier
+        # fault's noisy channel again
+        noise = _noise_kind(finding, {n: columns[n] for n in monitored if n in columns}, t,
+                            k_alarm, k0, ideal=sensor_noise == "none", held=held, extra=extra)
         if noise is not None:
             if noise.kind == "noise":
                 ev.findings.append(noise)
@@ -860,6 +865,15 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     bias = (finding.magnitude if finding is not None and finding.location == "sensor.r"
             and finding.magnitude is not None and np.isfinite(finding.magnitude) else 0.0)
     evidence = wheels.relative_speed_change(extra, t, onset_s, yaw_bias=bias)
+    if bias and evidence is not None and not evidence.readable:
+        # No straight stretch once the claimed bias is taken off: the claim and the measured
+        # yaw rate disagree on whether the rover drove straight after the onset. The encoders
+        # are then read on the measured one; where that withdraws the finding, sensor.r stays
+        # among the candidates, so a real gyro bias on a route that kept turning becomes "not
+        # isolated", never another location (found held out: wheel.fr and wheel.rr:radius=0.9
+        # on random-111 with default sensors read as sensor.r 0.057, no straight stretch in the
+        # corrected view; benchmarks/encoder_held_out.py).
+        evidence = wheels.relative_speed_change(extra, t, onset_s)
     if evidence is None:
         return False
     if not evidence.changed:

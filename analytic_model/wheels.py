@@ -68,7 +68,9 @@ CHANGE_Z = 5.0
 #: yaw rate that picks the straight stretches lies), the fault-free runs by under 0.001; the
 #: drivetrain faults that move it at all by 0.028 or more (``motor.<w>:gain=0.5``,
 #: ``wheel.<w>:radius=0.9``, one ``motor.fr:open``). 0.02 sits between, 1.6 times the first and
-#: 1.4 times under the second.
+#: 1.4 times under the second. Held out (benchmarks/encoder_held_out.py, random-110 to 113):
+#: input and speed-sensor faults 0.0025 at most with ideal and default sensors, but 0.0212 with
+#: field ones (held back by CHANGE_Z alone), fault-free 0.013 (field).
 CHANGE_MIN = 0.02
 #: One side's change against the other's that separates a motor (one side) from a wheel radius
 #: (both sides, the diagonal; measured ratios: motors under 0.05, wheels 0.85 to 1.0).
@@ -191,7 +193,9 @@ WHEEL_RADIUS_M = 0.098
 #: (benchmarks/encoder_signatures.py): every ``sensor.u`` fault of the cached runs (offset
 #: +-0.05 and +-0.2 m/s, gain 0.8, stuck) moves it by 0.05 or more; every other fault by 0.028 at
 #: most (``motor.rr:gain=0.5``: the slip of the wheels changes; radius faults 0.006). 0.035 sits
-#: between, 1.25 times the second and 1.4 times under the first.
+#: between, 1.25 times the second and 1.4 times under the first. Held out
+#: (benchmarks/encoder_held_out.py, random-110 to 113): a halved or open motor moved it by up to
+#: 0.044, so this margin does not hold out of sample (docs/detection.md).
 SPEED_MIN = 0.035
 
 

@@ -9,9 +9,13 @@ whose signatures do not overlap on both patterns and both presets (``slow``: 16 
 
 from __future__ import annotations
 
+import json
+
+import numpy as np
 import pytest
 
 from analytic_model import evaluation, signatures
+from analytic_model.detect import combined, detectors
 from mujoco_rover import output, runner, scenario
 from mujoco_rover.faults import parse_fault_spec
 
@@ -37,6 +41,64 @@ def test_an_input_fault_leaves_the_pose_residuals_to_watch():
     assert t.insensitive("motor.fl") == ()          # not a row: nothing to watch
 
 
+# --- the detector's loop on synthetic residuals (fast) -----------------------------------------
+
+T = np.round(np.arange(0.0, 80.0, 0.01), 10)
+
+
+def _columns(noise: float = 0.0) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(0)
+    return {n: noise * rng.standard_normal(len(T)) for n in evaluation.RESIDUALS}
+
+
+def _combined(cols, noise: str, **extra) -> dict:
+    d = combined(cols, T, output.run_thresholds(None, noise), extra={"noise": noise, **extra})
+    json.dumps(d, allow_nan=False)             # diagnosis.json's content: strict JSON
+    return d
+
+
+def test_a_pose_step_after_an_input_step_is_a_second_finding():
+    cols = _columns()
+    cols["r_u.left"][T >= 30] = -1.0
+    cols["r_y.x"][T >= 50] = 1.0
+    d = _combined(cols, "none")
+    assert [(x["location"], x["onset_s"], x["magnitude"]) for x in d["diagnosis"]] == \
+        [("input.left", 30.0, -1.0), ("sensor.x", 50.0, 1.0)]
+    (later,) = d["isolation"]["later"]
+    assert later["watched"] == ["r_y.x", "r_y.y", "r_y.psi"] and later["signature"] == ["r_y.x"]
+    assert later["alarm_s"] >= 50.0 and d["isolation"]["single_fault_within_s"] == 3.0
+
+
+def test_an_input_fault_after_a_pose_step_is_read_from_the_velocity_residuals():
+    """Without r_u in the watch, an input fault is the forward detector's: r_y.u and r_y.r of
+    opposite signs is the left side, sized through the model's surge gain (m/s per V)."""
+    cols = _columns()
+    cols["r_y.x"][T >= 30] = 1.0
+    cols["r_y.u"][T >= 50] = -0.1
+    cols["r_y.r"][T >= 50] = 0.1
+    d = _combined(cols, "none")
+    assert [x["location"] for x in d["diagnosis"]] == ["sensor.x", "input.left"]
+    f = d["diagnosis"][1]
+    gain = detectors._forward_gains()["input.left"]
+    assert f["residual"] == "r_y.u" and abs(f["onset_s"] - 50.0) <= 0.1
+    assert f["magnitude"] == pytest.approx(-0.1 / gain, rel=1e-3)
+    assert d["isolation"]["later"][0]["watched"] == ["r_y.u", "r_y.v", "r_y.r"]
+
+
+def test_no_watch_after_a_stuck_sensor():
+    """A stuck heading (the measurement repeats, the residual's noise vanishes) leaves the rover
+    steering blind: a velocity step 20 s later is not reported as a second fault."""
+    cols = _columns(0.002)
+    y_psi = 0.01 * np.random.default_rng(1).standard_normal(len(T))
+    cols["r_y.psi"][T >= 30] = 0.1
+    y_psi[T >= 30] = y_psi[np.searchsorted(T, 30.0)]
+    cols["r_y.u"][T >= 50] += -0.1
+    cols["r_y.r"][T >= 50] += 0.1
+    d = _combined(cols, "default", **{"y.psi": y_psi})
+    assert [(x["location"], x["kind"]) for x in d["diagnosis"]] == [("sensor.psi", "stuck")]
+    assert d["isolation"]["later"] == []
+
+
 def test_two_faults_in_one_window_are_not_read_as_a_gyro_bias():
     """An input fault and a position offset 1 s apart fire r_u.left, r_y.u, r_y.r and r_y.y in
     one window (measured: input.left=-1@30 with sensor.y=-1@31 on the serpentine). No single
@@ -50,6 +112,7 @@ def test_two_faults_in_one_window_are_not_read_as_a_gyro_bias():
                                                                "r_u.right": 0.5})
     m = signatures.match(signatures.COMBINED, obs)
     assert m.location is None, m
+    assert not {"input.left", "sensor.y"} & set(m.candidates), m.candidates
     # a gyro bias's own signature still is one
     fired = ("r_y.r", "r_y.psi")
     gyro = signatures.Observation(fired, {"r_y.r": "step", "r_y.psi": "ramp"},
@@ -81,9 +144,10 @@ def test_a_later_fault_is_reported_after_the_first(pattern, noise, pair):
     later = d["isolation"]["later"]
     assert len(later) == 1 and later[0]["isolated"], later
     assert later[0]["alarm_s"] >= want[1].onset_s
-    # the later signature lies in the watched residuals, none of the first signature's
-    assert set(later[0]["signature"]) <= set(later[0]["watched"])
-    assert not set(later[0]["watched"]) & set(d["signature"])
+    # what the first location leaves quiet: the pose residuals after an input fault, the
+    # velocity residuals after a pose-sensor fault
+    assert later[0]["watched"] == (["r_y.x", "r_y.y", "r_y.psi"] if want[0].location
+                                   .startswith("input.") else ["r_y.u", "r_y.v", "r_y.r"])
     assert d["isolation"]["single_fault_within_s"] == evaluation.ISOLATION_WINDOW_S
 
 

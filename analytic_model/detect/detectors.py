@@ -68,7 +68,8 @@ channel and its departure from normal driving reaches every residual), from the 
 isolation on, with the detector restricted to them (an input fault there is read as the
 forward detector reads it, from ``r_y.u`` and ``r_y.r``). A later alarm is isolated against
 the table restricted to the watched residuals; its finding joins ``diagnosis`` (in order of
-onset) and narrows the watch again.
+onset) and narrows the watch again (with the built-in table nothing is left after a second
+finding).
 ``isolation.later`` lists every later alarm (``alarm_s``, ``watched``, ``signature``,
 ``isolated``, ``candidates``), ``isolation.single_fault_within_s`` the window.
 """

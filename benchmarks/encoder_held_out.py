@@ -1,0 +1,119 @@
+"""The wheel encoders' thresholds on routes they were not set on (docs/detection.md, "Motors and
+wheels: the encoders").
+
+    python benchmarks/encoder_held_out.py [--noise none default field] [--workers 2]
+
+:data:`analytic_model.wheels.CHANGE_MIN` (0.02) and :data:`~analytic_model.wheels.SPEED_MIN`
+(0.035) were read off the serpentine and the lawnmower (``benchmarks/encoder_signatures.py``).
+This runs the same groups of faults on routes no detector rule was developed on (random-110 to
+random-113, fault-free in the nominal-held-out campaigns only; seed 402; onset 30 s; 60 s):
+fault-free, input faults (+-1 V), speed and gyro biases (+-0.2 m/s, +-0.1 rad/s), and every
+motor and wheel fault the encoders are meant to see (``motor.<w>:gain=0.5``, ``motor.<w>:open``,
+``wheel.<w>:radius=0.9``). Per group and preset it prints the largest ``|change|`` of the
+front-rear relative speed difference (:func:`analytic_model.wheels.relative_speed_change`) and
+of the speed against the encoders' ground speed (:func:`~analytic_model.wheels.speed_change`),
+the runs whose change passes the thresholds, and the combined detector's outcomes: wrong
+(a finding at a location that is neither the injected one nor, for a motor or wheel fault, its
+side with the injected location among the candidates), and for motor and wheel faults how many
+the encoders withdrew to "not isolated". About 1.2 s per run and worker.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from collections import defaultdict
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+ROUTES = ("routes/random-110.toml", "routes/random-111.toml", "routes/random-112.toml",
+          "routes/random-113.toml")
+SEED, ONSET_S, DURATION_S = 402, 30.0, 60.0
+W = ("fl", "fr", "rl", "rr")
+SIDE = {"fl": "left", "rl": "left", "fr": "right", "rr": "right"}
+SPECS = ([None] + [f"input.{s}={m}@30" for s in ("left", "right") for m in ("-1", "1")]
+         + [f"sensor.u={m}@30" for m in ("-0.2", "0.2")]
+         + [f"sensor.r={m}@30" for m in ("-0.1", "0.1")]
+         + [f"motor.{w}:gain=0.5@30" for w in W] + [f"motor.{w}:open@30" for w in W]
+         + [f"wheel.{w}:radius=0.9@30" for w in W])
+
+
+def group(spec: str | None) -> str:
+    if spec is None:
+        return "fault-free"
+    loc = spec.split("@")[0].split("=")[0]
+    if loc.startswith(("input.", "sensor.")):
+        return loc.split(".")[0] + (f".{loc.split('.')[1]}" if loc.startswith("sensor.") else "")
+    return loc.split(".")[0] + ":" + loc.split(":")[1]
+
+
+def run_case(case):
+    from analytic_model import wheels
+    from mujoco_rover import campaigns, output, runner, scenario
+    from mujoco_rover.faults import parse_fault_spec
+    route, noise, spec = case
+    s = scenario.load(Path(campaigns.__file__).parent / route).replace(
+        duration_s=DURATION_S, noise=noise, seed=SEED,
+        faults=() if spec is None else (parse_fault_spec(spec),))
+    r = runner.run(s)
+    extra = output.detector_extra(r)
+    ev = wheels.relative_speed_change(extra, r.t, ONSET_S)
+    sp = wheels.speed_change(extra, r.t, ONSET_S)
+    d = output.diagnose(r)
+    change = (None if ev is None or not ev.readable
+              else max(abs(v) for v in ev.change.values()))
+    return (case, change, None if ev is None else list(ev.changed), sp,
+            [x["location"] for x in d["diagnosis"]], d["isolation"]["candidates"],
+            d["alarm"]["raised"])
+
+
+def wrong(spec, found, cand) -> bool:
+    if spec is None:
+        return bool(found)
+    loc = spec.split("@")[0].split("=")[0].split(":")[0]
+    side = f"input.{SIDE[loc[-2:]]}" if loc.startswith(("motor.", "wheel.")) else None
+    return any(x != loc and not (x == side and loc in cand) for x in found)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--noise", nargs="+", default=["none", "default", "field"])
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args(argv)
+    from analytic_model import wheels
+    todo = list(itertools.product(ROUTES, a.noise, SPECS))
+    stats = defaultdict(lambda: dict(runs=0, max_change=0.0, changed=0, max_speed=0.0,
+                                     speed_over=0, wrong=0, withdrawn=0, unreadable=0))
+    with ProcessPoolExecutor(a.workers) as pool:
+        for (route, noise, spec), change, changed, sp, found, cand, alarm in pool.map(run_case,
+                                                                                      todo):
+            g = stats[(group(spec), noise)]
+            g["runs"] += 1
+            if change is None:
+                g["unreadable"] += 1
+            else:
+                g["max_change"] = max(g["max_change"], change)
+            g["changed"] += bool(changed)
+            if sp is not None:
+                g["max_speed"] = max(g["max_speed"], abs(sp))
+                g["speed_over"] += abs(sp) > wheels.SPEED_MIN
+            g["wrong"] += wrong(spec, found, cand)
+            g["withdrawn"] += alarm and not found
+            print(f"{route.split('/')[-1][:-5]:11s} {noise:8s} {spec or 'fault-free':24s} "
+                  f"change {'-' if change is None else f'{change:.4f}'} sides {changed} "
+                  f"speed {'-' if sp is None else f'{sp:+.4f}'} found {found} cand {cand}",
+                  flush=True)
+    print(f"\nthresholds: CHANGE_MIN {wheels.CHANGE_MIN} (and {wheels.CHANGE_Z} spreads), "
+          f"SPEED_MIN {wheels.SPEED_MIN}")
+    print(f"{'group':18s} {'preset':8s} {'runs':>4s} {'max|change|':>11s} {'sides changed':>13s} "
+          f"{'max|speed|':>10s} {'speed over':>10s} {'no straight':>11s} {'not isolated':>12s} "
+          f"{'wrong':>5s}")
+    for (gname, noise), g in sorted(stats.items()):
+        print(f"{gname:18s} {noise:8s} {g['runs']:4d} {g['max_change']:11.4f} "
+              f"{g['changed']:13d} {g['max_speed']:10.4f} {g['speed_over']:10d} "
+              f"{g['unreadable']:11d} {g['withdrawn']:12d} {g['wrong']:5d}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
