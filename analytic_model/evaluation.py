@@ -420,6 +420,9 @@ class Evaluation:
     watched: tuple[str, ...] = ()
     #: the evaluations of later alarms, in order (:mod:`analytic_model.detect` fills it)
     later: list["Evaluation"] = field(default_factory=list)
+    #: not isolated and no single location consistent: the pairs of locations that together
+    #: explain the signature (two faults within the window; :func:`analytic_model.signatures.pairs`)
+    pairs: list[tuple[str, str]] = field(default_factory=list)
 
     @property
     def alarm(self) -> bool:
@@ -635,6 +638,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 m, k_iso, sig, rel = m_t, k_try, sig_t, rel_t
                 ev.signature = sig
         location, candidates, kind = m.location, list(m.candidates), m.kind
+        ev.pairs = list(m.pairs)
     else:
         out = isolate(sig, rel, s_iso, k_iso, dt, zt, columns)
         location, candidates = out[0], out[1]

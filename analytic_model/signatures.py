@@ -208,6 +208,9 @@ class Match:
     candidates: tuple[str, ...]
     rows: tuple[Row, ...]
     rule: str
+    #: When no row is consistent: the pairs of locations whose rows together explain what fired
+    #: (two faults within the isolation window, :func:`pairs`).
+    pairs: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -329,6 +332,41 @@ def consistent(row: Row, obs: Observation) -> bool:
     return True
 
 
+def _explains_one(row: Row, obs: Observation, n: str) -> bool:
+    """``row`` has a non-``0`` entry for the fired residual ``n`` whose shape (and, for ``late``,
+    timing) agrees: :func:`_explains` for one residual."""
+    e = row.entry(n)
+    if e == "0":
+        return False
+    if e == "late":
+        own = row.carrier_residual
+        if n in obs.joined and (own not in obs.joined or obs.joined[n] < obs.joined[own]):
+            return False
+    return not (e in ("step", "ramp") and obs.shape.get(n) != e)
+
+
+def pairs(table: Table, obs: Observation) -> tuple[tuple[str, str], ...]:
+    """Two faults within one window (the single-fault rule found no consistent row): the pairs
+    of locations with a row each whose ``needs`` fired and which together explain every fired
+    residual, each explaining one the other cannot (so neither alone would). Signs and
+    dominance are not checked: two faults move the same residual together. In table order."""
+    fired = tuple(obs.fired)
+    ok = [r for r in table.rows if all(set(g) & set(fired) for g in r.needs)]
+    covers = {id(r): {n for n in fired if _explains_one(r, obs, n)} for r in ok}
+    out: list[tuple[str, str]] = []
+    for i, a in enumerate(ok):
+        for b in ok[i + 1:]:
+            if a.location == b.location:
+                continue
+            ca, cb = covers[id(a)], covers[id(b)]
+            if ca | cb == set(fired) and ca - cb and cb - ca:
+                key = tuple(sorted((a.location, b.location),
+                                   key=table.locations().index))
+                if key not in out:
+                    out.append(key)        # type: ignore[arg-type]
+    return tuple(out)
+
+
 def _kind(rows: Sequence[Row], location: str) -> str:
     """The one kind every consistent row at ``location`` allows, else ``"unknown"``."""
     kinds = {k for r in rows if r.location == location for k in r.kinds}
@@ -348,7 +386,7 @@ def match(table: Table, obs: Observation) -> Match:
     rows = tuple(r for r in table.rows if consistent(r, obs))
     if not rows:
         return Match(None, "unknown", explaining(table, obs) if obs.fired else (), (),
-                     "none consistent")
+                     "none consistent", pairs(table, obs) if len(obs.fired) > 1 else ())
     left = list(rows)
     rule = "consistent"
 

@@ -17,7 +17,9 @@ then per preset:
 - ``first only``: the first fault correct and nothing after it;
 - ``wrong``: a finding at a location that was not injected (a motor or wheel candidate list
   does not count);
-- ``early``: an alarm before the first onset.
+- ``early``: an alarm before the first onset;
+- ``not isolated``: an alarm without a finding; ``pair listed``: of those, the runs whose
+  ``isolation.pairs`` hold the injected pair; ``pairs/run``: how many pairs they list.
 
 With ``--gap`` under the isolation window (3 s) the second fault fires inside the first
 signature: the single-fault rule reads them as one, and the figure to watch is ``wrong``.
@@ -70,7 +72,7 @@ def run_case(case: tuple) -> tuple:
                   faults=tuple(parse_fault_spec(f"{loc}={m:g}@{o:g}") for loc, m, o in faults))
     d = output.diagnose(runner.run(s))
     return case, d["alarm"]["first_s"], [(f["location"], f["onset_s"], f["magnitude"])
-                                         for f in d["diagnosis"]]
+                                         for f in d["diagnosis"]], d["isolation"]["pairs"]
 
 
 def _ok(finding, fault) -> bool:
@@ -86,9 +88,10 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
     todo = cases(a.gap, a.noise)
-    tally = {n: dict(runs=0, both=0, order=0, first=0, wrong=0, early=0) for n in a.noise}
+    tally = {n: dict(runs=0, both=0, order=0, first=0, wrong=0, early=0, none=0, paired=0,
+                     n_pairs=0) for n in a.noise}
     with ProcessPoolExecutor(a.workers) as pool:
-        for (route, noise, faults), alarm, found in pool.map(run_case, todo):
+        for (route, noise, faults), alarm, found, prs in pool.map(run_case, todo):
             t = tally[noise]
             t["runs"] += 1
             locs = [f[0] for f in found]
@@ -98,16 +101,22 @@ def main(argv=None) -> int:
             t["first"] += len(found) == 1 and _ok(found[0], faults[0])
             t["wrong"] += any(loc not in injected for loc in locs)
             t["early"] += alarm is not None and alarm < faults[0][2]
+            if alarm is not None and not found:
+                t["none"] += 1
+                t["paired"] += sorted(injected) in [sorted(p) for p in prs]
+                t["n_pairs"] += len(prs)
             spec = " + ".join(f"{loc}={m:g}@{o:g}" for loc, m, o in faults)
             shown = [(x, round(o, 2), None if m is None else round(m, 3)) for x, o, m in found]
             print(f"{route.split('/')[-1][:-5]:11s} {noise:8s} {spec:42s} alarm {alarm} "
-                  f"found {shown}", flush=True)
+                  f"found {shown}" + (f" pairs {prs}" if prs else ""), flush=True)
     print(f"\nsecond fault {a.gap:g} s after the first (isolation window 3 s)")
     print(f"{'preset':8s} {'runs':>5s} {'both':>5s} {'in order':>9s} {'first only':>11s} "
-          f"{'wrong':>6s} {'early':>6s}")
+          f"{'wrong':>6s} {'early':>6s} {'not isolated':>13s} {'pair listed':>12s} "
+          f"{'pairs/run':>10s}")
     for n, t in tally.items():
+        per = t["n_pairs"] / t["none"] if t["none"] else float("nan")
         print(f"{n:8s} {t['runs']:5d} {t['both']:5d} {t['order']:9d} {t['first']:11d} "
-              f"{t['wrong']:6d} {t['early']:6d}")
+              f"{t['wrong']:6d} {t['early']:6d} {t['none']:13d} {t['paired']:12d} {per:10.1f}")
     return 0
 
 

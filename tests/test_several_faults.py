@@ -104,8 +104,9 @@ def test_two_faults_in_one_window_are_not_read_as_a_gyro_bias():
     one window (measured: input.left=-1@30 with sensor.y=-1@31 on the serpentine). No single
     fault explains that: a gyro bias would ramp the heading residual (the gyro is the dead-
     reckoned heading's only source), an input fault leaves r_y.y quiet, a position offset
-    r_y.u and r_y.r. Not isolated (the candidates are the single locations whose rows, needs
-    aside, explain what fired: the single-fault rule, so the two injected are not among them)."""
+    r_y.u and r_y.r. Not isolated: the candidates are the single locations whose rows, needs
+    aside, explain what fired (the two injected are not among them), the pairs the two-fault
+    explanations."""
     fired = ("r_u.left", "r_y.u", "r_y.r", "r_y.y")
     obs = signatures.Observation(fired, {n: "step" for n in fired}, {n: 1 for n in fired},
                                  {n: 2.0 for n in fired}, {}, {"r_u.left": 5.0,
@@ -113,6 +114,9 @@ def test_two_faults_in_one_window_are_not_read_as_a_gyro_bias():
     m = signatures.match(signatures.COMBINED, obs)
     assert m.location is None, m
     assert not {"input.left", "sensor.y"} & set(m.candidates), m.candidates
+    # the pairs of locations that together explain it: the injected one and a speed bias
+    # with the position offset (its row allows r_u, r_y.u, r_y.r; sensor.y's the step on r_y.y)
+    assert m.pairs == (("input.left", "sensor.y"), ("sensor.u", "sensor.y")), m.pairs
     # a gyro bias's own signature still is one
     fired = ("r_y.r", "r_y.psi")
     gyro = signatures.Observation(fired, {"r_y.r": "step", "r_y.psi": "ramp"},
@@ -149,6 +153,16 @@ def test_a_later_fault_is_reported_after_the_first(pattern, noise, pair):
     assert later[0]["watched"] == (["r_y.x", "r_y.y", "r_y.psi"] if want[0].location
                                    .startswith("input.") else ["r_y.u", "r_y.v", "r_y.r"])
     assert d["isolation"]["single_fault_within_s"] == evaluation.ISOLATION_WINDOW_S
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pattern", PATTERNS)
+def test_two_faults_in_one_window_list_their_pair(pattern):
+    """Inside the isolation window the single-fault rule isolates nothing; the injected pair is
+    among the pairs that explain the signature, and no finding is a guess."""
+    d = _diagnose(pattern, "none", ("input.left=-1@30", "sensor.y=1@31"), duration_s=45.0)
+    assert d["diagnosis"] == [] and not d["isolation"]["isolated"], d["diagnosis"]
+    assert ["input.left", "sensor.y"] in d["isolation"]["pairs"], d["isolation"]
 
 
 @pytest.mark.slow

@@ -13,8 +13,8 @@ calibration's unless the caller says otherwise), ``extra`` may hold the GENISA f
 ``genisa.yaw_stuck`` and ``genisa.converged`` (per tick, 1/0). It returns the detector part of
 ``diagnosis.json`` (:data:`DETECTOR_KEYS`): ``alarm`` ({raised, first_s}), ``diagnosis`` (a list
 of {location, magnitude, onset_s, detected_s, residual}), ``signature``, ``isolation``
-({isolated, candidates}; the built-ins add ``single_fault_within_s`` and ``later``: "Several
-faults" below) and ``residuals`` (per residual it reads: {threshold, window_s, fired_s}). A
+({isolated, candidates}; the built-ins add ``pairs``, ``single_fault_within_s`` and
+``later``: "Several faults" below) and ``residuals`` (per residual it reads: {threshold, window_s, fired_s}). A
 detector reads nothing else, so a campaign can score it from stored residuals without
 re-simulating the plant.
 
@@ -71,7 +71,9 @@ the table restricted to the watched residuals; its finding joins ``diagnosis`` (
 onset) and narrows the watch again (with the built-in table nothing is left after a second
 finding).
 ``isolation.later`` lists every later alarm (``alarm_s``, ``watched``, ``signature``,
-``isolated``, ``candidates``), ``isolation.single_fault_within_s`` the window.
+``isolated``, ``candidates``, ``pairs``), ``isolation.single_fault_within_s`` the window. Where
+no single location fits a signature, ``isolation.pairs`` lists the pairs of locations that
+together explain it (:func:`analytic_model.signatures.pairs`).
 """
 
 from __future__ import annotations
@@ -280,10 +282,12 @@ class ResidualDetector:
             "signature": ev.signature,
             "isolation": {"isolated": bool(ev.findings) or not ev.alarm,
                           "candidates": ev.candidates,
+                          "pairs": [list(p) for p in ev.pairs],
                           "single_fault_within_s": evaluation.ISOLATION_WINDOW_S,
                           "later": [{"alarm_s": json_time(x.first_alarm_s),
                                      "watched": list(x.watched), "signature": x.signature,
-                                     "isolated": bool(x.findings), "candidates": x.candidates}
+                                     "isolated": bool(x.findings), "candidates": x.candidates,
+                                     "pairs": [list(p) for p in x.pairs]}
                                     for x in ev.later]},
             "residuals": {n: {"threshold": float(thresholds[n]), "window_s": WINDOW_S[n],
                               "level": level(n, thresholds[n], extra),
