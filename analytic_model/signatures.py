@@ -298,20 +298,24 @@ def observe(sig: Sequence[str], rel: Mapping[str, float], s: Mapping[str, np.nda
                         if n in level})
 
 
+def _explains_one(row: Row, obs: Observation, n: str, own_shape_free: bool = False) -> bool:
+    """``row`` has a non-``0`` entry for the fired residual ``n`` whose shape (and, for ``late``,
+    timing) agrees; ``own_shape_free``: the row's own residual may have either shape."""
+    e = row.entry(n)
+    if e == "0":
+        return False
+    if e == "late":
+        own = row.carrier_residual
+        if n in obs.joined and (own not in obs.joined or obs.joined[n] < obs.joined[own]):
+            return False
+    if e in ("step", "ramp") and obs.shape.get(n) != e:
+        return own_shape_free and n == row.carrier_residual
+    return True
+
+
 def _explains(row: Row, obs: Observation, own_shape_free: bool = False) -> bool:
     """Every fired residual has a non-0 entry whose shape agrees (rule 1's second part)."""
-    for n in obs.fired:
-        e = row.entry(n)
-        if e == "0":
-            return False
-        if e == "late":
-            own = row.carrier_residual
-            if n in obs.joined and (own not in obs.joined or obs.joined[n] < obs.joined[own]):
-                return False
-        if e in ("step", "ramp") and obs.shape.get(n) != e:
-            if not (own_shape_free and n == row.carrier_residual):
-                return False
-    return True
+    return all(_explains_one(row, obs, n, own_shape_free) for n in obs.fired)
 
 
 def consistent(row: Row, obs: Observation) -> bool:
@@ -330,19 +334,6 @@ def consistent(row: Row, obs: Observation) -> bool:
             if vb * np.sign(va) >= rho * abs(va):
                 return False
     return True
-
-
-def _explains_one(row: Row, obs: Observation, n: str) -> bool:
-    """``row`` has a non-``0`` entry for the fired residual ``n`` whose shape (and, for ``late``,
-    timing) agrees: :func:`_explains` for one residual."""
-    e = row.entry(n)
-    if e == "0":
-        return False
-    if e == "late":
-        own = row.carrier_residual
-        if n in obs.joined and (own not in obs.joined or obs.joined[n] < obs.joined[own]):
-            return False
-    return not (e in ("step", "ramp") and obs.shape.get(n) != e)
 
 
 def pairs(table: Table, obs: Observation) -> tuple[tuple[str, str], ...]:

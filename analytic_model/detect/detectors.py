@@ -14,9 +14,9 @@ calibration's unless the caller says otherwise), ``extra`` may hold the GENISA f
 ``diagnosis.json`` (:data:`DETECTOR_KEYS`): ``alarm`` ({raised, first_s}), ``diagnosis`` (a list
 of {location, magnitude, onset_s, detected_s, residual}), ``signature``, ``isolation``
 ({isolated, candidates}; the built-ins add ``pairs``, ``single_fault_within_s`` and
-``later``: "Several faults" below) and ``residuals`` (per residual it reads: {threshold, window_s, fired_s}). A
-detector reads nothing else, so a campaign can score it from stored residuals without
-re-simulating the plant.
+``later``: "Several faults" below) and ``residuals`` (per residual it reads: {threshold,
+window_s, fired_s}). A detector reads nothing else, so a campaign can score it from stored
+residuals without re-simulating the plant.
 
 The built-ins share the evaluation of :mod:`analytic_model.evaluation` (trailing means, 0.5 s
 persistence, 5 s warm-up, the 3 s isolation window, change-point onset and mean size) and differ
