@@ -304,6 +304,8 @@ class DetectorAxis:
         x of the fired marker on the smoothed trace, s (None: not marked as fired).
     fired_value : float or None
         y of that marker, residual units.
+    later_lines : tuple of float
+        x of the later-alarm lines (``isolation.later``), s.
     """
 
     residual: str
@@ -313,6 +315,7 @@ class DetectorAxis:
     alarm_line: float | None
     fired_s: float | None
     fired_value: float | None
+    later_lines: tuple[float, ...] = ()
 
 
 def _gid_x(ax, gid: str) -> list[float]:
@@ -331,7 +334,8 @@ def _describe(ax, name: str) -> DetectorAxis:
         onset_lines=tuple(_gid_x(ax, "onset")),
         alarm_line=alarm[0] if alarm else None,
         fired_s=fired[0] if fired else None,
-        fired_value=(float(np.asarray(lines["fired"][0].get_ydata())[0]) if fired else None))
+        fired_value=(float(np.asarray(lines["fired"][0].get_ydata())[0]) if fired else None),
+        later_lines=tuple(_gid_x(ax, "later_alarm")))
 
 
 #: Residual units (the detector's names).
@@ -352,6 +356,8 @@ class _DetectorView:
     alarm: float | None
     warm: float
     faults: tuple = ()
+    #: the alarms after a finding (``isolation.later``: a later fault's), s
+    later: tuple = ()
 
     @classmethod
     def of(cls, result: RunResult, diagnosis: dict) -> "_DetectorView":
@@ -364,7 +370,10 @@ class _DetectorView:
                    onsets=tuple(f["onset_s"] for f in diagnosis["faults_injected"]),
                    alarm=diagnosis["alarm"]["first_s"] if diagnosis["alarm"]["raised"] else None,
                    warm=diagnosis.get("evaluation", {}).get("warmup_s", evaluation.WARMUP_S),
-                   faults=tuple(result.scenario.faults))
+                   faults=tuple(result.scenario.faults),
+                   later=tuple(x["alarm_s"] for x in
+                               (diagnosis.get("isolation") or {}).get("later", ())
+                               if x.get("alarm_s") is not None))
 
     def alarm_residuals(self) -> list[str]:
         """The residual(s) whose firing raised the alarm."""
@@ -401,6 +410,8 @@ def _detector_panel(ax, view: _DetectorView, n: str) -> DetectorAxis:
     shade_faults(ax, view.faults, float(t[-1]) + dt, legend=False)
     if alarm is not None:
         ax.axvline(alarm, color="red", lw=1.3, gid="alarm")
+    for a in view.later:
+        ax.axvline(a, color="red", lw=1.1, ls=":", gid="later_alarm")
     unit = _RES_UNITS[n]
     if fired is not None:
         k = min(int(round(fired / dt)), len(t) - 1)
@@ -419,7 +430,7 @@ def _detector_panel(ax, view: _DetectorView, n: str) -> DetectorAxis:
     return _describe(ax, n)
 
 
-def _detector_key(ax, warm: float, fontsize: float = 8.5, faults=()) -> None:
+def _detector_key(ax, warm: float, fontsize: float = 8.5, faults=(), later: bool = False) -> None:
     """The detector panels' key on an empty axes: one proxy artist per mark."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
@@ -433,6 +444,8 @@ def _detector_key(ax, warm: float, fontsize: float = 8.5, faults=()) -> None:
         *[Patch(color=_SPAN_COLOURS[i % len(_SPAN_COLOURS)], alpha=0.3,
                 label=f"active: {fault_label(f)}") for i, f in enumerate(faults)],
         Line2D([], [], color="red", lw=1.3, label="alarm (first residual fired)"),
+        *([Line2D([], [], color="red", lw=1.1, ls=":",
+                  label="later alarm (after a finding)")] if later else []),
         Line2D([], [], color="red", marker="o", mec="k", ls="", ms=7,
                label="residual fired (beyond threshold\nfor the persistence time)")]
     ax.legend(handles=handles, loc="center", fontsize=fontsize, frameon=False)
@@ -492,7 +505,7 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
         ax.set_xlabel("time (s)")
     grid[0, 0].set_xlim(float(t[0]), float(t[-1]))
     if spare:
-        _detector_key(spare[0], warm, faults=view.faults)
+        _detector_key(spare[0], warm, faults=view.faults, later=bool(view.later))
         for ax in spare[1:]:
             ax.set_visible(False)
     fig.suptitle(f"{result.scenario.name}: the detector's view ({_fault_note(result)}; {verdict})",

@@ -156,6 +156,20 @@ def test_a_later_fault_is_reported_after_the_first(pattern, noise, pair):
 
 
 @pytest.mark.slow
+def test_the_detector_figure_marks_the_later_alarm():
+    from mujoco_rover import plots
+    s = scenario.bundled("paper-nominal").replace(
+        duration_s=60.0, faults=(parse_fault_spec("input.left=-1@30"),
+                                 parse_fault_spec("sensor.x=1@45")))
+    r = runner.run(s)
+    d = output.diagnose(r)
+    (later,) = d["isolation"]["later"]
+    axes = plots.plot_detector(r, d, None)
+    assert {a.later_lines for a in axes.values()} == {(later["alarm_s"],)}
+    assert {a.alarm_line for a in axes.values()} == {d["alarm"]["first_s"]}
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("pattern", PATTERNS)
 def test_two_faults_in_one_window_list_their_pair(pattern):
     """Inside the isolation window the single-fault rule isolates nothing; the injected pair is
