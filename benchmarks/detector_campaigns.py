@@ -9,11 +9,14 @@ machine these figures were measured on):
     mujoco-rover campaign design-faults --workers 2 --out runs/design-faults                # 288 x 60 s
     mujoco-rover campaign small-faults --workers 2 --out runs/small-faults                  # 96 x 60 s
     mujoco-rover campaign min-detectable --workers 2 --out runs/min-detectable              # 288 x 60 s
+    mujoco-rover campaign fresh-faults --workers 2 --out runs/fresh-faults                  # 384 x 55 s
+    mujoco-rover campaign held-out-faults --workers 2 --out runs/held-out-faults            # 384 x 55 s
 
 then
 
     python benchmarks/detector_campaigns.py runs/held-out-default runs/held-out-field \
-        runs/held-out-none runs/design-faults runs/small-faults runs/min-detectable
+        runs/held-out-none runs/design-faults runs/small-faults runs/min-detectable \
+        runs/fresh-faults runs/held-out-faults
 
 (``--method forward`` or ``inverse`` for the other built-ins). For a campaign with several sizes
 per location it also prints the smallest size per location, sign and preset at which every run

@@ -204,7 +204,8 @@ def test_detector_campaigns_do_not_share_runs_with_the_held_out_ones():
     for preset, (fit_spec, check_spec) in calibrate.DETECTOR_CAMPAIGNS.items():
         fit = resolve(fit_spec)
         others = [resolve(check_spec), resolve(f"nominal-held-out-{preset}"),
-                  resolve("design-faults"), resolve("min-detectable"), resolve("fresh-faults")]
+                  resolve("design-faults"), resolve("min-detectable"), resolve("fresh-faults"),
+                  resolve("held-out-faults")]
         if preset == "none":
             others.append(resolve("small-faults"))
         for o in others:

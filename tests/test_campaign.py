@@ -174,7 +174,7 @@ def test_bad_flags_and_unknown_campaigns_are_one_line(tmp_path, capsys):
     for argv, expect in [(["campaign", "nosuch"], "unknown campaign 'nosuch'; bundled: calibration-check-default, "
                   "calibration-check-field, calibration-check-none, calibration-default, "
                   "calibration-field, calibration-none, design-faults, fresh-faults, full, "
-                  "min-detectable, "
+                  "held-out-faults, min-detectable, "
                   "nominal-held-out-default, nominal-held-out-field, nominal-held-out-none, paper, "
                   "small-faults, smoke"),
                          (["campaign", "smoke", "--workers", "0"], "--workers must be an integer >= 1"),
