@@ -344,6 +344,7 @@ def pairs(table: Table, obs: Observation) -> tuple[tuple[str, str], ...]:
     fired = tuple(obs.fired)
     ok = [r for r in table.rows if all(set(g) & set(fired) for g in r.needs)]
     covers = {id(r): {n for n in fired if _explains_one(r, obs, n)} for r in ok}
+    order = table.locations()
     out: list[tuple[str, str]] = []
     for i, a in enumerate(ok):
         for b in ok[i + 1:]:
@@ -351,8 +352,7 @@ def pairs(table: Table, obs: Observation) -> tuple[tuple[str, str], ...]:
                 continue
             ca, cb = covers[id(a)], covers[id(b)]
             if ca | cb == set(fired) and ca - cb and cb - ca:
-                key = tuple(sorted((a.location, b.location),
-                                   key=table.locations().index))
+                key = tuple(sorted((a.location, b.location), key=order.index))
                 if key not in out:
                     out.append(key)        # type: ignore[arg-type]
     return tuple(out)

@@ -157,13 +157,12 @@ BLIND_KINDS: tuple[str, ...] = ("dropout", "stuck")
 
 
 def _restricted(watched: Sequence[str]) -> dict:
-    """How a detector reading only ``watched`` times and sizes an input fault: from ``r_y.u``
-    through the forward gains without the input residuals, from ``r_u`` with them."""
+    """How a detector reading only ``watched`` times and sizes an input fault: as the
+    ``forward`` detector does (from ``r_y.u`` through its gains) without the input residuals,
+    from ``r_u`` with them."""
     if any(n in INPUT_RESIDUALS for n in watched):
         return {}
-    return {"location_residual": {**LOCATION_RESIDUAL, "input.left": "r_y.u",
-                                  "input.right": "r_y.u"},
-            "size_gain": _forward_gains()}
+    return {"location_residual": forward.location_residual, "size_gain": forward.size_gain()}
 
 
 def _normalisation(extra: Mapping | None):
