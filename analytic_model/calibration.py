@@ -106,3 +106,13 @@ def _document() -> dict:
 @lru_cache(maxsize=8)
 def _document_for(path: Path) -> dict:
     return load_document(path)
+
+
+def envelope(doc: dict | None = None):
+    """The operating envelope the calibration claims (:class:`analytic_model.envelope.Envelope`),
+    designed by ``mujoco-rover calibrate`` from its designed manoeuvre set, or None where the
+    document holds none."""
+    from .envelope import Envelope
+    doc = doc if doc is not None else _document()
+    block = doc.get("envelope")
+    return Envelope.from_dict(block["bounds"]) if block else None

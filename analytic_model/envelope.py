@@ -22,7 +22,7 @@ import numpy as np
 from .signals import trailing_mean
 
 __all__ = ["U_FLOOR", "THRESHOLDS", "CLASSES", "features", "classify", "Envelope",
-           "envelope_of", "inside", "outside_summary"]
+           "envelope_of", "inside", "outside_summary", "measured_features", "diagnosis_block"]
 
 U_FLOOR = 0.05
 """Speed below which the curvature is computed at this speed [m/s] (a bound, not a division by
@@ -163,3 +163,63 @@ def outside_summary(feat: dict[str, np.ndarray], env: Envelope, dt: float,
     return {"time_outside_s": float((~ok).sum() * dt),
             "share_outside": float((~ok).mean()) if n else 0.0,
             "inside_at": [bool(ok[k]) for k in ks]}
+
+
+def measured_features(y_u: np.ndarray, y_r: np.ndarray, dt: float,
+                      window_s: float = 1.0) -> dict[str, np.ndarray]:
+    """:func:`features` of the measured surge speed and yaw rate, as the onboard side has them: a
+    channel that stopped reporting (NaN) holds its last value (:mod:`analytic_model.missing`;
+    NaN before the first valid sample is 0, the rover starts at rest)."""
+    cols = []
+    for v in (y_u, y_r):
+        v = np.asarray(v, dtype=float)
+        ok = np.isfinite(v)
+        idx = np.where(ok, np.arange(len(v)), -1)
+        np.maximum.accumulate(idx, out=idx)
+        cols.append(np.where(idx >= 0, v[np.maximum(idx, 0)], 0.0))
+    x = np.column_stack([cols[0], np.zeros(len(cols[0])), cols[1]])
+    return features(x, dt, window_s)
+
+
+def diagnosis_block(diagnosis: dict, y_u: np.ndarray, y_r: np.ndarray, dt: float,
+                    env: "Envelope | None", source: str) -> dict:
+    """``diagnosis.json``'s envelope statement, added to ``diagnosis`` in place (and returned).
+
+    ``diagnosis["envelope"]``: the ``bounds`` claimed (``source``: where they come from), the
+    ``time_outside_s`` and ``share_outside`` of the run by the measured features
+    (:func:`measured_features`, the onboard side's own view), and ``intervals_outside``: the
+    first :data:`MAX_INTERVALS` spans ``[start_s, end_s]`` outside. The alarm and each finding
+    gain ``inside_envelope``: whether the rover was inside at the alarm tick (``first_s``,
+    ``detected_s``); None where there is no alarm, or no envelope (``bounds`` null: the
+    calibration holds none, and the diagnosis says so rather than claiming one).
+    """
+    alarm = diagnosis.get("alarm") or {}
+    findings = diagnosis.get("diagnosis") or []
+    if env is None:
+        diagnosis["envelope"] = {"bounds": None, "source": source, "time_outside_s": None,
+                                 "share_outside": None, "intervals_outside": []}
+        alarm["inside_envelope"] = None
+        for f in findings:
+            f["inside_envelope"] = None
+        return diagnosis
+    feat = measured_features(y_u, y_r, dt)
+    ok = inside(feat, env) | ~feat["full"]       # the first second: no window yet, not judged
+    times = [alarm.get("first_s")] + [f.get("detected_s") for f in findings]
+    flags = iter([bool(ok[min(max(int(round(t / dt)), 0), len(ok) - 1)])
+                  for t in times if t is not None])
+    alarm["inside_envelope"] = next(flags) if alarm.get("first_s") is not None else None
+    for f in findings:
+        f["inside_envelope"] = next(flags) if f.get("detected_s") is not None else None
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], (~ok).astype(np.int8), [0]])))
+    spans = [[round(float(a * dt), 3), round(float(b * dt), 3)]
+             for a, b in zip(edges[0::2], edges[1::2])]
+    diagnosis["envelope"] = {"bounds": env.to_dict(), "source": source,
+                             "time_outside_s": round(float((~ok).sum() * dt), 3),
+                             "share_outside": round(float((~ok).mean()) if len(ok) else 0.0, 4),
+                             "intervals_outside": spans[:MAX_INTERVALS],
+                             "intervals_outside_count": len(spans)}
+    return diagnosis
+
+
+MAX_INTERVALS = 20
+"""Spans outside the envelope listed in ``diagnosis.json`` (the count gives them all)."""

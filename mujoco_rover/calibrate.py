@@ -580,6 +580,7 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
                 "held_out_manoeuvres": [m.name for m in mans if m.role == "held-out"]},
         "report": report,
         "detector": detector,
+        "envelope": design_envelope(rover_key),
     }
     # Each file is written beside its name and renamed over it: whole, the new one or the old.
     report_path = out.with_name(out.stem + "-report.json")
@@ -593,6 +594,74 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
         raise CalibrationWriteError(f"cannot write {e.filename or out}: {e.strerror}") from None
     bar.update(1)
     return {**doc, "path": str(out)}
+
+
+#: The designed manoeuvre set whose coverage is the envelope the model and the detector claim
+#: (issue 33): the bundled campaign of that name, driven on the rover being calibrated.
+ENVELOPE_CAMPAIGN = "envelope-calibration"
+
+
+#: How long past the last waypoint the envelope set is judged, s: the guidance cuts the
+#: voltages there and the rover brakes to rest within about 1 s (the detector's "stopping"
+#: context, analytic_model.evaluation), so 3 s hold the whole stop and some rest.
+STOP_S = 3.0
+
+
+def design_envelope(rover: str = "jackal", campaign: str = ENVELOPE_CAMPAIGN) -> dict:
+    """The operating envelope the model and the detector claim, from the designed manoeuvre set.
+
+    Drives each fault-free route of ``campaign`` on ``rover`` to its last waypoint and through
+    the stop after it (:data:`STOP_S`: every run ends so), and takes the envelope of the
+    features (:func:`analytic_model.envelope.envelope_of`: the central 99.8 % of each 1 s
+    window feature, yaw rate and curvature symmetric). The rover is at rest in every run (before
+    it starts, after it stops) and the model holds there (the stiction of
+    :mod:`analytic_model.stiction`), so the speed range reaches down to ``-U_FLOOR`` (0.05 m/s,
+    :data:`analytic_model.envelope.U_FLOOR`): a window mean within that of zero is a rover at
+    rest, whatever the sign a sensor's noise gives it; reversing faster is not in the set and
+    stays outside. Deterministic (the campaign's routes and seeds; ideal sensors).
+
+    Returns the calibration document's ``envelope`` block: ``bounds``
+    (:meth:`analytic_model.envelope.Envelope.to_dict`), the campaign, the coverage, the time
+    driven and the share of it per manoeuvre class.
+    """
+    from analytic_model.envelope import (CLASSES, U_FLOOR, Envelope, classify, envelope_of,
+                                         features)
+    from . import runner
+    from .campaign import spec as spec_mod
+    c = spec_mod.resolve(campaign)
+    feats, driven = [], 0.0
+    for run in c.runs:
+        s = spec_mod.scenario_for(c, run)
+        if rover != s.rover:
+            s = s.with_rover(rover)
+        r = runner.run(s, onboard=False)
+        if not np.isfinite(r.reached_s).all():
+            raise CalibrationError(f"envelope set: route {run.scenario} did not reach its last "
+                                   f"waypoint in {s.duration_s:.0f} s on the {rover}")
+        stop = min(int(np.searchsorted(r.t, np.nanmax(r.reached_s) + STOP_S)), len(r.t) - 1)
+        feats.append(features(r.x[:stop + 1], s.control_period_s))
+        driven += stop * s.control_period_s
+    env = envelope_of(feats)
+    bounds = env.to_dict()
+    bounds["speed_mps"][0] = min(bounds["speed_mps"][0], -U_FLOOR)
+    code = np.concatenate([classify(f)[f["full"]] for f in feats])
+    return {"campaign": campaign, "coverage": 0.998, "driven_s": round(driven, 2),
+            "bounds": Envelope.from_dict(bounds).to_dict(),
+            "share_per_class": {k: round(float(np.mean(code == i)), 4)
+                                for i, k in enumerate(CLASSES)}}
+
+
+def replace_envelope(path: Path, rover: str = "jackal") -> dict:
+    """Design the envelope again for a calibration file, keeping its fit and detector: the
+    file's ``envelope`` block rewritten (whole: the new file or the old one)."""
+    path = Path(path)
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    doc["envelope"] = design_envelope(rover)
+    try:
+        _replace_with(path, lambda tmp: tmp.write_text(json.dumps(doc, indent=2) + "\n"))
+    except OSError as e:
+        raise CalibrationWriteError(f"cannot write {e.filename or path}: {e.strerror}") from None
+    return {**doc, "path": str(path)}
 
 
 def report_document(report: dict, detector: dict) -> dict:

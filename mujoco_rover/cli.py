@@ -134,6 +134,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "calibration goes to NAME.calibration.json beside it)")
     c.add_argument("--workers", type=int, default=2, metavar="N",
                    help="local worker processes for the detector's nominal campaigns (default 2)")
+    c.add_argument("--envelope-only", action="store_true",
+                   help="design only the operating envelope (the designed manoeuvre set's "
+                        "coverage) into the existing calibration file, keeping its fit and "
+                        "detector design (about 1 minute)")
     c.add_argument("--budget", type=float, default=None, metavar="PER_HOUR",
                    help="false alarms per simulated hour the detector is designed for, whole "
                         "detector, per noise preset (default 0.01: one per 100 h)")
@@ -472,6 +476,26 @@ def cmd_calibrate(args) -> int:
     from . import progress
     from .calibrate import calibrate
     t0 = time.perf_counter()
+    if args.envelope_only:
+        from .calibrate import replace_envelope
+        target = out if out is not None else rover.calibration
+        if not target.is_file():
+            raise UsageError(f"--envelope-only: no calibration file {str(target)!r} to add the "
+                             "envelope to; run `mujoco-rover calibrate` first")
+        try:
+            doc = replace_envelope(target, args.rover)
+        except CalibrationError as e:
+            print(f"{PROG}: error: envelope rejected: {e}", file=sys.stderr)
+            return EXIT_PHYSICS
+        except CalibrationWriteError as e:
+            print(f"{PROG}: error: the envelope was designed but not saved: {e}", file=sys.stderr)
+            return EXIT_USAGE
+        env = doc["envelope"]["bounds"]
+        print(f"envelope designed in {time.perf_counter() - t0:.0f} s from "
+              f"{doc['envelope']['campaign']} ({doc['envelope']['driven_s']:.0f} s driven): "
+              + ", ".join(f"{k} {lo:+.2f}..{hi:+.2f}" for k, (lo, hi) in env.items())
+              + f"; wrote {doc['path']}")
+        return 0
     try:
         doc = calibrate(out, progress=progress.bar, workers=args.workers, budget=args.budget,
                         rover=args.rover)

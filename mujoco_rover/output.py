@@ -109,10 +109,11 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
     by the injected faults, GENISA's statistics and the evaluation settings. Thresholds default
     to the shipped calibration's (``mujoco-rover calibrate`` derives them).
     """
-    from analytic_model import evaluation, missing
+    from analytic_model import calibration, evaluation, missing
     from analytic_model.detect import combined
+    from analytic_model.envelope import diagnosis_block
     thresholds = run_thresholds(thresholds, result.scenario.noise)
-    return {
+    doc = {
         "schema": DIAGNOSIS_SCHEMA,
         "faults_injected": [f.to_dict() for f in result.scenario.faults],
         # channels that reported NaN, as the onboard side sees them in y (analytic_model.missing)
@@ -130,6 +131,9 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                        "onset_lookback_s": evaluation.ONSET_LOOKBACK_S,
                        "magnitude_window_s": evaluation.MAGNITUDE_WINDOW_S},
     }
+    # The envelope the model and the detector claim (issue 33), judged on the measurements.
+    return diagnosis_block(doc, result.y[:, 0], result.y[:, 2], result.scenario.control_period_s,
+                           calibration.envelope(), "calibration")
 
 
 def run_thresholds(thresholds: dict[str, float] | None = None,

@@ -344,6 +344,27 @@ def test_calibrate_checks_its_output_path_before_fitting(capsys, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
+def test_calibrate_envelope_only_needs_a_calibration_file(capsys, tmp_path):
+    _one_error(capsys, main(["calibrate", "--envelope-only", "--out", str(tmp_path / "cal.json")]),
+               "no calibration file")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_calibrate_envelope_only_rewrites_the_envelope_alone(capsys, tmp_path):
+    """The fit and the detector design stay as they were, to the byte of their JSON."""
+    import json
+    from mujoco_rover.rovers import resolve
+    src = json.loads(resolve("jackal").calibration.read_text())
+    src.pop("envelope")
+    out = tmp_path / "cal.json"
+    out.write_text(json.dumps(src))
+    assert main(["calibrate", "--envelope-only", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert {k: v for k, v in doc.items() if k != "envelope"} == src
+    shipped = json.loads(resolve("jackal").calibration.read_text())["envelope"]
+    assert doc["envelope"] == shipped        # deterministic: the shipped block, regenerated
+
+
 def test_module_entry_point(tmp_path):
     """``python -m mujoco_rover`` is the same command (and its errors are one line)."""
     p = subprocess.run([sys.executable, "-m", "mujoco_rover", "run", "--fault", "input.lft=-1@30"],

@@ -90,3 +90,84 @@ def test_outside_summary_times_and_findings():
     assert out["time_outside_s"] == pytest.approx(2.0)
     assert out["share_outside"] == pytest.approx(0.2)
     assert out["inside_at"] == [True, False, True]
+
+
+# ---- the envelope the rover knows: diagnosis.json (issue 33) ----------------------------------
+
+from analytic_model import calibration  # noqa: E402
+from analytic_model.envelope import diagnosis_block, measured_features  # noqa: E402
+
+BOX = Envelope(speed_mps=(-0.05, 1.0), yaw_rate_radps=(-1.0, 1.0),
+               curvature_per_m=(-20.0, 20.0), accel_mps2=(-1.0, 1.0))
+
+
+def _diag(first_s, detected):
+    return {"alarm": {"raised": first_s is not None, "first_s": first_s},
+            "diagnosis": [{"location": "input.left", "detected_s": d} for d in detected]}
+
+
+def test_diagnosis_block_times_outside_and_flags_each_finding():
+    n = 3000                                   # 30 s: 0.5 m/s, then 1.5 m/s (outside) 10-20 s
+    u = np.where((np.arange(n) >= 1000) & (np.arange(n) < 2000), 1.5, 0.5)
+    d = diagnosis_block(_diag(5.0, [5.0, 15.0]), u, np.zeros(n), DT, BOX, "test")
+    env = d["envelope"]
+    # the 1 s window mean crosses 1.0 m/s half a window after each step (ticks 1050 and 2050):
+    # exactly 10 s outside (one tick of rounding at each edge)
+    assert env["time_outside_s"] == pytest.approx(10.0, abs=2 * DT)
+    assert env["intervals_outside_count"] == 1
+    (a, b), = env["intervals_outside"]
+    assert a == pytest.approx(10.5, abs=2 * DT) and b == pytest.approx(20.5, abs=2 * DT)
+    assert d["alarm"]["inside_envelope"] is True
+    assert [f["inside_envelope"] for f in d["diagnosis"]] == [True, False]
+    assert env["bounds"] == BOX.to_dict() and env["source"] == "test"
+
+
+def test_diagnosis_block_without_an_envelope_says_so():
+    d = diagnosis_block(_diag(None, []), np.zeros(100), np.zeros(100), DT, None, "calibration")
+    assert d["envelope"]["bounds"] is None and d["envelope"]["time_outside_s"] is None
+    assert d["alarm"]["inside_envelope"] is None
+
+
+def test_measured_features_hold_a_stopped_sensor():
+    u = np.full(300, 0.5)
+    u[150:] = np.nan                            # the speed sensor stops: its last value holds
+    f = measured_features(u, np.zeros(300), DT)
+    np.testing.assert_allclose(f["u"], 0.5, atol=1e-12)
+
+
+@pytest.mark.parametrize("rover", ["jackal", "4wd3"])
+def test_each_rovers_calibration_claims_an_envelope_from_its_designed_set(rover):
+    from mujoco_rover.rovers import resolve
+    doc = calibration.load_document(resolve(rover).calibration)
+    block = doc["envelope"]
+    assert block["campaign"] == "envelope-calibration"
+    env = calibration.envelope(doc)
+    # the designed set turns on the spot past 1.5 rad/s and cruises past 1.2 m/s on both rovers
+    # (docs/model.md): an envelope narrower than that was not designed from it
+    assert env.yaw_rate_radps[1] > 1.5 and env.speed_mps[1] > 1.2
+    assert env.speed_mps[0] == pytest.approx(-0.05)       # at rest within the speed floor
+    assert sum(block["share_per_class"].values()) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_a_fault_free_run_stays_inside_the_envelope(paper_runs):
+    from mujoco_rover.output import diagnose
+    d = diagnose(paper_runs("paper-nominal"))
+    # the serpentine's turns (under 1 rad/s at 0.8 m/s) and its stop are inside the designed set
+    assert d["envelope"]["time_outside_s"] == 0.0
+    assert d["envelope"]["bounds"] == calibration.envelope().to_dict()
+
+
+def test_turns_on_the_spot_past_the_envelope_are_said(tmp_path):
+    """A validation-seed spin route drives out of the envelope (the spin family peaks near
+    2.8 rad/s, past the designed set's 99.8 % bound): the diagnosis says for how long, and any
+    alarm says whether it was raised inside."""
+    from mujoco_rover import runner
+    from mujoco_rover.output import diagnose
+    from mujoco_rover.scenario import load
+    p = tmp_path / "spin.toml"
+    p.write_text('name = "spin-3009"\nduration_s = 40.0\n[pattern]\nkind = "spin"\nseed = 3009\n'
+                 '[guidance]\nspeed_max_mps = 1.3\n')
+    d = diagnose(runner.run(load(p)))
+    assert d["envelope"]["time_outside_s"] > 0.0
+    assert d["envelope"]["intervals_outside_count"] >= 1
+    assert (d["alarm"]["inside_envelope"] is None) == (not d["alarm"]["raised"])
