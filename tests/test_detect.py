@@ -64,7 +64,8 @@ def test_combined_is_the_run_commands_diagnosis(tmp_path):
     # diagnosis.json is the combined detector framed (with the channels that stopped reporting,
     # which the detector does not decide): nothing else moved
     assert list(on_disk) == ["schema", "faults_injected", "sensors_stopped", *DETECTOR_KEYS,
-                             "genisa", "evaluation"]
+                             "genisa", "evaluation", "envelope"]
+    assert sc["envelope"] == on_disk["envelope"]     # the same claim, judged the same way
     json.dumps(sc, allow_nan=False)       # the ledger stores it as JSON
     # and from the run folder alone (how a user's detector scores a kept campaign): the CSV's
     # 10 significant digits do not move this run's verdicts

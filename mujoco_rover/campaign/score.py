@@ -35,8 +35,10 @@ from typing import Mapping
 
 import numpy as np
 
+from analytic_model import calibration
 from analytic_model.detect import METHODS, Detector
 from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
+from analytic_model.envelope import diagnosis_block
 from analytic_model.evaluation import HELD_KEY, RESIDUALS
 
 from .. import output
@@ -110,8 +112,14 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
     # once per run: every built-in reads the same CUSUM envelopes
     env = alarm_envelopes(columns, t, extra=extra)
     diagnoses, roc = {}, {}
+    claim = calibration.envelope()
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.01
     for name, det in detectors.items():
         diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
+        if "y.u" in extra and "y.r" in extra:   # the alarm's and findings' inside_envelope,
+            block = diagnosis_block(diagnoses[name], extra["y.u"], extra["y.r"], dt, claim,
+                                    "calibration")       # as the run's diagnosis.json has them
+            envelope = block.pop("envelope")
         roc[name] = {"scales": list(ROC_SCALES),
                      "first_alarm_s": _jsonable(first_alarm_curve(det, columns, t, thresholds,
                                                                   ROC_SCALES, extra=extra,
@@ -123,7 +131,10 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
         peaks[n] = {"threshold": thresholds[n],
                     "before_onset": _level(e, len(t) - 1 if k_on is None else k_on - 1),
                     "whole_run": _level(e, len(t) - 1)}
-    return {"diagnoses": diagnoses, "roc": roc, "peaks": peaks, "thresholds": thresholds}
+    out = {"diagnoses": diagnoses, "roc": roc, "peaks": peaks, "thresholds": thresholds}
+    if "y.u" in extra and "y.r" in extra and detectors:
+        out["envelope"] = envelope
+    return out
 
 
 def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
