@@ -335,23 +335,30 @@ def nominal_campaign(spec: str, rover: str = "jackal"):
 
 
 def redesign_detector(path: Path, rover: str, workers: int = 2, workdir: Path | None = None,
-                      progress=None) -> dict:
+                      progress=None, budget: float | None = None) -> dict:
     """Design the detector again for a calibration file's fitted model, keeping its fit: the
     last stage of :func:`calibrate` alone (deterministic like it), rewriting the file's
     ``detector`` section and the report's. For a design that changed after a fit."""
     path = Path(path)
     doc = json.loads(path.read_text(encoding="utf-8"))
     params = RoverParams.from_dict(doc["params"])
-    with tempfile.TemporaryDirectory(prefix="mujoco-rover-design-") as tmp:
-        detector = design_detector(params, workers, Path(workdir or tmp),
-                                   doc["detector"]["budget_per_hour"], progress,
-                                   **({} if rover == "jackal" else {"rover": rover}))
+    budget = doc["detector"]["budget_per_hour"] if budget is None else budget
+    with (progress or progress_none)(total=1, desc="detector", unit="design") as bar:
+        with tempfile.TemporaryDirectory(prefix="mujoco-rover-design-") as tmp:
+            detector = design_detector(
+                params, workers, Path(workdir or tmp), budget,
+                lambda what: bar.set_postfix(stage=f"detector {what}"),
+                **({} if rover == "jackal" else {"rover": rover}))
+        bar.update(1)
     doc["detector"] = detector
     report_path = path.with_name(path.stem + "-report.json")
-    _replace_with(path, lambda tmp: tmp.write_text(json.dumps(doc, indent=2) + "\n"))
-    _replace_with(report_path, lambda tmp: tmp.write_text(json.dumps(
-        report_document(doc["report"], detector), indent=2) + "\n"))
-    return doc
+    try:
+        _replace_with(path, lambda tmp: tmp.write_text(json.dumps(doc, indent=2) + "\n"))
+        _replace_with(report_path, lambda tmp: tmp.write_text(json.dumps(
+            report_document(doc["report"], detector), indent=2) + "\n"))
+    except OSError as e:
+        raise CalibrationWriteError(f"cannot write {e.filename or path}: {e.strerror}") from None
+    return {**doc, "path": str(path)}
 
 
 def nominal_runs(spec: str, folder: Path, params: RoverParams, workers: int,

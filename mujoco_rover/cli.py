@@ -138,6 +138,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="design only the operating envelope (the designed manoeuvre set's "
                         "coverage) into the existing calibration file, keeping its fit and "
                         "detector design (about 1 minute)")
+    c.add_argument("--detector-only", action="store_true",
+                   help="design only the detector (normalisation and CUSUM thresholds per noise "
+                        "preset, from the nominal campaigns) into the existing calibration file, "
+                        "keeping its fit (about 10 minutes on 2 workers)")
     c.add_argument("--budget", type=float, default=None, metavar="PER_HOUR",
                    help="false alarms per simulated hour the detector is designed for, whole "
                         "detector, per noise preset (default 0.01: one per 100 h)")
@@ -476,6 +480,30 @@ def cmd_calibrate(args) -> int:
     from . import progress
     from .calibrate import calibrate
     t0 = time.perf_counter()
+    if args.envelope_only and args.detector_only:
+        raise UsageError("--envelope-only and --detector-only exclude each other (without "
+                         "either, calibrate does both and the fit)")
+    if args.detector_only:
+        from .calibrate import redesign_detector
+        target = out if out is not None else rover.calibration
+        if not target.is_file():
+            raise UsageError(f"--detector-only: no calibration file {str(target)!r} to design "
+                             "the detector for; run `mujoco-rover calibrate` first")
+        try:
+            doc = redesign_detector(target, args.rover, workers=args.workers,
+                                    budget=args.budget, progress=progress.bar)
+        except CalibrationError as e:
+            print(f"{PROG}: error: detector design rejected: {e}", file=sys.stderr)
+            return EXIT_PHYSICS
+        except CalibrationWriteError as e:
+            print(f"{PROG}: error: the detector was designed but not saved: {e}", file=sys.stderr)
+            return EXIT_USAGE
+        checks = "; ".join(
+            f"{p}: {d['check']['alarmed_runs']} false alarm(s) in "
+            f"{d['check']['simulated_hours']:.2f} h" for p, d in doc["detector"]["presets"].items())
+        print(f"detector designed in {time.perf_counter() - t0:.0f} s; check campaigns: {checks}; "
+              f"wrote {target}")
+        return 0
     if args.envelope_only:
         from .calibrate import replace_envelope
         target = out if out is not None else rover.calibration

@@ -350,6 +350,14 @@ def test_calibrate_envelope_only_needs_a_calibration_file(capsys, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_calibrate_detector_only_needs_a_calibration_file(capsys, tmp_path):
+    _one_error(capsys, main(["calibrate", "--detector-only", "--out", str(tmp_path / "cal.json")]),
+               "no calibration file")
+    _one_error(capsys, main(["calibrate", "--detector-only", "--envelope-only"]),
+               "exclude each other")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_calibrate_envelope_only_rewrites_the_envelope_alone(capsys, tmp_path):
     """The fit and the detector design stay as they were, to the byte of their JSON."""
     import json
