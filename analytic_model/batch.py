@@ -298,8 +298,8 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
     instead of 11 (measured), which is most of the FDI's cost.
     """
     (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, f_u, f_v, f_r, ie_v,
-     ie_r, rel, _) = p.coefficients
-    if rel:     # the relieved turning resistance: the one formula, not this inlined copy
+     ie_r, f_s, _, _) = p.coefficients
+    if f_s:     # the radius-dependent turning resistance: the one formula, not this inlined copy
         return _parallel_velocities_general(p, dt, nu0, U)
     tanh = math.tanh
     ncap = -cap     # negated once for the clips below (the same numbers)
@@ -358,7 +358,7 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
 def _parallel_velocities_general(p: RoverParams, dt: float, nu0, U: np.ndarray):
     """:func:`parallel_velocities` through :func:`analytic_model.dynamics.body_acceleration`
     (RK4 as :func:`analytic_model.integrate.rk4_step` sums it), for a model the inlined copy
-    does not hold (``yaw_friction_relief`` > 0)."""
+    does not hold (``yaw_friction_spin_nm`` > 0)."""
     from .dynamics import body_acceleration
     k = p.coefficients
     h2, h6 = 0.5 * dt, dt / 6.0

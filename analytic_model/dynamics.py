@@ -167,8 +167,9 @@ def D(nu: Sequence[float], p: RoverParams) -> np.ndarray:
     numpy.ndarray, shape (3, 3)
         ``diag(d_u + F_u tanh(u/eps_v)/u, d_v + F_v tanh(v/eps_v)/v, d_r + M_r tanh(r/eps_r)/r)``
         [N s/m, N s/m, N m s/rad], each ratio replaced by its limit ``F / eps`` at zero speed;
-        ``M_r`` relieved by ``1 - rho tanh((u r / a_rho)^2)`` (``yaw_friction_relief`` rho,
-        ``yaw_friction_relief_accel_mps2`` a_rho; rho = 0 by default: no relief).
+        ``M_r`` plus ``M_s q``, the extra turning resistance of a turn on the spot falling with
+        the turn radius, ``q = r^2 / (r^2 + (u / R_0)^2 + eps_r^2)`` (``yaw_friction_spin_nm``
+        M_s, 0 by default; ``turn_radius_scale_m`` R_0).
         ``D(nu) @ nu`` is the vector of damping and friction forces/moment opposing the motion.
     """
     u, v, r = (float(a) for a in nu)
@@ -177,9 +178,9 @@ def D(nu: Sequence[float], p: RoverParams) -> np.ndarray:
         [
             p.surge_damping_ns_per_m + p.surge_friction_n * _tanh_over(u, ie_v),
             p.sway_damping_ns_per_m + p.lateral_friction_n * _tanh_over(v, ie_v),
-            p.yaw_damping_nms_per_rad + p.yaw_friction_nm * _tanh_over(r, ie_r) * (
-                1.0 - p.yaw_friction_relief * math.tanh(
-                    (u * r / p.yaw_friction_relief_accel_mps2) ** 2)),
+            p.yaw_damping_nms_per_rad + (p.yaw_friction_nm + p.yaw_friction_spin_nm * r * r / (
+                r * r + (u / p.turn_radius_scale_m) ** 2 + p.friction_smoothing_radps ** 2))
+            * _tanh_over(r, ie_r),
         ]
     )
 
@@ -308,14 +309,15 @@ def body_acceleration(su, sv, sr, v_l, v_r, k: ModelCoefficients, tanh=math.tanh
         [m/s^2, m/s^2, rad/s^2].
     """
     (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, f_u, f_v, f_r, ie_v,
-     ie_r, rel, ia) = k
+     ie_r, f_s, ir0, e2) = k
     back, turn = kd * su, kdh * sr     # back-EMF of the common and the differential motion
     f_left = clip(kv * v_l - back + turn, cap)
     f_right = clip(kv * v_r - back - turn, cap)
-    yaw_resist = f_r * tanh(sr * ie_r)
-    if rel:     # the turning resistance's relief at lateral acceleration u r (0: without it)
-        q = su * sr * ia
-        yaw_resist = yaw_resist * (1.0 - rel * tanh(q * q))
+    if f_s:     # a turn on the spot's extra resistance, falling with the turn radius |u / r|
+        r2, w = sr * sr, su * ir0
+        yaw_resist = (f_r + f_s * r2 / (r2 + w * w + e2)) * tanh(sr * ie_r)
+    else:       # the model without it (the same operations as before the term existed)
+        yaw_resist = f_r * tanh(sr * ie_r)
     return (
         im * (f_left + f_right) - d_u * su + x_u * sv * sr - f_u * tanh(su * ie_v),
         -su * sr - c_v * sv - f_v * tanh(sv * ie_v),

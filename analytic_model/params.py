@@ -34,7 +34,10 @@ class ModelCoefficients(NamedTuple):
 
         u_dot = inv_surge_mass (F_L + F_R) - surge_damp u + surge_coriolis v r - surge_friction tanh(u / eps_v)
         v_dot = - u r - sway_drag v - sway_friction tanh(v / eps_v)
-        r_dot = yaw_arm (F_R - F_L) - yaw_damp r - yaw_friction tanh(r / eps_r)
+        r_dot = yaw_arm (F_R - F_L) - yaw_damp r - (yaw_friction + yaw_friction_spin q) tanh(r / eps_r)
+
+    with ``q = r^2 / (r^2 + (u / R_0)^2 + eps_r^2)``, the share of a turn on the spot's extra
+    turning resistance left at the turn radius ``|u / r|`` (:attr:`RoverParams.yaw_friction_spin_nm`).
 
     While neither side is at its limit this is the affine form ``nu_dot = A0(nu) + Bv V``::
 
@@ -86,11 +89,13 @@ class ModelCoefficients(NamedTuple):
     """``1 / eps_v = 1 / friction_smoothing_mps`` [s/m]."""
     inv_smoothing_radps: float
     """``1 / eps_r = 1 / friction_smoothing_radps`` [s/rad]."""
-    yaw_relief: float = 0.0
-    """``yaw_friction_relief``: share of the turning resistance lost at high lateral
-    acceleration [-]; 0 (the default) is the model without it (issue 33, a prototype)."""
-    inv_relief_accel: float = 1.0
-    """``1 / yaw_friction_relief_accel_mps2`` [s^2/m]."""
+    yaw_friction_spin: float = 0.0
+    """``M_s / I_r``: the extra turning resistance of a turn on the spot, falling with the turn
+    radius [rad/s^2]; 0 (the default) is the model without it."""
+    inv_turn_radius: float = 1.0
+    """``1 / R_0 = 1 / turn_radius_scale_m`` [1/m]."""
+    smoothing_radps_sq: float = 4e-4
+    """``eps_r^2`` [rad^2/s^2] (keeps ``q`` defined at rest)."""
 
 
 # Fields that must be strictly positive, and fields that must be non-negative.
@@ -109,7 +114,7 @@ _POSITIVE = (
     "friction_smoothing_radps",
     "traction_factor",
     "traction_limit_n",
-    "yaw_friction_relief_accel_mps2",
+    "turn_radius_scale_m",
     "kinematic_track_ratio",
 )
 _NON_NEGATIVE = (
@@ -120,15 +125,16 @@ _NON_NEGATIVE = (
     "lateral_friction_n",
     "yaw_friction_nm",
     "surge_friction_n",
+    "yaw_friction_spin_nm",
 )
 
 
 #: Fields a parameter document may leave out (their default is the model without the term):
-#: the turning resistance's relief at high lateral acceleration (issue 33, a prototype).
+#: the extra turning resistance of a turn on the spot and its turn-radius scale (issue 33).
 #: And the ratio of the track that sets the sides' ground speeds (the back-EMF's arm,
 #: ``u_L,R = u -/+ r B_kin / 2``) to the moment arm's ``B_eff``: 1 is one track for both.
-OPTIONAL_FIELDS: dict[str, float] = {"yaw_friction_relief": 0.0,
-                                     "yaw_friction_relief_accel_mps2": 1.0,
+OPTIONAL_FIELDS: dict[str, float] = {"yaw_friction_spin_nm": 0.0,
+                                     "turn_radius_scale_m": 1.0,
                                      "kinematic_track_ratio": 1.0}
 
 
@@ -206,6 +212,19 @@ class RoverParams:
         m/s^2, whatever the voltage (README "Calibration"); the Coulomb bound of one side is
         ``mu m g / 2``. ``inf`` (the default, the only non-finite value accepted) is the
         unlimited traction of the paper's model.
+    yaw_friction_spin_nm : float
+        Extra turning resistance of a turn on the spot ``M_s`` [N m], falling with the turn
+        radius ``R = |u / r|``: the moment is ``(M_r + M_s q) tanh(r / friction_smoothing_radps)``
+        with ``q = r^2 / (r^2 + (u / R_0)^2 + eps_r^2) ~ 1 / (1 + (R / R_0)^2)`` (skid-steer
+        turning resistance falls with the turn radius: Wong; Yu et al. 2010; domain notes 2
+        and 9). ``q`` vanishes as ``r^2`` at ``r = 0``, so the breakaway moment (and the
+        stiction set) is ``M_r``'s alone. 0 (the default): the model without it.
+    turn_radius_scale_m : float
+        ``R_0`` [m], the turn radius at which half of ``M_s`` is left. Default 1.
+    kinematic_track_ratio : float
+        Ratio of the track that sets the sides' ground speeds (the back-EMF's arm,
+        ``u_L,R = u -/+ r B_kin / 2``) to ``B_eff``, the moment arm of the side forces [-]
+        (an instantaneous-centre-of-rotation coefficient). 1 (the default): one track.
 
     Raises
     ------
@@ -242,8 +261,8 @@ class RoverParams:
     surge_friction_n: float = 0.0
     traction_factor: float = 1.0
     traction_limit_n: float = math.inf
-    yaw_friction_relief: float = 0.0
-    yaw_friction_relief_accel_mps2: float = 1.0
+    yaw_friction_spin_nm: float = 0.0
+    turn_radius_scale_m: float = 1.0
     kinematic_track_ratio: float = 1.0
 
     def __post_init__(self) -> None:
@@ -268,9 +287,6 @@ class RoverParams:
         for name in _NON_NEGATIVE:
             if getattr(self, name) < 0.0:
                 raise ValueError(f"RoverParams.{name} must be >= 0, got {getattr(self, name)!r}")
-        if not 0.0 <= self.yaw_friction_relief <= 1.0:
-            raise ValueError("RoverParams.yaw_friction_relief must be within [0, 1], got "
-                             f"{self.yaw_friction_relief!r}")
 
     # ------------------------------------------------------------------ derived quantities
     @property
@@ -357,8 +373,9 @@ class RoverParams:
             yaw_friction=self.yaw_friction_nm / i_r,
             inv_smoothing_mps=1.0 / self.friction_smoothing_mps,
             inv_smoothing_radps=1.0 / self.friction_smoothing_radps,
-            yaw_relief=self.yaw_friction_relief,
-            inv_relief_accel=1.0 / self.yaw_friction_relief_accel_mps2,
+            yaw_friction_spin=self.yaw_friction_spin_nm / i_r,
+            inv_turn_radius=1.0 / self.turn_radius_scale_m,
+            smoothing_radps_sq=self.friction_smoothing_radps ** 2,
         )
 
     # ------------------------------------------------------------------ serialisation

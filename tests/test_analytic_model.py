@@ -47,10 +47,10 @@ def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
 
 # ---------------------------------------------------------------------- dynamics identities
 @pytest.mark.parametrize("p", [RoverParams(), SKID, SKID_LIMITED,
-                               dataclasses.replace(SKID_LIMITED, yaw_friction_relief=0.6,
-                                                   yaw_friction_relief_accel_mps2=0.8),
+                               dataclasses.replace(SKID_LIMITED, yaw_friction_spin_nm=0.9,
+                                                   turn_radius_scale_m=0.7),
                                dataclasses.replace(SKID_LIMITED, kinematic_track_ratio=2.5)],
-                         ids=["pure", "skid", "limited", "relief", "kinematic-track"])
+                         ids=["pure", "skid", "limited", "spin-resistance", "kinematic-track"])
 def test_f_equals_matrix_form(p):
     """f equals -M^-1[(C + D) nu + g - tau] and J(psi) nu built from the named pieces."""
     rng = np.random.default_rng(0)

@@ -11,10 +11,11 @@ variants from the shipped calibration:
 
 * ``refit``: the shipped model's structure, refitted on the designed set (what the data alone
   buys);
-* ``relief``: the same plus the turning resistance's relief at lateral acceleration,
-  ``M_r tanh(r / eps_r) (1 - rho tanh((u r / a_rho)^2))`` (``RoverParams.yaw_friction_relief``
-  rho, ``yaw_friction_relief_accel_mps2`` a_rho; ``analytic_model/dynamics.py``);
-* ``joint`` and ``joint-relief``: the two, fitted on a joint criterion: the velocity errors
+* ``spin``: the same plus the extra turning resistance of a turn on the spot, falling with the
+  turn radius, ``(M_r + M_s q) tanh(r / eps_r)``, ``q = r^2 / (r^2 + (u / R_0)^2 + eps_r^2)``
+  (``RoverParams.yaw_friction_spin_nm`` M_s, ``turn_radius_scale_m`` R_0;
+  ``analytic_model/dynamics.py``), the term ``benchmarks/studies/turn_diagnosis.py`` points to;
+* ``joint`` and ``joint-spin``: the two, fitted on a joint criterion: the velocity errors
   plus the 1 s means of the input residual (the voltages minus the model's unlimited inverse of
   MuJoCo's differenced velocities, GENISA's first guess), what the detector judges;
 * ``refit-kinematic``, ``joint-kinematic``: the shipped structure with the track that sets the
@@ -45,8 +46,8 @@ from analytic_model.params import RoverParams
 from mujoco_rover.calibrate import FIT_SIGNALS, FITTED
 
 WINDOW_S = 10.0
-RELIEF = {"yaw_friction_relief": (0.3, 0.0, 1.0),
-          "yaw_friction_relief_accel_mps2": (1.0, 0.1, 5.0)}
+SPIN = {"yaw_friction_spin_nm": (0.5, 0.0, 20.0),
+        "turn_radius_scale_m": (1.5, 0.2, 10.0)}
 KINEMATIC = {"kinematic_track_ratio": (1.0, 0.3, 5.0)}
 
 
@@ -179,8 +180,9 @@ def main(argv=None) -> int:
 
     print(f"shipped: RMS of the 1 s mean of the input residual (unlimited inverse) "
           f"{ru_rms(shipped):.3f} V")
-    variants = [("refit", dict(FITTED), None), ("relief", {**FITTED, **RELIEF}, None),
-                ("joint", dict(FITTED), routes), ("joint-relief", {**FITTED, **RELIEF}, routes),
+    variants = [("refit", dict(FITTED), None), ("spin", {**FITTED, **SPIN}, None),
+                ("joint", dict(FITTED), routes), ("joint-spin", {**FITTED, **SPIN}, routes),
+                ("joint-spin-kinematic", {**FITTED, **SPIN, **KINEMATIC}, routes),
                 ("refit-kinematic", {**FITTED, **KINEMATIC}, None),
                 ("joint-kinematic", {**FITTED, **KINEMATIC}, routes)]
     for label, names, joint in variants:
