@@ -293,14 +293,14 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
     :func:`analytic_model.integrate.rk4_step` with :func:`analytic_model.dynamics.body_acceleration`
     inlined at each stage (same operations in the same order; tested bit for bit against
     :class:`analytic_model.residuals.ParallelModel`, so the copy cannot drift from the model),
-    the voltage part of each side's demand computed for all steps beforehand. 3 states instead of
+    the voltage part of each side's demand computed for all steps beforehand; the turn on the
+    spot's resistance (``yaw_friction_spin_nm``) only when it is on, so the model without it
+    runs the operations it ran before the term existed. 3 states instead of
     6: about 5 us a step
     instead of 11 (measured), which is most of the FDI's cost.
     """
     (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, f_u, f_v, f_r, ie_v,
-     ie_r, f_s, _, _) = p.coefficients
-    if f_s:     # the radius-dependent turning resistance: the one formula, not this inlined copy
-        return _parallel_velocities_general(p, dt, nu0, U)
+     ie_r, f_s, ir0, e2) = p.coefficients
     tanh = math.tanh
     ncap = -cap     # negated once for the clips below (the same numbers)
     h2, h6 = 0.5 * dt, dt / 6.0
@@ -318,7 +318,8 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
         fr = cap if fr > cap else (ncap if fr < ncap else fr)
         a0 = im * (fl + fr) - d_u * su + x_u * sv * sr - f_u * tanh(su * ie_v)
         a1 = -su * sr - c_v * sv - f_v * tanh(sv * ie_v)
-        a2 = arm * (fr - fl) - d_r * sr - f_r * tanh(sr * ie_r)
+        yr = f_r + f_s * (sr * sr) / (sr * sr + (su * ir0) * (su * ir0) + e2) if f_s else f_r
+        a2 = arm * (fr - fl) - d_r * sr - yr * tanh(sr * ie_r)
         u2, v2, r2 = su + h2 * a0, sv + h2 * a1, sr + h2 * a2
         back, turn = kd * u2, kdh * r2
         fl = q_l - back + turn
@@ -327,7 +328,8 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
         fr = cap if fr > cap else (ncap if fr < ncap else fr)
         b0 = im * (fl + fr) - d_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
         b1 = -u2 * r2 - c_v * v2 - f_v * tanh(v2 * ie_v)
-        b2 = arm * (fr - fl) - d_r * r2 - f_r * tanh(r2 * ie_r)
+        yr = f_r + f_s * (r2 * r2) / (r2 * r2 + (u2 * ir0) * (u2 * ir0) + e2) if f_s else f_r
+        b2 = arm * (fr - fl) - d_r * r2 - yr * tanh(r2 * ie_r)
         u3, v3, r3 = su + h2 * b0, sv + h2 * b1, sr + h2 * b2
         back, turn = kd * u3, kdh * r3
         fl = q_l - back + turn
@@ -336,7 +338,8 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
         fr = cap if fr > cap else (ncap if fr < ncap else fr)
         c0 = im * (fl + fr) - d_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
         c1 = -u3 * r3 - c_v * v3 - f_v * tanh(v3 * ie_v)
-        c2 = arm * (fr - fl) - d_r * r3 - f_r * tanh(r3 * ie_r)
+        yr = f_r + f_s * (r3 * r3) / (r3 * r3 + (u3 * ir0) * (u3 * ir0) + e2) if f_s else f_r
+        c2 = arm * (fr - fl) - d_r * r3 - yr * tanh(r3 * ie_r)
         u4, v4, r4 = su + dt * c0, sv + dt * c1, sr + dt * c2
         back, turn = kd * u4, kdh * r4
         fl = q_l - back + turn
@@ -345,34 +348,8 @@ def parallel_velocities(p: RoverParams, dt: float, nu0, U: np.ndarray):
         fr = cap if fr > cap else (ncap if fr < ncap else fr)
         d0 = im * (fl + fr) - d_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
         d1 = -u4 * r4 - c_v * v4 - f_v * tanh(v4 * ie_v)
-        d2 = arm * (fr - fl) - d_r * r4 - f_r * tanh(r4 * ie_r)
-        keep((su, sv, sr, u2, v2, r2, u3, v3, r3, u4, v4, r4))
-        su = su + h6 * (a0 + 2.0 * (b0 + c0) + d0)
-        sv = sv + h6 * (a1 + 2.0 * (b1 + c1) + d1)
-        sr = sr + h6 * (a2 + 2.0 * (b2 + c2) + d2)
-    S = np.array(rows, dtype=float).reshape(-1, 12)
-    stages = tuple((S[:, 3 * i], S[:, 3 * i + 1], S[:, 3 * i + 2]) for i in range(4))
-    return stages, (su, sv, sr)
-
-
-def _parallel_velocities_general(p: RoverParams, dt: float, nu0, U: np.ndarray):
-    """:func:`parallel_velocities` through :func:`analytic_model.dynamics.body_acceleration`
-    (RK4 as :func:`analytic_model.integrate.rk4_step` sums it), for a model the inlined copy
-    does not hold (``yaw_friction_spin_nm`` > 0)."""
-    from .dynamics import body_acceleration
-    k = p.coefficients
-    h2, h6 = 0.5 * dt, dt / 6.0
-    su, sv, sr = (float(v) for v in nu0)
-    rows: list[float] = []
-    keep = rows.extend
-    for v_l, v_r in np.asarray(U, dtype=float).tolist():
-        a0, a1, a2 = body_acceleration(su, sv, sr, v_l, v_r, k)
-        u2, v2, r2 = su + h2 * a0, sv + h2 * a1, sr + h2 * a2
-        b0, b1, b2 = body_acceleration(u2, v2, r2, v_l, v_r, k)
-        u3, v3, r3 = su + h2 * b0, sv + h2 * b1, sr + h2 * b2
-        c0, c1, c2 = body_acceleration(u3, v3, r3, v_l, v_r, k)
-        u4, v4, r4 = su + dt * c0, sv + dt * c1, sr + dt * c2
-        d0, d1, d2 = body_acceleration(u4, v4, r4, v_l, v_r, k)
+        yr = f_r + f_s * (r4 * r4) / (r4 * r4 + (u4 * ir0) * (u4 * ir0) + e2) if f_s else f_r
+        d2 = arm * (fr - fl) - d_r * r4 - yr * tanh(r4 * ie_r)
         keep((su, sv, sr, u2, v2, r2, u3, v3, r3, u4, v4, r4))
         su = su + h6 * (a0 + 2.0 * (b0 + c0) + d0)
         sv = sv + h6 * (a1 + 2.0 * (b1 + c1) + d1)

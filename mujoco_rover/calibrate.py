@@ -638,3 +638,75 @@ def plot_fit(p: RoverParams, mans: list[Manoeuvre], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------- the model in turns
+#: The turn radii ``R_0`` [m] :func:`fit_turn_resistance` tries: from a third of the Jackal's
+#: smallest hairpin (1.5 m, docs/model.md's route families) to past its widest tight turn.
+TURN_RADII_M = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
+DESIGNED_SET = "envelope-calibration"
+"""The bundled campaign of the designed manoeuvres (calibration seeds only)."""
+
+
+def record_designed_set(campaign: str = DESIGNED_SET) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """``[(X (N+1, 6), U (N, 2), dt)]``: each fault-free route of the designed set driven in
+    MuJoCo up to its last waypoint, true states and applied voltages."""
+    from .campaign import spec as spec_mod
+    from . import runner
+    c = spec_mod.resolve(campaign)
+    out = []
+    for run in c.runs:
+        s = spec_mod.scenario_for(c, run)
+        r = runner.run(s, onboard=False)
+        stop = int(np.searchsorted(r.t, np.nanmax(r.reached_s)))
+        out.append((r.x[:stop + 1], r.u_a[:stop], s.control_period_s))
+    return out
+
+
+def fit_turn_resistance(p: RoverParams, recordings, radii=TURN_RADII_M,
+                        window: int = 100) -> tuple[RoverParams, float]:
+    """``p`` with the turn on the spot's extra resistance fitted on ``recordings``.
+
+    The term (``yaw_friction_spin_nm`` ``M_s``, ``turn_radius_scale_m`` ``R_0``;
+    :func:`analytic_model.dynamics.body_acceleration`) adds ``M_s q tanh(r / eps_r) / I_r`` to the
+    yaw deceleration. The model's closed-form unlimited inverse of MuJoCo's differenced
+    velocities (GENISA's first guess) then moves ``V_R - V_L`` by ``M_s / I_r`` times
+    ``q tanh(r / eps_r) / volt_yaw``, so over the 1 s means the detector judges (``window``
+    ticks) the input residual is linear in ``M_s``: least squares, for each ``R_0`` of
+    ``radii``, bounded at ``M_s >= 0`` (a resistance); the ``R_0`` with the smallest residual
+    wins. The other parameters are ``p``'s.
+
+    Returns
+    -------
+    (RoverParams, float)
+        The parameters and the RMS of the 1 s mean of ``(V_R - V_L)_hat - (V_R - V_L)`` after
+        the fit [V].
+    """
+    from analytic_model.dynamics import unlimited_inverse
+    from analytic_model.signals import trailing_mean
+    if not recordings:
+        raise ValueError("fit_turn_resistance: no recordings")
+    k = p.coefficients
+    d_all, states = [], []
+    for X, U, dt in recordings:
+        tu, tr = np.diff(X[:, 0]) / dt, np.diff(X[:, 2]) / dt
+        vl, vr = unlimited_inverse(X[:-1, 0], X[:-1, 1], X[:-1, 2], tu, tr, dt, k, np.tanh)
+        d_all.append(trailing_mean(vr - vl - U[:, 1] + U[:, 0], window)[window:])
+        states.append(X[:-1])
+    d = np.concatenate(d_all)
+    best = None
+    for r0 in radii:
+        phi = []
+        for X in states:
+            u, r = X[:, 0], X[:, 2]
+            q = r * r / (r * r + (u / r0) ** 2 + k.smoothing_radps_sq)
+            phi.append(trailing_mean(np.tanh(r * k.inv_smoothing_radps) * q / k.volt_yaw,
+                                     window)[window:])
+        phi = np.concatenate(phi)
+        c = max(0.0, float(-(phi @ d) / (phi @ phi)))
+        rms = float(np.sqrt(np.mean((d + c * phi) ** 2)))
+        if best is None or rms < best[0]:
+            best = (rms, r0, c)
+    rms, r0, c = best
+    return dataclasses.replace(p, yaw_friction_spin_nm=c * p.yaw_inertia_eff_kgm2,
+                               turn_radius_scale_m=r0), rms

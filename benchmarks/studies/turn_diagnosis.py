@@ -34,8 +34,8 @@ three questions:
    ``r^2 / (r^2 + (u / R_0)^2 + eps_r^2)``) or Yu et al.'s ``1 / (1 + R / R_0)``; lateral
    friction per axle (the load_transfer study's). Surge: a turning drag ``u r^2`` and ``v r``.
 
-A study: nothing in it is shipped. About 2 minutes of CPU with the recordings cached (5 min to
-drive them first).
+A study: nothing in it is shipped. About 1 minute of CPU (46 s of it driving the 39 routes;
+10 s with the recordings cached).
 """
 
 from __future__ import annotations
@@ -279,7 +279,8 @@ def physical_terms(recs, p):
         print(f"  yaw + {n:<22}{score([n], [])}")
     for n in ("u r^2", "v r"):
         print(f"  surge + {n:<20}{score([], [n])}")
-    print(f"  {'yaw 1/(1+(R/2m)^2), surge v r':<28}{score(['1/(1+(R/2m)^2)'], ['v r'])}")
+    for ys, ss in ((["1/(1+(R/2m)^2)"], ["v r"]), (["1/(1+(R/2m)^2)"], ["u r^2", "v r"])):
+        print(f"  yaw {ys[0]}, surge {' + '.join(ss)}: {score(ys, ss)}")
 
 
 if __name__ == "__main__":

@@ -23,6 +23,11 @@ variants from the shipped calibration:
   (``RoverParams.kinematic_track_ratio``, an instantaneous-centre-of-rotation coefficient),
   on either criterion.
 
+* ``linear-spin``: the shipped model plus only the ``spin`` term, its ``M_s`` fitted by linear
+  least squares on the 1 s means of the differential input residual (closed-form unlimited
+  inverse of MuJoCo's differenced velocities; the residual moves by the term over ``volt_yaw``,
+  ``mujoco_rover.calibrate.fit_turn_resistance``), ``R_0`` the best of a grid; seconds of CPU, no open-loop refit.
+
 The windows run vectorised, all at once, through ``body_acceleration`` with array functions.
 Writes ``DIR/<variant>.json`` (calibration documents: the shipped one with
 the ``params`` replaced), which ``benchmarks/tools/turn_mismatch.py --params`` measures on the
@@ -154,6 +159,12 @@ def fit(base: dict, names: dict, data, max_iter: int, routes=None, ru_scale=RU_S
     return params(theta), len(trace)
 
 
+def fit_spin_linear(p: RoverParams, routes, dt):
+    """:func:`mujoco_rover.calibrate.fit_turn_resistance` on the cached designed set."""
+    from mujoco_rover.calibrate import fit_turn_resistance
+    return fit_turn_resistance(p, [(X, U, dt) for X, U in routes])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", required=True)
@@ -185,6 +196,15 @@ def main(argv=None) -> int:
                 ("joint-spin-kinematic", {**FITTED, **SPIN, **KINEMATIC}, routes),
                 ("refit-kinematic", {**FITTED, **KINEMATIC}, None),
                 ("joint-kinematic", {**FITTED, **KINEMATIC}, routes)]
+    if not args.only or "linear-spin" in args.only.split(","):
+        t0 = time.process_time()
+        p, rms = fit_spin_linear(shipped, routes, dt)
+        u, r = nrmse(p, data)
+        print(f"linear-spin: {time.process_time() - t0:.1f} s CPU; M_s {p.yaw_friction_spin_nm:.4g}"
+              f" N m, R_0 {p.turn_radius_scale_m:g} m; differential r_u RMS {rms:.3f} V; NRMSE u "
+              f"{u:.3f}, r {r:.3f}; 1 s mean r_u RMS {ru_rms(p):.3f} V")
+        (out / f"linear-spin{args.suffix}.json").write_text(
+            json.dumps({**doc, "params": p.to_dict()}, indent=1))
     for label, names, joint in variants:
         if args.only and label not in args.only.split(","):
             continue

@@ -17,6 +17,10 @@ after the onset against the fault-free run, which draws the same noise; when its
 mean first passes -0.5 V); the one-pass FDI's wall time per 100 s with either target
 (interleaved, best of 5). About 5 minutes with other work on both cores.
 
+``--params FILE``: the onboard model's parameters from a calibration JSON
+(``analytic_model.calibration.load_params``) instead of the shipped one; ``--presets P,P``: only
+these presets.
+
 ``--quick``: the ``default`` preset only, the serpentine with seed 101 alone, every run cut to
 45 s, one timing each: a few seconds.
 """
@@ -63,9 +67,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true",
                     help="default preset, one 45 s route, one timing each")
+    ap.add_argument("--params", help="calibration JSON with the onboard model's parameters")
+    ap.add_argument("--presets", help="comma-separated sensor presets (default: all)")
     args = ap.parse_args(argv)
-    p = calibration.default_params()
-    for noise in ("default",) if args.quick else PRESETS:
+    p = calibration.load_params(args.params) if args.params else calibration.default_params()
+    presets = PRESETS
+    if args.presets:
+        presets = [n for n in args.presets.split(",") if n]
+        bad = [n for n in presets if n not in PRESETS]
+        if bad:
+            ap.error(f"unknown preset {bad[0]!r}; known: {', '.join(PRESETS)}")
+    for noise in ("default",) if args.quick else presets:
         steps = bad = bad_paper = bad_true = 0
         sd, sd_mean = {"left": [], "right": []}, {"left": [], "right": []}
         sd0, sd0_mean = {"left": [], "right": []}, {"left": [], "right": []}
@@ -129,17 +141,23 @@ def main(argv=None) -> int:
                   f"(first past -0.5 V: tick {past[0] if past.size else 'none'}); the 1 s mean "
                   f"passes -0.5 V {delay:.2f} s after the onset")
 
-        # Interleaved, best of 5 each: the machine's other load hits both alike.
-        walls = {True: [], False: []}
+        # Interleaved, best of 5 each: the machine's other load hits both alike. With
+        # --params, the shipped model is timed beside it on the same log.
+        models = {"": p}
+        if args.params:
+            models["shipped model, "] = calibration.default_params()
+        walls = {(m, f): [] for m in models for f in (True, False)}
         for _ in range(1 if args.quick else 5):
-            for filtered in (True, False):
-                t0 = time.perf_counter()
-                fdi(p, nom, noise, filtered)
-                walls[filtered].append(time.perf_counter() - t0)
-        for label, filtered in (("target filter", True), ("differenced velocities", False)):
-            w = min(walls[filtered])
-            print(f"  one-pass FDI ({label}): {1000 * w:.0f} ms per {base.duration_s:g} s "
-                  f"({base.duration_s / w:.0f}x real time, best of {1 if args.quick else 5})")
+            for m, pm in models.items():
+                for filtered in (True, False):
+                    t0 = time.perf_counter()
+                    fdi(pm, nom, noise, filtered)
+                    walls[m, filtered].append(time.perf_counter() - t0)
+        for m in models:
+            for label, filtered in (("target filter", True), ("differenced velocities", False)):
+                w = min(walls[m, filtered])
+                print(f"  one-pass FDI ({m}{label}): {1000 * w:.0f} ms per {base.duration_s:g} s "
+                      f"({base.duration_s / w:.0f}x real time, best of {1 if args.quick else 5})")
     return 0
 
 
