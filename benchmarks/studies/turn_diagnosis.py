@@ -33,6 +33,9 @@ three questions:
    ``R = |u / r|``, ``tanh(r / eps_r) / (1 + (R / R_0)^2)`` (smooth:
    ``r^2 / (r^2 + (u / R_0)^2 + eps_r^2)``) or Yu et al.'s ``1 / (1 + R / R_0)``; lateral
    friction per axle (the load_transfer study's). Surge: a turning drag ``u r^2`` and ``v r``.
+   Then two traction-factor hypotheses per side (a changed ``gamma_s`` moves ``V_s`` by the
+   side force the model needs times the change, over ``gamma k_v``): ``gamma`` falling with
+   the wheels' lateral skid, and moved between the sides by the lateral load transfer.
 
 A study: nothing in it is shipped. About 1 minute of CPU (46 s of it driving the 39 routes;
 10 s with the recordings cached).
@@ -242,7 +245,17 @@ def physical_terms(recs, p):
         f = features(X, dt)
         j = (d["t"][:-1] >= SKIP_S) & (d["t"][:-1] <= float(d["stop"])) & f["full"]
         yaw, surge = _candidates(X, p)
-        m = {"c": trailing_mean(vl + vr - U[:, 0] - U[:, 1], WINDOW),
+        # Two traction-factor hypotheses, per side: V_s = F_s / (gamma_s k_v) + k_d u_s / k_v
+        # with F_s the side force the model needs (its closed-form inverse), so a gamma_s
+        # changed by a share x moves V_s by about -x F_s / (gamma k_v): a linear basis.
+        fl = k.side_volt * vl - k.side_speed * X[:, 0] + k.side_speed_arm * X[:, 2]
+        fr = k.side_volt * vr - k.side_speed * X[:, 0] - k.side_speed_arm * X[:, 2]
+        lat2 = X[:, 1] ** 2 + (X[:, 2] * 0.5 * p.wheelbase_m) ** 2   # wheels' lateral skid^2
+        ay = X[:, 0] * X[:, 2]                                        # lateral acceleration
+        sides = {"skid": (fl * lat2, fr * lat2),       # gamma / (1 + lat2 / s0^2), both sides
+                 "load": (fl * ay, -fr * ay)}          # gamma (1 -/+ beta a_y): load transfer
+        m = {"L": trailing_mean(vl - U[:, 0], WINDOW), "R": trailing_mean(vr - U[:, 1], WINDOW),
+             "c": trailing_mean(vl + vr - U[:, 0] - U[:, 1], WINDOW),
              "d": trailing_mean(vr - vl - U[:, 1] + U[:, 0], WINDOW),
              "turn": np.abs(f["r"]) >= TURN, "spin": np.full(len(X), label.split("-")[0] in
                                                              ("spin", "mixed"))}
@@ -250,6 +263,9 @@ def physical_terms(recs, p):
             m["y:" + n] = trailing_mean(v, WINDOW) / k.volt_yaw
         for n, v in surge.items():
             m["s:" + n] = trailing_mean(v, WINDOW) / k.volt_surge
+        for n, (bl, br) in sides.items():
+            m["gL:" + n] = trailing_mean(bl, WINDOW) / k.side_volt
+            m["gR:" + n] = trailing_mean(br, WINDOW) / k.side_volt
         data[role].append({n: v[j] for n, v in m.items()})
     cal, val = ({n: np.concatenate([m[n] for m in data[r]]) for n in data[r][0]}
                 for r in ("calibration", "validation"))
@@ -281,6 +297,15 @@ def physical_terms(recs, p):
         print(f"  surge + {n:<20}{score([], [n])}")
     for ys, ss in ((["1/(1+(R/2m)^2)"], ["v r"]), (["1/(1+(R/2m)^2)"], ["u r^2", "v r"])):
         print(f"  yaw {ys[0]}, surge {' + '.join(ss)}: {score(ys, ss)}")
+    ns, sp = val["turn"] & ~val["spin"], val["turn"] & val["spin"]
+    for n, what in (("skid", "traction factor falling with the wheels' lateral skid"),
+                    ("load", "traction factor moved between the sides by the lateral load")):
+        a = np.concatenate([cal["gL:" + n], cal["gR:" + n]])
+        y = np.concatenate([cal["L"], cal["R"]])
+        c = -float(a @ y) / float(a @ a)
+        left, right = val["L"] + c * val["gL:" + n], val["R"] + c * val["gR:" + n]
+        print(f"  {what} (coefficient {c:+.3f}): {left[ns].std():.3f}/{right[ns].std():.3f}   "
+              f"{left[sp].std():.3f}/{right[sp].std():.3f}")
 
 
 if __name__ == "__main__":
