@@ -36,6 +36,10 @@ three questions:
    Then two traction-factor hypotheses per side (a changed ``gamma_s`` moves ``V_s`` by the
    side force the model needs times the change, over ``gamma k_v``): ``gamma`` falling with
    the wheels' lateral skid, and moved between the sides by the lateral load transfer.
+5. **The sway channel**: MuJoCo's differenced sway velocity minus the model's sway acceleration
+   at MuJoCo's own states, 1 s means, fitted on the designed set by each candidate (the lateral
+   acceleration ``u r``, ``u r |u r|``, the sway ``v``, lateral friction per axle), scored as
+   the held-out in-turn std without the spin families.
 
 A study: nothing in it is shipped. About 1 minute of CPU (46 s of it driving the 39 routes;
 10 s with the recordings cached).
@@ -218,6 +222,7 @@ def main(argv=None) -> int:
               f"their difference {(g - c).std():.4f}; on straights GENISA "
               f"{val[f'r_u.{side}'][np.abs(val['r']) < 0.1].std():.4f}")
     physical_terms(recs, params)
+    sway_terms(recs, params)
     print(f"{time.process_time() - t0:.0f} s CPU")
     return 0
 
@@ -232,6 +237,37 @@ def _candidates(X, p):
     for r0 in (0.5, 1.0, 2.0):
         yaw[f"1/(1+(R/{r0:g}m)^2)"] = t * r * r / (r * r + (u / r0) ** 2 + e_r ** 2)
     return yaw, {"u r^2": u * r * r, "v r": v * r}
+
+
+def sway_terms(recs, p):
+    """Section 5 (the module docstring)."""
+    from analytic_model.dynamics import array_clip, body_acceleration
+    k, half_l = p.coefficients, 0.5 * p.wheelbase_m
+    data = {"calibration": [], "validation": []}
+    for role, label, d in recs:
+        dt, X, U = float(d["dt"]), d["x"][:-1], d["u"][:-1]
+        u, v, r = X[:, 0], X[:, 1], X[:, 2]
+        a = body_acceleration(u, v, r, U[:, 0], U[:, 1], k, np.tanh, array_clip)
+        f = features(X, dt)
+        j = (d["t"][:-1] >= SKIP_S) & (d["t"][:-1] <= float(d["stop"])) & f["full"]
+        j &= (np.abs(f["r"]) >= TURN) if role == "validation" else True
+        if role == "validation" and label.split("-")[0] in ("spin", "mixed"):
+            continue
+        cand = {"u r": u * r, "u r |u r|": u * r * np.abs(u * r), "v": v,
+                "axle friction": np.tanh((v + r * half_l) / 0.1) + np.tanh((v - r * half_l) / 0.1)}
+        m = {"res": trailing_mean(np.diff(d["x"][:, 1]) / dt - a[1], WINDOW)}
+        m.update({n: trailing_mean(c, WINDOW) for n, c in cand.items()})
+        data[role].append({n: x[j] for n, x in m.items()})
+    cal, val = ({n: np.concatenate([m[n] for m in data[r]]) for n in data[r][0]}
+                for r in ("calibration", "validation"))
+    print(f"\n5. sway: MuJoCo's sway acceleration minus the model's at MuJoCo's states, 1 s mean, "
+          f"held-out in-turn std without spins: {val['res'].std():.3f} m/s^2 as is")
+    for names in (["u r"], ["u r |u r|"], ["v"], ["axle friction"], ["u r |u r|", "v"]):
+        A = np.column_stack([cal[n] for n in names])
+        w, *_ = np.linalg.lstsq(A, cal["res"], rcond=None)
+        e = val["res"] - np.column_stack([val[n] for n in names]) @ w
+        print(f"  + {' + '.join(names)}: {e.std():.3f} m/s^2 (coefficients "
+              + ", ".join(f"{c:+.3f}" for c in w) + ")")
 
 
 def physical_terms(recs, p):
