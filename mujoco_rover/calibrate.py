@@ -641,31 +641,16 @@ def plot_fit(p: RoverParams, mans: list[Manoeuvre], path: Path) -> None:
 
 
 # ---------------------------------------------------------------------- the model in turns
-#: The turn radii ``R_0`` [m] :func:`fit_turn_resistance` tries: from a third of the Jackal's
-#: smallest hairpin (1.5 m, docs/model.md's route families) to past its widest tight turn.
+#: The turn radii ``R_0`` [m] :func:`fit_turn_resistance` tries: from half the smallest hairpin
+#: radius of the route families (1 m, ``uturn``: 1-2 m) to twice the largest (2 m); the fitted
+#: ``R_0`` must be an inner point of the grid to be a minimum (the Jackal's: 2 m).
 TURN_RADII_M = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
-DESIGNED_SET = "envelope-calibration"
-"""The bundled campaign of the designed manoeuvres (calibration seeds only)."""
-
-
-def record_designed_set(campaign: str = DESIGNED_SET) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """``[(X (N+1, 6), U (N, 2), dt)]``: each fault-free route of the designed set driven in
-    MuJoCo up to its last waypoint, true states and applied voltages."""
-    from .campaign import spec as spec_mod
-    from . import runner
-    c = spec_mod.resolve(campaign)
-    out = []
-    for run in c.runs:
-        s = spec_mod.scenario_for(c, run)
-        r = runner.run(s, onboard=False)
-        stop = int(np.searchsorted(r.t, np.nanmax(r.reached_s)))
-        out.append((r.x[:stop + 1], r.u_a[:stop], s.control_period_s))
-    return out
-
-
 def fit_turn_resistance(p: RoverParams, recordings, radii=TURN_RADII_M,
                         window: int = 100) -> tuple[RoverParams, float]:
-    """``p`` with the turn on the spot's extra resistance fitted on ``recordings``.
+    """``p`` with the turn on the spot's extra resistance fitted on ``recordings``:
+    ``[(X (N+1, 6), U (N, 2), dt)]``, MuJoCo's true states and the applied voltages of the
+    designed set (bundled campaign ``envelope-calibration``, driven to the last waypoint as
+    ``benchmarks/studies/envelope_set.py`` records it).
 
     The term (``yaw_friction_spin_nm`` ``M_s``, ``turn_radius_scale_m`` ``R_0``;
     :func:`analytic_model.dynamics.body_acceleration`) adds ``M_s q tanh(r / eps_r) / I_r`` to the
