@@ -11,16 +11,22 @@ variants from the shipped calibration:
 
 * ``refit``: the shipped model's structure, refitted on the designed set (what the data alone
   buys);
-* ``relief``: the same plus the turning resistance's relief at lateral acceleration,
-  ``M_r tanh(r / eps_r) (1 - rho tanh((u r / a_rho)^2))`` (``RoverParams.yaw_friction_relief``
-  rho, ``yaw_friction_relief_accel_mps2`` a_rho; ``analytic_model/dynamics.py``);
-* ``joint`` and ``joint-relief``: the two, fitted on a joint criterion: the velocity errors
+* ``spin``: the same plus the extra turning resistance of a turn on the spot, falling with the
+  turn radius, ``(M_r + M_s q) tanh(r / eps_r)``, ``q = r^2 / (r^2 + (u / R_0)^2 + eps_r^2)``
+  (``RoverParams.yaw_friction_spin_nm`` M_s, ``turn_radius_scale_m`` R_0;
+  ``analytic_model/dynamics.py``), the term ``benchmarks/studies/turn_diagnosis.py`` points to;
+* ``joint`` and ``joint-spin``: the two, fitted on a joint criterion: the velocity errors
   plus the 1 s means of the input residual (the voltages minus the model's unlimited inverse of
   MuJoCo's differenced velocities, GENISA's first guess), what the detector judges;
 * ``refit-kinematic``, ``joint-kinematic``: the shipped structure with the track that sets the
   sides' ground speeds (the back-EMF's arm) apart from the moment arm
   (``RoverParams.kinematic_track_ratio``, an instantaneous-centre-of-rotation coefficient),
   on either criterion.
+
+* ``linear-spin``: the shipped model plus only the ``spin`` term, its ``M_s`` fitted by linear
+  least squares on the 1 s means of the differential input residual (closed-form unlimited
+  inverse of MuJoCo's differenced velocities; the residual moves by the term over ``volt_yaw``,
+  ``mujoco_rover.calibrate.fit_turn_resistance``), ``R_0`` the best of a grid; seconds of CPU, no open-loop refit.
 
 The windows run vectorised, all at once, through ``body_acceleration`` with array functions.
 Writes ``DIR/<variant>.json`` (calibration documents: the shipped one with
@@ -45,8 +51,8 @@ from analytic_model.params import RoverParams
 from mujoco_rover.calibrate import FIT_SIGNALS, FITTED
 
 WINDOW_S = 10.0
-RELIEF = {"yaw_friction_relief": (0.3, 0.0, 1.0),
-          "yaw_friction_relief_accel_mps2": (1.0, 0.1, 5.0)}
+SPIN = {"yaw_friction_spin_nm": (0.5, 0.0, 20.0),
+        "turn_radius_scale_m": (1.5, 0.2, 10.0)}
 KINEMATIC = {"kinematic_track_ratio": (1.0, 0.3, 5.0)}
 
 
@@ -153,6 +159,12 @@ def fit(base: dict, names: dict, data, max_iter: int, routes=None, ru_scale=RU_S
     return params(theta), len(trace)
 
 
+def fit_spin_linear(p: RoverParams, routes, dt):
+    """:func:`mujoco_rover.calibrate.fit_turn_resistance` on the cached designed set."""
+    from mujoco_rover.calibrate import fit_turn_resistance
+    return fit_turn_resistance(p, [(X, U, dt) for X, U in routes])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", required=True)
@@ -179,10 +191,20 @@ def main(argv=None) -> int:
 
     print(f"shipped: RMS of the 1 s mean of the input residual (unlimited inverse) "
           f"{ru_rms(shipped):.3f} V")
-    variants = [("refit", dict(FITTED), None), ("relief", {**FITTED, **RELIEF}, None),
-                ("joint", dict(FITTED), routes), ("joint-relief", {**FITTED, **RELIEF}, routes),
+    variants = [("refit", dict(FITTED), None), ("spin", {**FITTED, **SPIN}, None),
+                ("joint", dict(FITTED), routes), ("joint-spin", {**FITTED, **SPIN}, routes),
+                ("joint-spin-kinematic", {**FITTED, **SPIN, **KINEMATIC}, routes),
                 ("refit-kinematic", {**FITTED, **KINEMATIC}, None),
                 ("joint-kinematic", {**FITTED, **KINEMATIC}, routes)]
+    if not args.only or "linear-spin" in args.only.split(","):
+        t0 = time.process_time()
+        p, rms = fit_spin_linear(shipped, routes, dt)
+        u, r = nrmse(p, data)
+        print(f"linear-spin: {time.process_time() - t0:.1f} s CPU; M_s {p.yaw_friction_spin_nm:.4g}"
+              f" N m, R_0 {p.turn_radius_scale_m:g} m; differential r_u RMS {rms:.3f} V; NRMSE u "
+              f"{u:.3f}, r {r:.3f}; 1 s mean r_u RMS {ru_rms(p):.3f} V")
+        (out / f"linear-spin{args.suffix}.json").write_text(
+            json.dumps({**doc, "params": p.to_dict()}, indent=1))
     for label, names, joint in variants:
         if args.only and label not in args.only.split(","):
             continue
