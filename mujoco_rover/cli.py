@@ -570,10 +570,11 @@ def _main(argv: Sequence[str] | None) -> int:
         if args.command != "scenarios":
             _check_gl_env()
         from .bench import cmd_bench
-        from .campaign.command import cmd_campaign, cmd_campaign_report
+        from .campaign.command import cmd_campaign, cmd_campaign_export, cmd_campaign_report
         commands = {"run": cmd_run, "paper": cmd_paper, "calibrate": cmd_calibrate,
                     "bench": cmd_bench, "render": cmd_render, "scenarios": cmd_scenarios,
-                    "campaign": cmd_campaign, "campaign-report": cmd_campaign_report}
+                    "campaign": cmd_campaign, "campaign-report": cmd_campaign_report,
+                    "campaign-export": cmd_campaign_export}
         return commands[args.command](args)
     except UsageError as e:
         error_line(str(e))

@@ -69,6 +69,24 @@ def add_arguments(sub) -> None:
         description="Rebuild metrics.json, runs.csv and report.md in DIR from its ledger "
         "(campaign.sqlite) alone, without simulating.")
     r.add_argument("folder", type=Path, metavar="DIR", help="a campaign folder")
+    e = sub.add_parser(
+        "campaign-export", help="export a campaign as a labelled dataset (Parquet)",
+        description="Write DATASET/runs.parquet (one row per run), DATASET/ticks.parquet (one "
+        "row per control tick, with the labels label.fault, label.location, label.kind) and "
+        "DATASET/README.md from the campaign in DIR. Runs whose folders the campaign did not "
+        "keep (--keep-runs) are simulated again on Dask workers, and a sample of them is "
+        "checked against the ledger. Needs the optional extra: pip install \"mujoco-rover[data]\".")
+    e.add_argument("folder", type=Path, metavar="DIR", help="a campaign folder")
+    e.add_argument("--out", type=Path, metavar="DATASET", required=True,
+                   help="the dataset folder (new, or an earlier export, which is replaced)")
+    e.add_argument("--format", default="parquet", metavar="FORMAT",
+                   help="the files' format: parquet (the only one)")
+    e.add_argument("--workers", type=_workers, metavar="N",
+                   help=f"local worker processes for the runs simulated again (default: the "
+                        f"machine's cores, {os.cpu_count()})")
+    e.add_argument("--scheduler", metavar="ADDRESS",
+                   help="simulate on an existing Dask cluster at tcp://HOST:PORT (DATASET "
+                        "must then be a path every worker can write)")
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -258,6 +276,33 @@ def cmd_campaign(args) -> int:
         return 0
     finally:
         ledger.close()
+
+
+def cmd_campaign_export(args) -> int:
+    from ..cli_common import EXIT_PHYSICS, PROG
+    from .execute import SchedulerError
+    from .export import ExportError, MismatchError, export, print_summary
+    UsageError = _usage()
+    if args.scheduler is not None:
+        if args.workers is not None:
+            raise UsageError("--workers with --scheduler: the cluster's workers do the runs; "
+                             "drop --workers")
+        if not _ADDRESS.match(args.scheduler):
+            raise UsageError(f"--scheduler must be tcp://HOST:PORT, got {args.scheduler!r}")
+    command = " ".join([PROG, "campaign-export", str(args.folder), "--out", str(args.out),
+                        "--format", args.format])
+    try:
+        info = export(args.folder, args.out, workers=args.workers or os.cpu_count() or 1,
+                      scheduler=args.scheduler, fmt=args.format, command=command)
+    except ExportError as e:
+        raise UsageError(str(e)) from None
+    except SchedulerError as e:
+        raise UsageError(str(e)) from None
+    except MismatchError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return EXIT_PHYSICS
+    print_summary(str(args.folder), args.out, info)
+    return 0
 
 
 def cmd_campaign_report(args) -> int:
