@@ -64,6 +64,11 @@ def add_arguments(sub) -> None:
     c.add_argument("--detector", action="append", metavar="MODULE:ATTR", default=None,
                    help="score a detector of yours beside forward, inverse and combined "
                         "(importable on the workers; repeatable)")
+    c.add_argument("--train", type=Path, metavar="CAMPAIGN_DIR",
+                   help="train the data-driven detectors pca and isolation-forest on the "
+                        "fault-free runs of the campaign in CAMPAIGN_DIR (a training set, never "
+                        "scored: none of its runs may be a run of SPEC) and score them beside "
+                        "the others; isolation-forest needs pip install \"mujoco-rover[data]\"")
     r = sub.add_parser(
         "campaign-report", help="rebuild a campaign's metrics.json, runs.csv and report.md",
         description="Rebuild metrics.json, runs.csv and report.md in DIR from its ledger "
@@ -180,6 +185,49 @@ def write_outputs(ledger, folder: Path) -> dict:
 
 # ----------------------------------------------------------------------------- commands
 
+def _training_set(folder: Path, campaign):
+    """``--train``'s campaign and fault-free rows, checked: disjoint from ``campaign``, the
+    extra installed."""
+    from analytic_model.detect.datadriven import DataDrivenError, _sklearn_forest
+
+    from .train import TrainError, overlap, training_set
+    UsageError = _usage()
+    try:
+        _sklearn_forest()
+        tcamp, rows = training_set(folder)
+    except (TrainError, DataDrivenError) as e:
+        raise UsageError(f"--train: {e}" if isinstance(e, DataDrivenError) else str(e)) from None
+    shared = overlap(tcamp, rows, campaign)
+    if shared:
+        raise UsageError(f"--train {str(folder)}: {len(shared)} of its fault-free runs (run "
+                         f"{shared[0]} first) are runs of {campaign.name!r}: a training set is "
+                         "never scored; train on another campaign")
+    return folder
+
+
+def _train(args, folder: Path):
+    """Train pca and isolation-forest on ``folder``'s fault-free runs: ((name, detector), ...)
+    and the training set's record."""
+    from analytic_model.detect.datadriven import DATA_DRIVEN, DataDrivenError, train
+
+    from .export import MismatchError
+    from .train import TrainError, load_training
+    UsageError = _usage()
+    workers = args.workers or os.cpu_count() or 1
+    t0 = time.perf_counter()
+    try:
+        _, rows, data, info = load_training(folder, workers=workers, scheduler=args.scheduler)
+        dets = train(DATA_DRIVEN, data)
+    except (TrainError, DataDrivenError) as e:
+        raise UsageError(str(e)) from None
+    except MismatchError as e:
+        raise UsageError(f"--train {str(folder)}: {e}") from None
+    print(f"trained {', '.join(dets)} on {len(rows)} fault-free run(s) of {info['campaign']} "
+          f"({info['simulated_hours']:.2f} simulated h, noise {', '.join(info['noise'])}) in "
+          f"{time.perf_counter() - t0:.1f} s", flush=True)
+    return tuple(dets.items()), info
+
+
 def cmd_campaign(args) -> int:
     from ..cli_common import PROG, default_out as _default_out
     from ..folders import FolderError, claim_folder
@@ -206,8 +254,15 @@ def cmd_campaign(args) -> int:
         _print_runs(campaign, DRY_RUN_ROWS)
         return 0
 
+    train_set = None
+    if args.train is not None:          # checked before anything is simulated
+        train_set = _training_set(args.train, campaign)
+
     out = args.out if args.out is not None else _default_out(f"campaign-{campaign.name}")
     _check_folder(out)
+    trained, train_info = (), None
+    if train_set is not None:
+        trained, train_info = _train(args, train_set)
     client = None
     if args.scheduler is not None:      # reached before the folder is made
         from .execute import SchedulerError, connect
@@ -216,7 +271,7 @@ def cmd_campaign(args) -> int:
         except SchedulerError as e:
             raise UsageError(str(e)) from None
     from analytic_model.detect import METHODS
-    names = [*METHODS, *(name for name, _ in detectors)]
+    names = [*METHODS, *(name for name, _ in detectors), *(name for name, _ in trained)]
     version = _mujoco_version()
     try:   # a resume's ledger is checked before anything else is touched
         if args.out is None:    # claimed: two campaigns started in the same second get two
@@ -224,6 +279,8 @@ def cmd_campaign(args) -> int:
         else:
             out.mkdir(parents=True, exist_ok=True)
         ledger = Ledger.open_for(out, campaign, mujoco_version=version, detectors=names)
+        if train_info is not None:
+            ledger.check_training(train_info)
     except (LedgerError, FolderError, OSError) as e:
         if client is not None:
             client.close()
@@ -240,7 +297,7 @@ def cmd_campaign(args) -> int:
         outcome = execute(campaign, ledger, workers=workers, scheduler=args.scheduler,
                           client=client,
                           keep_dir=out / "runs" if args.keep_runs else None,
-                          detectors=detectors)
+                          detectors=detectors, trained=trained)
         ledger.add_wall(outcome.wall_s)
         c = ledger.counts()
         if outcome.interrupted:

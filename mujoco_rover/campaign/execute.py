@@ -83,8 +83,9 @@ def score_result(result, detectors=None) -> dict:
     return score(result, detectors)
 
 
-def run_task(task: Task) -> dict:
-    """Run and score one run on a worker; never raises for the run's own errors.
+def run_task(task: Task, trained: dict | None = None) -> dict:
+    """Run and score one run on a worker; never raises for the run's own errors. ``trained``:
+    data-driven detectors trained by the driver (``--train``), scored beside the others.
 
     Returns
     -------
@@ -99,6 +100,9 @@ def run_task(task: Task) -> dict:
             # numpy's overflow/invalid warnings of a diverging run: the run's error says it
             warnings.simplefilter("ignore", RuntimeWarning)
             detectors = load_detectors(task.detectors)
+            if trained:
+                from analytic_model.detect.detectors import METHODS
+                detectors = {**(detectors or METHODS), **trained}
             params = None
             if task.model_params is not None:
                 from analytic_model import RoverParams
@@ -253,7 +257,8 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
             client=None, keep_dir: Path | None = None, keep_plots: bool = True,
             model_params: dict | None = None, score: bool = True,
             detectors: tuple[tuple[str, str], ...] = (), progress: bool | None = None,
-            on_result: Callable[[Run, dict], None] | None = None) -> Outcome:
+            on_result: Callable[[Run, dict], None] | None = None,
+            trained: tuple[tuple[str, object], ...] = ()) -> Outcome:
     """Run every run of ``campaign`` that ``ledger`` does not hold yet, recording each.
 
     Parameters
@@ -282,6 +287,9 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
         User detectors scored beside the built-in methods (importable on the workers).
     progress : bool, optional
         Show the tqdm bar on stderr (default: when stderr is a terminal).
+    trained : tuple of (name, detector)
+        Data-driven detectors trained by the driver (``campaign --train``), sent to the workers
+        once and scored beside the others.
 
     Returns
     -------
@@ -314,13 +322,16 @@ def execute(campaign: Campaign, ledger: Ledger, *, workers: int, scheduler: str 
         inflight: dict[str, Run] = {}
         stream = as_completed()
         tag = campaign.hash[:12]
+        extra_args = ()
+        if trained:   # sent once to every worker, not pickled into each task
+            extra_args = (client.scatter([dict(trained)], broadcast=True)[0],)
 
         def submit_next() -> None:
             r = next(pending, None)
             if r is None:
                 return
             task = Task(r, scenario_for(campaign, r), detectors, keep, keep_plots, mp, score)
-            fut = client.submit(run_task, task, key=f"mujoco-rover-run-{tag}-{r.run}",
+            fut = client.submit(run_task, task, *extra_args, key=f"mujoco-rover-run-{tag}-{r.run}",
                                 pure=False)
             inflight[fut.key] = r
             stream.add(fut)

@@ -353,8 +353,10 @@ def export(folder: Path, out: Path, *, workers: int = 1, scheduler: str | None =
     return out_info
 
 
-def _run_tasks(tasks, *, workers, scheduler, client, progress, bar, make_client, close) -> dict:
-    """Run the tasks on Dask workers; results by run index."""
+def _run_tasks(tasks, *, workers, scheduler, client, progress, bar, make_client, close,
+               fn=None) -> dict:
+    """Run ``fn`` (default :func:`export_task`) on each task on Dask workers; results by run."""
+    fn = export_task if fn is None else fn
     if not tasks:
         return {}
     cluster = None
@@ -364,7 +366,7 @@ def _run_tasks(tasks, *, workers, scheduler, client, progress, bar, make_client,
         if client is None:
             client, cluster = make_client(workers, scheduler)
         from distributed import as_completed
-        futures = [client.submit(export_task, t, key=f"mujoco-rover-export-{t.run.run}-{id(t)}",
+        futures = [client.submit(fn, t, key=f"mujoco-rover-{fn.__name__}-{t.run.run}",
                                  pure=False) for t in tasks]
         for fut in as_completed(futures):
             res = fut.result()

@@ -177,6 +177,28 @@ class Ledger:
                 f"{', '.join(json.loads(m.get('detectors', '[]')))}, not "
                 f"{', '.join(detectors)}: give the same --detector flags, or a new --out folder")
 
+    def check_training(self, info: dict) -> None:
+        """Record the training set of the data-driven detectors (meta ``training``: its
+        campaign, spec hash and runs) in a new ledger, or refuse to resume one trained on
+        another set (one-line :class:`LedgerError`)."""
+        text = json.dumps(info, sort_keys=True)
+        had = self.meta().get("training")
+        if had is None:
+            con = self._con
+            con.execute("BEGIN IMMEDIATE")
+            try:
+                con.execute("INSERT OR IGNORE INTO meta (key, value) VALUES ('training', ?)",
+                            (text,))
+                con.execute("COMMIT")
+            except BaseException:
+                con.execute("ROLLBACK")
+                raise
+        elif json.loads(had) != json.loads(text):
+            raise LedgerError(f"{str(self.path.parent)!r} was scored with data-driven detectors "
+                              f"trained on campaign {json.loads(had).get('campaign')!r} "
+                              f"(hash {json.loads(had).get('spec_hash', '?')[:12]}), not on "
+                              f"{info.get('campaign')!r}: give the same --train, or a new --out folder")
+
     # -- writing ------------------------------------------------------------------------
     def record(self, run: Run, *, status: str, error: str | None, wall_s: float,
                score: dict | None) -> bool:

@@ -129,7 +129,8 @@ def group_metrics(rows: list[Mapping], method: str) -> dict:
         if dt >= 0:
             iso_delays.append(dt)
     sizes = [abs(det(r)["diagnosis"][0]["magnitude"] - r["magnitude"]) / abs(r["magnitude"])
-             for r in correct if r["magnitude"]]
+             for r in correct if r["magnitude"]
+             and det(r)["diagnosis"][0].get("magnitude") is not None]   # pca & co. give no size
     return {
         "faulty_runs": nf,
         "nominal_runs": nn,
