@@ -93,6 +93,9 @@ NONFINITE_Z = 1.0e3
 #: The isolation forest's size: 100 trees of 256 samples (Liu, Ting and Zhou 2008, who found
 #: path lengths converge there), and its seed.
 IFOREST_TREES, IFOREST_SAMPLES, IFOREST_SEED = 100, 256, 0
+#: Random far corners the forest's supremum is taken over (a few dozen: the supremum varies
+#: little between corners, since every far point follows outermost branches).
+IFOREST_CORNERS = 64
 #: The install line of the optional extra (scikit-learn).
 INSTALL_DATA = 'pip install "mujoco-rover[data]"'
 
@@ -248,17 +251,20 @@ class DataDrivenDetector:
             model = Model(names, mean, std)
             self._fit_model(model, (x - mean) / std)
             maxima: dict[str, list[float]] = {s: [] for s in self.statistic_names}
+            scale = {s: self._design_scale(model, s) for s in self.statistic_names}
             for r in limit_runs:
                 stats = self._statistics(model, model.z(r.extra, r.t))
                 p = self._persist(r.t)
                 for s in self.statistic_names:
-                    maxima[s] += _block_maxima(persistent_level(stats[s], p), r.t, design.BLOCK_S)
+                    lvl = persistent_level(stats[s], p)
+                    maxima[s] += _block_maxima(np.where(np.isfinite(lvl), scale[s][0](lvl), lvl),
+                                               r.t, design.BLOCK_S)
             share = self.budget_per_hour / len(self.statistic_names)
             for s in self.statistic_names:
                 if not maxima[s]:
                     raise DataDrivenError(f"{self.name}: the training runs of noise {noise!r} "
                                           f"are shorter than the warm-up and one {design.BLOCK_S:g} s block")
-                model.limits[s] = _limit(np.array(maxima[s]), share, design.BLOCK_S)
+                model.limits[s] = scale[s][1](_limit(np.array(maxima[s]), share, design.BLOCK_S))
             model.runs = len(rs)
             model.hours = sum(float(r.t[-1] - r.t[0]) for r in rs) / 3600.0
             models[noise] = model
@@ -269,6 +275,10 @@ class DataDrivenDetector:
 
     def _statistics(self, model: Model, z: np.ndarray) -> dict[str, np.ndarray]:
         raise NotImplementedError
+
+    def _design_scale(self, model: Model, statistic: str):
+        """The scale the limit is designed on and back (default: the statistic's own)."""
+        return (lambda x: x), (lambda h: h)
 
     def _contributions(self, model: Model, z: np.ndarray, statistic: str) -> np.ndarray:
         """Per tick and feature, the contributions to ``statistic`` (default: ``z^2``)."""
@@ -405,6 +415,23 @@ class IsolationForestDetector(DataDrivenDetector):
                                    random_state=IFOREST_SEED)
         forest.fit(z)
         model.params = {"forest": forest}
+        # The statistic is bounded: a point beyond the training data in every feature follows
+        # the trees' outermost branches, and no point is isolated faster. Its supremum, taken
+        # over corners far outside the data (both uniform ones and IFOREST_CORNERS random
+        # ones, seeded), is the endpoint of the tail (the limit design's transform).
+        rng = np.random.default_rng(IFOREST_SEED)
+        corners = np.vstack([np.ones(z.shape[1]), -np.ones(z.shape[1]),
+                             rng.choice([-1.0, 1.0], size=(IFOREST_CORNERS, z.shape[1]))])
+        model.params["sup"] = float(self._statistics(model, NONFINITE_Z * corners)["score"].max())
+
+    def _design_scale(self, model: Model, statistic: str):
+        """The design fits the tail of ``-log(sup - x)``: a statistic bounded by ``sup`` has a
+        tail of finite endpoint (a generalised Pareto law of negative shape), and the log of its
+        distance to the endpoint has an exponential one, the tail model of the design. Returns
+        (to the design scale, back to the statistic's)."""
+        sup = model.params["sup"]
+        return (lambda x: -np.log(np.maximum(sup - np.asarray(x, dtype=float), 1e-300)),
+                lambda h: sup - math.exp(-h))
 
     def _statistics(self, model: Model, z: np.ndarray) -> dict[str, np.ndarray]:
         # s = -score_samples = 2^(-E(h) / c) lies in (0, 1]; the design's exponential tail

@@ -1,7 +1,9 @@
 """forward, inverse, combined, pca and isolation-forest on the same held-out runs (issue 32).
 
 Runs three campaigns with ``mujoco-rover campaign`` (``--workers`` local workers; default 1) in
-OUT (default ``runs/datadriven-comparison``), each resumable, then prints one Markdown table
+OUT (default ``runs/datadriven-comparison``), each resumable (the training one with
+``--keep-runs``, so that both scored campaigns read its runs instead of simulating them
+again), then prints one Markdown table
 per scored campaign (docs/dataset.md):
 
 ``train``
@@ -11,10 +13,9 @@ per scored campaign (docs/dataset.md):
     100 s. Disjoint from the scored runs (other routes, other seeds); the campaign refuses an
     overlap anyway.
 ``flat``
-    Held out, flat ground, nominal payload: ``held-out-faults``' first two routes
-    (``random-114``, ``random-115``), 55 s, ``default`` sensors, seed 501, its 32 faults per
-    route (eight locations, two sizes, both signs, onset 33 s) and three fault-free runs per
-    route (for the false alarms).
+    Held out, flat ground, nominal payload: ``held-out-faults``' first route (``random-114``),
+    55 s, ``default`` sensors, seed 501, its 32 faults (eight locations, two sizes, both signs,
+    onset 33 s) and three fault-free runs (for the false alarms).
 ``conditions``
     Held-out conditions: ``conditions-held-out``'s first route (``random-118``), 60 s,
     ``default`` sensors, seed 602, four of its condition sets (payload-40, friction-0.45,
@@ -65,7 +66,7 @@ _COND_FAULTS = {"input.left": 1.0, "input.right": 1.0, "sensor.u": 0.2, "sensor.
 
 FLAT_SPEC = f"""
 name = "datadriven-flat"
-scenarios = {_routes("random-114", "random-115")}
+scenarios = {_routes("random-114")}
 duration_s = 55.0
 noise = ["default"]
 seeds = [501]
@@ -143,9 +144,10 @@ def poisson_interval(k: int, conf: float = 0.95) -> tuple[float, float]:
     return lo, chi2_quantile(1 - a / 2, 2 * k + 2) / 2
 
 
-def _campaign(spec: Path, out: Path, workers: int, train: Path | None = None) -> None:
+def _campaign(spec: Path, out: Path, workers: int, train: Path | None = None,
+              keep: bool = False) -> None:
     argv = [sys.executable, "-m", "mujoco_rover", "campaign", str(spec), "--out", str(out),
-            "--workers", str(workers)]
+            "--workers", str(workers)] + (["--keep-runs"] if keep else [])
     if train is not None:
         argv += ["--train", str(train)]
     p = subprocess.run(argv, capture_output=True, text=True)
@@ -217,7 +219,8 @@ def main(argv=None) -> int:
     specs = {"train": TRAIN_SPEC, "flat": FLAT_SPEC, "conditions": CONDITIONS_SPEC}
     for name, text in specs.items():
         (out / "specs" / f"{name}.toml").write_text(text.lstrip())
-    _campaign(out / "specs" / "train.toml", out / "train", a.workers)
+    # kept: both scored campaigns train on it, from its folders (else simulated again twice)
+    _campaign(out / "specs" / "train.toml", out / "train", a.workers, keep=True)
     for name, title in (("flat", "flat ground, nominal payload (held-out routes)"),
                         ("conditions", "held-out conditions")):
         if a.only and a.only != name:
