@@ -37,3 +37,22 @@ def test_examples_run_from_python_then_plot(tmp_path):
     assert f"wrote {png.name}" in out
     assert sorted(p.name for p in run_dir.iterdir()) == ["diagnosis.json", "summary.json",
                                                          "timeseries.csv"]
+
+
+def test_examples_own_datadriven_detector_trained_and_scored(tmp_path):
+    # the same route, other sensor-noise seeds: a training set disjoint from the scored runs
+    (tmp_path / "train.toml").write_text('name = "train"\nscenarios = ["paper-nominal"]\n'
+                                         'duration_s = 20.0\nnoise = ["default"]\nseeds = [2, 3]\n')
+    (tmp_path / "scored.toml").write_text(
+        'name = "scored"\nscenarios = ["paper-nominal"]\nduration_s = 20.0\nnoise = ["default"]\n'
+        'seeds = [1]\n[[faults]]\nlocation = "sensor.x"\nmagnitudes = [2.0]\nonsets_s = [12.0]\n')
+    out = _run(EXAMPLES / "own_datadriven.py", tmp_path / "train.toml", tmp_path / "scored.toml",
+               cwd=tmp_path)
+    assert "trained zmax on 2 fault-free runs of train" in out
+    lines = [ln for ln in out.splitlines() if ln.startswith("run ")]
+    assert len(lines) == 2 and "injected none" in lines[0] and "injected sensor.x" in lines[1]
+    # a 2 m jump of the X sensor: an X rate of 4 m/s over the half-second window, against a
+    # fault-free spread of a few tenths (the serpentine at about 0.9 m/s); the fault-free run
+    # of a third seed stays under 1.5 times the training's largest level
+    assert "alarm None" in lines[0] and "diagnosed ['sensor.x']" in lines[1]
+    assert "zmax on scored: detection rate 1.0, isolation accuracy 1.0" in out
