@@ -36,6 +36,10 @@ EXPECTED: dict[str, tuple[tuple[str, ...], bool]] = {
     "contact_law": ((r"^V_L +3\.0, V_R +3\.0 V: .*wheels in contact [\d.]+ of 4",
                      r"^Turning on the spot: Coulomb stick predicts",
                      r"^ +dV 0\.30 V per side: mean yaw rate"), False),
+    "datadriven_comparison": ((r"^quick: 2 faulty runs, 1 fault-free runs",
+                               r"^\| combined \| \d+ \[\d+, \d+\] \| ",
+                               r"^\| pca \| \d+ \[\d+, \d+\] \| [\d.]+ \[[\d.]+, [\d.]+\] \(\d+\) \| ",
+                               r"^\| isolation-forest \| \d+ \["), False),
     "detector_campaigns": ((r"^none: 1 fault-free runs", r"^none: 2 faulty runs: correct \d+",
                             r"size class 2 "), False),
     "encoder_held_out": ((r"^random-110 +none +fault-free +change",
@@ -70,6 +74,11 @@ EXPECTED: dict[str, tuple[tuple[str, ...], bool]] = {
 }
 
 
+#: Tools that need a module of an optional extra (skipped without it): the data-driven
+#: detectors' comparison trains isolation-forest (scikit-learn, extra [data]).
+NEEDS: dict[str, str] = {"datadriven_comparison": "sklearn"}
+
+
 def _tools() -> list[str]:
     return sorted(p.stem for p in TOOLS.glob("*.py"))
 
@@ -93,6 +102,8 @@ def _load(name: str):
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_tool_quick(name, capsys, tmp_path):
     patterns, subprocess_ = EXPECTED[name]
+    if name in NEEDS:           # a tool of the optional extra [data]
+        pytest.importorskip(NEEDS[name])
     if subprocess_:
         env = {**os.environ, "MUJOCO_GL": "egl"}
         p = subprocess.run([sys.executable, str(TOOLS / f"{name}.py"), "--quick"],

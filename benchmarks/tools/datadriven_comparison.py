@@ -22,6 +22,8 @@ per scored campaign (docs/dataset.md):
     slope-6, rough-2cm), per set two fault-free runs and its eight locations at the positive
     size (onset 40 s).
 
+    python benchmarks/tools/datadriven_comparison.py --out runs/datadriven-comparison --workers 1
+
 Each table row: detection rate, false alarms per fault-free hour (with the count), isolation
 accuracy (the one finding is the injected location), median detection and isolation delays.
 Rates carry 95 % Wilson intervals (:func:`wilson`), the false-alarm rate a 95 % Poisson
