@@ -158,3 +158,26 @@ def test_export_without_pyarrow_names_the_extra(tiny, tmp_path, capsys, monkeypa
     assert main(["campaign-export", str(tiny / "c"), "--out", str(tmp_path / "ds")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'pip install "mujoco-rover[data]"' in err[0]
+
+
+def test_labels_follow_until_and_intermittent_shapes_as_the_schedule_applies_them():
+    """Labels of transient, intermittent and ramped faults, against what the fault schedule
+    adds to the signals at each tick (what the plant and sensors receive)."""
+    from mujoco_rover.campaign.export import labels
+    from mujoco_rover.faults import FaultSchedule, parse_fault_spec
+    faults = [parse_fault_spec("sensor.x=0.5@2,until=4"),
+              parse_fault_spec("input.right=-1@3,period=1,duty=0.3"),
+              parse_fault_spec("sensor.psi=0.1@6.5,ramp=2")]
+    t = np.arange(1000) * 0.01
+    fault, loc, kind = labels(faults, t)
+    sched = FaultSchedule(faults)
+    sensor = np.array([sched.sensor_offset(x) for x in t])
+    inputs = np.array([sched.input_offset(x) for x in t])
+    x_on, right_on = sensor[:, 3] != 0, inputs[:, 1] != 0
+    psi_on = t >= 6.5                 # a ramp starts at 0 on its onset tick, yet is active
+    assert np.array_equal(fault == 1, x_on | right_on | psi_on)
+    for k in range(len(t)):
+        want = [f.location for f, on in zip(faults, (x_on[k], right_on[k], psi_on[k])) if on]
+        assert loc[k] == ("+".join(want) or None) and (kind[k] is None) == (not want)
+    assert loc[250] == "sensor.x" and loc[310] == "sensor.x+input.right"
+    assert loc[340] == "sensor.x" and loc[450] is None and loc[700] == "input.right+sensor.psi"

@@ -18,6 +18,11 @@ of {location, magnitude, onset_s, detected_s, residual}), ``signature``, ``isola
 window_s, fired_s}). A detector reads nothing else, so a campaign can score it from stored
 residuals without re-simulating the plant.
 
+A detector may have a training step, ``fit(runs) -> detector`` on fault-free runs
+(:class:`analytic_model.detect.datadriven.TrainingRun`); the data-driven ``pca`` and
+``isolation-forest`` (:mod:`analytic_model.detect.datadriven`) have one, and ``campaign
+--train CAMPAIGN_DIR`` trains them on another campaign's fault-free runs.
+
 The built-ins share the evaluation of :mod:`analytic_model.evaluation` (trailing means, 0.5 s
 persistence, 5 s warm-up, the 3 s isolation window, change-point onset and mean size) and differ
 in the residuals they read and in the signature table:
