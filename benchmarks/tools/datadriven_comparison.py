@@ -13,14 +13,15 @@ per scored campaign (docs/dataset.md):
     100 s. Disjoint from the scored runs (other routes, other seeds); the campaign refuses an
     overlap anyway.
 ``flat``
-    Held out, flat ground, nominal payload: ``held-out-faults``' first route (``random-114``),
-    55 s, ``default`` sensors, seed 501, its 32 faults (eight locations, two sizes, both signs,
-    onset 33 s) and three fault-free runs (for the false alarms).
+    Held out, flat ground, nominal payload: ``held-out-faults``' first two routes
+    (``random-114``, ``random-115``), 55 s, ``default`` sensors, seed 501, its 32 faults per
+    route (eight locations, two sizes, both signs, onset 33 s) and six fault-free runs per route
+    (for the false alarms).
 ``conditions``
     Held-out conditions: ``conditions-held-out``'s first route (``random-118``), 60 s,
-    ``default`` sensors, seed 602, four of its condition sets (payload-40, friction-0.45,
-    slope-6, rough-2cm), per set two fault-free runs and its eight locations at the positive
-    size (onset 40 s).
+    ``default`` sensors, seed 602, its eight condition sets (payload 15 and 40 %, friction 0.45
+    and 0.75, slopes of 3 and 6 degrees, rough ground, a 92 % battery), per set three fault-free
+    runs and its eight locations at the positive size (onset 40 s).
 
     python benchmarks/tools/datadriven_comparison.py --out runs/datadriven-comparison --workers 1
 
@@ -68,11 +69,11 @@ _COND_FAULTS = {"input.left": 1.0, "input.right": 1.0, "sensor.u": 0.2, "sensor.
 
 FLAT_SPEC = f"""
 name = "datadriven-flat"
-scenarios = {_routes("random-114")}
+scenarios = {_routes("random-114", "random-115")}
 duration_s = 55.0
 noise = ["default"]
 seeds = [501]
-nominal_runs = 3
+nominal_runs = 6
 """ + "".join(f"""
 [[faults]]
 location = "{loc}"
@@ -86,12 +87,16 @@ scenarios = {_routes("random-118")}
 duration_s = 60.0
 noise = ["default"]
 seeds = [602]
-nominal_runs = 2
+nominal_runs = 3
 conditions = [
+  {{ name = "payload-15", payload_kg = 2.48, payload_offset_m = [0.04, 0.02, 0.07] }},
   {{ name = "payload-40", payload_kg = 6.61, payload_offset_m = [0.04, 0.02, 0.07] }},
   {{ name = "friction-0.45", friction = 0.45 }},
+  {{ name = "friction-0.75", friction = 0.75 }},
+  {{ name = "slope-3", slope_deg = 3.0, slope_azimuth_deg = 45.0 }},
   {{ name = "slope-6", slope_deg = 6.0, slope_azimuth_deg = 200.0 }},
   {{ name = "rough-2cm", terrain = "rough", roughness_m = 0.02, terrain_wavelength_m = 2.0, terrain_seed = 5 }},
+  {{ name = "battery-92", battery_v = 11.0, battery_internal_ohm = 0.015 }},
 ]
 """ + "".join(f"""
 [[faults]]
