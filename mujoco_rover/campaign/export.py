@@ -365,8 +365,11 @@ def _run_tasks(tasks, *, workers, scheduler, client, progress, bar, make_client,
     try:
         if client is None:
             client, cluster = make_client(workers, scheduler)
+        import uuid
+
         from distributed import as_completed
-        futures = [client.submit(fn, t, key=f"mujoco-rover-{fn.__name__}-{t.run.run}",
+        tag = uuid.uuid4().hex[:12]     # two exports on one cluster never share a key
+        futures = [client.submit(fn, t, key=f"mujoco-rover-{fn.__name__}-{tag}-{t.run.run}",
                                  pure=False) for t in tasks]
         for fut in as_completed(futures):
             res = fut.result()
