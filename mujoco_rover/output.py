@@ -154,11 +154,12 @@ def detector_columns(result: RunResult) -> dict[str, np.ndarray]:
 #: The columns a detector may read beside the residuals (``extra``): the GENISA flags, and the
 #: commanded voltages and measured yaw rate the normalisation's context is read from
 #: (:func:`analytic_model.evaluation.context_index`), and the wheel encoders ``y.w_*`` (rad/s) that
-#: refine an input side to a motor or a wheel (:mod:`analytic_model.wheels`). ``extra["noise"]``
-#: names the sensor preset (the detector design is per preset).
+#: refine an input side to a motor or a wheel (:mod:`analytic_model.wheels`), and the motor
+#: currents ``y.i_*`` (A) the drivetrain's isolation reads (:mod:`analytic_model.detect.motors`).
+#: ``extra["noise"]`` names the sensor preset (the detector design is per preset).
 DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged", "u.left", "u.right",
                                    "y.u", "y.r", "y.x", "y.y", "y.psi", "y.w_fl", "y.w_fr", "y.w_rl",
-                                   "y.w_rr")
+                                   "y.w_rr", "y.i_fl", "y.i_fr", "y.i_rl", "y.i_rr")
 
 
 def held_residuals(noise: str, dt: float) -> tuple[str, ...]:
@@ -183,6 +184,9 @@ def detector_extra(result: RunResult) -> dict:
     if result.y_aux is not None:
         out.update({f"y.{n}": result.y_aux[:, i] for i, n in enumerate(AUX_CHANNELS)
                     if n.startswith("w_")})
+    if result.y_current is not None:
+        out.update({f"y.i_{w}": result.y_current[:, i]
+                    for i, w in enumerate(("fl", "fr", "rl", "rr"))})
     return out
 
 

@@ -86,6 +86,7 @@ from typing import Callable, Mapping, Protocol, Sequence
 import numpy as np
 
 from .. import evaluation, signatures
+from . import motors
 from ..evaluation import (INPUT_RESIDUALS, LOCATION_RESIDUAL, POSE_RESIDUALS, RESIDUALS,
                           VELOCITY_RESIDUALS, WINDOW_S)
 
@@ -266,6 +267,8 @@ class ResidualDetector:
             ev.later.append(nxt)
             ev.findings.extend(nxt.findings)
             cur = nxt
+        if self.wheel_evidence:     # the drivetrain's faults, from the model's current law
+            motors.refine(ev, extra, t)
         ev.findings.sort(key=lambda x: x.onset_s)
         return ev
 

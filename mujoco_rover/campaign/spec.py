@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ..faults import FaultSpec, FaultSpecError
+from ..faults import VALUELESS, FaultSpec, FaultSpecError
 from ..pipeline import RunFlags, apply_flags
 from ..scenario import Scenario, ScenarioError, _with_line, bundled_names, check_size, load as load_scenario
 from ..scenario import max_duration_s  # noqa: F401  (re-exported: the campaign's limit is the run's)
@@ -364,12 +364,13 @@ def _count(doc: dict, key: str, where: str = "", minimum: int = 0) -> int:
     return v
 
 
-def _location(v: Any, key: str) -> str:
+def _location(v: Any, key: str, opts: tuple = ()) -> str:
     if not isinstance(v, str):
         raise SpecError(f"{key} must be a fault location (a string such as 'input.left'), "
                         f"got {v!r}")
-    try:
-        return FaultSpec(v, 1.0, 0.0).location
+    kw = dict(opts)
+    try:      # with the grid's kind: a motor or wheel location has no default kind
+        return FaultSpec(v, None if kw.get("kind") in VALUELESS else 1.0, 0.0, **kw).location
     except FaultSpecError as e:
         raise SpecError(f"{key}: {e}") from None
 
@@ -460,7 +461,7 @@ def _expand(doc: dict, text: str, source: str, base: Path, default_name: str) ->
         for k in FAULT_KEYS:
             if k not in f and (k != "magnitudes" or takes_value):
                 raise SpecError(f"{where}{k} is missing")
-        loc = _location(f["location"], f"{where}location")
+        loc = _location(f["location"], f"{where}location", opts)
         mags = _numbers(f, "magnitudes", where) if takes_value else [None]
         if 0.0 in mags:
             raise SpecError(f"{where}magnitudes holds 0, which is no fault: count fault-free "

@@ -1,0 +1,531 @@
+"""Isolation of the drivetrain faults from the model: each hypothesis predicts the current
+residuals, a generalised likelihood ratio picks one (issue 30, "isolation from the model").
+
+The residuals read are the four motor-current residuals ``r_i.<w> = y.i_<w> - ihat.<w>``
+(:mod:`analytic_model.current`: ``ihat = (V - Ke N w) / R`` from the commanded voltage held over
+the tick and that wheel's encoder). Each hypothesis is a fault injected into that law, the
+DC motor of :mod:`mujoco_rover.plant`'s stateless ``<dcmotor>`` as the model knows it
+(``R``, ``Ke = Kt = K``, ``N`` from :class:`analytic_model.params.RoverParams`); with ``w`` the
+measured wheel speed and ``V`` the commanded voltage, the faulty motor's current and so its
+residual are, exactly (no linearisation: the law is linear in ``w`` and ``V``):
+
+================================  ===============================  ==========================
+hypothesis                        current of the faulty motor(s)   ``r_i = theta * phi`` with
+================================  ===============================  ==========================
+``motor.<w>:gain=g`` (K -> g K)   ``(V - g K N w) / R``            ``phi = K N w / R``,
+                                                                   ``theta = 1 - g``
+``motor.<w>:resistance=s``        ``(V - K N w) / (s R)``          ``phi = ihat``,
+                                                                   ``theta = 1 / s - 1``
+``motor.<w>:open``                ``0``                            ``phi = ihat``,
+                                                                   ``theta = -1`` (fixed)
+``input.<side>:offset=f``         ``(V + f - K N w) / R``          ``phi = 1 / R`` on both
+                                                                   motors of the side,
+                                                                   ``theta = f``
+``input.<side>:gain=c``           ``(c V - K N w) / R``            ``phi = V / R`` on both,
+                                                                   ``theta = c - 1``
+``wheel.<w>:radius``, sensors     the healthy law                  ``0`` on every motor
+================================  ===============================  ==========================
+
+and ``0`` on every other motor: the current law reads only that motor's own voltage and
+encoder, so a fault elsewhere never moves a healthy motor's residual, whatever the closed loop
+does with the wheels. The torque follows from the same law (``tau = N g K i``: ``g^2`` of the
+healthy stall torque for a gain, ``1/s`` for a resistance, 0 open), which is what moves
+``r_u`` and ``r_y`` (the side's lost torque reads as a voltage offset of
+``(tau_f - tau) R / (2 K N)`` on the side's input residual); those residuals also move under
+input and chassis-sensor faults, so the decision here reads the currents, where the hypotheses
+differ, and leaves ``r_u`` and ``r_y`` to the detector's table. A radius fault predicts no
+current residual: it is told from the motors by the currents staying at 0 while the encoders
+change (:mod:`analytic_model.wheels`).
+
+**Decision** (Basseville & Nikiforov, ch. 2 and 7: the GLR for a change of unknown time and
+size in a linear regression). The ticks are grouped into blocks of :data:`BLOCK_S`; per block
+and motor the mean residual, the mean regressor and the noise spread :func:`block_sigma`
+derived from the sensor data sheets. For each hypothesis ``h`` and every window of whole
+blocks ``[j, k]`` ending at the latest block (``k``), at most :data:`WINDOW_S` long, the
+weighted least-squares size ``theta`` and the log-likelihood ratio against "no fault" are
+closed-form sums (cumulative sums: one pass). The field current sense's gain error and offset
+(drawn once per motor) are biases, not noise: they are bounded by :data:`NUISANCE_SIGMAS` of
+their data-sheet spread and the size must exceed what such a bias could produce before it
+counts (:func:`_stats`). The encoder quantisation enters the regressors and the residual with
+opposite signs; its known variance is taken off the sums (errors in variables). The alarm is
+the first block where some hypothesis's GLR passes :func:`alarm_threshold` (the false-alarm
+budget, below). From then on, at each block, the best hypothesis is decided once every rival's
+GLR is at least :data:`SEPARATION` below it; until the window is :data:`WINDOW_S` long (more
+data cannot enter a window of that length), else "not isolated" with the rivals as candidates.
+The verdict at block ``k`` reads only the ticks up to ``k``'s end: ``decided_s``.
+
+This module is pure NumPy; it never imports mujoco.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from .. import current
+from ..params import RoverParams
+
+__all__ = ["CurrentSense", "SENSES", "Hypothesis", "HYPOTHESES", "Verdict", "block_sigma",
+           "alarm_threshold", "isolate", "isolate_extra", "refine", "BLOCK_S", "WINDOW_S",
+           "SEPARATION", "NUISANCE_SIGMAS"]
+
+WHEELS = current.WHEELS
+SIDES = ("left", "right")
+
+
+@dataclass(frozen=True)
+class CurrentSense:
+    """What the onboard side knows of its current sense and encoders (their data sheets;
+    ``docs/rover.md``, "Sensors", has the sources): white noise and ADC step (A), the offset's
+    and gain error's spreads (drawn once per motor), the full scale (A) and the encoders'
+    counts per wheel revolution (None: ideal encoders)."""
+
+    white_a: float = 0.0
+    lsb_a: float = 0.0
+    offset_sigma_a: float = 0.0
+    gain_sigma: float = 0.0
+    full_scale_a: float = math.inf
+    counts_per_rev: int | None = None
+
+
+#: One ADC step of the current sense: a 12-bit ADC over 3.3 V behind 40 mV/A (2 mOhm shunt,
+#: TI INA240A1 at 20 V/V), A.
+_LSB_A = 3.3 / 2 ** 12 / 0.04
+#: Per sensor preset (the plant's ``mujoco_rover.sensors`` presets, as their data sheets give
+#: them; the onboard side does not import the plant's noise models): ``none`` ideal; ``default``
+#: one LSB of white noise and 1280-count encoders (64 counts per motor revolution x 20:1);
+#: ``field`` adds the ADC's rounding, the offset (8.6 mA: 5 uV / 2 mOhm and the 0.02 %
+#: reference divider, root-sum-square), the shunt's 1 % gain tolerance and the +-41.25 A range.
+SENSES: dict[str, CurrentSense] = {
+    "none": CurrentSense(),
+    "default": CurrentSense(white_a=_LSB_A, counts_per_rev=1280),
+    "field": CurrentSense(white_a=_LSB_A, lsb_a=_LSB_A, offset_sigma_a=0.0086, gain_sigma=0.01,
+                          full_scale_a=1.65 / 0.04, counts_per_rev=1280),
+}
+
+#: Block of the decision, s. A block mean of ``r_i`` carries the encoder quantisation as the
+#: count error at its two ends only (the count never loses position): spread
+#: ``(K N / R) q / (T_block sqrt 6)`` with ``q = 2 pi / 1280`` rad, 0.65 A / n for n ticks at
+#: 100 Hz; at 25 ticks it is 0.026 A, about one ADC step (0.020 A), so a shorter block would be
+#: dominated by the quantisation and a longer one decide less often than four times a second.
+BLOCK_S = 0.25
+#: Longest window searched back from each block, s, and so the longest wait for a decision:
+#: the window the detector's encoders read after an onset (:data:`analytic_model.wheels.WINDOW_S`).
+WINDOW_S = 20.0
+#: Shortest window, s: the detector's persistence (:data:`analytic_model.evaluation.PERSISTENCE_S`).
+MIN_WINDOW_S = 0.5
+#: The field sense's per-motor offset and gain error are bounded at this many of their spreads:
+#: a run has eight such draws, and the chance that any exceeds 4 sigma is 8 x 6.3e-5 = 5e-4.
+NUISANCE_SIGMAS = 4.0
+#: A hypothesis is decided once every rival's log-likelihood ratio is at least this far below
+#: its own: posterior odds of 1000 : 1 against each rival with equal priors (ln 1000).
+SEPARATION = math.log(1000.0)
+#: The ideal preset's spread floor, A: the law is exact there (``tests/test_current.py``: 1e-9 A,
+#: float rounding of currents of tens of amperes); the floor is a thousand times that and a
+#: twenty-thousandth of one ADC step, so the statistic stays finite.
+IDEAL_FLOOR_A = 1e-6
+#: The share of the detector's false-alarm budget this test takes: one residual's share of the
+#: eight the design splits the budget over (:func:`analytic_model.design.design_thresholds`).
+BUDGET_SHARE = 1.0 / 8.0
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One fault hypothesis: its location and kind, the motors whose residual it moves (indices
+    into :data:`WHEELS`), its regressor (``"emf"``: ``K N w / R``; ``"ihat"``; ``"one"``:
+    ``1 / R``; ``"volt"``: ``V / R``), the feasible range of ``theta`` (from the fault's
+    definition: a factor is positive) and a fixed ``theta`` (``open``) or None."""
+
+    location: str
+    kind: str
+    motors: tuple[int, ...]
+    regressor: str
+    theta_range: tuple[float, float] = (-math.inf, math.inf)
+    fixed: float | None = None
+
+    @property
+    def name(self) -> str:
+        return f"{self.location}:{self.kind}"
+
+    def size(self, theta: float) -> float | None:
+        """The fault's size in its own unit from ``theta`` (None for ``open``)."""
+        if self.fixed is not None:
+            return None
+        if self.kind == "gain" and self.location.startswith("motor."):
+            return 1.0 - theta
+        if self.kind == "resistance":
+            return 1.0 / (1.0 + theta) if theta > -1.0 else math.inf
+        if self.kind == "gain":
+            return 1.0 + theta
+        return theta            # input offset, V
+
+
+def _hypotheses() -> tuple[Hypothesis, ...]:
+    out: list[Hypothesis] = []
+    for i, w in enumerate(WHEELS):
+        # a gain g > 0 (g = 0 is open): theta = 1 - g < 1; a resistance s > 0: theta > -1
+        out.append(Hypothesis(f"motor.{w}", "gain", (i,), "emf", (-math.inf, 1.0)))
+        out.append(Hypothesis(f"motor.{w}", "resistance", (i,), "ihat", (-1.0, math.inf)))
+        out.append(Hypothesis(f"motor.{w}", "open", (i,), "ihat", fixed=-1.0))
+    for s, side in enumerate(SIDES):
+        ms = tuple(i for i, x in enumerate(current.SIDE_INDEX) if x == s)
+        out.append(Hypothesis(f"input.{side}", "offset", ms, "one"))
+        out.append(Hypothesis(f"input.{side}", "gain", ms, "volt", (-1.0, math.inf)))
+    return tuple(out)
+
+
+#: Every hypothesis the currents test (``docs/detection.md``, "Motors from the model": adding a
+#: location is a hypothesis here plus its injection into the model's law).
+HYPOTHESES: tuple[Hypothesis, ...] = _hypotheses()
+
+
+def alarm_threshold(budget_per_hour: float, dt: float, n_hypotheses: int = len(HYPOTHESES)) -> float:
+    """The GLR threshold for ``budget_per_hour`` false alarms (this test's share), by a union
+    bound over every test made: per block, every window length and every hypothesis. Under no
+    fault and Gaussian block noise, ``2 GLR`` of a one-parameter hypothesis is chi-squared with
+    one degree of freedom, and the bounded-bias and fixed-size forms never exceed it; so the
+    threshold is ``z^2 / 2`` with ``P(|Z| > z)`` the budget over the tests per hour. The block
+    noise is lighter-tailed than Gaussian (the quantisation is bounded) and the tests are
+    strongly dependent, so the bound is conservative."""
+    n_blocks = max(1, int(round(BLOCK_S / dt)))
+    blocks_per_h = 3600.0 / (n_blocks * dt)
+    windows = int(round(WINDOW_S / (n_blocks * dt)))      # 1 to WINDOW_S blocks
+    alpha = budget_per_hour / (blocks_per_h * windows * n_hypotheses)
+    lo, hi = 0.0, 40.0          # erfc(z / sqrt 2) = alpha by bisection
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if math.erfc(mid / math.sqrt(2.0)) > alpha:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * hi * hi
+
+
+def block_sigma(p: RoverParams, sense: CurrentSense, dt: float, n_ticks: int) -> float:
+    """Spread of one block mean of ``r_i`` without a fault, A: the encoder quantisation (the
+    count error at the block's two ends, each uniform over one count: ``(K N / R) q / (n dt
+    sqrt 6)``), the sense's white noise and ADC rounding over ``n`` ticks, and the ideal floor."""
+    var = IDEAL_FLOOR_A ** 2 + (sense.white_a ** 2 + sense.lsb_a ** 2 / 12.0) / n_ticks
+    return math.sqrt(var + _quant_sigma(p, sense, dt, n_ticks) ** 2)
+
+
+def _quant_sigma(p: RoverParams, sense: CurrentSense, dt: float, n_ticks: int) -> float:
+    if not sense.counts_per_rev:
+        return 0.0
+    q = 2.0 * math.pi / sense.counts_per_rev
+    return p.motor_ke_v_s_per_rad * p.gear_ratio / p.motor_resistance_ohm * q / (
+        n_ticks * dt * math.sqrt(6.0))
+
+
+@dataclass
+class Verdict:
+    """What the currents say. ``alarm_s``: the first block end where a hypothesis passed the
+    threshold (None: no evidence, the other fields empty). ``location``, ``kind``: the decided
+    hypothesis (None where not isolated); ``onset_s``, ``size`` (the fault's own unit; None for
+    ``open``), ``decided_s``: the last tick the verdict read; ``candidates``: the rivals'
+    locations when not isolated (and their ``kinds``); ``glr``: each hypothesis's statistic at
+    the decision."""
+
+    alarm_s: float | None = None
+    location: str | None = None
+    kind: str | None = None
+    onset_s: float | None = None
+    size: float | None = None
+    decided_s: float | None = None
+    residual: str | None = None
+    #: the decided hypothesis's ``theta`` and its standard error ``1 / sqrt(C)`` (Gaussian
+    #: block noise; the bias bound ``beta`` not included)
+    theta: float | None = None
+    theta_sigma: float | None = None
+    theta_bias: float | None = None
+    candidates: list[str] = field(default_factory=list)
+    kinds: list[str] = field(default_factory=list)
+    glr: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def drivetrain(self) -> bool:
+        """The verdict is (or its candidates are all) a motor."""
+        locs = [self.location] if self.location else self.candidates
+        return bool(locs) and all(x.startswith("motor.") for x in locs)
+
+
+def _block_means(x: np.ndarray, n: int) -> np.ndarray:
+    m = (len(x) // n) * n
+    return x[:m].reshape(-1, n, *x.shape[1:]).mean(axis=1)
+
+
+def _stats(A, C, D, lo, hi, fixed):
+    """The GLR of one hypothesis for windows with sums ``A = sum w phi r``, ``C = sum w phi^2``,
+    ``D = sum w |phi| b`` (``b`` the bias bound per block): the weighted least-squares ``theta =
+    A / C``, clipped to its feasible range; the bias a bounded nuisance could give it, ``beta = D /
+    C``; the GLR ``(|theta| - beta)+^2 C / 2`` where theta is free (at the clipped ``theta``: ``theta
+    A - theta^2 C / 2`` shrunk by the bias the same way), and for a fixed ``theta`` that value
+    less the free fit's distance to it, so a fixed hypothesis is never above the free one."""
+    live = C > 0
+    C = np.where(live, C, 1.0)
+    A = np.where(live, A, 0.0)
+    th = A / C
+    beta = D / C
+    thc = np.clip(th, lo, hi)
+    # the log-likelihood ratio at thc, the least-squares fit projected into its range
+    g_free = thc * A - 0.5 * thc * thc * C
+    ex = np.maximum(np.abs(thc) - beta, 0.0)
+    scale = np.where(np.abs(thc) > 0, ex / np.maximum(np.abs(thc), 1e-300), 0.0)
+    g = g_free * scale * scale
+    if fixed is not None:
+        dist = np.maximum(np.abs(th - fixed) - beta, 0.0)
+        g = 0.5 * th * th * C * (np.maximum(np.abs(th) - beta, 0.0) / np.maximum(np.abs(th), 1e-300)) ** 2 \
+            - 0.5 * dist * dist * C
+        thc = np.full_like(th, fixed)
+    return np.where(live, g, -np.inf), thc
+
+
+def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.ndarray,
+            noise: str = "none", start_s: float = 5.0,
+            budget_per_hour: float | None = None) -> Verdict:
+    """The currents' verdict (:class:`Verdict`) over one run.
+
+    Parameters
+    ----------
+    p : RoverParams
+        The model: ``motor_resistance_ohm``, ``motor_ke_v_s_per_rad``, ``gear_ratio``.
+    t : ndarray (N,)
+        Tick times, s (uniform).
+    U : ndarray (N, 2)
+        Commanded voltages, row ``k`` held over ``[t_k, t_k+1)``.
+    W, I : ndarray (N, 4)
+        Encoder speeds (rad/s) and measured currents (A), ``fl fr rl rr``.
+    noise : str
+        The sensor preset (:data:`SENSES`); an unknown preset raises ``ValueError``.
+    start_s : float
+        Blocks before this are not read (the detector's warm-up).
+    budget_per_hour : float, optional
+        The detector's false-alarm budget (default :data:`analytic_model.design.BUDGET_PER_HOUR`);
+        this test takes :data:`BUDGET_SHARE` of it.
+    """
+    if noise not in SENSES:
+        raise ValueError(f"motors.isolate: unknown sensor preset {noise!r}")
+    if budget_per_hour is None:
+        from ..design import BUDGET_PER_HOUR
+        budget_per_hour = BUDGET_PER_HOUR
+    sense = SENSES[noise]
+    t = np.asarray(t, dtype=float)
+    U = np.asarray(U, dtype=float)
+    W = np.asarray(W, dtype=float)
+    I = np.asarray(I, dtype=float)
+    if len(t) < 2:
+        return Verdict()
+    dt = float(t[1] - t[0])
+    R = p.motor_resistance_ohm
+    emf = p.motor_ke_v_s_per_rad * p.gear_ratio
+    ihat = current.predict(p, U, W)
+    r = I - ihat
+    V = np.zeros_like(ihat)
+    V[1:] = U[:-1][:, current.SIDE_INDEX]
+    n = max(1, int(round(BLOCK_S / dt)))
+    k0 = int(np.ceil(start_s / dt))
+    # start on a block boundary after the warm-up; a block with a NaN or a saturated reading
+    # (the sense no longer reports the current) carries no weight for that motor
+    sl = slice(k0, None)
+    valid = np.isfinite(r) & (np.abs(I) < sense.full_scale_a - 0.5 * sense.lsb_a)
+    rb = _block_means(np.where(valid, r, 0.0)[sl], n)
+    if len(rb) < 2:
+        return Verdict()
+    ok = _block_means(valid[sl].astype(float), n) > 1.0 - 1e-9
+    ib = _block_means(np.where(valid, ihat, 0.0)[sl], n)
+    eb = _block_means(np.where(valid, emf * W / R, 0.0)[sl], n)
+    vb = _block_means(np.where(valid, V / R, 0.0)[sl], n)
+    yb = _block_means(np.where(valid, I, 0.0)[sl], n)
+    t_end = t[sl][: len(rb) * n].reshape(-1, n)[:, -1]
+    t_start = t[sl][: len(rb) * n].reshape(-1, n)[:, 0]
+    sig = block_sigma(p, sense, dt, n)
+    sq = _quant_sigma(p, sense, dt, n)
+    wgt = np.where(ok, 1.0 / sig ** 2, 0.0)                         # (B, 4)
+    bound = NUISANCE_SIGMAS * (sense.gain_sigma * np.abs(yb) + sense.offset_sigma_a)
+    reg = {"emf": eb, "ihat": ib, "one": np.where(ok, 1.0 / R, 0.0), "volt": vb}
+    # errors in variables: the block's quantisation error enters ihat with the sign opposite to
+    # its entry in r (E[ihat r] = -sq^2) and K N w / R with the same (E = +sq^2); both
+    # regressors' squares carry +sq^2
+    eiv = {"emf": sq ** 2, "ihat": -sq ** 2, "one": 0.0, "volt": 0.0}
+    nb = len(rb)
+    jmin = max(1, int(round(MIN_WINDOW_S / (n * dt))))
+    jmax = max(jmin, int(round(WINDOW_S / (n * dt))))
+    lam = alarm_threshold(budget_per_hour * BUDGET_SHARE, dt)
+    # per hypothesis the cumulative sums of its block terms; the GLR of window [j, k] is a
+    # difference of them
+    sums = []
+    for hyp in HYPOTHESES:
+        ms = list(hyp.motors)
+        phi, w = reg[hyp.regressor][:, ms], wgt[:, ms]
+        a = (w * (phi * rb[:, ms] - eiv[hyp.regressor])).sum(axis=1)
+        c = (w * (phi * phi - abs(eiv[hyp.regressor]))).sum(axis=1)
+        d = (w * np.abs(phi) * bound[:, ms]).sum(axis=1)
+        sums.append(tuple(np.concatenate([[0.0], np.cumsum(x)]) for x in (a, c, d)))
+
+    def glr(h: int, j, k):
+        cA, cC, cD = sums[h]
+        A, Cc, Dd = cA[k + 1] - cA[j], cC[k + 1] - cC[j], cD[k + 1] - cD[j]
+        g, th = _stats(A, Cc, Dd, *HYPOTHESES[h].theta_range, HYPOTHESES[h].fixed)
+        return np.where(Cc > 0, g, -np.inf), th, Cc, Dd
+
+    # detection: for each block k the largest GLR over the windows of 1 to jmax blocks ending
+    # at k (a fault from the window's first block on) and over the hypotheses
+    ks = np.arange(nb)
+    best = np.full(nb, -np.inf)
+    onset_block = np.zeros(nb, dtype=int)
+    for L in range(1, jmax + 1):
+        j = ks - L + 1
+        m = j >= 0
+        for h in range(len(HYPOTHESES)):
+            g = glr(h, j[m], ks[m])[0]
+            upd = g > best[m]
+            idx = ks[m][upd]
+            best[idx] = g[upd]
+            onset_block[idx] = j[m][upd]
+    over = np.flatnonzero(best > lam)
+    if not len(over):
+        return Verdict()
+    ka = int(over[0])
+    out = Verdict(alarm_s=float(t_end[ka]))
+    H = len(HYPOTHESES)
+    for k in range(ka, nb):
+        # isolation: every hypothesis on the same window, from the block after the onset's (the
+        # onset's own block is only partly faulty) to k, once it holds jmin blocks
+        j = int(onset_block[k]) + 1
+        longest = k - j + 1 >= jmax or k == nb - 1
+        if k - j + 1 < jmin and not longest:
+            continue
+        if k - j + 1 < 1:
+            continue
+        res = [glr(h, np.array([j]), np.array([k])) for h in range(H)]
+        g = np.array([float(x[0][0]) for x in res])
+        th = np.array([float(x[1][0]) for x in res])
+        h = int(np.argmax(g))
+        rivals = [x for x in range(H) if x != h and g[h] - g[x] < SEPARATION]
+        h, rivals = _nested(h, rivals)
+        if rivals and not longest:
+            continue
+        hyp = HYPOTHESES[h]
+        out.decided_s = float(t_end[k])
+        out.glr = {HYPOTHESES[x].name: float(g[x]) for x in range(H)}
+        locs = list(dict.fromkeys([hyp.location] + [HYPOTHESES[x].location for x in rivals]))
+        if len(locs) > 1:
+            out.candidates = locs
+            out.kinds = list(dict.fromkeys([hyp.kind] + [HYPOTHESES[x].kind for x in rivals]))
+            return out
+        out.location = hyp.location
+        out.kind = hyp.kind if not rivals else "unknown"
+        out.residual = f"r_i.{WHEELS[hyp.motors[0]]}"
+        out.size = hyp.size(float(th[h]))
+        if hyp.fixed is None:
+            c_h, d_h = float(res[h][2][0]), float(res[h][3][0])
+            out.theta, out.theta_sigma, out.theta_bias = float(th[h]), c_h ** -0.5, d_h / c_h
+        out.onset_s = _onset(t, k0, n, j - 1, hyp, float(th[h]),
+                             r, reg_tick(hyp, ihat, emf * W / R, V / R, R), valid,
+                             float(t_start[j - 1]))
+        return out
+    return out
+
+
+def _nested(h: int, rivals: list[int]) -> tuple[int, list[int]]:
+    """``open`` is ``resistance`` at its bound (``s`` to infinity, ``theta = -1``): where the two
+    of one motor are rivals, the one without a free size stands (the free one adds a parameter
+    the data did not need: its GLR is within :data:`SEPARATION` of the fixed one's)."""
+    hyp = HYPOTHESES[h]
+    if hyp.kind not in ("open", "resistance"):
+        return h, rivals
+    other = next((x for x in rivals if HYPOTHESES[x].location == hyp.location
+                  and HYPOTHESES[x].kind in ("open", "resistance")), None)
+    if other is None:
+        return h, rivals
+    o, rs = (h, other) if hyp.kind == "open" else (other, h)
+    return o, [x for x in rivals + [h] if x not in (o, rs)]
+
+
+def reg_tick(hyp: Hypothesis, ihat, emfw, vr, R):
+    """The hypothesis's regressor per tick (N, 4)."""
+    return {"emf": emfw, "ihat": ihat, "one": np.full_like(ihat, 1.0 / R), "volt": vr}[hyp.regressor]
+
+
+def _onset(t, k0, n, j, hyp, theta, r, phi, valid, fallback):
+    """The onset tick: the least-squares step from 0 to ``theta phi`` on the hypothesis's motors,
+    over the block before the window's first and that first block (the window starts on a block
+    boundary; the change lies within a block of it)."""
+    a = max(k0, k0 + (j - 1) * n)
+    b = min(len(t), k0 + (j + 1) * n)
+    if b - a < 2:
+        return fallback
+    ms = list(hyp.motors)
+    rr = np.where(valid[a:b][:, ms], r[a:b][:, ms], 0.0)
+    pp = np.where(valid[a:b][:, ms], theta * phi[a:b][:, ms], 0.0)
+    before = np.concatenate([[0.0], np.cumsum((rr ** 2).sum(axis=1))])
+    after = np.concatenate([[0.0], np.cumsum(((rr - pp) ** 2).sum(axis=1))])
+    cost = before + (after[-1] - after)
+    return float(t[a + int(np.argmin(cost[:-1]))])
+
+
+#: What :func:`isolate_extra` reads of a detector's ``extra``.
+EXTRA_COLUMNS: tuple[str, ...] = (("u.left", "u.right") + tuple(f"y.w_{w}" for w in WHEELS)
+                                  + current.MEASURED)
+
+
+def isolate_extra(extra: Mapping | None, t: np.ndarray, p: RoverParams | None = None,
+                  start_s: float = 5.0) -> Verdict | None:
+    """:func:`isolate` on a detector's ``extra`` (None without the currents, the encoders or the
+    voltages, or with an unknown preset, or where the currents are NaN: no current sense)."""
+    if extra is None or any(c not in extra for c in EXTRA_COLUMNS):
+        return None
+    noise = str(extra.get("noise", "none"))
+    if noise not in SENSES:
+        return None
+    I = np.column_stack([np.asarray(extra[c], dtype=float) for c in current.MEASURED])
+    if not np.isfinite(I).any():
+        return None
+    if p is None:
+        from ..calibration import default_params
+        p = default_params()
+    U = np.column_stack([np.asarray(extra["u.left"], dtype=float),
+                         np.asarray(extra["u.right"], dtype=float)])
+    W = np.column_stack([np.asarray(extra[f"y.w_{w}"], dtype=float) for w in WHEELS])
+    return isolate(p, t, U, W, I, noise, start_s)
+
+
+def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = None):
+    """The hook of the ``combined`` detector (:class:`analytic_model.detect.detectors.
+    ResidualDetector`): where the currents decide a motor, that is the finding, whatever the
+    boundary residuals said (single fault: the currents of a healthy motor cannot move, so a
+    motor verdict excludes the input and sensor locations); where they cannot tell motors apart,
+    not isolated with those motors as candidates. A motor verdict before the residuals' alarm
+    (or without one) raises the alarm at the currents' alarm. Where the currents show nothing
+    and the encoders changed (``ev.drivetrain``), the motors leave the candidates: a radius
+    fault moves no current residual, a motor fault of the sizes the currents detect would.
+    An input verdict, or none, leaves ``ev`` as it is. Returns ``ev`` (changed in place)."""
+    from ..evaluation import Finding
+    v = isolate_extra(extra, t, p)
+    if v is None:
+        return ev
+    if v.alarm_s is None:
+        if ev.drivetrain is not None and not ev.findings:
+            kept = [c for c in ev.candidates if not c.startswith("motor.")]
+            if any(c.startswith("wheel.") for c in kept):
+                ev.candidates = kept
+        return ev
+    if not v.drivetrain:
+        return ev
+    if ev.first_alarm_s is None or v.alarm_s < ev.first_alarm_s:
+        ev.first_alarm_s = v.alarm_s
+    ev.later = []
+    ev.pairs = []
+    ev.isolated_s = v.decided_s
+    if v.location is not None:
+        ev.findings = [Finding(v.location, float(v.onset_s), None if v.size is None
+                               else float(v.size), float(v.decided_s), str(v.residual),
+                               str(v.kind))]
+        ev.candidates = []
+    else:
+        ev.findings = []
+        ev.candidates = list(v.candidates)
+    return ev

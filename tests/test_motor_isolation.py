@@ -1,0 +1,185 @@
+"""The drivetrain's isolation from the model's current law (analytic_model.detect.motors):
+each hypothesis named to the right motor and kind on synthetic logs and on short plant runs,
+no alarm without a fault, the verdict reproduced by the log cut at its ``decided_s``, and the
+``combined`` detector's diagnosis."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from analytic_model import calibration
+from analytic_model.detect import motors
+from mujoco_rover import output, runner, scenario
+from mujoco_rover.faults import parse_fault_spec
+
+P = calibration.default_params()
+R, EMF = P.motor_resistance_ohm, P.motor_ke_v_s_per_rad * P.gear_ratio
+DT = 0.01
+SIDE = (0, 1, 0, 1)
+
+
+def _log(fault: tuple[str, int, float | None] | None = None, onset_s: float = 30.0,
+         duration_s: float = 50.0, noise: str = "field", seed: int = 0):
+    """A synthetic log: wheel speeds and side voltages that vary like driving (a slow speed
+    wave, load currents that swing with turns), the true currents from the DC motor law with
+    ``fault = (kind, motor or side, size)`` from ``onset_s``, and the sensors of ``noise``
+    (1280-count encoders; the current sense's white noise, ADC step, offset and gain error)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, duration_s, DT)
+    n = len(t)
+    w_true = np.column_stack([8.0 + 3.0 * np.sin(0.21 * t + ph) + 1.5 * np.sin(0.9 * t + 2 * ph)
+                              for ph in (0.0, 1.3, 0.4, 2.1)])
+    i_load = np.column_stack([3.0 * np.sin(0.37 * t + s) + 1.0 for s in (0.0, 1.0)])
+    U = np.column_stack([EMF * w_true[:, s] + R * i_load[:, s] for s in (0, 1)])
+    V = np.zeros((n, 4))
+    V[1:] = U[:-1][:, SIDE]
+    k_fac, r_fac, v_add, v_mul = np.ones(4), np.ones(4), np.zeros(4), np.ones(4)
+    on = t >= onset_s
+    if fault is not None:
+        kind, where, size = fault
+        if kind == "gain":
+            k_fac[where] = size
+        elif kind == "resistance":
+            r_fac[where] = size
+        elif kind == "open":
+            k_fac[where] = 0.0
+        elif kind == "offset":
+            v_add[[i for i in range(4) if SIDE[i] == where]] = size
+        elif kind == "input_gain":
+            v_mul[[i for i in range(4) if SIDE[i] == where]] = size
+    Vf = np.where(on[:, None], V * v_mul + v_add, V)
+    kf = np.where(on[:, None], k_fac, 1.0)
+    rf = np.where(on[:, None], r_fac, 1.0)
+    I = np.where(kf > 0, (Vf - kf * EMF * w_true) / (rf * R), 0.0)
+    W = w_true.copy()
+    sense = motors.SENSES[noise]
+    if sense.counts_per_rev:
+        q = 2 * math.pi / sense.counts_per_rev
+        theta = np.cumsum(w_true, axis=0) * DT + rng.uniform(0, q, 4)
+        counts = np.floor(theta / q)
+        W = np.vstack([np.zeros((1, 4)), np.diff(counts, axis=0)]) * q / DT
+    if sense.white_a:
+        gain = 1.0 + sense.gain_sigma * rng.standard_normal(4)
+        off = sense.offset_sigma_a * rng.standard_normal(4)
+        I = I * gain + off + sense.white_a * rng.standard_normal(I.shape)
+        if sense.lsb_a:
+            I = np.round(I / sense.lsb_a) * sense.lsb_a
+    return t, U, W, I
+
+
+CASES = [(("gain", 0, 0.5), "motor.fl", "gain", 0.5),
+         (("gain", 3, 0.8), "motor.rr", "gain", 0.8),
+         (("resistance", 1, 2.0), "motor.fr", "resistance", 2.0),
+         (("resistance", 2, 1.5), "motor.rl", "resistance", 1.5),
+         (("open", 2, None), "motor.rl", "open", None),
+         (("offset", 0, -1.0), "input.left", "offset", -1.0),
+         (("input_gain", 1, 0.8), "input.right", "gain", 0.8)]
+
+
+@pytest.mark.parametrize("noise", ["none", "default", "field"])
+@pytest.mark.parametrize("fault, location, kind, size", CASES)
+def test_each_hypothesis_is_named_on_a_synthetic_log(fault, location, kind, size, noise):
+    """The fault injected into the law is the verdict: location and kind, the onset within the
+    block before 30 s (the change lies within a block of the window's start: 0.25 s and a tick),
+    the size's ``theta`` within 4 of its standard errors plus the bias bound of the field
+    sense's gain error and offset (4 sigma each) of the truth."""
+    t, U, W, I = _log(fault, noise=noise)
+    v = motors.isolate(P, t, U, W, I, noise)
+    assert v.location == location and v.kind == kind, (v.location, v.kind, v.candidates)
+    assert 30.0 <= v.alarm_s <= 31.0
+    assert v.decided_s >= v.alarm_s
+    assert abs(v.onset_s - 30.0) <= 0.26
+    if size is None:
+        assert v.size is None
+    else:
+        theta = {"gain": 1.0 - size, "resistance": 1.0 / size - 1.0, "offset": size}.get(
+            kind if location.startswith("motor.") or kind == "offset" else "", size - 1.0)
+        assert abs(v.theta - theta) <= 4.0 * v.theta_sigma + v.theta_bias, (v.theta, theta)
+        assert v.size == pytest.approx(size, rel=0.25)      # and the size is near it
+
+
+@pytest.mark.parametrize("noise", ["none", "default", "field"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_no_alarm_without_a_fault(noise, seed):
+    t, U, W, I = _log(None, noise=noise, seed=seed, duration_s=120.0)
+    assert motors.isolate(P, t, U, W, I, noise).alarm_s is None
+
+
+@pytest.mark.parametrize("fault", [c[0] for c in CASES])
+def test_the_verdict_is_reproduced_by_the_log_cut_at_its_decision(fault):
+    """Causal: the verdict reads nothing after ``decided_s``; the log cut just after it gives
+    the same verdict (location, kind, onset, size, decision time)."""
+    t, U, W, I = _log(fault)
+    v = motors.isolate(P, t, U, W, I, "field")
+    k = int(round(v.decided_s / DT)) + 1
+    c = motors.isolate(P, t[:k], U[:k], W[:k], I[:k], "field")
+    assert (c.location, c.kind, c.onset_s, c.size, c.decided_s) == \
+        (v.location, v.kind, v.onset_s, v.size, v.decided_s)
+
+
+def test_the_alarm_threshold_follows_the_budget():
+    """The union bound: a smaller budget, a higher threshold; for the design budget's share
+    (0.01 / 8 per hour) with 0.25 s blocks (14400 an hour), 80 window lengths and 16
+    hypotheses, 2 GLR is a normal's square at two-sided 6.8e-11 per test (z = 6.52)."""
+    lam = motors.alarm_threshold(0.01 / 8, DT)
+    alpha = 0.01 / 8 / (14400 * 80 * 16)
+    assert math.erfc(math.sqrt(2 * lam) / math.sqrt(2)) == pytest.approx(alpha, rel=1e-3)
+    assert 6.5 < math.sqrt(2 * lam) < 6.55
+    assert motors.alarm_threshold(0.001 / 8, DT) > lam
+
+
+def test_an_unknown_preset_is_refused():
+    t, U, W, I = _log(None, duration_s=10.0)
+    with pytest.raises(ValueError, match="unknown sensor preset"):
+        motors.isolate(P, t, U, W, I, "fieldish")
+
+
+def _run(spec: str | None, noise: str, duration: float = 40.0):
+    s = scenario.bundled("paper-nominal").replace(
+        duration_s=duration, noise=noise, faults=(parse_fault_spec(spec),) if spec else ())
+    r = runner.run(s)
+    from analytic_model.detect import combined
+    cols = output.detector_columns(r)
+    thresholds = output.run_thresholds(None, noise)
+    return combined(cols, r.t, thresholds, extra=output.detector_extra(r))
+
+
+@pytest.mark.parametrize("spec, kind", [("motor.rl:gain=0.5@30", "gain"),
+                                        ("motor.fr:resistance=2@30", "resistance"),
+                                        ("motor.fl:open@30", "open")])
+def test_the_combined_detector_names_the_motor_with_field_sensors(spec, kind):
+    """On the plant (the serpentine, field sensors): one finding, the motor and its kind, the
+    onset within 0.5 s, decided within 2 s of it."""
+    d = _run(spec, "field")
+    loc = spec.split(":")[0]
+    assert [(f["location"], f["kind"]) for f in d["diagnosis"]] == [(loc, kind)]
+    f = d["diagnosis"][0]
+    assert abs(f["onset_s"] - 30.0) < 0.5 and f["detected_s"] < 32.0
+    assert d["alarm"]["raised"] and d["alarm"]["first_s"] >= 30.0
+
+
+def test_the_combined_detector_stays_quiet_without_a_fault():
+    d = _run(None, "field", duration=60.0)
+    assert not d["alarm"]["raised"] and d["diagnosis"] == []
+
+
+def test_a_campaign_spec_takes_motor_faults_with_their_kinds():
+    """A ``[[faults]]`` grid names a motor fault's kind (``kind = "open"`` takes no
+    magnitudes); the benchmark spec of the held-out measurement expands to its 208 runs, and a
+    motor location without a kind is one line naming it."""
+    from pathlib import Path
+
+    from mujoco_rover.campaign import spec as spec_mod
+    c = spec_mod.load(Path(__file__).parent.parent / "benchmarks/specs/motors-held-out.toml")
+    assert len(c.runs) == 208
+    kinds = {(r.location, dict(r.fault_options).get("kind"), r.magnitude) for r in c.runs
+             if r.location}
+    assert kinds == {(f"motor.{w}", k, m) for w in ("fl", "fr", "rl", "rr")
+                     for k, m in (("open", None), ("gain", 0.5), ("resistance", 2.0))}
+    bad = ('name = "x"\nscenarios = ["paper-nominal"]\nnoise = ["none"]\nseeds = [1]\n'
+           '[[faults]]\nlocation = "motor.fl"\nmagnitudes = [0.5]\nonsets_s = [20.0]\n')
+    with pytest.raises(spec_mod.SpecError, match="motor.fl needs a kind"):
+        spec_mod.from_toml_text(bad)
