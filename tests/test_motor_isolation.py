@@ -22,17 +22,25 @@ SIDE = (0, 1, 0, 1)
 
 
 def _log(fault: tuple[str, int, float | None] | None = None, onset_s: float = 30.0,
-         duration_s: float = 50.0, noise: str = "field", seed: int = 0):
+         duration_s: float = 50.0, noise: str = "field", seed: int = 0,
+         creep_s: float | None = None):
     """A synthetic log: wheel speeds and side voltages that vary like driving (a slow speed
     wave, load currents that swing with turns), the true currents from the DC motor law with
     ``fault = (kind, motor or side, size)`` from ``onset_s``, and the sensors of ``noise``
-    (1280-count encoders; the current sense's white noise, ADC step, offset and gain error)."""
+    (1280-count encoders; the current sense's white noise, ADC step, offset and gain error).
+    ``creep_s``: from then on the wheels creep at a count every one to two seconds with no load,
+    and for the last quarter they stand still (a route's end: voltages cut)."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration_s, DT)
     n = len(t)
     w_true = np.column_stack([8.0 + 3.0 * np.sin(0.21 * t + ph) + 1.5 * np.sin(0.9 * t + 2 * ph)
                               for ph in (0.0, 1.3, 0.4, 2.1)])
     i_load = np.column_stack([3.0 * np.sin(0.37 * t + s) + 1.0 for s in (0.0, 1.0)])
+    if creep_s is not None:
+        slow = t >= creep_s
+        w_true[slow] = np.array([0.003, -0.004, 0.0025, 0.0045])
+        w_true[t >= duration_s * 0.75] = 0.0
+        i_load[slow] = 0.0
     U = np.column_stack([EMF * w_true[:, s] + R * i_load[:, s] for s in (0, 1)])
     V = np.zeros((n, 4))
     V[1:] = U[:-1][:, SIDE]
@@ -105,6 +113,15 @@ def test_each_hypothesis_is_named_on_a_synthetic_log(fault, location, kind, size
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_no_alarm_without_a_fault(noise, seed):
     t, U, W, I = _log(None, noise=noise, seed=seed, duration_s=120.0)
+    assert motors.isolate(P, t, U, W, I, noise).alarm_s is None
+
+
+@pytest.mark.parametrize("noise", ["default", "field"])
+def test_no_alarm_while_the_wheels_creep_or_stand_still(noise):
+    """A wheel creeping a count at a time carries the quantisation in both the residual and the
+    regressors (errors in variables), one at rest none: neither may look like a fault."""
+    t, U, W, I = _log(None, noise=noise, duration_s=120.0, creep_s=40.0)
+    assert np.any(W[t > 40.0] != 0) and np.all(W[t > 90.5] == 0)
     assert motors.isolate(P, t, U, W, I, noise).alarm_s is None
 
 

@@ -339,6 +339,7 @@ def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.n
     eb = _block_means(np.where(valid, emf * W / R, 0.0)[sl], n)
     vb = _block_means(np.where(valid, V / R, 0.0)[sl], n)
     yb = _block_means(np.where(valid, I, 0.0)[sl], n)
+    moving = _block_means((np.nan_to_num(W) != 0.0)[sl].astype(float), n) > 0.0
     t_end = t[sl][: len(rb) * n].reshape(-1, n)[:, -1]
     t_start = t[sl][: len(rb) * n].reshape(-1, n)[:, 0]
     sig = block_sigma(p, sense, dt, n)
@@ -346,9 +347,16 @@ def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.n
     wgt = np.where(ok, 1.0 / sig ** 2, 0.0)                         # (B, 4)
     bound = NUISANCE_SIGMAS * (sense.gain_sigma * np.abs(yb) + sense.offset_sigma_a)
     reg = {"emf": eb, "ihat": ib, "one": np.where(ok, 1.0 / R, 0.0), "volt": vb}
-    # errors in variables: the block's quantisation error enters ihat with the sign opposite to
-    # its entry in r (E[ihat r] = -sq^2) and K N w / R with the same (E = +sq^2); both
-    # regressors' squares carry +sq^2
+    # errors in variables: the block's quantisation error n enters ihat with the sign opposite
+    # to its entry in r (E[ihat r] = -sq^2) and K N w / R with the same (E = +sq^2): taken off
+    # the sum, on the blocks where that wheel's count moved (a wheel at rest reads exactly 0: no
+    # quantisation error). Without a fault the corrected term's variance is at most
+    # w (phi_true^2 + 1.4 sq^2) per block (phi r = -(phi_true + n) n; the fourth moment of the
+    # two-ends count error, a triangular law, is 2.4 sq^4), and w phi^2 estimates
+    # w (phi_true^2 + sq^2), so the information is w (phi^2 + sq^2): then 2 GLR stays under a
+    # chi-squared where phi is near 0 (a wheel creeping or reversing), where subtracting sq^2
+    # would divide by a vanishing sum. The size is shrunk by phi^2 / (phi^2 + sq^2): 1e-3 for a
+    # current of 1 A.
     eiv = {"emf": sq ** 2, "ihat": -sq ** 2, "one": 0.0, "volt": 0.0}
     nb = len(rb)
     jmin = max(1, int(round(MIN_WINDOW_S / (n * dt))))
@@ -360,8 +368,9 @@ def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.n
     for hyp in HYPOTHESES:
         ms = list(hyp.motors)
         phi, w = reg[hyp.regressor][:, ms], wgt[:, ms]
-        a = (w * (phi * rb[:, ms] - eiv[hyp.regressor])).sum(axis=1)
-        c = (w * (phi * phi - abs(eiv[hyp.regressor]))).sum(axis=1)
+        e = eiv[hyp.regressor] * moving[:, ms]
+        a = (w * (phi * rb[:, ms] - e)).sum(axis=1)
+        c = (w * (phi * phi + np.abs(e))).sum(axis=1)
         d = (w * np.abs(phi) * bound[:, ms]).sum(axis=1)
         sums.append(tuple(np.concatenate([[0.0], np.cumsum(x)]) for x in (a, c, d)))
 
