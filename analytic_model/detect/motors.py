@@ -40,18 +40,21 @@ change (:mod:`analytic_model.wheels`).
 **Decision** (Basseville & Nikiforov, ch. 2 and 7: the GLR for a change of unknown time and
 size in a linear regression). The ticks are grouped into blocks of :data:`BLOCK_S`; per block
 and motor the mean residual, the mean regressor and the noise spread :func:`block_sigma`
-derived from the sensor data sheets. For each hypothesis ``h`` and every window of whole
-blocks ``[j, k]`` ending at the latest block (``k``), at most :data:`WINDOW_S` long, the
-weighted least-squares size ``theta`` and the log-likelihood ratio against "no fault" are
-closed-form sums (cumulative sums: one pass). The field current sense's gain error and offset
-(drawn once per motor) are biases, not noise: they are bounded by :data:`NUISANCE_SIGMAS` of
-their data-sheet spread and the size must exceed what such a bias could produce before it
-counts (:func:`_stats`). The encoder quantisation enters the regressors and the residual with
-opposite signs; its known variance is taken off the sums (errors in variables). The alarm is
-the first block where some hypothesis's GLR passes :func:`alarm_threshold` (the false-alarm
-budget, below). From then on, at each block, the best hypothesis is decided once every rival's
-GLR is at least :data:`SEPARATION` below it; until the window is :data:`WINDOW_S` long (more
-data cannot enter a window of that length), else "not isolated" with the rivals as candidates.
+derived from the sensor data sheets. For each hypothesis ``h`` and every window of 1 to
+:data:`WINDOW_S` of whole blocks ending at the latest block, the weighted least-squares size
+``theta`` and the log-likelihood ratio against "no fault" are differences of cumulative sums.
+The field current sense's gain error and offset (drawn once per motor) are biases, not noise:
+they are bounded by :data:`NUISANCE_SIGMAS` of their data-sheet spread, and the size must
+exceed what such a bias could produce before it counts (:func:`_stats`). The encoder
+quantisation enters the regressors and the residual with opposite signs; its known variance is
+taken off the sums where the wheel's count moved and added to the information (errors in
+variables; the comment in :func:`isolate` has the derivation). The alarm is the first block
+where some hypothesis's GLR passes :func:`alarm_threshold` (the false-alarm budget by a union
+bound). From then on, at each block, every hypothesis is fitted on one common window, from the
+block after the best window's first block (the onset's block is only partly faulty) to the
+latest, and the best is decided once every rival's GLR is at least :data:`SEPARATION` below it
+(``open`` and ``resistance`` of one motor are nested: :func:`_nested`); when that window
+reaches :data:`WINDOW_S` undecided, "not isolated" with the rivals' locations as candidates.
 The verdict at block ``k`` reads only the ticks up to ``k``'s end: ``decided_s``.
 
 This module is pure NumPy; it never imports mujoco.
@@ -382,18 +385,19 @@ def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.n
 
     # detection: for each block k the largest GLR over the windows of 1 to jmax blocks ending
     # at k (a fault from the window's first block on) and over the hypotheses
-    ks = np.arange(nb)
+    K = np.arange(nb)[:, None]
+    J = K - np.arange(jmax)[None, :]                  # window [J, K], 1 to jmax blocks
+    inside = J >= 0
+    Jc = np.where(inside, J, 0)
     best = np.full(nb, -np.inf)
     onset_block = np.zeros(nb, dtype=int)
-    for L in range(1, jmax + 1):
-        j = ks - L + 1
-        m = j >= 0
-        for h in range(len(HYPOTHESES)):
-            g = glr(h, j[m], ks[m])[0]
-            upd = g > best[m]
-            idx = ks[m][upd]
-            best[idx] = g[upd]
-            onset_block[idx] = j[m][upd]
+    for h in range(len(HYPOTHESES)):
+        g = np.where(inside, glr(h, Jc, K)[0], -np.inf)
+        li = np.argmax(g, axis=1)
+        gk = g[np.arange(nb), li]
+        upd = gk > best
+        best[upd] = gk[upd]
+        onset_block[upd] = (np.arange(nb) - li)[upd]
     over = np.flatnonzero(best > lam)
     if not len(over):
         return Verdict()
