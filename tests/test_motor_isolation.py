@@ -200,3 +200,47 @@ def test_a_campaign_spec_takes_motor_faults_with_their_kinds():
            '[[faults]]\nlocation = "motor.fl"\nmagnitudes = [0.5]\nonsets_s = [20.0]\n')
     with pytest.raises(spec_mod.SpecError, match="motor.fl needs a kind"):
         spec_mod.from_toml_text(bad)
+
+
+def _extra(t, U, W, I, noise):
+    out = {"u.left": U[:, 0], "u.right": U[:, 1], "noise": noise}
+    out.update({f"y.w_{w}": W[:, i] for i, w in enumerate(motors.WHEELS)})
+    out.update({f"y.i_{w}": I[:, i] for i, w in enumerate(motors.WHEELS)})
+    return out
+
+
+def _evaluation(findings=(), candidates=(), alarm=31.0):
+    from analytic_model.evaluation import Evaluation
+    return Evaluation(fired_s={}, thresholds={}, first_alarm_s=alarm, findings=list(findings),
+                      candidates=list(candidates))
+
+
+def test_the_hook_replaces_a_boundary_reading_with_the_motor():
+    """A motor verdict is the finding, whatever the table said (here ``input.left``), the alarm
+    moves to the currents' where it is earlier, and later findings built on the wrong reading
+    go."""
+    from analytic_model.evaluation import Finding
+    t, U, W, I = _log(("resistance", 2, 2.0))
+    ev = _evaluation([Finding("input.left", 49.6, -0.23, 51.85, "r_u.left"),
+                      Finding("sensor.x", 60.0, 1.0, 61.0, "r_y.x")],
+                     ["motor.fl", "motor.rl"], alarm=51.85)
+    motors.refine(ev, _extra(t, U, W, I, "field"), t, P)
+    assert [(f.location, f.kind, f.residual) for f in ev.findings] == \
+        [("motor.rl", "resistance", "r_i.rl")]
+    assert ev.first_alarm_s < 31.0 and ev.candidates == []
+
+
+def test_silent_currents_clear_the_motors_and_inputs_of_an_unisolated_alarm():
+    """No current moved: the motor and input hypotheses leave the candidates (a radius or a
+    sensor fault remains); a finding, and a candidate list of motors alone, stay as they are."""
+    from analytic_model.evaluation import Finding
+    t, U, W, I = _log(None)
+    x = _extra(t, U, W, I, "field")
+    cand = ["input.left", "sensor.u", "motor.fl", "motor.rl", "wheel.fl", "wheel.rr"]
+    ev = motors.refine(_evaluation((), cand), x, t, P)
+    assert ev.candidates == ["sensor.u", "wheel.fl", "wheel.rr"] and not ev.findings
+    ev = motors.refine(_evaluation((), ["motor.fl", "motor.rl"]), x, t, P)
+    assert ev.candidates == ["motor.fl", "motor.rl"]
+    f = Finding("input.left", 30.0, -1.0, 30.5, "r_u.left")
+    ev = motors.refine(_evaluation([f], ["motor.fl", "motor.rl", "wheel.fl"]), x, t, P)
+    assert ev.findings == [f] and ev.candidates == ["motor.fl", "motor.rl", "wheel.fl"]

@@ -512,19 +512,22 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
     boundary residuals said (single fault: the currents of a healthy motor cannot move, so a
     motor verdict excludes the input and sensor locations); where they cannot tell motors apart,
     not isolated with those motors as candidates. A motor verdict before the residuals' alarm
-    (or without one) raises the alarm at the currents' alarm. Where the currents show nothing
-    and the encoders changed (``ev.drivetrain``), the motors leave the candidates: a radius
-    fault moves no current residual, a motor fault of the sizes the currents detect would.
-    An input verdict, or none, leaves ``ev`` as it is. Returns ``ev`` (changed in place)."""
+    (or without one) raises the alarm at the currents' alarm. Where the currents show nothing,
+    the motors and input sides leave the candidates of an alarm without a finding: a radius
+    fault or a sensor fault moves no current residual, a motor or input fault of the sizes the
+    currents detect would. An input verdict leaves ``ev`` as it is. Returns ``ev`` (changed in
+    place)."""
     from ..evaluation import Finding
     v = isolate_extra(extra, t, p)
     if v is None:
         return ev
     if v.alarm_s is None:
-        if ev.drivetrain is not None and not ev.findings:
-            kept = [c for c in ev.candidates if not c.startswith("motor.")]
-            if any(c.startswith("wheel.") for c in kept):
-                ev.candidates = kept
+        # no current moved: every motor and input hypothesis was tested and none passed, so
+        # their locations leave the candidates of an alarm the table could not isolate (a
+        # radius fault, which predicts no current residual, or a sensor), if any remain
+        kept = [c for c in ev.candidates if not c.startswith(("motor.", "input."))]
+        if not ev.findings and kept:
+            ev.candidates = kept
         return ev
     if not v.drivetrain:
         return ev

@@ -3,15 +3,20 @@ named to its motor, with its kind (``analytic_model/detect/motors.py``; docs/det
 "Motors from the model").
 
     mujoco-rover campaign benchmarks/specs/motors-held-out.toml --workers 1 --out runs/motors-held-out
-    python benchmarks/tools/motor_isolation.py runs/motors-held-out
+    mujoco-rover campaign benchmarks/specs/motors-fault-free.toml --workers 1 --out runs/motors-fault-free
+    mujoco-rover campaign benchmarks/specs/drivetrain-others-held-out.toml --workers 1 --out runs/drivetrain-others
+    python benchmarks/tools/motor_isolation.py runs/motors-held-out runs/motors-fault-free runs/drivetrain-others
     python benchmarks/tools/motor_isolation.py --quick    # two 30 s runs in this process
 
 Per folder and noise preset (read from the ledger only; the fault's kind from the spec the
 ledger holds): fault-free runs and the ones that alarmed; per motor-fault kind the runs whose
 one finding is the injected motor (``named``), of those with the injected kind too, wrongly
 located (another motor, a side, a sensor: any other finding), not isolated (with the
-candidates), missed and early; each share with its Wilson 95 % interval. Then every faulty run
-that was not named with its kind, one line each.
+candidates), missed and early; each share with its Wilson 95 % interval, and every motor-fault
+run that was not named with its kind, one line each. For the other faults of a folder (inputs,
+sensors, wheels), per group: the runs named to a motor, the runs isolated right, and for a wheel
+radius the runs not isolated with the wheel among the candidates (and of those, with no motor
+among them), each finding elsewhere one line.
 """
 
 from __future__ import annotations
@@ -132,6 +137,36 @@ def summarise(folder: Path, method: str = "combined") -> list[str]:
                            f"{f.get('kind', '-')} {f.get('magnitude')} @ {f.get('onset_s')}; "
                            f"alarm {d['alarm']['first_s']}; candidates "
                            f"{d['isolation']['candidates']}")
+        # faults that are not a motor: named to a motor (wrong: the currents' verdict), and for a
+        # wheel radius whether its wheel stays among the candidates with no motor beside it
+        others = [r for r in rs if r["location"] is not None
+                  and not r["location"].startswith("motor.")]
+        og = defaultdict(list)
+        for r in others:
+            og[r["location"].split(".")[0]].append(r)
+        for grp, g in sorted(og.items()):
+            d_of = [r["score"]["diagnoses"][method] for r in g]
+            to_motor = sum(any(f["location"].startswith("motor.") for f in d.get("diagnosis") or [])
+                           for d in d_of)
+            right = sum([f["location"] for f in d.get("diagnosis") or []] == [r["location"]]
+                        for r, d in zip(g, d_of))
+            line = (f"{noise} {grp} faults: named to a motor {share(to_motor, len(g))}; "
+                    f"isolated right {share(right, len(g))}")
+            if grp == "wheel":
+                cand = sum(not d.get("diagnosis") and r["location"] in d["isolation"]["candidates"]
+                           for r, d in zip(g, d_of))
+                clear = sum(not d.get("diagnosis") and r["location"] in d["isolation"]["candidates"]
+                            and not any(c.startswith("motor.") for c in d["isolation"]["candidates"])
+                            for r, d in zip(g, d_of))
+                line += (f"; not isolated with the wheel a candidate {share(cand, len(g))}, of "
+                         f"those with no motor a candidate {clear}")
+            out.append(line)
+            for r, d in zip(g, d_of):
+                if any(f["location"] != r["location"] for f in d.get("diagnosis") or []):
+                    f = d["diagnosis"][0]
+                    out.append(f"    other finding: run {r['run']} {Path(r['scenario']).stem} "
+                               f"{r['location']}={r['magnitude']} -> {f['location']}:{f['kind']}; "
+                               f"candidates {d['isolation']['candidates']}")
         # the decision's delay after the onset, over the named runs
         delays = sorted(d["diagnosis"][0]["detected_s"] - r["onset_s"] for r in faulty
                         for d in [r["score"]["diagnoses"][method]]
