@@ -6,6 +6,7 @@ named to its motor, with its kind (``analytic_model/detect/motors.py``; docs/det
     mujoco-rover campaign benchmarks/specs/motors-fault-free.toml --workers 1 --out runs/motors-fault-free
     mujoco-rover campaign benchmarks/specs/drivetrain-others-held-out.toml --workers 1 --out runs/drivetrain-others
     python benchmarks/tools/motor_isolation.py runs/motors-held-out runs/motors-fault-free runs/drivetrain-others
+    python benchmarks/tools/motor_isolation.py --cost     # the test's cost per tick, one 100 s run
     python benchmarks/tools/motor_isolation.py --quick    # two 30 s runs in this process
 
 Per folder and noise preset (read from the ledger only; the fault's kind from the spec the
@@ -177,6 +178,28 @@ def summarise(folder: Path, method: str = "combined") -> list[str]:
     return out
 
 
+def cost(duration_s: float = 100.0, repeats: int = 5) -> str:
+    """The currents' test's cost: :func:`analytic_model.detect.motors.isolate` on one simulated
+    fault-free serpentine with ``field`` sensors (the plant run once, without the onboard FDI),
+    best of ``repeats``, per tick."""
+    import time
+
+    from analytic_model.calibration import default_params
+    from analytic_model.detect import motors
+    from mujoco_rover import runner, scenario
+    s = scenario.bundled("paper-nominal").replace(duration_s=duration_s, noise="field", seed=1)
+    r = runner.run(s, onboard=False)
+    p = default_params()
+    W = r.y_aux[:, 2:]
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        motors.isolate(p, r.t, r.u, W, r.y_current, "field")
+        best = min(best, time.perf_counter() - t0)
+    return (f"motors.isolate, {duration_s:g} s serpentine, field: {1e3 * best:.1f} ms, "
+            f"{1e6 * best / len(r.t):.1f} us per tick (best of {repeats})")
+
+
 def quick_campaign(folder: Path) -> Path:
     """Run :data:`QUICK_SPEC` in this process into a ledger in ``folder``."""
     import mujoco
@@ -198,13 +221,18 @@ def main(argv=None) -> int:
     ap.add_argument("--method", default="combined")
     ap.add_argument("--quick", action="store_true",
                     help="summarise a two-run campaign simulated here instead of FOLDERS")
+    ap.add_argument("--cost", action="store_true",
+                    help="also time the currents' test on a 100 s run (simulated here)")
     a = ap.parse_args(argv)
-    if a.quick == bool(a.folders):
-        ap.error("give campaign folders or --quick")
+    if a.quick == bool(a.folders or a.cost):
+        ap.error("give campaign folders (and/or --cost) or --quick")
     if a.quick:
         with tempfile.TemporaryDirectory() as d:
             print("\n".join(summarise(quick_campaign(Path(d)), a.method)))
+        print(cost(20.0, 3))
         return 0
+    if a.cost:
+        print(cost())
     for f in a.folders:
         print("\n".join(summarise(f, a.method)))
         print()
