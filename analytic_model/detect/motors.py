@@ -437,7 +437,7 @@ def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.n
             c_h, d_h = float(res[h][2][0]), float(res[h][3][0])
             out.theta, out.theta_sigma, out.theta_bias = float(th[h]), c_h ** -0.5, d_h / c_h
         out.onset_s = _onset(t, k0, n, j - 1, hyp, float(th[h]),
-                             r, reg_tick(hyp, ihat, emf * W / R, V / R, R), valid,
+                             r, _reg_tick(hyp, ihat, emf * W / R, V / R, R), valid,
                              float(t_start[j - 1]))
         return out
     return out
@@ -458,7 +458,7 @@ def _nested(h: int, rivals: list[int]) -> tuple[int, list[int]]:
     return o, [x for x in rivals + [h] if x not in (o, rs)]
 
 
-def reg_tick(hyp: Hypothesis, ihat, emfw, vr, R):
+def _reg_tick(hyp: Hypothesis, ihat, emfw, vr, R):
     """The hypothesis's regressor per tick (N, 4)."""
     return {"emf": emfw, "ihat": ihat, "one": np.full_like(ihat, 1.0 / R), "volt": vr}[hyp.regressor]
 
