@@ -60,7 +60,7 @@ carry into the estimate.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -368,11 +368,16 @@ class Finding:
     #: what went wrong, where the signature tells it (:mod:`analytic_model.signatures`), else
     #: ``"unknown"``
     kind: str = "unknown"
+    #: the last tick the verdict (location, kind, onset, size) read, s: the evaluation of the
+    #: log cut there gives this finding (:func:`evaluate`, "When a verdict is decided"); None
+    #: only for a finding made outside :func:`evaluate`
+    decided_s: float | None = None
 
     def to_dict(self) -> dict:
         return {"location": self.location, "kind": self.kind, "onset_s": round(self.onset_s, 4),
                 "magnitude": None if self.magnitude is None else round(self.magnitude, 6),
                 "detected_s": round(self.detected_s, 4),
+                "decided_s": None if self.decided_s is None else round(self.decided_s, 4),
                 "residual": self.residual}
 
 
@@ -400,6 +405,12 @@ class Evaluation:
     #: not isolated and no single location consistent: the pairs of locations that together
     #: explain the signature (two faults within the window; :func:`analytic_model.signatures.pairs`)
     pairs: list[tuple[str, str]] = field(default_factory=list)
+    #: the last tick this evaluation's verdict (findings, or "not isolated" and its candidates)
+    #: read, s (:func:`evaluate`); None without an alarm
+    decided_s: float | None = None
+    #: the verdict leaves the rover blind in a channel (a measurement no motion explains:
+    #: :func:`_implausible`): no later fault is looked for (:mod:`analytic_model.detect`)
+    blind: bool = False
 
     @property
     def alarm(self) -> bool:
@@ -539,7 +550,58 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     start_s : float, optional
         Read the residuals from this time on only (their CUSUMs start there; default: the end
         of the warm-up): a later fault's evaluation starts where the earlier one isolated.
+
+    When a verdict is decided
+    -------------------------
+    Every step of the verdict reads the signals up to a known tick (the signals themselves
+    are causal: trailing means, the bounded pose, the CUSUM, the context), and each window it
+    reads is recorded (:class:`Horizon`): the signature's window and its wait, the firing of the
+    residual it is timed and sized from, the change-point window, the size window
+    (:data:`MAGNITUDE_WINDOW_S` after that residual fired; a pose offset over
+    :data:`POSE_HORIZON_S` from the onset; a gyro bias's ramp), the noise kinds'
+    :data:`~analytic_model.signatures.NOISE_POST_S` after the alarm, the encoders'
+    :data:`~analytic_model.wheels.WINDOW_S` after the onset. The last of them is the verdict's
+    ``decided_s`` (the findings' and :attr:`Evaluation.decided_s`), one tick later where it
+    read an input residual: row ``k`` of ``r_u`` is GENISA's step from ``y_k`` to ``y_k+1``, so
+    the onboard side knows it at tick ``k + 1``. The evaluation of the log cut at
+    ``decided_s`` gives the same verdict (tests/test_causality.py).
     """
+    horizon = Horizon(len(t))
+    ev = _evaluate(columns, t, thresholds, yaw_stuck, horizon, monitored=monitored,
+                   isolate=isolate, location_residual=location_residual, size_gain=size_gain,
+                   normalisation=normalisation, extra=extra, wheel_evidence=wheel_evidence,
+                   sensor_noise=sensor_noise, start_s=start_s)
+    if not ev.alarm:
+        return ev
+    lag = 1 if any(n in INPUT_RESIDUALS for n in ev.watched) else 0
+    k_dec = min(len(t) - 1, horizon.k + lag)
+    ev.decided_s = float(t[k_dec])
+    ev.findings = [f if f.decided_s is not None else replace(f, decided_s=ev.decided_s)
+                   for f in ev.findings]
+    return ev
+
+
+class Horizon:
+    """The last tick a verdict has read (:func:`evaluate`, "When a verdict is decided")."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.k = -1
+
+    def see(self, k: int) -> None:
+        """The verdict read the signals up to tick ``k`` (clipped to the log)."""
+        self.k = max(self.k, min(int(k), self.n - 1))
+
+
+def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
+              thresholds: Mapping[str, float], yaw_stuck: np.ndarray | None,
+              horizon: Horizon, *, monitored: Sequence[str], isolate: Callable | None,
+              location_residual: Mapping[str, str], size_gain: Mapping[str, float] | None,
+              normalisation: Normalisation | None, extra: Mapping[str, np.ndarray] | None,
+              wheel_evidence: bool, sensor_noise: str | None,
+              start_s: float | None) -> Evaluation:
+    """:func:`evaluate`, recording in ``horizon`` each window its verdict reads."""
+    see = horizon.see
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
     if start_s is not None:
@@ -560,15 +622,36 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             reset_k[n] = last_reset(gp if gp[k] >= gm[k] else gm, k, k0)
     ev = Evaluation(fired_s=fired, thresholds=dict(thresholds), first_alarm_s=None,
                     watched=monitored)
+    drops = dropouts(columns, monitored, k0, dt)
+    if drops and (not fired_k or drops[0][1] <= min(fired_k.values())):
+        # A channel stopped before any residual fired (or the residuals fire because the rover
+        # drives on blind in it): the verdict is the dropout, decided once the persistence has
+        # passed (module docstring of analytic_model.missing; DROPOUT_S).
+        n, k_stop, k_drop = drops[0]
+        k_alarm = min([k_drop] + [k for k in fired_k.values() if k <= k_drop])
+        ev.first_alarm_s = float(t[k_alarm])
+        see(k_drop)
+        ev.signature = [x for x in monitored if x in fired_k and fired_k[x] <= k_drop]
+        ev.isolated_s = float(t[k_drop])
+        ev.blind = True
+        if n in INPUT_RESIDUALS:
+            # GENISA alone cannot say which velocity stopped
+            ev.candidates = ["sensor.u", "sensor.v", "sensor.r"]
+        else:
+            ev.findings.append(Finding("sensor." + n.split(".")[1], float(t[k_stop]), None,
+                                       float(t[k_alarm]), n, "dropout"))
+        return ev
     if not fired_k:
         return ev
+    k_alarm = min(fired_k.values())
     zt = {n: ISOLATION_Z for n in monitored}
     # The isolation view: an input residual belongs to the signature once it and its mean over
     # the steps whose yaw channel was observable are beyond the level together (on a straight
     # stretch a new motor fault shows on both sides; the side shows when it turns).
     s_iso, iso_k = dict(z), dict(fired_k)
     stuck = None if yaw_stuck is None else np.asarray(yaw_stuck) > 0.5
-    has_stuck = stuck is not None and bool(stuck.any())
+    # stuck steps seen by the first alarm (causal: not whether some come later in the log)
+    has_stuck = stuck is not None and bool(stuck[:k_alarm + 1].any())
     if has_stuck:
         norm = normalisation or IDENTITY
         ctx = context_index(extra, len(t), dt)
@@ -580,18 +663,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             iso_k.pop(n, None)
             if k is not None and n in fired_k:      # it joins the signature once it has fired
                 iso_k[n] = max(k, fired_k[n])
-    k_alarm = min(fired_k.values())
     ev.first_alarm_s = float(t[k_alarm])
-    if wheel_evidence:
-        stopped = _stopped_before(columns, monitored, k0, k_alarm, n_persist)
-        if stopped is not None:
-            n, k_stop = stopped
-            ev.signature = [x for x in monitored if x in fired_k]
-            ev.findings.append(Finding("sensor." + n.split(".")[1], float(t[k_stop]), None,
-                                       float(t[k_alarm]), n, "dropout"))
-            ev.isolated_s = float(t[k_alarm])
-            return ev
+    see(k_alarm)
     k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
+    see(k_iso)
     sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
     ev.signature = sig
     rel = {n: float(np.abs(s_iso[n][min(k_iso, len(t) - 1)]) / ISOLATION_Z) for n in sig}
@@ -606,6 +681,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         for k_try in range(k_iso + step, k_iso + int(round(ISOLATION_WAIT_S / dt)) + 1, step):
             if m.location is not None or k_try >= len(t):
                 break
+            see(k_try)
             sig_t = [n for n in monitored if n in iso_k and iso_k[n] <= k_try]
             rel_t = {n: float(np.abs(s_iso[n][k_try]) / ISOLATION_Z) for n in sig_t}
             m_t = signatures.match(table, signatures.observe(sig_t, rel_t, s_iso, k_try, dt, zt,
@@ -627,13 +703,14 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             # An alarm whose residuals did not join the signature (input residuals on a long
             # straight): the locations that explain every residual that fired at all.
             table = signatures.TABLE.restrict(monitored)
-            fired_all = sorted(fired_k, key=RESIDUALS.index)
+            # (those fired by the window's end: a later firing is not known yet)
+            fired_all = sorted((n for n in fired_k if fired_k[n] <= k_iso), key=RESIDUALS.index)
             candidates = list(signatures.explaining(table, signatures.observe(
                 fired_all, {n: 0.0 for n in fired_all}, s_iso, k_iso, dt, zt)))
         ev.candidates = candidates
         if wheel_evidence:
             k_on = max(reset_k.get(first, k_alarm), k0)
-            _drivetrain(ev, None, extra, t, float(t[k_on]))
+            _drivetrain(ev, None, extra, t, float(t[k_on]), see)
         return ev
     res = location_residual[location]
     if res not in monitored:
@@ -643,6 +720,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         res = "r_y.psi" if location == "sensor.r" and "r_y.psi" in monitored else first
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
     k_det = iso_k.get(res, k_alarm)
+    # when (and whether) the residual fired and joined the signature is read up to then
+    see(k_det)
+    if res in fired_k:
+        see(fired_k[res])
     lo = max(0, k_det - int(round(ONSET_LOOKBACK_S / dt)))
     if res in reset_k:
         # the CUSUM's last reset before it fired bounds the change from below (1 s of slack:
@@ -650,6 +731,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         lo = max(lo, reset_k[res] - int(round(1.0 / dt)))
     # the size window runs from the residual's own firing (isolation may come later)
     hi = min(len(x), min(k_det, fired_k.get(res, k_det)) + int(round(MAGNITUDE_WINDOW_S / dt)))
+    see(hi - 1)
     if location.startswith("input.") and has_stuck and res in INPUT_RESIDUALS:
         # Onset from the sum, which steps by the whole fault at its onset, stuck or not; size
         # from the faulty side once the difference has been seen (from the first non-stuck step
@@ -692,6 +774,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                     else bounded_pose(columns[res], dt)
             k_h = min(len(b), k_on + int(round(POSE_HORIZON_S / dt)))
             if k_h > k_on:
+                see(k_h - 1)
                 magnitude = float(b[k_on:k_h].mean())
         if location == "sensor.r" and "r_y.psi" in sig:
             # A gyro bias b ramps the dead-reckoned heading's residual at -b for H seconds
@@ -703,6 +786,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             psi = np.nan_to_num(np.asarray(columns["r_y.psi"], dtype=float))
             lo_p = max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt)))
             hi_p = min(len(psi), k_alarm + int(round(ISOLATION_WINDOW_S / dt)) + 1)
+            see(hi_p - 1)
             k_h, _ = hinge(psi[lo_p:hi_p])
             hi_p = min(hi_p, lo_p + k_h + int(round(POSE_HORIZON_S / dt)))
             k_h, slope = hinge(psi[lo_p:hi_p])
@@ -716,37 +800,59 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         # fault's noisy channel again
         noise = _noise_kind(finding, {n: columns[n] for n in monitored if n in columns}, t,
                             k_alarm, k0, ideal=sensor_noise == "none", held=held, extra=extra)
+        # both kinds read the channels' tick-to-tick change over NOISE_POST_S from the alarm
+        see(k_alarm + int(round(signatures.NOISE_POST_S / dt)))
         if noise is not None:
             if noise.kind == "noise":
                 ev.findings.append(noise)
                 return ev
             finding = noise
-    if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s):
+    if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s, see):
         ev.findings.append(finding)
     return ev
 
 
-def _stopped_before(columns: Mapping[str, np.ndarray], monitored: Sequence[str], k0: int,
-                    k_alarm: int, n_persist: int) -> tuple[str, int] | None:
-    """The channel residual ``r_y.c`` that went missing for good (NaN from some tick after
-    the warm-up to the alarm, at least the persistence time before it) and where, or None.
+#: A channel has stopped reporting once it has been missing (NaN) this long, s. Its sensor
+#: reports every sample period (held between samples, never NaN, when it samples slower than
+#: the control rate); the slowest of the presets is the ``field`` GNSS at 10 Hz
+#: (``mujoco_rover.sensors``). One missing sample may be a late one; the second in a row is a
+#: sensor that stopped: two periods of the slowest sensor, 0.2 s, inside the 0.5 s the
+#: onboard side must alarm within (issue 30). A faster channel could be declared earlier; one
+#: figure for all keeps the rule independent of the preset.
+DROPOUT_S = 2 * 0.1
+
+
+def dropouts(columns: Mapping[str, np.ndarray], monitored: Sequence[str], k0: int,
+             dt: float) -> list[tuple[str, int, int]]:
+    """The channels that stopped reporting: ``(residual, k_stop, k_alarm)`` in the order of
+    ``k_alarm``, where ``k_alarm >= k0`` is the first tick at which the residual has been NaN
+    for :data:`DROPOUT_S` (the ticks up to it, inclusive) and ``k_stop`` the first tick of that
+    stretch.
 
     The onboard FDI reports NaN for the residuals of a channel that stopped
-    (:mod:`analytic_model.missing`) and holds its last value for the models; the rover drives
-    on blind in that channel, so the other residuals may fire later (a heading dropout: measured,
-    ``r_y.u`` and ``r_y.r`` 10 s on, read as ``sensor.u`` or ``sensor.r``). A stopped channel
-    explains them (single fault): the finding is that sensor, kind ``dropout``, no size.
+    (:mod:`analytic_model.missing`) and holds its last value for the models. The channel
+    residuals ``r_y.<c>`` name the channel; a detector reading only ``r_u`` sees a velocity
+    stop as both input residuals NaN (GENISA's step misses a velocity; its last row, whose step
+    has not been taken yet, is NaN in every run and is never a stretch this long), reported
+    under ``r_u.left``. Causal: the verdict at tick ``k`` reads the residuals up to ``k``.
     """
-    best = None
-    for n in (x for x in POSE_RESIDUALS + VELOCITY_RESIDUALS if x in monitored):
-        miss = np.isnan(np.asarray(columns[n], dtype=float)[:k_alarm + 1])
-        if not miss[-1]:
-            continue
-        ok = np.flatnonzero(~miss)
-        k_stop = int(ok[-1]) + 1 if len(ok) else 0
-        if k_stop >= k0 and k_alarm - k_stop >= n_persist and (best is None or k_stop < best[1]):
-            best = (n, k_stop)
-    return best
+    n_drop = max(1, int(round(DROPOUT_S / dt)))
+    out = []
+    names = [n for n in POSE_RESIDUALS + VELOCITY_RESIDUALS if n in monitored]
+    masks = {n: np.isnan(np.asarray(columns[n], dtype=float)) for n in names}
+    if not names and all(n in monitored for n in INPUT_RESIDUALS):
+        masks = {"r_u.left": np.isnan(np.asarray(columns["r_u.left"], dtype=float))
+                 & np.isnan(np.asarray(columns["r_u.right"], dtype=float))}
+    for n, miss in masks.items():
+        # run length of NaN ending at each tick
+        idx = np.arange(len(miss))
+        last_ok = np.maximum.accumulate(np.where(~miss, idx, -1))
+        run = idx - last_ok
+        hit = np.flatnonzero((run >= n_drop) & (idx >= k0))
+        if len(hit):
+            k = int(hit[0])
+            out.append((n, int(last_ok[k]) + 1, k))
+    return sorted(out, key=lambda x: x[2])
 
 
 #: Kind ``stuck`` where the detector reads the measurement itself (``extra["y.<c>"]``): at
@@ -810,7 +916,7 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
 
 
 def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, t: np.ndarray,
-                onset_s: float) -> bool:
+                onset_s: float, see: Callable[[int], None] = lambda k: None) -> bool:
     """Refine with the wheel encoders (:mod:`analytic_model.wheels`); True if they overrule
     ``finding``.
 
@@ -825,7 +931,11 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     encoders' straights (measured), so the encoders cannot clear them. A ``sensor.u`` finding
     is withdrawn (candidates: it, the inputs, every motor and wheel) where the measured speed
     did not move against the encoders' ground speed (:func:`analytic_model.wheels.speed_change`).
+    Both read the encoders up to :data:`analytic_model.wheels.WINDOW_S` after ``onset_s``
+    (``see`` records it).
     """
+    if extra is not None and all(c in extra for c in wheels.COLUMNS):
+        see(int(np.searchsorted(t, onset_s + wheels.WINDOW_S, side="right")) - 1)
     if finding is not None and finding.location == "sensor.u":
         # The encoders measure the ground speed too: a speed-sensor fault moves the measured
         # speed against them, a motor fault that reads as one (both input residuals and r_y.u:

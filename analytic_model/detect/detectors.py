@@ -78,6 +78,7 @@ together explain it (:func:`analytic_model.signatures.pairs`).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 from dataclasses import dataclass
@@ -253,7 +254,7 @@ class ResidualDetector:
         # heading on the lawnmower, default sensors, voltages at their limit on 32 % of the
         # steps, r_y.u and r_y.r fired 11 s later and read as input.left).
         cur = ev
-        while cur.findings and cur.findings[-1].kind not in BLIND_KINDS:
+        while cur.findings and cur.findings[-1].kind not in BLIND_KINDS and not cur.blind:
             f = cur.findings[-1]
             table = signatures.TABLE.restrict(cur.watched)
             watched = tuple(n for n in table.insensitive(f.location) if n not in cur.signature)
@@ -263,9 +264,27 @@ class ResidualDetector:
                                       start_s=cur.isolated_s, **common, **_restricted(watched))
             if not nxt.alarm:
                 break
+            # A later verdict rests on the earlier one (what it watches, from when): it is
+            # decided no earlier than that was.
+            nxt.decided_s = max(nxt.decided_s, cur.decided_s)
+            nxt.findings = [dataclasses.replace(x, decided_s=max(x.decided_s, cur.decided_s))
+                            for x in nxt.findings]
             ev.later.append(nxt)
             ev.findings.extend(nxt.findings)
             cur = nxt
+        # No silent failures: a channel that stops reporting after an earlier finding, outside
+        # the residuals the watch kept, is a finding too, decided once its persistence passed.
+        if ev.alarm:
+            dt = float(t[1] - t[0])
+            have = {f.location for f in ev.findings if f.kind == "dropout"}
+            for n, k_stop, k_drop in evaluation.dropouts(
+                    columns, self.monitored, int(round(evaluation.WARMUP_S / dt)), dt):
+                loc = "sensor." + n.split(".")[1]
+                if n in INPUT_RESIDUALS or loc in have:
+                    continue
+                ev.findings.append(evaluation.Finding(loc, float(t[k_stop]), None,
+                                                      float(t[k_drop]), n, "dropout",
+                                                      decided_s=float(t[k_drop])))
         ev.findings.sort(key=lambda x: x.onset_s)
         return ev
 
@@ -278,6 +297,7 @@ class ResidualDetector:
             "diagnosis": [f.to_dict() for f in ev.findings],
             "signature": ev.signature,
             "isolation": {"isolated": bool(ev.findings) or not ev.alarm,
+                          "decided_s": json_time(ev.decided_s),
                           "candidates": ev.candidates,
                           "pairs": [list(p) for p in ev.pairs],
                           "single_fault_within_s": evaluation.ISOLATION_WINDOW_S,
