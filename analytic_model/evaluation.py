@@ -495,7 +495,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
              normalisation: Normalisation | None = None,
              extra: Mapping[str, np.ndarray] | None = None,
              wheel_evidence: bool = False, sensor_noise: str | None = None,
-             start_s: float | None = None) -> Evaluation:
+             start_s: float | None = None,
+             envelope: Mapping[str, float] | None = None) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -550,6 +551,10 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     start_s : float, optional
         Read the residuals from this time on only (their CUSUMs start there; default: the end
         of the warm-up): a later fault's evaluation starts where the earlier one isolated.
+    envelope : mapping, optional
+        ``{"u_max": m/s, "r_max": rad/s}``: the onboard model's top speed and yaw rate at the
+        voltage limit. With it (and ``extra``), a finding the model cannot explain is withdrawn
+        (:func:`_unexplained`): "not isolated", never a wrong location.
 
     When a verdict is decided
     -------------------------
@@ -578,7 +583,125 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ev.decided_s = float(t[k_dec])
     ev.findings = [f if f.decided_s is not None else replace(f, decided_s=ev.decided_s)
                    for f in ev.findings]
+    if envelope is not None and extra is not None and ev.findings and not ev.blind:
+        _unexplained(ev, columns, t, extra, yaw_stuck, envelope, k_dec)
     return ev
+
+
+#: Margin on the model's envelope (:func:`_implausible`): the shipped model's steady gains
+#: against the MJCF rover's are within a few per cent (docs/model.md), so a measurement twice
+#: what full voltage can drive is no motion of the rover, whatever the mismatch.
+ENVELOPE_MARGIN = 2.0
+#: The slowest sensor's sample period, s (the ``field`` GNSS, 10 Hz: :data:`DROPOUT_S`): a
+#: position or heading moves between two of its samples by at most the envelope times this.
+SLOWEST_PERIOD_S = 0.1
+#: Ten of the largest white sigma of the presets' position (0.01 m, ``default``) and heading
+#: (0.005 rad) channels (``mujoco_rover.sensors.PRESETS``): the noise's share of a jump.
+JUMP_NOISE = {"y.x": 0.1, "y.y": 0.1, "y.psi": 0.05}
+
+
+def _implausible(extra: Mapping[str, np.ndarray], t: np.ndarray, k0: int, k_dec: int,
+                 envelope: Mapping[str, float]) -> dict[str, int]:
+    """The measured channels no motion of the rover explains, from the warm-up to ``k_dec``,
+    and the first tick each did (channel -> tick): a speed or yaw rate (1 s trailing mean)
+    beyond :data:`ENVELOPE_MARGIN` times the model's top one at the voltage limit, or a position
+    or heading that jumps, from one tick to the next, by more than that speed over
+    :data:`SLOWEST_PERIOD_S` plus :data:`JUMP_NOISE` (a heading jump taken modulo 2 pi)."""
+    dt = float(t[1] - t[0])
+    w = max(1, int(round(1.0 / dt)))
+    out: dict[str, int] = {}
+    hi = k_dec + 1
+    for c, lim in (("y.u", envelope["u_max"]), ("y.r", envelope["r_max"])):
+        if c in extra:
+            m = np.abs(trailing_mean(np.asarray(extra[c], dtype=float)[:hi], w))
+            k = np.flatnonzero(m[k0:] > ENVELOPE_MARGIN * lim)
+            if len(k):
+                out[c] = k0 + int(k[0])
+    for c, rate in (("y.x", envelope["u_max"]), ("y.y", envelope["u_max"]),
+                    ("y.psi", envelope["r_max"])):
+        if c in extra:
+            y = np.asarray(extra[c], dtype=float)[:hi]
+            d = np.diff(y)
+            if c == "y.psi":
+                d = (d + np.pi) % (2 * np.pi) - np.pi
+            lim = ENVELOPE_MARGIN * rate * SLOWEST_PERIOD_S + JUMP_NOISE[c]
+            k = np.flatnonzero(np.nan_to_num(np.abs(d[max(k0 - 1, 0):])) > lim)
+            if len(k):
+                out[c] = max(k0 - 1, 0) + int(k[0]) + 1
+    return out
+
+
+#: What each location moves the input residuals by, as a direction of ``(r_u.left,
+#: r_u.right)`` (the model's fault sensitivity: an input fault its own side whole; a speed-sensor
+#: bias both alike, a yaw-rate bias both opposite, :mod:`analytic_model.detect` "inverse").
+INPUT_DIRECTIONS: dict[str, tuple[float, float]] = {
+    "input.left": (1.0, 0.0), "input.right": (0.0, 1.0),
+    "sensor.u": (math.sqrt(0.5), math.sqrt(0.5)), "sensor.r": (math.sqrt(0.5), -math.sqrt(0.5))}
+
+
+def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarray,
+                 extra: Mapping[str, np.ndarray], yaw_stuck, envelope: Mapping[str, float],
+                 k_dec: int) -> None:
+    """Withdraw the first finding where the model cannot explain what was measured; reads
+    nothing after ``k_dec`` (the verdict's ``decided_s`` stays).
+
+    - A measured channel beyond the rover's envelope (:func:`_implausible`) is that sensor,
+      whatever the residuals' table said: one such channel other than the finding's makes the
+      finding that sensor (kind ``unknown``, sized by its channel residual's mean from the
+      jump to ``k_dec``), several make it "not isolated" with them as candidates; the rover
+      steers on a measurement no motion explains, so no later fault is looked for.
+    - A velocity-sensor finding (``sensor.u``, ``sensor.r``) with an input residual in its
+      signature must be the hypothesis whose model direction (:data:`INPUT_DIRECTIONS`) the
+      mean of ``(r_u.left, r_u.right)`` from the onset to ``k_dec`` (over the steps GENISA
+      observed the yaw channel) lies nearest: with an unknown size and equal noise on both
+      residuals, the likelihood picks the direction of the largest projection, so the decision
+      boundaries are the bisectors, and no constant is read off a run. Nearer another
+      location: "not isolated", the two as candidates. A finding of kind ``noise`` (zero mean:
+      it moves no residual's mean the way a bias does) on any sensor is held to the same test
+      when an input residual fired: its mean shift must not point at another location.
+    """
+    dt = float(t[1] - t[0])
+    k0 = int(round(WARMUP_S / dt))
+    f = ev.findings[0]
+    bad = _implausible(extra, t, k0, k_dec, envelope)
+    if bad:
+        locs = sorted({"sensor." + c.split(".")[1] for c in bad})
+        if locs == [f.location]:
+            ev.blind = True
+            return
+        ev.blind = True
+        if len(locs) == 1:
+            c = next(iter(bad))
+            res = "r_y." + c.split(".")[1]
+            k_on = bad[c]
+            x = np.nan_to_num(np.asarray(columns[res], dtype=float)[k_on:k_dec + 1]) \
+                if res in columns else np.zeros(0)
+            ev.findings = [Finding(locs[0], float(t[k_on]),
+                                   float(x.mean()) if len(x) else None, f.detected_s, res,
+                                   "unknown", f.decided_s)]
+            ev.candidates = []
+        else:
+            ev.findings, ev.candidates = [], locs
+        return
+    if not (f.location in ("sensor.u", "sensor.r") or
+            (f.kind == "noise" and f.location.startswith("sensor."))) or \
+            not any(n in ev.signature for n in INPUT_RESIDUALS) or \
+            not all(n in columns for n in INPUT_RESIDUALS):
+        return
+    k_on = int(np.searchsorted(t, f.onset_s - 1e-9 * dt))
+    sl = slice(k_on, k_dec + 1)
+    ok = np.isfinite(np.asarray(columns["r_u.left"], dtype=float)[sl]) & \
+        np.isfinite(np.asarray(columns["r_u.right"], dtype=float)[sl])
+    if yaw_stuck is not None:
+        ok &= ~(np.asarray(yaw_stuck, dtype=float)[sl] > 0.5)
+    if not ok.any():
+        return
+    m = np.array([float(np.asarray(columns[n], dtype=float)[sl][ok].mean())
+                  for n in INPUT_RESIDUALS])
+    best = max(INPUT_DIRECTIONS, key=lambda h: abs(float(np.dot(INPUT_DIRECTIONS[h], m))))
+    if best != f.location:
+        ev.findings = []
+        ev.candidates = [f.location, best]
 
 
 class Horizon:

@@ -151,8 +151,9 @@ def _expected_group(rows, method):
         if locs == [r["location"]]:
             correct += 1
             f = d["diagnosis"][0]
-            if f["detected_s"] >= r["onset_s"]:
-                idl.append(f["detected_s"] - r["onset_s"])
+            decided = f["decided_s"] if f.get("decided_s") is not None else f["detected_s"]
+            if decided >= r["onset_s"]:
+                idl.append(decided - r["onset_s"])
             oe.append(abs(f["onset_s"] - r["onset_s"]))
             se.append(abs(f["magnitude"] - r["magnitude"]) / abs(r["magnitude"]))
         if any(loc != r["location"] for loc in locs):
@@ -352,7 +353,9 @@ def test_runs_csv(tmp_path, real_rows):
     header, body = table[0], table[1:]
     assert header == [*RUNS_CSV_COLUMNS, "forward.alarm_s", "forward.diagnosed",
                       "inverse.alarm_s", "inverse.diagnosed", "combined.alarm_s",
-                      "combined.diagnosed", "error", "conditions", "rover"]
+                      "combined.diagnosed", "error", "conditions", "rover",
+                      "forward.isolation_delay_s", "inverse.isolation_delay_s",
+                      "combined.isolation_delay_s"]
     assert [int(b[0]) for b in body] == sorted(r["run"] for r in rows)
     by_run = {r["run"]: r for r in rows}
     for b in body:
@@ -372,6 +375,14 @@ def test_runs_csv(tmp_path, real_rows):
                 assert float(rec[f"{m}.alarm_s"]) == d["alarm"]["first_s"]
             want = ";".join(f["location"] for f in d["diagnosis"]) if d else ""
             assert rec[f"{m}.diagnosed"] == want
+            # the first finding's decided_s (detected_s where a detector gives none) - onset
+            if d is None or not d["diagnosis"] or r["location"] is None:
+                assert rec[f"{m}.isolation_delay_s"] == ""
+            else:
+                f = d["diagnosis"][0]
+                decided = f["decided_s"] if f.get("decided_s") is not None else f["detected_s"]
+                assert float(rec[f"{m}.isolation_delay_s"]) == pytest.approx(
+                    decided - r["onset_s"], abs=1e-12)
 
 
 # ----------------------------------------------------------------------------- the report

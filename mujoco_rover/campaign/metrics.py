@@ -23,8 +23,9 @@ method and one run, the *alarm* is the detector's first alarm (``alarm.first_s``
   location); ``wrong_isolation_rate``: faulty runs with any diagnosed location that was not
   injected; ``not_isolated_rate``: faulty runs with an alarm and no finding.
 - ``detection_delay_s``: alarm minus onset over the detected runs; ``isolation_delay_s``: the
-  finding's ``detected_s`` minus the onset over the correctly isolated runs whose finding came
-  at or after the onset; both ``{mean, median, p95}``.
+  finding's ``decided_s`` (the last tick its verdict read; ``detected_s`` for a detector that
+  gives none) minus the onset over the correctly isolated runs whose finding was decided at or
+  after the onset; both ``{mean, median, p95}``.
 - ``onset_error_s``: ``|onset_s - onset|`` and ``size_error_rel``: ``|magnitude - m| / |m|``,
   over the correctly isolated runs, both ``{median, p95}``.
 - Statistics are null where there are no samples (rates too: a rate over no runs is null);
@@ -62,6 +63,7 @@ from .files import atomic
 from .outcome import alarm_s as _alarm_s
 from .outcome import correct as _correct
 from .outcome import detected as _detected
+from .outcome import isolation_delay_s as _isolation_delay_s
 from .outcome import locations as _locations
 from .outcome import n_alarms as _n_alarms
 from .outcome import outcome
@@ -75,6 +77,10 @@ RUNS_CSV_COLUMNS: tuple[str, ...] = ("run", "scenario", "noise", "seed", "locati
 #: ``conditions``, the run's condition set (empty without the spec's ``conditions`` axis);
 #: ``rover``, the rover that ran (``jackal`` for a row of a ledger from before the axis).
 RUNS_CSV_TRAILING: tuple[str, ...] = ("error", "conditions", "rover")
+#: Then, per method, ``<method>.isolation_delay_s``: the first finding's ``decided_s`` minus the
+#: onset (:func:`.outcome.isolation_delay_s`; empty for a fault-free run or without a finding),
+#: beside the first alarm's ``<method>.alarm_s``.
+RUNS_CSV_PER_METHOD_TRAILING: tuple[str, ...] = ("isolation_delay_s",)
 #: The built-in methods come first, in this order; a user's follow in the order first seen.
 METHOD_ORDER: tuple[str, ...] = ("forward", "inverse", "combined")
 #: ``min_detectable``: every run below this many runs at a magnitude, else this share.
@@ -125,8 +131,8 @@ def group_metrics(rows: list[Mapping], method: str) -> dict:
     nominal_hours = sum(float(r["duration_s"]) for r in nominal) / 3600.0
     iso_delays = []
     for r in correct:
-        dt = det(r)["diagnosis"][0]["detected_s"] - r["onset_s"]
-        if dt >= 0:
+        dt = _isolation_delay_s(r, det(r))
+        if dt is not None and dt >= 0:
             iso_delays.append(dt)
     sizes = [abs(det(r)["diagnosis"][0]["magnitude"] - r["magnitude"]) / abs(r["magnitude"])
              for r in correct if r["magnitude"]]
@@ -331,11 +337,13 @@ def _csv_value(v) -> str:
 
 def runs_csv_columns(methods: Iterable[str]) -> list[str]:
     """The runs.csv header: :data:`RUNS_CSV_COLUMNS`, then per method its two columns, then
-    :data:`RUNS_CSV_TRAILING`."""
+    :data:`RUNS_CSV_TRAILING`, then per method :data:`RUNS_CSV_PER_METHOD_TRAILING`."""
+    methods = list(methods)
     cols = list(RUNS_CSV_COLUMNS)
     for m in methods:
         cols += [f"{m}.alarm_s", f"{m}.diagnosed"]
-    return cols + list(RUNS_CSV_TRAILING)
+    return cols + list(RUNS_CSV_TRAILING) + [f"{m}.{c}" for m in methods
+                                             for c in RUNS_CSV_PER_METHOD_TRAILING]
 
 
 def write_runs_csv(rows: Iterable[dict], path: Path, methods: Iterable[str] | None = None) -> None:
@@ -364,6 +372,9 @@ def write_runs_csv(rows: Iterable[dict], path: Path, methods: Iterable[str] | No
                     line += [_csv_value(_alarm_s(d)), ";".join(_locations(d))]
             line += [_csv_value(r.get(c) if c != "rover" else r.get(c) or "jackal")
                      for c in RUNS_CSV_TRAILING]
+            for m in methods:
+                d = diagnoses.get(m)
+                line.append("" if d is None else _csv_value(_isolation_delay_s(r, d)))
             w.writerow(line)
 
 

@@ -31,6 +31,27 @@ def locations(d: Mapping) -> list[str]:
     return [f["location"] for f in d.get("diagnosis") or []]
 
 
+def decided_s(d: Mapping) -> float | None:
+    """When the method's first finding was decided, s: its ``decided_s`` (the last tick its
+    verdict read), or its ``detected_s`` for a detector that gives no ``decided_s``; None
+    without a finding."""
+    found = d.get("diagnosis") or []
+    if not found:
+        return None
+    f = found[0]
+    v = f.get("decided_s")
+    return v if v is not None else f.get("detected_s")
+
+
+def isolation_delay_s(row: Mapping, d: Mapping) -> float | None:
+    """The first finding's :func:`decided_s` minus the injected onset, s (None for a fault-free
+    run or without a finding)."""
+    v = decided_s(d)
+    if row.get("location") is None or v is None or row.get("onset_s") is None:
+        return None
+    return float(v) - float(row["onset_s"])
+
+
 def outcome(d: Mapping) -> str:
     """The confusion matrix's column: the diagnosed locations joined by ``;``, ``"not
     isolated"`` for an alarm without a finding, ``"none"`` without an alarm."""

@@ -59,6 +59,10 @@ ISOLATION_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("size error p95", "size_error_rel.p95", "pct"),
 )
 TABLE_COLUMNS = {"detection": DETECTION_COLUMNS, "isolation": ISOLATION_COLUMNS}
+#: What the isolation table's delay is (the detection table's is the first alarm's).
+ISOLATION_DELAY_NOTE = ("The isolation delay is the finding's `decided_s` (the last tick its "
+                        "verdict read) minus the onset, over the correctly isolated runs; the "
+                        "detection delay is the first alarm's.")
 NONE = "-"
 
 
@@ -105,6 +109,8 @@ def _tables(header0: str, rows: list[tuple[str, Mapping]]) -> list[str]:
     out = []
     for title, columns in TABLE_COLUMNS.items():
         out += [f"{title.capitalize()}:", ""] + _table(header0, rows, columns) + [""]
+        if title == "isolation":
+            out += [ISOLATION_DELAY_NOTE, ""]
     return out
 
 
