@@ -583,7 +583,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ev.decided_s = float(t[k_dec])
     ev.findings = [f if f.decided_s is not None else replace(f, decided_s=ev.decided_s)
                    for f in ev.findings]
-    if envelope is not None and extra is not None and ev.findings and not ev.blind:
+    if envelope is not None and extra is not None and not ev.blind:
         _unexplained(ev, columns, t, extra, yaw_stuck, envelope, k_dec)
     return ev
 
@@ -602,7 +602,7 @@ JUMP_NOISE = {"y.x": 0.1, "y.y": 0.1, "y.psi": 0.05}
 
 def _implausible(extra: Mapping[str, np.ndarray], t: np.ndarray, k0: int, k_dec: int,
                  envelope: Mapping[str, float]) -> dict[str, int]:
-    """The measured channels no motion of the rover explains, from the warm-up to ``k_dec``,
+    """The measured channels no motion of the rover explains, from ``k0`` to ``k_dec``,
     and the first tick each did (channel -> tick): a speed or yaw rate (1 s trailing mean)
     beyond :data:`ENVELOPE_MARGIN` times the model's top one at the voltage limit, or a position
     or heading that jumps, from one tick to the next, by more than that speed over
@@ -662,11 +662,12 @@ def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarra
     """
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
-    f = ev.findings[0]
-    bad = _implausible(extra, t, k0, k_dec, envelope)
+    f = ev.findings[0] if ev.findings else None
+    bad = _implausible(extra, t, max(k0, int(np.searchsorted(t, ev.first_alarm_s)) -
+                                     int(round(ONSET_LOOKBACK_S / dt))), k_dec, envelope)
     if bad:
         locs = sorted({"sensor." + c.split(".")[1] for c in bad})
-        if locs == [f.location]:
+        if f is not None and locs == [f.location]:
             ev.blind = True
             return
         ev.blind = True
@@ -677,13 +678,13 @@ def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarra
             x = np.nan_to_num(np.asarray(columns[res], dtype=float)[k_on:k_dec + 1]) \
                 if res in columns else np.zeros(0)
             ev.findings = [Finding(locs[0], float(t[k_on]),
-                                   float(x.mean()) if len(x) else None, f.detected_s, res,
-                                   "unknown", f.decided_s)]
+                                   float(x.mean()) if len(x) else None, ev.first_alarm_s, res,
+                                   "unknown", ev.decided_s)]
             ev.candidates = []
         else:
             ev.findings, ev.candidates = [], locs
         return
-    if not (f.location in ("sensor.u", "sensor.r") or
+    if f is None or not (f.location in ("sensor.u", "sensor.r") or
             (f.kind == "noise" and f.location.startswith("sensor."))) or \
             not any(n in ev.signature for n in INPUT_RESIDUALS) or \
             not all(n in columns for n in INPUT_RESIDUALS):

@@ -56,9 +56,6 @@ COMBOS = [(p, n) for p in PATTERNS for n in ("none", "default")]
 _ALL = tuple(COMBOS)
 _ZERO_MEAN = ("zero-mean: the smoothed residuals' means stay 0, so no residual fires (the "
               "per-tick noise rule reads a kind only after an alarm); measured not detected")
-_SILENT_CHANNEL = ("the channel stops and nothing else moves: its residual is NaN (counted as "
-                   "0) and no other residual fires; diagnosis.json's sensors_stopped names it; "
-                   "measured not detected")
 #: Cases that fail a check today, each measured: spec -> (the combos, the reason).
 _KNOWN: dict[str, tuple[tuple[tuple[str, str], ...], str]] = {
     "sensor.v:gain=0.8@30": (_ALL, "the sway is near 0, so (g - 1) v is too: no residual "
@@ -71,9 +68,6 @@ _KNOWN: dict[str, tuple[tuple[tuple[str, str], ...], str]] = {
                                  _ZERO_MEAN + " on the serpentine; on the lawnmower r_y.psi "
                                  "fires at 53.3 s on a turn, under the noise ratio (0.05 rad "
                                  "on the preset's heading noise): sensor.psi, onset 23 s late"),
-    "sensor.x:dropout@30": (_ALL, _SILENT_CHANNEL),
-    "sensor.y:dropout@30": (_ALL, _SILENT_CHANNEL),
-    "sensor.v:dropout@30": ((("lawnmower", "none"),), _SILENT_CHANNEL),
     "sensor.v:stuck@30": ((("serpentine", "default"), ("lawnmower", "none"),
                            ("lawnmower", "default")),
                           "the sway stuck near its true value (near 0): measured not detected "

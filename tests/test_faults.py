@@ -489,6 +489,10 @@ def test_dropout_residual_chain(dropout_run, tmp_path):
                                      "missing_ticks": int(after.sum())}]
     assert d["faults_injected"][0]["kind"] == "dropout"
     assert "r_y.y" in d["residuals"] and d["residuals"]["r_y.y"]["fired_s"] is None
+    # no silent failure: the stop is a finding with its alarm within 0.5 s (issue 30)
+    assert d["alarm"]["raised"] and 6.0 < d["alarm"]["first_s"] <= 6.5, d["alarm"]
+    assert [(f["location"], f["kind"], f["onset_s"]) for f in d["diagnosis"]] == \
+        [("sensor.y", "dropout", 6.0)]
     output.write_run(r, tmp_path, plots=True)           # NaN goes into the CSV and figures
     import csv
     with open(tmp_path / "timeseries.csv") as fh:
