@@ -128,6 +128,10 @@ def bounded_pose(x: np.ndarray, dt: float, horizon_s: float = POSE_HORIZON_S) ->
 #: samples slower than the control rate (``r_y.u`` ... with the ``field`` GNSS at 10 Hz): the
 #: onboard side knows its sensors' rates, as its target filter does (:func:`_noise_kind`).
 HELD_KEY = "held_residuals"
+#: The key of ``extra`` that holds the rover's motor voltage limit, V (its actuators' range,
+#: which the onboard side knows as it knows its sensors' rates): the model's envelope at full
+#: voltage (:func:`_implausible`) is taken there; 12 V (the Jackal's) where absent.
+VOLTAGE_LIMIT_KEY = "voltage_limit_v"
 #: What the heading-anchored position signals read of ``extra`` (:func:`anchored_position`).
 POSITION_COLUMNS: tuple[str, ...] = ("y.x", "y.y", "y.psi")
 #: The heading anchor of :func:`anchored_position` is the heading residual's mean over this long

@@ -15,7 +15,7 @@ from typing import Iterator
 
 import numpy as np
 
-from analytic_model.evaluation import HELD_KEY
+from analytic_model.evaluation import HELD_KEY, VOLTAGE_LIMIT_KEY
 
 from .folders import FolderError as OutputError   # the output folder cannot be used (one line)
 from .folders import current_umask, publish_folder  # noqa: F401  (current_umask: for callers)
@@ -174,11 +174,14 @@ def held_residuals(noise: str, dt: float) -> tuple[str, ...]:
 
 def detector_extra(result: RunResult) -> dict:
     """What a detector may read beside the residuals (:data:`DETECTOR_EXTRA`), those the run has,
-    and the noise preset."""
+    the noise preset and the rover's motor voltage limit (V, the onboard side's own figure:
+    :data:`analytic_model.evaluation.VOLTAGE_LIMIT_KEY`)."""
     out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
+    lo, hi = (float(v) for v in result.ctrl_range)
     out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.u": result.y[:, 0],
                 "y.r": result.y[:, 2], "y.x": result.y[:, 3], "y.y": result.y[:, 4],
                 "y.psi": result.y[:, 5], "noise": result.scenario.noise,
+                VOLTAGE_LIMIT_KEY: min(-lo, hi),
                 HELD_KEY: held_residuals(result.scenario.noise, result.scenario.control_period_s)})
     if result.y_aux is not None:
         out.update({f"y.{n}": result.y_aux[:, i] for i, n in enumerate(AUX_CHANNELS)

@@ -133,14 +133,13 @@ def _inverse_gains() -> dict[str, float]:
             "sensor.r": k.yaw_drag / (2.0 * k.volt_yaw)}
 
 
-def _envelope() -> dict[str, float]:
-    """The onboard model's top speed and yaw rate at the voltage limit (both sides at +-V, the
-    steady state of the calibrated surge and yaw equations: :func:`analytic_model.evaluation.
-    _implausible`)."""
-    from ..calibration import default_params
-    p = default_params()
-    k = p.coefficients
-    v = float(getattr(p, "voltage_limit_v", 12.0) or 12.0)
+def _envelope(extra: Mapping | None) -> dict[str, float]:
+    """The onboard model's top speed and yaw rate at the voltage limit ``V`` (both sides at
+    ``+-V``: the steady state of the calibrated surge and yaw equations, ``volt_surge 2V /
+    surge_drag`` and ``volt_yaw 2V / yaw_drag``; :func:`analytic_model.evaluation._implausible`).
+    ``V`` is ``extra[VOLTAGE_LIMIT_KEY]``, 12 V where absent."""
+    k = _coefficients()
+    v = float((extra or {}).get(evaluation.VOLTAGE_LIMIT_KEY, 12.0))
     return {"u_max": k.volt_surge * 2 * v / k.surge_drag, "r_max": k.volt_yaw * 2 * v / k.yaw_drag}
 
 
@@ -253,7 +252,7 @@ class ResidualDetector:
         if self.size_gain is not None:
             kw["size_gain"] = self.size_gain()
         common = dict(yaw_stuck=extra.get("genisa.yaw_stuck"), normalisation=_normalisation(extra),
-                      envelope=_envelope(),
+                      envelope=_envelope(extra),
                       extra=extra, wheel_evidence=self.wheel_evidence,
                       sensor_noise=(str(extra.get("noise", "none"))
                                     if self.wheel_evidence else None))
