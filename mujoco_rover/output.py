@@ -189,6 +189,36 @@ def detector_extra(result: RunResult) -> dict:
     return out
 
 
+def cut_result(result: RunResult, t_cut: float) -> RunResult:
+    """What the onboard side had at tick ``t_cut``: the run's log up to it, inclusive, and the
+    onboard FDI run again on that alone, as :func:`mujoco_rover.runner.run` runs it (so GENISA's
+    step from the last tick, which needs the next measurement, is not taken: its ``r_u`` row is
+    NaN). The contract of a finding's ``decided_s`` (docs/detection.md, "When a verdict is
+    decided"): :func:`diagnose` of the run cut there gives the same finding."""
+    import dataclasses
+
+    from analytic_model import batch, calibration
+
+    from .rovers import calibration_context
+    from .runner import target_filter
+    k = int(np.searchsorted(result.t, t_cut - 1e-9)) + 1
+    sl = {name: getattr(result, name)[:k] for name in
+          ("t", "x", "y", "u", "u_a", "speed_d", "heading_d", "active_wp", "y_aux",
+           "motor_force", "wheel_speed", "y_current") if getattr(result, name) is not None}
+    s = result.scenario
+    dt = s.control_period_s
+    with calibration_context(s.rover):
+        params = calibration.default_params()
+    lo, hi = (float(v) for v in result.ctrl_range)
+    aux = sl.get("y_aux")
+    cols, genisa = batch.fdi_columns(params, dt, sl["y"], sl["u"], u_limits=(lo, hi),
+                                     accel=None if aux is None else aux[:, :2],
+                                     target_filter=target_filter(s.noise, dt),
+                                     wheel_speed=None if aux is None else aux[:, 2:],
+                                     current=sl.get("y_current"))
+    return dataclasses.replace(result, extra=dict(cols), genisa=genisa, **sl)
+
+
 def write_summary(summary: dict, path: Path) -> None:
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(summary, fh, indent=2, allow_nan=False)

@@ -36,6 +36,10 @@ EXPECTED: dict[str, tuple[tuple[str, ...], bool]] = {
     "contact_law": ((r"^V_L +3\.0, V_R +3\.0 V: .*wheels in contact [\d.]+ of 4",
                      r"^Turning on the spot: Coulomb stick predicts",
                      r"^ +dV 0\.30 V per side: mean yaw rate"), False),
+    "decided_cut": ((r"^random-110 +none +sensor\.u=0\.2@30 +sensor\.u unknown detected [\d.]+ "
+                     r"decided [\d.]+ cut at decided same",
+                     r"^none: 3 runs, 3 findings; reproduced by the cut at decided_s 3/3",
+                     r"dropouts alarmed 1/1"), False),
     "detector_campaigns": ((r"^none: 1 fault-free runs", r"^none: 2 faulty runs: correct \d+",
                             r"size class 2 "), False),
     "encoder_held_out": ((r"^random-110 +none +fault-free +change",

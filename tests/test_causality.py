@@ -15,15 +15,11 @@ the channels' tick-to-tick noise too).
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from analytic_model import batch, calibration
 from mujoco_rover import output, runner, scenario
 from mujoco_rover.faults import parse_fault_spec
-from mujoco_rover.rovers import calibration_context
 
 ONSET = 10
 DURATION_S = 32.0
@@ -49,23 +45,8 @@ def _run(spec: str, noise: str = "default") -> runner.RunResult:
 
 
 def cut(result: runner.RunResult, t_cut: float) -> runner.RunResult:
-    """What the onboard side had at tick ``t_cut``: the log up to it, inclusive, and the
-    onboard FDI run on that alone (as :func:`mujoco_rover.runner.run` runs it)."""
-    k = int(np.searchsorted(result.t, t_cut - 1e-9)) + 1
-    sl = {f.name: getattr(result, f.name)[:k] for f in dataclasses.fields(result)
-          if f.name in ("t", "x", "y", "u", "u_a", "speed_d", "heading_d", "active_wp",
-                        "y_aux", "motor_force", "wheel_speed", "y_current")
-          and getattr(result, f.name) is not None}
-    s = result.scenario
-    dt = s.control_period_s
-    with calibration_context(s.rover):
-        params = calibration.default_params()
-    lo, hi = (float(v) for v in result.ctrl_range)
-    cols, genisa = batch.fdi_columns(params, dt, sl["y"], sl["u"], u_limits=(lo, hi),
-                                     accel=sl["y_aux"][:, :2],
-                                     target_filter=runner.target_filter(s.noise, dt),
-                                     wheel_speed=sl["y_aux"][:, 2:], current=sl["y_current"])
-    return dataclasses.replace(result, extra=dict(cols), genisa=genisa, **sl)
+    """What the onboard side had at tick ``t_cut`` (:func:`mujoco_rover.output.cut_result`)."""
+    return output.cut_result(result, t_cut)
 
 
 def _same(a: dict, b: dict) -> bool:
