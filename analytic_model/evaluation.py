@@ -605,22 +605,22 @@ JUMP_NOISE = {"y.x": 0.1, "y.y": 0.1, "y.psi": 0.05}
 
 
 def _implausible(extra: Mapping[str, np.ndarray], t: np.ndarray, k0: int, k_dec: int,
-                 envelope: Mapping[str, float]) -> dict[str, int]:
-    """The measured channels no motion of the rover explains, from ``k0`` to ``k_dec``,
-    and the first tick each did (channel -> tick): a speed or yaw rate (1 s trailing mean)
+                 envelope: Mapping[str, float]) -> dict[str, tuple[int, int]]:
+    """The measured channels no motion of the rover explains, from ``k0`` to ``k_dec``: channel
+    -> (the first tick it did, on how many ticks it did). A speed or yaw rate (1 s trailing mean)
     beyond :data:`ENVELOPE_MARGIN` times the model's top one at the voltage limit, or a position
     or heading that jumps, from one tick to the next, by more than that speed over
     :data:`SLOWEST_PERIOD_S` plus :data:`JUMP_NOISE` (a heading jump taken modulo 2 pi)."""
     dt = float(t[1] - t[0])
     w = max(1, int(round(1.0 / dt)))
-    out: dict[str, int] = {}
+    out: dict[str, tuple[int, int]] = {}
     hi = k_dec + 1
     for c, lim in (("y.u", envelope["u_max"]), ("y.r", envelope["r_max"])):
         if c in extra:
             m = np.abs(trailing_mean(np.asarray(extra[c], dtype=float)[:hi], w))
             k = np.flatnonzero(m[k0:] > ENVELOPE_MARGIN * lim)
             if len(k):
-                out[c] = k0 + int(k[0])
+                out[c] = (k0 + int(k[0]), len(k))
     for c, rate in (("y.x", envelope["u_max"]), ("y.y", envelope["u_max"]),
                     ("y.psi", envelope["r_max"])):
         if c in extra:
@@ -631,7 +631,7 @@ def _implausible(extra: Mapping[str, np.ndarray], t: np.ndarray, k0: int, k_dec:
             lim = ENVELOPE_MARGIN * rate * SLOWEST_PERIOD_S + JUMP_NOISE[c]
             k = np.flatnonzero(np.nan_to_num(np.abs(d[max(k0 - 1, 0):])) > lim)
             if len(k):
-                out[c] = max(k0 - 1, 0) + int(k[0]) + 1
+                out[c] = (max(k0 - 1, 0) + int(k[0]) + 1, len(k))
     return out
 
 
@@ -649,11 +649,14 @@ def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarra
     """Withdraw the first finding where the model cannot explain what was measured; reads
     nothing after ``k_dec`` (the verdict's ``decided_s`` stays).
 
-    - A measured channel beyond the rover's envelope (:func:`_implausible`) is that sensor,
+    - A measured channel beyond the rover's envelope (:func:`_implausible`), from the alarm's
+      look-back to the end of its isolation window (later is a later event), is that sensor,
       whatever the residuals' table said: one such channel other than the finding's makes the
       finding that sensor (kind ``unknown``, sized by its channel residual's mean from the
-      jump to ``k_dec``), several make it "not isolated" with them as candidates; the rover
-      steers on a measurement no motion explains, so no later fault is looked for.
+      jump to ``k_dec``), several make it "not isolated" with them as candidates; a verdict
+      already "not isolated" gains them as candidates. A speed
+      beyond the envelope or a pose that keeps jumping is a measurement the rover steers on
+      blind: no later fault is looked for (a single jump is an offset: the watch goes on).
     - A velocity-sensor finding (``sensor.u``, ``sensor.r``) with an input residual in its
       signature must be the hypothesis whose model direction (:data:`INPUT_DIRECTIONS`) the
       mean of ``(r_u.left, r_u.right)`` from the onset to ``k_dec`` (over the steps GENISA
@@ -667,18 +670,30 @@ def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarra
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
     f = ev.findings[0] if ev.findings else None
-    bad = _implausible(extra, t, max(k0, int(np.searchsorted(t, ev.first_alarm_s)) -
-                                     int(round(ONSET_LOOKBACK_S / dt))), k_dec, envelope)
+    # over the window the alarm's signature formed in (its look-back to the isolation): what
+    # turns implausible later is a later event, for the watch to find
+    k_a = int(np.searchsorted(t, ev.first_alarm_s - 1e-9 * dt))
+    k_i = int(np.searchsorted(t, (ev.isolated_s if ev.isolated_s is not None
+                                  else ev.first_alarm_s) - 1e-9 * dt))
+    bad = _implausible(extra, t, max(k0, k_a - int(round(ONSET_LOOKBACK_S / dt))),
+                       min(k_i, k_dec), envelope)
     if bad:
         locs = sorted({"sensor." + c.split(".")[1] for c in bad})
+        # A speed beyond the envelope, or a pose that keeps jumping, is a measurement the rover
+        # steers on blind (no later fault is looked for); a single jump is an offset, after
+        # which the channel is plausible again and the watch goes on as after any pose offset.
+        ev.blind = any(c in ("y.u", "y.r") or n > 1 for c, (_, n) in bad.items())
         if f is not None and locs == [f.location]:
-            ev.blind = True
             return
-        ev.blind = True
+        if f is None:
+            # not isolated already (two faults in one window may be behind it: their pairs
+            # stand): the implausible channels join the candidates
+            ev.candidates = list(dict.fromkeys(locs + list(ev.candidates)))
+            return
         if len(locs) == 1:
             c = next(iter(bad))
             res = "r_y." + c.split(".")[1]
-            k_on = bad[c]
+            k_on = bad[c][0]
             x = np.nan_to_num(np.asarray(columns[res], dtype=float)[k_on:k_dec + 1]) \
                 if res in columns else np.zeros(0)
             ev.findings = [Finding(locs[0], float(t[k_on]),

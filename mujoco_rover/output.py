@@ -128,7 +128,8 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                        "noise": result.scenario.noise,
                        "isolation_window_s": evaluation.ISOLATION_WINDOW_S,
                        "onset_lookback_s": evaluation.ONSET_LOOKBACK_S,
-                       "magnitude_window_s": evaluation.MAGNITUDE_WINDOW_S},
+                       "magnitude_window_s": evaluation.MAGNITUDE_WINDOW_S,
+                       "dropout_s": evaluation.DROPOUT_S},
     }
 
 
