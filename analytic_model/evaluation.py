@@ -592,9 +592,12 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     return ev
 
 
-#: Margin on the model's envelope (:func:`_implausible`): the shipped model's steady gains
-#: against the MJCF rover's are within a few per cent (docs/model.md), so a measurement twice
-#: what full voltage can drive is no motion of the rover, whatever the mismatch.
+#: Margin on the model's envelope (:func:`_implausible`). The model's steady state at full
+#: voltage leaves out Coulomb friction and the traction limit, which only lower the real top
+#: speed, so it bounds the rover's already; the factor 2 is room for a mismatch of the steady
+#: gains themselves. Measured with one side driven at its limit (``input.left:gain=1e6`` on
+#: the serpentine): per-tick peaks of 1.39 m/s and 2.2 rad/s against 2 x 2.4 m/s and 2 x 3.9
+#: rad/s for the Jackal.
 ENVELOPE_MARGIN = 2.0
 #: The slowest sensor's sample period, s (the ``field`` GNSS, 10 Hz: :data:`DROPOUT_S`): a
 #: position or heading moves between two of its samples by at most the envelope times this.
