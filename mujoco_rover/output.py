@@ -15,7 +15,7 @@ from typing import Iterator
 
 import numpy as np
 
-from analytic_model.evaluation import HELD_KEY
+from analytic_model.evaluation import HELD_KEY, VOLTAGE_LIMIT_KEY
 
 from .folders import FolderError as OutputError   # the output folder cannot be used (one line)
 from .folders import current_umask, publish_folder  # noqa: F401  (current_umask: for callers)
@@ -129,7 +129,8 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                        "noise": result.scenario.noise,
                        "isolation_window_s": evaluation.ISOLATION_WINDOW_S,
                        "onset_lookback_s": evaluation.ONSET_LOOKBACK_S,
-                       "magnitude_window_s": evaluation.MAGNITUDE_WINDOW_S},
+                       "magnitude_window_s": evaluation.MAGNITUDE_WINDOW_S,
+                       "dropout_s": evaluation.DROPOUT_S},
     }
     # The envelope the model and the detector claim (issue 33), judged on the measurements.
     return diagnosis_block(doc, result.y[:, 0], result.y[:, 2], result.scenario.control_period_s,
@@ -179,11 +180,14 @@ def held_residuals(noise: str, dt: float) -> tuple[str, ...]:
 
 def detector_extra(result: RunResult) -> dict:
     """What a detector may read beside the residuals (:data:`DETECTOR_EXTRA`), those the run has,
-    and the noise preset."""
+    the noise preset and the rover's motor voltage limit (V, the onboard side's own figure:
+    :data:`analytic_model.evaluation.VOLTAGE_LIMIT_KEY`)."""
     out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
+    lo, hi = (float(v) for v in result.ctrl_range)
     out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.u": result.y[:, 0],
                 "y.r": result.y[:, 2], "y.x": result.y[:, 3], "y.y": result.y[:, 4],
                 "y.psi": result.y[:, 5], "noise": result.scenario.noise,
+                VOLTAGE_LIMIT_KEY: min(-lo, hi),
                 HELD_KEY: held_residuals(result.scenario.noise, result.scenario.control_period_s)})
     if result.y_aux is not None:
         out.update({f"y.{n}": result.y_aux[:, i] for i, n in enumerate(AUX_CHANNELS)
@@ -192,6 +196,36 @@ def detector_extra(result: RunResult) -> dict:
         out.update({f"y.i_{w}": result.y_current[:, i]
                     for i, w in enumerate(("fl", "fr", "rl", "rr"))})
     return out
+
+
+def cut_result(result: RunResult, t_cut: float) -> RunResult:
+    """What the onboard side had at tick ``t_cut``: the run's log up to it, inclusive, and the
+    onboard FDI run again on that alone, as :func:`mujoco_rover.runner.run` runs it (so GENISA's
+    step from the last tick, which needs the next measurement, is not taken: its ``r_u`` row is
+    NaN). The contract of a finding's ``decided_s`` (docs/detection.md, "When a verdict is
+    decided"): :func:`diagnose` of the run cut there gives the same finding."""
+    import dataclasses
+
+    from analytic_model import batch, calibration
+
+    from .rovers import calibration_context
+    from .runner import target_filter
+    k = int(np.searchsorted(result.t, t_cut - 1e-9)) + 1
+    sl = {name: getattr(result, name)[:k] for name in
+          ("t", "x", "y", "u", "u_a", "speed_d", "heading_d", "active_wp", "y_aux",
+           "motor_force", "wheel_speed", "y_current") if getattr(result, name) is not None}
+    s = result.scenario
+    dt = s.control_period_s
+    with calibration_context(s.rover):
+        params = calibration.default_params()
+    lo, hi = (float(v) for v in result.ctrl_range)
+    aux = sl.get("y_aux")
+    cols, genisa = batch.fdi_columns(params, dt, sl["y"], sl["u"], u_limits=(lo, hi),
+                                     accel=None if aux is None else aux[:, :2],
+                                     target_filter=target_filter(s.noise, dt),
+                                     wheel_speed=None if aux is None else aux[:, 2:],
+                                     current=sl.get("y_current"))
+    return dataclasses.replace(result, extra=dict(cols), genisa=genisa, **sl)
 
 
 def write_summary(summary: dict, path: Path) -> None:
