@@ -83,6 +83,7 @@ together explain it (:func:`analytic_model.signatures.pairs`).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 from dataclasses import dataclass
@@ -136,6 +137,16 @@ def _inverse_gains() -> dict[str, float]:
     k = _coefficients()
     return {"sensor.u": k.surge_drag / (2.0 * k.volt_surge),
             "sensor.r": k.yaw_drag / (2.0 * k.volt_yaw)}
+
+
+def _envelope(extra: Mapping | None) -> dict[str, float]:
+    """The onboard model's top speed and yaw rate at the voltage limit ``V`` (both sides at
+    ``+-V``: the steady state of the calibrated surge and yaw equations, ``volt_surge 2V /
+    surge_drag`` and ``volt_yaw 2V / yaw_drag``; :func:`analytic_model.evaluation._implausible`).
+    ``V`` is ``extra[VOLTAGE_LIMIT_KEY]``, 12 V where absent."""
+    k = _coefficients()
+    v = float((extra or {}).get(evaluation.VOLTAGE_LIMIT_KEY, 12.0))
+    return {"u_max": k.volt_surge * 2 * v / k.surge_drag, "r_max": k.volt_yaw * 2 * v / k.yaw_drag}
 
 
 def _isolate_with(monitored: Sequence[str]) -> Callable:
@@ -247,6 +258,7 @@ class ResidualDetector:
         if self.size_gain is not None:
             kw["size_gain"] = self.size_gain()
         common = dict(yaw_stuck=extra.get("genisa.yaw_stuck"), normalisation=_normalisation(extra),
+                      envelope=_envelope(extra),
                       extra=extra, wheel_evidence=self.wheel_evidence,
                       sensor_noise=(str(extra.get("noise", "none"))
                                     if self.wheel_evidence else None))
@@ -259,7 +271,7 @@ class ResidualDetector:
         # heading on the lawnmower, default sensors, voltages at their limit on 32 % of the
         # steps, r_y.u and r_y.r fired 11 s later and read as input.left).
         cur = ev
-        while cur.findings and cur.findings[-1].kind not in BLIND_KINDS:
+        while cur.findings and cur.findings[-1].kind not in BLIND_KINDS and not cur.blind:
             f = cur.findings[-1]
             table = signatures.TABLE.restrict(cur.watched)
             watched = tuple(n for n in table.insensitive(f.location) if n not in cur.signature)
@@ -269,9 +281,27 @@ class ResidualDetector:
                                       start_s=cur.isolated_s, **common, **_restricted(watched))
             if not nxt.alarm:
                 break
+            # A later verdict rests on the earlier one (what it watches, from when): it is
+            # decided no earlier than that was.
+            nxt.decided_s = max(nxt.decided_s, cur.decided_s)
+            nxt.findings = [dataclasses.replace(x, decided_s=max(x.decided_s, cur.decided_s))
+                            for x in nxt.findings]
             ev.later.append(nxt)
             ev.findings.extend(nxt.findings)
             cur = nxt
+        # No silent failures: a channel that stops reporting after an earlier finding, outside
+        # the residuals the watch kept, is a finding too, decided once its persistence passed.
+        if ev.alarm:
+            dt = float(t[1] - t[0])
+            have = {f.location for f in ev.findings if f.kind == "dropout"}
+            for n, k_stop, k_drop in evaluation.dropouts(
+                    columns, self.monitored, int(round(evaluation.WARMUP_S / dt)), dt):
+                loc = "sensor." + n.split(".")[1]
+                if n in INPUT_RESIDUALS or loc in have:
+                    continue
+                ev.findings.append(evaluation.Finding(loc, float(t[k_stop]), None,
+                                                      float(t[k_drop]), n, "dropout",
+                                                      decided_s=float(t[k_drop])))
         if self.wheel_evidence:     # the drivetrain's faults, from the model's current law
             motors.refine(ev, extra, t)
         ev.findings.sort(key=lambda x: x.onset_s)
@@ -286,6 +316,7 @@ class ResidualDetector:
             "diagnosis": [f.to_dict() for f in ev.findings],
             "signature": ev.signature,
             "isolation": {"isolated": bool(ev.findings) or not ev.alarm,
+                          "decided_s": json_time(ev.decided_s),
                           "candidates": ev.candidates,
                           "pairs": [list(p) for p in ev.pairs],
                           "single_fault_within_s": evaluation.ISOLATION_WINDOW_S,

@@ -536,10 +536,11 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
     ev.later = []
     ev.pairs = []
     ev.isolated_s = v.decided_s
+    ev.decided_s = v.decided_s      # the current law's verdict is the last thing read
     if v.location is not None:
         ev.findings = [Finding(v.location, float(v.onset_s), None if v.size is None
                                else float(v.size), float(v.decided_s), str(v.residual),
-                               str(v.kind))]
+                               str(v.kind), decided_s=float(v.decided_s))]
         ev.candidates = []
     else:
         ev.findings = []
