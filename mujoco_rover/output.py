@@ -134,8 +134,7 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
     }
     # The envelope the model and the detector claim (issue 33), judged on the measurements.
     dt = result.scenario.control_period_s
-    held = evaluation.held_ticks(evaluation.context_index(detector_extra(result), len(result.t), dt),
-                                  dt)
+    held = evaluation.held_ticks(evaluation.context_index(detector_extra(result), len(result.t), dt))
     return diagnosis_block(doc, result.y[:, 0], result.y[:, 2], dt, calibration.envelope(),
                            "calibration", held)
 
@@ -163,13 +162,11 @@ def detector_columns(result: RunResult) -> dict[str, np.ndarray]:
 #: commanded voltages and measured yaw rate the normalisation's context is read from
 #: (:func:`analytic_model.evaluation.context_index`), and the wheel encoders ``y.w_*`` (rad/s) that
 #: refine an input side to a motor or a wheel (:mod:`analytic_model.wheels`), and the motor
-#: currents ``y.i_*`` (A) the drivetrain's isolation reads (:mod:`analytic_model.detect.motors`),
-#: and the open-loop model's yaw rate ``yhat_ol.r`` that confirms a sharp turn the gyro reports
-#: (:func:`analytic_model.evaluation.context_index`).
+#: currents ``y.i_*`` (A) the drivetrain's isolation reads (:mod:`analytic_model.detect.motors`).
 #: ``extra["noise"]`` names the sensor preset (the detector design is per preset).
 DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged", "u.left", "u.right",
                                    "y.u", "y.r", "y.x", "y.y", "y.psi", "y.w_fl", "y.w_fr", "y.w_rl",
-                                   "y.w_rr", "y.i_fl", "y.i_fr", "y.i_rl", "y.i_rr", "yhat_ol.r")
+                                   "y.w_rr", "y.i_fl", "y.i_fr", "y.i_rl", "y.i_rr")
 
 
 def held_residuals(noise: str, dt: float) -> tuple[str, ...]:

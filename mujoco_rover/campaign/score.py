@@ -114,7 +114,7 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
     diagnoses, roc = {}, {}
     claim = calibration.envelope()
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.01
-    held = held_ticks(context_index(extra, len(t), dt), dt)
+    held = held_ticks(context_index(extra, len(t), dt))
     for name, det in detectors.items():
         diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
         if "y.u" in extra and "y.r" in extra:   # the alarm's and findings' inside_envelope,
