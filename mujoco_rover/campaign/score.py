@@ -39,7 +39,7 @@ from analytic_model import calibration
 from analytic_model.detect import METHODS, Detector
 from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
 from analytic_model.envelope import diagnosis_block
-from analytic_model.evaluation import HELD_KEY, RESIDUALS, context_index, held_ticks
+from analytic_model.evaluation import HELD_KEY, RESIDUALS
 
 from .. import output
 from ..folders import DIAGNOSIS, TIMESERIES, read_run
@@ -114,12 +114,11 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
     diagnoses, roc = {}, {}
     claim = calibration.envelope()
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.01
-    held = held_ticks(context_index(extra, len(t), dt))
     for name, det in detectors.items():
         diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
         if "y.u" in extra and "y.r" in extra:   # the alarm's and findings' inside_envelope,
             block = diagnosis_block(diagnoses[name], extra["y.u"], extra["y.r"], dt, claim,
-                                    "calibration", held)  # as the run's diagnosis.json has them
+                                    "calibration")       # as the run's diagnosis.json has them
             envelope = block.pop("envelope")
         roc[name] = {"scales": list(ROC_SCALES),
                      "first_alarm_s": _jsonable(first_alarm_curve(det, columns, t, thresholds,
