@@ -98,8 +98,8 @@ def test_a_kept_run_exports_as_its_simulation(smoke, tmp_path):
     run = resolve("smoke").runs[3]
     assert main(["run", *run.argv(), "--out", str(c / "runs" / "run-00003"), "--no-plots"]) == 0
     assert main(["campaign-export", str(c), "--out", str(tmp_path / "ds"), "--workers", "1"]) == 0
-    a = pq.read_table(smoke / "ds" / "ticks.parquet").to_pandas()
-    b = pq.read_table(tmp_path / "ds" / "ticks.parquet").to_pandas()
+    a = pq.read_table(smoke / "ds" / "ticks.parquet")     # pyarrow alone: the [data] extra
+    b = pq.read_table(tmp_path / "ds" / "ticks.parquet")
     assert a.equals(b)
     src = pq.read_table(tmp_path / "ds" / "runs.parquet").column("ticks_source").to_pylist()
     assert src[3] == "kept" and src.count("simulated") == 9

@@ -320,7 +320,10 @@ def test_metrics_and_report_break_down_per_rover(tmp_path):
     assert per["4wd3"]["combined"]["all"]["detection_rate"] == 0.5
     csv_rows = (tmp_path / "runs.csv").read_text().splitlines()
     header = csv_rows[0].split(",")
-    assert header[-1] == "rover" and csv_rows[3].split(",")[header.index("rover")] == "4wd3"
+    # rover stays where it was; the isolation delays are appended after it (no column moves)
+    k = header.index("rover")
+    assert all(h.endswith(".isolation_delay_s") for h in header[k + 1:])
+    assert csv_rows[3].split(",")[k] == "4wd3"
     text = (tmp_path / "report.md").read_text()
     assert "## Metrics per rover" in text and "| 4wd3 |" in text
     # With a conditions axis too, the sets are broken down per rover: each rover has its own
