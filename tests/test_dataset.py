@@ -100,7 +100,10 @@ def test_a_kept_run_exports_as_its_simulation(smoke, tmp_path):
     assert main(["campaign-export", str(c), "--out", str(tmp_path / "ds"), "--workers", "1"]) == 0
     a = pq.read_table(smoke / "ds" / "ticks.parquet")     # pyarrow alone: the [data] extra
     b = pq.read_table(tmp_path / "ds" / "ticks.parquet")
-    assert a.equals(b)
+    assert a.schema.equals(b.schema) and a.num_rows == b.num_rows
+    for name in a.column_names:        # NaN equals NaN here (r_u's last tick), as in the CSV
+        np.testing.assert_array_equal(a[name].to_numpy(zero_copy_only=False),
+                                      b[name].to_numpy(zero_copy_only=False), err_msg=name)
     src = pq.read_table(tmp_path / "ds" / "runs.parquet").column("ticks_source").to_pylist()
     assert src[3] == "kept" and src.count("simulated") == 9
 
