@@ -22,7 +22,8 @@ import numpy as np
 from .signals import trailing_mean
 
 __all__ = ["U_FLOOR", "THRESHOLDS", "CLASSES", "features", "classify", "Envelope",
-           "envelope_of", "inside", "outside_summary", "measured_features", "diagnosis_block"]
+           "envelope_of", "inside", "outside_summary", "measured_features", "judged_inside",
+           "diagnosis_block"]
 
 U_FLOOR = 0.05
 """Speed below which the curvature is computed at this speed [m/s] (a bound, not a division by
@@ -181,8 +182,16 @@ def measured_features(y_u: np.ndarray, y_r: np.ndarray, dt: float,
     return features(x, dt, window_s)
 
 
+def judged_inside(y_u: np.ndarray, y_r: np.ndarray, dt: float, env: "Envelope") -> np.ndarray:
+    """Per tick, whether the rover is inside ``env`` by its measured features
+    (:func:`measured_features`); the first second, with no complete window yet, is not judged
+    and counts as inside."""
+    feat = measured_features(y_u, y_r, dt)
+    return inside(feat, env) | ~feat["full"]
+
+
 def diagnosis_block(diagnosis: dict, y_u: np.ndarray, y_r: np.ndarray, dt: float,
-                    env: "Envelope | None", source: str) -> dict:
+                    env: "Envelope | None", source: str, ok: np.ndarray | None = None) -> dict:
     """``diagnosis.json``'s envelope statement, added to ``diagnosis`` in place (and returned).
 
     ``diagnosis["envelope"]``: the ``bounds`` claimed (``source``: where they come from), the
@@ -191,7 +200,9 @@ def diagnosis_block(diagnosis: dict, y_u: np.ndarray, y_r: np.ndarray, dt: float
     first :data:`MAX_INTERVALS` spans ``[start_s, end_s]`` outside. The alarm and each finding
     gain ``inside_envelope``: whether the rover was inside at the alarm tick (``first_s``,
     ``detected_s``); None where there is no alarm, or no envelope (``bounds`` null: the
-    calibration holds none, and the diagnosis says so rather than claiming one).
+    calibration holds none, and the diagnosis says so rather than claiming one). ``ok``:
+    :func:`judged_inside` of the same measurements, for a caller that annotates several
+    diagnoses of one run.
     """
     alarm = diagnosis.get("alarm") or {}
     findings = diagnosis.get("diagnosis") or []
@@ -202,8 +213,7 @@ def diagnosis_block(diagnosis: dict, y_u: np.ndarray, y_r: np.ndarray, dt: float
         for f in findings:
             f["inside_envelope"] = None
         return diagnosis
-    feat = measured_features(y_u, y_r, dt)
-    ok = inside(feat, env) | ~feat["full"]       # the first second: no window yet, not judged
+    ok = judged_inside(y_u, y_r, dt, env) if ok is None else ok
     times = [alarm.get("first_s")] + [f.get("detected_s") for f in findings]
     flags = iter([bool(ok[min(max(int(round(t / dt)), 0), len(ok) - 1)])
                   for t in times if t is not None])

@@ -197,17 +197,9 @@ def summarise(folder: Path, method: str) -> list[str]:
 def quick_campaign(folder: Path) -> Path:
     """Run :data:`QUICK_SPEC` in this process, one run after another as a worker runs each,
     into a ledger in ``folder``."""
-    import mujoco
-    from mujoco_rover.campaign.execute import Task, run_task
-    from mujoco_rover.campaign.ledger import Ledger
-    from mujoco_rover.campaign.spec import from_toml_text, scenario_for
-    c = from_toml_text(QUICK_SPEC)
-    with Ledger.open_for(folder, c, mujoco_version=mujoco.__version__, detectors=[]) as led:
-        for r in c.runs:
-            o = run_task(Task(r, scenario_for(c, r)))
-            led.record(r, status=o["status"], error=o["error"], wall_s=o["wall_s"],
-                       score=o["score"])
-    return folder
+    from mujoco_rover.campaign.execute import run_here
+    from mujoco_rover.campaign.spec import from_toml_text
+    return run_here(from_toml_text(QUICK_SPEC), folder)
 
 
 def main(argv=None) -> int:

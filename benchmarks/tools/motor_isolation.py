@@ -23,7 +23,6 @@ among them), each finding elsewhere one line.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import tempfile
@@ -202,17 +201,9 @@ def cost(duration_s: float = 100.0, repeats: int = 5) -> str:
 
 def quick_campaign(folder: Path) -> Path:
     """Run :data:`QUICK_SPEC` in this process into a ledger in ``folder``."""
-    import mujoco
-    from mujoco_rover.campaign.execute import Task, run_task
-    from mujoco_rover.campaign.ledger import Ledger
-    from mujoco_rover.campaign.spec import from_toml_text, scenario_for
-    c = from_toml_text(QUICK_SPEC)
-    with Ledger.open_for(folder, c, mujoco_version=mujoco.__version__, detectors=[]) as led:
-        for r in c.runs:
-            o = run_task(Task(r, scenario_for(c, r)))
-            led.record(r, status=o["status"], error=o["error"], wall_s=o["wall_s"],
-                       score=o["score"])
-    return folder
+    from mujoco_rover.campaign.execute import run_here
+    from mujoco_rover.campaign.spec import from_toml_text
+    return run_here(from_toml_text(QUICK_SPEC), folder)
 
 
 def main(argv=None) -> int:

@@ -228,6 +228,16 @@ def _train(args, folder: Path):
     return tuple(dets.items()), info
 
 
+def _check_scheduler(args, UsageError) -> None:
+    """``--scheduler`` is ``tcp://HOST:PORT`` and excludes ``--workers`` (one line, exit 2)."""
+    if args.scheduler is not None:
+        if args.workers is not None:
+            raise UsageError("--workers with --scheduler: the cluster's workers do the runs; "
+                             "drop --workers")
+        if not _ADDRESS.match(args.scheduler):
+            raise UsageError(f"--scheduler must be tcp://HOST:PORT, got {args.scheduler!r}")
+
+
 def cmd_campaign(args) -> int:
     from ..cli_common import PROG, default_out as _default_out
     from ..folders import FolderError, claim_folder
@@ -236,12 +246,7 @@ def cmd_campaign(args) -> int:
     from .spec import SpecError, resolve
     UsageError = _usage()
 
-    if args.scheduler is not None:
-        if args.workers is not None:
-            raise UsageError("--workers with --scheduler: the cluster's workers do the runs; "
-                             "drop --workers")
-        if not _ADDRESS.match(args.scheduler):
-            raise UsageError(f"--scheduler must be tcp://HOST:PORT, got {args.scheduler!r}")
+    _check_scheduler(args, UsageError)
     try:
         campaign = resolve(args.spec)
     except SpecError as e:
@@ -340,12 +345,7 @@ def cmd_campaign_export(args) -> int:
     from .execute import SchedulerError
     from .export import ExportError, MismatchError, export, print_summary
     UsageError = _usage()
-    if args.scheduler is not None:
-        if args.workers is not None:
-            raise UsageError("--workers with --scheduler: the cluster's workers do the runs; "
-                             "drop --workers")
-        if not _ADDRESS.match(args.scheduler):
-            raise UsageError(f"--scheduler must be tcp://HOST:PORT, got {args.scheduler!r}")
+    _check_scheduler(args, UsageError)
     command = " ".join([PROG, "campaign-export", str(args.folder), "--out", str(args.out),
                         "--format", args.format])
     try:

@@ -152,6 +152,19 @@ class Outcome:
     workers: int = 0
 
 
+def run_here(campaign: Campaign, folder: Path) -> Path:
+    """Every run of ``campaign``, one after another in this process, recorded in a new ledger in
+    ``folder`` (what a benchmark's ``--quick`` mode needs: no cluster, the same tasks)."""
+    import mujoco
+    with Ledger.open_for(folder, campaign, mujoco_version=mujoco.__version__,
+                         detectors=[]) as led:
+        for r in campaign.runs:
+            o = run_task(Task(r, scenario_for(campaign, r)))
+            led.record(r, status=o["status"], error=o["error"], wall_s=o["wall_s"],
+                       score=o["score"])
+    return folder
+
+
 def window_size(threads: int) -> int:
     """Runs kept in flight for ``threads`` worker threads."""
     return max(1, threads) * IN_FLIGHT_PER_THREAD

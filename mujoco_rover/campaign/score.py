@@ -38,7 +38,7 @@ import numpy as np
 from analytic_model import calibration
 from analytic_model.detect import METHODS, Detector
 from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
-from analytic_model.envelope import diagnosis_block
+from analytic_model.envelope import diagnosis_block, judged_inside
 from analytic_model.evaluation import HELD_KEY, RESIDUALS
 
 from .. import output
@@ -112,14 +112,19 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
     # once per run: every built-in reads the same CUSUM envelopes
     env = alarm_envelopes(columns, t, extra=extra)
     diagnoses, roc = {}, {}
+    # The alarm's and findings' inside_envelope, as the run's diagnosis.json has them: the
+    # envelope judged once per run, each detector's times looked up in it.
     claim = calibration.envelope()
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.01
+    judged = "y.u" in extra and "y.r" in extra
+    ok = (judged_inside(extra["y.u"], extra["y.r"], dt, claim)
+          if judged and claim is not None else None)
+    envelope = None
     for name, det in detectors.items():
         diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
-        if "y.u" in extra and "y.r" in extra:   # the alarm's and findings' inside_envelope,
-            block = diagnosis_block(diagnoses[name], extra["y.u"], extra["y.r"], dt, claim,
-                                    "calibration")       # as the run's diagnosis.json has them
-            envelope = block.pop("envelope")
+        if judged:
+            envelope = diagnosis_block(diagnoses[name], extra["y.u"], extra["y.r"], dt, claim,
+                                       "calibration", ok).pop("envelope")
         roc[name] = {"scales": list(ROC_SCALES),
                      "first_alarm_s": _jsonable(first_alarm_curve(det, columns, t, thresholds,
                                                                   ROC_SCALES, extra=extra,
@@ -132,7 +137,7 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
                     "before_onset": _level(e, len(t) - 1 if k_on is None else k_on - 1),
                     "whole_run": _level(e, len(t) - 1)}
     out = {"diagnoses": diagnoses, "roc": roc, "peaks": peaks, "thresholds": thresholds}
-    if "y.u" in extra and "y.r" in extra and detectors:
+    if envelope is not None:
         out["envelope"] = envelope
     return out
 
