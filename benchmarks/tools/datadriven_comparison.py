@@ -1,34 +1,35 @@
 """forward, inverse, combined, pca and isolation-forest on the same held-out runs (issue 32).
 
-Runs three campaigns with ``mujoco-rover campaign`` (``--workers`` local workers; default 1) in
+Runs four campaigns with ``mujoco-rover campaign`` (``--workers`` local workers; default 1) in
 OUT (default ``runs/datadriven-comparison``), each resumable (the training one with
-``--keep-runs``, so that both scored campaigns read its runs instead of simulating them
-again), then prints one Markdown table
-per scored campaign (docs/dataset.md):
+``--keep-runs``, so that the scored campaigns read its runs instead of simulating them again),
+then prints one Markdown table per held-out setting (docs/dataset.md). The scored campaigns are
+the bundled held-out campaigns' runs with ``default`` sensors (:func:`default_part`: the
+data-driven detectors are trained per sensor preset, on ``default`` only):
 
 ``train``
     The training set of the data-driven detectors: fault-free runs only, flat ground, nominal
     payload, ``default`` sensors, on the detector-design routes of ``calibration-default``
     (``paper-nominal``, ``lawnmower-nominal``, ``random-31`` ... ``random-40``), seeds 1 and 2,
-    100 s. Disjoint from the scored runs (other routes, other seeds); the campaign refuses an
-    overlap anyway.
-``flat``
-    Held out, flat ground, nominal payload: ``held-out-faults``' first two routes
-    (``random-114``, ``random-115``), 55 s, ``default`` sensors, seed 501, its 32 faults per
-    route (eight locations, two sizes, both signs, onset 33 s) and six fault-free runs per route
-    (for the false alarms).
+    100 s. Disjoint from the scored runs (other seeds; other routes but for the two bundled
+    patterns); the campaign refuses an overlap anyway.
+``flat`` (``flat-faults`` and ``flat-nominal`` pooled)
+    Held out, flat ground, nominal payload: ``held-out-faults`` (routes ``random-114`` to
+    ``random-117``, 55 s, seed 501, eight locations at the design and the small size of both
+    signs, onset 33 s: 128 runs) for the faults, ``nominal-held-out-default`` (30 routes, seeds
+    101-112, 100 s: 360 fault-free runs, 10 h) for the false alarms.
 ``conditions``
-    Held-out conditions: ``conditions-held-out``'s first route (``random-118``), 60 s,
-    ``default`` sensors, seed 602, its eight condition sets (payload 15 and 40 %, friction 0.45
-    and 0.75, slopes of 3 and 6 degrees, rough ground, a 92 % battery), per set three fault-free
-    runs and its eight locations at the positive size (onset 40 s).
+    Held-out conditions: ``conditions-held-out`` (routes ``random-118`` to ``random-120``, 60 s,
+    seed 602, eight condition sets: payload 15 and 40 %, friction 0.45 and 0.75, slopes of 3
+    and 6 degrees, rough ground, a 92 % battery; per set and route two fault-free runs and the
+    eight locations at the design size of both signs, onset 40 s: 432 runs).
 
-    python benchmarks/tools/datadriven_comparison.py --out runs/datadriven-comparison --workers 1
+    python benchmarks/tools/datadriven_comparison.py --out runs/datadriven-comparison --workers 2
 
 Each table row: detection rate, false alarms per fault-free hour (with the count), isolation
 accuracy (the one finding is the injected location), median detection and isolation delays.
 Rates carry 95 % Wilson intervals (:func:`wilson`), the false-alarm rate a 95 % Poisson
-interval on the count (:func:`poisson_interval`): these campaigns are small.
+interval on the count (:func:`poisson_interval`).
 
 ``--quick``: a training campaign of two 20 s fault-free runs and a scored one of one fault-free
 and two faulty 20 s runs, in a temporary folder; prints the same table (a few tens of seconds).
@@ -39,10 +40,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Sequence
 
 ROUTES = Path(__file__).resolve().parents[2] / "mujoco_rover" / "campaigns" / "routes"
 METHODS = ("forward", "inverse", "combined", "pca", "isolation-forest")
@@ -61,49 +64,20 @@ seeds = [1, 2]
 nominal_runs = 1
 """
 
-_FAULTS = {"input.left": (1.0, 0.35), "input.right": (1.0, 0.35), "sensor.u": (0.2, 0.05),
-           "sensor.v": (0.2, 0.05), "sensor.r": (0.1, 0.03), "sensor.x": (1.0, 0.3),
-           "sensor.y": (1.0, 0.3), "sensor.psi": (0.2, 0.05)}
-_COND_FAULTS = {"input.left": 1.0, "input.right": 1.0, "sensor.u": 0.2, "sensor.v": 0.2,
-                "sensor.r": 0.1, "sensor.x": 1.0, "sensor.y": 1.0, "sensor.psi": 0.2}
+CAMPAIGNS = ROUTES.parent
 
-FLAT_SPEC = f"""
-name = "datadriven-flat"
-scenarios = {_routes("random-114", "random-115")}
-duration_s = 55.0
-noise = ["default"]
-seeds = [501]
-nominal_runs = 6
-""" + "".join(f"""
-[[faults]]
-location = "{loc}"
-magnitudes = [{-a}, {a}, {-b}, {b}]
-onsets_s = [33.0]
-""" for loc, (a, b) in _FAULTS.items())
 
-CONDITIONS_SPEC = f"""
-name = "datadriven-conditions"
-scenarios = {_routes("random-118")}
-duration_s = 60.0
-noise = ["default"]
-seeds = [602]
-nominal_runs = 3
-conditions = [
-  {{ name = "payload-15", payload_kg = 2.48, payload_offset_m = [0.04, 0.02, 0.07] }},
-  {{ name = "payload-40", payload_kg = 6.61, payload_offset_m = [0.04, 0.02, 0.07] }},
-  {{ name = "friction-0.45", friction = 0.45 }},
-  {{ name = "friction-0.75", friction = 0.75 }},
-  {{ name = "slope-3", slope_deg = 3.0, slope_azimuth_deg = 45.0 }},
-  {{ name = "slope-6", slope_deg = 6.0, slope_azimuth_deg = 200.0 }},
-  {{ name = "rough-2cm", terrain = "rough", roughness_m = 0.02, terrain_wavelength_m = 2.0, terrain_seed = 5 }},
-  {{ name = "battery-92", battery_v = 11.0, battery_internal_ohm = 0.015 }},
-]
-""" + "".join(f"""
-[[faults]]
-location = "{loc}"
-magnitudes = [{a}]
-onsets_s = [40.0]
-""" for loc, a in _COND_FAULTS.items())
+def default_part(campaign: str, name: str) -> str:
+    """The bundled campaign ``campaign``'s runs with ``default`` sensors, as a spec of its own
+    named ``name``: its text with the noise axis cut to ``default`` and its routes' paths made
+    absolute (the spec is written to OUT/specs/)."""
+    text = (CAMPAIGNS / f"{campaign}.toml").read_text()
+    text, n = re.subn(r'(?m)^noise = \[.*\]$', 'noise = ["default"]', text)
+    if n != 1 or '"default"' not in (CAMPAIGNS / f"{campaign}.toml").read_text():
+        raise SystemExit(f"{campaign}.toml: no noise axis holding default")
+    text = re.sub(r'(?m)^name = ".*"$', f'name = "{name}"', text)
+    return text.replace('"routes/', f'"{ROUTES}/')
+
 
 QUICK_TRAIN = f"""
 name = "quick-train"
@@ -167,13 +141,16 @@ def _pct(x: float) -> str:
     return f"{100 * x:.0f}"
 
 
-def table(folder: Path, title: str) -> list[str]:
-    """The comparison table of one scored campaign folder (from its ledger: nothing simulated)."""
+def table(folders: Path | Sequence[Path], title: str) -> list[str]:
+    """The comparison table of scored campaign folders, pooled (from their ledgers: nothing
+    simulated)."""
     from mujoco_rover.campaign.ledger import Ledger
     from mujoco_rover.campaign.metrics import group_metrics
     from mujoco_rover.campaign.outcome import correct, detected, n_alarms
-    with Ledger.open_existing(folder) as led:
-        rows = [r for r in led.rows() if r["status"] == "done" and r["score"]]
+    rows = []
+    for folder in [folders] if isinstance(folders, Path) else folders:
+        with Ledger.open_existing(folder) as led:
+            rows += [r for r in led.rows() if r["status"] == "done" and r["score"]]
     faulty = [r for r in rows if r["location"] is not None]
     nominal = [r for r in rows if r["location"] is None]
     hours = sum(float(r["duration_s"]) for r in nominal) / 3600.0
@@ -223,17 +200,23 @@ def main(argv=None) -> int:
         return 0
     out = a.out
     (out / "specs").mkdir(parents=True, exist_ok=True)
-    specs = {"train": TRAIN_SPEC, "flat": FLAT_SPEC, "conditions": CONDITIONS_SPEC}
+    specs = {"train": TRAIN_SPEC,
+             "flat-faults": default_part("held-out-faults", "datadriven-flat-faults"),
+             "flat-nominal": default_part("nominal-held-out-default", "datadriven-flat-nominal"),
+             "conditions": default_part("conditions-held-out", "datadriven-conditions")}
     for name, text in specs.items():
         (out / "specs" / f"{name}.toml").write_text(text.lstrip())
-    # kept: both scored campaigns train on it, from its folders (else simulated again twice)
+    # kept: every scored campaign trains on it, from its folders (else simulated again each time)
     _campaign(out / "specs" / "train.toml", out / "train", a.workers, keep=True)
-    for name, title in (("flat", "flat ground, nominal payload (held-out routes)"),
-                        ("conditions", "held-out conditions")):
+    for name, parts, title in (
+            ("flat", ("flat-faults", "flat-nominal"),
+             "flat ground, nominal payload (held-out routes and seeds)"),
+            ("conditions", ("conditions",), "held-out conditions")):
         if a.only and a.only != name:
             continue
-        _campaign(out / "specs" / f"{name}.toml", out / name, a.workers, out / "train")
-        print("\n".join(table(out / name, title)) + "\n", flush=True)
+        for part in parts:
+            _campaign(out / "specs" / f"{part}.toml", out / part, a.workers, out / "train")
+        print("\n".join(table([out / p for p in parts], title)) + "\n", flush=True)
     return 0
 
 
