@@ -348,6 +348,102 @@ def last_reset(side: np.ndarray, k: int, k0: int = 0) -> int:
     return int(k0 + zero[-1]) if len(zero) else k0 - 1
 
 
+@dataclass(frozen=True)
+class Statistic:
+    """What the detector tested for one residual: the series it compared with its threshold,
+    exactly as the decision read it (:func:`statistics`, which :func:`evaluate` itself calls).
+
+    Attributes
+    ----------
+    residual : str
+    kind : str
+        ``"cusum"``: ``value`` is the two-sided CUSUM of the normalised detection signal
+        (:func:`cusum`), in spread-ticks, and the residual fires at the first tick where it is
+        greater than ``threshold``. ``"dropout"``: ``value`` is how long the residual has been
+        missing (NaN) up to each tick, s, and the channel is declared stopped at the first tick
+        (from the warm-up) where it has been missing for ``threshold`` = the persistence
+        :data:`DROPOUT_S` (rounded to ticks), inclusive.
+    value : ndarray (N,)
+        The statistic per tick, in ``unit``.
+    threshold : float
+        The line it is tested against, in ``unit``.
+    unit : str
+        ``"spread-ticks"`` (cusum) or ``"s"`` (dropout).
+    fired_s : float or None
+        The first tick it fired (None: never), s.
+    start_s : float
+        The first tick the test is evaluated at (the warm-up, or a later evaluation's start), s.
+    signal : ndarray (N,) or None
+        cusum: the detection signal the CUSUM normalises, in the residual's own unit
+        (:func:`detection_signals`: the trailing mean; the pose residuals over the bounded
+        horizon, the position ones anchored to the measured heading).
+    upper, lower : ndarray (N,) or None
+        cusum: the two sides, ``value`` being their maximum.
+    side : str or None
+        cusum: ``"upper"`` or ``"lower"``, the side that fired.
+    z : ndarray (N,) or None
+        cusum: the normalised signal (spreads), what the isolation reads.
+    """
+
+    residual: str
+    kind: str
+    value: np.ndarray
+    threshold: float
+    unit: str
+    fired_s: float | None
+    start_s: float
+    signal: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    lower: np.ndarray | None = None
+    side: str | None = None
+    z: np.ndarray | None = None
+    #: the ticks of ``start_s`` and ``fired_s`` (None: never fired)
+    start_k: int = 0
+    fired_k: int | None = None
+
+    def over(self) -> np.ndarray:
+        """Per tick, whether the statistic is beyond its line by the test's own rule (from
+        ``start_s``): the residual fires at the first such tick."""
+        out = (self.value >= self.threshold) if self.kind == "dropout" else \
+            (self.value > self.threshold)
+        out[:self.start_k] = False
+        return out
+
+
+def statistics(columns: Mapping[str, np.ndarray], t: np.ndarray,
+               thresholds: Mapping[str, float], *, monitored: Sequence[str] = RESIDUALS,
+               normalisation: Normalisation | None = None,
+               extra: Mapping[str, np.ndarray] | None = None,
+               start_s: float | None = None) -> dict[str, Statistic]:
+    """Per monitored residual, the CUSUM statistic the detector tests against its threshold
+    (:class:`Statistic`, kind ``"cusum"``): the detection signal (:func:`detection_signals`),
+    normalised per context (:func:`normalised_signals`), accumulated from the warm-up (or
+    ``start_s``, if later) by :func:`cusum` with the residual's drift. :func:`evaluate` decides
+    on these very arrays, so a figure that draws them draws the decision."""
+    dt = float(t[1] - t[0])
+    k0 = int(round(WARMUP_S / dt))
+    if start_s is not None:
+        k0 = max(k0, int(np.searchsorted(t, start_s - 1e-9 * dt)))
+    monitored = tuple(n for n in RESIDUALS if n in monitored)
+    norm = normalisation or IDENTITY
+    sig = detection_signals(columns, dt, monitored, extra)
+    ctx = context_index(extra, len(t), dt)
+    out = {}
+    for n in monitored:
+        z = norm.normalise(n, sig[n], ctx)
+        gp, gm = cusum(z, k0, norm.drift(n, ctx))
+        g = np.maximum(gp, gm)
+        th = float(thresholds[n])
+        over = np.flatnonzero(g > th)
+        k = int(over[0]) if len(over) else None
+        out[n] = Statistic(n, "cusum", g, th, "spread-ticks",
+                           None if k is None else float(t[k]), float(t[min(k0, len(t) - 1)]),
+                           signal=sig[n], upper=gp, lower=gm,
+                           side=None if k is None else ("upper" if gp[k] >= gm[k] else "lower"),
+                           z=z, start_k=min(k0, len(t) - 1), fired_k=k)
+    return out
+
+
 def cusum_envelopes(columns: Mapping[str, np.ndarray], t: np.ndarray,
                     normalisation: Normalisation | None,
                     extra: Mapping[str, np.ndarray] | None = None,
@@ -415,6 +511,12 @@ class Evaluation:
     #: the verdict leaves the rover blind in a channel (a measurement no motion explains:
     #: :func:`_implausible`): no later fault is looked for (:mod:`analytic_model.detect`)
     blind: bool = False
+    #: per residual it watched, the statistic it tested and its threshold (:func:`statistics`):
+    #: what a figure draws as the decision
+    statistics: dict[str, "Statistic"] = field(default_factory=dict)
+    #: per residual that went missing (NaN) after the start, how long it had been missing
+    #: against :data:`DROPOUT_S` (:func:`dropout_statistics`)
+    missing: dict[str, "Statistic"] = field(default_factory=dict)
 
     @property
     def alarm(self) -> bool:
@@ -754,21 +856,22 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         k0 = max(k0, int(np.searchsorted(t, start_s - 1e-9 * dt)))
     n_persist = max(1, int(round(PERSISTENCE_S / dt)))
     monitored = tuple(n for n in RESIDUALS if n in monitored)
-    z, drift = normalised_signals(columns, t, normalisation, extra, monitored, with_drift=True)
+    stats = statistics(columns, t, thresholds, monitored=monitored, normalisation=normalisation,
+                       extra=extra, start_s=start_s)
+    z = {n: s.z for n, s in stats.items()}
     fired: dict[str, float | None] = {}
     fired_k: dict[str, int] = {}
     reset_k: dict[str, int] = {}
-    for n in monitored:
-        gp, gm = cusum(z[n], k0, drift[n])
-        over = np.flatnonzero(np.maximum(gp, gm) > thresholds[n])
-        k = int(over[0]) if len(over) else None
-        fired[n] = None if k is None else float(t[k])
+    for n, st in stats.items():
+        k = st.fired_k
+        fired[n] = st.fired_s
         if k is not None:
             fired_k[n] = k
-            reset_k[n] = last_reset(gp if gp[k] >= gm[k] else gm, k, k0)
+            reset_k[n] = last_reset(st.upper if st.side == "upper" else st.lower, k, k0)
     ev = Evaluation(fired_s=fired, thresholds=dict(thresholds), first_alarm_s=None,
-                    watched=monitored)
+                    watched=monitored, statistics=stats)
     drops = dropouts(columns, monitored, k0, dt)
+    ev.missing = dropout_statistics(columns, monitored, t, start_s=start_s)
     if drops and (not fired_k or drops[0][1] <= min(fired_k.values())):
         # A channel stopped before any residual fired (or the residuals fire because the rover
         # drives on blind in it): the verdict is the dropout, decided once the persistence has
@@ -984,21 +1087,51 @@ def dropouts(columns: Mapping[str, np.ndarray], monitored: Sequence[str], k0: in
     """
     n_drop = max(1, int(round(DROPOUT_S / dt)))
     out = []
+    for n, (run, last_ok) in _missing_runs(columns, monitored).items():
+        hit = np.flatnonzero((run >= n_drop) & (np.arange(len(run)) >= k0))
+        if len(hit):
+            k = int(hit[0])
+            out.append((n, int(last_ok[k]) + 1, k))
+    return sorted(out, key=lambda x: x[2])
+
+
+def _missing_runs(columns: Mapping[str, np.ndarray],
+                  monitored: Sequence[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per residual a stop is read on (:func:`dropouts`), the run length of NaN ending at each
+    tick (ticks) and the last tick before it that was not NaN (-1: none)."""
     names = [n for n in POSE_RESIDUALS + VELOCITY_RESIDUALS if n in monitored]
     masks = {n: np.isnan(np.asarray(columns[n], dtype=float)) for n in names}
     if not names and all(n in monitored for n in INPUT_RESIDUALS):
         masks = {"r_u.left": np.isnan(np.asarray(columns["r_u.left"], dtype=float))
                  & np.isnan(np.asarray(columns["r_u.right"], dtype=float))}
+    out = {}
     for n, miss in masks.items():
-        # run length of NaN ending at each tick
         idx = np.arange(len(miss))
         last_ok = np.maximum.accumulate(np.where(~miss, idx, -1))
-        run = idx - last_ok
-        hit = np.flatnonzero((run >= n_drop) & (idx >= k0))
-        if len(hit):
-            k = int(hit[0])
-            out.append((n, int(last_ok[k]) + 1, k))
-    return sorted(out, key=lambda x: x[2])
+        out[n] = (idx - last_ok, last_ok)
+    return out
+
+
+def dropout_statistics(columns: Mapping[str, np.ndarray], monitored: Sequence[str],
+                       t: np.ndarray, start_s: float | None = None) -> dict[str, Statistic]:
+    """Per residual a stop is read on that is missing (NaN) for at least :data:`DROPOUT_S`
+    somewhere from the warm-up (or ``start_s``) on, the :class:`Statistic` of kind ``"dropout"``
+    that :func:`dropouts` tests: how long it has been missing at each tick, s, against the
+    persistence (rounded to ticks)."""
+    dt = float(t[1] - t[0])
+    k0 = int(round(WARMUP_S / dt))
+    if start_s is not None:
+        k0 = max(k0, int(np.searchsorted(t, start_s - 1e-9 * dt)))
+    n_drop = max(1, int(round(DROPOUT_S / dt)))
+    out = {}
+    for n, (run, _) in _missing_runs(columns, monitored).items():
+        hit = np.flatnonzero((run >= n_drop) & (np.arange(len(run)) >= k0))
+        if not len(hit):
+            continue
+        k = int(hit[0])
+        out[n] = Statistic(n, "dropout", run * dt, n_drop * dt, "s", float(t[k]),
+                           float(t[min(k0, len(t) - 1)]), start_k=min(k0, len(t) - 1), fired_k=k)
+    return out
 
 
 #: Kind ``stuck`` where the detector reads the measurement itself (``extra["y.<c>"]``): at

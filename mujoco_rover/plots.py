@@ -192,7 +192,7 @@ _UNITS = {"x": "m", "y": "m", "psi": "rad", "u": "m/s", "v": "m/s", "r": "rad/s"
 
 
 #: Height of one panel row and of the key's row in the residual figures, inches.
-_ROW_IN, _KEY_ROW_IN = 2.3, 0.85
+_ROW_IN, _KEY_ROW_IN = 3.2, 0.85
 
 
 def _paper_and_detector(plt, nrow: int, paper_width: float, extra: list[str]):
@@ -260,8 +260,7 @@ def _title_others(view, extra: list[str], family: str) -> str:
 def _finish_extra(axes, view, extra: list[str], extra_axes, key_ax, section, out: dict) -> None:
     """The lower section: the detector's view of each ``extra`` residual, its key, its title."""
     for ax, n in zip(extra_axes, extra):
-        out[n] = _detector_panel(ax, view, n)
-        ax.set_xlabel("time (s)")
+        out[n] = _detector_panel(ax, view, n, xlabel=True)
     if extra:   # the last paper panel keeps its time axis labels above the added section
         for ax in axes[-1]:
             ax.tick_params(labelbottom=True)
@@ -274,7 +273,7 @@ def _finish_extra(axes, view, extra: list[str], extra_axes, key_ax, section, out
                      + "; ".join(parts) if parts else "key to the detector's view (right)",
                      fontsize=10, x=0.01, ha="left")
     _detector_key(key_ax, view.warm, faults=view.faults, later=bool(view.later),
-                  ncol=2 if len(extra) % 2 else 4)
+                  ncol=2 if len(extra) % 2 else 4, missing=bool(view.stages[0].missing))
 
 
 def plot_output_residuals(result: RunResult, path: Path,
@@ -322,7 +321,8 @@ def plot_output_residuals(result: RunResult, path: Path,
         ax.grid(alpha=0.3)
     if view is not None:
         for i, c in enumerate(channels):
-            out[f"r_y.{c}"] = _detector_panel(axes[i, 1], view, f"r_y.{c}")
+            out[f"r_y.{c}"] = _detector_panel(axes[i, 1], view, f"r_y.{c}",
+                                               xlabel=i == len(channels) - 1)
         _finish_extra(axes, view, extra, extra_axes, key_ax, section, out)
         axes[0, 0].set_title("the paper's residuals", fontsize=9, loc="left")
     for ax in axes[-1]:
@@ -375,7 +375,7 @@ def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0,
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
         if view is not None:
-            out[f"r_u.{side}"] = _detector_panel(grid[i, 1], view, f"r_u.{side}")
+            out[f"r_u.{side}"] = _detector_panel(grid[i, 1], view, f"r_u.{side}", xlabel=i == 1)
     if view is not None:
         _finish_extra(grid, view, extra, extra_axes, key_ax, section, out)
         grid[0, 0].set_title("the paper's residuals", fontsize=9, loc="left")
@@ -393,71 +393,133 @@ def plot_input_residuals(result: RunResult, path: Path, window_s: float = 1.0,
 
 @dataclass(frozen=True)
 class DetectorAxis:
-    """What :func:`plot_detector` drew on one residual's axes (read back from its artists).
+    """What a detector panel drew for one residual (read back from its artists).
+
+    A panel is two stacked axes: above, the residual in its own unit; below, the statistic the
+    detector tests, in the statistic's unit, against its threshold.
 
     Attributes
     ----------
     residual : str
         The residual, e.g. ``"r_y.u"``.
     smoothed : ndarray
-        The y data of the drawn smoothed trace (the detector's trailing mean), residual units.
+        The y data of the detection signal drawn above (the trailing mean the CUSUM normalises;
+        the pose residuals over the bounded horizon), residual units.
+    statistic_t, statistic : ndarray
+        The x (s) and y data of the statistic drawn below (the CUSUM the detector tests,
+        :class:`analytic_model.evaluation.Statistic`).
+    unit : str
+        The statistic's unit (``"spread-ticks"``).
     threshold_lines : tuple of float
-        y of the horizontal threshold lines (``-threshold, +threshold``), residual units.
+        y of the threshold line(s) on the statistic's axes, statistic units (one line: the CUSUM
+        is the larger of its two sides, never negative).
     onset_lines : tuple of float
         x of the injected-onset lines, s.
     alarm_line : float or None
         x of the alarm line, s (None: no alarm drawn).
     fired_s : float or None
-        x of the fired marker on the smoothed trace, s (None: not marked as fired).
+        x of the fired marker on the statistic, s (None: not marked as fired).
     fired_value : float or None
-        y of that marker, residual units.
+        y of that marker, statistic units.
     later_lines : tuple of float
         x of the later-alarm lines (``isolation.later``), s.
+    later : tuple of (ndarray, ndarray)
+        x and y data of each later watch's statistic of this residual (after a finding), from
+        that watch's start.
+    missing : tuple of (ndarray, ndarray, float, float) or None
+        Where the residual went missing: x, y of how long (s), the dropout persistence line (s)
+        and x of the marker where the channel was declared stopped.
     """
 
     residual: str
     smoothed: np.ndarray
+    statistic_t: np.ndarray
+    statistic: np.ndarray
+    unit: str
     threshold_lines: tuple[float, ...]
     onset_lines: tuple[float, ...]
     alarm_line: float | None
     fired_s: float | None
     fired_value: float | None
     later_lines: tuple[float, ...] = ()
+    later: tuple = ()
+    missing: tuple | None = None
 
 
 def _gid_x(ax, gid: str) -> list[float]:
     return [float(np.asarray(a.get_xdata())[0]) for a in ax.lines if a.get_gid() == gid]
 
 
-def _describe(ax, name: str) -> DetectorAxis:
-    lines = {gid: [a for a in ax.lines if a.get_gid() == gid]
-             for gid in ("smoothed", "threshold", "onset", "alarm", "fired")}
-    alarm, fired = _gid_x(ax, "alarm"), _gid_x(ax, "fired")
+def _describe(top, bottom, twin, name: str, unit: str) -> DetectorAxis:
+    def lines(ax, gid):
+        return [a for a in (ax.lines if ax is not None else ()) if a.get_gid() == gid]
+    alarm, fired = _gid_x(bottom, "alarm"), _gid_x(bottom, "fired")
+    (stat,) = lines(bottom, "statistic")
+    missing = None
+    if twin is not None:
+        (m,) = lines(twin, "missing")
+        (mth,) = lines(twin, "dropout_threshold")
+        missing = (np.asarray(m.get_xdata(), float), np.asarray(m.get_ydata(), float),
+                   float(np.asarray(mth.get_ydata())[0]), _gid_x(twin, "dropped")[0])
     return DetectorAxis(
         residual=name,
-        smoothed=np.asarray(lines["smoothed"][0].get_ydata(), dtype=float),
+        smoothed=np.asarray(lines(top, "smoothed")[0].get_ydata(), dtype=float),
+        statistic_t=np.asarray(stat.get_xdata(), dtype=float),
+        statistic=np.asarray(stat.get_ydata(), dtype=float),
+        unit=unit,
         threshold_lines=tuple(sorted(float(np.asarray(a.get_ydata())[0])
-                                     for a in lines["threshold"])),
-        onset_lines=tuple(_gid_x(ax, "onset")),
+                                     for a in lines(bottom, "threshold"))),
+        onset_lines=tuple(_gid_x(bottom, "onset")),
         alarm_line=alarm[0] if alarm else None,
         fired_s=fired[0] if fired else None,
-        fired_value=(float(np.asarray(lines["fired"][0].get_ydata())[0]) if fired else None),
-        later_lines=tuple(_gid_x(ax, "later_alarm")))
+        fired_value=(float(np.asarray(lines(bottom, "fired")[0].get_ydata())[0])
+                     if fired else None),
+        later_lines=tuple(_gid_x(bottom, "later_alarm")),
+        later=tuple((np.asarray(a.get_xdata(), float), np.asarray(a.get_ydata(), float))
+                    for a in lines(bottom, "statistic_later")),
+        missing=missing)
 
 
 #: Residual units (the detector's names).
 _RES_UNITS = {"r_u.left": "V", "r_u.right": "V", **{f"r_y.{c}": u for c, u in _UNITS.items()}}
 
 
+class DiagnosisMismatch(ValueError):
+    """The diagnosis given does not come from this run's residuals: the statistics the detector
+    tests do not fire where ``diagnosis.json`` says (one line)."""
+
+
+def decision_stages(columns, t, diagnosis: dict, extra) -> list:
+    """The ``combined`` detector's statistics of a run (:meth:`analytic_model.detect.
+    ResidualDetector.statistics`) with the thresholds of its ``diagnosis.json``, checked against
+    it: each residual's statistic fires at its ``fired_s`` there, and the first watch alarms at
+    ``alarm.first_s``. Raises :class:`DiagnosisMismatch` where not (the figure would show a
+    decision other than the one recorded). Shared by the figures, ``examples/plot_residuals.py``
+    and the video's chart."""
+    from analytic_model.detect import combined
+    res = diagnosis["residuals"]
+    stages = combined.statistics(columns, t, {n: float(v["threshold"]) for n, v in res.items()},
+                                 extra=extra)
+    for n, v in res.items():
+        st = stages[0].statistics.get(n)
+        got = None if st is None else st.fired_s
+        want = v.get("fired_s")
+        if (got is None) != (want is None) or (got is not None and abs(got - want) > 1e-6):
+            raise DiagnosisMismatch(f"diagnosis.json says {n} fired at {want} s, its statistic "
+                                    f"recomputed from the residuals fires at {got} s: the "
+                                    f"diagnosis is not this run's")
+    return stages
+
+
 @dataclass(frozen=True)
 class _DetectorView:
-    """What every detector panel of one run needs: the residuals, their smoothed traces (the
-    detector's own), thresholds, firing times, onsets, alarm, warm-up."""
+    """What every detector panel of one run needs: the residuals, the statistics the detector
+    tested (:func:`decision_stages`), firing times, onsets, alarm, warm-up."""
 
     t: np.ndarray
     dt: float
     raw: dict
-    smooth: dict
+    stages: list
     residuals: dict
     onsets: tuple
     alarm: float | None
@@ -469,10 +531,14 @@ class _DetectorView:
     @classmethod
     def of(cls, result: RunResult, diagnosis: dict) -> "_DetectorView":
         from analytic_model import evaluation
+
+        from . import output
         t = result.t
         dt = float(t[1] - t[0])
         raw = {n: np.asarray(result.extra[n], dtype=float) for n in evaluation.RESIDUALS}
-        return cls(t=t, dt=dt, raw=raw, smooth=evaluation.smoothed(raw, dt),
+        stages = decision_stages(output.detector_columns(result), t, diagnosis,
+                                 output.detector_extra(result))
+        return cls(t=t, dt=dt, raw=raw, stages=stages,
                    residuals=diagnosis["residuals"],
                    onsets=tuple(f["onset_s"] for f in diagnosis["faults_injected"]),
                    alarm=diagnosis["alarm"]["first_s"] if diagnosis["alarm"]["raised"] else None,
@@ -490,74 +556,145 @@ class _DetectorView:
                 if v["fired_s"] is not None and abs(v["fired_s"] - self.alarm) < 1e-9]
 
 
-def _detector_panel(ax, view: _DetectorView, n: str) -> DetectorAxis:
-    """Draw residual ``n`` as the detector sees it on ``ax``: per-tick value (faint), smoothed
-    trace, +-threshold band, warm-up, onsets, alarm, and a marker where it fired."""
-    from analytic_model import evaluation
+#: The statistic's axes show it from 0 to this many times its threshold (a fault drives the
+#: CUSUM to thousands of spread-ticks, which would flatten the crossing to a pixel); beyond it
+#: the trace is clipped and the panel notes its peak.
+STAT_SPAN = 2.5
+
+
+def json_time(v):
+    """A time as diagnosis.json writes it (:func:`analytic_model.detect.detectors.json_time`)."""
+    from analytic_model.detect.detectors import json_time as jt
+    return jt(v)
+
+
+def _split(ax):
+    """Replace the axes ``ax`` by two stacked axes in its cell (residual above, statistic
+    below); returns them."""
+    parent = ax.get_figure()
+    gs = ax.get_subplotspec().subgridspec(2, 1, hspace=0.0, height_ratios=[1.0, 1.0])
+    ax.remove()
+    top = parent.add_subplot(gs[0])
+    bottom = parent.add_subplot(gs[1], sharex=top)
+    top.tick_params(labelbottom=False)
+    return top, bottom
+
+
+def _detector_panel(ax, view: _DetectorView, n: str, xlabel: bool = False) -> DetectorAxis:
+    """Draw residual ``n`` as the detector decides on it, in ``ax``'s cell, as two stacked
+    axes: above, in the residual's unit, the per-tick value (faint) and the detection signal the
+    detector normalises (its trailing mean; a pose residual over the bounded horizon); below,
+    the statistic it tests (the CUSUM, spread-ticks) against its threshold line, with a marker
+    where it first passed it (``fired_s``), a later watch's statistic after a finding, and where
+    the channel went missing how long, against the dropout persistence. Both carry the warm-up,
+    the fault spans, onsets and alarms."""
     t, dt, alarm, warm = view.t, view.dt, view.alarm, view.warm
+    top, bottom = _split(ax)
+    st = view.stages[0].statistics[n]
+    fired = view.residuals[n]["fired_s"]        # st.fired_s as diagnosis.json holds it
     settled = t >= warm
-    # the band in the residual's unit: the level that fires within 1 s (the CUSUM threshold
-    # itself is in spread-ticks)
-    th = float(view.residuals[n].get("level", view.residuals[n]["threshold"]))
-    s, raw = view.smooth[n], view.raw[n]
-    fired = view.residuals[n]["fired_s"]
-    # Scale to the decision: the band and the smoothed trace after the warm-up (the per-tick
-    # values, GENISA's start-up volts and the turn spikes, would flatten it; they are clipped).
-    peak = float(np.nanmax(np.abs(s[settled]))) if settled.any() else 0.0
-    lim = 1.15 * max(1.5 * th, peak)
-    ax.axvspan(0.0, warm, color="0.85", alpha=0.5, lw=0, zorder=0)
-    ax.axhspan(-th, th, color="C2", alpha=0.10, lw=0, zorder=0)
-    for v in (-th, th):
-        ax.axhline(v, color="C2", lw=1.0, ls="--", gid="threshold")
-    ax.plot(t, raw, color="0.55", lw=0.4, alpha=0.5, label="per tick")
-    ax.plot(t, s, color="C0", lw=1.4, gid="smoothed",
-            label=f"{evaluation.WINDOW_S[n]:g} s trailing mean (detector)")
-    shade_faults(ax, view.faults, float(t[-1]) + dt, legend=False)
-    # The onset over the alarm line: an alarm a fraction of a second after the onset (a
-    # pixel at this scale) would hide it otherwise.
-    if alarm is not None:
-        ax.axvline(alarm, color="red", lw=1.3, gid="alarm", zorder=3)
-    for a in view.later:
-        ax.axvline(a, color="red", lw=1.1, ls=":", gid="later_alarm", zorder=3)
-    for o in view.onsets:
-        ax.axvline(o, color="C1", lw=1.1, ls="--", gid="onset", zorder=4)
+    sig, raw = st.signal, view.raw[n]
     unit = _RES_UNITS[n]
+    # the residual's axes scaled to the detection signal after the warm-up (the per-tick
+    # values, GENISA's start-up volts and the turn spikes, would flatten it: clipped)
+    peak = float(np.nanmax(np.abs(sig[settled]))) if settled.any() else 0.0
+    lim = 1.15 * peak if peak > 0 else 1.0
+    top.plot(t, raw, color="0.55", lw=0.4, alpha=0.5, label="per tick")
+    what = "bounded-horizon trailing mean" if n in ("r_y.x", "r_y.y", "r_y.psi") \
+        else "trailing mean"
+    top.plot(t, sig, color="C0", lw=1.2, gid="smoothed",
+             label=f"{view.residuals[n]['window_s']:g} s {what} (detector's input)")
+    top.axhline(0.0, color="0.4", lw=0.6)
+    top.set_ylim(-lim, lim)
+    top.set_ylabel(f"{n} ({unit})", fontsize=7)
+    # the statistic and its threshold line
+    th = st.threshold
+    hi = STAT_SPAN * th
+    bottom.plot(t, st.value, color="C2", lw=1.2, gid="statistic", label="CUSUM statistic")
+    bottom.axhline(th, color="k", lw=1.0, ls="--", gid="threshold", label=f"threshold {th:.4g}")
+    for stage in view.stages[1:]:
+        later = stage.statistics.get(n)
+        if later is not None:
+            k = later.start_k
+            bottom.plot(t[k:], later.value[k:], color="C4", lw=1.0, ls="-.",
+                        gid="statistic_later", label="later watch's CUSUM")
+    peak_g = float(np.max(st.value)) if len(st.value) else 0.0
+    if peak_g > hi:
+        bottom.text(0.995, 0.96, f"peak {peak_g:.3g}, clipped", transform=bottom.transAxes,
+                    ha="right", va="top", fontsize=6.5, color="0.3")
+    bottom.set_ylim(0.0, hi)
+    bottom.set_ylabel(f"CUSUM ({st.unit})", fontsize=7)
+    twin = None
+    miss = view.stages[0].missing.get(n)
+    if miss is not None:
+        twin = bottom.twinx()
+        twin.plot(t, miss.value, color="C5", lw=1.0, gid="missing", label="missing for (s)")
+        twin.axhline(miss.threshold, color="C5", lw=1.0, ls=":", gid="dropout_threshold")
+        # its line at a quarter of the height, clear of the CUSUM's threshold (at 1 / STAT_SPAN)
+        twin.set_ylim(0.0, 4.0 * miss.threshold)
+        twin.plot([json_time(miss.fired_s)], [miss.value[miss.fired_k]], "s", ms=6, mfc="C5", mec="k",
+                  mew=0.8, zorder=5, gid="dropped")
+        twin.set_ylabel("missing (s)", fontsize=7, color="C5")
+        twin.tick_params(labelsize=6)
+    for a in (top, bottom):
+        a.axvspan(0.0, warm, color="0.85", alpha=0.5, lw=0, zorder=0)
+        shade_faults(a, view.faults, float(t[-1]) + dt, legend=False)
+        # The onset over the alarm line: an alarm a fraction of a second after the onset (a
+        # pixel at this scale) would hide it otherwise.
+        if alarm is not None:
+            a.axvline(alarm, color="red", lw=1.3, gid="alarm", zorder=3)
+        for x in view.later:
+            a.axvline(x, color="red", lw=1.1, ls=":", gid="later_alarm", zorder=3)
+        for o in view.onsets:
+            a.axvline(o, color="C1", lw=1.1, ls="--", gid="onset", zorder=4)
+        a.tick_params(labelsize=7)
+        a.grid(alpha=0.3)
+        a.set_xlim(float(t[0]), float(t[-1]))
+    if xlabel:
+        bottom.set_xlabel("time (s)")
     if fired is not None:
-        k = min(int(round(fired / dt)), len(t) - 1)
-        ax.plot([fired], [np.clip(s[k], -lim, lim)], "o", ms=7, mfc="red", mec="k",
-                mew=0.8, zorder=5, gid="fired", label="fired")
+        ax_f = bottom
+        ax_f.plot([fired], [min(st.value[st.fired_k], hi)], "o", ms=7, mfc="red", mec="k",
+                  mew=0.8, zorder=5, gid="fired", label="fired")
         why = " - raised the alarm" if n in view.alarm_residuals() else ""
-        ax.set_title(f"{n}: FIRED at {fired:.2f} s{why}", fontsize=9, loc="left",
-                     color="red", fontweight="bold")
+        top.set_title(f"{n}: FIRED at {fired:.2f} s{why}", fontsize=9, loc="left",
+                      color="red", fontweight="bold")
+    elif miss is not None:
+        why = " - raised the alarm" if alarm is not None and abs(miss.fired_s - alarm) < 1e-9 \
+            else ""
+        top.set_title(f"{n}: STOPPED REPORTING, declared at {miss.fired_s:.2f} s{why}",
+                      fontsize=9, loc="left", color="C5", fontweight="bold")
     else:
-        ax.set_title(f"{n}: not fired (threshold {th:.3g} {unit})", fontsize=9, loc="left",
-                     color="0.3")
-    ax.set_ylim(-lim, lim)
-    ax.set_ylabel(f"{n} ({unit})", fontsize=8)
-    ax.tick_params(labelsize=7)
-    ax.grid(alpha=0.3)
-    return _describe(ax, n)
+        top.set_title(f"{n}: not fired (peak {peak_g:.3g} of {th:.4g} {st.unit})", fontsize=9,
+                      loc="left", color="0.3")
+    return _describe(top, bottom, twin, n, st.unit)
 
 
 def _detector_key(ax, warm: float, fontsize: float = 8.5, faults=(), later: bool = False,
-                  ncol: int = 1) -> None:
+                  ncol: int = 1, missing: bool = False) -> None:
     """The detector panels' key on an empty axes: one proxy artist per mark."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
     ax.axis("off")
     handles = [
-        Line2D([], [], color="0.55", lw=0.6, label="per-tick residual"),
+        Line2D([], [], color="0.55", lw=0.6, label="per-tick residual (upper axes, its unit)"),
         Line2D([], [], color="C0", lw=1.4, label="trailing mean (the detector's input)"),
-        Patch(color="C2", alpha=0.25, label="+-threshold band"),
+        Line2D([], [], color="C2", lw=1.4,
+               label="CUSUM statistic the detector tests\n(lower axes, spread-ticks)"),
+        Line2D([], [], color="k", lw=1.0, ls="--", label="its threshold"),
         Patch(color="0.8", label=f"warm-up, ignored (< {warm:g} s)"),
         Line2D([], [], color="C1", lw=1.1, ls="--", label="injected fault onset"),
         *[Patch(color=_SPAN_COLOURS[i % len(_SPAN_COLOURS)], alpha=0.3,
                 label=f"active: {fault_label(f)}") for i, f in enumerate(faults)],
         Line2D([], [], color="red", lw=1.3, label="alarm (first residual fired)"),
-        *([Line2D([], [], color="red", lw=1.1, ls=":",
-                  label="later alarm (after a finding)")] if later else []),
+        *([Line2D([], [], color="red", lw=1.1, ls=":", label="later alarm (after a finding)"),
+           Line2D([], [], color="C4", lw=1.0, ls="-.",
+                  label="later watch's CUSUM (from its start)")] if later else []),
         Line2D([], [], color="red", marker="o", mec="k", ls="", ms=7,
-               label="residual fired (beyond threshold\nfor the persistence time)")]
+               label="fired: the statistic first\npasses its threshold"),
+        *([Line2D([], [], color="C5", marker="s", mec="k", ms=6, lw=1.0,
+                  label="missing for (s, right axis): stopped\nat the dotted line "
+                        "(dropout persistence)")] if missing else [])]
     ax.legend(handles=handles, loc="center", fontsize=fontsize, frameon=False, ncol=ncol)
 
 
@@ -594,13 +731,14 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
     # Rows as the detector groups them: input residuals (and the key), velocity, pose.
     rows = (evaluation.INPUT_RESIDUALS, evaluation.VELOCITY_RESIDUALS, evaluation.POSE_RESIDUALS)
     ncol = max(len(r) for r in rows)
-    fig, grid = plt.subplots(len(rows), ncol, figsize=(14, 8.2), dpi=110, sharex=True,
+    fig, grid = plt.subplots(len(rows), ncol, figsize=(15, 12.0), dpi=110, sharex=True,
                              squeeze=False)
     placed = [(grid[i, j], n) for i, r in enumerate(rows) for j, n in enumerate(r)]
     spare = [grid[i, j] for i, r in enumerate(rows) for j in range(len(r), ncol)]
     out: dict[str, DetectorAxis] = {}
     for ax, n in placed:
-        out[n] = _detector_panel(ax, view, n)
+        row = next(j for j, r in enumerate(rows) if n in r)
+        out[n] = _detector_panel(ax, view, n, xlabel=row == len(rows) - 1)
     verdict = (f"alarm at {alarm:.2f} s" if alarm is not None else "no alarm")
     if diagnosis.get("diagnosis"):
         # every finding, in order of onset (a later fault: docs/detection.md, "Several faults")
@@ -611,11 +749,9 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
             + f" from {f['residual']}" for f in diagnosis["diagnosis"])
     elif alarm is not None:
         verdict += "; not isolated"
-    for ax in grid[-1]:
-        ax.set_xlabel("time (s)")
-    grid[0, 0].set_xlim(float(t[0]), float(t[-1]))
     if spare:
-        _detector_key(spare[0], warm, faults=view.faults, later=bool(view.later))
+        _detector_key(spare[0], warm, faults=view.faults, later=bool(view.later),
+                      missing=bool(view.stages[0].missing))
         for ax in spare[1:]:
             ax.set_visible(False)
     fig.suptitle(f"{result.scenario.name}: the detector's view ({_fault_note(result)}; {verdict})",

@@ -1,7 +1,8 @@
-"""The residual figures show the detector's decision (issue 19, item 2): ``plots.plot_detector``
-draws, for every monitored residual, the detector's smoothed trace, the +-threshold, the
-injected onset, the alarm instant, and marks the residuals that fired. Checked from the artists
-the figure-building code drew (``DetectorAxis``), not by comparing images.
+"""The residual figures show the detector's decision (issue 19, item 2; issue 30): ``plots.
+plot_detector`` draws, for every monitored residual, the residual in its unit (the detector's
+input signal) above the statistic the detector tests, in its unit, against its threshold line,
+the injected onset, the alarm instant, and marks where each residual fired. Checked from the
+artists the figure-building code drew (``DetectorAxis``), not by comparing images.
 
 The runs are short (12 s, the paper's input fault moved to 4 s), about 2 s each.
 """
@@ -47,28 +48,30 @@ def test_every_residual_is_drawn_with_its_threshold_onset_alarm_and_firing(input
     # This run's alarm comes from a velocity residual, which the paper's Fig. 7 (x, y) lacks.
     raised = [n for n, v in diag["residuals"].items() if v["fired_s"] == alarm]
     assert raised and all(n not in ("r_y.x", "r_y.y") for n in raised), raised
-    smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS}, r.scenario.control_period_s)
     dt = r.scenario.control_period_s
+    extra = output.detector_extra(r)
+    signal = evaluation.detection_signals(output.detector_columns(r), dt, extra=extra)
+    _, norm = calibration.detector_design(r.scenario.noise)
+    ctx = evaluation.context_index(extra, len(r.t), dt)
     for n, ax in drawn.items():
-        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
-        # the trace is the detector's own smoothed one, the band its threshold
-        np.testing.assert_array_equal(ax.smoothed, smooth[n])
-        assert ax.threshold_lines == (-th, th)
+        th = diag["residuals"][n]["threshold"]      # the CUSUM's, in spread-ticks
+        # above, the detector's input signal in the residual's unit; below, one line: the
+        # threshold of the statistic (the larger of the CUSUM's sides, never negative)
+        np.testing.assert_array_equal(ax.smoothed, signal[n])
+        assert ax.unit == "spread-ticks" and ax.threshold_lines == (th,)
+        assert ax.statistic.min() >= 0.0
         assert ax.onset_lines == (ONSET_S,)
         assert ax.alarm_line == alarm
         fired = diag["residuals"][n]["fired_s"]
         assert ax.fired_s == fired, n
         if fired is not None:
-            # the marker sits on the smoothed trace; a CUSUM grows only while the normalised
-            # residual is beyond its drift, so where it fired the trace is beyond the drift
-            # (the pose residuals are drawn as recorded, the detector reads them bounded)
+            # the marker sits on the statistic, beyond the line; a CUSUM grows only while the
+            # normalised signal is beyond its drift, so where it fired the signal drawn above
+            # is beyond the drift
             k = int(round(fired / dt))
-            assert ax.fired_value == smooth[n][k], (n, ax)
-            if n not in evaluation.POSE_RESIDUALS:
-                th_, norm = calibration.detector_design(r.scenario.noise)
-                ctx = evaluation.context_index(output.detector_extra(r), len(r.t), dt)
-                z = norm.normalise(n, smooth[n], ctx)
-                assert abs(z[k]) > norm.drift(n, ctx)[k], (n, z[k])
+            assert ax.fired_value == ax.statistic[k] > th, (n, ax.fired_value)
+            z = norm.normalise(n, signal[n], ctx)
+            assert abs(z[k]) > norm.drift(n, ctx)[k], (n, z[k])
     for n in raised:
         assert drawn[n].fired_s == alarm
     # The run fires several residuals (input, velocity): each is marked, the others are not.
@@ -82,8 +85,92 @@ def test_fault_free_run_draws_no_alarm_and_no_firing(fault_free):
     assert set(drawn) == set(evaluation.RESIDUALS)
     for n, ax in drawn.items():
         assert ax.alarm_line is None and ax.fired_s is None and ax.onset_lines == ()
-        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
-        assert ax.threshold_lines == (-th, th)
+        assert ax.threshold_lines == (diag["residuals"][n]["threshold"],)
+        assert (ax.statistic <= diag["residuals"][n]["threshold"]).all()
+
+
+def _first_crossing(ax: plots.DetectorAxis) -> float | None:
+    """Where the drawn statistic first passes the drawn threshold line (the CUSUM fires where
+    it is greater), s, read from the artists' data alone."""
+    (th,) = ax.threshold_lines
+    over = np.flatnonzero(ax.statistic > th)
+    return None if not len(over) else round(float(ax.statistic_t[over[0]]), 9)
+
+
+#: Issue 30's cases, with the default sensors: an input fault, a sensor fault, a fault-free run,
+#: a later fault after a first finding (the later watch's statistic), a sensor that stops.
+DEFAULT_CASES = {"input": ["input.left=-1@4"], "sensor": ["sensor.x=-1@6"], "free": [],
+                 "two": ["input.left=-1@4", "sensor.x=-1@11"], "dropout": ["sensor.y:dropout@7"]}
+
+
+@pytest.fixture(scope="module")
+def default_runs():
+    from mujoco_rover.faults import parse_fault_spec
+    cache = {}
+
+    def get(case):
+        if case not in cache:
+            sc = scenario.bundled("paper-input-fault").replace(
+                duration_s=16.0, noise="default",
+                faults=tuple(parse_fault_spec(x) for x in DEFAULT_CASES[case]))
+            r = runner.run(sc)
+            cache[case] = (r, output.diagnose(r))
+        return cache[case]
+    return get
+
+
+@pytest.mark.parametrize("case", list(DEFAULT_CASES))
+def test_drawn_statistic_crosses_its_line_first_where_the_residual_fired(default_runs, case):
+    """What a reader sees: in every detector panel the statistic drawn crosses its threshold
+    line first exactly at the residual's ``fired_s`` in diagnosis.json, and nowhere before; a
+    panel of a residual that never fired stays under it. A later watch's statistic (after a
+    finding) first crosses at that later alarm; a channel that stopped reaches its dropout
+    line where the alarm was raised."""
+    r, diag = default_runs(case)
+    drawn = plots.plot_detector(r, diag, None)
+    assert set(drawn) == set(evaluation.RESIDUALS)
+    for n, ax in drawn.items():
+        fired = diag["residuals"][n]["fired_s"]
+        assert _first_crossing(ax) == fired, (case, n, _first_crossing(ax), fired)
+        if fired is not None:
+            assert ax.fired_s == fired
+    fired_any = [v["fired_s"] for v in diag["residuals"].values() if v["fired_s"] is not None]
+    if case == "free":
+        assert not diag["alarm"]["raised"] and not fired_any
+    later = diag["isolation"]["later"]
+    if case == "two":
+        # the later watch: its statistics start after the first finding, and the first of
+        # them to cross its line does so at the later alarm
+        assert later and later[0]["alarm_s"] is not None
+        th = {n: diag["residuals"][n]["threshold"] for n in later[0]["watched"]}
+        firsts = []
+        for n in later[0]["watched"]:
+            ((x, y),) = drawn[n].later
+            over = np.flatnonzero(y > th[n])
+            if len(over):
+                firsts.append(round(float(x[over[0]]), 9))
+        assert min(firsts) == later[0]["alarm_s"], (firsts, later)
+    else:
+        assert all(not ax.later for ax in drawn.values()) == (not later)
+    if case == "dropout":
+        (f,) = [f for f in diag["diagnosis"] if f["kind"] == "dropout"]
+        ax = drawn[f["residual"]]
+        x, y, line, dropped = ax.missing
+        k = int(np.flatnonzero(y >= line)[0])
+        assert round(float(x[k]), 9) == dropped == f["detected_s"] == diag["alarm"]["first_s"]
+    else:
+        assert all(ax.missing is None for ax in drawn.values())
+    if case in ("input", "sensor"):
+        assert diag["alarm"]["raised"] and fired_any     # the check above is not empty
+
+
+def test_a_diagnosis_of_another_run_is_refused(default_runs):
+    """A figure never draws a decision other than the one recorded: a diagnosis.json whose
+    firing times the run's statistics do not reproduce is one clear error."""
+    r, _ = default_runs("free")
+    _, diag = default_runs("input")
+    with pytest.raises(plots.DiagnosisMismatch, match="fired at .* not this run's"):
+        plots.plot_detector(r, diag, None)
 
 
 def test_run_and_paper_folders_list_the_detector_figure(input_fault, tmp_path):
@@ -138,13 +225,14 @@ def test_paper_residual_figures_carry_the_detector_view(input_fault, tmp_path, w
     if which == "output":
         assert raised - own, "this run's alarm residual is not among the figure's own panels"
     assert raised <= set(drawn)
-    smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS},
-                                 r.scenario.control_period_s)
+    signal = evaluation.detection_signals(output.detector_columns(r), r.scenario.control_period_s,
+                                          extra=output.detector_extra(r))
     for n, ax in drawn.items():
-        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
-        np.testing.assert_array_equal(ax.smoothed, smooth[n])
-        assert ax.threshold_lines == (-th, th) and ax.onset_lines == (ONSET_S,)
+        th = diag["residuals"][n]["threshold"]      # the CUSUM's, in spread-ticks
+        np.testing.assert_array_equal(ax.smoothed, signal[n])
+        assert ax.threshold_lines == (th,) and ax.onset_lines == (ONSET_S,)
         assert ax.alarm_line == alarm and ax.fired_s == diag["residuals"][n]["fired_s"], n
+        assert _first_crossing(ax) == ax.fired_s, n
 
 
 def test_residual_figures_without_a_diagnosis_draw_the_paper_panels_only(input_fault, tmp_path):
@@ -221,7 +309,7 @@ def test_detector_panels_draw_the_onset_above_the_alarm(input_fault):
         Figure.tight_layout = orig
     (fig,) = shown
     panels = [ax for ax in fig.axes if any(a.get_gid() == "alarm" for a in ax.lines)]
-    assert len(panels) == len(evaluation.RESIDUALS)
+    assert len(panels) == 2 * len(evaluation.RESIDUALS)     # the residual's and its statistic's
     for ax in panels:
         z = {a.get_gid(): a.get_zorder() for a in ax.lines if a.get_gid() in ("onset", "alarm")}
         assert z["onset"] > z["alarm"], z
@@ -249,7 +337,8 @@ def test_residual_figures_have_no_empty_cells_and_say_what_they_show(input_fault
     assert sum(ax.get_visible() and not ax.axison for ax in fig.axes) == 1
     # every residual drawn has its panel with its data (no cell without one)
     panels = [ax for ax in fig.axes if ax.axison]
-    assert len(panels) == len(drawn) + 2            # the figure's own two, then the detector's
+    # the figure's own two, then per detector panel the residual's axes and its statistic's
+    assert len(panels) == 2 * len(drawn) + 2
     assert all(ax.lines for ax in panels)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     canvas = FigureCanvasAgg(fig)                   # closed by the plot function: draw it again

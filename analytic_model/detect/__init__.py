@@ -16,6 +16,7 @@ from .detectors import (
     Detector,
     DetectorError,
     ResidualDetector,
+    Stage,
     combined,
     first_alarm_curve,
     forward,
@@ -23,5 +24,5 @@ from .detectors import (
     load_detector,
 )
 
-__all__ = ["DETECTOR_KEYS", "METHODS", "Detector", "DetectorError", "ResidualDetector",
+__all__ = ["DETECTOR_KEYS", "METHODS", "Detector", "DetectorError", "ResidualDetector", "Stage",
            "combined", "first_alarm_curve", "forward", "inverse", "load_detector"]

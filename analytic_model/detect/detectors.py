@@ -215,6 +215,33 @@ def level(name: str, threshold: float, extra: Mapping | None = None, dt: float =
 
 
 @dataclass(frozen=True)
+class Stage:
+    """One watch of a built-in detector (:meth:`ResidualDetector.statistics`): the first from
+    the warm-up, or a later fault's after a finding (``isolation.later`` of diagnosis.json).
+
+    Attributes
+    ----------
+    start_s : float
+        Its first tested tick, s.
+    alarm_s : float or None
+        Its alarm (the first residual to fire, or a channel declared stopped), s.
+    watched : tuple of str
+        The residuals it read.
+    statistics : dict of str -> Statistic
+        Per watched residual, the CUSUM statistic it tested and its threshold; its
+        ``fired_s`` is ``residuals.<name>.fired_s`` of diagnosis.json for the first stage.
+    missing : dict of str -> Statistic
+        Per residual that went missing, how long, against the dropout persistence.
+    """
+
+    start_s: float
+    alarm_s: float | None
+    watched: tuple[str, ...]
+    statistics: dict
+    missing: dict
+
+
+@dataclass(frozen=True)
 class ResidualDetector:
     """A built-in detector: :func:`analytic_model.evaluation.evaluate` over ``monitored``.
 
@@ -306,6 +333,21 @@ class ResidualDetector:
             motors.refine(ev, extra, t)
         ev.findings.sort(key=lambda x: x.onset_s)
         return ev
+
+    def statistics(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
+                   thresholds: Mapping[str, float], *,
+                   extra: Mapping[str, np.ndarray] | None = None) -> list["Stage"]:
+        """What the detector tested, stage by stage (:class:`Stage`): first the watch from
+        the warm-up over every residual it reads, then each later alarm's watch ("Several
+        faults"), each with, per residual, the statistic it compared with its threshold
+        (:class:`analytic_model.evaluation.Statistic`): the arrays the verdict of
+        :meth:`__call__` was decided on, taken from the evaluation itself. Figures, the
+        examples and the video draw these, so what they show is the decision."""
+        ev = self.evaluate(columns, t, thresholds, extra=extra)
+        return [Stage(x.statistics[next(iter(x.statistics))].start_s if x.statistics
+                      else float(t[0]), x.first_alarm_s, tuple(x.watched), dict(x.statistics),
+                      dict(x.missing))
+                for x in [ev, *ev.later]]
 
     def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  thresholds: Mapping[str, float], *,
