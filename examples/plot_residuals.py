@@ -5,12 +5,14 @@
 Reads the run folder's files (timeseries.csv, summary.json, diagnosis.json) and the shipped
 calibration. One column per side, two rows, each in its own units:
 
-- top, volts: the per-tick r_u, its trailing mean over the detector's window, the +-level that
-  fires within 1 s on a straight stretch (``level`` in diagnosis.json, volts), the onset and the
-  firing time;
-- bottom, spread-ticks: the detector's statistic, the CUSUM of the normalised trailing mean
-  (computed here with the library's own functions), against its threshold (``threshold`` in
-  diagnosis.json); the residual fires where the statistic first passes it.
+- top, volts: the per-tick r_u and its trailing mean over the detector's window (the signal the
+  detector normalises), the onset and the firing time;
+- bottom, spread-ticks: the statistic the detector tests, the CUSUM of the normalised trailing
+  mean, against its threshold (``threshold`` in diagnosis.json). Both come from the detector
+  itself (``analytic_model.detect.combined.statistics``, through
+  ``mujoco_rover.plots.decision_stages``, which checks them against diagnosis.json): the
+  residual fires where the statistic first passes its line, and the figure's firing times are
+  diagnosis.json's.
 """
 
 from __future__ import annotations
@@ -22,54 +24,46 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
-from analytic_model import calibration, evaluation  # noqa: E402
+from mujoco_rover.campaign.score import read_run_folder  # noqa: E402
 from mujoco_rover.folders import DIAGNOSIS, SUMMARY, TIMESERIES, read_run  # noqa: E402
+from mujoco_rover.plots import decision_stages  # noqa: E402
 
 
-def statistic(cols: dict, t: np.ndarray, noise: str, warmup_s: float) -> dict[str, np.ndarray]:
-    """The detector's CUSUM statistic of each input residual, in spread-ticks: its trailing mean
-    normalised by the shipped fault-free spread per manoeuvre, summed beyond the drift."""
-    _, norm = calibration.detector_design(noise)
-    extra = {c: cols[c] for c in evaluation.CONTEXT_COLUMNS}
-    z, drift = evaluation.normalised_signals(cols, t, norm, extra,
-                                             evaluation.INPUT_RESIDUALS, with_drift=True)
-    k0 = int(round(warmup_s / (t[1] - t[0])))
-    return {n: np.maximum(*evaluation.cusum(z[n], k0, drift[n])) for n in z}
+def statistics(run_dir: Path) -> dict:
+    """Per input residual, what the detector tested (``analytic_model.evaluation.Statistic``:
+    ``signal`` in volts, ``value`` the CUSUM in spread-ticks, ``threshold``, ``fired_s``)."""
+    columns, t, extra, _ = read_run_folder(run_dir)
+    diagnosis = read_run(run_dir, require=(DIAGNOSIS,)).diagnosis
+    first = decision_stages(columns, t, diagnosis, extra)[0]
+    return {n: first.statistics[n] for n in ("r_u.left", "r_u.right")}
 
 
 def draw(run_dir: Path):
     """The figure (matplotlib Figure) of ``run_dir``'s input residuals."""
     run = read_run(run_dir, require=(TIMESERIES, SUMMARY, DIAGNOSIS))
     cols, diagnosis = run.columns, run.diagnosis
-    noise = run.summary["scenario"].get("noise", "none")
     t = cols["t"]
-    dt = t[1] - t[0]
     warm = diagnosis["evaluation"]["warmup_s"]
-    stat = statistic(cols, t, noise, warm)
+    stat = statistics(run_dir)
     fig, axes = plt.subplots(2, 2, sharex=True, figsize=(12, 6), squeeze=False)
     for j, side in enumerate(("left", "right")):
         name = f"r_u.{side}"
-        res = diagnosis["residuals"][name]
+        res, st = diagnosis["residuals"][name], stat[name]
         volts, cusum = axes[0, j], axes[1, j]
-        # volts: the residual and what is in volts
+        # volts: the residual and the signal the detector normalises
         volts.plot(t, cols[name], lw=0.4, color="0.7", label="per tick")
-        volts.plot(t, evaluation.trailing_mean(cols[name], round(res["window_s"] / dt)),
-                   lw=1.2, label=f"{res['window_s']:g} s trailing mean")
-        if res.get("level") is not None:
-            for i, s in enumerate((-1, 1)):
-                volts.axhline(s * res["level"], color="C2", ls="--", lw=1.0, gid="level",
-                              label="+-level that fires in 1 s" if i == 0 else None)
+        volts.plot(t, st.signal, lw=1.2, gid="signal",
+                   label=f"{res['window_s']:g} s trailing mean (detector's input)")
         volts.set_ylabel(f"{name} (V)")
         volts.set_ylim(-2, 2)
         volts.set_title(name, loc="left", fontsize=10)
         # spread-ticks: the detector's statistic against its threshold
-        cusum.plot(t, stat[name], color="C0", lw=1.2, gid="statistic", label="CUSUM statistic")
-        cusum.axhline(res["threshold"], color="C3", ls="--", lw=1.0, gid="threshold",
-                      label=f"threshold {res['threshold']:.4g}")
+        cusum.plot(t, st.value, color="C2", lw=1.2, gid="statistic", label="CUSUM statistic")
+        cusum.axhline(st.threshold, color="k", ls="--", lw=1.0, gid="threshold",
+                      label=f"threshold {st.threshold:.4g}")
         cusum.axvspan(0.0, warm, color="0.85", lw=0, label=f"warm-up (< {warm:g} s)")
-        cusum.set_ylim(0.0, 2.0 * res["threshold"])
+        cusum.set_ylim(0.0, 2.0 * st.threshold)
         cusum.set_ylabel("statistic (spread-ticks)")
         for ax in (volts, cusum):
             for f in diagnosis["faults_injected"]:
@@ -96,4 +90,8 @@ if __name__ == "__main__":
     if len(sys.argv) < 2:
         sys.exit("usage: python examples/plot_residuals.py RUN_DIR [OUT.png]")
     run = Path(sys.argv[1])
-    main(run, Path(sys.argv[2]) if len(sys.argv) > 2 else Path(f"{run.resolve().name}-r_u.png"))
+    try:
+        main(run, Path(sys.argv[2]) if len(sys.argv) > 2 else Path(f"{run.resolve().name}-r_u.png"))
+    except ValueError as e:     # the run folder's errors and a diagnosis of another run: one line
+        print(f"plot_residuals.py: {e}", file=sys.stderr)
+        sys.exit(2)

@@ -368,31 +368,34 @@ def _example():
 
 
 def test_example_draws_volts_and_the_detector_statistic_on_their_own_axes(input_fault, tmp_path):
-    """examples/plot_residuals.py: on the volt axes only volts (the +-level, not the CUSUM
-    threshold, which is in spread-ticks: 130 on a +-2 V axis hid a -1 V fault inside its band);
-    the statistic against its threshold on an axes of its own, passing it where it fired."""
+    """examples/plot_residuals.py: on the volt axes only volts (no threshold: the CUSUM's is in
+    spread-ticks, 130 on a +-2 V axis hid a -1 V fault inside its band, and a volt level is not
+    what the detector tests); the statistic against its threshold on an axes of its own,
+    passing it first where it fired."""
     r, diag = input_fault
     output.write_run(r, tmp_path, plots=False)
     fig = _example().draw(tmp_path)
-    dt = r.scenario.control_period_s
     volts = [ax for ax in fig.axes if ax.get_ylabel().endswith("(V)")]
     stats = [ax for ax in fig.axes if "spread-ticks" in ax.get_ylabel()]
     assert len(volts) == 2 and len(stats) == 2
+    signal = evaluation.detection_signals(output.detector_columns(r), r.scenario.control_period_s,
+                                          extra=output.detector_extra(r))
     for ax, st in zip(volts, stats):
         name = ax.get_ylabel().split()[0]
         res = diag["residuals"][name]
-        lo, hi = ax.get_ylim()
-        # every horizontal mark on the volt axes is the level, in volts, inside the axes
+        # no horizontal mark on the volt axes; the signal drawn is the detector's input (the
+        # CSV keeps 10 significant digits: 1e-9 V)
         flat = [a for a in ax.lines if len(set(np.asarray(a.get_ydata(), float))) == 1
                 and len(a.get_xdata()) == 2 and np.asarray(a.get_xdata()).tolist() == [0, 1]]
-        assert sorted(float(a.get_ydata()[0]) for a in flat) == [-res["level"], res["level"]]
-        assert not ax.patches or all(p.get_gid() != "threshold" for p in ax.patches)
-        assert lo < -res["level"] and res["level"] < hi and res["threshold"] > hi
-        # the statistic's axes: its threshold, and the statistic passes it where it fired
+        assert not flat
+        (sig,) = [a for a in ax.lines if a.get_gid() == "signal"]
+        np.testing.assert_allclose(np.asarray(sig.get_ydata()), signal[name], atol=1e-9)
+        assert res["threshold"] > ax.get_ylim()[1]
+        # the statistic's axes: its threshold, and the statistic passes it first where it fired
         (th,) = [a for a in st.lines if a.get_gid() == "threshold"]
         assert float(th.get_ydata()[0]) == res["threshold"]
         (s,) = [a for a in st.lines if a.get_gid() == "statistic"]
         over = np.flatnonzero(np.asarray(s.get_ydata()) > res["threshold"])
-        fired = None if not len(over) else round(float(over[0] * dt), 6)
+        fired = None if not len(over) else round(float(np.asarray(s.get_xdata())[over[0]]), 9)
         assert fired == res["fired_s"], (name, fired, res["fired_s"])
     assert diag["residuals"]["r_u.left"]["fired_s"] is not None   # the check above is not empty
