@@ -387,14 +387,19 @@ def test_chart_uses_the_detectors_filter():
 
 
 @pytest.fixture(scope="module")
-def diagnosed_run(tmp_path_factory):
+def diagnosed_dir(tmp_path_factory):
     """The issue's case, shortened: -1 V on the left motors at 4 s of 12 s, with the real
     diagnosis.json (the alarm at 5.49 s comes from r_y.u, which the chart once lacked)."""
     sc = scenario.bundled("paper-input-fault").replace(
         duration_s=12.0, faults=(FaultSpec("input.left", -1.0, 4.0),))
     d = tmp_path_factory.mktemp("diagnosed")
     output.write_run(runner.run(sc), d, plots=False)
-    return video._load_run(d)
+    return d
+
+
+@pytest.fixture(scope="module")
+def diagnosed_run(diagnosed_dir):
+    return video._load_run(diagnosed_dir)
 
 
 #: The chart's size in a 640x360 frame (the issue's size).
@@ -420,6 +425,40 @@ def test_chart_draws_every_fired_residual(diagnosed_run):
     for n, f in run.fired.items():
         assert f in times, (n, f, times)
     assert run.alarm_s in times
+
+
+def test_chart_draws_the_statistic_that_crosses_its_line_where_it_fired(diagnosed_run):
+    """Issue 30: the chart's residual panels draw the statistic the detector tests (its CUSUM
+    over its threshold: the line at 1), read from the detector itself; each trace first
+    crosses the line at the residual's fired_s in diagnosis.json, a residual that never fired
+    stays under it, and the input residuals are drawn in volts beside them."""
+    run = diagnosed_run
+    assert run.stages is not None
+    chart = video._Chart(run, *CHART_640)
+    t = run.cols["t"]
+    for n, y in chart.values.items():
+        over = np.flatnonzero(y > chart.stat_line)
+        first = None if not len(over) else round(float(t[over[0]]), 9)
+        assert first == run.fired.get(n), (n, first, run.fired.get(n))
+    assert len(run.fired) >= 2                      # the check above is not empty
+    titles = [ax.get_title(loc="left") for ax in chart.axes]
+    assert titles[0] == "input (V)" and all("CUSUM / threshold" in x for x in titles[1:]), titles
+
+
+def test_a_diagnosis_the_residuals_do_not_give_is_one_line(diagnosed_dir, tmp_path):
+    """A diagnosis.json whose firing time its residuals do not reproduce (edited, or of another
+    run) is one VideoError line, not a chart of a decision the detector did not take."""
+    import shutil
+    d = tmp_path / "edited"
+    shutil.copytree(diagnosed_dir, d)
+    doc = json.loads((d / "diagnosis.json").read_text())
+    fired = next(n for n, v in doc["residuals"].items() if v["fired_s"] is not None)
+    doc["residuals"][fired]["fired_s"] += 1.0
+    (d / "diagnosis.json").write_text(json.dumps(doc))
+    with pytest.raises(video.VideoError) as e:
+        video._load_run(d)
+    msg = str(e.value)
+    assert "\n" not in msg and fired in msg and "not this run's" in msg, msg
 
 
 def test_chart_shows_nothing_after_the_cursor(diagnosed_run):

@@ -24,6 +24,9 @@ RU_WINDOW_S = 1.0
 #: 360p; legends and tick labels are 0.85 and 0.8 of it).
 CHART_FONT_FRAC = 0.028
 CHART_FONT_MIN_PX = 9.0
+#: The statistic panels show the CUSUM over its threshold from 0 to this (the line at 1: the
+#: residual fires where its trace first passes it); a fault drives it to hundreds, clipped.
+STAT_TOP = 2.5
 
 
 
@@ -198,41 +201,61 @@ class _Chart:
             pad = 0.1 * (hi - lo) if hi > lo else 1.0
             ax.set_ylim(lo - pad, hi + pad)
 
-        groups = [("input (V)", (("r_u.left", "left", "C0"),
-                                            ("r_u.right", "right", "C3")), False)]
-        for title, units, names in (
-                ("velocity", "m/s, rad/s", (("r_y.u", "u", "C0"), ("r_y.v", "v", "C3"),
-                                            ("r_y.r", "r", "C2"))),
-                ("pose", "m, rad", (("r_y.x", "x", "C0"), ("r_y.y", "y", "C3"),
-                                    ("r_y.psi", "psi", "C2")))):
-            names = tuple(x for x in names if x[0] in c)   # an older run may lack r_y.u, v, r
-            rel = all(n in run.thresholds for n, _, _ in names)
-            if names:
-                groups.append((title + (" / threshold" if rel else f" ({units})"), names, rel))
+        ins = (("r_u.left", "left", "C0"), ("r_u.right", "right", "C3"))
+        vel = (("r_y.u", "u", "C0"), ("r_y.v", "v", "C3"), ("r_y.r", "r", "C2"))
+        pose = (("r_y.x", "x", "C0"), ("r_y.y", "y", "C3"), ("r_y.psi", "psi", "C2"))
+        stats = run.stages[0].statistics if run.stages else None
+        if stats is not None:
+            # The decision: the input residuals in volts (the detector's input signal), then
+            # every residual's statistic, the CUSUM the detector tests, over its threshold.
+            groups = [("input (V)", ins, "volts"),
+                      ("input: CUSUM / threshold", ins, "stat"),
+                      ("velocity: CUSUM / threshold", vel, "stat"),
+                      ("pose: CUSUM / threshold", pose, "stat")]
+        else:
+            # A folder without the detector's statistics (no diagnosis.json of today's form):
+            # the residuals' trailing means, over the level given, else in their units.
+            groups = [("input (V)", ins, "volts")]
+            for title, units, names in (("velocity", "m/s, rad/s", vel), ("pose", "m, rad", pose)):
+                names = tuple(x for x in names if x[0] in c)   # an older run may lack r_y.u, v, r
+                rel = all(n in run.thresholds for n, _, _ in names)
+                if names:
+                    groups.append((title + (" / threshold" if rel else f" ({units})"), names,
+                                   "rel" if rel else "units"))
         axes = fig.subplots(len(groups), 1, sharex=True)
         data, events = [], []        # artists of the traces; (time, [artists], kind) of the events
         labels: list[_Label] = []    # the events' labels, placed after the layout
         self.drawn: dict[str, int] = {}     # residual -> panel index
         self.values: dict[str, np.ndarray] = {}   # residual -> the y drawn
+        #: the statistic panels' line (statistic over threshold: 1) and their upper limit
+        self.stat_line, self.stat_top = 1.0, STAT_TOP
 
-        for i, (ax, (title, names, rel)) in enumerate(zip(axes, groups)):
+        for i, (ax, (title, names, mode)) in enumerate(zip(axes, groups)):
             series, ths = [], []
             for n, label, col in names:
-                th = run.thresholds.get(n)
-                y = smooth(n)
-                if rel:
+                if mode == "stat":
+                    st = stats[n]
+                    # clipped just above the panel's top, so the trace leaves it there
+                    y = np.minimum(st.value / st.threshold, 1.02 * STAT_TOP)
+                elif stats is not None:
+                    y = stats[n].signal
+                else:
+                    y = smooth(n)
+                th = run.thresholds.get(n) if stats is None else None
+                if mode == "rel":
                     y = y / th
-                elif n.startswith("r_u."):
+                if n.startswith("r_u.") and mode != "stat":
                     data.extend(ax.plot(t, c[n], color=col, lw=0.5 * lw, alpha=0.3))
                 data.extend(ax.plot(t, y, color=col, lw=1.5 * lw, label=label))
                 series.append(y)
-                self.drawn[n], self.values[n] = i, y
-                if th is not None and not rel:
+                if mode == "stat" or stats is None:
+                    self.drawn[n], self.values[n] = i, y
+                if th is not None and mode == "volts":
                     ths.append(th)
                     for s in (-1, 1):
                         ax.axhline(s * th, color=col, lw=lw, ls="--", alpha=0.9)
                 f = run.fired.get(n)
-                if f is not None:
+                if f is not None and (mode == "stat" or stats is None):
                     k = min(int(round(f / dt)), len(t) - 1)
                     mark = ax.plot([f], [y[k]], "o", ms=4.0 * lw + 3, mfc=col, mec="black",
                                    mew=lw, zorder=6)
@@ -240,11 +263,14 @@ class _Chart:
                     events.append((f, arts, "fired"))
                     # its name, placed once the layout is fixed (_place_labels)
                     labels.append(_Label(n, col, f, arts, ax, (f, y[k]), 0.5 * (4.0 * lw + 3)))
-            if rel:
+            if mode == "rel":
                 ths = [1.0]
                 for s in (-1, 1):
                     ax.axhline(s, color="0.25", lw=lw, ls="--")
-            if names:
+            if mode == "stat":
+                ax.axhline(1.0, color="0.15", lw=lw, ls="--")
+                ax.set_ylim(-0.08 * STAT_TOP, STAT_TOP)
+            elif names:
                 lim(ax, series, ths)
             if warm is not None:
                 ax.axvspan(0.0, warm, color="0.88", lw=0, zorder=0)

@@ -45,6 +45,10 @@ class _Run:
     region: tuple | None = None
     #: the rover that ran (``scenario.rover``; absent from older folders: the Jackal)
     rover: str = "jackal"
+    #: what the detector tested (:func:`mujoco_rover.plots.decision_stages`: per watch, per
+    #: residual, the statistic against its threshold); None for a folder without the detector's
+    #: columns or a diagnosis.json of today's form
+    stages: list | None = None
 
     @property
     def duration_s(self) -> float:
@@ -135,7 +139,34 @@ def read_run(run_dir: Path) -> _Run:
         region = region_of(scen.get("start", [0.0, 0.0, 0.0]), waypoints)
     return _Run(name=name, dt=dt, n=n, cols=cols, waypoints=waypoints, acceptance_m=acc,
                 faults=faults, **_diagnosis(folder.diagnosis, summary), conditions=cond,
-                region=region, rover=str(scen.get("rover", "jackal")))
+                region=region, rover=str(scen.get("rover", "jackal")),
+                stages=_stages(run_dir, folder.diagnosis))
+
+
+def _stages(run_dir: Path, diagnosis: dict | None) -> list | None:
+    """The statistics the detector tested (:func:`mujoco_rover.plots.decision_stages`, from
+    the folder's residual and detector columns), or None where the folder lacks them (no
+    diagnosis.json, one of another form, or no residual columns). Raises :class:`VideoError`
+    where diagnosis.json records a decision its residuals do not give."""
+    from analytic_model.evaluation import RESIDUALS
+    res = (diagnosis or {}).get("residuals")
+    if not isinstance(res, dict) or set(res) != set(RESIDUALS) or \
+            not isinstance(diagnosis.get("evaluation"), dict) or \
+            not all(isinstance(v, dict) and "threshold" in v for v in res.values()):
+        return None
+    from ..campaign.score import read_run_folder
+    from ..plots import DiagnosisMismatch, decision_stages
+    try:
+        columns, t, extra, _ = read_run_folder(run_dir)
+    except RunFolderError:
+        return None
+    try:
+        return decision_stages(columns, t, diagnosis, extra)
+    except DiagnosisMismatch as e:
+        raise VideoError(f"{run_dir}: {e}") from None
+    except (KeyError, TypeError, ValueError) as e:
+        raise VideoError(f"{run_dir}/diagnosis.json: cannot read the detector's thresholds "
+                         f"({type(e).__name__}: {e})") from None
 
 
 
