@@ -283,8 +283,9 @@ def plot_output_residuals(result: RunResult, path: Path,
     and the open-loop parallel model's for comparison.
 
     With ``diagnosis`` (the run's ``diagnosis.json`` content) each row also shows, on the right,
-    the detector's view of that residual (:func:`plot_detector`'s panel: smoothed trace,
-    +-threshold band, onset, alarm, fired marker), and rows are added for the residual that
+    the detector's view of that residual (:func:`plot_detector`'s panel: the detector's input
+    signal above the statistic it tests against its threshold, onset, alarm, fired marker), and
+    rows are added for the residual that
     raised the alarm and any other that fired when ``channels`` lack them. Returns what the
     detector panels drew (empty without ``diagnosis``)."""
     plt = _plt()
@@ -701,12 +702,15 @@ def _detector_key(ax, warm: float, fontsize: float = 8.5, faults=(), later: bool
 def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict[str, DetectorAxis]:
     """The detector's view of a run: every monitored residual as the detector sees it.
 
-    One axes per residual of :data:`analytic_model.evaluation.RESIDUALS`: its per-tick value
-    (faint), its trailing mean over ``WINDOW_S`` (:func:`analytic_model.evaluation.smoothed`,
-    the value the thresholds apply to), the +-threshold band, the warm-up the detector ignores
-    (grey), the injected fault onset(s) (orange, dashed) and the alarm instant (red). A
-    residual that fired (``diagnosis["residuals"][name]["fired_s"]``) carries a marker on its
-    smoothed trace at that time and a red title; the one that raised the alarm (fired at
+    One panel per residual of :data:`analytic_model.evaluation.RESIDUALS`, two stacked axes
+    (:func:`_detector_panel`): above, its per-tick value (faint) and the detector's input signal
+    (the trailing mean over ``WINDOW_S``; the pose residuals over the bounded horizon) in the
+    residual's unit; below, the statistic the detector tests (its CUSUM, spread-ticks) against
+    its threshold line, from :func:`decision_stages` (the detector's own arrays, checked against
+    ``diagnosis``). Both show the warm-up the detector ignores (grey), the injected fault
+    onset(s) (orange, dashed) and the alarm instant (red). A residual that fired
+    (``diagnosis["residuals"][name]["fired_s"]``) carries a marker on its statistic there, the
+    first tick it passes the line, and a red title; the one that raised the alarm (fired at
     ``diagnosis["alarm"]["first_s"]``) says so.
 
     Parameters
@@ -715,7 +719,8 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
         A run with the onboard FDI columns (``result.extra``).
     diagnosis : dict
         Its ``diagnosis.json`` content (:func:`mujoco_rover.output.diagnose`): thresholds,
-        firing times, alarm.
+        firing times, alarm. :class:`DiagnosisMismatch` if the run's statistics do not fire
+        where it says.
     path : Path or None
         The PNG to write (None: draw only, for tests).
 

@@ -204,8 +204,9 @@ LEVEL_TIME_S = 1.0
 def level(name: str, threshold: float, extra: Mapping | None = None, dt: float = 0.01) -> float:
     """The smoothed-residual level, in the residual's unit, that fires ``name`` within
     :data:`LEVEL_TIME_S` on a straight stretch: a constant shift ``|mean| + spread (drift +
-    threshold / ticks)`` of the preset's normalisation. For figures (a +-band on the residual's
-    own axis) and for people; the detector decides on the CUSUM, not on this level."""
+    threshold / ticks)`` of the preset's normalisation. For people sizing faults; the
+    detector decides on the CUSUM, not on this level, and the figures draw the CUSUM
+    (:meth:`ResidualDetector.statistics`)."""
     norm = _normalisation(extra)
     i = evaluation.CONTEXTS.index("straight")
     spread = norm.spread[name][i]
