@@ -170,6 +170,40 @@ def test_roc_alarms_are_the_detectors_own_at_scaled_thresholds():
     assert len(set(lowest["combined"])) > 1, lowest["combined"]
 
 
+@pytest.mark.parametrize("method", list(METHODS))
+def test_statistics_are_what_each_detector_decided_on(method):
+    """Issue 30: ``statistics()`` returns, per residual a built-in reads, the statistic it
+    tested and its threshold: it fires (first tick beyond the line) at the result's
+    ``fired_s``, the first watch alarms at the first of them, and its running maximum is the
+    campaign's one-pass alarm envelope (``alarm_envelopes``), so the figures, the ROC and the
+    verdict read one series. A noisy input fault (an alarm) and a noisy fault-free run."""
+    from analytic_model.detect.detectors import alarm_envelopes, json_time
+    det = METHODS[method]
+    for r in (_run("input.left", -0.6, noise="default", seed=2),
+              _run(None, noise="default", seed=5, duration=60.0)):
+        cols, extra = _inputs(r)
+        th = _thresholds(r.scenario.noise)
+        res = det(cols, r.t, th, extra=extra)
+        stages = det.statistics(cols, r.t, th, extra=extra)
+        first = stages[0]
+        assert set(first.statistics) == set(res["residuals"]) == set(det.monitored)
+        env = alarm_envelopes(cols, r.t, det.monitored, extra=extra)
+        for n, st in first.statistics.items():
+            assert st.kind == "cusum" and st.threshold == th[n] and (st.value >= 0).all()
+            np.testing.assert_array_equal(st.value, np.maximum(st.upper, st.lower))
+            over = np.flatnonzero(st.over())
+            assert json_time(r.t[over[0]] if len(over) else None) == res["residuals"][n]["fired_s"]
+            assert json_time(st.fired_s) == res["residuals"][n]["fired_s"], (method, n)
+            np.testing.assert_array_equal(np.maximum.accumulate(st.value), env[n])
+            assert not st.value[:st.start_k].any()      # nothing tested in the warm-up
+        fired = [s.fired_s for s in first.statistics.values() if s.fired_s is not None]
+        assert json_time(first.alarm_s) == res["alarm"]["first_s"]
+        assert first.alarm_s == (min(fired) if fired else None)
+        assert len(stages) == 1 + len(res["isolation"]["later"])
+        if r.scenario.faults:
+            assert fired, method                         # the checks above are not empty
+
+
 def thresholds_r_y_x_is_50() -> bool:
     """The tiny detector's 0.10 m needs the shipped r_y.x threshold at its floor (50)."""
     from analytic_model.design import MIN_THRESHOLD
