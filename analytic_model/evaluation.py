@@ -450,10 +450,10 @@ def cusum_envelopes(columns: Mapping[str, np.ndarray], t: np.ndarray,
                     names: Sequence[str] = RESIDUALS) -> dict[str, np.ndarray]:
     """Per residual, the running maximum of its CUSUM statistic: it fires at threshold ``h`` at
     the first tick where the envelope exceeds ``h`` (one array answers every threshold)."""
-    dt = float(t[1] - t[0])
-    k0 = int(round(WARMUP_S / dt))
-    z, d = normalised_signals(columns, t, normalisation, extra, names, with_drift=True)
-    return {n: np.maximum.accumulate(np.maximum(*cusum(z[n], k0, d[n]))) for n in names}
+    # the statistics the detector tests (:func:`statistics`), with no threshold to pass
+    st = statistics(columns, t, {n: math.inf for n in names}, monitored=names,
+                    normalisation=normalisation, extra=extra)
+    return {n: np.maximum.accumulate(st[n].value) for n in names}
 
 
 @dataclass(frozen=True)

@@ -505,6 +505,8 @@ def decision_stages(columns, t, diagnosis: dict, extra) -> list:
         st = stages[0].statistics.get(n)
         got = None if st is None else st.fired_s
         want = v.get("fired_s")
+        # diagnosis.json rounds times to 9 decimals (json_time) and ticks are at least 1 ms
+        # apart: 1e-6 s tells ticks apart and absorbs the rounding
         if (got is None) != (want is None) or (got is not None and abs(got - want) > 1e-6):
             raise DiagnosisMismatch(f"diagnosis.json says {n} fired at {want} s, its statistic "
                                     f"recomputed from the residuals fires at {got} s: the "
