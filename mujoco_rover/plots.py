@@ -408,7 +408,10 @@ class DetectorAxis:
         the pose residuals over the bounded horizon), residual units.
     statistic_t, statistic : ndarray
         The x (s) and y data of the statistic drawn below (the CUSUM the detector tests,
-        :class:`analytic_model.evaluation.Statistic`).
+        :class:`analytic_model.evaluation.Statistic`), up to the tick it fired (the whole run
+        if it never did).
+    after : ndarray or None
+        The y data of the faint rest of it, after the firing (from the firing tick on).
     unit : str
         The statistic's unit (``"spread-ticks"``).
     threshold_lines : tuple of float
@@ -437,6 +440,7 @@ class DetectorAxis:
     statistic_t: np.ndarray
     statistic: np.ndarray
     unit: str
+    after: np.ndarray | None
     threshold_lines: tuple[float, ...]
     onset_lines: tuple[float, ...]
     alarm_line: float | None
@@ -468,6 +472,8 @@ def _describe(top, bottom, twin, name: str, unit: str) -> DetectorAxis:
         statistic_t=np.asarray(stat.get_xdata(), dtype=float),
         statistic=np.asarray(stat.get_ydata(), dtype=float),
         unit=unit,
+        after=(np.asarray(lines(bottom, "statistic_after")[0].get_ydata(), dtype=float)
+               if lines(bottom, "statistic_after") else None),
         threshold_lines=tuple(sorted(float(np.asarray(a.get_ydata())[0])
                                      for a in lines(bottom, "threshold"))),
         onset_lines=tuple(_gid_x(bottom, "onset")),
@@ -613,7 +619,15 @@ def _detector_panel(ax, view: _DetectorView, n: str, xlabel: bool = False) -> De
     # the statistic and its threshold line
     th = st.threshold
     hi = STAT_SPAN * th
-    bottom.plot(t, st.value, color="C2", lw=1.2, gid="statistic", label="CUSUM statistic")
+    # Solid up to the tick it fired; after it, faint: the residual has fired, and its statistic
+    # decides nothing more in this watch (a later watch, after a finding, starts its own), so a
+    # later return across the line is not a firing.
+    k_end = len(t) if st.fired_k is None else st.fired_k + 1
+    bottom.plot(t[:k_end], st.value[:k_end], color="C2", lw=1.2, gid="statistic",
+                label="CUSUM statistic")
+    if k_end < len(t):
+        bottom.plot(t[k_end - 1:], st.value[k_end - 1:], color="C2", lw=0.8, alpha=0.35,
+                    gid="statistic_after", label="after it fired")
     bottom.axhline(th, color="k", lw=1.0, ls="--", gid="threshold", label=f"threshold {th:.4g}")
     for stage in view.stages[1:]:
         later = stage.statistics.get(n)
@@ -683,7 +697,8 @@ def _detector_key(ax, warm: float, fontsize: float = 8.5, faults=(), later: bool
         Line2D([], [], color="0.55", lw=0.6, label="per-tick residual (upper axes, its unit)"),
         Line2D([], [], color="C0", lw=1.4, label="trailing mean (the detector's input)"),
         Line2D([], [], color="C2", lw=1.4,
-               label="CUSUM statistic the detector tests\n(lower axes, spread-ticks)"),
+               label="CUSUM statistic the detector tests\n(lower axes, spread-ticks; faint "
+                     "once fired)"),
         Line2D([], [], color="k", lw=1.0, ls="--", label="its threshold"),
         Patch(color="0.8", label=f"warm-up, ignored (< {warm:g} s)"),
         Line2D([], [], color="C1", lw=1.1, ls="--", label="injected fault onset"),

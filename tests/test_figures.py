@@ -70,8 +70,13 @@ def test_every_residual_is_drawn_with_its_threshold_onset_alarm_and_firing(input
             # is beyond the drift
             k = int(round(fired / dt))
             assert ax.fired_value == ax.statistic[k] > th, (n, ax.fired_value)
+            # the solid trace ends where it fired, the faint rest goes on from there
+            assert len(ax.statistic) == k + 1 and ax.after is not None
+            assert ax.after[0] == ax.statistic[-1] and len(ax.after) == len(r.t) - k
             z = norm.normalise(n, signal[n], ctx)
             assert abs(z[k]) > norm.drift(n, ctx)[k], (n, z[k])
+        else:
+            assert len(ax.statistic) == len(r.t) and ax.after is None
     for n in raised:
         assert drawn[n].fired_s == alarm
     # The run fires several residuals (input, velocity): each is marked, the others are not.

@@ -246,7 +246,14 @@ class _Chart:
                     y = y / th
                 if n.startswith("r_u.") and mode != "stat":
                     data.extend(ax.plot(t, c[n], color=col, lw=0.5 * lw, alpha=0.3))
-                data.extend(ax.plot(t, y, color=col, lw=1.5 * lw, label=label))
+                if mode == "stat" and stats[n].fired_k is not None:
+                    # solid up to its firing, faint after: it decides nothing more (as in the
+                    # figures), so a later return across the line is not a firing
+                    k = stats[n].fired_k + 1
+                    data.extend(ax.plot(t[:k], y[:k], color=col, lw=1.5 * lw, label=label))
+                    data.extend(ax.plot(t[k - 1:], y[k - 1:], color=col, lw=0.8 * lw, alpha=0.35))
+                else:
+                    data.extend(ax.plot(t, y, color=col, lw=1.5 * lw, label=label))
                 series.append(y)
                 if mode == "stat" or stats is None:
                     self.drawn[n], self.values[n] = i, y
