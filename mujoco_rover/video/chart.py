@@ -145,12 +145,17 @@ def _place_labels(labels: list[_Label], bands, renderer, font: float, cursor_lef
 class _Chart:
     """The strip chart of the residuals as the detector sees them, revealed up to the cursor.
 
-    Three panels: the input residuals ``r_u.left, r_u.right`` (V: per tick, faint, and their
-    trailing mean), then the velocity residuals ``r_y.u, r_y.v, r_y.r`` and the pose residuals
-    ``r_y.x, r_y.y, r_y.psi``, each as its trailing mean (``window_s`` of diagnosis.json, else
-    the detector's :data:`~analytic_model.evaluation.WINDOW_S`) divided by its threshold, so the
-    decision is the band +-1 for all of them (in their own units when a threshold is missing).
-    Every residual the detector watches is drawn, so the ones that fire are.
+    With the detector's statistics (``run.stages``, :func:`mujoco_rover.plots.decision_stages`),
+    four panels: the input residuals ``r_u.left, r_u.right`` in volts (per tick, faint, and the
+    detector's input signal, their trailing mean), then the statistic the detector tests for
+    the input, the velocity (``r_y.u, r_y.v, r_y.r``) and the pose residuals (``r_y.x, r_y.y,
+    r_y.psi``): each residual's CUSUM divided by its threshold, so the line at 1 is every
+    threshold and a trace fires where it first passes it (``values`` holds what is drawn,
+    ``stat_line`` the line). Without them (an older folder), three panels: the input residuals
+    and the output residuals' trailing means (``window_s`` of diagnosis.json, else the
+    detector's :data:`~analytic_model.evaluation.WINDOW_S`), over a residual-unit threshold
+    where the folder gives one. Every residual the detector watches is drawn, so the ones that
+    fire are.
 
     Drawn once with matplotlib (Agg) as three layers: the static frame (axes, thresholds,
     legends, warm-up), the same with the traces, and one overlay per event (a fault onset, the
