@@ -516,7 +516,8 @@ def decision_stages(columns, t, diagnosis: dict, extra) -> list:
         if (got is None) != (want is None) or (got is not None and abs(got - want) > 1e-6):
             raise DiagnosisMismatch(f"diagnosis.json says {n} fired at {want} s, its statistic "
                                     f"recomputed from the residuals fires at {got} s: the "
-                                    f"diagnosis is not this run's")
+                                    f"diagnosis is not this run's, or an older detector's "
+                                    f"(run the scenario again)")
     return stages
 
 
