@@ -3,16 +3,16 @@
     python examples/plot_residuals.py RUN_DIR [OUT.png]     (default: ./<run folder name>-r_u.png)
 
 Reads the run folder's files (timeseries.csv, summary.json, diagnosis.json) and the shipped
-calibration. One column per side, two rows, each in its own units:
+calibration of the rover that ran. One column per side, two rows, each in its own units:
 
 - top, volts: the per-tick r_u and its trailing mean over the detector's window (the signal the
   detector normalises), the onset and the firing time;
 - bottom, spread-ticks: the statistic the detector tests, the CUSUM of the normalised trailing
-  mean, against its threshold (``threshold`` in diagnosis.json). Both come from the detector
-  itself (``analytic_model.detect.combined.statistics``, through
-  ``mujoco_rover.plots.decision_stages``, which checks them against diagnosis.json): the
-  residual fires where the statistic first passes its line, and the figure's firing times are
-  diagnosis.json's.
+  mean, against its threshold (``threshold`` in diagnosis.json).
+
+Both come from the detector itself (``analytic_model.detect.combined.statistics``, through
+``mujoco_rover.plots.folder_stages``, which checks them against diagnosis.json): the residual
+fires where the statistic first passes its line, at diagnosis.json's firing time.
 """
 
 from __future__ import annotations
@@ -25,17 +25,14 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from mujoco_rover.campaign.score import read_run_folder  # noqa: E402
 from mujoco_rover.folders import DIAGNOSIS, SUMMARY, TIMESERIES, read_run  # noqa: E402
-from mujoco_rover.plots import decision_stages  # noqa: E402
+from mujoco_rover.plots import folder_stages  # noqa: E402
 
 
 def statistics(run_dir: Path) -> dict:
     """Per input residual, what the detector tested (``analytic_model.evaluation.Statistic``:
     ``signal`` in volts, ``value`` the CUSUM in spread-ticks, ``threshold``, ``fired_s``)."""
-    columns, t, extra, _ = read_run_folder(run_dir)
-    diagnosis = read_run(run_dir, require=(DIAGNOSIS,)).diagnosis
-    first = decision_stages(columns, t, diagnosis, extra)[0]
+    first = folder_stages(run_dir)[0]
     return {n: first.statistics[n] for n in ("r_u.left", "r_u.right")}
 
 

@@ -521,6 +521,26 @@ def decision_stages(columns, t, diagnosis: dict, extra) -> list:
     return stages
 
 
+def folder_stages(run_dir: Path, diagnosis: dict | None = None) -> list:
+    """:func:`decision_stages` of a run folder (``timeseries.csv``, ``summary.json``,
+    ``diagnosis.json``; the detector's input as a campaign reads it,
+    :func:`mujoco_rover.campaign.score.read_run_folder`), under the calibration of the rover
+    that ran (``scenario.rover`` of summary.json), as ``mujoco-rover run`` diagnosed it.
+    ``diagnosis``: the folder's diagnosis.json content, if already read. Raises a ValueError
+    (one line): :class:`mujoco_rover.folders.RunFolderError`, an unknown rover, or
+    :class:`DiagnosisMismatch`."""
+    from .campaign.score import read_run_folder
+    from .folders import DIAGNOSIS, SUMMARY, read_run
+    from .rovers import calibration_context
+    columns, t, extra, _ = read_run_folder(Path(run_dir))
+    run = read_run(Path(run_dir), columns=["t"], require=(SUMMARY, DIAGNOSIS))
+    scen = run.summary.get("scenario") if isinstance(run.summary, dict) else None
+    rover = str((scen if isinstance(scen, dict) else {}).get("rover", "jackal"))
+    with calibration_context(rover):
+        return decision_stages(columns, t, diagnosis if diagnosis is not None else run.diagnosis,
+                               extra)
+
+
 @dataclass(frozen=True)
 class _DetectorView:
     """What every detector panel of one run needs: the residuals, the statistics the detector

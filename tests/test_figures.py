@@ -404,3 +404,22 @@ def test_example_draws_volts_and_the_detector_statistic_on_their_own_axes(input_
         fired = None if not len(over) else round(float(np.asarray(s.get_xdata())[over[0]]), 9)
         assert fired == res["fired_s"], (name, fired, res["fired_s"])
     assert diag["residuals"]["r_u.left"]["fired_s"] is not None   # the check above is not empty
+
+
+def test_example_reads_the_statistics_under_the_rovers_own_calibration(tmp_path):
+    """A run folder of another rover (the 4WD3, default sensors): the example's statistics are
+    the ones its diagnosis was decided on, under that rover's calibration (under the Jackal's,
+    r_y.r fires 4.7 s earlier and r_y.v fires at all: measured), and cross their lines there."""
+    from mujoco_rover.faults import parse_fault_spec
+    sc = scenario.bundled("paper-input-fault").replace(
+        duration_s=12.0, noise="default", rover="4wd3",
+        faults=(parse_fault_spec("input.left=-1@4"),))
+    diag = output.write_run(runner.run(sc), tmp_path, plots=False)
+    stats = _example().statistics(tmp_path)
+    for n, st in stats.items():
+        over = np.flatnonzero(st.over())
+        first = None if not len(over) else round(float(over[0] * sc.control_period_s), 9)
+        assert first == diag["residuals"][n]["fired_s"], (n, first)
+    assert stats["r_u.left"].fired_s is not None              # the check above is not empty
+    fig = _example().draw(tmp_path)                 # and it draws them
+    assert len([ax for ax in fig.axes if "spread-ticks" in ax.get_ylabel()]) == 2

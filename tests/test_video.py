@@ -445,6 +445,22 @@ def test_chart_draws_the_statistic_that_crosses_its_line_where_it_fired(diagnose
     assert titles[0] == "input (V)" and all("CUSUM / threshold" in x for x in titles[1:]), titles
 
 
+def test_chart_of_another_rover_reads_its_own_calibration(tmp_path):
+    """A 4WD3 run folder: the chart's statistics are those its diagnosis was decided on (the
+    rover's own calibration; under the Jackal's the firing times differ, measured), so loading
+    it raises nothing and each drawn trace crosses its line at its fired_s."""
+    sc = _scenario((FaultSpec("input.left", -1.0, 4.0),), duration_s=12.0).replace(
+        rover="4wd3", noise="default")
+    output.write_run(runner.run(sc), tmp_path, plots=False)
+    run = video._load_run(tmp_path)
+    chart = video._Chart(run, *CHART_640)
+    t = run.cols["t"]
+    for n, y in chart.values.items():
+        over = np.flatnonzero(y > chart.stat_line)
+        assert (None if not len(over) else round(float(t[over[0]]), 9)) == run.fired.get(n), n
+    assert run.fired
+
+
 def test_a_diagnosis_the_residuals_do_not_give_is_one_line(diagnosed_dir, tmp_path):
     """A diagnosis.json whose firing time its residuals do not reproduce (edited, or of another
     run) is one VideoError line, not a chart of a decision the detector did not take."""

@@ -154,14 +154,11 @@ def _stages(run_dir: Path, diagnosis: dict | None) -> list | None:
             not isinstance(diagnosis.get("evaluation"), dict) or \
             not all(isinstance(v, dict) and "threshold" in v for v in res.values()):
         return None
-    from ..campaign.score import read_run_folder
-    from ..plots import DiagnosisMismatch, decision_stages
+    from ..plots import DiagnosisMismatch, folder_stages
     try:
-        columns, t, extra, _ = read_run_folder(run_dir)
+        return folder_stages(run_dir, diagnosis)
     except RunFolderError:
-        return None
-    try:
-        return decision_stages(columns, t, diagnosis, extra)
+        return None     # an older folder without the detector's columns: no statistics
     except DiagnosisMismatch as e:
         raise VideoError(f"{run_dir}: {e}") from None
     except (KeyError, TypeError, ValueError) as e:
