@@ -770,7 +770,7 @@ def plot_detector(result: RunResult, diagnosis: dict, path: Path | None) -> dict
     from analytic_model import evaluation
     plt = _plt()
     view = _DetectorView.of(result, diagnosis)
-    t, alarm, warm = view.t, view.alarm, view.warm
+    alarm, warm = view.alarm, view.warm
     # Rows as the detector groups them: input residuals (and the key), velocity, pose.
     rows = (evaluation.INPUT_RESIDUALS, evaluation.VELOCITY_RESIDUALS, evaluation.POSE_RESIDUALS)
     ncol = max(len(r) for r in rows)
