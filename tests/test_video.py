@@ -461,6 +461,41 @@ def test_chart_of_another_rover_reads_its_own_calibration(tmp_path):
     assert run.fired
 
 
+@pytest.mark.parametrize("faults", [
+    ("input.left=-1@4", "sensor.x=-1@11"),      # a later fault, after the first finding
+    ("sensor.y:dropout@7",)])                    # a sensor that stops
+def test_chart_draws_the_later_watch_and_the_dropout_it_decided_on(tmp_path, faults):
+    """The chart shows the other statistics the verdict read, over their lines at 1: a later
+    watch's CUSUM (after a finding) first crosses at ``isolation.later``'s alarm, and a channel
+    that stopped crosses its dropout persistence at the alarm, where its square is drawn."""
+    from mujoco_rover.faults import parse_fault_spec
+    sc = _scenario(tuple(parse_fault_spec(f) for f in faults), duration_s=16.0).replace(
+        noise="default")
+    diag = output.write_run(runner.run(sc), tmp_path, plots=False)
+    run = video._load_run(tmp_path)
+    chart = video._Chart(run, *CHART_640)
+    t = run.cols["t"]
+
+    def first(y, k0=0):
+        over = np.flatnonzero(y[k0:] >= chart.stat_line) if y is not None else []
+        return None if not len(over) else round(float(t[k0 + over[0]]), 9)
+    later = diag["isolation"]["later"]
+    if len(faults) == 2:
+        assert later and later[0]["alarm_s"] is not None and not chart.missing_values
+        firsts = [first(yl, k0) for n in later[0]["watched"]
+                  for k0, yl in chart.later_values[n]]
+        assert min(f for f in firsts if f is not None) == later[0]["alarm_s"], firsts
+    else:
+        (f,) = [f for f in diag["diagnosis"] if f["kind"] == "dropout"]
+        assert set(chart.missing_values) == {f["residual"]} and not chart.later_values
+        assert first(chart.missing_values[f["residual"]]) == f["detected_s"] == run.alarm_s
+        assert run.alarm_s in [e[0] for e in chart.events]
+        # and the run renders: the sensed pose is NaN from the stop, its marker not drawn
+        assert not np.isfinite(run.cols["y.y"]).all()
+        info = video.render_video(tmp_path, tmp_path / "video.mp4", fps=2.0, size=SIZE)
+        assert info["frames"] == 32 and (tmp_path / "video.mp4").stat().st_size > 1000, info
+
+
 def test_a_diagnosis_the_residuals_do_not_give_is_one_line(diagnosed_dir, tmp_path):
     """A diagnosis.json whose firing time its residuals do not reproduce (edited, or of another
     run) is one VideoError line, not a chart of a decision the detector did not take."""

@@ -151,7 +151,10 @@ class _Chart:
     the input, the velocity (``r_y.u, r_y.v, r_y.r``) and the pose residuals (``r_y.x, r_y.y,
     r_y.psi``): each residual's CUSUM divided by its threshold, so the line at 1 is every
     threshold and a trace fires where it first passes it (``values`` holds what is drawn,
-    ``stat_line`` the line). Without them (an older folder), three panels: the input residuals
+    ``stat_line`` the line); after a finding, the later watch's the same way from its start
+    (dash-dot, ``later_values``), and for a channel that stopped how long it has been missing
+    over the dropout persistence (dotted, ``missing_values``), with a square where it was
+    declared stopped. Without them (an older folder), three panels: the input residuals
     and the output residuals' trailing means (``window_s`` of diagnosis.json, else the
     detector's :data:`~analytic_model.evaluation.WINDOW_S`), over a residual-unit threshold
     where the folder gives one. Every residual the detector watches is drawn, so the ones that
@@ -234,6 +237,10 @@ class _Chart:
         self.values: dict[str, np.ndarray] = {}   # residual -> the y drawn
         #: the statistic panels' line (statistic over threshold: 1) and their upper limit
         self.stat_line, self.stat_top = 1.0, STAT_TOP
+        #: residual -> [(first tick, y drawn)] of each later watch (after a finding)
+        self.later_values: dict[str, list] = {}
+        #: residual -> y drawn of how long it has been missing over the dropout persistence
+        self.missing_values: dict[str, np.ndarray] = {}
 
         for i, (ax, (title, names, mode)) in enumerate(zip(axes, groups)):
             series, ths = [], []
@@ -275,6 +282,28 @@ class _Chart:
                     events.append((f, arts, "fired"))
                     # its name, placed once the layout is fixed (_place_labels)
                     labels.append(_Label(n, col, f, arts, ax, (f, y[k]), 0.5 * (4.0 * lw + 3)))
+                if mode == "stat":
+                    # after a finding, the later watch's statistic from its start (dash-dot);
+                    # a channel that stopped, how long it has been missing over the dropout
+                    # persistence (dotted, line at 1 too) and a square where it was declared
+                    for stage in run.stages[1:]:
+                        later = stage.statistics.get(n)
+                        if later is not None:
+                            k0 = later.start_k
+                            yl = np.minimum(later.value / later.threshold, 1.02 * STAT_TOP)
+                            data.extend(ax.plot(t[k0:], yl[k0:], color=col, lw=lw, ls="-."))
+                            self.later_values.setdefault(n, []).append((k0, yl))
+                    miss = run.stages[0].missing.get(n)
+                    if miss is not None:
+                        ym = np.minimum(miss.value / miss.threshold, 1.02 * STAT_TOP)
+                        data.extend(ax.plot(t, ym, color=col, lw=lw, ls=":"))
+                        self.missing_values[n] = ym
+                        f = float(t[miss.fired_k])
+                        mark = ax.plot([f], [ym[miss.fired_k]], "s", ms=4.0 * lw + 3, mfc=col,
+                                       mec="black", mew=lw, zorder=6)
+                        events.append((f, list(mark), "fired"))
+                        labels.append(_Label(f"{n} stopped", col, f, list(mark), ax,
+                                             (f, ym[miss.fired_k]), 0.5 * (4.0 * lw + 3)))
             if mode == "rel":
                 ths = [1.0]
                 for s in (-1, 1):

@@ -129,7 +129,9 @@ def read_run(run_dir: Path) -> _Run:
 
     if folder.ticks != n:
         raise VideoError(f"timeseries.csv has {folder.ticks} rows but summary.json says {n} ticks")
-    for c in REQUIRED_COLUMNS:
+    # the sensed pose y.* may be NaN where a sensor stopped reporting (a dropout: nothing to
+    # draw there, analytic_model.missing); time and the true pose may not
+    for c in (c for c in REQUIRED_COLUMNS if not c.startswith("y.")):
         if not np.isfinite(cols[c]).all():
             raise VideoError(f"timeseries.csv: column {c} has non-finite values")
     cond = scen.get("conditions") if isinstance(scen.get("conditions"), dict) else None

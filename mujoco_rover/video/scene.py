@@ -367,7 +367,9 @@ class _View3D:
             if math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gpsi):
                 self._path_geoms(self.gpath, self.gpath_idx, self.gxy, k, self._rgba["gpath"])
                 self._rover_shell(gx, gy, gpsi, self._rgba["ghost"], 1.08)
-        self._sensed(c["y.x"][k], c["y.y"][k], c["y.psi"][k])
+        sx, sy, spsi = c["y.x"][k], c["y.y"][k], c["y.psi"][k]
+        if math.isfinite(sx) and math.isfinite(sy) and math.isfinite(spsi):
+            self._sensed(sx, sy, spsi)      # a stopped position or heading sensor shows none
 
         mj.mjr_render(self.rect, self.scene, self.mjr)
         left, right = ["time"], [f"{t:7.2f} s"]
