@@ -8,7 +8,7 @@ calibration of the rover that ran. One column per side, two rows, each in its ow
 - top, volts: the per-tick r_u and its trailing mean over the detector's window (the signal the
   detector normalises), the onset and the firing time;
 - bottom, spread-ticks: the statistic the detector tests, the CUSUM of the normalised trailing
-  mean, against its threshold (``threshold`` in diagnosis.json).
+  mean, against its threshold (``threshold`` in diagnosis.json); faint after it fired.
 
 Both come from the detector itself (``analytic_model.detect.combined.statistics``, through
 ``mujoco_rover.plots.folder_stages``, which checks them against diagnosis.json): the residual
@@ -56,7 +56,13 @@ def draw(run_dir: Path):
         volts.set_ylim(-2, 2)
         volts.set_title(name, loc="left", fontsize=10)
         # spread-ticks: the detector's statistic against its threshold
-        cusum.plot(t, st.value, color="C2", lw=1.2, gid="statistic", label="CUSUM statistic")
+        # solid up to its firing, faint after: once fired, it decides nothing more
+        k = len(t) if st.fired_k is None else st.fired_k + 1
+        cusum.plot(t[:k], st.value[:k], color="C2", lw=1.2, gid="statistic",
+                   label="CUSUM statistic")
+        if k < len(t):
+            cusum.plot(t[k - 1:], st.value[k - 1:], color="C2", lw=0.8, alpha=0.35,
+                       label="after it fired")
         cusum.axhline(st.threshold, color="k", ls="--", lw=1.0, gid="threshold",
                       label=f"threshold {st.threshold:.4g}")
         cusum.axvspan(0.0, warm, color="0.85", lw=0, label=f"warm-up (< {warm:g} s)")

@@ -406,6 +406,26 @@ def test_example_draws_volts_and_the_detector_statistic_on_their_own_axes(input_
     assert diag["residuals"]["r_u.left"]["fired_s"] is not None   # the check above is not empty
 
 
+@pytest.mark.parametrize("case", ["input", "sensor", "free"])
+def test_example_statistic_crosses_where_it_fired_with_default_sensors(default_runs, case,
+                                                                     tmp_path):
+    """examples/plot_residuals.py on issue 30's cases with the default sensors: the statistic
+    it draws first passes its threshold line at the residual's fired_s (never, where it did
+    not fire)."""
+    r, diag = default_runs(case)
+    output.write_run(r, tmp_path, plots=False)
+    fig = _example().draw(tmp_path)
+    stats = [ax for ax in fig.axes if "spread-ticks" in ax.get_ylabel()]
+    names = [ax.get_ylabel().split()[0] for ax in fig.axes if ax.get_ylabel().endswith("(V)")]
+    assert names == ["r_u.left", "r_u.right"] and len(stats) == 2
+    for name, st in zip(names, stats):
+        (th,) = [a for a in st.lines if a.get_gid() == "threshold"]
+        (s,) = [a for a in st.lines if a.get_gid() == "statistic"]
+        over = np.flatnonzero(np.asarray(s.get_ydata()) > float(th.get_ydata()[0]))
+        fired = None if not len(over) else round(float(np.asarray(s.get_xdata())[over[0]]), 9)
+        assert fired == diag["residuals"][name]["fired_s"], (case, name, fired)
+
+
 def test_example_reads_the_statistics_under_the_rovers_own_calibration(tmp_path):
     """A run folder of another rover (the 4WD3, default sensors): the example's statistics are
     the ones its diagnosis was decided on, under that rover's calibration (under the Jackal's,

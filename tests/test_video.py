@@ -445,6 +445,25 @@ def test_chart_draws_the_statistic_that_crosses_its_line_where_it_fired(diagnose
     assert titles[0] == "input (V)" and all("CUSUM / threshold" in x for x in titles[1:]), titles
 
 
+@pytest.mark.parametrize("faults", [("input.left=-1@4",), ("sensor.x=-1@6",), ()],
+                         ids=["input", "sensor", "fault-free"])
+def test_chart_statistics_cross_where_they_fired_with_default_sensors(tmp_path, faults):
+    """Issue 30's cases with the default sensors: on the chart each residual's statistic first
+    crosses its line at its fired_s (a fault-free run: never), as in the figures."""
+    from mujoco_rover.faults import parse_fault_spec
+    sc = _scenario(tuple(parse_fault_spec(f) for f in faults), duration_s=12.0).replace(
+        noise="default")
+    diag = output.write_run(runner.run(sc), tmp_path, plots=False)
+    run = video._load_run(tmp_path)
+    chart = video._Chart(run, *CHART_640)
+    t = run.cols["t"]
+    for n, y in chart.values.items():
+        over = np.flatnonzero(y > chart.stat_line)
+        got = None if not len(over) else round(float(t[over[0]]), 9)
+        assert got == diag["residuals"][n]["fired_s"], (n, got)
+    assert bool(run.fired) == bool(faults) == diag["alarm"]["raised"]
+
+
 def test_chart_of_another_rover_reads_its_own_calibration(tmp_path):
     """A 4WD3 run folder: the chart's statistics are those its diagnosis was decided on (the
     rover's own calibration; under the Jackal's the firing times differ, measured), so loading
