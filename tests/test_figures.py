@@ -1,7 +1,8 @@
-"""The residual figures show the detector's decision (issue 19, item 2): ``plots.plot_detector``
-draws, for every monitored residual, the detector's smoothed trace, the +-threshold, the
-injected onset, the alarm instant, and marks the residuals that fired. Checked from the artists
-the figure-building code drew (``DetectorAxis``), not by comparing images.
+"""The residual figures show the detector's decision (issue 19, item 2; issue 30): ``plots.
+plot_detector`` draws, for every monitored residual, the residual in its unit (the detector's
+input signal) above the statistic the detector tests, in its unit, against its threshold line,
+the injected onset, the alarm instant, and marks where each residual fired. Checked from the
+artists the figure-building code drew (``DetectorAxis``), not by comparing images.
 
 The runs are short (12 s, the paper's input fault moved to 4 s), about 2 s each.
 """
@@ -47,28 +48,35 @@ def test_every_residual_is_drawn_with_its_threshold_onset_alarm_and_firing(input
     # This run's alarm comes from a velocity residual, which the paper's Fig. 7 (x, y) lacks.
     raised = [n for n, v in diag["residuals"].items() if v["fired_s"] == alarm]
     assert raised and all(n not in ("r_y.x", "r_y.y") for n in raised), raised
-    smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS}, r.scenario.control_period_s)
     dt = r.scenario.control_period_s
+    extra = output.detector_extra(r)
+    signal = evaluation.detection_signals(output.detector_columns(r), dt, extra=extra)
+    _, norm = calibration.detector_design(r.scenario.noise)
+    ctx = evaluation.context_index(extra, len(r.t), dt)
     for n, ax in drawn.items():
-        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
-        # the trace is the detector's own smoothed one, the band its threshold
-        np.testing.assert_array_equal(ax.smoothed, smooth[n])
-        assert ax.threshold_lines == (-th, th)
+        th = diag["residuals"][n]["threshold"]      # the CUSUM's, in spread-ticks
+        # above, the detector's input signal in the residual's unit; below, one line: the
+        # threshold of the statistic (the larger of the CUSUM's sides, never negative)
+        np.testing.assert_array_equal(ax.smoothed, signal[n])
+        assert ax.unit == "spread-ticks" and ax.threshold_lines == (th,)
+        assert ax.statistic.min() >= 0.0
         assert ax.onset_lines == (ONSET_S,)
         assert ax.alarm_line == alarm
         fired = diag["residuals"][n]["fired_s"]
         assert ax.fired_s == fired, n
         if fired is not None:
-            # the marker sits on the smoothed trace; a CUSUM grows only while the normalised
-            # residual is beyond its drift, so where it fired the trace is beyond the drift
-            # (the pose residuals are drawn as recorded, the detector reads them bounded)
+            # the marker sits on the statistic, beyond the line; a CUSUM grows only while the
+            # normalised signal is beyond its drift, so where it fired the signal drawn above
+            # is beyond the drift
             k = int(round(fired / dt))
-            assert ax.fired_value == smooth[n][k], (n, ax)
-            if n not in evaluation.POSE_RESIDUALS:
-                th_, norm = calibration.detector_design(r.scenario.noise)
-                ctx = evaluation.context_index(output.detector_extra(r), len(r.t), dt)
-                z = norm.normalise(n, smooth[n], ctx)
-                assert abs(z[k]) > norm.drift(n, ctx)[k], (n, z[k])
+            assert ax.fired_value == ax.statistic[k] > th, (n, ax.fired_value)
+            # the solid trace ends where it fired, the faint rest goes on from there
+            assert len(ax.statistic) == k + 1 and ax.after is not None
+            assert ax.after[0] == ax.statistic[-1] and len(ax.after) == len(r.t) - k
+            z = norm.normalise(n, signal[n], ctx)
+            assert abs(z[k]) > norm.drift(n, ctx)[k], (n, z[k])
+        else:
+            assert len(ax.statistic) == len(r.t) and ax.after is None
     for n in raised:
         assert drawn[n].fired_s == alarm
     # The run fires several residuals (input, velocity): each is marked, the others are not.
@@ -82,8 +90,92 @@ def test_fault_free_run_draws_no_alarm_and_no_firing(fault_free):
     assert set(drawn) == set(evaluation.RESIDUALS)
     for n, ax in drawn.items():
         assert ax.alarm_line is None and ax.fired_s is None and ax.onset_lines == ()
-        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
-        assert ax.threshold_lines == (-th, th)
+        assert ax.threshold_lines == (diag["residuals"][n]["threshold"],)
+        assert (ax.statistic <= diag["residuals"][n]["threshold"]).all()
+
+
+def _first_crossing(ax: plots.DetectorAxis) -> float | None:
+    """Where the drawn statistic first passes the drawn threshold line (the CUSUM fires where
+    it is greater), s, read from the artists' data alone."""
+    (th,) = ax.threshold_lines
+    over = np.flatnonzero(ax.statistic > th)
+    return None if not len(over) else round(float(ax.statistic_t[over[0]]), 9)
+
+
+#: Issue 30's cases, with the default sensors: an input fault, a sensor fault, a fault-free run,
+#: a later fault after a first finding (the later watch's statistic), a sensor that stops.
+DEFAULT_CASES = {"input": ["input.left=-1@4"], "sensor": ["sensor.x=-1@6"], "free": [],
+                 "two": ["input.left=-1@4", "sensor.x=-1@11"], "dropout": ["sensor.y:dropout@7"]}
+
+
+@pytest.fixture(scope="module")
+def default_runs():
+    from mujoco_rover.faults import parse_fault_spec
+    cache = {}
+
+    def get(case):
+        if case not in cache:
+            sc = scenario.bundled("paper-input-fault").replace(
+                duration_s=16.0, noise="default",
+                faults=tuple(parse_fault_spec(x) for x in DEFAULT_CASES[case]))
+            r = runner.run(sc)
+            cache[case] = (r, output.diagnose(r))
+        return cache[case]
+    return get
+
+
+@pytest.mark.parametrize("case", list(DEFAULT_CASES))
+def test_drawn_statistic_crosses_its_line_first_where_the_residual_fired(default_runs, case):
+    """What a reader sees: in every detector panel the statistic drawn crosses its threshold
+    line first exactly at the residual's ``fired_s`` in diagnosis.json, and nowhere before; a
+    panel of a residual that never fired stays under it. A later watch's statistic (after a
+    finding) first crosses at that later alarm; a channel that stopped reaches its dropout
+    line where the alarm was raised."""
+    r, diag = default_runs(case)
+    drawn = plots.plot_detector(r, diag, None)
+    assert set(drawn) == set(evaluation.RESIDUALS)
+    for n, ax in drawn.items():
+        fired = diag["residuals"][n]["fired_s"]
+        assert _first_crossing(ax) == fired, (case, n, _first_crossing(ax), fired)
+        if fired is not None:
+            assert ax.fired_s == fired
+    fired_any = [v["fired_s"] for v in diag["residuals"].values() if v["fired_s"] is not None]
+    if case == "free":
+        assert not diag["alarm"]["raised"] and not fired_any
+    later = diag["isolation"]["later"]
+    if case == "two":
+        # the later watch: its statistics start after the first finding, and the first of
+        # them to cross its line does so at the later alarm
+        assert later and later[0]["alarm_s"] is not None
+        th = {n: diag["residuals"][n]["threshold"] for n in later[0]["watched"]}
+        firsts = []
+        for n in later[0]["watched"]:
+            ((x, y),) = drawn[n].later
+            over = np.flatnonzero(y > th[n])
+            if len(over):
+                firsts.append(round(float(x[over[0]]), 9))
+        assert min(firsts) == later[0]["alarm_s"], (firsts, later)
+    else:
+        assert all(not ax.later for ax in drawn.values()) == (not later)
+    if case == "dropout":
+        (f,) = [f for f in diag["diagnosis"] if f["kind"] == "dropout"]
+        ax = drawn[f["residual"]]
+        x, y, line, dropped = ax.missing
+        k = int(np.flatnonzero(y >= line)[0])
+        assert round(float(x[k]), 9) == dropped == f["detected_s"] == diag["alarm"]["first_s"]
+    else:
+        assert all(ax.missing is None for ax in drawn.values())
+    if case in ("input", "sensor"):
+        assert diag["alarm"]["raised"] and fired_any     # the check above is not empty
+
+
+def test_a_diagnosis_of_another_run_is_refused(default_runs):
+    """A figure never draws a decision other than the one recorded: a diagnosis.json whose
+    firing times the run's statistics do not reproduce is one clear error."""
+    r, _ = default_runs("free")
+    _, diag = default_runs("input")
+    with pytest.raises(plots.DiagnosisMismatch, match="fired at .* not this run's"):
+        plots.plot_detector(r, diag, None)
 
 
 def test_run_and_paper_folders_list_the_detector_figure(input_fault, tmp_path):
@@ -138,13 +230,14 @@ def test_paper_residual_figures_carry_the_detector_view(input_fault, tmp_path, w
     if which == "output":
         assert raised - own, "this run's alarm residual is not among the figure's own panels"
     assert raised <= set(drawn)
-    smooth = evaluation.smoothed({n: r.extra[n] for n in evaluation.RESIDUALS},
-                                 r.scenario.control_period_s)
+    signal = evaluation.detection_signals(output.detector_columns(r), r.scenario.control_period_s,
+                                          extra=output.detector_extra(r))
     for n, ax in drawn.items():
-        th = diag["residuals"][n]["level"]   # the band in the residual's unit (CUSUM: spread-ticks)
-        np.testing.assert_array_equal(ax.smoothed, smooth[n])
-        assert ax.threshold_lines == (-th, th) and ax.onset_lines == (ONSET_S,)
+        th = diag["residuals"][n]["threshold"]      # the CUSUM's, in spread-ticks
+        np.testing.assert_array_equal(ax.smoothed, signal[n])
+        assert ax.threshold_lines == (th,) and ax.onset_lines == (ONSET_S,)
         assert ax.alarm_line == alarm and ax.fired_s == diag["residuals"][n]["fired_s"], n
+        assert _first_crossing(ax) == ax.fired_s, n
 
 
 def test_residual_figures_without_a_diagnosis_draw_the_paper_panels_only(input_fault, tmp_path):
@@ -221,7 +314,7 @@ def test_detector_panels_draw_the_onset_above_the_alarm(input_fault):
         Figure.tight_layout = orig
     (fig,) = shown
     panels = [ax for ax in fig.axes if any(a.get_gid() == "alarm" for a in ax.lines)]
-    assert len(panels) == len(evaluation.RESIDUALS)
+    assert len(panels) == 2 * len(evaluation.RESIDUALS)     # the residual's and its statistic's
     for ax in panels:
         z = {a.get_gid(): a.get_zorder() for a in ax.lines if a.get_gid() in ("onset", "alarm")}
         assert z["onset"] > z["alarm"], z
@@ -249,7 +342,8 @@ def test_residual_figures_have_no_empty_cells_and_say_what_they_show(input_fault
     assert sum(ax.get_visible() and not ax.axison for ax in fig.axes) == 1
     # every residual drawn has its panel with its data (no cell without one)
     panels = [ax for ax in fig.axes if ax.axison]
-    assert len(panels) == len(drawn) + 2            # the figure's own two, then the detector's
+    # the figure's own two, then per detector panel the residual's axes and its statistic's
+    assert len(panels) == 2 * len(drawn) + 2
     assert all(ax.lines for ax in panels)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     canvas = FigureCanvasAgg(fig)                   # closed by the plot function: draw it again
@@ -279,31 +373,73 @@ def _example():
 
 
 def test_example_draws_volts_and_the_detector_statistic_on_their_own_axes(input_fault, tmp_path):
-    """examples/plot_residuals.py: on the volt axes only volts (the +-level, not the CUSUM
-    threshold, which is in spread-ticks: 130 on a +-2 V axis hid a -1 V fault inside its band);
-    the statistic against its threshold on an axes of its own, passing it where it fired."""
+    """examples/plot_residuals.py: on the volt axes only volts (no threshold: the CUSUM's is in
+    spread-ticks, 130 on a +-2 V axis hid a -1 V fault inside its band, and a volt level is not
+    what the detector tests); the statistic against its threshold on an axes of its own,
+    passing it first where it fired."""
     r, diag = input_fault
     output.write_run(r, tmp_path, plots=False)
     fig = _example().draw(tmp_path)
-    dt = r.scenario.control_period_s
     volts = [ax for ax in fig.axes if ax.get_ylabel().endswith("(V)")]
     stats = [ax for ax in fig.axes if "spread-ticks" in ax.get_ylabel()]
     assert len(volts) == 2 and len(stats) == 2
+    signal = evaluation.detection_signals(output.detector_columns(r), r.scenario.control_period_s,
+                                          extra=output.detector_extra(r))
     for ax, st in zip(volts, stats):
         name = ax.get_ylabel().split()[0]
         res = diag["residuals"][name]
-        lo, hi = ax.get_ylim()
-        # every horizontal mark on the volt axes is the level, in volts, inside the axes
+        # no horizontal mark on the volt axes; the signal drawn is the detector's input (the
+        # CSV keeps 10 significant digits: 1e-9 V)
         flat = [a for a in ax.lines if len(set(np.asarray(a.get_ydata(), float))) == 1
                 and len(a.get_xdata()) == 2 and np.asarray(a.get_xdata()).tolist() == [0, 1]]
-        assert sorted(float(a.get_ydata()[0]) for a in flat) == [-res["level"], res["level"]]
-        assert not ax.patches or all(p.get_gid() != "threshold" for p in ax.patches)
-        assert lo < -res["level"] and res["level"] < hi and res["threshold"] > hi
-        # the statistic's axes: its threshold, and the statistic passes it where it fired
+        assert not flat
+        (sig,) = [a for a in ax.lines if a.get_gid() == "signal"]
+        np.testing.assert_allclose(np.asarray(sig.get_ydata()), signal[name], atol=1e-9)
+        assert res["threshold"] > ax.get_ylim()[1]
+        # the statistic's axes: its threshold, and the statistic passes it first where it fired
         (th,) = [a for a in st.lines if a.get_gid() == "threshold"]
         assert float(th.get_ydata()[0]) == res["threshold"]
         (s,) = [a for a in st.lines if a.get_gid() == "statistic"]
         over = np.flatnonzero(np.asarray(s.get_ydata()) > res["threshold"])
-        fired = None if not len(over) else round(float(over[0] * dt), 6)
+        fired = None if not len(over) else round(float(np.asarray(s.get_xdata())[over[0]]), 9)
         assert fired == res["fired_s"], (name, fired, res["fired_s"])
     assert diag["residuals"]["r_u.left"]["fired_s"] is not None   # the check above is not empty
+
+
+@pytest.mark.parametrize("case", ["input", "sensor", "free"])
+def test_example_statistic_crosses_where_it_fired_with_default_sensors(default_runs, case,
+                                                                     tmp_path):
+    """examples/plot_residuals.py on issue 30's cases with the default sensors: the statistic
+    it draws first passes its threshold line at the residual's fired_s (never, where it did
+    not fire)."""
+    r, diag = default_runs(case)
+    output.write_run(r, tmp_path, plots=False)
+    fig = _example().draw(tmp_path)
+    stats = [ax for ax in fig.axes if "spread-ticks" in ax.get_ylabel()]
+    names = [ax.get_ylabel().split()[0] for ax in fig.axes if ax.get_ylabel().endswith("(V)")]
+    assert names == ["r_u.left", "r_u.right"] and len(stats) == 2
+    for name, st in zip(names, stats):
+        (th,) = [a for a in st.lines if a.get_gid() == "threshold"]
+        (s,) = [a for a in st.lines if a.get_gid() == "statistic"]
+        over = np.flatnonzero(np.asarray(s.get_ydata()) > float(th.get_ydata()[0]))
+        fired = None if not len(over) else round(float(np.asarray(s.get_xdata())[over[0]]), 9)
+        assert fired == diag["residuals"][name]["fired_s"], (case, name, fired)
+
+
+def test_example_reads_the_statistics_under_the_rovers_own_calibration(tmp_path):
+    """A run folder of another rover (the 4WD3, default sensors): the example's statistics are
+    the ones its diagnosis was decided on, under that rover's calibration (under the Jackal's,
+    r_y.r fires 4.7 s earlier and r_y.v fires at all: measured), and cross their lines there."""
+    from mujoco_rover.faults import parse_fault_spec
+    sc = scenario.bundled("paper-input-fault").replace(
+        duration_s=12.0, noise="default", rover="4wd3",
+        faults=(parse_fault_spec("input.left=-1@4"),))
+    diag = output.write_run(runner.run(sc), tmp_path, plots=False)
+    stats = _example().statistics(tmp_path)
+    for n, st in stats.items():
+        over = np.flatnonzero(st.over())
+        first = None if not len(over) else round(float(over[0] * sc.control_period_s), 9)
+        assert first == diag["residuals"][n]["fired_s"], (n, first)
+    assert stats["r_u.left"].fired_s is not None              # the check above is not empty
+    fig = _example().draw(tmp_path)                 # and it draws them
+    assert len([ax for ax in fig.axes if "spread-ticks" in ax.get_ylabel()]) == 2

@@ -387,14 +387,19 @@ def test_chart_uses_the_detectors_filter():
 
 
 @pytest.fixture(scope="module")
-def diagnosed_run(tmp_path_factory):
+def diagnosed_dir(tmp_path_factory):
     """The issue's case, shortened: -1 V on the left motors at 4 s of 12 s, with the real
     diagnosis.json (the alarm at 5.49 s comes from r_y.u, which the chart once lacked)."""
     sc = scenario.bundled("paper-input-fault").replace(
         duration_s=12.0, faults=(FaultSpec("input.left", -1.0, 4.0),))
     d = tmp_path_factory.mktemp("diagnosed")
     output.write_run(runner.run(sc), d, plots=False)
-    return video._load_run(d)
+    return d
+
+
+@pytest.fixture(scope="module")
+def diagnosed_run(diagnosed_dir):
+    return video._load_run(diagnosed_dir)
 
 
 #: The chart's size in a 640x360 frame (the issue's size).
@@ -420,6 +425,110 @@ def test_chart_draws_every_fired_residual(diagnosed_run):
     for n, f in run.fired.items():
         assert f in times, (n, f, times)
     assert run.alarm_s in times
+
+
+def test_chart_draws_the_statistic_that_crosses_its_line_where_it_fired(diagnosed_run):
+    """Issue 30: the chart's residual panels draw the statistic the detector tests (its CUSUM
+    over its threshold: the line at 1), read from the detector itself; each trace first
+    crosses the line at the residual's fired_s in diagnosis.json, a residual that never fired
+    stays under it, and the input residuals are drawn in volts beside them."""
+    run = diagnosed_run
+    assert run.stages is not None
+    chart = video._Chart(run, *CHART_640)
+    t = run.cols["t"]
+    for n, y in chart.values.items():
+        over = np.flatnonzero(y > chart.stat_line)
+        first = None if not len(over) else round(float(t[over[0]]), 9)
+        assert first == run.fired.get(n), (n, first, run.fired.get(n))
+    assert len(run.fired) >= 2                      # the check above is not empty
+    titles = [ax.get_title(loc="left") for ax in chart.axes]
+    assert titles[0] == "input (V)" and all("CUSUM / threshold" in x for x in titles[1:]), titles
+
+
+@pytest.mark.parametrize("faults", [("input.left=-1@4",), ("sensor.x=-1@6",), ()],
+                         ids=["input", "sensor", "fault-free"])
+def test_chart_statistics_cross_where_they_fired_with_default_sensors(tmp_path, faults):
+    """Issue 30's cases with the default sensors: on the chart each residual's statistic first
+    crosses its line at its fired_s (a fault-free run: never), as in the figures."""
+    from mujoco_rover.faults import parse_fault_spec
+    sc = _scenario(tuple(parse_fault_spec(f) for f in faults), duration_s=12.0).replace(
+        noise="default")
+    diag = output.write_run(runner.run(sc), tmp_path, plots=False)
+    run = video._load_run(tmp_path)
+    chart = video._Chart(run, *CHART_640)
+    t = run.cols["t"]
+    for n, y in chart.values.items():
+        over = np.flatnonzero(y > chart.stat_line)
+        got = None if not len(over) else round(float(t[over[0]]), 9)
+        assert got == diag["residuals"][n]["fired_s"], (n, got)
+    assert bool(run.fired) == bool(faults) == diag["alarm"]["raised"]
+
+
+def test_chart_of_another_rover_reads_its_own_calibration(tmp_path):
+    """A 4WD3 run folder: the chart's statistics are those its diagnosis was decided on (the
+    rover's own calibration; under the Jackal's the firing times differ, measured), so loading
+    it raises nothing and each drawn trace crosses its line at its fired_s."""
+    sc = _scenario((FaultSpec("input.left", -1.0, 4.0),), duration_s=12.0).replace(
+        rover="4wd3", noise="default")
+    output.write_run(runner.run(sc), tmp_path, plots=False)
+    run = video._load_run(tmp_path)
+    chart = video._Chart(run, *CHART_640)
+    t = run.cols["t"]
+    for n, y in chart.values.items():
+        over = np.flatnonzero(y > chart.stat_line)
+        assert (None if not len(over) else round(float(t[over[0]]), 9)) == run.fired.get(n), n
+    assert run.fired
+
+
+@pytest.mark.parametrize("faults", [
+    ("input.left=-1@4", "sensor.x=-1@11"),      # a later fault, after the first finding
+    ("sensor.y:dropout@7",)])                    # a sensor that stops
+def test_chart_draws_the_later_watch_and_the_dropout_it_decided_on(tmp_path, faults):
+    """The chart shows the other statistics the verdict read, over their lines at 1: a later
+    watch's CUSUM (after a finding) first crosses at ``isolation.later``'s alarm, and a channel
+    that stopped crosses its dropout persistence at the alarm, where its square is drawn."""
+    from mujoco_rover.faults import parse_fault_spec
+    sc = _scenario(tuple(parse_fault_spec(f) for f in faults), duration_s=16.0).replace(
+        noise="default")
+    diag = output.write_run(runner.run(sc), tmp_path, plots=False)
+    run = video._load_run(tmp_path)
+    chart = video._Chart(run, *CHART_640)
+    t = run.cols["t"]
+
+    def first(y, k0=0):
+        over = np.flatnonzero(y[k0:] >= chart.stat_line) if y is not None else []
+        return None if not len(over) else round(float(t[k0 + over[0]]), 9)
+    later = diag["isolation"]["later"]
+    if len(faults) == 2:
+        assert later and later[0]["alarm_s"] is not None and not chart.missing_values
+        firsts = [first(yl, k0) for n in later[0]["watched"]
+                  for k0, yl in chart.later_values[n]]
+        assert min(f for f in firsts if f is not None) == later[0]["alarm_s"], firsts
+    else:
+        (f,) = [f for f in diag["diagnosis"] if f["kind"] == "dropout"]
+        assert set(chart.missing_values) == {f["residual"]} and not chart.later_values
+        assert first(chart.missing_values[f["residual"]]) == f["detected_s"] == run.alarm_s
+        assert run.alarm_s in [e[0] for e in chart.events]
+        # and the run renders: the sensed pose is NaN from the stop, its marker not drawn
+        assert not np.isfinite(run.cols["y.y"]).all()
+        info = video.render_video(tmp_path, tmp_path / "video.mp4", fps=2.0, size=SIZE)
+        assert info["frames"] == 32 and (tmp_path / "video.mp4").stat().st_size > 1000, info
+
+
+def test_a_diagnosis_the_residuals_do_not_give_is_one_line(diagnosed_dir, tmp_path):
+    """A diagnosis.json whose firing time its residuals do not reproduce (edited, or of another
+    run) is one VideoError line, not a chart of a decision the detector did not take."""
+    import shutil
+    d = tmp_path / "edited"
+    shutil.copytree(diagnosed_dir, d)
+    doc = json.loads((d / "diagnosis.json").read_text())
+    fired = next(n for n, v in doc["residuals"].items() if v["fired_s"] is not None)
+    doc["residuals"][fired]["fired_s"] += 1.0
+    (d / "diagnosis.json").write_text(json.dumps(doc))
+    with pytest.raises(video.VideoError) as e:
+        video._load_run(d)
+    msg = str(e.value)
+    assert "\n" not in msg and fired in msg and "not this run's" in msg, msg
 
 
 def test_chart_shows_nothing_after_the_cursor(diagnosed_run):

@@ -24,6 +24,9 @@ RU_WINDOW_S = 1.0
 #: 360p; legends and tick labels are 0.85 and 0.8 of it).
 CHART_FONT_FRAC = 0.028
 CHART_FONT_MIN_PX = 9.0
+#: The statistic panels show the CUSUM over its threshold from 0 to this (the line at 1: the
+#: residual fires where its trace first passes it); a fault drives it to hundreds, clipped.
+STAT_TOP = 2.5
 
 
 
@@ -142,12 +145,20 @@ def _place_labels(labels: list[_Label], bands, renderer, font: float, cursor_lef
 class _Chart:
     """The strip chart of the residuals as the detector sees them, revealed up to the cursor.
 
-    Three panels: the input residuals ``r_u.left, r_u.right`` (V: per tick, faint, and their
-    trailing mean), then the velocity residuals ``r_y.u, r_y.v, r_y.r`` and the pose residuals
-    ``r_y.x, r_y.y, r_y.psi``, each as its trailing mean (``window_s`` of diagnosis.json, else
-    the detector's :data:`~analytic_model.evaluation.WINDOW_S`) divided by its threshold, so the
-    decision is the band +-1 for all of them (in their own units when a threshold is missing).
-    Every residual the detector watches is drawn, so the ones that fire are.
+    With the detector's statistics (``run.stages``, :func:`mujoco_rover.plots.decision_stages`),
+    four panels: the input residuals ``r_u.left, r_u.right`` in volts (per tick, faint, and the
+    detector's input signal, their trailing mean), then the statistic the detector tests for
+    the input, the velocity (``r_y.u, r_y.v, r_y.r``) and the pose residuals (``r_y.x, r_y.y,
+    r_y.psi``): each residual's CUSUM divided by its threshold, so the line at 1 is every
+    threshold and a trace fires where it first passes it (``values`` holds what is drawn,
+    ``stat_line`` the line); after a finding, the later watch's the same way from its start
+    (dash-dot, ``later_values``), and for a channel that stopped how long it has been missing
+    over the dropout persistence (dotted, ``missing_values``), with a square where it was
+    declared stopped. Without them (an older folder), three panels: the input residuals
+    and the output residuals' trailing means (``window_s`` of diagnosis.json, else the
+    detector's :data:`~analytic_model.evaluation.WINDOW_S`), over a residual-unit threshold
+    where the folder gives one. Every residual the detector watches is drawn, so the ones that
+    fire are.
 
     Drawn once with matplotlib (Agg) as three layers: the static frame (axes, thresholds,
     legends, warm-up), the same with the traces, and one overlay per event (a fault onset, the
@@ -198,41 +209,72 @@ class _Chart:
             pad = 0.1 * (hi - lo) if hi > lo else 1.0
             ax.set_ylim(lo - pad, hi + pad)
 
-        groups = [("input (V)", (("r_u.left", "left", "C0"),
-                                            ("r_u.right", "right", "C3")), False)]
-        for title, units, names in (
-                ("velocity", "m/s, rad/s", (("r_y.u", "u", "C0"), ("r_y.v", "v", "C3"),
-                                            ("r_y.r", "r", "C2"))),
-                ("pose", "m, rad", (("r_y.x", "x", "C0"), ("r_y.y", "y", "C3"),
-                                    ("r_y.psi", "psi", "C2")))):
-            names = tuple(x for x in names if x[0] in c)   # an older run may lack r_y.u, v, r
-            rel = all(n in run.thresholds for n, _, _ in names)
-            if names:
-                groups.append((title + (" / threshold" if rel else f" ({units})"), names, rel))
+        ins = (("r_u.left", "left", "C0"), ("r_u.right", "right", "C3"))
+        vel = (("r_y.u", "u", "C0"), ("r_y.v", "v", "C3"), ("r_y.r", "r", "C2"))
+        pose = (("r_y.x", "x", "C0"), ("r_y.y", "y", "C3"), ("r_y.psi", "psi", "C2"))
+        stats = run.stages[0].statistics if run.stages else None
+        if stats is not None:
+            # The decision: the input residuals in volts (the detector's input signal), then
+            # every residual's statistic, the CUSUM the detector tests, over its threshold.
+            groups = [("input (V)", ins, "volts"),
+                      ("input: CUSUM / threshold", ins, "stat"),
+                      ("velocity: CUSUM / threshold", vel, "stat"),
+                      ("pose: CUSUM / threshold", pose, "stat")]
+        else:
+            # A folder without the detector's statistics (no diagnosis.json of today's form):
+            # the residuals' trailing means, over the level given, else in their units.
+            groups = [("input (V)", ins, "volts")]
+            for title, units, names in (("velocity", "m/s, rad/s", vel), ("pose", "m, rad", pose)):
+                names = tuple(x for x in names if x[0] in c)   # an older run may lack r_y.u, v, r
+                rel = all(n in run.thresholds for n, _, _ in names)
+                if names:
+                    groups.append((title + (" / threshold" if rel else f" ({units})"), names,
+                                   "rel" if rel else "units"))
         axes = fig.subplots(len(groups), 1, sharex=True)
         data, events = [], []        # artists of the traces; (time, [artists], kind) of the events
         labels: list[_Label] = []    # the events' labels, placed after the layout
         self.drawn: dict[str, int] = {}     # residual -> panel index
         self.values: dict[str, np.ndarray] = {}   # residual -> the y drawn
+        #: the statistic panels' line (statistic over threshold: 1) and their upper limit
+        self.stat_line, self.stat_top = 1.0, STAT_TOP
+        #: residual -> [(first tick, y drawn)] of each later watch (after a finding)
+        self.later_values: dict[str, list] = {}
+        #: residual -> y drawn of how long it has been missing over the dropout persistence
+        self.missing_values: dict[str, np.ndarray] = {}
 
-        for i, (ax, (title, names, rel)) in enumerate(zip(axes, groups)):
+        for i, (ax, (title, names, mode)) in enumerate(zip(axes, groups)):
             series, ths = [], []
             for n, label, col in names:
-                th = run.thresholds.get(n)
-                y = smooth(n)
-                if rel:
+                if mode == "stat":
+                    st = stats[n]
+                    # clipped just above the panel's top, so the trace leaves it there
+                    y = np.minimum(st.value / st.threshold, 1.02 * STAT_TOP)
+                elif stats is not None:
+                    y = stats[n].signal
+                else:
+                    y = smooth(n)
+                th = run.thresholds.get(n) if stats is None else None
+                if mode == "rel":
                     y = y / th
-                elif n.startswith("r_u."):
+                if n.startswith("r_u.") and mode != "stat":
                     data.extend(ax.plot(t, c[n], color=col, lw=0.5 * lw, alpha=0.3))
-                data.extend(ax.plot(t, y, color=col, lw=1.5 * lw, label=label))
+                if mode == "stat" and stats[n].fired_k is not None:
+                    # solid up to its firing, faint after: it decides nothing more (as in the
+                    # figures), so a later return across the line is not a firing
+                    k = stats[n].fired_k + 1
+                    data.extend(ax.plot(t[:k], y[:k], color=col, lw=1.5 * lw, label=label))
+                    data.extend(ax.plot(t[k - 1:], y[k - 1:], color=col, lw=0.8 * lw, alpha=0.35))
+                else:
+                    data.extend(ax.plot(t, y, color=col, lw=1.5 * lw, label=label))
                 series.append(y)
-                self.drawn[n], self.values[n] = i, y
-                if th is not None and not rel:
+                if mode == "stat" or stats is None:
+                    self.drawn[n], self.values[n] = i, y
+                if th is not None and mode == "volts":
                     ths.append(th)
                     for s in (-1, 1):
                         ax.axhline(s * th, color=col, lw=lw, ls="--", alpha=0.9)
                 f = run.fired.get(n)
-                if f is not None:
+                if f is not None and (mode == "stat" or stats is None):
                     k = min(int(round(f / dt)), len(t) - 1)
                     mark = ax.plot([f], [y[k]], "o", ms=4.0 * lw + 3, mfc=col, mec="black",
                                    mew=lw, zorder=6)
@@ -240,11 +282,36 @@ class _Chart:
                     events.append((f, arts, "fired"))
                     # its name, placed once the layout is fixed (_place_labels)
                     labels.append(_Label(n, col, f, arts, ax, (f, y[k]), 0.5 * (4.0 * lw + 3)))
-            if rel:
+                if mode == "stat":
+                    # after a finding, the later watch's statistic from its start (dash-dot);
+                    # a channel that stopped, how long it has been missing over the dropout
+                    # persistence (dotted, line at 1 too) and a square where it was declared
+                    for stage in run.stages[1:]:
+                        later = stage.statistics.get(n)
+                        if later is not None:
+                            k0 = later.start_k
+                            yl = np.minimum(later.value / later.threshold, 1.02 * STAT_TOP)
+                            data.extend(ax.plot(t[k0:], yl[k0:], color=col, lw=lw, ls="-."))
+                            self.later_values.setdefault(n, []).append((k0, yl))
+                    miss = run.stages[0].missing.get(n)
+                    if miss is not None:
+                        ym = np.minimum(miss.value / miss.threshold, 1.02 * STAT_TOP)
+                        data.extend(ax.plot(t, ym, color=col, lw=lw, ls=":"))
+                        self.missing_values[n] = ym
+                        f = float(t[miss.fired_k])
+                        mark = ax.plot([f], [ym[miss.fired_k]], "s", ms=4.0 * lw + 3, mfc=col,
+                                       mec="black", mew=lw, zorder=6)
+                        events.append((f, list(mark), "fired"))
+                        labels.append(_Label(f"{n} stopped", col, f, list(mark), ax,
+                                             (f, ym[miss.fired_k]), 0.5 * (4.0 * lw + 3)))
+            if mode == "rel":
                 ths = [1.0]
                 for s in (-1, 1):
                     ax.axhline(s, color="0.25", lw=lw, ls="--")
-            if names:
+            if mode == "stat":
+                ax.axhline(1.0, color="0.15", lw=lw, ls="--")
+                ax.set_ylim(-0.08 * STAT_TOP, STAT_TOP)
+            elif names:
                 lim(ax, series, ths)
             if warm is not None:
                 ax.axvspan(0.0, warm, color="0.88", lw=0, zorder=0)

@@ -45,6 +45,10 @@ class _Run:
     region: tuple | None = None
     #: the rover that ran (``scenario.rover``; absent from older folders: the Jackal)
     rover: str = "jackal"
+    #: what the detector tested (:func:`mujoco_rover.plots.decision_stages`: per watch, per
+    #: residual, the statistic against its threshold); None for a folder without the detector's
+    #: columns or a diagnosis.json of today's form
+    stages: list | None = None
 
     @property
     def duration_s(self) -> float:
@@ -125,7 +129,9 @@ def read_run(run_dir: Path) -> _Run:
 
     if folder.ticks != n:
         raise VideoError(f"timeseries.csv has {folder.ticks} rows but summary.json says {n} ticks")
-    for c in REQUIRED_COLUMNS:
+    # the sensed pose y.* may be NaN where a sensor stopped reporting (a dropout: nothing to
+    # draw there, analytic_model.missing); time and the true pose may not
+    for c in (c for c in REQUIRED_COLUMNS if not c.startswith("y.")):
         if not np.isfinite(cols[c]).all():
             raise VideoError(f"timeseries.csv: column {c} has non-finite values")
     cond = scen.get("conditions") if isinstance(scen.get("conditions"), dict) else None
@@ -135,7 +141,31 @@ def read_run(run_dir: Path) -> _Run:
         region = region_of(scen.get("start", [0.0, 0.0, 0.0]), waypoints)
     return _Run(name=name, dt=dt, n=n, cols=cols, waypoints=waypoints, acceptance_m=acc,
                 faults=faults, **_diagnosis(folder.diagnosis, summary), conditions=cond,
-                region=region, rover=str(scen.get("rover", "jackal")))
+                region=region, rover=str(scen.get("rover", "jackal")),
+                stages=_stages(run_dir, folder.diagnosis))
+
+
+def _stages(run_dir: Path, diagnosis: dict | None) -> list | None:
+    """The statistics the detector tested (:func:`mujoco_rover.plots.decision_stages`, from
+    the folder's residual and detector columns), or None where the folder lacks them (no
+    diagnosis.json, one of another form, or no residual columns). Raises :class:`VideoError`
+    where diagnosis.json records a decision its residuals do not give."""
+    from analytic_model.evaluation import RESIDUALS
+    res = (diagnosis or {}).get("residuals")
+    if not isinstance(res, dict) or set(res) != set(RESIDUALS) or \
+            not isinstance(diagnosis.get("evaluation"), dict) or \
+            not all(isinstance(v, dict) and "threshold" in v for v in res.values()):
+        return None
+    from ..plots import DiagnosisMismatch, folder_stages
+    try:
+        return folder_stages(run_dir, diagnosis)
+    except RunFolderError:
+        return None     # an older folder without the detector's columns: no statistics
+    except DiagnosisMismatch as e:
+        raise VideoError(f"{run_dir}: {e}") from None
+    except (KeyError, TypeError, ValueError) as e:
+        raise VideoError(f"{run_dir}/diagnosis.json: cannot read the detector's thresholds "
+                         f"({type(e).__name__}: {e})") from None
 
 
 
