@@ -371,7 +371,7 @@ def cmd_run(args) -> int:
                 _check_route(scenario, duration_given="duration_s" in changes, quiet=args.quiet)
                 try:
                     result, diagnosis = run_scenario(scenario, plant=args.plant, folder=tmp,
-                                                     plots=not args.no_plots,
+                                                     plots=not args.no_plots, twin=True,
                                                      overrides=flags.overrides())
                 except PlantConfigError as e:  # raised before the first tick is simulated
                     raise UsageError(f"control_rate_hz {scenario.control_rate_hz:g}: {e}") from None

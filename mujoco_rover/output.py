@@ -19,6 +19,7 @@ from analytic_model.evaluation import HELD_KEY, VOLTAGE_LIMIT_KEY
 
 from .folders import FolderError as OutputError   # the output folder cannot be used (one line)
 from .folders import current_umask, publish_folder  # noqa: F401  (current_umask: for callers)
+from . import mission
 from .runner import RunResult
 from .sensors import AUX_CHANNELS, PRESETS
 
@@ -48,12 +49,14 @@ def _json_time(v: float | None) -> float | None:
 
 
 def summarise(result: RunResult, model_path: Path | None = None,
-              overrides: dict | None = None) -> dict:
+              overrides: dict | None = None, mission_reference_m: float | None = None) -> dict:
     """The content of ``summary.json`` (deterministic: no wall times, no dates).
 
     ``overrides`` records what the command line replaced in the scenario it was given
     (``faults``, ``duration_s``, ``seed``, ``noise``: exactly the flags given, in the form of
-    ``scenario``'s keys); ``scenario`` holds the scenario as run."""
+    ``scenario``'s keys); ``scenario`` holds the scenario as run. ``mission_reference_m`` is the
+    fault-free twin's ``cross_track_p95_m`` (:func:`mujoco_rover.pipeline.twin_reference`), from
+    which the ``mission`` block's ``recovered_s`` is found (null without it)."""
     s = result.scenario
     lo, hi = result.ctrl_range
     at_limit = (np.abs(result.u_a - lo) < 1e-9) | (np.abs(result.u_a - hi) < 1e-9)
@@ -80,6 +83,8 @@ def summarise(result: RunResult, model_path: Path | None = None,
         },
         "final_state": {n: float(v) for n, v in zip(("u", "v", "r", "x", "y", "psi"), result.x[-1])},
         "path_length_m": float(np.hypot(*np.diff(pos_true, axis=0).T).sum()),
+        # issue 31: the mission's outcome from the true pose (mujoco_rover.mission)
+        "mission": mission.of_result(result, mission_reference_m)[0],
     }
     if result.genisa is not None:
         summary["genisa"] = result.genisa
@@ -235,15 +240,16 @@ def write_summary(summary: dict, path: Path) -> None:
 
 
 def write_run(result: RunResult, folder: Path, plots: bool = True,
-              overrides: dict | None = None) -> dict | None:
+              overrides: dict | None = None,
+              mission_reference_m: float | None = None) -> dict | None:
     """Everything a run folder holds: timeseries.csv, summary.json, diagnosis.json, figures.
-    ``overrides`` as :func:`summarise`. Returns the diagnosis (None for a run without the
-    onboard FDI)."""
+    ``overrides`` and ``mission_reference_m`` as :func:`summarise`. Returns the diagnosis (None
+    for a run without the onboard FDI)."""
     from .rovers import calibration_context, describe, resolve
     rover = resolve(result.scenario.rover)
     write_timeseries(result, folder / "timeseries.csv")
     with calibration_context(result.scenario.rover):    # the rover's calibration and design
-        summary = summarise(result, rover.mjcf, overrides)
+        summary = summarise(result, rover.mjcf, overrides, mission_reference_m)
         summary["rover"] = describe(rover)     # name, MJCF sha256, the calibration used
         write_summary(summary, folder / "summary.json")
         diagnosis = None

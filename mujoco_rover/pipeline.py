@@ -96,8 +96,26 @@ def apply_flags(scenario: Scenario, flags: RunFlags) -> Scenario:
         raise ScenarioError(str(e)) from None
 
 
+def twin_reference(scenario: Scenario, plant: str = "mujoco") -> float | None:
+    """The fault-free twin's ``cross_track_p95_m`` (:mod:`mujoco_rover.mission`): ``scenario``
+    without its faults, the same route, seed, noise and conditions, simulated without the
+    onboard FDI (nothing of it is read: only the true pose counts). None for a fault-free
+    scenario, which is its own twin and has no recovery to judge.
+
+    One more physics pass: on a 90 s held-out route with ``default`` noise it costs 1.0-1.1 s
+    of CPU against 1.1-1.2 s for the faulty run itself, simulation and onboard FDI
+    (``python benchmarks/tools/mission_baseline.py --twin-cost``)."""
+    if not scenario.faults:
+        return None
+    from . import mission
+    from .rovers import calibration_context
+    with calibration_context(scenario.rover):
+        twin = run(scenario.replace(faults=()), plant_factory=PLANTS[plant], onboard=False)
+    return mission.reference_p95(twin)
+
+
 def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | None = None,
-                 plots: bool = True, model_params=None,
+                 plots: bool = True, model_params=None, twin: bool = False,
                  **write_options) -> tuple[RunResult, dict | None]:
     """Simulate ``scenario`` and, with ``folder``, write the run's files into it.
 
@@ -114,6 +132,11 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
         Draw the figures (only with ``folder``).
     model_params : RoverParams, optional
         The onboard model's parameters (default: the shipped calibration's).
+    twin : bool
+        With ``folder`` and a faulty scenario, also simulate its fault-free twin
+        (:func:`twin_reference`) for ``summary.json``'s ``mission.recovered_s``; ``mujoco-rover
+        run`` does, a campaign does not (it takes the reference from its own fault-free run of
+        the same cell when the spec has one: docs/campaigns.md, "Mission outcome").
     **write_options
         Further keyword arguments of :func:`mujoco_rover.output.write_run`.
 
@@ -136,5 +159,7 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
         diagnosis = None
         if folder is not None:
             from . import output
+            if twin and scenario.faults:
+                write_options["mission_reference_m"] = twin_reference(scenario, plant)
             diagnosis = output.write_run(result, Path(folder), plots=plots, **write_options)
     return result, diagnosis

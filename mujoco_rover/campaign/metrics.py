@@ -66,6 +66,8 @@ from .outcome import detected as _detected
 from .outcome import isolation_delay_s as _isolation_delay_s
 from .outcome import locations as _locations
 from .outcome import n_alarms as _n_alarms
+from .outcome import fdir as _fdir
+from .outcome import missions as _missions
 from .outcome import outcome
 
 SCHEMA = "mujoco-rover.campaign/1"
@@ -81,6 +83,12 @@ RUNS_CSV_TRAILING: tuple[str, ...] = ("error", "conditions", "rover")
 #: onset (:func:`.outcome.isolation_delay_s`; empty for a fault-free run or without a finding),
 #: beside the first alarm's ``<method>.alarm_s``.
 RUNS_CSV_PER_METHOD_TRAILING: tuple[str, ...] = ("isolation_delay_s",)
+#: runs.csv's mission columns (issue 31), after every other (the columns before keep their
+#: places): ``fdir`` (``true``/``false``), then the run's mission outcome
+#: (:func:`.outcome.missions`; empty for a failed run or a row without the mission record).
+RUNS_CSV_MISSION: tuple[str, ...] = ("fdir", "mission.completed",
+                                     "mission.cross_track_rms_after_fault_m",
+                                     "mission.recovered_s", "mission.safe_stop_s")
 #: The built-in methods come first, in this order; a user's follow in the order first seen.
 METHOD_ORDER: tuple[str, ...] = ("forward", "inverse", "combined")
 #: ``min_detectable``: every run below this many runs at a magnitude, else this share.
@@ -294,6 +302,8 @@ def compute_metrics(rows: Iterable[dict], *, wall_s: float | None = None,
         "per_rover": {rv: {m: {"all": group_metrics(g, m), "confusion": confusion(g, m),
                                "min_detectable": min_detectable(g, m)} for m in methods}
                       for rv, g in _by_rover(scored).items()},
+        # Issue 31: the mission's outcome per fdir value (mission_metrics)
+        "mission": mission_metrics(rows),
     }
     # The conditions axis (issue 29): every method's statistics per condition set; with more
     # than one rover, per rover and set ("4wd3/slope-4"), since each rover has its own model
@@ -336,15 +346,65 @@ def _csv_value(v) -> str:
     return str(v)
 
 
+def _bool(v) -> str:
+    """A runs.csv boolean as TOML writes it (``true``/``false``), empty for None."""
+    return "" if v is None else ("true" if v else "false")
+
+
+def _mission_group(rows: list[Mapping], mission: Mapping[int, dict | None]) -> dict:
+    """The mission statistics of ``rows`` (docs/campaigns.md, "Mission outcome")."""
+    rows = [r for r in rows if mission.get(r["run"]) is not None]
+    faulty = [r for r in rows if r.get("location") is not None]
+    m = lambda r: mission[r["run"]]            # noqa: E731
+    after = [m(r)["cross_track_rms_after_fault_m"] for r in faulty
+             if m(r)["cross_track_rms_after_fault_m"] is not None]
+    judged = [r for r in faulty if m(r)["recovery_reference_m"] is not None]
+    recovered = [r for r in judged if m(r)["recovered_s"] is not None]
+    nominal_rms = [m(r)["cross_track_rms_m"] for r in rows if r.get("location") is None
+                   and m(r)["cross_track_rms_m"] is not None]
+    return {
+        "runs": len(rows),
+        "faulty_runs": len(faulty),
+        "completion_rate": _rate(sum(1 for r in rows if m(r)["completed"]), len(rows)),
+        "cross_track_rms_after_fault_m": _stats(after, ("median", "p95")),
+        "recovery_judged_runs": len(judged),
+        "recovered_rate": _rate(len(recovered), len(judged)),
+        "time_to_recover_s": _stats([m(r)["recovered_s"] - float(r["onset_s"])
+                                     for r in recovered], ("median",)),
+        "safe_stop_rate": _rate(sum(1 for r in rows if m(r)["safe_stop_s"] is not None),
+                                len(rows)),
+        "fault_free_cross_track_rms_m": _stats(nominal_rms, ("median",)),
+    }
+
+
+def mission_metrics(rows: Iterable[Mapping]) -> dict:
+    """``metrics.json``'s ``mission``: per ``fdir`` value (``"false"``, ``"true"``), over all
+    its runs (``all``), its fault-free runs (``fault_free``) and each location's faulty runs
+    (``per_location``), the statistics of :func:`_mission_group`."""
+    rows = list(rows)
+    mission = _missions(rows)
+    out = {}
+    for value in sorted({_fdir(r) for r in rows}):
+        g = [r for r in rows if _fdir(r) == value]
+        out[_bool(value)] = {
+            "all": _mission_group(g, mission),
+            "fault_free": _mission_group([r for r in g if r.get("location") is None], mission),
+            "per_location": {loc: _mission_group(lg, mission)
+                             for loc, lg in _by_location(g).items()}}
+    return out
+
+
 def runs_csv_columns(methods: Iterable[str]) -> list[str]:
     """The runs.csv header: :data:`RUNS_CSV_COLUMNS`, then per method its two columns, then
-    :data:`RUNS_CSV_TRAILING`, then per method :data:`RUNS_CSV_PER_METHOD_TRAILING`."""
+    :data:`RUNS_CSV_TRAILING`, then per method :data:`RUNS_CSV_PER_METHOD_TRAILING`, then
+    :data:`RUNS_CSV_MISSION`."""
     methods = list(methods)
     cols = list(RUNS_CSV_COLUMNS)
     for m in methods:
         cols += [f"{m}.alarm_s", f"{m}.diagnosed"]
-    return cols + list(RUNS_CSV_TRAILING) + [f"{m}.{c}" for m in methods
-                                             for c in RUNS_CSV_PER_METHOD_TRAILING]
+    return (cols + list(RUNS_CSV_TRAILING)
+            + [f"{m}.{c}" for m in methods for c in RUNS_CSV_PER_METHOD_TRAILING]
+            + list(RUNS_CSV_MISSION))
 
 
 def write_runs_csv(rows: Iterable[dict], path: Path, methods: Iterable[str] | None = None) -> None:
@@ -357,6 +417,7 @@ def write_runs_csv(rows: Iterable[dict], path: Path, methods: Iterable[str] | No
     """
     rows = sorted(rows, key=lambda r: r["run"])
     methods = methods_of(rows) if methods is None else list(methods)
+    mission = _missions(rows)
     with atomic(Path(path), newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(runs_csv_columns(methods))
@@ -376,6 +437,10 @@ def write_runs_csv(rows: Iterable[dict], path: Path, methods: Iterable[str] | No
             for m in methods:
                 d = diagnoses.get(m)
                 line.append("" if d is None else _csv_value(_isolation_delay_s(r, d)))
+            ms = mission.get(r["run"]) or {}
+            line += [_bool(_fdir(r)), _bool(ms.get("completed")),
+                     _csv_value(ms.get("cross_track_rms_after_fault_m")),
+                     _csv_value(ms.get("recovered_s")), _csv_value(ms.get("safe_stop_s"))]
             w.writerow(line)
 
 

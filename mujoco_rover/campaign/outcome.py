@@ -103,3 +103,46 @@ def diagnosis(row: Mapping, method: str) -> Mapping | None:
     if not scored(row):
         return None
     return row["score"].get("diagnoses", {}).get(method)
+
+
+# ----------------------------------------------------------------------------- mission outcome
+
+def fdir(row: Mapping) -> bool:
+    """Whether the run had the onboard response on (the ``fdir`` axis; false for every row
+    until the response exists, and for the rows of a ledger from before it)."""
+    return bool(row.get("fdir", False))
+
+
+def twin_key(row: Mapping) -> tuple:
+    """What a faulty run shares with its fault-free twin: the scenario, noise, seed, duration,
+    condition set, rover and ``fdir`` (everything but the fault)."""
+    return (row.get("scenario"), row.get("noise"), row.get("seed"), row.get("duration_s"),
+            row.get("conditions"), row.get("rover") or "jackal", fdir(row))
+
+
+def missions(rows) -> dict[int, dict | None]:
+    """Per run, its mission outcome with ``recovered_s`` resolved (None for a run without one:
+    failed, or from a ledger older than the mission record).
+
+    A faulty run's reference is the ``cross_track_p95_m`` of the finished fault-free run of the
+    same :func:`twin_key` (the spec's first fault-free run of a cell has the cell's seed); without
+    one in the ledger ``recovered_s`` and ``recovery_reference_m`` are null."""
+    from ..mission import recovered_from_profile
+    rows = list(rows)
+    reference: dict[tuple, float] = {}
+    for r in rows:
+        m = (r.get("score") or {}).get("mission") if r.get("status") == "done" else None
+        if m is not None and r.get("location") is None and m.get("cross_track_p95_m") is not None:
+            reference.setdefault(twin_key(r), m["cross_track_p95_m"])
+    out: dict[int, dict | None] = {}
+    for r in rows:
+        m = (r.get("score") or {}).get("mission") if r.get("status") == "done" else None
+        if m is None:
+            out[r["run"]] = None
+            continue
+        d = {k: v for k, v in m.items() if k != "recovery"}
+        ref = reference.get(twin_key(r)) if r.get("location") is not None else None
+        d["recovered_s"] = recovered_from_profile(m.get("recovery"), ref)
+        d["recovery_reference_m"] = ref
+        out[r["run"]] = d
+    return out

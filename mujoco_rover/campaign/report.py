@@ -85,13 +85,15 @@ def _get(group: Mapping, key: str):
 
 def fmt(v, kind: str) -> str:
     """A table cell: ``pct`` as a percentage with one decimal, ``s`` and ``num`` with two
-    decimals, ``int`` as is; null as ``-``."""
+    decimals, ``m`` with three (millimetres), ``int`` as is; null as ``-``."""
     if v is None:
         return NONE
     if kind == "pct":
         return f"{100 * v:.1f} %"
     if kind in ("s", "num"):
         return f"{v:.2f}"
+    if kind == "m":
+        return f"{v:.3f}"
     return str(v)
 
 
@@ -112,6 +114,38 @@ def _tables(header0: str, rows: list[tuple[str, Mapping]]) -> list[str]:
         if title == "isolation":
             out += [ISOLATION_DELAY_NOTE, ""]
     return out
+
+
+#: The mission table's columns (issue 31): (header, key in a mission group, formatter kind).
+MISSION_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("runs", "runs", "int"),
+    ("completed", "completion_rate", "pct"),
+    ("after-fault RMS median (m)", "cross_track_rms_after_fault_m.median", "m"),
+    ("after-fault RMS p95 (m)", "cross_track_rms_after_fault_m.p95", "m"),
+    ("recovered", "recovered_rate", "pct"),
+    ("time to recover median (s)", "time_to_recover_s.median", "s"),
+    ("safe stop", "safe_stop_rate", "pct"),
+)
+MISSION_NOTE = ("Mission outcome from the true pose (`docs/output.md`, \"The mission block\"): "
+                "completed, the last waypoint reached; after-fault RMS, the cross-track error "
+                "against the active leg from the onset to the last waypoint; recovered, the "
+                "faulty runs whose error stays under the 95th percentile of their fault-free "
+                "twin's (the same scenario, noise, seed and conditions, in this campaign) for "
+                "5 s, over those that have a twin; time to recover from the onset.")
+
+
+def mission_section(mission: Mapping) -> list[str]:
+    """``report.md``'s mission table: per ``fdir`` value, every run, the fault-free runs and
+    each location's faulty runs (empty without a run that has the mission record)."""
+    if not any(v["all"]["runs"] for v in mission.values()):
+        return []
+    rows = []
+    for value, g in mission.items():
+        label = "FDIR" if value == "true" else "no FDIR"
+        rows.append((f"{label}: all", g["all"]))
+        rows.append((f"{label}: fault-free", g["fault_free"]))
+        rows += [(f"{label}: {loc}", lg) for loc, lg in g["per_location"].items()]
+    return ["## Mission outcome", "", MISSION_NOTE, ""] + _table("group", rows, MISSION_COLUMNS) + [""]
 
 
 def _mag(v) -> str:
@@ -206,6 +240,7 @@ def report_text(metrics: Mapping, spec: Mapping) -> str:
             out += [f"### {m}", ""]
             out += _tables("conditions", [(c, per[m]) for c, per in
                                           metrics["per_conditions"].items() if m in per])
+    out += mission_section(metrics.get("mission") or {})
     out += ["## Minimum detectable fault", "",
             "The smallest size at which every run (at least 95 % where there are 20 or more) "
             "was detected and isolated correctly; `-` where no size in the campaign was.", ""]

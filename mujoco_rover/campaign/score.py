@@ -25,6 +25,8 @@ the ROC and the report are computed from it alone, without re-simulating):
     detection (or, fault-free, a false alarm) iff some ``whole_run`` does.
 ``thresholds``
     The thresholds the detectors were given (the shipped calibration's by default).
+``mission``
+    The run's mission outcome (:func:`mission_record`; issue 31), from the true pose.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
 from analytic_model.envelope import diagnosis_block, judged_inside
 from analytic_model.evaluation import HELD_KEY, RESIDUALS
 
-from .. import output
+from .. import mission, output
 from ..folders import DIAGNOSIS, TIMESERIES, read_run
 from ..runner import RunResult
 
@@ -90,10 +92,23 @@ def score(result: RunResult, detectors: Mapping[str, Detector] | None = None,
     ------
     Whatever a detector raises (the campaign records the run as failed with that line).
     """
-    return score_columns(output.detector_columns(result), result.t,
-                         extra=output.detector_extra(result),
-                         onsets=[f.onset_s for f in result.scenario.faults],
-                         detectors=detectors, thresholds=thresholds)
+    out = score_columns(output.detector_columns(result), result.t,
+                        extra=output.detector_extra(result),
+                        onsets=[f.onset_s for f in result.scenario.faults],
+                        detectors=detectors, thresholds=thresholds)
+    out["mission"] = mission_record(result)
+    return out
+
+
+def mission_record(result: RunResult) -> dict:
+    """What a campaign keeps of a run's mission outcome (:mod:`mujoco_rover.mission`): the
+    ``summary.json`` block without ``recovered_s`` and its reference, which need the fault-free
+    twin's ``cross_track_p95_m`` (another row of the ledger: :func:`.outcome.missions` finds
+    them), and in their place the run's recovery curve ``recovery`` (null for a fault-free run)."""
+    block, profile = mission.of_result(result)
+    block = {k: v for k, v in block.items() if k not in ("recovered_s", "recovery_reference_m")}
+    block["recovery"] = profile
+    return block
 
 
 def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
