@@ -49,6 +49,13 @@ EXPECTED: dict[str, tuple[tuple[str, ...], bool]] = {
     "encoder_held_out": ((r"^random-110 +none +fault-free +change",
                           r"^random-110 +none +motor\.fl:gain=0\.5@30 +change",
                           r"^thresholds: CHANGE_MIN", r"^wheel:radius +none +1 "), False),
+    "mission_baseline": ((r"^routes: 1 held-out \(validation-slalom-3101\), default noise",
+                          r"^3 runs in \d+ s CPU",
+                          r"^fault-free: 1 runs, completed \d/1, cross-track RMS median [\d.]+ m",
+                          r"^input offset +1 +\d/1 .* [\d.]+x +[\d.]+x",
+                          r"^sensor dropout +1 +\d/1 .* [\d.]+x +[\d.]+x",
+                          r"^median over 2 kinds: after-fault RMS / fault-free same window "
+                          r"[\d.]+x"), False),
     "motor_isolation": ((r"^field: fault-free 1 runs",
                          r"^field motor:gain: named 1/1 .*; with the kind 1/1",
                          r"^field all motor faults: named \d+/1",

@@ -355,7 +355,9 @@ def test_runs_csv(tmp_path, real_rows):
                       "inverse.alarm_s", "inverse.diagnosed", "combined.alarm_s",
                       "combined.diagnosed", "error", "conditions", "rover",
                       "forward.isolation_delay_s", "inverse.isolation_delay_s",
-                      "combined.isolation_delay_s"]
+                      "combined.isolation_delay_s", "fdir", "mission.completed",
+                      "mission.cross_track_rms_after_fault_m", "mission.recovered_s",
+                      "mission.safe_stop_s"]
     assert [int(b[0]) for b in body] == sorted(r["run"] for r in rows)
     by_run = {r["run"]: r for r in rows}
     for b in body:
