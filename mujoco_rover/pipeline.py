@@ -102,9 +102,11 @@ def twin_reference(scenario: Scenario, plant: str = "mujoco") -> float | None:
     onboard FDI (nothing of it is read: only the true pose counts). None for a fault-free
     scenario, which is its own twin and has no recovery to judge.
 
-    One more physics pass: on a 90 s held-out route with ``default`` noise it costs 1.0-1.1 s
-    of CPU against 1.1-1.2 s for the faulty run itself, simulation and onboard FDI
-    (``python benchmarks/tools/mission_baseline.py --twin-cost``)."""
+    One more physics pass: on three 90 s held-out routes with ``default`` noise it costs
+    0.86-0.96x the faulty run's own simulation and onboard FDI (1.2-1.9 s of CPU;
+    ``python benchmarks/tools/mission_baseline.py --twin-cost``): ``run --no-plots`` takes
+    about 1.8x the CPU without it, a run with its figures (about 48 s of CPU) a few per cent
+    more (docs/output.md, "The mission block")."""
     if not scenario.faults:
         return None
     from . import mission

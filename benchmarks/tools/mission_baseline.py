@@ -1,10 +1,13 @@
 """Issue 31's "today" figure: what a fault costs the mission when nothing responds to it.
 
-    python benchmarks/tools/mission_baseline.py [--routes N] [--quick] [--twin-cost]
+    python benchmarks/tools/mission_baseline.py [--set validation|random] [--routes N]
+        [--quick] [--twin-cost]
 
-A small campaign (spec :func:`spec_text`) on held-out routes (``routes/validation-*``, three
-per family by default: validation seeds 3101-3103, which no calibration, design or rule drives),
-``default`` sensors, noise seed 3131 (used by no other campaign), 90 s runs, onset 40 s: per
+A small campaign (spec :func:`spec_text`) on held-out routes (``--set validation``, the
+default: ``routes/validation-*``, three per family by default, validation seeds 3101-3103, which
+no calibration, design or rule drives, 90 s runs; ``--set random``: ``routes/random-110`` to
+``-119``, the detector's held-out random walks, 100 s runs), ``default`` sensors, noise seed
+3131 (used by no other campaign), onset 40 s: per
 route one fault-free run and the ten fault kinds of :data:`FAULTS` at their design sizes (one
 location each), every run simulated and scored as a campaign worker does it
 (:func:`mujoco_rover.pipeline.run_scenario`, :func:`mujoco_rover.campaign.score.score`) and
@@ -18,8 +21,8 @@ fault-free run evaluated as if the fault had come at 40 s), the share recovered 
 time to recover; then the median of the per-kind ratios (the issue's "about 1.8x"), and the same
 ratio against the fault-free run's whole-run RMS (what ``metrics.json`` alone gives).
 
-Measured (18 routes, 198 runs, about 7 CPU-min, on the shared 2-core machine): see
-docs/campaigns.md, "Mission outcome".
+Measured (``--set validation``: 18 routes, 198 runs, 4.7 CPU-min; ``--set random``: 10 routes,
+110 runs): docs/campaigns.md, "Mission outcome".
 
 ``--twin-cost``: the CPU time of ``mujoco-rover run``'s fault-free twin
 (:func:`mujoco_rover.pipeline.twin_reference`) against the faulty run's own simulation and
@@ -58,10 +61,18 @@ FAULTS: tuple[tuple[str, str], ...] = (
 )
 
 
+#: ``--set random``'s routes (held out of the detector's calibration) and their run length, s.
+RANDOM_ROUTES, RANDOM_DURATION_S = tuple(range(110, 120)), 100.0
+
+
 def routes(per_family: int) -> list[str]:
     """``per_family`` held-out routes of each family (validation seeds 3101, 3102, ...)."""
     return [str(ROUTES / f"validation-{f}-{3101 + i}.toml")
             for i in range(per_family) for f in FAMILIES]
+
+
+def random_routes() -> list[str]:
+    return [str(ROUTES / f"random-{k}.toml") for k in RANDOM_ROUTES]
 
 
 def spec_text(scenarios: list[str], faults=FAULTS, duration_s: float = DURATION_S,
@@ -173,8 +184,10 @@ def twin_cost(scenarios: list[str]) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--set", choices=("validation", "random"), default="validation",
+                    help="the held-out routes: validation-* (default) or random-110 to -119")
     ap.add_argument("--routes", type=int, default=3, metavar="N",
-                    help="held-out routes per family, 1-5 (default 3: 18 routes, 198 runs)")
+                    help="validation routes per family, 1-5 (default 3: 18 routes, 198 runs)")
     ap.add_argument("--out", type=Path, help="the campaign folder (default: a temporary one)")
     ap.add_argument("--quick", action="store_true", help="one route, two kinds, 30 s runs")
     ap.add_argument("--twin-cost", action="store_true",
@@ -185,8 +198,9 @@ def main(argv=None) -> int:
     if a.twin_cost:
         twin_cost(routes(1)[:1 if a.quick else 3])
         return 0
-    scen = routes(a.routes)
-    faults, dur, onset = FAULTS, DURATION_S, ONSET_S
+    scen = routes(a.routes) if a.set == "validation" else random_routes()
+    faults, onset = FAULTS, ONSET_S
+    dur = DURATION_S if a.set == "validation" else RANDOM_DURATION_S
     if a.quick:
         scen, faults, dur, onset = scen[2:3], FAULTS[:1] + FAULTS[6:7], 30.0, 15.0
     text = spec_text(scen, faults, dur, onset)

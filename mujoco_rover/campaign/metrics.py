@@ -44,6 +44,10 @@ method and one run, the *alarm* is the detector's first alarm (``alarm.first_s``
   null for a user's detector.
 - ``runs``: ``total`` (the ledger's rows), ``done``, ``failed``, ``planned`` (the runs the spec
   expands to) and ``not_run`` (planned runs without a row: an interrupted campaign).
+- ``mission`` (issue 31): per ``fdir`` value, the mission outcome over all runs, the fault-free
+  runs and each location's faulty runs (:func:`mission_metrics`; docs/campaigns.md, "Mission
+  outcome"); ``recovered_s`` is resolved against each faulty run's fault-free twin in the same
+  ledger (:func:`.outcome.missions`).
 - ``roc``: per method and threshold scale (:data:`mujoco_rover.campaign.score.ROC_SCALES`), the
   detection rate (first alarm at that scale at or after the onset, over faulty runs), the false
   alarm rate (any alarm at that scale in a fault-free run) and the early alarm rate.
