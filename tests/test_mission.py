@@ -264,3 +264,34 @@ def test_a_scored_run_carries_its_mission_record():
     assert {k: v for k, v in rec.items() if k != "recovery"} == {
         k: v for k, v in block.items() if k not in ("recovered_s", "recovery_reference_m")}
     json.dumps(rec, allow_nan=False)       # what the ledger stores
+
+
+def test_a_ledger_from_before_the_mission_record_resumes_and_reports(tmp_path):
+    """Rows written without ``mission`` (an older ledger) stay readable: the campaign resumes on
+    the same folder, the new rows carry the record, runs.csv leaves the old rows' mission cells
+    empty and the mission statistics count the new rows only."""
+    import mujoco
+
+    from mujoco_rover.campaign.ledger import Ledger
+    from mujoco_rover.campaign.metrics import write_outputs
+    from mujoco_rover.campaign.spec import from_toml_text
+    c = from_toml_text('name = "old"\nscenarios = ["paper-nominal"]\nduration_s = 20.0\n'
+                       'noise = ["none"]\nseeds = [1]\n[[faults]]\nlocation = "sensor.x"\n'
+                       'magnitudes = [1.0]\nonsets_s = [10.0]\n')
+    fault_free, faulty = c.runs
+    with Ledger.open_for(tmp_path, c, mujoco_version=mujoco.__version__, detectors=[]) as led:
+        led.record(fault_free, status="done", error=None, wall_s=1.0,
+                   score={"diagnoses": {}, "roc": {}, "peaks": {}})        # no mission
+    with Ledger.open_for(tmp_path, c, mujoco_version=mujoco.__version__, detectors=[]) as led:
+        assert led.finished() == {0}                                       # resumed
+        led.record(faulty, status="done", error=None, wall_s=1.0,
+                   score={"diagnoses": {}, "roc": {}, "peaks": {},
+                          "mission": _record(True, 0.1, 0.2, 0.3, [(10.0, 0.05)])})
+        rows = list(led.rows())
+        metrics = write_outputs(rows, tmp_path, spec=led.spec(), wall_s=1.0)
+    with open(tmp_path / "runs.csv", newline="", encoding="utf-8") as fh:
+        rec = list(csv.DictReader(fh))
+    assert rec[0]["mission.completed"] == "" and rec[1]["mission.completed"] == "true"
+    assert rec[1]["mission.recovered_s"] == ""        # its twin has no record: no reference
+    a = metrics["mission"]["false"]["all"]
+    assert a["runs"] == 1 and a["recovery_judged_runs"] == 0 and a["recovered_rate"] is None
