@@ -26,7 +26,8 @@ Measured (``--set validation``: 18 routes, 198 runs, 4.7 CPU-min; ``--set random
 
 ``--twin-cost``: the CPU time of ``mujoco-rover run``'s fault-free twin
 (:func:`mujoco_rover.pipeline.twin_reference`) against the faulty run's own simulation and
-onboard FDI, on three routes. ``--quick``: one route, two kinds, 30 s runs, onset 15 s
+onboard FDI, on three routes; then ``mujoco-rover run paper-input-fault --no-plots`` (the
+command ``mujoco-rover bench``'s shell row times) in this process with and without the twin. ``--quick``: one route, two kinds, 30 s runs, onset 15 s
 (seconds).
 """
 
@@ -180,6 +181,29 @@ def twin_cost(scenarios: list[str]) -> None:
         t2 = time.process_time()
         print(f"{Path(path).stem}: faulty run (physics + onboard FDI) {t1 - t0:.2f} s CPU, "
               f"fault-free twin {t2 - t1:.2f} s CPU ({(t2 - t1) / (t1 - t0):.2f}x)")
+    # what `mujoco-rover bench`'s shell row runs, in this process, with and without the twin
+    from mujoco_rover import pipeline
+    from mujoco_rover.cli import main as cli_main
+    real = pipeline.twin_reference
+    cpu = {True: [], False: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = ["run", "paper-input-fault", "--no-plots", "--quiet", "--out", f"{tmp}/run"]
+        import contextlib
+        import io
+        with contextlib.redirect_stdout(io.StringIO()):  # the run's own line, four times
+            cli_main(argv)                               # warm: imports, model, calibration
+            try:
+                for _ in range(1 if len(scenarios) == 1 else 3):
+                    for twin in (True, False):
+                        pipeline.twin_reference = real if twin else (lambda *a, **k: None)
+                        t0 = time.process_time()
+                        cli_main(argv)
+                        cpu[twin].append(time.process_time() - t0)
+            finally:
+                pipeline.twin_reference = real
+    w, wo = statistics.median(cpu[True]), statistics.median(cpu[False])
+    print(f"mujoco-rover run paper-input-fault --no-plots: {w:.2f} s CPU with the twin, "
+          f"{wo:.2f} s without ({w / wo:.2f}x; median of {len(cpu[True])})")
 
 
 def main(argv=None) -> int:
