@@ -320,9 +320,14 @@ def test_metrics_and_report_break_down_per_rover(tmp_path):
     assert per["4wd3"]["combined"]["all"]["detection_rate"] == 0.5
     csv_rows = (tmp_path / "runs.csv").read_text().splitlines()
     header = csv_rows[0].split(",")
-    # rover stays where it was; the isolation delays are appended after it (no column moves)
+    # rover stays where it was; the isolation delays are appended after it, then the mission
+    # columns (issue 31): no column moves
+    from mujoco_rover.campaign.metrics import RUNS_CSV_MISSION
     k = header.index("rover")
-    assert all(h.endswith(".isolation_delay_s") for h in header[k + 1:])
+    tail = header[k + 1:]
+    assert tuple(tail[-len(RUNS_CSV_MISSION):]) == RUNS_CSV_MISSION
+    assert tail[:-len(RUNS_CSV_MISSION)] and all(h.endswith(".isolation_delay_s")
+                                                 for h in tail[:-len(RUNS_CSV_MISSION)])
     assert csv_rows[3].split(",")[k] == "4wd3"
     text = (tmp_path / "report.md").read_text()
     assert "## Metrics per rover" in text and "| 4wd3 |" in text
