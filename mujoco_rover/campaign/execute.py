@@ -8,8 +8,10 @@ the same code submits to a cluster started with ``dask scheduler`` and ``dask wo
 The driver keeps at most a bounded window of runs in flight (:func:`window_size`), streams them
 back with ``as_completed`` and writes each to the ledger as it arrives; it holds no time series
 (a worker returns only the run's score), so its memory does not grow with the number of runs.
-A worker runs exactly what ``mujoco-rover run`` runs (:func:`mujoco_rover.pipeline.run_scenario`)
-and scores it (:func:`score_result`); a run that raises anything is returned as ``failed`` with
+A worker runs exactly what ``mujoco-rover run`` runs (:func:`mujoco_rover.pipeline.run_scenario`;
+without the fault-free twin ``run`` simulates for ``mission.recovered_s``, which the campaign
+takes from its own fault-free run: docs/campaigns.md, "Mission outcome") and scores it
+(:func:`score_result`); a run that raises anything is returned as ``failed`` with
 its one-line error.
 """
 
