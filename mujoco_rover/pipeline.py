@@ -109,8 +109,8 @@ def twin_reference(scenario: Scenario, plant: str = "mujoco") -> float | None:
     One more physics pass: on three 90 s held-out routes with ``default`` noise it costs
     0.85-1.3x the faulty run's own simulation and onboard FDI (1.2-1.9 s of CPU on the shared
     machine; ``python benchmarks/tools/mission_baseline.py --twin-cost``): ``run
-    paper-input-fault --no-plots`` takes 1.9x the CPU it takes without it, a run with its
-    figures (about 48 s of CPU) a few per cent more (docs/output.md, "The mission block")."""
+    paper-input-fault --no-plots`` takes 1.9x the CPU it takes without it; drawing the
+    figures costs far more than either (docs/output.md, "The mission block")."""
     if not scenario.faults:
         return None
     from . import mission
