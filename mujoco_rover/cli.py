@@ -110,6 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "by +fault, +duration, +seed, +noise, +condition and +rover for each of those flags given, e.g. "
                         "runs/paper-nominal+fault+duration-20250101-120000)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.add_argument("--twin", action="store_true",
+                   help="with a fault, also simulate the scenario fault-free (one more physics pass) for "
+                        "summary.json's mission.recovered_s (null without it)")
     r.add_argument("--video", action="store_true",
                    help="also render video.mp4 offscreen (EGL; about 1.4x the simulated time at the defaults)")
     _video_arguments(r)
@@ -371,7 +374,7 @@ def cmd_run(args) -> int:
                 _check_route(scenario, duration_given="duration_s" in changes, quiet=args.quiet)
                 try:
                     result, diagnosis = run_scenario(scenario, plant=args.plant, folder=tmp,
-                                                     plots=not args.no_plots, twin=True,
+                                                     plots=not args.no_plots, twin=args.twin,
                                                      overrides=flags.overrides())
                 except PlantConfigError as e:  # raised before the first tick is simulated
                     raise UsageError(f"control_rate_hz {scenario.control_rate_hz:g}: {e}") from None

@@ -3,7 +3,7 @@
 ``mujoco-rover run`` and a campaign worker both simulate and write through
 :func:`run_scenario`, so a campaign row and a single run with the same inputs cannot drift
 apart: the same plant, the same files, the same ``diagnosis.json``. One difference, by design:
-``run`` of a faulty scenario also simulates its fault-free twin for ``summary.json``'s
+``run --twin`` of a faulty scenario also simulates its fault-free twin for ``summary.json``'s
 ``mission.recovered_s`` (``twin=True``, :func:`twin_reference`); a worker does not, and a
 campaign reads ``recovered_s`` off the run's stored recovery curve against its own fault-free
 run of the cell instead (so a kept run folder's ``recovered_s`` is null; ``runs.csv`` has it). :func:`apply_flags` is

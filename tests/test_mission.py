@@ -133,10 +133,11 @@ def test_the_recovery_curve_gives_the_brute_force_recovered_s_at_any_reference()
 
 
 def test_run_simulates_the_fault_free_twin_for_recovered_s(tmp_path):
-    """`mujoco-rover run` with a fault: the reference is the twin's p95 (the same scenario
-    fault-free), and recovered_s is what the definition gives against it; deterministic."""
+    """`mujoco-rover run --twin` with a fault: the reference is the twin's p95 (the same
+    scenario fault-free), and recovered_s is what the definition gives against it;
+    deterministic. Without --twin there is no reference and recovered_s is null."""
     argv = ["run", "paper-nominal", "--duration", "25", "--noise", "default", "--seed", "3",
-            "--fault", "input.left=-1@10", "--no-plots", "--quiet"]
+            "--fault", "input.left=-1@10", "--no-plots", "--quiet", "--twin"]
     assert main(argv + ["--out", str(tmp_path / "a")]) == 0
     m = json.loads((tmp_path / "a" / "summary.json").read_text())["mission"]
     twin = runner.run(scenario.bundled("paper-nominal").replace(duration_s=25.0, noise="default",
@@ -149,6 +150,10 @@ def test_run_simulates_the_fault_free_twin_for_recovered_s(tmp_path):
     assert m["cross_track_rms_after_fault_m"] > 0 and m["safe_stop_s"] is None
     assert main(argv + ["--out", str(tmp_path / "b")]) == 0
     assert (tmp_path / "a" / "summary.json").read_text() == (tmp_path / "b" / "summary.json").read_text()
+    assert main(argv[:-1] + ["--out", str(tmp_path / "c")]) == 0
+    plain = json.loads((tmp_path / "c" / "summary.json").read_text())["mission"]
+    assert plain["recovered_s"] is None and plain["recovery_reference_m"] is None
+    assert plain["cross_track_rms_after_fault_m"] == m["cross_track_rms_after_fault_m"]
 
 
 # ------------------------------------------------------------- runs.csv and metrics.json
