@@ -2,7 +2,11 @@
 
 ``mujoco-rover run`` and a campaign worker both simulate and write through
 :func:`run_scenario`, so a campaign row and a single run with the same inputs cannot drift
-apart: the same plant, the same files, the same ``diagnosis.json``. :func:`apply_flags` is
+apart: the same plant, the same files, the same ``diagnosis.json``. One difference, by design:
+``run --twin`` of a faulty scenario also simulates its fault-free twin for ``summary.json``'s
+``mission.recovered_s`` (``twin=True``, :func:`twin_reference`); a worker does not, and a
+campaign reads ``recovered_s`` off the run's stored recovery curve against its own fault-free
+run of the cell instead (so a kept run folder's ``recovered_s`` is null; ``runs.csv`` has it). :func:`apply_flags` is
 what ``run``'s ``--seed``, ``--duration``, ``--noise`` and ``--fault`` do to a scenario
 (``Scenario.replace`` of the same fields); a campaign run applies its flags with it.
 """
@@ -96,8 +100,28 @@ def apply_flags(scenario: Scenario, flags: RunFlags) -> Scenario:
         raise ScenarioError(str(e)) from None
 
 
+def twin_reference(scenario: Scenario, plant: str = "mujoco") -> float | None:
+    """The fault-free twin's ``cross_track_p95_m`` (:mod:`mujoco_rover.mission`): ``scenario``
+    without its faults, the same route, seed, noise and conditions, simulated without the
+    onboard FDI (nothing of it is read: only the true pose counts). None for a fault-free
+    scenario, which is its own twin and has no recovery to judge.
+
+    One more physics pass: on three 90 s held-out routes with ``default`` noise it costs
+    0.85-1.3x the faulty run's own simulation and onboard FDI (1.2-1.9 s of CPU on the shared
+    machine; ``python benchmarks/tools/mission_baseline.py --twin-cost``): ``run
+    paper-input-fault --no-plots`` takes 1.9x the CPU it takes without it; drawing the
+    figures costs far more than either (docs/output.md, "The mission block")."""
+    if not scenario.faults:
+        return None
+    from . import mission
+    from .rovers import calibration_context
+    with calibration_context(scenario.rover):
+        twin = run(scenario.replace(faults=()), plant_factory=PLANTS[plant], onboard=False)
+    return mission.reference_p95(twin)
+
+
 def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | None = None,
-                 plots: bool = True, model_params=None,
+                 plots: bool = True, model_params=None, twin: bool = False,
                  **write_options) -> tuple[RunResult, dict | None]:
     """Simulate ``scenario`` and, with ``folder``, write the run's files into it.
 
@@ -114,6 +138,11 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
         Draw the figures (only with ``folder``).
     model_params : RoverParams, optional
         The onboard model's parameters (default: the shipped calibration's).
+    twin : bool
+        With ``folder`` and a faulty scenario, also simulate its fault-free twin
+        (:func:`twin_reference`) for ``summary.json``'s ``mission.recovered_s``; ``mujoco-rover
+        run`` does, a campaign does not (it takes the reference from its own fault-free run of
+        the same cell when the spec has one: docs/campaigns.md, "Mission outcome").
     **write_options
         Further keyword arguments of :func:`mujoco_rover.output.write_run`.
 
@@ -136,5 +165,7 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
         diagnosis = None
         if folder is not None:
             from . import output
+            if twin and scenario.faults:
+                write_options["mission_reference_m"] = twin_reference(scenario, plant)
             diagnosis = output.write_run(result, Path(folder), plots=plots, **write_options)
     return result, diagnosis
