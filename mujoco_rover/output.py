@@ -15,8 +15,6 @@ from typing import Iterator
 
 import numpy as np
 
-from analytic_model.evaluation import HELD_KEY, VOLTAGE_LIMIT_KEY
-
 from .folders import FolderError as OutputError   # the output folder cannot be used (one line)
 from .folders import current_umask, publish_folder  # noqa: F401  (current_umask: for callers)
 from .runner import RunResult
@@ -112,13 +110,14 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
     from analytic_model import calibration, evaluation, missing
     from analytic_model.detect import combined
     from analytic_model.envelope import diagnosis_block
-    thresholds = run_thresholds(thresholds, result.scenario.noise)
+    settings = detector_settings(result, thresholds)
     doc = {
         "schema": DIAGNOSIS_SCHEMA,
         "faults_injected": [f.to_dict() for f in result.scenario.faults],
         # channels that reported NaN, as the onboard side sees them in y (analytic_model.missing)
         "sensors_stopped": missing.stopped_sensors(result.y, result.t),
-        **combined(detector_columns(result), result.t, thresholds, extra=detector_extra(result)),
+        **combined(detector_columns(result), result.t, settings.thresholds,
+                   extra=detector_extra(result, settings)),
         "genisa": {k: result.genisa[k] for k in ("mean_iterations", "max_iterations",
                                                   "nonconverged_steps", "bound_steps",
                                                   "yaw_stuck_steps", "saturated_steps")}
@@ -178,17 +177,35 @@ def held_residuals(noise: str, dt: float) -> tuple[str, ...]:
                  if getattr(preset, c).period_ticks(dt) > 1)
 
 
-def detector_extra(result: RunResult) -> dict:
-    """What a detector may read beside the residuals (:data:`DETECTOR_EXTRA`), those the run has,
-    the noise preset and the rover's motor voltage limit (V, the onboard side's own figure:
-    :data:`analytic_model.evaluation.VOLTAGE_LIMIT_KEY`)."""
-    out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
+def detector_settings(result: RunResult, thresholds: dict[str, float] | None = None):
+    """The onboard detector's settings for a run (:class:`analytic_model.onboard.DetectorSettings`,
+    the one object the one-pass form here and the tick form,
+    :class:`analytic_model.onboard.OnboardDiagnosis`, read): the run's sensor preset, the
+    thresholds (default: the shipped calibration's, :func:`run_thresholds`), the rover's motor
+    voltage limit (V, the onboard side's own figure: its actuators' range) and the channels its
+    sensors hold between samples (:func:`held_residuals`)."""
+    return _settings(result, run_thresholds(thresholds, result.scenario.noise))
+
+
+def _settings(result: RunResult, thresholds: dict[str, float]):
+    from analytic_model.onboard import DetectorSettings
+    s = result.scenario
     lo, hi = (float(v) for v in result.ctrl_range)
+    return DetectorSettings(s.noise, thresholds, min(-lo, hi),
+                            held_residuals(s.noise, s.control_period_s))
+
+
+def detector_extra(result: RunResult, settings=None) -> dict:
+    """What a detector may read beside the residuals (:data:`DETECTOR_EXTRA`), those the run has,
+    and the settings' entries (:meth:`analytic_model.onboard.DetectorSettings.constants`: the
+    noise preset, :data:`analytic_model.evaluation.VOLTAGE_LIMIT_KEY`,
+    :data:`analytic_model.evaluation.HELD_KEY`; default :func:`detector_settings`)."""
+    out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
+    if settings is None:    # the thresholds are not read here: no calibration lookup
+        settings = _settings(result, {})
     out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.u": result.y[:, 0],
                 "y.r": result.y[:, 2], "y.x": result.y[:, 3], "y.y": result.y[:, 4],
-                "y.psi": result.y[:, 5], "noise": result.scenario.noise,
-                VOLTAGE_LIMIT_KEY: min(-lo, hi),
-                HELD_KEY: held_residuals(result.scenario.noise, result.scenario.control_period_s)})
+                "y.psi": result.y[:, 5], **settings.constants()})
     if result.y_aux is not None:
         out.update({f"y.{n}": result.y_aux[:, i] for i, n in enumerate(AUX_CHANNELS)
                     if n.startswith("w_")})
@@ -226,6 +243,49 @@ def cut_result(result: RunResult, t_cut: float) -> RunResult:
                                      wheel_speed=None if aux is None else aux[:, 2:],
                                      current=sl.get("y_current"))
     return dataclasses.replace(result, extra=dict(cols), genisa=genisa, **sl)
+
+
+def onboard_diagnosis(result: RunResult, thresholds: dict[str, float] | None = None):
+    """A fresh onboard diagnosis (:class:`analytic_model.onboard.OnboardDiagnosis`) set up for
+    ``result``'s rover, sensors and control period as the rover runs it: the rover's calibrated
+    model, :func:`detector_settings`, its voltage limits and target filter. Feed it inside the
+    rover's calibration context (:func:`mujoco_rover.rovers.calibration_context`; the detector's
+    normalisation is the context's), as :func:`replay_onboard` does."""
+    from analytic_model import calibration
+    from analytic_model.onboard import OnboardDiagnosis
+
+    from .rovers import calibration_context
+    from .runner import target_filter
+    s = result.scenario
+    dt = s.control_period_s
+    with calibration_context(s.rover):
+        params = calibration.default_params()
+        lo, hi = (float(v) for v in result.ctrl_range)
+        return OnboardDiagnosis(params, dt, detector_settings(result, thresholds), (lo, hi),
+                                target_filter(s.noise, dt))
+
+
+def replay_onboard(result: RunResult, until_s: float | None = None, on_tick=None,
+                   close: bool = True):
+    """The onboard diagnosis fed ``result``'s log tick by tick (up to ``until_s``, inclusive,
+    if given) and, with ``close``, closed. ``on_tick(k, diagnosis, events)`` is called after
+    each tick. Returns the :class:`analytic_model.onboard.OnboardDiagnosis`."""
+    from .rovers import calibration_context
+    od = onboard_diagnosis(result)
+    n = len(result.t) if until_s is None else \
+        int(np.searchsorted(result.t, until_s - 1e-9)) + 1
+    aux, cur = result.y_aux, result.y_current
+    with calibration_context(result.scenario.rover):
+        for k in range(n):
+            ev = od.step(result.y[k], result.u[k], float(result.t[k]),
+                         accel=None if aux is None else aux[k, :2],
+                         wheel_speed=None if aux is None or cur is None else aux[k, 2:],
+                         current=None if aux is None or cur is None else cur[k])
+            if on_tick is not None:
+                on_tick(k, od, ev)
+        if close:
+            od.close()
+    return od
 
 
 def write_summary(summary: dict, path: Path) -> None:

@@ -310,7 +310,14 @@ class ResidualDetector:
     def __call__(self, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  thresholds: Mapping[str, float], *,
                  extra: Mapping[str, np.ndarray] | None = None) -> dict:
-        ev = self.evaluate(columns, t, thresholds, extra=extra)
+        return self.document(self.evaluate(columns, t, thresholds, extra=extra), thresholds,
+                             extra)
+
+    def document(self, ev: evaluation.Evaluation, thresholds: Mapping[str, float],
+                 extra: Mapping | None = None) -> dict:
+        """The detector's part of ``diagnosis.json`` for the evaluation ``ev`` (what
+        :meth:`__call__` returns; the onboard object, :mod:`analytic_model.onboard`, writes its
+        verdict with it too)."""
         return {
             "alarm": {"raised": ev.alarm, "first_s": json_time(ev.first_alarm_s)},
             "diagnosis": [f.to_dict() for f in ev.findings],

@@ -46,16 +46,16 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import saturation
-from .dynamics import f as rover_f
-from .dynamics import inverse_guess
-from .genisa import Genisa, GenisaOptions, MeanAcceleration
-from .integrate import rk4_step
-from .missing import input_steps_missing
-from .params import RoverParams
-from .residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel
-from .stiction import YawStiction
-from .targets import TargetEstimator, TargetFilter
+from .. import saturation
+from ..dynamics import f as rover_f
+from ..dynamics import inverse_guess
+from ..genisa import Genisa, GenisaOptions, MeanAcceleration
+from ..integrate import rk4_step
+from ..missing import input_steps_missing
+from ..params import RoverParams
+from ..residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel
+from ..stiction import YawStiction
+from ..targets import TargetEstimator, TargetFilter
 
 INPUT_NAMES: tuple[str, ...] = ("left", "right")
 
@@ -199,6 +199,24 @@ class OnboardFDI:
         self._prev_y = y
         self._y.append(y)
         self._u.append(u)
+
+    def latest(self) -> tuple[list[float], tuple[float, float, bool, bool] | None]:
+        """What the last :meth:`step` (tick ``k``) made known: the output residuals
+        ``r_y_k = y_k - y_hat_k`` (NaN in a channel that reported nothing), and the step just
+        taken, row ``k - 1``: ``(r_u.left, r_u.right, yaw_stuck, converged)`` (None at the
+        first tick). The same numbers as row ``k`` and ``k - 1`` of :meth:`columns` (the input
+        residuals NaN where the step misses a measured velocity, :mod:`analytic_model.missing`),
+        without building the columns."""
+        y, yh = self._y_raw[-1], self._yhat[-1]
+        r_y = [a - b for a, b in zip(y, yh)]
+        if not self._uhat:
+            return r_y, None
+        uh, u = self._uhat[-1], self._u[-2]
+        r_u = (uh[0] - u[0], uh[1] - u[1])
+        prev = self._y_raw[-2]
+        if any(v != v for v in y[:3]) or any(v != v for v in prev[:3]):
+            r_u = (math.nan, math.nan)
+        return r_y, (r_u[0], r_u[1], self._stuck[-1], self._converged[-1])
 
     def columns(self) -> dict[str, np.ndarray]:
         """The residual columns of ``timeseries.csv``, each of shape (N,)."""
