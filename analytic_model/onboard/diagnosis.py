@@ -366,6 +366,12 @@ class OnboardDiagnosis:
         self.events.extend(events)
         return events
 
+    @property
+    def armed(self) -> bool:
+        """The verdicts are being evaluated (an alarm was raised, or the currents' test passed
+        its threshold)."""
+        return self._armed
+
     def _is_block_end(self, k: int) -> bool:
         return k >= self._block0 + self._block - 1 and (k + 1 - self._block0) % self._block == 0
 

@@ -1,0 +1,113 @@
+"""What the onboard object costs per tick (:class:`analytic_model.onboard.OnboardDiagnosis`,
+docs/detection.md "The onboard object, tick by tick"), before and after an alarm.
+
+    python benchmarks/tools/onboard_stream.py [--noise default] [--duration 60] [--onset 30]
+    python benchmarks/tools/onboard_stream.py --quick     # 15 s, onset 8 s, seconds
+
+Simulates ``paper-nominal`` with ``sensor.u=0.2`` at the onset (seed 11), then replays its log
+through the object tick by tick (:func:`mujoco_rover.output.replay_onboard`), timing every
+``step`` with ``time.perf_counter``, and the same log through the residual generator alone
+(:class:`analytic_model.onboard.OnboardFDI`). Prints, in microseconds per tick:
+
+- ``residuals``: ``OnboardFDI.step`` alone;
+- ``before the alarm``: the object's ``step`` (mean, 99th percentile; its tick-form detection is
+  the mean less the residuals'), the ticks at a current-test block end apart (the currents'
+  alarm test on the log so far runs there);
+- ``after the alarm``: the object's ``step`` (mean), with the number of evaluations of the
+  verdict on the log so far and the median milliseconds of one (it grows with the log);
+- whether the object's verdict at the end is ``diagnosis.json``'s (same findings).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+
+def _pct(xs, q):
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(q * len(xs)))] if xs else float("nan")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--noise", default="default", choices=("none", "default", "field"))
+    ap.add_argument("--duration", type=float, default=60.0, help="s (default 60)")
+    ap.add_argument("--onset", type=float, default=30.0, help="s (default 30)")
+    ap.add_argument("--quick", action="store_true", help="15 s, onset 8 s")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.duration, a.onset = 15.0, 8.0
+    if not 5.0 < a.onset < a.duration:
+        ap.error("--onset must lie after the 5 s warm-up and before the end")
+
+    from analytic_model import calibration
+    from analytic_model.onboard import OnboardFDI
+    from mujoco_rover import output, runner, scenario
+    from mujoco_rover.faults import parse_fault_spec
+
+    spec = f"sensor.u=0.2@{a.onset:g}"
+    s = scenario.bundled("paper-nominal").replace(duration_s=a.duration, noise=a.noise, seed=11,
+                                                  faults=(parse_fault_spec(spec),))
+    r = runner.run(s)
+    dt = s.control_period_s
+    n = len(r.t)
+
+    fdi = OnboardFDI(calibration.default_params(), dt, tuple(float(v) for v in r.ctrl_range),
+                     target_filter=runner.target_filter(s.noise, dt))
+    res = []
+    for k in range(n):
+        t0 = time.perf_counter()
+        fdi.step(r.y[k], r.u[k], r.y_aux[k, :2])
+        res.append(time.perf_counter() - t0)
+
+    od = output.onboard_diagnosis(r)
+    before, before_block, after = [], [], []
+    evals, eval_s = 0, []
+    for k in range(n):
+        armed = od.armed
+        e0 = od.evaluations
+        t0 = time.perf_counter()
+        od.step(r.y[k], r.u[k], float(r.t[k]), accel=r.y_aux[k, :2],
+                wheel_speed=r.y_aux[k, 2:], current=r.y_current[k])
+        el = time.perf_counter() - t0
+        if od.evaluations > e0:
+            eval_s.append(el)
+        if armed:
+            after.append(el)
+        elif od._is_block_end(k):
+            before_block.append(el)
+        else:
+            before.append(el)
+    evals = od.evaluations
+    od.close()
+    d = output.diagnose(r)
+    keys = ("location", "kind", "onset_s", "magnitude", "decided_s")
+    same = [{k: f[k] for k in keys} for f in od.diagnosis()["diagnosis"]] == \
+        [{k: f[k] for k in keys} for f in d["diagnosis"]]
+
+    us = 1e6
+    r_mean = statistics.fmean(res) * us
+    print(f"paper-nominal {spec}, {a.noise}, {a.duration:g} s: {n} ticks of {dt * 1e3:g} ms; "
+          f"alarm at {od.diagnosis()['alarm']['first_s']} s")
+    print(f"residuals (OnboardFDI.step): {r_mean:.0f} us per tick")
+    b_all = before + before_block
+    if b_all:
+        print(f"before the alarm: {statistics.fmean(b_all) * us:.0f} us per tick "
+              f"(p99 {_pct(b_all, 0.99) * us:.0f}); tick-form detection "
+              f"{statistics.fmean(before) * us - r_mean:.0f} us; at a block end "
+              f"{statistics.fmean(before_block) * us if before_block else float('nan'):.0f} us")
+    if after:
+        print(f"after the alarm: {statistics.fmean(after) * us:.0f} us per tick over "
+              f"{len(after)} ticks; {evals} evaluations of the verdict, "
+              f"{statistics.median(eval_s) * 1e3:.1f} ms each (median, log of "
+              f"{len(r.t) * dt:g} s at most)")
+    print(f"verdict at the end equals diagnosis.json: {'yes' if same else 'NO'}; "
+          f"findings emitted while fed: "
+          f"{sum(e['event'] == 'finding' and e['t_s'] < r.t[-1] for e in od.events)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
