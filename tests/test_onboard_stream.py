@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import pytest
 
-from analytic_model.detect import combined
+from analytic_model.detect import combined, motors
 from analytic_model.onboard import CADENCE_S
 from mujoco_rover import output, runner, scenario
 from mujoco_rover.faults import parse_fault_spec
@@ -87,6 +87,11 @@ def test_tick_form_gives_the_one_pass_verdict(noise, spec):
     own = combined(*od.log()[:2], od.settings.thresholds, extra=od.log()[2])
     for n, v in own["residuals"].items():
         assert live["residuals"][n]["fired_s"] == v["fired_s"], (n, live["residuals"][n], v)
+    # the currents' alarm test in tick form is the one-pass one on the same log
+    v = motors.isolate_extra(od.log()[2], od.log()[1], od.params)
+    assert od.currents_alarm_s == (v.alarm_s if v is not None else None)
+    if "motor." in spec:
+        assert od.currents_alarm_s is not None
     # ... and the alarm is diagnosis.json's (a residual's later firing may differ there at the
     # steps GENISA did not converge on, where the two residual generators stop apart)
     assert live["alarm"]["raised"] == d["alarm"]["raised"] == own["alarm"]["raised"]

@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Mapping
 
 import numpy as np
@@ -71,7 +72,7 @@ import numpy as np
 from .. import current
 from ..params import RoverParams
 
-__all__ = ["CurrentSense", "SENSES", "Hypothesis", "HYPOTHESES", "Verdict", "block_sigma",
+__all__ = ["AlarmStream", "CurrentSense", "SENSES", "Hypothesis", "HYPOTHESES", "Verdict", "block_sigma",
            "alarm_threshold", "isolate", "isolate_extra", "refine", "BLOCK_S", "WINDOW_S",
            "SEPARATION", "NUISANCE_SIGMAS"]
 
@@ -185,6 +186,7 @@ def _hypotheses() -> tuple[Hypothesis, ...]:
 HYPOTHESES: tuple[Hypothesis, ...] = _hypotheses()
 
 
+@lru_cache(maxsize=64)      # a pure function of three numbers: 200 bisection steps each call
 def alarm_threshold(budget_per_hour: float, dt: float, n_hypotheses: int = len(HYPOTHESES)) -> float:
     """The GLR threshold for ``budget_per_hour`` false alarms (this test's share), by a union
     bound over every test made: per block, every window length and every hypothesis. Under no
@@ -324,80 +326,30 @@ def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.n
     dt = float(t[1] - t[0])
     R = p.motor_resistance_ohm
     emf = p.motor_ke_v_s_per_rad * p.gear_ratio
-    ihat = current.predict(p, U, W)
-    r = I - ihat
-    V = np.zeros_like(ihat)
-    V[1:] = U[:-1][:, current.SIDE_INDEX]
     n = max(1, int(round(BLOCK_S / dt)))
     k0 = int(np.ceil(start_s / dt))
-    # start on a block boundary after the warm-up; a block with a NaN or a saturated reading
-    # (the sense no longer reports the current) carries no weight for that motor
-    sl = slice(k0, None)
-    valid = np.isfinite(r) & (np.abs(I) < sense.full_scale_a - 0.5 * sense.lsb_a)
-    rb = _block_means(np.where(valid, r, 0.0)[sl], n)
-    if len(rb) < 2:
+    b = _blocks(p, sense, n, U, W, I, k0)
+    if b is None or b.nb < 2:
         return Verdict()
-    ok = _block_means(valid[sl].astype(float), n) > 1.0 - 1e-9
-    ib = _block_means(np.where(valid, ihat, 0.0)[sl], n)
-    eb = _block_means(np.where(valid, emf * W / R, 0.0)[sl], n)
-    vb = _block_means(np.where(valid, V / R, 0.0)[sl], n)
-    yb = _block_means(np.where(valid, I, 0.0)[sl], n)
-    moving = _block_means((np.nan_to_num(W) != 0.0)[sl].astype(float), n) > 0.0
-    t_end = t[sl][: len(rb) * n].reshape(-1, n)[:, -1]
-    t_start = t[sl][: len(rb) * n].reshape(-1, n)[:, 0]
-    sig = block_sigma(p, sense, dt, n)
-    sq = _quant_sigma(p, sense, dt, n)
-    wgt = np.where(ok, 1.0 / sig ** 2, 0.0)                         # (B, 4)
-    bound = NUISANCE_SIGMAS * (sense.gain_sigma * np.abs(yb) + sense.offset_sigma_a)
-    reg = {"emf": eb, "ihat": ib, "one": np.where(ok, 1.0 / R, 0.0), "volt": vb}
-    # errors in variables: the block's quantisation error n enters ihat with the sign opposite
-    # to its entry in r (E[ihat r] = -sq^2) and K N w / R with the same (E = +sq^2): taken off
-    # the sum, on the blocks where that wheel's count moved (a wheel at rest reads exactly 0: no
-    # quantisation error). Without a fault the corrected term's variance is at most
-    # w (phi_true^2 + 1.4 sq^2) per block (phi r = -(phi_true + n) n; the fourth moment of the
-    # two-ends count error, a triangular law, is 2.4 sq^4), and w phi^2 estimates
-    # w (phi_true^2 + sq^2), so the information is w (phi^2 + sq^2): then 2 GLR stays under a
-    # chi-squared where phi is near 0 (a wheel creeping or reversing), where subtracting sq^2
-    # would divide by a vanishing sum. The size is shrunk by phi^2 / (phi^2 + sq^2): 1e-3 for a
-    # current of 1 A.
-    eiv = {"emf": sq ** 2, "ihat": -sq ** 2, "one": 0.0, "volt": 0.0}
-    nb = len(rb)
+    ihat, r, V, valid = b.ihat, b.r, b.V, b.valid
+    sl = slice(k0, None)
+    nb = b.nb
+    t_end = t[sl][: nb * n].reshape(-1, n)[:, -1]
+    t_start = t[sl][: nb * n].reshape(-1, n)[:, 0]
     jmin = max(1, int(round(MIN_WINDOW_S / (n * dt))))
     jmax = max(jmin, int(round(WINDOW_S / (n * dt))))
     lam = alarm_threshold(budget_per_hour * BUDGET_SHARE, dt)
     # per hypothesis the cumulative sums of its block terms; the GLR of window [j, k] is a
     # difference of them
-    sums = []
-    for hyp in HYPOTHESES:
-        ms = list(hyp.motors)
-        phi, w = reg[hyp.regressor][:, ms], wgt[:, ms]
-        e = eiv[hyp.regressor] * moving[:, ms]
-        a = (w * (phi * rb[:, ms] - e)).sum(axis=1)
-        c = (w * (phi * phi + np.abs(e))).sum(axis=1)
-        d = (w * np.abs(phi) * bound[:, ms]).sum(axis=1)
-        sums.append(tuple(np.concatenate([[0.0], np.cumsum(x)]) for x in (a, c, d)))
+    sums = [tuple(np.concatenate([[0.0], np.cumsum(x)]) for x in acd)
+            for acd in _terms(p, sense, dt, n, b)]
 
     def glr(h: int, j, k):
-        cA, cC, cD = sums[h]
-        A, Cc, Dd = cA[k + 1] - cA[j], cC[k + 1] - cC[j], cD[k + 1] - cD[j]
-        g, th = _stats(A, Cc, Dd, *HYPOTHESES[h].theta_range, HYPOTHESES[h].fixed)
-        return np.where(Cc > 0, g, -np.inf), th, Cc, Dd
+        return _glr(sums, h, j, k)
 
     # detection: for each block k the largest GLR over the windows of 1 to jmax blocks ending
     # at k (a fault from the window's first block on) and over the hypotheses
-    K = np.arange(nb)[:, None]
-    J = K - np.arange(jmax)[None, :]                  # window [J, K], 1 to jmax blocks
-    inside = J >= 0
-    Jc = np.where(inside, J, 0)
-    best = np.full(nb, -np.inf)
-    onset_block = np.zeros(nb, dtype=int)
-    for h in range(len(HYPOTHESES)):
-        g = np.where(inside, glr(h, Jc, K)[0], -np.inf)
-        li = np.argmax(g, axis=1)
-        gk = g[np.arange(nb), li]
-        upd = gk > best
-        best[upd] = gk[upd]
-        onset_block[upd] = (np.arange(nb) - li)[upd]
+    best, onset_block = _detect(sums, np.arange(nb), jmax)
     over = np.flatnonzero(best > lam)
     if not len(over):
         return Verdict()
@@ -441,6 +393,155 @@ def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.n
                              float(t_start[j - 1]))
         return out
     return out
+
+
+@dataclass
+class _Blocks:
+    """The per-tick and per-block quantities of :func:`isolate` (blocks from tick ``k0``)."""
+
+    ihat: np.ndarray
+    r: np.ndarray
+    V: np.ndarray
+    valid: np.ndarray
+    nb: int
+    rb: np.ndarray
+    ok: np.ndarray
+    ib: np.ndarray
+    eb: np.ndarray
+    vb: np.ndarray
+    yb: np.ndarray
+    moving: np.ndarray
+
+
+def _blocks(p: RoverParams, sense: CurrentSense, n: int, U, W, I, k0: int) -> _Blocks | None:
+    """The block means :func:`isolate` decides on, from tick ``k0`` (None: fewer than 2)."""
+    R = p.motor_resistance_ohm
+    emf = p.motor_ke_v_s_per_rad * p.gear_ratio
+    ihat = current.predict(p, U, W)
+    r = I - ihat
+    V = np.zeros_like(ihat)
+    V[1:] = U[:-1][:, current.SIDE_INDEX]
+    # start on a block boundary after the warm-up; a block with a NaN or a saturated reading
+    # (the sense no longer reports the current) carries no weight for that motor
+    sl = slice(k0, None)
+    valid = np.isfinite(r) & (np.abs(I) < sense.full_scale_a - 0.5 * sense.lsb_a)
+    rb = _block_means(np.where(valid, r, 0.0)[sl], n)
+    if len(rb) < 1:
+        return None
+    ok = _block_means(valid[sl].astype(float), n) > 1.0 - 1e-9
+    ib = _block_means(np.where(valid, ihat, 0.0)[sl], n)
+    eb = _block_means(np.where(valid, emf * W / R, 0.0)[sl], n)
+    vb = _block_means(np.where(valid, V / R, 0.0)[sl], n)
+    yb = _block_means(np.where(valid, I, 0.0)[sl], n)
+    moving = _block_means((np.nan_to_num(W) != 0.0)[sl].astype(float), n) > 0.0
+    return _Blocks(ihat, r, V, valid, len(rb), rb, ok, ib, eb, vb, yb, moving)
+
+
+def _terms(p: RoverParams, sense: CurrentSense, dt: float, n: int, b: _Blocks) -> list:
+    """Per hypothesis, the block terms ``(a, c, d)`` whose window sums are the GLR's
+    (:func:`_stats`): ``a = sum w phi r``, ``c = sum w phi^2``, ``d = sum w |phi| bound``."""
+    R = p.motor_resistance_ohm
+    sig = block_sigma(p, sense, dt, n)
+    sq = _quant_sigma(p, sense, dt, n)
+    wgt = np.where(b.ok, 1.0 / sig ** 2, 0.0)                       # (B, 4)
+    bound = NUISANCE_SIGMAS * (sense.gain_sigma * np.abs(b.yb) + sense.offset_sigma_a)
+    reg = {"emf": b.eb, "ihat": b.ib, "one": np.where(b.ok, 1.0 / R, 0.0), "volt": b.vb}
+    # errors in variables: the block's quantisation error n enters ihat with the sign opposite
+    # to its entry in r (E[ihat r] = -sq^2) and K N w / R with the same (E = +sq^2): taken off
+    # the sum, on the blocks where that wheel's count moved (a wheel at rest reads exactly 0: no
+    # quantisation error). Without a fault the corrected term's variance is at most
+    # w (phi_true^2 + 1.4 sq^2) per block (phi r = -(phi_true + n) n; the fourth moment of the
+    # two-ends count error, a triangular law, is 2.4 sq^4), and w phi^2 estimates
+    # w (phi_true^2 + sq^2), so the information is w (phi^2 + sq^2): then 2 GLR stays under a
+    # chi-squared where phi is near 0 (a wheel creeping or reversing), where subtracting sq^2
+    # would divide by a vanishing sum. The size is shrunk by phi^2 / (phi^2 + sq^2): 1e-3 for a
+    # current of 1 A.
+    eiv = {"emf": sq ** 2, "ihat": -sq ** 2, "one": 0.0, "volt": 0.0}
+    out = []
+    for hyp in HYPOTHESES:
+        ms = list(hyp.motors)
+        phi, w = reg[hyp.regressor][:, ms], wgt[:, ms]
+        e = eiv[hyp.regressor] * b.moving[:, ms]
+        a = (w * (phi * b.rb[:, ms] - e)).sum(axis=1)
+        c = (w * (phi * phi + np.abs(e))).sum(axis=1)
+        d = (w * np.abs(phi) * bound[:, ms]).sum(axis=1)
+        out.append((a, c, d))
+    return out
+
+
+def _glr(sums, h: int, j, k):
+    """The GLR of hypothesis ``h`` over the windows of blocks ``[j, k]`` (arrays), its size,
+    and the window's ``C`` and ``D`` sums."""
+    cA, cC, cD = sums[h]
+    A, Cc, Dd = cA[k + 1] - cA[j], cC[k + 1] - cC[j], cD[k + 1] - cD[j]
+    g, th = _stats(A, Cc, Dd, *HYPOTHESES[h].theta_range, HYPOTHESES[h].fixed)
+    return np.where(Cc > 0, g, -np.inf), th, Cc, Dd
+
+
+def _detect(sums, ks: np.ndarray, jmax: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each block of ``ks``: the largest GLR over the windows of 1 to ``jmax`` blocks ending
+    there and over the hypotheses, and the first block of the window that gave it."""
+    K = np.asarray(ks)[:, None]
+    J = K - np.arange(jmax)[None, :]                  # window [J, K], 1 to jmax blocks
+    inside = J >= 0
+    Jc = np.where(inside, J, 0)
+    nk = len(ks)
+    best = np.full(nk, -np.inf)
+    onset_block = np.zeros(nk, dtype=int)
+    for h in range(len(HYPOTHESES)):
+        g = np.where(inside, _glr(sums, h, Jc, K)[0], -np.inf)
+        li = np.argmax(g, axis=1)
+        gk = g[np.arange(nk), li]
+        upd = gk > best
+        best[upd] = gk[upd]
+        onset_block[upd] = (np.asarray(ks) - li)[upd]
+    return best, onset_block
+
+
+class AlarmStream:
+    """:func:`isolate`'s alarm in tick form, for a rover: fed each block of the current test as
+    it ends (:meth:`block`), it keeps the hypotheses' running sums of block terms (the ones
+    :func:`isolate` forms with ``np.cumsum``, added in the same order) and tests the windows
+    ending at the new block; ``alarm_s`` is then the first block end past the threshold, as
+    :func:`isolate` gives it on the log so far."""
+
+    def __init__(self, p: RoverParams, dt: float, noise: str, start_s: float = 5.0,
+                 budget_per_hour: float | None = None):
+        if noise not in SENSES:
+            raise ValueError(f"motors.AlarmStream: unknown sensor preset {noise!r}")
+        if budget_per_hour is None:
+            from ..design import BUDGET_PER_HOUR
+            budget_per_hour = BUDGET_PER_HOUR
+        self.p, self.dt, self.sense = p, float(dt), SENSES[noise]
+        self.n = max(1, int(round(BLOCK_S / dt)))
+        self.k0 = int(np.ceil(start_s / dt))
+        jmin = max(1, int(round(MIN_WINDOW_S / (self.n * dt))))
+        self.jmax = max(jmin, int(round(WINDOW_S / (self.n * dt))))
+        self.lam = alarm_threshold(budget_per_hour * BUDGET_SHARE, dt)
+        self._sums = [[[0.0], [0.0], [0.0]] for _ in HYPOTHESES]
+        self.blocks = 0
+        self.alarm_s: float | None = None
+
+    def is_block_end(self, k: int) -> bool:
+        """Does tick ``k`` end a block (blocks from tick ``ceil(start_s / dt)``)?"""
+        return k >= self.k0 + self.n - 1 and (k + 1 - self.k0) % self.n == 0
+
+    def block(self, t_end: float, U, W, I) -> bool:
+        """Take the block ending at ``t_end``: ``U`` (n + 1, 2) the commands from the tick
+        before the block to its last, ``W``, ``I`` (n + 1, 4) the encoders and currents over the
+        same ticks. Returns whether the alarm is raised (at this block or before)."""
+        b = _blocks(self.p, self.sense, self.n, np.asarray(U, dtype=float),
+                    np.asarray(W, dtype=float), np.asarray(I, dtype=float), 1)
+        for s, acd in zip(self._sums, _terms(self.p, self.sense, self.dt, self.n, b)):
+            for cs, x in zip(s, acd):
+                cs.append(cs[-1] + float(x[0]))
+        self.blocks += 1
+        if self.alarm_s is None and self.blocks >= 2:
+            sums = [tuple(np.array(x) for x in s) for s in self._sums]
+            best, _ = _detect(sums, np.array([self.blocks - 1]), self.jmax)
+            if best[0] > self.lam:
+                self.alarm_s = float(t_end)
+        return self.alarm_s is not None
 
 
 def _nested(h: int, rivals: list[int]) -> tuple[int, list[int]]:

@@ -289,7 +289,10 @@ class OnboardDiagnosis:
                                                          for n in INPUT_RESIDUALS)
         self._last_ok: dict[str, int] = {}
         self._dropped: dict[str, tuple[int, int]] = {}
-        # the current test's blocks (analytic_model.detect.motors.isolate: from ceil(5 s / dt))
+        # the current test's alarm in tick form, on its blocks (from ceil(5 s / dt): the one
+        # motors.isolate_extra reads; None for a preset without a current sense model)
+        self._motors = (motors.AlarmStream(params, dt, settings.noise)
+                        if settings.noise in motors.SENSES else None)
         self._block = max(1, int(round(motors.BLOCK_S / dt)))
         self._block0 = int(np.ceil(evaluation.WARMUP_S / dt))
         # buffers: the log so far
@@ -359,7 +362,7 @@ class OnboardDiagnosis:
         if not self._armed and self.alarm_k is not None:
             self._armed = True
         if self._is_block_end(k):
-            if not self._armed and self._w is not None and self._currents_alarmed():
+            if self._currents_block(k) and not self._armed:
                 self._armed = True
             if self._armed:
                 self._decide(k, events)
@@ -467,11 +470,19 @@ class OnboardDiagnosis:
         extra.update(self.settings.constants())
         return {n: cols[n] for n in RESIDUALS}, t, extra
 
-    def _currents_alarmed(self) -> bool:
-        """Has the motor currents' test passed its threshold by now (its block ends only)?"""
-        _, t, extra = self.log()
-        v = motors.isolate_extra(extra, t, self.params)
-        return v is not None and v.alarm_s is not None
+    def _currents_block(self, k: int) -> bool:
+        """Feed the current test the block ending at tick ``k``; has it passed its threshold?"""
+        if self._motors is None or self._w is None:
+            return False
+        a = k - self._block        # the tick before the block: the voltage held over its first
+        return self._motors.block(self._t[k], self._u.view()[a:k + 1], self._w.view()[a:k + 1],
+                                  self._i.view()[a:k + 1])
+
+    @property
+    def currents_alarm_s(self) -> float | None:
+        """When the motor currents' test passed its threshold (its tick form,
+        :class:`analytic_model.detect.motors.AlarmStream`), s; None: not (yet)."""
+        return None if self._motors is None else self._motors.alarm_s
 
     def _evaluate(self):
         cols, t, extra = self.log()
