@@ -415,6 +415,14 @@ class Evaluation:
     #: the verdict leaves the rover blind in a channel (a measurement no motion explains:
     #: :func:`_implausible`): no later fault is looked for (:mod:`analytic_model.detect`)
     blind: bool = False
+    #: where the verdict asked for ticks past the log's end (it is cut short there, its
+    #: ``decided_s`` the last tick): the time of the last one, s; None where it read none. A
+    #: longer log is not decided before it by the same path (the onboard object,
+    #: :class:`analytic_model.onboard.OnboardDiagnosis`, need not evaluate it earlier).
+    waits_s: float | None = None
+    #: the motor currents' verdict (:class:`analytic_model.detect.motors.Verdict`), where the
+    #: ``combined`` detector read the currents (:func:`analytic_model.detect.motors.refine`)
+    currents: object = None
 
     @property
     def alarm(self) -> bool:
@@ -585,6 +593,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     lag = 1 if any(n in INPUT_RESIDUALS for n in ev.watched) else 0
     k_dec = min(len(t) - 1, horizon.k + lag)
     ev.decided_s = float(t[k_dec])
+    if horizon.want + lag > len(t) - 1:
+        ev.waits_s = float(t[-1]) + (horizon.want + lag - (len(t) - 1)) * float(t[1] - t[0])
     ev.findings = [f if f.decided_s is not None else replace(f, decided_s=ev.decided_s)
                    for f in ev.findings]
     if envelope is not None and extra is not None and not ev.blind:
@@ -733,10 +743,14 @@ class Horizon:
     def __init__(self, n: int) -> None:
         self.n = n
         self.k = -1
+        #: the last tick the verdict asked for, past the log's end where it is cut short there
+        #: (:attr:`Evaluation.waits_s`)
+        self.want = -1
 
     def see(self, k: int) -> None:
         """The verdict read the signals up to tick ``k`` (clipped to the log)."""
         self.k = max(self.k, min(int(k), self.n - 1))
+        self.want = max(self.want, int(k))
 
 
 def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
@@ -825,9 +839,13 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         # and isolate at the first later window whose signature one row explains.
         step = int(round(0.5 / dt))
         for k_try in range(k_iso + step, k_iso + int(round(ISOLATION_WAIT_S / dt)) + 1, step):
-            if m.location is not None or k_try >= len(t):
+            if m.location is not None:
                 break
             see(k_try)
+            if k_try >= len(t):
+                # the log ends within the wait: the verdict waits for it (decided at the log's
+                # last tick, not before: a longer log may isolate)
+                break
             sig_t = [n for n in monitored if n in iso_k and iso_k[n] <= k_try]
             rel_t = {n: float(np.abs(s_iso[n][k_try]) / ISOLATION_Z) for n in sig_t}
             m_t = signatures.match(table, signatures.observe(sig_t, rel_t, s_iso, k_try, dt, zt,
@@ -876,8 +894,9 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         # the trailing mean spreads a step over its window)
         lo = max(lo, reset_k[res] - int(round(1.0 / dt)))
     # the size window runs from the residual's own firing (isolation may come later)
-    hi = min(len(x), min(k_det, fired_k.get(res, k_det)) + int(round(MAGNITUDE_WINDOW_S / dt)))
-    see(hi - 1)
+    hi_want = min(k_det, fired_k.get(res, k_det)) + int(round(MAGNITUDE_WINDOW_S / dt))
+    hi = min(len(x), hi_want)
+    see(hi_want - 1)
     if location.startswith("input.") and has_stuck and res in INPUT_RESIDUALS:
         # Onset from the sum, which steps by the whole fault at its onset, stuck or not; size
         # from the faulty side once the difference has been seen (from the first non-stuck step
@@ -920,7 +939,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                     else bounded_pose(columns[res], dt)
             k_h = min(len(b), k_on + int(round(POSE_HORIZON_S / dt)))
             if k_h > k_on:
-                see(k_h - 1)
+                see(k_on + int(round(POSE_HORIZON_S / dt)) - 1)
                 magnitude = float(b[k_on:k_h].mean())
         if location == "sensor.r" and "r_y.psi" in sig:
             # A gyro bias b ramps the dead-reckoned heading's residual at -b for H seconds
@@ -932,7 +951,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             psi = np.nan_to_num(np.asarray(columns["r_y.psi"], dtype=float))
             lo_p = max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt)))
             hi_p = min(len(psi), k_alarm + int(round(ISOLATION_WINDOW_S / dt)) + 1)
-            see(hi_p - 1)
+            see(k_alarm + int(round(ISOLATION_WINDOW_S / dt)))
             k_h, _ = hinge(psi[lo_p:hi_p])
             hi_p = min(hi_p, lo_p + k_h + int(round(POSE_HORIZON_S / dt)))
             k_h, slope = hinge(psi[lo_p:hi_p])
@@ -1082,6 +1101,9 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     """
     if extra is not None and all(c in extra for c in wheels.COLUMNS):
         see(int(np.searchsorted(t, onset_s + wheels.WINDOW_S, side="right")) - 1)
+        past = onset_s + wheels.WINDOW_S - float(t[-1])
+        if past > 0:        # the window ends after the log: the tick it asks for
+            see(len(t) - 1 + max(1, int(math.ceil(past / float(t[1] - t[0]) - 1e-6))))
     if finding is not None and finding.location == "sensor.u":
         # The encoders measure the ground speed too: a speed-sensor fault moves the measured
         # speed against them, a motor fault that reads as one (both input residuals and r_y.u:

@@ -7,6 +7,7 @@ stderr and exits with 2, before anything is simulated or written.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -119,6 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", "-q", action="store_true",
                    help="print only the verdict and the folder (one line); no notes (warnings "
                         "and errors are still printed)")
+    r.add_argument("--onboard-stream", action="store_true",
+                   help="also run the onboard diagnosis inside the control loop, tick by tick "
+                        "(docs/detection.md, \"The onboard object, tick by tick\"): print its "
+                        "events and check that its verdict is the one diagnosis.json holds "
+                        "(exit 1 if not)")
     c = sub.add_parser("calibrate", help="fit the analytic model to MuJoCo runs and write the calibration",
                        description="Identify the analytic model's parameters from MuJoCo runs "
                        "(physical numbers from the compiled MJCF, skid-steer terms by least squares "
@@ -372,7 +378,8 @@ def cmd_run(args) -> int:
                 try:
                     result, diagnosis = run_scenario(scenario, plant=args.plant, folder=tmp,
                                                      plots=not args.no_plots,
-                                                     overrides=flags.overrides())
+                                                     overrides=flags.overrides(),
+                                                     onboard_stream=args.onboard_stream)
                 except PlantConfigError as e:  # raised before the first tick is simulated
                     raise UsageError(f"control_rate_hz {scenario.control_rate_hz:g}: {e}") from None
                 if args.video:
@@ -387,6 +394,20 @@ def cmd_run(args) -> int:
         error_line(str(e), "physics error")
         return EXIT_PHYSICS
     wall = time.perf_counter() - t0
+    if args.onboard_stream and result.onboard_stream is not None and diagnosis is not None:
+        od = result.onboard_stream
+        if not args.quiet:
+            for e in od.events:
+                what = {k: v for k, v in e.items() if k not in ("event", "t_s")}
+                print(f"onboard stream {e['t_s']:.2f} s: {e['event']} {json.dumps(what)}")
+        bad = output.stream_mismatch(od, diagnosis)
+        if bad is not None:
+            error_line(f"the onboard stream's verdict differs from diagnosis.json: {bad}",
+                       "onboard stream")
+            return 1
+        if not args.quiet:
+            print(f"onboard stream: {len(od.events)} events, {od.evaluations} evaluations of "
+                  f"the verdict; its verdict is diagnosis.json's")
     if args.quiet:
         head = f"{scenario.name}: {_verdict(diagnosis)}" if diagnosis is not None else scenario.name
         print(f"{head}; wrote {out}")

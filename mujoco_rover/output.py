@@ -184,13 +184,13 @@ def detector_settings(result: RunResult, thresholds: dict[str, float] | None = N
     thresholds (default: the shipped calibration's, :func:`run_thresholds`), the rover's motor
     voltage limit (V, the onboard side's own figure: its actuators' range) and the channels its
     sensors hold between samples (:func:`held_residuals`)."""
-    return _settings(result, run_thresholds(thresholds, result.scenario.noise))
+    return _settings(result.scenario, result.ctrl_range,
+                     run_thresholds(thresholds, result.scenario.noise))
 
 
-def _settings(result: RunResult, thresholds: dict[str, float]):
+def _settings(s, ctrl_range, thresholds: dict[str, float]):
     from analytic_model.onboard import DetectorSettings
-    s = result.scenario
-    lo, hi = (float(v) for v in result.ctrl_range)
+    lo, hi = (float(v) for v in ctrl_range)
     return DetectorSettings(s.noise, thresholds, min(-lo, hi),
                             held_residuals(s.noise, s.control_period_s))
 
@@ -202,7 +202,7 @@ def detector_extra(result: RunResult, settings=None) -> dict:
     :data:`analytic_model.evaluation.HELD_KEY`; default :func:`detector_settings`)."""
     out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
     if settings is None:    # the thresholds are not read here: no calibration lookup
-        settings = _settings(result, {})
+        settings = _settings(result.scenario, result.ctrl_range, {})
     out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.u": result.y[:, 0],
                 "y.r": result.y[:, 2], "y.x": result.y[:, 3], "y.y": result.y[:, 4],
                 "y.psi": result.y[:, 5], **settings.constants()})
@@ -247,22 +247,49 @@ def cut_result(result: RunResult, t_cut: float) -> RunResult:
 
 def onboard_diagnosis(result: RunResult, thresholds: dict[str, float] | None = None):
     """A fresh onboard diagnosis (:class:`analytic_model.onboard.OnboardDiagnosis`) set up for
-    ``result``'s rover, sensors and control period as the rover runs it: the rover's calibrated
-    model, :func:`detector_settings`, its voltage limits and target filter. Feed it inside the
-    rover's calibration context (:func:`mujoco_rover.rovers.calibration_context`; the detector's
-    normalisation is the context's), as :func:`replay_onboard` does."""
+    ``result``'s rover, sensors and control period as the rover runs it
+    (:func:`onboard_diagnosis_for`). Feed it inside the rover's calibration context
+    (:func:`mujoco_rover.rovers.calibration_context`; the detector's normalisation is the
+    context's), as :func:`replay_onboard` does."""
+    return onboard_diagnosis_for(result.scenario, result.ctrl_range, thresholds=thresholds)
+
+
+def onboard_diagnosis_for(scenario, ctrl_range, params=None,
+                          thresholds: dict[str, float] | None = None):
+    """The onboard diagnosis for ``scenario`` on a plant with the voltage range ``ctrl_range``:
+    the rover's calibrated model (or ``params``), :class:`analytic_model.onboard.DetectorSettings`
+    as :func:`detector_settings` gives them, the voltage limits and the target filter."""
     from analytic_model import calibration
     from analytic_model.onboard import OnboardDiagnosis
 
     from .rovers import calibration_context
     from .runner import target_filter
-    s = result.scenario
+    s = scenario
     dt = s.control_period_s
+    lo, hi = (float(v) for v in ctrl_range)
     with calibration_context(s.rover):
-        params = calibration.default_params()
-        lo, hi = (float(v) for v in result.ctrl_range)
-        return OnboardDiagnosis(params, dt, detector_settings(result, thresholds), (lo, hi),
-                                target_filter(s.noise, dt))
+        if params is None:
+            params = calibration.default_params()
+        settings = _settings(s, ctrl_range, run_thresholds(thresholds, s.noise))
+        return OnboardDiagnosis(params, dt, settings, (lo, hi), target_filter(s.noise, dt))
+
+
+def stream_mismatch(od, diagnosis: dict) -> str | None:
+    """Where the onboard object's closed verdict differs from ``diagnosis`` (``diagnosis.json``'s
+    content), in one line; None where they agree (the alarm, every finding's location, kind,
+    onset, size and ``decided_s``, and the candidates)."""
+    d = od.diagnosis()
+    keys = ("location", "kind", "onset_s", "magnitude", "decided_s")
+    if d["alarm"]["first_s"] != diagnosis["alarm"]["first_s"]:
+        return f"alarm at {d['alarm']['first_s']} s, diagnosis.json {diagnosis['alarm']['first_s']} s"
+    a = [{k: f[k] for k in keys} for f in d["diagnosis"]]
+    b = [{k: f[k] for k in keys} for f in diagnosis["diagnosis"]]
+    if a != b:
+        return f"findings {a}, diagnosis.json {b}"
+    if d["isolation"]["candidates"] != diagnosis["isolation"]["candidates"]:
+        return (f"candidates {d['isolation']['candidates']}, diagnosis.json "
+                f"{diagnosis['isolation']['candidates']}")
+    return None
 
 
 def replay_onboard(result: RunResult, until_s: float | None = None, on_tick=None,

@@ -234,6 +234,9 @@ class RunResult:
     #: without them (the analytic one).
     conditions: dict | None = None
     y_current: np.ndarray | None = None
+    #: With ``run(..., onboard_stream=True)``: the onboard diagnosis that ran inside the loop,
+    #: closed (:class:`analytic_model.onboard.OnboardDiagnosis`; its ``events``)
+    onboard_stream: object = None
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (N, ncol) table of ``timeseries.csv``."""
@@ -273,7 +276,7 @@ PLANTS: dict[str, Callable[[Scenario], Plant]] = {"mujoco": mujoco_plant, "analy
 
 
 def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_plant,
-        onboard: bool = True, model_params=None) -> RunResult:
+        onboard: bool = True, model_params=None, onboard_stream: bool = False) -> RunResult:
     """Simulate ``scenario``; a pure function of the scenario (and its seed).
 
     Parameters
@@ -287,6 +290,11 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         residual columns go into ``extra``.
     model_params : analytic_model.RoverParams, optional
         The onboard model's parameters (default: the shipped calibration).
+    onboard_stream : bool
+        Also run the onboard diagnosis inside the loop, one ``step`` per tick with what the
+        rover has at that tick (:class:`analytic_model.onboard.OnboardDiagnosis`), into
+        ``result.onboard_stream``; nothing in the loop acts on it. Run it inside the rover's
+        calibration context (:func:`mujoco_rover.pipeline.run_scenario` does).
 
     Raises
     ------
@@ -348,6 +356,10 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             with calibration_context(scenario.rover):
                 params = calibration.default_params()
 
+    stream = None
+    if onboard and onboard_stream:
+        from .output import onboard_diagnosis_for
+        stream = onboard_diagnosis_for(scenario, plant.ctrl_range, params)
     x = plant.reset(scenario.start)
     for k in range(n):
         tk = t[k]
@@ -370,6 +382,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         if supply_clip is not None:
             u_a = supply_clip(u_a)
         X[k], Y[k], U[k], UA[k] = x, y, u, u_a
+        if stream is not None:       # what the rover has at tick k: y, u, the IMU, encoders
+            stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:], current=YI[k])
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
         if model_faults:
             plant.set_model_faults(faults.model_state(tk))
@@ -382,7 +396,10 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                        ctrl_range=np.array([lo, hi]), y_aux=YA,
                        motor_force=None if M is None else M[:, :4],
                        wheel_speed=None if M is None else M[:, 4:],
-                       conditions=getattr(plant, "conditions_info", None), y_current=YI)
+                       conditions=getattr(plant, "conditions_info", None), y_current=YI,
+                       onboard_stream=stream)
+    if stream is not None:
+        stream.close()
     if onboard:
         from analytic_model import batch
         cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi),

@@ -154,3 +154,30 @@ def test_bad_ticks_fail_with_one_line():
     od2.close()
     with pytest.raises(ValueError, match="closed"):
         od2.step(r.y[2], r.u[2], float(r.t[2]))
+
+
+def test_run_onboard_stream_checks_its_verdict(tmp_path, capsys):
+    """``mujoco-rover run --onboard-stream``: the object inside the control loop, its events
+    printed, its verdict checked against diagnosis.json (and the check can fail)."""
+    import json
+
+    from mujoco_rover import cli
+    out = tmp_path / "run"
+    rc = cli.main(["run", "paper-nominal", "--fault", "motor.fl:open@6", "--duration", "9",
+                   "--noise", "default", "--no-plots", "--out", str(out), "--onboard-stream"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "onboard stream 6.99 s: finding" in text and '"motor.fl"' in text, text
+    assert "its verdict is diagnosis.json's" in text
+    d = json.loads((out / "diagnosis.json").read_text())
+    assert [f["location"] for f in d["diagnosis"]] == ["motor.fl"]
+    r = _run("default", f"motor.fl:open@{ONSET_S:g}")
+    od = output.replay_onboard(r)
+    right = output.diagnose(r)
+    assert output.stream_mismatch(od, right) is None
+    wrong = json.loads(json.dumps(right))
+    wrong["diagnosis"][0]["onset_s"] += 0.01
+    assert "findings" in output.stream_mismatch(od, wrong)
+    wrong = json.loads(json.dumps(right))
+    wrong["alarm"]["first_s"] += 0.01
+    assert "alarm" in output.stream_mismatch(od, wrong)

@@ -622,6 +622,7 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
     v = isolate_extra(extra, t, p)
     if v is None:
         return ev
+    ev.currents = v
     if v.alarm_s is None:
         # no current moved: every motor and input hypothesis was tested and none passed, so
         # their locations leave the candidates of an alarm the table could not isolate (a
@@ -638,6 +639,7 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
     ev.pairs = []
     ev.isolated_s = v.decided_s
     ev.decided_s = v.decided_s      # the current law's verdict is the last thing read
+    ev.waits_s = None               # the residuals' windows no longer matter
     if v.location is not None:
         ev.findings = [Finding(v.location, float(v.onset_s), None if v.size is None
                                else float(v.size), float(v.decided_s), str(v.residual),

@@ -309,6 +309,9 @@ class OnboardDiagnosis:
         self.alarm_s: float | None = None        # the alarm as diagnosis.json has it
         self._armed = False
         self.evaluations = 0
+        self._last_ev = None                 # the last evaluation and the tick it was made at
+        self._last_ev_s = -math.inf
+        self._news = False                   # a residual fired or a channel stopped since it
         self.events: list[dict] = []
         self._emitted: list[dict] = []           # the findings emitted, in order
         self._emitted_keys: set = set()
@@ -364,7 +367,7 @@ class OnboardDiagnosis:
         if self._is_block_end(k):
             if self._currents_block(k) and not self._armed:
                 self._armed = True
-            if self._armed:
+            if self._armed and self._due(k):
                 self._decide(k, events)
         self.events.extend(events)
         return events
@@ -423,6 +426,8 @@ class OnboardDiagnosis:
                 ch.fired_k = j
                 fired.append((j, n))
         drops = self._tick_dropouts(k, rv, step_row)
+        if fired or drops:
+            self._news = True
         if self.alarm_k is None and (fired or drops):
             self.alarm_k = min([j for j, _ in fired] + [kd for _, _, kd in drops])
             if self.alarm_s is not None:     # a drivetrain verdict's, earlier: it stands
@@ -484,6 +489,23 @@ class OnboardDiagnosis:
         :class:`analytic_model.detect.motors.AlarmStream`), s; None: not (yet)."""
         return None if self._motors is None else self._motors.alarm_s
 
+    def _due(self, k: int) -> bool:
+        """Can an evaluation at tick ``k`` decide anything the last one did not? Not while the
+        last one's verdict waits for ticks still to come (:attr:`analytic_model.evaluation.
+        Evaluation.waits_s`, one tick of margin), no residual fired and no channel stopped since
+        (either may change its path), and the currents' verdict, if they alarmed, was decided
+        before it (:func:`analytic_model.detect.motors.refine`: a drivetrain verdict replaces
+        the residuals' at the block it is decided)."""
+        ev = self._last_ev
+        if ev is None or self._news or not ev.alarm or ev.waits_s is None:
+            return True
+        if self._motors is not None and self._motors.alarm_s is not None:
+            v = ev.currents
+            if v is None or v.alarm_s is None or v.decided_s is None or \
+                    not v.decided_s < self._last_ev_s - 1e-9 * self.dt:
+                return True
+        return self._t[k] >= ev.waits_s - self.dt * (1 + 1e-9)
+
     def _evaluate(self):
         cols, t, extra = self.log()
         self.evaluations += 1
@@ -494,6 +516,7 @@ class OnboardDiagnosis:
         """Evaluate the log so far; emit the verdicts decided before this tick."""
         ev, *_ = self._evaluate()
         tk = self._t[k]
+        self._last_ev, self._last_ev_s, self._news = ev, tk, False
         eps = 1e-9 * self.dt
         self._emit(ev, tk, lambda s: s is not None and s < tk - eps, events)
 

@@ -6,13 +6,14 @@ docs/detection.md "The onboard object, tick by tick"), before and after an alarm
 
 Simulates ``paper-nominal`` with ``sensor.u=0.2`` at the onset (seed 11), then replays its log
 through the object tick by tick (:func:`mujoco_rover.output.replay_onboard`), timing every
-``step`` with ``time.perf_counter``, and the same log through the residual generator alone
+``step`` by its CPU time (``time.process_time``: the shared machine's load does not enter),
+and the same log through the residual generator alone
 (:class:`analytic_model.onboard.OnboardFDI`). Prints, in microseconds per tick:
 
 - ``residuals``: ``OnboardFDI.step`` alone;
-- ``before the alarm``: the object's ``step`` (mean, 99th percentile; its tick-form detection is
-  the mean less the residuals'), the ticks at a current-test block end apart (the currents'
-  alarm test on the log so far runs there);
+- ``before the alarm``: the object's ``step`` (mean, 99th percentile; its tick-form detection:
+  the step less its own residual step, timed inside it, on the ticks between block ends), the
+  ticks at a current-test block end apart (the currents' alarm test runs there);
 - ``after the alarm``: the object's ``step`` (mean), with the number of evaluations of the
   verdict on the log so far and the median milliseconds of one (it grows with the log);
 - whether the object's verdict at the end is ``diagnosis.json``'s (same findings).
@@ -58,20 +59,30 @@ def main(argv=None) -> int:
                      target_filter=runner.target_filter(s.noise, dt))
     res = []
     for k in range(n):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fdi.step(r.y[k], r.u[k], r.y_aux[k, :2])
-        res.append(time.perf_counter() - t0)
+        res.append(time.process_time() - t0)
 
     od = output.onboard_diagnosis(r)
+    inner = []                      # the object's own residual step, timed inside its step
+    fdi_step = od.fdi.step
+
+    def timed_step(*args, **kw):
+        t0 = time.process_time()
+        fdi_step(*args, **kw)
+        inner.append(time.process_time() - t0)
+
+    od.fdi.step = timed_step
     before, before_block, after = [], [], []
+    det_before = []
     evals, eval_s = 0, []
     for k in range(n):
         armed = od.armed
         e0 = od.evaluations
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         od.step(r.y[k], r.u[k], float(r.t[k]), accel=r.y_aux[k, :2],
                 wheel_speed=r.y_aux[k, 2:], current=r.y_current[k])
-        el = time.perf_counter() - t0
+        el = time.process_time() - t0
         if od.evaluations > e0:
             eval_s.append(el)
         if armed:
@@ -80,6 +91,7 @@ def main(argv=None) -> int:
             before_block.append(el)
         else:
             before.append(el)
+            det_before.append(el - inner[-1])
     evals = od.evaluations
     od.close()
     d = output.diagnose(r)
@@ -96,7 +108,7 @@ def main(argv=None) -> int:
     if b_all:
         print(f"before the alarm: {statistics.fmean(b_all) * us:.0f} us per tick "
               f"(p99 {_pct(b_all, 0.99) * us:.0f}); tick-form detection "
-              f"{statistics.fmean(before) * us - r_mean:.0f} us; at a block end "
+              f"{statistics.fmean(det_before) * us:.0f} us; at a block end "
               f"{statistics.fmean(before_block) * us if before_block else float('nan'):.0f} us")
     if after:
         print(f"after the alarm: {statistics.fmean(after) * us:.0f} us per tick over "
