@@ -33,6 +33,10 @@ key                         what is timed
 ``fdi_ticks``               residual generation tick by tick, as a rover runs it
                             (:class:`analytic_model.onboard.OnboardFDI`, ``fdi.step(y_k, u_k)`` per
                             tick, same ``y`` and ``u``); ``us_per_tick`` is the onboard cost.
+``onboard_ticks``           the whole onboard diagnosis tick by tick
+                            (:class:`analytic_model.onboard.OnboardDiagnosis`: residuals, the alarm in
+                            tick form, the verdicts once alarmed; ``step`` per tick with ``y``, ``u``,
+                            the IMU, encoders and currents, then ``close``); ``us_per_tick``.
 ``shell_pipeline``          wall time of ``mujoco-rover run SCENARIO --no-plots --out TMP`` as a
                             subprocess (interpreter start-up, imports, run, CSV and JSON writing).
 ``shell_bare_replay``       a ``python -c`` subprocess that imports mujoco, compiles the MJCF and does
@@ -79,7 +83,9 @@ Other keys of the result:
   largest difference between the tick-by-tick form and the pipeline's: zero for the open-loop
   model; for ``r_u`` GENISA's tolerance, over the steps both forms converged on (at the others
   each reports where its solver stopped); for the poses the summed tolerance over every step
-  (a step not converged is dead-reckoned along the measured velocities in both)).
+  (a step not converged is dead-reckoned along the measured velocities in both));
+  ``onboard_ticks_verdict_matches`` (bool: the ``onboard_ticks`` object's closed verdict is
+  ``diagnosis.json``'s, :func:`mujoco_rover.output.stream_mismatch`).
 - ``ratios``: each ``{"value", "per_repeat", "cpu_value", "numerator", "denominator",
   "target"}``; ``value`` is the ratio of the *medians* (``per_repeat`` pairs the measurements of
   each repeat, ``cpu_value`` uses the CPU-time medians):
@@ -139,7 +145,8 @@ TERRAIN_SCENARIO = "rough-ground"
 TARGET_TERRAIN_RATIO = ("<=", 2.0)
 
 MEASUREMENTS = ("bare_physics_constant", "bare_physics_replay", "pipeline", "pipeline_no_fdi",
-                "fdi_alone", "fdi_ticks", "shell_pipeline", "shell_bare_replay", "shell_bare_constant",
+                "fdi_alone", "fdi_ticks", "onboard_ticks", "shell_pipeline", "shell_bare_replay",
+                "shell_bare_constant",
                 "pipeline_peak_rss")
 
 # --- code run in fresh interpreters ------------------------------------------------------------
@@ -424,6 +431,21 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
                 for k in cols if k.startswith(("r_u.", "r_y.", "r_y_ol."))}
         return wc, {}
 
+    def m_onboard_ticks():
+        from .output import onboard_diagnosis, stream_mismatch
+        od = onboard_diagnosis(rec)
+        step, YA, YI = od.step, rec.y_aux, rec.y_current
+        t0 = _clock()
+        for k in range(n):
+            step(rec.y[k], rec.u[k], float(rec.t[k]), accel=YA[k, :2], wheel_speed=YA[k, 2:],
+                 current=YI[k])
+        od.close()
+        wc = _since(t0)
+        if "onboard_ticks_verdict_matches" not in checks:
+            from .output import diagnose
+            checks["onboard_ticks_verdict_matches"] = stream_mismatch(od, diagnose(rec)) is None
+        return wc, {}
+
     def m_shell_pipeline():
         run_count[0] += 1
         r = _timed_subprocess(shell_argv(str(tmpdir / f"run-{run_count[0]}")))
@@ -449,7 +471,7 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
 
     funcs = {"bare_physics_constant": m_bare_constant, "bare_physics_replay": m_bare_replay,
              "pipeline": m_pipeline, "pipeline_no_fdi": m_pipeline_no_fdi, "fdi_alone": m_fdi_alone,
-             "fdi_ticks": m_fdi_ticks,
+             "fdi_ticks": m_fdi_ticks, "onboard_ticks": m_onboard_ticks,
              "shell_pipeline": m_shell_pipeline, "shell_bare_replay": m_shell_bare_replay,
              "shell_bare_constant": m_shell_bare_constant, "pipeline_peak_rss": m_peak_rss}
     order = list(MEASUREMENTS)
@@ -484,7 +506,7 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         e["sim_s_per_wall_s"] = duration / e["median"]
         if name.startswith("bare_physics"):
             e["steps_per_s"] = physics_steps / e["median"]
-        if name in ("pipeline", "pipeline_no_fdi", "fdi_alone", "fdi_ticks"):
+        if name in ("pipeline", "pipeline_no_fdi", "fdi_alone", "fdi_ticks", "onboard_ticks"):
             e["us_per_tick"] = 1e6 * e["median"] / n
         meas[name] = e
     peaks, bases = extra["pipeline_peak_rss"]["peak_mb"], extra["pipeline_peak_rss"]["import_mb"]
@@ -627,6 +649,7 @@ _ROWS = (
     ("pipeline_no_fdi", "pipeline without onboard FDI"),
     ("fdi_alone", "onboard FDI alone (replayed y, u; + evaluation)"),
     ("fdi_ticks", "onboard FDI tick by tick (OnboardFDI.step)"),
+    ("onboard_ticks", "onboard diagnosis tick by tick (OnboardDiagnosis.step)"),
     ("shell_pipeline", "shell: mujoco-rover run --no-plots"),
     ("shell_bare_replay", "shell: python -c bare physics, replay"),
     ("shell_bare_constant", "shell: python -c bare physics, constant"),

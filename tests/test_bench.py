@@ -60,7 +60,7 @@ def test_measurements_finite_with_every_repeat(result):
             assert e["unit"] == "MB" and name == "pipeline_peak_rss"
     for name in ("bare_physics_constant", "bare_physics_replay"):
         assert ms[name]["steps_per_s"] == pytest.approx(2000 / ms[name]["median"])
-    for name in ("pipeline", "pipeline_no_fdi", "fdi_alone", "fdi_ticks"):
+    for name in ("pipeline", "pipeline_no_fdi", "fdi_alone", "fdi_ticks", "onboard_ticks"):
         assert ms[name]["us_per_tick"] == pytest.approx(1e6 * ms[name]["median"] / 200)
     rss = ms["pipeline_peak_rss"]
     assert 0 < rss["import_rss_mb"]["median"] <= rss["median"]
@@ -108,6 +108,8 @@ def test_genisa_imports_and_checks(result):
     assert imp["matplotlib_imported"] is False, "a --no-plots run imported matplotlib"
     assert imp["modules"]["matplotlib"] is False and imp["module_count"] > 0
     assert result["checks"]["fdi_replay_matches_pipeline"] is True
+    # the onboard object fed the recorded run tick by tick gives diagnosis.json's verdict
+    assert result["checks"]["onboard_ticks_verdict_matches"] is True
     # The tick-by-tick onboard form agrees with the pipeline's one-pass FDI within GENISA's
     # tolerance (1e-10 m/s^2 on accelerations whose gain is about 0.7 m/s^2 per volt: a few
     # 1e-10 V; poses sum 200 such steps). The open-loop model is the same arithmetic: exact.

@@ -436,7 +436,7 @@ class OnboardDiagnosis:
             events.append({"event": "alarm", "t_s": _round(self._t[k]),
                            "first_s": _round(self.alarm_s),
                            "fired": [n for _, n in fired],
-                           "stopped": [n for n, _, _ in drops]})
+                           "stopped": [n for n, _, _ in drops], "source": "residuals"})
 
     def _tick_dropouts(self, k, rv, step_row) -> list[tuple[str, int, int]]:
         """The channels whose NaN stretch reached the persistence at this tick (first time)."""
