@@ -22,10 +22,13 @@ How (docs/detection.md, "The onboard object, tick by tick"):
    tick. The first tick a residual fires or a dropout persists is the one-pass form's first
    alarm (held equal by tests/test_onboard_stream.py).
 3. **Verdicts, on the buffered prefix**: from the alarm on (or from the first block at which
-   the motor currents' test passes its threshold, :mod:`analytic_model.detect.motors`, checked
-   at each of its block ends before any alarm), the detector's one-pass evaluation
+   the motor currents' test passes its threshold, in tick form too:
+   :class:`analytic_model.detect.motors.AlarmStream`), the detector's one-pass evaluation
    (:meth:`analytic_model.detect.detectors.ResidualDetector.evaluate`) runs on the log so far
-   at every block end of the current test (:data:`CADENCE_S`). A verdict whose ``decided_s`` is
+   at the block ends of the current test (:data:`CADENCE_S`) where it can decide something the
+   last one did not (:meth:`OnboardDiagnosis._due`: not while the last verdict waits for
+   ticks still to come, :attr:`analytic_model.evaluation.Evaluation.waits_s`, and nothing new
+   fired, stopped or alarmed in the currents). A verdict whose ``decided_s`` is
    before the tick evaluated read nothing it could still change (every window it reads is
    recorded, clipped at the log's end, :class:`analytic_model.evaluation.Horizon`; the current
    test's last block is decided when the log ends there, so such a verdict is ``decided_s`` at
