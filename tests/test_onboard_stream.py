@@ -121,6 +121,26 @@ def test_tick_form_gives_the_one_pass_verdict(noise, spec):
         assert e and e[0]["location"] == "sensor.psi" and e[0]["t_s"] <= ONSET_S + 0.5, od.events
 
 
+def test_a_later_fault_is_streamed_as_it_is_decided():
+    """Two faults 10 s apart: the later one's finding (from the watch of the residuals the
+    first one's row holds at 0, which the object keeps in tick form between evaluations) is
+    emitted within the cadence too, and the verdict is diagnosis.json's."""
+    s = scenario.bundled("paper-nominal").replace(
+        duration_s=40.0, noise="default", seed=11,
+        faults=tuple(parse_fault_spec(x) for x in ("input.left=-1@6", "sensor.x=1@16")))
+    r = runner.run(s)
+    d = output.diagnose(r)
+    assert [f["location"] for f in d["diagnosis"]] == ["input.left", "sensor.x"]
+    od = output.replay_onboard(r, close=False)
+    emitted = [e for e in od.events if e["event"] == "finding"]
+    assert [{k: e[k] for k in KEYS} for e in emitted] == \
+        [{k: f[k] for k in KEYS} for f in d["diagnosis"]]
+    for e in emitted:
+        assert e["decided_s"] < e["t_s"] <= e["decided_s"] + CADENCE_S + 1e-9, e
+    od.close()
+    assert output.stream_mismatch(od, d) is None and not od.withdrawn
+
+
 def test_a_verdict_never_changes_when_ticks_are_appended():
     """The object fed the log up to a tick says there what the object fed the whole log said
     at that tick: nothing it holds was read from a later tick."""

@@ -171,6 +171,21 @@ _isolate_inverse = _isolate_with(INPUT_RESIDUALS)
 BLIND_KINDS: tuple[str, ...] = ("dropout", "stuck")
 
 
+def next_watch(cur: evaluation.Evaluation, t_end: float) -> tuple[tuple[str, ...], float] | None:
+    """What the watch for a later fault reads after the evaluation ``cur`` (module docstring,
+    "Several faults"): the residuals its last finding's row holds at 0 that are not in its
+    signature, from the end of its isolation on; None where there is no watch (no finding, a
+    finding that leaves the rover blind, nothing left to watch, or a log ending first)."""
+    if not cur.findings or cur.findings[-1].kind in BLIND_KINDS or cur.blind:
+        return None
+    f = cur.findings[-1]
+    table = signatures.TABLE.restrict(cur.watched)
+    watched = tuple(n for n in table.insensitive(f.location) if n not in cur.signature)
+    if not watched or cur.isolated_s is None or cur.isolated_s >= t_end:
+        return None
+    return watched, cur.isolated_s
+
+
 def _restricted(watched: Sequence[str]) -> dict:
     """How a detector reading only ``watched`` times and sizes an input fault: as the
     ``forward`` detector does (from ``r_y.u`` through its gains) without the input residuals,
@@ -271,14 +286,13 @@ class ResidualDetector:
         # heading on the lawnmower, default sensors, voltages at their limit on 32 % of the
         # steps, r_y.u and r_y.r fired 11 s later and read as input.left).
         cur = ev
-        while cur.findings and cur.findings[-1].kind not in BLIND_KINDS and not cur.blind:
-            f = cur.findings[-1]
-            table = signatures.TABLE.restrict(cur.watched)
-            watched = tuple(n for n in table.insensitive(f.location) if n not in cur.signature)
-            if not watched or cur.isolated_s is None or cur.isolated_s >= float(t[-1]):
+        while True:
+            watch = next_watch(cur, float(t[-1]))
+            if watch is None:
                 break
+            watched, start_s = watch
             nxt = evaluation.evaluate(columns, t, thresholds, monitored=watched,
-                                      start_s=cur.isolated_s, **common, **_restricted(watched))
+                                      start_s=start_s, **common, **_restricted(watched))
             if not nxt.alarm:
                 break
             # A later verdict rests on the earlier one (what it watches, from when): it is

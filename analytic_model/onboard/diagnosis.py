@@ -223,7 +223,9 @@ class _Rows:
 
 @dataclass
 class _Channel:
-    """One monitored residual's tick-form alarm: its smoothing, normalisation and CUSUM."""
+    """One monitored residual's tick-form alarm: its smoothing, normalisation and CUSUM; the
+    normalised signal and drift of every row from the warm-up on (a later fault's watch
+    restarts a CUSUM on them), and that watch's CUSUM while one is on."""
 
     name: str
     mean: tuple
@@ -233,6 +235,10 @@ class _Channel:
     trailing: _Trailing
     cusum: _Cusum = field(default_factory=_Cusum)
     fired_k: int | None = None
+    zd: list = field(default_factory=list)
+    watch: _Cusum | None = None
+    watch_k0: int = 0
+    watch_fired: bool = False
 
 
 class OnboardDiagnosis:
@@ -315,6 +321,7 @@ class OnboardDiagnosis:
         self._last_ev = None                 # the last evaluation and the tick it was made at
         self._last_ev_s = -math.inf
         self._news = False                   # a residual fired or a channel stopped since it
+        self._watch_key = None               # the later fault's watch: (residuals, from tick)
         self.events: list[dict] = []
         self._emitted: list[dict] = []           # the findings emitted, in order
         self._emitted_keys: set = set()
@@ -424,10 +431,16 @@ class OnboardDiagnosis:
             if j < self.k0:
                 continue
             z = (m - ch.mean[c]) / ch.spread[c]
-            g = ch.cusum.push(z, ch.drift[c])
+            d = ch.drift[c]
+            ch.zd.append((z, d))
+            g = ch.cusum.push(z, d)
             if ch.fired_k is None and g > ch.threshold:
                 ch.fired_k = j
                 fired.append((j, n))
+            if ch.watch is not None and j >= ch.watch_k0 and \
+                    ch.watch.push(z, d) > ch.threshold and not ch.watch_fired:
+                ch.watch_fired = True      # a later fault's alarm: the verdict can move
+                self._news = True
         drops = self._tick_dropouts(k, rv, step_row)
         if fired or drops:
             self._news = True
@@ -493,21 +506,59 @@ class OnboardDiagnosis:
         return None if self._motors is None else self._motors.alarm_s
 
     def _due(self, k: int) -> bool:
-        """Can an evaluation at tick ``k`` decide anything the last one did not? Not while the
-        last one's verdict waits for ticks still to come (:attr:`analytic_model.evaluation.
-        Evaluation.waits_s`, one tick of margin), no residual fired and no channel stopped since
-        (either may change its path), and the currents' verdict, if they alarmed, was decided
-        before it (:func:`analytic_model.detect.motors.refine`: a drivetrain verdict replaces
-        the residuals' at the block it is decided)."""
+        """Can an evaluation at tick ``k`` decide anything the last one did not?
+
+        Yes after anything new in tick form since it (a residual fired, in the alarm's CUSUMs
+        or in the later fault's watch, :meth:`_watch`; a channel stopped), while the currents'
+        verdict is still open after their alarm (a drivetrain verdict replaces the residuals'
+        at the block it is decided, :func:`analytic_model.detect.motors.refine`), and while a
+        verdict it held was not decided before it. Not while its verdicts wait for ticks still
+        to come (:attr:`analytic_model.evaluation.Evaluation.waits_s`, the earliest of them,
+        one tick of margin); nor, once every verdict is decided, until something new comes."""
         ev = self._last_ev
-        if ev is None or self._news or not ev.alarm or ev.waits_s is None:
+        if ev is None or self._news or not ev.alarm:
             return True
         if self._motors is not None and self._motors.alarm_s is not None:
             v = ev.currents
             if v is None or v.alarm_s is None or v.decided_s is None or \
                     not v.decided_s < self._last_ev_s - 1e-9 * self.dt:
                 return True
-        return self._t[k] >= ev.waits_s - self.dt * (1 + 1e-9)
+        chain = [ev] + list(ev.later)
+        waits = [e.waits_s for e in chain if e.waits_s is not None]
+        if waits:
+            return self._t[k] >= min(waits) - self.dt * (1 + 1e-9)
+        last = self._last_ev_s - 1e-9 * self.dt
+        open_ = any(f.decided_s is None or not f.decided_s < last for f in ev.findings) or \
+            (not ev.findings and (ev.decided_s is None or not ev.decided_s < last))
+        return open_
+
+    def _watch(self, ev, t_end: float) -> None:
+        """The later fault's watch after the evaluation ``ev`` in tick form: the CUSUMs of the
+        residuals :func:`analytic_model.detect.detectors.next_watch` names, restarted where it
+        starts (on the rows kept since the warm-up), advanced each tick from now on. None after
+        a verdict of the currents (the one-pass form watches before it refines)."""
+        key = None
+        if not (ev.currents is not None and ev.findings
+                and ev.findings[-1].residual.startswith("r_i.")):
+            w = _detectors.next_watch(([ev] + list(ev.later))[-1], t_end)
+            if w is not None:
+                k_start = max(self.k0, int(np.searchsorted(np.array(self._t),
+                                                           w[1] - 1e-9 * self.dt)))
+                key = (tuple(n for n in w[0] if n in self._chan), k_start)
+        if key == self._watch_key:
+            return
+        self._watch_key = key
+        for ch in self._chan.values():
+            ch.watch, ch.watch_fired = None, False
+        if key is None:
+            return
+        for n in key[0]:
+            ch = self._chan[n]
+            ch.watch, ch.watch_k0 = _Cusum(), key[1]
+            for z, d in ch.zd[key[1] - self.k0:]:
+                if ch.watch.push(z, d) > ch.threshold and not ch.watch_fired:
+                    ch.watch_fired = True
+                    self._news = True
 
     def _evaluate(self):
         cols, t, extra = self.log()
@@ -520,6 +571,7 @@ class OnboardDiagnosis:
         ev, *_ = self._evaluate()
         tk = self._t[k]
         self._last_ev, self._last_ev_s, self._news = ev, tk, False
+        self._watch(ev, tk)
         eps = 1e-9 * self.dt
         self._emit(ev, tk, lambda s: s is not None and s < tk - eps, events)
 
