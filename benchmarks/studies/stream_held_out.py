@@ -16,8 +16,9 @@ each finding decided before the end was emitted while the log was fed and how lo
 It showed, with ``default`` and with ``field`` sensors: 23 of 23 verdicts equal to
 ``diagnosis.json``'s; 20 findings decided before the end, all emitted while the log was fed,
 0.23 s after their ``decided_s`` by the median, 0.25 s at most (the cadence); none withdrawn;
-about 45 evaluations of the verdict per run, 121 (every block) after a dropout or a motor
-finding. It decided nothing: the matrix of tests/test_onboard_stream.py stays the test.
+1 to 11 evaluations of the verdict per run (median 6) once the later faults' watch ran in tick
+form (before it, a block-by-block watch: about 45, and 121 after a dropout or a motor finding).
+It decided nothing: the matrix of tests/test_onboard_stream.py stays the test.
 """
 
 from __future__ import annotations
