@@ -166,6 +166,8 @@ def test_bad_ticks_fail_with_one_line():
     od.step(r.y[0], r.u[0], 0.0)
     with pytest.raises(ValueError, match="expected"):
         od.step(r.y[1], r.u[1], 0.5)          # not one control period after the last
+    with pytest.raises(ValueError, match="y must hold 6 values"):
+        od.step(r.y[1][:5], r.u[1], float(r.t[1]))
     with pytest.raises(ValueError, match="together"):
         od.step(r.y[1], r.u[1], float(r.t[1]), wheel_speed=r.y_aux[1, 2:])
     od2 = output.onboard_diagnosis(r)

@@ -347,6 +347,12 @@ class OnboardDiagnosis:
         if self._t and not abs(tk - self._t[-1] - self.dt) <= 1e-6 * self.dt:
             raise ValueError(f"OnboardDiagnosis: tick {k} at {tk!r} s, expected "
                              f"{self._t[-1] + self.dt!r} s (one control period after the last)")
+        for name, v, n in (("y", y, 6), ("u", u, 2), ("accel", accel, 2),
+                           ("wheel_speed", wheel_speed, 4), ("current", current, 4)):
+            if v is not None and len(v) != n:
+                raise ValueError(f"OnboardDiagnosis: {name} must hold {n} values, got {len(v)}")
+        if not all(math.isfinite(float(v)) for v in u):
+            raise ValueError("OnboardDiagnosis: the commanded voltages must be finite")
         has = (wheel_speed is not None, current is not None)
         if has[0] != has[1] or (k > 0 and has[0] != (self._w is not None)):
             raise ValueError("OnboardDiagnosis: the encoders and the motor currents come "
