@@ -122,6 +122,7 @@ def twin_reference(scenario: Scenario, plant: str = "mujoco") -> float | None:
 
 def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | None = None,
                  plots: bool = True, model_params=None, twin: bool = False,
+                 onboard_stream: bool = False,
                  **write_options) -> tuple[RunResult, dict | None]:
     """Simulate ``scenario`` and, with ``folder``, write the run's files into it.
 
@@ -141,8 +142,10 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
     twin : bool
         With ``folder`` and a faulty scenario, also simulate its fault-free twin
         (:func:`twin_reference`) for ``summary.json``'s ``mission.recovered_s``; ``mujoco-rover
-        run`` does, a campaign does not (it takes the reference from its own fault-free run of
+        run --twin`` does, a campaign does not (it takes the reference from its own fault-free run of
         the same cell when the spec has one: docs/campaigns.md, "Mission outcome").
+    onboard_stream : bool
+        Also run the onboard diagnosis inside the loop (:func:`mujoco_rover.runner.run`).
     **write_options
         Further keyword arguments of :func:`mujoco_rover.output.write_run`.
 
@@ -161,7 +164,8 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
     """
     from .rovers import calibration_context
     with calibration_context(scenario.rover):     # the rover's own model and detector design
-        result = run(scenario, plant_factory=PLANTS[plant], model_params=model_params)
+        result = run(scenario, plant_factory=PLANTS[plant], model_params=model_params,
+                     onboard_stream=onboard_stream)
         diagnosis = None
         if folder is not None:
             from . import output
