@@ -53,6 +53,32 @@ def test_dataset_files_and_one_line_pandas_load(smoke):
     assert 'name = "smoke"' in readme                        # the spec it was made from
 
 
+def test_runs_parquet_holds_every_runs_csv_column_with_its_values(smoke):
+    """runs.parquet begins with runs.csv's header, in its order, and holds the same values
+    (the isolation delays and the mission columns included): one source, metrics.runs_records."""
+    import csv
+    with open(smoke / "c" / "runs.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], rows[1:]
+    table = pq.read_table(smoke / "ds" / "runs.parquet")
+    assert table.column_names[:len(header)] == header
+    assert "combined.isolation_delay_s" in header and "mission.completed" in header
+    got = table.to_pylist()
+    assert len(got) == len(body)
+    for line, rec in zip(body, got):
+        for col, text in zip(header, line):
+            v = rec[col]
+            if v is None:
+                assert text == "", (col, text)
+            elif isinstance(v, bool):
+                assert text == ("true" if v else "false"), col
+            elif isinstance(v, float):
+                # wall_s is written to the millisecond; every other float in full (repr)
+                assert float(text) == pytest.approx(v, abs=5e-4 if col == "wall_s" else 0), col
+            else:
+                assert text == str(v), col
+
+
 def test_labels_match_the_injected_faults_tick_by_tick(smoke):
     ticks = pq.read_table(smoke / "ds" / "ticks.parquet").to_pydict()
     runs = pq.read_table(smoke / "ds" / "runs.parquet").to_pylist()

@@ -419,33 +419,22 @@ def _write_runs(rows, campaign: Campaign, meta: dict, results: dict, by_index: d
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from .metrics import (RUNS_CSV_COLUMNS, RUNS_CSV_TRAILING, _alarm_s, _locations,
-                          methods_of)
+    from .metrics import RUNS_CSV_BOOLEANS, methods_of, runs_csv_columns, runs_records
     methods = methods_of(rows)
-    out: dict[str, list] = {c: [] for c in RUNS_CSV_COLUMNS}
-    for m in methods:
-        out[f"{m}.alarm_s"], out[f"{m}.diagnosed"] = [], []
-    for c in RUNS_CSV_TRAILING:
-        out[c] = []
+    csv_cols = runs_csv_columns(methods)
+    out: dict[str, list] = {c: [] for c in csv_cols}
     extra = ("duration_s", "control_rate_hz", "conditions_resolved", "faults", "fault.kind",
              "fault.shape", "fault.ramp_s", "fault.until_s", "fault.period_s", "fault.duty",
              "campaign", "spec_hash", "mujoco_version", "ticks", "ticks_source")
     for c in extra:
         out[c] = []
-    for r in sorted(rows, key=lambda r: r["run"]):
-        run = by_index[r["run"]]
+    for rec in runs_records(rows, methods):     # runs.csv's columns, as values
+        run = by_index[rec["run"]]
         sc = scenario_for(campaign, run)
-        for c in RUNS_CSV_COLUMNS:
-            out[c].append(r.get(c))
-        diagnoses = (r.get("score") or {}).get("diagnoses", {})
-        for m in methods:
-            d = diagnoses.get(m)
-            out[f"{m}.alarm_s"].append(None if d is None else _alarm_s(d))
-            out[f"{m}.diagnosed"].append(None if d is None else ";".join(_locations(d)) or None)
-        for c in RUNS_CSV_TRAILING:
-            out[c].append(r.get(c) or ("jackal" if c == "rover" else None))
+        for c in csv_cols:
+            out[c].append(rec[c])
         first = sc.faults[0].to_dict() if sc.faults else {}
-        res = results.get(r["run"], {})
+        res = results.get(rec["run"], {})
         out["duration_s"].append(float(run.duration_s))
         out["control_rate_hz"].append(float(sc.control_rate_hz))
         out["conditions_resolved"].append(json.dumps(sc.conditions.to_dict(), sort_keys=True))
@@ -462,7 +451,11 @@ def _write_runs(rows, campaign: Campaign, meta: dict, results: dict, by_index: d
              "control_rate_hz": pa.float64(), "fault.ramp_s": pa.float64(),
              "fault.until_s": pa.float64(), "fault.period_s": pa.float64(),
              "fault.duty": pa.float64(), "ticks": pa.int64()}
-    types.update({f"{m}.alarm_s": pa.float64() for m in methods})
+    types.update({f"{m}.{c}": pa.float64() for m in methods
+                  for c in ("alarm_s", "isolation_delay_s")})
+    types.update({c: pa.bool_() for c in RUNS_CSV_BOOLEANS})
+    types.update({c: pa.float64() for c in ("mission.cross_track_rms_after_fault_m",
+                                             "mission.recovered_s", "mission.safe_stop_s")})
     table = pa.table({c: pa.array(v, type=types.get(c, pa.string())) for c, v in out.items()})
     pq.write_table(table, str(path), compression="zstd")
 
@@ -526,9 +519,11 @@ active from its onset, until `until_s` if given, and for intermittent faults dur
 
 ## runs.parquet
 
-The columns of the campaign's `runs.csv` (`run, scenario, noise, seed, location, magnitude,
-onset_s, status, wall_s`, per detector method `METHOD.alarm_s` and `METHOD.diagnosed`, `error,
-conditions, rover`), then `duration_s`, `control_rate_hz`, `conditions_resolved` (JSON),
+The columns of the campaign's `runs.csv`, in its order (`run, scenario, noise, seed, location,
+magnitude, onset_s, status, wall_s`, per detector method `METHOD.alarm_s` and
+`METHOD.diagnosed`, `error, conditions, rover`, per method `METHOD.isolation_delay_s` (the
+first finding's decision time minus the onset), `fdir`, `mission.completed`,
+`mission.cross_track_rms_after_fault_m`, `mission.recovered_s`, `mission.safe_stop_s`), then `duration_s`, `control_rate_hz`, `conditions_resolved` (JSON),
 `faults` (JSON list of the resolved faults: location, kind, magnitude, onset_s, shape, ramp_s,
 until_s, period_s, duty), the first fault's `fault.kind fault.shape fault.ramp_s fault.until_s
 fault.period_s fault.duty`, `campaign`, `spec_hash`, `mujoco_version`, `ticks` (its rows in

@@ -411,41 +411,59 @@ def runs_csv_columns(methods: Iterable[str]) -> list[str]:
             + list(RUNS_CSV_MISSION))
 
 
-def write_runs_csv(rows: Iterable[dict], path: Path, methods: Iterable[str] | None = None) -> None:
-    """``runs.csv``: one row per run in spec order (``run``), the columns of the issue.
+def runs_records(rows: Iterable[dict], methods: Iterable[str] | None = None) -> list[dict]:
+    """runs.csv's rows as values (None for an empty cell), in spec order (``run``), keyed by
+    :func:`runs_csv_columns`: what ``runs.csv`` writes as text and ``campaign-export``'s
+    ``runs.parquet`` as typed columns.
 
-    ``location``, ``magnitude`` and ``onset_s`` are empty for a fault-free run; a method's
-    ``alarm_s`` is empty without an alarm, its ``diagnosed`` (the diagnosed locations joined by
-    ``;``) empty without a finding; both empty for a failed run; ``error`` is the failed run's
-    one-line error, empty for a finished run.
+    ``location``, ``magnitude`` and ``onset_s`` are None for a fault-free run; a method's
+    ``alarm_s`` is None without an alarm, its ``diagnosed`` (the diagnosed locations joined by
+    ``;``) None without a finding; both None for a failed run; ``error`` is the failed run's
+    one-line error, None for a finished run.
     """
     rows = sorted(rows, key=lambda r: r["run"])
     methods = methods_of(rows) if methods is None else list(methods)
     mission = _missions(rows)
+    out = []
+    for r in rows:
+        rec = {c: r.get(c) for c in RUNS_CSV_COLUMNS}
+        diagnoses = (r.get("score") or {}).get("diagnoses", {})
+        for m in methods:
+            d = diagnoses.get(m)
+            rec[f"{m}.alarm_s"] = None if d is None else _alarm_s(d)
+            rec[f"{m}.diagnosed"] = None if d is None else ";".join(_locations(d)) or None
+        for c in RUNS_CSV_TRAILING:
+            rec[c] = r.get(c) or ("jackal" if c == "rover" else None)
+        for m in methods:
+            d = diagnoses.get(m)
+            rec[f"{m}.isolation_delay_s"] = None if d is None else _isolation_delay_s(r, d)
+        ms = mission.get(r["run"]) or {}
+        rec.update({"fdir": _fdir(r), "mission.completed": ms.get("completed"),
+                    "mission.cross_track_rms_after_fault_m":
+                        ms.get("cross_track_rms_after_fault_m"),
+                    "mission.recovered_s": ms.get("recovered_s"),
+                    "mission.safe_stop_s": ms.get("safe_stop_s")})
+        out.append(rec)
+    return out
+
+
+#: runs.csv's boolean columns, written as TOML writes them (``true``/``false``).
+RUNS_CSV_BOOLEANS: tuple[str, ...] = ("fdir", "mission.completed")
+
+
+def write_runs_csv(rows: Iterable[dict], path: Path, methods: Iterable[str] | None = None) -> None:
+    """``runs.csv``: :func:`runs_records` as text, an empty cell for None."""
+    rows = list(rows)
+    methods = methods_of(rows) if methods is None else list(methods)
+    cols = runs_csv_columns(methods)
     with atomic(Path(path), newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
-        w.writerow(runs_csv_columns(methods))
-        for r in rows:
-            line = [_csv_value(r.get(c)) for c in RUNS_CSV_COLUMNS]
-            line[RUNS_CSV_COLUMNS.index("wall_s")] = ("" if r.get("wall_s") is None
-                                                     else f"{float(r['wall_s']):.3f}")
-            diagnoses = (r.get("score") or {}).get("diagnoses", {})
-            for m in methods:
-                d = diagnoses.get(m)
-                if d is None:
-                    line += ["", ""]
-                else:
-                    line += [_csv_value(_alarm_s(d)), ";".join(_locations(d))]
-            line += [_csv_value(r.get(c) if c != "rover" else r.get(c) or "jackal")
-                     for c in RUNS_CSV_TRAILING]
-            for m in methods:
-                d = diagnoses.get(m)
-                line.append("" if d is None else _csv_value(_isolation_delay_s(r, d)))
-            ms = mission.get(r["run"]) or {}
-            line += [_bool(_fdir(r)), _bool(ms.get("completed")),
-                     _csv_value(ms.get("cross_track_rms_after_fault_m")),
-                     _csv_value(ms.get("recovered_s")), _csv_value(ms.get("safe_stop_s"))]
-            w.writerow(line)
+        w.writerow(cols)
+        for rec in runs_records(rows, methods):
+            w.writerow([_bool(rec[c]) if c in RUNS_CSV_BOOLEANS
+                        else "" if c == "wall_s" and rec[c] is None
+                        else f"{float(rec[c]):.3f}" if c == "wall_s"
+                        else _csv_value(rec[c]) for c in cols])
 
 
 def write_metrics(metrics: dict, path: Path) -> None:
