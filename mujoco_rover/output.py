@@ -16,10 +16,12 @@ from typing import Iterator
 import numpy as np
 
 from .folders import FolderError as OutputError   # the output folder cannot be used (one line)
+from .onboard_inputs import (DETECTOR_EXTRA, _settings, detector_columns,  # noqa: F401 (re-exported)
+                             detector_extra, detector_settings, held_residuals,
+                             onboard_diagnosis_for, run_thresholds)
 from .folders import current_umask, publish_folder  # noqa: F401  (current_umask: for callers)
 from . import mission
 from .runner import RunResult
-from .sensors import AUX_CHANNELS, PRESETS
 
 SUMMARY_SCHEMA = "mujoco-rover.summary/1"
 
@@ -141,85 +143,6 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                            calibration.envelope(), "calibration")
 
 
-def run_thresholds(thresholds: dict[str, float] | None = None,
-                   noise: str = "none") -> dict[str, float]:
-    """``thresholds``, or the shipped calibration's CUSUM thresholds for the noise preset when
-    None (:class:`OutputError` if it holds none for it)."""
-    from analytic_model import calibration
-    if thresholds is None:
-        try:
-            thresholds, _ = calibration.detector_design(noise)
-        except ValueError as e:
-            raise OutputError(str(e)) from None
-    return thresholds
-
-
-def detector_columns(result: RunResult) -> dict[str, np.ndarray]:
-    """The residual columns a detector reads (:mod:`analytic_model.detect`)."""
-    from analytic_model import evaluation
-    return {n: result.extra[n] for n in evaluation.RESIDUALS}
-
-
-#: The columns a detector may read beside the residuals (``extra``): the GENISA flags, and the
-#: commanded voltages and measured yaw rate the normalisation's context is read from
-#: (:func:`analytic_model.evaluation.context_index`), and the wheel encoders ``y.w_*`` (rad/s) that
-#: refine an input side to a motor or a wheel (:mod:`analytic_model.wheels`), and the motor
-#: currents ``y.i_*`` (A) the drivetrain's isolation reads (:mod:`analytic_model.detect.motors`).
-#: ``extra["noise"]`` names the sensor preset (the detector design is per preset).
-DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged", "u.left", "u.right",
-                                   "y.u", "y.r", "y.x", "y.y", "y.psi", "y.w_fl", "y.w_fr", "y.w_rl",
-                                   "y.w_rr", "y.i_fl", "y.i_fr", "y.i_rl", "y.i_rr")
-
-
-def held_residuals(noise: str, dt: float) -> tuple[str, ...]:
-    """The channel residuals whose sensor, under the preset ``noise``, is sampled less often
-    than every control tick (held between samples): what the detector's kinds must not read
-    tick by tick (``analytic_model.evaluation.HELD_KEY``)."""
-    preset = PRESETS.get(noise)
-    if preset is None:
-        return ()
-    return tuple(f"r_y.{c}" for c in ("u", "v", "r", "x", "y", "psi")
-                 if getattr(preset, c).period_ticks(dt) > 1)
-
-
-def detector_settings(result: RunResult, thresholds: dict[str, float] | None = None):
-    """The onboard detector's settings for a run (:class:`analytic_model.onboard.DetectorSettings`,
-    the one object the one-pass form here and the tick form,
-    :class:`analytic_model.onboard.OnboardDiagnosis`, read): the run's sensor preset, the
-    thresholds (default: the shipped calibration's, :func:`run_thresholds`), the rover's motor
-    voltage limit (V, the onboard side's own figure: its actuators' range) and the channels its
-    sensors hold between samples (:func:`held_residuals`)."""
-    return _settings(result.scenario, result.ctrl_range,
-                     run_thresholds(thresholds, result.scenario.noise))
-
-
-def _settings(s, ctrl_range, thresholds: dict[str, float]):
-    from analytic_model.onboard import DetectorSettings
-    lo, hi = (float(v) for v in ctrl_range)
-    return DetectorSettings(s.noise, thresholds, min(-lo, hi),
-                            held_residuals(s.noise, s.control_period_s))
-
-
-def detector_extra(result: RunResult, settings=None) -> dict:
-    """What a detector may read beside the residuals (:data:`DETECTOR_EXTRA`), those the run has,
-    and the settings' entries (:meth:`analytic_model.onboard.DetectorSettings.constants`: the
-    noise preset, :data:`analytic_model.evaluation.VOLTAGE_LIMIT_KEY`,
-    :data:`analytic_model.evaluation.HELD_KEY`; default :func:`detector_settings`)."""
-    out = {n: result.extra[n] for n in DETECTOR_EXTRA if n in result.extra}
-    if settings is None:    # the thresholds are not read here: no calibration lookup
-        settings = _settings(result.scenario, result.ctrl_range, {})
-    out.update({"u.left": result.u[:, 0], "u.right": result.u[:, 1], "y.u": result.y[:, 0],
-                "y.r": result.y[:, 2], "y.x": result.y[:, 3], "y.y": result.y[:, 4],
-                "y.psi": result.y[:, 5], **settings.constants()})
-    if result.y_aux is not None:
-        out.update({f"y.{n}": result.y_aux[:, i] for i, n in enumerate(AUX_CHANNELS)
-                    if n.startswith("w_")})
-    if result.y_current is not None:
-        out.update({f"y.i_{w}": result.y_current[:, i]
-                    for i, w in enumerate(("fl", "fr", "rl", "rr"))})
-    return out
-
-
 def cut_result(result: RunResult, t_cut: float) -> RunResult:
     """What the onboard side had at tick ``t_cut``: the run's log up to it, inclusive, and the
     onboard FDI run again on that alone, as :func:`mujoco_rover.runner.run` runs it (so GENISA's
@@ -231,7 +154,7 @@ def cut_result(result: RunResult, t_cut: float) -> RunResult:
     from analytic_model import batch, calibration
 
     from .rovers import calibration_context
-    from .runner import target_filter
+    from .onboard_inputs import target_filter
     k = int(np.searchsorted(result.t, t_cut - 1e-9)) + 1
     sl = {name: getattr(result, name)[:k] for name in
           ("t", "x", "y", "u", "u_a", "speed_d", "heading_d", "active_wp", "y_aux",
@@ -257,26 +180,6 @@ def onboard_diagnosis(result: RunResult, thresholds: dict[str, float] | None = N
     (:func:`mujoco_rover.rovers.calibration_context`; the detector's normalisation is the
     context's), as :func:`replay_onboard` does."""
     return onboard_diagnosis_for(result.scenario, result.ctrl_range, thresholds=thresholds)
-
-
-def onboard_diagnosis_for(scenario, ctrl_range, params=None,
-                          thresholds: dict[str, float] | None = None):
-    """The onboard diagnosis for ``scenario`` on a plant with the voltage range ``ctrl_range``:
-    the rover's calibrated model (or ``params``), :class:`analytic_model.onboard.DetectorSettings`
-    as :func:`detector_settings` gives them, the voltage limits and the target filter."""
-    from analytic_model import calibration
-    from analytic_model.onboard import OnboardDiagnosis
-
-    from .rovers import calibration_context
-    from .runner import target_filter
-    s = scenario
-    dt = s.control_period_s
-    lo, hi = (float(v) for v in ctrl_range)
-    with calibration_context(s.rover):
-        if params is None:
-            params = calibration.default_params()
-        settings = _settings(s, ctrl_range, run_thresholds(thresholds, s.noise))
-        return OnboardDiagnosis(params, dt, settings, (lo, hi), target_filter(s.noise, dt))
 
 
 def stream_mismatch(od, diagnosis: dict) -> str | None:

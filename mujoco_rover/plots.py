@@ -524,12 +524,12 @@ def decision_stages(columns, t, diagnosis: dict, extra) -> list:
 def folder_stages(run_dir: Path, diagnosis: dict | None = None) -> list:
     """:func:`decision_stages` of a run folder (``timeseries.csv``, ``summary.json``,
     ``diagnosis.json``; the detector's input as a campaign reads it,
-    :func:`mujoco_rover.campaign.score.read_run_folder`), under the calibration of the rover
+    :func:`mujoco_rover.onboard_inputs.read_run_folder`), under the calibration of the rover
     that ran (``scenario.rover`` of summary.json), as ``mujoco-rover run`` diagnosed it.
     ``diagnosis``: the folder's diagnosis.json content, if already read. Raises a ValueError
     (one line): :class:`mujoco_rover.folders.RunFolderError`, an unknown rover, or
     :class:`DiagnosisMismatch`."""
-    from .campaign.score import read_run_folder
+    from .onboard_inputs import read_run_folder
     from .folders import DIAGNOSIS, SUMMARY, read_run
     from .rovers import calibration_context
     columns, t, extra, _ = read_run_folder(Path(run_dir))
@@ -562,12 +562,12 @@ class _DetectorView:
     def of(cls, result: RunResult, diagnosis: dict) -> "_DetectorView":
         from analytic_model import evaluation
 
-        from . import output
+        from .onboard_inputs import detector_columns, detector_extra
         t = result.t
         dt = float(t[1] - t[0])
         raw = {n: np.asarray(result.extra[n], dtype=float) for n in evaluation.RESIDUALS}
-        stages = decision_stages(output.detector_columns(result), t, diagnosis,
-                                 output.detector_extra(result))
+        stages = decision_stages(detector_columns(result), t, diagnosis,
+                                 detector_extra(result))
         return cls(t=t, dt=dt, raw=raw, stages=stages,
                    residuals=diagnosis["residuals"],
                    onsets=tuple(f["onset_s"] for f in diagnosis["faults_injected"]),

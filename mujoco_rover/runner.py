@@ -44,8 +44,9 @@ import numpy as np
 from .control import Controller
 from .faults import INPUT_NAMES, OUTPUT_NAMES, FaultSchedule
 from .guidance import LOSGuidance
+from .onboard_inputs import FILTERED_PRESETS, filter_for, target_filter  # noqa: F401 (re-exported)
 from .scenario import Scenario
-from .sensors import AUX_CHANNELS, CURRENT_CHANNELS, PRESETS, Sensors, aux_rng, current_rng
+from .sensors import AUX_CHANNELS, CURRENT_CHANNELS, Sensors, aux_rng, current_rng
 
 
 class Plant(Protocol):
@@ -130,38 +131,6 @@ CURRENT_COLUMNS: tuple[str, ...] = tuple(f"y.{n}" for n in CURRENT_CHANNELS)
 #: The onboard model's current columns (:data:`analytic_model.current.COLUMNS`), kept last.
 CURRENT_MODEL_COLUMNS: tuple[str, ...] = (tuple(f"ihat.{w}" for w in ("fl", "fr", "rl", "rr"))
                                           + tuple(f"r_i.{w}" for w in ("fl", "fr", "rl", "rr")))
-
-
-#: Sensor presets whose onboard FDI uses the accelerometer-aided target filter
-#: (:func:`target_filter`): every noisy one. With ``default`` the differenced velocities left
-#: about 9 % of GENISA's steps unconverged (benchmarks/tools/genisa_noise.py: 90.75 % converged
-#: against 99.58 % with the filter); the thresholds ``mujoco-rover calibrate`` derives from
-#: ``default`` runs change with it, so the shipped calibration must be regenerated with it.
-FILTERED_PRESETS: frozenset[str] = frozenset({"default", "field"})
-
-
-def filter_for(noise: str, dt: float):
-    """The accelerometer-aided target filter tuned to a sensor preset
-    (:class:`analytic_model.targets.TargetFilter`), or None for ideal sensors.
-
-    The rover's onboard software is tuned to the datasheets of the sensors it carries: the
-    filter takes the preset's white figures for the accelerometer and the velocity sensor, the
-    velocity's sample period, and as the bias prior the BMI088's zero-g offset (20 mg) whether
-    or not the preset draws one.
-    """
-    from analytic_model.targets import TargetFilter
-    p = PRESETS[noise]
-    if not (p.u.sigma and p.ax.sigma):
-        return None
-    return TargetFilter(accel_sigma=p.ax.sigma, velocity_sigma=p.u.sigma,
-                        velocity_period=p.u.period_ticks(dt), bias_sigma0=0.020 * 9.81)
-
-
-def target_filter(noise: str, dt: float):
-    """The target filter the runner's onboard FDI uses with this preset: :func:`filter_for`
-    for the presets in :data:`FILTERED_PRESETS`, else None (the paper's differenced
-    velocities)."""
-    return filter_for(noise, dt) if noise in FILTERED_PRESETS else None
 
 
 @dataclass
@@ -358,7 +327,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
 
     stream = None
     if onboard and onboard_stream:
-        from .output import onboard_diagnosis_for
+        from .onboard_inputs import onboard_diagnosis_for
         stream = onboard_diagnosis_for(scenario, plant.ctrl_range, params)
     x = plant.reset(scenario.start)
     for k in range(n):

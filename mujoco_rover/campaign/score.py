@@ -41,10 +41,9 @@ from analytic_model import calibration
 from analytic_model.detect import METHODS, Detector
 from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
 from analytic_model.envelope import diagnosis_block, judged_inside
-from analytic_model.evaluation import HELD_KEY, RESIDUALS
 
 from .. import mission, output
-from ..folders import DIAGNOSIS, TIMESERIES, read_run
+from ..onboard_inputs import read_run_folder  # noqa: F401 (re-exported: the campaign reads a folder so)
 from ..runner import RunResult
 
 #: Threshold scales of the ROC curves: 0.5, 0.6, ..., 3.0 (26 points).
@@ -155,31 +154,6 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
     if envelope is not None:
         out["envelope"] = envelope
     return out
-
-
-def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
-                                           dict[str, np.ndarray], list[float]]:
-    """The residual columns, tick times, GENISA flags and fault onsets of a run folder that
-    ``mujoco-rover run`` (or ``campaign --keep-runs``) wrote: ``timeseries.csv`` and
-    ``diagnosis.json``'s ``faults_injected``.
-
-    The CSV holds 10 significant digits (:func:`mujoco_rover.output.write_timeseries`), so a
-    detector sees the residuals to about 1e-10 relative: the built-ins' verdicts are the
-    in-memory run's unless a smoothed residual lies that close to a threshold.
-
-    Raises
-    ------
-    mujoco_rover.folders.RunFolderError
-        (a ValueError) One line: a file is missing or unreadable, or lacks a residual column.
-    """
-    run = read_run(folder, columns=["t", *RESIDUALS], optional=output.DETECTOR_EXTRA,
-                   require=(TIMESERIES, DIAGNOSIS))
-    col, diag = run.columns, run.diagnosis
-    onsets = [float(f["onset_s"]) for f in diag.get("faults_injected", [])]
-    extra = {n: col[n] for n in output.DETECTOR_EXTRA if n in col}
-    extra["noise"] = (diag.get("evaluation") or {}).get("noise", "none")
-    extra[HELD_KEY] = output.held_residuals(extra["noise"], float(col["t"][1] - col["t"][0]))
-    return {n: col[n] for n in RESIDUALS}, col["t"], extra, onsets
 
 
 def score_run_folder(folder: Path, detectors: Mapping[str, Detector] | None = None,
