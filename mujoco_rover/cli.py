@@ -125,6 +125,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "(docs/detection.md, \"The onboard object, tick by tick\"): print its "
                         "events and check that its verdict is the one diagnosis.json holds "
                         "(exit 1 if not)")
+    r.add_argument("--fdir", action="store_true",
+                   help="closed-loop FDIR (docs/fdir.md): the onboard diagnosis runs in the loop "
+                        "and each finding triggers a response from the response table "
+                        "(compensate, correct, exclude, reallocate; hold by default); as the "
+                        "scenario's [fdir] enabled = true")
     c = sub.add_parser("calibrate", help="fit the analytic model to MuJoCo runs and write the calibration",
                        description="Identify the analytic model's parameters from MuJoCo runs "
                        "(physical numbers from the compiled MJCF, skid-steer terms by least squares "
@@ -204,6 +209,8 @@ def _scenario_from_args(args):
         flags = RunFlags(seed=args.seed, duration_s=args.duration, noise=args.noise, faults=faults,
                          conditions=conds, rover=getattr(args, "rover", None))
         s = apply_flags(s, flags)
+        if getattr(args, "fdir", False):
+            s = s.replace(fdir=True)
         load_model(resolve_rover(s.rover))     # the contract, checked before anything runs
         return s, flags
     except (ScenarioError, FaultSpecError, ConditionsError) as e:
@@ -379,7 +386,9 @@ def cmd_run(args) -> int:
                     result, diagnosis = run_scenario(scenario, plant=args.plant, folder=tmp,
                                                      plots=not args.no_plots,
                                                      overrides=flags.overrides(),
-                                                     onboard_stream=args.onboard_stream)
+                                                     onboard_stream=args.onboard_stream,
+                                                     on_response=None if args.quiet
+                                                     else _print_response)
                 except PlantConfigError as e:  # raised before the first tick is simulated
                     raise UsageError(f"control_rate_hz {scenario.control_rate_hz:g}: {e}") from None
                 if args.video:
@@ -425,6 +434,17 @@ def cmd_run(args) -> int:
               f"({vstats['fps_rendered']:.1f} frames/s)")
     _genisa_note(result.genisa)
     return 0
+
+
+def _print_response(rec: dict) -> None:
+    """One line per FDIR response as it starts (``mujoco-rover run --fdir``)."""
+    f = rec.get("finding") or {}
+    what = (f"{f.get('location')} {f.get('kind')}" if f.get("location")
+            else f.get("kind") or rec.get("why", ""))
+    est = rec.get("estimate")
+    print(f"fdir {rec['t_s']:.2f} s: {rec['response']} on {what}"
+          + (f" (estimate {est:.4g})" if est is not None else "")
+          + (f": {rec['why']}" if rec.get("why") and f else ""))
 
 
 def _verdict(d: dict) -> str:

@@ -336,6 +336,8 @@ def write_run(result: RunResult, folder: Path, plots: bool = True,
         diagnosis = None
         if result.extra:
             diagnosis = diagnose(result)
+            if result.fdir is not None:     # closed-loop FDIR: what it did (docs/fdir.md)
+                diagnosis["responses"] = list(result.fdir.responses)
             write_summary(diagnosis, folder / "diagnosis.json")
         if plots:
             from .plots import write_figures

@@ -98,6 +98,7 @@ def apply_flags(scenario: Scenario, flags: RunFlags) -> Scenario:
 
 def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | None = None,
                  plots: bool = True, model_params=None, onboard_stream: bool = False,
+                 on_response=None,
                  **write_options) -> tuple[RunResult, dict | None]:
     """Simulate ``scenario`` and, with ``folder``, write the run's files into it.
 
@@ -116,6 +117,8 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
         The onboard model's parameters (default: the shipped calibration's).
     onboard_stream : bool
         Also run the onboard diagnosis inside the loop (:func:`mujoco_rover.runner.run`).
+    on_response : callable, optional
+        With ``scenario.fdir``: called with each FDIR response as it starts.
     **write_options
         Further keyword arguments of :func:`mujoco_rover.output.write_run`.
 
@@ -135,7 +138,7 @@ def run_scenario(scenario: Scenario, *, plant: str = "mujoco", folder: Path | No
     from .rovers import calibration_context
     with calibration_context(scenario.rover):     # the rover's own model and detector design
         result = run(scenario, plant_factory=PLANTS[plant], model_params=model_params,
-                     onboard_stream=onboard_stream)
+                     onboard_stream=onboard_stream, on_response=on_response)
         diagnosis = None
         if folder is not None:
             from . import output

@@ -132,6 +132,11 @@ CURRENT_MODEL_COLUMNS: tuple[str, ...] = (tuple(f"ihat.{w}" for w in ("fl", "fr"
                                           + tuple(f"r_i.{w}" for w in ("fl", "fr", "rl", "rr")))
 
 
+#: With FDIR, the last column: the mode in force at each tick
+#: (:data:`analytic_model.fdir.MODE_CODES`: 0 nominal ... 5 hold).
+FDIR_COLUMNS: tuple[str, ...] = ("fdir.mode",)
+
+
 #: Sensor presets whose onboard FDI uses the accelerometer-aided target filter
 #: (:func:`target_filter`): every noisy one. With ``default`` the differenced velocities left
 #: about 9 % of GENISA's steps unconverged (benchmarks/tools/genisa_noise.py: 90.75 % converged
@@ -237,6 +242,10 @@ class RunResult:
     #: With ``run(..., onboard_stream=True)``: the onboard diagnosis that ran inside the loop,
     #: closed (:class:`analytic_model.onboard.OnboardDiagnosis`; its ``events``)
     onboard_stream: object = None
+    #: With FDIR (``scenario.fdir``): the supervisor that acted in the loop
+    #: (:class:`analytic_model.fdir.FDIR`: its ``responses``, ``safe_stop_s``), else None.
+    #: ``fdir.safe_stop_s`` is the hook for summary.json's ``mission.safe_stop_s``.
+    fdir: object = None
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (N, ncol) table of ``timeseries.csv``."""
@@ -246,7 +255,7 @@ class RunResult:
         if self.y_aux is not None:
             names += list(AUX_COLUMNS)
             cols.append(self.y_aux)
-        last = [k for k in CURRENT_MODEL_COLUMNS if k in self.extra]
+        last = [k for k in CURRENT_MODEL_COLUMNS + FDIR_COLUMNS if k in self.extra]
         for k, v in self.extra.items():
             if k not in last:
                 names.append(k)
@@ -276,7 +285,8 @@ PLANTS: dict[str, Callable[[Scenario], Plant]] = {"mujoco": mujoco_plant, "analy
 
 
 def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_plant,
-        onboard: bool = True, model_params=None, onboard_stream: bool = False) -> RunResult:
+        onboard: bool = True, model_params=None, onboard_stream: bool = False,
+        on_response: Callable[[dict], None] | None = None) -> RunResult:
     """Simulate ``scenario``; a pure function of the scenario (and its seed).
 
     Parameters
@@ -295,6 +305,12 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         rover has at that tick (:class:`analytic_model.onboard.OnboardDiagnosis`), into
         ``result.onboard_stream``; nothing in the loop acts on it. Run it inside the rover's
         calibration context (:func:`mujoco_rover.pipeline.run_scenario` does).
+        With ``scenario.fdir`` the object runs in the loop whatever this says, and the FDIR
+        supervisor (:class:`analytic_model.fdir.FDIR`) acts on its findings: guidance and
+        control read the measurement it corrects or replaces, the speed it scales and it
+        shapes the commanded voltages (``u`` is what was sent, as the onboard model is fed).
+    on_response : callable, optional
+        Called with each FDIR response's record as it starts (``mujoco-rover run`` prints it).
 
     Raises
     ------
@@ -357,9 +373,17 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                 params = calibration.default_params()
 
     stream = None
-    if onboard and onboard_stream:
+    fdir = None
+    if scenario.fdir and not onboard:
+        raise ValueError("FDIR acts on the onboard diagnosis: it needs onboard=True")
+    if onboard and (onboard_stream or scenario.fdir):
         from .output import onboard_diagnosis_for
         stream = onboard_diagnosis_for(scenario, plant.ctrl_range, params)
+    if scenario.fdir:
+        from analytic_model.fdir import FDIR
+        fdir = FDIR(dt, (lo, hi), scenario.guidance.acceptance_radius_m)
+        MODE = np.empty(n)
+        hold = True          # the navigation's held values are what FDIR corrects or replaces
     x = plant.reset(scenario.start)
     for k in range(n):
         tk = t[k]
@@ -371,9 +395,15 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         if hold:
             y_nav = np.where(np.isnan(y), y_last, y)
             y_last = y_nav
+        if fdir is not None:
+            y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity())
         g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
             u = controller.stop()
+        elif fdir is not None:
+            u = controller.update(g.speed_d * fdir.speed_scale, g.heading_d, y_nav[0],
+                                  y_nav[2], y_nav[5])
+            u = np.array(fdir.command(u, tk))
         else:
             u = controller.update(g.speed_d, g.heading_d, y_nav[0], y_nav[2], y_nav[5])
         a_l, a_r = faults.apply_input(u, tk).tolist()
@@ -383,7 +413,14 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             u_a = supply_clip(u_a)
         X[k], Y[k], U[k], UA[k] = x, y, u, u_a
         if stream is not None:       # what the rover has at tick k: y, u, the IMU, encoders
-            stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:], current=YI[k])
+            events = stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:],
+                                 current=YI[k])
+            if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
+                fdir.check(tk, y, *stream.fdi.latest())
+                for rec in fdir.observe(events, tk):
+                    if on_response is not None:
+                        on_response(rec)
+                MODE[k] = fdir.mode_code
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
         if model_faults:
             plant.set_model_faults(faults.model_state(tk))
@@ -397,7 +434,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                        motor_force=None if M is None else M[:, :4],
                        wheel_speed=None if M is None else M[:, 4:],
                        conditions=getattr(plant, "conditions_info", None), y_current=YI,
-                       onboard_stream=stream)
+                       onboard_stream=stream if onboard_stream else None, fdir=fdir)
     if stream is not None:
         stream.close()
     if onboard:
@@ -407,4 +444,6 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                                 target_filter=target_filter(scenario.noise, dt),
                                                 wheel_speed=YA[:, 2:], current=YI)
         result.extra.update(cols)
+    if fdir is not None:     # the last column of timeseries.csv (RunResult.columns)
+        result.extra["fdir.mode"] = MODE
     return result

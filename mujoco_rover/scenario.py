@@ -79,6 +79,9 @@ class Scenario:
     conditions : Conditions
         Operating conditions (:mod:`mujoco_rover.conditions`): payload, friction, patches,
         slope, terrain, battery, events; the default is today's rover on flat ground.
+    fdir : bool
+        ``[fdir] enabled``: the rover acts on its onboard diagnosis (closed-loop FDIR,
+        :mod:`analytic_model.fdir`, docs/fdir.md). Default False: nothing changes.
     rover : str
         The rover (:mod:`mujoco_rover.rovers`): ``"jackal"`` (default), ``"4wd3"``, or a path to an
         MJCF file (in a TOML file, relative to it). Its controller gains and guidance settings are
@@ -103,6 +106,7 @@ class Scenario:
     faults: tuple[FaultSpec, ...] = ()
     conditions: Conditions = field(default_factory=Conditions)
     rover: str = "jackal"
+    fdir: bool = False
     explicit: frozenset = field(default=frozenset(), compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -181,6 +185,8 @@ class Scenario:
             d["pattern"] = {"kind": self.pattern.kind, **dict(self.pattern.params)}
         if not self.conditions.is_default:     # absent by default: campaign hashes unchanged
             d["conditions"] = self.conditions.to_dict()
+        if self.fdir:                          # absent by default: hashes unchanged
+            d["fdir"] = {"enabled": True}
         return d
 
     def region(self) -> tuple[float, float, float, float]:
@@ -296,6 +302,8 @@ def validate(s: Scenario) -> None:
     check_size(s.duration_s, s.control_rate_hz)
     if isinstance(s.seed, bool) or not isinstance(s.seed, int) or s.seed < 0:
         raise ScenarioError(f"seed must be a non-negative integer, got {s.seed!r}")
+    if not isinstance(s.fdir, bool):
+        raise ScenarioError(f"fdir.enabled must be true or false, got {s.fdir!r}")
     if s.noise not in NOISE_PRESETS:
         raise ScenarioError(f"noise must be one of {', '.join(NOISE_PRESETS)}, got {s.noise!r}")
     if len(s.start) != 3:
@@ -355,7 +363,8 @@ def validate(s: Scenario) -> None:
 
 _TOP_KEYS = {"name", "description", "duration_s", "control_rate_hz", "seed", "noise", "start",
              "waypoints", "pattern", "guidance", "control", "faults", "conditions",
-             "rover"}
+             "rover", "fdir"}
+_FDIR_KEYS = {"enabled"}
 _GUIDANCE_KEYS = {f.name for f in dataclasses.fields(GuidanceSettings)}
 _PID_KEYS = {f.name for f in dataclasses.fields(PIDGains)}
 _CONTROL_KEYS = {"speed", "heading", "speed_feedforward_v_per_mps"}
@@ -516,6 +525,14 @@ def _from_dict(doc: dict, text: str, default_name: str, base_dir: Path = Path(".
             kw["conditions"] = conditions_from_dict(doc["conditions"])
         except ConditionsError as e:
             raise ScenarioError(str(e)) from None
+    if "fdir" in doc:
+        fd = _table(doc, "fdir", "")
+        _check_keys(fd, _FDIR_KEYS, "fdir.", text)
+        if "enabled" in fd:
+            if not isinstance(fd["enabled"], bool):
+                raise ScenarioError(f"fdir.enabled must be true or false, got {fd['enabled']!r}"
+                                    f"{_line_of(text, 'enabled')}")
+            kw["fdir"] = fd["enabled"]
     kw["explicit"] = frozenset(explicit | ({"rover"} if "rover" in doc else set()))
     try:
         return Scenario(**kw)

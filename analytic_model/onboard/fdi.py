@@ -200,6 +200,12 @@ class OnboardFDI:
         self._y.append(y)
         self._u.append(u)
 
+    def model_velocity(self) -> list[float] | None:
+        """The open-loop parallel model's velocities ``[u, v, r]`` after the last step (the
+        onboard model driven by the commands alone: what closed-loop FDIR uses in place of an
+        excluded velocity channel); None before the first step."""
+        return None if self._parallel is None else list(self._parallel.x_hat[:3])
+
     def latest(self) -> tuple[list[float], tuple[float, float, bool, bool] | None]:
         """What the last :meth:`step` (tick ``k``) made known: the output residuals
         ``r_y_k = y_k - y_hat_k`` (NaN in a channel that reported nothing), and the step just
