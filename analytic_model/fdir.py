@@ -240,11 +240,23 @@ class FDIR:
             self.responses.append(rec)
 
     # ------------------------------------------------------------------ the loop
-    def measurement(self, y, t: float, model_velocity=None) -> list[float]:
+    def measurement(self, y, t: float, model_velocity=None, y_raw=None) -> list[float]:
         """What guidance and control read at ``t``: ``y`` (6, the navigation's held values)
         with each corrected channel corrected and each excluded channel replaced by the
         onboard estimate (pose dead-reckoned, velocities ``model_velocity``: the onboard
-        model's ``u, v, r``)."""
+        model's ``u, v, r``). ``y_raw`` (NaN where a channel reported nothing): a channel
+        excluded for a dropout that reports again is taken back (its value is a good one)."""
+        if y_raw is not None and self._excluded:
+            for r in list(self.active):
+                if r.name == "exclude" and r.finding.get("kind") == "dropout":
+                    ch = CHANNELS.index(r.location.split(".", 1)[1])
+                    if y_raw[ch] == y_raw[ch]:
+                        self.active.remove(r)
+                        del self._excluded[ch]
+                        self.responses.append({"t_s": round(float(t), 6),
+                                               "response": "restore", "finding": r.record()["finding"],
+                                               "estimate": None,
+                                               "why": f"{r.location} reports again"})
         y = [float(v) for v in y]
         if not self._started:
             self._est = list(y)
@@ -330,6 +342,8 @@ class FDIR:
                 yc = (float(y[ch]) / r.estimate if r.finding.get("kind") == "gain"
                       else float(y[ch]) - r.estimate)
                 z = yc - yhat
+                if ch == 5:                      # a heading difference, wrapped
+                    z = (z + math.pi) % (2.0 * math.pi) - math.pi
                 shift = evaluation.TARGET_SHIFT[f"r_y.{CHANNELS[ch]}"]
             if z == z and t > r.start_s + CHECK_S - max(evaluation.WINDOW_S.values()):
                 r._acc.append(z)

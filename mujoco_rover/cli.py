@@ -438,13 +438,14 @@ def cmd_run(args) -> int:
 
 def _print_response(rec: dict) -> None:
     """One line per FDIR response as it starts (``mujoco-rover run --fdir``)."""
-    f = rec.get("finding") or {}
-    what = (f"{f.get('location')} {f.get('kind')}" if f.get("location")
-            else f.get("kind") or rec.get("why", ""))
+    f = rec.get("finding")
+    if not f or rec.get("why"):     # FDIR's own decision: a revert, a budget spent, a restore
+        print(f"fdir {rec['t_s']:.2f} s: {rec['response']}: {rec.get('why', '')}")
+        return
+    what = f"{f.get('location')} {f.get('kind')}" if f.get("location") else f.get("kind")
     est = rec.get("estimate")
     print(f"fdir {rec['t_s']:.2f} s: {rec['response']} on {what}"
-          + (f" (estimate {est:.4g})" if est is not None else "")
-          + (f": {rec['why']}" if rec.get("why") and f else ""))
+          + (f" (estimate {est:.4g})" if est is not None else ""))
 
 
 def _verdict(d: dict) -> str:

@@ -383,6 +383,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         from analytic_model.fdir import FDIR
         fdir = FDIR(dt, (lo, hi), scenario.guidance.acceptance_radius_m)
         MODE = np.empty(n)
+        n_printed = 0
         hold = True          # the navigation's held values are what FDIR corrects or replaces
     x = plant.reset(scenario.start)
     for k in range(n):
@@ -396,7 +397,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             y_nav = np.where(np.isnan(y), y_last, y)
             y_last = y_nav
         if fdir is not None:
-            y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity())
+            y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity(), y)
         g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
             u = controller.stop()
@@ -416,10 +417,12 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             events = stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:],
                                  current=YI[k])
             if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
-                fdir.check(tk, y, *stream.fdi.latest())
-                for rec in fdir.observe(events, tk):
-                    if on_response is not None:
+                fdir.check(tk, y, *stream.fdi.latest())      # a revert is a record too
+                fdir.observe(events, tk)
+                if on_response is not None:    # each record of this tick (restores too)
+                    for rec in fdir.responses[n_printed:]:
                         on_response(rec)
+                    n_printed = len(fdir.responses)
                 MODE[k] = fdir.mode_code
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
         if model_faults:
