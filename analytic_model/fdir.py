@@ -127,6 +127,7 @@ class Response:
     start_s: float
     estimate: float | None = None
     checked: bool = False
+    started: bool = False
     #: The trailing compensated residual the check reads (sum and count over the window).
     _acc: list = field(default_factory=list)
 
@@ -152,9 +153,18 @@ class FDIR:
         The voltage limits, V.
     acceptance_radius_m : float
         The guidance's circle of acceptance (the position estimate's error budget), m.
+    cruise_voltage_v : float, optional
+        The side voltage the cruise speed takes (the speed feedforward x the guidance's
+        ``speed_max_mps``), V; with ``heading_margin_v`` it sets how much a reallocation slows
+        down (:attr:`speed_scale`). None: by the reallocation's whole factor.
+    heading_margin_v : float
+        The differential voltage the heading loop must keep under the limit (its integral
+        limit: the authority it holds against a steady yaw disturbance), V.
     """
 
-    def __init__(self, dt: float, u_limits, acceptance_radius_m: float = 1.0):
+    def __init__(self, dt: float, u_limits, acceptance_radius_m: float = 1.0,
+                 cruise_voltage_v: float | None = None, heading_margin_v: float = 0.0):
+        self.cruise_v, self.margin_v = cruise_voltage_v, float(heading_margin_v)
         self.dt = float(dt)
         self.lo, self.hi = (float(v) for v in u_limits)
         self.budget = dict(ERROR_BUDGET, x=float(acceptance_radius_m),
@@ -169,6 +179,10 @@ class FDIR:
         self._good = [0.0] * 6                   # last measurement used (corrected)
         self._started = False
         self._last_c = (0.0, 0.0)                # u_sent - u_ctrl of the previous tick
+        #: Set by :meth:`command` when a compensation starts: the change ``(d_left, d_right)``
+        #: the controller's next command should make (its integrators moved by it), so the
+        #: voltages sent do not step. The caller applies it and sets it back to None.
+        self.bump: tuple[float, float] | None = None
         self._n_win = max(1, int(round(max(evaluation.WINDOW_S.values()) / self.dt)))
 
     # ------------------------------------------------------------------ state
@@ -186,10 +200,17 @@ class FDIR:
 
     @property
     def speed_scale(self) -> float:
+        """The factor on the guidance's desired speed: with a reallocation by ``f``, the
+        largest that keeps the raised side's cruise voltage ``f x cruise`` under the limit by
+        the heading margin: ``(V_max - margin) / (f x cruise)``, at most 1 (``1 / f`` without
+        the cruise voltage)."""
         s = 1.0
+        vmax = min(-self.lo, self.hi)
         for r in self.active:
             if r.name == "reallocate":
-                s = min(s, 1.0 / self._factor(r))
+                f = self._factor(r)
+                s = min(s, 1.0 / f if not self.cruise_v else
+                        max(0.0, (vmax - self.margin_v) / (f * self.cruise_v)))
         return s
 
     def _factor(self, r: Response) -> float:
@@ -309,7 +330,16 @@ class FDIR:
                         want = out[i] / m            # applied g * u_sent = u_ctrl
                     else:
                         want = out[i] - m            # applied u_sent + m = u_ctrl
-                    out[i] = min(max(want, self.lo), self.hi)
+                    want = min(max(want, self.lo), self.hi)
+                    if not r.started:
+                        # The controller's integrators carry the fault until now: hand the
+                        # compensation over bumplessly (the caller moves them by ``bump``).
+                        r.started = True
+                        b = [0.0, 0.0]
+                        b[i] = -(want - out[i])
+                        self.bump = (b[0], b[1])
+                    else:                            # from the next tick on: no step
+                        out[i] = want
                 elif r.name == "reallocate":
                     i = _side(r.location)
                     out[i] = min(max(out[i] * self._factor(r), self.lo), self.hi)

@@ -102,6 +102,15 @@ class Controller:
             self._i_heading = _clamp(self._i_heading + hd.ki * e_psi * dt, hd.integral_limit)
         return np.array([_clamp(v_l, vmax), _clamp(v_r, vmax)])
 
+    def shift(self, d_left: float, d_right: float) -> None:
+        """Move the integrators so that the next command changes by ``(d_left, d_right)`` V
+        (within the integral limits): a bumpless hand-over when closed-loop FDIR starts adding
+        a compensation the integrators had been carrying (``V_L = V_c - dV``, ``V_R = V_c + dV``:
+        ``V_c`` by the mean, ``dV`` by half the difference)."""
+        sp, hd = self.s.speed, self.s.heading
+        self._i_speed = _clamp(self._i_speed + 0.5 * (d_left + d_right), sp.integral_limit)
+        self._i_heading = _clamp(self._i_heading + 0.5 * (d_right - d_left), hd.integral_limit)
+
     def stop(self) -> np.ndarray:
         """Mission complete: motors off (zero volts) and integrators cleared."""
         self._i_speed = self._i_heading = 0.0

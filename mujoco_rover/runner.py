@@ -381,7 +381,11 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         stream = onboard_diagnosis_for(scenario, plant.ctrl_range, params)
     if scenario.fdir:
         from analytic_model.fdir import FDIR
-        fdir = FDIR(dt, (lo, hi), scenario.guidance.acceptance_radius_m)
+        sc = scenario.control
+        fdir = FDIR(dt, (lo, hi), scenario.guidance.acceptance_radius_m,
+                    cruise_voltage_v=sc.speed_feedforward_v_per_mps
+                    * scenario.guidance.speed_max_mps,
+                    heading_margin_v=sc.heading.integral_limit)
         MODE = np.empty(n)
         n_printed = 0
         hold = True          # the navigation's held values are what FDIR corrects or replaces
@@ -405,6 +409,9 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             u = controller.update(g.speed_d * fdir.speed_scale, g.heading_d, y_nav[0],
                                   y_nav[2], y_nav[5])
             u = np.array(fdir.command(u, tk))
+            if fdir.bump is not None:      # a compensation starts: bumpless hand-over
+                controller.shift(*fdir.bump)
+                fdir.bump = None
         else:
             u = controller.update(g.speed_d, g.heading_d, y_nav[0], y_nav[2], y_nav[5])
         a_l, a_r = faults.apply_input(u, tk).tolist()

@@ -1,0 +1,246 @@
+"""Closed-loop FDIR (analytic_model/fdir.py, docs/fdir.md): the response table, each response
+on a scenario built for it, the default hold, the revert, determinism, bad [fdir] input."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from analytic_model import evaluation, fdir
+from mujoco_rover.faults import parse_fault_spec
+from mujoco_rover.scenario import Scenario, ScenarioError, from_toml_text
+
+#: A short route (30 m, three legs, two 90 degree turns) the response design never used:
+#: fault-free with `default` sensors it ends at 32.5 s (seed 3), inside the 40 s runs.
+ROUTE = ((10.0, 0.0), (10.0, 10.0), (0.0, 10.0))
+
+
+def _run(fault, on, seed=3, duration=40.0):
+    from mujoco_rover.pipeline import run_scenario
+    s = Scenario(name="fdir-test", duration_s=duration, seed=seed, noise="default",
+                 waypoints=ROUTE, fdir=on, faults=() if fault is None else (parse_fault_spec(fault),))
+    return run_scenario(s)[0]
+
+
+def _cross_track(result) -> np.ndarray:
+    pts = np.vstack([np.asarray(result.scenario.start[:2]), result.waypoints])
+    p = result.x[:, 3:5]
+    best = np.full(len(p), np.inf)
+    for a, b in zip(pts[:-1], pts[1:]):
+        d = b - a
+        s = np.clip(((p - a) @ d) / (d @ d), 0.0, 1.0)
+        best = np.minimum(best, np.hypot(*(p - a - s[:, None] * d).T))
+    return best
+
+
+def _rms_after(result, t0):
+    c = _cross_track(result)[result.t >= t0]
+    return math.sqrt(float(np.mean(c ** 2)))
+
+
+def _completed(result) -> bool:
+    return bool(np.isfinite(result.reached_s).all())
+
+
+# ------------------------------------------------------------------ the table and the objects
+def test_table_is_data_with_hold_default():
+    assert set(fdir.RESPONSE_TABLE.values()) <= set(fdir.RESPONSES)
+    assert fdir.response_for({"location": "input.left", "kind": "offset", "magnitude": -1.0}) \
+        == "compensate"
+    assert fdir.response_for({"location": "sensor.psi", "kind": "dropout",
+                              "magnitude": None}) == "exclude"
+    assert fdir.response_for({"location": "motor.fr", "kind": "open"}) == "reallocate"
+    # anything the table does not know, or no usable estimate: hold
+    for f in (None, {}, {"location": "wheel.fl", "kind": "radius", "magnitude": 0.9},
+              {"location": "input.left", "kind": "stuck", "magnitude": None},
+              {"location": "input.left", "kind": "offset", "magnitude": None},
+              {"location": "sensor.q", "kind": "offset", "magnitude": 1.0}):
+        assert fdir.response_for(f) == "hold"
+
+
+def test_compensation_bounded_by_estimate_and_limits():
+    f = fdir.FDIR(0.01, (-12.0, 12.0))
+    f.observe([{"event": "finding", "t_s": 10.0, "location": "input.left", "kind": "offset",
+                "onset_s": 8.0, "magnitude": -1.5, "decided_s": 10.0}], 10.0)
+    assert f.mode == "compensate" and f.mode_code == 1
+    # the first tick hands over bumplessly: the command unchanged, the integrators to move
+    assert f.command([5.0, 5.0], 10.01) == (5.0, 5.0) and f.bump == (-1.5, 0.0)
+    assert f.command([5.0, 5.0], 10.02) == (6.5, 5.0)          # the estimate's opposite
+    assert f.command([11.0, 5.0], 10.02) == (12.0, 5.0)        # clipped to the limit
+    for u in np.linspace(-12, 12, 25):
+        c = f.command([u, u], 10.03)[0] - u
+        assert abs(c) <= 1.5 + 1e-12                            # never larger than the estimate
+
+
+def test_unknown_finding_holds_and_stops():
+    f = fdir.FDIR(0.01, (-12.0, 12.0))
+    f.command([6.0, 4.0], 9.99)
+    f.observe([{"event": "finding", "t_s": 10.0, "location": "wheel.fl", "kind": "radius",
+                "onset_s": 8.0, "magnitude": 0.9, "decided_s": 10.0}], 10.0)
+    assert f.mode == "hold" and f.responses[0]["response"] == "hold"
+    assert f.command([6.0, 4.0], 10.5) == pytest.approx((3.0, 2.0))   # ramping down ...
+    assert f.command([6.0, 4.0], 10.0 + fdir.HOLD_RAMP_S) == (0.0, 0.0)  # ... to a stop
+    assert f.safe_stop_s == pytest.approx(10.0 + fdir.HOLD_RAMP_S)
+    assert f.command([6.0, 4.0], 20.0) == (0.0, 0.0)
+    g = fdir.FDIR(0.01, (-12.0, 12.0))
+    g.observe([{"event": "not_isolated", "t_s": 5.0, "candidates": ["sensor.u", "sensor.r"]}], 5.0)
+    assert g.mode == "hold"
+
+
+@pytest.mark.parametrize("residual_stays, reverted", [(True, False), (False, True)])
+def test_revert_when_the_compensated_residual_does_not_come_back(residual_stays, reverted):
+    """After a -1.5 V compensation the model is fed the command sent, so r_u keeps reading the
+    fault (-1.5 V) when the compensation was right: the compensated residual r_u + c is 0.
+    Had the finding been wrong (r_u back to 0 by itself), r_u + c = +1.5 V: revert, hold."""
+    dt = 0.01
+    f = fdir.FDIR(dt, (-12.0, 12.0))
+    f.observe([{"event": "finding", "t_s": 10.0, "location": "input.left", "kind": "offset",
+                "onset_s": 8.0, "magnitude": -1.5, "decided_s": 10.0}], 10.0)
+    t = 10.0
+    while t < 10.0 + fdir.CHECK_S + 2 * dt:
+        t += dt
+        f.command([5.0, 5.0], t)
+        f.check(t, [0.0] * 6, [0.0] * 6, (-1.5 if residual_stays else 0.0, 0.0, False, True))
+    assert (f.mode == "hold") is reverted
+    assert any("reverted" in r for r in f.responses) is reverted
+    if reverted:
+        assert f.hold_s == pytest.approx(10.0 + fdir.CHECK_S, abs=2 * dt)
+    # the check's time: the detector's window plus its persistence
+    assert fdir.CHECK_S == max(evaluation.WINDOW_S.values()) + evaluation.PERSISTENCE_S
+
+
+def test_exclusion_budget_holds_past_it():
+    dt = 0.01
+    f = fdir.FDIR(dt, (-12.0, 12.0), acceptance_radius_m=1.0)
+    y = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    f.measurement(y, 0.0)
+    f.observe([{"event": "finding", "t_s": 0.5, "location": "sensor.x", "kind": "dropout",
+                "onset_s": 0.3, "magnitude": None, "decided_s": 0.5}], 0.5)
+    t, out = 0.5, None
+    budget_s = 1.0 / fdir.DRIFT_RATE["x"]          # 20 s at 0.05 m/s
+    while t < 0.3 + budget_s - 0.1:
+        t += dt
+        out = f.measurement([1.0, 0.0, 0.0, 123.0, 0.0, 0.0], t)
+        assert f.mode == "exclude"
+    # dead-reckoned at 1 m/s from the last value used (0 m, one tick per call from 0.5 s)
+    assert out[3] == pytest.approx(t - 0.5, abs=1e-9)
+    while t < 0.3 + budget_s + 0.1:
+        t += dt
+        f.measurement([1.0, 0.0, 0.0, 123.0, 0.0, 0.0], t)
+    assert f.mode == "hold" and "budget" in f.responses[-1]["why"]
+
+
+# ------------------------------------------------------------------ each response in a run
+def test_compensate_input_offset_run():
+    on, free = _run("input.left=-1.5@6", True), _run(None, False)
+    (rec,) = on.fdir.responses
+    assert rec["response"] == "compensate" and rec["finding"]["location"] == "input.left"
+    assert rec["estimate"] == rec["finding"]["magnitude"] < 0      # the diagnosis's size, used
+    k = int(np.searchsorted(on.t, rec["t_s"]))
+    mode = on.extra["fdir.mode"]
+    assert (mode[:k] == 0).all() and (mode[k + 1:] == fdir.MODE_CODES["compensate"]).all()
+    assert on.fdir.hold_s is None                  # the check found the residual back
+    assert _completed(on)
+    # the issue's bar: after-fault cross-track at most 1.25x the fault-free run's
+    assert _rms_after(on, 6.0) <= 1.25 * _rms_after(free, 6.0)
+
+
+def test_correct_heading_offset_run():
+    on, free = _run("sensor.psi=0.1@6", True), _run(None, False)
+    (rec,) = on.fdir.responses
+    assert rec["response"] == "correct" and rec["estimate"] == rec["finding"]["magnitude"]
+    assert rec["estimate"] == pytest.approx(0.1, abs=0.02)
+    assert on.fdir.hold_s is None and _completed(on)
+    assert _rms_after(on, 6.0) <= 1.25 * _rms_after(free, 6.0)
+
+
+def test_exclude_position_dropout_run():
+    fault = "sensor.x:dropout@8,until=20"
+    on, off = _run(fault, True), _run(fault, False)
+    names = [r["response"] for r in on.fdir.responses]
+    assert names == ["exclude", "restore"]
+    assert on.fdir.responses[0]["t_s"] < 9.0 and on.fdir.responses[1]["t_s"] == pytest.approx(20.0)
+    assert _completed(on)
+    assert _rms_after(on, 8.0) < _rms_after(off, 8.0)
+
+
+def test_reallocate_open_motor_run():
+    on, off = _run("motor.fl:open@6", True), _run("motor.fl:open@6", False)
+    (rec,) = on.fdir.responses
+    assert rec["response"] == "reallocate" and rec["finding"]["location"] == "motor.fl"
+    assert _completed(on)
+    assert _rms_after(on, rec["t_s"]) < _rms_after(off, rec["t_s"])
+    assert (np.abs(on.u) <= 12.0 + 1e-9).all()
+
+
+def test_wrong_compensation_reverted_in_a_run():
+    """A stuck input is named an offset of its first error (kind unknown): compensating it by a
+    constant does not bring the compensated residual back, so the check reverts it and holds:
+    the rover stops within 5 s of the finding and stays stopped."""
+    on = _run("input.left:stuck@6", True)
+    names = [r["response"] for r in on.fdir.responses]
+    assert names == ["compensate", "hold"] and "reverted" in on.fdir.responses[1]["why"]
+    t_find, t_revert = on.fdir.responses[0]["t_s"], on.fdir.responses[1]["t_s"]
+    assert t_revert == pytest.approx(t_find + fdir.CHECK_S, abs=0.011)
+    assert on.fdir.safe_stop_s - t_find <= 5.0
+    k = int(np.searchsorted(on.t, on.fdir.safe_stop_s))
+    assert (on.u[k:] == 0.0).all()
+    assert (on.extra["fdir.mode"][k:] == fdir.MODE_CODES["hold"]).all()
+
+
+# ------------------------------------------------------------------ contract
+def test_fdir_run_deterministic_and_written(tmp_path):
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"r{i}"
+        p = subprocess.run([sys.executable, "-m", "mujoco_rover", "run", "paper-nominal",
+                            "--duration", "20", "--noise", "default", "--fault",
+                            "motor.fl:open@6", "--fdir", "--no-plots", "--out", str(out)],
+                           capture_output=True, text=True)
+        assert p.returncode == 0, p.stderr
+        assert sum(line.startswith("fdir ") for line in p.stdout.splitlines()) == 1
+        outs.append(out)
+    for name in ("timeseries.csv", "diagnosis.json"):
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes()
+    header = (outs[0] / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[-1] == "fdir.mode"
+    d = json.loads((outs[0] / "diagnosis.json").read_text())
+    assert [r["response"] for r in d["responses"]] == ["reallocate"]
+
+
+def test_without_fdir_nothing_changes():
+    """FDIR off: the in-loop object changes nothing the rover does (the same run with the
+    onboard stream only, bit for bit), no fdir column, no responses; the scenario's dict (the
+    campaigns' hash) has no fdir key."""
+    from mujoco_rover.runner import run
+    s = Scenario(name="t", duration_s=12, seed=3, noise="default", waypoints=ROUTE,
+                 faults=(parse_fault_spec("input.left=-1@6"),))
+    a, b = run(s), run(s, onboard_stream=True)
+    assert a.fdir is None and "fdir.mode" not in a.extra
+    for k in ("x", "y", "u", "u_a"):
+        assert np.array_equal(getattr(a, k), getattr(b, k))
+    assert "fdir" not in s.to_dict() and s.replace(fdir=True).to_dict()["fdir"] == {"enabled": True}
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[fdir]\nenable = true\n", ["fdir.", "enable", "line 2"]),
+    ("[fdir]\nenabled = \"yes\"\n", ["fdir.enabled", "true or false", "line 2"]),
+    ("fdir = 1\n", ["fdir must be a table"]),
+])
+def test_bad_fdir_keys(text, words, tmp_path):
+    with pytest.raises(ScenarioError) as e:
+        from_toml_text(text, "s.toml")
+    for w in words:
+        assert w in str(e.value)
+    assert from_toml_text("[fdir]\nenabled = true\n", "ok.toml").fdir is True
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    r = subprocess.run([sys.executable, "-m", "mujoco_rover", "run", str(p), "--out",
+                        str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "o").exists()
