@@ -10,8 +10,9 @@ the safe stop, and the cross-track error from the true pose (RMS from the first 
 the distance to the nearest leg of the route) with and without FDIR.
 
 What it showed (seed 5, 60 s; docs/fdir.md holds the table): each response fires on its fault
-and none on the fault-free run; the heading-stuck fault's offset correction is reverted by the
-check and the rover holds. It decided: the responses ship as they are, the speed of the
+and none on the fault-free run; corrections, the exclusion and the reallocations lower the
+after-fault cross-track; an input gain compensated as an offset is reverted by the check and
+the rover holds; the stuck heading is a hold. It decided: the responses ship as they are, the speed of the
 diagnosis (offsets are decided about 20 s after the onset: the encoders' window) is what limits
 the after-fault cross-track, not the response.
 """
