@@ -225,6 +225,12 @@ def test_without_fdir_nothing_changes():
     for k in ("x", "y", "u", "u_a"):
         assert np.array_equal(getattr(a, k), getattr(b, k))
     assert "fdir" not in s.to_dict() and s.replace(fdir=True).to_dict()["fdir"] == {"enabled": True}
+    # FDIR on but no finding yet (the fault's onset at 6 s is decided about 20 s later): the
+    # rover does what it does without FDIR, to the bit
+    c = run(s.replace(fdir=True))
+    assert c.fdir.responses == [] and (c.extra["fdir.mode"] == 0).all()
+    for k in ("x", "y", "u", "u_a"):
+        assert np.array_equal(getattr(a, k), getattr(c, k))
 
 
 @pytest.mark.parametrize("text, words", [

@@ -1,0 +1,93 @@
+"""FDIR on held-out routes: responses on fault-free runs, and each accommodated fault kind with
+and without FDIR (docs/fdir.md "Held out").
+
+    python benchmarks/studies/fdir_held_out.py [--free 30] [--seeds 4]
+
+Routes: the ``mixed`` family (validation only: neither the model fit nor the detector design
+drove it), validation seeds from 3500 on (``mujoco_rover.routes.SEED_ROLES``), 4 segments;
+``default`` sensors; each run lasts 1.5x the route's shortest time plus 10 s. The fault-free
+part runs ``--free`` routes with FDIR and counts the responses per simulated hour. The fault
+part runs ``--seeds`` routes per fault (onset 10 s; the dropout ends 15 s later) with and
+without FDIR and prints per fault: completion (the last waypoint reached), the after-fault
+cross-track RMS from the true pose (median; from the onset) against the same route's
+fault-free run, and the safe stops.
+
+What it showed and decided: see docs/fdir.md "Held out" (the numbers are its output).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+
+import numpy as np
+
+FAULTS = ("input.left=-1@10", "sensor.x=0.5@10", "sensor.psi=0.1@10",
+          "sensor.x:dropout@10,until=25", "motor.fl:open@10", "motor.rr:gain=0.5@10")
+
+
+def cross_track(result) -> np.ndarray:
+    """Distance of the true position to the nearest leg of the route, m, per tick."""
+    pts = np.vstack([np.asarray(result.scenario.start[:2]), result.waypoints])
+    p = result.x[:, 3:5]
+    best = np.full(len(p), np.inf)
+    for a, b in zip(pts[:-1], pts[1:]):
+        d = b - a
+        s = np.clip(((p - a) @ d) / (d @ d), 0.0, 1.0)
+        best = np.minimum(best, np.hypot(*(p - a - s[:, None] * d).T))
+    return best
+
+
+def scenario(seed: int, fault: str | None, fdir: bool):
+    from mujoco_rover.faults import parse_fault_spec
+    from mujoco_rover.scenario import Pattern, Scenario, shortest_route_time_s
+    s = Scenario(name=f"fdir-held-out-{seed}", seed=seed, noise="default",
+                 pattern=Pattern("mixed", (("seed", seed), ("segments", 4))))
+    dur = math.ceil(1.5 * shortest_route_time_s(s)) + 10.0
+    return s.replace(duration_s=dur, fdir=fdir,
+                     faults=() if fault is None else (parse_fault_spec(fault),))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--free", type=int, default=30)
+    ap.add_argument("--seeds", type=int, default=4)
+    a = ap.parse_args(argv)
+    from mujoco_rover.pipeline import run_scenario
+    hours, n_resp, n_runs = 0.0, 0, 0
+    for seed in range(3600, 3600 + a.free):
+        r, _ = run_scenario(scenario(seed, None, True))
+        hours += r.scenario.duration_s / 3600.0
+        n_resp += len(r.fdir.responses)
+        n_runs += bool(r.fdir.responses)
+    print(f"fault-free with FDIR: {a.free} runs, {hours:.2f} simulated hours, {n_resp} responses "
+          f"in {n_runs} runs", flush=True)
+    print("| fault | completed FDIR / none | after-fault cross-track RMS, median: FDIR / none / "
+          "fault-free, m | ratio to fault-free FDIR / none | safe stops | responses |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    free = {}
+    for f in FAULTS:
+        done, rms, stops, names = {True: 0, False: 0}, {True: [], False: [], None: []}, 0, []
+        for seed in range(3500, 3500 + a.seeds):
+            if seed not in free:
+                free[seed] = run_scenario(scenario(seed, None, False))[0]
+            fr = free[seed]
+            m = fr.t >= 10.0
+            rms[None].append(math.sqrt(float(np.mean(cross_track(fr)[m] ** 2))))
+            for on in (True, False):
+                r, _ = run_scenario(scenario(seed, f, on))
+                done[on] += bool(np.isfinite(r.reached_s).all())
+                rms[on].append(math.sqrt(float(np.mean(cross_track(r)[m] ** 2))))
+                if on:
+                    stops += r.fdir.safe_stop_s is not None
+                    names.append("+".join(x["response"] for x in r.fdir.responses) or "none")
+        med = {k: statistics.median(v) for k, v in rms.items()}
+        print(f"| {f} | {done[True]}/{a.seeds} / {done[False]}/{a.seeds} | {med[True]:.3f} / "
+              f"{med[False]:.3f} / {med[None]:.3f} | {med[True] / med[None]:.2f} / "
+              f"{med[False] / med[None]:.2f} | {stops} | {', '.join(names)} |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
