@@ -5,7 +5,8 @@ and without FDIR (docs/fdir.md "Held out").
 
 Routes: the ``mixed`` family (validation only: neither the model fit nor the detector design
 drove it), validation seeds from 3500 on (``mujoco_rover.routes.SEED_ROLES``), 4 segments;
-``default`` sensors; each run lasts 1.5x the route's shortest time plus 10 s. The fault-free
+``default`` sensors; each run lasts 2.5x the route's shortest time plus 20 s (the family's turns on the spot
+and hairpins are slow: 1.5x + 10 s left most routes unfinished without any fault). The fault-free
 part runs ``--free`` routes with FDIR and counts the responses per simulated hour. The fault
 part runs ``--seeds`` routes per fault (onset 10 s; the dropout ends 15 s later) with and
 without FDIR and prints per fault: completion (the last waypoint reached), the after-fault
@@ -44,7 +45,7 @@ def scenario(seed: int, fault: str | None, fdir: bool):
     from mujoco_rover.scenario import Pattern, Scenario, shortest_route_time_s
     s = Scenario(name=f"fdir-held-out-{seed}", seed=seed, noise="default",
                  pattern=Pattern("mixed", (("seed", seed), ("segments", 4))))
-    dur = math.ceil(1.5 * shortest_route_time_s(s)) + 10.0
+    dur = math.ceil(2.5 * shortest_route_time_s(s)) + 20.0
     return s.replace(duration_s=dur, fdir=fdir,
                      faults=() if fault is None else (parse_fault_spec(fault),))
 
@@ -55,14 +56,24 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=4)
     a = ap.parse_args(argv)
     from mujoco_rover.pipeline import run_scenario
-    hours, n_resp, n_runs = 0.0, 0, 0
+    from mujoco_rover import output
+    from mujoco_rover.rovers import calibration_context
+    hours, n_resp, n_runs, n_alarm, n_done, kinds = 0.0, 0, 0, 0, 0, {}
     for seed in range(3600, 3600 + a.free):
-        r, _ = run_scenario(scenario(seed, None, True))
+        s = scenario(seed, None, True)
+        r, _ = run_scenario(s)
+        with calibration_context(s.rover):
+            d = output.diagnose(r)          # the diagnosis alone: its false alarms
         hours += r.scenario.duration_s / 3600.0
         n_resp += len(r.fdir.responses)
         n_runs += bool(r.fdir.responses)
-    print(f"fault-free with FDIR: {a.free} runs, {hours:.2f} simulated hours, {n_resp} responses "
-          f"in {n_runs} runs", flush=True)
+        n_alarm += d["alarm"]["first_s"] is not None
+        n_done += bool(np.isfinite(r.reached_s).all())
+        for x in r.fdir.responses:
+            kinds[x["response"]] = kinds.get(x["response"], 0) + 1
+    print(f"fault-free with FDIR: {a.free} runs, {hours:.2f} simulated hours, {n_done} completed; "
+          f"{n_resp} responses in {n_runs} runs ({kinds}); the diagnosis alone alarmed in "
+          f"{n_alarm} runs", flush=True)
     print("| fault | completed FDIR / none | after-fault cross-track RMS, median: FDIR / none / "
           "fault-free, m | ratio to fault-free FDIR / none | safe stops | responses |")
     print("| --- | --- | --- | --- | --- | --- |")
