@@ -133,6 +133,11 @@ CURRENT_MODEL_COLUMNS: tuple[str, ...] = (tuple(f"ihat.{w}" for w in ("fl", "fr"
                                           + tuple(f"r_i.{w}" for w in ("fl", "fr", "rl", "rr")))
 
 
+#: With FDIR, the last column: the mode in force at each tick
+#: (:data:`analytic_model.fdir.MODE_CODES`: 0 nominal ... 5 hold).
+FDIR_COLUMNS: tuple[str, ...] = ("fdir.mode",)
+
+
 @dataclass
 class RunResult:
     """Signals of one run, time on axis 0, SI units, radians.
@@ -206,6 +211,10 @@ class RunResult:
     #: With ``run(..., onboard_stream=True)``: the onboard diagnosis that ran inside the loop,
     #: closed (:class:`analytic_model.onboard.OnboardDiagnosis`; its ``events``)
     onboard_stream: object = None
+    #: With FDIR (``scenario.fdir``): the supervisor that acted in the loop
+    #: (:class:`analytic_model.fdir.FDIR`: its ``responses``, ``safe_stop_s``), else None.
+    #: ``fdir.safe_stop_s`` is the hook for summary.json's ``mission.safe_stop_s``.
+    fdir: object = None
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (N, ncol) table of ``timeseries.csv``."""
@@ -215,7 +224,7 @@ class RunResult:
         if self.y_aux is not None:
             names += list(AUX_COLUMNS)
             cols.append(self.y_aux)
-        last = [k for k in CURRENT_MODEL_COLUMNS if k in self.extra]
+        last = [k for k in CURRENT_MODEL_COLUMNS + FDIR_COLUMNS if k in self.extra]
         for k, v in self.extra.items():
             if k not in last:
                 names.append(k)
@@ -245,7 +254,8 @@ PLANTS: dict[str, Callable[[Scenario], Plant]] = {"mujoco": mujoco_plant, "analy
 
 
 def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_plant,
-        onboard: bool = True, model_params=None, onboard_stream: bool = False) -> RunResult:
+        onboard: bool = True, model_params=None, onboard_stream: bool = False,
+        on_response: Callable[[dict], None] | None = None) -> RunResult:
     """Simulate ``scenario``; a pure function of the scenario (and its seed).
 
     Parameters
@@ -264,6 +274,12 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         rover has at that tick (:class:`analytic_model.onboard.OnboardDiagnosis`), into
         ``result.onboard_stream``; nothing in the loop acts on it. Run it inside the rover's
         calibration context (:func:`mujoco_rover.pipeline.run_scenario` does).
+        With ``scenario.fdir`` the object runs in the loop whatever this says, and the FDIR
+        supervisor (:class:`analytic_model.fdir.FDIR`) acts on its findings: guidance and
+        control read the measurement it corrects or replaces, the speed it scales and it
+        shapes the commanded voltages (``u`` is what was sent, as the onboard model is fed).
+    on_response : callable, optional
+        Called with each FDIR response's record as it starts (``mujoco-rover run`` prints it).
 
     Raises
     ------
@@ -326,9 +342,22 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                 params = calibration.default_params()
 
     stream = None
-    if onboard and onboard_stream:
+    fdir = None
+    if scenario.fdir and not onboard:
+        raise ValueError("FDIR acts on the onboard diagnosis: it needs onboard=True")
+    if onboard and (onboard_stream or scenario.fdir):
         from .onboard_inputs import onboard_diagnosis_for
         stream = onboard_diagnosis_for(scenario, plant.ctrl_range, params)
+    if scenario.fdir:
+        from analytic_model.fdir import FDIR
+        sc = scenario.control
+        fdir = FDIR(dt, (lo, hi), scenario.guidance.acceptance_radius_m,
+                    cruise_voltage_v=sc.speed_feedforward_v_per_mps
+                    * scenario.guidance.speed_max_mps,
+                    heading_margin_v=sc.heading.integral_limit)
+        MODE = np.empty(n)
+        n_printed = 0
+        hold = True          # the navigation's held values are what FDIR corrects or replaces
     x = plant.reset(scenario.start)
     for k in range(n):
         tk = t[k]
@@ -340,9 +369,18 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         if hold:
             y_nav = np.where(np.isnan(y), y_last, y)
             y_last = y_nav
+        if fdir is not None:
+            y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity(), y)
         g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
             u = controller.stop()
+        elif fdir is not None:
+            u = controller.update(g.speed_d * fdir.speed_scale, g.heading_d, y_nav[0],
+                                  y_nav[2], y_nav[5])
+            u = np.array(fdir.command(u, tk))
+            if fdir.bump is not None:      # a compensation starts: bumpless hand-over
+                controller.shift(*fdir.bump)
+                fdir.bump = None
         else:
             u = controller.update(g.speed_d, g.heading_d, y_nav[0], y_nav[2], y_nav[5])
         a_l, a_r = faults.apply_input(u, tk).tolist()
@@ -352,7 +390,16 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             u_a = supply_clip(u_a)
         X[k], Y[k], U[k], UA[k] = x, y, u, u_a
         if stream is not None:       # what the rover has at tick k: y, u, the IMU, encoders
-            stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:], current=YI[k])
+            events = stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:],
+                                 current=YI[k])
+            if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
+                fdir.check(tk, y, *stream.fdi.latest())      # a revert is a record too
+                fdir.observe(events, tk)
+                if on_response is not None:    # each record of this tick (restores too)
+                    for rec in fdir.responses[n_printed:]:
+                        on_response(rec)
+                    n_printed = len(fdir.responses)
+                MODE[k] = fdir.mode_code
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
         if model_faults:
             plant.set_model_faults(faults.model_state(tk))
@@ -366,7 +413,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                        motor_force=None if M is None else M[:, :4],
                        wheel_speed=None if M is None else M[:, 4:],
                        conditions=getattr(plant, "conditions_info", None), y_current=YI,
-                       onboard_stream=stream)
+                       onboard_stream=stream if onboard_stream else None, fdir=fdir)
     if stream is not None:
         stream.close()
     if onboard:
@@ -376,4 +423,6 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                                 target_filter=target_filter(scenario.noise, dt),
                                                 wheel_speed=YA[:, 2:], current=YI)
         result.extra.update(cols)
+    if fdir is not None:     # the last column of timeseries.csv (RunResult.columns)
+        result.extra["fdir.mode"] = MODE
     return result
