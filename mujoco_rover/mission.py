@@ -155,7 +155,8 @@ def _stat(x: np.ndarray, how: str) -> float | None:
 
 def evaluate(t: np.ndarray, xy: np.ndarray, waypoints: np.ndarray, start: Sequence[float],
              active: np.ndarray, reached_s: np.ndarray, onsets: Sequence[float],
-             reference_p95_m: float | None = None) -> tuple[dict, dict | None]:
+             reference_p95_m: float | None = None,
+             safe_stop_s: float | None = None) -> tuple[dict, dict | None]:
     """The ``mission`` block of one run and its recovery curve.
 
     Parameters
@@ -168,14 +169,16 @@ def evaluate(t: np.ndarray, xy: np.ndarray, waypoints: np.ndarray, start: Sequen
         The injected faults' onsets, s (empty: a fault-free run).
     reference_p95_m : float, optional
         The fault-free twin's ``cross_track_p95_m`` (None: ``recovered_s`` is null).
+    safe_stop_s : float, optional
+        When FDIR's hold brought the command to 0 V (:class:`analytic_model.fdir.FDIR`), s;
+        None: no safe stop (and always without FDIR).
 
     Returns
     -------
     block : dict
         ``completed``, ``completed_s``, ``cross_track_rms_m``, ``cross_track_max_m``,
         ``cross_track_p95_m``, ``cross_track_rms_after_fault_m``, ``recovered_s``,
-        ``recovery_reference_m``, ``safe_stop_s`` (null: nothing stops the rover on a finding
-        yet).
+        ``recovery_reference_m``, ``safe_stop_s``.
     profile : dict or None
         :func:`recovery_profile` from the first onset (None for a fault-free run).
     """
@@ -202,7 +205,7 @@ def evaluate(t: np.ndarray, xy: np.ndarray, waypoints: np.ndarray, start: Sequen
         "cross_track_rms_after_fault_m": after,
         "recovered_s": recovered_from_profile(profile, reference_p95_m),
         "recovery_reference_m": reference_p95_m if len(onsets) else None,
-        "safe_stop_s": None,
+        "safe_stop_s": None if safe_stop_s is None else round(float(safe_stop_s), 9),
     }
     return block, profile
 
@@ -210,8 +213,10 @@ def evaluate(t: np.ndarray, xy: np.ndarray, waypoints: np.ndarray, start: Sequen
 def of_result(result, reference_p95_m: float | None = None) -> tuple[dict, dict | None]:
     """:func:`evaluate` of a :class:`mujoco_rover.runner.RunResult`."""
     s = result.scenario
+    fdir = getattr(result, "fdir", None)
     return evaluate(result.t, result.x[:, 3:5], result.waypoints, s.start, result.active_wp,
-                    result.reached_s, [f.onset_s for f in s.faults], reference_p95_m)
+                    result.reached_s, [f.onset_s for f in s.faults], reference_p95_m,
+                    safe_stop_s=getattr(fdir, "safe_stop_s", None))
 
 
 def reference_p95(result) -> float | None:

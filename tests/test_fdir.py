@@ -191,6 +191,10 @@ def test_wrong_compensation_reverted_in_a_run():
     k = int(np.searchsorted(on.t, on.fdir.safe_stop_s))
     assert (on.u[k:] == 0.0).all()
     assert (on.extra["fdir.mode"][k:] == fdir.MODE_CODES["hold"]).all()
+    # summary.json's mission block carries the stop (mujoco_rover.mission)
+    from mujoco_rover import mission
+    assert mission.of_result(on)[0]["safe_stop_s"] == pytest.approx(on.fdir.safe_stop_s)
+    assert mission.of_result(_run("input.left:stuck@6", False))[0]["safe_stop_s"] is None
 
 
 # ------------------------------------------------------------------ contract
