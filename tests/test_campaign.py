@@ -175,7 +175,7 @@ def test_bad_flags_and_unknown_campaigns_are_one_line(tmp_path, capsys):
                   "calibration-check-field, calibration-check-none, calibration-default, "
                   "calibration-field, calibration-none, conditions, conditions-4wd3, "
                   "conditions-held-out, conditions-held-out-4wd3, "
-                  "design-faults, envelope-calibration, fresh-faults, full, "
+                  "design-faults, envelope-calibration, fdir, fresh-faults, full, "
                   "held-out-faults, min-detectable, "
                   "nominal-held-out-default, nominal-held-out-field, nominal-held-out-none, paper, "
                   "small-faults, smoke"),

@@ -143,7 +143,7 @@ def _check_folder(out: Path) -> bool:
 
 def _shape(campaign) -> str:
     """The grid as a product that equals the run count: scenarios x condition sets x rovers x
-    noise x seeds x runs per cell (the axes a spec leaves out are not named)."""
+    noise x fdir values x seeds x runs per cell (the axes a spec leaves out are not named)."""
     s, n, z, k = campaign.grid
     parts = [f"{s} scenario(s)"]
     if campaign.condition_sets:     # the conditions axis
@@ -151,7 +151,11 @@ def _shape(campaign) -> str:
     rovers = list(dict.fromkeys(r.rover for r in campaign.runs if r.rover_flag))
     if rovers:                      # the rovers axis
         parts.append(f"{len(rovers)} rover(s)")
-    return " x ".join(parts + [f"{n} noise", f"{z} seed(s)", str(k)])
+    parts.append(f"{n} noise")
+    fdirs = list(dict.fromkeys(r.fdir for r in campaign.runs))
+    if any(fdirs):                  # the fdir axis (issue 31)
+        parts.append(f"{len(fdirs)} fdir value(s)")
+    return " x ".join(parts + [f"{z} seed(s)", str(k)])
 
 
 def _print_runs(campaign, limit: int) -> None:
@@ -166,6 +170,9 @@ def _print_runs(campaign, limit: int) -> None:
                 for i, row in enumerate(rows)]
     if any(r.rover_flag for r in campaign.runs):     # the rovers axis: which rover each run drives
         rows = [row + (("rover",) if i == 0 else (campaign.runs[i - 1].rover,))
+                for i, row in enumerate(rows)]
+    if any(r.fdir for r in campaign.runs):     # the fdir axis: which runs act on their diagnosis
+        rows = [row + (("fdir",) if i == 0 else (str(campaign.runs[i - 1].fdir).lower(),))
                 for i, row in enumerate(rows)]
     head = rows[0]
     widths = [max(len(row[i]) for row in rows) for i in range(len(head))]

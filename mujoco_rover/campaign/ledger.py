@@ -278,12 +278,16 @@ class Ledger:
         return "rover" in cols
 
     def rows(self) -> Iterator[dict]:
-        """The finished runs as the contract's dicts, in spec order, one at a time."""
+        """The finished runs as the contract's dicts, in spec order, one at a time; each with
+        its ``fdir`` (the spec's ``fdir`` axis: the canonical spec's ``run_fdir`` by run index,
+        false for a spec without FDIR runs), which the runs table does not repeat."""
         columns = _COLUMNS if self._rover_column() else _COLUMNS[:-1]
+        run_fdir = self.spec().get("run_fdir") or []
         cur = self._con.execute(f"SELECT {', '.join(columns)} FROM runs ORDER BY run")
         for values in cur:
             d = dict(zip(columns, values))
             d["rover"] = d.get("rover") or "jackal"
+            d["fdir"] = bool(run_fdir[d["run"]]) if d["run"] < len(run_fdir) else False
             d["score"] = None if d["score"] is None else json.loads(d["score"])
             yield d
 

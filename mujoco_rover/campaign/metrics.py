@@ -45,8 +45,8 @@ method and one run, the *alarm* is the detector's first alarm (``alarm.first_s``
 - ``runs``: ``total`` (the ledger's rows), ``done``, ``failed``, ``planned`` (the runs the spec
   expands to) and ``not_run`` (planned runs without a row: an interrupted campaign).
 - ``mission`` (issue 31): per ``fdir`` value, the mission outcome over all runs, the fault-free
-  runs and each location's faulty runs (:func:`mission_metrics`; docs/campaigns.md, "Mission
-  outcome"); ``recovered_s`` is resolved against each faulty run's fault-free twin in the same
+  runs and each location's faulty runs, FDIR's response count and the runs' wall time per
+  simulated second (:func:`mission_metrics`; docs/campaigns.md, "Mission outcome"); ``recovered_s`` is resolved against each faulty run's fault-free twin in the same
   ledger (:func:`.outcome.missions`).
 - ``roc``: per method and threshold scale (:data:`mujoco_rover.campaign.score.ROC_SCALES`), the
   detection rate (first alarm at that scale at or after the onset, over faulty runs), the false
@@ -366,6 +366,10 @@ def _mission_group(rows: list[Mapping], mission: Mapping[int, dict | None]) -> d
     recovered = [r for r in judged if m(r)["recovered_s"] is not None]
     nominal_rms = [m(r)["cross_track_rms_m"] for r in rows if r.get("location") is None
                    and m(r)["cross_track_rms_m"] is not None]
+    # FDIR's response records (score ``fdir_responses``; None without FDIR): on fault-free
+    # runs every one is a response to a false finding.
+    responses = [r["score"].get("fdir_responses") for r in rows]
+    responses = [n for n in responses if n is not None]
     return {
         "runs": len(rows),
         "faulty_runs": len(faulty),
@@ -378,13 +382,24 @@ def _mission_group(rows: list[Mapping], mission: Mapping[int, dict | None]) -> d
         "safe_stop_rate": _rate(sum(1 for r in rows if m(r)["safe_stop_s"] is not None),
                                 len(rows)),
         "fault_free_cross_track_rms_m": _stats(nominal_rms, ("median",)),
+        "responses": int(sum(responses)) if responses else None,
+        "runs_with_responses": sum(1 for n in responses if n > 0) if responses else None,
     }
+
+
+def _per_sim_s(rows: list[Mapping]) -> float | None:
+    """The finished runs' wall time per simulated second (None without one)."""
+    done = [r for r in rows if r.get("status") == "done" and r.get("wall_s") is not None]
+    sim = sum(float(r["duration_s"]) for r in done)
+    return float(sum(float(r["wall_s"]) for r in done)) / sim if sim > 0 else None
 
 
 def mission_metrics(rows: Iterable[Mapping]) -> dict:
     """``metrics.json``'s ``mission``: per ``fdir`` value (``"false"``, ``"true"``), over all
     its runs (``all``), its fault-free runs (``fault_free``) and each location's faulty runs
-    (``per_location``), the statistics of :func:`_mission_group`."""
+    (``per_location``), the statistics of :func:`_mission_group`, and the runs' throughput
+    ``wall_s_per_simulated_s`` (their ``wall_s`` summed over their simulated time: FDIR's cost
+    in a campaign, issue 31)."""
     rows = list(rows)
     mission = _missions(rows)
     out = {}
@@ -394,7 +409,8 @@ def mission_metrics(rows: Iterable[Mapping]) -> dict:
             "all": _mission_group(g, mission),
             "fault_free": _mission_group([r for r in g if r.get("location") is None], mission),
             "per_location": {loc: _mission_group(lg, mission)
-                             for loc, lg in _by_location(g).items()}}
+                             for loc, lg in _by_location(g).items()},
+            "wall_s_per_simulated_s": _per_sim_s(g)}
     return out
 
 

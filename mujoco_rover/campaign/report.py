@@ -125,6 +125,15 @@ MISSION_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("recovered", "recovered_rate", "pct"),
     ("time to recover median (s)", "time_to_recover_s.median", "s"),
     ("safe stop", "safe_stop_rate", "pct"),
+    ("FDIR responses", "responses", "int"),
+)
+#: The side-by-side table's measures (issue 31): (header, key in a mission group, kind).
+SIDE_BY_SIDE: tuple[tuple[str, str, str], ...] = (
+    ("completed", "completion_rate", "pct"),
+    ("after-fault RMS median (m)", "cross_track_rms_after_fault_m.median", "m"),
+    ("after-fault RMS p95 (m)", "cross_track_rms_after_fault_m.p95", "m"),
+    ("time to recover median (s)", "time_to_recover_s.median", "s"),
+    ("safe stop", "safe_stop_rate", "pct"),
 )
 MISSION_NOTE = ("Mission outcome from the true pose (`docs/output.md`, \"The mission block\"): "
                 "completed, the last waypoint reached; after-fault RMS, the cross-track error "
@@ -145,7 +154,31 @@ def mission_section(mission: Mapping) -> list[str]:
         rows.append((f"{label}: all", g["all"]))
         rows.append((f"{label}: fault-free", g["fault_free"]))
         rows += [(f"{label}: {loc}", lg) for loc, lg in g["per_location"].items()]
-    return ["## Mission outcome", "", MISSION_NOTE, ""] + _table("group", rows, MISSION_COLUMNS) + [""]
+    out = ["## Mission outcome", "", MISSION_NOTE, ""] + _table("group", rows, MISSION_COLUMNS) + [""]
+    return out + side_by_side(mission)
+
+
+def side_by_side(mission: Mapping) -> list[str]:
+    """FDIR against no FDIR, one row per group (all, fault-free, each location), each measure
+    as ``no FDIR / FDIR``; empty unless the campaign has both ``fdir`` values."""
+    if set(mission) != {"false", "true"}:
+        return []
+    off, on = mission["false"], mission["true"]
+    groups = [("all", off["all"], on["all"]), ("fault-free", off["fault_free"], on["fault_free"])]
+    groups += [(loc, off["per_location"].get(loc, {}), on["per_location"].get(loc, {}))
+               for loc in dict.fromkeys(list(off["per_location"]) + list(on["per_location"]))]
+    lines = ["FDIR against no FDIR (each cell: no FDIR / FDIR; the same runs but for `fdir`):", "",
+             "| group | " + " | ".join(h for h, _, _ in SIDE_BY_SIDE) + " | FDIR responses |",
+             "|" + "---|" * (len(SIDE_BY_SIDE) + 2)]
+    for name, a, b in groups:
+        cells = [f"{fmt(_get(a, k), kind)} / {fmt(_get(b, k), kind)}" for _, k, kind in SIDE_BY_SIDE]
+        lines.append("| " + " | ".join([name] + cells + [fmt(_get(b, "responses"), "int")]) + " |")
+    w_off, w_on = off.get("wall_s_per_simulated_s"), on.get("wall_s_per_simulated_s")
+    if w_off and w_on:
+        lines += ["", f"Throughput: {w_off:.4f} s of wall time per simulated second without FDIR, "
+                      f"{w_on:.4f} with it: FDIR runs at {100 * w_off / w_on:.0f} % of the "
+                      "throughput without it."]
+    return lines + [""]
 
 
 def _mag(v) -> str:

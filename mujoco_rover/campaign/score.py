@@ -96,6 +96,10 @@ def score(result: RunResult, detectors: Mapping[str, Detector] | None = None,
                         onsets=[f.onset_s for f in result.scenario.faults],
                         detectors=detectors, thresholds=thresholds)
     out["mission"] = mission_record(result)
+    # Issue 31: how many records FDIR's response log holds (each response as it started and
+    # each revert: diagnosis.json's ``responses``); None for a run without FDIR.
+    fdir = getattr(result, "fdir", None)
+    out["fdir_responses"] = None if fdir is None else len(fdir.responses)
     return out
 
 

@@ -9,14 +9,15 @@ order of ``runs.csv``::
     for scenario in scenarios:
      for condition set in conditions (issue 29; one pass without the axis):
       for noise in noise:
+       for fdir in fdir (issue 31; default [false]):
         for seed in seeds:
           nominal_runs fault-free runs
           for each [[faults]]: for magnitude in magnitudes: for onset in onsets_s
           [random]: runs random faults
 
 Each run is exactly ``mujoco-rover run SCENARIO --noise N --seed S [--duration D]
-[--fault LOCATION=MAGNITUDE@ONSET] [--condition KEY=VALUE ...]`` (fault-free runs drop the
-scenario's own faults).
+[--fault LOCATION=MAGNITUDE@ONSET] [--condition KEY=VALUE ...] [--fdir]`` (fault-free runs
+drop the scenario's own faults).
 The campaign is identified by :attr:`Campaign.hash`, the SHA-256 of a canonical JSON of the
 expanded runs and the scenarios' content, not of the file's bytes (comments do not count).
 """
@@ -53,6 +54,9 @@ RANDOM_KEYS = ("seed", "runs", "locations", "magnitude_range", "onset_range_s", 
 # Rovers (issue 29): ``rovers = ["jackal", "4wd3"]``, a grid axis like ``noise`` (outside it:
 # for scenario, for rover, for noise, for seed); without it each scenario's own rover.
 TOP_KEYS = TOP_KEYS + ("rovers",)
+# Closed-loop FDIR (issue 31): ``fdir = [false, true]``, a grid axis (for noise, for fdir, for
+# seed); default [false]. A run with fdir true is ``run --fdir`` (scenario ``[fdir] enabled``).
+TOP_KEYS = TOP_KEYS + ("fdir",)
 
 #: Decimals the random draws are rounded to: magnitudes (in the location's unit) and onsets
 #: (s; 0.01 s is the control tick at the default 100 Hz), so a row reads back as typed.
@@ -140,6 +144,8 @@ class Run:
     fault_options: tuple[tuple[str, Any], ...] = ()
     rover: str = "jackal"
     rover_flag: bool = False
+    #: The ``fdir`` axis: the run is ``run --fdir`` (closed-loop FDIR, docs/fdir.md).
+    fdir: bool = False
 
     @property
     def fault(self) -> FaultSpec | None:
@@ -152,23 +158,26 @@ class Run:
         return RunFlags(seed=self.seed, duration_s=self.duration_s, noise=self.noise,
                         faults=() if f is None else (f,),
                         conditions=self.condition_pairs or None,
-                        rover=self.rover if self.rover_flag else None)
+                        rover=self.rover if self.rover_flag else None,
+                        fdir=True if self.fdir else None)
 
     def params(self) -> dict:
         """The run's parameters as a ledger row holds them."""
         return {"run": self.run, "scenario": self.scenario, "noise": self.noise,
                 "seed": self.seed, "location": self.location, "magnitude": self.magnitude,
-                "onset_s": self.onset_s, "duration_s": self.duration_s, "rover": self.rover}
+                "onset_s": self.onset_s, "duration_s": self.duration_s, "rover": self.rover,
+                "fdir": self.fdir}
 
     def key(self) -> tuple:
         """What makes two runs the same run (everything but the index; the condition set, the
-        fault's options and a rover other than the Jackal only where the spec has them, so older
-        hashes stand)."""
+        fault's options, a rover other than the Jackal and FDIR on only where the spec has them,
+        so older hashes stand)."""
         return ((self.scenario, self.noise, self.seed, self.location, self.magnitude,
                  self.onset_s, self.duration_s)
                 + ((self.conditions,) if self.conditions is not None else ())
                 + ((tuple(self.fault_options),) if self.fault_options else ())
-                + (() if self.rover == "jackal" else (self.rover,)))
+                + (() if self.rover == "jackal" else (self.rover,))
+                + (("fdir",) if self.fdir else ()))
 
     def argv(self) -> list[str]:
         """The equivalent ``mujoco-rover run`` arguments (scenario path as the spec gives it)."""
@@ -182,6 +191,8 @@ class Run:
                 a += ["--condition", f"{k}={list(v) if isinstance(v, tuple) else v}"]
         if self.rover_flag:
             a += ["--rover", self.rover]
+        if self.fdir:
+            a += ["--fdir"]
         return a
 
 
@@ -229,6 +240,8 @@ class Campaign:
         if self.condition_sets:        # absent without the axis: older hashes stand
             d["conditions"] = {n: t for n, t in self.condition_sets}
             d["run_conditions"] = [r.conditions for r in self.runs]
+        if any(r.fdir for r in self.runs):     # absent without FDIR runs: older hashes stand
+            d["run_fdir"] = [r.fdir for r in self.runs]
         return d
 
     @property
@@ -440,6 +453,14 @@ def _expand(doc: dict, text: str, source: str, base: Path, default_name: str) ->
 
     rovers = _rovers(doc, base)     # None: each scenario's own
 
+    fdirs = [False]
+    if "fdir" in doc:
+        fdirs = _list(doc, "fdir")
+        for v in fdirs:
+            if not isinstance(v, bool):
+                raise SpecError(f"fdir must hold true and/or false, got {v!r}")
+        _no_repeats(fdirs, "fdir")
+
     faults = doc.get("faults", [])
     if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
         raise SpecError("faults must be an array of tables: [[faults]]")
@@ -501,7 +522,7 @@ def _expand(doc: dict, text: str, source: str, base: Path, default_name: str) ->
     condition_sets = _condition_sets(doc)
     per_cell = nominal + sum(len(m) * len(o) for _, m, o, _ in grids) + (rnd[1] if rnd else 0)
     total = (len(scenarios) * len(noises) * len(seeds) * max(1, len(condition_sets))
-             * len(rovers or [None]) * per_cell)
+             * len(rovers or [None]) * len(fdirs) * per_cell)
     if total > MAX_RUNS:
         raise SpecError(f"the spec expands to {total} runs, over the {MAX_RUNS} a campaign "
                         "may hold: split it")
@@ -520,13 +541,14 @@ def _expand(doc: dict, text: str, source: str, base: Path, default_name: str) ->
             raise SpecError(f"random.onset_range_s {list(rnd[4])!r} reaches outside the "
                             f"{dur:g} s run of {label!r} (0 <= onset < {dur:g})")
         for cname, cpairs in (condition_sets or [(None, ())]):
-            for rover, noise in [(rv, nz) for rv in (rovers or [base_s.rover]) for nz in noises]:
+            for rover, noise, fd in [(rv, nz, f) for rv in (rovers or [base_s.rover])
+                                     for nz in noises for f in fdirs]:
                 for seed in seeds:
                     def add(s, loc=None, mag=None, onset=None, opts=()):
                         runs.append(Run(len(runs), label, noise, s, loc, mag, onset, dur,
                                         conditions=cname, condition_pairs=cpairs,
                                         fault_options=opts, rover=rover,
-                                        rover_flag=rovers is not None))
+                                        rover_flag=rovers is not None, fdir=fd))
                     add(seed)
                     if nominal == 0:
                         runs.pop()
@@ -567,7 +589,7 @@ def _expand(doc: dict, text: str, source: str, base: Path, default_name: str) ->
                     grid=(len(scenarios), len(noises), len(seeds),
                           len(runs) // (len(scenarios) * len(noises) * len(seeds)
                                         * max(1, len(condition_sets))
-                                        * len(rovers or [None]))),
+                                        * len(rovers or [None]) * len(fdirs))),
                     condition_sets=tuple((n, t) for n, t in _condition_tables(doc)))
 
 
