@@ -205,8 +205,10 @@ def test_report_shows_fdir_against_no_fdir_side_by_side(campaign):
     _, out = campaign
     mission = json.loads((out / "metrics.json").read_text())["mission"]
     text = (out / "report.md").read_text()
-    assert "FDIR against no FDIR" in text
-    row = next(line for line in text.splitlines() if line.startswith("| motor.fl | "))
+    table = text[text.index("FDIR against no FDIR"):].split("\n\n")[1].splitlines()
+    assert [line.split(" | ")[0] for line in table[2:]] == ["| all", "| fault-free", "| motor.fl",
+                                                          "| sensor.x"]
+    row = next(line for line in table if line.startswith("| motor.fl | "))
     off, on = (mission[v]["per_location"]["motor.fl"] for v in ("false", "true"))
     pct = lambda v: "-" if v is None else f"{100 * v:.1f} %"      # noqa: E731
     assert row.split(" | ")[1] == f"{pct(off['completion_rate'])} / {pct(on['completion_rate'])}"
