@@ -46,7 +46,6 @@ class RunFlags:
     faults: tuple[FaultSpec, ...] | None = None
     conditions: tuple[tuple[str, object], ...] | None = None
     rover: str | None = None     #: ``--rover``: a registry name or an MJCF path
-    fdir: bool | None = None     #: ``--fdir``: closed-loop FDIR (``[fdir] enabled = true``)
 
     def changes(self) -> dict:
         """The flags given, as ``Scenario`` fields (``--fault``, ``--duration``, ``--seed``,
@@ -55,7 +54,7 @@ class RunFlags:
                  "duration_s": self.duration_s, "seed": self.seed, "noise": self.noise,
                  # the --condition pairs (apply_flags merges them into scenario.conditions)
                  "conditions": dict(self.conditions) if self.conditions else None,
-                 "rover": self.rover, "fdir": self.fdir}
+                 "rover": self.rover}
         return {k: v for k, v in given.items() if v is not None}
 
     def overrides(self) -> dict:

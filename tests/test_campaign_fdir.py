@@ -56,7 +56,7 @@ def test_the_axis_expands_per_cell_and_sets_the_runs_flags(tmp_path):
         (False, None), (False, "motor.fl"), (False, "sensor.x"),
         (True, None), (True, "motor.fl"), (True, "sensor.x")]
     for r in c.runs:
-        assert r.flags().fdir is (True if r.fdir else None)
+        assert "fdir" not in r.flags().overrides()     # as `run --fdir`'s summary.json
         assert ("--fdir" in r.argv()) is r.fdir
         assert spec_mod.scenario_for(c, r).fdir is r.fdir        # the run's scenario has it
     assert c.canonical()["run_fdir"] == [False] * 3 + [True] * 3
@@ -239,3 +239,24 @@ def test_a_resume_runs_only_the_missing_fdir_runs_and_gives_the_same_results(cam
         for v in m.values():
             v.pop("wall_s_per_simulated_s")
     assert m1 == m0
+
+
+def test_an_fdir_run_of_the_campaign_equals_mujoco_rover_run_fdir(campaign, tmp_path):
+    path, out = campaign
+    c = spec_mod.load(path)
+    r = c.runs[4]                        # the motor open, FDIR on
+    assert (r.fdir, r.location) == (True, "motor.fl") and r.argv()[-1] == "--fdir"
+    argv = r.argv()
+    argv[0] = str(path.parent / argv[0])
+    single = tmp_path / "single"
+    assert main(["run", *argv, "--out", str(single), "--no-plots"]) == 0
+    diag = json.loads((single / "diagnosis.json").read_text())
+    summary = json.loads((single / "summary.json").read_text())
+    with ledger_mod.Ledger.open_existing(out) as led:
+        score = [row for row in led.rows() if row["run"] == 4][0]["score"]
+    assert score["fdir_responses"] == len(diag["responses"]) >= 1
+    assert diag["responses"][0]["response"] == "reallocate"
+    combined = score["diagnoses"]["combined"]
+    assert combined == {k: diag[k] for k in combined}
+    kept = {k: v for k, v in score["mission"].items() if k != "recovery"}
+    assert kept == {k: summary["mission"][k] for k in kept}

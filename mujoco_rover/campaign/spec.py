@@ -153,13 +153,14 @@ class Run:
                 else FaultSpec(self.location, self.magnitude, self.onset_s, **dict(self.fault_options)))
 
     def flags(self) -> RunFlags:
-        """The ``mujoco-rover run`` flags of this run (fault-free: no faults at all)."""
+        """The ``mujoco-rover run`` flags of this run (fault-free: no faults at all) but
+        ``--fdir``, which :func:`scenario_for` applies as ``run`` does (after the flags, and not
+        among ``summary.json``'s ``overrides``)."""
         f = self.fault
         return RunFlags(seed=self.seed, duration_s=self.duration_s, noise=self.noise,
                         faults=() if f is None else (f,),
                         conditions=self.condition_pairs or None,
-                        rover=self.rover if self.rover_flag else None,
-                        fdir=True if self.fdir else None)
+                        rover=self.rover if self.rover_flag else None)
 
     def params(self) -> dict:
         """The run's parameters as a ledger row holds them."""
@@ -645,5 +646,7 @@ def _rovers(doc: dict, base: Path) -> list[str] | None:
 
 
 def scenario_for(campaign: Campaign, run: Run) -> Scenario:
-    """The scenario that run ``run`` simulates (``mujoco-rover run`` with its flags)."""
-    return apply_flags(campaign.scenario(run.scenario), run.flags())
+    """The scenario that run ``run`` simulates (``mujoco-rover run`` with its flags; with
+    ``--fdir`` for a run of the ``fdir`` axis)."""
+    s = apply_flags(campaign.scenario(run.scenario), run.flags())
+    return s.replace(fdir=True) if run.fdir else s
