@@ -61,6 +61,8 @@ def metrics(folder: Path) -> dict:
     """metrics.json without the wall times (which differ between executions)."""
     m = json.loads((folder / "metrics.json").read_text())
     m.pop("wall_s", None)
+    for v in m.get("mission", {}).values():     # the runs' wall time per simulated second
+        v.pop("wall_s_per_simulated_s", None)
     return m
 
 
