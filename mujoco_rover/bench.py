@@ -37,6 +37,10 @@ key                         what is timed
                             (:class:`analytic_model.onboard.OnboardDiagnosis`: residuals, the alarm in
                             tick form, the verdicts once alarmed; ``step`` per tick with ``y``, ``u``,
                             the IMU, encoders and currents, then ``close``); ``us_per_tick``.
+``pipeline_fdir``           ``runner.run(scenario with [fdir] enabled)``: the onboard diagnosis and
+                            the responses inside the control loop (docs/fdir.md).
+``bare_physics_replay_fdir`` bare physics replaying the FDIR run's own applied voltages (its
+                            responses change the commands, so the honest baseline is its own).
 ``shell_pipeline``          wall time of ``mujoco-rover run SCENARIO --no-plots --out TMP`` as a
                             subprocess (interpreter start-up, imports, run, CSV and JSON writing).
 ``shell_bare_replay``       a ``python -c`` subprocess that imports mujoco, compiles the MJCF and does
@@ -96,6 +100,8 @@ Other keys of the result:
   ``pipeline_over_bare_replay``        ``pipeline / bare_physics_replay`` (the honest one)
   ``pipeline_over_bare_constant``      ``pipeline / bare_physics_constant``
   ``pipeline_no_fdi_over_bare_replay``  ``pipeline_no_fdi / bare_physics_replay``
+  ``pipeline_fdir_over_bare_replay``    ``pipeline_fdir / bare_physics_replay_fdir`` (target
+                                       at most 1.6x, issue 31)
   ``shell_pipeline_over_shell_bare``   ``shell_pipeline / shell_bare_replay`` (what a user feels)
   ``shell_pipeline_over_shell_bare_constant``  ``shell_pipeline / shell_bare_constant``
   ``fdi_share_of_pipeline``            ``(pipeline - pipeline_no_fdi) / pipeline``
@@ -138,6 +144,8 @@ HEAVY_MODULES = ("matplotlib", "PIL", "scipy", "imageio", "mujoco_rover.plots", 
 
 #: The issue's targets: (comparison, value).
 TARGET_PIPELINE_RATIO = ("<=", 1.5)
+#: The pipeline with in-loop FDIR against the bare replay of its own physics (issue 31).
+TARGET_FDIR_RATIO = ("<=", 1.6)
 TARGET_FDI_REALTIME = (">=", 1000.0)
 TARGET_PEAK_RSS_MB = ("<", 250.0)
 #: The pipeline on the roughest bundled terrain against the same run on the plane (issue 29).
@@ -145,7 +153,8 @@ TERRAIN_SCENARIO = "rough-ground"
 TARGET_TERRAIN_RATIO = ("<=", 2.0)
 
 MEASUREMENTS = ("bare_physics_constant", "bare_physics_replay", "pipeline", "pipeline_no_fdi",
-                "fdi_alone", "fdi_ticks", "onboard_ticks", "shell_pipeline", "shell_bare_replay",
+                "fdi_alone", "fdi_ticks", "onboard_ticks", "pipeline_fdir",
+                "bare_physics_replay_fdir", "shell_pipeline", "shell_bare_replay",
                 "shell_bare_constant",
                 "pipeline_peak_rss")
 
@@ -339,6 +348,9 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
     # Warm-up run: imports, caches, and the recorded signals the replays use.
     say("warm-up pipeline run (records y, u, u_a)")
     rec = runner.run(scen)
+    scen_fdir = scen.replace(fdir=True)
+    say("warm-up pipeline run with FDIR (records its own u_a)")
+    rec_fdir = runner.run(scen_fdir)
     tf = runner.target_filter(scen.noise, scen.control_period_s)   # None for ideal sensors
     probe = MujocoPlant(scen.control_period_s)
     probe.reset(scen.start)
@@ -346,6 +358,7 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
     physics_steps = n * nstep
     qpos0 = probe.data.qpos.copy()
     ctrl = _ctrl_rows(probe, rec.u_a)
+    ctrl_fdir = _ctrl_rows(probe, rec_fdir.u_a)     # FDIR changes the commands: its own replay
     lo, hi = probe.ctrl_range
     params = calibration.default_params()
     model_path = str(default_model_path())
@@ -386,6 +399,17 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
     def m_pipeline():
         t0 = _clock()
         runner.run(scen)
+        return _since(t0), {}
+
+    def m_pipeline_fdir():
+        t0 = _clock()
+        runner.run(scen_fdir)
+        return _since(t0), {}
+
+    def m_bare_replay_fdir():
+        p = fresh_plant()
+        t0 = _clock()
+        _replay_physics(p.model, p.data, ctrl_fdir, nstep)
         return _since(t0), {}
 
     def m_pipeline_no_fdi():
@@ -472,6 +496,7 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
     funcs = {"bare_physics_constant": m_bare_constant, "bare_physics_replay": m_bare_replay,
              "pipeline": m_pipeline, "pipeline_no_fdi": m_pipeline_no_fdi, "fdi_alone": m_fdi_alone,
              "fdi_ticks": m_fdi_ticks, "onboard_ticks": m_onboard_ticks,
+             "pipeline_fdir": m_pipeline_fdir, "bare_physics_replay_fdir": m_bare_replay_fdir,
              "shell_pipeline": m_shell_pipeline, "shell_bare_replay": m_shell_bare_replay,
              "shell_bare_constant": m_shell_bare_constant, "pipeline_peak_rss": m_peak_rss}
     order = list(MEASUREMENTS)
@@ -506,7 +531,8 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         e["sim_s_per_wall_s"] = duration / e["median"]
         if name.startswith("bare_physics"):
             e["steps_per_s"] = physics_steps / e["median"]
-        if name in ("pipeline", "pipeline_no_fdi", "fdi_alone", "fdi_ticks", "onboard_ticks"):
+        if name in ("pipeline", "pipeline_no_fdi", "fdi_alone", "fdi_ticks", "onboard_ticks",
+                    "pipeline_fdir"):
             e["us_per_tick"] = 1e6 * e["median"] / n
         meas[name] = e
     peaks, bases = extra["pipeline_peak_rss"]["peak_mb"], extra["pipeline_peak_rss"]["import_mb"]
@@ -528,6 +554,8 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
         "pipeline_over_bare_replay": ratio("pipeline", "bare_physics_replay", TARGET_PIPELINE_RATIO),
         "pipeline_over_bare_constant": ratio("pipeline", "bare_physics_constant", TARGET_PIPELINE_RATIO),
         "pipeline_no_fdi_over_bare_replay": ratio("pipeline_no_fdi", "bare_physics_replay"),
+        "pipeline_fdir_over_bare_replay": ratio("pipeline_fdir", "bare_physics_replay_fdir",
+                                                TARGET_FDIR_RATIO),
         "shell_pipeline_over_shell_bare": ratio("shell_pipeline", "shell_bare_replay", TARGET_PIPELINE_RATIO),
         "shell_pipeline_over_shell_bare_constant": ratio("shell_pipeline", "shell_bare_constant",
                                                          TARGET_PIPELINE_RATIO),
@@ -650,6 +678,8 @@ _ROWS = (
     ("fdi_alone", "onboard FDI alone (replayed y, u; + evaluation)"),
     ("fdi_ticks", "onboard FDI tick by tick (OnboardFDI.step)"),
     ("onboard_ticks", "onboard diagnosis tick by tick (OnboardDiagnosis.step)"),
+    ("pipeline_fdir", "pipeline with in-loop FDIR (runner.run, --fdir)"),
+    ("bare_physics_replay_fdir", "bare physics, replayed u_a of the FDIR run"),
     ("shell_pipeline", "shell: mujoco-rover run --no-plots"),
     ("shell_bare_replay", "shell: python -c bare physics, replay"),
     ("shell_bare_constant", "shell: python -c bare physics, constant"),
@@ -659,6 +689,7 @@ _RATIO_ROWS = (
     ("pipeline_over_bare_replay", "pipeline / bare physics (replayed u_a)"),
     ("pipeline_over_bare_constant", "pipeline / bare physics (constant V)"),
     ("pipeline_no_fdi_over_bare_replay", "pipeline without FDI / bare (replayed)"),
+    ("pipeline_fdir_over_bare_replay", "pipeline with FDIR / bare (its own replay)"),
     ("fdi_share_of_pipeline", "FDI share of the pipeline"),
     ("shell_pipeline_over_shell_bare", "pipeline (shell) / bare (shell, replay)"),
     ("shell_pipeline_over_shell_bare_constant", "pipeline (shell) / bare (shell, constant)"),

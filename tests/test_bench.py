@@ -60,7 +60,8 @@ def test_measurements_finite_with_every_repeat(result):
             assert e["unit"] == "MB" and name == "pipeline_peak_rss"
     for name in ("bare_physics_constant", "bare_physics_replay"):
         assert ms[name]["steps_per_s"] == pytest.approx(2000 / ms[name]["median"])
-    for name in ("pipeline", "pipeline_no_fdi", "fdi_alone", "fdi_ticks", "onboard_ticks"):
+    for name in ("pipeline", "pipeline_no_fdi", "fdi_alone", "fdi_ticks", "onboard_ticks",
+                 "pipeline_fdir"):
         assert ms[name]["us_per_tick"] == pytest.approx(1e6 * ms[name]["median"] / 200)
     rss = ms["pipeline_peak_rss"]
     assert 0 < rss["import_rss_mb"]["median"] <= rss["median"]
@@ -74,6 +75,7 @@ def test_ratios_are_ratios_of_the_medians(result):
         "pipeline_over_bare_replay": ("pipeline", "bare_physics_replay"),
         "pipeline_over_bare_constant": ("pipeline", "bare_physics_constant"),
         "pipeline_no_fdi_over_bare_replay": ("pipeline_no_fdi", "bare_physics_replay"),
+        "pipeline_fdir_over_bare_replay": ("pipeline_fdir", "bare_physics_replay_fdir"),
         "shell_pipeline_over_shell_bare": ("shell_pipeline", "shell_bare_replay"),
         "shell_pipeline_over_shell_bare_constant": ("shell_pipeline", "shell_bare_constant"),
     }
@@ -86,6 +88,8 @@ def test_ratios_are_ratios_of_the_medians(result):
         t = r["target"]
         if key == "pipeline_no_fdi_over_bare_replay":
             assert t is None
+        elif key == "pipeline_fdir_over_bare_replay":
+            assert t == {"comparison": "<=", "value": 1.6, "met": r["value"] <= 1.6}
         else:
             assert t == {"comparison": "<=", "value": 1.5, "met": r["value"] <= 1.5}
     fdi = rs["fdi_alone_sim_s_per_wall_s"]
