@@ -85,6 +85,24 @@ def cross_track(xy: np.ndarray, waypoints: np.ndarray, start: Sequence[float],
     return np.where(degenerate, point, cross / np.where(degenerate, 1.0, length))
 
 
+def nearest_leg_distance(xy: np.ndarray, waypoints: np.ndarray,
+                         start: Sequence[float]) -> np.ndarray:
+    """Per tick, the distance of ``xy`` (N, 2; m) from the nearest point of any leg of the
+    route (the segments ``start -> waypoint 1 -> ...``): how far off the route the rover is,
+    whichever leg it meant to follow. :func:`cross_track` (the active leg) is the mission
+    block's measure; this one reads no guidance state, for studies that compare runs whose
+    guidance switched legs at different times."""
+    pts = np.vstack([np.asarray(start, dtype=float)[:2],
+                     np.asarray(waypoints, dtype=float).reshape(-1, 2)])
+    p = np.asarray(xy, dtype=float).reshape(-1, 2)
+    best = np.full(len(p), np.inf)
+    for a, b in zip(pts[:-1], pts[1:]):
+        d = b - a
+        s = np.clip(((p - a) @ d) / (d @ d), 0.0, 1.0)
+        best = np.minimum(best, np.hypot(*(p - a - s[:, None] * d).T))
+    return best
+
+
 def mission_ticks(active: np.ndarray, n_waypoints: int) -> int:
     """The number of ticks before the last waypoint was reached (all ticks if never)."""
     done = np.flatnonzero(np.asarray(active) >= n_waypoints)

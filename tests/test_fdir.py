@@ -28,14 +28,8 @@ def _run(fault, on, seed=3, duration=40.0):
 
 
 def _cross_track(result) -> np.ndarray:
-    pts = np.vstack([np.asarray(result.scenario.start[:2]), result.waypoints])
-    p = result.x[:, 3:5]
-    best = np.full(len(p), np.inf)
-    for a, b in zip(pts[:-1], pts[1:]):
-        d = b - a
-        s = np.clip(((p - a) @ d) / (d @ d), 0.0, 1.0)
-        best = np.minimum(best, np.hypot(*(p - a - s[:, None] * d).T))
-    return best
+    from mujoco_rover.mission import nearest_leg_distance
+    return nearest_leg_distance(result.x[:, 3:5], result.waypoints, result.scenario.start)
 
 
 def _rms_after(result, t0):

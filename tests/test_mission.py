@@ -43,6 +43,21 @@ def test_cross_track_follows_the_active_leg_and_keeps_the_last_one():
     assert mission.cross_track([[3.0, 4.0]], [[0.0, 0.0]], (0.0, 0.0), [0])[0] == pytest.approx(5.0)
 
 
+def test_nearest_leg_distance_takes_the_closest_segment_whichever_is_active():
+    """An L-shaped route (0,0) -> (10,0) -> (10,10): a point is as far off the route as the
+    nearest point of either leg, clipped at the legs' ends (Euclidean geometry, exact)."""
+    wp, start = np.array([[10.0, 0.0], [10.0, 10.0]]), (0.0, 0.0, 0.0)
+    xy = np.array([[5.0, 2.0],     # above leg 1: 2 m
+                   [12.0, 5.0],    # right of leg 2: 2 m
+                   [9.0, 1.0],     # inside the corner: 1 m from both
+                   [-3.0, 4.0],    # before the start: 5 m from (0, 0)
+                   [10.0, 13.0]])  # past the end: 3 m from (10, 10)
+    np.testing.assert_allclose(mission.nearest_leg_distance(xy, wp, start),
+                               [2.0, 2.0, 1.0, 5.0, 3.0], atol=1e-12)
+    # the active-leg measure differs where the rover is nearer another leg than its own
+    assert mission.cross_track(xy[:1], wp, start, np.array([1]))[0] == pytest.approx(5.0)
+
+
 def test_cross_track_is_the_error_guidance_steers():
     """On a real run the per-tick error is |guidance's cross| recomputed from its own leg
     bookkeeping (ideal sensors: the measured pose is the true one)."""

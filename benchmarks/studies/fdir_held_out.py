@@ -30,14 +30,8 @@ FAULTS = ("input.left=-1@10", "sensor.x=0.5@10", "sensor.psi=0.1@10",
 
 def cross_track(result) -> np.ndarray:
     """Distance of the true position to the nearest leg of the route, m, per tick."""
-    pts = np.vstack([np.asarray(result.scenario.start[:2]), result.waypoints])
-    p = result.x[:, 3:5]
-    best = np.full(len(p), np.inf)
-    for a, b in zip(pts[:-1], pts[1:]):
-        d = b - a
-        s = np.clip(((p - a) @ d) / (d @ d), 0.0, 1.0)
-        best = np.minimum(best, np.hypot(*(p - a - s[:, None] * d).T))
-    return best
+    from mujoco_rover.mission import nearest_leg_distance
+    return nearest_leg_distance(result.x[:, 3:5], result.waypoints, result.scenario.start)
 
 
 def scenario(seed: int, fault: str | None, fdir: bool):
