@@ -20,6 +20,8 @@ CHART_COLUMNS = ("r_u.left", "r_u.right", "r_y.x", "r_y.y", "r_y.psi")
 #: Drawn on the chart when present (older run folders may lack them).
 CHART_OPTIONAL_COLUMNS = ("r_y.u", "r_y.v", "r_y.r")
 OPTIONAL_COLUMNS = ("x.u", "x.r", "ref.waypoint")
+#: The FDIR mode in force per tick (analytic_model.fdir.MODE_CODES); only FDIR runs have it.
+FDIR_COLUMN = "fdir.mode"
 
 
 @dataclass
@@ -49,6 +51,8 @@ class _Run:
     #: residual, the statistic against its threshold); None for a folder without the detector's
     #: columns or a diagnosis.json of today's form
     stages: list | None = None
+    #: diagnosis.json ``responses`` of an FDIR run (the records, in time order); empty without
+    responses: list[dict] = field(default_factory=list)
 
     @property
     def duration_s(self) -> float:
@@ -108,7 +112,7 @@ def read_run(run_dir: Path) -> _Run:
     try:    # the one reader of a run folder: missing files, columns, rows, one line each
         folder = read_folder(Path(run_dir), columns=REQUIRED_COLUMNS,
                              optional=GHOST_COLUMNS + CHART_COLUMNS + CHART_OPTIONAL_COLUMNS
-                             + OPTIONAL_COLUMNS)
+                             + OPTIONAL_COLUMNS + (FDIR_COLUMN,))
     except RunFolderError as e:
         raise VideoError(str(e)) from None
     run_dir, summary, cols = folder.path, folder.summary, folder.columns
@@ -142,7 +146,28 @@ def read_run(run_dir: Path) -> _Run:
     return _Run(name=name, dt=dt, n=n, cols=cols, waypoints=waypoints, acceptance_m=acc,
                 faults=faults, **_diagnosis(folder.diagnosis, summary), conditions=cond,
                 region=region, rover=str(scen.get("rover", "jackal")),
-                stages=_stages(run_dir, folder.diagnosis))
+                stages=_stages(run_dir, folder.diagnosis),
+                responses=_responses(folder.diagnosis, cols))
+
+
+def _responses(diagnosis: dict | None, cols: dict) -> list[dict]:
+    """diagnosis.json ``responses`` (records with a numeric ``t_s`` and a ``response`` name),
+    sorted by time; raises :class:`VideoError` where an FDIR run's ``fdir.mode`` column holds
+    a code :data:`analytic_model.fdir.MODE_CODES` does not know (the banner could not name
+    it)."""
+    if FDIR_COLUMN in cols:
+        from analytic_model.fdir import MODE_CODES
+        codes = cols[FDIR_COLUMN]
+        bad = ~np.isin(codes, list(MODE_CODES.values()))
+        if bad.any():
+            raise VideoError(f"timeseries.csv: column {FDIR_COLUMN} holds "
+                             f"{codes[bad][0]:g}, not a mode code {sorted(MODE_CODES.values())}")
+    recs = (diagnosis or {}).get("responses")
+    if not isinstance(recs, list):
+        return []
+    out = [r for r in recs if isinstance(r, dict) and isinstance(r.get("response"), str)
+           and math.isfinite(_num(r.get("t_s"), math.nan))]
+    return sorted(out, key=lambda r: float(r["t_s"]))
 
 
 def _stages(run_dir: Path, diagnosis: dict | None) -> list | None:
@@ -209,3 +234,55 @@ def _fault_active(f, t: float) -> bool:
         return spec.active(t)
     return t >= _num(f.get("onset_s") if isinstance(f, dict) else None, math.inf)
 
+
+
+#: The unit of a compensation's or correction's estimate, by the finding's location (an input
+#: offset in volts; a sensor's in that channel's unit, analytic_model.fdir.CHANNELS).
+_UNITS = {"input": "V", "sensor.x": "m", "sensor.y": "m", "sensor.psi": "rad",
+          "sensor.u": "m/s", "sensor.v": "m/s", "sensor.r": "rad/s"}
+#: The banner's words per mode (analytic_model.fdir.MODE_CODES' names).
+_BANNER = {"nominal": "NOMINAL", "compensate": "COMPENSATING", "correct": "CORRECTING",
+           "exclude": "DEAD RECKONING", "reallocate": "REALLOCATING", "hold": "SAFE STOP"}
+
+
+def mode_banner(run: _Run, k: int, t: float) -> str | None:
+    """The FDIR mode banner of the frame at tick ``k`` (time ``t``, s), or None for a run
+    without FDIR (no ``fdir.mode`` column).
+
+    The mode is the run's own record of it, ``fdir.mode`` at tick ``k`` (the highest active
+    response); the detail is that of the latest ``responses`` record of that mode at or before
+    ``t``: ``COMPENSATING input.left -1.05 V``, ``CORRECTING sensor.x +0.50 m``,
+    ``DEAD RECKONING x`` (the excluded channel), ``REALLOCATING motor.fl``, ``SAFE STOP``;
+    ``NOMINAL`` before any response and after a restore."""
+    col = run.cols.get(FDIR_COLUMN)
+    if col is None:
+        return None
+    from analytic_model.fdir import MODE_CODES
+    code = int(col[min(max(int(k), 0), run.n - 1)])
+    name = next(m for m, c in MODE_CODES.items() if c == code)
+    word = _BANNER.get(name, name.upper())
+    if name in ("nominal", "hold"):
+        return word
+    # A record's t_s is rounded to 1e-6 s and the column's tick time to the CSV's digits: half
+    # a tick's grace keeps the record of the tick that switched the mode.
+    rec = None
+    for r in run.responses:
+        if float(r["t_s"]) > t + 0.5 * run.dt:
+            break
+        if r["response"] == name:
+            rec = r
+    if rec is None:
+        return word
+    f = rec.get("finding") if isinstance(rec.get("finding"), dict) else {}
+    loc = str(f.get("location", "?"))
+    if name == "exclude":
+        return f"{word} {loc.split('.', 1)[1] if loc.startswith('sensor.') else loc}"
+    if name == "reallocate":
+        return f"{word} {loc}"
+    est = _num(rec.get("estimate"), math.nan)
+    if not math.isfinite(est):
+        est = _num(f.get("magnitude"), math.nan)
+    if not math.isfinite(est):
+        return f"{word} {loc}"
+    unit = _UNITS.get(loc, _UNITS.get(loc.split(".", 1)[0], ""))
+    return f"{word} {loc} {est:+.2f} {unit}".rstrip()

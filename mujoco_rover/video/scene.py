@@ -11,7 +11,7 @@ import numpy as np
 
 from .errors import VideoError
 from .gl import _close_gl, _open_gl
-from .reader import _fault_active, _fault_label, _num, _Run
+from .reader import _fault_active, _fault_label, _num, _Run, mode_banner
 
 # Colours (RGBA, 0..1) of the 3D decorations.
 GHOST_RGBA = (0.0, 0.9, 1.0, 0.35)
@@ -373,6 +373,10 @@ class _View3D:
 
         mj.mjr_render(self.rect, self.scene, self.mjr)
         left, right = ["time"], [f"{t:7.2f} s"]
+        banner = mode_banner(self.run, k, t)      # None for a run without FDIR: no line
+        if banner is not None:
+            left.append("FDIR")
+            right.append(banner)
         for i, f in enumerate(self.run.faults):      # one line per fault, with its state
             left.append("fault" if i == 0 else "")
             right.append(_fault_label(f) + (" (active)" if _fault_active(f, t) else ""))
