@@ -1,0 +1,186 @@
+"""The video's FDIR mode banner (issue 31): at each frame the mode in force, from the run
+folder's ``fdir.mode`` column and the details of diagnosis.json ``responses``; a run without
+FDIR shows none and renders exactly as without the banner code.
+
+The FDIR runs are made here by ``mujoco-rover run --fdir`` (20 s, a dropout and an open motor,
+both answered within a second); the slower responses (an offset is decided about 20 s after
+its onset, docs/fdir.md) and the hold are checked on hand-made run folders.
+"""
+
+from __future__ import annotations
+
+from mujoco_rover import video
+
+video.ensure_gl_backend()  # before anything imports mujoco
+
+import json  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from analytic_model.fdir import MODE_CODES  # noqa: E402
+from mujoco_rover.cli import main  # noqa: E402
+from mujoco_rover.video import reader, scene  # noqa: E402
+
+SIZE = (640, 360)        # the size docs/figures.md promises the banner is readable at
+W3 = 2 * int(round(0.5 * video.VIEW_SHARE * SIZE[0]))
+
+
+def _fdir_run(d: Path, fault: str, fdir: bool = True) -> Path:
+    args = ["run", "paper-nominal", "--duration", "20", "--fault", fault, "--no-plots",
+            "--quiet", "--out", str(d)]
+    assert main(args + (["--fdir"] if fdir else [])) == 0
+    return d
+
+
+@pytest.fixture(scope="module")
+def dropout_dir(tmp_path_factory):
+    return _fdir_run(tmp_path_factory.mktemp("drop") / "r", "sensor.x:dropout@6,until=12")
+
+
+def _at(run, t: float) -> str | None:
+    """The banner of the frame that shows time ``t`` (the writer's tick of that time)."""
+    k = int(np.floor(t / run.dt + 1e-9))
+    return reader.mode_banner(run, k, t)
+
+
+def _responses(d: Path) -> list[dict]:
+    return json.loads((d / "diagnosis.json").read_text())["responses"]
+
+
+def test_dropout_banner_is_nominal_then_dead_reckoning_then_nominal(dropout_dir):
+    run = video.read_run(dropout_dir)
+    recs = _responses(dropout_dir)
+    assert [r["response"] for r in recs] == ["exclude", "restore"], recs
+    t_ex, t_back = recs[0]["t_s"], recs[1]["t_s"]
+    assert 6.0 < t_ex < t_back
+    assert _at(run, 1.0) == "NOMINAL"
+    assert _at(run, t_ex - 2 * run.dt) == "NOMINAL"         # before the response
+    assert _at(run, t_ex + run.dt) == "DEAD RECKONING x"
+    assert _at(run, 0.5 * (t_ex + t_back)) == "DEAD RECKONING x"
+    assert _at(run, t_back + 2 * run.dt) == "NOMINAL"        # restored
+    assert _at(run, 19.9) == "NOMINAL"
+
+
+def test_open_motor_banner_is_reallocating_that_motor(tmp_path):
+    d = _fdir_run(tmp_path / "r", "motor.fl:open@6")
+    run = video.read_run(d)
+    (rec,) = _responses(d)
+    assert rec["response"] == "reallocate"
+    assert _at(run, rec["t_s"] - 2 * run.dt) == "NOMINAL"
+    assert _at(run, rec["t_s"] + run.dt) == "REALLOCATING motor.fl"
+    assert _at(run, 19.9) == "REALLOCATING motor.fl"
+
+
+def _hand_run(d: Path, modes: list[tuple[float, str]], responses: list[dict]) -> Path:
+    """A 10 s straight-line run folder by hand with an ``fdir.mode`` column that switches to
+    each ``(time, mode)`` of ``modes`` and the given diagnosis.json ``responses``."""
+    d.mkdir(parents=True, exist_ok=True)
+    ticks, dt = 1000, 0.01
+    cols = ["t"] + [f"{p}.{c}" for p in ("x", "y") for c in ("u", "v", "r", "x", "y", "psi")]
+    t = np.arange(ticks) * dt
+    table = np.zeros((ticks, len(cols) + 1))
+    table[:, 0] = t
+    for i, c in enumerate(cols):
+        if c.endswith(".x"):
+            table[:, i] = 0.5 * t
+    for t0, m in modes:
+        table[t >= t0 - 1e-9, -1] = MODE_CODES.get(m, -1 if m == "bad" else 0)
+    with open(d / "timeseries.csv", "w") as fh:
+        fh.write(",".join(cols + ["fdir.mode"]) + "\n")
+        np.savetxt(fh, table, fmt="%.10g", delimiter=",")
+    (d / "summary.json").write_text(json.dumps({
+        "ticks": ticks, "control_period_s": dt,
+        "scenario": {"name": "hand", "waypoints": [[6.0, 0.0]], "faults": []}}))
+    (d / "diagnosis.json").write_text(json.dumps({"responses": responses}))
+    return d
+
+
+def _rec(t, name, loc, estimate=None, magnitude=None):
+    return {"t_s": t, "response": name, "estimate": estimate,
+            "finding": {"location": loc, "kind": "offset", "onset_s": 1.0,
+                        "magnitude": magnitude, "decided_s": t}}
+
+
+def test_banner_texts_of_every_mode(tmp_path):
+    recs = [_rec(2.0, "compensate", "input.left", estimate=-1.046),
+            _rec(4.0, "correct", "sensor.x", estimate=0.4995),
+            _rec(6.0, "correct", "sensor.psi", estimate=-0.1),
+            _rec(8.0, "hold", None)]
+    recs[-1]["finding"] = None       # a hold FDIR decided itself
+    run = video.read_run(_hand_run(tmp_path / "h", [(2.0, "compensate"), (4.0, "correct"),
+                                                    (8.0, "hold")], recs))
+    assert _at(run, 1.99) == "NOMINAL"
+    assert _at(run, 2.0) == "COMPENSATING input.left -1.05 V"
+    # the highest mode in force is shown (correct over compensate), the latest of its records
+    assert _at(run, 5.0) == "CORRECTING sensor.x +0.50 m"
+    assert _at(run, 7.0) == "CORRECTING sensor.psi -0.10 rad"
+    assert _at(run, 9.0) == "SAFE STOP"
+
+
+def test_banner_falls_back_to_the_findings_magnitude_and_reads_no_future_record(tmp_path):
+    recs = [_rec(2.0, "compensate", "input.right", magnitude=0.8),
+            _rec(5.0, "compensate", "input.left", estimate=-0.5)]
+    run = video.read_run(_hand_run(tmp_path / "h", [(2.0, "compensate")], recs))
+    assert _at(run, 3.0) == "COMPENSATING input.right +0.80 V"
+    assert _at(run, 4.9) == "COMPENSATING input.right +0.80 V"   # the 5 s record not yet
+    assert _at(run, 5.0) == "COMPENSATING input.left -0.50 V"
+
+
+def test_a_mode_code_no_mode_has_is_one_line(tmp_path):
+    d = _hand_run(tmp_path / "h", [(2.0, "bad")], [])
+    with pytest.raises(video.VideoError) as e:
+        video.read_run(d)
+    msg = str(e.value)
+    assert "fdir.mode" in msg and "-1" in msg and "\n" not in msg
+
+
+def test_run_without_fdir_has_no_banner(tmp_path):
+    run = video.read_run(_fdir_run(tmp_path / "r", "motor.fl:open@6", fdir=False))
+    assert "fdir.mode" not in run.cols
+    assert all(_at(run, t) is None for t in (1.0, 10.0, 19.9))
+
+
+def _frames(run, ticks, monkeypatch=None, disable=False) -> list[bytes]:
+    if disable:
+        monkeypatch.setattr(scene, "mode_banner", lambda *a: None)
+    view = video._View3D(run, W3, SIZE[1], ghost=run.has(video.GHOST_COLUMNS))
+    try:
+        return [view.render(int(k), k * run.dt).tobytes() for k in ticks]
+    finally:
+        view.close()
+        if disable:
+            monkeypatch.undo()
+
+
+@pytest.mark.slow
+def test_non_fdir_frames_are_unchanged_and_fdir_frames_carry_the_banner(
+        tmp_path, dropout_dir, monkeypatch):
+    plain = video.read_run(_fdir_run(tmp_path / "plain", "sensor.x:dropout@6,until=12",
+                                     fdir=False))
+    ticks = (100, 900, 1500)      # 1 s; during the dropout; after it
+    # a run without FDIR: the same bytes with the banner code as without it
+    assert _frames(plain, ticks) == _frames(plain, ticks, monkeypatch, disable=True)
+    # an FDIR run: every frame differs there (NOMINAL and DEAD RECKONING are drawn), so the
+    # comparison above would see a banner
+    fd = video.read_run(dropout_dir)
+    with_b, without = _frames(fd, ticks), _frames(fd, ticks, monkeypatch, disable=True)
+    assert all(a != b for a, b in zip(with_b, without))
+
+
+@pytest.mark.slow
+def test_banner_fits_the_3d_view_at_640x360(dropout_dir):
+    run = video.read_run(dropout_dir)
+    view = video._View3D(run, W3, SIZE[1], ghost=True)
+    try:
+        view.render(900, 9.0)
+        # the longest banner the modes give, on the overlay with the time and a fault line
+        for text in ("COMPENSATING input.right -1.05 V", "CORRECTING sensor.psi -0.10 rad",
+                     "DEAD RECKONING psi"):
+            x0, _, x1, _ = view._text_box(["time", "FDIR", "fault"],
+                                          ["  9.00 s", text, "sensor.x:dropout@6"], top=True)
+            assert x1 - x0 < W3, (text, x1, W3)
+        assert view.mjr.charHeight >= 9       # docs/figures.md: never under 9 px
+    finally:
+        view.close()
