@@ -181,6 +181,6 @@ def test_banner_fits_the_3d_view_at_640x360(dropout_dir):
             x0, _, x1, _ = view._text_box(["time", "FDIR", "fault"],
                                           ["  9.00 s", text, "sensor.x:dropout@6"], top=True)
             assert x1 - x0 < W3, (text, x1, W3)
-        assert view.mjr.charHeight >= 9       # docs/figures.md: never under 9 px
+        assert view.mjr.charHeight >= 9       # no smaller than the chart's 9 px floor (figures.md)
     finally:
         view.close()

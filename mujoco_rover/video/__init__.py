@@ -15,7 +15,8 @@ follows the rover:
   the rover;
 - the pose the sensors report, ``y.x, y.y, y.psi``, as a red sphere on a post with a heading
   arrow (a sensor fault on x shows as a marker 1 m away from the rover);
-- as text: the simulation time, the fault (and whether it is active yet), the model's distance
+- as text: the simulation time, for an FDIR run (an ``fdir.mode`` column) the mode banner
+  (:func:`.reader.mode_banner`: ``NOMINAL``, ``DEAD RECKONING x`` ...), the fault (and whether it is active yet), the model's distance
   from the rover (the ghost leaves the view beyond 5 m), and once raised the FDI alarm and the
   isolated fault of ``diagnosis.json``;
 - once the ghost is out of the view, a cyan arrowhead at the frame's edge pointing at it, with
