@@ -184,3 +184,19 @@ def test_banner_fits_the_3d_view_at_640x360(dropout_dir):
         assert view.mjr.charHeight >= 9       # no smaller than the chart's 9 px floor (figures.md)
     finally:
         view.close()
+
+
+def test_the_overlay_names_a_finding_once_decided_and_a_dropout_by_its_kind():
+    """The 3D view's "isolated" lines show what the rover knew at the frame's time: a finding
+    from its decided_s (not from the alarm before it), sized, or by its kind where it has no
+    size (a dropout's magnitude is null)."""
+    from mujoco_rover.video.scene import finding_lines
+    offset = {"location": "input.left", "kind": "offset", "magnitude": -1.05, "onset_s": 30.0,
+              "detected_s": 30.5, "decided_s": 50.0}
+    drop = {"location": "sensor.x", "kind": "dropout", "magnitude": None, "onset_s": 6.0,
+            "detected_s": 6.2, "decided_s": 6.2}
+    assert finding_lines([offset], 30.5, 40.0) == []          # alarmed, not yet decided
+    assert finding_lines([offset], 30.5, 50.0) == ["input.left -1.05 from 30.00 s"]
+    assert finding_lines([drop], 6.2, 6.2) == ["sensor.x dropout from 6.00 s"]
+    old = {k: v for k, v in offset.items() if k != "decided_s"}   # an older diagnosis.json
+    assert finding_lines([old], 30.5, 30.5) == ["input.left -1.05 from 30.00 s"]

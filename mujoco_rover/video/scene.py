@@ -120,6 +120,20 @@ def _decimate(xy: np.ndarray, max_points: int = 1500, step_m: float = 0.2) -> np
 # ----------------------------------------------------------------------------------------------
 # 3D view
 
+def finding_lines(findings, alarm_s: float, t: float) -> list[str]:
+    """The overlay's "isolated" lines at time ``t``: each finding from when its verdict was
+    decided (``decided_s``, the last tick it read; ``detected_s`` for an older diagnosis), not
+    from the alarm, so the frame at ``t`` shows what the rover knew at ``t``; its size, or its
+    kind where it has none (a dropout)."""
+    out = []
+    for f in findings:
+        if t >= _num(f.get("decided_s", f.get("detected_s")), alarm_s):
+            mag = _num(f.get("magnitude"), math.nan)
+            onset = _num(f.get("onset_s"), math.nan)
+            what = f"{mag:+.2f}" if math.isfinite(mag) else str(f.get("kind") or "")
+            out.append(f"{f.get('location', '?')} {what} from {onset:.2f} s")
+    return out
+
 
 class _View3D:
     """The MuJoCo scene of one frame: the rover, decorations, camera, text overlay."""
@@ -386,12 +400,9 @@ class _View3D:
         if self.run.alarm_s is not None and t >= self.run.alarm_s:
             left.append("FDI")
             right.append(f"ALARM at {self.run.alarm_s:.2f} s")
-            for f in self.run.findings:
-                if t >= _num(f.get("detected_s"), self.run.alarm_s):
-                    mag = _num(f.get("magnitude"), math.nan)
-                    onset = _num(f.get("onset_s"), math.nan)
-                    left.append("isolated")
-                    right.append(f"{f.get('location', '?')} {mag:+.2f} from {onset:.2f} s")
+            for line in finding_lines(self.run.findings, self.run.alarm_s, t):
+                left.append("isolated")
+                right.append(line)
         mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_TOPLEFT, self.rect,
                        "\n".join(left), "\n".join(right), self.mjr)
         mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL, mj.mjtGridPos.mjGRID_BOTTOMLEFT, self.rect,
