@@ -27,15 +27,11 @@ import argparse
 import statistics
 from pathlib import Path
 
-SEED, ONSET_S, DURATION_S = 403, 30.0, 60.0
-SPECS = (["input.left=-1@30", "input.right:gain=0.7@30", "input.left:stuck@30"]
-         + [f"sensor.{c}{k}@30" for c, k in
-            (("u", "=0.2"), ("u", ":gain=0.8"), ("u", ":noise=0.1"), ("v", "=-0.2"),
-             ("r", "=0.1"), ("r", ":stuck"), ("x", "=1"), ("y", ":gain=0.8"), ("psi", "=-0.2"),
-             ("psi", ":stuck"))]
-         + [f"sensor.{c}:dropout@30" for c in ("u", "v", "r", "x", "y", "psi")]
-         + ["motor.fl:open@30", "motor.rr:gain=0.5@30", "motor.fr:resistance=2@30",
-            "wheel.rl:radius=0.9@30"])
+import sys
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+# the fault matrix, seed and timing the cut contract is measured on (benchmarks/tools/decided_cut.py)
+from decided_cut import DURATION_S, SEED, SPECS  # noqa: E402
 
 
 def main(argv=None) -> int:
