@@ -16,9 +16,9 @@ from typing import Iterator
 import numpy as np
 
 from .folders import FolderError as OutputError   # the output folder cannot be used (one line)
-from .onboard_inputs import (DETECTOR_EXTRA, _settings, detector_columns,  # noqa: F401 (re-exported)
-                             detector_extra, detector_settings, held_residuals,
-                             onboard_diagnosis_for, run_thresholds)
+from .onboard_inputs import (DETECTOR_EXTRA, detector_columns,  # noqa: F401 (re-exported)
+                             detector_extra, detector_settings, onboard_diagnosis_for,
+                             run_thresholds)
 from .folders import current_umask, publish_folder  # noqa: F401  (current_umask: for callers)
 from . import mission
 from .runner import RunResult

@@ -414,8 +414,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                        wheel_speed=None if M is None else M[:, 4:],
                        conditions=getattr(plant, "conditions_info", None), y_current=YI,
                        onboard_stream=stream if onboard_stream else None, fdir=fdir)
-    if stream is not None:
-        stream.close()
+    if onboard_stream and stream is not None:   # kept: its verdict on the whole log (FDIR alone
+        stream.close()                           # needs none: the one-pass form below gives it)
     if onboard:
         from analytic_model import batch
         cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi),
