@@ -323,7 +323,9 @@ class RunFolder:
         return len(next(iter(self.columns.values()))) if self.columns else 0
 
 
-def _read_json(path: Path) -> dict:
+def read_json(path: Path) -> dict:
+    """A JSON object from ``path`` (:class:`RunFolderError`, one line, if it cannot be read or is
+    not an object)."""
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError, RecursionError) as e:
@@ -401,8 +403,8 @@ def read_run(folder: Path, columns: Iterable[str] | None = None, optional: Itera
         if not (folder / name).is_file():
             raise RunFolderError(f"{str(folder / name)!r} is missing (not a mujoco-rover run "
                                  "folder?)")
-    summary = _read_json(folder / SUMMARY) if (folder / SUMMARY).is_file() else None
-    diagnosis = _read_json(folder / DIAGNOSIS) if (folder / DIAGNOSIS).is_file() else None
+    summary = read_json(folder / SUMMARY) if (folder / SUMMARY).is_file() else None
+    diagnosis = read_json(folder / DIAGNOSIS) if (folder / DIAGNOSIS).is_file() else None
     cols: dict[str, np.ndarray] = {}
     if (folder / TIMESERIES).is_file():
         cols = read_timeseries(folder / TIMESERIES, columns, optional)

@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .folders import DIAGNOSIS, TIMESERIES, read_run
+from .folders import DIAGNOSIS, SUMMARY, TIMESERIES, read_run
+from .folders import read_json
 from .folders import FolderError as OutputError   # the output folder cannot be used (one line)
 from .sensors import AUX_CHANNELS, PRESETS
 
@@ -170,7 +171,7 @@ def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
     mujoco_rover.folders.RunFolderError
         (a ValueError) One line: a file is missing or unreadable, or lacks a residual column.
     """
-    from analytic_model.evaluation import HELD_KEY, RESIDUALS
+    from analytic_model.evaluation import HELD_KEY, RESIDUALS, VOLTAGE_LIMIT_KEY
     run = read_run(folder, columns=["t", *RESIDUALS], optional=DETECTOR_EXTRA,
                    require=(TIMESERIES, DIAGNOSIS))
     col, diag = run.columns, run.diagnosis
@@ -178,4 +179,16 @@ def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
     extra = {n: col[n] for n in DETECTOR_EXTRA if n in col}
     extra["noise"] = (diag.get("evaluation") or {}).get("noise", "none")
     extra[HELD_KEY] = held_residuals(extra["noise"], float(col["t"][1] - col["t"][0]))
+    limit = ((run.summary or {}).get("rover") or {}).get("voltage_limit_v")
+    if isinstance(limit, (int, float)) and not isinstance(limit, bool):
+        extra[VOLTAGE_LIMIT_KEY] = float(limit)     # the run's rover's, as the run was judged
     return {n: col[n] for n in RESIDUALS}, col["t"], extra, onsets
+
+
+def run_folder_rover(folder: Path) -> str:
+    """The rover a run folder was driven by (``summary.json`` ``rover.name``; ``jackal`` for a
+    folder without it, as runs were before there was a second rover)."""
+    path = Path(folder) / SUMMARY
+    summary = read_json(path) if path.is_file() else None
+    name = ((summary or {}).get("rover") or {}).get("name")
+    return name if isinstance(name, str) and name else "jackal"

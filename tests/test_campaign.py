@@ -113,6 +113,31 @@ def test_dry_run_prints_the_count_and_writes_nothing(tmp_path, capsys, monkeypat
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
+def test_dry_run_names_the_fault_kind(tmp_path, capsys):
+    # a valueless kind (stuck, open) would otherwise print as its location with magnitude "-",
+    # the same row as a fault-free one's size
+    path = tmp_path / "kinds.toml"
+    path.write_text('''scenarios = ["paper-nominal"]
+noise = ["none"]
+seeds = [1]
+duration_s = 30.0
+nominal_runs = 0
+[[faults]]
+location = "sensor.psi"
+kind = "stuck"
+onsets_s = [10.0]
+[[faults]]
+location = "input.left"
+magnitudes = [-1.0]
+onsets_s = [10.0]
+''', encoding="utf-8")
+    assert main(["campaign", str(path), "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[-1] == "kind"
+    assert lines[2].split()[-1] == "stuck" and lines[2].split()[4] == "sensor.psi"
+    assert lines[3].split()[-1] == "-"        # the location's default kind (an offset)
+
+
 def test_random_draws_are_a_pure_function_of_the_spec(tmp_path):
     text = '''scenarios = ["paper-nominal"]
 noise = ["default"]

@@ -73,6 +73,23 @@ def test_combined_is_the_run_commands_diagnosis(tmp_path):
     assert stored["diagnoses"] == sc["diagnoses"] and stored["roc"] == sc["roc"]
 
 
+def test_score_run_folder_judges_with_the_folders_rover(tmp_path):
+    # A kept 4WD3 run scored from its folder is judged as its campaign judged it: with the
+    # 4WD3's calibration (thresholds, envelope) and its 7 V voltage limit, read from
+    # summary.json, not the Jackal's (which the folder would otherwise be scored under).
+    out = tmp_path / "run4"
+    assert main(["run", "paper-input-fault", "--rover", "4wd3", "--duration", "40", "--noise",
+                 "default", "--seed", "5", "--no-plots", "--out", str(out)]) == 0
+    on_disk = json.loads((out / "diagnosis.json").read_text(encoding="utf-8"))
+    stored = score_run_folder(out)
+    assert stored["diagnoses"]["combined"] == {k: on_disk[k] for k in DETECTOR_KEYS}
+    from mujoco_rover.rovers import calibration_context
+    with calibration_context("4wd3"):
+        design, _ = calibration.detector_design("default")
+    assert stored["thresholds"] == {n: float(v) for n, v in design.items()}
+    assert stored["envelope"] == on_disk["envelope"]
+
+
 def test_score_run_folder_errors(tmp_path):
     with pytest.raises(ValueError, match="diagnosis.json' is missing"):
         score_run_folder(tmp_path)              # an empty folder: the first required file

@@ -165,6 +165,10 @@ def _print_runs(campaign, limit: int) -> None:
         rows.append((str(r.run), r.scenario, r.noise, str(r.seed), r.location or "-",
                      "-" if r.magnitude is None else f"{r.magnitude:g}",
                      "-" if r.onset_s is None else f"{r.onset_s:g}", f"{r.duration_s:g}"))
+    if any(dict(r.fault_options).get("kind") for r in campaign.runs):   # stuck, open, gain...
+        rows = [row + (("kind",) if i == 0 else
+                       (str(dict(campaign.runs[i - 1].fault_options).get("kind") or "-"),))
+                for i, row in enumerate(rows)]
     if any(r.conditions is not None for r in campaign.runs):   # the conditions axis: which set
         rows = [row + (("conditions",) if i == 0 else (campaign.runs[i - 1].conditions,))
                 for i, row in enumerate(rows)]

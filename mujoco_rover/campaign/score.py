@@ -43,7 +43,7 @@ from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
 from analytic_model.envelope import diagnosis_block, judged_inside
 
 from .. import mission, output
-from ..onboard_inputs import read_run_folder  # noqa: F401 (re-exported: the campaign reads a folder so)
+from ..onboard_inputs import read_run_folder, run_folder_rover  # noqa: F401 (read_run_folder re-exported: the campaign reads a folder so)
 from ..runner import RunResult
 
 #: Threshold scales of the ROC curves: 0.5, 0.6, ..., 3.0 (26 points).
@@ -163,7 +163,11 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
 def score_run_folder(folder: Path, detectors: Mapping[str, Detector] | None = None,
                      thresholds: Mapping[str, float] | None = None) -> dict:
     """:func:`score` of a stored run folder, without re-simulating (:func:`read_run_folder`):
-    how a user's detector is scored on a campaign kept with ``--keep-runs``."""
+    how a user's detector is scored on a campaign kept with ``--keep-runs``. The run is judged
+    as its campaign judged it: with its rover's calibration (thresholds, envelope) and voltage
+    limit, read from the folder's ``summary.json``."""
+    from ..rovers import calibration_context
     columns, t, extra, onsets = read_run_folder(folder)
-    return score_columns(columns, t, extra=extra, onsets=onsets, detectors=detectors,
-                         thresholds=thresholds)
+    with calibration_context(run_folder_rover(folder)):
+        return score_columns(columns, t, extra=extra, onsets=onsets, detectors=detectors,
+                             thresholds=thresholds)
