@@ -91,6 +91,189 @@ def rover_genisa(params: RoverParams, dt: float, options: GenisaOptions | None =
                   integrator=integrator, first_guess=guess, jacobian_floor=floor)
 
 
+def rover_rk4_step(f: Callable, x: Sequence[float], u: Sequence[float], dt: float,
+                   p: RoverParams) -> list[float]:
+    """:func:`analytic_model.integrate.rk4_step` of the rover model, written out: the same
+    floats (bit for bit, tested) in about half the time.
+
+    With ``f`` the rover model (:func:`analytic_model.dynamics.f`), the four stages of
+    ``rk4_step``'s six-state path with :func:`analytic_model.dynamics.body_acceleration` and
+    the kinematic rows inlined: the same operations in the same order (as
+    :func:`analytic_model.batch.parallel_velocities` does for the body rows), without the eight
+    function calls and tuples per step. Any other ``f`` goes to ``rk4_step``. The onboard FDI
+    integrates five to six steps a tick with it (the open-loop model, GENISA's guess, its two
+    finite differences and its corrections), which was most of its cost
+    (``python benchmarks/tools/onboard_stream.py``).
+    """
+    if f is not rover_f:
+        return rk4_step(f, x, u, dt, p)
+    if isinstance(x, np.ndarray):
+        x = x.tolist()
+    x0, x1, x2, x3, x4, x5 = x
+    v_l, v_r = u[0], u[1]
+    (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, f_u, f_v, f_r, ie_v,
+     ie_r, f_s, ir0, e2) = p.coefficients
+    ncap = -cap
+    tanh, cos, sin = math.tanh, math.cos, math.sin
+    h2 = 0.5 * dt
+    back, turn = kd * x0, kdh * x2
+    fl = kv * v_l - back + turn
+    fl = cap if fl > cap else (ncap if fl < ncap else fl)
+    fr = kv * v_r - back - turn
+    fr = cap if fr > cap else (ncap if fr < ncap else fr)
+    if f_s:
+        q, w = x2 * x2, x0 * ir0
+        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(x2 * ie_r)
+    else:
+        yr = f_r * tanh(x2 * ie_r)
+    a0 = im * (fl + fr) - d_u * x0 + x_u * x1 * x2 - f_u * tanh(x0 * ie_v)
+    a1 = -x0 * x2 - c_v * x1 - f_v * tanh(x1 * ie_v)
+    a2 = arm * (fr - fl) - d_r * x2 - yr
+    c, s = cos(x5), sin(x5)
+    a3, a4 = c * x0 - s * x1, s * x0 + c * x1
+    u2, v2, r2, p2 = x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x5 + h2 * x2
+    back, turn = kd * u2, kdh * r2
+    fl = kv * v_l - back + turn
+    fl = cap if fl > cap else (ncap if fl < ncap else fl)
+    fr = kv * v_r - back - turn
+    fr = cap if fr > cap else (ncap if fr < ncap else fr)
+    if f_s:
+        q, w = r2 * r2, u2 * ir0
+        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r2 * ie_r)
+    else:
+        yr = f_r * tanh(r2 * ie_r)
+    b0 = im * (fl + fr) - d_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
+    b1 = -u2 * r2 - c_v * v2 - f_v * tanh(v2 * ie_v)
+    b2 = arm * (fr - fl) - d_r * r2 - yr
+    c, s = cos(p2), sin(p2)
+    b3, b4 = c * u2 - s * v2, s * u2 + c * v2
+    u3, v3, r3, p3 = x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x5 + h2 * r2
+    back, turn = kd * u3, kdh * r3
+    fl = kv * v_l - back + turn
+    fl = cap if fl > cap else (ncap if fl < ncap else fl)
+    fr = kv * v_r - back - turn
+    fr = cap if fr > cap else (ncap if fr < ncap else fr)
+    if f_s:
+        q, w = r3 * r3, u3 * ir0
+        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r3 * ie_r)
+    else:
+        yr = f_r * tanh(r3 * ie_r)
+    c0 = im * (fl + fr) - d_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
+    c1 = -u3 * r3 - c_v * v3 - f_v * tanh(v3 * ie_v)
+    c2 = arm * (fr - fl) - d_r * r3 - yr
+    c, s = cos(p3), sin(p3)
+    c3, c4 = c * u3 - s * v3, s * u3 + c * v3
+    u4, v4, r4, p4 = x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x5 + dt * r3
+    back, turn = kd * u4, kdh * r4
+    fl = kv * v_l - back + turn
+    fl = cap if fl > cap else (ncap if fl < ncap else fl)
+    fr = kv * v_r - back - turn
+    fr = cap if fr > cap else (ncap if fr < ncap else fr)
+    if f_s:
+        q, w = r4 * r4, u4 * ir0
+        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r4 * ie_r)
+    else:
+        yr = f_r * tanh(r4 * ie_r)
+    d0 = im * (fl + fr) - d_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
+    d1 = -u4 * r4 - c_v * v4 - f_v * tanh(v4 * ie_v)
+    d2 = arm * (fr - fl) - d_r * r4 - yr
+    c, s = cos(p4), sin(p4)
+    d3, d4 = c * u4 - s * v4, s * u4 + c * v4
+    h6 = dt / 6.0
+    return [
+        x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0),
+        x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+        x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2),
+        x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+        x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4),
+        x5 + h6 * (x2 + 2.0 * (r2 + r3) + r4),
+    ]
+
+
+def rover_rk4_body(f: Callable, x: Sequence[float], u: Sequence[float], dt: float,
+                   p: RoverParams) -> list[float]:
+    """:func:`rover_rk4_step`'s body rows alone: the velocities after the step (the same floats),
+    the pose left at the start's. For a caller that reads only the velocities of the state it
+    integrates: GENISA's steps when the pose is dead-reckoned along the measured velocities
+    (a target filter, :meth:`analytic_model.residuals.DriftBoundedGenerator.step_from`); its
+    step-mean accelerations read rows 0 and 2 (:class:`analytic_model.genisa.MeanAcceleration`),
+    and the body accelerations do not depend on the pose (``g(eta) = 0``). Any other ``f`` goes
+    to ``rk4_step``."""
+    if f is not rover_f:
+        return rk4_step(f, x, u, dt, p)
+    if isinstance(x, np.ndarray):
+        x = x.tolist()
+    x0, x1, x2, x3, x4, x5 = x
+    v_l, v_r = u[0], u[1]
+    (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, f_u, f_v, f_r, ie_v,
+     ie_r, f_s, ir0, e2) = p.coefficients
+    ncap = -cap
+    tanh = math.tanh
+    h2 = 0.5 * dt
+    back, turn = kd * x0, kdh * x2
+    fl = kv * v_l - back + turn
+    fl = cap if fl > cap else (ncap if fl < ncap else fl)
+    fr = kv * v_r - back - turn
+    fr = cap if fr > cap else (ncap if fr < ncap else fr)
+    if f_s:
+        q, w = x2 * x2, x0 * ir0
+        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(x2 * ie_r)
+    else:
+        yr = f_r * tanh(x2 * ie_r)
+    a0 = im * (fl + fr) - d_u * x0 + x_u * x1 * x2 - f_u * tanh(x0 * ie_v)
+    a1 = -x0 * x2 - c_v * x1 - f_v * tanh(x1 * ie_v)
+    a2 = arm * (fr - fl) - d_r * x2 - yr
+    u2, v2, r2 = x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2
+    back, turn = kd * u2, kdh * r2
+    fl = kv * v_l - back + turn
+    fl = cap if fl > cap else (ncap if fl < ncap else fl)
+    fr = kv * v_r - back - turn
+    fr = cap if fr > cap else (ncap if fr < ncap else fr)
+    if f_s:
+        q, w = r2 * r2, u2 * ir0
+        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r2 * ie_r)
+    else:
+        yr = f_r * tanh(r2 * ie_r)
+    b0 = im * (fl + fr) - d_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
+    b1 = -u2 * r2 - c_v * v2 - f_v * tanh(v2 * ie_v)
+    b2 = arm * (fr - fl) - d_r * r2 - yr
+    u3, v3, r3 = x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2
+    back, turn = kd * u3, kdh * r3
+    fl = kv * v_l - back + turn
+    fl = cap if fl > cap else (ncap if fl < ncap else fl)
+    fr = kv * v_r - back - turn
+    fr = cap if fr > cap else (ncap if fr < ncap else fr)
+    if f_s:
+        q, w = r3 * r3, u3 * ir0
+        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r3 * ie_r)
+    else:
+        yr = f_r * tanh(r3 * ie_r)
+    c0 = im * (fl + fr) - d_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
+    c1 = -u3 * r3 - c_v * v3 - f_v * tanh(v3 * ie_v)
+    c2 = arm * (fr - fl) - d_r * r3 - yr
+    u4, v4, r4 = x0 + dt * c0, x1 + dt * c1, x2 + dt * c2
+    back, turn = kd * u4, kdh * r4
+    fl = kv * v_l - back + turn
+    fl = cap if fl > cap else (ncap if fl < ncap else fl)
+    fr = kv * v_r - back - turn
+    fr = cap if fr > cap else (ncap if fr < ncap else fr)
+    if f_s:
+        q, w = r4 * r4, u4 * ir0
+        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r4 * ie_r)
+    else:
+        yr = f_r * tanh(r4 * ie_r)
+    d0 = im * (fl + fr) - d_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
+    d1 = -u4 * r4 - c_v * v4 - f_v * tanh(v4 * ie_v)
+    d2 = arm * (fr - fl) - d_r * r4 - yr
+    h6 = dt / 6.0
+    return [
+        x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0),
+        x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+        x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2),
+        x3, x4, x5,
+    ]
+
+
 class OnboardFDI:
     """Residual generation beside the rover, tick by tick.
 
@@ -120,7 +303,14 @@ class OnboardFDI:
         # accepted GENISA steps, and with the model as the plant it must stay exact to 1e-9 m
         # (measured: 2e-11 m with 1e-10, 1.4e-9 m with 1e-8; 2.4 instead of 2.0 corrections).
         opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi, tol=1e-10)
-        self.genisa = rover_genisa(params, dt, opts, f, integrator)
+        # RK4 of the rover model written out (the same floats as rk4_step, rover_rk4_step);
+        # GENISA's steps without the pose where nothing reads it (a target filter: the pose is
+        # dead-reckoned along the measured velocities, rover_rk4_body)
+        fast = f is rover_f and integrator is rk4_step
+        self._step = rover_rk4_step if fast else integrator
+        inverse = (rover_rk4_body if target_filter is not None else rover_rk4_step) if fast \
+            else integrator
+        self.genisa = rover_genisa(params, dt, opts, f, inverse)
         # the stages of saturation.step_stages are RK4's: the choice is made for that integrator
         self._limited = (f is rover_f and integrator is rk4_step
                          and params.traction_limit_n != math.inf)
@@ -164,7 +354,7 @@ class OnboardFDI:
         est = self.targets
         est.step(y, accel)
         if self._parallel is None:
-            self._parallel = ParallelModel(self.params, self.dt, y, self.f, self.integrator)
+            self._parallel = ParallelModel(self.params, self.dt, y, self.f, self._step)
             self._gen = DriftBoundedGenerator(self._parallel, self.genisa, y)
             self._yhat.append(list(y))
             self._yhat_ol.append(list(y))

@@ -1,0 +1,85 @@
+"""The onboard FDI's written-out rover RK4 (:func:`analytic_model.onboard.fdi.rover_rk4_step`,
+:func:`~analytic_model.onboard.fdi.rover_rk4_body`) gives the floats of the generic
+:func:`analytic_model.integrate.rk4_step` on the rover model, bit for bit, so the residuals of
+:class:`analytic_model.onboard.OnboardFDI` are the ones the generic integrator gives
+(docs/performance.md, "The onboard diagnosis in the loop")."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import random
+
+import numpy as np
+import pytest
+
+from analytic_model import calibration
+from analytic_model.dynamics import f as rover_f
+from analytic_model.integrate import rk4_step
+from analytic_model.onboard import OnboardFDI
+from analytic_model.onboard.fdi import rover_rk4_body, rover_rk4_step
+from mujoco_rover import runner, scenario
+from mujoco_rover.faults import parse_fault_spec
+
+
+def _variants():
+    p = calibration.default_params()
+    yield "shipped", p
+    # the model without the traction limit, and with a turn on the spot's resistance (the two
+    # branches of body_acceleration the shipped calibration does not take)
+    yield "no-limit", dataclasses.replace(p, traction_limit_n=math.inf)
+    yield "spin", dataclasses.replace(p, yaw_friction_spin_nm=0.7 * p.yaw_friction_nm)
+
+
+@pytest.mark.parametrize("name,p", list(_variants()), ids=lambda v: v if isinstance(v, str) else "")
+def test_written_out_rk4_is_rk4_step_to_the_bit(name, p):
+    rng = random.Random(7)
+    for _ in range(3000):
+        # speeds to 2 m/s, yaw rates to 3 rad/s, voltages beyond the limits (the traction limit
+        # and the clip are exercised), headings over several turns
+        x = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3),
+             rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-20, 20)]
+        u = [rng.uniform(-15, 15), rng.uniform(-15, 15)]
+        want = rk4_step(rover_f, x, u, 0.01, p)
+        assert rover_rk4_step(rover_f, x, u, 0.01, p) == want
+        body = rover_rk4_body(rover_f, np.array(x), u, 0.01, p)
+        assert body[:3] == want[:3] and body[3:] == x[3:]
+
+
+def test_another_model_goes_to_rk4_step():
+    p = calibration.default_params()
+
+    def g(x, u, _p):
+        return [-v for v in x]
+
+    x = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    assert rover_rk4_step(g, x, [0.0, 0.0], 0.01, p) == rk4_step(g, x, [0.0, 0.0], 0.01, p)
+    assert rover_rk4_body(g, x, [0.0, 0.0], 0.01, p) == rk4_step(g, x, [0.0, 0.0], 0.01, p)
+
+
+@pytest.mark.parametrize("noise,spec", [("none", "input.left=-1@3"),
+                                        ("default", "sensor.psi:dropout@3"),
+                                        ("field", "motor.rr:gain=0.5@3")])
+def test_onboard_fdi_columns_equal_the_generic_integrators(noise, spec):
+    """The whole residual generator, fast path against ``rk4_step`` everywhere (the open-loop
+    model and every GENISA integration): the same columns to the bit."""
+    s = scenario.bundled("paper-nominal").replace(duration_s=8.0, noise=noise, seed=3,
+                                                  faults=(parse_fault_spec(spec),))
+    r = runner.run(s)
+    dt = s.control_period_s
+    p = calibration.default_params()
+    tf = runner.target_filter(noise, dt)
+    fast = OnboardFDI(p, dt, tuple(float(v) for v in r.ctrl_range), target_filter=tf)
+    slow = OnboardFDI(p, dt, tuple(float(v) for v in r.ctrl_range), target_filter=tf)
+    assert fast._step is rover_rk4_step
+    assert fast.genisa.integrator is (rover_rk4_step if tf is None else rover_rk4_body)
+    slow._step = rk4_step
+    slow.genisa.integrator = rk4_step
+    for k in range(len(r.t)):
+        fast.step(r.y[k], r.u[k], r.y_aux[k, :2])
+        slow.step(r.y[k], r.u[k], r.y_aux[k, :2])
+    a, b = fast.columns(), slow.columns()
+    assert a.keys() == b.keys()
+    for key in a:
+        assert np.array_equal(a[key], b[key], equal_nan=True), key
+    assert fast.genisa_stats() == slow.genisa_stats()
