@@ -63,6 +63,7 @@ from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_KEY, INPUT_RESIDUALS, POSE
 from ..params import RoverParams
 from ..targets import TargetFilter
 from .fdi import OnboardFDI
+from .frames import Delay, Page, Sums, nan0
 
 __all__ = ["DetectorSettings", "OnboardDiagnosis", "CADENCE_S"]
 
@@ -73,6 +74,8 @@ __all__ = ["DetectorSettings", "OnboardDiagnosis", "CADENCE_S"]
 CADENCE_S = motors.BLOCK_S
 #: The output residuals' order in ``y`` (:data:`analytic_model.residuals.OUTPUT_NAMES`).
 _CHANNELS = ("u", "v", "r", "x", "y", "psi")
+_STILL, _STOPPING, _STRAIGHT, _TURNING = (CONTEXTS.index(c)
+                                          for c in ("still", "stopping", "straight", "turning"))
 _WHEELS = ("fl", "fr", "rl", "rr")
 
 
@@ -118,83 +121,6 @@ class DetectorSettings:
                 HELD_KEY: tuple(self.held_residuals)}
 
 
-class _Trailing:
-    """:func:`analytic_model.signals.trailing_mean` tick by tick: the running sum (the one
-    ``np.cumsum`` forms, in the same order) differenced over the last ``n`` ticks."""
-
-    __slots__ = ("c", "hist")
-
-    def __init__(self, n: int):
-        self.c = 0.0
-        self.hist: deque = deque([0.0], maxlen=n + 1)
-
-    def push(self, x: float) -> float:
-        self.c += x
-        self.hist.append(self.c)
-        return (self.c - self.hist[0]) / (len(self.hist) - 1)
-
-
-class _Lag:
-    """The value ``n`` ticks ago (None before there is one)."""
-
-    __slots__ = ("n", "hist")
-
-    def __init__(self, n: int):
-        self.n = n
-        self.hist: deque = deque(maxlen=n + 1)
-
-    def push(self, x):
-        self.hist.append(x)
-        return self.hist[0] if len(self.hist) == self.n + 1 else None
-
-
-def _bounded(lag: _Lag, x: float) -> float:
-    """:func:`analytic_model.evaluation.bounded_pose` of the tick: ``x_k - x_k-H``, ``x_k`` before."""
-    old = lag.push(x)
-    return x if old is None else x - old
-
-
-def _nan0(v: float) -> float:
-    return 0.0 if v != v else v
-
-
-class _FreshMean:
-    """:func:`analytic_model.evaluation.fresh_mean` tick by tick."""
-
-    __slots__ = ("c", "m", "hist", "last")
-
-    def __init__(self, n: int):
-        self.c, self.m, self.last = 0.0, 0, 0.0
-        self.hist: deque = deque([(0.0, 0)], maxlen=n + 1)
-
-    def push(self, x: float, fresh: bool) -> float:
-        self.c += x if fresh else 0.0
-        self.m += 1 if fresh else 0
-        self.hist.append((self.c, self.m))
-        c0, m0 = self.hist[0]
-        if self.m - m0 > 0:
-            self.last = (self.c - c0) / (self.m - m0)
-        return self.last
-
-
-class _Cusum:
-    """:func:`analytic_model.evaluation.cusum` tick by tick (Lindley's recursion in the form
-    its closed form computes: ``g = S - min(min_j S_j, 0)``), both sides."""
-
-    __slots__ = ("sp", "sm", "mp", "mm")
-
-    def __init__(self):
-        self.sp = self.sm = 0.0
-        self.mp = self.mm = math.inf
-
-    def push(self, z: float, d: float) -> float:
-        self.sp += z - d
-        self.sm += -z - d
-        self.mp = min(self.mp, self.sp)
-        self.mm = min(self.mm, self.sm)
-        return max(self.sp - min(self.mp, 0.0), self.sm - min(self.mm, 0.0))
-
-
 @dataclass
 class _Rows:
     """A log growing by one row per tick, as one array (capacity doubled when full): the
@@ -223,22 +149,31 @@ class _Rows:
 
 @dataclass
 class _Channel:
-    """One monitored residual's tick-form alarm: its smoothing, normalisation and CUSUM; the
-    normalised signal and drift of every row from the warm-up on (a later fault's watch
-    restarts a CUSUM on them), and that watch's CUSUM while one is on."""
+    """One monitored residual's alarm: its smoothing, normalisation and CUSUM, carried across
+    frames (:mod:`.frames`); the normalised signal and drift of every row from the warm-up on
+    (a later fault's watch restarts a CUSUM on them, in chunks of a frame), and that watch's
+    CUSUM while one is on."""
 
     name: str
-    mean: tuple
-    spread: tuple
-    drift: tuple
+    mean: np.ndarray
+    spread: np.ndarray
+    drift: np.ndarray
     threshold: float
-    trailing: _Trailing
-    cusum: _Cusum = field(default_factory=_Cusum)
+    trailing: Sums
+    cusum: Page = field(default_factory=Page)
     fired_k: int | None = None
-    zd: list = field(default_factory=list)
-    watch: _Cusum | None = None
+    z: list = field(default_factory=list)
+    d: list = field(default_factory=list)
+    watch: Page | None = None
     watch_k0: int = 0
     watch_fired: bool = False
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """The normalised signal and drift of every row from the warm-up on."""
+        if len(self.z) != 1:
+            self.z = [np.concatenate(self.z) if self.z else np.zeros(0)]
+            self.d = [np.concatenate(self.d) if self.d else np.zeros(0)]
+        return self.z[0], self.d[0]
 
 
 class OnboardDiagnosis:
@@ -277,19 +212,23 @@ class OnboardDiagnosis:
         for n in self.monitored:
             sp = tuple(float(v) for v in norm.spread[n])
             self._chan[n] = _Channel(
-                n, tuple(float(v) for v in norm.mean[n]), sp,
-                tuple(max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in sp),
+                n, np.array([float(v) for v in norm.mean[n]]), np.array(sp),
+                np.array([max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in sp]),
                 float(settings.thresholds[n]),
-                _Trailing(max(1, int(round(WINDOW_S[n] / dt)))))
+                Sums(max(1, int(round(WINDOW_S[n] / dt)))))
         self.k0 = int(round(evaluation.WARMUP_S / dt))
         h = max(1, int(round(evaluation.POSE_HORIZON_S / dt)))
         w1 = max(1, int(round(1.0 / dt)))
-        self._ctx_r, self._ctx_u = _Trailing(w1), _Trailing(w1)
-        self._lags = {c: _Lag(h) for c in ("r.x", "r.y", "r.psi", "y.x", "y.y")}
-        self._delta = _Lag(h)
-        self._fresh = _FreshMean(max(1, int(round(evaluation.ANCHOR_S / dt))))
-        self._psi_prev: float | None = None
-        self._ctx_prev = CONTEXTS.index("straight")
+        self._ctx_r, self._ctx_u = Sums(w1), Sums(w1)
+        self._lags = {c: Delay(h) for c in ("r.x", "r.y", "r.psi", "y.x", "y.y")}
+        self._delta = Delay(h)
+        n_anchor = max(1, int(round(evaluation.ANCHOR_S / dt)))
+        self._fresh_c, self._fresh_m = Sums(n_anchor), Sums(n_anchor, dtype=np.int64)
+        self._fresh_last = 0.0
+        self._psi_prev = math.nan
+        self._ctx_last = CONTEXTS.index("straight")     # the context of the last tick advanced
+        self._next = 0              # the first tick the alarm has not advanced over
+        self._next_row = 0          # the first input-residual row it has not advanced over
         # dropouts (analytic_model.evaluation.dropouts): the channel residuals name the channel;
         # a detector reading only r_u sees a velocity stop as both input residuals NaN
         self._n_drop = max(1, int(round(evaluation.DROPOUT_S / dt)))
@@ -377,10 +316,11 @@ class OnboardDiagnosis:
         if step_row is not None:
             self._ru.set_last(k - 1, step_row[:2])
             self._flags.set_last(k - 1, (float(step_row[2]), float(step_row[3])))
-        self._tick_alarm(k, yk, uk, r_y, step_row, events)
+        if self.is_frame_end(k):
+            self._advance(k, events)
         if not self._armed and self.alarm_k is not None:
             self._armed = True
-        if self._is_block_end(k):
+        if self._is_block_end(k):       # a block end is a frame end: the alarm is advanced to k
             if self._currents_block(k) and not self._armed:
                 self._armed = True
             if self._armed and self._due(k):
@@ -397,88 +337,137 @@ class OnboardDiagnosis:
     def _is_block_end(self, k: int) -> bool:
         return k >= self._block0 + self._block - 1 and (k + 1 - self._block0) % self._block == 0
 
-    def _tick_alarm(self, k, yk, uk, r_y, step_row, events) -> None:
-        """Advance every residual's detection signal and CUSUM by one tick."""
+    def is_frame_end(self, k: int) -> bool:
+        """Does tick ``k`` end a frame? Frames are the currents' blocks (:data:`CADENCE_S`),
+        laid from the warm-up's end back to tick 0 too, so every block end ends a frame."""
+        return (k + 1 - self._block0) % self._block == 0
+
+    def _advance(self, b: int, events: list[dict]) -> None:
+        """Advance every residual's detection signal and CUSUM over the ticks not yet advanced
+        up to ``b`` (a frame), vectorised: the one-pass form's array expressions on the new
+        ticks, their state carried (:mod:`.frames`): the floats of the one-pass form on the log
+        so far. The output residuals' rows are the ticks; GENISA's input residuals' rows lag one
+        tick (row ``j`` is known at ``j + 1``), each in its own tick's context."""
+        a = self._next
+        if a > b:
+            return
+        self._next = b + 1
         chan = self._chan
-        # the manoeuvre context of tick k (analytic_model.evaluation.context_index)
-        r_m = self._ctx_r.push(_nan0(yk[2]))
-        u_m = self._ctx_u.push(_nan0(yk[0]))
-        ctx = CONTEXTS.index("turning") if abs(r_m) > TURN_RATE else CONTEXTS.index("straight")
-        if abs(_nan0(uk[0])) <= STILL_V and abs(_nan0(uk[1])) <= STILL_V:
-            ctx = CONTEXTS.index("stopping" if abs(u_m) > STOP_SPEED else "still")
-        rv = dict(zip(_CHANNELS, r_y))
-        sig: dict[str, float] = {}
-        for c in ("u", "v", "r"):
-            sig["r_y." + c] = _nan0(rv[c])
-        sig["r_y.psi"] = _bounded(self._lags["r.psi"], _nan0(rv["psi"]))
+        Y, U = self._y.view(), self._u.view()
+        RY, RU = self._ry.view(), self._ru.view()
+        yk, rv = Y[a:b + 1], nan0(RY[a:b + 1])
+        # the manoeuvre context of each tick (analytic_model.evaluation.context_index)
+        r_m = self._ctx_r.means(nan0(yk[:, 2]))
+        u_m = self._ctx_u.means(nan0(yk[:, 0]))
+        ctx = np.where(np.abs(r_m) > TURN_RATE, _TURNING, _STRAIGHT)
+        off = (np.abs(nan0(U[a:b + 1, 0])) <= STILL_V) & (np.abs(nan0(U[a:b + 1, 1])) <= STILL_V)
+        ctx = np.where(off, np.where(np.abs(u_m) > STOP_SPEED, _STOPPING, _STILL), ctx)
+        sig = {"r_y.u": rv[:, 0], "r_y.v": rv[:, 1], "r_y.r": rv[:, 2],
+               "r_y.psi": self._lags["r.psi"].bounded(rv[:, 5])}
         # the heading-anchored position (analytic_model.evaluation.anchored_position)
-        psi = yk[5]
-        fresh = self._psi_prev is None or psi != self._psi_prev
-        self._psi_prev = psi
-        old = self._delta.push(self._fresh.push(_nan0(rv["psi"]), fresh))
-        delta = 0.0 if old is None else old
-        dyx = _bounded(self._lags["y.x"], _nan0(yk[3]))
-        dyy = _bounded(self._lags["y.y"], _nan0(yk[4]))
-        dx = dyx - _bounded(self._lags["r.x"], _nan0(rv["x"]))
-        dy = dyy - _bounded(self._lags["r.y"], _nan0(rv["y"]))
-        co, si = math.cos(delta), math.sin(delta)
+        psi = yk[:, 5]
+        fresh = psi != np.concatenate(([self._psi_prev], psi[:-1]))
+        if a == 0:
+            fresh[0] = True
+        self._psi_prev = float(psi[-1])
+        cd, _ = self._fresh_c.extend(np.where(fresh, rv[:, 5], 0.0))
+        md, _ = self._fresh_m.extend(fresh.astype(np.int64))
+        mean = np.where(md > 0, cd / np.maximum(md, 1), np.nan)
+        idx = np.maximum.accumulate(np.where(np.isfinite(mean), np.arange(len(mean)), -1))
+        anchor = np.where(idx >= 0, mean[np.maximum(idx, 0)], self._fresh_last)
+        self._fresh_last = float(anchor[-1])
+        old, has = self._delta.extend(anchor)
+        delta = np.where(has, old, 0.0)
+        dyx = self._lags["y.x"].bounded(nan0(yk[:, 3]))
+        dyy = self._lags["y.y"].bounded(nan0(yk[:, 4]))
+        dx = dyx - self._lags["r.x"].bounded(rv[:, 3])
+        dy = dyy - self._lags["r.y"].bounded(rv[:, 4])
+        co, si = np.cos(delta), np.sin(delta)
         sig["r_y.x"] = dyx - (co * dx - si * dy)
         sig["r_y.y"] = dyy - (si * dx + co * dy)
-        rows = [(k, n, sig[n], ctx) for n in chan if n.startswith("r_y.")]
-        if step_row is not None:     # GENISA's step k - 1, known now, in tick k - 1's context
-            for n, v in zip(INPUT_RESIDUALS, step_row[:2]):
+        # (residual, its first row, the rows' values and contexts, the lag of the tick a row is
+        # known at)
+        rows = [(n, a, sig[n], ctx, 0) for n in chan if n.startswith("r_y.")]
+        ja = self._next_row
+        if b > ja:                 # GENISA's steps ja .. b - 1, known at ticks ja + 1 .. b
+            self._next_row = b
+            ctx_in = np.concatenate(([self._ctx_last], ctx))[ja - a + 1:b - a + 1]
+            for i, n in enumerate(INPUT_RESIDUALS):
                 if n in chan:
-                    rows.append((k - 1, n, _nan0(v), self._ctx_prev))
-        self._ctx_prev = ctx
-        fired = []
-        for j, n, x, c in rows:
+                    rows.append((n, ja, nan0(RU[ja:b, i]), ctx_in, 1))
+        self._ctx_last = int(ctx[-1])
+        fired = []                  # (residual, row, tick known)
+        for n, j0, x, c, lag in rows:
             ch = chan[n]
-            m = ch.trailing.push(x)
-            if j < self.k0:
+            m = ch.trailing.means(x)
+            s0 = max(self.k0 - j0, 0)
+            if s0 >= len(m):
                 continue
-            z = (m - ch.mean[c]) / ch.spread[c]
+            c = c[s0:]
+            z = (m[s0:] - ch.mean[c]) / ch.spread[c]
             d = ch.drift[c]
-            ch.zd.append((z, d))
-            g = ch.cusum.push(z, d)
-            if ch.fired_k is None and g > ch.threshold:
-                ch.fired_k = j
-                fired.append((j, n))
-            if ch.watch is not None and j >= ch.watch_k0 and \
-                    ch.watch.push(z, d) > ch.threshold and not ch.watch_fired:
-                ch.watch_fired = True      # a later fault's alarm: the verdict can move
-                self._news = True
-        drops = self._tick_dropouts(k, rv, step_row)
+            ch.z.append(z)
+            ch.d.append(d)
+            g = ch.cusum.extend(z, d)
+            j0 += s0
+            if ch.fired_k is None:
+                over = np.flatnonzero(g > ch.threshold)
+                if over.size:
+                    ch.fired_k = j0 + int(over[0])
+                    fired.append((n, ch.fired_k, ch.fired_k + lag))
+            if ch.watch is not None:
+                w0 = max(ch.watch_k0 - j0, 0)
+                if w0 < len(z):
+                    gw = ch.watch.extend(z[w0:], d[w0:])
+                    if not ch.watch_fired and bool((gw > ch.threshold).any()):
+                        ch.watch_fired = True      # a later fault's alarm: the verdict can move
+                        self._news = True
+        drops = self._frame_dropouts(a, b, RY, RU)
         if fired or drops:
             self._news = True
         if self.alarm_k is None and (fired or drops):
-            self.alarm_k = min([j for j, _ in fired] + [kd for _, _, kd in drops])
+            first = min([tk for _, _, tk in fired] + [tk for _, _, tk in drops])
+            fired = [(n, j) for n, j, tk in fired if tk == first]
+            drops = [(n, j) for n, j, tk in drops if tk == first]
+            self.alarm_k = min([j for _, j in fired] + [j for _, j in drops])
             if self.alarm_s is not None:     # a drivetrain verdict's, earlier: it stands
                 return
             self.alarm_s = self._t[self.alarm_k]
-            events.append({"event": "alarm", "t_s": _round(self._t[k]),
+            events.append({"event": "alarm", "t_s": _round(self._t[b]),
                            "first_s": _round(self.alarm_s),
-                           "fired": [n for _, n in fired],
-                           "stopped": [n for n, _, _ in drops], "source": "residuals"})
+                           "fired": [n for n, _ in fired],
+                           "stopped": [n for n, _ in drops], "source": "residuals"})
 
-    def _tick_dropouts(self, k, rv, step_row) -> list[tuple[str, int, int]]:
-        """The channels whose NaN stretch reached the persistence at this tick (first time)."""
+    def _frame_dropouts(self, a: int, b: int, RY: np.ndarray, RU: np.ndarray) -> list:
+        """The channels whose NaN stretch reached the persistence at a tick of ``a .. b``
+        (first time): ``(residual, the row it did, the tick that row is known)``, by tick then
+        residual (:func:`analytic_model.evaluation.dropouts`)."""
         out = []
         if self._drop_inputs:
-            if step_row is None:
+            if b < 1:
                 return out
-            items = [("r_u.left", k - 1, step_row[0] != step_row[0]
-                      and step_row[1] != step_row[1])]
+            lo = max(a, 1)        # tick k reads the input residuals of row k - 1
+            miss = np.isnan(RU[lo - 1:b, 0]) & np.isnan(RU[lo - 1:b, 1])
+            items = [("r_u.left", lo - 1, miss)]
         else:
-            items = [(n, k, rv[n.split(".")[1]] != rv[n.split(".")[1]]) for n in self._drop_names]
-        for n, j, miss in items:
-            if not miss:
-                self._last_ok[n] = j
+            col = {c: i for i, c in enumerate(_CHANNELS)}
+            items = [(n, a, np.isnan(RY[a:b + 1, col[n.split(".")[1]]]))
+                     for n in self._drop_names]
+        for order, (n, j0, miss) in enumerate(items):
+            if not miss.any():
+                self._last_ok[n] = j0 + len(miss) - 1
                 continue
-            last_ok = self._last_ok.get(n, -1)
-            if n not in self._dropped and j - last_ok >= self._n_drop and j >= self.k0:
-                self._dropped[n] = (last_ok + 1, j)
-                out.append((n, last_ok + 1, j))
-        return out
+            for i, gone in enumerate(miss.tolist()):
+                j = j0 + i
+                if not gone:
+                    self._last_ok[n] = j
+                    continue
+                last_ok = self._last_ok.get(n, -1)
+                if n not in self._dropped and j - last_ok >= self._n_drop and j >= self.k0:
+                    self._dropped[n] = (last_ok + 1, j)
+                    out.append((order, n, j, j + (1 if self._drop_inputs else 0)))
+        out.sort(key=lambda x: (x[3], x[0]))
+        return [(n, j, tk) for _, n, j, tk in out]
 
     # -- the verdicts -----------------------------------------------------------------------
     def log(self) -> tuple[dict, np.ndarray, dict]:
@@ -560,11 +549,12 @@ class OnboardDiagnosis:
             return
         for n in key[0]:
             ch = self._chan[n]
-            ch.watch, ch.watch_k0 = _Cusum(), key[1]
-            for z, d in ch.zd[key[1] - self.k0:]:
-                if ch.watch.push(z, d) > ch.threshold and not ch.watch_fired:
-                    ch.watch_fired = True
-                    self._news = True
+            ch.watch, ch.watch_k0 = Page(), key[1]
+            z, d = ch.rows()
+            if (ch.watch.extend(z[key[1] - self.k0:], d[key[1] - self.k0:])
+                    > ch.threshold).any():
+                ch.watch_fired = True
+                self._news = True
 
     def _evaluate(self):
         cols, t, extra = self.log()
@@ -627,6 +617,7 @@ class OnboardDiagnosis:
         if self.k < 1:
             raise ValueError("OnboardDiagnosis: close() needs at least two ticks")
         events: list[dict] = []
+        self._advance(self.k, events)      # the ticks after the last frame end
         ev, cols, t, extra = self._evaluate()
         self._emit(ev, self._t[-1], lambda s: s is not None, events)
         self._final = self.detector.document(ev, self.settings.thresholds, extra)

@@ -1,0 +1,117 @@
+"""The onboard detection's recursions over a frame of ticks, with their state carried across
+frames: what :class:`analytic_model.onboard.OnboardDiagnosis` advances at each frame end.
+
+Each is the one-pass form's array expression (:mod:`analytic_model.evaluation`,
+:func:`analytic_model.signals.trailing_mean`) on the frame's new samples, started from the state
+the last frame left, so the floats are the one-pass form's on the log so far, bit for bit
+(tests/test_onboard_frames.py):
+
+- :class:`Sums`: a running sum differenced over the last ``n`` samples (the trailing means,
+  the fresh-heading mean): ``np.add.accumulate`` from the last sum adds in sequence, as
+  ``np.cumsum`` over the whole log does;
+- :class:`Delay`: the sample ``n`` before (the bounded pose ``x_k - x_k-H``, the heading
+  anchor ``H`` ago);
+- :class:`Page`: the two-sided CUSUM in Lindley's closed form, ``g = S - min(min_j S_j, 0)``,
+  the running sums and minima carried.
+
+Each keeps only the last ``n`` samples it needs, so the state is bounded whatever the run's
+length. Numbers only: this module never imports mujoco.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["Sums", "Delay", "Page", "nan0"]
+
+
+def nan0(x: np.ndarray) -> np.ndarray:
+    """NaN as 0 (:func:`numpy.nan_to_num` as the one-pass form calls it on finite data)."""
+    return np.where(np.isnan(x), 0.0, x)
+
+
+class Sums:
+    """The running sum of a signal, differenced over its last ``n`` samples.
+
+    :meth:`extend` takes the frame's new samples and returns, per sample ``k`` (counted from
+    the first sample ever), ``(C_k+1 - C_lo, k + 1 - lo)`` with ``lo = max(k + 1 - n, 0)`` and
+    ``C`` the running sum from 0: the numerator and denominator of
+    :func:`analytic_model.signals.trailing_mean`."""
+
+    __slots__ = ("n", "tail", "p", "dtype")
+
+    def __init__(self, n: int, dtype=float):
+        self.n = int(n)
+        self.dtype = dtype
+        self.tail = np.zeros(1, dtype=dtype)       # C[p - len(tail) + 1 .. p]
+        self.p = 0                                 # samples taken
+
+    def extend(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = len(x)
+        c = np.add.accumulate(np.concatenate((self.tail[-1:], np.asarray(x, dtype=self.dtype))))
+        full = np.concatenate((self.tail, c[1:]))
+        base = self.p - len(self.tail) + 1         # the sample count full[0] is the sum after
+        idx = np.arange(self.p + 1, self.p + m + 1)
+        lo = np.maximum(idx - self.n, 0)
+        diff = full[idx - base] - full[lo - base]
+        self.p += m
+        self.tail = full[-(self.n + 1):]
+        return diff, idx - lo
+
+    def means(self, x: np.ndarray) -> np.ndarray:
+        """The trailing means of the new samples (:func:`analytic_model.signals.trailing_mean`)."""
+        diff, cnt = self.extend(x)
+        return diff / cnt
+
+
+class Delay:
+    """The sample ``n`` before each new one: :meth:`extend` returns ``(old, has)``, ``old`` 0
+    where there is none yet (``has`` False)."""
+
+    __slots__ = ("n", "tail", "p")
+
+    def __init__(self, n: int):
+        self.n = int(n)
+        self.tail = np.zeros(0)
+        self.p = 0
+
+    def extend(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = len(x)
+        full = np.concatenate((self.tail, x))
+        i = np.arange(m)
+        has = self.p + i >= self.n
+        src = np.maximum(len(self.tail) + i - self.n, 0)
+        old = np.where(has, full[src], 0.0)
+        self.p += m
+        self.tail = full[-self.n:]
+        return old, has
+
+    def bounded(self, x: np.ndarray) -> np.ndarray:
+        """:func:`analytic_model.evaluation.bounded_pose` of the new samples: ``x_k - x_k-n``,
+        ``x_k`` before there is one."""
+        old, has = self.extend(x)
+        return np.where(has, x - old, x)
+
+
+class Page:
+    """The two-sided CUSUM (:func:`analytic_model.evaluation.cusum`) carried across frames:
+    :meth:`extend` takes the new normalised samples and drifts and returns the statistic (the
+    larger side) at each."""
+
+    __slots__ = ("sp", "sm", "mp", "mm")
+
+    def __init__(self):
+        self.sp = self.sm = 0.0
+        self.mp = self.mm = math.inf
+
+    def extend(self, z: np.ndarray, d: np.ndarray) -> np.ndarray:
+        if not len(z):
+            return np.zeros(0)
+        sp = np.add.accumulate(np.concatenate(([self.sp], z - d)))[1:]
+        sm = np.add.accumulate(np.concatenate(([self.sm], -z - d)))[1:]
+        mp = np.minimum.accumulate(np.concatenate(([self.mp], sp)))[1:]
+        mm = np.minimum.accumulate(np.concatenate(([self.mm], sm)))[1:]
+        self.sp, self.sm, self.mp, self.mm = (float(v[-1]) for v in (sp, sm, mp, mm))
+        return np.maximum(sp - np.minimum(mp, 0.0), sm - np.minimum(mm, 0.0))
