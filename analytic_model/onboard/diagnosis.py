@@ -149,30 +149,52 @@ class _Rows:
 
 @dataclass
 class _Channel:
-    """One monitored residual's alarm: its smoothing, normalisation and CUSUM, carried across
-    frames (:mod:`.frames`); the normalised signal and drift of every row from the warm-up on
-    (a later fault's watch restarts a CUSUM on them, in chunks of a frame), and that watch's
-    CUSUM while one is on."""
+    """One monitored residual's alarm: its threshold, first firing, and the later fault's
+    watch (a CUSUM restarted on the normalised signal kept since the warm-up) while one is on.
+    Its smoothing, normalisation and CUSUM are a column of its :class:`_Group`."""
 
     name: str
-    mean: np.ndarray
-    spread: np.ndarray
-    drift: np.ndarray
     threshold: float
-    trailing: Sums
-    cusum: Page = field(default_factory=Page)
+    group: "_Group"
+    col: int
     fired_k: int | None = None
-    z: list = field(default_factory=list)
-    d: list = field(default_factory=list)
     watch: Page | None = None
     watch_k0: int = 0
     watch_fired: bool = False
 
     def rows(self) -> tuple[np.ndarray, np.ndarray]:
         """The normalised signal and drift of every row from the warm-up on."""
+        z, d = self.group.rows()
+        return z[:, self.col], d[:, self.col]
+
+
+class _Group:
+    """The residuals whose rows are known at the same tick (the output residuals', GENISA's
+    input residuals' one tick later), side by side: their trailing means (:class:`.Sums`), the
+    per-context centres, spreads and drifts, the CUSUMs (:class:`.Page`) carried across frames,
+    and the normalised signal and drift of every row from the warm-up on (in frame chunks)."""
+
+    def __init__(self, names, norm, thresholds, dt: float):
+        self.names = tuple(names)
+        w = len(self.names)
+        sp = [tuple(float(v) for v in norm.spread[n]) for n in self.names]
+        # per context (rows) and residual (columns), the tick form's floats
+        self.mean = np.array([[float(v) for v in norm.mean[n]] for n in self.names]).T.copy()
+        self.spread = np.array(sp).T.copy()
+        self.drift = np.array([[max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in row]
+                               for n, row in zip(self.names, sp)]).T.copy()
+        self.threshold = np.array([float(thresholds[n]) for n in self.names])
+        self.trailing = Sums([max(1, int(round(WINDOW_S[n] / dt))) for n in self.names],
+                             width=w)
+        self.cusum = Page(width=w)
+        self.z: list = []
+        self.d: list = []
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
         if len(self.z) != 1:
-            self.z = [np.concatenate(self.z) if self.z else np.zeros(0)]
-            self.d = [np.concatenate(self.d) if self.d else np.zeros(0)]
+            w = len(self.names)
+            self.z = [np.concatenate(self.z) if self.z else np.zeros((0, w))]
+            self.d = [np.concatenate(self.d) if self.d else np.zeros((0, w))]
         return self.z[0], self.d[0]
 
 
@@ -208,14 +230,17 @@ class OnboardDiagnosis:
         if missing:
             raise ValueError(f"OnboardDiagnosis: no threshold for {', '.join(missing)}")
         norm = settings.normalisation()
+        out_names = [n for n in self.monitored if n.startswith("r_y.")]
+        in_names = [n for n in INPUT_RESIDUALS if n in self.monitored]
+        self._groups = [(_Group(names, norm, settings.thresholds, self.dt), lag)
+                        for names, lag in ((out_names, 0), (in_names, 1)) if names]
+        # GENISA's input residuals: their columns of the log
+        self._in_cols = [INPUT_RESIDUALS.index(n) for n in in_names]
         self._chan: dict[str, _Channel] = {}
-        for n in self.monitored:
-            sp = tuple(float(v) for v in norm.spread[n])
-            self._chan[n] = _Channel(
-                n, np.array([float(v) for v in norm.mean[n]]), np.array(sp),
-                np.array([max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in sp]),
-                float(settings.thresholds[n]),
-                Sums(max(1, int(round(WINDOW_S[n] / dt)))))
+        for g, _ in self._groups:
+            for i, n in enumerate(g.names):
+                self._chan[n] = _Channel(n, float(settings.thresholds[n]), g, i)
+        self._chan = {n: self._chan[n] for n in self.monitored}
         self.k0 = int(round(evaluation.WARMUP_S / dt))
         h = max(1, int(round(evaluation.POSE_HORIZON_S / dt)))
         w1 = max(1, int(round(1.0 / dt)))
@@ -233,6 +258,7 @@ class OnboardDiagnosis:
         # a detector reading only r_u sees a velocity stop as both input residuals NaN
         self._n_drop = max(1, int(round(evaluation.DROPOUT_S / dt)))
         self._drop_names = [n for n in POSE_RESIDUALS + VELOCITY_RESIDUALS if n in self.monitored]
+        self._drop_cols = [_CHANNELS.index(n.split(".")[1]) for n in self._drop_names]
         self._drop_inputs = not self._drop_names and all(n in self.monitored
                                                          for n in INPUT_RESIDUALS)
         self._last_ok: dict[str, int] = {}
@@ -352,7 +378,6 @@ class OnboardDiagnosis:
         if a > b:
             return
         self._next = b + 1
-        chan = self._chan
         Y, U = self._y.view(), self._u.view()
         RY, RU = self._ry.view(), self._ru.view()
         yk, rv = Y[a:b + 1], nan0(RY[a:b + 1])
@@ -385,43 +410,50 @@ class OnboardDiagnosis:
         co, si = np.cos(delta), np.sin(delta)
         sig["r_y.x"] = dyx - (co * dx - si * dy)
         sig["r_y.y"] = dyy - (si * dx + co * dy)
-        # (residual, its first row, the rows' values and contexts, the lag of the tick a row is
-        # known at)
-        rows = [(n, a, sig[n], ctx, 0) for n in chan if n.startswith("r_y.")]
+        # per group: its first row, the rows' values and contexts
+        frames = []
         ja = self._next_row
-        if b > ja:                 # GENISA's steps ja .. b - 1, known at ticks ja + 1 .. b
+        for g, lag in self._groups:
+            if lag == 0:
+                frames.append((g, lag, a, np.column_stack([sig[n] for n in g.names]), ctx))
+            elif b > ja:            # GENISA's steps ja .. b - 1, known at ticks ja + 1 .. b
+                ctx_in = np.concatenate(([self._ctx_last], ctx))[ja - a + 1:b - a + 1]
+                frames.append((g, lag, ja, nan0(RU[ja:b][:, self._in_cols]), ctx_in))
+        if b > ja:
             self._next_row = b
-            ctx_in = np.concatenate(([self._ctx_last], ctx))[ja - a + 1:b - a + 1]
-            for i, n in enumerate(INPUT_RESIDUALS):
-                if n in chan:
-                    rows.append((n, ja, nan0(RU[ja:b, i]), ctx_in, 1))
         self._ctx_last = int(ctx[-1])
         fired = []                  # (residual, row, tick known)
-        for n, j0, x, c, lag in rows:
-            ch = chan[n]
-            m = ch.trailing.means(x)
+        chan = self._chan
+        for g, lag, j0, x, c in frames:
+            m = g.trailing.means(x)
             s0 = max(self.k0 - j0, 0)
             if s0 >= len(m):
                 continue
             c = c[s0:]
-            z = (m[s0:] - ch.mean[c]) / ch.spread[c]
-            d = ch.drift[c]
-            ch.z.append(z)
-            ch.d.append(d)
-            g = ch.cusum.extend(z, d)
+            z = (m[s0:] - g.mean[c]) / g.spread[c]
+            d = g.drift[c]
+            g.z.append(z)
+            g.d.append(d)
+            over = g.cusum.extend(z, d) > g.threshold
             j0 += s0
-            if ch.fired_k is None:
-                over = np.flatnonzero(g > ch.threshold)
-                if over.size:
-                    ch.fired_k = j0 + int(over[0])
-                    fired.append((n, ch.fired_k, ch.fired_k + lag))
-            if ch.watch is not None:
+            for i in np.flatnonzero(over.any(axis=0)).tolist():
+                ch = chan[g.names[i]]
+                if ch.fired_k is None:
+                    ch.fired_k = j0 + int(np.argmax(over[:, i]))
+                    fired.append((ch.name, ch.fired_k, ch.fired_k + lag))
+            for i, n in enumerate(g.names):
+                ch = chan[n]
+                if ch.watch is None:
+                    continue
                 w0 = max(ch.watch_k0 - j0, 0)
                 if w0 < len(z):
-                    gw = ch.watch.extend(z[w0:], d[w0:])
+                    gw = ch.watch.extend(z[w0:, i], d[w0:, i])
                     if not ch.watch_fired and bool((gw > ch.threshold).any()):
                         ch.watch_fired = True      # a later fault's alarm: the verdict can move
                         self._news = True
+        order = {n: i for i, n in enumerate([n for n in chan if n.startswith("r_y.")]
+                                            + [n for n in INPUT_RESIDUALS if n in chan])}
+        fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, as the tick form
         drops = self._frame_dropouts(a, b, RY, RU)
         if fired or drops:
             self._news = True
@@ -450,9 +482,12 @@ class OnboardDiagnosis:
             miss = np.isnan(RU[lo - 1:b, 0]) & np.isnan(RU[lo - 1:b, 1])
             items = [("r_u.left", lo - 1, miss)]
         else:
-            col = {c: i for i, c in enumerate(_CHANNELS)}
-            items = [(n, a, np.isnan(RY[a:b + 1, col[n.split(".")[1]]]))
-                     for n in self._drop_names]
+            miss = np.isnan(RY[a:b + 1][:, self._drop_cols])
+            if not miss.any():        # nothing missing in the frame (the usual case)
+                for n in self._drop_names:
+                    self._last_ok[n] = b
+                return out
+            items = [(n, a, miss[:, i]) for i, n in enumerate(self._drop_names)]
         for order, (n, j0, miss) in enumerate(items):
             if not miss.any():
                 self._last_ok[n] = j0 + len(miss) - 1

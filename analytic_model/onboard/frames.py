@@ -38,26 +38,36 @@ class Sums:
     :meth:`extend` takes the frame's new samples and returns, per sample ``k`` (counted from
     the first sample ever), ``(C_k+1 - C_lo, k + 1 - lo)`` with ``lo = max(k + 1 - n, 0)`` and
     ``C`` the running sum from 0: the numerator and denominator of
-    :func:`analytic_model.signals.trailing_mean`."""
+    :func:`analytic_model.signals.trailing_mean`. With ``width``, ``width`` signals side by side
+    (samples ``(m, width)``), each with its own ``n`` (a sequence): the columns add in sequence
+    each on its own (``np.add.accumulate`` along the samples)."""
 
-    __slots__ = ("n", "tail", "p", "dtype")
+    __slots__ = ("n", "nmax", "tail", "p", "dtype", "cols")
 
-    def __init__(self, n: int, dtype=float):
-        self.n = int(n)
+    def __init__(self, n, dtype=float, width: int | None = None):
+        self.n = int(n) if width is None else np.asarray(n, dtype=np.int64).reshape(width)
+        self.nmax = int(np.max(self.n))
         self.dtype = dtype
-        self.tail = np.zeros(1, dtype=dtype)       # C[p - len(tail) + 1 .. p]
+        self.tail = np.zeros(1 if width is None else (1, width), dtype=dtype)
+        self.cols = None if width is None else np.arange(width)
         self.p = 0                                 # samples taken
 
     def extend(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = len(x)
-        c = np.add.accumulate(np.concatenate((self.tail[-1:], np.asarray(x, dtype=self.dtype))))
+        c = np.add.accumulate(np.concatenate((self.tail[-1:], np.asarray(x, dtype=self.dtype))),
+                              axis=0)
         full = np.concatenate((self.tail, c[1:]))
         base = self.p - len(self.tail) + 1         # the sample count full[0] is the sum after
         idx = np.arange(self.p + 1, self.p + m + 1)
-        lo = np.maximum(idx - self.n, 0)
-        diff = full[idx - base] - full[lo - base]
+        if self.cols is None:
+            lo = np.maximum(idx - self.n, 0)
+            diff = full[idx - base] - full[lo - base]
+        else:
+            idx = idx[:, None]
+            lo = np.maximum(idx - self.n, 0)
+            diff = full[idx - base, self.cols] - full[lo - base, self.cols]
         self.p += m
-        self.tail = full[-(self.n + 1):]
+        self.tail = full[-(self.nmax + 1):]
         return diff, idx - lo
 
     def means(self, x: np.ndarray) -> np.ndarray:
@@ -98,20 +108,21 @@ class Delay:
 class Page:
     """The two-sided CUSUM (:func:`analytic_model.evaluation.cusum`) carried across frames:
     :meth:`extend` takes the new normalised samples and drifts and returns the statistic (the
-    larger side) at each."""
+    larger side) at each. With ``width``, that many side by side (samples ``(m, width)``)."""
 
     __slots__ = ("sp", "sm", "mp", "mm")
 
-    def __init__(self):
-        self.sp = self.sm = 0.0
-        self.mp = self.mm = math.inf
+    def __init__(self, width: int | None = None):
+        shape = 1 if width is None else (1, width)
+        self.sp, self.sm = np.zeros(shape), np.zeros(shape)
+        self.mp, self.mm = np.full(shape, math.inf), np.full(shape, math.inf)
 
     def extend(self, z: np.ndarray, d: np.ndarray) -> np.ndarray:
         if not len(z):
-            return np.zeros(0)
-        sp = np.add.accumulate(np.concatenate(([self.sp], z - d)))[1:]
-        sm = np.add.accumulate(np.concatenate(([self.sm], -z - d)))[1:]
-        mp = np.minimum.accumulate(np.concatenate(([self.mp], sp)))[1:]
-        mm = np.minimum.accumulate(np.concatenate(([self.mm], sm)))[1:]
-        self.sp, self.sm, self.mp, self.mm = (float(v[-1]) for v in (sp, sm, mp, mm))
+            return np.zeros(z.shape)
+        sp = np.add.accumulate(np.concatenate((self.sp, z - d)), axis=0)[1:]
+        sm = np.add.accumulate(np.concatenate((self.sm, -z - d)), axis=0)[1:]
+        mp = np.minimum.accumulate(np.concatenate((self.mp, sp)), axis=0)[1:]
+        mm = np.minimum.accumulate(np.concatenate((self.mm, sm)), axis=0)[1:]
+        self.sp, self.sm, self.mp, self.mm = sp[-1:], sm[-1:], mp[-1:], mm[-1:]
         return np.maximum(sp - np.minimum(mp, 0.0), sm - np.minimum(mm, 0.0))
