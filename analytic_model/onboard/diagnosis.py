@@ -63,7 +63,7 @@ from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_KEY, INPUT_RESIDUALS, POSE
 from ..params import RoverParams
 from ..targets import TargetFilter
 from .fdi import OnboardFDI
-from .frames import Delay, Page, Sums, nan0
+from .frames import Page, Sums, nan0
 
 __all__ = ["DetectorSettings", "OnboardDiagnosis", "CADENCE_S"]
 
@@ -121,30 +121,47 @@ class DetectorSettings:
                 HELD_KEY: tuple(self.held_residuals)}
 
 
-@dataclass
 class _Rows:
     """A log growing by one row per tick, as one array (capacity doubled when full): the
-    one-pass form reads ``view()`` without a copy of the Python lists."""
+    one-pass form reads ``view()`` without a copy. Rows wait in a list until a view is taken
+    (at each frame end, or when the log is read): one array write per frame instead of one per
+    tick. Unwritten rows hold ``fill`` (one row, broadcast)."""
 
-    __slots__ = ("a", "n")
+    __slots__ = ("a", "n", "fill", "pending")
 
-    def __init__(self, width: int, fill: float = math.nan):
-        self.a = np.full((256, width), fill)
+    def __init__(self, width: int, fill=math.nan):
+        self.fill = np.broadcast_to(np.asarray(fill, dtype=float), (width,)).copy()
+        self.a = np.empty((256, width))
+        self.a[:] = self.fill
         self.n = 0
+        self.pending: list = []
 
     def append(self, row) -> None:
-        if self.n == len(self.a):
-            b = np.full((2 * len(self.a), self.a.shape[1]), math.nan)
-            b[:self.n] = self.a
+        self.pending.append(row)
+
+    def _room(self, need: int) -> None:
+        if need > len(self.a):
+            b = np.empty((max(2 * len(self.a), need), self.a.shape[1]))
+            b[:] = self.fill
+            b[:self.n] = self.a[:self.n]
             self.a = b
-        self.a[self.n] = row
-        self.n += 1
 
-    def set_last(self, j: int, row) -> None:
-        self.a[j] = row
+    def extend(self, block: np.ndarray) -> None:
+        """Append the rows of ``block`` (m, width) at once."""
+        self.view()
+        self._room(self.n + len(block))
+        self.a[self.n:self.n + len(block)] = block
+        self.n += len(block)
 
-    def view(self) -> np.ndarray:
-        return self.a[:self.n]
+    def view(self, extra: int = 0) -> np.ndarray:
+        """The rows so far and ``extra`` unwritten ones after them (``fill``)."""
+        m = len(self.pending)
+        self._room(self.n + m + extra)
+        if m:
+            self.a[self.n:self.n + m] = self.pending
+            self.n += m
+            self.pending = []
+        return self.a[:self.n + extra]
 
 
 @dataclass
@@ -244,12 +261,12 @@ class OnboardDiagnosis:
         self.k0 = int(round(evaluation.WARMUP_S / dt))
         h = max(1, int(round(evaluation.POSE_HORIZON_S / dt)))
         w1 = max(1, int(round(1.0 / dt)))
-        self._ctx_r, self._ctx_u = Sums(w1), Sums(w1)
-        self._lags = {c: Delay(h) for c in ("r.x", "r.y", "r.psi", "y.x", "y.y")}
-        self._delta = Delay(h)
+        self._h = h                                   # the pose horizon, ticks
+        self._ctx_sums = Sums((w1, w1), width=2)      # the context's y.r and y.u means
         n_anchor = max(1, int(round(evaluation.ANCHOR_S / dt)))
-        self._fresh_c, self._fresh_m = Sums(n_anchor), Sums(n_anchor, dtype=np.int64)
+        self._fresh = Sums((n_anchor, n_anchor), width=2)
         self._fresh_last = 0.0
+        self._anchor = _Rows(1)                       # the heading anchor of every tick
         self._psi_prev = math.nan
         self._ctx_last = CONTEXTS.index("straight")     # the context of the last tick advanced
         self._next = 0              # the first tick the alarm has not advanced over
@@ -276,8 +293,10 @@ class OnboardDiagnosis:
         self._i: _Rows | None = None
         # the residual columns (r_u row k is known at tick k + 1: NaN until then) and GENISA's
         # flags, as OnboardFDI.columns() gives them
+        # the input residuals and GENISA's flags of the steps known (row k - 1 at tick k); the
+        # log's last row is the unwritten one: NaN, not stuck (0), converged (1)
         self._ry, self._ru = _Rows(6), _Rows(2)
-        self._flags = _Rows(2)          # yaw_stuck (0 on the last row), converged (1)
+        self._flags = _Rows(2, (0.0, 1.0))      # yaw_stuck, converged
         self.k = -1
         self.alarm_k: int | None = None          # the tick-form alarm's row
         self.alarm_s: float | None = None        # the alarm as diagnosis.json has it
@@ -332,16 +351,14 @@ class OnboardDiagnosis:
         if has[0]:
             if self._w is None:
                 self._w, self._i = _Rows(4), _Rows(4)
-            self._w.append(wheel_speed)
-            self._i.append(current)
+            self._w.append(tuple(map(float, wheel_speed)))
+            self._i.append(tuple(map(float, current)))
         events: list[dict] = []
         r_y, step_row = self.fdi.latest()
         self._ry.append(r_y)
-        self._ru.append((math.nan, math.nan))
-        self._flags.append((0.0, 1.0))
         if step_row is not None:
-            self._ru.set_last(k - 1, step_row[:2])
-            self._flags.set_last(k - 1, (float(step_row[2]), float(step_row[3])))
+            self._ru.append(step_row[:2])
+            self._flags.append((float(step_row[2]), float(step_row[3])))
         if self.is_frame_end(k):
             self._advance(k, events)
         if not self._armed and self.alarm_k is not None:
@@ -381,32 +398,41 @@ class OnboardDiagnosis:
         Y, U = self._y.view(), self._u.view()
         RY, RU = self._ry.view(), self._ru.view()
         yk, rv = Y[a:b + 1], nan0(RY[a:b + 1])
-        # the manoeuvre context of each tick (analytic_model.evaluation.context_index)
-        r_m = self._ctx_r.means(nan0(yk[:, 2]))
-        u_m = self._ctx_u.means(nan0(yk[:, 0]))
-        ctx = np.where(np.abs(r_m) > TURN_RATE, _TURNING, _STRAIGHT)
+        # the manoeuvre context of each tick (analytic_model.evaluation.context_index): the 1 s
+        # trailing means of the measured yaw rate and speed
+        ctx_m = self._ctx_sums.means(nan0(yk[:, [2, 0]]))
+        ctx = np.where(np.abs(ctx_m[:, 0]) > TURN_RATE, _TURNING, _STRAIGHT)
         off = (np.abs(nan0(U[a:b + 1, 0])) <= STILL_V) & (np.abs(nan0(U[a:b + 1, 1])) <= STILL_V)
-        ctx = np.where(off, np.where(np.abs(u_m) > STOP_SPEED, _STOPPING, _STILL), ctx)
-        sig = {"r_y.u": rv[:, 0], "r_y.v": rv[:, 1], "r_y.r": rv[:, 2],
-               "r_y.psi": self._lags["r.psi"].bounded(rv[:, 5])}
-        # the heading-anchored position (analytic_model.evaluation.anchored_position)
+        ctx = np.where(off, np.where(np.abs(ctx_m[:, 1]) > STOP_SPEED, _STOPPING, _STILL), ctx)
+        # the bounded pose (analytic_model.evaluation.bounded_pose) of r.x, r.y, r.psi, y.x, y.y:
+        # x_k - x_k-H from the log, x_k before H
+        h = self._h
+        bnd = np.concatenate((rv[:, 3:6], nan0(yk[:, 3:5])), axis=1)
+        lo = max(a, h)
+        if lo <= b:
+            then = nan0(np.concatenate((RY[lo - h:b + 1 - h, 3:6], Y[lo - h:b + 1 - h, 3:5]),
+                                       axis=1))
+            bnd[lo - a:] -= then
+        sig = {"r_y.u": rv[:, 0], "r_y.v": rv[:, 1], "r_y.r": rv[:, 2], "r_y.psi": bnd[:, 2]}
+        # the heading-anchored position (analytic_model.evaluation.anchored_position): the
+        # heading residual's mean on the fresh headings (running sums of the residual and of
+        # the count, side by side: the counts are exact in floats), held where none is fresh
         psi = yk[:, 5]
         fresh = psi != np.concatenate(([self._psi_prev], psi[:-1]))
         if a == 0:
             fresh[0] = True
         self._psi_prev = float(psi[-1])
-        cd, _ = self._fresh_c.extend(np.where(fresh, rv[:, 5], 0.0))
-        md, _ = self._fresh_m.extend(fresh.astype(np.int64))
-        mean = np.where(md > 0, cd / np.maximum(md, 1), np.nan)
+        cm, _ = self._fresh.extend(np.column_stack((np.where(fresh, rv[:, 5], 0.0), fresh)))
+        mean = np.where(cm[:, 1] > 0, cm[:, 0] / np.maximum(cm[:, 1], 1), np.nan)
         idx = np.maximum.accumulate(np.where(np.isfinite(mean), np.arange(len(mean)), -1))
         anchor = np.where(idx >= 0, mean[np.maximum(idx, 0)], self._fresh_last)
         self._fresh_last = float(anchor[-1])
-        old, has = self._delta.extend(anchor)
-        delta = np.where(has, old, 0.0)
-        dyx = self._lags["y.x"].bounded(nan0(yk[:, 3]))
-        dyy = self._lags["y.y"].bounded(nan0(yk[:, 4]))
-        dx = dyx - self._lags["r.x"].bounded(rv[:, 3])
-        dy = dyy - self._lags["r.y"].bounded(rv[:, 4])
+        self._anchor.extend(anchor[:, None])
+        delta = np.zeros(len(anchor))
+        if lo <= b:                     # the anchor H ago, 0 before
+            delta[lo - a:] = self._anchor.view()[lo - h:b + 1 - h, 0]
+        dyx, dyy = bnd[:, 3], bnd[:, 4]
+        dx, dy = dyx - bnd[:, 0], dyy - bnd[:, 1]
         co, si = np.cos(delta), np.sin(delta)
         sig["r_y.x"] = dyx - (co * dx - si * dy)
         sig["r_y.y"] = dyy - (si * dx + co * dy)
@@ -508,7 +534,8 @@ class OnboardDiagnosis:
     def log(self) -> tuple[dict, np.ndarray, dict]:
         """The buffered log as the one-pass form reads it: residual columns, times, extra."""
         t = np.array(self._t)
-        Y, U, RY, RU, F = (b.view() for b in (self._y, self._u, self._ry, self._ru, self._flags))
+        Y, U, RY = (b.view() for b in (self._y, self._u, self._ry))
+        RU, F = self._ru.view(1), self._flags.view(1)      # with the last row's
         cols = {f"r_y.{c}": RY[:, i] for i, c in enumerate(_CHANNELS)}
         cols.update({n: RU[:, i] for i, n in enumerate(INPUT_RESIDUALS)})
         extra = {"genisa.yaw_stuck": F[:, 0], "genisa.converged": F[:, 1],
