@@ -83,3 +83,21 @@ def test_onboard_fdi_columns_equal_the_generic_integrators(noise, spec):
     for key in a:
         assert np.array_equal(a[key], b[key], equal_nan=True), key
     assert fast.genisa_stats() == slow.genisa_stats()
+
+
+def test_the_currents_alarm_reads_only_its_windows():
+    """The currents' tick-form test (:class:`analytic_model.detect.motors.AlarmStream`) reads
+    the last ``jmax + 1`` running sums at each block, not the whole log's: past ``jmax`` blocks
+    (20 s) its alarm is still the one-pass one on the same log."""
+    from analytic_model.detect import motors
+    from mujoco_rover import output
+    s = scenario.bundled("paper-nominal").replace(duration_s=32.0, noise="default", seed=11,
+                                                  faults=(parse_fault_spec("motor.rr:gain=0.5@28"),))
+    r = runner.run(s)
+    od = output.replay_onboard(r, close=False)
+    stream = od._motors
+    v = motors.isolate_extra(od.log()[2], od.log()[1], od.params)
+    assert v is not None and v.alarm_s is not None
+    assert od.currents_alarm_s == v.alarm_s
+    # the alarm came after more blocks than the windows span: the shifted indices were used
+    assert (od.currents_alarm_s - 5.0) / motors.BLOCK_S > stream.jmax + 1

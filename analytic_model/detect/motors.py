@@ -537,8 +537,12 @@ class AlarmStream:
                 cs.append(cs[-1] + float(x[0]))
         self.blocks += 1
         if self.alarm_s is None and self.blocks >= 2:
-            sums = [tuple(np.array(x) for x in s) for s in self._sums]
-            best, _ = _detect(sums, np.array([self.blocks - 1]), self.jmax)
+            # the windows ending at this block read the last jmax + 1 running sums only: those,
+            # not the whole log's (a copy of every sum at every block grew with the run: 1.3 ms
+            # a block at 5 s, 4.4 ms at 155 s, measured); the same floats, the indices shifted
+            lo = max(0, self.blocks - self.jmax)
+            sums = [tuple(np.array(x[lo:]) for x in s) for s in self._sums]
+            best, _ = _detect(sums, np.array([self.blocks - 1 - lo]), self.jmax)
             if best[0] > self.lam:
                 self.alarm_s = float(t_end)
         return self.alarm_s is not None
