@@ -15,7 +15,7 @@ import pytest
 
 from analytic_model import evaluation
 from analytic_model.onboard import CADENCE_S
-from analytic_model.onboard.frames import Delay, Page, Sums
+from analytic_model.onboard.frames import Page, Sums
 from analytic_model.signals import trailing_mean
 from mujoco_rover import output, runner, scenario
 from mujoco_rover.faults import parse_fault_spec
@@ -40,10 +40,11 @@ def test_the_recursions_over_frames_are_the_one_pass_arrays(seed):
         s = Sums(w)
         got = np.concatenate([s.means(x[a:b]) for a, b in zip(cuts, cuts[1:])])
         assert np.array_equal(got, trailing_mean(x, w)), w
-    for h in (1, 13, 500):
-        dl = Delay(h)
-        got = np.concatenate([dl.bounded(x[a:b]) for a, b in zip(cuts, cuts[1:])])
-        assert np.array_equal(got, evaluation.bounded_pose(x, 1.0, float(h))), h
+    two = np.column_stack((x, x[::-1]))        # side by side, each with its own window
+    s2 = Sums((3, 250), width=2)
+    got = np.concatenate([s2.means(two[a:b]) for a, b in zip(cuts, cuts[1:])])
+    assert np.array_equal(got[:, 0], trailing_mean(two[:, 0], 3))
+    assert np.array_equal(got[:, 1], trailing_mean(two[:, 1], 250))
     k0 = 137
     drift = np.abs(rng.normal(size=n)) * 0.3
     gp, gm = evaluation.cusum(x, k0, drift)
@@ -51,6 +52,12 @@ def test_the_recursions_over_frames_are_the_one_pass_arrays(seed):
     got = np.concatenate([pg.extend(x[max(a, k0):b], drift[max(a, k0):b])
                           for a, b in zip(cuts, cuts[1:]) if b > k0])
     assert np.array_equal(got, np.maximum(gp, gm)[k0:])
+    gp2, gm2 = evaluation.cusum(x[::-1], k0, drift)
+    pg2 = Page(width=2)
+    got = np.concatenate([pg2.extend(two[max(a, k0):b], np.column_stack((drift, drift))[max(a, k0):b])
+                          for a, b in zip(cuts, cuts[1:]) if b > k0])
+    assert np.array_equal(got[:, 0], np.maximum(gp, gm)[k0:])
+    assert np.array_equal(got[:, 1], np.maximum(gp2, gm2)[k0:])
 
 
 CASES = [("none", "input.left=-1@6"), ("default", "sensor.psi:dropout@6"),

@@ -11,16 +11,22 @@ How (docs/detection.md, "The onboard object, tick by tick"):
 1. **Residuals**: :class:`analytic_model.onboard.OnboardFDI`, one step per tick (the output
    residuals of tick ``k`` are known at ``k``; GENISA's input residuals of row ``k`` at
    ``k + 1``).
-2. **Alarm, in tick form**: each monitored residual's detection signal (the trailing means,
-   the bounded pose, the heading-anchored position of :mod:`analytic_model.evaluation`), its
-   normalisation in the tick's manoeuvre context and its two-sided CUSUM are advanced by one
-   tick with ring buffers (:class:`_Trailing`, :class:`_Lag`): the same running sums the
-   one-pass form differences (``np.cumsum`` adds in sequence), the same Lindley recursion its
-   closed form solves, the same constants and the same :class:`~analytic_model.evaluation.
-   Normalisation` and thresholds (:class:`DetectorSettings`); a channel that stopped reporting
-   alarms once its NaN stretch reaches :data:`~analytic_model.evaluation.DROPOUT_S`. O(1) per
-   tick. The first tick a residual fires or a dropout persists is the one-pass form's first
-   alarm (held equal by tests/test_onboard_stream.py).
+2. **Alarm, frame by frame**: the ticks are buffered and, at each frame end (the currents'
+   blocks, :data:`CADENCE_S`, laid back to tick 0: :meth:`OnboardDiagnosis.is_frame_end`),
+   each monitored residual's detection signal (the trailing means, the bounded pose, the
+   heading-anchored position of :mod:`analytic_model.evaluation`), its normalisation in each
+   tick's manoeuvre context and its two-sided CUSUM are advanced over the frame's ticks with
+   the one-pass form's own array expressions, their state carried across frames
+   (:mod:`.frames`: the running sums ``np.cumsum`` forms, added in the same order; Lindley's
+   closed form with its sums and minima carried): the one-pass floats on the log so far, bit
+   for bit (tests/test_onboard_frames.py), with the same constants, :class:`~analytic_model.
+   evaluation.Normalisation` and thresholds (:class:`DetectorSettings`); a channel that stopped
+   reporting alarms once its NaN stretch reaches :data:`~analytic_model.evaluation.DROPOUT_S`.
+   An alarm's ``first_s`` is the tick it fired at, read from data up to that tick; its event
+   is emitted at the frame's end, at most one frame (0.25 s) later. The verdicts below are
+   taken at block ends, which are frame ends, on the alarm advanced to that tick: they are
+   emitted at the ticks they were before frames. The first tick a residual fires or a dropout
+   persists is the one-pass form's first alarm (held equal by tests/test_onboard_stream.py).
 3. **Verdicts, on the buffered prefix**: from the alarm on (or from the first block at which
    the motor currents' test passes its threshold, in tick form too:
    :class:`analytic_model.detect.motors.AlarmStream`), the detector's one-pass evaluation
@@ -195,7 +201,7 @@ class _Group:
         self.names = tuple(names)
         w = len(self.names)
         sp = [tuple(float(v) for v in norm.spread[n]) for n in self.names]
-        # per context (rows) and residual (columns), the tick form's floats
+        # per context (rows) and residual (columns), as the one-pass form forms them
         self.mean = np.array([[float(v) for v in norm.mean[n]] for n in self.names]).T.copy()
         self.spread = np.array(sp).T.copy()
         self.drift = np.array([[max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in row]
@@ -322,7 +328,9 @@ class OnboardDiagnosis:
         the commanded voltages ``u_k`` (2), its time ``t_k`` (default ``k dt``), and where the
         rover has them the accelerometer ``[f_x, f_y]`` (with a target filter), the encoder
         speeds and the motor currents (``fl fr rl rr``, rad/s and A; both or neither, on every
-        tick). Returns the events new at this tick (:meth:`diagnosis` says what they add up to).
+        tick). Returns the events new at this tick (:meth:`diagnosis` says what they add up to):
+        at a frame end (:meth:`is_frame_end`) those of the frame's ticks, else none (the tick is
+        buffered; the model's residuals, :attr:`fdi`, are stepped every tick).
         """
         if self._final is not None:
             raise ValueError("OnboardDiagnosis: closed; no tick can follow close()")
@@ -479,7 +487,7 @@ class OnboardDiagnosis:
                         self._news = True
         order = {n: i for i, n in enumerate([n for n in chan if n.startswith("r_y.")]
                                             + [n for n in INPUT_RESIDUALS if n in chan])}
-        fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, as the tick form
+        fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, then the row order
         drops = self._frame_dropouts(a, b, RY, RU)
         if fired or drops:
             self._news = True

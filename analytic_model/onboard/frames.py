@@ -9,13 +9,12 @@ the last frame left, so the floats are the one-pass form's on the log so far, bi
 - :class:`Sums`: a running sum differenced over the last ``n`` samples (the trailing means,
   the fresh-heading mean): ``np.add.accumulate`` from the last sum adds in sequence, as
   ``np.cumsum`` over the whole log does;
-- :class:`Delay`: the sample ``n`` before (the bounded pose ``x_k - x_k-H``, the heading
-  anchor ``H`` ago);
 - :class:`Page`: the two-sided CUSUM in Lindley's closed form, ``g = S - min(min_j S_j, 0)``,
   the running sums and minima carried.
 
-Each keeps only the last ``n`` samples it needs, so the state is bounded whatever the run's
-length. Numbers only: this module never imports mujoco.
+Each keeps only the last samples it needs (``n + 1`` sums, the last sums and minima). The
+bounded pose (``x_k - x_k-H``) and the heading anchor ``H`` ago are read from the object's log.
+Numbers only: this module never imports mujoco.
 """
 
 from __future__ import annotations
@@ -24,7 +23,7 @@ import math
 
 import numpy as np
 
-__all__ = ["Sums", "Delay", "Page", "nan0"]
+__all__ = ["Sums", "Page", "nan0"]
 
 
 def nan0(x: np.ndarray) -> np.ndarray:
@@ -74,35 +73,6 @@ class Sums:
         """The trailing means of the new samples (:func:`analytic_model.signals.trailing_mean`)."""
         diff, cnt = self.extend(x)
         return diff / cnt
-
-
-class Delay:
-    """The sample ``n`` before each new one: :meth:`extend` returns ``(old, has)``, ``old`` 0
-    where there is none yet (``has`` False)."""
-
-    __slots__ = ("n", "tail", "p")
-
-    def __init__(self, n: int):
-        self.n = int(n)
-        self.tail = np.zeros(0)
-        self.p = 0
-
-    def extend(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        m = len(x)
-        full = np.concatenate((self.tail, x))
-        i = np.arange(m)
-        has = self.p + i >= self.n
-        src = np.maximum(len(self.tail) + i - self.n, 0)
-        old = np.where(has, full[src], 0.0)
-        self.p += m
-        self.tail = full[-self.n:]
-        return old, has
-
-    def bounded(self, x: np.ndarray) -> np.ndarray:
-        """:func:`analytic_model.evaluation.bounded_pose` of the new samples: ``x_k - x_k-n``,
-        ``x_k`` before there is one."""
-        old, has = self.extend(x)
-        return np.where(has, x - old, x)
 
 
 class Page:

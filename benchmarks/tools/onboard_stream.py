@@ -11,9 +11,11 @@ and the same log through the residual generator alone
 (:class:`analytic_model.onboard.OnboardFDI`). Prints, in microseconds per tick:
 
 - ``residuals``: ``OnboardFDI.step`` alone;
-- ``before the alarm``: the object's ``step`` (mean, 99th percentile; its tick-form detection:
-  the step less its own residual step, timed inside it, on the ticks between block ends), the
-  ticks at a current-test block end apart (the currents' alarm test runs there);
+- ``before the alarm``: the object's ``step`` (mean, 99th percentile; the step less its own
+  residual step, timed inside it: on the ticks inside a frame, which are only buffered, and on
+  the frame ends, where the alarm is advanced over the frame,
+  :meth:`analytic_model.onboard.OnboardDiagnosis.is_frame_end`), of the frame ends the block
+  ends of the currents' test apart (their alarm test runs there too);
 - ``after the alarm``: the object's ``step`` (mean), with the number of evaluations of the
   verdict on the log so far and the median milliseconds of one (it grows with the log);
 - whether the object's verdict at the end is ``diagnosis.json``'s (same findings).
@@ -74,7 +76,7 @@ def main(argv=None) -> int:
 
     od.fdi.step = timed_step
     before, before_block, after = [], [], []
-    det_before = []
+    det_before, det_frame = [], []
     evals, eval_s = 0, []
     for k in range(n):
         armed = od.armed
@@ -91,7 +93,7 @@ def main(argv=None) -> int:
             before_block.append(el)
         else:
             before.append(el)
-            det_before.append(el - inner[-1])
+            (det_frame if od.is_frame_end(k) else det_before).append(el - inner[-1])
     evals = od.evaluations
     od.close()
     d = output.diagnose(r)
@@ -107,8 +109,10 @@ def main(argv=None) -> int:
     b_all = before + before_block
     if b_all:
         print(f"before the alarm: {statistics.fmean(b_all) * us:.0f} us per tick "
-              f"(p99 {_pct(b_all, 0.99) * us:.0f}); tick-form detection "
-              f"{statistics.fmean(det_before) * us:.0f} us; at a block end "
+              f"(p99 {_pct(b_all, 0.99) * us:.0f}); the object less its residuals "
+              f"{statistics.fmean(det_before) * us:.0f} us inside a frame, "
+              f"{statistics.fmean(det_frame) * us if det_frame else float('nan'):.0f} us at a "
+              f"frame end before the warm-up's; at a block end "
               f"{statistics.fmean(before_block) * us if before_block else float('nan'):.0f} us")
     if after:
         print(f"after the alarm: {statistics.fmean(after) * us:.0f} us per tick over "
