@@ -62,7 +62,8 @@ EXPECTED: dict[str, tuple[tuple[str, ...], bool]] = {
                          r"^motors\.isolate, 20 s serpentine, field: [\d.]+ ms, [\d.]+ us per tick"),
                         False),
     "onboard_stream": ((r"^residuals \(OnboardFDI\.step\): \d+ us per tick",
-                        r"^before the alarm: \d+ us per tick \(p99 \d+\); tick-form detection",
+                        r"^before the alarm: \d+ us per tick \(p99 \d+\); the object less its "
+                        r"residuals \d+ us inside a frame",
                         r"^after the alarm: \d+ us per tick over \d+ ticks; \d+ evaluations",
                         r"^verdict at the end equals diagnosis\.json: yes"), False),
     "fdir_cost": ((r"^bare run: \d+ us per tick",
