@@ -17,7 +17,8 @@ from analytic_model import calibration
 from analytic_model.dynamics import f as rover_f
 from analytic_model.integrate import rk4_step
 from analytic_model.onboard import OnboardFDI
-from analytic_model.onboard.fdi import rover_rk4_body, rover_rk4_step
+from analytic_model.genisa import Genisa, MeanAcceleration
+from analytic_model.onboard.fdi import _RoverGenisa, rover_rk4_body, rover_rk4_step
 from mujoco_rover import runner, scenario
 from mujoco_rover.faults import parse_fault_spec
 
@@ -61,8 +62,9 @@ def test_another_model_goes_to_rk4_step():
                                         ("default", "sensor.psi:dropout@3"),
                                         ("field", "motor.rr:gain=0.5@3")])
 def test_onboard_fdi_columns_equal_the_generic_integrators(noise, spec):
-    """The whole residual generator, fast path against ``rk4_step`` everywhere (the open-loop
-    model and every GENISA integration): the same columns to the bit."""
+    """The whole residual generator, fast path (the written-out RK4 and GENISA step) against
+    the generic :class:`Genisa` and ``rk4_step`` everywhere (the open-loop model and every
+    GENISA integration): the same columns and statistics to the bit."""
     s = scenario.bundled("paper-nominal").replace(duration_s=8.0, noise=noise, seed=3,
                                                   faults=(parse_fault_spec(spec),))
     r = runner.run(s)
@@ -73,8 +75,13 @@ def test_onboard_fdi_columns_equal_the_generic_integrators(noise, spec):
     slow = OnboardFDI(p, dt, tuple(float(v) for v in r.ctrl_range), target_filter=tf)
     assert fast._step is rover_rk4_step
     assert fast.genisa.integrator is (rover_rk4_step if tf is None else rover_rk4_body)
+    assert type(fast.genisa) is _RoverGenisa and fast.genisa._fast
     slow._step = rk4_step
-    slow.genisa.integrator = rk4_step
+    # the generic GENISA object, set up as rover_genisa sets it up, with the generic RK4
+    g = fast.genisa
+    slow.genisa = Genisa(g.f, g.params, g.dt, output=MeanAcceleration(indices=(0, 2)),
+                         options=g.options, integrator=rk4_step, first_guess=g._predictor,
+                         jacobian_floor=[[c[0] for c, _ in g._floor], [c[1] for c, _ in g._floor]])
     for k in range(len(r.t)):
         fast.step(r.y[k], r.u[k], r.y_aux[k, :2])
         slow.step(r.y[k], r.u[k], r.y_aux[k, :2])
@@ -101,3 +108,39 @@ def test_the_currents_alarm_reads_only_its_windows():
     assert od.currents_alarm_s == v.alarm_s
     # the alarm came after more blocks than the windows span: the shifted indices were used
     assert (od.currents_alarm_s - 5.0) / motors.BLOCK_S > stream.jmax + 1
+
+
+@pytest.mark.parametrize("name,p", list(_variants()), ids=lambda v: v if isinstance(v, str) else "")
+def test_written_out_genisa_step_is_genisa_step_to_the_bit(name, p):
+    """Random starts and targets, reachable and not (pinned at the voltage bounds, at the
+    traction limit, non-converged): every result, end state and counter equal."""
+    from analytic_model.genisa import GenisaOptions
+    from analytic_model.onboard.fdi import rover_genisa
+    opts = GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10)
+    for integ in (rover_rk4_step, rover_rk4_body):
+        fast = rover_genisa(p, 0.01, opts, rover_f, integ)
+        assert fast._fast
+        slow = Genisa(rover_f, p, 0.01, output=MeanAcceleration(indices=(0, 2)), options=opts,
+                      integrator=rk4_step, first_guess=fast._predictor,
+                      jacobian_floor=[[c[0] for c, _ in fast._floor],
+                                      [c[1] for c, _ in fast._floor]])
+        rng = random.Random(11)
+        flags = set()
+        for _ in range(1500):
+            x = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3),
+                 rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-4, 4)]
+            tgt = [rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0)),
+                   rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0))]
+            a, b = fast.step(x, tgt), slow.step(x, tgt)
+            assert a == b, (x, tgt, a, b)
+            assert fast.x_next[:3] == slow.x_next[:3]
+            if integ is rover_rk4_step:
+                assert fast.x_next == slow.x_next
+            flags.add((a.converged, a.hit_bound))
+        assert (fast.steps, fast.nonconverged_steps, fast.bound_steps,
+                fast.jacobian_evaluations) == (slow.steps, slow.nonconverged_steps,
+                                               slow.bound_steps, slow.jacobian_evaluations)
+        # both outcomes were met: converged steps and steps pinned or stopped at a bound
+        assert (True, False) in flags and any(not c for c, _ in flags), flags
+    with pytest.raises(ValueError, match="2 finite numbers"):
+        fast.step([0.0] * 6, [math.nan, 0.0])

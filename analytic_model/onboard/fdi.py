@@ -49,7 +49,7 @@ import numpy as np
 from .. import saturation
 from ..dynamics import f as rover_f
 from ..dynamics import inverse_guess
-from ..genisa import Genisa, GenisaOptions, MeanAcceleration
+from ..genisa import Genisa, GenisaOptions, MeanAcceleration, StepResult
 from ..integrate import rk4_step
 from ..missing import input_steps_missing
 from ..params import RoverParams
@@ -87,8 +87,128 @@ def rover_genisa(params: RoverParams, dt: float, options: GenisaOptions | None =
 
         guess = _guess
         floor = [[k.volt_surge, k.volt_surge], [-k.volt_yaw, k.volt_yaw]]
-    return Genisa(f, params, dt, output=MeanAcceleration(indices=(0, 2)), options=options,
-                  integrator=integrator, first_guess=guess, jacobian_floor=floor)
+    cls = _RoverGenisa if f is rover_f else Genisa
+    return cls(f, params, dt, output=MeanAcceleration(indices=(0, 2)), options=options,
+               integrator=integrator, first_guess=guess, jacobian_floor=floor)
+
+
+class _RoverGenisa(Genisa):
+    """:class:`Genisa` as :func:`rover_genisa` sets it up, its step written out for two inputs.
+
+    The same algorithm and the same floats as :meth:`Genisa.step` with that set-up (the
+    model's first guess, so a fresh forward-difference Jacobian at every step, then Broyden's
+    secant update after each correction, the Jacobian floor, the input bounds; tested bit for
+    bit against it), without the generic step's per-call machinery (the output object, the
+    kernels, the list copies): a tick's five or six integrations were about half its cost.
+    Another set-up (a fixed Jacobian, no first guess, ``"fd"``) takes :meth:`Genisa.step`."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._fast = (self.n_inputs == 2 and self._predictor is not None and
+                      self._mode == "fd-once" and self._secant and self._floor is not None)
+
+    def step(self, x_k, target_k) -> StepResult:
+        if not self._fast or x_k is None:
+            return super().step(x_k, target_k)
+        x = x_k.tolist() if isinstance(x_k, np.ndarray) else list(x_k)
+        tgt = target_k.tolist() if isinstance(target_k, np.ndarray) else list(target_k)
+        if len(tgt) != 2 or not all(map(math.isfinite, tgt)):
+            raise ValueError(f"Genisa.step: target must be 2 finite numbers, got {target_k!r}")
+        t0, t1 = tgt
+        opts = self.options
+        tol, max_iter, damping, h = opts.tol, opts.max_iter, opts.damping, opts.fd_step
+        (lo0, lo1), (hi0, hi1) = self._lo, self._hi
+        (fc0, fmin0), (fc1, fmin1) = self._floor
+        integ, f, dt, p = self.integrator, self.f, self.dt, self.params
+        x0, x2 = x[0], x[2]
+        a0, a1 = (float(a) for a in self._predictor(x, [t0, t1]))
+        # Genisa._clip of the first guess (its clip is not flagged)
+        a0 = lo0 if a0 < lo0 else (hi0 if a0 > hi0 else a0)
+        a1 = lo1 if a1 < lo1 else (hi1 if a1 > hi1 else a1)
+        u = [a0, a1]
+        x_next = integ(f, x, u, dt, p)
+        y0, y1 = (x_next[0] - x0) / dt, (x_next[2] - x2) / dt
+        e0, e1 = t0 - y0, t1 - y1
+        err = _maxabs(e0, e1)
+        iterations = 0
+        converged = hit = False
+        jac = None
+        min_sq = self._secant_min_sq
+        while True:
+            if err <= tol:
+                converged = True
+                break
+            if iterations >= max_iter or not math.isfinite(err):
+                break
+            if jac is None:        # Genisa._fd_jacobian, one evaluation per input
+                xp = integ(f, x, [u[0] + h, u[1]], dt, p)
+                c00, c10 = ((xp[0] - x0) / dt - y0) / h, ((xp[2] - x2) / dt - y1) / h
+                xp = integ(f, x, [u[0], u[1] + h], dt, p)
+                c01, c11 = ((xp[0] - x0) / dt - y0) / h, ((xp[2] - x2) / dt - y1) / h
+                self.jacobian_evaluations += 1
+                jac = [[c00, c01], [c10, c11]]
+                _floor(jac, fc0, fmin0, fc1, fmin1)
+            (ja, jb), (jc, jd) = jac
+            det = ja * jd - jb * jc
+            if det == 0.0 or not math.isfinite(det):
+                jac = None     # singular or non-finite Jacobian: no correction possible
+                break
+            d0, d1 = (jd * e0 - jb * e1) / det, (ja * e1 - jc * e0) / det
+            n0, n1 = u[0] + damping * d0, u[1] + damping * d1
+            hit = False
+            if n0 < lo0:
+                n0, hit = lo0, True
+            elif n0 > hi0:
+                n0, hit = hi0, True
+            if n1 < lo1:
+                n1, hit = lo1, True
+            elif n1 > hi1:
+                n1, hit = hi1, True
+            if hit and n0 == u[0] and n1 == u[1]:
+                break          # pinned at a bound: the target is unreachable
+            u_new = [n0, n1]
+            x_next = integ(f, x, u_new, dt, p)
+            z0, z1 = (x_next[0] - x0) / dt, (x_next[2] - x2) / dt
+            e0, e1 = t0 - z0, t1 - z1
+            err_new = _maxabs(e0, e1)
+            iterations += 1
+            # Genisa's _broyden_2 and the floor after it
+            s0, s1 = n0 - u[0], n1 - u[1]
+            ss = s0 * s0 + s1 * s1
+            if ss >= min_sq:
+                q0, q1 = z0 - y0, z1 - y1
+                row = jac[0]
+                r = (q0 - row[0] * s0 - row[1] * s1) / ss
+                row[0] += r * s0
+                row[1] += r * s1
+                row = jac[1]
+                r = (q1 - row[0] * s0 - row[1] * s1) / ss
+                row[0] += r * s0
+                row[1] += r * s1
+            _floor(jac, fc0, fmin0, fc1, fmin1)
+            u, y0, y1, err = u_new, z0, z1, err_new
+        self._jac = jac
+        self.x_next = x_next
+        self._u_prev2, self.u_prev = self.u_prev, u
+        self.steps += 1
+        self.nonconverged_steps += not converged
+        self.bound_steps += hit
+        return StepResult(tuple(u), iterations, err, converged, hit)
+
+
+def _maxabs(e0: float, e1: float) -> float:
+    """``max(|e0|, |e1|)``, NaN if ``e0`` is NaN (Genisa's ``_maxabs_2``)."""
+    a, b = abs(e0), abs(e1)
+    return a if (a > b or a != a) else b
+
+
+def _floor(jac, c0, min0, c1, min1) -> None:
+    """Genisa's ``_apply_floor`` for two inputs: a column whose squared norm is below its
+    minimum is replaced by the floor's."""
+    if sum(row[0] ** 2 for row in jac) < min0:
+        jac[0][0], jac[1][0] = c0
+    if sum(row[1] ** 2 for row in jac) < min1:
+        jac[0][1], jac[1][1] = c1
 
 
 def rover_rk4_step(f: Callable, x: Sequence[float], u: Sequence[float], dt: float,
