@@ -343,24 +343,24 @@ class OnboardDiagnosis:
                            ("wheel_speed", wheel_speed, 4), ("current", current, 4)):
             if v is not None and len(v) != n:
                 raise ValueError(f"OnboardDiagnosis: {name} must hold {n} values, got {len(v)}")
-        if not all(math.isfinite(float(v)) for v in u):
+        uk = _floats(u)
+        if not all(map(math.isfinite, uk)):
             raise ValueError("OnboardDiagnosis: the commanded voltages must be finite")
         has = (wheel_speed is not None, current is not None)
         if has[0] != has[1] or (k > 0 and has[0] != (self._w is not None)):
             raise ValueError("OnboardDiagnosis: the encoders and the motor currents come "
                              "together, on every tick or on none")
-        self.fdi.step(y, u, accel)
+        yk = _floats(y)
+        self.fdi.step(yk, uk, accel)
         self.k = k
-        yk = [float(v) for v in y]
-        uk = [float(v) for v in u]
         self._t.append(tk)
         self._y.append(yk)
         self._u.append(uk)
         if has[0]:
             if self._w is None:
                 self._w, self._i = _Rows(4), _Rows(4)
-            self._w.append(tuple(map(float, wheel_speed)))
-            self._i.append(tuple(map(float, current)))
+            self._w.append(_floats(wheel_speed))
+            self._i.append(_floats(current))
         events: list[dict] = []
         r_y, step_row = self.fdi.latest()
         self._ry.append(r_y)
@@ -719,6 +719,13 @@ class OnboardDiagnosis:
         """Each residual's first firing in tick form (s, None: not yet)."""
         return {n: None if ch.fired_k is None else self._t[ch.fired_k]
                 for n, ch in self._chan.items()}
+
+
+def _floats(v) -> list[float]:
+    """A tick's values as a list of floats (a copy: the caller may reuse its buffer)."""
+    if isinstance(v, np.ndarray) and v.dtype == np.float64:
+        return v.tolist()
+    return [float(a) for a in v]
 
 
 def _round(v):

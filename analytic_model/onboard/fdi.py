@@ -458,8 +458,7 @@ class OnboardFDI:
         """Take tick ``k``: its measurement ``y_k`` (6,), NaN in a channel that reported
         nothing, commanded voltages ``u_k`` (2,) and, with a target filter, the accelerometer's
         ``[f_x, f_y]`` (its mean over step ``k - 1``)."""
-        y_raw = [float(v) for v in y]
-        u = [float(v) for v in u]
+        y_raw, u = _floats(y), _floats(u)
         if any(math.isinf(v) for v in y_raw):
             raise ValueError("measurements must be finite or NaN (missing), not infinite")
         if self._prev_y is None:
@@ -568,6 +567,13 @@ class OnboardFDI:
             "saturated_steps": int(sum(self._saturated)),
             "tol": self.genisa.options.tol,
         }
+
+
+def _floats(v) -> list[float]:
+    """A tick's values as a new list of floats."""
+    if isinstance(v, np.ndarray) and v.dtype == np.float64:
+        return v.tolist()
+    return [float(a) for a in v]
 
 
 def residual_columns(Y: np.ndarray, U: np.ndarray, YH: np.ndarray, YO: np.ndarray, UH: np.ndarray,
