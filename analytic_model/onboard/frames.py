@@ -41,7 +41,7 @@ class Sums:
     (samples ``(m, width)``), each with its own ``n`` (a sequence): the columns add in sequence
     each on its own (``np.add.accumulate`` along the samples)."""
 
-    __slots__ = ("n", "nmax", "tail", "p", "dtype", "cols")
+    __slots__ = ("n", "nmax", "tail", "p", "dtype", "cols", "_steady")
 
     def __init__(self, n, dtype=float, width: int | None = None):
         self.n = int(n) if width is None else np.asarray(n, dtype=np.int64).reshape(width)
@@ -50,24 +50,35 @@ class Sums:
         self.tail = np.zeros(1 if width is None else (1, width), dtype=dtype)
         self.cols = None if width is None else np.arange(width)
         self.p = 0                                 # samples taken
+        self._steady: dict = {}                    # frame length -> its index arrays
+
+    def _index(self, m: int):
+        """Rows of ``[tail, new sums]`` to difference for ``m`` new samples, and the counts."""
+        if self.p >= self.nmax and m in self._steady:
+            return self._steady[m]      # a full tail: the same rows every frame of this length
+        base = self.p - len(self.tail) + 1         # the sample count row 0 is the sum after
+        idx = np.arange(self.p + 1, self.p + m + 1)
+        if self.cols is not None:
+            idx = idx[:, None]
+        lo = np.maximum(idx - self.n, 0)
+        out = (idx - base, lo - base, idx - lo)
+        if self.p >= self.nmax:
+            self._steady[m] = out
+        return out
 
     def extend(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = len(x)
         c = np.add.accumulate(np.concatenate((self.tail[-1:], np.asarray(x, dtype=self.dtype))),
                               axis=0)
         full = np.concatenate((self.tail, c[1:]))
-        base = self.p - len(self.tail) + 1         # the sample count full[0] is the sum after
-        idx = np.arange(self.p + 1, self.p + m + 1)
+        now, lo, cnt = self._index(m)
         if self.cols is None:
-            lo = np.maximum(idx - self.n, 0)
-            diff = full[idx - base] - full[lo - base]
+            diff = full[now] - full[lo]
         else:
-            idx = idx[:, None]
-            lo = np.maximum(idx - self.n, 0)
-            diff = full[idx - base, self.cols] - full[lo - base, self.cols]
+            diff = full[now, self.cols] - full[lo, self.cols]
         self.p += m
         self.tail = full[-(self.nmax + 1):]
-        return diff, idx - lo
+        return diff, cnt
 
     def means(self, x: np.ndarray) -> np.ndarray:
         """The trailing means of the new samples (:func:`analytic_model.signals.trailing_mean`)."""
@@ -80,19 +91,24 @@ class Page:
     :meth:`extend` takes the new normalised samples and drifts and returns the statistic (the
     larger side) at each. With ``width``, that many side by side (samples ``(m, width)``)."""
 
-    __slots__ = ("sp", "sm", "mp", "mm")
+    __slots__ = ("s", "m", "w")
 
     def __init__(self, width: int | None = None):
-        shape = 1 if width is None else (1, width)
-        self.sp, self.sm = np.zeros(shape), np.zeros(shape)
-        self.mp, self.mm = np.full(shape, math.inf), np.full(shape, math.inf)
+        self.w = 1 if width is None else int(width)
+        # the running sums and minima of both sides, side by side: (1, 2 width)
+        self.s = np.zeros((1, 2 * self.w))
+        self.m = np.full((1, 2 * self.w), math.inf)
 
     def extend(self, z: np.ndarray, d: np.ndarray) -> np.ndarray:
+        flat = z.ndim == 1
         if not len(z):
             return np.zeros(z.shape)
-        sp = np.add.accumulate(np.concatenate((self.sp, z - d)), axis=0)[1:]
-        sm = np.add.accumulate(np.concatenate((self.sm, -z - d)), axis=0)[1:]
-        mp = np.minimum.accumulate(np.concatenate((self.mp, sp)), axis=0)[1:]
-        mm = np.minimum.accumulate(np.concatenate((self.mm, sm)), axis=0)[1:]
-        self.sp, self.sm, self.mp, self.mm = sp[-1:], sm[-1:], mp[-1:], mm[-1:]
-        return np.maximum(sp - np.minimum(mp, 0.0), sm - np.minimum(mm, 0.0))
+        if flat:
+            z, d = z[:, None], d[:, None]
+        inc = np.concatenate((z - d, -z - d), axis=1)
+        s = np.add.accumulate(np.concatenate((self.s, inc)), axis=0)[1:]
+        m = np.minimum.accumulate(np.concatenate((self.m, s)), axis=0)[1:]
+        self.s, self.m = s[-1:], m[-1:]
+        g = s - np.minimum(m, 0.0)
+        out = np.maximum(g[:, :self.w], g[:, self.w:])
+        return out[:, 0] if flat else out

@@ -1,0 +1,81 @@
+"""Does the onboard residual generation get cheaper if it processes a frame of ticks with the
+one-pass form's vectorised GENISA (:func:`analytic_model.batch.genisa_steps`) instead of one
+scalar step per tick?
+
+    python benchmarks/studies/onboard_frames.py [--duration 30] [--noise default]
+
+A study (not maintained, no tests). On ``paper-nominal`` (seed 11, fault-free), it solves the
+run's GENISA steps (the targets and starts of :func:`analytic_model.targets.estimate`) with
+``genisa_steps`` in frames of 5 to 100 steps and in one call over the whole log, and with the
+onboard object's scalar step (:class:`analytic_model.onboard.fdi.rover_genisa`, the written-out
+RK4 and Newton step) one step at a time; CPU time per step (``time.process_time``), the least
+of three passes.
+
+It showed (2-core machine shared with a test suite, load about 6): ``genisa_steps`` costs
+325 us a step in frames of 5, 106 in frames of 10, 46 in frames of 25 (the 0.25 s verdict
+cadence at 100 Hz), 26 in frames of 50, 16 in frames of 100 and 2.4 over the whole 30 s log;
+NumPy's call overhead on arrays this short (1 to 3.5 us an operation, about a thousand
+operations a call) is what a frame pays. The scalar step costs about 20 us (its five to six
+RK4 integrations of the body velocities). So at the cadence the vectorised GENISA is about
+twice the scalar one, and only frames of a second or more (past the 0.5 s dropout alarm bar and
+the cadence of the verdicts) would win. Decided: the residual generation stays one scalar
+step per tick (written out for the rover: ``rover_rk4_step``, ``rover_rk4_body``,
+``_RoverGenisa``, the same floats as the generic ones); the frames are used where their arrays
+are cheap, the detection's recursions (:mod:`analytic_model.onboard.frames`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--noise", default="default", choices=("none", "default", "field"))
+    a = ap.parse_args(argv)
+
+    from analytic_model import batch, calibration
+    from analytic_model.genisa import GenisaOptions
+    from analytic_model.onboard.fdi import rover_genisa, rover_rk4_body, rover_rk4_step
+    from analytic_model.targets import estimate
+    from mujoco_rover import runner, scenario
+
+    s = scenario.bundled("paper-nominal").replace(duration_s=a.duration, noise=a.noise, seed=11)
+    r = runner.run(s)
+    dt = s.control_period_s
+    p = calibration.default_params()
+    tf = runner.target_filter(s.noise, dt)
+    NU, TG = estimate(r.y, r.y_aux[:, :2], dt, tf)
+    start, n = NU[:-1], len(TG)
+
+    def best(fn) -> float:
+        out = float("inf")
+        for _ in range(3):
+            t0 = time.process_time()
+            fn()
+            out = min(out, time.process_time() - t0)
+        return out / n * 1e6
+
+    print(f"paper-nominal, {a.noise}, {a.duration:g} s: {n} GENISA steps")
+    for frame in (5, 10, 25, 50, 100, n):
+        def frames(frame=frame):
+            for k in range(0, n, frame):
+                batch.genisa_steps(p, dt, start[k:k + frame], TG[k:k + frame], (-12.0, 12.0))
+        label = "whole log" if frame == n else f"frames of {frame}"
+        print(f"genisa_steps, {label}: {best(frames):.1f} us per step")
+    g = rover_genisa(p, dt, GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10),
+                     integrator=rover_rk4_body if tf is not None else rover_rk4_step)
+    X = [[*row, 0.0, 0.0, 0.0] for row in start.tolist()]
+    T = TG.tolist()
+
+    def scalar():
+        for x, t in zip(X, T):
+            g.step(x, t)
+    print(f"scalar step (the onboard object's), one at a time: {best(scalar):.1f} us per step")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
