@@ -7,18 +7,19 @@ scalar step per tick?
 A study (not maintained, no tests). On ``paper-nominal`` (seed 11, fault-free), it solves the
 run's GENISA steps (the targets and starts of :func:`analytic_model.targets.estimate`) with
 ``genisa_steps`` in frames of 5 to 100 steps and in one call over the whole log, and with the
-onboard object's scalar step (:class:`analytic_model.onboard.fdi.rover_genisa`, the written-out
+onboard object's scalar step (:func:`analytic_model.onboard.fdi.rover_genisa`, the written-out
 RK4 and Newton step) one step at a time; CPU time per step (``time.process_time``), the least
 of three passes.
 
-It showed (2-core machine shared with a test suite, load about 6): ``genisa_steps`` costs
-325 us a step in frames of 5, 106 in frames of 10, 46 in frames of 25 (the 0.25 s verdict
-cadence at 100 Hz), 26 in frames of 50, 16 in frames of 100 and 2.4 over the whole 30 s log;
-NumPy's call overhead on arrays this short (1 to 3.5 us an operation, about a thousand
-operations a call) is what a frame pays. The scalar step costs about 20 us (its five to six
-RK4 integrations of the body velocities). So at the cadence the vectorised GENISA is about
-twice the scalar one, and only frames of a second or more (past the 0.5 s dropout alarm bar and
-the cadence of the verdicts) would win. Decided: the residual generation stays one scalar
+It showed (2-core machine shared with a test suite, load average 12, so the absolute times
+are inflated; the ratios are the point): ``genisa_steps`` costs 218 us a step in frames of 5,
+190 in frames of 10, 85 in frames of 25 (the 0.25 s verdict cadence at 100 Hz), 47 in frames
+of 50, 28 in frames of 100 and 3.8 over the whole 30 s log; the scalar step 35 us (its five to
+six RK4 integrations of the body velocities). NumPy's call overhead on arrays this short (1 to
+3.5 us an operation, about a thousand operations a call, ``timeit``) is what a frame pays. So
+at the cadence the vectorised GENISA costs 2.4 times the scalar one, and only frames of a
+second or more (past the cadence of the verdicts and near the 0.5 s dropout alarm bar) would
+win. Decided: the residual generation stays one scalar
 step per tick (written out for the rover: ``rover_rk4_step``, ``rover_rk4_body``,
 ``_RoverGenisa``, the same floats as the generic ones); the frames are used where their arrays
 are cheap, the detection's recursions (:mod:`analytic_model.onboard.frames`).

@@ -15,7 +15,9 @@ and the same log through the residual generator alone
   residual step, timed inside it: on the ticks inside a frame, which are only buffered, and on
   the frame ends, where the alarm is advanced over the frame,
   :meth:`analytic_model.onboard.OnboardDiagnosis.is_frame_end`), of the frame ends the block
-  ends of the currents' test apart (their alarm test runs there too);
+  ends of the currents' test apart (their alarm test runs there too), and with 80 block ends
+  or more before the alarm the median of the first 40 and of the last 40 (a cost growing
+  with the log shows there);
 - ``after the alarm``: the object's ``step`` (mean), with the number of evaluations of the
   verdict on the log so far and the median milliseconds of one (it grows with the log);
 - whether the object's verdict at the end is ``diagnosis.json``'s (same findings).
@@ -114,6 +116,10 @@ def main(argv=None) -> int:
               f"{statistics.fmean(det_frame) * us if det_frame else float('nan'):.0f} us at a "
               f"frame end before the warm-up's; at a block end "
               f"{statistics.fmean(before_block) * us if before_block else float('nan'):.0f} us")
+        if len(before_block) >= 80:     # does a block end cost more as the log grows?
+            print(f"a block end before the alarm: first 40 "
+                  f"{statistics.median(before_block[:40]) * us:.0f} us, last 40 "
+                  f"{statistics.median(before_block[-40:]) * us:.0f} us (medians)")
     if after:
         print(f"after the alarm: {statistics.fmean(after) * us:.0f} us per tick over "
               f"{len(after)} ticks; {evals} evaluations of the verdict, "
