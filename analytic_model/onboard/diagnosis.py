@@ -406,16 +406,17 @@ class OnboardDiagnosis:
         Y, U = self._y.view(), self._u.view()
         RY, RU = self._ry.view(), self._ru.view()
         yk, rv = Y[a:b + 1], nan0(RY[a:b + 1])
+        ny = nan0(yk)
         # the manoeuvre context of each tick (analytic_model.evaluation.context_index): the 1 s
-        # trailing means of the measured yaw rate and speed
-        ctx_m = self._ctx_sums.means(nan0(yk[:, [2, 0]]))
+        # trailing means of the measured yaw rate and speed; the commands are finite (step)
+        ctx_m = self._ctx_sums.means(ny[:, [2, 0]])
         ctx = np.where(np.abs(ctx_m[:, 0]) > TURN_RATE, _TURNING, _STRAIGHT)
-        off = (np.abs(nan0(U[a:b + 1, 0])) <= STILL_V) & (np.abs(nan0(U[a:b + 1, 1])) <= STILL_V)
+        off = (np.abs(U[a:b + 1]) <= STILL_V).all(axis=1)
         ctx = np.where(off, np.where(np.abs(ctx_m[:, 1]) > STOP_SPEED, _STOPPING, _STILL), ctx)
         # the bounded pose (analytic_model.evaluation.bounded_pose) of r.x, r.y, r.psi, y.x, y.y:
         # x_k - x_k-H from the log, x_k before H
         h = self._h
-        bnd = np.concatenate((rv[:, 3:6], nan0(yk[:, 3:5])), axis=1)
+        bnd = np.concatenate((rv[:, 3:6], ny[:, 3:5]), axis=1)
         lo = max(a, h)
         if lo <= b:
             then = nan0(np.concatenate((RY[lo - h:b + 1 - h, 3:6], Y[lo - h:b + 1 - h, 3:5]),
