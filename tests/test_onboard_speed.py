@@ -15,9 +15,9 @@ import pytest
 
 from analytic_model import calibration
 from analytic_model.dynamics import f as rover_f
+from analytic_model.genisa import Genisa, MeanAcceleration
 from analytic_model.integrate import rk4_step
 from analytic_model.onboard import OnboardFDI
-from analytic_model.genisa import Genisa, MeanAcceleration
 from analytic_model.onboard.fdi import _RoverGenisa, rover_rk4_body, rover_rk4_step
 from mujoco_rover import runner, scenario
 from mujoco_rover.faults import parse_fault_spec
@@ -98,8 +98,9 @@ def test_the_currents_alarm_reads_only_its_windows():
     (20 s) its alarm is still the one-pass one on the same log."""
     from analytic_model.detect import motors
     from mujoco_rover import output
+    fault = parse_fault_spec("motor.rr:gain=0.5@28")
     s = scenario.bundled("paper-nominal").replace(duration_s=32.0, noise="default", seed=11,
-                                                  faults=(parse_fault_spec("motor.rr:gain=0.5@28"),))
+                                                  faults=(fault,))
     r = runner.run(s)
     od = output.replay_onboard(r, close=False)
     stream = od._motors

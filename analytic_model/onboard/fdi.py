@@ -31,8 +31,11 @@ valid value for the models' use, and its residuals are NaN (:mod:`analytic_model
 Timing: ``u_hat_k`` (the voltage held over ``[t_k, t_k+1)``) needs ``y_k+1``, so it is known one
 tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned with ``u_k``.
 
-This is the form a rover runs (143-161 us a tick in CPython, measured by ``mujoco-rover bench`` as
-``fdi_ticks``). The testbed computes the same columns after the physics loop in one vectorised
+This is the form a rover runs (``mujoco-rover bench`` times it as ``fdi_ticks``;
+docs/performance.md, "The onboard diagnosis in the loop"), one scalar step a tick: the open-loop
+model's and GENISA's RK4 steps and GENISA's Newton step are written out for the rover
+(:func:`rover_rk4_step`, :func:`rover_rk4_body`, :class:`_RoverGenisa`), the same floats as the
+generic ones. The testbed computes the same columns after the physics loop in one vectorised
 pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class bit for bit on the
 parallel model and within GENISA's tolerance on ``u_hat`` at the steps both converged on and
 on the dead-reckoned pose everywhere (a step not converged is dead-reckoned along the measured
