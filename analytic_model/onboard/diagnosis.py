@@ -338,10 +338,14 @@ class OnboardDiagnosis:
         if self._t and not abs(tk - self._t[-1] - self.dt) <= 1e-6 * self.dt:
             raise ValueError(f"OnboardDiagnosis: tick {k} at {tk!r} s, expected "
                              f"{self._t[-1] + self.dt!r} s (one control period after the last)")
-        for name, v, n in (("y", y, 6), ("u", u, 2), ("accel", accel, 2),
-                           ("wheel_speed", wheel_speed, 4), ("current", current, 4)):
-            if v is not None and len(v) != n:
-                raise ValueError(f"OnboardDiagnosis: {name} must hold {n} values, got {len(v)}")
+        if len(y) != 6 or len(u) != 2 or (accel is not None and len(accel) != 2) or \
+                (wheel_speed is not None and len(wheel_speed) != 4) or \
+                (current is not None and len(current) != 4):
+            for name, v, n in (("y", y, 6), ("u", u, 2), ("accel", accel, 2),
+                               ("wheel_speed", wheel_speed, 4), ("current", current, 4)):
+                if v is not None and len(v) != n:
+                    raise ValueError(f"OnboardDiagnosis: {name} must hold {n} values, "
+                                     f"got {len(v)}")
         uk = _floats(u)
         if not all(map(math.isfinite, uk)):
             raise ValueError("OnboardDiagnosis: the commanded voltages must be finite")

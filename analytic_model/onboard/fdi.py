@@ -532,7 +532,7 @@ class OnboardFDI:
         uh, u = self._uhat[-1], self._u[-2]
         r_u = (uh[0] - u[0], uh[1] - u[1])
         prev = self._y_raw[-2]
-        if any(v != v for v in y[:3]) or any(v != v for v in prev[:3]):
+        if self._missing and (any(v != v for v in y[:3]) or any(v != v for v in prev[:3])):
             r_u = (math.nan, math.nan)
         return r_y, (r_u[0], r_u[1], self._stuck[-1], self._converged[-1])
 
