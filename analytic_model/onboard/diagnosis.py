@@ -263,6 +263,8 @@ class OnboardDiagnosis:
             for i, n in enumerate(g.names):
                 self._chan[n] = _Channel(n, float(settings.thresholds[n]), g, i)
         self._chan = {n: self._chan[n] for n in self.monitored}
+        # the order of the residuals within a tick: the output residuals', then GENISA's
+        self._row_order = {n: i for i, n in enumerate(out_names + in_names)}
         self.k0 = int(round(evaluation.WARMUP_S / dt))
         h = max(1, int(round(evaluation.POSE_HORIZON_S / dt)))
         w1 = max(1, int(round(1.0 / dt)))
@@ -489,8 +491,7 @@ class OnboardDiagnosis:
                     if not ch.watch_fired and bool((gw > ch.threshold).any()):
                         ch.watch_fired = True      # a later fault's alarm: the verdict can move
                         self._news = True
-        order = {n: i for i, n in enumerate([n for n in chan if n.startswith("r_y.")]
-                                            + [n for n in INPUT_RESIDUALS if n in chan])}
+        order = self._row_order
         fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, then the row order
         drops = self._frame_dropouts(a, b, RY, RU)
         if fired or drops:
