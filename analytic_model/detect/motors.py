@@ -538,8 +538,8 @@ class AlarmStream:
         self.blocks += 1
         if self.alarm_s is None and self.blocks >= 2:
             # the windows ending at this block read the last jmax + 1 running sums only: those,
-            # not the whole log's (a copy of every sum at every block grew with the run: 1.3 ms
-            # a block at 5 s, 4.4 ms at 155 s, measured); the same floats, the indices shifted
+            # not a copy of the whole log's (which would grow with the run), the same floats,
+            # the indices shifted (tests/test_onboard_speed.py)
             lo = max(0, self.blocks - self.jmax)
             sums = [tuple(np.array(x[lo:]) for x in s) for s in self._sums]
             best, _ = _detect(sums, np.array([self.blocks - 1 - lo]), self.jmax)
