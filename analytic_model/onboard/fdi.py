@@ -207,11 +207,13 @@ def _maxabs(e0: float, e1: float) -> float:
 
 def _floor(jac, c0, min0, c1, min1) -> None:
     """Genisa's ``_apply_floor`` for two inputs: a column whose squared norm is below its
-    minimum is replaced by the floor's."""
-    if sum(row[0] ** 2 for row in jac) < min0:
-        jac[0][0], jac[1][0] = c0
-    if sum(row[1] ** 2 for row in jac) < min1:
-        jac[0][1], jac[1][1] = c1
+    minimum is replaced by the floor's (the squared norm as ``sum`` forms it: ``0 + a**2`` is
+    ``a**2``, then ``+ b**2``)."""
+    r0, r1 = jac
+    if r0[0] ** 2 + r1[0] ** 2 < min0:
+        r0[0], r1[0] = c0
+    if r0[1] ** 2 + r1[1] ** 2 < min1:
+        r0[1], r1[1] = c1
 
 
 def rover_rk4_step(f: Callable, x: Sequence[float], u: Sequence[float], dt: float,
@@ -462,7 +464,7 @@ class OnboardFDI:
         nothing, commanded voltages ``u_k`` (2,) and, with a target filter, the accelerometer's
         ``[f_x, f_y]`` (its mean over step ``k - 1``)."""
         y_raw, u = _floats(y), _floats(u)
-        if any(math.isinf(v) for v in y_raw):
+        if any(map(math.isinf, y_raw)):
             raise ValueError("measurements must be finite or NaN (missing), not infinite")
         if self._prev_y is None:
             if any(v != v for v in y_raw):
