@@ -537,8 +537,12 @@ class AlarmStream:
                 cs.append(cs[-1] + float(x[0]))
         self.blocks += 1
         if self.alarm_s is None and self.blocks >= 2:
-            sums = [tuple(np.array(x) for x in s) for s in self._sums]
-            best, _ = _detect(sums, np.array([self.blocks - 1]), self.jmax)
+            # the windows ending at this block read the last jmax + 1 running sums only: those,
+            # not a copy of the whole log's (which would grow with the run), the same floats,
+            # the indices shifted (tests/test_onboard_speed.py)
+            lo = max(0, self.blocks - self.jmax)
+            sums = [tuple(np.array(x[lo:]) for x in s) for s in self._sums]
+            best, _ = _detect(sums, np.array([self.blocks - 1 - lo]), self.jmax)
             if best[0] > self.lam:
                 self.alarm_s = float(t_end)
         return self.alarm_s is not None

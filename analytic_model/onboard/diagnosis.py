@@ -11,16 +11,22 @@ How (docs/detection.md, "The onboard object, tick by tick"):
 1. **Residuals**: :class:`analytic_model.onboard.OnboardFDI`, one step per tick (the output
    residuals of tick ``k`` are known at ``k``; GENISA's input residuals of row ``k`` at
    ``k + 1``).
-2. **Alarm, in tick form**: each monitored residual's detection signal (the trailing means,
-   the bounded pose, the heading-anchored position of :mod:`analytic_model.evaluation`), its
-   normalisation in the tick's manoeuvre context and its two-sided CUSUM are advanced by one
-   tick with ring buffers (:class:`_Trailing`, :class:`_Lag`): the same running sums the
-   one-pass form differences (``np.cumsum`` adds in sequence), the same Lindley recursion its
-   closed form solves, the same constants and the same :class:`~analytic_model.evaluation.
-   Normalisation` and thresholds (:class:`DetectorSettings`); a channel that stopped reporting
-   alarms once its NaN stretch reaches :data:`~analytic_model.evaluation.DROPOUT_S`. O(1) per
-   tick. The first tick a residual fires or a dropout persists is the one-pass form's first
-   alarm (held equal by tests/test_onboard_stream.py).
+2. **Alarm, frame by frame**: the ticks are buffered and, at each frame end (the currents'
+   blocks, :data:`CADENCE_S`, laid back to tick 0: :meth:`OnboardDiagnosis.is_frame_end`),
+   each monitored residual's detection signal (the trailing means, the bounded pose, the
+   heading-anchored position of :mod:`analytic_model.evaluation`), its normalisation in each
+   tick's manoeuvre context and its two-sided CUSUM are advanced over the frame's ticks with
+   the one-pass form's own array expressions, their state carried across frames
+   (:mod:`.frames`: the running sums ``np.cumsum`` forms, added in the same order; Lindley's
+   closed form with its sums and minima carried): the one-pass floats on the log so far, bit
+   for bit (tests/test_onboard_frames.py), with the same constants, :class:`~analytic_model.
+   evaluation.Normalisation` and thresholds (:class:`DetectorSettings`); a channel that stopped
+   reporting alarms once its NaN stretch reaches :data:`~analytic_model.evaluation.DROPOUT_S`.
+   An alarm's ``first_s`` is the tick it fired at, read from data up to that tick; its event
+   is emitted at the frame's end, at most one frame (0.25 s) later. The verdicts below are
+   taken at block ends, which are frame ends, on the alarm advanced to that tick: they are
+   emitted at the ticks they were before frames. The first tick a residual fires or a dropout
+   persists is the one-pass form's first alarm (held equal by tests/test_onboard_stream.py).
 3. **Verdicts, on the buffered prefix**: from the alarm on (or from the first block at which
    the motor currents' test passes its threshold, in tick form too:
    :class:`analytic_model.detect.motors.AlarmStream`), the detector's one-pass evaluation
@@ -48,8 +54,7 @@ This module never imports mujoco.
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -63,6 +68,7 @@ from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_KEY, INPUT_RESIDUALS, POSE
 from ..params import RoverParams
 from ..targets import TargetFilter
 from .fdi import OnboardFDI
+from .frames import Page, Sums, nan0
 
 __all__ = ["DetectorSettings", "OnboardDiagnosis", "CADENCE_S"]
 
@@ -73,6 +79,8 @@ __all__ = ["DetectorSettings", "OnboardDiagnosis", "CADENCE_S"]
 CADENCE_S = motors.BLOCK_S
 #: The output residuals' order in ``y`` (:data:`analytic_model.residuals.OUTPUT_NAMES`).
 _CHANNELS = ("u", "v", "r", "x", "y", "psi")
+_STILL, _STOPPING, _STRAIGHT, _TURNING = (CONTEXTS.index(c)
+                                          for c in ("still", "stopping", "straight", "turning"))
 _WHEELS = ("fl", "fr", "rl", "rr")
 
 
@@ -118,127 +126,98 @@ class DetectorSettings:
                 HELD_KEY: tuple(self.held_residuals)}
 
 
-class _Trailing:
-    """:func:`analytic_model.signals.trailing_mean` tick by tick: the running sum (the one
-    ``np.cumsum`` forms, in the same order) differenced over the last ``n`` ticks."""
-
-    __slots__ = ("c", "hist")
-
-    def __init__(self, n: int):
-        self.c = 0.0
-        self.hist: deque = deque([0.0], maxlen=n + 1)
-
-    def push(self, x: float) -> float:
-        self.c += x
-        self.hist.append(self.c)
-        return (self.c - self.hist[0]) / (len(self.hist) - 1)
-
-
-class _Lag:
-    """The value ``n`` ticks ago (None before there is one)."""
-
-    __slots__ = ("n", "hist")
-
-    def __init__(self, n: int):
-        self.n = n
-        self.hist: deque = deque(maxlen=n + 1)
-
-    def push(self, x):
-        self.hist.append(x)
-        return self.hist[0] if len(self.hist) == self.n + 1 else None
-
-
-def _bounded(lag: _Lag, x: float) -> float:
-    """:func:`analytic_model.evaluation.bounded_pose` of the tick: ``x_k - x_k-H``, ``x_k`` before."""
-    old = lag.push(x)
-    return x if old is None else x - old
-
-
-def _nan0(v: float) -> float:
-    return 0.0 if v != v else v
-
-
-class _FreshMean:
-    """:func:`analytic_model.evaluation.fresh_mean` tick by tick."""
-
-    __slots__ = ("c", "m", "hist", "last")
-
-    def __init__(self, n: int):
-        self.c, self.m, self.last = 0.0, 0, 0.0
-        self.hist: deque = deque([(0.0, 0)], maxlen=n + 1)
-
-    def push(self, x: float, fresh: bool) -> float:
-        self.c += x if fresh else 0.0
-        self.m += 1 if fresh else 0
-        self.hist.append((self.c, self.m))
-        c0, m0 = self.hist[0]
-        if self.m - m0 > 0:
-            self.last = (self.c - c0) / (self.m - m0)
-        return self.last
-
-
-class _Cusum:
-    """:func:`analytic_model.evaluation.cusum` tick by tick (Lindley's recursion in the form
-    its closed form computes: ``g = S - min(min_j S_j, 0)``), both sides."""
-
-    __slots__ = ("sp", "sm", "mp", "mm")
-
-    def __init__(self):
-        self.sp = self.sm = 0.0
-        self.mp = self.mm = math.inf
-
-    def push(self, z: float, d: float) -> float:
-        self.sp += z - d
-        self.sm += -z - d
-        self.mp = min(self.mp, self.sp)
-        self.mm = min(self.mm, self.sm)
-        return max(self.sp - min(self.mp, 0.0), self.sm - min(self.mm, 0.0))
-
-
-@dataclass
 class _Rows:
     """A log growing by one row per tick, as one array (capacity doubled when full): the
-    one-pass form reads ``view()`` without a copy of the Python lists."""
+    one-pass form reads ``view()`` without a copy. Rows wait in a list until a view is taken
+    (at each frame end, or when the log is read): one array write per frame instead of one per
+    tick. Unwritten rows hold ``fill`` (one row, broadcast)."""
 
-    __slots__ = ("a", "n")
+    __slots__ = ("a", "n", "fill", "pending")
 
-    def __init__(self, width: int, fill: float = math.nan):
-        self.a = np.full((256, width), fill)
+    def __init__(self, width: int, fill=math.nan):
+        self.fill = np.broadcast_to(np.asarray(fill, dtype=float), (width,)).copy()
+        self.a = np.empty((256, width))
+        self.a[:] = self.fill
         self.n = 0
+        self.pending: list = []
 
     def append(self, row) -> None:
-        if self.n == len(self.a):
-            b = np.full((2 * len(self.a), self.a.shape[1]), math.nan)
-            b[:self.n] = self.a
+        self.pending.append(row)
+
+    def _room(self, need: int) -> None:
+        if need > len(self.a):
+            b = np.empty((max(2 * len(self.a), need), self.a.shape[1]))
+            b[:] = self.fill
+            b[:self.n] = self.a[:self.n]
             self.a = b
-        self.a[self.n] = row
-        self.n += 1
 
-    def set_last(self, j: int, row) -> None:
-        self.a[j] = row
+    def extend(self, block: np.ndarray) -> None:
+        """Append the rows of ``block`` (m, width) at once."""
+        self.view()
+        self._room(self.n + len(block))
+        self.a[self.n:self.n + len(block)] = block
+        self.n += len(block)
 
-    def view(self) -> np.ndarray:
-        return self.a[:self.n]
+    def view(self, extra: int = 0) -> np.ndarray:
+        """The rows so far and ``extra`` unwritten ones after them (``fill``)."""
+        m = len(self.pending)
+        self._room(self.n + m + extra)
+        if m:
+            self.a[self.n:self.n + m] = self.pending
+            self.n += m
+            self.pending = []
+        return self.a[:self.n + extra]
 
 
 @dataclass
 class _Channel:
-    """One monitored residual's tick-form alarm: its smoothing, normalisation and CUSUM; the
-    normalised signal and drift of every row from the warm-up on (a later fault's watch
-    restarts a CUSUM on them), and that watch's CUSUM while one is on."""
+    """One monitored residual's alarm: its threshold, first firing, and the later fault's
+    watch (a CUSUM restarted on the normalised signal kept since the warm-up) while one is on.
+    Its smoothing, normalisation and CUSUM are a column of its :class:`_Group`."""
 
     name: str
-    mean: tuple
-    spread: tuple
-    drift: tuple
     threshold: float
-    trailing: _Trailing
-    cusum: _Cusum = field(default_factory=_Cusum)
+    group: "_Group"
+    col: int
     fired_k: int | None = None
-    zd: list = field(default_factory=list)
-    watch: _Cusum | None = None
+    watch: Page | None = None
     watch_k0: int = 0
     watch_fired: bool = False
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """The normalised signal and drift of every row from the warm-up on."""
+        z, d = self.group.rows()
+        return z[:, self.col], d[:, self.col]
+
+
+class _Group:
+    """The residuals whose rows are known at the same tick (the output residuals', GENISA's
+    input residuals' one tick later), side by side: their trailing means (:class:`.Sums`), the
+    per-context centres, spreads and drifts, the CUSUMs (:class:`.Page`) carried across frames,
+    and the normalised signal and drift of every row from the warm-up on (in frame chunks)."""
+
+    def __init__(self, names, norm, thresholds, dt: float):
+        self.names = tuple(names)
+        w = len(self.names)
+        sp = [tuple(float(v) for v in norm.spread[n]) for n in self.names]
+        # per context (rows) and residual (columns), as the one-pass form forms them
+        self.mean = np.array([[float(v) for v in norm.mean[n]] for n in self.names]).T.copy()
+        self.spread = np.array(sp).T.copy()
+        self.drift = np.array([[max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in row]
+                               for n, row in zip(self.names, sp)]).T.copy()
+        self.threshold = np.array([float(thresholds[n]) for n in self.names])
+        self.trailing = Sums([max(1, int(round(WINDOW_S[n] / dt))) for n in self.names],
+                             width=w)
+        self.cusum = Page(width=w)
+        self.z: list = []
+        self.d: list = []
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        if len(self.z) != 1:
+            w = len(self.names)
+            self.z = [np.concatenate(self.z) if self.z else np.zeros((0, w))]
+            self.d = [np.concatenate(self.d) if self.d else np.zeros((0, w))]
+        return self.z[0], self.d[0]
 
 
 class OnboardDiagnosis:
@@ -273,27 +252,37 @@ class OnboardDiagnosis:
         if missing:
             raise ValueError(f"OnboardDiagnosis: no threshold for {', '.join(missing)}")
         norm = settings.normalisation()
+        out_names = [n for n in self.monitored if n.startswith("r_y.")]
+        in_names = [n for n in INPUT_RESIDUALS if n in self.monitored]
+        self._groups = [(_Group(names, norm, settings.thresholds, self.dt), lag)
+                        for names, lag in ((out_names, 0), (in_names, 1)) if names]
+        # GENISA's input residuals: their columns of the log
+        self._in_cols = [INPUT_RESIDUALS.index(n) for n in in_names]
         self._chan: dict[str, _Channel] = {}
-        for n in self.monitored:
-            sp = tuple(float(v) for v in norm.spread[n])
-            self._chan[n] = _Channel(
-                n, tuple(float(v) for v in norm.mean[n]), sp,
-                tuple(max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in sp),
-                float(settings.thresholds[n]),
-                _Trailing(max(1, int(round(WINDOW_S[n] / dt)))))
+        for g, _ in self._groups:
+            for i, n in enumerate(g.names):
+                self._chan[n] = _Channel(n, float(settings.thresholds[n]), g, i)
+        self._chan = {n: self._chan[n] for n in self.monitored}
+        # the order of the residuals within a tick: the output residuals', then GENISA's
+        self._row_order = {n: i for i, n in enumerate(out_names + in_names)}
         self.k0 = int(round(evaluation.WARMUP_S / dt))
         h = max(1, int(round(evaluation.POSE_HORIZON_S / dt)))
         w1 = max(1, int(round(1.0 / dt)))
-        self._ctx_r, self._ctx_u = _Trailing(w1), _Trailing(w1)
-        self._lags = {c: _Lag(h) for c in ("r.x", "r.y", "r.psi", "y.x", "y.y")}
-        self._delta = _Lag(h)
-        self._fresh = _FreshMean(max(1, int(round(evaluation.ANCHOR_S / dt))))
-        self._psi_prev: float | None = None
-        self._ctx_prev = CONTEXTS.index("straight")
+        self._h = h                                   # the pose horizon, ticks
+        self._ctx_sums = Sums((w1, w1), width=2)      # the context's y.r and y.u means
+        n_anchor = max(1, int(round(evaluation.ANCHOR_S / dt)))
+        self._fresh = Sums((n_anchor, n_anchor), width=2)
+        self._fresh_last = 0.0
+        self._anchor = _Rows(1)                       # the heading anchor of every tick
+        self._psi_prev = math.nan
+        self._ctx_last = CONTEXTS.index("straight")     # the context of the last tick advanced
+        self._next = 0              # the first tick the alarm has not advanced over
+        self._next_row = 0          # the first input-residual row it has not advanced over
         # dropouts (analytic_model.evaluation.dropouts): the channel residuals name the channel;
         # a detector reading only r_u sees a velocity stop as both input residuals NaN
         self._n_drop = max(1, int(round(evaluation.DROPOUT_S / dt)))
         self._drop_names = [n for n in POSE_RESIDUALS + VELOCITY_RESIDUALS if n in self.monitored]
+        self._drop_cols = [_CHANNELS.index(n.split(".")[1]) for n in self._drop_names]
         self._drop_inputs = not self._drop_names and all(n in self.monitored
                                                          for n in INPUT_RESIDUALS)
         self._last_ok: dict[str, int] = {}
@@ -311,8 +300,10 @@ class OnboardDiagnosis:
         self._i: _Rows | None = None
         # the residual columns (r_u row k is known at tick k + 1: NaN until then) and GENISA's
         # flags, as OnboardFDI.columns() gives them
+        # the input residuals and GENISA's flags of the steps known (row k - 1 at tick k); the
+        # log's last row is the unwritten one: NaN, not stuck (0), converged (1)
         self._ry, self._ru = _Rows(6), _Rows(2)
-        self._flags = _Rows(2)          # yaw_stuck (0 on the last row), converged (1)
+        self._flags = _Rows(2, (0.0, 1.0))      # yaw_stuck, converged
         self.k = -1
         self.alarm_k: int | None = None          # the tick-form alarm's row
         self.alarm_s: float | None = None        # the alarm as diagnosis.json has it
@@ -338,7 +329,9 @@ class OnboardDiagnosis:
         the commanded voltages ``u_k`` (2), its time ``t_k`` (default ``k dt``), and where the
         rover has them the accelerometer ``[f_x, f_y]`` (with a target filter), the encoder
         speeds and the motor currents (``fl fr rl rr``, rad/s and A; both or neither, on every
-        tick). Returns the events new at this tick (:meth:`diagnosis` says what they add up to).
+        tick). Returns the events new at this tick (:meth:`diagnosis` says what they add up to):
+        at a frame end (:meth:`is_frame_end`) those of the frame's ticks, else none (the tick is
+        buffered; the model's residuals, :attr:`fdi`, are stepped every tick).
         """
         if self._final is not None:
             raise ValueError("OnboardDiagnosis: closed; no tick can follow close()")
@@ -347,40 +340,43 @@ class OnboardDiagnosis:
         if self._t and not abs(tk - self._t[-1] - self.dt) <= 1e-6 * self.dt:
             raise ValueError(f"OnboardDiagnosis: tick {k} at {tk!r} s, expected "
                              f"{self._t[-1] + self.dt!r} s (one control period after the last)")
-        for name, v, n in (("y", y, 6), ("u", u, 2), ("accel", accel, 2),
-                           ("wheel_speed", wheel_speed, 4), ("current", current, 4)):
-            if v is not None and len(v) != n:
-                raise ValueError(f"OnboardDiagnosis: {name} must hold {n} values, got {len(v)}")
-        if not all(math.isfinite(float(v)) for v in u):
+        if len(y) != 6 or len(u) != 2 or (accel is not None and len(accel) != 2) or \
+                (wheel_speed is not None and len(wheel_speed) != 4) or \
+                (current is not None and len(current) != 4):
+            for name, v, n in (("y", y, 6), ("u", u, 2), ("accel", accel, 2),
+                               ("wheel_speed", wheel_speed, 4), ("current", current, 4)):
+                if v is not None and len(v) != n:
+                    raise ValueError(f"OnboardDiagnosis: {name} must hold {n} values, "
+                                     f"got {len(v)}")
+        uk = _floats(u)
+        if not all(map(math.isfinite, uk)):
             raise ValueError("OnboardDiagnosis: the commanded voltages must be finite")
         has = (wheel_speed is not None, current is not None)
         if has[0] != has[1] or (k > 0 and has[0] != (self._w is not None)):
             raise ValueError("OnboardDiagnosis: the encoders and the motor currents come "
                              "together, on every tick or on none")
-        self.fdi.step(y, u, accel)
+        yk = _floats(y)
+        self.fdi.step(yk, uk, accel)
         self.k = k
-        yk = [float(v) for v in y]
-        uk = [float(v) for v in u]
         self._t.append(tk)
         self._y.append(yk)
         self._u.append(uk)
         if has[0]:
             if self._w is None:
                 self._w, self._i = _Rows(4), _Rows(4)
-            self._w.append(wheel_speed)
-            self._i.append(current)
+            self._w.append(_floats(wheel_speed))
+            self._i.append(_floats(current))
         events: list[dict] = []
         r_y, step_row = self.fdi.latest()
         self._ry.append(r_y)
-        self._ru.append((math.nan, math.nan))
-        self._flags.append((0.0, 1.0))
         if step_row is not None:
-            self._ru.set_last(k - 1, step_row[:2])
-            self._flags.set_last(k - 1, (float(step_row[2]), float(step_row[3])))
-        self._tick_alarm(k, yk, uk, r_y, step_row, events)
+            self._ru.append(step_row[:2])
+            self._flags.append((float(step_row[2]), float(step_row[3])))
+        if self.is_frame_end(k):
+            self._advance(k, events)
         if not self._armed and self.alarm_k is not None:
             self._armed = True
-        if self._is_block_end(k):
+        if self._is_block_end(k):       # a block end is a frame end: the alarm is advanced to k
             if self._currents_block(k) and not self._armed:
                 self._armed = True
             if self._armed and self._due(k):
@@ -397,94 +393,162 @@ class OnboardDiagnosis:
     def _is_block_end(self, k: int) -> bool:
         return k >= self._block0 + self._block - 1 and (k + 1 - self._block0) % self._block == 0
 
-    def _tick_alarm(self, k, yk, uk, r_y, step_row, events) -> None:
-        """Advance every residual's detection signal and CUSUM by one tick."""
-        chan = self._chan
-        # the manoeuvre context of tick k (analytic_model.evaluation.context_index)
-        r_m = self._ctx_r.push(_nan0(yk[2]))
-        u_m = self._ctx_u.push(_nan0(yk[0]))
-        ctx = CONTEXTS.index("turning") if abs(r_m) > TURN_RATE else CONTEXTS.index("straight")
-        if abs(_nan0(uk[0])) <= STILL_V and abs(_nan0(uk[1])) <= STILL_V:
-            ctx = CONTEXTS.index("stopping" if abs(u_m) > STOP_SPEED else "still")
-        rv = dict(zip(_CHANNELS, r_y))
-        sig: dict[str, float] = {}
-        for c in ("u", "v", "r"):
-            sig["r_y." + c] = _nan0(rv[c])
-        sig["r_y.psi"] = _bounded(self._lags["r.psi"], _nan0(rv["psi"]))
-        # the heading-anchored position (analytic_model.evaluation.anchored_position)
-        psi = yk[5]
-        fresh = self._psi_prev is None or psi != self._psi_prev
-        self._psi_prev = psi
-        old = self._delta.push(self._fresh.push(_nan0(rv["psi"]), fresh))
-        delta = 0.0 if old is None else old
-        dyx = _bounded(self._lags["y.x"], _nan0(yk[3]))
-        dyy = _bounded(self._lags["y.y"], _nan0(yk[4]))
-        dx = dyx - _bounded(self._lags["r.x"], _nan0(rv["x"]))
-        dy = dyy - _bounded(self._lags["r.y"], _nan0(rv["y"]))
-        co, si = math.cos(delta), math.sin(delta)
+    def is_frame_end(self, k: int) -> bool:
+        """Does tick ``k`` end a frame? Frames are the currents' blocks (:data:`CADENCE_S`),
+        laid from the warm-up's end back to tick 0 too, so every block end ends a frame."""
+        return (k + 1 - self._block0) % self._block == 0
+
+    def _advance(self, b: int, events: list[dict]) -> None:
+        """Advance every residual's detection signal and CUSUM over the ticks not yet advanced
+        up to ``b`` (a frame), vectorised: the one-pass form's array expressions on the new
+        ticks, their state carried (:mod:`.frames`): the floats of the one-pass form on the log
+        so far. The output residuals' rows are the ticks; GENISA's input residuals' rows lag one
+        tick (row ``j`` is known at ``j + 1``), each in its own tick's context."""
+        a = self._next
+        if a > b:
+            return
+        self._next = b + 1
+        Y, U = self._y.view(), self._u.view()
+        RY, RU = self._ry.view(), self._ru.view()
+        yk, rv = Y[a:b + 1], nan0(RY[a:b + 1])
+        ny = nan0(yk)
+        # the manoeuvre context of each tick (analytic_model.evaluation.context_index): the 1 s
+        # trailing means of the measured yaw rate and speed; the commands are finite (step)
+        ctx_m = self._ctx_sums.means(ny[:, [2, 0]])
+        ctx = np.where(np.abs(ctx_m[:, 0]) > TURN_RATE, _TURNING, _STRAIGHT)
+        off = (np.abs(U[a:b + 1]) <= STILL_V).all(axis=1)
+        ctx = np.where(off, np.where(np.abs(ctx_m[:, 1]) > STOP_SPEED, _STOPPING, _STILL), ctx)
+        # the bounded pose (analytic_model.evaluation.bounded_pose) of r.x, r.y, r.psi, y.x, y.y:
+        # x_k - x_k-H from the log, x_k before H
+        h = self._h
+        bnd = np.concatenate((rv[:, 3:6], ny[:, 3:5]), axis=1)
+        lo = max(a, h)
+        if lo <= b:
+            then = nan0(np.concatenate((RY[lo - h:b + 1 - h, 3:6], Y[lo - h:b + 1 - h, 3:5]),
+                                       axis=1))
+            bnd[lo - a:] -= then
+        sig = {"r_y.u": rv[:, 0], "r_y.v": rv[:, 1], "r_y.r": rv[:, 2], "r_y.psi": bnd[:, 2]}
+        # the heading-anchored position (analytic_model.evaluation.anchored_position): the
+        # heading residual's mean on the fresh headings (running sums of the residual and of
+        # the count, side by side: the counts are exact in floats), held where none is fresh
+        psi = yk[:, 5]
+        fresh = psi != np.concatenate(([self._psi_prev], psi[:-1]))
+        if a == 0:
+            fresh[0] = True
+        self._psi_prev = float(psi[-1])
+        cm, _ = self._fresh.extend(np.column_stack((np.where(fresh, rv[:, 5], 0.0), fresh)))
+        mean = np.where(cm[:, 1] > 0, cm[:, 0] / np.maximum(cm[:, 1], 1), np.nan)
+        idx = np.maximum.accumulate(np.where(np.isfinite(mean), np.arange(len(mean)), -1))
+        anchor = np.where(idx >= 0, mean[np.maximum(idx, 0)], self._fresh_last)
+        self._fresh_last = float(anchor[-1])
+        self._anchor.extend(anchor[:, None])
+        delta = np.zeros(len(anchor))
+        if lo <= b:                     # the anchor H ago, 0 before
+            delta[lo - a:] = self._anchor.view()[lo - h:b + 1 - h, 0]
+        dyx, dyy = bnd[:, 3], bnd[:, 4]
+        dx, dy = dyx - bnd[:, 0], dyy - bnd[:, 1]
+        co, si = np.cos(delta), np.sin(delta)
         sig["r_y.x"] = dyx - (co * dx - si * dy)
         sig["r_y.y"] = dyy - (si * dx + co * dy)
-        rows = [(k, n, sig[n], ctx) for n in chan if n.startswith("r_y.")]
-        if step_row is not None:     # GENISA's step k - 1, known now, in tick k - 1's context
-            for n, v in zip(INPUT_RESIDUALS, step_row[:2]):
-                if n in chan:
-                    rows.append((k - 1, n, _nan0(v), self._ctx_prev))
-        self._ctx_prev = ctx
-        fired = []
-        for j, n, x, c in rows:
-            ch = chan[n]
-            m = ch.trailing.push(x)
-            if j < self.k0:
+        # per group: its first row, the rows' values and contexts
+        frames = []
+        ja = self._next_row
+        for g, lag in self._groups:
+            if lag == 0:
+                frames.append((g, lag, a, np.column_stack([sig[n] for n in g.names]), ctx))
+            elif b > ja:            # GENISA's steps ja .. b - 1, known at ticks ja + 1 .. b
+                ctx_in = np.concatenate(([self._ctx_last], ctx))[ja - a + 1:b - a + 1]
+                frames.append((g, lag, ja, nan0(RU[ja:b][:, self._in_cols]), ctx_in))
+        if b > ja:
+            self._next_row = b
+        self._ctx_last = int(ctx[-1])
+        fired = []                  # (residual, row, tick known)
+        chan = self._chan
+        for g, lag, j0, x, c in frames:
+            m = g.trailing.means(x)
+            s0 = max(self.k0 - j0, 0)
+            if s0 >= len(m):
                 continue
-            z = (m - ch.mean[c]) / ch.spread[c]
-            d = ch.drift[c]
-            ch.zd.append((z, d))
-            g = ch.cusum.push(z, d)
-            if ch.fired_k is None and g > ch.threshold:
-                ch.fired_k = j
-                fired.append((j, n))
-            if ch.watch is not None and j >= ch.watch_k0 and \
-                    ch.watch.push(z, d) > ch.threshold and not ch.watch_fired:
-                ch.watch_fired = True      # a later fault's alarm: the verdict can move
-                self._news = True
-        drops = self._tick_dropouts(k, rv, step_row)
+            c = c[s0:]
+            z = (m[s0:] - g.mean[c]) / g.spread[c]
+            d = g.drift[c]
+            g.z.append(z)
+            g.d.append(d)
+            over = g.cusum.extend(z, d) > g.threshold
+            j0 += s0
+            for i in np.flatnonzero(over.any(axis=0)).tolist():
+                ch = chan[g.names[i]]
+                if ch.fired_k is None:
+                    ch.fired_k = j0 + int(np.argmax(over[:, i]))
+                    fired.append((ch.name, ch.fired_k, ch.fired_k + lag))
+            for i, n in enumerate(g.names):
+                ch = chan[n]
+                if ch.watch is None:
+                    continue
+                w0 = max(ch.watch_k0 - j0, 0)
+                if w0 < len(z):
+                    gw = ch.watch.extend(z[w0:, i], d[w0:, i])
+                    if not ch.watch_fired and bool((gw > ch.threshold).any()):
+                        ch.watch_fired = True      # a later fault's alarm: the verdict can move
+                        self._news = True
+        order = self._row_order
+        fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, then the row order
+        drops = self._frame_dropouts(a, b, RY, RU)
         if fired or drops:
             self._news = True
         if self.alarm_k is None and (fired or drops):
-            self.alarm_k = min([j for j, _ in fired] + [kd for _, _, kd in drops])
+            first = min([tk for _, _, tk in fired] + [tk for _, _, tk in drops])
+            fired = [(n, j) for n, j, tk in fired if tk == first]
+            drops = [(n, j) for n, j, tk in drops if tk == first]
+            self.alarm_k = min([j for _, j in fired] + [j for _, j in drops])
             if self.alarm_s is not None:     # a drivetrain verdict's, earlier: it stands
                 return
             self.alarm_s = self._t[self.alarm_k]
-            events.append({"event": "alarm", "t_s": _round(self._t[k]),
+            events.append({"event": "alarm", "t_s": _round(self._t[b]),
                            "first_s": _round(self.alarm_s),
-                           "fired": [n for _, n in fired],
-                           "stopped": [n for n, _, _ in drops], "source": "residuals"})
+                           "fired": [n for n, _ in fired],
+                           "stopped": [n for n, _ in drops], "source": "residuals"})
 
-    def _tick_dropouts(self, k, rv, step_row) -> list[tuple[str, int, int]]:
-        """The channels whose NaN stretch reached the persistence at this tick (first time)."""
+    def _frame_dropouts(self, a: int, b: int, RY: np.ndarray, RU: np.ndarray) -> list:
+        """The channels whose NaN stretch reached the persistence at a tick of ``a .. b``
+        (first time): ``(residual, the row it did, the tick that row is known)``, by tick then
+        residual (:func:`analytic_model.evaluation.dropouts`)."""
         out = []
         if self._drop_inputs:
-            if step_row is None:
+            if b < 1:
                 return out
-            items = [("r_u.left", k - 1, step_row[0] != step_row[0]
-                      and step_row[1] != step_row[1])]
+            lo = max(a, 1)        # tick k reads the input residuals of row k - 1
+            miss = np.isnan(RU[lo - 1:b, 0]) & np.isnan(RU[lo - 1:b, 1])
+            items = [("r_u.left", lo - 1, miss)]
         else:
-            items = [(n, k, rv[n.split(".")[1]] != rv[n.split(".")[1]]) for n in self._drop_names]
-        for n, j, miss in items:
-            if not miss:
-                self._last_ok[n] = j
+            miss = np.isnan(RY[a:b + 1][:, self._drop_cols])
+            if not miss.any():        # nothing missing in the frame (the usual case)
+                for n in self._drop_names:
+                    self._last_ok[n] = b
+                return out
+            items = [(n, a, miss[:, i]) for i, n in enumerate(self._drop_names)]
+        for order, (n, j0, miss) in enumerate(items):
+            if not miss.any():
+                self._last_ok[n] = j0 + len(miss) - 1
                 continue
-            last_ok = self._last_ok.get(n, -1)
-            if n not in self._dropped and j - last_ok >= self._n_drop and j >= self.k0:
-                self._dropped[n] = (last_ok + 1, j)
-                out.append((n, last_ok + 1, j))
-        return out
+            for i, gone in enumerate(miss.tolist()):
+                j = j0 + i
+                if not gone:
+                    self._last_ok[n] = j
+                    continue
+                last_ok = self._last_ok.get(n, -1)
+                if n not in self._dropped and j - last_ok >= self._n_drop and j >= self.k0:
+                    self._dropped[n] = (last_ok + 1, j)
+                    out.append((order, n, j, j + (1 if self._drop_inputs else 0)))
+        out.sort(key=lambda x: (x[3], x[0]))
+        return [(n, j, tk) for _, n, j, tk in out]
 
     # -- the verdicts -----------------------------------------------------------------------
     def log(self) -> tuple[dict, np.ndarray, dict]:
         """The buffered log as the one-pass form reads it: residual columns, times, extra."""
         t = np.array(self._t)
-        Y, U, RY, RU, F = (b.view() for b in (self._y, self._u, self._ry, self._ru, self._flags))
+        Y, U, RY = (b.view() for b in (self._y, self._u, self._ry))
+        RU, F = self._ru.view(1), self._flags.view(1)      # with the last row's
         cols = {f"r_y.{c}": RY[:, i] for i, c in enumerate(_CHANNELS)}
         cols.update({n: RU[:, i] for i, n in enumerate(INPUT_RESIDUALS)})
         extra = {"genisa.yaw_stuck": F[:, 0], "genisa.converged": F[:, 1],
@@ -560,11 +624,12 @@ class OnboardDiagnosis:
             return
         for n in key[0]:
             ch = self._chan[n]
-            ch.watch, ch.watch_k0 = _Cusum(), key[1]
-            for z, d in ch.zd[key[1] - self.k0:]:
-                if ch.watch.push(z, d) > ch.threshold and not ch.watch_fired:
-                    ch.watch_fired = True
-                    self._news = True
+            ch.watch, ch.watch_k0 = Page(), key[1]
+            z, d = ch.rows()
+            if (ch.watch.extend(z[key[1] - self.k0:], d[key[1] - self.k0:])
+                    > ch.threshold).any():
+                ch.watch_fired = True
+                self._news = True
 
     def _evaluate(self):
         cols, t, extra = self.log()
@@ -627,6 +692,7 @@ class OnboardDiagnosis:
         if self.k < 1:
             raise ValueError("OnboardDiagnosis: close() needs at least two ticks")
         events: list[dict] = []
+        self._advance(self.k, events)      # the ticks after the last frame end
         ev, cols, t, extra = self._evaluate()
         self._emit(ev, self._t[-1], lambda s: s is not None, events)
         self._final = self.detector.document(ev, self.settings.thresholds, extra)
@@ -658,6 +724,13 @@ class OnboardDiagnosis:
         """Each residual's first firing in tick form (s, None: not yet)."""
         return {n: None if ch.fired_k is None else self._t[ch.fired_k]
                 for n, ch in self._chan.items()}
+
+
+def _floats(v) -> list[float]:
+    """A tick's values as a list of floats (a copy: the caller may reuse its buffer)."""
+    if isinstance(v, np.ndarray) and v.dtype == np.float64:
+        return v.tolist()
+    return [float(a) for a in v]
 
 
 def _round(v):

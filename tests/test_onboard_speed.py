@@ -1,0 +1,147 @@
+"""The onboard FDI's written-out rover RK4 (:func:`analytic_model.onboard.fdi.rover_rk4_step`,
+:func:`~analytic_model.onboard.fdi.rover_rk4_body`) gives the floats of the generic
+:func:`analytic_model.integrate.rk4_step` on the rover model, bit for bit, so the residuals of
+:class:`analytic_model.onboard.OnboardFDI` are the ones the generic integrator gives
+(docs/performance.md, "The onboard diagnosis in the loop")."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import random
+
+import numpy as np
+import pytest
+
+from analytic_model import calibration
+from analytic_model.dynamics import f as rover_f
+from analytic_model.genisa import Genisa, MeanAcceleration
+from analytic_model.integrate import rk4_step
+from analytic_model.onboard import OnboardFDI
+from analytic_model.onboard.fdi import _RoverGenisa, rover_rk4_body, rover_rk4_step
+from mujoco_rover import runner, scenario
+from mujoco_rover.faults import parse_fault_spec
+
+
+def _variants():
+    p = calibration.default_params()
+    yield "shipped", p
+    # the model without the traction limit, and with a turn on the spot's resistance (the two
+    # branches of body_acceleration the shipped calibration does not take)
+    yield "no-limit", dataclasses.replace(p, traction_limit_n=math.inf)
+    yield "spin", dataclasses.replace(p, yaw_friction_spin_nm=0.7 * p.yaw_friction_nm)
+
+
+@pytest.mark.parametrize("name,p", list(_variants()), ids=lambda v: v if isinstance(v, str) else "")
+def test_written_out_rk4_is_rk4_step_to_the_bit(name, p):
+    rng = random.Random(7)
+    for _ in range(3000):
+        # speeds to 2 m/s, yaw rates to 3 rad/s, voltages beyond the limits (the traction limit
+        # and the clip are exercised), headings over several turns
+        x = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3),
+             rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-20, 20)]
+        u = [rng.uniform(-15, 15), rng.uniform(-15, 15)]
+        want = rk4_step(rover_f, x, u, 0.01, p)
+        assert rover_rk4_step(rover_f, x, u, 0.01, p) == want
+        body = rover_rk4_body(rover_f, np.array(x), u, 0.01, p)
+        assert body[:3] == want[:3] and body[3:] == x[3:]
+
+
+def test_another_model_goes_to_rk4_step():
+    p = calibration.default_params()
+
+    def g(x, u, _p):
+        return [-v for v in x]
+
+    x = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    assert rover_rk4_step(g, x, [0.0, 0.0], 0.01, p) == rk4_step(g, x, [0.0, 0.0], 0.01, p)
+    assert rover_rk4_body(g, x, [0.0, 0.0], 0.01, p) == rk4_step(g, x, [0.0, 0.0], 0.01, p)
+
+
+@pytest.mark.parametrize("noise,spec", [("none", "input.left=-1@3"),
+                                        ("default", "sensor.psi:dropout@3"),
+                                        ("field", "motor.rr:gain=0.5@3")])
+def test_onboard_fdi_columns_equal_the_generic_integrators(noise, spec):
+    """The whole residual generator, fast path (the written-out RK4 and GENISA step) against
+    the generic :class:`Genisa` and ``rk4_step`` everywhere (the open-loop model and every
+    GENISA integration): the same columns and statistics to the bit."""
+    s = scenario.bundled("paper-nominal").replace(duration_s=8.0, noise=noise, seed=3,
+                                                  faults=(parse_fault_spec(spec),))
+    r = runner.run(s)
+    dt = s.control_period_s
+    p = calibration.default_params()
+    tf = runner.target_filter(noise, dt)
+    fast = OnboardFDI(p, dt, tuple(float(v) for v in r.ctrl_range), target_filter=tf)
+    slow = OnboardFDI(p, dt, tuple(float(v) for v in r.ctrl_range), target_filter=tf)
+    assert fast._step is rover_rk4_step
+    assert fast.genisa.integrator is (rover_rk4_step if tf is None else rover_rk4_body)
+    assert type(fast.genisa) is _RoverGenisa and fast.genisa._fast
+    slow._step = rk4_step
+    # the generic GENISA object, set up as rover_genisa sets it up, with the generic RK4
+    g = fast.genisa
+    slow.genisa = Genisa(g.f, g.params, g.dt, output=MeanAcceleration(indices=(0, 2)),
+                         options=g.options, integrator=rk4_step, first_guess=g._predictor,
+                         jacobian_floor=[[c[0] for c, _ in g._floor], [c[1] for c, _ in g._floor]])
+    for k in range(len(r.t)):
+        fast.step(r.y[k], r.u[k], r.y_aux[k, :2])
+        slow.step(r.y[k], r.u[k], r.y_aux[k, :2])
+    a, b = fast.columns(), slow.columns()
+    assert a.keys() == b.keys()
+    for key in a:
+        assert np.array_equal(a[key], b[key], equal_nan=True), key
+    assert fast.genisa_stats() == slow.genisa_stats()
+
+
+def test_the_currents_alarm_reads_only_its_windows():
+    """The currents' tick-form test (:class:`analytic_model.detect.motors.AlarmStream`) reads
+    the last ``jmax + 1`` running sums at each block, not the whole log's: past ``jmax`` blocks
+    (20 s) its alarm is still the one-pass one on the same log."""
+    from analytic_model.detect import motors
+    from mujoco_rover import output
+    fault = parse_fault_spec("motor.rr:gain=0.5@28")
+    s = scenario.bundled("paper-nominal").replace(duration_s=32.0, noise="default", seed=11,
+                                                  faults=(fault,))
+    r = runner.run(s)
+    od = output.replay_onboard(r, close=False)
+    stream = od._motors
+    v = motors.isolate_extra(od.log()[2], od.log()[1], od.params)
+    assert v is not None and v.alarm_s is not None
+    assert od.currents_alarm_s == v.alarm_s
+    # the alarm came after more blocks than the windows span: the shifted indices were used
+    assert (od.currents_alarm_s - 5.0) / motors.BLOCK_S > stream.jmax + 1
+
+
+@pytest.mark.parametrize("name,p", list(_variants()), ids=lambda v: v if isinstance(v, str) else "")
+def test_written_out_genisa_step_is_genisa_step_to_the_bit(name, p):
+    """Random starts and targets, reachable and not (pinned at the voltage bounds, at the
+    traction limit, non-converged): every result, end state and counter equal."""
+    from analytic_model.genisa import GenisaOptions
+    from analytic_model.onboard.fdi import rover_genisa
+    opts = GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10)
+    for integ in (rover_rk4_step, rover_rk4_body):
+        fast = rover_genisa(p, 0.01, opts, rover_f, integ)
+        assert fast._fast
+        slow = Genisa(rover_f, p, 0.01, output=MeanAcceleration(indices=(0, 2)), options=opts,
+                      integrator=rk4_step, first_guess=fast._predictor,
+                      jacobian_floor=[[c[0] for c, _ in fast._floor],
+                                      [c[1] for c, _ in fast._floor]])
+        rng = random.Random(11)
+        flags = set()
+        for _ in range(1500):
+            x = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3),
+                 rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-4, 4)]
+            tgt = [rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0)),
+                   rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0))]
+            a, b = fast.step(x, tgt), slow.step(x, tgt)
+            assert a == b, (x, tgt, a, b)
+            assert fast.x_next[:3] == slow.x_next[:3]
+            if integ is rover_rk4_step:
+                assert fast.x_next == slow.x_next
+            flags.add((a.converged, a.hit_bound))
+        assert (fast.steps, fast.nonconverged_steps, fast.bound_steps,
+                fast.jacobian_evaluations) == (slow.steps, slow.nonconverged_steps,
+                                               slow.bound_steps, slow.jacobian_evaluations)
+        # both outcomes were met: converged steps and steps pinned or stopped at a bound
+        assert (True, False) in flags and any(not c for c, _ in flags), flags
+    with pytest.raises(ValueError, match="2 finite numbers"):
+        fast.step([0.0] * 6, [math.nan, 0.0])
