@@ -21,12 +21,27 @@ Responses (each a small object with ``measurement``/``command`` hooks):
 - ``hold`` (not isolated, several candidates, unknown): the command ramped to 0 V over
   :data:`HOLD_RAMP_S` and kept there: a safe stop.
 
-Checked: ``compensate`` and ``correct`` are judged :data:`CHECK_S` after they start on the
-*compensated* residual (the corrected signal minus the onboard model's estimate of it, mean
-over the detector's window); if it is not back within the detector's target shift, the
-response is reverted and the rover holds. After an input compensation the model is fed the
-command it sent, so ``r_u = u_hat - u_sent`` still measures the fault; the compensated residual
-is ``u_hat - u_ctrl = r_u + (u_sent - u_ctrl)``: zero when the compensation cancels the fault.
+Checked: every response but a hold is judged :data:`CHECK_S` after it starts on the
+residuals it should bring back (mean over the detector's window); if one is not back, the
+response is reverted and the rover holds. What "back" is, per response:
+
+- ``compensate``, ``correct``: the *compensated* residual (the corrected signal minus the
+  onboard model's estimate of it) within the detector's target shift. After an input
+  compensation the model is fed the command it sent, so ``r_u = u_hat - u_sent`` still
+  measures the fault; the compensated residual is ``u_hat - u_ctrl = r_u + (u_sent - u_ctrl)``:
+  zero when the compensation cancels the fault.
+- ``reallocate``: the four motor-current residuals with the finding's fault in the current law
+  (:mod:`analytic_model.current`: the named motor's current ``(V - g Ke N w) / R``, 0 when
+  open; the others' the healthy law), each within :func:`current_bound` (the sense's noise and
+  bias from its data sheet: the law itself is exact). The current law reads
+  only each motor's own voltage and encoder, so these residuals are exact whatever the closed
+  loop does (the input residuals are not: the side's model no longer holds once a motor is
+  lost).
+- ``exclude``: the residuals that do not read the excluded channel (those whose entry is ``0``
+  in every row of the channel's fault signature, :func:`independent_residuals`: the velocity
+  residuals for a pose channel) within the detector's isolation level
+  (:data:`analytic_model.evaluation.ISOLATION_Z` fault-free spreads of their context's
+  centre). A velocity channel has no such residual: its exclusion is not checked.
 
 This module never imports mujoco.
 """
@@ -36,7 +51,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from . import evaluation
+from . import evaluation, signatures
 
 #: The response names.
 RESPONSES: tuple[str, ...] = ("compensate", "correct", "exclude", "reallocate", "hold")
@@ -66,10 +81,13 @@ MODE_CODES: dict[str, int] = {"nominal": 0, "compensate": 1, "correct": 2, "excl
 
 CHANNELS: tuple[str, ...] = ("u", "v", "r", "x", "y", "psi")
 
-#: When a compensation or correction is judged, s after it starts: the detector's trailing
-#: window (1 s for the input and velocity residuals) plus its isolation persistence (0.5 s):
-#: the time the detector itself needs to see a residual settle.
+#: When a response is judged, s after it starts: the detector's trailing window (1 s for the
+#: input and velocity residuals; the current residuals are read over the same 1 s) plus its
+#: isolation persistence (0.5 s): the time the detector itself needs to see a residual settle.
+#: The same for every checked response: each reads residuals of the 1 s window.
 CHECK_S = max(evaluation.WINDOW_S.values()) + evaluation.PERSISTENCE_S
+#: The responses :meth:`FDIR.check` judges (a hold is final; a restore is no response).
+CHECKED: tuple[str, ...] = ("compensate", "correct", "reallocate", "exclude")
 #: Hold: the command ramps from its last value to 0 V over this long, s. One control-loop
 #: time constant of the speed loop's PI (kp 4 V/(m/s) on a ~1 m/s rover: ~1 s): braking by the
 #: motors' back EMF without a step, well inside the issue's 5 s safe-stop bound.
@@ -89,6 +107,38 @@ DRIFT_RATE: dict[str, float] = {"x": 0.05, "y": 0.05, "psi": math.radians(2.0) /
 ERROR_BUDGET: dict[str, float] = {"x": 1.0, "y": 1.0,
                                   "psi": evaluation.TARGET_SHIFT["r_y.psi"],
                                   "u": math.inf, "v": math.inf, "r": math.inf}
+
+
+def independent_residuals(location: str) -> tuple[str, ...]:
+    """The residuals that do not read ``location``'s channel: those whose entry is ``0`` in
+    every row of the fault signature table (:data:`analytic_model.signatures.TABLE`, the rows of
+    the full detector) for that location. ``sensor.x``, ``sensor.y``, ``sensor.psi``: the
+    velocity residuals ``r_y.u``, ``r_y.v``, ``r_y.r``; a velocity channel: none (every
+    residual reads a velocity)."""
+    rows = [r for r in signatures.TABLE.rows if r.location == location and not r.unless_monitored]
+    if not rows:
+        return ()
+    return tuple(n for n in evaluation.RESIDUALS
+                 if all(r.response.get(n, "0") == "0" for r in rows))
+
+
+def current_bound(params, sense, dt: float, ihat: float) -> float:
+    """The motor-current residual a reallocation's check tolerates at one tick, A (its window
+    mean, in units of this, must be within 1).
+
+    The current law is exact for the plant's stateless DC motor (:mod:`analytic_model.current`:
+    no inductance; ``tests/test_current.py``: 1e-9 A with ideal sensors), so what remains is
+    the sense (:data:`analytic_model.detect.motors.SENSES`, from the data sheets): the spread of
+    a 1 s mean (:func:`analytic_model.detect.motors.block_sigma`: encoder quantisation, white
+    noise, ADC rounding) at the detector's isolation level
+    (:data:`analytic_model.evaluation.ISOLATION_Z` spreads), plus the field sense's per-motor
+    offset and gain error at :data:`analytic_model.detect.motors.NUISANCE_SIGMAS` of their
+    spreads (biases a window does not average away; the gain error on the predicted current).
+    """
+    from .detect import motors
+    n = max(1, int(round(max(evaluation.WINDOW_S.values()) / float(dt))))
+    return (evaluation.ISOLATION_Z * motors.block_sigma(params, sense, dt, n)
+            + motors.NUISANCE_SIGMAS * (sense.offset_sigma_a + sense.gain_sigma * abs(ihat)))
 
 
 def response_for(finding: dict | None) -> str:
@@ -128,8 +178,8 @@ class Response:
     estimate: float | None = None
     checked: bool = False
     started: bool = False
-    #: The trailing compensated residual the check reads (sum and count over the window).
-    _acc: list = field(default_factory=list)
+    #: The trailing residuals the check reads, per residual name: the last window's values.
+    _acc: dict = field(default_factory=dict)
 
     @property
     def location(self) -> str:
@@ -160,10 +210,29 @@ class FDIR:
     heading_margin_v : float
         The differential voltage the heading loop must keep under the limit (its integral
         limit: the authority it holds against a steady yaw disturbance), V.
+    params : analytic_model.RoverParams, optional
+        The onboard model's parameters: the current law a reallocation is checked on
+        (``motor_resistance_ohm``, ``motor_ke_v_s_per_rad``, ``gear_ratio``). None: a
+        reallocation is not checked.
+    current_sense : analytic_model.detect.motors.CurrentSense, optional
+        The motor-current sense's data-sheet figures (the preset's,
+        :data:`analytic_model.detect.motors.SENSES`); None: a reallocation is not checked.
+    normalisation : analytic_model.evaluation.Normalisation, optional
+        The detector's fault-free centre and spread per residual and context, which an
+        exclusion's check reads. None: centre 0 and the target shift as the isolation level.
     """
 
     def __init__(self, dt: float, u_limits, acceptance_radius_m: float = 1.0,
-                 cruise_voltage_v: float | None = None, heading_margin_v: float = 0.0):
+                 cruise_voltage_v: float | None = None, heading_margin_v: float = 0.0,
+                 params=None, normalisation=None, current_sense=None):
+        self.params, self.norm, self.sense = params, normalisation, current_sense
+        # the manoeuvre context of each tick, as the detector forms it (1 s trailing means of
+        # the measured speed and yaw rate, the commanded voltages): what an exclusion's check
+        # normalises in
+        self._ctx_n = max(1, int(round(1.0 / float(dt))))
+        self._ctx_hist: list = []
+        self._ctx_sum = [0.0, 0.0]
+        self._u_prev = (0.0, 0.0)                # the command held over the last period
         self.cruise_v, self.margin_v = cruise_voltage_v, float(heading_margin_v)
         self.dt = float(dt)
         self.lo, self.hi = (float(v) for v in u_limits)
@@ -345,46 +414,138 @@ class FDIR:
                     out[i] = min(max(out[i] * self._factor(r), self.lo), self.hi)
             out = (out[0], out[1])
         self._c_now = (out[0] - ul, out[1] - ur)
-        self._last_u = out
+        self._u_prev, self._last_u = self._last_u, out
         return out
 
-    def check(self, t: float, y, r_y, step_row) -> None:
-        """Judge the compensations and corrections on this tick's residuals (``r_y`` of tick
-        ``t``, ``step_row`` = the input residuals of the step before it, as
-        :meth:`analytic_model.onboard.OnboardFDI.latest` gives them); revert and hold where
-        the compensated residual is not back within the target shift :data:`CHECK_S` after
-        the response."""
+    def _context(self, y, t: float) -> int:
+        """This tick's manoeuvre context (:data:`analytic_model.evaluation.CONTEXTS`), as the
+        onboard diagnosis forms it from the 1 s trailing means of the measured ``u`` and ``r``
+        and the voltages commanded."""
+        u0 = float(y[0]) if y[0] == y[0] else 0.0
+        r0 = float(y[2]) if y[2] == y[2] else 0.0
+        h, sm = self._ctx_hist, self._ctx_sum
+        h.append((u0, r0))
+        sm[0] += u0
+        sm[1] += r0
+        if len(h) > self._ctx_n:
+            a, b = h.pop(0)
+            sm[0] -= a
+            sm[1] -= b
+        n = len(h)
+        ctx = evaluation.CONTEXTS.index("turning" if abs(sm[1] / n) > evaluation.TURN_RATE
+                                        else "straight")
+        ul, ur = self._last_u
+        if abs(ul) <= evaluation.STILL_V and abs(ur) <= evaluation.STILL_V:
+            ctx = evaluation.CONTEXTS.index("stopping" if abs(sm[0] / n) > evaluation.STOP_SPEED
+                                            else "still")
+        return ctx
+
+    def _check_values(self, r: Response, t, y, r_y, step_row, c_prev, ctx, current,
+                      wheel_speed) -> dict[str, tuple[float, float]] | None:
+        """What ``r``'s check reads at this tick: residual name -> (value, the bound its window
+        mean must stay within); None where nothing can be read at this tick."""
+        if r.name == "compensate":
+            if step_row is None:
+                return None
+            i = _side(r.location)
+            n = f"r_u.{('left', 'right')[i]}"
+            return {n: (step_row[i] + c_prev[i], evaluation.TARGET_SHIFT[n])}
+        if r.name == "correct":
+            ch = CHANNELS.index(r.location.split(".", 1)[1])
+            if r_y[ch] != r_y[ch]:
+                return None
+            yhat = float(y[ch]) - r_y[ch]
+            yc = (float(y[ch]) / r.estimate if r.finding.get("kind") == "gain"
+                  else float(y[ch]) - r.estimate)
+            z = yc - yhat
+            if ch == 5:                      # a heading difference, wrapped
+                z = (z + math.pi) % (2.0 * math.pi) - math.pi
+            n = f"r_y.{CHANNELS[ch]}"
+            return {n: (z, evaluation.TARGET_SHIFT[n])}
+        if r.name == "reallocate":
+            if self.params is None or self.sense is None or current is None \
+                    or wheel_speed is None:
+                return None
+            p = self.params
+            emf, res = p.motor_ke_v_s_per_rad * p.gear_ratio, p.motor_resistance_ohm
+            named = ("fl", "fr", "rl", "rr").index(r.location.split(".", 1)[1])
+            open_ = r.finding.get("kind") == "open"
+            g = 1.0 if open_ else min(max(float(r.estimate or 0.0), 0.0), 1.0)
+            out = {}
+            for j, w in enumerate(("fl", "fr", "rl", "rr")):
+                if current[j] != current[j] or wheel_speed[j] != wheel_speed[j]:
+                    return None
+                v = self._u_prev[0 if w in ("fl", "rl") else 1]
+                if j == named:
+                    ihat = 0.0 if open_ else (v - g * emf * float(wheel_speed[j])) / res
+                else:
+                    ihat = (v - emf * float(wheel_speed[j])) / res
+                b = current_bound(p, self.sense, self.dt, ihat)
+                # the residual in units of this tick's bound: the window mean within 1
+                out[f"r_i.{w}"] = ((float(current[j]) - ihat) / b, 1.0)
+            return out
+        if r.name == "exclude":
+            out = {}
+            for n in r._independent:
+                ch = CHANNELS.index(n.split(".", 1)[1])
+                v = r_y[ch]
+                if v != v:
+                    continue
+                if self.norm is not None:
+                    centre = self.norm.mean[n][ctx]
+                    bound = evaluation.ISOLATION_Z * self.norm.spread[n][ctx]
+                else:
+                    centre, bound = 0.0, evaluation.TARGET_SHIFT[n]
+                # the deviation in units of this tick's bound: the window mean within 1
+                out[n] = ((float(v) - centre) / bound, 1.0)
+            return out
+        return None
+
+    def check(self, t: float, y, r_y, step_row, current=None, wheel_speed=None) -> None:
+        """Judge the active responses on this tick's residuals (``r_y`` of tick ``t``,
+        ``step_row`` = the input residuals of the step before it, as
+        :meth:`analytic_model.onboard.OnboardFDI.latest` gives them; ``current`` and
+        ``wheel_speed`` the tick's motor currents and encoder speeds, ``fl fr rl rr``): revert
+        and hold where a residual the response should bring back is not back
+        :data:`CHECK_S` after the response (module docstring: what "back" is)."""
         c_prev, self._last_c = self._last_c, getattr(self, "_c_now", (0.0, 0.0))
+        ctx = self._context(y, t)
+        if self.hold_s is not None:          # a hold is final: nothing left to revert to
+            return
+        win = max(evaluation.WINDOW_S.values())
         for r in list(self.active):
-            if r.checked or r.name not in ("compensate", "correct"):
+            if r.checked or r.name not in CHECKED:
                 continue
-            if r.name == "compensate":
-                if step_row is None:
-                    continue
-                i = _side(r.location)
-                z = step_row[i] + c_prev[i]       # u_hat - u_ctrl of the step before
-                shift = evaluation.TARGET_SHIFT[f"r_u.{('left', 'right')[i]}"]
-            else:
-                ch = CHANNELS.index(r.location.split(".", 1)[1])
-                if r_y[ch] != r_y[ch]:
-                    continue
-                yhat = float(y[ch]) - r_y[ch]
-                yc = (float(y[ch]) / r.estimate if r.finding.get("kind") == "gain"
-                      else float(y[ch]) - r.estimate)
-                z = yc - yhat
-                if ch == 5:                      # a heading difference, wrapped
-                    z = (z + math.pi) % (2.0 * math.pi) - math.pi
-                shift = evaluation.TARGET_SHIFT[f"r_y.{CHANNELS[ch]}"]
-            if z == z and t > r.start_s + CHECK_S - max(evaluation.WINDOW_S.values()):
-                r._acc.append(z)
-                if len(r._acc) > self._n_win:
-                    r._acc.pop(0)
+            if r.name == "exclude" and not hasattr(r, "_independent"):
+                r._independent = independent_residuals(r.location)
+            if r.name == "exclude" and not r._independent:
+                r.checked = True             # nothing that does not read the channel
+                continue
+            if t > r.start_s + CHECK_S - win:
+                vals = self._check_values(r, t, y, r_y, step_row, c_prev, ctx, current,
+                                          wheel_speed)
+                for n, (z, bound) in (vals or {}).items():
+                    if z == z:
+                        acc = r._acc.setdefault(n, ([], bound))[0]
+                        acc.append(z)
+                        if len(acc) > self._n_win:
+                            acc.pop(0)
             if t >= r.start_s + CHECK_S:
-                mean = sum(r._acc) / len(r._acc) if r._acc else math.nan
                 r.checked = True
-                if not abs(mean) <= shift:
+                bad = []
+                for n, (acc, bound) in r._acc.items():
+                    mean = sum(acc) / len(acc)
+                    if not abs(mean) <= bound:
+                        bad.append((n, mean, bound))
+                if not r._acc and r.name in ("compensate", "correct"):
+                    bad.append(("the compensated residual", math.nan, math.nan))
+                if bad:
                     self.active.remove(r)
-                    self._enter_hold(t, f"{r.name} {r.location} reverted: the compensated "
-                                        f"residual's mean {mean:.3g} is not within {shift:g} "
+                    if r.name == "exclude":
+                        self._excluded.pop(CHANNELS.index(r.location.split(".", 1)[1]), None)
+                    what = "; ".join(f"{n} mean {m:.3g} not within {b:.3g}" for n, m, b in bad)
+                    if r.name in ("exclude", "reallocate"):   # in units of the bound
+                        what = what.replace(" not within 1", " bounds, not within 1")
+                    self._enter_hold(t, f"{r.name} {r.location} reverted: {what} "
                                         f"{CHECK_S:g} s after the response")
                     self.responses[-1]["reverted"] = r.record()

@@ -349,12 +349,15 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         from .onboard_inputs import onboard_diagnosis_for
         stream = onboard_diagnosis_for(scenario, plant.ctrl_range, params)
     if scenario.fdir:
+        from analytic_model.detect import motors
         from analytic_model.fdir import FDIR
         sc = scenario.control
         fdir = FDIR(dt, (lo, hi), scenario.guidance.acceptance_radius_m,
                     cruise_voltage_v=sc.speed_feedforward_v_per_mps
                     * scenario.guidance.speed_max_mps,
-                    heading_margin_v=sc.heading.integral_limit)
+                    heading_margin_v=sc.heading.integral_limit, params=params,
+                    normalisation=stream.settings.normalisation(),
+                    current_sense=motors.SENSES.get(scenario.noise))
         MODE = np.empty(n)
         n_printed = 0
         hold = True          # the navigation's held values are what FDIR corrects or replaces
@@ -393,7 +396,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             events = stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:],
                                  current=YI[k])
             if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
-                fdir.check(tk, y, *stream.fdi.latest())      # a revert is a record too
+                fdir.check(tk, y, *stream.fdi.latest(), current=YI[k],   # a revert is a
+                           wheel_speed=YA[k, 2:])                        # record too
                 fdir.observe(events, tk)
                 if on_response is not None:    # each record of this tick (restores too)
                     for rec in fdir.responses[n_printed:]:

@@ -27,6 +27,47 @@ def _run(fault, on, seed=3, duration=40.0):
     return run_scenario(s)[0]
 
 
+class _Injected:
+    """The onboard diagnosis with one wrong finding added at ``event["t_s"]``: a scenario built
+    for a revert (the detector itself names these faults right on the test routes)."""
+
+    def __init__(self, obj, event):
+        self._obj, self._event = obj, event
+
+    def __getattr__(self, name):
+        return getattr(self._obj, name)
+
+    def step(self, y, u, t, **kw):
+        events = self._obj.step(y, u, t, **kw)
+        if abs(t - self._event["t_s"]) < 1e-6:
+            events = events + [dict(self._event)]
+        return events
+
+
+def _run_injected(monkeypatch, fault, location, kind, t_s, magnitude=None, seed=3):
+    """``_run(fault, True)`` with the wrong finding ``location kind`` decided at ``t_s``."""
+    import mujoco_rover.onboard_inputs as oi
+    monkeypatch.undo()                   # a second injection in one test wraps the real one
+    real = oi.onboard_diagnosis_for
+    event = {"event": "finding", "t_s": t_s, "location": location, "kind": kind,
+             "onset_s": t_s - 1.0, "magnitude": magnitude, "decided_s": t_s}
+    monkeypatch.setattr(oi, "onboard_diagnosis_for",
+                        lambda *a, **k: _Injected(real(*a, **k), event))
+    return _run(fault, True, seed=seed)
+
+
+def _assert_reverted_and_stopped(on, name, t_find, residual):
+    names = [r["response"] for r in on.fdir.responses]
+    assert names[:2] == [name, "hold"], on.fdir.responses
+    rev = on.fdir.responses[1]
+    assert rev["reverted"]["response"] == name and residual in rev["why"]
+    assert rev["t_s"] == pytest.approx(t_find + fdir.CHECK_S, abs=0.011)
+    assert on.fdir.safe_stop_s - t_find <= 5.0
+    k = int(np.searchsorted(on.t, on.fdir.safe_stop_s))
+    assert (on.u[k:] == 0.0).all()
+    assert (on.extra["fdir.mode"][k:] == fdir.MODE_CODES["hold"]).all()
+
+
 def _cross_track(result) -> np.ndarray:
     from mujoco_rover.mission import nearest_leg_distance
     return nearest_leg_distance(result.x[:, 3:5], result.waypoints, result.scenario.start)
@@ -189,6 +230,48 @@ def test_wrong_compensation_reverted_in_a_run():
     from mujoco_rover import mission
     assert mission.of_result(on)[0]["safe_stop_s"] == pytest.approx(on.fdir.safe_stop_s)
     assert mission.of_result(_run("input.left:stuck@6", False))[0]["safe_stop_s"] is None
+
+
+def test_wrong_reallocation_reverted_in_a_run(monkeypatch):
+    """A reallocation is judged on the four motor-current residuals with the finding's fault in
+    the current law: "motor.fl open" on a healthy rover leaves fl's current at the healthy
+    law's, tens of bounds from the 0 A the finding predicts: reverted 1.5 s later, a stop."""
+    on = _run_injected(monkeypatch, None, "motor.fl", "open", 8.0)
+    _assert_reverted_and_stopped(on, "reallocate", 8.0, "r_i.fl")
+    # the right finding on another motor than the one at fault: its motor's residual
+    on = _run_injected(monkeypatch, "motor.fr:open@6", "motor.rl", "gain", 8.0, magnitude=0.5)
+    assert [r["response"] for r in on.fdir.responses][0] == "reallocate"   # the real finding
+    rev = [r for r in on.fdir.responses if r.get("reverted")]
+    assert len(rev) == 1 and rev[0]["reverted"]["finding"]["location"] == "motor.rl"
+    assert "r_i.fr" in rev[0]["why"] and "r_i.rl" in rev[0]["why"]
+
+
+def test_right_reallocation_passes_its_check():
+    """The current law under the right finding: each residual a fraction of its bound."""
+    on = _run("motor.rr:gain=0.5@6", True)
+    (r,) = on.fdir.active
+    assert r.name == "reallocate" and r.checked and set(r._acc) == {f"r_i.{w}" for w in
+                                                                    ("fl", "fr", "rl", "rr")}
+    for acc, bound in r._acc.values():
+        assert abs(sum(acc) / len(acc)) < 0.5 * bound
+
+
+def test_wrong_exclusion_reverted_in_a_run(monkeypatch):
+    """An exclusion is judged on the residuals that do not read the excluded channel: the
+    velocity residuals for a position channel. The fault is a speed-sensor offset, the finding
+    says the x position is stuck: r_y.u stays off, so the exclusion is reverted (the channel
+    read again) and the rover holds."""
+    assert fdir.independent_residuals("sensor.x") == ("r_y.u", "r_y.v", "r_y.r")
+    assert fdir.independent_residuals("sensor.psi") == ("r_y.u", "r_y.v", "r_y.r")
+    assert fdir.independent_residuals("sensor.u") == ()       # every residual reads a velocity
+    on = _run_injected(monkeypatch, "sensor.u=0.3@6", "sensor.x", "stuck", 8.0)
+    _assert_reverted_and_stopped(on, "exclude", 8.0, "r_y.u")
+    assert on.fdir._excluded == {}
+    # the same finding on a healthy rover passes the check (the fault is not elsewhere): the
+    # exclusion stays, bounded by its error budget
+    on = _run_injected(monkeypatch, None, "sensor.x", "stuck", 8.0)
+    assert [r["response"] for r in on.fdir.responses][0] == "exclude"
+    assert not any(r.get("reverted") for r in on.fdir.responses)
 
 
 # ------------------------------------------------------------------ contract
