@@ -18,8 +18,10 @@ Responses (each a small object with ``measurement``/``command`` hooks):
 - ``reallocate`` (one motor open or weak): that side's voltage raised by the torque it lost,
   within the limits, and the speed lowered by the same factor so the raised side keeps the
   headroom the heading loop had.
-- ``hold`` (not isolated, several candidates, unknown): the command ramped to 0 V over
-  :data:`HOLD_RAMP_S` and kept there: a safe stop.
+- ``hold`` (not isolated, several candidates, unknown, a second lost channel): the command
+  ramped to 0 V over :data:`HOLD_RAMP_S` and kept there; the safe stop
+  (:attr:`FDIR.safe_stop_s`) is when the rover is also still (every encoder's 1 s mean within
+  :data:`analytic_model.evaluation.STOP_SPEED`): never, where a stuck input keeps driving it.
 
 Checked: every response but a hold is judged :data:`CHECK_S` after it starts on the
 residuals it should bring back (mean over the detector's window); if one is not back, the
@@ -231,6 +233,7 @@ class FDIR:
         # normalises in
         self._ctx_n = max(1, int(round(1.0 / float(dt))))
         self._ctx_hist: list = []
+        self._w_hist: list = []                  # the encoders' last second, in a hold
         self._ctx_sum = [0.0, 0.0]
         self._u_prev = (0.0, 0.0)                # the command held over the last period
         self.cruise_v, self.margin_v = cruise_voltage_v, float(heading_margin_v)
@@ -241,7 +244,8 @@ class FDIR:
         self.active: list[Response] = []
         self.responses: list[dict] = []   #: diagnosis.json ``responses``
         self.hold_s: float | None = None
-        self.safe_stop_s: float | None = None   #: when the hold's command reached 0 V
+        #: when the hold's command was at 0 V and the rover stopped (:meth:`check`), s
+        self.safe_stop_s: float | None = None
         self._hold_from = (0.0, 0.0)
         self._excluded: dict[int, float] = {}    # channel -> time of its last good value
         self._est = [0.0] * 6                    # the onboard estimate of the state
@@ -305,6 +309,14 @@ class FDIR:
             if e.get("event") == "not_isolated":
                 finding = {"location": None, "kind": "not_isolated",
                            "candidates": e.get("candidates")}
+            why = None
+            lost = [a.location for a in self.active if a.name == "exclude"]
+            if name == "exclude" and lost:
+                # A second channel lost while one is excluded (two position channels: no fix in
+                # either axis): several faults, which the table does not accommodate
+                name = DEFAULT_RESPONSE
+                why = (f"{finding.get('location')} lost while {', '.join(lost)} is excluded: "
+                       "one lost channel is what the table accommodates")
             est = finding.get("magnitude")
             r = Response(name, finding, float(t), None if est is None else float(est))
             if name == "hold":
@@ -316,6 +328,8 @@ class FDIR:
                     self._excluded[ch] = float(finding.get("onset_s") or t)
                 self.active.append(r)
             rec = r.record()
+            if why is not None:
+                rec["why"] = why
             self.responses.append(rec)
             new.append(rec)
         return new
@@ -386,8 +400,6 @@ class FDIR:
         ul, ur = float(u_ctrl[0]), float(u_ctrl[1])
         if self.hold_s is not None:
             a = max(0.0, 1.0 - (t - self.hold_s) / HOLD_RAMP_S)
-            if a == 0.0 and self.safe_stop_s is None:
-                self.safe_stop_s = float(t)
             out = (self._hold_from[0] * a, self._hold_from[1] * a)
         else:
             out = [ul, ur]
@@ -439,6 +451,26 @@ class FDIR:
             ctx = evaluation.CONTEXTS.index("stopping" if abs(sm[0] / n) > evaluation.STOP_SPEED
                                             else "still")
         return ctx
+
+    def _still(self, wheel_speed, ctx: int) -> bool:
+        """Is the rover still? Every wheel's encoder speed, 1 s trailing mean, times the wheel
+        radius within :data:`analytic_model.evaluation.STOP_SPEED` (the detector's "stopping"
+        bound): the encoders, not the speed sensor, which may be the faulty channel (an offset
+        on ``u`` reads as motion on a stopped rover). Without encoders or parameters: the
+        detector's "still" context (the measured speed's 1 s mean within the bound)."""
+        if wheel_speed is None or self.params is None or \
+                any(w != w for w in wheel_speed):
+            return ctx == evaluation.CONTEXTS.index("still")
+        h = self._w_hist
+        h.append([float(w) for w in wheel_speed])
+        if len(h) > self._ctx_n:
+            h.pop(0)
+        if len(h) < self._ctx_n:
+            return False
+        n = len(h)
+        r_w = self.params.wheel_radius_m
+        return all(abs(sum(row[j] for row in h) / n) * r_w <= evaluation.STOP_SPEED
+                   for j in range(4))
 
     def _check_values(self, r: Response, t, y, r_y, step_row, c_prev, ctx, current,
                       wheel_speed) -> dict[str, tuple[float, float]] | None:
@@ -511,6 +543,11 @@ class FDIR:
         c_prev, self._last_c = self._last_c, getattr(self, "_c_now", (0.0, 0.0))
         ctx = self._context(y, t)
         if self.hold_s is not None:          # a hold is final: nothing left to revert to
+            # The safe stop: the command at 0 V and the rover still (:meth:`_still`). A
+            # command at 0 V is not a stop by itself: a stuck input keeps driving the rover.
+            still = self._still(wheel_speed, ctx)
+            if self.safe_stop_s is None and self._last_u == (0.0, 0.0) and still:
+                self.safe_stop_s = float(t)
             return
         win = max(evaluation.WINDOW_S.values())
         for r in list(self.active):

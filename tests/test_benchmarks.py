@@ -69,6 +69,11 @@ EXPECTED: dict[str, tuple[tuple[str, ...], bool]] = {
                    r"^onboard stream in the loop: \d+ us per tick \([\d.]+x bare\)",
                    r"^fdir in the loop: \d+ us per tick \([\d.]+x bare, [\d.]+x the stream"),
                   False),
+    "fdir_safe_stop": ((r"^fault +route +seed decided_s safe_stop_s",
+                        r"^motor\.rl:resistance=2 +random-125 +3211 +[\d.]+ +[\d.]+ +[\d.]+ ",
+                        r"^sensor\.x\+y:dropout +random-125 +3211 +[\d.]+ +[\d.]+ +[\d.]+ ",
+                        r"^2 runs in \d+ s CPU: safe stop within 5 s of the finding in "
+                        r"\d/2"), False),
     "fdi_sweep": ((r"^sensor\.x [\d.]+: -[\d.]+: .+; \+[\d.]+: .+$",), False),
     "genisa_noise": ((r"^== default ", r"GENISA with the filter converged on [\d.]+ %",
                       r"^  input\.left=-1@30 \(target filter\): step of r_u\.left",

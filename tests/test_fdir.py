@@ -119,12 +119,49 @@ def test_unknown_finding_holds_and_stops():
                 "onset_s": 8.0, "magnitude": 0.9, "decided_s": 10.0}], 10.0)
     assert f.mode == "hold" and f.responses[0]["response"] == "hold"
     assert f.command([6.0, 4.0], 10.5) == pytest.approx((3.0, 2.0))   # ramping down ...
-    assert f.command([6.0, 4.0], 10.0 + fdir.HOLD_RAMP_S) == (0.0, 0.0)  # ... to a stop
-    assert f.safe_stop_s == pytest.approx(10.0 + fdir.HOLD_RAMP_S)
+    assert f.command([6.0, 4.0], 10.0 + fdir.HOLD_RAMP_S) == (0.0, 0.0)  # ... to 0 V
     assert f.command([6.0, 4.0], 20.0) == (0.0, 0.0)
     g = fdir.FDIR(0.01, (-12.0, 12.0))
     g.observe([{"event": "not_isolated", "t_s": 5.0, "candidates": ["sensor.u", "sensor.r"]}], 5.0)
     assert g.mode == "hold"
+
+
+def test_second_lost_channel_holds():
+    """Both position channels lost (or any second channel while one is excluded): several
+    faults, not one the table accommodates: hold, with the reason."""
+    f = fdir.FDIR(0.01, (-12.0, 12.0))
+    ev = [{"event": "finding", "t_s": 10.0, "location": f"sensor.{c}", "kind": "dropout",
+           "onset_s": 9.8, "magnitude": None, "decided_s": 10.0} for c in ("x", "y")]
+    f.observe(ev[:1], 10.0)
+    assert f.mode == "exclude"
+    f.observe(ev[1:], 10.2)
+    assert f.mode == "hold" and f.responses[-1]["response"] == "hold"
+    assert "sensor.y lost while sensor.x is excluded" in f.responses[-1]["why"]
+    assert f.responses[-1]["finding"]["location"] == "sensor.y"
+
+
+@pytest.mark.parametrize("keeps_driving", [False, True])
+def test_safe_stop_is_a_stopped_rover(keeps_driving):
+    """The safe stop: the hold's command at 0 V *and* the measured speed's 1 s mean within the
+    detector's stopping bound. A rover that keeps driving (a stuck input: 0 V commanded is
+    not 0 V applied) has no safe stop."""
+    dt = 0.01
+    f = fdir.FDIR(dt, (-12.0, 12.0))
+    for k in range(1000, 1400):              # 10 s to 14 s: the hold at 10.5 s
+        t = k * dt
+        if k == 1050:
+            f.observe([{"event": "not_isolated", "t_s": t, "candidates": ["a", "b"]}], t)
+        u = f.command([5.0, 5.0], t)
+        speed = 1.0 if keeps_driving else min(1.0, max(0.0, u[0] / 5.0))  # follows the command
+        f.check(t, [speed, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 6, None)
+    if keeps_driving:
+        assert f.safe_stop_s is None and f.mode == "hold"
+    else:
+        # 0 V at 11.5 s; the speed's 1 s mean at T > 11.5 s is the ramp's tail,
+        # (12.5 - T)^2 / 2 (1 s window, ramp 1 s): under STOP_SPEED from 12.5 - sqrt(2 x 0.05)
+        assert fdir.HOLD_RAMP_S == 1.0
+        t_still = 12.5 - math.sqrt(2.0 * evaluation.STOP_SPEED)
+        assert f.safe_stop_s == pytest.approx(t_still, abs=2 * dt)
 
 
 @pytest.mark.parametrize("residual_stays, reverted", [(True, False), (False, True)])
@@ -213,23 +250,31 @@ def test_reallocate_open_motor_run():
     assert (np.abs(on.u) <= 12.0 + 1e-9).all()
 
 
-def test_wrong_compensation_reverted_in_a_run():
-    """A stuck input is named an offset of its first error (kind unknown): compensating it by a
-    constant does not bring the compensated residual back, so the check reverts it and holds:
-    the rover stops within 5 s of the finding and stays stopped."""
-    on = _run("input.left:stuck@6", True)
-    names = [r["response"] for r in on.fdir.responses]
-    assert names == ["compensate", "hold"] and "reverted" in on.fdir.responses[1]["why"]
-    t_find, t_revert = on.fdir.responses[0]["t_s"], on.fdir.responses[1]["t_s"]
-    assert t_revert == pytest.approx(t_find + fdir.CHECK_S, abs=0.011)
-    assert on.fdir.safe_stop_s - t_find <= 5.0
+def test_wrong_compensation_reverted_in_a_run(monkeypatch):
+    """A wrong finding, "input.left offset -1.5 V" on a healthy rover: compensating it makes the
+    compensated residual +1.5 V, so the check reverts it and holds: the rover stops within
+    5 s of the finding and stays stopped."""
+    on = _run_injected(monkeypatch, None, "input.left", "offset", 8.0, magnitude=-1.5)
+    _assert_reverted_and_stopped(on, "compensate", 8.0, "r_u.left")
     k = int(np.searchsorted(on.t, on.fdir.safe_stop_s))
-    assert (on.u[k:] == 0.0).all()
-    assert (on.extra["fdir.mode"][k:] == fdir.MODE_CODES["hold"]).all()
+    assert (np.hypot(on.x[k:, 0], on.x[k:, 1]) < evaluation.STOP_SPEED).all()   # true speed
     # summary.json's mission block carries the stop (mujoco_rover.mission)
     from mujoco_rover import mission
     assert mission.of_result(on)[0]["safe_stop_s"] == pytest.approx(on.fdir.safe_stop_s)
-    assert mission.of_result(_run("input.left:stuck@6", False))[0]["safe_stop_s"] is None
+    assert mission.of_result(_run(None, False))[0]["safe_stop_s"] is None
+
+
+def test_stuck_input_hold_claims_no_stop():
+    """A stuck input compensated as an offset is reverted to a hold, but 0 V commanded is not
+    0 V applied: the rover keeps driving, and no safe stop is claimed (docs/fdir.md, "Faults
+    the table does not accommodate")."""
+    on = _run("input.left:stuck@6", True)
+    names = [r["response"] for r in on.fdir.responses]
+    assert names == ["compensate", "hold"] and "reverted" in on.fdir.responses[1]["why"]
+    k = int(np.searchsorted(on.t, on.fdir.hold_s + fdir.HOLD_RAMP_S))
+    assert (on.u[k:] == 0.0).all()
+    assert on.fdir.safe_stop_s is None
+    assert np.hypot(on.x[-1, 0], on.x[-1, 1]) > 10 * evaluation.STOP_SPEED
 
 
 def test_wrong_reallocation_reverted_in_a_run(monkeypatch):
