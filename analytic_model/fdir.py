@@ -51,6 +51,7 @@ This module never imports mujoco.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 from . import evaluation, signatures
@@ -82,6 +83,8 @@ MODE_CODES: dict[str, int] = {"nominal": 0, "compensate": 1, "correct": 2, "excl
                               "reallocate": 4, "hold": 5}
 
 CHANNELS: tuple[str, ...] = ("u", "v", "r", "x", "y", "psi")
+#: The pose channels' locations: dead-reckoned when excluded.
+POSE_LOCATIONS: tuple[str, ...] = ("sensor.x", "sensor.y", "sensor.psi")
 
 #: When a response is judged, s after it starts: the detector's trailing window (1 s for the
 #: input and velocity residuals; the current residuals are read over the same 1 s) plus its
@@ -94,6 +97,11 @@ CHECKED: tuple[str, ...] = ("compensate", "correct", "reallocate", "exclude")
 #: time constant of the speed loop's PI (kp 4 V/(m/s) on a ~1 m/s rover: ~1 s): braking by the
 #: motors' back EMF without a step, well inside the issue's 5 s safe-stop bound.
 HOLD_RAMP_S = 1.0
+#: How far back an exclusion can re-reckon a pose channel from the fault's onset, s: longer
+#: than the detector's slowest decision, the encoders' window (20 s,
+#: :data:`analytic_model.wheels.WINDOW_S`) that decides an offset, twice over, plus the
+#: isolation window and its wait (3 s + 1.5 s): 44.5 s of ticks held.
+HISTORY_S = 2.0 * 20.0 + evaluation.ISOLATION_WINDOW_S + evaluation.ISOLATION_WAIT_S
 #: Drift rate of each channel's onboard estimate while excluded (unit/s), from the sensors'
 #: data sheets (mujoco_rover/sensors.py "datasheet figures"): position dead-reckoned from the
 #: fused velocity, whose accuracy is 0.05 m/s (u-blox ZED-F9R), taken as a worst-case bias:
@@ -250,6 +258,8 @@ class FDIR:
         self._excluded: dict[int, float] = {}    # channel -> time of its last good value
         self._est = [0.0] * 6                    # the onboard estimate of the state
         self._good = [0.0] * 6                   # last measurement used (corrected)
+        self._cum = [0.0, 0.0, 0.0]              # the dead reckoning's increments, summed
+        self._hist: deque = deque(maxlen=max(1, int(round(HISTORY_S / self.dt))))
         self._started = False
         self._last_c = (0.0, 0.0)                # u_sent - u_ctrl of the previous tick
         #: Set by :meth:`command` when a compensation starts: the change ``(d_left, d_right)``
@@ -298,6 +308,8 @@ class FDIR:
         """React to the onboard diagnosis's events of tick ``t``; returns the new responses'
         records (also appended to :attr:`responses`)."""
         new = []
+        if self.hold_s is not None:          # a hold is final: no response follows it
+            return new
         for e in events:
             if e.get("event") == "finding":
                 name = response_for(e)
@@ -306,6 +318,11 @@ class FDIR:
             else:
                 continue
             finding = {k: v for k, v in e.items() if k not in ("event", "t_s")}
+            loc = finding.get("location")
+            if isinstance(loc, str) and loc.startswith("sensor.") and \
+                    loc.split(".", 1)[1] in CHANNELS and \
+                    CHANNELS.index(loc.split(".", 1)[1]) in self._excluded:
+                continue      # a channel already excluded: nothing reads it, nothing to do
             if e.get("event") == "not_isolated":
                 finding = {"location": None, "kind": "not_isolated",
                            "candidates": e.get("candidates")}
@@ -323,9 +340,7 @@ class FDIR:
                 self._enter_hold(t)
             else:
                 if name == "exclude":
-                    ch = CHANNELS.index(r.location.split(".", 1)[1])
-                    # the last good value: the fault's onset as the diagnosis estimates it
-                    self._excluded[ch] = float(finding.get("onset_s") or t)
+                    self._start_exclusion(r, t)
                 self.active.append(r)
             rec = r.record()
             if why is not None:
@@ -333,6 +348,31 @@ class FDIR:
             self.responses.append(rec)
             new.append(rec)
         return new
+
+    def _start_exclusion(self, r: Response, t: float) -> None:
+        """Replace ``r``'s channel by its estimate from the fault's onset on (as the diagnosis
+        estimates it: the last good value): a pose channel dead-reckoned again from its value
+        at the onset with what the rover used since (:meth:`_reckoned_since`), since a stuck
+        or drifting channel was read until the finding, up to ~20 s later."""
+        ch = CHANNELS.index(r.location.split(".", 1)[1])
+        onset = float(r.finding.get("onset_s") or t)
+        self._excluded[ch] = onset
+        if ch >= 3:
+            self._est[ch] = self._reckoned_since(ch, onset)
+
+    def _reckoned_since(self, ch: int, onset: float) -> float:
+        """Pose channel ``ch``'s dead-reckoned value now, from its last value before ``onset``
+        (the oldest held if the onset is older than :data:`HISTORY_S`) and the increments the
+        dead reckoning made since (the velocities and heading used)."""
+        h = self._hist
+        if not h:
+            return self._est[ch]
+        k0 = h[0]
+        for row in reversed(h):
+            if row[0] < onset:
+                k0 = row
+                break
+        return k0[4 + ch - 3] + (h[-1][1 + ch - 3] - k0[1 + ch - 3])
 
     def _enter_hold(self, t: float, why: str | None = None) -> None:
         if self.hold_s is None:
@@ -376,9 +416,14 @@ class FDIR:
         e, dt = self._est, self.dt
         u, v, rr, psi = self._good[0], self._good[1], self._good[2], self._good[5]
         c, s = math.cos(psi), math.sin(psi)
-        e[3] += dt * (u * c - v * s)
-        e[4] += dt * (u * s + v * c)
-        e[5] += dt * rr
+        d = (dt * (u * c - v * s), dt * (u * s + v * c), dt * rr)
+        e[3] += d[0]
+        e[4] += d[1]
+        e[5] += d[2]
+        cum = self._cum
+        cum[0] += d[0]
+        cum[1] += d[1]
+        cum[2] += d[2]
         if model_velocity is not None:
             e[0], e[1], e[2] = (float(v) for v in model_velocity)
         for ch in range(6):
@@ -391,6 +436,9 @@ class FDIR:
             else:
                 e[ch] = y[ch]
         self._good = y
+        # the dead reckoning's increments so far and the pose used, per tick: what an exclusion
+        # re-reckons from its onset (:meth:`_reckoned_since`)
+        self._hist.append((float(t), cum[0], cum[1], cum[2], y[3], y[4], y[5]))
         return y
 
     _last_u = (0.0, 0.0)
@@ -523,11 +571,15 @@ class FDIR:
                 v = r_y[ch]
                 if v != v:
                     continue
+                # within the isolation level of the context's centre, or within the target
+                # shift (the smallest shift the detector is designed to see, the other checks'
+                # bound), whichever is wider: a fast manoeuvre's model mismatch (a turn the
+                # response itself starts) can pass a few turning spreads and stay far under a
+                # fault
+                centre, bound = 0.0, evaluation.TARGET_SHIFT[n]
                 if self.norm is not None:
                     centre = self.norm.mean[n][ctx]
-                    bound = evaluation.ISOLATION_Z * self.norm.spread[n][ctx]
-                else:
-                    centre, bound = 0.0, evaluation.TARGET_SHIFT[n]
+                    bound = max(bound, evaluation.ISOLATION_Z * self.norm.spread[n][ctx])
                 # the deviation in units of this tick's bound: the window mean within 1
                 out[n] = ((float(v) - centre) / bound, 1.0)
             return out
@@ -576,6 +628,23 @@ class FDIR:
                         bad.append((n, mean, bound))
                 if not r._acc and r.name in ("compensate", "correct"):
                     bad.append(("the compensated residual", math.nan, math.nan))
+                if bad and r.name == "correct" and r.finding.get("kind") == "unknown" and \
+                        r.location in POSE_LOCATIONS and \
+                        not any(a.name == "exclude" for a in self.active):
+                    # The kind was not told (offset, gain or stuck): a correction by a constant
+                    # that does not bring the residual back says it was no offset; the finding
+                    # still names the channel, so it is excluded instead (checked in its turn)
+                    self.active.remove(r)
+                    what = "; ".join(f"{n} mean {m:.3g} not within {b:.3g}" for n, m, b in bad)
+                    x = Response("exclude", dict(r.finding), float(t))
+                    self._start_exclusion(x, t)
+                    self.active.append(x)
+                    rec = x.record()
+                    rec["why"] = (f"correct {r.location} reverted: {what} {CHECK_S:g} s after "
+                                  "the response; kind unknown: the channel excluded instead")
+                    rec["reverted"] = r.record()
+                    self.responses.append(rec)
+                    continue
                 if bad:
                     self.active.remove(r)
                     if r.name == "exclude":

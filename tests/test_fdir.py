@@ -31,29 +31,33 @@ class _Injected:
     """The onboard diagnosis with one wrong finding added at ``event["t_s"]``: a scenario built
     for a revert (the detector itself names these faults right on the test routes)."""
 
-    def __init__(self, obj, event):
-        self._obj, self._event = obj, event
+    def __init__(self, obj, event, alone=False):
+        self._obj, self._event, self._alone = obj, event, alone
 
     def __getattr__(self, name):
         return getattr(self._obj, name)
 
     def step(self, y, u, t, **kw):
         events = self._obj.step(y, u, t, **kw)
+        if self._alone and t >= self._event["t_s"] - 1e-6:    # the verdict, once: no other
+            events = [e for e in events if e["event"] not in ("finding", "not_isolated")]
         if abs(t - self._event["t_s"]) < 1e-6:
             events = events + [dict(self._event)]
         return events
 
 
-def _run_injected(monkeypatch, fault, location, kind, t_s, magnitude=None, seed=3):
-    """``_run(fault, True)`` with the wrong finding ``location kind`` decided at ``t_s``."""
+def _run_injected(monkeypatch, fault, location, kind, t_s, magnitude=None, seed=3,
+                  alone=False, duration=40.0):
+    """``_run(fault, True)`` with the finding ``location kind`` decided at ``t_s`` (onset 1 s
+    before); ``alone``: it is the diagnosis's verdict, none of its own follows."""
     import mujoco_rover.onboard_inputs as oi
     monkeypatch.undo()                   # a second injection in one test wraps the real one
     real = oi.onboard_diagnosis_for
     event = {"event": "finding", "t_s": t_s, "location": location, "kind": kind,
              "onset_s": t_s - 1.0, "magnitude": magnitude, "decided_s": t_s}
     monkeypatch.setattr(oi, "onboard_diagnosis_for",
-                        lambda *a, **k: _Injected(real(*a, **k), event))
-    return _run(fault, True, seed=seed)
+                        lambda *a, **k: _Injected(real(*a, **k), event, alone))
+    return _run(fault, True, seed=seed, duration=duration)
 
 
 def _assert_reverted_and_stopped(on, name, t_find, residual):
@@ -317,6 +321,52 @@ def test_wrong_exclusion_reverted_in_a_run(monkeypatch):
     on = _run_injected(monkeypatch, None, "sensor.x", "stuck", 8.0)
     assert [r["response"] for r in on.fdir.responses][0] == "exclude"
     assert not any(r.get("reverted") for r in on.fdir.responses)
+
+
+def test_stuck_heading_excluded_and_dead_reckoned_run(monkeypatch):
+    """A finding that names the stuck heading: the heading is excluded and dead-reckoned from
+    the gyro from the fault's onset (not from the finding: the stuck value was read until
+    then); the exclusion passes its check and the mission completes, the after-fault
+    cross-track within 1.25x the fault-free run's and better than without FDIR."""
+    fault = "sensor.psi:stuck@12"
+    on = _run_injected(monkeypatch, fault, "sensor.psi", "stuck", 13.0, alone=True)
+    off, free = _run(fault, False), _run(None, False)
+    assert [r["response"] for r in on.fdir.responses] == ["exclude"]
+    (r,) = on.fdir.active
+    assert r.name == "exclude" and r.checked and on.fdir.hold_s is None
+    assert _completed(on) and not _completed(off)
+    assert _rms_after(on, 12.0) <= 1.25 * _rms_after(free, 12.0)
+    assert _rms_after(on, 12.0) < _rms_after(off, 12.0)
+
+
+def test_uncorrected_heading_of_unknown_kind_is_excluded():
+    """The detector names a stuck heading's kind "unknown" (offset-equivalent): corrected as
+    an offset, the corrected residual does not come back, and since the finding names the
+    channel it is excluded instead of a hold (docs/fdir.md)."""
+    on = _run("sensor.psi:stuck@12", True, duration=36.0)
+    recs = on.fdir.responses
+    assert [r["response"] for r in recs][:2] == ["correct", "exclude"]
+    assert recs[1]["reverted"]["response"] == "correct" and "excluded instead" in recs[1]["why"]
+    assert recs[1]["t_s"] == pytest.approx(recs[0]["t_s"] + fdir.CHECK_S, abs=0.011)
+    assert on.fdir.mode in ("exclude", "hold")
+
+
+def test_exclusion_reckons_from_the_onset():
+    """The estimate of an excluded pose channel starts from its value before the onset and
+    adds the dead reckoning's increments since (here the gyro's 0.1 rad/s over 2 s), not from
+    the value read at the finding (a stuck channel's)."""
+    dt = 0.01
+    f = fdir.FDIR(dt, (-12.0, 12.0))
+    psi = 0.0
+    for k in range(0, 400):               # 0 .. 4 s at r = 0.1 rad/s; stuck at 0.2 from 2 s
+        t = k * dt
+        y = [1.0, 0.0, 0.1, 0.0, 0.0, psi if t < 2.0 else 0.2]
+        f.measurement(y, t)
+        psi += 0.1 * dt
+    f.observe([{"event": "finding", "t_s": 4.0, "location": "sensor.psi", "kind": "stuck",
+                "onset_s": 2.0, "magnitude": None, "decided_s": 4.0}], 3.99)
+    out = f.measurement([1.0, 0.0, 0.1, 0.0, 0.0, 0.2], 4.0)
+    assert out[5] == pytest.approx(0.1 * 4.0, abs=2 * 0.1 * dt)
 
 
 # ------------------------------------------------------------------ contract
