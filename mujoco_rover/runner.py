@@ -133,9 +133,11 @@ CURRENT_MODEL_COLUMNS: tuple[str, ...] = (tuple(f"ihat.{w}" for w in ("fl", "fr"
                                           + tuple(f"r_i.{w}" for w in ("fl", "fr", "rl", "rr")))
 
 
-#: With FDIR, the last column: the mode in force at each tick
-#: (:data:`analytic_model.fdir.MODE_CODES`: 0 nominal ... 5 hold).
-FDIR_COLUMNS: tuple[str, ...] = ("fdir.mode",)
+#: With FDIR, the last columns: the navigation pose guidance and control read at each tick
+#: (``nav.x``, ``nav.y``, ``nav.psi``: the sensed pose with FDIR's corrections, or its estimate
+#: where an exclusion replaces a channel; the held last value of a dropout before it), then
+#: the mode in force (:data:`analytic_model.fdir.MODE_CODES`: 0 nominal ... 5 hold).
+FDIR_COLUMNS: tuple[str, ...] = ("nav.x", "nav.y", "nav.psi", "fdir.mode")
 
 
 @dataclass
@@ -359,6 +361,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                     normalisation=stream.settings.normalisation(),
                     current_sense=motors.SENSES.get(scenario.noise))
         MODE = np.empty(n)
+        NAV = np.empty((n, 3))
         n_printed = 0
         hold = True          # the navigation's held values are what FDIR corrects or replaces
     x = plant.reset(scenario.start)
@@ -374,6 +377,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             y_last = y_nav
         if fdir is not None:
             y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity(), y)
+            NAV[k] = y_nav[3:6]
         g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
             u = controller.stop()
@@ -427,6 +431,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                                 target_filter=target_filter(scenario.noise, dt),
                                                 wheel_speed=YA[:, 2:], current=YI)
         result.extra.update(cols)
-    if fdir is not None:     # the last column of timeseries.csv (RunResult.columns)
+    if fdir is not None:     # the last columns of timeseries.csv (RunResult.columns)
+        for i, name in enumerate(FDIR_COLUMNS[:3]):
+            result.extra[name] = NAV[:, i]
         result.extra["fdir.mode"] = MODE
     return result

@@ -1,6 +1,7 @@
 """The video's FDIR mode banner (issue 31): at each frame the mode in force, from the run
 folder's ``fdir.mode`` column and the details of diagnosis.json ``responses``; a run without
-FDIR shows none and renders exactly as without the banner code.
+FDIR shows none and renders exactly as without the banner code. And FDIR's estimated pose
+(the ``nav.*`` columns) beside the sensed and true ones where it replaces a sensor.
 
 The FDIR runs are made here by ``mujoco-rover run --fdir`` (20 s, a dropout and an open motor,
 both answered within a second); the slower responses (an offset is decided about 20 s after
@@ -200,3 +201,41 @@ def test_the_overlay_names_a_finding_once_decided_and_a_dropout_by_its_kind():
     assert finding_lines([drop], 6.2, 6.2) == ["sensor.x dropout from 6.00 s"]
     old = {k: v for k, v in offset.items() if k != "decided_s"}   # an older diagnosis.json
     assert finding_lines([old], 30.5, 30.5) == ["input.left -1.05 from 30.00 s"]
+
+
+def test_estimated_pose_drawn_where_it_replaces_the_sensor(dropout_dir):
+    """The nav.* columns hold the pose guidance read: the sensed one when nominal (not drawn),
+    FDIR's dead-reckoned x while the dropout is excluded (drawn, the sensed x missing)."""
+    from mujoco_rover.video.scene import estimate_shown
+    run = video.read_run(dropout_dir)
+    assert run.has(reader.NAV_COLUMNS)
+    c = run.cols
+    recs = _responses(dropout_dir)
+    t_ex, t_back = recs[0]["t_s"], recs[1]["t_s"]
+
+    def shown(t):
+        k = int(np.floor(t / run.dt + 1e-9))
+        return estimate_shown((c["y.x"][k], c["y.y"][k], c["y.psi"][k]),
+                              (c["nav.x"][k], c["nav.y"][k], c["nav.psi"][k]))
+    assert not shown(1.0) and not shown(19.9)                  # nominal: the sensed pose
+    assert shown(0.5 * (t_ex + t_back))                        # dead reckoning x
+    k = int(np.floor(0.5 * (t_ex + t_back) / run.dt))
+    assert np.isnan(c["y.x"][k]) and abs(c["nav.x"][k] - c["x.x"][k]) < 0.5   # near the truth
+    assert estimate_shown((0.0, 0.0, 0.0), (0.0, 0.0, 2 * np.pi)) is False    # wrapped heading
+    assert estimate_shown((0.0, 0.0, 0.0), (0.3, 0.0, 0.0)) is True          # a correction
+    plain = video.read_run(_fdir_run(dropout_dir.parent / "plain", "motor.fl:open@6",
+                                     fdir=False))
+    assert not plain.has(reader.NAV_COLUMNS)
+
+
+@pytest.mark.slow
+def test_estimated_pose_frames(dropout_dir, monkeypatch):
+    """A frame during the exclusion draws the estimate (it differs from the same frame without
+    it); a nominal frame is the same with and without the estimate code."""
+    run = video.read_run(dropout_dir)
+    ticks = (100, 900)           # 1 s, nominal; 9 s, dead reckoning x
+    drawn = _frames(run, ticks)
+    monkeypatch.setattr(scene, "estimate_shown", lambda *a: False)
+    plain = _frames(run, ticks)
+    monkeypatch.undo()
+    assert drawn[0] == plain[0] and drawn[1] != plain[1]

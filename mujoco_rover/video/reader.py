@@ -20,6 +20,9 @@ CHART_COLUMNS = ("r_u.left", "r_u.right", "r_y.x", "r_y.y", "r_y.psi")
 #: Drawn on the chart when present (older run folders may lack them).
 CHART_OPTIONAL_COLUMNS = ("r_y.u", "r_y.v", "r_y.r")
 OPTIONAL_COLUMNS = ("x.u", "x.r", "ref.waypoint")
+#: An FDIR run's navigation pose (the pose guidance read: FDIR's estimate where it replaces
+#: or corrects a sensor; :data:`mujoco_rover.runner.FDIR_COLUMNS`).
+NAV_COLUMNS = ("nav.x", "nav.y", "nav.psi")
 #: The FDIR mode in force per tick (analytic_model.fdir.MODE_CODES); only FDIR runs have it.
 FDIR_COLUMN = "fdir.mode"
 
@@ -112,7 +115,7 @@ def read_run(run_dir: Path) -> _Run:
     try:    # the one reader of a run folder: missing files, columns, rows, one line each
         folder = read_folder(Path(run_dir), columns=REQUIRED_COLUMNS,
                              optional=GHOST_COLUMNS + CHART_COLUMNS + CHART_OPTIONAL_COLUMNS
-                             + OPTIONAL_COLUMNS + (FDIR_COLUMN,))
+                             + OPTIONAL_COLUMNS + NAV_COLUMNS + (FDIR_COLUMN,))
     except RunFolderError as e:
         raise VideoError(str(e)) from None
     run_dir, summary, cols = folder.path, folder.summary, folder.columns

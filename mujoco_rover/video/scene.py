@@ -11,11 +11,17 @@ import numpy as np
 
 from .errors import VideoError
 from .gl import _close_gl, _open_gl
-from .reader import _fault_active, _fault_label, _num, _Run, mode_banner
+from .reader import NAV_COLUMNS, _fault_active, _fault_label, _num, _Run, mode_banner
 
 # Colours (RGBA, 0..1) of the 3D decorations.
 GHOST_RGBA = (0.0, 0.9, 1.0, 0.35)
 SENSED_RGBA = (0.9, 0.05, 0.05, 1.0)
+#: FDIR's navigation pose where it is not the sensed one (a correction, an exclusion's
+#: estimate, a held dropout): magenta, drawn as the sensed pose is.
+ESTIMATE_RGBA = (0.85, 0.15, 0.95, 1.0)
+#: The navigation pose counts as the sensed one within this (m, rad): far below anything a
+#: correction or an estimate moves, above the CSV's 10 significant digits.
+SAME_POSE_TOL = 1e-6
 PATH_RGBA = (0.97, 0.97, 0.97, 1.0)
 GHOST_PATH_RGBA = (0.15, 0.65, 0.15, 0.9)
 WP_RGBA = {"ahead": (0.9, 0.9, 0.9, 1.0), "active": (1.0, 0.5, 0.0, 1.0),
@@ -119,6 +125,18 @@ def _decimate(xy: np.ndarray, max_points: int = 1500, step_m: float = 0.2) -> np
 
 # ----------------------------------------------------------------------------------------------
 # 3D view
+
+def estimate_shown(sensed, nav) -> bool:
+    """Is FDIR's navigation pose ``nav`` (x, y, psi) drawn beside the ``sensed`` one? Where it
+    is finite and not the sensed pose (a sensed channel missing, or the two apart by more than
+    :data:`SAME_POSE_TOL`): where an estimate or a correction replaces a sensor."""
+    if not all(math.isfinite(v) for v in nav):
+        return False
+    if not all(math.isfinite(v) for v in sensed):
+        return True
+    dpsi = (nav[2] - sensed[2] + math.pi) % (2.0 * math.pi) - math.pi
+    return max(abs(nav[0] - sensed[0]), abs(nav[1] - sensed[1]), abs(dpsi)) > SAME_POSE_TOL
+
 
 def finding_lines(findings, alarm_s: float, t: float) -> list[str]:
     """The overlay's "isolated" lines at time ``t``: each finding from when its verdict was
@@ -253,10 +271,13 @@ class _View3D:
 
         self.fault_text = ", ".join(_fault_label(f) for f in run.faults)
         self.onsets = [_num(f.get("onset_s"), math.inf) for f in run.faults]
+        self.nav = run.has(NAV_COLUMNS)      # an FDIR run: its navigation pose is drawn
         self.legend = ("yellow: rover   red: sensed pose   white: path"
-                       + ("\ncyan: model (open loop)   green: its path" if ghost else ""))
+                       + ("\ncyan: model (open loop)   green: its path" if ghost else "")
+                       + ("\nmagenta: FDIR's estimated pose" if self.nav else ""))
         self._rgba = {k: np.array(v, dtype=np.float32) for k, v in {
             "ghost": GHOST_RGBA, "sensed": SENSED_RGBA, "path": PATH_RGBA,
+            "estimate": ESTIMATE_RGBA,
             "gpath": GHOST_PATH_RGBA, **{f"wp_{s}": v for s, v in WP_RGBA.items()},
             "disc": (1.0, 1.0, 1.0, DISC_ALPHA)}.items()}
 
@@ -321,9 +342,9 @@ class _View3D:
         for _, off in self.wheels:
             self._add(G.mjGEOM_CYLINDER, wsize, base + R @ off, Rw, rgba)
 
-    def _sensed(self, x: float, y: float, psi: float) -> None:
+    def _sensed(self, x: float, y: float, psi: float, which: str = "sensed") -> None:
         mj, G = self.mj, self.mj.mjtGeom
-        rgba = self._rgba["sensed"]
+        rgba = self._rgba[which]
         h = self._lift(x, y)
         top = 0.34 + h
         eye = np.eye(3).ravel()
@@ -384,6 +405,10 @@ class _View3D:
         sx, sy, spsi = c["y.x"][k], c["y.y"][k], c["y.psi"][k]
         if math.isfinite(sx) and math.isfinite(sy) and math.isfinite(spsi):
             self._sensed(sx, sy, spsi)      # a stopped position or heading sensor shows none
+        if self.nav:
+            nx, ny, npsi = c["nav.x"][k], c["nav.y"][k], c["nav.psi"][k]
+            if estimate_shown((sx, sy, spsi), (nx, ny, npsi)):
+                self._sensed(nx, ny, npsi, "estimate")
 
         mj.mjr_render(self.rect, self.scene, self.mjr)
         left, right = ["time"], [f"{t:7.2f} s"]
