@@ -35,7 +35,8 @@ response is reverted and the rover holds. What "back" is, per response:
 - ``reallocate``: the four motor-current residuals with the finding's fault in the current law
   (:mod:`analytic_model.current`: the named motor's current ``(V - g Ke N w) / R``, 0 when
   open; the others' the healthy law), each within :func:`current_bound` (the sense's noise and
-  bias from its data sheet: the law itself is exact). The current law reads
+  bias from its data sheet: the law itself is exact), the weak motor's also within the
+  current that :data:`SIZE_TOL_REL` of its gain estimate makes. The current law reads
   only each motor's own voltage and encoder, so these residuals are exact whatever the closed
   loop does (the input residuals are not: the side's model no longer holds once a motor is
   lost).
@@ -91,6 +92,10 @@ POSE_LOCATIONS: tuple[str, ...] = ("sensor.x", "sensor.y", "sensor.psi")
 #: isolation persistence (0.5 s): the time the detector itself needs to see a residual settle.
 #: The same for every checked response: each reads residuals of the 1 s window.
 CHECK_S = max(evaluation.WINDOW_S.values()) + evaluation.PERSISTENCE_S
+#: A finding's size counts as right within this share of it: issue 21's "correct" (size within
+#: 20 %; benchmarks/tools/detector_campaigns.py ``SIZE_TOL_REL``). A reallocation's check
+#: allows the weak motor's current this error of its gain estimate.
+SIZE_TOL_REL = 0.20
 #: The responses :meth:`FDIR.check` judges (a hold is final; a restore is no response).
 CHECKED: tuple[str, ...] = ("compensate", "correct", "reallocate", "exclude")
 #: Hold: the command ramps from its last value to 0 V over this long, s. One control-loop
@@ -556,11 +561,15 @@ class FDIR:
                 if current[j] != current[j] or wheel_speed[j] != wheel_speed[j]:
                     return None
                 v = self._u_prev[0 if w in ("fl", "rl") else 1]
+                slack = 0.0
                 if j == named:
                     ihat = 0.0 if open_ else (v - g * emf * float(wheel_speed[j])) / res
+                    # the gain's own error: the finding is right within SIZE_TOL_REL of g, and
+                    # g multiplies the back EMF (an estimate 0.1 % off is 0.035 A at 20 rad/s)
+                    slack = SIZE_TOL_REL * g * emf * abs(float(wheel_speed[j])) / res
                 else:
                     ihat = (v - emf * float(wheel_speed[j])) / res
-                b = current_bound(p, self.sense, self.dt, ihat)
+                b = current_bound(p, self.sense, self.dt, ihat) + slack
                 # the residual in units of this tick's bound: the window mean within 1
                 out[f"r_i.{w}"] = ((float(current[j]) - ihat) / b, 1.0)
             return out
