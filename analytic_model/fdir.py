@@ -566,7 +566,9 @@ class FDIR:
                     ihat = 0.0 if open_ else (v - g * emf * float(wheel_speed[j])) / res
                     # the gain's own error: the finding is right within SIZE_TOL_REL of g, and
                     # g multiplies the back EMF (an estimate 0.1 % off is 0.035 A at 20 rad/s)
-                    slack = SIZE_TOL_REL * g * emf * abs(float(wheel_speed[j])) / res
+                    # (an open motor has no size: its current is 0 A exactly)
+                    if not open_:
+                        slack = SIZE_TOL_REL * g * emf * abs(float(wheel_speed[j])) / res
                 else:
                     ihat = (v - emf * float(wheel_speed[j])) / res
                 b = current_bound(p, self.sense, self.dt, ihat) + slack

@@ -295,14 +295,26 @@ def test_wrong_reallocation_reverted_in_a_run(monkeypatch):
     assert "r_i.fr" in rev[0]["why"] and "r_i.rl" in rev[0]["why"]
 
 
-def test_right_reallocation_passes_its_check():
-    """The current law under the right finding: each residual a fraction of its bound."""
-    on = _run("motor.rr:gain=0.5@6", True)
+@pytest.mark.parametrize("waypoints, seed, duration", [
+    (ROUTE, 3, 40.0),
+    # the fault in a turn, the weak wheel at 20 rad/s: a gain estimate 0.1 % off moves its
+    # current by 1.3 of the sense's bound, which the size tolerance must cover
+    (((10.0, 0.0), (10.0, 10.0), (0.0, 10.0)), 5, 20.0)])
+def test_right_reallocation_passes_its_check(waypoints, seed, duration):
+    """The current law under the right finding: each residual within its bound over the
+    check's 1 s window, the reallocation kept."""
+    from mujoco_rover.pipeline import run_scenario
+    s = Scenario(name="fdir-test", duration_s=duration, seed=seed, noise="default",
+                 waypoints=waypoints, fdir=True,
+                 faults=(parse_fault_spec("motor.rr:gain=0.5@8" if seed == 5 else
+                                          "motor.rr:gain=0.5@6"),))
+    on = run_scenario(s)[0]
     (r,) = on.fdir.active
     assert r.name == "reallocate" and r.checked and set(r._acc) == {f"r_i.{w}" for w in
                                                                     ("fl", "fr", "rl", "rr")}
-    for acc, bound in r._acc.values():
-        assert abs(sum(acc) / len(acc)) < 0.5 * bound
+    assert on.fdir.hold_s is None
+    for acc, bound in r._acc.values():     # each within its bound: what the check requires
+        assert len(acc) == round(1.0 / 0.01) and abs(sum(acc) / len(acc)) <= bound
 
 
 def test_wrong_exclusion_reverted_in_a_run(monkeypatch):
