@@ -245,7 +245,7 @@ class FDIR:
         # the measured speed and yaw rate, the commanded voltages): what an exclusion's check
         # normalises in
         self._ctx_n = max(1, int(round(1.0 / float(dt))))
-        self._ctx_hist: list = []
+        self._ctx_hist: deque = deque()
         self._w_hist: list = []                  # the encoders' last second, in a hold
         self._ctx_sum = [0.0, 0.0]
         self._u_prev = (0.0, 0.0)                # the command held over the last period
@@ -493,7 +493,7 @@ class FDIR:
         sm[0] += u0
         sm[1] += r0
         if len(h) > self._ctx_n:
-            a, b = h.pop(0)
+            a, b = h.popleft()
             sm[0] -= a
             sm[1] -= b
         n = len(h)
