@@ -44,7 +44,8 @@ response is reverted and the rover holds. What "back" is, per response:
   in every row of the channel's fault signature, :func:`independent_residuals`: the velocity
   residuals for a pose channel) within the detector's isolation level
   (:data:`analytic_model.evaluation.ISOLATION_Z` fault-free spreads of their context's
-  centre). A velocity channel has no such residual: its exclusion is not checked.
+  centre). A velocity channel has no such residual: its exclusion is not checked; nor is a
+  dropout's, whose finding is the missing data itself (it ends with a restore).
 
 This module never imports mujoco.
 """
@@ -618,8 +619,11 @@ class FDIR:
                 continue
             if r.name == "exclude" and not hasattr(r, "_independent"):
                 r._independent = independent_residuals(r.location)
-            if r.name == "exclude" and not r._independent:
-                r.checked = True             # nothing that does not read the channel
+            if r.name == "exclude" and (not r._independent
+                                        or r.finding.get("kind") == "dropout"):
+                # nothing that does not read the channel; or a dropout, whose finding is the
+                # missing data itself (no other channel to blame: nothing to check)
+                r.checked = True
                 continue
             if t > r.start_s + CHECK_S - win:
                 vals = self._check_values(r, t, y, r_y, step_row, c_prev, ctx, current,

@@ -325,6 +325,14 @@ def test_wrong_exclusion_reverted_in_a_run(monkeypatch):
     assert fdir.independent_residuals("sensor.x") == ("r_y.u", "r_y.v", "r_y.r")
     assert fdir.independent_residuals("sensor.psi") == ("r_y.u", "r_y.v", "r_y.r")
     assert fdir.independent_residuals("sensor.u") == ()       # every residual reads a velocity
+    # a dropout's exclusion is not checked: its finding is the missing data itself
+    f = fdir.FDIR(0.01, (-12.0, 12.0))
+    f.measurement([1.0, 0, 0, 0, 0, 0], 7.99)
+    f.observe([{"event": "finding", "t_s": 8.0, "location": "sensor.x", "kind": "dropout",
+                "onset_s": 7.8, "magnitude": None, "decided_s": 8.0}], 8.0)
+    for k in range(801, 1000):
+        f.check(k * 0.01, [1.0, 0, 0, 0, 0, 0], [9.0, 9.0, 9.0, math.nan, 0, 0], None)
+    assert f.mode == "exclude" and f.active[0].checked and f.active[0]._acc == {}
     on = _run_injected(monkeypatch, "sensor.u=0.3@6", "sensor.x", "stuck", 8.0)
     _assert_reverted_and_stopped(on, "exclude", 8.0, "r_y.u")
     assert on.fdir._excluded == {}

@@ -1,7 +1,7 @@
 """FDIR on held-out routes: responses on fault-free runs, and each accommodated fault kind with
 and without FDIR (docs/fdir.md "Held out").
 
-    python benchmarks/studies/fdir_held_out.py [--free 30] [--seeds 4]
+    python benchmarks/studies/fdir_held_out.py [--free 30] [--seeds 4] [--faults SPEC ...]
 
 Routes: the ``mixed`` family (validation only: neither the model fit nor the detector design
 drove it), validation seeds from 3500 on (``mujoco_rover.routes.SEED_ROLES``), 4 segments;
@@ -48,6 +48,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--free", type=int, default=30)
     ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--faults", nargs="+", default=list(FAULTS),
+                    help="the fault rows to run (default: all of FAULTS)")
     a = ap.parse_args(argv)
     from mujoco_rover.pipeline import run_scenario
     from mujoco_rover import output
@@ -72,7 +74,7 @@ def main(argv=None) -> int:
           "fault-free, m | ratio to fault-free FDIR / none | safe stops | responses |")
     print("| --- | --- | --- | --- | --- | --- |")
     free = {}
-    for f in FAULTS:
+    for f in a.faults:
         done, rms, stops, names = {True: 0, False: 0}, {True: [], False: [], None: []}, 0, []
         for seed in range(3500, 3500 + a.seeds):
             if seed not in free:
