@@ -18,7 +18,8 @@ stopping bound, as the rover knows it), the gap ``safe_stop_s - decided_s`` (the
 bound: 5 s), and the deceleration profile from the truth side: the true speed when the hold
 starts, and ``stopped_s``, the first tick after the hold from which the true speed stays under
 the detector's stopping bound (:data:`analytic_model.evaluation.STOP_SPEED`, 0.05 m/s) to the
-end, and its gap from the finding. Then the count of runs within 5 s on each.
+end, and its gap from the finding; between them the true speed 0.5, 1.0 and 1.5 s into the
+hold (the ramp to 0 V takes 1 s). Then the count of runs within 5 s on each.
 
 Measured: docs/fdir.md, "Faults the table does not accommodate".
 """
@@ -88,7 +89,8 @@ def main(argv=None) -> int:
     stop_mps = evaluation.STOP_SPEED
     rows, t0 = [], time.process_time()
     print(f"{'fault':<22} {'route':<11} {'seed':>5} {'decided_s':>9} {'safe_stop_s':>11} "
-          f"{'gap s':>6} {'v at hold':>9} {'stopped_s':>9} {'gap s':>6}  responses")
+          f"{'gap s':>6} {'v at hold':>9} {'+0.5/+1.0/+1.5 s':>16} {'stopped_s':>9} "
+          f"{'gap s':>6}  responses")
     for label, s in cases(a.spec, a.quick):
         res = run_scenario(s)[0]
         f = res.fdir
@@ -99,9 +101,13 @@ def main(argv=None) -> int:
         stop = f.safe_stop_s
         gap = None if stop is None or decided is None else stop - decided
         v_hold = stopped = gap2 = None
+        profile = "-"
         if f.hold_s is not None:
             k = int(np.searchsorted(res.t, f.hold_s))
             v_hold = float(np.hypot(*res.x[k, :2]))
+            ks = [min(len(res.t) - 1, int(np.searchsorted(res.t, f.hold_s + d)))
+                  for d in (0.5, 1.0, 1.5)]
+            profile = "/".join(f"{np.hypot(*res.x[j, :2]):.2f}" for j in ks)
             stopped = _stopped_s(res, f.hold_s, stop_mps)
             gap2 = None if stopped is None or decided is None else stopped - decided
         rows.append((label, gap, gap2))
@@ -110,7 +116,8 @@ def main(argv=None) -> int:
         def fmt(v, w, d=2):
             return f"{'-':>{w}}" if v is None else f"{v:>{w}.{d}f}"
         print(f"{label:<22} {s.name:<11} {s.seed:>5} {fmt(decided, 9)} {fmt(stop, 11)} "
-              f"{fmt(gap, 6)} {fmt(v_hold, 9)} {fmt(stopped, 9)} {fmt(gap2, 6)}  {resp}")
+              f"{fmt(gap, 6)} {fmt(v_hold, 9)} {profile:>16} {fmt(stopped, 9)} {fmt(gap2, 6)}"
+              f"  {resp}")
     ok = sum(g is not None and g <= BOUND_S for _, g, _ in rows)
     ok2 = sum(g is not None and g <= BOUND_S for _, _, g in rows)
     gaps = [g for _, g, _ in rows if g is not None]
