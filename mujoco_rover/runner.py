@@ -133,9 +133,11 @@ CURRENT_MODEL_COLUMNS: tuple[str, ...] = (tuple(f"ihat.{w}" for w in ("fl", "fr"
                                           + tuple(f"r_i.{w}" for w in ("fl", "fr", "rl", "rr")))
 
 
-#: With FDIR, the last column: the mode in force at each tick
-#: (:data:`analytic_model.fdir.MODE_CODES`: 0 nominal ... 5 hold).
-FDIR_COLUMNS: tuple[str, ...] = ("fdir.mode",)
+#: With FDIR, the last columns: the navigation pose guidance and control read at each tick
+#: (``nav.x``, ``nav.y``, ``nav.psi``: the sensed pose with FDIR's corrections, or its estimate
+#: where an exclusion replaces a channel; the held last value of a dropout before it), then
+#: the mode in force (:data:`analytic_model.fdir.MODE_CODES`: 0 nominal ... 5 hold).
+FDIR_COLUMNS: tuple[str, ...] = ("nav.x", "nav.y", "nav.psi", "fdir.mode")
 
 
 @dataclass
@@ -349,13 +351,17 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         from .onboard_inputs import onboard_diagnosis_for
         stream = onboard_diagnosis_for(scenario, plant.ctrl_range, params)
     if scenario.fdir:
+        from analytic_model.detect import motors
         from analytic_model.fdir import FDIR
         sc = scenario.control
         fdir = FDIR(dt, (lo, hi), scenario.guidance.acceptance_radius_m,
                     cruise_voltage_v=sc.speed_feedforward_v_per_mps
                     * scenario.guidance.speed_max_mps,
-                    heading_margin_v=sc.heading.integral_limit)
+                    heading_margin_v=sc.heading.integral_limit, params=params,
+                    normalisation=stream.settings.normalisation(),
+                    current_sense=motors.SENSES.get(scenario.noise))
         MODE = np.empty(n)
+        NAV = np.empty((n, 3))
         n_printed = 0
         hold = True          # the navigation's held values are what FDIR corrects or replaces
     x = plant.reset(scenario.start)
@@ -371,6 +377,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             y_last = y_nav
         if fdir is not None:
             y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity(), y)
+            NAV[k] = y_nav[3:6]
         g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
             u = controller.stop()
@@ -393,7 +400,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             events = stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:],
                                  current=YI[k])
             if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
-                fdir.check(tk, y, *stream.fdi.latest())      # a revert is a record too
+                fdir.check(tk, y, *stream.fdi.latest(), current=YI[k],   # a revert is a
+                           wheel_speed=YA[k, 2:])                        # record too
                 fdir.observe(events, tk)
                 if on_response is not None:    # each record of this tick (restores too)
                     for rec in fdir.responses[n_printed:]:
@@ -423,6 +431,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                                 target_filter=target_filter(scenario.noise, dt),
                                                 wheel_speed=YA[:, 2:], current=YI)
         result.extra.update(cols)
-    if fdir is not None:     # the last column of timeseries.csv (RunResult.columns)
+    if fdir is not None:     # the last columns of timeseries.csv (RunResult.columns)
+        for i, name in enumerate(FDIR_COLUMNS[:3]):
+            result.extra[name] = NAV[:, i]
         result.extra["fdir.mode"] = MODE
     return result

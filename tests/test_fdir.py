@@ -27,6 +27,51 @@ def _run(fault, on, seed=3, duration=40.0):
     return run_scenario(s)[0]
 
 
+class _Injected:
+    """The onboard diagnosis with one wrong finding added at ``event["t_s"]``: a scenario built
+    for a revert (the detector itself names these faults right on the test routes)."""
+
+    def __init__(self, obj, event, alone=False):
+        self._obj, self._event, self._alone = obj, event, alone
+
+    def __getattr__(self, name):
+        return getattr(self._obj, name)
+
+    def step(self, y, u, t, **kw):
+        events = self._obj.step(y, u, t, **kw)
+        if self._alone and t >= self._event["t_s"] - 1e-6:    # the verdict, once: no other
+            events = [e for e in events if e["event"] not in ("finding", "not_isolated")]
+        if abs(t - self._event["t_s"]) < 1e-6:
+            events = events + [dict(self._event)]
+        return events
+
+
+def _run_injected(monkeypatch, fault, location, kind, t_s, magnitude=None, seed=3,
+                  alone=False, duration=40.0):
+    """``_run(fault, True)`` with the finding ``location kind`` decided at ``t_s`` (onset 1 s
+    before); ``alone``: it is the diagnosis's verdict, none of its own follows."""
+    import mujoco_rover.onboard_inputs as oi
+    monkeypatch.undo()                   # a second injection in one test wraps the real one
+    real = oi.onboard_diagnosis_for
+    event = {"event": "finding", "t_s": t_s, "location": location, "kind": kind,
+             "onset_s": t_s - 1.0, "magnitude": magnitude, "decided_s": t_s}
+    monkeypatch.setattr(oi, "onboard_diagnosis_for",
+                        lambda *a, **k: _Injected(real(*a, **k), event, alone))
+    return _run(fault, True, seed=seed, duration=duration)
+
+
+def _assert_reverted_and_stopped(on, name, t_find, residual):
+    names = [r["response"] for r in on.fdir.responses]
+    assert names[:2] == [name, "hold"], on.fdir.responses
+    rev = on.fdir.responses[1]
+    assert rev["reverted"]["response"] == name and residual in rev["why"]
+    assert rev["t_s"] == pytest.approx(t_find + fdir.CHECK_S, abs=0.011)
+    assert on.fdir.safe_stop_s - t_find <= 5.0
+    k = int(np.searchsorted(on.t, on.fdir.safe_stop_s))
+    assert (on.u[k:] == 0.0).all()
+    assert (on.extra["fdir.mode"][k:] == fdir.MODE_CODES["hold"]).all()
+
+
 def _cross_track(result) -> np.ndarray:
     from mujoco_rover.mission import nearest_leg_distance
     return nearest_leg_distance(result.x[:, 3:5], result.waypoints, result.scenario.start)
@@ -78,12 +123,49 @@ def test_unknown_finding_holds_and_stops():
                 "onset_s": 8.0, "magnitude": 0.9, "decided_s": 10.0}], 10.0)
     assert f.mode == "hold" and f.responses[0]["response"] == "hold"
     assert f.command([6.0, 4.0], 10.5) == pytest.approx((3.0, 2.0))   # ramping down ...
-    assert f.command([6.0, 4.0], 10.0 + fdir.HOLD_RAMP_S) == (0.0, 0.0)  # ... to a stop
-    assert f.safe_stop_s == pytest.approx(10.0 + fdir.HOLD_RAMP_S)
+    assert f.command([6.0, 4.0], 10.0 + fdir.HOLD_RAMP_S) == (0.0, 0.0)  # ... to 0 V
     assert f.command([6.0, 4.0], 20.0) == (0.0, 0.0)
     g = fdir.FDIR(0.01, (-12.0, 12.0))
     g.observe([{"event": "not_isolated", "t_s": 5.0, "candidates": ["sensor.u", "sensor.r"]}], 5.0)
     assert g.mode == "hold"
+
+
+def test_second_lost_channel_holds():
+    """Both position channels lost (or any second channel while one is excluded): several
+    faults, not one the table accommodates: hold, with the reason."""
+    f = fdir.FDIR(0.01, (-12.0, 12.0))
+    ev = [{"event": "finding", "t_s": 10.0, "location": f"sensor.{c}", "kind": "dropout",
+           "onset_s": 9.8, "magnitude": None, "decided_s": 10.0} for c in ("x", "y")]
+    f.observe(ev[:1], 10.0)
+    assert f.mode == "exclude"
+    f.observe(ev[1:], 10.2)
+    assert f.mode == "hold" and f.responses[-1]["response"] == "hold"
+    assert "sensor.y lost while sensor.x is excluded" in f.responses[-1]["why"]
+    assert f.responses[-1]["finding"]["location"] == "sensor.y"
+
+
+@pytest.mark.parametrize("keeps_driving", [False, True])
+def test_safe_stop_is_a_stopped_rover(keeps_driving):
+    """The safe stop: the hold's command at 0 V *and* the measured speed's 1 s mean within the
+    detector's stopping bound. A rover that keeps driving (a stuck input: 0 V commanded is
+    not 0 V applied) has no safe stop."""
+    dt = 0.01
+    f = fdir.FDIR(dt, (-12.0, 12.0))
+    for k in range(1000, 1400):              # 10 s to 14 s: the hold at 10.5 s
+        t = k * dt
+        if k == 1050:
+            f.observe([{"event": "not_isolated", "t_s": t, "candidates": ["a", "b"]}], t)
+        u = f.command([5.0, 5.0], t)
+        speed = 1.0 if keeps_driving else min(1.0, max(0.0, u[0] / 5.0))  # follows the command
+        f.check(t, [speed, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 6, None)
+    if keeps_driving:
+        assert f.safe_stop_s is None and f.mode == "hold"
+    else:
+        # 0 V at 11.5 s; the speed's 1 s mean at T > 11.5 s is the ramp's tail,
+        # (12.5 - T)^2 / 2 (1 s window, ramp 1 s): under STOP_SPEED from 12.5 - sqrt(2 x 0.05)
+        assert fdir.HOLD_RAMP_S == 1.0
+        t_still = 12.5 - math.sqrt(2.0 * evaluation.STOP_SPEED)
+        assert f.safe_stop_s == pytest.approx(t_still, abs=2 * dt)
 
 
 @pytest.mark.parametrize("residual_stays, reverted", [(True, False), (False, True)])
@@ -172,23 +254,139 @@ def test_reallocate_open_motor_run():
     assert (np.abs(on.u) <= 12.0 + 1e-9).all()
 
 
-def test_wrong_compensation_reverted_in_a_run():
-    """A stuck input is named an offset of its first error (kind unknown): compensating it by a
-    constant does not bring the compensated residual back, so the check reverts it and holds:
-    the rover stops within 5 s of the finding and stays stopped."""
-    on = _run("input.left:stuck@6", True)
-    names = [r["response"] for r in on.fdir.responses]
-    assert names == ["compensate", "hold"] and "reverted" in on.fdir.responses[1]["why"]
-    t_find, t_revert = on.fdir.responses[0]["t_s"], on.fdir.responses[1]["t_s"]
-    assert t_revert == pytest.approx(t_find + fdir.CHECK_S, abs=0.011)
-    assert on.fdir.safe_stop_s - t_find <= 5.0
+def test_wrong_compensation_reverted_in_a_run(monkeypatch):
+    """A wrong finding, "input.left offset -1.5 V" on a healthy rover: compensating it makes the
+    compensated residual +1.5 V, so the check reverts it and holds: the rover stops within
+    5 s of the finding and stays stopped."""
+    on = _run_injected(monkeypatch, None, "input.left", "offset", 8.0, magnitude=-1.5)
+    _assert_reverted_and_stopped(on, "compensate", 8.0, "r_u.left")
     k = int(np.searchsorted(on.t, on.fdir.safe_stop_s))
-    assert (on.u[k:] == 0.0).all()
-    assert (on.extra["fdir.mode"][k:] == fdir.MODE_CODES["hold"]).all()
+    assert (np.hypot(on.x[k:, 0], on.x[k:, 1]) < evaluation.STOP_SPEED).all()   # true speed
     # summary.json's mission block carries the stop (mujoco_rover.mission)
     from mujoco_rover import mission
     assert mission.of_result(on)[0]["safe_stop_s"] == pytest.approx(on.fdir.safe_stop_s)
-    assert mission.of_result(_run("input.left:stuck@6", False))[0]["safe_stop_s"] is None
+    assert mission.of_result(_run(None, False))[0]["safe_stop_s"] is None
+
+
+def test_stuck_input_hold_claims_no_stop():
+    """A stuck input compensated as an offset is reverted to a hold, but 0 V commanded is not
+    0 V applied: the rover keeps driving, and no safe stop is claimed (docs/fdir.md, "Faults
+    the table does not accommodate")."""
+    on = _run("input.left:stuck@6", True)
+    names = [r["response"] for r in on.fdir.responses]
+    assert names == ["compensate", "hold"] and "reverted" in on.fdir.responses[1]["why"]
+    k = int(np.searchsorted(on.t, on.fdir.hold_s + fdir.HOLD_RAMP_S))
+    assert (on.u[k:] == 0.0).all()
+    assert on.fdir.safe_stop_s is None
+    assert np.hypot(on.x[-1, 0], on.x[-1, 1]) > 10 * evaluation.STOP_SPEED
+
+
+def test_wrong_reallocation_reverted_in_a_run(monkeypatch):
+    """A reallocation is judged on the four motor-current residuals with the finding's fault in
+    the current law: "motor.fl open" on a healthy rover leaves fl's current at the healthy
+    law's, tens of bounds from the 0 A the finding predicts: reverted 1.5 s later, a stop."""
+    on = _run_injected(monkeypatch, None, "motor.fl", "open", 8.0)
+    _assert_reverted_and_stopped(on, "reallocate", 8.0, "r_i.fl")
+    # the right finding on another motor than the one at fault: its motor's residual
+    on = _run_injected(monkeypatch, "motor.fr:open@6", "motor.rl", "gain", 8.0, magnitude=0.5)
+    assert [r["response"] for r in on.fdir.responses][0] == "reallocate"   # the real finding
+    rev = [r for r in on.fdir.responses if r.get("reverted")]
+    assert len(rev) == 1 and rev[0]["reverted"]["finding"]["location"] == "motor.rl"
+    assert "r_i.fr" in rev[0]["why"] and "r_i.rl" in rev[0]["why"]
+
+
+@pytest.mark.parametrize("waypoints, seed, duration", [
+    (ROUTE, 3, 40.0),
+    # the fault in a turn, the weak wheel at 20 rad/s: a gain estimate 0.1 % off moves its
+    # current by 1.3 of the sense's bound, which the size tolerance must cover
+    (((10.0, 0.0), (10.0, 10.0), (0.0, 10.0)), 5, 20.0)])
+def test_right_reallocation_passes_its_check(waypoints, seed, duration):
+    """The current law under the right finding: each residual within its bound over the
+    check's 1 s window, the reallocation kept."""
+    from mujoco_rover.pipeline import run_scenario
+    s = Scenario(name="fdir-test", duration_s=duration, seed=seed, noise="default",
+                 waypoints=waypoints, fdir=True,
+                 faults=(parse_fault_spec("motor.rr:gain=0.5@8" if seed == 5 else
+                                          "motor.rr:gain=0.5@6"),))
+    on = run_scenario(s)[0]
+    (r,) = on.fdir.active
+    assert r.name == "reallocate" and r.checked and set(r._acc) == {f"r_i.{w}" for w in
+                                                                    ("fl", "fr", "rl", "rr")}
+    assert on.fdir.hold_s is None
+    for acc, bound in r._acc.values():     # each within its bound: what the check requires
+        assert len(acc) == round(1.0 / 0.01) and abs(sum(acc) / len(acc)) <= bound
+
+
+def test_wrong_exclusion_reverted_in_a_run(monkeypatch):
+    """An exclusion is judged on the residuals that do not read the excluded channel: the
+    velocity residuals for a position channel. The fault is a speed-sensor offset, the finding
+    says the x position is stuck: r_y.u stays off, so the exclusion is reverted (the channel
+    read again) and the rover holds."""
+    assert fdir.independent_residuals("sensor.x") == ("r_y.u", "r_y.v", "r_y.r")
+    assert fdir.independent_residuals("sensor.psi") == ("r_y.u", "r_y.v", "r_y.r")
+    assert fdir.independent_residuals("sensor.u") == ()       # every residual reads a velocity
+    # a dropout's exclusion is not checked: its finding is the missing data itself
+    f = fdir.FDIR(0.01, (-12.0, 12.0))
+    f.measurement([1.0, 0, 0, 0, 0, 0], 7.99)
+    f.observe([{"event": "finding", "t_s": 8.0, "location": "sensor.x", "kind": "dropout",
+                "onset_s": 7.8, "magnitude": None, "decided_s": 8.0}], 8.0)
+    for k in range(801, 1000):
+        f.check(k * 0.01, [1.0, 0, 0, 0, 0, 0], [9.0, 9.0, 9.0, math.nan, 0, 0], None)
+    assert f.mode == "exclude" and f.active[0].checked and f.active[0]._acc == {}
+    on = _run_injected(monkeypatch, "sensor.u=0.3@6", "sensor.x", "stuck", 8.0)
+    _assert_reverted_and_stopped(on, "exclude", 8.0, "r_y.u")
+    assert on.fdir._excluded == {}
+    # the same finding on a healthy rover passes the check (the fault is not elsewhere): the
+    # exclusion stays, bounded by its error budget
+    on = _run_injected(monkeypatch, None, "sensor.x", "stuck", 8.0)
+    assert [r["response"] for r in on.fdir.responses][0] == "exclude"
+    assert not any(r.get("reverted") for r in on.fdir.responses)
+
+
+def test_stuck_heading_excluded_and_dead_reckoned_run(monkeypatch):
+    """A finding that names the stuck heading: the heading is excluded and dead-reckoned from
+    the gyro from the fault's onset (not from the finding: the stuck value was read until
+    then); the exclusion passes its check and the mission completes, the after-fault
+    cross-track within 1.25x the fault-free run's and better than without FDIR."""
+    fault = "sensor.psi:stuck@12"
+    on = _run_injected(monkeypatch, fault, "sensor.psi", "stuck", 13.0, alone=True)
+    off, free = _run(fault, False), _run(None, False)
+    assert [r["response"] for r in on.fdir.responses] == ["exclude"]
+    (r,) = on.fdir.active
+    assert r.name == "exclude" and r.checked and on.fdir.hold_s is None
+    assert _completed(on) and not _completed(off)
+    assert _rms_after(on, 12.0) <= 1.25 * _rms_after(free, 12.0)
+    assert _rms_after(on, 12.0) < _rms_after(off, 12.0)
+
+
+def test_uncorrected_heading_of_unknown_kind_is_excluded():
+    """The detector names a stuck heading's kind "unknown" (offset-equivalent): corrected as
+    an offset, the corrected residual does not come back, and since the finding names the
+    channel it is excluded instead of a hold (docs/fdir.md)."""
+    on = _run("sensor.psi:stuck@12", True, duration=36.0)
+    recs = on.fdir.responses
+    assert [r["response"] for r in recs][:2] == ["correct", "exclude"]
+    assert recs[1]["reverted"]["response"] == "correct" and "excluded instead" in recs[1]["why"]
+    assert recs[1]["t_s"] == pytest.approx(recs[0]["t_s"] + fdir.CHECK_S, abs=0.011)
+    assert on.fdir.mode in ("exclude", "hold")
+
+
+def test_exclusion_reckons_from_the_onset():
+    """The estimate of an excluded pose channel starts from its value before the onset and
+    adds the dead reckoning's increments since (here the gyro's 0.1 rad/s over 2 s), not from
+    the value read at the finding (a stuck channel's)."""
+    dt = 0.01
+    f = fdir.FDIR(dt, (-12.0, 12.0))
+    psi = 0.0
+    for k in range(0, 400):               # 0 .. 4 s at r = 0.1 rad/s; stuck at 0.2 from 2 s
+        t = k * dt
+        y = [1.0, 0.0, 0.1, 0.0, 0.0, psi if t < 2.0 else 0.2]
+        f.measurement(y, t)
+        psi += 0.1 * dt
+    f.observe([{"event": "finding", "t_s": 4.0, "location": "sensor.psi", "kind": "stuck",
+                "onset_s": 2.0, "magnitude": None, "decided_s": 4.0}], 3.99)
+    out = f.measurement([1.0, 0.0, 0.1, 0.0, 0.0, 0.2], 4.0)
+    assert out[5] == pytest.approx(0.1 * 4.0, abs=2 * 0.1 * dt)
 
 
 # ------------------------------------------------------------------ contract
