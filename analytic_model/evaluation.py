@@ -1213,58 +1213,86 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
     return None
 
 
+def _delta_shift() -> float:
+    """The encoders' H1 (:func:`analytic_model.wheels.change_of_interest`) from the calibration
+    in use's traction factor."""
+    from .calibration import default_params
+    return wheels.change_of_interest(default_params().traction_factor)
+
+
+def _encoder_counts(extra: Mapping) -> int | None:
+    """The encoders' counts per wheel revolution the onboard side knows for the sensor preset
+    in ``extra["noise"]`` (:data:`analytic_model.detect.motors.SENSES`; None: ideal or
+    unknown)."""
+    from .detect.motors import SENSES
+    sense = SENSES.get(str(extra.get("noise", "none")))
+    return None if sense is None else sense.counts_per_rev
+
+
 def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, t: np.ndarray,
                 onset_s: float, see: Callable[[int], None] = lambda k: None) -> bool:
     """Refine with the wheel encoders (:mod:`analytic_model.wheels`); True if they overrule
     ``finding``.
 
-    Where a side's front-rear wheel-speed difference changed across the onset, the fault is in
+    Where a side's front-rear wheel-speed difference changed after the onset, the fault is in
     a motor or a wheel: a boundary fault leaves it (an input fault drives both motors of a side
     with the same voltage; a chassis sensor does not touch the wheels). The finding is then
     withdrawn, not isolated, with the drivetrain candidates (:func:`analytic_model.wheels.
     drivetrain`) and the finding's location if it was a sensor (a lying gyro picks the wrong
     stretches as straight: it moved the difference by half the threshold, measured). Where
-    nothing changed and the finding is ``input.<side>``, the side's motors and wheels become
-    its candidates: an open motor or a larger winding resistance leaves no trace on the
-    encoders' straights (measured), so the encoders cannot clear them. A ``sensor.u`` finding
-    is withdrawn (candidates: it, the inputs, every motor and wheel) where the measured speed
-    did not move against the encoders' ground speed (:func:`analytic_model.wheels.speed_change`).
-    Both read the encoders up to :data:`analytic_model.wheels.WINDOW_S` after ``onset_s``
-    (``see`` records it).
+    both sides decided "no change" and the finding is ``input.<side>``, the side's motors and
+    wheels become its candidates: an open motor or a larger winding resistance leaves no trace
+    on the encoders' straights (measured), so the encoders cannot clear them. Where a side is
+    still undecided at the cap (:data:`analytic_model.wheels.WINDOW_S`), the finding is
+    withdrawn too (never a wrong location): its location stays a candidate beside that side's
+    motors and wheels. A ``sensor.u`` finding is withdrawn (candidates: it, the inputs, every
+    motor and wheel) unless the measured speed moved against the encoders' ground speed
+    (:func:`analytic_model.wheels.speed_change`, for a change of the detector's small
+    speed-sensor fault, :data:`TARGET_SHIFT` of ``r_y.u``). Both are sequential tests that stop
+    once their evidence suffices; ``see`` records the last block each read (or, where the log
+    ended first, the next block it waits for).
     """
-    if extra is not None and all(c in extra for c in wheels.COLUMNS):
-        see(int(np.searchsorted(t, onset_s + wheels.WINDOW_S, side="right")) - 1)
-        past = onset_s + wheels.WINDOW_S - float(t[-1])
-        if past > 0:        # the window ends after the log: the tick it asks for
-            see(len(t) - 1 + max(1, int(math.ceil(past / float(t[1] - t[0]) - 1e-6))))
+    if extra is None or not all(c in extra for c in wheels.COLUMNS):
+        return False
+    counts = _encoder_counts(extra)
     if finding is not None and finding.location == "sensor.u":
         # The encoders measure the ground speed too: a speed-sensor fault moves the measured
         # speed against them, a motor fault that reads as one (both input residuals and r_y.u:
         # an open motor, measured) does not.
-        moved = wheels.speed_change(extra, t, onset_s)
-        if moved is not None and abs(moved) < wheels.SPEED_MIN:
-            ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
-                             + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
-            return True
+        moved = wheels.speed_change(extra, t, onset_s, TARGET_SHIFT["r_y.u"], counts)
+        if moved is not None:
+            see(moved.want)
+            if moved.decision not in (-1, 1):
+                ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
+                                 + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
+                return True
+    shift = _delta_shift()
     # A gyro-bias finding is checked on the straights of the gyro it claims, corrected by its
     # size (uncorrected, the biased gyro picks turns as straights: measured, a 0.1 rad/s bias
     # on random-102 and random-103 with default noise moved the front-rear difference past the
     # threshold and was withdrawn).
     bias = (finding.magnitude if finding is not None and finding.location == "sensor.r"
             and finding.magnitude is not None and np.isfinite(finding.magnitude) else 0.0)
-    evidence = wheels.relative_speed_change(extra, t, onset_s, yaw_bias=bias)
-    if bias and evidence is not None and not evidence.readable:
-        # No straight stretch once the claimed bias is taken off: the claim and the measured
-        # yaw rate disagree on whether the rover drove straight after the onset. The encoders
-        # are then read on the measured one; where that withdraws the finding, sensor.r stays
-        # among the candidates, so a real gyro bias on a route that kept turning becomes "not
-        # isolated", never another location (found held out: wheel.fr and wheel.rr:radius=0.9
-        # on random-111 with default sensors read as sensor.r 0.057, no straight stretch in the
-        # corrected view; benchmarks/tools/encoder_held_out.py).
-        evidence = wheels.relative_speed_change(extra, t, onset_s)
+    evidence = wheels.relative_speed_change(extra, t, onset_s, shift, yaw_bias=bias,
+                                            counts_per_rev=counts)
+    if evidence is not None:
+        see(evidence.want)
+    if bias and evidence is not None and (not evidence.readable or evidence.undecided):
+        # No decision once the claimed bias is taken off (no straight stretch: the claim and
+        # the measured yaw rate disagree on whether the rover drove straight after the onset).
+        # The encoders are then read on the measured one; where that withdraws the finding,
+        # sensor.r stays among the candidates, so a real gyro bias on a route that kept turning
+        # becomes "not isolated", never another location (found held out: wheel.fr and
+        # wheel.rr:radius=0.9 on random-111 with default sensors read as sensor.r 0.057, no
+        # straight stretch in the corrected view; benchmarks/tools/encoder_held_out.py).
+        evidence = wheels.relative_speed_change(extra, t, onset_s, shift, counts_per_rev=counts)
+        see(evidence.want)
     if evidence is None:
         return False
-    if not evidence.changed:
+    if not evidence.readable:
+        # no straight reference before the onset: the encoders cannot judge
+        return False
+    if not evidence.changed and not evidence.undecided:
         if finding is not None and finding.location.startswith("input."):
             ev.candidates = wheels.side_candidates(finding.location.split(".")[1])
         elif finding is None:
@@ -1274,8 +1302,13 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
                                  for c in wheels.side_candidates(loc.split(".")[1])]))
         return False
     _, cand, _ = wheels.drivetrain(evidence)
-    keep = [c for c in ([finding.location] if finding is not None else ev.candidates)
-            if c.startswith("sensor.")]
-    ev.candidates = list(dict.fromkeys(cand + keep))
+    if evidence.changed:
+        # a boundary fault cannot move it: only a sensor (whose lie picked the straights) stays
+        keep = [c for c in ([finding.location] if finding is not None else ev.candidates)
+                if c.startswith("sensor.")]
+    else:
+        # undecided: the boundary reading stays a candidate beside the undecided sides'
+        keep = [finding.location] if finding is not None else list(ev.candidates)
+    ev.candidates = list(dict.fromkeys(keep + cand if not evidence.changed else cand + keep))
     ev.drivetrain = evidence
     return True
