@@ -1243,18 +1243,21 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     both sides decided "no change" and the finding is ``input.<side>``, the side's motors and
     wheels become its candidates: an open motor or a larger winding resistance leaves no trace
     on the encoders' straights (measured), so the encoders cannot clear them. Where a side is
-    still undecided at the cap (:data:`analytic_model.wheels.WINDOW_S`), the finding is
-    withdrawn too (never a wrong location): its location stays a candidate beside that side's
-    motors and wheels. A ``sensor.u`` finding is withdrawn (candidates: it, the inputs, every
-    motor and wheel) unless the measured speed moved against the encoders' ground speed
-    (:func:`analytic_model.wheels.speed_change`, for a change of the detector's small
-    speed-sensor fault, :data:`TARGET_SHIFT` of ``r_y.u``). Both are sequential tests that stop
-    once their evidence suffices; ``see`` records the last block each read (or, where the log
+    still undecided at the cap (:data:`analytic_model.wheels.WINDOW_S`), the encoders neither
+    clear nor overrule the finding: it stays, with that side's motors and wheels among the
+    candidates (as today's input findings list theirs). A ``sensor.u`` finding is withdrawn
+    (candidates: it, the inputs, every motor and wheel) where the measured speed did not move
+    against the encoders' ground speed (:func:`analytic_model.wheels.speed_change`, for a
+    change of the detector's small speed-sensor fault, :data:`TARGET_SHIFT` of ``r_y.u``);
+    undecided, it stays with every motor and wheel among its candidates. Both are sequential
+    tests that stop once their evidence suffices; ``see`` records the last block each read (or,
+    where the log
     ended first, the next block it waits for).
     """
     if extra is None or not all(c in extra for c in wheels.COLUMNS):
         return False
     counts = _encoder_counts(extra)
+    speed_open: list[str] = []
     if finding is not None and finding.location == "sensor.u":
         # The encoders measure the ground speed too: a speed-sensor fault moves the measured
         # speed against them, a motor fault that reads as one (both input residuals and r_y.u:
@@ -1262,10 +1265,12 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
         moved = wheels.speed_change(extra, t, onset_s, TARGET_SHIFT["r_y.u"], counts)
         if moved is not None:
             see(moved.want)
-            if moved.decision not in (-1, 1):
+            if moved.decision == 0:
                 ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
                                  + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
                 return True
+            if moved.decision is None:
+                speed_open = [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS]
     shift = _delta_shift()
     # A gyro-bias finding is checked on the straights of the gyro it claims, corrected by its
     # size (uncorrected, the biased gyro picks turns as straights: measured, a 0.1 rad/s bias
@@ -1292,23 +1297,25 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     if not evidence.readable:
         # no straight reference before the onset: the encoders cannot judge
         return False
-    if not evidence.changed and not evidence.undecided:
+    if not evidence.changed:
+        # the undecided sides' motors and wheels: the encoders could not clear them
+        open_ = list(dict.fromkeys(speed_open + [c for sd in evidence.undecided
+                                                 for c in wheels.side_candidates(sd)]))
         if finding is not None and finding.location.startswith("input."):
-            ev.candidates = wheels.side_candidates(finding.location.split(".")[1])
+            ev.candidates = list(dict.fromkeys(
+                wheels.side_candidates(finding.location.split(".")[1]) + open_))
         elif finding is None:
             # the encoders cannot clear the motors and wheels of a candidate input side
             ev.candidates = list(dict.fromkeys(
                 ev.candidates + [c for loc in ev.candidates if loc.startswith("input.")
-                                 for c in wheels.side_candidates(loc.split(".")[1])]))
+                                 for c in wheels.side_candidates(loc.split(".")[1])] + open_))
+        else:
+            ev.candidates = open_
         return False
     _, cand, _ = wheels.drivetrain(evidence)
-    if evidence.changed:
-        # a boundary fault cannot move it: only a sensor (whose lie picked the straights) stays
-        keep = [c for c in ([finding.location] if finding is not None else ev.candidates)
-                if c.startswith("sensor.")]
-    else:
-        # undecided: the boundary reading stays a candidate beside the undecided sides'
-        keep = [finding.location] if finding is not None else list(ev.candidates)
-    ev.candidates = list(dict.fromkeys(keep + cand if not evidence.changed else cand + keep))
+    # a boundary fault cannot move it: only a sensor (whose lie picked the straights) stays
+    keep = [c for c in ([finding.location] if finding is not None else ev.candidates)
+            if c.startswith("sensor.")]
+    ev.candidates = list(dict.fromkeys(cand + keep))
     ev.drivetrain = evidence
     return True

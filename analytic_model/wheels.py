@@ -235,8 +235,8 @@ def sequential_test(x: np.ndarray, straight: np.ndarray, t: np.ndarray, onset_s:
     median before, ``s`` the blocks' robust spread before: Gaussian blocks, the mean-shift SPRT
     of Basseville & Nikiforov ch. 2). A sign whose ratio reaches ``A`` accepts its change
     (``decision`` +-1, at that block); the test says "no change" (0) once both signs' ratios
-    fell to ``B`` (at the later). Blocks stop at :data:`WINDOW_S` after the onset (undecided:
-    None). ``alpha`` is each sign's chance of a change on an unchanged signal, ``beta`` its
+    fell to ``B`` (at the later). Blocks stop at :data:`WINDOW_S` after the onset (the cap):
+    undecided then, ``decision`` None. ``alpha`` is each sign's chance of a change on an unchanged signal, ``beta`` its
     chance of "no change" on a change of ``shift`` (:func:`wald_limits`). None without
     :data:`MIN_PRE_BLOCKS` straight blocks before the onset (no reference). ``floor``: the
     least spread of one block (the encoders' quantisation, :func:`quantisation`), taken where
@@ -277,10 +277,11 @@ def sequential_test(x: np.ndarray, straight: np.ndarray, t: np.ndarray, onset_s:
                 done.add(sg)
         if len(done) == 2:
             return Sequential(0, k, k, d, s, m)
-    est = float(np.mean(ys)) if ys else float("nan")
+    # Not decided by the cap (or, so far, by the log's end): undecided.
+    d = float(np.median(ys)) if ys else float("nan")
     if k_next is not None:          # the log ended before the cap: waiting for the next block
-        return Sequential(None, len(t) - 1, k_next, est, s, len(ys))
-    return Sequential(None, k_cap, k_cap, est, s, len(ys))
+        return Sequential(None, len(t) - 1, k_next, d, s, len(ys))
+    return Sequential(None, k_cap, k_cap, d, s, len(ys))
 
 
 @dataclass(frozen=True)
