@@ -1257,12 +1257,17 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     if extra is None or not all(c in extra for c in wheels.COLUMNS):
         return False
     counts = _encoder_counts(extra)
+    # The reference before the onset ends ONSET_LOOKBACK_S before it: the onset is the change
+    # point searched over that span before the alarm, and a residual that rises slowly puts it
+    # late (measured: wheel.fl:radius=0.9@30 on random-110, ideal sensors, estimated 32.21 s; a
+    # reference up to the estimate read the changed wheels as the rover's normal).
+    gap = ONSET_LOOKBACK_S
     speed_open: list[str] = []
     if finding is not None and finding.location == "sensor.u":
         # The encoders measure the ground speed too: a speed-sensor fault moves the measured
         # speed against them, a motor fault that reads as one (both input residuals and r_y.u:
         # an open motor, measured) does not.
-        moved = wheels.speed_change(extra, t, onset_s, TARGET_SHIFT["r_y.u"], counts)
+        moved = wheels.speed_change(extra, t, onset_s, TARGET_SHIFT["r_y.u"], counts, gap)
         if moved is not None:
             see(moved.want)
             if moved.decision == 0:
@@ -1279,7 +1284,7 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     bias = (finding.magnitude if finding is not None and finding.location == "sensor.r"
             and finding.magnitude is not None and np.isfinite(finding.magnitude) else 0.0)
     evidence = wheels.relative_speed_change(extra, t, onset_s, shift, yaw_bias=bias,
-                                            counts_per_rev=counts)
+                                            counts_per_rev=counts, gap_s=gap)
     if evidence is not None:
         see(evidence.want)
     if bias and evidence is not None and (not evidence.readable or evidence.undecided):
@@ -1290,7 +1295,8 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
         # becomes "not isolated", never another location (found held out: wheel.fr and
         # wheel.rr:radius=0.9 on random-111 with default sensors read as sensor.r 0.057, no
         # straight stretch in the corrected view; benchmarks/tools/encoder_held_out.py).
-        evidence = wheels.relative_speed_change(extra, t, onset_s, shift, counts_per_rev=counts)
+        evidence = wheels.relative_speed_change(extra, t, onset_s, shift, counts_per_rev=counts,
+                                                gap_s=gap)
         see(evidence.want)
     if evidence is None:
         return False

@@ -192,9 +192,10 @@ def _runs(straight: np.ndarray, lo: int, hi: int, n: int) -> tuple[list[int], in
     return ends, run
 
 
-def _blocks(straight: np.ndarray, t: np.ndarray, onset_s: float):
+def _blocks(straight: np.ndarray, t: np.ndarray, onset_s: float, gap_s: float = 0.0):
     """``(k_on, pre, post, k_cap, k_next)``: the onset's tick; the last ticks of the straight
-    blocks before it (:data:`WINDOW_S` back, none before 5 s), of those after it (from
+    blocks before it (over :data:`WINDOW_S` ending ``gap_s`` before it, none before 5 s), of
+    those after it (from
     :data:`SETTLE_S` on, up to the cap, :data:`WINDOW_S`, or the log's end); the cap's tick
     (past the log where it ends first) and the earliest tick the next block could end where the
     log ends before the cap (else None)."""
@@ -203,7 +204,8 @@ def _blocks(straight: np.ndarray, t: np.ndarray, onset_s: float):
     k_on = int(np.searchsorted(t, onset_s - 1e-9 * dt))
     w = int(round(WINDOW_S / dt))
     k5 = int(np.searchsorted(t, 5.0 - 1e-9 * dt))
-    pre, _ = _runs(straight, max(k5, k_on - w + 1), min(k_on, len(t) - 1), n)
+    k_ref = k_on - int(round(gap_s / dt))
+    pre, _ = _runs(straight, max(k5, k_ref - w + 1), min(k_ref, len(t) - 1), n)
     k_cap = k_on + w
     post, run = _runs(straight, k_on + int(round(SETTLE_S / dt)) + 1, min(k_cap, len(t) - 1), n)
     k_next = None
@@ -224,7 +226,7 @@ def quantisation(counts_per_rev: int | None) -> float:
 
 def sequential_test(x: np.ndarray, straight: np.ndarray, t: np.ndarray, onset_s: float,
                     shift: float, alpha: float, beta: float,
-                    floor: float = 0.0) -> Sequential | None:
+                    floor: float = 0.0, gap_s: float = 0.0) -> Sequential | None:
     """Wald's SPRT, per sign, of "no change" against "a change of ``shift``" in the block means
     of ``x`` on straight blocks after ``onset_s``, against their median before it.
 
@@ -240,9 +242,10 @@ def sequential_test(x: np.ndarray, straight: np.ndarray, t: np.ndarray, onset_s:
     chance of "no change" on a change of ``shift`` (:func:`wald_limits`). None without
     :data:`MIN_PRE_BLOCKS` straight blocks before the onset (no reference). ``floor``: the
     least spread of one block (the encoders' quantisation, :func:`quantisation`), taken where
-    the blocks before spread less (quantised blocks can repeat one value).
+    the blocks before spread less (quantised blocks can repeat one value). ``gap_s``: the
+    reference ends this long before ``onset_s`` (an estimated onset may be late).
     """
-    k_on, pre, post, k_cap, k_next = _blocks(straight, t, onset_s)
+    k_on, pre, post, k_cap, k_next = _blocks(straight, t, onset_s, gap_s)
     if len(pre) < MIN_PRE_BLOCKS:
         return None
     ref = np.asarray(x, dtype=float)[pre]
@@ -338,7 +341,8 @@ def _means(extra: Mapping[str, np.ndarray], t: np.ndarray, yaw_bias: float, onse
 
 def relative_speed_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray, onset_s: float,
                           shift: float, yaw_bias: float = 0.0,
-                          counts_per_rev: int | None = None) -> WheelEvidence | None:
+                          counts_per_rev: int | None = None,
+                          gap_s: float = 0.0) -> WheelEvidence | None:
     """The :class:`WheelEvidence` after ``onset_s`` (None without the encoder columns).
 
     Per side, :func:`sequential_test` on the block means of ``delta`` on straight blocks, for a
@@ -350,20 +354,20 @@ def relative_speed_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray,
     picks the rover's turns as straights, where skid steering slips the wheels against each
     other). ``counts_per_rev``: the encoders' resolution (None: ideal), whose quantisation
     bounds a block's spread from below: ``delta``'s is ``sqrt 2`` wheels' over the mean wheel
-    speed before the onset.
+    speed before the onset. ``gap_s``: the reference ends this long before the onset.
     """
     if extra is None or any(c not in extra for c in COLUMNS + ("y.u", "y.r")):
         return None
     n, w, mean, yu, yr = _means(extra, t, yaw_bias, onset_s)
     straight = (np.abs(yr) < STRAIGHT_RATE) & (yu > STRAIGHT_SPEED) & (np.abs(mean) > 1e-6)
     m = np.where(straight, mean, 1.0)
-    k_on, pre, post, _, _ = _blocks(straight, t, onset_s)
+    k_on, pre, post, _, _ = _blocks(straight, t, onset_s, gap_s)
     floor = (math.sqrt(2.0) * quantisation(counts_per_rev) / float(np.median(np.abs(m[pre])))
              if pre else 0.0)
     change, spread, tests = {}, {}, {}
     for side, (f, r) in (("left", ("fl", "rl")), ("right", ("fr", "rr"))):
         tests[side] = sequential_test((w[f] - w[r]) / m, straight, t, onset_s, shift,
-                                      MISS_RATE / 4.0, WRONG_RATE, floor)
+                                      MISS_RATE / 4.0, WRONG_RATE, floor, gap_s)
     if any(v is None for v in tests.values()):
         nan = float("nan")
         return WheelEvidence({sd: nan for sd in tests}, {sd: nan for sd in tests},
@@ -427,7 +431,8 @@ WHEEL_RADIUS_M = 0.098
 
 
 def speed_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray, onset_s: float,
-                 shift: float, counts_per_rev: int | None = None) -> Sequential | None:
+                 shift: float, counts_per_rev: int | None = None,
+                 gap_s: float = 0.0) -> Sequential | None:
     """After the onset, has the measured speed moved against the encoders' ground speed
     (``WHEEL_RADIUS_M mean(w)``)? :func:`sequential_test` on the block means of ``y.u -
     WHEEL_RADIUS_M mean(w)`` (m/s) on straight blocks, for a change of ``shift`` (the caller's
@@ -443,4 +448,4 @@ def speed_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray, onset_s:
     v = mean * WHEEL_RADIUS_M
     straight = (np.abs(yr) < STRAIGHT_RATE) & (v > STRAIGHT_SPEED)
     return sequential_test(yu - v, straight, t, onset_s, shift, WRONG_RATE / 2.0, MISS_RATE,
-                           WHEEL_RADIUS_M * quantisation(counts_per_rev) / 2.0)
+                           WHEEL_RADIUS_M * quantisation(counts_per_rev) / 2.0, gap_s)

@@ -48,7 +48,7 @@ EXPECTED: dict[str, tuple[tuple[str, ...], bool]] = {
                             r"size class 2 "), False),
     "encoder_held_out": ((r"^random-110 +none +fault-free +change",
                           r"^random-110 +none +motor\.fl:gain=0\.5@30 +change",
-                          r"^thresholds: CHANGE_MIN", r"^wheel:radius +none +1 "), False),
+                          r"^tests: front-rear shift 0\.0\d+ \(H1", r"^wheel:radius +none +1 "), False),
     "mission_baseline": ((r"^routes: 1 held-out \(validation-slalom-3101\), default noise",
                           r"^3 runs in \d+ s CPU",
                           r"^fault-free: 1 runs, completed \d/1, cross-track RMS median [\d.]+ m",

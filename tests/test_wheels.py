@@ -191,3 +191,17 @@ def test_speed_change_sees_a_speed_sensor_offset():
     assert s.decision == 1 and s.estimate == pytest.approx(0.2, abs=1e-9)
     s0 = wheels.speed_change(_encoders(t, {}), t, ONSET, 0.05, counts_per_rev=1280)
     assert s0.decision == 0
+
+
+def test_reference_ends_the_gap_before_the_onset():
+    """A late onset estimate: the change began 4 s before the onset the test is given, and most
+    straight blocks before that onset carry it. With the reference up to that onset the test
+    reads the changed blocks as normal; ending 6 s before it, it sees the change."""
+    rng = np.random.default_rng(5)
+    t = _t(50.0)
+    x = rng.normal(0.0, 1e-3, len(t)) + 0.05 * (t >= ONSET - 4.0)
+    ok = ((t > 13.0) & (t <= 16.0)) | (t > ONSET - 4.0)   # 3 clean blocks, then 4 changed ones
+    late = wheels.sequential_test(x, ok, t, ONSET, 0.024, 1e-3, 1e-3)
+    assert late.decision in (0, None)      # no change found (undecided: the mixed reference spreads)
+    gapped = wheels.sequential_test(x, ok, t, ONSET, 0.024, 1e-3, 1e-3, gap_s=6.0)
+    assert gapped.decision == 1 and gapped.estimate == pytest.approx(0.05, abs=0.005)

@@ -10,6 +10,9 @@ It decided :data:`analytic_model.wheels.CHANGE_MIN` (0.02) and
 :data:`~analytic_model.wheels.CHANGE_Z`, and that the encoders name a side's or a diagonal's
 candidates, never one motor or wheel (docs/detection.md, "Motors and wheels: the encoders").
 ``benchmarks/tools/encoder_held_out.py`` checks those thresholds on routes they were not set on.
+Both thresholds have since been replaced by a sequential test (Wald's SPRT per side,
+:func:`analytic_model.wheels.sequential_test`); run now, the study prints that test's estimates
+(median of the blocks read until it decided, minus the median before) and decisions.
 
 For the cases of ``benchmarks/studies/isolation_compare.py`` (cached runs), prints per run and side the
 change of the front-rear wheel-speed difference (relative to the mean wheel speed) on straight
@@ -43,7 +46,9 @@ def main(argv=None) -> int:
     for c in cases:
         run = load(c, a.cache)
         onset = run["faults"][0]["onset_s"] if run["faults"] else 30.0
-        ev = wheels.relative_speed_change(run["extra"], run["t"], onset)
+        from analytic_model.evaluation import _delta_shift, _encoder_counts
+        ev = wheels.relative_speed_change(run["extra"], run["t"], onset, _delta_shift(),
+                                          counts_per_rev=_encoder_counts(run["extra"]))
         group = c.faults[0].split(".")[0] if c.faults else "fault-free"
         if ev is None or not ev.readable:
             print(f"{c.label:50s} no straight stretch on one side of the onset")

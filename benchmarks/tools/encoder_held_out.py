@@ -1,19 +1,20 @@
-"""The wheel encoders' thresholds on routes they were not set on (docs/detection.md, "Motors and
-wheels: the encoders").
+"""The wheel encoders' sequential tests on routes no detector rule was developed on
+(docs/detection.md, "Motors and wheels: the encoders").
 
     python benchmarks/tools/encoder_held_out.py [--noise none default field] [--workers 2]
     python benchmarks/tools/encoder_held_out.py --quick   # three runs in this process, seconds
 
-:data:`analytic_model.wheels.CHANGE_MIN` (0.02) and :data:`~analytic_model.wheels.SPEED_MIN`
-(0.035) were read off the serpentine and the lawnmower (``benchmarks/studies/encoder_signatures.py``).
-This runs the same groups of faults on routes no detector rule was developed on (random-110 to
+The encoders' two tests (Wald's SPRT per side on the front-rear relative speed difference,
+:func:`analytic_model.wheels.relative_speed_change`, and on the speed against the encoders'
+ground speed, :func:`~analytic_model.wheels.speed_change`) on these groups of faults, on routes
+no detector rule was developed on (random-110 to
 random-113, fault-free in the nominal-held-out campaigns only; seed 402; onset 30 s; 60 s):
 fault-free, input faults (+-1 V), speed and gyro biases (+-0.2 m/s, +-0.1 rad/s), and every
 motor and wheel fault the encoders are meant to see (``motor.<w>:gain=0.5``, ``motor.<w>:open``,
-``wheel.<w>:radius=0.9``). Per group and preset it prints the largest ``|change|`` of the
-front-rear relative speed difference (:func:`analytic_model.wheels.relative_speed_change`) and
-of the speed against the encoders' ground speed (:func:`~analytic_model.wheels.speed_change`),
-the runs whose change passes the thresholds, and the combined detector's outcomes: wrong
+``wheel.<w>:radius=0.9``). Per group and preset it prints the largest ``|change|`` (the tests'
+estimates) of the front-rear difference and of the speed, the runs with a side decided
+"changed", with a side undecided at the cap, the runs whose speed test decided "moved", the
+median time the front-rear test took after the onset, and the combined detector's outcomes: wrong
 (a finding at a location that is neither the injected one nor, for a motor or wheel fault, its
 side with the injected location among the candidates), and for motor and wheel faults how many
 the encoders withdrew to "not isolated". About 1.2 s per run and worker. ``--quick``: the first
@@ -60,14 +61,20 @@ def run_case(case):
     s = scenario.load(Path(campaigns.__file__).parent / route).replace(
         duration_s=DURATION_S, noise=noise, seed=SEED,
         faults=() if spec is None else (parse_fault_spec(spec),))
+    from analytic_model.evaluation import TARGET_SHIFT, _delta_shift, _encoder_counts
     r = runner.run(s)
     extra = output.detector_extra(r)
-    ev = wheels.relative_speed_change(extra, r.t, ONSET_S)
-    sp = wheels.speed_change(extra, r.t, ONSET_S)
+    counts = _encoder_counts(extra)
+    ev = wheels.relative_speed_change(extra, r.t, ONSET_S, _delta_shift(), counts_per_rev=counts)
+    sp = wheels.speed_change(extra, r.t, ONSET_S, TARGET_SHIFT["r_y.u"], counts)
     d = output.diagnose(r)
     change = (None if ev is None or not ev.readable
               else max(abs(v) for v in ev.change.values()))
-    return (case, change, None if ev is None else list(ev.changed), sp,
+    took = (None if ev is None or not ev.readable
+            else float(r.t[min(ev.k, len(r.t) - 1)]) - ONSET_S)
+    return (case, change, None if ev is None else list(ev.changed),
+            None if ev is None else list(ev.undecided), took,
+            None if sp is None else (sp.estimate, sp.decision),
             [x["location"] for x in d["diagnosis"]], d["isolation"]["candidates"],
             d["alarm"]["raised"])
 
@@ -93,10 +100,11 @@ def main(argv=None) -> int:
                                                  QUICK_SPECS)), 1
     else:
         todo = list(itertools.product(ROUTES, a.noise or ["none", "default", "field"], SPECS))
-    stats = defaultdict(lambda: dict(runs=0, max_change=0.0, changed=0, max_speed=0.0,
-                                     speed_over=0, wrong=0, withdrawn=0, unreadable=0))
+    stats = defaultdict(lambda: dict(runs=0, max_change=0.0, changed=0, undecided=0, took=[],
+                                     max_speed=0.0, speed_over=0, wrong=0, withdrawn=0,
+                                     unreadable=0))
     with ProcessPoolExecutor(a.workers) if a.workers > 1 else nullcontext() as pool:
-        for (route, noise, spec), change, changed, sp, found, cand, alarm in (
+        for (route, noise, spec), change, changed, undecided, took, sp, found, cand, alarm in (
                 (pool.map if pool else map)(run_case, todo)):
             g = stats[(group(spec), noise)]
             g["runs"] += 1
@@ -104,25 +112,31 @@ def main(argv=None) -> int:
                 g["unreadable"] += 1
             else:
                 g["max_change"] = max(g["max_change"], change)
+                g["took"].append(took)
             g["changed"] += bool(changed)
-            if sp is not None:
-                g["max_speed"] = max(g["max_speed"], abs(sp))
-                g["speed_over"] += abs(sp) > wheels.SPEED_MIN
+            g["undecided"] += bool(undecided)
+            if sp is not None and sp[0] == sp[0]:
+                g["max_speed"] = max(g["max_speed"], abs(sp[0]))
+                g["speed_over"] += sp[1] in (-1, 1)
             g["wrong"] += wrong(spec, found, cand)
             g["withdrawn"] += alarm and not found
             print(f"{route.split('/')[-1][:-5]:11s} {noise:8s} {spec or 'fault-free':24s} "
                   f"change {'-' if change is None else f'{change:.4f}'} sides {changed} "
-                  f"speed {'-' if sp is None else f'{sp:+.4f}'} found {found} cand {cand}",
-                  flush=True)
-    print(f"\nthresholds: CHANGE_MIN {wheels.CHANGE_MIN} (and {wheels.CHANGE_Z} spreads), "
-          f"SPEED_MIN {wheels.SPEED_MIN}")
+                  f"undecided {undecided} took {'-' if took is None else f'{took:.2f}'} "
+                  f"speed {'-' if sp is None else f'{sp[0]:+.4f} ({sp[1]})'} "
+                  f"found {found} cand {cand}", flush=True)
+    from analytic_model.evaluation import _delta_shift
+    print(f"\ntests: front-rear shift {_delta_shift():.4f} (H1, the traction law), "
+          f"wrong rate {wheels.WRONG_RATE}, miss rate {wheels.MISS_RATE}, cap {wheels.WINDOW_S} s")
     print(f"{'group':18s} {'preset':8s} {'runs':>4s} {'max|change|':>11s} {'sides changed':>13s} "
-          f"{'max|speed|':>10s} {'speed over':>10s} {'no straight':>11s} {'not isolated':>12s} "
-          f"{'wrong':>5s}")
+          f"{'undecided':>9s} {'took (median)':>13s} {'max|speed|':>10s} {'speed moved':>11s} "
+          f"{'no straight':>11s} {'not isolated':>12s} {'wrong':>5s}")
     for (gname, noise), g in sorted(stats.items()):
+        took = f"{sorted(g['took'])[len(g['took']) // 2]:.2f}" if g["took"] else "-"
         print(f"{gname:18s} {noise:8s} {g['runs']:4d} {g['max_change']:11.4f} "
-              f"{g['changed']:13d} {g['max_speed']:10.4f} {g['speed_over']:10d} "
-              f"{g['unreadable']:11d} {g['withdrawn']:12d} {g['wrong']:5d}")
+              f"{g['changed']:13d} {g['undecided']:9d} {took:>13s} {g['max_speed']:10.4f} "
+              f"{g['speed_over']:11d} {g['unreadable']:11d} {g['withdrawn']:12d} "
+              f"{g['wrong']:5d}")
     return 0
 
 
