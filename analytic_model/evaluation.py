@@ -678,8 +678,9 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     residual it is timed and sized from, the change-point window, the size window
     (:data:`MAGNITUDE_WINDOW_S` after that residual fired; a pose offset over
     :data:`POSE_HORIZON_S` from the onset; a gyro bias's ramp), the noise kinds'
-    :data:`~analytic_model.signatures.NOISE_POST_S` after the alarm, the encoders'
-    :data:`~analytic_model.wheels.WINDOW_S` after the onset. The last of them is the verdict's
+    :data:`~analytic_model.signatures.NOISE_POST_S` after the alarm, the encoders' sequential
+    tests up to the block each decided at (at most :data:`~analytic_model.wheels.WINDOW_S` after
+    the onset; the next block, past the log, while they wait). The last of them is the verdict's
     ``decided_s`` (the findings' and :attr:`Evaluation.decided_s`), one tick later where it
     read an input residual: row ``k`` of ``r_u`` is GENISA's step from ``y_k`` to ``y_k+1``, so
     the onboard side knows it at tick ``k + 1``. The evaluation of the log cut at

@@ -4,14 +4,18 @@ The four encoders (``y.w_fl, y.w_fr, y.w_rl, y.w_rr``, rad/s) read the real whee
 chassis-sensor fault nor an input fault (both motors of a side get the same voltage) changes how
 fast a side's front wheel turns against its rear wheel; a motor or a wheel fault does. The
 evidence, per side, is the front-rear difference relative to the mean wheel speed,
-``delta = (w_front - w_rear) / mean(w)`` (1 s means), on straight stretches (where skid
-steering does not slip the wheels against each other): its median over the 20 s after the onset
-against its median over the 20 s before, in units of its spread before
-(:func:`relative_speed_change`).
+``delta = (w_front - w_rear) / mean(w)``, in non-overlapping 1 s blocks of straight driving
+(where skid steering does not slip the wheels against each other). A sequential test per side
+(:func:`sequential_test`: Wald's SPRT on the blocks after the onset against their median before
+it) decides "changed" or "no change" as soon as the blocks suffice, for a change of the smallest
+drivetrain fault of interest (:func:`change_of_interest`, from the model's traction law) with the
+error rates :data:`WRONG_RATE` and :data:`MISS_RATE`, and says "undecided" at the cap,
+:data:`WINDOW_S` after the onset (:func:`relative_speed_change`). :func:`speed_change` is the same
+test on the measured speed against the encoders' ground speed.
 
-Measured (``python benchmarks/studies/encoder_signatures.py``: the 176 cached runs of
-``benchmarks/studies/isolation_compare.py``, the serpentine and the lawnmower, ideal and
-``default`` sensors; docs/detection.md has the table):
+What the faults do to ``delta`` (``python benchmarks/studies/encoder_signatures.py``: the 176
+cached runs of ``benchmarks/studies/isolation_compare.py``, the serpentine and the lawnmower,
+ideal and ``default`` sensors, measured with the 20 s medians this module used before its tests):
 
 - fault-free, input and sensor faults: ``|change|`` at most 0.012 (0.0068 for the inputs);
 - ``motor.<w>:gain=0.5``: the side of ``w`` by 0.038 to 0.17, the other by under 0.005 (16/16);
@@ -35,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Mapping
 
 import numpy as np
@@ -45,7 +50,7 @@ WHEELS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 COLUMNS: tuple[str, ...] = tuple(f"y.w_{w}" for w in WHEELS)
 SIDE = {"fl": "left", "rl": "left", "fr": "right", "rr": "right"}
 
-#: Straight stretch: |measured yaw rate| (1 s mean) under this, rad/s (a third of the
+#: Straight stretch: the 1 s mean of the |measured yaw rate| under this, rad/s (a third of the
 #: normalisation's turn threshold, :data:`analytic_model.evaluation.TURN_RATE`, keeps the wheels'
 #: skid out: the measured fault-free spread of the front-rear difference on such stretches is
 #: 0.001 to 0.01 of the wheel speed, against 0.12 over the whole run). (Read from the encoders
@@ -61,7 +66,7 @@ BLOCK_S = 1.0
 #: The longest the tests wait after the onset, s (the cap: still undecided then, the verdict is
 #: "undecided"); the first :data:`SETTLE_S` after the onset is skipped (the onset's own block is
 #: only partly faulty, and the estimated onset may be late by a fraction of it). Before the onset
-#: the reference reads the same span back.
+#: the reference reads the same span back, ending the caller's ``gap_s`` before it.
 WINDOW_S = 20.0
 SETTLE_S = 1.0
 #: Straight blocks needed before the onset for a reference: the median and the MAD of fewer
@@ -104,6 +109,7 @@ def _balance(solve_for, v: float) -> float:
     return 0.5 * (lo + hi)
 
 
+@lru_cache(maxsize=16)
 def change_of_interest(traction_factor: float, radius_ratio: float = RADIUS_OF_INTEREST) -> float:
     """The change of ``delta`` on the faulty side that one wheel of ``radius_ratio`` times the
     nominal radius makes on a steady straight, from the model's traction law: the H1 of the
