@@ -69,10 +69,11 @@ BLOCK_S = 1.0
 #: the reference reads the same span back, ending the caller's ``gap_s`` before it.
 WINDOW_S = 20.0
 SETTLE_S = 1.0
-#: Straight blocks needed before the onset for a reference: the median and the MAD of fewer
-#: than three values are set by one block (of two, the median is their mean and the MAD half
-#: their difference).
-MIN_PRE_BLOCKS = 3
+#: Straight blocks needed before the onset for a reference: two, the fewest with a spread (of
+#: two, the median is their mean and the MAD half their difference); the spread's error from so
+#: few is carried by its upper confidence bound (:data:`SPREAD_Z`: 2.36 times the estimate at
+#: two blocks, 1.43 at twenty). Without a reference the encoders do not judge.
+MIN_PRE_BLOCKS = 2
 
 #: The spread is taken at its upper one-sided 95 % bound, the confidence of the threshold design
 #: (:data:`analytic_model.design.DESIGN_CONFIDENCE`): ``z`` of the normal quantile 0.95 ...

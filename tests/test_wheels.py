@@ -133,7 +133,7 @@ def test_undecided_at_the_cap():
 def test_no_reference_without_straight_blocks_before():
     t = _t(50.0)
     x = np.zeros(len(t))
-    ok = t >= ONSET - 2.5          # two blocks before the onset: fewer than MIN_PRE_BLOCKS
+    ok = t >= ONSET - 1.5          # one block before the onset: fewer than MIN_PRE_BLOCKS
     assert wheels.sequential_test(x, ok, t, ONSET, 0.1, 1e-3, 1e-3) is None
 
 
