@@ -1230,6 +1230,15 @@ def _encoder_counts(extra: Mapping) -> int | None:
     return None if sense is None else sense.counts_per_rev
 
 
+def _see_window(t: np.ndarray, onset_s: float, see: Callable[[int], None]) -> None:
+    """The fixed-window rule reads the encoders up to :data:`analytic_model.wheels.WINDOW_S`
+    after the onset (past the log's end: the tick it asks for)."""
+    see(int(np.searchsorted(t, onset_s + wheels.WINDOW_S, side="right")) - 1)
+    past = onset_s + wheels.WINDOW_S - float(t[-1])
+    if past > 0:
+        see(len(t) - 1 + max(1, int(math.ceil(past / float(t[1] - t[0]) - 1e-6))))
+
+
 def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, t: np.ndarray,
                 onset_s: float, see: Callable[[int], None] = lambda k: None) -> bool:
     """Refine with the wheel encoders (:mod:`analytic_model.wheels`); True if they overrule
@@ -1241,86 +1250,96 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     withdrawn, not isolated, with the drivetrain candidates (:func:`analytic_model.wheels.
     drivetrain`) and the finding's location if it was a sensor (a lying gyro picks the wrong
     stretches as straight: it moved the difference by half the threshold, measured). Where
-    both sides decided "no change" and the finding is ``input.<side>``, the side's motors and
-    wheels become its candidates: an open motor or a larger winding resistance leaves no trace
-    on the encoders' straights (measured), so the encoders cannot clear them. Where a side is
-    still undecided at the cap (:data:`analytic_model.wheels.WINDOW_S`), the encoders neither
-    clear nor overrule the finding: it stays, with that side's motors and wheels among the
-    candidates (as today's input findings list theirs). A ``sensor.u`` finding is withdrawn
-    (candidates: it, the inputs, every motor and wheel) where the measured speed did not move
-    against the encoders' ground speed (:func:`analytic_model.wheels.speed_change`, for a
-    change of the detector's small speed-sensor fault, :data:`TARGET_SHIFT` of ``r_y.u``);
-    undecided, it stays with every motor and wheel among its candidates. Both are sequential
-    tests that stop once their evidence suffices; ``see`` records the last block each read (or,
-    where the log
-    ended first, the next block it waits for).
+    nothing changed and the finding is ``input.<side>``, the side's motors and wheels become
+    its candidates: an open motor or a larger winding resistance leaves no trace on the
+    encoders' straights (measured), so the encoders cannot clear them. A ``sensor.u`` finding
+    is withdrawn (candidates: it, the inputs, every motor and wheel) where the measured speed
+    did not move against the encoders' ground speed.
+
+    When: the sequential tests (:func:`analytic_model.wheels.relative_speed_change`,
+    :func:`~analytic_model.wheels.speed_change`) decide at the first block whose evidence
+    suffices. Their "no change" (and a speed sensor's "moved") stands there; their "changed"
+    (and "not moved"), which would withdraw the finding, stands where the fixed-window rule
+    (:func:`~analytic_model.wheels.window_change`, ``window_speed_change``) on the span read so
+    far agrees. Otherwise, and where the tests are undecided at the cap, the fixed-window rule
+    over :data:`analytic_model.wheels.WINDOW_S` after the onset decides. ``see`` records the
+    last tick each read.
     """
     if extra is None or not all(c in extra for c in wheels.COLUMNS):
         return False
     counts = _encoder_counts(extra)
-    # The reference before the onset ends ONSET_LOOKBACK_S before it: the onset is the change
-    # point searched over that span before the alarm, and a residual that rises slowly puts it
-    # late (measured: wheel.fl:radius=0.9@30 on random-110, ideal sensors, estimated 32.21 s; a
+    # The tests' reference ends ONSET_LOOKBACK_S before the onset: the onset is the change point
+    # searched over that span before the alarm, and a residual that rises slowly puts it late
+    # (measured: wheel.fl:radius=0.9@30 on random-110, ideal sensors, estimated 32.21 s; a
     # reference up to the estimate read the changed wheels as the rover's normal).
     gap = ONSET_LOOKBACK_S
-    speed_open: list[str] = []
     if finding is not None and finding.location == "sensor.u":
         # The encoders measure the ground speed too: a speed-sensor fault moves the measured
         # speed against them, a motor fault that reads as one (both input residuals and r_y.u:
         # an open motor, measured) does not.
-        moved = wheels.speed_change(extra, t, onset_s, TARGET_SHIFT["r_y.u"], counts, gap)
-        if moved is not None:
-            see(moved.want)
-            if moved.decision == 0:
-                ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
-                                 + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
-                return True
-            if moved.decision is None:
-                speed_open = [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS]
+        seq = wheels.speed_change(extra, t, onset_s, TARGET_SHIFT["r_y.u"], counts, gap)
+        moved = None
+        if seq is not None and seq.decision in (-1, 1):
+            see(seq.want)
+            moved = True
+        elif seq is not None and seq.decision == 0:
+            w = wheels.window_speed_change(extra, t, onset_s, end_s=float(t[seq.k]))
+            if w is not None and abs(w) < wheels.SPEED_MIN:
+                see(seq.want)
+                moved = False
+        if moved is None:
+            _see_window(t, onset_s, see)
+            w = wheels.window_speed_change(extra, t, onset_s)
+            moved = None if w is None else abs(w) >= wheels.SPEED_MIN
+        if moved is False:
+            ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
+                             + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
+            return True
     shift = _delta_shift()
+
+    def judge(bias: float):
+        seq = wheels.relative_speed_change(extra, t, onset_s, shift, yaw_bias=bias,
+                                           counts_per_rev=counts, gap_s=gap)
+        if seq is not None and seq.readable and not seq.undecided:
+            if not seq.changed:
+                see(seq.want)
+                return seq
+            conf = wheels.window_change(extra, t, onset_s, end_s=float(t[seq.k]),
+                                        yaw_bias=bias)
+            if conf is not None and conf.changed:
+                see(seq.want)
+                return conf
+        _see_window(t, onset_s, see)
+        return wheels.window_change(extra, t, onset_s, yaw_bias=bias)
+
     # A gyro-bias finding is checked on the straights of the gyro it claims, corrected by its
     # size (uncorrected, the biased gyro picks turns as straights: measured, a 0.1 rad/s bias
     # on random-102 and random-103 with default noise moved the front-rear difference past the
     # threshold and was withdrawn).
     bias = (finding.magnitude if finding is not None and finding.location == "sensor.r"
             and finding.magnitude is not None and np.isfinite(finding.magnitude) else 0.0)
-    evidence = wheels.relative_speed_change(extra, t, onset_s, shift, yaw_bias=bias,
-                                            counts_per_rev=counts, gap_s=gap)
-    if evidence is not None:
-        see(evidence.want)
-    if bias and evidence is not None and (not evidence.readable or evidence.undecided):
-        # No decision once the claimed bias is taken off (no straight stretch: the claim and
-        # the measured yaw rate disagree on whether the rover drove straight after the onset).
-        # The encoders are then read on the measured one; where that withdraws the finding,
-        # sensor.r stays among the candidates, so a real gyro bias on a route that kept turning
-        # becomes "not isolated", never another location (found held out: wheel.fr and
-        # wheel.rr:radius=0.9 on random-111 with default sensors read as sensor.r 0.057, no
-        # straight stretch in the corrected view; benchmarks/tools/encoder_held_out.py).
-        evidence = wheels.relative_speed_change(extra, t, onset_s, shift, counts_per_rev=counts,
-                                                gap_s=gap)
-        see(evidence.want)
+    evidence = judge(bias)
+    if bias and evidence is not None and not evidence.readable:
+        # No straight stretch once the claimed bias is taken off: the claim and the measured
+        # yaw rate disagree on whether the rover drove straight after the onset. The encoders
+        # are then read on the measured one; where that withdraws the finding, sensor.r stays
+        # among the candidates, so a real gyro bias on a route that kept turning becomes "not
+        # isolated", never another location (found held out: wheel.fr and wheel.rr:radius=0.9
+        # on random-111 with default sensors read as sensor.r 0.057, no straight stretch in the
+        # corrected view; benchmarks/tools/encoder_held_out.py).
+        evidence = judge(0.0)
     if evidence is None:
         return False
-    if not evidence.readable:
-        # no straight reference before the onset: the encoders cannot judge
-        return False
     if not evidence.changed:
-        # the undecided sides' motors and wheels: the encoders could not clear them
-        open_ = list(dict.fromkeys(speed_open + [c for sd in evidence.undecided
-                                                 for c in wheels.side_candidates(sd)]))
         if finding is not None and finding.location.startswith("input."):
-            ev.candidates = list(dict.fromkeys(
-                wheels.side_candidates(finding.location.split(".")[1]) + open_))
+            ev.candidates = wheels.side_candidates(finding.location.split(".")[1])
         elif finding is None:
             # the encoders cannot clear the motors and wheels of a candidate input side
             ev.candidates = list(dict.fromkeys(
                 ev.candidates + [c for loc in ev.candidates if loc.startswith("input.")
-                                 for c in wheels.side_candidates(loc.split(".")[1])] + open_))
-        else:
-            ev.candidates = open_
+                                 for c in wheels.side_candidates(loc.split(".")[1])]))
         return False
     _, cand, _ = wheels.drivetrain(evidence)
-    # a boundary fault cannot move it: only a sensor (whose lie picked the straights) stays
     keep = [c for c in ([finding.location] if finding is not None else ev.candidates)
             if c.startswith("sensor.")]
     ev.candidates = list(dict.fromkeys(cand + keep))

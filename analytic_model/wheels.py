@@ -75,6 +75,29 @@ SETTLE_S = 1.0
 #: two blocks, 1.43 at twenty). Without a reference the encoders do not judge.
 MIN_PRE_BLOCKS = 2
 
+#: The fixed-window rule (:func:`window_change`, :func:`window_speed_change`): a withdrawal by the
+#: sequential tests is confirmed by it on the same blocks' span, and a test still undecided at
+#: the cap is decided by it over the whole :data:`WINDOW_S` (docs/detection.md: held out, the
+#: sequential tests alone withdrew half the design-size findings with ``field`` sensors).
+#: Straight ticks needed on each side of the onset (1 s: a median over 100 ticks).
+MIN_TICKS_S = 1.0
+#: A side's front-rear difference has changed when its median moved by more than this many of
+#: its spreads before the onset (robust: 1.4826 MAD) ...
+CHANGE_Z = 5.0
+#: ... and by more than this fraction of the mean wheel speed. Measured
+#: (benchmarks/studies/encoder_signatures.py, 176 runs): the input and sensor faults move it by
+#: 0.012 at most (``sensor.u:noise=0.1`` with ``default`` noise; a 0.1 rad/s gyro bias 0.011: the
+#: measured yaw rate that picks the straight stretches lies), the fault-free runs by under 0.001;
+#: the drivetrain faults that move it at all by 0.028 or more (``motor.<w>:gain=0.5``,
+#: ``wheel.<w>:radius=0.9``, one ``motor.fr:open``). 0.02 sits between, 1.6 times the first and
+#: 1.4 times under the second. Held out (benchmarks/tools/encoder_held_out.py, random-110 to
+#: 113): input and speed-sensor faults 0.0025 at most with ideal and default sensors, but 0.0212 with
+#: field ones (held back by CHANGE_Z alone), fault-free 0.013 (field). A rule read off runs (issue
+#: 30 wants it derived); kept because the derived test does not hold with ``field`` sensors.
+CHANGE_MIN = 0.02
+#: One side's change against the other's that separates a motor (one side) from a wheel radius
+#: (both sides, the diagonal; measured ratios: motors under 0.05, wheels 0.85 to 1.0).
+OTHER_SIDE_RATIO = 0.5
 #: The spread is taken at its upper one-sided 95 % bound, the confidence of the threshold design
 #: (:data:`analytic_model.design.DESIGN_CONFIDENCE`): ``z`` of the normal quantile 0.95 ...
 SPREAD_Z = 1.6449
@@ -404,8 +427,8 @@ def side_candidates(side: str) -> list[str]:
 def drivetrain(ev: WheelEvidence) -> tuple[str | None, list[str], str]:
     """What the decided sides say (``ev.changed`` not empty): ``(location, candidates, kind)``.
 
-    - One side changed, the other decided "no change": a motor of that side, not isolated, both
-      motors the candidates. The sign does not tell which: a halved torque constant makes its
+    - One side changed, the other decided "no change" and moved under :data:`OTHER_SIDE_RATIO`
+      of it: a motor of that side, not isolated, both motors the candidates. The sign does not tell which: a halved torque constant makes its
       wheel turn faster than its partner (``delta`` up for the front motor, down for the rear
       one on all 16 ``motor.<w>:gain=0.5`` runs), an open motor slower (``motor.fr:open`` on
       the serpentine, the one open motor that moved it), so the sign names the wheel only if
@@ -419,7 +442,9 @@ def drivetrain(ev: WheelEvidence) -> tuple[str | None, list[str], str]:
     """
     sides = ev.changed
     if len(sides) == 1 and not ev.undecided:
-        return None, [f"motor.{x}" for x in WHEELS if SIDE[x] == sides[0]], "unknown"
+        other = "right" if sides[0] == "left" else "left"
+        if abs(ev.change[other]) < OTHER_SIDE_RATIO * abs(ev.change[sides[0]]):
+            return None, [f"motor.{x}" for x in WHEELS if SIDE[x] == sides[0]], "unknown"
     if len(sides) == 2 and ev.change["left"] * ev.change["right"] > 0:
         wc = ev.wheel_change
         pair = (("fl", "rr") if abs(wc["fl"]) + abs(wc["rr"]) >= abs(wc["fr"]) + abs(wc["rl"])
@@ -456,3 +481,72 @@ def speed_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray, onset_s:
     straight = (np.abs(yr) < STRAIGHT_RATE) & (v > STRAIGHT_SPEED)
     return sequential_test(yu - v, straight, t, onset_s, shift, WRONG_RATE / 2.0, MISS_RATE,
                            WHEEL_RADIUS_M * quantisation(counts_per_rev) / 2.0, gap_s)
+
+
+def window_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray, onset_s: float,
+                  end_s: float | None = None, yaw_bias: float = 0.0) -> WheelEvidence | None:
+    """The fixed-window rule: per side, the median of ``delta`` (1 s means, on the straight ticks
+    of the 1 s mean yaw rate) from :data:`SETTLE_S` after the onset to ``end_s`` (at most
+    :data:`WINDOW_S` after it) against its median over the :data:`WINDOW_S` before, changed
+    past both :data:`CHANGE_MIN` and :data:`CHANGE_Z` spreads (None without the encoders)."""
+    if extra is None or any(c not in extra for c in COLUMNS + ("y.u", "y.r")):
+        return None
+    dt = float(t[1] - t[0])
+    n = max(1, int(round(1.0 / dt)))
+    w = {x: trailing_mean(extra[f"y.w_{x}"], n) for x in WHEELS}
+    mean = sum(w.values()) / 4.0
+    yu = trailing_mean(extra["y.u"], n)
+    yr = trailing_mean(np.asarray(extra["y.r"], dtype=float) - yaw_bias * (t >= onset_s), n)
+    straight = (np.abs(yr) < STRAIGHT_RATE) & (yu > STRAIGHT_SPEED) & (np.abs(mean) > 1e-6)
+    m = np.where(straight, mean, 1.0)
+    end = onset_s + WINDOW_S if end_s is None else min(end_s, onset_s + WINDOW_S)
+    pre = straight & (t >= onset_s - WINDOW_S) & (t < onset_s) & (t >= 5.0)
+    post = straight & (t >= onset_s + SETTLE_S) & (t <= end)
+    ok = pre.sum() >= MIN_TICKS_S / dt and post.sum() >= MIN_TICKS_S / dt
+
+    def moved(x: np.ndarray) -> tuple[float, float]:
+        if not ok:
+            return float("nan"), float("nan")
+        a = float(np.median(x[pre]))
+        return float(np.median(x[post])) - a, float(1.4826 * np.median(np.abs(x[pre] - a)))
+
+    change, spread = {}, {}
+    for side, (f, r) in (("left", ("fl", "rl")), ("right", ("fr", "rr"))):
+        change[side], spread[side] = moved((w[f] - w[r]) / m)
+    wheel_change = {x: moved(w[x] / m - 1.0)[0] for x in WHEELS}
+    changed = tuple(sd for sd in change if np.isfinite(change[sd])
+                    and abs(change[sd]) > max(CHANGE_MIN, CHANGE_Z * spread[sd]))
+    return WheelEvidence(change, spread, wheel_change, changed)
+
+
+#: A speed sensor agrees with the encoders unless the median of ``y.u / (r mean(w)) - 1`` on
+#: the straights moved by more than this across the onset (the fixed-window rule). Measured
+#: (benchmarks/studies/encoder_signatures.py): every ``sensor.u`` fault of the cached runs (offset
+#: +-0.05 and +-0.2 m/s, gain 0.8, stuck) moves it by 0.05 or more; every other fault by 0.028 at
+#: most (``motor.rr:gain=0.5``: the slip of the wheels changes; radius faults 0.006). 0.035 sits
+#: between, 1.25 times the second and 1.4 times under the first. Held out
+#: (benchmarks/tools/encoder_held_out.py, random-110 to 113): a halved or open motor moved it by
+#: up to 0.044, so this margin does not hold out of sample (docs/detection.md).
+SPEED_MIN = 0.035
+
+
+def window_speed_change(extra: Mapping[str, np.ndarray] | None, t: np.ndarray, onset_s: float,
+                        end_s: float | None = None) -> float | None:
+    """The fixed-window rule's speed check: median of ``y.u / (WHEEL_RADIUS_M mean(w)) - 1`` on
+    the straight ticks from :data:`SETTLE_S` after the onset to ``end_s`` (at most
+    :data:`WINDOW_S`) minus the :data:`WINDOW_S` before (None without encoders or straights)."""
+    if extra is None or any(c not in extra for c in COLUMNS + ("y.u", "y.r")):
+        return None
+    dt = float(t[1] - t[0])
+    n = max(1, int(round(1.0 / dt)))
+    v = sum(trailing_mean(extra[c], n) for c in COLUMNS) / 4.0 * WHEEL_RADIUS_M
+    yu = trailing_mean(extra["y.u"], n)
+    yr = trailing_mean(extra["y.r"], n)
+    straight = (np.abs(yr) < STRAIGHT_RATE) & (v > STRAIGHT_SPEED)
+    end = onset_s + WINDOW_S if end_s is None else min(end_s, onset_s + WINDOW_S)
+    pre = straight & (t >= max(onset_s - WINDOW_S, 5.0)) & (t < onset_s)
+    post = straight & (t >= onset_s + SETTLE_S) & (t <= end)
+    if pre.sum() < MIN_TICKS_S / dt or post.sum() < MIN_TICKS_S / dt:
+        return None
+    q = yu / np.where(straight, v, 1.0) - 1.0
+    return float(np.median(q[post]) - np.median(q[pre]))
