@@ -6,8 +6,8 @@ A study (not maintained, no tests). It showed that across the onset every input 
 fault, and no fault, moves the front-rear relative wheel-speed difference by at most 0.012,
 while a halved motor moves it by 0.038 to 0.17 on its side and a 10 % smaller wheel by 0.028 to
 0.12 on both sides with one sign; an open motor and a doubled winding resistance barely move it.
-It decided :data:`analytic_model.wheels.CHANGE_MIN` (0.02) and
-:data:`~analytic_model.wheels.CHANGE_Z`, and that the encoders name a side's or a diagonal's
+It decided the former ``wheels.CHANGE_MIN`` (0.02) and
+``CHANGE_Z``, and that the encoders name a side's or a diagonal's
 candidates, never one motor or wheel (docs/detection.md, "Motors and wheels: the encoders").
 ``benchmarks/tools/encoder_held_out.py`` checks those thresholds on routes they were not set on.
 Both thresholds have since been replaced by a sequential test (Wald's SPRT per side,
@@ -20,7 +20,7 @@ stretches across the injected onset (:func:`analytic_model.wheels.relative_speed
 after minus median before, and in spreads before), the sides that pass the thresholds and what
 :func:`analytic_model.wheels.drivetrain` makes of them, and per group of faults (fault-free,
 input, sensor, motor, wheel) the largest change: the numbers behind
-:data:`analytic_model.wheels.CHANGE_MIN` and :data:`~analytic_model.wheels.CHANGE_Z`.
+the former ``CHANGE_MIN`` and ``CHANGE_Z``.
 """
 
 from __future__ import annotations
