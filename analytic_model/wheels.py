@@ -11,7 +11,11 @@ it) decides "changed" or "no change" as soon as the blocks suffice, for a change
 drivetrain fault of interest (:func:`change_of_interest`, from the model's traction law) with the
 error rates :data:`WRONG_RATE` and :data:`MISS_RATE`, and says "undecided" at the cap,
 :data:`WINDOW_S` after the onset (:func:`relative_speed_change`). :func:`speed_change` is the same
-test on the measured speed against the encoders' ground speed.
+test on the measured speed against the encoders' ground speed. The fixed-window rule
+(:func:`window_change`, :func:`window_speed_change`: medians over the whole window against
+thresholds read off runs) confirms a withdrawal and decides at the cap
+(:func:`analytic_model.evaluation._drivetrain`; docs/detection.md has why: with ``field``
+sensors the tests alone withdrew right findings).
 
 What the faults do to ``delta`` (``python benchmarks/studies/encoder_signatures.py``: the 176
 cached runs of ``benchmarks/studies/isolation_compare.py``, the serpentine and the lawnmower,
