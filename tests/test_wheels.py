@@ -205,3 +205,44 @@ def test_reference_ends_the_gap_before_the_onset():
     assert late.decision in (0, None)      # no change found (undecided: the mixed reference spreads)
     gapped = wheels.sequential_test(x, ok, t, ONSET, 0.024, 1e-3, 1e-3, gap_s=6.0)
     assert gapped.decision == 1 and gapped.estimate == pytest.approx(0.05, abs=0.005)
+
+
+# --- what stands when (analytic_model.evaluation._drivetrain) --------------------------------
+
+def _refine(step: dict[str, float]):
+    """An isolated ``input.right`` (onset 25 s) refined by the encoders of a steady straight
+    (control rate, 50 s, ideal encoders) whose wheels step at the onset; returns the overrule,
+    the candidates and the last tick the refinement read, s."""
+    from analytic_model import evaluation
+    t = _t(50.0, 0.01)
+    extra = _encoders(t, step)
+    ev = evaluation.Evaluation(fired_s={}, thresholds={}, first_alarm_s=ONSET)
+    f = evaluation.Finding("input.right", ONSET, -1.0, ONSET + 0.5, "r_u.right")
+    h = evaluation.Horizon(len(t))
+    out = evaluation._drivetrain(ev, f, extra, t, ONSET, h.see)
+    return out, ev.candidates, float(t[h.k])
+
+
+def test_no_change_stands_where_decided():
+    out, cand, k_s = _refine({})
+    assert not out and cand == wheels.side_candidates("right")
+    assert k_s < ONSET + wheels.SETTLE_S + 3 * wheels.BLOCK_S
+
+
+def test_a_confirmed_change_withdraws_where_decided():
+    # 5 % on one rear wheel: past the tests' shift and the fixed-window rule's CHANGE_MIN
+    out, cand, k_s = _refine({"rr": -0.05})
+    assert out and cand == ["motor.fr", "motor.rr"]
+    assert k_s < ONSET + wheels.SETTLE_S + 3 * wheels.BLOCK_S
+
+
+def test_an_unconfirmed_change_waits_for_the_cap():
+    # 1.6 % (past half the tests' shift, 0.012, under the rule's 0.02): the tests say "changed",
+    # the fixed-window rule does not agree on the span read, nor over the whole window at the
+    # cap, so the finding stays, decided at the cap
+    from analytic_model.calibration import default_params
+    b = wheels.change_of_interest(default_params().traction_factor)
+    assert 0.5 * b < 0.016 < wheels.CHANGE_MIN
+    out, cand, k_s = _refine({"rr": -0.016})
+    assert not out and cand == wheels.side_candidates("right")
+    assert k_s == pytest.approx(ONSET + wheels.WINDOW_S)
