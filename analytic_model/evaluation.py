@@ -678,8 +678,9 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     residual it is timed and sized from, the change-point window, the size window
     (:data:`MAGNITUDE_WINDOW_S` after that residual fired; a pose offset over
     :data:`POSE_HORIZON_S` from the onset; a gyro bias's ramp), the noise kinds'
-    :data:`~analytic_model.signatures.NOISE_POST_S` after the alarm, the encoders'
-    :data:`~analytic_model.wheels.WINDOW_S` after the onset. The last of them is the verdict's
+    :data:`~analytic_model.signatures.NOISE_POST_S` after the alarm, the encoders' sequential
+    tests up to the block each decided at (at most :data:`~analytic_model.wheels.WINDOW_S` after
+    the onset; the next block, past the log, while they wait). The last of them is the verdict's
     ``decided_s`` (the findings' and :attr:`Evaluation.decided_s`), one tick later where it
     read an input residual: row ``k`` of ``r_u`` is GENISA's step from ``y_k`` to ``y_k+1``, so
     the onboard side knows it at tick ``k + 1``. The evaluation of the log cut at
@@ -1213,12 +1214,37 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
     return None
 
 
+def _delta_shift() -> float:
+    """The encoders' H1 (:func:`analytic_model.wheels.change_of_interest`) from the calibration
+    in use's traction factor."""
+    from .calibration import default_params
+    return wheels.change_of_interest(default_params().traction_factor)
+
+
+def _encoder_counts(extra: Mapping) -> int | None:
+    """The encoders' counts per wheel revolution the onboard side knows for the sensor preset
+    in ``extra["noise"]`` (:data:`analytic_model.detect.motors.SENSES`; None: ideal or
+    unknown)."""
+    from .detect.motors import SENSES
+    sense = SENSES.get(str(extra.get("noise", "none")))
+    return None if sense is None else sense.counts_per_rev
+
+
+def _see_window(t: np.ndarray, onset_s: float, see: Callable[[int], None]) -> None:
+    """The fixed-window rule reads the encoders up to :data:`analytic_model.wheels.WINDOW_S`
+    after the onset (past the log's end: the tick it asks for)."""
+    see(int(np.searchsorted(t, onset_s + wheels.WINDOW_S, side="right")) - 1)
+    past = onset_s + wheels.WINDOW_S - float(t[-1])
+    if past > 0:
+        see(len(t) - 1 + max(1, int(math.ceil(past / float(t[1] - t[0]) - 1e-6))))
+
+
 def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, t: np.ndarray,
                 onset_s: float, see: Callable[[int], None] = lambda k: None) -> bool:
     """Refine with the wheel encoders (:mod:`analytic_model.wheels`); True if they overrule
     ``finding``.
 
-    Where a side's front-rear wheel-speed difference changed across the onset, the fault is in
+    Where a side's front-rear wheel-speed difference changed after the onset, the fault is in
     a motor or a wheel: a boundary fault leaves it (an input fault drives both motors of a side
     with the same voltage; a chassis sensor does not touch the wheels). The finding is then
     withdrawn, not isolated, with the drivetrain candidates (:func:`analytic_model.wheels.
@@ -1228,31 +1254,71 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
     its candidates: an open motor or a larger winding resistance leaves no trace on the
     encoders' straights (measured), so the encoders cannot clear them. A ``sensor.u`` finding
     is withdrawn (candidates: it, the inputs, every motor and wheel) where the measured speed
-    did not move against the encoders' ground speed (:func:`analytic_model.wheels.speed_change`).
-    Both read the encoders up to :data:`analytic_model.wheels.WINDOW_S` after ``onset_s``
-    (``see`` records it).
+    did not move against the encoders' ground speed.
+
+    When: the sequential tests (:func:`analytic_model.wheels.relative_speed_change`,
+    :func:`~analytic_model.wheels.speed_change`) decide at the first block whose evidence
+    suffices. Their "no change" (and a speed sensor's "moved") stands there; their "changed"
+    (and "not moved"), which would withdraw the finding, stands where the fixed-window rule
+    (:func:`~analytic_model.wheels.window_change`, ``window_speed_change``) on the span read so
+    far agrees. Otherwise, and where the tests are undecided at the cap, the fixed-window rule
+    over :data:`analytic_model.wheels.WINDOW_S` after the onset decides. ``see`` records the
+    last tick each read.
     """
-    if extra is not None and all(c in extra for c in wheels.COLUMNS):
-        see(int(np.searchsorted(t, onset_s + wheels.WINDOW_S, side="right")) - 1)
-        past = onset_s + wheels.WINDOW_S - float(t[-1])
-        if past > 0:        # the window ends after the log: the tick it asks for
-            see(len(t) - 1 + max(1, int(math.ceil(past / float(t[1] - t[0]) - 1e-6))))
+    if extra is None or not all(c in extra for c in wheels.COLUMNS):
+        return False
+    counts = _encoder_counts(extra)
+    # The tests' reference ends ONSET_LOOKBACK_S before the onset: the onset is the change point
+    # searched over that span before the alarm, and a residual that rises slowly puts it late
+    # (measured: wheel.fl:radius=0.9@30 on random-110, ideal sensors, estimated 32.21 s; a
+    # reference up to the estimate read the changed wheels as the rover's normal).
+    gap = ONSET_LOOKBACK_S
     if finding is not None and finding.location == "sensor.u":
         # The encoders measure the ground speed too: a speed-sensor fault moves the measured
         # speed against them, a motor fault that reads as one (both input residuals and r_y.u:
         # an open motor, measured) does not.
-        moved = wheels.speed_change(extra, t, onset_s)
-        if moved is not None and abs(moved) < wheels.SPEED_MIN:
+        seq = wheels.speed_change(extra, t, onset_s, TARGET_SHIFT["r_y.u"], counts, gap)
+        moved = None
+        if seq is not None and seq.decision in (-1, 1):
+            see(seq.want)
+            moved = True
+        elif seq is not None and seq.decision == 0:
+            w = wheels.window_speed_change(extra, t, onset_s, end_s=float(t[seq.k]))
+            if w is not None and abs(w) < wheels.SPEED_MIN:
+                see(seq.want)
+                moved = False
+        if moved is None:
+            _see_window(t, onset_s, see)
+            w = wheels.window_speed_change(extra, t, onset_s)
+            moved = None if w is None else abs(w) >= wheels.SPEED_MIN
+        if moved is False:
             ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
                              + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
             return True
+    shift = _delta_shift()
+
+    def judge(bias: float):
+        seq = wheels.relative_speed_change(extra, t, onset_s, shift, yaw_bias=bias,
+                                           counts_per_rev=counts, gap_s=gap)
+        if seq is not None and seq.readable and not seq.undecided:
+            if not seq.changed:
+                see(seq.want)
+                return seq
+            conf = wheels.window_change(extra, t, onset_s, end_s=float(t[seq.k]),
+                                        yaw_bias=bias)
+            if conf is not None and conf.changed:
+                see(seq.want)
+                return conf
+        _see_window(t, onset_s, see)
+        return wheels.window_change(extra, t, onset_s, yaw_bias=bias)
+
     # A gyro-bias finding is checked on the straights of the gyro it claims, corrected by its
     # size (uncorrected, the biased gyro picks turns as straights: measured, a 0.1 rad/s bias
     # on random-102 and random-103 with default noise moved the front-rear difference past the
     # threshold and was withdrawn).
     bias = (finding.magnitude if finding is not None and finding.location == "sensor.r"
             and finding.magnitude is not None and np.isfinite(finding.magnitude) else 0.0)
-    evidence = wheels.relative_speed_change(extra, t, onset_s, yaw_bias=bias)
+    evidence = judge(bias)
     if bias and evidence is not None and not evidence.readable:
         # No straight stretch once the claimed bias is taken off: the claim and the measured
         # yaw rate disagree on whether the rover drove straight after the onset. The encoders
@@ -1261,7 +1327,7 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
         # isolated", never another location (found held out: wheel.fr and wheel.rr:radius=0.9
         # on random-111 with default sensors read as sensor.r 0.057, no straight stretch in the
         # corrected view; benchmarks/tools/encoder_held_out.py).
-        evidence = wheels.relative_speed_change(extra, t, onset_s)
+        evidence = judge(0.0)
     if evidence is None:
         return False
     if not evidence.changed:

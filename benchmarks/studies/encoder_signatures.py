@@ -6,10 +6,13 @@ A study (not maintained, no tests). It showed that across the onset every input 
 fault, and no fault, moves the front-rear relative wheel-speed difference by at most 0.012,
 while a halved motor moves it by 0.038 to 0.17 on its side and a 10 % smaller wheel by 0.028 to
 0.12 on both sides with one sign; an open motor and a doubled winding resistance barely move it.
-It decided :data:`analytic_model.wheels.CHANGE_MIN` (0.02) and
-:data:`~analytic_model.wheels.CHANGE_Z`, and that the encoders name a side's or a diagonal's
+It decided the former ``wheels.CHANGE_MIN`` (0.02) and
+``CHANGE_Z``, and that the encoders name a side's or a diagonal's
 candidates, never one motor or wheel (docs/detection.md, "Motors and wheels: the encoders").
 ``benchmarks/tools/encoder_held_out.py`` checks those thresholds on routes they were not set on.
+Both thresholds have since been replaced by a sequential test (Wald's SPRT per side,
+:func:`analytic_model.wheels.sequential_test`); run now, the study prints that test's estimates
+(median of the blocks read until it decided, minus the median before) and decisions.
 
 For the cases of ``benchmarks/studies/isolation_compare.py`` (cached runs), prints per run and side the
 change of the front-rear wheel-speed difference (relative to the mean wheel speed) on straight
@@ -17,7 +20,7 @@ stretches across the injected onset (:func:`analytic_model.wheels.relative_speed
 after minus median before, and in spreads before), the sides that pass the thresholds and what
 :func:`analytic_model.wheels.drivetrain` makes of them, and per group of faults (fault-free,
 input, sensor, motor, wheel) the largest change: the numbers behind
-:data:`analytic_model.wheels.CHANGE_MIN` and :data:`~analytic_model.wheels.CHANGE_Z`.
+the former ``CHANGE_MIN`` and ``CHANGE_Z``.
 """
 
 from __future__ import annotations
@@ -43,7 +46,9 @@ def main(argv=None) -> int:
     for c in cases:
         run = load(c, a.cache)
         onset = run["faults"][0]["onset_s"] if run["faults"] else 30.0
-        ev = wheels.relative_speed_change(run["extra"], run["t"], onset)
+        from analytic_model.evaluation import _delta_shift, _encoder_counts
+        ev = wheels.relative_speed_change(run["extra"], run["t"], onset, _delta_shift(),
+                                          counts_per_rev=_encoder_counts(run["extra"]))
         group = c.faults[0].split(".")[0] if c.faults else "fault-free"
         if ev is None or not ev.readable:
             print(f"{c.label:50s} no straight stretch on one side of the onset")
