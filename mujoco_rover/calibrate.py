@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from analytic_model import RoverParams, f, rk4_step
-from analytic_model.calibration import CALIBRATION_SCHEMA, default_calibration_path
+from analytic_model.calibration import CALIBRATION_SCHEMA
 
 from .folders import read_timeseries
 from .folders import write_atomic as _replace_with   # each file the new one or the old one
@@ -561,6 +561,13 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
     bar.update(1)
     bar.set_postfix(stage="fit")
     params, iters, fitted = fit_integrable(base, mans, max_iter, fitted)
+    # The turn on the spot's resistance, on the designed manoeuvre set (issue 33), whose
+    # coverage is also the envelope the model and the detector claim.
+    bar.set_postfix(stage="designed set")
+    recordings = designed_set(rover_key)
+    params, turn_rms = fit_turn_resistance(params, recordings)
+    check_integrable(params, CONTROL_DT)
+    envelope = design_envelope(recordings)
     bar.update(1)
     bar.set_postfix(stage="fit report")
     report = fit_report(params, mans)
@@ -587,7 +594,12 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
                 "held_out_manoeuvres": [m.name for m in mans if m.role == "held-out"]},
         "report": report,
         "detector": detector,
-        "envelope": design_envelope(rover_key),
+        "turn_fit": {"method": "linear least squares of the 1 s mean input-residual difference "
+                               "on the designed set, the turn radius scale on a grid",
+                     "fitted": ["yaw_friction_spin_nm", "turn_radius_scale_m"],
+                     "campaign": ENVELOPE_CAMPAIGN, "radii_m": list(TURN_RADII_M),
+                     "rms_after_v": round(turn_rms, 5)},
+        "envelope": envelope,
     }
     # Each file is written beside its name and renamed over it: whole, the new one or the old.
     report_path = out.with_name(out.stem + "-report.json")
@@ -614,18 +626,40 @@ ENVELOPE_CAMPAIGN = "envelope-calibration"
 STOP_S = 3.0
 
 
-def design_envelope(rover: str = "jackal", campaign: str = ENVELOPE_CAMPAIGN) -> dict:
-    """The operating envelope the model and the detector claim, from the designed manoeuvre set.
+def designed_set(rover: str = "jackal", campaign: str = ENVELOPE_CAMPAIGN) -> list:
+    """The designed manoeuvre set driven on ``rover``: ``[(X (N+1, 6), U (N, 2), dt)]``, MuJoCo's
+    true states and the applied voltages of each fault-free route of ``campaign``, up to its last
+    waypoint and through the stop after it (:data:`STOP_S`: every run ends so). Deterministic
+    (the campaign's routes and seeds; ideal sensors). A route not finished is a
+    :class:`CalibrationError`: the set would not span what it claims."""
+    from . import runner
+    from .campaign import spec as spec_mod
+    c = spec_mod.resolve(campaign)
+    out = []
+    for run in c.runs:
+        s = spec_mod.scenario_for(c, run)
+        if rover != s.rover:
+            s = s.with_rover(rover)
+        r = runner.run(s, onboard=False)
+        if not np.isfinite(r.reached_s).all():
+            raise CalibrationError(f"designed set: route {run.scenario} did not reach its last "
+                                   f"waypoint in {s.duration_s:.0f} s on the {rover}")
+        stop = min(int(np.searchsorted(r.t, np.nanmax(r.reached_s) + STOP_S)), len(r.t) - 1)
+        out.append((r.x[:stop + 1], r.u_a[:stop], s.control_period_s))
+    return out
 
-    Drives each fault-free route of ``campaign`` on ``rover`` to its last waypoint and through
-    the stop after it (:data:`STOP_S`: every run ends so), and takes the envelope of the
-    features (:func:`analytic_model.envelope.envelope_of`: the central 99.8 % of each 1 s
-    window feature, yaw rate and curvature symmetric). The rover is at rest in every run (before
-    it starts, after it stops) and the model holds there (the stiction of
+
+def design_envelope(recordings, campaign: str = ENVELOPE_CAMPAIGN) -> dict:
+    """The operating envelope the model and the detector claim, from the designed manoeuvre set
+    (:func:`designed_set`'s ``recordings``).
+
+    The envelope of the features (:func:`analytic_model.envelope.envelope_of`: the central
+    99.8 % of each 1 s window feature, yaw rate and curvature symmetric). The rover is at rest in
+    every run (before it starts, after it stops) and the model holds there (the stiction of
     :mod:`analytic_model.stiction`), so the speed range reaches down to ``-U_FLOOR`` (0.05 m/s,
     :data:`analytic_model.envelope.U_FLOOR`): a window mean within that of zero is a rover at
     rest, whatever the sign a sensor's noise gives it; reversing faster is not in the set and
-    stays outside. Deterministic (the campaign's routes and seeds; ideal sensors).
+    stays outside.
 
     Returns the calibration document's ``envelope`` block: ``bounds``
     (:meth:`analytic_model.envelope.Envelope.to_dict`), the campaign, the coverage, the time
@@ -633,23 +667,9 @@ def design_envelope(rover: str = "jackal", campaign: str = ENVELOPE_CAMPAIGN) ->
     """
     from analytic_model.envelope import (CLASSES, U_FLOOR, Envelope, classify, envelope_of,
                                          features)
-    from . import runner
-    from .campaign import spec as spec_mod
-    c = spec_mod.resolve(campaign)
-    feats, driven = [], 0.0
-    for run in c.runs:
-        s = spec_mod.scenario_for(c, run)
-        if rover != s.rover:
-            s = s.with_rover(rover)
-        r = runner.run(s, onboard=False)
-        if not np.isfinite(r.reached_s).all():
-            raise CalibrationError(f"envelope set: route {run.scenario} did not reach its last "
-                                   f"waypoint in {s.duration_s:.0f} s on the {rover}")
-        stop = min(int(np.searchsorted(r.t, np.nanmax(r.reached_s) + STOP_S)), len(r.t) - 1)
-        feats.append(features(r.x[:stop + 1], s.control_period_s))
-        driven += stop * s.control_period_s
-    env = envelope_of(feats)
-    bounds = env.to_dict()
+    feats = [features(X, dt) for X, _, dt in recordings]
+    driven = sum(len(U) * dt for _, U, dt in recordings)
+    bounds = envelope_of(feats).to_dict()
     bounds["speed_mps"][0] = min(bounds["speed_mps"][0], -U_FLOOR)
     code = np.concatenate([classify(f)[f["full"]] for f in feats])
     return {"campaign": campaign, "coverage": 0.998, "driven_s": round(driven, 2),
@@ -663,7 +683,7 @@ def replace_envelope(path: Path, rover: str = "jackal") -> dict:
     file's ``envelope`` block rewritten (whole: the new file or the old one)."""
     path = Path(path)
     doc = json.loads(path.read_text(encoding="utf-8"))
-    doc["envelope"] = design_envelope(rover)
+    doc["envelope"] = design_envelope(designed_set(rover))
     try:
         _replace_with(path, lambda tmp: tmp.write_text(json.dumps(doc, indent=2) + "\n"))
     except OSError as e:
