@@ -66,6 +66,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from . import signatures, wheels
+from .envelope import THRESHOLDS as ENVELOPE_CLASSES
 from .signals import (INPUT_LOCATIONS, INPUT_RESIDUALS, LOCATION_RESIDUAL,  # noqa: F401
                       POSE_LOCATIONS, POSE_RESIDUALS, RESIDUALS, VELOCITY_RESIDUALS,
                       trailing_mean)
@@ -98,10 +99,17 @@ TARGET_SHIFT: dict[str, float] = {"r_u.left": 0.35, "r_u.right": 0.35, "r_y.u": 
 #: and of :func:`analytic_model.signatures.shape`), in fault-free spreads.
 ISOLATION_Z = 2.0 * CUSUM_DRIFT
 #: Manoeuvre contexts of the normalisation (:func:`context_index`), in index order.
-CONTEXTS: tuple[str, ...] = ("still", "stopping", "straight", "turning")
+CONTEXTS: tuple[str, ...] = ("still", "stopping", "straight", "turning", "tight turn", "spin")
 STILL_V = 0.05               #: both commanded voltages within this of 0 V: stopped or stopping, V
 STOP_SPEED = 0.05            #: |measured speed| (1 s trailing mean) above this with 0 V: stopping, m/s
 TURN_RATE = 0.15             #: |measured yaw rate| (1 s trailing mean) above this: turning, rad/s
+#: Tight turns and turns on the spot, as the manoeuvre classes of the envelope draw them
+#: (:data:`analytic_model.envelope.THRESHOLDS`: the 1 s mean yaw rate past 0.4 rad/s, with the
+#: mean speed at or past 0.2 m/s, or below it): the model's mismatch there is transient and
+#: several times the gentle turns' (docs/model.md, per manoeuvre class), so their spreads are
+#: learned apart rather than widening every turn's.
+TIGHT_TURN_RATE = ENVELOPE_CLASSES["turn_radps"]
+SPIN_SPEED = ENVELOPE_CLASSES["moving_mps"]
 #: What the normalisation reads of ``extra`` (commanded voltages, measured speed and yaw rate).
 CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
 
@@ -238,8 +246,10 @@ def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: floa
     voltages cut but the rover still rolling (the second after the last waypoint, whose
     deceleration transient moves the input residuals more than anything else fault-free:
     measured, it raised the one false alarm of a first held-out campaign); ``turning``: the 1 s
-    trailing mean of the measured yaw rate beyond :data:`TURN_RATE`; ``straight`` otherwise,
-    and everywhere when ``extra`` lacks :data:`CONTEXT_COLUMNS`.
+    trailing mean of the measured yaw rate beyond :data:`TURN_RATE`, and of those ``tight
+    turn`` from :data:`TIGHT_TURN_RATE` on with the 1 s mean speed at least :data:`SPIN_SPEED`,
+    ``spin`` below it (turning on the spot); ``straight`` otherwise, and everywhere when
+    ``extra`` lacks :data:`CONTEXT_COLUMNS`.
     """
     idx = np.full(n_ticks, CONTEXTS.index("straight"), dtype=np.int64)
     if extra is None or any(c not in extra for c in CONTEXT_COLUMNS):
@@ -247,6 +257,10 @@ def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: floa
     w = max(1, int(round(1.0 / dt)))
     r = trailing_mean(extra["y.r"], w)
     idx[np.abs(r) > TURN_RATE] = CONTEXTS.index("turning")
+    sharp = np.abs(r) >= TIGHT_TURN_RATE
+    moving = np.abs(trailing_mean(extra["y.u"], w)) >= SPIN_SPEED
+    idx[sharp & moving] = CONTEXTS.index("tight turn")
+    idx[sharp & ~moving] = CONTEXTS.index("spin")
     off = ((np.abs(np.nan_to_num(extra["u.left"])) <= STILL_V)
            & (np.abs(np.nan_to_num(extra["u.right"])) <= STILL_V))
     rolling = np.abs(trailing_mean(extra["y.u"], w)) > STOP_SPEED
