@@ -191,7 +191,8 @@ def judged_inside(y_u: np.ndarray, y_r: np.ndarray, dt: float, env: "Envelope") 
 
 
 def diagnosis_block(diagnosis: dict, y_u: np.ndarray, y_r: np.ndarray, dt: float,
-                    env: "Envelope | None", source: str, ok: np.ndarray | None = None) -> dict:
+                    env: "Envelope | None", source: str, ok: np.ndarray | None = None,
+                    held: np.ndarray | None = None) -> dict:
     """``diagnosis.json``'s envelope statement, added to ``diagnosis`` in place (and returned).
 
     ``diagnosis["envelope"]``: the ``bounds`` claimed (``source``: where they come from), the
@@ -202,13 +203,17 @@ def diagnosis_block(diagnosis: dict, y_u: np.ndarray, y_r: np.ndarray, dt: float
     ``detected_s``); None where there is no alarm, or no envelope (``bounds`` null: the
     calibration holds none, and the diagnosis says so rather than claiming one). ``ok``:
     :func:`judged_inside` of the same measurements, for a caller that annotates several
-    diagnoses of one run.
+    diagnoses of one run. ``held`` (bool per tick, optional): where the detection held its
+    statistics (:data:`analytic_model.evaluation.HELD_CONTEXTS`); their time is
+    ``detection_held_s``.
     """
+    held_s = None if held is None else round(float(np.count_nonzero(held) * dt), 3)
     alarm = diagnosis.get("alarm") or {}
     findings = diagnosis.get("diagnosis") or []
     if env is None:
         diagnosis["envelope"] = {"bounds": None, "source": source, "time_outside_s": None,
-                                 "share_outside": None, "intervals_outside": []}
+                                 "share_outside": None, "intervals_outside": [],
+                                 "detection_held_s": held_s}
         alarm["inside_envelope"] = None
         for f in findings:
             f["inside_envelope"] = None
@@ -227,7 +232,8 @@ def diagnosis_block(diagnosis: dict, y_u: np.ndarray, y_r: np.ndarray, dt: float
                              "time_outside_s": round(float((~ok).sum() * dt), 3),
                              "share_outside": round(float((~ok).mean()) if len(ok) else 0.0, 4),
                              "intervals_outside": spans[:MAX_INTERVALS],
-                             "intervals_outside_count": len(spans)}
+                             "intervals_outside_count": len(spans),
+                             "detection_held_s": held_s}
     return diagnosis
 
 

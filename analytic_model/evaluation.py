@@ -110,6 +110,14 @@ TURN_RATE = 0.15             #: |measured yaw rate| (1 s trailing mean) above th
 #: learned apart rather than widening every turn's.
 TIGHT_TURN_RATE = ENVELOPE_CLASSES["turn_radps"]
 SPIN_SPEED = ENVELOPE_CLASSES["moving_mps"]
+#: Contexts in which the detection holds its statistics (each CUSUM neither grows nor drains,
+#: and the isolation reads no evidence there): the model's fault-free mismatch in tight turns and
+#: turns on the spot is transient and correlated over seconds, several times a design-size
+#: fault's signature (docs/model.md: the 1 s mean of ``r_u`` spreads 0.2-0.4 V there against
+#: 0.06 V on straights), so a threshold set for those seconds would blind the detector
+#: everywhere else. A fault that starts in one is found once the turn ends; ``diagnosis.json``
+#: says how long detection was held (``envelope.detection_held_s``).
+HELD_CONTEXTS: tuple[str, ...] = ("tight turn", "spin")
 #: What the normalisation reads of ``extra`` (commanded voltages, measured speed and yaw rate).
 CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
 
@@ -317,16 +325,24 @@ def normalised_signals(columns: Mapping[str, np.ndarray], t: np.ndarray,
                        extra: Mapping[str, np.ndarray] | None = None,
                        names: Sequence[str] = RESIDUALS, with_drift: bool = False):
     """``z_n``: each detection signal (:func:`detection_signals`) centred and divided by its
-    fault-free spread in the tick's context (:func:`context_index`). With ``with_drift``,
-    ``(z, drift)``: also each residual's CUSUM drift per tick (:meth:`Normalisation.drift`)."""
+    fault-free spread in the tick's context (:func:`context_index`), 0 where the context is held
+    (:data:`HELD_CONTEXTS`). With ``with_drift``, ``(z, drift)``: also each residual's CUSUM
+    drift per tick (:meth:`Normalisation.drift`; 0 where held)."""
     dt = float(t[1] - t[0])
     norm = normalisation or IDENTITY
     sig = detection_signals(columns, dt, names, extra)
     ctx = context_index(extra, len(t), dt)
-    z = {n: norm.normalise(n, sig[n], ctx) for n in names}
+    held = held_ticks(ctx)
+    z = {n: np.where(held, 0.0, norm.normalise(n, sig[n], ctx)) for n in names}
     if not with_drift:
         return z
-    return z, {n: norm.drift(n, ctx) for n in names}
+    return z, {n: np.where(held, 0.0, norm.drift(n, ctx)) for n in names}
+
+
+def held_ticks(ctx: np.ndarray) -> np.ndarray:
+    """Per tick, whether its context is one of :data:`HELD_CONTEXTS` (bool): there ``z`` and the
+    drift are 0, so every CUSUM side holds its value."""
+    return np.isin(ctx, [CONTEXTS.index(c) for c in HELD_CONTEXTS])
 
 
 def cusum(z: np.ndarray, k0: int, drift=CUSUM_DRIFT) -> tuple[np.ndarray, np.ndarray]:

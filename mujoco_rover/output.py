@@ -139,8 +139,10 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                        "dropout_s": evaluation.DROPOUT_S},
     }
     # The envelope the model and the detector claim (issue 33), judged on the measurements.
-    return diagnosis_block(doc, result.y[:, 0], result.y[:, 2], result.scenario.control_period_s,
-                           calibration.envelope(), "calibration")
+    dt = result.scenario.control_period_s
+    held = evaluation.held_ticks(evaluation.context_index(detector_extra(result), len(result.t), dt))
+    return diagnosis_block(doc, result.y[:, 0], result.y[:, 2], dt, calibration.envelope(),
+                           "calibration", held)
 
 
 def cut_result(result: RunResult, t_cut: float) -> RunResult:

@@ -171,3 +171,27 @@ def test_turns_on_the_spot_past_the_envelope_are_said(tmp_path):
     assert d["envelope"]["time_outside_s"] > 0.0
     assert d["envelope"]["intervals_outside_count"] >= 1
     assert (d["alarm"]["inside_envelope"] is None) == (not d["alarm"]["raised"])
+
+
+def test_diagnosis_block_says_how_long_detection_was_held():
+    held = np.zeros(1000, dtype=bool)
+    held[200:450] = True                       # 250 ticks of 10 ms
+    d = diagnosis_block(_diag(None, []), np.full(1000, 0.5), np.zeros(1000), DT, BOX, "t", held)
+    assert d["envelope"]["detection_held_s"] == pytest.approx(2.5)
+    d = diagnosis_block(_diag(None, []), np.zeros(10), np.zeros(10), DT, None, "t", held[:10])
+    assert d["envelope"]["detection_held_s"] == 0.0
+
+
+def test_held_contexts_hold_every_cusum_side():
+    """In a held context z and the drift are 0: each side of the CUSUM keeps its value there
+    (the closed form's running sum is flat), and goes on from it afterwards."""
+    from analytic_model import evaluation
+    z = np.concatenate([np.full(100, 3.0), np.full(100, 50.0), np.full(100, 3.0)])
+    held = np.zeros(300, dtype=bool)
+    held[100:200] = True
+    zz, dd = np.where(held, 0.0, z), np.where(held, 0.0, 2.0)
+    gp, _ = evaluation.cusum(zz, 0, dd)
+    np.testing.assert_allclose(gp[99], 100.0)           # (3 - 2) x 100 ticks, exact
+    np.testing.assert_allclose(gp[100:200], 100.0)      # held: neither grows nor drains
+    np.testing.assert_allclose(gp[-1], 200.0)
+    assert set(evaluation.HELD_CONTEXTS) <= set(evaluation.CONTEXTS)

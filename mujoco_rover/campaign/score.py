@@ -41,6 +41,7 @@ from analytic_model import calibration
 from analytic_model.detect import METHODS, Detector
 from analytic_model.detect.detectors import alarm_envelopes, first_alarm_curve
 from analytic_model.envelope import diagnosis_block, judged_inside
+from analytic_model.evaluation import context_index, held_ticks
 
 from .. import mission, output
 from ..onboard_inputs import read_run_folder  # noqa: F401 (re-exported: the campaign reads a folder so)
@@ -137,12 +138,13 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
     judged = "y.u" in extra and "y.r" in extra
     ok = (judged_inside(extra["y.u"], extra["y.r"], dt, claim)
           if judged and claim is not None else None)
+    held = held_ticks(context_index(extra, len(t), dt))
     envelope = None
     for name, det in detectors.items():
         diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
         if judged:
             envelope = diagnosis_block(diagnoses[name], extra["y.u"], extra["y.r"], dt, claim,
-                                       "calibration", ok).pop("envelope")
+                                       "calibration", ok, held).pop("envelope")
         roc[name] = {"scales": list(ROC_SCALES),
                      "first_alarm_s": _jsonable(first_alarm_curve(det, columns, t, thresholds,
                                                                   ROC_SCALES, extra=extra,
