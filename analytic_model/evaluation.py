@@ -118,6 +118,12 @@ SPIN_SPEED = ENVELOPE_CLASSES["moving_mps"]
 #: everywhere else. A fault that starts in one is found once the turn ends; ``diagnosis.json``
 #: says how long detection was held (``envelope.detection_held_s``).
 HELD_CONTEXTS: tuple[str, ...] = ("tight turn", "spin")
+#: The longest stretch a held context is held, s: the guidance turns towards the next waypoint,
+#: at most 180 degrees per manoeuvre, and at the slowest sharp rate (:data:`TIGHT_TURN_RATE`)
+#: half a turn takes ``pi / 0.4`` = 7.9 s. A measured yaw rate that says the rover turns sharply
+#: for longer is no manoeuvre of the guidance (a yaw-rate sensor fault, or a fault that spins the
+#: rover): from then on the detection judges it instead of holding blind.
+MAX_HELD_S = math.pi / TIGHT_TURN_RATE
 #: What the normalisation reads of ``extra`` (commanded voltages, measured speed and yaw rate).
 CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
 
@@ -256,8 +262,10 @@ def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: floa
     measured, it raised the one false alarm of a first held-out campaign); ``turning``: the 1 s
     trailing mean of the measured yaw rate beyond :data:`TURN_RATE`, and of those ``tight
     turn`` from :data:`TIGHT_TURN_RATE` on with the 1 s mean speed at least :data:`SPIN_SPEED`,
-    ``spin`` below it (turning on the spot); ``straight`` otherwise, and everywhere when
-    ``extra`` lacks :data:`CONTEXT_COLUMNS`.
+    ``spin`` below it (turning on the spot), where the open-loop parallel model's yaw rate
+    (``yhat_ol.r``, from the commanded voltages alone, when ``extra`` has it) turns that sharply
+    too, so a yaw-rate sensor's fault cannot put the detection on hold; ``straight`` otherwise,
+    and everywhere when ``extra`` lacks :data:`CONTEXT_COLUMNS`.
     """
     idx = np.full(n_ticks, CONTEXTS.index("straight"), dtype=np.int64)
     if extra is None or any(c not in extra for c in CONTEXT_COLUMNS):
@@ -266,6 +274,8 @@ def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: floa
     r = trailing_mean(extra["y.r"], w)
     idx[np.abs(r) > TURN_RATE] = CONTEXTS.index("turning")
     sharp = np.abs(r) >= TIGHT_TURN_RATE
+    if "yhat_ol.r" in extra:    # the commands turn the rover too: the open-loop model says so
+        sharp &= np.abs(trailing_mean(np.nan_to_num(extra["yhat_ol.r"]), w)) >= TIGHT_TURN_RATE
     moving = np.abs(trailing_mean(extra["y.u"], w)) >= SPIN_SPEED
     idx[sharp & moving] = CONTEXTS.index("tight turn")
     idx[sharp & ~moving] = CONTEXTS.index("spin")
@@ -332,17 +342,23 @@ def normalised_signals(columns: Mapping[str, np.ndarray], t: np.ndarray,
     norm = normalisation or IDENTITY
     sig = detection_signals(columns, dt, names, extra)
     ctx = context_index(extra, len(t), dt)
-    held = held_ticks(ctx)
+    held = held_ticks(ctx, dt)
     z = {n: np.where(held, 0.0, norm.normalise(n, sig[n], ctx)) for n in names}
     if not with_drift:
         return z
     return z, {n: np.where(held, 0.0, norm.drift(n, ctx)) for n in names}
 
 
-def held_ticks(ctx: np.ndarray) -> np.ndarray:
-    """Per tick, whether its context is one of :data:`HELD_CONTEXTS` (bool): there ``z`` and the
-    drift are 0, so every CUSUM side holds its value."""
-    return np.isin(ctx, [CONTEXTS.index(c) for c in HELD_CONTEXTS])
+def held_ticks(ctx: np.ndarray, dt: float) -> np.ndarray:
+    """Per tick, whether the detection holds there (bool): its context is one of
+    :data:`HELD_CONTEXTS` and the stretch of such ticks it belongs to began at most
+    :data:`MAX_HELD_S` before (causal: a tick's answer reads no later tick). There ``z`` and
+    the drift are 0, so every CUSUM side holds its value."""
+    sharp = np.isin(ctx, [CONTEXTS.index(c) for c in HELD_CONTEXTS])
+    k = np.arange(len(sharp))
+    start = np.where(sharp & ~np.concatenate([[False], sharp[:-1]]), k, 0)
+    np.maximum.accumulate(start, out=start)          # the first tick of each tick's stretch
+    return sharp & (k - start < int(round(MAX_HELD_S / dt)))
 
 
 def cusum(z: np.ndarray, k0: int, drift=CUSUM_DRIFT) -> tuple[np.ndarray, np.ndarray]:

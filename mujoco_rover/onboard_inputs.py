@@ -80,11 +80,13 @@ def detector_columns(result: RunResult) -> dict[str, np.ndarray]:
 #: commanded voltages and measured yaw rate the normalisation's context is read from
 #: (:func:`analytic_model.evaluation.context_index`), and the wheel encoders ``y.w_*`` (rad/s) that
 #: refine an input side to a motor or a wheel (:mod:`analytic_model.wheels`), and the motor
-#: currents ``y.i_*`` (A) the drivetrain's isolation reads (:mod:`analytic_model.detect.motors`).
+#: currents ``y.i_*`` (A) the drivetrain's isolation reads (:mod:`analytic_model.detect.motors`),
+#: and the open-loop model's yaw rate ``yhat_ol.r`` that confirms a sharp turn the gyro reports
+#: (:func:`analytic_model.evaluation.context_index`).
 #: ``extra["noise"]`` names the sensor preset (the detector design is per preset).
 DETECTOR_EXTRA: tuple[str, ...] = ("genisa.yaw_stuck", "genisa.converged", "u.left", "u.right",
                                    "y.u", "y.r", "y.x", "y.y", "y.psi", "y.w_fl", "y.w_fr", "y.w_rl",
-                                   "y.w_rr", "y.i_fl", "y.i_fr", "y.i_rl", "y.i_rr")
+                                   "y.w_rr", "y.i_fl", "y.i_fr", "y.i_rl", "y.i_rr", "yhat_ol.r")
 
 
 def held_residuals(noise: str, dt: float) -> tuple[str, ...]:

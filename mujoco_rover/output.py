@@ -140,7 +140,8 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
     }
     # The envelope the model and the detector claim (issue 33), judged on the measurements.
     dt = result.scenario.control_period_s
-    held = evaluation.held_ticks(evaluation.context_index(detector_extra(result), len(result.t), dt))
+    held = evaluation.held_ticks(evaluation.context_index(detector_extra(result), len(result.t), dt),
+                                  dt)
     return diagnosis_block(doc, result.y[:, 0], result.y[:, 2], dt, calibration.envelope(),
                            "calibration", held)
 

@@ -195,3 +195,15 @@ def test_held_contexts_hold_every_cusum_side():
     np.testing.assert_allclose(gp[100:200], 100.0)      # held: neither grows nor drains
     np.testing.assert_allclose(gp[-1], 200.0)
     assert set(evaluation.HELD_CONTEXTS) <= set(evaluation.CONTEXTS)
+
+
+def test_a_held_stretch_ends_after_half_a_turn_at_the_slowest_sharp_rate():
+    from analytic_model import evaluation
+    spin = evaluation.CONTEXTS.index("spin")
+    ctx = np.full(3000, evaluation.CONTEXTS.index("straight"))
+    ctx[100:2100] = spin                                     # 20 s "spinning"
+    held = evaluation.held_ticks(ctx, DT)
+    n = int(round(evaluation.MAX_HELD_S / DT))               # pi / 0.4 = 7.85 s
+    assert held[100:100 + n].all() and not held[100 + n:].any() and not held[:100].any()
+    ctx[2500:2600] = spin                                    # a new turn is held again
+    assert evaluation.held_ticks(ctx, DT)[2500:2600].all()

@@ -138,7 +138,7 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
     judged = "y.u" in extra and "y.r" in extra
     ok = (judged_inside(extra["y.u"], extra["y.r"], dt, claim)
           if judged and claim is not None else None)
-    held = held_ticks(context_index(extra, len(t), dt))
+    held = held_ticks(context_index(extra, len(t), dt), dt)
     envelope = None
     for name, det in detectors.items():
         diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
