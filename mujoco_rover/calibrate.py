@@ -567,7 +567,13 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
     # coverage is also the envelope the model and the detector claim.
     bar.set_postfix(stage="designed set")
     recordings = designed_set(rover_key)
-    params, turn_rms = fit_turn_resistance(params, recordings)
+    turned, turn_rms = fit_turn_resistance(params, recordings)
+    # The term is identified only where the best radius scale is inside the grid (a minimum of
+    # the residual in R_0); at an edge the data ask for a shape the term does not have, and the
+    # rover keeps the model without it (the 4WD3: R_0 at 0.5 m, its open-loop yaw fit on held-out
+    # turns on the spot went from 0.18 to 0.62 NRMSE with it).
+    identified = TURN_RADII_M[0] < turned.turn_radius_scale_m < TURN_RADII_M[-1]
+    params = turned if identified else params
     check_integrable(params, CONTROL_DT)
     envelope = design_envelope(recordings)
     bar.update(1)
@@ -600,7 +606,8 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
                                "on the designed set, the turn radius scale on a grid",
                      "fitted": ["yaw_friction_spin_nm", "turn_radius_scale_m"],
                      "campaign": ENVELOPE_CAMPAIGN, "radii_m": list(TURN_RADII_M),
-                     "rms_after_v": round(turn_rms, 5)},
+                     "rms_after_v": round(turn_rms, 5), "identified": identified,
+                     "best_radius_m": turned.turn_radius_scale_m},
         "envelope": envelope,
     }
     # Each file is written beside its name and renamed over it: whole, the new one or the old.

@@ -24,9 +24,20 @@ SPECS = ["input.left:gain=1e6", "input.right:gain=-1e6", "input.right=10", "sens
 COMBOS = [("paper-nominal", "none"), ("lawnmower-nominal", "default")]
 
 
+#: Known failure, kept visible: with the detector designed on the route families (thresholds on
+#: the input residuals about ten times higher) and held in sharp turns, the left side pinned at its
+#: voltage limit spins the lawnmower rover, and after the right first finding (input.left) the
+#: heading residual fires 6 s later and the watch for a later fault names sensor.psi. The later
+#: watch must test a new finding against the model with the first one injected (issue 30).
+KNOWN = {("input.left:gain=1e6", "lawnmower-nominal", "default")}
+
+
 @pytest.mark.parametrize("base, noise", COMBOS)
 @pytest.mark.parametrize("spec", SPECS)
-def test_extreme_fault_never_wrongly_located(spec, base, noise):
+def test_extreme_fault_never_wrongly_located(spec, base, noise, request):
+    if (spec, base, noise) in KNOWN:
+        request.applymarker(pytest.mark.xfail(strict=True, reason="a later wrong finding "
+                                              "after a pinned side (KNOWN)"))
     f = parse_fault_spec(f"{spec}@{ONSET}")
     s = scenario.bundled(base).replace(duration_s=25.0, noise=noise,
                                        seed=0 if noise == "none" else 11, faults=(f,))

@@ -16,8 +16,10 @@ from analytic_model.integrate import rk4_step
 from mujoco_rover.calibrate import TURN_RADII_M, fit_turn_resistance
 
 DT = 0.01
-# The shipped model without its traction limit: the fit's closed-form inverse has none.
-BASE = dataclasses.replace(calibration.default_params(), traction_limit_n=math.inf)
+# The shipped model without its traction limit (the fit's closed-form inverse has none) and
+# without the term, as the open-loop fit leaves it before the term is fitted.
+BASE = dataclasses.replace(calibration.default_params(), traction_limit_n=math.inf,
+                           yaw_friction_spin_nm=0.0)
 
 
 def drive(p, seed: int, seconds: float = 60.0):
