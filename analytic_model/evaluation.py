@@ -463,7 +463,7 @@ def statistics(columns: Mapping[str, np.ndarray], t: np.ndarray,
                start_s: float | None = None) -> dict[str, Statistic]:
     """Per monitored residual, the CUSUM statistic the detector tests against its threshold
     (:class:`Statistic`, kind ``"cusum"``): the detection signal (:func:`detection_signals`),
-    normalised per context (:func:`normalised_signals`), accumulated from the warm-up (or
+    normalised per context (:func:`normalised_signals`, 0 where held), accumulated from the warm-up (or
     ``start_s``, if later) by :func:`cusum` with the residual's drift. :func:`evaluate` decides
     on these very arrays, so a figure that draws them draws the decision."""
     dt = float(t[1] - t[0])
@@ -474,10 +474,12 @@ def statistics(columns: Mapping[str, np.ndarray], t: np.ndarray,
     norm = normalisation or IDENTITY
     sig = detection_signals(columns, dt, monitored, extra)
     ctx = context_index(extra, len(t), dt)
+    held = held_ticks(ctx, dt)
     out = {}
     for n in monitored:
-        z = norm.normalise(n, sig[n], ctx)
-        gp, gm = cusum(z, k0, norm.drift(n, ctx))
+        # as normalised_signals: z and the drift 0 where held (every CUSUM side keeps its value)
+        z = np.where(held, 0.0, norm.normalise(n, sig[n], ctx))
+        gp, gm = cusum(z, k0, np.where(held, 0.0, norm.drift(n, ctx)))
         g = np.maximum(gp, gm)
         th = float(thresholds[n])
         over = np.flatnonzero(g > th)

@@ -57,9 +57,10 @@ import numpy as np
 from .. import evaluation
 from ..detect import detectors as _detectors
 from ..detect import motors
-from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_KEY, INPUT_RESIDUALS, POSE_RESIDUALS,
-                          RESIDUALS, STILL_V, STOP_SPEED, TARGET_SHIFT, TURN_RATE,
-                          VELOCITY_RESIDUALS, VOLTAGE_LIMIT_KEY, WINDOW_S)
+from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_CONTEXTS, HELD_KEY, INPUT_RESIDUALS,
+                          MAX_HELD_S, POSE_RESIDUALS, RESIDUALS, SPIN_SPEED, STILL_V, STOP_SPEED,
+                          TARGET_SHIFT, TIGHT_TURN_RATE, TURN_RATE, VELOCITY_RESIDUALS,
+                          VOLTAGE_LIMIT_KEY, WINDOW_S)
 from ..params import RoverParams
 from ..targets import TargetFilter
 from .fdi import OnboardFDI
@@ -285,6 +286,14 @@ class OnboardDiagnosis:
         h = max(1, int(round(evaluation.POSE_HORIZON_S / dt)))
         w1 = max(1, int(round(1.0 / dt)))
         self._ctx_r, self._ctx_u = _Trailing(w1), _Trailing(w1)
+        self._ctx_ol = _Trailing(w1)      # the open-loop model's yaw rate (yhat_ol.r)
+        # the held contexts (analytic_model.evaluation.held_ticks): the first tick of the
+        # current stretch of sharp ticks, and whether the previous tick was held
+        self._held_ids = tuple(CONTEXTS.index(c) for c in HELD_CONTEXTS)
+        self._n_held = int(round(MAX_HELD_S / dt))
+        self._sharp_start = 0
+        self._sharp_prev = False
+        self._held_prev = False
         self._lags = {c: _Lag(h) for c in ("r.x", "r.y", "r.psi", "y.x", "y.y")}
         self._delta = _Lag(h)
         self._fresh = _FreshMean(max(1, int(round(evaluation.ANCHOR_S / dt))))
@@ -307,6 +316,7 @@ class OnboardDiagnosis:
         # buffers: the log so far
         self._t: list[float] = []
         self._y, self._u = _Rows(6), _Rows(2)
+        self._ol_r = _Rows(1)           # the open-loop model's yaw rate (yhat_ol.r)
         self._w: _Rows | None = None
         self._i: _Rows | None = None
         # the residual columns (r_u row k is known at tick k + 1: NaN until then) and GENISA's
@@ -364,6 +374,7 @@ class OnboardDiagnosis:
         self._t.append(tk)
         self._y.append(yk)
         self._u.append(uk)
+        self._ol_r.append((self.fdi.yhat_ol_last[2],))
         if has[0]:
             if self._w is None:
                 self._w, self._i = _Rows(4), _Rows(4)
@@ -403,9 +414,17 @@ class OnboardDiagnosis:
         # the manoeuvre context of tick k (analytic_model.evaluation.context_index)
         r_m = self._ctx_r.push(_nan0(yk[2]))
         u_m = self._ctx_u.push(_nan0(yk[0]))
+        ol_m = self._ctx_ol.push(_nan0(self.fdi.yhat_ol_last[2]))   # as np.nan_to_num
         ctx = CONTEXTS.index("turning") if abs(r_m) > TURN_RATE else CONTEXTS.index("straight")
+        if abs(r_m) >= TIGHT_TURN_RATE and abs(ol_m) >= TIGHT_TURN_RATE:
+            ctx = CONTEXTS.index("tight turn" if abs(u_m) >= SPIN_SPEED else "spin")
         if abs(_nan0(uk[0])) <= STILL_V and abs(_nan0(uk[1])) <= STILL_V:
             ctx = CONTEXTS.index("stopping" if abs(u_m) > STOP_SPEED else "still")
+        sharp = ctx in self._held_ids
+        if sharp and not self._sharp_prev:
+            self._sharp_start = k
+        self._sharp_prev = sharp
+        held = sharp and k - self._sharp_start < self._n_held
         rv = dict(zip(_CHANNELS, r_y))
         sig: dict[str, float] = {}
         for c in ("u", "v", "r"):
@@ -424,20 +443,21 @@ class OnboardDiagnosis:
         co, si = math.cos(delta), math.sin(delta)
         sig["r_y.x"] = dyx - (co * dx - si * dy)
         sig["r_y.y"] = dyy - (si * dx + co * dy)
-        rows = [(k, n, sig[n], ctx) for n in chan if n.startswith("r_y.")]
+        rows = [(k, n, sig[n], ctx, held) for n in chan if n.startswith("r_y.")]
         if step_row is not None:     # GENISA's step k - 1, known now, in tick k - 1's context
             for n, v in zip(INPUT_RESIDUALS, step_row[:2]):
                 if n in chan:
-                    rows.append((k - 1, n, _nan0(v), self._ctx_prev))
-        self._ctx_prev = ctx
+                    rows.append((k - 1, n, _nan0(v), self._ctx_prev, self._held_prev))
+        self._ctx_prev, self._held_prev = ctx, held
         fired = []
-        for j, n, x, c in rows:
+        for j, n, x, c, h in rows:
             ch = chan[n]
             m = ch.trailing.push(x)
             if j < self.k0:
                 continue
-            z = (m - ch.mean[c]) / ch.spread[c]
-            d = ch.drift[c]
+            # a held tick: z and the drift 0, every CUSUM side keeps its value
+            z = 0.0 if h else (m - ch.mean[c]) / ch.spread[c]
+            d = 0.0 if h else ch.drift[c]
             ch.zd.append((z, d))
             g = ch.cusum.push(z, d)
             if ch.fired_k is None and g > ch.threshold:
@@ -488,7 +508,7 @@ class OnboardDiagnosis:
         cols = {f"r_y.{c}": RY[:, i] for i, c in enumerate(_CHANNELS)}
         cols.update({n: RU[:, i] for i, n in enumerate(INPUT_RESIDUALS)})
         extra = {"genisa.yaw_stuck": F[:, 0], "genisa.converged": F[:, 1],
-                 "u.left": U[:, 0], "u.right": U[:, 1]}
+                 "u.left": U[:, 0], "u.right": U[:, 1], "yhat_ol.r": self._ol_r.view()[:, 0]}
         extra.update({f"y.{c}": Y[:, i] for i, c in enumerate(_CHANNELS) if c != "v"})
         if self._w is not None:
             W, current = self._w.view(), self._i.view()

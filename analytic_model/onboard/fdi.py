@@ -206,6 +206,12 @@ class OnboardFDI:
         excluded velocity channel); None before the first step."""
         return None if self._parallel is None else list(self._parallel.x_hat[:3])
 
+    @property
+    def yhat_ol_last(self) -> list[float]:
+        """The open-loop parallel model's prediction of the last tick (row ``k`` of
+        :meth:`columns`' ``yhat_ol.*``)."""
+        return self._yhat_ol[-1]
+
     def latest(self) -> tuple[list[float], tuple[float, float, bool, bool] | None]:
         """What the last :meth:`step` (tick ``k``) made known: the output residuals
         ``r_y_k = y_k - y_hat_k`` (NaN in a channel that reported nothing), and the step just
