@@ -127,10 +127,26 @@ def learn_normalisation(runs: Sequence[NominalRun]) -> Normalisation:
     return Normalisation(mean, spread)
 
 
+def judged_ticks(run: NominalRun, envelope=None) -> np.ndarray:
+    """Per tick of ``run``, whether it is judged time the design counts: not held
+    (:func:`analytic_model.evaluation.held_ticks`: there the statistic only keeps its value, an
+    alarm cannot be raised, and a block of such ticks would put a 0 among the maxima and widen
+    the fitted tail), and, with an ``envelope``, inside it by the measured features
+    (:func:`analytic_model.envelope.judged_inside`: the false-alarm claim is made inside)."""
+    dt = float(run.t[1] - run.t[0])
+    ok = ~evaluation.held_ticks(evaluation.context_index(run.extra, len(run.t), dt), dt)
+    if envelope is not None and "y.u" in run.extra and "y.r" in run.extra:
+        from .envelope import judged_inside
+        ok &= judged_inside(run.extra["y.u"], run.extra["y.r"], dt, envelope)
+    return ok
+
+
 def block_maxima(runs: Sequence[NominalRun], normalisation: Normalisation,
-                 block_s: float = BLOCK_S) -> dict[str, np.ndarray]:
-    """Per residual, the maxima of its CUSUM statistic over blocks of ``block_s`` after the
-    warm-up, over every run (a last partial block shorter than half a block is dropped)."""
+                 block_s: float = BLOCK_S, envelope=None) -> dict[str, np.ndarray]:
+    """Per residual, the maxima of its CUSUM statistic over blocks of ``block_s`` of judged
+    time (:func:`judged_ticks`) after the warm-up, over every run (a last partial block shorter
+    than half a block is dropped). The statistic runs on every tick, as in a run; only the
+    ticks it is read at are the judged ones."""
     out = {n: [] for n in RESIDUALS}
     for r in runs:
         dt = float(r.t[1] - r.t[0])
@@ -138,8 +154,9 @@ def block_maxima(runs: Sequence[NominalRun], normalisation: Normalisation,
         nb = int(round(block_s / dt))
         z, d = evaluation.normalised_signals(r.columns, r.t, normalisation, r.extra,
                                              with_drift=True)
+        judged = judged_ticks(r, envelope)[k0:]
         for n in RESIDUALS:
-            g = np.maximum(*evaluation.cusum(z[n], k0, d[n]))[k0:]
+            g = np.maximum(*evaluation.cusum(z[n], k0, d[n]))[k0:][judged]
             for b in range(0, len(g), nb):
                 blk = g[b:b + nb]
                 if len(blk) >= nb // 2:
@@ -200,10 +217,11 @@ def fit_tail(maxima: np.ndarray, rate_per_hour: float, block_s: float = BLOCK_S,
 
 def design_thresholds(runs: Sequence[NominalRun], normalisation: Normalisation,
                       budget_per_hour: float = BUDGET_PER_HOUR,
-                      residuals: Sequence[str] = RESIDUALS) -> dict[str, TailFit]:
+                      residuals: Sequence[str] = RESIDUALS, envelope=None) -> dict[str, TailFit]:
     """CUSUM thresholds for ``budget_per_hour`` false alarms over the whole detector, split
-    equally over ``residuals`` (module docstring)."""
-    maxima = block_maxima(runs, normalisation)
+    equally over ``residuals`` (module docstring), per hour of judged time (:func:`judged_ticks`,
+    inside ``envelope`` where one is given)."""
+    maxima = block_maxima(runs, normalisation, envelope=envelope)
     share = budget_per_hour / len(residuals)
     return {n: fit_tail(maxima[n], share) for n in residuals}
 

@@ -124,6 +124,14 @@ HELD_CONTEXTS: tuple[str, ...] = ("tight turn", "spin")
 #: for longer is no manoeuvre of the guidance (a yaw-rate sensor fault, or a fault that spins the
 #: rover): from then on the detection judges it instead of holding blind.
 MAX_HELD_S = math.pi / TIGHT_TURN_RATE
+#: The hold lasts this long after the sharp context ends, s: the detection signals of the
+#: velocity and input residuals are 1 s trailing means (:data:`WINDOW_S`), so for that second
+#: they still read the turn's mismatch (measured on the design spins: ``r_u.right`` at -1 V for
+#: 2 s after a 2.3 rad/s spin, which alone set its threshold at 217 spread-ticks where the
+#: bundled patterns' largest block maximum was 13). A judged tick's trailing mean then reads
+#: no held tick. (The pose residuals' 5 s horizon is longer; their thresholds sit at
+#: :data:`analytic_model.design.MIN_THRESHOLD` with the turns in the design.)
+HELD_TAIL_S = max(WINDOW_S[n] for n in INPUT_RESIDUALS + VELOCITY_RESIDUALS)
 #: What the normalisation reads of ``extra`` (commanded voltages, measured speed and yaw rate).
 CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
 
@@ -260,8 +268,9 @@ def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: floa
     voltages cut but the rover still rolling (the second after the last waypoint, whose
     deceleration transient moves the input residuals more than anything else fault-free:
     measured, it raised the one false alarm of a first held-out campaign); ``turning``: the 1 s
-    trailing mean of the measured yaw rate beyond :data:`TURN_RATE`, and of those ``tight
-    turn`` from :data:`TIGHT_TURN_RATE` on with the 1 s mean speed at least :data:`SPIN_SPEED`,
+    trailing mean of the measured yaw rate beyond :data:`TURN_RATE`, and ``tight turn`` where
+    that mean or the tick's own yaw rate is at :data:`TIGHT_TURN_RATE` or more, with the 1 s
+    mean speed at least :data:`SPIN_SPEED`,
     ``spin`` below it (turning on the spot), where the open-loop parallel model's yaw rate
     (``yhat_ol.r``, from the commanded voltages alone, when ``extra`` has it) turns that sharply
     too, so a yaw-rate sensor's fault cannot put the detection on hold; ``straight`` otherwise,
@@ -273,9 +282,16 @@ def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: floa
     w = max(1, int(round(1.0 / dt)))
     r = trailing_mean(extra["y.r"], w)
     idx[np.abs(r) > TURN_RATE] = CONTEXTS.index("turning")
-    sharp = np.abs(r) >= TIGHT_TURN_RATE
+    # Sharp from the tick the yaw rate itself is (not only its 1 s mean, which lags a command
+    # step by up to a second: the input residuals' spike at a sharp turn's onset, 9 V in the
+    # first step of a spin's command reversal, fell in "straight" and "turning" before the
+    # mean caught up; measured on the design spins, it set the input residuals' thresholds).
+    sharp = ((np.abs(r) >= TIGHT_TURN_RATE)
+             | (np.abs(np.nan_to_num(extra["y.r"])) >= TIGHT_TURN_RATE))
     if "yhat_ol.r" in extra:    # the commands turn the rover too: the open-loop model says so
-        sharp &= np.abs(trailing_mean(np.nan_to_num(extra["yhat_ol.r"]), w)) >= TIGHT_TURN_RATE
+        ol = np.nan_to_num(extra["yhat_ol.r"])
+        sharp &= ((np.abs(trailing_mean(ol, w)) >= TIGHT_TURN_RATE)
+                  | (np.abs(ol) >= TIGHT_TURN_RATE))
     moving = np.abs(trailing_mean(extra["y.u"], w)) >= SPIN_SPEED
     idx[sharp & moving] = CONTEXTS.index("tight turn")
     idx[sharp & ~moving] = CONTEXTS.index("spin")
@@ -352,13 +368,41 @@ def normalised_signals(columns: Mapping[str, np.ndarray], t: np.ndarray,
 def held_ticks(ctx: np.ndarray, dt: float) -> np.ndarray:
     """Per tick, whether the detection holds there (bool): its context is one of
     :data:`HELD_CONTEXTS` and the stretch of such ticks it belongs to began at most
-    :data:`MAX_HELD_S` before (causal: a tick's answer reads no later tick). There ``z`` and
-    the drift are 0, so every CUSUM side holds its value."""
+    :data:`MAX_HELD_S` before, or such a held tick was at most :data:`HELD_TAIL_S` before
+    (causal: a tick's answer reads no later tick). There ``z`` and the drift are 0, so every
+    CUSUM side holds its value."""
     sharp = np.isin(ctx, [CONTEXTS.index(c) for c in HELD_CONTEXTS])
     k = np.arange(len(sharp))
     start = np.where(sharp & ~np.concatenate([[False], sharp[:-1]]), k, 0)
     np.maximum.accumulate(start, out=start)          # the first tick of each tick's stretch
-    return sharp & (k - start < int(round(MAX_HELD_S / dt)))
+    held = sharp & (k - start < int(round(MAX_HELD_S / dt)))
+    # and HELD_TAIL_S after: the last held tick within that many ticks before (inclusive)
+    last = np.where(held, k, -1)
+    np.maximum.accumulate(last, out=last)
+    return (last >= 0) & (k - last <= int(round(HELD_TAIL_S / dt)))
+
+
+def judged_end(held: np.ndarray, k: int, n: int) -> int:
+    """The tick ``n`` judged (not held, :func:`held_ticks`) ticks after tick ``k``: ``k + n``
+    where nothing is held; past the log's end (a verdict that waits for ticks to come) where
+    the log ends first. Causal: it reads ``held`` up to the tick it returns."""
+    after = np.flatnonzero(~held[k + 1:])
+    if len(after) >= n:
+        return k + 1 + int(after[n - 1])
+    return len(held) - 1 + (n - len(after))
+
+
+def observe_judged(held: np.ndarray, sig, rel, s, k: int, dt: float, level, joined=None):
+    """:func:`analytic_model.signatures.observe` on the judged ticks only: the held ticks
+    (where every ``z`` is 0) are taken out of ``s`` before the shapes are read, so a step whose
+    window straddles a sharp turn is not cut into a late "excursion" that reads as a ramp, nor
+    a ramp into a step. The same call where nothing up to ``k`` is held."""
+    kk = min(k, len(held) - 1)
+    if not held[:kk + 1].any():
+        return signatures.observe(sig, rel, s, k, dt, level, joined)
+    keep = np.flatnonzero(~held[:kk + 1])
+    s_j = {n: np.asarray(v)[keep] for n, v in s.items()}
+    return signatures.observe(sig, rel, s_j, len(keep) - 1, dt, level, joined)
 
 
 def cusum(z: np.ndarray, k0: int, drift=CUSUM_DRIFT) -> tuple[np.ndarray, np.ndarray]:
@@ -976,7 +1020,13 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 iso_k[n] = max(k, fired_k[n])
     ev.first_alarm_s = float(t[k_alarm])
     see(k_alarm)
-    k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
+    # The signature's window counts judged time only: a held stretch (held_ticks) neither
+    # shortens it nor shows in it (the statistics hold there and z is 0), so an alarm just
+    # before a sharp turn is isolated on the seconds after it, and one just after it reads its
+    # shapes on the judged seconds before and after (observe_judged).
+    held = held_ticks(context_index(extra, len(t), dt), dt)
+    n_iso = int(round(ISOLATION_WINDOW_S / dt))
+    k_iso = judged_end(held, k_alarm, n_iso)
     see(k_iso)
     sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
     ev.signature = sig
@@ -984,14 +1034,15 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     kind = "unknown"
     if isolate is None:
         table = signatures.TABLE.restrict(monitored)
-        m = signatures.match(table, signatures.observe(sig, rel, s_iso, k_iso, dt, zt, iso_k))
-        # Not isolated at the window's end: wait, up to ISOLATION_WAIT_S more, for the residuals
-        # still on their way (a gyro bias in a turn: r_y.r's CUSUM takes 3.0-3.7 s, measured),
-        # and isolate at the first later window whose signature one row explains.
+        m = signatures.match(table, observe_judged(held, sig, rel, s_iso, k_iso, dt, zt, iso_k))
+        # Not isolated at the window's end: wait, up to ISOLATION_WAIT_S more (judged time), for
+        # the residuals still on their way (a gyro bias in a turn: r_y.r's CUSUM takes 3.0-3.7 s,
+        # measured), and isolate at the first later window whose signature one row explains.
         step = int(round(0.5 / dt))
-        for k_try in range(k_iso + step, k_iso + int(round(ISOLATION_WAIT_S / dt)) + 1, step):
+        for extra_n in range(step, int(round(ISOLATION_WAIT_S / dt)) + 1, step):
             if m.location is not None:
                 break
+            k_try = judged_end(held, k_alarm, n_iso + extra_n)
             see(k_try)
             if k_try >= len(t):
                 # the log ends within the wait: the verdict waits for it (decided at the log's
@@ -999,8 +1050,8 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 break
             sig_t = [n for n in monitored if n in iso_k and iso_k[n] <= k_try]
             rel_t = {n: float(np.abs(s_iso[n][k_try]) / ISOLATION_Z) for n in sig_t}
-            m_t = signatures.match(table, signatures.observe(sig_t, rel_t, s_iso, k_try, dt, zt,
-                                                                    iso_k))
+            m_t = signatures.match(table, observe_judged(held, sig_t, rel_t, s_iso, k_try, dt, zt,
+                                                         iso_k))
             if m_t.location is not None:
                 m, k_iso, sig, rel = m_t, k_try, sig_t, rel_t
                 ev.signature = sig
@@ -1020,8 +1071,8 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             table = signatures.TABLE.restrict(monitored)
             # (those fired by the window's end: a later firing is not known yet)
             fired_all = sorted((n for n in fired_k if fired_k[n] <= k_iso), key=RESIDUALS.index)
-            candidates = list(signatures.explaining(table, signatures.observe(
-                fired_all, {n: 0.0 for n in fired_all}, s_iso, k_iso, dt, zt)))
+            candidates = list(signatures.explaining(table, observe_judged(
+                held, fired_all, {n: 0.0 for n in fired_all}, s_iso, k_iso, dt, zt)))
         ev.candidates = candidates
         if wheel_evidence:
             k_on = max(reset_k.get(first, k_alarm), k0)

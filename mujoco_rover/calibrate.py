@@ -345,9 +345,11 @@ def redesign_detector(path: Path, rover: str, workers: int = 2, workdir: Path | 
     budget = doc["detector"]["budget_per_hour"] if budget is None else budget
     with (progress or progress_none)(total=1, desc="detector", unit="design") as bar:
         with tempfile.TemporaryDirectory(prefix="mujoco-rover-design-") as tmp:
+            from analytic_model import calibration
             detector = design_detector(
                 params, workers, Path(workdir or tmp), budget,
                 lambda what: bar.set_postfix(stage=f"detector {what}"),
+                envelope=calibration.envelope(doc),
                 **({} if rover == "jackal" else {"rover": rover}))
         bar.update(1)
     doc["detector"] = detector
@@ -399,7 +401,7 @@ def nominal_runs(spec: str, folder: Path, params: RoverParams, workers: int,
 
 def design_detector(params: RoverParams, workers: int, workdir: Path,
                     budget_per_hour: float | None = None, progress=None,
-                    rover: str = "jackal") -> dict:
+                    rover: str = "jackal", envelope=None) -> dict:
     """The detector design per noise preset (:mod:`analytic_model.design`) from the nominal
     campaigns of :data:`DETECTOR_CAMPAIGNS`, and its false-alarm rate on the check campaigns.
 
@@ -408,7 +410,8 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
     from analytic_model import design, evaluation
     budget = design.BUDGET_PER_HOUR if budget_per_hour is None else float(budget_per_hour)
     on = {} if rover == "jackal" else {"rover": rover}    # the Jackal's call as before
-    presets = {preset: design_preset(preset, params, workers, workdir, budget, progress, **on)
+    presets = {preset: design_preset(preset, params, workers, workdir, budget, progress,
+                                     envelope=envelope, **on)
                for preset in DETECTOR_CAMPAIGNS}
     return {
         "method": ("two-sided CUSUM (Page) of each residual's trailing mean (pose residuals over "
@@ -417,6 +420,9 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
                    f"fitted above the {design.TAIL_QUANTILE:g} quantile of {design.BLOCK_S:g} s "
                    "block maxima of the statistic over the fit campaign"),
         "budget_per_hour": budget,
+        "judged_time": ("the block maxima are read on the ticks not held (tight turns, spins "
+                        "and the second after) and, with the calibration's envelope, inside it"
+                        + ("" if envelope is not None else " (no envelope: every unheld tick)")),
         "budget_split": f"equal over the {len(evaluation.RESIDUALS)} residuals "
                         "(union bound: the detector alarms when any residual fires)",
         "cusum_drift": evaluation.CUSUM_DRIFT,
@@ -434,7 +440,8 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
 
 
 def design_preset(preset: str, params: RoverParams, workers: int, workdir: Path,
-                  budget_per_hour: float, progress=None, rover: str = "jackal") -> dict:
+                  budget_per_hour: float, progress=None, rover: str = "jackal",
+                  envelope=None) -> dict:
     """One noise preset's detector design (the ``detector.presets.<preset>`` section of the
     calibration document): normalisation and thresholds from its fit campaign, its false alarms
     on the fit and the check campaigns of :data:`DETECTOR_CAMPAIGNS`. Presets are independent:
@@ -445,7 +452,8 @@ def design_preset(preset: str, params: RoverParams, workers: int, workdir: Path,
         progress(f"{preset}: {fit_spec}")
     fit_runs = nominal_runs(fit_spec, workdir / fit_spec, params, workers, rover)
     norm = design.learn_normalisation(fit_runs)
-    tails = design.design_thresholds(fit_runs, norm, budget_per_hour)
+    # per hour of judged time inside the envelope: the claim (design.judged_ticks)
+    tails = design.design_thresholds(fit_runs, norm, budget_per_hour, envelope=envelope)
     thresholds = {n: f.threshold for n, f in tails.items()}
     if progress is not None:
         progress(f"{preset}: {check_spec}")
@@ -581,8 +589,10 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
     report = fit_report(params, mans)
     bar.update(1)
     bar.set_postfix(stage="detector")
+    from analytic_model import calibration
     detector = design_detector(params, workers, workdir, budget,
                                progress=lambda what: bar.set_postfix(stage=f"detector {what}"),
+                               envelope=calibration.envelope({"envelope": envelope}),
                                **({} if rover_key == "jackal" else {"rover": rover_key}))
     bar.update(1)
     bar.set_postfix(stage="write")

@@ -58,7 +58,7 @@ from .. import evaluation
 from ..detect import detectors as _detectors
 from ..detect import motors
 from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_CONTEXTS, HELD_KEY, INPUT_RESIDUALS,
-                          MAX_HELD_S, POSE_RESIDUALS, RESIDUALS, SPIN_SPEED, STILL_V, STOP_SPEED,
+                          HELD_TAIL_S, MAX_HELD_S, POSE_RESIDUALS, RESIDUALS, SPIN_SPEED, STILL_V, STOP_SPEED,
                           TARGET_SHIFT, TIGHT_TURN_RATE, TURN_RATE, VELOCITY_RESIDUALS,
                           VOLTAGE_LIMIT_KEY, WINDOW_S)
 from ..params import RoverParams
@@ -293,6 +293,8 @@ class OnboardDiagnosis:
         self._n_held = int(round(MAX_HELD_S / dt))
         self._sharp_start = 0
         self._sharp_prev = False
+        self._n_tail = int(round(HELD_TAIL_S / dt))
+        self._last_held = -1            # the last tick held by its own context (capped)
         self._held_prev = False
         self._lags = {c: _Lag(h) for c in ("r.x", "r.y", "r.psi", "y.x", "y.y")}
         self._delta = _Lag(h)
@@ -414,9 +416,11 @@ class OnboardDiagnosis:
         # the manoeuvre context of tick k (analytic_model.evaluation.context_index)
         r_m = self._ctx_r.push(_nan0(yk[2]))
         u_m = self._ctx_u.push(_nan0(yk[0]))
-        ol_m = self._ctx_ol.push(_nan0(self.fdi.yhat_ol_last[2]))   # as np.nan_to_num
+        ol_k = _nan0(self.fdi.yhat_ol_last[2])      # as np.nan_to_num
+        ol_m = self._ctx_ol.push(ol_k)
         ctx = CONTEXTS.index("turning") if abs(r_m) > TURN_RATE else CONTEXTS.index("straight")
-        if abs(r_m) >= TIGHT_TURN_RATE and abs(ol_m) >= TIGHT_TURN_RATE:
+        if max(abs(r_m), abs(_nan0(yk[2]))) >= TIGHT_TURN_RATE and \
+                max(abs(ol_m), abs(ol_k)) >= TIGHT_TURN_RATE:
             ctx = CONTEXTS.index("tight turn" if abs(u_m) >= SPIN_SPEED else "spin")
         if abs(_nan0(uk[0])) <= STILL_V and abs(_nan0(uk[1])) <= STILL_V:
             ctx = CONTEXTS.index("stopping" if abs(u_m) > STOP_SPEED else "still")
@@ -424,7 +428,9 @@ class OnboardDiagnosis:
         if sharp and not self._sharp_prev:
             self._sharp_start = k
         self._sharp_prev = sharp
-        held = sharp and k - self._sharp_start < self._n_held
+        if sharp and k - self._sharp_start < self._n_held:
+            self._last_held = k
+        held = self._last_held >= 0 and k - self._last_held <= self._n_tail
         rv = dict(zip(_CHANNELS, r_y))
         sig: dict[str, float] = {}
         for c in ("u", "v", "r"):
