@@ -191,8 +191,8 @@ def judged_inside(y_u: np.ndarray, y_r: np.ndarray, dt: float, env: "Envelope") 
 
 
 def diagnosis_block(diagnosis: dict, y_u: np.ndarray, y_r: np.ndarray, dt: float,
-                    env: "Envelope | None", source: str, ok: np.ndarray | None = None,
-                    held: np.ndarray | None = None) -> dict:
+                    env: "Envelope | None", source: str, held: np.ndarray | None = None,
+                    ok: np.ndarray | None = None) -> dict:
     """``diagnosis.json``'s envelope statement, added to ``diagnosis`` in place (and returned).
 
     ``diagnosis["envelope"]``: the ``bounds`` claimed (``source``: where they come from), the

@@ -143,7 +143,7 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
     held = evaluation.held_ticks(evaluation.context_index(detector_extra(result), len(result.t), dt),
                                   dt)
     return diagnosis_block(doc, result.y[:, 0], result.y[:, 2], dt, calibration.envelope(),
-                           "calibration", held)
+                           "calibration", held=held)
 
 
 def cut_result(result: RunResult, t_cut: float) -> RunResult:

@@ -57,7 +57,8 @@ def test_context_reads_the_commanded_voltages_and_the_measured_speed_and_yaw_rat
     n = 1200
     extra = {"u.left": np.full(n, 3.0), "u.right": np.full(n, 3.0), "y.r": np.zeros(n),
              "y.u": np.full(n, 1.0)}
-    extra["y.r"][300:600] = 0.5
+    # a gentle turn (the sharp ones, 0.4 rad/s on, are tight turns and spins: the next test)
+    extra["y.r"][300:600] = 0.3
     extra["u.left"][800:] = extra["u.right"][800:] = 0.0
     extra["y.u"][850:] = 0.0                        # voltages cut at 8 s, at rest from 8.5 s
     ctx = [CONTEXTS[i] for i in evaluation.context_index(extra, n, DT)]
@@ -68,11 +69,35 @@ def test_context_reads_the_commanded_voltages_and_the_measured_speed_and_yaw_rat
     assert set(evaluation.context_index({}, n, DT)) == {CONTEXTS.index("straight")}
 
 
-def _run(rng, sd_straight, sd_turn, n=6000):
+def test_sharp_turns_are_held_from_their_first_tick_for_at_most_half_a_turn_and_a_second():
+    n = 3000
+    extra = {"u.left": np.full(n, 3.0), "u.right": np.full(n, 3.0), "y.r": np.zeros(n),
+             "y.u": np.full(n, 1.0), "yhat_ol.r": np.zeros(n)}
+    extra["y.r"][300:600] = extra["yhat_ol.r"][300:600] = 0.6      # a 3 s sharp turn
+    extra["y.r"][1000:2500] = extra["yhat_ol.r"][1000:2500] = -0.6  # a 15 s one, on the spot
+    extra["y.u"][1000:2500] = 0.0
+    ctx = [CONTEXTS[i] for i in evaluation.context_index(extra, n, DT)]
+    # from the first sharp tick (not when the 1 s mean catches up, at 367)
+    assert ctx[299] == "straight" and ctx[300] == "tight turn" and ctx[599] == "tight turn"
+    assert ctx[1100] == "spin"                       # the 1 s mean speed below 0.2 m/s
+    held = evaluation.held_ticks(evaluation.context_index(extra, n, DT), DT)
+    tail = int(round(evaluation.HELD_TAIL_S / DT))
+    # the 1 s mean yaw rate stays at 0.4 rad/s or more to tick 632 (two thirds of its window
+    # still in the turn); the hold lasts HELD_TAIL_S more
+    assert not held[299] and held[300:633 + tail].all() and not held[633 + tail]
+    # at most MAX_HELD_S of a sharp stretch (7.9 s: half a turn at 0.4 rad/s), then its tail
+    cap = int(round(evaluation.MAX_HELD_S / DT))
+    assert held[1000:1000 + cap + tail].all() and not held[1000 + cap + tail:2500].any()
+    # a gyro that says sharp while the commands do not (a yaw-rate sensor fault) is not held
+    extra["yhat_ol.r"][:] = 0.0
+    assert not evaluation.held_ticks(evaluation.context_index(extra, n, DT), DT).any()
+
+
+def _run(rng, sd_straight, sd_turn, n=6000, rate=0.3):
     t = np.arange(n) * DT
     turning = (t % 20.0) > 12.0
     extra = {"u.left": np.full(n, 3.0), "u.right": np.full(n, 3.0), "y.u": np.full(n, 1.0),
-             "y.r": np.where(turning, 0.6, 0.0)}
+             "y.r": np.where(turning, rate, 0.0)}    # gentle turns by default (sharp: held)
     cols = {}
     for name in RESIDUALS:
         # independent levels held 4 s: the 1 s trailing mean keeps their spread but for the
@@ -150,12 +175,16 @@ def test_tail_fit_never_undercuts_the_data_nor_the_floor():
 
 def test_design_meets_its_budget_on_its_own_runs_and_detects_a_shift():
     rng = np.random.default_rng(2)
-    runs = [_run(rng, 0.01, 0.05) for _ in range(10)]
+    # Sharp turns (0.6 rad/s, held): with gentle ones the first half second of each turn, before
+    # the 1 s mean yaw rate passes TURN_RATE, carries the turn's spread in the straight context
+    # (a fifth of it), and the design rightly sets the threshold for that artefact of the
+    # fixture (3300 spread-ticks, measured), which a 0.2 shift takes more than 2 s to reach.
+    runs = [_run(rng, 0.01, 0.05, rate=0.6) for _ in range(10)]
     norm = design.learn_normalisation(runs)
     tails = design.design_thresholds(runs, norm, budget_per_hour=0.1)
     th = {n: f.threshold for n, f in tails.items()}
     assert design.false_alarms(runs, norm, th)["alarmed_runs"] == 0
-    faulty = _run(rng, 0.01, 0.05)
+    faulty = _run(rng, 0.01, 0.05, rate=0.6)
     cols = dict(faulty.columns)
     cols["r_y.u"] = cols["r_y.u"] + np.where(faulty.t >= 30.0, 0.2, 0.0)
     ev = evaluation.evaluate(cols, faulty.t, th, normalisation=norm, extra=faulty.extra)

@@ -204,6 +204,8 @@ def test_a_held_stretch_ends_after_half_a_turn_at_the_slowest_sharp_rate():
     ctx[100:2100] = spin                                     # 20 s "spinning"
     held = evaluation.held_ticks(ctx, DT)
     n = int(round(evaluation.MAX_HELD_S / DT))               # pi / 0.4 = 7.85 s
-    assert held[100:100 + n].all() and not held[100 + n:].any() and not held[:100].any()
+    tail = int(round(evaluation.HELD_TAIL_S / DT))           # and the trailing means' second
+    assert held[100:100 + n + tail].all() and not held[100 + n + tail:].any()
+    assert not held[:100].any()
     ctx[2500:2600] = spin                                    # a new turn is held again
     assert evaluation.held_ticks(ctx, DT)[2500:2600].all()

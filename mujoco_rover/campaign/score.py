@@ -144,7 +144,7 @@ def score_columns(columns: Mapping[str, np.ndarray], t: np.ndarray, *,
         diagnoses[name] = _jsonable(det(columns, t, thresholds, extra=extra))
         if judged:
             envelope = diagnosis_block(diagnoses[name], extra["y.u"], extra["y.r"], dt, claim,
-                                       "calibration", ok, held).pop("envelope")
+                                       "calibration", held=held, ok=ok).pop("envelope")
         roc[name] = {"scales": list(ROC_SCALES),
                      "first_alarm_s": _jsonable(first_alarm_curve(det, columns, t, thresholds,
                                                                   ROC_SCALES, extra=extra,
