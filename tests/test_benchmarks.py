@@ -174,3 +174,12 @@ def test_every_cited_benchmark_exists():
     # every script lives in tools/ or studies/, none at the top
     assert not list((ROOT / "benchmarks").glob("*.py"))
     assert STUDIES.is_dir() and list(STUDIES.glob("*.py"))
+
+
+def test_detector_campaigns_reads_the_route_family_off_a_generated_route():
+    """The per-family lines of turns-held-out(-faults) group runs by the generated route's
+    family, validation or design seeds alike; a bundled or random route has none."""
+    fam = _load("detector_campaigns").family
+    assert fam("routes/validation-zigzag-tight-3101.toml") == "zigzag-tight"
+    assert fam("routes/design-spin-2002.toml") == "spin"
+    assert fam("routes/random-31.toml") is None and fam("paper-nominal") is None

@@ -79,6 +79,25 @@ def classify(row: dict, d: dict) -> str:
     return "correct" if ok_onset and ok_size else "located, off tolerance"
 
 
+def family(scenario: str) -> str | None:
+    """The route family of a generated route (``routes/validation-zigzag-tight-3101.toml`` ->
+    ``zigzag-tight``), None for any other scenario."""
+    name = Path(str(scenario)).stem
+    for prefix in ("validation-", "design-"):
+        if name.startswith(prefix):
+            return name[len(prefix):].rsplit("-", 1)[0]
+    return None
+
+
+def _families(rows: list[dict]) -> dict[str, list[dict]]:
+    by = defaultdict(list)
+    for r in rows:
+        f = family(r["scenario"])
+        if f is not None:
+            by[f].append(r)
+    return dict(sorted(by.items()))
+
+
 def summarise(folder: Path, method: str) -> list[str]:
     from mujoco_rover.campaign.ledger import Ledger
     out = [f"## {folder}"]
@@ -113,10 +132,25 @@ def summarise(folder: Path, method: str) -> list[str]:
                     roc[c] += a is not None
             out.append("    alarmed runs at threshold scale " + ", ".join(
                 f"x{c:g}: {roc[c]}" for c in (0.5, 0.8, 1.0, 1.2, 1.5, 2.0) if c in roc))
+            # where the claim is made: the alarm inside the envelope (diagnosis.json's
+            # inside_envelope), and how long the detection held in sharp turns
+            where = Counter(r["score"]["diagnoses"][method]["alarm"].get("inside_envelope")
+                            for r in alarmed)
+            held = [(r["score"].get("envelope") or {}).get("detection_held_s") for r in nominal]
+            held = [h for h in held if h is not None]
+            out.append(f"    alarms inside the envelope {where[True]}, outside {where[False]}"
+                       + (f", not judged {where[None]}" if where[None] else "")
+                       + (f"; detection held {sum(held) / 3600.0 / hours:.1%} of the time"
+                          if held else ""))
+            for fam, fr in _families(nominal).items():
+                fa = [r for r in fr if r["score"]["diagnoses"][method]["alarm"]["raised"]]
+                fin = sum(r["score"]["diagnoses"][method]["alarm"].get("inside_envelope") is True
+                          for r in fa)
+                out.append(f"    family {fam}: {len(fa)}/{len(fr)} runs alarmed, {fin} inside")
             for r in alarmed:
-                a = r["score"]["diagnoses"][method]["alarm"]["first_s"]
+                a = r["score"]["diagnoses"][method]["alarm"]
                 out.append(f"    false alarm: run {r['run']} {r['scenario']} seed {r['seed']} "
-                           f"at {a:.2f} s")
+                           f"at {a['first_s']:.2f} s, inside envelope {a.get('inside_envelope')}")
         if faulty:
             roc = Counter()
             for r in faulty:
@@ -141,6 +175,13 @@ def summarise(folder: Path, method: str) -> list[str]:
                 + ", ".join(f"{x['alarm_s']} s {x['signature']}" for x in
                             r["score"]["diagnoses"][method]["isolation"]["later"])
                 for r in later))
+            for fam, fr in _families(faulty).items():
+                cc = Counter(classify(r, r["score"]["diagnoses"][method]) for r in fr)
+                located = cc["correct"] + cc["located, off tolerance"]
+                out.append(f"    family {fam}: {len(fr)} runs, located {located} "
+                           f"({100 * located / len(fr):.1f} %), " + ", ".join(
+                               f"{k} {cc[k]}" for k in ("correct", "wrong", "not isolated",
+                                                         "missed", "early") if cc[k]))
             per = defaultdict(Counter)
             for r in faulty:
                 per[r["location"]][classify(r, r["score"]["diagnoses"][method])] += 1
