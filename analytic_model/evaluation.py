@@ -100,6 +100,9 @@ TARGET_SHIFT: dict[str, float] = {"r_u.left": 0.35, "r_u.right": 0.35, "r_y.u": 
 ISOLATION_Z = 2.0 * CUSUM_DRIFT
 #: Manoeuvre contexts of the normalisation (:func:`context_index`), in index order.
 CONTEXTS: tuple[str, ...] = ("still", "stopping", "straight", "turning", "tight turn", "spin")
+#: The contexts of a design made before tight turns and spins were told apart
+#: (:meth:`Normalisation.from_dict` reads it).
+_BEFORE_SHARP: tuple[str, ...] = CONTEXTS[:4]
 STILL_V = 0.05               #: both commanded voltages within this of 0 V: stopped or stopping, V
 STOP_SPEED = 0.05            #: |measured speed| (1 s trailing mean) above this with 0 V: stopping, m/s
 TURN_RATE = 0.15             #: |measured yaw rate| (1 s trailing mean) above this: turning, rad/s
@@ -335,10 +338,25 @@ class Normalisation:
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "Normalisation":
-        if list(d.get("contexts", CONTEXTS)) != list(CONTEXTS):
+        """From :meth:`to_dict`. A design made before the sharp contexts (``contexts`` the
+        first four of :data:`CONTEXTS`: its ``turning`` learned every turn, sharp ones too)
+        gives ``tight turn`` and ``spin`` its ``turning`` figures: every tick is then
+        normalised as that design was, but for the held ones (z 0 there whatever the
+        figures), so its thresholds keep what they were designed for. Any other list is a
+        :class:`ValueError`."""
+        names = list(d.get("contexts", CONTEXTS))
+        if names == list(CONTEXTS):
+            return cls({n: tuple(float(v) for v in d["mean"][n]) for n in d["mean"]},
+                       {n: tuple(float(v) for v in d["spread"][n]) for n in d["spread"]})
+        if names != list(_BEFORE_SHARP):
             raise ValueError(f"normalisation contexts {d.get('contexts')!r}, expected {list(CONTEXTS)}")
-        return cls({n: tuple(float(v) for v in d["mean"][n]) for n in d["mean"]},
-                   {n: tuple(float(v) for v in d["spread"][n]) for n in d["spread"]})
+        j = names.index("turning")
+
+        def pad(v):
+            v = [float(x) for x in v]
+            return tuple(v + [v[j]] * (len(CONTEXTS) - len(v)))
+        return cls({n: pad(d["mean"][n]) for n in d["mean"]},
+                   {n: pad(d["spread"][n]) for n in d["spread"]})
 
 
 #: No normalisation: centre 0, spread 1 everywhere (the statistic is in the residual's units).

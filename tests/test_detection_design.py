@@ -239,3 +239,15 @@ def test_fresh_mean_reads_fresh_samples_only_and_holds_between():
     # ticks 0-3 see the fresh 1 (and 3 from tick 3); the window of 4 loses tick 0 at tick 4,
     # keeps 3 to tick 6, then holds it
     assert list(m) == [1.0, 1.0, 1.0, 2.0, 3.0, 3.0, 3.0, 3.0]
+
+
+def test_a_design_before_the_sharp_contexts_reads_them_as_its_turning():
+    """A calibration designed on the four contexts before tight turns and spins (the 4WD3's)
+    normalises a sharp tick as it did, with its turning figures; any other list is refused."""
+    old = {"contexts": ["still", "stopping", "straight", "turning"],
+           "mean": {"r_u.left": [0.0, 0.1, 0.2, 0.3]}, "spread": {"r_u.left": [1.0, 2.0, 3.0, 4.0]}}
+    norm = evaluation.Normalisation.from_dict(old)
+    assert norm.mean["r_u.left"] == (0.0, 0.1, 0.2, 0.3, 0.3, 0.3)
+    assert norm.spread["r_u.left"] == (1.0, 2.0, 3.0, 4.0, 4.0, 4.0)
+    with pytest.raises(ValueError, match="contexts"):
+        evaluation.Normalisation.from_dict({**old, "contexts": ["still", "turning"]})
