@@ -292,6 +292,8 @@ def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: floa
     sharp = ((np.abs(r) >= TIGHT_TURN_RATE)
              | (np.abs(np.nan_to_num(extra["y.r"])) >= TIGHT_TURN_RATE))
     if "yhat_ol.r" in extra:    # the commands turn the rover too: the open-loop model says so
+        # (either way: at a command reversal the model turns the new way while the rover still
+        # turns the old one, the very ticks whose spike the hold is for)
         ol = np.nan_to_num(extra["yhat_ol.r"])
         sharp &= ((np.abs(trailing_mean(ol, w)) >= TIGHT_TURN_RATE)
                   | (np.abs(ol) >= TIGHT_TURN_RATE))
@@ -385,10 +387,14 @@ def normalised_signals(columns: Mapping[str, np.ndarray], t: np.ndarray,
 
 def held_ticks(ctx: np.ndarray, dt: float) -> np.ndarray:
     """Per tick, whether the detection holds there (bool): its context is one of
-    :data:`HELD_CONTEXTS` and the stretch of such ticks it belongs to began at most
+    :data:`HELD_CONTEXTS` and the unbroken stretch of such ticks it belongs to began at most
     :data:`MAX_HELD_S` before, or such a held tick was at most :data:`HELD_TAIL_S` before
-    (causal: a tick's answer reads no later tick). There ``z`` and the drift are 0, so every
-    CUSUM side holds its value."""
+    (causal: a tick's answer reads no later tick). A stretch broken by one tick of another
+    context starts its count again: sharp turns in a row (the spin family's) are held each
+    (counted over the tails instead, the check campaign's spins raised 3 false alarms in
+    1.08 h), and so is a fault that keeps the rover turning sharply with such breaks (a
+    side pinned at its limit: tests/test_extreme_faults.py, KNOWN). There ``z`` and the drift
+    are 0, so every CUSUM side holds its value."""
     sharp = np.isin(ctx, [CONTEXTS.index(c) for c in HELD_CONTEXTS])
     k = np.arange(len(sharp))
     start = np.where(sharp & ~np.concatenate([[False], sharp[:-1]]), k, 0)

@@ -85,7 +85,8 @@ def test_sharp_turns_are_held_from_their_first_tick_for_at_most_half_a_turn_and_
     # the 1 s mean yaw rate stays at 0.4 rad/s or more to tick 632 (two thirds of its window
     # still in the turn); the hold lasts HELD_TAIL_S more
     assert not held[299] and held[300:633 + tail].all() and not held[633 + tail]
-    # at most MAX_HELD_S of a sharp stretch (7.9 s: half a turn at 0.4 rad/s), then its tail
+    # at most MAX_HELD_S of an unbroken sharp stretch (7.9 s: half a turn at 0.4 rad/s), then
+    # its tail
     cap = int(round(evaluation.MAX_HELD_S / DT))
     assert held[1000:1000 + cap + tail].all() and not held[1000 + cap + tail:2500].any()
     # a gyro that says sharp while the commands do not (a yaw-rate sensor fault) is not held
