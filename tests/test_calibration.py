@@ -147,14 +147,17 @@ def test_design_detector_assembles_every_preset(monkeypatch, tmp_path):
     shipped = calibration.load_document()["detector"]
     calls = []
 
-    def one(preset, params, workers, workdir, budget, progress=None):
-        calls.append((preset, workers, budget))
+    env = calibration.envelope()
+
+    def one(preset, params, workers, workdir, budget, progress=None, envelope=None):
+        calls.append((preset, workers, budget, envelope))
         return shipped["presets"][preset]
 
     monkeypatch.setattr(calibrate, "design_preset", one)
-    doc = calibrate.design_detector(calibration.default_params(), 2, tmp_path)
+    # the design reads judged time inside the calibration's envelope, which it is handed
+    doc = calibrate.design_detector(calibration.default_params(), 2, tmp_path, envelope=env)
     assert doc == shipped
-    assert calls == [(p, 2, shipped["budget_per_hour"]) for p in calibrate.DETECTOR_CAMPAIGNS]
+    assert calls == [(p, 2, shipped["budget_per_hour"], env) for p in calibrate.DETECTOR_CAMPAIGNS]
 
 
 def test_shipped_model_is_integrable_by_rk4_at_the_control_rate():
