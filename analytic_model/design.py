@@ -127,14 +127,16 @@ def learn_normalisation(runs: Sequence[NominalRun]) -> Normalisation:
     return Normalisation(mean, spread)
 
 
-def judged_ticks(run: NominalRun, envelope=None) -> np.ndarray:
+def judged_ticks(run: NominalRun, envelope=None, held: bool = True) -> np.ndarray:
     """Per tick of ``run``, whether it is judged time the design counts: not held
     (:func:`analytic_model.evaluation.held_ticks`: there the statistic only keeps its value, an
     alarm cannot be raised, and a block of such ticks would put a 0 among the maxima and widen
     the fitted tail), and, with an ``envelope``, inside it by the measured features
     (:func:`analytic_model.envelope.judged_inside`: the false-alarm claim is made inside)."""
     dt = float(run.t[1] - run.t[0])
-    ok = ~evaluation.held_ticks(evaluation.context_index(run.extra, len(run.t), dt), dt)
+    ok = np.ones(len(run.t), dtype=bool)
+    if held:     # (the residuals of evaluation.HELD_RESIDUALS; the others are judged there)
+        ok = ~evaluation.held_ticks(evaluation.context_index(run.extra, len(run.t), dt), dt)
     if envelope is not None and "y.u" in run.extra and "y.r" in run.extra:
         from .envelope import judged_inside
         ok &= judged_inside(run.extra["y.u"], run.extra["y.r"], dt, envelope)
@@ -155,8 +157,10 @@ def block_maxima(runs: Sequence[NominalRun], normalisation: Normalisation,
         z, d = evaluation.normalised_signals(r.columns, r.t, normalisation, r.extra,
                                              with_drift=True)
         judged = judged_ticks(r, envelope)[k0:]
+        inside = judged_ticks(r, envelope, held=False)[k0:]
         for n in RESIDUALS:
-            g = np.maximum(*evaluation.cusum(z[n], k0, d[n]))[k0:][judged]
+            g = np.maximum(*evaluation.cusum(z[n], k0, d[n]))[k0:]
+            g = g[judged if n in evaluation.HELD_RESIDUALS else inside]
             for b in range(0, len(g), nb):
                 blk = g[b:b + nb]
                 if len(blk) >= nb // 2:

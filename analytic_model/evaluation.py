@@ -135,6 +135,14 @@ MAX_HELD_S = math.pi / TIGHT_TURN_RATE
 #: no held tick. (The pose residuals' 5 s horizon is longer; their thresholds sit at
 #: :data:`analytic_model.design.MIN_THRESHOLD` with the turns in the design.)
 HELD_TAIL_S = max(WINDOW_S[n] for n in INPUT_RESIDUALS + VELOCITY_RESIDUALS)
+#: The residuals a held context holds: the input and velocity residuals, whose 1 s means carry
+#: the turns' mismatch. The pose residuals are judged in every turn: over their bounded horizon
+#: the turns' mismatch stays within their CUSUM drift (designed with nothing held on the
+#: `default` calibration campaign, route families and all, their statistics never left 0), and
+#: a pose offset shows whole only for the horizon, so a hold could hide it whole (measured: a
+#: 1 m ``sensor.x`` offset on a held-out tight zigzag missed, a 0.2 rad heading offset named
+#: ``sensor.y``, with the pose residuals held too).
+HELD_RESIDUALS: tuple[str, ...] = INPUT_RESIDUALS + VELOCITY_RESIDUALS
 #: What the normalisation reads of ``extra`` (commanded voltages, measured speed and yaw rate).
 CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
 
@@ -372,17 +380,19 @@ def normalised_signals(columns: Mapping[str, np.ndarray], t: np.ndarray,
                        names: Sequence[str] = RESIDUALS, with_drift: bool = False):
     """``z_n``: each detection signal (:func:`detection_signals`) centred and divided by its
     fault-free spread in the tick's context (:func:`context_index`), 0 where the context is held
-    (:data:`HELD_CONTEXTS`). With ``with_drift``, ``(z, drift)``: also each residual's CUSUM
+    (:data:`HELD_CONTEXTS`; the residuals of :data:`HELD_RESIDUALS`). With ``with_drift``, ``(z, drift)``: also each residual's CUSUM
     drift per tick (:meth:`Normalisation.drift`; 0 where held)."""
     dt = float(t[1] - t[0])
     norm = normalisation or IDENTITY
     sig = detection_signals(columns, dt, names, extra)
     ctx = context_index(extra, len(t), dt)
     held = held_ticks(ctx, dt)
-    z = {n: np.where(held, 0.0, norm.normalise(n, sig[n], ctx)) for n in names}
+    none = np.zeros_like(held)
+    hold = {n: held if n in HELD_RESIDUALS else none for n in names}
+    z = {n: np.where(hold[n], 0.0, norm.normalise(n, sig[n], ctx)) for n in names}
     if not with_drift:
         return z
-    return z, {n: np.where(held, 0.0, norm.drift(n, ctx)) for n in names}
+    return z, {n: np.where(hold[n], 0.0, norm.drift(n, ctx)) for n in names}
 
 
 def held_ticks(ctx: np.ndarray, dt: float) -> np.ndarray:
@@ -542,10 +552,12 @@ def statistics(columns: Mapping[str, np.ndarray], t: np.ndarray,
     norm = normalisation or IDENTITY
     sig = detection_signals(columns, dt, monitored, extra)
     ctx = context_index(extra, len(t), dt)
-    held = held_ticks(ctx, dt)
+    held_all = held_ticks(ctx, dt)
+    none = np.zeros_like(held_all)
     out = {}
     for n in monitored:
         # as normalised_signals: z and the drift 0 where held (every CUSUM side keeps its value)
+        held = held_all if n in HELD_RESIDUALS else none
         z = np.where(held, 0.0, norm.normalise(n, sig[n], ctx))
         gp, gm = cusum(z, k0, np.where(held, 0.0, norm.drift(n, ctx)))
         g = np.maximum(gp, gm)

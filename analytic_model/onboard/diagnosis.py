@@ -57,7 +57,8 @@ import numpy as np
 from .. import evaluation
 from ..detect import detectors as _detectors
 from ..detect import motors
-from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_CONTEXTS, HELD_KEY, INPUT_RESIDUALS,
+from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_CONTEXTS, HELD_KEY, HELD_RESIDUALS,
+                          INPUT_RESIDUALS,
                           HELD_TAIL_S, MAX_HELD_S, POSE_RESIDUALS, RESIDUALS, SPIN_SPEED, STILL_V, STOP_SPEED,
                           TARGET_SHIFT, TIGHT_TURN_RATE, TURN_RATE, VELOCITY_RESIDUALS,
                           VOLTAGE_LIMIT_KEY, WINDOW_S)
@@ -449,11 +450,13 @@ class OnboardDiagnosis:
         co, si = math.cos(delta), math.sin(delta)
         sig["r_y.x"] = dyx - (co * dx - si * dy)
         sig["r_y.y"] = dyy - (si * dx + co * dy)
-        rows = [(k, n, sig[n], ctx, held) for n in chan if n.startswith("r_y.")]
+        rows = [(k, n, sig[n], ctx, held and n in HELD_RESIDUALS)
+                for n in chan if n.startswith("r_y.")]
         if step_row is not None:     # GENISA's step k - 1, known now, in tick k - 1's context
             for n, v in zip(INPUT_RESIDUALS, step_row[:2]):
                 if n in chan:
-                    rows.append((k - 1, n, _nan0(v), self._ctx_prev, self._held_prev))
+                    rows.append((k - 1, n, _nan0(v), self._ctx_prev,
+                                 self._held_prev and n in HELD_RESIDUALS))
         self._ctx_prev, self._held_prev = ctx, held
         fired = []
         for j, n, x, c, h in rows:
