@@ -59,6 +59,7 @@ carry into the estimate.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field, replace
 from typing import Callable, Mapping, Sequence
@@ -434,9 +435,18 @@ def observe_judged(held: np.ndarray, sig, rel, s, k: int, dt: float, level, join
     kk = min(k, len(held) - 1)
     if not held[:kk + 1].any():
         return signatures.observe(sig, rel, s, k, dt, level, joined)
+    # the held residuals' shapes on their judged ticks; the others (judged on every tick) on all
     keep = np.flatnonzero(~held[:kk + 1])
-    s_j = {n: np.asarray(v)[keep] for n, v in s.items()}
-    return signatures.observe(sig, rel, s_j, len(keep) - 1, dt, level, joined)
+    s_j = {n: (np.asarray(v)[keep] if n in HELD_RESIDUALS else np.asarray(v)) for n, v in s.items()}
+    h_sig = [n for n in sig if n in HELD_RESIDUALS]
+    o_sig = [n for n in sig if n not in HELD_RESIDUALS]
+    a = signatures.observe(h_sig, rel, {n: v for n, v in s_j.items() if n in HELD_RESIDUALS},
+                           len(keep) - 1, dt, level, joined)
+    b = signatures.observe(o_sig, rel, {n: v for n, v in s_j.items() if n not in HELD_RESIDUALS},
+                           k, dt, level, joined)
+    return dataclasses.replace(
+        a, fired=tuple(sig), shape={**a.shape, **b.shape}, sign={**a.sign, **b.sign},
+        rel={**a.rel, **b.rel}, joined={**a.joined, **b.joined}, value={**a.value, **b.value})
 
 
 def cusum(z: np.ndarray, k0: int, drift=CUSUM_DRIFT) -> tuple[np.ndarray, np.ndarray]:
@@ -1060,7 +1070,12 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     # shortens it nor shows in it (the statistics hold there and z is 0), so an alarm just
     # before a sharp turn is isolated on the seconds after it, and one just after it reads its
     # shapes on the judged seconds before and after (observe_judged).
+    # (Counted so where the first alarm is a held residual's: a pose residual's alarm, judged in
+    # every turn, keeps the plain window, or a heading offset at a turn's start gains the
+    # heading-anchored position residuals that fire after the anchor's horizon: sensor.x.)
     held = held_ticks(context_index(extra, len(t), dt), dt)
+    if min(fired_k, key=fired_k.get) not in HELD_RESIDUALS:
+        held = np.zeros_like(held)
     n_iso = int(round(ISOLATION_WINDOW_S / dt))
     k_iso = judged_end(held, k_alarm, n_iso)
     see(k_iso)

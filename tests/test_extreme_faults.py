@@ -26,13 +26,11 @@ COMBOS = [("paper-nominal", "none"), ("lawnmower-nominal", "default")]
 
 #: Known failures, kept visible (lost detections, issue 33): a fault that keeps the rover
 #: turning sharply while its commands turn it sharply too (the guidance fighting a side pinned at
-#: its limit; a gyro reading a million times the rate while the guidance spins the rover after
-#: it) is held as sharp turns, and each break of a tick restarts the 7.9 s cap
+#: its limit) is held as sharp turns, and each break of a tick restarts the 7.9 s cap
 #: (evaluation.held_ticks), so in 15 s after the onset nothing fires. Counting the cap over the
 #: breaks raised false alarms on the spin family's turns in a row; the hold must end where the
 #: rover leaves the envelope (a yaw rate past its bound) instead.
-KNOWN = {("input.right:gain=-1e6", "paper-nominal", "none"),
-         ("sensor.r:gain=1e6", "paper-nominal", "none")}
+KNOWN = {("input.right:gain=-1e6", "paper-nominal", "none")}
 
 
 @pytest.mark.parametrize("base, noise", COMBOS)
