@@ -59,6 +59,7 @@ carry into the estimate.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field, replace
 from typing import Callable, Mapping, Sequence
@@ -66,6 +67,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from . import signatures, wheels
+from .envelope import THRESHOLDS as ENVELOPE_CLASSES
 from .signals import (INPUT_LOCATIONS, INPUT_RESIDUALS, LOCATION_RESIDUAL,  # noqa: F401
                       POSE_LOCATIONS, POSE_RESIDUALS, RESIDUALS, VELOCITY_RESIDUALS,
                       trailing_mean)
@@ -98,10 +100,50 @@ TARGET_SHIFT: dict[str, float] = {"r_u.left": 0.35, "r_u.right": 0.35, "r_y.u": 
 #: and of :func:`analytic_model.signatures.shape`), in fault-free spreads.
 ISOLATION_Z = 2.0 * CUSUM_DRIFT
 #: Manoeuvre contexts of the normalisation (:func:`context_index`), in index order.
-CONTEXTS: tuple[str, ...] = ("still", "stopping", "straight", "turning")
+CONTEXTS: tuple[str, ...] = ("still", "stopping", "straight", "turning", "tight turn", "spin")
+#: The contexts of a design made before tight turns and spins were told apart
+#: (:meth:`Normalisation.from_dict` reads it).
+_BEFORE_SHARP: tuple[str, ...] = CONTEXTS[:4]
 STILL_V = 0.05               #: both commanded voltages within this of 0 V: stopped or stopping, V
 STOP_SPEED = 0.05            #: |measured speed| (1 s trailing mean) above this with 0 V: stopping, m/s
 TURN_RATE = 0.15             #: |measured yaw rate| (1 s trailing mean) above this: turning, rad/s
+#: Tight turns and turns on the spot, as the manoeuvre classes of the envelope draw them
+#: (:data:`analytic_model.envelope.THRESHOLDS`: the 1 s mean yaw rate past 0.4 rad/s, with the
+#: mean speed at or past 0.2 m/s, or below it): the model's mismatch there is transient and
+#: several times the gentle turns' (docs/model.md, per manoeuvre class), so their spreads are
+#: learned apart rather than widening every turn's.
+TIGHT_TURN_RATE = ENVELOPE_CLASSES["turn_radps"]
+SPIN_SPEED = ENVELOPE_CLASSES["moving_mps"]
+#: Contexts in which the detection holds its statistics (each CUSUM neither grows nor drains,
+#: and the isolation reads no evidence there): the model's fault-free mismatch in tight turns and
+#: turns on the spot is transient and correlated over seconds, several times a design-size
+#: fault's signature (docs/model.md: the 1 s mean of ``r_u`` spreads 0.2-0.4 V there against
+#: 0.06 V on straights), so a threshold set for those seconds would blind the detector
+#: everywhere else. A fault that starts in one is found once the turn ends; ``diagnosis.json``
+#: says how long detection was held (``envelope.detection_held_s``).
+HELD_CONTEXTS: tuple[str, ...] = ("tight turn", "spin")
+#: The longest stretch a held context is held, s: the guidance turns towards the next waypoint,
+#: at most 180 degrees per manoeuvre, and at the slowest sharp rate (:data:`TIGHT_TURN_RATE`)
+#: half a turn takes ``pi / 0.4`` = 7.9 s. A measured yaw rate that says the rover turns sharply
+#: for longer is no manoeuvre of the guidance (a yaw-rate sensor fault, or a fault that spins the
+#: rover): from then on the detection judges it instead of holding blind.
+MAX_HELD_S = math.pi / TIGHT_TURN_RATE
+#: The hold lasts this long after the sharp context ends, s: the detection signals of the
+#: velocity and input residuals are 1 s trailing means (:data:`WINDOW_S`), so for that second
+#: they still read the turn's mismatch (measured on the design spins: ``r_u.right`` at -1 V for
+#: 2 s after a 2.3 rad/s spin, which alone set its threshold at 217 spread-ticks where the
+#: bundled patterns' largest block maximum was 13). A judged tick's trailing mean then reads
+#: no held tick. (The pose residuals' 5 s horizon is longer; their thresholds sit at
+#: :data:`analytic_model.design.MIN_THRESHOLD` with the turns in the design.)
+HELD_TAIL_S = max(WINDOW_S[n] for n in INPUT_RESIDUALS + VELOCITY_RESIDUALS)
+#: The residuals a held context holds: the input and velocity residuals, whose 1 s means carry
+#: the turns' mismatch. The pose residuals are judged in every turn: over their bounded horizon
+#: the turns' mismatch stays within their CUSUM drift (designed with nothing held on the
+#: `default` calibration campaign, route families and all, their statistics never left 0), and
+#: a pose offset shows whole only for the horizon, so a hold could hide it whole (measured: a
+#: 1 m ``sensor.x`` offset on a held-out tight zigzag missed, a 0.2 rad heading offset named
+#: ``sensor.y``, with the pose residuals held too).
+HELD_RESIDUALS: tuple[str, ...] = INPUT_RESIDUALS + VELOCITY_RESIDUALS
 #: What the normalisation reads of ``extra`` (commanded voltages, measured speed and yaw rate).
 CONTEXT_COLUMNS: tuple[str, ...] = ("u.left", "u.right", "y.u", "y.r")
 
@@ -238,7 +280,12 @@ def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: floa
     voltages cut but the rover still rolling (the second after the last waypoint, whose
     deceleration transient moves the input residuals more than anything else fault-free:
     measured, it raised the one false alarm of a first held-out campaign); ``turning``: the 1 s
-    trailing mean of the measured yaw rate beyond :data:`TURN_RATE`; ``straight`` otherwise,
+    trailing mean of the measured yaw rate beyond :data:`TURN_RATE`, and ``tight turn`` where
+    that mean or the tick's own yaw rate is at :data:`TIGHT_TURN_RATE` or more, with the 1 s
+    mean speed at least :data:`SPIN_SPEED`,
+    ``spin`` below it (turning on the spot), where the open-loop parallel model's yaw rate
+    (``yhat_ol.r``, from the commanded voltages alone, when ``extra`` has it) turns that sharply
+    too, so a yaw-rate sensor's fault cannot put the detection on hold; ``straight`` otherwise,
     and everywhere when ``extra`` lacks :data:`CONTEXT_COLUMNS`.
     """
     idx = np.full(n_ticks, CONTEXTS.index("straight"), dtype=np.int64)
@@ -247,6 +294,21 @@ def context_index(extra: Mapping[str, np.ndarray] | None, n_ticks: int, dt: floa
     w = max(1, int(round(1.0 / dt)))
     r = trailing_mean(extra["y.r"], w)
     idx[np.abs(r) > TURN_RATE] = CONTEXTS.index("turning")
+    # Sharp from the tick the yaw rate itself is (not only its 1 s mean, which lags a command
+    # step by up to a second: the input residuals' spike at a sharp turn's onset, 9 V in the
+    # first step of a spin's command reversal, fell in "straight" and "turning" before the
+    # mean caught up; measured on the design spins, it set the input residuals' thresholds).
+    sharp = ((np.abs(r) >= TIGHT_TURN_RATE)
+             | (np.abs(np.nan_to_num(extra["y.r"])) >= TIGHT_TURN_RATE))
+    if "yhat_ol.r" in extra:    # the commands turn the rover too: the open-loop model says so
+        # (either way: at a command reversal the model turns the new way while the rover still
+        # turns the old one, the very ticks whose spike the hold is for)
+        ol = np.nan_to_num(extra["yhat_ol.r"])
+        sharp &= ((np.abs(trailing_mean(ol, w)) >= TIGHT_TURN_RATE)
+                  | (np.abs(ol) >= TIGHT_TURN_RATE))
+    moving = np.abs(trailing_mean(extra["y.u"], w)) >= SPIN_SPEED
+    idx[sharp & moving] = CONTEXTS.index("tight turn")
+    idx[sharp & ~moving] = CONTEXTS.index("spin")
     off = ((np.abs(np.nan_to_num(extra["u.left"])) <= STILL_V)
            & (np.abs(np.nan_to_num(extra["u.right"])) <= STILL_V))
     rolling = np.abs(trailing_mean(extra["y.u"], w)) > STOP_SPEED
@@ -287,10 +349,25 @@ class Normalisation:
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "Normalisation":
-        if list(d.get("contexts", CONTEXTS)) != list(CONTEXTS):
+        """From :meth:`to_dict`. A design made before the sharp contexts (``contexts`` the
+        first four of :data:`CONTEXTS`: its ``turning`` learned every turn, sharp ones too)
+        gives ``tight turn`` and ``spin`` its ``turning`` figures: every tick is then
+        normalised as that design was, but for the held ones (z 0 there whatever the
+        figures), so its thresholds keep what they were designed for. Any other list is a
+        :class:`ValueError`."""
+        names = list(d.get("contexts", CONTEXTS))
+        if names == list(CONTEXTS):
+            return cls({n: tuple(float(v) for v in d["mean"][n]) for n in d["mean"]},
+                       {n: tuple(float(v) for v in d["spread"][n]) for n in d["spread"]})
+        if names != list(_BEFORE_SHARP):
             raise ValueError(f"normalisation contexts {d.get('contexts')!r}, expected {list(CONTEXTS)}")
-        return cls({n: tuple(float(v) for v in d["mean"][n]) for n in d["mean"]},
-                   {n: tuple(float(v) for v in d["spread"][n]) for n in d["spread"]})
+        j = names.index("turning")
+
+        def pad(v):
+            v = [float(x) for x in v]
+            return tuple(v + [v[j]] * (len(CONTEXTS) - len(v)))
+        return cls({n: pad(d["mean"][n]) for n in d["mean"]},
+                   {n: pad(d["spread"][n]) for n in d["spread"]})
 
 
 #: No normalisation: centre 0, spread 1 everywhere (the statistic is in the residual's units).
@@ -303,16 +380,81 @@ def normalised_signals(columns: Mapping[str, np.ndarray], t: np.ndarray,
                        extra: Mapping[str, np.ndarray] | None = None,
                        names: Sequence[str] = RESIDUALS, with_drift: bool = False):
     """``z_n``: each detection signal (:func:`detection_signals`) centred and divided by its
-    fault-free spread in the tick's context (:func:`context_index`). With ``with_drift``,
-    ``(z, drift)``: also each residual's CUSUM drift per tick (:meth:`Normalisation.drift`)."""
+    fault-free spread in the tick's context (:func:`context_index`), 0 where the context is held
+    (:data:`HELD_CONTEXTS`; the residuals of :data:`HELD_RESIDUALS`). With ``with_drift``, ``(z, drift)``: also each residual's CUSUM
+    drift per tick (:meth:`Normalisation.drift`; 0 where held)."""
     dt = float(t[1] - t[0])
     norm = normalisation or IDENTITY
     sig = detection_signals(columns, dt, names, extra)
     ctx = context_index(extra, len(t), dt)
-    z = {n: norm.normalise(n, sig[n], ctx) for n in names}
+    held = held_ticks(ctx, dt)
+    none = np.zeros_like(held)
+    hold = {n: held if n in HELD_RESIDUALS else none for n in names}
+    z = {n: np.where(hold[n], 0.0, norm.normalise(n, sig[n], ctx)) for n in names}
     if not with_drift:
         return z
-    return z, {n: norm.drift(n, ctx) for n in names}
+    return z, {n: np.where(hold[n], 0.0, norm.drift(n, ctx)) for n in names}
+
+
+def held_ticks(ctx: np.ndarray, dt: float) -> np.ndarray:
+    """Per tick, whether the detection holds there (bool): its context is one of
+    :data:`HELD_CONTEXTS` and the unbroken stretch of such ticks it belongs to began at most
+    :data:`MAX_HELD_S` before, or such a held tick was at most :data:`HELD_TAIL_S` before
+    (causal: a tick's answer reads no later tick). A stretch broken by one tick of another
+    context starts its count again: sharp turns in a row (the spin family's) are held each
+    (counted over the tails instead, the check campaign's spins raised 3 false alarms in
+    1.08 h), and so is a fault that keeps the rover turning sharply with such breaks (a
+    side pinned at its limit: tests/test_extreme_faults.py, KNOWN). There ``z`` and the drift
+    are 0, so every CUSUM side holds its value."""
+    sharp = np.isin(ctx, [CONTEXTS.index(c) for c in HELD_CONTEXTS])
+    k = np.arange(len(sharp))
+    start = np.where(sharp & ~np.concatenate([[False], sharp[:-1]]), k, 0)
+    np.maximum.accumulate(start, out=start)          # the first tick of each tick's stretch
+    held = sharp & (k - start < int(round(MAX_HELD_S / dt)))
+    # and HELD_TAIL_S after: the last held tick within that many ticks before (inclusive)
+    last = np.where(held, k, -1)
+    np.maximum.accumulate(last, out=last)
+    return (last >= 0) & (k - last <= int(round(HELD_TAIL_S / dt)))
+
+
+def judged_end(held: np.ndarray, k: int, n: int) -> int:
+    """The tick ``n`` judged (not held, :func:`held_ticks`) ticks after tick ``k``: ``k + n``
+    where nothing is held; past the log's end (a verdict that waits for ticks to come) where
+    the log ends first. Causal: it reads ``held`` up to the tick it returns."""
+    after = np.flatnonzero(~held[k + 1:])
+    if len(after) >= n:
+        return k + 1 + int(after[n - 1])
+    return len(held) - 1 + (n - len(after))
+
+
+def judged_start(held: np.ndarray, k: int, n: int) -> int:
+    """The tick ``n`` judged (not held, :func:`held_ticks`) ticks before tick ``k``: ``k - n``
+    where nothing is held, earlier by the held ticks between; 0 where the log starts first.
+    Causal: it reads ``held`` up to ``k`` only."""
+    before = np.flatnonzero(~held[:max(k, 0)])
+    return int(before[-n]) if 0 < n <= len(before) else 0
+
+
+def observe_judged(held: np.ndarray, sig, rel, s, k: int, dt: float, level, joined=None):
+    """:func:`analytic_model.signatures.observe` on the judged ticks only: the held ticks
+    (where every ``z`` is 0) are taken out of ``s`` before the shapes are read, so a step whose
+    window straddles a sharp turn is not cut into a late "excursion" that reads as a ramp, nor
+    a ramp into a step. The same call where nothing up to ``k`` is held."""
+    kk = min(k, len(held) - 1)
+    if not held[:kk + 1].any():
+        return signatures.observe(sig, rel, s, k, dt, level, joined)
+    # the held residuals' shapes on their judged ticks; the others (judged on every tick) on all
+    keep = np.flatnonzero(~held[:kk + 1])
+    s_j = {n: (np.asarray(v)[keep] if n in HELD_RESIDUALS else np.asarray(v)) for n, v in s.items()}
+    h_sig = [n for n in sig if n in HELD_RESIDUALS]
+    o_sig = [n for n in sig if n not in HELD_RESIDUALS]
+    a = signatures.observe(h_sig, rel, {n: v for n, v in s_j.items() if n in HELD_RESIDUALS},
+                           len(keep) - 1, dt, level, joined)
+    b = signatures.observe(o_sig, rel, {n: v for n, v in s_j.items() if n not in HELD_RESIDUALS},
+                           k, dt, level, joined)
+    return dataclasses.replace(
+        a, fired=tuple(sig), shape={**a.shape, **b.shape}, sign={**a.sign, **b.sign},
+        rel={**a.rel, **b.rel}, joined={**a.joined, **b.joined}, value={**a.value, **b.value})
 
 
 def cusum(z: np.ndarray, k0: int, drift=CUSUM_DRIFT) -> tuple[np.ndarray, np.ndarray]:
@@ -417,7 +559,7 @@ def statistics(columns: Mapping[str, np.ndarray], t: np.ndarray,
                start_s: float | None = None) -> dict[str, Statistic]:
     """Per monitored residual, the CUSUM statistic the detector tests against its threshold
     (:class:`Statistic`, kind ``"cusum"``): the detection signal (:func:`detection_signals`),
-    normalised per context (:func:`normalised_signals`), accumulated from the warm-up (or
+    normalised per context (:func:`normalised_signals`, 0 where held), accumulated from the warm-up (or
     ``start_s``, if later) by :func:`cusum` with the residual's drift. :func:`evaluate` decides
     on these very arrays, so a figure that draws them draws the decision."""
     dt = float(t[1] - t[0])
@@ -428,10 +570,14 @@ def statistics(columns: Mapping[str, np.ndarray], t: np.ndarray,
     norm = normalisation or IDENTITY
     sig = detection_signals(columns, dt, monitored, extra)
     ctx = context_index(extra, len(t), dt)
+    held_all = held_ticks(ctx, dt)
+    none = np.zeros_like(held_all)
     out = {}
     for n in monitored:
-        z = norm.normalise(n, sig[n], ctx)
-        gp, gm = cusum(z, k0, norm.drift(n, ctx))
+        # as normalised_signals: z and the drift 0 where held (every CUSUM side keeps its value)
+        held = held_all if n in HELD_RESIDUALS else none
+        z = np.where(held, 0.0, norm.normalise(n, sig[n], ctx))
+        gp, gm = cusum(z, k0, np.where(held, 0.0, norm.drift(n, ctx)))
         g = np.maximum(gp, gm)
         th = float(thresholds[n])
         over = np.flatnonzero(g > th)
@@ -929,7 +1075,18 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 iso_k[n] = max(k, fired_k[n])
     ev.first_alarm_s = float(t[k_alarm])
     see(k_alarm)
-    k_iso = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
+    # The signature's window counts judged time only: a held stretch (held_ticks) neither
+    # shortens it nor shows in it (the statistics hold there and z is 0), so an alarm just
+    # before a sharp turn is isolated on the seconds after it, and one just after it reads its
+    # shapes on the judged seconds before and after (observe_judged).
+    # (Counted so where the first alarm is a held residual's: a pose residual's alarm, judged in
+    # every turn, keeps the plain window, or a heading offset at a turn's start gains the
+    # heading-anchored position residuals that fire after the anchor's horizon: sensor.x.)
+    held_all = held = held_ticks(context_index(extra, len(t), dt), dt)
+    if min(fired_k, key=fired_k.get) not in HELD_RESIDUALS:
+        held = np.zeros_like(held)
+    n_iso = int(round(ISOLATION_WINDOW_S / dt))
+    k_iso = judged_end(held, k_alarm, n_iso)
     see(k_iso)
     sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
     ev.signature = sig
@@ -937,14 +1094,15 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     kind = "unknown"
     if isolate is None:
         table = signatures.TABLE.restrict(monitored)
-        m = signatures.match(table, signatures.observe(sig, rel, s_iso, k_iso, dt, zt, iso_k))
-        # Not isolated at the window's end: wait, up to ISOLATION_WAIT_S more, for the residuals
-        # still on their way (a gyro bias in a turn: r_y.r's CUSUM takes 3.0-3.7 s, measured),
-        # and isolate at the first later window whose signature one row explains.
+        m = signatures.match(table, observe_judged(held, sig, rel, s_iso, k_iso, dt, zt, iso_k))
+        # Not isolated at the window's end: wait, up to ISOLATION_WAIT_S more (judged time), for
+        # the residuals still on their way (a gyro bias in a turn: r_y.r's CUSUM takes 3.0-3.7 s,
+        # measured), and isolate at the first later window whose signature one row explains.
         step = int(round(0.5 / dt))
-        for k_try in range(k_iso + step, k_iso + int(round(ISOLATION_WAIT_S / dt)) + 1, step):
+        for extra_n in range(step, int(round(ISOLATION_WAIT_S / dt)) + 1, step):
             if m.location is not None:
                 break
+            k_try = judged_end(held, k_alarm, n_iso + extra_n)
             see(k_try)
             if k_try >= len(t):
                 # the log ends within the wait: the verdict waits for it (decided at the log's
@@ -952,8 +1110,8 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 break
             sig_t = [n for n in monitored if n in iso_k and iso_k[n] <= k_try]
             rel_t = {n: float(np.abs(s_iso[n][k_try]) / ISOLATION_Z) for n in sig_t}
-            m_t = signatures.match(table, signatures.observe(sig_t, rel_t, s_iso, k_try, dt, zt,
-                                                                    iso_k))
+            m_t = signatures.match(table, observe_judged(held, sig_t, rel_t, s_iso, k_try, dt, zt,
+                                                         iso_k))
             if m_t.location is not None:
                 m, k_iso, sig, rel = m_t, k_try, sig_t, rel_t
                 ev.signature = sig
@@ -973,8 +1131,8 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             table = signatures.TABLE.restrict(monitored)
             # (those fired by the window's end: a later firing is not known yet)
             fired_all = sorted((n for n in fired_k if fired_k[n] <= k_iso), key=RESIDUALS.index)
-            candidates = list(signatures.explaining(table, signatures.observe(
-                fired_all, {n: 0.0 for n in fired_all}, s_iso, k_iso, dt, zt)))
+            candidates = list(signatures.explaining(table, observe_judged(
+                held, fired_all, {n: 0.0 for n in fired_all}, s_iso, k_iso, dt, zt)))
         ev.candidates = candidates
         if wheel_evidence:
             k_on = max(reset_k.get(first, k_alarm), k0)
@@ -992,11 +1150,25 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     see(k_det)
     if res in fired_k:
         see(fired_k[res])
-    lo = max(0, k_det - int(round(ONSET_LOOKBACK_S / dt)))
+    # The look-back counts judged time, as the signature's window does: a held turn between the
+    # onset and the residual's firing (an input fault on a straight shows its side only once
+    # the rover turns, and that turn is held) neither shortens it nor moves the change point
+    # to the held stretch's start.
+    n_look = int(round(ONSET_LOOKBACK_S / dt))
+    lo = judged_start(held, k_det, n_look)
+    def blind(n: str) -> bool:
+        """Was ``n``'s last reset a held tick (its CUSUM kept at 0 there, whatever the data)?"""
+        return n in HELD_RESIDUALS and n in reset_k and reset_k[n] >= 0 and \
+            bool(held_all[reset_k[n]])
     if res in reset_k:
         # the CUSUM's last reset before it fired bounds the change from below (1 s of slack:
-        # the trailing mean spreads a step over its window)
-        lo = max(lo, reset_k[res] - int(round(1.0 / dt)))
+        # the trailing mean spreads a step over its window); a reset on a held tick says only
+        # that the statistic was held, so the bound is the start of that held stretch (a
+        # velocity-sensor fault that begins inside a held turn is dated from its data there)
+        k_r = reset_k[res]
+        if blind(res):
+            k_r = int(np.flatnonzero(~held_all[:k_r])[-1]) + 1 if (~held_all[:k_r]).any() else 0
+        lo = max(lo, k_r - int(round(1.0 / dt)))
     # the size window runs from the residual's own firing (isolation may come later)
     hi_want = min(k_det, fired_k.get(res, k_det)) + int(round(MAGNITUDE_WINDOW_S / dt))
     hi = min(len(x), hi_want)
@@ -1012,7 +1184,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         # after the onset (measured: input.left=-0.35@40 on random-103, last reset at 44.2 s):
         # the change point over the whole look-back is taken where the sum between it and the
         # bounded one already carries the fault (same sign, at least half of the sum after).
-        lo_sum = max(k0, k_det - int(round(ONSET_LOOKBACK_S / dt)))
+        lo_sum = max(k0, judged_start(held, k_det, n_look))
         k_b = lo_sum + change_point(total[lo_sum:k_det + 1])
         if k_b < k_on:
             after = float(total[k_on:k_det + 1].mean())
@@ -1023,7 +1195,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         magnitude = x[k_m:hi].mean() if hi > k_m else total[k_on:hi].mean()
     else:
         k_on = lo + change_point(x[lo:k_det + 1])
-        if first in reset_k and reset_k[first] < k_on:
+        if first in reset_k and reset_k[first] < k_on and not blind(first):
             # The first alarm's CUSUM left 0 for good at its last reset: before a fault the
             # statistic sits at 0, so the reset is rarely before the onset, while the change
             # point of a velocity residual can be pulled late by a turn artefact (a gyro bias

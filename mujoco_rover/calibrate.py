@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from analytic_model import RoverParams, f, rk4_step
-from analytic_model.calibration import CALIBRATION_SCHEMA, default_calibration_path
+from analytic_model.calibration import CALIBRATION_SCHEMA
 
 from .folders import read_timeseries
 from .folders import write_atomic as _replace_with   # each file the new one or the old one
@@ -345,9 +345,11 @@ def redesign_detector(path: Path, rover: str, workers: int = 2, workdir: Path | 
     budget = doc["detector"]["budget_per_hour"] if budget is None else budget
     with (progress or progress_none)(total=1, desc="detector", unit="design") as bar:
         with tempfile.TemporaryDirectory(prefix="mujoco-rover-design-") as tmp:
+            from analytic_model import calibration
             detector = design_detector(
                 params, workers, Path(workdir or tmp), budget,
                 lambda what: bar.set_postfix(stage=f"detector {what}"),
+                envelope=calibration.envelope(doc),
                 **({} if rover == "jackal" else {"rover": rover}))
         bar.update(1)
     doc["detector"] = detector
@@ -399,7 +401,7 @@ def nominal_runs(spec: str, folder: Path, params: RoverParams, workers: int,
 
 def design_detector(params: RoverParams, workers: int, workdir: Path,
                     budget_per_hour: float | None = None, progress=None,
-                    rover: str = "jackal") -> dict:
+                    rover: str = "jackal", envelope=None) -> dict:
     """The detector design per noise preset (:mod:`analytic_model.design`) from the nominal
     campaigns of :data:`DETECTOR_CAMPAIGNS`, and its false-alarm rate on the check campaigns.
 
@@ -408,7 +410,8 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
     from analytic_model import design, evaluation
     budget = design.BUDGET_PER_HOUR if budget_per_hour is None else float(budget_per_hour)
     on = {} if rover == "jackal" else {"rover": rover}    # the Jackal's call as before
-    presets = {preset: design_preset(preset, params, workers, workdir, budget, progress, **on)
+    presets = {preset: design_preset(preset, params, workers, workdir, budget, progress,
+                                     envelope=envelope, **on)
                for preset in DETECTOR_CAMPAIGNS}
     return {
         "method": ("two-sided CUSUM (Page) of each residual's trailing mean (pose residuals over "
@@ -417,6 +420,9 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
                    f"fitted above the {design.TAIL_QUANTILE:g} quantile of {design.BLOCK_S:g} s "
                    "block maxima of the statistic over the fit campaign"),
         "budget_per_hour": budget,
+        "judged_time": ("the block maxima are read on the ticks not held (tight turns, spins "
+                        "and the second after) and, with the calibration's envelope, inside it"
+                        + ("" if envelope is not None else " (no envelope: every unheld tick)")),
         "budget_split": f"equal over the {len(evaluation.RESIDUALS)} residuals "
                         "(union bound: the detector alarms when any residual fires)",
         "cusum_drift": evaluation.CUSUM_DRIFT,
@@ -424,7 +430,9 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
         "warmup_s": evaluation.WARMUP_S,
         "contexts": {"names": list(evaluation.CONTEXTS), "still_v": evaluation.STILL_V,
                      "stop_speed_mps": evaluation.STOP_SPEED,
-                     "turn_rate_radps": evaluation.TURN_RATE},
+                     "turn_rate_radps": evaluation.TURN_RATE,
+                     "tight_turn_rate_radps": evaluation.TIGHT_TURN_RATE,
+                     "spin_speed_mps": evaluation.SPIN_SPEED},
         "block_s": design.BLOCK_S,
         "tail_quantile": design.TAIL_QUANTILE,
         "presets": presets,
@@ -432,7 +440,8 @@ def design_detector(params: RoverParams, workers: int, workdir: Path,
 
 
 def design_preset(preset: str, params: RoverParams, workers: int, workdir: Path,
-                  budget_per_hour: float, progress=None, rover: str = "jackal") -> dict:
+                  budget_per_hour: float, progress=None, rover: str = "jackal",
+                  envelope=None) -> dict:
     """One noise preset's detector design (the ``detector.presets.<preset>`` section of the
     calibration document): normalisation and thresholds from its fit campaign, its false alarms
     on the fit and the check campaigns of :data:`DETECTOR_CAMPAIGNS`. Presets are independent:
@@ -443,7 +452,8 @@ def design_preset(preset: str, params: RoverParams, workers: int, workdir: Path,
         progress(f"{preset}: {fit_spec}")
     fit_runs = nominal_runs(fit_spec, workdir / fit_spec, params, workers, rover)
     norm = design.learn_normalisation(fit_runs)
-    tails = design.design_thresholds(fit_runs, norm, budget_per_hour)
+    # per hour of judged time inside the envelope: the claim (design.judged_ticks)
+    tails = design.design_thresholds(fit_runs, norm, budget_per_hour, envelope=envelope)
     thresholds = {n: f.threshold for n, f in tails.items()}
     if progress is not None:
         progress(f"{preset}: {check_spec}")
@@ -561,13 +571,28 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
     bar.update(1)
     bar.set_postfix(stage="fit")
     params, iters, fitted = fit_integrable(base, mans, max_iter, fitted)
+    # The turn on the spot's resistance, on the designed manoeuvre set (issue 33), whose
+    # coverage is also the envelope the model and the detector claim.
+    bar.set_postfix(stage="designed set")
+    recordings = designed_set(rover_key)
+    turned, turn_rms = fit_turn_resistance(params, recordings)
+    # The term is identified only where the best radius scale is inside the grid (a minimum of
+    # the residual in R_0); at an edge the data ask for a shape the term does not have, and the
+    # rover keeps the model without it (the 4WD3: R_0 at 0.5 m, its open-loop yaw fit on held-out
+    # turns on the spot went from 0.18 to 0.62 NRMSE with it).
+    identified = TURN_RADII_M[0] < turned.turn_radius_scale_m < TURN_RADII_M[-1]
+    params = turned if identified else params
+    check_integrable(params, CONTROL_DT)
+    envelope = design_envelope(recordings)
     bar.update(1)
     bar.set_postfix(stage="fit report")
     report = fit_report(params, mans)
     bar.update(1)
     bar.set_postfix(stage="detector")
+    from analytic_model import calibration
     detector = design_detector(params, workers, workdir, budget,
                                progress=lambda what: bar.set_postfix(stage=f"detector {what}"),
+                               envelope=calibration.envelope({"envelope": envelope}),
                                **({} if rover_key == "jackal" else {"rover": rover_key}))
     bar.update(1)
     bar.set_postfix(stage="write")
@@ -587,7 +612,13 @@ def _calibrate(out: Path, max_iter: int, bar, workers: int, workdir: Path,
                 "held_out_manoeuvres": [m.name for m in mans if m.role == "held-out"]},
         "report": report,
         "detector": detector,
-        "envelope": design_envelope(rover_key),
+        "turn_fit": {"method": "linear least squares of the 1 s mean input-residual difference "
+                               "on the designed set, the turn radius scale on a grid",
+                     "fitted": ["yaw_friction_spin_nm", "turn_radius_scale_m"],
+                     "campaign": ENVELOPE_CAMPAIGN, "radii_m": list(TURN_RADII_M),
+                     "rms_after_v": round(turn_rms, 5), "identified": identified,
+                     "best_radius_m": turned.turn_radius_scale_m},
+        "envelope": envelope,
     }
     # Each file is written beside its name and renamed over it: whole, the new one or the old.
     report_path = out.with_name(out.stem + "-report.json")
@@ -614,18 +645,40 @@ ENVELOPE_CAMPAIGN = "envelope-calibration"
 STOP_S = 3.0
 
 
-def design_envelope(rover: str = "jackal", campaign: str = ENVELOPE_CAMPAIGN) -> dict:
-    """The operating envelope the model and the detector claim, from the designed manoeuvre set.
+def designed_set(rover: str = "jackal", campaign: str = ENVELOPE_CAMPAIGN) -> list:
+    """The designed manoeuvre set driven on ``rover``: ``[(X (N+1, 6), U (N, 2), dt)]``, MuJoCo's
+    true states and the applied voltages of each fault-free route of ``campaign``, up to its last
+    waypoint and through the stop after it (:data:`STOP_S`: every run ends so). Deterministic
+    (the campaign's routes and seeds; ideal sensors). A route not finished is a
+    :class:`CalibrationError`: the set would not span what it claims."""
+    from . import runner
+    from .campaign import spec as spec_mod
+    c = spec_mod.resolve(campaign)
+    out = []
+    for run in c.runs:
+        s = spec_mod.scenario_for(c, run)
+        if rover != s.rover:
+            s = s.with_rover(rover)
+        r = runner.run(s, onboard=False)
+        if not np.isfinite(r.reached_s).all():
+            raise CalibrationError(f"designed set: route {run.scenario} did not reach its last "
+                                   f"waypoint in {s.duration_s:.0f} s on the {rover}")
+        stop = min(int(np.searchsorted(r.t, np.nanmax(r.reached_s) + STOP_S)), len(r.t) - 1)
+        out.append((r.x[:stop + 1], r.u_a[:stop], s.control_period_s))
+    return out
 
-    Drives each fault-free route of ``campaign`` on ``rover`` to its last waypoint and through
-    the stop after it (:data:`STOP_S`: every run ends so), and takes the envelope of the
-    features (:func:`analytic_model.envelope.envelope_of`: the central 99.8 % of each 1 s
-    window feature, yaw rate and curvature symmetric). The rover is at rest in every run (before
-    it starts, after it stops) and the model holds there (the stiction of
+
+def design_envelope(recordings, campaign: str = ENVELOPE_CAMPAIGN) -> dict:
+    """The operating envelope the model and the detector claim, from the designed manoeuvre set
+    (:func:`designed_set`'s ``recordings``).
+
+    The envelope of the features (:func:`analytic_model.envelope.envelope_of`: the central
+    99.8 % of each 1 s window feature, yaw rate and curvature symmetric). The rover is at rest in
+    every run (before it starts, after it stops) and the model holds there (the stiction of
     :mod:`analytic_model.stiction`), so the speed range reaches down to ``-U_FLOOR`` (0.05 m/s,
     :data:`analytic_model.envelope.U_FLOOR`): a window mean within that of zero is a rover at
     rest, whatever the sign a sensor's noise gives it; reversing faster is not in the set and
-    stays outside. Deterministic (the campaign's routes and seeds; ideal sensors).
+    stays outside.
 
     Returns the calibration document's ``envelope`` block: ``bounds``
     (:meth:`analytic_model.envelope.Envelope.to_dict`), the campaign, the coverage, the time
@@ -633,23 +686,9 @@ def design_envelope(rover: str = "jackal", campaign: str = ENVELOPE_CAMPAIGN) ->
     """
     from analytic_model.envelope import (CLASSES, U_FLOOR, Envelope, classify, envelope_of,
                                          features)
-    from . import runner
-    from .campaign import spec as spec_mod
-    c = spec_mod.resolve(campaign)
-    feats, driven = [], 0.0
-    for run in c.runs:
-        s = spec_mod.scenario_for(c, run)
-        if rover != s.rover:
-            s = s.with_rover(rover)
-        r = runner.run(s, onboard=False)
-        if not np.isfinite(r.reached_s).all():
-            raise CalibrationError(f"envelope set: route {run.scenario} did not reach its last "
-                                   f"waypoint in {s.duration_s:.0f} s on the {rover}")
-        stop = min(int(np.searchsorted(r.t, np.nanmax(r.reached_s) + STOP_S)), len(r.t) - 1)
-        feats.append(features(r.x[:stop + 1], s.control_period_s))
-        driven += stop * s.control_period_s
-    env = envelope_of(feats)
-    bounds = env.to_dict()
+    feats = [features(X, dt) for X, _, dt in recordings]
+    driven = sum(len(U) * dt for _, U, dt in recordings)
+    bounds = envelope_of(feats).to_dict()
     bounds["speed_mps"][0] = min(bounds["speed_mps"][0], -U_FLOOR)
     code = np.concatenate([classify(f)[f["full"]] for f in feats])
     return {"campaign": campaign, "coverage": 0.998, "driven_s": round(driven, 2),
@@ -663,7 +702,7 @@ def replace_envelope(path: Path, rover: str = "jackal") -> dict:
     file's ``envelope`` block rewritten (whole: the new file or the old one)."""
     path = Path(path)
     doc = json.loads(path.read_text(encoding="utf-8"))
-    doc["envelope"] = design_envelope(rover)
+    doc["envelope"] = design_envelope(designed_set(rover))
     try:
         _replace_with(path, lambda tmp: tmp.write_text(json.dumps(doc, indent=2) + "\n"))
     except OSError as e:

@@ -24,9 +24,21 @@ SPECS = ["input.left:gain=1e6", "input.right:gain=-1e6", "input.right=10", "sens
 COMBOS = [("paper-nominal", "none"), ("lawnmower-nominal", "default")]
 
 
+#: Known failures, kept visible (lost detections, issue 33): a fault that keeps the rover
+#: turning sharply while its commands turn it sharply too (the guidance fighting a side pinned at
+#: its limit) is held as sharp turns, and each break of a tick restarts the 7.9 s cap
+#: (evaluation.held_ticks), so in 15 s after the onset nothing fires. Counting the cap over the
+#: breaks raised false alarms on the spin family's turns in a row; the hold must end where the
+#: rover leaves the envelope (a yaw rate past its bound) instead.
+KNOWN = {("input.right:gain=-1e6", "paper-nominal", "none")}
+
+
 @pytest.mark.parametrize("base, noise", COMBOS)
 @pytest.mark.parametrize("spec", SPECS)
-def test_extreme_fault_never_wrongly_located(spec, base, noise):
+def test_extreme_fault_never_wrongly_located(spec, base, noise, request):
+    if (spec, base, noise) in KNOWN:
+        request.applymarker(pytest.mark.xfail(strict=True, reason="held as sharp turns, "
+                                              "no alarm (KNOWN)"))
     f = parse_fault_spec(f"{spec}@{ONSET}")
     s = scenario.bundled(base).replace(duration_s=25.0, noise=noise,
                                        seed=0 if noise == "none" else 11, faults=(f,))

@@ -10,6 +10,8 @@ first firings are the one-pass form's (:func:`analytic_model.evaluation.normalis
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -17,6 +19,7 @@ from analytic_model import evaluation
 from analytic_model.onboard import CADENCE_S
 from analytic_model.onboard.frames import Page, Sums
 from analytic_model.signals import trailing_mean
+import mujoco_rover
 from mujoco_rover import output, runner, scenario
 from mujoco_rover.faults import parse_fault_spec
 
@@ -93,3 +96,31 @@ def test_the_object_tests_the_one_pass_statistic(noise, spec):
     assert e["first_s"] <= e["t_s"] <= e["first_s"] + CADENCE_S + 1e-9, e
     if "dropout" in spec:      # no silent failures: the dropout's alarm within 0.5 s, emitted too
         assert e["stopped"] and 6.0 <= e["first_s"] and e["t_s"] <= 6.5, e
+
+
+@pytest.mark.parametrize("noise,spec", [("default", None), ("field", "input.right=1@12")])
+def test_the_held_turns_carried_across_frames(noise, spec):
+    # A spin route holds the detection in its sharp turns (analytic_model.evaluation.held_ticks):
+    # the frames carry the hold's running maxima, so the object's held rows are the one-pass
+    # form's, bit for bit, on routes where stretches of held ticks cross frame ends.
+    route = scenario.load(Path(mujoco_rover.__file__).parent / "campaigns" / "routes"
+                          / "design-spin-2001.toml")
+    s = route.replace(duration_s=30.0, noise=noise, seed=7,
+                      faults=() if spec is None else (parse_fault_spec(spec),))
+    r = runner.run(s)
+    od = output.replay_onboard(r, close=False)
+    cols, t, extra = od.log()
+    held = evaluation.held_ticks(evaluation.context_index(extra, len(t), od.dt), od.dt)
+    k0, last = od.k0, od._next - 1
+    # held stretches that a frame end cuts: the case the carried state is for
+    cut = [k for k in range(k0, last) if od.is_frame_end(k) and held[k] and held[k + 1]]
+    assert cut, "the route holds no stretch across a frame end"
+    z, d = evaluation.normalised_signals(cols, t, od.settings.normalisation(), extra,
+                                         od.monitored, with_drift=True)
+    for n, ch in od._chan.items():
+        zz, dd = ch.rows()
+        assert np.array_equal(zz, z[n][k0:k0 + len(zz)]), n
+        assert np.array_equal(dd, d[n][k0:k0 + len(dd)]), n
+    # (The verdicts are not compared here: on this route GENISA's steps that do not converge
+    # differ between the tick form and the one-pass batch by up to volts, docs/detection.md
+    # "The onboard object, tick by tick"; tests/test_onboard_stream.py holds the verdicts.)

@@ -62,9 +62,10 @@ import numpy as np
 from .. import evaluation
 from ..detect import detectors as _detectors
 from ..detect import motors
-from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_KEY, INPUT_RESIDUALS, POSE_RESIDUALS,
-                          RESIDUALS, STILL_V, STOP_SPEED, TARGET_SHIFT, TURN_RATE,
-                          VELOCITY_RESIDUALS, VOLTAGE_LIMIT_KEY, WINDOW_S)
+from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_CONTEXTS, HELD_KEY, HELD_RESIDUALS,
+                          HELD_TAIL_S, INPUT_RESIDUALS, MAX_HELD_S, POSE_RESIDUALS, RESIDUALS,
+                          SPIN_SPEED, STILL_V, STOP_SPEED, TARGET_SHIFT, TIGHT_TURN_RATE,
+                          TURN_RATE, VELOCITY_RESIDUALS, VOLTAGE_LIMIT_KEY, WINDOW_S)
 from ..params import RoverParams
 from ..targets import TargetFilter
 from .fdi import OnboardFDI
@@ -79,8 +80,8 @@ __all__ = ["DetectorSettings", "OnboardDiagnosis", "CADENCE_S"]
 CADENCE_S = motors.BLOCK_S
 #: The output residuals' order in ``y`` (:data:`analytic_model.residuals.OUTPUT_NAMES`).
 _CHANNELS = ("u", "v", "r", "x", "y", "psi")
-_STILL, _STOPPING, _STRAIGHT, _TURNING = (CONTEXTS.index(c)
-                                          for c in ("still", "stopping", "straight", "turning"))
+_STILL, _STOPPING, _STRAIGHT, _TURNING, _TIGHT, _SPIN = (
+    CONTEXTS.index(c) for c in ("still", "stopping", "straight", "turning", "tight turn", "spin"))
 _WHEELS = ("fl", "fr", "rl", "rr")
 
 
@@ -209,6 +210,8 @@ class _Group:
         self.trailing = Sums([max(1, int(round(WINDOW_S[n] / dt))) for n in self.names],
                              width=w)
         self.cusum = Page(width=w)
+        #: which of them the sharp turns hold (analytic_model.evaluation.HELD_RESIDUALS)
+        self.held_cols = np.array([n in HELD_RESIDUALS for n in self.names], dtype=bool)
         self.z: list = []
         self.d: list = []
 
@@ -269,13 +272,22 @@ class OnboardDiagnosis:
         h = max(1, int(round(evaluation.POSE_HORIZON_S / dt)))
         w1 = max(1, int(round(1.0 / dt)))
         self._h = h                                   # the pose horizon, ticks
-        self._ctx_sums = Sums((w1, w1), width=2)      # the context's y.r and y.u means
+        # the context's 1 s means of y.r, y.u and the open-loop model's yaw rate (yhat_ol.r)
+        self._ctx_sums = Sums((w1, w1, w1), width=3)
         n_anchor = max(1, int(round(evaluation.ANCHOR_S / dt)))
         self._fresh = Sums((n_anchor, n_anchor), width=2)
         self._fresh_last = 0.0
         self._anchor = _Rows(1)                       # the heading anchor of every tick
         self._psi_prev = math.nan
         self._ctx_last = CONTEXTS.index("straight")     # the context of the last tick advanced
+        # the held contexts (analytic_model.evaluation.held_ticks), carried across frames: the
+        # first tick of the current stretch of sharp ticks, whether the last tick advanced was
+        # sharp, the last tick held by its own context (capped), whether the last tick was held
+        self._held_ids = [CONTEXTS.index(c) for c in HELD_CONTEXTS]
+        self._n_held = int(round(MAX_HELD_S / dt))
+        self._n_tail = int(round(HELD_TAIL_S / dt))
+        self._sharp_start, self._sharp_prev, self._last_held = 0, False, -1
+        self._held_last = False
         self._next = 0              # the first tick the alarm has not advanced over
         self._next_row = 0          # the first input-residual row it has not advanced over
         # dropouts (analytic_model.evaluation.dropouts): the channel residuals name the channel;
@@ -296,6 +308,7 @@ class OnboardDiagnosis:
         # buffers: the log so far
         self._t: list[float] = []
         self._y, self._u = _Rows(6), _Rows(2)
+        self._ol_r = _Rows(1)           # the open-loop model's yaw rate (yhat_ol.r)
         self._w: _Rows | None = None
         self._i: _Rows | None = None
         # the residual columns (r_u row k is known at tick k + 1: NaN until then) and GENISA's
@@ -361,6 +374,7 @@ class OnboardDiagnosis:
         self._t.append(tk)
         self._y.append(yk)
         self._u.append(uk)
+        self._ol_r.append((self.fdi.yhat_ol_last[2],))
         if has[0]:
             if self._w is None:
                 self._w, self._i = _Rows(4), _Rows(4)
@@ -398,6 +412,21 @@ class OnboardDiagnosis:
         laid from the warm-up's end back to tick 0 too, so every block end ends a frame."""
         return (k + 1 - self._block0) % self._block == 0
 
+    def _held(self, a: int, b: int, ctx: np.ndarray) -> np.ndarray:
+        """Ticks ``a .. b`` held (:func:`analytic_model.evaluation.held_ticks` on the log so far,
+        its running maxima carried from the last frame)."""
+        kk = np.arange(a, b + 1)
+        sharp = np.isin(ctx, self._held_ids)
+        rise = sharp & ~np.concatenate(([self._sharp_prev], sharp[:-1]))
+        start = np.maximum.accumulate(np.concatenate(([self._sharp_start],
+                                                      np.where(rise, kk, 0))))[1:]
+        own = sharp & (kk - start < self._n_held)
+        last = np.maximum.accumulate(np.concatenate(([self._last_held],
+                                                     np.where(own, kk, -1))))[1:]
+        self._sharp_prev, self._sharp_start = bool(sharp[-1]), int(start[-1])
+        self._last_held = int(last[-1])
+        return (last >= 0) & (kk - last <= self._n_tail)
+
     def _advance(self, b: int, events: list[dict]) -> None:
         """Advance every residual's detection signal and CUSUM over the ticks not yet advanced
         up to ``b`` (a frame), vectorised: the one-pass form's array expressions on the new
@@ -413,11 +442,20 @@ class OnboardDiagnosis:
         yk, rv = Y[a:b + 1], nan0(RY[a:b + 1])
         ny = nan0(yk)
         # the manoeuvre context of each tick (analytic_model.evaluation.context_index): the 1 s
-        # trailing means of the measured yaw rate and speed; the commands are finite (step)
-        ctx_m = self._ctx_sums.means(ny[:, [2, 0]])
+        # trailing means of the measured yaw rate and speed and of the open-loop model's yaw
+        # rate; the commands are finite (step)
+        ol = nan0(self._ol_r.view()[a:b + 1, 0])
+        ctx_m = self._ctx_sums.means(np.column_stack((ny[:, 2], ny[:, 0], ol)))
         ctx = np.where(np.abs(ctx_m[:, 0]) > TURN_RATE, _TURNING, _STRAIGHT)
+        # sharp where the gyro turns so (its 1 s mean or the tick) and the open-loop model from
+        # the commands turns so too: a tight turn moving, a spin on the spot
+        tight = TIGHT_TURN_RATE
+        sharp = (((np.abs(ctx_m[:, 0]) >= tight) | (np.abs(ny[:, 2]) >= tight))
+                 & ((np.abs(ctx_m[:, 2]) >= tight) | (np.abs(ol) >= tight)))
+        ctx = np.where(sharp, np.where(np.abs(ctx_m[:, 1]) >= SPIN_SPEED, _TIGHT, _SPIN), ctx)
         off = (np.abs(U[a:b + 1]) <= STILL_V).all(axis=1)
         ctx = np.where(off, np.where(np.abs(ctx_m[:, 1]) > STOP_SPEED, _STOPPING, _STILL), ctx)
+        held = self._held(a, b, ctx)
         # the bounded pose (analytic_model.evaluation.bounded_pose) of r.x, r.y, r.psi, y.x, y.y:
         # x_k - x_k-H from the log, x_k before H
         h = self._h
@@ -455,16 +493,18 @@ class OnboardDiagnosis:
         ja = self._next_row
         for g, lag in self._groups:
             if lag == 0:
-                frames.append((g, lag, a, np.column_stack([sig[n] for n in g.names]), ctx))
+                frames.append((g, lag, a, np.column_stack([sig[n] for n in g.names]), ctx,
+                               held))
             elif b > ja:            # GENISA's steps ja .. b - 1, known at ticks ja + 1 .. b
                 ctx_in = np.concatenate(([self._ctx_last], ctx))[ja - a + 1:b - a + 1]
-                frames.append((g, lag, ja, nan0(RU[ja:b][:, self._in_cols]), ctx_in))
+                held_in = np.concatenate(([self._held_last], held))[ja - a + 1:b - a + 1]
+                frames.append((g, lag, ja, nan0(RU[ja:b][:, self._in_cols]), ctx_in, held_in))
         if b > ja:
             self._next_row = b
-        self._ctx_last = int(ctx[-1])
+        self._ctx_last, self._held_last = int(ctx[-1]), bool(held[-1])
         fired = []                  # (residual, row, tick known)
         chan = self._chan
-        for g, lag, j0, x, c in frames:
+        for g, lag, j0, x, c, hk in frames:
             m = g.trailing.means(x)
             s0 = max(self.k0 - j0, 0)
             if s0 >= len(m):
@@ -472,6 +512,12 @@ class OnboardDiagnosis:
             c = c[s0:]
             z = (m[s0:] - g.mean[c]) / g.spread[c]
             d = g.drift[c]
+            hk = hk[s0:]
+            if g.held_cols.any() and hk.any():
+                # a held tick: z and the drift 0 (the held residuals), every CUSUM side keeps
+                # its value, as analytic_model.evaluation.normalised_signals holds them
+                mask = hk[:, None] & g.held_cols[None, :]
+                z, d = np.where(mask, 0.0, z), np.where(mask, 0.0, d)
             g.z.append(z)
             g.d.append(d)
             over = g.cusum.extend(z, d) > g.threshold
@@ -552,7 +598,7 @@ class OnboardDiagnosis:
         cols = {f"r_y.{c}": RY[:, i] for i, c in enumerate(_CHANNELS)}
         cols.update({n: RU[:, i] for i, n in enumerate(INPUT_RESIDUALS)})
         extra = {"genisa.yaw_stuck": F[:, 0], "genisa.converged": F[:, 1],
-                 "u.left": U[:, 0], "u.right": U[:, 1]}
+                 "u.left": U[:, 0], "u.right": U[:, 1], "yhat_ol.r": self._ol_r.view()[:, 0]}
         extra.update({f"y.{c}": Y[:, i] for i, c in enumerate(_CHANNELS) if c != "v"})
         if self._w is not None:
             W, current = self._w.view(), self._i.view()
