@@ -66,6 +66,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from . import signatures, wheels
+from .sensing import SENSES
 from .signals import (INPUT_LOCATIONS, INPUT_RESIDUALS, LOCATION_RESIDUAL,  # noqa: F401
                       POSE_LOCATIONS, POSE_RESIDUALS, RESIDUALS, VELOCITY_RESIDUALS,
                       trailing_mean)
@@ -1214,18 +1215,25 @@ def _noise_kind(finding: Finding, columns: Mapping[str, np.ndarray], t: np.ndarr
     return None
 
 
-def _delta_shift() -> float:
-    """The encoders' H1 (:func:`analytic_model.wheels.change_of_interest`) from the calibration
-    in use's traction factor."""
-    from .calibration import default_params
-    return wheels.change_of_interest(default_params().traction_factor)
+#: The key of ``extra`` that holds the onboard model's traction factor (the calibration's,
+#: :class:`analytic_model.params.RoverParams`), from which the encoders' H1 is derived; a
+#: setting of the detector (:meth:`analytic_model.onboard.DetectorSettings.constants`).
+TRACTION_KEY = "traction_factor"
+
+
+def _delta_shift(extra: Mapping) -> float:
+    """The encoders' H1 (:func:`analytic_model.wheels.change_of_interest`) from the onboard
+    model's traction factor (``extra[TRACTION_KEY]``)."""
+    if TRACTION_KEY not in extra:
+        raise ValueError(f"evaluation: the encoders' test needs extra[{TRACTION_KEY!r}], the "
+                         "onboard model's traction factor (DetectorSettings.constants())")
+    return wheels.change_of_interest(float(extra[TRACTION_KEY]))
 
 
 def _encoder_counts(extra: Mapping) -> int | None:
     """The encoders' counts per wheel revolution the onboard side knows for the sensor preset
     in ``extra["noise"]`` (:data:`analytic_model.detect.motors.SENSES`; None: ideal or
     unknown)."""
-    from .detect.motors import SENSES
     sense = SENSES.get(str(extra.get("noise", "none")))
     return None if sense is None else sense.counts_per_rev
 
@@ -1295,7 +1303,7 @@ def _drivetrain(ev: Evaluation, finding: Finding | None, extra: Mapping | None, 
             ev.candidates = (["sensor.u"] + list(INPUT_LOCATIONS)
                              + [f"{g}.{w}" for g in ("motor", "wheel") for w in wheels.WHEELS])
             return True
-    shift = _delta_shift()
+    shift = _delta_shift(extra)
 
     def judge(bias: float):
         seq = wheels.relative_speed_change(extra, t, onset_s, shift, yaw_bias=bias,

@@ -171,7 +171,7 @@ def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
     mujoco_rover.folders.RunFolderError
         (a ValueError) One line: a file is missing or unreadable, or lacks a residual column.
     """
-    from analytic_model.evaluation import HELD_KEY, RESIDUALS, VOLTAGE_LIMIT_KEY
+    from analytic_model.evaluation import HELD_KEY, RESIDUALS, TRACTION_KEY, VOLTAGE_LIMIT_KEY
     run = read_run(folder, columns=["t", *RESIDUALS], optional=DETECTOR_EXTRA,
                    require=(TIMESERIES, DIAGNOSIS))
     col, diag = run.columns, run.diagnosis
@@ -179,6 +179,8 @@ def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,
     extra = {n: col[n] for n in DETECTOR_EXTRA if n in col}
     extra["noise"] = (diag.get("evaluation") or {}).get("noise", "none")
     extra[HELD_KEY] = held_residuals(extra["noise"], float(col["t"][1] - col["t"][0]))
+    from analytic_model.calibration import default_params
+    extra[TRACTION_KEY] = float(default_params().traction_factor)   # the calibration in use's
     limit = ((run.summary or {}).get("rover") or {}).get("voltage_limit_v")
     if isinstance(limit, (int, float)) and not isinstance(limit, bool):
         extra[VOLTAGE_LIMIT_KEY] = float(limit)     # the run's rover's, as the run was judged

@@ -215,7 +215,10 @@ def _refine(step: dict[str, float]):
     the candidates and the last tick the refinement read, s."""
     from analytic_model import evaluation
     t = _t(50.0, 0.01)
-    extra = _encoders(t, step)
+    from analytic_model.calibration import default_params
+    # the onboard model's traction factor, a detector setting (DetectorSettings.constants())
+    extra = {**_encoders(t, step),
+             evaluation.TRACTION_KEY: default_params().traction_factor}
     ev = evaluation.Evaluation(fired_s={}, thresholds={}, first_alarm_s=ONSET)
     f = evaluation.Finding("input.right", ONSET, -1.0, ONSET + 0.5, "r_u.right")
     h = evaluation.Horizon(len(t))

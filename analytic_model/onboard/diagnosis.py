@@ -63,7 +63,7 @@ from .. import evaluation
 from ..detect import detectors as _detectors
 from ..detect import motors
 from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_KEY, INPUT_RESIDUALS, POSE_RESIDUALS,
-                          RESIDUALS, STILL_V, STOP_SPEED, TARGET_SHIFT, TURN_RATE,
+                          RESIDUALS, STILL_V, STOP_SPEED, TARGET_SHIFT, TRACTION_KEY, TURN_RATE,
                           VELOCITY_RESIDUALS, VOLTAGE_LIMIT_KEY, WINDOW_S)
 from ..params import RoverParams
 from ..targets import TargetFilter
@@ -121,9 +121,12 @@ class DetectorSettings:
         return detector_design(self.noise)[1]
 
     def constants(self) -> dict:
-        """The entries of a detector's ``extra`` that are settings, not columns."""
+        """The entries of a detector's ``extra`` that are settings, not columns (the traction
+        factor: the calibration in use's, :data:`analytic_model.evaluation.TRACTION_KEY`)."""
+        from ..calibration import default_params
         return {"noise": self.noise, VOLTAGE_LIMIT_KEY: float(self.voltage_limit_v),
-                HELD_KEY: tuple(self.held_residuals)}
+                HELD_KEY: tuple(self.held_residuals),
+                TRACTION_KEY: float(default_params().traction_factor)}
 
 
 class _Rows:

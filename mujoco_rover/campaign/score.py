@@ -167,7 +167,7 @@ def score_run_folder(folder: Path, detectors: Mapping[str, Detector] | None = No
     as its campaign judged it: with its rover's calibration (thresholds, envelope) and voltage
     limit, read from the folder's ``summary.json``."""
     from ..rovers import calibration_context
-    columns, t, extra, onsets = read_run_folder(folder)
     with calibration_context(run_folder_rover(folder)):
+        columns, t, extra, onsets = read_run_folder(folder)
         return score_columns(columns, t, extra=extra, onsets=onsets, detectors=detectors,
                              thresholds=thresholds)
