@@ -136,11 +136,6 @@ def test_a_method_ignores_the_residuals_it_does_not_read(method, ignored, locati
     assert set(before["residuals"]) == set(det.monitored)
 
 
-#: Known, kept visible (issue 33): the serpentine's turn from 28.7 s to 32.3 s is a held sharp
-#: turn (its yaw rate peaks at 0.63 rad/s), so a fault at 30 s is found after it, and the
-#: forward method, which reads the held velocity residuals, dates it 1.1-1.7 s late (the
-#: location and size stay right; combined and inverse keep the 0.5 s).
-FORWARD_ONSET_LATE = {"input.left", "input.right", "sensor.u"}
 
 
 @pytest.mark.parametrize("location, magnitude, forward_finds, inverse_finds", [
@@ -152,10 +147,7 @@ FORWARD_ONSET_LATE = {"input.left", "input.right", "sensor.u"}
     # GENISA is driven by accelerations: a position sensor fault is invisible to it
     ("sensor.x", -1.0, "sensor.x", None),
 ])
-def test_what_each_method_isolates(location, magnitude, forward_finds, inverse_finds, request):
-    if location in FORWARD_ONSET_LATE:
-        request.applymarker(pytest.mark.xfail(strict=True, reason="forward's onset in a held "
-                                              "turn (FORWARD_ONSET_LATE)"))
+def test_what_each_method_isolates(location, magnitude, forward_finds, inverse_finds):
     r = _run(location, magnitude)
     cols, extra = _inputs(r)
     for method, expect in (("forward", forward_finds), ("inverse", inverse_finds)):

@@ -66,12 +66,6 @@ _KNOWN: dict[str, tuple[tuple[tuple[str, str], ...], str]] = {
     "sensor.u:noise=0.1@30": ((("serpentine", "default"), ("lawnmower", "default")),
                               _ZERO_MEAN + " (on the lawnmower since r_y.u is held in its "
                               "sharp turns, issue 33: a lost detection)"),
-    # issue 33: the serpentine's turn from 28.7 s to 32.3 s is held (sharp), so a velocity bias
-    # at 30 s is located and sized but dated after it
-    "sensor.u=0.2@30": ((("serpentine", "none"), ("serpentine", "default")),
-                        "onset in the serpentine's held turn: dated 1.1 s late"),
-    "sensor.v=0.2@30": ((("serpentine", "none"), ("serpentine", "default")),
-                        "onset in the serpentine's held turn: dated over 1 s late"),
     "sensor.psi:noise=0.05@30": ((("serpentine", "default"), ("lawnmower", "default")),
                                  _ZERO_MEAN + " on the serpentine; on the lawnmower r_y.psi "
                                  "fires at 53.3 s on a turn, under the noise ratio (0.05 rad "

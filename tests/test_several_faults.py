@@ -132,19 +132,13 @@ PAIRS = [
 ]
 
 
-#: Known, kept visible (issue 33): on the serpentine a later input fault at 50 s falls in its
-#: held sharp turn (49.4-53.0 s): it is located and sized, but dated after the turn, 3.1 s late.
-ONSET_IN_HELD_TURN = {("serpentine", "sensor.psi=0.2@30+input.left=-1@50")}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("pair", PAIRS, ids=lambda p: "+".join(p))
 @pytest.mark.parametrize("pattern", PATTERNS)
 @pytest.mark.parametrize("noise", ("none", "default"))
-def test_a_later_fault_is_reported_after_the_first(pattern, noise, pair, request):
-    if (pattern, "+".join(pair)) in ONSET_IN_HELD_TURN:
-        request.applymarker(pytest.mark.xfail(strict=True, reason="a later fault's onset in a "
-                                              "held turn (ONSET_IN_HELD_TURN)"))
+def test_a_later_fault_is_reported_after_the_first(pattern, noise, pair):
     d = _diagnose(pattern, noise, pair)
     want = [parse_fault_spec(x) for x in pair]
     assert d["alarm"]["first_s"] >= want[0].onset_s

@@ -16,15 +16,23 @@ from analytic_model.dynamics import array_clip, body_acceleration
 from analytic_model.params import OPTIONAL_FIELDS, RoverParams
 from analytic_model.residuals import ParallelModel
 
-P = calibration.default_params()
+#: The optional terms' defaults: the model without them.
+DEFAULTS = {f: RoverParams.__dataclass_fields__[f].default for f in OPTIONAL_FIELDS}
+#: The shipped Jackal fit without its turn terms (the shipped calibration carries the turn on
+#: the spot's resistance, fitted by calibrate on the designed manoeuvre set): the base each
+#: term is measured against.
+P = dataclasses.replace(calibration.default_params(), **DEFAULTS)
 SPIN = dataclasses.replace(P, yaw_friction_spin_nm=0.8, turn_radius_scale_m=1.5)
 
 
 def test_the_default_is_the_model_without_the_term_and_documents_do_not_change():
-    assert P.yaw_friction_spin_nm == 0.0
+    assert DEFAULTS["yaw_friction_spin_nm"] == 0.0
     d = P.to_dict()
-    assert not set(OPTIONAL_FIELDS) & set(d)          # the shipped documents stay as they were
+    assert not set(OPTIONAL_FIELDS) & set(d)   # a document without the terms: as they were
     assert RoverParams.from_dict(d) == P
+    shipped = calibration.default_params()     # the shipped fit carries the term, and keeps it
+    assert shipped.yaw_friction_spin_nm > 0.0
+    assert RoverParams.from_dict(shipped.to_dict()) == shipped
     d = SPIN.to_dict()
     assert d["yaw_friction_spin_nm"] == 0.8 and RoverParams.from_dict(d) == SPIN
 
