@@ -46,8 +46,10 @@ def main(argv=None) -> int:
     for c in cases:
         run = load(c, a.cache)
         onset = run["faults"][0]["onset_s"] if run["faults"] else 30.0
-        from analytic_model.evaluation import _delta_shift, _encoder_counts
-        ev = wheels.relative_speed_change(run["extra"], run["t"], onset, _delta_shift(),
+        from analytic_model.calibration import default_params
+        from analytic_model.evaluation import TRACTION_KEY, _delta_shift, _encoder_counts
+        shift = _delta_shift({TRACTION_KEY: default_params().traction_factor})
+        ev = wheels.relative_speed_change(run["extra"], run["t"], onset, shift,
                                           counts_per_rev=_encoder_counts(run["extra"]))
         group = c.faults[0].split(".")[0] if c.faults else "fault-free"
         if ev is None or not ev.readable:

@@ -65,7 +65,7 @@ def run_case(case):
     r = runner.run(s)
     extra = output.detector_extra(r)
     counts = _encoder_counts(extra)
-    ev = wheels.relative_speed_change(extra, r.t, ONSET_S, _delta_shift(), counts_per_rev=counts)
+    ev = wheels.relative_speed_change(extra, r.t, ONSET_S, _delta_shift(extra), counts_per_rev=counts)
     sp = wheels.speed_change(extra, r.t, ONSET_S, TARGET_SHIFT["r_y.u"], counts)
     d = output.diagnose(r)
     change = (None if ev is None or not ev.readable
@@ -125,8 +125,10 @@ def main(argv=None) -> int:
                   f"undecided {undecided} took {'-' if took is None else f'{took:.2f}'} "
                   f"speed {'-' if sp is None else f'{sp[0]:+.4f} ({sp[1]})'} "
                   f"found {found} cand {cand}", flush=True)
-    from analytic_model.evaluation import _delta_shift
-    print(f"\ntests: front-rear shift {_delta_shift():.4f} (H1, the traction law), "
+    from analytic_model.calibration import default_params
+    from analytic_model.evaluation import TRACTION_KEY, _delta_shift
+    shift = _delta_shift({TRACTION_KEY: default_params().traction_factor})
+    print(f"\ntests: front-rear shift {shift:.4f} (H1, the traction law), "
           f"wrong rate {wheels.WRONG_RATE}, miss rate {wheels.MISS_RATE}, cap {wheels.WINDOW_S} s")
     print(f"{'group':18s} {'preset':8s} {'runs':>4s} {'max|change|':>11s} {'sides changed':>13s} "
           f"{'undecided':>9s} {'took (median)':>13s} {'max|speed|':>10s} {'speed moved':>11s} "
