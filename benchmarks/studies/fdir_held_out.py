@@ -70,6 +70,8 @@ def main(argv=None) -> int:
     print(f"fault-free with FDIR: {a.free} runs, {hours:.2f} simulated hours, {n_done} completed; "
           f"{n_resp} responses in {n_runs} runs ({kinds}); the diagnosis alone alarmed in "
           f"{n_alarm} runs", flush=True)
+    if a.seeds <= 0:         # the fault-free part alone
+        return 0
     print("| fault | completed FDIR / none | after-fault cross-track RMS, median: FDIR / none / "
           "fault-free, m | ratio to fault-free FDIR / none | safe stops | responses |")
     print("| --- | --- | --- | --- | --- | --- |")
