@@ -21,7 +21,11 @@ Responses (each a small object with ``measurement``/``command`` hooks):
 - ``hold`` (not isolated, several candidates, unknown, a second lost channel): the command
   ramped to 0 V over :data:`HOLD_RAMP_S` and kept there; the safe stop
   (:attr:`FDIR.safe_stop_s`) is when the rover is also still (every encoder's 1 s mean within
-  :data:`analytic_model.evaluation.STOP_SPEED`): never, where a stuck input keeps driving it.
+  :data:`analytic_model.evaluation.STOP_SPEED`). Where 0 V commanded does not reach the wheels
+  (a stuck input) the hold cuts the motor power (:attr:`FDIR.motor_power`, the plant's
+  motor-power relay: the terminals shorted): at once for a stuck input (named, or an
+  ``unknown`` input whose compensation was reverted), else when the wheels have not
+  decelerated :data:`CUT_WAIT_S` after the ramp's end (a record ``cut``).
 
 Checked: every response but a hold is judged :data:`CHECK_S` after it starts on the
 residuals it should bring back (mean over the detector's window); if one is not back, the
@@ -103,6 +107,16 @@ CHECKED: tuple[str, ...] = ("compensate", "correct", "reallocate", "exclude")
 #: time constant of the speed loop's PI (kp 4 V/(m/s) on a ~1 m/s rover: ~1 s): braking by the
 #: motors' back EMF without a step, well inside the issue's 5 s safe-stop bound.
 HOLD_RAMP_S = 1.0
+#: The hold's deceleration check, s after the ramp ends (the command at 0 V): by then every
+#: wheel must be under the stop bound (:data:`analytic_model.evaluation.STOP_SPEED`), its
+#: encoders' mean over this long; if one is not, the command does not reach the wheels and
+#: the hold cuts the motor power (``motor_power`` off: the terminals shorted, 0 V, whatever
+#: the applied voltage). At 0 V the motors brake the rover with a time constant
+#: ``m_eq R r^2 / (n K^2 G^2)`` (the Jackal's 20 kg, 0.15 ohm, 0.098 m, 4 motors, 0.0245 V s/rad,
+#: 20:1: 0.03 s), so a rover that followed the ramp is at ``tau / HOLD_RAMP_S`` of its speed when
+#: the ramp ends and still long before this; the detector's isolation persistence (0.5 s) is the
+#: window, as for every other verdict it persists on.
+CUT_WAIT_S = evaluation.PERSISTENCE_S
 #: How far back an exclusion can re-reckon a pose channel from the fault's onset, s: longer
 #: than the detector's slowest decision, the encoders' window (20 s,
 #: :data:`analytic_model.wheels.WINDOW_S`) that decides an offset, twice over, plus the
@@ -260,6 +274,12 @@ class FDIR:
         self.hold_s: float | None = None
         #: when the hold's command was at 0 V and the rover stopped (:meth:`check`), s
         self.safe_stop_s: float | None = None
+        #: The actuator command ``motor_power``: False once the hold has cut the motor power
+        #: (:data:`CUT_WAIT_S`; at once for a stuck input); final, as the hold is. The runner
+        #: passes it to the plant's motor-power relay.
+        self.motor_power = True
+        self.cut_s: float | None = None
+        self._cut_hist: deque = deque(maxlen=max(1, int(round(CUT_WAIT_S / float(dt)))))
         self._hold_from = (0.0, 0.0)
         self._excluded: dict[int, float] = {}    # channel -> time of its last good value
         self._est = [0.0] * 6                    # the onboard estimate of the state
@@ -342,9 +362,7 @@ class FDIR:
                        "one lost channel is what the table accommodates")
             est = finding.get("magnitude")
             r = Response(name, finding, float(t), None if est is None else float(est))
-            if name == "hold":
-                self._enter_hold(t)
-            else:
+            if name != "hold":          # a hold is entered after its record (below)
                 if name == "exclude":
                     self._start_exclusion(r, t)
                 self.active.append(r)
@@ -353,6 +371,10 @@ class FDIR:
                 rec["why"] = why
             self.responses.append(rec)
             new.append(rec)
+            if name == "hold":          # after the hold's record: a stuck input cuts the power
+                n0 = len(self.responses)
+                self._enter_hold(t, finding=r.finding)
+                new.extend(self.responses[n0:])
         return new
 
     def _start_exclusion(self, r: Response, t: float) -> None:
@@ -380,7 +402,8 @@ class FDIR:
                 break
         return k0[4 + ch - 3] + (h[-1][1 + ch - 3] - k0[1 + ch - 3])
 
-    def _enter_hold(self, t: float, why: str | None = None) -> None:
+    def _enter_hold(self, t: float, why: str | None = None, reverted: Response | None = None,
+                    finding: dict | None = None) -> None:
         if self.hold_s is None:
             self.hold_s = float(t)
             self._hold_from = self._last_u
@@ -388,6 +411,29 @@ class FDIR:
             rec = {"t_s": round(float(t), 6), "response": "hold", "finding": None,
                    "estimate": None, "why": why}
             self.responses.append(rec)
+        # A stuck input keeps its side's applied voltage whatever is commanded, so the ramp
+        # cannot stop it: the power is cut at once. The detector names a stuck input kind
+        # ``unknown`` (its offset-equivalent size) where the signatures do not tell it apart
+        # (docs/detection.md "Kinds"), and its compensation as an offset is then reverted: a
+        # compensation of an ``unknown`` input that did not bring the residual back is the
+        # evidence of a stuck input (or a gain) that the hold has.
+        f = finding if finding is not None else (reverted.finding if reverted else None)
+        if f and str(f.get("location") or "").startswith("input.") and (
+                f.get("kind") == "stuck"
+                or (reverted is not None and reverted.name == "compensate"
+                    and f.get("kind") == "unknown")):
+            self._cut(t, f"{f.get('location')} {f.get('kind')}"
+                         + (" compensation reverted" if reverted is not None else "")
+                         + ": a stuck input is not stopped by the command")
+
+    def _cut(self, t: float, why: str) -> None:
+        """Cut the motor power (final): the ``motor_power`` command off, a record ``cut``."""
+        if not self.motor_power:
+            return
+        self.motor_power = False
+        self.cut_s = float(t)
+        self.responses.append({"t_s": round(float(t), 6), "response": "cut", "finding": None,
+                               "estimate": None, "why": why})
 
     # ------------------------------------------------------------------ the loop
     def measurement(self, y, t: float, model_velocity=None, y_raw=None) -> list[float]:
@@ -452,7 +498,9 @@ class FDIR:
     def command(self, u_ctrl, t: float) -> tuple[float, float]:
         """The voltages sent for the controller's ``u_ctrl`` at ``t``."""
         ul, ur = float(u_ctrl[0]), float(u_ctrl[1])
-        if self.hold_s is not None:
+        if not self.motor_power:         # nothing reaches the motors: command nothing
+            out = (0.0, 0.0)
+        elif self.hold_s is not None:
             a = max(0.0, 1.0 - (t - self.hold_s) / HOLD_RAMP_S)
             out = (self._hold_from[0] * a, self._hold_from[1] * a)
         else:
@@ -505,6 +553,34 @@ class FDIR:
             ctx = evaluation.CONTEXTS.index("stopping" if abs(sm[0] / n) > evaluation.STOP_SPEED
                                             else "still")
         return ctx
+
+    def _decelerating(self, t: float, y, wheel_speed) -> None:
+        """The hold's deceleration check (:data:`CUT_WAIT_S`): from the ramp's end on, every
+        wheel's encoder mean over the last :data:`CUT_WAIT_S` times the wheel radius must be
+        within :data:`analytic_model.evaluation.STOP_SPEED` by ``CUT_WAIT_S`` after it; a
+        wheel still turning then (a command that does not reach it) cuts the motor power.
+        Without encoders: the measured speed's mean over the same window."""
+        t_end = self.hold_s + HOLD_RAMP_S
+        if t < t_end - 1e-9:
+            return
+        h = self._cut_hist
+        if wheel_speed is not None and self.params is not None and \
+                all(w == w for w in wheel_speed):
+            r_w = self.params.wheel_radius_m
+            h.append([abs(float(w)) * r_w for w in wheel_speed])
+            what = "a wheel"
+        else:
+            h.append([abs(float(y[0])) if y[0] == y[0] else 0.0])
+            what = "the measured speed"
+        if t < t_end + CUT_WAIT_S - 1e-9 or len(h) < h.maxlen or \
+                len({len(row) for row in h}) != 1:
+            return
+        n = len(h)
+        worst = max(abs(sum(row[j] for row in h)) / n for j in range(len(h[0])))
+        if worst > evaluation.STOP_SPEED:
+            self._cut(t, f"not decelerating as commanded: {what} at {worst:.3g} m/s "
+                         f"{HOLD_RAMP_S + CUT_WAIT_S:g} s into the hold (stop bound "
+                         f"{evaluation.STOP_SPEED:g} m/s)")
 
     def _still(self, wheel_speed, ctx: int) -> bool:
         """Is the rover still? Every wheel's encoder speed, 1 s trailing mean, times the wheel
@@ -608,8 +684,11 @@ class FDIR:
         ctx = self._context(y, t)
         if self.hold_s is not None:          # a hold is final: nothing left to revert to
             # The safe stop: the command at 0 V and the rover still (:meth:`_still`). A
-            # command at 0 V is not a stop by itself: a stuck input keeps driving the rover.
+            # command at 0 V is not a stop by itself: a stuck input keeps driving the rover,
+            # until the power is cut (below).
             still = self._still(wheel_speed, ctx)
+            if self.motor_power:
+                self._decelerating(t, y, wheel_speed)
             if self.safe_stop_s is None and self._last_u == (0.0, 0.0) and still:
                 self.safe_stop_s = float(t)
             return
@@ -667,6 +746,7 @@ class FDIR:
                     what = "; ".join(f"{n} mean {m:.3g} not within {b:.3g}" for n, m, b in bad)
                     if r.name in ("exclude", "reallocate"):   # in units of the bound
                         what = what.replace(" not within 1", " bounds, not within 1")
+                    n0 = len(self.responses)
                     self._enter_hold(t, f"{r.name} {r.location} reverted: {what} "
-                                        f"{CHECK_S:g} s after the response")
-                    self.responses[-1]["reverted"] = r.record()
+                                        f"{CHECK_S:g} s after the response", reverted=r)
+                    self.responses[n0]["reverted"] = r.record()

@@ -39,11 +39,23 @@ class AnalyticPlant:
     def reset(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
         self._x = [0.0, 0.0, 0.0, float(pose[0]), float(pose[1]), float(pose[2])]
         self._sf = (0.0, 0.0)
+        self.motor_power = True
         return np.array(self._x)
+
+    def set_motor_power(self, on: bool) -> None:
+        """The motor-power relay (:meth:`mujoco_rover.plant.MujocoPlant.set_motor_power`): cut,
+        the motors' terminals are shorted (0 V)."""
+        self.motor_power = bool(on)
+
+    def terminal_voltages(self, u_applied) -> np.ndarray:
+        """``u_applied`` with the power on, 0 V with it cut."""
+        return np.asarray(u_applied, dtype=float) if self.motor_power else np.zeros(2)
 
     def step(self, u_applied: np.ndarray) -> np.ndarray:
         lo, hi = self.ctrl_range
         u = [min(max(float(v), lo), hi) for v in u_applied]
+        if not self.motor_power:
+            u = [0.0, 0.0]
         x0 = self._x
         self._x = x1 = rk4_step(f, x0, u, self.control_period_s, self.params)
         # Mean specific force over the step (planar, no gravity term): the world-frame velocity

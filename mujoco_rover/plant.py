@@ -57,6 +57,22 @@ differs from it by 0.85 A rms on ``paper-nominal`` (up to 19 A at the start: the
 chatter from step to step in contact), and ``actuator_force / K`` averaged over the steps by
 0.15 A rms (the start- against the end-velocity evaluation).
 
+Motor power (:meth:`MujocoPlant.set_motor_power`, the actuator command ``motor_power``): a
+motor-power relay between the battery and the motor drivers, as field rovers carry one for the
+emergency stop (the e-stop circuit sits "between the high power battery system and the ...
+motor controllers", wiki.robojackets.org/Emergency_Stop_System). With the power cut no driver
+output reaches the motors, whatever the fault on the applied voltage: the relay's
+normally-closed contacts short each motor's terminals (dynamic braking: a drive "drops into a
+dynamic brake condition upon power loss or emergency stop", machinedesign.com's DC reversing
+control), so the terminal voltage is 0 V and the motor is the stateless dcmotor at ``V = 0``:
+``force = -K^2/R gear qdot``, the back EMF's braking, and the winding current
+``-K gear qdot / R``. Braking rather than an open circuit (coasting, no torque), because an
+open circuit does not stop this rover: its rolling resistance is the surge friction of the
+calibration, 0.13 N on 18.4 kg (7 mm/s^2: over two minutes from 1 m/s), while shorted
+terminals brake it with the four motors' ``4 K^2 gear^2 / (R r^2)`` = 666 N s/m, a time
+constant of 0.03 s on its 20 kg (mass and wheel inertia), traction-limited. The relay is
+closed (power on) after :meth:`MujocoPlant.reset`; a run without FDIR never opens it.
+
 This module is part of "the system" and never imports ``analytic_model``.
 """
 
@@ -231,6 +247,7 @@ class MujocoPlant:
         self._model_faults = None
         self._scratch: mujoco.MjData | None = None
         self._tick_start_s = 0.0
+        self.motor_power = True          # the motor-power relay closed (module docstring)
         route_mujoco_warnings()
         self.reset()
 
@@ -277,7 +294,21 @@ class MujocoPlant:
         self._psi_prev = psi
         self._psi_turns = psi - math.atan2(math.sin(psi), math.cos(psi))
         self._current = [0.0] * 4          # at rest, no voltage yet
+        self.motor_power = True
         return self._checked_state()
+
+    def set_motor_power(self, on: bool) -> None:
+        """The actuator command ``motor_power``: close (True) or open (False) the motor-power
+        relay (module docstring: with the power cut the motor terminals are shorted, 0 V,
+        whatever the drivers output)."""
+        self.motor_power = bool(on)
+
+    def terminal_voltages(self, u_applied) -> np.ndarray:
+        """The voltages the motors' terminals get for the drivers' ``u_applied``: themselves
+        with the power on, 0 V with it cut (shorted terminals)."""
+        if self.motor_power:
+            return np.asarray(u_applied, dtype=float)
+        return np.zeros(2)
 
     def step(self, u_applied: np.ndarray) -> np.ndarray:
         """Apply ``u_A = [V_L, V_R]`` (volts) for one control period; returns the true state.
@@ -287,6 +318,8 @@ class MujocoPlant:
         """
         ctrl = self._ctrl
         v_l, v_r = float(u_applied[0]), float(u_applied[1])
+        if not self.motor_power:         # the relay open: terminals shorted, 0 V
+            v_l = v_r = 0.0
         for i in self._left_ids:
             ctrl[i] = v_l
         for i in self._right_ids:

@@ -135,9 +135,10 @@ CURRENT_MODEL_COLUMNS: tuple[str, ...] = (tuple(f"ihat.{w}" for w in ("fl", "fr"
 
 #: With FDIR, the last columns: the navigation pose guidance and control read at each tick
 #: (``nav.x``, ``nav.y``, ``nav.psi``: the sensed pose with FDIR's corrections, or its estimate
-#: where an exclusion replaces a channel; the held last value of a dropout before it), then
-#: the mode in force (:data:`analytic_model.fdir.MODE_CODES`: 0 nominal ... 5 hold).
-FDIR_COLUMNS: tuple[str, ...] = ("nav.x", "nav.y", "nav.psi", "fdir.mode")
+#: where an exclusion replaces a channel; the held last value of a dropout before it), the
+#: actuator command ``motor_power`` (1 on, 0 cut: the plant's motor-power relay), then the
+#: mode in force (:data:`analytic_model.fdir.MODE_CODES`: 0 nominal ... 5 hold).
+FDIR_COLUMNS: tuple[str, ...] = ("nav.x", "nav.y", "nav.psi", "u.motor_power", "fdir.mode")
 
 
 @dataclass
@@ -160,7 +161,8 @@ class RunResult:
     u : ndarray (N, 2)
         Commanded voltages ``[V_L, V_R]``, V.
     u_a : ndarray (N, 2)
-        Applied voltages (``u + f_u``, clipped to ``ctrlrange``), V.
+        Applied voltages (``u + f_u``, clipped to ``ctrlrange``), V: what reaches the motors'
+        terminals, so 0 V once FDIR has cut the motor power (``u.motor_power`` 0).
     speed_d, heading_d : ndarray (N,)
         Guidance outputs, m/s and rad.
     active_wp : ndarray (N,) of int
@@ -362,6 +364,12 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                     current_sense=motors.SENSES.get(scenario.noise))
         MODE = np.empty(n)
         NAV = np.empty((n, 3))
+        POWER = np.ones(n)
+        cut = getattr(plant, "set_motor_power", None)
+        if cut is None:
+            from .plant import PlantConfigError
+            raise PlantConfigError("FDIR's safe stop needs a plant with a motor-power relay "
+                                   "(set_motor_power)")
         n_printed = 0
         hold = True          # the navigation's held values are what FDIR corrects or replaces
     x = plant.reset(scenario.start)
@@ -395,6 +403,12 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         u_a = np.array([min(max(a_l, lo), hi), min(max(a_r, lo), hi)])
         if supply_clip is not None:
             u_a = supply_clip(u_a)
+        if fdir is not None:
+            if not fdir.motor_power and plant.motor_power:   # cut at the last tick: from this
+                cut(False)                                    # tick's physics step on
+            if not plant.motor_power:    # the relay open: the terminals get 0 V (u_a is what
+                u_a = plant.terminal_voltages(u_a)            # reaches the motors)
+                POWER[k] = 0.0
         X[k], Y[k], U[k], UA[k] = x, y, u, u_a
         if stream is not None:       # what the rover has at tick k: y, u, the IMU, encoders
             events = stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:],
@@ -434,5 +448,6 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     if fdir is not None:     # the last columns of timeseries.csv (RunResult.columns)
         for i, name in enumerate(FDIR_COLUMNS[:3]):
             result.extra[name] = NAV[:, i]
+        result.extra["u.motor_power"] = POWER
         result.extra["fdir.mode"] = MODE
     return result

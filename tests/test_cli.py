@@ -777,8 +777,8 @@ def test_a_run_too_long_to_store_is_refused_up_front(capsys, tmp_path):
 
 def test_the_log_bound_counts_every_column():
     """scenario.LOG_COLUMNS bounds the columns a run logs (timeseries.csv's): the memory bound
-    holds for the widest run, an FDIR run's (the onboard FDI's, FDIR's navigation pose and
-    mode)."""
+    holds for the widest run, an FDIR run's (the onboard FDI's, FDIR's navigation pose, the
+    motor-power command and the mode)."""
     from mujoco_rover import runner, scenario
     from mujoco_rover.rovers import calibration_context
     s = scenario.bundled("paper-nominal").replace(duration_s=0.05)
@@ -788,7 +788,7 @@ def test_the_log_bound_counts_every_column():
         names, table = result.columns()
         assert len(names) <= scenario.LOG_COLUMNS
         assert table.dtype.itemsize == 8
-    assert len(fdir_run.columns()[0]) == len(runner.run(s).columns()[0]) + 4
+    assert len(fdir_run.columns()[0]) == len(runner.run(s).columns()[0]) + 5
 
 
 def test_a_physics_error_names_mujocos_time_and_leaves_nothing(tmp_path):

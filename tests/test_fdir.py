@@ -159,13 +159,56 @@ def test_safe_stop_is_a_stopped_rover(keeps_driving):
         speed = 1.0 if keeps_driving else min(1.0, max(0.0, u[0] / 5.0))  # follows the command
         f.check(t, [speed, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 6, None)
     if keeps_driving:
+        # not decelerating as commanded (no encoders here: the "still" context): the hold cuts
+        # the motor power CUT_WAIT_S after the ramp's end; this synthetic rover keeps its speed
+        # whatever (no plant behind it), so still no stop is claimed
         assert f.safe_stop_s is None and f.mode == "hold"
+        assert not f.motor_power and f.responses[-1]["response"] == "cut"
+        assert f.cut_s == pytest.approx(10.5 + fdir.HOLD_RAMP_S + fdir.CUT_WAIT_S, abs=2 * dt)
     else:
         # 0 V at 11.5 s; the speed's 1 s mean at T > 11.5 s is the ramp's tail,
         # (12.5 - T)^2 / 2 (1 s window, ramp 1 s): under STOP_SPEED from 12.5 - sqrt(2 x 0.05)
         assert fdir.HOLD_RAMP_S == 1.0
         t_still = 12.5 - math.sqrt(2.0 * evaluation.STOP_SPEED)
         assert f.safe_stop_s == pytest.approx(t_still, abs=2 * dt)
+        assert f.motor_power and f.cut_s is None          # decelerated: no cut
+
+
+@pytest.mark.parametrize("wheel_speed, cut", [(20.0, True), (0.3, False)])
+def test_hold_cuts_power_when_the_wheels_do_not_decelerate(wheel_speed, cut):
+    """The hold's deceleration check on the encoders: a wheel still turning at 20 rad/s (2 m/s
+    at the Jackal's 0.098 m) CUT_WAIT_S after the ramp's end cuts the power; one at 0.3 rad/s
+    (0.029 m/s, under the 0.05 m/s stop bound) does not."""
+    from analytic_model import calibration
+    dt = 0.01
+    f = fdir.FDIR(dt, (-12.0, 12.0), params=calibration.default_params())
+    for k in range(1000, 1400):              # the hold at 10.0 s
+        t = k * dt
+        if k == 1000:
+            f.observe([{"event": "not_isolated", "t_s": t, "candidates": ["a", "b"]}], t)
+        f.command([5.0, 5.0], t)
+        w = [wheel_speed, 0.0, 0.0, 0.0] if t >= 10.0 + fdir.HOLD_RAMP_S else [10.0] * 4
+        f.check(t, [0.0] * 6, [0.0] * 6, None, wheel_speed=w)
+    assert (not f.motor_power) is cut
+    if cut:
+        assert f.cut_s == pytest.approx(10.0 + fdir.HOLD_RAMP_S + fdir.CUT_WAIT_S, abs=2 * dt)
+        assert "not decelerating" in f.responses[-1]["why"]
+        assert f.command([5.0, 5.0], 14.0) == (0.0, 0.0)
+    else:
+        assert f.responses[-1]["response"] == "hold"
+
+
+def test_stuck_input_finding_cuts_power_at_once():
+    """A finding that names a stuck input: the hold (the table's default for it) cuts the power
+    at the same tick: the ramp cannot stop a side whose applied voltage is latched."""
+    f = fdir.FDIR(0.01, (-12.0, 12.0))
+    f.command([6.0, 4.0], 9.99)
+    new = f.observe([{"event": "finding", "t_s": 10.0, "location": "input.right",
+                      "kind": "stuck", "onset_s": 8.0, "magnitude": None, "decided_s": 10.0}],
+                    10.0)
+    assert [r["response"] for r in new] == ["hold", "cut"]
+    assert not f.motor_power and f.cut_s == 10.0
+    assert f.command([6.0, 4.0], 10.01) == (0.0, 0.0)
 
 
 @pytest.mark.parametrize("residual_stays, reverted", [(True, False), (False, True)])
@@ -268,17 +311,36 @@ def test_wrong_compensation_reverted_in_a_run(monkeypatch):
     assert mission.of_result(_run(None, False))[0]["safe_stop_s"] is None
 
 
-def test_stuck_input_hold_claims_no_stop():
-    """A stuck input compensated as an offset is reverted to a hold, but 0 V commanded is not
-    0 V applied: the rover keeps driving, and no safe stop is claimed (docs/fdir.md, "Faults
-    the table does not accommodate")."""
+def test_stuck_input_cut_and_stopped():
+    """A stuck input (named "unknown", compensated as an offset) is reverted to a hold: 0 V
+    commanded is not 0 V applied, so the hold cuts the motor power at once; with the
+    terminals shorted the rover brakes to a stop: a safe stop within 5 s of the finding
+    (docs/fdir.md, "Faults the table does not accommodate")."""
     on = _run("input.left:stuck@6", True)
     names = [r["response"] for r in on.fdir.responses]
-    assert names == ["compensate", "hold"] and "reverted" in on.fdir.responses[1]["why"]
-    k = int(np.searchsorted(on.t, on.fdir.hold_s + fdir.HOLD_RAMP_S))
-    assert (on.u[k:] == 0.0).all()
-    assert on.fdir.safe_stop_s is None
-    assert np.hypot(on.x[-1, 0], on.x[-1, 1]) > 10 * evaluation.STOP_SPEED
+    assert names == ["compensate", "hold", "cut"] and "reverted" in on.fdir.responses[1]["why"]
+    assert on.fdir.responses[0]["finding"]["kind"] == "unknown"
+    assert on.fdir.cut_s == on.fdir.hold_s
+    decided = on.fdir.responses[0]["finding"]["decided_s"]
+    assert on.fdir.safe_stop_s is not None and on.fdir.safe_stop_s - decided <= 5.0
+    k = int(np.searchsorted(on.t, on.fdir.cut_s)) + 1       # the relay opens at the next tick
+    power = on.extra["u.motor_power"]
+    assert (power[:k] == 1.0).all() and (power[k:] == 0.0).all()
+    assert (on.u_a[k:] == 0.0).all() and (on.u[k:] == 0.0).all()   # nothing reaches the motors
+    j = int(np.searchsorted(on.t, on.fdir.safe_stop_s))
+    assert (np.hypot(on.x[j:, 0], on.x[j:, 1]) < evaluation.STOP_SPEED).all()   # true speed
+
+
+def test_hold_cuts_power_for_a_stuck_input_it_did_not_name(monkeypatch):
+    """A hold for another finding (injected: "wheel.fl radius 0.9", which the table holds on)
+    while an input is stuck: the wheels do not decelerate as commanded, so the power is cut
+    CUT_WAIT_S after the ramp's end, and the rover stops within 5 s of the finding."""
+    on = _run_injected(monkeypatch, "input.left:stuck@6", "wheel.fl", "radius", 8.0,
+                       magnitude=0.9, duration=16.0)
+    names = [r["response"] for r in on.fdir.responses]
+    assert names == ["hold", "cut"] and "not decelerating" in on.fdir.responses[1]["why"]
+    assert on.fdir.cut_s == pytest.approx(8.0 + fdir.HOLD_RAMP_S + fdir.CUT_WAIT_S, abs=0.011)
+    assert on.fdir.safe_stop_s is not None and on.fdir.safe_stop_s - 8.0 <= 5.0
 
 
 def test_wrong_reallocation_reverted_in_a_run(monkeypatch):
