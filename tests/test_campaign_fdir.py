@@ -192,6 +192,14 @@ def test_runs_csv_and_metrics_per_fdir_value_recomputed_from_the_rows(campaign):
             assert got["responses"] == (None if value == "false" else sum(n))
             assert got["runs_with_responses"] == (None if value == "false"
                                                   else sum(1 for k in n if k > 0))
+            # the responses wrong findings triggered: counted with FDIR only
+            nw = [led_rows[int(r["run"])]["score"]["fdir_wrong_responses"] for r in grp]
+            if value == "false":
+                assert got["wrong_findings"] is None and nw == [None] * len(grp)
+            else:
+                w = got["wrong_findings"]
+                assert w["runs_counted"] == len(grp) and w["responses"] == sum(nw)
+                assert w["runs"] == sum(1 for k in nw if k > 0)
         check(mission[value]["all"], g)
         check(mission[value]["fault_free"], [r for r in g if not r["location"]])
         for loc in {r["location"] for r in faulty}:
@@ -260,3 +268,101 @@ def test_an_fdir_run_of_the_campaign_equals_mujoco_rover_run_fdir(campaign, tmp_
     assert combined == {k: diag[k] for k in combined}
     kept = {k: v for k, v in score["mission"].items() if k != "recovery"}
     assert kept == {k: summary["mission"][k] for k in kept}
+
+
+# ----------------------------------------------------------------------------- wrong findings
+
+def test_a_wrong_finding_is_a_location_or_kind_the_runs_fault_does_not_have():
+    from mujoco_rover.campaign.score import wrong_finding, wrong_finding_responses
+    from mujoco_rover.faults import parse_fault_spec
+    faults = (parse_fault_spec("motor.fl:open@6"),)
+
+    def f(loc, kind, decided=8.0):
+        return {"location": loc, "kind": kind, "onset_s": 6.0, "magnitude": None,
+                "decided_s": decided}
+    assert not wrong_finding(f("motor.fl", "open"), faults)
+    assert not wrong_finding(f("motor.fl", "unknown"), faults)      # claims no kind
+    assert wrong_finding(f("motor.fl", "gain"), faults)             # the kind wrong
+    assert wrong_finding(f("motor.rl", "open"), faults)             # the location wrong
+    assert wrong_finding(f("motor.fl", "open", decided=5.0), faults)   # before the onset
+    assert not wrong_finding({"location": None, "kind": "not_isolated"}, faults)
+    assert wrong_finding(f("sensor.x", "stuck"), ())                # fault-free: every one
+    recs = [{"response": "reallocate", "finding": f("motor.rl", "open")},
+            {"response": "hold", "finding": None, "why": "reverted"},   # FDIR's own
+            {"response": "cut", "finding": None},
+            {"response": "reallocate", "finding": f("motor.fl", "open")}]
+    assert wrong_finding_responses(recs, faults) == recs[:1]
+
+
+class _Injected:
+    """The onboard diagnosis with one wrong finding added at ``event["t_s"]`` (as
+    tests/test_fdir.py's revert tests do)."""
+
+    def __init__(self, obj, event):
+        self._obj, self._event = obj, event
+
+    def __getattr__(self, name):
+        return getattr(self._obj, name)
+
+    def step(self, y, u, t, **kw):
+        events = self._obj.step(y, u, t, **kw)
+        return events + [dict(self._event)] if abs(t - self._event["t_s"]) < 1e-6 else events
+
+
+def test_wrong_findings_counted_per_fdir_value_and_in_the_report(monkeypatch):
+    """A run whose FDIR acted on a wrong finding (injected: "motor.fl open" on a healthy rover
+    at 8 s, which the check reverts to a hold) and a run with the right one (a real
+    motor.fl:open, reallocated), scored as a campaign scores them: metrics.json's mission block
+    counts the wrong finding's response and the mission of its run, report.md shows them."""
+    import mujoco_rover.onboard_inputs as oi
+    from mujoco_rover.campaign import report
+    from mujoco_rover.campaign.metrics import mission_metrics
+    from mujoco_rover.campaign.score import score
+    from mujoco_rover.faults import parse_fault_spec
+    from mujoco_rover.pipeline import run_scenario
+    from mujoco_rover.scenario import Scenario
+    route = ((10.0, 0.0), (10.0, 10.0), (0.0, 10.0))
+
+    def scored(run, fault, inject):
+        s = Scenario(name="wrong", duration_s=16.0, seed=3, noise="default", waypoints=route,
+                     fdir=True, faults=() if fault is None else (parse_fault_spec(fault),))
+        monkeypatch.undo()
+        if inject:
+            real = oi.onboard_diagnosis_for
+            ev = {"event": "finding", "t_s": 8.0, "location": "motor.fl", "kind": "open",
+                  "onset_s": 7.0, "magnitude": None, "decided_s": 8.0}
+            monkeypatch.setattr(oi, "onboard_diagnosis_for",
+                                lambda *a, **k: _Injected(real(*a, **k), ev))
+        res = run_scenario(s)[0]
+        sc = score(res)
+        return res, {"run": run, "scenario": "wrong", "noise": "default", "seed": 3,
+                     "duration_s": 16.0, "rover": "jackal", "fdir": True, "status": "done",
+                     "location": None if fault is None else "motor.fl",
+                     "onset_s": None if fault is None else 6.0, "magnitude": None,
+                     "wall_s": 1.0, "score": sc}
+    free, r0 = scored(0, None, False)
+    wrong, r1 = scored(1, None, True)          # a second fault-free run: the wrong finding
+    right, r2 = scored(2, "motor.fl:open@6", False)
+    monkeypatch.undo()
+    assert [r["response"] for r in wrong.fdir.responses][:2] == ["reallocate", "hold"]
+    assert r0["score"]["fdir_wrong_responses"] == 0 and r0["score"]["fdir_responses"] == 0
+    assert r1["score"]["fdir_wrong_responses"] == 1           # the reallocation; not the hold
+    assert [r["response"] for r in right.fdir.responses] == ["reallocate"]
+    assert r2["score"]["fdir_wrong_responses"] == 0
+    m = mission_metrics([r0, r1, r2])["true"]
+    w = m["all"]["wrong_findings"]
+    assert w["runs_counted"] == 3 and w["responses"] == 1 and w["runs"] == 1
+    # what it did to that run's mission: stopped (the hold), not completed
+    assert w["completion_rate"] == 0.0 and w["safe_stop_rate"] == 1.0
+    assert w["cross_track_rms_m"]["median"] == pytest.approx(
+        r1["score"]["mission"]["cross_track_rms_m"])
+    assert w["cross_track_rms_after_fault_m"]["median"] is None      # a fault-free run
+    assert m["fault_free"]["wrong_findings"]["responses"] == 1
+    assert m["per_location"]["motor.fl"]["wrong_findings"]["responses"] == 0
+    lines = report.mission_section({"true": m})
+    header = next(line for line in lines if line.startswith("| group |"))
+    cells = [c.strip() for c in header.strip("|").split("|")]
+    row = next(line for line in lines if line.startswith("| FDIR: all |"))
+    vals = [c.strip() for c in row.strip("|").split("|")]
+    assert vals[cells.index("to wrong findings")] == "1"
+    assert vals[cells.index("their completion")] == "0.0 %"

@@ -45,8 +45,9 @@ method and one run, the *alarm* is the detector's first alarm (``alarm.first_s``
 - ``runs``: ``total`` (the ledger's rows), ``done``, ``failed``, ``planned`` (the runs the spec
   expands to) and ``not_run`` (planned runs without a row: an interrupted campaign).
 - ``mission`` (issue 31): per ``fdir`` value, the mission outcome over all runs, the fault-free
-  runs and each location's faulty runs, FDIR's response count and the runs' wall time per
-  simulated second (:func:`mission_metrics`; docs/campaigns.md, "Mission outcome"); ``recovered_s`` is resolved against each faulty run's fault-free twin in the same
+  runs and each location's faulty runs, FDIR's response count, the responses wrong findings
+  triggered and the mission of the runs that had them (``wrong_findings``), and the runs' wall
+  time per simulated second (:func:`mission_metrics`; docs/campaigns.md, "Mission outcome"); ``recovered_s`` is resolved against each faulty run's fault-free twin in the same
   ledger (:func:`.outcome.missions`).
 - ``roc``: per method and threshold scale (:data:`mujoco_rover.campaign.score.ROC_SCALES`), the
   detection rate (first alarm at that scale at or after the onset, over faulty runs), the false
@@ -370,6 +371,24 @@ def _mission_group(rows: list[Mapping], mission: Mapping[int, dict | None]) -> d
     # runs every one is a response to a false finding.
     responses = [r["score"].get("fdir_responses") for r in rows]
     responses = [n for n in responses if n is not None]
+    # The responses wrong findings triggered (score ``fdir_wrong_responses``: a location or
+    # kind the run's fault does not have, or decided before its onset; None without FDIR or
+    # from a ledger older than the count), and what they did to those runs' missions
+    counted = [r for r in rows if r["score"].get("fdir_wrong_responses") is not None]
+    hit = [r for r in counted if r["score"]["fdir_wrong_responses"] > 0]
+    hit_after = [m(r)["cross_track_rms_after_fault_m"] for r in hit
+                 if m(r)["cross_track_rms_after_fault_m"] is not None]
+    wrong = None if not counted else {
+        "runs_counted": len(counted),
+        "responses": int(sum(r["score"]["fdir_wrong_responses"] for r in counted)),
+        "runs": len(hit),
+        "completion_rate": _rate(sum(1 for r in hit if m(r)["completed"]), len(hit)),
+        "cross_track_rms_after_fault_m": _stats(hit_after, ("median",)),
+        "cross_track_rms_m": _stats([m(r)["cross_track_rms_m"] for r in hit
+                                     if m(r)["cross_track_rms_m"] is not None], ("median",)),
+        "safe_stop_rate": _rate(sum(1 for r in hit if m(r)["safe_stop_s"] is not None),
+                                len(hit)),
+    }
     return {
         "runs": len(rows),
         "faulty_runs": len(faulty),
@@ -384,6 +403,7 @@ def _mission_group(rows: list[Mapping], mission: Mapping[int, dict | None]) -> d
         "fault_free_cross_track_rms_m": _stats(nominal_rms, ("median",)),
         "responses": int(sum(responses)) if responses else None,
         "runs_with_responses": sum(1 for n in responses if n > 0) if responses else None,
+        "wrong_findings": wrong,
     }
 
 

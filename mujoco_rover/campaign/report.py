@@ -126,6 +126,11 @@ MISSION_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("time to recover median (s)", "time_to_recover_s.median", "s"),
     ("safe stop", "safe_stop_rate", "pct"),
     ("FDIR responses", "responses", "int"),
+    ("to wrong findings", "wrong_findings.responses", "int"),
+    ("runs with them", "wrong_findings.runs", "int"),
+    ("their completion", "wrong_findings.completion_rate", "pct"),
+    ("their after-fault RMS median (m)", "wrong_findings.cross_track_rms_after_fault_m.median",
+     "m"),
 )
 #: The side-by-side table's measures (issue 31): (header, key in a mission group, kind).
 SIDE_BY_SIDE: tuple[tuple[str, str, str], ...] = (
@@ -140,7 +145,11 @@ MISSION_NOTE = ("Mission outcome from the true pose (`docs/output.md`, \"The mis
                 "against the active leg from the onset to the last waypoint; recovered, the "
                 "faulty runs whose error stays under the 95th percentile of their fault-free "
                 "twin's (the same scenario, noise, seed and conditions, in this campaign) for "
-                "5 s, over those that have a twin; time to recover from the onset.")
+                "5 s, over those that have a twin; time to recover from the onset. FDIR "
+                "responses to wrong findings: triggered by a finding whose location or kind "
+                "the run's fault does not have (or decided before its onset; every finding of "
+                "a fault-free run), and the completion and after-fault RMS of the runs that "
+                "had one.")
 
 
 def mission_section(mission: Mapping) -> list[str]:

@@ -27,6 +27,10 @@ the ROC and the report are computed from it alone, without re-simulating):
     The thresholds the detectors were given (the shipped calibration's by default).
 ``mission``
     The run's mission outcome (:func:`mission_record`; issue 31), from the true pose.
+``fdir_responses``, ``fdir_wrong_responses``
+    With FDIR: how many records its response log holds, and how many of them a wrong finding
+    triggered (:func:`wrong_finding_responses`: a location or kind the run's faults do not
+    have, or decided before the fault's onset); None without FDIR.
 """
 
 from __future__ import annotations
@@ -101,7 +105,45 @@ def score(result: RunResult, detectors: Mapping[str, Detector] | None = None,
     # each revert: diagnosis.json's ``responses``); None for a run without FDIR.
     fdir = getattr(result, "fdir", None)
     out["fdir_responses"] = None if fdir is None else len(fdir.responses)
+    # ... and how many of them a wrong finding triggered (wrong_finding_responses)
+    out["fdir_wrong_responses"] = (None if fdir is None else
+                                   len(wrong_finding_responses(fdir.responses,
+                                                               result.scenario.faults)))
     return out
+
+
+#: The response records a finding triggers (a hold FDIR decides itself has no finding; a
+#: restore and a cut answer no finding of their own).
+FINDING_RESPONSES: tuple[str, ...] = ("compensate", "correct", "exclude", "reallocate", "hold")
+
+
+def wrong_finding(finding: Mapping | None, faults) -> bool:
+    """Is ``finding`` (a ``diagnosis.json`` response record's ``finding``) wrong for the run's
+    injected ``faults`` (:class:`mujoco_rover.faults.FaultSpec`)? Wrong: it names a location no
+    fault has; or a kind other than that fault's (``unknown`` claims no kind: not wrong); or it
+    was decided before that fault's onset (the fault was not there yet). A "not isolated"
+    verdict (no location) claims nothing and is not wrong; on a fault-free run every finding
+    with a location is."""
+    if not finding or not finding.get("location"):
+        return False
+    same = [f for f in faults if f.location == finding["location"]]
+    if not same:
+        return True
+    kind = finding.get("kind")
+    decided = finding.get("decided_s")
+    for f in same:
+        kind_ok = kind in (None, "unknown") or kind == f.kind
+        time_ok = decided is None or decided >= f.onset_s
+        if kind_ok and time_ok:
+            return False
+    return True
+
+
+def wrong_finding_responses(responses, faults) -> list[dict]:
+    """The records of ``responses`` (FDIR's, in order) that a wrong finding triggered
+    (:func:`wrong_finding`; :data:`FINDING_RESPONSES` only)."""
+    return [r for r in responses if r.get("response") in FINDING_RESPONSES
+            and wrong_finding(r.get("finding"), faults)]
 
 
 def mission_record(result: RunResult) -> dict:
