@@ -426,6 +426,18 @@ class FDIR:
                          + (" compensation reverted" if reverted is not None else "")
                          + ": a stuck input is not stopped by the command")
 
+    def mission_complete(self, t: float) -> None:
+        """The last waypoint reached (the controller's "motors off", 0 V): with an input
+        compensation active, 0 V commanded is only as good as the estimate (within
+        :data:`SIZE_TOL_REL` of the fault: 0.2 V of a 1.5 V offset creeps the parked Jackal at
+        2 cm/s, its rolling resistance a fraction of a newton), so the motor power is cut: the
+        motors off as the relay makes them, whatever is applied. Without an input compensation
+        0 V commanded is 0 V applied and nothing is done."""
+        comp = [r.location for r in self.active if r.name == "compensate"]
+        if comp and self.motor_power:
+            self._cut(t, f"mission complete with {', '.join(comp)} compensated: the motors off "
+                         "by the motor-power relay, not by a compensated 0 V")
+
     def _cut(self, t: float, why: str) -> None:
         """Cut the motor power (final): the ``motor_power`` command off, a record ``cut``."""
         if not self.motor_power:

@@ -389,6 +389,14 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
             u = controller.stop()
+            if fdir is not None:
+                # motors off as applied: 0 V commanded with an offset on a side would drive the
+                # parked rover (docs/fdir.md "The input offset"): with an input compensation
+                # FDIR cuts the motor power (from the next tick; until then the compensation
+                # holds); the other responses leave 0 V as it is
+                fdir.mission_complete(tk)
+                u = np.array(fdir.command(u, tk))
+                fdir.bump = None          # the integrators are cleared at rest: no hand-over
         elif fdir is not None:
             u = controller.update(g.speed_d * fdir.speed_scale, g.heading_d, y_nav[0],
                                   y_nav[2], y_nav[5])

@@ -257,7 +257,8 @@ def test_exclusion_budget_holds_past_it():
 # ------------------------------------------------------------------ each response in a run
 def test_compensate_input_offset_run():
     on, free = _run("input.left=-1.5@6", True), _run(None, False)
-    (rec,) = on.fdir.responses
+    rec, cut = on.fdir.responses          # the compensation; the cut at the last waypoint
+    assert cut["response"] == "cut" and cut["t_s"] == pytest.approx(on.reached_s[-1], abs=0.011)
     assert rec["response"] == "compensate" and rec["finding"]["location"] == "input.left"
     assert rec["estimate"] == rec["finding"]["magnitude"] < 0      # the diagnosis's size, used
     k = int(np.searchsorted(on.t, rec["t_s"]))
@@ -267,6 +268,32 @@ def test_compensate_input_offset_run():
     assert _completed(on)
     # the issue's bar: after-fault cross-track at most 1.25x the fault-free run's
     assert _rms_after(on, 6.0) <= 1.25 * _rms_after(free, 6.0)
+
+
+def test_parked_rover_with_a_compensated_input_has_its_motor_power_cut():
+    """Mission complete, motors off: with an input offset 0 V commanded is the offset applied,
+    which drives the parked rover off (without FDIR, metres); a compensated 0 V leaves the
+    estimate's error (here 0.2 V of 1.5 V, within the 20 % size tolerance), which still creeps
+    the Jackal at 2 cm/s; so FDIR cuts the motor power at the last waypoint and the rover stays
+    where it arrived (docs/fdir.md "The input offset")."""
+    on, off = _run("input.left=-1.5@6", True, duration=45.0), _run("input.left=-1.5@6", False,
+                                                                   duration=45.0)
+    names = [r["response"] for r in on.fdir.responses]
+    assert names == ["compensate", "cut"] and "mission complete" in on.fdir.responses[1]["why"]
+    for r in (on, off):
+        assert np.isfinite(r.reached_s[-1]) and r.reached_s[-1] < 40.0
+    k = [int(np.searchsorted(r.t, r.reached_s[-1])) + 2 for r in (on, off)]
+    assert on.fdir.cut_s == pytest.approx(on.reached_s[-1], abs=0.011)
+    assert on.fdir.hold_s is None and on.fdir.safe_stop_s is None   # no hold: the mission done
+    assert (on.u_a[k[0]:] == 0.0).all() and (on.extra["u.motor_power"][k[0]:] == 0.0).all()
+    assert (off.u_a[k[1]:, 0] == -1.5).all()
+    free = _run(None, False, duration=45.0)
+    j = int(np.searchsorted(free.t, free.reached_s[-1])) + 2
+    moved = [float(np.hypot(*(r.x[-1, 3:5] - r.x[j, 3:5])))
+             for r, j in ((on, k[0]), (off, k[1]), (free, j))]
+    # the shorted motors brake the arrival as 0 V does on the healthy rover (1.9 cm from about
+    # 0.4 m/s), within a millimetre; without FDIR the -1.5 V drives it 1.7 m in the same 12.6 s
+    assert moved[0] <= moved[2] + 1e-3 and moved[1] > 1.0, moved
 
 
 def test_correct_heading_offset_run():
