@@ -98,6 +98,34 @@ def _hand_run(d: Path, modes: list[tuple[float, str]], responses: list[dict]) ->
     return d
 
 
+def test_banner_says_power_cut_where_the_motor_power_is_off(tmp_path):
+    d = _hand_run(tmp_path / "h", [(8.0, "hold")], [_rec(8.0, "hold", None)])
+    lines = (d / "timeseries.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    rows = [line.split(",") for line in lines[1:]]
+    # u.motor_power before fdir.mode (mujoco_rover.runner.FDIR_COLUMNS): cut from 8.5 s on
+    out = [",".join(head[:-1] + ["u.motor_power", head[-1]])]
+    for r in rows:
+        out.append(",".join(r[:-1] + ["0" if float(r[0]) >= 8.5 - 1e-9 else "1", r[-1]]))
+    (d / "timeseries.csv").write_text("\n".join(out) + "\n")
+    run = video.read_run(d)
+    assert _at(run, 8.2) == "SAFE STOP"
+    assert _at(run, 9.0) == "SAFE STOP, POWER CUT"
+    assert _at(run, 5.0) == "NOMINAL"
+    # the park's cut (mission complete with a compensation): the detail no longer acts
+    d = _hand_run(tmp_path / "p", [(2.0, "compensate")],
+                  [_rec(2.0, "compensate", "input.right", estimate=-1.046)])
+    lines = (d / "timeseries.csv").read_text().splitlines()
+    out = [lines[0].rsplit(",", 1)[0] + ",u.motor_power,fdir.mode"]
+    for line in lines[1:]:
+        a, b = line.rsplit(",", 1)
+        out.append(f"{a},{0 if float(a.split(',')[0]) >= 9.0 - 1e-9 else 1},{b}")
+    (d / "timeseries.csv").write_text("\n".join(out) + "\n")
+    run = video.read_run(d)
+    assert _at(run, 8.5) == "COMPENSATING input.right -1.05 V"
+    assert _at(run, 9.5) == "POWER CUT"
+
+
 def _rec(t, name, loc, estimate=None, magnitude=None):
     return {"t_s": t, "response": name, "estimate": estimate,
             "finding": {"location": loc, "kind": "offset", "onset_s": 1.0,

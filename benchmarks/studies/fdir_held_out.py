@@ -10,8 +10,10 @@ and hairpins are slow: 1.5x + 10 s left most routes unfinished without any fault
 part runs ``--free`` routes with FDIR and counts the responses per simulated hour. The fault
 part runs ``--seeds`` routes per fault (onset 10 s; the dropout ends 15 s later) with and
 without FDIR and prints per fault: completion (the last waypoint reached), the after-fault
-cross-track RMS from the true pose (median; from the onset) against the same route's
-fault-free run, and the safe stops.
+cross-track RMS from the true pose (median; from the onset to the run's end, nearest leg)
+against the same route's fault-free run, the same as the mission block measures it (the active
+leg, from the onset to the last waypoint: a parked rover's ticks left out), and the safe
+stops.
 
 What it showed and decided: see docs/fdir.md "Held out" (the numbers are its output).
 """
@@ -32,6 +34,18 @@ def cross_track(result) -> np.ndarray:
     """Distance of the true position to the nearest leg of the route, m, per tick."""
     from mujoco_rover.mission import nearest_leg_distance
     return nearest_leg_distance(result.x[:, 3:5], result.waypoints, result.scenario.start)
+
+
+def mission_rms_after(result, onset: float) -> float:
+    """The mission block's after-fault cross-track RMS (``summary.json``
+    ``mission.cross_track_rms_after_fault_m``): against the active leg, over the ticks from
+    ``onset`` to the last waypoint (all of them if it is never reached), so a parked rover's
+    ticks are not in it; also for a fault-free run, from the same time."""
+    from mujoco_rover.mission import cross_track as active_leg
+    e = active_leg(result.x[:, 3:5], result.waypoints, result.scenario.start, result.active_wp)
+    end = float(result.reached_s[-1]) if np.isfinite(result.reached_s[-1]) else math.inf
+    m = (result.t >= onset) & (result.t < end)
+    return math.sqrt(float(np.mean(e[m] ** 2)))
 
 
 def scenario(seed: int, fault: str | None, fdir: bool):
@@ -73,28 +87,35 @@ def main(argv=None) -> int:
     if a.seeds <= 0:         # the fault-free part alone
         return 0
     print("| fault | completed FDIR / none | after-fault cross-track RMS, median: FDIR / none / "
-          "fault-free, m | ratio to fault-free FDIR / none | safe stops | responses |")
-    print("| --- | --- | --- | --- | --- | --- |")
+          "fault-free, m | ratio to fault-free FDIR / none | the mission block's (to the last "
+          "waypoint): FDIR / none / fault-free, m (ratios) | safe stops | responses |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     free = {}
     for f in a.faults:
         done, rms, stops, names = {True: 0, False: 0}, {True: [], False: [], None: []}, 0, []
+        mis = {True: [], False: [], None: []}
         for seed in range(3500, 3500 + a.seeds):
             if seed not in free:
                 free[seed] = run_scenario(scenario(seed, None, False))[0]
             fr = free[seed]
             m = fr.t >= 10.0
             rms[None].append(math.sqrt(float(np.mean(cross_track(fr)[m] ** 2))))
+            mis[None].append(mission_rms_after(fr, 10.0))
             for on in (True, False):
                 r, _ = run_scenario(scenario(seed, f, on))
                 done[on] += bool(np.isfinite(r.reached_s).all())
                 rms[on].append(math.sqrt(float(np.mean(cross_track(r)[m] ** 2))))
+                mis[on].append(mission_rms_after(r, 10.0))
                 if on:
                     stops += r.fdir.safe_stop_s is not None
                     names.append("+".join(x["response"] for x in r.fdir.responses) or "none")
         med = {k: statistics.median(v) for k, v in rms.items()}
+        mm = {k: statistics.median(v) for k, v in mis.items()}
         print(f"| {f} | {done[True]}/{a.seeds} / {done[False]}/{a.seeds} | {med[True]:.3f} / "
               f"{med[False]:.3f} / {med[None]:.3f} | {med[True] / med[None]:.2f} / "
-              f"{med[False] / med[None]:.2f} | {stops} | {', '.join(names)} |", flush=True)
+              f"{med[False] / med[None]:.2f} | {mm[True]:.3f} / {mm[False]:.3f} / "
+              f"{mm[None]:.3f} ({mm[True] / mm[None]:.2f} / {mm[False] / mm[None]:.2f}) | "
+              f"{stops} | {', '.join(names)} |", flush=True)
     return 0
 
 

@@ -25,6 +25,8 @@ OPTIONAL_COLUMNS = ("x.u", "x.r", "ref.waypoint")
 NAV_COLUMNS = ("nav.x", "nav.y", "nav.psi")
 #: The FDIR mode in force per tick (analytic_model.fdir.MODE_CODES); only FDIR runs have it.
 FDIR_COLUMN = "fdir.mode"
+#: The motor-power command of an FDIR run (1 on, 0 cut; mujoco_rover.runner.FDIR_COLUMNS).
+POWER_COLUMN = "u.motor_power"
 
 
 @dataclass
@@ -115,7 +117,7 @@ def read_run(run_dir: Path) -> _Run:
     try:    # the one reader of a run folder: missing files, columns, rows, one line each
         folder = read_folder(Path(run_dir), columns=REQUIRED_COLUMNS,
                              optional=GHOST_COLUMNS + CHART_COLUMNS + CHART_OPTIONAL_COLUMNS
-                             + OPTIONAL_COLUMNS + NAV_COLUMNS + (FDIR_COLUMN,))
+                             + OPTIONAL_COLUMNS + NAV_COLUMNS + (POWER_COLUMN, FDIR_COLUMN))
     except RunFolderError as e:
         raise VideoError(str(e)) from None
     run_dir, summary, cols = folder.path, folder.summary, folder.columns
@@ -256,10 +258,23 @@ def mode_banner(run: _Run, k: int, t: float) -> str | None:
     response); the detail is that of the latest ``responses`` record of that mode at or before
     ``t``: ``COMPENSATING input.left -1.05 V``, ``CORRECTING sensor.x +0.50 m``,
     ``DEAD RECKONING x`` (the excluded channel), ``REALLOCATING motor.fl``, ``SAFE STOP``;
-    ``NOMINAL`` before any response and after a restore."""
+    ``NOMINAL`` before any response and after a restore. Where the run's ``u.motor_power`` is
+    0 at that tick: ``SAFE STOP, POWER CUT`` (the hold's cut), else ``POWER CUT`` (the park's
+    cut at the last waypoint)."""
     col = run.cols.get(FDIR_COLUMN)
     if col is None:
         return None
+    text = _mode_text(run, col, k, t)
+    power = run.cols.get(POWER_COLUMN)
+    if power is not None and power[min(max(int(k), 0), run.n - 1)] == 0.0:
+        # nothing reaches the motors: a response's detail no longer acts (and the longest
+        # detail with the words would not fit the 3D view at 640x360)
+        return "SAFE STOP, POWER CUT" if text == _BANNER["hold"] else "POWER CUT"
+    return text
+
+
+def _mode_text(run: _Run, col, k: int, t: float) -> str:
+    """:func:`mode_banner`'s text of the mode in force at tick ``k``."""
     from analytic_model.fdir import MODE_CODES
     code = int(col[min(max(int(k), 0), run.n - 1)])
     name = next(m for m, c in MODE_CODES.items() if c == code)
