@@ -356,6 +356,10 @@ def test_stuck_input_cut_and_stopped():
     assert (on.u_a[k:] == 0.0).all() and (on.u[k:] == 0.0).all()   # nothing reaches the motors
     j = int(np.searchsorted(on.t, on.fdir.safe_stop_s))
     assert (np.hypot(on.x[j:, 0], on.x[j:, 1]) < evaluation.STOP_SPEED).all()   # true speed
+    again = _run("input.left:stuck@6", True)         # deterministic, the cut included
+    assert again.fdir.responses == on.fdir.responses
+    for k in ("x", "y", "u", "u_a"):
+        assert np.array_equal(getattr(again, k), getattr(on, k))
 
 
 def test_hold_cuts_power_for_a_stuck_input_it_did_not_name(monkeypatch):
