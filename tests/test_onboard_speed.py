@@ -111,6 +111,49 @@ def test_the_currents_alarm_reads_only_its_windows():
     assert (od.currents_alarm_s - 5.0) / motors.BLOCK_S > stream.jmax + 1
 
 
+@pytest.mark.parametrize("noise,spec", [("default", "input.right=1@9"), ("field", "motor.rl:open@9")])
+def test_the_currents_test_of_all_hypotheses_at_once_is_detect_to_the_bit(noise, spec):
+    """The currents' tick form with every hypothesis in one array
+    (:class:`analytic_model.detect.motors.AlarmStream`: its block terms ``_terms_all``, its
+    running sums, :meth:`~analytic_model.detect.motors.AlarmStream.best_last`) is the
+    one-hypothesis-at-a-time form to the bit: the running sums of :func:`~analytic_model.detect.
+    motors._terms`' terms added as floats, and :func:`~analytic_model.detect.motors._detect`'s
+    largest GLR on them at that block, at every block of a run, before
+    and after a fault, past the windows' span (the fault at 9 s, the run 30 s: 100 blocks, jmax
+    80), with two sense presets (the fixed hypothesis of an open motor among them)."""
+    from analytic_model.detect import motors
+    s = scenario.bundled("paper-nominal").replace(duration_s=30.0, noise=noise, seed=11,
+                                                  faults=(parse_fault_spec(spec),))
+    r = runner.run(s, onboard=False)
+    p = calibration.default_params()
+    st = motors.AlarmStream(p, s.control_period_s, noise)
+    U, W, I = r.u, r.y_aux[:, 2:], r.y_current
+    H = len(motors.HYPOTHESES)
+    ref_sums = [[[0.0], [0.0], [0.0]] for _ in range(H)]     # _terms' sums, added as floats
+    seen = 0
+    for k in range(len(r.t)):
+        if not st.is_block_end(k):
+            continue
+        a = k - st.n
+        st.block(float(r.t[k]), U[a:k + 1], W[a:k + 1], I[a:k + 1])
+        b = motors._blocks(p, st.sense, st.n, U[a:k + 1], W[a:k + 1], I[a:k + 1], 1)
+        for sh, acd in zip(ref_sums, motors._terms(p, st.sense, st.dt, st.n, b)):
+            for cs, x in zip(sh, acd):
+                cs.append(cs[-1] + float(x[0]))
+        assert st._sums[:st.blocks + 1].tolist() == \
+            [[[sh[i][j] for i in range(3)] for sh in ref_sums] for j in range(st.blocks + 1)], k
+        if st.blocks < 2:
+            continue
+        sums = [tuple(st._sums[:st.blocks + 1, h, i].tolist() for i in range(3))
+                for h in range(len(motors.HYPOTHESES))]
+        lo = max(0, st.blocks - st.jmax)
+        ref, _ = motors._detect([tuple(np.array(x[lo:]) for x in sh) for sh in sums],
+                                np.array([st.blocks - 1 - lo]), st.jmax)
+        assert st.best_last() == ref[0], (k, st.best_last(), ref[0])
+        seen += 1
+    assert seen > st.jmax + 10 and st.alarm_s is not None
+
+
 @pytest.mark.parametrize("name,p", list(_variants()), ids=lambda v: v if isinstance(v, str) else "")
 def test_written_out_genisa_step_is_genisa_step_to_the_bit(name, p):
     """Random starts and targets, reachable and not (pinned at the voltage bounds, at the

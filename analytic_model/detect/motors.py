@@ -443,6 +443,34 @@ def _terms(p: RoverParams, sense: CurrentSense, dt: float, n: int, b: _Blocks) -
     return out
 
 
+_REGRESSORS = ("emf", "ihat", "one", "volt")
+
+
+def _terms_all(p: RoverParams, sense: CurrentSense, dt: float, n: int, b: _Blocks,
+               reg_index: np.ndarray, motor_mask: np.ndarray) -> np.ndarray:
+    """:func:`_terms` of every hypothesis at once: ``(blocks, hypotheses, 3)``, the terms
+    ``(a, c, d)`` side by side. Each hypothesis's products are formed on all four motors and the
+    motors it does not move are set to 0 before the sum over motors: ``x + 0`` is ``x``, so the
+    sums are :func:`_terms`' (the same floats, tests/test_onboard_speed.py). ``reg_index``
+    (hypotheses,) the regressor of each (:data:`_REGRESSORS`), ``motor_mask`` (hypotheses, 4)
+    the motors it moves."""
+    R = p.motor_resistance_ohm
+    sig = block_sigma(p, sense, dt, n)
+    sq = _quant_sigma(p, sense, dt, n)
+    wgt = np.where(b.ok, 1.0 / sig ** 2, 0.0)                       # (B, 4)
+    bound = NUISANCE_SIGMAS * (sense.gain_sigma * np.abs(b.yb) + sense.offset_sigma_a)
+    reg = np.stack((b.eb, b.ib, np.where(b.ok, 1.0 / R, 0.0), b.vb))   # (4 regressors, B, 4)
+    eiv = np.array((sq ** 2, -sq ** 2, 0.0, 0.0))                      # as _terms' eiv
+    phi = reg[reg_index].transpose(1, 0, 2)                            # (B, H, 4)
+    e = eiv[reg_index][None, :, None] * b.moving[:, None, :]
+    w = wgt[:, None, :]
+    keep = motor_mask[None, :, :]
+    a = np.where(keep, w * (phi * b.rb[:, None, :] - e), 0.0).sum(axis=2)
+    c = np.where(keep, w * (phi * phi + np.abs(e)), 0.0).sum(axis=2)
+    d = np.where(keep, w * np.abs(phi) * bound[:, None, :], 0.0).sum(axis=2)
+    return np.stack((a, c, d), axis=2)
+
+
 def _glr(sums, h: int, j, k):
     """The GLR of hypothesis ``h`` over the windows of blocks ``[j, k]`` (arrays), its size,
     and the window's ``C`` and ``D`` sums."""
@@ -492,7 +520,17 @@ class AlarmStream:
         jmin = max(1, int(round(MIN_WINDOW_S / (self.n * dt))))
         self.jmax = max(jmin, int(round(WINDOW_S / (self.n * dt))))
         self.lam = alarm_threshold(budget_per_hour * BUDGET_SHARE, dt)
-        self._sums = [[[0.0], [0.0], [0.0]] for _ in HYPOTHESES]
+        # the hypotheses' running sums of (a, c, d), one row per block end (row 0: zeros),
+        # side by side: (rows, hypotheses, 3); capacity doubled when full
+        self._sums = np.zeros((64, len(HYPOTHESES), 3))
+        # the hypotheses' ranges and fixed sizes as columns, for all of them at once
+        self._lo = np.array([[h.theta_range[0]] for h in HYPOTHESES])
+        self._hi = np.array([[h.theta_range[1]] for h in HYPOTHESES])
+        self._is_fixed = np.array([[h.fixed is not None] for h in HYPOTHESES])
+        self._fixed = np.array([[0.0 if h.fixed is None else h.fixed] for h in HYPOTHESES])
+        self._back = np.arange(self.jmax)
+        self._reg = np.array([_REGRESSORS.index(h.regressor) for h in HYPOTHESES])
+        self._mask = np.array([[i in h.motors for i in range(len(WHEELS))] for h in HYPOTHESES])
         self.blocks = 0
         self.alarm_s: float | None = None
 
@@ -506,20 +544,46 @@ class AlarmStream:
         same ticks. Returns whether the alarm is raised (at this block or before)."""
         b = _blocks(self.p, self.sense, self.n, np.asarray(U, dtype=float),
                     np.asarray(W, dtype=float), np.asarray(I, dtype=float), 1)
-        for s, acd in zip(self._sums, _terms(self.p, self.sense, self.dt, self.n, b)):
-            for cs, x in zip(s, acd):
-                cs.append(cs[-1] + float(x[0]))
+        x = _terms_all(self.p, self.sense, self.dt, self.n, b, self._reg, self._mask)[0]
+        S = self._sums
+        if self.blocks + 2 > len(S):
+            S = self._sums = np.concatenate((S, np.zeros_like(S)))
+        S[self.blocks + 1] = S[self.blocks] + x      # the running sums, as np.cumsum adds them
         self.blocks += 1
-        if self.alarm_s is None and self.blocks >= 2:
-            # the windows ending at this block read the last jmax + 1 running sums only: those,
-            # not a copy of the whole log's (which would grow with the run), the same floats,
-            # the indices shifted (tests/test_onboard_speed.py)
-            lo = max(0, self.blocks - self.jmax)
-            sums = [tuple(np.array(x[lo:]) for x in s) for s in self._sums]
-            best, _ = _detect(sums, np.array([self.blocks - 1 - lo]), self.jmax)
-            if best[0] > self.lam:
-                self.alarm_s = float(t_end)
+        if self.alarm_s is None and self.blocks >= 2 and self.best_last() > self.lam:
+            self.alarm_s = float(t_end)
         return self.alarm_s is not None
+
+    def best_last(self) -> float:
+        """The largest GLR over the windows of 1 to ``jmax`` blocks ending at the last block and
+        over the hypotheses: what :func:`_detect` gives for that block, all hypotheses and
+        windows in one array (``(hypotheses, jmax)``; the same element-wise floats as
+        :func:`_glr` and :func:`_stats` per hypothesis, tests/test_onboard_speed.py). It reads
+        the last ``jmax + 1`` running sums only, so its cost does not grow with the run."""
+        k = self.blocks - 1
+        J = k - self._back                       # the windows' first blocks
+        inside = J >= 0
+        S = self._sums
+        now, then = S[k + 1], S[np.where(inside, J, 0)]          # (H, 3), (jmax, H, 3)
+        A, C, D = ((now[:, i][None, :] - then[:, :, i]).T for i in range(3))   # (H, jmax)
+        live = C > 0
+        Cl = np.where(live, C, 1.0)
+        Al = np.where(live, A, 0.0)
+        th = Al / Cl
+        beta = D / Cl
+        thc = np.clip(th, self._lo, self._hi)
+        g_free = thc * Al - 0.5 * thc * thc * Cl
+        ex = np.maximum(np.abs(thc) - beta, 0.0)
+        scale = np.where(np.abs(thc) > 0, ex / np.maximum(np.abs(thc), 1e-300), 0.0)
+        g = g_free * scale * scale
+        if self._is_fixed.any():
+            dist = np.maximum(np.abs(th - self._fixed) - beta, 0.0)
+            gf = 0.5 * th * th * Cl * (np.maximum(np.abs(th) - beta, 0.0)
+                                       / np.maximum(np.abs(th), 1e-300)) ** 2 \
+                - 0.5 * dist * dist * Cl
+            g = np.where(self._is_fixed, gf, g)
+        g = np.where(live & inside[None, :], g, -np.inf)
+        return float(g.max())
 
 
 def _nested(h: int, rivals: list[int]) -> tuple[int, list[int]]:
