@@ -51,7 +51,7 @@ import numpy as np
 
 from .. import saturation
 from ..dynamics import f as rover_f
-from ..dynamics import inverse_guess
+from ..dynamics import NEAR_LIMIT_N, inverse_guess
 from ..genisa import Genisa, GenisaOptions, MeanAcceleration, StepResult
 from ..integrate import rk4_step
 from ..missing import input_steps_missing
@@ -59,6 +59,7 @@ from ..params import RoverParams
 from ..residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel
 from ..stiction import YawStiction
 from ..targets import TargetEstimator, TargetFilter
+from . import kernel
 
 INPUT_NAMES: tuple[str, ...] = ("left", "right")
 
@@ -96,223 +97,68 @@ def rover_genisa(params: RoverParams, dt: float, options: GenisaOptions | None =
 
 
 class _RoverGenisa(Genisa):
-    """:class:`Genisa` as :func:`rover_genisa` sets it up, its step written out for two inputs.
+    """:class:`Genisa` as :func:`rover_genisa` sets it up, its step the compiled kernel's
+    (:func:`analytic_model.onboard.kernel.genisa_step`) with the rover RK4 of this module.
 
     The same algorithm and the same floats as :meth:`Genisa.step` with that set-up (the
     model's first guess, so a fresh forward-difference Jacobian at every step, then Broyden's
     secant update after each correction, the Jacobian floor, the input bounds; tested bit for
     bit against it), without the generic step's per-call machinery (the output object, the
-    kernels, the list copies): a tick's five or six integrations were about half its cost.
-    Another set-up (a fixed Jacobian, no first guess, ``"fd"``) takes :meth:`Genisa.step`."""
+    kernels, the list copies): a tick's five or six integrations were most of its cost.
+    Another set-up (a fixed Jacobian, no first guess, ``"fd"``, another integrator) takes
+    :meth:`Genisa.step`."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
+        k = self.params.coefficients
+        vs, vy = k.volt_surge, k.volt_yaw
+        fmin = 1e-6 * sum(v ** 2 for v in (vs, -vy))      # as Genisa forms the floor's norm
         self._fast = (self.n_inputs == 2 and self._predictor is not None and
-                      self._mode == "fd-once" and self._secant and self._floor is not None)
+                      self._mode == "fd-once" and self._secant and
+                      self.integrator in (rover_rk4_step, rover_rk4_body) and
+                      self._floor == [([vs, -vy], fmin), ([vs, vy], fmin)])
+        if self._fast:
+            (lo0, lo1), (hi0, hi1) = self._lo, self._hi
+            o = self.options
+            self._args = (kernel.coefficients(self.params), vs, vy, NEAR_LIMIT_N)
+            self._tail = (self.dt, lo0, lo1, hi0, hi1, o.tol, int(o.max_iter), o.damping,
+                          o.fd_step, fmin, self._secant_min_sq,
+                          self.integrator is rover_rk4_step)
 
     def step(self, x_k, target_k) -> StepResult:
         if not self._fast or x_k is None:
             return super().step(x_k, target_k)
-        x = x_k.tolist() if isinstance(x_k, np.ndarray) else list(x_k)
-        tgt = target_k.tolist() if isinstance(target_k, np.ndarray) else list(target_k)
+        x = x_k.tolist() if isinstance(x_k, np.ndarray) else x_k
+        tgt = target_k.tolist() if isinstance(target_k, np.ndarray) else target_k
         if len(tgt) != 2 or not all(map(math.isfinite, tgt)):
             raise ValueError(f"Genisa.step: target must be 2 finite numbers, got {target_k!r}")
-        t0, t1 = tgt
-        opts = self.options
-        tol, max_iter, damping, h = opts.tol, opts.max_iter, opts.damping, opts.fd_step
-        (lo0, lo1), (hi0, hi1) = self._lo, self._hi
-        (fc0, fmin0), (fc1, fmin1) = self._floor
-        integ, f, dt, p = self.integrator, self.f, self.dt, self.params
-        x0, x2 = x[0], x[2]
-        a0, a1 = (float(a) for a in self._predictor(x, [t0, t1]))
-        # Genisa._clip of the first guess (its clip is not flagged)
-        a0 = lo0 if a0 < lo0 else (hi0 if a0 > hi0 else a0)
-        a1 = lo1 if a1 < lo1 else (hi1 if a1 > hi1 else a1)
-        u = [a0, a1]
-        x_next = integ(f, x, u, dt, p)
-        y0, y1 = (x_next[0] - x0) / dt, (x_next[2] - x2) / dt
-        e0, e1 = t0 - y0, t1 - y1
-        err = _maxabs(e0, e1)
-        iterations = 0
-        converged = hit = False
-        jac = None
-        min_sq = self._secant_min_sq
-        while True:
-            if err <= tol:
-                converged = True
-                break
-            if iterations >= max_iter or not math.isfinite(err):
-                break
-            if jac is None:        # Genisa._fd_jacobian, one evaluation per input
-                xp = integ(f, x, [u[0] + h, u[1]], dt, p)
-                c00, c10 = ((xp[0] - x0) / dt - y0) / h, ((xp[2] - x2) / dt - y1) / h
-                xp = integ(f, x, [u[0], u[1] + h], dt, p)
-                c01, c11 = ((xp[0] - x0) / dt - y0) / h, ((xp[2] - x2) / dt - y1) / h
-                self.jacobian_evaluations += 1
-                jac = [[c00, c01], [c10, c11]]
-                _floor(jac, fc0, fmin0, fc1, fmin1)
-            (ja, jb), (jc, jd) = jac
-            det = ja * jd - jb * jc
-            if det == 0.0 or not math.isfinite(det):
-                jac = None     # singular or non-finite Jacobian: no correction possible
-                break
-            d0, d1 = (jd * e0 - jb * e1) / det, (ja * e1 - jc * e0) / det
-            n0, n1 = u[0] + damping * d0, u[1] + damping * d1
-            hit = False
-            if n0 < lo0:
-                n0, hit = lo0, True
-            elif n0 > hi0:
-                n0, hit = hi0, True
-            if n1 < lo1:
-                n1, hit = lo1, True
-            elif n1 > hi1:
-                n1, hit = hi1, True
-            if hit and n0 == u[0] and n1 == u[1]:
-                break          # pinned at a bound: the target is unreachable
-            u_new = [n0, n1]
-            x_next = integ(f, x, u_new, dt, p)
-            z0, z1 = (x_next[0] - x0) / dt, (x_next[2] - x2) / dt
-            e0, e1 = t0 - z0, t1 - z1
-            err_new = _maxabs(e0, e1)
-            iterations += 1
-            # Genisa's _broyden_2 and the floor after it
-            s0, s1 = n0 - u[0], n1 - u[1]
-            ss = s0 * s0 + s1 * s1
-            if ss >= min_sq:
-                q0, q1 = z0 - y0, z1 - y1
-                row = jac[0]
-                r = (q0 - row[0] * s0 - row[1] * s1) / ss
-                row[0] += r * s0
-                row[1] += r * s1
-                row = jac[1]
-                r = (q1 - row[0] * s0 - row[1] * s1) / ss
-                row[0] += r * s0
-                row[1] += r * s1
-            _floor(jac, fc0, fmin0, fc1, fmin1)
-            u, y0, y1, err = u_new, z0, z1, err_new
-        self._jac = jac
+        (u0, u1, iterations, err, converged, hit, evals, has_jac, j00, j01, j10, j11,
+         *x_next) = kernel.genisa_step(*self._args, float(x[0]), float(x[1]), float(x[2]),
+                                       float(x[3]), float(x[4]), float(x[5]),
+                                       float(tgt[0]), float(tgt[1]), *self._tail)
+        self.jacobian_evaluations += evals
+        self._jac = [[j00, j01], [j10, j11]] if has_jac else None
         self.x_next = x_next
+        u = [u0, u1]
         self._u_prev2, self.u_prev = self.u_prev, u
         self.steps += 1
         self.nonconverged_steps += not converged
         self.bound_steps += hit
-        return StepResult(tuple(u), iterations, err, converged, hit)
-
-
-def _maxabs(e0: float, e1: float) -> float:
-    """``max(|e0|, |e1|)``, NaN if ``e0`` is NaN (Genisa's ``_maxabs_2``)."""
-    a, b = abs(e0), abs(e1)
-    return a if (a > b or a != a) else b
-
-
-def _floor(jac, c0, min0, c1, min1) -> None:
-    """Genisa's ``_apply_floor`` for two inputs: a column whose squared norm is below its
-    minimum is replaced by the floor's (the squared norm as ``sum`` forms it: ``0 + a**2`` is
-    ``a**2``, then ``+ b**2``)."""
-    r0, r1 = jac
-    if r0[0] ** 2 + r1[0] ** 2 < min0:
-        r0[0], r1[0] = c0
-    if r0[1] ** 2 + r1[1] ** 2 < min1:
-        r0[1], r1[1] = c1
+        return StepResult((u0, u1), iterations, err, converged, hit)
 
 
 def rover_rk4_step(f: Callable, x: Sequence[float], u: Sequence[float], dt: float,
                    p: RoverParams) -> list[float]:
-    """:func:`analytic_model.integrate.rk4_step` of the rover model, written out: the same
-    floats (bit for bit, tested) in about half the time.
-
-    With ``f`` the rover model (:func:`analytic_model.dynamics.f`), the four stages of
-    ``rk4_step``'s six-state path with :func:`analytic_model.dynamics.body_acceleration` and
-    the kinematic rows inlined: the same operations in the same order (as
-    :func:`analytic_model.batch.parallel_velocities` does for the body rows), without the eight
-    function calls and tuples per step. Any other ``f`` goes to ``rk4_step``. The onboard FDI
-    integrates five to six steps a tick with it (the open-loop model, GENISA's guess, its two
-    finite differences and its corrections), which was most of its cost
-    (``python benchmarks/tools/onboard_stream.py``).
-    """
+    """:func:`analytic_model.integrate.rk4_step` of the rover model, the compiled kernel's
+    (:func:`analytic_model.onboard.kernel.full_step`): the same floats (bit for bit, tested).
+    Any other ``f`` goes to ``rk4_step``. The open-loop model's step, once a tick."""
     if f is not rover_f:
         return rk4_step(f, x, u, dt, p)
     if isinstance(x, np.ndarray):
         x = x.tolist()
-    x0, x1, x2, x3, x4, x5 = x
-    v_l, v_r = u[0], u[1]
-    (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, f_u, f_v, f_r, ie_v,
-     ie_r, f_s, ir0, e2) = p.coefficients
-    ncap = -cap
-    tanh, cos, sin = math.tanh, math.cos, math.sin
-    h2 = 0.5 * dt
-    back, turn = kd * x0, kdh * x2
-    fl = kv * v_l - back + turn
-    fl = cap if fl > cap else (ncap if fl < ncap else fl)
-    fr = kv * v_r - back - turn
-    fr = cap if fr > cap else (ncap if fr < ncap else fr)
-    if f_s:
-        q, w = x2 * x2, x0 * ir0
-        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(x2 * ie_r)
-    else:
-        yr = f_r * tanh(x2 * ie_r)
-    a0 = im * (fl + fr) - d_u * x0 + x_u * x1 * x2 - f_u * tanh(x0 * ie_v)
-    a1 = -x0 * x2 - c_v * x1 - f_v * tanh(x1 * ie_v)
-    a2 = arm * (fr - fl) - d_r * x2 - yr
-    c, s = cos(x5), sin(x5)
-    a3, a4 = c * x0 - s * x1, s * x0 + c * x1
-    u2, v2, r2, p2 = x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x5 + h2 * x2
-    back, turn = kd * u2, kdh * r2
-    fl = kv * v_l - back + turn
-    fl = cap if fl > cap else (ncap if fl < ncap else fl)
-    fr = kv * v_r - back - turn
-    fr = cap if fr > cap else (ncap if fr < ncap else fr)
-    if f_s:
-        q, w = r2 * r2, u2 * ir0
-        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r2 * ie_r)
-    else:
-        yr = f_r * tanh(r2 * ie_r)
-    b0 = im * (fl + fr) - d_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
-    b1 = -u2 * r2 - c_v * v2 - f_v * tanh(v2 * ie_v)
-    b2 = arm * (fr - fl) - d_r * r2 - yr
-    c, s = cos(p2), sin(p2)
-    b3, b4 = c * u2 - s * v2, s * u2 + c * v2
-    u3, v3, r3, p3 = x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x5 + h2 * r2
-    back, turn = kd * u3, kdh * r3
-    fl = kv * v_l - back + turn
-    fl = cap if fl > cap else (ncap if fl < ncap else fl)
-    fr = kv * v_r - back - turn
-    fr = cap if fr > cap else (ncap if fr < ncap else fr)
-    if f_s:
-        q, w = r3 * r3, u3 * ir0
-        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r3 * ie_r)
-    else:
-        yr = f_r * tanh(r3 * ie_r)
-    c0 = im * (fl + fr) - d_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
-    c1 = -u3 * r3 - c_v * v3 - f_v * tanh(v3 * ie_v)
-    c2 = arm * (fr - fl) - d_r * r3 - yr
-    c, s = cos(p3), sin(p3)
-    c3, c4 = c * u3 - s * v3, s * u3 + c * v3
-    u4, v4, r4, p4 = x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x5 + dt * r3
-    back, turn = kd * u4, kdh * r4
-    fl = kv * v_l - back + turn
-    fl = cap if fl > cap else (ncap if fl < ncap else fl)
-    fr = kv * v_r - back - turn
-    fr = cap if fr > cap else (ncap if fr < ncap else fr)
-    if f_s:
-        q, w = r4 * r4, u4 * ir0
-        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r4 * ie_r)
-    else:
-        yr = f_r * tanh(r4 * ie_r)
-    d0 = im * (fl + fr) - d_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
-    d1 = -u4 * r4 - c_v * v4 - f_v * tanh(v4 * ie_v)
-    d2 = arm * (fr - fl) - d_r * r4 - yr
-    c, s = cos(p4), sin(p4)
-    d3, d4 = c * u4 - s * v4, s * u4 + c * v4
-    h6 = dt / 6.0
-    return [
-        x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0),
-        x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
-        x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2),
-        x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
-        x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4),
-        x5 + h6 * (x2 + 2.0 * (r2 + r3) + r4),
-    ]
+    return list(kernel.full_step(kernel.coefficients(p), float(x[0]), float(x[1]), float(x[2]),
+                                 float(x[3]), float(x[4]), float(x[5]), float(u[0]),
+                                 float(u[1]), dt))
 
 
 def rover_rk4_body(f: Callable, x: Sequence[float], u: Sequence[float], dt: float,
@@ -328,75 +174,9 @@ def rover_rk4_body(f: Callable, x: Sequence[float], u: Sequence[float], dt: floa
         return rk4_step(f, x, u, dt, p)
     if isinstance(x, np.ndarray):
         x = x.tolist()
-    x0, x1, x2, x3, x4, x5 = x
-    v_l, v_r = u[0], u[1]
-    (kv, kd, _, kdh, cap, im, arm, d_u, d_r, _, _, _, c_v, _, x_u, f_u, f_v, f_r, ie_v,
-     ie_r, f_s, ir0, e2) = p.coefficients
-    ncap = -cap
-    tanh = math.tanh
-    h2 = 0.5 * dt
-    back, turn = kd * x0, kdh * x2
-    fl = kv * v_l - back + turn
-    fl = cap if fl > cap else (ncap if fl < ncap else fl)
-    fr = kv * v_r - back - turn
-    fr = cap if fr > cap else (ncap if fr < ncap else fr)
-    if f_s:
-        q, w = x2 * x2, x0 * ir0
-        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(x2 * ie_r)
-    else:
-        yr = f_r * tanh(x2 * ie_r)
-    a0 = im * (fl + fr) - d_u * x0 + x_u * x1 * x2 - f_u * tanh(x0 * ie_v)
-    a1 = -x0 * x2 - c_v * x1 - f_v * tanh(x1 * ie_v)
-    a2 = arm * (fr - fl) - d_r * x2 - yr
-    u2, v2, r2 = x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2
-    back, turn = kd * u2, kdh * r2
-    fl = kv * v_l - back + turn
-    fl = cap if fl > cap else (ncap if fl < ncap else fl)
-    fr = kv * v_r - back - turn
-    fr = cap if fr > cap else (ncap if fr < ncap else fr)
-    if f_s:
-        q, w = r2 * r2, u2 * ir0
-        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r2 * ie_r)
-    else:
-        yr = f_r * tanh(r2 * ie_r)
-    b0 = im * (fl + fr) - d_u * u2 + x_u * v2 * r2 - f_u * tanh(u2 * ie_v)
-    b1 = -u2 * r2 - c_v * v2 - f_v * tanh(v2 * ie_v)
-    b2 = arm * (fr - fl) - d_r * r2 - yr
-    u3, v3, r3 = x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2
-    back, turn = kd * u3, kdh * r3
-    fl = kv * v_l - back + turn
-    fl = cap if fl > cap else (ncap if fl < ncap else fl)
-    fr = kv * v_r - back - turn
-    fr = cap if fr > cap else (ncap if fr < ncap else fr)
-    if f_s:
-        q, w = r3 * r3, u3 * ir0
-        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r3 * ie_r)
-    else:
-        yr = f_r * tanh(r3 * ie_r)
-    c0 = im * (fl + fr) - d_u * u3 + x_u * v3 * r3 - f_u * tanh(u3 * ie_v)
-    c1 = -u3 * r3 - c_v * v3 - f_v * tanh(v3 * ie_v)
-    c2 = arm * (fr - fl) - d_r * r3 - yr
-    u4, v4, r4 = x0 + dt * c0, x1 + dt * c1, x2 + dt * c2
-    back, turn = kd * u4, kdh * r4
-    fl = kv * v_l - back + turn
-    fl = cap if fl > cap else (ncap if fl < ncap else fl)
-    fr = kv * v_r - back - turn
-    fr = cap if fr > cap else (ncap if fr < ncap else fr)
-    if f_s:
-        q, w = r4 * r4, u4 * ir0
-        yr = (f_r + f_s * q / (q + w * w + e2)) * tanh(r4 * ie_r)
-    else:
-        yr = f_r * tanh(r4 * ie_r)
-    d0 = im * (fl + fr) - d_u * u4 + x_u * v4 * r4 - f_u * tanh(u4 * ie_v)
-    d1 = -u4 * r4 - c_v * v4 - f_v * tanh(v4 * ie_v)
-    d2 = arm * (fr - fl) - d_r * r4 - yr
-    h6 = dt / 6.0
-    return [
-        x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0),
-        x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
-        x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2),
-        x3, x4, x5,
-    ]
+    n0, n1, n2 = kernel.body_step(kernel.coefficients(p), float(x[0]), float(x[1]),
+                                  float(x[2]), float(u[0]), float(u[1]), dt)
+    return [n0, n1, n2, x[3], x[4], x[5]]
 
 
 class OnboardFDI:

@@ -1,0 +1,276 @@
+"""The onboard model's per-tick arithmetic on plain floats: one RK4 step of the rover model and
+GENISA's step, compiled by numba where it is installed (the ``fast`` extra), else run by
+CPython as written.
+
+:class:`analytic_model.onboard.OnboardFDI` integrates the model five to six times a tick (the
+open-loop model's step; GENISA's first guess, its two finite differences and its corrections),
+which was most of the onboard chain's cost in CPython (docs/performance.md, "The onboard
+diagnosis in the loop"). Frames of NumPy arrays do not pay at the 0.25 s cadence (NumPy's
+per-call overhead on 25-element arrays: ``benchmarks/studies/onboard_frames.py``); a compiled
+scalar step does (``benchmarks/studies/onboard_compiled.py``: GENISA's step 12 times cheaper).
+
+One source for both: each function below is plain Python on floats and tuples, which numba
+compiles without fast-math (so LLVM contracts no multiply-add: the same IEEE operations in the
+same order, and ``math.tanh``, ``math.cos``, ``math.sin`` are the C library's in both). The
+floats are those of the generic :func:`analytic_model.integrate.rk4_step` with
+:func:`analytic_model.dynamics.f` and of :meth:`analytic_model.genisa.Genisa.step` as
+:func:`analytic_model.onboard.fdi.rover_genisa` sets it up, bit for bit, compiled or not
+(tests/test_onboard_speed.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
+even where numba is installed; :data:`COMPILED` says which.
+
+``c`` is :attr:`analytic_model.params.RoverParams.coefficients` (a tuple of 23 floats), in
+the order :func:`analytic_model.dynamics.body_acceleration` unpacks it. Numbers only: this
+module never imports mujoco.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+__all__ = ["COMPILED", "coefficients", "accel", "body_step", "full_step", "guess", "genisa_step"]
+
+
+def _interpreted(fn):
+    return fn
+
+
+_jit = _interpreted
+COMPILED = False
+if os.environ.get("MUJOCO_ROVER_JIT", "1") != "0":
+    try:
+        import numba
+    except ImportError:         # the `fast` extra not installed: CPython runs the same code
+        numba = None
+    if numba is not None:
+        # compiled at the first call, then cached beside this file (or in numba's user cache)
+        _jit = numba.njit(cache=True)
+        COMPILED = True
+
+
+_COEFFICIENTS: dict = {}
+
+
+def coefficients(p):
+    """``p.coefficients`` as the kernels take them: a float64 array where they are compiled
+    (numba unboxes an array fastest), a tuple of floats where CPython runs them (it unpacks a
+    tuple fastest); one per parameter set, kept."""
+    got = _COEFFICIENTS.get(id(p))
+    if got is None or got[0] is not p:
+        vals = tuple(float(v) for v in p.coefficients)
+        if COMPILED:
+            import numpy as np
+            vals = np.array(vals)
+        if len(_COEFFICIENTS) > 64:     # a campaign's many parameter sets: keep a few
+            _COEFFICIENTS.clear()
+        got = _COEFFICIENTS[id(p)] = (p, vals)
+    return got[1]
+
+
+@_jit
+def accel(c, su, sv, sr, v_l, v_r):
+    """``nu_dot`` of the rover model: :func:`analytic_model.dynamics.body_acceleration` with its
+    scalar clip and ``math.tanh``, the same operations."""
+    (kv, kd, _a, kdh, cap, im, arm, d_u, d_r, _b, _c, _d, c_v, _e, x_u, f_u, f_v, f_r, ie_v,
+     ie_r, f_s, ir0, e2) = c
+    back, turn = kd * su, kdh * sr
+    fl = kv * v_l - back + turn
+    fl = cap if fl > cap else (-cap if fl < -cap else fl)
+    fr = kv * v_r - back - turn
+    fr = cap if fr > cap else (-cap if fr < -cap else fr)
+    if f_s:
+        r2, w = sr * sr, su * ir0
+        yaw = (f_r + f_s * r2 / (r2 + w * w + e2)) * math.tanh(sr * ie_r)
+    else:
+        yaw = f_r * math.tanh(sr * ie_r)
+    return (im * (fl + fr) - d_u * su + x_u * sv * sr - f_u * math.tanh(su * ie_v),
+            -su * sr - c_v * sv - f_v * math.tanh(sv * ie_v),
+            arm * (fr - fl) - d_r * sr - yaw)
+
+
+@_jit
+def _stages(c, x0, x1, x2, v_l, v_r, dt):
+    """The body velocities at RK4's four stages and the accelerations there, as
+    :func:`analytic_model.integrate.rk4_step` forms them."""
+    h2 = 0.5 * dt
+    a0, a1, a2 = accel(c, x0, x1, x2, v_l, v_r)
+    u2, v2, r2 = x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2
+    b0, b1, b2 = accel(c, u2, v2, r2, v_l, v_r)
+    u3, v3, r3 = x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2
+    c0, c1, c2 = accel(c, u3, v3, r3, v_l, v_r)
+    u4, v4, r4 = x0 + dt * c0, x1 + dt * c1, x2 + dt * c2
+    d0, d1, d2 = accel(c, u4, v4, r4, v_l, v_r)
+    return (a0, a1, a2, u2, v2, r2, b0, b1, b2, u3, v3, r3, c0, c1, c2, u4, v4, r4, d0, d1, d2)
+
+
+@_jit
+def body_step(c, x0, x1, x2, v_l, v_r, dt):
+    """The body velocities ``(u, v, r)`` after one RK4 step (the pose does not enter them)."""
+    (a0, a1, a2, _u2, _v2, _r2, b0, b1, b2, _u3, _v3, _r3, c0, c1, c2, _u4, _v4, _r4, d0, d1,
+     d2) = _stages(c, x0, x1, x2, v_l, v_r, dt)
+    h6 = dt / 6.0
+    return (x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+            x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2))
+
+
+@_jit
+def full_step(c, x0, x1, x2, x3, x4, x5, v_l, v_r, dt):
+    """The six states after one RK4 step: the body rows and the kinematic ones
+    (``eta_dot = J(psi) nu`` at each stage)."""
+    (a0, a1, a2, u2, v2, r2, b0, b1, b2, u3, v3, r3, c0, c1, c2, u4, v4, r4, d0, d1,
+     d2) = _stages(c, x0, x1, x2, v_l, v_r, dt)
+    h2, h6 = 0.5 * dt, dt / 6.0
+    co, si = math.cos(x5), math.sin(x5)
+    a3, a4 = co * x0 - si * x1, si * x0 + co * x1
+    p2 = x5 + h2 * x2
+    co, si = math.cos(p2), math.sin(p2)
+    b3, b4 = co * u2 - si * v2, si * u2 + co * v2
+    p3 = x5 + h2 * r2
+    co, si = math.cos(p3), math.sin(p3)
+    c3, c4 = co * u3 - si * v3, si * u3 + co * v3
+    p4 = x5 + dt * r3
+    co, si = math.cos(p4), math.sin(p4)
+    d3, d4 = co * u4 - si * v4, si * u4 + co * v4
+    return (x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+            x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+            x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (x2 + 2.0 * (r2 + r3) + r4))
+
+
+@_jit
+def guess(c, vs, vy, near_n, su, sv, sr, t_u, t_r, dt):
+    """GENISA's first guess for the rover, :func:`analytic_model.dynamics.inverse_guess`: the
+    unlimited inverse at the midpoint state (``body_acceleration`` without the clip, at 0 V),
+    then a side near the limit started at its edge. ``vs``, ``vy``: ``volt_surge``,
+    ``volt_yaw``; ``near_n``: :data:`analytic_model.dynamics.NEAR_LIMIT_N`."""
+    (kv, kd, _a, kdh, cap, im, arm, d_u, d_r, _b, _c, _d, c_v, _e, x_u, f_u, f_v, f_r, ie_v,
+     ie_r, f_s, ir0, e2) = c
+    mu, mr = su + 0.5 * dt * t_u, sr + 0.5 * dt * t_r
+    z = 0.0 * su
+    back, turn = kd * mu, kdh * mr
+    f_left = kv * z - back + turn
+    f_right = kv * z - back - turn
+    if f_s:
+        r2, w = mr * mr, mu * ir0
+        yaw = (f_r + f_s * r2 / (r2 + w * w + e2)) * math.tanh(mr * ie_r)
+    else:
+        yaw = f_r * math.tanh(mr * ie_r)
+    a0 = im * (f_left + f_right) - d_u * mu + x_u * sv * mr - f_u * math.tanh(mu * ie_v)
+    a2 = arm * (f_right - f_left) - d_r * mr - yaw
+    common = (t_u - a0) / vs
+    differential = (t_r - a2) / vy
+    v_l, v_r = 0.5 * (common - differential), 0.5 * (common + differential)
+    if cap == math.inf:
+        return v_l, v_r
+    near = cap - near_n
+    if near <= 0.0:
+        return v_l, v_r
+    u1, r1 = su + dt * t_u, sr + dt * t_r
+    um, rm = su + 0.5 * dt * t_u, sr + 0.5 * dt * t_r
+    q0, qm, q1 = kd * su - kdh * sr, kd * um - kdh * rm, kd * u1 - kdh * r1
+    d = kv * v_l - qm
+    if d >= near:
+        v_l = max(cap + q0, cap + q1) / kv
+    elif d <= -near:
+        v_l = min(q0 - cap, q1 - cap) / kv
+    q0, qm, q1 = kd * su + kdh * sr, kd * um + kdh * rm, kd * u1 + kdh * r1
+    d = kv * v_r - qm
+    if d >= near:
+        v_r = max(cap + q0, cap + q1) / kv
+    elif d <= -near:
+        v_r = min(q0 - cap, q1 - cap) / kv
+    return v_l, v_r
+
+
+@_jit
+def _maxabs(e0, e1):
+    """``max(|e0|, |e1|)``, NaN if ``e0`` is NaN (Genisa's ``_maxabs_2``)."""
+    a, b = abs(e0), abs(e1)
+    return a if (a > b or a != a) else b
+
+
+@_jit
+def genisa_step(c, vs, vy, near_n, x0, x1, x2, x3, x4, x5, t0, t1, dt, lo0, lo1, hi0, hi1, tol,
+                max_iter, damping, h, fmin, min_sq, full):
+    """One GENISA step as :meth:`analytic_model.genisa.Genisa.step` runs it for
+    :func:`analytic_model.onboard.fdi.rover_genisa`'s set-up: the first guess (:func:`guess`,
+    clipped to the bounds, unflagged), a fresh forward-difference Jacobian, Newton corrections
+    clipped to the bounds with Broyden's secant update after each (skipped for a correction
+    shorter than ``sqrt(min_sq)``) and the Jacobian floor (a column whose squared norm is below
+    ``fmin`` replaced by the unlimited model's ``(vs, -vy)``, ``(vs, vy)``); targets the
+    step-mean surge and yaw accelerations ``t0``, ``t1``.
+
+    Returns ``(u_l, u_r, iterations, error, converged, hit_bound, jacobian_evaluations, has_jac,
+    j00, j01, j10, j11, x_next...)``: the six states after the accepted step (``full``: its pose
+    integrated too; else the pose passed through, as
+    :func:`analytic_model.onboard.fdi.rover_rk4_body` does)."""
+    a0, a1 = guess(c, vs, vy, near_n, x0, x1, x2, t0, t1, dt)
+    u0 = lo0 if a0 < lo0 else (hi0 if a0 > hi0 else a0)
+    u1 = lo1 if a1 < lo1 else (hi1 if a1 > hi1 else a1)
+    n0, n1, n2 = body_step(c, x0, x1, x2, u0, u1, dt)
+    y0, y1 = (n0 - x0) / dt, (n2 - x2) / dt
+    e0, e1 = t0 - y0, t1 - y1
+    err = _maxabs(e0, e1)
+    iterations = 0
+    evals = 0
+    converged = False
+    hit = False
+    have = False
+    ja = jb = jc = jd = 0.0
+    while True:
+        if err <= tol:
+            converged = True
+            break
+        if iterations >= max_iter or not math.isfinite(err):
+            break
+        if not have:                 # one forward difference per input
+            p0, _p1, p2 = body_step(c, x0, x1, x2, u0 + h, u1, dt)
+            ja, jc = ((p0 - x0) / dt - y0) / h, ((p2 - x2) / dt - y1) / h
+            p0, _p1, p2 = body_step(c, x0, x1, x2, u0, u1 + h, dt)
+            jb, jd = ((p0 - x0) / dt - y0) / h, ((p2 - x2) / dt - y1) / h
+            evals += 1
+            have = True
+            if ja ** 2 + jc ** 2 < fmin:
+                ja, jc = vs, -vy
+            if jb ** 2 + jd ** 2 < fmin:
+                jb, jd = vs, vy
+        det = ja * jd - jb * jc
+        if det == 0.0 or not math.isfinite(det):
+            have = False             # singular or non-finite: no correction possible
+            break
+        d0, d1 = (jd * e0 - jb * e1) / det, (ja * e1 - jc * e0) / det
+        m0, m1 = u0 + damping * d0, u1 + damping * d1
+        hit = False
+        if m0 < lo0:
+            m0, hit = lo0, True
+        elif m0 > hi0:
+            m0, hit = hi0, True
+        if m1 < lo1:
+            m1, hit = lo1, True
+        elif m1 > hi1:
+            m1, hit = hi1, True
+        if hit and m0 == u0 and m1 == u1:
+            break                    # pinned at a bound: the target is unreachable
+        n0, n1, n2 = body_step(c, x0, x1, x2, m0, m1, dt)
+        z0, z1 = (n0 - x0) / dt, (n2 - x2) / dt
+        e0, e1 = t0 - z0, t1 - z1
+        err_new = _maxabs(e0, e1)
+        iterations += 1
+        s0, s1 = m0 - u0, m1 - u1
+        ss = s0 * s0 + s1 * s1
+        if ss >= min_sq:
+            q0, q1 = z0 - y0, z1 - y1
+            r = (q0 - ja * s0 - jb * s1) / ss
+            ja += r * s0
+            jb += r * s1
+            r = (q1 - jc * s0 - jd * s1) / ss
+            jc += r * s0
+            jd += r * s1
+        if ja ** 2 + jc ** 2 < fmin:
+            ja, jc = vs, -vy
+        if jb ** 2 + jd ** 2 < fmin:
+            jb, jd = vs, vy
+        u0, u1, y0, y1, err = m0, m1, z0, z1, err_new
+    if full:        # the pose of the accepted step: the last integration's, with it
+        n0, n1, n2, x3, x4, x5 = full_step(c, x0, x1, x2, x3, x4, x5, u0, u1, dt)
+    return (u0, u1, iterations, err, converged, hit, evals, have, ja, jb, jc, jd,
+            n0, n1, n2, x3, x4, x5)
