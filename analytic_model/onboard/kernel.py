@@ -16,7 +16,10 @@ floats are those of the generic :func:`analytic_model.integrate.rk4_step` with
 :func:`analytic_model.dynamics.f` and of :meth:`analytic_model.genisa.Genisa.step` as
 :func:`analytic_model.onboard.fdi.rover_genisa` sets it up, bit for bit, compiled or not
 (tests/test_onboard_speed.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
-even where numba is installed; :data:`COMPILED` says which.
+even where numba is installed; :data:`COMPILED` says which. The kernels are compiled when first
+needed (:func:`load`, from :func:`coefficients`): about 4 s of CPU once, then loaded from
+numba's cache in about 0.25 s per process, and numba's import about 0.5 s
+(``benchmarks/studies/onboard_compiled.py``).
 
 ``c`` is :attr:`analytic_model.params.RoverParams.coefficients` (a tuple of 23 floats), in
 the order :func:`analytic_model.dynamics.body_acceleration` unpacks it. Numbers only: this
@@ -28,24 +31,35 @@ from __future__ import annotations
 import math
 import os
 
-__all__ = ["COMPILED", "coefficients", "accel", "body_step", "full_step", "guess", "genisa_step"]
+__all__ = ["COMPILED", "load", "coefficients", "accel", "body_step", "full_step", "guess", "genisa_step"]
 
 
-def _interpreted(fn):
-    return fn
-
-
-_jit = _interpreted
+#: Whether the kernels are compiled (known after :func:`load`, which :func:`coefficients` calls).
 COMPILED = False
-if os.environ.get("MUJOCO_ROVER_JIT", "1") != "0":
+_LOADED = False
+#: The kernels, in the order they call each other (a compiled one calls compiled ones).
+_KERNELS = ("accel", "_stages", "body_step", "full_step", "guess", "_maxabs", "genisa_step")
+
+
+def load() -> bool:
+    """Compile the kernels with numba where it is installed (once; numba is imported only
+    here, so a run that never steps the onboard object never imports it); returns
+    :data:`COMPILED`. ``MUJOCO_ROVER_JIT=0``: leave them to CPython."""
+    global COMPILED, _LOADED
+    if _LOADED:
+        return COMPILED
+    _LOADED = True
+    if os.environ.get("MUJOCO_ROVER_JIT", "1") == "0":
+        return False
     try:
         import numba
     except ImportError:         # the `fast` extra not installed: CPython runs the same code
-        numba = None
-    if numba is not None:
-        # compiled at the first call, then cached beside this file (or in numba's user cache)
-        _jit = numba.njit(cache=True)
-        COMPILED = True
+        return False
+    g = globals()
+    for name in _KERNELS:       # compiled at the first call, then cached beside this file
+        g[name] = numba.njit(cache=True)(g[name])
+    COMPILED = True
+    return True
 
 
 _COEFFICIENTS: dict = {}
@@ -57,6 +71,7 @@ def coefficients(p):
     tuple fastest); one per parameter set, kept."""
     got = _COEFFICIENTS.get(id(p))
     if got is None or got[0] is not p:
+        load()
         vals = tuple(float(v) for v in p.coefficients)
         if COMPILED:
             import numpy as np
@@ -67,7 +82,6 @@ def coefficients(p):
     return got[1]
 
 
-@_jit
 def accel(c, su, sv, sr, v_l, v_r):
     """``nu_dot`` of the rover model: :func:`analytic_model.dynamics.body_acceleration` with its
     scalar clip and ``math.tanh``, the same operations."""
@@ -88,7 +102,6 @@ def accel(c, su, sv, sr, v_l, v_r):
             arm * (fr - fl) - d_r * sr - yaw)
 
 
-@_jit
 def _stages(c, x0, x1, x2, v_l, v_r, dt):
     """The body velocities at RK4's four stages and the accelerations there, as
     :func:`analytic_model.integrate.rk4_step` forms them."""
@@ -103,7 +116,6 @@ def _stages(c, x0, x1, x2, v_l, v_r, dt):
     return (a0, a1, a2, u2, v2, r2, b0, b1, b2, u3, v3, r3, c0, c1, c2, u4, v4, r4, d0, d1, d2)
 
 
-@_jit
 def body_step(c, x0, x1, x2, v_l, v_r, dt):
     """The body velocities ``(u, v, r)`` after one RK4 step (the pose does not enter them)."""
     (a0, a1, a2, _u2, _v2, _r2, b0, b1, b2, _u3, _v3, _r3, c0, c1, c2, _u4, _v4, _r4, d0, d1,
@@ -113,7 +125,6 @@ def body_step(c, x0, x1, x2, v_l, v_r, dt):
             x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2))
 
 
-@_jit
 def full_step(c, x0, x1, x2, x3, x4, x5, v_l, v_r, dt):
     """The six states after one RK4 step: the body rows and the kinematic ones
     (``eta_dot = J(psi) nu`` at each stage)."""
@@ -136,7 +147,6 @@ def full_step(c, x0, x1, x2, x3, x4, x5, v_l, v_r, dt):
             x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (x2 + 2.0 * (r2 + r3) + r4))
 
 
-@_jit
 def guess(c, vs, vy, near_n, su, sv, sr, t_u, t_r, dt):
     """GENISA's first guess for the rover, :func:`analytic_model.dynamics.inverse_guess`: the
     unlimited inverse at the midpoint state (``body_acceleration`` without the clip, at 0 V),
@@ -181,14 +191,12 @@ def guess(c, vs, vy, near_n, su, sv, sr, t_u, t_r, dt):
     return v_l, v_r
 
 
-@_jit
 def _maxabs(e0, e1):
     """``max(|e0|, |e1|)``, NaN if ``e0`` is NaN (Genisa's ``_maxabs_2``)."""
     a, b = abs(e0), abs(e1)
     return a if (a > b or a != a) else b
 
 
-@_jit
 def genisa_step(c, vs, vy, near_n, x0, x1, x2, x3, x4, x5, t0, t1, dt, lo0, lo1, hi0, hi1, tol,
                 max_iter, damping, h, fmin, min_sq, full):
     """One GENISA step as :meth:`analytic_model.genisa.Genisa.step` runs it for
