@@ -288,6 +288,9 @@ class OnboardDiagnosis:
         # first tick of the current stretch of sharp ticks, whether the last tick advanced was
         # sharp, the last tick held by its own context (capped), whether the last tick was held
         self._held_ids = [CONTEXTS.index(c) for c in HELD_CONTEXTS]
+        # which contexts are held, looked up by context index (np.isin's sort costs a frame
+        # about 0.1 ms on 25 ticks; the same booleans)
+        self._held_lut = np.isin(np.arange(len(CONTEXTS)), self._held_ids)
         self._n_held = int(round(MAX_HELD_S / dt))
         self._n_tail = int(round(HELD_TAIL_S / dt))
         self._sharp_start, self._sharp_prev, self._last_held = 0, False, -1
@@ -420,7 +423,7 @@ class OnboardDiagnosis:
         """Ticks ``a .. b`` held (:func:`analytic_model.evaluation.held_ticks` on the log so far,
         its running maxima carried from the last frame)."""
         kk = np.arange(a, b + 1)
-        sharp = np.isin(ctx, self._held_ids)
+        sharp = self._held_lut[ctx]
         rise = sharp & ~np.concatenate(([self._sharp_prev], sharp[:-1]))
         start = np.maximum.accumulate(np.concatenate(([self._sharp_start],
                                                       np.where(rise, kk, 0))))[1:]

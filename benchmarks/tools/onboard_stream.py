@@ -10,6 +10,9 @@ through the object tick by tick (:func:`mujoco_rover.output.replay_onboard`), ti
 and the same log through the residual generator alone
 (:class:`analytic_model.onboard.OnboardFDI`). Prints, in microseconds per tick:
 
+- which kernels ran (:mod:`analytic_model.onboard.kernel`: compiled by numba, or CPython;
+  ``MUJOCO_ROVER_JIT=0`` forces the latter) and their first call's CPU time (numba's
+  compilation or the load of its cache), which a warm-up object takes before the timings;
 - ``residuals``: ``OnboardFDI.step`` alone;
 - ``before the alarm``: the object's ``step`` (mean, 99th percentile; the step less its own
   residual step, timed inside it: on the ticks inside a frame, which are only buffered, and on
@@ -59,6 +62,15 @@ def main(argv=None) -> int:
     dt = s.control_period_s
     n = len(r.t)
 
+    from analytic_model.onboard import kernel
+    # the kernels' first call (numba: the compilation, or the load of its cache) is timed
+    # apart: a warm-up object over the first ticks, then the timed ones
+    t0 = time.process_time()
+    warm = OnboardFDI(calibration.default_params(), dt, tuple(float(v) for v in r.ctrl_range),
+                      target_filter=runner.target_filter(s.noise, dt))
+    for k in range(3):
+        warm.step(r.y[k], r.u[k], r.y_aux[k, :2])
+    first_call = time.process_time() - t0
     fdi = OnboardFDI(calibration.default_params(), dt, tuple(float(v) for v in r.ctrl_range),
                      target_filter=runner.target_filter(s.noise, dt))
     res = []
@@ -107,6 +119,8 @@ def main(argv=None) -> int:
     r_mean = statistics.fmean(res) * us
     print(f"paper-nominal {spec}, {a.noise}, {a.duration:g} s: {n} ticks of {dt * 1e3:g} ms; "
           f"alarm at {od.diagnosis()['alarm']['first_s']} s")
+    print(f"kernels {'compiled (numba)' if kernel.COMPILED else 'run by CPython'}; their first "
+          f"call {first_call * 1e3:.0f} ms of CPU (not in the times below)")
     print(f"residuals (OnboardFDI.step): {r_mean:.0f} us per tick")
     b_all = before + before_block
     if b_all:
