@@ -61,9 +61,12 @@ EXPECTED: dict[str, tuple[tuple[str, ...], bool]] = {
                          r"^field all motor faults: named \d+/1",
                          r"^motors\.isolate, 20 s serpentine, field: [\d.]+ ms, [\d.]+ us per tick"),
                         False),
-    "onboard_stream": ((r"^residuals \(OnboardFDI\.step\): \d+ us per tick",
+    "onboard_stream": ((r"^kernels (compiled \(numba\)|run by CPython); their first call \d+ ms",
+                        r"^residuals \(OnboardFDI\.step\): \d+ us per tick",
                         r"^before the alarm: \d+ us per tick \(p99 \d+\); the object less its "
                         r"residuals \d+ us inside a frame",
+                        r"^of a block end, the currents' block test \(motors\.AlarmStream\.block\) "
+                        r"\d+ us",
                         r"^after the alarm: \d+ us per tick over \d+ ticks; \d+ evaluations",
                         r"^verdict at the end equals diagnosis\.json: yes"), False),
     "fdir_cost": ((r"^bare run: \d+ us per tick",

@@ -1,8 +1,12 @@
-"""The onboard FDI's written-out rover RK4 (:func:`analytic_model.onboard.fdi.rover_rk4_step`,
-:func:`~analytic_model.onboard.fdi.rover_rk4_body`) gives the floats of the generic
-:func:`analytic_model.integrate.rk4_step` on the rover model, bit for bit, so the residuals of
-:class:`analytic_model.onboard.OnboardFDI` are the ones the generic integrator gives
-(docs/performance.md, "The onboard diagnosis in the loop")."""
+"""The onboard FDI's rover RK4 (:func:`analytic_model.onboard.fdi.rover_rk4_step`,
+:func:`~analytic_model.onboard.fdi.rover_rk4_body`) and GENISA step, the kernels of
+:mod:`analytic_model.onboard.kernel` (compiled by numba where it is installed, run by CPython
+with ``MUJOCO_ROVER_JIT=0`` or without numba), give the floats of the generic
+:func:`analytic_model.integrate.rk4_step` and :meth:`analytic_model.genisa.Genisa.step` on the
+rover model, bit for bit, so the residuals of :class:`analytic_model.onboard.OnboardFDI` are
+the ones the generic integrator gives (docs/performance.md, "The onboard diagnosis in the
+loop"); and the currents' tick-form test with all hypotheses in one array is the
+one-at-a-time form to the bit."""
 
 from __future__ import annotations
 
@@ -188,3 +192,36 @@ def test_written_out_genisa_step_is_genisa_step_to_the_bit(name, p):
         assert (True, False) in flags and any(not c for c, _ in flags), flags
     with pytest.raises(ValueError, match="2 finite numbers"):
         fast.step([0.0] * 6, [math.nan, 0.0])
+
+
+def test_the_compiled_kernels_are_the_interpreted_ones_to_the_bit():
+    """Where numba compiles the kernels (the ``fast`` extra), the compiled GENISA step and RK4
+    give the floats CPython gives running the same source (``py_func``), on random states,
+    targets and voltages (reachable and not, past the traction limit, pinned at the bounds).
+    The interpreted ones are a fresh copy of the module, never compiled (a compiled kernel's
+    ``py_func`` would call the compiled ones it calls)."""
+    import importlib.util
+    from analytic_model.onboard import kernel
+    p = calibration.default_params()
+    c = kernel.coefficients(p)
+    if not kernel.COMPILED:
+        pytest.skip("numba is not installed (or MUJOCO_ROVER_JIT=0): the kernels run in CPython")
+    spec = importlib.util.spec_from_file_location("kernel_interpreted", kernel.__file__)
+    plain = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(plain)          # load() never called: plain Python functions
+    c_py = tuple(float(v) for v in p.coefficients)
+    k = p.coefficients
+    fmin = 1e-6 * (k.volt_surge ** 2 + k.volt_yaw ** 2)
+    rng = random.Random(5)
+    for i in range(2000):
+        x = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3),
+             rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-20, 20)]
+        u = [rng.uniform(-15, 15), rng.uniform(-15, 15)]
+        assert kernel.full_step(c, *x, *u, 0.01) == plain.full_step(c_py, *x, *u, 0.01)
+        tg = [rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0)),
+              rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0))]
+        args = (k.volt_surge, k.volt_yaw, 5.5, *x, *tg, 0.01, -12.0, -12.0, 12.0, 12.0, 1e-10,
+                20, 1.0, 1e-6, fmin, 1e-20, bool(i % 2))
+        a, b = kernel.genisa_step(c, *args), plain.genisa_step(c_py, *args)
+        assert all(p_ == q or (p_ != p_ and q != q) for p_, q in zip(a, b)), (x, tg, a, b)
+    assert not plain.COMPILED and type(plain.genisa_step).__name__ == "function"

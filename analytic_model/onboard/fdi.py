@@ -33,9 +33,10 @@ tick later, at ``t_k+1``; the last tick's ``u_hat`` is NaN. Columns are aligned 
 
 This is the form a rover runs (``mujoco-rover bench`` times it as ``fdi_ticks``;
 docs/performance.md, "The onboard diagnosis in the loop"), one scalar step a tick: the open-loop
-model's and GENISA's RK4 steps and GENISA's Newton step are written out for the rover
-(:func:`rover_rk4_step`, :func:`rover_rk4_body`, :class:`_RoverGenisa`), the same floats as the
-generic ones. The testbed computes the same columns after the physics loop in one vectorised
+model's and GENISA's RK4 steps and GENISA's Newton step are the kernels of
+:mod:`analytic_model.onboard.kernel` (:func:`rover_rk4_step`, :func:`rover_rk4_body`,
+:class:`_RoverGenisa` call them; compiled by numba where it is installed), the same floats as
+the generic ones. The testbed computes the same columns after the physics loop in one vectorised
 pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class bit for bit on the
 parallel model and within GENISA's tolerance on ``u_hat`` at the steps both converged on and
 on the dead-reckoned pose everywhere (a step not converged is dead-reckoned along the measured
@@ -208,7 +209,7 @@ class OnboardFDI:
         # accepted GENISA steps, and with the model as the plant it must stay exact to 1e-9 m
         # (measured: 2e-11 m with 1e-10, 1.4e-9 m with 1e-8; 2.4 instead of 2.0 corrections).
         opts = genisa_options or GenisaOptions(u_min=lo, u_max=hi, tol=1e-10)
-        # RK4 of the rover model written out (the same floats as rk4_step, rover_rk4_step);
+        # RK4 of the rover model, the kernel's (the same floats as rk4_step, rover_rk4_step);
         # GENISA's steps without the pose where nothing reads it (a target filter: the pose is
         # dead-reckoned along the measured velocities, rover_rk4_body)
         fast = f is rover_f and integrator is rk4_step

@@ -5,7 +5,7 @@ dependency cost?
 
 A study (not maintained, no tests; it needs numba, the ``fast`` extra). It times the kernels of
 :mod:`analytic_model.onboard.kernel` (GENISA's step, RK4 of the rover model) compiled by numba
-against the same functions run by CPython (numba's ``py_func``), on ``paper-nominal`` (seed 11,
+against the same functions run by CPython (a fresh copy of the module, never compiled), on ``paper-nominal`` (seed 11,
 fault-free): it checks them equal on every GENISA step of the run (u_hat, iterations, error,
 flags, the state after the step, ``==`` on floats), times both per step by CPU time
 (``time.process_time``, the least of three passes; the compiled call with its boxing, as the
@@ -70,7 +70,13 @@ def main(argv=None) -> int:
     opts = GenisaOptions(u_min=lo, u_max=hi, tol=1e-10)
     g = rover_genisa(p, dt, opts, integrator=rover_rk4_body if tf is not None else rover_rk4_step)
     assert g._fast
-    compiled, interpreted = kernel.genisa_step, kernel.genisa_step.py_func
+    # the interpreted kernels: a fresh copy of the module, never compiled (a compiled kernel's
+    # py_func would call the compiled kernels it calls)
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("kernel_interpreted", kernel.__file__)
+    plain = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(plain)
+    compiled, interpreted = kernel.genisa_step, plain.genisa_step
     c_nb = g._args[0]
     c_py = tuple(float(v) for v in p.coefficients)
     rest = g._args[1:]
@@ -105,7 +111,7 @@ def main(argv=None) -> int:
 
     t_py = best(lambda: run(interpreted, c_py))
     t_nb = best(lambda: run(compiled, c_nb))
-    t_pp = best(parallel(kernel.full_step.py_func, c_py))
+    t_pp = best(parallel(plain.full_step, c_py))
     t_np = best(parallel(kernel.full_step, c_nb))
     fresh = []
     for empty in (True, False):     # the first call with an empty cache, then with it filled

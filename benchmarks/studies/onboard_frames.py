@@ -19,10 +19,12 @@ six RK4 integrations of the body velocities). NumPy's call overhead on arrays th
 3.5 us an operation, about a thousand operations a call, ``timeit``) is what a frame pays. So
 at the cadence the vectorised GENISA costs 2.4 times the scalar one, and only frames of a
 second or more (past the cadence of the verdicts and near the 0.5 s dropout alarm bar) would
-win. Decided: the residual generation stays one scalar
-step per tick (written out for the rover: ``rover_rk4_step``, ``rover_rk4_body``,
-``_RoverGenisa``, the same floats as the generic ones); the frames are used where their arrays
-are cheap, the detection's recursions (:mod:`analytic_model.onboard.frames`).
+win. The whole residual generation (the one-pass ``batch.fdi_columns`` on frames of 25 ticks,
+its last line) measured 96 us a tick against 91 us for the tick form (load 4, the kernels in
+CPython). Decided: the residual generation stays one scalar step per tick (its RK4 and GENISA
+step the kernels of :mod:`analytic_model.onboard.kernel`, compiled by numba where installed:
+``benchmarks/studies/onboard_compiled.py``); the frames are used where their arrays are
+cheap, the detection's recursions (:mod:`analytic_model.onboard.frames`).
 """
 
 from __future__ import annotations
@@ -75,6 +77,25 @@ def main(argv=None) -> int:
         for x, t in zip(X, T):
             g.step(x, t)
     print(f"scalar step (the onboard object's), one at a time: {best(scalar):.1f} us per step")
+    # the whole residual generation: the one-pass form's building blocks (batch.fdi_columns)
+    # on frames of 25 ticks (each with the tick before it), against the tick form
+    from analytic_model.onboard import OnboardFDI
+    lim = tuple(float(v) for v in r.ctrl_range)
+    N = len(r.t)
+
+    def one_pass_frames():
+        for k in range(0, N - 25, 25):
+            batch.fdi_columns(p, dt, r.y[k:k + 26], r.u[k:k + 26], u_limits=lim,
+                              accel=r.y_aux[k:k + 26, :2], target_filter=tf)
+
+    def tick_form():
+        fdi = OnboardFDI(p, dt, lim, target_filter=tf)
+        for k in range(N):
+            fdi.step(r.y[k], r.u[k], r.y_aux[k, :2])
+    tick_form()          # the kernels' first call (numba's cache) outside the timing
+    print(f"the residual generation: batch.fdi_columns on frames of 25 ticks "
+          f"{best(one_pass_frames) * n / N:.1f} us per tick, OnboardFDI.step "
+          f"{best(tick_form) * n / N:.1f} us per tick")
     return 0
 
 

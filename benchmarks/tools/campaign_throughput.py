@@ -12,7 +12,9 @@ of 20 s, the smoke campaign's grid over four seeds):
   end to end (cluster start included) and without the cluster start (from the moment the
   client has its workers: the steady rate that a long campaign sees);
 
-and the ratio to ``N x single``: the issue's goal is >= 90 %. Beside the wall-clock rates, the
+and the ratio to ``N x single``: the issue's goal is >= 90 %. With ``--fdir``, also the same
+runs with FDIR in the loop (the campaign axis ``fdir = [true]``) in the single process: their
+throughput against the runs without it, by CPU time and by the wall clock (issue 31: >= 80 %). Beside the wall-clock rates, the
 CPU cost: simulated seconds per CPU second of the single process and of the workers (their
 ``RUSAGE_CHILDREN`` once the cluster is closed), which the machine's other load does not change:
 the workers' number includes their start (interpreter, Dask, the first import of the library:
@@ -139,6 +141,9 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, nargs="*", help="default: 1 2 (--quick: 1)")
     p.add_argument("--quick", action="store_true", help="two 5 s runs, a 3-run memory check")
     p.add_argument("--json", type=Path)
+    p.add_argument("--fdir", action="store_true",
+                   help="also the same runs with FDIR in the loop (fdir = [true]) in the single "
+                        "process: FDIR's throughput against the runs without it")
     p.add_argument("--memory-child", type=int, help=argparse.SUPPRESS)
     p.add_argument("--memory-workers", type=int, help="workers of the memory campaigns "
                    "(default 2; --quick: 1)")
@@ -161,6 +166,16 @@ def main(argv=None) -> int:
     print(f"single-run pipeline, one process:  {s['sim_per_wall']:6.1f} sim s / wall s "
           f"({s['wall_s']:.1f} s; {s['sim_per_cpu']:.1f} sim s per CPU s; median run "
           f"{s['run_wall_median_s']:.3f} s)")
+    if a.fdir:      # the same runs with FDIR in the loop (axis fdir = [true]), one process
+        spec = QUICK_SPEC if a.quick else THROUGHPUT_SPEC
+        cf = from_toml_text(spec.replace("nominal_runs = 1\n", "nominal_runs = 1\nfdir = [true]\n", 1))
+        assert len(cf.runs) == len(c.runs)
+        sf = single(cf)
+        out["single_fdir"] = sf
+        print(f"the same runs with FDIR, one process: {sf['sim_per_wall']:6.1f} sim s / wall s "
+              f"({sf['wall_s']:.1f} s; {sf['sim_per_cpu']:.1f} sim s per CPU s): "
+              f"{100 * sf['sim_per_cpu'] / s['sim_per_cpu']:.0f} % of the throughput without by "
+              f"CPU time, {100 * sf['sim_per_wall'] / s['sim_per_wall']:.0f} % by the wall clock")
     out["campaign"] = []
     for w in a.workers:
         r = campaign_run(c, w)

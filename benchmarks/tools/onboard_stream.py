@@ -23,7 +23,9 @@ and the same log through the residual generator alone
   with the log shows there);
 - ``after the alarm``: the object's ``step`` (mean), with the number of evaluations of the
   verdict on the log so far and the median milliseconds of one (it grows with the log);
-- whether the object's verdict at the end is ``diagnosis.json``'s (same findings).
+- the currents' block test alone (median per block);
+- whether the object's verdict at the end is ``diagnosis.json``'s (same findings);
+- with ``--profile N``: the N functions of the replay with the most own time (cProfile).
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="s (default 60)")
     ap.add_argument("--onset", type=float, default=30.0, help="s (default 30)")
     ap.add_argument("--quick", action="store_true", help="15 s, onset 8 s")
+    ap.add_argument("--profile", type=int, default=0, metavar="N",
+                    help="also print the N functions of the object's replay with the most own "
+                         "time (cProfile)")
     a = ap.parse_args(argv)
     if a.quick:
         a.duration, a.onset = 15.0, 8.0
@@ -89,6 +94,22 @@ def main(argv=None) -> int:
         inner.append(time.process_time() - t0)
 
     od.fdi.step = timed_step
+    cur = []                        # the currents' block test alone, timed inside its step
+    if od._motors is not None:
+        block = od._motors.block
+
+        def timed_block(*args, **kw):
+            t0 = time.process_time()
+            out = block(*args, **kw)
+            cur.append(time.process_time() - t0)
+            return out
+
+        od._motors.block = timed_block
+    prof = None
+    if a.profile:
+        import cProfile
+        prof = cProfile.Profile()
+        prof.enable()
     before, before_block, after = [], [], []
     det_before, det_frame = [], []
     evals, eval_s = 0, []
@@ -109,6 +130,8 @@ def main(argv=None) -> int:
             before.append(el)
             (det_frame if od.is_frame_end(k) else det_before).append(el - inner[-1])
     evals = od.evaluations
+    if prof is not None:
+        prof.disable()
     od.close()
     d = output.diagnose(r)
     keys = ("location", "kind", "onset_s", "magnitude", "decided_s")
@@ -130,6 +153,9 @@ def main(argv=None) -> int:
               f"{statistics.fmean(det_frame) * us if det_frame else float('nan'):.0f} us at a "
               f"frame end before the warm-up's; at a block end "
               f"{statistics.fmean(before_block) * us if before_block else float('nan'):.0f} us")
+        if cur:
+            print(f"of a block end, the currents' block test (motors.AlarmStream.block) "
+                  f"{statistics.median(cur) * us:.0f} us (median of {len(cur)})")
         if len(before_block) >= 80:     # does a block end cost more as the log grows?
             print(f"a block end before the alarm: first 40 "
                   f"{statistics.median(before_block[:40]) * us:.0f} us, last 40 "
@@ -142,6 +168,11 @@ def main(argv=None) -> int:
     print(f"verdict at the end equals diagnosis.json: {'yes' if same else 'NO'}; "
           f"findings emitted while fed: "
           f"{sum(e['event'] == 'finding' and e['t_s'] < r.t[-1] for e in od.events)}")
+    if prof is not None:
+        import pstats
+        print(f"cProfile of the object's replay (its times inflated by the profiler), the "
+              f"{a.profile} largest by own time:")
+        pstats.Stats(prof).sort_stats("tottime").print_stats(a.profile)
     return 0
 
 
