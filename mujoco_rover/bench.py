@@ -69,7 +69,10 @@ Other keys of the result:
 - ``machine``: ``platform``, ``python``, ``implementation``, ``mujoco``, ``numpy``,
   ``cpu_count`` (``os.cpu_count()``), ``loadavg_start`` and ``loadavg_end``
   (``os.getloadavg()``, 1/5/15 min, at the start and at the end of the benchmark; another
-  process may share the machine), ``date`` (UTC, ISO 8601).
+  process may share the machine), ``date`` (UTC, ISO 8601), ``onboard_kernels``
+  (``"numba"`` or ``"cpython"``: whether the onboard object's model kernels,
+  :mod:`analytic_model.onboard.kernel`, ran compiled; the ``fdi_ticks``, ``onboard_ticks`` and
+  ``pipeline_fdir`` rows depend on it).
 - ``config``: ``scenario``, ``duration_s``, ``control_period_s``, ``ticks``, ``physics_steps``,
   ``physics_timestep_s``, ``nstep_per_tick``, ``repeats``, ``constant_voltage_v``, ``order``
   (measurement order of the first repeat; repeat ``i`` starts ``i`` places further),
@@ -213,6 +216,11 @@ print(json.dumps({"rc": rc, "modules": {m: m in sys.modules for m in mods},
 
 
 # --- helpers -----------------------------------------------------------------------------------
+
+def _kernels_compiled() -> bool:
+    from analytic_model.onboard import kernel
+    return kernel.load()
+
 
 def _clock() -> tuple[float, float]:
     return time.perf_counter(), time.process_time()
@@ -584,6 +592,9 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
             "platform": platform.platform(), "python": platform.python_version(),
             "implementation": platform.python_implementation(), "mujoco": mujoco.__version__,
             "numpy": np.__version__, "cpu_count": os.cpu_count(),
+            # the onboard object's model kernels (analytic_model.onboard.kernel): "numba"
+            # (the fast extra) or "cpython" (not installed, or MUJOCO_ROVER_JIT=0)
+            "onboard_kernels": "numba" if _kernels_compiled() else "cpython",
             "loadavg_start": load_start, "loadavg_end": list(os.getloadavg()),
             "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         },
@@ -713,7 +724,8 @@ def format_table(result: dict) -> str:
         f"({cf['physics_steps']} physics steps, {cf['ticks']} ticks), medians of {cf['repeats']} "
         f"interleaved repeats",
         f"machine: {mc['platform']}, Python {mc['python']}, MuJoCo {mc['mujoco']}, "
-        f"{mc['cpu_count']} CPUs; load average {load} at start, {load_end} at end",
+        f"{mc['cpu_count']} CPUs; load average {load} at start, {load_end} at end; onboard "
+        f"kernels {mc.get('onboard_kernels', 'cpython')}",
         "",
         f"{'measurement':<48} {'wall':>9} {'cpu':>9}  {'rate':<22} repeats (wall, s)",
     ]

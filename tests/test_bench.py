@@ -33,6 +33,8 @@ def test_machine_and_config(result):
     for k in ("platform", "python", "implementation", "mujoco", "numpy", "date"):
         assert isinstance(m[k], str) and m[k]
     assert isinstance(m["cpu_count"], int) and m["cpu_count"] >= 1
+    from analytic_model.onboard import kernel
+    assert m["onboard_kernels"] == ("numba" if kernel.load() else "cpython")
     for k in ("loadavg_start", "loadavg_end"):
         assert len(m[k]) == 3 and all(_finite(x) for x in m[k])
     c = result["config"]

@@ -226,12 +226,12 @@ class OnboardFDI:
         self._parallel: ParallelModel | None = None
         self._gen: DriftBoundedGenerator | None = None
         self._prev_y: list[float] | None = None
-        self._yhat: list[list[float]] = []
-        self._yhat_ol: list[list[float]] = []
-        self._y: list[list[float]] = []
-        self._y_raw: list[list[float]] = []
+        self._yhat: list[tuple[float, ...]] = []
+        self._yhat_ol: list[tuple[float, ...]] = []
+        self._y: list[tuple[float, ...]] = []
+        self._y_raw: list[tuple[float, ...]] = []
         self._missing = False
-        self._u: list[list[float]] = []
+        self._u: list[tuple[float, ...]] = []
         self._uhat: list[tuple[float, ...]] = []
         self._iters: list[int] = []
         self._converged: list[bool] = []
@@ -255,20 +255,23 @@ class OnboardFDI:
         else:   # hold the last valid value of a missing channel (analytic_model.missing)
             y = [p if v != v else v for v, p in zip(y_raw, self._prev_y)]
             self._missing = self._missing or y != y_raw
-        self._y_raw.append(y_raw)
+        # the log's rows as tuples of floats: the cyclic GC stops tracking those, while a long
+        # run's lists are walked by every collection (gc.callbacks on paper-input-fault with
+        # FDIR, 100 s: 0.09 s of its 4 s of CPU in the GC with lists, 0.03 s with tuples)
+        self._y_raw.append(tuple(y_raw))
         est = self.targets
         est.step(y, accel)
         if self._parallel is None:
             self._parallel = ParallelModel(self.params, self.dt, y, self.f, self._step)
             self._gen = DriftBoundedGenerator(self._parallel, self.genisa, y)
-            self._yhat.append(list(y))
-            self._yhat_ol.append(list(y))
+            self._yhat.append(tuple(y))
+            self._yhat_ol.append(tuple(y))
         else:
-            self._yhat_ol.append(self._parallel.x_hat)
+            self._yhat_ol.append(tuple(self._parallel.x_hat))
             start = est.start
             measured = None if est.tf is None else (self._prev_y, y)
             yhat, res = self._gen.step_from(start, est.target, est.nu, measured)
-            self._yhat.append(yhat)
+            self._yhat.append(tuple(yhat))
             u_hat, sat = res.u_hat, False
             if self._limited:
                 u_hat, sat = saturation.estimate_step(self.params, res.u_hat, self._u[-1],
@@ -292,8 +295,8 @@ class OnboardFDI:
             self._bound.append(res.hit_bound)
         self._parallel.step(u)
         self._prev_y = y
-        self._y.append(y)
-        self._u.append(u)
+        self._y.append(tuple(y))
+        self._u.append(tuple(u))
 
     def model_velocity(self) -> list[float] | None:
         """The open-loop parallel model's velocities ``[u, v, r]`` after the last step (the
@@ -302,7 +305,7 @@ class OnboardFDI:
         return None if self._parallel is None else list(self._parallel.x_hat[:3])
 
     @property
-    def yhat_ol_last(self) -> list[float]:
+    def yhat_ol_last(self) -> tuple[float, ...]:
         """The open-loop parallel model's prediction of the last tick (row ``k`` of
         :meth:`columns`' ``yhat_ol.*``)."""
         return self._yhat_ol[-1]

@@ -21,6 +21,12 @@ needed (:func:`load`, from :func:`coefficients`): about 4 s of CPU once, then lo
 numba's cache in about 0.25 s per process, and numba's import about 0.5 s
 (``benchmarks/studies/onboard_compiled.py``).
 
+:func:`accel` and :func:`guess` restate :func:`analytic_model.dynamics.body_acceleration` and
+:func:`analytic_model.dynamics.inverse_guess` on floats: those take their ``tanh`` and clip as
+arguments (to run on arrays too), which numba does not compile; the tests hold the kernels to
+the generic integrator and GENISA, so a change of the model that is not carried here fails
+them.
+
 ``c`` is :attr:`analytic_model.params.RoverParams.coefficients` (a tuple of 23 floats), in
 the order :func:`analytic_model.dynamics.body_acceleration` unpacks it. Numbers only: this
 module never imports mujoco.
