@@ -17,8 +17,8 @@ floats are those of the generic :func:`analytic_model.integrate.rk4_step` with
 :func:`analytic_model.onboard.fdi.rover_genisa` sets it up, bit for bit, compiled or not
 (tests/test_onboard_speed.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
 even where numba is installed; :data:`COMPILED` says which. The kernels are compiled when first
-needed (:func:`load`, from :func:`coefficients`): about 4 s of CPU once, then loaded from
-numba's cache in about 0.25 s per process, and numba's import about 0.5 s
+needed (:func:`load`, from :func:`coefficients`): 2 to 4 s of CPU once, then loaded from
+numba's cache in about 0.2 s per process, and numba's import about 0.5 s
 (``benchmarks/studies/onboard_compiled.py``).
 
 :func:`accel` and :func:`guess` restate :func:`analytic_model.dynamics.body_acceleration` and

@@ -12,11 +12,11 @@ flags, the state after the step, ``==`` on floats), times both per step by CPU t
 onboard object makes it), and in fresh processes the import of numba, the first call with an
 empty cache (the compilation) and with the cache filled.
 
-It showed (2-core machine shared with other jobs, load average 8 to 10): GENISA's step 26 us
-in CPython, 2.0 to 2.2 us compiled (12 to 13x), the open-loop model's RK4 step 3.5 against
-0.5 us; equal on every step (2999 of 2999, ``none`` and ``default``); numba's import about 0.5 s
-of CPU, the compilation about 2 to 5 s of CPU once (then cached beside the module: the first
-call loads it in about 0.25 s). Decided: the kernels are compiled where numba is installed
+It showed (2-core machine shared with other jobs, load average 8 to 21): GENISA's step 15 to
+26 us in CPython, 2 to 3 us compiled (6 to 13x), the open-loop model's RK4 step 2.4 to 3.5
+against 0.5 to 0.7 us; equal on every step (2999 of 2999, ``none`` and ``default``); numba's
+import about 0.5 s of CPU, the compilation 2 to 4 s of CPU once (then cached beside the
+module: the first call loads it in about 0.2 s). Decided: the kernels are compiled where numba is installed
 (``pip install -e ".[fast]"``), and run by CPython as written elsewhere: one source, the same
 floats (tests/test_onboard_speed.py holds both against the generic integrator and GENISA).
 """
@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     t0 = time.process_time()
     from analytic_model.onboard import kernel
-    if not kernel.COMPILED:
+    if not kernel.load():
         print("onboard_compiled: numba is not installed (pip install -e \".[fast]\"), or "
               "MUJOCO_ROVER_JIT=0", file=sys.stderr)
         return 2

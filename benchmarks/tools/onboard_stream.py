@@ -25,7 +25,8 @@ and the same log through the residual generator alone
   verdict on the log so far and the median milliseconds of one (it grows with the log);
 - the currents' block test alone (median per block);
 - whether the object's verdict at the end is ``diagnosis.json``'s (same findings);
-- with ``--profile N``: the N functions of the replay with the most own time (cProfile).
+- with ``--profile N``: the N functions of the replay with the most cumulative time
+  (cProfile).
 """
 
 from __future__ import annotations
@@ -47,8 +48,8 @@ def main(argv=None) -> int:
     ap.add_argument("--onset", type=float, default=30.0, help="s (default 30)")
     ap.add_argument("--quick", action="store_true", help="15 s, onset 8 s")
     ap.add_argument("--profile", type=int, default=0, metavar="N",
-                    help="also print the N functions of the object's replay with the most own "
-                         "time (cProfile)")
+                    help="also print the N functions of the object's replay with the most "
+                         "cumulative time (cProfile)")
     a = ap.parse_args(argv)
     if a.quick:
         a.duration, a.onset = 15.0, 8.0
@@ -171,8 +172,8 @@ def main(argv=None) -> int:
     if prof is not None:
         import pstats
         print(f"cProfile of the object's replay (its times inflated by the profiler), the "
-              f"{a.profile} largest by own time:")
-        pstats.Stats(prof).sort_stats("tottime").print_stats(a.profile)
+              f"{a.profile} largest by cumulative time:")
+        pstats.Stats(prof).sort_stats("cumulative").print_stats(a.profile)
     return 0
 
 
