@@ -130,6 +130,10 @@ class DriftBoundedGenerator:
         First measurement.
     """
 
+    #: The pose step along the measured velocities (:func:`sensor_pose_step`; the onboard
+    #: object sets the compiled kernel's, :mod:`analytic_model.onboard.kernel`: the same floats).
+    pose_step = staticmethod(sensor_pose_step)
+
     def __init__(self, parallel: ParallelModel, genisa, y0: Sequence[float]):
         self.parallel = parallel
         self.genisa = genisa
@@ -163,11 +167,11 @@ class DriftBoundedGenerator:
         x0 = (start[0], start[1], start[2], self.pose[0], self.pose[1], self.pose[2])
         res = self.genisa.step(x0, target)
         if measured is not None:
-            self.pose = sensor_pose_step(self.pose, measured[0], measured[1], dt)
+            self.pose = self.pose_step(self.pose, measured[0], measured[1], dt)
         elif res.converged:
             x1 = self.genisa.x_next
             self.pose = [x1[3], x1[4], x1[5]]
         else:
-            self.pose = sensor_pose_step(self.pose, start, end, dt)
+            self.pose = self.pose_step(self.pose, start, end, dt)
         nu = self.parallel.x_hat
         return [nu[0], nu[1], nu[2], self.pose[0], self.pose[1], self.pose[2]], res

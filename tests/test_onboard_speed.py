@@ -22,7 +22,8 @@ from analytic_model.dynamics import f as rover_f
 from analytic_model.genisa import Genisa, MeanAcceleration
 from analytic_model.integrate import rk4_step
 from analytic_model.onboard import OnboardFDI
-from analytic_model.onboard.fdi import _RoverGenisa, rover_rk4_body, rover_rk4_step
+from analytic_model.onboard.fdi import _RoverGenisa, _pose_step, rover_rk4_body, rover_rk4_step
+from analytic_model.residuals import sensor_pose_step
 from mujoco_rover import runner, scenario
 from mujoco_rover.faults import parse_fault_spec
 
@@ -81,6 +82,8 @@ def test_onboard_fdi_columns_equal_the_generic_integrators(noise, spec):
     assert fast.genisa.integrator is (rover_rk4_step if tf is None else rover_rk4_body)
     assert type(fast.genisa) is _RoverGenisa and fast.genisa._fast
     slow._step = rk4_step
+    assert fast._pose_step is not sensor_pose_step
+    slow._pose_step = sensor_pose_step          # the pose along the measured velocities
     # the generic GENISA object, set up as rover_genisa sets it up, with the generic RK4
     g = fast.genisa
     slow.genisa = Genisa(g.f, g.params, g.dt, output=MeanAcceleration(indices=(0, 2)),
@@ -225,3 +228,15 @@ def test_the_compiled_kernels_are_the_interpreted_ones_to_the_bit():
         a, b = kernel.genisa_step(c, *args), plain.genisa_step(c_py, *args)
         assert all(p_ == q or (p_ != p_ and q != q) for p_, q in zip(a, b)), (x, tg, a, b)
     assert not plain.COMPILED and type(plain.genisa_step).__name__ == "function"
+
+
+def test_the_pose_kernel_is_sensor_pose_step_to_the_bit():
+    """The pose along the measured velocities by the kernel (compiled where numba is
+    installed) is :func:`analytic_model.residuals.sensor_pose_step`, on random poses over
+    several turns and velocities."""
+    rng = random.Random(3)
+    for _ in range(3000):
+        pose = [rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-20, 20)]
+        y0 = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3)]
+        y1 = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3)]
+        assert _pose_step(pose, y0, y1, 0.01) == sensor_pose_step(pose, y0, y1, 0.01)

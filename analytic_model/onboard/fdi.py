@@ -57,7 +57,7 @@ from ..genisa import Genisa, GenisaOptions, MeanAcceleration, StepResult
 from ..integrate import rk4_step
 from ..missing import input_steps_missing
 from ..params import RoverParams
-from ..residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel
+from ..residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel, sensor_pose_step
 from ..stiction import YawStiction
 from ..targets import TargetEstimator, TargetFilter
 from . import kernel
@@ -180,6 +180,16 @@ def rover_rk4_body(f: Callable, x: Sequence[float], u: Sequence[float], dt: floa
     return [n0, n1, n2, x[3], x[4], x[5]]
 
 
+def _pose_step(pose: Sequence[float], y0: Sequence[float], y1: Sequence[float],
+               dt: float) -> list[float]:
+    """:func:`analytic_model.residuals.sensor_pose_step` by the kernel
+    (:func:`analytic_model.onboard.kernel.pose_step`, compiled where numba is installed)."""
+    kernel.load()
+    return list(kernel.pose_step(float(pose[0]), float(pose[1]), float(pose[2]), float(y0[0]),
+                                 float(y0[1]), float(y0[2]), float(y1[0]), float(y1[1]),
+                                 float(y1[2]), dt))
+
+
 class OnboardFDI:
     """Residual generation beside the rover, tick by tick.
 
@@ -214,6 +224,8 @@ class OnboardFDI:
         # dead-reckoned along the measured velocities, rover_rk4_body)
         fast = f is rover_f and integrator is rk4_step
         self._step = rover_rk4_step if fast else integrator
+        # the pose along the measured velocities: the kernel's (the same floats)
+        self._pose_step = _pose_step if fast else sensor_pose_step
         inverse = (rover_rk4_body if target_filter is not None else rover_rk4_step) if fast \
             else integrator
         self.genisa = rover_genisa(params, dt, opts, f, inverse)
@@ -264,6 +276,7 @@ class OnboardFDI:
         if self._parallel is None:
             self._parallel = ParallelModel(self.params, self.dt, y, self.f, self._step)
             self._gen = DriftBoundedGenerator(self._parallel, self.genisa, y)
+            self._gen.pose_step = self._pose_step
             self._yhat.append(tuple(y))
             self._yhat_ol.append(tuple(y))
         else:

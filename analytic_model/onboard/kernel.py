@@ -37,14 +37,16 @@ from __future__ import annotations
 import math
 import os
 
-__all__ = ["COMPILED", "load", "coefficients", "accel", "body_step", "full_step", "guess", "genisa_step"]
+__all__ = ["COMPILED", "load", "coefficients", "accel", "body_step", "full_step", "guess",
+           "genisa_step", "pose_step"]
 
 
 #: Whether the kernels are compiled (known after :func:`load`, which :func:`coefficients` calls).
 COMPILED = False
 _LOADED = False
 #: The kernels, in the order they call each other (a compiled one calls compiled ones).
-_KERNELS = ("accel", "_stages", "body_step", "full_step", "guess", "_maxabs", "genisa_step")
+_KERNELS = ("accel", "_stages", "body_step", "full_step", "guess", "_maxabs", "genisa_step",
+            "pose_step")
 
 
 def load() -> bool:
@@ -63,7 +65,10 @@ def load() -> bool:
         return False
     g = globals()
     for name in _KERNELS:       # compiled at the first call, then cached beside this file
-        g[name] = numba.njit(cache=True)(g[name])
+        try:
+            g[name] = numba.njit(cache=True)(g[name])
+        except RuntimeError:    # no writable cache (a read-only install): compiled per process
+            g[name] = numba.njit(g[name])
     COMPILED = True
     return True
 
@@ -288,3 +293,18 @@ def genisa_step(c, vs, vy, near_n, x0, x1, x2, x3, x4, x5, t0, t1, dt, lo0, lo1,
         n0, n1, n2, x3, x4, x5 = full_step(c, x0, x1, x2, x3, x4, x5, u0, u1, dt)
     return (u0, u1, iterations, err, converged, hit, evals, have, ja, jb, jc, jd,
             n0, n1, n2, x3, x4, x5)
+
+
+def pose_step(x0, y0, p0, u1, v1, r1, u4, v4, r4, dt):
+    """The pose ``(x, y, psi)`` advanced over one step along the measured velocities
+    ``(u1, v1, r1)`` at its start and ``(u4, v4, r4)`` at its end, the midpoint twice between:
+    :func:`analytic_model.residuals.sensor_pose_step`, the same operations."""
+    u2, v2, r2 = 0.5 * (u1 + u4), 0.5 * (v1 + v4), 0.5 * (r1 + r4)
+    h2, h6 = 0.5 * dt, dt / 6.0
+    h_a, h_b, h_c, h_d = p0, p0 + h2 * r1, p0 + h2 * r2, p0 + dt * r2
+    xa, ya = math.cos(h_a) * u1 - math.sin(h_a) * v1, math.sin(h_a) * u1 + math.cos(h_a) * v1
+    xb, yb = math.cos(h_b) * u2 - math.sin(h_b) * v2, math.sin(h_b) * u2 + math.cos(h_b) * v2
+    xc, yc = math.cos(h_c) * u2 - math.sin(h_c) * v2, math.sin(h_c) * u2 + math.cos(h_c) * v2
+    xd, yd = math.cos(h_d) * u4 - math.sin(h_d) * v4, math.sin(h_d) * u4 + math.cos(h_d) * v4
+    return (x0 + h6 * (xa + 2.0 * (xb + xc) + xd), y0 + h6 * (ya + 2.0 * (yb + yc) + yd),
+            p0 + h6 * (r1 + 2.0 * (r2 + r2) + r4))
