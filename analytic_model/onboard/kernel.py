@@ -1,6 +1,6 @@
-"""The onboard model's per-tick arithmetic on plain floats: one RK4 step of the rover model and
-GENISA's step, compiled by numba where it is installed (the ``fast`` extra), else run by
-CPython as written.
+"""The onboard model's per-tick arithmetic on plain floats: one RK4 step of the rover model,
+GENISA's step and the pose step along the measured velocities, compiled by numba where it is
+installed (the ``fast`` extra), else run by CPython as written.
 
 :class:`analytic_model.onboard.OnboardFDI` integrates the model five to six times a tick (the
 open-loop model's step; GENISA's first guess, its two finite differences and its corrections),
@@ -14,7 +14,8 @@ compiles without fast-math (so LLVM contracts no multiply-add: the same IEEE ope
 same order, and ``math.tanh``, ``math.cos``, ``math.sin`` are the C library's in both). The
 floats are those of the generic :func:`analytic_model.integrate.rk4_step` with
 :func:`analytic_model.dynamics.f` and of :meth:`analytic_model.genisa.Genisa.step` as
-:func:`analytic_model.onboard.fdi.rover_genisa` sets it up, bit for bit, compiled or not
+:func:`analytic_model.onboard.fdi.rover_genisa` sets it up (and of
+:func:`analytic_model.residuals.sensor_pose_step`), bit for bit, compiled or not
 (tests/test_onboard_speed.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
 even where numba is installed; :data:`COMPILED` says which. The kernels are compiled when first
 needed (:func:`load`, from :func:`coefficients`): 2 to 4 s of CPU once, then loaded from
