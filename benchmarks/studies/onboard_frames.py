@@ -21,7 +21,7 @@ at the cadence the vectorised GENISA costs 2.4 times the scalar one, and only fr
 second or more (past the cadence of the verdicts and near the 0.5 s dropout alarm bar) would
 win. The whole residual generation (the one-pass ``batch.fdi_columns`` on frames of 25 ticks,
 its last line) measured 96 us a tick against 91 us for the tick form (load 4, the kernels in
-CPython). Decided: the residual generation stays one scalar step per tick (its RK4 and GENISA
+CPython), and 97 against 23 us with the kernels compiled (load 17, ``--duration 5``). Decided: the residual generation stays one scalar step per tick (its RK4 and GENISA
 step the kernels of :mod:`analytic_model.onboard.kernel`, compiled by numba where installed:
 ``benchmarks/studies/onboard_compiled.py``); the frames are used where their arrays are
 cheap, the detection's recursions (:mod:`analytic_model.onboard.frames`).
