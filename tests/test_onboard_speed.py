@@ -1,8 +1,12 @@
-"""The onboard FDI's written-out rover RK4 (:func:`analytic_model.onboard.fdi.rover_rk4_step`,
-:func:`~analytic_model.onboard.fdi.rover_rk4_body`) gives the floats of the generic
-:func:`analytic_model.integrate.rk4_step` on the rover model, bit for bit, so the residuals of
-:class:`analytic_model.onboard.OnboardFDI` are the ones the generic integrator gives
-(docs/performance.md, "The onboard diagnosis in the loop")."""
+"""The onboard FDI's rover RK4 (:func:`analytic_model.onboard.fdi.rover_rk4_step`,
+:func:`~analytic_model.onboard.fdi.rover_rk4_body`) and GENISA step, the kernels of
+:mod:`analytic_model.onboard.kernel` (compiled by numba where it is installed, run by CPython
+with ``MUJOCO_ROVER_JIT=0`` or without numba), give the floats of the generic
+:func:`analytic_model.integrate.rk4_step` and :meth:`analytic_model.genisa.Genisa.step` on the
+rover model, bit for bit, so the residuals of :class:`analytic_model.onboard.OnboardFDI` are
+the ones the generic integrator gives (docs/performance.md, "The onboard diagnosis in the
+loop"); and the currents' tick-form test with all hypotheses in one array is the
+one-at-a-time form to the bit."""
 
 from __future__ import annotations
 
@@ -18,7 +22,8 @@ from analytic_model.dynamics import f as rover_f
 from analytic_model.genisa import Genisa, MeanAcceleration
 from analytic_model.integrate import rk4_step
 from analytic_model.onboard import OnboardFDI
-from analytic_model.onboard.fdi import _RoverGenisa, rover_rk4_body, rover_rk4_step
+from analytic_model.onboard.fdi import _RoverGenisa, _pose_step, rover_rk4_body, rover_rk4_step
+from analytic_model.residuals import sensor_pose_step
 from mujoco_rover import runner, scenario
 from mujoco_rover.faults import parse_fault_spec
 
@@ -77,6 +82,8 @@ def test_onboard_fdi_columns_equal_the_generic_integrators(noise, spec):
     assert fast.genisa.integrator is (rover_rk4_step if tf is None else rover_rk4_body)
     assert type(fast.genisa) is _RoverGenisa and fast.genisa._fast
     slow._step = rk4_step
+    assert fast._pose_step is not sensor_pose_step
+    slow._pose_step = sensor_pose_step          # the pose along the measured velocities
     # the generic GENISA object, set up as rover_genisa sets it up, with the generic RK4
     g = fast.genisa
     slow.genisa = Genisa(g.f, g.params, g.dt, output=MeanAcceleration(indices=(0, 2)),
@@ -109,6 +116,49 @@ def test_the_currents_alarm_reads_only_its_windows():
     assert od.currents_alarm_s == v.alarm_s
     # the alarm came after more blocks than the windows span: the shifted indices were used
     assert (od.currents_alarm_s - 5.0) / motors.BLOCK_S > stream.jmax + 1
+
+
+@pytest.mark.parametrize("noise,spec", [("default", "input.right=1@9"), ("field", "motor.rl:open@9")])
+def test_the_currents_test_of_all_hypotheses_at_once_is_detect_to_the_bit(noise, spec):
+    """The currents' tick form with every hypothesis in one array
+    (:class:`analytic_model.detect.motors.AlarmStream`: its block terms ``_terms_all``, its
+    running sums, :meth:`~analytic_model.detect.motors.AlarmStream.best_last`) is the
+    one-hypothesis-at-a-time form to the bit: the running sums of :func:`~analytic_model.detect.
+    motors._terms`' terms added as floats, and :func:`~analytic_model.detect.motors._detect`'s
+    largest GLR on them at that block, at every block of a run, before
+    and after a fault, past the windows' span (the fault at 9 s, the run 30 s: 100 blocks, jmax
+    80), with two sense presets (the fixed hypothesis of an open motor among them)."""
+    from analytic_model.detect import motors
+    s = scenario.bundled("paper-nominal").replace(duration_s=30.0, noise=noise, seed=11,
+                                                  faults=(parse_fault_spec(spec),))
+    r = runner.run(s, onboard=False)
+    p = calibration.default_params()
+    st = motors.AlarmStream(p, s.control_period_s, noise)
+    U, W, I = r.u, r.y_aux[:, 2:], r.y_current
+    H = len(motors.HYPOTHESES)
+    ref_sums = [[[0.0], [0.0], [0.0]] for _ in range(H)]     # _terms' sums, added as floats
+    seen = 0
+    for k in range(len(r.t)):
+        if not st.is_block_end(k):
+            continue
+        a = k - st.n
+        st.block(float(r.t[k]), U[a:k + 1], W[a:k + 1], I[a:k + 1])
+        b = motors._blocks(p, st.sense, st.n, U[a:k + 1], W[a:k + 1], I[a:k + 1], 1)
+        for sh, acd in zip(ref_sums, motors._terms(p, st.sense, st.dt, st.n, b)):
+            for cs, x in zip(sh, acd):
+                cs.append(cs[-1] + float(x[0]))
+        assert st._sums[:st.blocks + 1].tolist() == \
+            [[[sh[i][j] for i in range(3)] for sh in ref_sums] for j in range(st.blocks + 1)], k
+        if st.blocks < 2:
+            continue
+        sums = [tuple(st._sums[:st.blocks + 1, h, i].tolist() for i in range(3))
+                for h in range(len(motors.HYPOTHESES))]
+        lo = max(0, st.blocks - st.jmax)
+        ref, _ = motors._detect([tuple(np.array(x[lo:]) for x in sh) for sh in sums],
+                                np.array([st.blocks - 1 - lo]), st.jmax)
+        assert st.best_last() == ref[0], (k, st.best_last(), ref[0])
+        seen += 1
+    assert seen > st.jmax + 10 and st.alarm_s is not None
 
 
 @pytest.mark.parametrize("name,p", list(_variants()), ids=lambda v: v if isinstance(v, str) else "")
@@ -145,3 +195,48 @@ def test_written_out_genisa_step_is_genisa_step_to_the_bit(name, p):
         assert (True, False) in flags and any(not c for c, _ in flags), flags
     with pytest.raises(ValueError, match="2 finite numbers"):
         fast.step([0.0] * 6, [math.nan, 0.0])
+
+
+def test_the_compiled_kernels_are_the_interpreted_ones_to_the_bit():
+    """Where numba compiles the kernels (the ``fast`` extra), the compiled GENISA step and RK4
+    give the floats CPython gives running the same source (``py_func``), on random states,
+    targets and voltages (reachable and not, past the traction limit, pinned at the bounds).
+    The interpreted ones are a fresh copy of the module, never compiled (a compiled kernel's
+    ``py_func`` would call the compiled ones it calls)."""
+    import importlib.util
+    from analytic_model.onboard import kernel
+    p = calibration.default_params()
+    c = kernel.coefficients(p)
+    if not kernel.COMPILED:
+        pytest.skip("numba is not installed (or MUJOCO_ROVER_JIT=0): the kernels run in CPython")
+    spec = importlib.util.spec_from_file_location("kernel_interpreted", kernel.__file__)
+    plain = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(plain)          # load() never called: plain Python functions
+    c_py = tuple(float(v) for v in p.coefficients)
+    k = p.coefficients
+    fmin = 1e-6 * (k.volt_surge ** 2 + k.volt_yaw ** 2)
+    rng = random.Random(5)
+    for i in range(2000):
+        x = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3),
+             rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-20, 20)]
+        u = [rng.uniform(-15, 15), rng.uniform(-15, 15)]
+        assert kernel.full_step(c, *x, *u, 0.01) == plain.full_step(c_py, *x, *u, 0.01)
+        tg = [rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0)),
+              rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0))]
+        args = (k.volt_surge, k.volt_yaw, 5.5, *x, *tg, 0.01, -12.0, -12.0, 12.0, 12.0, 1e-10,
+                20, 1.0, 1e-6, fmin, 1e-20, bool(i % 2))
+        a, b = kernel.genisa_step(c, *args), plain.genisa_step(c_py, *args)
+        assert all(p_ == q or (p_ != p_ and q != q) for p_, q in zip(a, b)), (x, tg, a, b)
+    assert not plain.COMPILED and type(plain.genisa_step).__name__ == "function"
+
+
+def test_the_pose_kernel_is_sensor_pose_step_to_the_bit():
+    """The pose along the measured velocities by the kernel (compiled where numba is
+    installed) is :func:`analytic_model.residuals.sensor_pose_step`, on random poses over
+    several turns and velocities."""
+    rng = random.Random(3)
+    for _ in range(3000):
+        pose = [rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-20, 20)]
+        y0 = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3)]
+        y1 = [rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3)]
+        assert _pose_step(pose, y0, y1, 0.01) == sensor_pose_step(pose, y0, y1, 0.01)

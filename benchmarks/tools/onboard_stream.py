@@ -10,6 +10,9 @@ through the object tick by tick (:func:`mujoco_rover.output.replay_onboard`), ti
 and the same log through the residual generator alone
 (:class:`analytic_model.onboard.OnboardFDI`). Prints, in microseconds per tick:
 
+- which kernels ran (:mod:`analytic_model.onboard.kernel`: compiled by numba, or CPython;
+  ``MUJOCO_ROVER_JIT=0`` forces the latter) and their first call's CPU time (numba's
+  compilation or the load of its cache), which a warm-up object takes before the timings;
 - ``residuals``: ``OnboardFDI.step`` alone;
 - ``before the alarm``: the object's ``step`` (mean, 99th percentile; the step less its own
   residual step, timed inside it: on the ticks inside a frame, which are only buffered, and on
@@ -20,7 +23,10 @@ and the same log through the residual generator alone
   with the log shows there);
 - ``after the alarm``: the object's ``step`` (mean), with the number of evaluations of the
   verdict on the log so far and the median milliseconds of one (it grows with the log);
-- whether the object's verdict at the end is ``diagnosis.json``'s (same findings).
+- the currents' block test alone (median per block);
+- whether the object's verdict at the end is ``diagnosis.json``'s (same findings);
+- with ``--profile N``: the N functions of the replay with the most cumulative time
+  (cProfile).
 """
 
 from __future__ import annotations
@@ -41,6 +47,9 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="s (default 60)")
     ap.add_argument("--onset", type=float, default=30.0, help="s (default 30)")
     ap.add_argument("--quick", action="store_true", help="15 s, onset 8 s")
+    ap.add_argument("--profile", type=int, default=0, metavar="N",
+                    help="also print the N functions of the object's replay with the most "
+                         "cumulative time (cProfile)")
     a = ap.parse_args(argv)
     if a.quick:
         a.duration, a.onset = 15.0, 8.0
@@ -59,6 +68,15 @@ def main(argv=None) -> int:
     dt = s.control_period_s
     n = len(r.t)
 
+    from analytic_model.onboard import kernel
+    # the kernels' first call (numba: the compilation, or the load of its cache) is timed
+    # apart: a warm-up object over the first ticks, then the timed ones
+    t0 = time.process_time()
+    warm = OnboardFDI(calibration.default_params(), dt, tuple(float(v) for v in r.ctrl_range),
+                      target_filter=runner.target_filter(s.noise, dt))
+    for k in range(3):
+        warm.step(r.y[k], r.u[k], r.y_aux[k, :2])
+    first_call = time.process_time() - t0
     fdi = OnboardFDI(calibration.default_params(), dt, tuple(float(v) for v in r.ctrl_range),
                      target_filter=runner.target_filter(s.noise, dt))
     res = []
@@ -77,6 +95,22 @@ def main(argv=None) -> int:
         inner.append(time.process_time() - t0)
 
     od.fdi.step = timed_step
+    cur = []                        # the currents' block test alone, timed inside its step
+    if od._motors is not None:
+        block = od._motors.block
+
+        def timed_block(*args, **kw):
+            t0 = time.process_time()
+            out = block(*args, **kw)
+            cur.append(time.process_time() - t0)
+            return out
+
+        od._motors.block = timed_block
+    prof = None
+    if a.profile:
+        import cProfile
+        prof = cProfile.Profile()
+        prof.enable()
     before, before_block, after = [], [], []
     det_before, det_frame = [], []
     evals, eval_s = 0, []
@@ -97,6 +131,8 @@ def main(argv=None) -> int:
             before.append(el)
             (det_frame if od.is_frame_end(k) else det_before).append(el - inner[-1])
     evals = od.evaluations
+    if prof is not None:
+        prof.disable()
     od.close()
     d = output.diagnose(r)
     keys = ("location", "kind", "onset_s", "magnitude", "decided_s")
@@ -107,6 +143,8 @@ def main(argv=None) -> int:
     r_mean = statistics.fmean(res) * us
     print(f"paper-nominal {spec}, {a.noise}, {a.duration:g} s: {n} ticks of {dt * 1e3:g} ms; "
           f"alarm at {od.diagnosis()['alarm']['first_s']} s")
+    print(f"kernels {'compiled (numba)' if kernel.COMPILED else 'run by CPython'}; their first "
+          f"call {first_call * 1e3:.0f} ms of CPU (not in the times below)")
     print(f"residuals (OnboardFDI.step): {r_mean:.0f} us per tick")
     b_all = before + before_block
     if b_all:
@@ -116,6 +154,9 @@ def main(argv=None) -> int:
               f"{statistics.fmean(det_frame) * us if det_frame else float('nan'):.0f} us at a "
               f"frame end before the warm-up's; at a block end "
               f"{statistics.fmean(before_block) * us if before_block else float('nan'):.0f} us")
+        if cur:
+            print(f"of a block end, the currents' block test (motors.AlarmStream.block) "
+                  f"{statistics.median(cur) * us:.0f} us (median of {len(cur)})")
         if len(before_block) >= 80:     # does a block end cost more as the log grows?
             print(f"a block end before the alarm: first 40 "
                   f"{statistics.median(before_block[:40]) * us:.0f} us, last 40 "
@@ -128,6 +169,11 @@ def main(argv=None) -> int:
     print(f"verdict at the end equals diagnosis.json: {'yes' if same else 'NO'}; "
           f"findings emitted while fed: "
           f"{sum(e['event'] == 'finding' and e['t_s'] < r.t[-1] for e in od.events)}")
+    if prof is not None:
+        import pstats
+        print(f"cProfile of the object's replay (its times inflated by the profiler), the "
+              f"{a.profile} largest by cumulative time:")
+        pstats.Stats(prof).sort_stats("cumulative").print_stats(a.profile)
     return 0
 
 
