@@ -593,7 +593,7 @@ def run_bench(repeats: int = 3, scenario_name: str = DEFAULT_SCENARIO, *,
             "implementation": platform.python_implementation(), "mujoco": mujoco.__version__,
             "numpy": np.__version__, "cpu_count": os.cpu_count(),
             # the onboard object's model kernels (analytic_model.onboard.kernel): "numba"
-            # (the fast extra) or "cpython" (not installed, or MUJOCO_ROVER_JIT=0)
+            # (a dependency) or "cpython" (MUJOCO_ROVER_JIT=0, or numba missing)
             "onboard_kernels": "numba" if _kernels_compiled() else "cpython",
             "loadavg_start": load_start, "loadavg_end": list(os.getloadavg()),
             "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),

@@ -198,7 +198,7 @@ def test_written_out_genisa_step_is_genisa_step_to_the_bit(name, p):
 
 
 def test_the_compiled_kernels_are_the_interpreted_ones_to_the_bit():
-    """Where numba compiles the kernels (the ``fast`` extra), the compiled GENISA step and RK4
+    """Where numba compiles the kernels (a dependency), the compiled GENISA step and RK4
     give the floats CPython gives running the same source (``py_func``), on random states,
     targets and voltages (reachable and not, past the traction limit, pinned at the bounds).
     The interpreted ones are a fresh copy of the module, never compiled (a compiled kernel's

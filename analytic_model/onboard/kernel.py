@@ -1,6 +1,6 @@
 """The onboard model's per-tick arithmetic on plain floats: one RK4 step of the rover model,
-GENISA's step and the pose step along the measured velocities, compiled by numba where it is
-installed (the ``fast`` extra), else run by CPython as written.
+GENISA's step and the pose step along the measured velocities, compiled by numba (a dependency of
+the package; ``MUJOCO_ROVER_JIT=0`` or numba missing: run by CPython as written).
 
 :class:`analytic_model.onboard.OnboardFDI` integrates the model five to six times a tick (the
 open-loop model's step; GENISA's first guess, its two finite differences and its corrections),
@@ -62,7 +62,7 @@ def load() -> bool:
         return False
     try:
         import numba
-    except ImportError:         # the `fast` extra not installed: CPython runs the same code
+    except ImportError:         # numba missing (a trimmed install): CPython runs the same code
         return False
     g = globals()
     for name in _KERNELS:       # compiled at the first call, then cached beside this file

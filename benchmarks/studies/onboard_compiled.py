@@ -3,7 +3,7 @@ dependency cost?
 
     python benchmarks/studies/onboard_compiled.py [--duration 30] [--noise default]
 
-A study (not maintained, no tests; it needs numba, the ``fast`` extra). It times the kernels of
+A study (not maintained, no tests; it needs numba, a dependency). It times the kernels of
 :mod:`analytic_model.onboard.kernel` (GENISA's step, RK4 of the rover model) compiled by numba
 against the same functions run by CPython (a fresh copy of the module, never compiled), on ``paper-nominal`` (seed 11,
 fault-free): it checks them equal on every GENISA step of the run (u_hat, iterations, error,
@@ -16,8 +16,8 @@ It showed (2-core machine shared with other jobs, load average 8 to 21): GENISA'
 26 us in CPython, 2 to 3 us compiled (6 to 13x), the open-loop model's RK4 step 2.4 to 3.5
 against 0.5 to 0.7 us; equal on every step (2999 of 2999, ``none`` and ``default``); numba's
 import about 0.5 s of CPU, the compilation 2 to 4 s of CPU once (then cached beside the
-module: the first call loads it in about 0.2 s). Decided: the kernels are compiled where numba is installed
-(``pip install -e ".[fast]"``), and run by CPython as written elsewhere: one source, the same
+module: the first call loads it in about 0.2 s). Decided: the kernels are compiled by numba, a dependency of the
+package, and run by CPython as written with ``MUJOCO_ROVER_JIT=0``: one source, the same
 floats (tests/test_onboard_speed.py holds both against the generic integrator and GENISA).
 """
 
@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     t0 = time.process_time()
     from analytic_model.onboard import kernel
     if not kernel.load():
-        print("onboard_compiled: numba is not installed (pip install -e \".[fast]\"), or "
+        print("onboard_compiled: numba is not installed, or "
               "MUJOCO_ROVER_JIT=0", file=sys.stderr)
         return 2
     if a.first_call:        # a fresh process: the import, then the kernels' first calls
