@@ -644,6 +644,10 @@ class Evaluation:
     drivetrain: object = None
     #: when the isolation decided (the end of the signature's window), s; None without an alarm
     isolated_s: float | None = None
+    #: the end of that window on the pose residuals' clock, s: they are judged in every turn,
+    #: so their window is as many ticks after the alarm as the held residuals' judged ticks
+    #: (``isolated_s`` itself where nothing was held); None without an alarm
+    pose_window_s: float | None = None
     #: the residuals this evaluation read (a later fault's: those the earlier findings' rows
     #: hold at 0; :mod:`analytic_model.detect`)
     watched: tuple[str, ...] = ()
@@ -868,12 +872,15 @@ JUMP_NOISE = {"y.x": 0.1, "y.y": 0.1, "y.psi": 0.05}
 
 
 def _implausible(extra: Mapping[str, np.ndarray], t: np.ndarray, k0: int, k_dec: int,
-                 envelope: Mapping[str, float]) -> dict[str, tuple[int, int]]:
+                 envelope: Mapping[str, float],
+                 k_pose: int | None = None) -> dict[str, tuple[int, int]]:
     """The measured channels no motion of the rover explains, from ``k0`` to ``k_dec``: channel
     -> (the first tick it did, on how many ticks it did). A speed or yaw rate (1 s trailing mean)
     beyond :data:`ENVELOPE_MARGIN` times the model's top one at the voltage limit, or a position
     or heading that jumps, from one tick to the next, by more than that speed over
-    :data:`SLOWEST_PERIOD_S` plus :data:`JUMP_NOISE` (a heading jump taken modulo 2 pi)."""
+    :data:`SLOWEST_PERIOD_S` plus :data:`JUMP_NOISE` (a heading jump taken modulo 2 pi). The
+    pose channels are read up to ``k_pose`` where given (their residuals' window end,
+    :attr:`Evaluation.pose_window_s`), the speeds up to ``k_dec``."""
     dt = float(t[1] - t[0])
     w = max(1, int(round(1.0 / dt)))
     out: dict[str, tuple[int, int]] = {}
@@ -887,7 +894,7 @@ def _implausible(extra: Mapping[str, np.ndarray], t: np.ndarray, k0: int, k_dec:
     for c, rate in (("y.x", envelope["u_max"]), ("y.y", envelope["u_max"]),
                     ("y.psi", envelope["r_max"])):
         if c in extra:
-            y = np.asarray(extra[c], dtype=float)[:hi]
+            y = np.asarray(extra[c], dtype=float)[:hi if k_pose is None else k_pose + 1]
             d = np.diff(y)
             if c == "y.psi":
                 d = (d + np.pi) % (2 * np.pi) - np.pi
@@ -938,8 +945,11 @@ def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarra
     k_a = int(np.searchsorted(t, ev.first_alarm_s - 1e-9 * dt))
     k_i = int(np.searchsorted(t, (ev.isolated_s if ev.isolated_s is not None
                                   else ev.first_alarm_s) - 1e-9 * dt))
+    # the pose channels on the pose residuals' clock, as the signature read them
+    k_p = int(np.searchsorted(t, (ev.pose_window_s if ev.pose_window_s is not None
+                                  else ev.first_alarm_s) - 1e-9 * dt))
     bad = _implausible(extra, t, max(k0, k_a - int(round(ONSET_LOOKBACK_S / dt))),
-                       min(k_i, k_dec), envelope)
+                       min(k_i, k_dec), envelope, k_pose=min(k_p, k_dec))
     if bad:
         locs = sorted({"sensor." + c.split(".")[1] for c in bad})
         # A speed beyond the envelope, or a pose that keeps jumping, is a measurement the rover
@@ -1089,7 +1099,19 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     n_iso = int(round(ISOLATION_WINDOW_S / dt))
     k_iso = judged_end(held, k_alarm, n_iso)
     see(k_iso)
-    sig = [n for n in monitored if n in iso_k and iso_k[n] <= k_iso]
+
+    def joined(n: str, k_end: int, n_win: int) -> bool:
+        # Each residual's window counts its own judged time: a held residual's the n_win
+        # judged ticks up to k_end, a pose residual's (judged in every turn) the plain n_win
+        # ticks after the alarm. A pose residual that fires while the others are held is that
+        # much later on its own clock: a second fault's (tests/test_figures.py "two"), not
+        # the first one's.
+        if n not in iso_k:
+            return False
+        return iso_k[n] <= (k_end if n in HELD_RESIDUALS else min(k_end, k_alarm + n_win))
+
+    sig = [n for n in monitored if joined(n, k_iso, n_iso)]
+    n_pose = n_iso
     ev.signature = sig
     rel = {n: float(np.abs(s_iso[n][min(k_iso, len(t) - 1)]) / ISOLATION_Z) for n in sig}
     kind = "unknown"
@@ -1109,12 +1131,13 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 # the log ends within the wait: the verdict waits for it (decided at the log's
                 # last tick, not before: a longer log may isolate)
                 break
-            sig_t = [n for n in monitored if n in iso_k and iso_k[n] <= k_try]
+            sig_t = [n for n in monitored if joined(n, k_try, n_iso + extra_n)]
             rel_t = {n: float(np.abs(s_iso[n][k_try]) / ISOLATION_Z) for n in sig_t}
             m_t = signatures.match(table, observe_judged(held, sig_t, rel_t, s_iso, k_try, dt, zt,
                                                          iso_k))
             if m_t.location is not None:
                 m, k_iso, sig, rel = m_t, k_try, sig_t, rel_t
+                n_pose = n_iso + extra_n
                 ev.signature = sig
         location, candidates, kind = m.location, list(m.candidates), m.kind
         ev.pairs = list(m.pairs)
@@ -1124,6 +1147,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         if len(out) > 2:
             kind = out[2]
     ev.isolated_s = float(t[min(k_iso, len(t) - 1)])
+    ev.pose_window_s = float(t[min(k_iso, k_alarm + n_pose, len(t) - 1)])
     first = min(fired_k, key=fired_k.get)
     if location is None:
         if not sig and wheel_evidence:

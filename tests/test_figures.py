@@ -124,19 +124,10 @@ def default_runs():
     return get
 
 
-#: Known, kept visible (issue 33): in "two" the input fault's alarm at 5.05 s is a held
-#: residual's, so its isolation window counts judged time across the serpentine's held turn
-#: (7.8-11.1 s) and ends after 11.12 s, where the second fault's r_y.x has fired: the signature
-#: holds both, nothing is isolated in the 16 s run and no later watch starts (a lost isolation).
-WINDOW_ACROSS_HELD_TURN = {"two"}
 
 
 @pytest.mark.parametrize("case", list(DEFAULT_CASES))
-def test_drawn_statistic_crosses_its_line_first_where_the_residual_fired(default_runs, case,
-                                                                           request):
-    if case in WINDOW_ACROSS_HELD_TURN:
-        request.applymarker(pytest.mark.xfail(strict=True, reason="a second fault inside the "
-                                              "judged window (WINDOW_ACROSS_HELD_TURN)"))
+def test_drawn_statistic_crosses_its_line_first_where_the_residual_fired(default_runs, case):
     """What a reader sees: in every detector panel the statistic drawn crosses its threshold
     line first exactly at the residual's ``fired_s`` in diagnosis.json, and nowhere before; a
     panel of a residual that never fired stays under it. A later watch's statistic (after a

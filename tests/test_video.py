@@ -481,12 +481,11 @@ def test_chart_of_another_rover_reads_its_own_calibration(tmp_path):
 
 
 @pytest.mark.parametrize("faults", [
-    # a later fault, after the first finding. Known, kept visible (issue 33): the input fault's
-    # alarm at 5.05 s is a held residual's, so its isolation window counts judged time across
-    # the serpentine's held turn (7.8-11.1 s) and ends after the second fault's r_y.x fired:
-    # nothing is isolated and no later watch starts (tests/test_figures.py, the same run)
-    pytest.param(("input.left=-1@4", "sensor.x=-1@11"), marks=pytest.mark.xfail(
-        strict=True, reason="a second fault inside the judged window (issue 33)")),
+    # a later fault, after the first finding: the input fault's alarm at 5.05 s is a held
+    # residual's, so its window counts judged time across the serpentine's held turn
+    # (7.8-11.1 s); the second fault's r_y.x fires at 11.12 s, after the 3 s of the pose
+    # residuals' own clock, so it starts the later watch instead of joining the signature
+    ("input.left=-1@4", "sensor.x=-1@11"),
     ("sensor.y:dropout@7",)])                    # a sensor that stops
 def test_chart_draws_the_later_watch_and_the_dropout_it_decided_on(tmp_path, faults):
     """The chart shows the other statistics the verdict read, over their lines at 1: a later
