@@ -21,8 +21,8 @@ What it measures, all on the 4WD3 (``--rover 4wd3``), from the shipped 4WD3 fit
 
 Deterministic (seeded routes, MuJoCo, the fits are linear least squares).
 
-What it showed (76 s of CPU, 45 s with --skip-families, on the shared machine; docs/model.md, "The 4WD3's
-fit"): the designed set drives the 4WD3 with a side at its 7 V limit on 27.1 % of the ticks (its
+What it showed (76 s of CPU, 45 s with --skip-families; docs/model.md, "The 4WD3's fit"):
+the designed set drives the 4WD3 with a side at its 7 V limit on 27.1 % of the ticks (its
 routes ask for 1.0-1.3 m/s, the rover's no-load speed is 1.27 m/s). On the whole set the term
 buys 0.9 % of the criterion (1.165 V RMS without it; 1.156 V at the grid's best, R_0 = 0.5 m,
 its lower edge, M_s 0.188 N m; 1.154 V at the wide grid's 0.2 m); on the 52.1 % of windows with
