@@ -1,6 +1,7 @@
 """Score a campaign kept with ``--keep-runs`` again, with the calibration shipped now.
 
-    python benchmarks/studies/rescore_kept.py SRC DST [--check]
+    python benchmarks/studies/rescore_kept.py SRC DST [--part I/N]
+    python benchmarks/studies/rescore_kept.py SRC --check
     python benchmarks/studies/rescore_kept.py --run SPEC SRC
 
 ``--run SPEC SRC``: run the campaign ``SPEC`` one run after another in this process into
@@ -12,7 +13,8 @@ A run's residual columns depend on the onboard model's fit, not on the detector'
 (thresholds, normalisation): so a campaign simulated while a rover's detector was being
 redesigned on the same fit can be judged with the new design without simulating it again.
 ``SRC`` is the campaign folder (``campaign.sqlite`` and ``runs/run-NNNNN/``); ``DST`` gets a copy
-of its ledger in which each run's ``score`` holds what
+of its ledger (runs added to SRC since a first call are copied in) in which each run's
+``score``, unless it was scored with the design shipped now already (its thresholds), holds what
 :func:`mujoco_rover.campaign.score.score_run_folder` gives for the kept folder (the run's rover's
 shipped calibration: thresholds, normalisation, envelope), the other keys of the score kept.
 Then ``python benchmarks/tools/detector_campaigns.py DST`` reads it like any campaign.
@@ -35,7 +37,9 @@ import sys
 from pathlib import Path
 
 from mujoco_rover.campaign.ledger import LEDGER_NAME, Ledger
-from mujoco_rover.campaign.score import score_run_folder
+from analytic_model import calibration
+from mujoco_rover.campaign.score import run_folder_rover, score_run_folder
+from mujoco_rover.rovers import calibration_context
 
 
 def run_kept(spec: Path, folder: Path) -> int:
@@ -71,6 +75,9 @@ def main(argv=None) -> int:
     ap.add_argument("dst", type=Path, nargs="?")
     ap.add_argument("--run", metavar="SPEC", help="run the campaign SPEC into SRC first (kept "
                     "folders without figures), then stop")
+    ap.add_argument("--part", type=lambda v: tuple(int(x) for x in v.split("/")), default=(0, 1),
+                    metavar="I/N", help="rescore only the runs whose index is I modulo N (for "
+                    "several processes on one DST)")
     ap.add_argument("--check", action="store_true",
                     help="only check that the first kept run's folder score equals the ledger's")
     a = ap.parse_args(argv)
@@ -97,19 +104,36 @@ def main(argv=None) -> int:
     if a.dst is None:
         ap.error("give DST (or --check)")
     a.dst.mkdir(parents=True, exist_ok=True)
-    src = sqlite3.connect(str(a.src / LEDGER_NAME))
-    dst = sqlite3.connect(str(a.dst / LEDGER_NAME))
-    src.backup(dst)                 # a consistent copy (the source is in WAL mode)
-    src.close()
+    part, nparts = a.part
+    if not (a.dst / LEDGER_NAME).is_file():
+        src = sqlite3.connect(str(a.src / LEDGER_NAME))
+        dst = sqlite3.connect(str(a.dst / LEDGER_NAME))
+        src.backup(dst)                 # a consistent copy (the source is in WAL mode)
+        src.close()
+    else:                               # runs finished in SRC since: copied as they are
+        dst = sqlite3.connect(str(a.dst / LEDGER_NAME), timeout=60.0)
+        dst.execute("ATTACH DATABASE ? AS s", (str(a.src / LEDGER_NAME),))
+        dst.execute("INSERT OR IGNORE INTO runs SELECT * FROM s.runs")
+        dst.commit()
+        dst.execute("DETACH DATABASE s")
+    with Ledger.open_existing(a.dst) as led:
+        rows = [r for r in led.rows() if r["status"] == "done" and r["run"] % nparts == part]
+    n = 0
     for r in rows:
         score = dict(r["score"] or {})
-        score.update(json.loads(json.dumps(
-            score_run_folder(a.src / "runs" / f"run-{r['run']:05d}"), allow_nan=False)))
+        folder = a.src / "runs" / f"run-{r['run']:05d}"
+        with calibration_context(run_folder_rover(folder)):
+            design, _ = calibration.detector_design(r["noise"])
+        if score.get("thresholds") == {k: float(v) for k, v in design.items()}:
+            continue                    # already scored with the design shipped now
+        score.update(json.loads(json.dumps(score_run_folder(folder), allow_nan=False)))
         dst.execute("UPDATE runs SET score = ? WHERE run = ?",
                     (json.dumps(score, allow_nan=False, sort_keys=True), r["run"]))
-    dst.commit()
+        dst.commit()
+        n += 1
     dst.close()
-    print(f"rescored {len(rows)} runs of {a.src} into {a.dst / LEDGER_NAME}")
+    print(f"rescored {n} of {len(rows)} runs of {a.src} (part {part}/{nparts}) into "
+          f"{a.dst / LEDGER_NAME}; the others were scored with the shipped design already")
     return 0
 
 
