@@ -2,7 +2,7 @@
 
     python benchmarks/studies/rescore_kept.py SRC DST [--part I/N]
     python benchmarks/studies/rescore_kept.py SRC --check
-    python benchmarks/studies/rescore_kept.py --run SPEC SRC
+    python benchmarks/studies/rescore_kept.py --run SPEC SRC [--reverse]
 
 ``--run SPEC SRC``: run the campaign ``SPEC`` one run after another in this process into
 ``SRC`` (resuming a ledger there), keeping each run's folder without its figures (the campaign
@@ -42,29 +42,36 @@ from mujoco_rover.campaign.score import run_folder_rover, score_run_folder
 from mujoco_rover.rovers import calibration_context
 
 
-def run_kept(spec: Path, folder: Path) -> int:
+def run_kept(spec: Path, folder: Path, reverse: bool = False) -> int:
     """Every run of the campaign ``spec`` not yet in ``folder``'s ledger, in this process, each
-    kept in ``folder/runs/run-NNNNN/`` without its figures."""
+    kept in ``folder/runs/run-NNNNN/`` without its figures. Each run is claimed first by an
+    exclusive file in ``folder/claims/`` and skipped if another process claimed it, so several
+    processes (``reverse``: from the last run) can share one campaign."""
+    import os
     import time
 
     import mujoco
 
+    from analytic_model.detect import METHODS
     from mujoco_rover.campaign.execute import RUNS_FOLDER, Task, run_task
     from mujoco_rover.campaign.spec import load as load_spec, scenario_for
     campaign = load_spec(spec)
-    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "claims").mkdir(parents=True, exist_ok=True)
     keep = str((folder / RUNS_FOLDER).absolute())
     t0 = time.process_time()
-    from analytic_model.detect import METHODS
     with Ledger.open_for(folder, campaign, mujoco_version=mujoco.__version__,
                          detectors=list(METHODS)) as led:     # as `mujoco-rover campaign`'s
-        done = led.finished()
-        todo = [r for r in campaign.runs if r.run not in done]
-        for i, r in enumerate(todo):
+        for r in (campaign.runs[::-1] if reverse else campaign.runs):
+            if r.run in led.finished():
+                continue
+            try:
+                os.close(os.open(folder / "claims" / f"run-{r.run}", os.O_CREAT | os.O_EXCL))
+            except FileExistsError:
+                continue
             o = run_task(Task(r, scenario_for(campaign, r), keep_dir=keep, keep_plots=False))
             led.record(r, status=o["status"], error=o["error"], wall_s=o["wall_s"],
                        score=o["score"])
-            print(f"{i + 1}/{len(todo)} run {r.run} {o['status']} ({o['wall_s']:.0f} s wall, "
+            print(f"run {r.run} {o['status']} ({o['wall_s']:.0f} s wall, "
                   f"{time.process_time() - t0:.0f} s CPU in all)", flush=True)
     return 0
 
@@ -75,6 +82,8 @@ def main(argv=None) -> int:
     ap.add_argument("dst", type=Path, nargs="?")
     ap.add_argument("--run", metavar="SPEC", help="run the campaign SPEC into SRC first (kept "
                     "folders without figures), then stop")
+    ap.add_argument("--reverse", action="store_true",
+                    help="with --run: from the last run (a second process on the same campaign)")
     ap.add_argument("--part", type=lambda v: tuple(int(x) for x in v.split("/")), default=(0, 1),
                     metavar="I/N", help="rescore only the runs whose index is I modulo N (for "
                     "several processes on one DST)")
@@ -82,7 +91,7 @@ def main(argv=None) -> int:
                     help="only check that the first kept run's folder score equals the ledger's")
     a = ap.parse_args(argv)
     if a.run:
-        return run_kept(Path(a.run), a.src)
+        return run_kept(Path(a.run), a.src, a.reverse)
     if not (a.src / LEDGER_NAME).is_file():
         print(f"rescore_kept: no {LEDGER_NAME} in {a.src}", file=sys.stderr)
         return 2
