@@ -186,6 +186,30 @@ def test_4wd3_drives_the_paper_route_with_its_defaults():
 
 
 @needs_4wd3_calibration
+def test_4wd3_is_designed_as_the_jackal_is_and_keeps_calibrates_turn_term_rule():
+    """The 4WD3's detector is the held design on the Jackal's nominal campaigns (issue 33: each
+    rover calibrated this way), not a design from before the held contexts, which would read a
+    tight turn or a spin with the `turning` context's figures; and its fit carries the turn term
+    exactly when calibrate's rule says it was identified (docs/model.md, "The 4WD3's fit")."""
+    from analytic_model import evaluation
+    doc = calibration.load_document(FOURWD3.calibration)
+    jackal = calibration.load_document(rovers.ROVERS["jackal"].calibration)
+    assert doc["detector"]["contexts"] == jackal["detector"]["contexts"]
+    assert doc["detector"]["judged_time"] == jackal["detector"]["judged_time"]
+    for preset, design in doc["detector"]["presets"].items():
+        assert design["normalisation"]["contexts"] == list(evaluation.CONTEXTS), preset
+        for part in ("fit", "check"):     # the same campaigns, driven by the 4WD3
+            want = jackal["detector"]["presets"][preset][part]
+            got = design[part]
+            assert (got["campaign"], got["simulated_hours"]) == (
+                want["campaign"], pytest.approx(want["simulated_hours"])), (preset, part)
+    turn = doc["turn_fit"]
+    assert turn["identified"] == (turn["radii_m"][0] < turn["best_radius_m"] < turn["radii_m"][-1])
+    carries = calibration.load_params(FOURWD3.calibration).yaw_friction_spin_nm > 0.0
+    assert carries == turn["identified"]
+
+
+@needs_4wd3_calibration
 def test_4wd3_calibration_loads_and_matches_its_mjcf():
     doc = calibration.load_document(FOURWD3.calibration)
     assert doc["rover"] == "4wd3"
