@@ -1,4 +1,4 @@
-"""The oracle bound on issue 33's spread bar: MuJoCo itself as the model of six states.
+"""An oracle for issue 33's spread bar: MuJoCo itself as the model of six states.
 
     python benchmarks/studies/spread_oracle.py [--cache FILE.npz] [--json FILE]
         [--families F,F] [--seeds S,S] [--variants V,V] [--check]
@@ -13,7 +13,9 @@ bar"; in-turn std of the 1 s mean, pooled over the 24 held-out runs, ``r_u`` lef
   V and 0.56-0.78 rad/s), because a tick of MuJoCo's rover depends on states the six do not
   hold, and a fixed guess of them is wrong in the same direction at every tick;
 - with the wheel speeds known (``wheels``, what the encoders measure) it is still worse than
-  the shipped model (0.357 / 0.361, 0.028, 0.350);
+  the shipped model on ``r_u`` and ``r_y.r`` (0.357 / 0.361, 0.350), better on ``r_y.v``
+  (0.028, above the bar); with the chassis' heave, roll and pitch known but the wheels guessed
+  (``tilt``, ``--variants tilt``) worse still (0.846 / 0.869, 0.037, 0.476);
 - with every MuJoCo state but the solver's warm start (``body``) it is exact (at most 0.001 in
   every cell): the inversion and the restarts are sound, and what a tick depends on is the
   wheels and the chassis' heave, roll and pitch;
@@ -101,8 +103,9 @@ DURATION_S = 150.0          # as turn_mismatch.py
 RESIDUALS = ("r_u.left", "r_u.right", "r_y.v", "r_y.r")
 ROWS = CLASSES[:5] + ("turn",)
 BAR = {"r_u.left": 0.06, "r_u.right": 0.06, "r_y.v": 0.02, "r_y.r": 0.018}
-VARIANTS = ("six", "wheels", "tilt", "body")         # the default run
-ANALOG = ("analog", "analog-wheels")                 # on request: 2-4 min of CPU per run
+VARIANTS = ("six", "wheels", "body")                 # the default run: about 10 min of CPU
+OPTIONAL = ("tilt", "analog", "analog-wheels")       # on request (tilt: 8 min of CPU in all;
+                                                     # the analog ones 2-4 min a run)
 # Newton on the restarted step. FD_STEP: the map from the voltages to the end velocities is
 # smooth at this scale (the dcmotor's torque is affine in V; the contact solver's answer moves
 # continuously with the torque); 10 mV is 1/6 of the bar, small against the 0.1-1 V
@@ -554,8 +557,8 @@ def main(argv=None) -> int:
     except ValueError:
         ap.error(f"--seeds must be integers, got {args.seeds!r}")
     variants = [v for v in args.variants.split(",") if v]
-    if not variants or any(v not in VARIANTS + ANALOG for v in variants):
-        ap.error(f"--variants: choose from {', '.join(VARIANTS + ANALOG)}")
+    if not variants or any(v not in VARIANTS + OPTIONAL for v in variants):
+        ap.error(f"--variants: choose from {', '.join(VARIANTS + OPTIONAL)}")
     t0 = time.process_time()
     recs = record(args.cache, fams, seeds)
     print(f"{len(recs)} runs (families {', '.join(fams)}; seeds {', '.join(map(str, seeds))}); "
