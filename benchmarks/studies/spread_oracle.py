@@ -20,16 +20,20 @@ bar"; in-turn std of the 1 s mean, pooled over the 24 held-out runs, ``r_u`` lef
   every cell): the inversion and the restarts are sound, and what a tick depends on is the
   wheels and the chassis' heave, roll and pitch;
 - with the hidden states drawn from the designed set's ticks nearest in what a six-state model
-  knows (``analog``, the conditional mean of MuJoCo's response; two runs only, 2-4 min of CPU
-  each) it is about the shipped model on ``zigzag-tight-3001`` (``r_u`` 0.097 / 0.100 V against
-  0.090 / 0.068, ``r_y.r`` 0.024 against 0.021) and better on ``r_y`` on ``spin-3001``
+  knows (``analog``, the conditional mean of MuJoCo's response; three runs only, 1-2 min of
+  CPU each, up to 2.5) it is about the shipped model on ``zigzag-tight-3001`` and ``uturn-3001`` on
+  ``r_u`` and ``r_y.r`` (0.097 / 0.100 and 0.121 / 0.113 V against 0.090 / 0.068 and 0.114 /
+  0.092; 0.024 rad/s against 0.021 on both) and under the bar on ``r_y.v`` (0.012 and 0.007
+  m/s against 0.017 and 0.031), and better on ``r_y`` on ``spin-3001``
   (``r_y.r`` 0.077 against 0.326) but 4 times the bar, with 50-62 % of its in-turn inversions
   not converged (a tick's chatter that no voltage explains through the mean response).
 
 Decided: the oracle gives no lower bound, so it cannot mark the bar blocked; nor does it show
 a way to meet it. A model with MuJoCo's exact physics meets the bar only when it carries the
 hidden states (exact with them); knowing the six states, or the six and the encoders, it is
-no better than the shipped model. The bar stays open, and its evidence is this table.
+no better than the shipped model on ``r_u`` and ``r_y.r``; the sway (``r_y.v``) is within a
+six-state model's reach on the routes that do not spin. The bar stays open, and its evidence
+is this table.
 
 The bar (issue 33): fault-free, ideal sensors, held-out route families, the in-turn
 (``|r| >= 0.4`` rad/s) standard deviation of the 1 s mean of each residual at most
@@ -105,7 +109,7 @@ ROWS = CLASSES[:5] + ("turn",)
 BAR = {"r_u.left": 0.06, "r_u.right": 0.06, "r_y.v": 0.02, "r_y.r": 0.018}
 VARIANTS = ("six", "wheels", "body")                 # the default run: about 10 min of CPU
 OPTIONAL = ("tilt", "analog", "analog-wheels")       # on request (tilt: 8 min of CPU in all;
-                                                     # the analog ones 2-4 min a run)
+                                                     # the analog ones 1-2 min a run each)
 # Newton on the restarted step. FD_STEP: the map from the voltages to the end velocities is
 # smooth at this scale (the dcmotor's torque is affine in V; the contact solver's answer moves
 # continuously with the torque); 10 mV is 1/6 of the bar, small against the 0.1-1 V
