@@ -1139,27 +1139,6 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 m, k_iso, sig, rel = m_t, k_try, sig_t, rel_t
                 n_pose = n_iso + extra_n
                 ev.signature = sig
-        if m.location is None and held is not held_all and held_all[k_alarm:k_iso + 1].any():
-            # A pose residual's alarm not isolated on the plain window, with the held residuals
-            # held in it: their silence there was no evidence (a speed bias on a tight zigzag
-            # ramps the position while the speed residual is held). Wait until they have had
-            # their judged window (and ISOLATION_WAIT_S more), the pose residuals on their own
-            # clock, and isolate at the first window one row explains; the look-back then
-            # counts judged time for them too.
-            for extra_n in range(0, int(round(ISOLATION_WAIT_S / dt)) + 1, step):
-                k_try = judged_end(held_all, k_alarm, n_iso + extra_n)
-                see(k_try)
-                if k_try >= len(t):
-                    break
-                sig_t = [n for n in monitored if joined(n, k_try, n_iso + extra_n)]
-                rel_t = {n: float(np.abs(s_iso[n][k_try]) / ISOLATION_Z) for n in sig_t}
-                m_t = signatures.match(table, observe_judged(held_all, sig_t, rel_t, s_iso, k_try,
-                                                             dt, zt, iso_k))
-                if m_t.location is not None:
-                    m, k_iso, sig, rel, held = m_t, k_try, sig_t, rel_t, held_all
-                    n_pose = n_iso + extra_n
-                    ev.signature = sig
-                    break
         location, candidates, kind = m.location, list(m.candidates), m.kind
         ev.pairs = list(m.pairs)
     else:
