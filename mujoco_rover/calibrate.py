@@ -760,6 +760,34 @@ def plot_fit(p: RoverParams, mans: list[Manoeuvre], path: Path) -> None:
 #: radius of the route families (1 m, ``uturn``: 1-2 m) to twice the largest (2 m); the fitted
 #: ``R_0`` must be an inner point of the grid to be a minimum (the Jackal's: 2 m).
 TURN_RADII_M = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
+def turn_differential(recordings, k, window: int = 100) -> tuple[list, list]:
+    """Per recording of :func:`fit_turn_resistance`, the 1 s means of the differential input
+    residual of the model's closed-form unlimited inverse of the differenced velocities,
+    ``(V_R - V_L)_hat - (V_R - V_L)`` [V], and the states it was taken at (``X[:-1]``)."""
+    from analytic_model.dynamics import unlimited_inverse
+    from analytic_model.signals import trailing_mean
+    d, states = [], []
+    for X, U, dt in recordings:
+        tu, tr = np.diff(X[:, 0]) / dt, np.diff(X[:, 2]) / dt
+        vl, vr = unlimited_inverse(X[:-1, 0], X[:-1, 1], X[:-1, 2], tu, tr, dt, k, np.tanh)
+        d.append(trailing_mean(vr - vl - U[:, 1] + U[:, 0], window)[window:])
+        states.append(X[:-1])
+    return d, states
+
+
+def turn_regressor(states, r0: float, k, window: int = 100) -> np.ndarray:
+    """What a unit ``M_s / I_r`` moves :func:`turn_differential` by, at ``R_0 = r0``: the 1 s
+    means of ``q tanh(r / eps_r) / volt_yaw``, the recordings concatenated."""
+    from analytic_model.signals import trailing_mean
+    phi = []
+    for X in states:
+        u, r = X[:, 0], X[:, 2]
+        q = r * r / (r * r + (u / r0) ** 2 + k.smoothing_radps_sq)
+        phi.append(trailing_mean(np.tanh(r * k.inv_smoothing_radps) * q / k.volt_yaw,
+                                 window)[window:])
+    return np.concatenate(phi)
+
+
 def fit_turn_resistance(p: RoverParams, recordings, radii=TURN_RADII_M,
                         window: int = 100) -> tuple[RoverParams, float]:
     """``p`` with the turn on the spot's extra resistance fitted on ``recordings``:
@@ -782,27 +810,14 @@ def fit_turn_resistance(p: RoverParams, recordings, radii=TURN_RADII_M,
         The parameters and the RMS of the 1 s mean of ``(V_R - V_L)_hat - (V_R - V_L)`` after
         the fit [V].
     """
-    from analytic_model.dynamics import unlimited_inverse
-    from analytic_model.signals import trailing_mean
     if not recordings:
         raise ValueError("fit_turn_resistance: no recordings")
     k = p.coefficients
-    d_all, states = [], []
-    for X, U, dt in recordings:
-        tu, tr = np.diff(X[:, 0]) / dt, np.diff(X[:, 2]) / dt
-        vl, vr = unlimited_inverse(X[:-1, 0], X[:-1, 1], X[:-1, 2], tu, tr, dt, k, np.tanh)
-        d_all.append(trailing_mean(vr - vl - U[:, 1] + U[:, 0], window)[window:])
-        states.append(X[:-1])
-    d = np.concatenate(d_all)
+    d, states = turn_differential(recordings, k, window)
+    d = np.concatenate(d)
     best = None
     for r0 in radii:
-        phi = []
-        for X in states:
-            u, r = X[:, 0], X[:, 2]
-            q = r * r / (r * r + (u / r0) ** 2 + k.smoothing_radps_sq)
-            phi.append(trailing_mean(np.tanh(r * k.inv_smoothing_radps) * q / k.volt_yaw,
-                                     window)[window:])
-        phi = np.concatenate(phi)
+        phi = turn_regressor(states, r0, k, window)
         c = max(0.0, float(-(phi @ d) / (phi @ phi)))
         rms = float(np.sqrt(np.mean((d + c * phi) ** 2)))
         if best is None or rms < best[0]:

@@ -83,27 +83,17 @@ def fit_unsaturated(p, recordings, radii, limit_v: float, window: int = 100):
     both sides below the voltage limit (the unlimited inverse is the model's answer only
     there). Returns ``[(R_0, M_s, RMS left)]``, the RMS with no term and the share of windows
     kept."""
-    from analytic_model.dynamics import unlimited_inverse
     from analytic_model.signals import trailing_mean
     k = p.coefficients
-    d, keep, states = [], [], []
-    for X, U, dt in recordings:
-        tu, tr = np.diff(X[:, 0]) / dt, np.diff(X[:, 2]) / dt
-        vl, vr = unlimited_inverse(X[:-1, 0], X[:-1, 1], X[:-1, 2], tu, tr, dt, k, np.tanh)
-        d.append(trailing_mean(vr - vl - U[:, 1] + U[:, 0], window)[window:])
+    d, states = calibrate.turn_differential(recordings, k, window)
+    keep = []
+    for _X, U, _dt in recordings:
         sat = np.any(np.abs(U) >= limit_v - 1e-6, axis=1).astype(float)
         keep.append(trailing_mean(sat, window)[window:] == 0.0)
-        states.append(X[:-1])
     d, keep = np.concatenate(d), np.concatenate(keep)
     rows = []
     for r0 in radii:
-        phi = []
-        for X in states:
-            u, r = X[:, 0], X[:, 2]
-            q = r * r / (r * r + (u / r0) ** 2 + k.smoothing_radps_sq)
-            phi.append(trailing_mean(np.tanh(r * k.inv_smoothing_radps) * q / k.volt_yaw,
-                                     window)[window:])
-        phi = np.concatenate(phi)[keep]
+        phi = calibrate.turn_regressor(states, r0, k, window)[keep]
         dk = d[keep]
         free = float(-(phi @ dk) / (phi @ phi))     # unbounded: the sign the data ask for
         c = max(0.0, free)
