@@ -1154,8 +1154,11 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             # An alarm whose residuals did not join the signature (input residuals on a long
             # straight): the locations that explain every residual that fired at all.
             table = signatures.TABLE.restrict(monitored)
-            # (those fired by the window's end: a later firing is not known yet)
-            fired_all = sorted((n for n in fired_k if fired_k[n] <= k_iso), key=RESIDUALS.index)
+            # (those fired by the window's end, each on its own clock as the signature: a later
+            # firing is not known yet, and a pose residual's after its 3 s is a later fault's)
+            fired_all = sorted((n for n in fired_k if fired_k[n] <= (
+                k_iso if n in HELD_RESIDUALS else min(k_iso, k_alarm + n_pose))),
+                key=RESIDUALS.index)
             candidates = list(signatures.explaining(table, observe_judged(
                 held, fired_all, {n: 0.0 for n in fired_all}, s_iso, k_iso, dt, zt)))
         ev.candidates = candidates
