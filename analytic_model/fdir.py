@@ -97,6 +97,17 @@ POSE_LOCATIONS: tuple[str, ...] = ("sensor.x", "sensor.y", "sensor.psi")
 #: isolation persistence (0.5 s): the time the detector itself needs to see a residual settle.
 #: The same for every checked response: each reads residuals of the 1 s window.
 CHECK_S = max(evaluation.WINDOW_S.values()) + evaluation.PERSISTENCE_S
+#: The longest a check waits past :data:`CHECK_S` for the ticks it judges. A residual the
+#: detector holds in sharp manoeuvres (:data:`analytic_model.evaluation.HELD_RESIDUALS`: the
+#: input and velocity residuals, whose 1 s means carry the turns' model mismatch) is read by
+#: the check on the detector's judged clock, as the detector reads it: a spin at a waypoint
+#: inside the check's window (measured: a corrected 0.2 m/s speed bias read -0.13 m/s over a
+#: spin and was reverted to a hold) is no evidence either way. One held stretch lasts at most
+#: :data:`analytic_model.evaluation.MAX_HELD_S` plus its tail
+#: (:data:`analytic_model.evaluation.HELD_TAIL_S`); a check that has not gathered its window of
+#: judged ticks by then judges what it has (all of it, if nothing was judged), so a route that
+#: turns sharply all the time does not leave a response unchecked.
+CHECK_WAIT_S = evaluation.MAX_HELD_S + evaluation.HELD_TAIL_S
 #: A finding's size counts as right within this share of it: issue 21's "correct" (size within
 #: 20 %; benchmarks/tools/detector_campaigns.py ``SIZE_TOL_REL``). A reallocation's check
 #: allows the weak motor's current this error of its gain estimate.
@@ -192,6 +203,33 @@ def response_for(finding: dict | None) -> str:
     return resp
 
 
+def input_kind(u_sent, u_hat, min_ticks: int = 1) -> tuple[str, float, dict] | None:
+    """Which input fault explains a side's voltages best, by least squares: ``u_hat`` (GENISA's
+    estimate of the applied voltage) against ``u_sent`` (the command), over the same ticks.
+    Three one-parameter hypotheses: ``offset`` (``u_hat = u_sent + m``), ``gain``
+    (``u_hat = g u_sent``), ``stuck`` (``u_hat = s``); with one parameter each and the same
+    noise, the least residual sum of squares is the likeliest (the likelihood ratio between
+    them under Gaussian errors). Returns ``(kind, its parameter, RMS residual per
+    hypothesis)``, or None with fewer than ``min_ticks`` finite ticks (or no voltage sent).
+    Where the command barely varied the three predict alike: the response's check decides
+    then."""
+    import numpy as np
+    us, uh = np.asarray(u_sent, dtype=float), np.asarray(u_hat, dtype=float)
+    ok = np.isfinite(us) & np.isfinite(uh)
+    us, uh = us[ok], uh[ok]
+    ss = float(us @ us)
+    if len(us) < max(1, min_ticks) or not ss > 0.0:
+        return None
+    m = float(np.mean(uh - us))
+    g = float(uh @ us) / ss
+    c = float(np.mean(uh))
+    rms = {"offset": float(np.sqrt(np.mean((uh - us - m) ** 2))),
+           "gain": float(np.sqrt(np.mean((uh - g * us) ** 2))),
+           "stuck": float(np.sqrt(np.mean((uh - c) ** 2)))}
+    kind = min(rms, key=rms.get)
+    return kind, {"offset": m, "gain": g, "stuck": c}[kind], rms
+
+
 def _side(loc: str) -> int:
     """0 (left) or 1 (right) for ``input.left|right`` and ``motor.fl|fr|rl|rr``."""
     name = loc.split(".", 1)[1]
@@ -208,7 +246,8 @@ class Response:
     estimate: float | None = None
     checked: bool = False
     started: bool = False
-    #: The trailing residuals the check reads, per residual name: the last window's values.
+    #: The residuals the check reads, per residual name: ([(tick, value, context), ...],
+    #: bound), the last window's before :data:`CHECK_S` (:meth:`FDIR.check`).
     _acc: dict = field(default_factory=dict)
 
     @property
@@ -330,9 +369,13 @@ class FDIR:
         return 2.0 / (1.0 + g)
 
     # ------------------------------------------------------------------ events
-    def observe(self, events: list[dict], t: float) -> list[dict]:
+    def observe(self, events: list[dict], t: float, inputs=None) -> list[dict]:
         """React to the onboard diagnosis's events of tick ``t``; returns the new responses'
-        records (also appended to :attr:`responses`)."""
+        records (also appended to :attr:`responses`). ``inputs(t0)``: the voltages sent and
+        GENISA's estimates of the applied ones since ``t0`` on the ticks the detection judged
+        (:meth:`analytic_model.onboard.OnboardDiagnosis.input_log`), which tell an input
+        finding of kind ``unknown`` apart (:func:`input_kind`); None: it is compensated as an
+        offset and the check decides."""
         new = []
         if self.hold_s is not None:          # a hold is final: no response follows it
             return new
@@ -361,6 +404,23 @@ class FDIR:
                 why = (f"{finding.get('location')} lost while {', '.join(lost)} is excluded: "
                        "one lost channel is what the table accommodates")
             est = finding.get("magnitude")
+            if name == "compensate" and finding.get("kind") == "unknown" and inputs is not None:
+                us, uh = inputs(float(finding.get("onset_s") or t))
+                i = _side(str(loc))
+                fit = input_kind(us[:, i], uh[:, i], self._n_win)
+                if fit is not None:
+                    kind, value, rms = fit
+                    why = ("kind unknown: the voltages since the onset fit " + kind +
+                           " best (RMS " + ", ".join(f"{k} {v:.3g} V" for k, v in rms.items()) +
+                           ")")
+                    if kind == "gain" and value > 0.0:
+                        finding = dict(finding, kind="gain", magnitude=round(value, 6))
+                        est = finding["magnitude"]
+                    elif kind != "offset":
+                        # stuck (or a gain that reverses the input): the table's hold, the
+                        # power cut at once (_enter_hold)
+                        name = DEFAULT_RESPONSE
+                        finding = dict(finding, kind="stuck")
             r = Response(name, finding, float(t), None if est is None else float(est))
             if name != "hold":          # a hold is entered after its record (below)
                 if name == "exclude":
@@ -530,8 +590,12 @@ class FDIR:
                         # The controller's integrators carry the fault until now: hand the
                         # compensation over bumplessly (the caller moves them by ``bump``).
                         r.started = True
+                        # This tick sends u_ctrl as before; from the next on the controller's
+                        # command c sends c - m (offset) or c / g (gain): moved to the c that
+                        # sends u_ctrl (u_ctrl + m, g u_ctrl), the voltage sent has no step
                         b = [0.0, 0.0]
-                        b[i] = -(want - out[i])
+                        b[i] = ((m - 1.0) * out[i] if r.finding.get("kind") == "gain"
+                                else -(want - out[i]))
                         self.bump = (b[0], b[1])
                     else:                            # from the next tick on: no step
                         out[i] = want
@@ -685,13 +749,36 @@ class FDIR:
             return out
         return None
 
-    def check(self, t: float, y, r_y, step_row, current=None, wheel_speed=None) -> None:
+    def _window(self, n: str, acc: list, held, t: float, r: Response) -> list | None:
+        """The ``(tick, value, context)`` entries of ``acc`` the check of residual ``n``
+        judges: the last window's ticks where the detector judges it (:data:`CHECK_WAIT_S`),
+        or None while it waits for more of them. ``held(k)``: whether the detector held tick
+        ``k`` (None: not known yet); None: nothing is held (every tick judged)."""
+        if held is None or n not in evaluation.HELD_RESIDUALS:
+            return acc[-self._n_win:]
+        # an input residual's row is its step's: the tick before (row k - 1 known at k)
+        lag = 1 if n.startswith("r_u.") else 0
+        flags = [held(e[0] - lag) for e in acc]
+        if any(f is None for f in flags[-self._n_win:]):
+            return None                     # the frame holding them is not advanced yet
+        judged = [e for e, f in zip(acc, flags) if f is False]
+        if len(judged) >= self._n_win:
+            return judged[-self._n_win:]
+        if t < r.start_s + CHECK_S + CHECK_WAIT_S:
+            return None
+        return judged or acc[-self._n_win:]
+
+    def check(self, t: float, y, r_y, step_row, current=None, wheel_speed=None,
+              held=None) -> None:
         """Judge the active responses on this tick's residuals (``r_y`` of tick ``t``,
         ``step_row`` = the input residuals of the step before it, as
         :meth:`analytic_model.onboard.OnboardFDI.latest` gives them; ``current`` and
         ``wheel_speed`` the tick's motor currents and encoder speeds, ``fl fr rl rr``): revert
         and hold where a residual the response should bring back is not back
-        :data:`CHECK_S` after the response (module docstring: what "back" is)."""
+        :data:`CHECK_S` after the response (module docstring: what "back" is), the held
+        residuals on the detector's judged clock (``held(k)``: whether the detector held tick
+        ``k``, None while unknown, :meth:`analytic_model.onboard.OnboardDiagnosis.held_at`;
+        omitted: every tick judged; :data:`CHECK_WAIT_S`)."""
         c_prev, self._last_c = self._last_c, getattr(self, "_c_now", (0.0, 0.0))
         ctx = self._context(y, t)
         if self.hold_s is not None:          # a hold is final: nothing left to revert to
@@ -719,17 +806,19 @@ class FDIR:
             if t > r.start_s + CHECK_S - win:
                 vals = self._check_values(r, t, y, r_y, step_row, c_prev, ctx, current,
                                           wheel_speed)
+                k = int(round(t / self.dt))
                 for n, (z, bound) in (vals or {}).items():
                     if z == z:
-                        acc = r._acc.setdefault(n, ([], bound))[0]
-                        acc.append(z)
-                        if len(acc) > self._n_win:
-                            acc.pop(0)
+                        r._acc.setdefault(n, ([], bound))[0].append((k, z, ctx))
             if t >= r.start_s + CHECK_S:
+                windows = {n: self._window(n, acc, held, t, r)
+                           for n, (acc, _) in r._acc.items()}
+                if any(w is None for w in windows.values()):
+                    continue                # a held residual waits for its judged ticks
                 r.checked = True
                 bad = []
                 for n, (acc, bound) in r._acc.items():
-                    mean = sum(acc) / len(acc)
+                    mean = sum(e[1] for e in windows[n]) / len(windows[n])
                     if not abs(mean) <= bound:
                         bad.append((n, mean, bound))
                 if not r._acc and r.name in ("compensate", "correct"):
@@ -746,7 +835,7 @@ class FDIR:
                     self._start_exclusion(x, t)
                     self.active.append(x)
                     rec = x.record()
-                    rec["why"] = (f"correct {r.location} reverted: {what} {CHECK_S:g} s after "
+                    rec["why"] = (f"correct {r.location} reverted: {what} {t - r.start_s:.3g} s after "
                                   "the response; kind unknown: the channel excluded instead")
                     rec["reverted"] = r.record()
                     self.responses.append(rec)
@@ -760,5 +849,5 @@ class FDIR:
                         what = what.replace(" not within 1", " bounds, not within 1")
                     n0 = len(self.responses)
                     self._enter_hold(t, f"{r.name} {r.location} reverted: {what} "
-                                        f"{CHECK_S:g} s after the response", reverted=r)
+                                        f"{t - r.start_s:.3g} s after the response", reverted=r)
                     self.responses[n0]["reverted"] = r.record()

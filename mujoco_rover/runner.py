@@ -423,8 +423,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                  current=YI[k])
             if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
                 fdir.check(tk, y, *stream.fdi.latest(), current=YI[k],   # a revert is a
-                           wheel_speed=YA[k, 2:])                        # record too
-                fdir.observe(events, tk)
+                           wheel_speed=YA[k, 2:], held=stream.held_at)   # record too
+                fdir.observe(events, tk, inputs=stream.input_log)
                 if on_response is not None:    # each record of this tick (restores too)
                     for rec in fdir.responses[n_printed:]:
                         on_response(rec)

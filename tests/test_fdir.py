@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from analytic_model import evaluation, fdir
+from analytic_model.detect import motors
 from mujoco_rover.faults import parse_fault_spec
 from mujoco_rover.scenario import Scenario, ScenarioError, from_toml_text
 
@@ -65,7 +66,11 @@ def _assert_reverted_and_stopped(on, name, t_find, residual):
     assert names[:2] == [name, "hold"], on.fdir.responses
     rev = on.fdir.responses[1]
     assert rev["reverted"]["response"] == name and residual in rev["why"]
-    assert rev["t_s"] == pytest.approx(t_find + fdir.CHECK_S, abs=0.011)
+    # judged CHECK_S after the response; a residual the detector holds in sharp turns is
+    # read on its judged clock, whose flags are known at the end of the frame holding the
+    # window's last tick: at most one frame (motors.BLOCK_S) later where no tick was held
+    late = motors.BLOCK_S if residual in evaluation.HELD_RESIDUALS else 0.0
+    assert t_find + fdir.CHECK_S - 0.011 <= rev["t_s"] <= t_find + fdir.CHECK_S + late + 0.011
     assert on.fdir.safe_stop_s - t_find <= 5.0
     k = int(np.searchsorted(on.t, on.fdir.safe_stop_s))
     assert (on.u[k:] == 0.0).all()
@@ -339,14 +344,16 @@ def test_wrong_compensation_reverted_in_a_run(monkeypatch):
 
 
 def test_stuck_input_cut_and_stopped():
-    """A stuck input (named "unknown", compensated as an offset) is reverted to a hold: 0 V
-    commanded is not 0 V applied, so the hold cuts the motor power at once; with the
-    terminals shorted the rover brakes to a stop: a safe stop within 5 s of the finding
-    (docs/fdir.md, "Faults the table does not accommodate")."""
+    """A stuck input (named "unknown" by the detector) is told apart by the voltages since the
+    onset (:func:`analytic_model.fdir.input_kind`: GENISA's estimate stays put whatever is
+    sent) and held at once: 0 V commanded is not 0 V applied, so the hold cuts the motor
+    power; with the terminals shorted the rover brakes to a stop: a safe stop within 5 s of
+    the finding (docs/fdir.md, "Faults the table does not accommodate")."""
     on = _run("input.left:stuck@6", True)
     names = [r["response"] for r in on.fdir.responses]
-    assert names == ["compensate", "hold", "cut"] and "reverted" in on.fdir.responses[1]["why"]
-    assert on.fdir.responses[0]["finding"]["kind"] == "unknown"
+    assert names == ["hold", "cut"], on.fdir.responses
+    first = on.fdir.responses[0]
+    assert first["finding"]["kind"] == "stuck" and "fit stuck best" in first["why"]
     assert on.fdir.cut_s == on.fdir.hold_s
     decided = on.fdir.responses[0]["finding"]["decided_s"]
     assert on.fdir.safe_stop_s is not None and on.fdir.safe_stop_s - decided <= 5.0
@@ -407,7 +414,8 @@ def test_right_reallocation_passes_its_check(waypoints, seed, duration):
                                                                     ("fl", "fr", "rl", "rr")}
     assert on.fdir.hold_s is None
     for acc, bound in r._acc.values():     # each within its bound: what the check requires
-        assert len(acc) == round(1.0 / 0.01) and abs(sum(acc) / len(acc)) <= bound
+        zs = [e[1] for e in acc]           # (tick, value, context): currents are not held
+        assert len(zs) == round(1.0 / 0.01) and abs(sum(zs) / len(zs)) <= bound
 
 
 def test_wrong_exclusion_reverted_in_a_run(monkeypatch):
@@ -539,3 +547,62 @@ def test_bad_fdir_keys(text, words, tmp_path):
                         str(tmp_path / "o")], capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "o").exists()
+
+
+def test_input_kind_by_least_squares():
+    """An input finding of kind "unknown" is told apart by the voltages since its onset:
+    GENISA's estimate ``u_hat`` against the command ``u_sent``, offset (``+m``), gain
+    (``g x``) or stuck (constant), the least squares the likeliest."""
+    rng = np.random.default_rng(0)
+    us = 3.0 + 2.0 * np.sin(np.linspace(0.0, 6.0, 500))       # a command that varies
+    noise = 0.3 * rng.standard_normal(500)                       # GENISA's scatter, V
+    kind, v, rms = fdir.input_kind(us, us - 1.0 + noise)
+    assert kind == "offset" and v == pytest.approx(-1.0, abs=0.05) and min(rms, key=rms.get) == kind
+    kind, v, _ = fdir.input_kind(us, 0.8 * us + noise)
+    assert kind == "gain" and v == pytest.approx(0.8, abs=0.02)
+    kind, v, _ = fdir.input_kind(us, 6.5 + noise)
+    assert kind == "stuck" and v == pytest.approx(6.5, abs=0.05)
+    assert fdir.input_kind(us[:5], us[:5], min_ticks=100) is None   # too few ticks to tell
+    assert fdir.input_kind(np.zeros(500), noise) is None            # nothing sent: no gain
+
+
+@pytest.mark.parametrize("fault, g", [("input.right:gain=0.7@6", 0.7)])
+def test_input_gain_compensated_as_a_gain(fault, g):
+    """An input gain the detector names "unknown" is compensated as the gain the voltages since
+    the onset fit (``u_ctrl / g`` sent), within issue 21's size tolerance, and kept: its check
+    passes and the mission completes."""
+    on = _run(fault, True)
+    first = on.fdir.responses[0]
+    assert first["response"] == "compensate" and first["finding"]["kind"] == "gain", first
+    assert abs(first["estimate"] - g) <= fdir.SIZE_TOL_REL * g
+    assert on.fdir.hold_s is None and np.isfinite(on.reached_s).all()
+
+
+def test_check_reads_held_residuals_on_the_judged_clock():
+    """A residual the detector holds in sharp turns (the input and velocity residuals) is
+    judged on the ticks the detector judges: the check waits while the window is held, judges
+    the window of judged ticks, and after :data:`analytic_model.fdir.CHECK_WAIT_S` judges what
+    it has; a pose residual is judged on the wall clock."""
+    f = fdir.FDIR(0.01, (-12.0, 12.0))
+    r = fdir.Response("correct", {"location": "sensor.u", "kind": "offset"}, 0.0, 0.2)
+    n_win = round(1.0 / 0.01)
+    # gathered from the window before CHECK_S on (ticks 50 to 149), 1.0 from tick 100 on
+    acc = [(k, 0.0 if k < 100 else 1.0, 2) for k in range(50, 150)]
+    t = fdir.CHECK_S
+    # nothing held: the last window, wall clock
+    assert f._window("r_y.u", acc, None, t, r) == acc
+    # the last 50 ticks held: the judged ones are too few; the check waits
+    held = lambda k: k >= 100                                        # noqa: E731
+    assert f._window("r_y.u", acc, held, t, r) is None
+    # a frame not advanced yet (flags unknown): it waits too
+    assert f._window("r_y.u", acc, lambda k: None if k > 140 else False, t, r) is None
+    # more judged ticks later: the window is the last n_win judged ones
+    acc2 = acc + [(k, 0.0, 2) for k in range(150, 250)]
+    w = f._window("r_y.u", acc2, lambda k: 100 <= k < 150, t + 1.0, r)
+    assert len(w) == n_win and all(e[1] == 0.0 for e in w) and w[-1][0] == 249
+    # after the longest held stretch: what it has
+    late = t + fdir.CHECK_WAIT_S
+    assert [e[0] for e in f._window("r_y.u", acc, held, late, r)] == list(range(50, 100))
+    assert f._window("r_y.u", acc, lambda k: True, late, r) == acc    # none judged: all
+    # a pose residual is not held
+    assert f._window("r_y.x", acc, held, t, r) == acc

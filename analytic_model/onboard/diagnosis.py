@@ -295,6 +295,7 @@ class OnboardDiagnosis:
         self._n_tail = int(round(HELD_TAIL_S / dt))
         self._sharp_start, self._sharp_prev, self._last_held = 0, False, -1
         self._held_last = False
+        self._held_log = _Rows(1)       # per tick advanced: 1.0 where the detection held it
         self._next = 0              # the first tick the alarm has not advanced over
         self._next_row = 0          # the first input-residual row it has not advanced over
         # dropouts (analytic_model.evaluation.dropouts): the channel residuals name the channel;
@@ -405,6 +406,29 @@ class OnboardDiagnosis:
         self.events.extend(events)
         return events
 
+    def input_log(self, t0: float) -> tuple[np.ndarray, np.ndarray]:
+        """The voltages commanded ``(n, 2)`` and GENISA's estimates of the applied ones
+        (``u_hat = r_u + u``) of the steps from ``t0`` on whose input residuals are known and
+        that the detection judged (not held: in a sharp turn GENISA's estimate carries the
+        turns' mismatch, :data:`analytic_model.evaluation.HELD_RESIDUALS`)."""
+        k0 = max(0, int(math.ceil(float(t0) / self.dt - 1e-9)))
+        ru, u = self._ru.view(), self._u.view()
+        held = self._held_log.view()[:, 0]
+        n = min(len(ru), len(held), len(u))
+        if k0 >= n:
+            return np.empty((0, 2)), np.empty((0, 2))
+        keep = held[k0:n] < 0.5
+        us = u[k0:n][keep]
+        return us, ru[k0:n][keep] + us
+
+    def held_at(self, k: int) -> bool | None:
+        """Whether the detection held tick ``k`` (its held residuals' statistics kept,
+        :func:`analytic_model.evaluation.held_ticks`); None until the frame holding tick ``k``
+        is advanced (at most one frame after it). FDIR's checks read the held residuals on
+        this clock (:data:`analytic_model.fdir.CHECK_WAIT_S`)."""
+        v = self._held_log.view()
+        return bool(v[k, 0]) if 0 <= k < len(v) else None
+
     @property
     def armed(self) -> bool:
         """The verdicts are being evaluated (an alarm was raised, or the currents' test passed
@@ -463,6 +487,7 @@ class OnboardDiagnosis:
         off = (np.abs(U[a:b + 1]) <= STILL_V).all(axis=1)
         ctx = np.where(off, np.where(np.abs(ctx_m[:, 1]) > STOP_SPEED, _STOPPING, _STILL), ctx)
         held = self._held(a, b, ctx)
+        self._held_log.extend(held[:, None])
         # the bounded pose (analytic_model.evaluation.bounded_pose) of r.x, r.y, r.psi, y.x, y.y:
         # x_k - x_k-H from the log, x_k before H
         h = self._h
