@@ -841,7 +841,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ev = _evaluate(columns, t, thresholds, yaw_stuck, horizon, monitored=monitored,
                    isolate=isolate, location_residual=location_residual, size_gain=size_gain,
                    normalisation=normalisation, extra=extra, wheel_evidence=wheel_evidence,
-                   sensor_noise=sensor_noise, start_s=start_s)
+                   sensor_noise=sensor_noise, start_s=start_s, envelope=envelope)
     if not ev.alarm:
         return ev
     lag = 1 if any(n in INPUT_RESIDUALS for n in ev.watched) else 0
@@ -1019,7 +1019,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
               location_residual: Mapping[str, str], size_gain: Mapping[str, float] | None,
               normalisation: Normalisation | None, extra: Mapping[str, np.ndarray] | None,
               wheel_evidence: bool, sensor_noise: str | None,
-              start_s: float | None) -> Evaluation:
+              start_s: float | None, envelope: Mapping[str, float] | None = None) -> Evaluation:
     """:func:`evaluate`, recording in ``horizon`` each window its verdict reads."""
     see = horizon.see
     dt = float(t[1] - t[0])
@@ -1276,9 +1276,33 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 ev.findings.append(noise)
                 return ev
             finding = noise
+    if wheel_evidence and _jumped(finding, extra, t, envelope,
+                                  max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt))), k_iso,
+                                  min(k_iso, k_alarm + n_pose)):
+        # no motion of the rover, hence no motor or wheel fault, moves a pose so: the
+        # encoders have nothing to add to this finding (nor their window to wait)
+        ev.findings.append(finding)
+        return ev
     if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s, see):
         ev.findings.append(finding)
     return ev
+
+
+def _jumped(finding: Finding, extra: Mapping[str, np.ndarray] | None, t: np.ndarray,
+            envelope: Mapping[str, float] | None, k_lo: int, k_hi: int, k_pose: int) -> bool:
+    """Whether a pose finding's channel jumped once, from ``k_lo`` to its residual's window
+    end ``k_pose``, as no motion of the rover can (:func:`_implausible`: more than the model's
+    envelope speed times :data:`ENVELOPE_MARGIN` over :data:`SLOWEST_PERIOD_S`, plus
+    :data:`JUMP_NOISE`): a motor or wheel fault moves the rover, and so its pose, within that
+    envelope, so the finding is the channel's whatever the wheel encoders say. One jump: an
+    offset's step (a channel that keeps jumping is another matter, :func:`_unexplained`)."""
+    if envelope is None or extra is None or finding.location not in POSE_LOCATIONS:
+        return False
+    c = "y." + finding.location.split(".")[1]
+    if c not in extra:
+        return False
+    bad = _implausible({c: extra[c]}, t, k_lo, k_hi, envelope, k_pose=k_pose)
+    return c in bad and bad[c][1] == 1
 
 
 #: A channel has stopped reporting once it has been missing (NaN) this long, s. Its sensor
