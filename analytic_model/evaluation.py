@@ -873,14 +873,16 @@ JUMP_NOISE = {"y.x": 0.1, "y.y": 0.1, "y.psi": 0.05}
 
 def _implausible(extra: Mapping[str, np.ndarray], t: np.ndarray, k0: int, k_dec: int,
                  envelope: Mapping[str, float],
-                 k_pose: int | None = None) -> dict[str, tuple[int, int]]:
+                 k_pose: int | None = None,
+                 period_s: float = SLOWEST_PERIOD_S) -> dict[str, tuple[int, int]]:
     """The measured channels no motion of the rover explains, from ``k0`` to ``k_dec``: channel
     -> (the first tick it did, on how many ticks it did). A speed or yaw rate (1 s trailing mean)
     beyond :data:`ENVELOPE_MARGIN` times the model's top one at the voltage limit, or a position
     or heading that jumps, from one tick to the next, by more than that speed over
     :data:`SLOWEST_PERIOD_S` plus :data:`JUMP_NOISE` (a heading jump taken modulo 2 pi). The
     pose channels are read up to ``k_pose`` where given (their residuals' window end,
-    :attr:`Evaluation.pose_window_s`), the speeds up to ``k_dec``."""
+    :attr:`Evaluation.pose_window_s`), the speeds up to ``k_dec``; ``period_s``: the pose
+    channels' sample period (default the slowest sensor's)."""
     dt = float(t[1] - t[0])
     w = max(1, int(round(1.0 / dt)))
     out: dict[str, tuple[int, int]] = {}
@@ -898,7 +900,7 @@ def _implausible(extra: Mapping[str, np.ndarray], t: np.ndarray, k0: int, k_dec:
             d = np.diff(y)
             if c == "y.psi":
                 d = (d + np.pi) % (2 * np.pi) - np.pi
-            lim = ENVELOPE_MARGIN * rate * SLOWEST_PERIOD_S + JUMP_NOISE[c]
+            lim = ENVELOPE_MARGIN * rate * period_s + JUMP_NOISE[c]
             k = np.flatnonzero(np.nan_to_num(np.abs(d[max(k0 - 1, 0):])) > lim)
             if len(k):
                 out[c] = (max(k0 - 1, 0) + int(k[0]) + 1, len(k))
@@ -1292,16 +1294,24 @@ def _jumped(finding: Finding, extra: Mapping[str, np.ndarray] | None, t: np.ndar
             envelope: Mapping[str, float] | None, k_lo: int, k_hi: int, k_pose: int) -> bool:
     """Whether a pose finding's channel jumped once, from ``k_lo`` to its residual's window
     end ``k_pose``, as no motion of the rover can (:func:`_implausible`: more than the model's
-    envelope speed times :data:`ENVELOPE_MARGIN` over :data:`SLOWEST_PERIOD_S`, plus
+    envelope speed times :data:`ENVELOPE_MARGIN` over the channel's sample period, plus
     :data:`JUMP_NOISE`): a motor or wheel fault moves the rover, and so its pose, within that
     envelope, so the finding is the channel's whatever the wheel encoders say. One jump: an
-    offset's step (a channel that keeps jumping is another matter, :func:`_unexplained`)."""
+    offset's step (a channel that keeps jumping is another matter, :func:`_unexplained`). The
+    period: one tick for a channel sampled every tick (not in ``extra``'s :data:`HELD_KEY`,
+    which the onboard side knows from its sensors' rates), else :data:`SLOWEST_PERIOD_S`: with
+    ``default`` sensors 0.15 m and 0.13 rad a tick (the noise's share most of it), with the
+    ``field`` GNSS's 10 Hz 0.58 m and 0.83 rad."""
     if envelope is None or extra is None or finding.location not in POSE_LOCATIONS:
         return False
-    c = "y." + finding.location.split(".")[1]
+    ch = finding.location.split(".")[1]
+    c = "y." + ch
     if c not in extra:
         return False
-    bad = _implausible({c: extra[c]}, t, k_lo, k_hi, envelope, k_pose=k_pose)
+    period = SLOWEST_PERIOD_S
+    if HELD_KEY in extra and f"r_y.{ch}" not in tuple(extra[HELD_KEY]):
+        period = float(t[1] - t[0])
+    bad = _implausible({c: extra[c]}, t, k_lo, k_hi, envelope, k_pose=k_pose, period_s=period)
     return c in bad and bad[c][1] == 1
 
 
