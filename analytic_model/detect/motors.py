@@ -533,6 +533,22 @@ class AlarmStream:
         self._mask = np.array([[i in h.motors for i in range(len(WHEELS))] for h in HYPOTHESES])
         self.blocks = 0
         self.alarm_s: float | None = None
+        # the compiled form of block and best_last (analytic_model.onboard.kernel_frames: the
+        # same floats; None where numba does not compile, MUJOCO_ROVER_JIT=0: the NumPy form)
+        from ..onboard import kernel_frames as kf
+        self._kf = kf if kf.load() else None
+        if self._kf is not None:
+            sig = block_sigma(p, self.sense, self.dt, self.n)
+            sq = _quant_sigma(p, self.sense, self.dt, self.n)
+            R = p.motor_resistance_ohm
+            self._kargs = (np.array(current.SIDE_INDEX, dtype=np.int64), self.n, R,
+                           p.motor_ke_v_s_per_rad * p.gear_ratio,
+                           self.sense.full_scale_a - 0.5 * self.sense.lsb_a, 1.0 / sig ** 2,
+                           1.0 / R, np.array((sq ** 2, -sq ** 2, 0.0, 0.0))[self._reg],
+                           self._reg.astype(np.int64), self._mask.copy(), NUISANCE_SIGMAS,
+                           self.sense.gain_sigma, self.sense.offset_sigma_a)
+            self._glr_args = (self.jmax, self._lo[:, 0].copy(), self._hi[:, 0].copy(),
+                              self._fixed[:, 0].copy(), self._is_fixed[:, 0].copy())
 
     def is_block_end(self, k: int) -> bool:
         """Does tick ``k`` end a block (blocks from tick ``ceil(start_s / dt)``)?"""
@@ -542,6 +558,16 @@ class AlarmStream:
         """Take the block ending at ``t_end``: ``U`` (n + 1, 2) the commands from the tick
         before the block to its last, ``W``, ``I`` (n + 1, 4) the encoders and currents over the
         same ticks. Returns whether the alarm is raised (at this block or before)."""
+        if self._kf is not None:
+            S = self._sums
+            if self.blocks + 2 > len(S):
+                S = self._sums = np.concatenate((S, np.zeros_like(S)))
+            self._kf.currents_block(np.asarray(U, dtype=float), np.asarray(W, dtype=float),
+                                    np.asarray(I, dtype=float), *self._kargs, S, self.blocks)
+            self.blocks += 1
+            if self.alarm_s is None and self.blocks >= 2 and self.best_last() > self.lam:
+                self.alarm_s = float(t_end)
+            return self.alarm_s is not None
         b = _blocks(self.p, self.sense, self.n, np.asarray(U, dtype=float),
                     np.asarray(W, dtype=float), np.asarray(I, dtype=float), 1)
         x = _terms_all(self.p, self.sense, self.dt, self.n, b, self._reg, self._mask)[0]
@@ -561,6 +587,8 @@ class AlarmStream:
         :func:`_glr` and :func:`_stats` per hypothesis, tests/test_onboard_speed.py). It reads
         the last ``jmax + 1`` running sums only, so its cost does not grow with the run."""
         k = self.blocks - 1
+        if self._kf is not None:
+            return float(self._kf.best_last(self._sums, k, *self._glr_args))
         J = k - self._back                       # the windows' first blocks
         inside = J >= 0
         S = self._sums

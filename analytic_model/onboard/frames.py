@@ -25,6 +25,18 @@ import numpy as np
 
 __all__ = ["Sums", "Page", "nan0"]
 
+_KF = None
+
+
+def _kernels():
+    """:mod:`analytic_model.onboard.kernel_frames` where numba compiles it, else None (the
+    NumPy forms below run: ``MUJOCO_ROVER_JIT=0``, or numba missing)."""
+    global _KF
+    if _KF is None:
+        from . import kernel_frames
+        _KF = kernel_frames if kernel_frames.load() else False
+    return _KF or None
+
 
 def nan0(x: np.ndarray) -> np.ndarray:
     """NaN as 0 (:func:`numpy.nan_to_num` as the one-pass form calls it on finite data)."""
@@ -68,6 +80,14 @@ class Sums:
 
     def extend(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = len(x)
+        if self.cols is not None and self.dtype is float and _kernels() is not None:
+            # compiled (analytic_model.onboard.kernel_frames.sums_extend): the same floats
+            x = np.asarray(x, dtype=float)
+            diff = np.empty((m, len(self.cols)))
+            cnt = np.empty((m, len(self.cols)), dtype=np.int64)
+            self.tail = _KF.sums_extend(self.tail, x, self.n, self.p, diff, cnt)
+            self.p += m
+            return diff, cnt
         c = np.add.accumulate(np.concatenate((self.tail[-1:], np.asarray(x, dtype=self.dtype))),
                               axis=0)
         full = np.concatenate((self.tail, c[1:]))
@@ -103,6 +123,13 @@ class Page:
         flat = z.ndim == 1
         if not len(z):
             return np.zeros(z.shape)
+        if _kernels() is not None:
+            # compiled (analytic_model.onboard.kernel_frames.page_extend): the same floats
+            z2 = np.ascontiguousarray(z[:, None] if flat else z, dtype=float)
+            d2 = np.ascontiguousarray(d[:, None] if flat else d, dtype=float)
+            out = np.empty(z2.shape)
+            _KF.page_extend(self.s[0], self.m[0], z2, d2, out)
+            return out[:, 0] if flat else out
         if flat:
             z, d = z[:, None], d[:, None]
         inc = np.concatenate((z - d, -z - d), axis=1)

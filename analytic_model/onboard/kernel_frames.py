@@ -1,0 +1,233 @@
+"""The onboard diagnosis's frame-end arithmetic as compiled loops: the motor currents' block
+test (:class:`analytic_model.detect.motors.AlarmStream`) and the alarm's recursions
+(:class:`analytic_model.onboard.frames.Sums`, :class:`~analytic_model.onboard.frames.Page`).
+
+Their NumPy forms work on arrays of 25 rows (a 0.25 s frame at 100 Hz) or 16 x 80 (the
+currents' hypotheses x windows), whose cost is NumPy's per-call overhead, not the arithmetic
+(docs/performance.md, "The onboard diagnosis in the loop"). Each function here restates one of
+them as plain loops on floats, the same IEEE operations in the same order, which numba compiles
+without fast-math (no contracted multiply-add), so the floats are the NumPy form's bit for bit
+(tests/test_onboard_speed.py, tests/test_onboard_frames.py):
+
+- NumPy's sums over a row axis (``x.reshape(1, n, 4).mean(axis=1)``, ``np.add.accumulate``)
+  add the rows in order from the first; its sum over a short last axis (4 motors,
+  ``.sum(axis=2)``; NumPy's pairwise sum is sequential under 8 elements) in order too: the
+  loops add in that order (measured on 200,000 random rows with NumPy 2.4: every sum equal);
+- ``np.maximum(a, 0.0)`` keeps ``a`` where ``a >= 0`` (``-0.0`` too) or NaN; ``np.clip`` is
+  ``minimum(maximum(x, lo), hi)``; ``x ** 2`` on an array is ``x * x``; the loops write those.
+
+They are used only where numba compiled them (:func:`load`; ``MUJOCO_ROVER_JIT=0`` as for
+:mod:`analytic_model.onboard.kernel`, or numba missing: the NumPy forms run, which are the
+reference the tests hold these to). numba compiles them at their first call in a process with
+an empty cache (``cache=True``, beside this file), then loads them. Numbers only: this module
+never imports mujoco.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+__all__ = ["COMPILED", "load", "currents_block", "best_last", "sums_extend", "page_extend"]
+
+#: Whether the functions below are compiled (known after :func:`load`).
+COMPILED = False
+_LOADED = False
+_KERNELS = ("currents_block", "_max0", "best_last", "sums_extend", "page_extend")
+
+
+def load() -> bool:
+    """Compile the kernels with numba where it is installed (once); returns :data:`COMPILED`.
+    ``MUJOCO_ROVER_JIT=0``: leave them uncompiled (the callers then use the NumPy forms)."""
+    global COMPILED, _LOADED
+    if _LOADED:
+        return COMPILED
+    _LOADED = True
+    if os.environ.get("MUJOCO_ROVER_JIT", "1") == "0":
+        return False
+    try:
+        import numba
+    except ImportError:
+        return False
+    g = globals()
+    for name in _KERNELS:
+        try:
+            g[name] = numba.njit(cache=True)(g[name])
+        except RuntimeError:    # no writable cache (a read-only install): compiled per process
+            g[name] = numba.njit(g[name])
+    COMPILED = True
+    return True
+
+
+def currents_block(U, W, I, side, n, R, emf, i_max, w1, inv_r, eiv, reg, keep, nuis, gain_sigma,
+                   offset_sigma, S, row):
+    """One block of the currents' test: ``S[row + 1] = S[row] + x`` with ``x`` (hypotheses, 3)
+    the block terms ``(a, c, d)`` of :func:`analytic_model.detect.motors._terms_all` on
+    :func:`~analytic_model.detect.motors._blocks` of ``U`` (n + 1, 2), ``W``, ``I`` (n + 1, 4)
+    from tick 1 (the tick before the block gives the voltage held over its first).
+
+    ``side`` (4,) each motor's side (:data:`analytic_model.current.SIDE_INDEX`); ``R`` the
+    motor resistance, ``emf`` ``K N``; ``i_max`` the sense's full scale less half an LSB;
+    ``w1`` ``1 / block_sigma ** 2``; ``inv_r`` ``1 / R``; ``eiv`` (hypotheses,) each one's
+    errors-in-variables term; ``reg`` (hypotheses,) its regressor (0 emf, 1 ihat, 2 one,
+    3 volt); ``keep`` (hypotheses, 4) the motors it moves; ``nuis``, ``gain_sigma``,
+    ``offset_sigma`` the bias bound's figures."""
+    rb = [0.0, 0.0, 0.0, 0.0]
+    okf = [0.0, 0.0, 0.0, 0.0]
+    ib = [0.0, 0.0, 0.0, 0.0]
+    eb = [0.0, 0.0, 0.0, 0.0]
+    vb = [0.0, 0.0, 0.0, 0.0]
+    yb = [0.0, 0.0, 0.0, 0.0]
+    mv = [False, False, False, False]
+    for m in range(4):
+        s_r = s_ok = s_i = s_e = s_v = s_y = 0.0
+        for j in range(1, n + 1):
+            v = U[j - 1, side[m]]
+            w = W[j, m]
+            ih = (v - emf * w) / R
+            r = I[j, m] - ih
+            ok = (r - r == 0.0) and abs(I[j, m]) < i_max     # finite and under full scale
+            x_r = r if ok else 0.0
+            x_ok = 1.0 if ok else 0.0
+            x_i = ih if ok else 0.0
+            x_e = emf * w / R if ok else 0.0
+            x_v = v / R if ok else 0.0
+            x_y = I[j, m] if ok else 0.0
+            if j == 1:
+                s_r, s_ok, s_i, s_e, s_v, s_y = x_r, x_ok, x_i, x_e, x_v, x_y
+            else:
+                s_r += x_r
+                s_ok += x_ok
+                s_i += x_i
+                s_e += x_e
+                s_v += x_v
+                s_y += x_y
+            if w == w and w != 0.0:
+                mv[m] = True
+        rb[m], okf[m], ib[m] = s_r / n, s_ok / n, s_i / n
+        eb[m], vb[m], yb[m] = s_e / n, s_v / n, s_y / n
+    wgt = [0.0, 0.0, 0.0, 0.0]
+    one = [0.0, 0.0, 0.0, 0.0]
+    bound = [0.0, 0.0, 0.0, 0.0]
+    for m in range(4):
+        good = okf[m] > 1.0 - 1e-9
+        wgt[m] = w1 if good else 0.0
+        one[m] = inv_r if good else 0.0
+        bound[m] = nuis * (gain_sigma * abs(yb[m]) + offset_sigma)
+    for h in range(len(reg)):
+        a = c = d = 0.0
+        for m in range(4):
+            g = reg[h]
+            phi = eb[m] if g == 0 else (ib[m] if g == 1 else (one[m] if g == 2 else vb[m]))
+            e = eiv[h] * (1.0 if mv[m] else 0.0)
+            w = wgt[m]
+            ta = w * (phi * rb[m] - e) if keep[h, m] else 0.0
+            tc = w * (phi * phi + abs(e)) if keep[h, m] else 0.0
+            td = w * abs(phi) * bound[m] if keep[h, m] else 0.0
+            if m == 0:
+                a, c, d = ta, tc, td
+            else:
+                a += ta
+                c += tc
+                d += td
+        S[row + 1, h, 0] = S[row, h, 0] + a
+        S[row + 1, h, 1] = S[row, h, 1] + c
+        S[row + 1, h, 2] = S[row, h, 2] + d
+
+
+def _max0(a):
+    """``np.maximum(a, 0.0)``: ``a`` where ``a >= 0`` or NaN."""
+    return a if (a >= 0.0 or a != a) else 0.0
+
+
+def best_last(S, k, jmax, lo, hi, fixed, is_fixed):
+    """:meth:`analytic_model.detect.motors.AlarmStream.best_last`: the largest GLR over the
+    windows of 1 to ``jmax`` blocks ending at block ``k`` (running sums ``S``, row ``k + 1``
+    after it) and the hypotheses (``lo``, ``hi``, ``fixed``, ``is_fixed`` per hypothesis)."""
+    best = -math.inf
+    for h in range(S.shape[1]):
+        a1, c1, d1 = S[k + 1, h, 0], S[k + 1, h, 1], S[k + 1, h, 2]
+        for b in range(jmax):
+            jj = k - b
+            if jj < 0:
+                continue
+            A = a1 - S[jj, h, 0]
+            C = c1 - S[jj, h, 1]
+            D = d1 - S[jj, h, 2]
+            if not C > 0:
+                continue
+            th = A / C
+            beta = D / C
+            # np.clip: minimum(maximum(th, lo), hi), each keeping a NaN first argument
+            thc = th if (th != th or th > lo[h]) else lo[h]
+            thc = thc if (thc != thc or thc < hi[h]) else hi[h]
+            if is_fixed[h]:
+                dist = _max0(abs(th - fixed[h]) - beta)
+                at = abs(th)
+                q = _max0(at - beta) / (at if at >= 1e-300 or at != at else 1e-300)
+                g = 0.5 * th * th * C * (q * q) - 0.5 * dist * dist * C
+            else:
+                g_free = thc * A - 0.5 * thc * thc * C
+                at = abs(thc)
+                ex = _max0(at - beta)
+                scale = ex / (at if at >= 1e-300 or at != at else 1e-300) if at > 0 else 0.0
+                g = g_free * scale * scale
+            if g != g:
+                return g
+            if g > best:
+                best = g
+    return best
+
+
+def sums_extend(tail, x, n, p, diff, cnt):
+    """:meth:`analytic_model.onboard.frames.Sums.extend` for ``width`` columns: ``tail``
+    (T, w) the last running sums (row ``T - 1`` the sum after ``p`` samples), ``x`` (m, w) the
+    new samples, ``n`` (w,) each column's window; writes ``diff`` and ``cnt`` (m, w) and returns
+    the new tail (the last ``max(n) + 1`` sums)."""
+    T, w = tail.shape
+    m = x.shape[0]
+    nmax = 0
+    for j in range(w):
+        if n[j] > nmax:
+            nmax = n[j]
+    full = np.empty((T + m, w))
+    full[:T] = tail
+    for j in range(w):
+        s = tail[T - 1, j]
+        for i in range(m):
+            s = s + x[i, j]
+            full[T + i, j] = s
+    base = p - T + 1
+    for i in range(m):
+        idx = p + 1 + i
+        for j in range(w):
+            lo = idx - n[j]
+            if lo < 0:
+                lo = 0
+            diff[i, j] = full[idx - base, j] - full[lo - base, j]
+            cnt[i, j] = idx - lo
+    keep = nmax + 1
+    if T + m < keep:
+        keep = T + m
+    return full[T + m - keep:].copy()
+
+
+def page_extend(s, mn, z, dd, out):
+    """:meth:`analytic_model.onboard.frames.Page.extend` for ``w`` columns: ``s``, ``mn``
+    (2 w,) the running sums and minima of both sides (updated), ``z``, ``dd`` (m, w) the new
+    normalised samples and drifts; writes the statistic (the larger side) into ``out``."""
+    m, w = z.shape
+    for i in range(m):
+        for j in range(w):
+            zi, di = z[i, j], dd[i, j]
+            s[j] = s[j] + (zi - di)
+            s[w + j] = s[w + j] + (-zi - di)
+            if s[j] < mn[j] or s[j] != s[j]:
+                mn[j] = s[j]
+            if s[w + j] < mn[w + j] or s[w + j] != s[w + j]:
+                mn[w + j] = s[w + j]
+            g1 = s[j] - (mn[j] if mn[j] <= 0.0 or mn[j] != mn[j] else 0.0)
+            g2 = s[w + j] - (mn[w + j] if mn[w + j] <= 0.0 or mn[w + j] != mn[w + j] else 0.0)
+            out[i, j] = g1 if (g1 >= g2 or g1 != g1) else g2

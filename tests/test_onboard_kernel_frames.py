@@ -1,0 +1,89 @@
+"""The compiled frame-end loops (:mod:`analytic_model.onboard.kernel_frames`) give the floats of
+the NumPy forms they replace, bit for bit: the currents' block test
+(:class:`analytic_model.detect.motors.AlarmStream`'s ``block`` and ``best_last``) and the alarm's
+recursions (:class:`analytic_model.onboard.frames.Sums`, :class:`~analytic_model.onboard.frames.
+Page`), on random frames with NaN, saturated and zero readings (the edges their masks take).
+Skipped where numba does not compile them (``MUJOCO_ROVER_JIT=0``: the NumPy forms run, and
+the other tests hold those)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analytic_model import calibration
+from analytic_model.detect import motors
+from analytic_model.onboard import frames, kernel_frames
+
+
+@pytest.fixture(autouse=True)
+def _compiled():
+    if not kernel_frames.load():
+        pytest.skip("numba does not compile here (or MUJOCO_ROVER_JIT=0): the NumPy forms run")
+
+
+def _numpy_stream(p, dt, noise):
+    st = motors.AlarmStream(p, dt, noise)
+    st._kf = None                      # the NumPy form
+    return st
+
+
+def _same(a, b) -> bool:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
+
+
+@pytest.mark.parametrize("noise", ["default", "field"])
+def test_the_compiled_currents_block_is_the_numpy_one(noise):
+    p = calibration.default_params()
+    dt = 0.01
+    fast, ref = motors.AlarmStream(p, dt, noise), _numpy_stream(p, dt, noise)
+    assert fast._kf is not None
+    rng = np.random.default_rng(3)
+    n = fast.n
+    full = fast.sense.full_scale_a
+    for blk in range(200):                   # past jmax (80): the windows' shifted rows
+        U = rng.uniform(-12, 12, (n + 1, 2))
+        W = rng.normal(0, 20, (n + 1, 4))
+        I = rng.normal(0, 3, (n + 1, 4))
+        kind = blk % 5
+        if kind == 1:                        # a missing reading, a saturated one
+            W[rng.integers(n + 1), rng.integers(4)] = np.nan
+            I[rng.integers(n + 1), rng.integers(4)] = full
+        elif kind == 2:                      # a wheel at rest, a motor open
+            W[:, 1] = 0.0
+            I[:, 3] = 0.0
+        elif kind == 3:                      # a fault-sized current residual on one motor
+            I[:, 0] += 5.0
+        t = 5.0 + blk * motors.BLOCK_S
+        assert fast.block(t, U, W, I) == ref.block(t, U, W, I)
+        assert _same(fast._sums[:fast.blocks + 1], ref._sums[:ref.blocks + 1]), blk
+        if fast.blocks >= 2:
+            assert _same(fast.best_last(), ref.best_last()), blk
+    assert fast.blocks == 200
+
+
+def test_the_compiled_recursions_are_the_numpy_ones():
+    rng = np.random.default_rng(7)
+    ns = (1, 25, 100)
+    fast, ref = frames.Sums(ns, width=3), frames.Sums(ns, width=3)
+    pf, pr = frames.Page(width=3), frames.Page(width=3)
+    ps, pq = frames.Page(), frames.Page()
+    orig = frames._KF
+    try:
+        for m in (1, 25, 25, 7, 25, 200, 25, 3):
+            x = rng.normal(0, 1, (m, 3)) * rng.choice((1e-3, 1.0, 1e3), (m, 3))
+            z = rng.normal(0.5, 2, (m, 3))
+            d = np.abs(rng.normal(0.5, 0.2, (m, 3)))
+            if m == 7:
+                z[2, 1] = np.nan             # a NaN sample carries through, as in NumPy
+            frames._KF = orig
+            got = fast.extend(x), pf.extend(z, d), ps.extend(z[:, 0], d[:, 0])
+            frames._KF = False               # the NumPy forms
+            want = ref.extend(x), pr.extend(z, d), pq.extend(z[:, 0], d[:, 0])
+            assert _same(got[0][0], want[0][0]) and (got[0][1] == want[0][1]).all(), m
+            assert got[0][1].dtype == want[0][1].dtype
+            assert _same(got[1], want[1]) and _same(got[2], want[2]), m
+            assert _same(fast.tail, ref.tail) and fast.p == ref.p
+    finally:
+        frames._KF = orig
