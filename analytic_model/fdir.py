@@ -139,6 +139,10 @@ ERROR_BUDGET: dict[str, float] = {"x": 1.0, "y": 1.0,
                                   "u": math.inf, "v": math.inf, "r": math.inf}
 
 
+_TURNING, _STRAIGHT, _STOPPING, _STILL = (evaluation.CONTEXTS.index(c) for c in
+                                          ("turning", "straight", "stopping", "still"))
+
+
 def independent_residuals(location: str) -> tuple[str, ...]:
     """The residuals that do not read ``location``'s channel: those whose entry is ``0`` in
     every row of the fault signature table (:data:`analytic_model.signatures.TABLE`, the rows of
@@ -304,6 +308,11 @@ class FDIR:
         return max((r.name for r in self.active), key=MODE_CODES.__getitem__)
 
     @property
+    def reads_model_velocity(self) -> bool:
+        """Does :meth:`measurement` read ``model_velocity`` this tick (a channel excluded)?"""
+        return bool(self._excluded)
+
+    @property
     def mode_code(self) -> int:
         return MODE_CODES[self.mode]
 
@@ -465,7 +474,8 @@ class FDIR:
                                                "response": "restore", "finding": r.record()["finding"],
                                                "estimate": None,
                                                "why": f"{r.location} reports again"})
-        y = [float(v) for v in y]
+        y = (y.tolist() if getattr(getattr(y, "dtype", None), "kind", "") == "f"
+             else [float(v) for v in y])
         if not self._started:
             self._est = list(y)
             self._started = True
@@ -488,9 +498,11 @@ class FDIR:
         cum[0] += d[0]
         cum[1] += d[1]
         cum[2] += d[2]
-        if model_velocity is not None:
+        if not self._excluded:        # nothing replaced (the usual tick): the estimate is y
+            e[0], e[1], e[2], e[3], e[4], e[5] = y
+        elif model_velocity is not None:
             e[0], e[1], e[2] = (float(v) for v in model_velocity)
-        for ch in range(6):
+        for ch in (range(6) if self._excluded else ()):
             if ch in self._excluded:
                 y[ch] = e[ch]
                 err = DRIFT_RATE[CHANNELS[ch]] * (t - self._excluded[ch])
@@ -558,12 +570,10 @@ class FDIR:
             sm[0] -= a
             sm[1] -= b
         n = len(h)
-        ctx = evaluation.CONTEXTS.index("turning" if abs(sm[1] / n) > evaluation.TURN_RATE
-                                        else "straight")
+        ctx = _TURNING if abs(sm[1] / n) > evaluation.TURN_RATE else _STRAIGHT
         ul, ur = self._last_u
         if abs(ul) <= evaluation.STILL_V and abs(ur) <= evaluation.STILL_V:
-            ctx = evaluation.CONTEXTS.index("stopping" if abs(sm[0] / n) > evaluation.STOP_SPEED
-                                            else "still")
+            ctx = _STOPPING if abs(sm[0] / n) > evaluation.STOP_SPEED else _STILL
         return ctx
 
     def _decelerating(self, t: float, y, wheel_speed) -> None:

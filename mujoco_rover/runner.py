@@ -384,7 +384,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             y_nav = np.where(np.isnan(y), y_last, y)
             y_last = y_nav
         if fdir is not None:
-            y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity(), y)
+            y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity()
+                                     if fdir.reads_model_velocity else None, y)
             NAV[k] = y_nav[3:6]
         g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
@@ -422,8 +423,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             events = stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:],
                                  current=YI[k])
             if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
-                fdir.check(tk, y, *stream.fdi.latest(), current=YI[k],   # a revert is a
-                           wheel_speed=YA[k, 2:])                        # record too
+                fdir.check(tk, y, *stream.latest, current=YI[k],   # a revert is a record
+                           wheel_speed=YA[k, 2:])                  # too
                 fdir.observe(events, tk)
                 if on_response is not None:    # each record of this tick (restores too)
                     for rec in fdir.responses[n_printed:]:

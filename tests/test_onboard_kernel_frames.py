@@ -87,3 +87,35 @@ def test_the_compiled_recursions_are_the_numpy_ones():
             assert _same(fast.tail, ref.tail) and fast.p == ref.p
     finally:
         frames._KF = orig
+
+
+@pytest.mark.parametrize("noise", ["default", "field"])
+def test_the_compiled_detection_is_the_numpy_one(noise):
+    """:func:`analytic_model.detect.motors._detect` (every block's largest GLR and its window's
+    first block: the one-pass currents' test) compiled and in NumPy, on the running sums of
+    random blocks (faulty stretches among them, so windows of every length win somewhere)."""
+    p = calibration.default_params()
+    st = _numpy_stream(p, 0.01, noise)
+    rng = np.random.default_rng(11)
+    n = st.n
+    for blk in range(150):
+        U = rng.uniform(-12, 12, (n + 1, 2))
+        W = rng.normal(0, 20, (n + 1, 4))
+        I = rng.normal(0, 0.5, (n + 1, 4))
+        if 60 <= blk < 100:
+            I[:, blk % 4] += 2.0 * (blk - 59) / 40
+        st.block(5.0 + blk * motors.BLOCK_S, U, W, I)
+    S = st._sums[:st.blocks + 1]
+    sums = [tuple(S[:, h, i].copy() for i in range(3)) for h in range(len(motors.HYPOTHESES))]
+    ks = np.arange(st.blocks)
+    orig = motors._KF
+    try:
+        motors._KF = None
+        got = motors._detect(sums, ks, st.jmax)
+        motors._KF = False
+        want = motors._detect(sums, ks, st.jmax)
+    finally:
+        motors._KF = orig
+    assert _same(got[0], want[0])
+    assert got[1].tolist() == want[1].tolist()
+    assert len(set(got[1].tolist())) > 10 and np.isfinite(got[0]).all()

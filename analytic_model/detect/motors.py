@@ -483,6 +483,13 @@ def _glr(sums, h: int, j, k):
 def _detect(sums, ks: np.ndarray, jmax: int) -> tuple[np.ndarray, np.ndarray]:
     """For each block of ``ks``: the largest GLR over the windows of 1 to ``jmax`` blocks ending
     there and over the hypotheses, and the first block of the window that gave it."""
+    kf = _kernels()
+    if kf is not None:          # compiled (analytic_model.onboard.kernel_frames): the same floats
+        ks = np.asarray(ks, dtype=np.int64).reshape(-1)
+        best = np.empty(len(ks))
+        onset_block = np.empty(len(ks), dtype=int)
+        kf.detect(np.array(sums, dtype=float), ks, int(jmax), *_HYP_COLUMNS, best, onset_block)
+        return best, onset_block
     K = np.asarray(ks)[:, None]
     J = K - np.arange(jmax)[None, :]                  # window [J, K], 1 to jmax blocks
     inside = J >= 0
@@ -498,6 +505,24 @@ def _detect(sums, ks: np.ndarray, jmax: int) -> tuple[np.ndarray, np.ndarray]:
         best[upd] = gk[upd]
         onset_block[upd] = (np.asarray(ks) - li)[upd]
     return best, onset_block
+
+
+#: The hypotheses' ranges and fixed sizes, per hypothesis, as the compiled kernels take them.
+_HYP_COLUMNS = (np.array([h.theta_range[0] for h in HYPOTHESES], dtype=float),
+                np.array([h.theta_range[1] for h in HYPOTHESES], dtype=float),
+                np.array([0.0 if h.fixed is None else h.fixed for h in HYPOTHESES], dtype=float),
+                np.array([h.fixed is not None for h in HYPOTHESES]))
+_KF = None
+
+
+def _kernels():
+    """:mod:`analytic_model.onboard.kernel_frames` where numba compiles it, else None (the
+    NumPy forms here run: ``MUJOCO_ROVER_JIT=0``, or numba missing)."""
+    global _KF
+    if _KF is None:
+        from ..onboard import kernel_frames
+        _KF = kernel_frames if kernel_frames.load() else False
+    return _KF or None
 
 
 class AlarmStream:
@@ -535,8 +560,7 @@ class AlarmStream:
         self.alarm_s: float | None = None
         # the compiled form of block and best_last (analytic_model.onboard.kernel_frames: the
         # same floats; None where numba does not compile, MUJOCO_ROVER_JIT=0: the NumPy form)
-        from ..onboard import kernel_frames as kf
-        self._kf = kf if kf.load() else None
+        self._kf = _kernels()
         if self._kf is not None:
             sig = block_sigma(p, self.sense, self.dt, self.n)
             sq = _quant_sigma(p, self.sense, self.dt, self.n)
@@ -547,8 +571,7 @@ class AlarmStream:
                            1.0 / R, np.array((sq ** 2, -sq ** 2, 0.0, 0.0))[self._reg],
                            self._reg.astype(np.int64), self._mask.copy(), NUISANCE_SIGMAS,
                            self.sense.gain_sigma, self.sense.offset_sigma_a)
-            self._glr_args = (self.jmax, self._lo[:, 0].copy(), self._hi[:, 0].copy(),
-                              self._fixed[:, 0].copy(), self._is_fixed[:, 0].copy())
+            self._glr_args = (self.jmax, *_HYP_COLUMNS)
 
     def is_block_end(self, k: int) -> bool:
         """Does tick ``k`` end a block (blocks from tick ``ceil(start_s / dt)``)?"""

@@ -340,6 +340,9 @@ class OnboardDiagnosis:
         #: emitted findings a later evaluation no longer held (the cut contract broken: empty)
         self.withdrawn: list[dict] = []
         self._final: dict | None = None
+        #: What the last :meth:`step` made known of the residuals: ``fdi.latest()`` at that
+        #: tick (the same objects, not to be changed; closed-loop FDIR reads them).
+        self.latest: tuple = ([], None)
 
     # -- the tick ---------------------------------------------------------------------------
     def step(self, y: Sequence[float], u: Sequence[float], t: float | None = None, *,
@@ -388,7 +391,7 @@ class OnboardDiagnosis:
             self._w.append(_floats(wheel_speed))
             self._i.append(_floats(current))
         events: list[dict] = []
-        r_y, step_row = self.fdi.latest()
+        r_y, step_row = self.latest = self.fdi.latest()
         self._ry.append(r_y)
         if step_row is not None:
             self._ru.append(step_row[:2])

@@ -30,12 +30,14 @@ import os
 
 import numpy as np
 
-__all__ = ["COMPILED", "load", "currents_block", "best_last", "sums_extend", "page_extend"]
+__all__ = ["COMPILED", "load", "currents_block", "best_last", "detect", "sums_extend",
+           "page_extend"]
 
 #: Whether the functions below are compiled (known after :func:`load`).
 COMPILED = False
 _LOADED = False
-_KERNELS = ("currents_block", "_max0", "best_last", "sums_extend", "page_extend")
+_KERNELS = ("currents_block", "_max0", "_glr_at", "best_last", "detect", "sums_extend",
+            "page_extend")
 
 
 def load() -> bool:
@@ -142,6 +144,26 @@ def _max0(a):
     return a if (a >= 0.0 or a != a) else 0.0
 
 
+def _glr_at(A, C, D, lo, hi, fixed, is_fixed):
+    """The GLR of one hypothesis on one window's sums (``C > 0``):
+    :func:`analytic_model.detect.motors._stats` element-wise, the same operations."""
+    th = A / C
+    beta = D / C
+    if is_fixed:
+        dist = _max0(abs(th - fixed) - beta)
+        at = abs(th)
+        q = _max0(at - beta) / (at if at >= 1e-300 or at != at else 1e-300)
+        return 0.5 * th * th * C * (q * q) - 0.5 * dist * dist * C
+    # np.clip: minimum(maximum(th, lo), hi), each keeping a NaN first argument
+    thc = th if (th != th or th > lo) else lo
+    thc = thc if (thc != thc or thc < hi) else hi
+    g_free = thc * A - 0.5 * thc * thc * C
+    at = abs(thc)
+    ex = _max0(at - beta)
+    scale = ex / (at if at >= 1e-300 or at != at else 1e-300) if at > 0 else 0.0
+    return g_free * scale * scale
+
+
 def best_last(S, k, jmax, lo, hi, fixed, is_fixed):
     """:meth:`analytic_model.detect.motors.AlarmStream.best_last`: the largest GLR over the
     windows of 1 to ``jmax`` blocks ending at block ``k`` (running sums ``S``, row ``k + 1``
@@ -153,32 +175,51 @@ def best_last(S, k, jmax, lo, hi, fixed, is_fixed):
             jj = k - b
             if jj < 0:
                 continue
-            A = a1 - S[jj, h, 0]
             C = c1 - S[jj, h, 1]
-            D = d1 - S[jj, h, 2]
             if not C > 0:
                 continue
-            th = A / C
-            beta = D / C
-            # np.clip: minimum(maximum(th, lo), hi), each keeping a NaN first argument
-            thc = th if (th != th or th > lo[h]) else lo[h]
-            thc = thc if (thc != thc or thc < hi[h]) else hi[h]
-            if is_fixed[h]:
-                dist = _max0(abs(th - fixed[h]) - beta)
-                at = abs(th)
-                q = _max0(at - beta) / (at if at >= 1e-300 or at != at else 1e-300)
-                g = 0.5 * th * th * C * (q * q) - 0.5 * dist * dist * C
-            else:
-                g_free = thc * A - 0.5 * thc * thc * C
-                at = abs(thc)
-                ex = _max0(at - beta)
-                scale = ex / (at if at >= 1e-300 or at != at else 1e-300) if at > 0 else 0.0
-                g = g_free * scale * scale
+            g = _glr_at(a1 - S[jj, h, 0], C, d1 - S[jj, h, 2], lo[h], hi[h], fixed[h],
+                        is_fixed[h])
             if g != g:
                 return g
             if g > best:
                 best = g
     return best
+
+
+def detect(cs, ks, jmax, lo, hi, fixed, is_fixed, best, onset):
+    """:func:`analytic_model.detect.motors._detect`: for each block of ``ks`` the largest GLR
+    over the windows of 1 to ``jmax`` blocks ending there and over the hypotheses (written to
+    ``best``), and the first block of the window that gave it (``onset``). ``cs`` (hypotheses,
+    3, blocks + 1) the running sums of ``(a, c, d)`` from 0. The same choices as NumPy's:
+    per hypothesis the first window of the largest (``np.argmax``: a NaN first), kept over the
+    hypotheses before it only where strictly larger."""
+    for i in range(len(ks)):
+        k = ks[i]
+        bi = -math.inf
+        oi = 0
+        for h in range(cs.shape[0]):
+            m = -math.inf
+            li = 0
+            for b in range(jmax):
+                jj = k - b
+                g = -math.inf
+                if jj >= 0:
+                    C = cs[h, 1, k + 1] - cs[h, 1, jj]
+                    if C > 0:
+                        g = _glr_at(cs[h, 0, k + 1] - cs[h, 0, jj], C,
+                                    cs[h, 2, k + 1] - cs[h, 2, jj], lo[h], hi[h], fixed[h],
+                                    is_fixed[h])
+                if b == 0:
+                    m = g
+                elif m == m and (g != g or g > m):
+                    m = g
+                    li = b
+            if m > bi:
+                bi = m
+                oi = k - li
+        best[i] = bi
+        onset[i] = oi
 
 
 def sums_extend(tail, x, n, p, diff, cnt):
