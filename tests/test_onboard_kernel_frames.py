@@ -119,3 +119,42 @@ def test_the_compiled_detection_is_the_numpy_one(noise):
     assert _same(got[0], want[0])
     assert got[1].tolist() == want[1].tolist()
     assert len(set(got[1].tolist())) > 10 and np.isfinite(got[0]).all()
+
+
+def test_the_compiled_contexts_are_the_numpy_ones():
+    """The frame's manoeuvre contexts and held flags
+    (:func:`analytic_model.onboard.kernel_frames.frame_contexts`) against the NumPy form
+    (``OnboardDiagnosis._contexts``, its held stretches carried), over frames of random yaw
+    rates, speeds and commands that cross every context's bound (sharp turns, spins, stops)."""
+    from analytic_model.onboard import OnboardDiagnosis, diagnosis
+    from analytic_model.onboard.diagnosis import DetectorSettings
+    p = calibration.default_params()
+    od = OnboardDiagnosis(p, 0.01, DetectorSettings.shipped("none"))
+    fast = OnboardDiagnosis(p, 0.01, DetectorSettings.shipped("none"))
+    rng = np.random.default_rng(5)
+    a, seen_ctx, seen_held = 0, set(), set()
+    for m in (25,) * 60 + (7, 25, 1, 25):
+        ny = np.zeros((m, 6))
+        rates = (0.0, 0.3, 1.5, -2.0) if (a // 25) % 8 < 2 else (0.0, 0.05, 0.3)
+        ny[:, 2] = rng.choice(rates, m) * rng.uniform(0.5, 1.5, m)
+        ny[:, 0] = rng.choice((0.0, 0.02, 0.5, 1.0), m)
+        ol = ny[:, 2] * rng.choice((0.0, 1.0), m)
+        ctx_m = np.column_stack((ny[:, 2], ny[:, 0], ol)) * rng.uniform(0.5, 1.0, (m, 3))
+        U = rng.choice((0.0, 0.1, 4.0, -6.0), (m, 2))
+        Ufull = np.zeros((a + m, 2))
+        Ufull[a:] = U
+        want = od._contexts(a, a + m - 1, ny, ol, ctx_m, Ufull)
+        ctx = np.empty(m, dtype=np.int64)
+        held = np.empty(m, dtype=bool)
+        st = np.array((int(fast._sharp_prev), fast._sharp_start, fast._last_held, fast._n_held,
+                       fast._n_tail), dtype=np.int64)
+        kernel_frames.frame_contexts(ny[:, 2].copy(), ol, ctx_m, U, a, diagnosis._CTX_CONSTS,
+                                     diagnosis._CTX_IDS, fast._held_lut, st, ctx, held)
+        fast._sharp_prev, fast._sharp_start, fast._last_held = bool(st[0]), int(st[1]), int(st[2])
+        assert ctx.tolist() == want[0].tolist() and held.tolist() == want[1].tolist(), a
+        assert (fast._sharp_prev, fast._sharp_start, fast._last_held) == \
+            (od._sharp_prev, od._sharp_start, od._last_held)
+        seen_ctx.update(ctx.tolist())
+        seen_held.update(held.tolist())
+        a += m
+    assert len(seen_ctx) == 6 and seen_held == {True, False}

@@ -70,7 +70,7 @@ from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_CONTEXTS, HELD_KEY, HELD_R
 from ..params import RoverParams
 from ..targets import TargetFilter
 from .fdi import OnboardFDI
-from .frames import Page, Sums, nan0
+from .frames import Page, Sums, _kernels, nan0
 
 __all__ = ["DetectorSettings", "OnboardDiagnosis", "CADENCE_S"]
 
@@ -84,6 +84,9 @@ _CHANNELS = ("u", "v", "r", "x", "y", "psi")
 _STILL, _STOPPING, _STRAIGHT, _TURNING, _TIGHT, _SPIN = (
     CONTEXTS.index(c) for c in ("still", "stopping", "straight", "turning", "tight turn", "spin"))
 _WHEELS = ("fl", "fr", "rl", "rr")
+#: What the compiled contexts read (kernel_frames.frame_contexts): the bounds, then the ids.
+_CTX_CONSTS = np.array((TURN_RATE, TIGHT_TURN_RATE, SPIN_SPEED, STILL_V, STOP_SPEED))
+_CTX_IDS = np.array((_TURNING, _STRAIGHT, _TIGHT, _SPIN, _STOPPING, _STILL), dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -437,6 +440,19 @@ class OnboardDiagnosis:
         self._last_held = int(last[-1])
         return (last >= 0) & (kk - last <= self._n_tail)
 
+    def _contexts(self, a: int, b: int, ny, ol, ctx_m, U):
+        """The NumPy form of the frame's contexts and held flags (:meth:`_advance`)."""
+        ctx = np.where(np.abs(ctx_m[:, 0]) > TURN_RATE, _TURNING, _STRAIGHT)
+        # sharp where the gyro turns so (its 1 s mean or the tick) and the open-loop model from
+        # the commands turns so too: a tight turn moving, a spin on the spot
+        tight = TIGHT_TURN_RATE
+        sharp = (((np.abs(ctx_m[:, 0]) >= tight) | (np.abs(ny[:, 2]) >= tight))
+                 & ((np.abs(ctx_m[:, 2]) >= tight) | (np.abs(ol) >= tight)))
+        ctx = np.where(sharp, np.where(np.abs(ctx_m[:, 1]) >= SPIN_SPEED, _TIGHT, _SPIN), ctx)
+        off = (np.abs(U[a:b + 1]) <= STILL_V).all(axis=1)
+        ctx = np.where(off, np.where(np.abs(ctx_m[:, 1]) > STOP_SPEED, _STOPPING, _STILL), ctx)
+        return ctx, self._held(a, b, ctx)
+
     def _advance(self, b: int, events: list[dict]) -> None:
         """Advance every residual's detection signal and CUSUM over the ticks not yet advanced
         up to ``b`` (a frame), vectorised: the one-pass form's array expressions on the new
@@ -456,16 +472,18 @@ class OnboardDiagnosis:
         # rate; the commands are finite (step)
         ol = nan0(self._ol_r.view()[a:b + 1, 0])
         ctx_m = self._ctx_sums.means(np.column_stack((ny[:, 2], ny[:, 0], ol)))
-        ctx = np.where(np.abs(ctx_m[:, 0]) > TURN_RATE, _TURNING, _STRAIGHT)
-        # sharp where the gyro turns so (its 1 s mean or the tick) and the open-loop model from
-        # the commands turns so too: a tight turn moving, a spin on the spot
-        tight = TIGHT_TURN_RATE
-        sharp = (((np.abs(ctx_m[:, 0]) >= tight) | (np.abs(ny[:, 2]) >= tight))
-                 & ((np.abs(ctx_m[:, 2]) >= tight) | (np.abs(ol) >= tight)))
-        ctx = np.where(sharp, np.where(np.abs(ctx_m[:, 1]) >= SPIN_SPEED, _TIGHT, _SPIN), ctx)
-        off = (np.abs(U[a:b + 1]) <= STILL_V).all(axis=1)
-        ctx = np.where(off, np.where(np.abs(ctx_m[:, 1]) > STOP_SPEED, _STOPPING, _STILL), ctx)
-        held = self._held(a, b, ctx)
+        kf = _kernels()
+        if kf is not None:      # compiled (kernel_frames.frame_contexts): the same contexts
+            ctx = np.empty(b + 1 - a, dtype=np.int64)
+            held = np.empty(b + 1 - a, dtype=bool)
+            st = np.array((int(self._sharp_prev), self._sharp_start, self._last_held,
+                           self._n_held, self._n_tail), dtype=np.int64)
+            kf.frame_contexts(ny[:, 2].copy(), ol, ctx_m, np.ascontiguousarray(U[a:b + 1]), a,
+                              _CTX_CONSTS, _CTX_IDS, self._held_lut, st, ctx, held)
+            self._sharp_prev, self._sharp_start = bool(st[0]), int(st[1])
+            self._last_held = int(st[2])
+        else:
+            ctx, held = self._contexts(a, b, ny, ol, ctx_m, U)
         # the bounded pose (analytic_model.evaluation.bounded_pose) of r.x, r.y, r.psi, y.x, y.y:
         # x_k - x_k-H from the log, x_k before H
         h = self._h
@@ -519,6 +537,24 @@ class OnboardDiagnosis:
             s0 = max(self.k0 - j0, 0)
             if s0 >= len(m):
                 continue
+            if kf is not None:      # compiled (kernel_frames.normalise_cusum): the same floats
+                rows, w = len(m) - s0, len(g.names)
+                z, d, gs = np.empty((rows, w)), np.empty((rows, w)), np.empty((rows, w))
+                first = np.empty(w, dtype=np.int64)
+                kf.normalise_cusum(m, s0, np.ascontiguousarray(c, dtype=np.int64),
+                                   np.ascontiguousarray(hk, dtype=bool), g.mean, g.spread,
+                                   g.drift, g.held_cols, g.cusum.s[0], g.cusum.m[0],
+                                   g.threshold, z, d, gs, first)
+                g.z.append(z)
+                g.d.append(d)
+                j0 += s0
+                for i in np.flatnonzero(first >= 0).tolist():
+                    ch = chan[g.names[i]]
+                    if ch.fired_k is None:
+                        ch.fired_k = j0 + int(first[i])
+                        fired.append((ch.name, ch.fired_k, ch.fired_k + lag))
+                self._watch_frame(g, j0, z, d)
+                continue
             c = c[s0:]
             z = (m[s0:] - g.mean[c]) / g.spread[c]
             d = g.drift[c]
@@ -537,16 +573,7 @@ class OnboardDiagnosis:
                 if ch.fired_k is None:
                     ch.fired_k = j0 + int(np.argmax(over[:, i]))
                     fired.append((ch.name, ch.fired_k, ch.fired_k + lag))
-            for i, n in enumerate(g.names):
-                ch = chan[n]
-                if ch.watch is None:
-                    continue
-                w0 = max(ch.watch_k0 - j0, 0)
-                if w0 < len(z):
-                    gw = ch.watch.extend(z[w0:, i], d[w0:, i])
-                    if not ch.watch_fired and bool((gw > ch.threshold).any()):
-                        ch.watch_fired = True      # a later fault's alarm: the verdict can move
-                        self._news = True
+            self._watch_frame(g, j0, z, d)
         order = self._row_order
         fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, then the row order
         drops = self._frame_dropouts(a, b, RY, RU)
@@ -564,6 +591,20 @@ class OnboardDiagnosis:
                            "first_s": _round(self.alarm_s),
                            "fired": [n for n, _ in fired],
                            "stopped": [n for n, _ in drops], "source": "residuals"})
+
+    def _watch_frame(self, g: _Group, j0: int, z: np.ndarray, d: np.ndarray) -> None:
+        """Advance the later fault's watches of ``g``'s residuals over the frame's rows from
+        ``j0`` (normalised ``z``, drifts ``d``)."""
+        for i, n in enumerate(g.names):
+            ch = self._chan[n]
+            if ch.watch is None:
+                continue
+            w0 = max(ch.watch_k0 - j0, 0)
+            if w0 < len(z):
+                gw = ch.watch.extend(z[w0:, i], d[w0:, i])
+                if not ch.watch_fired and bool((gw > ch.threshold).any()):
+                    ch.watch_fired = True      # a later fault's alarm: the verdict can move
+                    self._news = True
 
     def _frame_dropouts(self, a: int, b: int, RY: np.ndarray, RU: np.ndarray) -> list:
         """The channels whose NaN stretch reached the persistence at a tick of ``a .. b``

@@ -31,13 +31,13 @@ import os
 import numpy as np
 
 __all__ = ["COMPILED", "load", "currents_block", "best_last", "detect", "sums_extend",
-           "page_extend"]
+           "page_extend", "frame_contexts", "normalise_cusum"]
 
 #: Whether the functions below are compiled (known after :func:`load`).
 COMPILED = False
 _LOADED = False
 _KERNELS = ("currents_block", "_max0", "_glr_at", "best_last", "detect", "sums_extend",
-            "page_extend")
+            "page_extend", "frame_contexts", "normalise_cusum")
 
 
 def load() -> bool:
@@ -272,3 +272,63 @@ def page_extend(s, mn, z, dd, out):
             g1 = s[j] - (mn[j] if mn[j] <= 0.0 or mn[j] != mn[j] else 0.0)
             g2 = s[w + j] - (mn[w + j] if mn[w + j] <= 0.0 or mn[w + j] != mn[w + j] else 0.0)
             out[i, j] = g1 if (g1 >= g2 or g1 != g1) else g2
+
+
+def frame_contexts(yr, ol, ctx_m, U, a, consts, ids, lut, state, ctx, held):
+    """The manoeuvre context and the held flag of a frame's ticks ``a ..``
+    (:meth:`analytic_model.onboard.diagnosis.OnboardDiagnosis._advance` and ``_held``, the
+    NumPy expressions element by element): ``yr``, ``ol`` the measured and the open-loop
+    model's yaw rate (NaN as 0), ``ctx_m`` (m, 3) the 1 s trailing means of the measured yaw
+    rate, speed and the model's yaw rate, ``U`` (m, 2) the commands. ``consts`` = (TURN_RATE, TIGHT_TURN_RATE, SPIN_SPEED,
+    STILL_V, STOP_SPEED), ``ids`` = (turning, straight, tight turn, spin, stopping, still);
+    ``lut`` which contexts are held; ``state`` = (sharp before the frame, the start of its
+    sharp stretch, the last tick held by its own context, the most it holds, the tail), its
+    first three updated. Writes ``ctx`` and ``held``."""
+    turn, tight, spin, still_v, stop = consts[0], consts[1], consts[2], consts[3], consts[4]
+    sharp_prev, start, last = state[0] != 0, state[1], state[2]
+    n_held, n_tail = state[3], state[4]
+    for i in range(len(yr)):
+        m0, m1, m2 = abs(ctx_m[i, 0]), abs(ctx_m[i, 1]), abs(ctx_m[i, 2])
+        c = ids[0] if m0 > turn else ids[1]
+        if (m0 >= tight or abs(yr[i]) >= tight) and (m2 >= tight or abs(ol[i]) >= tight):
+            c = ids[2] if m1 >= spin else ids[3]
+        if abs(U[i, 0]) <= still_v and abs(U[i, 1]) <= still_v:
+            c = ids[4] if m1 > stop else ids[5]
+        ctx[i] = c
+        k = a + i
+        sharp = lut[c]
+        if sharp and not sharp_prev and k > start:        # a rise: np.maximum.accumulate
+            start = k
+        sharp_prev = sharp
+        if sharp and k - start < n_held and k > last:
+            last = k
+        held[i] = last >= 0 and k - last <= n_tail
+    state[0] = 1 if sharp_prev else 0
+    state[1] = start
+    state[2] = last
+
+
+def normalise_cusum(m, s0, c, hk, mean, spread, drift, held_cols, s, mn, threshold, z, d, g,
+                    first):
+    """One group's frame from row ``s0`` on (``_advance``): ``z = (m - mean[c]) / spread[c]``
+    and ``d = drift[c]`` per row and residual, both 0 where the row is held (``hk``) for a
+    held residual (``held_cols``); the CUSUM advanced over them (:func:`page_extend`, state
+    ``s``, ``mn``) into ``g``; ``first`` per residual the first row whose statistic is above
+    its threshold (-1: none)."""
+    rows, w = z.shape
+    for i in range(rows):
+        ci = c[s0 + i]
+        for j in range(w):
+            if hk[s0 + i] and held_cols[j]:
+                z[i, j] = 0.0
+                d[i, j] = 0.0
+            else:
+                z[i, j] = (m[s0 + i, j] - mean[ci, j]) / spread[ci, j]
+                d[i, j] = drift[ci, j]
+    page_extend(s, mn, z, d, g)
+    for j in range(w):
+        first[j] = -1
+        for i in range(rows):
+            if g[i, j] > threshold[j]:
+                first[j] = i
+                break
