@@ -483,8 +483,11 @@ def _glr(sums, h: int, j, k):
 def _detect(sums, ks: np.ndarray, jmax: int) -> tuple[np.ndarray, np.ndarray]:
     """For each block of ``ks``: the largest GLR over the windows of 1 to ``jmax`` blocks ending
     there and over the hypotheses, and the first block of the window that gave it."""
-    kf = _kernels()
-    if kf is not None:          # compiled (analytic_model.onboard.kernel_frames): the same floats
+    # compiled (analytic_model.onboard.kernel_frames: the same floats) where the onboard
+    # object has loaded the kernels; the one-pass form alone does not import numba for it (its
+    # import and the cache's load, about 0.5 s of CPU, are a hundred such calls)
+    kf = _kernels(load=False)
+    if kf is not None:
         ks = np.asarray(ks, dtype=np.int64).reshape(-1)
         best = np.empty(len(ks))
         onset_block = np.empty(len(ks), dtype=int)
@@ -515,10 +518,14 @@ _HYP_COLUMNS = (np.array([h.theta_range[0] for h in HYPOTHESES], dtype=float),
 _KF = None
 
 
-def _kernels():
+def _kernels(load: bool = True):
     """:mod:`analytic_model.onboard.kernel_frames` where numba compiles it, else None (the
-    NumPy forms here run: ``MUJOCO_ROVER_JIT=0``, or numba missing)."""
+    NumPy forms here run: ``MUJOCO_ROVER_JIT=0``, or numba missing). ``load=False``: only if
+    something has loaded it already in this process (None otherwise)."""
     global _KF
+    if _KF is None and not load:
+        from ..onboard import kernel_frames
+        return kernel_frames if kernel_frames._LOADED and kernel_frames.COMPILED else None
     if _KF is None:
         from ..onboard import kernel_frames
         _KF = kernel_frames if kernel_frames.load() else False
