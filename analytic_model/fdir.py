@@ -97,6 +97,7 @@ POSE_LOCATIONS: tuple[str, ...] = ("sensor.x", "sensor.y", "sensor.psi")
 #: isolation persistence (0.5 s): the time the detector itself needs to see a residual settle.
 #: The same for every checked response: each reads residuals of the 1 s window.
 CHECK_S = max(evaluation.WINDOW_S.values()) + evaluation.PERSISTENCE_S
+_CHECK_WIN = max(evaluation.WINDOW_S.values())      # the window a check's means read, s
 #: A finding's size counts as right within this share of it: issue 21's "correct" (size within
 #: 20 %; benchmarks/tools/detector_campaigns.py ``SIZE_TOL_REL``). A reallocation's check
 #: allows the weak motor's current this error of its gain estimate.
@@ -714,7 +715,9 @@ class FDIR:
             if self.safe_stop_s is None and self._last_u == (0.0, 0.0) and still:
                 self.safe_stop_s = float(t)
             return
-        win = max(evaluation.WINDOW_S.values())
+        if not self.active:              # nothing to judge (the usual tick)
+            return
+        win = _CHECK_WIN
         for r in list(self.active):
             if r.checked or r.name not in CHECKED:
                 continue

@@ -2,7 +2,7 @@
 at most 1.6x ``bare_physics_replay_fdir``).
 
     python benchmarks/studies/fdir_budget.py [--scenario paper-input-fault] [--duration 100]
-        [--fault-free] [--repeat 2]
+        [--fault-free] [--noise default] [--fault sensor.x=1@10] [--repeat 2]
 
 A study (not maintained, no tests). It runs ``runner.run`` with ``[fdir] enabled`` on the
 scenario (the bench's, ``paper-input-fault``, 100 s, by default; ``--fault-free`` drops its
@@ -119,6 +119,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=100.0)
     ap.add_argument("--fault-free", action="store_true")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--noise", help="the sensor preset (default: the scenario's)")
+    ap.add_argument("--fault", help="a fault spec in place of the scenario's faults")
     a = ap.parse_args(argv)
     import os
     from mujoco_rover import runner
@@ -127,6 +129,11 @@ def main(argv=None) -> int:
     s = bundled(a.scenario).replace(duration_s=a.duration)
     if a.fault_free:
         s = s.replace(faults=())
+    if a.noise:
+        s = s.replace(noise=a.noise)
+    if a.fault:
+        from mujoco_rover.faults import parse_fault_spec
+        s = s.replace(faults=(parse_fault_spec(a.fault),))
     on = s.replace(fdir=True)
     n = s.n_ticks
     load0 = os.getloadavg()[0]
