@@ -12,7 +12,9 @@ and the same log through the residual generator alone
 
 - which kernels ran (:mod:`analytic_model.onboard.kernel`: compiled by numba, or CPython;
   ``MUJOCO_ROVER_JIT=0`` forces the latter) and their first call's CPU time (numba's
-  compilation or the load of its cache), which a warm-up object takes before the timings;
+  compilation or the load of its cache), which a warm-up object takes before the timings, and
+  so does a warm-up diagnosis over the first :data:`WARM_S` for the frame-end kernels
+  (:mod:`analytic_model.onboard.kernel_frames`);
 - ``residuals``: ``OnboardFDI.step`` alone;
 - ``before the alarm``: the object's ``step`` (mean, 99th percentile; the step less its own
   residual step, timed inside it: on the ticks inside a frame, which are only buffered, and on
@@ -39,6 +41,10 @@ import time
 def _pct(xs, q):
     xs = sorted(xs)
     return xs[min(len(xs) - 1, int(q * len(xs)))] if xs else float("nan")
+
+
+#: The warm-up diagnosis's span, s: past the detector's 5 s warm-up by a second (4 blocks).
+WARM_S = 6.0
 
 
 def main(argv=None) -> int:
@@ -77,6 +83,15 @@ def main(argv=None) -> int:
     for k in range(3):
         warm.step(r.y[k], r.u[k], r.y_aux[k, :2])
     first_call = time.process_time() - t0
+    # and the frame-end kernels (analytic_model.onboard.kernel_frames: the alarm's frames and
+    # the currents' block test, compiled or loaded at their first call): a warm-up diagnosis
+    # over the first WARM_S, past the 5 s warm-up so that every kernel has run
+    t0 = time.process_time()
+    warm_od = output.onboard_diagnosis(r)
+    for k in range(min(n, int(round(WARM_S / dt)))):
+        warm_od.step(r.y[k], r.u[k], float(r.t[k]), accel=r.y_aux[k, :2],
+                     wheel_speed=r.y_aux[k, 2:], current=r.y_current[k])
+    first_frames = time.process_time() - t0
     fdi = OnboardFDI(calibration.default_params(), dt, tuple(float(v) for v in r.ctrl_range),
                      target_filter=runner.target_filter(s.noise, dt))
     res = []
@@ -144,7 +159,9 @@ def main(argv=None) -> int:
     print(f"paper-nominal {spec}, {a.noise}, {a.duration:g} s: {n} ticks of {dt * 1e3:g} ms; "
           f"alarm at {od.diagnosis()['alarm']['first_s']} s")
     print(f"kernels {'compiled (numba)' if kernel.COMPILED else 'run by CPython'}; their first "
-          f"call {first_call * 1e3:.0f} ms of CPU (not in the times below)")
+          f"call {first_call * 1e3:.0f} ms of CPU; a warm-up diagnosis over the first "
+          f"{WARM_S:g} s (the frame kernels' first calls, and its ticks) {first_frames * 1e3:.0f} "
+          "ms (neither in the times below)")
     print(f"residuals (OnboardFDI.step): {r_mean:.0f} us per tick")
     b_all = before + before_block
     if b_all:
