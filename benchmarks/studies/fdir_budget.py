@@ -19,8 +19,16 @@ faults) and prints:
   test) and ``_decide`` (the verdict's evaluations after the alarm); ``plant.step`` holds
   ``mj_step``.
 
-It showed: see docs/performance.md, "The onboard diagnosis in the loop" (the budget table and
-the command). Decided there: what to compile and what to cut per tick.
+It showed (the table in docs/performance.md, "Where a tick of the pipeline with FDIR goes"):
+on the bench's run, the physics half of the tick, the onboard object a quarter (its residual
+step 10 %, the alarm's frames 6 to 8 %, the currents' block test 5 %, the verdict's
+evaluations after the alarm 6 %, in NumPy calls on short arrays where not compiled), FDIR's
+own work 5 %, the one-pass FDI after the loop 2 %. Decided: the frame-end arithmetic (the
+block test, the frames' recursions, contexts and CUSUMs, and the one-pass currents'
+detection that half of each evaluation was) compiled as loops on floats
+(:mod:`analytic_model.onboard.kernel_frames`), the tick's residuals read once; what is left
+(the residual step's CPython parts, the frame's NumPy glue, O(N) evaluations, the physics'
+colder caches) is what stops issue 31's 1.6x.
 """
 
 from __future__ import annotations
