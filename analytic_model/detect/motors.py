@@ -588,12 +588,13 @@ class AlarmStream:
         """Take the block ending at ``t_end``: ``U`` (n + 1, 2) the commands from the tick
         before the block to its last, ``W``, ``I`` (n + 1, 4) the encoders and currents over the
         same ticks. Returns whether the alarm is raised (at this block or before)."""
-        if self._kf is not None:
+        U, W, I = (np.asarray(x, dtype=float) for x in (U, W, I))
+        if self._kf is not None and U.shape == (self.n + 1, 2) and \
+                W.shape == I.shape == (self.n + 1, 4):     # the compiled form reads n + 1 rows
             S = self._sums
             if self.blocks + 2 > len(S):
                 S = self._sums = np.concatenate((S, np.zeros_like(S)))
-            self._kf.currents_block(np.asarray(U, dtype=float), np.asarray(W, dtype=float),
-                                    np.asarray(I, dtype=float), *self._kargs, S, self.blocks)
+            self._kf.currents_block(U, W, I, *self._kargs, S, self.blocks)
             self.blocks += 1
             if self.alarm_s is None and self.blocks >= 2 and self.best_last() > self.lam:
                 self.alarm_s = float(t_end)
