@@ -80,7 +80,8 @@ class Sums:
 
     def extend(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = len(x)
-        if self.cols is not None and self.dtype is float and _kernels() is not None:
+        if self.cols is not None and self.dtype is float and _kernels() is not None and \
+                np.ndim(x) == 2 and np.shape(x)[1] == len(self.cols):
             # compiled (analytic_model.onboard.kernel_frames.sums_extend): the same floats
             x = np.asarray(x, dtype=float)
             diff = np.empty((m, len(self.cols)))
@@ -123,7 +124,8 @@ class Page:
         flat = z.ndim == 1
         if not len(z):
             return np.zeros(z.shape)
-        if _kernels() is not None:
+        if _kernels() is not None and z.shape == d.shape and \
+                (1 if flat else z.shape[1]) == self.w:
             # compiled (analytic_model.onboard.kernel_frames.page_extend): the same floats
             z2 = np.ascontiguousarray(z[:, None] if flat else z, dtype=float)
             d2 = np.ascontiguousarray(d[:, None] if flat else d, dtype=float)
