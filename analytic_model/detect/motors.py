@@ -483,6 +483,16 @@ def _glr(sums, h: int, j, k):
 def _detect(sums, ks: np.ndarray, jmax: int) -> tuple[np.ndarray, np.ndarray]:
     """For each block of ``ks``: the largest GLR over the windows of 1 to ``jmax`` blocks ending
     there and over the hypotheses, and the first block of the window that gave it."""
+    # compiled (analytic_model.onboard.kernel_frames: the same floats) where the onboard
+    # object has loaded the kernels; the one-pass form alone does not import numba for it (its
+    # import and the cache's load, about 0.5 s of CPU, are a hundred such calls)
+    kf = _kernels(load=False)
+    if kf is not None:
+        ks = np.asarray(ks, dtype=np.int64).reshape(-1)
+        best = np.empty(len(ks))
+        onset_block = np.empty(len(ks), dtype=int)
+        kf.detect(np.array(sums, dtype=float), ks, int(jmax), *_HYP_COLUMNS, best, onset_block)
+        return best, onset_block
     K = np.asarray(ks)[:, None]
     J = K - np.arange(jmax)[None, :]                  # window [J, K], 1 to jmax blocks
     inside = J >= 0
@@ -498,6 +508,28 @@ def _detect(sums, ks: np.ndarray, jmax: int) -> tuple[np.ndarray, np.ndarray]:
         best[upd] = gk[upd]
         onset_block[upd] = (np.asarray(ks) - li)[upd]
     return best, onset_block
+
+
+#: The hypotheses' ranges and fixed sizes, per hypothesis, as the compiled kernels take them.
+_HYP_COLUMNS = (np.array([h.theta_range[0] for h in HYPOTHESES], dtype=float),
+                np.array([h.theta_range[1] for h in HYPOTHESES], dtype=float),
+                np.array([0.0 if h.fixed is None else h.fixed for h in HYPOTHESES], dtype=float),
+                np.array([h.fixed is not None for h in HYPOTHESES]))
+_KF = None
+
+
+def _kernels(load: bool = True):
+    """:mod:`analytic_model.onboard.kernel_frames` where numba compiles it, else None (the
+    NumPy forms here run: ``MUJOCO_ROVER_JIT=0``, or numba missing). ``load=False``: only if
+    something has loaded it already in this process (None otherwise)."""
+    global _KF
+    if _KF is None and not load:
+        from ..onboard import kernel_frames
+        return kernel_frames if kernel_frames._LOADED and kernel_frames.COMPILED else None
+    if _KF is None:
+        from ..onboard import kernel_frames
+        _KF = kernel_frames if kernel_frames.load() else False
+    return _KF or None
 
 
 class AlarmStream:
@@ -533,6 +565,20 @@ class AlarmStream:
         self._mask = np.array([[i in h.motors for i in range(len(WHEELS))] for h in HYPOTHESES])
         self.blocks = 0
         self.alarm_s: float | None = None
+        # the compiled form of block and best_last (analytic_model.onboard.kernel_frames: the
+        # same floats; None where numba does not compile, MUJOCO_ROVER_JIT=0: the NumPy form)
+        self._kf = _kernels()
+        if self._kf is not None:
+            sig = block_sigma(p, self.sense, self.dt, self.n)
+            sq = _quant_sigma(p, self.sense, self.dt, self.n)
+            R = p.motor_resistance_ohm
+            self._kargs = (np.array(current.SIDE_INDEX, dtype=np.int64), self.n, R,
+                           p.motor_ke_v_s_per_rad * p.gear_ratio,
+                           self.sense.full_scale_a - 0.5 * self.sense.lsb_a, 1.0 / sig ** 2,
+                           1.0 / R, np.array((sq ** 2, -sq ** 2, 0.0, 0.0))[self._reg],
+                           self._reg.astype(np.int64), self._mask.copy(), NUISANCE_SIGMAS,
+                           self.sense.gain_sigma, self.sense.offset_sigma_a)
+            self._glr_args = (self.jmax, *_HYP_COLUMNS)
 
     def is_block_end(self, k: int) -> bool:
         """Does tick ``k`` end a block (blocks from tick ``ceil(start_s / dt)``)?"""
@@ -542,6 +588,17 @@ class AlarmStream:
         """Take the block ending at ``t_end``: ``U`` (n + 1, 2) the commands from the tick
         before the block to its last, ``W``, ``I`` (n + 1, 4) the encoders and currents over the
         same ticks. Returns whether the alarm is raised (at this block or before)."""
+        U, W, I = (np.asarray(x, dtype=float) for x in (U, W, I))
+        if self._kf is not None and U.shape == (self.n + 1, 2) and \
+                W.shape == I.shape == (self.n + 1, 4):     # the compiled form reads n + 1 rows
+            S = self._sums
+            if self.blocks + 2 > len(S):
+                S = self._sums = np.concatenate((S, np.zeros_like(S)))
+            self._kf.currents_block(U, W, I, *self._kargs, S, self.blocks)
+            self.blocks += 1
+            if self.alarm_s is None and self.blocks >= 2 and self.best_last() > self.lam:
+                self.alarm_s = float(t_end)
+            return self.alarm_s is not None
         b = _blocks(self.p, self.sense, self.n, np.asarray(U, dtype=float),
                     np.asarray(W, dtype=float), np.asarray(I, dtype=float), 1)
         x = _terms_all(self.p, self.sense, self.dt, self.n, b, self._reg, self._mask)[0]
@@ -561,6 +618,8 @@ class AlarmStream:
         :func:`_glr` and :func:`_stats` per hypothesis, tests/test_onboard_speed.py). It reads
         the last ``jmax + 1`` running sums only, so its cost does not grow with the run."""
         k = self.blocks - 1
+        if self._kf is not None:
+            return float(self._kf.best_last(self._sums, k, *self._glr_args))
         J = k - self._back                       # the windows' first blocks
         inside = J >= 0
         S = self._sums
