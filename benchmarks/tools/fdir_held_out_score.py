@@ -15,7 +15,8 @@ safe stops and the responses wrong findings triggered; then whether the issue's 
 
 - at least :data:`COMPLETION_BAR` of the runs complete the mission, per fault kind;
 - the median ratio to fault-free at most :data:`RATIO_BAR`;
-- with FDIR better than without for every fault location (median after-fault RMS).
+- with FDIR better than without for every fault location (median after-fault RMS of the
+  location's runs, every kind).
 
 The fault-free reference is not in the ledger (a fault-free run has no onset there): the
 tool simulates each route's fault-free run again, with the campaign's own scenario (a run is
@@ -116,7 +117,18 @@ def score(campaign, folder, out=sys.stdout) -> dict:
         if on["n"]:
             bars["completion"].append((label, on["done"] / on["n"]))
             bars["ratio"].append((label, med(on["ratio"])))
-            bars["better"].append((label, med(on["rms"]) < med(off["rms"])))
+    # the issue's "better than without FDIR for every fault location": per location, all its
+    # kinds' runs together (median after-fault RMS)
+    by_loc: dict[str, dict] = defaultdict(lambda: {False: [], True: []})
+    for label, c in cells.items():
+        for v in (False, True):
+            by_loc[label.split(":")[0]][v] += c[v]["rms"]
+    print("\n| location | after-fault RMS median, m: FDIR / none | better with FDIR |", file=out)
+    print("| --- | --- | --- |", file=out)
+    for loc in sorted(by_loc):
+        on, off = med(by_loc[loc][True]), med(by_loc[loc][False])
+        bars["better"].append((loc, on < off))
+        print(f"| {loc} | {on:.3f} / {off:.3f} | {'yes' if on < off else 'no'} |", file=out)
     free = [r for r in rows if r["location"] is None and r["fdir"]]
     responses = sum(r["score"].get("fdir_responses") or 0 for r in free)
     done_on = sum(c[True]["done"] for c in cells.values())
@@ -130,7 +142,7 @@ def score(campaign, folder, out=sys.stdout) -> dict:
           f"{'met' if not low else 'not met: ' + ', '.join(low)}", file=out)
     print(f"after-fault RMS <= {RATIO_BAR}x fault-free (median) per fault: "
           f"{'met' if not high else 'not met: ' + ', '.join(high)}", file=out)
-    print(f"better than without FDIR for every fault: "
+    print(f"better than without FDIR for every fault location: "
           f"{'met' if not worse else 'not met: ' + ', '.join(worse)}", file=out)
     return {"cells": {k: dict(v) for k, v in cells.items()}, "low": low, "high": high,
             "worse": worse, "responses_fault_free": responses}
