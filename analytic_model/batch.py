@@ -60,6 +60,7 @@ from .genisa import GenisaOptions
 from .missing import hold_last_valid, input_steps_missing
 from .params import RoverParams
 from .onboard import residual_columns
+from .reach import beyond_limit
 from .saturation import project as saturation_project
 from .saturation import difference_band_steps as saturation_band
 from .stiction import project as stiction_project
@@ -453,7 +454,7 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     sat = np.zeros(n)
     stats = {"steps": 0, "mean_iterations": math.nan, "max_iterations": 0,
              "nonconverged_steps": 0, "bound_steps": 0, "yaw_stuck_steps": 0,
-             "saturated_steps": 0, "tol": tol}
+             "saturated_steps": 0, "out_of_reach_steps": 0, "tol": tol}
     if n > 1:
         NU, targets = estimate_targets(Y, accel, dt, target_filter)
         g = genisa_steps(p, dt, NU[:-1], targets, u_limits, tol, max_iter, fd_step)
@@ -487,7 +488,12 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
                  "max_iterations": int(g.iterations.max()),
                  "nonconverged_steps": int((~g.converged).sum()),
                  "bound_steps": int(g.hit_bound.sum()), "yaw_stuck_steps": int(st.sum()),
-                 "saturated_steps": int(sa.sum()), "tol": tol}
+                 "saturated_steps": int(sa.sum()),
+                 # Non-converged steps whose targets no voltage meets (a side past the traction
+                 # limit, analytic_model.reach): counted apart, still flagged not converged.
+                 "out_of_reach_steps": int(beyond_limit(p, dt, NU[:-1], targets, g.u_hat,
+                                                        ~g.converged).sum()),
+                 "tol": tol}
 
     if not valid.all():
         UH[input_steps_missing(valid)] = np.nan

@@ -127,7 +127,8 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                    extra=detector_extra(result, settings)),
         "genisa": {k: result.genisa[k] for k in ("mean_iterations", "max_iterations",
                                                   "nonconverged_steps", "bound_steps",
-                                                  "yaw_stuck_steps", "saturated_steps")}
+                                                  "yaw_stuck_steps", "saturated_steps",
+                                                  "out_of_reach_steps")}
         if result.genisa else None,
         "evaluation": {"persistence_s": evaluation.PERSISTENCE_S, "warmup_s": evaluation.WARMUP_S,
                        "cusum_drift": evaluation.CUSUM_DRIFT,

@@ -10,7 +10,8 @@ waypoint drives with waypoint seeds 41 and 42 (seeds 103, 104); the calibration'
 accelerometer-aided target filter (:mod:`analytic_model.targets`, ``runner.filter_for``; the
 runner uses it for the presets in ``runner.FILTERED_PRESETS``), with the paper's differenced
 velocities on the same logs, and (a diagnosis the rover cannot make) with the true
-accelerations; the fault-free spread of ``r_u`` for both targets (standard deviation per tick,
+accelerations, and how many of the filter's are certified out of the model's reach
+(``out_of_reach_steps``, :mod:`analytic_model.reach`); the fault-free spread of ``r_u`` for both targets (standard deviation per tick,
 and of the detector's 1 s trailing mean, after 5 s); the step of ``r_u.left`` for
 ``input.left=-1@30`` on the serpentine (mean from 31 to 40 s against fault-free; the first ticks
 after the onset against the fault-free run, which draws the same noise; when its 1 s trailing
@@ -78,7 +79,7 @@ def main(argv=None) -> int:
         if bad:
             ap.error(f"unknown preset {bad[0]!r}; known: {', '.join(PRESETS)}")
     for noise in ("default",) if args.quick else presets:
-        steps = bad = bad_paper = bad_true = 0
+        steps = bad = bad_paper = bad_true = reach = 0
         sd, sd_mean = {"left": [], "right": []}, {"left": [], "right": []}
         sd0, sd0_mean = {"left": [], "right": []}, {"left": [], "right": []}
         used = "the filter" if runner.target_filter(noise, DT) else "differenced velocities"
@@ -96,6 +97,7 @@ def main(argv=None) -> int:
             n_true = int((~true.converged).sum())
             steps += g["steps"]
             bad += g["nonconverged_steps"]
+            reach += g["out_of_reach_steps"]
             bad_paper += g0["nonconverged_steps"]
             bad_true += n_true
             keep = r.t[:-1] >= 5.0
@@ -111,6 +113,9 @@ def main(argv=None) -> int:
               f"({bad} not); with the paper's differenced velocities {100 * (1 - bad_paper / steps):.2f} % "
               f"({bad_paper} not); with the true accelerations {100 * (1 - bad_true / steps):.2f} % "
               f"({bad_true} not)")
+        print(f"  of the {bad} not converged with the filter, {reach} are certified out of reach (a side "
+              f"past the traction limit, analytic_model.reach): converged or out of reach on "
+              f"{100 * (1 - (bad - reach) / steps):.2f} % ({bad - reach} neither)")
         for side in ("left", "right"):
             print(f"  fault-free r_u.{side}: std per tick {np.mean(sd[side]):.3f} V, "
                   f"std of the 1 s mean {np.mean(sd_mean[side]):.3f} V (mean over the runs); "
