@@ -72,6 +72,7 @@ __all__ = [
     "body_acceleration",
     "array_clip",
     "unlimited_inverse",
+    "step_mean_inverse",
     "inverse_guess",
     "NEAR_LIMIT_N",
     "f",
@@ -351,6 +352,58 @@ def unlimited_inverse(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tan
     return 0.5 * (common - differential), 0.5 * (common + differential)
 
 
+_GAUSS = 0.5 / math.sqrt(3.0)    # 2-point Gauss nodes at the middle -+ dt / (2 sqrt 3)
+
+
+def step_mean_inverse(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=math.tanh):
+    """Voltages whose step-mean surge and yaw accelerations over ``dt`` are ``(t_u, t_r)``, in
+    closed form for the model without its traction limit: GENISA's first guess
+    (:func:`inverse_guess`).
+
+    Below the limit ``nu_dot = A0(nu) + Bv V`` with a constant gain ``Bv``, so the step mean is
+    ``mean A0(nu(s)) + Bv V`` and the guess is ``Bv^-1 (t - mean A0)`` with the mean of the drift
+    along the step's path estimated from what the targets imply. :func:`unlimited_inverse`
+    takes ``A0`` at the midpoint of the straight path ``nu_0 + s t``; two things move the mean
+    away from it, each ``O(dt^2)``, and both are taken here:
+
+    - **The path bends.** With the second derivative ``nu_ddot`` constant over the step
+      (``nu(s) = nu_0 + s nu_dot_0 + s^2 nu_ddot / 2`` with ``nu_dot_0 + dt nu_ddot / 2 = t``),
+      the mean state is ``nu_0 + dt t / 2 - dt^2 nu_ddot / 12``, not the midpoint. The drag
+      that sets ``nu_ddot`` is linear: ``nu_ddot = -surge_drag t_u`` and ``-yaw_drag t_r``
+      (back-EMF plus linear damping; the friction's slopes are left out: they matter only
+      within the smoothing width, measured: taking them by differences changed nothing).
+    - **The drift is curved along the path.** Its mean over the step is taken by 2-point Gauss
+      quadrature about the mean state, at ``-+ dt / (2 sqrt 3)`` along ``t``: exact for a drift
+      cubic along the path (the turn term's radius factor and the friction's ``tanh`` bend it
+      most).
+
+    Measured on issue 4's round trip (white random +-12 V on the shipped model without its
+    limit, ``tests/test_batch.py``): the first guess's median error 0.13 rad/s^2 with the
+    midpoint, 3.6e-3 here (1.0e-3 without the turn term), and the corrections a step at
+    ``tol`` 1e-10 from 2.28 to 1.87 (``"fd"``) and 2.60 to 2.14 (``"fd-once"``). Two
+    evaluations of the drift instead of one. Floats or arrays.
+
+    Returns
+    -------
+    tuple of 2 (float or numpy.ndarray)
+        ``(V_L, V_R)`` [V], unbounded.
+    """
+    c = dt * dt / 12.0
+    mu = su + 0.5 * dt * t_u + c * k.surge_drag * t_u
+    mr = sr + 0.5 * dt * t_r + c * k.yaw_drag * t_r
+    # the sway, not targeted, moves at its own rate (no voltage enters it): body_acceleration's
+    # sway row at the start
+    t_v = -su * sr - k.sway_drag * sv - k.sway_friction * tanh(sv * k.inv_smoothing_mps)
+    mv = sv + 0.5 * dt * t_v
+    g = _GAUSS * dt
+    zero = 0.0 * su
+    a = body_acceleration(mu - g * t_u, mv - g * t_v, mr - g * t_r, zero, zero, k, tanh, _no_clip)
+    b = body_acceleration(mu + g * t_u, mv + g * t_v, mr + g * t_r, zero, zero, k, tanh, _no_clip)
+    common = (t_u - 0.5 * (a[0] + b[0])) / k.volt_surge
+    differential = (t_r - 0.5 * (a[2] + b[2])) / k.volt_yaw
+    return 0.5 * (common - differential), 0.5 * (common + differential)
+
+
 NEAR_LIMIT_N = 5.5
 """A side whose midpoint demand in :func:`unlimited_inverse` comes within this of the traction
 limit starts GENISA at the edge of the limit (:func:`inverse_guess`) [N]. Tuned, in N (it does
@@ -366,17 +419,17 @@ sensors, 3.10 to 3.28 with the default noise; README "Input residuals")."""
 
 
 def inverse_guess(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=math.tanh):
-    """GENISA's first guess for the rover: :func:`unlimited_inverse`, with a side near its limit
+    """GENISA's first guess for the rover: :func:`step_mean_inverse`, with a side near its limit
     started at the edge of the limit.
 
-    A side whose demand at the midpoint state, under the unlimited inverse, is within
+    A side whose demand at the midpoint state, under that closed form, is within
     :data:`NEAR_LIMIT_N` of ``+-traction_limit`` (or past it) is given the voltage that just keeps
     it at the limit at both ends of the velocity path the targets imply (``u + c dt t_u``,
     ``r + c dt t_r``, ``c`` = 0 and 1; the back-EMF is linear along it, so its ends bound it):
     ``max`` (or ``min``) of ``(+-F_max + lost_s) / side_volt``. Started from the unlimited
     inverse itself, such a side sits on the kink of the clip, part of the step past the limit and
     part below, and Newton's finite-difference slopes there are neither side's: 3.86 corrections
-    a step on white +-12 V inputs, against 1.78 from the edge (``tests/test_genisa.py``). Floats
+    a step on white +-12 V inputs, against 1.78 from the edge (with the midpoint inverse) (``tests/test_genisa.py``). Floats
     or arrays (with ``tanh`` the array function).
 
     Returns
@@ -384,7 +437,7 @@ def inverse_guess(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=ma
     tuple of 2 (float or numpy.ndarray)
         ``(V_L, V_R)`` [V], unbounded.
     """
-    v_l, v_r = unlimited_inverse(su, sv, sr, t_u, t_r, dt, k, tanh)
+    v_l, v_r = step_mean_inverse(su, sv, sr, t_u, t_r, dt, k, tanh)
     cap = k.traction_limit
     if cap == math.inf:
         return v_l, v_r

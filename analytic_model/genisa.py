@@ -115,6 +115,8 @@ import numpy as np
 
 from .integrate import Dynamics, rk4_step
 
+_GAUSS = 0.5 / math.sqrt(3.0)    # 2-point Gauss nodes at the middle -+ dt / (2 sqrt 3)
+
 __all__ = [
     "OutputMap",
     "MeanAcceleration",
@@ -306,8 +308,9 @@ class GenisaOptions:
         linear extrapolation ``2 u_{k-1} - u_{k-2}``, which needs fewer corrections when the
         inputs are smooth (a controller's output) and more when they jump, or ``"derivative"``:
         the input that meets the targets with the model's derivative at the start of the
-        step (one Newton step on ``f(x_k, u)``, three calls of ``f``, no integration), which
-        needs fewer corrections whatever the inputs do.
+        step (one Newton step on ``f(x_k, u)``, three calls of ``f``, no integration; with
+        :class:`MeanAcceleration` targets the derivative's mean along the path they imply,
+        eight calls), which needs fewer corrections whatever the inputs do.
     """
 
     tol: float = 1e-8
@@ -711,21 +714,45 @@ class Genisa:
         if idx is None or len(idx) != self.n_inputs:
             return None
         f, p, h = self.f, self.params, self.options.fd_step
-        if isinstance(self.output, MeanAcceleration):
-            # Step-mean rates: evaluate the derivative at the midpoint state the targets imply
-            # (targeted components advanced by half a step), an O(dt^2) predictor.
-            x = list(x)
-            for i, a in zip(idx, tgt):
-                x[i] += 0.5 * self.dt * a
         u0 = list(self.u_prev)
-        d0 = f(x, u0, p)
-        y0 = [d0[i] for i in idx]
-        cols = []
-        for j in range(self.n_inputs):
-            up = list(u0)
-            up[j] += h
-            dj = f(x, up, p)
-            cols.append([(dj[i] - a) / h for i, a in zip(idx, y0)])
+        if isinstance(self.output, MeanAcceleration):
+            # Step-mean rates: the mean of the derivative over the path the targets imply
+            # (analytic_model.dynamics.step_mean_inverse, the rover's closed form of the same):
+            # the targeted components at the step's mean state, the midpoint less
+            # dt^2 x_ddot / 12 (x_ddot = df/dx . t, by a difference along t), the derivative
+            # averaged over the 2-point Gauss nodes about it, -+ dt / (2 sqrt 3) along t.
+            # O(dt^3) where the midpoint alone is O(dt^2): on white random +-12 V inputs to the
+            # shipped rover model 2.05 corrections a step become 1.9x (tests/test_genisa.py).
+            dt = self.dt
+            mid = list(x)
+            for i, a in zip(idx, tgt):
+                mid[i] += 0.5 * dt * a
+            dm = f(mid, u0, p)
+            probe = list(mid)
+            for i, a in zip(idx, tgt):
+                probe[i] += h * a
+            dp = f(probe, u0, p)
+            nodes = []
+            for sgn in (-1.0, 1.0):
+                xn = list(mid)
+                for i, a in zip(idx, tgt):
+                    xn[i] += -dt * dt / 12.0 * (dp[i] - dm[i]) / h + sgn * _GAUSS * dt * a
+                nodes.append(xn)
+        else:
+            nodes = [list(x)]
+        y0 = [0.0] * len(idx)
+        cols = [[0.0] * len(idx) for _ in range(self.n_inputs)]
+        w = 1.0 / len(nodes)
+        for xn in nodes:
+            d0 = f(xn, u0, p)
+            for m, i in enumerate(idx):
+                y0[m] += w * d0[i]
+            for j in range(self.n_inputs):
+                up = list(u0)
+                up[j] += h
+                dj = f(xn, up, p)
+                for m, i in enumerate(idx):
+                    cols[j][m] += w * (dj[i] - d0[i]) / h
         jac = [list(row) for row in zip(*cols)]
         du = self._k.solve(jac, self._k.sub(tgt, y0))
         return None if du is None else self._k.axpy(u0, 1.0, du)

@@ -75,20 +75,16 @@ def test_parallel_model_is_the_tick_by_tick_one_bit_for_bit():
     assert np.abs(pose - X[:, 3:]).max() <= 1e-11
 
 
-_TURN_XFAIL = pytest.mark.xfail(strict=True, reason="the shipped turn term's inverse on this "
-                                "adversarial input: 2.28 (fd) and 2.60 (fd-once) corrections a "
-                                "step, measured (tests/test_genisa.py FITS)")
-
-
-@pytest.mark.parametrize("fit", [pytest.param("shipped", marks=_TURN_XFAIL), "without-turn-term"])
+@pytest.mark.parametrize("fit", ["shipped", "without-turn-term"])
 @pytest.mark.parametrize("jacobian, max_mean", [
     # At the onboard tolerance 1e-10 m/s^2 (the issue's criterion, at most 2, is GENISA's at its
-    # default 1e-8: 1.55 measured, tests/test_genisa.py). Measured here on this adversarial input:
-    # 2.02 with "fd" and 2.24 with "fd-once" for the traction-limited calibration's parameters
-    # (without the limit and the turn term; 1.90 and 2.09 with the previous calibration's):
-    # about 0.1 of margin.
-    ("fd", 2.1),
-    ("fd-once", 2.35),
+    # default 1e-8: tests/test_genisa.py). Measured here on this adversarial input with the
+    # step-mean first guess (analytic_model.dynamics.step_mean_inverse): 1.87 with "fd" and
+    # 2.14 with "fd-once" on the shipped fit without its limit (the turn term's radius factor
+    # bends the inverse most), 1.62 and 1.83 without the turn term: "fd" holds issue 4's 2,
+    # "fd-once" (one Jacobian a step) about 0.1 of margin.
+    ("fd", 2.0),
+    ("fd-once", 2.25),
 ])
 def test_genisa_steps_round_trip_on_the_model(jacobian, max_mean, fit):
     """Simulate the model without its traction limit with seeded white random voltages within

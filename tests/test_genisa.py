@@ -294,11 +294,11 @@ def test_report_timing(capsys):
 
 #: The shipped Jackal fit carries the turn on the spot's resistance (issue 33, fitted by
 #: calibrate on the designed manoeuvre set). On these adversarial white +-12 V inputs, whose
-#: yaw rate crosses zero inside most steps where the term's radius factor turns fastest, its
-#: inverse takes a little more than issue 4's 2 corrections a step on average (measured:
-#: 2.05 and 2.02 in the two tests below); on the rover's own runs 1.84 (paper-nominal,
-#: docs/model.md). Kept visible as strict xfails on the shipped fit; the same round trips on
-#: the fit without the term hold the bar.
+#: yaw rate crosses zero inside most steps where the term's radius factor turns fastest, the
+#: midpoint first guesses took a little more than issue 4's 2 corrections a step; the
+#: step-mean guesses (the derivative's mean along the path the targets imply:
+#: analytic_model.dynamics.step_mean_inverse and Genisa's "derivative" warm start) bring both
+#: fits under it (measured 1.56 with the term and 1.46 without below, seeds 0-3 1.55-1.60).
 def _fits():
     from analytic_model import calibration
     from analytic_model.params import OPTIONAL_FIELDS
@@ -308,17 +308,15 @@ def _fits():
     return {"shipped": shipped, "without-turn-term": without}
 
 
-FITS = [pytest.param("shipped", marks=pytest.mark.xfail(
-            strict=True, reason="the turn term's inverse: 2.02-2.05 corrections a step on "
-            "white random inputs, over issue 4's 2 (measured)")),
-        "without-turn-term"]
+FITS = ["shipped", "without-turn-term"]
 
 
 @pytest.mark.parametrize("fit", FITS)
 def test_round_trip_two_corrections_with_midpoint_warm_start(fit):
     """Issue 4's round trip on the shipped (calibrated) model without its traction limit: seeded
     white random voltages within +-12 V, inverted from the model's own step-mean accelerations.
-    With the midpoint derivative warm start and a fresh Jacobian per correction, u_hat matches to
+    With the derivative warm start (its mean along the path the targets imply, Genisa's
+    "derivative" with MeanAcceleration) and a fresh Jacobian per correction, u_hat matches to
     1e-6 V, every step converges and the mean is at most 2 corrections. Past the limit no
     inverse can return the voltage (every voltage that keeps a side there gives the same
     accelerations): test_round_trip_through_the_traction_limit_on_the_shipped_model is that

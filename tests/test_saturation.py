@@ -14,7 +14,7 @@ import pytest
 
 from analytic_model import RoverParams, f, rk4_step, simulate, tau
 from analytic_model import batch, saturation
-from analytic_model.dynamics import side_forces, unlimited_inverse
+from analytic_model.dynamics import side_forces, step_mean_inverse, unlimited_inverse
 from analytic_model.genisa import GenisaOptions
 from analytic_model.onboard import OnboardFDI, rover_genisa
 
@@ -96,6 +96,31 @@ def test_unlimited_inverse_inverts_the_derivative_at_the_midpoint_exactly():
         vl, vr = unlimited_inverse(su, sv, sr, tu, tr, DT, free.coefficients)
         d = f([su + 0.5 * DT * tu, sv, sr + 0.5 * DT * tr, 0, 0, 0], [vl, vr], free)
         assert abs(d[0] - tu) < 1e-12 and abs(d[2] - tr) < 1e-12
+
+
+def test_step_mean_inverse_meets_the_step_mean_far_closer_than_the_midpoint():
+    """GENISA's first guess (analytic_model.dynamics.step_mean_inverse) against the midpoint
+    inverse, on the shipped model without its limit from random states outside the friction's
+    smoothing widths: the RK4 step-mean accelerations at the guess's voltages. The midpoint's
+    leading error is O(dt^2) (the path's bend and the drift's curvature along it), which the
+    step-mean form takes; what it leaves is the friction slopes and the Coriolis coupling it does
+    not differentiate: at least ten times smaller at the rover's 10 ms (measured 77 times), and
+    at least third order from 20 to 10 ms (error ratio >= 6; measured 8.6 against the
+    midpoint's 3.7)."""
+    from analytic_model import calibration
+    k = dataclasses.replace(calibration.default_params(), traction_limit_n=math.inf).coefficients
+    rng = np.random.default_rng(1)
+    S = rng.uniform([-1.5, -0.1, -2.0], [1.5, 0.1, 2.0], size=(2000, 3))
+    S[:, 0] = np.sign(S[:, 0]) * (0.2 + np.abs(S[:, 0]))
+    S[:, 2] = np.sign(S[:, 2]) * (0.3 + np.abs(S[:, 2]))
+    T = rng.uniform([-3.0, -20.0], [3.0, 20.0], size=(2000, 2))
+
+    def err(fn, dt):
+        vl, vr = fn(S[:, 0], S[:, 1], S[:, 2], T[:, 0], T[:, 1], dt, k, np.tanh)
+        y = batch._rk4_body(k, S[:, 0], S[:, 1], S[:, 2], vl, vr, dt).mean_acc
+        return float(np.median(np.maximum(np.abs(y[0] - T[:, 0]), np.abs(y[2] - T[:, 1]))))
+    assert err(step_mean_inverse, DT) < 0.1 * err(unlimited_inverse, DT)
+    assert err(step_mean_inverse, 2 * DT) >= 6.0 * err(step_mean_inverse, DT)
 
 
 def _one_step(v_applied, v_cmd, su=0.5):
@@ -263,7 +288,7 @@ def test_the_first_guess_starts_a_side_near_the_limit_at_its_edge():
         g = inverse_guess(su, sv, sr, tu, tr, DT, k)
         assert g[0] == pytest.approx(arr[0][i], abs=1e-12)
         assert g[1] == pytest.approx(arr[1][i], abs=1e-12)
-        free = unlimited_inverse(su, sv, sr, tu, tr, DT, k)
+        free = step_mean_inverse(su, sv, sr, tu, tr, DT, k)
         um, rm = su + 0.5 * DT * tu, sr + 0.5 * DT * tr
         u1, r1 = su + DT * tu, sr + DT * tr
         for j, sgn in ((0, -1.0), (1, 1.0)):
@@ -281,7 +306,7 @@ def test_the_first_guess_starts_a_side_near_the_limit_at_its_edge():
     assert edge > 300
     # without a limit it is the unlimited inverse
     assert inverse_guess(0.5, 0.0, 0.1, 50.0, 0.0, DT, SKID.coefficients) == \
-        unlimited_inverse(0.5, 0.0, 0.1, 50.0, 0.0, DT, SKID.coefficients)
+        step_mean_inverse(0.5, 0.0, 0.1, 50.0, 0.0, DT, SKID.coefficients)
 
 
 def test_the_stiction_choice_keeps_both_sides_below_the_limit():
