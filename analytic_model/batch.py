@@ -31,9 +31,9 @@ Why it can be vectorised (the model's structure, :mod:`analytic_model.dynamics`)
 GENISA here is the streaming algorithm of :mod:`analytic_model.genisa` (MeanAcceleration targets,
 RK4, forward-difference Jacobian, tolerance, cap, input bounds, the same flags) with choices that
 suit arrays and differ from the streaming default:
-the first guess is the closed-form inverse of the model's derivative at the midpoint state the
-targets imply (the exact input gain ``Bv`` below the traction limit,
-:func:`analytic_model.dynamics.unlimited_inverse`, with a side near the limit started at its
+the first guess is the closed-form inverse of the model's step-mean derivative along the path
+the targets imply (the exact input gain ``Bv`` below the traction limit,
+:func:`analytic_model.dynamics.step_mean_inverse`, with a side near the limit started at its
 edge, :func:`analytic_model.dynamics.inverse_guess`; no previous step needed; the tick form uses
 the same guess), and the Jacobian is computed by
 forward differences once per step at that guess and then refreshed by Broyden's secant update
@@ -157,9 +157,10 @@ def genisa_steps(p: RoverParams, dt: float, start: np.ndarray, targets: np.ndarr
         ``"fd-once"`` (default): forward differences once per step, at the first guess, then
         Broyden's secant update after every correction (no extra integration). ``"fd"``: forward
         differences at every iterate (Newton proper: fewer corrections, each three times the
-        cost). Measured on paper-input-fault: 1.59 corrections per step and 25 ms per 100 s with
-        ``"fd-once"``, 1.58 and 45 ms with ``"fd"``; on white random +-12 V inputs to the model
-        without its limit 2.24 and 2.02 (``benchmarks/tools/genisa_options.py``, ``tests/test_batch.py``).
+        cost). Measured on paper-input-fault: 1.43 corrections per step and 18 ms of CPU per
+        100 s with ``"fd-once"``, 1.43 and 24 ms with ``"fd"``; on white random +-12 V inputs to
+        the shipped model without its limit 2.14 and 1.87 (``benchmarks/tools/genisa_options.py``,
+        ``tests/test_batch.py``).
 
     Raises
     ------

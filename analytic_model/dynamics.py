@@ -415,7 +415,10 @@ more below it (measured). The trade-off, seed 0: the 878 steps with a side at th
 1.61 corrections instead of 4.04; the 27 with a side below the limit but within 5.5 N of it,
 started at the edge up to 0.49 V (0.54 V on seed 1) from their solution, take 5.7 (4 to 9)
 instead of 3.3. On the MuJoCo paper runs the mean rises slightly (1.482 to 1.488 with ideal
-sensors, 3.10 to 3.28 with the default noise; README "Input residuals")."""
+sensors, 3.10 to 3.28 with the default noise; README "Input residuals"). Those figures were
+measured with the midpoint inverse (:func:`unlimited_inverse`) as the guess and not re-tuned for
+:func:`step_mean_inverse`; with it the round trip through the limit takes 1.91 corrections a step
+on seed 0 (1.90-2.02 on seeds 0-3, ``tests/test_genisa.py``)."""
 
 
 def inverse_guess(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tanh=math.tanh):

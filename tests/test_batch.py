@@ -173,6 +173,10 @@ def test_one_pass_fdi_matches_the_tick_by_tick_onboard_form(mujoco_log):
     # chord steps past the traction limit): the counts agree to within 1 % of those steps
     # (measured: 428 and 427 of 460).
     assert abs(stats["bound_steps"] - ref_stats["bound_steps"]) <= 0.01 * flagged.sum()
+    # The certificate (analytic_model.reach) reads where each solver stopped, so its counts agree
+    # to the same 1 % (measured: 441 and 441 of 478); most of these steps are certified.
+    assert abs(stats["out_of_reach_steps"] - ref_stats["out_of_reach_steps"]) <= 0.01 * flagged.sum()
+    assert stats["out_of_reach_steps"] > 0.5 * flagged.sum()
     assert stats["steps"] == ref_stats["steps"] == len(Y) - 1
     # The stuck flags depend on the measured yaw rates and the convergence flags only: equal.
     assert np.array_equal(cols["genisa.yaw_stuck"], ref["genisa.yaw_stuck"])

@@ -49,7 +49,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .. import saturation
+from .. import reach, saturation
 from ..dynamics import f as rover_f
 from ..dynamics import inverse_guess
 from ..genisa import Genisa, GenisaOptions, MeanAcceleration, StepResult
@@ -457,6 +457,7 @@ class OnboardFDI:
         self._bound: list[bool] = []
         self._stuck: list[bool] = []
         self._saturated: list[bool] = []
+        self._out_of_reach = 0
 
     def step(self, y: Sequence[float], u: Sequence[float],
              accel: Sequence[float] | None = None) -> None:
@@ -509,6 +510,11 @@ class OnboardFDI:
             self._iters.append(res.iterations)
             self._converged.append(res.converged)
             self._bound.append(res.hit_bound)
+            if self._limited and not res.converged:    # analytic_model.reach
+                self._out_of_reach += bool(reach.beyond_limit(
+                    self.params, self.dt, np.array([start[:3]], dtype=float),
+                    np.array([est.target], dtype=float), np.array([res.u_hat], dtype=float),
+                    np.ones(1, dtype=bool))[0])
         self._parallel.step(u)
         self._prev_y = y
         self._y.append(y)
@@ -566,7 +572,8 @@ class OnboardFDI:
         return residual_columns(Y, U, YH, YO, UH, it, conv, stuck, sat)
 
     def genisa_stats(self) -> dict:
-        """Mean and max iterations, non-converged, bound-hitting and yaw-stuck steps (summary.json)."""
+        """Mean and max iterations, non-converged, bound-hitting, yaw-stuck, saturated and
+        out-of-reach steps (summary.json; analytic_model.reach)."""
         it = np.array(self._iters, dtype=float)
         return {
             "steps": int(len(it)),
@@ -576,6 +583,7 @@ class OnboardFDI:
             "bound_steps": int(sum(self._bound)),
             "yaw_stuck_steps": int(sum(self._stuck)),
             "saturated_steps": int(sum(self._saturated)),
+            "out_of_reach_steps": int(self._out_of_reach),
             "tol": self.genisa.options.tol,
         }
 

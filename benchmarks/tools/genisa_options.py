@@ -4,7 +4,8 @@
 
 Records the run once (MuJoCo, no onboard FDI), then inverts its 9999 measured steps with the
 one-pass batch solver (analytic_model.batch.genisa_steps, what the runner uses) and with the
-streaming solver (analytic_model.genisa.Genisa, the tick form), best of several repeats. The
+streaming solver (analytic_model.genisa.Genisa, the tick form), best CPU time of several
+repeats. The
 streaming rows include a plain Genisa without the rover's first guess and Jacobian floor
 (analytic_model.onboard.rover_genisa): past the traction limit its Jacobian column vanishes and
 it stalls (the "not converged" count shows it). ``--quick``: the run cut to 35 s, one repeat.
@@ -26,11 +27,13 @@ DT = 0.01
 
 
 def best(fn, repeats: int):
+    """Best CPU time (``time.process_time``: the machine's other load does not count) of
+    ``repeats`` calls, and the last call's result."""
     times, out = [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         out = fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return min(times), out
 
 
@@ -76,7 +79,7 @@ def main(argv=None) -> int:
          onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10, jacobian="fd"))),
         ("plain Genisa, previous input, fd-once reused across steps",
          plain(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10))),
-        ("plain Genisa, fresh FD Jacobian, midpoint derivative warm start",
+        ("plain Genisa, fresh FD Jacobian, derivative warm start (its step mean)",
          plain(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10, warm_start="derivative",
                              jacobian="fd"))),
     ]:
