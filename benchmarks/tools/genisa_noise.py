@@ -11,11 +11,11 @@ accelerometer-aided target filter (:mod:`analytic_model.targets`, ``runner.filte
 runner uses it for the presets in ``runner.FILTERED_PRESETS``), with the paper's differenced
 velocities on the same logs, and (a diagnosis the rover cannot make) with the true
 accelerations, and how many of the filter's are certified out of the model's reach
-(``out_of_reach_steps``, :mod:`analytic_model.reach`); the fault-free spread of ``r_u`` for both targets (standard deviation per tick,
-and of the detector's 1 s trailing mean, after 5 s); the step of ``r_u.left`` for
+(``out_of_reach_steps``, :mod:`analytic_model.reach`); the fault-free spread of ``r_u`` for both
+targets (standard deviation per tick, and of the detector's 1 s trailing mean, after 5 s); the step of ``r_u.left`` for
 ``input.left=-1@30`` on the serpentine (mean from 31 to 40 s against fault-free; the first ticks
 after the onset against the fault-free run, which draws the same noise; when its 1 s trailing
-mean first passes -0.5 V); the one-pass FDI's wall time per 100 s with either target
+mean first passes -0.5 V); the one-pass FDI's CPU time per 100 s with either target
 (interleaved, best of 5). About 5 minutes with other work on both cores.
 
 ``--params FILE``: the onboard model's parameters from a calibration JSON
@@ -146,7 +146,8 @@ def main(argv=None) -> int:
                   f"(first past -0.5 V: tick {past[0] if past.size else 'none'}); the 1 s mean "
                   f"passes -0.5 V {delay:.2f} s after the onset")
 
-        # Interleaved, best of 5 each: the machine's other load hits both alike. With
+        # CPU time (process_time: the machine's other load counts least), interleaved, best of 5
+        # each: what load remains (shared caches) hits both alike. With
         # --params, the shipped model is timed beside it on the same log.
         models = {"": p}
         if args.params:
@@ -155,14 +156,15 @@ def main(argv=None) -> int:
         for _ in range(1 if args.quick else 5):
             for m, pm in models.items():
                 for filtered in (True, False):
-                    t0 = time.perf_counter()
+                    t0 = time.process_time()
                     fdi(pm, nom, noise, filtered)
-                    walls[m, filtered].append(time.perf_counter() - t0)
+                    walls[m, filtered].append(time.process_time() - t0)
         for m in models:
             for label, filtered in (("target filter", True), ("differenced velocities", False)):
                 w = min(walls[m, filtered])
                 print(f"  one-pass FDI ({m}{label}): {1000 * w:.0f} ms per {base.duration_s:g} s "
-                      f"({base.duration_s / w:.0f}x real time, best of {1 if args.quick else 5})")
+                      f"({base.duration_s / w:.0f}x real time, CPU time, best of "
+                      f"{1 if args.quick else 5})")
     return 0
 
 
