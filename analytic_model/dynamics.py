@@ -377,6 +377,12 @@ def step_mean_inverse(su, sv, sr, t_u, t_r, dt: float, k: ModelCoefficients, tan
       cubic along the path (the turn term's radius factor and the friction's ``tanh`` bend it
       most).
 
+    The sway, which no target sets and no voltage enters, is taken at its own rate from the start
+    (a first-order term of the surge's Coriolis coupling ``v r``). What is left is the friction
+    slopes and the couplings the bend leaves out: on random states outside the smoothing widths
+    the guess meets the step mean 77 times closer than the midpoint at 10 ms, its error falling
+    8.6 times from 20 to 10 ms (``tests/test_saturation.py``).
+
     Measured on issue 4's round trip (white random +-12 V on the shipped model without its
     limit, ``tests/test_batch.py``): the first guess's median error 0.13 rad/s^2 with the
     midpoint, 3.6e-3 here (1.0e-3 without the turn term), and the corrections a step at

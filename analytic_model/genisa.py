@@ -721,8 +721,8 @@ class Genisa:
             # the targeted components at the step's mean state, the midpoint less
             # dt^2 x_ddot / 12 (x_ddot = df/dx . t, by a difference along t), the derivative
             # averaged over the 2-point Gauss nodes about it, -+ dt / (2 sqrt 3) along t.
-            # O(dt^3) where the midpoint alone is O(dt^2): on white random +-12 V inputs to the
-            # shipped rover model 2.05 corrections a step become 1.9x (tests/test_genisa.py).
+            # It takes the midpoint's O(dt^2) terms: on white random +-12 V inputs to the shipped
+            # rover model 1.56 corrections a step, 2.05 from the midpoint (tests/test_genisa.py).
             dt = self.dt
             mid = list(x)
             for i, a in zip(idx, tgt):
