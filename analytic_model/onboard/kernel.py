@@ -46,8 +46,8 @@ __all__ = ["COMPILED", "load", "coefficients", "accel", "body_step", "full_step"
 COMPILED = False
 _LOADED = False
 #: The kernels, in the order they call each other (a compiled one calls compiled ones).
-_KERNELS = ("accel", "_stages", "body_step", "full_step", "guess", "_maxabs", "genisa_step",
-            "pose_step")
+_KERNELS = ("accel", "_stages", "body_step", "full_step", "_drift", "guess", "_maxabs",
+            "genisa_step", "pose_step")
 
 
 def load() -> bool:
@@ -159,27 +159,50 @@ def full_step(c, x0, x1, x2, x3, x4, x5, v_l, v_r, dt):
             x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (x2 + 2.0 * (r2 + r3) + r4))
 
 
-def guess(c, vs, vy, near_n, su, sv, sr, t_u, t_r, dt):
-    """GENISA's first guess for the rover, :func:`analytic_model.dynamics.inverse_guess`: the
-    unlimited inverse at the midpoint state (``body_acceleration`` without the clip, at 0 V),
-    then a side near the limit started at its edge. ``vs``, ``vy``: ``volt_surge``,
-    ``volt_yaw``; ``near_n``: :data:`analytic_model.dynamics.NEAR_LIMIT_N`."""
-    (kv, kd, _a, kdh, cap, im, arm, d_u, d_r, _b, _c, _d, c_v, _e, x_u, f_u, f_v, f_r, ie_v,
+#: The 2-point Gauss nodes' offset from the step's middle, as a fraction of the step:
+#: :data:`analytic_model.dynamics._GAUSS`, the same float (``math.sqrt`` is correctly rounded).
+_GAUSS = 0.5 / math.sqrt(3.0)
+
+
+def _drift(c, su, sv, sr, z):
+    """The surge and yaw rows of :func:`accel` at the voltages ``z`` without the traction
+    limit's clip: :func:`analytic_model.dynamics.body_acceleration` with its ``_no_clip``, as
+    :func:`analytic_model.dynamics.step_mean_inverse` calls it (``z`` its ``0.0 * su``), the
+    same operations."""
+    (kv, kd, _a, kdh, _cap, im, arm, d_u, d_r, _b, _c, _d, _c_v, _e, x_u, f_u, _f_v, f_r, ie_v,
      ie_r, f_s, ir0, e2) = c
-    mu, mr = su + 0.5 * dt * t_u, sr + 0.5 * dt * t_r
-    z = 0.0 * su
-    back, turn = kd * mu, kdh * mr
+    back, turn = kd * su, kdh * sr
     f_left = kv * z - back + turn
     f_right = kv * z - back - turn
     if f_s:
-        r2, w = mr * mr, mu * ir0
-        yaw = (f_r + f_s * r2 / (r2 + w * w + e2)) * math.tanh(mr * ie_r)
+        r2, w = sr * sr, su * ir0
+        yaw = (f_r + f_s * r2 / (r2 + w * w + e2)) * math.tanh(sr * ie_r)
     else:
-        yaw = f_r * math.tanh(mr * ie_r)
-    a0 = im * (f_left + f_right) - d_u * mu + x_u * sv * mr - f_u * math.tanh(mu * ie_v)
-    a2 = arm * (f_right - f_left) - d_r * mr - yaw
-    common = (t_u - a0) / vs
-    differential = (t_r - a2) / vy
+        yaw = f_r * math.tanh(sr * ie_r)
+    return (im * (f_left + f_right) - d_u * su + x_u * sv * sr - f_u * math.tanh(su * ie_v),
+            arm * (f_right - f_left) - d_r * sr - yaw)
+
+
+def guess(c, vs, vy, near_n, su, sv, sr, t_u, t_r, dt):
+    """GENISA's first guess for the rover, :func:`analytic_model.dynamics.inverse_guess`: the
+    step-mean inverse (:func:`analytic_model.dynamics.step_mean_inverse`: the drift, without
+    the clip and at 0 V, averaged over the 2-point Gauss nodes about the step's mean state along
+    the path the targets imply, the sway at its own rate), then a side near the limit started
+    at its edge. ``vs``, ``vy``: ``volt_surge``, ``volt_yaw``; ``near_n``:
+    :data:`analytic_model.dynamics.NEAR_LIMIT_N`."""
+    (kv, kd, _a, kdh, cap, _im, _arm, _d_u, _d_r, _b, _c, s_drag, c_v, y_drag, _x_u, _f_u, f_v,
+     _f_r, ie_v, _ie_r, _f_s, _ir0, _e2) = c
+    cc = dt * dt / 12.0
+    mu = su + 0.5 * dt * t_u + cc * s_drag * t_u
+    mr = sr + 0.5 * dt * t_r + cc * y_drag * t_r
+    t_v = -su * sr - c_v * sv - f_v * math.tanh(sv * ie_v)
+    mv = sv + 0.5 * dt * t_v
+    g = _GAUSS * dt
+    z = 0.0 * su
+    a0, a2 = _drift(c, mu - g * t_u, mv - g * t_v, mr - g * t_r, z)
+    b0, b2 = _drift(c, mu + g * t_u, mv + g * t_v, mr + g * t_r, z)
+    common = (t_u - 0.5 * (a0 + b0)) / vs
+    differential = (t_r - 0.5 * (a2 + b2)) / vy
     v_l, v_r = 0.5 * (common - differential), 0.5 * (common + differential)
     if cap == math.inf:
         return v_l, v_r
