@@ -35,6 +35,8 @@ def _variants():
     # branches of body_acceleration the shipped calibration does not take)
     yield "no-limit", dataclasses.replace(p, traction_limit_n=math.inf)
     yield "spin", dataclasses.replace(p, yaw_friction_spin_nm=0.7 * p.yaw_friction_nm)
+    # the shipped fit carries the turn term: the branch without it
+    yield "no-turn-term", dataclasses.replace(p, yaw_friction_spin_nm=0.0)
 
 
 @pytest.mark.parametrize("name,p", list(_variants()), ids=lambda v: v if isinstance(v, str) else "")
@@ -195,6 +197,34 @@ def test_written_out_genisa_step_is_genisa_step_to_the_bit(name, p):
         assert (True, False) in flags and any(not c for c, _ in flags), flags
     with pytest.raises(ValueError, match="2 finite numbers"):
         fast.step([0.0] * 6, [math.nan, 0.0])
+
+
+@pytest.mark.parametrize("name,p", list(_variants()), ids=lambda v: v if isinstance(v, str) else "")
+def test_the_kernels_first_guess_is_inverse_guess_to_the_bit(name, p):
+    """The kernel's first guess (:func:`analytic_model.onboard.kernel.guess`) is
+    :func:`analytic_model.dynamics.inverse_guess` (the step-mean inverse,
+    :func:`~analytic_model.dynamics.step_mean_inverse`, then the edge start near the limit) on
+    random starts and targets, small and past the traction limit, both signs of zero included:
+    the same floats, compiled or not."""
+    from analytic_model.dynamics import NEAR_LIMIT_N, inverse_guess
+    from analytic_model.onboard import kernel
+    k = p.coefficients
+    c = kernel.coefficients(p)
+    rng = random.Random(13)
+    edge = 0
+    for i in range(4000):
+        su, sv, sr = rng.uniform(-2, 2), rng.uniform(-0.3, 0.3), rng.uniform(-3, 3)
+        if i % 50 == 0:
+            su, sr = (-0.0, 0.0) if i % 100 else (0.0, -0.0)
+        t_u = rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0))
+        t_r = rng.uniform(-1, 1) * rng.choice((1.0, 10.0, 200.0))
+        want = inverse_guess(su, sv, sr, t_u, t_r, 0.01, k)
+        got = kernel.guess(c, k.volt_surge, k.volt_yaw, NEAR_LIMIT_N, su, sv, sr, t_u, t_r, 0.01)
+        assert tuple(got) == tuple(want), (su, sv, sr, t_u, t_r, got, want)
+        free = kernel.guess(c, k.volt_surge, k.volt_yaw, math.inf, su, sv, sr, t_u, t_r, 0.01)
+        edge += tuple(free) != tuple(got)
+    # the edge start was taken on some steps exactly where the model has a limit
+    assert (edge > 100) == (k.traction_limit != math.inf), edge
 
 
 def test_the_compiled_kernels_are_the_interpreted_ones_to_the_bit():

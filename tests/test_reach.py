@@ -82,3 +82,45 @@ def test_fdi_columns_reports_out_of_reach_steps(n):
     Y[::7, 0] += 0.05 * n                        # velocity spikes: targets out of reach
     _, stats = batch.fdi_columns(P, DT, Y, U)
     assert 0 < stats["out_of_reach_steps"] <= stats["nonconverged_steps"]
+
+
+@pytest.mark.parametrize("fit", ["shipped", "no-turn-term"])
+def test_the_tick_forms_kernel_certifies_what_beyond_limit_certifies(fit):
+    """The tick form counts its out-of-reach steps with the kernel's float certificate
+    (:func:`analytic_model.onboard.kernel.out_of_reach`, compiled where numba is installed):
+    on kicked targets (reachable and not), at GENISA's stops and at random voltages, it flags
+    exactly the steps :func:`analytic_model.reach.beyond_limit` flags (the same operations on
+    floats), and where compiled the same as CPython running its source."""
+    import importlib.util
+    from analytic_model.onboard import kernel
+    from analytic_model.saturation import BAND_N
+    p = P if fit == "shipped" else dataclasses.replace(P, yaw_friction_spin_nm=0.0)
+    start, T, U = _model_steps(seed=7, n=400)
+    rng = np.random.default_rng(8)
+    T2 = T.copy()
+    T2[:, 0] += rng.uniform(-4.0, 4.0, len(T))
+    T2[:, 1] += rng.uniform(-20.0, 20.0, len(T)) * (rng.random(len(T)) < 0.3)
+    g = batch.genisa_steps(p, DT, start, T2)
+    every = np.ones(len(T), dtype=bool)
+    c = kernel.coefficients(p)
+    plain = None
+    if kernel.COMPILED:
+        spec = importlib.util.spec_from_file_location("kernel_interpreted", kernel.__file__)
+        plain = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(plain)      # load() never called: plain Python functions
+    c_py = tuple(float(v) for v in p.coefficients)
+    for V in (g.u_hat, rng.uniform(-12.0, 12.0, U.shape)):
+        want = reach.beyond_limit(p, DT, start, T2, V, every)
+        got = np.array([kernel.out_of_reach(c, BAND_N, reach.SPREAD_FACTOR, *start[j].tolist(),
+                                            *T2[j].tolist(), *V[j].tolist(), DT)
+                        for j in range(len(T))])
+        assert np.array_equal(got, want)
+        assert 20 < want.sum() < len(T) - 20         # both verdicts met
+        if plain is not None:
+            assert all(plain.out_of_reach(c_py, BAND_N, reach.SPREAD_FACTOR, *start[j].tolist(),
+                                          *T2[j].tolist(), *V[j].tolist(), DT) == got[j]
+                       for j in range(len(T)))
+    # no limit: nothing certified
+    q = dataclasses.replace(p, traction_limit_n=math.inf)
+    assert not kernel.out_of_reach(kernel.coefficients(q), BAND_N, reach.SPREAD_FACTOR,
+                                   *start[0].tolist(), 1e3, 1e3, 12.0, 12.0, DT)

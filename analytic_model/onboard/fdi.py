@@ -58,6 +58,7 @@ from ..integrate import rk4_step
 from ..missing import input_steps_missing
 from ..params import RoverParams
 from ..residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel, sensor_pose_step
+from ..saturation import BAND_N
 from ..stiction import YawStiction
 from ..targets import TargetEstimator, TargetFilter
 from . import kernel
@@ -307,11 +308,14 @@ class OnboardFDI:
             self._iters.append(res.iterations)
             self._converged.append(res.converged)
             self._bound.append(res.hit_bound)
-            if self._limited and not res.converged:    # analytic_model.reach
-                self._out_of_reach += bool(reach.beyond_limit(
-                    self.params, self.dt, np.array([start[:3]], dtype=float),
-                    np.array([est.target], dtype=float), np.array([res.u_hat], dtype=float),
-                    np.ones(1, dtype=bool))[0])
+            if self._limited and not res.converged:
+                # analytic_model.reach.beyond_limit's certificate on this step, by the kernel
+                # (the same flags, tests/test_reach.py; the array function costs ~0.5 ms a call)
+                t_u, t_r = est.target
+                self._out_of_reach += kernel.out_of_reach(
+                    kernel.coefficients(self.params), BAND_N, reach.SPREAD_FACTOR,
+                    float(start[0]), float(start[1]), float(start[2]), float(t_u), float(t_r),
+                    float(res.u_hat[0]), float(res.u_hat[1]), self.dt)
         self._parallel.step(u)
         self._prev_y = y
         self._y.append(tuple(y))

@@ -39,7 +39,7 @@ import math
 import os
 
 __all__ = ["COMPILED", "load", "coefficients", "accel", "body_step", "full_step", "guess",
-           "genisa_step", "pose_step"]
+           "genisa_step", "out_of_reach", "pose_step"]
 
 
 #: Whether the kernels are compiled (known after :func:`load`, which :func:`coefficients` calls).
@@ -47,7 +47,7 @@ COMPILED = False
 _LOADED = False
 #: The kernels, in the order they call each other (a compiled one calls compiled ones).
 _KERNELS = ("accel", "_stages", "body_step", "full_step", "_drift", "guess", "_maxabs",
-            "genisa_step", "pose_step")
+            "genisa_step", "_ranges", "out_of_reach", "pose_step")
 
 
 def load() -> bool:
@@ -317,6 +317,91 @@ def genisa_step(c, vs, vy, near_n, x0, x1, x2, x3, x4, x5, t0, t1, dt, lo0, lo1,
         n0, n1, n2, x3, x4, x5 = full_step(c, x0, x1, x2, x3, x4, x5, u0, u1, dt)
     return (u0, u1, iterations, err, converged, hit, evals, have, ja, jb, jc, jd,
             n0, n1, n2, x3, x4, x5)
+
+
+def _ranges(c, ulo, uhi, vlo, vhi, rlo, rhi):
+    """:func:`analytic_model.reach._ranges` on floats: the sums over the drift's terms of each
+    term's range on the box (surge, yaw), the same operations."""
+    (_kv, _kd, _a, _kdh, _cap, _im, _arm, d_u, d_r, _b, _c, _d, _c_v, _e, x_u, f_u, _f_v, f_r,
+     ie_v, ie_r, f_s, ir0, e2) = c
+    s = d_u * (uhi - ulo) + f_u * (math.tanh(uhi * ie_v) - math.tanh(ulo * ie_v))
+    k0, k1, k2, k3 = vlo * rlo, vlo * rhi, vhi * rlo, vhi * rhi
+    s = s + abs(x_u) * (max(max(k0, k1), max(k2, k3)) - min(min(k0, k1), min(k2, k3)))
+    y = d_r * (rhi - rlo)
+    if f_s:
+        hi = -math.inf
+        lo = math.inf
+        for j in range(3):
+            uu = ulo if j == 0 else (uhi if j == 1 else (0.0 if (ulo < 0 and uhi > 0) else ulo))
+            w = uu * ir0
+            for rr in (rlo, rhi):
+                r2 = rr * rr
+                val = (f_r + f_s * r2 / (r2 + w * w + e2)) * math.tanh(rr * ie_r)
+                hi = val if val > hi else hi
+                lo = val if val < lo else lo
+        y = y + (hi - lo)
+    else:
+        y = y + f_r * (math.tanh(rhi * ie_r) - math.tanh(rlo * ie_r))
+    return s, y
+
+
+def out_of_reach(c, band, spread_factor, su, sv, sr, t_u, t_r, v_l, v_r, dt):
+    """Whether one GENISA step stopped at ``(v_l, v_r)`` from ``(su, sv, sr)`` asks for more
+    than the traction limit gives: :func:`analytic_model.reach.beyond_limit` for one candidate
+    step on floats (its certificate, the same operations; ``band``
+    :data:`analytic_model.saturation.BAND_N`, ``spread_factor``
+    :data:`analytic_model.reach.SPREAD_FACTOR`). The tick form counts its non-converged steps'
+    with it: the array function costs about 0.5 ms a call on one step."""
+    (kv, kd, _a, kdh, cap, im, arm, _d_u, _d_r, _b, _c, _d, c_v, _e, _x_u, _f_u, f_v, _f_r,
+     _ie_v, _ie_r, _f_s, _ir0, _e2) = c
+    if cap == math.inf:
+        return False
+    (a0, a1, a2, u2, v2, r2, b0, b1, b2, u3, v3, r3, c0, c1, c2, u4, v4, r4, d0, d1,
+     d2) = _stages(c, su, sv, sr, v_l, v_r, dt)
+    w0, w1 = 1.0 / 6.0, 2.0 / 6.0                  # reach._W, the RK4 weights
+    m0 = 0.0 + w0 * a0 + w1 * b0 + w1 * c0 + w0 * d0
+    m2 = 0.0 + w0 * a2 + w1 * b2 + w1 * c2 + w0 * d2
+    e_u, e_r = t_u - m0, t_r - m2
+    sp0 = spread_factor * max(max(abs(a0 - m0), abs(b0 - m0)), max(abs(c0 - m0), abs(d0 - m0)))
+    sp2 = spread_factor * max(max(abs(a2 - m2), abs(b2 - m2)), max(abs(c2 - m2), abs(d2 - m2)))
+    excess = -math.inf
+    for side in range(2):
+        v = v_l if side == 0 else v_r
+        sign_turn = 1.0 if side == 0 else -1.0
+        w_u = 0.5 / im
+        w_r = -0.5 / arm if side == 0 else 0.5 / arm
+        q0 = kv * v - kd * su + sign_turn * kdh * sr
+        q1 = kv * v - kd * u2 + sign_turn * kdh * r2
+        q2 = kv * v - kd * u3 + sign_turn * kdh * r3
+        q3 = kv * v - kd * u4 + sign_turn * kdh * r4
+        top, bottom = cap - band, -cap + band
+        if q0 >= top and q1 >= top and q2 >= top and q3 >= top:
+            need = 1.0 * (w_u * e_u + w_r * e_r)
+        elif q0 <= bottom and q1 <= bottom and q2 <= bottom and q3 <= bottom:
+            need = -1.0 * (w_u * e_u + w_r * e_r)
+        else:
+            continue
+        if math.isfinite(need) and need > excess:
+            excess = need
+    if not math.isfinite(excess):
+        return False
+    a_v = ((abs(su) + dt * (abs(t_u) + sp0)) * (abs(sr) + dt * (abs(t_r) + sp2))
+           + c_v * (abs(sv) + 0.1) + f_v)
+    bound = 0.0
+    for i in range(1, 4):
+        cf = 0.5 if i < 3 else 1.0                 # reach._C
+        wi = w1 if i < 3 else w0
+        s0 = u2 if i == 1 else (u3 if i == 2 else u4)
+        s2 = r2 if i == 1 else (r3 if i == 2 else r4)
+        u_t, r_t = su + cf * dt * t_u, sr + cf * dt * t_r
+        ulo = min(s0, u_t) - cf * dt * sp0
+        uhi = max(s0, u_t) + cf * dt * sp0
+        rlo = min(s2, r_t) - cf * dt * sp2
+        rhi = max(s2, r_t) + cf * dt * sp2
+        vlo, vhi = sv - cf * dt * a_v, sv + cf * dt * a_v
+        ru, ry = _ranges(c, ulo, uhi, vlo, vhi, rlo, rhi)
+        bound += wi * (0.5 / im * ru + 0.5 / arm * ry)
+    return excess > bound
 
 
 def pose_step(x0, y0, p0, u1, v1, r1, u4, v4, r4, dt):
