@@ -4,8 +4,9 @@
 
 Records the run once (MuJoCo, no onboard FDI), then inverts its 9999 measured steps with the
 one-pass batch solver (analytic_model.batch.genisa_steps, what the runner uses) and with the
-streaming solver (analytic_model.genisa.Genisa, the tick form), best CPU time of several
-repeats. The
+streaming solver (analytic_model.genisa.Genisa, the tick form; its first row the onboard kernel,
+analytic_model.onboard.kernel.genisa_step, which OnboardFDI runs: the generic rows give the
+same floats in CPython's generic step), best CPU time of several repeats. The
 streaming rows include a plain Genisa without the rover's first guess and Jacobian floor
 (analytic_model.onboard.rover_genisa): past the traction limit its Jacobian column vanishes and
 it stalls (the "not converged" count shows it). ``--quick``: the run cut to 35 s, one repeat.
@@ -21,6 +22,7 @@ import numpy as np
 from analytic_model import batch, calibration, f
 from analytic_model.genisa import Genisa, GenisaOptions, MeanAcceleration
 from analytic_model.onboard import rover_genisa
+from analytic_model.onboard.fdi import rover_rk4_step
 from mujoco_rover import runner, scenario
 
 DT = 0.01
@@ -71,9 +73,17 @@ def main(argv=None) -> int:
     def onboard(opts):
         return lambda: rover_genisa(p, DT, opts)
 
+    def kernel(opts):
+        # with the rover's RK4 as its integrator, rover_genisa's step is the onboard kernel's
+        # (analytic_model.onboard.kernel.genisa_step, compiled by numba where installed): what
+        # OnboardFDI runs; the same floats as the rows above
+        return lambda: rover_genisa(p, DT, opts, f, rover_rk4_step)
+
     for name, make in [
-        ("onboard (rover_genisa: inverse_guess first guess, Jacobian floor; fd-once + "
-         "Broyden per step)", onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10))),
+        ("onboard kernel (rover_genisa with the rover RK4: kernel.genisa_step, what "
+         "OnboardFDI runs)", kernel(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10))),
+        ("generic (rover_genisa with the generic rk4_step: Genisa.step; inverse_guess first "
+         "guess, Jacobian floor; fd-once + Broyden per step)", onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10))),
         ("same, tol 1e-8", onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-8))),
         ("same, fresh FD Jacobian at every iterate",
          onboard(GenisaOptions(u_min=-12.0, u_max=12.0, tol=1e-10, jacobian="fd"))),
