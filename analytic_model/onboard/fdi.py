@@ -21,9 +21,12 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
   is not made on a step with a side at the limit at any stage (such a step reports GENISA's
   solution), and elsewhere it is kept to the differences that leave both sides below it
   (:func:`analytic_model.saturation.difference_band`).
-  GENISA's first guess is the closed-form inverse of the model without the limit, with a side
-  near the limit started at its edge (:func:`analytic_model.dynamics.inverse_guess`), as in
-  :mod:`analytic_model.batch`.
+  GENISA's first guess is the closed-form inverse of the model's step-mean derivative without
+  the limit (:func:`analytic_model.dynamics.step_mean_inverse`), with a side near the limit
+  started at its edge (:func:`analytic_model.dynamics.inverse_guess`), as in
+  :mod:`analytic_model.batch`; a step left unconverged is checked for being out of the model's
+  reach (:mod:`analytic_model.reach`, by the kernel's float form) and counted in
+  :meth:`OnboardFDI.genisa_stats`.
 
 Missing measurements: a channel of ``y_k`` that is NaN (a sensor dropout) is replaced by its last
 valid value for the models' use, and its residuals are NaN (:mod:`analytic_model.missing`).
@@ -78,7 +81,7 @@ def rover_genisa(params: RoverParams, dt: float, options: GenisaOptions | None =
     """GENISA on the rover's surge and yaw step-mean accelerations, as the onboard FDI runs it.
 
     For the rover model (``f`` the default) it gets the model's own first guess, the closed-form
-    inverse without the traction limit with a side near the limit started at its edge
+    step-mean inverse without the traction limit with a side near the limit started at its edge
     (:func:`analytic_model.dynamics.inverse_guess`), and the slope below the limit as its
     Jacobian floor: past the limit a side's column vanishes, and without them Newton started
     there cannot move that side (:class:`Genisa`).

@@ -263,8 +263,9 @@ def round_trip(f, p, seed: int, hold: int = 1, probe: bool = False) -> tuple:
     """Issue 4's round trip, as ``tests/test_genisa.py`` runs it on the shipped model: the model
     without its traction limit, seeded uniform voltages within +-12 V (white: a new pair every
     step; ``hold`` > 1 keeps each pair that many steps), inverted from the model's own step-mean
-    accelerations with the midpoint derivative warm start and a fresh finite-difference Jacobian
-    per correction. Returns (mean corrections, steps not converged, max |u_hat - u| [V],
+    accelerations with the derivative warm start (its mean along the path the targets imply,
+    :class:`analytic_model.genisa.GenisaOptions`) and a fresh finite-difference Jacobian per
+    correction. Returns (mean corrections, steps not converged, max |u_hat - u| [V],
     histogram of corrections) and, with ``probe``, two more inversions' medians: the warm start's
     voltage error [V] and the error after exactly one correction [m/s^2 or rad/s^2], against the
     tolerance 1e-8."""
