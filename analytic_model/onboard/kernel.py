@@ -16,7 +16,8 @@ floats are those of the generic :func:`analytic_model.integrate.rk4_step` with
 :func:`analytic_model.dynamics.f` and of :meth:`analytic_model.genisa.Genisa.step` as
 :func:`analytic_model.onboard.fdi.rover_genisa` sets it up (and of
 :func:`analytic_model.residuals.sensor_pose_step`), bit for bit, compiled or not
-(tests/test_onboard_speed.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
+(tests/test_onboard_speed.py); :func:`out_of_reach` flags the steps
+:func:`analytic_model.reach.beyond_limit` flags (tests/test_reach.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
 even where numba is installed; :data:`COMPILED` says which. The kernels are compiled when first
 needed (:func:`load`, from :func:`coefficients`): 2 to 4 s of CPU once, then loaded from
 numba's cache in about 0.2 s per process, and numba's import about 0.5 s
@@ -350,8 +351,9 @@ def out_of_reach(c, band, spread_factor, su, sv, sr, t_u, t_r, v_l, v_r, dt):
     than the traction limit gives: :func:`analytic_model.reach.beyond_limit` for one candidate
     step on floats (its certificate, the same operations; ``band``
     :data:`analytic_model.saturation.BAND_N`, ``spread_factor``
-    :data:`analytic_model.reach.SPREAD_FACTOR`). The tick form counts its non-converged steps'
-    with it: the array function costs about 0.5 ms a call on one step."""
+    :data:`analytic_model.reach.SPREAD_FACTOR`; the argument is in :mod:`analytic_model.reach`).
+    The tick form certifies its non-converged steps with it, one at a time: the array function
+    costs about 0.5 ms a call on one step, this one about 4 us."""
     (kv, kd, _a, kdh, cap, im, arm, _d_u, _d_r, _b, _c, _d, c_v, _e, _x_u, _f_u, f_v, _f_r,
      _ie_v, _ie_r, _f_s, _ir0, _e2) = c
     if cap == math.inf:
