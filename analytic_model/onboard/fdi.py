@@ -21,9 +21,12 @@ tick, and nothing else (it never sees the applied voltages or the true state), a
   is not made on a step with a side at the limit at any stage (such a step reports GENISA's
   solution), and elsewhere it is kept to the differences that leave both sides below it
   (:func:`analytic_model.saturation.difference_band`).
-  GENISA's first guess is the closed-form inverse of the model without the limit, with a side
-  near the limit started at its edge (:func:`analytic_model.dynamics.inverse_guess`), as in
-  :mod:`analytic_model.batch`.
+  GENISA's first guess is the closed-form inverse of the model's step-mean derivative without
+  the limit (:func:`analytic_model.dynamics.step_mean_inverse`), with a side near the limit
+  started at its edge (:func:`analytic_model.dynamics.inverse_guess`), as in
+  :mod:`analytic_model.batch`; a step left unconverged is checked for being out of the model's
+  reach (:mod:`analytic_model.reach`, by the kernel's float form) and counted in
+  :meth:`OnboardFDI.genisa_stats`.
 
 Missing measurements: a channel of ``y_k`` that is NaN (a sensor dropout) is replaced by its last
 valid value for the models' use, and its residuals are NaN (:mod:`analytic_model.missing`).
@@ -50,7 +53,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .. import saturation
+from .. import reach, saturation
 from ..dynamics import f as rover_f
 from ..dynamics import NEAR_LIMIT_N, inverse_guess
 from ..genisa import Genisa, GenisaOptions, MeanAcceleration, StepResult
@@ -58,6 +61,7 @@ from ..integrate import rk4_step
 from ..missing import input_steps_missing
 from ..params import RoverParams
 from ..residuals import OUTPUT_NAMES, DriftBoundedGenerator, ParallelModel, sensor_pose_step
+from ..saturation import BAND_N
 from ..stiction import YawStiction
 from ..targets import TargetEstimator, TargetFilter
 from . import kernel
@@ -77,7 +81,7 @@ def rover_genisa(params: RoverParams, dt: float, options: GenisaOptions | None =
     """GENISA on the rover's surge and yaw step-mean accelerations, as the onboard FDI runs it.
 
     For the rover model (``f`` the default) it gets the model's own first guess, the closed-form
-    inverse without the traction limit with a side near the limit started at its edge
+    step-mean inverse without the traction limit with a side near the limit started at its edge
     (:func:`analytic_model.dynamics.inverse_guess`), and the slope below the limit as its
     Jacobian floor: past the limit a side's column vanishes, and without them Newton started
     there cannot move that side (:class:`Genisa`).
@@ -250,6 +254,7 @@ class OnboardFDI:
         self._bound: list[bool] = []
         self._stuck: list[bool] = []
         self._saturated: list[bool] = []
+        self._out_of_reach = 0
 
     def step(self, y: Sequence[float], u: Sequence[float],
              accel: Sequence[float] | None = None) -> None:
@@ -306,6 +311,14 @@ class OnboardFDI:
             self._iters.append(res.iterations)
             self._converged.append(res.converged)
             self._bound.append(res.hit_bound)
+            if self._limited and not res.converged:
+                # analytic_model.reach.beyond_limit's certificate on this step, by the kernel
+                # (the same flags, tests/test_reach.py; the array function costs ~0.5 ms a call)
+                t_u, t_r = est.target
+                self._out_of_reach += kernel.out_of_reach(
+                    kernel.coefficients(self.params), BAND_N, reach.SPREAD_FACTOR,
+                    float(start[0]), float(start[1]), float(start[2]), float(t_u), float(t_r),
+                    float(res.u_hat[0]), float(res.u_hat[1]), self.dt)
         self._parallel.step(u)
         self._prev_y = y
         self._y.append(tuple(y))
@@ -363,7 +376,8 @@ class OnboardFDI:
         return residual_columns(Y, U, YH, YO, UH, it, conv, stuck, sat)
 
     def genisa_stats(self) -> dict:
-        """Mean and max iterations, non-converged, bound-hitting and yaw-stuck steps (summary.json)."""
+        """Mean and max iterations, non-converged, bound-hitting, yaw-stuck, saturated and
+        out-of-reach steps (summary.json; analytic_model.reach)."""
         it = np.array(self._iters, dtype=float)
         return {
             "steps": int(len(it)),
@@ -373,6 +387,7 @@ class OnboardFDI:
             "bound_steps": int(sum(self._bound)),
             "yaw_stuck_steps": int(sum(self._stuck)),
             "saturated_steps": int(sum(self._saturated)),
+            "out_of_reach_steps": int(self._out_of_reach),
             "tol": self.genisa.options.tol,
         }
 

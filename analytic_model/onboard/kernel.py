@@ -16,7 +16,8 @@ floats are those of the generic :func:`analytic_model.integrate.rk4_step` with
 :func:`analytic_model.dynamics.f` and of :meth:`analytic_model.genisa.Genisa.step` as
 :func:`analytic_model.onboard.fdi.rover_genisa` sets it up (and of
 :func:`analytic_model.residuals.sensor_pose_step`), bit for bit, compiled or not
-(tests/test_onboard_speed.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
+(tests/test_onboard_speed.py); :func:`out_of_reach` flags the steps
+:func:`analytic_model.reach.beyond_limit` flags (tests/test_reach.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
 even where numba is installed; :data:`COMPILED` says which. The kernels are compiled when first
 needed (:func:`load`, from :func:`coefficients`): 2 to 4 s of CPU once, then loaded from
 numba's cache in about 0.2 s per process, and numba's import about 0.5 s
@@ -39,15 +40,15 @@ import math
 import os
 
 __all__ = ["COMPILED", "load", "coefficients", "accel", "body_step", "full_step", "guess",
-           "genisa_step", "pose_step"]
+           "genisa_step", "out_of_reach", "pose_step"]
 
 
 #: Whether the kernels are compiled (known after :func:`load`, which :func:`coefficients` calls).
 COMPILED = False
 _LOADED = False
 #: The kernels, in the order they call each other (a compiled one calls compiled ones).
-_KERNELS = ("accel", "_stages", "body_step", "full_step", "guess", "_maxabs", "genisa_step",
-            "pose_step")
+_KERNELS = ("accel", "_stages", "body_step", "full_step", "_drift", "guess", "_maxabs",
+            "genisa_step", "_ranges", "out_of_reach", "pose_step")
 
 
 def load() -> bool:
@@ -159,27 +160,50 @@ def full_step(c, x0, x1, x2, x3, x4, x5, v_l, v_r, dt):
             x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (x2 + 2.0 * (r2 + r3) + r4))
 
 
-def guess(c, vs, vy, near_n, su, sv, sr, t_u, t_r, dt):
-    """GENISA's first guess for the rover, :func:`analytic_model.dynamics.inverse_guess`: the
-    unlimited inverse at the midpoint state (``body_acceleration`` without the clip, at 0 V),
-    then a side near the limit started at its edge. ``vs``, ``vy``: ``volt_surge``,
-    ``volt_yaw``; ``near_n``: :data:`analytic_model.dynamics.NEAR_LIMIT_N`."""
-    (kv, kd, _a, kdh, cap, im, arm, d_u, d_r, _b, _c, _d, c_v, _e, x_u, f_u, f_v, f_r, ie_v,
+#: The 2-point Gauss nodes' offset from the step's middle, as a fraction of the step:
+#: :data:`analytic_model.dynamics._GAUSS`, the same float (``math.sqrt`` is correctly rounded).
+_GAUSS = 0.5 / math.sqrt(3.0)
+
+
+def _drift(c, su, sv, sr, z):
+    """The surge and yaw rows of :func:`accel` at the voltages ``z`` without the traction
+    limit's clip: :func:`analytic_model.dynamics.body_acceleration` with its ``_no_clip``, as
+    :func:`analytic_model.dynamics.step_mean_inverse` calls it (``z`` its ``0.0 * su``), the
+    same operations."""
+    (kv, kd, _a, kdh, _cap, im, arm, d_u, d_r, _b, _c, _d, _c_v, _e, x_u, f_u, _f_v, f_r, ie_v,
      ie_r, f_s, ir0, e2) = c
-    mu, mr = su + 0.5 * dt * t_u, sr + 0.5 * dt * t_r
-    z = 0.0 * su
-    back, turn = kd * mu, kdh * mr
+    back, turn = kd * su, kdh * sr
     f_left = kv * z - back + turn
     f_right = kv * z - back - turn
     if f_s:
-        r2, w = mr * mr, mu * ir0
-        yaw = (f_r + f_s * r2 / (r2 + w * w + e2)) * math.tanh(mr * ie_r)
+        r2, w = sr * sr, su * ir0
+        yaw = (f_r + f_s * r2 / (r2 + w * w + e2)) * math.tanh(sr * ie_r)
     else:
-        yaw = f_r * math.tanh(mr * ie_r)
-    a0 = im * (f_left + f_right) - d_u * mu + x_u * sv * mr - f_u * math.tanh(mu * ie_v)
-    a2 = arm * (f_right - f_left) - d_r * mr - yaw
-    common = (t_u - a0) / vs
-    differential = (t_r - a2) / vy
+        yaw = f_r * math.tanh(sr * ie_r)
+    return (im * (f_left + f_right) - d_u * su + x_u * sv * sr - f_u * math.tanh(su * ie_v),
+            arm * (f_right - f_left) - d_r * sr - yaw)
+
+
+def guess(c, vs, vy, near_n, su, sv, sr, t_u, t_r, dt):
+    """GENISA's first guess for the rover, :func:`analytic_model.dynamics.inverse_guess`: the
+    step-mean inverse (:func:`analytic_model.dynamics.step_mean_inverse`: the drift, without
+    the clip and at 0 V, averaged over the 2-point Gauss nodes about the step's mean state along
+    the path the targets imply, the sway at its own rate), then a side near the limit started
+    at its edge. ``vs``, ``vy``: ``volt_surge``, ``volt_yaw``; ``near_n``:
+    :data:`analytic_model.dynamics.NEAR_LIMIT_N`."""
+    (kv, kd, _a, kdh, cap, _im, _arm, _d_u, _d_r, _b, _c, s_drag, c_v, y_drag, _x_u, _f_u, f_v,
+     _f_r, ie_v, _ie_r, _f_s, _ir0, _e2) = c
+    cc = dt * dt / 12.0
+    mu = su + 0.5 * dt * t_u + cc * s_drag * t_u
+    mr = sr + 0.5 * dt * t_r + cc * y_drag * t_r
+    t_v = -su * sr - c_v * sv - f_v * math.tanh(sv * ie_v)
+    mv = sv + 0.5 * dt * t_v
+    g = _GAUSS * dt
+    z = 0.0 * su
+    a0, a2 = _drift(c, mu - g * t_u, mv - g * t_v, mr - g * t_r, z)
+    b0, b2 = _drift(c, mu + g * t_u, mv + g * t_v, mr + g * t_r, z)
+    common = (t_u - 0.5 * (a0 + b0)) / vs
+    differential = (t_r - 0.5 * (a2 + b2)) / vy
     v_l, v_r = 0.5 * (common - differential), 0.5 * (common + differential)
     if cap == math.inf:
         return v_l, v_r
@@ -294,6 +318,92 @@ def genisa_step(c, vs, vy, near_n, x0, x1, x2, x3, x4, x5, t0, t1, dt, lo0, lo1,
         n0, n1, n2, x3, x4, x5 = full_step(c, x0, x1, x2, x3, x4, x5, u0, u1, dt)
     return (u0, u1, iterations, err, converged, hit, evals, have, ja, jb, jc, jd,
             n0, n1, n2, x3, x4, x5)
+
+
+def _ranges(c, ulo, uhi, vlo, vhi, rlo, rhi):
+    """:func:`analytic_model.reach._ranges` on floats: the sums over the drift's terms of each
+    term's range on the box (surge, yaw), the same operations."""
+    (_kv, _kd, _a, _kdh, _cap, _im, _arm, d_u, d_r, _b, _c, _d, _c_v, _e, x_u, f_u, _f_v, f_r,
+     ie_v, ie_r, f_s, ir0, e2) = c
+    s = d_u * (uhi - ulo) + f_u * (math.tanh(uhi * ie_v) - math.tanh(ulo * ie_v))
+    k0, k1, k2, k3 = vlo * rlo, vlo * rhi, vhi * rlo, vhi * rhi
+    s = s + abs(x_u) * (max(max(k0, k1), max(k2, k3)) - min(min(k0, k1), min(k2, k3)))
+    y = d_r * (rhi - rlo)
+    if f_s:
+        hi = -math.inf
+        lo = math.inf
+        for j in range(3):
+            uu = ulo if j == 0 else (uhi if j == 1 else (0.0 if (ulo < 0 and uhi > 0) else ulo))
+            w = uu * ir0
+            for rr in (rlo, rhi):
+                r2 = rr * rr
+                val = (f_r + f_s * r2 / (r2 + w * w + e2)) * math.tanh(rr * ie_r)
+                hi = val if val > hi else hi
+                lo = val if val < lo else lo
+        y = y + (hi - lo)
+    else:
+        y = y + f_r * (math.tanh(rhi * ie_r) - math.tanh(rlo * ie_r))
+    return s, y
+
+
+def out_of_reach(c, band, spread_factor, su, sv, sr, t_u, t_r, v_l, v_r, dt):
+    """Whether one GENISA step stopped at ``(v_l, v_r)`` from ``(su, sv, sr)`` asks for more
+    than the traction limit gives: :func:`analytic_model.reach.beyond_limit` for one candidate
+    step on floats (its certificate, the same operations; ``band``
+    :data:`analytic_model.saturation.BAND_N`, ``spread_factor``
+    :data:`analytic_model.reach.SPREAD_FACTOR`; the argument is in :mod:`analytic_model.reach`).
+    The tick form certifies its non-converged steps with it, one at a time: the array function
+    costs about 0.5 ms a call on one step, this one about 4 us."""
+    (kv, kd, _a, kdh, cap, im, arm, _d_u, _d_r, _b, _c, _d, c_v, _e, _x_u, _f_u, f_v, _f_r,
+     _ie_v, _ie_r, _f_s, _ir0, _e2) = c
+    if cap == math.inf:
+        return False
+    (a0, a1, a2, u2, v2, r2, b0, b1, b2, u3, v3, r3, c0, c1, c2, u4, v4, r4, d0, d1,
+     d2) = _stages(c, su, sv, sr, v_l, v_r, dt)
+    w0, w1 = 1.0 / 6.0, 2.0 / 6.0                  # reach._W, the RK4 weights
+    m0 = 0.0 + w0 * a0 + w1 * b0 + w1 * c0 + w0 * d0
+    m2 = 0.0 + w0 * a2 + w1 * b2 + w1 * c2 + w0 * d2
+    e_u, e_r = t_u - m0, t_r - m2
+    sp0 = spread_factor * max(max(abs(a0 - m0), abs(b0 - m0)), max(abs(c0 - m0), abs(d0 - m0)))
+    sp2 = spread_factor * max(max(abs(a2 - m2), abs(b2 - m2)), max(abs(c2 - m2), abs(d2 - m2)))
+    excess = -math.inf
+    for side in range(2):
+        v = v_l if side == 0 else v_r
+        sign_turn = 1.0 if side == 0 else -1.0
+        w_u = 0.5 / im
+        w_r = -0.5 / arm if side == 0 else 0.5 / arm
+        q0 = kv * v - kd * su + sign_turn * kdh * sr
+        q1 = kv * v - kd * u2 + sign_turn * kdh * r2
+        q2 = kv * v - kd * u3 + sign_turn * kdh * r3
+        q3 = kv * v - kd * u4 + sign_turn * kdh * r4
+        top, bottom = cap - band, -cap + band
+        if q0 >= top and q1 >= top and q2 >= top and q3 >= top:
+            need = 1.0 * (w_u * e_u + w_r * e_r)
+        elif q0 <= bottom and q1 <= bottom and q2 <= bottom and q3 <= bottom:
+            need = -1.0 * (w_u * e_u + w_r * e_r)
+        else:
+            continue
+        if math.isfinite(need) and need > excess:
+            excess = need
+    if not math.isfinite(excess):
+        return False
+    a_v = ((abs(su) + dt * (abs(t_u) + sp0)) * (abs(sr) + dt * (abs(t_r) + sp2))
+           + c_v * (abs(sv) + 0.1) + f_v)
+    bound = 0.0
+    for i in range(1, 4):
+        cf = 0.5 if i < 3 else 1.0                 # reach._C
+        wi = w1 if i < 3 else w0
+        s0 = u2 if i == 1 else (u3 if i == 2 else u4)
+        s2 = r2 if i == 1 else (r3 if i == 2 else r4)
+        u_t, r_t = su + cf * dt * t_u, sr + cf * dt * t_r
+        ulo = min(s0, u_t) - cf * dt * sp0
+        uhi = max(s0, u_t) + cf * dt * sp0
+        rlo = min(s2, r_t) - cf * dt * sp2
+        rhi = max(s2, r_t) + cf * dt * sp2
+        vlo, vhi = sv - cf * dt * a_v, sv + cf * dt * a_v
+        ru, ry = _ranges(c, ulo, uhi, vlo, vhi, rlo, rhi)
+        bound += wi * (0.5 / im * ru + 0.5 / arm * ry)
+    return excess > bound
 
 
 def pose_step(x0, y0, p0, u1, v1, r1, u4, v4, r4, dt):

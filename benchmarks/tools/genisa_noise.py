@@ -10,11 +10,12 @@ waypoint drives with waypoint seeds 41 and 42 (seeds 103, 104); the calibration'
 accelerometer-aided target filter (:mod:`analytic_model.targets`, ``runner.filter_for``; the
 runner uses it for the presets in ``runner.FILTERED_PRESETS``), with the paper's differenced
 velocities on the same logs, and (a diagnosis the rover cannot make) with the true
-accelerations; the fault-free spread of ``r_u`` for both targets (standard deviation per tick,
-and of the detector's 1 s trailing mean, after 5 s); the step of ``r_u.left`` for
+accelerations, and how many of the filter's are certified out of the model's reach
+(``out_of_reach_steps``, :mod:`analytic_model.reach`); the fault-free spread of ``r_u`` for both
+targets (standard deviation per tick, and of the detector's 1 s trailing mean, after 5 s); the step of ``r_u.left`` for
 ``input.left=-1@30`` on the serpentine (mean from 31 to 40 s against fault-free; the first ticks
 after the onset against the fault-free run, which draws the same noise; when its 1 s trailing
-mean first passes -0.5 V); the one-pass FDI's wall time per 100 s with either target
+mean first passes -0.5 V); the one-pass FDI's CPU time per 100 s with either target
 (interleaved, best of 5). About 5 minutes with other work on both cores.
 
 ``--params FILE``: the onboard model's parameters from a calibration JSON
@@ -78,7 +79,7 @@ def main(argv=None) -> int:
         if bad:
             ap.error(f"unknown preset {bad[0]!r}; known: {', '.join(PRESETS)}")
     for noise in ("default",) if args.quick else presets:
-        steps = bad = bad_paper = bad_true = 0
+        steps = bad = bad_paper = bad_true = reach = 0
         sd, sd_mean = {"left": [], "right": []}, {"left": [], "right": []}
         sd0, sd0_mean = {"left": [], "right": []}, {"left": [], "right": []}
         used = "the filter" if runner.target_filter(noise, DT) else "differenced velocities"
@@ -96,6 +97,7 @@ def main(argv=None) -> int:
             n_true = int((~true.converged).sum())
             steps += g["steps"]
             bad += g["nonconverged_steps"]
+            reach += g["out_of_reach_steps"]
             bad_paper += g0["nonconverged_steps"]
             bad_true += n_true
             keep = r.t[:-1] >= 5.0
@@ -111,6 +113,9 @@ def main(argv=None) -> int:
               f"({bad} not); with the paper's differenced velocities {100 * (1 - bad_paper / steps):.2f} % "
               f"({bad_paper} not); with the true accelerations {100 * (1 - bad_true / steps):.2f} % "
               f"({bad_true} not)")
+        print(f"  of the {bad} not converged with the filter, {reach} are certified out of reach (a side "
+              f"past the traction limit, analytic_model.reach): converged or out of reach on "
+              f"{100 * (1 - (bad - reach) / steps):.2f} % ({bad - reach} neither)")
         for side in ("left", "right"):
             print(f"  fault-free r_u.{side}: std per tick {np.mean(sd[side]):.3f} V, "
                   f"std of the 1 s mean {np.mean(sd_mean[side]):.3f} V (mean over the runs); "
@@ -141,7 +146,8 @@ def main(argv=None) -> int:
                   f"(first past -0.5 V: tick {past[0] if past.size else 'none'}); the 1 s mean "
                   f"passes -0.5 V {delay:.2f} s after the onset")
 
-        # Interleaved, best of 5 each: the machine's other load hits both alike. With
+        # CPU time (process_time: the machine's other load counts least), interleaved, best of 5
+        # each: what load remains (shared caches) hits both alike. With
         # --params, the shipped model is timed beside it on the same log.
         models = {"": p}
         if args.params:
@@ -150,14 +156,15 @@ def main(argv=None) -> int:
         for _ in range(1 if args.quick else 5):
             for m, pm in models.items():
                 for filtered in (True, False):
-                    t0 = time.perf_counter()
+                    t0 = time.process_time()
                     fdi(pm, nom, noise, filtered)
-                    walls[m, filtered].append(time.perf_counter() - t0)
+                    walls[m, filtered].append(time.process_time() - t0)
         for m in models:
             for label, filtered in (("target filter", True), ("differenced velocities", False)):
                 w = min(walls[m, filtered])
                 print(f"  one-pass FDI ({m}{label}): {1000 * w:.0f} ms per {base.duration_s:g} s "
-                      f"({base.duration_s / w:.0f}x real time, best of {1 if args.quick else 5})")
+                      f"({base.duration_s / w:.0f}x real time, CPU time, best of "
+                      f"{1 if args.quick else 5})")
     return 0
 
 
