@@ -1278,21 +1278,38 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 ev.findings.append(noise)
                 return ev
             finding = noise
-    if wheel_evidence and _jumped(finding, extra, t, envelope,
-                                  max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt))), k_iso,
-                                  min(k_iso, k_alarm + n_pose)):
+    jump = _jumped(finding, extra, t, envelope,
+                   max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt))), k_iso,
+                   min(k_iso, k_alarm + n_pose)) if wheel_evidence else None
+    if jump is not None and jump[0]:
         # no motion of the rover, hence no motor or wheel fault, moves a pose so: the
         # encoders have nothing to add to this finding (nor their window to wait)
         ev.findings.append(finding)
+        return ev
+    if jump is not None and jump[1] and finding.kind in ("offset", "unknown"):
+        # An offset of the size the detector is designed to see jumps by more than the bound
+        # the test resolves; a pose residual that rose without a jump is a ramp, which a
+        # velocity or heading sensor's fault integrated into the dead reckoning makes as well
+        # (measured, held out: a speed sensor's gain of 0.8 on a spin route, whose velocity
+        # residuals are held in the spins, was named sensor.y): not isolated, with them
+        ev.candidates = list(dict.fromkeys([finding.location] + list(POSE_RAMP_CANDIDATES)))
         return ev
     if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s, see):
         ev.findings.append(finding)
     return ev
 
 
+#: The locations whose fault ramps a position residual as the rover drives (the dead
+#: reckoning integrates the velocity sensors along the heading): what a position finding
+#: without a jump cannot be told from (:func:`_evaluate`).
+POSE_RAMP_CANDIDATES: tuple[str, ...] = ("sensor.u", "sensor.v", "sensor.r", "sensor.psi")
+
+
 def _jumped(finding: Finding, extra: Mapping[str, np.ndarray] | None, t: np.ndarray,
-            envelope: Mapping[str, float] | None, k_lo: int, k_hi: int, k_pose: int) -> bool:
-    """Whether a pose finding's channel jumped once, from ``k_lo`` to its residual's window
+            envelope: Mapping[str, float] | None, k_lo: int, k_hi: int,
+            k_pose: int) -> tuple[bool, bool] | None:
+    """``(jumped, resolved)`` for a pose finding (None for another finding, or without the
+    envelope or the channel): whether its channel jumped once, from ``k_lo`` to its residual's window
     end ``k_pose``, as no motion of the rover can (:func:`_implausible`: more than the model's
     envelope speed times :data:`ENVELOPE_MARGIN` over the channel's sample period, plus
     :data:`JUMP_NOISE`): a motor or wheel fault moves the rover, and so its pose, within that
@@ -1301,18 +1318,23 @@ def _jumped(finding: Finding, extra: Mapping[str, np.ndarray] | None, t: np.ndar
     period: one tick for a channel sampled every tick (not in ``extra``'s :data:`HELD_KEY`,
     which the onboard side knows from its sensors' rates), else :data:`SLOWEST_PERIOD_S`: with
     ``default`` sensors 0.15 m and 0.13 rad a tick (the noise's share most of it), with the
-    ``field`` GNSS's 10 Hz 0.58 m and 0.83 rad."""
+    ``field`` GNSS's 10 Hz 0.58 m and 0.83 rad. ``resolved``: that bound is under the
+    residual's target shift (:data:`TARGET_SHIFT`), so any offset the detector is designed to
+    see jumps past it (position with ``none`` and ``default`` sensors; not the heading, nor
+    the ``field`` GNSS)."""
     if envelope is None or extra is None or finding.location not in POSE_LOCATIONS:
-        return False
+        return None
     ch = finding.location.split(".")[1]
     c = "y." + ch
     if c not in extra:
-        return False
+        return None
     period = SLOWEST_PERIOD_S
     if HELD_KEY in extra and f"r_y.{ch}" not in tuple(extra[HELD_KEY]):
         period = float(t[1] - t[0])
     bad = _implausible({c: extra[c]}, t, k_lo, k_hi, envelope, k_pose=k_pose, period_s=period)
-    return c in bad and bad[c][1] == 1
+    rate = envelope["r_max"] if ch == "psi" else envelope["u_max"]
+    bound = ENVELOPE_MARGIN * rate * period + JUMP_NOISE[c]
+    return c in bad and bad[c][1] == 1, bound < TARGET_SHIFT[f"r_y.{ch}"]
 
 
 #: A channel has stopped reporting once it has been missing (NaN) this long, s. Its sensor
