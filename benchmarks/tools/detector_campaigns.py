@@ -75,8 +75,17 @@ def classify(row: dict, d: dict) -> str:
         return "wrong"
     f = found[0]
     ok_onset = abs(f["onset_s"] - row["onset_s"]) <= ONSET_TOL_S
-    ok_size = abs(f["magnitude"] - row["magnitude"]) <= SIZE_TOL_REL * abs(row["magnitude"])
+    # a kind that takes no value (stuck, dropout, open) has no size to compare: judged on its
+    # location and onset alone (a gain's factor is compared as an offset's size would be)
+    ok_size = (row["magnitude"] is None or f["magnitude"] is None or
+               abs(f["magnitude"] - row["magnitude"]) <= SIZE_TOL_REL * abs(row["magnitude"]))
     return "correct" if ok_onset and ok_size else "located, off tolerance"
+
+
+def _mag_text(row: dict) -> str:
+    """A run's fault value as the spec wrote it; "-" for a kind that takes none (stuck,
+    dropout, open: the ledger keeps no kind, only the missing value)."""
+    return "-" if row["magnitude"] is None else f"{row['magnitude']:g}"
 
 
 def family(scenario: str) -> str | None:
@@ -171,7 +180,7 @@ def summarise(folder: Path, method: str) -> list[str]:
             later = [r for r in faulty if (r["score"]["diagnoses"][method].get("isolation") or {})
                      .get("later")]
             out.append(f"    runs with a later alarm: {len(later)}" + "".join(
-                f"; run {r['run']} {r['location']}={r['magnitude']:g}: "
+                f"; run {r['run']} {r['location']}={_mag_text(r)}: "
                 + ", ".join(f"{x['alarm_s']} s {x['signature']}" for x in
                             r["score"]["diagnoses"][method]["isolation"]["later"])
                 for r in later))
@@ -190,11 +199,12 @@ def summarise(folder: Path, method: str) -> list[str]:
             # per size class where a location has several sizes: its k-th largest |magnitude|
             mags = defaultdict(set)
             for r in faulty:
-                mags[r["location"]].add(abs(r["magnitude"]))
+                mags[r["location"]].add(abs(r["magnitude"] or 0.0))
             if any(len(v) > 1 for v in mags.values()):
                 cls = defaultdict(Counter)
                 for r in faulty:
-                    rank = sorted(mags[r["location"]], reverse=True).index(abs(r["magnitude"]))
+                    rank = sorted(mags[r["location"]], reverse=True).index(
+                        abs(r["magnitude"] or 0.0))
                     cls[rank][classify(r, r["score"]["diagnoses"][method])] += 1
                 for rank, cc in sorted(cls.items()):
                     m = sum(cc.values())
@@ -207,7 +217,8 @@ def summarise(folder: Path, method: str) -> list[str]:
             sizes = defaultdict(lambda: defaultdict(list))
             for r in faulty:
                 ok = classify(r, r["score"]["diagnoses"][method]) == "correct"
-                sizes[(r["location"], r["magnitude"] > 0)][abs(r["magnitude"])].append(ok)
+                sizes[(r["location"], (r["magnitude"] or 0.0) > 0)][
+                    abs(r["magnitude"] or 0.0)].append(ok)
             if any(len(v) > 1 for v in sizes.values()):
                 mdf = []
                 for (loc, pos), by in sorted(sizes.items()):
@@ -227,7 +238,7 @@ def summarise(folder: Path, method: str) -> list[str]:
                 if k != "correct":
                     f = (d.get("diagnosis") or [{}])[0]
                     out.append(f"    {k}: run {r['run']} {r['scenario']} {r['location']}="
-                               f"{r['magnitude']:g}@{r['onset_s']:g} -> "
+                               f"{_mag_text(r)}@{r['onset_s']:g} -> "
                                f"{f.get('location', '-')} {f.get('magnitude', float('nan')):.3g} "
                                f"@ {f.get('onset_s', float('nan')):.2f} s; alarm "
                                f"{d['alarm']['first_s']}; signature {d.get('signature')}; "
