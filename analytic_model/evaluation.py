@@ -1199,11 +1199,28 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         if blind(res):
             k_r = int(np.flatnonzero(~held_all[:k_r])[-1]) + 1 if (~held_all[:k_r]).any() else 0
         lo = max(lo, k_r - int(round(1.0 / dt)))
+    jump = (_jumped(Finding(location, 0.0, None, 0.0, res), extra, t, envelope,
+                    max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt))), k_iso,
+                    min(k_iso, k_alarm + n_pose))
+            if wheel_evidence and res == location_residual.get(location) else None)
     # the size window runs from the residual's own firing (isolation may come later)
     hi_want = min(k_det, fired_k.get(res, k_det)) + int(round(MAGNITUDE_WINDOW_S / dt))
     hi = min(len(x), hi_want)
-    see(hi_want - 1)
-    if location.startswith("input.") and has_stuck and res in INPUT_RESIDUALS:
+    if jump is not None and jump[0]:
+        # A pose channel that jumped once, as no motion of the rover can (_jumped): the
+        # offset is that step, dated at it and sized by the residual's mean over the
+        # isolation persistence after it less its mean over as long before (the residual
+        # subtracts the dead reckoning, so the rover's own motion is not in the step): no
+        # size window to wait for
+        k_on = int(jump[2])
+        n_s = max(1, int(round(PERSISTENCE_S / dt)))
+        see(k_on + n_s - 1)
+        before = x[max(k0, k_on - n_s):k_on]
+        magnitude = float(x[k_on:k_on + n_s].mean() - (before.mean() if len(before) else 0.0))
+        if location == "sensor.psi":
+            magnitude = (magnitude + math.pi) % (2.0 * math.pi) - math.pi
+    elif location.startswith("input.") and has_stuck and res in INPUT_RESIDUALS:
+        see(hi_want - 1)
         # Onset from the sum, which steps by the whole fault at its onset, stuck or not; size
         # from the faulty side once the difference has been seen (from the first non-stuck step
         # after the onset: before it the side shows half the fault, after it the stiction
@@ -1224,6 +1241,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         k_m = k_on + int(seen[0]) if len(seen) else k_on
         magnitude = x[k_m:hi].mean() if hi > k_m else total[k_on:hi].mean()
     else:
+        see(hi_want - 1)
         k_on = lo + change_point(x[lo:k_det + 1])
         if first in reset_k and reset_k[first] < k_on and not blind(first):
             # The first alarm's CUSUM left 0 for good at its last reset: before a fault the
@@ -1278,9 +1296,6 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 ev.findings.append(noise)
                 return ev
             finding = noise
-    jump = _jumped(finding, extra, t, envelope,
-                   max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt))), k_iso,
-                   min(k_iso, k_alarm + n_pose)) if wheel_evidence else None
     if jump is not None and jump[0]:
         # no motion of the rover, hence no motor or wheel fault, moves a pose so: the
         # encoders have nothing to add to this finding (nor their window to wait)
@@ -1307,8 +1322,8 @@ POSE_RAMP_CANDIDATES: tuple[str, ...] = ("sensor.u", "sensor.v", "sensor.r", "se
 
 def _jumped(finding: Finding, extra: Mapping[str, np.ndarray] | None, t: np.ndarray,
             envelope: Mapping[str, float] | None, k_lo: int, k_hi: int,
-            k_pose: int) -> tuple[bool, bool] | None:
-    """``(jumped, resolved)`` for a pose finding (None for another finding, or without the
+            k_pose: int) -> tuple[bool, bool, int | None] | None:
+    """``(jumped, resolved, the jump's tick)`` for a pose finding (None for another finding, or without the
     envelope or the channel): whether its channel jumped once, from ``k_lo`` to its residual's window
     end ``k_pose``, as no motion of the rover can (:func:`_implausible`: more than the model's
     envelope speed times :data:`ENVELOPE_MARGIN` over the channel's sample period, plus
@@ -1334,7 +1349,8 @@ def _jumped(finding: Finding, extra: Mapping[str, np.ndarray] | None, t: np.ndar
     bad = _implausible({c: extra[c]}, t, k_lo, k_hi, envelope, k_pose=k_pose, period_s=period)
     rate = envelope["r_max"] if ch == "psi" else envelope["u_max"]
     bound = ENVELOPE_MARGIN * rate * period + JUMP_NOISE[c]
-    return c in bad and bad[c][1] == 1, bound < TARGET_SHIFT[f"r_y.{ch}"]
+    jumped = c in bad and bad[c][1] == 1
+    return jumped, bound < TARGET_SHIFT[f"r_y.{ch}"], bad[c][0] if jumped else None
 
 
 #: A channel has stopped reporting once it has been missing (NaN) this long, s. Its sensor

@@ -34,7 +34,7 @@ def _drive(v=1.0):
 def test_an_offset_step_jumps_and_is_resolved():
     x = _drive()
     x[K_STEP:] += 1.0                                     # a 1 m offset
-    assert _jumped(_finding(), _extra(x), T, ENVELOPE, 900, 1400, 1400) == (True, True)
+    assert _jumped(_finding(), _extra(x), T, ENVELOPE, 900, 1400, 1400) == (True, True, K_STEP)
     x = _drive()
     x[K_STEP:] += 0.3                                     # the target shift: still a jump
     assert _jumped(_finding(), _extra(x), T, ENVELOPE, 900, 1400, 1400)[0]
@@ -46,10 +46,10 @@ def test_a_ramp_does_not_jump():
     shift, so the test resolves every offset of the design's size."""
     x = _drive()
     x[K_STEP:] += 0.2 * (T[K_STEP:] - 10.0)               # 0.2 m/s of drift
-    assert _jumped(_finding(), _extra(x), T, ENVELOPE, 900, 1400, 1400) == (False, True)
+    assert _jumped(_finding(), _extra(x), T, ENVELOPE, 900, 1400, 1400)[:2] == (False, True)
     # the rover itself, even at 0.9 of ENVELOPE_MARGIN times its top speed, is no jump
     assert _jumped(_finding(), _extra(_drive(2.0 * ENVELOPE["u_max"] * 0.9)), T, ENVELOPE,
-                   900, 1400, 1400) == (False, True)
+                   900, 1400, 1400)[:2] == (False, True)
 
 
 def test_a_slow_channel_is_read_at_the_slowest_period():
@@ -58,13 +58,13 @@ def test_a_slow_channel_is_read_at_the_slowest_period():
     the test does not resolve it, and a 0.5 m step is no jump there."""
     x = _drive()
     x[K_STEP:] += 0.5
-    jumped, resolved = _jumped(_finding(), _extra(x, held=("r_y.x",)), T, ENVELOPE, 900, 1400,
-                               1400)
+    jumped, resolved, _ = _jumped(_finding(), _extra(x, held=("r_y.x",)), T, ENVELOPE, 900,
+                                  1400, 1400)
     assert not jumped and not resolved
     # without the key the onboard side's rates are unknown: the slowest period too
     e = _extra(x)
     del e[HELD_KEY]
-    assert _jumped(_finding(), e, T, ENVELOPE, 900, 1400, 1400) == (False, False)
+    assert _jumped(_finding(), e, T, ENVELOPE, 900, 1400, 1400)[:2] == (False, False)
 
 
 def test_the_heading_bound_is_over_its_target_shift():
@@ -73,7 +73,7 @@ def test_the_heading_bound_is_over_its_target_shift():
     psi = np.zeros_like(T)
     psi[K_STEP:] += 0.2
     e = {"y.x": _drive(), "y.y": np.zeros_like(T), "y.psi": psi, HELD_KEY: ()}
-    assert _jumped(_finding("sensor.psi"), e, T, ENVELOPE, 900, 1400, 1400) == (True, False)
+    assert _jumped(_finding("sensor.psi"), e, T, ENVELOPE, 900, 1400, 1400)[:2] == (True, False)
     bound = evaluation.ENVELOPE_MARGIN * ENVELOPE["r_max"] * DT + evaluation.JUMP_NOISE["y.psi"]
     assert bound > evaluation.TARGET_SHIFT["r_y.psi"]
 
