@@ -59,19 +59,25 @@ def load() -> bool:
     if _LOADED:
         return COMPILED
     _LOADED = True
+    COMPILED = compile_in(globals(), _KERNELS)
+    return COMPILED
+
+
+def compile_in(g: dict, names) -> bool:
+    """Compile the functions ``names`` of the module namespace ``g`` with numba, in place
+    (this module's and :mod:`.kernel_frames`'); False, leaving them to CPython, under
+    ``MUJOCO_ROVER_JIT=0`` or without numba (a trimmed install: the same code runs)."""
     if os.environ.get("MUJOCO_ROVER_JIT", "1") == "0":
         return False
     try:
         import numba
-    except ImportError:         # numba missing (a trimmed install): CPython runs the same code
+    except ImportError:
         return False
-    g = globals()
-    for name in _KERNELS:       # compiled at the first call, then cached beside this file
+    for name in names:          # compiled at the first call, then cached beside the module
         try:
             g[name] = numba.njit(cache=True)(g[name])
         except RuntimeError:    # no writable cache (a read-only install): compiled per process
             g[name] = numba.njit(g[name])
-    COMPILED = True
     return True
 
 

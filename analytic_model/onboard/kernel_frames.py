@@ -26,7 +26,6 @@ never imports mujoco.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
@@ -47,20 +46,9 @@ def load() -> bool:
     if _LOADED:
         return COMPILED
     _LOADED = True
-    if os.environ.get("MUJOCO_ROVER_JIT", "1") == "0":
-        return False
-    try:
-        import numba
-    except ImportError:
-        return False
-    g = globals()
-    for name in _KERNELS:
-        try:
-            g[name] = numba.njit(cache=True)(g[name])
-        except RuntimeError:    # no writable cache (a read-only install): compiled per process
-            g[name] = numba.njit(g[name])
-    COMPILED = True
-    return True
+    from .kernel import compile_in
+    COMPILED = compile_in(globals(), _KERNELS)
+    return COMPILED
 
 
 def currents_block(U, W, I, side, n, R, emf, i_max, w1, inv_r, eiv, reg, keep, nuis, gain_sigma,
