@@ -251,7 +251,7 @@ class Response:
     estimate: float | None = None
     checked: bool = False
     started: bool = False
-    #: The residuals the check reads, per residual name: ([(tick, value, context), ...],
+    #: The residuals the check reads, per residual name: ([(tick, value), ...],
     #: bound), the last window's before :data:`CHECK_S` (:meth:`FDIR.check`).
     _acc: dict = field(default_factory=dict)
 
@@ -761,7 +761,7 @@ class FDIR:
         return None
 
     def _window(self, n: str, acc: list, held, t: float, r: Response) -> list | None:
-        """The ``(tick, value, context)`` entries of ``acc`` the check of residual ``n``
+        """The ``(tick, value)`` entries of ``acc`` the check of residual ``n``
         judges: the last window's ticks where the detector judges it (:data:`CHECK_WAIT_S`),
         or None while it waits for more of them. ``held(k)``: whether the detector held tick
         ``k`` (None: not known yet); None: nothing is held (every tick judged)."""
@@ -822,7 +822,7 @@ class FDIR:
                 k = int(round(t / self.dt))
                 for n, (z, bound) in (vals or {}).items():
                     if z == z:
-                        r._acc.setdefault(n, ([], bound))[0].append((k, z, ctx))
+                        r._acc.setdefault(n, ([], bound))[0].append((k, z))
             if t >= r.start_s + CHECK_S:
                 windows = {n: self._window(n, acc, held, t, r)
                            for n, (acc, _) in r._acc.items()}

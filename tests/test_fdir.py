@@ -414,7 +414,7 @@ def test_right_reallocation_passes_its_check(waypoints, seed, duration):
                                                                     ("fl", "fr", "rl", "rr")}
     assert on.fdir.hold_s is None
     for acc, bound in r._acc.values():     # each within its bound: what the check requires
-        zs = [e[1] for e in acc]           # (tick, value, context): currents are not held
+        zs = [e[1] for e in acc]           # (tick, value): currents are not held
         assert len(zs) == round(1.0 / 0.01) and abs(sum(zs) / len(zs)) <= bound
 
 
@@ -587,7 +587,7 @@ def test_check_reads_held_residuals_on_the_judged_clock():
     r = fdir.Response("correct", {"location": "sensor.u", "kind": "offset"}, 0.0, 0.2)
     n_win = round(1.0 / 0.01)
     # gathered from the window before CHECK_S on (ticks 50 to 149), 1.0 from tick 100 on
-    acc = [(k, 0.0 if k < 100 else 1.0, 2) for k in range(50, 150)]
+    acc = [(k, 0.0 if k < 100 else 1.0) for k in range(50, 150)]
     t = fdir.CHECK_S
     # nothing held: the last window, wall clock
     assert f._window("r_y.u", acc, None, t, r) == acc
@@ -597,7 +597,7 @@ def test_check_reads_held_residuals_on_the_judged_clock():
     # a frame not advanced yet (flags unknown): it waits too
     assert f._window("r_y.u", acc, lambda k: None if k > 140 else False, t, r) is None
     # more judged ticks later: the window is the last n_win judged ones
-    acc2 = acc + [(k, 0.0, 2) for k in range(150, 250)]
+    acc2 = acc + [(k, 0.0) for k in range(150, 250)]
     w = f._window("r_y.u", acc2, lambda k: 100 <= k < 150, t + 1.0, r)
     assert len(w) == n_win and all(e[1] == 0.0 for e in w) and w[-1][0] == 249
     # after the longest held stretch: what it has
