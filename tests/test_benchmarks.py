@@ -76,6 +76,7 @@ EXPECTED: dict[str, tuple[tuple[str, ...], bool]] = {
     "fdir_held_out_score": ((r"^\| motor\.fl:open \| \d/2 / \d/2 \| [\d.]+ / [\d.]+ \| ",
                              r"^\| sensor\.x:offset \| \d/2 / \d/2 \| [\d.]+ / [\d.]+ \| ",
                              r"^FDIR: \d/4 faulty runs completed .*; 2 fault-free runs with FDIR",
+                             r"^pooled FDIR: \d/4 completed .*median [\d.]+x, p95 [\d.]+x",
                              r"^completion >= 95% per fault: ",
                              r"^\| motor\.fl \| [\d.]+ / [\d.]+ \| (yes|no) \|",
                              r"^better than without FDIR for every fault location: "), False),

@@ -135,6 +135,15 @@ def score(campaign, folder, out=sys.stdout) -> dict:
     n_on = sum(c[True]["n"] for c in cells.values())
     print(f"\nFDIR: {done_on}/{n_on} faulty runs completed ({done_on / max(n_on, 1):.1%}); "
           f"{len(free)} fault-free runs with FDIR, {responses} responses", file=out)
+    for v in (True, False):      # every faulty run pooled (README's table)
+        ratios = sorted(x for c in cells.values() for x in c[v]["ratio"])
+        done = sum(c[v]["done"] for c in cells.values())
+        n = sum(c[v]["n"] for c in cells.values())
+        if ratios:
+            p95 = ratios[min(len(ratios) - 1, int(0.95 * len(ratios)))]
+            print(f"pooled {'FDIR' if v else 'none'}: {done}/{n} completed "
+                  f"({done / max(n, 1):.1%}); after-fault RMS / fault-free median "
+                  f"{med(ratios):.2f}x, p95 {p95:.1f}x", file=out)
     low = [f"{k} {v:.0%}" for k, v in bars["completion"] if v < COMPLETION_BAR]
     high = [f"{k} {v:.2f}" for k, v in bars["ratio"] if not v <= RATIO_BAR]
     worse = [k for k, v in bars["better"] if not v]
