@@ -1199,7 +1199,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         if blind(res):
             k_r = int(np.flatnonzero(~held_all[:k_r])[-1]) + 1 if (~held_all[:k_r]).any() else 0
         lo = max(lo, k_r - int(round(1.0 / dt)))
-    jump = (_jumped(Finding(location, 0.0, None, 0.0, res), extra, t, envelope,
+    jump = (_jumped(location, extra, t, envelope,
                     max(k0, k_alarm - int(round(ONSET_LOOKBACK_S / dt))), k_iso,
                     min(k_iso, k_alarm + n_pose))
             if wheel_evidence and res == location_residual.get(location) else None)
@@ -1320,12 +1320,12 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
 POSE_RAMP_CANDIDATES: tuple[str, ...] = ("sensor.u", "sensor.v", "sensor.r", "sensor.psi")
 
 
-def _jumped(finding: Finding, extra: Mapping[str, np.ndarray] | None, t: np.ndarray,
+def _jumped(location: str, extra: Mapping[str, np.ndarray] | None, t: np.ndarray,
             envelope: Mapping[str, float] | None, k_lo: int, k_hi: int,
             k_pose: int) -> tuple[bool, bool, int | None] | None:
-    """``(jumped, resolved, the jump's tick)`` for a pose finding (None for another finding, or without the
-    envelope or the channel): whether its channel jumped once, from ``k_lo`` to its residual's window
-    end ``k_pose``, as no motion of the rover can (:func:`_implausible`: more than the model's
+    """``(jumped, resolved, the jump's tick)`` for a finding at the pose location ``location``
+    (None for another location, or without the envelope or the channel): whether its channel
+    jumped once, from ``k_lo`` to its residual's window end ``k_pose``, as no motion of the rover can (:func:`_implausible`: more than the model's
     envelope speed times :data:`ENVELOPE_MARGIN` over the channel's sample period, plus
     :data:`JUMP_NOISE`): a motor or wheel fault moves the rover, and so its pose, within that
     envelope, so the finding is the channel's whatever the wheel encoders say. One jump: an
@@ -1337,9 +1337,9 @@ def _jumped(finding: Finding, extra: Mapping[str, np.ndarray] | None, t: np.ndar
     residual's target shift (:data:`TARGET_SHIFT`), so any offset the detector is designed to
     see jumps past it (position with ``none`` and ``default`` sensors; not the heading, nor
     the ``field`` GNSS)."""
-    if envelope is None or extra is None or finding.location not in POSE_LOCATIONS:
+    if envelope is None or extra is None or location not in POSE_LOCATIONS:
         return None
-    ch = finding.location.split(".")[1]
+    ch = location.split(".")[1]
     c = "y." + ch
     if c not in extra:
         return None

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from analytic_model import evaluation
-from analytic_model.evaluation import Finding, HELD_KEY, _jumped
+from analytic_model.evaluation import HELD_KEY, _jumped
 
 DT = 0.01
 T = np.arange(0.0, 20.0, DT)
@@ -22,10 +22,6 @@ def _extra(x, held=()):
     return {"y.x": x, "y.y": np.zeros_like(x), "y.psi": np.zeros_like(x), HELD_KEY: tuple(held)}
 
 
-def _finding(loc="sensor.x"):
-    return Finding(loc, 10.0, 1.0, 10.1, "r_y." + loc.split(".")[1])
-
-
 def _drive(v=1.0):
     """The true position of a rover at ``v`` m/s, with 0.01 m of white GNSS noise."""
     return v * T + 0.01 * np.random.default_rng(1).standard_normal(len(T))
@@ -34,10 +30,10 @@ def _drive(v=1.0):
 def test_an_offset_step_jumps_and_is_resolved():
     x = _drive()
     x[K_STEP:] += 1.0                                     # a 1 m offset
-    assert _jumped(_finding(), _extra(x), T, ENVELOPE, 900, 1400, 1400) == (True, True, K_STEP)
+    assert _jumped("sensor.x", _extra(x), T, ENVELOPE, 900, 1400, 1400) == (True, True, K_STEP)
     x = _drive()
     x[K_STEP:] += 0.3                                     # the target shift: still a jump
-    assert _jumped(_finding(), _extra(x), T, ENVELOPE, 900, 1400, 1400)[0]
+    assert _jumped("sensor.x", _extra(x), T, ENVELOPE, 900, 1400, 1400)[0]
 
 
 def test_a_ramp_does_not_jump():
@@ -46,9 +42,9 @@ def test_a_ramp_does_not_jump():
     shift, so the test resolves every offset of the design's size."""
     x = _drive()
     x[K_STEP:] += 0.2 * (T[K_STEP:] - 10.0)               # 0.2 m/s of drift
-    assert _jumped(_finding(), _extra(x), T, ENVELOPE, 900, 1400, 1400)[:2] == (False, True)
+    assert _jumped("sensor.x", _extra(x), T, ENVELOPE, 900, 1400, 1400)[:2] == (False, True)
     # the rover itself, even at 0.9 of ENVELOPE_MARGIN times its top speed, is no jump
-    assert _jumped(_finding(), _extra(_drive(2.0 * ENVELOPE["u_max"] * 0.9)), T, ENVELOPE,
+    assert _jumped("sensor.x", _extra(_drive(2.0 * ENVELOPE["u_max"] * 0.9)), T, ENVELOPE,
                    900, 1400, 1400)[:2] == (False, True)
 
 
@@ -58,13 +54,13 @@ def test_a_slow_channel_is_read_at_the_slowest_period():
     the test does not resolve it, and a 0.5 m step is no jump there."""
     x = _drive()
     x[K_STEP:] += 0.5
-    jumped, resolved, _ = _jumped(_finding(), _extra(x, held=("r_y.x",)), T, ENVELOPE, 900,
+    jumped, resolved, _ = _jumped("sensor.x", _extra(x, held=("r_y.x",)), T, ENVELOPE, 900,
                                   1400, 1400)
     assert not jumped and not resolved
     # without the key the onboard side's rates are unknown: the slowest period too
     e = _extra(x)
     del e[HELD_KEY]
-    assert _jumped(_finding(), e, T, ENVELOPE, 900, 1400, 1400)[:2] == (False, False)
+    assert _jumped("sensor.x", e, T, ENVELOPE, 900, 1400, 1400)[:2] == (False, False)
 
 
 def test_the_heading_bound_is_over_its_target_shift():
@@ -73,11 +69,11 @@ def test_the_heading_bound_is_over_its_target_shift():
     psi = np.zeros_like(T)
     psi[K_STEP:] += 0.2
     e = {"y.x": _drive(), "y.y": np.zeros_like(T), "y.psi": psi, HELD_KEY: ()}
-    assert _jumped(_finding("sensor.psi"), e, T, ENVELOPE, 900, 1400, 1400)[:2] == (True, False)
+    assert _jumped("sensor.psi", e, T, ENVELOPE, 900, 1400, 1400)[:2] == (True, False)
     bound = evaluation.ENVELOPE_MARGIN * ENVELOPE["r_max"] * DT + evaluation.JUMP_NOISE["y.psi"]
     assert bound > evaluation.TARGET_SHIFT["r_y.psi"]
 
 
 @pytest.mark.parametrize("loc", ["input.left", "sensor.u", "sensor.r"])
 def test_only_pose_findings(loc):
-    assert _jumped(_finding(loc), _extra(_drive()), T, ENVELOPE, 900, 1400, 1400) is None
+    assert _jumped(loc, _extra(_drive()), T, ENVELOPE, 900, 1400, 1400) is None
