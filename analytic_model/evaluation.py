@@ -1067,6 +1067,21 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     if not fired_k:
         return ev
     k_alarm = min(fired_k.values())
+    froze = _frozen(extra, monitored, fired_k, t, k_alarm, k0,
+                    k_alarm + int(round(ISOLATION_WINDOW_S / dt)))
+    if froze:
+        # A channel whose residual fired while its reading repeated (_frozen): the sensor
+        # latched, whatever the other residuals say (they fire too, as the rover steers on the
+        # latched value); decided at the first tick the repeat has persisted, and blind in it.
+        k_f = max(k for _, _, k in froze)
+        ev.first_alarm_s = float(t[k_alarm])
+        see(k_f)
+        ev.signature = [n for n in monitored if n in fired_k and fired_k[n] <= k_f]
+        ev.isolated_s = ev.pose_window_s = float(t[k_f])
+        ev.blind = True
+        ev.findings.extend(Finding("sensor." + n.split(".")[1], float(t[k_on]), None,
+                                   float(t[k_d]), n, "stuck") for n, k_on, k_d in froze)
+        return ev
     zt = {n: ISOLATION_Z for n in monitored}
     # The isolation view: an input residual belongs to the signature once it and its mean over
     # the steps whose yaw channel was observable are beyond the level together (on a straight
@@ -1351,6 +1366,52 @@ def _jumped(location: str, extra: Mapping[str, np.ndarray] | None, t: np.ndarray
     bound = ENVELOPE_MARGIN * rate * period + JUMP_NOISE[c]
     jumped = c in bad and bad[c][1] == 1
     return jumped, bound < TARGET_SHIFT[f"r_y.{ch}"], bad[c][0] if jumped else None
+
+
+def _frozen(extra: Mapping[str, np.ndarray] | None, monitored: Sequence[str],
+            fired_k: Mapping[str, int], t: np.ndarray, k_alarm: int, k0: int,
+            k_end: int) -> list[tuple[str, int, int]]:
+    """The channels that latched a reading: ``(residual, onset tick, decision tick)``, in the
+    order of :data:`RESIDUALS`, for each channel residual ``r_y.<c>`` in ``monitored`` whose
+    measurement ``y.<c>`` is in ``extra`` and which, at some tick ``k`` from the alarm
+    ``k_alarm`` to ``k_end`` (its isolation window), had fired while its reading had not changed
+    over the last :data:`DROPOUT_S` of ticks (each compared with the reading one sample period
+    before: one tick, or :data:`SLOWEST_PERIOD_S` for a channel in ``extra``'s
+    :data:`HELD_KEY`, which holds its samples between ticks). Every ``k`` after the first such
+    tick is the same channel; the onset is the first tick of the repeat.
+
+    No constant is read off a run. Every sensor of the noisy presets adds continuous white
+    noise to each sample (``mujoco_rover.sensors``: a float drawn anew), so two equal samples
+    have probability 0 unless the sensor latched; with ideal sensors a reading is the true
+    state, and the residual having fired says the model moved the channel by its threshold
+    while the reading stayed bit for bit: no motion of the rover does that. The persistence
+    is the dropout's: two samples of the slowest sensor (a latched sensor is a stopped one
+    that still reports)."""
+    if extra is None:
+        return []
+    dt = float(t[1] - t[0])
+    n_rep = max(1, int(round(DROPOUT_S / dt)))
+    held = tuple(extra.get(HELD_KEY, ()))
+    out = []
+    for n in signatures.CHANNEL_RESIDUALS:
+        c = "y." + n.split(".")[1]
+        if n not in monitored or n not in fired_k or c not in extra:
+            continue
+        lag = max(1, int(round(SLOWEST_PERIOD_S / dt))) if n in held else 1
+        y = np.asarray(extra[c], dtype=float)[:k_end + 1]
+        if len(y) <= max(k_alarm, fired_k[n]) or len(y) <= lag:
+            continue
+        same = np.zeros(len(y), dtype=bool)
+        same[lag:] = (y[lag:] == y[:-lag]) & np.isfinite(y[lag:])
+        idx = np.arange(len(y))
+        start = np.maximum.accumulate(np.where(~same, idx + 1, 0))     # the run's first tick
+        run = idx + 1 - start
+        k_lo = max(k_alarm, fired_k[n], k0)
+        hit = np.flatnonzero((run[k_lo:] >= n_rep))
+        if len(hit):
+            k = k_lo + int(hit[0])
+            out.append((n, max(int(start[k]) - lag + 1, 0), k))
+    return out
 
 
 #: A channel has stopped reporting once it has been missing (NaN) this long, s. Its sensor

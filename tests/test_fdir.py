@@ -40,7 +40,7 @@ class _Injected:
 
     def step(self, y, u, t, **kw):
         events = self._obj.step(y, u, t, **kw)
-        if self._alone and t >= self._event["t_s"] - 1e-6:    # the verdict, once: no other
+        if self._alone:                  # the verdict, once: none of the diagnosis's own
             events = [e for e in events if e["event"] not in ("finding", "not_isolated")]
         if abs(t - self._event["t_s"]) < 1e-6:
             events = events + [dict(self._event)]
@@ -50,7 +50,7 @@ class _Injected:
 def _run_injected(monkeypatch, fault, location, kind, t_s, magnitude=None, seed=3,
                   alone=False, duration=40.0):
     """``_run(fault, True)`` with the finding ``location kind`` decided at ``t_s`` (onset 1 s
-    before); ``alone``: it is the diagnosis's verdict, none of its own follows."""
+    before); ``alone``: it is the diagnosis's only verdict, none of its own is passed on."""
     import mujoco_rover.onboard_inputs as oi
     monkeypatch.undo()                   # a second injection in one test wraps the real one
     real = oi.onboard_diagnosis_for
@@ -460,16 +460,35 @@ def test_stuck_heading_excluded_and_dead_reckoned_run(monkeypatch):
     assert _rms_after(on, 12.0) < _rms_after(off, 12.0)
 
 
-def test_uncorrected_heading_of_unknown_kind_is_excluded():
-    """The detector names a stuck heading's kind "unknown" (offset-equivalent): corrected as
-    an offset, the corrected residual does not come back, and since the finding names the
-    channel it is excluded instead of a hold (docs/fdir.md)."""
-    on = _run("sensor.psi:stuck@12", True, duration=36.0)
+def test_uncorrected_heading_of_unknown_kind_is_excluded(monkeypatch):
+    """A finding that names a stuck heading with kind "unknown" (offset-equivalent: what the
+    detector says where it cannot see the reading latch) is corrected as an offset; the
+    corrected residual does not come back, and since the finding names the channel it is
+    excluded instead of a hold (docs/fdir.md)."""
+    on = _run_injected(monkeypatch, "sensor.psi:stuck@12", "sensor.psi", "unknown", 13.0,
+                       magnitude=0.1, alone=True, duration=36.0)
     recs = on.fdir.responses
     assert [r["response"] for r in recs][:2] == ["correct", "exclude"]
     assert recs[1]["reverted"]["response"] == "correct" and "excluded instead" in recs[1]["why"]
     assert recs[1]["t_s"] == pytest.approx(recs[0]["t_s"] + fdir.CHECK_S, abs=0.011)
     assert on.fdir.mode in ("exclude", "hold")
+
+
+def test_latched_heading_named_stuck_and_excluded_at_once():
+    """The real diagnosis on a stuck heading: its reading repeats while its residual fires
+    (analytic_model.evaluation._frozen), so the finding is ``sensor.psi`` kind ``stuck``,
+    decided within a second of the onset, and the one response is the exclusion; the mission
+    completes on the gyro's dead reckoning."""
+    on = _run("sensor.psi:stuck@12", True, duration=60.0)
+    recs = on.fdir.responses
+    assert [r["response"] for r in recs] == ["exclude"], recs
+    f = recs[0]["finding"]
+    assert (f["location"], f["kind"]) == ("sensor.psi", "stuck")
+    # the reading latches at the onset; the residual fires once the rover has turned by the
+    # heading's threshold; the repeat's persistence (DROPOUT_S) has long passed by then
+    assert 12.0 <= f["onset_s"] <= 12.0 + 2 * 0.01
+    assert f["decided_s"] - 12.0 <= 1.0
+    assert _completed(on) and on.fdir.hold_s is None
 
 
 def test_exclusion_reckons_from_the_onset():
