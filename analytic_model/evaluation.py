@@ -1021,8 +1021,16 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
               location_residual: Mapping[str, str], size_gain: Mapping[str, float] | None,
               normalisation: Normalisation | None, extra: Mapping[str, np.ndarray] | None,
               wheel_evidence: bool, sensor_noise: str | None,
-              start_s: float | None, envelope: Mapping[str, float] | None = None) -> Evaluation:
-    """:func:`evaluate`, recording in ``horizon`` each window its verdict reads."""
+              start_s: float | None, envelope: Mapping[str, float] | None = None,
+              judged_window: bool = False) -> Evaluation:
+    """:func:`evaluate`, recording in ``horizon`` each window its verdict reads.
+    ``judged_window``: the signature's window counts judged time whatever residual alarmed
+    first (the second look of a pose ramp: the position finding without a jump, below)."""
+    args = dict(columns=columns, t=t, thresholds=thresholds, yaw_stuck=yaw_stuck,
+                horizon=horizon, monitored=monitored, isolate=isolate,
+                location_residual=location_residual, size_gain=size_gain,
+                normalisation=normalisation, extra=extra, wheel_evidence=wheel_evidence,
+                sensor_noise=sensor_noise, start_s=start_s, envelope=envelope)
     see = horizon.see
     dt = float(t[1] - t[0])
     k0 = int(round(WARMUP_S / dt))
@@ -1111,7 +1119,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     # every turn, keeps the plain window, or a heading offset at a turn's start gains the
     # heading-anchored position residuals that fire after the anchor's horizon: sensor.x.)
     held_all = held = held_ticks(context_index(extra, len(t), dt), dt)
-    if min(fired_k, key=fired_k.get) not in HELD_RESIDUALS:
+    if min(fired_k, key=fired_k.get) not in HELD_RESIDUALS and not judged_window:
         held = np.zeros_like(held)
     n_iso = int(round(ISOLATION_WINDOW_S / dt))
     k_iso = judged_end(held, k_alarm, n_iso)
@@ -1127,13 +1135,23 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             return False
         return iso_k[n] <= (k_end if n in HELD_RESIDUALS else min(k_end, k_alarm + n_win))
 
-    sig = [n for n in monitored if joined(n, k_iso, n_iso)]
+    # GENISA's difference of the sides is not observed on a step whose yaw is held by the
+    # turning resistance (analytic_model.stiction: the yaw channel carries nothing of it, and
+    # the step reports the difference held from the last observable ones). Where every step
+    # from the alarm to the window's end was such a step, the input residuals say nothing of
+    # a side: the isolation reads the table without them, as the forward detector does (its
+    # rows of an input fault are read from r_y.u and r_y.r).
+    read = monitored
+    if has_stuck and isolate is None and bool(stuck[k_alarm:k_iso + 1].all()) and \
+            any(n in monitored for n in VELOCITY_RESIDUALS):
+        read = tuple(n for n in monitored if n not in INPUT_RESIDUALS)
+    sig = [n for n in read if joined(n, k_iso, n_iso)]
     n_pose = n_iso
     ev.signature = sig
     rel = {n: float(np.abs(s_iso[n][min(k_iso, len(t) - 1)]) / ISOLATION_Z) for n in sig}
     kind = "unknown"
     if isolate is None:
-        table = signatures.TABLE.restrict(monitored)
+        table = signatures.TABLE.restrict(read)
         m = signatures.match(table, observe_judged(held, sig, rel, s_iso, k_iso, dt, zt, iso_k))
         # Not isolated at the window's end: wait, up to ISOLATION_WAIT_S more (judged time), for
         # the residuals still on their way (a gyro bias in a turn: r_y.r's CUSUM takes 3.0-3.7 s,
@@ -1148,7 +1166,7 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
                 # the log ends within the wait: the verdict waits for it (decided at the log's
                 # last tick, not before: a longer log may isolate)
                 break
-            sig_t = [n for n in monitored if joined(n, k_try, n_iso + extra_n)]
+            sig_t = [n for n in read if joined(n, k_try, n_iso + extra_n)]
             rel_t = {n: float(np.abs(s_iso[n][k_try]) / ISOLATION_Z) for n in sig_t}
             m_t = signatures.match(table, observe_judged(held, sig_t, rel_t, s_iso, k_try, dt, zt,
                                                          iso_k))
@@ -1166,6 +1184,12 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ev.isolated_s = float(t[min(k_iso, len(t) - 1)])
     ev.pose_window_s = float(t[min(k_iso, k_alarm + n_pose, len(t) - 1)])
     first = min(fired_k, key=fired_k.get)
+    if location is None and not judged_window and first not in HELD_RESIDUALS and \
+            held_all[k_alarm:k_iso + 1].any():
+        # A pose residual's alarm not isolated in its plain window, with the velocity and input
+        # residuals held in it: a second look counts the window in judged time (below, the
+        # position finding without a jump)
+        return _evaluate(**args, judged_window=True)
     if location is None:
         if not sig and wheel_evidence:
             # An alarm whose residuals did not join the signature (input residuals on a long
@@ -1190,7 +1214,9 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         # below), otherwise the first residual fired
         res = "r_y.psi" if location == "sensor.r" and "r_y.psi" in monitored else first
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
-    k_det = iso_k.get(res, k_alarm)
+    # (a residual the isolation did not read, r_u in the turning resistance's hold above, is
+    # dated from its own firing, not from a later join once the sides were observed again)
+    k_det = iso_k.get(res, k_alarm) if res in read else fired_k.get(res, k_alarm)
     # when (and whether) the residual fired and joined the signature is read up to then
     see(k_det)
     if res in fired_k:
@@ -1253,8 +1279,13 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
             if float(total[k_b:k_on].mean()) * np.sign(after) >= 0.5 * abs(after):
                 k_on = k_b
         seen = np.flatnonzero(~stuck[k_on:hi])
-        k_m = k_on + int(seen[0]) if len(seen) else k_on
-        magnitude = x[k_m:hi].mean() if hi > k_m else total[k_on:hi].mean()
+        k_m = k_on + int(seen[0]) if len(seen) else hi
+        if hi > k_m:
+            magnitude = x[k_m:hi].mean()
+        else:
+            # the difference not observed in the size window: the sum carries the whole fault
+            # of the side the isolation named
+            magnitude = total[k_on:hi].mean() if hi > k_on else total[min(k_on, len(x) - 1)]
     else:
         see(hi_want - 1)
         k_on = lo + change_point(x[lo:k_det + 1])
@@ -1321,7 +1352,13 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         # the test resolves; a pose residual that rose without a jump is a ramp, which a
         # velocity or heading sensor's fault integrated into the dead reckoning makes as well
         # (measured, held out: a speed sensor's gain of 0.8 on a spin route, whose velocity
-        # residuals are held in the spins, was named sensor.y): not isolated, with them
+        # residuals are held in the spins, was named sensor.y). Where the pose residual alarmed
+        # while the velocity residuals were held, they had no judged time to show the fault
+        # in: a second look counts the window in judged time, as for a held residual's alarm
+        # (a velocity sensor's row then explains the ramp and the velocity residual together);
+        # if it names the pose again, or nothing was held: not isolated, with them
+        if not judged_window and held_all[k_alarm:k_iso + 1].any():
+            return _evaluate(**args, judged_window=True)
         ev.candidates = list(dict.fromkeys([finding.location] + list(POSE_RAMP_CANDIDATES)))
         return ev
     if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s, see):

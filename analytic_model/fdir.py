@@ -89,6 +89,9 @@ MODE_CODES: dict[str, int] = {"nominal": 0, "compensate": 1, "correct": 2, "excl
                               "reallocate": 4, "hold": 5}
 
 CHANNELS: tuple[str, ...] = ("u", "v", "r", "x", "y", "psi")
+#: The velocity channels: a finding of kind ``unknown`` on them is told offset or gain apart
+#: (:func:`sensor_kind`); a pose channel's gain is no fault the sensors make.
+VELOCITY_CHANNELS: tuple[str, ...] = CHANNELS[:3]
 #: The pose channels' locations: dead-reckoned when excluded.
 POSE_LOCATIONS: tuple[str, ...] = ("sensor.x", "sensor.y", "sensor.psi")
 
@@ -235,6 +238,30 @@ def input_kind(u_sent, u_hat, min_ticks: int = 1) -> tuple[str, float, dict] | N
     return kind, {"offset": m, "gain": g, "stuck": c}[kind], rms
 
 
+def sensor_kind(y, y_hat, min_ticks: int = 1) -> tuple[str, float, dict] | None:
+    """Which velocity-sensor fault explains a channel's readings best, by least squares: the
+    measurements ``y`` against the parallel model's predictions ``y_hat`` over the same ticks.
+    Two one-parameter hypotheses: ``offset`` (``y = y_hat + m``) and ``gain`` (``y = g
+    y_hat``); a latched reading is named by the detector itself (kind ``stuck``). With one
+    parameter each and the same noise the least residual sum of squares is the likeliest, as
+    in :func:`input_kind`. Returns ``(kind, its parameter, RMS residual per hypothesis)``, or
+    None with fewer than ``min_ticks`` finite ticks (or a prediction that stayed at 0). Where
+    the channel barely varied the two predict alike: the response's check decides then."""
+    import numpy as np
+    yy, yh = np.asarray(y, dtype=float), np.asarray(y_hat, dtype=float)
+    ok = np.isfinite(yy) & np.isfinite(yh)
+    yy, yh = yy[ok], yh[ok]
+    ss = float(yh @ yh)
+    if len(yy) < max(1, min_ticks) or not ss > 0.0:
+        return None
+    m = float(np.mean(yy - yh))
+    g = float(yy @ yh) / ss
+    rms = {"offset": float(np.sqrt(np.mean((yy - yh - m) ** 2))),
+           "gain": float(np.sqrt(np.mean((yy - g * yh) ** 2)))}
+    kind = min(rms, key=rms.get)
+    return kind, {"offset": m, "gain": g}[kind], rms
+
+
 def _side(loc: str) -> int:
     """0 (left) or 1 (right) for ``input.left|right`` and ``motor.fl|fr|rl|rr``."""
     name = loc.split(".", 1)[1]
@@ -379,13 +406,17 @@ class FDIR:
         return 2.0 / (1.0 + g)
 
     # ------------------------------------------------------------------ events
-    def observe(self, events: list[dict], t: float, inputs=None) -> list[dict]:
+    def observe(self, events: list[dict], t: float, inputs=None,
+                channels=None) -> list[dict]:
         """React to the onboard diagnosis's events of tick ``t``; returns the new responses'
         records (also appended to :attr:`responses`). ``inputs(t0)``: the voltages sent and
         GENISA's estimates of the applied ones since ``t0`` on the ticks the detection judged
         (:meth:`analytic_model.onboard.OnboardDiagnosis.input_log`), which tell an input
-        finding of kind ``unknown`` apart (:func:`input_kind`); None: it is compensated as an
-        offset and the check decides."""
+        finding of kind ``unknown`` apart (:func:`input_kind`); ``channels(ch, t0)``: a
+        channel's readings and the parallel model's predictions of them likewise
+        (:meth:`~analytic_model.onboard.OnboardDiagnosis.channel_log`), which tell a
+        velocity-sensor finding of kind ``unknown`` apart (:func:`sensor_kind`). None: it is
+        corrected (compensated) as an offset and the check decides."""
         new = []
         if self.hold_s is not None:          # a hold is final: no response follows it
             return new
@@ -431,6 +462,19 @@ class FDIR:
                         # power cut at once (_enter_hold)
                         name = DEFAULT_RESPONSE
                         finding = dict(finding, kind="stuck")
+            if name == "correct" and finding.get("kind") == "unknown" and \
+                    channels is not None and str(loc).split(".", 1)[-1] in VELOCITY_CHANNELS:
+                ys, yh = channels(CHANNELS.index(str(loc).split(".", 1)[1]),
+                                  float(finding.get("onset_s") or t))
+                fit = sensor_kind(ys, yh, self._n_win)
+                if fit is not None:
+                    kind, value, rms = fit
+                    why = ("kind unknown: the readings since the onset fit " + kind +
+                           " best (RMS " + ", ".join(f"{k} {v:.3g}" for k, v in rms.items()) +
+                           ")")
+                    if kind == "gain" and value > 0.0:
+                        finding = dict(finding, kind="gain", magnitude=round(value, 6))
+                        est = finding["magnitude"]
             r = Response(name, finding, float(t), None if est is None else float(est))
             if name != "hold":          # a hold is entered after its record (below)
                 if name == "exclude":

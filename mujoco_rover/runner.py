@@ -425,7 +425,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
                 fdir.check(tk, y, *stream.latest, current=YI[k],   # a revert is a record
                            wheel_speed=YA[k, 2:], held=stream.held_at)   # too
-                fdir.observe(events, tk, inputs=stream.input_log)
+                fdir.observe(events, tk, inputs=stream.input_log, channels=stream.channel_log)
                 if on_response is not None:    # each record of this tick (restores too)
                     for rec in fdir.responses[n_printed:]:
                         on_response(rec)

@@ -585,6 +585,33 @@ def test_input_kind_by_least_squares():
     assert fdir.input_kind(np.zeros(500), noise) is None            # nothing sent: no gain
 
 
+def test_sensor_kind_by_least_squares():
+    """A velocity-sensor finding of kind "unknown" is told apart by the readings since its
+    onset against the parallel model's predictions: offset (``+m``) or gain (``g x``)."""
+    rng = np.random.default_rng(1)
+    yh = 0.6 + 0.4 * np.sin(np.linspace(0.0, 9.0, 800))        # a speed that varies, m/s
+    noise = 0.02 * rng.standard_normal(800)                      # the sensor's, m/s
+    kind, v, rms = fdir.sensor_kind(yh + 0.2 + noise, yh)
+    assert kind == "offset" and v == pytest.approx(0.2, abs=0.005) and min(rms, key=rms.get) == kind
+    kind, v, _ = fdir.sensor_kind(0.8 * yh + noise, yh)
+    assert kind == "gain" and v == pytest.approx(0.8, abs=0.01)
+    assert fdir.sensor_kind(yh[:5], yh[:5], min_ticks=100) is None  # too few ticks to tell
+    assert fdir.sensor_kind(noise, np.zeros(800)) is None            # no motion: no gain
+
+
+def test_speed_gain_corrected_as_a_gain():
+    """A speed sensor's gain the detector names "unknown" is corrected as the gain its readings
+    since the onset fit (``y / g`` used), within issue 21's size tolerance, and kept: its check
+    passes (an offset's correction would not hold as the speed changes) and the mission
+    completes."""
+    on = _run("sensor.u:gain=0.8@12", True, duration=60.0)
+    (first,) = on.fdir.responses
+    assert first["response"] == "correct" and first["finding"]["kind"] == "gain", first
+    assert abs(first["estimate"] - 0.8) <= fdir.SIZE_TOL_REL * 0.8
+    assert "fit gain best" in first["why"]
+    assert on.fdir.hold_s is None and _completed(on)
+
+
 @pytest.mark.parametrize("fault, g", [("input.right:gain=0.7@6", 0.7)])
 def test_input_gain_compensated_as_a_gain(fault, g):
     """An input gain the detector names "unknown" is compensated as the gain the voltages since

@@ -427,6 +427,26 @@ class OnboardDiagnosis:
         us = u[k0:n][keep]
         return us, ru[k0:n][keep] + us
 
+    def channel_log(self, ch: int, t0: float) -> tuple[np.ndarray, np.ndarray]:
+        """Channel ``ch``'s measurements (of :data:`_CHANNELS`) and the parallel model's
+        predictions of them (``y_hat = y - r_y``) at the ticks from ``t0`` on that the detection
+        judged (a velocity residual is held in a sharp turn, where the model's prediction
+        carries the turns' mismatch: :data:`analytic_model.evaluation.HELD_RESIDUALS`; the
+        pose channels' residuals are judged at every tick)."""
+        k0 = max(0, int(math.ceil(float(t0) / self.dt - 1e-9)))
+        y, ry = self._y.view(), self._ry.view()
+        n = min(len(y), len(ry))
+        if ch < 3:
+            held = self._held_log.view()[:, 0]
+            n = min(n, len(held))
+        if k0 >= n:
+            return np.empty(0), np.empty(0)
+        yy, rr = y[k0:n, ch], ry[k0:n, ch]
+        if ch < 3:
+            keep = held[k0:n] < 0.5
+            yy, rr = yy[keep], rr[keep]
+        return yy, yy - rr
+
     def held_at(self, k: int) -> bool | None:
         """Whether the detection held tick ``k`` (its held residuals' statistics kept,
         :func:`analytic_model.evaluation.held_ticks`); None until the frame holding tick ``k``
