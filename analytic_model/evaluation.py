@@ -1075,13 +1075,13 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     if not fired_k:
         return ev
     k_alarm = min(fired_k.values())
-    froze = _frozen(extra, monitored, fired_k, t, k_alarm, k0,
+    froze = _frozen(columns, extra, monitored, fired_k, t, k_alarm, k0,
                     k_alarm + int(round(ISOLATION_WINDOW_S / dt)))
     if froze:
         # A channel whose residual fired while its reading repeated (_frozen): the sensor
         # latched, whatever the other residuals say (they fire too, as the rover steers on the
         # latched value); decided at the first tick the repeat has persisted, and blind in it.
-        k_f = max(k for _, _, k in froze)
+        k_f = froze[0][2]
         ev.first_alarm_s = float(t[k_alarm])
         see(k_f)
         ev.signature = [n for n in monitored if n in fired_k and fired_k[n] <= k_f]
@@ -1194,10 +1194,10 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         if not sig and wheel_evidence:
             # An alarm whose residuals did not join the signature (input residuals on a long
             # straight): the locations that explain every residual that fired at all.
-            table = signatures.TABLE.restrict(monitored)
+            table = signatures.TABLE.restrict(read)
             # (those fired by the window's end, each on its own clock as the signature: a later
             # firing is not known yet, and a pose residual's after its 3 s is a later fault's)
-            fired_all = sorted((n for n in fired_k if fired_k[n] <= (
+            fired_all = sorted((n for n in fired_k if n in read and fired_k[n] <= (
                 k_iso if n in HELD_RESIDUALS else min(k_iso, k_alarm + n_pose))),
                 key=RESIDUALS.index)
             candidates = list(signatures.explaining(table, observe_judged(
@@ -1214,12 +1214,16 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         # below), otherwise the first residual fired
         res = "r_y.psi" if location == "sensor.r" and "r_y.psi" in monitored else first
     x = np.nan_to_num(np.asarray(columns[res], dtype=float))
-    # (a residual the isolation did not read, r_u in the turning resistance's hold above, is
-    # dated from its own firing, not from a later join once the sides were observed again)
-    k_det = iso_k.get(res, k_alarm) if res in read else fired_k.get(res, k_alarm)
+    if res in read:
+        k_det = iso_k.get(res, k_alarm)
+    else:
+        # a residual the isolation did not read (r_u in the turning resistance's hold above)
+        # is dated from its own firing within the window, not from a later join once the
+        # sides were observed again, nor from a firing after the window
+        k_det = fired_k[res] if fired_k.get(res, k_iso + 1) <= k_iso else k_alarm
     # when (and whether) the residual fired and joined the signature is read up to then
     see(k_det)
-    if res in fired_k:
+    if res in fired_k and (res in read or fired_k[res] <= k_iso):
         see(fired_k[res])
     # The look-back counts judged time, as the signature's window does: a held turn between the
     # onset and the residual's firing (an input fault on a straight shows its side only once
@@ -1357,9 +1361,13 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         # in: a second look counts the window in judged time, as for a held residual's alarm
         # (a velocity sensor's row then explains the ramp and the velocity residual together);
         # if it names the pose again, or nothing was held: not isolated, with them
+        ramp = [finding.location] + list(POSE_RAMP_CANDIDATES)
         if not judged_window and held_all[k_alarm:k_iso + 1].any():
-            return _evaluate(**args, judged_window=True)
-        ev.candidates = list(dict.fromkeys([finding.location] + list(POSE_RAMP_CANDIDATES)))
+            second = _evaluate(**args, judged_window=True)
+            if not second.findings:
+                second.candidates = list(dict.fromkeys(ramp + list(second.candidates)))
+            return second
+        ev.candidates = list(dict.fromkeys(ramp))
         return ev
     if not wheel_evidence or not _drivetrain(ev, finding, extra, t, finding.onset_s, see):
         ev.findings.append(finding)
@@ -1405,50 +1413,58 @@ def _jumped(location: str, extra: Mapping[str, np.ndarray] | None, t: np.ndarray
     return jumped, bound < TARGET_SHIFT[f"r_y.{ch}"], bad[c][0] if jumped else None
 
 
-def _frozen(extra: Mapping[str, np.ndarray] | None, monitored: Sequence[str],
-            fired_k: Mapping[str, int], t: np.ndarray, k_alarm: int, k0: int,
-            k_end: int) -> list[tuple[str, int, int]]:
-    """The channels that latched a reading: ``(residual, onset tick, decision tick)``, in the
-    order of :data:`RESIDUALS`, for each channel residual ``r_y.<c>`` in ``monitored`` whose
-    measurement ``y.<c>`` is in ``extra`` and which, at some tick ``k`` from the alarm
-    ``k_alarm`` to ``k_end`` (its isolation window), had fired while its reading had not changed
-    over the last :data:`DROPOUT_S` of ticks (each compared with the reading one sample period
-    before: one tick, or :data:`SLOWEST_PERIOD_S` for a channel in ``extra``'s
-    :data:`HELD_KEY`, which holds its samples between ticks). Every ``k`` after the first such
-    tick is the same channel; the onset is the first tick of the repeat.
+def _frozen(columns: Mapping[str, np.ndarray], extra: Mapping[str, np.ndarray] | None,
+            monitored: Sequence[str], fired_k: Mapping[str, int], t: np.ndarray, k_alarm: int,
+            k0: int, k_end: int) -> list[tuple[str, int, int]]:
+    """The channels that latched a reading, decided at the first tick any did:
+    ``(residual, onset tick, decision tick)`` in the order of :data:`RESIDUALS`, all with the
+    same decision tick (the earliest; nothing after it is read). A channel residual
+    ``r_y.<c>`` in ``monitored`` whose measurement ``y.<c>`` is in ``extra`` is latched at tick
+    ``k`` (from the alarm ``k_alarm`` to ``k_end``, its isolation window) where it has fired
+    by ``k``, its reading has not changed over the last :data:`DROPOUT_S` of ticks (each
+    compared with the reading one sample period before: one tick, or
+    :data:`SLOWEST_PERIOD_S` for a channel in ``extra``'s :data:`HELD_KEY`, which holds its
+    samples between ticks), and over that repeat the model has moved the channel by the
+    residual's target shift (:data:`TARGET_SHIFT`: the residual, a constant reading less the
+    model's prediction, changed by that much). The onset is the sample the reading holds.
 
     No constant is read off a run. Every sensor of the noisy presets adds continuous white
     noise to each sample (``mujoco_rover.sensors``: a float drawn anew), so two equal samples
     have probability 0 unless the sensor latched; with ideal sensors a reading is the true
-    state, and the residual having fired says the model moved the channel by its threshold
-    while the reading stayed bit for bit: no motion of the rover does that. The persistence
-    is the dropout's: two samples of the slowest sensor (a latched sensor is a stopped one
-    that still reports)."""
+    state, and no motion of the rover holds it bit for bit while the model, driven by the same
+    commands, moves it by the smallest shift the detector treats as a fault (a parked rover's
+    model is parked too). The persistence is the dropout's: two samples of the slowest sensor
+    (a latched sensor is a stopped one that still reports)."""
     if extra is None:
         return []
     dt = float(t[1] - t[0])
     n_rep = max(1, int(round(DROPOUT_S / dt)))
     held = tuple(extra.get(HELD_KEY, ()))
-    out = []
+    found = []
     for n in signatures.CHANNEL_RESIDUALS:
         c = "y." + n.split(".")[1]
-        if n not in monitored or n not in fired_k or c not in extra:
+        if n not in monitored or n not in fired_k or c not in extra or n not in columns:
             continue
         lag = max(1, int(round(SLOWEST_PERIOD_S / dt))) if n in held else 1
         y = np.asarray(extra[c], dtype=float)[:k_end + 1]
-        if len(y) <= max(k_alarm, fired_k[n]) or len(y) <= lag:
+        r = np.nan_to_num(np.asarray(columns[n], dtype=float)[:k_end + 1])
+        k_lo = max(k_alarm, fired_k[n], k0)
+        if len(y) <= max(k_lo, lag) or len(r) < len(y):
             continue
         same = np.zeros(len(y), dtype=bool)
         same[lag:] = (y[lag:] == y[:-lag]) & np.isfinite(y[lag:])
         idx = np.arange(len(y))
-        start = np.maximum.accumulate(np.where(~same, idx + 1, 0))     # the run's first tick
-        run = idx + 1 - start
-        k_lo = max(k_alarm, fired_k[n], k0)
-        hit = np.flatnonzero((run[k_lo:] >= n_rep))
+        start = np.maximum.accumulate(np.where(~same, idx + 1, 0))     # the repeat's first tick
+        on = np.maximum(start - lag, 0)              # the sample the repeated reading holds
+        moved = np.abs(r - r[on]) >= TARGET_SHIFT[n]
+        hit = np.flatnonzero((idx + 1 - start >= n_rep)[k_lo:] & moved[k_lo:])
         if len(hit):
             k = k_lo + int(hit[0])
-            out.append((n, max(int(start[k]) - lag + 1, 0), k))
-    return out
+            found.append((n, int(on[k]), k))
+    if not found:
+        return []
+    k1 = min(k for _, _, k in found)
+    return [f for f in found if f[2] == k1]
 
 
 #: A channel has stopped reporting once it has been missing (NaN) this long, s. Its sensor

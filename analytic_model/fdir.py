@@ -462,10 +462,10 @@ class FDIR:
                         # power cut at once (_enter_hold)
                         name = DEFAULT_RESPONSE
                         finding = dict(finding, kind="stuck")
+            ch_name = str(loc).split(".", 1)[1] if str(loc).startswith("sensor.") else None
             if name == "correct" and finding.get("kind") == "unknown" and \
-                    channels is not None and str(loc).split(".", 1)[-1] in VELOCITY_CHANNELS:
-                ys, yh = channels(CHANNELS.index(str(loc).split(".", 1)[1]),
-                                  float(finding.get("onset_s") or t))
+                    channels is not None and ch_name in VELOCITY_CHANNELS:
+                ys, yh = channels(CHANNELS.index(ch_name), float(finding.get("onset_s") or t))
                 fit = sensor_kind(ys, yh, self._n_win)
                 if fit is not None:
                     kind, value, rms = fit

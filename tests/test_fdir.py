@@ -484,10 +484,12 @@ def test_latched_heading_named_stuck_and_excluded_at_once():
     assert [r["response"] for r in recs] == ["exclude"], recs
     f = recs[0]["finding"]
     assert (f["location"], f["kind"]) == ("sensor.psi", "stuck")
-    # the reading latches at the onset; the residual fires once the rover has turned by the
-    # heading's threshold; the repeat's persistence (DROPOUT_S) has long passed by then
-    assert 12.0 <= f["onset_s"] <= 12.0 + 2 * 0.01
-    assert f["decided_s"] - 12.0 <= 1.0
+    # dated at the latched sample, the onset's tick; decided within the isolation window of
+    # the alarm the latch raises (its residual fires once the model has turned away from it)
+    assert f["onset_s"] == pytest.approx(12.0, abs=1e-9)
+    from mujoco_rover import output
+    alarm = output.diagnose(on)["alarm"]["first_s"]
+    assert 12.0 <= alarm <= f["decided_s"] <= alarm + evaluation.ISOLATION_WINDOW_S
     assert _completed(on) and on.fdir.hold_s is None
 
 
@@ -592,7 +594,10 @@ def test_sensor_kind_by_least_squares():
     yh = 0.6 + 0.4 * np.sin(np.linspace(0.0, 9.0, 800))        # a speed that varies, m/s
     noise = 0.02 * rng.standard_normal(800)                      # the sensor's, m/s
     kind, v, rms = fdir.sensor_kind(yh + 0.2 + noise, yh)
-    assert kind == "offset" and v == pytest.approx(0.2, abs=0.005) and min(rms, key=rms.get) == kind
+    # the fits' standard errors: 0.02 / sqrt(800) = 0.0007 m/s for the offset, about 0.0012 for
+    # the gain (0.02 / |y_hat|, |y_hat| about 0.65 m/s, over sqrt(800)): the bounds are 7-8 of them
+    assert kind == "offset" and v == pytest.approx(0.2, abs=0.005)
+    assert rms["offset"] < rms["gain"]
     kind, v, _ = fdir.sensor_kind(0.8 * yh + noise, yh)
     assert kind == "gain" and v == pytest.approx(0.8, abs=0.01)
     assert fdir.sensor_kind(yh[:5], yh[:5], min_ticks=100) is None  # too few ticks to tell

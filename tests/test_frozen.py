@@ -9,6 +9,8 @@ kind ``stuck``, dated at the latch and decided within the isolation window of th
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -21,63 +23,96 @@ N = 3000
 K0 = int(evaluation.WARMUP_S / DT)
 #: the repeat's persistence, ticks (two samples of the slowest sensor)
 N_REP = int(round(evaluation.DROPOUT_S / DT))
+SPEED = 0.7                     #: the synthetic rover's speed along the channel, m/s
+#: ticks for the model to move the channel by the residual's target shift at SPEED
+N_MOVE = math.ceil(evaluation.TARGET_SHIFT["r_y.y"] / (SPEED * DT))
 
 
-def _moving(held: bool = False, seed: int = 0) -> np.ndarray:
-    """A reading that moves and is noisy; ``held``: sampled every 10 ticks and held."""
+def _moving(held: bool = False, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A reading that moves and is noisy, and the model's prediction of it; ``held``: the
+    reading sampled every 10 ticks and held."""
     rng = np.random.default_rng(seed)
-    y = 0.5 * np.arange(N) * DT + 0.01 * rng.standard_normal(N)
+    y_hat = SPEED * np.arange(N) * DT
+    y = y_hat + 0.01 * rng.standard_normal(N)
     if held:
         y = y[(np.arange(N) // 10) * 10]
-    return y
+    return y, y_hat
 
 
-def _frozen(y, fired_k, k_alarm, held=()):
+def _frozen(y, y_hat, fired_k, k_alarm, held=(), fired="r_y.y"):
     extra = {"y.y": y, evaluation.HELD_KEY: tuple(held)}
     t = np.arange(N) * DT
-    return evaluation._frozen(extra, ("r_y.y",), {"r_y.y": fired_k}, t, k_alarm, K0,
-                              k_alarm + int(evaluation.ISOLATION_WINDOW_S / DT))
+    return evaluation._frozen({"r_y.y": y - y_hat}, extra, ("r_y.y",), {fired: fired_k}, t,
+                              k_alarm, K0, k_alarm + int(evaluation.ISOLATION_WINDOW_S / DT))
 
 
 def test_a_latched_reading_is_found_at_its_latch():
-    y = _moving()
-    y[1000:] = y[999]
-    assert _frozen(y, 1200, 1200) == [("r_y.y", 1000, 1200)]
+    # the sensor latches the reading of the fault's first tick (mujoco_rover.faults)
+    y, y_hat = _moving()
+    y[1000:] = y[1000]
+    assert _frozen(y, y_hat, 1200, 1200) == [("r_y.y", 1000, 1200)]
 
 
-def test_the_repeat_must_persist_after_the_residual_fired():
-    # latched just before the alarm: decided once the repeat has lasted DROPOUT_S
-    y = _moving()
-    y[1195:] = y[1194]
-    assert _frozen(y, 1200, 1200) == [("r_y.y", 1195, 1195 + N_REP - 1)]
+def test_decided_once_the_repeat_persisted_and_the_model_moved():
+    # latched just before the alarm: decided once the repeat has lasted DROPOUT_S and the
+    # model has moved the channel by the target shift since the latch, whichever is later
+    y, y_hat = _moving()
+    y[1195:] = y[1195]
+    k = 1195 + max(N_REP, N_MOVE)
+    assert _frozen(y, y_hat, 1200, 1200) == [("r_y.y", 1195, k)]
 
 
 def test_no_residual_fired_no_finding():
-    y = _moving()
-    y[1000:] = y[999]
-    t = np.arange(N) * DT
-    assert evaluation._frozen({"y.y": y}, ("r_y.y",), {"r_y.x": 1200}, t, 1200, K0, 1500) == []
+    y, y_hat = _moving()
+    y[1000:] = y[1000]
+    assert _frozen(y, y_hat, 1200, 1200, fired="r_y.x") == []
+
+
+def test_a_parked_rover_is_not_latched():
+    # a reading that stands still because the rover does (ideal sensors, parked): the model
+    # stands still with it, so the residual does not move, whatever fired
+    y = np.full(N, 3.0)
+    assert _frozen(y, y.copy(), 1200, 1200) == []
 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_noise_never_repeats(seed):
-    assert _frozen(_moving(seed=seed), 1200, 1200) == []
+    assert _frozen(*_moving(seed=seed), 1200, 1200) == []
 
 
 def test_a_held_channel_is_compared_over_its_sample_period():
     # a 10 Hz channel repeats 9 ticks in 10 while it works: compared with the reading one
-    # period before, it never repeats; latched, it does, from within a period of the latch
-    y = _moving(held=True)
-    assert _frozen(y, 1200, 1200, held=("r_y.y",)) == []
-    y[1000:] = y[999]
-    (n, k_on, k_d), = _frozen(y, 1200, 1200, held=("r_y.y",))
-    assert n == "r_y.y" and k_d == 1200 and 990 <= k_on <= 1000
+    # period before, it never repeats; latched, it does, dated at the sample it holds
+    y, y_hat = _moving(held=True)
+    assert _frozen(y, y_hat, 1200, 1200, held=("r_y.y",)) == []
+    y[1000:] = y[1000]
+    assert _frozen(y, y_hat, 1200, 1200, held=("r_y.y",)) == [("r_y.y", 1000, 1200)]
 
 
 def test_a_channel_that_stopped_is_not_latched():
-    y = _moving()
+    y, y_hat = _moving()
     y[1000:] = np.nan
-    assert _frozen(y, 1200, 1200) == []
+    assert _frozen(y, y_hat, 1200, 1200) == []
+
+
+def test_only_the_first_decision_is_read():
+    # two channels latched at different times: the verdict is the first one's, at its tick,
+    # and reads nothing after it (a log cut there gives the same)
+    rng = np.random.default_rng(3)
+    t = np.arange(N) * DT
+    y_hat = SPEED * t
+    ys = {c: y_hat + 0.01 * rng.standard_normal(N) for c in ("x", "y")}
+    ys["x"][1000:] = ys["x"][1000]
+    ys["y"][1300:] = ys["y"][1300]
+    cols = {f"r_y.{c}": ys[c] - y_hat for c in ys}
+    extra = {f"y.{c}": ys[c] for c in ys}
+    fired = {"r_y.x": 1100, "r_y.y": 1350}
+    want = [("r_y.x", 1000, 1100)]
+    end = 1100 + int(evaluation.ISOLATION_WINDOW_S / DT)
+    assert evaluation._frozen(cols, extra, tuple(cols), fired, t, 1100, K0, end) == want
+    cut = {k: v[:1101] for k, v in cols.items()}, {k: v[:1101] for k, v in extra.items()}
+    assert evaluation._frozen(cut[0], cut[1], tuple(cols), {"r_y.x": 1100}, t[:1101], 1100,
+                              K0, end) == want
 
 
 def _diagnose(spec: str, noise: str) -> dict:
@@ -97,8 +132,9 @@ def test_a_stuck_sensor_is_named_stuck_at_its_latch(spec, noise):
     assert d["alarm"]["raised"] and d["alarm"]["first_s"] >= 30.0
     (x,) = d["diagnosis"]
     assert (x["location"], x["kind"]) == (f.location, "stuck"), d["diagnosis"]
-    # the latch is dated within one sample period of the onset (10 Hz for the field GNSS)
-    period = 0.1 if noise == "field" and f.location != "sensor.u" else 0.01
-    assert 30.0 - period <= x["onset_s"] <= 30.0 + period + 1e-9
+    # the latch is dated at the sample it holds: the onset's tick, or for the field GNSS (10 Hz,
+    # held) its last sample at or before the onset
+    period = 0.1 if noise == "field" and f.location != "sensor.u" else 0.0
+    assert 30.0 - period - 1e-9 <= x["onset_s"] <= 30.0 + 1e-9
     # decided within the isolation window of the alarm (the repeat has persisted by then)
     assert x["decided_s"] <= d["alarm"]["first_s"] + evaluation.ISOLATION_WINDOW_S
