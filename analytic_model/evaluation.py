@@ -849,6 +849,9 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ev.decided_s = float(t[k_dec])
     if horizon.want + lag > len(t) - 1:
         ev.waits_s = float(t[-1]) + (horizon.want + lag - (len(t) - 1)) * float(t[1] - t[0])
+    if horizon.soon is not None:
+        soon = float(t[-1]) + (horizon.soon + lag - (len(t) - 1)) * float(t[1] - t[0])
+        ev.waits_s = soon if ev.waits_s is None else min(ev.waits_s, soon)
     ev.findings = [f if f.decided_s is not None else replace(f, decided_s=ev.decided_s)
                    for f in ev.findings]
     if envelope is not None and extra is not None and not ev.blind:
@@ -1009,10 +1012,18 @@ class Horizon:
         #: (:attr:`Evaluation.waits_s`)
         self.want = -1
 
+        #: an earlier tick past the log's end at which the verdict may change (None: none)
+        self.soon: int | None = None
+
     def see(self, k: int) -> None:
         """The verdict read the signals up to tick ``k`` (clipped to the log)."""
         self.k = max(self.k, min(int(k), self.n - 1))
         self.want = max(self.want, int(k))
+
+    def recheck(self, k: int | None) -> None:
+        """The verdict may change once tick ``k`` is in the log (None: nothing)."""
+        if k is not None and k > self.n - 1:
+            self.soon = int(k) if self.soon is None else min(self.soon, int(k))
 
 
 def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
@@ -1075,8 +1086,12 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     if not fired_k:
         return ev
     k_alarm = min(fired_k.values())
-    froze = _frozen(columns, extra, monitored, fired_k, t, k_alarm, k0,
-                    k_alarm + int(round(ISOLATION_WINDOW_S / dt)))
+    k_latch = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
+    froze = _frozen(extra, monitored, fired_k, t, k_alarm, k0, k_latch)
+    if not froze:
+        # a fired channel whose reading repeats at the log's end, short of the persistence:
+        # the verdict taken below may be replaced by a latch then, so it is taken again
+        horizon.recheck(_latches(extra, monitored, fired_k, t, k_alarm, k0, k_latch)[1])
     if froze:
         # A channel whose residual fired while its reading repeated (_frozen): the sensor
         # latched, whatever the other residuals say (they fire too, as the rover steers on the
@@ -1413,58 +1428,70 @@ def _jumped(location: str, extra: Mapping[str, np.ndarray] | None, t: np.ndarray
     return jumped, bound < TARGET_SHIFT[f"r_y.{ch}"], bad[c][0] if jumped else None
 
 
-def _frozen(columns: Mapping[str, np.ndarray], extra: Mapping[str, np.ndarray] | None,
-            monitored: Sequence[str], fired_k: Mapping[str, int], t: np.ndarray, k_alarm: int,
-            k0: int, k_end: int) -> list[tuple[str, int, int]]:
+def _frozen(extra: Mapping[str, np.ndarray] | None, monitored: Sequence[str],
+            fired_k: Mapping[str, int], t: np.ndarray, k_alarm: int, k0: int,
+            k_end: int) -> list[tuple[str, int, int]]:
     """The channels that latched a reading, decided at the first tick any did:
     ``(residual, onset tick, decision tick)`` in the order of :data:`RESIDUALS`, all with the
     same decision tick (the earliest; nothing after it is read). A channel residual
     ``r_y.<c>`` in ``monitored`` whose measurement ``y.<c>`` is in ``extra`` is latched at tick
     ``k`` (from the alarm ``k_alarm`` to ``k_end``, its isolation window) where it has fired
-    by ``k``, its reading has not changed over the last :data:`DROPOUT_S` of ticks (each
+    by ``k`` and its reading has not changed over the last :data:`DROPOUT_S` of ticks (each
     compared with the reading one sample period before: one tick, or
     :data:`SLOWEST_PERIOD_S` for a channel in ``extra``'s :data:`HELD_KEY`, which holds its
-    samples between ticks), and over that repeat the model has moved the channel by the
-    residual's target shift (:data:`TARGET_SHIFT`: the residual, a constant reading less the
-    model's prediction, changed by that much). The onset is the sample the reading holds.
+    samples between ticks). The onset is the sample the reading holds.
 
     No constant is read off a run. Every sensor of the noisy presets adds continuous white
     noise to each sample (``mujoco_rover.sensors``: a float drawn anew), so two equal samples
     have probability 0 unless the sensor latched; with ideal sensors a reading is the true
-    state, and no motion of the rover holds it bit for bit while the model, driven by the same
-    commands, moves it by the smallest shift the detector treats as a fault (a parked rover's
-    model is parked too). The persistence is the dropout's: two samples of the slowest sensor
-    (a latched sensor is a stopped one that still reports)."""
-    if extra is None:
+    state, and its residual having fired says the model moved away from a reading that stood
+    still bit for bit, which no motion of a driving rover does. The persistence is the
+    dropout's: two samples of the slowest sensor (a latched sensor is a stopped one that still
+    reports). A repeat still short of it at the log's end asks for the verdict to be taken
+    again once it would be long enough (:meth:`Horizon.recheck`): the stream has no other
+    trigger for it."""
+    found, _ = _latches(extra, monitored, fired_k, t, k_alarm, k0, k_end)
+    if not found:
         return []
+    k1 = min(k for _, _, k in found)
+    return [f for f in found if f[2] == k1]
+
+
+def _latches(extra: Mapping[str, np.ndarray] | None, monitored: Sequence[str],
+             fired_k: Mapping[str, int], t: np.ndarray, k_alarm: int, k0: int,
+             k_end: int) -> tuple[list[tuple[str, int, int]], int | None]:
+    """:func:`_frozen`'s test per channel: every channel's first latched tick
+    ``(residual, onset tick, decision tick)``, and, where none is found and the log ends
+    inside the window with a fired channel's reading repeating, the tick its repeat would
+    reach the persistence (None otherwise): a verdict taken now must be taken again then."""
+    if extra is None:
+        return [], None
     dt = float(t[1] - t[0])
     n_rep = max(1, int(round(DROPOUT_S / dt)))
     held = tuple(extra.get(HELD_KEY, ()))
-    found = []
+    found, pending = [], None
     for n in signatures.CHANNEL_RESIDUALS:
         c = "y." + n.split(".")[1]
-        if n not in monitored or n not in fired_k or c not in extra or n not in columns:
+        if n not in monitored or n not in fired_k or c not in extra:
             continue
         lag = max(1, int(round(SLOWEST_PERIOD_S / dt))) if n in held else 1
         y = np.asarray(extra[c], dtype=float)[:k_end + 1]
-        r = np.nan_to_num(np.asarray(columns[n], dtype=float)[:k_end + 1])
         k_lo = max(k_alarm, fired_k[n], k0)
-        if len(y) <= max(k_lo, lag) or len(r) < len(y):
+        if len(y) <= max(k_lo, lag):
             continue
         same = np.zeros(len(y), dtype=bool)
         same[lag:] = (y[lag:] == y[:-lag]) & np.isfinite(y[lag:])
         idx = np.arange(len(y))
         start = np.maximum.accumulate(np.where(~same, idx + 1, 0))     # the repeat's first tick
         on = np.maximum(start - lag, 0)              # the sample the repeated reading holds
-        moved = np.abs(r - r[on]) >= TARGET_SHIFT[n]
-        hit = np.flatnonzero((idx + 1 - start >= n_rep)[k_lo:] & moved[k_lo:])
+        hit = np.flatnonzero((idx + 1 - start >= n_rep)[k_lo:])
         if len(hit):
             k = k_lo + int(hit[0])
             found.append((n, int(on[k]), k))
-    if not found:
-        return []
-    k1 = min(k for _, _, k in found)
-    return [f for f in found if f[2] == k1]
+        elif same[-1] and len(y) - 1 < k_end:
+            k = int(start[-1]) + n_rep - 1
+            pending = k if pending is None else min(pending, k)
+    return found, (None if found else pending)
 
 
 #: A channel has stopped reporting once it has been missing (NaN) this long, s. Its sensor

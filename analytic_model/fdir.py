@@ -149,6 +149,8 @@ DRIFT_RATE: dict[str, float] = {"x": 0.05, "y": 0.05, "psi": math.radians(2.0) /
 #: acceptance for position (a larger error can make the rover miss a waypoint; the default
 #: 1.0 m is passed in from the guidance settings) and the detector's heading target shift
 #: (0.05 rad: the smallest heading error it treats as a fault).
+#: Each channel's unit, for the records.
+_UNIT: dict[str, str] = {"u": "m/s", "v": "m/s", "r": "rad/s", "x": "m", "y": "m", "psi": "rad"}
 ERROR_BUDGET: dict[str, float] = {"x": 1.0, "y": 1.0,
                                   "psi": evaluation.TARGET_SHIFT["r_y.psi"],
                                   "u": math.inf, "v": math.inf, "r": math.inf}
@@ -612,8 +614,11 @@ class FDIR:
                 y[ch] = e[ch]
                 err = DRIFT_RATE[CHANNELS[ch]] * (t - self._excluded[ch])
                 if err > self.budget[CHANNELS[ch]] and self.hold_s is None:
-                    self._enter_hold(t, f"sensor.{CHANNELS[ch]} estimate past its error "
-                                        f"budget ({err:.3g} > {self.budget[CHANNELS[ch]]:.3g})")
+                    name = CHANNELS[ch]
+                    self._enter_hold(t, f"sensor.{name} estimate past its error budget "
+                                        f"({DRIFT_RATE[name]:.3g} {_UNIT[name]}/s x "
+                                        f"{t - self._excluded[ch]:.1f} s since the onset > "
+                                        f"{self.budget[name]:.3g} {_UNIT[name]})")
             else:
                 e[ch] = y[ch]
         self._good = y

@@ -9,8 +9,6 @@ kind ``stuck``, dated at the latch and decided within the isolation window of th
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -23,76 +21,73 @@ N = 3000
 K0 = int(evaluation.WARMUP_S / DT)
 #: the repeat's persistence, ticks (two samples of the slowest sensor)
 N_REP = int(round(evaluation.DROPOUT_S / DT))
-SPEED = 0.7                     #: the synthetic rover's speed along the channel, m/s
-#: ticks for the model to move the channel by the residual's target shift at SPEED
-N_MOVE = math.ceil(evaluation.TARGET_SHIFT["r_y.y"] / (SPEED * DT))
 
 
-def _moving(held: bool = False, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """A reading that moves and is noisy, and the model's prediction of it; ``held``: the
-    reading sampled every 10 ticks and held."""
+def _moving(held: bool = False, seed: int = 0) -> np.ndarray:
+    """A reading that moves and is noisy; ``held``: sampled every 10 ticks and held."""
     rng = np.random.default_rng(seed)
-    y_hat = SPEED * np.arange(N) * DT
-    y = y_hat + 0.01 * rng.standard_normal(N)
+    y = 0.5 * np.arange(N) * DT + 0.01 * rng.standard_normal(N)
     if held:
         y = y[(np.arange(N) // 10) * 10]
-    return y, y_hat
+    return y
 
 
-def _frozen(y, y_hat, fired_k, k_alarm, held=(), fired="r_y.y"):
-    extra = {"y.y": y, evaluation.HELD_KEY: tuple(held)}
-    t = np.arange(N) * DT
-    return evaluation._frozen({"r_y.y": y - y_hat}, extra, ("r_y.y",), {fired: fired_k}, t,
-                              k_alarm, K0, k_alarm + int(evaluation.ISOLATION_WINDOW_S / DT))
+def _frozen(y, fired_k, k_alarm, held=(), fired="r_y.y", n=N):
+    extra = {"y.y": y[:n], evaluation.HELD_KEY: tuple(held)}
+    t = np.arange(N)[:n] * DT
+    return evaluation._frozen(extra, ("r_y.y",), {fired: fired_k}, t, k_alarm, K0,
+                              k_alarm + int(evaluation.ISOLATION_WINDOW_S / DT))
 
 
 def test_a_latched_reading_is_found_at_its_latch():
     # the sensor latches the reading of the fault's first tick (mujoco_rover.faults)
-    y, y_hat = _moving()
+    y = _moving()
     y[1000:] = y[1000]
-    assert _frozen(y, y_hat, 1200, 1200) == [("r_y.y", 1000, 1200)]
+    assert _frozen(y, 1200, 1200) == [("r_y.y", 1000, 1200)]
 
 
-def test_decided_once_the_repeat_persisted_and_the_model_moved():
-    # latched just before the alarm: decided once the repeat has lasted DROPOUT_S and the
-    # model has moved the channel by the target shift since the latch, whichever is later
-    y, y_hat = _moving()
+def test_the_repeat_must_persist_after_the_residual_fired():
+    # latched just before the alarm: decided once the repeat has lasted DROPOUT_S
+    y = _moving()
     y[1195:] = y[1195]
-    k = 1195 + max(N_REP, N_MOVE)
-    assert _frozen(y, y_hat, 1200, 1200) == [("r_y.y", 1195, k)]
+    assert _frozen(y, 1200, 1200) == [("r_y.y", 1195, 1195 + N_REP)]
+
+
+def test_a_repeat_short_of_the_persistence_asks_for_a_second_evaluation():
+    # the log ends 5 ticks into the repeat: nothing found yet, and the verdict is to be taken
+    # again at the tick the repeat would persist (the onboard stream has no other trigger)
+    y = _moving()
+    y[1195:] = y[1195]
+    t = np.arange(1201) * DT
+    found, pending = evaluation._latches({"y.y": y[:1201]}, ("r_y.y",), {"r_y.y": 1200}, t,
+                                         1200, K0, 1500)
+    assert found == [] and pending == 1195 + N_REP
 
 
 def test_no_residual_fired_no_finding():
-    y, y_hat = _moving()
+    y = _moving()
     y[1000:] = y[1000]
-    assert _frozen(y, y_hat, 1200, 1200, fired="r_y.x") == []
-
-
-def test_a_parked_rover_is_not_latched():
-    # a reading that stands still because the rover does (ideal sensors, parked): the model
-    # stands still with it, so the residual does not move, whatever fired
-    y = np.full(N, 3.0)
-    assert _frozen(y, y.copy(), 1200, 1200) == []
+    assert _frozen(y, 1200, 1200, fired="r_y.x") == []
 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_noise_never_repeats(seed):
-    assert _frozen(*_moving(seed=seed), 1200, 1200) == []
+    assert _frozen(_moving(seed=seed), 1200, 1200) == []
 
 
 def test_a_held_channel_is_compared_over_its_sample_period():
     # a 10 Hz channel repeats 9 ticks in 10 while it works: compared with the reading one
     # period before, it never repeats; latched, it does, dated at the sample it holds
-    y, y_hat = _moving(held=True)
-    assert _frozen(y, y_hat, 1200, 1200, held=("r_y.y",)) == []
+    y = _moving(held=True)
+    assert _frozen(y, 1200, 1200, held=("r_y.y",)) == []
     y[1000:] = y[1000]
-    assert _frozen(y, y_hat, 1200, 1200, held=("r_y.y",)) == [("r_y.y", 1000, 1200)]
+    assert _frozen(y, 1200, 1200, held=("r_y.y",)) == [("r_y.y", 1000, 1200)]
 
 
 def test_a_channel_that_stopped_is_not_latched():
-    y, y_hat = _moving()
+    y = _moving()
     y[1000:] = np.nan
-    assert _frozen(y, y_hat, 1200, 1200) == []
+    assert _frozen(y, 1200, 1200) == []
 
 
 def test_only_the_first_decision_is_read():
@@ -100,19 +95,17 @@ def test_only_the_first_decision_is_read():
     # and reads nothing after it (a log cut there gives the same)
     rng = np.random.default_rng(3)
     t = np.arange(N) * DT
-    y_hat = SPEED * t
-    ys = {c: y_hat + 0.01 * rng.standard_normal(N) for c in ("x", "y")}
+    ys = {c: 0.5 * t + 0.01 * rng.standard_normal(N) for c in ("x", "y")}
     ys["x"][1000:] = ys["x"][1000]
     ys["y"][1300:] = ys["y"][1300]
-    cols = {f"r_y.{c}": ys[c] - y_hat for c in ys}
     extra = {f"y.{c}": ys[c] for c in ys}
+    mon = ("r_y.x", "r_y.y")
     fired = {"r_y.x": 1100, "r_y.y": 1350}
     want = [("r_y.x", 1000, 1100)]
     end = 1100 + int(evaluation.ISOLATION_WINDOW_S / DT)
-    assert evaluation._frozen(cols, extra, tuple(cols), fired, t, 1100, K0, end) == want
-    cut = {k: v[:1101] for k, v in cols.items()}, {k: v[:1101] for k, v in extra.items()}
-    assert evaluation._frozen(cut[0], cut[1], tuple(cols), {"r_y.x": 1100}, t[:1101], 1100,
-                              K0, end) == want
+    assert evaluation._frozen(extra, mon, fired, t, 1100, K0, end) == want
+    cut = {k: v[:1101] for k, v in extra.items()}
+    assert evaluation._frozen(cut, mon, {"r_y.x": 1100}, t[:1101], 1100, K0, end) == want
 
 
 def _diagnose(spec: str, noise: str) -> dict:

@@ -37,7 +37,9 @@ GROUPS = {"input": "input.left=-1", "velocity": "sensor.r=0.1", "pose": "sensor.
           "motor": "motor.rr:gain=0.5"}
 PRESETS = ("none", "default", "field")
 CASES = ([(p, f"{GROUPS[g]}@{ONSET_S:g}") for p in PRESETS for g in GROUPS]
-         + [(p, f"sensor.psi:dropout@{ONSET_S:g}") for p in PRESETS])
+         + [(p, f"sensor.psi:dropout@{ONSET_S:g}") for p in PRESETS]
+         # a latch decided from the reading: emitted when decided, not at the table's wait
+         + [(p, f"sensor.{c}:stuck@{ONSET_S:g}") for p in PRESETS for c in ("psi", "y")])
 KEYS = ("location", "kind", "onset_s", "magnitude", "detected_s", "decided_s", "residual")
 
 
