@@ -223,21 +223,7 @@ def input_kind(u_sent, u_hat, min_ticks: int = 1) -> tuple[str, float, dict] | N
     hypothesis)``, or None with fewer than ``min_ticks`` finite ticks (or no voltage sent).
     Where the command barely varied the three predict alike: the response's check decides
     then."""
-    import numpy as np
-    us, uh = np.asarray(u_sent, dtype=float), np.asarray(u_hat, dtype=float)
-    ok = np.isfinite(us) & np.isfinite(uh)
-    us, uh = us[ok], uh[ok]
-    ss = float(us @ us)
-    if len(us) < max(1, min_ticks) or not ss > 0.0:
-        return None
-    m = float(np.mean(uh - us))
-    g = float(uh @ us) / ss
-    c = float(np.mean(uh))
-    rms = {"offset": float(np.sqrt(np.mean((uh - us - m) ** 2))),
-           "gain": float(np.sqrt(np.mean((uh - g * us) ** 2))),
-           "stuck": float(np.sqrt(np.mean((uh - c) ** 2)))}
-    kind = min(rms, key=rms.get)
-    return kind, {"offset": m, "gain": g, "stuck": c}[kind], rms
+    return _likeliest(u_sent, u_hat, min_ticks, ("offset", "gain", "stuck"))
 
 
 def sensor_kind(y, y_hat, min_ticks: int = 1) -> tuple[str, float, dict] | None:
@@ -249,19 +235,28 @@ def sensor_kind(y, y_hat, min_ticks: int = 1) -> tuple[str, float, dict] | None:
     in :func:`input_kind`. Returns ``(kind, its parameter, RMS residual per hypothesis)``, or
     None with fewer than ``min_ticks`` finite ticks (or a prediction that stayed at 0). Where
     the channel barely varied the two predict alike: the response's check decides then."""
+    return _likeliest(y_hat, y, min_ticks, ("offset", "gain"))
+
+
+def _likeliest(x, obs, min_ticks: int, kinds: tuple[str, ...]) -> tuple[str, float, dict] | None:
+    """The one-parameter hypothesis of ``kinds`` that explains ``obs`` from ``x`` with the least
+    residual sum of squares: ``offset`` (``obs = x + m``), ``gain`` (``obs = g x``), ``stuck``
+    (``obs = c``). ``(kind, its parameter, RMS per hypothesis)``, or None with fewer than
+    ``min_ticks`` finite ticks or ``x`` all 0 (:func:`input_kind`, :func:`sensor_kind`)."""
     import numpy as np
-    yy, yh = np.asarray(y, dtype=float), np.asarray(y_hat, dtype=float)
-    ok = np.isfinite(yy) & np.isfinite(yh)
-    yy, yh = yy[ok], yh[ok]
-    ss = float(yh @ yh)
-    if len(yy) < max(1, min_ticks) or not ss > 0.0:
+    x, obs = np.asarray(x, dtype=float), np.asarray(obs, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(obs)
+    x, obs = x[ok], obs[ok]
+    ss = float(x @ x)
+    if len(x) < max(1, min_ticks) or not ss > 0.0:
         return None
-    m = float(np.mean(yy - yh))
-    g = float(yy @ yh) / ss
-    rms = {"offset": float(np.sqrt(np.mean((yy - yh - m) ** 2))),
-           "gain": float(np.sqrt(np.mean((yy - g * yh) ** 2)))}
+    fit = {"offset": float(np.mean(obs - x)), "gain": float(obs @ x) / ss,
+           "stuck": float(np.mean(obs))}
+    pred = {"offset": x + fit["offset"], "gain": fit["gain"] * x,
+            "stuck": np.full_like(x, fit["stuck"])}
+    rms = {k: float(np.sqrt(np.mean((obs - pred[k]) ** 2))) for k in kinds}
     kind = min(rms, key=rms.get)
-    return kind, {"offset": m, "gain": g}[kind], rms
+    return kind, fit[kind], rms
 
 
 def _side(loc: str) -> int:
@@ -447,36 +442,28 @@ class FDIR:
                 why = (f"{finding.get('location')} lost while {', '.join(lost)} is excluded: "
                        "one lost channel is what the table accommodates")
             est = finding.get("magnitude")
+            fit, what, unit = None, "", ""
+            ch_name = str(loc).split(".", 1)[1] if str(loc).startswith("sensor.") else None
             if name == "compensate" and finding.get("kind") == "unknown" and inputs is not None:
                 us, uh = inputs(float(finding.get("onset_s") or t))
                 i = _side(str(loc))
-                fit = input_kind(us[:, i], uh[:, i], self._n_win)
-                if fit is not None:
-                    kind, value, rms = fit
-                    why = ("kind unknown: the voltages since the onset fit " + kind +
-                           " best (RMS " + ", ".join(f"{k} {v:.3g} V" for k, v in rms.items()) +
-                           ")")
-                    if kind == "gain" and value > 0.0:
-                        finding = dict(finding, kind="gain", magnitude=round(value, 6))
-                        est = finding["magnitude"]
-                    elif kind != "offset":
-                        # stuck (or a gain that reverses the input): the table's hold, the
-                        # power cut at once (_enter_hold)
-                        name = DEFAULT_RESPONSE
-                        finding = dict(finding, kind="stuck")
-            ch_name = str(loc).split(".", 1)[1] if str(loc).startswith("sensor.") else None
-            if name == "correct" and finding.get("kind") == "unknown" and \
+                fit, what, unit = input_kind(us[:, i], uh[:, i], self._n_win), "voltages", " V"
+            elif name == "correct" and finding.get("kind") == "unknown" and \
                     channels is not None and ch_name in VELOCITY_CHANNELS:
                 ys, yh = channels(CHANNELS.index(ch_name), float(finding.get("onset_s") or t))
-                fit = sensor_kind(ys, yh, self._n_win)
-                if fit is not None:
-                    kind, value, rms = fit
-                    why = ("kind unknown: the readings since the onset fit " + kind +
-                           " best (RMS " + ", ".join(f"{k} {v:.3g}" for k, v in rms.items()) +
-                           ")")
-                    if kind == "gain" and value > 0.0:
-                        finding = dict(finding, kind="gain", magnitude=round(value, 6))
-                        est = finding["magnitude"]
+                fit, what = sensor_kind(ys, yh, self._n_win), "readings"
+            if fit is not None:
+                kind, value, rms = fit
+                why = (f"kind unknown: the {what} since the onset fit {kind} best (RMS " +
+                       ", ".join(f"{k} {v:.3g}{unit}" for k, v in rms.items()) + ")")
+                if kind == "gain" and value > 0.0:
+                    finding = dict(finding, kind="gain", magnitude=round(value, 6))
+                    est = finding["magnitude"]
+                elif kind != "offset" and name == "compensate":
+                    # a stuck input (or a gain that reverses it): the table's hold, the power
+                    # cut at once (_enter_hold)
+                    name = DEFAULT_RESPONSE
+                    finding = dict(finding, kind="stuck")
             r = Response(name, finding, float(t), None if est is None else float(est))
             if name != "hold":          # a hold is entered after its record (below)
                 if name == "exclude":
