@@ -1441,7 +1441,7 @@ def _frozen(extra: Mapping[str, np.ndarray] | None, monitored: Sequence[str],
     :data:`SLOWEST_PERIOD_S` for a channel in ``extra``'s :data:`HELD_KEY`, which holds its
     samples between ticks). The onset is the sample the reading holds.
 
-    No constant is read off a run. Every sensor of the noisy presets adds continuous white
+    No constant comes from a campaign. Every sensor of the noisy presets adds continuous white
     noise to each sample (``mujoco_rover.sensors``: a float drawn anew), so two equal samples
     have probability 0 unless the sensor latched; with ideal sensors a reading is the true
     state, and its residual having fired says the model moved away from a reading that stood
