@@ -1011,7 +1011,6 @@ class Horizon:
         #: the last tick the verdict asked for, past the log's end where it is cut short there
         #: (:attr:`Evaluation.waits_s`)
         self.want = -1
-
         #: an earlier tick past the log's end at which the verdict may change (None: none)
         self.soon: int | None = None
 
@@ -1086,12 +1085,12 @@ def _evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     if not fired_k:
         return ev
     k_alarm = min(fired_k.values())
-    k_latch = k_alarm + int(round(ISOLATION_WINDOW_S / dt))
-    froze = _frozen(extra, monitored, fired_k, t, k_alarm, k0, k_latch)
-    if not froze:
-        # a fired channel whose reading repeats at the log's end, short of the persistence:
-        # the verdict taken below may be replaced by a latch then, so it is taken again
-        horizon.recheck(_latches(extra, monitored, fired_k, t, k_alarm, k0, k_latch)[1])
+    latched, pending = _latches(extra, monitored, fired_k, t, k_alarm, k0,
+                                k_alarm + int(round(ISOLATION_WINDOW_S / dt)))
+    froze = _first_decided(latched)
+    # a fired channel whose reading repeats at the log's end, short of the persistence: the
+    # verdict taken below may be replaced by a latch then, so it is taken again
+    horizon.recheck(pending)
     if froze:
         # A channel whose residual fired while its reading repeated (_frozen): the sensor
         # latched, whatever the other residuals say (they fire too, as the rover steers on the
@@ -1450,7 +1449,11 @@ def _frozen(extra: Mapping[str, np.ndarray] | None, monitored: Sequence[str],
     reports). A repeat still short of it at the log's end asks for the verdict to be taken
     again once it would be long enough (:meth:`Horizon.recheck`): the stream has no other
     trigger for it."""
-    found, _ = _latches(extra, monitored, fired_k, t, k_alarm, k0, k_end)
+    return _first_decided(_latches(extra, monitored, fired_k, t, k_alarm, k0, k_end)[0])
+
+
+def _first_decided(found: list[tuple[str, int, int]]) -> list[tuple[str, int, int]]:
+    """The latches of :func:`_latches` decided at the earliest decision tick."""
     if not found:
         return []
     k1 = min(k for _, _, k in found)

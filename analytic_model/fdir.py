@@ -137,6 +137,8 @@ CUT_WAIT_S = evaluation.PERSISTENCE_S
 #: :data:`analytic_model.wheels.WINDOW_S`) that decides an offset, twice over, plus the
 #: isolation window and its wait (3 s + 1.5 s): 44.5 s of ticks held.
 HISTORY_S = 2.0 * 20.0 + evaluation.ISOLATION_WINDOW_S + evaluation.ISOLATION_WAIT_S
+#: Each channel's unit, for the records.
+_UNIT: dict[str, str] = {"u": "m/s", "v": "m/s", "r": "rad/s", "x": "m", "y": "m", "psi": "rad"}
 #: Drift rate of each channel's onboard estimate while excluded (unit/s), from the sensors'
 #: data sheets (mujoco_rover/sensors.py "datasheet figures"): position dead-reckoned from the
 #: fused velocity, whose accuracy is 0.05 m/s (u-blox ZED-F9R), taken as a worst-case bias:
@@ -149,8 +151,6 @@ DRIFT_RATE: dict[str, float] = {"x": 0.05, "y": 0.05, "psi": math.radians(2.0) /
 #: acceptance for position (a larger error can make the rover miss a waypoint; the default
 #: 1.0 m is passed in from the guidance settings) and the detector's heading target shift
 #: (0.05 rad: the smallest heading error it treats as a fault).
-#: Each channel's unit, for the records.
-_UNIT: dict[str, str] = {"u": "m/s", "v": "m/s", "r": "rad/s", "x": "m", "y": "m", "psi": "rad"}
 ERROR_BUDGET: dict[str, float] = {"x": 1.0, "y": 1.0,
                                   "psi": evaluation.TARGET_SHIFT["r_y.psi"],
                                   "u": math.inf, "v": math.inf, "r": math.inf}
