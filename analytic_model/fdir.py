@@ -14,7 +14,10 @@ Responses (each a small object with ``measurement``/``command`` hooks):
   and control read it.
 - ``exclude`` (stuck, dropout, noise on a sensor channel): the channel replaced by the onboard
   estimate (pose by dead reckoning, velocities from the onboard model), on an error budget:
-  :data:`DRIFT_RATE` x time since the last good value; past :data:`ERROR_BUDGET` the rover holds.
+  :data:`BOUND_SIGMAS` sigma of the dead reckoning's error since the last good value
+  (:func:`dead_reckoning_sigma`, from the preset's data-sheet figures,
+  :data:`analytic_model.sensing.NAV_SENSES`) plus its integration's truncation; past
+  :data:`ERROR_BUDGET` the rover holds.
 - ``reallocate`` (one motor open or weak): that side's voltage raised by the torque it lost,
   within the limits, and the speed lowered by the same factor so the raised side keeps the
   headroom the heading loop had.
@@ -60,7 +63,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-from . import evaluation, signatures
+from . import evaluation, sensing, signatures
 
 #: The response names.
 RESPONSES: tuple[str, ...] = ("compensate", "correct", "exclude", "reallocate", "hold")
@@ -139,14 +142,10 @@ CUT_WAIT_S = evaluation.PERSISTENCE_S
 HISTORY_S = 2.0 * 20.0 + evaluation.ISOLATION_WINDOW_S + evaluation.ISOLATION_WAIT_S
 #: Each channel's unit, for the records.
 _UNIT: dict[str, str] = {"u": "m/s", "v": "m/s", "r": "rad/s", "x": "m", "y": "m", "psi": "rad"}
-#: Drift rate of each channel's onboard estimate while excluded (unit/s), from the sensors'
-#: data sheets (mujoco_rover/sensors.py "datasheet figures"): position dead-reckoned from the
-#: fused velocity, whose accuracy is 0.05 m/s (u-blox ZED-F9R), taken as a worst-case bias:
-#: 0.05 m/s of position error a second; heading integrated from the gyro, whose bias stability
-#: is 2 deg/h (Bosch BMI088) = 9.7e-6 rad/s. The velocities come from the onboard model, which
-#: integrates no error (its velocity states are stable): no drift, no budget.
-DRIFT_RATE: dict[str, float] = {"x": 0.05, "y": 0.05, "psi": math.radians(2.0) / 3600.0,
-                                "u": 0.0, "v": 0.0, "r": 0.0}
+#: The dead reckoning's error bound is this many sigma of its error (
+#: :func:`dead_reckoning_sigma`): a Gaussian error is past it with probability 0.27 %; its
+#: integration's truncation is added to it as a bound, not a spread.
+BOUND_SIGMAS = 3.0
 #: The error each estimate may reach before the rover holds: the guidance's circle of
 #: acceptance for position (a larger error can make the rover miss a waypoint; the default
 #: 1.0 m is passed in from the guidance settings) and the detector's heading target shift
@@ -158,6 +157,46 @@ ERROR_BUDGET: dict[str, float] = {"x": 1.0, "y": 1.0,
 
 _TURNING, _STRAIGHT, _STOPPING, _STILL = (evaluation.CONTEXTS.index(c) for c in
                                           ("turning", "straight", "stopping", "still"))
+
+
+def dead_reckoning_sigma(channel: str, elapsed_s: float, nav: sensing.NavigationSense,
+                         dt: float, speed_sq_s: float = 0.0) -> float:
+    """One sigma of an excluded channel's onboard estimate ``elapsed_s`` (``T``) after its last
+    good value, from the preset's data-sheet figures ``nav``
+    (:data:`analytic_model.sensing.NAV_SENSES`); ``dt`` is the control period (a period of
+    None in ``nav``: every tick).
+
+    Each pose channel starts from its last good value, whose own error is the channel's
+    (``position_sigma``, ``heading_sigma``).
+
+    - ``x``, ``y``: dead-reckoned from the velocity and heading in use. A velocity sample's
+      error ``e`` held for its period ``P`` moves the position by ``e P``, independently per
+      sample: variance ``sigma_v^2 P T``. A heading sample's error turns the velocity in use by
+      it: ``sigma_psi^2 P_psi integral(U^2 dt)``; ``speed_sq_s`` is that integral since the
+      last good value (m^2/s).
+    - ``psi``: integrated from the gyro: its white error ``sigma_r^2 P_r T``, its bias's random
+      walk ``q^2 T^3 / 3`` and its turn-on bias ``(b T)^2``.
+    - ``u``, ``v``, ``r``: from the onboard model driven by the commands, which integrates no
+      error: 0 (their budget is not bounded).
+
+    A second excluded channel is the table's hold, so a position's bound reads the measured
+    heading and never the gyro's."""
+    T = max(0.0, float(elapsed_s))
+    if channel in ("x", "y"):
+        pv = nav.velocity_period_s or dt
+        ph = nav.heading_period_s or dt
+        var = (nav.position_sigma ** 2 + nav.velocity_sigma ** 2 * pv * T
+               + nav.heading_sigma ** 2 * ph * speed_sq_s)
+    elif channel == "psi":
+        pr = nav.gyro_period_s or dt
+        var = (nav.heading_sigma ** 2 + nav.gyro_sigma ** 2 * pr * T
+               + nav.gyro_bias_walk ** 2 * T ** 3 / 3.0
+               + (nav.gyro_bias_sigma * T) ** 2)
+    elif channel in ("u", "v", "r"):
+        var = 0.0
+    else:
+        raise ValueError(f"dead_reckoning_sigma: unknown channel {channel!r}")
+    return math.sqrt(var)
 
 
 def independent_residuals(location: str) -> tuple[str, ...]:
@@ -318,12 +357,17 @@ class FDIR:
     normalisation : analytic_model.evaluation.Normalisation, optional
         The detector's fault-free centre and spread per residual and context, which an
         exclusion's check reads. None: centre 0 and the target shift as the isolation level.
+    navigation : analytic_model.sensing.NavigationSense, optional
+        The navigation channels' data-sheet figures (the preset's,
+        :data:`analytic_model.sensing.NAV_SENSES`), which an exclusion's error bound integrates
+        (:func:`dead_reckoning_sigma`). None: the ``default`` preset's.
     """
 
     def __init__(self, dt: float, u_limits, acceptance_radius_m: float = 1.0,
                  cruise_voltage_v: float | None = None, heading_margin_v: float = 0.0,
-                 params=None, normalisation=None, current_sense=None):
+                 params=None, normalisation=None, current_sense=None, navigation=None):
         self.params, self.norm, self.sense = params, normalisation, current_sense
+        self.nav = sensing.NAV_SENSES["default"] if navigation is None else navigation
         # the manoeuvre context of each tick, as the detector forms it (1 s trailing means of
         # the measured speed and yaw rate, the commanded voltages): what an exclusion's check
         # normalises in
@@ -352,7 +396,11 @@ class FDIR:
         self._excluded: dict[int, float] = {}    # channel -> time of its last good value
         self._est = [0.0] * 6                    # the onboard estimate of the state
         self._good = [0.0] * 6                   # last measurement used (corrected)
-        self._cum = [0.0, 0.0, 0.0]              # the dead reckoning's increments, summed
+        self._psi_dr = 0.0                       # the heading the dead reckoning turns by
+        # the dead reckoning's increments summed (x, y, psi), with integral(U^2 dt) and its
+        # position truncation's bound summed (what an exclusion's error bound reads)
+        self._cum = [0.0, 0.0, 0.0, 0.0, 0.0]
+        self._ref: dict[int, tuple] = {}          # excluded channel -> its onset's history row
         self._hist: deque = deque(maxlen=max(1, int(round(HISTORY_S / self.dt))))
         self._started = False
         self._last_c = (0.0, 0.0)                # u_sent - u_ctrl of the previous tick
@@ -488,22 +536,59 @@ class FDIR:
         ch = CHANNELS.index(r.location.split(".", 1)[1])
         onset = float(r.finding.get("onset_s") or t)
         self._excluded[ch] = onset
+        row = self._row_before(onset, ch)
+        self._ref[ch] = row if row is not None else (float(t), *self._cum, *self._good[3:],
+                                                     self._good[2])
         if ch >= 3:
             self._est[ch] = self._reckoned_since(ch, onset)
 
-    def _reckoned_since(self, ch: int, onset: float) -> float:
-        """Pose channel ``ch``'s dead-reckoned value now, from its last value before ``onset``
-        (the oldest held if the onset is older than :data:`HISTORY_S`) and the increments the
-        dead reckoning made since (the velocities and heading used)."""
+    def _row_before(self, onset: float, ch: int | None = None) -> tuple | None:
+        """The history's last row before ``onset`` (the oldest held if the onset is older than
+        :data:`HISTORY_S`); None before the first tick. A row: ``t``, the summed increments
+        ``x, y, psi``, ``integral(U^2 dt)`` and the truncation bound, the pose used, the yaw
+        rate used. With a pose channel ``ch``: the row its value there was sampled at, the
+        first of the rows that repeat it (a held channel's value is as old as its sample: the
+        ``field`` preset's 10 Hz GNSS is up to 0.09 s old, 9 cm at 1 m/s)."""
         h = self._hist
         if not h:
+            return None
+        i = len(h) - 1
+        while i > 0 and h[i][0] >= onset:
+            i -= 1
+        if ch is not None and ch >= 3:
+            j = 6 + ch - 3
+            while i > 0 and h[i - 1][j] == h[i][j]:
+                i -= 1
+        return h[i]
+
+    def _reckoned_since(self, ch: int, onset: float) -> float:
+        """Pose channel ``ch``'s dead-reckoned value now, from its last value before ``onset``
+        at the tick it was sampled (:meth:`_row_before`) and the increments the dead
+        reckoning made since (the velocities and heading used)."""
+        k0 = self._row_before(onset, ch)
+        if k0 is None:
             return self._est[ch]
-        k0 = h[0]
-        for row in reversed(h):
-            if row[0] < onset:
-                k0 = row
-                break
-        return k0[4 + ch - 3] + (h[-1][1 + ch - 3] - k0[1 + ch - 3])
+        return k0[6 + ch - 3] + (self._hist[-1][1 + ch - 3] - k0[1 + ch - 3])
+
+    def error_bound(self, ch: int, t: float) -> float:
+        """Excluded channel ``ch``'s error bound at ``t``: :data:`BOUND_SIGMAS` x
+        :func:`dead_reckoning_sigma` since its last good value's sample, plus the bound of the integration's
+        truncation since then. The position is reckoned along the heading at the start of each
+        tick: the chord of a tick turning by ``r dt`` is off it by at most ``U |r| dt^2 / 2``,
+        summed. The heading sums the gyro's samples: off the integral of the rate by
+        ``dt / 2`` times the rate's change since the onset (the rectangle rule's error, which
+        telescopes)."""
+        ref, cum, name = self._ref[ch], self._cum, CHANNELS[ch]
+        T = t - ref[0]
+        if ch in (3, 4):
+            trunc = cum[4] - ref[5]
+            sigma = dead_reckoning_sigma(name, T, self.nav, self.dt, cum[3] - ref[4])
+        elif ch == 5:
+            trunc = 0.5 * self.dt * abs(self._good[2] - ref[9])
+            sigma = dead_reckoning_sigma(name, T, self.nav, self.dt)
+        else:
+            return 0.0
+        return trunc + BOUND_SIGMAS * sigma
 
     def _enter_hold(self, t: float, why: str | None = None, reverted: Response | None = None,
                     finding: dict | None = None) -> None:
@@ -582,7 +667,7 @@ class FDIR:
                     y[ch] = y[ch] - r.estimate
         # The dead reckoning runs always (cheap), from the values used last tick.
         e, dt = self._est, self.dt
-        u, v, rr, psi = self._good[0], self._good[1], self._good[2], self._good[5]
+        u, v, rr, psi = self._good[0], self._good[1], self._good[2], self._psi_dr
         c, s = math.cos(psi), math.sin(psi)
         d = (dt * (u * c - v * s), dt * (u * s + v * c), dt * rr)
         e[3] += d[0]
@@ -592,6 +677,9 @@ class FDIR:
         cum[0] += d[0]
         cum[1] += d[1]
         cum[2] += d[2]
+        U2 = u * u + v * v
+        cum[3] += U2 * dt
+        cum[4] += 0.5 * math.sqrt(U2) * abs(rr) * dt * dt
         if not self._excluded:        # nothing replaced (the usual tick): the estimate is y
             e[0], e[1], e[2], e[3], e[4], e[5] = y
         elif model_velocity is not None:
@@ -599,19 +687,27 @@ class FDIR:
         for ch in (range(6) if self._excluded else ()):
             if ch in self._excluded:
                 y[ch] = e[ch]
-                err = DRIFT_RATE[CHANNELS[ch]] * (t - self._excluded[ch])
-                if err > self.budget[CHANNELS[ch]] and self.hold_s is None:
-                    name = CHANNELS[ch]
-                    self._enter_hold(t, f"sensor.{name} estimate past its error budget "
-                                        f"({DRIFT_RATE[name]:.3g} {_UNIT[name]}/s x "
-                                        f"{t - self._excluded[ch]:.1f} s since the onset > "
-                                        f"{self.budget[name]:.3g} {_UNIT[name]})")
+                name = CHANNELS[ch]
+                if self.budget[name] != math.inf and self.hold_s is None:
+                    err = self.error_bound(ch, t)
+                    if err > self.budget[name]:
+                        self._enter_hold(t, f"sensor.{name} estimate past its error budget "
+                                            f"(its bound {err:.3g} {_UNIT[name]} "
+                                            f"{t - self._excluded[ch]:.1f} s after the onset "
+                                            f"> {self.budget[name]:.3g} {_UNIT[name]})")
             else:
                 e[ch] = y[ch]
+        # The heading the next increment turns the velocity by: a new heading sample as it is,
+        # a held one (the same value as last tick: ``field``'s 10 Hz heading) carried on by the
+        # gyro, since a held heading lags the rover turning at r by up to its period (at
+        # 0.3 rad/s, 0.03 rad: 30 cm of cross-track in 10 s at 1 m/s). A white channel never
+        # repeats, so with ``default`` sensors this is the heading used.
+        self._psi_dr = y[5] if y[5] != self._good[5] else self._psi_dr + dt * self._good[2]
         self._good = y
         # the dead reckoning's increments so far and the pose used, per tick: what an exclusion
         # re-reckons from its onset (:meth:`_reckoned_since`)
-        self._hist.append((float(t), cum[0], cum[1], cum[2], y[3], y[4], y[5]))
+        self._hist.append((float(t), cum[0], cum[1], cum[2], cum[3], cum[4], y[3], y[4], y[5],
+                           y[2]))
         return y
 
     _last_u = (0.0, 0.0)

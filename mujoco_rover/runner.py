@@ -353,6 +353,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         from .onboard_inputs import onboard_diagnosis_for
         stream = onboard_diagnosis_for(scenario, plant.ctrl_range, params)
     if scenario.fdir:
+        from analytic_model import sensing
         from analytic_model.detect import motors
         from analytic_model.fdir import FDIR
         sc = scenario.control
@@ -361,7 +362,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                     * scenario.guidance.speed_max_mps,
                     heading_margin_v=sc.heading.integral_limit, params=params,
                     normalisation=stream.settings.normalisation(),
-                    current_sense=motors.SENSES.get(scenario.noise))
+                    current_sense=motors.SENSES.get(scenario.noise),
+                    navigation=sensing.NAV_SENSES[scenario.noise])
         MODE = np.empty(n)
         NAV = np.empty((n, 3))
         POWER = np.ones(n)

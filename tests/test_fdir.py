@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from analytic_model import evaluation, fdir
+from analytic_model import evaluation, fdir, sensing
 from analytic_model.detect import motors
 from mujoco_rover.faults import parse_fault_spec
 from mujoco_rover.scenario import Scenario, ScenarioError, from_toml_text
@@ -239,24 +239,96 @@ def test_revert_when_the_compensated_residual_does_not_come_back(residual_stays,
 
 
 def test_exclusion_budget_holds_past_it():
+    """The hold comes where the bound (3 sigma of the dead reckoning's error, the truncation 0
+    on a straight) reaches the 1 m budget: a velocity of 1 m/s white per tick (a sense made
+    for it) gives 3 sqrt(sigma^2 dt T) = 1 m at T = 1 / (9 sigma^2 dt) = 11.1 s after the
+    last good value (the position read at 0 s: every later one repeats 123 m)."""
     dt = 0.01
-    f = fdir.FDIR(dt, (-12.0, 12.0), acceptance_radius_m=1.0)
+    nav = sensing.NavigationSense(velocity_sigma=1.0)
+    f = fdir.FDIR(dt, (-12.0, 12.0), acceptance_radius_m=1.0, navigation=nav)
     y = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     f.measurement(y, 0.0)
     f.observe([{"event": "finding", "t_s": 0.5, "location": "sensor.x", "kind": "dropout",
                 "onset_s": 0.3, "magnitude": None, "decided_s": 0.5}], 0.5)
     t, out = 0.5, None
-    budget_s = 1.0 / fdir.DRIFT_RATE["x"]          # 20 s at 0.05 m/s
-    while t < 0.3 + budget_s - 0.1:
+    budget_s = 1.0 / (fdir.BOUND_SIGMAS ** 2 * nav.velocity_sigma ** 2 * dt)
+    while t < budget_s - 2 * dt:
         t += dt
         out = f.measurement([1.0, 0.0, 0.0, 123.0, 0.0, 0.0], t)
         assert f.mode == "exclude"
     # dead-reckoned at 1 m/s from the last value used (0 m, one tick per call from 0.5 s)
     assert out[3] == pytest.approx(t - 0.5, abs=1e-9)
-    while t < 0.3 + budget_s + 0.1:
+    while t < budget_s + 2 * dt:
         t += dt
         f.measurement([1.0, 0.0, 0.0, 123.0, 0.0, 0.0], t)
     assert f.mode == "hold" and "budget" in f.responses[-1]["why"]
+    # with the default preset's figures the same straight is far inside the budget
+    g = fdir.FDIR(dt, (-12.0, 12.0), acceptance_radius_m=1.0)
+    g.measurement(y, 0.0)
+    g.observe([{"event": "finding", "t_s": 0.5, "location": "sensor.x", "kind": "dropout",
+                "onset_s": 0.3, "magnitude": None, "decided_s": 0.5}], 0.5)
+    assert g.error_bound(3, budget_s) < 0.05
+
+
+def test_navigation_senses_are_the_plant_presets():
+    """The onboard side's navigation figures (analytic_model.sensing, which does not import the
+    plant) are the plant's presets: the same white sigmas and sample periods of the velocity,
+    heading and gyro, the same gyro bias, and no bias the dead reckoning's bound leaves out."""
+    from mujoco_rover import sensors
+    assert set(sensing.NAV_SENSES) == set(sensors.PRESETS)
+    dt = 0.01
+    for name, p in sensors.PRESETS.items():
+        nav = sensing.NAV_SENSES[name]
+        for ch in (p.u, p.v):
+            assert ch.sigma == nav.velocity_sigma and ch.bias == "none" and ch.gain_sigma == 0
+            assert ch.period_ticks(dt) * dt == pytest.approx(nav.velocity_period_s or dt)
+        assert p.x.bias in ("none", "gauss_markov", "constant") and p.y == p.x
+        assert math.hypot(p.x.sigma, p.x.bias_sigma) == pytest.approx(nav.position_sigma)
+        assert p.psi.sigma == nav.heading_sigma and p.psi.bias == "none"
+        assert p.psi.period_ticks(dt) * dt == pytest.approx(nav.heading_period_s or dt)
+        assert p.r.sigma == nav.gyro_sigma and p.r.gain_sigma == 0
+        assert p.r.period_ticks(dt) * dt == pytest.approx(nav.gyro_period_s or dt)
+        walk = p.r.bias_sigma if p.r.bias == "random_walk" else 0.0
+        const = p.r.bias_sigma if p.r.bias == "constant" else 0.0
+        assert p.r.bias in ("none", "random_walk", "constant")
+        assert (nav.gyro_bias_walk, nav.gyro_bias_sigma) == (walk, const)
+
+
+@pytest.mark.parametrize("noise", ["default", "field"])
+@pytest.mark.parametrize("channel", ["x", "psi"])
+def test_dead_reckoning_sigma_is_the_plant_sensors_spread(noise, channel):
+    """The bound's sigma against the plant's own sensors: N rovers on a 1 m/s, 0.3 rad/s arc
+    (the true pose in closed form), the channel excluded at 1 s and reckoned for 10 s; the
+    spread of the estimate's error over the paths is dead_reckoning_sigma within its sampling
+    error (N = 120: a standard deviation's relative standard error is 1 / sqrt(2 N) = 6.5 %;
+    3 of them: 20 %), and the mean error within the truncation's bound plus 3 standard errors
+    of a mean."""
+    from mujoco_rover import sensors
+    dt, U, r, t_on, T, N = 0.01, 1.0, 0.3, 1.0, 10.0, 120
+    ch = fdir.CHANNELS.index(channel)
+    nav = sensing.NAV_SENSES[noise]
+    errs, bound = [], None
+    n = int(round((t_on + T) / dt))
+    for seed in range(N):
+        sen = sensors.Sensors(noise, np.random.default_rng(seed), dt,
+                              aux=sensors.aux_rng(seed))
+        f = fdir.FDIR(dt, (-12.0, 12.0), navigation=nav)
+        for k in range(n + 1):
+            t = k * dt
+            psi = r * t
+            x = np.array([U, 0.0, r, U / r * math.sin(psi), U / r * (1 - math.cos(psi)), psi])
+            out = f.measurement(sen.measure(x), t)
+            if k == int(round(t_on / dt)):
+                f.observe([{"event": "finding", "t_s": t, "location": f"sensor.{channel}",
+                            "kind": "dropout", "onset_s": t, "magnitude": None,
+                            "decided_s": t}], t)
+        errs.append(out[ch] - x[ch])
+        bound = f.error_bound(ch, t)
+    errs = np.array(errs)
+    sigma = fdir.dead_reckoning_sigma(channel, T, nav, dt, U * U * T)
+    assert np.std(errs, ddof=1) == pytest.approx(sigma, rel=3 / math.sqrt(2 * N))
+    trunc = bound - fdir.BOUND_SIGMAS * sigma
+    assert abs(errs.mean()) <= trunc + 3 * sigma / math.sqrt(N)
 
 
 # ------------------------------------------------------------------ each response in a run
