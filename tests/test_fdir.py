@@ -565,6 +565,25 @@ def test_latched_heading_named_stuck_and_excluded_at_once():
     assert _completed(on) and on.fdir.hold_s is None
 
 
+def test_latched_position_named_stuck_and_dead_reckoned_to_the_end():
+    """The real diagnosis on a stuck position: named ``sensor.y`` kind ``stuck`` from its
+    repeating reading, excluded, and dead-reckoned to the last waypoint inside its error
+    budget (with ``default`` sensors the bound is 3 sigma of the integrated 0.02 m/s white
+    velocity error: about 0.05 m after 40 s); the after-fault cross-track within issue 31's
+    1.25x of the fault-free run's, where without FDIR the rover steers by the latched value."""
+    fault = "sensor.y:stuck@12"
+    on, off = _run(fault, True, duration=60.0), _run(fault, False, duration=60.0)
+    free = _run(None, False, duration=60.0)
+    recs = on.fdir.responses
+    assert [r["response"] for r in recs] == ["exclude"], recs
+    f = recs[0]["finding"]
+    assert (f["location"], f["kind"]) == ("sensor.y", "stuck")
+    assert _completed(on) and on.fdir.hold_s is None
+    ch = fdir.CHANNELS.index("y")
+    assert on.fdir.error_bound(ch, on.t[-1]) < 0.1
+    assert _rms_after(on, 12.0) <= 1.25 * _rms_after(free, 12.0) < _rms_after(off, 12.0)
+
+
 def test_exclusion_reckons_from_the_onset():
     """The estimate of an excluded pose channel starts from its value before the onset and
     adds the dead reckoning's increments since (here the gyro's 0.1 rad/s over 2 s), not from
