@@ -717,7 +717,8 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
     (or without one) raises the alarm at the currents' alarm. Where the currents show nothing,
     the motors and input sides leave the candidates of an alarm without a finding: a radius
     fault or a sensor fault moves no current residual, a motor or input fault of the sizes the
-    currents detect would. An input verdict leaves ``ev`` as it is. Returns ``ev`` (changed in
+    currents detect would. An input verdict names the side where the table could not
+    (:func:`_side_from_currents`); else it leaves ``ev`` as it is. Returns ``ev`` (changed in
     place)."""
     from ..evaluation import Finding
     v = isolate_extra(extra, t, p)
@@ -733,7 +734,7 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
             ev.candidates = kept
         return ev
     if not v.drivetrain:
-        return ev
+        return _side_from_currents(ev, v)
     if ev.first_alarm_s is None or v.alarm_s < ev.first_alarm_s:
         ev.first_alarm_s = v.alarm_s
     ev.later = []
@@ -750,3 +751,43 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
         ev.findings = []
         ev.candidates = list(v.candidates)
     return ev
+
+
+def _side_from_currents(ev, v: Verdict):
+    """An input verdict of the currents names the side where the residuals' table left it open
+    or named the other side; it raises no alarm of its own (a supply that clips reads as an
+    input side on the currents, so an input verdict alone is no fault: docs/detection.md).
+
+    The residuals must have alarmed and their verdict be final (``waits_s`` None), and the
+    currents' onset lie within :data:`analytic_model.evaluation.ISOLATION_WINDOW_S` of that
+    alarm: the table's own rule for calling two firings one fault. Then, with the table's
+    verdict "not isolated" and the verdict's side among its candidates, or with the table's
+    finding on the other input side, the currents' finding replaces it (single fault: the
+    current law of both motors of a side moves by the voltage the side lost, as ``phi = 1 / R``
+    or ``V / R`` predicts; a sensor or the other side moves neither). Where the table's finding
+    is that side already, it stands (its size from ``r_u``, as the paper reads it). The
+    finding's ``decided_s`` is the later of the two verdicts'."""
+    from ..evaluation import ISOLATION_WINDOW_S, Finding
+    loc = v.location
+    if (loc is None or not loc.startswith("input.") or ev.first_alarm_s is None
+            or ev.waits_s is not None or v.onset_s is None or v.decided_s is None
+            or abs(float(v.onset_s) - ev.first_alarm_s) > ISOLATION_WINDOW_S):
+        return ev
+    if ev.findings:
+        first = ev.findings[0]
+        if not (first.location.startswith("input.") and first.location != loc):
+            return ev
+        decided = first.decided_s
+    elif loc in ev.candidates:
+        decided = ev.decided_s
+    else:
+        return ev
+    decided = float(v.decided_s) if decided is None else max(float(decided), float(v.decided_s))
+    ev.later = []
+    ev.pairs = []
+    ev.findings = [Finding(loc, float(v.onset_s), None if v.size is None else float(v.size),
+                           decided, str(v.residual), str(v.kind), decided_s=decided)]
+    ev.candidates = []
+    ev.decided_s = decided
+    return ev
+
