@@ -117,6 +117,18 @@ class YawStiction:
         solution is at the limit at some stage, and the step is then left as it is, neither
         stuck nor held (as ``project``'s ``at_limit``).
         """
+        limited, band = below_limit is not None, None
+        if limited and converged and abs(r0) <= self.band and abs(r1) <= self.band:
+            band = below_limit()        # only on a step that would be stuck
+        return self.estimate_banded(u_hat, u_cmd, r0, r1, converged, limited, band)
+
+    def estimate_banded(self, u_hat: tuple[float, float], u_cmd: tuple[float, float], r0: float,
+                        r1: float, converged: bool, limited: bool,
+                        band: tuple[float, float] | None) -> tuple[tuple[float, float], bool]:
+        """:meth:`estimate` with ``below_limit``'s answer known beforehand: ``limited`` (a
+        ``below_limit`` given), ``band`` what it returns on a step that would be stuck
+        (unread elsewhere). The tick form's usual step, whose band the compiled tick forms
+        (:func:`analytic_model.onboard.kernel.fdi_tick`): the same results and history."""
         d_star = u_hat[1] - u_hat[0]
         if not converged:
             return u_hat, False
@@ -124,11 +136,10 @@ class YawStiction:
             self._hist.append(d_star - (u_cmd[1] - u_cmd[0]))
             self._hold = None
             return u_hat, False
-        band = None
-        if below_limit is not None:
-            band = below_limit()
-            if band is None:
-                return u_hat, False
+        if not limited:
+            band = None
+        elif band is None:
+            return u_hat, False
         if self._hold is None:         # once per stuck stretch: nothing is fed during one
             full = len(self._hist) == self._hist.maxlen
             self._hold = sum(self._hist) / len(self._hist) if full else 0.0

@@ -255,16 +255,26 @@ class OnboardFDI:
         self._stuck: list[bool] = []
         self._saturated: list[bool] = []
         self._out_of_reach = 0
+        self._fused: tuple | None = None     # the compiled tick's arguments (_fused_tick)
 
     def step(self, y: Sequence[float], u: Sequence[float],
              accel: Sequence[float] | None = None) -> None:
         """Take tick ``k``: its measurement ``y_k`` (6,), NaN in a channel that reported
         nothing, commanded voltages ``u_k`` (2,) and, with a target filter, the accelerometer's
         ``[f_x, f_y]`` (its mean over step ``k - 1``)."""
-        y_raw, u = _floats(y), _floats(u)
-        if any(map(math.isinf, y_raw)):
+        self.take(_floats(y), _floats(u), accel)
+
+    def take(self, y_raw: list[float], u: list[float],
+             accel: Sequence[float] | None = None) -> None:
+        """:meth:`step` with ``y_k`` and ``u_k`` already new lists of floats that nothing else
+        changes (:class:`analytic_model.onboard.OnboardDiagnosis` makes them): kept as given,
+        not copied."""
+        s = sum(y_raw)
+        if s - s == 0.0:    # every channel finite (a NaN or an infinity makes the sum NaN or
+            y = y_raw       # infinite; a finite sum past the float range takes the checks)
+        elif any(map(math.isinf, y_raw)):
             raise ValueError("measurements must be finite or NaN (missing), not infinite")
-        if self._prev_y is None:
+        elif self._prev_y is None:
             if any(v != v for v in y_raw):
                 raise ValueError("the first measurement must be finite in every channel: the "
                                  "onboard models start from it")
@@ -275,7 +285,10 @@ class OnboardFDI:
         # the log's rows as tuples of floats: the cyclic GC stops tracking those, while a long
         # run's lists are walked by every collection (gc.callbacks on paper-input-fault with
         # FDIR, 100 s: 0.09 s of its 4 s of CPU in the GC with lists, 0.03 s with tuples)
-        self._y_raw.append(tuple(y_raw))
+        row = tuple(y_raw)
+        self._y_raw.append(row)
+        if y is not y_raw:
+            row = tuple(y)
         est = self.targets
         est.step(y, accel)
         if self._parallel is None:
@@ -284,6 +297,17 @@ class OnboardFDI:
             self._gen.pose_step = self._pose_step
             self._yhat.append(tuple(y))
             self._yhat_ol.append(tuple(y))
+            g = self.genisa
+            # every part the kernels' (set when the first tick is taken, so a caller that
+            # swapped one for a generic part before it takes the generic tick below)
+            if (self._step is rover_rk4_step and self._pose_step is _pose_step
+                    and type(g) is _RoverGenisa and g._fast):
+                self._fused = g._args
+                self._fused_tail = (*g._tail, est.tf is not None)
+                self._fused_limits = (self._limited, BAND_N, self.stiction.band)
+        elif self._fused is not None:
+            self._fused_tick(est, y, u, row)
+            return
         else:
             self._yhat_ol.append(tuple(self._parallel.x_hat))
             start = est.start
@@ -321,7 +345,79 @@ class OnboardFDI:
                     float(res.u_hat[0]), float(res.u_hat[1]), self.dt)
         self._parallel.step(u)
         self._prev_y = y
-        self._y.append(tuple(y))
+        self._y.append(row)
+        self._u.append(tuple(u))
+
+    def _fused_tick(self, est: TargetEstimator, y: list[float], u: list[float],
+                    row: tuple[float, ...]) -> None:
+        """:meth:`step`'s tick after the first with every part the kernels': the drift-bounded
+        generator's GENISA step and pose, the saturation's first-stage test, the stiction's
+        difference band and the parallel model's step in one compiled call
+        (:func:`analytic_model.onboard.kernel.fdi_tick`: the operations of
+        :meth:`DriftBoundedGenerator.step_from`, :meth:`_RoverGenisa.step`,
+        :func:`analytic_model.saturation.estimate_step`,
+        :func:`analytic_model.saturation.difference_band` and :func:`rover_rk4_step`), the
+        objects' state left as those leave it; the rare branches (a side at its traction limit
+        at the step's start, a step not converged) as :meth:`step` takes them. The same
+        floats, flags and counters (tests/test_onboard_tick.py, tests/test_onboard_speed.py).
+        ``row``: ``y`` as the log's tuple."""
+        xo = self._parallel.x_hat
+        self._yhat_ol.append(tuple(xo))
+        gen, g = self._gen, self.genisa
+        start, tgt, prev = est.start, est.target, self._prev_y
+        t0, t1 = tgt
+        if not (math.isfinite(t0) and math.isfinite(t1)):
+            raise ValueError(f"Genisa.step: target must be 2 finite numbers, got {tgt!r}")
+        pose = gen.pose
+        filt = est.tf is not None
+        a, b = (prev, y) if filt else (start, est.nu)
+        limited, band_n, yaw_band = self._fused_limits
+        u_prev = self._u[-1]
+        (u0, u1, it, _err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2, n3, n4,
+         n5, q0, q1, q2, edge, band, blo, bhi, x0, x1, x2, x3, x4, x5) = kernel.fdi_tick(
+            *self._fused, start[0], start[1], start[2], pose[0], pose[1], pose[2], t0, t1,
+            *self._fused_tail, a[0], a[1], a[2], b[0], b[1], b[2], limited, band_n, yaw_band,
+            prev[2], y[2], xo[0], xo[1], xo[2], xo[3], xo[4], xo[5], u[0], u[1])
+        # the GENISA object as _RoverGenisa.step leaves it
+        g.jacobian_evaluations += evals
+        g._jac = [[j00, j01], [j10, j11]] if has_jac else None
+        g.x_next = [n0, n1, n2, n3, n4, n5]
+        g_u = (u0, u1)
+        g._u_prev2, g.u_prev = g.u_prev, [u0, u1]
+        g.steps += 1
+        g.nonconverged_steps += not conv
+        g.bound_steps += hit
+        gen.pose = [q0, q1, q2]
+        self._yhat.append((xo[0], xo[1], xo[2], q0, q1, q2))
+        if edge:            # a side at its limit at the first stage: as step() takes it
+            u_hat, sat = saturation.estimate_step(self.params, g_u, u_prev, start, self.dt,
+                                                  self.u_limits)
+            stuck = False
+            if not sat:
+                p = self.params
+
+                def below_limit():
+                    return saturation.difference_band(
+                        p, g_u, saturation.step_stages(p, start, g_u, self.dt))
+                u_hat, stuck = self.stiction.estimate(g_u, u_prev, prev[2], y[2], conv,
+                                                      below_limit)
+        else:
+            sat = False
+            u_hat, stuck = self.stiction.estimate_banded(
+                g_u, u_prev, prev[2], y[2], conv, limited, (blo, bhi) if band == 2 else None)
+        self._uhat.append(u_hat)
+        self._stuck.append(stuck)
+        self._saturated.append(sat)
+        self._iters.append(it)
+        self._converged.append(conv)
+        self._bound.append(hit)
+        if limited and not conv:
+            self._out_of_reach += kernel.out_of_reach(
+                self._fused[0], BAND_N, reach.SPREAD_FACTOR, float(start[0]), float(start[1]),
+                float(start[2]), float(t0), float(t1), u0, u1, self.dt)
+        self._parallel.x_hat = [x0, x1, x2, x3, x4, x5]
+        self._prev_y = y
+        self._y.append(row)
         self._u.append(tuple(u))
 
     def model_velocity(self) -> list[float] | None:
@@ -396,7 +492,7 @@ def _floats(v) -> list[float]:
     """A tick's values as a new list of floats."""
     if isinstance(v, np.ndarray) and v.dtype == np.float64:
         return v.tolist()
-    return [float(a) for a in v]
+    return list(map(float, v))
 
 
 def residual_columns(Y: np.ndarray, U: np.ndarray, YH: np.ndarray, YO: np.ndarray, UH: np.ndarray,

@@ -40,7 +40,7 @@ import math
 import os
 
 __all__ = ["COMPILED", "load", "coefficients", "accel", "body_step", "full_step", "guess",
-           "genisa_step", "out_of_reach", "pose_step"]
+           "genisa_step", "out_of_reach", "pose_step", "fdi_tick"]
 
 
 #: Whether the kernels are compiled (known after :func:`load`, which :func:`coefficients` calls).
@@ -48,7 +48,7 @@ COMPILED = False
 _LOADED = False
 #: The kernels, in the order they call each other (a compiled one calls compiled ones).
 _KERNELS = ("accel", "_stages", "body_step", "full_step", "_drift", "guess", "_maxabs",
-            "genisa_step", "_ranges", "out_of_reach", "pose_step")
+            "genisa_step", "_ranges", "out_of_reach", "pose_step", "_band_of", "fdi_tick")
 
 
 def load() -> bool:
@@ -425,3 +425,80 @@ def pose_step(x0, y0, p0, u1, v1, r1, u4, v4, r4, dt):
     xd, yd = math.cos(h_d) * u4 - math.sin(h_d) * v4, math.sin(h_d) * u4 + math.cos(h_d) * v4
     return (x0 + h6 * (xa + 2.0 * (xb + xc) + xd), y0 + h6 * (ya + 2.0 * (yb + yc) + yd),
             p0 + h6 * (r1 + 2.0 * (r2 + r2) + r4))
+
+
+def _band_of(c, band_n, su, sv, sr, u0, u1, dt):
+    """:func:`analytic_model.saturation.difference_band` on floats, the stages those of
+    :func:`analytic_model.saturation.step_stages` (:func:`_stages`'s, the same operations):
+    ``(touched, lo, hi)``, ``touched`` where the generic one returns None (``lo``, ``hi`` then
+    NaN). ``band_n``: :data:`analytic_model.saturation.BAND_N`. Python's ``max``/``min`` of
+    the bounds' list kept as they compare (a later item replaces the kept one only where it
+    is greater / smaller), so a NaN bound lands where it would there."""
+    kv, kd, kdh = c[0], c[1], c[3]
+    cap = c[4] - band_n
+    (_a0, _a1, _a2, u2, _v2, r2, _b0, _b1, _b2, u3, _v3, r3, _c0, _c1, _c2, u4, _v4, r4, _d0,
+     _d1, _d2) = _stages(c, su, sv, sr, u0, u1, dt)
+    l0, l1, l2, l3 = (kd * su - kdh * sr, kd * u2 - kdh * r2, kd * u3 - kdh * r3,
+                      kd * u4 - kdh * r4)
+    q0, q1, q2, q3 = (kd * su + kdh * sr, kd * u2 + kdh * r2, kd * u3 + kdh * r3,
+                      kd * u4 + kdh * r4)
+    if (abs(kv * u0 - l0) >= cap or abs(kv * u0 - l1) >= cap or abs(kv * u0 - l2) >= cap
+            or abs(kv * u0 - l3) >= cap or abs(kv * u1 - q0) >= cap or abs(kv * u1 - q1) >= cap
+            or abs(kv * u1 - q2) >= cap or abs(kv * u1 - q3) >= cap):
+        return True, math.nan, math.nan
+    s = u0 + u1
+    lo = s - 2.0 * (l0 + cap) / kv
+    hi = s - 2.0 * (l0 - cap) / kv
+    for x in (s - 2.0 * (l1 + cap) / kv, s - 2.0 * (l2 + cap) / kv, s - 2.0 * (l3 + cap) / kv,
+              2.0 * (q0 - cap) / kv - s, 2.0 * (q1 - cap) / kv - s, 2.0 * (q2 - cap) / kv - s,
+              2.0 * (q3 - cap) / kv - s):
+        if x > lo:
+            lo = x
+    for x in (s - 2.0 * (l1 - cap) / kv, s - 2.0 * (l2 - cap) / kv, s - 2.0 * (l3 - cap) / kv,
+              2.0 * (q0 + cap) / kv - s, 2.0 * (q1 + cap) / kv - s, 2.0 * (q2 + cap) / kv - s,
+              2.0 * (q3 + cap) / kv - s):
+        if x < hi:
+            hi = x
+    return False, lo, hi
+
+
+def fdi_tick(c, vs, vy, near_n, s0, s1, s2, p0, p1, p2, t0, t1, dt, lo0, lo1, hi0, hi1, tol,
+             max_iter, damping, h, fmin, min_sq, full, measured, a0, a1, a2, b0, b1, b2,
+             limited, band_n, yaw_band, r0, r1, x0, x1, x2, x3, x4, x5, v_l, v_r):
+    """One usual tick of :class:`analytic_model.onboard.OnboardFDI` after its targets: the
+    arithmetic of :meth:`analytic_model.residuals.DriftBoundedGenerator.step_from` (GENISA's
+    step, :func:`genisa_step`, from the start ``s`` and the pose ``p`` to the targets ``t``;
+    the pose after it: along the velocities ``a`` to ``b`` by :func:`pose_step` where
+    ``measured`` or GENISA did not converge, else GENISA's accepted step's), the first-stage
+    test of :func:`analytic_model.saturation.estimate_step` (``limited``: the model has a
+    traction limit and the RK4 stages are the saturation's), the stiction's difference band
+    (:func:`_band_of`) on a step that test and the yaw rates ``r0``, ``r1`` (both within
+    ``yaw_band``) leave to the stiction choice, and the open-loop parallel model's step from
+    ``x`` under the command ``v`` (:func:`full_step`). The same operations in the same order as
+    those functions, in one call.
+
+    Returns :func:`genisa_step`'s 18 values, then the new pose (3), ``edge`` (a side at its
+    limit at the first stage: the saturation's estimate is needed, and the band is not
+    formed), ``band`` (0: not formed, 1: touched, ``difference_band`` None; 2: formed), its
+    ``lo``, ``hi``, and the parallel model's new state (6): 31 values."""
+    (u0, u1, it, err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2, n3, n4,
+     n5) = genisa_step(c, vs, vy, near_n, s0, s1, s2, p0, p1, p2, t0, t1, dt, lo0, lo1, hi0,
+                       hi1, tol, max_iter, damping, h, fmin, min_sq, full)
+    if measured or not conv:
+        q0, q1, q2 = pose_step(p0, p1, p2, a0, a1, a2, b0, b1, b2, dt)
+    else:
+        q0, q1, q2 = n3, n4, n5
+    edge = False
+    band = 0
+    blo = bhi = math.nan
+    if limited:
+        cap = c[4]
+        back, turn = c[1] * s0, c[3] * s2
+        edge = not (abs(c[0] * u0 - (back - turn)) < cap - band_n
+                    and abs(c[0] * u1 - (back + turn)) < cap - band_n)
+        if not edge and conv and abs(r0) <= yaw_band and abs(r1) <= yaw_band:
+            touched, blo, bhi = _band_of(c, band_n, s0, s1, s2, u0, u1, dt)
+            band = 1 if touched else 2
+    y0, y1, y2, y3, y4, y5 = full_step(c, x0, x1, x2, x3, x4, x5, v_l, v_r, dt)
+    return (u0, u1, it, err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2, n3, n4,
+            n5, q0, q1, q2, edge, band, blo, bhi, y0, y1, y2, y3, y4, y5)
