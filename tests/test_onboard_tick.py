@@ -166,3 +166,23 @@ def test_the_compiled_tick_is_the_interpreted_one_to_the_bit():
     # the pose kernel the tick calls is the one OnboardFDI's pose step uses
     assert _pose_step([1.0, 2.0, 0.3], [0.5, 0.0, 0.1], [0.6, 0.0, 0.2], DT) == \
         list(plain.pose_step(1.0, 2.0, 0.3, 0.5, 0.0, 0.1, 0.6, 0.0, 0.2, DT))
+
+
+def test_held_at_reads_the_detections_held_flags_as_they_are_advanced():
+    """:meth:`analytic_model.onboard.OnboardDiagnosis.held_at` (FDIR's clock on the held
+    residuals) is the held log's row at every tick of a run with sharp turns, None before the
+    frame holding it is advanced and outside the log, at every tick as it is fed."""
+    from mujoco_rover import output, runner, scenario
+    s = scenario.bundled("paper-nominal").replace(duration_s=12.0, noise="default", seed=2)
+    r = runner.run(s)
+    seen = set()
+
+    def check(k, od, _events):
+        v = od._held_log.view()[:, 0]
+        for j in (-1, 0, k - 30, k - 1, k, k + 1, len(v) - 1, len(v)):
+            want = bool(v[j]) if 0 <= j < len(v) else None
+            assert od.held_at(j) is want, (k, j)
+            seen.add(want)
+
+    output.replay_onboard(r, on_tick=check, close=False)
+    assert seen == {None, True, False}

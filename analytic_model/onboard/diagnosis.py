@@ -299,6 +299,7 @@ class OnboardDiagnosis:
         self._sharp_start, self._sharp_prev, self._last_held = 0, False, -1
         self._held_last = False
         self._held_log = _Rows(1)       # per tick advanced: 1.0 where the detection held it
+        self._held_flags: list[bool] = []   # the same flags as bools, for held_at
         self._next = 0              # the first tick the alarm has not advanced over
         self._next_row = 0          # the first input-residual row it has not advanced over
         # dropouts (analytic_model.evaluation.dropouts): the channel residuals name the channel;
@@ -316,6 +317,7 @@ class OnboardDiagnosis:
                         if settings.noise in motors.SENSES else None)
         self._block = max(1, int(round(motors.BLOCK_S / dt)))
         self._block0 = int(np.ceil(evaluation.WARMUP_S / dt))
+        self._block_end0 = self._block0 + self._block - 1     # the first block's last tick
         # buffers: the log so far
         self._t: list[float] = []
         self._y, self._u = _Rows(6), _Rows(2)
@@ -376,14 +378,15 @@ class OnboardDiagnosis:
                     raise ValueError(f"OnboardDiagnosis: {name} must hold {n} values, "
                                      f"got {len(v)}")
         uk = _floats(u)
-        if not all(map(math.isfinite, uk)):
+        su = sum(uk)        # finite: every value finite (a NaN or an infinity makes it not)
+        if not su - su == 0.0 and not all(map(math.isfinite, uk)):
             raise ValueError("OnboardDiagnosis: the commanded voltages must be finite")
         has = (wheel_speed is not None, current is not None)
         if has[0] != has[1] or (k > 0 and has[0] != (self._w is not None)):
             raise ValueError("OnboardDiagnosis: the encoders and the motor currents come "
                              "together, on every tick or on none")
         yk = _floats(y)
-        self.fdi.step(yk, uk, accel)
+        self.fdi.take(yk, uk, accel)        # lists of floats of its own (not copied again)
         self.k = k
         self._t.append(tk)
         self._y.append(yk)
@@ -400,11 +403,13 @@ class OnboardDiagnosis:
         if step_row is not None:
             self._ru.append(step_row[:2])
             self._flags.append((float(step_row[2]), float(step_row[3])))
-        if self.is_frame_end(k):
+        frame_end = self.is_frame_end(k)
+        if frame_end:
             self._advance(k, events)
         if not self._armed and self.alarm_k is not None:
             self._armed = True
-        if self._is_block_end(k):       # a block end is a frame end: the alarm is advanced to k
+        # a block end (_is_block_end, one is_frame_end call): the alarm is advanced to k
+        if frame_end and k >= self._block_end0:
             if self._currents_block(k) and not self._armed:
                 self._armed = True
             if self._armed and self._due(k):
@@ -452,8 +457,10 @@ class OnboardDiagnosis:
         :func:`analytic_model.evaluation.held_ticks`); None until the frame holding tick ``k``
         is advanced (at most one frame after it). FDIR's checks read the held residuals on
         this clock (:data:`analytic_model.fdir.CHECK_WAIT_S`)."""
-        v = self._held_log.view()
-        return bool(v[k, 0]) if 0 <= k < len(v) else None
+        # the flags as a list (FDIR asks about six times a tick: a list index, not a view of
+        # the array and a NumPy scalar each time); the same booleans as _held_log's rows
+        flags = self._held_flags
+        return flags[k] if 0 <= k < len(flags) else None
 
     @property
     def armed(self) -> bool:
@@ -462,7 +469,7 @@ class OnboardDiagnosis:
         return self._armed
 
     def _is_block_end(self, k: int) -> bool:
-        return k >= self._block0 + self._block - 1 and (k + 1 - self._block0) % self._block == 0
+        return k >= self._block_end0 and self.is_frame_end(k)
 
     def is_frame_end(self, k: int) -> bool:
         """Does tick ``k`` end a frame? Frames are the currents' blocks (:data:`CADENCE_S`),
@@ -529,6 +536,7 @@ class OnboardDiagnosis:
         else:
             ctx, held = self._contexts(a, b, ny, ol, ctx_m, U)
         self._held_log.extend(held[:, None])
+        self._held_flags.extend(held.tolist())
         # the bounded pose (analytic_model.evaluation.bounded_pose) of r.x, r.y, r.psi, y.x, y.y:
         # x_k - x_k-H from the log, x_k before H
         h = self._h
@@ -872,7 +880,7 @@ def _floats(v) -> list[float]:
     """A tick's values as a list of floats (a copy: the caller may reuse its buffer)."""
     if isinstance(v, np.ndarray) and v.dtype == np.float64:
         return v.tolist()
-    return [float(a) for a in v]
+    return list(map(float, v))
 
 
 def _round(v):

@@ -49,6 +49,7 @@ velocities in both, :func:`analytic_model.residuals.sensor_pose_step`).
 from __future__ import annotations
 
 import math
+import operator
 from typing import Callable, Sequence
 
 import numpy as np
@@ -440,7 +441,7 @@ class OnboardFDI:
         residuals NaN where the step misses a measured velocity, :mod:`analytic_model.missing`),
         without building the columns."""
         y, yh = self._y_raw[-1], self._yhat[-1]
-        r_y = [a - b for a, b in zip(y, yh)]
+        r_y = list(map(operator.sub, y, yh))
         if not self._uhat:
             return r_y, None
         uh, u = self._uhat[-1], self._u[-2]
