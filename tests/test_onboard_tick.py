@@ -145,10 +145,12 @@ def test_the_compiled_tick_is_the_interpreted_one_to_the_bit():
         r0, r1 = (rng.uniform(-0.03, 0.03) for _ in range(2))
         x = [*s, *pose]
         v = [rng.uniform(-15, 15), rng.uniform(-15, 15)]
-        args = (k.volt_surge, k.volt_yaw, 5.5, *s, *pose, *tg, DT, -12.0, -12.0, 12.0, 12.0,
-                1e-10, 20, 1.0, 1e-6, fmin, 1e-20, bool(i % 2), bool(i % 3 == 0), *ab, True,
-                saturation.BAND_N, 0.02, r0, r1, *x, *v)
-        a, b = kernel.fdi_tick(c, *args), plain.fdi_tick(c_py, *args)
+        consts = kernel.tick_constants(k.volt_surge, k.volt_yaw, 5.5, DT, -12.0, -12.0, 12.0,
+                                       12.0, 1e-10, 20, 1.0, 1e-6, fmin, 1e-20, bool(i % 2),
+                                       bool(i % 3 == 0), True, saturation.BAND_N, 0.02)
+        args = (*s, *pose, *tg, *ab, r0, r1, *x, *v)
+        a = kernel.fdi_tick(c, consts, *args)
+        b = plain.fdi_tick(c_py, tuple(consts.tolist()), *args)
         assert len(a) == len(b) == 31
         assert all(p_ == q or (p_ != p_ and q != q) for p_, q in zip(a, b)), (args, a, b)
         bands.add(a[22])

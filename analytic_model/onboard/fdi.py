@@ -256,7 +256,7 @@ class OnboardFDI:
         self._stuck: list[bool] = []
         self._saturated: list[bool] = []
         self._out_of_reach = 0
-        self._fused: tuple | None = None     # the compiled tick's arguments (_fused_tick)
+        self._fused: tuple | None = None     # the compiled tick's c and k (_fused_tick)
 
     def step(self, y: Sequence[float], u: Sequence[float],
              accel: Sequence[float] | None = None) -> None:
@@ -303,9 +303,9 @@ class OnboardFDI:
             # swapped one for a generic part before it takes the generic tick below)
             if (self._step is rover_rk4_step and self._pose_step is _pose_step
                     and type(g) is _RoverGenisa and g._fast):
-                self._fused = g._args
-                self._fused_tail = (*g._tail, est.tf is not None)
-                self._fused_limits = (self._limited, BAND_N, self.stiction.band)
+                self._fused = (g._args[0], kernel.tick_constants(
+                    *g._args[1:], *g._tail, est.tf is not None, self._limited, BAND_N,
+                    self.stiction.band))
         elif self._fused is not None:
             self._fused_tick(est, y, u, row)
             return
@@ -372,13 +372,14 @@ class OnboardFDI:
         pose = gen.pose
         filt = est.tf is not None
         a, b = (prev, y) if filt else (start, est.nu)
-        limited, band_n, yaw_band = self._fused_limits
+        limited = self._limited
         u_prev = self._u[-1]
+        c, k = self._fused
         (u0, u1, it, _err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2, n3, n4,
          n5, q0, q1, q2, edge, band, blo, bhi, x0, x1, x2, x3, x4, x5) = kernel.fdi_tick(
-            *self._fused, start[0], start[1], start[2], pose[0], pose[1], pose[2], t0, t1,
-            *self._fused_tail, a[0], a[1], a[2], b[0], b[1], b[2], limited, band_n, yaw_band,
-            prev[2], y[2], xo[0], xo[1], xo[2], xo[3], xo[4], xo[5], u[0], u[1])
+            c, k, start[0], start[1], start[2], pose[0], pose[1], pose[2], t0, t1, a[0], a[1],
+            a[2], b[0], b[1], b[2], prev[2], y[2], xo[0], xo[1], xo[2], xo[3], xo[4], xo[5],
+            u[0], u[1])
         # the GENISA object as _RoverGenisa.step leaves it
         g.jacobian_evaluations += evals
         g._jac = [[j00, j01], [j10, j11]] if has_jac else None
@@ -414,7 +415,7 @@ class OnboardFDI:
         self._bound.append(hit)
         if limited and not conv:
             self._out_of_reach += kernel.out_of_reach(
-                self._fused[0], BAND_N, reach.SPREAD_FACTOR, float(start[0]), float(start[1]),
+                c, BAND_N, reach.SPREAD_FACTOR, float(start[0]), float(start[1]),
                 float(start[2]), float(t0), float(t1), u0, u1, self.dt)
         self._parallel.x_hat = [x0, x1, x2, x3, x4, x5]
         self._prev_y = y

@@ -40,7 +40,7 @@ import math
 import os
 
 __all__ = ["COMPILED", "load", "coefficients", "accel", "body_step", "full_step", "guess",
-           "genisa_step", "out_of_reach", "pose_step", "fdi_tick"]
+           "genisa_step", "out_of_reach", "pose_step", "fdi_tick", "tick_constants"]
 
 
 #: Whether the kernels are compiled (known after :func:`load`, which :func:`coefficients` calls).
@@ -462,9 +462,8 @@ def _band_of(c, band_n, su, sv, sr, u0, u1, dt):
     return False, lo, hi
 
 
-def fdi_tick(c, vs, vy, near_n, s0, s1, s2, p0, p1, p2, t0, t1, dt, lo0, lo1, hi0, hi1, tol,
-             max_iter, damping, h, fmin, min_sq, full, measured, a0, a1, a2, b0, b1, b2,
-             limited, band_n, yaw_band, r0, r1, x0, x1, x2, x3, x4, x5, v_l, v_r):
+def fdi_tick(c, k, s0, s1, s2, p0, p1, p2, t0, t1, a0, a1, a2, b0, b1, b2, r0, r1, x0, x1, x2,
+             x3, x4, x5, v_l, v_r):
     """One usual tick of :class:`analytic_model.onboard.OnboardFDI` after its targets: the
     arithmetic of :meth:`analytic_model.residuals.DriftBoundedGenerator.step_from` (GENISA's
     step, :func:`genisa_step`, from the start ``s`` and the pose ``p`` to the targets ``t``;
@@ -477,10 +476,19 @@ def fdi_tick(c, vs, vy, near_n, s0, s1, s2, p0, p1, p2, t0, t1, dt, lo0, lo1, hi
     ``x`` under the command ``v`` (:func:`full_step`). The same operations in the same order as
     those functions, in one call.
 
+    ``k`` holds the tick's constants (one argument: numba unboxes one array faster than 19
+    floats): GENISA's ``vs, vy, near_n``, then its ``dt, lo0, lo1, hi0, hi1, tol, max_iter,
+    damping, h, fmin, min_sq, full`` (:func:`genisa_step`'s), then ``measured, limited,
+    band_n, yaw_band`` (the flags as 0.0 or 1.0; :func:`tick_constants` makes it).
+
     Returns :func:`genisa_step`'s 18 values, then the new pose (3), ``edge`` (a side at its
     limit at the first stage: the saturation's estimate is needed, and the band is not
     formed), ``band`` (0: not formed, 1: touched, ``difference_band`` None; 2: formed), its
     ``lo``, ``hi``, and the parallel model's new state (6): 31 values."""
+    vs, vy, near_n, dt, lo0, lo1, hi0, hi1 = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7]
+    tol, max_iter, damping, h, fmin, min_sq = k[8], int(k[9]), k[10], k[11], k[12], k[13]
+    full, measured, limited = k[14] != 0.0, k[15] != 0.0, k[16] != 0.0
+    band_n, yaw_band = k[17], k[18]
     (u0, u1, it, err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2, n3, n4,
      n5) = genisa_step(c, vs, vy, near_n, s0, s1, s2, p0, p1, p2, t0, t1, dt, lo0, lo1, hi0,
                        hi1, tol, max_iter, damping, h, fmin, min_sq, full)
@@ -502,3 +510,19 @@ def fdi_tick(c, vs, vy, near_n, s0, s1, s2, p0, p1, p2, t0, t1, dt, lo0, lo1, hi
     y0, y1, y2, y3, y4, y5 = full_step(c, x0, x1, x2, x3, x4, x5, v_l, v_r, dt)
     return (u0, u1, it, err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2, n3, n4,
             n5, q0, q1, q2, edge, band, blo, bhi, y0, y1, y2, y3, y4, y5)
+
+
+def tick_constants(vs, vy, near_n, dt, lo0, lo1, hi0, hi1, tol, max_iter, damping, h, fmin,
+                   min_sq, full, measured, limited, band_n, yaw_band):
+    """:func:`fdi_tick`'s ``k``: a float64 array where the kernels are compiled, a tuple of
+    floats where CPython runs them (as :func:`coefficients`). ``max_iter`` an integer and the
+    flags booleans, stored as floats (exactly)."""
+    vals = tuple(float(v) for v in (vs, vy, near_n, dt, lo0, lo1, hi0, hi1, tol, max_iter,
+                                    damping, h, fmin, min_sq, full, measured, limited, band_n,
+                                    yaw_band))
+    if float(int(max_iter)) != vals[9]:
+        raise ValueError(f"tick_constants: max_iter must be an integer, got {max_iter!r}")
+    if load():
+        import numpy as np
+        return np.array(vals)
+    return vals

@@ -15,7 +15,7 @@ faults) and prints:
   shares are what to read): each of the parts below wrapped in a timer
   (``time.perf_counter_ns``, inclusive; a wrapper costs about 0.2 us a call, which lands in its
   caller's remainder), in one more run. The parts nest: ``stream.step`` holds
-  ``fdi.step``, ``_advance`` (the alarm's frames), ``_currents_block`` (the currents' block
+  ``fdi.take`` (the residual step, :meth:`OnboardFDI.step` less its copies), ``_advance`` (the alarm's frames), ``_currents_block`` (the currents' block
   test) and ``_decide`` (the verdict's evaluations after the alarm); ``plant.step`` holds
   ``mj_step``.
 
@@ -60,7 +60,7 @@ PARTS = (
     ("controller.update", "mujoco_rover.control:Controller", "update"),
     ("stream.step (OnboardDiagnosis.step)", "analytic_model.onboard.diagnosis:OnboardDiagnosis",
      "step"),
-    ("  fdi.step (OnboardFDI.step: residuals)", "analytic_model.onboard.fdi:OnboardFDI", "step"),
+    ("  fdi.take (OnboardFDI.take: residuals)", "analytic_model.onboard.fdi:OnboardFDI", "take"),
     ("  _advance (the alarm's frames)", "analytic_model.onboard.diagnosis:OnboardDiagnosis",
      "_advance"),
     ("  _currents_block (the currents' test)",
