@@ -15,9 +15,9 @@ faults) and prints:
   shares are what to read): each of the parts below wrapped in a timer
   (``time.perf_counter_ns``, inclusive; a wrapper costs about 0.2 us a call, which lands in its
   caller's remainder), in one more run. The parts nest: ``stream.step`` holds
-  ``fdi.take`` (the residual step, :meth:`OnboardFDI.step` less its copies), ``_advance`` (the alarm's frames), ``_currents_block`` (the currents' block
-  test) and ``_decide`` (the verdict's evaluations after the alarm); ``plant.step`` holds
-  ``mj_step``.
+  ``fdi.take`` (the residual step, :meth:`OnboardFDI.step` less its copies), ``_advance``
+  (the alarm's frames), ``_currents_block`` (the currents' block test) and ``_decide`` (the
+  verdict's evaluations after the alarm); ``plant.step`` holds ``mj_step``.
 
 It showed (the table in docs/performance.md, "Where a tick of the pipeline with FDIR goes"):
 on the bench's run, the physics half of the tick, the onboard object a quarter (its residual

@@ -102,14 +102,14 @@ def main(argv=None) -> int:
 
     od = output.onboard_diagnosis(r)
     inner = []                      # the object's own residual step, timed inside its step
-    fdi_step = od.fdi.step
+    fdi_take = od.fdi.take          # (OnboardFDI.step less its copies: what the object calls)
 
     def timed_step(*args, **kw):
         t0 = time.process_time()
-        fdi_step(*args, **kw)
+        fdi_take(*args, **kw)
         inner.append(time.process_time() - t0)
 
-    od.fdi.step = timed_step
+    od.fdi.take = timed_step
     cur = []                        # the currents' block test alone, timed inside its step
     if od._motors is not None:
         block = od._motors.block
