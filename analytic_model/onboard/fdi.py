@@ -39,11 +39,14 @@ docs/performance.md, "The onboard diagnosis in the loop"), one scalar step a tic
 model's and GENISA's RK4 steps and GENISA's Newton step are the kernels of
 :mod:`analytic_model.onboard.kernel` (:func:`rover_rk4_step`, :func:`rover_rk4_body`,
 :class:`_RoverGenisa` call them; compiled by numba where it is installed), the same floats as
-the generic ones. The testbed computes the same columns after the physics loop in one vectorised
-pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class bit for bit on the
-parallel model and within GENISA's tolerance on ``u_hat`` at the steps both converged on and
-on the dead-reckoned pose everywhere (a step not converged is dead-reckoned along the measured
-velocities in both, :func:`analytic_model.residuals.sensor_pose_step`).
+the generic ones. After the first tick, with every part the kernels', the usual tick takes
+them, the pose, the traction limit's first-stage test and the stiction's band in one call
+(:meth:`OnboardFDI.take`, :func:`analytic_model.onboard.kernel.fdi_tick`; the same floats,
+tests/test_onboard_tick.py). The testbed computes the same columns after the physics loop
+in one vectorised pass, :func:`analytic_model.batch.fdi_columns`, which agrees with this class
+bit for bit on the parallel model and within GENISA's tolerance on ``u_hat`` at the steps both
+converged on and on the dead-reckoned pose everywhere (a step not converged is dead-reckoned
+along the measured velocities in both, :func:`analytic_model.residuals.sensor_pose_step`).
 """
 
 from __future__ import annotations
@@ -142,15 +145,20 @@ class _RoverGenisa(Genisa):
          *x_next) = kernel.genisa_step(*self._args, float(x[0]), float(x[1]), float(x[2]),
                                        float(x[3]), float(x[4]), float(x[5]),
                                        float(tgt[0]), float(tgt[1]), *self._tail)
+        self._took(u0, u1, converged, hit, evals, has_jac, j00, j01, j10, j11, x_next)
+        return StepResult((u0, u1), iterations, err, converged, hit)
+
+    def _took(self, u0, u1, converged, hit, evals, has_jac, j00, j01, j10, j11, x_next):
+        """Record a step the kernel took (:meth:`step`'s, or the onboard FDI's compiled tick's,
+        :func:`analytic_model.onboard.kernel.fdi_tick`): the object's state as :meth:`Genisa.step`
+        leaves it."""
         self.jacobian_evaluations += evals
         self._jac = [[j00, j01], [j10, j11]] if has_jac else None
         self.x_next = x_next
-        u = [u0, u1]
-        self._u_prev2, self.u_prev = self.u_prev, u
+        self._u_prev2, self.u_prev = self.u_prev, [u0, u1]
         self.steps += 1
         self.nonconverged_steps += not converged
         self.bound_steps += hit
-        return StepResult((u0, u1), iterations, err, converged, hit)
 
 
 def rover_rk4_step(f: Callable, x: Sequence[float], u: Sequence[float], dt: float,
@@ -256,7 +264,7 @@ class OnboardFDI:
         self._stuck: list[bool] = []
         self._saturated: list[bool] = []
         self._out_of_reach = 0
-        self._fused: tuple | None = None     # the compiled tick's c and k (_fused_tick)
+        self._fused: tuple | None = None     # the compiled tick's c and k (take)
 
     def step(self, y: Sequence[float], u: Sequence[float],
              accel: Sequence[float] | None = None) -> None:
@@ -306,121 +314,96 @@ class OnboardFDI:
                 self._fused = (g._args[0], kernel.tick_constants(
                     *g._args[1:], *g._tail, est.tf is not None, self._limited, BAND_N,
                     self.stiction.band))
-        elif self._fused is not None:
-            self._fused_tick(est, y, u, row)
-            return
+            self._parallel.step(u)
         else:
-            self._yhat_ol.append(tuple(self._parallel.x_hat))
-            start = est.start
-            measured = None if est.tf is None else (self._prev_y, y)
-            yhat, res = self._gen.step_from(start, est.target, est.nu, measured)
-            self._yhat.append(tuple(yhat))
-            u_hat, sat = res.u_hat, False
-            if self._limited:
-                u_hat, sat = saturation.estimate_step(self.params, res.u_hat, self._u[-1],
-                                                      start, self.dt, self.u_limits)
-            stuck = False
-            if not sat:
-                below_limit = None
+            start, tgt = est.start, est.target
+            prev = self._prev_y
+            if self._fused is not None:
+                # the usual tick, every part the kernels': the drift-bounded generator's GENISA
+                # step and pose, the saturation's first-stage test, the stiction's difference
+                # band and the parallel model's step in one compiled call (kernel.fdi_tick: the
+                # operations of DriftBoundedGenerator.step_from, _RoverGenisa.step,
+                # saturation.estimate_step, saturation.difference_band and rover_rk4_step),
+                # the objects' state left as those leave it; a side at its traction limit at
+                # the step's start takes _estimate, as below (tests/test_onboard_tick.py)
+                xo = self._parallel.x_hat
+                self._yhat_ol.append(tuple(xo))
+                gen = self._gen
+                t0, t1 = tgt
+                if not (math.isfinite(t0) and math.isfinite(t1)):
+                    raise ValueError(f"Genisa.step: target must be 2 finite numbers, got "
+                                     f"{tgt!r}")
+                pose = gen.pose
+                a, b = (prev, y) if est.tf is not None else (start, est.nu)
+                c, k = self._fused
+                (u0, u1, it, _err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2,
+                 n3, n4, n5, q0, q1, q2, edge, band, blo, bhi, x0, x1, x2, x3, x4,
+                 x5) = kernel.fdi_tick(c, k, start[0], start[1], start[2], pose[0], pose[1],
+                                       pose[2], t0, t1, a[0], a[1], a[2], b[0], b[1], b[2],
+                                       prev[2], y[2], xo[0], xo[1], xo[2], xo[3], xo[4], xo[5],
+                                       u[0], u[1])
+                self.genisa._took(u0, u1, conv, hit, evals, has_jac, j00, j01, j10, j11,
+                                  [n0, n1, n2, n3, n4, n5])
+                gen.pose = [q0, q1, q2]
+                self._yhat.append((xo[0], xo[1], xo[2], q0, q1, q2))
+                self._parallel.x_hat = [x0, x1, x2, x3, x4, x5]
+                g_u = (u0, u1)
+                if edge:            # a side at its limit at the first stage
+                    u_hat, sat, stuck = self._estimate(g_u, start, y[2], conv)
+                else:
+                    sat = False
+                    u_hat, stuck = self.stiction.estimate_banded(
+                        g_u, self._u[-1], prev[2], y[2], conv, self._limited,
+                        (blo, bhi) if band == 2 else None)
+            else:
+                self._yhat_ol.append(tuple(self._parallel.x_hat))
+                measured = None if est.tf is None else (self._prev_y, y)
+                yhat, res = self._gen.step_from(start, tgt, est.nu, measured)
+                self._yhat.append(tuple(yhat))
+                g_u, it, conv, hit = res.u_hat, res.iterations, res.converged, res.hit_bound
                 if self._limited:
-                    p, g_u = self.params, res.u_hat
-
-                    def below_limit():
-                        return saturation.difference_band(
-                            p, g_u, saturation.step_stages(p, start, g_u, self.dt))
-                u_hat, stuck = self.stiction.estimate(res.u_hat, self._u[-1], self._prev_y[2],
-                                                      y[2], res.converged, below_limit)
+                    u_hat, sat, stuck = self._estimate(g_u, start, y[2], conv)
+                else:
+                    sat = False
+                    u_hat, stuck = self.stiction.estimate(g_u, self._u[-1], prev[2], y[2],
+                                                          conv)
+                self._parallel.step(u)
             self._uhat.append(u_hat)
             self._stuck.append(stuck)
             self._saturated.append(sat)
-            self._iters.append(res.iterations)
-            self._converged.append(res.converged)
-            self._bound.append(res.hit_bound)
-            if self._limited and not res.converged:
+            self._iters.append(it)
+            self._converged.append(conv)
+            self._bound.append(hit)
+            if self._limited and not conv:
                 # analytic_model.reach.beyond_limit's certificate on this step, by the kernel
                 # (the same flags, tests/test_reach.py; the array function costs ~0.5 ms a call)
-                t_u, t_r = est.target
+                t_u, t_r = tgt
                 self._out_of_reach += kernel.out_of_reach(
                     kernel.coefficients(self.params), BAND_N, reach.SPREAD_FACTOR,
                     float(start[0]), float(start[1]), float(start[2]), float(t_u), float(t_r),
-                    float(res.u_hat[0]), float(res.u_hat[1]), self.dt)
-        self._parallel.step(u)
+                    float(g_u[0]), float(g_u[1]), self.dt)
         self._prev_y = y
         self._y.append(row)
         self._u.append(tuple(u))
 
-    def _fused_tick(self, est: TargetEstimator, y: list[float], u: list[float],
-                    row: tuple[float, ...]) -> None:
-        """:meth:`step`'s tick after the first with every part the kernels': the drift-bounded
-        generator's GENISA step and pose, the saturation's first-stage test, the stiction's
-        difference band and the parallel model's step in one compiled call
-        (:func:`analytic_model.onboard.kernel.fdi_tick`: the operations of
-        :meth:`DriftBoundedGenerator.step_from`, :meth:`_RoverGenisa.step`,
-        :func:`analytic_model.saturation.estimate_step`,
-        :func:`analytic_model.saturation.difference_band` and :func:`rover_rk4_step`), the
-        objects' state left as those leave it; the rare branches (a side at its traction limit
-        at the step's start, a step not converged) as :meth:`step` takes them. The same
-        floats, flags and counters (tests/test_onboard_tick.py, tests/test_onboard_speed.py).
-        ``row``: ``y`` as the log's tuple."""
-        xo = self._parallel.x_hat
-        self._yhat_ol.append(tuple(xo))
-        gen, g = self._gen, self.genisa
-        start, tgt, prev = est.start, est.target, self._prev_y
-        t0, t1 = tgt
-        if not (math.isfinite(t0) and math.isfinite(t1)):
-            raise ValueError(f"Genisa.step: target must be 2 finite numbers, got {tgt!r}")
-        pose = gen.pose
-        filt = est.tf is not None
-        a, b = (prev, y) if filt else (start, est.nu)
-        limited = self._limited
-        u_prev = self._u[-1]
-        c, k = self._fused
-        (u0, u1, it, _err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2, n3, n4,
-         n5, q0, q1, q2, edge, band, blo, bhi, x0, x1, x2, x3, x4, x5) = kernel.fdi_tick(
-            c, k, start[0], start[1], start[2], pose[0], pose[1], pose[2], t0, t1, a[0], a[1],
-            a[2], b[0], b[1], b[2], prev[2], y[2], xo[0], xo[1], xo[2], xo[3], xo[4], xo[5],
-            u[0], u[1])
-        # the GENISA object as _RoverGenisa.step leaves it
-        g.jacobian_evaluations += evals
-        g._jac = [[j00, j01], [j10, j11]] if has_jac else None
-        g.x_next = [n0, n1, n2, n3, n4, n5]
-        g_u = (u0, u1)
-        g._u_prev2, g.u_prev = g.u_prev, [u0, u1]
-        g.steps += 1
-        g.nonconverged_steps += not conv
-        g.bound_steps += hit
-        gen.pose = [q0, q1, q2]
-        self._yhat.append((xo[0], xo[1], xo[2], q0, q1, q2))
-        if edge:            # a side at its limit at the first stage: as step() takes it
-            u_hat, sat = saturation.estimate_step(self.params, g_u, u_prev, start, self.dt,
-                                                  self.u_limits)
-            stuck = False
-            if not sat:
-                p = self.params
+    def _estimate(self, g_u, start, r1: float, converged: bool):
+        """The reported ``u_hat`` of a step with the traction limit in the model: the
+        saturation's choice (:func:`analytic_model.saturation.estimate_step`), else the
+        stiction's with the band below the limit (:func:`saturation.difference_band`, formed
+        only on a step that would be stuck). Returns ``(u_hat, saturated, stuck)``."""
+        u_cmd = self._u[-1]
+        u_hat, sat = saturation.estimate_step(self.params, g_u, u_cmd, start, self.dt,
+                                              self.u_limits)
+        if sat:
+            return u_hat, True, False
+        p = self.params
 
-                def below_limit():
-                    return saturation.difference_band(
-                        p, g_u, saturation.step_stages(p, start, g_u, self.dt))
-                u_hat, stuck = self.stiction.estimate(g_u, u_prev, prev[2], y[2], conv,
-                                                      below_limit)
-        else:
-            sat = False
-            u_hat, stuck = self.stiction.estimate_banded(
-                g_u, u_prev, prev[2], y[2], conv, limited, (blo, bhi) if band == 2 else None)
-        self._uhat.append(u_hat)
-        self._stuck.append(stuck)
-        self._saturated.append(sat)
-        self._iters.append(it)
-        self._converged.append(conv)
-        self._bound.append(hit)
-        if limited and not conv:
-            self._out_of_reach += kernel.out_of_reach(
-                c, BAND_N, reach.SPREAD_FACTOR, float(start[0]), float(start[1]),
-                float(start[2]), float(t0), float(t1), u0, u1, self.dt)
-        self._parallel.x_hat = [x0, x1, x2, x3, x4, x5]
-        self._prev_y = y
-        self._y.append(row)
-        self._u.append(tuple(u))
+        def below_limit():
+            return saturation.difference_band(p, g_u,
+                                              saturation.step_stages(p, start, g_u, self.dt))
+        u_hat, stuck = self.stiction.estimate(g_u, u_cmd, self._prev_y[2], r1, converged,
+                                              below_limit)
+        return u_hat, False, stuck
 
     def model_velocity(self) -> list[float] | None:
         """The open-loop parallel model's velocities ``[u, v, r]`` after the last step (the

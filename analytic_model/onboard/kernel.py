@@ -16,12 +16,18 @@ floats are those of the generic :func:`analytic_model.integrate.rk4_step` with
 :func:`analytic_model.dynamics.f` and of :meth:`analytic_model.genisa.Genisa.step` as
 :func:`analytic_model.onboard.fdi.rover_genisa` sets it up (and of
 :func:`analytic_model.residuals.sensor_pose_step`), bit for bit, compiled or not
-(tests/test_onboard_speed.py); :func:`out_of_reach` flags the steps
+(tests/test_onboard_speed.py, tests/test_onboard_tick.py); :func:`out_of_reach` flags the steps
 :func:`analytic_model.reach.beyond_limit` flags (tests/test_reach.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
 even where numba is installed; :data:`COMPILED` says which. The kernels are compiled when first
-needed (:func:`load`, from :func:`coefficients`): 2 to 4 s of CPU once, then loaded from
-numba's cache in about 0.2 s per process, and numba's import about 0.5 s
-(``benchmarks/studies/onboard_compiled.py``).
+needed (:func:`load`, from :func:`coefficients`): about 5 s of CPU once (with
+:func:`fdi_tick`; ``NUMBA_CACHE_DIR=$(mktemp -d) python benchmarks/tools/onboard_stream.py
+--quick``), then loaded from numba's cache in about 0.2 s per process, and numba's import
+about 0.5 s (``benchmarks/studies/onboard_compiled.py``).
+
+:func:`fdi_tick` is the onboard FDI's usual tick in one call (GENISA's step, the pose, the
+traction limit's first-stage test, the stiction's band, the parallel model's step): one
+boundary crossing instead of three, and the band's RK4 stages compiled instead of integrated
+by the generic :func:`analytic_model.saturation.step_stages` in CPython.
 
 :func:`accel` and :func:`guess` restate :func:`analytic_model.dynamics.body_acceleration` and
 :func:`analytic_model.dynamics.inverse_guess` on floats: those take their ``tanh`` and clip as
