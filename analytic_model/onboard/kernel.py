@@ -16,12 +16,18 @@ floats are those of the generic :func:`analytic_model.integrate.rk4_step` with
 :func:`analytic_model.dynamics.f` and of :meth:`analytic_model.genisa.Genisa.step` as
 :func:`analytic_model.onboard.fdi.rover_genisa` sets it up (and of
 :func:`analytic_model.residuals.sensor_pose_step`), bit for bit, compiled or not
-(tests/test_onboard_speed.py); :func:`out_of_reach` flags the steps
+(tests/test_onboard_speed.py, tests/test_onboard_tick.py); :func:`out_of_reach` flags the steps
 :func:`analytic_model.reach.beyond_limit` flags (tests/test_reach.py). ``MUJOCO_ROVER_JIT=0`` in the environment runs them in CPython
 even where numba is installed; :data:`COMPILED` says which. The kernels are compiled when first
-needed (:func:`load`, from :func:`coefficients`): 2 to 4 s of CPU once, then loaded from
-numba's cache in about 0.2 s per process, and numba's import about 0.5 s
-(``benchmarks/studies/onboard_compiled.py``).
+needed (:func:`load`, from :func:`coefficients`): about 5 s of CPU once (with
+:func:`fdi_tick`; ``NUMBA_CACHE_DIR=$(mktemp -d) python benchmarks/tools/onboard_stream.py
+--quick``), then loaded from numba's cache in about 0.2 s per process, and numba's import
+about 0.5 s (``benchmarks/studies/onboard_compiled.py``).
+
+:func:`fdi_tick` is the onboard FDI's usual tick in one call (GENISA's step, the pose, the
+traction limit's first-stage test, the stiction's band, the parallel model's step): one
+boundary crossing instead of three, and the band's RK4 stages compiled instead of integrated
+by the generic :func:`analytic_model.saturation.step_stages` in CPython.
 
 :func:`accel` and :func:`guess` restate :func:`analytic_model.dynamics.body_acceleration` and
 :func:`analytic_model.dynamics.inverse_guess` on floats: those take their ``tanh`` and clip as
@@ -40,7 +46,7 @@ import math
 import os
 
 __all__ = ["COMPILED", "load", "coefficients", "accel", "body_step", "full_step", "guess",
-           "genisa_step", "out_of_reach", "pose_step"]
+           "genisa_step", "out_of_reach", "pose_step", "fdi_tick", "tick_constants"]
 
 
 #: Whether the kernels are compiled (known after :func:`load`, which :func:`coefficients` calls).
@@ -48,7 +54,7 @@ COMPILED = False
 _LOADED = False
 #: The kernels, in the order they call each other (a compiled one calls compiled ones).
 _KERNELS = ("accel", "_stages", "body_step", "full_step", "_drift", "guess", "_maxabs",
-            "genisa_step", "_ranges", "out_of_reach", "pose_step")
+            "genisa_step", "_ranges", "out_of_reach", "pose_step", "_band_of", "fdi_tick")
 
 
 def load() -> bool:
@@ -425,3 +431,104 @@ def pose_step(x0, y0, p0, u1, v1, r1, u4, v4, r4, dt):
     xd, yd = math.cos(h_d) * u4 - math.sin(h_d) * v4, math.sin(h_d) * u4 + math.cos(h_d) * v4
     return (x0 + h6 * (xa + 2.0 * (xb + xc) + xd), y0 + h6 * (ya + 2.0 * (yb + yc) + yd),
             p0 + h6 * (r1 + 2.0 * (r2 + r2) + r4))
+
+
+def _band_of(c, band_n, su, sv, sr, u0, u1, dt):
+    """:func:`analytic_model.saturation.difference_band` on floats, the stages those of
+    :func:`analytic_model.saturation.step_stages` (:func:`_stages`'s, the same operations):
+    ``(touched, lo, hi)``, ``touched`` where the generic one returns None (``lo``, ``hi`` then
+    NaN). ``band_n``: :data:`analytic_model.saturation.BAND_N`. Python's ``max``/``min`` of
+    the bounds' list kept as they compare (a later item replaces the kept one only where it
+    is greater / smaller), so a NaN bound lands where it would there."""
+    kv, kd, kdh = c[0], c[1], c[3]
+    cap = c[4] - band_n
+    (_a0, _a1, _a2, u2, _v2, r2, _b0, _b1, _b2, u3, _v3, r3, _c0, _c1, _c2, u4, _v4, r4, _d0,
+     _d1, _d2) = _stages(c, su, sv, sr, u0, u1, dt)
+    l0, l1, l2, l3 = (kd * su - kdh * sr, kd * u2 - kdh * r2, kd * u3 - kdh * r3,
+                      kd * u4 - kdh * r4)
+    q0, q1, q2, q3 = (kd * su + kdh * sr, kd * u2 + kdh * r2, kd * u3 + kdh * r3,
+                      kd * u4 + kdh * r4)
+    if (abs(kv * u0 - l0) >= cap or abs(kv * u0 - l1) >= cap or abs(kv * u0 - l2) >= cap
+            or abs(kv * u0 - l3) >= cap or abs(kv * u1 - q0) >= cap or abs(kv * u1 - q1) >= cap
+            or abs(kv * u1 - q2) >= cap or abs(kv * u1 - q3) >= cap):
+        return True, math.nan, math.nan
+    s = u0 + u1
+    lo = s - 2.0 * (l0 + cap) / kv
+    hi = s - 2.0 * (l0 - cap) / kv
+    for x in (s - 2.0 * (l1 + cap) / kv, s - 2.0 * (l2 + cap) / kv, s - 2.0 * (l3 + cap) / kv,
+              2.0 * (q0 - cap) / kv - s, 2.0 * (q1 - cap) / kv - s, 2.0 * (q2 - cap) / kv - s,
+              2.0 * (q3 - cap) / kv - s):
+        if x > lo:
+            lo = x
+    for x in (s - 2.0 * (l1 - cap) / kv, s - 2.0 * (l2 - cap) / kv, s - 2.0 * (l3 - cap) / kv,
+              2.0 * (q0 + cap) / kv - s, 2.0 * (q1 + cap) / kv - s, 2.0 * (q2 + cap) / kv - s,
+              2.0 * (q3 + cap) / kv - s):
+        if x < hi:
+            hi = x
+    return False, lo, hi
+
+
+def fdi_tick(c, k, s0, s1, s2, p0, p1, p2, t0, t1, a0, a1, a2, b0, b1, b2, r0, r1, x0, x1, x2,
+             x3, x4, x5, v_l, v_r):
+    """One usual tick of :class:`analytic_model.onboard.OnboardFDI` after its targets: the
+    arithmetic of :meth:`analytic_model.residuals.DriftBoundedGenerator.step_from` (GENISA's
+    step, :func:`genisa_step`, from the start ``s`` and the pose ``p`` to the targets ``t``;
+    the pose after it: along the velocities ``a`` to ``b`` by :func:`pose_step` where
+    ``measured`` or GENISA did not converge, else GENISA's accepted step's), the first-stage
+    test of :func:`analytic_model.saturation.estimate_step` (``limited``: the model has a
+    traction limit and the RK4 stages are the saturation's), the stiction's difference band
+    (:func:`_band_of`) on a step that test and the yaw rates ``r0``, ``r1`` (both within
+    ``yaw_band``) leave to the stiction choice, and the open-loop parallel model's step from
+    ``x`` under the command ``v`` (:func:`full_step`). The same operations in the same order as
+    those functions, in one call.
+
+    ``k`` holds the tick's constants (one argument: numba unboxes one array faster than 19
+    floats): GENISA's ``vs, vy, near_n``, then its ``dt, lo0, lo1, hi0, hi1, tol, max_iter,
+    damping, h, fmin, min_sq, full`` (:func:`genisa_step`'s), then ``measured, limited,
+    band_n, yaw_band`` (the flags as 0.0 or 1.0; :func:`tick_constants` makes it).
+
+    Returns :func:`genisa_step`'s 18 values, then the new pose (3), ``edge`` (a side at its
+    limit at the first stage: the saturation's estimate is needed, and the band is not
+    formed), ``band`` (0: not formed, 1: touched, ``difference_band`` None; 2: formed), its
+    ``lo``, ``hi``, and the parallel model's new state (6): 31 values."""
+    vs, vy, near_n, dt, lo0, lo1, hi0, hi1 = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7]
+    tol, max_iter, damping, h, fmin, min_sq = k[8], int(k[9]), k[10], k[11], k[12], k[13]
+    full, measured, limited = k[14] != 0.0, k[15] != 0.0, k[16] != 0.0
+    band_n, yaw_band = k[17], k[18]
+    (u0, u1, it, err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2, n3, n4,
+     n5) = genisa_step(c, vs, vy, near_n, s0, s1, s2, p0, p1, p2, t0, t1, dt, lo0, lo1, hi0,
+                       hi1, tol, max_iter, damping, h, fmin, min_sq, full)
+    if measured or not conv:
+        q0, q1, q2 = pose_step(p0, p1, p2, a0, a1, a2, b0, b1, b2, dt)
+    else:
+        q0, q1, q2 = n3, n4, n5
+    edge = False
+    band = 0
+    blo = bhi = math.nan
+    if limited:
+        cap = c[4]
+        back, turn = c[1] * s0, c[3] * s2
+        edge = not (abs(c[0] * u0 - (back - turn)) < cap - band_n
+                    and abs(c[0] * u1 - (back + turn)) < cap - band_n)
+        if not edge and conv and abs(r0) <= yaw_band and abs(r1) <= yaw_band:
+            touched, blo, bhi = _band_of(c, band_n, s0, s1, s2, u0, u1, dt)
+            band = 1 if touched else 2
+    y0, y1, y2, y3, y4, y5 = full_step(c, x0, x1, x2, x3, x4, x5, v_l, v_r, dt)
+    return (u0, u1, it, err, conv, hit, evals, has_jac, j00, j01, j10, j11, n0, n1, n2, n3, n4,
+            n5, q0, q1, q2, edge, band, blo, bhi, y0, y1, y2, y3, y4, y5)
+
+
+def tick_constants(vs, vy, near_n, dt, lo0, lo1, hi0, hi1, tol, max_iter, damping, h, fmin,
+                   min_sq, full, measured, limited, band_n, yaw_band):
+    """:func:`fdi_tick`'s ``k``: a float64 array where the kernels are compiled, a tuple of
+    floats where CPython runs them (as :func:`coefficients`). ``max_iter`` an integer and the
+    flags booleans, stored as floats (exactly)."""
+    vals = tuple(float(v) for v in (vs, vy, near_n, dt, lo0, lo1, hi0, hi1, tol, max_iter,
+                                    damping, h, fmin, min_sq, full, measured, limited, band_n,
+                                    yaw_band))
+    if float(int(max_iter)) != vals[9]:
+        raise ValueError(f"tick_constants: max_iter must be an integer, got {max_iter!r}")
+    if load():
+        import numpy as np
+        return np.array(vals)
+    return vals
