@@ -160,7 +160,7 @@ _TURNING, _STRAIGHT, _STOPPING, _STILL = (evaluation.CONTEXTS.index(c) for c in
 
 
 def dead_reckoning_sigma(channel: str, elapsed_s: float, nav: sensing.NavigationSense,
-                         dt: float, speed_sq_s: float = 0.0) -> float:
+                         dt: float, speed_sq_s: float = 0.0, since_start_s: float = 0.0) -> float:
     """One sigma of an excluded channel's onboard estimate ``elapsed_s`` (``T``) after its last
     good value, from the preset's data-sheet figures ``nav``
     (:data:`analytic_model.sensing.NAV_SENSES`); ``dt`` is the control period (a period of
@@ -175,7 +175,9 @@ def dead_reckoning_sigma(channel: str, elapsed_s: float, nav: sensing.Navigation
       it: ``sigma_psi^2 P_psi integral(U^2 dt)``; ``speed_sq_s`` is that integral since the
       last good value (m^2/s).
     - ``psi``: integrated from the gyro: its white error ``sigma_r^2 P_r T``, its bias's random
-      walk ``q^2 T^3 / 3`` and its turn-on bias ``(b T)^2``.
+      walk since the last good value ``q^2 T^3 / 3`` and the bias it had walked to by then from
+      the start-up calibration ``since_start_s`` (``t0``) before, which nothing onboard
+      estimates: ``q^2 t0 T^2``; and its turn-on bias ``(b T)^2``.
     - ``u``, ``v``, ``r``: from the onboard model driven by the commands, which integrates no
       error: 0 (their budget is not bounded).
 
@@ -190,7 +192,7 @@ def dead_reckoning_sigma(channel: str, elapsed_s: float, nav: sensing.Navigation
     elif channel == "psi":
         pr = nav.gyro_period_s or dt
         var = (nav.heading_sigma ** 2 + nav.gyro_sigma ** 2 * pr * T
-               + nav.gyro_bias_walk ** 2 * T ** 3 / 3.0
+               + nav.gyro_bias_walk ** 2 * (T ** 3 / 3.0 + max(0.0, since_start_s) * T * T)
                + (nav.gyro_bias_sigma * T) ** 2)
     elif channel in ("u", "v", "r"):
         var = 0.0
@@ -572,10 +574,10 @@ class FDIR:
 
     def error_bound(self, ch: int, t: float) -> float:
         """Excluded channel ``ch``'s error bound at ``t``: :data:`BOUND_SIGMAS` x
-        :func:`dead_reckoning_sigma` since its last good value's sample, plus the bound of the integration's
-        truncation since then. The position is reckoned along the heading at the start of each
-        tick: the chord of a tick turning by ``r dt`` is off it by at most ``U |r| dt^2 / 2``,
-        summed. The heading sums the gyro's samples: off the integral of the rate by
+        :func:`dead_reckoning_sigma` since its last good value's sample, plus the bound of the
+        integration's truncation since then. The position is reckoned along the heading at the
+        start of each tick: the chord of a tick turning by ``r dt`` is off it by at most
+        ``U |r| dt^2 / 2``, summed. The heading sums the gyro's samples: off the integral of the rate by
         ``dt / 2`` times the rate's change since the onset (the rectangle rule's error, which
         telescopes)."""
         ref, cum, name = self._ref[ch], self._cum, CHANNELS[ch]
@@ -585,7 +587,8 @@ class FDIR:
             sigma = dead_reckoning_sigma(name, T, self.nav, self.dt, cum[3] - ref[4])
         elif ch == 5:
             trunc = 0.5 * self.dt * abs(self._good[2] - ref[9])
-            sigma = dead_reckoning_sigma(name, T, self.nav, self.dt)
+            # the run starts at the gyro's calibration at rest (its bias walks from 0 then)
+            sigma = dead_reckoning_sigma(name, T, self.nav, self.dt, since_start_s=ref[0])
         else:
             return 0.0
         return trunc + BOUND_SIGMAS * sigma

@@ -83,6 +83,7 @@ NAV_SENSES: dict[str, NavigationSense] = {
     "none": NavigationSense(),
     "default": NavigationSense(position_sigma=0.01, velocity_sigma=0.02, heading_sigma=0.005,
                                gyro_sigma=0.002),
-    "field": NavigationSense(position_sigma=math.hypot(0.003, 0.01), velocity_sigma=0.05, velocity_period_s=0.1, heading_sigma=0.005,
-                             heading_period_s=0.1, gyro_sigma=0.002, gyro_bias_walk=2e-5),
+    "field": NavigationSense(position_sigma=math.hypot(0.003, 0.01), velocity_sigma=0.05,
+                             velocity_period_s=0.1, heading_sigma=0.005, heading_period_s=0.1,
+                             gyro_sigma=0.002, gyro_bias_walk=2e-5),
 }

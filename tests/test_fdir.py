@@ -298,37 +298,52 @@ def test_navigation_senses_are_the_plant_presets():
 @pytest.mark.parametrize("channel", ["x", "psi"])
 def test_dead_reckoning_sigma_is_the_plant_sensors_spread(noise, channel):
     """The bound's sigma against the plant's own sensors: N rovers on a 1 m/s, 0.3 rad/s arc
-    (the true pose in closed form), the channel excluded at 1 s and reckoned for 10 s; the
-    spread of the estimate's error over the paths is dead_reckoning_sigma within its sampling
-    error (N = 120: a standard deviation's relative standard error is 1 / sqrt(2 N) = 6.5 %;
-    3 of them: 20 %), and the mean error within the truncation's bound plus 3 standard errors
-    of a mean."""
+    (the true pose in closed form), the channel excluded 30 s into the run and reckoned for
+    20 s. Compared are the reckoning's increments (the estimate's error less its last good
+    value's, which dead_reckoning_sigma adds as the channel's own sigma): for ``psi`` under
+    ``field`` the bias the gyro walked to in the first 30 s is most of it, for ``x`` the
+    velocity's error. The spread over the paths is the formula's within its sampling error
+    (N = 120: a standard deviation's relative standard error is 1 / sqrt(2 N) = 6.5 %; 3 of
+    them: 20 %), and the mean within the truncation's bound plus 3 standard errors of a mean.
+    The sensors are stepped alone until 1 s before the exclusion (FDIR reads from then)."""
     from mujoco_rover import sensors
-    dt, U, r, t_on, T, N = 0.01, 1.0, 0.3, 1.0, 10.0, 120
+    dt, U, r, t_on, T, N = 0.01, 1.0, 0.3, 30.0, 20.0, 120
     ch = fdir.CHANNELS.index(channel)
     nav = sensing.NAV_SENSES[noise]
-    errs, bound = [], None
-    n = int(round((t_on + T) / dt))
+    k_on, k_end, k_fed = (int(round(v / dt)) for v in (t_on, t_on + T, t_on - 1.0))
+
+    def truth(k):
+        psi = r * k * dt
+        return np.array([U, 0.0, r, U / r * math.sin(psi), U / r * (1 - math.cos(psi)), psi])
+
+    incs, bound, ref = [], None, None
     for seed in range(N):
         sen = sensors.Sensors(noise, np.random.default_rng(seed), dt,
                               aux=sensors.aux_rng(seed))
         f = fdir.FDIR(dt, (-12.0, 12.0), navigation=nav)
-        for k in range(n + 1):
-            t = k * dt
-            psi = r * t
-            x = np.array([U, 0.0, r, U / r * math.sin(psi), U / r * (1 - math.cos(psi)), psi])
-            out = f.measurement(sen.measure(x), t)
-            if k == int(round(t_on / dt)):
-                f.observe([{"event": "finding", "t_s": t, "location": f"sensor.{channel}",
-                            "kind": "dropout", "onset_s": t, "magnitude": None,
-                            "decided_s": t}], t)
-        errs.append(out[ch] - x[ch])
-        bound = f.error_bound(ch, t)
-    errs = np.array(errs)
-    sigma = fdir.dead_reckoning_sigma(channel, T, nav, dt, U * U * T)
-    assert np.std(errs, ddof=1) == pytest.approx(sigma, rel=3 / math.sqrt(2 * N))
+        for k in range(k_end + 1):
+            y = sen.measure(truth(k))
+            if k < k_fed:
+                continue
+            out = f.measurement(y, k * dt)
+            if k == k_on:
+                f.observe([{"event": "finding", "t_s": k * dt, "location": f"sensor.{channel}",
+                            "kind": "dropout", "onset_s": k * dt, "magnitude": None,
+                            "decided_s": k * dt}], k * dt)
+        ref = f._ref[ch]                     # the last good value's row: its time and value
+        k_ref = int(round(ref[0] / dt))
+        start_err = ref[6 + ch - 3] - truth(k_ref)[ch]
+        incs.append(out[ch] - truth(k_end)[ch] - start_err)
+        bound = f.error_bound(ch, k_end * dt)
+    incs = np.array(incs)
+    elapsed = k_end * dt - ref[0]
+    sigma = fdir.dead_reckoning_sigma(channel, elapsed, nav, dt, U * U * elapsed,
+                                      since_start_s=ref[0])
+    own = nav.position_sigma if channel == "x" else nav.heading_sigma
+    assert np.std(incs, ddof=1) == pytest.approx(math.sqrt(sigma ** 2 - own ** 2),
+                                                 rel=3 / math.sqrt(2 * N))
     trunc = bound - fdir.BOUND_SIGMAS * sigma
-    assert abs(errs.mean()) <= trunc + 3 * sigma / math.sqrt(N)
+    assert abs(incs.mean()) <= trunc + 3 * np.std(incs, ddof=1) / math.sqrt(N)
 
 
 # ------------------------------------------------------------------ each response in a run

@@ -249,10 +249,11 @@ def test_silent_currents_clear_the_motors_and_inputs_of_an_unisolated_alarm():
 def test_an_input_verdict_names_the_side_the_table_left_open_or_named_wrong():
     """The currents' input verdict (a -1 V offset on the left from 30 s) names the side where
     the residuals' final verdict is "not isolated" with the side a candidate, or names the
-    other side, decided at the later of the two verdicts; where the table names the side
-    already, or its verdict still waits, or its alarm is more than the isolation window from
-    the currents' onset, or it named a sensor, the table's verdict stands."""
-    from analytic_model.evaluation import ISOLATION_WINDOW_S, Finding
+    other side, decided at the later of the two verdicts, a channel's dropout kept beside it;
+    where the table names the side already, or its verdict still waits, or the currents' onset
+    is outside the span the table dates its alarm's fault in (the onset look-back before it,
+    the isolation window after it), or it named a sensor, the table's verdict stands."""
+    from analytic_model.evaluation import ISOLATION_WINDOW_S, ONSET_LOOKBACK_S, Finding
     t, U, W, I = _log(("offset", 0, -1.0))
     x = _extra(t, U, W, I, "field")
     v = motors.isolate_extra(x, t, P)
@@ -268,9 +269,15 @@ def test_an_input_verdict_names_the_side_the_table_left_open_or_named_wrong():
     assert f.decided_s == ev.decided_s == max(50.0 - DT, v.decided_s) and ev.candidates == []
 
     wrong = Finding("input.right", 30.1, 0.3, 33.0, "r_u.right", "offset", decided_s=33.6)
-    ev = motors.refine(_evaluation([wrong], [], alarm=30.6), x, t, P)
+    later = Finding("sensor.x", 40.0, 1.0, 41.0, "r_y.x", "offset", decided_s=41.0)
+    drop = Finding("sensor.y", 45.0, None, 45.2, "r_y.y", "dropout", decided_s=45.2)
+    ev = motors.refine(_evaluation([wrong, later, drop], [], alarm=30.6), x, t, P)
     assert [(g.location, g.decided_s) for g in ev.findings] == \
-        [("input.left", max(33.6, v.decided_s))]
+        [("input.left", max(33.6, v.decided_s)), ("sensor.y", 45.2)]
+    ev = _evaluation([drop], cand, alarm=30.6)       # the first alarm not isolated, a dropout
+    ev.decided_s = 40.0
+    motors.refine(ev, x, t, P)
+    assert [g.location for g in ev.findings] == ["input.left", "sensor.y"]
 
     for finding, alarm, waits in (
             (Finding("input.left", 30.0, -1.05, 33.0, "r_u.left", "offset", decided_s=33.6),
@@ -278,7 +285,8 @@ def test_an_input_verdict_names_the_side_the_table_left_open_or_named_wrong():
             (Finding("sensor.u", 30.0, 0.2, 33.0, "r_y.u", "offset", decided_s=33.6),
              30.6, None),                                        # a sensor finding stands
             (None, 30.6, 52.0),                                  # the table still waits
-            (None, v.onset_s + ISOLATION_WINDOW_S + 0.5, None)):  # another event's alarm
+            (None, v.onset_s + ONSET_LOOKBACK_S + 0.5, None),    # a later event's alarm
+            (None, v.onset_s - ISOLATION_WINDOW_S - 0.5, None)):  # an earlier event's
         ev = _evaluation([] if finding is None else [finding], cand, alarm=alarm)
         ev.waits_s, ev.decided_s = waits, 50.0 - DT
         motors.refine(ev, x, t, P)
@@ -294,8 +302,9 @@ def test_an_input_fault_on_a_straight_is_named_from_the_currents(spec, side):
     and the currents name the side, sized within 1 % (the model's current law is the plant's
     stateless DC motor law with the calibrated resistance and motor constant, so what is left
     is the sense's noise and the encoders' quantisation over the window: measured -1.0002 V and
-    +0.9991 V, 0.1 %; 1 % is ten times that), dated within a block (0.25 s) of the onset. The onboard stream emits the same finding, and the log cut at its
-    ``decided_s`` gives it (the causality contract)."""
+    +0.9991 V, 0.1 %; 1 % is ten times that), dated within a block (0.25 s) of the onset. The
+    onboard stream emits the same finding (and no "not isolated" before it), and the log cut
+    at its ``decided_s`` gives it (the causality contract)."""
     from test_causality import check_cut
     s = scenario.Scenario(name="straight", duration_s=40.0, seed=4, noise="default",
                           waypoints=((0.0, 0.0), (40.0, 0.0)), faults=(parse_fault_spec(spec),))
@@ -306,6 +315,7 @@ def test_an_input_fault_on_a_straight_is_named_from_the_currents(spec, side):
     size = -1.0 if side == "input.left" else 1.0
     assert f["magnitude"] == pytest.approx(size, rel=0.01)
     assert abs(f["onset_s"] - 10.0) <= motors.BLOCK_S
-    stream = [e for e in r.onboard_stream.events if e["event"] == "finding"]
-    assert [(e["location"], e["onset_s"], e["magnitude"]) for e in stream] == \
-        [(f["location"], f["onset_s"], f["magnitude"])]
+    stream = [e for e in r.onboard_stream.events if e["event"] in ("finding", "not_isolated")]
+    assert [(e["event"], e.get("location"), e.get("onset_s"), e.get("magnitude"))
+            for e in stream] == [("finding", f["location"], f["onset_s"], f["magnitude"])]
+    assert r.onboard_stream.withdrawn == []

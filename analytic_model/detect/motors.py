@@ -759,22 +759,28 @@ def _side_from_currents(ev, v: Verdict):
     input side on the currents, so an input verdict alone is no fault: docs/detection.md).
 
     The residuals must have alarmed and their verdict be final (``waits_s`` None), and the
-    currents' onset lie within :data:`analytic_model.evaluation.ISOLATION_WINDOW_S` of that
-    alarm: the table's own rule for calling two firings one fault. Then, with the table's
-    verdict "not isolated" and the verdict's side among its candidates, or with the table's
-    finding on the other input side, the currents' finding replaces it (single fault: the
-    current law of both motors of a side moves by the voltage the side lost, as ``phi = 1 / R``
-    or ``V / R`` predicts; a sensor or the other side moves neither). Where the table's finding
-    is that side already, it stands (its size from ``r_u``, as the paper reads it). The
-    finding's ``decided_s`` is the later of the two verdicts'."""
-    from ..evaluation import ISOLATION_WINDOW_S, Finding
+    currents' onset lie where the table itself would date that alarm's fault: within
+    :data:`analytic_model.evaluation.ONSET_LOOKBACK_S` before the alarm (the span its onset is
+    searched over) or :data:`~analytic_model.evaluation.ISOLATION_WINDOW_S` after it (the
+    firings it calls one fault). Then, with the table's verdict "not isolated" and the
+    verdict's side among its candidates, or with the table's finding on the other input side,
+    the currents' finding replaces it (single fault: the current law of both motors of a side
+    moves by the voltage the side lost, as ``phi = 1 / R`` or ``V / R`` predicts; a sensor or
+    the other side moves neither), and the later findings built on the table's reading go, as
+    a motor verdict's do. A channel's dropout is its own finding (the missing data) and
+    stays. Where the table's finding is that side already, it stands (its size from ``r_u``,
+    as the paper reads it). The finding's ``decided_s`` is the later of the two verdicts'."""
+    from ..evaluation import ISOLATION_WINDOW_S, ONSET_LOOKBACK_S, Finding
     loc = v.location
     if (loc is None or not loc.startswith("input.") or ev.first_alarm_s is None
             or ev.waits_s is not None or v.onset_s is None or v.decided_s is None
-            or abs(float(v.onset_s) - ev.first_alarm_s) > ISOLATION_WINDOW_S):
+            or not (ev.first_alarm_s - ONSET_LOOKBACK_S <= float(v.onset_s)
+                    <= ev.first_alarm_s + ISOLATION_WINDOW_S)):
         return ev
-    if ev.findings:
-        first = ev.findings[0]
+    dropouts = [f for f in ev.findings if f.kind == "dropout"]
+    own = [f for f in ev.findings if f.kind != "dropout"]
+    if own:
+        first = own[0]
         if not (first.location.startswith("input.") and first.location != loc):
             return ev
         decided = first.decided_s
@@ -786,8 +792,7 @@ def _side_from_currents(ev, v: Verdict):
     ev.later = []
     ev.pairs = []
     ev.findings = [Finding(loc, float(v.onset_s), None if v.size is None else float(v.size),
-                           decided, str(v.residual), str(v.kind), decided_s=decided)]
+                           decided, str(v.residual), str(v.kind), decided_s=decided)] + dropouts
     ev.candidates = []
     ev.decided_s = decided
     return ev
-
