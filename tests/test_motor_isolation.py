@@ -274,6 +274,14 @@ def test_an_input_verdict_names_the_side_the_table_left_open_or_named_wrong():
     ev = motors.refine(_evaluation([wrong, later, drop], [], alarm=30.6), x, t, P)
     assert [(g.location, g.decided_s) for g in ev.findings] == \
         [("input.left", max(33.6, v.decided_s)), ("sensor.y", 45.2)]
+    ev = _evaluation((), ["motor.fl", "motor.rl", "wheel.fl", "wheel.rl"], alarm=30.6)
+    ev.decided_s = 40.0                              # the encoders pointed at the left side
+    motors.refine(ev, x, t, P)
+    assert [g.location for g in ev.findings] == ["input.left"]
+    ev = _evaluation((), ["motor.fr", "motor.rr", "wheel.fr", "wheel.rr"], alarm=30.6)
+    ev.decided_s = 40.0                              # ... at the right side: it stands
+    motors.refine(ev, x, t, P)
+    assert ev.findings == [] and ev.candidates == ["motor.fr", "motor.rr", "wheel.fr", "wheel.rr"]
     ev = _evaluation([drop], cand, alarm=30.6)       # the first alarm not isolated, a dropout
     ev.decided_s = 40.0
     motors.refine(ev, x, t, P)

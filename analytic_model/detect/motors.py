@@ -70,6 +70,7 @@ from typing import Mapping
 import numpy as np
 
 from .. import current
+from .. import wheels as _wheels
 from ..params import RoverParams
 from ..sensing import SENSES, CurrentSense
 
@@ -763,7 +764,8 @@ def _side_from_currents(ev, v: Verdict):
     :data:`analytic_model.evaluation.ONSET_LOOKBACK_S` before the alarm (the span its onset is
     searched over) or :data:`~analytic_model.evaluation.ISOLATION_WINDOW_S` after it (the
     firings it calls one fault). Then, with the table's verdict "not isolated" and the
-    verdict's side among its candidates, or with the table's finding on the other input side,
+    verdict's side (or only that side's motors and wheels) its candidates, or with the
+    table's finding on the other input side,
     the currents' finding replaces it (single fault: the current law of both motors of a side
     moves by the voltage the side lost, as ``phi = 1 / R`` or ``V / R`` predicts; a sensor or
     the other side moves neither), and the later findings built on the table's reading go, as
@@ -784,7 +786,11 @@ def _side_from_currents(ev, v: Verdict):
         if not (first.location.startswith("input.") and first.location != loc):
             return ev
         decided = first.decided_s
-    elif loc in ev.candidates:
+    elif loc in ev.candidates or (ev.candidates and set(ev.candidates)
+                                  <= set(_wheels.side_candidates(loc.split(".", 1)[1]))):
+        # the side among the candidates, or the candidates that side's motors and wheels (the
+        # encoders' front-rear difference moved on it): the currents' test rejected each motor
+        # and a wheel's radius moves no current, so that side's voltage is what is left
         decided = ev.decided_s
     else:
         return ev
