@@ -765,11 +765,10 @@ def _side_from_currents(ev, v: Verdict):
     searched over) or :data:`~analytic_model.evaluation.ISOLATION_WINDOW_S` after it (the
     firings it calls one fault). Then, with the table's verdict "not isolated" and the
     verdict's side (or only that side's motors and wheels) its candidates, or with the
-    table's finding on the other input side,
-    the currents' finding replaces it (single fault: the current law of both motors of a side
-    moves by the voltage the side lost, as ``phi = 1 / R`` or ``V / R`` predicts; a sensor or
-    the other side moves neither), and the later findings built on the table's reading go, as
-    a motor verdict's do. A channel's dropout is its own finding (the missing data) and
+    table's finding on the other input side, the currents' finding replaces it (single fault:
+    the current law of both motors of a side moves by the voltage the side lost, as
+    ``phi = 1 / R`` or ``V / R`` predicts; a sensor or the other side moves neither), and the
+    later findings built on the table's reading go, as a motor verdict's do. A channel's dropout is its own finding (the missing data) and
     stays. Where the table's finding is that side already, it stands (its size from ``r_u``,
     as the paper reads it). The finding's ``decided_s`` is the later of the two verdicts'."""
     from ..evaluation import ISOLATION_WINDOW_S, ONSET_LOOKBACK_S, Finding
