@@ -34,17 +34,14 @@ colder caches) is what stops issue 31's 1.6x.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 
 
-def _cpu(fn, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+from fdir_cost import _cpu  # noqa: E402  (the best-of-N CPU timer the tools share)
 
 
 PARTS = (

@@ -25,16 +25,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
+import sys
+from pathlib import Path
 
-
-def _best(fn, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+from fdir_cost import _cpu  # noqa: E402  (the best-of-N CPU timer the tools share)
 
 
 def main(argv=None) -> int:
@@ -80,9 +75,9 @@ def main(argv=None) -> int:
                         held_at(j)
 
         fdi()
-        t_fdi = _best(fdi, a.repeat)
-        t_od = _best(lambda: diag(False), a.repeat)
-        t_held = _best(lambda: diag(True), a.repeat) - t_od
+        t_fdi = _cpu(fdi, a.repeat)
+        t_od = _cpu(lambda: diag(False), a.repeat)
+        t_held = _cpu(lambda: diag(True), a.repeat) - t_od
     us = lambda c: 1e6 * c / n      # noqa: E731
     print(f"{a.scenario}, {a.duration:g} s, noise {s.noise}: {n} ticks; load average "
           f"{load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
