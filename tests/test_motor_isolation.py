@@ -327,3 +327,50 @@ def test_an_input_fault_on_a_straight_is_named_from_the_currents(spec, side):
     assert [(e["event"], e.get("location"), e.get("onset_s"), e.get("magnitude"))
             for e in stream] == [("finding", f["location"], f["onset_s"], f["magnitude"])]
     assert r.onboard_stream.withdrawn == []
+
+
+@pytest.mark.parametrize("noise", ["default", "field"])
+@pytest.mark.parametrize("fault, onset_s", [(None, 30.0)] + [(c[0], 30.0) for c in CASES]
+                         + [(("open", 2, None), 5.1), (("offset", 1, 1.0), 5.1)])
+def test_the_tick_forms_verdict_is_the_one_pass_verdict(fault, onset_s, noise):
+    """The currents' verdict the onboard object takes from its tick form's running sums
+    (:meth:`analytic_model.detect.motors.AlarmStream.verdict`) is :func:`~analytic_model.detect.
+    motors.isolate`'s on the log so far, every field to the bit (the GLRs, the onset, the
+    size), at block ends before, at and after the alarm and the decision, past the windows'
+    span, with a fault from the first block on too (the one pass tests the first block's
+    one-block window, the tick form from the second block)."""
+    t, U, W, I = _log(fault, noise=noise, onset_s=onset_s, duration_s=60.0)
+    st = motors.AlarmStream(P, DT, noise)
+    seen = 0
+    for k in range(len(t)):
+        if not st.is_block_end(k):
+            continue
+        a = k - st.n
+        st.block(float(t[k]), U[a:k + 1], W[a:k + 1], I[a:k + 1])
+        if st.blocks % 5 and k + st.n < len(t):
+            continue
+        v = st.verdict(t[:k + 1], U[:k + 1], W[:k + 1], I[:k + 1])
+        assert v == motors.isolate(P, t[:k + 1], U[:k + 1], W[:k + 1], I[:k + 1], noise), k
+        seen += v.alarm_s is not None
+    assert seen == 0 if fault is None else seen > 10      # verdicts with an alarm compared
+    with pytest.raises(ValueError, match="blocks fed"):
+        st.verdict(t[:-1], U[:-1], W[:-1], I[:-1])
+
+
+def test_every_hypothesis_at_once_is_one_at_a_time_to_the_bit():
+    """:func:`analytic_model.detect.motors._glr_all` (every hypothesis on many windows in one
+    array, the isolation's form) gives :func:`~analytic_model.detect.motors._glr`'s floats for
+    each hypothesis and window, on running sums with empty windows, zero and negative terms."""
+    rng = np.random.default_rng(5)
+    H, nb = len(motors.HYPOTHESES), 60
+    terms = rng.normal(0.0, 1.0, (H, 3, nb))
+    terms[:, 1] = np.abs(terms[:, 1]) * (rng.uniform(size=(H, nb)) > 0.2)   # C >= 0, some 0
+    terms[:, 2] = np.abs(terms[:, 2]) * 0.3
+    cs = np.concatenate((np.zeros((H, 3, 1)), np.cumsum(terms, axis=2)), axis=2)
+    k = rng.integers(0, nb, 200)
+    j = np.minimum(k, rng.integers(0, nb, 200))
+    g, th, c, d = motors._glr_all(cs, j, k)
+    for h in range(H):
+        ref = motors._glr(cs, h, j, k)
+        for got, want in zip((g[h], th[h], c[h], d[h]), ref):
+            assert np.array_equal(got, want), h

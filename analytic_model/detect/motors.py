@@ -306,43 +306,89 @@ def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.n
     b = _blocks(p, sense, n, U, W, I, k0)
     if b is None or b.nb < 2:
         return Verdict()
-    ihat, r, V, valid = b.ihat, b.r, b.V, b.valid
-    sl = slice(k0, None)
-    nb = b.nb
-    t_end = t[sl][: nb * n].reshape(-1, n)[:, -1]
-    t_start = t[sl][: nb * n].reshape(-1, n)[:, 0]
-    jmin = max(1, int(round(MIN_WINDOW_S / (n * dt))))
-    jmax = max(jmin, int(round(WINDOW_S / (n * dt))))
-    lam = alarm_threshold(budget_per_hour * BUDGET_SHARE, dt)
     # per hypothesis the cumulative sums of its block terms; the GLR of window [j, k] is a
     # difference of them
     sums = [tuple(np.concatenate([[0.0], np.cumsum(x)]) for x in acd)
             for acd in _terms(p, sense, dt, n, b)]
+    return _verdict(t, k0, n, b.nb, sums, alarm_threshold(budget_per_hour * BUDGET_SHARE, dt),
+                    R, lambda a, e: (b.r[a:e], b.ihat[a:e], emf * W[a:e] / R, b.V[a:e] / R,
+                                     b.valid[a:e]))
 
-    def glr(h: int, j, k):
-        return _glr(sums, h, j, k)
+
+def _verdict(t: np.ndarray, k0: int, n: int, nb: int, sums, lam: float, R: float, ticks,
+             ka: int | None = None, onset_block: np.ndarray | None = None) -> Verdict:
+    """:func:`isolate`'s decision on the running sums of its block terms: ``sums[h]`` the
+    ``(a, c, d)`` sums of hypothesis ``h`` over the ``nb`` blocks from tick ``k0`` (blocks of
+    ``n`` ticks), from 0; ``lam`` the alarm threshold; ``ticks(a, e)`` the per-tick ``(r, ihat,
+    K N w / R, V / R, valid)`` of ticks ``a .. e - 1`` (the onset's least squares reads two
+    blocks of them). ``ka``: the first block past the threshold where the caller knows it (the
+    tick form, :class:`AlarmStream`, tests each block as it ends), else found here; with it,
+    ``onset_block`` where the caller has it: per block from ``ka`` on, the first block of the
+    window that gave its largest GLR (:func:`_detect`'s second array; each block's reads the
+    sums up to it only)."""
+    dt = float(t[1] - t[0])
+    sums = np.asarray(sums, dtype=float)          # (hypotheses, 3, nb + 1)
+    t_end = t[k0 + n - 1: k0 + nb * n: n]
+    t_start = t[k0: k0 + nb * n: n]
+    jmin = max(1, int(round(MIN_WINDOW_S / (n * dt))))
+    jmax = max(jmin, int(round(WINDOW_S / (n * dt))))
 
     # detection: for each block k the largest GLR over the windows of 1 to jmax blocks ending
-    # at k (a fault from the window's first block on) and over the hypotheses
-    best, onset_block = _detect(sums, np.arange(nb), jmax)
-    over = np.flatnonzero(best > lam)
-    if not len(over):
-        return Verdict()
-    ka = int(over[0])
+    # at k (a fault from the window's first block on) and over the hypotheses; each block's
+    # reads the sums up to it only, so from a known first alarm on the later blocks suffice
+    if ka is None:
+        best, onset_block = _detect(sums, np.arange(nb), jmax)
+        over = np.flatnonzero(best > lam)
+        if not len(over):
+            return Verdict()
+        ka = int(over[0])
+    elif onset_block is None:
+        _, onset_block = _detect(sums, np.arange(ka, nb), jmax)
+        onset_block = np.concatenate((np.zeros(ka, dtype=onset_block.dtype), onset_block))
     out = Verdict(alarm_s=float(t_end[ka]))
+    # isolation: every hypothesis on the same window, from the block after the onset's (the
+    # onset's own block is only partly faulty) to k, once it holds jmin blocks; the first block
+    # that decides ends it. The windows of a chunk of blocks at once (element-wise: the floats
+    # of one window at a time), chunks from the alarm on, doubling.
+    lo, size = ka, 16
+    while lo < nb:
+        hi = min(nb, lo + size)
+        done = _decide_blocks(out, t, k0, n, nb, sums, R, ticks, onset_block, jmin, jmax,
+                              t_end, t_start, lo, hi)
+        if done:
+            return out
+        lo, size = hi, 2 * size
+    return out
+
+
+def _decide_blocks(out: Verdict, t, k0, n, nb, sums, R, ticks, onset_block, jmin, jmax,
+                   t_end, t_start, lo: int, hi: int) -> bool:
+    """:func:`_verdict`'s isolation over the blocks ``lo .. hi - 1``: fills ``out`` and returns
+    True at the first that decides."""
     H = len(HYPOTHESES)
-    for k in range(ka, nb):
-        # isolation: every hypothesis on the same window, from the block after the onset's (the
-        # onset's own block is only partly faulty) to k, once it holds jmin blocks
+    ks = np.arange(lo, hi)
+    js = np.minimum(onset_block[lo:hi] + 1, ks)      # an empty window is skipped below
+    G, TH, CW, DW = _glr_all(sums, js, ks)      # (H, blocks) each
+    # the blocks that can decide: a window long enough (or the longest) and, where it is not
+    # the longest, at most one rival (none, or the one _nested may set aside); the others are
+    # passed over by the test below as they would be one by one
+    cols = np.arange(len(ks))
+    lead = np.argmax(G, axis=0)
+    rival = G[lead, cols][None, :] - G < SEPARATION
+    rival[lead, cols] = False
+    size = ks - (onset_block[lo:hi] + 1) + 1
+    longest_all = (size >= jmax) | (ks == nb - 1)
+    can = ((size >= jmin) | longest_all) & (size >= 1) & \
+        (longest_all | (rival.sum(axis=0) <= 1))
+    for i in np.flatnonzero(can).tolist():
+        k = int(ks[i])
         j = int(onset_block[k]) + 1
         longest = k - j + 1 >= jmax or k == nb - 1
         if k - j + 1 < jmin and not longest:
             continue
         if k - j + 1 < 1:
             continue
-        res = [glr(h, np.array([j]), np.array([k])) for h in range(H)]
-        g = np.array([float(x[0][0]) for x in res])
-        th = np.array([float(x[1][0]) for x in res])
+        g, th = G[:, i], TH[:, i]
         h = int(np.argmax(g))
         rivals = [x for x in range(H) if x != h and g[h] - g[x] < SEPARATION]
         h, rivals = _nested(h, rivals)
@@ -355,19 +401,18 @@ def isolate(p: RoverParams, t: np.ndarray, U: np.ndarray, W: np.ndarray, I: np.n
         if len(locs) > 1:
             out.candidates = locs
             out.kinds = list(dict.fromkeys([hyp.kind] + [HYPOTHESES[x].kind for x in rivals]))
-            return out
+            return True
         out.location = hyp.location
         out.kind = hyp.kind if not rivals else "unknown"
         out.residual = f"r_i.{WHEELS[hyp.motors[0]]}"
         out.size = hyp.size(float(th[h]))
         if hyp.fixed is None:
-            c_h, d_h = float(res[h][2][0]), float(res[h][3][0])
+            c_h, d_h = float(CW[h, i]), float(DW[h, i])
             out.theta, out.theta_sigma, out.theta_bias = float(th[h]), c_h ** -0.5, d_h / c_h
-        out.onset_s = _onset(t, k0, n, j - 1, hyp, float(th[h]),
-                             r, _reg_tick(hyp, ihat, emf * W / R, V / R, R), valid,
+        out.onset_s = _onset(t, k0, n, j - 1, hyp, float(th[h]), R, ticks,
                              float(t_start[j - 1]))
-        return out
-    return out
+        return True
+    return False
 
 
 @dataclass
@@ -481,6 +526,34 @@ def _glr(sums, h: int, j, k):
     return np.where(Cc > 0, g, -np.inf), th, Cc, Dd
 
 
+def _glr_all(cs: np.ndarray, j: np.ndarray, k: np.ndarray):
+    """:func:`_glr` of every hypothesis at once, on the windows ``[j, k]`` (arrays of one
+    length): ``(g, theta, C, D)``, each (hypotheses, windows). ``cs`` (hypotheses, 3, blocks +
+    1) the running sums. :func:`_stats`' expressions with each hypothesis's range and fixed
+    size as a column, element-wise, so the same floats as one hypothesis and one window at a
+    time (tests/test_motor_isolation.py)."""
+    lo, hi, fixed, is_fixed = (x[:, None] for x in _HYP_COLUMNS)
+    A = cs[:, 0, k + 1] - cs[:, 0, j]
+    Cc = cs[:, 1, k + 1] - cs[:, 1, j]
+    D = cs[:, 2, k + 1] - cs[:, 2, j]
+    live = Cc > 0
+    C = np.where(live, Cc, 1.0)
+    A = np.where(live, A, 0.0)
+    th = A / C
+    beta = D / C
+    thc = np.clip(th, lo, hi)
+    g_free = thc * A - 0.5 * thc * thc * C
+    ex = np.maximum(np.abs(thc) - beta, 0.0)
+    scale = np.where(np.abs(thc) > 0, ex / np.maximum(np.abs(thc), 1e-300), 0.0)
+    g = g_free * scale * scale
+    dist = np.maximum(np.abs(th - fixed) - beta, 0.0)
+    gf = 0.5 * th * th * C * (np.maximum(np.abs(th) - beta, 0.0) / np.maximum(np.abs(th), 1e-300)) ** 2 \
+        - 0.5 * dist * dist * C
+    g = np.where(is_fixed, gf, g)
+    thc = np.where(is_fixed, fixed, thc)
+    return np.where(live, g, -np.inf), thc, Cc, D
+
+
 def _detect(sums, ks: np.ndarray, jmax: int) -> tuple[np.ndarray, np.ndarray]:
     """For each block of ``ks``: the largest GLR over the windows of 1 to ``jmax`` blocks ending
     there and over the hypotheses, and the first block of the window that gave it."""
@@ -566,6 +639,12 @@ class AlarmStream:
         self._mask = np.array([[i in h.motors for i in range(len(WHEELS))] for h in HYPOTHESES])
         self.blocks = 0
         self.alarm_s: float | None = None
+        #: the block whose end raised ``alarm_s`` (from 0, the first block from ``k0``)
+        self.alarm_block: int | None = None
+        # verdict(): per block the first block of its window of largest GLR, formed from block
+        # _onset_from up to _onset_done
+        self._onset_blocks = np.zeros(64, dtype=np.int64)
+        self._onset_from, self._onset_done = -1, 0
         # the compiled form of block and best_last (analytic_model.onboard.kernel_frames: the
         # same floats; None where numba does not compile, MUJOCO_ROVER_JIT=0: the NumPy form)
         self._kf = _kernels()
@@ -598,7 +677,7 @@ class AlarmStream:
             self._kf.currents_block(U, W, I, *self._kargs, S, self.blocks)
             self.blocks += 1
             if self.alarm_s is None and self.blocks >= 2 and self.best_last() > self.lam:
-                self.alarm_s = float(t_end)
+                self.alarm_s, self.alarm_block = float(t_end), self.blocks - 1
             return self.alarm_s is not None
         b = _blocks(self.p, self.sense, self.n, np.asarray(U, dtype=float),
                     np.asarray(W, dtype=float), np.asarray(I, dtype=float), 1)
@@ -609,8 +688,60 @@ class AlarmStream:
         S[self.blocks + 1] = S[self.blocks] + x      # the running sums, as np.cumsum adds them
         self.blocks += 1
         if self.alarm_s is None and self.blocks >= 2 and self.best_last() > self.lam:
-            self.alarm_s = float(t_end)
+            self.alarm_s, self.alarm_block = float(t_end), self.blocks - 1
         return self.alarm_s is not None
+
+    def verdict(self, t, U, W, I) -> Verdict:
+        """:func:`isolate`'s verdict on the log so far, decided on the running sums kept here
+        rather than formed again from the whole log: ``t`` (N,), ``U`` (N, 2), ``W``, ``I``
+        (N, 4) the log from tick 0 to the last block end fed (``N = k0 + blocks n``). The sums
+        are :func:`isolate`'s floats (each block's terms added in its order), the later blocks'
+        windows and the onset's two blocks of ticks are formed as it forms them, so the
+        verdict is the same object field for field (tests/test_motor_isolation.py), at a cost
+        that grows with the blocks after the alarm only."""
+        t = np.asarray(t, dtype=float)
+        nb = self.blocks
+        if len(t) != self.k0 + nb * self.n:
+            raise ValueError(f"motors.AlarmStream.verdict: a log of {len(t)} ticks, the blocks "
+                             f"fed end at tick {self.k0 + nb * self.n - 1}")
+        if nb < 2:
+            return Verdict()
+        cs = np.ascontiguousarray(self._sums[:nb + 1].transpose(1, 2, 0))   # (H, 3, nb + 1)
+        # the tick form tests from the second block on; the one pass also the first block's
+        # one-block window
+        best0, _ = _detect(cs, np.array([0]), self.jmax)
+        ka = 0 if best0[0] > self.lam else self.alarm_block
+        if ka is None:
+            return Verdict()
+        # each block's window of largest GLR reads the sums up to it only: kept, and formed for
+        # the blocks new since the last verdict
+        ob = self._onset_blocks
+        if len(ob) < nb:
+            ob = self._onset_blocks = np.concatenate((ob, np.zeros(max(nb, 2 * len(ob)) - len(ob),
+                                                                  dtype=ob.dtype)))
+        a = max(ka, self._onset_done) if self._onset_from == ka else ka
+        if a < nb:
+            _, ob[a:nb] = _detect(cs, np.arange(a, nb), self.jmax)
+        self._onset_from, self._onset_done = ka, nb
+        p, sense = self.p, self.sense
+        R = p.motor_resistance_ohm
+        emf = p.motor_ke_v_s_per_rad * p.gear_ratio
+        full = sense.full_scale_a - 0.5 * sense.lsb_a
+
+        def ticks(a: int, e: int):
+            # as _blocks forms them on the whole log: row k's voltage is the command of k - 1
+            lo = max(a - 1, 0)
+            Ua, Wa, Ia = (np.asarray(x[lo:e], dtype=float) for x in (U, W, I))
+            ihat = current.predict(p, Ua, Wa)[a - lo:]
+            Ws, Is = Wa[a - lo:], Ia[a - lo:]
+            r = Is - ihat
+            V = np.zeros_like(ihat)        # tick 0's: 0, as current.predict has it
+            V[1 if a == 0 else 0:] = Ua[:-1][:, current.SIDE_INDEX]
+            valid = np.isfinite(r) & (np.abs(Is) < full)
+            return r, ihat, emf * Ws / R, V / R, valid
+
+        return _verdict(t, self.k0, self.n, nb, cs, self.lam, R, ticks, ka=ka,
+                        onset_block=ob[:nb])
 
     def best_last(self) -> float:
         """The largest GLR over the windows of 1 to ``jmax`` blocks ending at the last block and
@@ -666,23 +797,31 @@ def _reg_tick(hyp: Hypothesis, ihat, emfw, vr, R):
     return {"emf": emfw, "ihat": ihat, "one": np.full_like(ihat, 1.0 / R), "volt": vr}[hyp.regressor]
 
 
-def _onset(t, k0, n, j, hyp, theta, r, phi, valid, fallback):
+def _onset(t, k0, n, j, hyp, theta, R, ticks, fallback):
     """The onset tick: the least-squares step from 0 to ``theta phi`` on the hypothesis's motors,
     over the block before the window's first and that first block (the window starts on a block
-    boundary; the change lies within a block of it)."""
+    boundary; the change lies within a block of it). ``ticks(a, e)``: the per-tick ``(r, ihat,
+    K N w / R, V / R, valid)`` of ticks ``a .. e - 1`` (:func:`_verdict`)."""
     a = max(k0, k0 + (j - 1) * n)
     b = min(len(t), k0 + (j + 1) * n)
     if b - a < 2:
         return fallback
+    r, ihat, emfw, vr, valid = ticks(a, b)
+    phi = _reg_tick(hyp, ihat, emfw, vr, R)
     ms = list(hyp.motors)
-    rr = np.where(valid[a:b][:, ms], r[a:b][:, ms], 0.0)
-    pp = np.where(valid[a:b][:, ms], theta * phi[a:b][:, ms], 0.0)
+    rr = np.where(valid[:, ms], r[:, ms], 0.0)
+    pp = np.where(valid[:, ms], theta * phi[:, ms], 0.0)
     before = np.concatenate([[0.0], np.cumsum((rr ** 2).sum(axis=1))])
     after = np.concatenate([[0.0], np.cumsum(((rr - pp) ** 2).sum(axis=1))])
     cost = before + (after[-1] - after)
     return float(t[a + int(np.argmin(cost[:-1]))])
 
 
+#: The key of a detector's ``extra`` under which a caller that has the currents' verdict on the
+#: same log already (the onboard object, :meth:`AlarmStream.verdict`) hands it to
+#: :func:`refine` (a :class:`Verdict`, or None: no current reading), which then uses it instead
+#: of :func:`isolate_extra`'s.
+VERDICT_KEY = "currents.verdict"
 #: What :func:`isolate_extra` reads of a detector's ``extra``.
 EXTRA_COLUMNS: tuple[str, ...] = (("u.left", "u.right") + tuple(f"y.w_{w}" for w in WHEELS)
                                   + current.MEASURED)
@@ -722,7 +861,8 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
     (:func:`_side_from_currents`); else it leaves ``ev`` as it is. Returns ``ev`` (changed in
     place)."""
     from ..evaluation import Finding
-    v = isolate_extra(extra, t, p)
+    v = extra[VERDICT_KEY] if extra is not None and VERDICT_KEY in extra else \
+        isolate_extra(extra, t, p)
     if v is None:
         return ev
     ev.currents = v

@@ -320,6 +320,7 @@ class OnboardDiagnosis:
         self._block_end0 = self._block0 + self._block - 1     # the first block's last tick
         # buffers: the log so far
         self._t: list[float] = []
+        self._t_np = np.empty(0)        # self._t as an array, up to where t_array() last read
         self._y, self._u = _Rows(6), _Rows(2)
         self._ol_r = _Rows(1)           # the open-loop model's yaw rate (yhat_ol.r)
         self._w: _Rows | None = None
@@ -696,7 +697,7 @@ class OnboardDiagnosis:
     # -- the verdicts -----------------------------------------------------------------------
     def log(self) -> tuple[dict, np.ndarray, dict]:
         """The buffered log as the one-pass form reads it: residual columns, times, extra."""
-        t = np.array(self._t)
+        t = self.t_array()
         Y, U, RY = (b.view() for b in (self._y, self._u, self._ry))
         RU, F = self._ru.view(1), self._flags.view(1)      # with the last row's
         cols = {f"r_y.{c}": RY[:, i] for i, c in enumerate(_CHANNELS)}
@@ -762,7 +763,7 @@ class OnboardDiagnosis:
                 and ev.findings[-1].residual.startswith("r_i.")):
             w = _detectors.next_watch(([ev] + list(ev.later))[-1], t_end)
             if w is not None:
-                k_start = max(self.k0, int(np.searchsorted(np.array(self._t),
+                k_start = max(self.k0, int(np.searchsorted(self.t_array(),
                                                            w[1] - 1e-9 * self.dt)))
                 key = (tuple(n for n in w[0] if n in self._chan), k_start)
         if key == self._watch_key:
@@ -781,15 +782,56 @@ class OnboardDiagnosis:
                 ch.watch_fired = True
                 self._news = True
 
-    def _evaluate(self):
+    def _evaluate(self, currents=None):
         cols, t, extra = self.log()
+        if currents is not None:
+            extra[motors.VERDICT_KEY] = currents[0]
         self.evaluations += 1
         ev = self.detector.evaluate(cols, t, self.settings.thresholds, extra=extra)
         return ev, cols, t, extra
 
+    def _currents_verdict(self, k: int):
+        """The currents' verdict on the log up to tick ``k`` (a block end), from the running
+        sums of their tick form (:meth:`analytic_model.detect.motors.AlarmStream.verdict`), as
+        ``(verdict,)``: what :func:`analytic_model.detect.motors.isolate_extra` gives on the log
+        (``(None,)`` where it gives None: no current reading at all). None where the combined
+        detector's hook would not read the stream's model (another detector, no current sense,
+        or another calibration in use than the stream's parameters): then it is not used."""
+        m = self._motors
+        if m is None or self._w is None or not self.detector.wheel_evidence:
+            return None
+        from ..calibration import default_params
+        p = default_params()
+        if p is not m.p and p != m.p:
+            return None
+        I = self._i.view()[:k + 1]
+        if not np.isfinite(I).any():
+            return (None,)
+        return (m.verdict(self.t_array()[:k + 1], self._u.view()[:k + 1],
+                          self._w.view()[:k + 1], I),)
+
+    def t_array(self) -> np.ndarray:
+        """The ticks' times so far as an array (extended, not rebuilt, as ticks come)."""
+        n = len(self._t_np)
+        if n < len(self._t):
+            self._t_np = np.concatenate((self._t_np, np.array(self._t[n:])))
+        return self._t_np
+
     def _decide(self, k: int, events: list[dict]) -> None:
-        """Evaluate the log so far; emit the verdicts decided before this tick."""
-        ev, *_ = self._evaluate()
+        """Evaluate the log so far; emit the verdicts decided before this tick.
+
+        Before the residuals' alarm (the tick form's, which is the one pass's first alarm) the
+        currents alone can raise one, only with a drivetrain verdict
+        (:func:`analytic_model.detect.motors.refine`): where their verdict is none, the one-pass
+        evaluation is an evaluation without an alarm, and it is not run."""
+        cur = self._currents_verdict(k)
+        if cur is not None and self.alarm_k is None and \
+                not (cur[0] is not None and cur[0].drivetrain):
+            self._last_ev, self._last_ev_s, self._news = evaluation.Evaluation(
+                {}, dict(self.settings.thresholds), None, currents=cur[0]), self._t[k], False
+            self._watch(self._last_ev, self._t[k])
+            return
+        ev, *_ = self._evaluate(cur)
         tk = self._t[k]
         self._last_ev, self._last_ev_s, self._news = ev, tk, False
         self._watch(ev, tk)
