@@ -91,9 +91,12 @@ def score(campaign, folder, out=sys.stdout) -> dict:
     cells: dict[str, dict] = defaultdict(lambda: {v: {"n": 0, "done": 0, "ratio": [], "rms": [],
                                                       "stops": 0, "wrong": 0}
                                                   for v in (False, True)})
+    pairs: dict[tuple, dict] = defaultdict(dict)      # the same run with FDIR and without
     for r in faulty:
-        c = cells[fault_label(runs[r["run"]])][r["fdir"]]
+        label = fault_label(runs[r["run"]])
+        c = cells[label][r["fdir"]]
         m = r["score"]["mission"]
+        pairs[(label, r["scenario"], r["seed"], r["magnitude"])][r["fdir"]] = m
         c["n"] += 1
         c["done"] += bool(m["completed"])
         c["stops"] += m["safe_stop_s"] is not None
@@ -129,6 +132,34 @@ def score(campaign, folder, out=sys.stdout) -> dict:
         on, off = med(by_loc[loc][True]), med(by_loc[loc][False])
         bars["better"].append((loc, on < off))
         print(f"| {loc} | {on:.3f} / {off:.3f} | {'yes' if on < off else 'no'} |", file=out)
+    # the same runs paired (route, seed, fault, size: FDIR and without), per location: how
+    # often FDIR's after-fault RMS is lower, the same to the 0.5 mm the tables print, or
+    # higher; how the fault without FDIR compared with fault-free (did it degrade the mission
+    # at all?); and FDIR's mission time against the run without (a speed-sensor bias that
+    # reads fast slows the rover without FDIR, and a slower rover tracks closer)
+    paired: dict[str, dict] = defaultdict(lambda: {"d": [], "dt": []})
+    for (label, *_), v in pairs.items():
+        if True in v and False in v:
+            a, b = v[True], v[False]
+            if a["cross_track_rms_after_fault_m"] is not None and \
+                    b["cross_track_rms_after_fault_m"] is not None:
+                paired[label.split(":")[0]]["d"].append(
+                    a["cross_track_rms_after_fault_m"] - b["cross_track_rms_after_fault_m"])
+            if a.get("completed_s") is not None and b.get("completed_s") is not None:
+                paired[label.split(":")[0]]["dt"].append(a["completed_s"] - b["completed_s"])
+    none_ratio = defaultdict(list)
+    for label, c in cells.items():
+        none_ratio[label.split(":")[0]] += c[False]["ratio"]
+    print("\n| location | pairs: FDIR lower / same (0.5 mm) / higher | paired RMS difference "
+          "FDIR - none, median, m | none / fault-free, median | mission time FDIR - none, "
+          "median, s |", file=out)
+    print("| --- | --- | --- | --- | --- |", file=out)
+    for loc in sorted(paired):
+        d = paired[loc]["d"]
+        lower = sum(x < -5e-4 for x in d)
+        same = sum(abs(x) <= 5e-4 for x in d)
+        print(f"| {loc} | {lower} / {same} / {len(d) - lower - same} | {med(d):+.4f} | "
+              f"{med(none_ratio[loc]):.2f} | {med(paired[loc]['dt']):+.2f} |", file=out)
     free = [r for r in rows if r["location"] is None and r["fdir"]]
     responses = sum(r["score"].get("fdir_responses") or 0 for r in free)
     done_on = sum(c[True]["done"] for c in cells.values())
