@@ -158,3 +158,80 @@ def test_the_compiled_contexts_are_the_numpy_ones():
         seen_held.update(held.tolist())
         a += m
     assert len(seen_ctx) == 6 and seen_held == {True, False}
+
+
+def _same_or_nan(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and bool(
+        np.all((a == b) | (np.isnan(a) & np.isnan(b)) if a.dtype.kind == "f" else a == b))
+
+
+# (route, preset, faults, detector, seconds): a channel's dropout, a later fault found by the
+# watch after the first finding, the held sharp turns of a spin route, GENISA's residuals alone
+# (a velocity stop seen as both input residuals NaN), the output residuals alone (no input
+# group)
+FRAME_CASES = [("paper-nominal", "default", "sensor.psi:dropout@6", "combined", 12.0),
+               ("paper-nominal", "none", "input.left=-1@6,sensor.x=1@27", "combined", 32.0),
+               ("design-spin-2001", "field", "input.right=1@8", "combined", 20.0),
+               ("paper-nominal", "default", "sensor.u:dropout@6", "inverse", 12.0),
+               ("paper-nominal", "none", "sensor.x=1@6", "forward", 14.0)]
+
+
+@pytest.mark.parametrize("route,noise,spec,detector,duration", FRAME_CASES)
+def test_the_compiled_frame_is_the_numpy_one(route, noise, spec, detector, duration):
+    """The whole frame compiled (``OnboardDiagnosis._frame_compiled``: the contexts, held
+    flags, bounded pose, anchored position, trailing means, normalisation, CUSUMs, watches
+    and dropout scan in one call) against its NumPy form (``_frame_numpy``), two objects fed
+    the same ticks: the same events at every tick and the same state at the end, bit for bit
+    (every residual's normalised rows, drifts and first firing, the watches' CUSUMs, the held
+    flags, the anchors, the dropouts)."""
+    from pathlib import Path
+
+    import mujoco_rover
+    from analytic_model.detect import detectors
+    from analytic_model.onboard import OnboardDiagnosis
+    from mujoco_rover import onboard_inputs, runner, scenario
+    from mujoco_rover.faults import parse_fault_spec
+    from mujoco_rover.rovers import calibration_context
+    base = (scenario.bundled(route) if route.startswith("paper") else scenario.load(
+        Path(mujoco_rover.__file__).parent / "campaigns" / "routes" / f"{route}.toml"))
+    s = base.replace(duration_s=duration, noise=noise, seed=7,
+                     faults=tuple(parse_fault_spec(f) for f in spec.split(",")))
+    r = runner.run(s)
+    det = getattr(detectors, detector)
+    ref = onboard_inputs.onboard_diagnosis_for(s, r.ctrl_range)
+    with calibration_context(s.rover):
+        objs = [OnboardDiagnosis(ref.params, ref.dt, ref.settings,
+                                 tuple(float(v) for v in r.ctrl_range),
+                                 onboard_inputs.target_filter(s.noise, ref.dt), detector=det)
+                for _ in range(2)]
+        fast, slow = objs
+        assert fast._kf is not None
+        slow._kf = None                              # the NumPy form
+        aux, cur = r.y_aux, r.y_current
+        watched = False
+        for k in range(len(r.t)):
+            kw = dict(accel=aux[k, :2], wheel_speed=aux[k, 2:], current=cur[k])
+            got = fast.step(r.y[k], r.u[k], float(r.t[k]), **kw)
+            want = slow.step(r.y[k], r.u[k], float(r.t[k]), **kw)
+            assert got == want, k
+            watched |= any(ch.watch is not None for ch in fast._chan.values())
+        assert fast.close() == slow.close()
+    assert fast.alarm_k is not None and fast.diagnosis() == slow.diagnosis()
+    for n in fast._chan:
+        a, b = fast._chan[n], slow._chan[n]
+        assert _same_or_nan(a.rows()[0], b.rows()[0]) and _same_or_nan(a.rows()[1], b.rows()[1])
+        assert len(a.rows()[0]) > 0 and a.fired_k == b.fired_k, n
+        assert (a.watch is None) == (b.watch is None) and a.watch_fired == b.watch_fired, n
+        if a.watch is not None:
+            assert _same_or_nan(a.watch.s, b.watch.s) and _same_or_nan(a.watch.m, b.watch.m)
+    assert _same_or_nan(fast._held_log.view(), slow._held_log.view())
+    assert fast._held_flags == slow._held_flags
+    assert _same_or_nan(fast._anchor.view(), slow._anchor.view())
+    assert fast._dropped == slow._dropped
+    if "dropout" in spec:
+        assert fast._dropped, "the dropout was not seen"
+    if route != "paper-nominal":
+        assert any(fast._held_flags), "the route held no tick"
+    if "," in spec:            # the later fault: found on the watch the first finding set
+        assert watched and len(fast.diagnosis()["diagnosis"]) == 2, fast.diagnosis()

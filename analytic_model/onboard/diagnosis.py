@@ -136,13 +136,15 @@ class DetectorSettings:
 
 class _Rows:
     """A log growing by one row per tick, as one array (capacity doubled when full): the
-    one-pass form reads ``view()`` without a copy. Rows wait in a list until a view is taken
-    (at each frame end, or when the log is read): one array write per frame instead of one per
-    tick. Unwritten rows hold ``fill`` (one row, broadcast)."""
+    one-pass form reads ``view()`` without a copy. Rows wait in a flat list of floats until a
+    view is taken (at each frame end, or when the log is read): one array write per frame
+    instead of one per tick (a flat list is written about twice as fast as a list of rows).
+    Unwritten rows hold ``fill`` (one row, broadcast)."""
 
-    __slots__ = ("a", "n", "fill", "pending")
+    __slots__ = ("a", "n", "w", "fill", "pending")
 
     def __init__(self, width: int, fill=math.nan):
+        self.w = int(width)
         self.fill = np.broadcast_to(np.asarray(fill, dtype=float), (width,)).copy()
         self.a = np.empty((256, width))
         self.a[:] = self.fill
@@ -150,13 +152,14 @@ class _Rows:
         self.pending: list = []
 
     def append(self, row) -> None:
-        self.pending.append(row)
+        """Append one row (``width`` values)."""
+        self.pending += row
 
     def _room(self, need: int) -> None:
         if need > len(self.a):
             b = np.empty((max(2 * len(self.a), need), self.a.shape[1]))
-            b[:] = self.fill
             b[:self.n] = self.a[:self.n]
+            b[self.n:] = self.fill
             self.a = b
 
     def extend(self, block: np.ndarray) -> None:
@@ -168,29 +171,66 @@ class _Rows:
 
     def view(self, extra: int = 0) -> np.ndarray:
         """The rows so far and ``extra`` unwritten ones after them (``fill``)."""
-        m = len(self.pending)
+        p = self.pending
+        m = len(p) // self.w if self.w else 0
         self._room(self.n + m + extra)
         if m:
-            self.a[self.n:self.n + m] = self.pending
+            self.a.reshape(-1)[self.n * self.w:(self.n + m) * self.w] = p
             self.n += m
             self.pending = []
         return self.a[:self.n + extra]
 
 
-@dataclass
 class _Channel:
     """One monitored residual's alarm: its threshold, first firing, and the later fault's
     watch (a CUSUM restarted on the normalised signal kept since the warm-up) while one is on.
-    Its smoothing, normalisation and CUSUM are a column of its :class:`_Group`."""
+    Its smoothing, normalisation and CUSUM are a column of its :class:`_Group`, and so are its
+    first firing and its watch's state (the arrays the compiled frame writes,
+    :func:`analytic_model.onboard.kernel_frames.frame_advance`): the attributes below read and
+    write them."""
 
-    name: str
-    threshold: float
-    group: "_Group"
-    col: int
-    fired_k: int | None = None
-    watch: Page | None = None
-    watch_k0: int = 0
-    watch_fired: bool = False
+    __slots__ = ("name", "threshold", "group", "col")
+
+    def __init__(self, name: str, threshold: float, group: "_Group", col: int):
+        self.name, self.threshold, self.group, self.col = name, threshold, group, col
+
+    @property
+    def fired_k(self) -> int | None:
+        """The row it first fired at (None: not yet)."""
+        k = int(self.group.fired[self.col])
+        return None if k < 0 else k
+
+    @fired_k.setter
+    def fired_k(self, k: int | None) -> None:
+        self.group.fired[self.col] = -1 if k is None else k
+
+    @property
+    def watch(self) -> Page | None:
+        """The later fault's watch (None: none on); a :class:`.Page` set here is adopted, its
+        state kept in the group's arrays from then on (:meth:`_Group.set_watch`)."""
+        return self.group.watches[self.col]
+
+    @watch.setter
+    def watch(self, page: Page | None) -> None:
+        self.group.set_watch(self.col, page)
+
+    @property
+    def watch_k0(self) -> int:
+        """The row the watch starts at."""
+        return int(self.group.wk0[self.col])
+
+    @watch_k0.setter
+    def watch_k0(self, k: int) -> None:
+        self.group.wk0[self.col] = k
+
+    @property
+    def watch_fired(self) -> bool:
+        """Whether the watch passed the threshold."""
+        return bool(self.group.wfired[self.col])
+
+    @watch_fired.setter
+    def watch_fired(self, v: bool) -> None:
+        self.group.wfired[self.col] = v
 
     def rows(self) -> tuple[np.ndarray, np.ndarray]:
         """The normalised signal and drift of every row from the warm-up on."""
@@ -200,9 +240,12 @@ class _Channel:
 
 class _Group:
     """The residuals whose rows are known at the same tick (the output residuals', GENISA's
-    input residuals' one tick later), side by side: their trailing means (:class:`.Sums`), the
-    per-context centres, spreads and drifts, the CUSUMs (:class:`.Page`) carried across frames,
-    and the normalised signal and drift of every row from the warm-up on (in frame chunks)."""
+    input residuals' one tick later), side by side: their trailing means (:class:`.Sums`; the
+    compiled frame's running sums in ``ring``, the same floats), the per-context centres,
+    spreads and drifts, the CUSUMs (:class:`.Page`) carried across frames, each residual's
+    first firing (``fired``, -1: none) and later fault's watch (on, first row, the CUSUM's
+    sums and minima per side, fired), and the normalised signal and drift of every row from
+    the warm-up on (``z``, ``d``)."""
 
     def __init__(self, names, norm, thresholds, dt: float):
         self.names = tuple(names)
@@ -214,20 +257,43 @@ class _Group:
         self.drift = np.array([[max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in row]
                                for n, row in zip(self.names, sp)]).T.copy()
         self.threshold = np.array([float(thresholds[n]) for n in self.names])
-        self.trailing = Sums([max(1, int(round(WINDOW_S[n] / dt))) for n in self.names],
-                             width=w)
+        windows = [max(1, int(round(WINDOW_S[n] / dt))) for n in self.names]
+        self.trailing = Sums(windows, width=w)
+        self.n = np.array(windows, dtype=np.int64)
+        self.ring = np.zeros((max(windows) + 1, w))   # the running sums the window reaches
+        self.st = np.zeros(1, dtype=np.int64)         # the samples the ring took
         self.cusum = Page(width=w)
         #: which of them the sharp turns hold (analytic_model.evaluation.HELD_RESIDUALS)
         self.held_cols = np.array([n in HELD_RESIDUALS for n in self.names], dtype=bool)
-        self.z: list = []
-        self.d: list = []
+        self.fired = np.full(w, -1, dtype=np.int64)
+        self.new = np.full(w, -1, dtype=np.int64)     # the compiled frame's new firings
+        self.watches: list = [None] * w
+        self.won = np.zeros(w, dtype=bool)
+        self.wk0 = np.zeros(w, dtype=np.int64)
+        self.ws = np.zeros((w, 2))
+        self.wm = np.full((w, 2), math.inf)
+        self.wfired = np.zeros(w, dtype=bool)
+        self.z, self.d = _Rows(w), _Rows(w)
+
+    def set_watch(self, col: int, page: Page | None) -> None:
+        """Put ``page`` (a one-residual :class:`.Page`, or None) on as column ``col``'s watch:
+        its state is copied into the group's arrays and the page reads and writes them (its
+        ``s``, ``m`` become views of them; :meth:`.Page.extend` updates them in place)."""
+        self.watches[col] = page
+        self.won[col] = page is not None
+        if page is not None:
+            self.ws[col], self.wm[col] = page.s[0], page.m[0]
+            page.s, page.m = self.ws[col:col + 1], self.wm[col:col + 1]
+
+    def kernel_args(self) -> tuple:
+        """What :func:`analytic_model.onboard.kernel_frames.group_rows` reads and updates of
+        the group, in its order (from ``ring``; the arrays change in place only)."""
+        return (self.ring, self.n, self.st, self.mean, self.spread, self.drift,
+                self.held_cols, self.cusum.s[0], self.cusum.m[0], self.threshold, self.fired,
+                self.new, self.won, self.wk0, self.ws, self.wm, self.wfired)
 
     def rows(self) -> tuple[np.ndarray, np.ndarray]:
-        if len(self.z) != 1:
-            w = len(self.names)
-            self.z = [np.concatenate(self.z) if self.z else np.zeros((0, w))]
-            self.d = [np.concatenate(self.d) if self.d else np.zeros((0, w))]
-        return self.z[0], self.d[0]
+        return self.z.view(), self.d.view()
 
 
 class OnboardDiagnosis:
@@ -311,6 +377,7 @@ class OnboardDiagnosis:
                                                          for n in INPUT_RESIDUALS)
         self._last_ok: dict[str, int] = {}
         self._dropped: dict[str, tuple[int, int]] = {}
+        self._frame_state(w1, n_anchor)
         # the current test's alarm in tick form, on its blocks (from ceil(5 s / dt): the one
         # motors.isolate_extra reads; None for a preset without a current sense model)
         self._motors = (motors.AlarmStream(params, dt, settings.noise)
@@ -349,6 +416,54 @@ class OnboardDiagnosis:
         #: What the last :meth:`step` made known of the residuals: ``fdi.latest()`` at that
         #: tick (the same objects, not to be changed; closed-loop FDIR reads them).
         self.latest: tuple = ([], None)
+
+    def _frame_state(self, w1: int, n_anchor: int) -> None:
+        """The compiled frame's state (:func:`analytic_model.onboard.kernel_frames.
+        frame_advance`): the same quantities as the NumPy form's attributes and :class:`.Sums`, in arrays the kernels
+        update in place (the running sums as rings of the last sums each window reaches).
+        :attr:`_kf` picks the form, once per object (None: the NumPy form)."""
+        self._kf = _kernels()
+        self._ctx_ring, self._ctx_n = np.zeros((w1 + 1, 3)), np.full(3, w1, dtype=np.int64)
+        self._fresh_ring = np.zeros((n_anchor + 1, 2))
+        self._fresh_n = np.full(2, n_anchor, dtype=np.int64)
+        # sharp before the frame, its stretch's start, the last tick held by its own context,
+        # the most it holds, the tail; the samples the context's and the fresh-heading sums
+        # took; the context and the held flag of the tick before the frame
+        self._ist = np.array((0, 0, -1, self._n_held, self._n_tail, 0, 0, self._ctx_last, 0),
+                             dtype=np.int64)
+        self._fst = np.array((math.nan, 0.0))       # the heading before the frame, the anchor
+        # the anchors' cosines and sines, NumPy's (as the one-pass form takes them), of 0 too
+        self._anchor_cos, self._anchor_sin = _Rows(1), _Rows(1)
+        self._cos0, self._sin0 = float(np.cos(np.zeros(1))[0]), float(np.sin(np.zeros(1))[0])
+        nd = len(self._drop_names) if not self._drop_inputs else 1
+        self._drop_cols_a = np.array(self._drop_cols, dtype=np.int64)
+        self._drop_last = np.full(nd, -1, dtype=np.int64)
+        self._drop_row = np.full(nd, -1, dtype=np.int64)
+        self._drop_start = np.full(nd, -1, dtype=np.int64)
+        # the output residuals' group, then GENISA's: the columns they read (of the frame's
+        # signals in _CHANNELS order, of r_u) and their arrays; a group absent, no columns
+        groups = {lag: g for g, lag in self._groups}
+        self._kgroups = []
+        for lag in (0, 1):
+            g = groups.get(lag)
+            if g is None:
+                i0, f0, b0 = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=bool))
+                f2 = np.zeros((len(CONTEXTS), 0))
+                self._kgroups.append((None, i0, (np.zeros((1, 0)), i0, np.zeros(1, np.int64),
+                                                 f2, f2, f2, b0, f0, f0, f0, i0, i0, b0, i0,
+                                                 np.zeros((0, 2)), np.zeros((0, 2)), b0)))
+                continue
+            cols = ([_CHANNELS.index(n.split(".")[1]) for n in g.names] if lag == 0 else
+                    self._in_cols)
+            self._kgroups.append((g, np.array(cols, dtype=np.int64), g.kernel_args()))
+        self._no_rows = np.zeros((1, 0))
+        # what frame_advance reads after the logs: arrays changed in place only
+        (_, oc, oa), (_, ic, ia) = self._kgroups
+        self._kconst = (self.k0, self._h, self._ctx_ring, self._ctx_n, self._fresh_ring,
+                        self._fresh_n, _CTX_CONSTS, _CTX_IDS, self._held_lut, self._ist,
+                        self._fst, self._cos0, self._sin0, oc, *oa, ic, *ia, self._drop_cols_a,
+                        self._drop_inputs, self._n_drop, self._drop_last, self._drop_row,
+                        self._drop_start)
 
     # -- the tick ---------------------------------------------------------------------------
     def step(self, y: Sequence[float], u: Sequence[float], t: float | None = None, *,
@@ -509,11 +624,99 @@ class OnboardDiagnosis:
         up to ``b`` (a frame), vectorised: the one-pass form's array expressions on the new
         ticks, their state carried (:mod:`.frames`): the floats of the one-pass form on the log
         so far. The output residuals' rows are the ticks; GENISA's input residuals' rows lag one
-        tick (row ``j`` is known at ``j + 1``), each in its own tick's context."""
+        tick (row ``j`` is known at ``j + 1``), each in its own tick's context. Where numba
+        compiles :mod:`.kernel_frames`, the whole frame is one compiled call
+        (:meth:`_frame_compiled`), else the NumPy form (:meth:`_frame_numpy`): the same floats
+        (tests/test_onboard_kernel_frames.py)."""
         a = self._next
         if a > b:
             return
         self._next = b + 1
+        if self._kf is not None:
+            fired, drops = self._frame_compiled(a, b)
+        else:
+            fired, drops = self._frame_numpy(a, b)
+        order = self._row_order
+        fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, then the row order
+        if fired or drops:
+            self._news = True
+        if self.alarm_k is None and (fired or drops):
+            first = min([tk for _, _, tk in fired] + [tk for _, _, tk in drops])
+            fired = [(n, j) for n, j, tk in fired if tk == first]
+            drops = [(n, j) for n, j, tk in drops if tk == first]
+            self.alarm_k = min([j for _, j in fired] + [j for _, j in drops])
+            if self.alarm_s is not None:     # a drivetrain verdict's, earlier: it stands
+                return
+            self.alarm_s = self._t[self.alarm_k]
+            events.append({"event": "alarm", "t_s": _round(self._t[b]),
+                           "first_s": _round(self.alarm_s),
+                           "fired": [n for n, _ in fired],
+                           "stopped": [n for n, _ in drops], "source": "residuals"})
+
+    def _frame_compiled(self, a: int, b: int) -> tuple[list, list]:
+        """The frame ``a .. b`` by :func:`analytic_model.onboard.kernel_frames.frame_advance`
+        (in pieces shorter than the pose horizon: a frame is far shorter), writing the held
+        flags, the anchors and the normalised rows into the logs, then NumPy's cosine and sine
+        of the anchors written (the one-pass form's; read a horizon later). Returns what fired
+        and what stopped in the frame: ``(residual, row, tick known)`` each."""
+        kf, h, k0 = self._kf, self._h, self.k0
+        Y, U, RY, RU = self._y.view(), self._u.view(), self._ry.view(), self._ru.view()
+        OL = self._ol_r.view()
+        hl, an, ac, asn = self._held_log, self._anchor, self._anchor_cos, self._anchor_sin
+        for r in (hl, an, ac, asn):
+            r._room(b + 1)
+        go, gi = self._kgroups[0][0], self._kgroups[1][0]
+        zo = do = zi = di = self._no_rows
+        # the rows each group writes: the ticks to b; GENISA's rows to b - 1
+        if go is not None:
+            go.z._room(b + 1 - k0)
+            go.d._room(b + 1 - k0)
+            zo, do = go.z.a, go.d.a
+        if gi is not None:
+            gi.z._room(b - k0)
+            gi.d._room(b - k0)
+            zi, di = gi.z.a, gi.d.a
+        flags = 0
+        for a0 in range(a, b + 1, h):
+            b0 = min(a0 + h - 1, b)
+            held = np.empty(b0 + 1 - a0, dtype=bool)
+            ja = self._next_row
+            flags |= kf.frame_advance(Y, U, RY, RU, OL, a0, b0, ja, held, hl.a, an.a, ac.a, asn.a,
+                                      zo, do, zi, di, *self._kconst)
+            np.cos(an.a[a0:b0 + 1, 0], out=ac.a[a0:b0 + 1, 0])
+            np.sin(an.a[a0:b0 + 1, 0], out=asn.a[a0:b0 + 1, 0])
+            self._held_flags.extend(held.tolist())
+            if b0 > ja:
+                self._next_row = b0
+        hl.n = an.n = ac.n = asn.n = b + 1
+        if go is not None:
+            go.z.n = go.d.n = max(b + 1 - k0, 0)
+        if gi is not None:
+            gi.z.n = gi.d.n = max(self._next_row - k0, 0)
+        fired, drops = [], []
+        if flags & 1:
+            for g, lag in self._groups:
+                for i in np.flatnonzero(g.new >= 0).tolist():
+                    j = int(g.new[i])
+                    fired.append((g.names[i], j, j + lag))
+        if flags & 2:           # a later fault's alarm: the verdict can move
+            self._news = True
+        if flags & 4:
+            names = ["r_u.left"] if self._drop_inputs else self._drop_names
+            lag = 1 if self._drop_inputs else 0
+            out = []
+            for i, n in enumerate(names):
+                j = int(self._drop_row[i])
+                if j >= 0 and n not in self._dropped:
+                    self._dropped[n] = (int(self._drop_start[i]), j)
+                    out.append((j + lag, i, n, j))
+            drops = [(n, j, tk) for tk, _, n, j in sorted(out)]
+        return fired, drops
+
+    def _frame_numpy(self, a: int, b: int) -> tuple[list, list]:
+        """The frame ``a .. b`` in NumPy (``MUJOCO_ROVER_JIT=0``, or numba missing): the
+        one-pass form's array expressions on the frame's ticks. Returns as
+        :meth:`_frame_compiled`."""
         Y, U = self._y.view(), self._u.view()
         RY, RU = self._ry.view(), self._ru.view()
         yk, rv = Y[a:b + 1], nan0(RY[a:b + 1])
@@ -523,18 +726,7 @@ class OnboardDiagnosis:
         # rate; the commands are finite (step)
         ol = nan0(self._ol_r.view()[a:b + 1, 0])
         ctx_m = self._ctx_sums.means(np.column_stack((ny[:, 2], ny[:, 0], ol)))
-        kf = _kernels()
-        if kf is not None:      # compiled (kernel_frames.frame_contexts): the same contexts
-            ctx = np.empty(b + 1 - a, dtype=np.int64)
-            held = np.empty(b + 1 - a, dtype=bool)
-            st = np.array((int(self._sharp_prev), self._sharp_start, self._last_held,
-                           self._n_held, self._n_tail), dtype=np.int64)
-            kf.frame_contexts(ny[:, 2].copy(), ol, ctx_m, np.ascontiguousarray(U[a:b + 1]), a,
-                              _CTX_CONSTS, _CTX_IDS, self._held_lut, st, ctx, held)
-            self._sharp_prev, self._sharp_start = bool(st[0]), int(st[1])
-            self._last_held = int(st[2])
-        else:
-            ctx, held = self._contexts(a, b, ny, ol, ctx_m, U)
+        ctx, held = self._contexts(a, b, ny, ol, ctx_m, U)
         self._held_log.extend(held[:, None])
         self._held_flags.extend(held.tolist())
         # the bounded pose (analytic_model.evaluation.bounded_pose) of r.x, r.y, r.psi, y.x, y.y:
@@ -590,24 +782,6 @@ class OnboardDiagnosis:
             s0 = max(self.k0 - j0, 0)
             if s0 >= len(m):
                 continue
-            if kf is not None:      # compiled (kernel_frames.normalise_cusum): the same floats
-                rows, w = len(m) - s0, len(g.names)
-                z, d, gs = np.empty((rows, w)), np.empty((rows, w)), np.empty((rows, w))
-                first = np.empty(w, dtype=np.int64)
-                kf.normalise_cusum(m, s0, np.ascontiguousarray(c, dtype=np.int64),
-                                   np.ascontiguousarray(hk, dtype=bool), g.mean, g.spread,
-                                   g.drift, g.held_cols, g.cusum.s[0], g.cusum.m[0],
-                                   g.threshold, z, d, gs, first)
-                g.z.append(z)
-                g.d.append(d)
-                j0 += s0
-                for i in np.flatnonzero(first >= 0).tolist():
-                    ch = chan[g.names[i]]
-                    if ch.fired_k is None:
-                        ch.fired_k = j0 + int(first[i])
-                        fired.append((ch.name, ch.fired_k, ch.fired_k + lag))
-                self._watch_frame(g, j0, z, d)
-                continue
             c = c[s0:]
             z = (m[s0:] - g.mean[c]) / g.spread[c]
             d = g.drift[c]
@@ -617,8 +791,8 @@ class OnboardDiagnosis:
                 # its value, as analytic_model.evaluation.normalised_signals holds them
                 mask = hk[:, None] & g.held_cols[None, :]
                 z, d = np.where(mask, 0.0, z), np.where(mask, 0.0, d)
-            g.z.append(z)
-            g.d.append(d)
+            g.z.extend(z)
+            g.d.extend(d)
             over = g.cusum.extend(z, d) > g.threshold
             j0 += s0
             for i in np.flatnonzero(over.any(axis=0)).tolist():
@@ -627,23 +801,7 @@ class OnboardDiagnosis:
                     ch.fired_k = j0 + int(np.argmax(over[:, i]))
                     fired.append((ch.name, ch.fired_k, ch.fired_k + lag))
             self._watch_frame(g, j0, z, d)
-        order = self._row_order
-        fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, then the row order
-        drops = self._frame_dropouts(a, b, RY, RU)
-        if fired or drops:
-            self._news = True
-        if self.alarm_k is None and (fired or drops):
-            first = min([tk for _, _, tk in fired] + [tk for _, _, tk in drops])
-            fired = [(n, j) for n, j, tk in fired if tk == first]
-            drops = [(n, j) for n, j, tk in drops if tk == first]
-            self.alarm_k = min([j for _, j in fired] + [j for _, j in drops])
-            if self.alarm_s is not None:     # a drivetrain verdict's, earlier: it stands
-                return
-            self.alarm_s = self._t[self.alarm_k]
-            events.append({"event": "alarm", "t_s": _round(self._t[b]),
-                           "first_s": _round(self.alarm_s),
-                           "fired": [n for n, _ in fired],
-                           "stopped": [n for n, _ in drops], "source": "residuals"})
+        return fired, self._frame_dropouts(a, b, RY, RU)
 
     def _watch_frame(self, g: _Group, j0: int, z: np.ndarray, d: np.ndarray) -> None:
         """Advance the later fault's watches of ``g``'s residuals over the frame's rows from

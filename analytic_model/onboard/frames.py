@@ -110,7 +110,9 @@ class Sums:
 class Page:
     """The two-sided CUSUM (:func:`analytic_model.evaluation.cusum`) carried across frames:
     :meth:`extend` takes the new normalised samples and drifts and returns the statistic (the
-    larger side) at each. With ``width``, that many side by side (samples ``(m, width)``)."""
+    larger side) at each. With ``width``, that many side by side (samples ``(m, width)``).
+    Its state, ``s`` and ``m``, is updated in place (a holder may make them views of its own
+    arrays: :meth:`analytic_model.onboard.diagnosis._Group.set_watch`)."""
 
     __slots__ = ("s", "m", "w")
 
@@ -137,7 +139,7 @@ class Page:
         inc = np.concatenate((z - d, -z - d), axis=1)
         s = np.add.accumulate(np.concatenate((self.s, inc)), axis=0)[1:]
         m = np.minimum.accumulate(np.concatenate((self.m, s)), axis=0)[1:]
-        self.s, self.m = s[-1:], m[-1:]
+        self.s[...], self.m[...] = s[-1:], m[-1:]     # in place: they may be views
         g = s - np.minimum(m, 0.0)
         out = np.maximum(g[:, :self.w], g[:, self.w:])
         return out[:, 0] if flat else out

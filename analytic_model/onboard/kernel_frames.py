@@ -1,13 +1,19 @@
 """The onboard diagnosis's frame-end arithmetic as compiled loops: the motor currents' block
-test (:class:`analytic_model.detect.motors.AlarmStream`) and the alarm's recursions
-(:class:`analytic_model.onboard.frames.Sums`, :class:`~analytic_model.onboard.frames.Page`).
+test (:class:`analytic_model.detect.motors.AlarmStream`), the alarm's recursions
+(:class:`analytic_model.onboard.frames.Sums`, :class:`~analytic_model.onboard.frames.Page`)
+and the alarm's whole frame (:func:`frame_advance`: the contexts, held flags, bounded pose,
+heading-anchored position, trailing means, normalisation, CUSUMs, the later fault's watches and
+the dropout scan of ``OnboardDiagnosis._advance`` in one call, its state in arrays updated in
+place; the NumPy form's cosine and sine of the anchor are taken by the caller when the anchor
+is written and read a pose horizon later, so no transcendental function is compiled here).
 
 Their NumPy forms work on arrays of 25 rows (a 0.25 s frame at 100 Hz) or 16 x 80 (the
 currents' hypotheses x windows), whose cost is NumPy's per-call overhead, not the arithmetic
 (docs/performance.md, "The onboard diagnosis in the loop"). Each function here restates one of
 them as plain loops on floats, the same IEEE operations in the same order, which numba compiles
 without fast-math (no contracted multiply-add), so the floats are the NumPy form's bit for bit
-(tests/test_onboard_speed.py, tests/test_onboard_frames.py):
+(tests/test_onboard_speed.py, tests/test_onboard_frames.py,
+tests/test_onboard_kernel_frames.py):
 
 - NumPy's sums over a row axis (``x.reshape(1, n, 4).mean(axis=1)``, ``np.add.accumulate``)
   add the rows in order from the first; its sum over a short last axis (4 motors,
@@ -30,13 +36,15 @@ import math
 import numpy as np
 
 __all__ = ["COMPILED", "load", "currents_block", "best_last", "detect", "sums_extend",
-           "page_extend", "frame_contexts", "normalise_cusum"]
+           "page_extend", "frame_contexts", "frame_signals", "group_rows", "frame_dropouts",
+           "frame_advance"]
 
 #: Whether the functions below are compiled (known after :func:`load`).
 COMPILED = False
 _LOADED = False
 _KERNELS = ("currents_block", "_max0", "_glr_at", "best_last", "detect", "sums_extend",
-            "page_extend", "frame_contexts", "normalise_cusum")
+            "page_extend", "frame_contexts", "_nan0", "_ring_diff",
+            "frame_signals", "_page_step", "group_rows", "frame_dropouts", "frame_advance")
 
 
 def load() -> bool:
@@ -296,27 +304,232 @@ def frame_contexts(yr, ol, ctx_m, U, a, consts, ids, lut, state, ctx, held):
     state[2] = last
 
 
-def normalise_cusum(m, s0, c, hk, mean, spread, drift, held_cols, s, mn, threshold, z, d, g,
-                    first):
-    """One group's frame from row ``s0`` on (``_advance``): ``z = (m - mean[c]) / spread[c]``
-    and ``d = drift[c]`` per row and residual, both 0 where the row is held (``hk``) for a
-    held residual (``held_cols``); the CUSUM advanced over them (:func:`page_extend`, state
-    ``s``, ``mn``) into ``g``; ``first`` per residual the first row whose statistic is above
-    its threshold (-1: none)."""
-    rows, w = z.shape
-    for i in range(rows):
-        ci = c[s0 + i]
-        for j in range(w):
-            if hk[s0 + i] and held_cols[j]:
-                z[i, j] = 0.0
-                d[i, j] = 0.0
-            else:
-                z[i, j] = (m[s0 + i, j] - mean[ci, j]) / spread[ci, j]
-                d[i, j] = drift[ci, j]
-    page_extend(s, mn, z, d, g)
+def _nan0(x):
+    """:func:`analytic_model.onboard.frames.nan0` of one value."""
+    return 0.0 if x != x else x
+
+
+def _ring_diff(ring, j, p, n, x):
+    """Sample ``p + 1`` of column ``j`` of a running sum kept in ``ring`` (its last
+    ``len(ring)`` sums, sum ``q`` at row ``q % len(ring)``, sum 0 = 0), differenced over the
+    last ``n`` samples: ``(C_p+1 - C_lo, p + 1 - lo)``, ``lo = max(p + 1 - n, 0)``, the floats of
+    :meth:`analytic_model.onboard.frames.Sums.extend` (the running sum adds in sequence from
+    0, as ``np.add.accumulate`` does; ``len(ring) > n``, so sum ``lo`` is still held)."""
+    R = ring.shape[0]
+    c = ring[p % R, j] + x
+    ring[(p + 1) % R, j] = c
+    lo = p + 1 - n
+    if lo < 0:
+        lo = 0
+    return c - ring[lo % R, j], p + 1 - lo
+
+
+def frame_signals(Y, U, RY, OL, a, b, h, ctx_ring, ctx_n, fresh_ring, fresh_n, consts, ids,
+                  lut, ist, fst, held_log, anchor, cos_log, sin_log, cos0, sin0, sig, ctx, held):
+    """The signals of a frame (ticks ``a .. b``, ``b - a < h``) of
+    :meth:`analytic_model.onboard.diagnosis.OnboardDiagnosis._advance`, the NumPy form's
+    expressions element by element: the context's 1 s trailing means (``ctx_ring``, windows
+    ``ctx_n``), the contexts and held flags (:func:`frame_contexts`, written to ``ctx``,
+    ``held`` and ``held_log``), the bounded pose, the fresh-heading mean (``fresh_ring``) and
+    the heading anchor (written to ``anchor``), and the heading-anchored position, rotated by
+    the anchor ``h`` ticks ago: its cosine and sine NumPy's, taken when it was written
+    (``cos_log``, ``sin_log``; ``cos0``, ``sin0`` those of 0, before ``h``). ``Y``, ``U``,
+    ``RY``, ``OL`` the logs so far (rows ``0 .. b`` at least).
+
+    ``sig`` (m, 6) per tick: the channel signals ``u v r x y psi``. ``ist`` the integer state:
+    (sharp before the frame, the start of its sharp stretch, the last tick held by its own
+    context, the most it holds, the tail, the samples the context's and the fresh-heading
+    sums took, the context and the held flag of the tick before the frame), updated but the
+    last two (:func:`frame_advance`); ``fst`` (the heading before the frame, the last anchor),
+    updated."""
+    m = b + 1 - a
+    yr = np.empty(m)
+    ol = np.empty(m)
+    ctx_m = np.empty((m, 3))
+    p = ist[5]
+    for i in range(m):
+        k = a + i
+        y2, y0, o = _nan0(Y[k, 2]), _nan0(Y[k, 0]), _nan0(OL[k, 0])
+        yr[i] = y2
+        ol[i] = o
+        d0, n0 = _ring_diff(ctx_ring, 0, p, ctx_n[0], y2)
+        d1, n1 = _ring_diff(ctx_ring, 1, p, ctx_n[1], y0)
+        d2, n2 = _ring_diff(ctx_ring, 2, p, ctx_n[2], o)
+        ctx_m[i, 0], ctx_m[i, 1], ctx_m[i, 2] = d0 / n0, d1 / n1, d2 / n2
+        p += 1
+    ist[5] = p
+    frame_contexts(yr, ol, ctx_m, U[a:b + 1], a, consts, ids, lut, ist[0:5], ctx, held)
+    psi_prev, cur = fst[0], fst[1]
+    p = ist[6]
+    for i in range(m):
+        k = a + i
+        held_log[k, 0] = 1.0 if held[i] else 0.0
+        r0, r1, r2 = _nan0(RY[k, 0]), _nan0(RY[k, 1]), _nan0(RY[k, 2])
+        b0, b1, b2 = _nan0(RY[k, 3]), _nan0(RY[k, 4]), _nan0(RY[k, 5])
+        b3, b4 = _nan0(Y[k, 3]), _nan0(Y[k, 4])
+        psi5 = b2                  # the heading residual (NaN as 0), before the pose's bound
+        co, si = cos0, sin0
+        if k >= h:                 # the bounded pose: x_k - x_k-H; the anchor H ago
+            b0 = b0 - _nan0(RY[k - h, 3])
+            b1 = b1 - _nan0(RY[k - h, 4])
+            b2 = b2 - _nan0(RY[k - h, 5])
+            b3 = b3 - _nan0(Y[k - h, 3])
+            b4 = b4 - _nan0(Y[k - h, 4])
+            co, si = cos_log[k - h, 0], sin_log[k - h, 0]
+        dx, dy = b3 - b0, b4 - b1
+        sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 5] = r0, r1, r2, b2
+        sig[i, 3] = b3 - (co * dx - si * dy)
+        sig[i, 4] = b4 - (si * dx + co * dy)
+        # the fresh headings' mean of the heading residual, held where none is fresh
+        psi = Y[k, 5]
+        fresh = psi != psi_prev or k == 0
+        psi_prev = psi
+        cm0, _ = _ring_diff(fresh_ring, 0, p, fresh_n[0], psi5 if fresh else 0.0)
+        cm1, _ = _ring_diff(fresh_ring, 1, p, fresh_n[1], 1.0 if fresh else 0.0)
+        p += 1
+        if cm1 > 0:                         # np.where(cm1 > 0, cm0 / np.maximum(cm1, 1), nan)
+            mean = cm0 / (cm1 if cm1 >= 1.0 else 1.0)
+            if mean - mean == 0.0:          # finite: the anchor moves
+                cur = mean
+        anchor[k, 0] = cur
+    ist[6] = p
+    fst[0], fst[1] = psi_prev, cur
+
+
+def _page_step(s, mn, j, w, z, d):
+    """One sample of column ``j`` of :func:`page_extend` (``w`` columns): the statistic."""
+    s[j] = s[j] + (z - d)
+    s[w + j] = s[w + j] + (-z - d)
+    if s[j] < mn[j] or s[j] != s[j]:
+        mn[j] = s[j]
+    if s[w + j] < mn[w + j] or s[w + j] != s[w + j]:
+        mn[w + j] = s[w + j]
+    g1 = s[j] - (mn[j] if mn[j] <= 0.0 or mn[j] != mn[j] else 0.0)
+    g2 = s[w + j] - (mn[w + j] if mn[w + j] <= 0.0 or mn[w + j] != mn[w + j] else 0.0)
+    return g1 if (g1 >= g2 or g1 != g1) else g2
+
+
+def group_rows(X, xr0, cols, nan_zero, r0, rows, ctx, held, a, ctx_last, held_last, k0,
+               ring, n, gst, mean, spread, drift, held_cols, s, mn, threshold, fired, newf,
+               won, wk0, ws, wm, wfired, Z, D):
+    """One group's rows ``r0 .. r0 + rows - 1`` of a frame (``_advance``): the samples
+    ``X[xr0 + i, cols[j]]`` (NaN as 0 with ``nan_zero``), their trailing means (the running
+    sums in ``ring``, windows ``n``, ``gst[0]`` the samples taken), and from row ``k0`` on the
+    normalisation ``z = (mean - centre[c]) / spread[c]``, drift ``drift[c]`` (both 0 in a held
+    row for a held residual, ``held_cols``) in the row's tick's context (``ctx``, ``held`` of
+    ticks ``a ..``; the tick before, ``ctx_last``, ``held_last``), written to ``Z``, ``D`` at
+    row ``r - k0``, the CUSUM (state ``s``, ``mn``), the first firing (``fired``, -1: none; a
+    new one also in ``newf``) and the later fault's watch where one is on (``won``; from row
+    ``wk0``; state ``ws``, ``wm`` (w, 2); ``wfired``). Returns 1 if a residual fired, + 2 if a
+    watch did."""
+    w = len(cols)
+    p = gst[0]
+    out = 0
     for j in range(w):
-        first[j] = -1
-        for i in range(rows):
-            if g[i, j] > threshold[j]:
-                first[j] = i
-                break
+        newf[j] = -1
+    for i in range(rows):
+        r = r0 + i
+        t = r - a
+        c = ctx[t] if t >= 0 else ctx_last
+        hk = held[t] if t >= 0 else held_last
+        for j in range(w):
+            x = X[xr0 + i, cols[j]]
+            if nan_zero and x != x:
+                x = 0.0
+            dif, cnt = _ring_diff(ring, j, p, n[j], x)
+            if r < k0:
+                continue
+            if hk and held_cols[j]:
+                z = 0.0
+                d = 0.0
+            else:
+                z = (dif / cnt - mean[c, j]) / spread[c, j]
+                d = drift[c, j]
+            Z[r - k0, j] = z
+            D[r - k0, j] = d
+            g = _page_step(s, mn, j, w, z, d)
+            if fired[j] < 0 and g > threshold[j]:
+                fired[j] = r
+                newf[j] = r
+                out |= 1
+            if won[j] and r >= wk0[j]:
+                gw = _page_step(ws[j], wm[j], 0, 1, z, d)
+                if not wfired[j] and gw > threshold[j]:
+                    wfired[j] = True
+                    out |= 2
+        p += 1
+    gst[0] = p
+    return out
+
+
+def frame_dropouts(RY, RU, a, b, cols, inputs, n_drop, k0, last_ok, row, start):
+    """:meth:`analytic_model.onboard.diagnosis.OnboardDiagnosis._frame_dropouts`: each channel
+    (``RY``'s columns ``cols``; with ``inputs``, one: both of ``RU``'s columns, row ``j`` read
+    at tick ``j + 1``) whose NaN stretch reached ``n_drop`` rows at a row of the frame, from
+    row ``k0`` on, the first time: ``row`` that row (-1: not yet), ``start`` its stretch's
+    first; ``last_ok`` each one's last reporting row (-1: none). Returns 4 if one did."""
+    out = 0
+    if inputs:
+        if b < 1:
+            return 0
+        lo = a if a > 1 else 1
+        for j in range(lo - 1, b):
+            if not (RU[j, 0] != RU[j, 0] and RU[j, 1] != RU[j, 1]):
+                last_ok[0] = j
+            elif row[0] < 0 and j - last_ok[0] >= n_drop and j >= k0:
+                row[0] = j
+                start[0] = last_ok[0] + 1
+                out = 4
+        return out
+    for i in range(len(cols)):
+        for j in range(a, b + 1):
+            v = RY[j, cols[i]]
+            if v == v:
+                last_ok[i] = j
+            elif row[i] < 0 and j - last_ok[i] >= n_drop and j >= k0:
+                row[i] = j
+                start[i] = last_ok[i] + 1
+                out = 4
+    return out
+
+
+def frame_advance(Y, U, RY, RU, OL, a, b, ja, held, held_log, anchor, cos_log, sin_log,
+                  o_Z, o_D, i_Z, i_D,
+                  k0, h, ctx_ring, ctx_n, fresh_ring, fresh_n, consts, ids, lut, ist, fst,
+                  cos0, sin0,
+                  o_cols, o_ring, o_n, o_st, o_mean, o_spread, o_drift, o_held, o_s, o_mn, o_thr,
+                  o_fired, o_new, o_won, o_wk0, o_ws, o_wm, o_wfired,
+                  i_cols, i_ring, i_n, i_st, i_mean, i_spread, i_drift, i_held, i_s, i_mn, i_thr,
+                  i_fired, i_new, i_won, i_wk0, i_ws, i_wm, i_wfired,
+                  d_cols, d_inputs, n_drop, d_last, d_row, d_start):
+    """A frame (ticks ``a .. b``, fewer than ``h``) of
+    :meth:`analytic_model.onboard.diagnosis.OnboardDiagnosis._advance` in one call: its
+    signals (:func:`frame_signals`; ``held`` (m,) the held flags written), the output
+    residuals' group on its ticks (``o_*``, :func:`group_rows` on the signals' columns
+    ``o_cols``) and GENISA's input residuals' group on its rows ``ja .. b - 1`` (``i_*``,
+    ``RU``'s columns ``i_cols``, NaN as 0; none without columns), each row in its own tick's
+    context, then the dropouts (:func:`frame_dropouts`, ``d_*``). ``ist[7]``, ``ist[8]`` the
+    context and held flag of the tick before the frame, set to the frame's last. Returns the
+    flags of :func:`group_rows` and :func:`frame_dropouts`, or-ed. The caller takes NumPy's
+    cosine and sine of the anchors written (``anchor``'s rows ``a .. b``) into ``cos_log``,
+    ``sin_log`` after it. The arguments after ``i_D`` change in place only (the caller keeps
+    them in one tuple); the logs before it may be reallocated as they grow."""
+    m = b + 1 - a
+    sig = np.empty((m, 6))
+    ctx = np.empty(m, dtype=np.int64)
+    frame_signals(Y, U, RY, OL, a, b, h, ctx_ring, ctx_n, fresh_ring, fresh_n, consts, ids, lut,
+                  ist, fst, held_log, anchor, cos_log, sin_log, cos0, sin0, sig, ctx, held)
+    ctx_last, held_last = ist[7], ist[8] != 0
+    out = 0
+    if len(o_cols):
+        out |= group_rows(sig, 0, o_cols, False, a, m, ctx, held, a, ctx_last, held_last, k0,
+                          o_ring, o_n, o_st, o_mean, o_spread, o_drift, o_held, o_s, o_mn,
+                          o_thr, o_fired, o_new, o_won, o_wk0, o_ws, o_wm, o_wfired, o_Z, o_D)
+    if len(i_cols) and b > ja:
+        out |= group_rows(RU, ja, i_cols, True, ja, b - ja, ctx, held, a, ctx_last, held_last,
+                          k0, i_ring, i_n, i_st, i_mean, i_spread, i_drift, i_held, i_s, i_mn,
+                          i_thr, i_fired, i_new, i_won, i_wk0, i_ws, i_wm, i_wfired, i_Z, i_D)
+    ist[7] = ctx[m - 1]
+    ist[8] = 1 if held[m - 1] else 0
+    out |= frame_dropouts(RY, RU, a, b, d_cols, d_inputs, n_drop, k0, d_last, d_row, d_start)
+    return out
