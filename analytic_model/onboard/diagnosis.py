@@ -435,6 +435,8 @@ class OnboardDiagnosis:
         # the anchors' cosines and sines, NumPy's (as the one-pass form takes them), of 0 too
         self._anchor_cos, self._anchor_sin = _Rows(1), _Rows(1)
         self._cos0, self._sin0 = float(np.cos(np.zeros(1))[0]), float(np.sin(np.zeros(1))[0])
+        self._cs_next = 0                           # the first anchor without them
+        self._held_buf = np.empty(0, dtype=bool)    # a frame's held flags, reused
         nd = len(self._drop_names) if not self._drop_inputs else 1
         self._drop_cols_a = np.array(self._drop_cols, dtype=np.int64)
         self._drop_last = np.full(nd, -1, dtype=np.int64)
@@ -636,8 +638,9 @@ class OnboardDiagnosis:
             fired, drops = self._frame_compiled(a, b)
         else:
             fired, drops = self._frame_numpy(a, b)
-        order = self._row_order
-        fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, then the row order
+        if len(fired) > 1:
+            order = self._row_order
+            fired.sort(key=lambda f: (f[2], order[f[0]]))   # by the tick known, then row order
         if fired or drops:
             self._news = True
         if self.alarm_k is None and (fired or drops):
@@ -656,35 +659,45 @@ class OnboardDiagnosis:
     def _frame_compiled(self, a: int, b: int) -> tuple[list, list]:
         """The frame ``a .. b`` by :func:`analytic_model.onboard.kernel_frames.frame_advance`
         (in pieces shorter than the pose horizon: a frame is far shorter), writing the held
-        flags, the anchors and the normalised rows into the logs, then NumPy's cosine and sine
-        of the anchors written (the one-pass form's; read a horizon later). Returns what fired
-        and what stopped in the frame: ``(residual, row, tick known)`` each."""
+        flags, the anchors and the normalised rows into the logs. The anchors' cosines and
+        sines, NumPy's (the one-pass form's), are read a horizon after the anchor: they are
+        taken, on every anchor written since the last time, only when the frame reads one not
+        yet taken (once every horizon, about 500 anchors a call instead of 25). Returns what
+        fired and what stopped in the frame: ``(residual, row, tick known)`` each."""
         kf, h, k0 = self._kf, self._h, self.k0
         Y, U, RY, RU = self._y.view(), self._u.view(), self._ry.view(), self._ru.view()
         OL = self._ol_r.view()
         hl, an, ac, asn = self._held_log, self._anchor, self._anchor_cos, self._anchor_sin
-        for r in (hl, an, ac, asn):
-            r._room(b + 1)
+        if b >= len(hl.a):              # the four grow together
+            for r in (hl, an, ac, asn):
+                r._room(b + 1)
         go, gi = self._kgroups[0][0], self._kgroups[1][0]
         zo = do = zi = di = self._no_rows
         # the rows each group writes: the ticks to b; GENISA's rows to b - 1
         if go is not None:
-            go.z._room(b + 1 - k0)
-            go.d._room(b + 1 - k0)
+            if b + 1 - k0 > len(go.z.a):
+                go.z._room(b + 1 - k0)
+                go.d._room(b + 1 - k0)
             zo, do = go.z.a, go.d.a
         if gi is not None:
-            gi.z._room(b - k0)
-            gi.d._room(b - k0)
+            if b - k0 > len(gi.z.a):
+                gi.z._room(b - k0)
+                gi.d._room(b - k0)
             zi, di = gi.z.a, gi.d.a
         flags = 0
         for a0 in range(a, b + 1, h):
             b0 = min(a0 + h - 1, b)
-            held = np.empty(b0 + 1 - a0, dtype=bool)
+            c0 = self._cs_next
+            if b0 - h >= c0:            # an anchor read whose cosine is not taken: take them
+                np.cos(an.a[c0:a0, 0], out=ac.a[c0:a0, 0])
+                np.sin(an.a[c0:a0, 0], out=asn.a[c0:a0, 0])
+                self._cs_next = a0
+            held = self._held_buf
+            if len(held) != b0 + 1 - a0:
+                held = self._held_buf = np.empty(b0 + 1 - a0, dtype=bool)
             ja = self._next_row
             flags |= kf.frame_advance(Y, U, RY, RU, OL, a0, b0, ja, held, hl.a, an.a, ac.a, asn.a,
                                       zo, do, zi, di, *self._kconst)
-            np.cos(an.a[a0:b0 + 1, 0], out=ac.a[a0:b0 + 1, 0])
-            np.sin(an.a[a0:b0 + 1, 0], out=asn.a[a0:b0 + 1, 0])
             self._held_flags.extend(held.tolist())
             if b0 > ja:
                 self._next_row = b0
