@@ -252,27 +252,35 @@ class _Group:
         w = len(self.names)
         sp = [tuple(float(v) for v in norm.spread[n]) for n in self.names]
         # per context (rows) and residual (columns), as the one-pass form forms them
-        self.mean = np.array([[float(v) for v in norm.mean[n]] for n in self.names]).T.copy()
-        self.spread = np.array(sp).T.copy()
-        self.drift = np.array([[max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in row]
-                               for n, row in zip(self.names, sp)]).T.copy()
-        self.threshold = np.array([float(thresholds[n]) for n in self.names])
+        mean = np.array([[float(v) for v in norm.mean[n]] for n in self.names]).T
+        spread = np.array(sp).T
+        drift = np.array([[max(CUSUM_DRIFT, TARGET_SHIFT[n] / (2.0 * s)) for s in row]
+                          for n, row in zip(self.names, sp)]).T
         windows = [max(1, int(round(WINDOW_S[n] / dt))) for n in self.names]
         self.trailing = Sums(windows, width=w)
-        self.n = np.array(windows, dtype=np.int64)
         self.ring = np.zeros((max(windows) + 1, w))   # the running sums the window reaches
-        self.st = np.zeros(1, dtype=np.int64)         # the samples the ring took
+        # the compiled frame's arrays, packed by kind (kernel_frames.group_rows); the names
+        # below are views of them
+        self.ia = np.full((4, w), -1, dtype=np.int64)
+        self.n, self.fired, self.new, self.wk0 = self.ia     # windows, first firing (-1:
+        self.n[:] = windows                                   # none), new in the frame, watch
+        self.wk0[:] = 0                                       # from
+        self.fa = np.stack((mean, spread, drift))
+        self.mean, self.spread, self.drift = self.fa
+        self.ba = np.zeros((3, w), dtype=bool)
+        #: which of them the sharp turns hold (analytic_model.evaluation.HELD_RESIDUALS); the
+        #: watches on, and fired
+        self.held_cols, self.won, self.wfired = self.ba
+        self.held_cols[:] = [n in HELD_RESIDUALS for n in self.names]
+        self.threshold = np.array([float(thresholds[n]) for n in self.names])
+        # the CUSUMs' running sums and minima (both sides), the watches' (w, sums 2, minima 2)
+        self.sm = np.zeros((2, 2 * w))
+        self.sm[1] = math.inf
         self.cusum = Page(width=w)
-        #: which of them the sharp turns hold (analytic_model.evaluation.HELD_RESIDUALS)
-        self.held_cols = np.array([n in HELD_RESIDUALS for n in self.names], dtype=bool)
-        self.fired = np.full(w, -1, dtype=np.int64)
-        self.new = np.full(w, -1, dtype=np.int64)     # the compiled frame's new firings
+        self.cusum.s, self.cusum.m = self.sm[0:1], self.sm[1:2]
+        self.wsm = np.zeros((w, 4))
+        self.wsm[:, 2:] = math.inf
         self.watches: list = [None] * w
-        self.won = np.zeros(w, dtype=bool)
-        self.wk0 = np.zeros(w, dtype=np.int64)
-        self.ws = np.zeros((w, 2))
-        self.wm = np.full((w, 2), math.inf)
-        self.wfired = np.zeros(w, dtype=bool)
         self.z, self.d = _Rows(w), _Rows(w)
 
     def set_watch(self, col: int, page: Page | None) -> None:
@@ -282,15 +290,13 @@ class _Group:
         self.watches[col] = page
         self.won[col] = page is not None
         if page is not None:
-            self.ws[col], self.wm[col] = page.s[0], page.m[0]
-            page.s, page.m = self.ws[col:col + 1], self.wm[col:col + 1]
+            self.wsm[col, :2], self.wsm[col, 2:] = page.s[0], page.m[0]
+            page.s, page.m = self.wsm[col:col + 1, :2], self.wsm[col:col + 1, 2:]
 
     def kernel_args(self) -> tuple:
         """What :func:`analytic_model.onboard.kernel_frames.group_rows` reads and updates of
         the group, in its order (from ``ring``; the arrays change in place only)."""
-        return (self.ring, self.n, self.st, self.mean, self.spread, self.drift,
-                self.held_cols, self.cusum.s[0], self.cusum.m[0], self.threshold, self.fired,
-                self.new, self.won, self.wk0, self.ws, self.wm, self.wfired)
+        return (self.ring, self.ia, self.ba, self.fa, self.sm, self.wsm, self.threshold)
 
     def rows(self) -> tuple[np.ndarray, np.ndarray]:
         return self.z.view(), self.d.view()
@@ -423,25 +429,25 @@ class OnboardDiagnosis:
         update in place (the running sums as rings of the last sums each window reaches).
         :attr:`_kf` picks the form, once per object (None: the NumPy form)."""
         self._kf = _kernels()
-        self._ctx_ring, self._ctx_n = np.zeros((w1 + 1, 3)), np.full(3, w1, dtype=np.int64)
-        self._fresh_ring = np.zeros((n_anchor + 1, 2))
-        self._fresh_n = np.full(2, n_anchor, dtype=np.int64)
-        # sharp before the frame, its stretch's start, the last tick held by its own context,
-        # the most it holds, the tail; the samples the context's and the fresh-heading sums
-        # took; the context and the held flag of the tick before the frame
-        self._ist = np.array((0, 0, -1, self._n_held, self._n_tail, 0, 0, self._ctx_last, 0),
-                             dtype=np.int64)
+        self._ctx_ring, self._fresh_ring = np.zeros((w1 + 1, 3)), np.zeros((n_anchor + 1, 2))
+        # kernel_frames.IST: the held stretches', the sums' samples, the tick before the
+        # frame, the horizon, the warm-up, the windows, the context ids, the groups' samples,
+        # the dropouts'
+        self._ist = np.array((0, 0, -1, self._n_held, self._n_tail, 0, 0, self._ctx_last, 0,
+                              self._h, self.k0, w1, n_anchor, *_CTX_IDS, 0, 0, self._n_drop,
+                              int(self._drop_inputs)), dtype=np.int64)
         self._fst = np.array((math.nan, 0.0))       # the heading before the frame, the anchor
         # the anchors' cosines and sines, NumPy's (as the one-pass form takes them), of 0 too
         self._anchor_cos, self._anchor_sin = _Rows(1), _Rows(1)
-        self._cos0, self._sin0 = float(np.cos(np.zeros(1))[0]), float(np.sin(np.zeros(1))[0])
+        self._fconst = np.concatenate((_CTX_CONSTS, np.cos(np.zeros(1)), np.sin(np.zeros(1))))
         self._cs_next = 0                           # the first anchor without them
         self._held_buf = np.empty(0, dtype=bool)    # a frame's held flags, reused
+        # the dropouts: the channels' columns, last reporting row, the row it stopped at (-1:
+        # not), its stretch's first
         nd = len(self._drop_names) if not self._drop_inputs else 1
-        self._drop_cols_a = np.array(self._drop_cols, dtype=np.int64)
-        self._drop_last = np.full(nd, -1, dtype=np.int64)
-        self._drop_row = np.full(nd, -1, dtype=np.int64)
-        self._drop_start = np.full(nd, -1, dtype=np.int64)
+        self._drop = np.full((4, nd), -1, dtype=np.int64)
+        self._drop[0] = self._drop_cols if not self._drop_inputs else 0
+        _, self._drop_last, self._drop_row, self._drop_start = self._drop
         # the output residuals' group, then GENISA's: the columns they read (of the frame's
         # signals in _CHANNELS order, of r_u) and their arrays; a group absent, no columns
         groups = {lag: g for g, lag in self._groups}
@@ -449,11 +455,10 @@ class OnboardDiagnosis:
         for lag in (0, 1):
             g = groups.get(lag)
             if g is None:
-                i0, f0, b0 = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=bool))
-                f2 = np.zeros((len(CONTEXTS), 0))
-                self._kgroups.append((None, i0, (np.zeros((1, 0)), i0, np.zeros(1, np.int64),
-                                                 f2, f2, f2, b0, f0, f0, f0, i0, i0, b0, i0,
-                                                 np.zeros((0, 2)), np.zeros((0, 2)), b0)))
+                self._kgroups.append((None, np.zeros(0, dtype=np.int64), (
+                    np.zeros((1, 0)), np.zeros((4, 0), dtype=np.int64),
+                    np.zeros((3, 0), dtype=bool), np.zeros((3, len(CONTEXTS), 0)),
+                    np.zeros((2, 0)), np.zeros((0, 4)), np.zeros(0))))
                 continue
             cols = ([_CHANNELS.index(n.split(".")[1]) for n in g.names] if lag == 0 else
                     self._in_cols)
@@ -461,11 +466,8 @@ class OnboardDiagnosis:
         self._no_rows = np.zeros((1, 0))
         # what frame_advance reads after the logs: arrays changed in place only
         (_, oc, oa), (_, ic, ia) = self._kgroups
-        self._kconst = (self.k0, self._h, self._ctx_ring, self._ctx_n, self._fresh_ring,
-                        self._fresh_n, _CTX_CONSTS, _CTX_IDS, self._held_lut, self._ist,
-                        self._fst, self._cos0, self._sin0, oc, *oa, ic, *ia, self._drop_cols_a,
-                        self._drop_inputs, self._n_drop, self._drop_last, self._drop_row,
-                        self._drop_start)
+        self._kconst = (self._ctx_ring, self._fresh_ring, self._fconst, self._held_lut,
+                        self._ist, self._fst, oc, *oa, ic, *ia, self._drop)
 
     # -- the tick ---------------------------------------------------------------------------
     def step(self, y: Sequence[float], u: Sequence[float], t: float | None = None, *,

@@ -37,7 +37,7 @@ import numpy as np
 
 __all__ = ["COMPILED", "load", "currents_block", "best_last", "detect", "sums_extend",
            "page_extend", "frame_contexts", "frame_signals", "group_rows", "frame_dropouts",
-           "frame_advance"]
+           "frame_advance", "IST"]
 
 #: Whether the functions below are compiled (known after :func:`load`).
 COMPILED = False
@@ -324,24 +324,24 @@ def _ring_diff(ring, j, p, n, x):
     return c - ring[lo % R, j], p + 1 - lo
 
 
-def frame_signals(Y, U, RY, OL, a, b, h, ctx_ring, ctx_n, fresh_ring, fresh_n, consts, ids,
-                  lut, ist, fst, held_log, anchor, cos_log, sin_log, cos0, sin0, sig, ctx, held):
-    """The signals of a frame (ticks ``a .. b``, ``b - a < h``) of
+def frame_signals(Y, U, RY, OL, a, b, ctx_ring, fresh_ring, fconst, lut, ist, fst, held_log,
+                  anchor, cos_log, sin_log, sig, ctx, held):
+    """The signals of a frame (ticks ``a .. b``, ``b - a`` less than the pose horizon ``h``) of
     :meth:`analytic_model.onboard.diagnosis.OnboardDiagnosis._advance`, the NumPy form's
-    expressions element by element: the context's 1 s trailing means (``ctx_ring``, windows
-    ``ctx_n``), the contexts and held flags (:func:`frame_contexts`, written to ``ctx``,
-    ``held`` and ``held_log``), the bounded pose, the fresh-heading mean (``fresh_ring``) and
-    the heading anchor (written to ``anchor``), and the heading-anchored position, rotated by
-    the anchor ``h`` ticks ago: its cosine and sine NumPy's, taken when it was written
-    (``cos_log``, ``sin_log``; ``cos0``, ``sin0`` those of 0, before ``h``). ``Y``, ``U``,
-    ``RY``, ``OL`` the logs so far (rows ``0 .. b`` at least).
+    expressions element by element: the context's 1 s trailing means (``ctx_ring``), the
+    contexts and held flags (:func:`frame_contexts`, written to ``ctx``, ``held`` and
+    ``held_log``), the bounded pose, the fresh-heading mean (``fresh_ring``) and the heading
+    anchor (written to ``anchor``), and the heading-anchored position, rotated by the anchor
+    ``h`` ticks ago: its cosine and sine NumPy's, taken after it was written (``cos_log``,
+    ``sin_log``; before ``h``, those of 0). ``Y``, ``U``, ``RY``, ``OL`` the logs so far (rows
+    ``0 .. b`` at least). ``fconst`` the contexts' bounds (:func:`frame_contexts`' ``consts``),
+    then the cosine and sine of 0.
 
-    ``sig`` (m, 6) per tick: the channel signals ``u v r x y psi``. ``ist`` the integer state:
-    (sharp before the frame, the start of its sharp stretch, the last tick held by its own
-    context, the most it holds, the tail, the samples the context's and the fresh-heading
-    sums took, the context and the held flag of the tick before the frame), updated but the
-    last two (:func:`frame_advance`); ``fst`` (the heading before the frame, the last anchor),
-    updated."""
+    ``sig`` (m, 6) per tick: the channel signals ``u v r x y psi``. ``ist`` the integer state
+    and settings (:data:`IST`), updated; ``fst`` (the heading before the frame, the last
+    anchor), updated."""
+    h, w_ctx, w_fresh = ist[9], ist[11], ist[12]
+    cos0, sin0 = fconst[5], fconst[6]
     m = b + 1 - a
     yr = np.empty(m)
     ol = np.empty(m)
@@ -352,13 +352,14 @@ def frame_signals(Y, U, RY, OL, a, b, h, ctx_ring, ctx_n, fresh_ring, fresh_n, c
         y2, y0, o = _nan0(Y[k, 2]), _nan0(Y[k, 0]), _nan0(OL[k, 0])
         yr[i] = y2
         ol[i] = o
-        d0, n0 = _ring_diff(ctx_ring, 0, p, ctx_n[0], y2)
-        d1, n1 = _ring_diff(ctx_ring, 1, p, ctx_n[1], y0)
-        d2, n2 = _ring_diff(ctx_ring, 2, p, ctx_n[2], o)
+        d0, n0 = _ring_diff(ctx_ring, 0, p, w_ctx, y2)
+        d1, n1 = _ring_diff(ctx_ring, 1, p, w_ctx, y0)
+        d2, n2 = _ring_diff(ctx_ring, 2, p, w_ctx, o)
         ctx_m[i, 0], ctx_m[i, 1], ctx_m[i, 2] = d0 / n0, d1 / n1, d2 / n2
         p += 1
     ist[5] = p
-    frame_contexts(yr, ol, ctx_m, U[a:b + 1], a, consts, ids, lut, ist[0:5], ctx, held)
+    frame_contexts(yr, ol, ctx_m, U[a:b + 1], a, fconst[0:5], ist[13:19], lut, ist[0:5], ctx,
+                   held)
     psi_prev, cur = fst[0], fst[1]
     p = ist[6]
     for i in range(m):
@@ -384,8 +385,8 @@ def frame_signals(Y, U, RY, OL, a, b, h, ctx_ring, ctx_n, fresh_ring, fresh_n, c
         psi = Y[k, 5]
         fresh = psi != psi_prev or k == 0
         psi_prev = psi
-        cm0, _ = _ring_diff(fresh_ring, 0, p, fresh_n[0], psi5 if fresh else 0.0)
-        cm1, _ = _ring_diff(fresh_ring, 1, p, fresh_n[1], 1.0 if fresh else 0.0)
+        cm0, _ = _ring_diff(fresh_ring, 0, p, w_fresh, psi5 if fresh else 0.0)
+        cm1, _ = _ring_diff(fresh_ring, 1, p, w_fresh, 1.0 if fresh else 0.0)
         p += 1
         if cm1 > 0:                         # np.where(cm1 > 0, cm0 / np.maximum(cm1, 1), nan)
             mean = cm0 / (cm1 if cm1 >= 1.0 else 1.0)
@@ -410,20 +411,24 @@ def _page_step(s, mn, j, w, z, d):
 
 
 def group_rows(X, xr0, cols, nan_zero, r0, rows, ctx, held, a, ctx_last, held_last, k0,
-               ring, n, gst, mean, spread, drift, held_cols, s, mn, threshold, fired, newf,
-               won, wk0, ws, wm, wfired, Z, D):
+               ring, ist, gi, ia, ba, fa, sm, wsm, threshold, Z, D):
     """One group's rows ``r0 .. r0 + rows - 1`` of a frame (``_advance``): the samples
     ``X[xr0 + i, cols[j]]`` (NaN as 0 with ``nan_zero``), their trailing means (the running
-    sums in ``ring``, windows ``n``, ``gst[0]`` the samples taken), and from row ``k0`` on the
-    normalisation ``z = (mean - centre[c]) / spread[c]``, drift ``drift[c]`` (both 0 in a held
-    row for a held residual, ``held_cols``) in the row's tick's context (``ctx``, ``held`` of
-    ticks ``a ..``; the tick before, ``ctx_last``, ``held_last``), written to ``Z``, ``D`` at
-    row ``r - k0``, the CUSUM (state ``s``, ``mn``), the first firing (``fired``, -1: none; a
-    new one also in ``newf``) and the later fault's watch where one is on (``won``; from row
-    ``wk0``; state ``ws``, ``wm`` (w, 2); ``wfired``). Returns 1 if a residual fired, + 2 if a
-    watch did."""
+    sums in ``ring``, windows ``ia[0]``, ``ist[gi]`` the samples taken), and from row ``k0`` on
+    the normalisation ``z = (mean - centre[c]) / spread[c]``, drift ``drift[c]`` (``fa``: the
+    centres, spreads and drifts per context and residual; both 0 in a held row for a held
+    residual, ``ba[0]``) in the row's tick's context (``ctx``, ``held`` of ticks ``a ..``; the
+    tick before, ``ctx_last``, ``held_last``), written to ``Z``, ``D`` at row ``r - k0``, the
+    CUSUM (``sm``: its running sums and minima, both sides), the first firing (``ia[1]``, -1:
+    none; a new one also in ``ia[2]``) and the later fault's watch where one is on (``ba[1]``;
+    from row ``ia[3]``; ``wsm`` (w, 4) its sums and minima; fired: ``ba[2]``). Returns 1 if a
+    residual fired, + 2 if a watch did."""
+    n, fired, newf, wk0 = ia[0], ia[1], ia[2], ia[3]
+    held_cols, won, wfired = ba[0], ba[1], ba[2]
+    mean, spread, drift = fa[0], fa[1], fa[2]
+    s, mn = sm[0], sm[1]
     w = len(cols)
-    p = gst[0]
+    p = ist[gi]
     out = 0
     for j in range(w):
         newf[j] = -1
@@ -453,21 +458,23 @@ def group_rows(X, xr0, cols, nan_zero, r0, rows, ctx, held, a, ctx_last, held_la
                 newf[j] = r
                 out |= 1
             if won[j] and r >= wk0[j]:
-                gw = _page_step(ws[j], wm[j], 0, 1, z, d)
+                gw = _page_step(wsm[j, 0:2], wsm[j, 2:4], 0, 1, z, d)
                 if not wfired[j] and gw > threshold[j]:
                     wfired[j] = True
                     out |= 2
         p += 1
-    gst[0] = p
+    ist[gi] = p
     return out
 
 
-def frame_dropouts(RY, RU, a, b, cols, inputs, n_drop, k0, last_ok, row, start):
+def frame_dropouts(RY, RU, a, b, drop, inputs, n_drop, k0):
     """:meth:`analytic_model.onboard.diagnosis.OnboardDiagnosis._frame_dropouts`: each channel
-    (``RY``'s columns ``cols``; with ``inputs``, one: both of ``RU``'s columns, row ``j`` read
-    at tick ``j + 1``) whose NaN stretch reached ``n_drop`` rows at a row of the frame, from
-    row ``k0`` on, the first time: ``row`` that row (-1: not yet), ``start`` its stretch's
-    first; ``last_ok`` each one's last reporting row (-1: none). Returns 4 if one did."""
+    (``RY``'s columns ``drop[0]``; with ``inputs``, one: both of ``RU``'s columns, row ``j``
+    read at tick ``j + 1``) whose NaN stretch reached ``n_drop`` rows at a row of the frame,
+    from row ``k0`` on, the first time: ``drop[2]`` that row (-1: not yet), ``drop[3]`` its
+    stretch's first; ``drop[1]`` each one's last reporting row (-1: none). Returns 4 if one
+    did."""
+    cols, last_ok, row, start = drop[0], drop[1], drop[2], drop[3]
     out = 0
     if inputs:
         if b < 1:
@@ -493,43 +500,52 @@ def frame_dropouts(RY, RU, a, b, cols, inputs, n_drop, k0, last_ok, row, start):
     return out
 
 
+#: The integer state and settings of :func:`frame_advance` (``ist``), by index: the held
+#: stretches' (:func:`frame_contexts`' ``state``: sharp before the frame, the start of its
+#: sharp stretch, the last tick held by its own context, the most it holds, the tail), the
+#: samples the context's and the fresh-heading sums took, the context and the held flag of
+#: the tick before the frame, the pose horizon ``h``, the warm-up ``k0``, the context's and
+#: the fresh-heading sums' windows, the six context ids (:func:`frame_contexts`' ``ids``),
+#: the samples each group's sums took (output residuals, GENISA's), the dropout persistence,
+#: whether the dropouts are the input residuals'.
+IST = ("sharp_prev", "sharp_start", "last_held", "n_held", "n_tail", "ctx_p", "fresh_p",
+       "ctx_last", "held_last", "h", "k0", "w_ctx", "w_fresh", "id_turning", "id_straight",
+       "id_tight", "id_spin", "id_stopping", "id_still", "out_p", "in_p", "n_drop",
+       "drop_inputs")
+
+
 def frame_advance(Y, U, RY, RU, OL, a, b, ja, held, held_log, anchor, cos_log, sin_log,
-                  o_Z, o_D, i_Z, i_D,
-                  k0, h, ctx_ring, ctx_n, fresh_ring, fresh_n, consts, ids, lut, ist, fst,
-                  cos0, sin0,
-                  o_cols, o_ring, o_n, o_st, o_mean, o_spread, o_drift, o_held, o_s, o_mn, o_thr,
-                  o_fired, o_new, o_won, o_wk0, o_ws, o_wm, o_wfired,
-                  i_cols, i_ring, i_n, i_st, i_mean, i_spread, i_drift, i_held, i_s, i_mn, i_thr,
-                  i_fired, i_new, i_won, i_wk0, i_ws, i_wm, i_wfired,
-                  d_cols, d_inputs, n_drop, d_last, d_row, d_start):
-    """A frame (ticks ``a .. b``, fewer than ``h``) of
+                  o_Z, o_D, i_Z, i_D, ctx_ring, fresh_ring, fconst, lut, ist, fst,
+                  o_cols, o_ring, o_ia, o_ba, o_fa, o_sm, o_wsm, o_thr,
+                  i_cols, i_ring, i_ia, i_ba, i_fa, i_sm, i_wsm, i_thr, drop):
+    """A frame (ticks ``a .. b``, fewer than the pose horizon) of
     :meth:`analytic_model.onboard.diagnosis.OnboardDiagnosis._advance` in one call: its
     signals (:func:`frame_signals`; ``held`` (m,) the held flags written), the output
     residuals' group on its ticks (``o_*``, :func:`group_rows` on the signals' columns
     ``o_cols``) and GENISA's input residuals' group on its rows ``ja .. b - 1`` (``i_*``,
     ``RU``'s columns ``i_cols``, NaN as 0; none without columns), each row in its own tick's
-    context, then the dropouts (:func:`frame_dropouts`, ``d_*``). ``ist[7]``, ``ist[8]`` the
-    context and held flag of the tick before the frame, set to the frame's last. Returns the
-    flags of :func:`group_rows` and :func:`frame_dropouts`, or-ed. The caller takes NumPy's
-    cosine and sine of the anchors written (``anchor``'s rows ``a .. b``) into ``cos_log``,
-    ``sin_log`` after it. The arguments after ``i_D`` change in place only (the caller keeps
-    them in one tuple); the logs before it may be reallocated as they grow."""
+    context, then the dropouts (:func:`frame_dropouts`, ``drop``). ``ist`` as :data:`IST`.
+    Returns the flags of :func:`group_rows` and :func:`frame_dropouts`, or-ed. The caller
+    takes NumPy's cosine and sine of the anchors written (``anchor``'s rows) into ``cos_log``,
+    ``sin_log`` before a frame reads them, a horizon later. The arguments after ``i_D`` change
+    in place only (the caller keeps them in one tuple); the logs before it may be reallocated
+    as they grow. (Each argument costs numba's dispatch a type check, about 0.07 us with warm
+    caches and several times that in the control loop: the arrays are packed.)"""
     m = b + 1 - a
+    k0 = ist[10]
     sig = np.empty((m, 6))
     ctx = np.empty(m, dtype=np.int64)
-    frame_signals(Y, U, RY, OL, a, b, h, ctx_ring, ctx_n, fresh_ring, fresh_n, consts, ids, lut,
-                  ist, fst, held_log, anchor, cos_log, sin_log, cos0, sin0, sig, ctx, held)
+    frame_signals(Y, U, RY, OL, a, b, ctx_ring, fresh_ring, fconst, lut, ist, fst, held_log,
+                  anchor, cos_log, sin_log, sig, ctx, held)
     ctx_last, held_last = ist[7], ist[8] != 0
     out = 0
     if len(o_cols):
         out |= group_rows(sig, 0, o_cols, False, a, m, ctx, held, a, ctx_last, held_last, k0,
-                          o_ring, o_n, o_st, o_mean, o_spread, o_drift, o_held, o_s, o_mn,
-                          o_thr, o_fired, o_new, o_won, o_wk0, o_ws, o_wm, o_wfired, o_Z, o_D)
+                          o_ring, ist, 19, o_ia, o_ba, o_fa, o_sm, o_wsm, o_thr, o_Z, o_D)
     if len(i_cols) and b > ja:
         out |= group_rows(RU, ja, i_cols, True, ja, b - ja, ctx, held, a, ctx_last, held_last,
-                          k0, i_ring, i_n, i_st, i_mean, i_spread, i_drift, i_held, i_s, i_mn,
-                          i_thr, i_fired, i_new, i_won, i_wk0, i_ws, i_wm, i_wfired, i_Z, i_D)
+                          k0, i_ring, ist, 20, i_ia, i_ba, i_fa, i_sm, i_wsm, i_thr, i_Z, i_D)
     ist[7] = ctx[m - 1]
     ist[8] = 1 if held[m - 1] else 0
-    out |= frame_dropouts(RY, RU, a, b, d_cols, d_inputs, n_drop, k0, d_last, d_row, d_start)
+    out |= frame_dropouts(RY, RU, a, b, drop, ist[22] != 0, ist[21], k0)
     return out
