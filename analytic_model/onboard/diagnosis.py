@@ -425,8 +425,9 @@ class OnboardDiagnosis:
 
     def _frame_state(self, w1: int, n_anchor: int) -> None:
         """The compiled frame's state (:func:`analytic_model.onboard.kernel_frames.
-        frame_advance`): the same quantities as the NumPy form's attributes and :class:`.Sums`, in arrays the kernels
-        update in place (the running sums as rings of the last sums each window reaches).
+        frame_advance`): the same quantities as the NumPy form's attributes and
+        :class:`.Sums`, in arrays the kernel updates in place (the running sums as rings of the
+        last sums each window reaches).
         :attr:`_kf` picks the form, once per object (None: the NumPy form)."""
         self._kf = _kernels()
         self._ctx_ring, self._fresh_ring = np.zeros((w1 + 1, 3)), np.zeros((n_anchor + 1, 2))
