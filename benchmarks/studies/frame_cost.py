@@ -16,14 +16,23 @@ of the pass with the least total: the mean, the median, the 90th percentile and 
 frame, and the frames' share of the pass. A short FDIR run before the timed ones loads
 numba's cache.
 
-It showed (2 cores shared with a test suite and another session, load average 5 to 8, so the
-absolute times are above an idle machine's): the numbers in docs/performance.md, "The onboard
-diagnosis in the loop". The frame's arithmetic compiled costs about 6 us of the 10 us call (the
-rest is numba's unboxing of its 72 arguments); what is left around it is the log's views
-(their pending rows written, about 10 us a frame), the two NumPy ufuncs and the Python
-statements. The largest frames are the ones where a log's array doubles (ticks 1024, 2048, ...
-and the normalised rows' 500 later), amortised into the mean. Decided: the frame stays one
-compiled call with NumPy's cosine and sine taken when an anchor is written.
+It showed (``--repeat 3``, the 2 cores shared with a test suite and two other sessions, load
+average 11, so the absolute times are well above an idle machine's): replayed, a frame costs
+25 us (median; mean 34 us, 1.35 us a tick) compiled against 184 us (mean 214 us) in the NumPy
+form; in the FDIR loop 89 us (median; mean 93 us, 3.7 us a tick, 2.2 % of the run) against
+404 us (mean 409 us). In the loop the frame's data and code are evicted between frames by
+the physics (touching 2 MB between ticks of the replay took a frame from about 45 to 140 us
+in an earlier version), so what counts there is how much a frame touches, not how many
+operations it runs: numba's dispatch checks each argument's type (the 72 arguments of a first
+version cost 19 us cold, packed into 40 they cost 7 us), every NumPy call is a cold path (the
+anchor's ``np.cos`` and ``np.sin`` are taken once a pose horizon, 500 anchors at a time,
+instead of twice a frame), and the log's views write the frame's pending rows, Python floats
+allocated across 25 ticks (about a third of a frame in the loop). The largest frames are the
+ones where a log's array doubles (ticks 1024, 2048, ... and the normalised rows' 500 later).
+Decided: the frame stays one compiled call on packed state arrays, with NumPy's cosine and
+sine taken when a frame first needs them; the log's rows stay Python lists until the frame
+end (a row written into its array each tick, ``a[k] = row``, cost 2.7 us by ``timeit`` at
+load 10: five logs of 25 ticks cost more than the frame end's cold write).
 """
 
 from __future__ import annotations
