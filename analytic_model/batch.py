@@ -384,11 +384,29 @@ def dead_reckon(pose0, stages, dt: float) -> np.ndarray:
     return np.column_stack([X, Yp, psi])
 
 
+def _open_loop(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """The open-loop parallel model's predictions ``(N, 6)`` over the held ``Y`` and ``U``:
+    ``x_hat_0 = y_0``, then ``u_0 .. u_{N-2}`` (:func:`parallel_velocities`,
+    :func:`dead_reckon`)."""
+    n = Y.shape[0]
+    stages, end = parallel_velocities(p, dt, Y[0, :3], U[:-1])
+    YO = np.empty((n, 6))
+    YO[0] = Y[0]
+    if n > 1:
+        # The velocities after step k start step k + 1; the last ones end the loop.
+        for i in range(3):
+            YO[1:-1, i] = stages[0][i][1:]
+            YO[-1, i] = end[i]
+        YO[:, 3:] = dead_reckon(Y[0, 3:], stages, dt)
+    return YO
+
+
 def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
                 u_limits: tuple[float, float] = (-12.0, 12.0), tol: float = 1e-10,
                 max_iter: int = 20, fd_step: float = 1e-6, accel: np.ndarray | None = None,
                 target_filter: TargetFilter | None = None, wheel_speed: np.ndarray | None = None,
-                current: np.ndarray | None = None) -> tuple[dict[str, np.ndarray], dict]:
+                current: np.ndarray | None = None,
+                open_loop: np.ndarray | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """The residual columns and GENISA statistics of a run, as :class:`OnboardFDI` gives them.
 
     Parameters
@@ -413,6 +431,15 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
         ``k`` the means over step ``k - 1``. With both, the columns end with the motor-current
         prediction and residuals (:func:`analytic_model.current.columns`, vectorised: two array
         expressions).
+    open_loop : ndarray, shape (N, 6), optional
+        The open-loop parallel model's predictions ``yhat_ol`` of this run as an
+        :class:`OnboardFDI` stepped over the same ``Y`` and ``U`` made them
+        (:meth:`OnboardFDI.open_loop`): taken as they are instead of running the recurrence
+        (:func:`parallel_velocities`, most of this function's cost) again. The two are the
+        same floats (module docstring; tests/test_runner_stream_columns.py holds them equal
+        on runs with FDIR): a run that stepped the tick form in its loop (closed-loop FDIR,
+        ``--onboard-stream``) passes its rows. The drift-bounded model's velocities
+        ``yhat.u, v, r`` are these rows too, as without it.
 
     Returns
     -------
@@ -434,16 +461,13 @@ def fdi_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     _check_options(dt, u_limits, tol, max_iter, fd_step)
 
     # Open-loop parallel model: x_hat_0 = y_0, then u_0 .. u_{N-2}.
-    stages, end = parallel_velocities(p, dt, Y[0, :3], U[:-1])
-    YO = np.empty((n, 6))
-    YO[0] = Y[0]
-    if n > 1:
-        # The velocities after step k start step k + 1; the last ones end the loop.
-        for i in range(3):
-            YO[1:-1, i] = stages[0][i][1:]
-            YO[-1, i] = end[i]
-        YO[:, 3:] = dead_reckon(Y[0, 3:], stages, dt)
-
+    if open_loop is not None:
+        YO = np.asarray(open_loop, dtype=float)
+        if YO.shape != (n, 6):
+            raise ValueError(f"fdi_columns: open_loop must be (N, 6) = ({n}, 6), got "
+                             f"{YO.shape}")
+    else:
+        YO = _open_loop(p, dt, Y, U)
     # GENISA over steps 0 .. N-2, each from the measured velocities; pose dead-reckoned from its
     # accepted steps (DriftBoundedGenerator).
     YH = np.empty((n, 6))

@@ -451,10 +451,14 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         stream.close()                           # needs none: the one-pass form below gives it)
     if onboard:
         from analytic_model import batch
+        # With the tick form stepped in the loop, its open-loop model's rows are the ones the
+        # one pass would compute again (the same floats: tests/test_runner_stream_columns.py)
         cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi),
                                                 accel=YA[:, :2],
                                                 target_filter=target_filter(scenario.noise, dt),
-                                                wheel_speed=YA[:, 2:], current=YI)
+                                                wheel_speed=YA[:, 2:], current=YI,
+                                                open_loop=None if stream is None
+                                                else stream.fdi.open_loop())
         result.extra.update(cols)
     if fdir is not None:     # the last columns of timeseries.csv (RunResult.columns)
         for i, name in enumerate(FDIR_COLUMNS[:3]):

@@ -51,6 +51,7 @@ along the measured velocities in both, :func:`analytic_model.residuals.sensor_po
 
 from __future__ import annotations
 
+import itertools
 import math
 import operator
 from typing import Callable, Sequence
@@ -410,6 +411,15 @@ class OnboardFDI:
         onboard model driven by the commands alone: what closed-loop FDIR uses in place of an
         excluded velocity channel); None before the first step."""
         return None if self._parallel is None else list(self._parallel.x_hat[:3])
+
+    def open_loop(self) -> np.ndarray:
+        """The open-loop parallel model's predictions of every tick so far, ``(N, 6)``: the
+        ``yhat_ol.*`` columns of :meth:`columns` alone, which
+        :func:`analytic_model.batch.fdi_columns` takes (``open_loop``) instead of running the
+        recurrence again (the same floats)."""
+        n = len(self._yhat_ol)
+        return np.fromiter(itertools.chain.from_iterable(self._yhat_ol), dtype=float,
+                           count=6 * n).reshape(n, 6)
 
     @property
     def yhat_ol_last(self) -> tuple[float, ...]:
