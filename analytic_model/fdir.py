@@ -155,6 +155,9 @@ ERROR_BUDGET: dict[str, float] = {"x": 1.0, "y": 1.0,
                                   "u": math.inf, "v": math.inf, "r": math.inf}
 
 
+#: The most ticks :meth:`FDIR.check` notes for the context before it sums them (memory bound).
+_CTX_FOLD = 4096
+
 _TURNING, _STRAIGHT, _STOPPING, _STILL = (evaluation.CONTEXTS.index(c) for c in
                                           ("turning", "straight", "stopping", "still"))
 
@@ -404,8 +407,17 @@ class FDIR:
         self._cum = [0.0, 0.0, 0.0, 0.0, 0.0]
         self._ref: dict[int, tuple] = {}          # excluded channel -> its onset's history row
         self._hist: deque = deque(maxlen=max(1, int(round(HISTORY_S / self.dt))))
+        # The usual tick (nothing excluded) only notes its time and the values used; the dead
+        # reckoning's sums and history rows are made from them when something reads them
+        # (:meth:`_fold`: the same operations in the same order, so the same floats), and at
+        # the latest every history's length of ticks (the memory they hold stays bounded).
+        self._pending: list = []
+        # the manoeuvre context's speed and yaw rate of the ticks since its sums were last
+        # brought up to date (:meth:`_context`, which folds them in order)
+        self._ctx_pending: list = []
         self._started = False
         self._last_c = (0.0, 0.0)                # u_sent - u_ctrl of the previous tick
+        self._c_now = (0.0, 0.0)                 # u_sent - u_ctrl of this tick (command)
         #: Set by :meth:`command` when a compensation starts: the change ``(d_left, d_right)``
         #: the controller's next command should make (its integrators moved by it), so the
         #: voltages sent do not step. The caller applies it and sets it back to None.
@@ -428,6 +440,8 @@ class FDIR:
 
     @property
     def mode_code(self) -> int:
+        if self.hold_s is None and not self.active:
+            return 0                     # nominal
         return MODE_CODES[self.mode]
 
     @property
@@ -437,6 +451,8 @@ class FDIR:
         the heading margin: ``(V_max - margin) / (f x cruise)``, at most 1 (``1 / f`` without
         the cruise voltage)."""
         s = 1.0
+        if not self.active:
+            return s
         vmax = min(-self.lo, self.hi)
         for r in self.active:
             if r.name == "reallocate":
@@ -535,6 +551,7 @@ class FDIR:
         estimates it: the last good value): a pose channel dead-reckoned again from its value
         at the onset with what the rover used since (:meth:`_reckoned_since`), since a stuck
         or drifting channel was read until the finding, up to ~20 s later."""
+        self._fold()
         ch = CHANNELS.index(r.location.split(".", 1)[1])
         onset = float(r.finding.get("onset_s") or t)
         self._excluded[ch] = onset
@@ -551,6 +568,7 @@ class FDIR:
         rate used. With a pose channel ``ch``: the row its value there was sampled at, the
         first of the rows that repeat it (a held channel's value is as old as its sample: the
         ``field`` preset's 10 Hz GNSS is up to 0.09 s old, 9 cm at 1 m/s)."""
+        self._fold()
         h = self._hist
         if not h:
             return None
@@ -567,7 +585,7 @@ class FDIR:
         """Pose channel ``ch``'s dead-reckoned value now, from its last value before ``onset``
         at the tick it was sampled (:meth:`_row_before`) and the increments the dead
         reckoning made since (the velocities and heading used)."""
-        k0 = self._row_before(onset, ch)
+        k0 = self._row_before(onset, ch)          # (folded)
         if k0 is None:
             return self._est[ch]
         return k0[6 + ch - 3] + (self._hist[-1][1 + ch - 3] - k0[1 + ch - 3])
@@ -580,6 +598,7 @@ class FDIR:
         ``U |r| dt^2 / 2``, summed. The heading sums the gyro's samples: off the integral of the rate by
         ``dt / 2`` times the rate's change since the onset (the rectangle rule's error, which
         telescopes)."""
+        self._fold()
         ref, cum, name = self._ref[ch], self._cum, CHANNELS[ch]
         T = t - ref[0]
         if ch in (3, 4):
@@ -639,6 +658,36 @@ class FDIR:
                                "estimate": None, "why": why})
 
     # ------------------------------------------------------------------ the loop
+    def _fold(self) -> None:
+        """Bring the dead reckoning's sums (:attr:`_cum`), its heading and the history rows up
+        to date over the usual ticks noted since (:meth:`measurement`): per tick, in order, the
+        operations :meth:`measurement` makes on a tick with a channel excluded, so the same
+        floats. (The estimate's own increments are not made: on those ticks it is the
+        measurement.)"""
+        pend = self._pending
+        if not pend:
+            return
+        cos, sin, sqrt = math.cos, math.sin, math.sqrt
+        dt = self.dt
+        c0, c1, c2, c3, c4 = self._cum
+        good, psi_dr = self._good, self._psi_dr
+        keep = self._hist.append
+        for t, y in pend:
+            u, v, rr = good[0], good[1], good[2]
+            c, s = cos(psi_dr), sin(psi_dr)
+            c0 += dt * (u * c - v * s)
+            c1 += dt * (u * s + v * c)
+            c2 += dt * rr
+            U2 = u * u + v * v
+            c3 += U2 * dt
+            c4 += 0.5 * sqrt(U2) * abs(rr) * dt * dt
+            psi_dr = y[5] if y[5] != good[5] else psi_dr + dt * rr
+            good = y
+            keep((float(t), c0, c1, c2, c3, c4, y[3], y[4], y[5], y[2]))
+        self._cum[:] = (c0, c1, c2, c3, c4)
+        self._good, self._psi_dr = good, psi_dr
+        pend.clear()
+
     def measurement(self, y, t: float, model_velocity=None, y_raw=None) -> list[float]:
         """What guidance and control read at ``t``: ``y`` (6, the navigation's held values)
         with each corrected channel corrected and each excluded channel replaced by the
@@ -668,8 +717,19 @@ class FDIR:
                     y[ch] = y[ch] / r.estimate
                 else:
                     y[ch] = y[ch] - r.estimate
-        # The dead reckoning runs always (cheap), from the values used last tick.
-        e, dt = self._est, self.dt
+        e = self._est
+        if not self._excluded:
+            # nothing replaced (the usual tick): the estimate is y; the dead reckoning's
+            # increments from the values used last tick are summed later (_fold)
+            e[:] = y
+            pend = self._pending
+            pend.append((t, y))
+            if len(pend) >= self._hist.maxlen:
+                self._fold()
+            return y
+        self._fold()
+        # The dead reckoning, from the values used last tick (as _fold runs it).
+        dt = self.dt
         u, v, rr, psi = self._good[0], self._good[1], self._good[2], self._psi_dr
         c, s = math.cos(psi), math.sin(psi)
         d = (dt * (u * c - v * s), dt * (u * s + v * c), dt * rr)
@@ -683,11 +743,9 @@ class FDIR:
         U2 = u * u + v * v
         cum[3] += U2 * dt
         cum[4] += 0.5 * math.sqrt(U2) * abs(rr) * dt * dt
-        if not self._excluded:        # nothing replaced (the usual tick): the estimate is y
-            e[0], e[1], e[2], e[3], e[4], e[5] = y
-        elif model_velocity is not None:
+        if model_velocity is not None:
             e[0], e[1], e[2] = (float(v) for v in model_velocity)
-        for ch in (range(6) if self._excluded else ()):
+        for ch in range(6):
             if ch in self._excluded:
                 y[ch] = e[ch]
                 name = CHANNELS[ch]
@@ -718,6 +776,11 @@ class FDIR:
     def command(self, u_ctrl, t: float) -> tuple[float, float]:
         """The voltages sent for the controller's ``u_ctrl`` at ``t``."""
         ul, ur = float(u_ctrl[0]), float(u_ctrl[1])
+        if not self.active and self.hold_s is None and self.motor_power:
+            out = (ul, ur)               # the usual tick: the controller's command as it is
+            self._c_now = (ul - ul, ur - ur)
+            self._u_prev, self._last_u = self._last_u, out
+            return out
         if not self.motor_power:         # nothing reaches the motors: command nothing
             out = (0.0, 0.0)
         elif self.hold_s is not None:
@@ -755,26 +818,42 @@ class FDIR:
         self._u_prev, self._last_u = self._last_u, out
         return out
 
-    def _context(self, y, t: float) -> int:
+    def _context(self) -> int:
         """This tick's manoeuvre context (:data:`analytic_model.evaluation.CONTEXTS`), as the
         onboard diagnosis forms it from the 1 s trailing means of the measured ``u`` and ``r``
-        and the voltages commanded."""
-        u0 = float(y[0]) if y[0] == y[0] else 0.0
-        r0 = float(y[2]) if y[2] == y[2] else 0.0
+        and the voltages commanded. The trailing sums are brought up to date over the ticks
+        :meth:`check` noted since they last were (:meth:`_fold_context`)."""
+        self._fold_context()
         h, sm = self._ctx_hist, self._ctx_sum
-        h.append((u0, r0))
-        sm[0] += u0
-        sm[1] += r0
-        if len(h) > self._ctx_n:
-            a, b = h.popleft()
-            sm[0] -= a
-            sm[1] -= b
         n = len(h)
         ctx = _TURNING if abs(sm[1] / n) > evaluation.TURN_RATE else _STRAIGHT
         ul, ur = self._last_u
         if abs(ul) <= evaluation.STILL_V and abs(ur) <= evaluation.STILL_V:
             ctx = _STOPPING if abs(sm[0] / n) > evaluation.STOP_SPEED else _STILL
         return ctx
+
+    def _fold_context(self) -> None:
+        """The context's trailing sums over the noted ticks' measured ``u`` and ``r`` (NaN read
+        as 0), one tick at a time in order: a tick's value added, the one a window before it
+        taken off (the same floats as summing them every tick)."""
+        pend = self._ctx_pending
+        if not pend:
+            return
+        h, sm, n_max = self._ctx_hist, self._ctx_sum, self._ctx_n
+        s0, s1 = sm
+        push, pop = h.append, h.popleft
+        for a0, a2 in pend:
+            u0 = float(a0) if a0 == a0 else 0.0
+            r0 = float(a2) if a2 == a2 else 0.0
+            push((u0, r0))
+            s0 += u0
+            s1 += r0
+            if len(h) > n_max:
+                a, b = pop()
+                s0 -= a
+                s1 -= b
+        sm[0], sm[1] = s0, s1
+        pend.clear()
 
     def _decelerating(self, t: float, y, wheel_speed) -> None:
         """The hold's deceleration check (:data:`CUT_WAIT_S`): from the ramp's end on, every
@@ -925,8 +1004,15 @@ class FDIR:
         residuals on the detector's judged clock (``held(k)``: whether the detector held tick
         ``k``, None while unknown, :meth:`analytic_model.onboard.OnboardDiagnosis.held_at`;
         omitted: every tick judged; :data:`CHECK_WAIT_S`)."""
-        c_prev, self._last_c = self._last_c, getattr(self, "_c_now", (0.0, 0.0))
-        ctx = self._context(y, t)
+        c_prev, self._last_c = self._last_c, self._c_now
+        pend = self._ctx_pending
+        pend.append((y[0], y[2]))
+        if self.hold_s is None and not self.active:
+            # nothing to judge (the usual tick): the context is formed when a check reads it
+            if len(pend) >= _CTX_FOLD:
+                self._fold_context()
+            return
+        ctx = self._context()
         if self.hold_s is not None:          # a hold is final: nothing left to revert to
             # The safe stop: the command at 0 V and the rover still (:meth:`_still`). A
             # command at 0 V is not a stop by itself: a stuck input keeps driving the rover,
@@ -936,8 +1022,6 @@ class FDIR:
                 self._decelerating(t, y, wheel_speed)
             if self.safe_stop_s is None and self._last_u == (0.0, 0.0) and still:
                 self.safe_stop_s = float(t)
-            return
-        if not self.active:              # nothing to judge (the usual tick)
             return
         win = _CHECK_WIN
         for r in list(self.active):

@@ -374,21 +374,26 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                    "(set_motor_power)")
         n_printed = 0
         hold = True          # the navigation's held values are what FDIR corrects or replaces
+    t_list = t.tolist()       # the tick times as Python floats (the same values)
     x = plant.reset(scenario.start)
     for k in range(n):
-        tk = t[k]
+        tk = t_list[k]
         y = faults.apply_sensor(sensors.measure(x), tk)
         YA[k] = sensors.measure_aux(*(aux_truth() if aux_truth is not None else no_aux))
         YI[k] = sensors.measure_current(motor_currents() if motor_currents is not None
                                         else no_current)
         y_nav = y
-        if hold:
-            y_nav = np.where(np.isnan(y), y_last, y)
-            y_last = y_nav
         if fdir is not None:
+            s_y = sum(y.tolist())
+            if not s_y - s_y == 0.0:   # a channel NaN (or infinite): the held values
+                y_nav = np.where(np.isnan(y), y_last, y)
+            y_last = y_nav
             y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity()
                                      if fdir.reads_model_velocity else None, y)
             NAV[k] = y_nav[3:6]
+        elif hold:
+            y_nav = np.where(np.isnan(y), y_last, y)
+            y_last = y_nav
         g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
             u = controller.stop()
@@ -398,12 +403,12 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                 # FDIR cuts the motor power (from the next tick; until then the compensation
                 # holds); the other responses leave 0 V as it is
                 fdir.mission_complete(tk)
-                u = np.array(fdir.command(u, tk))
+                u = fdir.command(u, tk)       # a tuple of floats, as every reader takes it
                 fdir.bump = None          # the integrators are cleared at rest: no hand-over
         elif fdir is not None:
             u = controller.update(g.speed_d * fdir.speed_scale, g.heading_d, y_nav[0],
                                   y_nav[2], y_nav[5])
-            u = np.array(fdir.command(u, tk))
+            u = fdir.command(u, tk)
             if fdir.bump is not None:      # a compensation starts: bumpless hand-over
                 controller.shift(*fdir.bump)
                 fdir.bump = None
@@ -427,10 +432,12 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
                 fdir.check(tk, y, *stream.latest, current=YI[k],   # a revert is a record
                            wheel_speed=YA[k, 2:], held=stream.held_at)   # too
-                fdir.observe(events, tk, inputs=stream.input_log, channels=stream.channel_log)
-                if on_response is not None:    # each record of this tick (restores too)
-                    for rec in fdir.responses[n_printed:]:
-                        on_response(rec)
+                if events:               # (none: nothing to react to)
+                    fdir.observe(events, tk, inputs=stream.input_log,
+                                 channels=stream.channel_log)
+                if on_response is not None and len(fdir.responses) > n_printed:
+                    for rec in fdir.responses[n_printed:]:   # each record of this tick
+                        on_response(rec)                     # (restores too)
                     n_printed = len(fdir.responses)
                 MODE[k] = fdir.mode_code
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
