@@ -35,6 +35,7 @@ bound), at a thirteenth of the cost.
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
@@ -364,8 +365,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                     normalisation=stream.settings.normalisation(),
                     current_sense=motors.SENSES.get(scenario.noise),
                     navigation=sensing.NAV_SENSES[scenario.noise])
-        MODE = np.empty(n)
-        NAV = np.empty((n, 3))
+        modes: list[int] = []        # fdir.mode per tick
+        nav_rows: list = []          # what guidance and control read per tick (6)
         POWER = np.ones(n)
         cut = getattr(plant, "set_motor_power", None)
         if cut is None:
@@ -379,9 +380,9 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     for k in range(n):
         tk = t_list[k]
         y = faults.apply_sensor(sensors.measure(x), tk)
-        YA[k] = sensors.measure_aux(*(aux_truth() if aux_truth is not None else no_aux))
-        YI[k] = sensors.measure_current(motor_currents() if motor_currents is not None
-                                        else no_current)
+        YA[k] = ya = sensors.measure_aux(*(aux_truth() if aux_truth is not None else no_aux))
+        YI[k] = yi = sensors.measure_current(motor_currents() if motor_currents is not None
+                                             else no_current)
         y_nav = y
         if fdir is not None:
             s_y = sum(y.tolist())
@@ -390,7 +391,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             y_last = y_nav
             y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity()
                                      if fdir.reads_model_velocity else None, y)
-            NAV[k] = y_nav[3:6]
+            nav_rows.append(y_nav)     # a new list each tick, which nothing changes after
         elif hold:
             y_nav = np.where(np.isnan(y), y_last, y)
             y_last = y_nav
@@ -427,11 +428,11 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                 POWER[k] = 0.0
         X[k], Y[k], U[k], UA[k] = x, y, u, u_a
         if stream is not None:       # what the rover has at tick k: y, u, the IMU, encoders
-            events = stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:],
-                                 current=YI[k])
+            ws = ya[2:]              # (this tick's arrays: YA[k], YI[k] hold the same values)
+            events = stream.step(y, u, tk, accel=ya[:2], wheel_speed=ws, current=yi)
             if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
-                fdir.check(tk, y, *stream.latest, current=YI[k],   # a revert is a record
-                           wheel_speed=YA[k, 2:], held=stream.held_at)   # too
+                fdir.check(tk, y, *stream.latest, current=yi,   # a revert is a record too
+                           wheel_speed=ws, held=stream.held_at)
                 if events:               # (none: nothing to react to)
                     fdir.observe(events, tk, inputs=stream.input_log,
                                  channels=stream.channel_log)
@@ -439,7 +440,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                     for rec in fdir.responses[n_printed:]:   # each record of this tick
                         on_response(rec)                     # (restores too)
                     n_printed = len(fdir.responses)
-                MODE[k] = fdir.mode_code
+                modes.append(fdir.mode_code)
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
         if model_faults:
             plant.set_model_faults(faults.model_state(tk))
@@ -468,6 +469,9 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                                 else stream.fdi.open_loop())
         result.extra.update(cols)
     if fdir is not None:     # the last columns of timeseries.csv (RunResult.columns)
+        NAV = np.fromiter(itertools.chain.from_iterable(nav_rows), dtype=float,
+                          count=6 * n).reshape(n, 6)[:, 3:6]
+        MODE = np.array(modes, dtype=float)
         for i, name in enumerate(FDIR_COLUMNS[:3]):
             result.extra[name] = NAV[:, i]
         result.extra["u.motor_power"] = POWER
