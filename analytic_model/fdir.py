@@ -155,8 +155,11 @@ ERROR_BUDGET: dict[str, float] = {"x": 1.0, "y": 1.0,
                                   "u": math.inf, "v": math.inf, "r": math.inf}
 
 
-#: The most ticks :meth:`FDIR.check` notes for the context before it sums them (memory bound).
-_CTX_FOLD = 4096
+#: The most usual ticks :meth:`FDIR.measurement` and :meth:`FDIR.check` note before they fold
+#: them into the dead reckoning's and the context's sums (:meth:`FDIR._fold`,
+#: :meth:`FDIR._fold_context`): a few seconds of ticks, so the notes' memory stays small (and
+#: young for the cyclic GC) while the per-tick method overhead is paid once per fold.
+_FOLD_TICKS = 256
 
 _TURNING, _STRAIGHT, _STOPPING, _STILL = (evaluation.CONTEXTS.index(c) for c in
                                           ("turning", "straight", "stopping", "still"))
@@ -410,7 +413,7 @@ class FDIR:
         # The usual tick (nothing excluded) only notes its time and the values used; the dead
         # reckoning's sums and history rows are made from them when something reads them
         # (:meth:`_fold`: the same operations in the same order, so the same floats), and at
-        # the latest every history's length of ticks (the memory they hold stays bounded).
+        # the latest every _FOLD_TICKS ticks.
         self._pending: list = []
         # the manoeuvre context's speed and yaw rate of the ticks since its sums were last
         # brought up to date (:meth:`_context`, which folds them in order)
@@ -724,7 +727,7 @@ class FDIR:
             e[:] = y
             pend = self._pending
             pend.append((t, y))
-            if len(pend) >= self._hist.maxlen:
+            if len(pend) >= _FOLD_TICKS:
                 self._fold()
             return y
         self._fold()
@@ -1009,7 +1012,7 @@ class FDIR:
         pend.append((y[0], y[2]))
         if self.hold_s is None and not self.active:
             # nothing to judge (the usual tick): the context is formed when a check reads it
-            if len(pend) >= _CTX_FOLD:
+            if len(pend) >= _FOLD_TICKS:
                 self._fold_context()
             return
         ctx = self._context()
