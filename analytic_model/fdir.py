@@ -673,10 +673,11 @@ class FDIR:
         cos, sin, sqrt = math.cos, math.sin, math.sqrt
         dt = self.dt
         c0, c1, c2, c3, c4 = self._cum
-        good, psi_dr = self._good, self._psi_dr
+        (u, v, rr, _, _, g5), psi_dr = self._good, self._psi_dr
         keep = self._hist.append
-        for t, y in pend:
-            u, v, rr = good[0], good[1], good[2]
+        # the notes are flat, a tick's time then its six values (floats: no containers held
+        # for the cyclic GC to walk)
+        for t, y0, y1, y2, y3, y4, y5 in zip(*[iter(pend)] * 7):
             c, s = cos(psi_dr), sin(psi_dr)
             c0 += dt * (u * c - v * s)
             c1 += dt * (u * s + v * c)
@@ -684,11 +685,11 @@ class FDIR:
             U2 = u * u + v * v
             c3 += U2 * dt
             c4 += 0.5 * sqrt(U2) * abs(rr) * dt * dt
-            psi_dr = y[5] if y[5] != good[5] else psi_dr + dt * rr
-            good = y
-            keep((float(t), c0, c1, c2, c3, c4, y[3], y[4], y[5], y[2]))
+            psi_dr = y5 if y5 != g5 else psi_dr + dt * rr
+            u, v, rr, g5 = y0, y1, y2, y5
+            keep((float(t), c0, c1, c2, c3, c4, y3, y4, y5, y2))
         self._cum[:] = (c0, c1, c2, c3, c4)
-        self._good, self._psi_dr = good, psi_dr
+        self._good, self._psi_dr = list(pend[-6:]), psi_dr
         pend.clear()
 
     def measurement(self, y, t: float, model_velocity=None, y_raw=None) -> list[float]:
@@ -726,8 +727,9 @@ class FDIR:
             # increments from the values used last tick are summed later (_fold)
             e[:] = y
             pend = self._pending
-            pend.append((t, y))
-            if len(pend) >= _FOLD_TICKS:
+            pend.append(t)
+            pend.extend(y)
+            if len(pend) >= 7 * _FOLD_TICKS:
                 self._fold()
             return y
         self._fold()
@@ -845,7 +847,7 @@ class FDIR:
         h, sm, n_max = self._ctx_hist, self._ctx_sum, self._ctx_n
         s0, s1 = sm
         push, pop = h.append, h.popleft
-        for a0, a2 in pend:
+        for a0, a2 in zip(*[iter(pend)] * 2):
             u0 = float(a0) if a0 == a0 else 0.0
             r0 = float(a2) if a2 == a2 else 0.0
             push((u0, r0))
@@ -1009,10 +1011,10 @@ class FDIR:
         omitted: every tick judged; :data:`CHECK_WAIT_S`)."""
         c_prev, self._last_c = self._last_c, self._c_now
         pend = self._ctx_pending
-        pend.append((y[0], y[2]))
+        pend += (y[0], y[2])           # flat: the speed and yaw rate of each tick
         if self.hold_s is None and not self.active:
             # nothing to judge (the usual tick): the context is formed when a check reads it
-            if len(pend) >= _FOLD_TICKS:
+            if len(pend) >= 2 * _FOLD_TICKS:
                 self._fold_context()
             return
         ctx = self._context()

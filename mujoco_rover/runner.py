@@ -35,7 +35,6 @@ bound), at a thirteenth of the cost.
 
 from __future__ import annotations
 
-import itertools
 import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
@@ -366,7 +365,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                     current_sense=motors.SENSES.get(scenario.noise),
                     navigation=sensing.NAV_SENSES[scenario.noise])
         modes: list[int] = []        # fdir.mode per tick
-        nav_rows: list = []          # what guidance and control read per tick (6)
+        nav_flat: list = []          # the pose guidance and control read, 3 a tick
         POWER = np.ones(n)
         cut = getattr(plant, "set_motor_power", None)
         if cut is None:
@@ -391,7 +390,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
             y_last = y_nav
             y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity()
                                      if fdir.reads_model_velocity else None, y)
-            nav_rows.append(y_nav)     # a new list each tick, which nothing changes after
+            nav_flat.extend(y_nav[3:6])   # floats (no list kept a tick for the GC to walk)
         elif hold:
             y_nav = np.where(np.isnan(y), y_last, y)
             y_last = y_nav
@@ -469,8 +468,7 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                                 else stream.fdi.open_loop())
         result.extra.update(cols)
     if fdir is not None:     # the last columns of timeseries.csv (RunResult.columns)
-        NAV = np.fromiter(itertools.chain.from_iterable(nav_rows), dtype=float,
-                          count=6 * n).reshape(n, 6)[:, 3:6]
+        NAV = np.array(nav_flat, dtype=float).reshape(n, 3)
         MODE = np.array(modes, dtype=float)
         for i, name in enumerate(FDIR_COLUMNS[:3]):
             result.extra[name] = NAV[:, i]
