@@ -30,7 +30,11 @@ runner computes it after the loop over the recorded ``y`` and ``u`` in one vecto
 (:func:`analytic_model.batch.fdi_columns`): the numbers a rover running
 :class:`analytic_model.onboard.OnboardFDI` tick by tick would get (the open-loop model to the
 bit; GENISA within its tolerance at converged steps, differing after a step pinned at a voltage
-bound), at a thirteenth of the cost.
+bound), at a thirteenth of the cost. A run that steps that object in its loop anyway
+(closed-loop FDIR, ``onboard_stream``) hands the pass the object's open-loop model rows
+(``batch.fdi_columns(open_loop=...)``: the same floats, tests/test_runner_stream_columns.py),
+the pass's costliest part; GENISA's columns still come from the pass (the tick form's agree
+with them within GENISA's tolerance, not to the bit).
 """
 
 from __future__ import annotations
