@@ -10,6 +10,7 @@ faults) and prints:
 
 - the whole run by CPU time (``time.process_time``, best of ``--repeat``), against the same
   scenario without FDIR (the onboard FDI after the loop only) and with ``onboard=False``;
+- the cyclic GC's CPU time in one more FDIR run (``gc.callbacks``);
 - a per-tick budget by component (and its share of the wrapped run: the wrapped run's
   absolute times vary with the machine's load more than the unwrapped CPU times do, so the
   shares are what to read): each of the parts below wrapped in a timer
@@ -118,6 +119,26 @@ def budget(scenario, n_ticks: int) -> tuple[dict, float]:
     return {k: (acc[k], calls[k]) for k in acc}, total
 
 
+def gc_cost(fn) -> tuple[float, list[int]]:
+    """The CPU seconds the cyclic GC took inside ``fn()`` (``gc.callbacks``), and its
+    collections per generation."""
+    import gc
+    spent, n, t0 = [0.0], [0, 0, 0], [0.0]
+
+    def cb(phase, info):
+        if phase == "start":
+            t0[0] = time.process_time()
+        else:
+            spent[0] += time.process_time() - t0[0]
+            n[info["generation"]] += 1
+    gc.callbacks.append(cb)
+    try:
+        fn()
+    finally:
+        gc.callbacks.remove(cb)
+    return spent[0], n
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper-input-fault")
@@ -148,12 +169,15 @@ def main(argv=None) -> int:
         plain = _cpu(lambda: runner.run(s), a.repeat)
         fd = _cpu(lambda: runner.run(on), a.repeat)
         parts, total = min((budget(on, n) for _ in range(a.repeat)), key=lambda pt: pt[1])
+        gc_s, gc_n = gc_cost(lambda: runner.run(on))
     us = lambda c: 1e6 * c / n      # noqa: E731
     print(f"{a.scenario}{' fault-free' if a.fault_free else ''}, {a.duration:g} s, noise "
           f"{s.noise}: {n} ticks; load average {load0:.1f} at the start, "
           f"{os.getloadavg()[0]:.1f} at the end")
     print(f"CPU per tick, best of {a.repeat}: onboard=False {us(bare):.1f} us, the onboard FDI "
           f"after the loop {us(plain):.1f} us, with FDIR {us(fd):.1f} us")
+    print(f"the cyclic GC in one FDIR run (gc.callbacks): {us(gc_s):.2f} us a tick "
+          f"(collections per generation {gc_n})")
     print(f"budget of one FDIR run (perf_counter, inclusive, wrapped): {total / 1e3 / n:.1f} us "
           "a tick in all")
     cpu_ns = parts.pop(CPU_KEY)[0]
