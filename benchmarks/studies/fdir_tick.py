@@ -18,7 +18,8 @@ It showed (docs/fdir.md "Cost", docs/performance.md "Where a tick of the pipelin
 goes"; load 10.6 to 11.3): 4.4 to 4.9 us a tick of CPU on ``paper-input-fault`` fault-free
 (the usual tick throughout, its notes folded when read), 5.6 us with its input fault (a
 compensation and its check), 8.9 us with an excluded position; interleaved with the same
-replay of the supervisor that summed every tick eagerly, 6.8 to 7.2 us fault-free. Decided:
+replay of the supervisor that summed every tick eagerly, 6.8 to 7.0 us fault-free (a third
+round 11.6). Decided:
 FDIR stays in Python; its few microseconds are not what stops issue 31's 1.6x (the in-loop
 diagnosis is).
 """
