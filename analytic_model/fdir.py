@@ -845,6 +845,19 @@ class FDIR:
         if not pend:
             return
         h, sm, n_max = self._ctx_hist, self._ctx_sum, self._ctx_n
+        if len(pend) == 2:          # one tick (a check that reads the context every tick)
+            a0, a2 = pend
+            pend.clear()
+            u0 = float(a0) if a0 == a0 else 0.0
+            r0 = float(a2) if a2 == a2 else 0.0
+            h.append((u0, r0))
+            sm[0] += u0
+            sm[1] += r0
+            if len(h) > n_max:
+                a, b = h.popleft()
+                sm[0] -= a
+                sm[1] -= b
+            return
         s0, s1 = sm
         push, pop = h.append, h.popleft
         for a0, a2 in zip(*[iter(pend)] * 2):

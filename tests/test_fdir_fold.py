@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from analytic_model import fdir
 
@@ -73,9 +74,16 @@ def test_folded_dead_reckoning_is_the_per_tick_recurrence():
             assert f._psi_dr == ref.psi and f._good == ref.good, k
 
 
-def test_folded_context_sums_are_the_per_tick_trailing_sums():
+@pytest.mark.parametrize("active", [False, True])
+def test_folded_context_sums_are_the_per_tick_trailing_sums(active):
+    """Folded in blocks (the usual tick), or one tick at a time (a response active: every
+    check reads the context)."""
     n_win = int(round(1.0 / DT))
     f = fdir.FDIR(DT, (-12.0, 12.0))
+    if active:
+        f.observe([{"event": "finding", "t_s": 0.0, "location": "input.left", "kind": "offset",
+                    "onset_s": 0.0, "magnitude": -1.0, "decided_s": 0.0}], 0.0)
+        assert f.mode == "compensate"
     ys = _readings(3 * fdir._FOLD_TICKS + 11)
     for k in range(0, len(ys), 97):
         ys[k][0] = math.nan             # a reading lost: 0 in the context's means
