@@ -15,13 +15,12 @@ The physics and the onboard diagnosis are not in it: the replay times FDIR alone
 shared machine's load disturbs less than a whole run (docs/fdir.md "Cost").
 
 It showed (docs/fdir.md "Cost", docs/performance.md "Where a tick of the pipeline with FDIR
-goes"; load 10.6 to 11.3): 4.4 to 4.9 us a tick of CPU on ``paper-input-fault`` fault-free
-(the usual tick throughout, its notes folded when read), 5.6 us with its input fault (a
-compensation and its check), 8.9 us with an excluded position; interleaved with the same
-replay of the supervisor that summed every tick eagerly, 6.8 to 7.0 us fault-free (a third
-round 11.6). Decided:
-FDIR stays in Python; its few microseconds are not what stops issue 31's 1.6x (the in-loop
-diagnosis is).
+goes"; best of 5, three rounds interleaved with the same replay of the supervisor that
+summed every tick eagerly, load 2.1 to 4.4): on ``paper-input-fault`` 3.9 to 4.2 us a tick
+of CPU fault-free (the usual tick throughout, its notes folded when read) against 6.2 to 6.6;
+6.1 to 6.7 us with its input fault (a compensation and its check) against 7.3 to 7.5; 7.9 to
+8.4 us with an excluded position (one round 12.9) against 8.8 to 10.3. Decided: FDIR stays in
+Python; its few microseconds are not what stops issue 31's 1.6x (the in-loop diagnosis is).
 """
 
 from __future__ import annotations
