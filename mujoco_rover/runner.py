@@ -30,7 +30,11 @@ runner computes it after the loop over the recorded ``y`` and ``u`` in one vecto
 (:func:`analytic_model.batch.fdi_columns`): the numbers a rover running
 :class:`analytic_model.onboard.OnboardFDI` tick by tick would get (the open-loop model to the
 bit; GENISA within its tolerance at converged steps, differing after a step pinned at a voltage
-bound), at a thirteenth of the cost.
+bound), at a thirteenth of the cost. A run that steps that object in its loop anyway
+(closed-loop FDIR, ``onboard_stream``) hands the pass the object's open-loop model rows
+(``batch.fdi_columns(open_loop=...)``: the same floats, tests/test_runner_stream_columns.py),
+the pass's costliest part; GENISA's columns still come from the pass (the tick form's agree
+with them within GENISA's tolerance, not to the bit).
 """
 
 from __future__ import annotations
@@ -364,8 +368,8 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                     normalisation=stream.settings.normalisation(),
                     current_sense=motors.SENSES.get(scenario.noise),
                     navigation=sensing.NAV_SENSES[scenario.noise])
-        MODE = np.empty(n)
-        NAV = np.empty((n, 3))
+        modes: list[int] = []        # fdir.mode per tick
+        nav_flat: list = []          # the pose guidance and control read, 3 a tick
         POWER = np.ones(n)
         cut = getattr(plant, "set_motor_power", None)
         if cut is None:
@@ -374,21 +378,26 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                                    "(set_motor_power)")
         n_printed = 0
         hold = True          # the navigation's held values are what FDIR corrects or replaces
+    t_list = t.tolist()       # the tick times as Python floats (the same values)
     x = plant.reset(scenario.start)
     for k in range(n):
-        tk = t[k]
+        tk = t_list[k]
         y = faults.apply_sensor(sensors.measure(x), tk)
-        YA[k] = sensors.measure_aux(*(aux_truth() if aux_truth is not None else no_aux))
-        YI[k] = sensors.measure_current(motor_currents() if motor_currents is not None
-                                        else no_current)
+        YA[k] = ya = sensors.measure_aux(*(aux_truth() if aux_truth is not None else no_aux))
+        YI[k] = yi = sensors.measure_current(motor_currents() if motor_currents is not None
+                                             else no_current)
         y_nav = y
-        if hold:
-            y_nav = np.where(np.isnan(y), y_last, y)
-            y_last = y_nav
         if fdir is not None:
+            s_y = sum(y.tolist())
+            if not s_y - s_y == 0.0:   # a channel NaN (or infinite): the held values
+                y_nav = np.where(np.isnan(y), y_last, y)
+            y_last = y_nav
             y_nav = fdir.measurement(y_nav, tk, stream.fdi.model_velocity()
                                      if fdir.reads_model_velocity else None, y)
-            NAV[k] = y_nav[3:6]
+            nav_flat.extend(y_nav[3:6])   # floats (no list kept a tick for the GC to walk)
+        elif hold:
+            y_nav = np.where(np.isnan(y), y_last, y)
+            y_last = y_nav
         g = guidance.update(tk, y_nav[3], y_nav[4], y_nav[5])
         if guidance.finished:
             u = controller.stop()
@@ -398,12 +407,12 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                 # FDIR cuts the motor power (from the next tick; until then the compensation
                 # holds); the other responses leave 0 V as it is
                 fdir.mission_complete(tk)
-                u = np.array(fdir.command(u, tk))
+                u = fdir.command(u, tk)       # a tuple of floats, as every reader takes it
                 fdir.bump = None          # the integrators are cleared at rest: no hand-over
         elif fdir is not None:
             u = controller.update(g.speed_d * fdir.speed_scale, g.heading_d, y_nav[0],
                                   y_nav[2], y_nav[5])
-            u = np.array(fdir.command(u, tk))
+            u = fdir.command(u, tk)
             if fdir.bump is not None:      # a compensation starts: bumpless hand-over
                 controller.shift(*fdir.bump)
                 fdir.bump = None
@@ -422,17 +431,19 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
                 POWER[k] = 0.0
         X[k], Y[k], U[k], UA[k] = x, y, u, u_a
         if stream is not None:       # what the rover has at tick k: y, u, the IMU, encoders
-            events = stream.step(y, u, tk, accel=YA[k, :2], wheel_speed=YA[k, 2:],
-                                 current=YI[k])
+            ws = ya[2:]              # (this tick's arrays: YA[k], YI[k] hold the same values)
+            events = stream.step(y, u, tk, accel=ya[:2], wheel_speed=ws, current=yi)
             if fdir is not None:     # acts from the next tick on: a verdict at t uses data to t
-                fdir.check(tk, y, *stream.latest, current=YI[k],   # a revert is a record
-                           wheel_speed=YA[k, 2:], held=stream.held_at)   # too
-                fdir.observe(events, tk, inputs=stream.input_log, channels=stream.channel_log)
-                if on_response is not None:    # each record of this tick (restores too)
-                    for rec in fdir.responses[n_printed:]:
-                        on_response(rec)
+                fdir.check(tk, y, *stream.latest, current=yi,   # a revert is a record too
+                           wheel_speed=ws, held=stream.held_at)
+                if events:               # (none: nothing to react to)
+                    fdir.observe(events, tk, inputs=stream.input_log,
+                                 channels=stream.channel_log)
+                if on_response is not None and len(fdir.responses) > n_printed:
+                    for rec in fdir.responses[n_printed:]:   # each record of this tick
+                        on_response(rec)                     # (restores too)
                     n_printed = len(fdir.responses)
-                MODE[k] = fdir.mode_code
+                modes.append(fdir.mode_code)
         SPD[k], HDG[k], WP[k] = g.speed_d, g.heading_d, g.active
         if model_faults:
             plant.set_model_faults(faults.model_state(tk))
@@ -451,12 +462,18 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
         stream.close()                           # needs none: the one-pass form below gives it)
     if onboard:
         from analytic_model import batch
+        # With the tick form stepped in the loop, its open-loop model's rows are the ones the
+        # one pass would compute again (the same floats: tests/test_runner_stream_columns.py)
         cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi),
                                                 accel=YA[:, :2],
                                                 target_filter=target_filter(scenario.noise, dt),
-                                                wheel_speed=YA[:, 2:], current=YI)
+                                                wheel_speed=YA[:, 2:], current=YI,
+                                                open_loop=None if stream is None
+                                                else stream.fdi.open_loop())
         result.extra.update(cols)
     if fdir is not None:     # the last columns of timeseries.csv (RunResult.columns)
+        NAV = np.array(nav_flat, dtype=float).reshape(n, 3)
+        MODE = np.array(modes, dtype=float)
         for i, name in enumerate(FDIR_COLUMNS[:3]):
             result.extra[name] = NAV[:, i]
         result.extra["u.motor_power"] = POWER
