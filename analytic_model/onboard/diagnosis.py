@@ -498,39 +498,43 @@ class OnboardDiagnosis:
                 if v is not None and len(v) != n:
                     raise ValueError(f"OnboardDiagnosis: {name} must hold {n} values, "
                                      f"got {len(v)}")
-        uk = _floats(u)
+        # the tick's values as lists of floats of their own (_floats, written out: this runs
+        # every tick), handed to the residual step and the log uncopied
+        uk = u.tolist() if isinstance(u, np.ndarray) and u.dtype == _F64 else list(map(float, u))
         su = sum(uk)        # finite: every value finite (a NaN or an infinity makes it not)
         if not su - su == 0.0 and not all(map(math.isfinite, uk)):
             raise ValueError("OnboardDiagnosis: the commanded voltages must be finite")
-        has = (wheel_speed is not None, current is not None)
-        if has[0] != has[1] or (k > 0 and has[0] != (self._w is not None)):
+        has_w = wheel_speed is not None
+        if has_w != (current is not None) or (k > 0 and has_w != (self._w is not None)):
             raise ValueError("OnboardDiagnosis: the encoders and the motor currents come "
                              "together, on every tick or on none")
-        yk = _floats(y)
-        self.fdi.take(yk, uk, accel)        # lists of floats of its own (not copied again)
+        yk = y.tolist() if isinstance(y, np.ndarray) and y.dtype == _F64 else list(map(float, y))
+        fdi = self.fdi
+        fdi.take(yk, uk, accel)
         self.k = k
         self._t.append(tk)
-        self._y.append(yk)
-        self._u.append(uk)
-        self._ol_r.append((self.fdi.yhat_ol_last[2],))
-        if has[0]:
+        # _Rows.append, written out: its pending rows are one flat list
+        self._y.pending += yk
+        self._u.pending += uk
+        self._ol_r.pending.append(fdi._yhat_ol[-1][2])
+        if has_w:
             if self._w is None:
                 self._w, self._i = _Rows(4), _Rows(4)
-            self._w.append(_floats(wheel_speed))
-            self._i.append(_floats(current))
-        events: list[dict] = []
-        r_y, step_row = self.latest = self.fdi.latest()
-        self._ry.append(r_y)
+            self._w.pending += _floats(wheel_speed)
+            self._i.pending += _floats(current)
+        r_y, step_row = self.latest = fdi.latest()
+        self._ry.pending += r_y
         if step_row is not None:
-            self._ru.append(step_row[:2])
-            self._flags.append((float(step_row[2]), float(step_row[3])))
-        frame_end = self.is_frame_end(k)
-        if frame_end:
-            self._advance(k, events)
+            self._ru.pending += step_row[:2]
+            self._flags.pending += (float(step_row[2]), float(step_row[3]))
+        if (k + 1 - self._block0) % self._block:        # not a frame end (is_frame_end)
+            return []
+        events: list[dict] = []
+        self._advance(k, events)
         if not self._armed and self.alarm_k is not None:
             self._armed = True
-        # a block end (_is_block_end, one is_frame_end call): the alarm is advanced to k
-        if frame_end and k >= self._block_end0:
+        # a block end (_is_block_end): the alarm is advanced to k
+        if k >= self._block_end0:
             if self._currents_block(k) and not self._armed:
                 self._armed = True
             if self._armed and self._due(k):
@@ -1090,6 +1094,9 @@ class OnboardDiagnosis:
         """Each residual's first firing in tick form (s, None: not yet)."""
         return {n: None if ch.fired_k is None else self._t[ch.fired_k]
                 for n, ch in self._chan.items()}
+
+
+_F64 = np.dtype(np.float64)
 
 
 def _floats(v) -> list[float]:
