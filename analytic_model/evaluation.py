@@ -992,6 +992,12 @@ def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarra
         np.isfinite(np.asarray(columns["r_u.right"], dtype=float)[sl])
     if yaw_stuck is not None:
         ok &= ~(np.asarray(yaw_stuck, dtype=float)[sl] > 0.5)
+    # only the steps whose r_u is the model's inverse: on a step GENISA did not converge on,
+    # the stiction projection is not applied (analytic_model.stiction) and the difference of
+    # its two residuals is whatever the last iterate left, not what a hypothesis predicts
+    conv = extra.get("genisa.converged")
+    if conv is not None and len(conv) == len(t):
+        ok &= np.asarray(conv, dtype=float)[sl] > 0.5
     if not ok.any():
         return
     m = np.array([float(np.asarray(columns[n], dtype=float)[sl][ok].mean())

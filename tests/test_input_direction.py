@@ -1,0 +1,117 @@
+"""The input residuals' direction test (:func:`analytic_model.evaluation._unexplained`) reads
+only the steps whose ``r_u`` is the model's inverse: GENISA converged and the yaw channel was
+observable.
+
+A speed-sensor bias moves both input residuals alike in the model (below the traction limit the
+yaw row of :func:`analytic_model.dynamics.body_acceleration` does not read the surge speed
+without the turn term, which the 4WD3 does not carry), an input fault its own side only. On a
+step GENISA did not converge on, the stiction projection (:mod:`analytic_model.stiction`) is
+not applied, and a rover held straight by its turning resistance reads its whole commanded
+difference as a one-sided residual: on the 4WD3 that withdrew design-size ``sensor.u`` offsets
+("not isolated", ``benchmarks/specs/4wd3-held-out-faults-default-design.toml``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from analytic_model import evaluation
+from analytic_model.evaluation import Evaluation, Finding
+from mujoco_rover.rovers import calibration_context
+
+DT = 0.01
+N = 4000                     # 40 s
+ONSET_K = 2000               # 20 s
+K_DEC = 2800                 # the verdict reads up to 28 s
+ENVELOPE = {"u_max": 1.3, "r_max": 4.0}
+
+
+def _case(converged_sides: tuple[float, float], seed: int = 3):
+    """Input residuals after an onset at 20 s: on the steps GENISA converged on and the yaw was
+    observable (every tenth), ``converged_sides`` V plus noise; on the steps it did not
+    converge on (every seventh), the commanded difference of a rover held straight, one-sided
+    (+2 V left, -1 V right); on the stuck steps, both sides alike."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(N) * DT
+    k = np.arange(N)
+    stuck = np.ones(N)
+    conv = np.ones(N)
+    free = (k % 10 == 0)
+    bad = (k % 7 == 0) & ~free
+    stuck[free | bad] = 0.0
+    conv[bad] = 0.0
+    left = 0.05 * rng.standard_normal(N)
+    right = 0.05 * rng.standard_normal(N)
+    after = k >= ONSET_K
+    left[after & free] += converged_sides[0]
+    right[after & free] += converged_sides[1]
+    left[after & bad] += 2.0
+    right[after & bad] -= 1.0
+    left[after & (stuck > 0.5)] += 0.6
+    right[after & (stuck > 0.5)] += 0.6
+    cols = {"r_u.left": left, "r_u.right": right}
+    extra = {"genisa.yaw_stuck": stuck, "genisa.converged": conv}
+    return t, cols, extra
+
+
+def _speed_finding(t) -> Evaluation:
+    f = Finding("sensor.u", float(t[ONSET_K]), 0.2, float(t[ONSET_K + 25]), "r_y.u",
+                decided_s=float(t[K_DEC]))
+    return Evaluation(fired_s={}, thresholds={}, first_alarm_s=float(t[ONSET_K + 25]),
+                      signature=["r_u.left", "r_u.right", "r_y.u"], findings=[f],
+                      isolated_s=float(t[ONSET_K + 325]), decided_s=float(t[K_DEC]))
+
+
+def _judge(converged_sides, extra_keys=("genisa.yaw_stuck", "genisa.converged")):
+    t, cols, extra = _case(converged_sides)
+    ev = _speed_finding(t)
+    extra = {n: extra[n] for n in extra_keys}
+    evaluation._unexplained(ev, cols, t, extra, extra["genisa.yaw_stuck"], ENVELOPE, K_DEC)
+    return ev
+
+
+def test_a_speed_bias_is_not_withdrawn_by_the_steps_genisa_did_not_converge_on():
+    """Both sides alike on the converged, observable steps: the sensor.u finding stands,
+    whatever the non-converged steps read. Without the convergence flags (the test as it was)
+    their one-sided difference wins and withdraws it: the case fails without the change."""
+    ev = _judge((1.0, 1.2))
+    assert [f.location for f in ev.findings] == ["sensor.u"], (ev.findings, ev.candidates)
+    old = _judge((1.0, 1.2), extra_keys=("genisa.yaw_stuck",))
+    assert old.findings == [] and old.candidates == ["sensor.u", "input.left"]
+
+
+@pytest.mark.parametrize("sides, other", [((1.5, 0.1), "input.left"), ((-0.1, -1.5), "input.right"),
+                                          ((1.2, -1.1), "sensor.r")])
+def test_an_input_fault_is_not_turned_into_a_speed_bias(sides, other):
+    """One side (or opposite sides) on the converged, observable steps: the sensor.u finding is
+    withdrawn, "not isolated" with both, whatever the stuck steps' common mode said."""
+    ev = _judge(sides)
+    assert ev.findings == [] and ev.candidates == ["sensor.u", other], (ev.findings,
+                                                                       ev.candidates)
+
+
+@pytest.mark.parametrize("rover, rates", [("jackal", (0.0,)), ("4wd3", (0.0, 0.5, -1.5))])
+def test_the_speed_direction_is_the_models(rover, rates):
+    """sensor.u's direction (sqrt(.5), sqrt(.5)) is what the model predicts: a surge-speed bias
+    in GENISA's start state changes the unlimited inverse's two voltages alike, since only the
+    surge row of the model reads u, on a straight for both rovers and in turns too for the
+    4WD3 (no turn term; the Jackal's reads u through the turn radius). Central differences of
+    :func:`analytic_model.dynamics.unlimited_inverse` with a 1e-6 m/s step: their rounding is
+    about 1e-16 x 10 V / 1e-6 = 1e-9 V per m/s, so the sides must agree to 1e-6 of their size."""
+    from analytic_model.calibration import default_params
+    from analytic_model.dynamics import unlimited_inverse
+    with calibration_context(rover):
+        k = default_params().coefficients
+    h = 1e-6
+    for su in (0.3, 0.8, -0.5):
+        for sr in rates:
+            a = unlimited_inverse(su - h, 0.0, sr, 0.1, 0.2, DT, k)
+            b = unlimited_inverse(su + h, 0.0, sr, 0.1, 0.2, DT, k)
+            d = np.subtract(b, a) / (2 * h)
+            assert abs(d[0]) > 0.1, d           # the bias moves the inverse at all
+            assert abs(d[0] - d[1]) <= 1e-6 * abs(d[0]), (su, sr, d)
+            assert math.isclose(float(np.dot(d, evaluation.INPUT_DIRECTIONS["sensor.u"]))
+                                / float(np.linalg.norm(d)), 1.0, abs_tol=1e-9)
