@@ -761,7 +761,8 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
              extra: Mapping[str, np.ndarray] | None = None,
              wheel_evidence: bool = False, sensor_noise: str | None = None,
              start_s: float | None = None,
-             envelope: Mapping[str, float] | None = None) -> Evaluation:
+             envelope: Mapping[str, float] | None = None,
+             inputs_cleared_s: float | None = None) -> Evaluation:
     """Detect, isolate and size faults in one run's residual columns.
 
     Parameters
@@ -820,6 +821,11 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
         ``{"u_max": m/s, "r_max": rad/s}``: the onboard model's top speed and yaw rate at the
         voltage limit. With it (and ``extra``), a finding the model cannot explain is withdrawn
         (:func:`_unexplained`): "not isolated", never a wrong location.
+    inputs_cleared_s : float, optional
+        The motor currents' alarm (:func:`analytic_model.detect.motors.isolate_extra`; ``inf``
+        where they never alarmed): until then their test has cleared both input sides, which
+        :func:`_unexplained`'s direction test then no longer weighs against a velocity-sensor
+        finding decided before it. None (default): no currents, nothing cleared.
 
     When a verdict is decided
     -------------------------
@@ -855,7 +861,7 @@ def evaluate(columns: Mapping[str, np.ndarray], t: np.ndarray,
     ev.findings = [f if f.decided_s is not None else replace(f, decided_s=ev.decided_s)
                    for f in ev.findings]
     if envelope is not None and extra is not None and not ev.blind:
-        _unexplained(ev, columns, t, extra, yaw_stuck, envelope, k_dec)
+        _unexplained(ev, columns, t, extra, yaw_stuck, envelope, k_dec, inputs_cleared_s)
     return ev
 
 
@@ -920,7 +926,7 @@ INPUT_DIRECTIONS: dict[str, tuple[float, float]] = {
 
 def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarray,
                  extra: Mapping[str, np.ndarray], yaw_stuck, envelope: Mapping[str, float],
-                 k_dec: int) -> None:
+                 k_dec: int, inputs_cleared_s: float | None = None) -> None:
     """Withdraw the first finding where the model cannot explain what was measured; reads
     nothing after ``k_dec`` (the verdict's ``decided_s`` stays).
 
@@ -938,7 +944,13 @@ def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarra
       observed the yaw channel) lies nearest: with an unknown size and equal noise on both
       residuals, the likelihood picks the direction of the largest projection, so the decision
       boundaries are the bisectors, and no constant is read off a run. Nearer another
-      location: "not isolated", the two as candidates. A finding of kind ``noise`` (zero mean:
+      location: "not isolated", the two as candidates. Only the steps whose ``r_u`` is the
+      model's inverse count: GENISA converged there (``genisa.converged``) and the yaw was
+      observable. The input sides the motor currents cleared up to ``k_dec``
+      (``inputs_cleared_s``) are not weighed. Where no step qualifies, ``r_u`` showed the sum
+      of its two sides only, which an input side and a speed bias move alike: a speed bias
+      stands only where both input sides are cleared; else (and for any other finding) "not
+      isolated" with the rivals that move the sum. A finding of kind ``noise`` (zero mean:
       it moves no residual's mean the way a bias does) on any sensor is held to the same test
       when an input residual fired: its mean shift must not point at another location.
     """
@@ -988,24 +1000,55 @@ def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarra
         return
     k_on = int(np.searchsorted(t, f.onset_s - 1e-9 * dt))
     sl = slice(k_on, k_dec + 1)
-    ok = np.isfinite(np.asarray(columns["r_u.left"], dtype=float)[sl]) & \
-        np.isfinite(np.asarray(columns["r_u.right"], dtype=float)[sl])
-    if yaw_stuck is not None:
-        ok &= ~(np.asarray(yaw_stuck, dtype=float)[sl] > 0.5)
+    left = np.asarray(columns["r_u.left"], dtype=float)[sl]
+    right = np.asarray(columns["r_u.right"], dtype=float)[sl]
+    ok = np.isfinite(left) & np.isfinite(right)
     # only the steps whose r_u is the model's inverse: on a step GENISA did not converge on,
     # the stiction projection is not applied (analytic_model.stiction) and the difference of
     # its two residuals is whatever the last iterate left, not what a hypothesis predicts
     conv = extra.get("genisa.converged")
     if conv is not None and len(conv) == len(t):
         ok &= np.asarray(conv, dtype=float)[sl] > 0.5
-    if not ok.any():
+    held = np.zeros(len(ok), dtype=bool) if yaw_stuck is None else \
+        np.asarray(yaw_stuck, dtype=float)[sl] > 0.5
+    seen, summed = ok & ~held, ok & held
+    # the input sides the motor currents have cleared up to k_dec (their test ran without an
+    # alarm: an input fault moves its side's current law, a sensor bias moves none)
+    cleared = inputs_cleared_s is not None and inputs_cleared_s > float(t[k_dec]) + 1e-9 * dt
+    rivals = [h for h in INPUT_DIRECTIONS if h != f.location
+              and not (cleared and h.startswith("input."))]
+    if seen.any():
+        # The likelihood of each direction d (unit) with an unknown size a, equal white noise
+        # on both residuals: an observable step shows a d, a stuck one the sum a (d1 + d2)
+        # only (its difference is the held one), with twice the variance. The size's least
+        # squares leave the score num^2 / den, num = sum d.y + sum (d1 + d2) s / 2, den =
+        # n_seen + n_stuck (d1 + d2)^2 / 2; the largest is the likelihood's choice. The noise
+        # level is common to all, so no constant enters.
+        y = np.column_stack([left[seen], right[seen]]).sum(axis=0)
+        s_sum, n_sum = float((left[summed] + right[summed]).sum()), int(summed.sum())
+
+        def score(h: str) -> float:
+            d = np.asarray(INPUT_DIRECTIONS[h])
+            a = float(d.sum())
+            return (float(d @ y) + a * s_sum / 2) ** 2 / (int(seen.sum()) + n_sum * a * a / 2)
+
+        weighed = rivals + ([f.location] if f.location in INPUT_DIRECTIONS else [])
+        best = max(weighed, key=score)
+        if best != f.location:
+            ev.findings = []
+            ev.candidates = [f.location, best]
         return
-    m = np.array([float(np.asarray(columns[n], dtype=float)[sl][ok].mean())
-                  for n in INPUT_RESIDUALS])
-    best = max(INPUT_DIRECTIONS, key=lambda h: abs(float(np.dot(INPUT_DIRECTIONS[h], m))))
-    if best != f.location:
-        ev.findings = []
-        ev.candidates = [f.location, best]
+    # No step showed the difference: on the stuck steps r_u carries the sum only (each side
+    # half of it, analytic_model.stiction), which an input side and a speed bias move alike
+    # up to their unknown sizes (the scores above tie), and a yaw-rate bias not at all. So
+    # r_u cannot tell the finding from any rival that moves the sum: a speed bias stands only
+    # where the currents cleared both input sides; anything else is "not isolated" with
+    # those rivals.
+    summing = [h for h in rivals if abs(sum(INPUT_DIRECTIONS[h])) > 1e-9]   # exact: 0 or not
+    if f.location == "sensor.u" and not summing:
+        return
+    ev.findings = []
+    ev.candidates = [f.location] + (summing or rivals)
 
 
 class Horizon:

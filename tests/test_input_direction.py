@@ -13,6 +13,7 @@ difference as a one-sided residual: on the 4WD3 that withdrew design-size ``sens
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -33,7 +34,7 @@ def _case(converged_sides: tuple[float, float], seed: int = 3):
     """Input residuals after an onset at 20 s: on the steps GENISA converged on and the yaw was
     observable (every tenth), ``converged_sides`` V plus noise; on the steps it did not
     converge on (every seventh), the commanded difference of a rover held straight, one-sided
-    (+2 V left, -1 V right); on the stuck steps, both sides alike."""
+    (+2 V left, -1 V right); on the stuck steps, half their sum on each side."""
     rng = np.random.default_rng(seed)
     t = np.arange(N) * DT
     k = np.arange(N)
@@ -50,8 +51,9 @@ def _case(converged_sides: tuple[float, float], seed: int = 3):
     right[after & free] += converged_sides[1]
     left[after & bad] += 2.0
     right[after & bad] -= 1.0
-    left[after & (stuck > 0.5)] += 0.6
-    right[after & (stuck > 0.5)] += 0.6
+    # a stuck step shows the sum only, half on each side (its difference is the held one)
+    left[after & (stuck > 0.5)] += 0.5 * sum(converged_sides)
+    right[after & (stuck > 0.5)] += 0.5 * sum(converged_sides)
     cols = {"r_u.left": left, "r_u.right": right}
     extra = {"genisa.yaw_stuck": stuck, "genisa.converged": conv}
     return t, cols, extra
@@ -65,22 +67,24 @@ def _speed_finding(t) -> Evaluation:
                       isolated_s=float(t[ONSET_K + 325]), decided_s=float(t[K_DEC]))
 
 
-def _judge(converged_sides, extra_keys=("genisa.yaw_stuck", "genisa.converged")):
+def _judge(converged_sides, extra_keys=("genisa.yaw_stuck", "genisa.converged"), *,
+           observable: bool = True, cleared_s: float | None = None):
     t, cols, extra = _case(converged_sides)
+    if not observable:      # the yaw held on every converged step after the onset
+        extra["genisa.yaw_stuck"][ONSET_K:][extra["genisa.converged"][ONSET_K:] > 0.5] = 1.0
     ev = _speed_finding(t)
     extra = {n: extra[n] for n in extra_keys}
-    evaluation._unexplained(ev, cols, t, extra, extra["genisa.yaw_stuck"], ENVELOPE, K_DEC)
+    evaluation._unexplained(ev, cols, t, extra, extra["genisa.yaw_stuck"], ENVELOPE, K_DEC,
+                            cleared_s)
     return ev
 
 
 def test_a_speed_bias_is_not_withdrawn_by_the_steps_genisa_did_not_converge_on():
     """Both sides alike on the converged, observable steps: the sensor.u finding stands,
-    whatever the non-converged steps read. Without the convergence flags (the test as it was)
-    their one-sided difference wins and withdraws it: the case fails without the change."""
+    whatever the non-converged steps read (the test as it was, over every step not flagged
+    stuck, withdrew it: their one-sided difference won)."""
     ev = _judge((1.0, 1.2))
     assert [f.location for f in ev.findings] == ["sensor.u"], (ev.findings, ev.candidates)
-    old = _judge((1.0, 1.2), extra_keys=("genisa.yaw_stuck",))
-    assert old.findings == [] and old.candidates == ["sensor.u", "input.left"]
 
 
 @pytest.mark.parametrize("sides, other", [((1.5, 0.1), "input.left"), ((-0.1, -1.5), "input.right"),
@@ -91,6 +95,42 @@ def test_an_input_fault_is_not_turned_into_a_speed_bias(sides, other):
     ev = _judge(sides)
     assert ev.findings == [] and ev.candidates == ["sensor.u", other], (ev.findings,
                                                                        ev.candidates)
+
+
+def test_the_currents_clear_the_input_sides_until_their_alarm():
+    """A one-sided mean on the observable steps points at an input side; where the motor
+    currents have tested both sides up to the verdict without an alarm, they are not weighed,
+    and the speed bias stands against the yaw-rate bias (a common-mode mean). An alarm of the
+    currents at or before the verdict's last tick clears nothing."""
+    t = np.arange(N) * DT
+    ev = _judge((1.5, 0.4), cleared_s=math.inf)
+    assert [f.location for f in ev.findings] == ["sensor.u"], (ev.findings, ev.candidates)
+    ev = _judge((1.5, 0.4), cleared_s=float(t[K_DEC + 1]))
+    assert [f.location for f in ev.findings] == ["sensor.u"]
+    for alarm in (float(t[K_DEC]), float(t[ONSET_K + 10])):
+        ev = _judge((1.5, 0.4), cleared_s=alarm)
+        assert ev.findings == [] and ev.candidates == ["sensor.u", "input.left"], alarm
+    # cleared inputs leave the yaw-rate bias: opposite sides still withdraw the finding
+    ev = _judge((1.2, -1.1), cleared_s=math.inf)
+    assert ev.findings == [] and ev.candidates == ["sensor.u", "sensor.r"]
+
+
+def test_with_the_yaw_held_throughout_only_the_currents_tell_a_speed_bias_from_an_input():
+    """No observable converged step after the onset: r_u shows its sum only, which an input
+    side and a speed bias move alike. The speed bias stands where the currents cleared both
+    sides; without them it is "not isolated" with both sides (never the input's finding
+    turned into sensor.u)."""
+    ev = _judge((1.0, 1.0), observable=False, cleared_s=math.inf)
+    assert [f.location for f in ev.findings] == ["sensor.u"], (ev.findings, ev.candidates)
+    ev = _judge((1.0, 1.0), observable=False)
+    assert ev.findings == [] and ev.candidates == ["sensor.u", "input.left", "input.right"]
+    t, cols, extra = _case((1.0, 1.0))
+    extra["genisa.yaw_stuck"][ONSET_K:][extra["genisa.converged"][ONSET_K:] > 0.5] = 1.0
+    ev = _speed_finding(t)
+    ev.findings = [dataclasses.replace(ev.findings[0], location="sensor.r")]
+    evaluation._unexplained(ev, cols, t, extra, extra["genisa.yaw_stuck"], ENVELOPE, K_DEC,
+                            math.inf)
+    assert ev.findings == [] and ev.candidates == ["sensor.r", "sensor.u"]
 
 
 @pytest.mark.parametrize("rover, rates", [("jackal", (0.0,)), ("4wd3", (0.0, 0.5, -1.5))])

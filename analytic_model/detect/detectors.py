@@ -300,11 +300,19 @@ class ResidualDetector:
             kw["location_residual"] = self.location_residual
         if self.size_gain is not None:
             kw["size_gain"] = self.size_gain()
+        # The motor currents' verdict (combined only), taken first: until its alarm their test
+        # has cleared both input sides, which the direction test of the residuals' verdict then
+        # does not weigh (evaluation._unexplained; causal: the alarm is a block's end, and a
+        # verdict decided before it read no current after it).
+        currents = motors.isolate_extra(extra, t) if self.wheel_evidence else None
+        cleared = None if currents is None else \
+            (math.inf if currents.alarm_s is None else float(currents.alarm_s))
         common = dict(yaw_stuck=extra.get("genisa.yaw_stuck"), normalisation=_normalisation(extra),
                       envelope=_envelope(extra),
                       extra=extra, wheel_evidence=self.wheel_evidence,
                       sensor_noise=(str(extra.get("noise", "none"))
-                                    if self.wheel_evidence else None))
+                                    if self.wheel_evidence else None),
+                      inputs_cleared_s=cleared)
         ev = evaluation.evaluate(columns, t, thresholds, **common, **kw)
         # Later faults (module docstring, "Several faults"): after an isolated finding, the
         # residuals its location's rows hold at 0 are watched from the end of its isolation on,
@@ -345,7 +353,7 @@ class ResidualDetector:
                                                       float(t[k_drop]), n, "dropout",
                                                       decided_s=float(t[k_drop])))
         if self.wheel_evidence:     # the drivetrain's faults, from the model's current law
-            motors.refine(ev, extra, t)
+            motors.refine(ev, extra, t, verdict=currents)
         ev.findings.sort(key=lambda x: x.onset_s)
         return ev
 

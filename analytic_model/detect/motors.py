@@ -709,7 +709,11 @@ def isolate_extra(extra: Mapping | None, t: np.ndarray, p: RoverParams | None = 
     return isolate(p, t, U, W, I, noise, start_s)
 
 
-def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = None):
+_UNSET = object()
+
+
+def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = None,
+           verdict=_UNSET):
     """The hook of the ``combined`` detector (:class:`analytic_model.detect.detectors.
     ResidualDetector`): where the currents decide a motor, that is the finding, whatever the
     boundary residuals said (single fault: the currents of a healthy motor cannot move, so a
@@ -720,9 +724,10 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
     fault or a sensor fault moves no current residual, a motor or input fault of the sizes the
     currents detect would. An input verdict names the side where the table could not
     (:func:`_side_from_currents`); else it leaves ``ev`` as it is. Returns ``ev`` (changed in
-    place)."""
+    place). ``verdict``: :func:`isolate_extra`'s answer on the same ``extra``, ``t``, ``p``
+    where the caller has it already (None included); else it is computed here."""
     from ..evaluation import Finding
-    v = isolate_extra(extra, t, p)
+    v = isolate_extra(extra, t, p) if verdict is _UNSET else verdict
     if v is None:
         return ev
     ev.currents = v
