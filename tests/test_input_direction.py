@@ -8,7 +8,9 @@ without the turn term, which the 4WD3 does not carry), an input fault its own si
 step GENISA did not converge on, the stiction projection (:mod:`analytic_model.stiction`) is
 not applied, and a rover held straight by its turning resistance reads its whole commanded
 difference as a one-sided residual: on the 4WD3 that withdrew design-size ``sensor.u`` offsets
-("not isolated", ``benchmarks/specs/4wd3-held-out-faults-default-design.toml``).
+("not isolated", ``benchmarks/specs/4wd3-held-out-faults-default-design.toml``). A stuck step
+shows the sum of the two residuals only, and the input sides the motor currents cleared before
+the verdict are not weighed (docs/detection.md, "No silent failures").
 """
 
 from __future__ import annotations
@@ -67,13 +69,11 @@ def _speed_finding(t) -> Evaluation:
                       isolated_s=float(t[ONSET_K + 325]), decided_s=float(t[K_DEC]))
 
 
-def _judge(converged_sides, extra_keys=("genisa.yaw_stuck", "genisa.converged"), *,
-           observable: bool = True, cleared_s: float | None = None):
+def _judge(converged_sides, *, observable: bool = True, cleared_s: float | None = None):
     t, cols, extra = _case(converged_sides)
     if not observable:      # the yaw held on every converged step after the onset
         extra["genisa.yaw_stuck"][ONSET_K:][extra["genisa.converged"][ONSET_K:] > 0.5] = 1.0
     ev = _speed_finding(t)
-    extra = {n: extra[n] for n in extra_keys}
     evaluation._unexplained(ev, cols, t, extra, extra["genisa.yaw_stuck"], ENVELOPE, K_DEC,
                             cleared_s)
     return ev
@@ -155,3 +155,39 @@ def test_the_speed_direction_is_the_models(rover, rates):
             assert abs(d[0] - d[1]) <= 1e-6 * abs(d[0]), (su, sr, d)
             assert math.isclose(float(np.dot(d, evaluation.INPUT_DIRECTIONS["sensor.u"]))
                                 / float(np.linalg.norm(d)), 1.0, abs_tol=1e-9)
+
+
+def _run_4wd3(spec: str):
+    """random-34 (a route of the calibration campaigns, which the 4WD3's design drove too), the
+    4WD3 with ``default`` sensors, seed 501, 55 s."""
+    from mujoco_rover import runner, scenario
+    from mujoco_rover.faults import parse_fault_spec
+    from mujoco_rover.rovers import calibration_context
+    s = scenario.load(ROUTE).with_rover("4wd3").replace(
+        duration_s=55.0, noise="default", seed=501, faults=(parse_fault_spec(spec),))
+    with calibration_context("4wd3"):
+        return runner.run(s)
+
+
+ROUTE = __import__("pathlib").Path(__file__).resolve().parents[1] / \
+    "mujoco_rover/campaigns/routes/random-34.toml"
+
+
+@pytest.mark.parametrize("spec, size", [("sensor.u=0.2@33", 0.2), ("sensor.u=-0.2@33", -0.2),
+                                        ("input.left=1@33", 1.0)])
+def test_the_4wd3s_design_size_faults_are_isolated(spec, size):
+    """The 4WD3 holds its yaw on most straight steps; a design-size speed bias was "not
+    isolated" there (its non-converged steps read one-sided), and an input fault stays an
+    input fault. The cut at the finding's decided_s gives it too (tests/test_causality.py).
+    "Correct" as the campaigns score it (benchmarks/tools/detector_campaigns.py, issue 21's
+    tolerances): onset within 1 s, size within 20 %; no alarm before the onset."""
+    from test_causality import check_cut
+    from mujoco_rover.rovers import calibration_context
+    result = _run_4wd3(spec)
+    with calibration_context("4wd3"):
+        d = check_cut(result)
+    loc = spec.split("=")[0]
+    assert [f["location"] for f in d["diagnosis"]] == [loc], (d["diagnosis"], d["isolation"])
+    f = d["diagnosis"][0]
+    assert abs(f["onset_s"] - 33.0) <= 1.0 and d["alarm"]["first_s"] >= 33.0, (f, d["alarm"])
+    assert abs(f["magnitude"] - size) <= 0.2 * abs(size), f
