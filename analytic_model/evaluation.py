@@ -939,18 +939,18 @@ def _unexplained(ev: Evaluation, columns: Mapping[str, np.ndarray], t: np.ndarra
       beyond the envelope or a pose that keeps jumping is a measurement the rover steers on
       blind: no later fault is looked for (a single jump is an offset: the watch goes on).
     - A velocity-sensor finding (``sensor.u``, ``sensor.r``) with an input residual in its
-      signature must be the hypothesis whose model direction (:data:`INPUT_DIRECTIONS`) the
-      mean of ``(r_u.left, r_u.right)`` from the onset to ``k_dec`` (over the steps GENISA
-      observed the yaw channel) lies nearest: with an unknown size and equal noise on both
-      residuals, the likelihood picks the direction of the largest projection, so the decision
-      boundaries are the bisectors, and no constant is read off a run. Nearer another
-      location: "not isolated", the two as candidates. Only the steps whose ``r_u`` is the
-      model's inverse count: GENISA converged there (``genisa.converged``) and the yaw was
-      observable. The input sides the motor currents cleared up to ``k_dec``
-      (``inputs_cleared_s``) are not weighed. Where no step qualifies, ``r_u`` showed the sum
-      of its two sides only, which an input side and a speed bias move alike: a speed bias
-      stands only where both input sides are cleared; else (and for any other finding) "not
-      isolated" with the rivals that move the sum. A finding of kind ``noise`` (zero mean:
+      signature must be the hypothesis whose model direction (:data:`INPUT_DIRECTIONS`) best
+      explains ``(r_u.left, r_u.right)`` from the onset to ``k_dec``: with an unknown size and
+      equal white noise on both residuals, the likelihood's choice, each step entering with
+      what it shows (an observable step the direction, a stuck one the sum only); the noise
+      level is common to all, so no constant is read off a run. Another location: "not
+      isolated", the two as candidates. Only the steps whose ``r_u`` is the model's inverse
+      count (GENISA converged there, ``genisa.converged``), and the input sides the motor
+      currents cleared up to ``k_dec`` (``inputs_cleared_s``) are not weighed. Where no
+      converged step observed the yaw, ``r_u`` showed the sum of its two sides only, which an
+      input side and a speed bias move alike: a speed bias stands only where both input sides
+      are cleared; else (and for any other finding) "not isolated" with the rivals that move
+      the sum. A finding of kind ``noise`` (zero mean:
       it moves no residual's mean the way a bias does) on any sensor is held to the same test
       when an input residual fired: its mean shift must not point at another location.
     """
