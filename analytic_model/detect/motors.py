@@ -818,9 +818,9 @@ def _onset(t, k0, n, j, hyp, theta, R, ticks, fallback):
 
 
 #: The key of a detector's ``extra`` under which a caller that has the currents' verdict on the
-#: same log already (the onboard object, :meth:`AlarmStream.verdict`) hands it to
-#: :func:`refine` (a :class:`Verdict`, or None: no current reading), which then uses it instead
-#: of :func:`isolate_extra`'s.
+#: same log already (the onboard object, :meth:`AlarmStream.verdict`) hands it to the
+#: ``combined`` detector (a :class:`Verdict`, or None: no current reading), which then uses it
+#: instead of :func:`isolate_extra`'s (:func:`verdict_of`).
 VERDICT_KEY = "currents.verdict"
 #: What :func:`isolate_extra` reads of a detector's ``extra``.
 EXTRA_COLUMNS: tuple[str, ...] = (("u.left", "u.right") + tuple(f"y.w_{w}" for w in WHEELS)
@@ -848,7 +848,20 @@ def isolate_extra(extra: Mapping | None, t: np.ndarray, p: RoverParams | None = 
     return isolate(p, t, U, W, I, noise, start_s)
 
 
-def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = None):
+def verdict_of(extra: Mapping | None, t: np.ndarray, p: RoverParams | None = None):
+    """:func:`isolate_extra`'s verdict on ``extra`` and ``t``, or the one a caller that had it
+    already on the same log handed in under :data:`VERDICT_KEY` (the onboard object, from its
+    tick form's running sums: :meth:`AlarmStream.verdict`)."""
+    if extra is not None and VERDICT_KEY in extra:
+        return extra[VERDICT_KEY]
+    return isolate_extra(extra, t, p)
+
+
+_UNSET = object()
+
+
+def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = None,
+           verdict=_UNSET):
     """The hook of the ``combined`` detector (:class:`analytic_model.detect.detectors.
     ResidualDetector`): where the currents decide a motor, that is the finding, whatever the
     boundary residuals said (single fault: the currents of a healthy motor cannot move, so a
@@ -859,10 +872,10 @@ def refine(ev, extra: Mapping | None, t: np.ndarray, p: RoverParams | None = Non
     fault or a sensor fault moves no current residual, a motor or input fault of the sizes the
     currents detect would. An input verdict names the side where the table could not
     (:func:`_side_from_currents`); else it leaves ``ev`` as it is. Returns ``ev`` (changed in
-    place)."""
+    place). ``verdict``: :func:`isolate_extra`'s answer on the same ``extra``, ``t``, ``p``
+    where the caller has it already (None included); else it is computed here."""
     from ..evaluation import Finding
-    v = extra[VERDICT_KEY] if extra is not None and VERDICT_KEY in extra else \
-        isolate_extra(extra, t, p)
+    v = verdict_of(extra, t, p) if verdict is _UNSET else verdict
     if v is None:
         return ev
     ev.currents = v
