@@ -43,8 +43,8 @@ __all__ = ["COMPILED", "load", "currents_block", "best_last", "detect", "sums_ex
 COMPILED = False
 _LOADED = False
 _KERNELS = ("currents_block", "_max0", "_glr_at", "best_last", "detect", "sums_extend",
-            "page_extend", "frame_contexts", "_nan0", "_ring_diff",
-            "frame_signals", "_page_step", "group_rows", "frame_dropouts", "frame_advance")
+            "_page_step", "page_extend", "frame_contexts", "_nan0", "_ring_diff",
+            "frame_signals", "group_rows", "frame_dropouts", "frame_advance")
 
 
 def load() -> bool:
@@ -258,16 +258,7 @@ def page_extend(s, mn, z, dd, out):
     m, w = z.shape
     for i in range(m):
         for j in range(w):
-            zi, di = z[i, j], dd[i, j]
-            s[j] = s[j] + (zi - di)
-            s[w + j] = s[w + j] + (-zi - di)
-            if s[j] < mn[j] or s[j] != s[j]:
-                mn[j] = s[j]
-            if s[w + j] < mn[w + j] or s[w + j] != s[w + j]:
-                mn[w + j] = s[w + j]
-            g1 = s[j] - (mn[j] if mn[j] <= 0.0 or mn[j] != mn[j] else 0.0)
-            g2 = s[w + j] - (mn[w + j] if mn[w + j] <= 0.0 or mn[w + j] != mn[w + j] else 0.0)
-            out[i, j] = g1 if (g1 >= g2 or g1 != g1) else g2
+            out[i, j] = _page_step(s, mn, j, w, z[i, j], dd[i, j])
 
 
 def frame_contexts(yr, ol, ctx_m, U, a, consts, ids, lut, state, ctx, held):
