@@ -86,6 +86,17 @@ class TargetFilter:
         Prior sigma of the accelerometer bias (its turn-on offset), m/s^2.
     bias_rw : float
         Random walk of the bias, m/s^2/sqrt(s) (a small value keeps the filter adapting).
+    grade_sigma0 : float
+        Prior sigma of each world-frame component of the ground's gradient times ``g``, m/s^2;
+        0 (the default): no grade states. With it the filter's state is ``[u, b, G_e, G_n]``
+        and the accelerometer reads ``f_x = u_dot - v r + b + G_e cos(psi) + G_n sin(psi)``
+        (gravity along the heading on a slope, uphill positive; :mod:`analytic_model.adapt`):
+        a uniform slope is constant in the world frame and its along-heading part turns with
+        the heading, which a bias state cannot follow (measured: the filter's speed ran to
+        2.85 m/s against 0.95 on an 8 degree slope, and GENISA pinned at 12 V).
+    grade_rw : float
+        Random walk of the gradient components, m/s^2/sqrt(s) (the terrain's slope changing
+        under the rover).
     """
 
     accel_sigma: float
@@ -93,9 +104,12 @@ class TargetFilter:
     velocity_period: int = 1
     bias_sigma0: float = 0.2
     bias_rw: float = 1e-4
+    grade_sigma0: float = 0.0
+    grade_rw: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("accel_sigma", "velocity_sigma", "bias_sigma0", "bias_rw"):
+        for name in ("accel_sigma", "velocity_sigma", "bias_sigma0", "bias_rw", "grade_sigma0",
+                     "grade_rw"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"TargetFilter.{name} must be a finite number >= 0, got {v!r}")
@@ -179,6 +193,53 @@ def steady_state_variance(tf: TargetFilter, dt: float, ticks: int = 200_000) -> 
     return p[0]
 
 
+class _GradeFilter:
+    """The surge filter with the grade states (``TargetFilter.grade_sigma0 > 0``): state
+    ``[u, b, G_e, G_n]``, covariance 4 x 4 (Python floats). Its gains depend on the heading, so
+    they are computed tick by tick; :class:`TargetEstimator` and :func:`estimate` both run
+    :meth:`step`, so the two forms agree to the bit."""
+
+    def __init__(self, tf: TargetFilter, dt: float, u0: float):
+        self.dt = dt
+        self.qa, self.qb, self.r = _noise(tf, dt)
+        self.qg = dt * tf.grade_rw ** 2
+        self.period = tf.velocity_period
+        self.x = [u0, 0.0, 0.0, 0.0]
+        g2 = tf.grade_sigma0 ** 2
+        self.P = [[self.r, 0.0, 0.0, 0.0], [0.0, tf.bias_sigma0 ** 2, 0.0, 0.0],
+                  [0.0, 0.0, g2, 0.0], [0.0, 0.0, 0.0, g2]]
+
+    def step(self, k: int, fx: float, v0: float, r0: float, r1: float, psi0: float,
+             u_meas: float) -> tuple[float, float]:
+        """Tick ``k``: the step's surge target and the posterior speed."""
+        dt, x, P = self.dt, self.x, self.P
+        c, s = math.cos(psi0), math.sin(psi0)
+        a_u = fx - x[1] - x[2] * c - x[3] * s + v0 * (0.5 * (r0 + r1))
+        x[0] += dt * a_u
+        # P <- F P F' + Q, F = I with row 0 = [1, -dt, -dt c, -dt s]
+        f = (1.0, -dt, -dt * c, -dt * s)
+        row = [sum(f[j] * P[j][i] for j in range(4)) for i in range(4)]   # (F P)[0, :]
+        p00 = sum(row[j] * f[j] for j in range(4))
+        for i in range(1, 4):
+            v = sum(P[i][j] * f[j] for j in range(4))                      # (P F')[i, 0]
+            P[i][0] = P[0][i] = v
+        P[0][0] = p00 + self.qa
+        P[1][1] += self.qb
+        P[2][2] += self.qg
+        P[3][3] += self.qg
+        if k % self.period == 0:
+            S = P[0][0] + self.r
+            K = [P[i][0] / S for i in range(4)]
+            e = u_meas - x[0]
+            for i in range(4):
+                x[i] += K[i] * e
+            p0 = list(P[0])
+            for i in range(4):
+                for j in range(4):
+                    P[i][j] -= K[i] * p0[j]
+        return a_u, x[0]
+
+
 class TargetEstimator:
     """GENISA's start velocities and targets, tick by tick (module docstring).
 
@@ -226,8 +287,18 @@ class TargetEstimator:
             return
         if k == 0:
             self.nu = [float(y[0]), v, r]
+            if self.tf.grade_sigma0 > 0:
+                self._grade = _GradeFilter(self.tf, float(dt), float(y[0]))
+                self._psi = float(y[5])
             return
         u0, v0, r0 = self.nu
+        if self.tf.grade_sigma0 > 0:
+            a_u, u1 = self._grade.step(k, float(acc[0]), v0, r0, r, self._psi, float(y[0]))
+            self._psi = float(y[5])
+            self.start = [u0, v0, r0]
+            self.target = (a_u, (r - r0) / dt)
+            self.nu = [u1, v, r]
+            return
         a_u = float(acc[0]) - self._bx + v0 * (0.5 * (r0 + r))
         u1 = u0 + dt * a_u
         g = self._gain(k)
@@ -264,11 +335,23 @@ def estimate(Y: np.ndarray, A: np.ndarray | None, dt: float,
                          f"{None if A is None else np.shape(A)}")
     if not np.isfinite(A).all():
         raise ValueError("the accelerometer samples must be finite")
+    YU, YV, YR = (Y[:, i].tolist() for i in range(3))
+    FX = A[:, 0].tolist()
+    if tf.grade_sigma0 > 0:      # the grade states: the tick form's own step over the log
+        gf = _GradeFilter(tf, float(dt), YU[0])
+        YP = Y[:, 5].tolist()
+        su, au = [YU[0]], []
+        for k in range(1, n):
+            a_u, u1 = gf.step(k, FX[k], YV[k - 1], YR[k - 1], YR[k], YP[k - 1], YU[k])
+            su.append(u1)
+            au.append(a_u)
+        NU = np.column_stack([su, Y[:, 1], Y[:, 2]])
+        TG = np.column_stack([np.array(au, dtype=float).reshape(-1),
+                              (Y[1:, 2] - Y[:-1, 2]) / dt])
+        return NU, TG
     # TargetEstimator.step's arithmetic, written out over lists (the same operations in the same
     # order: the two forms agree to the bit, tested); the gains are data-independent.
     gains = kalman_gains(tf, dt, n)
-    YU, YV, YR = (Y[:, i].tolist() for i in range(3))
-    FX = A[:, 0].tolist()
     u0 = YU[0]
     bx = 0.0
     su, au = [u0], []

@@ -133,6 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "and each finding triggers a response from the response table "
                         "(compensate, correct, exclude, reallocate; hold by default); as the "
                         "scenario's [fdir] enabled = true")
+    r.add_argument("--adapt", action="store_true",
+                   help="the onboard model adapts online to the operating conditions (payload, "
+                        "grade, rolling and turning resistance; docs/conditions.md): the "
+                        "detector reads what the adapted model cannot explain, and "
+                        "timeseries.csv gets the est.* columns; as the scenario's [adapt] "
+                        "enabled = true")
     c = sub.add_parser("calibrate", help="fit the analytic model to MuJoCo runs and write the calibration",
                        description="Identify the analytic model's parameters from MuJoCo runs "
                        "(physical numbers from the compiled MJCF, skid-steer terms by least squares "
@@ -214,6 +220,8 @@ def _scenario_from_args(args):
         s = apply_flags(s, flags)
         if getattr(args, "fdir", False):
             s = s.replace(fdir=True)
+        if getattr(args, "adapt", False):
+            s = s.replace(adapt=True)
         load_model(resolve_rover(s.rover))     # the contract, checked before anything runs
         return s, flags
     except (ScenarioError, FaultSpecError, ConditionsError) as e:

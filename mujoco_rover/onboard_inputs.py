@@ -51,11 +51,39 @@ def filter_for(noise: str, dt: float):
                         velocity_period=p.u.period_ticks(dt), bias_sigma0=0.020 * 9.81)
 
 
-def target_filter(noise: str, dt: float):
+def target_filter(noise: str, dt: float, adapt: bool = False):
     """The target filter the runner's onboard FDI uses with this preset: :func:`filter_for`
     for the presets in :data:`FILTERED_PRESETS`, else None (the paper's differenced
-    velocities)."""
-    return filter_for(noise, dt) if noise in FILTERED_PRESETS else None
+    velocities); with ``adapt`` (a scenario's ``[adapt] enabled``) with the grade states
+    (:func:`analytic_model.adapt.grade_filter`)."""
+    tf = filter_for(noise, dt) if noise in FILTERED_PRESETS else None
+    if adapt:
+        from analytic_model.adapt import grade_filter
+        tf = grade_filter(tf)
+    return tf
+
+
+def fdi_columns_for(scenario, params, Y, U, u_limits, y_aux=None, y_current=None,
+                    open_loop=None):
+    """The onboard FDI's residual columns of a log, as the runner computes them after the loop
+    (:func:`analytic_model.batch.fdi_columns` with the preset's target filter), adapted to the
+    conditions where the scenario asks it (``[adapt] enabled``:
+    :func:`analytic_model.adapt.adapt_columns`, with the ``est.*`` columns). Returns
+    ``(columns, genisa_stats)``."""
+    from analytic_model import batch
+    s = scenario
+    dt = s.control_period_s
+    accel = None if y_aux is None else y_aux[:, :2]
+    cols, stats = batch.fdi_columns(params, dt, Y, U, u_limits=u_limits, accel=accel,
+                                    target_filter=target_filter(s.noise, dt, s.adapt),
+                                    wheel_speed=None if y_aux is None else y_aux[:, 2:],
+                                    current=y_current, open_loop=open_loop)
+    if s.adapt:
+        from analytic_model import adapt
+        lo, hi = u_limits
+        cols = adapt.adapt_columns(params, dt, Y, U, accel, cols,
+                                   u_limit=min(-float(lo), float(hi)))
+    return cols, stats
 
 
 def run_thresholds(thresholds: dict[str, float] | None = None,
@@ -155,7 +183,12 @@ def onboard_diagnosis_for(scenario, ctrl_range, params=None,
         if params is None:
             params = calibration.default_params()
         settings = _settings(s, ctrl_range, run_thresholds(thresholds, s.noise))
-        return OnboardDiagnosis(params, dt, settings, (lo, hi), target_filter(s.noise, dt))
+        adapt = None
+        if s.adapt:
+            from analytic_model.adapt import AdaptSettings
+            adapt = AdaptSettings()
+        return OnboardDiagnosis(params, dt, settings, (lo, hi),
+                                target_filter(s.noise, dt, s.adapt), adapt=adapt)
 
 
 def read_run_folder(folder: Path) -> tuple[dict[str, np.ndarray], np.ndarray,

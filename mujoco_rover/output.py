@@ -143,8 +143,12 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
     dt = result.scenario.control_period_s
     held = evaluation.held_ticks(evaluation.context_index(detector_extra(result), len(result.t), dt),
                                   dt)
-    return diagnosis_block(doc, result.y[:, 0], result.y[:, 2], dt, calibration.envelope(),
-                           "calibration", held=held)
+    doc = diagnosis_block(doc, result.y[:, 0], result.y[:, 2], dt, calibration.envelope(),
+                          "calibration", held=held)
+    if result.scenario.adapt:     # the onboard model's estimates of the conditions, last
+        from analytic_model import adapt
+        doc["adaptation"] = adapt.summary(result.extra)
+    return doc
 
 
 def cut_result(result: RunResult, t_cut: float) -> RunResult:
@@ -155,10 +159,10 @@ def cut_result(result: RunResult, t_cut: float) -> RunResult:
     decided"): :func:`diagnose` of the run cut there gives the same finding."""
     import dataclasses
 
-    from analytic_model import batch, calibration
+    from analytic_model import calibration
 
     from .rovers import calibration_context
-    from .onboard_inputs import target_filter
+    from .onboard_inputs import fdi_columns_for
     k = int(np.searchsorted(result.t, t_cut - 1e-9)) + 1
     sl = {name: getattr(result, name)[:k] for name in
           ("t", "x", "y", "u", "u_a", "speed_d", "heading_d", "active_wp", "y_aux",
@@ -168,12 +172,8 @@ def cut_result(result: RunResult, t_cut: float) -> RunResult:
     with calibration_context(s.rover):
         params = calibration.default_params()
     lo, hi = (float(v) for v in result.ctrl_range)
-    aux = sl.get("y_aux")
-    cols, genisa = batch.fdi_columns(params, dt, sl["y"], sl["u"], u_limits=(lo, hi),
-                                     accel=None if aux is None else aux[:, :2],
-                                     target_filter=target_filter(s.noise, dt),
-                                     wheel_speed=None if aux is None else aux[:, 2:],
-                                     current=sl.get("y_current"))
+    cols, genisa = fdi_columns_for(s, params, sl["y"], sl["u"], (lo, hi),
+                                   y_aux=sl.get("y_aux"), y_current=sl.get("y_current"))
     return dataclasses.replace(result, extra=dict(cols), genisa=genisa, **sl)
 
 

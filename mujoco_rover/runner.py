@@ -233,6 +233,8 @@ class RunResult:
             names += list(AUX_COLUMNS)
             cols.append(self.y_aux)
         last = [k for k in CURRENT_MODEL_COLUMNS + FDIR_COLUMNS if k in self.extra]
+        # with [adapt] enabled, the adaptation's estimates (analytic_model.adapt) after them
+        last += [k for k in self.extra if k.startswith("est.")]
         for k, v in self.extra.items():
             if k not in last:
                 names.append(k)
@@ -461,15 +463,14 @@ def run(scenario: Scenario, plant_factory: Callable[[Scenario], Plant] = mujoco_
     if onboard_stream and stream is not None:   # kept: its verdict on the whole log (FDIR alone
         stream.close()                           # needs none: the one-pass form below gives it)
     if onboard:
-        from analytic_model import batch
+        from .onboard_inputs import fdi_columns_for
         # With the tick form stepped in the loop, its open-loop model's rows are the ones the
-        # one pass would compute again (the same floats: tests/test_runner_stream_columns.py)
-        cols, result.genisa = batch.fdi_columns(params, dt, Y, U, u_limits=(lo, hi),
-                                                accel=YA[:, :2],
-                                                target_filter=target_filter(scenario.noise, dt),
-                                                wheel_speed=YA[:, 2:], current=YI,
-                                                open_loop=None if stream is None
-                                                else stream.fdi.open_loop())
+        # one pass would compute again (the same floats: tests/test_runner_stream_columns.py);
+        # with [adapt] enabled the columns are the adapted model's (analytic_model.adapt)
+        cols, result.genisa = fdi_columns_for(scenario, params, Y, U, (lo, hi), y_aux=YA,
+                                              y_current=YI,
+                                              open_loop=None if stream is None
+                                              else stream.fdi.open_loop())
         result.extra.update(cols)
     if fdir is not None:     # the last columns of timeseries.csv (RunResult.columns)
         NAV = np.array(nav_flat, dtype=float).reshape(n, 3)

@@ -82,6 +82,10 @@ class Scenario:
     fdir : bool
         ``[fdir] enabled``: the rover acts on its onboard diagnosis (closed-loop FDIR,
         :mod:`analytic_model.fdir`, docs/fdir.md). Default False: nothing changes.
+    adapt : bool
+        ``[adapt] enabled``: the onboard model adapts online to the operating conditions
+        (:mod:`analytic_model.adapt`, docs/conditions.md): the detector reads what the adapted
+        model cannot explain. Default False: nothing changes.
     rover : str
         The rover (:mod:`mujoco_rover.rovers`): ``"jackal"`` (default), ``"4wd3"``, or a path to an
         MJCF file (in a TOML file, relative to it). Its controller gains and guidance settings are
@@ -107,6 +111,7 @@ class Scenario:
     conditions: Conditions = field(default_factory=Conditions)
     rover: str = "jackal"
     fdir: bool = False
+    adapt: bool = False
     explicit: frozenset = field(default=frozenset(), compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -187,6 +192,8 @@ class Scenario:
             d["conditions"] = self.conditions.to_dict()
         if self.fdir:                          # absent by default: hashes unchanged
             d["fdir"] = {"enabled": True}
+        if self.adapt:                         # absent by default: hashes unchanged
+            d["adapt"] = {"enabled": True}
         return d
 
     def region(self) -> tuple[float, float, float, float]:
@@ -239,9 +246,9 @@ MIN_TICKS = 2
 MAX_LOG_BYTES = 1 << 30
 #: Columns of the log counted against :data:`MAX_LOG_BYTES`: ``timeseries.csv`` has 70 with the
 #: onboard FDI (58, then the four motor currents ``y.i_*`` and their ``ihat.*``, ``r_i.*``),
-#: rounded up to 80 so a few added columns keep the bound (a test checks it holds; it was 64 for
-#: the 58 columns before the currents).
-LOG_COLUMNS = 80
+#: 75 with FDIR's columns and 85 with the adaptation's ten ``est.*`` as well, rounded up to 88
+#: (a test checks it holds).
+LOG_COLUMNS = 88
 
 
 #: The most legs (rows) a generated pattern may have. A serpentine's default 7 m leg takes 7 s
@@ -304,6 +311,8 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(f"seed must be a non-negative integer, got {s.seed!r}")
     if not isinstance(s.fdir, bool):
         raise ScenarioError(f"fdir.enabled must be true or false, got {s.fdir!r}")
+    if not isinstance(s.adapt, bool):
+        raise ScenarioError(f"adapt.enabled must be true or false, got {s.adapt!r}")
     if s.noise not in NOISE_PRESETS:
         raise ScenarioError(f"noise must be one of {', '.join(NOISE_PRESETS)}, got {s.noise!r}")
     if len(s.start) != 3:
@@ -363,7 +372,7 @@ def validate(s: Scenario) -> None:
 
 _TOP_KEYS = {"name", "description", "duration_s", "control_rate_hz", "seed", "noise", "start",
              "waypoints", "pattern", "guidance", "control", "faults", "conditions",
-             "rover", "fdir"}
+             "rover", "fdir", "adapt"}
 _FDIR_KEYS = {"enabled"}
 _GUIDANCE_KEYS = {f.name for f in dataclasses.fields(GuidanceSettings)}
 _PID_KEYS = {f.name for f in dataclasses.fields(PIDGains)}
@@ -533,6 +542,14 @@ def _from_dict(doc: dict, text: str, default_name: str, base_dir: Path = Path(".
                 raise ScenarioError(f"fdir.enabled must be true or false, got {fd['enabled']!r}"
                                     f"{_line_of(text, 'enabled')}")
             kw["fdir"] = fd["enabled"]
+    if "adapt" in doc:
+        ad = _table(doc, "adapt", "")
+        _check_keys(ad, _FDIR_KEYS, "adapt.", text)
+        if "enabled" in ad:
+            if not isinstance(ad["enabled"], bool):
+                raise ScenarioError(f"adapt.enabled must be true or false, got {ad['enabled']!r}"
+                                    f"{_line_of(text, 'enabled')}")
+            kw["adapt"] = ad["enabled"]
     kw["explicit"] = frozenset(explicit | ({"rover"} if "rover" in doc else set()))
     try:
         return Scenario(**kw)

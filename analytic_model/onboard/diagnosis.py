@@ -67,6 +67,7 @@ from ..evaluation import (CONTEXTS, CUSUM_DRIFT, HELD_CONTEXTS, HELD_KEY, HELD_R
                           SPIN_SPEED, STILL_V, STOP_SPEED, TARGET_SHIFT, TIGHT_TURN_RATE,
                           TRACTION_KEY, TURN_RATE, VELOCITY_RESIDUALS, VOLTAGE_LIMIT_KEY,
                           WINDOW_S)
+from ..adapt import AdaptSettings, Adaptation
 from ..params import RoverParams
 from ..targets import TargetFilter
 from .fdi import OnboardFDI
@@ -323,12 +324,20 @@ class OnboardDiagnosis:
     def __init__(self, params: RoverParams, dt: float, settings: DetectorSettings,
                  u_limits: tuple[float, float] = (-12.0, 12.0),
                  target_filter: TargetFilter | None = None,
-                 detector: _detectors.ResidualDetector | None = None):
+                 detector: _detectors.ResidualDetector | None = None,
+                 adapt: "AdaptSettings | None" = None):
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"OnboardDiagnosis: the control period must be positive, got {dt!r}")
         self.params, self.dt, self.settings = params, float(dt), settings
         self.detector = detector if detector is not None else _detectors.combined
         self.fdi = OnboardFDI(params, dt, u_limits=u_limits, target_filter=target_filter)
+        # the adaptation to the conditions between the residuals and the detector (opt-in:
+        # analytic_model.adapt; its target filter's grade states are the caller's,
+        # analytic_model.adapt.grade_filter)
+        self.adaptation = (None if adapt is None else
+                           Adaptation(params, dt, adapt, min(-float(u_limits[0]),
+                                                             float(u_limits[1]))))
+        self._u_prev: list[float] | None = None
         self.monitored = tuple(n for n in RESIDUALS if n in self.detector.monitored)
         missing = [n for n in self.monitored if n not in settings.thresholds]
         if missing:
@@ -523,6 +532,15 @@ class OnboardDiagnosis:
             self._w.pending += _floats(wheel_speed)
             self._i.pending += _floats(current)
         r_y, step_row = self.latest = fdi.latest()
+        if self.adaptation is not None:     # what the adapted model cannot explain
+            row = None if step_row is None else (
+                step_row[0], step_row[1], bool(step_row[3]) and not fdi._saturated[-1])
+            r_y, ru = self.adaptation.step(yk, math.nan if accel is None else float(accel[0]),
+                                           self._u_prev, r_y, row)
+            if step_row is not None:
+                step_row = (ru[0], ru[1], step_row[2], step_row[3])
+            self.latest = (r_y, step_row)
+            self._u_prev = uk
         self._ry.pending += r_y
         if step_row is not None:
             self._ru.pending += step_row[:2]

@@ -57,6 +57,10 @@ TOP_KEYS = TOP_KEYS + ("rovers",)
 # Closed-loop FDIR (issue 31): ``fdir = [false, true]``, a grid axis (for noise, for fdir, for
 # seed); default [false]. A run with fdir true is ``run --fdir`` (scenario ``[fdir] enabled``).
 TOP_KEYS = TOP_KEYS + ("fdir",)
+# The onboard model's adaptation to the conditions (issue 30): ``adapt = true`` runs every
+# scenario of the campaign with ``[adapt] enabled`` (``run --adapt``); default false. It is in
+# each scenario's canonical form, so in the hash only where a spec sets it.
+TOP_KEYS = TOP_KEYS + ("adapt",)
 
 #: Decimals the random draws are rounded to: magnitudes (in the location's unit) and onsets
 #: (s; 0.01 s is the control tick at the default 100 Hz), so a row reads back as typed.
@@ -426,6 +430,11 @@ def _expand(doc: dict, text: str, source: str, base: Path, default_name: str) ->
 
     labels = _list(doc, "scenarios")
     scenarios = [(label, _scenario(label, base, i)) for i, label in enumerate(labels)]
+    if "adapt" in doc:
+        if not isinstance(doc["adapt"], bool):
+            raise SpecError(f"adapt must be true or false, got {doc['adapt']!r}")
+        if doc["adapt"]:
+            scenarios = [(label, s.replace(adapt=True)) for label, s in scenarios]
     _no_repeats(list(labels), "scenarios")
 
     duration = None

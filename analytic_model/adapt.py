@@ -1,0 +1,634 @@
+"""Online adaptation of the onboard model to its operating conditions (issue 30, "adapts to
+conditions"): an opt-in stage between the residual generator and the detector
+(``[adapt] enabled = true``, ``mujoco-rover run --adapt``; docs/conditions.md, "Adapting to the
+conditions").
+
+The onboard model (:mod:`analytic_model.params`) is fitted to one rover on flat ground of one
+friction. Conditions change a few slowly varying quantities; this module estimates them online,
+from what the rover knows (the measurements ``y_k``, the accelerometer, the commanded voltages
+``u_k`` and the residuals the onboard FDI formed from them) and the model's nominal parameters,
+never from the truth, and returns the residuals the *adapted* model leaves. Pure Python floats;
+it never imports mujoco.
+
+Three causal, tick-recursive estimators, run in this order by :class:`Adaptation` (one
+:meth:`Adaptation.step` per tick):
+
+1. **Grade** (:class:`GradeEstimator`). The accelerometer's specific force differs from the
+   differenced surge speed by gravity's component along the heading, ``g sin(pitch)`` (uphill
+   positive), plus the sensor's bias::
+
+       f_x,k + v r_mid - (u_k - u_k-1) / dt = b + G_e cos(psi) + G_n sin(psi) + noise
+
+   with ``(G_e, G_n)`` the ground's gradient times ``g`` in the world frame (a uniform slope:
+   constant, its along-heading part turns with the heading). Recursive least squares with
+   forgetting estimates ``[b, G_e, G_n]``; ``est.grade_mps2`` is the along-heading part, and it
+   is the grade regressor of stage 2. With the adaptation the target filter
+   (:mod:`analytic_model.targets`) carries the same two gradient states itself
+   (``TargetFilter.grade_sigma0``), so GENISA's surge target is the kinematic acceleration on a
+   slope too: with a bias state alone the filter's speed runs away on a slope and GENISA pins
+   at its voltage bound (docs/conditions.md).
+2. **Drive disturbances** (:class:`DisturbanceEstimator`). What the nominal inverse model
+   cannot explain shows in the input residuals ``r_u = u_hat - u`` (voltages). Their common
+   part ``(r_L + r_R) / 2`` is regressed on the grade estimate (the voltage the grade needs),
+   the surge acceleration (a payload scales the voltage per acceleration) and the sign of the
+   speed (rolling resistance); their differential part ``(r_R - r_L) / 2`` on the yaw
+   acceleration (yaw inertia), ``tanh(r / eps)`` (Coulomb turning resistance, which scales
+   with the ground friction and the load) and ``r`` (the skid's viscous part). Each part is a
+   three-parameter RLS with forgetting, every parameter kept within physical bounds
+   (:class:`AdaptSettings`); the grade's coefficient is the motors' data-sheet value, held.
+   All regressors and the residuals are 1 s trailing means, the detector's own smoothing
+   (per-tick accelerations carry the velocity noise amplified by ``sqrt(2) / dt``, which would
+   bias the regression towards zero). They learn after the detector's warm-up, on rows GENISA
+   converged on outside its saturation set, and not from a 1 s mean predicted worse than
+   :data:`GATE` innovation spreads; the adapted residual is divided by the innovation's spread over the
+   noise's, ``sqrt(1 + n phi' P phi)`` (``n`` ticks to the 1 s mean: :class:`DisturbanceEstimator`).
+3. **The adapted parallel model** (:class:`AdaptedParallel`): the paper's open-loop parallel
+   model driven by the commanded voltages plus the disturbances' voltage equivalent, evaluated
+   on the *model's own* velocities (so a sensor fault is not fed back into its own
+   prediction), with the parameters estimated up to the previous tick, each drawn towards
+   its prior by the share of its prior variance the data have not yet removed
+   (:meth:`RLS.shrunk`). It replaces the velocity predictions, so ``r_y.u, r_y.v, r_y.r``.
+
+The detector then reads ``r_u`` less the predicted disturbance voltages (innovation form:
+row ``k`` is corrected with the parameters estimated from rows before it) and ``r_y.u, r_y.v,
+r_y.r`` from the adapted parallel model. The pose residuals are unchanged (they follow the
+velocity sensors, not the model); so are the motor currents' (their model needs no
+adaptation: a motor's current follows its voltage and its encoder, whatever the load).
+
+Trade-off: a fault the regressors can express and that grows more slowly than the memory
+(:attr:`AdaptSettings.memory_s`) is learned as a condition. A step on one side's input is half
+common, half differential; the innovation gate keeps a step out of the estimates, and what
+leaks past it is absorbed with the memory's time constant: ``1 - exp(-4.5 / 30)`` = 14 % by
+the end of a 4.5 s isolation window.
+
+:func:`adapt_columns` runs :class:`Adaptation` over a whole log in one pass (the same object
+and arithmetic, so it equals the tick form to the bit; tests/test_adapt.py, with its causality:
+a log cut at any tick gives the same rows up to it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .dynamics import body_acceleration
+from .params import RoverParams
+
+__all__ = ["AdaptSettings", "RLS", "TrailingMean", "GradeEstimator", "DisturbanceEstimator",
+           "AdaptedParallel", "Adaptation", "adapt_columns", "summary", "grade_filter",
+           "ESTIMATE_COLUMNS", "G", "GATE"]
+
+G = 9.80665     #: standard gravity, m/s^2
+#: The innovation gate of the drive-disturbance RLS, in innovation spreads: 4 (a Gaussian
+#: innovation passes it but for 6e-5 of the samples; a design-size input fault, 1 V against a
+#: spread of 0.05 to 0.2 V, is 5 to 20 spreads and is not learned).
+GATE = 4.0
+
+#: The estimate columns :class:`Adaptation` adds (``timeseries.csv``; docs/output.md).
+ESTIMATE_COLUMNS: tuple[str, ...] = (
+    "est.grade_mps2", "est.accel_bias_mps2", "est.mass_ratio", "est.rolling_n",
+    "est.yaw_inertia_ratio", "est.turn_nm", "est.yaw_damping_nms", "est.supply_v",
+    "est.dv_left", "est.dv_right")
+
+
+@dataclass(frozen=True)
+class AdaptSettings:
+    """The adaptation's settings, each derived where it is set.
+
+    Attributes
+    ----------
+    memory_s : float
+        Memory of the drive-disturbance RLS, ``dt / (1 - lambda)``: 30 s. Long against the
+        detector's decision (isolation reads at most 4.5 s after the alarm: a step fault is
+        absorbed by at most 1 - exp(-4.5/30) = 14 % by then), short against a mission (a
+        payload or ground change is learned within a minute).
+    grade_memory_s : float
+        Memory of the grade RLS: 10 s. The mean of ``N`` differenced speeds carries the
+        velocity noise as ``sqrt(2) sigma_u / (N dt)`` (the differences telescope): with the
+        ``field`` 0.05 m/s, 0.007 m/s^2 over 10 s, a hundredth of a 4 degree grade; and 10 s
+        holds a turn or two of the routes, which separates the bias from the gradient.
+    smooth_s : float
+        Trailing mean of the regressors and residuals: 1 s, the detector's own smoothing of
+        ``r_u`` and the velocity residuals (docs/detection.md, step 1).
+    mass_ratio : (float, float)
+        Bounds of the vehicle's mass over the nominal: 0.8 to 2.0 (the issue's payload range is
+        0 to +50 % of the chassis, 45 % of the whole rover; 2.0 leaves room, 0.8 a lighter one).
+    yaw_inertia_ratio : (float, float)
+        Bounds of the yaw inertia over the nominal: 0.8 to 3.0 (a payload 0.3 m from the centre
+        of mass adds ``m d^2``: 8 kg there is 0.72 kg m^2 on the nominal 0.56).
+    friction_scale : (float, float)
+        Bounds of the ground's turning resistance over the nominal (Coulomb: it scales with
+        ``mu`` times the load): ``mu`` from 0.1 (ice) to 1.0 (dry rubber on concrete) against
+        the nominal 0.6, times the mass ratio's bounds: 0.13 to 3.3.
+    rolling_coefficient : float
+        Bound of the extra rolling resistance over the weight: 0.1 (soft ground; hard ground is
+        under 0.02), on the heaviest rover the mass bound allows (``0.1 * 2.0 * m g``).
+    grade_max : float
+        Bound of the gradient estimate, m/s^2: ``g sin 25 deg`` (the conditions' steepest slope).
+    bias_sigma : float
+        The accelerometer bias's prior sigma, m/s^2: the BMI088's zero-g offset, 20 mg (as the
+        target filter's prior, ``mujoco_rover.runner.filter_for``); bounded at 3 sigma.
+    residual_sigma : float
+        The noise of a 1 s mean input residual, V, which scales the RLS's prior: 0.05 V, about
+        the fault-free straight-stretch spread of ``r_u`` the detector design measures
+        (docs/detection.md: 0.058 V with ``default`` sensors). The RLS reads one 1 s mean per
+        tick, so consecutive samples share all but one of their ``n = smooth_s / dt`` ticks:
+        each carries ``1 / n`` of an independent sample's information, and the prior is
+        scaled as if the noise variance were ``n residual_sigma^2``.
+    accel_sigma : float
+        The noise of one grade sample, m/s^2 (scales the grade RLS's prior): the differenced
+        ``default`` velocity noise, ``sqrt(2) 0.02 / 0.01`` = 2.8.
+    speed_eps : float
+        The speed below which the rolling-resistance regressor ``tanh(u / eps)`` fades, m/s:
+        0.05, the detector's "still" speed.
+    learn_after_s : float
+        The drive-disturbance RLS learns from this time on, s: the detector's warm-up
+        (:data:`analytic_model.evaluation.WARMUP_S`, 5 s; tested equal). The start from rest
+        (the wheels slip, GENISA pins at its bounds) is no operating condition: learned, it
+        drove the yaw-inertia estimate to its bound in the first 3 s of a nominal run
+        (measured). Rows GENISA did not converge on or took to its saturation set are not
+        learned from either: the model cannot explain them whatever its parameters.
+    """
+
+    memory_s: float = 30.0
+    grade_memory_s: float = 10.0
+    smooth_s: float = 1.0
+    mass_ratio: tuple[float, float] = (0.8, 2.0)
+    yaw_inertia_ratio: tuple[float, float] = (0.8, 3.0)
+    friction_scale: tuple[float, float] = (0.13, 3.3)
+    rolling_coefficient: float = 0.1
+    grade_max: float = G * math.sin(math.radians(25.0))
+    bias_sigma: float = 0.020 * G
+    residual_sigma: float = 0.05
+    accel_sigma: float = 2.8
+    speed_eps: float = 0.05
+    learn_after_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name in ("memory_s", "grade_memory_s", "smooth_s", "rolling_coefficient", "grade_max",
+                     "bias_sigma", "residual_sigma", "accel_sigma", "speed_eps"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"AdaptSettings.{name} must be a finite number > 0, got {v!r}")
+        for name in ("mass_ratio", "yaw_inertia_ratio", "friction_scale"):
+            lo, hi = getattr(self, name)
+            if not (0 < lo <= 1.0 <= hi and math.isfinite(hi)):
+                raise ValueError(f"AdaptSettings.{name} must be (low, high) with "
+                                 f"0 < low <= 1 <= high, got {(lo, hi)!r}")
+
+
+class RLS:
+    """Recursive least squares with exponential forgetting and box bounds, on Python floats,
+    three parameters (every estimator here has three; the update is written out).
+
+    ``theta += K e``, ``K = P phi / (lambda + phi' P phi)``, ``P = (P - K phi' P) / lambda``;
+    then ``theta`` is clipped to its bounds (a projection), and each diagonal element of ``P``
+    is held at or below its prior (forgetting without excitation would otherwise inflate ``P``
+    without bound: "covariance wind-up"), the row and column scaled to keep ``P`` positive
+    semidefinite.
+    """
+
+    def __init__(self, prior_var: Sequence[float], lo: Sequence[float], hi: Sequence[float],
+                 forgetting: float, prior_mean: Sequence[float] | None = None):
+        n = len(prior_var)
+        if n != 3:
+            raise ValueError(f"RLS: three parameters (the update is written out), got {n}")
+        self.n, self.lam = n, float(forgetting)
+        self.theta = [0.0] * n if prior_mean is None else [float(v) for v in prior_mean]
+        self.prior = list(self.theta)
+        self.P = [[float(prior_var[i]) if i == j else 0.0 for j in range(n)] for i in range(n)]
+        self.P0 = [float(v) for v in prior_var]
+        self.lo, self.hi = [float(v) for v in lo], [float(v) for v in hi]
+
+    def predict(self, phi: Sequence[float]) -> float:
+        t = self.theta
+        return t[0] * phi[0] + t[1] * phi[1] + t[2] * phi[2]
+
+    def shrunk(self) -> list[float]:
+        """The estimates drawn towards the prior by what the data have not yet told: each
+        ``prior + (theta - prior) (1 - P_jj / P0_jj)`` (the share of its prior variance the
+        data have removed; 0 before any data, 1 once it is known)."""
+        P, P0, th, m = self.P, self.P0, self.theta, self.prior
+        return [m[j] + (th[j] - m[j]) * (1.0 - min(1.0, P[j][j] / P0[j]) if P0[j] > 0 else 0.0)
+                for j in range(3)]
+
+    def spread(self, phi: Sequence[float]) -> float:
+        """``phi' P phi``: the prediction's variance in units of the measurement noise's."""
+        (a, b, c), (d, e, f), (g, h, i) = self.P
+        x, y, z = phi
+        return x * (a * x + b * y + c * z) + y * (d * x + e * y + f * z) + z * (g * x + h * y + i * z)
+
+    def update(self, phi: Sequence[float], y: float) -> None:
+        P, lam = self.P, self.lam
+        x0, x1, x2 = phi
+        (a, b, c), (d, e, f), (g, h, i) = P
+        q0 = a * x0 + b * x1 + c * x2
+        q1 = d * x0 + e * x1 + f * x2
+        q2 = g * x0 + h * x1 + i * x2
+        den = lam + (x0 * q0 + x1 * q1 + x2 * q2)
+        err = y - self.predict(phi)
+        k0, k1, k2 = q0 / den, q1 / den, q2 / den
+        th, lo, hi = self.theta, self.lo, self.hi
+        for j, kj in ((0, k0), (1, k1), (2, k2)):
+            v = th[j] + kj * err
+            th[j] = lo[j] if v < lo[j] else (hi[j] if v > hi[j] else v)
+        inv = 1.0 / lam
+        P[0] = [(a - k0 * q0) * inv, (b - k0 * q1) * inv, (c - k0 * q2) * inv]
+        P[1] = [(d - k1 * q0) * inv, (e - k1 * q1) * inv, (f - k1 * q2) * inv]
+        P[2] = [(g - k2 * q0) * inv, (h - k2 * q1) * inv, (i - k2 * q2) * inv]
+        P0 = self.P0
+        for j in range(3):
+            pj = P[j][j]
+            if pj > P0[j]:
+                sc = math.sqrt(P0[j] / pj)
+                for m in range(3):
+                    P[j][m] *= sc
+                    P[m][j] *= sc
+
+
+class TrailingMean:
+    """Causal mean of the last ``n`` samples (fewer at the start), a running sum re-formed from
+    its window every ``n`` samples so that its rounding does not accumulate."""
+
+    def __init__(self, n: int):
+        self.n = int(n)
+        self.buf: deque = deque()
+        self.sum = 0.0
+        self._count = 0
+
+    def step(self, x: float) -> float:
+        buf = self.buf
+        buf.append(x)
+        self.sum += x
+        if len(buf) > self.n:
+            self.sum -= buf.popleft()
+        self._count += 1
+        if self._count % self.n == 0:
+            self.sum = math.fsum(buf)
+        return self.sum / len(buf)
+
+
+class GradeEstimator:
+    """Gravity along the heading, from the accelerometer against the differenced surge speed
+    (module docstring, 1). :meth:`step` takes tick ``k``'s measurement and accelerometer sample
+    (the mean over step ``k - 1``) and returns ``(grade, bias)`` estimated from the ticks
+    before (the prior: what corrects this tick's accelerometer sample)."""
+
+    def __init__(self, dt: float, s: AdaptSettings):
+        lam = 1.0 - dt / s.grade_memory_s
+        var = (s.bias_sigma ** 2 / s.accel_sigma ** 2, s.grade_max ** 2 / s.accel_sigma ** 2,
+               s.grade_max ** 2 / s.accel_sigma ** 2)
+        b3 = 3.0 * s.bias_sigma
+        self.rls = RLS(var, (-b3, -s.grade_max, -s.grade_max), (b3, s.grade_max, s.grade_max),
+                       lam)
+        self.dt = dt
+        self.prev: tuple[float, float, float, float] | None = None   # u, v, r, psi at k - 1
+
+    def step(self, y: Sequence[float], fx: float) -> tuple[float, float]:
+        u, v, r, psi = float(y[0]), float(y[1]), float(y[2]), float(y[5])
+        prev = self.prev
+        self.prev = (u, v, r, psi)
+        if prev is None:
+            return 0.0, 0.0
+        u0, v0, r0, p0 = prev
+        th = self.rls.theta
+        c, s_ = math.cos(p0), math.sin(p0)
+        grade, bias = th[1] * c + th[2] * s_, th[0]
+        if math.isfinite(fx) and all(map(math.isfinite, (u, v, r, u0, v0, r0, p0))):
+            sample = fx + v0 * (0.5 * (r0 + r)) - (u - u0) / self.dt
+            self.rls.update((1.0, c, s_), sample)
+        return grade, bias
+
+
+class DisturbanceEstimator:
+    """The drive disturbances in the input residuals (module docstring, 2): two bounded RLS, the
+    common and the differential part, on 1 s trailing means."""
+
+    def __init__(self, p: RoverParams, dt: float, s: AdaptSettings):
+        k = p.coefficients
+        self.k, self.s, self.dt = k, s, dt
+        lam = 1.0 - dt / s.memory_s
+        n = max(1, int(round(s.smooth_s / dt)))
+        self.n = n
+        self.means = [TrailingMean(n) for _ in range(8)]
+        vs, vy = k.volt_surge, k.volt_yaw
+        side_volt, hb = k.side_volt, k.half_track
+        m_lo, m_hi = s.mass_ratio
+        i_lo, i_hi = s.yaw_inertia_ratio
+        f_lo, f_hi = s.friction_scale
+        # Common part, in V: [grade (V per m/s^2), acceleration (V per m/s^2), rolling (V)].
+        # Uphill, the flat model needs less than was applied: r_c = -rho m g sin / (2 F_v),
+        # F_v the model's force per volt and side; a payload rho: r_c = -(rho - 1) a / (2 vs);
+        # an extra rolling force R: r_c = -R / (2 F_v).
+        m = p.mass_kg
+        roll = s.rolling_coefficient * m_hi * m * G
+        # The grade's coefficient is not estimated: at a steady speed the motors pass the
+        # grade's force m g sin to the ground through their stall force per volt k_v (data sheet:
+        # n N Kt / (R r_w)), not the model's transient gamma k_v, so the flat model's inverse
+        # misses m a_g / (2 k_v) a side (0.19 V on 8 degrees; docs/conditions.md measured
+        # 0.238 V, the rest the back-EMF of the longer path along the slope). Estimated, it
+        # traded off against the rolling term (both nearly constant on a straight): the pair
+        # ran to the bounds on a 3 degree slope (measured).
+        c_grade = -m / (2.0 * p.k_v)
+        self.c_lo = (c_grade, -(m_hi - 1.0) / (2.0 * vs), -roll / (2.0 * side_volt))
+        self.c_hi = (c_grade, (1.0 - m_lo) / (2.0 * vs), roll / (2.0 * side_volt))
+        # Differential part, in V: [yaw acceleration (V per rad/s^2), tanh(r / eps_r) (V),
+        # r (V per rad/s)]: r_d = -(iota - 1) rdot / (2 vy), -dM / (2 F_v hb), -dD r / (2 F_v hb).
+        m_r = p.yaw_friction_nm
+        d_r = p.yaw_damping_nms_per_rad
+        self.d_lo = (-(i_hi - 1.0) / (2.0 * vy), -(f_hi - 1.0) * m_r / (2.0 * side_volt * hb),
+                     -(f_hi - 1.0) * d_r / (2.0 * side_volt * hb))
+        self.d_hi = ((1.0 - i_lo) / (2.0 * vy), (1.0 - f_lo) * m_r / (2.0 * side_volt * hb),
+                     (1.0 - f_lo) * d_r / (2.0 * side_volt * hb))
+        sig2 = n * s.residual_sigma ** 2      # correlated samples (AdaptSettings.residual_sigma)
+        # Every parameter starts at the nominal model (0): residuals of exactly 0 (the model as
+        # the plant) then leave the estimates and the residuals exactly as they are.
+        self.common = RLS([((h - l) / 2.0) ** 2 / sig2 for l, h in zip(self.c_lo, self.c_hi)],
+                          self.c_lo, self.c_hi, lam, prior_mean=(c_grade, 0.0, 0.0))
+        self.diff = RLS([((h - l) / 2.0) ** 2 / sig2 for l, h in zip(self.d_lo, self.d_hi)],
+                        self.d_lo, self.d_hi, lam)
+        self.eps_r = p.friction_smoothing_radps
+        self.prev: tuple[float, float] | None = None
+        self.lam = lam
+        # The innovations' variance (common, differential), V^2: it starts at the 1 s mean
+        # residual's noise (AdaptSettings.residual_sigma).
+        self.var = [s.residual_sigma ** 2, s.residual_sigma ** 2]
+
+    def regressors(self, u: float, r: float, a: float, rdot: float, grade: float):
+        """Common and differential regressors at a state (measured means, or the model's)."""
+        return ((grade, a, math.tanh(u / self.s.speed_eps)),
+                (rdot, math.tanh(r / self.eps_r), r))
+
+    def voltages(self, phi_c, phi_d) -> tuple[float, float]:
+        """The disturbances' voltage equivalents ``(left, right)`` at the current estimates."""
+        c, d = self.common.predict(phi_c), self.diff.predict(phi_d)
+        return c - d, c + d
+
+    def step(self, y0: Sequence[float], y1: Sequence[float], grade: float,
+             r_left: float, r_right: float, learn: bool = True):
+        """Take the input residuals of step ``j`` (``y0 = y_j``, ``y1 = y_j+1``; known at
+        ``t_j+1``) and the grade over it. Returns the regressors and the voltage correction of
+        that row from the estimates before it, then updates."""
+        dt = self.dt
+        mu, mr, ma, mrd, mg, mc, md, _ = self.means
+        ubar = mu.step(float(y1[0]))
+        rbar = mr.step(float(y1[2]))
+        abar = ma.step((float(y1[0]) - float(y0[0])) / dt)
+        rdbar = mrd.step((float(y1[2]) - float(y0[2])) / dt)
+        gbar = mg.step(grade)
+        phi_c, phi_d = self.regressors(ubar, rbar, abar, rdbar, gbar)
+        corr = self.voltages(phi_c, phi_d)
+        # The innovation's standard deviation over the 1 s mean noise's: where the estimates
+        # are still uncertain in the direction the regressors now point (the first turn of a
+        # run: nothing has told the turning resistance yet) the prediction error is larger,
+        # and the adapted residual is divided by that factor. The RLS's P is the parameters'
+        # covariance over its sample noise variance, n residual_sigma^2 (AdaptSettings.
+        # residual_sigma: the correlated 1 s means), so the prediction's variance is
+        # n residual_sigma^2 phi' P phi and, over the 1 s mean noise residual_sigma^2, the
+        # factor is sqrt(1 + n phi' P phi): before any data, the prior's own range (e.g. the
+        # turning resistance's, 0.13 to 3.3 of nominal) against 0.05 V.
+        n = self.n
+        w = (1.0 / math.sqrt(1.0 + n * self.common.spread(phi_c)),
+             1.0 / math.sqrt(1.0 + n * self.diff.spread(phi_d)))
+        if math.isfinite(r_left) and math.isfinite(r_right) and all(
+                map(math.isfinite, phi_c + phi_d)):
+            yc = mc.step(0.5 * (r_left + r_right))
+            yd = md.step(0.5 * (r_right - r_left))
+            if learn:
+                for rls, phi, yv, j, wj in ((self.common, phi_c, yc, 0, w[0]),
+                                            (self.diff, phi_d, yd, 1, w[1])):
+                    # Innovation gate (robust RLS): a 1 s mean the estimates predict worse than
+                    # GATE innovation spreads (sqrt(1 + phi' P phi) times the spread of the
+                    # innovations learned from) is not learned from, so a fault that steps
+                    # is not absorbed; the spread follows every innovation clipped at the gate,
+                    # so a lasting change of the conditions widens it and is learned after all
+                    # (the spread can grow by the factor GATE^2 per memory: about half of it).
+                    e = yv - rls.predict(phi)
+                    lim = GATE * math.sqrt(self.var[j]) / wj
+                    self.var[j] = self.lam * self.var[j] + (1.0 - self.lam) * min(e * e, lim * lim)
+                    if abs(e) <= lim:
+                        rls.update(phi, yv)
+        return corr, w
+
+    def estimates(self, p: RoverParams) -> dict[str, float]:
+        """The physical quantities of the current parameters (``est.*``)."""
+        k = self.k
+        cg, ca, cr = self.common.theta
+        di, dm, dd = self.diff.theta
+        return {"est.mass_ratio": 1.0 - 2.0 * k.volt_surge * ca,
+                "est.rolling_n": -2.0 * k.side_volt * cr,
+                "est.yaw_inertia_ratio": 1.0 - 2.0 * k.volt_yaw * di,
+                "est.turn_nm": p.yaw_friction_nm - 2.0 * k.side_volt * k.half_track * dm,
+                "est.yaw_damping_nms": (p.yaw_damping_nms_per_rad
+                                        - 2.0 * k.side_volt * k.half_track * dd)}
+
+
+class AdaptedParallel:
+    """The open-loop parallel model with the estimated disturbances (module docstring, 3).
+
+    The input residual's acceleration terms say how the accelerations scale: with
+    ``r_c = c_a a + ...`` GENISA's nominal inverse needs ``V + r_c`` for the measured ``a``, so
+    ``a = a_nom(V + c_g g + c_r s) + 2 vs c_a a``, i.e. ``a = a_nom(...) / rho`` with the mass
+    ratio ``rho = 1 - 2 vs c_a`` (the same for yaw with the inertia ratio). So the model's surge
+    and yaw accelerations at the commanded voltages plus the grade, rolling and turning
+    voltages are divided by the two ratios: the model's own acceleration is never fed back,
+    which would close a loop of gain up to ``rho - 1`` one tick late. RK4 of
+    :func:`analytic_model.dynamics.body_acceleration`; the disturbance voltages and ratios are
+    held over the step like the voltage, the turning terms evaluated at each stage's yaw rate,
+    the rolling term at each stage's speed."""
+
+    def __init__(self, p: RoverParams, dt: float, nu0: Sequence[float]):
+        self.k, self.dt = p.coefficients, dt
+        self.nu = [float(v) for v in nu0[:3]]
+
+    def step(self, v_l: float, v_r: float, dist: "DisturbanceEstimator", grade: float) -> list[float]:
+        k, dt = self.k, self.dt
+        h2, h6 = 0.5 * dt, dt / 6.0
+        cg, ca, cr = dist.common.shrunk()
+        di, dm, dd = dist.diff.shrunk()
+        inv_m = 1.0 / (1.0 - 2.0 * k.volt_surge * ca)
+        inv_i = 1.0 / (1.0 - 2.0 * k.volt_yaw * di)
+        eps_u, eps_r = dist.s.speed_eps, dist.eps_r
+        base = cg * grade
+        tanh = math.tanh
+
+        def acc(su, sv, sr):
+            c = base + cr * tanh(su / eps_u)
+            d = dm * tanh(sr / eps_r) + dd * sr
+            a0, a1, a2 = body_acceleration(su, sv, sr, v_l + c - d, v_r + c + d, k)
+            return a0 * inv_m, a1, a2 * inv_i
+
+        su, sv, sr = self.nu
+        a0, a1, a2 = acc(su, sv, sr)
+        b0, b1, b2 = acc(su + h2 * a0, sv + h2 * a1, sr + h2 * a2)
+        c0, c1, c2 = acc(su + h2 * b0, sv + h2 * b1, sr + h2 * b2)
+        d0, d1, d2 = acc(su + dt * c0, sv + dt * c1, sr + dt * c2)
+        self.nu = [su + h6 * (a0 + 2.0 * (b0 + c0) + d0), sv + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+                   sr + h6 * (a2 + 2.0 * (b2 + c2) + d2)]
+        return self.nu
+
+
+def grade_filter(tf, settings: "AdaptSettings | None" = None):
+    """The target filter ``tf`` (:class:`analytic_model.targets.TargetFilter`, or None) with the
+    grade states the adaptation needs (module docstring, 1): the prior is the steepest slope
+    the conditions allow (:attr:`AdaptSettings.grade_max`, ``g sin 25 deg``); the random walk
+    lets the slope under the rover change by 1 degree (``g sin 1 deg`` = 0.17 m/s^2) in 10 s
+    at one sigma, ``0.17 / sqrt(10)``. None stays None (ideal sensors: GENISA's targets are
+    the differenced velocities, which carry the grade already)."""
+    if tf is None:
+        return None
+    import dataclasses
+    s = settings or AdaptSettings()
+    return dataclasses.replace(tf, grade_sigma0=s.grade_max,
+                               grade_rw=G * math.sin(math.radians(1.0)) / math.sqrt(10.0))
+
+
+class Adaptation:
+    """The three stages tick by tick (module docstring): what the rover runs between its
+    residual generator and its detector.
+
+    :meth:`step` takes tick ``k``: the measurement ``y_k`` (6, NaN where a channel reported
+    nothing), the accelerometer's ``f_x`` (its mean over step ``k - 1``; NaN without one), the
+    commanded voltages ``u_k-1`` of the step just ended, the output residuals ``r_y_k`` and the
+    input-residual row ``k - 1`` the residual generator made known at ``k`` (``(r_u.left,
+    r_u.right, learnable)``: ``learnable`` is whether GENISA converged outside its saturation
+    set; None at the first tick). It returns the adapted ``r_y_k`` (a new list) and the adapted
+    row ``(r_u.left, r_u.right)`` (None at the first tick), and keeps the estimates' row
+    (:meth:`columns`).
+    """
+
+    def __init__(self, params: RoverParams, dt: float, settings: "AdaptSettings | None" = None,
+                 u_limit: float = 12.0):
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"Adaptation: the control period must be positive, got {dt!r}")
+        self.params, self.dt = params, float(dt)
+        self.settings = s = settings or AdaptSettings()
+        self.u_limit = float(u_limit)
+        self.grade = GradeEstimator(self.dt, s)
+        self.dist = DisturbanceEstimator(params, self.dt, s)
+        self.model: AdaptedParallel | None = None
+        self.k = -1
+        self._y_prev: list[float] | None = None
+        self._g_prev = (0.0, 0.0)       # the grade and bias over step k - 1
+        self._k_learn = int(math.ceil(s.learn_after_s / self.dt - 1e-9))
+        # the estimates' rows: one per input-residual row (row k - 1 written at tick k)
+        self._rows: list[tuple] = []
+
+    def step(self, y: Sequence[float], fx: float, u_prev: Sequence[float] | None,
+             r_y: Sequence[float], row) -> tuple[list[float], tuple[float, float] | None]:
+        k = self.k = self.k + 1
+        g, b = self.grade.step(y, fx)
+        if k == 0:
+            y0 = [float(v) for v in y[:3]]
+            if not all(map(math.isfinite, y0)):
+                raise ValueError("Adaptation: the first measurement must be finite in u, v, r")
+            self.model = AdaptedParallel(self.params, self.dt, y0)
+            self._y_prev = list(y)
+            self._g_prev = (g, b)
+            return list(r_y), None
+        de = self.dist
+        gp, bp = self._g_prev
+        yh = self.model.step(float(u_prev[0]), float(u_prev[1]), de, gp)
+        out = list(r_y)
+        for i in range(3):
+            out[i] = float(y[i]) - yh[i]
+        rl, rr, learnable = row
+        learn = (k - 1) >= self._k_learn and bool(learnable)
+        (cl, cr), (wc, wd) = de.step(self._y_prev, y, gp, rl, rr, learn)
+        ec = 0.5 * ((rl - cl) + (rr - cr))
+        ed = 0.5 * ((rr - cr) - (rl - cl))
+        self._rows.append((gp, bp, cl, cr, *de.common.theta, *de.diff.theta))
+        self._y_prev = list(y)
+        self._g_prev = (g, b)
+        return out, (wc * ec - wd * ed, wc * ec + wd * ed)
+
+    def columns(self, n: int | None = None) -> dict[str, np.ndarray]:
+        """The :data:`ESTIMATE_COLUMNS` over the ticks taken (``n`` rows, default all): row
+        ``j`` is input-residual row ``j``'s (known at tick ``j + 1``; the last row NaN), each
+        estimate as it stood after that row."""
+        n = self.k + 1 if n is None else int(n)
+        a = np.full((n, 10), np.nan)
+        m = min(len(self._rows), n)
+        if m:
+            a[:m] = np.array(self._rows[:m], dtype=float)
+        p, kc = self.params, self.params.coefficients
+        arm = 2.0 * kc.side_volt * kc.half_track
+        return {
+            "est.grade_mps2": a[:, 0], "est.accel_bias_mps2": a[:, 1],
+            "est.mass_ratio": 1.0 - 2.0 * kc.volt_surge * a[:, 5],
+            "est.rolling_n": -2.0 * kc.side_volt * a[:, 6],
+            "est.yaw_inertia_ratio": 1.0 - 2.0 * kc.volt_yaw * a[:, 7],
+            "est.turn_nm": p.yaw_friction_nm - arm * a[:, 8],
+            "est.yaw_damping_nms": p.yaw_damping_nms_per_rad - arm * a[:, 9],
+            # not estimated: the rover's own voltage limit (docs/conditions.md)
+            "est.supply_v": np.where(np.isnan(a[:, 0]), np.nan, self.u_limit),
+            "est.dv_left": a[:, 2], "est.dv_right": a[:, 3]}
+
+
+def adapt_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
+                  accel: np.ndarray | None, columns: dict,
+                  settings: "AdaptSettings | None" = None, u_limit: float = 12.0) -> dict:
+    """:class:`Adaptation` over a log: the residual columns of
+    :func:`analytic_model.batch.fdi_columns` adapted, then the ``est.*`` columns.
+
+    ``columns`` is not modified; the returned dict has its keys (``r_u.*`` and ``r_y.u/v/r``
+    replaced, ``yhat.u/v/r`` with the adapted model's) and then :data:`ESTIMATE_COLUMNS`. Row
+    ``k`` uses data up to ``t_k+1`` for the input residuals (as ``u_hat_k`` does) and up to
+    ``t_k`` for the output residuals.
+    """
+    Y = np.asarray(Y, dtype=float)
+    n = len(Y)
+    ad = Adaptation(p, dt, settings, u_limit)
+    Yl = Y.tolist()
+    Ul = np.asarray(U, dtype=float).tolist()
+    FX = ([math.nan] * n if accel is None else np.asarray(accel, dtype=float)[:, 0].tolist())
+    RY = np.column_stack([np.asarray(columns[f"r_y.{c}"], dtype=float)
+                          for c in ("u", "v", "r", "x", "y", "psi")]).tolist()
+    rl = np.asarray(columns["r_u.left"], dtype=float).tolist()
+    rr = np.asarray(columns["r_u.right"], dtype=float).tolist()
+    conv = np.asarray(columns.get("genisa.converged", np.ones(n)), dtype=float)
+    sat = np.asarray(columns.get("genisa.saturated", np.zeros(n)), dtype=float)
+    ok = ((conv == 1.0) & (sat == 0.0)).tolist()
+    ry_a = np.empty((n, 3))
+    ru_a = np.full((n, 2), np.nan)
+    for k in range(n):
+        row = None if k == 0 else (rl[k - 1], rr[k - 1], ok[k - 1])
+        out, r = ad.step(Yl[k], FX[k], None if k == 0 else Ul[k - 1], RY[k], row)
+        ry_a[k] = out[:3]
+        if r is not None:
+            ru_a[k - 1] = r
+    res = dict(columns)
+    res["r_u.left"], res["r_u.right"] = ru_a[:, 0], ru_a[:, 1]
+    for i, c in enumerate(("u", "v", "r")):
+        res[f"r_y.{c}"] = ry_a[:, i]
+        if f"yhat.{c}" in res:
+            res[f"yhat.{c}"] = Y[:, i] - ry_a[:, i]
+    res.update(ad.columns(n))
+    return res
+
+
+def summary(columns, settings: "AdaptSettings | None" = None) -> dict | None:
+    """The ``adaptation`` block of ``diagnosis.json``: each estimate at the run's last row
+    with one (the last row with a finite value; the input residual's row lags one tick), and
+    the settings they were made with. None for columns without the estimates."""
+    if "est.mass_ratio" not in columns:
+        return None
+    s = settings or AdaptSettings()
+    last = {}
+    for c in ESTIMATE_COLUMNS:
+        v = np.asarray(columns[c], dtype=float)
+        ok = np.flatnonzero(np.isfinite(v))
+        last[c.removeprefix("est.")] = float(v[ok[-1]]) if ok.size else None
+    return {"final": last,
+            "settings": {"memory_s": s.memory_s, "grade_memory_s": s.grade_memory_s,
+                         "smooth_s": s.smooth_s, "learn_after_s": s.learn_after_s,
+                         "gate": GATE,
+                         "mass_ratio": list(s.mass_ratio),
+                         "yaw_inertia_ratio": list(s.yaw_inertia_ratio),
+                         "friction_scale": list(s.friction_scale),
+                         "rolling_coefficient": s.rolling_coefficient,
+                         "grade_max_mps2": s.grade_max}}

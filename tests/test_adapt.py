@@ -1,0 +1,325 @@
+"""The online adaptation (analytic_model/adapt.py): its estimators on data whose answer is known,
+its bounds, its causality, the nominal model it reduces to, and the runner's and the onboard
+object's use of it (``[adapt] enabled``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from analytic_model import adapt, batch, calibration
+
+P = calibration.default_params()
+DT = 0.01
+
+
+def _log(n=3000, seed=0):
+    """A synthetic log: surge speed, yaw rate and heading of a rover weaving at about 1 m/s."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * DT
+    u = 1.0 + 0.3 * np.sin(0.7 * t)
+    r = 0.5 * np.sin(0.31 * t) + 0.2 * np.sin(1.3 * t)
+    psi = np.concatenate(([0.0], np.cumsum(r[:-1]) * DT))
+    Y = np.zeros((n, 6))
+    Y[:, 0], Y[:, 2], Y[:, 5] = u, r, psi
+    return t, Y, rng
+
+
+def _grade(Y, fx):
+    ge = adapt.GradeEstimator(DT, adapt.AdaptSettings())
+    out = np.array([ge.step(Y[k], fx[k]) for k in range(len(Y))])
+    return out[:, 0], out[:, 1]
+
+
+def test_rls_recovers_a_linear_law_and_holds_its_bounds():
+    rng = np.random.default_rng(1)
+    rls = adapt.RLS([100.0, 100.0, 100.0], (-5.0, -0.5, -5.0), (5.0, 0.5, 5.0), 1.0 - 1e-3)
+    for _ in range(3000):
+        phi = (1.0, rng.normal(), rng.normal())
+        rls.update(phi, 2.0 + 3.0 * phi[1] + 0.01 * rng.normal())
+    # the second is held at its bound 0.5 (its true value 3.0 is outside); the first, free,
+    # stays the intercept (phi[1] has mean 0, so the bound does not bias it beyond noise)
+    assert rls.theta[1] == 0.5
+    assert rls.theta[0] == pytest.approx(2.0, abs=0.2)
+    assert all(rls.P[i][i] <= rls.P0[i] for i in range(3))
+
+
+def test_rls_without_the_bound_finds_both():
+    rng = np.random.default_rng(2)
+    rls = adapt.RLS([100.0, 100.0, 100.0], (-5.0, -5.0, -5.0), (5.0, 5.0, 5.0), 1.0 - 1e-3)
+    for _ in range(3000):
+        phi = (1.0, rng.normal(), rng.normal())
+        rls.update(phi, 2.0 + 3.0 * phi[1] - 1.0 * phi[2] + 0.01 * rng.normal())
+    # noise 0.01 on ~1000 effective samples: the LS error is ~0.0003; 0.01 is 30 of them
+    assert rls.theta == pytest.approx([2.0, 3.0, -1.0], abs=0.01)
+
+
+def test_grade_estimator_finds_a_uniform_slope_from_the_accelerometer():
+    """Specific force = kinematic acceleration + g sin(theta) cos(psi - az) + bias: the
+    estimator's along-heading grade converges to it; velocity noise as the default preset."""
+    t, Y, rng = _log(6000)
+    g_slope = adapt.G * math.sin(math.radians(6.0))
+    az = math.radians(40.0)
+    true_grade = g_slope * np.cos(Y[:, 5] - az)
+    kin = np.r_[0.0, np.diff(Y[:, 0]) / DT]          # row k: mean over step k - 1
+    fx = kin + np.r_[0.0, true_grade[:-1]] + 0.05    # the grade at the step's start heading
+    Yn = Y.copy()
+    Yn[:, 0] += rng.normal(0.0, 0.02, len(t))        # the default preset's speed noise
+    grade, bias = _grade(Yn, fx)
+    late = slice(3000, None)
+    # row k is the estimate over step k - 1 from the ticks before k; 0.05 m/s^2: the noise over
+    # the 10 s memory is ~0.003 m/s^2 (AdaptSettings docstring), the rest the heading's change
+    # within a step and the forgetting's lag in the turns
+    assert np.max(np.abs(grade[late] - true_grade[:-1][late.start - 1:])) < 0.05
+    assert np.median(bias[late]) == pytest.approx(0.05, abs=0.02)
+
+
+def test_grade_estimator_is_bounded():
+    t, Y, _ = _log(2000)
+    grade, bias = _grade(Y, np.full(len(t), 50.0))   # past any slope
+    s = adapt.AdaptSettings()
+    assert np.all(np.abs(bias) <= 3 * s.bias_sigma + 1e-12)
+    assert np.all(np.abs(grade) <= math.sqrt(2) * s.grade_max + 1e-12)
+
+
+def _columns(Y, U):
+    cols, _ = batch.fdi_columns(P, DT, Y, U)
+    return cols
+
+
+def test_with_zero_residuals_the_adapted_parallel_model_is_the_nominal_one():
+    """Fed input residuals of exactly 0 the estimates stay at the nominal model and the adapted
+    model's velocities equal the shipped parallel model's (the same RK4 on the same
+    body_acceleration: to rounding)."""
+    t, Y, _ = _log(1500)
+    U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
+    cols = _columns(Y, U)
+    zero = dict(cols)
+    zero["r_u.left"] = np.zeros(len(t))
+    zero["r_u.right"] = np.zeros(len(t))
+    out = adapt.adapt_columns(P, DT, Y, U, None, zero)
+    for c in ("u", "v", "r"):
+        # 1e-12: RK4 sums the same terms; the adapted model divides by ratios of exactly 1
+        assert np.max(np.abs(out[f"yhat.{c}"] - cols[f"yhat.{c}"])) < 1e-12
+        assert np.max(np.abs(out[f"r_y.{c}"] - cols[f"r_y.{c}"])) < 1e-12
+    assert np.max(np.abs(out["est.dv_left"][:-1])) == 0.0
+    assert out["est.mass_ratio"][-2] == 1.0
+    assert np.isnan(out["est.mass_ratio"][-1])       # the last row: no input residual yet
+
+
+def test_a_payload_shows_as_a_mass_ratio():
+    """Input residuals that a 40 % heavier rover leaves, r_c = -(rho - 1) a / (2 vs), are read
+    back as est.mass_ratio 1.4, and the adapted residual loses them."""
+    t, Y, rng = _log(4000)
+    U = np.column_stack([4.0 + 0.5 * np.sin(t), 4.0 + 0.5 * np.sin(t)])
+    cols = _columns(Y, U)
+    a = np.r_[np.diff(Y[:, 0]) / DT, np.nan]       # row k: step k
+    vs = P.coefficients.volt_surge
+    noise = rng.normal(0, 0.01, len(t))
+    rc = -(0.4) * a / (2 * vs) + noise
+    cols = dict(cols)
+    cols["r_u.left"] = rc.copy()
+    cols["r_u.right"] = rc.copy()
+    out = adapt.adapt_columns(P, DT, Y, U, None, cols)
+    assert out["est.mass_ratio"][-2] == pytest.approx(1.4, abs=0.05)   # 0.01 V noise: 1 %
+    late = slice(2000, -1)
+    # what the adapted residual keeps of the payload's signal (the noise cannot go): the
+    # correction reads 1 s means, so it lags the 0.7 rad/s weave by 0.5 s: a third of it
+    left = out["r_u.left"][late] - noise[late]
+    assert np.std(left) < 0.5 * np.std(rc[late] - noise[late])
+
+
+def test_a_step_is_not_learned_past_the_gate():
+    """A 1 V step on one input residual (a design-size input fault) stays in the adapted
+    residual: the innovation gate keeps it out of the estimates (at least 0.8 V of it over the
+    4.5 s after the step; what passes is the prediction spread's division)."""
+    t, Y, rng = _log(4000)
+    U = np.column_stack([4.0 + 0.5 * np.sin(t), 4.0 + 0.5 * np.sin(t)])
+    cols = dict(_columns(Y, U))
+    step = np.where(t >= 25.0, 1.0, 0.0)
+    cols["r_u.left"] = step + rng.normal(0, 0.02, len(t))
+    cols["r_u.right"] = rng.normal(0, 0.02, len(t))
+    out = adapt.adapt_columns(P, DT, Y, U, None, cols)
+    after = (t >= 25.5) & (t < 29.5)
+    assert np.mean(out["r_u.left"][after]) > 0.8
+    assert abs(out["est.mass_ratio"][2990] - out["est.mass_ratio"][2450]) < 0.05
+
+
+def test_the_adaptation_is_causal():
+    """Every output row of a log cut at tick k equals the whole log's (the one-pass form is the
+    tick form run over the log: the same object, so equal to the bit)."""
+    t, Y, rng = _log(1200)
+    U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
+    acc = np.column_stack([np.r_[0.0, np.diff(Y[:, 0]) / DT] + 0.3, np.zeros(len(t))])
+
+    def run(n):
+        cols = _columns(Y[:n], U[:n])
+        cols["r_u.left"] = cols["r_u.left"] + 0.2 * np.sin(t[:n])
+        return adapt.adapt_columns(P, DT, Y[:n], U[:n], acc[:n], cols)
+    full = run(1200)
+    for n in (300, 701):
+        cut = run(n)
+        for c in ("yhat.u", "yhat.r", "r_y.v", "est.mass_ratio", "est.turn_nm",
+                  "est.grade_mps2"):
+            assert np.array_equal(cut[c][:n - 1], full[c][:n - 1], equal_nan=True), c
+        # the input-residual rows up to n - 2 (row n - 1 needs y_n, NaN in the cut)
+        assert np.array_equal(cut["r_u.left"][:n - 1], full["r_u.left"][:n - 1])
+
+
+def test_the_tick_form_is_the_one_pass():
+    """Adaptation.step fed tick by tick (as the onboard object feeds it) gives adapt_columns'
+    rows to the bit."""
+    t, Y, rng = _log(900, seed=6)
+    U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
+    acc = np.column_stack([rng.normal(0.2, 0.1, len(t)), np.zeros(len(t))])
+    cols = _columns(Y, U)
+    cols["r_u.right"] = cols["r_u.right"] + 0.1 * np.cos(t)
+    full = adapt.adapt_columns(P, DT, Y, U, acc, cols)
+    ad = adapt.Adaptation(P, DT)
+    ok = (cols["genisa.converged"] == 1.0) & (cols["genisa.saturated"] == 0.0)
+    for k in range(len(t)):
+        ry = [cols[f"r_y.{c}"][k] for c in ("u", "v", "r", "x", "y", "psi")]
+        row = None if k == 0 else (cols["r_u.left"][k - 1], cols["r_u.right"][k - 1], ok[k - 1])
+        out, ru = ad.step(Y[k].tolist(), acc[k, 0], None if k == 0 else U[k - 1].tolist(), ry, row)
+        assert out[:3] == [full[f"r_y.{c}"][k] for c in ("u", "v", "r")]
+        if ru is not None:
+            assert ru == (full["r_u.left"][k - 1], full["r_u.right"][k - 1])
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError, match="memory_s"):
+        adapt.AdaptSettings(memory_s=0.0)
+    with pytest.raises(ValueError, match="mass_ratio"):
+        adapt.AdaptSettings(mass_ratio=(1.2, 2.0))
+
+
+def test_adapt_never_imports_mujoco():
+    import ast
+    import inspect
+    tree = ast.parse(inspect.getsource(adapt))
+    names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, (ast.Import,))
+             for a in n.names}
+    names |= {n.module.split(".")[0] for n in ast.walk(tree)
+              if isinstance(n, ast.ImportFrom) and n.module}
+    assert "mujoco" not in names and "mujoco_rover" not in names
+
+
+def test_learning_starts_with_the_detectors_warmup():
+    from analytic_model import evaluation
+    assert adapt.AdaptSettings().learn_after_s == evaluation.WARMUP_S
+
+
+def test_the_target_filters_grade_states_follow_a_slope_the_bias_state_cannot():
+    """A rover weaving on a 6 degree slope: with the gradient states the filter's speed stays
+    within the velocity noise of the truth; with the bias state alone it runs off (the failure
+    docs/conditions.md measured on slopes)."""
+    from analytic_model import targets
+    from mujoco_rover import runner
+    t, Y, rng = _log(6000, seed=3)
+    g_along = adapt.G * math.sin(math.radians(6.0)) * np.cos(Y[:, 5] - math.radians(30.0))
+    kin = np.r_[0.0, np.diff(Y[:, 0]) / DT]
+    acc = np.column_stack([kin + np.r_[0.0, g_along[:-1]], np.zeros(len(t))])
+    truth = Y[:, 0].copy()
+    Yn = Y.copy()
+    Yn[:, 0] += rng.normal(0.0, 0.02, len(t))
+    tf = runner.target_filter("default", DT, adapt=True)
+    assert tf.grade_sigma0 > 0 and runner.target_filter("default", DT).grade_sigma0 == 0
+    with_grade, _ = targets.estimate(Yn, acc, DT, tf)
+    without, _ = targets.estimate(Yn, acc, DT, dataclasses.replace(tf, grade_sigma0=0.0))
+    late = slice(1000, None)
+    # 0.02 m/s: the velocity sensor's own sigma (the filter's speed is better than one sample)
+    assert np.max(np.abs(with_grade[late, 0] - truth[late])) < 0.02
+    assert np.max(np.abs(without[late, 0] - truth[late])) > 0.1
+
+
+def test_the_grade_filter_tick_form_equals_the_log_form():
+    from analytic_model import targets
+    from mujoco_rover import runner
+    t, Y, rng = _log(800, seed=4)
+    acc = np.column_stack([rng.normal(0.3, 0.1, len(t)), np.zeros(len(t))])
+    tf = runner.target_filter("field", DT, adapt=True)
+    NU, TG = targets.estimate(Y, acc, DT, tf)
+    est = targets.TargetEstimator(DT, tf)
+    for k in range(len(t)):
+        est.step(Y[k], acc[k])
+        if k:
+            assert est.start[0] == NU[k - 1, 0] and est.target[0] == TG[k - 1, 0]
+
+
+@pytest.mark.parametrize("noise", ["none", "default"])
+def test_the_runner_estimates_the_grade_of_the_hill(noise):
+    """hill-climb (6 degrees, uphill along +x) with [adapt] enabled: est.grade_mps2 is gravity
+    along the heading, g sin 6 deg cos(psi) with psi the true heading, and the detector's 1 s
+    means of the adapted residuals are well below those of the same run without the
+    adaptation."""
+    from analytic_model.signals import trailing_mean
+    from mujoco_rover import runner, scenario
+    s = scenario.bundled("hill-climb").replace(duration_s=30.0, noise=noise, seed=5)
+    r = runner.run(s.replace(adapt=True))
+    plain = runner.run(s)
+    assert np.array_equal(r.x, plain.x)        # the adaptation is onboard: the run is the same
+    assert "est.grade_mps2" not in plain.extra
+    truth = adapt.G * math.sin(math.radians(6.0)) * np.cos(r.x[:, 5])
+    late = slice(1500, -1)
+    err = r.extra["est.grade_mps2"][late] - truth[late]
+    # 0.05 m/s^2 (0.3 degree): the default preset's velocity noise over the 10 s memory and the
+    # lag in the serpentine's turns
+    assert np.max(np.abs(err)) < 0.05 and abs(np.median(err)) < 0.01
+    for c in ("r_u.left", "r_u.right", "r_y.u"):
+        adapted = np.mean(np.abs(trailing_mean(r.extra[c], 100)[late]))
+        unadapted = np.mean(np.abs(trailing_mean(plain.extra[c], 100)[late]))
+        assert adapted < 0.5 * unadapted, (c, adapted, unadapted)
+
+
+def test_the_onboard_object_adapts_as_the_one_pass_does():
+    """run --adapt --onboard-stream: the onboard object, fed tick by tick, adapts its residuals
+    as the runner's one pass does, and its verdict is diagnosis.json's."""
+    from mujoco_rover import output, runner, scenario
+    s = scenario.bundled("hill-climb").replace(duration_s=25.0, noise="default", seed=7,
+                                              adapt=True)
+    r = runner.run(s, onboard_stream=True)
+    od = r.onboard_stream
+    cols, _, _ = od.log()
+    conv = r.extra["genisa.converged"][:-1] == 1.0
+    # GENISA's tick and one-pass forms agree within its tolerance where both converged
+    # (analytic_model.onboard.fdi), and the adaptation learns from those input residuals, so
+    # its estimates, and through them the adapted model, follow them as closely: 1e-6 (V, m/s,
+    # rad/s) against a measured 2.5e-7 at most on hill-climb with none, default and field
+    for c in ("u", "v", "r"):
+        assert np.nanmax(np.abs(cols[f"r_y.{c}"] - r.extra[f"r_y.{c}"])) < 1e-6, c
+    for c in ("r_u.left", "r_u.right"):
+        d = np.abs(cols[c][:-1] - r.extra[c][:-1])[conv]
+        assert np.nanmax(d) < 1e-6, c
+    with runner_calibration(s):
+        assert output.stream_mismatch(od, output.diagnose(r)) is None
+
+
+def runner_calibration(s):
+    from mujoco_rover.rovers import calibration_context
+    return calibration_context(s.rover)
+
+
+def test_the_adapt_key_and_flag():
+    from mujoco_rover import scenario
+    s = scenario.from_toml_text("[adapt]\nenabled = true\n", "x")
+    assert s.adapt and s.to_dict()["adapt"] == {"enabled": True}
+    assert "adapt" not in scenario.from_toml_text("", "x").to_dict()
+    with pytest.raises(scenario.ScenarioError, match="adapt.enabled must be true or false"):
+        scenario.from_toml_text("[adapt]\nenabled = 1\n", "x")
+    with pytest.raises(scenario.ScenarioError, match="adapt"):
+        scenario.from_toml_text("[adapt]\non = true\n", "x")
+
+
+def test_the_estimates_are_the_last_columns_and_the_log_bound_holds():
+    """With FDIR and the adaptation both on, timeseries.csv has every column of the run
+    without the adaptation in its place, then the ten est.* columns, within LOG_COLUMNS."""
+    from mujoco_rover import runner, scenario
+    s = scenario.bundled("paper-nominal").replace(duration_s=1.0, noise="default", fdir=True)
+    names_on, table = runner.run(s.replace(adapt=True)).columns()
+    names_off, _ = runner.run(s).columns()
+    assert names_on == names_off + list(adapt.ESTIMATE_COLUMNS)
+    assert len(names_on) <= scenario.LOG_COLUMNS
+    assert np.all(np.isfinite(table[5:-5, names_on.index("est.mass_ratio")]))
