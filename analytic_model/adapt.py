@@ -145,6 +145,12 @@ class AdaptSettings:
     speed_eps : float
         The speed below which the rolling-resistance regressor ``tanh(u / eps)`` fades, m/s:
         0.05, the detector's "still" speed.
+    output_spread : (float, float)
+        The fault-free spread of the 1 s mean ``r_y.u`` (m/s) and ``r_y.r`` (rad/s) the
+        detector is designed for (its normalisation's ``straight`` context:
+        ``mujoco_rover.onboard_inputs.adapt_settings``), against which the adapted model's own
+        uncertainty is weighed (:class:`Adaptation`); 0 (the default): the output residuals
+        are not weighed.
     learn_after_s : float
         The drive-disturbance RLS learns from this time on, s: the detector's warm-up
         (:data:`analytic_model.evaluation.WARMUP_S`, 5 s; tested equal). The start from rest
@@ -167,6 +173,7 @@ class AdaptSettings:
     accel_sigma: float = 2.8
     speed_eps: float = 0.05
     learn_after_s: float = 5.0
+    output_spread: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name in ("memory_s", "grade_memory_s", "smooth_s", "rolling_coefficient", "grade_max",
@@ -174,6 +181,10 @@ class AdaptSettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"AdaptSettings.{name} must be a finite number > 0, got {v!r}")
+        su, sr = self.output_spread
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0 for v in (su, sr)):
+            raise ValueError(f"AdaptSettings.output_spread must be two finite numbers >= 0, got "
+                             f"{self.output_spread!r}")
         for name in ("mass_ratio", "yaw_inertia_ratio", "friction_scale"):
             lo, hi = getattr(self, name)
             if not (0 < lo <= 1.0 <= hi and math.isfinite(hi)):
@@ -357,6 +368,8 @@ class DisturbanceEstimator:
         # The innovations' variance (common, differential), V^2: it starts at the 1 s mean
         # residual's noise (AdaptSettings.residual_sigma).
         self.var = [s.residual_sigma ** 2, s.residual_sigma ** 2]
+        # the prediction's variance (V^2) at the last row taken; none before any row
+        self.var_v = (0.0, 0.0)
 
     def regressors(self, u: float, r: float, a: float, rdot: float, grade: float):
         """Common and differential regressors at a state (measured means, or the model's)."""
@@ -369,18 +382,25 @@ class DisturbanceEstimator:
         return c - d, c + d
 
     def step(self, y0: Sequence[float], y1: Sequence[float], grade: float,
-             r_left: float, r_right: float, learn: bool = True):
+             r_left: float, r_right: float, learn: bool = True, stuck: bool = False):
         """Take the input residuals of step ``j`` (``y0 = y_j``, ``y1 = y_j+1``; known at
-        ``t_j+1``) and the grade over it. Returns the regressors and the voltage correction of
-        that row from the estimates before it, then updates."""
+        ``t_j+1``), the grade over it and whether GENISA found its yaw stuck
+        (:mod:`analytic_model.stiction`). Returns the voltage correction of that row from the
+        estimates before it and the weights, then updates."""
         dt = self.dt
-        mu, mr, ma, mrd, mg, mc, md, _ = self.means
+        mu, mr, ma, mrd, mg, mc, md, ms = self.means
+        # On a step whose yaw is stuck the turning moment is set-valued (whatever holds the
+        # rover, up to the Coulomb bound) and GENISA reports the input in that set, so the
+        # turning resistance's size does not enter its residual: the Coulomb regressor counts
+        # only the share of the 1 s mean's steps that turned.
+        turned = 1.0 - ms.step(1.0 if stuck else 0.0)
         ubar = mu.step(float(y1[0]))
         rbar = mr.step(float(y1[2]))
         abar = ma.step((float(y1[0]) - float(y0[0])) / dt)
         rdbar = mrd.step((float(y1[2]) - float(y0[2])) / dt)
         gbar = mg.step(grade)
         phi_c, phi_d = self.regressors(ubar, rbar, abar, rdbar, gbar)
+        phi_d = (phi_d[0], phi_d[1] * turned, phi_d[2])
         corr = self.voltages(phi_c, phi_d)
         # The innovation's standard deviation over the 1 s mean noise's: where the estimates
         # are still uncertain in the direction the regressors now point (the first turn of a
@@ -392,8 +412,12 @@ class DisturbanceEstimator:
         # factor is sqrt(1 + n phi' P phi): before any data, the prior's own range (e.g. the
         # turning resistance's, 0.13 to 3.3 of nominal) against 0.05 V.
         n = self.n
-        w = (1.0 / math.sqrt(1.0 + n * self.common.spread(phi_c)),
-             1.0 / math.sqrt(1.0 + n * self.diff.spread(phi_d)))
+        vc, vd = n * self.common.spread(phi_c), n * self.diff.spread(phi_d)
+        w = (1.0 / math.sqrt(1.0 + vc), 1.0 / math.sqrt(1.0 + vd))
+        # the prediction's variance, V^2 (common, differential), for the adapted model's
+        # output residuals (Adaptation)
+        s2 = self.s.residual_sigma ** 2
+        self.var_v = (vc * s2, vd * s2)
         if math.isfinite(r_left) and math.isfinite(r_right) and all(
                 map(math.isfinite, phi_c + phi_d)):
             yc = mc.step(0.5 * (r_left + r_right))
@@ -495,8 +519,8 @@ class Adaptation:
     nothing), the accelerometer's ``f_x`` (its mean over step ``k - 1``; NaN without one), the
     commanded voltages ``u_k-1`` of the step just ended, the output residuals ``r_y_k`` and the
     input-residual row ``k - 1`` the residual generator made known at ``k`` (``(r_u.left,
-    r_u.right, learnable)``: ``learnable`` is whether GENISA converged outside its saturation
-    set; None at the first tick). It returns the adapted ``r_y_k`` (a new list) and the adapted
+    r_u.right, learnable, stuck)``: ``learnable`` is whether GENISA converged outside its
+    saturation set, ``stuck`` whether it found the yaw stuck; None at the first tick). It returns the adapted ``r_y_k`` (a new list) and the adapted
     row ``(r_u.left, r_u.right)`` (None at the first tick), and keeps the estimates' row
     (:meth:`columns`).
     """
@@ -515,6 +539,18 @@ class Adaptation:
         self._y_prev: list[float] | None = None
         self._g_prev = (0.0, 0.0)       # the grade and bias over step k - 1
         self._k_learn = int(math.ceil(s.learn_after_s / self.dt - 1e-9))
+        # The adapted model's output residuals weighed by its own uncertainty: a parameter the
+        # data have not told yet (the turning resistance before the first turn) leaves the
+        # model's velocity off by up to its steady-state response to that voltage error,
+        # 2 volt_surge / surge_drag (m/s per V of the common part) and 2 volt_yaw / yaw_drag
+        # (rad/s per V of the differential part; the linear drags alone, the least damping,
+        # so the largest response: analytic_model.params.ModelCoefficients). Over the spread
+        # the detector is designed for, each residual is divided by
+        # sqrt(1 + gain^2 var / spread^2), as the input residuals are by theirs.
+        kc = params.coefficients
+        su, sr = s.output_spread
+        self._out_gain = ((2.0 * kc.volt_surge / kc.surge_drag) ** 2 / su ** 2 if su > 0 else 0.0,
+                          (2.0 * kc.volt_yaw / kc.yaw_drag) ** 2 / sr ** 2 if sr > 0 else 0.0)
         # the estimates' rows: one per input-residual row (row k - 1 written at tick k)
         self._rows: list[tuple] = []
 
@@ -536,9 +572,14 @@ class Adaptation:
         out = list(r_y)
         for i in range(3):
             out[i] = float(y[i]) - yh[i]
-        rl, rr, learnable = row
+        gu, gr = self._out_gain
+        if gu or gr:         # the variances of the last row the estimates took (causal)
+            vc, vd = de.var_v
+            out[0] /= math.sqrt(1.0 + gu * vc)
+            out[2] /= math.sqrt(1.0 + gr * vd)
+        rl, rr, learnable, stuck = row
         learn = (k - 1) >= self._k_learn and bool(learnable)
-        (cl, cr), (wc, wd) = de.step(self._y_prev, y, gp, rl, rr, learn)
+        (cl, cr), (wc, wd) = de.step(self._y_prev, y, gp, rl, rr, learn, bool(stuck))
         ec = 0.5 * ((rl - cl) + (rr - cr))
         ed = 0.5 * ((rr - cr) - (rl - cl))
         self._rows.append((gp, bp, cl, cr, *de.common.theta, *de.diff.theta))
@@ -593,10 +634,11 @@ def adapt_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     conv = np.asarray(columns.get("genisa.converged", np.ones(n)), dtype=float)
     sat = np.asarray(columns.get("genisa.saturated", np.zeros(n)), dtype=float)
     ok = ((conv == 1.0) & (sat == 0.0)).tolist()
+    stuck = (np.asarray(columns.get("genisa.yaw_stuck", np.zeros(n)), dtype=float) == 1.0).tolist()
     ry_a = np.empty((n, 3))
     ru_a = np.full((n, 2), np.nan)
     for k in range(n):
-        row = None if k == 0 else (rl[k - 1], rr[k - 1], ok[k - 1])
+        row = None if k == 0 else (rl[k - 1], rr[k - 1], ok[k - 1], stuck[k - 1])
         out, r = ad.step(Yl[k], FX[k], None if k == 0 else Ul[k - 1], RY[k], row)
         ry_a[k] = out[:3]
         if r is not None:

@@ -63,6 +63,26 @@ def target_filter(noise: str, dt: float, adapt: bool = False):
     return tf
 
 
+def adapt_settings(scenario):
+    """The adaptation's settings for ``scenario``'s rover and sensors
+    (:class:`analytic_model.adapt.AdaptSettings`): the defaults, with the output residuals'
+    spreads from the rover's shipped detector design for the preset (its normalisation's
+    ``straight`` context; none where the design holds no such preset)."""
+    from analytic_model import calibration
+    from analytic_model.adapt import AdaptSettings
+    from analytic_model.evaluation import CONTEXTS
+
+    from .rovers import calibration_context
+    with calibration_context(scenario.rover):
+        try:
+            _, norm = calibration.detector_design(scenario.noise)
+        except ValueError:
+            return AdaptSettings()
+    i = CONTEXTS.index("straight")
+    return AdaptSettings(output_spread=(float(norm.spread["r_y.u"][i]),
+                                        float(norm.spread["r_y.r"][i])))
+
+
 def fdi_columns_for(scenario, params, Y, U, u_limits, y_aux=None, y_current=None,
                     open_loop=None):
     """The onboard FDI's residual columns of a log, as the runner computes them after the loop
@@ -81,7 +101,7 @@ def fdi_columns_for(scenario, params, Y, U, u_limits, y_aux=None, y_current=None
     if s.adapt:
         from analytic_model import adapt
         lo, hi = u_limits
-        cols = adapt.adapt_columns(params, dt, Y, U, accel, cols,
+        cols = adapt.adapt_columns(params, dt, Y, U, accel, cols, adapt_settings(s),
                                    u_limit=min(-float(lo), float(hi)))
     return cols, stats
 
@@ -183,10 +203,7 @@ def onboard_diagnosis_for(scenario, ctrl_range, params=None,
         if params is None:
             params = calibration.default_params()
         settings = _settings(s, ctrl_range, run_thresholds(thresholds, s.noise))
-        adapt = None
-        if s.adapt:
-            from analytic_model.adapt import AdaptSettings
-            adapt = AdaptSettings()
+        adapt = adapt_settings(s) if s.adapt else None
         return OnboardDiagnosis(params, dt, settings, (lo, hi),
                                 target_filter(s.noise, dt, s.adapt), adapt=adapt)
 

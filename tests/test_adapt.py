@@ -180,9 +180,11 @@ def test_the_tick_form_is_the_one_pass():
     full = adapt.adapt_columns(P, DT, Y, U, acc, cols)
     ad = adapt.Adaptation(P, DT)
     ok = (cols["genisa.converged"] == 1.0) & (cols["genisa.saturated"] == 0.0)
+    stuck = cols["genisa.yaw_stuck"] == 1.0
     for k in range(len(t)):
         ry = [cols[f"r_y.{c}"][k] for c in ("u", "v", "r", "x", "y", "psi")]
-        row = None if k == 0 else (cols["r_u.left"][k - 1], cols["r_u.right"][k - 1], ok[k - 1])
+        row = None if k == 0 else (cols["r_u.left"][k - 1], cols["r_u.right"][k - 1], ok[k - 1],
+                                   stuck[k - 1])
         out, ru = ad.step(Y[k].tolist(), acc[k, 0], None if k == 0 else U[k - 1].tolist(), ry, row)
         assert out[:3] == [full[f"r_y.{c}"][k] for c in ("u", "v", "r")]
         if ru is not None:
@@ -323,3 +325,53 @@ def test_the_estimates_are_the_last_columns_and_the_log_bound_holds():
     assert names_on == names_off + list(adapt.ESTIMATE_COLUMNS)
     assert len(names_on) <= scenario.LOG_COLUMNS
     assert np.all(np.isfinite(table[5:-5, names_on.index("est.mass_ratio")]))
+
+
+def test_an_unlearned_direction_weighs_the_output_residual_down():
+    """Before the estimates have learned anything, the adapted model's yaw-rate residual in a
+    turn is divided by sqrt(1 + gain^2 var / spread^2) (Adaptation): with the designed spread
+    set, r_y.r in the first turn is smaller than without it, and once the turns have told the
+    estimates (late in the log) the two agree closely."""
+    t, Y, rng = _log(6000, seed=8)
+    U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
+    cols = dict(_columns(Y, U))
+    cols["r_u.left"] = rng.normal(0, 0.03, len(t))
+    cols["r_u.right"] = rng.normal(0, 0.03, len(t))
+    plain = adapt.adapt_columns(P, DT, Y, U, None, cols)
+    weighed = adapt.adapt_columns(P, DT, Y, U, None, cols,
+                                  adapt.AdaptSettings(output_spread=(0.0076, 0.0092)))
+    early = slice(500, 700)       # 5 to 7 s: learning has just started
+    late = slice(5000, 5999)
+    ratio_early = np.abs(weighed["r_y.r"][early]).mean() / np.abs(plain["r_y.r"][early]).mean()
+    ratio_late = np.abs(weighed["r_y.r"][late]).mean() / np.abs(plain["r_y.r"][late]).mean()
+    assert ratio_early < 0.5 and ratio_late > ratio_early
+    assert np.array_equal(weighed["r_y.v"], plain["r_y.v"])      # sway: not weighed
+    assert np.array_equal(weighed["r_u.left"], plain["r_u.left"], equal_nan=True)  # own weight
+
+
+def test_stuck_steps_do_not_read_the_turning_resistance():
+    """On steps GENISA found yaw-stuck the Coulomb regressor is off: a differential residual
+    there teaches the turning resistance nothing (est.turn_nm stays at the model's)."""
+    t, Y, rng = _log(3000, seed=9)
+    U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
+    cols = dict(_columns(Y, U))
+    cols["genisa.yaw_stuck"] = np.ones(len(t))
+    cols["r_u.left"] = np.full(len(t), 0.3)
+    cols["r_u.right"] = np.full(len(t), -0.3)
+    out = adapt.adapt_columns(P, DT, Y, U, None, cols)
+    assert out["est.turn_nm"][-2] == pytest.approx(P.yaw_friction_nm, abs=1e-12)
+    cols["genisa.yaw_stuck"] = np.zeros(len(t))
+    moved = adapt.adapt_columns(P, DT, Y, U, None, cols)
+    assert abs(moved["est.turn_nm"][-2] - P.yaw_friction_nm) > 0.1
+
+
+def test_the_output_spreads_come_from_the_design():
+    from analytic_model.evaluation import CONTEXTS
+    from mujoco_rover import onboard_inputs, scenario
+    s = scenario.bundled("paper-nominal").replace(noise="field")
+    _, norm = calibration.detector_design("field")
+    i = CONTEXTS.index("straight")
+    assert onboard_inputs.adapt_settings(s).output_spread == (norm.spread["r_y.u"][i],
+                                                             norm.spread["r_y.r"][i])
+    with pytest.raises(ValueError, match="output_spread"):
+        adapt.AdaptSettings(output_spread=(-1.0, 0.0))

@@ -534,7 +534,8 @@ class OnboardDiagnosis:
         r_y, step_row = self.latest = fdi.latest()
         if self.adaptation is not None:     # what the adapted model cannot explain
             row = None if step_row is None else (
-                step_row[0], step_row[1], bool(step_row[3]) and not fdi._saturated[-1])
+                step_row[0], step_row[1], bool(step_row[3]) and not fdi._saturated[-1],
+                bool(step_row[2]))
             r_y, ru = self.adaptation.step(yk, math.nan if accel is None else float(accel[0]),
                                            self._u_prev, r_y, row)
             if step_row is not None:
