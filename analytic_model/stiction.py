@@ -35,6 +35,17 @@ What this module does, per GENISA step ``k`` (``u_hat_k`` explains ``y_k -> y_k+
    ``-f/2`` on both sides, until the rover turns again: the measurements cannot say which side
    it is on, and the detector isolates input faults on the steps that can
    (:func:`analytic_model.evaluation.evaluate`, the ``yaw_stuck`` flags).
+4. **What a turning step feeds the hold.** Not the whole residual ``D* - D_cmd``: the same
+   Coulomb law on a step that turns fixes the friction moment at ``M_r sign(r)``, and the
+   smooth law's ``M_r t`` falls short of it by ``M_r (1 - |t|)``, which is large only near the
+   band (the 4WD3's ``eps_r`` is raised to what RK4 integrates, 0.060 rad/s, and its ``width``
+   is 3.5 V: 0.79 V between the two readings at 0.062 rad/s; the Jackal's 0.95 V and 0.02
+   rad/s leave 0.23 V at one ``eps_r``, nothing measurable from three). A commanded difference
+   between the two readings is explained and feeds 0; the part beyond the nearer one is fed
+   (:func:`_unexplained`). Fed whole, the turning mismatch of a gentle turn's last second
+   (0.25 V on the 4WD3 leaving a turn at -0.06 rad/s, the rover holding more moment than tanh
+   gives there) was held through the 10 s straight after it and raised a false alarm
+   (docs/detection.md, "The 4WD3 held out").
 
 Only ``u_hat`` changes. GENISA's own iterate (and so its warm start, its flags and the pose the
 drift-bounded generator dead-reckons from its steps) stays the smooth solution, which moves the
@@ -68,6 +79,29 @@ def _hold_len(dt: float, hold_s: float) -> int:
     if not (math.isfinite(hold_s) and hold_s > 0.0):
         raise ValueError(f"hold_s must be a positive number of seconds, got {hold_s!r}")
     return max(1, int(round(hold_s / dt)))
+
+
+def _unexplained(e, width, sign_r, t):
+    """The part of a turning step's yaw residual ``e = D* - D_cmd`` that the model's friction
+    law cannot explain: 0 where the commanded difference lies between the smooth law's
+    reading and Coulomb's, else its distance to the nearer of the two, signed as ``e``.
+
+    On a step that turns, Coulomb's law fixes the friction moment at ``M_r sign(r)``; the model
+    uses its smooth stand-in ``M_r tanh(r / eps_r)``, whose width ``eps_r`` is a numerical choice
+    (the 4WD3's is raised to what RK4 can integrate at the control step, ``calibrate
+    .fit_integrable``), not a property of the contacts. So the model states the moment only
+    between the two, and the difference only between ``D*`` (the smooth reading) and
+    ``D* + width (sign(r) - t)`` (Coulomb's), ``width = M_r / (I_r volt_yaw)`` and
+    ``t = tanh(r_mid / eps_r)``: the same Coulomb stiction as the stuck set, for a rover that
+    turns. Floats or arrays (``sign_r`` 0 for ``r_mid = 0``)."""
+    c = width * (sign_r - t)                  # Coulomb's reading minus the smooth one [V]
+    x = -e                                    # D_cmd - D*
+    if isinstance(c, float):
+        if not math.isfinite(c):              # a NaN rate: no interval, the residual as it is
+            return e
+        return min(max(x, min(0.0, c)), max(0.0, c)) - x
+    c = np.where(np.isfinite(c), c, 0.0)
+    return np.clip(x, np.minimum(0.0, c), np.maximum(0.0, c)) - x
 
 
 def _band(p: RoverParams, band: float | None) -> float:
@@ -133,7 +167,10 @@ class YawStiction:
         if not converged:
             return u_hat, False
         if not (abs(r0) <= self.band and abs(r1) <= self.band):   # NaN: not stuck, as project()
-            self._hist.append(d_star - (u_cmd[1] - u_cmd[0]))
+            r_mid = 0.5 * (r0 + r1)
+            self._hist.append(_unexplained(d_star - (u_cmd[1] - u_cmd[0]), self.width,
+                                           math.copysign(1.0, r_mid) if r_mid else 0.0,
+                                           math.tanh(r_mid * self.ie_r)))
             self._hold = None
             return u_hat, False
         if not limited:
@@ -206,9 +243,11 @@ def project(p: RoverParams, dt: float, u_hat: np.ndarray, u_cmd: np.ndarray, r: 
     # Held value at each step: mean of the last n_hold fed residuals before it, 0 until there
     # are n_hold of them.
     hold = np.zeros(len(feed))
-    hold[1:] = observed_mean(d_star - d_cmd, ~feed, n_hold)[:-1]
+    r_mid = 0.5 * (r[:-1] + r[1:])
+    t = np.tanh(r_mid * k.inv_smoothing_radps)
+    seen = _unexplained(d_star - d_cmd, width, np.sign(r_mid), t)
+    hold[1:] = observed_mean(seen, ~feed, n_hold)[:-1]
     s = out[:, 0] + out[:, 1]
-    t = np.tanh(0.5 * (r[:-1] + r[1:]) * k.inv_smoothing_radps)
     lo = np.maximum.reduce([d_star + width * (-1.0 - t), s - 2.0 * hi_u, 2.0 * lo_u - s])
     hi = np.minimum.reduce([d_star + width * (1.0 - t), s - 2.0 * lo_u, 2.0 * hi_u - s])
     if d_band is not None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -199,3 +201,57 @@ def test_project_is_the_tick_form_with_skipped_and_banded_steps():
     # the chosen difference stays in the band (rounding of 0.5 (s -+ d): a few 1e-15 V)
     assert (d[stuck] >= d_lo[stuck] - 1e-12).all() and (d[stuck] <= d_hi[stuck] + 1e-12).all()
     assert (out[~stuck] == u_hat[~stuck]).all()
+
+
+# --- the held residual of a turn near the band (issue 30: the 4WD3's false alarm) -------------
+
+P4 = calibration.load_params(Path(calibration.__file__).with_name("calibration-4wd3.json"))
+K4 = P4.coefficients
+BAND4 = P4.friction_smoothing_radps
+WIDTH4 = K4.yaw_friction / K4.volt_yaw
+
+
+def _turn_then_straight(p, d_star_minus_cmd, r):
+    """100 turning steps at the yaw rate ``r`` (both ends) whose smooth solution D* lies
+    ``d_star_minus_cmd`` V from the command, then one stuck step commanded D = -1 V with
+    D* = 0: the reported difference minus the command (what the stuck step holds)."""
+    st = YawStiction(p, DT, LIM)
+    for _ in range(100):
+        _, stuck = st.estimate((2.0, 2.0 + d_star_minus_cmd - 0.5), (2.0, 1.5), r, r, True)
+        assert not stuck                                                  # D_cmd -0.5
+    (vl, vr), stuck = st.estimate((3.0, 3.0), (3.5, 2.5), 0.0, 0.0, True)
+    assert stuck
+    return (vr - vl) - (-1.0)
+
+
+def test_a_turn_near_the_band_holds_only_what_coulomb_friction_cannot_explain():
+    """Just outside the band the smooth law's friction M_r tanh(r / eps_r) falls short of
+    Coulomb's M_r sign(r) (the smoothing is RK4's, not the contacts'); a commanded difference
+    between the two readings is explained and holds nothing, the part beyond Coulomb's reading
+    is held. Far outside the band (tanh = 1) the residual is held whole, as before."""
+    r = -1.2 * BAND4                                  # a gentle right-hand turn, t = -0.83
+    t = np.tanh(r / BAND4)
+    gap = WIDTH4 * (-1.0 - t)                         # Coulomb's D minus the smooth one [V]
+    assert gap < -0.5                                 # the 4WD3: 0.58 V (3.52 V x 0.17)
+    # the rover held more friction than the smooth law: D_cmd below D* within the gap
+    assert _turn_then_straight(P4, 0.3, r) == pytest.approx(0.0, abs=1e-12)
+    # beyond Coulomb's reading: the excess only (0.2 V), not the whole 0.2 - gap
+    assert _turn_then_straight(P4, -gap + 0.2, r) == pytest.approx(0.2, abs=1e-9)
+    # less friction than the smooth law: nothing explains it, held whole
+    assert _turn_then_straight(P4, -0.3, r) == pytest.approx(-0.3, abs=1e-9)
+    # a turn far outside the band: the two readings agree, the residual is held whole
+    assert _turn_then_straight(P4, 0.3, -20 * BAND4) == pytest.approx(0.3, abs=1e-9)
+
+
+def test_the_4wd3_sprint_straight_holds_no_turning_mismatch():
+    """The numbers of the 4WD3's false alarm (docs/detection.md): the 63 steps out of the band
+    in the last 3 s of the gentle turn before the 10 s straight had measured yaw rates of
+    -0.051 to -0.082 rad/s (median -0.062; eps_r 0.060 rad/s) and GENISA's smooth solution read
+    D* 0.25 V above the command at the median, 0.62 V at the 90th percentile (the rover held
+    more turning moment than tanh gives there). Held whole through the straight, that was
+    -0.13 / +0.13 V on the sides and the CUSUM fired. At -0.062 rad/s Coulomb's reading lies
+    0.79 V from the smooth one, so nothing is held."""
+    r = -0.062
+    assert WIDTH4 * (1.0 + np.tanh(r / BAND4)) == pytest.approx(0.79, abs=0.01)
+    for e in (0.25, 0.62):
+        assert _turn_then_straight(P4, e, r) == pytest.approx(0.0, abs=1e-12), e
