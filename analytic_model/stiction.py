@@ -45,7 +45,7 @@ What this module does, per GENISA step ``k`` (``u_hat_k`` explains ``y_k -> y_k+
    (:func:`_unexplained`). Fed whole, the turning mismatch of a gentle turn's last second
    (0.25 V on the 4WD3 leaving a turn at -0.06 rad/s, the rover holding more moment than tanh
    gives there) was held through the 10 s straight after it and raised a false alarm
-   (docs/detection.md, "The 4WD3 held out").
+   (docs/detection.md, "The sprint's straight after a gentle turn").
 
 Only ``u_hat`` changes. GENISA's own iterate (and so its warm start, its flags and the pose the
 drift-bounded generator dead-reckons from its steps) stays the smooth solution, which moves the
