@@ -77,6 +77,7 @@ import numpy as np
 
 from .dynamics import body_acceleration
 from .params import RoverParams
+from .stiction import HOLD_S
 
 __all__ = ["AdaptSettings", "RLS", "TrailingMean", "GradeEstimator", "DisturbanceEstimator",
            "AdaptedParallel", "Adaptation", "adapt_columns", "summary", "grade_filter",
@@ -370,6 +371,9 @@ class DisturbanceEstimator:
         self.var = [s.residual_sigma ** 2, s.residual_sigma ** 2]
         # the prediction's variance (V^2) at the last row taken; none before any row
         self.var_v = (0.0, 0.0)
+        # the differential corrections of the last HOLD_S of steps that turned (stiction's
+        # hold window, analytic_model.stiction)
+        self._d_hist: deque = deque(maxlen=max(1, int(round(HOLD_S / dt))))
 
     def regressors(self, u: float, r: float, a: float, rdot: float, grade: float):
         """Common and differential regressors at a state (measured means, or the model's)."""
@@ -388,20 +392,26 @@ class DisturbanceEstimator:
         (:mod:`analytic_model.stiction`). Returns the voltage correction of that row from the
         estimates before it and the weights, then updates."""
         dt = self.dt
-        mu, mr, ma, mrd, mg, mc, md, ms = self.means
-        # On a step whose yaw is stuck the turning moment is set-valued (whatever holds the
-        # rover, up to the Coulomb bound) and GENISA reports the input in that set, so the
-        # turning resistance's size does not enter its residual: the Coulomb regressor counts
-        # only the share of the 1 s mean's steps that turned.
-        turned = 1.0 - ms.step(1.0 if stuck else 0.0)
+        mu, mr, ma, mrd, mg, mc, md, _ = self.means
         ubar = mu.step(float(y1[0]))
         rbar = mr.step(float(y1[2]))
         abar = ma.step((float(y1[0]) - float(y0[0])) / dt)
         rdbar = mrd.step((float(y1[2]) - float(y0[2])) / dt)
         gbar = mg.step(grade)
         phi_c, phi_d = self.regressors(ubar, rbar, abar, rdbar, gbar)
-        phi_d = (phi_d[0], phi_d[1] * turned, phi_d[2])
-        corr = self.voltages(phi_c, phi_d)
+        c, d = self.common.predict(phi_c), self.diff.predict(phi_d)
+        # On a step whose yaw is stuck the turning moment is set-valued (whatever holds the
+        # rover, up to the Coulomb bound), and the residual there is not the model's at that
+        # step: analytic_model.stiction reports the mean differential residual of the last
+        # HOLD_S of steps that turned. So the differential correction of a stuck step is the
+        # mean of those steps' corrections (what that held residual was made of), and a
+        # stuck step teaches the differential estimates nothing.
+        if stuck:
+            hist = self._d_hist
+            d = sum(hist) / len(hist) if hist else 0.0
+        else:
+            self._d_hist.append(d)
+        corr = (c - d, c + d)
         # The innovation's standard deviation over the 1 s mean noise's: where the estimates
         # are still uncertain in the direction the regressors now point (the first turn of a
         # run: nothing has told the turning resistance yet) the prediction error is larger,
@@ -423,8 +433,9 @@ class DisturbanceEstimator:
             yc = mc.step(0.5 * (r_left + r_right))
             yd = md.step(0.5 * (r_right - r_left))
             if learn:
-                for rls, phi, yv, j, wj in ((self.common, phi_c, yc, 0, w[0]),
-                                            (self.diff, phi_d, yd, 1, w[1])):
+                parts = ((self.common, phi_c, yc, 0, w[0]),) + (
+                    () if stuck else ((self.diff, phi_d, yd, 1, w[1]),))
+                for rls, phi, yv, j, wj in parts:
                     # Innovation gate (robust RLS): a 1 s mean the estimates predict worse than
                     # GATE innovation spreads (sqrt(1 + phi' P phi) times the spread of the
                     # innovations learned from) is not learned from, so a fault that steps

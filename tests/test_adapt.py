@@ -349,9 +349,10 @@ def test_an_unlearned_direction_weighs_the_output_residual_down():
     assert np.array_equal(weighed["r_u.left"], plain["r_u.left"], equal_nan=True)  # own weight
 
 
-def test_stuck_steps_do_not_read_the_turning_resistance():
-    """On steps GENISA found yaw-stuck the Coulomb regressor is off: a differential residual
-    there teaches the turning resistance nothing (est.turn_nm stays at the model's)."""
+def test_stuck_steps_hold_the_turning_correction():
+    """On steps GENISA found yaw-stuck the residual is stiction's hold of the last turning
+    steps' (analytic_model.stiction), so the differential correction there is the mean of those
+    steps' corrections, and a stuck step teaches the turning resistance nothing."""
     t, Y, rng = _log(3000, seed=9)
     U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
     cols = dict(_columns(Y, U))
@@ -360,9 +361,18 @@ def test_stuck_steps_do_not_read_the_turning_resistance():
     cols["r_u.right"] = np.full(len(t), -0.3)
     out = adapt.adapt_columns(P, DT, Y, U, None, cols)
     assert out["est.turn_nm"][-2] == pytest.approx(P.yaw_friction_nm, abs=1e-12)
+    assert np.all(out["est.dv_left"][:-1] == out["est.dv_right"][:-1])   # no differential
     cols["genisa.yaw_stuck"] = np.zeros(len(t))
     moved = adapt.adapt_columns(P, DT, Y, U, None, cols)
     assert abs(moved["est.turn_nm"][-2] - P.yaw_friction_nm) > 0.1
+    # turning until 20 s, then stuck: the stuck rows carry the last HOLD_S's mean correction
+    from analytic_model.stiction import HOLD_S
+    k = 2000
+    cols["genisa.yaw_stuck"] = (np.arange(len(t)) >= k).astype(float)
+    held = adapt.adapt_columns(P, DT, Y, U, None, cols)
+    d = 0.5 * (held["est.dv_right"] - held["est.dv_left"])
+    n = int(round(HOLD_S / DT))
+    assert d[k + 50] == pytest.approx(np.mean(d[k - n:k]), rel=1e-9)
 
 
 def test_the_output_spreads_come_from_the_design():
