@@ -385,3 +385,18 @@ def test_the_output_spreads_come_from_the_design():
                                                              norm.spread["r_y.r"][i])
     with pytest.raises(ValueError, match="output_spread"):
         adapt.AdaptSettings(output_spread=(-1.0, 0.0))
+
+
+def test_a_campaign_spec_adapts_every_run():
+    """A spec's adapt = true runs every scenario with [adapt] enabled (in the hash); without
+    the key the spec and its hash are as they were; a non-boolean is one clear line."""
+    from mujoco_rover.campaign import spec
+    text = 'name = "a"\nscenarios = ["paper-nominal"]\nduration_s = 5.0\nnoise = ["none"]\nseeds = [1]\n'
+    plain = spec.from_toml_text(text)
+    on = spec.from_toml_text(text + "adapt = true\n")
+    off = spec.from_toml_text(text + "adapt = false\n")
+    assert all(s.adapt for _, s in on.scenarios) and not any(s.adapt for _, s in plain.scenarios)
+    assert spec.scenario_for(on, on.runs[0]).adapt
+    assert on.hash != plain.hash and off.hash == plain.hash
+    with pytest.raises(spec.SpecError, match="adapt must be true or false"):
+        spec.from_toml_text(text + 'adapt = "yes"\n')
