@@ -57,9 +57,11 @@ adaptation: a motor's current follows its voltage and its encoder, whatever the 
 
 Trade-off: a fault the regressors can express and that grows more slowly than the memory
 (:attr:`AdaptSettings.memory_s`) is learned as a condition. A step on one side's input is half
-common, half differential; the innovation gate keeps a step out of the estimates, and what
-leaks past it is absorbed with the memory's time constant: ``1 - exp(-4.5 / 30)`` = 14 % by
-the end of a 4.5 s isolation window.
+common, half differential; the innovation gate keeps a step out of the estimates until the
+innovations' spread has grown to it, which takes ``memory_s ln((shift / GATE spreads)^2)``
+(:data:`VAR_CLIP`): 55 s for a design-size input step, beyond the isolation's and the sizing's
+windows. What the adaptation does take of a step within them is the division by its
+prediction spread where the estimates are still uncertain.
 
 :func:`adapt_columns` runs :class:`Adaptation` over a whole log in one pass (the same object
 and arithmetic, so it equals the tick form to the bit; tests/test_adapt.py, with its causality:
@@ -88,6 +90,9 @@ G = 9.80665     #: standard gravity, m/s^2
 #: innovation passes it but for 6e-5 of the samples; a design-size input fault, 1 V against a
 #: spread of 0.05 to 0.2 V, is 5 to 20 spreads and is not learned).
 GATE = 4.0
+#: The innovations' spread follows each innovation clipped at this many spreads: sqrt(2), so
+#: it grows by at most one e-fold per memory (:class:`DisturbanceEstimator`).
+VAR_CLIP = math.sqrt(2.0)
 
 #: The estimate columns :class:`Adaptation` adds (``timeseries.csv``; docs/output.md).
 ESTIMATE_COLUMNS: tuple[str, ...] = (
@@ -103,10 +108,11 @@ class AdaptSettings:
     Attributes
     ----------
     memory_s : float
-        Memory of the drive-disturbance RLS, ``dt / (1 - lambda)``: 30 s. Long against the
-        detector's decision (isolation reads at most 4.5 s after the alarm: a step fault is
-        absorbed by at most 1 - exp(-4.5/30) = 14 % by then), short against a mission (a
-        payload or ground change is learned within a minute).
+        Memory of the drive-disturbance RLS, ``dt / (1 - lambda)``, and of its innovations'
+        spread: 30 s. Long against the detector's decision (isolation and sizing read at most
+        8 s after the alarm; a step beyond the gate is kept out for longer,
+        :class:`DisturbanceEstimator`), short against a mission (a payload is learned while
+        the estimates are still uncertain, in the first turns).
     grade_memory_s : float
         Memory of the grade RLS: 10 s. The mean of ``N`` differenced speeds carries the
         velocity noise as ``sqrt(2) sigma_u / (N dt)`` (the differences telescope): with the
@@ -279,8 +285,8 @@ class TrailingMean:
         if len(buf) > self.n:
             self.sum -= buf.popleft()
         self._count += 1
-        if self._count % self.n == 0:
-            self.sum = math.fsum(buf)
+        if self._count % self.n == 0 or not math.isfinite(self.sum):
+            self.sum = math.fsum(buf)       # (a NaN leaves the sum once it leaves the window)
         return self.sum / len(buf)
 
 
@@ -326,7 +332,7 @@ class DisturbanceEstimator:
         lam = 1.0 - dt / s.memory_s
         n = max(1, int(round(s.smooth_s / dt)))
         self.n = n
-        self.means = [TrailingMean(n) for _ in range(8)]
+        self.means = [TrailingMean(n) for _ in range(7)]
         vs, vy = k.volt_surge, k.volt_yaw
         side_volt, hb = k.side_volt, k.half_track
         m_lo, m_hi = s.mass_ratio
@@ -392,7 +398,7 @@ class DisturbanceEstimator:
         (:mod:`analytic_model.stiction`). Returns the voltage correction of that row from the
         estimates before it and the weights, then updates."""
         dt = self.dt
-        mu, mr, ma, mrd, mg, mc, md, _ = self.means
+        mu, mr, ma, mrd, mg, mc, md = self.means
         ubar = mu.step(float(y1[0]))
         rbar = mr.step(float(y1[2]))
         abar = ma.step((float(y1[0]) - float(y0[0])) / dt)
@@ -427,7 +433,8 @@ class DisturbanceEstimator:
         # the prediction's variance, V^2 (common, differential), for the adapted model's
         # output residuals (Adaptation)
         s2 = self.s.residual_sigma ** 2
-        self.var_v = (vc * s2, vd * s2)
+        if math.isfinite(vc) and math.isfinite(vd):
+            self.var_v = (vc * s2, vd * s2)
         if math.isfinite(r_left) and math.isfinite(r_right) and all(
                 map(math.isfinite, phi_c + phi_d)):
             yc = mc.step(0.5 * (r_left + r_right))
@@ -437,14 +444,22 @@ class DisturbanceEstimator:
                     () if stuck else ((self.diff, phi_d, yd, 1, w[1]),))
                 for rls, phi, yv, j, wj in parts:
                     # Innovation gate (robust RLS): a 1 s mean the estimates predict worse than
-                    # GATE innovation spreads (sqrt(1 + phi' P phi) times the spread of the
-                    # innovations learned from) is not learned from, so a fault that steps
-                    # is not absorbed; the spread follows every innovation clipped at the gate,
-                    # so a lasting change of the conditions widens it and is learned after all
-                    # (the spread can grow by the factor GATE^2 per memory: about half of it).
+                    # GATE innovation spreads (the spread of the innovations learned from, over
+                    # the weight w: wider where the estimates are uncertain) is not learned
+                    # from, so a fault that steps is not absorbed. The spread follows every
+                    # innovation clipped at sqrt(2) spreads (VAR_CLIP), so a lasting shift
+                    # beyond it raises the variance by at most lam + 2 (1 - lam) per tick at
+                    # w = 1: one e-fold per memory. A design-size input fault's common half,
+                    # 0.5 V against 0.05 V (10 spreads), then reaches the gate after
+                    # memory_s ln((10 / 4)^2) = 55 s, beyond the isolation's and the sizing's
+                    # windows (at most 8 s after the alarm, analytic_model.evaluation); a
+                    # lasting change of the conditions is learned after as long (clipped at
+                    # GATE spreads instead, the spread e-folds every 2 s and a 1 V step passed
+                    # the gate 6.5 s after its onset).
                     e = yv - rls.predict(phi)
-                    lim = GATE * math.sqrt(self.var[j]) / wj
-                    self.var[j] = self.lam * self.var[j] + (1.0 - self.lam) * min(e * e, lim * lim)
+                    sd = math.sqrt(self.var[j]) / wj
+                    lim, clip = GATE * sd, VAR_CLIP * sd
+                    self.var[j] = self.lam * self.var[j] + (1.0 - self.lam) * min(e * e, clip * clip)
                     if abs(e) <= lim:
                         rls.update(phi, yv)
         return corr, w
@@ -547,8 +562,12 @@ class Adaptation:
         self.dist = DisturbanceEstimator(params, self.dt, s)
         self.model: AdaptedParallel | None = None
         self.k = -1
+        # the estimators read the last valid value of a channel that reported nothing (as
+        # the residual generator's models do, analytic_model.missing); the residuals are NaN
+        # there all the same
         self._y_prev: list[float] | None = None
-        self._g_prev = (0.0, 0.0)       # the grade and bias over step k - 1
+        #: the adapted model's velocities at the last tick (u, v, r)
+        self.yhat: list[float] | None = None
         self._k_learn = int(math.ceil(s.learn_after_s / self.dt - 1e-9))
         # The adapted model's output residuals weighed by its own uncertainty: a parameter the
         # data have not told yet (the turning resistance before the first turn) leaves the
@@ -568,18 +587,24 @@ class Adaptation:
     def step(self, y: Sequence[float], fx: float, u_prev: Sequence[float] | None,
              r_y: Sequence[float], row) -> tuple[list[float], tuple[float, float] | None]:
         k = self.k = self.k + 1
-        g, b = self.grade.step(y, fx)
+        prev = self._y_prev
+        if prev is None:
+            yk = [float(v) for v in y]
+            if not all(map(math.isfinite, yk)):
+                raise ValueError("Adaptation: the first measurement must be finite in every "
+                                 "channel: the estimators start from it")
+        else:
+            yk = [p if v != v else float(v) for v, p in zip(y, prev)]
+        # the grade over step k - 1 (at its start's heading, from the ticks before k)
+        g, b = self.grade.step(yk, fx)
         if k == 0:
-            y0 = [float(v) for v in y[:3]]
-            if not all(map(math.isfinite, y0)):
-                raise ValueError("Adaptation: the first measurement must be finite in u, v, r")
-            self.model = AdaptedParallel(self.params, self.dt, y0)
-            self._y_prev = list(y)
-            self._g_prev = (g, b)
+            self.model = AdaptedParallel(self.params, self.dt, yk[:3])
+            self.yhat = yk[:3]
+            self._y_prev = yk
             return list(r_y), None
         de = self.dist
-        gp, bp = self._g_prev
-        yh = self.model.step(float(u_prev[0]), float(u_prev[1]), de, gp)
+        gp, bp = g, b
+        yh = self.yhat = self.model.step(float(u_prev[0]), float(u_prev[1]), de, gp)
         out = list(r_y)
         for i in range(3):
             out[i] = float(y[i]) - yh[i]
@@ -590,12 +615,11 @@ class Adaptation:
             out[2] /= math.sqrt(1.0 + gr * vd)
         rl, rr, learnable, stuck = row
         learn = (k - 1) >= self._k_learn and bool(learnable)
-        (cl, cr), (wc, wd) = de.step(self._y_prev, y, gp, rl, rr, learn, bool(stuck))
+        (cl, cr), (wc, wd) = de.step(prev, yk, gp, rl, rr, learn, bool(stuck))
         ec = 0.5 * ((rl - cl) + (rr - cr))
         ed = 0.5 * ((rr - cr) - (rl - cl))
         self._rows.append((gp, bp, cl, cr, *de.common.theta, *de.diff.theta))
-        self._y_prev = list(y)
-        self._g_prev = (g, b)
+        self._y_prev = yk
         return out, (wc * ec - wd * ed, wc * ec + wd * ed)
 
     def columns(self, n: int | None = None) -> dict[str, np.ndarray]:
@@ -647,11 +671,13 @@ def adapt_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     ok = ((conv == 1.0) & (sat == 0.0)).tolist()
     stuck = (np.asarray(columns.get("genisa.yaw_stuck", np.zeros(n)), dtype=float) == 1.0).tolist()
     ry_a = np.empty((n, 3))
+    yh_a = np.empty((n, 3))
     ru_a = np.full((n, 2), np.nan)
     for k in range(n):
         row = None if k == 0 else (rl[k - 1], rr[k - 1], ok[k - 1], stuck[k - 1])
         out, r = ad.step(Yl[k], FX[k], None if k == 0 else Ul[k - 1], RY[k], row)
         ry_a[k] = out[:3]
+        yh_a[k] = ad.yhat
         if r is not None:
             ru_a[k - 1] = r
     res = dict(columns)
@@ -659,7 +685,7 @@ def adapt_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
     for i, c in enumerate(("u", "v", "r")):
         res[f"r_y.{c}"] = ry_a[:, i]
         if f"yhat.{c}" in res:
-            res[f"yhat.{c}"] = Y[:, i] - ry_a[:, i]
+            res[f"yhat.{c}"] = yh_a[:, i]
     res.update(ad.columns(n))
     return res
 
@@ -679,7 +705,7 @@ def summary(columns, settings: "AdaptSettings | None" = None) -> dict | None:
     return {"final": last,
             "settings": {"memory_s": s.memory_s, "grade_memory_s": s.grade_memory_s,
                          "smooth_s": s.smooth_s, "learn_after_s": s.learn_after_s,
-                         "gate": GATE,
+                         "gate": GATE, "output_spread": list(s.output_spread),
                          "mass_ratio": list(s.mass_ratio),
                          "yaw_inertia_ratio": list(s.yaw_inertia_ratio),
                          "friction_scale": list(s.friction_scale),

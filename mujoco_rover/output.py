@@ -147,7 +147,8 @@ def diagnose(result: RunResult, thresholds: dict[str, float] | None = None) -> d
                           "calibration", held=held)
     if result.scenario.adapt:     # the onboard model's estimates of the conditions, last
         from analytic_model import adapt
-        doc["adaptation"] = adapt.summary(result.extra)
+        from .onboard_inputs import adapt_settings
+        doc["adaptation"] = adapt.summary(result.extra, adapt_settings(result.scenario))
     return doc
 
 

@@ -246,9 +246,9 @@ MIN_TICKS = 2
 MAX_LOG_BYTES = 1 << 30
 #: Columns of the log counted against :data:`MAX_LOG_BYTES`: ``timeseries.csv`` has 70 with the
 #: onboard FDI (58, then the four motor currents ``y.i_*`` and their ``ihat.*``, ``r_i.*``),
-#: 75 with FDIR's columns and 85 with the adaptation's ten ``est.*`` as well, rounded up to 88
-#: (a test checks it holds).
-LOG_COLUMNS = 88
+#: 75 with FDIR's and 80 with the adaptation's ten ``est.*`` (the two are not run together),
+#: the bound itself (a test checks it holds).
+LOG_COLUMNS = 80
 
 
 #: The most legs (rows) a generated pattern may have. A serpentine's default 7 m leg takes 7 s
@@ -313,6 +313,10 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(f"fdir.enabled must be true or false, got {s.fdir!r}")
     if not isinstance(s.adapt, bool):
         raise ScenarioError(f"adapt.enabled must be true or false, got {s.adapt!r}")
+    if s.adapt and s.fdir:
+        raise ScenarioError("adapt.enabled and fdir.enabled together are not supported: FDIR's "
+                            "responses read the unadapted residuals and model "
+                            "(docs/conditions.md, \"Adapting to the conditions\")")
     if s.noise not in NOISE_PRESETS:
         raise ScenarioError(f"noise must be one of {', '.join(NOISE_PRESETS)}, got {s.noise!r}")
     if len(s.start) != 3:

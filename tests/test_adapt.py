@@ -316,15 +316,36 @@ def test_the_adapt_key_and_flag():
 
 
 def test_the_estimates_are_the_last_columns_and_the_log_bound_holds():
-    """With FDIR and the adaptation both on, timeseries.csv has every column of the run
-    without the adaptation in its place, then the ten est.* columns, within LOG_COLUMNS."""
+    """With the adaptation timeseries.csv has every column of the run without it in its place,
+    then the ten est.* columns, within LOG_COLUMNS; with FDIR it is refused (one line)."""
     from mujoco_rover import runner, scenario
-    s = scenario.bundled("paper-nominal").replace(duration_s=1.0, noise="default", fdir=True)
+    s = scenario.bundled("paper-nominal").replace(duration_s=1.0, noise="default")
     names_on, table = runner.run(s.replace(adapt=True)).columns()
     names_off, _ = runner.run(s).columns()
     assert names_on == names_off + list(adapt.ESTIMATE_COLUMNS)
     assert len(names_on) <= scenario.LOG_COLUMNS
     assert np.all(np.isfinite(table[5:-5, names_on.index("est.mass_ratio")]))
+    with pytest.raises(scenario.ScenarioError, match="not supported"):
+        s.replace(adapt=True, fdir=True)
+
+
+def test_a_dropout_stays_as_long_as_it_is():
+    """A channel that reports nothing for a few ticks leaves the adapted residuals NaN on those
+    ticks only (and the steps that read them): the estimators read its last valid value."""
+    t, Y, rng = _log(3000, seed=10)
+    U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
+    A = np.column_stack([np.r_[0.0, np.diff(Y[:, 0]) / DT], np.zeros(len(t))])
+    base = adapt.adapt_columns(P, DT, Y, U, A, _columns(Y, U))
+    for ch, name in ((0, "u"), (5, "psi")):
+        Yd = Y.copy()
+        Yd[1500:1503, ch] = np.nan
+        cols = _columns(Yd, U)
+        out = adapt.adapt_columns(P, DT, Yd, U, A, cols)
+        for c in ("r_y.u", "r_y.v", "r_y.r", "r_u.left"):
+            extra = np.isnan(out[c]) & ~np.isnan(cols[c])
+            assert not extra.any(), (name, c, int(extra.sum()))
+        assert np.isfinite(out["yhat.u"]).all()
+        assert np.isfinite(base["r_y.u"][1600:]).all()
 
 
 def test_an_unlearned_direction_weighs_the_output_residual_down():

@@ -470,6 +470,9 @@ def _expand(doc: dict, text: str, source: str, base: Path, default_name: str) ->
             if not isinstance(v, bool):
                 raise SpecError(f"fdir must hold true and/or false, got {v!r}")
         _no_repeats(fdirs, "fdir")
+    if any(fdirs) and any(sc.adapt for _, sc in scenarios):
+        raise SpecError("adapt with fdir runs is not supported: FDIR's responses read the "
+                        "unadapted residuals and model")
 
     faults = doc.get("faults", [])
     if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
