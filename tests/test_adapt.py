@@ -289,7 +289,7 @@ def test_the_onboard_object_adapts_as_the_one_pass_does():
     # GENISA's tick and one-pass forms agree within its tolerance where both converged
     # (analytic_model.onboard.fdi), and the adaptation learns from those input residuals, so
     # its estimates, and through them the adapted model, follow them as closely: 1e-6 (V, m/s,
-    # rad/s) against a measured 2.5e-7 at most on hill-climb with none, default and field
+    # rad/s) against a measured 2.6e-7 at most on hill-climb with none, default and field
     for c in ("u", "v", "r"):
         assert np.nanmax(np.abs(cols[f"r_y.{c}"] - r.extra[f"r_y.{c}"])) < 1e-6, c
     for c in ("r_u.left", "r_u.right"):
