@@ -377,7 +377,7 @@ def validate(s: Scenario) -> None:
 _TOP_KEYS = {"name", "description", "duration_s", "control_rate_hz", "seed", "noise", "start",
              "waypoints", "pattern", "guidance", "control", "faults", "conditions",
              "rover", "fdir", "adapt"}
-_FDIR_KEYS = {"enabled"}
+_SWITCH_KEYS = {"enabled"}   # the [fdir] and [adapt] tables
 _GUIDANCE_KEYS = {f.name for f in dataclasses.fields(GuidanceSettings)}
 _PID_KEYS = {f.name for f in dataclasses.fields(PIDGains)}
 _CONTROL_KEYS = {"speed", "heading", "speed_feedforward_v_per_mps"}
@@ -390,6 +390,19 @@ def _line_of(text: str, key: str) -> str:
     pat = re.compile(rf"^\s*(\[\[?\s*)?([\w.\"]*\.)?\"?{re.escape(key)}\"?\s*(=|\]|\.)")
     for i, line in enumerate(text.splitlines(), 1):
         if pat.match(line):
+            return f" (line {i})"
+    return ""
+
+
+def _line_in_table(text: str, table: str, key: str) -> str:
+    """' (line N)' for ``key`` inside the ``[table]`` table of ``text``, or ''."""
+    head = re.compile(rf"^\s*\[\s*{re.escape(table)}\s*\]")
+    pat = re.compile(rf"^\s*\"?{re.escape(key)}\"?\s*=")
+    inside = False
+    for i, line in enumerate(text.splitlines(), 1):
+        if line.lstrip().startswith("["):
+            inside = bool(head.match(line))
+        elif inside and pat.match(line):
             return f" (line {i})"
     return ""
 
@@ -538,22 +551,15 @@ def _from_dict(doc: dict, text: str, default_name: str, base_dir: Path = Path(".
             kw["conditions"] = conditions_from_dict(doc["conditions"])
         except ConditionsError as e:
             raise ScenarioError(str(e)) from None
-    if "fdir" in doc:
-        fd = _table(doc, "fdir", "")
-        _check_keys(fd, _FDIR_KEYS, "fdir.", text)
-        if "enabled" in fd:
-            if not isinstance(fd["enabled"], bool):
-                raise ScenarioError(f"fdir.enabled must be true or false, got {fd['enabled']!r}"
-                                    f"{_line_of(text, 'enabled')}")
-            kw["fdir"] = fd["enabled"]
-    if "adapt" in doc:
-        ad = _table(doc, "adapt", "")
-        _check_keys(ad, _FDIR_KEYS, "adapt.", text)
-        if "enabled" in ad:
-            if not isinstance(ad["enabled"], bool):
-                raise ScenarioError(f"adapt.enabled must be true or false, got {ad['enabled']!r}"
-                                    f"{_line_of(text, 'enabled')}")
-            kw["adapt"] = ad["enabled"]
+    for name in ("fdir", "adapt"):      # [fdir] enabled, [adapt] enabled: switches
+        if name in doc:
+            sw = _table(doc, name, "")
+            _check_keys(sw, _SWITCH_KEYS, f"{name}.", text)
+            if "enabled" in sw:
+                if not isinstance(sw["enabled"], bool):
+                    raise ScenarioError(f"{name}.enabled must be true or false, got "
+                                        f"{sw['enabled']!r}{_line_in_table(text, name, 'enabled')}")
+                kw[name] = sw["enabled"]
     kw["explicit"] = frozenset(explicit | ({"rover"} if "rover" in doc else set()))
     try:
         return Scenario(**kw)
