@@ -313,6 +313,9 @@ def test_the_adapt_key_and_flag():
         scenario.from_toml_text("[adapt]\nenabled = 1\n", "x")
     with pytest.raises(scenario.ScenarioError, match="adapt"):
         scenario.from_toml_text("[adapt]\non = true\n", "x")
+    # the line of the adapt table's own key, not the fdir table's before it
+    with pytest.raises(scenario.ScenarioError, match=r"got 2 \(line 4\)"):
+        scenario.from_toml_text("[fdir]\nenabled = true\n[adapt]\nenabled = 2\n", "x")
 
 
 def test_the_estimates_are_the_last_columns_and_the_log_bound_holds():
