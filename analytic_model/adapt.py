@@ -333,6 +333,10 @@ class DisturbanceEstimator:
         n = max(1, int(round(s.smooth_s / dt)))
         self.n = n
         self.means = [TrailingMean(n) for _ in range(7)]
+        # the share of the 1 s mean's rows that may not be learned from (GENISA not converged
+        # or saturated), and that were yaw-stuck: a mean is learned from only when none of
+        # its rows is (the common part) and, for the differential part, none was stuck
+        self._bad, self._stuck_share = TrailingMean(n), TrailingMean(n)
         vs, vy = k.volt_surge, k.volt_yaw
         side_volt, hb = k.side_volt, k.half_track
         m_lo, m_hi = s.mass_ratio
@@ -392,11 +396,13 @@ class DisturbanceEstimator:
         return c - d, c + d
 
     def step(self, y0: Sequence[float], y1: Sequence[float], grade: float,
-             r_left: float, r_right: float, learn: bool = True, stuck: bool = False):
+             r_left: float, r_right: float, learn: bool = True, stuck: bool = False,
+             ok: bool = True):
         """Take the input residuals of step ``j`` (``y0 = y_j``, ``y1 = y_j+1``; known at
-        ``t_j+1``), the grade over it and whether GENISA found its yaw stuck
-        (:mod:`analytic_model.stiction`). Returns the voltage correction of that row from the
-        estimates before it and the weights, then updates."""
+        ``t_j+1``), the grade over it, whether GENISA found its yaw stuck
+        (:mod:`analytic_model.stiction`) and whether it converged outside its saturation set
+        (``ok``); ``learn``: whether the estimates may learn at all yet. Returns the voltage
+        correction of that row from the estimates before it and the weights, then updates."""
         dt = self.dt
         mu, mr, ma, mrd, mg, mc, md = self.means
         ubar = mu.step(float(y1[0]))
@@ -439,9 +445,11 @@ class DisturbanceEstimator:
                 map(math.isfinite, phi_c + phi_d)):
             yc = mc.step(0.5 * (r_left + r_right))
             yd = md.step(0.5 * (r_right - r_left))
-            if learn:
+            clean = self._bad.step(0.0 if ok else 1.0) == 0.0
+            moving = self._stuck_share.step(1.0 if stuck else 0.0) == 0.0
+            if learn and clean:
                 parts = ((self.common, phi_c, yc, 0, w[0]),) + (
-                    () if stuck else ((self.diff, phi_d, yd, 1, w[1]),))
+                    ((self.diff, phi_d, yd, 1, w[1]),) if moving else ())
                 for rls, phi, yv, j, wj in parts:
                     # Innovation gate (robust RLS): a 1 s mean the estimates predict worse than
                     # GATE innovation spreads (the spread of the innovations learned from, over
@@ -614,8 +622,8 @@ class Adaptation:
             out[0] /= math.sqrt(1.0 + gu * vc)
             out[2] /= math.sqrt(1.0 + gr * vd)
         rl, rr, learnable, stuck = row
-        learn = (k - 1) >= self._k_learn and bool(learnable)
-        (cl, cr), (wc, wd) = de.step(prev, yk, gp, rl, rr, learn, bool(stuck))
+        learn = (k - 1) >= self._k_learn
+        (cl, cr), (wc, wd) = de.step(prev, yk, gp, rl, rr, learn, bool(stuck), bool(learnable))
         ec = 0.5 * ((rl - cl) + (rr - cr))
         ed = 0.5 * ((rr - cr) - (rl - cl))
         self._rows.append((gp, bp, cl, cr, *de.common.theta, *de.diff.theta))
