@@ -374,7 +374,6 @@ class DisturbanceEstimator:
         self.diff = RLS([((h - l) / 2.0) ** 2 / sig2 for l, h in zip(self.d_lo, self.d_hi)],
                         self.d_lo, self.d_hi, lam)
         self.eps_r = p.friction_smoothing_radps
-        self.prev: tuple[float, float] | None = None
         self.lam = lam
         # The innovations' variance (common, differential), V^2: it starts at the 1 s mean
         # residual's noise (AdaptSettings.residual_sigma).
@@ -389,11 +388,6 @@ class DisturbanceEstimator:
         """Common and differential regressors at a state (measured means, or the model's)."""
         return ((grade, a, math.tanh(u / self.s.speed_eps)),
                 (rdot, math.tanh(r / self.eps_r), r))
-
-    def voltages(self, phi_c, phi_d) -> tuple[float, float]:
-        """The disturbances' voltage equivalents ``(left, right)`` at the current estimates."""
-        c, d = self.common.predict(phi_c), self.diff.predict(phi_d)
-        return c - d, c + d
 
     def step(self, y0: Sequence[float], y1: Sequence[float], grade: float,
              r_left: float, r_right: float, learn: bool = True, stuck: bool = False,
@@ -471,19 +465,6 @@ class DisturbanceEstimator:
                     if abs(e) <= lim:
                         rls.update(phi, yv)
         return corr, w
-
-    def estimates(self, p: RoverParams) -> dict[str, float]:
-        """The physical quantities of the current parameters (``est.*``)."""
-        k = self.k
-        cg, ca, cr = self.common.theta
-        di, dm, dd = self.diff.theta
-        return {"est.mass_ratio": 1.0 - 2.0 * k.volt_surge * ca,
-                "est.rolling_n": -2.0 * k.side_volt * cr,
-                "est.yaw_inertia_ratio": 1.0 - 2.0 * k.volt_yaw * di,
-                "est.turn_nm": p.yaw_friction_nm - 2.0 * k.side_volt * k.half_track * dm,
-                "est.yaw_damping_nms": (p.yaw_damping_nms_per_rad
-                                        - 2.0 * k.side_volt * k.half_track * dd)}
-
 
 class AdaptedParallel:
     """The open-loop parallel model with the estimated disturbances (module docstring, 3).
@@ -611,8 +592,7 @@ class Adaptation:
             self._y_prev = yk
             return list(r_y), None
         de = self.dist
-        gp, bp = g, b
-        yh = self.yhat = self.model.step(float(u_prev[0]), float(u_prev[1]), de, gp)
+        yh = self.yhat = self.model.step(float(u_prev[0]), float(u_prev[1]), de, g)
         out = list(r_y)
         for i in range(3):
             out[i] = float(y[i]) - yh[i]
@@ -623,10 +603,10 @@ class Adaptation:
             out[2] /= math.sqrt(1.0 + gr * vd)
         rl, rr, learnable, stuck = row
         learn = (k - 1) >= self._k_learn
-        (cl, cr), (wc, wd) = de.step(prev, yk, gp, rl, rr, learn, bool(stuck), bool(learnable))
+        (cl, cr), (wc, wd) = de.step(prev, yk, g, rl, rr, learn, bool(stuck), bool(learnable))
         ec = 0.5 * ((rl - cl) + (rr - cr))
         ed = 0.5 * ((rr - cr) - (rl - cl))
-        self._rows.append((gp, bp, cl, cr, *de.common.theta, *de.diff.theta))
+        self._rows.append((g, b, cl, cr, *de.common.theta, *de.diff.theta))
         self._y_prev = yk
         return out, (wc * ec - wd * ed, wc * ec + wd * ed)
 
