@@ -70,6 +70,7 @@ a log cut at any tick gives the same rows up to it).
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -82,8 +83,8 @@ from .params import RoverParams
 from .stiction import HOLD_S
 
 __all__ = ["AdaptSettings", "RLS", "TrailingMean", "GradeEstimator", "DisturbanceEstimator",
-           "AdaptedParallel", "Adaptation", "adapt_columns", "summary", "grade_filter",
-           "ESTIMATE_COLUMNS", "G", "GATE"]
+           "AdaptedParallel", "NoiseLevel", "Adaptation", "adapt_columns", "summary", "grade_filter",
+           "ESTIMATE_COLUMNS", "JUDGED_CONTEXTS", "G", "GATE"]
 
 G = 9.80665     #: standard gravity, m/s^2
 #: The innovation gate of the drive-disturbance RLS, in innovation spreads: 4 (a Gaussian
@@ -94,11 +95,18 @@ GATE = 4.0
 #: it grows by at most one e-fold per memory (:class:`DisturbanceEstimator`).
 VAR_CLIP = math.sqrt(2.0)
 
+#: The manoeuvre contexts the detector judges (analytic_model.evaluation.CONTEXTS less the held
+#: sharp turns, evaluation.HELD_CONTEXTS): a noise floor (AdaptSettings.noise_floor) is a
+#: residual's largest design spread over these, so a level the design already covers in some
+#: judged context is never scaled.
+JUDGED_CONTEXTS: tuple[str, ...] = ("still", "stopping", "straight", "turning")
+
 #: The estimate columns :class:`Adaptation` adds (``timeseries.csv``; docs/output.md).
 ESTIMATE_COLUMNS: tuple[str, ...] = (
     "est.grade_mps2", "est.accel_bias_mps2", "est.mass_ratio", "est.rolling_n",
     "est.yaw_inertia_ratio", "est.turn_nm", "est.yaw_damping_nms", "est.supply_v",
-    "est.dv_left", "est.dv_right")
+    "est.dv_left", "est.dv_right", "est.noise_r_u", "est.noise_r_y_u", "est.noise_r_y_v",
+    "est.noise_r_y_r")
 
 
 @dataclass(frozen=True)
@@ -152,6 +160,21 @@ class AdaptSettings:
     speed_eps : float
         The speed below which the rolling-resistance regressor ``tanh(u / eps)`` fades, m/s:
         0.05, the detector's "still" speed.
+    noise_floor : (float, float, float, float)
+        The noise levels of the 1 s mean ``r_u`` (a side, V), ``r_y.u`` (m/s), ``r_y.v`` (m/s)
+        and ``r_y.r`` (rad/s) the detector's design already covers: each its largest fault-free
+        spread over the contexts the detector judges (``mujoco_rover.onboard_inputs.
+        adapt_settings``; still, stopping, straight and turning: the sharp turns are held).
+        Where a residual's own running level (:class:`NoiseLevel`) exceeds its floor, as on
+        rough ground, the residual is divided by the excess (:class:`Adaptation`, "the
+        noise level"); 0 (the default): not followed.
+    noise_window_s : float
+        The window of :class:`NoiseLevel`'s running median: 10 s. A step fault moves a 1 s
+        mean's 1 s change for one second, a tenth of the window: the median of a half-normal
+        sample with a tenth of it displaced moves from its 0.50 to at most its 0.556 quantile,
+        0.674 to 0.765 spreads (+13 %), and only where the level is above its floor; and 10 s
+        holds 5 to 10 m of the routes at their 0.5 to 1 m/s, several wavelengths of the rough
+        ground the conditions build (2 m), so the level follows the ground, not one bump.
     output_spread : (float, float)
         The fault-free spread of the 1 s mean ``r_y.u`` (m/s) and ``r_y.r`` (rad/s) the
         detector is designed for (its normalisation's ``straight`` context:
@@ -181,10 +204,12 @@ class AdaptSettings:
     speed_eps: float = 0.05
     learn_after_s: float = 5.0
     output_spread: tuple[float, float] = (0.0, 0.0)
+    noise_floor: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    noise_window_s: float = 10.0
 
     def __post_init__(self) -> None:
         for name in ("memory_s", "grade_memory_s", "smooth_s", "rolling_coefficient", "grade_max",
-                     "bias_sigma", "residual_sigma", "accel_sigma", "speed_eps"):
+                     "bias_sigma", "residual_sigma", "accel_sigma", "speed_eps", "noise_window_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"AdaptSettings.{name} must be a finite number > 0, got {v!r}")
@@ -192,6 +217,11 @@ class AdaptSettings:
         if not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0 for v in (su, sr)):
             raise ValueError(f"AdaptSettings.output_spread must be two finite numbers >= 0, got "
                              f"{self.output_spread!r}")
+        nf = self.noise_floor
+        if not (len(nf) == 4 and all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
+                                     for v in nf)):
+            raise ValueError(f"AdaptSettings.noise_floor must be four finite numbers >= 0, got "
+                             f"{nf!r}")
         for name in ("mass_ratio", "yaw_inertia_ratio", "friction_scale"):
             lo, hi = getattr(self, name)
             if not (0 < lo <= 1.0 <= hi and math.isfinite(hi)):
@@ -240,14 +270,16 @@ class RLS:
         x, y, z = phi
         return x * (a * x + b * y + c * z) + y * (d * x + e * y + f * z) + z * (g * x + h * y + i * z)
 
-    def update(self, phi: Sequence[float], y: float) -> None:
+    def update(self, phi: Sequence[float], y: float, noise: float = 1.0) -> None:
+        """Take the sample ``y`` at ``phi``, its noise variance ``noise`` times the one ``P``
+        is scaled by (weighted least squares: ``K = P phi / (lambda noise + phi' P phi)``)."""
         P, lam = self.P, self.lam
         x0, x1, x2 = phi
         (a, b, c), (d, e, f), (g, h, i) = P
         q0 = a * x0 + b * x1 + c * x2
         q1 = d * x0 + e * x1 + f * x2
         q2 = g * x0 + h * x1 + i * x2
-        den = lam + (x0 * q0 + x1 * q1 + x2 * q2)
+        den = lam * noise + (x0 * q0 + x1 * q1 + x2 * q2)
         err = y - self.predict(phi)
         k0, k1, k2 = q0 / den, q1 / den, q2 / den
         th, lo, hi = self.theta, self.lo, self.hi
@@ -288,6 +320,59 @@ class TrailingMean:
         if self._count % self.n == 0 or not math.isfinite(self.sum):
             self.sum = math.fsum(buf)       # (a NaN leaves the sum once it leaves the window)
         return self.sum / len(buf)
+
+
+class NoiseLevel:
+    """A residual's running noise level, robust to a fault's step (the detector's noise level
+    follows the ground: a constant false-alarm rate, CFAR, scaling).
+
+    :meth:`step` takes the residual's 1 s trailing mean at each tick; every ``stride`` ticks
+    it keeps the mean's change over its own length, ``|m_k - m_k-n|``, in a window of the
+    last ``window`` such changes, and the level is their median over ``0.6745 sqrt(2)``: for
+    Gaussian noise whose 1 s means are independent a window apart, the change is Gaussian
+    with spread ``sqrt(2)`` times the mean's, and the median of its magnitude 0.6745 of that.
+    A residual correlated over longer than a window (the model's slow mismatch) changes less,
+    so the level reads low there, never high. A step fault moves the change for one window
+    (``n`` ticks) only, so the median barely follows it (:attr:`AdaptSettings.noise_window_s`);
+    a ramp moves every change by its slope times the window and is followed. NaN until the
+    first change; a NaN mean gives no change."""
+
+    _SCALE = 0.6744897501960817 * math.sqrt(2.0)   # the half-normal median, times sqrt(2)
+
+    def __init__(self, n: int, window: int, stride: int):
+        if n < 1 or window < 1 or stride < 1:
+            raise ValueError(f"NoiseLevel: n, window and stride must be >= 1, got "
+                             f"{(n, window, stride)!r}")
+        self.n, self.window, self.stride = int(n), int(window), int(stride)
+        self._lag: deque = deque(maxlen=self.n + 1)
+        self._fifo: deque = deque()
+        self._sorted: list[float] = []
+        self._k = 0
+        self.level = math.nan
+
+    def step(self, m: float) -> float:
+        lag = self._lag
+        lag.append(m)
+        self._k += 1
+        if self._k % self.stride == 0 and len(lag) == self.n + 1:
+            d = abs(lag[-1] - lag[0])
+            if d == d:
+                srt, fifo = self._sorted, self._fifo
+                bisect.insort(srt, d)
+                fifo.append(d)
+                if len(fifo) > self.window:
+                    del srt[bisect.bisect_left(srt, fifo.popleft())]
+                h = len(srt)
+                med = srt[h // 2] if h % 2 else 0.5 * (srt[h // 2 - 1] + srt[h // 2])
+                self.level = med / self._SCALE
+        return self.level
+
+    def excess(self, floor: float) -> float:
+        """The level's variance over ``floor``'s, at least 1 (1 with no level or no floor)."""
+        lv = self.level
+        if not (floor > 0.0) or lv != lv or lv <= floor:
+            return 1.0
+        return (lv / floor) ** 2
 
 
 class GradeEstimator:
@@ -383,6 +468,13 @@ class DisturbanceEstimator:
         # the differential corrections of the last HOLD_S of steps that turned (stiction's
         # hold window, analytic_model.stiction)
         self._d_hist: deque = deque(maxlen=max(1, int(round(HOLD_S / dt))))
+        # the running noise levels of the two parts' 1 s mean innovations (NoiseLevel), against
+        # the floor the detector's design covers (AdaptSettings.noise_floor); their excesses
+        # (variance ratios, at least 1) as of the rows before
+        stride = max(1, int(round(0.1 / dt)))
+        win = max(1, int(round(s.noise_window_s / (stride * dt))))
+        self.levels = (NoiseLevel(n, win, stride), NoiseLevel(n, win, stride))
+        self.q = (1.0, 1.0)
 
     def regressors(self, u: float, r: float, a: float, rdot: float, grade: float):
         """Common and differential regressors at a state (measured means, or the model's)."""
@@ -430,6 +522,13 @@ class DisturbanceEstimator:
         n = self.n
         vc, vd = n * self.common.spread(phi_c), n * self.diff.spread(phi_d)
         w = (1.0 / math.sqrt(1.0 + vc), 1.0 / math.sqrt(1.0 + vd))
+        # The noise level: where the innovations' own running level exceeds what the
+        # detector's design covers (rough ground), the sample noise is that much larger, so
+        # the row is divided by sqrt(q + n phi' P phi) for the detector (the innovation's
+        # spread over the design noise's) and the RLS weighs it by 1 / q; the gate keeps its
+        # own spread (the innovations', which carry the ground already) over the model's part.
+        qc, qd = self.q
+        wd = (1.0 / math.sqrt(qc + vc), 1.0 / math.sqrt(qd + vd))
         # the prediction's variance, V^2 (common, differential), for the adapted model's
         # output residuals (Adaptation)
         s2 = self.s.residual_sigma ** 2
@@ -439,12 +538,19 @@ class DisturbanceEstimator:
                 map(math.isfinite, phi_c + phi_d)):
             yc = mc.step(0.5 * (r_left + r_right))
             yd = md.step(0.5 * (r_right - r_left))
+            floor = self.s.noise_floor[0]
+            if floor > 0.0:
+                lc, ld = self.levels
+                lc.step(yc - c)
+                if not stuck:       # a stuck step's residual is a held value, no fresh sample
+                    ld.step(yd - d)
+                self.q = (lc.excess(floor), ld.excess(floor))
             clean = self._bad.step(0.0 if ok else 1.0) == 0.0
             moving = self._stuck_share.step(1.0 if stuck else 0.0) == 0.0
             if learn and clean:
-                parts = ((self.common, phi_c, yc, 0, w[0]),) + (
-                    ((self.diff, phi_d, yd, 1, w[1]),) if moving else ())
-                for rls, phi, yv, j, wj in parts:
+                parts = ((self.common, phi_c, yc, 0, w[0], qc),) + (
+                    ((self.diff, phi_d, yd, 1, w[1], qd),) if moving else ())
+                for rls, phi, yv, j, wj, qj in parts:
                     # Innovation gate (robust RLS): a 1 s mean the estimates predict worse than
                     # GATE innovation spreads (the spread of the innovations learned from, over
                     # the weight w: wider where the estimates are uncertain) is not learned
@@ -463,8 +569,8 @@ class DisturbanceEstimator:
                     lim, clip = GATE * sd, VAR_CLIP * sd
                     self.var[j] = self.lam * self.var[j] + (1.0 - self.lam) * min(e * e, clip * clip)
                     if abs(e) <= lim:
-                        rls.update(phi, yv)
-        return corr, w
+                        rls.update(phi, yv, qj)
+        return corr, wd
 
 class AdaptedParallel:
     """The open-loop parallel model with the estimated disturbances (module docstring, 3).
@@ -572,6 +678,15 @@ class Adaptation:
                           (2.0 * kc.volt_yaw / kc.yaw_drag) ** 2 / sr ** 2 if sr > 0 else 0.0)
         # the estimates' rows: one per input-residual row (row k - 1 written at tick k)
         self._rows: list[tuple] = []
+        # the output residuals' running noise levels (NoiseLevel) on their 1 s means, against
+        # the floors of r_y.u, r_y.v and r_y.r (AdaptSettings.noise_floor)
+        n = self.dist.n
+        stride = max(1, int(round(0.1 / self.dt)))
+        win = max(1, int(round(s.noise_window_s / (stride * self.dt))))
+        self._out_floor = tuple(s.noise_floor[1:])
+        self._out_means = [TrailingMean(n) for _ in range(3)]
+        self._out_levels = [NoiseLevel(n, win, stride) for _ in range(3)]
+        self._qo = [1.0, 1.0, 1.0]
 
     def step(self, y: Sequence[float], fx: float, u_prev: Sequence[float] | None,
              r_y: Sequence[float], row) -> tuple[list[float], tuple[float, float] | None]:
@@ -597,16 +712,30 @@ class Adaptation:
         for i in range(3):
             out[i] = float(y[i]) - yh[i]
         gu, gr = self._out_gain
-        if gu or gr:         # the variances of the last row the estimates took (causal)
+        # each output residual's noise excess as of the ticks before (1 with no floor), then
+        # this tick's 1 s mean taken into its level
+        qo = [1.0, 1.0, 1.0]
+        for i, floor in enumerate(self._out_floor):
+            if floor > 0.0:
+                lv = self._out_levels[i]
+                qo[i] = lv.excess(floor)
+                lv.step(self._out_means[i].step(out[i]))
+        self._qo = qo
+        if gu or gr or qo != [1.0, 1.0, 1.0]:   # the variances of the last row taken (causal)
             vc, vd = de.var_v
-            out[0] /= math.sqrt(1.0 + gu * vc)
-            out[2] /= math.sqrt(1.0 + gr * vd)
+            out[0] /= math.sqrt(qo[0] + gu * vc)
+            out[1] /= math.sqrt(qo[1])
+            out[2] /= math.sqrt(qo[2] + gr * vd)
         rl, rr, learnable, stuck = row
         learn = (k - 1) >= self._k_learn
+        qi = de.q            # the noise excesses the row is divided by (before it)
         (cl, cr), (wc, wd) = de.step(prev, yk, g, rl, rr, learn, bool(stuck), bool(learnable))
         ec = 0.5 * ((rl - cl) + (rr - cr))
         ed = 0.5 * ((rr - cr) - (rl - cl))
-        self._rows.append((g, b, cl, cr, *de.common.theta, *de.diff.theta))
+        qo = self._qo
+        self._rows.append((g, b, cl, cr, *de.common.theta, *de.diff.theta,
+                           math.sqrt(max(qi)), math.sqrt(qo[0]), math.sqrt(qo[1]),
+                           math.sqrt(qo[2])))
         self._y_prev = yk
         return out, (wc * ec - wd * ed, wc * ec + wd * ed)
 
@@ -615,7 +744,7 @@ class Adaptation:
         ``j`` is input-residual row ``j``'s (known at tick ``j + 1``; the last row NaN), each
         estimate as it stood after that row."""
         n = self.k + 1 if n is None else int(n)
-        a = np.full((n, 10), np.nan)
+        a = np.full((n, 14), np.nan)
         m = min(len(self._rows), n)
         if m:
             a[:m] = np.array(self._rows[:m], dtype=float)
@@ -630,7 +759,10 @@ class Adaptation:
             "est.yaw_damping_nms": p.yaw_damping_nms_per_rad - arm * a[:, 9],
             # not estimated: the rover's own voltage limit (docs/conditions.md)
             "est.supply_v": np.where(np.isnan(a[:, 0]), np.nan, self.u_limit),
-            "est.dv_left": a[:, 2], "est.dv_right": a[:, 3]}
+            "est.dv_left": a[:, 2], "est.dv_right": a[:, 3],
+            # the noise level's excess the detector's inputs were divided by (1: none)
+            "est.noise_r_u": a[:, 10], "est.noise_r_y_u": a[:, 11], "est.noise_r_y_v": a[:, 12],
+            "est.noise_r_y_r": a[:, 13]}
 
 
 def adapt_columns(p: RoverParams, dt: float, Y: np.ndarray, U: np.ndarray,
@@ -690,10 +822,19 @@ def summary(columns, settings: "AdaptSettings | None" = None) -> dict | None:
         v = np.asarray(columns[c], dtype=float)
         ok = np.flatnonzero(np.isfinite(v))
         last[c.removeprefix("est.")] = float(v[ok[-1]]) if ok.size else None
-    return {"final": last,
+    # the noise scaling's largest factor over the run (est.noise_*: 1 where it never scaled)
+    peak = {}
+    for c in ESTIMATE_COLUMNS:
+        if c.startswith("est.noise_"):
+            v = np.asarray(columns[c], dtype=float)
+            v = v[np.isfinite(v)]
+            peak[c.removeprefix("est.")] = float(v.max()) if v.size else None
+    return {"final": last, "noise_max": peak,
             "settings": {"memory_s": s.memory_s, "grade_memory_s": s.grade_memory_s,
                          "smooth_s": s.smooth_s, "learn_after_s": s.learn_after_s,
                          "gate": GATE, "output_spread": list(s.output_spread),
+                         "noise_floor": list(s.noise_floor),
+                         "noise_window_s": s.noise_window_s,
                          "mass_ratio": list(s.mass_ratio),
                          "yaw_inertia_ratio": list(s.yaw_inertia_ratio),
                          "friction_scale": list(s.friction_scale),

@@ -67,7 +67,9 @@ def adapt_settings(scenario):
     """The adaptation's settings for ``scenario``'s rover and sensors
     (:class:`analytic_model.adapt.AdaptSettings`): the defaults, with the output residuals'
     spreads from the rover's shipped detector design for the preset (its normalisation's
-    ``straight`` context; none where the design holds no such preset)."""
+    ``straight`` context) and the noise floors (each residual's largest spread over the
+    contexts the detector judges: :data:`analytic_model.adapt.JUDGED_CONTEXTS`; the larger
+    side's for ``r_u``); none where the design holds no such preset."""
     from analytic_model import calibration
     from analytic_model.adapt import AdaptSettings
     from analytic_model.evaluation import CONTEXTS
@@ -78,9 +80,16 @@ def adapt_settings(scenario):
             _, norm = calibration.detector_design(scenario.noise)
         except ValueError:
             return AdaptSettings()
+    from analytic_model.adapt import JUDGED_CONTEXTS
     i = CONTEXTS.index("straight")
+    judged = [CONTEXTS.index(c) for c in JUDGED_CONTEXTS]
+
+    def floor(*names):
+        return max(float(norm.spread[n][j]) for n in names for j in judged)
     return AdaptSettings(output_spread=(float(norm.spread["r_y.u"][i]),
-                                        float(norm.spread["r_y.r"][i])))
+                                        float(norm.spread["r_y.r"][i])),
+                         noise_floor=(floor("r_u.left", "r_u.right"), floor("r_y.u"),
+                                      floor("r_y.v"), floor("r_y.r")))
 
 
 def fdi_columns_for(scenario, params, Y, U, u_limits, y_aux=None, y_current=None,

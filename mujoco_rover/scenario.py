@@ -241,19 +241,19 @@ MIN_TICKS = 2
 #: table ``timeseries.csv`` is written from: several copies at its peak), and the CSV takes about
 #: twice the log on disk (10 significant digits and a comma per value). 1 GiB keeps a run within
 #: a few GB of memory on an ordinary machine; at the default 100 Hz it is
-#: ``max_duration_s(100) = 16777.21`` s (4.7 h) of simulated time, far beyond any route here
+#: ``max_duration_s(100) = 15978.30`` s (4.4 h) of simulated time, far beyond any route here
 #: (the bundled ones take 100-120 s): longer studies are campaigns of shorter runs.
 MAX_LOG_BYTES = 1 << 30
 #: Columns of the log counted against :data:`MAX_LOG_BYTES`: ``timeseries.csv`` has 70 with the
 #: onboard FDI (58, then the four motor currents ``y.i_*`` and their ``ihat.*``, ``r_i.*``),
-#: 75 with FDIR's and 80 with the adaptation's ten ``est.*`` (the two are not run together),
-#: the bound itself (a test checks it holds).
-LOG_COLUMNS = 80
+#: 75 with FDIR's and 84 with the adaptation's fourteen ``est.*`` (the two are not run
+#: together), the bound itself (a test checks it holds).
+LOG_COLUMNS = 84
 
 
 #: The most legs (rows) a generated pattern may have. A serpentine's default 7 m leg takes 7 s
 #: at the cruise speed: 10,000 legs are 70,000 s, beyond the longest run a log may hold
-#: (:func:`max_duration_s`, 16,777 s at 100 Hz), so no runnable route is refused; more only costs
+#: (:func:`max_duration_s`, 15,978 s at 100 Hz), so no runnable route is refused; more only costs
 #: time (10^7 legs took 19 s to generate, before anything ran).
 MAX_PATTERN_LEGS = 10_000
 

@@ -169,16 +169,21 @@ def test_the_adaptation_is_causal():
         assert np.array_equal(cut["r_u.left"][:n - 1], full["r_u.left"][:n - 1])
 
 
-def test_the_tick_form_is_the_one_pass():
+@pytest.mark.parametrize("settings", [None, adapt.AdaptSettings(
+    output_spread=(0.0076, 0.0092), noise_floor=(0.02, 0.001, 0.001, 0.001))],
+    ids=["defaults", "noise-floors"])
+def test_the_tick_form_is_the_one_pass(settings):
     """Adaptation.step fed tick by tick (as the onboard object feeds it) gives adapt_columns'
-    rows to the bit."""
+    rows to the bit, with the noise level's scaling too (floors low enough that it scales)."""
     t, Y, rng = _log(900, seed=6)
     U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
     acc = np.column_stack([rng.normal(0.2, 0.1, len(t)), np.zeros(len(t))])
     cols = _columns(Y, U)
-    cols["r_u.right"] = cols["r_u.right"] + 0.1 * np.cos(t)
-    full = adapt.adapt_columns(P, DT, Y, U, acc, cols)
-    ad = adapt.Adaptation(P, DT)
+    cols["r_u.right"] = cols["r_u.right"] + 0.1 * np.cos(t) + rng.normal(0, 0.1, len(t))
+    full = adapt.adapt_columns(P, DT, Y, U, acc, cols, settings)
+    if settings is not None:
+        assert np.nanmax(full["est.noise_r_u"]) > 1.0       # the scaling is exercised
+    ad = adapt.Adaptation(P, DT, settings)
     ok = (cols["genisa.converged"] == 1.0) & (cols["genisa.saturated"] == 0.0)
     stuck = cols["genisa.yaw_stuck"] == 1.0
     for k in range(len(t)):
@@ -424,3 +429,90 @@ def test_a_campaign_spec_adapts_every_run():
     assert on.hash != plain.hash and off.hash == plain.hash
     with pytest.raises(spec.SpecError, match="adapt must be true or false"):
         spec.from_toml_text(text + 'adapt = "yes"\n')
+
+
+# ----------------------------------------------------------------------------- the noise level
+
+def test_the_noise_level_reads_the_spread_of_independent_means():
+    """Fed means that are independent a window apart (white Gaussian values, spread 0.2), the
+    level is 0.2: the median of |m_k - m_k-n| is 0.6745 sqrt(2) spreads. Tolerance: with 2500
+    changes in the window the sample median's relative standard error is 1 / (2 f(0.674) 0.674
+    sqrt(2500)) = 2.3 % (f the half-normal density at its median, 0.636): 10 % is over 4 of
+    them."""
+    rng = np.random.default_rng(3)
+    lv = adapt.NoiseLevel(n=100, window=2500, stride=10)
+    for x in rng.normal(0.0, 0.2, 100 + 2500 * 10):
+        lv.step(x)
+    assert lv.level == pytest.approx(0.2, rel=0.10)
+    assert lv.excess(0.1) == pytest.approx((lv.level / 0.1) ** 2)
+    assert lv.excess(0.5) == 1.0 and lv.excess(0.0) == 1.0   # below its floor, or no floor
+    assert adapt.NoiseLevel(10, 10, 1).excess(0.1) == 1.0    # no level yet
+    with pytest.raises(ValueError, match="NoiseLevel"):
+        adapt.NoiseLevel(0, 10, 1)
+
+
+def test_a_step_moves_the_noise_level_by_at_most_its_windows_share():
+    """A step in the residual changes its 1 s mean's 1 s changes for one window (n ticks), so
+    at most n / stride + 1 of the median's samples: the level with the step never exceeds the
+    clean level's order statistic that many ranks above the median (the step itself, 20
+    spreads, is as large as a design-size input fault against the default 0.05 V)."""
+    rng = np.random.default_rng(4)
+    n, stride, window = 100, 10, 100
+    x = rng.normal(0.0, 0.05, 6000)
+    step = np.where(np.arange(6000) >= 3000, 1.0, 0.0)
+    mean = lambda v: np.array([v[max(0, k - n + 1):k + 1].mean() for k in range(len(v))])  # noqa: E731
+    clean, faulty = adapt.NoiseLevel(n, window, stride), adapt.NoiseLevel(n, window, stride)
+    m0, m1 = mean(x), mean(x + step)
+    shift = n // stride + 1
+    for k in range(len(x)):
+        a, b = clean.step(m0[k]), faulty.step(m1[k])
+        if k >= 3000 and b == b:
+            srt = clean._sorted
+            bound = srt[min(len(srt) - 1, len(srt) // 2 + shift)] / adapt.NoiseLevel._SCALE
+            assert b <= bound * (1 + 1e-12)
+    assert faulty.level == pytest.approx(clean.level, rel=1e-12)   # once it has left the window
+
+
+def test_the_noise_level_scales_rough_residuals_and_leaves_flat_ones():
+    """With the floors set, input residuals whose 1 s means wander as on rough ground (a
+    random sequence of 0.5 V held for 0.5 s each, ten times the floor of 0.05 V) are divided
+    down to about the floor's level (est.noise_r_u about 10, the adapted residual's 1 s mean
+    spread within a factor of 2.5 of the floor: the wander is not Gaussian, and its 1 s
+    changes read the level as 1 / 0.954 of the means' spread for independent 0.5 s holds
+    averaged over 1 s), while residuals at the floor's own level are left as they were
+    without the floors, to the bit, and est.noise_* stays 1."""
+    t, Y, rng = _log(6000, seed=11)
+    U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
+    cols = dict(_columns(Y, U))
+    quiet = dict(cols)
+    quiet["r_u.left"] = rng.normal(0, 0.01, len(t))
+    quiet["r_u.right"] = rng.normal(0, 0.01, len(t))
+    floors = adapt.AdaptSettings(noise_floor=(0.05, 0.0, 0.0, 0.0))
+    plain = adapt.adapt_columns(P, DT, Y, U, None, quiet)
+    scaled = adapt.adapt_columns(P, DT, Y, U, None, quiet, floors)
+    assert np.array_equal(plain["r_u.left"], scaled["r_u.left"], equal_nan=True)
+    assert np.all(scaled["est.noise_r_u"][:-1] == 1.0)
+    rough = dict(cols)
+    hold = np.repeat(rng.normal(0, 0.5, len(t) // 50 + 1), 50)[:len(t)]
+    rough["r_u.left"] = hold + rng.normal(0, 0.01, len(t))
+    rough["r_u.right"] = hold + rng.normal(0, 0.01, len(t))
+    out = adapt.adapt_columns(P, DT, Y, U, None, rough, floors)
+    late = slice(2000, -1)
+    assert np.median(out["est.noise_r_u"][late]) > 4.0
+    m = np.convolve(out["r_u.left"][late], np.ones(100) / 100, mode="valid")
+    raw = np.convolve(rough["r_u.left"][late], np.ones(100) / 100, mode="valid")
+    assert np.std(m) < 2.5 * 0.05 and np.std(m) < 0.3 * np.std(raw)
+
+
+def test_the_noise_floors_come_from_the_judged_contexts():
+    from analytic_model.evaluation import CONTEXTS, HELD_CONTEXTS
+    from mujoco_rover import onboard_inputs, scenario
+    assert adapt.JUDGED_CONTEXTS == tuple(c for c in CONTEXTS if c not in HELD_CONTEXTS)
+    s = scenario.bundled("paper-nominal").replace(noise="default")
+    _, norm = calibration.detector_design("default")
+    j = [CONTEXTS.index(c) for c in adapt.JUDGED_CONTEXTS]
+    nf = onboard_inputs.adapt_settings(s).noise_floor
+    assert nf[0] == max(norm.spread[n][i] for n in ("r_u.left", "r_u.right") for i in j)
+    assert nf[2] == max(norm.spread["r_y.v"][i] for i in j)
+    with pytest.raises(ValueError, match="noise_floor"):
+        adapt.AdaptSettings(noise_floor=(0.1, -1.0, 0.0, 0.0))
