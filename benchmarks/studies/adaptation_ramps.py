@@ -1,7 +1,7 @@
 """The slowest ramp the adapted detector still finds, per location (issue 30; docs/conditions.md
 "Adapting to the conditions", "Slow faults (ramps)").
 
-    python benchmarks/studies/adaptation_ramps.py --out DIR [--ramps 0 10 20 40 80 160]
+    python benchmarks/studies/adaptation_ramps.py --out DIR [--ramps 0 10 20 40 80 160 320 640]
         [--locations LOC ...] [--workers 1]
 
 The online adaptation (``--adapt``, ``analytic_model/adapt.py``) learns slowly varying
@@ -9,23 +9,25 @@ disturbances of the input residuals as conditions: a fault that grows more slowl
 follows can be absorbed. This measures where that starts. Each location of ``design-faults``
 at its design size, one sign (:data:`FAULTS`: the paper's -1 V on the inputs, + on the
 sensors), reached after a linear ramp of ``ramp_s`` from an onset at 20 s (0: a step), on a
-route and seed no design step read (``benchmarks/specs/routes/random-131.toml``, 30 legs of
+route and seed no design step read (``benchmarks/specs/routes/random-131.toml``, 100 legs of
 pattern seed 131; seed 611; nominal conditions; ``default`` sensors), with the adaptation on and
 off. Each run lasts onset + ramp + 20 s, so a campaign holds one rung: the script writes one
 spec per (rung, adapt) into ``DIR/specs/``, runs each with the product's own
 ``mujoco-rover campaign SPEC --out DIR/ramp-R-on|off --workers N`` (each with its fault-free
 run of the same route, seed and duration, which must stay quiet for the rung to mean
-anything), reads its ``runs.csv`` (and the ledger for the diagnosed size) and scores, for the
+anything), reads its ``runs.csv`` (and the ledger for the diagnosed size and the first residual) and scores, for the
 ``combined`` detector: detected (the first alarm at or after the onset: so none before),
 isolated right (the one finding is the injected location), the detection delay after the onset,
-the fault's size at detection as a fraction of the design size (``min(1, delay / ramp_s)``) and
-the diagnosed size over the design size. The slowest ramp still found per location is the
-largest ``ramp_s`` whose run is detected and isolated right (and every faster rung too, so a
-lucky slow rung above a missed one is marked).
+the fault's size at detection as a fraction of the design size (``min(1, delay / ramp_s)``),
+the diagnosed size over the design size and the residual that fired first. A fault run counts
+only where its rung's fault-free run stayed quiet or alarmed later than it. The slowest ramp
+still found per location is the largest ``ramp_s`` whose run is detected and isolated right,
+and beside it, where a faster rung was not, the largest with every faster rung found too.
 
 Writes ``DIR/adaptation_ramps.md`` (the tables, also printed) and ``DIR/adaptation_ramps.json``
-(every row). A second call resumes: each campaign folder resumes from its ledger. About 12 min
-on one core for the default ladder (9,900 s simulated).
+(every row). A second call resumes: each campaign folder resumes from its ledger. The default
+ladder is 144 runs, 28,620 s simulated: 12 min wall on one worker of the shared 2-core machine
+(the 0 to 160 s rungs alone, 9,900 s simulated: 3.5 min).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ ROUTE = REPO / "benchmarks" / "specs" / "routes" / "random-131.toml"
 #: The locations of ``design-faults`` at their design size, one sign each.
 FAULTS = {"input.left": -1.0, "input.right": -1.0, "sensor.u": 0.2, "sensor.v": 0.2,
           "sensor.r": 0.1, "sensor.x": 1.0, "sensor.y": 1.0, "sensor.psi": 0.2}
-RAMPS = (0.0, 10.0, 20.0, 40.0, 80.0, 160.0)
+RAMPS = (0.0, 10.0, 20.0, 40.0, 80.0, 160.0, 320.0, 640.0)
 ONSET_S = 20.0
 TAIL_S = 20.0           #: the run goes on this long after the ramp reached the design size
 SEED = 611
@@ -83,36 +85,42 @@ def _float(s: str) -> float | None:
     return None if s in ("", None) else float(s)
 
 
-def diagnosed_sizes(folder: Path) -> dict[int, float | None]:
-    """Per run id: the first finding's size in the ledger's score (None without one)."""
+def ledger_extras(folder: Path) -> dict[int, dict]:
+    """Per run id, from the ledger's score: the first finding's size (None without one) and
+    the residual that fired first (None without an alarm)."""
     from mujoco_rover.campaign.ledger import Ledger
     out = {}
     with Ledger.open_existing(folder) as led:
         for r in led.rows():
             if r["status"] != "done" or not r["score"]:
                 continue
-            found = r["score"]["diagnoses"][METHOD].get("diagnosis") or []
-            out[r["run"]] = found[0].get("magnitude") if found else None
+            d = r["score"]["diagnoses"][METHOD]
+            found = d.get("diagnosis") or []
+            fired = {n: v["fired_s"] for n, v in d["residuals"].items() if v["fired_s"] is not None}
+            out[r["run"]] = {"size": found[0].get("magnitude") if found else None,
+                             "first_residual": min(fired, key=fired.get) if fired else None}
     return out
 
 
 def read_rung(folder: Path, ramp: float, adapt: bool) -> list[dict]:
     """The rung's rows: the fault-free run (location None) and each fault run, scored."""
-    sizes = diagnosed_sizes(folder)
+    extras = ledger_extras(folder)
     rows = []
     with open(folder / "runs.csv", newline="", encoding="utf-8") as fh:
         for r in csv.DictReader(fh):
             loc = r["location"] or None
             alarm = _float(r[f"{METHOD}.alarm_s"])
             diag = r[f"{METHOD}.diagnosed"] or None
+            ex = extras.get(int(r["run"]), {})
             row = {"ramp_s": ramp, "adapt": adapt, "location": loc, "status": r["status"],
-                   "alarm_s": alarm, "diagnosed": diag}
+                   "alarm_s": alarm, "diagnosed": diag,
+                   "first_residual": ex.get("first_residual")}
             if loc is not None:
                 onset, mag = float(r["onset_s"]), float(r["magnitude"])
                 delay = None if alarm is None else alarm - onset
                 detected = alarm is not None and alarm >= onset
                 iso = _float(r[f"{METHOD}.isolation_delay_s"])
-                size = sizes.get(int(r["run"]))
+                size = ex.get("size")
                 row.update(
                     magnitude=mag, onset_s=onset, early=alarm is not None and alarm < onset,
                     detected=detected, isolated_right=detected and diag == loc,
@@ -122,6 +130,14 @@ def read_rung(folder: Path, ramp: float, adapt: bool) -> list[dict]:
                     isolation_delay_s=iso,
                     diagnosed_size=None if size is None else size / mag)
             rows.append(row)
+    # a fault run counts only where the rung's fault-free run stayed quiet, or up to its alarm
+    free = [x["alarm_s"] for x in rows if x["location"] is None]
+    free_alarm = free[0] if free else None
+    for x in rows:
+        if x["location"] is not None:
+            x["valid"] = free_alarm is None or (x["alarm_s"] is not None
+                                                and x["alarm_s"] < free_alarm)
+            x["isolated_right"] = x["isolated_right"] and x["valid"]
     return rows
 
 
@@ -132,8 +148,34 @@ def slowest(rows: list[dict], loc: str, adapt: bool, ramps: list[float]) -> dict
           if r["location"] == loc and r["adapt"] == adapt}
     found = [x for x in ramps if ok.get(x)]
     top = max(found) if found else None
-    return {"slowest_found_s": top,
-            "all_faster_found": top is not None and all(ok.get(x) for x in ramps if x <= top)}
+    every = None                      # the largest rung with every faster rung found too
+    for x in ramps:
+        if not ok.get(x):
+            break
+        every = x
+    return {"slowest_found_s": top, "slowest_with_every_faster_s": every,
+            "all_faster_found": top is not None and top == every}
+
+
+def _g(x) -> str:
+    return "none" if x is None else f"{x:g}"
+
+
+def short(r: dict) -> str:
+    """A cell of the compact table: F found (detected, isolated right), n.i. detected but not
+    isolated, W wrong location, M missed, E alarm before the onset, FF the fault-free run
+    alarmed first; with the detection delay, s."""
+    if r is None or r.get("status") != "done":
+        return "-"
+    if r["early"]:
+        return "E"
+    if not r["valid"]:
+        return "FF"
+    if not r["detected"]:
+        return "M"
+    tag = "F" if r["isolated_right"] else (
+        "n.i." if r["diagnosed"] in (None, "not isolated") else "W")
+    return f"{tag} {r['delay_s']:.1f}"
 
 
 def cell(r: dict) -> str:
@@ -143,6 +185,8 @@ def cell(r: dict) -> str:
         return r.get("status", "?")
     if r["early"]:
         return f"alarm before the onset ({r['alarm_s']:.1f} s)"
+    if not r["valid"]:
+        return f"alarm at {r['alarm_s']:.0f} s, the fault-free run's too"
     if not r["detected"]:
         return "missed"
     where = "found" if r["isolated_right"] else (
@@ -169,6 +213,22 @@ def tables(rows: list[dict], ramps: list[float], locations: list[str]) -> list[s
         out.append(f"| `{loc}={FAULTS[loc]:g}` | " + " | ".join(
             f"{cell(by.get((loc, x, True)))} / {cell(by.get((loc, x, False)))}" for x in ramps)
             + " |")
+    out += ["", "Compact (with / without; F found, n.i. detected but not isolated, W wrong "
+            "location, M missed, E alarm before the onset, FF the fault-free run alarmed first; "
+            "the detection delay, s):", "",
+            "| location | " + " | ".join(f"{x:g} s" for x in ramps) + " |",
+            "| --- |" + " --- |" * len(ramps)]
+    for loc in locations:
+        out.append(f"| `{loc}={FAULTS[loc]:g}` | " + " | ".join(
+            f"{short(by.get((loc, x, True)))} / {short(by.get((loc, x, False)))}" for x in ramps)
+            + " |")
+    out += ["", "The residual that fired first (with / without):", "",
+            "| location | " + " | ".join(f"{x:g} s" for x in ramps) + " |",
+            "| --- |" + " --- |" * len(ramps)]
+    for loc in locations:
+        out.append(f"| `{loc}` | " + " | ".join(
+            " / ".join(str((by.get((loc, x, a)) or {}).get("first_residual") or "-")
+                       for a in (True, False)) for x in ramps) + " |")
     out += ["", "Slowest ramp still found (detected and isolated right), s; diagnosed size over "
             "the design size at that rung:", "",
             "| location | with adaptation | without |", "| --- | --- | --- |"]
@@ -182,7 +242,7 @@ def tables(rows: list[dict], ramps: list[float], locations: list[str]) -> list[s
             r = by[(loc, s["slowest_found_s"], a)]
             ds = r["diagnosed_size"]
             txt.append(f"{s['slowest_found_s']:g}" + ("" if s["all_faster_found"] else
-                                                      " (a faster rung missed)")
+                                                      f" (every rung to {_g(s['slowest_with_every_faster_s'])})")
                        + ("" if ds is None else f"; size {ds:.2f}"))
         out.append(f"| `{loc}` | {txt[0]} | {txt[1]} |")
     return out
