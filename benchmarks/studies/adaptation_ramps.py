@@ -15,8 +15,8 @@ off. Each run lasts onset + ramp + 20 s, so a campaign holds one rung: the scrip
 spec per (rung, adapt) into ``DIR/specs/``, runs each with the product's own
 ``mujoco-rover campaign SPEC --out DIR/ramp-R-on|off --workers N`` (each with its fault-free
 run of the same route, seed and duration, which must stay quiet for the rung to mean
-anything), reads its ``runs.csv`` (and the ledger for the diagnosed size and the first residual) and scores, for the
-``combined`` detector: detected (the first alarm at or after the onset: so none before),
+anything), reads its ``runs.csv`` (and the ledger for the diagnosed size and the first
+residual) and scores, for the ``combined`` detector: detected (the first alarm at or after the onset: so none before),
 isolated right (the one finding is the injected location), the detection delay after the onset,
 the fault's size at detection as a fraction of the design size (``min(1, delay / ramp_s)``),
 the diagnosed size over the design size and the residual that fired first. A fault run counts
