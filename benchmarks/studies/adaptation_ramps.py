@@ -16,10 +16,11 @@ spec per (rung, adapt) into ``DIR/specs/``, runs each with the product's own
 ``mujoco-rover campaign SPEC --out DIR/ramp-R-on|off --workers N`` (each with its fault-free
 run of the same route, seed and duration, which must stay quiet for the rung to mean
 anything), reads its ``runs.csv`` (and the ledger for the diagnosed size and the first
-residual) and scores, for the ``combined`` detector: detected (the first alarm at or after the onset: so none before),
-isolated right (the one finding is the injected location), the detection delay after the onset,
-the fault's size at detection as a fraction of the design size (``min(1, delay / ramp_s)``),
-the diagnosed size over the design size and the residual that fired first. A fault run counts
+residual) and scores, for the ``combined`` detector: detected (the first alarm at or after the
+onset: so none before), isolated right (the one finding is the injected location), the
+detection delay after the onset, the fault's size at detection as a fraction of the design size
+(``min(1, delay / ramp_s)``), the diagnosed size over the design size and the residual that
+fired first. A fault run counts
 only where its rung's fault-free run stayed quiet or alarmed later than it. The slowest ramp
 still found per location is the largest ``ramp_s`` whose run is detected and isolated right,
 and beside it, where a faster rung was not, the largest with every faster rung found too.
@@ -202,8 +203,8 @@ def tables(rows: list[dict], ramps: list[float], locations: list[str]) -> list[s
            "| ramp_s | duration, s | with adaptation | without |", "| --- | --- | --- | --- |"]
     for x in ramps:
         f = [by.get((None, x, a)) for a in (True, False)]
-        txt = ["-" if r is None else ("quiet" if r["alarm_s"] is None else f"alarm {r['alarm_s']:.2f} s")
-               for r in f]
+        txt = ["-" if r is None else
+               "quiet" if r["alarm_s"] is None else f"alarm {r['alarm_s']:.2f} s" for r in f]
         out.append(f"| {x:g} | {ONSET_S + x + TAIL_S:g} | {txt[0]} | {txt[1]} |")
     out += ["", "Fault runs: with / without the adaptation; the detection delay after the onset "
             "and, in brackets, the share of the design size the ramp had reached then:", "",
@@ -241,8 +242,9 @@ def tables(rows: list[dict], ramps: list[float], locations: list[str]) -> list[s
                 continue
             r = by[(loc, s["slowest_found_s"], a)]
             ds = r["diagnosed_size"]
-            txt.append(f"{s['slowest_found_s']:g}" + ("" if s["all_faster_found"] else
-                                                      f" (every rung to {_g(s['slowest_with_every_faster_s'])})")
+            every = _g(s["slowest_with_every_faster_s"])
+            txt.append(f"{s['slowest_found_s']:g}"
+                       + ("" if s["all_faster_found"] else f" (every rung to {every})")
                        + ("" if ds is None else f"; size {ds:.2f}"))
         out.append(f"| `{loc}` | {txt[0]} | {txt[1]} |")
     return out
