@@ -20,15 +20,17 @@ residual) and scores, for the ``combined`` detector: detected (the first alarm a
 onset: so none before), isolated right (the one finding is the injected location), the
 detection delay after the onset, the fault's size at detection as a fraction of the design size
 (``min(1, delay / ramp_s)``), the diagnosed size over the design size and the residual that
-fired first. A fault run counts
-only where its rung's fault-free run stayed quiet or alarmed later than it. The slowest ramp
-still found per location is the largest ``ramp_s`` whose run is detected and isolated right,
-and beside it, where a faster rung was not, the largest with every faster rung found too.
+fired first. A fault run counts only where its rung's fault-free run stayed quiet or alarmed
+later than it. The slowest ramp still found per location is the largest ``ramp_s`` whose run is
+detected and isolated right, and beside it, where a faster rung was not, the largest with every
+faster rung found too.
 
 Writes ``DIR/adaptation_ramps.md`` (the tables, also printed) and ``DIR/adaptation_ramps.json``
 (every row). A second call resumes: each campaign folder resumes from its ledger. The default
-ladder is 144 runs, 28,620 s simulated: 12 min wall on one worker of the shared 2-core machine
-(the 0 to 160 s rungs alone, 9,900 s simulated: 3.5 min).
+ladder is 144 runs, 28,620 s simulated: 12 to 13 min wall on one worker of the shared 2-core
+machine (two runs; the 0 to 160 s rungs alone, 9,900 s simulated: 3.5 min).
+
+What it showed: docs/conditions.md "Slow faults (ramps)" (the tables are its output).
 """
 
 from __future__ import annotations
