@@ -286,10 +286,20 @@ class RLS:
         for j, kj in ((0, k0), (1, k1), (2, k2)):
             v = th[j] + kj * err
             th[j] = lo[j] if v < lo[j] else (hi[j] if v > hi[j] else v)
+        # P - K phi' P is symmetric in exact arithmetic, but its rounding is not, and the
+        # forgetting multiplies any antisymmetric part by 1 / lambda each update with nothing
+        # to contract it (the update's correction is symmetric): on the grade RLS (lambda
+        # 0.999) an asymmetry of 2e-13 grew to 0.03 by 356 s of a run, P lost its positive
+        # definiteness and the gain's denominator crossed zero (benchmarks/studies/
+        # grade_rls_long_run.py). So P is kept symmetric by construction: each off-diagonal
+        # pair is their mean.
         inv = 1.0 / lam
-        P[0] = [(a - k0 * q0) * inv, (b - k0 * q1) * inv, (c - k0 * q2) * inv]
-        P[1] = [(d - k1 * q0) * inv, (e - k1 * q1) * inv, (f - k1 * q2) * inv]
-        P[2] = [(g - k2 * q0) * inv, (h - k2 * q1) * inv, (i - k2 * q2) * inv]
+        p01 = 0.5 * ((b - k0 * q1) + (d - k1 * q0)) * inv
+        p02 = 0.5 * ((c - k0 * q2) + (g - k2 * q0)) * inv
+        p12 = 0.5 * ((f - k1 * q2) + (h - k2 * q1)) * inv
+        P[0] = [(a - k0 * q0) * inv, p01, p02]
+        P[1] = [p01, (e - k1 * q1) * inv, p12]
+        P[2] = [p02, p12, (i - k2 * q2) * inv]
         P0 = self.P0
         for j in range(3):
             pj = P[j][j]

@@ -516,3 +516,26 @@ def test_the_noise_floors_come_from_the_judged_contexts():
     assert nf[2] == max(norm.spread["r_y.v"][i] for i in j)
     with pytest.raises(ValueError, match="noise_floor"):
         adapt.AdaptSettings(noise_floor=(0.1, -1.0, 0.0, 0.0))
+
+
+def test_the_rls_covariance_stays_symmetric_and_positive_over_a_long_run():
+    """The grade RLS's forgetting (lambda = 0.999) multiplies any antisymmetric part of P by
+    1 / lambda per update: kept by construction at 0, P stays symmetric to the bit and positive
+    definite over 20 min of 100 Hz updates with weak excitation (a heading that wanders, the
+    grade estimator's regressor), and the estimates stay on the law (the bias 0.1 and the
+    gradient (0.2, -0.3), 0.01 noise: within 0.02). Unsymmetrised, the rounding's asymmetry grew
+    by e^(t / 10 s) and broke P after about 6 min of a run (benchmarks/studies/
+    grade_rls_long_run.py)."""
+    s = adapt.AdaptSettings()
+    ge = adapt.GradeEstimator(DT, s)
+    rls = ge.rls
+    rng = np.random.default_rng(12)
+    psi = np.cumsum(rng.normal(0, 0.01, 120_000))
+    for k in range(120_000):
+        phi = (1.0, math.cos(psi[k]), math.sin(psi[k]))
+        rls.update(phi, 0.1 + 0.2 * phi[1] - 0.3 * phi[2] + rng.normal(0, 0.01))
+        if k % 20_000 == 0 or k == 119_999:
+            P = np.array(rls.P)
+            assert np.array_equal(P, P.T), k
+            assert np.linalg.eigvalsh(P).min() > 0.0, k
+    assert rls.theta == pytest.approx([0.1, 0.2, -0.3], abs=0.02)

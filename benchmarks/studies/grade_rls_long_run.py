@@ -12,10 +12,14 @@ and ``P[j][i]``, the least eigenvalue of ``P``'s symmetric part and the update's
 ``lambda + phi' P phi``, and prints them per time window beside the largest grade estimate.
 About 10 s CPU for 400 s.
 
-What it showed: the asymmetry grows from 2e-13 to 1e-4 by 300 s and 0.03 by 356 s; the least
-eigenvalue is negative from between 300 and 356 s, -3.2 by 358 s; the denominator crosses zero
-at 357 s, where the grade estimate (within 0.1 m/s^2 of zero so far) jumps to -3.0 m/s^2 in a
-tick. It decided nothing: analytic_model/ was not changed by this study.
+What it showed, before ``RLS.update`` kept ``P`` symmetric by construction: the asymmetry grew
+from 2e-13 to 1e-4 by 300 s and 0.03 by 356 s (the forgetting multiplies an antisymmetric part
+by ``1 / lambda`` per update, nothing contracts it); the least eigenvalue was negative from
+between 300 and 356 s, -3.2 by 358 s; the denominator crossed zero at 357 s, where the grade
+estimate (within 0.1 m/s^2 of zero so far) jumped to -3.0 m/s^2 in a tick. With the update
+symmetric (``python benchmarks/studies/grade_rls_long_run.py --duration 420``): asymmetry 0 in
+every window, least eigenvalue 2.8e-4 or more, the least denominator 1, the grade within
+0.094 m/s^2 of zero throughout.
 """
 
 from __future__ import annotations
@@ -44,13 +48,13 @@ def main(argv=None) -> int:
         init(self, *args, **kw)
         grade_rls.add(id(self.rls))
 
-    def watched_update(self, phi, y):
+    def watched_update(self, phi, y, noise=1.0):
         if id(self) in grade_rls:
             P = np.array(self.P)
             x = np.asarray(phi, dtype=float)
             log.append((np.abs(P - P.T).max(), np.linalg.eigvalsh(0.5 * (P + P.T)).min(),
                         self.lam + x @ P @ x))
-        return update(self, phi, y)
+        return update(self, phi, y, noise)
 
     adapt.GradeEstimator.__init__, adapt.RLS.update = watched_init, watched_update
     try:
