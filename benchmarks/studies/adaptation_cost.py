@@ -6,10 +6,11 @@ Runs ``paper-nominal`` with ``default`` sensors for 60 s with the adaptation, th
 ``analytic_model.adapt.adapt_columns`` (the one pass: the tick form's object run over the log,
 so the same per-tick work the onboard object does) on that log, CPU time, best of ``--repeat``.
 
-What it showed: 22 to 34 us per tick on this machine (three runs; 2 cores, shared), pure Python floats: more than
-issue 30's 20 us for the whole onboard chain on its own. It decided nothing yet; the
-adaptation stays opt-in, and compiling its step (as the residual step is compiled) is the way
-down.
+What it showed: 27.1 to 28.1 us per tick on this machine (three runs of best of 3; 2 cores,
+otherwise idle), pure Python floats, of which about 5 us is the noise level (its five running
+medians and three trailing means: 22.5 us without it): more than issue 30's 20 us for the whole
+onboard chain on its own. It decided nothing yet; the adaptation stays opt-in, and compiling
+its step (as the residual step is compiled) is the way down.
 """
 
 from __future__ import annotations
