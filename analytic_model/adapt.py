@@ -41,7 +41,9 @@ Three causal, tick-recursive estimators, run in this order by :class:`Adaptation
    bias the regression towards zero). They learn after the detector's warm-up, on rows GENISA
    converged on outside its saturation set, and not from a 1 s mean predicted worse than
    :data:`GATE` innovation spreads; the adapted residual is divided by the innovation's spread over the
-   noise's, ``sqrt(1 + n phi' P phi)`` (``n`` ticks to the 1 s mean: :class:`DisturbanceEstimator`).
+   noise's, ``sqrt(q + n phi' P phi)`` (``n`` ticks to the 1 s mean, ``q`` the noise level's
+   excess over what the detector's design covers, 1 on such ground: :class:`NoiseLevel`,
+   :class:`DisturbanceEstimator`).
 3. **The adapted parallel model** (:class:`AdaptedParallel`): the paper's open-loop parallel
    model driven by the commanded voltages plus the disturbances' voltage equivalent, evaluated
    on the *model's own* velocities (so a sensor fault is not fed back into its own
@@ -79,6 +81,7 @@ from typing import Sequence
 import numpy as np
 
 from .dynamics import body_acceleration
+from .evaluation import HELD_TAIL_S, TIGHT_TURN_RATE
 from .params import RoverParams
 from .stiction import HOLD_S
 
@@ -166,15 +169,23 @@ class AdaptSettings:
         spread over the contexts the detector judges (``mujoco_rover.onboard_inputs.
         adapt_settings``; still, stopping, straight and turning: the sharp turns are held).
         Where a residual's own running level (:class:`NoiseLevel`) exceeds its floor, as on
-        rough ground, the residual is divided by the excess (:class:`Adaptation`, "the
-        noise level"); 0 (the default): not followed.
+        rough ground, the residual is divided by the square root of the excess, a variance
+        ratio (:class:`DisturbanceEstimator`, :class:`Adaptation`); 0 (the default): not
+        followed. ``r_u``'s levels are its two parts', ``(r_L +- r_R) / 2``, each against a
+        side's floor: where the sides' noise is independent a part's spread is a side's over
+        ``sqrt(2)``, so the scaling starts late and stays short of a side's by at most that
+        (conservative: it never scales what the design covers).
     noise_window_s : float
         The window of :class:`NoiseLevel`'s running median: 10 s. A step fault moves a 1 s
-        mean's 1 s change for one second, a tenth of the window: the median of a half-normal
-        sample with a tenth of it displaced moves from its 0.50 to at most its 0.556 quantile,
-        0.674 to 0.765 spreads (+13 %), and only where the level is above its floor; and 10 s
-        holds 5 to 10 m of the routes at their 0.5 to 1 m/s, several wavelengths of the rough
-        ground the conditions build (2 m), so the level follows the ground, not one bump.
+        mean's 1 s change for ``2 n - 1`` ticks, 2 s, a fifth of the window: the median of a
+        half-normal sample with a fifth of it displaced moves from its 0.50 to at most its
+        0.625 quantile, 0.674 to 0.887 spreads (+32 %), for as long as the moved changes are
+        in the window (up to 12 s after the onset), and only where the level is above its
+        floor; and 10 s holds 5 to 10 m of the routes at their 0.5 to 1 m/s, several
+        wavelengths of the rough ground the conditions build (2 m), so the level follows the
+        ground, not one bump. The levels take changes from :attr:`learn_after_s` on (the
+        start from rest is no condition) and scale nothing until half the window is filled,
+        5 s later.
     output_spread : (float, float)
         The fault-free spread of the 1 s mean ``r_y.u`` (m/s) and ``r_y.r`` (rad/s) the
         detector is designed for (its normalisation's ``straight`` context:
@@ -233,7 +244,8 @@ class RLS:
     """Recursive least squares with exponential forgetting and box bounds, on Python floats,
     three parameters (every estimator here has three; the update is written out).
 
-    ``theta += K e``, ``K = P phi / (lambda + phi' P phi)``, ``P = (P - K phi' P) / lambda``;
+    ``theta += K e``, ``K = P phi / (lambda r + phi' P phi)`` (``r`` the sample's noise over the
+    one ``P`` is scaled by, 1 by default), ``P = (P - K phi' P) / lambda`` kept symmetric;
     then ``theta`` is clipped to its bounds (a projection), and each diagonal element of ``P``
     is held at or below its prior (forgetting without excitation would otherwise inflate ``P``
     without bound: "covariance wind-up"), the row and column scaled to keep ``P`` positive
@@ -342,29 +354,41 @@ class NoiseLevel:
     Gaussian noise whose 1 s means are independent a window apart, the change is Gaussian
     with spread ``sqrt(2)`` times the mean's, and the median of its magnitude 0.6745 of that.
     A residual correlated over longer than a window (the model's slow mismatch) changes less,
-    so the level reads low there, never high. A step fault moves the change for one window
-    (``n`` ticks) only, so the median barely follows it (:attr:`AdaptSettings.noise_window_s`);
-    a ramp moves every change by its slope times the window and is followed. NaN until the
-    first change; a NaN mean gives no change."""
+    so the level reads low there, never high. A step fault moves the change for ``2 n - 1``
+    ticks only (the mean ramps over ``n`` ticks, then its lagged copy does), so the median
+    moves by a bounded share (:attr:`AdaptSettings.noise_window_s`); a ramp moves every change
+    by its slope times the lag and is followed. The level is NaN (and :meth:`excess` 1) until
+    the window holds ``min_count`` changes (default half of it: a median of fewer is no level
+    to scale a detector by); a NaN mean gives no change."""
 
     _SCALE = 0.6744897501960817 * math.sqrt(2.0)   # the half-normal median, times sqrt(2)
 
-    def __init__(self, n: int, window: int, stride: int):
+    def __init__(self, n: int, window: int, stride: int, min_count: int | None = None):
         if n < 1 or window < 1 or stride < 1:
             raise ValueError(f"NoiseLevel: n, window and stride must be >= 1, got "
                              f"{(n, window, stride)!r}")
         self.n, self.window, self.stride = int(n), int(window), int(stride)
-        self._lag: deque = deque(maxlen=self.n + 1)
+        self.min_count = max(1, self.window // 2) if min_count is None else int(min_count)
+        if not 1 <= self.min_count <= self.window:
+            raise ValueError(f"NoiseLevel: min_count must be within 1 and the window "
+                             f"({self.window}), got {min_count!r}")
+        # the means a change reads, every ``stride`` ticks where ``n`` is a multiple of it
+        # (the same changes, a tenth of the appends), else every tick
+        self._every = self.stride if self.n % self.stride == 0 else 1
+        self._lag: deque = deque(maxlen=self.n // self._every + 1)
         self._fifo: deque = deque()
         self._sorted: list[float] = []
         self._k = 0
         self.level = math.nan
 
     def step(self, m: float) -> float:
+        self._k += 1
+        k = self._k
+        if k % self._every:
+            return self.level
         lag = self._lag
         lag.append(m)
-        self._k += 1
-        if self._k % self.stride == 0 and len(lag) == self.n + 1:
+        if k % self.stride == 0 and len(lag) == lag.maxlen:
             d = abs(lag[-1] - lag[0])
             if d == d:
                 srt, fifo = self._sorted, self._fifo
@@ -373,8 +397,9 @@ class NoiseLevel:
                 if len(fifo) > self.window:
                     del srt[bisect.bisect_left(srt, fifo.popleft())]
                 h = len(srt)
-                med = srt[h // 2] if h % 2 else 0.5 * (srt[h // 2 - 1] + srt[h // 2])
-                self.level = med / self._SCALE
+                if h >= self.min_count:
+                    med = srt[h // 2] if h % 2 else 0.5 * (srt[h // 2 - 1] + srt[h // 2])
+                    self.level = med / self._SCALE
         return self.level
 
     def excess(self, floor: float) -> float:
@@ -493,7 +518,7 @@ class DisturbanceEstimator:
 
     def step(self, y0: Sequence[float], y1: Sequence[float], grade: float,
              r_left: float, r_right: float, learn: bool = True, stuck: bool = False,
-             ok: bool = True):
+             ok: bool = True, judged: bool = True):
         """Take the input residuals of step ``j`` (``y0 = y_j``, ``y1 = y_j+1``; known at
         ``t_j+1``), the grade over it, whether GENISA found its yaw stuck
         (:mod:`analytic_model.stiction`) and whether it converged outside its saturation set
@@ -549,7 +574,11 @@ class DisturbanceEstimator:
             yc = mc.step(0.5 * (r_left + r_right))
             yd = md.step(0.5 * (r_right - r_left))
             floor = self.s.noise_floor[0]
-            if floor > 0.0:
+            # changes from the warm-up's end on, as the estimates learn (the start from rest
+            # is no operating condition: its changes read 43 floors at 1 s on flat ground),
+            # and not in or just after a sharp turn, whose mismatch the detector holds
+            # (``judged``, Adaptation), which no floor covers
+            if floor > 0.0 and learn and judged:
                 lc, ld = self.levels
                 lc.step(yc - c)
                 if not stuck:       # a stuck step's residual is a held value, no fresh sample
@@ -697,6 +726,13 @@ class Adaptation:
         self._out_means = [TrailingMean(n) for _ in range(3)]
         self._out_levels = [NoiseLevel(n, win, stride) for _ in range(3)]
         self._qo = [1.0, 1.0, 1.0]
+        # the detector's held sharp turns (analytic_model.evaluation: the measured yaw rate or
+        # its 1 s mean past TIGHT_TURN_RATE, and HELD_TAIL_S after), plus the level's lag (a
+        # change reads the mean a lag before): their mismatch is no ground noise and no floor
+        # covers it, so the levels take no change there
+        self._r_mean = TrailingMean(n)
+        self._held_ticks = int(round((HELD_TAIL_S + s.smooth_s) / self.dt))
+        self._since_sharp = self._held_ticks + 1
 
     def step(self, y: Sequence[float], fx: float, u_prev: Sequence[float] | None,
              r_y: Sequence[float], row) -> tuple[list[float], tuple[float, float] | None]:
@@ -725,12 +761,22 @@ class Adaptation:
         # each output residual's noise excess as of the ticks before (1 with no floor), then
         # this tick's 1 s mean taken into its level
         qo = [1.0, 1.0, 1.0]
+        rk = yk[2]
+        if abs(rk) >= TIGHT_TURN_RATE or abs(self._r_mean.step(rk)) >= TIGHT_TURN_RATE:
+            self._since_sharp = 0
+        else:
+            self._since_sharp += 1
+        judged = self._since_sharp > self._held_ticks
+        # the levels take changes from the warm-up's end on, outside the held turns
+        warm = k >= self._k_learn and judged
         for i, floor in enumerate(self._out_floor):
             if floor > 0.0:
                 lv = self._out_levels[i]
                 qo[i] = lv.excess(floor)
-                lv.step(self._out_means[i].step(out[i]))
-        self._qo = qo
+                mean = self._out_means[i].step(out[i])
+                if warm:
+                    lv.step(mean)
+        qo_prev, self._qo = self._qo, qo   # row k - 1 (written below) holds tick k - 1's
         if gu or gr or qo != [1.0, 1.0, 1.0]:   # the variances of the last row taken (causal)
             vc, vd = de.var_v
             out[0] /= math.sqrt(qo[0] + gu * vc)
@@ -739,13 +785,13 @@ class Adaptation:
         rl, rr, learnable, stuck = row
         learn = (k - 1) >= self._k_learn
         qi = de.q            # the noise excesses the row is divided by (before it)
-        (cl, cr), (wc, wd) = de.step(prev, yk, g, rl, rr, learn, bool(stuck), bool(learnable))
+        (cl, cr), (wc, wd) = de.step(prev, yk, g, rl, rr, learn, bool(stuck), bool(learnable),
+                                     judged)
         ec = 0.5 * ((rl - cl) + (rr - cr))
         ed = 0.5 * ((rr - cr) - (rl - cl))
-        qo = self._qo
         self._rows.append((g, b, cl, cr, *de.common.theta, *de.diff.theta,
-                           math.sqrt(max(qi)), math.sqrt(qo[0]), math.sqrt(qo[1]),
-                           math.sqrt(qo[2])))
+                           math.sqrt(max(qi)), math.sqrt(qo_prev[0]), math.sqrt(qo_prev[1]),
+                           math.sqrt(qo_prev[2])))
         self._y_prev = yk
         return out, (wc * ec - wd * ed, wc * ec + wd * ed)
 

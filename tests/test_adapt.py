@@ -148,22 +148,29 @@ def test_a_step_is_not_learned_past_the_gate():
     assert abs(out["est.mass_ratio"][2990] - out["est.mass_ratio"][2450]) < 0.05
 
 
-def test_the_adaptation_is_causal():
+@pytest.mark.parametrize("settings", [None, adapt.AdaptSettings(
+    output_spread=(0.0076, 0.0092), noise_floor=(0.02, 0.001, 0.001, 0.001))],
+    ids=["defaults", "noise-floors"])
+def test_the_adaptation_is_causal(settings):
     """Every output row of a log cut at tick k equals the whole log's (the one-pass form is the
-    tick form run over the log: the same object, so equal to the bit)."""
-    t, Y, rng = _log(1200)
+    tick form run over the log: the same object, so equal to the bit), the noise level's
+    scaling included."""
+    t, Y, rng = _log(2000)
     U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
     acc = np.column_stack([np.r_[0.0, np.diff(Y[:, 0]) / DT] + 0.3, np.zeros(len(t))])
+    wander = np.repeat(rng.normal(0, 0.3, len(t) // 50 + 1), 50)[:len(t)]
 
     def run(n):
         cols = _columns(Y[:n], U[:n])
-        cols["r_u.left"] = cols["r_u.left"] + 0.2 * np.sin(t[:n])
-        return adapt.adapt_columns(P, DT, Y[:n], U[:n], acc[:n], cols)
-    full = run(1200)
-    for n in (300, 701):
+        cols["r_u.left"] = cols["r_u.left"] + 0.2 * np.sin(t[:n]) + wander[:n]
+        return adapt.adapt_columns(P, DT, Y[:n], U[:n], acc[:n], cols, settings)
+    full = run(2000)
+    if settings is not None:      # the scaling is exercised before the later cut
+        assert np.nanmax(full["est.noise_r_u"][:1500]) > 1.0
+    for n in (300, 1501):
         cut = run(n)
         for c in ("yhat.u", "yhat.r", "r_y.v", "est.mass_ratio", "est.turn_nm",
-                  "est.grade_mps2"):
+                  "est.grade_mps2", "est.noise_r_u", "est.noise_r_y_u", "est.noise_r_y_v"):
             assert np.array_equal(cut[c][:n - 1], full[c][:n - 1], equal_nan=True), c
         # the input-residual rows up to n - 2 (row n - 1 needs y_n, NaN in the cut)
         assert np.array_equal(cut["r_u.left"][:n - 1], full["r_u.left"][:n - 1])
@@ -175,14 +182,16 @@ def test_the_adaptation_is_causal():
 def test_the_tick_form_is_the_one_pass(settings):
     """Adaptation.step fed tick by tick (as the onboard object feeds it) gives adapt_columns'
     rows to the bit, with the noise level's scaling too (floors low enough that it scales)."""
-    t, Y, rng = _log(900, seed=6)
+    t, Y, rng = _log(1600, seed=6)
     U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
     acc = np.column_stack([rng.normal(0.2, 0.1, len(t)), np.zeros(len(t))])
     cols = _columns(Y, U)
-    cols["r_u.right"] = cols["r_u.right"] + 0.1 * np.cos(t) + rng.normal(0, 0.1, len(t))
+    wander = np.repeat(rng.normal(0, 0.3, len(t) // 50 + 1), 50)[:len(t)]
+    cols["r_u.right"] = cols["r_u.right"] + 0.1 * np.cos(t) + wander
     full = adapt.adapt_columns(P, DT, Y, U, acc, cols, settings)
-    if settings is not None:
-        assert np.nanmax(full["est.noise_r_u"]) > 1.0       # the scaling is exercised
+    if settings is not None:      # the scaling is exercised, on the input and the outputs
+        assert np.nanmax(full["est.noise_r_u"]) > 1.0
+        assert np.nanmax(full["est.noise_r_y_u"]) > 1.0
     ad = adapt.Adaptation(P, DT, settings)
     ok = (cols["genisa.converged"] == 1.0) & (cols["genisa.saturated"] == 0.0)
     stuck = cols["genisa.yaw_stuck"] == 1.0
@@ -325,7 +334,7 @@ def test_the_adapt_key_and_flag():
 
 def test_the_estimates_are_the_last_columns_and_the_log_bound_holds():
     """With the adaptation timeseries.csv has every column of the run without it in its place,
-    then the ten est.* columns, within LOG_COLUMNS; with FDIR it is refused (one line)."""
+    then the fourteen est.* columns, within LOG_COLUMNS; with FDIR it is refused (one line)."""
     from mujoco_rover import runner, scenario
     s = scenario.bundled("paper-nominal").replace(duration_s=1.0, noise="default")
     names_on, table = runner.run(s.replace(adapt=True)).columns()
@@ -451,19 +460,22 @@ def test_the_noise_level_reads_the_spread_of_independent_means():
         adapt.NoiseLevel(0, 10, 1)
 
 
-def test_a_step_moves_the_noise_level_by_at_most_its_windows_share():
-    """A step in the residual changes its 1 s mean's 1 s changes for one window (n ticks), so
-    at most n / stride + 1 of the median's samples: the level with the step never exceeds the
-    clean level's order statistic that many ranks above the median (the step itself, 20
-    spreads, is as large as a design-size input fault against the default 0.05 V)."""
-    rng = np.random.default_rng(4)
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_a_step_moves_the_noise_level_by_at_most_its_windows_share(seed):
+    """A step in the residual changes its 1 s mean's 1 s changes for 2 n - 1 ticks (the mean
+    ramps over n ticks, then its lagged copy does), so at most ceil((2 n - 1) / stride) of the
+    median's samples: the level with the step never exceeds the clean level's order statistic
+    that many ranks above the median (the step itself, 20 spreads, is as large as a
+    design-size input fault against the default 0.05 V)."""
+    rng = np.random.default_rng(seed)
     n, stride, window = 100, 10, 100
     x = rng.normal(0.0, 0.05, 6000)
     step = np.where(np.arange(6000) >= 3000, 1.0, 0.0)
     mean = lambda v: np.array([v[max(0, k - n + 1):k + 1].mean() for k in range(len(v))])  # noqa: E731
-    clean, faulty = adapt.NoiseLevel(n, window, stride), adapt.NoiseLevel(n, window, stride)
+    clean = adapt.NoiseLevel(n, window, stride, min_count=1)
+    faulty = adapt.NoiseLevel(n, window, stride, min_count=1)
     m0, m1 = mean(x), mean(x + step)
-    shift = n // stride + 1
+    shift = -(-(2 * n - 1) // stride)
     for k in range(len(x)):
         a, b = clean.step(m0[k]), faulty.step(m1[k])
         if k >= 3000 and b == b:
