@@ -16,12 +16,13 @@ P = calibration.default_params()
 DT = 0.01
 
 
-def _log(n=3000, seed=0):
-    """A synthetic log: surge speed, yaw rate and heading of a rover weaving at about 1 m/s."""
+def _log(n=3000, seed=0, gentle=False):
+    """A synthetic log: surge speed, yaw rate and heading of a rover weaving at about 1 m/s
+    (``gentle``: at half the yaw rate, below the detector's sharp-turn 0.4 rad/s throughout)."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * DT
     u = 1.0 + 0.3 * np.sin(0.7 * t)
-    r = 0.5 * np.sin(0.31 * t) + 0.2 * np.sin(1.3 * t)
+    r = (0.5 if gentle else 1.0) * (0.5 * np.sin(0.31 * t) + 0.2 * np.sin(1.3 * t))
     psi = np.concatenate(([0.0], np.cumsum(r[:-1]) * DT))
     Y = np.zeros((n, 6))
     Y[:, 0], Y[:, 2], Y[:, 5] = u, r, psi
@@ -155,7 +156,7 @@ def test_the_adaptation_is_causal(settings):
     """Every output row of a log cut at tick k equals the whole log's (the one-pass form is the
     tick form run over the log: the same object, so equal to the bit), the noise level's
     scaling included."""
-    t, Y, rng = _log(2000)
+    t, Y, rng = _log(2000, gentle=settings is not None)
     U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
     acc = np.column_stack([np.r_[0.0, np.diff(Y[:, 0]) / DT] + 0.3, np.zeros(len(t))])
     wander = np.repeat(rng.normal(0, 0.3, len(t) // 50 + 1), 50)[:len(t)]
@@ -182,7 +183,7 @@ def test_the_adaptation_is_causal(settings):
 def test_the_tick_form_is_the_one_pass(settings):
     """Adaptation.step fed tick by tick (as the onboard object feeds it) gives adapt_columns'
     rows to the bit, with the noise level's scaling too (floors low enough that it scales)."""
-    t, Y, rng = _log(1600, seed=6)
+    t, Y, rng = _log(1600, seed=6, gentle=settings is not None)
     U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
     acc = np.column_stack([rng.normal(0.2, 0.1, len(t)), np.zeros(len(t))])
     cols = _columns(Y, U)
@@ -493,7 +494,7 @@ def test_the_noise_level_scales_rough_residuals_and_leaves_flat_ones():
     changes read the level as 1 / 0.954 of the means' spread for independent 0.5 s holds
     averaged over 1 s), while residuals at the floor's own level are left as they were
     without the floors, to the bit, and est.noise_* stays 1."""
-    t, Y, rng = _log(6000, seed=11)
+    t, Y, rng = _log(6000, seed=11, gentle=True)
     U = np.column_stack([4.0 + np.sin(t), 4.0 + np.cos(0.5 * t)])
     cols = dict(_columns(Y, U))
     quiet = dict(cols)
@@ -551,3 +552,20 @@ def test_the_rls_covariance_stays_symmetric_and_positive_over_a_long_run():
             assert np.array_equal(P, P.T), k
             assert np.linalg.eigvalsh(P).min() > 0.0, k
     assert rls.theta == pytest.approx([0.1, 0.2, -0.3], abs=0.02)
+
+
+def test_on_the_designed_ground_the_noise_level_scales_nothing():
+    """On flat ground with `default` sensors (paper-nominal, the serpentine whose five turns
+    peak at 0.63 rad/s) no est.noise_* factor leaves 1: the levels take no change from the
+    start from rest nor from the held sharp turns, whose mismatch no floor covers (taken, the
+    turns raised r_y.v's to 1.31 and the start's r_u's to 43)."""
+    import warnings
+
+    from mujoco_rover import runner, scenario
+    s = scenario.bundled("paper-nominal").replace(noise="default", adapt=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = runner.run(s)
+    for c in ("est.noise_r_u", "est.noise_r_y_u", "est.noise_r_y_v", "est.noise_r_y_r"):
+        v = np.asarray(r.extra[c], dtype=float)
+        assert np.all(v[np.isfinite(v)] == 1.0), (c, np.nanmax(v))
