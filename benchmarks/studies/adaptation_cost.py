@@ -1,16 +1,16 @@
 """What the onboard adaptation (analytic_model/adapt.py, ``run --adapt``) costs per control tick.
 
-    python benchmarks/studies/adaptation_cost.py [--repeat 3]
+    python benchmarks/studies/adaptation_cost.py [--repeat 3] [--no-noise-level]
 
 Runs ``paper-nominal`` with ``default`` sensors for 60 s with the adaptation, then times
 ``analytic_model.adapt.adapt_columns`` (the one pass: the tick form's object run over the log,
 so the same per-tick work the onboard object does) on that log, CPU time, best of ``--repeat``.
 
-What it showed: 27.1 to 28.1 us per tick on this machine (three runs of best of 3; 2 cores,
-otherwise idle), pure Python floats, of which about 5 us is the noise level (its five running
-medians and three trailing means: 22.5 us without it): more than issue 30's 20 us for the whole
-onboard chain on its own. It decided nothing yet; the adaptation stays opt-in, and compiling
-its step (as the residual step is compiled) is the way down.
+What it showed: 28.9 to 29.9 us per tick with the noise level and 26.1 to 27.1 us without it
+(``--repeat 5``, three runs each, alternated; one run at 45 us when the shared host was busy),
+pure Python floats: the noise level costs about 3 us, and the adaptation alone is more than
+issue 30's 20 us for the whole onboard chain. It decided nothing yet; the adaptation stays
+opt-in, and compiling its step (as the residual step is compiled) is the way down.
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ import warnings
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-noise-level", action="store_true",
+                    help="without the noise level's floors (what the noise level costs)")
     a = ap.parse_args(argv)
     from analytic_model import adapt, calibration
     from mujoco_rover import onboard_inputs, runner, scenario
@@ -32,6 +34,9 @@ def main(argv=None) -> None:
         r = runner.run(s)
     p = calibration.default_params()
     st = onboard_inputs.adapt_settings(s)
+    if a.no_noise_level:
+        import dataclasses
+        st = dataclasses.replace(st, noise_floor=(0.0, 0.0, 0.0, 0.0))
     best = float("inf")
     for _ in range(max(1, a.repeat)):
         t0 = time.process_time()
