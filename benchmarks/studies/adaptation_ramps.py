@@ -208,23 +208,22 @@ def tables(rows: list[dict], ramps: list[float], locations: list[str]) -> list[s
         txt = ["-" if r is None else
                "quiet" if r["alarm_s"] is None else f"alarm {r['alarm_s']:.2f} s" for r in f]
         out.append(f"| {x:g} | {ONSET_S + x + TAIL_S:g} | {txt[0]} | {txt[1]} |")
-    out += ["", "Fault runs: with / without the adaptation; the detection delay after the onset "
-            "and, in brackets, the share of the design size the ramp had reached then:", "",
-            "| location | " + " | ".join(f"ramp {x:g} s" for x in ramps) + " |",
-            "| --- |" + " --- |" * len(ramps)]
-    for loc in locations:
-        out.append(f"| `{loc}={FAULTS[loc]:g}` | " + " | ".join(
-            f"{cell(by.get((loc, x, True)))} / {cell(by.get((loc, x, False)))}" for x in ramps)
-            + " |")
-    out += ["", "Compact (with / without; F found, n.i. detected but not isolated, W wrong "
-            "location, M missed, E alarm before the onset, FF the fault-free run alarmed first; "
-            "the detection delay, s):", "",
-            "| location | " + " | ".join(f"{x:g} s" for x in ramps) + " |",
-            "| --- |" + " --- |" * len(ramps)]
-    for loc in locations:
-        out.append(f"| `{loc}={FAULTS[loc]:g}` | " + " | ".join(
-            f"{short(by.get((loc, x, True)))} / {short(by.get((loc, x, False)))}" for x in ramps)
-            + " |")
+    def with_without(title, head, fmt):
+        """A location x ramp table of ``fmt(run)`` with / without the adaptation."""
+        rows_ = ["", title, "", "| location | " + " | ".join(head(x) for x in ramps) + " |",
+                 "| --- |" + " --- |" * len(ramps)]
+        for loc in locations:
+            rows_.append(f"| `{loc}={FAULTS[loc]:g}` | " + " | ".join(
+                f"{fmt(by.get((loc, x, True)))} / {fmt(by.get((loc, x, False)))}"
+                for x in ramps) + " |")
+        return rows_
+
+    out += with_without("Fault runs: with / without the adaptation; the detection delay after "
+                        "the onset and, in brackets, the share of the design size the ramp had "
+                        "reached then:", lambda x: f"ramp {x:g} s", cell)
+    out += with_without("Compact (with / without; F found, n.i. detected but not isolated, W "
+                        "wrong location, M missed, E alarm before the onset, FF the fault-free "
+                        "run alarmed first; the detection delay, s):", lambda x: f"{x:g} s", short)
     out += ["", "The residual that fired first (with / without):", "",
             "| location | " + " | ".join(f"{x:g} s" for x in ramps) + " |",
             "| --- |" + " --- |" * len(ramps)]
