@@ -402,6 +402,11 @@ class NoiseLevel:
                     self.level = med / self._SCALE
         return self.level
 
+    def gap(self) -> None:
+        """A tick the level does not take: the next change is read only once the lag spans
+        ticks taken again (a change across the gap would be no change over the lag)."""
+        self._lag.clear()
+
     def excess(self, floor: float) -> float:
         """The level's variance over ``floor``'s, at least 1 (1 with no level or no floor)."""
         lv = self.level
@@ -578,11 +583,17 @@ class DisturbanceEstimator:
             # is no operating condition: its changes read 43 floors at 1 s on flat ground),
             # and not in or just after a sharp turn, whose mismatch the detector holds
             # (``judged``, Adaptation), which no floor covers
-            if floor > 0.0 and learn and judged:
+            if floor > 0.0:
                 lc, ld = self.levels
-                lc.step(yc - c)
-                if not stuck:       # a stuck step's residual is a held value, no fresh sample
-                    ld.step(yd - d)
+                if learn and judged:
+                    lc.step(yc - c)
+                    if stuck:       # a stuck step's residual is a held value, no fresh sample
+                        ld.gap()
+                    else:
+                        ld.step(yd - d)
+                else:
+                    lc.gap()
+                    ld.gap()
                 self.q = (lc.excess(floor), ld.excess(floor))
             clean = self._bad.step(0.0 if ok else 1.0) == 0.0
             moving = self._stuck_share.step(1.0 if stuck else 0.0) == 0.0
@@ -609,6 +620,9 @@ class DisturbanceEstimator:
                     self.var[j] = self.lam * self.var[j] + (1.0 - self.lam) * min(e * e, clip * clip)
                     if abs(e) <= lim:
                         rls.update(phi, yv, qj)
+        else:                   # no residual this row (a dropout): no change spans it
+            for lv in self.levels:
+                lv.gap()
         return corr, wd
 
 class AdaptedParallel:
@@ -776,6 +790,8 @@ class Adaptation:
                 mean = self._out_means[i].step(out[i])
                 if warm:
                     lv.step(mean)
+                else:
+                    lv.gap()
         qo_prev, self._qo = self._qo, qo   # row k - 1 (written below) holds tick k - 1's
         if gu or gr or qo != [1.0, 1.0, 1.0]:   # the variances of the last row taken (causal)
             vc, vd = de.var_v

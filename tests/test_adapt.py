@@ -569,3 +569,19 @@ def test_on_the_designed_ground_the_noise_level_scales_nothing():
     for c in ("est.noise_r_u", "est.noise_r_y_u", "est.noise_r_y_v", "est.noise_r_y_r"):
         v = np.asarray(r.extra[c], dtype=float)
         assert np.all(v[np.isfinite(v)] == 1.0), (c, np.nanmax(v))
+
+
+def test_a_gap_in_the_noise_level_reads_no_change_across_it():
+    """After ticks the level does not take (a held turn, a stuck or missing row), its next
+    change spans taken ticks only: a jump of the mean across the gap adds no change, and the
+    first new change comes a full lag after the gap."""
+    lv = adapt.NoiseLevel(n=10, window=5, stride=1, min_count=1)
+    for _ in range(30):
+        lv.step(0.0)
+    assert lv.level == 0.0
+    lv.gap()
+    for k in range(10):                 # the lag refills: no change is read yet
+        lv.step(5.0)
+        assert lv._fifo[-1] == 0.0, k
+    lv.step(5.0)                        # a change over ticks after the gap: 0 again
+    assert list(lv._fifo)[-1] == 0.0 and lv.level == 0.0
