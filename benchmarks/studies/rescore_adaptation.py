@@ -20,7 +20,7 @@ With the code the campaign ran and no variant, the alarms are the campaign's (ch
 
 What it showed (``adaptation-dev`` kept, final code): 12 of 48 alarm; 13 without the noise
 level's floors; 12 with the detector's warm-up at 10 s (the noise level then known from the
-start of detection: the rough-ground runs alarm at 13 to 14 s instead of 5.7 to 6.7 s).
+start of detection: the rough-ground runs alarm at 11.6 to 14.8 s instead of 5.7 to 6.7 s).
 """
 
 from __future__ import annotations
