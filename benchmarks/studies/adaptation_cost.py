@@ -6,11 +6,12 @@ Runs ``paper-nominal`` with ``default`` sensors for 60 s with the adaptation, th
 ``analytic_model.adapt.adapt_columns`` (the one pass: the tick form's object run over the log,
 so the same per-tick work the onboard object does) on that log, CPU time, best of ``--repeat``.
 
-What it showed: 28.9 to 29.9 us per tick with the noise level and 26.1 to 27.1 us without it
-(``--repeat 5``, three runs each, alternated; one run at 45 us when the shared host was busy),
-pure Python floats: the noise level costs about 3 us, and the adaptation alone is more than
-issue 30's 20 us for the whole onboard chain. It decided nothing yet; the adaptation stays
-opt-in, and compiling its step (as the residual step is compiled) is the way down.
+What it showed: 28.3 to 31.1 us per tick with the noise level and 26.1 to 27.4 us without it
+(``--repeat 5``, runs alternated on the final code; runs read 44 to 47 us either way while the
+shared host was busy), pure Python floats: the noise level costs about 2 us, and the
+adaptation alone is more than issue 30's 20 us for the whole onboard chain. It decided nothing
+yet; the adaptation stays opt-in, and compiling its step (as the residual step is compiled) is
+the way down.
 """
 
 from __future__ import annotations
