@@ -304,7 +304,7 @@ def test_the_onboard_object_adapts_as_the_one_pass_does():
     # GENISA's tick and one-pass forms agree within its tolerance where both converged
     # (analytic_model.onboard.fdi), and the adaptation learns from those input residuals, so
     # its estimates, and through them the adapted model, follow them as closely: 1e-6 (V, m/s,
-    # rad/s) against a measured 2.6e-7 at most on hill-climb with none, default and field
+    # rad/s) against a measured 1.4e-11 at most on hill-climb with none, default and field
     for c in ("u", "v", "r"):
         assert np.nanmax(np.abs(cols[f"r_y.{c}"] - r.extra[f"r_y.{c}"])) < 1e-6, c
     for c in ("r_u.left", "r_u.right"):
@@ -526,7 +526,8 @@ def test_the_noise_floors_come_from_the_judged_contexts():
     j = [CONTEXTS.index(c) for c in adapt.JUDGED_CONTEXTS]
     nf = onboard_inputs.adapt_settings(s).noise_floor
     assert nf[0] == max(norm.spread[n][i] for n in ("r_u.left", "r_u.right") for i in j)
-    assert nf[2] == max(norm.spread["r_y.v"][i] for i in j)
+    for k, name in ((1, "r_y.u"), (2, "r_y.v"), (3, "r_y.r")):
+        assert nf[k] == max(norm.spread[name][i] for i in j), name
     with pytest.raises(ValueError, match="noise_floor"):
         adapt.AdaptSettings(noise_floor=(0.1, -1.0, 0.0, 0.0))
 
