@@ -362,6 +362,18 @@ class NoiseLevel:
     to scale a detector by); a NaN mean gives no change."""
 
     _SCALE = 0.6744897501960817 * math.sqrt(2.0)   # the half-normal median, times sqrt(2)
+    #: how often a change is kept, s: ten a second, so a step's 2 s of moved changes are 20
+    #: samples of the 10 s window's 100
+    STRIDE_S = 0.1
+
+    @classmethod
+    def for_settings(cls, dt: float, s: "AdaptSettings") -> "NoiseLevel":
+        """The level the adaptation runs at control period ``dt``: changes over the 1 s
+        smoothing (:attr:`AdaptSettings.smooth_s`), kept every :data:`STRIDE_S` over
+        :attr:`AdaptSettings.noise_window_s`."""
+        stride = max(1, int(round(cls.STRIDE_S / dt)))
+        return cls(max(1, int(round(s.smooth_s / dt))),
+                   max(1, int(round(s.noise_window_s / (stride * dt)))), stride)
 
     def __init__(self, n: int, window: int, stride: int, min_count: int | None = None):
         if n < 1 or window < 1 or stride < 1:
@@ -511,9 +523,7 @@ class DisturbanceEstimator:
         # the running noise levels of the two parts' 1 s mean innovations (NoiseLevel), against
         # the floor the detector's design covers (AdaptSettings.noise_floor); their excesses
         # (variance ratios, at least 1) as of the rows before
-        stride = max(1, int(round(0.1 / dt)))
-        win = max(1, int(round(s.noise_window_s / (stride * dt))))
-        self.levels = (NoiseLevel(n, win, stride), NoiseLevel(n, win, stride))
+        self.levels = (NoiseLevel.for_settings(dt, s), NoiseLevel.for_settings(dt, s))
         self.q = (1.0, 1.0)
 
     def regressors(self, u: float, r: float, a: float, rdot: float, grade: float):
@@ -734,11 +744,9 @@ class Adaptation:
         # the output residuals' running noise levels (NoiseLevel) on their 1 s means, against
         # the floors of r_y.u, r_y.v and r_y.r (AdaptSettings.noise_floor)
         n = self.dist.n
-        stride = max(1, int(round(0.1 / self.dt)))
-        win = max(1, int(round(s.noise_window_s / (stride * self.dt))))
         self._out_floor = tuple(s.noise_floor[1:])
         self._out_means = [TrailingMean(n) for _ in range(3)]
-        self._out_levels = [NoiseLevel(n, win, stride) for _ in range(3)]
+        self._out_levels = [NoiseLevel.for_settings(self.dt, s) for _ in range(3)]
         self._qo = [1.0, 1.0, 1.0]
         # the detector's held sharp turns (analytic_model.evaluation: the measured yaw rate or
         # its 1 s mean past TIGHT_TURN_RATE, and HELD_TAIL_S after), plus the level's lag (a

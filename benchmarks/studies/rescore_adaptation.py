@@ -46,7 +46,7 @@ def raw_columns(folder: Path) -> dict:
             return pickle.load(f)
     from analytic_model import batch, calibration
     from mujoco_rover.folders import read_run
-    from mujoco_rover.onboard_inputs import DETECTOR_EXTRA, target_filter
+    from mujoco_rover.onboard_inputs import target_filter
     run = read_run(folder)
     c, s = run.columns, run.summary
     t = c["t"]
@@ -62,7 +62,7 @@ def raw_columns(folder: Path) -> dict:
                                 wheel_speed=stack(("y.w_fl", "y.w_fr", "y.w_rl", "y.w_rr")),
                                 current=stack(("y.i_fl", "y.i_fr", "y.i_rl", "y.i_rr")))
     d = {"cols": cols, "Y": Y, "U": U, "acc": acc, "t": t, "dt": dt, "noise": noise,
-         "lim": lim, "extra": {k: c[k] for k in DETECTOR_EXTRA if k in c},
+         "lim": lim,
          "rover": (s.get("rover") or {}).get("name", "jackal")}
     with cache.open("wb") as f:
         pickle.dump(d, f)
@@ -72,35 +72,28 @@ def raw_columns(folder: Path) -> dict:
 def score(folder: Path, noise_level: bool = True) -> tuple:
     from analytic_model import adapt, calibration
     from analytic_model.detect import METHODS
-    from analytic_model.evaluation import HELD_KEY, RESIDUALS, TRACTION_KEY, VOLTAGE_LIMIT_KEY
+    from analytic_model.evaluation import RESIDUALS
     from mujoco_rover.campaign.score import score_columns
-    from mujoco_rover.onboard_inputs import adapt_settings, held_residuals
+    from mujoco_rover.onboard_inputs import adapt_settings, read_run_folder
     from mujoco_rover.rovers import calibration_context
     d = raw_columns(folder)
     # adapt_settings reads the scenario's rover and sensor preset only
     sc = types.SimpleNamespace(rover=d["rover"], noise=d["noise"])
     with calibration_context(d["rover"]):
-        p = calibration.default_params()
         st = adapt_settings(sc)
         if not noise_level:
             st = dataclasses.replace(st, noise_floor=(0.0, 0.0, 0.0, 0.0))
-        cols = adapt.adapt_columns(p, d["dt"], d["Y"], d["U"], d["acc"], d["cols"], st,
-                                   u_limit=d["lim"])
-        extra = dict(d["extra"])
-        for k in ("genisa.yaw_stuck", "genisa.converged"):
-            extra[k] = cols[k]
-        extra["noise"] = d["noise"]
-        extra[HELD_KEY] = held_residuals(d["noise"], d["dt"])
-        extra[TRACTION_KEY] = float(p.traction_factor)
-        extra[VOLTAGE_LIMIT_KEY] = d["lim"]
-        diag = json.loads((folder / "diagnosis.json").read_text())
-        onsets = [float(f["onset_s"]) for f in diag.get("faults_injected", [])]
-        out = score_columns({n: cols[n] for n in RESIDUALS}, d["t"], extra=extra,
-                            onsets=onsets, detectors={"combined": METHODS["combined"]})
+        cols = adapt.adapt_columns(calibration.default_params(), d["dt"], d["Y"], d["U"],
+                                   d["acc"], d["cols"], st, u_limit=d["lim"])
+        # the detector's inputs besides the residuals, and the onsets, as a kept run is scored
+        _, t, extra, onsets = read_run_folder(folder)
+        out = score_columns({n: cols[n] for n in RESIDUALS}, t, extra=extra, onsets=onsets,
+                            detectors={"combined": METHODS["combined"]})
+    recorded = json.loads((folder / "diagnosis.json").read_text())["alarm"]["first_s"]
     dg = out["diagnoses"]["combined"]
     fired = sorted(((k, v["fired_s"]) for k, v in dg["residuals"].items()
                     if v.get("fired_s") is not None), key=lambda x: x[1])[:3]
-    return dg["alarm"]["first_s"], fired, onsets, diag["alarm"]["first_s"]
+    return dg["alarm"]["first_s"], fired, onsets, recorded
 
 
 def main(argv=None) -> int:
